@@ -1,0 +1,50 @@
+# rths: two commands on a fresh machine.
+#   make run    set up if needed, then run the main job (standard tracking test, simulated actuator)
+#   make test   set up if needed, then run the whole test suite
+SHELL := /bin/bash
+PYTHON ?= python3
+VENV := .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.rths-installed
+PACKAGES := rths_msgs_py rths_compensator rths_actuator_sim rths_substructure
+PKG_FILES := $(foreach p,$(PACKAGES),src/$(p)/setup.py src/$(p)/setup.cfg src/$(p)/package.xml)
+RUN_OUT ?= runs/tracking_blwn-$(shell date +%Y%m%d-%H%M%S)
+
+.PHONY: setup run test bench lint constraints clean
+
+setup: $(STAMP)
+
+$(STAMP): requirements.txt constraints.txt $(PKG_FILES)
+	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --disable-pip-version-check \
+		-c constraints.txt -r requirements.txt
+	$(BIN)/python -m pip install --quiet --disable-pip-version-check --no-deps \
+		--no-build-isolation $(foreach p,$(PACKAGES),-e src/$(p))
+	# ament_python installs executables in lib/<pkg> (where `ros2 run` looks); put the
+	# rths tool on the venv's PATH as well.
+	ln -sf ../lib/rths_substructure/rths $(BIN)/rths
+	touch $(STAMP)
+
+run: setup
+	$(BIN)/rths run config/tracking_blwn.yaml --out $(RUN_OUT)
+
+test: setup
+	$(BIN)/python -m pytest
+
+bench: setup
+	$(BIN)/rths bench
+
+lint: setup
+	$(BIN)/ruff check src tests
+	$(BIN)/ruff format --check src tests
+
+# Re-pin every dependency from requirements.txt in a scratch venv.
+constraints:
+	rm -rf /tmp/rths-pin && $(PYTHON) -m venv /tmp/rths-pin
+	/tmp/rths-pin/bin/pip install --quiet -r requirements.txt
+	{ echo '# Pinned versions of every package in the rths venv (direct ones in requirements.txt).'; \
+	  echo '# Regenerate: make constraints.'; \
+	  /tmp/rths-pin/bin/pip freeze --all | grep -v '^pip=='; } > constraints.txt
+
+clean:
+	rm -rf $(VENV) runs build install log

@@ -1,0 +1,79 @@
+"""Streaming discrete-time filters: the part of a compensator that runs inside the loop."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+import numpy.typing as npt
+from scipy.signal import lfilter
+
+FloatArray = npt.NDArray[np.float64]
+
+
+class FilterError(ValueError):
+    """Filter coefficients that cannot run (empty, non-finite, zero leading denominator)."""
+
+
+class StreamingFilter:
+    """``Y(z)/X(z) = num(z^-1) / den(z^-1)`` advanced one sample at a time, with state.
+
+    Direct form II transposed, the same recursion as ``scipy.signal.lfilter``; so
+    :meth:`step` called sample by sample and :meth:`filter` on a whole array give the same
+    output, equal to ``lfilter(num, den, x)`` from rest.
+
+    Args:
+        num: Numerator coefficients in powers of ``z^-1``.
+        den: Denominator coefficients in powers of ``z^-1`` (``den[0] != 0``).
+
+    """
+
+    def __init__(
+        self, num: Sequence[float] | FloatArray, den: Sequence[float] | FloatArray
+    ) -> None:
+        b = np.atleast_1d(np.asarray(num, dtype=float))
+        a = np.atleast_1d(np.asarray(den, dtype=float))
+        if b.size == 0 or a.size == 0:
+            msg = 'filter coefficients must not be empty'
+            raise FilterError(msg)
+        if not (np.all(np.isfinite(b)) and np.all(np.isfinite(a))):
+            msg = 'filter coefficients must be finite'
+            raise FilterError(msg)
+        if a[0] == 0:
+            msg = 'leading denominator coefficient must not be zero'
+            raise FilterError(msg)
+        order = max(b.size, a.size)
+        self.num = np.pad(b / a[0], (0, order - b.size))
+        self.den = np.pad(a / a[0], (0, order - a.size))
+        self._state = np.zeros(order - 1)
+        self._is_gain = order == 1
+
+    @property
+    def order(self) -> int:
+        """Number of delay elements."""
+        return self._state.size
+
+    def reset(self) -> None:
+        """Return to rest."""
+        self._state[:] = 0.0
+
+    def step(self, x: float) -> float:
+        """Filter one sample."""
+        if self._is_gain:
+            return float(self.num[0] * x)
+        z = self._state
+        y = self.num[0] * x + z[0]
+        # z[i] <- z[i+1] + b[i+1] x - a[i+1] y, with z[order] = 0
+        z[:-1] = z[1:]
+        z[-1] = 0.0
+        z += self.num[1:] * x - self.den[1:] * y
+        return float(y)
+
+    def filter(self, x: npt.ArrayLike) -> FloatArray:
+        """Filter a whole array, continuing from (and updating) the current state."""
+        xs = np.asarray(x, dtype=float).reshape(-1)
+        if self._is_gain:
+            return self.num[0] * xs
+        y, zf = lfilter(self.num, self.den, xs, zi=self._state)
+        self._state = np.asarray(zf, dtype=float)
+        return np.asarray(y, dtype=float)

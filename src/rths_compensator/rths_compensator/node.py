@@ -1,0 +1,93 @@
+"""The ``compensator`` node: receives the desired displacement, publishes the command.
+
+Thin over :mod:`rths_compensator.compensators`: it declares the parameters of
+:data:`rths_compensator.config.PARAMETERS`, builds the design they describe, and applies it
+one step per message. The active compensator is announced on ``/rths/compensator/state``.
+"""
+
+from __future__ import annotations
+
+import sys
+
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import JointState
+from std_msgs.msg import String
+
+from rths_compensator.compensators import Compensator
+from rths_compensator.config import PARAMETERS, design_from_parameters
+from rths_msgs_py.contract import (
+    TOPIC_COMMAND,
+    TOPIC_COMPENSATOR_STATE,
+    TOPIC_DESIRED,
+    ContractError,
+    LoopSample,
+)
+from rths_msgs_py.ros import (
+    LATCHED_QOS,
+    LOOP_QOS,
+    declare_parameters,
+    from_joint_state,
+    run_node,
+    to_joint_state,
+    to_status,
+)
+
+
+class CompensatorNode(Node):
+    """Applies the active compensator to ``/rths/desired`` and publishes ``/rths/command``."""
+
+    def __init__(self) -> None:
+        super().__init__('compensator')
+        self._values = declare_parameters(self, PARAMETERS)
+        self._rate_hz = float(self._values['loop_rate_hz'])
+        self._compensator = Compensator(design_from_parameters(self._values))
+        self._next_step = 0
+        self._state_publisher = self.create_publisher(String, TOPIC_COMPENSATOR_STATE, LATCHED_QOS)
+        self._publisher = self.create_publisher(JointState, TOPIC_COMMAND, LOOP_QOS)
+        self._subscription = self.create_subscription(
+            JointState, TOPIC_DESIRED, self._on_desired, LOOP_QOS
+        )
+        self.add_on_set_parameters_callback(self._check_parameters)
+        self._announce()
+
+    def _announce(self) -> None:
+        summary = self._compensator.design.summary()
+        self._state_publisher.publish(to_status({'step': self._next_step, **summary}))
+        self.get_logger().info(f'compensator {summary["type"]} active from step {self._next_step}')
+
+    def _check_parameters(self, params: list[Parameter]) -> SetParametersResult:
+        """Refuse a change that does not make a design; the running compensator is untouched."""
+        proposed = dict(self._values) | {p.name: p.value for p in params}
+        try:
+            design_from_parameters(proposed)
+        except ValueError as err:
+            return SetParametersResult(successful=False, reason=str(err))
+        return SetParametersResult(successful=True)
+
+    def _on_desired(self, msg: JointState) -> None:
+        try:
+            sample = from_joint_state(msg, self._rate_hz)
+        except ContractError as err:
+            self.get_logger().error(f'desired displacement refused: {err}')
+            return
+        if sample.step < self._next_step:
+            self.get_logger().warning(f'duplicate or late step {sample.step} ignored')
+            return
+        if sample.step > self._next_step:
+            self.get_logger().error(f'steps {self._next_step}..{sample.step - 1} were lost')
+        self._next_step = sample.step + 1
+        command = self._compensator.step(sample.position)
+        self._publisher.publish(
+            to_joint_state(LoopSample(step=sample.step, position=command), self._rate_hz)
+        )
+
+
+def main(args: list[str] | None = None) -> None:
+    """Run the node until SIGINT/SIGTERM."""
+    sys.exit(run_node(CompensatorNode, args=args))
+
+
+if __name__ == '__main__':
+    main()

@@ -1,0 +1,30 @@
+"""ament_python package rths_compensator."""
+
+from setuptools import find_packages, setup
+
+PACKAGE = 'rths_compensator'
+
+setup(
+    name=PACKAGE,
+    version='0.1.0',
+    packages=find_packages(exclude=['test']),
+    package_data={PACKAGE: ['py.typed']},
+    data_files=[
+        ('share/ament_index/resource_index/packages', ['resource/' + PACKAGE]),
+        ('share/' + PACKAGE, ['package.xml']),
+    ],
+    install_requires=['numpy', 'scipy', 'rths_msgs_py'],
+    zip_safe=False,
+    maintainer='rths maintainers',
+    maintainer_email='maintainers@rths.invalid',
+    description=(
+        'Actuator delay compensators for RTHS (streaming discrete filters and their designs).'
+    ),
+    license='Apache-2.0',
+    python_requires='>=3.10',
+    entry_points={
+        'console_scripts': [
+            'compensator = rths_compensator.node:main',
+        ],
+    },
+)

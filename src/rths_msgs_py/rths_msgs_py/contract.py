@@ -1,0 +1,268 @@
+"""The rths loop contract: topics, message layout, SI units, step indices and time stamps.
+
+This module is pure Python and numpy (no ``rclpy``) so that cores, the recorder and the offline
+analysis share one definition of what travels on the wire. The ROS side (QoS profiles, message
+objects) lives in :mod:`rths_msgs_py.ros`.
+
+Loop topics (all ``sensor_msgs/msg/JointState``, one joint named ``interface``):
+
+============================  ==================  ==============================================
+topic                         publisher           fields used
+============================  ==================  ==============================================
+``/rths/desired``             substructure        ``position[0]`` desired displacement (m)
+``/rths/command``             compensator         ``position[0]`` actuator command (m)
+``/rths/measured``            actuator_sim        ``position[0]`` measured displacement (m),
+                                                  ``velocity[0]`` velocity (m/s),
+                                                  ``effort[0]`` restoring force (N)
+============================  ==================  ==============================================
+
+Why ``JointState``: it is the standard message for "a named degree of freedom with position,
+velocity and effort", which is exactly an actuator's interface DOF; every ROS tool plots it; it
+carries a ``std_msgs/Header``; and ``effort`` holds the measured force without a custom type.
+
+Step index and time stamp: ``header.stamp`` is the *experiment time* of the step,
+``t_k = k / rate`` rounded to the nanosecond (not the wall clock). Because one step lasts far
+more than a nanosecond, the step index is recovered exactly as ``k = round(t * rate)``; a stamp
+that is not on the loop's grid (a sender running at another rate) is an error. Every loop
+message carries its step this way, so loss, reordering and duplication are detected by
+:class:`StepAudit` without an extra field. Wall-clock receive times are kept by the recorder
+as the bag's log time.
+
+Status topics (``std_msgs/msg/String`` holding one JSON object, latched):
+
+* ``/rths/run_info``: published by the substructure before step 0 (rate, steps, mode, signal,
+  band of the input).
+* ``/rths/run_state``: ``{"state": "running" | "finished" | "aborted", "step": k, "reason": ...}``.
+* ``/rths/compensator/state``: ``{"type": ..., "step": k, ...}``, the active compensator.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from fractions import Fraction
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+TOPIC_DESIRED = '/rths/desired'
+TOPIC_COMMAND = '/rths/command'
+TOPIC_MEASURED = '/rths/measured'
+TOPIC_RUN_INFO = '/rths/run_info'
+TOPIC_RUN_STATE = '/rths/run_state'
+TOPIC_COMPENSATOR_STATE = '/rths/compensator/state'
+
+LOOP_TOPICS = (TOPIC_DESIRED, TOPIC_COMMAND, TOPIC_MEASURED)
+STATUS_TOPICS = (TOPIC_RUN_INFO, TOPIC_RUN_STATE, TOPIC_COMPENSATOR_STATE)
+
+JOINT_STATE_TYPE = 'sensor_msgs/msg/JointState'
+STRING_TYPE = 'std_msgs/msg/String'
+TOPIC_TYPES: dict[str, str] = {
+    **dict.fromkeys(LOOP_TOPICS, JOINT_STATE_TYPE),
+    **dict.fromkeys(STATUS_TOPICS, STRING_TYPE),
+}
+
+INTERFACE_JOINT = 'interface'
+"""Name of the single joint in every loop message: the interface degree of freedom."""
+
+RUN_STATES = ('running', 'finished', 'aborted')
+
+NS_PER_S = 1_000_000_000
+
+
+class ContractError(ValueError):
+    """A message or value does not follow the rths loop contract."""
+
+
+def _rate_fraction(rate_hz: float) -> Fraction:
+    if not np.isfinite(rate_hz) or rate_hz <= 0:
+        msg = f'loop rate must be a positive finite number of Hz, got {rate_hz!r}'
+        raise ContractError(msg)
+    return Fraction(rate_hz)
+
+
+def step_to_stamp_ns(step: int, rate_hz: float) -> int:
+    """Return the experiment time of ``step`` in integer nanoseconds, ``round(step / rate)``.
+
+    Args:
+        step: Step index, ``k >= 0``.
+        rate_hz: Loop rate in Hz.
+
+    Returns:
+        The stamp in nanoseconds.
+
+    Raises:
+        ContractError: Negative step or invalid rate.
+
+    """
+    if step < 0:
+        msg = f'step index must be >= 0, got {step}'
+        raise ContractError(msg)
+    return round(Fraction(step * NS_PER_S) / _rate_fraction(rate_hz))
+
+
+def stamp_ns_to_step(stamp_ns: int, rate_hz: float) -> int:
+    """Recover the step index from an experiment-time stamp.
+
+    Args:
+        stamp_ns: Stamp in nanoseconds.
+        rate_hz: Loop rate in Hz.
+
+    Returns:
+        The step index ``k`` with ``step_to_stamp_ns(k) == stamp_ns``.
+
+    Raises:
+        ContractError: The stamp is not on the loop's time grid (another rate, or a wall-clock
+            stamp).
+
+    """
+    rate = _rate_fraction(rate_hz)
+    step = round(Fraction(stamp_ns) * rate / NS_PER_S)
+    if step < 0 or step_to_stamp_ns(step, rate_hz) != stamp_ns:
+        msg = (
+            f'stamp {stamp_ns} ns is not on the {float(rate):g} Hz loop grid '
+            '(sender at another rate?)'
+        )
+        raise ContractError(msg)
+    return step
+
+
+def split_stamp(stamp_ns: int) -> tuple[int, int]:
+    """Split nanoseconds into ``(sec, nanosec)`` as in ``builtin_interfaces/Time``."""
+    return divmod(stamp_ns, NS_PER_S)
+
+
+@dataclass(frozen=True, kw_only=True)
+class StepAudit:
+    """What a sequence of received step indices says about the link.
+
+    Attributes:
+        received: Messages received.
+        unique: Distinct steps received.
+        lost: Steps of ``0..expected-1`` never received.
+        duplicated: Messages whose step had been received before.
+        reordered: Messages that arrived after a later step.
+
+    """
+
+    received: int
+    unique: int
+    lost: int
+    duplicated: int
+    reordered: int
+
+    @property
+    def clean(self) -> bool:
+        """True when nothing was lost, duplicated or reordered."""
+        return self.lost == 0 and self.duplicated == 0 and self.reordered == 0
+
+    @classmethod
+    def of(cls, steps: npt.ArrayLike, *, expected: int | None = None) -> StepAudit:
+        """Audit step indices in arrival order.
+
+        Args:
+            steps: Step indices in the order they arrived.
+            expected: Steps the sender meant to send (``0..expected-1``); by default the run up
+                to the largest step received.
+
+        Returns:
+            The audit.
+
+        """
+        arr = np.asarray(steps, dtype=np.int64).reshape(-1)
+        if arr.size == 0:
+            return cls(received=0, unique=0, lost=expected or 0, duplicated=0, reordered=0)
+        unique = np.unique(arr)
+        total = int(arr.max()) + 1 if expected is None else expected
+        in_range = unique[(unique >= 0) & (unique < total)]
+        running_max = np.maximum.accumulate(arr)
+        reordered = int(np.count_nonzero(arr[1:] < running_max[:-1]))
+        return cls(
+            received=int(arr.size),
+            unique=int(unique.size),
+            lost=int(total - in_range.size),
+            duplicated=int(arr.size - unique.size),
+            reordered=reordered,
+        )
+
+
+@dataclass(frozen=True, kw_only=True)
+class LoopSample:
+    """One loop message in SI units (m, m/s, N); absent fields are ``nan``."""
+
+    step: int
+    position: float
+    velocity: float = float('nan')
+    effort: float = float('nan')
+
+
+@dataclass(frozen=True, kw_only=True)
+class LoopSeries:
+    """Loop messages of one topic as numpy arrays, indexed by arrival order."""
+
+    step: npt.NDArray[np.int64]
+    position: npt.NDArray[np.float64]
+    velocity: npt.NDArray[np.float64]
+    effort: npt.NDArray[np.float64]
+
+    @classmethod
+    def from_samples(cls, samples: list[LoopSample]) -> LoopSeries:
+        """Stack samples into arrays."""
+        return cls(
+            step=np.array([s.step for s in samples], dtype=np.int64),
+            position=np.array([s.position for s in samples], dtype=np.float64),
+            velocity=np.array([s.velocity for s in samples], dtype=np.float64),
+            effort=np.array([s.effort for s in samples], dtype=np.float64),
+        )
+
+    def on_grid(self, steps: int) -> LoopSeries:
+        """Return the series on the step grid ``0..steps-1``; missing steps are ``nan``.
+
+        A duplicated step keeps its first arrival.
+        """
+        grid = np.arange(steps, dtype=np.int64)
+        out = {name: np.full(steps, np.nan) for name in ('position', 'velocity', 'effort')}
+        order = np.argsort(self.step, kind='stable')
+        uniq, first = np.unique(self.step[order], return_index=True)
+        keep = order[first][(uniq >= 0) & (uniq < steps)]
+        idx = self.step[keep]
+        for name, values in out.items():
+            values[idx] = getattr(self, name)[keep]
+        return LoopSeries(step=grid, **out)
+
+
+def encode_status(payload: dict[str, Any]) -> str:
+    """Encode a status payload as the compact JSON carried by ``std_msgs/String``."""
+    return json.dumps(payload, separators=(',', ':'), sort_keys=True, allow_nan=False)
+
+
+def decode_status(text: str) -> dict[str, Any]:
+    """Decode a status payload.
+
+    Raises:
+        ContractError: The text is not a JSON object.
+
+    """
+    try:
+        value = json.loads(text)
+    except json.JSONDecodeError as err:
+        msg = f'status message is not JSON: {err}'
+        raise ContractError(msg) from None
+    if not isinstance(value, dict):
+        msg = 'status message must be a JSON object'
+        raise ContractError(msg)
+    return value
+
+
+def run_state_payload(state: str, *, step: int, reason: str = '') -> dict[str, Any]:
+    """Build a ``/rths/run_state`` payload.
+
+    Raises:
+        ContractError: Unknown state.
+
+    """
+    if state not in RUN_STATES:
+        msg = f'run state must be one of {RUN_STATES}, got {state!r}'
+        raise ContractError(msg)
+    return {'state': state, 'step': int(step), 'reason': reason}

@@ -1,0 +1,91 @@
+"""Node parameters as data: one declaration serves the node, the launcher and the docs.
+
+Each package lists its node's parameters as :class:`ParameterSpec` entries. The node declares
+them with descriptors (:func:`rths_msgs_py.ros.declare_parameters`); ``rths run`` checks a
+parameters file against the same list before it starts any process, so a bad file is refused
+with the field's name and nothing is lost.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass
+from typing import Any
+
+ParameterValue = bool | int | float | str
+
+
+class ParameterError(ValueError):
+    """A parameter value is refused; the message starts with the parameter's name."""
+
+
+@dataclass(frozen=True, kw_only=True)
+class ParameterSpec:
+    """One declared parameter.
+
+    Attributes:
+        name: Parameter name (dots group related ones, e.g. ``signal.peak_m``).
+        default: Default value; its Python type is the parameter's type.
+        description: One line for ``ros2 param describe``.
+        read_only: Structural parameters that cannot change after start.
+        min_value: Inclusive lower bound for numbers.
+        max_value: Inclusive upper bound for numbers.
+        choices: Allowed values for strings.
+
+    """
+
+    name: str
+    default: ParameterValue
+    description: str
+    read_only: bool = False
+    min_value: float | None = None
+    max_value: float | None = None
+    choices: tuple[str, ...] = ()
+
+    def check(self, value: Any) -> ParameterValue:
+        """Return ``value`` converted to this parameter's type, or raise ParameterError."""
+        kind = type(self.default)
+        if kind is float and isinstance(value, int) and not isinstance(value, bool):
+            value = float(value)
+        if type(value) is not kind:
+            msg = f'{self.name}: expected {kind.__name__}, got {value!r}'
+            raise ParameterError(msg)
+        if kind is float and not math.isfinite(value):
+            msg = f'{self.name}: must be finite, got {value!r}'
+            raise ParameterError(msg)
+        if self.min_value is not None and value < self.min_value:
+            msg = f'{self.name}: must be >= {self.min_value:g}, got {value!r}'
+            raise ParameterError(msg)
+        if self.max_value is not None and value > self.max_value:
+            msg = f'{self.name}: must be <= {self.max_value:g}, got {value!r}'
+            raise ParameterError(msg)
+        if self.choices and value not in self.choices:
+            msg = f'{self.name}: must be one of {", ".join(self.choices)}, got {value!r}'
+            raise ParameterError(msg)
+        return value
+
+
+LOOP_RATE = ParameterSpec(
+    name='loop_rate_hz',
+    default=1024.0,
+    description='Loop rate in Hz; every node of a test must use the same.',
+    read_only=True,
+    min_value=1.0,
+    max_value=65536.0,
+)
+
+
+def resolve(specs: Iterable[ParameterSpec], given: Mapping[str, Any]) -> dict[str, ParameterValue]:
+    """Check ``given`` against ``specs`` and fill in defaults.
+
+    Raises:
+        ParameterError: An unknown name or a refused value.
+
+    """
+    table = {spec.name: spec for spec in specs}
+    unknown = sorted(set(given) - set(table))
+    if unknown:
+        msg = f'{unknown[0]}: unknown parameter (known: {", ".join(sorted(table))})'
+        raise ParameterError(msg)
+    return {name: spec.check(given.get(name, spec.default)) for name, spec in table.items()}

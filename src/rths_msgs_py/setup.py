@@ -1,0 +1,28 @@
+"""ament_python package rths_msgs_py."""
+
+from setuptools import find_packages, setup
+
+PACKAGE = 'rths_msgs_py'
+
+setup(
+    name=PACKAGE,
+    version='0.1.0',
+    packages=find_packages(exclude=['test']),
+    package_data={PACKAGE: ['py.typed']},
+    data_files=[
+        ('share/ament_index/resource_index/packages', ['resource/' + PACKAGE]),
+        ('share/' + PACKAGE, ['package.xml']),
+    ],
+    install_requires=['numpy'],
+    zip_safe=False,
+    maintainer='rths maintainers',
+    maintainer_email='maintainers@rths.invalid',
+    description=(
+        'RTHS message contract: topics, standard types, SI units, step indices, QoS, numpy.'
+    ),
+    license='Apache-2.0',
+    python_requires='>=3.10',
+    entry_points={
+        'console_scripts': [],
+    },
+)

@@ -1,0 +1,255 @@
+"""Offline analysis of a recorded run: delay (Eq. 17), RMS error (Eq. 18), step audit.
+
+Reads a rosbag2 folder written by the recorder (MCAP or sqlite3) with ``rosbags``, puts every
+loop topic back on the step grid (from the stamps), splits the run into segments at the
+compensator changes, and reports per segment the delay averaged over the input's band, the
+fitted-line delay, the relative RMS error and the lost and duplicated steps. A run that ended
+early (aborted, interrupted, a node killed) is analysed up to its last measured step.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from rosbags.highlevel import AnyReader
+
+from rths_compensator.metrics import (
+    MetricError,
+    estimate_frequency_response,
+    fitted_line_delay,
+    mean_delay,
+    relative_rms_error,
+)
+from rths_msgs_py.contract import (
+    LOOP_TOPICS,
+    TOPIC_COMMAND,
+    TOPIC_COMPENSATOR_STATE,
+    TOPIC_DESIRED,
+    TOPIC_MEASURED,
+    TOPIC_RUN_INFO,
+    TOPIC_RUN_STATE,
+    ContractError,
+    LoopSeries,
+    StepAudit,
+    decode_status,
+)
+from rths_msgs_py.ros import from_joint_state
+from rths_substructure.recorder import TYPESTORE
+
+MIN_SEGMENT_S = 1.0
+"""Shortest segment whose frequency response is estimated (one Welch segment)."""
+
+
+class AnalysisError(ValueError):
+    """A bag that cannot be analysed (missing, not an rths run)."""
+
+
+@dataclass(frozen=True, kw_only=True)
+class RecordedRun:
+    """A run read back from its bag."""
+
+    path: Path
+    run_info: dict[str, Any]
+    run_states: list[dict[str, Any]]
+    compensator_states: list[dict[str, Any]]
+    series: dict[str, LoopSeries]
+    audits: dict[str, StepAudit]
+    steps_run: int
+
+    @property
+    def rate_hz(self) -> float:
+        """The loop rate."""
+        return float(self.run_info['rate_hz'])
+
+    @property
+    def outcome(self) -> str:
+        """``finished``, ``aborted`` (with the reason), or ``interrupted`` (no end recorded)."""
+        ends = [s for s in self.run_states if s.get('state') in ('finished', 'aborted')]
+        if not ends:
+            return 'interrupted'
+        end = ends[-1]
+        return end['state'] if end['state'] == 'finished' else f'aborted: {end.get("reason")}'
+
+
+def read_run(path: Path) -> RecordedRun:
+    """Read a bag folder written by the rths recorder.
+
+    Raises:
+        AnalysisError: No bag there, or no run description in it.
+
+    """
+    if not (path / 'metadata.yaml').is_file() and not any(path.glob('*.mcap')):
+        msg = f'{path}: not a rosbag2 folder'
+        raise AnalysisError(msg)
+    status: dict[str, list[dict[str, Any]]] = {
+        TOPIC_RUN_INFO: [],
+        TOPIC_RUN_STATE: [],
+        TOPIC_COMPENSATOR_STATE: [],
+    }
+    raw_loop: dict[str, list[Any]] = {topic: [] for topic in LOOP_TOPICS}
+    try:
+        with AnyReader([path], default_typestore=TYPESTORE) as reader:
+            for connection, _, rawdata in reader.messages(connections=reader.connections):
+                msg = reader.deserialize(rawdata, connection.msgtype)
+                if connection.topic in status:
+                    status[connection.topic].append(decode_status(msg.data))
+                elif connection.topic in raw_loop:
+                    raw_loop[connection.topic].append(msg)
+    except ContractError as err:
+        msg = f'{path}: {err}'
+        raise AnalysisError(msg) from None
+    except Exception as err:  # rosbags raises several unrelated types for damaged bags
+        msg = f'{path}: cannot read the bag ({type(err).__name__}: {err})'
+        raise AnalysisError(msg) from None
+    if not status[TOPIC_RUN_INFO]:
+        msg = f'{path}: no /rths/run_info in the bag (the run never started)'
+        raise AnalysisError(msg)
+    info = status[TOPIC_RUN_INFO][-1]
+    rate = float(info['rate_hz'])
+    series = {
+        topic: LoopSeries.from_samples([from_joint_state(m, rate) for m in msgs])
+        for topic, msgs in raw_loop.items()
+    }
+    ends = [s for s in status[TOPIC_RUN_STATE] if s.get('state') in ('finished', 'aborted')]
+    if ends:
+        steps_run = int(ends[-1]['step'])
+    else:
+        measured = series[TOPIC_MEASURED].step
+        steps_run = int(measured.max()) + 1 if measured.size else 0
+    audits = {topic: StepAudit.of(s.step, expected=steps_run) for topic, s in series.items()}
+    return RecordedRun(
+        path=path,
+        run_info=info,
+        run_states=status[TOPIC_RUN_STATE],
+        compensator_states=status[TOPIC_COMPENSATOR_STATE],
+        series=series,
+        audits=audits,
+        steps_run=steps_run,
+    )
+
+
+def _segments(run: RecordedRun) -> list[tuple[int, int, str]]:
+    """``(start, stop, compensator type)`` for each compensator in turn."""
+    changes = sorted(
+        ((int(s.get('step', 0)), str(s.get('type', 'unknown'))) for s in run.compensator_states),
+        key=lambda c: c[0],
+    ) or [(0, 'unknown')]
+    changes[0] = (0, changes[0][1])
+    bounds = []
+    for i, (start, kind) in enumerate(changes):
+        stop = changes[i + 1][0] if i + 1 < len(changes) else run.steps_run
+        if stop > start:
+            bounds.append((start, min(stop, run.steps_run), kind))
+    return bounds
+
+
+def analyze_run(run: RecordedRun) -> dict[str, Any]:
+    """The analysis of a recorded run, as written to ``analysis.json``."""
+    n = run.steps_run
+    grid = {topic: s.on_grid(n) for topic, s in run.series.items()}
+    desired = grid[TOPIC_DESIRED].position
+    measured = grid[TOPIC_MEASURED].position
+    band = (float(run.run_info['band_hz'][0]), float(run.run_info['band_hz'][1]))
+    segments = []
+    for start, stop, kind in _segments(run):
+        sl = slice(start, stop)
+        audits = [
+            StepAudit.of(steps[(steps >= start) & (steps < stop)] - start, expected=stop - start)
+            for steps in (run.series[t].step for t in LOOP_TOPICS)
+        ]
+        lost = max(a.lost for a in audits)
+        duplicated = max(a.duplicated for a in audits)
+        d, m = desired[sl], measured[sl]
+        ok = np.isfinite(d) & np.isfinite(m)
+        segment: dict[str, Any] = {
+            'compensator': kind,
+            'start_step': start,
+            'steps': stop - start,
+            'lost_steps': lost,
+            'duplicated_steps': duplicated,
+            'band_hz': list(band),
+            'delay_ms': None,
+            'fitted_delay_ms': None,
+            'rmse_percent': None,
+        }
+        try:
+            segment['rmse_percent'] = relative_rms_error(m[ok], d[ok])
+            if ok.sum() < MIN_SEGMENT_S * run.rate_hz or not ok.all():
+                segment['note'] = (
+                    'too short for a frequency response'
+                    if ok.all()
+                    else 'steps missing: delay not estimated'
+                )
+            else:
+                est = estimate_frequency_response(d, m, rate_hz=run.rate_hz)
+                segment['delay_ms'] = 1e3 * mean_delay(est.freqs_hz, est.response, band)
+                segment['fitted_delay_ms'] = 1e3 * fitted_line_delay(
+                    est.freqs_hz, est.response, band
+                )
+        except MetricError as err:
+            segment['note'] = str(err)
+        segments.append(segment)
+    return {
+        'bag': str(run.path),
+        'outcome': run.outcome,
+        'rate_hz': run.rate_hz,
+        'steps_planned': int(run.run_info['steps']),
+        'steps_run': n,
+        'complete': run.outcome == 'finished' and n == int(run.run_info['steps']),
+        'signal': run.run_info.get('signal', {}),
+        'topics': {
+            topic: {
+                'received': audit.received,
+                'lost': audit.lost,
+                'duplicated': audit.duplicated,
+                'reordered': audit.reordered,
+            }
+            for topic, audit in run.audits.items()
+        },
+        'segments': segments,
+    }
+
+
+def loop_arrays(run: RecordedRun) -> dict[str, np.ndarray]:
+    """The run's signals on the step grid: desired, command, displacement, velocity, force."""
+    n = run.steps_run
+    desired = run.series[TOPIC_DESIRED].on_grid(n)
+    command = run.series[TOPIC_COMMAND].on_grid(n)
+    measured = run.series[TOPIC_MEASURED].on_grid(n)
+    return {
+        'desired': desired.position,
+        'command': command.position,
+        'displacement': measured.position,
+        'velocity': measured.velocity,
+        'force': measured.effort,
+    }
+
+
+def _fmt(value: float | None, spec: str) -> str:
+    return '-' if value is None else format(value, spec)
+
+
+def format_table(analysis: dict[str, Any]) -> str:
+    """A plain-text table of the segments."""
+    head = (
+        f'{"compensator":<14}{"steps":>8}{"lost":>6}{"dup":>5}{"band Hz":>11}'
+        f'{"delay ms":>10}{"fit ms":>9}{"RMSE %":>9}'
+    )
+    lines = [
+        f'{analysis["bag"]}: {analysis["outcome"]}, '
+        f'{analysis["steps_run"]}/{analysis["steps_planned"]} steps',
+        head,
+    ]
+    for s in analysis['segments']:
+        band = f'{s["band_hz"][0]:g}-{s["band_hz"][1]:g}'
+        lines.append(
+            f'{s["compensator"]:<14}{s["steps"]:>8}{s["lost_steps"]:>6}'
+            f'{s["duplicated_steps"]:>5}{band:>11}{_fmt(s["delay_ms"], ".2f"):>10}'
+            f'{_fmt(s["fitted_delay_ms"], ".2f"):>9}{_fmt(s["rmse_percent"], ".1f"):>9}'
+        )
+        if s.get('note'):
+            lines.append(f'  note: {s["note"]}')
+    return '\n'.join(lines)

@@ -1,0 +1,141 @@
+"""The ``rths`` command-line tool.
+
+Subcommands:
+
+* ``rths run CONFIG --out DIR``: run an experiment through the node graph, record it, analyse.
+* ``rths analyze BAG [--json FILE]``: delay, RMS error and step audit of a recorded run.
+* ``rths bench [throughput]``: the project's benchmarks.
+
+A refused input (bad configuration, missing file) prints one line naming the field and exits
+with code 2; a test that did not finish exits with 1.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import signal
+import sys
+from pathlib import Path
+from typing import Any
+
+EXIT_OK = 0
+EXIT_FAILED = 1
+EXIT_USAGE = 2
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:  # one line, code 2
+        self.exit(EXIT_USAGE, f'{self.prog}: error: {message}\n')
+
+
+def _fail(message: str, code: int = EXIT_USAGE) -> int:
+    print(f'error: {message}', file=sys.stderr)
+    return code
+
+
+def _write_json(path: Path, data: dict[str, Any]) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(data, indent=2) + '\n', encoding='utf-8')
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    """``rths run``."""
+    from rths_substructure.analysis import AnalysisError, analyze_run, format_table, read_run
+    from rths_substructure.experiment import ExperimentError, load_experiment
+    from rths_substructure.launch import run_experiment
+    from rths_substructure.report import markdown_report, paper_comparison
+
+    try:
+        experiment = load_experiment(Path(args.config))
+    except ExperimentError as err:
+        return _fail(str(err))
+    out = Path(args.out)
+    if (out / 'bag').exists():
+        return _fail(f'--out: {out} already holds a run (bag/); choose a new folder')
+    result = run_experiment(experiment, out, domain_id=args.domain_id)
+    if result.fault:
+        print(f'fault: {result.fault}', file=sys.stderr)
+    elif result.substructure_code != 0:
+        print(f'test aborted (see {out / "logs" / "substructure.log"})', file=sys.stderr)
+    try:
+        analysis = analyze_run(read_run(result.bag))
+    except AnalysisError as err:
+        return _fail(f'no analysis: {err}', EXIT_FAILED)
+    analysis['fault'] = result.fault
+    table = format_table(analysis)
+    _write_json(out / 'analysis.json', analysis)
+    (out / 'report.md').write_text(
+        markdown_report(analysis, config=str(args.config), table=table), encoding='utf-8'
+    )
+    print(table)
+    for line in paper_comparison(analysis):
+        print(line)
+    print(f'report: {out / "report.md"}  analysis: {out / "analysis.json"}')
+    return EXIT_OK if result.ok and analysis['complete'] else EXIT_FAILED
+
+
+def cmd_analyze(args: argparse.Namespace) -> int:
+    """``rths analyze``."""
+    from rths_substructure.analysis import AnalysisError, analyze_run, format_table, read_run
+
+    try:
+        analysis = analyze_run(read_run(Path(args.bag)))
+    except AnalysisError as err:
+        return _fail(str(err))
+    print(format_table(analysis))
+    if args.json:
+        _write_json(Path(args.json), analysis)
+    return EXIT_OK
+
+
+def cmd_bench(args: argparse.Namespace) -> int:
+    """``rths bench``."""
+    from rths_substructure.bench import bench_throughput
+
+    if args.which in ('all', 'throughput'):
+        bench_throughput(steps=args.steps, domain_id=args.domain_id)
+    return EXIT_OK
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of ``rths``."""
+    parser = _Parser(prog='rths', description='Real-time hybrid simulation on ROS 2.')
+    sub = parser.add_subparsers(dest='command', required=True, parser_class=_Parser)
+
+    run = sub.add_parser('run', help='run an experiment through the node graph and analyse it')
+    run.add_argument('config', help='experiment file (ROS 2 parameters file)')
+    run.add_argument('--out', required=True, help='folder for the bag, analysis and report')
+    run.add_argument('--domain-id', type=int, default=None, help='ROS_DOMAIN_ID for the nodes')
+    run.set_defaults(func=cmd_run)
+
+    analyze = sub.add_parser('analyze', help='analyse a recorded run (rosbag2 folder)')
+    analyze.add_argument('bag', help='rosbag2 folder')
+    analyze.add_argument('--json', help='write the analysis to this file')
+    analyze.set_defaults(func=cmd_analyze)
+
+    bench = sub.add_parser('bench', help='run benchmarks and print their figures')
+    bench.add_argument('which', nargs='?', default='all', choices=('all', 'throughput'))
+    bench.add_argument('--steps', type=int, default=10240, help='loop steps per measurement')
+    bench.add_argument('--domain-id', type=int, default=None)
+    bench.set_defaults(func=cmd_bench)
+    return parser
+
+
+def _interrupt(signum: int, frame: object) -> None:
+    raise KeyboardInterrupt
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of ``rths``; SIGINT and SIGTERM stop a run in order."""
+    args = build_parser().parse_args(argv)
+    signal.signal(signal.SIGINT, _interrupt)
+    signal.signal(signal.SIGTERM, _interrupt)
+    try:
+        return int(args.func(args))
+    except KeyboardInterrupt:
+        return 130
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,172 @@
+"""The substructure node's parameters and how they build its core (no rclpy)."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from rths_msgs_py.params import LOOP_RATE, ParameterSpec, resolve
+from rths_substructure.signals import BandLimitedWhiteNoise, CsvSignal, FloatArray, occupied_band
+
+PARAMETERS: tuple[ParameterSpec, ...] = (
+    LOOP_RATE,
+    ParameterSpec(
+        name='mode',
+        default='signal',
+        description='signal: play a desired displacement.',
+        read_only=True,
+        choices=('signal',),
+    ),
+    ParameterSpec(
+        name='signal.source',
+        default='blwn',
+        description='blwn: band-limited white noise; csv: a displacement file.',
+        read_only=True,
+        choices=('blwn', 'csv'),
+    ),
+    ParameterSpec(
+        name='signal.bandwidth_hz',
+        default=20.0,
+        description='BLWN band 0..bandwidth in Hz (below Nyquist).',
+        read_only=True,
+        min_value=0.0,
+    ),
+    ParameterSpec(
+        name='signal.peak_m',
+        default=0.00508,
+        description='BLWN peak displacement in m.',
+        read_only=True,
+        min_value=0.0,
+    ),
+    ParameterSpec(
+        name='signal.duration_s',
+        default=20.0,
+        description='BLWN duration in s.',
+        read_only=True,
+        min_value=0.0,
+        max_value=86400.0,
+    ),
+    ParameterSpec(
+        name='signal.seed',
+        default=1,
+        description='BLWN random seed.',
+        read_only=True,
+        min_value=0,
+    ),
+    ParameterSpec(
+        name='signal.taper_s',
+        default=0.5,
+        description='Raised-cosine fade in and out in s.',
+        read_only=True,
+        min_value=0.0,
+    ),
+    ParameterSpec(
+        name='signal.csv_file',
+        default='',
+        description='CSV file (displacement in m, or time in s and displacement in m).',
+        read_only=True,
+    ),
+    ParameterSpec(
+        name='signal.csv_scale',
+        default=1.0,
+        description='Factor applied to the CSV values (0.001 for a file in mm).',
+        read_only=True,
+    ),
+    ParameterSpec(
+        name='lockstep',
+        default=True,
+        description='Send step k+1 only after step k has been measured.',
+        read_only=True,
+    ),
+    ParameterSpec(
+        name='expected_recorders',
+        default=0,
+        description='Recorders that must be connected before step 0.',
+        read_only=True,
+        min_value=0,
+    ),
+    ParameterSpec(
+        name='measurement_timeout_s',
+        default=2.0,
+        description='Abort the test when a measurement is this late (s).',
+        min_value=0.001,
+    ),
+    ParameterSpec(
+        name='start_timeout_s',
+        default=30.0,
+        description='Give up when the other nodes have not connected after this long (s).',
+        min_value=0.1,
+    ),
+)
+
+
+class SubstructureConfigError(ValueError):
+    """A refused substructure configuration; the message names the parameter."""
+
+
+@dataclass(frozen=True, kw_only=True)
+class SignalPlan:
+    """The desired displacement to play and what the analysis needs to know of it."""
+
+    desired: FloatArray
+    rate_hz: float
+    band_hz: tuple[float, float]
+    description: dict[str, Any]
+
+    @property
+    def steps(self) -> int:
+        """Number of loop steps."""
+        return int(self.desired.size)
+
+
+def plan_signal(given: Mapping[str, Any], *, base_dir: Path | None = None) -> SignalPlan:
+    """Build the desired displacement from the substructure's parameter values.
+
+    Args:
+        given: Parameter values (defaults filled in for the rest).
+        base_dir: Folder that relative CSV paths are taken from (default: the working folder).
+
+    Raises:
+        ParameterError: A refused value.
+        SignalError: A signal that cannot be made.
+
+    """
+    values = resolve(PARAMETERS, given)
+    rate = float(values['loop_rate_hz'])
+    source = values['signal.source']
+    description: dict[str, Any] = {'source': source}
+    if source == 'blwn':
+        signal = BandLimitedWhiteNoise(
+            bandwidth_hz=float(values['signal.bandwidth_hz']),
+            peak_m=float(values['signal.peak_m']),
+            duration_s=float(values['signal.duration_s']),
+            seed=int(values['signal.seed']),
+            taper_s=float(values['signal.taper_s']),
+        )
+        desired = signal.generate(rate)
+        band = signal.band_hz()
+        description |= {
+            'bandwidth_hz': signal.bandwidth_hz,
+            'peak_m': signal.peak_m,
+            'duration_s': signal.duration_s,
+            'seed': signal.seed,
+        }
+    else:
+        raw = str(values['signal.csv_file'])
+        if not raw:
+            msg = 'signal.csv_file: required when signal.source is csv'
+            raise SubstructureConfigError(msg)
+        path = Path(raw)
+        if not path.is_absolute() and base_dir is not None:
+            path = base_dir / path
+        desired = CsvSignal(path=path, scale=float(values['signal.csv_scale'])).generate(rate)
+        band = occupied_band(desired, rate)
+        description |= {'csv_file': str(path)}
+    if not np.all(np.isfinite(desired)):
+        msg = 'signal: the desired displacement is not finite'
+        raise SubstructureConfigError(msg)
+    return SignalPlan(desired=desired, rate_hz=rate, band_hz=band, description=description)

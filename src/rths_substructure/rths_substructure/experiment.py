@@ -1,0 +1,170 @@
+"""An experiment's configuration: a standard ROS 2 parameters file, checked before anything runs.
+
+The file is the one every node reads with ``--ros-args --params-file``: a section per node
+(``substructure``, ``compensator``, ``actuator_sim``, ``recorder``) with ``ros__parameters``,
+and optionally ``/**`` for parameters shared by all nodes (``loop_rate_hz``). Nested keys are
+the dotted parameter names (``signal: {peak_m: ...}`` is ``signal.peak_m``).
+
+:func:`load_experiment` checks every section with the same code the nodes run, so a bad file is
+refused with the field's name before any process starts, and nothing is half-run.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, TypeVar
+
+import yaml
+
+from rths_actuator_sim.config import PARAMETERS as ACTUATOR_PARAMETERS
+from rths_actuator_sim.config import build_simulator
+from rths_actuator_sim.core import ActuatorSimulator
+from rths_compensator.compensators import CompensatorDesign
+from rths_compensator.config import PARAMETERS as COMPENSATOR_PARAMETERS
+from rths_compensator.config import design_from_parameters
+from rths_msgs_py.params import ParameterSpec, resolve
+from rths_substructure.config import PARAMETERS as SUBSTRUCTURE_PARAMETERS
+from rths_substructure.config import SignalPlan, plan_signal
+from rths_substructure.recorder import RECORDER_PARAMETERS
+
+NODE_PARAMETERS: dict[str, tuple[ParameterSpec, ...]] = {
+    'substructure': SUBSTRUCTURE_PARAMETERS,
+    'compensator': COMPENSATOR_PARAMETERS,
+    'actuator_sim': ACTUATOR_PARAMETERS,
+    'recorder': RECORDER_PARAMETERS,
+}
+WILDCARD = '/**'
+T = TypeVar('T')
+LAUNCHER_SET = {'recorder': ('output',), 'substructure': ('expected_recorders',)}
+
+
+class ExperimentError(ValueError):
+    """A refused experiment file; the message names the file and the field."""
+
+
+@dataclass(frozen=True, kw_only=True)
+class Experiment:
+    """A checked experiment: each node's parameter values and the cores they build."""
+
+    path: Path
+    parameters: dict[str, dict[str, Any]]
+    signal: SignalPlan
+    compensator: CompensatorDesign
+    actuator: ActuatorSimulator
+
+    @property
+    def rate_hz(self) -> float:
+        """The loop rate."""
+        return self.signal.rate_hz
+
+
+def _flatten(prefix: str, tree: Mapping[str, Any], out: dict[str, Any]) -> None:
+    for key, value in tree.items():
+        name = f'{prefix}{key}'
+        if isinstance(value, Mapping):
+            _flatten(f'{name}.', value, out)
+        else:
+            out[name] = value
+
+
+def read_parameters_file(path: Path) -> dict[str, dict[str, Any]]:
+    """Read a ROS 2 parameters file into ``{node: {dotted_name: value}}`` (``/**`` merged in).
+
+    Raises:
+        ExperimentError: Missing file, not YAML, or not in ``node: ros__parameters:`` form.
+
+    """
+    if not path.is_file():
+        msg = f'{path}: no such file'
+        raise ExperimentError(msg)
+    try:
+        doc = yaml.safe_load(path.read_text(encoding='utf-8'))
+    except yaml.YAMLError as err:
+        msg = f'{path}: not valid YAML ({err})'.replace('\n', ' ')
+        raise ExperimentError(msg) from None
+    if not isinstance(doc, Mapping):
+        msg = f'{path}: expected sections "node_name: ros__parameters: ..."'
+        raise ExperimentError(msg)
+    sections: dict[str, dict[str, Any]] = {}
+    for node, body in doc.items():
+        name = str(node).lstrip('/') if node != WILDCARD else WILDCARD
+        if not isinstance(body, Mapping) or set(body) != {'ros__parameters'}:
+            msg = f'{path}: {node}: expected one key "ros__parameters"'
+            raise ExperimentError(msg)
+        if name != WILDCARD and name not in NODE_PARAMETERS:
+            msg = f'{path}: {node}: unknown node (known: {", ".join(NODE_PARAMETERS)})'
+            raise ExperimentError(msg)
+        flat: dict[str, Any] = {}
+        _flatten('', body['ros__parameters'] or {}, flat)
+        sections[name] = flat
+    shared = sections.pop(WILDCARD, {})
+    result: dict[str, dict[str, Any]] = {}
+    for node, specs in NODE_PARAMETERS.items():
+        known = {spec.name for spec in specs}
+        merged = {k: v for k, v in shared.items() if k in known} | sections.get(node, {})
+        result[node] = merged
+    unknown_shared = sorted(
+        k for k in shared if not any(k in {s.name for s in sp} for sp in NODE_PARAMETERS.values())
+    )
+    if unknown_shared:
+        msg = f'{path}: /**.{unknown_shared[0]}: no node has this parameter'
+        raise ExperimentError(msg)
+    return result
+
+
+def load_experiment(path: Path) -> Experiment:
+    """Read and check an experiment file.
+
+    Raises:
+        ExperimentError: The first problem found, as ``FILE: node.field: reason``.
+
+    """
+    params = read_parameters_file(path)
+    for node, fields in LAUNCHER_SET.items():
+        for name in fields:
+            if name in params[node]:
+                msg = f'{path}: {node}.{name}: set by rths run, remove it from the file'
+                raise ExperimentError(msg)
+    checked: dict[str, dict[str, Any]] = {}
+    for node, specs in NODE_PARAMETERS.items():
+        checked[node] = _checked(path, node, lambda n=node, sp=specs: resolve(sp, params[n]))
+    rates = {
+        node: values['loop_rate_hz'] for node, values in checked.items() if 'loop_rate_hz' in values
+    }
+    if len(set(rates.values())) > 1:
+        msg = f'{path}: loop_rate_hz: nodes disagree ({rates}); set it once under /**'
+        raise ExperimentError(msg)
+    base = path.parent
+    signal = _checked(
+        path, 'substructure', lambda: plan_signal(checked['substructure'], base_dir=base)
+    )
+    compensator = _checked(
+        path, 'compensator', lambda: design_from_parameters(checked['compensator'])
+    )
+    actuator = _checked(path, 'actuator_sim', lambda: build_simulator(checked['actuator_sim']))
+    return Experiment(
+        path=path,
+        parameters=checked,
+        signal=signal,
+        compensator=compensator,
+        actuator=actuator,
+    )
+
+
+def _checked(path: Path, node: str, build: Callable[[], T]) -> T:
+    """Run ``build``; a refusal becomes ``FILE: node.field: reason``."""
+    try:
+        return build()
+    except ValueError as err:
+        text = str(err)
+        names = {spec.name for spec in NODE_PARAMETERS[node]}
+        field = text.split(':', 1)[0]
+        joiner = (
+            '.'
+            if field in names or field.split('.', 1)[0] in {n.split('.', 1)[0] for n in names}
+            else ': '
+        )
+        msg = f'{path}: {node}{joiner}{text}'
+        raise ExperimentError(msg) from None

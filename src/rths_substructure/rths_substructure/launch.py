@@ -1,0 +1,206 @@
+"""Starting the node graph as separate processes, waiting for the run, and stopping cleanly.
+
+``rths run`` uses :func:`run_experiment`: the recorder, the actuator simulator, the
+compensator and the substructure each run as ``python -m <module> --ros-args --params-file``
+in its own process (and its own session, so that a Ctrl-C reaches the launcher, which then
+stops them in order). Every child gets ``PR_SET_PDEATHSIG``: if the launcher itself dies, its
+children are terminated, never orphaned. Each child's output goes to ``DIR/logs/<node>.log``.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import ctypes
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import IO, Any
+
+from rths_substructure.experiment import Experiment
+
+NODE_MODULES: dict[str, str] = {
+    'recorder': 'rths_substructure.recorder_node',
+    'actuator_sim': 'rths_actuator_sim.node',
+    'compensator': 'rths_compensator.node',
+    'substructure': 'rths_substructure.node',
+}
+"""Start order: the recorder first, the loop's master last."""
+
+STOP_GRACE_S = 5.0
+_PR_SET_PDEATHSIG = 1
+
+
+def _die_with_parent() -> None:  # runs in the child between fork and exec
+    os.setsid()
+    libc = ctypes.CDLL(None, use_errno=True)
+    libc.prctl(_PR_SET_PDEATHSIG, signal.SIGTERM)
+
+
+def ros_environment(domain_id: int | None) -> dict[str, str]:
+    """The children's environment: this one, a domain id, localhost discovery by default."""
+    env = dict(os.environ)
+    if domain_id is not None:
+        env['ROS_DOMAIN_ID'] = str(domain_id)
+    env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    env['PYTHONUNBUFFERED'] = '1'
+    return env
+
+
+class ProcessGroup:
+    """Child processes of one run, started and stopped together."""
+
+    def __init__(self, *, log_dir: Path, env: dict[str, str]) -> None:
+        self.log_dir = log_dir
+        self.env = env
+        self.processes: dict[str, subprocess.Popen[bytes]] = {}
+        self._logs: list[IO[bytes]] = []
+
+    def start(self, name: str, argv: list[str]) -> subprocess.Popen[bytes]:
+        """Start ``argv`` as ``name``, output to ``logs/<name>.log``."""
+        log = (self.log_dir / f'{name}.log').open('wb')
+        self._logs.append(log)
+        proc = subprocess.Popen(  # noqa: S603 - our own interpreter and modules
+            argv,
+            env=self.env,
+            stdin=subprocess.DEVNULL,
+            stdout=log,
+            stderr=subprocess.STDOUT,
+            preexec_fn=_die_with_parent,  # noqa: PLW1509 - needed for PDEATHSIG
+        )
+        self.processes[name] = proc
+        return proc
+
+    def exited(self) -> dict[str, int]:
+        """Children that have exited, with their return codes."""
+        return {n: p.returncode for n, p in self.processes.items() if p.poll() is not None}
+
+    def wait(self, name: str, timeout: float) -> int | None:
+        """Wait for one child; ``None`` if still running after ``timeout``."""
+        try:
+            return self.processes[name].wait(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            return None
+
+    def stop(self, names: list[str], *, grace_s: float = STOP_GRACE_S) -> None:
+        """SIGINT, then SIGTERM, then SIGKILL, each after ``grace_s``; waits for every one."""
+        for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGKILL):
+            alive = [self.processes[n] for n in names if self.processes[n].poll() is None]
+            if not alive:
+                break
+            for proc in alive:
+                proc.send_signal(sig)
+            deadline = time.monotonic() + grace_s
+            for proc in alive:
+                with contextlib.suppress(subprocess.TimeoutExpired):
+                    proc.wait(timeout=max(0.0, deadline - time.monotonic()))
+
+    def close(self) -> None:
+        """Stop everything still running and close the logs."""
+        self.stop(list(self.processes))
+        for log in self._logs:
+            log.close()
+
+
+@dataclass(frozen=True, kw_only=True)
+class RunResult:
+    """How a run ended."""
+
+    out_dir: Path
+    bag: Path
+    substructure_code: int | None
+    fault: str
+
+    @property
+    def ok(self) -> bool:
+        """Finished with every step measured and no fault."""
+        return self.substructure_code == 0 and not self.fault
+
+
+def node_argv(name: str, params_file: Path, overrides: dict[str, Any]) -> list[str]:
+    """Command line of one node: ``python -m module --ros-args --params-file F -p k:=v``."""
+    argv = [
+        sys.executable,
+        '-m',
+        NODE_MODULES[name],
+        '--ros-args',
+        '--params-file',
+        str(params_file),
+    ]
+    for key, value in overrides.items():
+        argv += ['-p', f'{key}:={json.dumps(value) if isinstance(value, str) else value}']
+    return argv
+
+
+def run_experiment(
+    experiment: Experiment,
+    out_dir: Path,
+    *,
+    domain_id: int | None = None,
+    say: Callable[[str], None] = print,
+) -> RunResult:
+    """Run one experiment through the node graph; the bag goes to ``out_dir/bag``.
+
+    The run ends when the substructure exits (finished or aborted), when any other node dies
+    (a fault: the rest are stopped, the bag is closed), or on Ctrl-C.
+    """
+    out_dir.mkdir(parents=True, exist_ok=True)
+    (out_dir / 'logs').mkdir(exist_ok=True)
+    bag = out_dir / 'bag'
+    params_file = out_dir / 'config.yaml'
+    shutil.copyfile(experiment.path, params_file)
+    group = ProcessGroup(log_dir=out_dir / 'logs', env=ros_environment(domain_id))
+    overrides: dict[str, dict[str, Any]] = {
+        'recorder': {'output': str(bag)},
+        'substructure': {'expected_recorders': 1},
+    }
+    fault = ''
+    code: int | None = None
+    try:
+        for name in NODE_MODULES:
+            group.start(name, node_argv(name, params_file, overrides.get(name, {})))
+        (out_dir / 'processes.json').write_text(
+            json.dumps({n: p.pid for n, p in group.processes.items()}, indent=2) + '\n'
+        )
+        say(
+            f'running {experiment.signal.steps} steps at {experiment.rate_hz:g} Hz '
+            f'through the node graph (logs in {out_dir / "logs"})'
+        )
+        while True:
+            exited = group.exited()
+            if 'substructure' in exited:
+                code = exited['substructure']
+                break
+            # The recorder leaves by itself (code 0) once the run has ended and is drained.
+            others = {
+                n: c
+                for n, c in exited.items()
+                if n != 'substructure' and not (n == 'recorder' and c == 0)
+            }
+            if others:
+                name, rc = next(iter(others.items()))
+                how = f'signal {-rc}' if rc < 0 else f'code {rc}'
+                fault = f'{name} exited unexpectedly ({how}); test stopped'
+                break
+            time.sleep(0.02)
+        if code == 2:
+            fault = 'substructure refused its configuration (see logs/substructure.log)'
+        if fault:
+            group.stop(['substructure', 'compensator', 'actuator_sim'])
+            group.stop(['recorder'])
+        elif group.wait('recorder', timeout=10.0) is None:
+            fault = 'recorder did not close the bag in time; stopped'
+            group.stop(['recorder'])
+    except KeyboardInterrupt:
+        fault = 'interrupted (Ctrl-C); test stopped'
+        group.stop(['substructure', 'compensator', 'actuator_sim'])
+        group.stop(['recorder'])
+    finally:
+        group.close()
+    return RunResult(out_dir=out_dir, bag=bag, substructure_code=code, fault=fault)

@@ -1,0 +1,172 @@
+"""The ``substructure`` node: the loop's master.
+
+In ``signal`` mode it plays a desired displacement (:mod:`rths_substructure.signals`). In
+lock-step it sends step ``k + 1`` only after step ``k``'s measurement arrived, so nothing is
+dropped and the run through DDS performs exactly the in-process arithmetic. Before step 0 it
+waits until the compensator, the actuator and the expected recorders are connected, and it
+publishes the run's description on ``/rths/run_info``. The run ends with ``finished`` (every
+step measured) or ``aborted`` (a measurement timed out, a message broke the contract) on
+``/rths/run_state``; the node's exit code is 0 or 3.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+
+from rclpy.duration import Duration
+from rclpy.node import Node
+from rclpy.task import Future
+from sensor_msgs.msg import JointState
+from std_msgs.msg import String
+
+from rths_msgs_py.contract import (
+    TOPIC_COMMAND,
+    TOPIC_DESIRED,
+    TOPIC_MEASURED,
+    TOPIC_RUN_INFO,
+    TOPIC_RUN_STATE,
+    ContractError,
+    LoopSample,
+    run_state_payload,
+)
+from rths_msgs_py.ros import (
+    LATCHED_QOS,
+    LOOP_QOS,
+    declare_parameters,
+    from_joint_state,
+    run_node,
+    to_joint_state,
+    to_status,
+)
+from rths_substructure.config import PARAMETERS, plan_signal
+
+EXIT_FINISHED = 0
+EXIT_ABORTED = 3
+SETTLE_S = 0.3
+"""Time given to DDS matching after the graph shows every peer, before step 0."""
+
+
+class SubstructureNode(Node):
+    """Publishes ``/rths/desired`` step by step and consumes ``/rths/measured``."""
+
+    def __init__(self) -> None:
+        super().__init__('substructure')
+        self._values = declare_parameters(self, PARAMETERS)
+        self._plan = plan_signal(self._values)
+        self._rate_hz = self._plan.rate_hz
+        self._recorders = int(self._values['expected_recorders'])
+        self.finished = Future()
+        self._step = -1  # step in flight
+        self._sent_at = 0.0
+        self._ready_since: float | None = None
+        self._started_at = time.monotonic()
+        self._run_info_pub = self.create_publisher(String, TOPIC_RUN_INFO, LATCHED_QOS)
+        self._run_state_pub = self.create_publisher(String, TOPIC_RUN_STATE, LATCHED_QOS)
+        self._desired_pub = self.create_publisher(JointState, TOPIC_DESIRED, LOOP_QOS)
+        self._measured_sub = self.create_subscription(
+            JointState, TOPIC_MEASURED, self._on_measured, LOOP_QOS
+        )
+        self._timer = self.create_timer(0.02, self._on_timer)
+        self.get_logger().info(
+            f'{self._plan.steps} steps at {self._rate_hz:g} Hz '
+            f'({self._plan.steps / self._rate_hz:g} s), signal {self._plan.description}'
+        )
+
+    def run_info(self) -> dict[str, object]:
+        """The run's description published before step 0."""
+        return {
+            'mode': self._values['mode'],
+            'rate_hz': self._rate_hz,
+            'steps': self._plan.steps,
+            'band_hz': list(self._plan.band_hz),
+            'lockstep': bool(self._values['lockstep']),
+            'signal': self._plan.description,
+        }
+
+    def _peers_ready(self) -> bool:
+        need = 1 + self._recorders
+        return (
+            self._desired_pub.get_subscription_count() >= need
+            and self.count_subscribers(TOPIC_COMMAND) >= need
+            and self.count_subscribers(TOPIC_MEASURED) >= need
+            and self.count_publishers(TOPIC_COMMAND) >= 1
+            and self._measured_sub.get_publisher_count() >= 1
+        )
+
+    def _on_timer(self) -> None:
+        now = time.monotonic()
+        if self._step < 0:
+            if not self._peers_ready():
+                self._ready_since = None
+                if now - self._started_at > float(self._values['start_timeout_s']):
+                    self._abort('the compensator, actuator or recorder did not connect')
+                return
+            if self._ready_since is None:
+                self._ready_since = now
+            if now - self._ready_since >= SETTLE_S:
+                self._start()
+            return
+        if now - self._sent_at > float(self._values['measurement_timeout_s']):
+            self._abort(
+                f'no measurement for step {self._step} within '
+                f'{self._values["measurement_timeout_s"]:g} s'
+            )
+
+    def _start(self) -> None:
+        self._run_info_pub.publish(to_status(self.run_info()))
+        self._run_state_pub.publish(to_status(run_state_payload('running', step=0)))
+        self.get_logger().info('all peers connected: starting')
+        self._send(0)
+
+    def _send(self, step: int) -> None:
+        self._step = step
+        self._sent_at = time.monotonic()
+        sample = LoopSample(step=step, position=float(self._plan.desired[step]))
+        self._desired_pub.publish(to_joint_state(sample, self._rate_hz))
+
+    def _on_measured(self, msg: JointState) -> None:
+        if self.finished.done():
+            return
+        try:
+            sample = from_joint_state(msg, self._rate_hz)
+        except ContractError as err:
+            self._abort(f'measurement refused: {err}')
+            return
+        if sample.step != self._step:
+            self.get_logger().warning(
+                f'measurement for step {sample.step} while step {self._step} is in flight: ignored'
+            )
+            return
+        if sample.step + 1 < self._plan.steps:
+            self._send(sample.step + 1)
+        else:
+            self._finish('finished', EXIT_FINISHED, '')
+
+    def _abort(self, reason: str) -> None:
+        self.get_logger().error(f'test aborted: {reason}')
+        self._finish('aborted', EXIT_ABORTED, reason)
+
+    def _finish(self, state: str, code: int, reason: str) -> None:
+        if self.finished.done():
+            return
+        self._timer.cancel()
+        steps = max(self._step + 1, 0) if state == 'finished' else max(self._step, 0)
+        self._run_state_pub.publish(to_status(run_state_payload(state, step=steps, reason=reason)))
+        if state == 'finished':
+            self.get_logger().info(f'finished: {steps} steps measured')
+        self.finished.set_result(code)
+
+    def close(self) -> None:
+        """Before the node goes: let every reader acknowledge the last samples and the state."""
+        for publisher in (self._desired_pub, self._run_state_pub, self._run_info_pub):
+            publisher.wait_for_all_acked(Duration(seconds=2.0))
+
+
+def main(args: list[str] | None = None) -> None:
+    """Run one test; exit 0 when finished, 3 when aborted, 2 on a refused configuration."""
+    sys.exit(run_node(SubstructureNode, args=args))
+
+
+if __name__ == '__main__':
+    main()

@@ -1,0 +1,114 @@
+"""Writing the loop and status topics to a rosbag2 folder with ``rosbags`` (no rclpy).
+
+Messages arrive already serialized (CDR, as on the wire) and are written unchanged, so the
+recorder costs one copy per message. The bag's metadata is completed on :meth:`close`; the
+run's description (``/rths/run_info``) is also stored in the metadata's ``custom_data``.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability
+from rosbags.interfaces import QosTime as _QosTime
+from rosbags.rosbag2 import StoragePlugin, Writer
+from rosbags.typesys import Stores, get_typestore
+
+from rths_msgs_py.contract import LOOP_TOPICS, TOPIC_TYPES
+from rths_msgs_py.params import ParameterSpec
+
+STORAGES = {'mcap': StoragePlugin.MCAP, 'sqlite3': StoragePlugin.SQLITE3}
+TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
+
+_INFINITE = _QosTime(sec=0x7FFFFFFF, nsec=0xFFFFFFFF)
+
+RECORDER_PARAMETERS: tuple[ParameterSpec, ...] = (
+    ParameterSpec(
+        name='output',
+        default='',
+        description='Bag folder to create (must not exist).',
+        read_only=True,
+    ),
+    ParameterSpec(
+        name='storage',
+        default='mcap',
+        description='rosbag2 storage plugin.',
+        read_only=True,
+        choices=tuple(STORAGES),
+    ),
+    ParameterSpec(
+        name='stop_on_finish',
+        default=True,
+        description='Close the bag and exit when the run has finished or aborted.',
+        read_only=True,
+    ),
+    ParameterSpec(
+        name='drain_timeout_s',
+        default=3.0,
+        description='After the run ends, how long to wait for outstanding loop messages (s).',
+        min_value=0.0,
+    ),
+)
+
+
+class RecorderError(ValueError):
+    """A bag that cannot be written (existing folder, unknown storage)."""
+
+
+def _offered_qos(topic: str) -> Qos:
+    loop = topic in LOOP_TOPICS
+    return Qos(
+        history=QosHistory.KEEP_ALL if loop else QosHistory.KEEP_LAST,
+        depth=0 if loop else 100,
+        reliability=QosReliability.RELIABLE,
+        durability=QosDurability.VOLATILE if loop else QosDurability.TRANSIENT_LOCAL,
+        deadline=_INFINITE,
+        lifespan=_INFINITE,
+        liveliness=QosLiveliness.AUTOMATIC,
+        liveliness_lease_duration=_INFINITE,
+        avoid_ros_namespace_conventions=False,
+    )
+
+
+class BagRecorder:
+    """A rosbag2 writer for the rths topics.
+
+    Args:
+        path: The bag folder to create (must not exist).
+        storage: ``mcap`` (default) or ``sqlite3``.
+
+    """
+
+    def __init__(self, path: Path, *, storage: str = 'mcap') -> None:
+        if storage not in STORAGES:
+            msg = f'storage: must be one of {", ".join(STORAGES)}, got {storage!r}'
+            raise RecorderError(msg)
+        if path.exists():
+            msg = f'output: {path} exists already; choose a new folder'
+            raise RecorderError(msg)
+        self.path = path
+        self._writer = Writer(path, version=9, storage_plugin=STORAGES[storage])
+        self._writer.open()
+        self._connections = {
+            topic: self._writer.add_connection(
+                topic, msgtype, typestore=TYPESTORE, offered_qos_profiles=[_offered_qos(topic)]
+            )
+            for topic, msgtype in TOPIC_TYPES.items()
+        }
+        self.counts = dict.fromkeys(TOPIC_TYPES, 0)
+        self.is_open = True
+
+    def write(self, topic: str, stamp_ns: int, data: bytes) -> None:
+        """Write one serialized message received at ``stamp_ns`` (wall clock)."""
+        self._writer.write(self._connections[topic], stamp_ns, data)
+        self.counts[topic] += 1
+
+    def set_custom_data(self, key: str, value: str) -> None:
+        """Store a string in the bag's metadata."""
+        self._writer.set_custom_data(key, value)
+
+    def close(self) -> None:
+        """Complete the metadata and close the storage (idempotent)."""
+        if self.is_open:
+            self.is_open = False
+            self._writer.close()

@@ -1,0 +1,110 @@
+"""The ``recorder`` node: every rths topic into a rosbag2 folder (MCAP by default).
+
+Loop topics are received with the loop's QoS (reliable, keep-all), so a step is never lost
+between a node and the bag. With ``stop_on_finish`` the recorder closes the bag and exits once
+the run state says ``finished`` or ``aborted`` and every measured step has arrived; on SIGINT
+or SIGTERM it closes the bag too, so the bag stays readable up to that point.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+
+from rclpy.node import Node
+from rclpy.task import Future
+from sensor_msgs.msg import JointState
+from std_msgs.msg import String
+
+from rths_msgs_py.contract import (
+    LOOP_TOPICS,
+    TOPIC_MEASURED,
+    TOPIC_RUN_INFO,
+    TOPIC_RUN_STATE,
+    TOPIC_TYPES,
+    ContractError,
+    decode_status,
+)
+from rths_msgs_py.ros import LATCHED_QOS, LOOP_QOS, declare_parameters, run_node
+from rths_substructure.recorder import RECORDER_PARAMETERS, TYPESTORE, BagRecorder
+
+MSG_CLASSES = {'sensor_msgs/msg/JointState': JointState, 'std_msgs/msg/String': String}
+
+
+class RecorderNode(Node):
+    """Subscribes to every rths topic (serialized) and writes a rosbag2."""
+
+    def __init__(self) -> None:
+        super().__init__('recorder')
+        values = declare_parameters(self, RECORDER_PARAMETERS)
+        if not values['output']:
+            msg = 'output: the bag folder is required (-p output:=DIR)'
+            raise ValueError(msg)
+        self._values = values
+        self._bag = BagRecorder(Path(str(values['output'])), storage=str(values['storage']))
+        self.finished = Future()
+        self._end: tuple[float, int] | None = None  # (time the run ended, steps measured)
+        self._subscriptions_by_topic = {
+            topic: self.create_subscription(
+                MSG_CLASSES[msgtype],
+                topic,
+                self._writer_for(topic),
+                LOOP_QOS if topic in LOOP_TOPICS else LATCHED_QOS,
+                raw=True,
+            )
+            for topic, msgtype in TOPIC_TYPES.items()
+        }
+        self._timer = self.create_timer(0.05, self._check_drained)
+        self.get_logger().info(f'recording to {self._bag.path} ({values["storage"]})')
+
+    def _writer_for(self, topic: str):  # noqa: ANN202 - rclpy callback
+        def write(data: bytes) -> None:
+            self._bag.write(topic, time.time_ns(), data)
+            if topic == TOPIC_RUN_INFO:
+                self._bag.set_custom_data('rths.run_info', self._decode(data))
+            elif topic == TOPIC_RUN_STATE:
+                self._on_run_state(self._decode(data))
+
+        return write
+
+    @staticmethod
+    def _decode(data: bytes) -> str:
+        return str(TYPESTORE.deserialize_cdr(data, 'std_msgs/msg/String').data)
+
+    def _on_run_state(self, text: str) -> None:
+        try:
+            state = decode_status(text)
+        except ContractError as err:
+            self.get_logger().error(f'run state refused: {err}')
+            return
+        if state.get('state') in ('finished', 'aborted') and self._values['stop_on_finish']:
+            self._end = (time.monotonic(), int(state.get('step', 0)))
+
+    def _check_drained(self) -> None:
+        if self._end is None or self.finished.done():
+            return
+        ended_at, steps = self._end
+        drained = self._bag.counts[TOPIC_MEASURED] >= steps
+        if drained or time.monotonic() - ended_at > float(self._values['drain_timeout_s']):
+            if not drained:
+                self.get_logger().error(
+                    f'{steps - self._bag.counts[TOPIC_MEASURED]} measured steps never arrived'
+                )
+            self.close()
+            self.finished.set_result(0)
+
+    def close(self) -> None:
+        """Close the bag (idempotent)."""
+        if self._bag.is_open:
+            self._bag.close()
+            self.get_logger().info(f'bag closed: {self._bag.counts}')
+
+
+def main(args: list[str] | None = None) -> None:
+    """Record until the run ends or SIGINT/SIGTERM."""
+    sys.exit(run_node(RecorderNode, args=args))
+
+
+if __name__ == '__main__':
+    main()

@@ -1,0 +1,170 @@
+"""Desired-displacement signals played by the substructure in ``signal`` mode."""
+
+from __future__ import annotations
+
+import csv
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import numpy.typing as npt
+
+FloatArray = npt.NDArray[np.float64]
+
+
+class SignalError(ValueError):
+    """A signal that cannot be made; the message names the parameter, or the file and line."""
+
+
+@dataclass(frozen=True, kw_only=True)
+class BandLimitedWhiteNoise:
+    """Band-limited white noise (BLWN) with a given peak, as the paper's test inputs.
+
+    Gaussian white noise is band-limited to ``0..bandwidth_hz`` by zeroing its Fourier
+    coefficients above the band (and at DC, so the signal has no offset), faded in and out over
+    ``taper_s`` with a raised cosine (the actuator starts and ends at rest), and scaled so that
+    ``max |x| = peak_m``.
+
+    Attributes:
+        bandwidth_hz: Upper band edge in Hz.
+        peak_m: Peak amplitude in m.
+        duration_s: Duration in s.
+        seed: Seed of the random generator (same seed, same signal).
+        taper_s: Fade-in and fade-out length in s.
+
+    """
+
+    bandwidth_hz: float
+    peak_m: float
+    duration_s: float
+    seed: int = 0
+    taper_s: float = 0.5
+
+    def band_hz(self) -> tuple[float, float]:
+        """The input's band."""
+        return (0.0, self.bandwidth_hz)
+
+    def generate(self, rate_hz: float) -> FloatArray:
+        """Samples at ``rate_hz``, ``round(duration * rate)`` of them.
+
+        Raises:
+            SignalError: The band is not below Nyquist, or the signal would be empty.
+
+        """
+        nyquist = rate_hz / 2
+        if not 0 < self.bandwidth_hz < nyquist:
+            msg = (
+                f'signal.bandwidth_hz: must be above 0 and below Nyquist ({nyquist:g} Hz), '
+                f'got {self.bandwidth_hz:g}'
+            )
+            raise SignalError(msg)
+        if self.peak_m <= 0:
+            msg = f'signal.peak_m: must be positive, got {self.peak_m:g}'
+            raise SignalError(msg)
+        n = round(self.duration_s * rate_hz)
+        if n < 2:
+            msg = f'signal.duration_s: {self.duration_s:g} s gives fewer than 2 samples'
+            raise SignalError(msg)
+        rng = np.random.default_rng(self.seed)
+        spectrum = np.fft.rfft(rng.standard_normal(n))
+        freqs = np.fft.rfftfreq(n, d=1.0 / rate_hz)
+        spectrum[(freqs > self.bandwidth_hz) | (freqs == 0)] = 0.0
+        x = np.fft.irfft(spectrum, n=n)
+        x *= fade_window(n, round(self.taper_s * rate_hz))
+        return x * (self.peak_m / np.max(np.abs(x)))
+
+
+def fade_window(n: int, n_taper: int) -> FloatArray:
+    """Ones with raised-cosine ramps of ``n_taper`` samples at both ends (0 at the ends)."""
+    w = np.ones(n)
+    m = min(n_taper, n // 2)
+    if m > 0:
+        ramp = 0.5 - 0.5 * np.cos(np.pi * np.arange(m) / m)
+        w[:m] = ramp
+        w[n - m :] = ramp[::-1]
+    return w
+
+
+@dataclass(frozen=True, kw_only=True)
+class CsvSignal:
+    """A displacement history from a CSV file.
+
+    The file has one column (displacement in m, one sample per loop step) or two (time in s,
+    displacement in m, any uniform step; resampled linearly to the loop rate). A first line
+    that is not numeric is a header.
+
+    Attributes:
+        path: The CSV file.
+        scale: Factor applied to the values (e.g. 0.001 for a file in mm).
+
+    """
+
+    path: Path
+    scale: float = 1.0
+
+    def read(self) -> tuple[FloatArray | None, FloatArray]:
+        """Return ``(time or None, values)``.
+
+        Raises:
+            SignalError: Missing file, empty file, or a malformed line (named).
+
+        """
+        if not self.path.is_file():
+            msg = f'signal.csv_file: no such file: {self.path}'
+            raise SignalError(msg)
+        rows: list[list[float]] = []
+        with self.path.open(newline='', encoding='utf-8') as handle:
+            for lineno, row in enumerate(csv.reader(handle), start=1):
+                cells = [c.strip() for c in row if c.strip()]
+                if not cells or cells[0].startswith('#'):
+                    continue
+                try:
+                    values = [float(c) for c in cells]
+                except ValueError:
+                    if not rows and lineno == 1:
+                        continue  # header
+                    msg = f'{self.path}:{lineno}: not a number in {",".join(cells)!r}'
+                    raise SignalError(msg) from None
+                if rows and len(values) != len(rows[0]):
+                    msg = f'{self.path}:{lineno}: expected {len(rows[0])} columns'
+                    raise SignalError(msg)
+                if len(values) not in (1, 2) or not np.all(np.isfinite(values)):
+                    msg = f'{self.path}:{lineno}: need 1 or 2 finite columns'
+                    raise SignalError(msg)
+                rows.append(values)
+        if len(rows) < 2:
+            msg = f'{self.path}: needs at least 2 samples'
+            raise SignalError(msg)
+        data = np.asarray(rows)
+        if data.shape[1] == 1:
+            return None, data[:, 0] * self.scale
+        t = data[:, 0]
+        dt = np.diff(t)
+        if np.any(dt <= 0) or np.ptp(dt) > 1e-6 * np.mean(dt):
+            bad = int(np.argmax((dt <= 0) | (np.abs(dt - np.mean(dt)) > 1e-6 * np.mean(dt))))
+            msg = f'{self.path}:{bad + 2}: time step is not uniform and increasing'
+            raise SignalError(msg)
+        return t - t[0], data[:, 1] * self.scale
+
+    def generate(self, rate_hz: float) -> FloatArray:
+        """Samples at ``rate_hz``."""
+        t, x = self.read()
+        if t is None:
+            return x
+        grid = np.arange(0.0, t[-1] + 0.5 / rate_hz, 1.0 / rate_hz)
+        grid = grid[grid <= t[-1] + 1e-12]
+        return np.interp(grid, t, x)
+
+
+def occupied_band(
+    x: npt.ArrayLike, rate_hz: float, *, fraction: float = 0.99
+) -> tuple[float, float]:
+    """The band ``(0, f)`` holding ``fraction`` of the signal's power (for an unknown band)."""
+    xs = np.asarray(x, dtype=float)
+    power = np.abs(np.fft.rfft(xs - xs.mean())) ** 2
+    freqs = np.fft.rfftfreq(xs.size, d=1.0 / rate_hz)
+    total = power.sum()
+    if total == 0:
+        return (0.0, rate_hz / 2)
+    edge = freqs[int(np.searchsorted(np.cumsum(power) / total, fraction))]
+    return (0.0, float(max(edge, freqs[1])))

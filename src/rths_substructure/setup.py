@@ -1,0 +1,38 @@
+"""ament_python package rths_substructure."""
+
+from setuptools import find_packages, setup
+
+PACKAGE = 'rths_substructure'
+
+setup(
+    name=PACKAGE,
+    version='0.1.0',
+    packages=find_packages(exclude=['test']),
+    package_data={PACKAGE: ['py.typed']},
+    data_files=[
+        ('share/ament_index/resource_index/packages', ['resource/' + PACKAGE]),
+        ('share/' + PACKAGE, ['package.xml']),
+    ],
+    install_requires=[
+        'numpy',
+        'scipy',
+        'pyyaml',
+        'rosbags',
+        'rths_msgs_py',
+        'rths_compensator',
+        'rths_actuator_sim',
+    ],
+    zip_safe=False,
+    maintainer='rths maintainers',
+    maintainer_email='maintainers@rths.invalid',
+    description=('RTHS numerical substructure, recorder, launcher, analysis and the rths tool.'),
+    license='Apache-2.0',
+    python_requires='>=3.10',
+    entry_points={
+        'console_scripts': [
+            'rths = rths_substructure.cli:main',
+            'substructure = rths_substructure.node:main',
+            'recorder = rths_substructure.recorder_node:main',
+        ],
+    },
+)
