@@ -11,10 +11,11 @@ from rths_actuator_sim.core import (
     DiscretePlant,
     Specimen,
 )
-from rths_msgs_py.params import LOOP_RATE, ParameterSpec, resolve
+from rths_msgs_py.params import EXPECTED_RECORDERS, LOOP_RATE, ParameterSpec, resolve
 
 PARAMETERS: tuple[ParameterSpec, ...] = (
     LOOP_RATE,
+    EXPECTED_RECORDERS,
     ParameterSpec(
         name='plant',
         default='model1',

@@ -16,6 +16,7 @@ from rths_actuator_sim.config import PARAMETERS, build_simulator
 from rths_msgs_py.contract import TOPIC_COMMAND, TOPIC_MEASURED, ContractError, LoopSample
 from rths_msgs_py.ros import (
     LOOP_QOS,
+    ReadinessAnnouncer,
     declare_parameters,
     from_joint_state,
     run_node,
@@ -35,6 +36,12 @@ class ActuatorSimNode(Node):
         self._publisher = self.create_publisher(JointState, TOPIC_MEASURED, LOOP_QOS)
         self._subscription = self.create_subscription(
             JointState, TOPIC_COMMAND, self._on_command, LOOP_QOS
+        )
+        recorders = int(values['expected_recorders'])
+        self._readiness = ReadinessAnnouncer(
+            self,
+            publishers=[(self._publisher, 1 + recorders)],
+            subscriptions=[(self._subscription, 1)],
         )
         plant = self._simulator.plant
         self.get_logger().info(

@@ -27,6 +27,7 @@ from rths_msgs_py.contract import (
 from rths_msgs_py.ros import (
     LATCHED_QOS,
     LOOP_QOS,
+    ReadinessAnnouncer,
     declare_parameters,
     from_joint_state,
     run_node,
@@ -48,6 +49,12 @@ class CompensatorNode(Node):
         self._publisher = self.create_publisher(JointState, TOPIC_COMMAND, LOOP_QOS)
         self._subscription = self.create_subscription(
             JointState, TOPIC_DESIRED, self._on_desired, LOOP_QOS
+        )
+        recorders = int(self._values['expected_recorders'])
+        self._readiness = ReadinessAnnouncer(
+            self,
+            publishers=[(self._publisher, 1 + recorders)],
+            subscriptions=[(self._subscription, 1)],
         )
         self.add_on_set_parameters_callback(self._check_parameters)
         self._announce()

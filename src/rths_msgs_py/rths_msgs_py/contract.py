@@ -34,6 +34,9 @@ Status topics (``std_msgs/msg/String`` holding one JSON object, latched):
   band of the input).
 * ``/rths/run_state``: ``{"state": "running" | "finished" | "aborted", "step": k, "reason": ...}``.
 * ``/rths/compensator/state``: ``{"type": ..., "step": k, ...}``, the active compensator.
+* ``/rths/node_state``: ``{"node": name, "ready": true}`` once a node's publishers and
+  subscriptions have matched every peer they expect (the recorders included), so that the
+  substructure starts step 0 only when no reader can miss it.
 """
 
 from __future__ import annotations
@@ -52,9 +55,10 @@ TOPIC_MEASURED = '/rths/measured'
 TOPIC_RUN_INFO = '/rths/run_info'
 TOPIC_RUN_STATE = '/rths/run_state'
 TOPIC_COMPENSATOR_STATE = '/rths/compensator/state'
+TOPIC_NODE_STATE = '/rths/node_state'
 
 LOOP_TOPICS = (TOPIC_DESIRED, TOPIC_COMMAND, TOPIC_MEASURED)
-STATUS_TOPICS = (TOPIC_RUN_INFO, TOPIC_RUN_STATE, TOPIC_COMPENSATOR_STATE)
+STATUS_TOPICS = (TOPIC_RUN_INFO, TOPIC_RUN_STATE, TOPIC_COMPENSATOR_STATE, TOPIC_NODE_STATE)
 
 JOINT_STATE_TYPE = 'sensor_msgs/msg/JointState'
 STRING_TYPE = 'std_msgs/msg/String'

@@ -89,3 +89,12 @@ def resolve(specs: Iterable[ParameterSpec], given: Mapping[str, Any]) -> dict[st
         msg = f'{unknown[0]}: unknown parameter (known: {", ".join(sorted(table))})'
         raise ParameterError(msg)
     return {name: spec.check(given.get(name, spec.default)) for name, spec in table.items()}
+
+
+EXPECTED_RECORDERS = ParameterSpec(
+    name='expected_recorders',
+    default=0,
+    description='Recorders each loop publisher must have matched before the node is ready.',
+    read_only=True,
+    min_value=0,
+)

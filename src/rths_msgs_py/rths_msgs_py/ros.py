@@ -29,6 +29,7 @@ from std_msgs.msg import String
 
 from rths_msgs_py.contract import (
     INTERFACE_JOINT,
+    TOPIC_NODE_STATE,
     ContractError,
     LoopSample,
     decode_status,
@@ -181,3 +182,36 @@ def run_node(node_factory: Any, *, args: list[str] | None = None) -> int:
             node.destroy_node()
         rclpy.try_shutdown()
     return code
+
+
+class ReadinessAnnouncer:
+    """Announces on ``/rths/node_state`` when a node's endpoints have matched their peers.
+
+    Args:
+        node: The node.
+        publishers: ``(publisher, readers expected)`` pairs.
+        subscriptions: ``(subscription, writers expected)`` pairs.
+
+    """
+
+    def __init__(
+        self,
+        node: Any,
+        *,
+        publishers: Iterable[tuple[Any, int]] = (),
+        subscriptions: Iterable[tuple[Any, int]] = (),
+    ) -> None:
+        self._node = node
+        self._publishers = list(publishers)
+        self._subscriptions = list(subscriptions)
+        self._state = node.create_publisher(String, TOPIC_NODE_STATE, LATCHED_QOS)
+        self.ready = False
+        self._timer = node.create_timer(0.02, self._check)
+
+    def _check(self) -> None:
+        if all(p.get_subscription_count() >= n for p, n in self._publishers) and all(
+            s.get_publisher_count() >= n for s, n in self._subscriptions
+        ):
+            self.ready = True
+            self._timer.cancel()
+            self._state.publish(to_status({'node': self._node.get_name(), 'ready': True}))

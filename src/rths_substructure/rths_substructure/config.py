@@ -9,7 +9,7 @@ from typing import Any
 
 import numpy as np
 
-from rths_msgs_py.params import LOOP_RATE, ParameterSpec, resolve
+from rths_msgs_py.params import EXPECTED_RECORDERS, LOOP_RATE, ParameterSpec, resolve
 from rths_substructure.signals import BandLimitedWhiteNoise, CsvSignal, FloatArray, occupied_band
 
 PARAMETERS: tuple[ParameterSpec, ...] = (
@@ -82,13 +82,7 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
         description='Send step k+1 only after step k has been measured.',
         read_only=True,
     ),
-    ParameterSpec(
-        name='expected_recorders',
-        default=0,
-        description='Recorders that must be connected before step 0.',
-        read_only=True,
-        min_value=0,
-    ),
+    EXPECTED_RECORDERS,
     ParameterSpec(
         name='measurement_timeout_s',
         default=2.0,

@@ -37,7 +37,12 @@ NODE_PARAMETERS: dict[str, tuple[ParameterSpec, ...]] = {
 }
 WILDCARD = '/**'
 T = TypeVar('T')
-LAUNCHER_SET = {'recorder': ('output',), 'substructure': ('expected_recorders',)}
+LAUNCHER_SET = {
+    'recorder': ('output',),
+    'substructure': ('expected_recorders',),
+    'compensator': ('expected_recorders',),
+    'actuator_sim': ('expected_recorders',),
+}
 
 
 class ExperimentError(ValueError):

@@ -159,6 +159,8 @@ def run_experiment(
     overrides: dict[str, dict[str, Any]] = {
         'recorder': {'output': str(bag)},
         'substructure': {'expected_recorders': 1},
+        'compensator': {'expected_recorders': 1},
+        'actuator_sim': {'expected_recorders': 1},
     }
     fault = ''
     code: int | None = None

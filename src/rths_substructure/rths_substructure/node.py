@@ -3,7 +3,8 @@
 In ``signal`` mode it plays a desired displacement (:mod:`rths_substructure.signals`). In
 lock-step it sends step ``k + 1`` only after step ``k``'s measurement arrived, so nothing is
 dropped and the run through DDS performs exactly the in-process arithmetic. Before step 0 it
-waits until the compensator, the actuator and the expected recorders are connected, and it
+waits until the compensator, the actuator and the expected recorders report ready
+(``/rths/node_state``: their endpoints have matched every peer), and it
 publishes the run's description on ``/rths/run_info``. The run ends with ``finished`` (every
 step measured) or ``aborted`` (a measurement timed out, a message broke the contract) on
 ``/rths/run_state``; the node's exit code is 0 or 3.
@@ -21,9 +22,9 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
 from rths_msgs_py.contract import (
-    TOPIC_COMMAND,
     TOPIC_DESIRED,
     TOPIC_MEASURED,
+    TOPIC_NODE_STATE,
     TOPIC_RUN_INFO,
     TOPIC_RUN_STATE,
     ContractError,
@@ -35,6 +36,7 @@ from rths_msgs_py.ros import (
     LOOP_QOS,
     declare_parameters,
     from_joint_state,
+    from_status,
     run_node,
     to_joint_state,
     to_status,
@@ -43,8 +45,8 @@ from rths_substructure.config import PARAMETERS, plan_signal
 
 EXIT_FINISHED = 0
 EXIT_ABORTED = 3
-SETTLE_S = 0.3
-"""Time given to DDS matching after the graph shows every peer, before step 0."""
+SETTLE_S = 0.1
+"""Pause between every peer reporting ready and step 0."""
 
 
 class SubstructureNode(Node):
@@ -67,6 +69,10 @@ class SubstructureNode(Node):
         self._measured_sub = self.create_subscription(
             JointState, TOPIC_MEASURED, self._on_measured, LOOP_QOS
         )
+        self._ready_nodes: set[str] = set()
+        self._node_state_sub = self.create_subscription(
+            String, TOPIC_NODE_STATE, self._on_node_state, LATCHED_QOS
+        )
         self._timer = self.create_timer(0.02, self._on_timer)
         self.get_logger().info(
             f'{self._plan.steps} steps at {self._rate_hz:g} Hz '
@@ -84,13 +90,21 @@ class SubstructureNode(Node):
             'signal': self._plan.description,
         }
 
+    def _on_node_state(self, msg: String) -> None:
+        try:
+            state = from_status(msg)
+        except ContractError as err:
+            self.get_logger().error(f'node state refused: {err}')
+            return
+        if state.get('ready'):
+            self._ready_nodes.add(str(state.get('node')))
+
     def _peers_ready(self) -> bool:
-        need = 1 + self._recorders
+        recorders_ready = sum(1 for n in self._ready_nodes if n.startswith('recorder'))
         return (
-            self._desired_pub.get_subscription_count() >= need
-            and self.count_subscribers(TOPIC_COMMAND) >= need
-            and self.count_subscribers(TOPIC_MEASURED) >= need
-            and self.count_publishers(TOPIC_COMMAND) >= 1
+            {'compensator', 'actuator_sim'} <= self._ready_nodes
+            and recorders_ready >= self._recorders
+            and self._desired_pub.get_subscription_count() >= 1 + self._recorders
             and self._measured_sub.get_publisher_count() >= 1
         )
 

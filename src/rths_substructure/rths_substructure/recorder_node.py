@@ -26,7 +26,13 @@ from rths_msgs_py.contract import (
     ContractError,
     decode_status,
 )
-from rths_msgs_py.ros import LATCHED_QOS, LOOP_QOS, declare_parameters, run_node
+from rths_msgs_py.ros import (
+    LATCHED_QOS,
+    LOOP_QOS,
+    ReadinessAnnouncer,
+    declare_parameters,
+    run_node,
+)
 from rths_substructure.recorder import RECORDER_PARAMETERS, TYPESTORE, BagRecorder
 
 MSG_CLASSES = {'sensor_msgs/msg/JointState': JointState, 'std_msgs/msg/String': String}
@@ -55,6 +61,10 @@ class RecorderNode(Node):
             )
             for topic, msgtype in TOPIC_TYPES.items()
         }
+        self._readiness = ReadinessAnnouncer(
+            self,
+            subscriptions=[(self._subscriptions_by_topic[t], 1) for t in LOOP_TOPICS],
+        )
         self._timer = self.create_timer(0.05, self._check_drained)
         self.get_logger().info(f'recording to {self._bag.path} ({values["storage"]})')
 

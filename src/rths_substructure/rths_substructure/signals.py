@@ -140,8 +140,9 @@ class CsvSignal:
             return None, data[:, 0] * self.scale
         t = data[:, 0]
         dt = np.diff(t)
-        if np.any(dt <= 0) or np.ptp(dt) > 1e-6 * np.mean(dt):
-            bad = int(np.argmax((dt <= 0) | (np.abs(dt - np.mean(dt)) > 1e-6 * np.mean(dt))))
+        off = (dt <= 0) | (np.abs(dt - dt[0]) > 1e-6 * abs(dt[0]))
+        if np.any(off):
+            bad = int(np.argmax(off))
             msg = f'{self.path}:{bad + 2}: time step is not uniform and increasing'
             raise SignalError(msg)
         return t - t[0], data[:, 1] * self.scale

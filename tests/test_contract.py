@@ -1,0 +1,120 @@
+"""The message contract: stamps and steps, audits, numpy conversions, QoS, JSON status."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, ReliabilityPolicy
+
+from rths_msgs_py.contract import (
+    ContractError,
+    LoopSample,
+    LoopSeries,
+    StepAudit,
+    decode_status,
+    encode_status,
+    run_state_payload,
+    stamp_ns_to_step,
+    step_to_stamp_ns,
+)
+from rths_msgs_py.ros import (
+    LATCHED_QOS,
+    LOOP_QOS,
+    MONITOR_QOS,
+    from_joint_state,
+    to_joint_state,
+)
+
+
+@pytest.mark.parametrize('rate', [1024.0, 2048.0, 4096.0, 1000.0, 333.0])
+def test_stamp_round_trip_is_exact_over_long_runs(rate):
+    steps = np.r_[np.arange(0, 5000), np.arange(10**8, 10**8 + 50)]
+    for k in steps:
+        stamp = step_to_stamp_ns(int(k), rate)
+        assert abs(stamp - k * 1e9 / rate) <= 0.5 + 1e-6 * k / rate
+        assert stamp_ns_to_step(stamp, rate) == k
+
+
+def test_stamp_of_1024_hz_is_the_experiment_time():
+    assert step_to_stamp_ns(1024, 1024.0) == 1_000_000_000
+    assert step_to_stamp_ns(1, 1024.0) == 976_562  # 976562.5 ns, rounded half to even
+
+
+def test_stamp_from_another_rate_is_refused():
+    stamp = step_to_stamp_ns(3, 1000.0)  # 3 ms: not a multiple of 1/1024 s
+    with pytest.raises(ContractError, match='not on the 1024 Hz loop grid'):
+        stamp_ns_to_step(stamp, 1024.0)
+    with pytest.raises(ContractError):
+        step_to_stamp_ns(-1, 1024.0)
+    with pytest.raises(ContractError):
+        step_to_stamp_ns(1, 0.0)
+
+
+def test_audit_counts_loss_duplication_and_reordering():
+    audit = StepAudit.of([0, 1, 2, 2, 4, 3, 7], expected=8)
+    assert audit.received == 7
+    assert audit.unique == 6
+    assert audit.lost == 2  # 5 and 6
+    assert audit.duplicated == 1
+    assert audit.reordered == 1  # 3 after 4
+    assert not audit.clean
+    assert StepAudit.of(range(100), expected=100).clean
+    assert StepAudit.of([], expected=5).lost == 5
+
+
+def test_series_on_grid_fills_missing_steps_with_nan_and_keeps_first_duplicate():
+    samples = [
+        LoopSample(step=0, position=1.0),
+        LoopSample(step=2, position=3.0, effort=30.0),
+        LoopSample(step=2, position=99.0),
+        LoopSample(step=1, position=2.0, velocity=0.5),
+    ]
+    grid = LoopSeries.from_samples(samples).on_grid(4)
+    np.testing.assert_array_equal(grid.step, [0, 1, 2, 3])
+    np.testing.assert_array_equal(grid.position[:3], [1.0, 2.0, 3.0])
+    assert math.isnan(grid.position[3])
+    assert grid.velocity[1] == 0.5
+    assert grid.effort[2] == 30.0
+
+
+def test_joint_state_round_trip_keeps_si_values_and_step():
+    sample = LoopSample(step=12345, position=-0.00508, velocity=0.12, effort=7.1e3)
+    msg = to_joint_state(sample, 1024.0)
+    assert list(msg.name) == ['interface']
+    assert msg.header.stamp.sec == 12
+    assert from_joint_state(msg, 1024.0) == sample
+    bare = to_joint_state(LoopSample(step=3, position=0.25), 1024.0)
+    assert len(bare.velocity) == 0
+    assert len(bare.effort) == 0
+    back = from_joint_state(bare, 1024.0)
+    assert back.position == 0.25
+    assert math.isnan(back.effort)
+
+
+def test_joint_state_with_two_joints_is_refused():
+    msg = to_joint_state(LoopSample(step=0, position=0.0), 1024.0)
+    msg.name = ['a', 'b']
+    msg.position = [0.0, 1.0]
+    with pytest.raises(ContractError, match='one joint'):
+        from_joint_state(msg, 1024.0)
+
+
+def test_qos_profiles():
+    assert LOOP_QOS.reliability == ReliabilityPolicy.RELIABLE
+    assert LOOP_QOS.history == HistoryPolicy.KEEP_ALL
+    assert LATCHED_QOS.durability == DurabilityPolicy.TRANSIENT_LOCAL
+    assert LATCHED_QOS.reliability == ReliabilityPolicy.RELIABLE
+    assert MONITOR_QOS.reliability == ReliabilityPolicy.BEST_EFFORT
+
+
+def test_status_payloads():
+    text = encode_status(run_state_payload('aborted', step=5, reason='timeout'))
+    assert decode_status(text) == {'state': 'aborted', 'step': 5, 'reason': 'timeout'}
+    with pytest.raises(ContractError):
+        run_state_payload('paused', step=0)
+    with pytest.raises(ContractError):
+        decode_status('[1, 2]')
+    with pytest.raises(ContractError):
+        decode_status('not json')

@@ -1,0 +1,235 @@
+"""The node graph over DDS: three nodes and the recorder as processes, end to end.
+
+Each run gets a ROS_DOMAIN_ID of its own and localhost-only discovery; every process started
+is ended (``rths run`` stops its children; the tests check that none is left).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+from conftest import run_rths, write_experiment
+
+from rths_actuator_sim.core import MODEL_1
+from rths_compensator.compensators import Compensator
+from rths_compensator.metrics import mean_delay
+from rths_msgs_py.contract import LOOP_TOPICS, TOPIC_TYPES
+from rths_substructure.analysis import loop_arrays, read_run
+from rths_substructure.experiment import load_experiment
+from rths_substructure.loop import run_tracking
+
+pytestmark = pytest.mark.ros
+
+_next_domain = iter(range(101, 0, -1))
+
+
+def isolated_env() -> dict[str, str]:
+    env = dict(os.environ)
+    env['ROS_DOMAIN_ID'] = str(next(_next_domain) - os.getpid() % 10)
+    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    return env
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    return Path(f'/proc/{pid}/stat').read_text().split()[2] != 'Z'
+
+
+def assert_no_process_left(out: Path) -> None:
+    pids = json.loads((out / 'processes.json').read_text())
+    deadline = time.monotonic() + 5
+    while time.monotonic() < deadline and any(_alive(p) for p in pids.values()):
+        time.sleep(0.1)
+    assert not [n for n, p in pids.items() if _alive(p)]
+
+
+@pytest.fixture(scope='module')
+def tracking_run(tmp_path_factory):
+    """A 6 s BLWN 0-20 Hz tracking test through the node graph, recorded to MCAP."""
+    tmp = tmp_path_factory.mktemp('tracking')
+    config = write_experiment(tmp / 'tracking.yaml', duration_s=6.0)
+    out = tmp / 'out'
+    proc = run_rths('run', config, '--out', out, env=isolated_env(), timeout=300)
+    return config, out, proc
+
+
+def test_run_finishes_with_every_step_recorded(tracking_run):
+    _, out, proc = tracking_run
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    analysis = json.loads((out / 'analysis.json').read_text())
+    assert analysis['outcome'] == 'finished'
+    assert analysis['complete']
+    (segment,) = analysis['segments']
+    assert segment['compensator'] == 'none'
+    assert segment['steps'] == 6 * 1024
+    assert segment['lost_steps'] == 0
+    assert segment['duplicated_steps'] == 0
+    assert segment['band_hz'] == [0.0, 20.0]
+    for topic in LOOP_TOPICS:
+        assert analysis['topics'][topic] == {
+            'received': 6 * 1024,
+            'lost': 0,
+            'duplicated': 0,
+            'reordered': 0,
+        }
+    assert (out / 'report.md').read_text().startswith('# rths run report')
+    assert 'delay ms' in proc.stdout
+    assert_no_process_left(out)
+
+
+def test_recorded_run_equals_the_in_process_run(tracking_run):
+    config, out, _ = tracking_run
+    recorded = loop_arrays(read_run(out / 'bag'))
+    exp = load_experiment(config)
+    ref = run_tracking(
+        exp.signal.desired,
+        compensator=Compensator(exp.compensator),
+        actuator=exp.actuator,
+        rate_hz=exp.rate_hz,
+    )
+    for name in ('desired', 'command', 'displacement', 'velocity', 'force'):
+        expected = getattr(ref, name)
+        scale = np.max(np.abs(expected))
+        np.testing.assert_allclose(
+            recorded[name], expected, rtol=0, atol=1e-9 * scale, err_msg=name
+        )
+
+
+def test_delay_from_the_bag_matches_the_models_transfer_function(tracking_run):
+    _, out, _ = tracking_run
+    analysis = json.loads((out / 'analysis.json').read_text())
+    measured = analysis['segments'][0]['delay_ms']
+    f = np.arange(1.0, 21.0)  # the analysis' 1 Hz grid over the band 0-20 Hz
+    exp = load_experiment(out / 'config.yaml')
+    continuous = 1e3 * mean_delay(f, MODEL_1.frequency_response(f), (0.0, 20.0))
+    discrete = 1e3 * mean_delay(f, exp.actuator.plant.frequency_response(f), (0.0, 20.0))
+    assert abs(measured - continuous) < 1.5
+    assert abs(measured - discrete) < 0.3
+    assert 15.0 < measured < 25.0  # an uncompensated servo-hydraulic delay, as Table 4
+
+
+def test_bag_is_readable_with_the_independent_mcap_reader(tracking_run):
+    from mcap.reader import make_reader
+    from rosbags.highlevel import AnyReader
+
+    _, out, _ = tracking_run
+    (mcap_file,) = (out / 'bag').glob('*.mcap')
+    counts: dict[str, int] = {}
+    first_raw: dict[str, bytes] = {}
+    with mcap_file.open('rb') as handle:
+        reader = make_reader(handle)
+        for schema, channel, message in reader.iter_messages():
+            counts[channel.topic] = counts.get(channel.topic, 0) + 1
+            first_raw.setdefault(channel.topic, message.data)
+            assert schema.name == TOPIC_TYPES[channel.topic]
+            assert channel.message_encoding == 'cdr'
+    for topic in LOOP_TOPICS:
+        assert counts[topic] == 6 * 1024
+    with AnyReader([out / 'bag']) as reader:
+        conns = [c for c in reader.connections if c.topic in LOOP_TOPICS]
+        seen = {}
+        for conn, _, raw in reader.messages(connections=conns):
+            seen.setdefault(conn.topic, bytes(raw))
+    assert seen == {t: first_raw[t] for t in LOOP_TOPICS}
+
+
+def test_bag_metadata_is_complete(tracking_run):
+    _, out, _ = tracking_run
+    meta = yaml.safe_load((out / 'bag' / 'metadata.yaml').read_text())[
+        'rosbag2_bagfile_information'
+    ]
+    assert meta['storage_identifier'] == 'mcap'
+    assert meta['version'] == 9
+    topics = {t['topic_metadata']['name']: t for t in meta['topics_with_message_count']}
+    assert set(topics) == set(TOPIC_TYPES)
+    for topic in LOOP_TOPICS:
+        assert topics[topic]['message_count'] == 6 * 1024
+        assert topics[topic]['topic_metadata']['type'] == 'sensor_msgs/msg/JointState'
+    info = json.loads(meta['custom_data']['rths.run_info'])
+    assert info['steps'] == 6 * 1024
+    assert info['rate_hz'] == 1024.0
+
+
+def test_rths_analyze_reproduces_the_runs_analysis(tracking_run, tmp_path):
+    _, out, _ = tracking_run
+    proc = run_rths('analyze', out / 'bag', '--json', tmp_path / 'a.json', timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    again = json.loads((tmp_path / 'a.json').read_text())
+    first = json.loads((out / 'analysis.json').read_text())
+    assert again['segments'] == first['segments']
+    assert 'none' in proc.stdout
+
+
+def test_sqlite3_storage(tmp_path):
+    config = write_experiment(tmp_path / 's.yaml', duration_s=2.0, recorder={'storage': 'sqlite3'})
+    out = tmp_path / 'out'
+    proc = run_rths('run', config, '--out', out, env=isolated_env(), timeout=300)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert list((out / 'bag').glob('*.db3'))
+    run = read_run(out / 'bag')
+    assert all(a.clean and a.received == 2048 for a in run.audits.values())
+    assert_no_process_left(out)
+
+
+def test_a_node_killed_midway_stops_the_test_and_keeps_the_bag(tmp_path):
+    config = write_experiment(tmp_path / 'long.yaml', duration_s=60.0)
+    out = tmp_path / 'out'
+    launcher = subprocess.Popen(
+        [str(Path(sys.executable).parent / 'rths'), 'run', str(config), '--out', str(out)],
+        env=isolated_env(),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        deadline = time.monotonic() + 60
+        bag_started = False
+        while time.monotonic() < deadline and not bag_started:
+            time.sleep(0.2)
+            log = out / 'logs' / 'substructure.log'
+            bag_started = log.is_file() and 'starting' in log.read_text()
+        assert bag_started, 'the loop did not start'
+        time.sleep(2.0)
+        pids = json.loads((out / 'processes.json').read_text())
+        os.kill(pids['actuator_sim'], signal.SIGKILL)
+        stdout, stderr = launcher.communicate(timeout=60)
+    finally:
+        if launcher.poll() is None:
+            launcher.kill()
+    assert launcher.returncode == 1
+    assert 'actuator_sim exited unexpectedly (signal 9)' in stderr
+    assert 'Traceback' not in stderr
+    analysis = json.loads((out / 'analysis.json').read_text())
+    assert not analysis['complete']
+    assert 'actuator_sim' in analysis['fault']
+    assert 0 < analysis['steps_run'] < analysis['steps_planned']
+    run = read_run(out / 'bag')
+    measured = loop_arrays(run)['displacement']
+    assert np.all(np.isfinite(measured))  # every step up to the fault is in the bag
+    assert_no_process_left(out)
+
+
+def test_a_node_refuses_a_bad_parameter_with_one_line(tmp_path):
+    proc = subprocess.run(
+        [sys.executable, '-m', 'rths_actuator_sim.node', '--ros-args', '-p', 'plant:=model9'],
+        env=isolated_env(),
+        capture_output=True,
+        text=True,
+        timeout=60,
+        check=False,
+    )
+    assert proc.returncode == 2
+    assert 'Traceback' not in proc.stderr
+    assert 'plant' in proc.stderr
