@@ -204,7 +204,7 @@ def test_a_node_killed_midway_stops_the_test_and_keeps_the_bag(tmp_path):
         time.sleep(2.0)
         pids = json.loads((out / 'processes.json').read_text())
         os.kill(pids['actuator_sim'], signal.SIGKILL)
-        stdout, stderr = launcher.communicate(timeout=60)
+        _, stderr = launcher.communicate(timeout=60)
     finally:
         if launcher.poll() is None:
             launcher.kill()
