@@ -183,7 +183,8 @@ def test_sqlite3_storage(tmp_path):
     assert_no_process_left(out)
 
 
-def test_a_node_killed_midway_stops_the_test_and_keeps_the_bag(tmp_path):
+def _interrupt_midway(tmp_path: Path, kill) -> tuple[Path, int, str]:
+    """Start a 60 s run, call ``kill(pids, launcher)`` 2 s into the loop, wait for the end."""
     config = write_experiment(tmp_path / 'long.yaml', duration_s=60.0)
     out = tmp_path / 'out'
     launcher = subprocess.Popen(
@@ -195,20 +196,26 @@ def test_a_node_killed_midway_stops_the_test_and_keeps_the_bag(tmp_path):
     )
     try:
         deadline = time.monotonic() + 60
-        bag_started = False
-        while time.monotonic() < deadline and not bag_started:
+        started = False
+        while time.monotonic() < deadline and not started:
             time.sleep(0.2)
             log = out / 'logs' / 'substructure.log'
-            bag_started = log.is_file() and 'starting' in log.read_text()
-        assert bag_started, 'the loop did not start'
+            started = log.is_file() and 'starting' in log.read_text()
+        assert started, 'the loop did not start'
         time.sleep(2.0)
-        pids = json.loads((out / 'processes.json').read_text())
-        os.kill(pids['actuator_sim'], signal.SIGKILL)
+        kill(json.loads((out / 'processes.json').read_text()), launcher)
         _, stderr = launcher.communicate(timeout=60)
     finally:
         if launcher.poll() is None:
             launcher.kill()
-    assert launcher.returncode == 1
+    return out, launcher.returncode, stderr
+
+
+def test_a_node_killed_midway_stops_the_test_and_keeps_the_bag(tmp_path):
+    out, code, stderr = _interrupt_midway(
+        tmp_path, lambda pids, _: os.kill(pids['actuator_sim'], signal.SIGKILL)
+    )
+    assert code == 1
     assert 'actuator_sim exited unexpectedly (signal 9)' in stderr
     assert 'Traceback' not in stderr
     analysis = json.loads((out / 'analysis.json').read_text())
@@ -218,6 +225,21 @@ def test_a_node_killed_midway_stops_the_test_and_keeps_the_bag(tmp_path):
     run = read_run(out / 'bag')
     measured = loop_arrays(run)['displacement']
     assert np.all(np.isfinite(measured))  # every step up to the fault is in the bag
+    assert_no_process_left(out)
+
+
+def test_ctrl_c_stops_every_process_and_closes_the_bag(tmp_path):
+    out, code, stderr = _interrupt_midway(
+        tmp_path, lambda _, launcher: launcher.send_signal(signal.SIGINT)
+    )
+    assert code == 1
+    assert 'interrupted' in stderr
+    assert 'Traceback' not in stderr
+    meta = yaml.safe_load((out / 'bag' / 'metadata.yaml').read_text())
+    assert meta['rosbag2_bagfile_information']['message_count'] > 1000
+    analysis = json.loads((out / 'analysis.json').read_text())
+    assert analysis['outcome'] == 'interrupted'
+    assert analysis['segments'][0]['lost_steps'] == 0
     assert_no_process_left(out)
 
 

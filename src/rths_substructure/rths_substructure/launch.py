@@ -200,7 +200,7 @@ def run_experiment(
             fault = 'recorder did not close the bag in time; stopped'
             group.stop(['recorder'])
     except KeyboardInterrupt:
-        fault = 'interrupted (Ctrl-C); test stopped'
+        fault = 'interrupted (SIGINT or SIGTERM); test stopped'
         group.stop(['substructure', 'compensator', 'actuator_sim'])
         group.stop(['recorder'])
     finally:
