@@ -116,9 +116,8 @@ def read_run(path: Path) -> RecordedRun:
     ends = [s for s in status[TOPIC_RUN_STATE] if s.get('state') in ('finished', 'aborted')]
     if ends:
         steps_run = int(ends[-1]['step'])
-    else:
-        measured = series[TOPIC_MEASURED].step
-        steps_run = int(measured.max()) + 1 if measured.size else 0
+    else:  # interrupted: the steps that reached the bag on every loop topic
+        steps_run = min(int(s.step.max()) + 1 if s.step.size else 0 for s in series.values())
     audits = {topic: StepAudit.of(s.step, expected=steps_run) for topic, s in series.items()}
     return RecordedRun(
         path=path,
