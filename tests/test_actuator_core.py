@@ -7,14 +7,12 @@ import pytest
 from scipy.signal import StateSpace, lfilter, lsim
 
 from rths_actuator_sim.config import build_simulator
-from rths_actuator_sim.core import (
+from rths_actuator_sim.core import ActuatorSimulator, PlantError, Specimen
+from rths_actuator_sim.plants import (
     MODEL_1,
     MODEL_2,
-    ActuatorSimulator,
     ContinuousPlant,
-    DiscretePlant,
-    PlantError,
-    Specimen,
+    discretise,
     table3_dc_gain,
 )
 from rths_msgs_py.params import ParameterError
@@ -25,7 +23,7 @@ RATE = 1024.0
 @pytest.mark.parametrize('plant', [MODEL_1, MODEL_2])
 def test_unit_dc_gain_and_exact_discrete_poles(plant):
     assert abs(plant.frequency_response([0.0])[0] - 1.0) < 1e-12
-    disc = DiscretePlant.from_continuous(plant, rate_hz=RATE)
+    disc = discretise(plant, rate_hz=RATE)
     num, den = disc.transfer_function()
     assert abs(num.sum() / den.sum() - 1.0) < 1e-9
     expected = np.sort_complex(np.exp(np.asarray(plant.poles) / RATE))
@@ -42,9 +40,7 @@ def test_step_equals_continuous_response_under_zero_order_hold(plant):
     """Exact ZOH: for a piecewise-constant input, samples equal the continuous response."""
     rng = np.random.default_rng(3)
     u = np.repeat(rng.standard_normal(40), 16) * 1e-3  # held over 16 steps each
-    sim = ActuatorSimulator(
-        plant=DiscretePlant.from_continuous(plant, rate_hz=RATE), specimen=Specimen()
-    )
+    sim = ActuatorSimulator(plant=discretise(plant, rate_hz=RATE), specimen=Specimen())
     measured = sim.run(u)
     cont = StateSpace(*_tf_to_ss(plant))
     t = np.arange(u.size + 1) / RATE
@@ -56,14 +52,12 @@ def test_step_equals_continuous_response_under_zero_order_hold(plant):
 def _tf_to_ss(plant: ContinuousPlant):
     from scipy.signal import tf2ss
 
-    return tf2ss([plant.k_gain], plant.denominator())
+    return tf2ss(plant.num, plant.den)
 
 
 def test_restoring_force_is_k_x_plus_c_v_plus_m_a():
     specimen = Specimen(mass_kg=580.0, stiffness_n_per_m=1.403e6, damping_n_s_per_m=2000.0)
-    sim = ActuatorSimulator(
-        plant=DiscretePlant.from_continuous(MODEL_1, rate_hz=RATE), specimen=specimen
-    )
+    sim = ActuatorSimulator(plant=discretise(MODEL_1, rate_hz=RATE), specimen=specimen)
     t = np.arange(4096) / RATE
     u = 0.005 * np.sin(2 * np.pi * 2.0 * t)
     m = sim.run(u)
@@ -85,7 +79,7 @@ def test_restoring_force_is_k_x_plus_c_v_plus_m_a():
 
 
 def test_step_by_step_equals_lfilter_of_its_transfer_function():
-    disc = DiscretePlant.from_continuous(MODEL_2, rate_hz=RATE)
+    disc = discretise(MODEL_2, rate_hz=RATE)
     u = np.random.default_rng(0).standard_normal(3000) * 1e-3
     m = ActuatorSimulator(plant=disc, specimen=Specimen()).run(u)
     num, den = disc.transfer_function()
@@ -93,15 +87,15 @@ def test_step_by_step_equals_lfilter_of_its_transfer_function():
 
 
 def test_direct_term_b1_is_nonzero_like_the_papers_arx_model():
-    num, _ = DiscretePlant.from_continuous(MODEL_1, rate_hz=RATE).transfer_function()
+    num, _ = discretise(MODEL_1, rate_hz=RATE).transfer_function()
     assert num[0] > 0  # measured x_k responds to u_k within the step
 
 
 def test_bad_plants_and_parameters_are_refused():
-    with pytest.raises(PlantError, match='negative real part'):
-        ContinuousPlant(name='x', poles=(1.0, -2.0))
+    with pytest.raises(PlantError, match='unstable'):
+        ContinuousPlant.all_pole('x', (1.0, -2.0))
     with pytest.raises(PlantError, match='conjugate'):
-        ContinuousPlant(name='x', poles=(-1.0 + 2j, -3.0))
+        ContinuousPlant.all_pole('x', (-1.0 + 2j, -3.0))
     with pytest.raises(PlantError, match='specimen.mass_kg'):
         Specimen(mass_kg=-1.0)
     with pytest.raises(ParameterError, match='plant: must be one of'):

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from scipy.signal import lfilter
 
-from rths_actuator_sim.core import MODEL_1, DiscretePlant
+from rths_actuator_sim.plants import MODEL_1, discretise
 from rths_compensator.compensators import (
     Compensator,
     CompensatorError,
@@ -89,7 +89,7 @@ def test_relative_rms_error_eq18():
 
 
 def test_h1_estimate_recovers_the_model_delay():
-    disc = DiscretePlant.from_continuous(MODEL_1, rate_hz=RATE)
+    disc = discretise(MODEL_1, rate_hz=RATE)
     num, den = disc.transfer_function()
     x = np.random.default_rng(5).standard_normal(20 * 1024)
     y = lfilter(num, den, x)

@@ -19,7 +19,7 @@ import pytest
 import yaml
 from conftest import run_rths, write_experiment
 
-from rths_actuator_sim.core import MODEL_1
+from rths_actuator_sim.plants import MODEL_1
 from rths_compensator.compensators import Compensator
 from rths_compensator.metrics import mean_delay
 from rths_msgs_py.contract import LOOP_TOPICS, TOPIC_TYPES
@@ -240,6 +240,31 @@ def test_ctrl_c_stops_every_process_and_closes_the_bag(tmp_path):
     analysis = json.loads((out / 'analysis.json').read_text())
     assert analysis['outcome'] == 'interrupted'
     assert analysis['segments'][0]['lost_steps'] == 0
+    assert_no_process_left(out)
+
+
+def test_interlock_trip_ends_the_test_and_keeps_the_data(tmp_path):
+    """A stroke limit below the signal's peak trips the actuator; the run ends, data kept."""
+    config = write_experiment(
+        tmp_path / 'trip.yaml', duration_s=4.0, actuator_sim={'limits.stroke_m': 0.004}
+    )
+    out = tmp_path / 'out'
+    proc = run_rths('run', config, '--out', out, env=isolated_env(), timeout=300)
+    assert proc.returncode == 1
+    analysis = json.loads((out / 'analysis.json').read_text())
+    assert analysis['outcome'].startswith('aborted: interlock of actuator_sim at step')
+    assert 'beyond the stroke +-0.004 m' in analysis['outcome']
+    exp = load_experiment(config)
+    ref = run_tracking(
+        exp.signal.desired,
+        compensator=Compensator(exp.compensator),
+        actuator=exp.actuator,
+        rate_hz=exp.rate_hz,
+    )
+    assert ref.trip is not None
+    assert analysis['steps_run'] == ref.trip.step  # the same step as in one process
+    recorded = loop_arrays(read_run(out / 'bag'))
+    np.testing.assert_allclose(recorded['displacement'], ref.displacement, rtol=0, atol=1e-15)
     assert_no_process_left(out)
 
 

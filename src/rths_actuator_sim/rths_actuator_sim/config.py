@@ -3,14 +3,11 @@
 from __future__ import annotations
 
 from collections.abc import Mapping
+from pathlib import Path
 from typing import Any
 
-from rths_actuator_sim.core import (
-    BUILTIN_PLANTS,
-    ActuatorSimulator,
-    DiscretePlant,
-    Specimen,
-)
+from rths_actuator_sim.core import ActuatorLimits, ActuatorSimulator, SensorNoise, Specimen
+from rths_actuator_sim.plants import BUILTIN_PLANTS, DiscretePlant, discretise, load_plant_file
 from rths_msgs_py.params import EXPECTED_RECORDERS, LOOP_RATE, ParameterSpec, resolve
 
 PARAMETERS: tuple[ParameterSpec, ...] = (
@@ -19,9 +16,23 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
     ParameterSpec(
         name='plant',
         default='model1',
-        description='Plant model: a built-in model of the paper (Table 3).',
+        description='model1 or model2 (Table 3), or file: the plant in plant_file.',
         read_only=True,
-        choices=tuple(BUILTIN_PLANTS),
+        choices=(*BUILTIN_PLANTS, 'file'),
+    ),
+    ParameterSpec(
+        name='plant_file',
+        default='',
+        description='YAML plant file (tf, zpk, ss or arx) when plant is file.',
+        read_only=True,
+    ),
+    ParameterSpec(
+        name='delay_s',
+        default=0.0,
+        description='Transport delay added in front of a built-in model (s).',
+        read_only=True,
+        min_value=0.0,
+        max_value=1.0,
     ),
     ParameterSpec(
         name='specimen.mass_kg',
@@ -44,10 +55,66 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
         read_only=True,
         min_value=0.0,
     ),
+    ParameterSpec(
+        name='noise.displacement_std_m',
+        default=0.0,
+        description='Standard deviation of the displacement sensor noise (m).',
+        min_value=0.0,
+        read_only=True,
+    ),
+    ParameterSpec(
+        name='noise.force_std_n',
+        default=0.0,
+        description='Standard deviation of the force sensor noise (N).',
+        min_value=0.0,
+        read_only=True,
+    ),
+    ParameterSpec(
+        name='noise.seed',
+        default=0,
+        description='Seed of the sensor noise.',
+        min_value=0,
+        read_only=True,
+    ),
+    ParameterSpec(
+        name='limits.stroke_m',
+        default=0.254,
+        description='Stroke limit, +- (m).',
+        min_value=0.0,
+        read_only=True,
+    ),
+    ParameterSpec(
+        name='limits.force_n',
+        default=489e3,
+        description='Force capacity (N).',
+        min_value=0.0,
+        read_only=True,
+    ),
 )
 
 
-def build_simulator(given: Mapping[str, Any]) -> ActuatorSimulator:
+def build_plant(values: Mapping[str, Any], *, base_dir: Path | None = None) -> DiscretePlant:
+    """The plant the (resolved) parameter values describe, at the loop rate."""
+    rate = float(values['loop_rate_hz'])
+    if values['plant'] == 'file':
+        raw = str(values['plant_file'])
+        if not raw:
+            msg = 'plant_file: required when plant is file'
+            raise ValueError(msg)
+        path = Path(raw)
+        if not path.is_absolute() and base_dir is not None:
+            path = base_dir / path
+        plant = load_plant_file(path, rate_hz=rate)
+        if float(values['delay_s']):
+            msg = 'delay_s: give the delay of a plant file inside the file'
+            raise ValueError(msg)
+        return plant
+    return discretise(
+        BUILTIN_PLANTS[str(values['plant'])], rate_hz=rate, delay_s=float(values['delay_s'])
+    )
+
+
+def build_simulator(given: Mapping[str, Any], *, base_dir: Path | None = None) -> ActuatorSimulator:
     """Build the simulator from parameter values (defaults filled in).
 
     Raises:
@@ -56,12 +123,19 @@ def build_simulator(given: Mapping[str, Any]) -> ActuatorSimulator:
 
     """
     values = resolve(PARAMETERS, given)
-    plant = DiscretePlant.from_continuous(
-        BUILTIN_PLANTS[str(values['plant'])], rate_hz=float(values['loop_rate_hz'])
+    return ActuatorSimulator(
+        plant=build_plant(values, base_dir=base_dir),
+        specimen=Specimen(
+            mass_kg=float(values['specimen.mass_kg']),
+            stiffness_n_per_m=float(values['specimen.stiffness_n_per_m']),
+            damping_n_s_per_m=float(values['specimen.damping_n_s_per_m']),
+        ),
+        limits=ActuatorLimits(
+            stroke_m=float(values['limits.stroke_m']), force_n=float(values['limits.force_n'])
+        ),
+        noise=SensorNoise(
+            displacement_std_m=float(values['noise.displacement_std_m']),
+            force_std_n=float(values['noise.force_std_n']),
+            seed=int(values['noise.seed']),
+        ),
     )
-    specimen = Specimen(
-        mass_kg=float(values['specimen.mass_kg']),
-        stiffness_n_per_m=float(values['specimen.stiffness_n_per_m']),
-        damping_n_s_per_m=float(values['specimen.damping_n_s_per_m']),
-    )
-    return ActuatorSimulator(plant=plant, specimen=specimen)

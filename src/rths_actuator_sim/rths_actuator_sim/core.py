@@ -1,105 +1,36 @@
-"""Simulated actuator and specimen: the plant from command to measured displacement and force.
+"""The simulated actuator: plant, specimen, sensors and interlocks, one loop step at a time.
 
-The plant is the actuator coupled to the specimen, as identified in the paper's Section 4: a
-continuous all-pole transfer function (Eq. 1)
+:class:`ActuatorSimulator` holds the command ``u_k`` for one interval through the plant of
+:mod:`rths_actuator_sim.plants` and measures at the end: displacement, velocity and the
+specimen's restoring force ``f = k x + c v + m a`` (the paper's 580 kg / 1403 kN/m spring-mass
+test bed by default), with optional seeded sensor noise on displacement and force.
 
-    T(s) = K / prod_i (s - p_i),
-
-from the command to the measured displacement. The built-in models are the paper's Table 3.
-Their gain here is ``K = prod_i (-p_i)``, which gives T(0) = 1 exactly (unit DC gain): the
-gains printed in Table 3 (1.155e6 and 3.834e8) are rounded and give DC gains of 1.042 and
-1.022 (see :func:`table3_dc_gain`).
-
-The plant is discretised exactly by zero-order hold at the loop rate. One step of
-:meth:`ActuatorSimulator.step` holds the command ``u_k`` over one sample interval and returns
-the state at the end of it: the measured displacement ``x_k``, velocity and acceleration, and
-the specimen's restoring force ``f_k = k x + c v + m a`` (mass, damping and stiffness of the
-spring-mass specimen). So the discrete plant from ``u_k`` to ``x_k`` has a direct term, as the
-paper's ARX model (Eq. 4, term ``b1 u(t)``), and the loop adds no step of latency.
+Interlocks (the paper's actuator: stroke +-0.254 m, capacity 489 kN): a command or a state
+beyond a limit, or not finite, trips the actuator. From then on it holds its last safe
+position and reports the :class:`Trip` (step and reason) instead of advancing.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from math import prod
 
 import numpy as np
 import numpy.typing as npt
-from scipy.signal import cont2discrete, ss2tf
+
+from rths_actuator_sim.plants import DiscretePlant, PlantError
 
 FloatArray = npt.NDArray[np.float64]
 
-
-class PlantError(ValueError):
-    """A plant or specimen is not usable (unstable, non-finite, wrong shape)."""
-
-
-@dataclass(frozen=True, kw_only=True)
-class ContinuousPlant:
-    """An all-pole continuous plant ``K / prod(s - p_i)`` (Eq. 1).
-
-    Attributes:
-        name: Label used in reports.
-        poles: Poles in rad/s; complex poles come in conjugate pairs.
-        gain: ``K``; ``None`` gives unit DC gain, ``K = prod(-p_i)``.
-
-    """
-
-    name: str
-    poles: tuple[complex, ...]
-    gain: float | None = None
-
-    def __post_init__(self) -> None:
-        poles = np.asarray(self.poles, dtype=complex)
-        if poles.size == 0 or not np.all(np.isfinite(poles)):
-            msg = f'plant {self.name!r}: poles must be a non-empty list of finite numbers'
-            raise PlantError(msg)
-        if np.any(poles.real >= 0):
-            msg = f'plant {self.name!r}: every pole needs a negative real part, got {self.poles}'
-            raise PlantError(msg)
-        if not np.allclose(np.sort_complex(poles), np.sort_complex(poles.conj())):
-            msg = f'plant {self.name!r}: complex poles must come in conjugate pairs'
-            raise PlantError(msg)
-
-    @property
-    def order(self) -> int:
-        """Number of poles ``k``."""
-        return len(self.poles)
-
-    @property
-    def k_gain(self) -> float:
-        """The gain ``K`` in use."""
-        if self.gain is not None:
-            return float(self.gain)
-        return float(np.real(prod(-complex(p) for p in self.poles)))
-
-    def denominator(self) -> FloatArray:
-        """Coefficients of ``prod(s - p_i)``, highest power first."""
-        return np.real(np.poly(np.asarray(self.poles, dtype=complex)))
-
-    def frequency_response(self, freqs_hz: npt.ArrayLike) -> npt.NDArray[np.complex128]:
-        """``T(j 2 pi f)`` at the given frequencies."""
-        s = 2j * np.pi * np.asarray(freqs_hz, dtype=float)
-        return self.k_gain / np.polyval(self.denominator(), s)
-
-
-MODEL_1 = ContinuousPlant(name='model1', poles=(-128.06, -32.08 + 87.34j, -32.08 - 87.34j))
-"""The paper's Model #1 (Table 3, 3 poles), with unit DC gain."""
-
-MODEL_2 = ContinuousPlant(
-    name='model2',
-    poles=(-119.39 + 186.34j, -119.39 - 186.34j, -37.77 + 78.93j, -37.77 - 78.93j),
-)
-"""The paper's Model #2 (Table 3, 4 poles), with unit DC gain."""
-
-BUILTIN_PLANTS: dict[str, ContinuousPlant] = {MODEL_1.name: MODEL_1, MODEL_2.name: MODEL_2}
-TABLE3_GAINS: dict[str, float] = {'model1': 1.155e6, 'model2': 3.834e8}
-
-
-def table3_dc_gain(name: str) -> float:
-    """DC gain the rounded Table 3 gain would give, ``K_table / prod(-p_i)``."""
-    plant = BUILTIN_PLANTS[name]
-    return TABLE3_GAINS[name] / plant.k_gain
+__all__ = [
+    'ActuatorLimits',
+    'ActuatorSimulator',
+    'Measurement',
+    'MeasurementSeries',
+    'PlantError',
+    'SensorNoise',
+    'Specimen',
+    'Trip',
+]
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -121,7 +52,7 @@ class Specimen:
         for name in ('mass_kg', 'stiffness_n_per_m', 'damping_n_s_per_m'):
             value = getattr(self, name)
             if not np.isfinite(value) or value < 0:
-                msg = f'specimen.{name} must be finite and >= 0, got {value!r}'
+                msg = f'specimen.{name}: must be finite and >= 0, got {value!r}'
                 raise PlantError(msg)
 
     @property
@@ -139,98 +70,42 @@ class Specimen:
 
 
 @dataclass(frozen=True, kw_only=True)
-class DiscretePlant:
-    """The plant discretised at the loop rate, with displacement, velocity and acceleration.
+class ActuatorLimits:
+    """Interlock limits (the paper's actuator: +-10 in stroke, 110 kip capacity)."""
 
-    ``x[k+1] = A x[k] + B u[k]``; outputs ``y = C x[k+1]`` (rows: displacement, velocity,
-    acceleration), i.e. the state at the end of the interval over which ``u[k]`` is held.
+    stroke_m: float = 0.254
+    force_n: float = 489e3
 
-    Attributes:
-        name: Label.
-        rate_hz: Loop rate.
-        a: State matrix, shape ``(n, n)``.
-        b: Input vector, shape ``(n,)``.
-        c: Output matrix, shape ``(3, n)``.
-        d: Direct term of each output, shape ``(3,)``.
+    def __post_init__(self) -> None:
+        for name in ('stroke_m', 'force_n'):
+            value = getattr(self, name)
+            if not np.isfinite(value) or value <= 0:
+                msg = f'limits.{name}: must be positive, got {value!r}'
+                raise PlantError(msg)
 
-    """
 
-    name: str
-    rate_hz: float
-    a: FloatArray = field(repr=False)
-    b: FloatArray = field(repr=False)
-    c: FloatArray = field(repr=False)
-    d: FloatArray = field(repr=False)
+@dataclass(frozen=True, kw_only=True)
+class SensorNoise:
+    """Gaussian sensor noise added to the published measurements (not to the plant's state)."""
 
-    @classmethod
-    def from_continuous(cls, plant: ContinuousPlant, *, rate_hz: float) -> DiscretePlant:
-        """Discretise exactly (zero-order hold) at ``rate_hz``.
+    displacement_std_m: float = 0.0
+    force_std_n: float = 0.0
+    seed: int = 0
 
-        The continuous realisation has the derivatives of the displacement as states, scaled
-        by a characteristic frequency ``w`` (geometric mean of |p_i|) so that the matrices are
-        well conditioned: ``z_i = y^(i) / w^i``.
-        """
-        if not np.isfinite(rate_hz) or rate_hz <= 0:
-            msg = f'loop rate must be positive, got {rate_hz!r}'
-            raise PlantError(msg)
-        n = plant.order
-        den = plant.denominator()  # s^n + den[1] s^(n-1) + ... + den[n]
-        w = float(np.exp(np.mean(np.log(np.abs(np.asarray(plant.poles))))))
-        a_c = np.zeros((n, n))
-        a_c[: n - 1, 1:] = np.eye(n - 1) * w
-        # z_{n-1}' = y^(n) / w^(n-1) = (-sum_j den[n-j] w^j z_j + K u) / w^(n-1)
-        a_c[n - 1, :] = [-den[n - j] * w**j / w ** (n - 1) for j in range(n)]
-        b_c = np.zeros((n, 1))
-        b_c[n - 1, 0] = plant.k_gain / w ** (n - 1)
-        c_c = np.zeros((3, n))
-        d_c = np.zeros((3, 1))
-        for order in range(3):
-            if order < n:
-                c_c[order, order] = w**order
-            else:  # derivative n of an n-pole plant: y^(n) = w^(n) z_{n-1}' with a direct term
-                c_c[order, :] = a_c[n - 1, :] * w ** (n - 1)
-                d_c[order, 0] = plant.k_gain
-        a_d, b_d, _, _, _ = cont2discrete((a_c, b_c, c_c, d_c), 1.0 / rate_hz, method='zoh')
-        # Outputs are taken at the end of the hold: y = C (A_d x + B_d u) + D u.
-        return cls(
-            name=plant.name,
-            rate_hz=float(rate_hz),
-            a=np.asarray(a_d, dtype=float),
-            b=np.asarray(b_d, dtype=float).reshape(-1),
-            c=c_c,
-            d=d_c.reshape(-1),
-        )
+    def __post_init__(self) -> None:
+        for name in ('displacement_std_m', 'force_std_n'):
+            value = getattr(self, name)
+            if not np.isfinite(value) or value < 0:
+                msg = f'noise.{name}: must be >= 0, got {value!r}'
+                raise PlantError(msg)
 
-    @property
-    def order(self) -> int:
-        """Number of states."""
-        return int(self.a.shape[0])
 
-    def transfer_function(self) -> tuple[FloatArray, FloatArray]:
-        """Command-to-displacement transfer function ``(num, den)`` in powers of ``z^-1``.
+@dataclass(frozen=True, kw_only=True)
+class Trip:
+    """An interlock trip: the step it happened at and why."""
 
-        With ``y_k = C x_{k+1} + D u_k`` the plant is the standard state-space model
-        ``(A, B, C A, C B + D)``; numerator and denominator have the same degree, so their
-        coefficient lists read equally in powers of ``z`` or of ``z^-1``.
-        """
-        c = self.c[:1]
-        num, den = ss2tf(
-            self.a,
-            self.b.reshape(-1, 1),
-            c @ self.a,
-            c @ self.b.reshape(-1, 1) + self.d[:1].reshape(1, 1),
-        )
-        num = np.asarray(num[0], dtype=float)
-        # The ZOH numerator has degree n - 1 in z^-1; drop the round-off left in the last term.
-        while num.size > 1 and abs(num[-1]) <= 1e-12 * np.max(np.abs(num)):
-            num = num[:-1]
-        return num, np.asarray(den, dtype=float)
-
-    def frequency_response(self, freqs_hz: npt.ArrayLike) -> npt.NDArray[np.complex128]:
-        """Discrete frequency response from command to displacement at ``freqs_hz``."""
-        num, den = self.transfer_function()
-        zinv = np.exp(-2j * np.pi * np.asarray(freqs_hz, dtype=float) / self.rate_hz)
-        return np.polyval(num[::-1], zinv) / np.polyval(den[::-1], zinv)
+    step: int
+    reason: str
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -244,44 +119,140 @@ class Measurement:
 
 @dataclass(frozen=True, kw_only=True)
 class MeasurementSeries:
-    """Measurements of a whole run as arrays."""
+    """Measurements of a whole run as arrays (up to a trip, if one happened)."""
 
     displacement: FloatArray
     velocity: FloatArray
     force: FloatArray
+    trip: Trip | None = None
+
+
+@dataclass
+class _State:
+    x: FloatArray
+    delay_line: list[float]
+    last: Measurement
+    prev_displacement: float = 0.0
+    prev_velocity: float = 0.0
+    step: int = 0
+    trip: Trip | None = None
+    rng: np.random.Generator = field(default_factory=np.random.default_rng)
 
 
 class ActuatorSimulator:
     """The actuator-specimen plant advanced one loop step at a time.
 
     Args:
-        plant: The discretised plant.
+        plant: The plant at the loop rate.
         specimen: The specimen whose restoring force is measured.
+        limits: Interlock limits.
+        noise: Sensor noise.
 
     """
 
-    def __init__(self, *, plant: DiscretePlant, specimen: Specimen) -> None:
+    def __init__(
+        self,
+        *,
+        plant: DiscretePlant,
+        specimen: Specimen,
+        limits: ActuatorLimits | None = None,
+        noise: SensorNoise | None = None,
+    ) -> None:
         self.plant = plant
         self.specimen = specimen
-        self._state = np.zeros(plant.order)
+        self.limits = limits or ActuatorLimits()
+        self.noise = noise or SensorNoise()
+        self._dt = 1.0 / plant.rate_hz
+        self.reset()
 
     def reset(self) -> None:
-        """Return to rest (zero state)."""
-        self._state = np.zeros(self.plant.order)
+        """Return to rest (zero state, no trip, noise generator re-seeded)."""
+        self._s = _State(
+            x=np.zeros(self.plant.order),
+            delay_line=[0.0] * self.plant.delay_steps,
+            last=Measurement(displacement=0.0, velocity=0.0, force=0.0),
+            rng=np.random.default_rng(self.noise.seed),
+        )
 
-    def step(self, command: float) -> Measurement:
-        """Hold ``command`` (m) over one interval and measure at its end."""
+    @property
+    def trip(self) -> Trip | None:
+        """The trip, once the interlock has tripped."""
+        return self._s.trip
+
+    def _trip(self, reason: str) -> None:
+        s = self._s
+        s.trip = Trip(step=s.step, reason=reason)
+        held = s.last.displacement  # hold the last safe position
+        s.last = Measurement(
+            displacement=held, velocity=0.0, force=self.specimen.stiffness_n_per_m * held
+        )
+
+    def _fault(self, disp: float, force: float, x_next: FloatArray) -> str:
+        """Why this step trips the interlock ('' when it does not)."""
+        stroke, capacity = self.limits.stroke_m, self.limits.force_n
+        if not (np.isfinite(disp) and np.isfinite(force) and np.all(np.isfinite(x_next))):
+            return 'the plant state is not finite'
+        if abs(disp) > stroke:
+            return f'displacement {disp:.4g} m beyond the stroke +-{stroke:g} m'
+        if abs(force) > capacity:
+            return f'force {force:.4g} N beyond the capacity {capacity:g} N'
+        return ''
+
+    def step(self, command: float) -> Measurement | Trip:
+        """Hold ``command`` (m) over one interval and measure at its end.
+
+        Returns:
+            The measurement, or the :class:`Trip` when the interlock trips now or has tripped.
+
+        """
+        s = self._s
+        if s.trip is not None:
+            return s.trip
+        if not np.isfinite(command) or abs(command) > self.limits.stroke_m:
+            self._trip(f'command {command!r} m beyond the stroke +-{self.limits.stroke_m:g} m')
+            return s.trip  # type: ignore[return-value]
         plant = self.plant
-        self._state = plant.a @ self._state + plant.b * command
-        x, v, acc = plant.c @ self._state + plant.d * command
-        force = self.specimen.restoring_force(float(x), float(v), float(acc))
-        return Measurement(displacement=float(x), velocity=float(v), force=force)
+        if s.delay_line:
+            s.delay_line.append(command)
+            v = s.delay_line.pop(0)
+        else:
+            v = command
+        y = plant.c @ s.x + plant.d * v
+        x_next = plant.a @ s.x + plant.b * v
+        disp = float(y[0])
+        if plant.exact_derivatives:
+            vel, acc = float(y[1]), float(y[2])
+        else:  # backward differences
+            vel = (disp - s.prev_displacement) / self._dt
+            acc = (vel - s.prev_velocity) / self._dt
+        force = self.specimen.restoring_force(disp, vel, acc)
+        reason = self._fault(disp, force, x_next)
+        if reason:
+            self._trip(reason)
+            return s.trip  # type: ignore[return-value]
+        s.x = x_next
+        s.prev_displacement, s.prev_velocity = disp, vel
+        s.step += 1
+        s.last = Measurement(displacement=disp, velocity=vel, force=force)
+        noise = self.noise
+        if noise.displacement_std_m or noise.force_std_n:
+            e = s.rng.standard_normal(2)
+            return Measurement(
+                displacement=disp + noise.displacement_std_m * float(e[0]),
+                velocity=vel,
+                force=force + noise.force_std_n * float(e[1]),
+            )
+        return s.last
 
     def run(self, commands: npt.ArrayLike) -> MeasurementSeries:
-        """Apply a whole command history with :meth:`step` (the same arithmetic as the node)."""
+        """Apply a command history with :meth:`step` (the node's arithmetic), up to a trip."""
         cmds = np.asarray(commands, dtype=float).reshape(-1)
         out = np.empty((3, cmds.size))
         for k, u in enumerate(cmds):
             m = self.step(float(u))
+            if isinstance(m, Trip):
+                return MeasurementSeries(
+                    displacement=out[0, :k], velocity=out[1, :k], force=out[2, :k], trip=m
+                )
             out[:, k] = (m.displacement, m.velocity, m.force)
         return MeasurementSeries(displacement=out[0], velocity=out[1], force=out[2])

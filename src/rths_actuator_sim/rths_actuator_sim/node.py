@@ -11,16 +11,26 @@ import sys
 
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
+from std_msgs.msg import String
 
 from rths_actuator_sim.config import PARAMETERS, build_simulator
-from rths_msgs_py.contract import TOPIC_COMMAND, TOPIC_MEASURED, ContractError, LoopSample
+from rths_actuator_sim.core import Trip
+from rths_msgs_py.contract import (
+    TOPIC_COMMAND,
+    TOPIC_INTERLOCK,
+    TOPIC_MEASURED,
+    ContractError,
+    LoopSample,
+)
 from rths_msgs_py.ros import (
+    LATCHED_QOS,
     LOOP_QOS,
     ReadinessAnnouncer,
     declare_parameters,
     from_joint_state,
     run_node,
     to_joint_state,
+    to_status,
 )
 
 
@@ -34,6 +44,8 @@ class ActuatorSimNode(Node):
         self._simulator = build_simulator(values)
         self._next_step = 0
         self._publisher = self.create_publisher(JointState, TOPIC_MEASURED, LOOP_QOS)
+        self._interlock_publisher = self.create_publisher(String, TOPIC_INTERLOCK, LATCHED_QOS)
+        self._trip_announced = False
         self._subscription = self.create_subscription(
             JointState, TOPIC_COMMAND, self._on_command, LOOP_QOS
         )
@@ -45,8 +57,9 @@ class ActuatorSimNode(Node):
         )
         plant = self._simulator.plant
         self.get_logger().info(
-            f'plant {plant.name} ({plant.order} states) at {self._rate_hz:g} Hz, '
-            f'specimen {self._simulator.specimen}'
+            f'plant {plant.name} ({plant.order} states, delay {plant.delay_steps} steps) at '
+            f'{self._rate_hz:g} Hz, specimen {self._simulator.specimen}, '
+            f'limits {self._simulator.limits}, noise {self._simulator.noise}'
         )
 
     def _on_command(self, msg: JointState) -> None:
@@ -64,6 +77,14 @@ class ActuatorSimNode(Node):
             )
         self._next_step = sample.step + 1
         m = self._simulator.step(sample.position)
+        if isinstance(m, Trip):
+            if not self._trip_announced:
+                self._trip_announced = True
+                self.get_logger().error(f'interlock tripped at step {m.step}: {m.reason}')
+                self._interlock_publisher.publish(
+                    to_status({'node': self.get_name(), 'step': m.step, 'reason': m.reason})
+                )
+            return
         self._publisher.publish(
             to_joint_state(
                 LoopSample(

@@ -34,6 +34,8 @@ Status topics (``std_msgs/msg/String`` holding one JSON object, latched):
   band of the input).
 * ``/rths/run_state``: ``{"state": "running" | "finished" | "aborted", "step": k, "reason": ...}``.
 * ``/rths/compensator/state``: ``{"type": ..., "step": k, ...}``, the active compensator.
+* ``/rths/interlock``: ``{"node": ..., "step": k, "reason": ...}`` when an interlock trips;
+  the substructure ends the test.
 * ``/rths/node_state``: ``{"node": name, "ready": true}`` once a node's publishers and
   subscriptions have matched every peer they expect (the recorders included), so that the
   substructure starts step 0 only when no reader can miss it.
@@ -56,9 +58,16 @@ TOPIC_RUN_INFO = '/rths/run_info'
 TOPIC_RUN_STATE = '/rths/run_state'
 TOPIC_COMPENSATOR_STATE = '/rths/compensator/state'
 TOPIC_NODE_STATE = '/rths/node_state'
+TOPIC_INTERLOCK = '/rths/interlock'
 
 LOOP_TOPICS = (TOPIC_DESIRED, TOPIC_COMMAND, TOPIC_MEASURED)
-STATUS_TOPICS = (TOPIC_RUN_INFO, TOPIC_RUN_STATE, TOPIC_COMPENSATOR_STATE, TOPIC_NODE_STATE)
+STATUS_TOPICS = (
+    TOPIC_INTERLOCK,
+    TOPIC_RUN_INFO,
+    TOPIC_RUN_STATE,
+    TOPIC_COMPENSATOR_STATE,
+    TOPIC_NODE_STATE,
+)
 
 JOINT_STATE_TYPE = 'sensor_msgs/msg/JointState'
 STRING_TYPE = 'std_msgs/msg/String'

@@ -37,6 +37,11 @@ NODE_PARAMETERS: dict[str, tuple[ParameterSpec, ...]] = {
 }
 WILDCARD = '/**'
 T = TypeVar('T')
+PATH_PARAMETERS: dict[str, tuple[str, ...]] = {
+    'substructure': ('signal.csv_file',),
+    'actuator_sim': ('plant_file',),
+}
+"""File parameters; relative paths are taken from the experiment file's folder."""
 LAUNCHER_SET = {
     'recorder': ('output',),
     'substructure': ('expected_recorders',),
@@ -63,6 +68,16 @@ class Experiment:
     def rate_hz(self) -> float:
         """The loop rate."""
         return self.signal.rate_hz
+
+    def path_overrides(self) -> dict[str, dict[str, str]]:
+        """File parameters as absolute paths, for nodes started in another folder."""
+        out: dict[str, dict[str, str]] = {}
+        for node, names in PATH_PARAMETERS.items():
+            for name in names:
+                raw = str(self.parameters[node].get(name, ''))
+                if raw and not Path(raw).is_absolute():
+                    out.setdefault(node, {})[name] = str((self.path.parent / raw).resolve())
+        return out
 
 
 def _flatten(prefix: str, tree: Mapping[str, Any], out: dict[str, Any]) -> None:
@@ -148,7 +163,9 @@ def load_experiment(path: Path) -> Experiment:
     compensator = _checked(
         path, 'compensator', lambda: design_from_parameters(checked['compensator'])
     )
-    actuator = _checked(path, 'actuator_sim', lambda: build_simulator(checked['actuator_sim']))
+    actuator = _checked(
+        path, 'actuator_sim', lambda: build_simulator(checked['actuator_sim'], base_dir=base)
+    )
     return Experiment(
         path=path,
         parameters=checked,

@@ -162,6 +162,8 @@ def run_experiment(
         'compensator': {'expected_recorders': 1},
         'actuator_sim': {'expected_recorders': 1},
     }
+    for node, values in experiment.path_overrides().items():
+        overrides.setdefault(node, {}).update(values)
     fault = ''
     code: int | None = None
     try:

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
-from rths_actuator_sim.core import ActuatorSimulator
+from rths_actuator_sim.core import ActuatorSimulator, Trip
 from rths_compensator.compensators import Compensator
 
 FloatArray = npt.NDArray[np.float64]
@@ -28,6 +28,7 @@ class LoopRecord:
     displacement: FloatArray
     velocity: FloatArray
     force: FloatArray
+    trip: Trip | None = None
 
     @property
     def steps(self) -> int:
@@ -42,18 +43,27 @@ def run_tracking(
     actuator: ActuatorSimulator,
     rate_hz: float,
 ) -> LoopRecord:
-    """Run an actuator-tracking test step by step in this process."""
+    """Run an actuator-tracking test step by step in this process, up to an interlock trip.
+
+    A trip at step k ends the run as in the node graph: steps ``0..k-1`` are kept.
+    """
     d = np.asarray(desired, dtype=float).reshape(-1)
     out = np.empty((4, d.size))
+    trip = None
+    steps = d.size
     for k, x_d in enumerate(d):
         u = compensator.step(float(x_d))
         m = actuator.step(u)
+        if isinstance(m, Trip):
+            trip, steps = m, k
+            break
         out[:, k] = (u, m.displacement, m.velocity, m.force)
     return LoopRecord(
         rate_hz=rate_hz,
-        desired=d,
-        command=out[0],
-        displacement=out[1],
-        velocity=out[2],
-        force=out[3],
+        desired=d[:steps],
+        command=out[0, :steps],
+        displacement=out[1, :steps],
+        velocity=out[2, :steps],
+        force=out[3, :steps],
+        trip=trip,
     )

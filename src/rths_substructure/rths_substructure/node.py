@@ -23,6 +23,7 @@ from std_msgs.msg import String
 
 from rths_msgs_py.contract import (
     TOPIC_DESIRED,
+    TOPIC_INTERLOCK,
     TOPIC_MEASURED,
     TOPIC_NODE_STATE,
     TOPIC_RUN_INFO,
@@ -73,6 +74,9 @@ class SubstructureNode(Node):
         self._node_state_sub = self.create_subscription(
             String, TOPIC_NODE_STATE, self._on_node_state, LATCHED_QOS
         )
+        self._interlock_sub = self.create_subscription(
+            String, TOPIC_INTERLOCK, self._on_interlock, LATCHED_QOS
+        )
         self._timer = self.create_timer(0.02, self._on_timer)
         self.get_logger().info(
             f'{self._plan.steps} steps at {self._rate_hz:g} Hz '
@@ -98,6 +102,16 @@ class SubstructureNode(Node):
             return
         if state.get('ready'):
             self._ready_nodes.add(str(state.get('node')))
+
+    def _on_interlock(self, msg: String) -> None:
+        try:
+            trip = from_status(msg)
+        except ContractError as err:
+            trip = {'reason': f'unreadable interlock message ({err})'}
+        self._abort(
+            f'interlock of {trip.get("node", "?")} at step {trip.get("step", "?")}: '
+            f'{trip.get("reason", "")}'
+        )
 
     def _peers_ready(self) -> bool:
         recorders_ready = sum(1 for n in self._ready_nodes if n.startswith('recorder'))

@@ -1,0 +1,479 @@
+"""Plant models: from the actuator's command to its measured displacement.
+
+The plant is the actuator coupled to the specimen (the paper's Section 4). Built in are the
+paper's continuous models of Table 3 in the form of Eq. 1,
+
+    T(s) = K / prod_i (s - p_i),
+
+with ``K = prod_i (-p_i)``, which gives T(0) = 1 exactly (unit DC gain). The gains printed in
+Table 3 (1.155e6 and 3.834e8) are rounded: they would give DC gains of 1.042 and 1.022
+(:func:`table3_dc_gain`).
+
+A user plant comes from a YAML file (:func:`load_plant_file`): a continuous transfer function
+(``num``/``den``), zeros-poles-gain, a continuous state-space model, or a discrete ARX model
+(``a``, ``b``, ``fs``) of Eq. 4; each with an optional pure transport delay (``delay_s`` or
+``delay_steps``).
+
+Every plant becomes a :class:`DiscretePlant` at the loop rate. Continuous plants are
+discretised exactly by zero-order hold, a fractional delay included (the held command reaches
+the plant part-way through an interval). One loop step holds the command ``u_k`` over one
+interval and measures at its end, so the discrete plant from ``u_k`` to ``x_k`` has a direct
+term, like the paper's ARX model (Eq. 4, term ``b1 u(t)``). When the plant's relative degree
+is 2 or more, velocity and acceleration are exact outputs of the discretised model; otherwise
+(and for ARX plants) they are backward differences of the displacement.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+import yaml
+from scipy.linalg import expm
+from scipy.signal import ss2tf, tf2ss, zpk2tf
+
+FloatArray = npt.NDArray[np.float64]
+ComplexArray = npt.NDArray[np.complex128]
+DELAY_TOLERANCE_STEPS = 1e-6
+"""A delay in seconds on a discrete plant must be this close to a whole number of steps."""
+
+
+class PlantError(ValueError):
+    """A plant that cannot be simulated; the message names the field."""
+
+
+def _finite_vector(name: str, values: Any) -> FloatArray:
+    try:
+        arr = np.atleast_1d(np.asarray(values, dtype=float))
+    except (TypeError, ValueError):
+        msg = f'{name}: expected a list of numbers, got {values!r}'
+        raise PlantError(msg) from None
+    if arr.ndim != 1 or arr.size == 0:
+        msg = f'{name}: expected a non-empty list of numbers'
+        raise PlantError(msg)
+    if not np.all(np.isfinite(arr)):
+        msg = f'{name}: coefficients must be finite'
+        raise PlantError(msg)
+    return arr
+
+
+@dataclass(frozen=True, kw_only=True)
+class ContinuousPlant:
+    """A continuous transfer function ``num(s) / den(s)`` (highest power first).
+
+    Attributes:
+        name: Label used in reports.
+        num: Numerator coefficients.
+        den: Denominator coefficients (degree >= numerator's).
+
+    """
+
+    name: str
+    num: tuple[float, ...]
+    den: tuple[float, ...]
+
+    def __post_init__(self) -> None:
+        num = np.trim_zeros(_finite_vector('plant.num', self.num), 'f')
+        den = np.trim_zeros(_finite_vector('plant.den', self.den), 'f')
+        if den.size == 0 or num.size == 0:
+            msg = 'plant: numerator and denominator must not be zero'
+            raise PlantError(msg)
+        if num.size > den.size:
+            msg = 'plant.num: improper transfer function (numerator degree above denominator)'
+            raise PlantError(msg)
+        if den.size > 1 and np.any(np.roots(den).real >= 0):
+            msg = f'plant.den: unstable or marginal poles {np.roots(den)}; the plant must be stable'
+            raise PlantError(msg)
+        object.__setattr__(self, 'num', tuple(float(v) for v in num / den[0]))
+        object.__setattr__(self, 'den', tuple(float(v) for v in den / den[0]))
+
+    @classmethod
+    def all_pole(
+        cls, name: str, poles: tuple[complex, ...], gain: float | None = None
+    ) -> ContinuousPlant:
+        """``K / prod(s - p_i)`` (Eq. 1); ``gain=None`` gives unit DC gain."""
+        p = np.asarray(poles, dtype=complex)
+        if not np.allclose(np.sort_complex(p), np.sort_complex(p.conj())):
+            msg = f'plant.poles: complex poles must come in conjugate pairs, got {poles}'
+            raise PlantError(msg)
+        den = np.real(np.poly(p))
+        k = den[-1] if gain is None else gain
+        return cls(name=name, num=(float(k),), den=tuple(den))
+
+    @classmethod
+    def from_zpk(cls, name: str, zeros: Any, poles: Any, gain: float) -> ContinuousPlant:
+        """From zeros, poles (rad/s, conjugate pairs) and gain."""
+        z = np.asarray(zeros, dtype=complex).reshape(-1)
+        p = np.asarray(poles, dtype=complex).reshape(-1)
+        for label, roots in (('zeros', z), ('poles', p)):
+            if not np.allclose(np.sort_complex(roots), np.sort_complex(roots.conj())):
+                msg = f'plant.{label}: complex values must come in conjugate pairs'
+                raise PlantError(msg)
+        num, den = zpk2tf(z, p, gain)
+        return cls(name=name, num=tuple(np.real(num)), den=tuple(np.real(den)))
+
+    @classmethod
+    def from_state_space(cls, name: str, a: Any, b: Any, c: Any, d: Any) -> ContinuousPlant:
+        """From a single-input single-output state-space model."""
+        try:
+            a_m = np.atleast_2d(np.asarray(a, dtype=float))
+            b_m = np.asarray(b, dtype=float).reshape(-1, 1)
+            c_m = np.asarray(c, dtype=float).reshape(1, -1)
+            d_m = np.asarray(d, dtype=float).reshape(1, 1)
+        except (TypeError, ValueError):
+            msg = 'plant: A, B, C, D must be numeric matrices of one input and one output'
+            raise PlantError(msg) from None
+        n = a_m.shape[0]
+        if a_m.shape != (n, n) or b_m.shape[0] != n or c_m.shape[1] != n:
+            msg = f'plant.A: shapes do not fit (A {a_m.shape}, B {b_m.shape}, C {c_m.shape})'
+            raise PlantError(msg)
+        num, den = ss2tf(a_m, b_m, c_m, d_m)
+        num = np.asarray(num[0], dtype=float)
+        while num.size > 1 and abs(num[0]) <= 1e-12 * np.max(np.abs(num)):
+            num = num[1:]  # ss2tf round-off where the true leading coefficients are zero
+        return cls(name=name, num=tuple(num), den=tuple(den))
+
+    @property
+    def poles(self) -> ComplexArray:
+        """Poles in rad/s."""
+        return np.roots(self.den)
+
+    @property
+    def relative_degree(self) -> int:
+        """Denominator degree minus numerator degree."""
+        return len(self.den) - len(self.num)
+
+    def frequency_response(self, freqs_hz: npt.ArrayLike) -> ComplexArray:
+        """``T(j 2 pi f)``."""
+        s = 2j * np.pi * np.asarray(freqs_hz, dtype=float)
+        return np.polyval(self.num, s) / np.polyval(self.den, s)
+
+
+MODEL_1 = ContinuousPlant.all_pole('model1', (-128.06, -32.08 + 87.34j, -32.08 - 87.34j))
+"""The paper's Model #1 (Table 3, 3 poles), with unit DC gain."""
+
+MODEL_2 = ContinuousPlant.all_pole(
+    'model2', (-119.39 + 186.34j, -119.39 - 186.34j, -37.77 + 78.93j, -37.77 - 78.93j)
+)
+"""The paper's Model #2 (Table 3, 4 poles), with unit DC gain."""
+
+BUILTIN_PLANTS: dict[str, ContinuousPlant] = {MODEL_1.name: MODEL_1, MODEL_2.name: MODEL_2}
+TABLE3_GAINS: dict[str, float] = {'model1': 1.155e6, 'model2': 3.834e8}
+
+
+def table3_dc_gain(name: str) -> float:
+    """DC gain the rounded Table 3 gain would give, ``K_table / prod(-p_i)``."""
+    return TABLE3_GAINS[name] / BUILTIN_PLANTS[name].den[-1]
+
+
+@dataclass(frozen=True, kw_only=True)
+class DiscreteArxPlant:
+    """A discrete ARX plant of Eq. 4: ``A(z^-1) y = B(z^-1) u`` at a fixed sample rate.
+
+    Attributes:
+        name: Label.
+        a: ``[1, a_1, ..., a_na]``.
+        b: ``[b_1, ..., b_nb]``; ``b_1`` multiplies ``u(t)`` (direct feedthrough).
+        rate_hz: The rate the model was identified at.
+
+    """
+
+    name: str
+    a: tuple[float, ...]
+    b: tuple[float, ...]
+    rate_hz: float
+
+    def __post_init__(self) -> None:
+        a = _finite_vector('plant.a', self.a)
+        _finite_vector('plant.b', self.b)
+        if a[0] != 1.0:
+            msg = f'plant.a: the first coefficient a0 must be 1, got {a[0]!r}'
+            raise PlantError(msg)
+        if a.size > 1 and np.max(np.abs(np.roots(a))) >= 1.0:
+            msg = 'plant.a: A(z^-1) has poles on or outside the unit circle (unstable)'
+            raise PlantError(msg)
+        if not np.isfinite(self.rate_hz) or self.rate_hz <= 0:
+            msg = f'plant.fs: must be a positive rate in Hz, got {self.rate_hz!r}'
+            raise PlantError(msg)
+
+
+@dataclass(frozen=True, kw_only=True)
+class DiscretePlant:
+    """The plant at the loop rate in state-space form, with an integer command delay.
+
+    ``v_k = u_{k - delay_steps}``; ``x_{k+1} = A x_k + B v_k``; ``y_k = C x_k + D v_k``. The
+    rows of ``y`` are the displacement and, when ``exact_derivatives``, velocity and
+    acceleration.
+
+    Attributes:
+        name: Label.
+        rate_hz: Loop rate.
+        a: State matrix ``(n, n)``.
+        b: Input vector ``(n,)``.
+        c: Output matrix ``(1 or 3, n)``.
+        d: Direct terms ``(1 or 3,)``.
+        delay_steps: Whole steps of transport delay in front of the model.
+
+    """
+
+    name: str
+    rate_hz: float
+    a: FloatArray = field(repr=False)
+    b: FloatArray = field(repr=False)
+    c: FloatArray = field(repr=False)
+    d: FloatArray = field(repr=False)
+    delay_steps: int = 0
+
+    @property
+    def order(self) -> int:
+        """Number of states."""
+        return int(self.a.shape[0])
+
+    @property
+    def exact_derivatives(self) -> bool:
+        """Whether velocity and acceleration are outputs of the model."""
+        return self.c.shape[0] == 3
+
+    def transfer_function(self) -> tuple[FloatArray, FloatArray]:
+        """Command-to-displacement ``(num, den)`` in powers of ``z^-1``, delay included."""
+        if self.order == 0:
+            return np.r_[np.zeros(self.delay_steps), self.d[:1]], np.array([1.0])
+        num, den = ss2tf(self.a, self.b.reshape(-1, 1), self.c[:1], self.d[:1].reshape(1, 1))
+        num = np.asarray(num[0], dtype=float)
+        while num.size > 1 and abs(num[-1]) <= 1e-12 * np.max(np.abs(num)):
+            num = num[:-1]  # round-off left where the true coefficient is zero
+        return np.r_[np.zeros(self.delay_steps), num], np.asarray(den, dtype=float)
+
+    def frequency_response(self, freqs_hz: npt.ArrayLike) -> ComplexArray:
+        """Command-to-displacement response at ``freqs_hz``."""
+        z = np.exp(2j * np.pi * np.asarray(freqs_hz, dtype=float) / self.rate_hz)
+        eye = np.eye(self.order)
+        out = np.array(
+            [
+                (self.c[0] @ np.linalg.solve(zk * eye - self.a, self.b) if self.order else 0.0)
+                + self.d[0]
+                for zk in z.reshape(-1)
+            ]
+        )
+        return out.reshape(np.shape(z)) * z ** (-self.delay_steps)
+
+
+def _phase_variable_realisation(
+    plant: ContinuousPlant,
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+    """States ``w^(i) / s^i`` of ``w = u / den(s)``; outputs ``y, y', y''`` where proper.
+
+    ``s`` is the geometric mean of the pole magnitudes, which keeps the matrices well
+    conditioned. Returns ``(A, B, C, D)`` with 3 output rows when the relative degree is at
+    least 2, else 1.
+    """
+    den = np.asarray(plant.den)
+    num = np.asarray(plant.num)
+    n = den.size - 1
+    scale = float(np.exp(np.mean(np.log(np.abs(plant.poles))))) if n else 1.0
+    d_low = den[::-1][:n]  # d_i: coefficient of s^i, i < n (monic)
+    a = np.zeros((n, n))
+    a[: n - 1, 1:] = np.eye(n - 1) * scale
+    a[n - 1, :] = -d_low * scale ** np.arange(n) / scale ** (n - 1)
+    b = np.zeros(n)
+    b[n - 1] = 1.0 / scale ** (n - 1)
+    orders = 3 if plant.relative_degree >= 2 else 1
+    c = np.zeros((orders, n))
+    d = np.zeros(orders)
+    g0 = num[::-1]  # coefficient of w^(j) in y
+    for q in range(orders):
+        g = np.zeros(n + 1)
+        g[q : q + g0.size] = g0  # y^(q) = sum_j num_j w^(j + q)
+        c[q] = g[:n] * scale ** np.arange(n) + g[n] * (-d_low * scale ** np.arange(n))
+        d[q] = g[n]
+    return a, b, c, d
+
+
+def discretise(plant: ContinuousPlant, *, rate_hz: float, delay_s: float = 0.0) -> DiscretePlant:
+    """Exact zero-order-hold discretisation, with a transport delay of any length.
+
+    With ``delay = m h + delta`` (``0 <= delta < h``), the held command reaches the plant
+    ``delta`` into an interval: ``x_{k+1} = Phi x_k + G0 v_k + G1 v_{k-1}`` with
+    ``G0 = int_0^{h-delta} e^{As} ds B`` and ``G1 = e^{A(h-delta)} int_0^delta e^{As} ds B``,
+    ``v_k = u_{k-m}``. The output is taken at the end of the interval.
+    """
+    if not np.isfinite(rate_hz) or rate_hz <= 0:
+        msg = f'loop_rate_hz: must be positive, got {rate_hz!r}'
+        raise PlantError(msg)
+    if not np.isfinite(delay_s) or delay_s < 0:
+        msg = f'plant.delay_s: must be >= 0, got {delay_s!r}'
+        raise PlantError(msg)
+    h = 1.0 / rate_hz
+    steps = int(np.floor(delay_s / h + DELAY_TOLERANCE_STEPS))
+    delta = max(delay_s - steps * h, 0.0)
+    if delta < DELAY_TOLERANCE_STEPS * h:
+        delta = 0.0
+    a_c, b_c, c_c, d_c = _phase_variable_realisation(plant)
+    n = a_c.shape[0]
+    if n == 0:
+        return DiscretePlant(
+            name=plant.name,
+            rate_hz=rate_hz,
+            a=np.zeros((0, 0)),
+            b=np.zeros(0),
+            c=np.zeros((1, 0)),
+            d=d_c,
+            delay_steps=steps,
+        )
+
+    def hold(t: float) -> tuple[FloatArray, FloatArray]:
+        m = np.zeros((n + 1, n + 1))
+        m[:n, :n] = a_c * t
+        m[:n, n] = b_c * t
+        e = expm(m)
+        return e[:n, :n], e[:n, n]
+
+    phi, g_full = hold(h)
+    if delta == 0.0:
+        a, b = phi, g_full
+        c, d = c_c @ phi, c_c @ g_full + d_c
+    else:
+        phi_rest, g0 = hold(h - delta)
+        _, g_delta = hold(delta)
+        g1 = phi_rest @ g_delta
+        a = np.zeros((n + 1, n + 1))
+        a[:n, :n] = phi
+        a[:n, n] = g1
+        b = np.r_[g0, 1.0]
+        c = np.hstack([c_c @ phi, (c_c @ g1)[:, None]])
+        d = c_c @ g0 + d_c
+    return DiscretePlant(name=plant.name, rate_hz=rate_hz, a=a, b=b, c=c, d=d, delay_steps=steps)
+
+
+def arx_to_discrete(
+    plant: DiscreteArxPlant, *, rate_hz: float, delay_s: float = 0.0, delay_steps: int = 0
+) -> DiscretePlant:
+    """An ARX plant at the loop rate; refused if it was identified at another rate."""
+    if abs(plant.rate_hz - rate_hz) > 1e-9 * rate_hz:
+        msg = (
+            f'plant.fs: the ARX model is at {plant.rate_hz:g} Hz and cannot run in a '
+            f'{rate_hz:g} Hz loop'
+        )
+        raise PlantError(msg)
+    steps_f = delay_s * rate_hz
+    if abs(steps_f - round(steps_f)) > DELAY_TOLERANCE_STEPS:
+        msg = f'plant.delay_s: {delay_s:g} s is not a whole number of {rate_hz:g} Hz steps'
+        raise PlantError(msg)
+    a = np.asarray(plant.a, dtype=float)
+    b = np.asarray(plant.b, dtype=float)
+    size = max(a.size, b.size)
+    am, bm, cm, dm = tf2ss(np.pad(b, (0, size - b.size)), np.pad(a, (0, size - a.size)))
+    return DiscretePlant(
+        name=plant.name,
+        rate_hz=rate_hz,
+        a=np.asarray(am, dtype=float).reshape(size - 1, size - 1),
+        b=np.asarray(bm, dtype=float).reshape(-1),
+        c=np.asarray(cm, dtype=float).reshape(1, -1),
+        d=np.asarray(dm, dtype=float).reshape(-1),
+        delay_steps=round(steps_f) + delay_steps,
+    )
+
+
+def _complex_list(name: str, values: Any) -> list[complex]:
+    if not isinstance(values, list):
+        msg = f'{name}: expected a list'
+        raise PlantError(msg)
+    out = []
+    for v in values:
+        try:
+            out.append(
+                complex(v[0], v[1]) if isinstance(v, list) else complex(str(v).replace(' ', ''))
+            )
+        except (TypeError, ValueError, IndexError):
+            msg = f'{name}: {v!r} is not a number (use -3, "-1+2j" or [re, im])'
+            raise PlantError(msg) from None
+    return out
+
+
+def plant_from_mapping(
+    doc: Mapping[str, Any], *, rate_hz: float, source: str = 'plant'
+) -> DiscretePlant:
+    """Build a plant from a parsed ``plant:`` mapping (see :func:`load_plant_file`).
+
+    Raises:
+        PlantError: The first problem, naming the field.
+
+    """
+    kind = doc.get('type')
+    name = str(doc.get('name', source))
+    if 'delay_s' in doc and 'delay_steps' in doc:
+        msg = 'plant: give delay_s or delay_steps, not both'
+        raise PlantError(msg)
+    try:
+        delay_s = float(doc.get('delay_s', 0.0))
+        delay_steps = int(doc.get('delay_steps', 0))
+    except (TypeError, ValueError):
+        msg = 'plant.delay_s: must be a number (delay_steps: a whole number)'
+        raise PlantError(msg) from None
+    if delay_steps < 0:
+        msg = f'plant.delay_steps: must be >= 0, got {delay_steps}'
+        raise PlantError(msg)
+    delay_total_s = delay_s + delay_steps / rate_hz
+    if kind == 'tf':
+        cont = ContinuousPlant(
+            name=name,
+            num=tuple(_finite_vector('plant.num', doc.get('num'))),
+            den=tuple(_finite_vector('plant.den', doc.get('den'))),
+        )
+    elif kind == 'zpk':
+        cont = ContinuousPlant.from_zpk(
+            name,
+            _complex_list('plant.zeros', doc.get('zeros', [])),
+            _complex_list('plant.poles', doc.get('poles')),
+            float(doc.get('gain', 1.0)),
+        )
+    elif kind == 'ss':
+        cont = ContinuousPlant.from_state_space(
+            name, doc.get('A'), doc.get('B'), doc.get('C'), doc.get('D', 0.0)
+        )
+    elif kind == 'arx':
+        arx = DiscreteArxPlant(
+            name=name,
+            a=tuple(_finite_vector('plant.a', doc.get('a'))),
+            b=tuple(_finite_vector('plant.b', doc.get('b'))),
+            rate_hz=float(doc.get('fs', float('nan'))),
+        )
+        return arx_to_discrete(arx, rate_hz=rate_hz, delay_s=delay_s, delay_steps=delay_steps)
+    else:
+        msg = f'plant.type: must be one of tf, zpk, ss, arx, got {kind!r}'
+        raise PlantError(msg)
+    return discretise(cont, rate_hz=rate_hz, delay_s=delay_total_s)
+
+
+def load_plant_file(path: Path, *, rate_hz: float) -> DiscretePlant:
+    """Read a plant from YAML: a top-level ``plant:`` mapping with a ``type``.
+
+    ``type: tf`` (``num``, ``den`` in s, highest power first), ``zpk`` (``zeros``, ``poles``
+    in rad/s, ``gain``), ``ss`` (``A``, ``B``, ``C``, ``D``), or ``arx`` (``a`` with
+    ``a0 = 1``, ``b`` with ``b1`` the direct term, ``fs``); optional ``delay_s`` or
+    ``delay_steps``. Model files written by ``rths identify`` are ARX plant files.
+
+    Raises:
+        PlantError: Missing file, bad YAML or a bad field (named, with the file).
+
+    """
+    if not path.is_file():
+        msg = f'plant_file: no such file: {path}'
+        raise PlantError(msg)
+    try:
+        doc = yaml.safe_load(path.read_text(encoding='utf-8'))
+    except yaml.YAMLError as err:
+        msg = f'{path}: not valid YAML ({err})'.replace('\n', ' ')
+        raise PlantError(msg) from None
+    if not isinstance(doc, Mapping) or not isinstance(doc.get('plant'), Mapping):
+        msg = f'{path}: expected a top-level "plant:" mapping'
+        raise PlantError(msg)
+    try:
+        return plant_from_mapping(doc['plant'], rate_hz=rate_hz, source=path.stem)
+    except PlantError as err:
+        msg = f'{path}: {err}'
+        raise PlantError(msg) from None
