@@ -127,3 +127,28 @@ def estimate_frequency_response(
         h1 = np.where(sxx > 0, sxy / sxx, np.nan + 0j)
         coh = np.where((sxx > 0) & (syy > 0), np.abs(sxy) ** 2 / (sxx * syy), 0.0)
     return FrequencyResponseEstimate(freqs_hz=f, response=h1, coherence=coh)
+
+
+def estimate_frequency_response_many(
+    pairs: list[tuple[npt.ArrayLike, npt.ArrayLike]], *, rate_hz: float, segment_s: float = 1.0
+) -> FrequencyResponseEstimate:
+    """H1 from several tests at once: their Welch spectra are summed before dividing."""
+    if not pairs:
+        msg = 'no records to estimate a response from'
+        raise MetricError(msg)
+    nperseg = round(segment_s * rate_hz)
+    sxx = syy = sxy = 0.0
+    f = np.zeros(0)
+    for x, y in pairs:
+        xs, ys = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
+        if xs.shape != ys.shape or xs.size < nperseg:
+            msg = f'each record needs equal input and output of at least {nperseg} samples'
+            raise MetricError(msg)
+        f, pxx = welch(xs, fs=rate_hz, nperseg=nperseg, detrend=False)
+        _, pyy = welch(ys, fs=rate_hz, nperseg=nperseg, detrend=False)
+        _, pxy = csd(xs, ys, fs=rate_hz, nperseg=nperseg, detrend=False)
+        sxx, syy, sxy = sxx + pxx, syy + pyy, sxy + pxy
+    with np.errstate(divide='ignore', invalid='ignore'):
+        h1 = np.where(sxx > 0, sxy / sxx, np.nan + 0j)
+        coh = np.where((sxx > 0) & (syy > 0), np.abs(sxy) ** 2 / (sxx * syy), 0.0)
+    return FrequencyResponseEstimate(freqs_hz=f, response=h1, coherence=coh)

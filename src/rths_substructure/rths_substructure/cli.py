@@ -4,6 +4,8 @@ Subcommands:
 
 * ``rths run CONFIG --out DIR``: run an experiment through the node graph, record it, analyse.
 * ``rths analyze BAG [--json FILE]``: delay, RMS error and step audit of a recorded run.
+* ``rths identify CAMPAIGN|FOLDER --out MODEL.yaml``: characterise the plant (Section 4).
+* ``rths table4``: the paper's Table 4 in simulation.
 * ``rths bench [throughput]``: the project's benchmarks.
 
 A refused input (bad configuration, missing file) prints one line naming the field and exits
@@ -119,6 +121,10 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument('--steps', type=int, default=10240, help='loop steps per measurement')
     bench.add_argument('--domain-id', type=int, default=None)
     bench.set_defaults(func=cmd_bench)
+
+    from rths_substructure.identify_cli import add_commands
+
+    add_commands(sub)
     return parser
 
 

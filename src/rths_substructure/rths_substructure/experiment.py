@@ -36,6 +36,8 @@ NODE_PARAMETERS: dict[str, tuple[ParameterSpec, ...]] = {
     'recorder': RECORDER_PARAMETERS,
 }
 WILDCARD = '/**'
+TOOL_SECTION = 'rths'
+"""A section for the rths tool itself (e.g. a characterisation campaign); no node reads it."""
 T = TypeVar('T')
 PATH_PARAMETERS: dict[str, tuple[str, ...]] = {
     'substructure': ('signal.csv_file',),
@@ -63,6 +65,7 @@ class Experiment:
     signal: SignalPlan
     compensator: CompensatorDesign
     actuator: ActuatorSimulator
+    tool: dict[str, Any]
 
     @property
     def rate_hz(self) -> float:
@@ -89,13 +92,7 @@ def _flatten(prefix: str, tree: Mapping[str, Any], out: dict[str, Any]) -> None:
             out[name] = value
 
 
-def read_parameters_file(path: Path) -> dict[str, dict[str, Any]]:
-    """Read a ROS 2 parameters file into ``{node: {dotted_name: value}}`` (``/**`` merged in).
-
-    Raises:
-        ExperimentError: Missing file, not YAML, or not in ``node: ros__parameters:`` form.
-
-    """
+def _read_document(path: Path) -> Mapping[str, Any]:
     if not path.is_file():
         msg = f'{path}: no such file'
         raise ExperimentError(msg)
@@ -107,12 +104,34 @@ def read_parameters_file(path: Path) -> dict[str, dict[str, Any]]:
     if not isinstance(doc, Mapping):
         msg = f'{path}: expected sections "node_name: ros__parameters: ..."'
         raise ExperimentError(msg)
+    return doc
+
+
+def read_tool_section(path: Path) -> dict[str, Any]:
+    """The ``rths: ros__parameters:`` section (settings of the rths tool), or ``{}``."""
+    body = _read_document(path).get(TOOL_SECTION) or {}
+    if not isinstance(body, Mapping) or set(body) - {'ros__parameters'}:
+        msg = f'{path}: {TOOL_SECTION}: expected one key "ros__parameters"'
+        raise ExperimentError(msg)
+    return dict(body.get('ros__parameters') or {})
+
+
+def read_parameters_file(path: Path) -> dict[str, dict[str, Any]]:
+    """Read a ROS 2 parameters file into ``{node: {dotted_name: value}}`` (``/**`` merged in).
+
+    Raises:
+        ExperimentError: Missing file, not YAML, or not in ``node: ros__parameters:`` form.
+
+    """
+    doc = _read_document(path)
     sections: dict[str, dict[str, Any]] = {}
     for node, body in doc.items():
         name = str(node).lstrip('/') if node != WILDCARD else WILDCARD
         if not isinstance(body, Mapping) or set(body) != {'ros__parameters'}:
             msg = f'{path}: {node}: expected one key "ros__parameters"'
             raise ExperimentError(msg)
+        if name == TOOL_SECTION:
+            continue
         if name != WILDCARD and name not in NODE_PARAMETERS:
             msg = f'{path}: {node}: unknown node (known: {", ".join(NODE_PARAMETERS)})'
             raise ExperimentError(msg)
@@ -172,6 +191,7 @@ def load_experiment(path: Path) -> Experiment:
         signal=signal,
         compensator=compensator,
         actuator=actuator,
+        tool=read_tool_section(path),
     )
 
 

@@ -1,0 +1,418 @@
+"""ARX identification of the plant, model selection by BIC, and the model file (Section 4.2).
+
+The ARX model of Eq. 4, with the direct-feedthrough term ``b1 u(t)``:
+
+    y(t) + a_1 y(t-1) + ... + a_na y(t-na) = b_1 u(t) + ... + b_nb u(t-nb+1) + e(t),
+
+is fitted by least squares to the identification records for every ``na`` and ``nb`` from 1 to
+29 (the paper's 841 models). Each validation record then picks the model with the smallest BIC
+(Eq. 15), ``BIC = ln(MSE) + ln(N) (na + nb) / N`` with ``MSE`` the mean square simulation
+error (see :func:`score_bic`); the model chosen most often is the identified model.
+
+Speed: one QR factorisation per ``na`` of the stacked regressors ``[-y lags | u lags | y]``
+gives the least-squares solution of every ``nb`` at once (a leading block of ``R``), and each
+validation record is scored for all 841 models with one matrix product. The transfer function
+of Eq. 5 is split into stable and unstable zeros, ``B* = B+* B-*`` (Eq. 3): ``B+*`` is monic
+and holds the zeros strictly inside the unit circle, ``B-*`` the gain and every zero on or
+outside it (within :data:`UNIT_CIRCLE_TOLERANCE` of the circle counts as outside, since it
+cannot be inverted stably).
+"""
+
+from __future__ import annotations
+
+from collections import Counter
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+import yaml
+from scipy.linalg import qr, solve_triangular
+
+FloatArray = npt.NDArray[np.float64]
+ComplexArray = npt.NDArray[np.complex128]
+
+MAX_ORDER = 29
+UNIT_CIRCLE_TOLERANCE = 1e-6
+"""Zeros with ``|z| >= 1 - tolerance`` are treated as unstable (not inverted)."""
+
+
+class IdentificationError(ValueError):
+    """Data or a model file that identification cannot use; the message names the field."""
+
+
+@dataclass(frozen=True, kw_only=True)
+class IoRecord:
+    """One test's input (desired displacement) and output (measured displacement)."""
+
+    u: FloatArray = field(repr=False)
+    y: FloatArray = field(repr=False)
+    rate_hz: float
+    label: str = ''
+
+    def __post_init__(self) -> None:
+        if self.u.shape != self.y.shape or self.u.ndim != 1:
+            msg = f'record {self.label}: input and output must be 1-D of the same length'
+            raise IdentificationError(msg)
+        if not (np.all(np.isfinite(self.u)) and np.all(np.isfinite(self.y))):
+            msg = f'record {self.label}: input and output must be finite'
+            raise IdentificationError(msg)
+
+
+def regressors(u: FloatArray, y: FloatArray, *, max_na: int, max_nb: int) -> FloatArray:
+    """Rows ``[-y(t-1) .. -y(t-max_na), u(t) .. u(t-max_nb+1), y(t)]`` for every usable ``t``.
+
+    Rows start at ``t = max(max_na, max_nb - 1)`` so that every model sees the same samples.
+    """
+    start = max(max_na, max_nb - 1)
+    n = y.size - start
+    if n <= max_na + max_nb:
+        msg = f'a record of {y.size} samples is too short for orders up to {max_na}, {max_nb}'
+        raise IdentificationError(msg)
+    cols = [-y[start - i : start - i + n] for i in range(1, max_na + 1)]
+    cols += [u[start - j : start - j + n] for j in range(max_nb)]
+    cols.append(y[start:])
+    return np.column_stack(cols)
+
+
+@dataclass(frozen=True, kw_only=True)
+class ArxModel:
+    """An identified ARX model (Eqs. 4-5) at a sample rate.
+
+    Attributes:
+        a: ``[1, a_1, ..., a_na]``.
+        b: ``[b_1, ..., b_nb]``.
+        rate_hz: Sample rate.
+
+    """
+
+    a: FloatArray
+    b: FloatArray
+    rate_hz: float
+
+    def __post_init__(self) -> None:
+        for name, values in (('plant.a', self.a), ('plant.b', self.b)):
+            if values.ndim != 1 or values.size == 0 or not np.all(np.isfinite(values)):
+                msg = f'{name}: must be a non-empty list of finite coefficients'
+                raise IdentificationError(msg)
+        if self.a[0] != 1.0:
+            msg = f'plant.a: the first coefficient a0 must be 1, got {self.a[0]!r}'
+            raise IdentificationError(msg)
+        if not np.isfinite(self.rate_hz) or self.rate_hz <= 0:
+            msg = f'plant.fs: must be a positive rate in Hz, got {self.rate_hz!r}'
+            raise IdentificationError(msg)
+
+    @property
+    def is_stable(self) -> bool:
+        """All poles strictly inside the unit circle."""
+        return self.na == 0 or bool(np.max(np.abs(self.poles)) < 1.0)
+
+    def require_stable(self) -> ArxModel:
+        """Return ``self``, or raise when A has poles on or outside the unit circle."""
+        if not self.is_stable:
+            msg = 'plant.a: A(z^-1) has poles on or outside the unit circle (unstable)'
+            raise IdentificationError(msg)
+        return self
+
+    @property
+    def na(self) -> int:
+        """Number of poles."""
+        return int(self.a.size - 1)
+
+    @property
+    def nb(self) -> int:
+        """Number of zeros plus one."""
+        return int(self.b.size)
+
+    @property
+    def poles(self) -> ComplexArray:
+        """Poles in z."""
+        return np.roots(self.a) if self.na else np.zeros(0, complex)
+
+    @property
+    def zeros(self) -> ComplexArray:
+        """Zeros in z, the roots of ``B*``."""
+        return np.roots(self.b) if self.nb > 1 else np.zeros(0, complex)
+
+    def split_zeros(
+        self, tolerance: float = UNIT_CIRCLE_TOLERANCE
+    ) -> tuple[FloatArray, FloatArray]:
+        """``(B+*, B-*)`` of Eq. 3 in powers of ``z^-1``: monic stable part, the rest with gain."""
+        zeros = self.zeros
+        stable = zeros[np.abs(zeros) < 1.0 - tolerance]
+        unstable = zeros[np.abs(zeros) >= 1.0 - tolerance]
+        b_plus = np.real(np.poly(stable)) if stable.size else np.array([1.0])
+        b_minus = self.b[0] * (np.real(np.poly(unstable)) if unstable.size else np.array([1.0]))
+        return b_plus, b_minus
+
+    def frequency_response(self, freqs_hz: npt.ArrayLike) -> ComplexArray:
+        """``B*(z^-1) / A*(z^-1)`` on the unit circle."""
+        zinv = np.exp(-2j * np.pi * np.asarray(freqs_hz, dtype=float) / self.rate_hz)
+        return np.polyval(self.b[::-1], zinv) / np.polyval(self.a[::-1], zinv)
+
+    def predict(self, u: FloatArray, y: FloatArray) -> FloatArray:
+        """One-step-ahead prediction of ``y`` (measured outputs as the past)."""
+        phi = regressors(u, y, max_na=self.na, max_nb=self.nb)
+        return phi[:, :-1] @ np.r_[self.a[1:], self.b]
+
+
+@dataclass(frozen=True, kw_only=True)
+class IdentificationResult:
+    """All 841 models' BIC on every validation record, and the selection."""
+
+    models: dict[tuple[int, int], ArxModel] = field(repr=False)
+    bic: FloatArray = field(repr=False)  # (sets, na, nb); index 0 is order 1
+    winners: list[tuple[int, int]]
+    best: tuple[int, int]
+
+    @property
+    def histogram(self) -> dict[tuple[int, int], int]:
+        """How often each ``(na, nb)`` won."""
+        return dict(Counter(self.winners).most_common())
+
+    @property
+    def model(self) -> ArxModel:
+        """The identified model: the most frequent winner."""
+        return self.models[self.best]
+
+
+def fit_all(
+    records: list[IoRecord], *, max_na: int = MAX_ORDER, max_nb: int = MAX_ORDER
+) -> dict[tuple[int, int], ArxModel]:
+    """Least-squares ARX models for every ``na`` in 1..max_na and ``nb`` in 1..max_nb."""
+    if not records:
+        msg = 'identification: no identification records'
+        raise IdentificationError(msg)
+    rate = records[0].rate_hz
+    stacked = np.vstack([regressors(r.u, r.y, max_na=max_na, max_nb=max_nb) for r in records])
+    # One QR of all the data: for any set of columns S, min |Phi_S t - y| = min |R_S t - r_y|,
+    # so every model is solved from the small triangle R (59 x 59) instead of the data.
+    (r_all,) = qr(stacked, mode='r', overwrite_a=True, check_finite=False)
+    r_all = r_all[: stacked.shape[1]]
+    u_cols = r_all[:, max_na : max_na + max_nb]
+    models: dict[tuple[int, int], ArxModel] = {}
+    for na in range(1, max_na + 1):
+        (r,) = qr(np.hstack([r_all[:, :na], u_cols, r_all[:, -1:]]), mode='r')
+        qty = r[: na + max_nb, -1]
+        for nb in range(1, max_nb + 1):
+            k = na + nb
+            theta = solve_triangular(r[:k, :k], qty[:k], check_finite=False)
+            models[na, nb] = ArxModel(a=np.r_[1.0, theta[:na]], b=theta[na:], rate_hz=rate)
+    return models
+
+
+CRITERIA = ('simulation', 'prediction')
+
+
+def _model_responses(models: list[ArxModel], length: int) -> ComplexArray:
+    """``B/A`` of each model on the ``rfft`` grid of ``length`` points; ``nan`` if unstable."""
+    zinv = np.exp(-2j * np.pi * np.fft.rfftfreq(length))
+    out = np.empty((len(models), zinv.size), dtype=complex)
+    for i, m in enumerate(models):
+        if not m.is_stable:
+            out[i] = np.nan
+        else:
+            out[i] = np.polyval(m.b[::-1], zinv) / np.polyval(m.a[::-1], zinv)
+    return out
+
+
+def _simulation_mse(
+    responses: ComplexArray, power: FloatArray, rec: IoRecord, length: int
+) -> FloatArray:
+    """Mean square of ``y - (B/A) u`` over the record, for every model at once.
+
+    The simulation from rest is a linear convolution; with the record zero-padded to
+    ``length >= 2 N`` the FFT gives it without wrap-around (a stable model's impulse response
+    has decayed), and Parseval turns the error's energy into a sum over frequencies:
+    ``sum w |Y - H U|^2 = sum w |Y|^2 - 2 Re sum w conj(Y) U H + sum w |U|^2 |H|^2``, two
+    matrix-vector products over all models (``power`` is ``|H|^2``).
+    """
+    u_f = np.fft.rfft(rec.u, n=length)
+    y_f = np.fft.rfft(rec.y, n=length)
+    weights = np.full(u_f.size, 2.0)
+    weights[0] = 1.0
+    if length % 2 == 0:
+        weights[-1] = 1.0
+    energy = (
+        weights @ np.abs(y_f) ** 2
+        - 2.0 * np.real(responses @ (weights * np.conj(y_f) * u_f))
+        + power @ (weights * np.abs(u_f) ** 2)
+    ) / length
+    with np.errstate(invalid='ignore'):
+        mse = energy / rec.y.size
+    mse[~np.isfinite(mse) | (mse <= 0)] = np.inf
+    return mse
+
+
+def score_bic(
+    models: dict[tuple[int, int], ArxModel],
+    validation: list[IoRecord],
+    *,
+    max_na: int = MAX_ORDER,
+    max_nb: int = MAX_ORDER,
+    criterion: str = 'simulation',
+) -> FloatArray:
+    """BIC (Eq. 15) of every model on every validation record: shape ``(sets, max_na, max_nb)``.
+
+    ``criterion`` sets the error ``e(t)`` of Eq. 15: ``simulation`` (default) compares the
+    model's response to the input alone with the measurement, the error between "the fitted
+    model and the captured data"; ``prediction`` uses the one-step-ahead prediction error.
+    With sensor noise on the measured displacement, the prediction error keeps falling as the
+    orders grow (the ARX noise model soaks up the noise), so it selects the largest models;
+    the simulation error stops at the noise floor, and BIC's penalty then picks the smallest
+    model that reaches it.
+    """
+    if criterion not in CRITERIA:
+        msg = f'criterion: must be one of {", ".join(CRITERIA)}, got {criterion!r}'
+        raise IdentificationError(msg)
+    keys = sorted(models)
+    dims = np.array([na + nb for na, nb in keys], dtype=float)
+    start = max(max_na, max_nb - 1)
+    bic = np.full((len(validation), max_na, max_nb), np.inf)
+    if criterion == 'prediction':
+        theta = np.zeros((max_na + max_nb, len(keys)))
+        for j, (na, nb) in enumerate(keys):
+            theta[:na, j] = models[na, nb].a[1:]
+            theta[max_na : max_na + nb, j] = models[na, nb].b
+    if criterion == 'simulation':
+        length = 2 * max(rec.y.size for rec in validation)
+        responses = _model_responses([models[k] for k in keys], length)
+        power = np.abs(responses) ** 2
+    for s, rec in enumerate(validation):
+        n = rec.y.size - start if criterion == 'prediction' else rec.y.size
+        if criterion == 'prediction':
+            phi = regressors(rec.u, rec.y, max_na=max_na, max_nb=max_nb)
+            residual = phi[:, -1:] - phi[:, :-1] @ theta
+            mse = np.einsum('ij,ij->j', residual, residual) / n
+        else:
+            mse = _simulation_mse(responses, power, rec, length)
+        values = np.log(mse) + np.log(n) * dims / n
+        for j, (na, nb) in enumerate(keys):
+            bic[s, na - 1, nb - 1] = values[j]
+    return bic
+
+
+def identify(
+    estimation: list[IoRecord],
+    validation: list[IoRecord],
+    *,
+    max_na: int = MAX_ORDER,
+    max_nb: int = MAX_ORDER,
+    criterion: str = 'simulation',
+) -> IdentificationResult:
+    """Fit every model, let each validation record pick by BIC, take the most frequent."""
+    if not validation:
+        msg = 'identification: no validation records'
+        raise IdentificationError(msg)
+    models = fit_all(estimation, max_na=max_na, max_nb=max_nb)
+    bic = score_bic(models, validation, max_na=max_na, max_nb=max_nb, criterion=criterion)
+    winners = []
+    for s in range(bic.shape[0]):
+        na, nb = np.unravel_index(int(np.argmin(bic[s])), bic[s].shape)
+        winners.append((int(na) + 1, int(nb) + 1))
+    counts = Counter(winners)
+    best = min(counts, key=lambda k: (-counts[k], k[0] + k[1], k))  # ties: the smaller model
+    return IdentificationResult(models=models, bic=bic, winners=winners, best=best)
+
+
+def naive_fit_all(
+    records: list[IoRecord], *, orders: list[tuple[int, int]], max_na: int, max_nb: int
+) -> dict[tuple[int, int], ArxModel]:
+    """The baseline for the benchmark: one ``numpy.linalg.lstsq`` per model."""
+    stacked = np.vstack([regressors(r.u, r.y, max_na=max_na, max_nb=max_nb) for r in records])
+    out = {}
+    for na, nb in orders:
+        phi = np.hstack([stacked[:, :na], stacked[:, max_na : max_na + nb]])
+        theta, *_ = np.linalg.lstsq(phi, stacked[:, -1], rcond=None)
+        out[na, nb] = ArxModel(a=np.r_[1.0, theta[:na]], b=theta[na:], rate_hz=records[0].rate_hz)
+    return out
+
+
+def _complex_pairs(values: ComplexArray) -> list[list[float]]:
+    return [[float(v.real), float(v.imag)] for v in values]
+
+
+def model_document(model: ArxModel, **extra: Any) -> dict[str, Any]:
+    """The model file's content.
+
+    A ``plant:`` ARX section (runnable by the actuator simulator as a plant file) and an
+    ``identified:`` section with poles, zeros, the B+*/B-* split and ``extra``.
+    """
+    b_plus, b_minus = model.split_zeros()
+    return {
+        'plant': {
+            'type': 'arx',
+            'name': 'identified',
+            'fs': float(model.rate_hz),
+            'a': [float(v) for v in model.a],
+            'b': [float(v) for v in model.b],
+        },
+        'identified': {
+            'na': model.na,
+            'nb': model.nb,
+            'poles': _complex_pairs(model.poles),
+            'zeros': _complex_pairs(model.zeros),
+            'unit_circle_tolerance': UNIT_CIRCLE_TOLERANCE,
+            'b_plus': [float(v) for v in b_plus],
+            'b_minus': [float(v) for v in b_minus],
+            'unstable_zeros': _complex_pairs(
+                model.zeros[np.abs(model.zeros) >= 1 - UNIT_CIRCLE_TOLERANCE]
+            ),
+            **extra,
+        },
+    }
+
+
+def write_model(path: Path, model: ArxModel, **extra: Any) -> None:
+    """Write a model file (YAML)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(
+        yaml.safe_dump(model_document(model, **extra), sort_keys=False), encoding='utf-8'
+    )
+
+
+def read_model(path: Path) -> ArxModel:
+    """Read and check a model file.
+
+    Raises:
+        IdentificationError: Missing file, wrong shape (``a``/``b`` against ``na``/``nb``),
+            non-finite coefficient or unstable A, naming the file and the field.
+
+    """
+    if not path.is_file():
+        msg = f'{path}: no such model file'
+        raise IdentificationError(msg)
+    try:
+        doc = yaml.safe_load(path.read_text(encoding='utf-8'))
+    except yaml.YAMLError as err:
+        msg = f'{path}: not valid YAML ({err})'.replace('\n', ' ')
+        raise IdentificationError(msg) from None
+    plant = doc.get('plant') if isinstance(doc, dict) else None
+    if not isinstance(plant, dict) or plant.get('type') != 'arx':
+        msg = f'{path}: plant: expected an ARX section (plant: {{type: arx, a, b, fs}})'
+        raise IdentificationError(msg)
+    try:
+        a = np.asarray(plant.get('a'), dtype=float)
+        b = np.asarray(plant.get('b'), dtype=float)
+        rate = float(plant.get('fs'))
+    except (TypeError, ValueError):
+        msg = f'{path}: plant.a, plant.b, plant.fs: must be numbers'
+        raise IdentificationError(msg) from None
+    if a.ndim != 1 or b.ndim != 1 or a.size < 1 or b.size < 1:
+        msg = f'{path}: plant.a and plant.b: must be non-empty lists of numbers'
+        raise IdentificationError(msg)
+    info = doc.get('identified', {}) or {}
+    for key, arr, extra_len in (('na', a, 1), ('nb', b, 0)):
+        if key in info and int(info[key]) + extra_len != arr.size:
+            name = 'a' if key == 'na' else 'b'
+            msg = (
+                f'{path}: plant.{name}: has {arr.size} coefficients but identified.{key} = '
+                f'{info[key]} needs {int(info[key]) + extra_len}'
+            )
+            raise IdentificationError(msg)
+    try:
+        return ArxModel(a=a, b=b, rate_hz=rate).require_stable()
+    except IdentificationError as err:
+        msg = f'{path}: {err}'
+        raise IdentificationError(msg) from None
