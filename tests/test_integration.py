@@ -280,3 +280,42 @@ def test_a_node_refuses_a_bad_parameter_with_one_line(tmp_path):
     assert proc.returncode == 2
     assert 'Traceback' not in proc.stderr
     assert 'plant' in proc.stderr
+
+
+def test_characterisation_through_the_graph_gives_the_in_process_data(tmp_path):
+    """Two tests of a tiny campaign, with sensor noise, recorded as bags; same data in process."""
+    from rths_substructure.characterisation import (
+        campaign_of,
+        records_from_bags,
+        run_in_process,
+        run_through_graph,
+        with_campaign,
+    )
+
+    config = tmp_path / 'campaign.yaml'
+    doc = yaml.safe_load((Path(__file__).parents[1] / 'config/identify_model2.yaml').read_text())
+    config.write_text(yaml.safe_dump(doc))
+    experiment = load_experiment(config)
+    campaign = with_campaign(
+        campaign_of(experiment),
+        bandwidths_hz=(64.0,),
+        peaks_m=(0.00508,),
+        duration_s=1.5,
+        validation_sets=1,
+    )
+    env = isolated_env()
+    graph = run_through_graph(
+        experiment, campaign, tmp_path / 'tests', domain_id=int(env['ROS_DOMAIN_ID'])
+    )
+    local = run_in_process(experiment, campaign)
+    for a, b in zip(
+        graph.estimation + graph.validation, local.estimation + local.validation, strict=True
+    ):
+        np.testing.assert_array_equal(a.u, b.u)
+        np.testing.assert_allclose(a.y, b.y, rtol=0, atol=1e-12)
+    again = records_from_bags(tmp_path / 'tests')
+    assert [r.label for r in again.estimation] == [r.label for r in graph.estimation]
+    proc = run_rths('identify', tmp_path / 'tests', '--out', tmp_path / 'm.yaml', timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    assert 'identified ARX model' in proc.stdout
+    assert (tmp_path / 'm_report' / 'frequency_response.png').is_file()

@@ -6,6 +6,7 @@ import tempfile
 import time
 from pathlib import Path
 
+import numpy as np
 import yaml
 
 from rths_compensator.compensators import Compensator
@@ -80,3 +81,50 @@ def bench_throughput(*, steps: int, domain_id: int | None = None) -> dict[str, f
     print(f'  {"DDS, 3 nodes + recorder":<34}{dds:>12.0f}{dds / rate:>24.2f}')
     print(f'  in-process / DDS: {in_process / dds:.1f}')
     return {'in_process_steps_per_s': in_process, 'dds_steps_per_s': dds}
+
+
+def bench_identify(*, duration_s: float = 20.0, validation_sets: int = 72) -> dict[str, float]:
+    """841 ARX models against 72 validation sets of 20 s (Model #2, 1 um sensor noise).
+
+    Beside it, the naive way: one ``numpy.linalg.lstsq`` per model for the fits and one
+    ``scipy.signal.lfilter`` simulation per model and validation set for the scores, timed on
+    every 8th model (and 4 sets) and scaled to all of them.
+    """
+    from scipy.signal import lfilter
+
+    from rths_compensator.identification import identify, naive_fit_all
+    from rths_substructure.characterisation import Campaign, run_in_process
+
+    config = Path(__file__).resolve().parents[3] / 'config' / 'identify_model2.yaml'
+    experiment = load_experiment(config)
+    campaign = Campaign(duration_s=duration_s, validation_sets=validation_sets)
+    data = run_in_process(experiment, campaign)
+    start = time.perf_counter()
+    result = identify(data.estimation, data.validation)
+    fast = time.perf_counter() - start
+    orders = sorted(result.models)[::8]
+    start = time.perf_counter()
+    naive_fit_all(data.estimation, orders=orders, max_na=29, max_nb=29)
+    naive_fit = (time.perf_counter() - start) * len(result.models) / len(orders)
+    start = time.perf_counter()
+    for rec in data.validation[:4]:
+        for key in orders:
+            m = result.models[key]
+            np.mean((rec.y - lfilter(m.b, m.a, rec.u)) ** 2)
+    naive_score = (
+        (time.perf_counter() - start) * len(result.models) / len(orders) * len(data.validation) / 4
+    )
+    print(
+        f'identification: {len(result.models)} ARX models, {len(data.estimation)} '
+        f'identification and {len(data.validation)} validation tests of {duration_s:g} s:'
+    )
+    print(f'  rths (one QR, FFT scores)            {fast:8.1f} s')
+    print(
+        f'  naive lstsq + lfilter per model      {naive_fit + naive_score:8.1f} s '
+        f'(fits {naive_fit:.1f} s + scores {naive_score:.1f} s, from '
+        f'{len(orders)} models)'
+    )
+    print(
+        f'  speed-up: {(naive_fit + naive_score) / fast:.1f}x; identified (na, nb) = {result.best}'
+    )
+    return {'identify_s': fast, 'naive_s': naive_fit + naive_score}
