@@ -18,6 +18,8 @@ setup(
         'scipy',
         'pyyaml',
         'rosbags',
+        'matplotlib',
+        'tqdm',
         'rths_msgs_py',
         'rths_compensator',
         'rths_actuator_sim',
