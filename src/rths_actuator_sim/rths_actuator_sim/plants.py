@@ -349,6 +349,43 @@ def discretise(plant: ContinuousPlant, *, rate_hz: float, delay_s: float = 0.0) 
     return DiscretePlant(name=plant.name, rate_hz=rate_hz, a=a, b=b, c=c, d=d, delay_steps=steps)
 
 
+def discrete_equivalent(
+    plant: ContinuousPlant, *, rate_hz: float, method: str = 'zoh'
+) -> tuple[FloatArray, FloatArray]:
+    """A continuous filter as a digital one, ``(num, den)`` in powers of ``z^-1``.
+
+    ``zoh`` is the standard zero-order-hold equivalent (``y_k = C x_k + D u_k``) and
+    ``tustin`` the bilinear transform, both from the well-scaled realisation of
+    :func:`discretise` (the polynomial coefficients of fast poles span many decades, and a
+    transfer-function route loses the low-frequency response); ``matched`` maps poles and zeros
+    by ``z = e^{sh}`` and matches the DC gain.
+    """
+    from scipy.signal import cont2discrete
+
+    h = 1.0 / rate_hz
+    if method == 'matched':
+        num = (
+            np.real(np.poly(np.exp(np.roots(plant.num) * h)))
+            if len(plant.num) > 1
+            else (np.ones(1))
+        )
+        den = np.real(np.poly(np.exp(plant.poles * h)))
+        dc = float(np.real(plant.frequency_response([0.0])[0]))
+        num = np.pad(num, (0, den.size - num.size)) if num.size < den.size else num
+        return num * dc * np.sum(den) / np.sum(num), den
+    a_c, b_c, c_c, d_c = _phase_variable_realisation(plant)
+    if method not in ('zoh', 'tustin'):
+        msg = f'discretisation: must be zoh, tustin or matched, got {method!r}'
+        raise PlantError(msg)
+    a_d, b_d, c_d, d_d, _ = cont2discrete(
+        (a_c, b_c.reshape(-1, 1), c_c[:1], d_c[:1].reshape(1, 1)),
+        h,
+        method='zoh' if method == 'zoh' else 'bilinear',
+    )
+    num, den = ss2tf(a_d, b_d, c_d, d_d)
+    return np.asarray(num[0], dtype=float), np.asarray(den, dtype=float)
+
+
 def arx_to_discrete(
     plant: DiscreteArxPlant, *, rate_hz: float, delay_s: float = 0.0, delay_steps: int = 0
 ) -> DiscretePlant:

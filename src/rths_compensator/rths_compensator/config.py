@@ -3,14 +3,17 @@
 from __future__ import annotations
 
 from collections.abc import Mapping
+from pathlib import Path
 from typing import Any
 
 from rths_compensator.compensators import (
     COMPENSATOR_TYPES,
+    DISCRETISATIONS,
     CompensatorDesign,
     CompensatorSpec,
     build_design,
 )
+from rths_compensator.fir_design import SCHEMES
 from rths_msgs_py.params import EXPECTED_RECORDERS, LOOP_RATE, ParameterSpec, resolve
 
 PARAMETERS: tuple[ParameterSpec, ...] = (
@@ -22,16 +25,72 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
         description='Active compensator type.',
         choices=COMPENSATOR_TYPES,
     ),
+    ParameterSpec(
+        name='model_file',
+        default='',
+        description='Identified ARX model file (fir, npz_ignore, zpetc, zmetc).',
+    ),
+    ParameterSpec(
+        name='design_file',
+        default='',
+        description='Design file written by rths design (type file).',
+    ),
+    ParameterSpec(
+        name='scheme', default='ls', description='FIR scheme (Eqs. 10-11).', choices=SCHEMES
+    ),
+    ParameterSpec(
+        name='n_taps', default=200, description='FIR parameters n.', min_value=1, max_value=2000
+    ),
+    ParameterSpec(
+        name='fc_hz', default=64.0, description='FIR cut-off frequency (Hz).', min_value=0.0
+    ),
+    ParameterSpec(
+        name='epsilon',
+        default=0.01,
+        description='Tolerance of Eqs. 12-14.',
+        min_value=0.0,
+        max_value=1.0,
+    ),
+    ParameterSpec(
+        name='n_freq',
+        default=1024,
+        description='FIR design frequency points N.',
+        min_value=16,
+        max_value=16384,
+    ),
+    ParameterSpec(
+        name='stopband_bound',
+        default=0.0,
+        description='Bound on |T_com| above fc (0: none).',
+        min_value=0.0,
+    ),
+    ParameterSpec(name='alpha', default=5.0, description='model_ff alpha.', min_value=1.0),
+    ParameterSpec(
+        name='plant_model',
+        default='model1',
+        description='model_ff plant (Table 3).',
+        choices=('model1', 'model2'),
+    ),
+    ParameterSpec(
+        name='discretisation',
+        default='zoh',
+        description='model_ff discretisation.',
+        choices=DISCRETISATIONS,
+    ),
 )
+SPEC_FIELDS = tuple(name for name in CompensatorSpec.__dataclass_fields__)
 
 
 def spec_from_parameters(given: Mapping[str, Any]) -> tuple[CompensatorSpec, float]:
     """The compensator specification and loop rate the parameter values describe."""
     values = resolve(PARAMETERS, given)
-    return CompensatorSpec(type=str(values['type'])), float(values['loop_rate_hz'])
+    spec = CompensatorSpec(**{name: values[name] for name in SPEC_FIELDS})
+    return spec, float(values['loop_rate_hz'])
 
 
-def design_from_parameters(given: Mapping[str, Any]) -> CompensatorDesign:
+def design_from_parameters(
+    given: Mapping[str, Any], *, base_dir: Path | None = None
+) -> CompensatorDesign:
     """Build the design the parameter values describe.
 
     Raises:
@@ -40,4 +99,4 @@ def design_from_parameters(given: Mapping[str, Any]) -> CompensatorDesign:
 
     """
     spec, rate_hz = spec_from_parameters(given)
-    return build_design(spec, rate_hz=rate_hz)
+    return build_design(spec, rate_hz=rate_hz, base_dir=base_dir)

@@ -15,7 +15,7 @@ from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
-from rths_compensator.compensators import Compensator
+from rths_compensator.compensators import Compensator, CompensatorDesign
 from rths_compensator.config import PARAMETERS, design_from_parameters
 from rths_msgs_py.contract import (
     TOPIC_COMMAND,
@@ -56,7 +56,9 @@ class CompensatorNode(Node):
             publishers=[(self._publisher, 1 + recorders)],
             subscriptions=[(self._subscription, 1)],
         )
+        self._pending: CompensatorDesign | None = None
         self.add_on_set_parameters_callback(self._check_parameters)
+        self.add_post_set_parameters_callback(self._apply_parameters)
         self._announce()
 
     def _announce(self) -> None:
@@ -65,13 +67,23 @@ class CompensatorNode(Node):
         self.get_logger().info(f'compensator {summary["type"]} active from step {self._next_step}')
 
     def _check_parameters(self, params: list[Parameter]) -> SetParametersResult:
-        """Refuse a change that does not make a design; the running compensator is untouched."""
+        """Design with the proposed values; refuse (and keep running as before) if it fails."""
         proposed = dict(self._values) | {p.name: p.value for p in params}
         try:
-            design_from_parameters(proposed)
+            self._pending = design_from_parameters(proposed)
         except ValueError as err:
+            self._pending = None
+            self.get_logger().warning(f'parameter change refused: {err}')
             return SetParametersResult(successful=False, reason=str(err))
         return SetParametersResult(successful=True)
+
+    def _apply_parameters(self, params: list[Parameter]) -> None:
+        """The change was accepted: switch to the design made in the check, at this step."""
+        self._values |= {p.name: p.value for p in params}
+        if self._pending is not None:
+            self._compensator = Compensator(self._pending)
+            self._pending = None
+            self._announce()
 
     def _on_desired(self, msg: JointState) -> None:
         try:

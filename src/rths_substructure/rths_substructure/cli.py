@@ -6,6 +6,7 @@ Subcommands:
 * ``rths analyze BAG [--json FILE]``: delay, RMS error and step audit of a recorded run.
 * ``rths identify CAMPAIGN|FOLDER --out MODEL.yaml``: characterise the plant (Section 4).
 * ``rths table4``: the paper's Table 4 in simulation.
+* ``rths design --type T ... --out COMP.yaml``: one compensator into a design file.
 * ``rths bench [throughput|identify]``: the project's benchmarks.
 
 A refused input (bad configuration, missing file) prints one line naming the field and exits
@@ -124,9 +125,11 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument('--domain-id', type=int, default=None)
     bench.set_defaults(func=cmd_bench)
 
+    from rths_compensator.design_cli import add_command as add_design
     from rths_substructure.identify_cli import add_commands
 
     add_commands(sub)
+    add_design(sub)
     return parser
 
 

@@ -42,6 +42,7 @@ T = TypeVar('T')
 PATH_PARAMETERS: dict[str, tuple[str, ...]] = {
     'substructure': ('signal.csv_file',),
     'actuator_sim': ('plant_file',),
+    'compensator': ('model_file', 'design_file'),
 }
 """File parameters; relative paths are taken from the experiment file's folder."""
 LAUNCHER_SET = {
@@ -180,7 +181,7 @@ def load_experiment(path: Path) -> Experiment:
         path, 'substructure', lambda: plan_signal(checked['substructure'], base_dir=base)
     )
     compensator = _checked(
-        path, 'compensator', lambda: design_from_parameters(checked['compensator'])
+        path, 'compensator', lambda: design_from_parameters(checked['compensator'], base_dir=base)
     )
     actuator = _checked(
         path, 'actuator_sim', lambda: build_simulator(checked['actuator_sim'], base_dir=base)

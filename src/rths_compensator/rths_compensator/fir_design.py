@@ -1,0 +1,496 @@
+"""The optimal FIR compensator's filter H (the paper's Section 3, Eqs. 6-14).
+
+``G_FIR = A*/B+* . H`` (Eq. 6) with ``H(z^-1) = h_1 + ... + h_n z^-(n-1)`` (Eq. 7) makes the
+compensated plant ``T_com = B-* . H`` (Eq. 8). On ``N`` frequencies from 0 to Nyquist
+(passband ``0..fc``, stopband ``fc..Nyquist``) the schemes are
+
+* LS / WLS (Eq. 10): minimise ``sum_i w_i |T_com(f_i) - 1|^2`` with ``w = 1`` everywhere
+  (LS) or ``w = 1000`` in the passband and 1 in the stopband (WLS);
+* MM (Eq. 11): minimise ``max |T_com(f_i)|`` over the stopband;
+
+all under the constraints of Eqs. 12-14 (unit steady-state gain, unit passband magnitude, zero
+passband phase) with a tolerance ``epsilon``. Written pointwise as ``|T_com(f_i) - 1| <= eps``
+(DC and every passband point), which bounds both the magnitude error and the phase
+(``|arg T| <= asin(eps)``), the problems are convex: a second-order cone program, solved to
+its global optimum by Clarabel through cvxpy (:func:`design_convex`). The paper's literal
+formulation (Eqs. 12-14 as aggregate norms of magnitude and phase errors) is solved with
+SLSQP as a cross-check (:func:`design_slsqp`).
+
+Conditioning: ``B-*`` is of order 1e-5 (the plant's gain) and the taps of order 1e5, so the
+unknown is scaled, ``x = g h`` with ``g = |B-*(1)|``; the least-squares objective is reduced
+to an ``n x n`` Cholesky factor; every solver status is checked and the constraints are
+verified afterwards: an inaccurate or infeasible result is refused, never returned.
+"""
+
+from __future__ import annotations
+
+import time
+import warnings
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+FloatArray = npt.NDArray[np.float64]
+ComplexArray = npt.NDArray[np.complex128]
+
+SCHEMES = ('ls', 'wls', 'mm')
+WLS_PASSBAND_WEIGHT = 1000.0
+CONSTRAINT_SLACK = 1e-6
+"""Relative slack allowed when the constraints are verified after a solve."""
+
+
+class DesignError(ValueError):
+    """A design that cannot be made (infeasible, solver failure, bad parameters)."""
+
+
+@dataclass(frozen=True, kw_only=True)
+class FirProblem:
+    """One FIR design problem.
+
+    Attributes:
+        b_minus: ``B-*`` in powers of ``z^-1`` (the unstable-zero part with the gain, Eq. 3).
+        rate_hz: Loop rate.
+        n_taps: ``n``, the number of FIR parameters.
+        fc_hz: Cut-off ``f_c`` between passband and stopband.
+        scheme: ``ls``, ``wls`` or ``mm``.
+        epsilon: Tolerance of Eqs. 12-14.
+        n_freq: Number ``N`` of frequency points from 0 to Nyquist.
+        stopband_bound: Optional bound on ``|T_com|`` over the stopband (``None``: no bound).
+
+    """
+
+    b_minus: FloatArray = field(repr=False)
+    rate_hz: float
+    n_taps: int
+    fc_hz: float
+    scheme: str = 'ls'
+    epsilon: float = 0.01
+    n_freq: int = 1024
+    stopband_bound: float | None = None
+
+    def __post_init__(self) -> None:
+        if self.scheme not in SCHEMES:
+            msg = f'scheme: must be one of {", ".join(SCHEMES)}, got {self.scheme!r}'
+            raise DesignError(msg)
+        if self.n_taps < 1:
+            msg = f'n_taps: must be >= 1, got {self.n_taps}'
+            raise DesignError(msg)
+        if not 0 < self.fc_hz < self.rate_hz / 2:
+            msg = (
+                f'fc_hz: must be between 0 and Nyquist ({self.rate_hz / 2:g} Hz), got {self.fc_hz}'
+            )
+            raise DesignError(msg)
+        if not 0 < self.epsilon < 1:
+            msg = f'epsilon: must be in (0, 1), got {self.epsilon}'
+            raise DesignError(msg)
+        if self.n_freq < 16:
+            msg = f'n_freq: need at least 16 frequency points, got {self.n_freq}'
+            raise DesignError(msg)
+        if self.stopband_bound is not None and self.stopband_bound <= 0:
+            msg = f'stopband_bound: must be positive, got {self.stopband_bound}'
+            raise DesignError(msg)
+        b = np.asarray(self.b_minus, dtype=float)
+        if b.ndim != 1 or b.size == 0 or not np.all(np.isfinite(b)) or not np.any(b):
+            msg = 'b_minus: must be a non-zero list of finite coefficients'
+            raise DesignError(msg)
+
+    @property
+    def freqs_hz(self) -> FloatArray:
+        """The ``N`` design frequencies, 0 to Nyquist."""
+        return np.linspace(0.0, self.rate_hz / 2, self.n_freq)
+
+    @property
+    def passband(self) -> npt.NDArray[np.bool_]:
+        """Points of ``0..fc`` (DC included)."""
+        return self.freqs_hz <= self.fc_hz
+
+    @property
+    def scale(self) -> float:
+        """``g``: the unknown is ``x = g h``."""
+        b = np.asarray(self.b_minus, dtype=float)
+        dc = abs(float(np.sum(b)))
+        return dc if dc > 1e-12 * np.max(np.abs(b)) else float(np.max(np.abs(b)))
+
+    def weights(self) -> FloatArray:
+        """Eq. 10 weights of the scheme."""
+        w = np.ones(self.n_freq)
+        if self.scheme == 'wls':
+            w[self.passband] = WLS_PASSBAND_WEIGHT
+        return w
+
+    def matrix(self) -> ComplexArray:
+        """``T_com(f_i) = M_i x``: ``M[i, k] = B-*(f_i) e^{-j w_i k} / g``."""
+        w = 2 * np.pi * self.freqs_hz / self.rate_hz
+        zinv = np.exp(-1j * w)
+        b_minus = np.polyval(np.asarray(self.b_minus, dtype=float)[::-1], zinv) / self.scale
+        return b_minus[:, None] * np.exp(-1j * np.outer(w, np.arange(self.n_taps)))
+
+
+@dataclass(frozen=True, kw_only=True)
+class FirSolution:
+    """A solved FIR design: the taps and how they meet the problem."""
+
+    h: FloatArray = field(repr=False)
+    solver: str
+    status: str
+    objective: float
+    solve_time_s: float
+    residuals: dict[str, float]
+
+    def as_dict(self) -> dict[str, Any]:
+        """Report entries."""
+        return {
+            'solver': self.solver,
+            'status': self.status,
+            'objective': self.objective,
+            'solve_time_s': self.solve_time_s,
+            **self.residuals,
+        }
+
+
+def objective_value(problem: FirProblem, t_com: ComplexArray) -> float:
+    """The scheme's objective (Eq. 10 normalised by the weights' sum, or Eq. 11)."""
+    if problem.scheme == 'mm':
+        return float(np.max(np.abs(t_com[~problem.passband])))
+    w = problem.weights()
+    return float(np.sum(w * np.abs(t_com - 1) ** 2) / np.sum(w))
+
+
+def residuals(problem: FirProblem, t_com: ComplexArray) -> dict[str, float]:
+    """How ``T_com`` meets Eqs. 12-14 (and the pointwise form), and its stopband peak."""
+    p = problem.passband
+    return {
+        'eq12_dc_error': float(abs(t_com[0] - 1)),
+        'eq13_passband_magnitude': float(np.sqrt(np.sum((np.abs(t_com[p]) - 1) ** 2))),
+        'eq14_passband_phase': float(np.sqrt(np.sum(np.angle(t_com[p]) ** 2))),
+        'max_passband_error': float(np.max(np.abs(t_com[p] - 1))),
+        'stopband_peak_gain': float(np.max(np.abs(t_com[~p]))),
+    }
+
+
+def _verify(problem: FirProblem, t_com: ComplexArray, solver: str) -> None:
+    limit = problem.epsilon * (1 + CONSTRAINT_SLACK) + 1e-12
+    worst = float(np.max(np.abs(t_com[problem.passband] - 1)))
+    if worst > limit:
+        msg = (
+            f'{solver}: the solution misses the passband constraint |T_com - 1| <= '
+            f'{problem.epsilon:g} (worst {worst:.3g}); refused'
+        )
+        raise DesignError(msg)
+    if problem.stopband_bound is not None:
+        peak = float(np.max(np.abs(t_com[~problem.passband])))
+        if peak > problem.stopband_bound * (1 + CONSTRAINT_SLACK) + 1e-12:
+            msg = f'{solver}: stopband gain {peak:.3g} above the bound; refused'
+            raise DesignError(msg)
+
+
+@dataclass(frozen=True)
+class _Conditioned:
+    """The problem in well-conditioned coordinates ``z = R x`` (see :func:`design_convex`)."""
+
+    m: ComplexArray  # T_com = m @ x
+    r: FloatArray  # R^T R = Re(M^H W M)
+    d: FloatArray  # LS objective = |z - d|^2 + const
+    m_z: ComplexArray  # T_com = m_z @ z
+
+    @classmethod
+    def of(cls, problem: FirProblem) -> _Conditioned:
+        m = problem.matrix()
+        weights = problem.weights() / np.sum(problem.weights())
+        q = np.real((m.conj().T * weights) @ m)
+        q = (q + q.T) / 2
+        r = np.linalg.cholesky(q + 1e-13 * np.trace(q) / q.shape[0] * np.eye(q.shape[0])).T
+        d = np.linalg.solve(r.T, np.real(m.conj().T @ weights))
+        return cls(m=m, r=r, d=d, m_z=m @ np.linalg.inv(r))
+
+
+def smallest_feasible_epsilon(problem: FirProblem) -> float:
+    """The smallest tolerance any ``n``-tap FIR can meet: ``min_h max_passband |T_com - 1|``.
+
+    Solved in the orthonormal basis of the passband rows (a truncated SVD), where the
+    Chebyshev problem is well conditioned.
+    """
+    import cvxpy as cp
+
+    m_p = problem.matrix()[problem.passband]
+    a = np.vstack([m_p.real, m_p.imag])
+    u, sv, _ = np.linalg.svd(a, full_matrices=False)
+    u = u[:, sv > 1e-12 * sv[0]]
+    half = m_p.shape[0]
+    c = cp.Variable(u.shape[1])
+    t = cp.Variable()
+    re, im = u[:half] @ c, u[half:] @ c
+    prob = cp.Problem(cp.Minimize(t), [cp.norm(cp.vstack([re - 1, im]), 2, axis=0) <= t])
+    with warnings.catch_warnings():
+        warnings.simplefilter('ignore')
+        prob.solve(solver=cp.CLARABEL)
+    t_p = u[:half] @ c.value + 1j * (u[half:] @ c.value)
+    return float(np.max(np.abs(t_p - 1)))
+
+
+SOLVE_MARGIN = 1e-5
+"""The solver is given ``eps (1 - margin)``, so that its own tolerance cannot break ``eps``."""
+
+
+def _solve_once(
+    problem: FirProblem, cond: _Conditioned, form: str, eps: float, stop_idx: npt.NDArray[Any]
+) -> tuple[str, FloatArray, float, float]:
+    """One cvxpy/Clarabel solve; returns ``(status, x, t, seconds)``."""
+    import cvxpy as cp
+
+    p = problem.passband
+    m_z = cond.m_z
+    z = cp.Variable(problem.n_taps)
+    t_p = m_z[p]
+    constraints = [
+        cp.norm(cp.vstack([(t_p.real @ z - 1) / eps, t_p.imag @ z / eps]), 2, axis=0) <= 1
+    ]
+    t_s = m_z[stop_idx]
+    t = cp.Variable()
+    if problem.stopband_bound is not None and stop_idx.size:
+        bound = problem.stopband_bound * (1 - SOLVE_MARGIN)
+        constraints.append(
+            cp.norm(cp.vstack([t_s.real @ z / bound, t_s.imag @ z / bound]), 2, axis=0) <= 1
+        )
+    if problem.scheme == 'mm':
+        constraints.append(cp.norm(cp.vstack([t_s.real @ z, t_s.imag @ z]), 2, axis=0) <= t)
+        objective = cp.Minimize(t)
+    elif form == 'quadratic':
+        objective = cp.Minimize(cp.sum_squares(z - cond.d))
+    else:
+        constraints.append(cp.norm(z - cond.d) <= t)
+        objective = cp.Minimize(t)
+    prob = cp.Problem(objective, constraints)
+    start = time.perf_counter()
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter('ignore')  # the status is checked by the caller
+            prob.solve(solver=cp.CLARABEL)
+        status = str(prob.status)
+    except cp.error.SolverError:
+        status = 'solver error'
+    seconds = time.perf_counter() - start
+    if status in (cp.INFEASIBLE, cp.INFEASIBLE_INACCURATE):
+        status = 'infeasible'
+    if status != 'optimal':
+        return status, np.zeros(problem.n_taps), 0.0, seconds
+    x = np.linalg.solve(cond.r, np.asarray(z.value, dtype=float))
+    t_value = float(t.value) if t.value is not None else 0.0
+    return status, x, t_value, seconds
+
+
+def design_convex(problem: FirProblem, *, accept_inaccurate: bool = True) -> FirSolution:
+    """The global optimum of the pointwise-constrained problem (Clarabel via cvxpy).
+
+    The unknown is expressed in the basis that makes the least-squares objective the identity
+    (``z = R x``, ``R^T R = Re(M^H W M)``) and each passband cone is scaled by ``1/eps``: the
+    passband rows are nearly collinear (a narrow band, many taps), and without this the
+    interior-point solver stalls ("numerical error", "inaccurate") on the paper's problems.
+    If the quadratic form still fails, the same problem is solved once more in epigraph form.
+
+    A solve that ends "optimal_inaccurate" (Clarabel's reduced tolerances) is used only when
+    the constraints verify and no other attempt is accurate, and then it says so in its
+    status; with ``accept_inaccurate=False`` it is refused.
+
+    Raises:
+        DesignError: Infeasible (too few taps for the tolerance, say), or no accurate optimum.
+
+    """
+    cond = _Conditioned.of(problem)
+    m = cond.m
+    p = problem.passband
+    eps = problem.epsilon * (1 - SOLVE_MARGIN)
+    failures: list[str] = []
+    stop_all = np.flatnonzero(~p)
+    needs_stopband = problem.scheme == 'mm' or problem.stopband_bound is not None
+    attempts = [('quadratic', 8), ('epigraph', 8), ('quadratic', 3)]
+    if problem.scheme == 'mm':
+        attempts = [('quadratic', 3), ('quadratic', 8)]
+    inaccurate: FirSolution | None = None
+    for form, stride in attempts:
+        # Stopband cones by constraint generation: start from every stride-th stopband point,
+        # add the points the solution exceeds, until none does (the full grid's optimum).
+        active = stop_all[::stride] if needs_stopband else stop_all[:0]
+        elapsed = 0.0
+        for _ in range(12):
+            status, x, t_value, seconds = _solve_once(problem, cond, form, eps, active)
+            elapsed += seconds
+            if status not in ('optimal', 'optimal_inaccurate') or not needs_stopband:
+                break
+            gain = np.abs(m[stop_all] @ x)
+            limit = t_value if problem.scheme == 'mm' else np.inf
+            if problem.stopband_bound is not None:
+                limit = min(limit, problem.stopband_bound * (1 - SOLVE_MARGIN))
+            new = np.setdiff1d(stop_all[gain > limit * (1 + 1e-7) + 1e-12], active)
+            if new.size == 0:
+                break
+            active = np.union1d(active, new)
+        if status in ('optimal', 'optimal_inaccurate'):
+            t_com = m @ x
+            solution = FirSolution(
+                h=x / problem.scale,
+                solver=f'clarabel ({form})',
+                status=status,
+                objective=objective_value(problem, t_com),
+                solve_time_s=elapsed,
+                residuals=residuals(problem, t_com),
+            )
+            if status == 'optimal':
+                _verify(problem, t_com, 'clarabel')
+                return solution
+            try:
+                _verify(problem, t_com, 'clarabel')
+            except DesignError:
+                pass
+            else:
+                if inaccurate is None or solution.objective < inaccurate.objective:
+                    inaccurate = solution
+        if status == 'infeasible':
+            break
+        failures.append(f'{form}: {status}')
+    if inaccurate is not None and accept_inaccurate:
+        # Clarabel met only its reduced tolerances (a relative gap of about 1e-5) but the
+        # constraints hold: the design is usable and is reported as not certified optimal.
+        return replace(
+            inaccurate,
+            status='optimal_inaccurate (constraints verified, '
+            'optimality within reduced tolerances)',
+        )
+    best = smallest_feasible_epsilon(problem)
+    if best > problem.epsilon:
+        msg = (
+            f'infeasible: no {problem.n_taps}-tap FIR meets |T_com - 1| <= {problem.epsilon:g} '
+            f'up to {problem.fc_hz:g} Hz (the best is {best:.3g}); raise n_taps or epsilon, '
+            'or lower fc_hz'
+        )
+        raise DesignError(msg)
+    msg = f'clarabel found no accurate optimum ({"; ".join(failures)}); refused'
+    raise DesignError(msg)
+
+
+def design_slsqp(
+    problem: FirProblem,
+    *,
+    formulation: str = 'literal',
+    h0: FloatArray | None = None,
+    max_iter: int = 500,
+) -> FirSolution:
+    """A local solution with SLSQP from ``h0`` (default: NPZ-Ignore's ``h = e_0 / B-*(1)``).
+
+    ``formulation='literal'`` is the paper's: Eq. 12 on ``|T(0) - 1|``, Eq. 13 on the norm of
+    the passband magnitude errors, Eq. 14 on the norm of the passband phases, each ``<= eps``.
+    ``formulation='pointwise'`` is the convex problem's constraint set, for comparing optima.
+    It works in the same scaled coordinates as :func:`design_convex`, with analytic gradients.
+    The result carries its status (and residuals) even when SLSQP did not converge.
+    """
+    from scipy.optimize import minimize
+
+    if formulation not in ('literal', 'pointwise'):
+        msg = f'formulation: literal or pointwise, got {formulation!r}'
+        raise DesignError(msg)
+    cond = _Conditioned.of(problem)
+    p = problem.passband
+    mp = cond.m_z[p]
+    stop = cond.m_z[~p]
+    eps = problem.epsilon
+    n = problem.n_taps
+    if h0 is None:
+        h0 = np.zeros(n)
+        h0[0] = 1.0 / float(np.sum(problem.b_minus))
+    z0 = cond.r @ (np.asarray(h0, dtype=float) * problem.scale)
+    mm = problem.scheme == 'mm'
+
+    def split(v: FloatArray) -> tuple[FloatArray, float]:
+        return (v[:n], float(v[n])) if mm else (v, 0.0)
+
+    def fun(v: FloatArray) -> float:
+        z, t = split(v)
+        return t if mm else float(np.sum((z - cond.d) ** 2))
+
+    def grad(v: FloatArray) -> FloatArray:
+        z, _ = split(v)
+        if mm:
+            g = np.zeros(n + 1)
+            g[n] = 1.0
+            return g
+        return 2 * (z - cond.d)
+
+    def pad(jac: FloatArray) -> FloatArray:
+        return np.hstack([jac, np.zeros((jac.shape[0], 1))]) if mm else jac
+
+    cons = []
+    if formulation == 'pointwise':
+
+        def c_pt(v: FloatArray) -> FloatArray:
+            return 1.0 - np.abs((mp @ split(v)[0] - 1) / eps) ** 2
+
+        def j_pt(v: FloatArray) -> FloatArray:
+            e = (mp @ split(v)[0] - 1) / eps
+            return pad(-2 * np.real(e.conj()[:, None] * mp) / eps)
+
+        cons.append({'type': 'ineq', 'fun': c_pt, 'jac': j_pt})
+    else:
+
+        def c_lit(v: FloatArray) -> FloatArray:
+            t_p = mp @ split(v)[0]
+            return (
+                1.0
+                - np.array(
+                    [
+                        abs(t_p[0] - 1),
+                        np.sqrt(np.sum((np.abs(t_p) - 1) ** 2)),
+                        np.sqrt(np.sum(np.angle(t_p) ** 2)),
+                    ]
+                )
+                / eps
+            )
+
+        def j_lit(v: FloatArray) -> FloatArray:
+            t_p = mp @ split(v)[0]
+            d_re, d_im = mp.real, mp.imag
+            mag = np.abs(t_p)
+            e0 = t_p[0] - 1
+            j12 = (e0.real * d_re[0] + e0.imag * d_im[0]) / max(abs(e0), 1e-300)
+            dmag = (t_p.real[:, None] * d_re + t_p.imag[:, None] * d_im) / mag[:, None]
+            j13 = ((mag - 1) @ dmag) / max(np.sqrt(np.sum((mag - 1) ** 2)), 1e-300)
+            ang = np.angle(t_p)
+            dang = (t_p.real[:, None] * d_im - t_p.imag[:, None] * d_re) / (mag**2)[:, None]
+            j14 = (ang @ dang) / max(np.sqrt(np.sum(ang**2)), 1e-300)
+            return pad(-np.vstack([j12, j13, j14]) / eps)
+
+        cons.append({'type': 'ineq', 'fun': c_lit, 'jac': j_lit})
+    if mm:
+
+        def c_mm(v: FloatArray) -> FloatArray:
+            z, t = split(v)
+            return t**2 - np.abs(stop @ z) ** 2
+
+        def j_mm(v: FloatArray) -> FloatArray:
+            z, t = split(v)
+            jz = -2 * np.real((stop @ z).conj()[:, None] * stop)
+            return np.hstack([jz, np.full((stop.shape[0], 1), 2 * t)])
+
+        cons.append({'type': 'ineq', 'fun': c_mm, 'jac': j_mm})
+    v0 = np.r_[z0, np.max(np.abs(stop @ z0))] if mm else z0
+    start = time.perf_counter()
+    sol = minimize(
+        fun,
+        v0,
+        jac=grad,
+        constraints=cons,
+        method='SLSQP',
+        options={'maxiter': max_iter, 'ftol': 1e-12},
+    )
+    elapsed = time.perf_counter() - start
+    x = np.linalg.solve(cond.r, split(sol.x)[0])
+    t_com = cond.m @ x
+    return FirSolution(
+        h=x / problem.scale,
+        solver=f'slsqp ({formulation})',
+        status='converged' if sol.success else f'not converged: {sol.message}',
+        objective=objective_value(problem, t_com),
+        solve_time_s=elapsed,
+        residuals=residuals(problem, t_com),
+    )
