@@ -55,3 +55,38 @@ def write_experiment(path: Path, *, duration_s: float = 6.0, **sections: dict) -
             target = doc[node]['ros__parameters']
     path.write_text(yaml.safe_dump(doc))
     return path
+
+
+@pytest.fixture(scope='session')
+def identified_model2(tmp_path_factory) -> Path:
+    """An ARX model identified by BIC from Model #2 data with 1 um sensor noise (a model file).
+
+    A shorter campaign than the paper's (tests of 10 s, 12 validation sets), all 841 models.
+    """
+    import numpy as np
+
+    from rths_actuator_sim.core import ActuatorSimulator, SensorNoise, Specimen
+    from rths_actuator_sim.plants import MODEL_2, discretise
+    from rths_compensator.identification import IoRecord, identify, write_model
+    from rths_substructure.signals import BandLimitedWhiteNoise
+
+    plant = discretise(MODEL_2, rate_hz=1024.0)
+    peaks = (0.00254, 0.00508, 0.0127, 0.0254, 0.0381)
+
+    def record(i: int) -> IoRecord:
+        sig = BandLimitedWhiteNoise(
+            bandwidth_hz=(64.0, 128.0)[i % 2], peak_m=peaks[(i // 2) % 5], duration_s=10.0, seed=i
+        )
+        u = sig.generate(1024.0)
+        sim = ActuatorSimulator(
+            plant=plant,
+            specimen=Specimen(),
+            noise=SensorNoise(displacement_std_m=1e-6, seed=1000 + i),
+        )
+        return IoRecord(u=u, y=sim.run(u).displacement, rate_hz=1024.0)
+
+    result = identify([record(i) for i in range(10)], [record(100 + i) for i in range(12)])
+    path = tmp_path_factory.mktemp('model') / 'model2.yaml'
+    write_model(path, result.model)
+    _ = np
+    return path

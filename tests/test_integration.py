@@ -319,3 +319,110 @@ def test_characterisation_through_the_graph_gives_the_in_process_data(tmp_path):
     assert proc.returncode == 0, proc.stderr
     assert 'identified ARX model' in proc.stdout
     assert (tmp_path / 'm_report' / 'frequency_response.png').is_file()
+
+
+PARAM_CLIENT = r"""
+import json, sys, time
+import rclpy
+from rclpy.parameter import Parameter
+from rclpy.parameter_client import AsyncParameterClient
+rclpy.init()
+node = rclpy.create_node('param_probe')
+client = AsyncParameterClient(node, 'compensator')
+assert client.wait_for_services(timeout_sec=20.0)
+out = {}
+def call(future):
+    rclpy.spin_until_future_complete(node, future, timeout_sec=30.0)
+    return future.result()
+res = call(client.set_parameters([Parameter('type', value='fir')]))
+out['refused'] = [(r.successful, r.reason) for r in res.results]
+out['after_refusal'] = call(client.get_parameters(['type'])).values[0].string_value
+res = call(client.set_parameters([Parameter('model_file', value=sys.argv[1]),
+                                  Parameter('type', value='npz_ignore')]))
+out['accepted'] = [(r.successful, r.reason) for r in res.results]
+out['after'] = call(client.get_parameters(['type'])).values[0].string_value
+print(json.dumps(out))
+node.destroy_node()
+rclpy.shutdown()
+"""
+
+
+def test_compensator_node_refuses_a_design_it_cannot_make(identified_model2):
+    env = isolated_env()
+    node = subprocess.Popen(
+        [sys.executable, '-m', 'rths_compensator.node'],
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
+    try:
+        proc = subprocess.run(
+            [sys.executable, '-c', PARAM_CLIENT, str(identified_model2)],
+            env=env,
+            capture_output=True,
+            text=True,
+            timeout=120,
+            check=False,
+        )
+        assert proc.returncode == 0, proc.stderr
+        out = json.loads(proc.stdout.strip().splitlines()[-1])
+    finally:
+        node.send_signal(signal.SIGINT)
+        log, _ = node.communicate(timeout=20)
+    ((ok, reason),) = out['refused']
+    assert not ok
+    assert 'model_file' in reason
+    assert out['after_refusal'] == 'none'  # the running compensator is untouched
+    assert all(ok for ok, _ in out['accepted'])
+    assert out['after'] == 'npz_ignore'
+    assert 'compensator npz_ignore active' in log
+    assert node.returncode in (0, 130)
+
+
+def test_fir_compensator_through_the_graph_removes_the_delay(identified_model2, tmp_path):
+    """rths design writes the LS FIR (n = 200, fc = 64 Hz); the graph runs it on Model #2."""
+    comp = tmp_path / 'fir.yaml'
+    proc = run_rths(
+        'design',
+        '--model',
+        identified_model2,
+        '--type',
+        'fir',
+        '--scheme',
+        'ls',
+        '--n',
+        '200',
+        '--fc',
+        '64',
+        '--out',
+        comp,
+        timeout=120,
+    )
+    assert proc.returncode == 0, proc.stderr
+    config = write_experiment(
+        tmp_path / 'fir_run.yaml',
+        duration_s=4.0,
+        substructure={'signal.bandwidth_hz': 30.0},
+        compensator={'type': 'file', 'design_file': str(comp)},
+        actuator_sim={'plant': 'model2'},
+    )
+    out = tmp_path / 'out'
+    proc = run_rths('run', config, '--out', out, env=isolated_env(), timeout=300)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    analysis = json.loads((out / 'analysis.json').read_text())
+    (segment,) = analysis['segments']
+    assert segment['compensator'] == 'fir'
+    assert abs(segment['delay_ms']) < 1.0  # from about 20 ms without compensation
+    assert segment['rmse_percent'] < 15.0
+    exp = load_experiment(config)
+    ref = run_tracking(
+        exp.signal.desired,
+        compensator=Compensator(exp.compensator),
+        actuator=exp.actuator,
+        rate_hz=exp.rate_hz,
+    )
+    recorded = loop_arrays(read_run(out / 'bag'))
+    np.testing.assert_allclose(
+        recorded['command'], ref.command, rtol=0, atol=1e-9 * np.max(np.abs(ref.command))
+    )

@@ -73,7 +73,7 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
     ),
     ParameterSpec(
         name='discretisation',
-        default='zoh',
+        default='tustin',
         description='model_ff discretisation.',
         choices=DISCRETISATIONS,
     ),

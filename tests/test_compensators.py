@@ -1,0 +1,182 @@
+"""Compensator designs: the optimal FIR (Eqs. 6-14) and the baselines of Table 2."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.signal import lfilter
+
+from rths_compensator.compensators import (
+    Compensator,
+    CompensatorError,
+    CompensatorSpec,
+    build_design,
+    read_design,
+    write_design,
+)
+from rths_compensator.fir_design import (
+    DesignError,
+    FirProblem,
+    design_convex,
+    design_slsqp,
+)
+from rths_compensator.identification import read_model
+from rths_compensator.metrics import mean_delay
+
+RATE = 1024.0
+EQ16_B_MINUS = np.array([-5.508e-5, 9.164e-5])  # the paper's B-* (zero at z = 1.664)
+
+
+@pytest.mark.parametrize('scheme', ['ls', 'wls', 'mm'])
+def test_eq16_designs_meet_their_constraints_and_beat_slsqp(scheme):
+    problem = FirProblem(
+        b_minus=EQ16_B_MINUS, rate_hz=RATE, n_taps=50, fc_hz=32.0, scheme=scheme, epsilon=0.05
+    )
+    convex = design_convex(problem)
+    assert convex.status == 'optimal'
+    res = convex.residuals
+    assert res['max_passband_error'] <= 0.05 * (1 + 1e-6)
+    assert res['eq12_dc_error'] <= 0.05
+    assert res['eq14_passband_phase'] / np.sqrt(problem.passband.sum()) < np.arcsin(0.05)
+    t_com = problem.matrix() @ (convex.h * problem.scale)
+    assert np.max(np.abs(t_com[problem.passband] - 1)) <= 0.05 * (1 + 1e-6)  # independent check
+    local = design_slsqp(problem, formulation='pointwise')  # the same problem, same start
+    local_feasible = local.residuals['max_passband_error'] <= 0.05 * (1 + 1e-6)
+    if local_feasible:
+        assert convex.objective <= local.objective * (1 + 1e-4)
+    literal = design_slsqp(problem, formulation='literal')
+    assert literal.solve_time_s > 0
+    assert set(literal.residuals) >= {'eq12_dc_error', 'eq13_passband_magnitude'}
+
+
+def test_too_few_taps_is_refused_as_infeasible():
+    problem = FirProblem(
+        b_minus=EQ16_B_MINUS, rate_hz=RATE, n_taps=3, fc_hz=128.0, scheme='ls', epsilon=0.001
+    )
+    with pytest.raises(DesignError, match='infeasible|no accurate optimum'):
+        design_convex(problem)
+
+
+def test_stopband_bound_is_kept():
+    free = design_convex(
+        FirProblem(
+            b_minus=EQ16_B_MINUS, rate_hz=RATE, n_taps=100, fc_hz=64.0, scheme='ls', epsilon=0.05
+        )
+    )
+    bound = 0.6 * free.residuals['stopband_peak_gain']
+    bounded = design_convex(
+        FirProblem(
+            b_minus=EQ16_B_MINUS,
+            rate_hz=RATE,
+            n_taps=100,
+            fc_hz=64.0,
+            scheme='ls',
+            epsilon=0.05,
+            stopband_bound=bound,
+        )
+    )
+    assert bounded.residuals['stopband_peak_gain'] <= bound * (1 + 1e-6)
+    assert bounded.objective >= free.objective  # the bound costs objective
+
+
+def fir(model, n, fc, scheme='ls'):
+    return build_design(
+        CompensatorSpec(
+            type='fir', model_file=str(model), scheme=scheme, n_taps=n, fc_hz=fc, epsilon=0.05
+        ),
+        rate_hz=RATE,
+    )
+
+
+def compensated_delay_ms(model_file, design, bw=30.0):
+    model = read_model(model_file)
+    f = np.arange(0.0, bw + 1)
+    t_g = model.frequency_response(f) * design.frequency_response(f)
+    return 1e3 * mean_delay(f, t_g, (0.0, bw))
+
+
+def test_ls_fir_on_identified_model2_removes_the_delay(identified_model2):
+    design = fir(identified_model2, 200, 64.0)
+    delay = compensated_delay_ms(identified_model2, design)
+    assert abs(delay) < 1.0  # the paper: 0.342 ms
+    assert design.report['predicted_delay_ms_0_30hz'] == pytest.approx(delay, abs=1e-9)
+    assert design.report['noise_gain'] > 1.0
+    assert design.report['optimisation']['max_passband_error'] <= 0.05 * (1 + 1e-6)
+
+
+def test_every_ls_design_brings_the_delay_under_a_step(identified_model2):
+    """The pointwise tolerance bounds the passband phase, so every feasible design is < 1 ms."""
+    for n in (50, 200):
+        for fc in (32.0, 64.0):
+            design = fir(identified_model2, n, fc)
+            delay = compensated_delay_ms(identified_model2, design, bw=20.0)
+            assert abs(delay) < 1.0
+            # |arg T| <= asin(eps) at every passband point bounds the delay of Eq. 17
+            assert design.report['optimisation']['max_passband_error'] <= 0.05 * (1 + 1e-6)
+
+
+def test_baselines_have_their_defining_property(identified_model2):
+    model = read_model(identified_model2)
+    f = np.linspace(0.0, RATE / 2, 513)
+    _b_plus, b_minus = model.split_zeros()
+    q = b_minus.size - 1
+    zmetc = build_design(
+        CompensatorSpec(type='zmetc', model_file=str(identified_model2)), rate_hz=RATE
+    )
+    t_z = model.frequency_response(f) * zmetc.frequency_response(f)
+    np.testing.assert_allclose(np.abs(t_z), 1.0, rtol=1e-6)  # unit magnitude everywhere
+    zpetc = build_design(
+        CompensatorSpec(type='zpetc', model_file=str(identified_model2)), rate_hz=RATE
+    )
+    t_p = model.frequency_response(f[1:256]) * zpetc.frequency_response(f[1:256])
+    phase = np.unwrap(np.angle(t_p))
+    w = 2 * np.pi * f[1:256] / RATE
+    np.testing.assert_allclose(phase, -q * w, atol=1e-6)  # linear phase: q steps
+    assert zpetc.report['zpetc_delay_steps'] == q
+    npz = build_design(
+        CompensatorSpec(type='npz_ignore', model_file=str(identified_model2)), rate_hz=RATE
+    )
+    dc = model.frequency_response([0.0])[0] * npz.frequency_response([0.0])[0]
+    assert dc == pytest.approx(1.0, abs=1e-9)
+
+
+@pytest.mark.parametrize('method', ['zoh', 'tustin', 'matched'])
+def test_model_based_feedforward(method):
+    design = build_design(
+        CompensatorSpec(type='model_ff', alpha=5.0, plant_model='model1', discretisation=method),
+        rate_hz=RATE,
+    )
+    assert design.frequency_response([0.0])[0] == pytest.approx(1.0, abs=1e-9)
+    assert np.all(np.abs(np.roots(design.den)) < 1)
+    if method != 'zoh':  # tustin and matched keep the continuous response at low frequency
+        assert design.report['predicted_delay_ms_0_20hz'] < 6.0
+    with pytest.raises(CompensatorError, match='alpha: 60 puts the compensated poles'):
+        build_design(CompensatorSpec(type='model_ff', alpha=60.0), rate_hz=RATE)
+
+
+def test_design_file_round_trip_runs_as_lfilter(identified_model2, tmp_path):
+    design = build_design(
+        CompensatorSpec(type='npz_ignore', model_file=str(identified_model2)), rate_hz=RATE
+    )
+    path = tmp_path / 'comp.yaml'
+    write_design(path, design)
+    back = read_design(path, rate_hz=RATE)
+    np.testing.assert_array_equal(back.num, design.num)
+    x = np.random.default_rng(0).standard_normal(3000) * 1e-3
+    comp = Compensator(back)
+    stepwise = np.array([comp.step(float(v)) for v in x])
+    ref = lfilter(back.num, back.den, x)
+    np.testing.assert_allclose(stepwise, ref, rtol=1e-12, atol=1e-12 * np.max(np.abs(ref)))
+    with pytest.raises(CompensatorError, match='rate_hz: designed for 1024 Hz'):
+        read_design(path, rate_hz=2048.0)
+
+
+def test_unstable_or_missing_designs_are_refused(tmp_path):
+    with pytest.raises(CompensatorError, match='model_file: fir is designed from an identified'):
+        CompensatorSpec(type='fir')
+    with pytest.raises(CompensatorError, match='no such model file'):
+        build_design(CompensatorSpec(type='fir', model_file=str(tmp_path / 'x.yaml')), rate_hz=RATE)
+    path = tmp_path / 'bad.yaml'
+    path.write_text('type: fir\nrate_hz: 1024\nnum: [1.0]\nden: [1.0, -1.5]\n')
+    with pytest.raises(CompensatorError, match='unstable compensator'):
+        read_design(path, rate_hz=RATE)
