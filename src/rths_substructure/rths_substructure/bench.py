@@ -128,3 +128,44 @@ def bench_identify(*, duration_s: float = 20.0, validation_sets: int = 72) -> di
         f'  speed-up: {(naive_fit + naive_score) / fast:.1f}x; identified (na, nb) = {result.best}'
     )
     return {'identify_s': fast, 'naive_s': naive_fit + naive_score}
+
+
+def bench_filter(*, steps: int = 20000) -> dict[int, tuple[float, float]]:
+    """Per-step cost of the compensator's streaming filter against ``lfilter`` per sample.
+
+    The filter has the FIR compensator's shape: ``n`` taps times an 18th-degree ``A*`` over a
+    4th-degree ``B+*`` (the identified Model #2). ``lfilter`` is called once per sample with
+    its state carried (``zi``), which is what a node would do without a streaming filter.
+    """
+    from scipy.signal import lfilter
+
+    from rths_compensator.filters import StreamingFilter
+
+    rng = np.random.default_rng(0)
+    poles = np.r_[
+        0.9 * np.exp(1j * np.array([0.2, -0.2])), 0.8 * np.exp(1j * np.array([0.5, -0.5]))
+    ]
+    den = np.real(np.poly(poles))
+    x = rng.standard_normal(steps) * 1e-3
+    results = {}
+    print(f'compensator step cost, {steps} steps (us per step):')
+    print(
+        f'  {"n":>5}{"taps":>7}{"StreamingFilter.step":>22}{"lfilter per sample":>20}{"ratio":>8}'
+    )
+    for n in (25, 50, 100, 200, 300, 400):
+        num = rng.standard_normal(n + 18)
+        filt = StreamingFilter(num, den)
+        start = time.perf_counter()
+        for v in x:
+            filt.step(float(v))
+        ours = (time.perf_counter() - start) / steps * 1e6
+        zi = np.zeros(max(num.size, den.size) - 1)
+        sample = np.zeros(1)
+        start = time.perf_counter()
+        for v in x:
+            sample[0] = v
+            _, zi = lfilter(num, den, sample, zi=zi)
+        theirs = (time.perf_counter() - start) / steps * 1e6
+        results[n] = (ours, theirs)
+        print(f'  {n:>5}{num.size:>7}{ours:>22.2f}{theirs:>20.2f}{theirs / ours:>8.2f}')
+    return results

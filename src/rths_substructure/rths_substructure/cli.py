@@ -7,7 +7,7 @@ Subcommands:
 * ``rths identify CAMPAIGN|FOLDER --out MODEL.yaml``: characterise the plant (Section 4).
 * ``rths table4``: the paper's Table 4 in simulation.
 * ``rths design --type T ... --out COMP.yaml``: one compensator into a design file.
-* ``rths bench [throughput|identify]``: the project's benchmarks.
+* ``rths bench [throughput|filter|identify]``: the project's benchmarks.
 
 A refused input (bad configuration, missing file) prints one line naming the field and exits
 with code 2; a test that did not finish exits with 1.
@@ -94,10 +94,12 @@ def cmd_analyze(args: argparse.Namespace) -> int:
 
 def cmd_bench(args: argparse.Namespace) -> int:
     """``rths bench``."""
-    from rths_substructure.bench import bench_identify, bench_throughput
+    from rths_substructure.bench import bench_filter, bench_identify, bench_throughput
 
     if args.which in ('all', 'throughput'):
         bench_throughput(steps=args.steps, domain_id=args.domain_id)
+    if args.which in ('all', 'filter'):
+        bench_filter()
     if args.which in ('all', 'identify'):
         bench_identify()
     return EXIT_OK
@@ -120,7 +122,9 @@ def build_parser() -> argparse.ArgumentParser:
     analyze.set_defaults(func=cmd_analyze)
 
     bench = sub.add_parser('bench', help='run benchmarks and print their figures')
-    bench.add_argument('which', nargs='?', default='all', choices=('all', 'throughput', 'identify'))
+    bench.add_argument(
+        'which', nargs='?', default='all', choices=('all', 'throughput', 'filter', 'identify')
+    )
     bench.add_argument('--steps', type=int, default=10240, help='loop steps per measurement')
     bench.add_argument('--domain-id', type=int, default=None)
     bench.set_defaults(func=cmd_bench)
