@@ -35,7 +35,7 @@ def test_wildcard_section_reaches_every_node(tmp_path):
 
 
 BAD_CASES = [
-    ({'compensator': {'type': 'pid'}}, "compensator.type: must be one of none, got 'pid'"),
+    ({'compensator': {'type': 'pid'}}, 'compensator.type: must be one of none, fir, npz_ignore'),
     ({'substructure': {'signal.peak_m': -0.001}}, 'substructure.signal.peak_m: must be >= 0'),
     (
         {'substructure': {'signal.bandwidth_hz': 512.0}},

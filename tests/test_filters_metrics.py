@@ -64,9 +64,11 @@ def test_compensator_none_passes_the_desired_displacement():
 
 
 def test_unknown_compensator_type_names_the_field():
-    with pytest.raises(CompensatorError, match=r"compensator.type: unknown compensator type 'pid'"):
+    with pytest.raises(
+        CompensatorError, match=r"type: unknown compensator type 'pid' \(choose from none, fir"
+    ):
         CompensatorSpec(type='pid')
-    with pytest.raises(ParameterError, match='type: must be one of none'):
+    with pytest.raises(ParameterError, match='type: must be one of none, fir, npz_ignore'):
         design_from_parameters({'type': 'pid'})
 
 

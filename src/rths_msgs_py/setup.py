@@ -13,7 +13,7 @@ setup(
         ('share/ament_index/resource_index/packages', ['resource/' + PACKAGE]),
         ('share/' + PACKAGE, ['package.xml']),
     ],
-    install_requires=['numpy'],
+    install_requires=['numpy', 'pyyaml'],
     zip_safe=False,
     maintainer='rths maintainers',
     maintainer_email='maintainers@rths.invalid',

@@ -8,6 +8,7 @@ from typing import Any
 
 from rths_actuator_sim.core import ActuatorLimits, ActuatorSimulator, SensorNoise, Specimen
 from rths_actuator_sim.plants import BUILTIN_PLANTS, DiscretePlant, discretise, load_plant_file
+from rths_msgs_py.files import resolve_path
 from rths_msgs_py.params import EXPECTED_RECORDERS, LOOP_RATE, ParameterSpec, resolve
 
 PARAMETERS: tuple[ParameterSpec, ...] = (
@@ -101,10 +102,7 @@ def build_plant(values: Mapping[str, Any], *, base_dir: Path | None = None) -> D
         if not raw:
             msg = 'plant_file: required when plant is file'
             raise ValueError(msg)
-        path = Path(raw)
-        if not path.is_absolute() and base_dir is not None:
-            path = base_dir / path
-        plant = load_plant_file(path, rate_hz=rate)
+        plant = load_plant_file(resolve_path(raw, base_dir), rate_hz=rate)
         if float(values['delay_s']):
             msg = 'delay_s: give the delay of a plant file inside the file'
             raise ValueError(msg)

@@ -32,9 +32,10 @@ from typing import Any
 
 import numpy as np
 import numpy.typing as npt
-import yaml
 from scipy.linalg import expm
 from scipy.signal import ss2tf, tf2ss, zpk2tf
+
+from rths_msgs_py.files import read_mapping
 
 FloatArray = npt.NDArray[np.float64]
 ComplexArray = npt.NDArray[np.complex128]
@@ -498,15 +499,13 @@ def load_plant_file(path: Path, *, rate_hz: float) -> DiscretePlant:
         PlantError: Missing file, bad YAML or a bad field (named, with the file).
 
     """
-    if not path.is_file():
-        msg = f'plant_file: no such file: {path}'
-        raise PlantError(msg)
-    try:
-        doc = yaml.safe_load(path.read_text(encoding='utf-8'))
-    except yaml.YAMLError as err:
-        msg = f'{path}: not valid YAML ({err})'.replace('\n', ' ')
-        raise PlantError(msg) from None
-    if not isinstance(doc, Mapping) or not isinstance(doc.get('plant'), Mapping):
+    doc = read_mapping(
+        path,
+        error=PlantError,
+        missing='plant_file: no such file: {path}',
+        shape='a top-level "plant:" mapping',
+    )
+    if not isinstance(doc.get('plant'), Mapping):
         msg = f'{path}: expected a top-level "plant:" mapping'
         raise PlantError(msg)
     try:

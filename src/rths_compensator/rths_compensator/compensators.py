@@ -37,6 +37,7 @@ from scipy.signal import lfilter
 
 from rths_compensator.filters import FloatArray, StreamingFilter
 from rths_compensator.identification import ArxModel, IdentificationError, read_model
+from rths_msgs_py.files import read_mapping, resolve_path
 
 COMPENSATOR_TYPES: tuple[str, ...] = (
     'none',
@@ -242,11 +243,8 @@ def _prediction(design: CompensatorDesign, plant_response: Any) -> dict[str, Any
 
 
 def _load_model(spec: CompensatorSpec, base_dir: Path | None) -> ArxModel:
-    path = Path(spec.model_file)
-    if not path.is_absolute() and base_dir is not None:
-        path = base_dir / path
     try:
-        return read_model(path)
+        return read_model(resolve_path(spec.model_file, base_dir))
     except IdentificationError as err:
         msg = f'model_file: {err}'
         raise CompensatorError(msg) from None
@@ -269,10 +267,7 @@ def build_design(
             type='none', rate_hz=rate_hz, num=np.array([1.0]), den=np.array([1.0])
         )
     if spec.type == 'file':
-        path = Path(spec.design_file)
-        if not path.is_absolute() and base_dir is not None:
-            path = base_dir / path
-        return read_design(path, rate_hz=rate_hz)
+        return read_design(resolve_path(spec.design_file, base_dir), rate_hz=rate_hz)
     if spec.type == 'model_ff':
         num, den, plant = _model_ff(spec, rate_hz)
         design = CompensatorDesign(
@@ -346,17 +341,12 @@ def read_design(path: Path, *, rate_hz: float) -> CompensatorDesign:
         CompensatorError: Missing file, bad field (named), another rate, unstable filter.
 
     """
-    if not path.is_file():
-        msg = f'design_file: no such file: {path}'
-        raise CompensatorError(msg)
-    try:
-        doc = yaml.safe_load(path.read_text(encoding='utf-8'))
-    except yaml.YAMLError as err:
-        msg = f'{path}: not valid YAML ({err})'.replace('\n', ' ')
-        raise CompensatorError(msg) from None
-    if not isinstance(doc, dict):
-        msg = f'{path}: expected a mapping with type, rate_hz, num, den'
-        raise CompensatorError(msg)
+    doc = read_mapping(
+        path,
+        error=CompensatorError,
+        missing='design_file: no such file: {path}',
+        shape='a mapping with type, rate_hz, num, den',
+    )
     try:
         num = np.asarray(doc.get('num'), dtype=float).reshape(-1)
         den = np.asarray(doc.get('den'), dtype=float).reshape(-1)

@@ -30,6 +30,8 @@ import numpy.typing as npt
 import yaml
 from scipy.linalg import qr, solve_triangular
 
+from rths_msgs_py.files import read_mapping
+
 FloatArray = npt.NDArray[np.float64]
 ComplexArray = npt.NDArray[np.complex128]
 
@@ -380,15 +382,13 @@ def read_model(path: Path) -> ArxModel:
             non-finite coefficient or unstable A, naming the file and the field.
 
     """
-    if not path.is_file():
-        msg = f'{path}: no such model file'
-        raise IdentificationError(msg)
-    try:
-        doc = yaml.safe_load(path.read_text(encoding='utf-8'))
-    except yaml.YAMLError as err:
-        msg = f'{path}: not valid YAML ({err})'.replace('\n', ' ')
-        raise IdentificationError(msg) from None
-    plant = doc.get('plant') if isinstance(doc, dict) else None
+    doc = read_mapping(
+        path,
+        error=IdentificationError,
+        missing='{path}: no such model file',
+        shape='a model file (plant: {type: arx, a, b, fs})',
+    )
+    plant = doc.get('plant')
     if not isinstance(plant, dict) or plant.get('type') != 'arx':
         msg = f'{path}: plant: expected an ARX section (plant: {{type: arx, a, b, fs}})'
         raise IdentificationError(msg)

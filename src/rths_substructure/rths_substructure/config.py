@@ -9,6 +9,7 @@ from typing import Any
 
 import numpy as np
 
+from rths_msgs_py.files import resolve_path
 from rths_msgs_py.params import EXPECTED_RECORDERS, LOOP_RATE, ParameterSpec, resolve
 from rths_substructure.signals import BandLimitedWhiteNoise, CsvSignal, FloatArray, occupied_band
 
@@ -154,9 +155,7 @@ def plan_signal(given: Mapping[str, Any], *, base_dir: Path | None = None) -> Si
         if not raw:
             msg = 'signal.csv_file: required when signal.source is csv'
             raise SubstructureConfigError(msg)
-        path = Path(raw)
-        if not path.is_absolute() and base_dir is not None:
-            path = base_dir / path
+        path = resolve_path(raw, base_dir)
         desired = CsvSignal(path=path, scale=float(values['signal.csv_scale'])).generate(rate)
         band = occupied_band(desired, rate)
         description |= {'csv_file': str(path)}

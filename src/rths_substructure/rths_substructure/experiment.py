@@ -16,14 +16,13 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, TypeVar
 
-import yaml
-
 from rths_actuator_sim.config import PARAMETERS as ACTUATOR_PARAMETERS
 from rths_actuator_sim.config import build_simulator
 from rths_actuator_sim.core import ActuatorSimulator
 from rths_compensator.compensators import CompensatorDesign
 from rths_compensator.config import PARAMETERS as COMPENSATOR_PARAMETERS
 from rths_compensator.config import design_from_parameters
+from rths_msgs_py.files import read_mapping
 from rths_msgs_py.params import ParameterSpec, resolve
 from rths_substructure.config import PARAMETERS as SUBSTRUCTURE_PARAMETERS
 from rths_substructure.config import SignalPlan, plan_signal
@@ -94,18 +93,12 @@ def _flatten(prefix: str, tree: Mapping[str, Any], out: dict[str, Any]) -> None:
 
 
 def _read_document(path: Path) -> Mapping[str, Any]:
-    if not path.is_file():
-        msg = f'{path}: no such file'
-        raise ExperimentError(msg)
-    try:
-        doc = yaml.safe_load(path.read_text(encoding='utf-8'))
-    except yaml.YAMLError as err:
-        msg = f'{path}: not valid YAML ({err})'.replace('\n', ' ')
-        raise ExperimentError(msg) from None
-    if not isinstance(doc, Mapping):
-        msg = f'{path}: expected sections "node_name: ros__parameters: ..."'
-        raise ExperimentError(msg)
-    return doc
+    return read_mapping(
+        path,
+        error=ExperimentError,
+        missing='{path}: no such file',
+        shape='sections "node_name: ros__parameters: ..."',
+    )
 
 
 def read_tool_section(path: Path) -> dict[str, Any]:
