@@ -245,6 +245,45 @@ def cmd_table4(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_sweep(args: argparse.Namespace) -> int:
+    """``rths sweep``."""
+    from rths_compensator.identification import IdentificationError, read_model
+    from rths_substructure.sweep import run_sweep, specs, write_figures, write_tables
+
+    model = Path(args.model)
+    try:
+        read_model(model)
+    except IdentificationError as err:
+        print(f'error: {err}', file=sys.stderr)
+        return 2
+    bar = _progress(len(specs(model, epsilon=args.epsilon)))
+    start = time.perf_counter()
+    try:
+        rows = run_sweep(
+            model,
+            true_plant=args.plant,
+            epsilon=args.epsilon,
+            duration_s=args.duration,
+            progress=lambda _: bar.update(),
+        )
+    finally:
+        bar.close()
+    seconds = time.perf_counter() - start
+    out = Path(args.out)
+    write_tables(rows, out)
+    write_figures(rows, model, out, true_plant=args.plant)
+    refused = [r for r in rows if r.design is None]
+    fir_time = sum(r.design_s for r in rows if r.spec.type == 'fir')
+    print(
+        f'{len(rows)} compensators in {seconds:.1f} s (FIR designs {fir_time:.1f} s); '
+        f'{len(refused)} refused'
+    )
+    for r in refused:
+        print(f'  refused {r.label}: {r.error}')
+    print(f'tables: {out / "sweep.csv"}, {out / "sweep.md"}; figures in {out}')
+    return 0
+
+
 def add_commands(sub: Any) -> None:
     """Add ``identify`` and ``table4`` to the ``rths`` parser."""
     identify = sub.add_parser('identify', help='characterise the plant: BLWN tests, ARX by BIC')
@@ -261,6 +300,19 @@ def add_commands(sub: Any) -> None:
     identify.add_argument('--work', help='folder for the tests run through the graph')
     identify.add_argument('--domain-id', type=int, default=None)
     identify.set_defaults(func=cmd_identify)
+
+    sweep = sub.add_parser('sweep', help="the paper's compensator study (72 FIR + baselines)")
+    sweep.add_argument('--model', required=True, help='identified model file')
+    sweep.add_argument(
+        '--plant',
+        default='model2',
+        choices=('model1', 'model2'),
+        help='the simulated actuator (true plant) of the experimental study',
+    )
+    sweep.add_argument('--epsilon', type=float, default=0.05)
+    sweep.add_argument('--duration', type=float, default=20.0, help='length of each test (s)')
+    sweep.add_argument('--out', required=True, help='folder for tables and figures')
+    sweep.set_defaults(func=cmd_sweep)
 
     table4 = sub.add_parser('table4', help="the paper's Table 4 in simulation (Models #1, #2)")
     table4.add_argument('--duration', type=float, default=20.0, help='length of each test (s)')
