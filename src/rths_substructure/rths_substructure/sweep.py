@@ -105,9 +105,9 @@ def specs(model_file: Path, *, epsilon: float) -> list[tuple[str, CompensatorSpe
 
 def evaluate(
     design: CompensatorDesign,
-    plant_num: Any,
-    plant_den: Any,
+    plant: tuple[Any, Any],
     desired: np.ndarray,
+    *,
     bw: float,
     rate_hz: float,
 ) -> tuple[float, float]:
@@ -165,7 +165,7 @@ def run_sweep(
         results: dict[str, float] = {}
         for bw, desired in signals.items():
             for study, (num, den) in (('num', (model.b, model.a)), ('exp', (truth_num, truth_den))):
-                delay, rmse = evaluate(design, num, den, desired, bw, rate_hz)
+                delay, rmse = evaluate(design, (num, den), desired, bw=bw, rate_hz=rate_hz)
                 results[f'delay_ms_{study}_{bw:g}hz'] = delay
                 results[f'rmse_pct_{study}_{bw:g}hz'] = rmse
         rows.append(
