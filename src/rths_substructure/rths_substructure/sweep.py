@@ -74,10 +74,22 @@ class SweepRow:
         }
 
 
-def specs(model_file: Path, *, epsilon: float) -> list[tuple[str, CompensatorSpec]]:
+@dataclass(frozen=True, kw_only=True)
+class SweepGrid:
+    """Which FIR designs a sweep makes (the paper's 72 by default)."""
+
+    schemes: tuple[str, ...] = SCHEMES
+    taps: tuple[int, ...] = TAPS
+    cutoffs_hz: tuple[float, ...] = CUTOFFS_HZ
+
+
+def specs(
+    model_file: Path, *, epsilon: float, grid: SweepGrid | None = None
+) -> list[tuple[str, CompensatorSpec]]:
     """Every compensator of the study, labelled."""
+    grid = grid or SweepGrid()
     out = [('none', CompensatorSpec())]
-    for scheme, n, fc in itertools.product(SCHEMES, TAPS, CUTOFFS_HZ):
+    for scheme, n, fc in itertools.product(grid.schemes, grid.taps, grid.cutoffs_hz):
         out.append(
             (
                 f'fir-{scheme}-n{n}-fc{fc:g}',
@@ -130,6 +142,7 @@ def run_sweep(
     epsilon: float = 0.05,
     duration_s: float = 20.0,
     rate_hz: float = 1024.0,
+    grid: SweepGrid | None = None,
     progress: Callable[[str], None] | None = None,
 ) -> list[SweepRow]:
     """Design and evaluate every compensator of the study."""
@@ -144,7 +157,7 @@ def run_sweep(
         for bw in BANDS_HZ
     }
     rows = []
-    for label, spec in specs(model_file, epsilon=epsilon):
+    for label, spec in specs(model_file, epsilon=epsilon, grid=grid):
         start = time.perf_counter()
         try:
             design = build_design(spec, rate_hz=rate_hz)
