@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import csv
 
-
 from rths_substructure.sweep import SweepGrid, run_sweep, specs, write_figures, write_tables
 
 
