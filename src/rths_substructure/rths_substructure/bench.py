@@ -83,7 +83,9 @@ def bench_throughput(*, steps: int, domain_id: int | None = None) -> dict[str, f
     return {'in_process_steps_per_s': in_process, 'dds_steps_per_s': dds}
 
 
-def bench_identify(*, duration_s: float = 20.0, validation_sets: int = 72) -> dict[str, float]:
+def bench_identify(
+    *, duration_s: float = 20.0, validation_sets: int = 72, model_out: str | None = None
+) -> dict[str, float]:
     """841 ARX models against 72 validation sets of 20 s (Model #2, 1 um sensor noise).
 
     Beside it, the naive way: one ``numpy.linalg.lstsq`` per model for the fits and one
@@ -169,3 +171,43 @@ def bench_filter(*, steps: int = 20000) -> dict[int, tuple[float, float]]:
         results[n] = (ours, theirs)
         print(f'  {n:>5}{num.size:>7}{ours:>22.2f}{theirs:>20.2f}{theirs / ours:>8.2f}')
     return results
+
+
+def bench_sweep(model_file: Path) -> dict[str, float]:
+    """The 72 FIR designs of the study, convex (Clarabel) against SLSQP on a few of them."""
+    from rths_compensator.compensators import CompensatorError, build_design
+    from rths_compensator.fir_design import FirProblem, design_convex, design_slsqp
+    from rths_compensator.identification import read_model
+    from rths_substructure.sweep import specs
+
+    start = time.perf_counter()
+    refused = 0
+    for _, spec in specs(model_file, epsilon=0.05):
+        if spec.type != 'fir':
+            continue
+        try:
+            build_design(spec, rate_hz=1024.0)
+        except CompensatorError:
+            refused += 1
+    total = time.perf_counter() - start
+    print(
+        f'FIR study: 72 designs (identified model {model_file.name}) in {total:.1f} s, '
+        f'{refused} refused'
+    )
+    _, b_minus = read_model(model_file).split_zeros()
+    print(
+        f'  {"design":<22}{"clarabel s":>12}{"objective":>14}{"slsqp s":>10}'
+        f'{"objective":>14}  slsqp status'
+    )
+    for scheme, n, fc in (('ls', 50, 32.0), ('wls', 100, 64.0), ('mm', 50, 32.0)):
+        problem = FirProblem(
+            b_minus=b_minus, rate_hz=1024.0, n_taps=n, fc_hz=fc, scheme=scheme, epsilon=0.05
+        )
+        convex = design_convex(problem)
+        local = design_slsqp(problem, formulation='pointwise')
+        print(
+            f'  {f"{scheme} n={n} fc={fc:g}":<22}{convex.solve_time_s:>12.2f}'
+            f'{convex.objective:>14.6g}{local.solve_time_s:>10.2f}{local.objective:>14.6g}'
+            f'  {local.status[:40]} (max |T-1| {local.residuals["max_passband_error"]:.3g})'
+        )
+    return {'sweep_designs_s': total}

@@ -7,7 +7,7 @@ Subcommands:
 * ``rths identify CAMPAIGN|FOLDER --out MODEL.yaml``: characterise the plant (Section 4).
 * ``rths table4``: the paper's Table 4 in simulation.
 * ``rths design --type T ... --out COMP.yaml``: one compensator into a design file.
-* ``rths bench [throughput|filter|identify]``: the project's benchmarks.
+* ``rths bench [throughput|filter|identify|sweep]``: the project's benchmarks.
 
 A refused input (bad configuration, missing file) prints one line naming the field and exits
 with code 2; a test that did not finish exits with 1.
@@ -94,14 +94,21 @@ def cmd_analyze(args: argparse.Namespace) -> int:
 
 def cmd_bench(args: argparse.Namespace) -> int:
     """``rths bench``."""
-    from rths_substructure.bench import bench_filter, bench_identify, bench_throughput
+    from rths_substructure.bench import (
+        bench_filter,
+        bench_identify,
+        bench_sweep,
+        bench_throughput,
+    )
 
     if args.which in ('all', 'throughput'):
         bench_throughput(steps=args.steps, domain_id=args.domain_id)
     if args.which in ('all', 'filter'):
         bench_filter()
-    if args.which in ('all', 'identify'):
-        bench_identify()
+    if args.which in ('all', 'identify', 'sweep'):
+        bench_identify(model_out=args.model)
+    if args.which in ('all', 'sweep'):
+        bench_sweep(Path(args.model))
     return EXIT_OK
 
 
@@ -123,10 +130,19 @@ def build_parser() -> argparse.ArgumentParser:
 
     bench = sub.add_parser('bench', help='run benchmarks and print their figures')
     bench.add_argument(
-        'which', nargs='?', default='all', choices=('all', 'throughput', 'filter', 'identify')
+        'which',
+        nargs='?',
+        default='all',
+        choices=('all', 'throughput', 'filter', 'identify', 'sweep'),
     )
     bench.add_argument('--steps', type=int, default=10240, help='loop steps per measurement')
     bench.add_argument('--domain-id', type=int, default=None)
+    bench.add_argument(
+        '--model',
+        default='runs/bench/model2.yaml',
+        help='where the identification benchmark writes its model (the sweep '
+        'benchmark designs from it)',
+    )
     bench.set_defaults(func=cmd_bench)
 
     from rths_compensator.design_cli import add_command as add_design
