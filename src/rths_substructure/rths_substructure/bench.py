@@ -129,6 +129,10 @@ def bench_identify(
     print(
         f'  speed-up: {(naive_fit + naive_score) / fast:.1f}x; identified (na, nb) = {result.best}'
     )
+    if model_out:
+        from rths_compensator.identification import write_model
+
+        write_model(Path(model_out), result.model)
     return {'identify_s': fast, 'naive_s': naive_fit + naive_score}
 
 
