@@ -20,12 +20,10 @@ import yaml
 from conftest import run_rths, write_experiment
 
 from rths_actuator_sim.plants import MODEL_1
-from rths_compensator.compensators import Compensator
 from rths_compensator.metrics import mean_delay
 from rths_msgs_py.contract import LOOP_TOPICS, TOPIC_TYPES
 from rths_substructure.analysis import loop_arrays, read_run
 from rths_substructure.experiment import load_experiment
-from rths_substructure.loop import run_tracking
 
 pytestmark = pytest.mark.ros
 
@@ -93,12 +91,7 @@ def test_recorded_run_equals_the_in_process_run(tracking_run):
     config, out, _ = tracking_run
     recorded = loop_arrays(read_run(out / 'bag'))
     exp = load_experiment(config)
-    ref = run_tracking(
-        exp.signal.desired,
-        compensator=Compensator(exp.compensator),
-        actuator=exp.actuator,
-        rate_hz=exp.rate_hz,
-    )
+    ref = exp.run_in_process()
     for name in ('desired', 'command', 'displacement', 'velocity', 'force'):
         expected = getattr(ref, name)
         scale = np.max(np.abs(expected))
@@ -255,12 +248,7 @@ def test_interlock_trip_ends_the_test_and_keeps_the_data(tmp_path):
     assert analysis['outcome'].startswith('aborted: interlock of actuator_sim at step')
     assert 'beyond the stroke +-0.004 m' in analysis['outcome']
     exp = load_experiment(config)
-    ref = run_tracking(
-        exp.signal.desired,
-        compensator=Compensator(exp.compensator),
-        actuator=exp.actuator,
-        rate_hz=exp.rate_hz,
-    )
+    ref = exp.run_in_process()
     assert ref.trip is not None
     assert analysis['steps_run'] == ref.trip.step  # the same step as in one process
     recorded = loop_arrays(read_run(out / 'bag'))
@@ -416,12 +404,7 @@ def test_fir_compensator_through_the_graph_removes_the_delay(identified_model2, 
     assert abs(segment['delay_ms']) < 1.0  # from about 20 ms without compensation
     assert segment['rmse_percent'] < 15.0
     exp = load_experiment(config)
-    ref = run_tracking(
-        exp.signal.desired,
-        compensator=Compensator(exp.compensator),
-        actuator=exp.actuator,
-        rate_hz=exp.rate_hz,
-    )
+    ref = exp.run_in_process()
     recorded = loop_arrays(read_run(out / 'bag'))
     np.testing.assert_allclose(
         recorded['command'], ref.command, rtol=0, atol=1e-9 * np.max(np.abs(ref.command))

@@ -9,11 +9,9 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from rths_compensator.compensators import Compensator
 from rths_msgs_py.contract import TOPIC_DESIRED, TOPIC_MEASURED
 from rths_substructure.experiment import load_experiment
 from rths_substructure.launch import run_experiment
-from rths_substructure.loop import run_tracking
 
 
 def _bag_span_s(bag: Path) -> float:
@@ -61,12 +59,7 @@ def bench_throughput(*, steps: int, domain_id: int | None = None) -> dict[str, f
         )
         experiment = load_experiment(config)
         start = time.perf_counter()
-        record = run_tracking(
-            experiment.signal.desired,
-            compensator=Compensator(experiment.compensator),
-            actuator=experiment.actuator,
-            rate_hz=rate,
-        )
+        record = experiment.run_in_process()
         in_process = record.steps / (time.perf_counter() - start)
         result = run_experiment(
             load_experiment(config), Path(tmp) / 'run', domain_id=domain_id, say=lambda _: None

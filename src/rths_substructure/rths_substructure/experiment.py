@@ -19,13 +19,14 @@ from typing import Any, TypeVar
 from rths_actuator_sim.config import PARAMETERS as ACTUATOR_PARAMETERS
 from rths_actuator_sim.config import build_simulator
 from rths_actuator_sim.core import ActuatorSimulator
-from rths_compensator.compensators import CompensatorDesign
+from rths_compensator.compensators import Compensator, CompensatorDesign
 from rths_compensator.config import PARAMETERS as COMPENSATOR_PARAMETERS
 from rths_compensator.config import design_from_parameters
 from rths_msgs_py.files import read_mapping
 from rths_msgs_py.params import ParameterSpec, resolve
 from rths_substructure.config import PARAMETERS as SUBSTRUCTURE_PARAMETERS
 from rths_substructure.config import SignalPlan, plan_signal
+from rths_substructure.loop import LoopRecord, run_tracking
 from rths_substructure.recorder import RECORDER_PARAMETERS
 
 NODE_PARAMETERS: dict[str, tuple[ParameterSpec, ...]] = {
@@ -71,6 +72,19 @@ class Experiment:
     def rate_hz(self) -> float:
         """The loop rate."""
         return self.signal.rate_hz
+
+    def run_in_process(self) -> LoopRecord:
+        """The whole test in this process, with the cores the nodes run (a fresh actuator).
+
+        Through the node graph in lock-step the same test gives the same numbers.
+        """
+        actuator = build_simulator(self.parameters['actuator_sim'], base_dir=self.path.parent)
+        return run_tracking(
+            self.signal.desired,
+            compensator=Compensator(self.compensator),
+            actuator=actuator,
+            rate_hz=self.rate_hz,
+        )
 
     def path_overrides(self) -> dict[str, dict[str, str]]:
         """File parameters as absolute paths, for nodes started in another folder."""
