@@ -230,6 +230,9 @@ def smallest_feasible_epsilon(problem: FirProblem) -> float:
     return float(np.max(np.abs(t_p - 1)))
 
 
+SOLVER_THREADS = 0
+"""Clarabel's threads (0: its default); a sweep running designs in parallel processes sets 1."""
+
 SOLVE_MARGIN = 1e-5
 """The solver is given ``eps (1 - margin)``, so that its own tolerance cannot break ``eps``."""
 
@@ -267,7 +270,7 @@ def _solve_once(
     try:
         with warnings.catch_warnings():
             warnings.simplefilter('ignore')  # the status is checked by the caller
-            prob.solve(solver=cp.CLARABEL)
+            prob.solve(solver=cp.CLARABEL, max_threads=SOLVER_THREADS)
         status = str(prob.status)
     except cp.error.SolverError:
         status = 'solver error'
@@ -305,9 +308,13 @@ def design_convex(problem: FirProblem, *, accept_inaccurate: bool = True) -> Fir
     failures: list[str] = []
     stop_all = np.flatnonzero(~p)
     needs_stopband = problem.scheme == 'mm' or problem.stopband_bound is not None
-    attempts = [('quadratic', 8), ('epigraph', 8), ('quadratic', 3)]
+    # Retries: the epigraph form of the objective; for stopband cones, another starting subset.
     if problem.scheme == 'mm':
         attempts = [('quadratic', 3), ('quadratic', 8)]
+    elif needs_stopband:
+        attempts = [('quadratic', 8), ('epigraph', 8), ('quadratic', 3)]
+    else:
+        attempts = [('quadratic', 8), ('epigraph', 8)]
     inaccurate: FirSolution | None = None
     for form, stride in attempts:
         # Stopband cones by constraint generation: start from every stride-th stopband point,

@@ -172,20 +172,16 @@ def bench_filter(*, steps: int = 20000) -> dict[int, tuple[float, float]]:
 
 def bench_sweep(model_file: Path) -> dict[str, float]:
     """The 72 FIR designs of the study, convex (Clarabel) against SLSQP on a few of them."""
-    from rths_compensator.compensators import CompensatorError, build_design
     from rths_compensator.fir_design import FirProblem, design_convex, design_slsqp
     from rths_compensator.identification import read_model
-    from rths_substructure.sweep import specs
+    from rths_substructure.sweep import design_all, specs
 
+    fir_jobs = [
+        (label, spec) for label, spec in specs(model_file, epsilon=0.05) if spec.type == 'fir'
+    ]
     start = time.perf_counter()
-    refused = 0
-    for _, spec in specs(model_file, epsilon=0.05):
-        if spec.type != 'fir':
-            continue
-        try:
-            build_design(spec, rate_hz=1024.0)
-        except CompensatorError:
-            refused += 1
+    designs = design_all(fir_jobs, rate_hz=1024.0, workers=2)
+    refused = sum(1 for design, _, _ in designs.values() if design is None)
     total = time.perf_counter() - start
     print(
         f'FIR study: 72 designs (identified model {model_file.name}) in {total:.1f} s, '

@@ -135,6 +135,54 @@ def evaluate(
     )
 
 
+def _design_worker(job: tuple[str, CompensatorSpec, float]) -> tuple[str, Any, str, float]:
+    """Build one design in a worker process (Clarabel on one thread there)."""
+    from rths_compensator import fir_design
+
+    fir_design.SOLVER_THREADS = 1
+    label, spec, rate_hz = job
+    start = time.perf_counter()
+    try:
+        return label, build_design(spec, rate_hz=rate_hz), '', time.perf_counter() - start
+    except CompensatorError as err:
+        return label, None, str(err), time.perf_counter() - start
+
+
+def design_all(
+    jobs: list[tuple[str, CompensatorSpec]],
+    *,
+    rate_hz: float,
+    workers: int,
+    progress: Callable[[str], None] | None = None,
+) -> dict[str, tuple[Any, str, float]]:
+    """Every design, in ``workers`` processes (1: in this process)."""
+    out: dict[str, tuple[Any, str, float]] = {}
+    work = [(label, spec, rate_hz) for label, spec in jobs]
+    if workers <= 1:
+        results = map(_design_worker, work)
+        for label, design, error, seconds in results:
+            out[label] = (design, error, seconds)
+            if progress:
+                progress(label)
+        return out
+    import multiprocessing
+
+    context = multiprocessing.get_context('spawn')
+    with context.Pool(workers) as pool:
+        # the slow designs (many taps, MiniMax) first, so that the pool ends together
+        order = sorted(
+            work,
+            key=lambda j: (
+                -(j[1].n_taps * (3 if j[1].scheme == 'mm' else 1) if j[1].type == 'fir' else 0)
+            ),
+        )
+        for label, design, error, seconds in pool.imap_unordered(_design_worker, order):
+            out[label] = (design, error, seconds)
+            if progress:
+                progress(label)
+    return out
+
+
 def run_sweep(
     model_file: Path,
     *,
@@ -143,6 +191,7 @@ def run_sweep(
     duration_s: float = 20.0,
     rate_hz: float = 1024.0,
     grid: SweepGrid | None = None,
+    workers: int = 2,
     progress: Callable[[str], None] | None = None,
 ) -> list[SweepRow]:
     """Design and evaluate every compensator of the study."""
@@ -156,36 +205,28 @@ def run_sweep(
         ).generate(rate_hz)
         for bw in BANDS_HZ
     }
+    jobs = specs(model_file, epsilon=epsilon, grid=grid)
+    designs = design_all(jobs, rate_hz=rate_hz, workers=workers, progress=progress)
     rows = []
-    for label, spec in specs(model_file, epsilon=epsilon, grid=grid):
-        start = time.perf_counter()
-        try:
-            design = build_design(spec, rate_hz=rate_hz)
-        except CompensatorError as err:
+    for label, spec in jobs:
+        design, error, seconds = designs[label]
+        if design is None:
             rows.append(
-                SweepRow(
-                    label=label,
-                    spec=spec,
-                    design=None,
-                    error=str(err),
-                    design_s=time.perf_counter() - start,
-                )
+                SweepRow(label=label, spec=spec, design=None, error=error, design_s=seconds)
             )
-            if progress:
-                progress(label)
             continue
-        elapsed = time.perf_counter() - start
         results: dict[str, float] = {}
         for bw, desired in signals.items():
-            for study, (num, den) in (('num', (model.b, model.a)), ('exp', (truth_num, truth_den))):
+            for study, (num, den) in (
+                ('num', (model.b, model.a)),
+                ('exp', (truth_num, truth_den)),
+            ):
                 delay, rmse = evaluate(design, (num, den), desired, bw=bw, rate_hz=rate_hz)
                 results[f'delay_ms_{study}_{bw:g}hz'] = delay
                 results[f'rmse_pct_{study}_{bw:g}hz'] = rmse
         rows.append(
-            SweepRow(label=label, spec=spec, design=design, design_s=elapsed, results=results)
+            SweepRow(label=label, spec=spec, design=design, design_s=seconds, results=results)
         )
-        if progress:
-            progress(label)
     return rows
 
 
