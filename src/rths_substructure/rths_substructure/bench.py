@@ -184,7 +184,7 @@ def bench_sweep(model_file: Path) -> dict[str, float]:
     refused = sum(1 for design, _, _ in designs.values() if design is None)
     total = time.perf_counter() - start
     print(
-        f'FIR study: 72 designs (identified model {model_file.name}, 2 processes) in {total:.1f} s, '
+        f'FIR study: 72 designs ({model_file.name}, 2 processes) in {total:.1f} s, '
         f'{refused} refused'
     )
     _, b_minus = read_model(model_file).split_zeros()
