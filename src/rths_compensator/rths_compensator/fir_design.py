@@ -233,6 +233,10 @@ def smallest_feasible_epsilon(problem: FirProblem) -> float:
 SOLVER_THREADS = 0
 """Clarabel's threads (0: its default); a sweep running designs in parallel processes sets 1."""
 
+MAX_ITERATIONS = 80
+"""Interior-point iterations per solve; an accurate solve here takes 20-50, one that needs more
+ends inaccurate anyway (and is retried or refused)."""
+
 SOLVE_MARGIN = 1e-5
 """The solver is given ``eps (1 - margin)``, so that its own tolerance cannot break ``eps``."""
 
@@ -270,7 +274,7 @@ def _solve_once(
     try:
         with warnings.catch_warnings():
             warnings.simplefilter('ignore')  # the status is checked by the caller
-            prob.solve(solver=cp.CLARABEL, max_threads=SOLVER_THREADS)
+            prob.solve(solver=cp.CLARABEL, max_threads=SOLVER_THREADS, max_iter=MAX_ITERATIONS)
         status = str(prob.status)
     except cp.error.SolverError:
         status = 'solver error'
