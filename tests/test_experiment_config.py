@@ -116,3 +116,11 @@ def test_help_lists_the_subcommands():
 def test_every_config_file_in_the_repository_loads():
     for path in Path(CONFIG).glob('*.yaml'):
         load_experiment(path)
+
+
+def test_rths_identify_refuses_a_folder_without_bags(tmp_path):
+    (tmp_path / 'estimation' / 'a' / 'run' / 'bag').mkdir(parents=True)
+    proc = run_rths('identify', tmp_path, '--out', tmp_path / 'm.yaml', timeout=120)
+    assert proc.returncode == 2
+    assert 'not a rosbag2 folder' in proc.stderr
+    assert 'Traceback' not in proc.stderr

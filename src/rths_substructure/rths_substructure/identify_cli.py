@@ -158,12 +158,14 @@ def report_identification(
 
 def cmd_identify(args: argparse.Namespace) -> int:
     """``rths identify``."""
+    from rths_compensator.identification import IdentificationError
+    from rths_substructure.analysis import AnalysisError
     from rths_substructure.characterisation import CampaignError
     from rths_substructure.experiment import ExperimentError
 
     try:
         data, campaign, experiment = gather(args)
-    except (ExperimentError, CampaignError) as err:
+    except (ExperimentError, CampaignError, AnalysisError, IdentificationError) as err:
         print(f'error: {err}', file=sys.stderr)
         return 2
     start = time.perf_counter()
