@@ -46,6 +46,7 @@ from __future__ import annotations
 import json
 from dataclasses import dataclass
 from fractions import Fraction
+from functools import lru_cache
 from typing import Any
 
 import numpy as np
@@ -88,7 +89,9 @@ class ContractError(ValueError):
     """A message or value does not follow the rths loop contract."""
 
 
+@lru_cache(maxsize=8)
 def _rate_fraction(rate_hz: float) -> Fraction:
+    """The rate as an exact fraction (cached: every loop message needs it)."""
     if not np.isfinite(rate_hz) or rate_hz <= 0:
         msg = f'loop rate must be a positive finite number of Hz, got {rate_hz!r}'
         raise ContractError(msg)
