@@ -7,7 +7,7 @@ from pathlib import Path
 from typing import Any
 
 from rths_actuator_sim.core import ActuatorLimits, ActuatorSimulator, SensorNoise, Specimen
-from rths_actuator_sim.plants import BUILTIN_PLANTS, DiscretePlant, discretise, load_plant_file
+from rths_actuator_sim.plants import SIMULATED_PLANTS, DiscretePlant, discretise, load_plant_file
 from rths_msgs_py.files import resolve_path
 from rths_msgs_py.params import EXPECTED_RECORDERS, LOOP_RATE, ParameterSpec, resolve
 
@@ -17,9 +17,9 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
     ParameterSpec(
         name='plant',
         default='model1',
-        description='model1 or model2 (Table 3), or file: the plant in plant_file.',
+        description='model1 or model2 (Table 3), ideal (plant = 1), or file (plant_file).',
         read_only=True,
-        choices=(*BUILTIN_PLANTS, 'file'),
+        choices=(*SIMULATED_PLANTS, 'file'),
     ),
     ParameterSpec(
         name='plant_file',
@@ -108,7 +108,7 @@ def build_plant(values: Mapping[str, Any], *, base_dir: Path | None = None) -> D
             raise ValueError(msg)
         return plant
     return discretise(
-        BUILTIN_PLANTS[str(values['plant'])], rate_hz=rate, delay_s=float(values['delay_s'])
+        SIMULATED_PLANTS[str(values['plant'])], rate_hz=rate, delay_s=float(values['delay_s'])
     )
 
 

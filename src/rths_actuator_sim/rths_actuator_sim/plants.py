@@ -163,6 +163,10 @@ MODEL_2 = ContinuousPlant.all_pole(
 """The paper's Model #2 (Table 3, 4 poles), with unit DC gain."""
 
 BUILTIN_PLANTS: dict[str, ContinuousPlant] = {MODEL_1.name: MODEL_1, MODEL_2.name: MODEL_2}
+IDEAL = ContinuousPlant(name='ideal', num=(1.0,), den=(1.0,))
+"""A perfect transfer system: the measured displacement is the command (RTHS checks)."""
+SIMULATED_PLANTS: dict[str, ContinuousPlant] = {**BUILTIN_PLANTS, IDEAL.name: IDEAL}
+"""The plants the actuator simulator offers by name."""
 TABLE3_GAINS: dict[str, float] = {'model1': 1.155e6, 'model2': 3.834e8}
 
 
@@ -275,7 +279,9 @@ def _phase_variable_realisation(
     den = np.asarray(plant.den)
     num = np.asarray(plant.num)
     n = den.size - 1
-    scale = float(np.exp(np.mean(np.log(np.abs(plant.poles))))) if n else 1.0
+    if n == 0:  # a static gain
+        return np.zeros((0, 0)), np.zeros(0), np.zeros((1, 0)), np.array([num[0] / den[0]])
+    scale = float(np.exp(np.mean(np.log(np.abs(plant.poles)))))
     d_low = den[::-1][:n]  # d_i: coefficient of s^i, i < n (monic)
     a = np.zeros((n, n))
     a[: n - 1, 1:] = np.eye(n - 1) * scale

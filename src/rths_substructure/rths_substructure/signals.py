@@ -31,6 +31,7 @@ class BandLimitedWhiteNoise:
         duration_s: Duration in s.
         seed: Seed of the random generator (same seed, same signal).
         taper_s: Fade-in and fade-out length in s.
+        field: Parameter group named in error messages.
 
     """
 
@@ -39,6 +40,7 @@ class BandLimitedWhiteNoise:
     duration_s: float
     seed: int = 0
     taper_s: float = 0.5
+    field: str = 'signal'
 
     def band_hz(self) -> tuple[float, float]:
         """The input's band."""
@@ -54,16 +56,16 @@ class BandLimitedWhiteNoise:
         nyquist = rate_hz / 2
         if not 0 < self.bandwidth_hz < nyquist:
             msg = (
-                f'signal.bandwidth_hz: must be above 0 and below Nyquist ({nyquist:g} Hz), '
-                f'got {self.bandwidth_hz:g}'
+                f'{self.field}.bandwidth_hz: must be above 0 and below Nyquist '
+                f'({nyquist:g} Hz), got {self.bandwidth_hz:g}'
             )
             raise SignalError(msg)
         if self.peak_m <= 0:
-            msg = f'signal.peak_m: must be positive, got {self.peak_m:g}'
+            msg = f'{self.field}.peak_m: must be positive, got {self.peak_m:g}'
             raise SignalError(msg)
         n = round(self.duration_s * rate_hz)
         if n < 2:
-            msg = f'signal.duration_s: {self.duration_s:g} s gives fewer than 2 samples'
+            msg = f'{self.field}.duration_s: {self.duration_s:g} s gives fewer than 2 samples'
             raise SignalError(msg)
         rng = np.random.default_rng(self.seed)
         spectrum = np.fft.rfft(rng.standard_normal(n))
@@ -96,11 +98,16 @@ class CsvSignal:
     Attributes:
         path: The CSV file.
         scale: Factor applied to the values (e.g. 0.001 for a file in mm).
+        time_step_s: Sample interval of a one-column file (``None``: one sample per loop
+            step); a two-column file whose step differs from it is refused.
+        field: Parameter named in error messages.
 
     """
 
     path: Path
     scale: float = 1.0
+    time_step_s: float | None = None
+    field: str = 'signal.csv_file'
 
     def read(self) -> tuple[FloatArray | None, FloatArray]:
         """Return ``(time or None, values)``.
@@ -110,9 +117,10 @@ class CsvSignal:
 
         """
         if not self.path.is_file():
-            msg = f'signal.csv_file: no such file: {self.path}'
+            msg = f'{self.field}: no such file: {self.path}'
             raise SignalError(msg)
         rows: list[list[float]] = []
+        lines: list[int] = []  # file line of each row
         with self.path.open(newline='', encoding='utf-8') as handle:
             for lineno, row in enumerate(csv.reader(handle), start=1):
                 cells = [c.strip() for c in row if c.strip()]
@@ -132,29 +140,39 @@ class CsvSignal:
                     msg = f'{self.path}:{lineno}: need 1 or 2 finite columns'
                     raise SignalError(msg)
                 rows.append(values)
+                lines.append(lineno)
         if len(rows) < 2:
-            msg = f'{self.path}: needs at least 2 samples'
+            msg = f'{self.path}:{lines[-1] if lines else 1}: needs at least 2 samples'
             raise SignalError(msg)
         data = np.asarray(rows)
         if data.shape[1] == 1:
-            return None, data[:, 0] * self.scale
+            if self.time_step_s is None:
+                return None, data[:, 0] * self.scale
+            return np.arange(data.shape[0]) * self.time_step_s, data[:, 0] * self.scale
         t = data[:, 0]
         dt = np.diff(t)
-        off = (dt <= 0) | (np.abs(dt - dt[0]) > 1e-6 * abs(dt[0]))
+        step = dt[0] if self.time_step_s is None else self.time_step_s
+        off = (dt <= 0) | (np.abs(dt - step) > 1e-6 * abs(step))
         if np.any(off):
             bad = int(np.argmax(off))
-            msg = f'{self.path}:{bad + 2}: time step is not uniform and increasing'
+            msg = (
+                f'{self.path}:{lines[bad + 1]}: time step {dt[bad]:g} s, expected {step:g} s '
+                '(uniform and increasing)'
+            )
             raise SignalError(msg)
         return t - t[0], data[:, 1] * self.scale
 
     def generate(self, rate_hz: float) -> FloatArray:
         """Samples at ``rate_hz``."""
         t, x = self.read()
-        if t is None:
-            return x
-        grid = np.arange(0.0, t[-1] + 0.5 / rate_hz, 1.0 / rate_hz)
-        grid = grid[grid <= t[-1] + 1e-12]
-        return np.interp(grid, t, x)
+        return x if t is None else resample_linear(t, x, rate_hz)
+
+
+def resample_linear(t: FloatArray, x: FloatArray, rate_hz: float) -> FloatArray:
+    """``x(t)`` (uniform ``t`` from 0) linearly interpolated at ``k / rate_hz`` up to ``t[-1]``."""
+    grid = np.arange(0.0, t[-1] + 0.5 / rate_hz, 1.0 / rate_hz)
+    grid = grid[grid <= t[-1] + 1e-12]
+    return np.interp(grid, t, x)
 
 
 def occupied_band(
