@@ -60,8 +60,13 @@ TOPIC_RUN_STATE = '/rths/run_state'
 TOPIC_COMPENSATOR_STATE = '/rths/compensator/state'
 TOPIC_NODE_STATE = '/rths/node_state'
 TOPIC_INTERLOCK = '/rths/interlock'
+TOPIC_REFERENCE = '/rths/reference'
+"""Structure mode: the reference simulation's interface displacement (position) and test-bed
+force (effort) for each step, published beside the desired displacement for the record."""
 
 LOOP_TOPICS = (TOPIC_DESIRED, TOPIC_COMMAND, TOPIC_MEASURED)
+RECORDED_LOOP_TOPICS = (*LOOP_TOPICS, TOPIC_REFERENCE)
+"""Per-step topics the recorder takes with the loop's QoS."""
 STATUS_TOPICS = (
     TOPIC_INTERLOCK,
     TOPIC_RUN_INFO,
@@ -73,7 +78,7 @@ STATUS_TOPICS = (
 JOINT_STATE_TYPE = 'sensor_msgs/msg/JointState'
 STRING_TYPE = 'std_msgs/msg/String'
 TOPIC_TYPES: dict[str, str] = {
-    **dict.fromkeys(LOOP_TOPICS, JOINT_STATE_TYPE),
+    **dict.fromkeys(RECORDED_LOOP_TOPICS, JOINT_STATE_TYPE),
     **dict.fromkeys(STATUS_TOPICS, STRING_TYPE),
 }
 

@@ -1,10 +1,12 @@
-"""Offline analysis of a recorded run: delay (Eq. 17), RMS error (Eq. 18), step audit.
+"""Offline analysis of a recorded run: delay (Eq. 17), RMS errors (Eqs. 18-19), step audit.
 
 Reads a rosbag2 folder written by the recorder (MCAP or sqlite3) with ``rosbags``, puts every
 loop topic back on the step grid (from the stamps), splits the run into segments at the
 compensator changes, and reports per segment the delay averaged over the input's band, the
-fitted-line delay, the relative RMS error and the lost and duplicated steps. A run that ended
-early (aborted, interrupted, a node killed) is analysed up to its last measured step.
+fitted-line delay, the relative RMS error and the lost and duplicated steps; for an RTHS
+(structure mode) also the RTHS error of Eq. 19, the measured interface displacement against the
+reference simulation's (recorded on ``/rths/reference``). A run that ended early (aborted,
+interrupted, a node killed) is analysed up to its last measured step.
 """
 
 from __future__ import annotations
@@ -29,6 +31,7 @@ from rths_msgs_py.contract import (
     TOPIC_COMPENSATOR_STATE,
     TOPIC_DESIRED,
     TOPIC_MEASURED,
+    TOPIC_REFERENCE,
     TOPIC_RUN_INFO,
     TOPIC_RUN_STATE,
     ContractError,
@@ -41,6 +44,18 @@ from rths_substructure.recorder import TYPESTORE
 
 MIN_SEGMENT_S = 1.0
 """Shortest segment whose frequency response is estimated (one Welch segment)."""
+BINS_IN_BAND = 8
+"""Welch segments are made long enough for this many frequencies in the input's band."""
+
+
+def welch_segment_s(band_hz: tuple[float, float], duration_s: float) -> float:
+    """Welch segment length for Eq. 17.
+
+    1 s (1 Hz bins) for wide bands, longer for narrow ones (an earthquake's interface response
+    sits below about 1 Hz), at most a quarter of the run.
+    """
+    wanted = max(MIN_SEGMENT_S, BINS_IN_BAND / max(band_hz[1] - band_hz[0], 1e-9))
+    return max(MIN_SEGMENT_S, min(wanted, duration_s / 4))
 
 
 class AnalysisError(ValueError):
@@ -89,7 +104,7 @@ def read_run(path: Path) -> RecordedRun:
         TOPIC_RUN_STATE: [],
         TOPIC_COMPENSATOR_STATE: [],
     }
-    raw_loop: dict[str, list[Any]] = {topic: [] for topic in LOOP_TOPICS}
+    raw_loop: dict[str, list[Any]] = {topic: [] for topic in (*LOOP_TOPICS, TOPIC_REFERENCE)}
     try:
         with AnyReader([path], default_typestore=TYPESTORE) as reader:
             for connection, _, rawdata in reader.messages(connections=reader.connections):
@@ -112,13 +127,16 @@ def read_run(path: Path) -> RecordedRun:
     series = {
         topic: LoopSeries.from_samples([from_joint_state(m, rate) for m in msgs])
         for topic, msgs in raw_loop.items()
+        if topic in LOOP_TOPICS or msgs
     }
     ends = [s for s in status[TOPIC_RUN_STATE] if s.get('state') in ('finished', 'aborted')]
     if ends:
         steps_run = int(ends[-1]['step'])
     else:  # interrupted: the steps that reached the bag on every loop topic
-        steps_run = min(int(s.step.max()) + 1 if s.step.size else 0 for s in series.values())
-    audits = {topic: StepAudit.of(s.step, expected=steps_run) for topic, s in series.items()}
+        steps_run = min(
+            int(series[t].step.max()) + 1 if series[t].step.size else 0 for t in LOOP_TOPICS
+        )
+    audits = {t: StepAudit.of(series[t].step, expected=steps_run) for t in LOOP_TOPICS}
     return RecordedRun(
         path=path,
         run_info=info,
@@ -151,6 +169,7 @@ def analyze_run(run: RecordedRun) -> dict[str, Any]:
     grid = {topic: s.on_grid(n) for topic, s in run.series.items()}
     desired = grid[TOPIC_DESIRED].position
     measured = grid[TOPIC_MEASURED].position
+    reference = grid[TOPIC_REFERENCE].position if TOPIC_REFERENCE in grid else None
     band = (float(run.run_info['band_hz'][0]), float(run.run_info['band_hz'][1]))
     segments = []
     for start, stop, kind in _segments(run):
@@ -174,8 +193,14 @@ def analyze_run(run: RecordedRun) -> dict[str, Any]:
             'fitted_delay_ms': None,
             'rmse_percent': None,
         }
+        if reference is not None:
+            segment['rmse_rths_percent'] = None
         try:
             segment['rmse_percent'] = relative_rms_error(m[ok], d[ok])
+            if reference is not None:
+                r = reference[sl]
+                both = ok & np.isfinite(r)
+                segment['rmse_rths_percent'] = relative_rms_error(m[both], r[both])
             if ok.sum() < MIN_SEGMENT_S * run.rate_hz or not ok.all():
                 segment['note'] = (
                     'too short for a frequency response'
@@ -183,7 +208,9 @@ def analyze_run(run: RecordedRun) -> dict[str, Any]:
                     else 'steps missing: delay not estimated'
                 )
             else:
-                est = estimate_frequency_response(d, m, rate_hz=run.rate_hz)
+                est = estimate_frequency_response(
+                    d, m, rate_hz=run.rate_hz, segment_s=welch_segment_s(band, d.size / run.rate_hz)
+                )
                 segment['delay_ms'] = 1e3 * mean_delay(est.freqs_hz, est.response, band)
                 segment['fitted_delay_ms'] = 1e3 * fitted_line_delay(
                     est.freqs_hz, est.response, band
@@ -213,18 +240,27 @@ def analyze_run(run: RecordedRun) -> dict[str, Any]:
 
 
 def loop_arrays(run: RecordedRun) -> dict[str, np.ndarray]:
-    """The run's signals on the step grid: desired, command, displacement, velocity, force."""
+    """The run's signals on the step grid.
+
+    Desired, command, displacement, velocity, force, and in structure mode the reference's
+    displacement and force.
+    """
     n = run.steps_run
     desired = run.series[TOPIC_DESIRED].on_grid(n)
     command = run.series[TOPIC_COMMAND].on_grid(n)
     measured = run.series[TOPIC_MEASURED].on_grid(n)
-    return {
+    out = {
         'desired': desired.position,
         'command': command.position,
         'displacement': measured.position,
         'velocity': measured.velocity,
         'force': measured.effort,
     }
+    if TOPIC_REFERENCE in run.series:
+        reference = run.series[TOPIC_REFERENCE].on_grid(n)
+        out['reference_displacement'] = reference.position
+        out['reference_force'] = reference.effort
+    return out
 
 
 def _fmt(value: float | None, spec: str) -> str:
@@ -235,7 +271,7 @@ def format_table(analysis: dict[str, Any]) -> str:
     """A plain-text table of the segments."""
     head = (
         f'{"compensator":<14}{"steps":>8}{"lost":>6}{"dup":>5}{"band Hz":>11}'
-        f'{"delay ms":>10}{"fit ms":>9}{"RMSE %":>9}'
+        f'{"delay ms":>10}{"fit ms":>9}{"RMSE %":>9}{"RTHS %":>9}'
     )
     lines = [
         f'{analysis["bag"]}: {analysis["outcome"]}, '
@@ -243,11 +279,12 @@ def format_table(analysis: dict[str, Any]) -> str:
         head,
     ]
     for s in analysis['segments']:
-        band = f'{s["band_hz"][0]:g}-{s["band_hz"][1]:g}'
+        band = f'{s["band_hz"][0]:.3g}-{s["band_hz"][1]:.3g}'
         lines.append(
             f'{s["compensator"]:<14}{s["steps"]:>8}{s["lost_steps"]:>6}'
             f'{s["duplicated_steps"]:>5}{band:>11}{_fmt(s["delay_ms"], ".2f"):>10}'
-            f'{_fmt(s["fitted_delay_ms"], ".2f"):>9}{_fmt(s["rmse_percent"], ".1f"):>9}'
+            f'{_fmt(s["fitted_delay_ms"], ".2f"):>9}{_fmt(s["rmse_percent"], ".2f"):>9}'
+            f'{_fmt(s.get("rmse_rths_percent"), ".2f"):>9}'
         )
         if s.get('note'):
             lines.append(f'  note: {s["note"]}')

@@ -25,8 +25,8 @@ from rths_compensator.config import design_from_parameters
 from rths_msgs_py.files import read_mapping
 from rths_msgs_py.params import ParameterSpec, resolve
 from rths_substructure.config import PARAMETERS as SUBSTRUCTURE_PARAMETERS
-from rths_substructure.config import SignalPlan, plan_signal
-from rths_substructure.loop import LoopRecord, run_tracking
+from rths_substructure.config import SignalPlan, StructurePlan, TestPlan, plan_test
+from rths_substructure.loop import LoopRecord, run_structure, run_tracking
 from rths_substructure.recorder import RECORDER_PARAMETERS
 
 NODE_PARAMETERS: dict[str, tuple[ParameterSpec, ...]] = {
@@ -40,7 +40,7 @@ TOOL_SECTION = 'rths'
 """A section for the rths tool itself (e.g. a characterisation campaign); no node reads it."""
 T = TypeVar('T')
 PATH_PARAMETERS: dict[str, tuple[str, ...]] = {
-    'substructure': ('signal.csv_file',),
+    'substructure': ('signal.csv_file', 'structure.frame_file', 'ground.file'),
     'actuator_sim': ('plant_file',),
     'compensator': ('model_file', 'design_file'),
 }
@@ -63,7 +63,7 @@ class Experiment:
 
     path: Path
     parameters: dict[str, dict[str, Any]]
-    signal: SignalPlan
+    plan: TestPlan
     compensator: CompensatorDesign
     actuator: ActuatorSimulator
     tool: dict[str, Any]
@@ -71,7 +71,20 @@ class Experiment:
     @property
     def rate_hz(self) -> float:
         """The loop rate."""
-        return self.signal.rate_hz
+        return self.plan.rate_hz
+
+    @property
+    def signal(self) -> SignalPlan:
+        """The signal-mode plan.
+
+        Raises:
+            ExperimentError: The experiment is in structure mode.
+
+        """
+        if not isinstance(self.plan, SignalPlan):
+            msg = f'{self.path}: substructure.mode: a signal-mode test is needed here'
+            raise ExperimentError(msg)
+        return self.plan
 
     def run_in_process(self) -> LoopRecord:
         """The whole test in this process, with the cores the nodes run (a fresh actuator).
@@ -79,11 +92,13 @@ class Experiment:
         Through the node graph in lock-step the same test gives the same numbers.
         """
         actuator = build_simulator(self.parameters['actuator_sim'], base_dir=self.path.parent)
+        compensator = Compensator(self.compensator)
+        if isinstance(self.plan, StructurePlan):
+            return run_structure(
+                self.plan.setup.substructure(), compensator=compensator, actuator=actuator
+            )
         return run_tracking(
-            self.signal.desired,
-            compensator=Compensator(self.compensator),
-            actuator=actuator,
-            rate_hz=self.rate_hz,
+            self.plan.desired, compensator=compensator, actuator=actuator, rate_hz=self.rate_hz
         )
 
     def path_overrides(self) -> dict[str, dict[str, str]]:
@@ -184,9 +199,7 @@ def load_experiment(path: Path) -> Experiment:
         msg = f'{path}: loop_rate_hz: nodes disagree ({rates}); set it once under /**'
         raise ExperimentError(msg)
     base = path.parent
-    signal = _checked(
-        path, 'substructure', lambda: plan_signal(checked['substructure'], base_dir=base)
-    )
+    plan = _checked(path, 'substructure', lambda: plan_test(checked['substructure'], base_dir=base))
     compensator = _checked(
         path, 'compensator', lambda: design_from_parameters(checked['compensator'], base_dir=base)
     )
@@ -196,7 +209,7 @@ def load_experiment(path: Path) -> Experiment:
     return Experiment(
         path=path,
         parameters=checked,
-        signal=signal,
+        plan=plan,
         compensator=compensator,
         actuator=actuator,
         tool=read_tool_section(path),

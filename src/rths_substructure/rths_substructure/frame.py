@@ -1,8 +1,8 @@
 """Plane frames of Euler-Bernoulli elements, and the paper's partitioned steel frame (Section 6.1).
 
-A frame file (YAML, see ``config/frame_paper.yaml``) gives nodes, sections (AISC properties in
-imperial units or SI), members with the number of elements each and their end releases,
-supports, the slab's added mass, Rayleigh damping and the RTHS partition (the experimental
+A frame file (YAML, see ``config/frames/paper_frame.yaml``) gives nodes, sections (AISC
+properties in imperial units or SI), members with the number of elements each and their end
+releases, supports, the slab's added mass, Rayleigh damping and the RTHS partition (the experimental
 member, the interface DOF and the test bed that stands in for it). Everything is converted to
 SI on reading.
 

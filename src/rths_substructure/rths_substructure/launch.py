@@ -13,7 +13,6 @@ import contextlib
 import ctypes
 import json
 import os
-import shutil
 import signal
 import subprocess
 import sys
@@ -22,6 +21,8 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import IO, Any
+
+import yaml
 
 from rths_substructure.experiment import Experiment
 
@@ -123,6 +124,34 @@ class RunResult:
         return self.substructure_code == 0 and not self.fault
 
 
+def write_run_config(experiment: Experiment, out: Path) -> None:
+    """Copy the experiment file to ``out`` with its relative file paths made absolute.
+
+    The paths go into the nodes' own sections: a ``-p`` on the command line would lose to them
+    (ROS 2 ranks a node's section in a parameters file above a global override).
+    """
+    doc = yaml.safe_load(experiment.path.read_text(encoding='utf-8'))
+    for node, values in experiment.path_overrides().items():
+        key = next(k for k in doc if str(k).lstrip('/') == node)
+        params = doc[key]['ros__parameters']
+        for dotted, value in values.items():
+            parts = dotted.split('.')
+            tree = params
+            for part in parts[:-1]:
+                if not isinstance(tree.get(part), dict):
+                    break
+                tree = tree[part]
+            else:
+                tree[parts[-1]] = value
+                continue
+            params[dotted] = value
+    out.write_text(
+        f'# {experiment.path} as run (file paths made absolute)\n'
+        + yaml.safe_dump(doc, sort_keys=False),
+        encoding='utf-8',
+    )
+
+
 def node_argv(name: str, params_file: Path, overrides: dict[str, Any]) -> list[str]:
     """Command line of one node: ``python -m module --ros-args --params-file F -p k:=v``."""
     argv = [
@@ -154,7 +183,7 @@ def run_experiment(
     (out_dir / 'logs').mkdir(exist_ok=True)
     bag = out_dir / 'bag'
     params_file = out_dir / 'config.yaml'
-    shutil.copyfile(experiment.path, params_file)
+    write_run_config(experiment, params_file)
     group = ProcessGroup(log_dir=out_dir / 'logs', env=ros_environment(domain_id))
     overrides: dict[str, dict[str, Any]] = {
         'recorder': {'output': str(bag)},
@@ -162,8 +191,6 @@ def run_experiment(
         'compensator': {'expected_recorders': 1},
         'actuator_sim': {'expected_recorders': 1},
     }
-    for node, values in experiment.path_overrides().items():
-        overrides.setdefault(node, {}).update(values)
     fault = ''
     code: int | None = None
     try:
@@ -173,7 +200,7 @@ def run_experiment(
             json.dumps({n: p.pid for n, p in group.processes.items()}, indent=2) + '\n'
         )
         say(
-            f'running {experiment.signal.steps} steps at {experiment.rate_hz:g} Hz '
+            f'running {experiment.plan.steps} steps at {experiment.rate_hz:g} Hz '
             f'through the node graph (logs in {out_dir / "logs"})'
         )
         while True:

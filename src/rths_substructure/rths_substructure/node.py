@@ -1,13 +1,18 @@
 """The ``substructure`` node: the loop's master.
 
 In ``signal`` mode it plays a desired displacement (:mod:`rths_substructure.signals`). In
-lock-step it sends step ``k + 1`` only after step ``k``'s measurement arrived, so nothing is
+``structure`` mode it is the numerical substructure of an RTHS
+(:mod:`rths_substructure.structure`): each measured force closes a step of the frame's
+integration and gives the next desired displacement, and the reference simulation's interface
+response goes out on ``/rths/reference`` beside it, for the record.
+
+In lock-step it sends step ``k + 1`` only after step ``k``'s measurement arrived, so nothing is
 dropped and the run through DDS performs exactly the in-process arithmetic. Before step 0 it
 waits until the compensator, the actuator and the expected recorders report ready
-(``/rths/node_state``: their endpoints have matched every peer), and it
-publishes the run's description on ``/rths/run_info``. The run ends with ``finished`` (every
-step measured) or ``aborted`` (a measurement timed out, a message broke the contract) on
-``/rths/run_state``; the node's exit code is 0 or 3.
+(``/rths/node_state``: their endpoints have matched every peer), and it publishes the run's
+description on ``/rths/run_info``. The run ends with ``finished`` (every step measured) or
+``aborted`` (a measurement timed out, a message broke the contract, the integration became
+non-finite) on ``/rths/run_state``; the node's exit code is 0 or 3.
 """
 
 from __future__ import annotations
@@ -26,6 +31,7 @@ from rths_msgs_py.contract import (
     TOPIC_INTERLOCK,
     TOPIC_MEASURED,
     TOPIC_NODE_STATE,
+    TOPIC_REFERENCE,
     TOPIC_RUN_INFO,
     TOPIC_RUN_STATE,
     ContractError,
@@ -42,7 +48,8 @@ from rths_msgs_py.ros import (
     to_joint_state,
     to_status,
 )
-from rths_substructure.config import PARAMETERS, plan_signal
+from rths_substructure.config import PARAMETERS, StructurePlan, plan_test
+from rths_substructure.integrators import IntegrationError
 
 EXIT_FINISHED = 0
 EXIT_ABORTED = 3
@@ -56,7 +63,11 @@ class SubstructureNode(Node):
     def __init__(self) -> None:
         super().__init__('substructure')
         self._values = declare_parameters(self, PARAMETERS)
-        self._plan = plan_signal(self._values)
+        self._plan = plan_test(self._values)
+        self._structure = (
+            self._plan.setup.substructure() if isinstance(self._plan, StructurePlan) else None
+        )
+        self._next_desired = 0.0
         self._rate_hz = self._plan.rate_hz
         self._recorders = int(self._values['expected_recorders'])
         self.finished = Future()
@@ -67,6 +78,11 @@ class SubstructureNode(Node):
         self._run_info_pub = self.create_publisher(String, TOPIC_RUN_INFO, LATCHED_QOS)
         self._run_state_pub = self.create_publisher(String, TOPIC_RUN_STATE, LATCHED_QOS)
         self._desired_pub = self.create_publisher(JointState, TOPIC_DESIRED, LOOP_QOS)
+        self._reference_pub = (
+            self.create_publisher(JointState, TOPIC_REFERENCE, LOOP_QOS)
+            if self._structure is not None
+            else None
+        )
         self._measured_sub = self.create_subscription(
             JointState, TOPIC_MEASURED, self._on_measured, LOOP_QOS
         )
@@ -119,6 +135,10 @@ class SubstructureNode(Node):
             {'compensator', 'actuator_sim'} <= self._ready_nodes
             and recorders_ready >= self._recorders
             and self._desired_pub.get_subscription_count() >= 1 + self._recorders
+            and (
+                self._reference_pub is None
+                or self._reference_pub.get_subscription_count() >= self._recorders
+            )
             and self._measured_sub.get_publisher_count() >= 1
         )
 
@@ -150,7 +170,22 @@ class SubstructureNode(Node):
     def _send(self, step: int) -> None:
         self._step = step
         self._sent_at = time.monotonic()
-        sample = LoopSample(step=step, position=float(self._plan.desired[step]))
+        if self._structure is None:
+            position = float(self._plan.desired[step])  # type: ignore[union-attr]
+        else:
+            position = self._next_desired
+            reference = self._plan.reference  # type: ignore[union-attr]
+            self._reference_pub.publish(  # type: ignore[union-attr]
+                to_joint_state(
+                    LoopSample(
+                        step=step,
+                        position=float(reference.displacement[step]),
+                        effort=float(reference.force[step]),
+                    ),
+                    self._rate_hz,
+                )
+            )
+        sample = LoopSample(step=step, position=position)
         self._desired_pub.publish(to_joint_state(sample, self._rate_hz))
 
     def _on_measured(self, msg: JointState) -> None:
@@ -166,6 +201,13 @@ class SubstructureNode(Node):
                 f'measurement for step {sample.step} while step {self._step} is in flight: ignored'
             )
             return
+        if self._structure is not None:
+            try:
+                self._next_desired = self._structure.advance(sample.effort)
+            except IntegrationError as err:
+                self._step += 1  # step k was measured; its integration failed
+                self._abort(str(err))
+                return
         if sample.step + 1 < self._plan.steps:
             self._send(sample.step + 1)
         else:
@@ -187,7 +229,10 @@ class SubstructureNode(Node):
 
     def close(self) -> None:
         """Before the node goes: let every reader acknowledge the last samples and the state."""
-        for publisher in (self._desired_pub, self._run_state_pub, self._run_info_pub):
+        publishers = [self._desired_pub, self._run_state_pub, self._run_info_pub]
+        if self._reference_pub is not None:
+            publishers.append(self._reference_pub)
+        for publisher in publishers:
             publisher.wait_for_all_acked(Duration(seconds=2.0))
 
 

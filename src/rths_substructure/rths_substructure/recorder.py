@@ -14,7 +14,7 @@ from rosbags.interfaces import QosTime as _QosTime
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 
-from rths_msgs_py.contract import LOOP_TOPICS, TOPIC_TYPES
+from rths_msgs_py.contract import RECORDED_LOOP_TOPICS, TOPIC_TYPES
 from rths_msgs_py.params import ParameterSpec
 
 STORAGES = {'mcap': StoragePlugin.MCAP, 'sqlite3': StoragePlugin.SQLITE3}
@@ -56,7 +56,7 @@ class RecorderError(ValueError):
 
 
 def _offered_qos(topic: str) -> Qos:
-    loop = topic in LOOP_TOPICS
+    loop = topic in RECORDED_LOOP_TOPICS
     return Qos(
         history=QosHistory.KEEP_ALL if loop else QosHistory.KEEP_LAST,
         depth=0 if loop else 100,

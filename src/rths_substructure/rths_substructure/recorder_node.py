@@ -19,6 +19,7 @@ from std_msgs.msg import String
 
 from rths_msgs_py.contract import (
     LOOP_TOPICS,
+    RECORDED_LOOP_TOPICS,
     TOPIC_MEASURED,
     TOPIC_RUN_INFO,
     TOPIC_RUN_STATE,
@@ -56,7 +57,7 @@ class RecorderNode(Node):
                 MSG_CLASSES[msgtype],
                 topic,
                 self._writer_for(topic),
-                LOOP_QOS if topic in LOOP_TOPICS else LATCHED_QOS,
+                LOOP_QOS if topic in RECORDED_LOOP_TOPICS else LATCHED_QOS,
                 raw=True,
             )
             for topic, msgtype in TOPIC_TYPES.items()

@@ -156,8 +156,8 @@ class CsvSignal:
         if np.any(off):
             bad = int(np.argmax(off))
             msg = (
-                f'{self.path}:{lines[bad + 1]}: time step {dt[bad]:g} s, expected {step:g} s '
-                '(uniform and increasing)'
+                f'{self.path}:{lines[bad + 1]}: time step is not uniform and increasing '
+                f'({dt[bad]:g} s, expected {step:g} s)'
             )
             raise SignalError(msg)
         return t - t[0], data[:, 1] * self.scale

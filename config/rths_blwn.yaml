@@ -1,0 +1,38 @@
+# RTHS of the paper's frame (Section 6) under a band-limited white-noise ground acceleration
+# (0-20 Hz, 30 s, peak 0.013 g), without compensation.
+# The left column is the experimental substructure (the simulated actuator with the
+# 580 kg / 1403 kN/m test bed); the rest of the frame is integrated by the Chen-Ricles
+# algorithm at 1024 Hz.
+/**:
+  ros__parameters:
+    loop_rate_hz: 1024.0
+
+substructure:
+  ros__parameters:
+    mode: structure
+    structure:
+      frame_file: frames/paper_frame.yaml
+      integrator: cr
+    ground:
+      source: blwn
+      bandwidth_hz: 20.0
+      peak_g: 0.013
+      duration_s: 30.0
+      seed: 1
+    measurement_timeout_s: 2.0
+
+compensator:
+  ros__parameters:
+    type: none
+
+actuator_sim:
+  ros__parameters:
+    plant: model2
+    specimen:
+      mass_kg: 580.0
+      stiffness_n_per_m: 1403000.0
+      damping_n_s_per_m: 0.0
+
+recorder:
+  ros__parameters:
+    storage: mcap
