@@ -163,6 +163,51 @@ def _segments(run: RecordedRun) -> list[tuple[int, int, str]]:
     return bounds
 
 
+def tracking_metrics(
+    desired: np.ndarray,
+    measured: np.ndarray,
+    *,
+    rate_hz: float,
+    band_hz: tuple[float, float],
+    reference: np.ndarray | None = None,
+) -> dict[str, Any]:
+    """Delay (Eq. 17, mean and fitted-line) and RMS errors (Eq. 18; Eq. 19 with a reference).
+
+    Used on a recorded run's segments and on an in-process run alike. Steps missing from the
+    record (``nan``) are left out of the RMS errors; the delay then is not estimated.
+
+    Returns:
+        ``delay_ms``, ``fitted_delay_ms``, ``rmse_percent`` (and ``rmse_rths_percent`` with a
+        reference); ``None`` where not estimated, with the reason in ``note``.
+
+    """
+    d, m = np.asarray(desired, dtype=float), np.asarray(measured, dtype=float)
+    out: dict[str, Any] = {'delay_ms': None, 'fitted_delay_ms': None, 'rmse_percent': None}
+    if reference is not None:
+        out['rmse_rths_percent'] = None
+    ok = np.isfinite(d) & np.isfinite(m)
+    try:
+        out['rmse_percent'] = relative_rms_error(m[ok], d[ok])
+        if reference is not None:
+            both = ok & np.isfinite(reference)
+            out['rmse_rths_percent'] = relative_rms_error(m[both], reference[both])
+        if ok.sum() < MIN_SEGMENT_S * rate_hz or not ok.all():
+            out['note'] = (
+                'too short for a frequency response'
+                if ok.all()
+                else 'steps missing: delay not estimated'
+            )
+        else:
+            est = estimate_frequency_response(
+                d, m, rate_hz=rate_hz, segment_s=welch_segment_s(band_hz, d.size / rate_hz)
+            )
+            out['delay_ms'] = 1e3 * mean_delay(est.freqs_hz, est.response, band_hz)
+            out['fitted_delay_ms'] = 1e3 * fitted_line_delay(est.freqs_hz, est.response, band_hz)
+    except MetricError as err:
+        out['note'] = str(err)
+    return out
+
+
 def analyze_run(run: RecordedRun) -> dict[str, Any]:
     """The analysis of a recorded run, as written to ``analysis.json``."""
     n = run.steps_run
@@ -180,8 +225,6 @@ def analyze_run(run: RecordedRun) -> dict[str, Any]:
         ]
         lost = max(a.lost for a in audits)
         duplicated = max(a.duplicated for a in audits)
-        d, m = desired[sl], measured[sl]
-        ok = np.isfinite(d) & np.isfinite(m)
         segment: dict[str, Any] = {
             'compensator': kind,
             'start_step': start,
@@ -189,34 +232,14 @@ def analyze_run(run: RecordedRun) -> dict[str, Any]:
             'lost_steps': lost,
             'duplicated_steps': duplicated,
             'band_hz': list(band),
-            'delay_ms': None,
-            'fitted_delay_ms': None,
-            'rmse_percent': None,
+            **tracking_metrics(
+                desired[sl],
+                measured[sl],
+                rate_hz=run.rate_hz,
+                band_hz=band,
+                reference=None if reference is None else reference[sl],
+            ),
         }
-        if reference is not None:
-            segment['rmse_rths_percent'] = None
-        try:
-            segment['rmse_percent'] = relative_rms_error(m[ok], d[ok])
-            if reference is not None:
-                r = reference[sl]
-                both = ok & np.isfinite(r)
-                segment['rmse_rths_percent'] = relative_rms_error(m[both], r[both])
-            if ok.sum() < MIN_SEGMENT_S * run.rate_hz or not ok.all():
-                segment['note'] = (
-                    'too short for a frequency response'
-                    if ok.all()
-                    else 'steps missing: delay not estimated'
-                )
-            else:
-                est = estimate_frequency_response(
-                    d, m, rate_hz=run.rate_hz, segment_s=welch_segment_s(band, d.size / run.rate_hz)
-                )
-                segment['delay_ms'] = 1e3 * mean_delay(est.freqs_hz, est.response, band)
-                segment['fitted_delay_ms'] = 1e3 * fitted_line_delay(
-                    est.freqs_hz, est.response, band
-                )
-        except MetricError as err:
-            segment['note'] = str(err)
         segments.append(segment)
     return {
         'bag': str(run.path),

@@ -47,7 +47,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     from rths_substructure.analysis import AnalysisError, analyze_run, format_table, read_run
     from rths_substructure.experiment import ExperimentError, load_experiment
     from rths_substructure.launch import run_experiment
-    from rths_substructure.report import markdown_report, paper_comparison
+    from rths_substructure.report import markdown_report, paper_comparison, run_figures
 
     try:
         experiment = load_experiment(Path(args.config))
@@ -62,14 +62,17 @@ def cmd_run(args: argparse.Namespace) -> int:
     elif result.substructure_code != 0:
         print(f'test aborted (see {out / "logs" / "substructure.log"})', file=sys.stderr)
     try:
-        analysis = analyze_run(read_run(result.bag))
+        run = read_run(result.bag)
+        analysis = analyze_run(run)
     except AnalysisError as err:
         return _fail(f'no analysis: {err}', EXIT_FAILED)
     analysis['fault'] = result.fault
     table = format_table(analysis)
     _write_json(out / 'analysis.json', analysis)
+    figures = run_figures(run, out)
     (out / 'report.md').write_text(
-        markdown_report(analysis, config=str(args.config), table=table), encoding='utf-8'
+        markdown_report(analysis, config=str(args.config), table=table, figures=figures),
+        encoding='utf-8',
     )
     print(table)
     for line in paper_comparison(analysis):

@@ -60,6 +60,13 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
         min_value=0.0,
     ),
     ParameterSpec(
+        name='ground.max_duration_s',
+        default=0.0,
+        description='Play only the first seconds of a record (0: the whole record).',
+        read_only=True,
+        min_value=0.0,
+    ),
+    ParameterSpec(
         name='ground.peak_g',
         default=0.033,
         description='Peak ground acceleration the motion is scaled to (g).',
@@ -277,7 +284,11 @@ def plan_ground_motion(values: Mapping[str, Any], *, base_dir: Path | None = Non
         raise SubstructureConfigError(msg)
     step = float(values['ground.time_step_s'])
     return record_motion(
-        resolve_path(raw, base_dir), rate_hz=rate, peak_g=peak, time_step_s=step or None
+        resolve_path(raw, base_dir),
+        rate_hz=rate,
+        peak_g=peak,
+        time_step_s=step or None,
+        max_duration_s=float(values['ground.max_duration_s']) or None,
     )
 
 

@@ -130,9 +130,16 @@ def read_record(path: Path, *, time_step_s: float | None = None) -> tuple[FloatA
 
 
 def record_motion(
-    path: Path, *, rate_hz: float, peak_g: float, time_step_s: float | None = None
+    path: Path,
+    *,
+    rate_hz: float,
+    peak_g: float,
+    time_step_s: float | None = None,
+    max_duration_s: float | None = None,
 ) -> GroundMotion:
     """A recorded ground motion scaled to ``peak_g`` and resampled to the loop rate.
+
+    The whole record is scaled, then (with ``max_duration_s``) only its beginning is kept.
 
     Raises:
         GroundMotionError: The file is refused, or the record is all zeros.
@@ -148,6 +155,8 @@ def record_motion(
         raise GroundMotionError(msg)
     scale = peak_g / recorded_peak
     acceleration = resample_linear(t, acc_g * scale * G, rate_hz)
+    if max_duration_s is not None:
+        acceleration = acceleration[: max(2, round(max_duration_s * rate_hz))]
     return GroundMotion(
         acceleration=acceleration,
         rate_hz=rate_hz,
@@ -158,7 +167,7 @@ def record_motion(
             'record_peak_g': recorded_peak,
             'peak_g': peak_g,
             'scale': scale,
-            'duration_s': float(t[-1]),
+            'duration_s': (acceleration.size - 1) / rate_hz,
         },
     )
 

@@ -60,3 +60,74 @@ def order_histogram(path: Path, histogram: dict[tuple[int, int], int], *, title:
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
+
+
+KIP_PER_IN = 4448.2216152605 / 0.0254
+"""1 kip/in in N/m."""
+
+
+def fitted_stiffness(displacement: npt.ArrayLike, force: npt.ArrayLike) -> float:
+    """Least-squares slope of force against displacement (N/m), as Fig. 9(d)'s line."""
+    x = np.asarray(displacement, dtype=float)
+    f = np.asarray(force, dtype=float)
+    ok = np.isfinite(x) & np.isfinite(f)
+    design = np.column_stack([x[ok], np.ones(ok.sum())])
+    slope, _ = np.linalg.lstsq(design, f[ok], rcond=None)[0]
+    return float(slope)
+
+
+def rths_time_histories(
+    path: Path,
+    *,
+    rate_hz: float,
+    runs: dict[str, tuple[npt.ArrayLike, npt.ArrayLike]],
+    reference: tuple[npt.ArrayLike, npt.ArrayLike],
+    title: str = '',
+) -> None:
+    """Fig. 9: restoring force (a), displacement (b), a zoom (c), force against displacement (d).
+
+    Args:
+        path: PNG to write.
+        rate_hz: Loop rate.
+        runs: ``label -> (measured displacement m, measured force N)`` per RTHS run.
+        reference: The reference's interface displacement and force.
+        title: Figure title.
+
+    """
+    ref_x, ref_f = (np.asarray(v, dtype=float) for v in reference)
+    t = np.arange(ref_x.size) / rate_hz
+    peak = int(np.nanargmax(np.abs(ref_x)))
+    zoom = (t >= t[peak] - 0.3) & (t <= t[peak] + 0.3)
+    fig, axes = plt.subplots(2, 2, figsize=(11, 7))
+    (ax_f, ax_x), (ax_z, ax_fx) = axes
+    ax_f.plot(t, ref_f / 1e3, 'k', lw=1.2, label='reference (whole frame)')
+    ax_x.plot(t, ref_x * 1e3, 'k', lw=1.2, label='reference (whole frame)')
+    ax_z.plot(t[zoom], ref_x[zoom] * 1e3, 'k', lw=1.6, label='reference (whole frame)')
+    for label, (x, f) in runs.items():
+        xs, fs = np.asarray(x, dtype=float), np.asarray(f, dtype=float)
+        n = min(xs.size, t.size)
+        ax_f.plot(t[:n], fs[:n] / 1e3, lw=0.8, label=label)
+        ax_x.plot(t[:n], xs[:n] * 1e3, lw=0.8, label=label)
+        zn = zoom[:n]
+        ax_z.plot(t[:n][zn], xs[:n][zn] * 1e3, lw=1.0, label=label)
+        k = fitted_stiffness(xs[:n], fs[:n])
+        ax_fx.plot(
+            xs[:n] * 1e3,
+            fs[:n] / 1e3,
+            lw=0.6,
+            label=f'{label}: {k / 1e3:.0f} kN/m ({k / KIP_PER_IN:.2f} kips/in)',
+        )
+    ax_f.set(xlabel='time (s)', ylabel='restoring force (kN)', title='(a) restoring force')
+    ax_x.set(xlabel='time (s)', ylabel='displacement (mm)', title='(b) interface displacement')
+    ax_z.set(xlabel='time (s)', ylabel='displacement (mm)', title='(c) zoom at the peak')
+    ax_fx.set(
+        xlabel='displacement (mm)', ylabel='restoring force (kN)', title='(d) force-displacement'
+    )
+    for ax in axes.flat:
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize=7)
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

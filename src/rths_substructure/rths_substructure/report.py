@@ -2,14 +2,50 @@
 
 from __future__ import annotations
 
-from typing import Any
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
-from rths_substructure.paper import table4_row
+from rths_substructure.paper import rths_paper_row, table4_row
+
+if TYPE_CHECKING:
+    from rths_substructure.analysis import RecordedRun
+
+
+def ground_name(signal: dict[str, Any]) -> str:
+    """``elcentro``, ``blwn`` or the record's file name, for a structure-mode run."""
+    ground = signal.get('ground', {})
+    if ground.get('source') == 'blwn':
+        return 'blwn'
+    name = Path(str(ground.get('file', ''))).name.lower()
+    return 'elcentro' if 'elcentro' in name or 'elc' in name else name
+
+
+def _rths_comparison(analysis: dict[str, Any]) -> list[str]:
+    ground = ground_name(analysis['signal'])
+    lines = []
+    for seg in analysis['segments']:
+        row = rths_paper_row(ground, seg['compensator'])
+        if row is None or seg['delay_ms'] is None:
+            continue
+        parts = [f'delay {seg["delay_ms"]:.2f} ms (paper: {row["delay_ms"]:g} ms)']
+        if 'rmse_percent' in row:
+            parts.append(
+                f'RMS error {seg["rmse_percent"]:.2f} % (paper: {row["rmse_percent"]:g} %)'
+            )
+        if 'rmse_rths_percent' in row:
+            parts.append(
+                f'RTHS error {seg["rmse_rths_percent"]:.2f} % '
+                f'(paper: {row["rmse_rths_percent"]:g} %)'
+            )
+        lines.append(f'RTHS, {ground}, {seg["compensator"]}: ' + ', '.join(parts))
+    return lines
 
 
 def paper_comparison(analysis: dict[str, Any]) -> list[str]:
-    """Lines comparing an uncompensated BLWN segment with the paper's Table 4 row."""
+    """Lines comparing a run with the paper: Table 4 (BLWN tracking) or Section 6.2 (RTHS)."""
     signal = analysis.get('signal', {})
+    if signal.get('source') == 'structure':
+        return _rths_comparison(analysis)
     if signal.get('source') != 'blwn':
         return []
     row = table4_row(signal.get('bandwidth_hz', -1))
@@ -26,7 +62,9 @@ def paper_comparison(analysis: dict[str, Any]) -> list[str]:
     return lines
 
 
-def markdown_report(analysis: dict[str, Any], *, config: str, table: str) -> str:
+def markdown_report(
+    analysis: dict[str, Any], *, config: str, table: str, figures: dict[str, str] | None = None
+) -> str:
     """The run's report: what ran, how it ended, the segment table, the paper's figures."""
     lines = [
         '# rths run report',
@@ -44,10 +82,50 @@ def markdown_report(analysis: dict[str, Any], *, config: str, table: str) -> str
         table,
         '```',
         '',
-        'Delay: Eq. 17 averaged over the input band, from the H1 estimate (Welch, 1 s Hann',
-        'segments) of the desired-to-measured response. RMS error: Eq. 18.',
+        'Delay: Eq. 17 averaged over the input band, from the H1 estimate (Welch, Hann',
+        'segments of 1 s, longer for a narrow band) of the desired-to-measured response. RMS',
+        'error: Eq. 18. RTHS error: Eq. 19, measured interface displacement against the',
+        'reference simulation of the whole frame.',
     ]
+    structure = analysis.get('signal', {})
+    if structure.get('source') == 'structure':
+        lines += [
+            '',
+            '## Structure',
+            '',
+            f'- frame: `{structure.get("frame_file")}`, integrator {structure.get("integrator")}, '
+            f'interface DOF `{structure.get("interface")}`',
+            '- natural frequencies of the whole frame: '
+            + ', '.join(f'{f:.3f} Hz' for f in structure.get('frequencies_hz', [])),
+            f'- ground motion: {structure.get("ground")}',
+        ]
+    for caption, name in (figures or {}).items():
+        lines += ['', f'## {caption}', '', f'![{caption}]({name})']
     comparison = paper_comparison(analysis)
     if comparison:
         lines += ['', '## Against the paper', '', *[f'- {c}' for c in comparison]]
     return '\n'.join(lines) + '\n'
+
+
+def run_figures(run: RecordedRun, out_dir: Path) -> dict[str, str]:
+    """Write a run's figures beside its report; ``caption -> file name``.
+
+    Structure mode: Fig. 9 (restoring force, displacement, a zoom, force against displacement
+    with the fitted stiffness) of the RTHS against the reference.
+    """
+    from rths_substructure.analysis import loop_arrays
+    from rths_substructure.plots import rths_time_histories
+
+    arrays = loop_arrays(run)
+    figures: dict[str, str] = {}
+    if 'reference_displacement' in arrays and run.steps_run > 1:
+        name = 'fig9_time_histories.png'
+        rths_time_histories(
+            out_dir / name,
+            rate_hz=run.rate_hz,
+            runs={'RTHS': (arrays['displacement'], arrays['force'])},
+            reference=(arrays['reference_displacement'], arrays['reference_force']),
+            title=f'RTHS at the interface DOF ({run.path})',
+        )
+        figures['Fig. 9: time histories at the interface DOF'] = name
+    return figures
