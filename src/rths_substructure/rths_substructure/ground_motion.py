@@ -1,8 +1,9 @@
 """Ground accelerations for RTHS: recorded earthquakes (CSV, PEER NGA ``.AT2``) and BLWN.
 
-A record is read in g, scaled to the requested peak (the paper's 0.033 g for El Centro and
-0.013 g for BLWN, Section 6.2) and linearly interpolated to the loop rate (an accelerogram is
-piecewise linear between its samples, which is also how the exact reference treats it).
+A record is read in g, linearly interpolated to the loop rate (an accelerogram is piecewise
+linear between its samples, which is also how the exact reference treats it) and scaled so that
+the motion played has the requested peak (the paper's 0.033 g for El Centro and 0.013 g for
+BLWN, Section 6.2).
 """
 
 from __future__ import annotations
@@ -153,8 +154,9 @@ def record_motion(
     if recorded_peak == 0:
         msg = f'{path}: the record is all zeros'
         raise GroundMotionError(msg)
-    scale = peak_g / recorded_peak
-    acceleration = resample_linear(t, acc_g * scale * G, rate_hz)
+    acceleration = resample_linear(t, acc_g * G, rate_hz)
+    scale = peak_g * G / float(np.max(np.abs(acceleration)))  # the peak of what is played
+    acceleration *= scale
     if max_duration_s is not None:
         acceleration = acceleration[: max(2, round(max_duration_s * rate_hz))]
     return GroundMotion(

@@ -88,6 +88,8 @@ class _Integrator:
         self.dt = dt
         n = equation.size
         self.d, self.v, self.a = np.zeros(n), np.zeros(n), np.zeros(n)
+        self.completed = np.zeros(n)
+        """Displacement of the step last completed (the corrected one for Newmark)."""
         self._load = equation.ground_load()
         self._mass_lu = lu_factor(equation.mass)
         self._k, self._c = equation.stiffness, equation.damping
@@ -125,8 +127,11 @@ class ChenRicles(_Integrator):
 
     def complete(self, *, ground_acc: float, restoring: float) -> None:
         """Close step k with its measured interface force, then predict step k + 1."""
-        self.a = lu_solve(self._mass_lu, self._rhs(ground_acc, restoring, self.d, self.v))
+        self.a = lu_solve(
+            self._mass_lu, self._rhs(ground_acc, restoring, self.d, self.v), check_finite=False
+        )
         self._check()
+        self.completed = self.d
         alpha_a = self._alpha @ self.a
         self.d = self.d + self.dt * self.v + self.dt**2 * alpha_a
         self.v = self.v + self.dt * alpha_a
@@ -155,15 +160,18 @@ class NewmarkOperatorSplitting(_Integrator):
     def complete(self, *, ground_acc: float, restoring: float) -> None:
         """Correct step k with the force measured at the predictor, then predict step k + 1."""
         if not self._started:  # step 0: initial acceleration from equilibrium at rest
-            self.a = lu_solve(self._mass_lu, self._rhs(ground_acc, restoring, self.d, self.v))
+            self.a = lu_solve(
+                self._mass_lu, self._rhs(ground_acc, restoring, self.d, self.v), check_finite=False
+            )
             self._started = True
         else:
             # Eq. of motion at k with r ~ r~ + k0 (d - d~), d = d~ + beta dt^2 a, v = v~ + g dt a
             rhs = self._rhs(ground_acc, restoring, self._d_pred, self._v_pred)
-            self.a = lu_solve(self._lhs_lu, rhs)
+            self.a = lu_solve(self._lhs_lu, rhs, check_finite=False)
             self.d = self._d_pred + self.beta * self.dt**2 * self.a
             self.v = self._v_pred + self.gamma * self.dt * self.a
         self._check()
+        self.completed = self.d
         dt = self.dt
         self._d_pred = self.d + dt * self.v + (0.5 - self.beta) * dt**2 * self.a
         self._v_pred = self.v + (1 - self.gamma) * dt * self.a
