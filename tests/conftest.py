@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import itertools
 import os
 import subprocess
 import sys
@@ -13,16 +12,37 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = ROOT / 'config'
 RTHS = Path(sys.executable).parent / 'rths'
-_domains = itertools.count()
 
 
-@pytest.fixture
-def ros_env() -> dict[str, str]:
-    """Environment with a domain id of this test's own and localhost-only discovery."""
+_next_domain = iter(range(101, 0, -1))
+
+
+def isolated_env() -> dict[str, str]:
+    """Environment with a ROS_DOMAIN_ID of its own and localhost-only discovery."""
     env = dict(os.environ)
-    env['ROS_DOMAIN_ID'] = str(20 + (os.getpid() + next(_domains)) % 70)
+    env['ROS_DOMAIN_ID'] = str(next(_next_domain) - os.getpid() % 10)
     env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     return env
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    return Path(f'/proc/{pid}/stat').read_text().split()[2] != 'Z'
+
+
+def assert_no_process_left(out: Path) -> None:
+    """Every process ``rths run`` started (``processes.json``) has ended."""
+    import json
+    import time
+
+    pids = json.loads((out / 'processes.json').read_text())
+    deadline = time.monotonic() + 5
+    while time.monotonic() < deadline and any(_alive(p) for p in pids.values()):
+        time.sleep(0.1)
+    assert not [n for n, p in pids.items() if _alive(p)]
 
 
 def run_rths(

@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
-from conftest import run_rths, write_experiment
+from conftest import assert_no_process_left, isolated_env, run_rths, write_experiment
 
 from rths_actuator_sim.plants import MODEL_1
 from rths_compensator.metrics import mean_delay
@@ -26,31 +26,6 @@ from rths_substructure.analysis import loop_arrays, read_run
 from rths_substructure.experiment import load_experiment
 
 pytestmark = pytest.mark.ros
-
-_next_domain = iter(range(101, 0, -1))
-
-
-def isolated_env() -> dict[str, str]:
-    env = dict(os.environ)
-    env['ROS_DOMAIN_ID'] = str(next(_next_domain) - os.getpid() % 10)
-    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-    return env
-
-
-def _alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    return Path(f'/proc/{pid}/stat').read_text().split()[2] != 'Z'
-
-
-def assert_no_process_left(out: Path) -> None:
-    pids = json.loads((out / 'processes.json').read_text())
-    deadline = time.monotonic() + 5
-    while time.monotonic() < deadline and any(_alive(p) for p in pids.values()):
-        time.sleep(0.1)
-    assert not [n for n, p in pids.items() if _alive(p)]
 
 
 @pytest.fixture(scope='module')

@@ -22,7 +22,7 @@ from typing import Any
 
 import rclpy
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
-from rclpy.exceptions import InvalidParameterValueException
+from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
@@ -38,7 +38,7 @@ from rths_msgs_py.contract import (
     stamp_ns_to_step,
     step_to_stamp_ns,
 )
-from rths_msgs_py.params import ParameterSpec, ParameterValue
+from rths_msgs_py.params import ParameterError, ParameterSpec, ParameterValue
 
 LOOP_QOS = QoSProfile(
     reliability=ReliabilityPolicy.RELIABLE,
@@ -138,7 +138,11 @@ def declare_parameters(node: Any, specs: Iterable[ParameterSpec]) -> dict[str, P
     """
     values: dict[str, ParameterValue] = {}
     for spec in specs:
-        param = node.declare_parameter(spec.name, spec.default, descriptor_of(spec))
+        try:
+            param = node.declare_parameter(spec.name, spec.default, descriptor_of(spec))
+        except InvalidParameterTypeException:
+            msg = f'{spec.name}: expected {type(spec.default).__name__} (e.g. {spec.default!r})'
+            raise ParameterError(msg) from None
         values[spec.name] = spec.check(param.value)
     return values
 

@@ -24,7 +24,7 @@ from typing import IO, Any
 
 import yaml
 
-from rths_substructure.experiment import Experiment
+from rths_substructure.experiment import NODE_PARAMETERS, WILDCARD, Experiment
 
 NODE_MODULES: dict[str, str] = {
     'recorder': 'rths_substructure.recorder_node',
@@ -124,13 +124,31 @@ class RunResult:
         return self.substructure_code == 0 and not self.fault
 
 
+def _floats_as_floats(tree: dict[str, Any], prefix: str, floats: set[str]) -> None:
+    """Write ``3`` as ``3.0`` where the parameter is a float (ROS 2 refuses an int there)."""
+    for key, value in tree.items():
+        name = f'{prefix}{key}'
+        if isinstance(value, dict):
+            _floats_as_floats(value, f'{name}.', floats)
+        elif name in floats and isinstance(value, int) and not isinstance(value, bool):
+            tree[key] = float(value)
+
+
 def write_run_config(experiment: Experiment, out: Path) -> None:
     """Copy the experiment file to ``out`` with its relative file paths made absolute.
+
+    Whole numbers given for float parameters are written as floats, as ``rths`` reads them.
 
     The paths go into the nodes' own sections: a ``-p`` on the command line would lose to them
     (ROS 2 ranks a node's section in a parameters file above a global override).
     """
     doc = yaml.safe_load(experiment.path.read_text(encoding='utf-8'))
+    for key, section in doc.items():
+        node = str(key).lstrip('/')
+        if node in NODE_PARAMETERS or key == WILDCARD:
+            specs = NODE_PARAMETERS.get(node) or [s for v in NODE_PARAMETERS.values() for s in v]
+            floats = {spec.name for spec in specs if isinstance(spec.default, float)}
+            _floats_as_floats(section.get('ros__parameters') or {}, '', floats)
     for node, values in experiment.path_overrides().items():
         key = next(k for k in doc if str(k).lstrip('/') == node)
         params = doc[key]['ros__parameters']

@@ -1,0 +1,176 @@
+"""RTHS of the paper's frame through the node graph: the same numbers as in one process."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+from conftest import CONFIG, assert_no_process_left, isolated_env, run_rths
+
+from rths_substructure.analysis import analyze_run, loop_arrays, read_run
+from rths_substructure.experiment import load_experiment
+from rths_substructure.launch import node_argv, write_run_config
+
+pytestmark = pytest.mark.ros
+
+
+def _copy(tmp_path: Path, base: str, **sections: dict) -> Path:
+    """A config beside the originals' data (paths made absolute), with values replaced."""
+    exp = load_experiment(CONFIG / base)
+    path = tmp_path / base
+    write_run_config(exp, path)
+    doc = yaml.safe_load(path.read_text())
+    for node, values in sections.items():
+        target = doc[node]['ros__parameters']
+        for key, value in values.items():
+            if isinstance(value, dict):
+                target.setdefault(key, {}).update(value)
+            else:
+                target[key] = value
+    path.write_text(yaml.safe_dump(doc))
+    return path
+
+
+def test_el_centro_rths_with_the_fir_compensator_through_the_graph(tmp_path):
+    """LS n=200 fc=32: delay < 1 ms, RTHS error < 3 %, equal to the in-process run to 1e-9."""
+    out = tmp_path / 'out'
+    proc = run_rths(
+        'run', CONFIG / 'rths_elcentro_fir.yaml', '--out', out, env=isolated_env(), timeout=400
+    )
+    assert proc.returncode == 0, proc.stderr
+    analysis = json.loads((out / 'analysis.json').read_text())
+    (segment,) = analysis['segments']
+    assert segment['compensator'] == 'fir'
+    assert segment['lost_steps'] == 0
+    assert abs(segment['delay_ms']) < 1.0
+    assert segment['rmse_rths_percent'] < 3.0
+    assert 'RTHS error' in proc.stdout  # the paper's figure printed beside ours
+    assert (out / 'fig9_time_histories.png').stat().st_size > 10_000
+    exp = load_experiment(CONFIG / 'rths_elcentro_fir.yaml')
+    record = exp.run_in_process()
+    run = read_run(out / 'bag')
+    arrays = loop_arrays(run)
+    for name in ('desired', 'command', 'displacement', 'force'):
+        scale = np.max(np.abs(getattr(record, name)))
+        np.testing.assert_allclose(arrays[name], getattr(record, name), rtol=0, atol=1e-9 * scale)
+    np.testing.assert_array_equal(arrays['reference_displacement'], exp.plan.reference.displacement)
+    without = load_experiment(CONFIG / 'rths_elcentro.yaml')
+    base = without.run_in_process()
+    from rths_compensator.metrics import relative_rms_error
+
+    assert (
+        segment['rmse_rths_percent']
+        <= relative_rms_error(base.displacement, without.plan.reference.displacement) / 3
+    )
+    assert_no_process_left(out)
+
+
+def test_with_an_ideal_actuator_the_graph_reproduces_the_reference(tmp_path):
+    config = _copy(
+        tmp_path,
+        'rths_elcentro.yaml',
+        substructure={'ground': {'max_duration_s': 4.0}},
+        actuator_sim={'plant': 'ideal'},
+    )
+    out = tmp_path / 'out'
+    proc = run_rths('run', config, '--out', out, env=isolated_env(), timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    arrays = loop_arrays(read_run(out / 'bag'))
+    assert arrays['displacement'].size == 4096
+    scale = np.max(np.abs(arrays['reference_displacement']))
+    np.testing.assert_allclose(
+        arrays['displacement'], arrays['reference_displacement'], rtol=0, atol=1e-9 * scale
+    )
+    assert_no_process_left(out)
+
+
+FAKE_ACTUATOR = r"""
+import sys
+import rclpy
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from rths_msgs_py.contract import LoopSample, TOPIC_COMMAND, TOPIC_MEASURED
+from rths_msgs_py.ros import LOOP_QOS, ReadinessAnnouncer, from_joint_state, to_joint_state
+
+FAIL_AT = int(sys.argv[1])
+
+
+class Fake(Node):
+    # an actuator whose force sensor reads nan from one step on (the run must stop there)
+    def __init__(self):
+        super().__init__('actuator_sim')
+        self.pub = self.create_publisher(JointState, TOPIC_MEASURED, LOOP_QOS)
+        self.sub = self.create_subscription(JointState, TOPIC_COMMAND, self.on_command, LOOP_QOS)
+        self.ready = ReadinessAnnouncer(self, publishers=[(self.pub, 2)],
+                                        subscriptions=[(self.sub, 1)])
+
+    def on_command(self, msg):
+        s = from_joint_state(msg, 1024.0)
+        force = 1.403e6 * s.position if s.step < FAIL_AT else float('nan')
+        self.pub.publish(to_joint_state(
+            LoopSample(step=s.step, position=s.position, velocity=0.0, effort=force), 1024.0))
+
+
+rclpy.init()
+node = Fake()
+try:
+    rclpy.spin(node)
+except Exception:
+    pass
+"""
+
+
+def test_a_non_finite_integration_through_the_graph_stops_and_keeps_the_bag(tmp_path):
+    config = _copy(tmp_path, 'rths_elcentro.yaml', substructure={'ground': {'max_duration_s': 3.0}})
+    bag = tmp_path / 'bag'
+    env = isolated_env()
+    procs = [
+        subprocess.Popen(
+            [sys.executable, '-c', FAKE_ACTUATOR, '300'],
+            env=env,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+        )
+    ]
+    overrides = {
+        'recorder': {'output': str(bag)},
+        'substructure': {'expected_recorders': 1},
+        'compensator': {'expected_recorders': 1},
+    }
+    for name in ('recorder', 'compensator', 'substructure'):
+        procs.append(
+            subprocess.Popen(
+                node_argv(name, config, overrides[name]),
+                env=env,
+                stdout=subprocess.PIPE,
+                stderr=subprocess.STDOUT,
+                text=True,
+            )
+        )
+    try:
+        substructure, recorder = procs[3], procs[1]
+        out, _ = substructure.communicate(timeout=120)
+        assert substructure.returncode == 3, out
+        assert 'non-finite at step 300' in out
+        recorder.wait(timeout=30)
+    finally:
+        for p in procs:
+            if p.poll() is None:
+                p.terminate()
+        for p in procs:
+            try:
+                p.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait()
+    analysis = analyze_run(read_run(bag))
+    assert (
+        analysis['outcome'] == 'aborted: the numerical substructure became non-finite at step 300'
+    )
+    assert analysis['steps_run'] == 301
+    assert analysis['topics']['/rths/measured']['received'] == 301
