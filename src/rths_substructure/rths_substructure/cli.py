@@ -7,6 +7,7 @@ Subcommands:
 * ``rths identify CAMPAIGN|FOLDER --out MODEL.yaml``: characterise the plant (Section 4).
 * ``rths table4``: the paper's Table 4 in simulation.
 * ``rths design --type T ... --out COMP.yaml``: one compensator into a design file.
+* ``rths study rths [--graph]``: the paper's RTHS campaign (Section 6.2, Figs. 10-12).
 * ``rths bench [throughput|filter|identify|sweep]``: the project's benchmarks.
 
 A refused input (bad configuration, missing file) prints one line naming the field and exits
@@ -95,6 +96,48 @@ def cmd_analyze(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def cmd_study(args: argparse.Namespace) -> int:
+    """``rths study rths``."""
+    import time
+
+    from rths_compensator.identification import IdentificationError, read_model
+    from rths_substructure.identify_cli import _progress
+    from rths_substructure.study import GROUND_MOTIONS, run_study, study_specs
+    from rths_substructure.study import write_figures as write_study_figures
+    from rths_substructure.study import write_tables as write_study_tables
+
+    model = Path(args.model)
+    try:
+        read_model(model)
+    except IdentificationError as err:
+        return _fail(str(err))
+    out = Path(args.out)
+    n = len(study_specs(model, epsilon=args.epsilon))
+    bar = _progress(n * (1 + len(GROUND_MOTIONS)))
+    start = time.perf_counter()
+    try:
+        rows = run_study(
+            Path(args.config_dir),
+            model,
+            epsilon=args.epsilon,
+            graph=args.graph,
+            work=out / 'runs',
+            progress=lambda _: bar.update(),
+        )
+    finally:
+        bar.close()
+    write_study_tables(rows, out)
+    write_study_figures(rows, out)
+    print((out / 'rths_study.md').read_text(encoding='utf-8'))
+    where = 'through the node graph' if args.graph else 'in process'
+    print(
+        f'{len(rows)} compensators x {len(GROUND_MOTIONS)} motions {where} in '
+        f'{time.perf_counter() - start:.0f} s'
+    )
+    print(f'tables: {out / "rths_study.csv"}, {out / "rths_study.md"}; Figs. 10-12 in {out}')
+    return EXIT_OK
+
+
 def cmd_bench(args: argparse.Namespace) -> int:
     """``rths bench``."""
     from rths_substructure.bench import (
@@ -130,6 +173,19 @@ def build_parser() -> argparse.ArgumentParser:
     analyze.add_argument('bag', help='rosbag2 folder')
     analyze.add_argument('--json', help='write the analysis to this file')
     analyze.set_defaults(func=cmd_analyze)
+
+    study = sub.add_parser('study', help="the paper's RTHS campaign (Section 6.2, Figs. 10-12)")
+    study.add_argument('which', choices=('rths',), help='the study to run')
+    study.add_argument(
+        '--model', default='config/models/model2_identified.yaml', help='identified model file'
+    )
+    study.add_argument(
+        '--config-dir', default='config', help='folder of rths_elcentro.yaml and rths_blwn.yaml'
+    )
+    study.add_argument('--epsilon', type=float, default=0.01, help='FIR design tolerance')
+    study.add_argument('--graph', action='store_true', help='run each test through the graph')
+    study.add_argument('--out', default='runs/study_rths', help='folder for tables and figures')
+    study.set_defaults(func=cmd_study)
 
     bench = sub.add_parser('bench', help='run benchmarks and print their figures')
     bench.add_argument(
