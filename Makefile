@@ -1,5 +1,5 @@
 # rths: two commands on a fresh machine.
-#   make run    set up if needed, then run the main job (standard tracking test, simulated actuator)
+#   make run    set up if needed, then run the main job (characterise, identify, design, El Centro RTHS)
 #   make test   set up if needed, then run the whole test suite
 SHELL := /bin/bash
 PYTHON ?= python3
@@ -8,7 +8,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.rths-installed
 PACKAGES := rths_msgs_py rths_compensator rths_actuator_sim rths_substructure
 PKG_FILES := $(foreach p,$(PACKAGES),src/$(p)/setup.py src/$(p)/setup.cfg src/$(p)/package.xml)
-RUN_OUT ?= runs/tracking_blwn-$(shell date +%Y%m%d-%H%M%S)
+RUN_OUT ?= runs/main-$(shell date +%Y%m%d-%H%M%S)
 
 .PHONY: setup run test bench lint constraints clean
 
@@ -26,7 +26,7 @@ $(STAMP): requirements.txt constraints.txt $(PKG_FILES)
 	touch $(STAMP)
 
 run: setup
-	$(BIN)/rths run config/tracking_blwn.yaml --out $(RUN_OUT)
+	$(BIN)/rths main --out $(RUN_OUT)
 
 test: setup
 	$(BIN)/python -m pytest

@@ -21,13 +21,14 @@ substructure:
 compensator:
   ros__parameters:
     # The paper's FIR compensator (Eqs. 6-14): LS, n = 200, f_c = 32 Hz, designed at start-up
-    # from the identified model of the simulated actuator.
+    # from the identified model of the simulated actuator; epsilon 0.005 bounds the passband
+    # magnitude error (the RMS error at the frame's 0.48 Hz) at 0.5 %, the paper's figure.
     type: fir
     model_file: models/model2_identified.yaml
     scheme: ls
     n_taps: 200
     fc_hz: 32.0
-    epsilon: 0.01
+    epsilon: 0.005
 
 actuator_sim:
   ros__parameters:

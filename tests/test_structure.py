@@ -371,3 +371,29 @@ def test_frame_file_is_data_other_frames_can_use(tmp_path):
     assert dataclasses.replace(frame, first_frequency_hz=0.3).slab_mass_per_length() > (
         taller.slab_mass_per_length
     )
+
+
+def test_the_rths_study_writes_its_table_and_figures(tmp_path):
+    from rths_substructure.study import run_study, write_figures, write_tables
+
+    rows = run_study(
+        CONFIG,
+        CONFIG / 'models' / 'model2_identified.yaml',
+        only={'none', 'fir-ls-n75', 'zpetc', 'model_ff-model2-a10'},
+        workers=1,
+    )
+    by = {r.label: r.results for r in rows}
+    for ground in ('elcentro', 'blwn'):
+        assert 14.0 < by['none'][ground]['delay_ms'] < 19.0  # the paper: 16.03 / 16.33 ms
+        assert abs(by['fir-ls-n75'][ground]['delay_ms']) < 1.0
+        assert by['fir-ls-n75'][ground]['rmse_rths_percent'] < 3.0
+        # alpha = 10 leaves a small lag: the delay falls as alpha grows (Section 6.2.2)
+        assert 0.0 < by['model_ff-model2-a10'][ground]['delay_ms'] < 3.0
+    write_tables(rows, tmp_path)
+    write_figures(rows, tmp_path)
+    table = (tmp_path / 'rths_study.md').read_text()
+    assert '| paper (no compensation) | 16.03 | 4.7 | 16.39 |' in table
+    lines = (tmp_path / 'rths_study.csv').read_text().splitlines()
+    assert len(lines) == 1 + 4 * 2
+    for name in ('fig10_delay.png', 'fig11_rmse.png', 'fig12_rmse_rths.png'):
+        assert (tmp_path / name).stat().st_size > 10_000

@@ -2,6 +2,7 @@
 
 Subcommands:
 
+* ``rths main --out DIR``: the main job (``make run``): characterise, identify, design, RTHS.
 * ``rths run CONFIG --out DIR``: run an experiment through the node graph, record it, analyse.
 * ``rths analyze BAG [--json FILE]``: delay, RMS error and step audit of a recorded run.
 * ``rths identify CAMPAIGN|FOLDER --out MODEL.yaml``: characterise the plant (Section 4).
@@ -138,6 +139,33 @@ def cmd_study(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def cmd_main(args: argparse.Namespace) -> int:
+    """``rths main``: the main job of ``make run``."""
+    from rths_substructure.identify_cli import _progress
+    from rths_substructure.main_job import run_main_job
+
+    out = Path(args.out)
+    if (out / 'report.md').exists():
+        return _fail(f'--out: {out} already holds a main job; choose a new folder')
+    bar = _progress(82)
+    try:
+        result = run_main_job(
+            Path(args.config_dir),
+            out,
+            domain_id=args.domain_id,
+            say=lambda text: bar.write(text, file=sys.stdout),
+            progress=lambda _: bar.update(),
+        )
+    finally:
+        bar.close()
+    for table in result['tables']:
+        print(table)
+    for line in result['comparison']:
+        print(line)
+    print(f'main job in {result["seconds"]:.0f} s; report: {result["report"]}')
+    return EXIT_OK if result['complete'] else EXIT_FAILED
+
+
 def cmd_bench(args: argparse.Namespace) -> int:
     """``rths bench``."""
     from rths_substructure.bench import (
@@ -174,6 +202,14 @@ def build_parser() -> argparse.ArgumentParser:
     analyze.add_argument('--json', help='write the analysis to this file')
     analyze.set_defaults(func=cmd_analyze)
 
+    main = sub.add_parser(
+        'main', help='the main job: characterise, identify, design, El Centro RTHS (make run)'
+    )
+    main.add_argument('--out', required=True, help='folder for the model, design, runs, report')
+    main.add_argument('--config-dir', default='config', help='folder of the experiment files')
+    main.add_argument('--domain-id', type=int, default=None, help='ROS_DOMAIN_ID for the nodes')
+    main.set_defaults(func=cmd_main)
+
     study = sub.add_parser('study', help="the paper's RTHS campaign (Section 6.2, Figs. 10-12)")
     study.add_argument('which', choices=('rths',), help='the study to run')
     study.add_argument(
@@ -182,7 +218,9 @@ def build_parser() -> argparse.ArgumentParser:
     study.add_argument(
         '--config-dir', default='config', help='folder of rths_elcentro.yaml and rths_blwn.yaml'
     )
-    study.add_argument('--epsilon', type=float, default=0.01, help='FIR design tolerance')
+    study.add_argument(
+        '--epsilon', type=float, default=0.005, help='FIR design tolerance (as the RTHS configs)'
+    )
     study.add_argument('--graph', action='store_true', help='run each test through the graph')
     study.add_argument('--out', default='runs/study_rths', help='folder for tables and figures')
     study.set_defaults(func=cmd_study)

@@ -26,6 +26,14 @@ compensators (f_c = 32 Hz). The FIR figures are the text's "under 1 ms", "around
 "around 2.35 %"; the paper gives no BLWN RMS figures in its text."""
 
 
+FIR_WORDING: dict[str, str] = {
+    'delay_ms': 'under',
+    'rmse_percent': 'about',
+    'rmse_rths_percent': 'about',
+}
+"""How the paper's text states its FIR figures (Section 6.2)."""
+
+
 def rths_paper_row(ground: str, compensator: str) -> dict[str, float] | None:
     """The paper's RTHS figures for a ground motion (``elcentro``/``blwn``) and compensator."""
     return RTHS_PAPER.get((ground, 'fir' if compensator.startswith('fir') else compensator))

@@ -5,7 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from rths_substructure.paper import rths_paper_row, table4_row
+from rths_substructure.paper import FIR_WORDING, rths_paper_row, table4_row
 
 if TYPE_CHECKING:
     from rths_substructure.analysis import RecordedRun
@@ -27,15 +27,18 @@ def _rths_comparison(analysis: dict[str, Any]) -> list[str]:
         row = rths_paper_row(ground, seg['compensator'])
         if row is None or seg['delay_ms'] is None:
             continue
-        parts = [f'delay {seg["delay_ms"]:.2f} ms (paper: {row["delay_ms"]:g} ms)']
+        fir = seg['compensator'].startswith('fir')
+
+        def paper(metric: str, unit: str, row: dict[str, float] = row, fir: bool = fir) -> str:
+            words = f'{FIR_WORDING[metric]} ' if fir else ''
+            return f'(paper: {words}{row[metric]:g} {unit})'
+
+        parts = [f'delay {seg["delay_ms"]:.2f} ms {paper("delay_ms", "ms")}']
         if 'rmse_percent' in row:
-            parts.append(
-                f'RMS error {seg["rmse_percent"]:.2f} % (paper: {row["rmse_percent"]:g} %)'
-            )
+            parts.append(f'RMS error {seg["rmse_percent"]:.2f} % {paper("rmse_percent", "%")}')
         if 'rmse_rths_percent' in row:
             parts.append(
-                f'RTHS error {seg["rmse_rths_percent"]:.2f} % '
-                f'(paper: {row["rmse_rths_percent"]:g} %)'
+                f'RTHS error {seg["rmse_rths_percent"]:.2f} % {paper("rmse_rths_percent", "%")}'
             )
         lines.append(f'RTHS, {ground}, {seg["compensator"]}: ' + ', '.join(parts))
     return lines

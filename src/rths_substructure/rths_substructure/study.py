@@ -125,7 +125,9 @@ def _run_through_graph(
     test_file = folder / 'test.yaml'
     write_run_config(load_experiment(config), test_file)
     doc = yaml.safe_load(test_file.read_text(encoding='utf-8'))
-    doc['compensator'] = {'ros__parameters': {'type': 'file', 'design_file': str(design_file)}}
+    doc['compensator'] = {
+        'ros__parameters': {'type': 'file', 'design_file': str(design_file.resolve())}
+    }
     test_file.write_text(yaml.safe_dump(doc, sort_keys=False), encoding='utf-8')
     result = run_experiment(load_experiment(test_file), folder / 'run', say=lambda _: None)
     analysis = analyze_run(read_run(result.bag))
@@ -141,10 +143,11 @@ def run_study(
     config_dir: Path,
     model_file: Path,
     *,
-    epsilon: float = 0.01,
+    epsilon: float = 0.005,
     graph: bool = False,
     work: Path | None = None,
     workers: int = 2,
+    only: set[str] | None = None,
     progress: Callable[[str], None] | None = None,
 ) -> list[StudyRow]:
     """Design every compensator, then run it under each ground motion.
@@ -156,10 +159,11 @@ def run_study(
         graph: Run each test through the node graph (recorded) instead of in process.
         work: Folder for the graph runs' bags and designs.
         workers: Processes for the designs and the in-process tests.
+        only: Labels of the compensators to run (default: all of :func:`study_specs`).
         progress: Called once per design and once per test.
 
     """
-    jobs = study_specs(model_file, epsilon=epsilon)
+    jobs = [j for j in study_specs(model_file, epsilon=epsilon) if only is None or j[0] in only]
     configs = {g: config_dir / name for g, name in GROUND_MOTIONS.items()}
     rate = _experiment(str(configs['elcentro'])).rate_hz
     designs = design_all(jobs, rate_hz=rate, workers=workers, progress=progress)
@@ -240,7 +244,10 @@ def write_tables(rows: list[StudyRow], out: Path) -> None:
                 p = rths_paper_row(ground, kind) or {}
                 fir = kind != 'none'
                 paper += [
-                    ('< ' if fir else '') + cell(p.get(m), 'g') if m in p else '-' for m in METRICS
+                    (('< ' if m == 'delay_ms' else '~ ') if fir else '') + cell(p[m], 'g')
+                    if m in p
+                    else '-'
+                    for m in METRICS
                 ]
             lines.append('| ' + ' | '.join(paper) + ' |')
     refused = [r for r in rows if r.design_error]
