@@ -113,7 +113,12 @@ def cmd_study(args: argparse.Namespace) -> int:
     except IdentificationError as err:
         return _fail(str(err))
     out = Path(args.out)
-    n = len(study_specs(model, epsilon=args.epsilon))
+    labels = [label for label, _ in study_specs(model, epsilon=args.epsilon)]
+    only = {x.strip() for x in args.only.split(',') if x.strip()} or None
+    unknown = sorted((only or set()) - set(labels))
+    if unknown:
+        return _fail(f'--only: unknown compensator {unknown[0]!r} (known: {", ".join(labels)})')
+    n = len(only) if only else len(labels)
     bar = _progress(n * (1 + len(GROUND_MOTIONS)))
     start = time.perf_counter()
     try:
@@ -123,6 +128,7 @@ def cmd_study(args: argparse.Namespace) -> int:
             epsilon=args.epsilon,
             graph=args.graph,
             work=out / 'runs',
+            only=only,
             progress=lambda _: bar.update(),
         )
     finally:
@@ -222,6 +228,11 @@ def build_parser() -> argparse.ArgumentParser:
         '--epsilon', type=float, default=0.005, help='FIR design tolerance (as the RTHS configs)'
     )
     study.add_argument('--graph', action='store_true', help='run each test through the graph')
+    study.add_argument(
+        '--only',
+        default='',
+        help='comma-separated compensator labels to run (e.g. none,fir-ls-n200; default: all)',
+    )
     study.add_argument('--out', default='runs/study_rths', help='folder for tables and figures')
     study.set_defaults(func=cmd_study)
 
