@@ -339,7 +339,8 @@ def test_compensator_node_refuses_a_design_it_cannot_make(identified_model2):
     assert out['after_refusal'] == 'none'  # the running compensator is untouched
     assert all(ok for ok, _ in out['accepted'])
     assert out['after'] == 'npz_ignore'
-    assert 'compensator npz_ignore active' in log
+    assert 'design accepted: npz_ignore, active from the next step' in log
+    assert 'terminate called' not in log  # the loop thread stopped before rclpy shut down
     assert node.returncode in (0, 130)
 
 

@@ -392,3 +392,7 @@ class Compensator:
     def reset(self) -> None:
         """Return to rest."""
         self._filter.reset()
+
+    def prime(self, history: FloatArray) -> None:
+        """Take the state it would have after running on ``history`` (a bumpless start)."""
+        self._filter.prime(history)

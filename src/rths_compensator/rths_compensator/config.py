@@ -14,11 +14,33 @@ from rths_compensator.compensators import (
     build_design,
 )
 from rths_compensator.fir_design import SCHEMES
-from rths_msgs_py.params import EXPECTED_RECORDERS, LOOP_RATE, ParameterSpec, resolve
+from rths_msgs_py.params import (
+    EXPECTED_RECORDERS,
+    LOOP_RATE,
+    ParameterError,
+    ParameterSpec,
+    resolve,
+)
 
 PARAMETERS: tuple[ParameterSpec, ...] = (
     LOOP_RATE,
     EXPECTED_RECORDERS,
+    ParameterSpec(
+        name='switch.blend_s',
+        default=0.1,
+        description="A run-time switch fades the old and new commands' difference over this (s).",
+        read_only=True,
+        min_value=0.0,
+        max_value=10.0,
+    ),
+    ParameterSpec(
+        name='switch.history_s',
+        default=4.0,
+        description='Input history a new design is warmed up on at a switch (s).',
+        read_only=True,
+        min_value=0.0,
+        max_value=600.0,
+    ),
     ParameterSpec(
         name='type',
         default='none',
@@ -84,8 +106,12 @@ SPEC_FIELDS = tuple(name for name in CompensatorSpec.__dataclass_fields__)
 def spec_from_parameters(given: Mapping[str, Any]) -> tuple[CompensatorSpec, float]:
     """The compensator specification and loop rate the parameter values describe."""
     values = resolve(PARAMETERS, given)
+    rate = float(values['loop_rate_hz'])
+    if not 0 < float(values['fc_hz']) < rate / 2:  # a cross-parameter check
+        msg = f'fc_hz: must be above 0 and below Nyquist ({rate / 2:g} Hz), got {values["fc_hz"]:g}'
+        raise ParameterError(msg)
     spec = CompensatorSpec(**{name: values[name] for name in SPEC_FIELDS})
-    return spec, float(values['loop_rate_hz'])
+    return spec, rate
 
 
 def design_from_parameters(

@@ -69,6 +69,14 @@ class StreamingFilter:
         z += self.num[1:] * x - self.den[1:] * y
         return float(y)
 
+    def prime(self, history: npt.ArrayLike) -> None:
+        """Set the state this filter would have after filtering ``history`` from rest."""
+        self.reset()
+        xs = np.asarray(history, dtype=float).reshape(-1)
+        if xs.size and not self._is_gain:
+            _, zf = lfilter(self.num, self.den, xs, zi=self._state)
+            self._state = np.asarray(zf, dtype=float)
+
     def filter(self, x: npt.ArrayLike) -> FloatArray:
         """Filter a whole array, continuing from (and updating) the current state."""
         xs = np.asarray(x, dtype=float).reshape(-1)

@@ -3,10 +3,19 @@
 Thin over :mod:`rths_compensator.compensators`: it declares the parameters of
 :data:`rths_compensator.config.PARAMETERS`, builds the design they describe, and applies it
 one step per message. The active compensator is announced on ``/rths/compensator/state``.
+
+The design parameters can be changed while a test runs (standard parameter services, so
+``ros2 param set`` or ``rths param set``): the on-set callback designs with the proposed values
+on the parameter service's thread while the loop runs on its own (``compensator_loop``, a
+node spun by an executor of its own on another thread), refuses with the reason if it cannot,
+and the accepted design takes effect at the next step boundary without a bump
+(:mod:`rths_compensator.switching`). Each switch is announced (step, previous, new design) on
+the latched state topic.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import sys
 
 from rcl_interfaces.msg import SetParametersResult
@@ -15,8 +24,9 @@ from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
-from rths_compensator.compensators import Compensator, CompensatorDesign
+from rths_compensator.compensators import CompensatorDesign
 from rths_compensator.config import PARAMETERS, design_from_parameters
+from rths_compensator.switching import SwitchEvent, SwitchingCompensator
 from rths_msgs_py.contract import (
     TOPIC_COMMAND,
     TOPIC_COMPENSATOR_STATE,
@@ -43,28 +53,41 @@ class CompensatorNode(Node):
         super().__init__('compensator')
         self._values = declare_parameters(self, PARAMETERS)
         self._rate_hz = float(self._values['loop_rate_hz'])
-        self._compensator = Compensator(design_from_parameters(self._values))
+        self._compensator = SwitchingCompensator(
+            design_from_parameters(self._values),
+            history_steps=round(float(self._values['switch.history_s']) * self._rate_hz),
+            blend_steps=round(float(self._values['switch.blend_s']) * self._rate_hz),
+        )
         self._next_step = 0
         self._state_publisher = self.create_publisher(String, TOPIC_COMPENSATOR_STATE, LATCHED_QOS)
-        self._publisher = self.create_publisher(JointState, TOPIC_COMMAND, LOOP_QOS)
-        self._subscription = self.create_subscription(
+        # The loop: a node of its own, spun on its own thread (run_node's side_nodes), so that
+        # a design made in a parameter callback here never holds a step up.
+        self._loop = Node('compensator_loop')
+        self.side_nodes = (self._loop,)
+        self._publisher = self._loop.create_publisher(JointState, TOPIC_COMMAND, LOOP_QOS)
+        self._subscription = self._loop.create_subscription(
             JointState, TOPIC_DESIRED, self._on_desired, LOOP_QOS
         )
         recorders = int(self._values['expected_recorders'])
         self._readiness = ReadinessAnnouncer(
-            self,
+            self._loop,
             publishers=[(self._publisher, 1 + recorders)],
             subscriptions=[(self._subscription, 1)],
+            name='compensator',
         )
         self._pending: CompensatorDesign | None = None
         self.add_on_set_parameters_callback(self._check_parameters)
         self.add_post_set_parameters_callback(self._apply_parameters)
-        self._announce()
-
-    def _announce(self) -> None:
         summary = self._compensator.design.summary()
-        self._state_publisher.publish(to_status({'step': self._next_step, **summary}))
-        self.get_logger().info(f'compensator {summary["type"]} active from step {self._next_step}')
+        self._state_publisher.publish(to_status({'step': 0, **summary}))
+        self.get_logger().info(f'compensator {summary["type"]} active from step 0')
+
+    def _announce(self, event: SwitchEvent) -> None:
+        self._state_publisher.publish(to_status(event.as_status()))
+        self.get_logger().info(
+            f'switched from {event.old.get("type")} to {event.new.get("type")} at step '
+            f'{event.step} (bump {event.offset:.3g} m faded out)'
+        )
 
     def _check_parameters(self, params: list[Parameter]) -> SetParametersResult:
         """Design with the proposed values; refuse (and keep running as before) if it fails."""
@@ -78,12 +101,14 @@ class CompensatorNode(Node):
         return SetParametersResult(successful=True)
 
     def _apply_parameters(self, params: list[Parameter]) -> None:
-        """The change was accepted: switch to the design made in the check, at this step."""
+        """The change was accepted: switch to the design made in the check at the next step."""
         self._values |= {p.name: p.value for p in params}
         if self._pending is not None:
-            self._compensator = Compensator(self._pending)
+            self._compensator.request(self._pending)
+            self.get_logger().info(
+                f'design accepted: {self._pending.type}, active from the next step'
+            )
             self._pending = None
-            self._announce()
 
     def _on_desired(self, msg: JointState) -> None:
         try:
@@ -97,10 +122,12 @@ class CompensatorNode(Node):
         if sample.step > self._next_step:
             self.get_logger().error(f'steps {self._next_step}..{sample.step - 1} were lost')
         self._next_step = sample.step + 1
-        command = self._compensator.step(sample.position)
+        command, event = self._compensator.step(sample.position)
         self._publisher.publish(
             to_joint_state(LoopSample(step=sample.step, position=command), self._rate_hz)
         )
+        if event is not None:
+            self._announce(dataclasses.replace(event, step=sample.step))
 
 
 def main(args: list[str] | None = None) -> None:

@@ -16,7 +16,9 @@ QoS profiles:
 
 from __future__ import annotations
 
+import contextlib
 import sys
+import threading
 from collections.abc import Iterable
 from typing import Any
 
@@ -151,9 +153,11 @@ def run_node(node_factory: Any, *, args: list[str] | None = None) -> int:
     """Init rclpy, build the node, spin it until it finishes or a signal arrives, shut down.
 
     ``node_factory`` returns a node; if the node has a ``finished`` future its result is the
-    exit code and spinning stops when it completes. A refused configuration (``ValueError``
-    raised while building the node) prints one line naming the field and returns 2. SIGINT
-    and SIGTERM end the spin and shut down cleanly.
+    exit code and spinning stops when it completes. A node's ``side_nodes`` (e.g. a loop that
+    must not wait for the node's slow callbacks) spin in executors of their own, each on a
+    thread of its own, and are destroyed with the node. A refused
+    configuration (``ValueError`` raised while building the node) prints one line naming the
+    field and returns 2. SIGINT and SIGTERM end the spin and shut down cleanly.
     """
     from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
     from rclpy.signals import SignalHandlerOptions
@@ -161,6 +165,7 @@ def run_node(node_factory: Any, *, args: list[str] | None = None) -> int:
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.ALL)
     node = None
     code = 0
+    sides: list[tuple[Any, threading.Thread]] = []
     try:
         try:
             node = node_factory()
@@ -169,6 +174,12 @@ def run_node(node_factory: Any, *, args: list[str] | None = None) -> int:
             return 2
         executor = SingleThreadedExecutor()
         executor.add_node(node)
+        for side in getattr(node, 'side_nodes', ()):
+            side_executor = SingleThreadedExecutor()
+            side_executor.add_node(side)
+            thread = threading.Thread(target=_spin_quietly, args=(side_executor,), daemon=True)
+            thread.start()
+            sides.append((side_executor, thread))
         finished = getattr(node, 'finished', None)
         if finished is None:
             executor.spin()
@@ -183,9 +194,22 @@ def run_node(node_factory: Any, *, args: list[str] | None = None) -> int:
             close = getattr(node, 'close', None)
             if close is not None:
                 close()
+            for side_executor, thread in sides:  # stop the side loops before their nodes go
+                side_executor.shutdown(timeout_sec=2.0)
+                thread.join(timeout=2.0)
+            for side in getattr(node, 'side_nodes', ()):
+                side.destroy_node()
             node.destroy_node()
         rclpy.try_shutdown()
     return code
+
+
+def _spin_quietly(executor: Any) -> None:
+    """Spin a side executor until rclpy shuts down."""
+    from rclpy.executors import ExternalShutdownException
+
+    with contextlib.suppress(ExternalShutdownException, KeyboardInterrupt):
+        executor.spin()
 
 
 class ReadinessAnnouncer:
@@ -195,6 +219,7 @@ class ReadinessAnnouncer:
         node: The node.
         publishers: ``(publisher, readers expected)`` pairs.
         subscriptions: ``(subscription, writers expected)`` pairs.
+        name: The name announced (default: the node's).
 
     """
 
@@ -204,8 +229,10 @@ class ReadinessAnnouncer:
         *,
         publishers: Iterable[tuple[Any, int]] = (),
         subscriptions: Iterable[tuple[Any, int]] = (),
+        name: str | None = None,
     ) -> None:
         self._node = node
+        self._name = name or node.get_name()
         self._publishers = list(publishers)
         self._subscriptions = list(subscriptions)
         self._state = node.create_publisher(String, TOPIC_NODE_STATE, LATCHED_QOS)
@@ -218,4 +245,4 @@ class ReadinessAnnouncer:
         ):
             self.ready = True
             self._timer.cancel()
-            self._state.publish(to_status({'node': self._node.get_name(), 'ready': True}))
+            self._state.publish(to_status({'node': self._name, 'ready': True}))

@@ -9,6 +9,7 @@ Subcommands:
 * ``rths table4``: the paper's Table 4 in simulation.
 * ``rths design --type T ... --out COMP.yaml``: one compensator into a design file.
 * ``rths study rths [--graph]``: the paper's RTHS campaign (Section 6.2, Figs. 10-12).
+* ``rths param get|set|list NODE [NAME [VALUE]]``: a running node's parameters.
 * ``rths bench [throughput|filter|identify|sweep]``: the project's benchmarks.
 
 A refused input (bad configuration, missing file) prints one line naming the field and exits
@@ -255,9 +256,11 @@ def build_parser() -> argparse.ArgumentParser:
 
     from rths_compensator.design_cli import add_command as add_design
     from rths_substructure.identify_cli import add_commands
+    from rths_substructure.param_cli import add_command as add_param
 
     add_commands(sub)
     add_design(sub)
+    add_param(sub)
     return parser
 
 

@@ -1,0 +1,68 @@
+"""Switching compensators at a step boundary without a bump (no ROS)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.signal import lfilter
+
+from rths_compensator.compensators import CompensatorSpec, build_design
+from rths_compensator.switching import SwitchingCompensator
+from rths_substructure.signals import BandLimitedWhiteNoise
+
+RATE = 1024.0
+
+
+@pytest.fixture(scope='module')
+def designs():
+    none = build_design(CompensatorSpec(type='none'), rate_hz=RATE)
+    lead = build_design(CompensatorSpec(type='model_ff', alpha=5.0), rate_hz=RATE)
+    return none, lead
+
+
+def test_a_switch_is_continuous_and_ends_on_the_new_filters_output(designs):
+    none, lead = designs
+    x = BandLimitedWhiteNoise(bandwidth_hz=10.0, peak_m=0.005, duration_s=6.0, seed=3).generate(
+        RATE
+    )
+    sw = SwitchingCompensator(none, history_steps=4096, blend_steps=102)
+    at = 3000
+    out = []
+    events = []
+    for k, xk in enumerate(x):
+        if k == at:
+            sw.request(lead)
+        y, event = sw.step(float(xk))
+        out.append(y)
+        if event:
+            events.append(event)
+    out = np.array(out)
+    (event,) = events
+    assert event.step == at
+    assert event.old['type'] == 'none'
+    assert event.new['type'] == 'model_ff'
+    np.testing.assert_array_equal(out[:at], x[:at])  # the old compensator up to the switch
+    # after the blend: exactly the new filter as if it had run all along (the 4096-step
+    # history holds every input so far)
+    full = lfilter(lead.num, lead.den, x)
+    np.testing.assert_allclose(out[at + 102 :], full[at + 102 :], rtol=0, atol=1e-12)
+    # continuous: the step across the switch is no larger than the signal's own steps
+    steps = np.abs(np.diff(out))
+    typical = np.percentile(np.abs(np.diff(x)), 99)
+    assert steps[at - 1] < typical
+    assert np.max(steps[at - 1 : at + 102]) < 2 * typical
+    # a switch from rest (no warm start, no blend) jumps by the new filter's whole output
+    cold = SwitchingCompensator(none, history_steps=1, blend_steps=0)
+    cold_out = [cold.step(float(v))[0] for v in x[:at]]
+    cold.request(lead)
+    cold_out += [cold.step(float(v))[0] for v in x[at : at + 5]]
+    assert abs(cold_out[at] - cold_out[at - 1]) > 5 * steps[at - 1]
+
+
+def test_a_later_request_replaces_an_earlier_one(designs):
+    none, lead = designs
+    sw = SwitchingCompensator(lead)
+    sw.request(none)
+    sw.request(lead)
+    _, event = sw.step(0.001)
+    assert event.new['type'] == 'model_ff'
