@@ -77,3 +77,89 @@ def test_switching_the_compensator_while_a_test_runs(tmp_path, identified_model2
     typical = np.percentile(np.abs(np.diff(arrays['desired'])), 99)
     assert jump < typical  # no bump at the switch
     assert_no_process_left(out)
+
+
+def _ip(*args: str) -> None:
+    subprocess.run(['ip', *args], check=True, capture_output=True, timeout=10)
+
+
+@pytest.fixture
+def two_hosts():
+    """Two network namespaces joined by a veth pair: two 'computers' with no other network."""
+    import os
+
+    tag = f'{os.getpid() % 10000}'
+    a, b = f'rths_a{tag}', f'rths_b{tag}'
+    try:
+        _ip('netns', 'add', a)
+        _ip('netns', 'add', b)
+    except (subprocess.CalledProcessError, FileNotFoundError, PermissionError) as err:
+        pytest.skip(f'network namespaces unavailable here ({err})')
+    try:
+        _ip('link', 'add', f've{tag}a', 'netns', a, 'type', 'veth', 'peer', f've{tag}b', 'netns', b)
+        for ns, dev, addr in ((a, f've{tag}a', '10.231.7.1/24'), (b, f've{tag}b', '10.231.7.2/24')):
+            _ip('-n', ns, 'addr', 'add', addr, 'dev', dev)
+            _ip('-n', ns, 'link', 'set', dev, 'up', 'multicast', 'on')
+            _ip('-n', ns, 'link', 'set', 'lo', 'up')
+            _ip('-n', ns, 'route', 'add', '224.0.0.0/4', 'dev', dev)  # DDS discovery
+        yield a, b
+    finally:
+        for ns in (a, b):
+            subprocess.run(['ip', 'netns', 'del', ns], capture_output=True, timeout=10, check=False)
+
+
+def test_the_actuator_on_another_host_over_a_veth_pair(tmp_path, two_hosts):
+    from rths_substructure.experiment import load_experiment
+    from rths_substructure.launch import node_argv
+
+    host_a, host_b = two_hosts
+    config = write_experiment(tmp_path / 'remote.yaml', duration_s=4.0)
+    env = isolated_env()
+    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'SUBNET'
+    env['FASTDDS_BUILTIN_TRANSPORTS'] = 'UDPv4'  # no shared memory: every byte crosses the veth
+    actuator = subprocess.Popen(
+        [
+            'ip',
+            'netns',
+            'exec',
+            host_a,
+            *node_argv('actuator_sim', config, {'expected_recorders': 1}),
+        ],
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
+    out = tmp_path / 'out'
+    try:
+        run = subprocess.run(
+            [
+                'ip',
+                'netns',
+                'exec',
+                host_b,
+                str(RTHS),
+                'run',
+                str(config),
+                '--out',
+                str(out),
+                '--remote',
+                'actuator_sim',
+            ],
+            env=env,
+            capture_output=True,
+            text=True,
+            timeout=240,
+            check=False,
+        )
+    finally:
+        actuator.terminate()
+        log, _ = actuator.communicate(timeout=30)
+    assert run.returncode == 0, run.stderr + log
+    analysis = json.loads((out / 'analysis.json').read_text())
+    assert analysis['complete']
+    assert all(t['lost'] == 0 for t in analysis['topics'].values())
+    recorded = loop_arrays(read_run(out / 'bag'))
+    ref = load_experiment(config).run_in_process()
+    np.testing.assert_allclose(recorded['displacement'], ref.displacement, rtol=0, atol=1e-15)
+    assert_no_process_left(out)

@@ -59,7 +59,11 @@ def cmd_run(args: argparse.Namespace) -> int:
     out = Path(args.out)
     if (out / 'bag').exists():
         return _fail(f'--out: {out} already holds a run (bag/); choose a new folder')
-    result = run_experiment(experiment, out, domain_id=args.domain_id)
+    remote = frozenset(n.strip() for n in args.remote.split(',') if n.strip())
+    try:
+        result = run_experiment(experiment, out, domain_id=args.domain_id, remote=remote)
+    except ValueError as err:
+        return _fail(str(err))
     if result.fault:
         print(f'fault: {result.fault}', file=sys.stderr)
     elif result.substructure_code != 0:
@@ -202,6 +206,11 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument('config', help='experiment file (ROS 2 parameters file)')
     run.add_argument('--out', required=True, help='folder for the bag, analysis and report')
     run.add_argument('--domain-id', type=int, default=None, help='ROS_DOMAIN_ID for the nodes')
+    run.add_argument(
+        '--remote',
+        default='',
+        help='nodes started on another computer, not here (e.g. actuator_sim)',
+    )
     run.set_defaults(func=cmd_run)
 
     analyze = sub.add_parser('analyze', help='analyse a recorded run (rosbag2 folder)')

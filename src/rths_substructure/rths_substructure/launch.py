@@ -44,12 +44,16 @@ def _die_with_parent() -> None:  # runs in the child between fork and exec
     libc.prctl(_PR_SET_PDEATHSIG, signal.SIGTERM)
 
 
-def ros_environment(domain_id: int | None) -> dict[str, str]:
-    """The children's environment: this one, a domain id, localhost discovery by default."""
+def ros_environment(domain_id: int | None, *, remote: bool = False) -> dict[str, str]:
+    """The children's environment: this one, a domain id, discovery on this machine.
+
+    Discovery reaches the subnet instead when some nodes run on another computer (``remote``);
+    a ``ROS_AUTOMATIC_DISCOVERY_RANGE`` already set is kept.
+    """
     env = dict(os.environ)
     if domain_id is not None:
         env['ROS_DOMAIN_ID'] = str(domain_id)
-    env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'SUBNET' if remote else 'LOCALHOST')
     env['PYTHONUNBUFFERED'] = '1'
     return env
 
@@ -91,6 +95,7 @@ class ProcessGroup:
 
     def stop(self, names: list[str], *, grace_s: float = STOP_GRACE_S) -> None:
         """SIGINT, then SIGTERM, then SIGKILL, each after ``grace_s``; waits for every one."""
+        names = [n for n in names if n in self.processes]  # remote nodes are not ours
         for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGKILL):
             alive = [self.processes[n] for n in names if self.processes[n].poll() is None]
             if not alive:
@@ -190,19 +195,28 @@ def run_experiment(
     out_dir: Path,
     *,
     domain_id: int | None = None,
+    remote: frozenset[str] = frozenset(),
     say: Callable[[str], None] = print,
 ) -> RunResult:
     """Run one experiment through the node graph; the bag goes to ``out_dir/bag``.
 
     The run ends when the substructure exits (finished or aborted), when any other node dies
-    (a fault: the rest are stopped, the bag is closed), or on Ctrl-C.
+    (a fault: the rest are stopped, the bag is closed), or on Ctrl-C. Nodes named in
+    ``remote`` are not started here: they run on another computer (with the same parameters
+    file and ``ROS_DOMAIN_ID``) and the substructure waits for them as for any peer.
     """
+    unknown = sorted(remote - set(NODE_MODULES) | (remote & {'substructure', 'recorder'}))
+    if unknown:
+        msg = f'--remote: {unknown[0]!r} cannot run elsewhere (remote: actuator_sim, compensator)'
+        raise ValueError(msg)
     out_dir.mkdir(parents=True, exist_ok=True)
     (out_dir / 'logs').mkdir(exist_ok=True)
     bag = out_dir / 'bag'
     params_file = out_dir / 'config.yaml'
     write_run_config(experiment, params_file)
-    group = ProcessGroup(log_dir=out_dir / 'logs', env=ros_environment(domain_id))
+    group = ProcessGroup(
+        log_dir=out_dir / 'logs', env=ros_environment(domain_id, remote=bool(remote))
+    )
     overrides: dict[str, dict[str, Any]] = {
         'recorder': {'output': str(bag)},
         'substructure': {'expected_recorders': 1},
@@ -213,7 +227,8 @@ def run_experiment(
     code: int | None = None
     try:
         for name in NODE_MODULES:
-            group.start(name, node_argv(name, params_file, overrides.get(name, {})))
+            if name not in remote:
+                group.start(name, node_argv(name, params_file, overrides.get(name, {})))
         (out_dir / 'processes.json').write_text(
             json.dumps({n: p.pid for n, p in group.processes.items()}, indent=2) + '\n'
         )
