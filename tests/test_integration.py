@@ -151,8 +151,8 @@ def test_sqlite3_storage(tmp_path):
     assert_no_process_left(out)
 
 
-def _interrupt_midway(tmp_path: Path, kill) -> tuple[Path, int, str]:
-    """Start a 60 s run, call ``kill(pids, launcher)`` 2 s into the loop, wait for the end."""
+def _interrupt_midway(tmp_path: Path, kill, after_s: float = 2.0) -> tuple[Path, int, str]:
+    """Start a 60 s run, call ``kill(pids, launcher)`` ``after_s`` into the loop, wait."""
     config = write_experiment(tmp_path / 'long.yaml', duration_s=60.0)
     out = tmp_path / 'out'
     launcher = subprocess.Popen(
@@ -170,7 +170,7 @@ def _interrupt_midway(tmp_path: Path, kill) -> tuple[Path, int, str]:
             log = out / 'logs' / 'substructure.log'
             started = log.is_file() and 'starting' in log.read_text()
         assert started, 'the loop did not start'
-        time.sleep(2.0)
+        time.sleep(after_s)
         kill(json.loads((out / 'processes.json').read_text()), launcher)
         _, stderr = launcher.communicate(timeout=60)
     finally:
@@ -193,6 +193,26 @@ def test_a_node_killed_midway_stops_the_test_and_keeps_the_bag(tmp_path):
     run = read_run(out / 'bag')
     measured = loop_arrays(run)['displacement']
     assert np.all(np.isfinite(measured))  # every step up to the fault is in the bag
+    assert_no_process_left(out)
+
+
+def test_a_killed_recorder_leaves_a_bag_read_up_to_the_cut(tmp_path):
+    out, code, stderr = _interrupt_midway(
+        tmp_path, lambda pids, _: os.kill(pids['recorder'], signal.SIGKILL), after_s=8.0
+    )
+    assert code == 1
+    assert 'recorder exited unexpectedly (signal 9)' in stderr
+    assert not (out / 'bag' / 'metadata.yaml').exists()  # never closed
+    analysis = json.loads((out / 'analysis.json').read_text())
+    assert 'cut short' in analysis['bag_note']
+    assert analysis['outcome'] == 'interrupted'
+    assert analysis['steps_run'] > 1024  # the chunks that reached the disk (1 MiB each)
+    measured = loop_arrays(read_run(out / 'bag'))['displacement']
+    assert np.all(np.isfinite(measured))
+    proc = run_rths('analyze', out / 'bag')
+    assert proc.returncode == 0
+    assert 'Traceback' not in proc.stderr
+    assert 'cut short' in proc.stdout
     assert_no_process_left(out)
 
 

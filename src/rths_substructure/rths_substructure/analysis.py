@@ -11,6 +11,7 @@ interrupted, a node killed) is analysed up to its last measured step.
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -34,6 +35,7 @@ from rths_msgs_py.contract import (
     TOPIC_REFERENCE,
     TOPIC_RUN_INFO,
     TOPIC_RUN_STATE,
+    TOPIC_TYPES,
     ContractError,
     LoopSeries,
     StepAudit,
@@ -73,6 +75,7 @@ class RecordedRun:
     series: dict[str, LoopSeries]
     audits: dict[str, StepAudit]
     steps_run: int
+    storage_note: str = ''
 
     @property
     def rate_hz(self) -> float:
@@ -87,6 +90,40 @@ class RecordedRun:
             return 'interrupted'
         end = ends[-1]
         return end['state'] if end['state'] == 'finished' else f'aborted: {end.get("reason")}'
+
+
+def _bag_messages(path: Path) -> Iterator[tuple[str, Any]]:
+    """``(topic, message)`` of a complete bag, read with ``rosbags``."""
+    with AnyReader([path], default_typestore=TYPESTORE) as reader:
+        for connection, _, rawdata in reader.messages(connections=reader.connections):
+            yield connection.topic, reader.deserialize(rawdata, connection.msgtype)
+
+
+def _salvage_mcap(path: Path) -> tuple[list[tuple[str, Any]], str] | None:
+    """The messages of an MCAP file cut short (its recorder was killed), up to the cut.
+
+    Such a file has no summary, and its bag no ``metadata.yaml``; the records that reached the
+    disk are read in order with the ``mcap`` stream reader until the file ends.
+    """
+    from mcap.records import Channel, Message
+    from mcap.stream_reader import StreamReader
+
+    files = sorted(path.glob('*.mcap'))
+    if not files:
+        return None
+    out: list[tuple[str, Any]] = []
+    channels: dict[int, str] = {}
+    with files[0].open('rb') as handle:
+        try:
+            for record in StreamReader(handle, skip_magic=False).records:
+                if isinstance(record, Channel):
+                    channels[record.id] = record.topic
+                elif isinstance(record, Message) and channels.get(record.channel_id) in TOPIC_TYPES:
+                    topic = channels[record.channel_id]
+                    out.append((topic, TYPESTORE.deserialize_cdr(record.data, TOPIC_TYPES[topic])))
+        except Exception:  # noqa: S110 - the cut: everything before it is kept
+            pass
+    return out, f'{files[0].name} was cut short (no summary): read up to the cut'
 
 
 def read_run(path: Path) -> RecordedRun:
@@ -105,20 +142,23 @@ def read_run(path: Path) -> RecordedRun:
         TOPIC_COMPENSATOR_STATE: [],
     }
     raw_loop: dict[str, list[Any]] = {topic: [] for topic in (*LOOP_TOPICS, TOPIC_REFERENCE)}
+    note = ''
     try:
-        with AnyReader([path], default_typestore=TYPESTORE) as reader:
-            for connection, _, rawdata in reader.messages(connections=reader.connections):
-                msg = reader.deserialize(rawdata, connection.msgtype)
-                if connection.topic in status:
-                    status[connection.topic].append(decode_status(msg.data))
-                elif connection.topic in raw_loop:
-                    raw_loop[connection.topic].append(msg)
+        messages = list(_bag_messages(path))
     except ContractError as err:
         msg = f'{path}: {err}'
         raise AnalysisError(msg) from None
     except Exception as err:  # rosbags raises several unrelated types for damaged bags
-        msg = f'{path}: cannot read the bag ({type(err).__name__}: {err})'
-        raise AnalysisError(msg) from None
+        salvaged = _salvage_mcap(path)
+        if salvaged is None:
+            msg = f'{path}: cannot read the bag ({type(err).__name__}: {err})'
+            raise AnalysisError(msg) from None
+        messages, note = salvaged
+    for topic, msg in messages:
+        if topic in status:
+            status[topic].append(decode_status(msg.data))
+        elif topic in raw_loop:
+            raw_loop[topic].append(msg)
     if not status[TOPIC_RUN_INFO]:
         msg = f'{path}: no /rths/run_info in the bag (the run never started)'
         raise AnalysisError(msg)
@@ -145,6 +185,7 @@ def read_run(path: Path) -> RecordedRun:
         series=series,
         audits=audits,
         steps_run=steps_run,
+        storage_note=note,
     )
 
 
@@ -259,6 +300,7 @@ def analyze_run(run: RecordedRun) -> dict[str, Any]:
             for topic, audit in run.audits.items()
         },
         'segments': segments,
+        **({'bag_note': run.storage_note} if run.storage_note else {}),
     }
 
 
@@ -299,6 +341,7 @@ def format_table(analysis: dict[str, Any]) -> str:
     lines = [
         f'{analysis["bag"]}: {analysis["outcome"]}, '
         f'{analysis["steps_run"]}/{analysis["steps_planned"]} steps',
+        *([f'note: {analysis["bag_note"]}'] if analysis.get('bag_note') else []),
         head,
     ]
     for s in analysis['segments']:
