@@ -106,3 +106,38 @@ def test_bad_plants_and_parameters_are_refused():
 
 def test_specimen_natural_frequency_of_the_test_bed():
     assert Specimen().natural_frequency_hz == pytest.approx(7.83, abs=0.01)
+
+
+def test_the_velocity_interlock_trips_and_holds_the_last_safe_position():
+    from rths_actuator_sim.core import ActuatorLimits, ActuatorSimulator, Specimen, Trip
+    from rths_actuator_sim.plants import MODEL_1, discretise
+
+    sim = ActuatorSimulator(
+        plant=discretise(MODEL_1, rate_hz=1024.0),
+        specimen=Specimen(),
+        limits=ActuatorLimits(velocity_m_s=0.05),
+    )
+    t = np.arange(2048) / 1024.0
+    command = 0.004 * np.sin(2 * np.pi * 5.0 * t)  # peak velocity 0.126 m/s
+    series = sim.run(command)
+    assert series.trip is not None
+    assert 'velocity' in series.trip.reason
+    assert 'beyond the limit +-0.05 m/s' in series.trip.reason
+    assert np.all(np.abs(series.velocity) <= 0.05)  # every step kept was within the limit
+    held = sim.step(0.0)
+    assert isinstance(held, Trip)
+    assert sim.last.displacement == pytest.approx(series.displacement[-1])
+    assert sim.hold('watchdog') is held  # the first trip stands
+
+
+def test_a_watchdog_hold_stops_the_actuator():
+    from rths_actuator_sim.core import ActuatorSimulator, Specimen, Trip
+    from rths_actuator_sim.plants import MODEL_1, discretise
+
+    sim = ActuatorSimulator(plant=discretise(MODEL_1, rate_hz=1024.0), specimen=Specimen())
+    for k in range(100):
+        sim.step(0.001 * k / 100)
+    trip = sim.hold('no command for 1.2 s')
+    assert trip.step == 100
+    assert isinstance(sim.step(0.002), Trip)
+    assert sim.last.velocity == 0.0

@@ -163,3 +163,98 @@ def test_the_actuator_on_another_host_over_a_veth_pair(tmp_path, two_hosts):
     ref = load_experiment(config).run_in_process()
     np.testing.assert_allclose(recorded['displacement'], ref.displacement, rtol=0, atol=1e-15)
     assert_no_process_left(out)
+
+
+FAKE_COMPENSATOR = r"""
+import sys
+import rclpy
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from rths_msgs_py.contract import TOPIC_COMMAND, TOPIC_DESIRED
+from rths_msgs_py.ros import LOOP_QOS, ReadinessAnnouncer
+
+STOP_AT = int(sys.argv[1])
+
+
+class Fake(Node):
+    # a compensator that forwards the desired displacement, then goes silent (a hung node)
+    def __init__(self):
+        super().__init__('compensator')
+        self.pub = self.create_publisher(JointState, TOPIC_COMMAND, LOOP_QOS)
+        self.sub = self.create_subscription(JointState, TOPIC_DESIRED, self.on_desired, LOOP_QOS)
+        self.n = 0
+        self.ready = ReadinessAnnouncer(self, publishers=[(self.pub, 2)],
+                                        subscriptions=[(self.sub, 1)])
+
+    def on_desired(self, msg):
+        if self.n < STOP_AT:
+            self.pub.publish(msg)
+        self.n += 1
+
+
+rclpy.init()
+node = Fake()
+try:
+    rclpy.spin(node)
+except Exception:
+    pass
+"""
+
+
+def test_the_actuator_holds_position_when_commands_stop(tmp_path):
+    import sys
+
+    from rths_substructure.launch import node_argv
+
+    config = write_experiment(
+        tmp_path / 'hang.yaml',
+        duration_s=4.0,
+        substructure={'measurement_timeout_s': 10.0},
+        actuator_sim={'command_timeout_s': 0.5},
+    )
+    bag = tmp_path / 'bag'
+    env = isolated_env()
+    procs = [
+        subprocess.Popen(
+            [sys.executable, '-c', FAKE_COMPENSATOR, '700'],
+            env=env,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+        )
+    ]
+    overrides = {
+        'recorder': {'output': str(bag)},
+        'actuator_sim': {'expected_recorders': 1},
+        'substructure': {'expected_recorders': 1},
+    }
+    for name in ('recorder', 'actuator_sim', 'substructure'):
+        procs.append(
+            subprocess.Popen(
+                node_argv(name, config, overrides[name]),
+                env=env,
+                stdout=subprocess.PIPE,
+                stderr=subprocess.STDOUT,
+                text=True,
+            )
+        )
+    try:
+        start = time.monotonic()
+        out, _ = procs[3].communicate(timeout=120)
+        assert procs[3].returncode == 3, out
+        assert time.monotonic() - start < 10.0  # the watchdog, not the measurement timeout
+        procs[1].wait(timeout=30)
+    finally:
+        for p in procs:
+            if p.poll() is None:
+                p.terminate()
+        for p in procs:
+            try:
+                p.communicate(timeout=10)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.communicate()
+    run = read_run(bag)
+    assert run.outcome.startswith('aborted: interlock of actuator_sim at step 700: no command')
+    assert 'holding position' in run.outcome
+    assert run.steps_run == 700
+    assert np.all(np.isfinite(loop_arrays(run)['displacement']))

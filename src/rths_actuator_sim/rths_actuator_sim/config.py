@@ -85,6 +85,19 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
         read_only=True,
     ),
     ParameterSpec(
+        name='limits.velocity_m_s',
+        default=5.0,
+        description='Velocity limit, +- (m/s).',
+        min_value=0.0,
+        read_only=True,
+    ),
+    ParameterSpec(
+        name='command_timeout_s',
+        default=1.0,
+        description='Watchdog: hold position and trip when commands stop this long mid-run (s).',
+        min_value=0.001,
+    ),
+    ParameterSpec(
         name='limits.force_n',
         default=489e3,
         description='Force capacity (N).',
@@ -129,7 +142,9 @@ def build_simulator(given: Mapping[str, Any], *, base_dir: Path | None = None) -
             damping_n_s_per_m=float(values['specimen.damping_n_s_per_m']),
         ),
         limits=ActuatorLimits(
-            stroke_m=float(values['limits.stroke_m']), force_n=float(values['limits.force_n'])
+            stroke_m=float(values['limits.stroke_m']),
+            force_n=float(values['limits.force_n']),
+            velocity_m_s=float(values['limits.velocity_m_s']),
         ),
         noise=SensorNoise(
             displacement_std_m=float(values['noise.displacement_std_m']),

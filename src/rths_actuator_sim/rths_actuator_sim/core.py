@@ -5,9 +5,9 @@
 specimen's restoring force ``f = k x + c v + m a`` (the paper's 580 kg / 1403 kN/m spring-mass
 test bed by default), with optional seeded sensor noise on displacement and force.
 
-Interlocks (the paper's actuator: stroke +-0.254 m, capacity 489 kN): a command or a state
-beyond a limit, or not finite, trips the actuator. From then on it holds its last safe
-position and reports the :class:`Trip` (step and reason) instead of advancing.
+Interlocks (the paper's actuator: stroke +-0.254 m, capacity 489 kN; and a velocity limit): a
+command or a state beyond a limit, or not finite, trips the actuator. From then on it holds its
+last safe position and reports the :class:`Trip` (step and reason) instead of advancing.
 """
 
 from __future__ import annotations
@@ -71,13 +71,19 @@ class Specimen:
 
 @dataclass(frozen=True, kw_only=True)
 class ActuatorLimits:
-    """Interlock limits (the paper's actuator: +-10 in stroke, 110 kip capacity)."""
+    """Interlock limits (the paper's actuator: +-10 in stroke, 110 kip capacity).
+
+    The paper gives no velocity rating; the default 5 m/s lies above every test of the
+    project's campaigns (the fastest identification test reaches 3 m/s on Model #2), so a lab
+    sets its own actuator's figure.
+    """
 
     stroke_m: float = 0.254
     force_n: float = 489e3
+    velocity_m_s: float = 5.0
 
     def __post_init__(self) -> None:
-        for name in ('stroke_m', 'force_n'):
+        for name in ('stroke_m', 'force_n', 'velocity_m_s'):
             value = getattr(self, name)
             if not np.isfinite(value) or value <= 0:
                 msg = f'limits.{name}: must be positive, got {value!r}'
@@ -175,6 +181,11 @@ class ActuatorSimulator:
         )
 
     @property
+    def last(self) -> Measurement:
+        """The last measurement (the position held after a trip)."""
+        return self._s.last
+
+    @property
     def trip(self) -> Trip | None:
         """The trip, once the interlock has tripped."""
         return self._s.trip
@@ -187,16 +198,25 @@ class ActuatorSimulator:
             displacement=held, velocity=0.0, force=self.specimen.stiffness_n_per_m * held
         )
 
-    def _fault(self, disp: float, force: float, x_next: FloatArray) -> str:
+    def _fault(self, disp: float, vel: float, force: float, x_next: FloatArray) -> str:
         """Why this step trips the interlock ('' when it does not)."""
         stroke, capacity = self.limits.stroke_m, self.limits.force_n
-        if not (np.isfinite(disp) and np.isfinite(force) and np.all(np.isfinite(x_next))):
+        finite = np.isfinite(disp) and np.isfinite(vel) and np.isfinite(force)
+        if not (finite and np.all(np.isfinite(x_next))):
             return 'the plant state is not finite'
         if abs(disp) > stroke:
             return f'displacement {disp:.4g} m beyond the stroke +-{stroke:g} m'
+        if abs(vel) > self.limits.velocity_m_s:
+            return f'velocity {vel:.4g} m/s beyond the limit +-{self.limits.velocity_m_s:g} m/s'
         if abs(force) > capacity:
             return f'force {force:.4g} N beyond the capacity {capacity:g} N'
         return ''
+
+    def hold(self, reason: str) -> Trip:
+        """Trip from outside (a watchdog): hold the last safe position from now on."""
+        if self._s.trip is None:
+            self._trip(reason)
+        return self._s.trip  # type: ignore[return-value]
 
     def step(self, command: float) -> Measurement | Trip:
         """Hold ``command`` (m) over one interval and measure at its end.
@@ -226,7 +246,7 @@ class ActuatorSimulator:
             vel = (disp - s.prev_displacement) / self._dt
             acc = (vel - s.prev_velocity) / self._dt
         force = self.specimen.restoring_force(disp, vel, acc)
-        reason = self._fault(disp, force, x_next)
+        reason = self._fault(disp, vel, force, x_next)
         if reason:
             self._trip(reason)
             return s.trip  # type: ignore[return-value]

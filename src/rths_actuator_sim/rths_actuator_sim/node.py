@@ -2,12 +2,16 @@
 
 Thin over :mod:`rths_actuator_sim.core`: it declares the parameters of
 :data:`rths_actuator_sim.config.PARAMETERS`, converts messages and calls
-:meth:`~rths_actuator_sim.core.ActuatorSimulator.step`.
+:meth:`~rths_actuator_sim.core.ActuatorSimulator.step`. An interlock trip (stroke, velocity,
+force, non-finite) is published on ``/rths/interlock`` at once; from then on the actuator holds
+its last safe position and answers no command. A watchdog does the same when commands stop
+for ``command_timeout_s`` in the middle of a run (the run has started and not ended).
 """
 
 from __future__ import annotations
 
 import sys
+import time
 
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
@@ -19,6 +23,7 @@ from rths_msgs_py.contract import (
     TOPIC_COMMAND,
     TOPIC_INTERLOCK,
     TOPIC_MEASURED,
+    TOPIC_RUN_STATE,
     ContractError,
     LoopSample,
 )
@@ -28,6 +33,7 @@ from rths_msgs_py.ros import (
     ReadinessAnnouncer,
     declare_parameters,
     from_joint_state,
+    from_status,
     run_node,
     to_joint_state,
     to_status,
@@ -55,11 +61,49 @@ class ActuatorSimNode(Node):
             publishers=[(self._publisher, 1 + recorders)],
             subscriptions=[(self._subscription, 1)],
         )
+        self._command_timeout_s = float(values['command_timeout_s'])
+        self._last_command_at: float | None = None  # armed by the first command
+        self._run_ended = False
+        self._run_state_sub = self.create_subscription(
+            String, TOPIC_RUN_STATE, self._on_run_state, LATCHED_QOS
+        )
+        self._watchdog = self.create_timer(min(0.05, self._command_timeout_s / 4), self._check)
         plant = self._simulator.plant
         self.get_logger().info(
             f'plant {plant.name} ({plant.order} states, delay {plant.delay_steps} steps) at '
             f'{self._rate_hz:g} Hz, specimen {self._simulator.specimen}, '
             f'limits {self._simulator.limits}, noise {self._simulator.noise}'
+        )
+
+    def _on_run_state(self, msg: String) -> None:
+        try:
+            state = from_status(msg).get('state')
+        except ContractError:
+            return
+        if state in ('finished', 'aborted'):
+            self._run_ended = True
+
+    def _check(self) -> None:
+        """Watchdog: commands stopped mid-run -> hold position and say so."""
+        if self._last_command_at is None or self._run_ended or self._trip_announced:
+            return
+        quiet = time.monotonic() - self._last_command_at
+        if quiet > self._command_timeout_s:
+            held = self._simulator.last.displacement
+            self._announce(
+                self._simulator.hold(
+                    f'no command for {quiet:.2f} s (watchdog {self._command_timeout_s:g} s): '
+                    f'holding position {held:.6g} m'
+                )
+            )
+
+    def _announce(self, trip: Trip) -> None:
+        if self._trip_announced:
+            return
+        self._trip_announced = True
+        self.get_logger().error(f'interlock tripped at step {trip.step}: {trip.reason}')
+        self._interlock_publisher.publish(
+            to_status({'node': self.get_name(), 'step': trip.step, 'reason': trip.reason})
         )
 
     def _on_command(self, msg: JointState) -> None:
@@ -76,14 +120,10 @@ class ActuatorSimNode(Node):
                 f'commands for steps {self._next_step}..{sample.step - 1} were lost'
             )
         self._next_step = sample.step + 1
+        self._last_command_at = time.monotonic()
         m = self._simulator.step(sample.position)
         if isinstance(m, Trip):
-            if not self._trip_announced:
-                self._trip_announced = True
-                self.get_logger().error(f'interlock tripped at step {m.step}: {m.reason}')
-                self._interlock_publisher.publish(
-                    to_status({'node': self.get_name(), 'step': m.step, 'reason': m.reason})
-                )
+            self._announce(m)
             return
         self._publisher.publish(
             to_joint_state(
