@@ -140,6 +140,18 @@ def test_rths_analyze_reproduces_the_runs_analysis(tracking_run, tmp_path):
     assert 'none' in proc.stdout
 
 
+def test_rths_analyze_writes_a_report_with_its_figures(tracking_run, tmp_path):
+    _, out, _ = tracking_run
+    proc = run_rths('analyze', out / 'bag', '--report', tmp_path / 'report', timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    report = (tmp_path / 'report' / 'report.md').read_text()
+    for name in ('fig3_response.png', 'fig6_time_histories.png'):
+        assert f']({name})' in report
+        assert (tmp_path / 'report' / name).stat().st_size > 10_000
+    assert 'fig9' not in report  # a tracking run has no RTHS panels
+    assert '| none' in report or 'none ' in report
+
+
 def test_sqlite3_storage(tmp_path):
     config = write_experiment(tmp_path / 's.yaml', duration_s=2.0, recorder={'storage': 'sqlite3'})
     out = tmp_path / 'out'

@@ -50,7 +50,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     from rths_substructure.analysis import AnalysisError, analyze_run, format_table, read_run
     from rths_substructure.experiment import ExperimentError, load_experiment
     from rths_substructure.launch import run_experiment
-    from rths_substructure.report import markdown_report, paper_comparison, run_figures
+    from rths_substructure.report import paper_comparison, write_report
 
     try:
         experiment = load_experiment(Path(args.config))
@@ -76,11 +76,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     analysis['fault'] = result.fault
     table = format_table(analysis)
     _write_json(out / 'analysis.json', analysis)
-    figures = run_figures(run, out)
-    (out / 'report.md').write_text(
-        markdown_report(analysis, config=str(args.config), table=table, figures=figures),
-        encoding='utf-8',
-    )
+    write_report(run, analysis, out, config=str(args.config))
     print(table)
     for line in paper_comparison(analysis):
         print(line)
@@ -91,14 +87,18 @@ def cmd_run(args: argparse.Namespace) -> int:
 def cmd_analyze(args: argparse.Namespace) -> int:
     """``rths analyze``."""
     from rths_substructure.analysis import AnalysisError, analyze_run, format_table, read_run
+    from rths_substructure.report import write_report
 
     try:
-        analysis = analyze_run(read_run(Path(args.bag)))
+        run = read_run(Path(args.bag))
+        analysis = analyze_run(run)
     except AnalysisError as err:
         return _fail(str(err))
     print(format_table(analysis))
     if args.json:
         _write_json(Path(args.json), analysis)
+    if args.report:
+        print(f'report: {write_report(run, analysis, Path(args.report))}')
     return EXIT_OK
 
 
@@ -216,6 +216,7 @@ def build_parser() -> argparse.ArgumentParser:
     analyze = sub.add_parser('analyze', help='analyse a recorded run (rosbag2 folder)')
     analyze.add_argument('bag', help='rosbag2 folder')
     analyze.add_argument('--json', help='write the analysis to this file')
+    analyze.add_argument('--report', help='write report.md with its figures into this folder')
     analyze.set_defaults(func=cmd_analyze)
 
     main = sub.add_parser(

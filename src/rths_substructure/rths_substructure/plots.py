@@ -131,3 +131,77 @@ def rths_time_histories(
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
+
+
+def response_with_delay(
+    path: Path,
+    segments: dict[str, tuple[npt.ArrayLike, npt.ArrayLike]],
+    *,
+    band_hz: tuple[float, float],
+    title: str = '',
+) -> None:
+    """Fig. 3 from data: measured magnitude, phase and delay (Eq. 17) per frequency.
+
+    Args:
+        path: PNG to write.
+        segments: ``label -> (frequencies Hz, desired-to-measured response)`` per segment.
+        band_hz: The input's band (shaded; the delay is averaged over it).
+        title: Figure title.
+
+    """
+    fig, axes = plt.subplots(3, 1, sharex=True, figsize=(7, 8))
+    f_max = 0.0
+    for label, (freqs, response) in segments.items():
+        f = np.asarray(freqs, dtype=float)
+        h = np.asarray(response)
+        keep = (f > 0) & (f <= max(2 * band_hz[1], 2.0))
+        f_max = max(f_max, float(f[keep].max()))
+        phase = np.unwrap(np.angle(h[keep]))
+        axes[0].plot(f[keep], 20 * np.log10(np.abs(h[keep])), '.-', ms=3, label=label)
+        axes[1].plot(f[keep], np.degrees(phase), '.-', ms=3)
+        axes[2].plot(f[keep], -1e3 * phase / (2 * np.pi * f[keep]), '.-', ms=3)
+    for ax in axes:
+        ax.axvspan(band_hz[0], band_hz[1], color='0.9', zorder=0)
+        ax.grid(True, alpha=0.3)
+    axes[2].axhline(1.0, color='k', ls='--', lw=0.8)
+    axes[0].set_ylabel('magnitude (dB)')
+    axes[1].set_ylabel('phase (deg)')
+    axes[2].set_ylabel('delay (ms), Eq. 17')
+    axes[2].set_xlabel('frequency (Hz)')
+    axes[0].legend(fontsize=8)
+    axes[0].set_title(title or 'measured response, desired to measured displacement')
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def tracking_time_histories(
+    path: Path,
+    *,
+    rate_hz: float,
+    desired: npt.ArrayLike,
+    measured: npt.ArrayLike,
+    switches: list[int] | None = None,
+    title: str = '',
+) -> None:
+    """Fig. 6: desired and measured displacement, whole run and a zoom at the largest peak."""
+    d = np.asarray(desired, dtype=float)
+    m = np.asarray(measured, dtype=float)
+    t = np.arange(d.size) / rate_hz
+    peak = int(np.nanargmax(np.abs(d))) if d.size else 0
+    zoom = (t >= t[peak] - 0.25) & (t <= t[peak] + 0.25) if d.size else slice(0)
+    fig, (ax_all, ax_zoom) = plt.subplots(2, 1, figsize=(10, 7))
+    ax_all.plot(t, d * 1e3, 'k', lw=0.8, label='desired')
+    ax_all.plot(t, m * 1e3, lw=0.8, label='measured')
+    for step in switches or []:
+        ax_all.axvline(step / rate_hz, color='r', ls=':', lw=1)
+    ax_zoom.plot(t[zoom], d[zoom] * 1e3, 'k.-', ms=3, label='desired')
+    ax_zoom.plot(t[zoom], m[zoom] * 1e3, '.-', ms=3, label='measured')
+    ax_all.set(xlabel='time (s)', ylabel='displacement (mm)', title=title or 'time history')
+    ax_zoom.set(xlabel='time (s)', ylabel='displacement (mm)', title='zoom at the largest peak')
+    for ax in (ax_all, ax_zoom):
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

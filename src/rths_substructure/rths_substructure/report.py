@@ -5,6 +5,8 @@ from __future__ import annotations
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+import numpy as np
+
 from rths_substructure.paper import FIR_WORDING, rths_paper_row, table4_row
 
 if TYPE_CHECKING:
@@ -113,15 +115,50 @@ def markdown_report(
 def run_figures(run: RecordedRun, out_dir: Path) -> dict[str, str]:
     """Write a run's figures beside its report; ``caption -> file name``.
 
-    Structure mode: Fig. 9 (restoring force, displacement, a zoom, force against displacement
-    with the fitted stiffness) of the RTHS against the reference.
+    Every run: the measured frequency response with the delay curve per segment (Fig. 3 from
+    data) and the time histories with a zoom (Fig. 6), the switches marked. Structure mode:
+    Fig. 9 (restoring force, displacement, a zoom, force against displacement with the fitted
+    stiffness) of the RTHS against the reference.
     """
-    from rths_substructure.analysis import loop_arrays
-    from rths_substructure.plots import rths_time_histories
+    from rths_compensator.metrics import MetricError, estimate_frequency_response
+    from rths_substructure.analysis import _segments, loop_arrays, welch_segment_s
+    from rths_substructure.plots import (
+        response_with_delay,
+        rths_time_histories,
+        tracking_time_histories,
+    )
 
     arrays = loop_arrays(run)
     figures: dict[str, str] = {}
-    if 'reference_displacement' in arrays and run.steps_run > 1:
+    if run.steps_run < 2:
+        return figures
+    band = (float(run.run_info['band_hz'][0]), float(run.run_info['band_hz'][1]))
+    segments = _segments(run)
+    responses = {}
+    for start, stop, kind in segments:
+        d = arrays['desired'][start:stop]
+        m = arrays['displacement'][start:stop]
+        if not (np.all(np.isfinite(d)) and np.all(np.isfinite(m))):
+            continue
+        try:
+            est = estimate_frequency_response(
+                d, m, rate_hz=run.rate_hz, segment_s=welch_segment_s(band, d.size / run.rate_hz)
+            )
+        except MetricError:
+            continue
+        responses[f'{kind} (steps {start}-{stop - 1})'] = (est.freqs_hz, est.response)
+    if responses:
+        response_with_delay(out_dir / 'fig3_response.png', responses, band_hz=band)
+        figures['Fig. 3: measured response and delay per frequency'] = 'fig3_response.png'
+    tracking_time_histories(
+        out_dir / 'fig6_time_histories.png',
+        rate_hz=run.rate_hz,
+        desired=arrays['desired'],
+        measured=arrays['displacement'],
+        switches=[start for start, _, _ in segments[1:]],
+    )
+    figures['Fig. 6: desired and measured displacement'] = 'fig6_time_histories.png'
+    if 'reference_displacement' in arrays:
         name = 'fig9_time_histories.png'
         rths_time_histories(
             out_dir / name,
@@ -132,3 +169,21 @@ def run_figures(run: RecordedRun, out_dir: Path) -> dict[str, str]:
         )
         figures['Fig. 9: time histories at the interface DOF'] = name
     return figures
+
+
+def write_report(
+    run: RecordedRun, analysis: dict[str, Any], out_dir: Path, *, config: str = ''
+) -> Path:
+    """Write ``report.md`` and its figures into ``out_dir``; return the report's path."""
+    from rths_substructure.analysis import format_table
+
+    out_dir.mkdir(parents=True, exist_ok=True)
+    figures = run_figures(run, out_dir)
+    report = out_dir / 'report.md'
+    report.write_text(
+        markdown_report(
+            analysis, config=config or str(run.path), table=format_table(analysis), figures=figures
+        ),
+        encoding='utf-8',
+    )
+    return report
