@@ -64,6 +64,9 @@ TOPIC_REFERENCE = '/rths/reference'
 """Structure mode: the reference simulation's interface displacement (position) and test-bed
 force (effort) for each step, published beside the desired displacement for the record."""
 
+TOPIC_DIAGNOSTICS = '/diagnostics'
+"""The loop's timing while it runs (``diagnostic_msgs/DiagnosticArray``, the ROS 2 standard)."""
+
 LOOP_TOPICS = (TOPIC_DESIRED, TOPIC_COMMAND, TOPIC_MEASURED)
 RECORDED_LOOP_TOPICS = (*LOOP_TOPICS, TOPIC_REFERENCE)
 """Per-step topics the recorder takes with the loop's QoS."""
@@ -80,6 +83,7 @@ STRING_TYPE = 'std_msgs/msg/String'
 TOPIC_TYPES: dict[str, str] = {
     **dict.fromkeys(RECORDED_LOOP_TOPICS, JOINT_STATE_TYPE),
     **dict.fromkeys(STATUS_TOPICS, STRING_TYPE),
+    TOPIC_DIAGNOSTICS: 'diagnostic_msgs/msg/DiagnosticArray',
 }
 
 INTERFACE_JOINT = 'interface'

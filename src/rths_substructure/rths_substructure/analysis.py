@@ -12,7 +12,7 @@ interrupted, a node killed) is analysed up to its last measured step.
 from __future__ import annotations
 
 from collections.abc import Iterator
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -43,6 +43,7 @@ from rths_msgs_py.contract import (
 )
 from rths_msgs_py.ros import from_joint_state
 from rths_substructure.recorder import TYPESTORE
+from rths_substructure.timing import latency_summary
 
 MIN_SEGMENT_S = 1.0
 """Shortest segment whose frequency response is estimated (one Welch segment)."""
@@ -75,7 +76,16 @@ class RecordedRun:
     series: dict[str, LoopSeries]
     audits: dict[str, StepAudit]
     steps_run: int
+    received_ns: dict[str, np.ndarray] = field(default_factory=dict)
     storage_note: str = ''
+
+    def received_on_grid(self, topic: str) -> np.ndarray:
+        """When the recorder received each step's message on ``topic`` (s; ``nan`` if never)."""
+        out = np.full(self.steps_run, np.nan)
+        steps = self.series[topic].step
+        ok = (steps >= 0) & (steps < self.steps_run)
+        out[steps[ok]] = self.received_ns[topic][ok] * 1e-9
+        return out
 
     @property
     def rate_hz(self) -> float:
@@ -92,14 +102,14 @@ class RecordedRun:
         return end['state'] if end['state'] == 'finished' else f'aborted: {end.get("reason")}'
 
 
-def _bag_messages(path: Path) -> Iterator[tuple[str, Any]]:
-    """``(topic, message)`` of a complete bag, read with ``rosbags``."""
+def _bag_messages(path: Path) -> Iterator[tuple[str, int, Any]]:
+    """``(topic, time received ns, message)`` of a complete bag, read with ``rosbags``."""
     with AnyReader([path], default_typestore=TYPESTORE) as reader:
-        for connection, _, rawdata in reader.messages(connections=reader.connections):
-            yield connection.topic, reader.deserialize(rawdata, connection.msgtype)
+        for connection, stamp, rawdata in reader.messages(connections=reader.connections):
+            yield connection.topic, stamp, reader.deserialize(rawdata, connection.msgtype)
 
 
-def _salvage_mcap(path: Path) -> tuple[list[tuple[str, Any]], str] | None:
+def _salvage_mcap(path: Path) -> tuple[list[tuple[str, int, Any]], str] | None:
     """The messages of an MCAP file cut short (its recorder was killed), up to the cut.
 
     Such a file has no summary, and its bag no ``metadata.yaml``; the records that reached the
@@ -111,7 +121,7 @@ def _salvage_mcap(path: Path) -> tuple[list[tuple[str, Any]], str] | None:
     files = sorted(path.glob('*.mcap'))
     if not files:
         return None
-    out: list[tuple[str, Any]] = []
+    out: list[tuple[str, int, Any]] = []
     channels: dict[int, str] = {}
     with files[0].open('rb') as handle:
         try:
@@ -120,7 +130,8 @@ def _salvage_mcap(path: Path) -> tuple[list[tuple[str, Any]], str] | None:
                     channels[record.id] = record.topic
                 elif isinstance(record, Message) and channels.get(record.channel_id) in TOPIC_TYPES:
                     topic = channels[record.channel_id]
-                    out.append((topic, TYPESTORE.deserialize_cdr(record.data, TOPIC_TYPES[topic])))
+                    msg = TYPESTORE.deserialize_cdr(record.data, TOPIC_TYPES[topic])
+                    out.append((topic, record.log_time, msg))
         except Exception:  # noqa: S110 - the cut: everything before it is kept
             pass
     return out, f'{files[0].name} was cut short (no summary): read up to the cut'
@@ -154,11 +165,13 @@ def read_run(path: Path) -> RecordedRun:
             msg = f'{path}: cannot read the bag ({type(err).__name__}: {err})'
             raise AnalysisError(msg) from None
         messages, note = salvaged
-    for topic, msg in messages:
+    received: dict[str, list[int]] = {topic: [] for topic in raw_loop}
+    for topic, stamp, msg in messages:
         if topic in status:
             status[topic].append(decode_status(msg.data))
         elif topic in raw_loop:
             raw_loop[topic].append(msg)
+            received[topic].append(stamp)
     if not status[TOPIC_RUN_INFO]:
         msg = f'{path}: no /rths/run_info in the bag (the run never started)'
         raise AnalysisError(msg)
@@ -185,6 +198,7 @@ def read_run(path: Path) -> RecordedRun:
         series=series,
         audits=audits,
         steps_run=steps_run,
+        received_ns={t: np.asarray(v, dtype=np.int64) for t, v in received.items()},
         storage_note=note,
     )
 
@@ -257,6 +271,8 @@ def analyze_run(run: RecordedRun) -> dict[str, Any]:
     measured = grid[TOPIC_MEASURED].position
     reference = grid[TOPIC_REFERENCE].position if TOPIC_REFERENCE in grid else None
     band = (float(run.run_info['band_hz'][0]), float(run.run_info['band_hz'][1]))
+    # loop latency as the recorder saw it: measurement k received after desired k
+    latency = run.received_on_grid(TOPIC_MEASURED) - run.received_on_grid(TOPIC_DESIRED)
     segments = []
     for start, stop, kind in _segments(run):
         sl = slice(start, stop)
@@ -280,6 +296,7 @@ def analyze_run(run: RecordedRun) -> dict[str, Any]:
                 band_hz=band,
                 reference=None if reference is None else reference[sl],
             ),
+            **latency_summary(latency[sl], period_s=1.0 / run.rate_hz),
         }
         segments.append(segment)
     return {
@@ -300,6 +317,7 @@ def analyze_run(run: RecordedRun) -> dict[str, Any]:
             for topic, audit in run.audits.items()
         },
         'segments': segments,
+        'timing': next((s['timing'] for s in reversed(run.run_states) if 'timing' in s), None),
         **({'bag_note': run.storage_note} if run.storage_note else {}),
     }
 
@@ -354,4 +372,12 @@ def format_table(analysis: dict[str, Any]) -> str:
         )
         if s.get('note'):
             lines.append(f'  note: {s["note"]}')
+    timing = analysis.get('timing')
+    if timing and timing.get('latency_p50_ms') is not None:
+        lines.append(
+            f'loop timing ({timing["pacing"]}, measured by the substructure): latency p50 '
+            f'{timing["latency_p50_ms"]:.3f} ms, p99 {timing["latency_p99_ms"]:.3f} ms, '
+            f'p99.9 {timing["latency_p999_ms"]:.3f} ms, max {timing["latency_max_ms"]:.3f} ms; '
+            f'{timing["deadline_misses"]} deadline misses'
+        )
     return '\n'.join(lines)

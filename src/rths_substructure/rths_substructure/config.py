@@ -159,10 +159,28 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
         read_only=True,
     ),
     ParameterSpec(
-        name='lockstep',
-        default=True,
-        description='Send step k+1 only after step k has been measured.',
+        name='pacing',
+        default='lockstep',
+        description=(
+            'lockstep: step k+1 as soon as step k is measured; realtime: also not before its '
+            'wall-clock time k/rate (deadlines timed and counted).'
+        ),
         read_only=True,
+        choices=('lockstep', 'realtime'),
+    ),
+    ParameterSpec(
+        name='realtime.max_consecutive_misses',
+        default=20,
+        description='Real-time pacing: stop the test after this many late steps in a row.',
+        read_only=True,
+        min_value=1,
+    ),
+    ParameterSpec(
+        name='realtime.diagnostics_period_s',
+        default=1.0,
+        description='Period of the loop timing published on /diagnostics (s).',
+        read_only=True,
+        min_value=0.05,
     ),
     EXPECTED_RECORDERS,
     ParameterSpec(

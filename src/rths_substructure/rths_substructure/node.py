@@ -7,7 +7,12 @@ integration and gives the next desired displacement, and the reference simulatio
 response goes out on ``/rths/reference`` beside it, for the record.
 
 In lock-step it sends step ``k + 1`` only after step ``k``'s measurement arrived, so nothing is
-dropped and the run through DDS performs exactly the in-process arithmetic. Before step 0 it
+dropped and the run through DDS performs exactly the in-process arithmetic. With
+``pacing: realtime`` it also waits for step ``k + 1``'s wall-clock time (``k + 1`` periods
+after step 0): every step is timed (latency from sending to its measurement, and whether it
+came back before the next step was due), late steps are counted and never dropped, and past
+``realtime.max_consecutive_misses`` late steps in a row the test stops. The timing goes to
+``/diagnostics`` while running and into the final run state. Before step 0 it
 waits until the compensator, the actuator and the expected recorders report ready
 (``/rths/node_state``: their endpoints have matched every peer), and it publishes the run's
 description on ``/rths/run_info``. The run ends with ``finished`` (every step measured) or
@@ -20,6 +25,7 @@ from __future__ import annotations
 import sys
 import time
 
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.task import Future
@@ -28,6 +34,7 @@ from std_msgs.msg import String
 
 from rths_msgs_py.contract import (
     TOPIC_DESIRED,
+    TOPIC_DIAGNOSTICS,
     TOPIC_INTERLOCK,
     TOPIC_MEASURED,
     TOPIC_NODE_STATE,
@@ -50,6 +57,7 @@ from rths_msgs_py.ros import (
 )
 from rths_substructure.config import PARAMETERS, StructurePlan, plan_test
 from rths_substructure.integrators import IntegrationError
+from rths_substructure.timing import LoopTiming
 
 EXIT_FINISHED = 0
 EXIT_ABORTED = 3
@@ -68,6 +76,9 @@ class SubstructureNode(Node):
             self._plan.setup.substructure() if isinstance(self._plan, StructurePlan) else None
         )
         self._next_desired = 0.0
+        self._realtime = self._values['pacing'] == 'realtime'
+        self._timing = LoopTiming(steps=self._plan.steps, rate_hz=self._plan.rate_hz)
+        self._max_misses = int(self._values['realtime.max_consecutive_misses'])
         self._rate_hz = self._plan.rate_hz
         self._recorders = int(self._values['expected_recorders'])
         self.finished = Future()
@@ -94,6 +105,10 @@ class SubstructureNode(Node):
             String, TOPIC_INTERLOCK, self._on_interlock, LATCHED_QOS
         )
         self._timer = self.create_timer(0.02, self._on_timer)
+        self._diagnostics_pub = self.create_publisher(DiagnosticArray, TOPIC_DIAGNOSTICS, 10)
+        self._diagnostics_timer = self.create_timer(
+            float(self._values['realtime.diagnostics_period_s']), self._publish_diagnostics
+        )
         self.get_logger().info(
             f'{self._plan.steps} steps at {self._rate_hz:g} Hz '
             f'({self._plan.steps / self._rate_hz:g} s), signal {self._plan.description}'
@@ -106,7 +121,7 @@ class SubstructureNode(Node):
             'rate_hz': self._rate_hz,
             'steps': self._plan.steps,
             'band_hz': list(self._plan.band_hz),
-            'lockstep': bool(self._values['lockstep']),
+            'pacing': self._values['pacing'],
             'signal': self._plan.description,
         }
 
@@ -167,8 +182,30 @@ class SubstructureNode(Node):
         self.get_logger().info('all peers connected: starting')
         self._send(0)
 
+    def _publish_diagnostics(self) -> None:
+        if self._timing.start is None or self.finished.done():
+            return
+        summary = self._timing.summary()
+        status = DiagnosticStatus(
+            level=DiagnosticStatus.OK if summary['deadline_misses'] == 0 else DiagnosticStatus.WARN,
+            name='rths: loop timing',
+            message=f'{summary["deadline_misses"]} deadline misses in {self._step + 1} steps',
+            hardware_id='substructure',
+            values=[
+                KeyValue(key=k, value='' if v is None else f'{v:.6g}')
+                for k, v in {'pacing_realtime': float(self._realtime), **summary}.items()
+            ],
+        )
+        msg = DiagnosticArray(status=[status])
+        msg.header.stamp = self.get_clock().now().to_msg()
+        self._diagnostics_pub.publish(msg)
+
     def _send(self, step: int) -> None:
         self._step = step
+        if self._realtime and self._timing.start is not None:
+            wait = self._timing.due(step) - time.monotonic()
+            if wait > 0:
+                time.sleep(wait)
         self._sent_at = time.monotonic()
         if self._structure is None:
             position = float(self._plan.desired[step])  # type: ignore[union-attr]
@@ -187,8 +224,10 @@ class SubstructureNode(Node):
             )
         sample = LoopSample(step=step, position=position)
         self._desired_pub.publish(to_joint_state(sample, self._rate_hz))
+        self._timing.sent_at(step, self._sent_at)
 
     def _on_measured(self, msg: JointState) -> None:
+        now = time.monotonic()
         if self.finished.done():
             return
         try:
@@ -199,6 +238,14 @@ class SubstructureNode(Node):
         if sample.step != self._step:
             self.get_logger().warning(
                 f'measurement for step {sample.step} while step {self._step} is in flight: ignored'
+            )
+            return
+        late = self._timing.received_at(sample.step, now)
+        if self._realtime and late and self._timing.consecutive_misses > self._max_misses:
+            self._step += 1  # step k was measured
+            self._abort(
+                f'{self._timing.consecutive_misses} steps in a row missed their deadline '
+                f'(real-time pacing at {self._rate_hz:g} Hz)'
             )
             return
         if self._structure is not None:
@@ -222,9 +269,17 @@ class SubstructureNode(Node):
             return
         self._timer.cancel()
         steps = max(self._step + 1, 0) if state == 'finished' else max(self._step, 0)
-        self._run_state_pub.publish(to_status(run_state_payload(state, step=steps, reason=reason)))
+        payload = run_state_payload(state, step=steps, reason=reason)
+        payload['timing'] = {'pacing': self._values['pacing'], **self._timing.summary()}
+        self._run_state_pub.publish(to_status(payload))
+        self._publish_diagnostics()
         if state == 'finished':
-            self.get_logger().info(f'finished: {steps} steps measured')
+            t = payload['timing']
+            self.get_logger().info(
+                f'finished: {steps} steps measured; latency p50 {t["latency_p50_ms"]:.3f} ms, '
+                f'p99.9 {t["latency_p999_ms"]:.3f} ms, max {t["latency_max_ms"]:.3f} ms, '
+                f'{t["deadline_misses"]} deadline misses ({t["pacing"]})'
+            )
         self.finished.set_result(code)
 
     def close(self) -> None:

@@ -12,6 +12,7 @@ import sys
 import time
 from pathlib import Path
 
+from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.node import Node
 from rclpy.task import Future
 from sensor_msgs.msg import JointState
@@ -20,6 +21,7 @@ from std_msgs.msg import String
 from rths_msgs_py.contract import (
     LOOP_TOPICS,
     RECORDED_LOOP_TOPICS,
+    TOPIC_DIAGNOSTICS,
     TOPIC_MEASURED,
     TOPIC_RUN_INFO,
     TOPIC_RUN_STATE,
@@ -30,13 +32,18 @@ from rths_msgs_py.contract import (
 from rths_msgs_py.ros import (
     LATCHED_QOS,
     LOOP_QOS,
+    MONITOR_QOS,
     ReadinessAnnouncer,
     declare_parameters,
     run_node,
 )
 from rths_substructure.recorder import RECORDER_PARAMETERS, TYPESTORE, BagRecorder
 
-MSG_CLASSES = {'sensor_msgs/msg/JointState': JointState, 'std_msgs/msg/String': String}
+MSG_CLASSES = {
+    'sensor_msgs/msg/JointState': JointState,
+    'std_msgs/msg/String': String,
+    'diagnostic_msgs/msg/DiagnosticArray': DiagnosticArray,
+}
 
 
 class RecorderNode(Node):
@@ -57,7 +64,11 @@ class RecorderNode(Node):
                 MSG_CLASSES[msgtype],
                 topic,
                 self._writer_for(topic),
-                LOOP_QOS if topic in RECORDED_LOOP_TOPICS else LATCHED_QOS,
+                LOOP_QOS
+                if topic in RECORDED_LOOP_TOPICS
+                else MONITOR_QOS
+                if topic == TOPIC_DIAGNOSTICS
+                else LATCHED_QOS,
                 raw=True,
             )
             for topic, msgtype in TOPIC_TYPES.items()
