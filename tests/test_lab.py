@@ -258,3 +258,58 @@ def test_the_actuator_holds_position_when_commands_stop(tmp_path):
     assert 'holding position' in run.outcome
     assert run.steps_run == 700
     assert np.all(np.isfinite(loop_arrays(run)['displacement']))
+
+
+def test_realtime_pacing_times_every_step_and_reports_it(tmp_path):
+    from rths_substructure.bench import _bag_span_s
+
+    config = write_experiment(
+        tmp_path / 'rt.yaml',
+        duration_s=3.0,
+        **{'/**': {'loop_rate_hz': 256.0}},
+        substructure={'pacing': 'realtime', 'realtime.max_consecutive_misses': 100000},
+    )
+    out = tmp_path / 'out'
+    proc = run_rths('run', config, '--out', out, env=isolated_env(), timeout=200)
+    assert proc.returncode == 0, proc.stderr
+    analysis = json.loads((out / 'analysis.json').read_text())
+    timing = analysis['timing']
+    assert timing['pacing'] == 'realtime'
+    assert timing['steps_timed'] == 768
+    assert 0.05 < timing['latency_p50_ms'] < 3.9  # back within the 3.9 ms period, mostly
+    assert timing['deadline_misses'] < 768 * 0.2
+    (segment,) = analysis['segments']
+    for key in ('deadline_misses', 'latency_p50_ms', 'latency_p99_ms', 'latency_p999_ms'):
+        assert segment[key] is not None
+    assert segment['latency_max_ms'] >= segment['latency_p999_ms'] >= segment['latency_p50_ms']
+    # paced by the wall clock: 768 steps at 256 Hz take 3 s, where lock-step takes about 1.3 s
+    assert _bag_span_s(out / 'bag') == pytest.approx(767 / 256.0, abs=0.3)
+    assert 'loop timing (realtime' in proc.stdout
+    from rosbags.highlevel import AnyReader
+
+    from rths_substructure.recorder import TYPESTORE
+
+    with AnyReader([out / 'bag'], default_typestore=TYPESTORE) as reader:
+        diag = [c for c in reader.connections if c.topic == '/diagnostics']
+        msgs = [reader.deserialize(raw, c.msgtype) for c, _, raw in reader.messages(diag)]
+    assert msgs
+    keys = {v.key for v in msgs[-1].status[0].values}
+    assert {'latency_p999_ms', 'deadline_misses'} <= keys
+    assert_no_process_left(out)
+
+
+def test_realtime_pacing_stops_after_consecutive_misses(tmp_path):
+    config = write_experiment(
+        tmp_path / 'rt_fast.yaml',
+        duration_s=2.0,
+        **{'/**': {'loop_rate_hz': 4096.0}},
+        substructure={'pacing': 'realtime', 'realtime.max_consecutive_misses': 5},
+    )
+    out = tmp_path / 'out'
+    proc = run_rths('run', config, '--out', out, env=isolated_env(), timeout=200)
+    assert proc.returncode == 1
+    analysis = json.loads((out / 'analysis.json').read_text())
+    assert '6 steps in a row missed their deadline' in analysis['outcome']
+    assert 6 <= analysis['steps_run'] < 8192
+    assert np.all(np.isfinite(loop_arrays(read_run(out / 'bag'))['displacement']))
+    assert_no_process_left(out)

@@ -62,7 +62,7 @@ class CompensatorNode(Node):
         self._state_publisher = self.create_publisher(String, TOPIC_COMPENSATOR_STATE, LATCHED_QOS)
         # The loop: a node of its own, spun on its own thread (run_node's side_nodes), so that
         # a design made in a parameter callback here never holds a step up.
-        self._loop = Node('compensator_loop')
+        self._loop = Node('compensator_loop', start_parameter_services=False)
         self.side_nodes = (self._loop,)
         self._publisher = self._loop.create_publisher(JointState, TOPIC_COMMAND, LOOP_QOS)
         self._subscription = self._loop.create_subscription(

@@ -204,3 +204,92 @@ def bench_sweep(model_file: Path) -> dict[str, float]:
             f'  {local.status[:40]} (max |T-1| {local.residuals["max_passband_error"]:.3g})'
         )
     return {'sweep_designs_s': total}
+
+
+LOOP_RATES_HZ = (1024.0, 2048.0, 4096.0)
+
+
+def _paced_in_process(experiment: object, rate_hz: float) -> dict[str, object]:
+    """The same loop in one process, paced by the wall clock like ``pacing: realtime``."""
+    from rths_actuator_sim.config import build_simulator
+    from rths_compensator.compensators import Compensator
+    from rths_substructure.timing import LoopTiming
+
+    exp = experiment
+    desired = exp.plan.desired  # type: ignore[attr-defined]
+    compensator = Compensator(exp.compensator)  # type: ignore[attr-defined]
+    actuator = build_simulator(exp.parameters['actuator_sim'])  # type: ignore[attr-defined]
+    timing = LoopTiming(steps=desired.size, rate_hz=rate_hz)
+    for k, x in enumerate(desired):
+        if timing.start is not None:
+            wait = timing.due(k) - time.monotonic()
+            if wait > 0:
+                time.sleep(wait)
+        timing.sent_at(k, time.monotonic())
+        actuator.step(compensator.step(float(x)))
+        timing.received_at(k, time.monotonic())
+    return timing.summary()
+
+
+def bench_loop(*, seconds: float = 60.0, domain_id: int | None = None) -> list[dict[str, object]]:
+    """The three-node loop in real-time pacing at 1024, 2048 and 4096 Hz, beside one process.
+
+    Each rate runs ``seconds`` of the standard BLWN test (its steps; the run takes longer
+    than that when the loop cannot keep the pace: a late step delays the next one).
+    """
+    rows: list[dict[str, object]] = []
+    with tempfile.TemporaryDirectory(prefix='rths-bench-loop-') as tmp:
+        for rate in LOOP_RATES_HZ:
+            config = Path(tmp) / f'loop{rate:g}.yaml'
+            config.write_text(
+                yaml.safe_dump(
+                    {
+                        '/**': {'ros__parameters': {'loop_rate_hz': rate}},
+                        'substructure': {
+                            'ros__parameters': {
+                                'pacing': 'realtime',
+                                'realtime': {'max_consecutive_misses': 10**9},
+                                'signal': {
+                                    'source': 'blwn',
+                                    'bandwidth_hz': 20.0,
+                                    'peak_m': 0.00508,
+                                    'duration_s': seconds,
+                                    'seed': 7,
+                                },
+                            }
+                        },
+                    }
+                )
+            )
+            experiment = load_experiment(config)
+            local = _paced_in_process(experiment, rate)
+            start = time.perf_counter()
+            result = run_experiment(
+                experiment, Path(tmp) / f'run{rate:g}', domain_id=domain_id, say=lambda _: None
+            )
+            wall = time.perf_counter() - start
+            from rths_substructure.analysis import analyze_run, read_run
+
+            analysis = analyze_run(read_run(result.bag))
+            graph = analysis['timing'] or {}
+            rows.append({'rate_hz': rate, 'graph': graph, 'in_process': local, 'wall_s': wall})
+            print(f'  {rate:g} Hz done in {wall:.0f} s', flush=True)
+    print(f'loop latency in real-time pacing, {seconds:g} s of BLWN per rate (p = percentile):')
+    head = f'  {"rate":>6} {"path":<12}{"p50 ms":>9}{"p99 ms":>9}{"p99.9 ms":>10}{"max ms":>9}'
+    print(head + f'{"missed":>10}{"of steps":>10}')
+    for row in rows:
+        for path in ('graph', 'in_process'):
+            t = row[path]  # type: ignore[index]
+            steps = int(float(row['rate_hz']) * seconds)  # type: ignore[arg-type]
+
+            def ms(key: str, t: dict = t) -> str:  # type: ignore[type-arg]
+                value = t.get(key)
+                return '-' if value is None else f'{value:.3f}'
+
+            label = 'DDS, 3+1' if path == 'graph' else 'in process'
+            print(
+                f'  {row["rate_hz"]:>6g} {label:<12}{ms("latency_p50_ms"):>9}'
+                f'{ms("latency_p99_ms"):>9}{ms("latency_p999_ms"):>10}{ms("latency_max_ms"):>9}'
+                f'{t.get("deadline_misses", "-"):>10}{steps:>10}'
+            )
+    return rows

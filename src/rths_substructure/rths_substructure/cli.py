@@ -10,7 +10,7 @@ Subcommands:
 * ``rths design --type T ... --out COMP.yaml``: one compensator into a design file.
 * ``rths study rths [--graph]``: the paper's RTHS campaign (Section 6.2, Figs. 10-12).
 * ``rths param get|set|list NODE [NAME [VALUE]]``: a running node's parameters.
-* ``rths bench [throughput|filter|identify|sweep]``: the project's benchmarks.
+* ``rths bench [throughput|loop|filter|identify|sweep]``: the project's benchmarks.
 
 A refused input (bad configuration, missing file) prints one line naming the field and exits
 with code 2; a test that did not finish exits with 1.
@@ -182,12 +182,15 @@ def cmd_bench(args: argparse.Namespace) -> int:
     from rths_substructure.bench import (
         bench_filter,
         bench_identify,
+        bench_loop,
         bench_sweep,
         bench_throughput,
     )
 
     if args.which in ('all', 'throughput'):
         bench_throughput(steps=args.steps, domain_id=args.domain_id)
+    if args.which in ('all', 'loop'):
+        bench_loop(seconds=args.loop_seconds, domain_id=args.domain_id)
     if args.which in ('all', 'filter'):
         bench_filter()
     if args.which in ('all', 'identify', 'sweep'):
@@ -252,7 +255,10 @@ def build_parser() -> argparse.ArgumentParser:
         'which',
         nargs='?',
         default='all',
-        choices=('all', 'throughput', 'filter', 'identify', 'sweep'),
+        choices=('all', 'throughput', 'loop', 'filter', 'identify', 'sweep'),
+    )
+    bench.add_argument(
+        '--loop-seconds', type=float, default=60.0, help='BLWN seconds per rate (bench loop)'
     )
     bench.add_argument('--steps', type=int, default=10240, help='loop steps per measurement')
     bench.add_argument('--domain-id', type=int, default=None)
