@@ -192,15 +192,20 @@ def _interrupt_midway(tmp_path: Path, kill, after_s: float = 2.0) -> tuple[Path,
 
 
 def test_a_node_killed_midway_stops_the_test_and_keeps_the_bag(tmp_path):
-    out, code, stderr = _interrupt_midway(
-        tmp_path, lambda pids, _: os.kill(pids['actuator_sim'], signal.SIGKILL)
-    )
+    killed_at = []
+
+    def kill(pids, _):
+        os.kill(pids['actuator_sim'], signal.SIGKILL)
+        killed_at.append(time.monotonic())
+
+    out, code, stderr = _interrupt_midway(tmp_path, kill)
     assert code == 1
     assert 'actuator_sim exited unexpectedly (signal 9)' in stderr
     assert 'Traceback' not in stderr
     analysis = json.loads((out / 'analysis.json').read_text())
     assert not analysis['complete']
     assert 'actuator_sim' in analysis['fault']
+    assert analysis['fault_noticed_monotonic_s'] - killed_at[0] < 0.1  # noticed within 100 ms
     assert 0 < analysis['steps_run'] < analysis['steps_planned']
     run = read_run(out / 'bag')
     measured = loop_arrays(run)['displacement']
@@ -228,10 +233,9 @@ def test_a_killed_recorder_leaves_a_bag_read_up_to_the_cut(tmp_path):
     assert_no_process_left(out)
 
 
-def test_ctrl_c_stops_every_process_and_closes_the_bag(tmp_path):
-    out, code, stderr = _interrupt_midway(
-        tmp_path, lambda _, launcher: launcher.send_signal(signal.SIGINT)
-    )
+@pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM], ids=['SIGINT', 'SIGTERM'])
+def test_ctrl_c_stops_every_process_and_closes_the_bag(tmp_path, sig):
+    out, code, stderr = _interrupt_midway(tmp_path, lambda _, launcher: launcher.send_signal(sig))
     assert code == 1
     assert 'interrupted' in stderr
     assert 'Traceback' not in stderr

@@ -74,6 +74,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     except AnalysisError as err:
         return _fail(f'no analysis: {err}', EXIT_FAILED)
     analysis['fault'] = result.fault
+    if result.fault_noticed_at is not None:
+        analysis['fault_noticed_monotonic_s'] = result.fault_noticed_at
     table = format_table(analysis)
     _write_json(out / 'analysis.json', analysis)
     write_report(run, analysis, out, config=str(args.config))

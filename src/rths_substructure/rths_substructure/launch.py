@@ -13,6 +13,7 @@ import contextlib
 import ctypes
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -122,6 +123,8 @@ class RunResult:
     bag: Path
     substructure_code: int | None
     fault: str
+    fault_noticed_at: float | None = None
+    """``time.monotonic()`` (the system's monotonic clock) when a node's death was noticed."""
 
     @property
     def ok(self) -> bool:
@@ -175,6 +178,34 @@ def write_run_config(experiment: Experiment, out: Path) -> None:
     )
 
 
+class _Progress:
+    """A progress bar (on a terminal) fed by the substructure's ``progress:`` log lines."""
+
+    def __init__(self, log: Path, *, total: int) -> None:
+        from tqdm import tqdm
+
+        self._log = log
+        self._offset = 0
+        self._checked = 0.0
+        self._bar = tqdm(total=total, unit='step', file=sys.stderr, disable=None, leave=False)
+
+    def update(self) -> None:
+        now = time.monotonic()
+        if now - self._checked < 1.0 or not self._log.is_file():
+            return
+        self._checked = now
+        with self._log.open('rb') as handle:
+            handle.seek(self._offset)
+            text = handle.read().decode('utf-8', 'replace')
+            self._offset = handle.tell()
+        steps = re.findall(r'progress: step (\d+) of', text)
+        if steps:
+            self._bar.update(int(steps[-1]) - self._bar.n)
+
+    def close(self) -> None:
+        self._bar.close()
+
+
 def node_argv(name: str, params_file: Path, overrides: dict[str, Any]) -> list[str]:
     """Command line of one node: ``python -m module --ros-args --params-file F -p k:=v``."""
     argv = [
@@ -224,7 +255,9 @@ def run_experiment(
         'actuator_sim': {'expected_recorders': 1},
     }
     fault = ''
+    noticed: float | None = None
     code: int | None = None
+    progress = _Progress(out_dir / 'logs' / 'substructure.log', total=experiment.plan.steps)
     try:
         for name in NODE_MODULES:
             if name not in remote:
@@ -237,6 +270,7 @@ def run_experiment(
             f'through the node graph (logs in {out_dir / "logs"})'
         )
         while True:
+            progress.update()
             exited = group.exited()
             if 'substructure' in exited:
                 code = exited['substructure']
@@ -251,6 +285,7 @@ def run_experiment(
                 name, rc = next(iter(others.items()))
                 how = f'signal {-rc}' if rc < 0 else f'code {rc}'
                 fault = f'{name} exited unexpectedly ({how}); test stopped'
+                noticed = time.monotonic()
                 break
             time.sleep(0.02)
         if code == 2:
@@ -266,5 +301,8 @@ def run_experiment(
         group.stop(['substructure', 'compensator', 'actuator_sim'])
         group.stop(['recorder'])
     finally:
+        progress.close()
         group.close()
-    return RunResult(out_dir=out_dir, bag=bag, substructure_code=code, fault=fault)
+    return RunResult(
+        out_dir=out_dir, bag=bag, substructure_code=code, fault=fault, fault_noticed_at=noticed
+    )

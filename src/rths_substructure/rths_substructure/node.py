@@ -63,6 +63,8 @@ EXIT_FINISHED = 0
 EXIT_ABORTED = 3
 SETTLE_S = 0.1
 """Pause between every peer reporting ready and step 0."""
+PROGRESS_S = 2.0
+"""A ``progress: step k of n`` log line this often (``rths run`` shows it as a bar)."""
 
 
 class SubstructureNode(Node):
@@ -86,6 +88,7 @@ class SubstructureNode(Node):
         self._sent_at = 0.0
         self._ready_since: float | None = None
         self._started_at = time.monotonic()
+        self._progress_at = self._started_at
         self._run_info_pub = self.create_publisher(String, TOPIC_RUN_INFO, LATCHED_QOS)
         self._run_state_pub = self.create_publisher(String, TOPIC_RUN_STATE, LATCHED_QOS)
         self._desired_pub = self.create_publisher(JointState, TOPIC_DESIRED, LOOP_QOS)
@@ -170,6 +173,9 @@ class SubstructureNode(Node):
             if now - self._ready_since >= SETTLE_S:
                 self._start()
             return
+        if now - self._progress_at >= PROGRESS_S:
+            self._progress_at = now
+            self.get_logger().info(f'progress: step {self._step} of {self._plan.steps}')
         if now - self._sent_at > float(self._values['measurement_timeout_s']):
             self._abort(
                 f'no measurement for step {self._step} within '
