@@ -30,7 +30,7 @@ def _wait_for_steps(out: Path, env: dict[str, str], timeout: float = 60.0) -> No
 def test_switching_the_compensator_while_a_test_runs(tmp_path, identified_model2):
     config = write_experiment(
         tmp_path / 'switch.yaml',
-        duration_s=14.0,
+        duration_s=30.0,
         compensator={'type': 'none', 'model_file': str(identified_model2)},
     )
     out = tmp_path / 'out'
@@ -45,17 +45,13 @@ def test_switching_the_compensator_while_a_test_runs(tmp_path, identified_model2
     try:
         _wait_for_steps(out, env)
         time.sleep(4.0)  # a few thousand steps without compensation
-        refused = run_rths('param', 'set', 'compensator', 'fc_hz', '600', env=env, timeout=60)
-        assert refused.returncode == 1
-        assert 'fc_hz' in refused.stderr
-        no_model = run_rths('param', 'set', 'compensator', 'n_taps', '0', env=env, timeout=60)
-        assert no_model.returncode == 1
         switched = run_rths('param', 'set', 'compensator', 'type', 'zpetc', env=env, timeout=60)
         assert switched.returncode == 0, switched.stderr
         got = run_rths('param', 'get', 'compensator', 'type', env=env, timeout=60)
-        assert got.stdout.strip() == 'zpetc'
-        listed = run_rths('param', 'list', 'compensator', env=env, timeout=60)
-        assert 'switch.blend_s' in listed.stdout.split()
+        assert got.stdout.strip() == 'zpetc', got.stderr
+        refused = run_rths('param', 'set', 'compensator', 'fc_hz', '600', env=env, timeout=60)
+        assert refused.returncode == 1, refused.stderr
+        assert 'fc_hz' in refused.stderr
         _, stderr = run.communicate(timeout=240)
     finally:
         if run.poll() is None:
@@ -77,6 +73,35 @@ def test_switching_the_compensator_while_a_test_runs(tmp_path, identified_model2
     typical = np.percentile(np.abs(np.diff(arrays['desired'])), 99)
     assert jump < typical  # no bump at the switch
     assert_no_process_left(out)
+
+
+def test_rths_param_lists_gets_and_refuses_out_of_range_values(tmp_path):
+    import sys
+
+    env = isolated_env()
+    node = subprocess.Popen(
+        [sys.executable, '-m', 'rths_compensator.node'],
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
+    try:
+        listed = run_rths('param', 'list', 'compensator', env=env, timeout=60)
+        assert {'type', 'n_taps', 'switch.blend_s'} <= set(listed.stdout.split()), listed.stderr
+        got = run_rths('param', 'get', 'compensator', 'n_taps', env=env, timeout=60)
+        assert got.stdout.strip() == '200'
+        too_few = run_rths('param', 'set', 'compensator', 'n_taps', '0', env=env, timeout=60)
+        assert too_few.returncode == 1
+        assert too_few.stderr.startswith('refused:')
+        read_only = run_rths('param', 'set', 'compensator', 'switch.blend_s', '1', env=env)
+        assert read_only.returncode == 1
+        missing = run_rths('param', 'get', 'compensator', 'no_such', env=env, timeout=60)
+        assert missing.returncode == 2
+        assert "has no parameter 'no_such'" in missing.stderr
+    finally:
+        node.terminate()
+        node.communicate(timeout=20)
 
 
 def _ip(*args: str) -> None:
