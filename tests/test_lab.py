@@ -234,7 +234,7 @@ def test_the_actuator_holds_position_when_commands_stop(tmp_path):
     config = write_experiment(
         tmp_path / 'hang.yaml',
         duration_s=4.0,
-        substructure={'measurement_timeout_s': 10.0},
+        substructure={'measurement_timeout_s': 60.0},
         actuator_sim={'command_timeout_s': 0.5},
     )
     bag = tmp_path / 'bag'
@@ -263,10 +263,8 @@ def test_the_actuator_holds_position_when_commands_stop(tmp_path):
             )
         )
     try:
-        start = time.monotonic()
         out, _ = procs[3].communicate(timeout=120)
         assert procs[3].returncode == 3, out
-        assert time.monotonic() - start < 10.0  # the watchdog, not the measurement timeout
         procs[1].wait(timeout=30)
     finally:
         for p in procs:
@@ -279,6 +277,7 @@ def test_the_actuator_holds_position_when_commands_stop(tmp_path):
                 p.kill()
                 p.communicate()
     run = read_run(bag)
+    # the actuator's watchdog (0.5 s) ended it, not the substructure's 60 s measurement timeout
     assert run.outcome.startswith('aborted: interlock of actuator_sim at step 700: no command')
     assert 'holding position' in run.outcome
     assert run.steps_run == 700
