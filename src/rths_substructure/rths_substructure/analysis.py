@@ -378,6 +378,10 @@ def format_table(analysis: dict[str, Any]) -> str:
             f'loop timing ({timing["pacing"]}, measured by the substructure): latency p50 '
             f'{timing["latency_p50_ms"]:.3f} ms, p99 {timing["latency_p99_ms"]:.3f} ms, '
             f'p99.9 {timing["latency_p999_ms"]:.3f} ms, max {timing["latency_max_ms"]:.3f} ms; '
-            f'{timing["deadline_misses"]} deadline misses'
+            + (
+                'not paced, no deadlines'
+                if timing['deadline_misses'] is None
+                else f'{timing["deadline_misses"]} deadline misses'
+            )
         )
     return '\n'.join(lines)

@@ -277,6 +277,8 @@ class SubstructureNode(Node):
         steps = max(self._step + 1, 0) if state == 'finished' else max(self._step, 0)
         payload = run_state_payload(state, step=steps, reason=reason)
         payload['timing'] = {'pacing': self._values['pacing'], **self._timing.summary()}
+        if not self._realtime:  # not paced by the clock: deadlines do not apply
+            payload['timing']['deadline_misses'] = None
         self._run_state_pub.publish(to_status(payload))
         self._publish_diagnostics()
         if state == 'finished':
@@ -284,7 +286,7 @@ class SubstructureNode(Node):
             self.get_logger().info(
                 f'finished: {steps} steps measured; latency p50 {t["latency_p50_ms"]:.3f} ms, '
                 f'p99.9 {t["latency_p999_ms"]:.3f} ms, max {t["latency_max_ms"]:.3f} ms, '
-                f'{t["deadline_misses"]} deadline misses ({t["pacing"]})'
+                f'deadline misses: {t["deadline_misses"]} ({t["pacing"]})'
             )
         self.finished.set_result(code)
 
