@@ -110,3 +110,46 @@ def identified_model2(tmp_path_factory) -> Path:
     write_model(path, result.model)
     _ = np
     return path
+
+
+def run_with_fake_node(
+    fake_script: str, fake_arg: str, config: Path, bag: Path, *, real: tuple[str, ...]
+) -> str:
+    """Run the ``real`` nodes (the recorder and the substructure among them) against a fake
+    node (a Python script taking one argument) until the substructure exits with 3 (aborted)
+    and the recorder has closed the bag; stop everything; return the substructure's output."""
+    from rths_substructure.launch import node_argv
+
+    env = isolated_env()
+    procs = {
+        'fake': subprocess.Popen(
+            [sys.executable, '-c', fake_script, fake_arg],
+            env=env,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+        )
+    }
+    for name in real:
+        overrides = {'output': str(bag)} if name == 'recorder' else {'expected_recorders': 1}
+        procs[name] = subprocess.Popen(
+            node_argv(name, config, overrides),
+            env=env,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            text=True,
+        )
+    try:
+        out, _ = procs['substructure'].communicate(timeout=120)
+        assert procs['substructure'].returncode == 3, out
+        procs['recorder'].wait(timeout=30)
+        return out
+    finally:
+        for p in procs.values():
+            if p.poll() is None:
+                p.terminate()
+        for p in procs.values():
+            try:
+                p.communicate(timeout=10)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.communicate()

@@ -9,7 +9,14 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import RTHS, assert_no_process_left, isolated_env, run_rths, write_experiment
+from conftest import (
+    RTHS,
+    assert_no_process_left,
+    isolated_env,
+    run_rths,
+    run_with_fake_node,
+    write_experiment,
+)
 
 from rths_substructure.analysis import loop_arrays, read_run
 
@@ -227,9 +234,6 @@ except Exception:
 
 
 def test_the_actuator_holds_position_when_commands_stop(tmp_path):
-    import sys
-
-    from rths_substructure.launch import node_argv
 
     config = write_experiment(
         tmp_path / 'hang.yaml',
@@ -238,44 +242,9 @@ def test_the_actuator_holds_position_when_commands_stop(tmp_path):
         actuator_sim={'command_timeout_s': 0.5},
     )
     bag = tmp_path / 'bag'
-    env = isolated_env()
-    procs = [
-        subprocess.Popen(
-            [sys.executable, '-c', FAKE_COMPENSATOR, '700'],
-            env=env,
-            stdout=subprocess.DEVNULL,
-            stderr=subprocess.DEVNULL,
-        )
-    ]
-    overrides = {
-        'recorder': {'output': str(bag)},
-        'actuator_sim': {'expected_recorders': 1},
-        'substructure': {'expected_recorders': 1},
-    }
-    for name in ('recorder', 'actuator_sim', 'substructure'):
-        procs.append(
-            subprocess.Popen(
-                node_argv(name, config, overrides[name]),
-                env=env,
-                stdout=subprocess.PIPE,
-                stderr=subprocess.STDOUT,
-                text=True,
-            )
-        )
-    try:
-        out, _ = procs[3].communicate(timeout=120)
-        assert procs[3].returncode == 3, out
-        procs[1].wait(timeout=30)
-    finally:
-        for p in procs:
-            if p.poll() is None:
-                p.terminate()
-        for p in procs:
-            try:
-                p.communicate(timeout=10)
-            except subprocess.TimeoutExpired:
-                p.kill()
-                p.communicate()
+    run_with_fake_node(
+        FAKE_COMPENSATOR, '700', config, bag, real=('recorder', 'actuator_sim', 'substructure')
+    )
     run = read_run(bag)
     # the actuator's watchdog (0.5 s) ended it, not the substructure's 60 s measurement timeout
     assert run.outcome.startswith('aborted: interlock of actuator_sim at step 700: no command')

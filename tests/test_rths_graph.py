@@ -3,18 +3,16 @@
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 import yaml
-from conftest import CONFIG, assert_no_process_left, isolated_env, run_rths
+from conftest import CONFIG, assert_no_process_left, isolated_env, run_rths, run_with_fake_node
 
 from rths_substructure.analysis import analyze_run, loop_arrays, read_run
 from rths_substructure.experiment import load_experiment
-from rths_substructure.launch import node_argv, write_run_config
+from rths_substructure.launch import write_run_config
 
 pytestmark = pytest.mark.ros
 
@@ -128,46 +126,10 @@ except Exception:
 def test_a_non_finite_integration_through_the_graph_stops_and_keeps_the_bag(tmp_path):
     config = _copy(tmp_path, 'rths_elcentro.yaml', substructure={'ground': {'max_duration_s': 3.0}})
     bag = tmp_path / 'bag'
-    env = isolated_env()
-    procs = [
-        subprocess.Popen(
-            [sys.executable, '-c', FAKE_ACTUATOR, '300'],
-            env=env,
-            stdout=subprocess.DEVNULL,
-            stderr=subprocess.DEVNULL,
-        )
-    ]
-    overrides = {
-        'recorder': {'output': str(bag)},
-        'substructure': {'expected_recorders': 1},
-        'compensator': {'expected_recorders': 1},
-    }
-    for name in ('recorder', 'compensator', 'substructure'):
-        procs.append(
-            subprocess.Popen(
-                node_argv(name, config, overrides[name]),
-                env=env,
-                stdout=subprocess.PIPE,
-                stderr=subprocess.STDOUT,
-                text=True,
-            )
-        )
-    try:
-        substructure, recorder = procs[3], procs[1]
-        out, _ = substructure.communicate(timeout=120)
-        assert substructure.returncode == 3, out
-        assert 'non-finite at step 300' in out
-        recorder.wait(timeout=30)
-    finally:
-        for p in procs:
-            if p.poll() is None:
-                p.terminate()
-        for p in procs:
-            try:
-                p.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                p.kill()
-                p.wait()
+    out = run_with_fake_node(
+        FAKE_ACTUATOR, '300', config, bag, real=('recorder', 'compensator', 'substructure')
+    )
+    assert 'non-finite at step 300' in out
     analysis = analyze_run(read_run(bag))
     assert (
         analysis['outcome'] == 'aborted: the numerical substructure became non-finite at step 300'
