@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from fractions import Fraction
 
 import numpy as np
 import pytest
@@ -40,6 +41,15 @@ def test_stamp_round_trip_is_exact_over_long_runs(rate):
 def test_stamp_of_1024_hz_is_the_experiment_time():
     assert step_to_stamp_ns(1024, 1024.0) == 1_000_000_000
     assert step_to_stamp_ns(1, 1024.0) == 976_562  # 976562.5 ns, rounded half to even
+
+
+@pytest.mark.parametrize('rate', [1024.0, 999.7, 4096.0 / 3.0, 2e9])
+def test_stamp_integer_arithmetic_equals_exact_rounding(rate):
+    """The integer arithmetic behind the stamps equals round() of the exact fraction."""
+    rng = np.random.default_rng(3)
+    exact_rate = Fraction(rate)
+    for k in [*range(0, 2000), *(int(x) for x in rng.integers(0, 10**12, 2000))]:
+        assert step_to_stamp_ns(k, rate) == round(Fraction(k * 10**9) / exact_rate)
 
 
 def test_stamp_from_another_rate_is_refused():

@@ -152,6 +152,28 @@ def test_rths_analyze_writes_a_report_with_its_figures(tracking_run, tmp_path):
     assert '| none' in report or 'none ' in report
 
 
+def test_composed_loop_nodes_give_the_in_process_numbers(tmp_path):
+    """--compose: the three loop nodes in one process, over DDS as before, same arithmetic."""
+    config = write_experiment(tmp_path / 'c.yaml', duration_s=3.0)
+    out = tmp_path / 'out'
+    proc = run_rths('run', config, '--out', out, '--compose', env=isolated_env(), timeout=300)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert json.loads((out / 'processes.json').read_text()).keys() == {'recorder', 'loop_container'}
+    log = (out / 'logs' / 'loop_container.log').read_text()
+    for node in ('[actuator_sim]', '[compensator]', '[substructure]'):
+        assert node in log
+    run = read_run(out / 'bag')
+    assert all(a.clean and a.received == 3 * 1024 for a in run.audits.values())
+    recorded = loop_arrays(run)
+    ref = load_experiment(config).run_in_process()
+    for name in ('desired', 'command', 'displacement', 'force'):
+        expected = getattr(ref, name)
+        np.testing.assert_allclose(
+            recorded[name], expected, rtol=0, atol=1e-9 * np.max(np.abs(expected)), err_msg=name
+        )
+    assert_no_process_left(out)
+
+
 def test_sqlite3_storage(tmp_path):
     config = write_experiment(tmp_path / 's.yaml', duration_s=2.0, recorder={'storage': 'sqlite3'})
     out = tmp_path / 'out'

@@ -35,6 +35,7 @@ setup(
             'rths = rths_substructure.cli:main',
             'substructure = rths_substructure.node:main',
             'recorder = rths_substructure.recorder_node:main',
+            'loop_container = rths_substructure.container:main',
         ],
     },
 )

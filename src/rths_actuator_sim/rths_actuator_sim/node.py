@@ -6,11 +6,15 @@ Thin over :mod:`rths_actuator_sim.core`: it declares the parameters of
 force, non-finite) is published on ``/rths/interlock`` at once; from then on the actuator holds
 its last safe position and answers no command. A watchdog does the same when commands stop
 for ``command_timeout_s`` in the middle of a run (the run has started and not ended).
+Commands are taken on the process's :class:`~rths_msgs_py.ros.LoopThread` (node
+``actuator_sim_loop``); the
+watchdog runs on the node's executor, so the two share the simulator under a lock.
 """
 
 from __future__ import annotations
 
 import sys
+import threading
 import time
 
 from rclpy.node import Node
@@ -30,6 +34,7 @@ from rths_msgs_py.contract import (
 from rths_msgs_py.ros import (
     LATCHED_QOS,
     LOOP_QOS,
+    LoopThread,
     ReadinessAnnouncer,
     declare_parameters,
     from_joint_state,
@@ -43,18 +48,21 @@ from rths_msgs_py.ros import (
 class ActuatorSimNode(Node):
     """Simulated actuator: ``/rths/command`` in, ``/rths/measured`` out, one step per message."""
 
-    def __init__(self) -> None:
+    def __init__(self, loop: LoopThread) -> None:
         super().__init__('actuator_sim')
         values = declare_parameters(self, PARAMETERS)
         self._rate_hz = float(values['loop_rate_hz'])
         self._simulator = build_simulator(values)
         self._next_step = 0
-        self._publisher = self.create_publisher(JointState, TOPIC_MEASURED, LOOP_QOS)
+        self._lock = threading.Lock()  # the simulator and the trip, loop thread vs watchdog
         self._interlock_publisher = self.create_publisher(String, TOPIC_INTERLOCK, LATCHED_QOS)
         self._trip_announced = False
-        self._subscription = self.create_subscription(
+        loop_node = loop.loop_node('actuator_sim_loop')
+        self._publisher = loop_node.create_publisher(JointState, TOPIC_MEASURED, LOOP_QOS)
+        self._subscription = loop_node.create_subscription(
             JointState, TOPIC_COMMAND, self._on_command, LOOP_QOS
         )
+        loop.take(self._subscription, on_error=self._on_loop_error)
         recorders = int(values['expected_recorders'])
         self._readiness = ReadinessAnnouncer(
             self,
@@ -83,21 +91,29 @@ class ActuatorSimNode(Node):
         if state in ('finished', 'aborted'):
             self._run_ended = True
 
+    def _on_loop_error(self, err: BaseException) -> None:
+        """A command broke the loop: hold position, as for a trip."""
+        with self._lock:
+            reason = f'actuator loop failed: {type(err).__name__}: {err}'
+            self._announce(self._simulator.hold(reason))
+
     def _check(self) -> None:
         """Watchdog: commands stopped mid-run -> hold position and say so."""
-        if self._last_command_at is None or self._run_ended or self._trip_announced:
-            return
-        quiet = time.monotonic() - self._last_command_at
-        if quiet > self._command_timeout_s:
-            held = self._simulator.last.displacement
-            self._announce(
-                self._simulator.hold(
-                    f'no command for {quiet:.2f} s (watchdog {self._command_timeout_s:g} s): '
-                    f'holding position {held:.6g} m'
+        with self._lock:
+            if self._last_command_at is None or self._run_ended or self._trip_announced:
+                return
+            quiet = time.monotonic() - self._last_command_at
+            if quiet > self._command_timeout_s:
+                held = self._simulator.last.displacement
+                self._announce(
+                    self._simulator.hold(
+                        f'no command for {quiet:.2f} s (watchdog {self._command_timeout_s:g} s): '
+                        f'holding position {held:.6g} m'
+                    )
                 )
-            )
 
     def _announce(self, trip: Trip) -> None:
+        """Publish a trip once (called with the lock held)."""
         if self._trip_announced:
             return
         self._trip_announced = True
@@ -120,11 +136,12 @@ class ActuatorSimNode(Node):
                 f'commands for steps {self._next_step}..{sample.step - 1} were lost'
             )
         self._next_step = sample.step + 1
-        self._last_command_at = time.monotonic()
-        m = self._simulator.step(sample.position)
-        if isinstance(m, Trip):
-            self._announce(m)
-            return
+        with self._lock:
+            self._last_command_at = time.monotonic()
+            m = self._simulator.step(sample.position)
+            if isinstance(m, Trip):
+                self._announce(m)
+                return
         self._publisher.publish(
             to_joint_state(
                 LoopSample(

@@ -7,7 +7,7 @@ one step per message. The active compensator is announced on ``/rths/compensator
 The design parameters can be changed while a test runs (standard parameter services, so
 ``ros2 param set`` or ``rths param set``): the on-set callback designs with the proposed values
 on the parameter service's thread while the loop runs on its own (``compensator_loop``, a
-node spun by an executor of its own on another thread), refuses with the reason if it cannot,
+:class:`~rths_msgs_py.ros.LoopThread`), refuses with the reason if it cannot,
 and the accepted design takes effect at the next step boundary without a bump
 (:mod:`rths_compensator.switching`). Each switch is announced (step, previous, new design) on
 the latched state topic.
@@ -37,6 +37,7 @@ from rths_msgs_py.contract import (
 from rths_msgs_py.ros import (
     LATCHED_QOS,
     LOOP_QOS,
+    LoopThread,
     ReadinessAnnouncer,
     declare_parameters,
     from_joint_state,
@@ -49,7 +50,7 @@ from rths_msgs_py.ros import (
 class CompensatorNode(Node):
     """Applies the active compensator to ``/rths/desired`` and publishes ``/rths/command``."""
 
-    def __init__(self) -> None:
+    def __init__(self, loop: LoopThread) -> None:
         super().__init__('compensator')
         self._values = declare_parameters(self, PARAMETERS)
         self._rate_hz = float(self._values['loop_rate_hz'])
@@ -60,20 +61,19 @@ class CompensatorNode(Node):
         )
         self._next_step = 0
         self._state_publisher = self.create_publisher(String, TOPIC_COMPENSATOR_STATE, LATCHED_QOS)
-        # The loop: a node of its own, spun on its own thread (run_node's side_nodes), so that
-        # a design made in a parameter callback here never holds a step up.
-        self._loop = Node('compensator_loop', start_parameter_services=False)
-        self.side_nodes = (self._loop,)
-        self._publisher = self._loop.create_publisher(JointState, TOPIC_COMMAND, LOOP_QOS)
-        self._subscription = self._loop.create_subscription(
+        # The loop topics: taken by the process's LoopThread, so that a design made in a
+        # parameter callback here never holds a step up, and no executor sits on their path.
+        loop_node = loop.loop_node('compensator_loop')
+        self._publisher = loop_node.create_publisher(JointState, TOPIC_COMMAND, LOOP_QOS)
+        self._subscription = loop_node.create_subscription(
             JointState, TOPIC_DESIRED, self._on_desired, LOOP_QOS
         )
+        loop.take(self._subscription, on_error=self._on_loop_error)
         recorders = int(self._values['expected_recorders'])
         self._readiness = ReadinessAnnouncer(
-            self._loop,
+            self,
             publishers=[(self._publisher, 1 + recorders)],
             subscriptions=[(self._subscription, 1)],
-            name='compensator',
         )
         self._pending: CompensatorDesign | None = None
         self.add_on_set_parameters_callback(self._check_parameters)
@@ -81,6 +81,9 @@ class CompensatorNode(Node):
         summary = self._compensator.design.summary()
         self._state_publisher.publish(to_status({'step': 0, **summary}))
         self.get_logger().info(f'compensator {summary["type"]} active from step 0')
+
+    def _on_loop_error(self, err: BaseException) -> None:
+        self.get_logger().error(f'compensator loop stopped: {type(err).__name__}: {err}')
 
     def _announce(self, event: SwitchEvent) -> None:
         self._state_publisher.publish(to_status(event.as_status()))

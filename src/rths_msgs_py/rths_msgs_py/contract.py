@@ -99,12 +99,24 @@ class ContractError(ValueError):
 
 
 @lru_cache(maxsize=8)
-def _rate_fraction(rate_hz: float) -> Fraction:
-    """The rate as an exact fraction (cached: every loop message needs it)."""
+def _rate_fraction(rate_hz: float) -> tuple[int, int]:
+    """The rate as an exact fraction ``(numerator, denominator)`` (cached per rate)."""
     if not np.isfinite(rate_hz) or rate_hz <= 0:
         msg = f'loop rate must be a positive finite number of Hz, got {rate_hz!r}'
         raise ContractError(msg)
-    return Fraction(rate_hz)
+    rate = Fraction(rate_hz)
+    return rate.numerator, rate.denominator
+
+
+def _round_div(a: int, b: int) -> int:
+    """``round(a / b)`` exactly for integers (``b > 0``), halves to even as ``round`` does.
+
+    Integer arithmetic instead of :class:`~fractions.Fraction` (a loop message needs two of
+    these; the fraction version cost about 10 us each).
+    """
+    q, r = divmod(a, b)
+    twice = 2 * r
+    return q + 1 if twice > b or (twice == b and q % 2 == 1) else q
 
 
 def step_to_stamp_ns(step: int, rate_hz: float) -> int:
@@ -124,7 +136,8 @@ def step_to_stamp_ns(step: int, rate_hz: float) -> int:
     if step < 0:
         msg = f'step index must be >= 0, got {step}'
         raise ContractError(msg)
-    return round(Fraction(step * NS_PER_S) / _rate_fraction(rate_hz))
+    num, den = _rate_fraction(rate_hz)
+    return _round_div(step * NS_PER_S * den, num)
 
 
 def stamp_ns_to_step(stamp_ns: int, rate_hz: float) -> int:
@@ -142,11 +155,11 @@ def stamp_ns_to_step(stamp_ns: int, rate_hz: float) -> int:
             stamp).
 
     """
-    rate = _rate_fraction(rate_hz)
-    step = round(Fraction(stamp_ns) * rate / NS_PER_S)
+    num, den = _rate_fraction(rate_hz)
+    step = _round_div(stamp_ns * num, NS_PER_S * den)
     if step < 0 or step_to_stamp_ns(step, rate_hz) != stamp_ns:
         msg = (
-            f'stamp {stamp_ns} ns is not on the {float(rate):g} Hz loop grid '
+            f'stamp {stamp_ns} ns is not on the {num / den:g} Hz loop grid '
             '(sender at another rate?)'
         )
         raise ContractError(msg)

@@ -19,12 +19,13 @@ from __future__ import annotations
 import contextlib
 import sys
 import threading
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 from typing import Any
 
 import rclpy
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
+from rclpy.guard_condition import GuardCondition
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
@@ -150,37 +151,41 @@ def declare_parameters(node: Any, specs: Iterable[ParameterSpec]) -> dict[str, P
 
 
 def run_node(node_factory: Any, *, args: list[str] | None = None) -> int:
-    """Init rclpy, build the node, spin it until it finishes or a signal arrives, shut down.
+    """Run one node in this process (see :func:`run_nodes`)."""
+    return run_nodes([node_factory], args=args)
 
-    ``node_factory`` returns a node; if the node has a ``finished`` future its result is the
-    exit code and spinning stops when it completes. A node's ``side_nodes`` (e.g. a loop that
-    must not wait for the node's slow callbacks) spin in executors of their own, each on a
-    thread of its own, and are destroyed with the node. A refused
-    configuration (``ValueError`` raised while building the node) prints one line naming the
-    field and returns 2. SIGINT and SIGTERM end the spin and shut down cleanly.
+
+def run_nodes(node_factories: Sequence[Any], *, args: list[str] | None = None) -> int:
+    """Init rclpy, build the nodes, spin them until one finishes or a signal arrives, shut down.
+
+    Each factory is called with the process's :class:`LoopThread` and returns a node; the
+    nodes share one executor (timers, parameters, status topics) and one loop thread (the
+    loop topics), so several nodes composed in one process hand a step to each other without
+    a thread switch. If a node has a ``finished`` future its result is the exit code and
+    spinning stops when it completes. A refused configuration (``ValueError`` raised while
+    building a node) prints one line naming the field and returns 2. SIGINT and SIGTERM end
+    the spin and shut down cleanly.
     """
     from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
     from rclpy.signals import SignalHandlerOptions
 
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.ALL)
-    node = None
+    nodes: list[Any] = []
+    loop: LoopThread | None = None
     code = 0
-    sides: list[tuple[Any, threading.Thread]] = []
     try:
+        loop = LoopThread()
         try:
-            node = node_factory()
+            for factory in node_factories:
+                nodes.append(factory(loop))
         except (ValueError, InvalidParameterValueException) as err:
             print(f'error: {err}', file=sys.stderr)
             return 2
         executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        for side in getattr(node, 'side_nodes', ()):
-            side_executor = SingleThreadedExecutor()
-            side_executor.add_node(side)
-            thread = threading.Thread(target=_spin_quietly, args=(side_executor,), daemon=True)
-            thread.start()
-            sides.append((side_executor, thread))
-        finished = getattr(node, 'finished', None)
+        for node in nodes:
+            executor.add_node(node)
+        loop.start()
+        finished = next((n.finished for n in nodes if hasattr(n, 'finished')), None)
         if finished is None:
             executor.spin()
         else:
@@ -190,26 +195,133 @@ def run_node(node_factory: Any, *, args: list[str] | None = None) -> int:
     except (KeyboardInterrupt, ExternalShutdownException):
         code = 130 if code == 0 else code
     finally:
-        if node is not None:
+        for node in nodes:
             close = getattr(node, 'close', None)
             if close is not None:
                 close()
-            for side_executor, thread in sides:  # stop the side loops before their nodes go
-                side_executor.shutdown(timeout_sec=2.0)
-                thread.join(timeout=2.0)
-            for side in getattr(node, 'side_nodes', ()):
-                side.destroy_node()
+        if loop is not None:
+            loop.stop()  # before the nodes go
+            loop.destroy()
+        for node in nodes:
             node.destroy_node()
         rclpy.try_shutdown()
     return code
 
 
-def _spin_quietly(executor: Any) -> None:
-    """Spin a side executor until rclpy shuts down."""
-    from rclpy.executors import ExternalShutdownException
+WAKE_NS = 100_000_000
+"""The loop thread looks at its stop flag at least this often (ns)."""
 
-    with contextlib.suppress(ExternalShutdownException, KeyboardInterrupt):
-        executor.spin()
+
+class LoopThread:
+    """The loop topics of a process, taken by a wait set of their own on a thread of their own.
+
+    rclpy's executors rebuild their wait set from every entity of a node (parameter services,
+    timers, latched topics) and go through a generator and a task for each message; measured
+    on this 2-core machine that is about 0.17 ms a hop (a three-hop ping-pong: median 1.02 ms
+    with ``SingleThreadedExecutor``, 0.52 ms with a wait set on the one subscription). Here
+    a node's loop publishers and subscriptions live on a loop node of its own
+    (:meth:`loop_node`, no parameter services) that no executor spins; this thread waits on
+    the subscriptions handed to it (:meth:`take`) and a guard condition only, takes every
+    message that is ready and calls its callback at once. Everything else of a node stays on
+    the executor, so the loop callbacks run concurrently with those: shared state needs a
+    lock. Nodes composed in one process share the thread: a step handed from one to the next
+    is taken in the same pass, with no thread switch.
+    """
+
+    def __init__(self) -> None:
+        self._nodes: list[Any] = []
+        self._entries: list[tuple[Any, Any]] = []
+        self._wake: GuardCondition | None = None
+        self._stopping = threading.Event()
+        self._thread: threading.Thread | None = None
+
+    def loop_node(self, name: str) -> Any:
+        """A node for loop topics (e.g. ``compensator_loop``), destroyed with the thread."""
+        from rclpy.node import Node
+
+        node = Node(name, start_parameter_services=False)
+        self._nodes.append(node)
+        return node
+
+    def take(self, subscription: Any, *, on_error: Any) -> None:
+        """Take ``subscription``'s messages on this thread (before :meth:`start`).
+
+        ``on_error`` is called with an exception its callback raised; the subscription is
+        not taken from any more (the node ends or holds its test).
+        """
+        if self._thread is not None:
+            msg = 'subscriptions must be handed over before the loop starts'
+            raise RuntimeError(msg)
+        self._entries.append((subscription, on_error))
+
+    def start(self) -> None:
+        """Start taking messages."""
+        if not self._nodes:
+            return
+        self._wake = GuardCondition(None, None, context=self._nodes[0].context)
+        self._thread = threading.Thread(target=self._run, name='rths-loop', daemon=True)
+        self._thread.start()
+
+    def stop(self, timeout_s: float = 2.0) -> None:
+        """Stop taking messages and join the thread (idempotent)."""
+        self._stopping.set()
+        if self._wake is not None:
+            with contextlib.suppress(Exception):  # the context may already be shut down
+                self._wake.trigger()
+        if self._thread is not None:
+            self._thread.join(timeout=timeout_s)
+
+    def destroy(self) -> None:
+        """Destroy the loop nodes (after :meth:`stop`)."""
+        if self._wake is not None:
+            self._wake.destroy()
+        for node in self._nodes:
+            node.destroy_node()
+        self._nodes.clear()
+
+    def _run(self) -> None:
+        from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+
+        assert self._wake is not None
+        entries = list(self._entries)
+        context = self._nodes[0].context
+        try:
+            while entries and not self._stopping.is_set():
+                wait_set = _rclpy.WaitSet(len(entries), 1, 0, 0, 0, 0, context.handle)
+                failed = None
+                while failed is None and not self._stopping.is_set():
+                    wait_set.clear_entities()
+                    for subscription, _ in entries:
+                        wait_set.add_subscription(subscription.handle)
+                    wait_set.add_guard_condition(self._wake.handle)
+                    wait_set.wait(WAKE_NS)  # the guard wakes it at once on stop
+                    for index, entry in enumerate(entries):
+                        if wait_set.is_ready('subscription', index):
+                            error = self._take_all(entry[0])
+                            if error is not None:
+                                failed = (entry, error)
+                                break
+                if failed is not None:  # that subscription is not taken from any more
+                    (subscription, on_error), error = failed
+                    entries = [e for e in entries if e[0] is not subscription]
+                    on_error(error)
+        except Exception as err:  # the wait set itself failed
+            if self._stopping.is_set() or not context.ok():
+                return  # shutting down: the wait set's context went away
+            for _, on_error in entries:
+                on_error(err)
+
+    def _take_all(self, subscription: Any) -> Exception | None:
+        """Take and handle every ready message; the exception a callback raised, if one did."""
+        while not self._stopping.is_set():
+            taken = subscription.handle.take_message(subscription.msg_type, subscription.raw)
+            if taken is None:
+                return None
+            try:
+                subscription.callback(taken[0])
+            except Exception as err:  # handed to the node's on_error by the loop
+                return err
+        return None
 
 
 class ReadinessAnnouncer:

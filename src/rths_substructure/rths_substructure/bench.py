@@ -10,6 +10,7 @@ import numpy as np
 import yaml
 
 from rths_msgs_py.contract import TOPIC_DESIRED, TOPIC_MEASURED
+from rths_substructure.analysis import analyze_run, read_run
 from rths_substructure.experiment import load_experiment
 from rths_substructure.launch import run_experiment
 
@@ -231,11 +232,22 @@ def _paced_in_process(experiment: object, rate_hz: float) -> dict[str, object]:
     return timing.summary()
 
 
+LOOP_PATHS = {
+    'processes': 'DDS, 3+1',
+    'composed': 'DDS, 1+1',
+    'in_process': 'in process',
+}
+"""The loop's paths in ``rths bench loop``: three node processes and the recorder's; the three
+nodes composed in one process (``rths run --compose``) and the recorder's; no DDS at all."""
+
+
 def bench_loop(*, seconds: float = 60.0, domain_id: int | None = None) -> list[dict[str, object]]:
-    """The three-node loop in real-time pacing at 1024, 2048 and 4096 Hz, beside one process.
+    """The three-node loop in real-time pacing at 1024, 2048 and 4096 Hz, three ways.
 
     Each rate runs ``seconds`` of the standard BLWN test (its steps; the run takes longer
-    than that when the loop cannot keep the pace: a late step delays the next one).
+    than that when the loop cannot keep the pace: a late step delays the next one) through
+    the node graph as separate processes, with the loop nodes composed in one process, and in
+    one process without DDS (:data:`LOOP_PATHS`).
     """
     rows: list[dict[str, object]] = []
     with tempfile.TemporaryDirectory(prefix='rths-bench-loop-') as tmp:
@@ -262,23 +274,28 @@ def bench_loop(*, seconds: float = 60.0, domain_id: int | None = None) -> list[d
                 )
             )
             experiment = load_experiment(config)
-            local = _paced_in_process(experiment, rate)
+            row: dict[str, object] = {'rate_hz': rate}
+            row['in_process'] = _paced_in_process(experiment, rate)
             start = time.perf_counter()
-            result = run_experiment(
-                experiment, Path(tmp) / f'run{rate:g}', domain_id=domain_id, say=lambda _: None
-            )
-            wall = time.perf_counter() - start
-            from rths_substructure.analysis import analyze_run, read_run
-
-            analysis = analyze_run(read_run(result.bag))
-            graph = analysis['timing'] or {}
-            rows.append({'rate_hz': rate, 'graph': graph, 'in_process': local, 'wall_s': wall})
-            print(f'  {rate:g} Hz done in {wall:.0f} s', flush=True)
+            for path in ('processes', 'composed'):
+                result = run_experiment(
+                    experiment,
+                    Path(tmp) / f'{path}{rate:g}',
+                    domain_id=domain_id,
+                    compose=path == 'composed',
+                    say=lambda _: None,
+                )
+                if not result.ok:
+                    msg = f'bench loop at {rate:g} Hz ({path}): {result.fault or "aborted"}'
+                    raise RuntimeError(msg)
+                row[path] = analyze_run(read_run(result.bag))['timing'] or {}
+            rows.append(row)
+            print(f'  {rate:g} Hz done in {time.perf_counter() - start:.0f} s', flush=True)
     print(f'loop latency in real-time pacing, {seconds:g} s of BLWN per rate (p = percentile):')
     head = f'  {"rate":>6} {"path":<12}{"p50 ms":>9}{"p99 ms":>9}{"p99.9 ms":>10}{"max ms":>9}'
     print(head + f'{"missed":>10}{"of steps":>10}')
     for row in rows:
-        for path in ('graph', 'in_process'):
+        for path, label in LOOP_PATHS.items():
             t = row[path]  # type: ignore[index]
             steps = int(float(row['rate_hz']) * seconds)  # type: ignore[arg-type]
 
@@ -286,7 +303,6 @@ def bench_loop(*, seconds: float = 60.0, domain_id: int | None = None) -> list[d
                 value = t.get(key)
                 return '-' if value is None else f'{value:.3f}'
 
-            label = 'DDS, 3+1' if path == 'graph' else 'in process'
             print(
                 f'  {row["rate_hz"]:>6g} {label:<12}{ms("latency_p50_ms"):>9}'
                 f'{ms("latency_p99_ms"):>9}{ms("latency_p999_ms"):>10}{ms("latency_max_ms"):>9}'

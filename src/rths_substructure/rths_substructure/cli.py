@@ -61,13 +61,16 @@ def cmd_run(args: argparse.Namespace) -> int:
         return _fail(f'--out: {out} already holds a run (bag/); choose a new folder')
     remote = frozenset(n.strip() for n in args.remote.split(',') if n.strip())
     try:
-        result = run_experiment(experiment, out, domain_id=args.domain_id, remote=remote)
+        result = run_experiment(
+            experiment, out, domain_id=args.domain_id, remote=remote, compose=args.compose
+        )
     except ValueError as err:
         return _fail(str(err))
     if result.fault:
         print(f'fault: {result.fault}', file=sys.stderr)
     elif result.substructure_code != 0:
-        print(f'test aborted (see {out / "logs" / "substructure.log"})', file=sys.stderr)
+        log = 'loop_container' if args.compose else 'substructure'
+        print(f'test aborted (see {out / "logs" / f"{log}.log"})', file=sys.stderr)
     try:
         run = read_run(result.bag)
         analysis = analyze_run(run)
@@ -215,6 +218,11 @@ def build_parser() -> argparse.ArgumentParser:
         '--remote',
         default='',
         help='nodes started on another computer, not here (e.g. actuator_sim)',
+    )
+    run.add_argument(
+        '--compose',
+        action='store_true',
+        help='run the three loop nodes in one process (loop_container): the lowest latency',
     )
     run.set_defaults(func=cmd_run)
 

@@ -3,8 +3,10 @@
 ``rths run`` uses :func:`run_experiment`: the recorder, the actuator simulator, the
 compensator and the substructure each run as ``python -m <module> --ros-args --params-file``
 in its own process (and its own session, so that a Ctrl-C reaches the launcher, which then
-stops them in order). Every child gets ``PR_SET_PDEATHSIG``: if the launcher itself dies, its
-children are terminated, never orphaned. Each child's output goes to ``DIR/logs/<node>.log``.
+stops them in order); with ``--compose`` the three loop nodes share one process
+(:mod:`rths_substructure.container`) beside the recorder's. Every child gets
+``PR_SET_PDEATHSIG``: if the launcher itself dies, its children are terminated, never orphaned.
+Each child's output goes to ``DIR/logs/<node>.log``.
 """
 
 from __future__ import annotations
@@ -34,6 +36,9 @@ NODE_MODULES: dict[str, str] = {
     'substructure': 'rths_substructure.node',
 }
 """Start order: the recorder first, the loop's master last."""
+CONTAINER = 'loop_container'
+CONTAINER_MODULE = 'rths_substructure.container'
+"""``--compose``: the three loop nodes in this one process (:mod:`rths_substructure.container`)."""
 
 STOP_GRACE_S = 5.0
 _PR_SET_PDEATHSIG = 1
@@ -211,7 +216,7 @@ def node_argv(name: str, params_file: Path, overrides: dict[str, Any]) -> list[s
     argv = [
         sys.executable,
         '-m',
-        NODE_MODULES[name],
+        CONTAINER_MODULE if name == CONTAINER else NODE_MODULES[name],
         '--ros-args',
         '--params-file',
         str(params_file),
@@ -227,6 +232,7 @@ def run_experiment(
     *,
     domain_id: int | None = None,
     remote: frozenset[str] = frozenset(),
+    compose: bool = False,
     say: Callable[[str], None] = print,
 ) -> RunResult:
     """Run one experiment through the node graph; the bag goes to ``out_dir/bag``.
@@ -234,12 +240,19 @@ def run_experiment(
     The run ends when the substructure exits (finished or aborted), when any other node dies
     (a fault: the rest are stopped, the bag is closed), or on Ctrl-C. Nodes named in
     ``remote`` are not started here: they run on another computer (with the same parameters
-    file and ``ROS_DOMAIN_ID``) and the substructure waits for them as for any peer.
+    file and ``ROS_DOMAIN_ID``) and the substructure waits for them as for any peer. With
+    ``compose`` the three loop nodes run in one process (``loop_container``, its log
+    ``logs/loop_container.log``) beside the recorder's.
     """
     unknown = sorted(remote - set(NODE_MODULES) | (remote & {'substructure', 'recorder'}))
     if unknown:
         msg = f'--remote: {unknown[0]!r} cannot run elsewhere (remote: actuator_sim, compensator)'
         raise ValueError(msg)
+    if compose and remote:
+        msg = '--compose puts the loop nodes in one process: it cannot go with --remote'
+        raise ValueError(msg)
+    loop_processes = [CONTAINER] if compose else ['substructure', 'compensator', 'actuator_sim']
+    master = loop_processes[0]
     out_dir.mkdir(parents=True, exist_ok=True)
     (out_dir / 'logs').mkdir(exist_ok=True)
     bag = out_dir / 'bag'
@@ -253,33 +266,33 @@ def run_experiment(
         'substructure': {'expected_recorders': 1},
         'compensator': {'expected_recorders': 1},
         'actuator_sim': {'expected_recorders': 1},
+        CONTAINER: {'expected_recorders': 1},
     }
+    names = ['recorder', CONTAINER] if compose else [n for n in NODE_MODULES if n not in remote]
     fault = ''
     noticed: float | None = None
     code: int | None = None
-    progress = _Progress(out_dir / 'logs' / 'substructure.log', total=experiment.plan.steps)
+    progress = _Progress(out_dir / 'logs' / f'{master}.log', total=experiment.plan.steps)
     try:
-        for name in NODE_MODULES:
-            if name not in remote:
-                group.start(name, node_argv(name, params_file, overrides.get(name, {})))
+        for name in names:
+            group.start(name, node_argv(name, params_file, overrides.get(name, {})))
         (out_dir / 'processes.json').write_text(
             json.dumps({n: p.pid for n, p in group.processes.items()}, indent=2) + '\n'
         )
         say(
             f'running {experiment.plan.steps} steps at {experiment.rate_hz:g} Hz '
-            f'through the node graph (logs in {out_dir / "logs"})'
+            f'through the node graph{" (loop nodes composed in one process)" if compose else ""}'
+            f' (logs in {out_dir / "logs"})'
         )
         while True:
             progress.update()
             exited = group.exited()
-            if 'substructure' in exited:
-                code = exited['substructure']
+            if master in exited:
+                code = exited[master]
                 break
             # The recorder leaves by itself (code 0) once the run has ended and is drained.
             others = {
-                n: c
-                for n, c in exited.items()
-                if n != 'substructure' and not (n == 'recorder' and c == 0)
+                n: c for n, c in exited.items() if n != master and not (n == 'recorder' and c == 0)
             }
             if others:
                 name, rc = next(iter(others.items()))
@@ -289,16 +302,16 @@ def run_experiment(
                 break
             time.sleep(0.02)
         if code == 2:
-            fault = 'substructure refused its configuration (see logs/substructure.log)'
+            fault = f'{master} refused its configuration (see logs/{master}.log)'
         if fault:
-            group.stop(['substructure', 'compensator', 'actuator_sim'])
+            group.stop(loop_processes)
             group.stop(['recorder'])
         elif group.wait('recorder', timeout=10.0) is None:
             fault = 'recorder did not close the bag in time; stopped'
             group.stop(['recorder'])
     except KeyboardInterrupt:
         fault = 'interrupted (SIGINT or SIGTERM); test stopped'
-        group.stop(['substructure', 'compensator', 'actuator_sim'])
+        group.stop(loop_processes)
         group.stop(['recorder'])
     finally:
         progress.close()

@@ -18,11 +18,18 @@ waits until the compensator, the actuator and the expected recorders report read
 description on ``/rths/run_info``. The run ends with ``finished`` (every step measured) or
 ``aborted`` (a measurement timed out, a message broke the contract, the integration became
 non-finite) on ``/rths/run_state``; the node's exit code is 0 or 3.
+
+The loop topics (``/rths/desired``, ``/rths/reference`` out, ``/rths/measured`` in) are on a
+process's :class:`~rths_msgs_py.ros.LoopThread` (node ``substructure_loop``): a measurement
+is taken and the
+next step sent on that thread, without the executor, which keeps the timers (start,
+measurement timeout, progress, diagnostics) and the status topics.
 """
 
 from __future__ import annotations
 
 import sys
+import threading
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -48,6 +55,7 @@ from rths_msgs_py.contract import (
 from rths_msgs_py.ros import (
     LATCHED_QOS,
     LOOP_QOS,
+    LoopThread,
     declare_parameters,
     from_joint_state,
     from_status,
@@ -70,7 +78,7 @@ PROGRESS_S = 2.0
 class SubstructureNode(Node):
     """Publishes ``/rths/desired`` step by step and consumes ``/rths/measured``."""
 
-    def __init__(self) -> None:
+    def __init__(self, loop: LoopThread) -> None:
         super().__init__('substructure')
         self._values = declare_parameters(self, PARAMETERS)
         self._plan = plan_test(self._values)
@@ -91,15 +99,20 @@ class SubstructureNode(Node):
         self._progress_at = self._started_at
         self._run_info_pub = self.create_publisher(String, TOPIC_RUN_INFO, LATCHED_QOS)
         self._run_state_pub = self.create_publisher(String, TOPIC_RUN_STATE, LATCHED_QOS)
-        self._desired_pub = self.create_publisher(JointState, TOPIC_DESIRED, LOOP_QOS)
+        # The loop thread (measurements) and the executor (start, timeouts, interlock) both
+        # move the run on: one re-entrant lock keeps a step and the run's end apart.
+        self._lock = threading.RLock()
+        loop_node = loop.loop_node('substructure_loop')
+        self._desired_pub = loop_node.create_publisher(JointState, TOPIC_DESIRED, LOOP_QOS)
         self._reference_pub = (
-            self.create_publisher(JointState, TOPIC_REFERENCE, LOOP_QOS)
+            loop_node.create_publisher(JointState, TOPIC_REFERENCE, LOOP_QOS)
             if self._structure is not None
             else None
         )
-        self._measured_sub = self.create_subscription(
+        self._measured_sub = loop_node.create_subscription(
             JointState, TOPIC_MEASURED, self._on_measured, LOOP_QOS
         )
+        loop.take(self._measured_sub, on_error=self._on_loop_error)
         self._ready_nodes: set[str] = set()
         self._node_state_sub = self.create_subscription(
             String, TOPIC_NODE_STATE, self._on_node_state, LATCHED_QOS
@@ -136,6 +149,9 @@ class SubstructureNode(Node):
             return
         if state.get('ready'):
             self._ready_nodes.add(str(state.get('node')))
+
+    def _on_loop_error(self, err: BaseException) -> None:
+        self._abort(f'the loop failed at step {self._step}: {type(err).__name__}: {err}')
 
     def _on_interlock(self, msg: String) -> None:
         try:
@@ -186,7 +202,8 @@ class SubstructureNode(Node):
         self._run_info_pub.publish(to_status(self.run_info()))
         self._run_state_pub.publish(to_status(run_state_payload('running', step=0)))
         self.get_logger().info('all peers connected: starting')
-        self._send(0)
+        with self._lock:
+            self._send(0)
 
     def _publish_diagnostics(self) -> None:
         if self._timing.start is None or self.finished.done():
@@ -234,8 +251,11 @@ class SubstructureNode(Node):
 
     def _on_measured(self, msg: JointState) -> None:
         now = time.monotonic()
-        if self.finished.done():
-            return
+        with self._lock:
+            if not self.finished.done():
+                self._take_measurement(msg, now)
+
+    def _take_measurement(self, msg: JointState, now: float) -> None:
         try:
             sample = from_joint_state(msg, self._rate_hz)
         except ContractError as err:
@@ -271,8 +291,11 @@ class SubstructureNode(Node):
         self._finish('aborted', EXIT_ABORTED, reason)
 
     def _finish(self, state: str, code: int, reason: str) -> None:
-        if self.finished.done():
-            return
+        with self._lock:
+            if not self.finished.done():
+                self._end_run(state, code, reason)
+
+    def _end_run(self, state: str, code: int, reason: str) -> None:
         self._timer.cancel()
         steps = max(self._step + 1, 0) if state == 'finished' else max(self._step, 0)
         payload = run_state_payload(state, step=steps, reason=reason)

@@ -7,6 +7,8 @@ run's description (``/rths/run_info``) is also stored in the metadata's ``custom
 
 from __future__ import annotations
 
+import queue
+import threading
 from pathlib import Path
 
 from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability
@@ -112,3 +114,99 @@ class BagRecorder:
         if self.is_open:
             self.is_open = False
             self._writer.close()
+
+
+class BagWriterThread:
+    """A :class:`BagRecorder` owned by a thread of its own.
+
+    The storage is opened, written and closed on that one thread (``sqlite3`` objects must
+    stay on the thread that made them), while messages arrive on any thread: :meth:`write`
+    and :meth:`set_custom_data` only queue, so a slow disk never holds up the thread that
+    received a message. ``counts`` are the messages queued. A failure of the storage is kept
+    in :attr:`error` and raised by the next :meth:`write` and by :meth:`close`.
+
+    Args:
+        path: The bag folder to create (must not exist).
+        storage: ``mcap`` (default) or ``sqlite3``.
+
+    Raises:
+        RecorderError: The bag cannot be created (as :class:`BagRecorder`).
+
+    """
+
+    def __init__(self, path: Path, *, storage: str = 'mcap') -> None:
+        self.path = path
+        self.counts = dict.fromkeys(TOPIC_TYPES, 0)
+        self.error: Exception | None = None
+        self._queue: queue.SimpleQueue[tuple[object, ...] | None] = queue.SimpleQueue()
+        self._opened = threading.Event()
+        self._closed = False
+        self._thread = threading.Thread(
+            target=self._run, args=(path, storage), name='bag-writer', daemon=True
+        )
+        self._thread.start()
+        self._opened.wait()
+        if self.error is not None:
+            raise self.error
+
+    @property
+    def is_open(self) -> bool:
+        """Whether messages are still taken."""
+        return not self._closed
+
+    def write(self, topic: str, stamp_ns: int, data: bytes) -> None:
+        """Queue one serialized message received at ``stamp_ns`` (wall clock).
+
+        Raises:
+            Exception: The storage failed on an earlier message (the bag is closed).
+
+        """
+        if self.error is not None:
+            raise self.error
+        if self._closed:
+            return
+        self._queue.put(('write', topic, stamp_ns, data))
+        self.counts[topic] += 1
+
+    def set_custom_data(self, key: str, value: str) -> None:
+        """Queue a string for the bag's metadata."""
+        if not self._closed:
+            self._queue.put(('custom', key, value))
+
+    def close(self) -> None:
+        """Write what is queued, complete the metadata and close (idempotent).
+
+        Raises:
+            Exception: The storage failed (what was written before stays readable).
+
+        """
+        if not self._closed:
+            self._closed = True
+            self._queue.put(None)
+            self._thread.join()
+        if self.error is not None:
+            raise self.error
+
+    def _run(self, path: Path, storage: str) -> None:
+        try:
+            bag = BagRecorder(path, storage=storage)
+        except Exception as err:  # raised by __init__ in the caller's thread
+            self.error = err
+            self._opened.set()
+            return
+        self._opened.set()
+        try:
+            while (item := self._queue.get()) is not None:
+                if item[0] == 'write':
+                    bag.write(*item[1:])  # type: ignore[arg-type]
+                else:
+                    bag.set_custom_data(*item[1:])  # type: ignore[arg-type]
+        except Exception as err:  # kept for write()/close(); the bag is closed below
+            self.error = err
+            while self._queue.get() is not None:
+                pass
+        finally:
+            try:
+                bag.close()
+            except Exception as err:
+                self.error = self.error or err

@@ -33,11 +33,12 @@ from rths_msgs_py.ros import (
     LATCHED_QOS,
     LOOP_QOS,
     MONITOR_QOS,
+    LoopThread,
     ReadinessAnnouncer,
     declare_parameters,
     run_node,
 )
-from rths_substructure.recorder import RECORDER_PARAMETERS, TYPESTORE, BagRecorder
+from rths_substructure.recorder import RECORDER_PARAMETERS, TYPESTORE, BagWriterThread
 
 MSG_CLASSES = {
     'sensor_msgs/msg/JointState': JointState,
@@ -49,18 +50,22 @@ MSG_CLASSES = {
 class RecorderNode(Node):
     """Subscribes to every rths topic (serialized) and writes a rosbag2."""
 
-    def __init__(self) -> None:
+    def __init__(self, loop: LoopThread) -> None:
         super().__init__('recorder')
         values = declare_parameters(self, RECORDER_PARAMETERS)
         if not values['output']:
             msg = 'output: the bag folder is required (-p output:=DIR)'
             raise ValueError(msg)
         self._values = values
-        self._bag = BagRecorder(Path(str(values['output'])), storage=str(values['storage']))
+        self._bag = BagWriterThread(Path(str(values['output'])), storage=str(values['storage']))
         self.finished = Future()
         self._end: tuple[float, int] | None = None  # (time the run ended, steps measured)
+        # Per-step topics on the LoopThread (node recorder_loop): no executor work per
+        # message, so the recorder takes little of the CPU the loop's nodes share with it.
+        # The bag is written on a thread of its own (BagWriterThread): callbacks only queue.
+        loop_node = loop.loop_node('recorder_loop')
         self._subscriptions_by_topic = {
-            topic: self.create_subscription(
+            topic: (loop_node if topic in RECORDED_LOOP_TOPICS else self).create_subscription(
                 MSG_CLASSES[msgtype],
                 topic,
                 self._writer_for(topic),
@@ -73,6 +78,8 @@ class RecorderNode(Node):
             )
             for topic, msgtype in TOPIC_TYPES.items()
         }
+        for topic in RECORDED_LOOP_TOPICS:
+            loop.take(self._subscriptions_by_topic[topic], on_error=self._on_loop_error)
         self._readiness = ReadinessAnnouncer(
             self,
             subscriptions=[(self._subscriptions_by_topic[t], 1) for t in LOOP_TOPICS],
@@ -82,13 +89,23 @@ class RecorderNode(Node):
 
     def _writer_for(self, topic: str):  # noqa: ANN202 - rclpy callback
         def write(data: bytes) -> None:
-            self._bag.write(topic, time.time_ns(), data)
+            try:
+                self._bag.write(topic, time.time_ns(), data)  # after close(): not written
+            except Exception as err:  # the storage failed earlier: stop recording
+                self._on_loop_error(err)
+                return
             if topic == TOPIC_RUN_INFO:
                 self._bag.set_custom_data('rths.run_info', self._decode(data))
             elif topic == TOPIC_RUN_STATE:
                 self._on_run_state(self._decode(data))
 
         return write
+
+    def _on_loop_error(self, err: BaseException) -> None:
+        """The bag could not be written: stop, so that the test stops (a fault)."""
+        self.get_logger().error(f'recording failed: {type(err).__name__}: {err}')
+        if not self.finished.done():
+            self.finished.set_result(1)
 
     @staticmethod
     def _decode(data: bytes) -> str:
@@ -104,6 +121,8 @@ class RecorderNode(Node):
             self._end = (time.monotonic(), int(state.get('step', 0)))
 
     def _check_drained(self) -> None:
+        if self._bag.error is not None and not self.finished.done():
+            self._on_loop_error(self._bag.error)
         if self._end is None or self.finished.done():
             return
         ended_at, steps = self._end
@@ -117,10 +136,15 @@ class RecorderNode(Node):
             self.finished.set_result(0)
 
     def close(self) -> None:
-        """Close the bag (idempotent)."""
-        if self._bag.is_open:
+        """Close the bag (idempotent); a storage failure is logged (what was written stays)."""
+        if not self._bag.is_open:
+            return
+        try:
             self._bag.close()
-            self.get_logger().info(f'bag closed: {self._bag.counts}')
+        except Exception as err:  # the failure was reported; the bag holds what came before it
+            self.get_logger().error(f'bag closed after a failure: {type(err).__name__}: {err}')
+            return
+        self.get_logger().info(f'bag closed: {self._bag.counts}')
 
 
 def main(args: list[str] | None = None) -> None:

@@ -1,0 +1,142 @@
+"""The loop's plumbing: the wait-set loop thread and the bag writer thread."""
+
+from __future__ import annotations
+
+import threading
+import time
+
+import pytest
+import rclpy
+import yaml
+from conftest import isolated_env
+from rosbags.rosbag2 import Reader
+from sensor_msgs.msg import JointState
+
+from rths_msgs_py.contract import TOPIC_COMMAND, TOPIC_MEASURED, LoopSample
+from rths_msgs_py.ros import LOOP_QOS, LoopThread, from_joint_state, to_joint_state
+from rths_substructure.recorder import TYPESTORE, BagWriterThread
+
+pytestmark = pytest.mark.ros
+
+
+@pytest.fixture
+def context(monkeypatch):
+    """An rclpy context of its own, on a domain of its own, discovery on this machine."""
+    env = isolated_env()
+    monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    rclpy.init(domain_id=int(env['ROS_DOMAIN_ID']))
+    yield
+    rclpy.try_shutdown()
+
+
+def _wait(condition, timeout: float = 10.0) -> None:
+    deadline = time.monotonic() + timeout
+    while not condition():
+        assert time.monotonic() < deadline, 'timed out'
+        time.sleep(0.01)
+
+
+def test_loop_thread_relays_in_one_pass_and_isolates_a_failing_callback(context):
+    """Two composed nodes on one loop thread: a relay, and a callback that fails once."""
+    loop = LoopThread()
+    relay_node = loop.loop_node('relay_loop')
+    sink_node = loop.loop_node('sink_loop')
+    out = relay_node.create_publisher(JointState, TOPIC_MEASURED, LOOP_QOS)
+    seen: list[int] = []
+    errors: list[BaseException] = []
+    threads: set[str] = set()
+
+    def relay(msg: JointState) -> None:
+        threads.add(threading.current_thread().name)
+        sample = from_joint_state(msg, 1024.0)
+        out.publish(
+            to_joint_state(LoopSample(step=sample.step, position=2 * sample.position), 1024.0)
+        )
+
+    def sink(msg: JointState) -> None:
+        sample = from_joint_state(msg, 1024.0)
+        if sample.step == 3:
+            raise RuntimeError('step 3 is refused')
+        seen.append(sample.step)
+
+    loop.take(
+        relay_node.create_subscription(JointState, TOPIC_COMMAND, relay, LOOP_QOS),
+        on_error=errors.append,
+    )
+    loop.take(
+        sink_node.create_subscription(JointState, TOPIC_MEASURED, sink, LOOP_QOS),
+        on_error=errors.append,
+    )
+    source = rclpy.create_node('source')
+    command = source.create_publisher(JointState, TOPIC_COMMAND, LOOP_QOS)
+    loop.start()
+    try:
+        _wait(lambda: command.get_subscription_count() == 1 and out.get_subscription_count() == 1)
+        with pytest.raises(RuntimeError, match='before the loop starts'):
+            loop.take(
+                relay_node.create_subscription(JointState, 'x', relay, LOOP_QOS), on_error=print
+            )
+        for step in range(6):
+            command.publish(to_joint_state(LoopSample(step=step, position=0.001 * step), 1024.0))
+            time.sleep(0.02)
+        _wait(lambda: len(errors) == 1 and len(seen) >= 3)
+        time.sleep(0.2)
+    finally:
+        loop.stop()
+        loop.destroy()
+        source.destroy_node()
+    assert threads == {'rths-loop'}  # taken on the loop thread, not by an executor
+    assert isinstance(errors[0], RuntimeError)
+    assert 'step 3' in str(errors[0])
+    assert seen == [0, 1, 2]  # the failing subscription is not taken from any more
+
+
+def test_bag_writer_thread_writes_sqlite3_from_any_thread(tmp_path):
+    """sqlite3 objects stay on the writer's thread; messages come from others."""
+    bag = BagWriterThread(tmp_path / 'bag', storage='sqlite3')
+    data = TYPESTORE.serialize_cdr(
+        TYPESTORE.types['std_msgs/msg/String'](data='x'), 'std_msgs/msg/String'
+    )
+    writers = [
+        threading.Thread(
+            target=lambda i=i: [
+                bag.write('/rths/run_state', i * 1000 + k, data) for k in range(100)
+            ]
+        )
+        for i in range(3)
+    ]
+    for w in writers:
+        w.start()
+    for w in writers:
+        w.join()
+    bag.set_custom_data('rths.run_info', '{"steps": 1}')
+    bag.close()
+    bag.close()  # idempotent
+    assert bag.counts['/rths/run_state'] == 300
+    with Reader(tmp_path / 'bag') as reader:
+        assert sum(1 for _ in reader.messages()) == 300
+    meta = yaml.safe_load((tmp_path / 'bag' / 'metadata.yaml').read_text())
+    assert meta['rosbag2_bagfile_information']['custom_data'] == {'rths.run_info': '{"steps": 1}'}
+
+
+def test_bag_writer_thread_keeps_a_storage_failure_and_what_came_before(tmp_path):
+    bag = BagWriterThread(tmp_path / 'bag')
+    data = TYPESTORE.serialize_cdr(
+        TYPESTORE.types['std_msgs/msg/String'](data='x'), 'std_msgs/msg/String'
+    )
+    bag.write('/rths/run_state', 1, data)
+    bag.counts['/not/a/topic'] = 0
+    bag.write('/not/a/topic', 2, data)  # the storage has no such connection: fails on its thread
+    _wait(lambda: bag.error is not None)
+    with pytest.raises(KeyError, match='/not/a/topic'):
+        bag.write('/rths/run_state', 3, data)
+    with pytest.raises(KeyError):
+        bag.close()
+    with Reader(tmp_path / 'bag') as reader:
+        assert [t for _, t, _ in reader.messages()] == [1]
+
+
+def test_bag_writer_thread_refuses_an_existing_folder_in_the_callers_thread(tmp_path):
+    (tmp_path / 'bag').mkdir()
+    with pytest.raises(ValueError, match='exists already'):
+        BagWriterThread(tmp_path / 'bag')
