@@ -10,6 +10,7 @@ import pytest
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, ReliabilityPolicy
 
 from rths_msgs_py.contract import (
+    JOINT_STATE_TYPE,
     ContractError,
     LoopSample,
     LoopSeries,
@@ -27,6 +28,7 @@ from rths_msgs_py.ros import (
     from_joint_state,
     to_joint_state,
 )
+from rths_msgs_py.wire import decode_loop_sample, encode_loop_sample
 
 
 @pytest.mark.parametrize('rate', [1024.0, 2048.0, 4096.0, 1000.0, 333.0])
@@ -101,6 +103,58 @@ def test_joint_state_round_trip_keeps_si_values_and_step():
     back = from_joint_state(bare, 1024.0)
     assert back.position == 0.25
     assert math.isnan(back.effort)
+
+
+WIRE_SAMPLES = [
+    LoopSample(step=12345, position=-0.00508, velocity=0.12, effort=7.1e3),
+    LoopSample(step=0, position=0.25),
+    LoopSample(step=7, position=1e-3, effort=-2.0),
+    LoopSample(step=10**7, position=3.0, velocity=-1.5),
+]
+
+
+def _same(a: LoopSample, b: LoopSample) -> bool:
+    return repr(a) == repr(b)  # nan == nan in the repr
+
+
+@pytest.mark.parametrize('sample', WIRE_SAMPLES)
+def test_wire_codec_is_the_cdr_of_rclpy_and_rosbags(sample):
+    """The hand-written CDR reads and writes what rclpy and rosbags do, both ways."""
+    from rclpy.serialization import deserialize_message, serialize_message
+    from sensor_msgs.msg import JointState
+
+    from rths_substructure.recorder import TYPESTORE
+
+    data = encode_loop_sample(sample, 1024.0)
+    assert _same(from_joint_state(deserialize_message(data, JointState), 1024.0), sample)
+    assert _same(
+        from_joint_state(TYPESTORE.deserialize_cdr(data, JOINT_STATE_TYPE), 1024.0), sample
+    )
+    assert _same(
+        decode_loop_sample(serialize_message(to_joint_state(sample, 1024.0)), 1024.0), sample
+    )
+    other = TYPESTORE.deserialize_cdr(data, JOINT_STATE_TYPE)
+    other.header.frame_id = 'actuator_base'  # another writer: a frame id shifts every field
+    assert _same(
+        decode_loop_sample(TYPESTORE.serialize_cdr(other, JOINT_STATE_TYPE), 1024.0), sample
+    )
+
+
+def test_wire_codec_refuses_what_breaks_the_contract():
+    from rths_substructure.recorder import TYPESTORE
+
+    data = encode_loop_sample(WIRE_SAMPLES[0], 1024.0)
+    with pytest.raises(ContractError, match='not a valid JointState encoding'):
+        decode_loop_sample(data[:30], 1024.0)
+    with pytest.raises(ContractError, match='little-endian'):
+        decode_loop_sample(b'\x00\x00' + data[2:], 1024.0)
+    with pytest.raises(ContractError, match='not on the 1000 Hz loop grid'):
+        decode_loop_sample(encode_loop_sample(LoopSample(step=1, position=0.0), 1024.0), 1000.0)
+    two = TYPESTORE.deserialize_cdr(data, JOINT_STATE_TYPE)
+    two.name = ['a', 'b']
+    two.position = np.array([0.0, 1.0])
+    with pytest.raises(ContractError, match='one joint'):
+        decode_loop_sample(TYPESTORE.serialize_cdr(two, JOINT_STATE_TYPE), 1024.0)
 
 
 def test_joint_state_with_two_joints_is_refused():

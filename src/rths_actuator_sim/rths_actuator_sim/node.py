@@ -37,12 +37,11 @@ from rths_msgs_py.ros import (
     LoopThread,
     ReadinessAnnouncer,
     declare_parameters,
-    from_joint_state,
     from_status,
     run_node,
-    to_joint_state,
     to_status,
 )
+from rths_msgs_py.wire import decode_loop_sample, encode_loop_sample
 
 
 class ActuatorSimNode(Node):
@@ -60,7 +59,7 @@ class ActuatorSimNode(Node):
         loop_node = loop.loop_node('actuator_sim_loop')
         self._publisher = loop_node.create_publisher(JointState, TOPIC_MEASURED, LOOP_QOS)
         self._subscription = loop_node.create_subscription(
-            JointState, TOPIC_COMMAND, self._on_command, LOOP_QOS
+            JointState, TOPIC_COMMAND, self._on_command, LOOP_QOS, raw=True
         )
         loop.take(self._subscription, on_error=self._on_loop_error)
         recorders = int(values['expected_recorders'])
@@ -122,9 +121,9 @@ class ActuatorSimNode(Node):
             to_status({'node': self.get_name(), 'step': trip.step, 'reason': trip.reason})
         )
 
-    def _on_command(self, msg: JointState) -> None:
+    def _on_command(self, data: bytes) -> None:
         try:
-            sample = from_joint_state(msg, self._rate_hz)
+            sample = decode_loop_sample(data, self._rate_hz)
         except ContractError as err:
             self.get_logger().error(f'command refused: {err}')
             return
@@ -143,7 +142,7 @@ class ActuatorSimNode(Node):
                 self._announce(m)
                 return
         self._publisher.publish(
-            to_joint_state(
+            encode_loop_sample(
                 LoopSample(
                     step=sample.step,
                     position=m.displacement,

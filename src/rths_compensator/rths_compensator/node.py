@@ -40,11 +40,10 @@ from rths_msgs_py.ros import (
     LoopThread,
     ReadinessAnnouncer,
     declare_parameters,
-    from_joint_state,
     run_node,
-    to_joint_state,
     to_status,
 )
+from rths_msgs_py.wire import decode_loop_sample, encode_loop_sample
 
 
 class CompensatorNode(Node):
@@ -66,7 +65,7 @@ class CompensatorNode(Node):
         loop_node = loop.loop_node('compensator_loop')
         self._publisher = loop_node.create_publisher(JointState, TOPIC_COMMAND, LOOP_QOS)
         self._subscription = loop_node.create_subscription(
-            JointState, TOPIC_DESIRED, self._on_desired, LOOP_QOS
+            JointState, TOPIC_DESIRED, self._on_desired, LOOP_QOS, raw=True
         )
         loop.take(self._subscription, on_error=self._on_loop_error)
         recorders = int(self._values['expected_recorders'])
@@ -113,9 +112,9 @@ class CompensatorNode(Node):
             )
             self._pending = None
 
-    def _on_desired(self, msg: JointState) -> None:
+    def _on_desired(self, data: bytes) -> None:
         try:
-            sample = from_joint_state(msg, self._rate_hz)
+            sample = decode_loop_sample(data, self._rate_hz)
         except ContractError as err:
             self.get_logger().error(f'desired displacement refused: {err}')
             return
@@ -127,7 +126,7 @@ class CompensatorNode(Node):
         self._next_step = sample.step + 1
         command, event = self._compensator.step(sample.position)
         self._publisher.publish(
-            to_joint_state(LoopSample(step=sample.step, position=command), self._rate_hz)
+            encode_loop_sample(LoopSample(step=sample.step, position=command), self._rate_hz)
         )
         if event is not None:
             self._announce(dataclasses.replace(event, step=sample.step))

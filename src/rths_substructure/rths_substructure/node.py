@@ -57,12 +57,11 @@ from rths_msgs_py.ros import (
     LOOP_QOS,
     LoopThread,
     declare_parameters,
-    from_joint_state,
     from_status,
     run_node,
-    to_joint_state,
     to_status,
 )
+from rths_msgs_py.wire import decode_loop_sample, encode_loop_sample
 from rths_substructure.config import PARAMETERS, StructurePlan, plan_test
 from rths_substructure.integrators import IntegrationError
 from rths_substructure.timing import LoopTiming
@@ -110,7 +109,7 @@ class SubstructureNode(Node):
             else None
         )
         self._measured_sub = loop_node.create_subscription(
-            JointState, TOPIC_MEASURED, self._on_measured, LOOP_QOS
+            JointState, TOPIC_MEASURED, self._on_measured, LOOP_QOS, raw=True
         )
         loop.take(self._measured_sub, on_error=self._on_loop_error)
         self._ready_nodes: set[str] = set()
@@ -236,7 +235,7 @@ class SubstructureNode(Node):
             position = self._next_desired
             reference = self._plan.reference  # type: ignore[union-attr]
             self._reference_pub.publish(  # type: ignore[union-attr]
-                to_joint_state(
+                encode_loop_sample(
                     LoopSample(
                         step=step,
                         position=float(reference.displacement[step]),
@@ -246,18 +245,18 @@ class SubstructureNode(Node):
                 )
             )
         sample = LoopSample(step=step, position=position)
-        self._desired_pub.publish(to_joint_state(sample, self._rate_hz))
+        self._desired_pub.publish(encode_loop_sample(sample, self._rate_hz))
         self._timing.sent_at(step, self._sent_at)
 
-    def _on_measured(self, msg: JointState) -> None:
+    def _on_measured(self, data: bytes) -> None:
         now = time.monotonic()
         with self._lock:
             if not self.finished.done():
-                self._take_measurement(msg, now)
+                self._take_measurement(data, now)
 
-    def _take_measurement(self, msg: JointState, now: float) -> None:
+    def _take_measurement(self, data: bytes, now: float) -> None:
         try:
-            sample = from_joint_state(msg, self._rate_hz)
+            sample = decode_loop_sample(data, self._rate_hz)
         except ContractError as err:
             self._abort(f'measurement refused: {err}')
             return

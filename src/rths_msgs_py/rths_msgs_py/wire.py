@@ -1,0 +1,136 @@
+"""The loop message on the wire: ``sensor_msgs/msg/JointState`` in CDR, by hand (no rclpy).
+
+The loop nodes publish and take their per-step messages serialized (rclpy's ``publish`` of
+``bytes`` and ``raw=True`` subscriptions). Building a ``JointState`` object, converting it to C
+and back costs more than the rest of a node's step: measured here, a publish of the message
+object 40-49 us against 26 us for the same bytes, and a take into a message object 40 us
+against 9 us raw. A loop message is five numbers, so it is encoded and decoded here with
+``struct``, exactly as the CDR (XCDR1, little endian) rclpy and every other ROS 2 tool
+reads and writes (tested against both rclpy's and rosbags' serializers).
+
+Layout, offsets from the end of the 4-byte encapsulation header (XCDR1 aligns each primitive
+to its size from there): ``header.stamp`` (``int32 sec``, ``uint32 nanosec``),
+``header.frame_id`` (string: ``uint32`` length with the NUL, bytes, NUL), ``name``
+(``uint32`` count, strings), then ``position``, ``velocity``, ``effort`` (each ``uint32``
+count, then ``float64`` values aligned to 8).
+"""
+
+from __future__ import annotations
+
+import math
+import struct
+from functools import lru_cache
+
+from rths_msgs_py.contract import (
+    INTERFACE_JOINT,
+    ContractError,
+    LoopSample,
+    split_stamp,
+    stamp_ns_to_step,
+    step_to_stamp_ns,
+)
+
+CDR_LE = b'\x00\x01\x00\x00'
+"""Encapsulation header: plain CDR, little endian."""
+
+_U32 = struct.Struct('<I')
+_NAME = INTERFACE_JOINT.encode() + b'\x00'
+_STAMP = struct.Struct('<iI')
+
+
+def _pad(offset: int, size: int) -> int:
+    return -offset % size
+
+
+@lru_cache(maxsize=4)
+def _layout(with_velocity: bool, with_effort: bool) -> struct.Struct:
+    """The ``struct`` of an rths loop message (one joint, empty frame id) with these fields."""
+    fmt = ['<iI', 'I', 'x']  # stamp; frame_id: length 1, the NUL
+    offset = 13
+
+    def add(code: str, size: int) -> None:
+        nonlocal offset
+        pad = _pad(offset, size)
+        fmt.append('x' * pad + code)
+        offset += pad + size
+
+    add('I', 4)  # name count
+    add('I', 4)  # name length
+    fmt.append(f'{len(_NAME)}s')
+    offset += len(_NAME)
+    for present in (True, with_velocity, with_effort):
+        add('I', 4)  # count
+        if present:
+            add('d', 8)
+    return struct.Struct(''.join(fmt))
+
+
+def encode_loop_sample(sample: LoopSample, rate_hz: float) -> bytes:
+    """The CDR bytes of the ``JointState`` for ``sample`` (``nan`` velocity/effort left out).
+
+    Raises:
+        ContractError: Negative step or invalid rate.
+
+    """
+    sec, nanosec = split_stamp(step_to_stamp_ns(sample.step, rate_hz))
+    velocity, effort = sample.velocity, sample.effort
+    with_velocity = not math.isnan(velocity)
+    with_effort = not math.isnan(effort)
+    values: list[object] = [sec, nanosec, 1, 1, len(_NAME), _NAME, 1, sample.position]
+    values += [1, velocity] if with_velocity else [0]
+    values += [1, effort] if with_effort else [0]
+    return CDR_LE + _layout(with_velocity, with_effort).pack(*values)
+
+
+def decode_loop_sample(data: bytes, rate_hz: float) -> LoopSample:
+    """Read a loop message from its CDR bytes (any valid ``JointState`` encoding).
+
+    Raises:
+        ContractError: Not little-endian CDR, truncated, not one interface joint, no
+            position, or a stamp off the loop grid.
+
+    """
+    if data[:2] != CDR_LE[:2]:
+        msg = f'loop message is not little-endian CDR (header {bytes(data[:4])!r})'
+        raise ContractError(msg)
+    buf = memoryview(data)[4:]
+    try:
+        sec, nanosec = _STAMP.unpack_from(buf, 0)
+        offset = 8
+        (length,) = _U32.unpack_from(buf, offset)
+        offset += 4 + length  # frame_id
+        offset += _pad(offset, 4)
+        (count,) = _U32.unpack_from(buf, offset)
+        offset += 4
+        names = []
+        for _ in range(count):
+            offset += _pad(offset, 4)
+            (length,) = _U32.unpack_from(buf, offset)
+            offset += 4
+            names.append(bytes(buf[offset : offset + length - 1]).decode('utf-8'))
+            offset += length
+        fields = []
+        for _ in range(3):  # position, velocity, effort
+            offset += _pad(offset, 4)
+            (count,) = _U32.unpack_from(buf, offset)
+            offset += 4
+            if count:
+                offset += _pad(offset, 8)
+            fields.append(struct.unpack_from(f'<{count}d', buf, offset))
+            offset += 8 * count
+    except (struct.error, UnicodeDecodeError) as err:
+        msg = f'loop message is not a valid JointState encoding ({err})'
+        raise ContractError(msg) from None
+    position, velocity, effort = fields
+    if len(position) != 1 or names not in ([INTERFACE_JOINT], []):
+        msg = (
+            f'loop message must carry one joint {INTERFACE_JOINT!r} with one position, '
+            f'got names {names} and {len(position)} positions'
+        )
+        raise ContractError(msg)
+    return LoopSample(
+        step=stamp_ns_to_step(sec * 1_000_000_000 + nanosec, rate_hz),
+        position=position[0],
+        velocity=velocity[0] if velocity else float('nan'),
+        effort=effort[0] if effort else float('nan'),
+    )
