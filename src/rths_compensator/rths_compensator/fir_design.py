@@ -313,8 +313,11 @@ def design_convex(problem: FirProblem, *, accept_inaccurate: bool = True) -> Fir
     stop_all = np.flatnonzero(~p)
     needs_stopband = problem.scheme == 'mm' or problem.stopband_bound is not None
     # Retries: the epigraph form of the objective; for stopband cones, another starting subset.
+    # MiniMax starts from the whole stopband: its optimum is nearly equiripple, so constraint
+    # generation from a subset adds a few points per solve and ends with most of them anyway
+    # (measured, n = 300, fc = 32 Hz: six solves, 15.3 s, against one solve of all, 5.6 s).
     if problem.scheme == 'mm':
-        attempts = [('quadratic', 3), ('quadratic', 8)]
+        attempts = [('quadratic', 1), ('quadratic', 3)]
     elif needs_stopband:
         attempts = [('quadratic', 8), ('epigraph', 8), ('quadratic', 3)]
     else:
@@ -377,8 +380,32 @@ def design_convex(problem: FirProblem, *, accept_inaccurate: bool = True) -> Fir
             'or lower fc_hz'
         )
         raise DesignError(msg)
-    msg = f'clarabel found no accurate optimum ({"; ".join(failures)}); refused'
+    msg = (
+        f'clarabel found no accurate optimum ({"; ".join(failures)}); refused{_edge_note(problem)}'
+    )
     raise DesignError(msg)
+
+
+def _edge_note(problem: FirProblem) -> str:
+    """Why a feasible design can still fail: an unstable zero just above the passband.
+
+    Meeting the passband up to ``fc`` next to a zero near the unit circle takes a huge gain
+    just above ``fc`` (measured on the identified Model #2, zero at 140 Hz, ``|z| = 1.06``:
+    the WLS designs with fc = 128 Hz that do solve have stopband peaks of 8e4 to 1.3e6, against
+    5e3 at fc = 96 Hz), and the least-squares and MiniMax problems are then scaled beyond
+    what the interior-point solver certifies.
+    """
+    zeros = np.roots(np.asarray(problem.b_minus, dtype=float))
+    freqs = np.abs(np.angle(zeros)) * problem.rate_hz / (2 * np.pi)
+    above = (np.abs(zeros) > 1) & (freqs > problem.fc_hz)
+    if not np.any(above):
+        return ''
+    k = int(np.argmin(np.where(above, freqs, np.inf)))
+    return (
+        f' (an unstable zero of the plant sits at {freqs[k]:.0f} Hz, |z| = '
+        f'{abs(zeros[k]):.3f}, just above fc = {problem.fc_hz:g} Hz: lower fc_hz or set '
+        'stopband_bound)'
+    )
 
 
 def design_slsqp(
