@@ -6,17 +6,23 @@ one step per message. The active compensator is announced on ``/rths/compensator
 
 The design parameters can be changed while a test runs (standard parameter services, so
 ``ros2 param set`` or ``rths param set``): the on-set callback designs with the proposed values
-on the parameter service's thread while the loop runs on its own (``compensator_loop``, a
-:class:`~rths_msgs_py.ros.LoopThread`), refuses with the reason if it cannot,
-and the accepted design takes effect at the next step boundary without a bump
+in a worker process (:class:`DesignProcess`) while the loop runs on its own thread
+(``compensator_loop``, a :class:`~rths_msgs_py.ros.LoopThread`), refuses with the reason if it
+cannot, and the accepted design takes effect at the next step boundary without a bump
 (:mod:`rths_compensator.switching`). Each switch is announced (step, previous, new design) on
 the latched state topic.
 """
 
 from __future__ import annotations
 
+import ctypes
 import dataclasses
+import multiprocessing
+import signal
 import sys
+from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
+from typing import Any
 
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
@@ -44,6 +50,52 @@ from rths_msgs_py.ros import (
     to_status,
 )
 from rths_msgs_py.wire import decode_loop_sample, encode_loop_sample
+
+
+def _die_with_parent() -> None:  # the design worker's initializer
+    ctypes.CDLL(None).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG: never outlive the node
+
+
+class DesignProcess:
+    """Designs made in a worker process of their own, so that they never stall the loop.
+
+    A design on a thread of the node's process still shares the interpreter lock with the
+    loop thread: measured here, a MiniMax design of 2.5 s held a 0.5 ms ticker thread up for
+    as long as 34 ms, and switching to a MiniMax FIR during a real-time test gave a largest
+    latency of 33.7 ms with the design on a thread, 22.2 ms in a process (the rest is the two
+    cores' CPU, which the design shares with the loop either way). The worker
+    is started (and its imports made) when the node starts; a worker that dies is replaced
+    at the next design.
+    """
+
+    def __init__(self) -> None:
+        self._pool: ProcessPoolExecutor | None = None
+        self._start()
+
+    def _start(self) -> None:
+        self._pool = ProcessPoolExecutor(
+            max_workers=1,
+            mp_context=multiprocessing.get_context('spawn'),
+            initializer=_die_with_parent,
+        )
+        self._pool.submit(design_from_parameters, {})  # start it and make its imports now
+
+    def design(self, values: dict[str, Any]) -> CompensatorDesign:
+        """The design ``values`` describe (as :func:`design_from_parameters`, same errors)."""
+        assert self._pool is not None
+        try:
+            return self._pool.submit(design_from_parameters, dict(values)).result()
+        except BrokenProcessPool:
+            self._pool.shutdown(wait=False, cancel_futures=True)
+            self._start()
+            msg = 'the design worker died; it was restarted (try again)'
+            raise ValueError(msg) from None
+
+    def close(self) -> None:
+        """Stop the worker (a design still running there ends with the node's process)."""
+        if self._pool is not None:
+            self._pool.shutdown(wait=False, cancel_futures=True)
+            self._pool = None
 
 
 class CompensatorNode(Node):
@@ -75,11 +127,16 @@ class CompensatorNode(Node):
             subscriptions=[(self._subscription, 1)],
         )
         self._pending: CompensatorDesign | None = None
+        self._designer = DesignProcess()
         self.add_on_set_parameters_callback(self._check_parameters)
         self.add_post_set_parameters_callback(self._apply_parameters)
         summary = self._compensator.design.summary()
         self._state_publisher.publish(to_status({'step': 0, **summary}))
         self.get_logger().info(f'compensator {summary["type"]} active from step 0')
+
+    def close(self) -> None:
+        """Stop the design worker (run_nodes calls this before the node goes)."""
+        self._designer.close()
 
     def _on_loop_error(self, err: BaseException) -> None:
         self.get_logger().error(f'compensator loop stopped: {type(err).__name__}: {err}')
@@ -95,7 +152,7 @@ class CompensatorNode(Node):
         """Design with the proposed values; refuse (and keep running as before) if it fails."""
         proposed = dict(self._values) | {p.name: p.value for p in params}
         try:
-            self._pending = design_from_parameters(proposed)
+            self._pending = self._designer.design(proposed)
         except ValueError as err:
             self._pending = None
             self.get_logger().warning(f'parameter change refused: {err}')

@@ -158,13 +158,18 @@ def run_node(node_factory: Any, *, args: list[str] | None = None) -> int:
 def run_nodes(node_factories: Sequence[Any], *, args: list[str] | None = None) -> int:
     """Init rclpy, build the nodes, spin them until one finishes or a signal arrives, shut down.
 
-    Each factory is called with the process's :class:`LoopThread` and returns a node; the
-    nodes share one executor (timers, parameters, status topics) and one loop thread (the
-    loop topics), so several nodes composed in one process hand a step to each other without
-    a thread switch. If a node has a ``finished`` future its result is the exit code and
-    spinning stops when it completes. A refused configuration (``ValueError`` raised while
-    building a node) prints one line naming the field and returns 2. SIGINT and SIGTERM end
-    the spin and shut down cleanly.
+    Each factory is called with the process's :class:`LoopThread` and returns a node. The
+    nodes share the loop thread (the loop topics), so nodes composed in one process hand a
+    step to each other without waking another process; each node has an executor of its own
+    (timers, parameters, status topics), the first node with a ``finished`` future (or the
+    first node) on this thread and the others each on a thread of its own, so that one node's
+    slow callback (a design in a parameter callback) never holds up another's timers. If a
+    node has a ``finished`` future its result is the exit code and spinning stops when it
+    completes (130 if a signal ended it first). A refused configuration (``ValueError``
+    raised while building a node) prints one line naming the field and returns 2. SIGINT and
+    SIGTERM end the spin and shut down cleanly: the loop thread is stopped first, then each
+    node's ``close()`` runs (a failure there is printed, the shutdown goes on), then the nodes
+    are destroyed.
     """
     from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
     from rclpy.signals import SignalHandlerOptions
@@ -172,6 +177,7 @@ def run_nodes(node_factories: Sequence[Any], *, args: list[str] | None = None) -
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.ALL)
     nodes: list[Any] = []
     loop: LoopThread | None = None
+    sides: list[tuple[Any, threading.Thread]] = []
     code = 0
     try:
         loop = LoopThread()
@@ -181,31 +187,52 @@ def run_nodes(node_factories: Sequence[Any], *, args: list[str] | None = None) -
         except (ValueError, InvalidParameterValueException) as err:
             print(f'error: {err}', file=sys.stderr)
             return 2
+        master = next((n for n in nodes if hasattr(n, 'finished')), nodes[0])
         executor = SingleThreadedExecutor()
+        executor.add_node(master)
         for node in nodes:
-            executor.add_node(node)
+            if node is not master:
+                side = SingleThreadedExecutor()
+                side.add_node(node)
+                thread = threading.Thread(target=_spin_quietly, args=(side,), daemon=True)
+                thread.start()
+                sides.append((side, thread))
         loop.start()
-        finished = next((n.finished for n in nodes if hasattr(n, 'finished')), None)
+        finished = getattr(master, 'finished', None)
         if finished is None:
             executor.spin()
         else:
             executor.spin_until_future_complete(finished)
-            if finished.done():
-                code = int(finished.result())
+            code = int(finished.result()) if finished.done() else 130
     except (KeyboardInterrupt, ExternalShutdownException):
         code = 130 if code == 0 else code
     finally:
+        if loop is not None:
+            loop.stop()  # first: nothing is taken while the nodes close and go
         for node in nodes:
             close = getattr(node, 'close', None)
             if close is not None:
-                close()
+                try:
+                    close()
+                except Exception as err:  # e.g. the context is already shut down by a signal
+                    print(f'{node.get_name()}: close: {type(err).__name__}: {err}', file=sys.stderr)
+        for side, thread in sides:
+            side.shutdown(timeout_sec=2.0)
+            thread.join(timeout=2.0)
         if loop is not None:
-            loop.stop()  # before the nodes go
             loop.destroy()
         for node in nodes:
             node.destroy_node()
         rclpy.try_shutdown()
     return code
+
+
+def _spin_quietly(executor: Any) -> None:
+    """Spin a node's executor on its own thread until rclpy shuts down."""
+    from rclpy.executors import ExternalShutdownException
+
+    with contextlib.suppress(ExternalShutdownException, KeyboardInterrupt):
+        executor.spin()
 
 
 WAKE_NS = 100_000_000
@@ -224,8 +251,9 @@ class LoopThread:
     the subscriptions handed to it (:meth:`take`) and a guard condition only, takes every
     message that is ready and calls its callback at once. Everything else of a node stays on
     the executor, so the loop callbacks run concurrently with those: shared state needs a
-    lock. Nodes composed in one process share the thread: a step handed from one to the next
-    is taken in the same pass, with no thread switch.
+    lock. Nodes composed in one process share the thread: a step one of them publishes is
+    taken by the next at the thread's next wait, which returns at once, with no other thread
+    or process to wake.
     """
 
     def __init__(self) -> None:
@@ -272,7 +300,9 @@ class LoopThread:
             self._thread.join(timeout=timeout_s)
 
     def destroy(self) -> None:
-        """Destroy the loop nodes (after :meth:`stop`)."""
+        """Destroy the loop nodes (after :meth:`stop`; not while the thread still runs)."""
+        if self._thread is not None and self._thread.is_alive():
+            return  # it holds the handles; the process is ending, which frees them
         if self._wake is not None:
             self._wake.destroy()
         for node in self._nodes:
@@ -287,20 +317,29 @@ class LoopThread:
         context = self._nodes[0].context
         try:
             while entries and not self._stopping.is_set():
-                wait_set = _rclpy.WaitSet(len(entries), 1, 0, 0, 0, 0, context.handle)
                 failed = None
-                while failed is None and not self._stopping.is_set():
-                    wait_set.clear_entities()
+                # Hold every handle while the wait set uses it, as rclpy's executor does: a
+                # node destroyed meanwhile is freed only when the handles are let go.
+                with contextlib.ExitStack() as held:
+                    held.enter_context(context.handle)
                     for subscription, _ in entries:
-                        wait_set.add_subscription(subscription.handle)
-                    wait_set.add_guard_condition(self._wake.handle)
-                    wait_set.wait(WAKE_NS)  # the guard wakes it at once on stop
-                    for index, entry in enumerate(entries):
-                        if wait_set.is_ready('subscription', index):
-                            error = self._take_all(entry[0])
-                            if error is not None:
-                                failed = (entry, error)
-                                break
+                        held.enter_context(subscription.handle)
+                    held.enter_context(self._wake.handle)
+                    wait_set = _rclpy.WaitSet(len(entries), 1, 0, 0, 0, 0, context.handle)
+                    while failed is None and not self._stopping.is_set():
+                        wait_set.clear_entities()
+                        for subscription, _ in entries:
+                            wait_set.add_subscription(subscription.handle)
+                        wait_set.add_guard_condition(self._wake.handle)
+                        wait_set.wait(WAKE_NS)  # the guard wakes it at once on stop
+                        for index, entry in enumerate(entries):
+                            if wait_set.is_ready('subscription', index):
+                                error = self._take_all(entry[0])
+                                if error is not None:
+                                    failed = (entry, error)
+                                    break
+                if failed is not None and not context.ok():
+                    return  # a signal shut rclpy down under a callback: not the node's fault
                 if failed is not None:  # that subscription is not taken from any more
                     (subscription, on_error), error = failed
                     entries = [e for e in entries if e[0] is not subscription]

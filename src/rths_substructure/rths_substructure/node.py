@@ -198,10 +198,12 @@ class SubstructureNode(Node):
             )
 
     def _start(self) -> None:
-        self._run_info_pub.publish(to_status(self.run_info()))
-        self._run_state_pub.publish(to_status(run_state_payload('running', step=0)))
-        self.get_logger().info('all peers connected: starting')
         with self._lock:
+            if self.finished.done():  # ended meanwhile (the loop failed, an interlock)
+                return
+            self._run_info_pub.publish(to_status(self.run_info()))
+            self._run_state_pub.publish(to_status(run_state_payload('running', step=0)))
+            self.get_logger().info('all peers connected: starting')
             self._send(0)
 
     def _publish_diagnostics(self) -> None:
@@ -314,6 +316,8 @@ class SubstructureNode(Node):
 
     def close(self) -> None:
         """Before the node goes: let every reader acknowledge the last samples and the state."""
+        if not self.context.ok():  # a signal shut rclpy down: nothing can be acknowledged now
+            return
         publishers = [self._desired_pub, self._run_state_pub, self._run_info_pub]
         if self._reference_pub is not None:
             publishers.append(self._reference_pub)

@@ -9,6 +9,7 @@ or SIGTERM it closes the bag too, so the bag stays readable up to that point.
 from __future__ import annotations
 
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -59,6 +60,7 @@ class RecorderNode(Node):
         self._values = values
         self._bag = BagWriterThread(Path(str(values['output'])), storage=str(values['storage']))
         self.finished = Future()
+        self._end_lock = threading.Lock()
         self._end: tuple[float, int] | None = None  # (time the run ended, steps measured)
         # Per-step topics on the LoopThread (node recorder_loop): no executor work per
         # message, so the recorder takes little of the CPU the loop's nodes share with it.
@@ -103,9 +105,16 @@ class RecorderNode(Node):
 
     def _on_loop_error(self, err: BaseException) -> None:
         """The bag could not be written: stop, so that the test stops (a fault)."""
-        self.get_logger().error(f'recording failed: {type(err).__name__}: {err}')
-        if not self.finished.done():
-            self.finished.set_result(1)
+        if self._end_with(1):
+            self.get_logger().error(f'recording failed: {type(err).__name__}: {err}')
+
+    def _end_with(self, code: int) -> bool:
+        """Set the exit code once (the loop thread and the executor may both end it)."""
+        with self._end_lock:
+            if self.finished.done():
+                return False
+            self.finished.set_result(code)
+            return True
 
     @staticmethod
     def _decode(data: bytes) -> str:
@@ -133,7 +142,7 @@ class RecorderNode(Node):
                     f'{steps - self._bag.counts[TOPIC_MEASURED]} measured steps never arrived'
                 )
             self.close()
-            self.finished.set_result(0)
+            self._end_with(0)
 
     def close(self) -> None:
         """Close the bag (idempotent); a storage failure is logged (what was written stays)."""
