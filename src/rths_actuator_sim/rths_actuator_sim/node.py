@@ -40,6 +40,7 @@ from rths_msgs_py.ros import (
     from_status,
     run_node,
     to_status,
+    wait_until_acked,
 )
 from rths_msgs_py.wire import decode_loop_sample, encode_loop_sample
 
@@ -89,6 +90,10 @@ class ActuatorSimNode(Node):
             return
         if state in ('finished', 'aborted'):
             self._run_ended = True
+
+    def close(self) -> None:
+        """Before the node goes: let the readers acknowledge the last measurements."""
+        wait_until_acked(self, [self._publisher, self._interlock_publisher])
 
     def _on_loop_error(self, err: BaseException) -> None:
         """A command broke the loop: hold position, as for a trip."""

@@ -48,6 +48,7 @@ from rths_msgs_py.ros import (
     declare_parameters,
     run_node,
     to_status,
+    wait_until_acked,
 )
 from rths_msgs_py.wire import decode_loop_sample, encode_loop_sample
 
@@ -135,8 +136,9 @@ class CompensatorNode(Node):
         self.get_logger().info(f'compensator {summary["type"]} active from step 0')
 
     def close(self) -> None:
-        """Stop the design worker (run_nodes calls this before the node goes)."""
+        """Before the node goes: stop the design worker, let the readers acknowledge."""
         self._designer.close()
+        wait_until_acked(self, [self._publisher, self._state_publisher])
 
     def _on_loop_error(self, err: BaseException) -> None:
         self.get_logger().error(f'compensator loop stopped: {type(err).__name__}: {err}')

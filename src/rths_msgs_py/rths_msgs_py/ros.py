@@ -363,6 +363,21 @@ class LoopThread:
         return None
 
 
+def wait_until_acked(node: Any, publishers: Iterable[Any], *, timeout_s: float = 5.0) -> None:
+    """Before a node goes: let every reader acknowledge what ``publishers`` sent.
+
+    Needed where a node's process ends right after its last message (the loop nodes composed
+    in one process end together when the substructure finishes: without this the recorder
+    lost the last measurements). Skipped once a signal has shut rclpy down.
+    """
+    from rclpy.duration import Duration
+
+    if not node.context.ok():
+        return
+    for publisher in publishers:
+        publisher.wait_for_all_acked(Duration(seconds=timeout_s))
+
+
 class ReadinessAnnouncer:
     """Announces on ``/rths/node_state`` when a node's endpoints have matched their peers.
 

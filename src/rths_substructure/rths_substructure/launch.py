@@ -306,7 +306,7 @@ def run_experiment(
         if fault:
             group.stop(loop_processes)
             group.stop(['recorder'])
-        elif group.wait('recorder', timeout=10.0) is None:
+        elif group.wait('recorder', timeout=30.0) is None:
             fault = 'recorder did not close the bag in time; stopped'
             group.stop(['recorder'])
     except KeyboardInterrupt:

@@ -33,7 +33,6 @@ import threading
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.task import Future
 from sensor_msgs.msg import JointState
@@ -60,6 +59,7 @@ from rths_msgs_py.ros import (
     from_status,
     run_node,
     to_status,
+    wait_until_acked,
 )
 from rths_msgs_py.wire import decode_loop_sample, encode_loop_sample
 from rths_substructure.config import PARAMETERS, StructurePlan, plan_test
@@ -316,13 +316,10 @@ class SubstructureNode(Node):
 
     def close(self) -> None:
         """Before the node goes: let every reader acknowledge the last samples and the state."""
-        if not self.context.ok():  # a signal shut rclpy down: nothing can be acknowledged now
-            return
         publishers = [self._desired_pub, self._run_state_pub, self._run_info_pub]
         if self._reference_pub is not None:
             publishers.append(self._reference_pub)
-        for publisher in publishers:
-            publisher.wait_for_all_acked(Duration(seconds=2.0))
+        wait_until_acked(self, publishers)
 
 
 def main(args: list[str] | None = None) -> None:

@@ -46,8 +46,11 @@ RECORDER_PARAMETERS: tuple[ParameterSpec, ...] = (
     ),
     ParameterSpec(
         name='drain_timeout_s',
-        default=3.0,
-        description='After the run ends, how long to wait for outstanding loop messages (s).',
+        default=10.0,
+        description=(
+            'After the run ends, how long to wait for outstanding loop messages (s); the bag '
+            'closes as soon as every loop topic is complete.'
+        ),
         min_value=0.0,
     ),
 )

@@ -23,7 +23,7 @@ from rths_msgs_py.contract import (
     LOOP_TOPICS,
     RECORDED_LOOP_TOPICS,
     TOPIC_DIAGNOSTICS,
-    TOPIC_MEASURED,
+    TOPIC_REFERENCE,
     TOPIC_RUN_INFO,
     TOPIC_RUN_STATE,
     TOPIC_TYPES,
@@ -135,12 +135,13 @@ class RecorderNode(Node):
         if self._end is None or self.finished.done():
             return
         ended_at, steps = self._end
-        drained = self._bag.counts[TOPIC_MEASURED] >= steps
-        if drained or time.monotonic() - ended_at > float(self._values['drain_timeout_s']):
-            if not drained:
-                self.get_logger().error(
-                    f'{steps - self._bag.counts[TOPIC_MEASURED]} measured steps never arrived'
-                )
+        # Every loop topic must be in: the measurements can be complete while commands sent
+        # earlier are still being repaired (reliable delivery under load).
+        topics = [*LOOP_TOPICS, *([TOPIC_REFERENCE] if self._bag.counts[TOPIC_REFERENCE] else [])]
+        missing = {t: steps - self._bag.counts[t] for t in topics if self._bag.counts[t] < steps}
+        if not missing or time.monotonic() - ended_at > float(self._values['drain_timeout_s']):
+            for topic, count in missing.items():
+                self.get_logger().error(f'{count} steps of {topic} never arrived')
             self.close()
             self._end_with(0)
 
