@@ -2,7 +2,7 @@
 
 Loop topics are received with the loop's QoS (reliable, keep-all), so a step is never lost
 between a node and the bag. With ``stop_on_finish`` the recorder closes the bag and exits once
-the run state says ``finished`` or ``aborted`` and every measured step has arrived; on SIGINT
+the run state says ``finished`` or ``aborted`` and every loop topic has the run's steps; on SIGINT
 or SIGTERM it closes the bag too, so the bag stays readable up to that point.
 """
 
