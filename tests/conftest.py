@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+import contextlib
 import os
+import signal
 import subprocess
 import sys
+from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -110,6 +113,28 @@ def identified_model2(tmp_path_factory) -> Path:
     write_model(path, result.model)
     _ = np
     return path
+
+
+@contextlib.contextmanager
+def standalone_compensator(env: dict[str, str]) -> Iterator[list[str | int]]:
+    """A compensator node on its own (``python -m rths_compensator.node``) for the block.
+
+    It is stopped with SIGINT when the block ends; the yielded list then holds its output and
+    its exit code.
+    """
+    node = subprocess.Popen(
+        [sys.executable, '-m', 'rths_compensator.node'],
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
+    output: list[str | int] = []
+    try:
+        yield output
+    finally:
+        node.send_signal(signal.SIGINT)
+        output += [node.communicate(timeout=20)[0], node.returncode]
 
 
 def run_with_fake_node(

@@ -17,7 +17,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
-from conftest import assert_no_process_left, isolated_env, run_rths, write_experiment
+from conftest import (
+    assert_no_process_left,
+    isolated_env,
+    run_rths,
+    standalone_compensator,
+    write_experiment,
+)
 
 from rths_actuator_sim.plants import MODEL_1
 from rths_compensator.metrics import mean_delay
@@ -370,14 +376,7 @@ rclpy.shutdown()
 
 def test_compensator_node_refuses_a_design_it_cannot_make(identified_model2):
     env = isolated_env()
-    node = subprocess.Popen(
-        [sys.executable, '-m', 'rths_compensator.node'],
-        env=env,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.STDOUT,
-        text=True,
-    )
-    try:
+    with standalone_compensator(env) as output:
         proc = subprocess.run(
             [sys.executable, '-c', PARAM_CLIENT, str(identified_model2)],
             env=env,
@@ -388,9 +387,7 @@ def test_compensator_node_refuses_a_design_it_cannot_make(identified_model2):
         )
         assert proc.returncode == 0, proc.stderr
         out = json.loads(proc.stdout.strip().splitlines()[-1])
-    finally:
-        node.send_signal(signal.SIGINT)
-        log, _ = node.communicate(timeout=20)
+    log, code = output
     ((ok, reason),) = out['refused']
     assert not ok
     assert 'model_file' in reason
@@ -399,7 +396,7 @@ def test_compensator_node_refuses_a_design_it_cannot_make(identified_model2):
     assert out['after'] == 'npz_ignore'
     assert 'design accepted: npz_ignore, active from the next step' in log
     assert 'terminate called' not in log  # the loop thread stopped before rclpy shut down
-    assert node.returncode in (0, 130)
+    assert code in (0, 130)
 
 
 def test_fir_compensator_through_the_graph_removes_the_delay(identified_model2, tmp_path):

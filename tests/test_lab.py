@@ -15,6 +15,7 @@ from conftest import (
     isolated_env,
     run_rths,
     run_with_fake_node,
+    standalone_compensator,
     write_experiment,
 )
 
@@ -83,17 +84,8 @@ def test_switching_the_compensator_while_a_test_runs(tmp_path, identified_model2
 
 
 def test_rths_param_lists_gets_and_refuses_out_of_range_values(tmp_path):
-    import sys
-
     env = isolated_env()
-    node = subprocess.Popen(
-        [sys.executable, '-m', 'rths_compensator.node'],
-        env=env,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.STDOUT,
-        text=True,
-    )
-    try:
+    with standalone_compensator(env):
         listed = run_rths('param', 'list', 'compensator', env=env, timeout=60)
         assert {'type', 'n_taps', 'switch.blend_s'} <= set(listed.stdout.split()), listed.stderr
         got = run_rths('param', 'get', 'compensator', 'n_taps', env=env, timeout=60)
@@ -106,9 +98,6 @@ def test_rths_param_lists_gets_and_refuses_out_of_range_values(tmp_path):
         missing = run_rths('param', 'get', 'compensator', 'no_such', env=env, timeout=60)
         assert missing.returncode == 2
         assert "has no parameter 'no_such'" in missing.stderr
-    finally:
-        node.terminate()
-        node.communicate(timeout=20)
 
 
 def _ip(*args: str) -> None:

@@ -44,6 +44,7 @@ Status topics (``std_msgs/msg/String`` holding one JSON object, latched):
 from __future__ import annotations
 
 import json
+from collections.abc import Sequence
 from dataclasses import dataclass
 from fractions import Fraction
 from functools import lru_cache
@@ -233,6 +234,36 @@ class LoopSample:
     position: float
     velocity: float = float('nan')
     effort: float = float('nan')
+
+
+def loop_sample_of(
+    *,
+    names: list[str],
+    sec: int,
+    nanosec: int,
+    position: Sequence[float],
+    velocity: Sequence[float],
+    effort: Sequence[float],
+    rate_hz: float,
+) -> LoopSample:
+    """The :class:`LoopSample` of a ``JointState``'s fields (a message object or its bytes).
+
+    Raises:
+        ContractError: Not one interface joint, no position, or a stamp off the loop grid.
+
+    """
+    if len(position) != 1 or names not in ([INTERFACE_JOINT], []):
+        msg = (
+            f'loop message must carry one joint {INTERFACE_JOINT!r} with one position, '
+            f'got names {names} and {len(position)} positions'
+        )
+        raise ContractError(msg)
+    return LoopSample(
+        step=stamp_ns_to_step(sec * NS_PER_S + nanosec, rate_hz),
+        position=float(position[0]),
+        velocity=float(velocity[0]) if len(velocity) else float('nan'),
+        effort=float(effort[0]) if len(effort) else float('nan'),
+    )
 
 
 @dataclass(frozen=True, kw_only=True)

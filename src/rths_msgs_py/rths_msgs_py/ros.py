@@ -33,12 +33,11 @@ from std_msgs.msg import String
 from rths_msgs_py.contract import (
     INTERFACE_JOINT,
     TOPIC_NODE_STATE,
-    ContractError,
     LoopSample,
     decode_status,
     encode_status,
+    loop_sample_of,
     split_stamp,
-    stamp_ns_to_step,
     step_to_stamp_ns,
 )
 from rths_msgs_py.params import ParameterError, ParameterSpec, ParameterValue
@@ -84,19 +83,15 @@ def from_joint_state(msg: Any, rate_hz: float) -> LoopSample:
         ContractError: Not one interface joint, no position, or a stamp off the loop grid.
 
     """
-    if len(msg.position) != 1 or list(msg.name) not in ([INTERFACE_JOINT], []):
-        msg_text = (
-            f'loop message must carry one joint {INTERFACE_JOINT!r} with one position, '
-            f'got names {list(msg.name)} and {len(msg.position)} positions'
-        )
-        raise ContractError(msg_text)
     stamp = msg.header.stamp
-    step = stamp_ns_to_step(stamp.sec * 1_000_000_000 + stamp.nanosec, rate_hz)
-    return LoopSample(
-        step=step,
-        position=float(msg.position[0]),
-        velocity=float(msg.velocity[0]) if len(msg.velocity) else float('nan'),
-        effort=float(msg.effort[0]) if len(msg.effort) else float('nan'),
+    return loop_sample_of(
+        names=list(msg.name),
+        sec=stamp.sec,
+        nanosec=stamp.nanosec,
+        position=msg.position,
+        velocity=msg.velocity,
+        effort=msg.effort,
+        rate_hz=rate_hz,
     )
 
 

@@ -25,8 +25,8 @@ from rths_msgs_py.contract import (
     INTERFACE_JOINT,
     ContractError,
     LoopSample,
+    loop_sample_of,
     split_stamp,
-    stamp_ns_to_step,
     step_to_stamp_ns,
 )
 
@@ -122,15 +122,12 @@ def decode_loop_sample(data: bytes, rate_hz: float) -> LoopSample:
         msg = f'loop message is not a valid JointState encoding ({err})'
         raise ContractError(msg) from None
     position, velocity, effort = fields
-    if len(position) != 1 or names not in ([INTERFACE_JOINT], []):
-        msg = (
-            f'loop message must carry one joint {INTERFACE_JOINT!r} with one position, '
-            f'got names {names} and {len(position)} positions'
-        )
-        raise ContractError(msg)
-    return LoopSample(
-        step=stamp_ns_to_step(sec * 1_000_000_000 + nanosec, rate_hz),
-        position=position[0],
-        velocity=velocity[0] if velocity else float('nan'),
-        effort=effort[0] if effort else float('nan'),
+    return loop_sample_of(
+        names=names,
+        sec=sec,
+        nanosec=nanosec,
+        position=position,
+        velocity=velocity,
+        effort=effort,
+        rate_hz=rate_hz,
     )

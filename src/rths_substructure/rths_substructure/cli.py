@@ -49,7 +49,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     """``rths run``."""
     from rths_substructure.analysis import AnalysisError, analyze_run, format_table, read_run
     from rths_substructure.experiment import ExperimentError, load_experiment
-    from rths_substructure.launch import run_experiment
+    from rths_substructure.launch import CONTAINER, run_experiment
     from rths_substructure.report import paper_comparison, write_report
 
     try:
@@ -69,7 +69,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     if result.fault:
         print(f'fault: {result.fault}', file=sys.stderr)
     elif result.substructure_code != 0:
-        log = 'loop_container' if args.compose else 'substructure'
+        log = CONTAINER if args.compose else 'substructure'
         print(f'test aborted (see {out / "logs" / f"{log}.log"})', file=sys.stderr)
     try:
         run = read_run(result.bag)
