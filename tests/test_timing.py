@@ -2,9 +2,14 @@
 
 from __future__ import annotations
 
+import gc
+import sys
+import threading
+
 import numpy as np
 import pytest
 
+from rths_msgs_py.realtime import TIMER_SLACK_NS, settle_process, timer_slack_ns
 from rths_substructure.timing import LoopTiming, latency_summary
 
 
@@ -35,3 +40,46 @@ def test_latency_summary_counts_steps_over_one_period_and_ignores_missing():
     assert s['latency_p50_ms'] == pytest.approx(0.25)
     empty = latency_summary(np.array([np.nan]), period_s=1e-3)
     assert empty['latency_p50_ms'] is None
+
+
+def _in_a_thread(fn):
+    out = []
+    thread = threading.Thread(target=lambda: out.append(fn()))
+    thread.start()
+    thread.join()
+    return out[0]
+
+
+@pytest.mark.skipif(not sys.platform.startswith('linux'), reason='timer slack is Linux')
+def test_settle_process_freezes_the_setup_and_cuts_the_timer_slack_of_later_threads():
+    built_in_setup = [[]]
+
+    def settle_then_ask_a_new_thread():
+        before = timer_slack_ns()
+        settled = settle_process()
+        return before, settled, _in_a_thread(timer_slack_ns)
+
+    try:
+        # on a thread of its own, so that the test process's main thread keeps its slack
+        before, settled, inherited = _in_a_thread(settle_then_ask_a_new_thread)
+        assert before == 50_000  # the kernel's default for a normal thread
+        assert settled.timer_slack_ns == TIMER_SLACK_NS == 1
+        assert inherited == 1  # a thread started afterwards inherits it
+        assert settled.frozen_objects > 1000  # pytest, numpy and the project are set up
+        walked = gc.get_objects()  # what a collection walks: not the frozen setup
+        assert not any(obj is built_in_setup for obj in walked)
+        assert timer_slack_ns() == 50_000  # the main thread was not touched
+    finally:
+        gc.unfreeze()
+
+
+def test_machine_floor_times_every_wake_up_against_its_due_time():
+    from rths_substructure.bench import _machine_floor
+
+    try:
+        floor = _machine_floor(256, 1024.0)
+    finally:
+        gc.unfreeze()
+    assert floor['steps_timed'] == 256
+    assert 0.0 <= floor['latency_p50_ms'] <= floor['latency_max_ms']  # never woken early
+    assert 0 <= floor['deadline_misses'] <= 256

@@ -41,6 +41,7 @@ from rths_msgs_py.contract import (
     step_to_stamp_ns,
 )
 from rths_msgs_py.params import ParameterError, ParameterSpec, ParameterValue
+from rths_msgs_py.realtime import settle_process
 
 LOOP_QOS = QoSProfile(
     reliability=ReliabilityPolicy.RELIABLE,
@@ -164,7 +165,8 @@ def run_nodes(node_factories: Sequence[Any], *, args: list[str] | None = None) -
     raised while building a node) prints one line naming the field and returns 2. SIGINT and
     SIGTERM end the spin and shut down cleanly: the loop thread is stopped first, then each
     node's ``close()`` runs (a failure there is printed, the shutdown goes on), then the nodes
-    are destroyed.
+    are destroyed. Once built, the process is settled for the loop
+    (:func:`rths_msgs_py.realtime.settle_process`).
     """
     from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
     from rclpy.signals import SignalHandlerOptions
@@ -182,6 +184,7 @@ def run_nodes(node_factories: Sequence[Any], *, args: list[str] | None = None) -
         except (ValueError, InvalidParameterValueException) as err:
             print(f'error: {err}', file=sys.stderr)
             return 2
+        settle_process()  # before any thread starts: the threads inherit the timer slack
         master = next((n for n in nodes if hasattr(n, 'finished')), nodes[0])
         executor = SingleThreadedExecutor()
         executor.add_node(master)

@@ -10,6 +10,7 @@ import numpy as np
 import yaml
 
 from rths_msgs_py.contract import TOPIC_DESIRED, TOPIC_MEASURED
+from rths_msgs_py.realtime import settle_process
 from rths_substructure.analysis import analyze_run, read_run
 from rths_substructure.experiment import load_experiment
 from rths_substructure.launch import run_experiment
@@ -221,6 +222,7 @@ def _paced_in_process(experiment: object, rate_hz: float) -> dict[str, object]:
     compensator = Compensator(exp.compensator)  # type: ignore[attr-defined]
     actuator = build_simulator(exp.parameters['actuator_sim'])  # type: ignore[attr-defined]
     timing = LoopTiming(steps=desired.size, rate_hz=rate_hz)
+    settle_process()
     for k, x in enumerate(desired):
         if timing.start is not None:
             wait = timing.due(k) - time.monotonic()
@@ -232,13 +234,37 @@ def _paced_in_process(experiment: object, rate_hz: float) -> dict[str, object]:
     return timing.summary()
 
 
+def _machine_floor(steps: int, rate_hz: float) -> dict[str, object]:
+    """The same pacing with no work at all: what this machine's scheduling alone costs.
+
+    A step's "latency" is how late the thread woke for it; a wake-up more than a period late
+    would have missed the step's deadline whatever the loop did.
+    """
+    from rths_substructure.timing import LoopTiming
+
+    timing = LoopTiming(steps=steps, rate_hz=rate_hz)
+    settle_process()
+    now = time.monotonic()
+    timing.sent_at(0, now)
+    timing.received_at(0, now)
+    for k in range(1, steps):
+        wait = timing.due(k) - time.monotonic()
+        if wait > 0:
+            time.sleep(wait)
+        timing.sent_at(k, timing.due(k))
+        timing.received_at(k, time.monotonic())
+    return timing.summary()
+
+
 LOOP_PATHS = {
     'processes': 'DDS, 3+1',
     'composed': 'DDS, 1+1',
     'in_process': 'in process',
+    'floor': 'no work',
 }
 """The loop's paths in ``rths bench loop``: three node processes and the recorder's; the three
-nodes composed in one process (``rths run --compose``) and the recorder's; no DDS at all."""
+nodes composed in one process (``rths run --compose``) and the recorder's; no DDS at all; and
+the machine floor, the pacing alone with no work (a wake-up's lateness as its latency)."""
 
 
 def bench_loop(*, seconds: float = 60.0, domain_id: int | None = None) -> list[dict[str, object]]:
@@ -247,7 +273,7 @@ def bench_loop(*, seconds: float = 60.0, domain_id: int | None = None) -> list[d
     Each rate runs ``seconds`` of the standard BLWN test (its steps; the run takes longer
     than that when the loop cannot keep the pace: a late step delays the next one) through
     the node graph as separate processes, with the loop nodes composed in one process, and in
-    one process without DDS (:data:`LOOP_PATHS`).
+    one process without DDS, and the pacing alone with no work (:data:`LOOP_PATHS`).
     """
     rows: list[dict[str, object]] = []
     with tempfile.TemporaryDirectory(prefix='rths-bench-loop-') as tmp:
@@ -276,6 +302,7 @@ def bench_loop(*, seconds: float = 60.0, domain_id: int | None = None) -> list[d
             experiment = load_experiment(config)
             row: dict[str, object] = {'rate_hz': rate}
             row['in_process'] = _paced_in_process(experiment, rate)
+            row['floor'] = _machine_floor(experiment.plan.desired.size, rate)
             start = time.perf_counter()
             for path in ('processes', 'composed'):
                 result = run_experiment(

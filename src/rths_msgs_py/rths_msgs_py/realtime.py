@@ -1,0 +1,82 @@
+"""Settling a process for a paced loop (pure; no rclpy).
+
+Two things cost a Python loop at 1 kHz time without doing any of its work:
+
+* The cyclic garbage collector. A process that has imported rclpy, numpy and scipy holds
+  about 80 000 tracked objects; a full collection walks all of them (13-22 ms here) and even
+  a middle-generation one took up to 1.5 ms in a loop-node process. :func:`settle_process`
+  freezes everything built while setting up (``gc.freeze``), so later collections only walk
+  what the loop itself allocates.
+* Linux timer slack. A thread's sleep may end up to its timer slack (50 us by default) late
+  so that the kernel can batch wake-ups. At a 977 us period that is 5 % of the step thrown
+  away on every wake-up; a bare sleep-paced loop here woke a median 0.10 ms late with the
+  default and 0.05 ms with a slack of 1 ns. The slack is per thread and inherited by threads
+  created afterwards, so settle the process before starting its threads.
+
+What neither can remove is the machine's own scheduling: see ``rths bench loop``'s
+``machine floor`` row.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import ctypes.util
+import gc
+import sys
+from dataclasses import dataclass
+
+PR_SET_TIMERSLACK = 29
+"""``prctl`` option setting the calling thread's timer slack (linux/prctl.h)."""
+
+PR_GET_TIMERSLACK = 30
+"""``prctl`` option returning the calling thread's timer slack."""
+
+TIMER_SLACK_NS = 1
+"""The slack :func:`settle_process` asks for: the smallest the kernel accepts (0 resets)."""
+
+
+@dataclass(frozen=True)
+class Settled:
+    """What :func:`settle_process` did.
+
+    Attributes:
+        frozen_objects: Objects moved out of the collector's reach (``gc.get_freeze_count``).
+        timer_slack_ns: The calling thread's timer slack afterwards, ``None`` where it cannot
+            be set (not Linux).
+
+    """
+
+    frozen_objects: int
+    timer_slack_ns: int | None
+
+
+def _prctl(option: int, value: int = 0) -> int | None:
+    if not sys.platform.startswith('linux'):
+        return None
+    libc = ctypes.CDLL(ctypes.util.find_library('c'), use_errno=True)
+    libc.prctl.restype = ctypes.c_long
+    result = int(libc.prctl(option, ctypes.c_ulong(value), 0, 0, 0))
+    return None if result < 0 else result
+
+
+def set_timer_slack(slack_ns: int = TIMER_SLACK_NS) -> bool:
+    """Set the calling thread's timer slack (Linux ``prctl``); whether it was set."""
+    return _prctl(PR_SET_TIMERSLACK, slack_ns) == 0
+
+
+def timer_slack_ns() -> int | None:
+    """The calling thread's timer slack in ns, ``None`` where it cannot be read (not Linux)."""
+    return _prctl(PR_GET_TIMERSLACK)
+
+
+def settle_process() -> Settled:
+    """Freeze what setting up allocated and cut the calling thread's timer slack.
+
+    Call it once the nodes (or the in-process loop's parts) are built and before the loop's
+    threads start. Collection stays enabled: what the loop allocates is still collected, and
+    only that is walked.
+    """
+    gc.collect()
+    gc.freeze()
+    set_timer_slack()
+    return Settled(frozen_objects=gc.get_freeze_count(), timer_slack_ns=timer_slack_ns())
