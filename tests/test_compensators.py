@@ -49,6 +49,38 @@ def test_eq16_designs_meet_their_constraints_and_beat_slsqp(scheme):
     assert set(literal.residuals) >= {'eq12_dc_error', 'eq13_passband_magnitude'}
 
 
+def _eq16_delay_ms(n_taps: int, fc_hz: float) -> tuple[float, float]:
+    """Delay over 0-20 Hz of the Eq. 16 LS optimum and its largest passband |T_com - 1|."""
+    problem = FirProblem(
+        b_minus=EQ16_B_MINUS, rate_hz=RATE, n_taps=n_taps, fc_hz=fc_hz, scheme='ls', epsilon=0.05
+    )
+    solution = design_convex(problem)
+    f = np.linspace(0.0, 20.0, 201)
+    zinv = np.exp(-2j * np.pi * f / RATE)
+    t_com = np.polyval(EQ16_B_MINUS[::-1], zinv) * np.polyval(solution.h[::-1], zinv)
+    return 1e3 * mean_delay(f, t_com, (0.0, 20.0)), solution.residuals['max_passband_error']
+
+
+def test_eq16_optimum_sits_on_the_tolerance_so_the_papers_trends_do_not_appear():
+    """At the global optimum the passband error is eps at the band's points, whatever n and fc.
+
+    The paper (Figs. 4-5) has the delay fall as n grows and as fc falls. On its own Eq. 16
+    numerator the optimum does the opposite (README, The study): the least-squares objective
+    is dominated by the stopband, so the passband sits on the tolerance and its phase error,
+    which is the delay, is set by eps and fc, not reduced by more taps.
+    """
+    d25, e25 = _eq16_delay_ms(25, 64.0)
+    d300, e300 = _eq16_delay_ms(300, 64.0)
+    assert e25 == pytest.approx(0.05, rel=1e-3)
+    assert e300 == pytest.approx(0.05, rel=1e-3)
+    assert d300 > d25 + 0.02  # 0.410 against 0.368 ms: more taps, slightly more delay
+    d32, _ = _eq16_delay_ms(50, 32.0)
+    d128, _ = _eq16_delay_ms(50, 128.0)
+    assert d32 > d128 + 0.1  # 0.533 against 0.326 ms: a lower fc, more delay
+    assert 0.3 < d25 < 0.6
+    assert 0.3 < d300 < 0.6
+
+
 def test_too_few_taps_is_refused_as_infeasible():
     problem = FirProblem(
         b_minus=EQ16_B_MINUS, rate_hz=RATE, n_taps=3, fc_hz=128.0, scheme='ls', epsilon=0.001
