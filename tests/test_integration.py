@@ -219,21 +219,34 @@ def _interrupt_midway(tmp_path: Path, kill, after_s: float = 2.0) -> tuple[Path,
     return out, launcher.returncode, stderr
 
 
-def test_a_node_killed_midway_stops_the_test_and_keeps_the_bag(tmp_path):
+@pytest.mark.parametrize(
+    ('node', 'sig', 'how', 'exit_code'),
+    [
+        ('actuator_sim', signal.SIGKILL, 'signal 9', -9),
+        ('compensator', signal.SIGKILL, 'signal 9', -9),
+        ('substructure', signal.SIGKILL, 'signal 9', -9),
+        ('compensator', signal.SIGTERM, 'code 130', 130),  # a node shut down cleanly
+    ],
+)
+def test_a_node_killed_midway_stops_the_test_and_keeps_the_bag(tmp_path, node, sig, how, exit_code):
     killed_at = []
 
     def kill(pids, _):
-        os.kill(pids['actuator_sim'], signal.SIGKILL)
+        os.kill(pids[node], sig)
         killed_at.append(time.monotonic())
 
     out, code, stderr = _interrupt_midway(tmp_path, kill)
     assert code == 1
-    assert 'actuator_sim exited unexpectedly (signal 9)' in stderr
+    assert f'{node} exited unexpectedly ({how})' in stderr
     assert 'Traceback' not in stderr
     analysis = json.loads((out / 'analysis.json').read_text())
     assert not analysis['complete']
-    assert 'actuator_sim' in analysis['fault']
-    assert analysis['fault_noticed_monotonic_s'] - killed_at[0] < 0.1  # noticed within 100 ms
+    assert node in analysis['fault']
+    codes = analysis['process_exit_codes']
+    assert codes[node] == exit_code
+    assert all(c >= 0 for n, c in codes.items() if n != node)  # the rest stopped cleanly
+    if sig == signal.SIGKILL:  # a clean shutdown (SIGTERM) takes its own time to close
+        assert analysis['fault_noticed_monotonic_s'] - killed_at[0] < 0.1  # within 100 ms
     assert 0 < analysis['steps_run'] < analysis['steps_planned']
     run = read_run(out / 'bag')
     measured = loop_arrays(run)['displacement']
@@ -272,6 +285,13 @@ def test_ctrl_c_stops_every_process_and_closes_the_bag(tmp_path, sig):
     analysis = json.loads((out / 'analysis.json').read_text())
     assert analysis['outcome'] == 'interrupted'
     assert analysis['segments'][0]['lost_steps'] == 0
+    codes = analysis['process_exit_codes']
+    assert set(codes) == {'substructure', 'compensator', 'actuator_sim', 'recorder'}
+    # each node shut down on its own (no SIGKILL fallback, no traceback's code 1)
+    assert {n: c for n, c in codes.items() if n != 'recorder'} == dict.fromkeys(
+        ('substructure', 'compensator', 'actuator_sim'), 130
+    )
+    assert codes['recorder'] in (0, 130)
     assert_no_process_left(out)
 
 

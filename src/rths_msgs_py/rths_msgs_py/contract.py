@@ -92,6 +92,15 @@ INTERFACE_JOINT = 'interface'
 
 RUN_STATES = ('running', 'finished', 'aborted')
 
+EXIT_FINISHED = 0
+"""A node process's exit code: the run finished (or the node was asked to stop)."""
+EXIT_REFUSED = 2
+"""Exit code: the node refused its configuration (one line names the field)."""
+EXIT_ABORTED = 3
+"""Exit code of the substructure: the test was aborted (interlock, watchdog, bad sample)."""
+EXIT_INTERRUPTED = 130
+"""Exit code: a signal (SIGINT, SIGTERM) ended the node before its run did."""
+
 NS_PER_S = 1_000_000_000
 
 

@@ -31,6 +31,8 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
 from rths_msgs_py.contract import (
+    EXIT_INTERRUPTED,
+    EXIT_REFUSED,
     INTERFACE_JOINT,
     TOPIC_NODE_STATE,
     LoopSample,
@@ -183,7 +185,7 @@ def run_nodes(node_factories: Sequence[Any], *, args: list[str] | None = None) -
                 nodes.append(factory(loop))
         except (ValueError, InvalidParameterValueException) as err:
             print(f'error: {err}', file=sys.stderr)
-            return 2
+            return EXIT_REFUSED
         settle_process()  # before any thread starts: the threads inherit the timer slack
         master = next((n for n in nodes if hasattr(n, 'finished')), nodes[0])
         executor = SingleThreadedExecutor()
@@ -201,9 +203,9 @@ def run_nodes(node_factories: Sequence[Any], *, args: list[str] | None = None) -
             executor.spin()
         else:
             executor.spin_until_future_complete(finished)
-            code = int(finished.result()) if finished.done() else 130
+            code = int(finished.result()) if finished.done() else EXIT_INTERRUPTED
     except (KeyboardInterrupt, ExternalShutdownException):
-        code = 130 if code == 0 else code
+        code = EXIT_INTERRUPTED if code == 0 else code
     finally:
         if loop is not None:
             loop.stop()  # first: nothing is taken while the nodes close and go

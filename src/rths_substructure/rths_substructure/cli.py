@@ -79,6 +79,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     analysis['fault'] = result.fault
     if result.fault_noticed_at is not None:
         analysis['fault_noticed_monotonic_s'] = result.fault_noticed_at
+    analysis['process_exit_codes'] = result.exit_codes
     table = format_table(analysis)
     _write_json(out / 'analysis.json', analysis)
     write_report(run, analysis, out, config=str(args.config))

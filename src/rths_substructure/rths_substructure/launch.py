@@ -21,12 +21,13 @@ import subprocess
 import sys
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, Any
 
 import yaml
 
+from rths_msgs_py.contract import EXIT_ABORTED, EXIT_FINISHED, EXIT_REFUSED
 from rths_substructure.experiment import NODE_PARAMETERS, WILDCARD, Experiment
 
 NODE_MODULES: dict[str, str] = {
@@ -130,6 +131,9 @@ class RunResult:
     fault: str
     fault_noticed_at: float | None = None
     """``time.monotonic()`` (the system's monotonic clock) when a node's death was noticed."""
+    exit_codes: dict[str, int | None] = field(default_factory=dict)
+    """Each process's exit code (negative: the signal that killed it, as :mod:`subprocess`
+    reports it; ``None``: not started here)."""
 
     @property
     def ok(self) -> bool:
@@ -226,6 +230,10 @@ def node_argv(name: str, params_file: Path, overrides: dict[str, Any]) -> list[s
     return argv
 
 
+def _exit_how(code: int) -> str:
+    return f'signal {-code}' if code < 0 else f'code {code}'
+
+
 def run_experiment(
     experiment: Experiment,
     out_dir: Path,
@@ -289,6 +297,11 @@ def run_experiment(
             exited = group.exited()
             if master in exited:
                 code = exited[master]
+                # Its run ended (finished, aborted) or never began (refused); anything else
+                # (killed: a negative code, interrupted by a signal, crashed) is a fault.
+                if code not in (EXIT_FINISHED, EXIT_ABORTED, EXIT_REFUSED):
+                    fault = f'{master} exited unexpectedly ({_exit_how(code)}); test stopped'
+                    noticed = time.monotonic()
                 break
             # The recorder leaves by itself (code 0) once the run has ended and is drained.
             others = {
@@ -296,12 +309,11 @@ def run_experiment(
             }
             if others:
                 name, rc = next(iter(others.items()))
-                how = f'signal {-rc}' if rc < 0 else f'code {rc}'
-                fault = f'{name} exited unexpectedly ({how}); test stopped'
+                fault = f'{name} exited unexpectedly ({_exit_how(rc)}); test stopped'
                 noticed = time.monotonic()
                 break
             time.sleep(0.02)
-        if code == 2:
+        if code == EXIT_REFUSED:
             fault = f'{master} refused its configuration (see logs/{master}.log)'
         if fault:
             group.stop(loop_processes)
@@ -317,5 +329,10 @@ def run_experiment(
         progress.close()
         group.close()
     return RunResult(
-        out_dir=out_dir, bag=bag, substructure_code=code, fault=fault, fault_noticed_at=noticed
+        out_dir=out_dir,
+        bag=bag,
+        substructure_code=code,
+        fault=fault,
+        fault_noticed_at=noticed,
+        exit_codes={n: p.returncode for n, p in group.processes.items()},
     )

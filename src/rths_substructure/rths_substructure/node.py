@@ -39,6 +39,8 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
 from rths_msgs_py.contract import (
+    EXIT_ABORTED,
+    EXIT_FINISHED,
     TOPIC_DESIRED,
     TOPIC_DIAGNOSTICS,
     TOPIC_INTERLOCK,
@@ -66,8 +68,6 @@ from rths_substructure.config import PARAMETERS, StructurePlan, plan_test
 from rths_substructure.integrators import IntegrationError
 from rths_substructure.timing import LoopTiming
 
-EXIT_FINISHED = 0
-EXIT_ABORTED = 3
 SETTLE_S = 0.1
 """Pause between every peer reporting ready and step 0."""
 PROGRESS_S = 2.0
