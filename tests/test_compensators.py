@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import yaml
+from conftest import run_rths
 from scipy.signal import lfilter
 
 from rths_compensator.compensators import (
@@ -145,6 +147,79 @@ def test_every_ls_design_brings_the_delay_under_a_step(identified_model2):
             assert abs(delay) < 1.0
             # |arg T| <= asin(eps) at every passband point bounds the delay of Eq. 17
             assert design.report['optimisation']['max_passband_error'] <= 0.05 * (1 + 1e-6)
+
+
+def test_predicted_rms_error_is_what_a_blwn_test_on_the_model_measures(identified_model2):
+    """The report's Eq. 18 prediction against the model driven by a 20 s BLWN, 0-20 Hz."""
+    from rths_compensator.metrics import relative_rms_error
+    from rths_substructure.signals import BandLimitedWhiteNoise
+
+    model = read_model(identified_model2)
+    desired = BandLimitedWhiteNoise(
+        bandwidth_hz=20.0, peak_m=0.00508, duration_s=20.0, seed=3
+    ).generate(RATE)
+    for design in (
+        fir(identified_model2, 200, 64.0),
+        build_design(
+            CompensatorSpec(type='npz_ignore', model_file=str(identified_model2)), rate_hz=RATE
+        ),
+    ):
+        measured = lfilter(model.b, model.a, lfilter(design.num, design.den, desired))
+        simulated = relative_rms_error(measured, desired)
+        predicted = design.report['predicted_rms_error_pct_0_20hz']
+        assert predicted == pytest.approx(simulated, rel=0.03), design.type  # 4.98 and 48.0 %
+    assert design.report['predicted_rms_error_pct_0_20hz'] > 10.0  # NPZ-Ignore: tens of %
+
+
+@pytest.mark.parametrize(
+    ('kind', 'extra'),
+    [
+        ('npz_ignore', []),
+        ('zpetc', []),
+        ('zmetc', []),
+        ('model_ff', ['--plant-model', 'model2', '--alpha', '3', '--discretisation', 'matched']),
+        ('none', []),
+    ],
+)
+def test_rths_design_writes_every_type(identified_model2, tmp_path, kind, extra):
+    out = tmp_path / f'{kind}.yaml'
+    model = [] if kind in ('model_ff', 'none') else ['--model', str(identified_model2)]
+    proc = run_rths('design', '--type', kind, *model, *extra, '--out', out)
+    assert proc.returncode == 0, proc.stderr
+    design = read_design(out, rate_hz=RATE)
+    assert design.type == kind
+    doc = yaml.safe_load(out.read_text())
+    assert doc['rate_hz'] == RATE
+    assert len(doc['num']) >= 1
+    assert len(doc['den']) >= 1
+    if kind != 'none':
+        assert abs(design.report['predicted_delay_ms_0_30hz']) < 15.0  # from about 20 ms
+        assert 'predicted_rms_error_pct_0_30hz' in design.report
+    if kind == 'model_ff':
+        assert design.parameters['plant_model'] == 'model2'
+        assert design.parameters['discretisation'] == 'matched'
+
+
+def test_rths_design_cross_check_reports_slsqp_beside_the_convex_optimum(
+    identified_model2, tmp_path
+):
+    out = tmp_path / 'fir.yaml'
+    proc = run_rths(
+        'design', '--model', identified_model2, '--type', 'fir', '--scheme', 'ls',
+        '--n', '50', '--fc', '32', '--cross-check', '--out', out,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    assert 'slsqp (literal)' in proc.stdout
+    report = yaml.safe_load(out.read_text())['report']
+    convex = report['optimisation']
+    cross = report['cross_check']
+    assert set(cross) == {'literal', 'pointwise'}
+    for form, local in cross.items():
+        for key in ('objective', 'solve_time_s', 'eq12_dc_error', 'eq13_passband_magnitude'):
+            assert np.isfinite(local[key]), (form, key)
+    pointwise = cross['pointwise']
+    if pointwise['max_passband_error'] <= 0.05 * (1 + 1e-6):  # a feasible local solution
+        assert convex['objective'] <= pointwise['objective'] * (1 + 1e-4)
 
 
 def test_baselines_have_their_defining_property(identified_model2):

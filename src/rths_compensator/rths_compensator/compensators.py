@@ -223,7 +223,12 @@ def _check(design: CompensatorDesign, model_dc: float | None, epsilon: float) ->
 
 
 def _prediction(design: CompensatorDesign, plant_response: Any) -> dict[str, Any]:
-    """What the model predicts for the compensated plant: delay per band, noise cost."""
+    """What the model predicts for the compensated plant: delay and RMS error per band, noise.
+
+    The RMS error is Eq. 18's expectation under white noise band-limited to ``0..bw``: the
+    error is ``(T G - 1) x``, so its RMS relative to ``x``'s is the RMS of ``|T G - 1|`` over
+    the band (transients and the signal's taper aside).
+    """
     from rths_compensator.metrics import mean_delay
 
     f = np.arange(0.0, 31.0)
@@ -233,6 +238,12 @@ def _prediction(design: CompensatorDesign, plant_response: Any) -> dict[str, Any
         f'predicted_delay_ms_0_{int(bw)}hz': 1e3 * mean_delay(f, t_g, (0.0, bw))
         for bw in REPORT_BANDS_HZ
     }
+    for bw in REPORT_BANDS_HZ:
+        band = np.linspace(0.0, bw, 1 + int(bw * 20))[1:]  # 0.05 Hz apart
+        error = plant_response(band) * design.frequency_response(band) - 1.0
+        report[f'predicted_rms_error_pct_0_{int(bw)}hz'] = float(
+            100 * np.sqrt(np.mean(np.abs(error) ** 2))
+        )
     grid = np.linspace(0.0, design.rate_hz / 2, 2049)
     report['noise_gain'] = float(np.sum(impulse**2))
     report['compensator_peak_gain'] = float(np.max(np.abs(design.frequency_response(grid))))
@@ -250,6 +261,53 @@ def _load_model(spec: CompensatorSpec, base_dir: Path | None) -> ArxModel:
         raise CompensatorError(msg) from None
 
 
+def _fir_problem(spec: CompensatorSpec, b_minus: FloatArray, rate_hz: float) -> Any:
+    """The FIR design problem (Eqs. 6-14) ``spec`` asks for on ``B-*``."""
+    from rths_compensator.fir_design import FirProblem
+
+    return FirProblem(
+        b_minus=b_minus,
+        rate_hz=rate_hz,
+        n_taps=spec.n_taps,
+        fc_hz=spec.fc_hz,
+        scheme=spec.scheme,
+        epsilon=spec.epsilon,
+        n_freq=spec.n_freq,
+        stopband_bound=spec.stopband_bound or None,
+    )
+
+
+def cross_check_fir(
+    spec: CompensatorSpec, *, rate_hz: float, base_dir: Path | None = None
+) -> dict[str, dict[str, Any]]:
+    """The FIR problem of ``spec`` solved locally with SLSQP, beside the convex design.
+
+    Both formulations, from NPZ-Ignore's start: ``literal`` (the paper's Eqs. 12-14 as norms
+    of the passband magnitude and phase errors) and ``pointwise`` (the convex problem's
+    constraints). Each entry holds the solver, status, objective, Eq. 12-14 residuals and
+    solve time, as the convex design's ``optimisation`` report does.
+
+    Raises:
+        CompensatorError: ``spec`` is not an FIR, or its model or problem is refused.
+
+    """
+    from rths_compensator.fir_design import DesignError, design_slsqp
+
+    if spec.type != 'fir':
+        msg = f'cross-check: only an FIR design has one, not {spec.type}'
+        raise CompensatorError(msg)
+    _, b_minus = _load_model(spec, base_dir).split_zeros()
+    try:
+        problem = _fir_problem(spec, b_minus, rate_hz)
+        return {
+            form: design_slsqp(problem, formulation=form).as_dict()
+            for form in ('literal', 'pointwise')
+        }
+    except DesignError as err:
+        msg = f'fir: {err}'
+        raise CompensatorError(msg) from None
+
+
 def build_design(
     spec: CompensatorSpec, *, rate_hz: float, base_dir: Path | None = None
 ) -> CompensatorDesign:
@@ -259,7 +317,7 @@ def build_design(
         CompensatorError: The design cannot be made (the message says why).
 
     """
-    from rths_compensator.fir_design import DesignError, FirProblem, design_convex
+    from rths_compensator.fir_design import DesignError, design_convex
 
     params = spec.parameters()
     if spec.type == 'none':
@@ -285,17 +343,7 @@ def build_design(
     report: dict[str, Any] = {'unstable_zeros': int(b_minus.size - 1)}
     if spec.type == 'fir':
         try:
-            problem = FirProblem(
-                b_minus=b_minus,
-                rate_hz=rate_hz,
-                n_taps=spec.n_taps,
-                fc_hz=spec.fc_hz,
-                scheme=spec.scheme,
-                epsilon=spec.epsilon,
-                n_freq=spec.n_freq,
-                stopband_bound=spec.stopband_bound or None,
-            )
-            solution = design_convex(problem)
+            solution = design_convex(_fir_problem(spec, b_minus, rate_hz))
         except DesignError as err:
             msg = f'fir: {err}'
             raise CompensatorError(msg) from None

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -13,6 +14,7 @@ from rths_compensator.compensators import (
     CompensatorError,
     CompensatorSpec,
     build_design,
+    cross_check_fir,
     write_design,
 )
 from rths_compensator.fir_design import SCHEMES
@@ -20,6 +22,15 @@ from rths_compensator.fir_design import SCHEMES
 DEFAULT_EPSILON = 0.05
 """The paper does not give its tolerance; 0.05 (|T_com - 1| <= 5 %, phase within 2.9 deg)
 keeps every one of the paper's 72 designs feasible on the Eq. 16 numerator."""
+
+
+RESIDUALS = {
+    'eq12_dc_error': 'Eq.12 |T(0)-1|',
+    'eq13_passband_magnitude': 'Eq.13 mag',
+    'eq14_passband_phase': 'Eq.14 phase',
+    'max_passband_error': 'max |T-1|',
+}
+"""The constraint residuals printed for each solver (Eqs. 12-14 and the pointwise bound)."""
 
 
 def cmd_design(args: argparse.Namespace) -> int:
@@ -39,18 +50,28 @@ def cmd_design(args: argparse.Namespace) -> int:
             discretisation=args.discretisation,
         )
         design = build_design(spec, rate_hz=args.rate)
+        if args.cross_check:
+            cross = cross_check_fir(spec, rate_hz=args.rate)
+            design = replace(design, report={**design.report, 'cross_check': cross})
     except (CompensatorError, ValueError) as err:
         print(f'error: {err}', file=sys.stderr)
         return 2
     write_design(Path(args.out), design)
     report: dict[str, Any] = design.report
-    opt = report.get('optimisation', {})
-    if opt:
+    solutions = [report['optimisation']] if 'optimisation' in report else []
+    solutions += list(report.get('cross_check', {}).values())
+    if solutions:
         print(
-            f'{opt["solver"]}: {opt["status"]}, objective {opt["objective"]:.6g}, '
-            f'{opt["solve_time_s"]:.2f} s; max passband |T_com - 1| '
-            f'{opt["max_passband_error"]:.4g}, stopband peak {opt["stopband_peak_gain"]:.4g}'
+            f'{"solver":<22}{"objective":>13}{"time s":>8}'
+            + ''.join(f'{label:>15}' for label in RESIDUALS.values())
         )
+        for opt in solutions:
+            print(
+                f'{opt["solver"]:<22}{opt["objective"]:>13.6g}{opt["solve_time_s"]:>8.2f}'
+                + ''.join(f'{opt[r]:>15.4g}' for r in RESIDUALS)
+                + f'  {opt["status"]}'
+            )
+        print(f'stopband peak {solutions[0]["stopband_peak_gain"]:.4g} (convex design)')
     print(', '.join(f'{k} {v:.4g}' for k, v in report.items() if isinstance(v, float)))
     print(f'design: {args.out}')
     return 0
@@ -75,5 +96,11 @@ def add_command(sub: Any) -> None:
     design.add_argument('--plant-model', default='model1', choices=('model1', 'model2'))
     design.add_argument('--discretisation', default='tustin', choices=DISCRETISATIONS)
     design.add_argument('--rate', type=float, default=1024.0, help='loop rate (Hz)')
+    design.add_argument(
+        '--cross-check',
+        action='store_true',
+        help="fir: also solve with SLSQP (the paper's literal Eqs. 12-14 and the pointwise "
+        'form, from NPZ-Ignore) and report both beside the convex optimum',
+    )
     design.add_argument('--out', required=True, help='design file to write (YAML)')
     design.set_defaults(func=cmd_design)
