@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import tempfile
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -131,16 +132,21 @@ def bench_identify(
     return {'identify_s': fast, 'naive_s': naive_fit + naive_score}
 
 
-def bench_filter(*, steps: int = 20000) -> dict[int, tuple[float, float]]:
-    """Per-step cost of the compensator's streaming filter against ``lfilter`` per sample.
+def bench_filter(*, steps: int = 20000) -> dict[int, tuple[float, float, float]]:
+    """Per-step cost of the compensator against ``lfilter`` per sample.
 
     The filter has the FIR compensator's shape: ``n`` taps times an 18th-degree ``A*`` over a
-    4th-degree ``B+*`` (the identified Model #2). ``lfilter`` is called once per sample with
-    its state carried (``zi``), which is what a node would do without a streaming filter.
+    4th-degree ``B+*`` (the identified Model #2). Timed: the streaming filter alone, the step
+    the node runs (``SwitchingCompensator.step``: the filter, the switch check, the blend and
+    the warm-start history), and ``lfilter`` called once per sample with its state carried
+    (``zi``), which is what a node would do without a streaming filter. Returns
+    ``{n: (filter, node step, lfilter)}`` in us per step.
     """
     from scipy.signal import lfilter
 
+    from rths_compensator.compensators import CompensatorDesign
     from rths_compensator.filters import StreamingFilter
+    from rths_compensator.switching import SwitchingCompensator
 
     rng = np.random.default_rng(0)
     poles = np.r_[
@@ -149,17 +155,23 @@ def bench_filter(*, steps: int = 20000) -> dict[int, tuple[float, float]]:
     den = np.real(np.poly(poles))
     x = rng.standard_normal(steps) * 1e-3
     results = {}
+
+    def per_step(step: Callable[[float], object]) -> float:
+        start = time.perf_counter()
+        for v in x:
+            step(float(v))
+        return (time.perf_counter() - start) / steps * 1e6
+
     print(f'compensator step cost, {steps} steps (us per step):')
     print(
-        f'  {"n":>5}{"taps":>7}{"StreamingFilter.step":>22}{"lfilter per sample":>20}{"ratio":>8}'
+        f'  {"n":>5}{"taps":>7}{"StreamingFilter":>17}{"node step":>11}'
+        f'{"lfilter per sample":>20}{"lfilter / node":>16}'
     )
     for n in (25, 50, 100, 200, 300, 400):
         num = rng.standard_normal(n + 18)
-        filt = StreamingFilter(num, den)
-        start = time.perf_counter()
-        for v in x:
-            filt.step(float(v))
-        ours = (time.perf_counter() - start) / steps * 1e6
+        ours = per_step(StreamingFilter(num, den).step)
+        design = CompensatorDesign(type='fir', rate_hz=1024.0, num=num, den=den)
+        node = per_step(SwitchingCompensator(design, history_steps=4096, blend_steps=102).step)
         zi = np.zeros(max(num.size, den.size) - 1)
         sample = np.zeros(1)
         start = time.perf_counter()
@@ -167,8 +179,10 @@ def bench_filter(*, steps: int = 20000) -> dict[int, tuple[float, float]]:
             sample[0] = v
             _, zi = lfilter(num, den, sample, zi=zi)
         theirs = (time.perf_counter() - start) / steps * 1e6
-        results[n] = (ours, theirs)
-        print(f'  {n:>5}{num.size:>7}{ours:>22.2f}{theirs:>20.2f}{theirs / ours:>8.2f}')
+        results[n] = (ours, node, theirs)
+        print(
+            f'  {n:>5}{num.size:>7}{ours:>17.2f}{node:>11.2f}{theirs:>20.2f}{theirs / node:>16.2f}'
+        )
     return results
 
 
