@@ -38,7 +38,7 @@ def _wait_for_steps(out: Path, env: dict[str, str], timeout: float = 60.0) -> No
 def test_switching_the_compensator_while_a_test_runs(tmp_path, identified_model2):
     config = write_experiment(
         tmp_path / 'switch.yaml',
-        duration_s=30.0,
+        duration_s=60.0,
         compensator={'type': 'none', 'model_file': str(identified_model2)},
     )
     out = tmp_path / 'out'
@@ -52,7 +52,7 @@ def test_switching_the_compensator_while_a_test_runs(tmp_path, identified_model2
     )
     try:
         _wait_for_steps(out, env)
-        time.sleep(4.0)  # a few thousand steps without compensation
+        time.sleep(4.0)  # a few thousand steps without compensation (the run lasts ~45 s)
         switched = run_rths('param', 'set', 'compensator', 'type', 'zpetc', env=env, timeout=60)
         assert switched.returncode == 0, switched.stderr
         got = run_rths('param', 'get', 'compensator', 'type', env=env, timeout=60)
@@ -60,6 +60,16 @@ def test_switching_the_compensator_while_a_test_runs(tmp_path, identified_model2
         refused = run_rths('param', 'set', 'compensator', 'fc_hz', '600', env=env, timeout=60)
         assert refused.returncode == 1, refused.stderr
         assert 'fc_hz' in refused.stderr
+        # n_taps is not ZPETC's: accepted, and no switch (no third segment below)
+        taps = run_rths('param', 'set', 'compensator', 'n_taps', '3', env=env, timeout=60)
+        assert taps.returncode == 0, taps.stderr
+        # a design that cannot be made, asked for while the test runs: refused with the
+        # reason, and ZPETC runs on (the segments and the ZPETC segment's delay below)
+        fir = run_rths('param', 'set', 'compensator', 'type', 'fir', env=env, timeout=120)
+        assert fir.returncode == 1, fir.stderr
+        assert 'infeasible: no 3-tap FIR' in fir.stderr, fir.stderr
+        still = run_rths('param', 'get', 'compensator', 'type', env=env, timeout=60)
+        assert still.stdout.strip() == 'zpetc', (still.stdout, still.stderr)
         _, stderr = run.communicate(timeout=240)
     finally:
         if run.poll() is None:

@@ -61,8 +61,24 @@ def test_a_switch_is_continuous_and_ends_on_the_new_filters_output(designs):
 
 def test_a_later_request_replaces_an_earlier_one(designs):
     none, lead = designs
-    sw = SwitchingCompensator(lead)
-    sw.request(none)
-    sw.request(lead)
+    lead3 = build_design(CompensatorSpec(type='model_ff', alpha=3.0), rate_hz=RATE)
+    sw = SwitchingCompensator(none)
+    assert sw.request(lead)
+    assert sw.request(lead3)
     _, event = sw.step(0.001)
     assert event.new['type'] == 'model_ff'
+    assert event.new['alpha'] == 3.0
+
+
+def test_requesting_the_running_filter_switches_nothing(designs):
+    none, lead = designs
+    sw = SwitchingCompensator(lead)
+    same = build_design(CompensatorSpec(type='model_ff', alpha=5.0, n_taps=3), rate_hz=RATE)
+    assert not sw.request(same)  # n_taps is not a model_ff parameter: the same filter
+    _, event = sw.step(0.001)
+    assert event is None
+    assert sw.request(none)  # pending ...
+    assert not sw.request(lead)  # ... and dropped: back to what runs
+    _, event = sw.step(0.001)
+    assert event is None
+    assert sw.design is lead

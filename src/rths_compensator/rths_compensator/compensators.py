@@ -36,6 +36,7 @@ import yaml
 from scipy.signal import lfilter
 
 from rths_compensator.filters import FloatArray, StreamingFilter
+from rths_compensator.fir_design import DEFAULT_EPSILON
 from rths_compensator.identification import ArxModel, IdentificationError, read_model
 from rths_msgs_py.files import read_mapping, resolve_path
 
@@ -84,7 +85,7 @@ class CompensatorSpec:
     scheme: str = 'ls'
     n_taps: int = 200
     fc_hz: float = 64.0
-    epsilon: float = 0.01
+    epsilon: float = DEFAULT_EPSILON
     n_freq: int = 1024
     stopband_bound: float = 0.0
     alpha: float = 5.0

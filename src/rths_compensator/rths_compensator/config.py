@@ -13,7 +13,7 @@ from rths_compensator.compensators import (
     CompensatorSpec,
     build_design,
 )
-from rths_compensator.fir_design import SCHEMES
+from rths_compensator.fir_design import DEFAULT_EPSILON, SCHEMES
 from rths_msgs_py.params import (
     EXPECTED_RECORDERS,
     LOOP_RATE,
@@ -68,7 +68,7 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
     ),
     ParameterSpec(
         name='epsilon',
-        default=0.01,
+        default=DEFAULT_EPSILON,
         description='Tolerance of Eqs. 12-14.',
         min_value=0.0,
         max_value=1.0,

@@ -17,12 +17,7 @@ from rths_compensator.compensators import (
     cross_check_fir,
     write_design,
 )
-from rths_compensator.fir_design import SCHEMES
-
-DEFAULT_EPSILON = 0.05
-"""The paper does not give its tolerance; 0.05 (|T_com - 1| <= 5 %, phase within 2.9 deg)
-keeps every one of the paper's 72 designs feasible on the Eq. 16 numerator."""
-
+from rths_compensator.fir_design import DEFAULT_EPSILON, SCHEMES
 
 RESIDUALS = {
     'eq12_dc_error': 'Eq.12 |T(0)-1|',

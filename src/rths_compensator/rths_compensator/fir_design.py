@@ -37,6 +37,10 @@ ComplexArray = npt.NDArray[np.complex128]
 
 SCHEMES = ('ls', 'wls', 'mm')
 WLS_PASSBAND_WEIGHT = 1000.0
+DEFAULT_EPSILON = 0.05
+"""The tolerance of Eqs. 12-14 unless one is given. The paper does not give its own; 0.05
+(|T_com - 1| <= 5 %, phase within 2.9 deg) keeps every one of the paper's 72 designs
+feasible on the Eq. 16 numerator. The node, ``rths design`` and ``rths sweep`` share it."""
 CONSTRAINT_SLACK = 1e-6
 """Relative slack allowed when the constraints are verified after a solve."""
 
@@ -66,7 +70,7 @@ class FirProblem:
     n_taps: int
     fc_hz: float
     scheme: str = 'ls'
-    epsilon: float = 0.01
+    epsilon: float = DEFAULT_EPSILON
     n_freq: int = 1024
     stopband_bound: float | None = None
 

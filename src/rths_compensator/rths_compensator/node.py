@@ -165,10 +165,14 @@ class CompensatorNode(Node):
         """The change was accepted: switch to the design made in the check at the next step."""
         self._values |= {p.name: p.value for p in params}
         if self._pending is not None:
-            self._compensator.request(self._pending)
-            self.get_logger().info(
-                f'design accepted: {self._pending.type}, active from the next step'
-            )
+            if self._compensator.request(self._pending):
+                self.get_logger().info(
+                    f'design accepted: {self._pending.type}, active from the next step'
+                )
+            else:
+                self.get_logger().info(
+                    f'design unchanged: {self._pending.type} runs on as it was (no switch)'
+                )
             self._pending = None
 
     def _on_desired(self, data: bytes) -> None:

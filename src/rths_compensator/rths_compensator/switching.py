@@ -73,10 +73,22 @@ class SwitchingCompensator:
         """The active design."""
         return self.compensator.design
 
-    def request(self, design: CompensatorDesign) -> None:
-        """Switch to ``design`` at the next step (a later request replaces an earlier one)."""
+    def request(self, design: CompensatorDesign) -> bool:
+        """Switch to ``design`` at the next step (a later request replaces an earlier one).
+
+        Returns ``False``, switching nothing (and dropping a pending switch), when ``design``
+        is the filter already running: the same type, ``num`` and ``den``. A change of a
+        parameter the running type does not use (``n_taps`` under ZPETC) is no switch.
+        """
+        active = self.compensator.design
+        same = (
+            design.type == active.type
+            and np.array_equal(design.num, active.num)
+            and np.array_equal(design.den, active.den)
+        )
         with self._lock:
-            self._pending = design
+            self._pending = None if same else design
+        return not same
 
     def _history_in_order(self) -> np.ndarray:
         n = self._filled

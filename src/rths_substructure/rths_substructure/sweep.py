@@ -31,6 +31,7 @@ from rths_compensator.compensators import (
     CompensatorSpec,
     build_design,
 )
+from rths_compensator.fir_design import DEFAULT_EPSILON
 from rths_compensator.identification import read_model
 from rths_compensator.metrics import (
     estimate_frequency_response,
@@ -187,7 +188,7 @@ def run_sweep(
     model_file: Path,
     *,
     true_plant: str = 'model2',
-    epsilon: float = 0.05,
+    epsilon: float = DEFAULT_EPSILON,
     duration_s: float = 20.0,
     rate_hz: float = 1024.0,
     grid: SweepGrid | None = None,
