@@ -254,6 +254,35 @@ def test_a_node_killed_midway_stops_the_test_and_keeps_the_bag(tmp_path, node, s
     assert_no_process_left(out)
 
 
+def test_a_hung_actuator_makes_the_substructure_abort_on_its_measurement_watchdog(tmp_path):
+    """SIGSTOP the actuator (alive, silent): no measurement within 2 s ends the test."""
+    stopped_at = []
+
+    def hang(pids, _):
+        os.kill(pids['actuator_sim'], signal.SIGSTOP)
+        stopped_at.append(time.monotonic())
+        log = tmp_path / 'out' / 'logs' / 'substructure.log'
+        deadline = time.monotonic() + 30
+        while time.monotonic() < deadline and 'test aborted' not in log.read_text():
+            time.sleep(0.05)
+        stopped_at.append(time.monotonic())
+        os.kill(pids['actuator_sim'], signal.SIGCONT)  # so that it can shut down cleanly
+
+    out, code, stderr = _interrupt_midway(tmp_path, hang)
+    assert code == 1
+    assert 'Traceback' not in stderr
+    waited = stopped_at[1] - stopped_at[0]
+    assert 2.0 <= waited < 3.0  # measurement_timeout_s = 2 s, checked every 20 ms
+    analysis = json.loads((out / 'analysis.json').read_text())
+    assert analysis['outcome'].startswith('aborted: no measurement for step ')
+    assert analysis['outcome'].endswith('within 2 s')
+    assert not analysis['fault']  # the substructure's own stop, not a dead process
+    assert 0 < analysis['steps_run'] < analysis['steps_planned']
+    measured = loop_arrays(read_run(out / 'bag'))['displacement']
+    assert np.all(np.isfinite(measured))  # every step measured before the hang is kept
+    assert_no_process_left(out)
+
+
 def test_a_killed_recorder_leaves_a_bag_read_up_to_the_cut(tmp_path):
     out, code, stderr = _interrupt_midway(
         tmp_path, lambda pids, _: os.kill(pids['recorder'], signal.SIGKILL), after_s=15.0
