@@ -314,6 +314,8 @@ def test_ctrl_c_stops_every_process_and_closes_the_bag(tmp_path, sig):
     analysis = json.loads((out / 'analysis.json').read_text())
     assert analysis['outcome'] == 'interrupted'
     assert analysis['segments'][0]['lost_steps'] == 0
+    assert analysis['segments'][0]['deadline_misses'] is None  # lock-step: no deadlines
+    assert analysis['segments'][0]['latency_p50_ms'] > 0  # but every step is still timed
     codes = analysis['process_exit_codes']
     assert set(codes) == {'substructure', 'compensator', 'actuator_sim', 'recorder'}
     # each node shut down on its own (no SIGKILL fallback, no traceback's code 1)

@@ -298,6 +298,8 @@ def analyze_run(run: RecordedRun) -> dict[str, Any]:
             ),
             **latency_summary(latency[sl], period_s=1.0 / run.rate_hz),
         }
+        if run.run_info.get('pacing') != 'realtime':  # lock-step: no clock, no deadlines
+            segment['deadline_misses'] = None
         segments.append(segment)
     return {
         'bag': str(run.path),
