@@ -187,10 +187,10 @@ def bench_filter(*, steps: int = 20000) -> dict[int, tuple[float, float, float]]
 
 
 def bench_sweep(model_file: Path) -> dict[str, float]:
-    """The 72 FIR designs of the study, convex (Clarabel) against SLSQP on a few of them."""
+    """The 72 FIR designs, the whole study (``rths sweep``), Clarabel against SLSQP on three."""
     from rths_compensator.fir_design import FirProblem, design_convex, design_slsqp
     from rths_compensator.identification import read_model
-    from rths_substructure.sweep import design_all, specs
+    from rths_substructure.sweep import design_all, run_sweep, specs, write_figures, write_tables
 
     fir_jobs = [
         (label, spec) for label, spec in specs(model_file, epsilon=0.05) if spec.type == 'fir'
@@ -203,23 +203,42 @@ def bench_sweep(model_file: Path) -> dict[str, float]:
         f'FIR study: 72 designs ({model_file.name}, 2 processes) in {total:.1f} s, '
         f'{refused} refused'
     )
+    with tempfile.TemporaryDirectory(prefix='rths-bench-sweep-') as tmp:
+        start = time.perf_counter()
+        rows = run_sweep(model_file, workers=2)
+        write_tables(rows, Path(tmp))
+        write_figures(rows, model_file, Path(tmp), true_plant='model2')
+        whole = time.perf_counter() - start
+    print(
+        f'whole study (rths sweep: {len(rows)} compensators designed, each evaluated under '
+        f'3 BLWN bands on the model and on the true plant, tables and figures): {whole:.1f} s '
+        '(target: 60 s)'
+    )
     _, b_minus = read_model(model_file).split_zeros()
     print(
-        f'  {"design":<22}{"clarabel s":>12}{"objective":>14}{"slsqp s":>10}'
-        f'{"objective":>14}  slsqp status'
+        'Clarabel against SLSQP from NPZ-Ignore (pointwise: the same problem; literal: Eqs. 12-14):'
+    )
+    print(
+        f'  {"design":<20}{"solver":<20}{"time s":>8}{"objective":>13}{"Eq.13 mag":>11}'
+        f'{"Eq.14 ph":>10}{"max|T-1|":>10}  status'
     )
     for scheme, n, fc in (('ls', 50, 32.0), ('wls', 100, 64.0), ('mm', 50, 32.0)):
         problem = FirProblem(
             b_minus=b_minus, rate_hz=1024.0, n_taps=n, fc_hz=fc, scheme=scheme, epsilon=0.05
         )
-        convex = design_convex(problem)
-        local = design_slsqp(problem, formulation='pointwise')
-        print(
-            f'  {f"{scheme} n={n} fc={fc:g}":<22}{convex.solve_time_s:>12.2f}'
-            f'{convex.objective:>14.6g}{local.solve_time_s:>10.2f}{local.objective:>14.6g}'
-            f'  {local.status[:40]} (max |T-1| {local.residuals["max_passband_error"]:.3g})'
-        )
-    return {'sweep_designs_s': total}
+        for solution in (
+            design_convex(problem),
+            design_slsqp(problem, formulation='pointwise'),
+            design_slsqp(problem, formulation='literal'),
+        ):
+            r = solution.residuals
+            print(
+                f'  {f"{scheme} n={n} fc={fc:g}":<20}{solution.solver:<20}'
+                f'{solution.solve_time_s:>8.2f}{solution.objective:>13.6g}'
+                f'{r["eq13_passband_magnitude"]:>11.4g}{r["eq14_passband_phase"]:>10.4g}'
+                f'{r["max_passband_error"]:>10.4g}  {solution.status[:48]}'
+            )
+    return {'sweep_designs_s': total, 'sweep_whole_s': whole}
 
 
 LOOP_RATES_HZ = (1024.0, 2048.0, 4096.0)
