@@ -158,17 +158,17 @@ def test_predicted_rms_error_is_what_a_blwn_test_on_the_model_measures(identifie
     desired = BandLimitedWhiteNoise(
         bandwidth_hz=20.0, peak_m=0.00508, duration_s=20.0, seed=3
     ).generate(RATE)
-    for design in (
-        fir(identified_model2, 200, 64.0),
-        build_design(
-            CompensatorSpec(type='npz_ignore', model_file=str(identified_model2)), rate_hz=RATE
-        ),
-    ):
+    npz_ignore = build_design(
+        CompensatorSpec(type='npz_ignore', model_file=str(identified_model2)), rate_hz=RATE
+    )
+    predicted = {}
+    for design in (fir(identified_model2, 200, 64.0), npz_ignore):
         measured = lfilter(model.b, model.a, lfilter(design.num, design.den, desired))
         simulated = relative_rms_error(measured, desired)
-        predicted = design.report['predicted_rms_error_pct_0_20hz']
-        assert predicted == pytest.approx(simulated, rel=0.03), design.type  # 4.98 and 48.0 %
-    assert design.report['predicted_rms_error_pct_0_20hz'] > 10.0  # NPZ-Ignore: tens of %
+        predicted[design.type] = design.report['predicted_rms_error_pct_0_20hz']
+        assert predicted[design.type] == pytest.approx(simulated, rel=0.03)  # 4.98, 48.0 %
+    assert predicted['fir'] < 5.5  # the passband bound: |T G - 1| <= 0.05
+    assert predicted['npz_ignore'] > 10.0  # NPZ-Ignore: tens of %
 
 
 @pytest.mark.parametrize(

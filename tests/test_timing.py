@@ -5,12 +5,16 @@ from __future__ import annotations
 import gc
 import sys
 import threading
+from collections.abc import Callable
+from typing import TypeVar
 
 import numpy as np
 import pytest
 
 from rths_msgs_py.realtime import TIMER_SLACK_NS, settle_process, timer_slack_ns
 from rths_substructure.timing import LoopTiming, latency_summary
+
+T = TypeVar('T')
 
 
 def test_deadlines_are_the_next_steps_due_time():
@@ -42,8 +46,8 @@ def test_latency_summary_counts_steps_over_one_period_and_ignores_missing():
     assert empty['latency_p50_ms'] is None
 
 
-def _in_a_thread(fn):
-    out = []
+def _in_a_thread(fn: Callable[[], T]) -> T:
+    out: list[T] = []
     thread = threading.Thread(target=lambda: out.append(fn()))
     thread.start()
     thread.join()
@@ -59,16 +63,17 @@ def test_settle_process_freezes_the_setup_and_cuts_the_timer_slack_of_later_thre
         settled = settle_process()
         return before, settled, _in_a_thread(timer_slack_ns)
 
+    main_thread = timer_slack_ns()
     try:
         # on a thread of its own, so that the test process's main thread keeps its slack
         before, settled, inherited = _in_a_thread(settle_then_ask_a_new_thread)
-        assert before == 50_000  # the kernel's default for a normal thread
+        assert before == main_thread > 1  # inherited from this thread (Linux's default: 50 us)
         assert settled.timer_slack_ns == TIMER_SLACK_NS == 1
         assert inherited == 1  # a thread started afterwards inherits it
         assert settled.frozen_objects > 1000  # pytest, numpy and the project are set up
         walked = gc.get_objects()  # what a collection walks: not the frozen setup
         assert not any(obj is built_in_setup for obj in walked)
-        assert timer_slack_ns() == 50_000  # the main thread was not touched
+        assert timer_slack_ns() == main_thread  # the main thread was not touched
     finally:
         gc.unfreeze()
 
@@ -77,7 +82,7 @@ def test_machine_floor_times_every_wake_up_against_its_due_time():
     from rths_substructure.bench import _machine_floor
 
     try:
-        floor = _machine_floor(256, 1024.0)
+        floor = _in_a_thread(lambda: _machine_floor(256, 1024.0))  # keeps this thread's slack
     finally:
         gc.unfreeze()
     assert floor['steps_timed'] == 256

@@ -76,17 +76,21 @@ class SwitchingCompensator:
     def request(self, design: CompensatorDesign) -> bool:
         """Switch to ``design`` at the next step (a later request replaces an earlier one).
 
-        Returns ``False``, switching nothing (and dropping a pending switch), when ``design``
-        is the filter already running: the same type, ``num`` and ``den``. A change of a
-        parameter the running type does not use (``n_taps`` under ZPETC) is no switch.
+        A change of a parameter the running type does not use (``n_taps`` under ZPETC) gives
+        the filter already running: that is no switch, and it drops a pending one.
+
+        Returns:
+            Whether a switch is pending now (``False``: ``design`` is the running filter, the
+            same type, ``num`` and ``den``).
+
         """
-        active = self.compensator.design
-        same = (
-            design.type == active.type
-            and np.array_equal(design.num, active.num)
-            and np.array_equal(design.den, active.den)
-        )
-        with self._lock:
+        with self._lock:  # the step takes a pending design and swaps under the same lock
+            active = self.compensator.design
+            same = (
+                design.type == active.type
+                and np.array_equal(design.num, active.num)
+                and np.array_equal(design.den, active.den)
+            )
             self._pending = None if same else design
         return not same
 
@@ -120,8 +124,8 @@ class SwitchingCompensator:
         if self._pending is not None:
             with self._lock:
                 design, self._pending = self._pending, None
-            if design is not None:
-                y, event = self._switch(design, x, y)
+                if design is not None:
+                    y, event = self._switch(design, x, y)
         if self._blend_left > 0:
             # raised cosine from 1 (this step: the old filter's output) to 0 after the blend
             w = 0.5 + 0.5 * np.cos(np.pi * (self.blend_steps - self._blend_left) / self.blend_steps)

@@ -93,7 +93,7 @@ INTERFACE_JOINT = 'interface'
 RUN_STATES = ('running', 'finished', 'aborted')
 
 EXIT_FINISHED = 0
-"""A node process's exit code: the run finished (or the node was asked to stop)."""
+"""A node process's exit code: its run finished (the recorder: the bag is closed)."""
 EXIT_REFUSED = 2
 """Exit code: the node refused its configuration (one line names the field)."""
 EXIT_ABORTED = 3

@@ -186,7 +186,7 @@ def run_nodes(node_factories: Sequence[Any], *, args: list[str] | None = None) -
         except (ValueError, InvalidParameterValueException) as err:
             print(f'error: {err}', file=sys.stderr)
             return EXIT_REFUSED
-        settle_process()  # before any thread starts: the threads inherit the timer slack
+        settle_process()  # before the executor and loop threads: they inherit the timer slack
         master = next((n for n in nodes if hasattr(n, 'finished')), nodes[0])
         executor = SingleThreadedExecutor()
         executor.add_node(master)

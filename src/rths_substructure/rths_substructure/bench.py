@@ -188,12 +188,19 @@ def bench_filter(*, steps: int = 20000) -> dict[int, tuple[float, float, float]]
 
 def bench_sweep(model_file: Path) -> dict[str, float]:
     """The 72 FIR designs, the whole study (``rths sweep``), Clarabel against SLSQP on three."""
-    from rths_compensator.fir_design import FirProblem, design_convex, design_slsqp
+    from rths_compensator.fir_design import (
+        DEFAULT_EPSILON,
+        FirProblem,
+        design_convex,
+        design_slsqp,
+    )
     from rths_compensator.identification import read_model
-    from rths_substructure.sweep import design_all, run_sweep, specs, write_figures, write_tables
+    from rths_substructure.sweep import design_all, run_sweep, specs, write_study
 
     fir_jobs = [
-        (label, spec) for label, spec in specs(model_file, epsilon=0.05) if spec.type == 'fir'
+        (label, spec)
+        for label, spec in specs(model_file, epsilon=DEFAULT_EPSILON)
+        if spec.type == 'fir'
     ]
     start = time.perf_counter()
     designs = design_all(fir_jobs, rate_hz=1024.0, workers=2)
@@ -206,8 +213,7 @@ def bench_sweep(model_file: Path) -> dict[str, float]:
     with tempfile.TemporaryDirectory(prefix='rths-bench-sweep-') as tmp:
         start = time.perf_counter()
         rows = run_sweep(model_file, workers=2)
-        write_tables(rows, Path(tmp))
-        write_figures(rows, model_file, Path(tmp), true_plant='model2')
+        write_study(rows, model_file, Path(tmp))
         whole = time.perf_counter() - start
     print(
         f'whole study (rths sweep: {len(rows)} compensators designed, each evaluated under '
@@ -224,7 +230,12 @@ def bench_sweep(model_file: Path) -> dict[str, float]:
     )
     for scheme, n, fc in (('ls', 50, 32.0), ('wls', 100, 64.0), ('mm', 50, 32.0)):
         problem = FirProblem(
-            b_minus=b_minus, rate_hz=1024.0, n_taps=n, fc_hz=fc, scheme=scheme, epsilon=0.05
+            b_minus=b_minus,
+            rate_hz=1024.0,
+            n_taps=n,
+            fc_hz=fc,
+            scheme=scheme,
+            epsilon=DEFAULT_EPSILON,
         )
         for solution in (
             design_convex(problem),

@@ -25,6 +25,8 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from rths_msgs_py.contract import EXIT_INTERRUPTED
+
 EXIT_OK = 0
 EXIT_FAILED = 1
 EXIT_USAGE = 2
@@ -303,7 +305,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return int(args.func(args))
     except KeyboardInterrupt:
-        return 130
+        return EXIT_INTERRUPTED
 
 
 if __name__ == '__main__':

@@ -12,6 +12,7 @@ import numpy as np
 
 from rths_actuator_sim.plants import MODEL_1, MODEL_2, discretise
 from rths_compensator.compensators import Compensator, CompensatorSpec, build_design
+from rths_compensator.fir_design import DEFAULT_EPSILON
 from rths_compensator.identification import write_model
 from rths_compensator.metrics import (
     estimate_frequency_response,
@@ -250,7 +251,7 @@ def cmd_table4(args: argparse.Namespace) -> int:
 def cmd_sweep(args: argparse.Namespace) -> int:
     """``rths sweep``."""
     from rths_compensator.identification import IdentificationError, read_model
-    from rths_substructure.sweep import run_sweep, specs, write_figures, write_tables
+    from rths_substructure.sweep import run_sweep, specs, write_study
 
     model = Path(args.model)
     try:
@@ -272,8 +273,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         bar.close()
     seconds = time.perf_counter() - start
     out = Path(args.out)
-    write_tables(rows, out)
-    write_figures(rows, model, out, true_plant=args.plant)
+    write_study(rows, model, out, true_plant=args.plant)
     refused = [r for r in rows if r.design is None]
     fir_time = sum(r.design_s for r in rows if r.spec.type == 'fir')
     print(
@@ -311,7 +311,7 @@ def add_commands(sub: Any) -> None:
         choices=('model1', 'model2'),
         help='the simulated actuator (true plant) of the experimental study',
     )
-    sweep.add_argument('--epsilon', type=float, default=0.05)
+    sweep.add_argument('--epsilon', type=float, default=DEFAULT_EPSILON)
     sweep.add_argument('--duration', type=float, default=20.0, help='length of each test (s)')
     sweep.add_argument('--out', required=True, help='folder for tables and figures')
     sweep.set_defaults(func=cmd_sweep)

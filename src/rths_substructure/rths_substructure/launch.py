@@ -132,8 +132,8 @@ class RunResult:
     fault_noticed_at: float | None = None
     """``time.monotonic()`` (the system's monotonic clock) when a node's death was noticed."""
     exit_codes: dict[str, int | None] = field(default_factory=dict)
-    """Each process's exit code (negative: the signal that killed it, as :mod:`subprocess`
-    reports it; ``None``: not started here)."""
+    """Each process started here and its exit code (negative: the signal that killed it, as
+    :mod:`subprocess` reports it; ``None``: not reaped). Remote nodes are not in it."""
 
     @property
     def ok(self) -> bool:

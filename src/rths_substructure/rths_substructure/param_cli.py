@@ -14,7 +14,7 @@ from typing import Any
 
 import yaml
 
-EXIT_OK, EXIT_REFUSED, EXIT_USAGE = 0, 1, 2
+EXIT_OK, EXIT_CHANGE_REFUSED, EXIT_USAGE = 0, 1, 2
 TIMEOUT_S = 10.0
 
 
@@ -94,7 +94,7 @@ def _act(session: _Session, args: argparse.Namespace) -> str:
         raise ParamToolError(msg) from None
     (result,) = session.call(session.client.set_parameters([parameter])).results
     if not result.successful:
-        raise ParamToolError(f'refused: {result.reason}', EXIT_REFUSED)
+        raise ParamToolError(f'refused: {result.reason}', EXIT_CHANGE_REFUSED)
     return f'set {args.node} {args.name} = {value!r}'
 
 

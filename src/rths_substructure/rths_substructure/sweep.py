@@ -231,6 +231,14 @@ def run_sweep(
     return rows
 
 
+def write_study(
+    rows: list[SweepRow], model_file: Path, out: Path, *, true_plant: str = 'model2'
+) -> None:
+    """What ``rths sweep`` writes: the tables (CSV, Markdown) and the figures (Figs. 3-5, 7)."""
+    write_tables(rows, out)
+    write_figures(rows, model_file, out, true_plant=true_plant)
+
+
 def write_tables(rows: list[SweepRow], out: Path) -> None:
     """``sweep.csv`` and ``sweep.md``."""
     out.mkdir(parents=True, exist_ok=True)
