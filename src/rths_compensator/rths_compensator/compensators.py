@@ -26,6 +26,8 @@ that fails is refused with the reason.
 
 from __future__ import annotations
 
+import contextlib
+from collections.abc import Iterator
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -262,6 +264,27 @@ def _load_model(spec: CompensatorSpec, base_dir: Path | None) -> ArxModel:
         raise CompensatorError(msg) from None
 
 
+def _model_at(spec: CompensatorSpec, rate_hz: float, base_dir: Path | None) -> ArxModel:
+    """The identified model ``spec`` names, refused unless it is at the loop rate."""
+    model = _load_model(spec, base_dir)
+    if abs(model.rate_hz - rate_hz) > 1e-9 * rate_hz:
+        msg = f'model_file: the model is at {model.rate_hz:g} Hz, the loop at {rate_hz:g} Hz'
+        raise CompensatorError(msg)
+    return model
+
+
+@contextlib.contextmanager
+def _fir_refusal() -> Iterator[None]:
+    """An FIR problem or solve refused (``DesignError``) as a ``CompensatorError``."""
+    from rths_compensator.fir_design import DesignError
+
+    try:
+        yield
+    except DesignError as err:
+        msg = f'fir: {err}'
+        raise CompensatorError(msg) from None
+
+
 def _fir_problem(spec: CompensatorSpec, b_minus: FloatArray, rate_hz: float) -> Any:
     """The FIR design problem (Eqs. 6-14) ``spec`` asks for on ``B-*``."""
     from rths_compensator.fir_design import FirProblem
@@ -292,21 +315,18 @@ def cross_check_fir(
         CompensatorError: ``spec`` is not an FIR, or its model or problem is refused.
 
     """
-    from rths_compensator.fir_design import DesignError, design_slsqp
+    from rths_compensator.fir_design import design_slsqp
 
     if spec.type != 'fir':
         msg = f'cross-check: only an FIR design has one, not {spec.type}'
         raise CompensatorError(msg)
-    _, b_minus = _load_model(spec, base_dir).split_zeros()
-    try:
+    _, b_minus = _model_at(spec, rate_hz, base_dir).split_zeros()
+    with _fir_refusal():
         problem = _fir_problem(spec, b_minus, rate_hz)
         return {
             form: design_slsqp(problem, formulation=form).as_dict()
             for form in ('literal', 'pointwise')
         }
-    except DesignError as err:
-        msg = f'fir: {err}'
-        raise CompensatorError(msg) from None
 
 
 def build_design(
@@ -318,7 +338,7 @@ def build_design(
         CompensatorError: The design cannot be made (the message says why).
 
     """
-    from rths_compensator.fir_design import DesignError, design_convex
+    from rths_compensator.fir_design import design_convex
 
     params = spec.parameters()
     if spec.type == 'none':
@@ -334,20 +354,14 @@ def build_design(
         )
         _check(design, 1.0, spec.epsilon)
         return replace(design, report=_prediction(design, plant.frequency_response))
-    model = _load_model(spec, base_dir)
-    if abs(model.rate_hz - rate_hz) > 1e-9 * rate_hz:
-        msg = f'model_file: the model is at {model.rate_hz:g} Hz, the loop at {rate_hz:g} Hz'
-        raise CompensatorError(msg)
+    model = _model_at(spec, rate_hz, base_dir)
     b_plus, b_minus = model.split_zeros()
     gain_1 = float(np.sum(b_minus))  # B-*(1)
     a_star = model.a
     report: dict[str, Any] = {'unstable_zeros': int(b_minus.size - 1)}
     if spec.type == 'fir':
-        try:
+        with _fir_refusal():
             solution = design_convex(_fir_problem(spec, b_minus, rate_hz))
-        except DesignError as err:
-            msg = f'fir: {err}'
-            raise CompensatorError(msg) from None
         num, den = np.convolve(a_star, solution.h), b_plus
         report |= {'optimisation': solution.as_dict(), 'h': [float(v) for v in solution.h]}
     elif spec.type == 'npz_ignore':

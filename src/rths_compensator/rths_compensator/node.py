@@ -15,10 +15,8 @@ the latched state topic.
 
 from __future__ import annotations
 
-import ctypes
 import dataclasses
 import multiprocessing
-import signal
 import sys
 from concurrent.futures import ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
@@ -40,6 +38,7 @@ from rths_msgs_py.contract import (
     ContractError,
     LoopSample,
 )
+from rths_msgs_py.realtime import die_with_parent
 from rths_msgs_py.ros import (
     LATCHED_QOS,
     LOOP_QOS,
@@ -51,10 +50,6 @@ from rths_msgs_py.ros import (
     wait_until_acked,
 )
 from rths_msgs_py.wire import decode_loop_sample, encode_loop_sample
-
-
-def _die_with_parent() -> None:  # the design worker's initializer
-    ctypes.CDLL(None).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG: never outlive the node
 
 
 class DesignProcess:
@@ -77,7 +72,7 @@ class DesignProcess:
         self._pool = ProcessPoolExecutor(
             max_workers=1,
             mp_context=multiprocessing.get_context('spawn'),
-            initializer=_die_with_parent,
+            initializer=die_with_parent,  # the worker never outlives the node
         )
         self._pool.submit(design_from_parameters, {})  # start it and make its imports now
 

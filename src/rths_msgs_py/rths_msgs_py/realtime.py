@@ -1,4 +1,7 @@
-"""Settling a process for a paced loop (pure; no rclpy).
+"""Process settings through Linux ``prctl``: settling for a paced loop, dying with the parent.
+
+(Pure; no rclpy.) :func:`die_with_parent` keeps a child (a node started by ``rths run``, the
+compensator's design worker) from outliving its parent.
 
 Two things cost a Python loop at 1 kHz time without doing any of its work:
 
@@ -20,8 +23,8 @@ What neither can remove is the machine's own scheduling: see ``rths bench loop``
 from __future__ import annotations
 
 import ctypes
-import ctypes.util
 import gc
+import signal
 import sys
 from dataclasses import dataclass
 
@@ -30,6 +33,9 @@ PR_SET_TIMERSLACK = 29
 
 PR_GET_TIMERSLACK = 30
 """``prctl`` option returning the calling thread's timer slack."""
+
+PR_SET_PDEATHSIG = 1
+"""``prctl`` option: the signal the calling process gets when its parent dies."""
 
 TIMER_SLACK_NS = 1
 """The slack :func:`settle_process` asks for: the smallest the kernel accepts (0 resets)."""
@@ -51,12 +57,22 @@ class Settled:
 
 
 def _prctl(option: int, value: int = 0) -> int | None:
+    """Linux ``prctl(option, value)``; ``None`` on failure or elsewhere than Linux.
+
+    Safe between fork and exec (``preexec_fn``): the C library is the process's own
+    (``CDLL(None)``), nothing is looked up or started.
+    """
     if not sys.platform.startswith('linux'):
         return None
-    libc = ctypes.CDLL(ctypes.util.find_library('c'), use_errno=True)
+    libc = ctypes.CDLL(None, use_errno=True)
     libc.prctl.restype = ctypes.c_long
     result = int(libc.prctl(option, ctypes.c_ulong(value), 0, 0, 0))
     return None if result < 0 else result
+
+
+def die_with_parent(sig: int = signal.SIGTERM) -> bool:
+    """Have the calling process get ``sig`` when its parent dies (never orphaned); whether set."""
+    return _prctl(PR_SET_PDEATHSIG, int(sig)) == 0
 
 
 def set_timer_slack(slack_ns: int = TIMER_SLACK_NS) -> bool:

@@ -12,7 +12,6 @@ Each child's output goes to ``DIR/logs/<node>.log``.
 from __future__ import annotations
 
 import contextlib
-import ctypes
 import json
 import os
 import re
@@ -28,6 +27,7 @@ from typing import IO, Any
 import yaml
 
 from rths_msgs_py.contract import EXIT_ABORTED, EXIT_FINISHED, EXIT_REFUSED
+from rths_msgs_py.realtime import die_with_parent
 from rths_substructure.experiment import NODE_PARAMETERS, WILDCARD, Experiment
 
 NODE_MODULES: dict[str, str] = {
@@ -42,13 +42,11 @@ CONTAINER_MODULE = 'rths_substructure.container'
 """``--compose``: the three loop nodes in this one process (:mod:`rths_substructure.container`)."""
 
 STOP_GRACE_S = 5.0
-_PR_SET_PDEATHSIG = 1
 
 
 def _die_with_parent() -> None:  # runs in the child between fork and exec
     os.setsid()
-    libc = ctypes.CDLL(None, use_errno=True)
-    libc.prctl(_PR_SET_PDEATHSIG, signal.SIGTERM)
+    die_with_parent(signal.SIGTERM)
 
 
 def ros_environment(domain_id: int | None, *, remote: bool = False) -> dict[str, str]:
