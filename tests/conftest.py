@@ -88,10 +88,10 @@ def identified_model2(tmp_path_factory) -> Path:
     """
     import numpy as np
 
-    from rths_actuator_sim.core import ActuatorSimulator, SensorNoise, Specimen
-    from rths_actuator_sim.plants import MODEL_2, discretise
-    from rths_compensator.identification import IoRecord, identify, write_model
-    from rths_substructure.signals import BandLimitedWhiteNoise
+    from rths_actuator_sim.simulator import ActuatorSimulator, SensorNoise, Specimen
+    from rths_compensator.identification.arx_fit import IoRecord, identify, write_model
+    from rths_msgs_py.models.plants import MODEL_2, discretise
+    from rths_substructure.dynamics.signals import BandLimitedWhiteNoise
 
     plant = discretise(MODEL_2, rate_hz=1024.0)
     peaks = (0.00254, 0.00508, 0.0127, 0.0254, 0.0381)
@@ -143,7 +143,7 @@ def run_with_fake_node(
     """Run the ``real`` nodes (the recorder and the substructure among them) against a fake
     node (a Python script taking one argument) until the substructure exits with 3 (aborted)
     and the recorder has closed the bag; stop everything; return the substructure's output."""
-    from rths_substructure.launch import node_argv
+    from rths_substructure.graph.launch import node_argv
 
     env = isolated_env()
     procs = {

@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 from scipy.signal import StateSpace, lfilter, lsim
 
-from rths_actuator_sim.config import build_simulator
-from rths_actuator_sim.core import ActuatorSimulator, PlantError, Specimen
-from rths_actuator_sim.plants import (
+from rths_actuator_sim.parameters import build_simulator
+from rths_actuator_sim.simulator import ActuatorSimulator, PlantError, Specimen
+from rths_msgs_py.models.plants import (
     MODEL_1,
     MODEL_2,
     ContinuousPlant,
@@ -109,8 +109,8 @@ def test_specimen_natural_frequency_of_the_test_bed():
 
 
 def test_the_velocity_interlock_trips_and_holds_the_last_safe_position():
-    from rths_actuator_sim.core import ActuatorLimits, ActuatorSimulator, Specimen, Trip
-    from rths_actuator_sim.plants import MODEL_1, discretise
+    from rths_actuator_sim.simulator import ActuatorLimits, ActuatorSimulator, Specimen, Trip
+    from rths_msgs_py.models.plants import MODEL_1, discretise
 
     sim = ActuatorSimulator(
         plant=discretise(MODEL_1, rate_hz=1024.0),
@@ -131,8 +131,8 @@ def test_the_velocity_interlock_trips_and_holds_the_last_safe_position():
 
 
 def test_a_watchdog_hold_stops_the_actuator():
-    from rths_actuator_sim.core import ActuatorSimulator, Specimen, Trip
-    from rths_actuator_sim.plants import MODEL_1, discretise
+    from rths_actuator_sim.simulator import ActuatorSimulator, Specimen, Trip
+    from rths_msgs_py.models.plants import MODEL_1, discretise
 
     sim = ActuatorSimulator(plant=discretise(MODEL_1, rate_hz=1024.0), specimen=Specimen())
     for k in range(100):

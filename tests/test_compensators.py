@@ -8,7 +8,7 @@ import yaml
 from conftest import run_rths
 from scipy.signal import lfilter
 
-from rths_compensator.compensators import (
+from rths_compensator.design.compensators import (
     Compensator,
     CompensatorError,
     CompensatorSpec,
@@ -16,13 +16,13 @@ from rths_compensator.compensators import (
     read_design,
     write_design,
 )
-from rths_compensator.fir_design import (
+from rths_compensator.design.fir_problem import (
     DesignError,
     FirProblem,
     design_convex,
     design_slsqp,
 )
-from rths_compensator.identification import read_model
+from rths_compensator.identification.arx_fit import read_model
 from rths_compensator.metrics import mean_delay
 
 RATE = 1024.0
@@ -152,7 +152,7 @@ def test_every_ls_design_brings_the_delay_under_a_step(identified_model2):
 def test_predicted_rms_error_is_what_a_blwn_test_on_the_model_measures(identified_model2):
     """The report's Eq. 18 prediction against the model driven by a 20 s BLWN, 0-20 Hz."""
     from rths_compensator.metrics import relative_rms_error
-    from rths_substructure.signals import BandLimitedWhiteNoise
+    from rths_substructure.dynamics.signals import BandLimitedWhiteNoise
 
     model = read_model(identified_model2)
     desired = BandLimitedWhiteNoise(

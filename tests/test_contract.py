@@ -21,14 +21,14 @@ from rths_msgs_py.contract import (
     stamp_ns_to_step,
     step_to_stamp_ns,
 )
-from rths_msgs_py.ros import (
+from rths_msgs_py.runtime.ros import (
     LATCHED_QOS,
     LOOP_QOS,
     MONITOR_QOS,
     from_joint_state,
     to_joint_state,
 )
-from rths_msgs_py.wire import decode_loop_sample, encode_loop_sample
+from rths_msgs_py.runtime.wire import decode_loop_sample, encode_loop_sample
 
 
 @pytest.mark.parametrize('rate', [1024.0, 2048.0, 4096.0, 1000.0, 333.0])
@@ -123,7 +123,7 @@ def test_wire_codec_is_the_cdr_of_rclpy_and_rosbags(sample):
     from rclpy.serialization import deserialize_message, serialize_message
     from sensor_msgs.msg import JointState
 
-    from rths_substructure.recorder import TYPESTORE
+    from rths_substructure.recording.bag import TYPESTORE
 
     data = encode_loop_sample(sample, 1024.0)
     assert _same(from_joint_state(deserialize_message(data, JointState), 1024.0), sample)
@@ -141,7 +141,7 @@ def test_wire_codec_is_the_cdr_of_rclpy_and_rosbags(sample):
 
 
 def test_wire_codec_refuses_what_breaks_the_contract():
-    from rths_substructure.recorder import TYPESTORE
+    from rths_substructure.recording.bag import TYPESTORE
 
     data = encode_loop_sample(WIRE_SAMPLES[0], 1024.0)
     with pytest.raises(ContractError, match='not a valid JointState encoding'):

@@ -7,7 +7,11 @@ from pathlib import Path
 import pytest
 from conftest import CONFIG, run_rths, write_experiment
 
-from rths_substructure.experiment import ExperimentError, load_experiment, read_parameters_file
+from rths_substructure.experiment.config import (
+    ExperimentError,
+    load_experiment,
+    read_parameters_file,
+)
 
 
 def test_standard_tracking_test_is_the_papers():

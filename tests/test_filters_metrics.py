@@ -6,15 +6,12 @@ import numpy as np
 import pytest
 from scipy.signal import lfilter
 
-from rths_actuator_sim.plants import MODEL_1, discretise
-from rths_compensator.compensators import (
+from rths_compensator.design.compensators import (
     Compensator,
     CompensatorError,
     CompensatorSpec,
     build_design,
 )
-from rths_compensator.config import design_from_parameters
-from rths_compensator.filters import FilterError, StreamingFilter
 from rths_compensator.metrics import (
     MetricError,
     delay_per_frequency,
@@ -23,6 +20,9 @@ from rths_compensator.metrics import (
     mean_delay,
     relative_rms_error,
 )
+from rths_compensator.parameters import design_from_parameters
+from rths_compensator.runtime.filters import FilterError, StreamingFilter
+from rths_msgs_py.models.plants import MODEL_1, discretise
 from rths_msgs_py.params import ParameterError
 
 RATE = 1024.0

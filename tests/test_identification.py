@@ -7,10 +7,8 @@ import pytest
 import yaml
 from scipy.signal import lfilter
 
-from rths_actuator_sim.core import ActuatorSimulator, SensorNoise, Specimen
-from rths_actuator_sim.plants import MODEL_1, MODEL_2, discretise
-from rths_compensator.continuous_fit import FitError, fit_all_pole
-from rths_compensator.identification import (
+from rths_actuator_sim.simulator import ActuatorSimulator, SensorNoise, Specimen
+from rths_compensator.identification.arx_fit import (
     ArxModel,
     IdentificationError,
     IoRecord,
@@ -22,10 +20,12 @@ from rths_compensator.identification import (
     score_bic,
     write_model,
 )
+from rths_compensator.identification.continuous_fit import FitError, fit_all_pole
 from rths_compensator.metrics import estimate_frequency_response_many, mean_delay
-from rths_substructure.characterisation import Campaign, CampaignError
-from rths_substructure.identify_cli import table4_rows
-from rths_substructure.signals import BandLimitedWhiteNoise
+from rths_msgs_py.models.plants import MODEL_1, MODEL_2, discretise
+from rths_substructure.cli.identify import table4_rows
+from rths_substructure.dynamics.signals import BandLimitedWhiteNoise
+from rths_substructure.studies.characterisation import Campaign, CampaignError
 
 RATE = 1024.0
 PEAKS = (0.00254, 0.00508, 0.0127, 0.0254, 0.0381)
@@ -125,7 +125,7 @@ def test_b_plus_b_minus_split_of_eq16():
 
 
 def test_model_file_round_trip_runs_as_a_plant(tmp_path):
-    from rths_actuator_sim.plants import load_plant_file
+    from rths_msgs_py.models.plants import load_plant_file
 
     num, den = discretise(MODEL_1, rate_hz=RATE).transfer_function()
     model = ArxModel(a=den, b=num, rate_hz=RATE)

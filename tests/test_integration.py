@@ -25,11 +25,11 @@ from conftest import (
     write_experiment,
 )
 
-from rths_actuator_sim.plants import MODEL_1
 from rths_compensator.metrics import mean_delay
 from rths_msgs_py.contract import LOOP_TOPICS, TOPIC_TYPES
-from rths_substructure.analysis import loop_arrays, read_run
-from rths_substructure.experiment import load_experiment
+from rths_msgs_py.models.plants import MODEL_1
+from rths_substructure.analysis.run import loop_arrays, read_run
+from rths_substructure.experiment.config import load_experiment
 
 pytestmark = pytest.mark.ros
 
@@ -362,7 +362,7 @@ def test_a_node_refuses_a_bad_parameter_with_one_line(tmp_path):
 
 def test_characterisation_through_the_graph_gives_the_in_process_data(tmp_path):
     """Two tests of a tiny campaign, with sensor noise, recorded as bags; same data in process."""
-    from rths_substructure.characterisation import (
+    from rths_substructure.studies.characterisation import (
         campaign_of,
         records_from_bags,
         run_in_process,

@@ -19,7 +19,7 @@ from conftest import (
     write_experiment,
 )
 
-from rths_substructure.analysis import loop_arrays, read_run
+from rths_substructure.analysis.run import loop_arrays, read_run
 
 pytestmark = pytest.mark.ros
 
@@ -140,8 +140,8 @@ def two_hosts():
 
 
 def test_the_actuator_on_another_host_over_a_veth_pair(tmp_path, two_hosts):
-    from rths_substructure.experiment import load_experiment
-    from rths_substructure.launch import node_argv
+    from rths_substructure.experiment.config import load_experiment
+    from rths_substructure.graph.launch import node_argv
 
     host_a, host_b = two_hosts
     config = write_experiment(tmp_path / 'remote.yaml', duration_s=4.0)
@@ -202,7 +202,7 @@ import rclpy
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from rths_msgs_py.contract import TOPIC_COMMAND, TOPIC_DESIRED
-from rths_msgs_py.ros import LOOP_QOS, ReadinessAnnouncer
+from rths_msgs_py.runtime.ros import LOOP_QOS, ReadinessAnnouncer
 
 STOP_AT = int(sys.argv[1])
 
@@ -253,7 +253,7 @@ def test_the_actuator_holds_position_when_commands_stop(tmp_path):
 
 
 def test_realtime_pacing_times_every_step_and_reports_it(tmp_path):
-    from rths_substructure.bench import _bag_span_s
+    from rths_substructure.bench.benchmarks import _bag_span_s
 
     config = write_experiment(
         tmp_path / 'rt.yaml',
@@ -279,7 +279,7 @@ def test_realtime_pacing_times_every_step_and_reports_it(tmp_path):
     assert 'loop timing (realtime' in proc.stdout
     from rosbags.highlevel import AnyReader
 
-    from rths_substructure.recorder import TYPESTORE
+    from rths_substructure.recording.bag import TYPESTORE
 
     with AnyReader([out / 'bag'], default_typestore=TYPESTORE) as reader:
         diag = [c for c in reader.connections if c.topic == '/diagnostics']

@@ -7,9 +7,15 @@ import pytest
 import yaml
 from scipy.signal import lfilter, lsim, tf2ss
 
-from rths_actuator_sim.config import build_simulator
-from rths_actuator_sim.core import ActuatorLimits, ActuatorSimulator, SensorNoise, Specimen, Trip
-from rths_actuator_sim.plants import (
+from rths_actuator_sim.parameters import build_simulator
+from rths_actuator_sim.simulator import (
+    ActuatorLimits,
+    ActuatorSimulator,
+    SensorNoise,
+    Specimen,
+    Trip,
+)
+from rths_msgs_py.models.plants import (
     MODEL_1,
     ContinuousPlant,
     PlantError,

@@ -10,9 +10,9 @@ import pytest
 import yaml
 from conftest import CONFIG, assert_no_process_left, isolated_env, run_rths, run_with_fake_node
 
-from rths_substructure.analysis import analyze_run, loop_arrays, read_run
-from rths_substructure.experiment import load_experiment
-from rths_substructure.launch import write_run_config
+from rths_substructure.analysis.run import analyze_run, loop_arrays, read_run
+from rths_substructure.experiment.config import load_experiment
+from rths_substructure.graph.launch import write_run_config
 
 pytestmark = pytest.mark.ros
 
@@ -93,7 +93,7 @@ import rclpy
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from rths_msgs_py.contract import LoopSample, TOPIC_COMMAND, TOPIC_MEASURED
-from rths_msgs_py.ros import LOOP_QOS, ReadinessAnnouncer, from_joint_state, to_joint_state
+from rths_msgs_py.runtime.ros import LOOP_QOS, ReadinessAnnouncer, from_joint_state, to_joint_state
 
 FAIL_AT = int(sys.argv[1])
 

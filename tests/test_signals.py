@@ -5,7 +5,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from rths_substructure.signals import BandLimitedWhiteNoise, CsvSignal, SignalError, occupied_band
+from rths_substructure.dynamics.signals import (
+    BandLimitedWhiteNoise,
+    CsvSignal,
+    SignalError,
+    occupied_band,
+)
 
 RATE = 1024.0
 

@@ -10,11 +10,10 @@ import pytest
 import yaml
 from conftest import CONFIG, ROOT
 
-from rths_compensator.compensators import Compensator
+from rths_compensator.design.compensators import Compensator
 from rths_compensator.metrics import relative_rms_error
-from rths_substructure.analysis import tracking_metrics
-from rths_substructure.experiment import ExperimentError, load_experiment
-from rths_substructure.frame import (
+from rths_substructure.analysis.run import tracking_metrics
+from rths_substructure.dynamics.frame import (
     FrameError,
     StructuralModel,
     frame_from_mapping,
@@ -22,14 +21,20 @@ from rths_substructure.frame import (
     modal_damping_ratios,
     natural_frequencies,
 )
-from rths_substructure.ground_motion import G, GroundMotionError, read_record, record_motion
-from rths_substructure.integrators import (
+from rths_substructure.dynamics.ground_motion import (
+    G,
+    GroundMotionError,
+    read_record,
+    record_motion,
+)
+from rths_substructure.dynamics.integrators import (
     ChenRicles,
     EquationOfMotion,
     NewmarkOperatorSplitting,
 )
-from rths_substructure.loop import run_structure
-from rths_substructure.structure import exact_interface_response
+from rths_substructure.dynamics.structure import exact_interface_response
+from rths_substructure.experiment.config import ExperimentError, load_experiment
+from rths_substructure.experiment.in_process import run_structure
 
 RATE = 1024.0
 FRAME_FILE = CONFIG / 'frames' / 'paper_frame.yaml'
@@ -374,7 +379,7 @@ def test_frame_file_is_data_other_frames_can_use(tmp_path):
 
 
 def test_the_rths_study_writes_its_table_and_figures(tmp_path):
-    from rths_substructure.study import run_study, write_figures, write_tables
+    from rths_substructure.studies.rths_campaign import run_study, write_figures, write_tables
 
     rows = run_study(
         CONFIG,

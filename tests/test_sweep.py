@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import csv
 
-from rths_substructure.sweep import SweepGrid, run_sweep, specs, write_figures, write_tables
+from rths_substructure.studies.sweep import SweepGrid, run_sweep, specs, write_figures, write_tables
 
 
 def test_the_papers_study_has_72_fir_designs_and_the_baselines(tmp_path):

@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 from scipy.signal import lfilter
 
-from rths_compensator.compensators import CompensatorSpec, build_design
-from rths_compensator.switching import SwitchingCompensator
-from rths_substructure.signals import BandLimitedWhiteNoise
+from rths_compensator.design.compensators import CompensatorSpec, build_design
+from rths_compensator.runtime.switching import SwitchingCompensator
+from rths_substructure.dynamics.signals import BandLimitedWhiteNoise
 
 RATE = 1024.0
 

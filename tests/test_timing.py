@@ -11,8 +11,8 @@ from typing import TypeVar
 import numpy as np
 import pytest
 
-from rths_msgs_py.realtime import TIMER_SLACK_NS, settle_process, timer_slack_ns
-from rths_substructure.timing import LoopTiming, latency_summary
+from rths_msgs_py.runtime.realtime import TIMER_SLACK_NS, settle_process, timer_slack_ns
+from rths_substructure.analysis.timing import LoopTiming, latency_summary
 
 T = TypeVar('T')
 
@@ -79,7 +79,7 @@ def test_settle_process_freezes_the_setup_and_cuts_the_timer_slack_of_later_thre
 
 
 def test_machine_floor_times_every_wake_up_against_its_due_time():
-    from rths_substructure.bench import _machine_floor
+    from rths_substructure.bench.benchmarks import _machine_floor
 
     try:
         floor = _in_a_thread(lambda: _machine_floor(256, 1024.0))  # keeps this thread's slack

@@ -32,10 +32,10 @@ setup(
     python_requires='>=3.10',
     entry_points={
         'console_scripts': [
-            'rths = rths_substructure.cli:main',
-            'substructure = rths_substructure.node:main',
-            'recorder = rths_substructure.recorder_node:main',
-            'loop_container = rths_substructure.container:main',
+            'rths = rths_substructure.cli.main:main',
+            'substructure = rths_substructure.nodes.substructure:main',
+            'recorder = rths_substructure.nodes.recorder:main',
+            'loop_container = rths_substructure.nodes.container:main',
         ],
     },
 )

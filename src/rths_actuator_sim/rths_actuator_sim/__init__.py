@@ -1,5 +1,5 @@
 """rths_actuator_sim: a simulated servo-hydraulic actuator driving a spring-mass specimen.
 
-The pure core is :mod:`rths_actuator_sim.core` (numpy/scipy, no rclpy); the ROS node that
+The pure core is :mod:`rths_actuator_sim.simulator` (numpy/scipy, no rclpy); the ROS node that
 wraps it is :mod:`rths_actuator_sim.node`.
 """

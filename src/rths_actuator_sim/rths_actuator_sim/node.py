@@ -1,12 +1,12 @@
 """The ``actuator_sim`` node: receives the command, advances the plant one step, publishes.
 
-Thin over :mod:`rths_actuator_sim.core`: it declares the parameters of
-:data:`rths_actuator_sim.config.PARAMETERS`, converts messages and calls
-:meth:`~rths_actuator_sim.core.ActuatorSimulator.step`. An interlock trip (stroke, velocity,
+Thin over :mod:`rths_actuator_sim.simulator`: it declares the parameters of
+:data:`rths_actuator_sim.parameters.PARAMETERS`, converts messages and calls
+:meth:`~rths_actuator_sim.simulator.ActuatorSimulator.step`. An interlock trip (stroke, velocity,
 force, non-finite) is published on ``/rths/interlock`` at once; from then on the actuator holds
 its last safe position and answers no command. A watchdog does the same when commands stop
 for ``command_timeout_s`` in the middle of a run (the run has started and not ended).
-Commands are taken on the process's :class:`~rths_msgs_py.ros.LoopThread` (node
+Commands are taken on the process's :class:`~rths_msgs_py.runtime.ros.LoopThread` (node
 ``actuator_sim_loop``); the
 watchdog runs on the node's executor, so the two share the simulator under a lock.
 """
@@ -21,8 +21,8 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
-from rths_actuator_sim.config import PARAMETERS, build_simulator
-from rths_actuator_sim.core import Trip
+from rths_actuator_sim.parameters import PARAMETERS, build_simulator
+from rths_actuator_sim.simulator import Trip
 from rths_msgs_py.contract import (
     TOPIC_COMMAND,
     TOPIC_INTERLOCK,
@@ -31,7 +31,7 @@ from rths_msgs_py.contract import (
     ContractError,
     LoopSample,
 )
-from rths_msgs_py.ros import (
+from rths_msgs_py.runtime.ros import (
     LATCHED_QOS,
     LOOP_QOS,
     LoopThread,
@@ -42,7 +42,7 @@ from rths_msgs_py.ros import (
     to_status,
     wait_until_acked,
 )
-from rths_msgs_py.wire import decode_loop_sample, encode_loop_sample
+from rths_msgs_py.runtime.wire import decode_loop_sample, encode_loop_sample
 
 
 class ActuatorSimNode(Node):

@@ -1,16 +1,16 @@
 """The ``compensator`` node: receives the desired displacement, publishes the command.
 
-Thin over :mod:`rths_compensator.compensators`: it declares the parameters of
-:data:`rths_compensator.config.PARAMETERS`, builds the design they describe, and applies it
+Thin over :mod:`rths_compensator.design.compensators`: it declares the parameters of
+:data:`rths_compensator.parameters.PARAMETERS`, builds the design they describe, and applies it
 one step per message. The active compensator is announced on ``/rths/compensator/state``.
 
 The design parameters can be changed while a test runs (standard parameter services, so
 ``ros2 param set`` or ``rths param set``): the on-set callback designs with the proposed values
 in a worker process (:class:`DesignProcess`) while the loop runs on its own thread
-(``compensator_loop``, a :class:`~rths_msgs_py.ros.LoopThread`), refuses with the reason if it
-cannot, and the accepted design takes effect at the next step boundary without a bump
-(:mod:`rths_compensator.switching`). Each switch is announced (step, previous, new design) on
-the latched state topic.
+(``compensator_loop``, a :class:`~rths_msgs_py.runtime.ros.LoopThread`), refuses with the
+reason if it cannot, and the accepted design takes effect at the next step boundary without a
+bump (:mod:`rths_compensator.runtime.switching`). Each switch is announced (step, previous, new
+design) on the latched state topic.
 """
 
 from __future__ import annotations
@@ -28,9 +28,9 @@ from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
-from rths_compensator.compensators import CompensatorDesign
-from rths_compensator.config import PARAMETERS, design_from_parameters
-from rths_compensator.switching import SwitchEvent, SwitchingCompensator
+from rths_compensator.design.compensators import CompensatorDesign
+from rths_compensator.parameters import PARAMETERS, design_from_parameters
+from rths_compensator.runtime.switching import SwitchEvent, SwitchingCompensator
 from rths_msgs_py.contract import (
     TOPIC_COMMAND,
     TOPIC_COMPENSATOR_STATE,
@@ -38,8 +38,8 @@ from rths_msgs_py.contract import (
     ContractError,
     LoopSample,
 )
-from rths_msgs_py.realtime import die_with_parent
-from rths_msgs_py.ros import (
+from rths_msgs_py.runtime.realtime import die_with_parent
+from rths_msgs_py.runtime.ros import (
     LATCHED_QOS,
     LOOP_QOS,
     LoopThread,
@@ -49,7 +49,7 @@ from rths_msgs_py.ros import (
     to_status,
     wait_until_acked,
 )
-from rths_msgs_py.wire import decode_loop_sample, encode_loop_sample
+from rths_msgs_py.runtime.wire import decode_loop_sample, encode_loop_sample
 
 
 class DesignProcess:

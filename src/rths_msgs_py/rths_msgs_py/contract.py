@@ -2,7 +2,7 @@
 
 This module is pure Python and numpy (no ``rclpy``) so that cores, the recorder and the offline
 analysis share one definition of what travels on the wire. The ROS side (QoS profiles, message
-objects) lives in :mod:`rths_msgs_py.ros`.
+objects) lives in :mod:`rths_msgs_py.runtime.ros`.
 
 Loop topics (all ``sensor_msgs/msg/JointState``, one joint named ``interface``):
 

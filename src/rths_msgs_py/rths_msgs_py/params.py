@@ -1,7 +1,7 @@
 """Node parameters as data: one declaration serves the node, the launcher and the docs.
 
 Each package lists its node's parameters as :class:`ParameterSpec` entries. The node declares
-them with descriptors (:func:`rths_msgs_py.ros.declare_parameters`); ``rths run`` checks a
+them with descriptors (:func:`rths_msgs_py.runtime.ros.declare_parameters`); ``rths run`` checks a
 parameters file against the same list before it starts any process, so a bad file is refused
 with the field's name and nothing is lost.
 """

@@ -1,0 +1,278 @@
+"""The simulated actuator: plant, specimen, sensors and interlocks, one loop step at a time.
+
+:class:`ActuatorSimulator` holds the command ``u_k`` for one interval through the plant of
+:mod:`rths_msgs_py.models.plants` and measures at the end: displacement, velocity and the
+specimen's restoring force ``f = k x + c v + m a`` (the paper's 580 kg / 1403 kN/m spring-mass
+test bed by default), with optional seeded sensor noise on displacement and force.
+
+Interlocks (the paper's actuator: stroke +-0.254 m, capacity 489 kN; and a velocity limit): a
+command or a state beyond a limit, or not finite, trips the actuator. From then on it holds its
+last safe position and reports the :class:`Trip` (step and reason) instead of advancing.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import numpy.typing as npt
+
+from rths_msgs_py.models.plants import DiscretePlant, PlantError
+
+FloatArray = npt.NDArray[np.float64]
+
+__all__ = [
+    'ActuatorLimits',
+    'ActuatorSimulator',
+    'Measurement',
+    'MeasurementSeries',
+    'PlantError',
+    'SensorNoise',
+    'Specimen',
+    'Trip',
+]
+
+
+@dataclass(frozen=True, kw_only=True)
+class Specimen:
+    """A linear spring-mass specimen (the paper's test bed, Fig. 2).
+
+    Attributes:
+        mass_kg: Moving mass (580 kg in the paper).
+        stiffness_n_per_m: Spring stiffness (8 kips/in = 1403 kN/m).
+        damping_n_s_per_m: Viscous damping (not given by the paper; 0 by default).
+
+    """
+
+    mass_kg: float = 580.0
+    stiffness_n_per_m: float = 1.403e6
+    damping_n_s_per_m: float = 0.0
+
+    def __post_init__(self) -> None:
+        for name in ('mass_kg', 'stiffness_n_per_m', 'damping_n_s_per_m'):
+            value = getattr(self, name)
+            if not np.isfinite(value) or value < 0:
+                msg = f'specimen.{name}: must be finite and >= 0, got {value!r}'
+                raise PlantError(msg)
+
+    @property
+    def natural_frequency_hz(self) -> float:
+        """``sqrt(k/m) / 2 pi``."""
+        return float(np.sqrt(self.stiffness_n_per_m / self.mass_kg) / (2 * np.pi))
+
+    def restoring_force(self, displacement: float, velocity: float, acceleration: float) -> float:
+        """``k x + c v + m a`` in N."""
+        return (
+            self.stiffness_n_per_m * displacement
+            + self.damping_n_s_per_m * velocity
+            + self.mass_kg * acceleration
+        )
+
+
+@dataclass(frozen=True, kw_only=True)
+class ActuatorLimits:
+    """Interlock limits (the paper's actuator: +-10 in stroke, 110 kip capacity).
+
+    The paper gives no velocity rating; the default 5 m/s lies above every test of the
+    project's campaigns (the fastest identification test reaches 3 m/s on Model #2), so a lab
+    sets its own actuator's figure.
+    """
+
+    stroke_m: float = 0.254
+    force_n: float = 489e3
+    velocity_m_s: float = 5.0
+
+    def __post_init__(self) -> None:
+        for name in ('stroke_m', 'force_n', 'velocity_m_s'):
+            value = getattr(self, name)
+            if not np.isfinite(value) or value <= 0:
+                msg = f'limits.{name}: must be positive, got {value!r}'
+                raise PlantError(msg)
+
+
+@dataclass(frozen=True, kw_only=True)
+class SensorNoise:
+    """Gaussian sensor noise added to the published measurements (not to the plant's state)."""
+
+    displacement_std_m: float = 0.0
+    force_std_n: float = 0.0
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        for name in ('displacement_std_m', 'force_std_n'):
+            value = getattr(self, name)
+            if not np.isfinite(value) or value < 0:
+                msg = f'noise.{name}: must be >= 0, got {value!r}'
+                raise PlantError(msg)
+
+
+@dataclass(frozen=True, kw_only=True)
+class Trip:
+    """An interlock trip: the step it happened at and why."""
+
+    step: int
+    reason: str
+
+
+@dataclass(frozen=True, kw_only=True)
+class Measurement:
+    """One step's measurement: displacement (m), velocity (m/s), restoring force (N)."""
+
+    displacement: float
+    velocity: float
+    force: float
+
+
+@dataclass(frozen=True, kw_only=True)
+class MeasurementSeries:
+    """Measurements of a whole run as arrays (up to a trip, if one happened)."""
+
+    displacement: FloatArray
+    velocity: FloatArray
+    force: FloatArray
+    trip: Trip | None = None
+
+
+@dataclass
+class _State:
+    x: FloatArray
+    delay_line: list[float]
+    last: Measurement
+    prev_displacement: float = 0.0
+    prev_velocity: float = 0.0
+    step: int = 0
+    trip: Trip | None = None
+    rng: np.random.Generator = field(default_factory=np.random.default_rng)
+
+
+class ActuatorSimulator:
+    """The actuator-specimen plant advanced one loop step at a time.
+
+    Args:
+        plant: The plant at the loop rate.
+        specimen: The specimen whose restoring force is measured.
+        limits: Interlock limits.
+        noise: Sensor noise.
+
+    """
+
+    def __init__(
+        self,
+        *,
+        plant: DiscretePlant,
+        specimen: Specimen,
+        limits: ActuatorLimits | None = None,
+        noise: SensorNoise | None = None,
+    ) -> None:
+        self.plant = plant
+        self.specimen = specimen
+        self.limits = limits or ActuatorLimits()
+        self.noise = noise or SensorNoise()
+        self._dt = 1.0 / plant.rate_hz
+        self.reset()
+
+    def reset(self) -> None:
+        """Return to rest (zero state, no trip, noise generator re-seeded)."""
+        self._s = _State(
+            x=np.zeros(self.plant.order),
+            delay_line=[0.0] * self.plant.delay_steps,
+            last=Measurement(displacement=0.0, velocity=0.0, force=0.0),
+            rng=np.random.default_rng(self.noise.seed),
+        )
+
+    @property
+    def last(self) -> Measurement:
+        """The last measurement (the position held after a trip)."""
+        return self._s.last
+
+    @property
+    def trip(self) -> Trip | None:
+        """The trip, once the interlock has tripped."""
+        return self._s.trip
+
+    def _trip(self, reason: str) -> None:
+        s = self._s
+        s.trip = Trip(step=s.step, reason=reason)
+        held = s.last.displacement  # hold the last safe position
+        s.last = Measurement(
+            displacement=held, velocity=0.0, force=self.specimen.stiffness_n_per_m * held
+        )
+
+    def _fault(self, disp: float, vel: float, force: float, x_next: FloatArray) -> str:
+        """Why this step trips the interlock ('' when it does not)."""
+        stroke, capacity = self.limits.stroke_m, self.limits.force_n
+        finite = np.isfinite(disp) and np.isfinite(vel) and np.isfinite(force)
+        if not (finite and np.all(np.isfinite(x_next))):
+            return 'the plant state is not finite'
+        if abs(disp) > stroke:
+            return f'displacement {disp:.4g} m beyond the stroke +-{stroke:g} m'
+        if abs(vel) > self.limits.velocity_m_s:
+            return f'velocity {vel:.4g} m/s beyond the limit +-{self.limits.velocity_m_s:g} m/s'
+        if abs(force) > capacity:
+            return f'force {force:.4g} N beyond the capacity {capacity:g} N'
+        return ''
+
+    def hold(self, reason: str) -> Trip:
+        """Trip from outside (a watchdog): hold the last safe position from now on."""
+        if self._s.trip is None:
+            self._trip(reason)
+        return self._s.trip  # type: ignore[return-value]
+
+    def step(self, command: float) -> Measurement | Trip:
+        """Hold ``command`` (m) over one interval and measure at its end.
+
+        Returns:
+            The measurement, or the :class:`Trip` when the interlock trips now or has tripped.
+
+        """
+        s = self._s
+        if s.trip is not None:
+            return s.trip
+        if not np.isfinite(command) or abs(command) > self.limits.stroke_m:
+            self._trip(f'command {command!r} m beyond the stroke +-{self.limits.stroke_m:g} m')
+            return s.trip  # type: ignore[return-value]
+        plant = self.plant
+        if s.delay_line:
+            s.delay_line.append(command)
+            v = s.delay_line.pop(0)
+        else:
+            v = command
+        y = plant.c @ s.x + plant.d * v
+        x_next = plant.a @ s.x + plant.b * v
+        disp = float(y[0])
+        if plant.exact_derivatives:
+            vel, acc = float(y[1]), float(y[2])
+        else:  # backward differences
+            vel = (disp - s.prev_displacement) / self._dt
+            acc = (vel - s.prev_velocity) / self._dt
+        force = self.specimen.restoring_force(disp, vel, acc)
+        reason = self._fault(disp, vel, force, x_next)
+        if reason:
+            self._trip(reason)
+            return s.trip  # type: ignore[return-value]
+        s.x = x_next
+        s.prev_displacement, s.prev_velocity = disp, vel
+        s.step += 1
+        s.last = Measurement(displacement=disp, velocity=vel, force=force)
+        noise = self.noise
+        if noise.displacement_std_m or noise.force_std_n:
+            e = s.rng.standard_normal(2)
+            return Measurement(
+                displacement=disp + noise.displacement_std_m * float(e[0]),
+                velocity=vel,
+                force=force + noise.force_std_n * float(e[1]),
+            )
+        return s.last
+
+    def run(self, commands: npt.ArrayLike) -> MeasurementSeries:
+        """Apply a command history with :meth:`step` (the node's arithmetic), up to a trip."""
+        cmds = np.asarray(commands, dtype=float).reshape(-1)
+        out = np.empty((3, cmds.size))
+        for k, u in enumerate(cmds):
+            m = self.step(float(u))
+            if isinstance(m, Trip):
+                return MeasurementSeries(
+                    displacement=out[0, :k], velocity=out[1, :k], force=out[2, :k], trip=m
+                )
+            out[:, k] = (m.displacement, m.velocity, m.force)
+        return MeasurementSeries(displacement=out[0], velocity=out[1], force=out[2])

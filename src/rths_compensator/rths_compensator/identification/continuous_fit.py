@@ -1,0 +1,135 @@
+"""Fitting a continuous all-pole model of Eq. 1 to a measured frequency response (Section 4.1).
+
+``T(s) = K / prod_{i=1}^{k} (s - p_i)`` with 3 poles (one real, one complex pair) or 4 poles
+(two complex pairs), as Table 3, by nonlinear least squares on the poles and the gain. The
+model is compared with the measurement as the digital loop sees it: discretised exactly
+(zero-order hold, measured at the end of the step) at the measurement's rate, so the sampling
+does not bias the poles. Several starting points are tried; the best fit is kept.
+"""
+
+from __future__ import annotations
+
+import itertools
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+from scipy.optimize import least_squares
+
+from rths_msgs_py.models.plants import ContinuousPlant, discretise
+
+FloatArray = npt.NDArray[np.float64]
+ComplexArray = npt.NDArray[np.complex128]
+
+
+class FitError(ValueError):
+    """A fit that cannot be made (unsupported pole count, no data in the band)."""
+
+
+@dataclass(frozen=True, kw_only=True)
+class ContinuousFit:
+    """A fitted Eq. 1 model and how well it fits."""
+
+    plant: ContinuousPlant
+    poles: ComplexArray
+    gain: float
+    rms_error: float
+    """RMS of ``|T_fit - T_measured|`` over the fitted band (relative to DC gain 1)."""
+
+    def as_dict(self) -> dict[str, object]:
+        """JSON/YAML-friendly description."""
+        return {
+            'poles': [[float(p.real), float(p.imag)] for p in self.poles],
+            'K': self.gain,
+            'dc_gain': float(self.plant.frequency_response([0.0])[0].real),
+            'rms_error': self.rms_error,
+        }
+
+
+def _poles(theta: FloatArray, k: int) -> ComplexArray:
+    if k == 3:
+        real = -np.exp(theta[0])
+        pair = -np.exp(theta[1]) + 1j * np.exp(theta[2])
+        return np.array([real, pair, np.conj(pair)])
+    pairs = [-np.exp(theta[i]) + 1j * np.exp(theta[i + 1]) for i in (0, 2)]
+    return np.array([pairs[0], np.conj(pairs[0]), pairs[1], np.conj(pairs[1])])
+
+
+def _model(theta: FloatArray, k: int) -> tuple[ContinuousPlant, ComplexArray, float]:
+    poles = _poles(theta, k)
+    gain = float(np.exp(theta[-1]) * np.real(np.prod(-poles)))
+    return ContinuousPlant.all_pole('fit', tuple(poles), gain), poles, gain
+
+
+def _starts(k: int) -> list[FloatArray]:
+    starts = []
+    if k == 3:
+        for r, wn, zeta in itertools.product(
+            (60.0, 130.0, 250.0), (60.0, 100.0, 180.0), (0.3, 0.6)
+        ):
+            starts.append(np.log([r, zeta * wn, wn * np.sqrt(1 - zeta**2), 1.0]))
+    else:
+        for w1, w2, zeta in itertools.product((50.0, 90.0), (150.0, 250.0), (0.3, 0.6)):
+            starts.append(
+                np.log(
+                    [
+                        zeta * w1,
+                        w1 * np.sqrt(1 - zeta**2),
+                        zeta * w2,
+                        w2 * np.sqrt(1 - zeta**2),
+                        1.0,
+                    ]
+                )
+            )
+    return starts
+
+
+def fit_all_pole(
+    freqs_hz: npt.ArrayLike,
+    response: npt.ArrayLike,
+    *,
+    poles: int,
+    rate_hz: float,
+    band_hz: tuple[float, float] = (0.0, 100.0),
+    weights: npt.ArrayLike | None = None,
+) -> ContinuousFit:
+    """Fit Eq. 1 with ``poles`` = 3 or 4 to a measured response over ``band_hz``.
+
+    Args:
+        freqs_hz: Frequencies of the measurement.
+        response: Measured desired-to-measured response.
+        poles: 3 (real + pair) or 4 (two pairs).
+        rate_hz: The loop rate the measurement was taken at.
+        band_hz: Frequencies fitted.
+        weights: Per-frequency weights (e.g. the coherence).
+
+    """
+    if poles not in (3, 4):
+        msg = f'poles: only 3 or 4 poles are supported (Table 3), got {poles}'
+        raise FitError(msg)
+    f = np.asarray(freqs_hz, dtype=float)
+    h = np.asarray(response, dtype=complex)
+    w = np.ones(f.size) if weights is None else np.asarray(weights, dtype=float)
+    mask = (f > band_hz[0]) & (f <= band_hz[1]) & np.isfinite(h) & (w > 0)
+    if mask.sum() < 2 * poles:
+        msg = f'band_hz: too few frequency points in {band_hz} to fit {poles} poles'
+        raise FitError(msg)
+    f, h, sw = f[mask], h[mask], np.sqrt(w[mask])
+
+    def residual(theta: FloatArray) -> FloatArray:
+        plant, _, _ = _model(theta, poles)
+        diff = (discretise(plant, rate_hz=rate_hz).frequency_response(f) - h) * sw
+        return np.r_[diff.real, diff.imag]
+
+    best = None
+    for start in _starts(poles):
+        sol = least_squares(residual, start, method='lm', xtol=1e-12, ftol=1e-12, max_nfev=2000)
+        if best is None or sol.cost < best.cost:
+            best = sol
+    assert best is not None
+    plant, p, gain = _model(best.x, poles)
+    err = discretise(plant, rate_hz=rate_hz).frequency_response(f) - h
+    order = np.argsort(np.abs(p))
+    return ContinuousFit(
+        plant=plant, poles=p[order], gain=gain, rms_error=float(np.sqrt(np.mean(np.abs(err) ** 2)))
+    )

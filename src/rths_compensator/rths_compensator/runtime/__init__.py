@@ -1,0 +1,1 @@
+"""What runs in the loop: the streaming filter and the bumpless switch between designs."""

@@ -1,0 +1,138 @@
+"""Switching compensators while a test runs, without a bump in the command.
+
+A :class:`SwitchingCompensator` applies the active design step by step and keeps the recent
+history of its input. A new design takes effect at a step boundary (:meth:`request`, then the
+next :meth:`step`):
+
+1. Warm start: the new filter is run over the input history from rest, so its state is the one
+   it would have had if it had been running (exact once the history outlasts the filter's
+   memory: an FIR's taps, an IIR's slowest pole).
+2. Blend: the two filters' outputs for the switching step still differ (they are different
+   filters), so the difference is added to the new output and faded out with a raised cosine
+   over ``blend_steps``; the command is continuous at the switch and equals the new filter's
+   output after the blend.
+"""
+
+from __future__ import annotations
+
+import threading
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from rths_compensator.design.compensators import Compensator, CompensatorDesign
+
+
+@dataclass(frozen=True, kw_only=True)
+class SwitchEvent:
+    """A switch that took effect: at ``step``, from ``old`` to ``new`` (design summaries)."""
+
+    step: int
+    old: dict[str, Any]
+    new: dict[str, Any]
+    offset: float = field(default=0.0)
+
+    def as_status(self) -> dict[str, Any]:
+        """The payload announced on ``/rths/compensator/state``."""
+        return {
+            'step': self.step,
+            **self.new,
+            'previous': self.old.get('type'),
+            'previous_design': self.old,
+            'bump_m': self.offset,
+        }
+
+
+class SwitchingCompensator:
+    """The active compensator, switchable at a step boundary without a bump.
+
+    Args:
+        design: The first design.
+        history_steps: Input samples kept for the warm start.
+        blend_steps: Steps over which the switching offset fades out (0: no blend).
+
+    """
+
+    def __init__(
+        self, design: CompensatorDesign, *, history_steps: int = 4096, blend_steps: int = 102
+    ) -> None:
+        self.compensator = Compensator(design)
+        self._history = np.zeros(max(1, history_steps))
+        self._filled = 0  # samples written to the history so far (capped at its size)
+        self._head = 0
+        self.blend_steps = max(0, blend_steps)
+        self._pending: CompensatorDesign | None = None
+        self._lock = threading.Lock()  # requests come from another thread than the steps
+        self._offset = 0.0
+        self._blend_left = 0
+        self.step_index = 0
+
+    @property
+    def design(self) -> CompensatorDesign:
+        """The active design."""
+        return self.compensator.design
+
+    def request(self, design: CompensatorDesign) -> bool:
+        """Switch to ``design`` at the next step (a later request replaces an earlier one).
+
+        A change of a parameter the running type does not use (``n_taps`` under ZPETC) gives
+        the filter already running: that is no switch, and it drops a pending one.
+
+        Returns:
+            Whether a switch is pending now (``False``: ``design`` is the running filter, the
+            same type, ``num`` and ``den``).
+
+        """
+        with self._lock:  # the step takes a pending design and swaps under the same lock
+            active = self.compensator.design
+            same = (
+                design.type == active.type
+                and np.array_equal(design.num, active.num)
+                and np.array_equal(design.den, active.den)
+            )
+            self._pending = None if same else design
+        return not same
+
+    def _history_in_order(self) -> np.ndarray:
+        n = self._filled
+        if n < self._history.size:
+            return self._history[:n]
+        return np.roll(self._history, -self._head)
+
+    def _switch(
+        self, design: CompensatorDesign, x: float, old_output: float
+    ) -> tuple[float, SwitchEvent]:
+        new = Compensator(design)
+        new.prime(self._history_in_order())  # warm start on the input history
+        new_output = new.step(x)
+        event = SwitchEvent(
+            step=self.step_index,
+            old=self.compensator.design.summary(),
+            new=design.summary(),
+            offset=old_output - new_output,
+        )
+        self.compensator = new
+        self._offset = event.offset
+        self._blend_left = self.blend_steps
+        return new_output, event
+
+    def step(self, x: float) -> tuple[float, SwitchEvent | None]:
+        """The command for this step's desired displacement, and the switch made at it."""
+        event = None
+        y = self.compensator.step(x)
+        if self._pending is not None:
+            with self._lock:
+                design, self._pending = self._pending, None
+                if design is not None:
+                    y, event = self._switch(design, x, y)
+        if self._blend_left > 0:
+            # raised cosine from 1 (this step: the old filter's output) to 0 after the blend
+            w = 0.5 + 0.5 * np.cos(np.pi * (self.blend_steps - self._blend_left) / self.blend_steps)
+            y += self._offset * float(w)
+            self._blend_left -= 1
+        self._history[self._head] = x
+        self._head = (self._head + 1) % self._history.size
+        self._filled = min(self._filled + 1, self._history.size)
+        self.step_index += 1
+        return y, event

@@ -1,0 +1,414 @@
+"""ROS side of the rths contract: QoS profiles and conversions between messages and the core.
+
+The topic names, message layout and stamp convention are defined in
+:mod:`rths_msgs_py.contract`; this module adds what needs ``rclpy`` and the message packages.
+
+QoS profiles:
+
+* :data:`LOOP_QOS` (loop topics): reliable, keep-all, volatile. A loop sample is never
+  overwritten in a history queue: a slow reader (the recorder) applies back-pressure instead
+  of losing steps. In lock-step runs only one step is in flight at a time anyway.
+* :data:`LATCHED_QOS` (status topics): reliable, transient-local, last 100, so that a
+  late-joining recorder or tool still receives the run's description and state.
+* :data:`MONITOR_QOS` (plots, diagnostics): best effort, last 10; monitoring never slows the
+  loop.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import sys
+import threading
+from collections.abc import Iterable, Sequence
+from typing import Any
+
+import rclpy
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
+from rclpy.guard_condition import GuardCondition
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
+from std_msgs.msg import String
+
+from rths_msgs_py.contract import (
+    EXIT_INTERRUPTED,
+    EXIT_REFUSED,
+    INTERFACE_JOINT,
+    TOPIC_NODE_STATE,
+    LoopSample,
+    decode_status,
+    encode_status,
+    loop_sample_of,
+    split_stamp,
+    step_to_stamp_ns,
+)
+from rths_msgs_py.params import ParameterError, ParameterSpec, ParameterValue
+from rths_msgs_py.runtime.realtime import settle_process
+
+LOOP_QOS = QoSProfile(
+    reliability=ReliabilityPolicy.RELIABLE,
+    history=HistoryPolicy.KEEP_ALL,
+    durability=DurabilityPolicy.VOLATILE,
+)
+LATCHED_QOS = QoSProfile(
+    reliability=ReliabilityPolicy.RELIABLE,
+    history=HistoryPolicy.KEEP_LAST,
+    depth=100,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL,
+)
+MONITOR_QOS = QoSProfile(
+    reliability=ReliabilityPolicy.BEST_EFFORT,
+    history=HistoryPolicy.KEEP_LAST,
+    depth=10,
+    durability=DurabilityPolicy.VOLATILE,
+)
+
+
+def to_joint_state(sample: LoopSample, rate_hz: float) -> JointState:
+    """Build the loop message for ``sample`` (``nan`` velocity/effort are left out)."""
+    msg = JointState()
+    sec, nanosec = split_stamp(step_to_stamp_ns(sample.step, rate_hz))
+    msg.header.stamp.sec = sec
+    msg.header.stamp.nanosec = nanosec
+    msg.name = [INTERFACE_JOINT]
+    msg.position = [sample.position]
+    if sample.velocity == sample.velocity:
+        msg.velocity = [sample.velocity]
+    if sample.effort == sample.effort:
+        msg.effort = [sample.effort]
+    return msg
+
+
+def from_joint_state(msg: Any, rate_hz: float) -> LoopSample:
+    """Read a loop message (a ``JointState`` from rclpy or from a bag reader).
+
+    Raises:
+        ContractError: Not one interface joint, no position, or a stamp off the loop grid.
+
+    """
+    stamp = msg.header.stamp
+    return loop_sample_of(
+        names=list(msg.name),
+        sec=stamp.sec,
+        nanosec=stamp.nanosec,
+        position=msg.position,
+        velocity=msg.velocity,
+        effort=msg.effort,
+        rate_hz=rate_hz,
+    )
+
+
+def to_status(payload: dict[str, Any]) -> String:
+    """Build a status message (``std_msgs/String`` with a JSON object)."""
+    return String(data=encode_status(payload))
+
+
+def from_status(msg: Any) -> dict[str, Any]:
+    """Read a status message."""
+    return decode_status(msg.data)
+
+
+def descriptor_of(spec: ParameterSpec) -> ParameterDescriptor:
+    """The ``ParameterDescriptor`` for ``spec``: description, range, choices, read-only."""
+    descriptor = ParameterDescriptor(
+        name=spec.name,
+        description=spec.description,
+        read_only=spec.read_only,
+        additional_constraints=f'one of: {", ".join(spec.choices)}' if spec.choices else '',
+    )
+    bounded = spec.min_value is not None or spec.max_value is not None
+    if bounded and isinstance(spec.default, float):
+        low = -sys.float_info.max if spec.min_value is None else spec.min_value
+        high = sys.float_info.max if spec.max_value is None else spec.max_value
+        descriptor.floating_point_range = [
+            FloatingPointRange(from_value=float(low), to_value=float(high), step=0.0)
+        ]
+    elif bounded and not isinstance(spec.default, (bool, str)):
+        low = -(2**63) if spec.min_value is None else int(spec.min_value)
+        high = 2**63 - 1 if spec.max_value is None else int(spec.max_value)
+        descriptor.integer_range = [IntegerRange(from_value=low, to_value=high, step=0)]
+    return descriptor
+
+
+def declare_parameters(node: Any, specs: Iterable[ParameterSpec]) -> dict[str, ParameterValue]:
+    """Declare ``specs`` on ``node`` with their descriptors and return the checked values.
+
+    Raises:
+        ParameterError: A value from a parameters file or ``-p`` is refused.
+
+    """
+    values: dict[str, ParameterValue] = {}
+    for spec in specs:
+        try:
+            param = node.declare_parameter(spec.name, spec.default, descriptor_of(spec))
+        except InvalidParameterTypeException:
+            msg = f'{spec.name}: expected {type(spec.default).__name__} (e.g. {spec.default!r})'
+            raise ParameterError(msg) from None
+        values[spec.name] = spec.check(param.value)
+    return values
+
+
+def run_node(node_factory: Any, *, args: list[str] | None = None) -> int:
+    """Run one node in this process (see :func:`run_nodes`)."""
+    return run_nodes([node_factory], args=args)
+
+
+def run_nodes(node_factories: Sequence[Any], *, args: list[str] | None = None) -> int:
+    """Init rclpy, build the nodes, spin them until one finishes or a signal arrives, shut down.
+
+    Each factory is called with the process's :class:`LoopThread` and returns a node. The
+    nodes share the loop thread (the loop topics), so nodes composed in one process hand a
+    step to each other without waking another process; each node has an executor of its own
+    (timers, parameters, status topics), the first node with a ``finished`` future (or the
+    first node) on this thread and the others each on a thread of its own, so that one node's
+    slow callback (a design in a parameter callback) never holds up another's timers. If a
+    node has a ``finished`` future its result is the exit code and spinning stops when it
+    completes (130 if a signal ended it first). A refused configuration (``ValueError``
+    raised while building a node) prints one line naming the field and returns 2. SIGINT and
+    SIGTERM end the spin and shut down cleanly: the loop thread is stopped first, then each
+    node's ``close()`` runs (a failure there is printed, the shutdown goes on), then the nodes
+    are destroyed. Once built, the process is settled for the loop
+    (:func:`rths_msgs_py.runtime.realtime.settle_process`).
+    """
+    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+    from rclpy.signals import SignalHandlerOptions
+
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.ALL)
+    nodes: list[Any] = []
+    loop: LoopThread | None = None
+    sides: list[tuple[Any, threading.Thread]] = []
+    code = 0
+    try:
+        loop = LoopThread()
+        try:
+            for factory in node_factories:
+                nodes.append(factory(loop))
+        except (ValueError, InvalidParameterValueException) as err:
+            print(f'error: {err}', file=sys.stderr)
+            return EXIT_REFUSED
+        settle_process()  # before the executor and loop threads: they inherit the timer slack
+        master = next((n for n in nodes if hasattr(n, 'finished')), nodes[0])
+        executor = SingleThreadedExecutor()
+        executor.add_node(master)
+        for node in nodes:
+            if node is not master:
+                side = SingleThreadedExecutor()
+                side.add_node(node)
+                thread = threading.Thread(target=_spin_quietly, args=(side,), daemon=True)
+                thread.start()
+                sides.append((side, thread))
+        loop.start()
+        finished = getattr(master, 'finished', None)
+        if finished is None:
+            executor.spin()
+        else:
+            executor.spin_until_future_complete(finished)
+            code = int(finished.result()) if finished.done() else EXIT_INTERRUPTED
+    except (KeyboardInterrupt, ExternalShutdownException):
+        code = EXIT_INTERRUPTED if code == 0 else code
+    finally:
+        if loop is not None:
+            loop.stop()  # first: nothing is taken while the nodes close and go
+        for node in nodes:
+            close = getattr(node, 'close', None)
+            if close is not None:
+                try:
+                    close()
+                except Exception as err:  # e.g. the context is already shut down by a signal
+                    print(f'{node.get_name()}: close: {type(err).__name__}: {err}', file=sys.stderr)
+        for side, thread in sides:
+            side.shutdown(timeout_sec=2.0)
+            thread.join(timeout=2.0)
+        if loop is not None:
+            loop.destroy()
+        for node in nodes:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code
+
+
+def _spin_quietly(executor: Any) -> None:
+    """Spin a node's executor on its own thread until rclpy shuts down."""
+    from rclpy.executors import ExternalShutdownException
+
+    with contextlib.suppress(ExternalShutdownException, KeyboardInterrupt):
+        executor.spin()
+
+
+WAKE_NS = 100_000_000
+"""The loop thread looks at its stop flag at least this often (ns)."""
+
+
+class LoopThread:
+    """The loop topics of a process, taken by a wait set of their own on a thread of their own.
+
+    rclpy's executors rebuild their wait set from every entity of a node (parameter services,
+    timers, latched topics) and go through a generator and a task for each message; measured
+    on this 2-core machine that is about 0.17 ms a hop (a three-hop ping-pong: median 1.02 ms
+    with ``SingleThreadedExecutor``, 0.52 ms with a wait set on the one subscription). Here
+    a node's loop publishers and subscriptions live on a loop node of its own
+    (:meth:`loop_node`, no parameter services) that no executor spins; this thread waits on
+    the subscriptions handed to it (:meth:`take`) and a guard condition only, takes every
+    message that is ready and calls its callback at once. Everything else of a node stays on
+    the executor, so the loop callbacks run concurrently with those: shared state needs a
+    lock. Nodes composed in one process share the thread: a step one of them publishes is
+    taken by the next at the thread's next wait, which returns at once, with no other thread
+    or process to wake.
+    """
+
+    def __init__(self) -> None:
+        self._nodes: list[Any] = []
+        self._entries: list[tuple[Any, Any]] = []
+        self._wake: GuardCondition | None = None
+        self._stopping = threading.Event()
+        self._thread: threading.Thread | None = None
+
+    def loop_node(self, name: str) -> Any:
+        """A node for loop topics (e.g. ``compensator_loop``), destroyed with the thread."""
+        from rclpy.node import Node
+
+        node = Node(name, start_parameter_services=False)
+        self._nodes.append(node)
+        return node
+
+    def take(self, subscription: Any, *, on_error: Any) -> None:
+        """Take ``subscription``'s messages on this thread (before :meth:`start`).
+
+        ``on_error`` is called with an exception its callback raised; the subscription is
+        not taken from any more (the node ends or holds its test).
+        """
+        if self._thread is not None:
+            msg = 'subscriptions must be handed over before the loop starts'
+            raise RuntimeError(msg)
+        self._entries.append((subscription, on_error))
+
+    def start(self) -> None:
+        """Start taking messages."""
+        if not self._nodes:
+            return
+        self._wake = GuardCondition(None, None, context=self._nodes[0].context)
+        self._thread = threading.Thread(target=self._run, name='rths-loop', daemon=True)
+        self._thread.start()
+
+    def stop(self, timeout_s: float = 2.0) -> None:
+        """Stop taking messages and join the thread (idempotent)."""
+        self._stopping.set()
+        if self._wake is not None:
+            with contextlib.suppress(Exception):  # the context may already be shut down
+                self._wake.trigger()
+        if self._thread is not None:
+            self._thread.join(timeout=timeout_s)
+
+    def destroy(self) -> None:
+        """Destroy the loop nodes (after :meth:`stop`; not while the thread still runs)."""
+        if self._thread is not None and self._thread.is_alive():
+            return  # it holds the handles; the process is ending, which frees them
+        if self._wake is not None:
+            self._wake.destroy()
+        for node in self._nodes:
+            node.destroy_node()
+        self._nodes.clear()
+
+    def _run(self) -> None:
+        from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+
+        assert self._wake is not None
+        entries = list(self._entries)
+        context = self._nodes[0].context
+        try:
+            while entries and not self._stopping.is_set():
+                failed = None
+                # Hold every handle while the wait set uses it, as rclpy's executor does: a
+                # node destroyed meanwhile is freed only when the handles are let go.
+                with contextlib.ExitStack() as held:
+                    held.enter_context(context.handle)
+                    for subscription, _ in entries:
+                        held.enter_context(subscription.handle)
+                    held.enter_context(self._wake.handle)
+                    wait_set = _rclpy.WaitSet(len(entries), 1, 0, 0, 0, 0, context.handle)
+                    while failed is None and not self._stopping.is_set():
+                        wait_set.clear_entities()
+                        for subscription, _ in entries:
+                            wait_set.add_subscription(subscription.handle)
+                        wait_set.add_guard_condition(self._wake.handle)
+                        wait_set.wait(WAKE_NS)  # the guard wakes it at once on stop
+                        for index, entry in enumerate(entries):
+                            if wait_set.is_ready('subscription', index):
+                                error = self._take_all(entry[0])
+                                if error is not None:
+                                    failed = (entry, error)
+                                    break
+                if failed is not None and not context.ok():
+                    return  # a signal shut rclpy down under a callback: not the node's fault
+                if failed is not None:  # that subscription is not taken from any more
+                    (subscription, on_error), error = failed
+                    entries = [e for e in entries if e[0] is not subscription]
+                    on_error(error)
+        except Exception as err:  # the wait set itself failed
+            if self._stopping.is_set() or not context.ok():
+                return  # shutting down: the wait set's context went away
+            for _, on_error in entries:
+                on_error(err)
+
+    def _take_all(self, subscription: Any) -> Exception | None:
+        """Take and handle every ready message; the exception a callback raised, if one did."""
+        while not self._stopping.is_set():
+            taken = subscription.handle.take_message(subscription.msg_type, subscription.raw)
+            if taken is None:
+                return None
+            try:
+                subscription.callback(taken[0])
+            except Exception as err:  # handed to the node's on_error by the loop
+                return err
+        return None
+
+
+def wait_until_acked(node: Any, publishers: Iterable[Any], *, timeout_s: float = 5.0) -> None:
+    """Before a node goes: let every reader acknowledge what ``publishers`` sent.
+
+    Needed where a node's process ends right after its last message (the loop nodes composed
+    in one process end together when the substructure finishes: without this the recorder
+    lost the last measurements). Skipped once a signal has shut rclpy down.
+    """
+    from rclpy.duration import Duration
+
+    if not node.context.ok():
+        return
+    for publisher in publishers:
+        publisher.wait_for_all_acked(Duration(seconds=timeout_s))
+
+
+class ReadinessAnnouncer:
+    """Announces on ``/rths/node_state`` when a node's endpoints have matched their peers.
+
+    Args:
+        node: The node.
+        publishers: ``(publisher, readers expected)`` pairs.
+        subscriptions: ``(subscription, writers expected)`` pairs.
+        name: The name announced (default: the node's).
+
+    """
+
+    def __init__(
+        self,
+        node: Any,
+        *,
+        publishers: Iterable[tuple[Any, int]] = (),
+        subscriptions: Iterable[tuple[Any, int]] = (),
+        name: str | None = None,
+    ) -> None:
+        self._node = node
+        self._name = name or node.get_name()
+        self._publishers = list(publishers)
+        self._subscriptions = list(subscriptions)
+        self._state = node.create_publisher(String, TOPIC_NODE_STATE, LATCHED_QOS)
+        self.ready = False
+        self._timer = node.create_timer(0.02, self._check)
+
+    def _check(self) -> None:
+        if all(p.get_subscription_count() >= n for p, n in self._publishers) and all(
+            s.get_publisher_count() >= n for s, n in self._subscriptions
+        ):
+            self.ready = True
+            self._timer.cancel()
+            self._state.publish(to_status({'node': self._name, 'ready': True}))

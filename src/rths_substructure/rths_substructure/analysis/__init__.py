@@ -1,0 +1,1 @@
+"""Offline analysis of a recorded run: metrics per segment, loop timing, reports and figures."""

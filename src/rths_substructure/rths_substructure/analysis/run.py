@@ -1,0 +1,389 @@
+"""Offline analysis of a recorded run: delay (Eq. 17), RMS errors (Eqs. 18-19), step audit.
+
+Reads a rosbag2 folder written by the recorder (MCAP or sqlite3) with ``rosbags``, puts every
+loop topic back on the step grid (from the stamps), splits the run into segments at the
+compensator changes, and reports per segment the delay averaged over the input's band, the
+fitted-line delay, the relative RMS error and the lost and duplicated steps; for an RTHS
+(structure mode) also the RTHS error of Eq. 19, the measured interface displacement against the
+reference simulation's (recorded on ``/rths/reference``). A run that ended early (aborted,
+interrupted, a node killed) is analysed up to its last measured step.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from rosbags.highlevel import AnyReader
+
+from rths_compensator.metrics import (
+    MetricError,
+    estimate_frequency_response,
+    fitted_line_delay,
+    mean_delay,
+    relative_rms_error,
+)
+from rths_msgs_py.contract import (
+    LOOP_TOPICS,
+    TOPIC_COMMAND,
+    TOPIC_COMPENSATOR_STATE,
+    TOPIC_DESIRED,
+    TOPIC_MEASURED,
+    TOPIC_REFERENCE,
+    TOPIC_RUN_INFO,
+    TOPIC_RUN_STATE,
+    TOPIC_TYPES,
+    ContractError,
+    LoopSeries,
+    StepAudit,
+    decode_status,
+)
+from rths_msgs_py.runtime.ros import from_joint_state
+from rths_substructure.analysis.timing import latency_summary
+from rths_substructure.recording.bag import TYPESTORE
+
+MIN_SEGMENT_S = 1.0
+"""Shortest segment whose frequency response is estimated (one Welch segment)."""
+BINS_IN_BAND = 8
+"""Welch segments are made long enough for this many frequencies in the input's band."""
+
+
+def welch_segment_s(band_hz: tuple[float, float], duration_s: float) -> float:
+    """Welch segment length for Eq. 17.
+
+    1 s (1 Hz bins) for wide bands, longer for narrow ones (an earthquake's interface response
+    sits below about 1 Hz), at most a quarter of the run.
+    """
+    wanted = max(MIN_SEGMENT_S, BINS_IN_BAND / max(band_hz[1] - band_hz[0], 1e-9))
+    return max(MIN_SEGMENT_S, min(wanted, duration_s / 4))
+
+
+class AnalysisError(ValueError):
+    """A bag that cannot be analysed (missing, not an rths run)."""
+
+
+@dataclass(frozen=True, kw_only=True)
+class RecordedRun:
+    """A run read back from its bag."""
+
+    path: Path
+    run_info: dict[str, Any]
+    run_states: list[dict[str, Any]]
+    compensator_states: list[dict[str, Any]]
+    series: dict[str, LoopSeries]
+    audits: dict[str, StepAudit]
+    steps_run: int
+    received_ns: dict[str, np.ndarray] = field(default_factory=dict)
+    storage_note: str = ''
+
+    def received_on_grid(self, topic: str) -> np.ndarray:
+        """When the recorder received each step's message on ``topic`` (s; ``nan`` if never)."""
+        out = np.full(self.steps_run, np.nan)
+        steps = self.series[topic].step
+        ok = (steps >= 0) & (steps < self.steps_run)
+        out[steps[ok]] = self.received_ns[topic][ok] * 1e-9
+        return out
+
+    @property
+    def rate_hz(self) -> float:
+        """The loop rate."""
+        return float(self.run_info['rate_hz'])
+
+    @property
+    def outcome(self) -> str:
+        """``finished``, ``aborted`` (with the reason), or ``interrupted`` (no end recorded)."""
+        ends = [s for s in self.run_states if s.get('state') in ('finished', 'aborted')]
+        if not ends:
+            return 'interrupted'
+        end = ends[-1]
+        return end['state'] if end['state'] == 'finished' else f'aborted: {end.get("reason")}'
+
+
+def _bag_messages(path: Path) -> Iterator[tuple[str, int, Any]]:
+    """``(topic, time received ns, message)`` of a complete bag, read with ``rosbags``."""
+    with AnyReader([path], default_typestore=TYPESTORE) as reader:
+        for connection, stamp, rawdata in reader.messages(connections=reader.connections):
+            yield connection.topic, stamp, reader.deserialize(rawdata, connection.msgtype)
+
+
+def _salvage_mcap(path: Path) -> tuple[list[tuple[str, int, Any]], str] | None:
+    """The messages of an MCAP file cut short (its recorder was killed), up to the cut.
+
+    Such a file has no summary, and its bag no ``metadata.yaml``; the records that reached the
+    disk are read in order with the ``mcap`` stream reader until the file ends.
+    """
+    from mcap.records import Channel, Message
+    from mcap.stream_reader import StreamReader
+
+    files = sorted(path.glob('*.mcap'))
+    if not files:
+        return None
+    out: list[tuple[str, int, Any]] = []
+    channels: dict[int, str] = {}
+    with files[0].open('rb') as handle:
+        try:
+            for record in StreamReader(handle, skip_magic=False).records:
+                if isinstance(record, Channel):
+                    channels[record.id] = record.topic
+                elif isinstance(record, Message) and channels.get(record.channel_id) in TOPIC_TYPES:
+                    topic = channels[record.channel_id]
+                    msg = TYPESTORE.deserialize_cdr(record.data, TOPIC_TYPES[topic])
+                    out.append((topic, record.log_time, msg))
+        except Exception:  # noqa: S110 - the cut: everything before it is kept
+            pass
+    return out, f'{files[0].name} was cut short (no summary): read up to the cut'
+
+
+def read_run(path: Path) -> RecordedRun:
+    """Read a bag folder written by the rths recorder.
+
+    Raises:
+        AnalysisError: No bag there, or no run description in it.
+
+    """
+    if not (path / 'metadata.yaml').is_file() and not any(path.glob('*.mcap')):
+        msg = f'{path}: not a rosbag2 folder'
+        raise AnalysisError(msg)
+    status: dict[str, list[dict[str, Any]]] = {
+        TOPIC_RUN_INFO: [],
+        TOPIC_RUN_STATE: [],
+        TOPIC_COMPENSATOR_STATE: [],
+    }
+    raw_loop: dict[str, list[Any]] = {topic: [] for topic in (*LOOP_TOPICS, TOPIC_REFERENCE)}
+    note = ''
+    try:
+        messages = list(_bag_messages(path))
+    except ContractError as err:
+        msg = f'{path}: {err}'
+        raise AnalysisError(msg) from None
+    except Exception as err:  # rosbags raises several unrelated types for damaged bags
+        salvaged = _salvage_mcap(path)
+        if salvaged is None:
+            msg = f'{path}: cannot read the bag ({type(err).__name__}: {err})'
+            raise AnalysisError(msg) from None
+        messages, note = salvaged
+    received: dict[str, list[int]] = {topic: [] for topic in raw_loop}
+    for topic, stamp, msg in messages:
+        if topic in status:
+            status[topic].append(decode_status(msg.data))
+        elif topic in raw_loop:
+            raw_loop[topic].append(msg)
+            received[topic].append(stamp)
+    if not status[TOPIC_RUN_INFO]:
+        msg = f'{path}: no /rths/run_info in the bag (the run never started)'
+        raise AnalysisError(msg)
+    info = status[TOPIC_RUN_INFO][-1]
+    rate = float(info['rate_hz'])
+    series = {
+        topic: LoopSeries.from_samples([from_joint_state(m, rate) for m in msgs])
+        for topic, msgs in raw_loop.items()
+        if topic in LOOP_TOPICS or msgs
+    }
+    ends = [s for s in status[TOPIC_RUN_STATE] if s.get('state') in ('finished', 'aborted')]
+    if ends:
+        steps_run = int(ends[-1]['step'])
+    else:  # interrupted: the steps that reached the bag on every loop topic
+        steps_run = min(
+            int(series[t].step.max()) + 1 if series[t].step.size else 0 for t in LOOP_TOPICS
+        )
+    audits = {t: StepAudit.of(series[t].step, expected=steps_run) for t in LOOP_TOPICS}
+    return RecordedRun(
+        path=path,
+        run_info=info,
+        run_states=status[TOPIC_RUN_STATE],
+        compensator_states=status[TOPIC_COMPENSATOR_STATE],
+        series=series,
+        audits=audits,
+        steps_run=steps_run,
+        received_ns={t: np.asarray(v, dtype=np.int64) for t, v in received.items()},
+        storage_note=note,
+    )
+
+
+def _segments(run: RecordedRun) -> list[tuple[int, int, str]]:
+    """``(start, stop, compensator type)`` for each compensator in turn."""
+    changes = sorted(
+        ((int(s.get('step', 0)), str(s.get('type', 'unknown'))) for s in run.compensator_states),
+        key=lambda c: c[0],
+    ) or [(0, 'unknown')]
+    changes[0] = (0, changes[0][1])
+    bounds = []
+    for i, (start, kind) in enumerate(changes):
+        stop = changes[i + 1][0] if i + 1 < len(changes) else run.steps_run
+        if stop > start:
+            bounds.append((start, min(stop, run.steps_run), kind))
+    return bounds
+
+
+def tracking_metrics(
+    desired: np.ndarray,
+    measured: np.ndarray,
+    *,
+    rate_hz: float,
+    band_hz: tuple[float, float],
+    reference: np.ndarray | None = None,
+) -> dict[str, Any]:
+    """Delay (Eq. 17, mean and fitted-line) and RMS errors (Eq. 18; Eq. 19 with a reference).
+
+    Used on a recorded run's segments and on an in-process run alike. Steps missing from the
+    record (``nan``) are left out of the RMS errors; the delay then is not estimated.
+
+    Returns:
+        ``delay_ms``, ``fitted_delay_ms``, ``rmse_percent`` (and ``rmse_rths_percent`` with a
+        reference); ``None`` where not estimated, with the reason in ``note``.
+
+    """
+    d, m = np.asarray(desired, dtype=float), np.asarray(measured, dtype=float)
+    out: dict[str, Any] = {'delay_ms': None, 'fitted_delay_ms': None, 'rmse_percent': None}
+    if reference is not None:
+        out['rmse_rths_percent'] = None
+    ok = np.isfinite(d) & np.isfinite(m)
+    try:
+        out['rmse_percent'] = relative_rms_error(m[ok], d[ok])
+        if reference is not None:
+            both = ok & np.isfinite(reference)
+            out['rmse_rths_percent'] = relative_rms_error(m[both], reference[both])
+        if ok.sum() < MIN_SEGMENT_S * rate_hz or not ok.all():
+            out['note'] = (
+                'too short for a frequency response'
+                if ok.all()
+                else 'steps missing: delay not estimated'
+            )
+        else:
+            est = estimate_frequency_response(
+                d, m, rate_hz=rate_hz, segment_s=welch_segment_s(band_hz, d.size / rate_hz)
+            )
+            out['delay_ms'] = 1e3 * mean_delay(est.freqs_hz, est.response, band_hz)
+            out['fitted_delay_ms'] = 1e3 * fitted_line_delay(est.freqs_hz, est.response, band_hz)
+    except MetricError as err:
+        out['note'] = str(err)
+    return out
+
+
+def analyze_run(run: RecordedRun) -> dict[str, Any]:
+    """The analysis of a recorded run, as written to ``analysis.json``."""
+    n = run.steps_run
+    grid = {topic: s.on_grid(n) for topic, s in run.series.items()}
+    desired = grid[TOPIC_DESIRED].position
+    measured = grid[TOPIC_MEASURED].position
+    reference = grid[TOPIC_REFERENCE].position if TOPIC_REFERENCE in grid else None
+    band = (float(run.run_info['band_hz'][0]), float(run.run_info['band_hz'][1]))
+    # loop latency as the recorder saw it: measurement k received after desired k
+    latency = run.received_on_grid(TOPIC_MEASURED) - run.received_on_grid(TOPIC_DESIRED)
+    segments = []
+    for start, stop, kind in _segments(run):
+        sl = slice(start, stop)
+        audits = [
+            StepAudit.of(steps[(steps >= start) & (steps < stop)] - start, expected=stop - start)
+            for steps in (run.series[t].step for t in LOOP_TOPICS)
+        ]
+        lost = max(a.lost for a in audits)
+        duplicated = max(a.duplicated for a in audits)
+        segment: dict[str, Any] = {
+            'compensator': kind,
+            'start_step': start,
+            'steps': stop - start,
+            'lost_steps': lost,
+            'duplicated_steps': duplicated,
+            'band_hz': list(band),
+            **tracking_metrics(
+                desired[sl],
+                measured[sl],
+                rate_hz=run.rate_hz,
+                band_hz=band,
+                reference=None if reference is None else reference[sl],
+            ),
+            **latency_summary(latency[sl], period_s=1.0 / run.rate_hz),
+        }
+        if run.run_info.get('pacing') != 'realtime':  # lock-step: no clock, no deadlines
+            segment['deadline_misses'] = None
+        segments.append(segment)
+    return {
+        'bag': str(run.path),
+        'outcome': run.outcome,
+        'rate_hz': run.rate_hz,
+        'steps_planned': int(run.run_info['steps']),
+        'steps_run': n,
+        'complete': run.outcome == 'finished' and n == int(run.run_info['steps']),
+        'signal': run.run_info.get('signal', {}),
+        'topics': {
+            topic: {
+                'received': audit.received,
+                'lost': audit.lost,
+                'duplicated': audit.duplicated,
+                'reordered': audit.reordered,
+            }
+            for topic, audit in run.audits.items()
+        },
+        'segments': segments,
+        'timing': next((s['timing'] for s in reversed(run.run_states) if 'timing' in s), None),
+        **({'bag_note': run.storage_note} if run.storage_note else {}),
+    }
+
+
+def loop_arrays(run: RecordedRun) -> dict[str, np.ndarray]:
+    """The run's signals on the step grid.
+
+    Desired, command, displacement, velocity, force, and in structure mode the reference's
+    displacement and force.
+    """
+    n = run.steps_run
+    desired = run.series[TOPIC_DESIRED].on_grid(n)
+    command = run.series[TOPIC_COMMAND].on_grid(n)
+    measured = run.series[TOPIC_MEASURED].on_grid(n)
+    out = {
+        'desired': desired.position,
+        'command': command.position,
+        'displacement': measured.position,
+        'velocity': measured.velocity,
+        'force': measured.effort,
+    }
+    if TOPIC_REFERENCE in run.series:
+        reference = run.series[TOPIC_REFERENCE].on_grid(n)
+        out['reference_displacement'] = reference.position
+        out['reference_force'] = reference.effort
+    return out
+
+
+def _fmt(value: float | None, spec: str) -> str:
+    return '-' if value is None else format(value, spec)
+
+
+def format_table(analysis: dict[str, Any]) -> str:
+    """A plain-text table of the segments."""
+    head = (
+        f'{"compensator":<14}{"steps":>8}{"lost":>6}{"dup":>5}{"band Hz":>11}'
+        f'{"delay ms":>10}{"fit ms":>9}{"RMSE %":>9}{"RTHS %":>9}'
+    )
+    lines = [
+        f'{analysis["bag"]}: {analysis["outcome"]}, '
+        f'{analysis["steps_run"]}/{analysis["steps_planned"]} steps',
+        *([f'note: {analysis["bag_note"]}'] if analysis.get('bag_note') else []),
+        head,
+    ]
+    for s in analysis['segments']:
+        band = f'{s["band_hz"][0]:.3g}-{s["band_hz"][1]:.3g}'
+        lines.append(
+            f'{s["compensator"]:<14}{s["steps"]:>8}{s["lost_steps"]:>6}'
+            f'{s["duplicated_steps"]:>5}{band:>11}{_fmt(s["delay_ms"], ".2f"):>10}'
+            f'{_fmt(s["fitted_delay_ms"], ".2f"):>9}{_fmt(s["rmse_percent"], ".2f"):>9}'
+            f'{_fmt(s.get("rmse_rths_percent"), ".2f"):>9}'
+        )
+        if s.get('note'):
+            lines.append(f'  note: {s["note"]}')
+    timing = analysis.get('timing')
+    if timing and timing.get('latency_p50_ms') is not None:
+        lines.append(
+            f'loop timing ({timing["pacing"]}, measured by the substructure): latency p50 '
+            f'{timing["latency_p50_ms"]:.3f} ms, p99 {timing["latency_p99_ms"]:.3f} ms, '
+            f'p99.9 {timing["latency_p999_ms"]:.3f} ms, max {timing["latency_max_ms"]:.3f} ms; '
+            + (
+                'not paced, no deadlines'
+                if timing['deadline_misses'] is None
+                else f'{timing["deadline_misses"]} deadline misses'
+            )
+        )
+    return '\n'.join(lines)

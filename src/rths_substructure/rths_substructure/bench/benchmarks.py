@@ -1,0 +1,382 @@
+"""Benchmarks of the loop, printed as figures (``rths bench``, ``make bench``)."""
+
+from __future__ import annotations
+
+import tempfile
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from rths_msgs_py.contract import TOPIC_DESIRED, TOPIC_MEASURED
+from rths_msgs_py.runtime.realtime import settle_process
+from rths_substructure.analysis.run import analyze_run, read_run
+from rths_substructure.experiment.config import load_experiment
+from rths_substructure.graph.launch import run_experiment
+
+
+def _bag_span_s(bag: Path) -> float:
+    """Wall time from the first desired to the last measured message, from the log times."""
+    from rosbags.highlevel import AnyReader
+
+    from rths_substructure.recording.bag import TYPESTORE
+
+    first = last = None
+    with AnyReader([bag], default_typestore=TYPESTORE) as reader:
+        conns = [c for c in reader.connections if c.topic in (TOPIC_DESIRED, TOPIC_MEASURED)]
+        for conn, stamp, _ in reader.messages(connections=conns):
+            if conn.topic == TOPIC_DESIRED and first is None:
+                first = stamp
+            if conn.topic == TOPIC_MEASURED:
+                last = stamp
+    if first is None or last is None:
+        msg = f'{bag}: no loop messages'
+        raise RuntimeError(msg)
+    return (last - first) / 1e9
+
+
+def bench_throughput(*, steps: int, domain_id: int | None = None) -> dict[str, float]:
+    """Lock-step throughput through DDS (three nodes and the recorder) and in one process."""
+    rate = 1024.0
+    with tempfile.TemporaryDirectory(prefix='rths-bench-') as tmp:
+        config = Path(tmp) / 'bench.yaml'
+        config.write_text(
+            yaml.safe_dump(
+                {
+                    '/**': {'ros__parameters': {'loop_rate_hz': rate}},
+                    'substructure': {
+                        'ros__parameters': {
+                            'signal': {
+                                'source': 'blwn',
+                                'bandwidth_hz': 20.0,
+                                'peak_m': 0.00508,
+                                'duration_s': steps / rate,
+                                'seed': 7,
+                            }
+                        }
+                    },
+                }
+            )
+        )
+        experiment = load_experiment(config)
+        start = time.perf_counter()
+        record = experiment.run_in_process()
+        in_process = record.steps / (time.perf_counter() - start)
+        result = run_experiment(
+            load_experiment(config), Path(tmp) / 'run', domain_id=domain_id, say=lambda _: None
+        )
+        if not result.ok:
+            msg = f'DDS benchmark run failed: {result.fault or result.substructure_code}'
+            raise RuntimeError(msg)
+        dds = steps / _bag_span_s(result.bag)
+    print(f'lock-step loop throughput, {steps} steps (compensator none, Model #1):')
+    print(f'  {"path":<34}{"steps/s":>12}{"x real time @1024 Hz":>24}')
+    print(f'  {"in-process (same cores)":<34}{in_process:>12.0f}{in_process / rate:>24.2f}')
+    print(f'  {"DDS, 3 nodes + recorder":<34}{dds:>12.0f}{dds / rate:>24.2f}')
+    print(f'  in-process / DDS: {in_process / dds:.1f}')
+    return {'in_process_steps_per_s': in_process, 'dds_steps_per_s': dds}
+
+
+def bench_identify(
+    *, duration_s: float = 20.0, validation_sets: int = 72, model_out: str | None = None
+) -> dict[str, float]:
+    """841 ARX models against 72 validation sets of 20 s (Model #2, 1 um sensor noise).
+
+    Beside it, the naive way: one ``numpy.linalg.lstsq`` per model for the fits and one
+    ``scipy.signal.lfilter`` simulation per model and validation set for the scores, timed on
+    every 8th model (and 4 sets) and scaled to all of them.
+    """
+    from scipy.signal import lfilter
+
+    from rths_compensator.identification.arx_fit import identify, naive_fit_all
+    from rths_substructure.studies.characterisation import Campaign, run_in_process
+
+    config = Path(__file__).resolve().parents[3] / 'config' / 'identify_model2.yaml'
+    experiment = load_experiment(config)
+    campaign = Campaign(duration_s=duration_s, validation_sets=validation_sets)
+    data = run_in_process(experiment, campaign)
+    start = time.perf_counter()
+    result = identify(data.estimation, data.validation)
+    fast = time.perf_counter() - start
+    orders = sorted(result.models)[::8]
+    start = time.perf_counter()
+    naive_fit_all(data.estimation, orders=orders, max_na=29, max_nb=29)
+    naive_fit = (time.perf_counter() - start) * len(result.models) / len(orders)
+    start = time.perf_counter()
+    for rec in data.validation[:4]:
+        for key in orders:
+            m = result.models[key]
+            np.mean((rec.y - lfilter(m.b, m.a, rec.u)) ** 2)
+    naive_score = (
+        (time.perf_counter() - start) * len(result.models) / len(orders) * len(data.validation) / 4
+    )
+    print(
+        f'identification: {len(result.models)} ARX models, {len(data.estimation)} '
+        f'identification and {len(data.validation)} validation tests of {duration_s:g} s:'
+    )
+    print(f'  rths (one QR, FFT scores)            {fast:8.1f} s')
+    print(
+        f'  naive lstsq + lfilter per model      {naive_fit + naive_score:8.1f} s '
+        f'(fits {naive_fit:.1f} s + scores {naive_score:.1f} s, from '
+        f'{len(orders)} models)'
+    )
+    print(
+        f'  speed-up: {(naive_fit + naive_score) / fast:.1f}x; identified (na, nb) = {result.best}'
+    )
+    if model_out:
+        from rths_compensator.identification.arx_fit import write_model
+
+        write_model(Path(model_out), result.model)
+    return {'identify_s': fast, 'naive_s': naive_fit + naive_score}
+
+
+def bench_filter(*, steps: int = 20000) -> dict[int, tuple[float, float, float]]:
+    """Per-step cost of the compensator against ``lfilter`` per sample.
+
+    The filter has the FIR compensator's shape: ``n`` taps times an 18th-degree ``A*`` over a
+    4th-degree ``B+*`` (the identified Model #2). Timed: the streaming filter alone, the step
+    the node runs (``SwitchingCompensator.step``: the filter, the switch check, the blend and
+    the warm-start history), and ``lfilter`` called once per sample with its state carried
+    (``zi``), which is what a node would do without a streaming filter. Returns
+    ``{n: (filter, node step, lfilter)}`` in us per step.
+    """
+    from scipy.signal import lfilter
+
+    from rths_compensator.design.compensators import CompensatorDesign
+    from rths_compensator.runtime.filters import StreamingFilter
+    from rths_compensator.runtime.switching import SwitchingCompensator
+
+    rng = np.random.default_rng(0)
+    poles = np.r_[
+        0.9 * np.exp(1j * np.array([0.2, -0.2])), 0.8 * np.exp(1j * np.array([0.5, -0.5]))
+    ]
+    den = np.real(np.poly(poles))
+    x = rng.standard_normal(steps) * 1e-3
+    results = {}
+
+    def per_step(step: Callable[[float], object]) -> float:
+        start = time.perf_counter()
+        for v in x:
+            step(float(v))
+        return (time.perf_counter() - start) / steps * 1e6
+
+    print(f'compensator step cost, {steps} steps (us per step):')
+    print(
+        f'  {"n":>5}{"taps":>7}{"StreamingFilter":>17}{"node step":>11}'
+        f'{"lfilter per sample":>20}{"lfilter / node":>16}'
+    )
+    for n in (25, 50, 100, 200, 300, 400):
+        num = rng.standard_normal(n + 18)
+        ours = per_step(StreamingFilter(num, den).step)
+        design = CompensatorDesign(type='fir', rate_hz=1024.0, num=num, den=den)
+        node = per_step(SwitchingCompensator(design, history_steps=4096, blend_steps=102).step)
+        zi = np.zeros(max(num.size, den.size) - 1)
+        sample = np.zeros(1)
+        start = time.perf_counter()
+        for v in x:
+            sample[0] = v
+            _, zi = lfilter(num, den, sample, zi=zi)
+        theirs = (time.perf_counter() - start) / steps * 1e6
+        results[n] = (ours, node, theirs)
+        print(
+            f'  {n:>5}{num.size:>7}{ours:>17.2f}{node:>11.2f}{theirs:>20.2f}{theirs / node:>16.2f}'
+        )
+    return results
+
+
+def bench_sweep(model_file: Path) -> dict[str, float]:
+    """The 72 FIR designs, the whole study (``rths sweep``), Clarabel against SLSQP on three."""
+    from rths_compensator.design.fir_problem import (
+        DEFAULT_EPSILON,
+        FirProblem,
+        design_convex,
+        design_slsqp,
+    )
+    from rths_compensator.identification.arx_fit import read_model
+    from rths_substructure.studies.sweep import design_all, run_sweep, specs, write_study
+
+    fir_jobs = [
+        (label, spec)
+        for label, spec in specs(model_file, epsilon=DEFAULT_EPSILON)
+        if spec.type == 'fir'
+    ]
+    start = time.perf_counter()
+    designs = design_all(fir_jobs, rate_hz=1024.0, workers=2)
+    refused = sum(1 for design, _, _ in designs.values() if design is None)
+    total = time.perf_counter() - start
+    print(
+        f'FIR study: 72 designs ({model_file.name}, 2 processes) in {total:.1f} s, '
+        f'{refused} refused'
+    )
+    with tempfile.TemporaryDirectory(prefix='rths-bench-sweep-') as tmp:
+        start = time.perf_counter()
+        rows = run_sweep(model_file, workers=2)
+        write_study(rows, model_file, Path(tmp))
+        whole = time.perf_counter() - start
+    print(
+        f'whole study (rths sweep: {len(rows)} compensators designed, each evaluated under '
+        f'3 BLWN bands on the model and on the true plant, tables and figures): {whole:.1f} s '
+        '(target: 60 s)'
+    )
+    _, b_minus = read_model(model_file).split_zeros()
+    print(
+        'Clarabel against SLSQP from NPZ-Ignore (pointwise: the same problem; literal: Eqs. 12-14):'
+    )
+    print(
+        f'  {"design":<20}{"solver":<20}{"time s":>8}{"objective":>13}{"Eq.13 mag":>11}'
+        f'{"Eq.14 ph":>10}{"max|T-1|":>10}  status'
+    )
+    for scheme, n, fc in (('ls', 50, 32.0), ('wls', 100, 64.0), ('mm', 50, 32.0)):
+        problem = FirProblem(
+            b_minus=b_minus,
+            rate_hz=1024.0,
+            n_taps=n,
+            fc_hz=fc,
+            scheme=scheme,
+            epsilon=DEFAULT_EPSILON,
+        )
+        for solution in (
+            design_convex(problem),
+            design_slsqp(problem, formulation='pointwise'),
+            design_slsqp(problem, formulation='literal'),
+        ):
+            r = solution.residuals
+            print(
+                f'  {f"{scheme} n={n} fc={fc:g}":<20}{solution.solver:<20}'
+                f'{solution.solve_time_s:>8.2f}{solution.objective:>13.6g}'
+                f'{r["eq13_passband_magnitude"]:>11.4g}{r["eq14_passband_phase"]:>10.4g}'
+                f'{r["max_passband_error"]:>10.4g}  {solution.status[:48]}'
+            )
+    return {'sweep_designs_s': total, 'sweep_whole_s': whole}
+
+
+LOOP_RATES_HZ = (1024.0, 2048.0, 4096.0)
+
+
+def _paced_in_process(experiment: object, rate_hz: float) -> dict[str, object]:
+    """The same loop in one process, paced by the wall clock like ``pacing: realtime``."""
+    from rths_actuator_sim.parameters import build_simulator
+    from rths_compensator.design.compensators import Compensator
+    from rths_substructure.analysis.timing import LoopTiming
+
+    exp = experiment
+    desired = exp.plan.desired  # type: ignore[attr-defined]
+    compensator = Compensator(exp.compensator)  # type: ignore[attr-defined]
+    actuator = build_simulator(exp.parameters['actuator_sim'])  # type: ignore[attr-defined]
+    timing = LoopTiming(steps=desired.size, rate_hz=rate_hz)
+    settle_process()
+    for k, x in enumerate(desired):
+        if timing.start is not None:
+            wait = timing.due(k) - time.monotonic()
+            if wait > 0:
+                time.sleep(wait)
+        timing.sent_at(k, time.monotonic())
+        actuator.step(compensator.step(float(x)))
+        timing.received_at(k, time.monotonic())
+    return timing.summary()
+
+
+def _machine_floor(steps: int, rate_hz: float) -> dict[str, object]:
+    """The same pacing with no work at all: what this machine's scheduling alone costs.
+
+    A step's "latency" is how late the thread woke for it; a wake-up more than a period late
+    would have missed the step's deadline whatever the loop did.
+    """
+    from rths_substructure.analysis.timing import LoopTiming
+
+    timing = LoopTiming(steps=steps, rate_hz=rate_hz)
+    settle_process()
+    now = time.monotonic()
+    timing.sent_at(0, now)
+    timing.received_at(0, now)
+    for k in range(1, steps):
+        wait = timing.due(k) - time.monotonic()
+        if wait > 0:
+            time.sleep(wait)
+        timing.sent_at(k, timing.due(k))
+        timing.received_at(k, time.monotonic())
+    return timing.summary()
+
+
+LOOP_PATHS = {
+    'processes': 'DDS, 3+1',
+    'composed': 'DDS, 1+1',
+    'in_process': 'in process',
+    'floor': 'no work',
+}
+"""The loop's paths in ``rths bench loop``: three node processes and the recorder's; the three
+nodes composed in one process (``rths run --compose``) and the recorder's; no DDS at all; and
+the machine floor, the pacing alone with no work (a wake-up's lateness as its latency)."""
+
+
+def bench_loop(*, seconds: float = 60.0, domain_id: int | None = None) -> list[dict[str, object]]:
+    """The three-node loop in real-time pacing at 1024, 2048 and 4096 Hz, three ways.
+
+    Each rate runs ``seconds`` of the standard BLWN test (its steps; the run takes longer
+    than that when the loop cannot keep the pace: a late step delays the next one) through
+    the node graph as separate processes, with the loop nodes composed in one process, and in
+    one process without DDS, and the pacing alone with no work (:data:`LOOP_PATHS`).
+    """
+    rows: list[dict[str, object]] = []
+    with tempfile.TemporaryDirectory(prefix='rths-bench-loop-') as tmp:
+        for rate in LOOP_RATES_HZ:
+            config = Path(tmp) / f'loop{rate:g}.yaml'
+            config.write_text(
+                yaml.safe_dump(
+                    {
+                        '/**': {'ros__parameters': {'loop_rate_hz': rate}},
+                        'substructure': {
+                            'ros__parameters': {
+                                'pacing': 'realtime',
+                                'realtime': {'max_consecutive_misses': 10**9},
+                                'signal': {
+                                    'source': 'blwn',
+                                    'bandwidth_hz': 20.0,
+                                    'peak_m': 0.00508,
+                                    'duration_s': seconds,
+                                    'seed': 7,
+                                },
+                            }
+                        },
+                    }
+                )
+            )
+            experiment = load_experiment(config)
+            row: dict[str, object] = {'rate_hz': rate}
+            row['in_process'] = _paced_in_process(experiment, rate)
+            row['floor'] = _machine_floor(experiment.plan.desired.size, rate)
+            start = time.perf_counter()
+            for path in ('processes', 'composed'):
+                result = run_experiment(
+                    experiment,
+                    Path(tmp) / f'{path}{rate:g}',
+                    domain_id=domain_id,
+                    compose=path == 'composed',
+                    say=lambda _: None,
+                )
+                if not result.ok:
+                    msg = f'bench loop at {rate:g} Hz ({path}): {result.fault or "aborted"}'
+                    raise RuntimeError(msg)
+                row[path] = analyze_run(read_run(result.bag))['timing'] or {}
+            rows.append(row)
+            print(f'  {rate:g} Hz done in {time.perf_counter() - start:.0f} s', flush=True)
+    print(f'loop latency in real-time pacing, {seconds:g} s of BLWN per rate (p = percentile):')
+    head = f'  {"rate":>6} {"path":<12}{"p50 ms":>9}{"p99 ms":>9}{"p99.9 ms":>10}{"max ms":>9}'
+    print(head + f'{"missed":>10}{"of steps":>10}')
+    for row in rows:
+        for path, label in LOOP_PATHS.items():
+            t = row[path]  # type: ignore[index]
+            steps = int(float(row['rate_hz']) * seconds)  # type: ignore[arg-type]
+
+            def ms(key: str, t: dict = t) -> str:  # type: ignore[type-arg]
+                value = t.get(key)
+                return '-' if value is None else f'{value:.3f}'
+
+            print(
+                f'  {row["rate_hz"]:>6g} {label:<12}{ms("latency_p50_ms"):>9}'
+                f'{ms("latency_p99_ms"):>9}{ms("latency_p999_ms"):>10}{ms("latency_max_ms"):>9}'
+                f'{t.get("deadline_misses", "-"):>10}{steps:>10}'
+            )
+    return rows

@@ -1,0 +1,1 @@
+"""The ``rths`` tool: argument parsing and printing only; the work is in the other subpackages."""

@@ -1,0 +1,312 @@
+"""The ``rths`` command-line tool.
+
+Subcommands:
+
+* ``rths main --out DIR``: the main job (``make run``): characterise, identify, design, RTHS.
+* ``rths run CONFIG --out DIR``: run an experiment through the node graph, record it, analyse.
+* ``rths analyze BAG [--json FILE]``: delay, RMS error and step audit of a recorded run.
+* ``rths identify CAMPAIGN|FOLDER --out MODEL.yaml``: characterise the plant (Section 4).
+* ``rths table4``: the paper's Table 4 in simulation.
+* ``rths design --type T ... --out COMP.yaml``: one compensator into a design file.
+* ``rths study rths [--graph]``: the paper's RTHS campaign (Section 6.2, Figs. 10-12).
+* ``rths param get|set|list NODE [NAME [VALUE]]``: a running node's parameters.
+* ``rths bench [throughput|loop|filter|identify|sweep]``: the project's benchmarks.
+
+A refused input (bad configuration, missing file) prints one line naming the field and exits
+with code 2; a test that did not finish exits with 1.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import signal
+import sys
+from pathlib import Path
+from typing import Any
+
+from rths_msgs_py.contract import EXIT_INTERRUPTED
+
+EXIT_OK = 0
+EXIT_FAILED = 1
+EXIT_USAGE = 2
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:  # one line, code 2
+        self.exit(EXIT_USAGE, f'{self.prog}: error: {message}\n')
+
+
+def _fail(message: str, code: int = EXIT_USAGE) -> int:
+    print(f'error: {message}', file=sys.stderr)
+    return code
+
+
+def _write_json(path: Path, data: dict[str, Any]) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(data, indent=2) + '\n', encoding='utf-8')
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    """``rths run``."""
+    from rths_substructure.analysis.report import paper_comparison, write_report
+    from rths_substructure.analysis.run import AnalysisError, analyze_run, format_table, read_run
+    from rths_substructure.experiment.config import ExperimentError, load_experiment
+    from rths_substructure.graph.launch import CONTAINER, run_experiment
+
+    try:
+        experiment = load_experiment(Path(args.config))
+    except ExperimentError as err:
+        return _fail(str(err))
+    out = Path(args.out)
+    if (out / 'bag').exists():
+        return _fail(f'--out: {out} already holds a run (bag/); choose a new folder')
+    remote = frozenset(n.strip() for n in args.remote.split(',') if n.strip())
+    try:
+        result = run_experiment(
+            experiment, out, domain_id=args.domain_id, remote=remote, compose=args.compose
+        )
+    except ValueError as err:
+        return _fail(str(err))
+    if result.fault:
+        print(f'fault: {result.fault}', file=sys.stderr)
+    elif result.substructure_code != 0:
+        log = CONTAINER if args.compose else 'substructure'
+        print(f'test aborted (see {out / "logs" / f"{log}.log"})', file=sys.stderr)
+    try:
+        run = read_run(result.bag)
+        analysis = analyze_run(run)
+    except AnalysisError as err:
+        return _fail(f'no analysis: {err}', EXIT_FAILED)
+    analysis['fault'] = result.fault
+    if result.fault_noticed_at is not None:
+        analysis['fault_noticed_monotonic_s'] = result.fault_noticed_at
+    analysis['process_exit_codes'] = result.exit_codes
+    table = format_table(analysis)
+    _write_json(out / 'analysis.json', analysis)
+    write_report(run, analysis, out, config=str(args.config))
+    print(table)
+    for line in paper_comparison(analysis):
+        print(line)
+    print(f'report: {out / "report.md"}  analysis: {out / "analysis.json"}')
+    return EXIT_OK if result.ok and analysis['complete'] else EXIT_FAILED
+
+
+def cmd_analyze(args: argparse.Namespace) -> int:
+    """``rths analyze``."""
+    from rths_substructure.analysis.report import write_report
+    from rths_substructure.analysis.run import AnalysisError, analyze_run, format_table, read_run
+
+    try:
+        run = read_run(Path(args.bag))
+        analysis = analyze_run(run)
+    except AnalysisError as err:
+        return _fail(str(err))
+    print(format_table(analysis))
+    if args.json:
+        _write_json(Path(args.json), analysis)
+    if args.report:
+        print(f'report: {write_report(run, analysis, Path(args.report))}')
+    return EXIT_OK
+
+
+def cmd_study(args: argparse.Namespace) -> int:
+    """``rths study rths``."""
+    import time
+
+    from rths_compensator.identification.arx_fit import IdentificationError, read_model
+    from rths_substructure.cli.identify import _progress
+    from rths_substructure.studies.rths_campaign import GROUND_MOTIONS, run_study, study_specs
+    from rths_substructure.studies.rths_campaign import write_figures as write_study_figures
+    from rths_substructure.studies.rths_campaign import write_tables as write_study_tables
+
+    model = Path(args.model)
+    try:
+        read_model(model)
+    except IdentificationError as err:
+        return _fail(str(err))
+    out = Path(args.out)
+    labels = [label for label, _ in study_specs(model, epsilon=args.epsilon)]
+    only = {x.strip() for x in args.only.split(',') if x.strip()} or None
+    unknown = sorted((only or set()) - set(labels))
+    if unknown:
+        return _fail(f'--only: unknown compensator {unknown[0]!r} (known: {", ".join(labels)})')
+    n = len(only) if only else len(labels)
+    bar = _progress(n * (1 + len(GROUND_MOTIONS)))
+    start = time.perf_counter()
+    try:
+        rows = run_study(
+            Path(args.config_dir),
+            model,
+            epsilon=args.epsilon,
+            graph=args.graph,
+            work=out / 'runs',
+            only=only,
+            progress=lambda _: bar.update(),
+        )
+    finally:
+        bar.close()
+    write_study_tables(rows, out)
+    write_study_figures(rows, out)
+    print((out / 'rths_study.md').read_text(encoding='utf-8'))
+    where = 'through the node graph' if args.graph else 'in process'
+    print(
+        f'{len(rows)} compensators x {len(GROUND_MOTIONS)} motions {where} in '
+        f'{time.perf_counter() - start:.0f} s'
+    )
+    print(f'tables: {out / "rths_study.csv"}, {out / "rths_study.md"}; Figs. 10-12 in {out}')
+    return EXIT_OK
+
+
+def cmd_main(args: argparse.Namespace) -> int:
+    """``rths main``: the main job of ``make run``."""
+    from rths_substructure.cli.identify import _progress
+    from rths_substructure.studies.main_job import run_main_job
+
+    out = Path(args.out)
+    if (out / 'report.md').exists():
+        return _fail(f'--out: {out} already holds a main job; choose a new folder')
+    bar = _progress(82)
+    try:
+        result = run_main_job(
+            Path(args.config_dir),
+            out,
+            domain_id=args.domain_id,
+            say=lambda text: bar.write(text, file=sys.stdout),
+            progress=lambda _: bar.update(),
+        )
+    finally:
+        bar.close()
+    for table in result['tables']:
+        print(table)
+    for line in result['comparison']:
+        print(line)
+    print(f'main job in {result["seconds"]:.0f} s; report: {result["report"]}')
+    return EXIT_OK if result['complete'] else EXIT_FAILED
+
+
+def cmd_bench(args: argparse.Namespace) -> int:
+    """``rths bench``."""
+    from rths_substructure.bench.benchmarks import (
+        bench_filter,
+        bench_identify,
+        bench_loop,
+        bench_sweep,
+        bench_throughput,
+    )
+
+    if args.which in ('all', 'throughput'):
+        bench_throughput(steps=args.steps, domain_id=args.domain_id)
+    if args.which in ('all', 'loop'):
+        bench_loop(seconds=args.loop_seconds, domain_id=args.domain_id)
+    if args.which in ('all', 'filter'):
+        bench_filter()
+    if args.which in ('all', 'identify', 'sweep'):
+        bench_identify(model_out=args.model)
+    if args.which in ('all', 'sweep'):
+        bench_sweep(Path(args.model))
+    return EXIT_OK
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of ``rths``."""
+    parser = _Parser(prog='rths', description='Real-time hybrid simulation on ROS 2.')
+    sub = parser.add_subparsers(dest='command', required=True, parser_class=_Parser)
+
+    run = sub.add_parser('run', help='run an experiment through the node graph and analyse it')
+    run.add_argument('config', help='experiment file (ROS 2 parameters file)')
+    run.add_argument('--out', required=True, help='folder for the bag, analysis and report')
+    run.add_argument('--domain-id', type=int, default=None, help='ROS_DOMAIN_ID for the nodes')
+    run.add_argument(
+        '--remote',
+        default='',
+        help='nodes started on another computer, not here (e.g. actuator_sim)',
+    )
+    run.add_argument(
+        '--compose',
+        action='store_true',
+        help='run the three loop nodes in one process (loop_container): the lowest latency',
+    )
+    run.set_defaults(func=cmd_run)
+
+    analyze = sub.add_parser('analyze', help='analyse a recorded run (rosbag2 folder)')
+    analyze.add_argument('bag', help='rosbag2 folder')
+    analyze.add_argument('--json', help='write the analysis to this file')
+    analyze.add_argument('--report', help='write report.md with its figures into this folder')
+    analyze.set_defaults(func=cmd_analyze)
+
+    main = sub.add_parser(
+        'main', help='the main job: characterise, identify, design, El Centro RTHS (make run)'
+    )
+    main.add_argument('--out', required=True, help='folder for the model, design, runs, report')
+    main.add_argument('--config-dir', default='config', help='folder of the experiment files')
+    main.add_argument('--domain-id', type=int, default=None, help='ROS_DOMAIN_ID for the nodes')
+    main.set_defaults(func=cmd_main)
+
+    study = sub.add_parser('study', help="the paper's RTHS campaign (Section 6.2, Figs. 10-12)")
+    study.add_argument('which', choices=('rths',), help='the study to run')
+    study.add_argument(
+        '--model', default='config/models/model2_identified.yaml', help='identified model file'
+    )
+    study.add_argument(
+        '--config-dir', default='config', help='folder of rths_elcentro.yaml and rths_blwn.yaml'
+    )
+    study.add_argument(
+        '--epsilon', type=float, default=0.005, help='FIR design tolerance (as the RTHS configs)'
+    )
+    study.add_argument('--graph', action='store_true', help='run each test through the graph')
+    study.add_argument(
+        '--only',
+        default='',
+        help='comma-separated compensator labels to run (e.g. none,fir-ls-n200; default: all)',
+    )
+    study.add_argument('--out', default='runs/study_rths', help='folder for tables and figures')
+    study.set_defaults(func=cmd_study)
+
+    bench = sub.add_parser('bench', help='run benchmarks and print their figures')
+    bench.add_argument(
+        'which',
+        nargs='?',
+        default='all',
+        choices=('all', 'throughput', 'loop', 'filter', 'identify', 'sweep'),
+    )
+    bench.add_argument(
+        '--loop-seconds', type=float, default=60.0, help='BLWN seconds per rate (bench loop)'
+    )
+    bench.add_argument('--steps', type=int, default=10240, help='loop steps per measurement')
+    bench.add_argument('--domain-id', type=int, default=None)
+    bench.add_argument(
+        '--model',
+        default='runs/bench/model2.yaml',
+        help='where the identification benchmark writes its model (the sweep '
+        'benchmark designs from it)',
+    )
+    bench.set_defaults(func=cmd_bench)
+
+    from rths_compensator.cli import add_command as add_design
+    from rths_substructure.cli.identify import add_commands
+    from rths_substructure.cli.param import add_command as add_param
+
+    add_commands(sub)
+    add_design(sub)
+    add_param(sub)
+    return parser
+
+
+def _interrupt(signum: int, frame: object) -> None:
+    raise KeyboardInterrupt
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of ``rths``; SIGINT and SIGTERM stop a run in order."""
+    args = build_parser().parse_args(argv)
+    signal.signal(signal.SIGINT, _interrupt)
+    signal.signal(signal.SIGTERM, _interrupt)
+    try:
+        return int(args.func(args))
+    except KeyboardInterrupt:
+        return EXIT_INTERRUPTED
+
+
+if __name__ == '__main__':
+    sys.exit(main())

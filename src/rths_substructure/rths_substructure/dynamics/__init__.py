@@ -1,0 +1,1 @@
+"""The numerical substructure: frames, integrators, ground motions, desired-displacement signals."""

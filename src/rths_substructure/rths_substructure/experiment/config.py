@@ -1,0 +1,233 @@
+"""An experiment's configuration: a standard ROS 2 parameters file, checked before anything runs.
+
+The file is the one every node reads with ``--ros-args --params-file``: a section per node
+(``substructure``, ``compensator``, ``actuator_sim``, ``recorder``) with ``ros__parameters``,
+and optionally ``/**`` for parameters shared by all nodes (``loop_rate_hz``). Nested keys are
+the dotted parameter names (``signal: {peak_m: ...}`` is ``signal.peak_m``).
+
+:func:`load_experiment` checks every section with the same code the nodes run, so a bad file is
+refused with the field's name before any process starts, and nothing is half-run.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, TypeVar
+
+from rths_actuator_sim.parameters import PARAMETERS as ACTUATOR_PARAMETERS
+from rths_actuator_sim.parameters import build_simulator
+from rths_actuator_sim.simulator import ActuatorSimulator
+from rths_compensator.design.compensators import Compensator, CompensatorDesign
+from rths_compensator.parameters import PARAMETERS as COMPENSATOR_PARAMETERS
+from rths_compensator.parameters import design_from_parameters
+from rths_msgs_py.files import read_mapping
+from rths_msgs_py.params import ParameterSpec, resolve
+from rths_substructure.experiment.in_process import LoopRecord, run_structure, run_tracking
+from rths_substructure.parameters import PARAMETERS as SUBSTRUCTURE_PARAMETERS
+from rths_substructure.parameters import SignalPlan, StructurePlan, TestPlan, plan_test
+from rths_substructure.recording.bag import RECORDER_PARAMETERS
+
+NODE_PARAMETERS: dict[str, tuple[ParameterSpec, ...]] = {
+    'substructure': SUBSTRUCTURE_PARAMETERS,
+    'compensator': COMPENSATOR_PARAMETERS,
+    'actuator_sim': ACTUATOR_PARAMETERS,
+    'recorder': RECORDER_PARAMETERS,
+}
+WILDCARD = '/**'
+TOOL_SECTION = 'rths'
+"""A section for the rths tool itself (e.g. a characterisation campaign); no node reads it."""
+T = TypeVar('T')
+PATH_PARAMETERS: dict[str, tuple[str, ...]] = {
+    'substructure': ('signal.csv_file', 'structure.frame_file', 'ground.file'),
+    'actuator_sim': ('plant_file',),
+    'compensator': ('model_file', 'design_file'),
+}
+"""File parameters; relative paths are taken from the experiment file's folder."""
+LAUNCHER_SET = {
+    'recorder': ('output',),
+    'substructure': ('expected_recorders',),
+    'compensator': ('expected_recorders',),
+    'actuator_sim': ('expected_recorders',),
+}
+
+
+class ExperimentError(ValueError):
+    """A refused experiment file; the message names the file and the field."""
+
+
+@dataclass(frozen=True, kw_only=True)
+class Experiment:
+    """A checked experiment: each node's parameter values and the cores they build."""
+
+    path: Path
+    parameters: dict[str, dict[str, Any]]
+    plan: TestPlan
+    compensator: CompensatorDesign
+    actuator: ActuatorSimulator
+    tool: dict[str, Any]
+
+    @property
+    def rate_hz(self) -> float:
+        """The loop rate."""
+        return self.plan.rate_hz
+
+    @property
+    def signal(self) -> SignalPlan:
+        """The signal-mode plan.
+
+        Raises:
+            ExperimentError: The experiment is in structure mode.
+
+        """
+        if not isinstance(self.plan, SignalPlan):
+            msg = f'{self.path}: substructure.mode: a signal-mode test is needed here'
+            raise ExperimentError(msg)
+        return self.plan
+
+    def run_in_process(self) -> LoopRecord:
+        """The whole test in this process, with the cores the nodes run (a fresh actuator).
+
+        Through the node graph in lock-step the same test gives the same numbers.
+        """
+        actuator = build_simulator(self.parameters['actuator_sim'], base_dir=self.path.parent)
+        compensator = Compensator(self.compensator)
+        if isinstance(self.plan, StructurePlan):
+            return run_structure(
+                self.plan.setup.substructure(), compensator=compensator, actuator=actuator
+            )
+        return run_tracking(
+            self.plan.desired, compensator=compensator, actuator=actuator, rate_hz=self.rate_hz
+        )
+
+    def path_overrides(self) -> dict[str, dict[str, str]]:
+        """File parameters as absolute paths, for nodes started in another folder."""
+        out: dict[str, dict[str, str]] = {}
+        for node, names in PATH_PARAMETERS.items():
+            for name in names:
+                raw = str(self.parameters[node].get(name, ''))
+                if raw and not Path(raw).is_absolute():
+                    out.setdefault(node, {})[name] = str((self.path.parent / raw).resolve())
+        return out
+
+
+def _flatten(prefix: str, tree: Mapping[str, Any], out: dict[str, Any]) -> None:
+    for key, value in tree.items():
+        name = f'{prefix}{key}'
+        if isinstance(value, Mapping):
+            _flatten(f'{name}.', value, out)
+        else:
+            out[name] = value
+
+
+def _read_document(path: Path) -> Mapping[str, Any]:
+    return read_mapping(
+        path,
+        error=ExperimentError,
+        missing='{path}: no such file',
+        shape='sections "node_name: ros__parameters: ..."',
+    )
+
+
+def read_tool_section(path: Path) -> dict[str, Any]:
+    """The ``rths: ros__parameters:`` section (settings of the rths tool), or ``{}``."""
+    body = _read_document(path).get(TOOL_SECTION) or {}
+    if not isinstance(body, Mapping) or set(body) - {'ros__parameters'}:
+        msg = f'{path}: {TOOL_SECTION}: expected one key "ros__parameters"'
+        raise ExperimentError(msg)
+    return dict(body.get('ros__parameters') or {})
+
+
+def read_parameters_file(path: Path) -> dict[str, dict[str, Any]]:
+    """Read a ROS 2 parameters file into ``{node: {dotted_name: value}}`` (``/**`` merged in).
+
+    Raises:
+        ExperimentError: Missing file, not YAML, or not in ``node: ros__parameters:`` form.
+
+    """
+    doc = _read_document(path)
+    sections: dict[str, dict[str, Any]] = {}
+    for node, body in doc.items():
+        name = str(node).lstrip('/') if node != WILDCARD else WILDCARD
+        if not isinstance(body, Mapping) or set(body) != {'ros__parameters'}:
+            msg = f'{path}: {node}: expected one key "ros__parameters"'
+            raise ExperimentError(msg)
+        if name == TOOL_SECTION:
+            continue
+        if name != WILDCARD and name not in NODE_PARAMETERS:
+            msg = f'{path}: {node}: unknown node (known: {", ".join(NODE_PARAMETERS)})'
+            raise ExperimentError(msg)
+        flat: dict[str, Any] = {}
+        _flatten('', body['ros__parameters'] or {}, flat)
+        sections[name] = flat
+    shared = sections.pop(WILDCARD, {})
+    result: dict[str, dict[str, Any]] = {}
+    for node, specs in NODE_PARAMETERS.items():
+        known = {spec.name for spec in specs}
+        merged = {k: v for k, v in shared.items() if k in known} | sections.get(node, {})
+        result[node] = merged
+    unknown_shared = sorted(
+        k for k in shared if not any(k in {s.name for s in sp} for sp in NODE_PARAMETERS.values())
+    )
+    if unknown_shared:
+        msg = f'{path}: /**.{unknown_shared[0]}: no node has this parameter'
+        raise ExperimentError(msg)
+    return result
+
+
+def load_experiment(path: Path) -> Experiment:
+    """Read and check an experiment file.
+
+    Raises:
+        ExperimentError: The first problem found, as ``FILE: node.field: reason``.
+
+    """
+    params = read_parameters_file(path)
+    for node, fields in LAUNCHER_SET.items():
+        for name in fields:
+            if name in params[node]:
+                msg = f'{path}: {node}.{name}: set by rths run, remove it from the file'
+                raise ExperimentError(msg)
+    checked: dict[str, dict[str, Any]] = {}
+    for node, specs in NODE_PARAMETERS.items():
+        checked[node] = _checked(path, node, lambda n=node, sp=specs: resolve(sp, params[n]))
+    rates = {
+        node: values['loop_rate_hz'] for node, values in checked.items() if 'loop_rate_hz' in values
+    }
+    if len(set(rates.values())) > 1:
+        msg = f'{path}: loop_rate_hz: nodes disagree ({rates}); set it once under /**'
+        raise ExperimentError(msg)
+    base = path.parent
+    plan = _checked(path, 'substructure', lambda: plan_test(checked['substructure'], base_dir=base))
+    compensator = _checked(
+        path, 'compensator', lambda: design_from_parameters(checked['compensator'], base_dir=base)
+    )
+    actuator = _checked(
+        path, 'actuator_sim', lambda: build_simulator(checked['actuator_sim'], base_dir=base)
+    )
+    return Experiment(
+        path=path,
+        parameters=checked,
+        plan=plan,
+        compensator=compensator,
+        actuator=actuator,
+        tool=read_tool_section(path),
+    )
+
+
+def _checked(path: Path, node: str, build: Callable[[], T]) -> T:
+    """Run ``build``; a refusal becomes ``FILE: node.field: reason``."""
+    try:
+        return build()
+    except ValueError as err:
+        text = str(err)
+        names = {spec.name for spec in NODE_PARAMETERS[node]}
+        field = text.split(':', 1)[0]
+        joiner = (
+            '.'
+            if field in names or field.split('.', 1)[0] in {n.split('.', 1)[0] for n in names}
+            else ': '
+        )
+        msg = f'{path}: {node}{joiner}{text}'
+        raise ExperimentError(msg) from None

@@ -1,0 +1,113 @@
+"""The whole loop in one process: the same cores the nodes run, without DDS in between.
+
+A lock-step run through the node graph and :func:`run_tracking` (or :func:`run_structure`)
+give the same numbers, because each step performs the same arithmetic in the same order: the
+compensator turns the desired displacement into the command, the actuator holds the command for
+one interval and measures, and in structure mode the numerical substructure takes the measured
+force and gives the next desired displacement.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+
+from rths_actuator_sim.simulator import ActuatorSimulator, Trip
+from rths_compensator.design.compensators import Compensator
+from rths_substructure.dynamics.integrators import IntegrationError
+from rths_substructure.dynamics.structure import NumericalSubstructure
+
+FloatArray = npt.NDArray[np.float64]
+
+
+@dataclass(frozen=True, kw_only=True)
+class LoopRecord:
+    """Every step's signals of a run (SI units), up to a trip or an integration failure."""
+
+    rate_hz: float
+    desired: FloatArray
+    command: FloatArray
+    displacement: FloatArray
+    velocity: FloatArray
+    force: FloatArray
+    trip: Trip | None = None
+    error: str = ''
+
+    @property
+    def steps(self) -> int:
+        """Steps run."""
+        return int(self.desired.size)
+
+
+def run_tracking(
+    desired: npt.ArrayLike,
+    *,
+    compensator: Compensator,
+    actuator: ActuatorSimulator,
+    rate_hz: float,
+) -> LoopRecord:
+    """Run an actuator-tracking test step by step in this process, up to an interlock trip.
+
+    A trip at step k ends the run as in the node graph: steps ``0..k-1`` are kept.
+    """
+    d = np.asarray(desired, dtype=float).reshape(-1)
+    out = np.empty((4, d.size))
+    trip = None
+    steps = d.size
+    for k, x_d in enumerate(d):
+        u = compensator.step(float(x_d))
+        m = actuator.step(u)
+        if isinstance(m, Trip):
+            trip, steps = m, k
+            break
+        out[:, k] = (u, m.displacement, m.velocity, m.force)
+    return LoopRecord(
+        rate_hz=rate_hz,
+        desired=d[:steps],
+        command=out[0, :steps],
+        displacement=out[1, :steps],
+        velocity=out[2, :steps],
+        force=out[3, :steps],
+        trip=trip,
+    )
+
+
+def run_structure(
+    substructure: NumericalSubstructure,
+    *,
+    compensator: Compensator,
+    actuator: ActuatorSimulator,
+) -> LoopRecord:
+    """Run an RTHS test step by step in this process.
+
+    An interlock trip at step k keeps steps ``0..k-1``; a numerical substructure that becomes
+    non-finite after step k's measurement keeps steps ``0..k`` and says why in ``error``.
+    """
+    steps = substructure.setup.steps
+    out = np.empty((5, steps))
+    trip, error, done = None, '', steps
+    x_d = substructure.desired()
+    for k in range(steps):
+        u = compensator.step(x_d)
+        m = actuator.step(u)
+        if isinstance(m, Trip):
+            trip, done = m, k
+            break
+        out[:, k] = (x_d, u, m.displacement, m.velocity, m.force)
+        try:
+            x_d = substructure.advance(m.force)
+        except IntegrationError as err:
+            error, done = str(err), k + 1
+            break
+    return LoopRecord(
+        rate_hz=substructure.setup.rate_hz,
+        desired=out[0, :done],
+        command=out[1, :done],
+        displacement=out[2, :done],
+        velocity=out[3, :done],
+        force=out[4, :done],
+        trip=trip,
+        error=error,
+    )

@@ -1,0 +1,1 @@
+"""The node graph as processes: the launcher of ``rths run`` (start, watch, stop, collect)."""

@@ -1,0 +1,336 @@
+"""Starting the node graph as separate processes, waiting for the run, and stopping cleanly.
+
+``rths run`` uses :func:`run_experiment`: the recorder, the actuator simulator, the
+compensator and the substructure each run as ``python -m <module> --ros-args --params-file``
+in its own process (and its own session, so that a Ctrl-C reaches the launcher, which then
+stops them in order); with ``--compose`` the three loop nodes share one process
+(:mod:`rths_substructure.nodes.container`) beside the recorder's. Every child gets
+``PR_SET_PDEATHSIG``: if the launcher itself dies, its children are terminated, never orphaned.
+Each child's output goes to ``DIR/logs/<node>.log``.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import re
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import IO, Any
+
+import yaml
+
+from rths_msgs_py.contract import EXIT_ABORTED, EXIT_FINISHED, EXIT_REFUSED
+from rths_msgs_py.runtime.realtime import die_with_parent
+from rths_substructure.experiment.config import NODE_PARAMETERS, WILDCARD, Experiment
+
+NODE_MODULES: dict[str, str] = {
+    'recorder': 'rths_substructure.nodes.recorder',
+    'actuator_sim': 'rths_actuator_sim.node',
+    'compensator': 'rths_compensator.node',
+    'substructure': 'rths_substructure.nodes.substructure',
+}
+"""Start order: the recorder first, the loop's master last."""
+CONTAINER = 'loop_container'
+CONTAINER_MODULE = 'rths_substructure.nodes.container'
+"""``--compose``: the three loop nodes in one process (:mod:`rths_substructure.nodes.container`)."""
+
+STOP_GRACE_S = 5.0
+
+
+def _die_with_parent() -> None:  # runs in the child between fork and exec
+    os.setsid()
+    die_with_parent(signal.SIGTERM)
+
+
+def ros_environment(domain_id: int | None, *, remote: bool = False) -> dict[str, str]:
+    """The children's environment: this one, a domain id, discovery on this machine.
+
+    Discovery reaches the subnet instead when some nodes run on another computer (``remote``);
+    a ``ROS_AUTOMATIC_DISCOVERY_RANGE`` already set is kept.
+    """
+    env = dict(os.environ)
+    if domain_id is not None:
+        env['ROS_DOMAIN_ID'] = str(domain_id)
+    env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'SUBNET' if remote else 'LOCALHOST')
+    env['PYTHONUNBUFFERED'] = '1'
+    return env
+
+
+class ProcessGroup:
+    """Child processes of one run, started and stopped together."""
+
+    def __init__(self, *, log_dir: Path, env: dict[str, str]) -> None:
+        self.log_dir = log_dir
+        self.env = env
+        self.processes: dict[str, subprocess.Popen[bytes]] = {}
+        self._logs: list[IO[bytes]] = []
+
+    def start(self, name: str, argv: list[str]) -> subprocess.Popen[bytes]:
+        """Start ``argv`` as ``name``, output to ``logs/<name>.log``."""
+        log = (self.log_dir / f'{name}.log').open('wb')
+        self._logs.append(log)
+        proc = subprocess.Popen(  # noqa: S603 - our own interpreter and modules
+            argv,
+            env=self.env,
+            stdin=subprocess.DEVNULL,
+            stdout=log,
+            stderr=subprocess.STDOUT,
+            preexec_fn=_die_with_parent,  # noqa: PLW1509 - needed for PDEATHSIG
+        )
+        self.processes[name] = proc
+        return proc
+
+    def exited(self) -> dict[str, int]:
+        """Children that have exited, with their return codes."""
+        return {n: p.returncode for n, p in self.processes.items() if p.poll() is not None}
+
+    def wait(self, name: str, timeout: float) -> int | None:
+        """Wait for one child; ``None`` if still running after ``timeout``."""
+        try:
+            return self.processes[name].wait(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            return None
+
+    def stop(self, names: list[str], *, grace_s: float = STOP_GRACE_S) -> None:
+        """SIGINT, then SIGTERM, then SIGKILL, each after ``grace_s``; waits for every one."""
+        names = [n for n in names if n in self.processes]  # remote nodes are not ours
+        for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGKILL):
+            alive = [self.processes[n] for n in names if self.processes[n].poll() is None]
+            if not alive:
+                break
+            for proc in alive:
+                proc.send_signal(sig)
+            deadline = time.monotonic() + grace_s
+            for proc in alive:
+                with contextlib.suppress(subprocess.TimeoutExpired):
+                    proc.wait(timeout=max(0.0, deadline - time.monotonic()))
+
+    def close(self) -> None:
+        """Stop everything still running and close the logs."""
+        self.stop(list(self.processes))
+        for log in self._logs:
+            log.close()
+
+
+@dataclass(frozen=True, kw_only=True)
+class RunResult:
+    """How a run ended."""
+
+    out_dir: Path
+    bag: Path
+    substructure_code: int | None
+    fault: str
+    fault_noticed_at: float | None = None
+    """``time.monotonic()`` (the system's monotonic clock) when a node's death was noticed."""
+    exit_codes: dict[str, int | None] = field(default_factory=dict)
+    """Each process started here and its exit code (negative: the signal that killed it, as
+    :mod:`subprocess` reports it; ``None``: not reaped). Remote nodes are not in it."""
+
+    @property
+    def ok(self) -> bool:
+        """Finished with every step measured and no fault."""
+        return self.substructure_code == 0 and not self.fault
+
+
+def _floats_as_floats(tree: dict[str, Any], prefix: str, floats: set[str]) -> None:
+    """Write ``3`` as ``3.0`` where the parameter is a float (ROS 2 refuses an int there)."""
+    for key, value in tree.items():
+        name = f'{prefix}{key}'
+        if isinstance(value, dict):
+            _floats_as_floats(value, f'{name}.', floats)
+        elif name in floats and isinstance(value, int) and not isinstance(value, bool):
+            tree[key] = float(value)
+
+
+def write_run_config(experiment: Experiment, out: Path) -> None:
+    """Copy the experiment file to ``out`` with its relative file paths made absolute.
+
+    Whole numbers given for float parameters are written as floats, as ``rths`` reads them.
+
+    The paths go into the nodes' own sections: a ``-p`` on the command line would lose to them
+    (ROS 2 ranks a node's section in a parameters file above a global override).
+    """
+    doc = yaml.safe_load(experiment.path.read_text(encoding='utf-8'))
+    for key, section in doc.items():
+        node = str(key).lstrip('/')
+        if node in NODE_PARAMETERS or key == WILDCARD:
+            specs = NODE_PARAMETERS.get(node) or [s for v in NODE_PARAMETERS.values() for s in v]
+            floats = {spec.name for spec in specs if isinstance(spec.default, float)}
+            _floats_as_floats(section.get('ros__parameters') or {}, '', floats)
+    for node, values in experiment.path_overrides().items():
+        key = next(k for k in doc if str(k).lstrip('/') == node)
+        params = doc[key]['ros__parameters']
+        for dotted, value in values.items():
+            parts = dotted.split('.')
+            tree = params
+            for part in parts[:-1]:
+                if not isinstance(tree.get(part), dict):
+                    break
+                tree = tree[part]
+            else:
+                tree[parts[-1]] = value
+                continue
+            params[dotted] = value
+    out.write_text(
+        f'# {experiment.path} as run (file paths made absolute)\n'
+        + yaml.safe_dump(doc, sort_keys=False),
+        encoding='utf-8',
+    )
+
+
+class _Progress:
+    """A progress bar (on a terminal) fed by the substructure's ``progress:`` log lines."""
+
+    def __init__(self, log: Path, *, total: int) -> None:
+        from tqdm import tqdm
+
+        self._log = log
+        self._offset = 0
+        self._checked = 0.0
+        self._bar = tqdm(total=total, unit='step', file=sys.stderr, disable=None, leave=False)
+
+    def update(self) -> None:
+        now = time.monotonic()
+        if now - self._checked < 1.0 or not self._log.is_file():
+            return
+        self._checked = now
+        with self._log.open('rb') as handle:
+            handle.seek(self._offset)
+            text = handle.read().decode('utf-8', 'replace')
+            self._offset = handle.tell()
+        steps = re.findall(r'progress: step (\d+) of', text)
+        if steps:
+            self._bar.update(int(steps[-1]) - self._bar.n)
+
+    def close(self) -> None:
+        self._bar.close()
+
+
+def node_argv(name: str, params_file: Path, overrides: dict[str, Any]) -> list[str]:
+    """Command line of one node: ``python -m module --ros-args --params-file F -p k:=v``."""
+    argv = [
+        sys.executable,
+        '-m',
+        CONTAINER_MODULE if name == CONTAINER else NODE_MODULES[name],
+        '--ros-args',
+        '--params-file',
+        str(params_file),
+    ]
+    for key, value in overrides.items():
+        argv += ['-p', f'{key}:={json.dumps(value) if isinstance(value, str) else value}']
+    return argv
+
+
+def _exit_how(code: int) -> str:
+    return f'signal {-code}' if code < 0 else f'code {code}'
+
+
+def run_experiment(
+    experiment: Experiment,
+    out_dir: Path,
+    *,
+    domain_id: int | None = None,
+    remote: frozenset[str] = frozenset(),
+    compose: bool = False,
+    say: Callable[[str], None] = print,
+) -> RunResult:
+    """Run one experiment through the node graph; the bag goes to ``out_dir/bag``.
+
+    The run ends when the substructure exits (finished or aborted), when any other node dies
+    (a fault: the rest are stopped, the bag is closed), or on Ctrl-C. Nodes named in
+    ``remote`` are not started here: they run on another computer (with the same parameters
+    file and ``ROS_DOMAIN_ID``) and the substructure waits for them as for any peer. With
+    ``compose`` the three loop nodes run in one process (``loop_container``, its log
+    ``logs/loop_container.log``) beside the recorder's.
+    """
+    unknown = sorted(remote - set(NODE_MODULES) | (remote & {'substructure', 'recorder'}))
+    if unknown:
+        msg = f'--remote: {unknown[0]!r} cannot run elsewhere (remote: actuator_sim, compensator)'
+        raise ValueError(msg)
+    if compose and remote:
+        msg = '--compose puts the loop nodes in one process: it cannot go with --remote'
+        raise ValueError(msg)
+    loop_processes = [CONTAINER] if compose else ['substructure', 'compensator', 'actuator_sim']
+    master = loop_processes[0]
+    out_dir.mkdir(parents=True, exist_ok=True)
+    (out_dir / 'logs').mkdir(exist_ok=True)
+    bag = out_dir / 'bag'
+    params_file = out_dir / 'config.yaml'
+    write_run_config(experiment, params_file)
+    group = ProcessGroup(
+        log_dir=out_dir / 'logs', env=ros_environment(domain_id, remote=bool(remote))
+    )
+    overrides: dict[str, dict[str, Any]] = {
+        'recorder': {'output': str(bag)},
+        'substructure': {'expected_recorders': 1},
+        'compensator': {'expected_recorders': 1},
+        'actuator_sim': {'expected_recorders': 1},
+        CONTAINER: {'expected_recorders': 1},
+    }
+    names = ['recorder', CONTAINER] if compose else [n for n in NODE_MODULES if n not in remote]
+    fault = ''
+    noticed: float | None = None
+    code: int | None = None
+    progress = _Progress(out_dir / 'logs' / f'{master}.log', total=experiment.plan.steps)
+    try:
+        for name in names:
+            group.start(name, node_argv(name, params_file, overrides.get(name, {})))
+        (out_dir / 'processes.json').write_text(
+            json.dumps({n: p.pid for n, p in group.processes.items()}, indent=2) + '\n'
+        )
+        say(
+            f'running {experiment.plan.steps} steps at {experiment.rate_hz:g} Hz '
+            f'through the node graph{" (loop nodes composed in one process)" if compose else ""}'
+            f' (logs in {out_dir / "logs"})'
+        )
+        while True:
+            progress.update()
+            exited = group.exited()
+            if master in exited:
+                code = exited[master]
+                # Its run ended (finished, aborted) or never began (refused); anything else
+                # (killed: a negative code, interrupted by a signal, crashed) is a fault.
+                if code not in (EXIT_FINISHED, EXIT_ABORTED, EXIT_REFUSED):
+                    fault = f'{master} exited unexpectedly ({_exit_how(code)}); test stopped'
+                    noticed = time.monotonic()
+                break
+            # The recorder leaves by itself (code 0) once the run has ended and is drained.
+            others = {
+                n: c for n, c in exited.items() if n != master and not (n == 'recorder' and c == 0)
+            }
+            if others:
+                name, rc = next(iter(others.items()))
+                fault = f'{name} exited unexpectedly ({_exit_how(rc)}); test stopped'
+                noticed = time.monotonic()
+                break
+            time.sleep(0.02)
+        if code == EXIT_REFUSED:
+            fault = f'{master} refused its configuration (see logs/{master}.log)'
+        if fault:
+            group.stop(loop_processes)
+            group.stop(['recorder'])
+        elif group.wait('recorder', timeout=30.0) is None:
+            fault = 'recorder did not close the bag in time; stopped'
+            group.stop(['recorder'])
+    except KeyboardInterrupt:
+        fault = 'interrupted (SIGINT or SIGTERM); test stopped'
+        group.stop(loop_processes)
+        group.stop(['recorder'])
+    finally:
+        progress.close()
+        group.close()
+    return RunResult(
+        out_dir=out_dir,
+        bag=bag,
+        substructure_code=code,
+        fault=fault,
+        fault_noticed_at=noticed,
+        exit_codes={n: p.returncode for n, p in group.processes.items()},
+    )

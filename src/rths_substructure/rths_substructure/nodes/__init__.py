@@ -1,0 +1,1 @@
+"""The ROS 2 nodes of this package: substructure (loop master), recorder, loop container."""

@@ -1,0 +1,331 @@
+"""The ``substructure`` node: the loop's master.
+
+In ``signal`` mode it plays a desired displacement (:mod:`rths_substructure.dynamics.signals`). In
+``structure`` mode it is the numerical substructure of an RTHS
+(:mod:`rths_substructure.dynamics.structure`): each measured force closes a step of the frame's
+integration and gives the next desired displacement, and the reference simulation's interface
+response goes out on ``/rths/reference`` beside it, for the record.
+
+In lock-step it sends step ``k + 1`` only after step ``k``'s measurement arrived, so nothing is
+dropped and the run through DDS performs exactly the in-process arithmetic. With
+``pacing: realtime`` it also waits for step ``k + 1``'s wall-clock time (``k + 1`` periods
+after step 0): every step is timed (latency from sending to its measurement, and whether it
+came back before the next step was due), late steps are counted and never dropped, and past
+``realtime.max_consecutive_misses`` late steps in a row the test stops. The timing goes to
+``/diagnostics`` while running and into the final run state. Before step 0 it
+waits until the compensator, the actuator and the expected recorders report ready
+(``/rths/node_state``: their endpoints have matched every peer), and it publishes the run's
+description on ``/rths/run_info``. The run ends with ``finished`` (every step measured) or
+``aborted`` (a measurement timed out, a message broke the contract, the integration became
+non-finite) on ``/rths/run_state``; the node's exit code is 0 or 3.
+
+The loop topics (``/rths/desired``, ``/rths/reference`` out, ``/rths/measured`` in) are on a
+process's :class:`~rths_msgs_py.runtime.ros.LoopThread` (node ``substructure_loop``): a measurement
+is taken and the
+next step sent on that thread, without the executor, which keeps the timers (start,
+measurement timeout, progress, diagnostics) and the status topics.
+"""
+
+from __future__ import annotations
+
+import sys
+import threading
+import time
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rclpy.node import Node
+from rclpy.task import Future
+from sensor_msgs.msg import JointState
+from std_msgs.msg import String
+
+from rths_msgs_py.contract import (
+    EXIT_ABORTED,
+    EXIT_FINISHED,
+    TOPIC_DESIRED,
+    TOPIC_DIAGNOSTICS,
+    TOPIC_INTERLOCK,
+    TOPIC_MEASURED,
+    TOPIC_NODE_STATE,
+    TOPIC_REFERENCE,
+    TOPIC_RUN_INFO,
+    TOPIC_RUN_STATE,
+    ContractError,
+    LoopSample,
+    run_state_payload,
+)
+from rths_msgs_py.runtime.ros import (
+    LATCHED_QOS,
+    LOOP_QOS,
+    LoopThread,
+    declare_parameters,
+    from_status,
+    run_node,
+    to_status,
+    wait_until_acked,
+)
+from rths_msgs_py.runtime.wire import decode_loop_sample, encode_loop_sample
+from rths_substructure.analysis.timing import LoopTiming
+from rths_substructure.dynamics.integrators import IntegrationError
+from rths_substructure.parameters import PARAMETERS, StructurePlan, plan_test
+
+SETTLE_S = 0.1
+"""Pause between every peer reporting ready and step 0."""
+PROGRESS_S = 2.0
+"""A ``progress: step k of n`` log line this often (``rths run`` shows it as a bar)."""
+
+
+class SubstructureNode(Node):
+    """Publishes ``/rths/desired`` step by step and consumes ``/rths/measured``."""
+
+    def __init__(self, loop: LoopThread) -> None:
+        super().__init__('substructure')
+        self._values = declare_parameters(self, PARAMETERS)
+        self._plan = plan_test(self._values)
+        self._structure = (
+            self._plan.setup.substructure() if isinstance(self._plan, StructurePlan) else None
+        )
+        self._next_desired = 0.0
+        self._realtime = self._values['pacing'] == 'realtime'
+        self._timing = LoopTiming(steps=self._plan.steps, rate_hz=self._plan.rate_hz)
+        self._max_misses = int(self._values['realtime.max_consecutive_misses'])
+        self._rate_hz = self._plan.rate_hz
+        self._recorders = int(self._values['expected_recorders'])
+        self.finished = Future()
+        self._step = -1  # step in flight
+        self._sent_at = 0.0
+        self._ready_since: float | None = None
+        self._started_at = time.monotonic()
+        self._progress_at = self._started_at
+        self._run_info_pub = self.create_publisher(String, TOPIC_RUN_INFO, LATCHED_QOS)
+        self._run_state_pub = self.create_publisher(String, TOPIC_RUN_STATE, LATCHED_QOS)
+        # The loop thread (measurements) and the executor (start, timeouts, interlock) both
+        # move the run on: one re-entrant lock keeps a step and the run's end apart.
+        self._lock = threading.RLock()
+        loop_node = loop.loop_node('substructure_loop')
+        self._desired_pub = loop_node.create_publisher(JointState, TOPIC_DESIRED, LOOP_QOS)
+        self._reference_pub = (
+            loop_node.create_publisher(JointState, TOPIC_REFERENCE, LOOP_QOS)
+            if self._structure is not None
+            else None
+        )
+        self._measured_sub = loop_node.create_subscription(
+            JointState, TOPIC_MEASURED, self._on_measured, LOOP_QOS, raw=True
+        )
+        loop.take(self._measured_sub, on_error=self._on_loop_error)
+        self._ready_nodes: set[str] = set()
+        self._node_state_sub = self.create_subscription(
+            String, TOPIC_NODE_STATE, self._on_node_state, LATCHED_QOS
+        )
+        self._interlock_sub = self.create_subscription(
+            String, TOPIC_INTERLOCK, self._on_interlock, LATCHED_QOS
+        )
+        self._timer = self.create_timer(0.02, self._on_timer)
+        self._diagnostics_pub = self.create_publisher(DiagnosticArray, TOPIC_DIAGNOSTICS, 10)
+        self._diagnostics_timer = self.create_timer(
+            float(self._values['realtime.diagnostics_period_s']), self._publish_diagnostics
+        )
+        self.get_logger().info(
+            f'{self._plan.steps} steps at {self._rate_hz:g} Hz '
+            f'({self._plan.steps / self._rate_hz:g} s), signal {self._plan.description}'
+        )
+
+    def run_info(self) -> dict[str, object]:
+        """The run's description published before step 0."""
+        return {
+            'mode': self._values['mode'],
+            'rate_hz': self._rate_hz,
+            'steps': self._plan.steps,
+            'band_hz': list(self._plan.band_hz),
+            'pacing': self._values['pacing'],
+            'signal': self._plan.description,
+        }
+
+    def _on_node_state(self, msg: String) -> None:
+        try:
+            state = from_status(msg)
+        except ContractError as err:
+            self.get_logger().error(f'node state refused: {err}')
+            return
+        if state.get('ready'):
+            self._ready_nodes.add(str(state.get('node')))
+
+    def _on_loop_error(self, err: BaseException) -> None:
+        self._abort(f'the loop failed at step {self._step}: {type(err).__name__}: {err}')
+
+    def _on_interlock(self, msg: String) -> None:
+        try:
+            trip = from_status(msg)
+        except ContractError as err:
+            trip = {'reason': f'unreadable interlock message ({err})'}
+        self._abort(
+            f'interlock of {trip.get("node", "?")} at step {trip.get("step", "?")}: '
+            f'{trip.get("reason", "")}'
+        )
+
+    def _peers_ready(self) -> bool:
+        recorders_ready = sum(1 for n in self._ready_nodes if n.startswith('recorder'))
+        return (
+            {'compensator', 'actuator_sim'} <= self._ready_nodes
+            and recorders_ready >= self._recorders
+            and self._desired_pub.get_subscription_count() >= 1 + self._recorders
+            and (
+                self._reference_pub is None
+                or self._reference_pub.get_subscription_count() >= self._recorders
+            )
+            and self._measured_sub.get_publisher_count() >= 1
+        )
+
+    def _on_timer(self) -> None:
+        now = time.monotonic()
+        if self._step < 0:
+            if not self._peers_ready():
+                self._ready_since = None
+                if now - self._started_at > float(self._values['start_timeout_s']):
+                    self._abort('the compensator, actuator or recorder did not connect')
+                return
+            if self._ready_since is None:
+                self._ready_since = now
+            if now - self._ready_since >= SETTLE_S:
+                self._start()
+            return
+        if now - self._progress_at >= PROGRESS_S:
+            self._progress_at = now
+            self.get_logger().info(f'progress: step {self._step} of {self._plan.steps}')
+        if now - self._sent_at > float(self._values['measurement_timeout_s']):
+            self._abort(
+                f'no measurement for step {self._step} within '
+                f'{self._values["measurement_timeout_s"]:g} s'
+            )
+
+    def _start(self) -> None:
+        with self._lock:
+            if self.finished.done():  # ended meanwhile (the loop failed, an interlock)
+                return
+            self._run_info_pub.publish(to_status(self.run_info()))
+            self._run_state_pub.publish(to_status(run_state_payload('running', step=0)))
+            self.get_logger().info('all peers connected: starting')
+            self._send(0)
+
+    def _publish_diagnostics(self) -> None:
+        if self._timing.start is None or self.finished.done():
+            return
+        summary = self._timing.summary()
+        status = DiagnosticStatus(
+            level=DiagnosticStatus.OK if summary['deadline_misses'] == 0 else DiagnosticStatus.WARN,
+            name='rths: loop timing',
+            message=f'{summary["deadline_misses"]} deadline misses in {self._step + 1} steps',
+            hardware_id='substructure',
+            values=[
+                KeyValue(key=k, value='' if v is None else f'{v:.6g}')
+                for k, v in {'pacing_realtime': float(self._realtime), **summary}.items()
+            ],
+        )
+        msg = DiagnosticArray(status=[status])
+        msg.header.stamp = self.get_clock().now().to_msg()
+        self._diagnostics_pub.publish(msg)
+
+    def _send(self, step: int) -> None:
+        self._step = step
+        if self._realtime and self._timing.start is not None:
+            wait = self._timing.due(step) - time.monotonic()
+            if wait > 0:
+                time.sleep(wait)
+        self._sent_at = time.monotonic()
+        if self._structure is None:
+            position = float(self._plan.desired[step])  # type: ignore[union-attr]
+        else:
+            position = self._next_desired
+            reference = self._plan.reference  # type: ignore[union-attr]
+            self._reference_pub.publish(  # type: ignore[union-attr]
+                encode_loop_sample(
+                    LoopSample(
+                        step=step,
+                        position=float(reference.displacement[step]),
+                        effort=float(reference.force[step]),
+                    ),
+                    self._rate_hz,
+                )
+            )
+        sample = LoopSample(step=step, position=position)
+        self._desired_pub.publish(encode_loop_sample(sample, self._rate_hz))
+        self._timing.sent_at(step, self._sent_at)
+
+    def _on_measured(self, data: bytes) -> None:
+        now = time.monotonic()
+        with self._lock:
+            if not self.finished.done():
+                self._take_measurement(data, now)
+
+    def _take_measurement(self, data: bytes, now: float) -> None:
+        try:
+            sample = decode_loop_sample(data, self._rate_hz)
+        except ContractError as err:
+            self._abort(f'measurement refused: {err}')
+            return
+        if sample.step != self._step:
+            self.get_logger().warning(
+                f'measurement for step {sample.step} while step {self._step} is in flight: ignored'
+            )
+            return
+        late = self._timing.received_at(sample.step, now)
+        if self._realtime and late and self._timing.consecutive_misses > self._max_misses:
+            self._step += 1  # step k was measured
+            self._abort(
+                f'{self._timing.consecutive_misses} steps in a row missed their deadline '
+                f'(real-time pacing at {self._rate_hz:g} Hz)'
+            )
+            return
+        if self._structure is not None:
+            try:
+                self._next_desired = self._structure.advance(sample.effort)
+            except IntegrationError as err:
+                self._step += 1  # step k was measured; its integration failed
+                self._abort(str(err))
+                return
+        if sample.step + 1 < self._plan.steps:
+            self._send(sample.step + 1)
+        else:
+            self._finish('finished', EXIT_FINISHED, '')
+
+    def _abort(self, reason: str) -> None:
+        self.get_logger().error(f'test aborted: {reason}')
+        self._finish('aborted', EXIT_ABORTED, reason)
+
+    def _finish(self, state: str, code: int, reason: str) -> None:
+        with self._lock:
+            if not self.finished.done():
+                self._end_run(state, code, reason)
+
+    def _end_run(self, state: str, code: int, reason: str) -> None:
+        self._timer.cancel()
+        steps = max(self._step + 1, 0) if state == 'finished' else max(self._step, 0)
+        payload = run_state_payload(state, step=steps, reason=reason)
+        payload['timing'] = {'pacing': self._values['pacing'], **self._timing.summary()}
+        if not self._realtime:  # not paced by the clock: deadlines do not apply
+            payload['timing']['deadline_misses'] = None
+        self._run_state_pub.publish(to_status(payload))
+        self._publish_diagnostics()
+        if state == 'finished':
+            t = payload['timing']
+            self.get_logger().info(
+                f'finished: {steps} steps measured; latency p50 {t["latency_p50_ms"]:.3f} ms, '
+                f'p99.9 {t["latency_p999_ms"]:.3f} ms, max {t["latency_max_ms"]:.3f} ms, '
+                f'deadline misses: {t["deadline_misses"]} ({t["pacing"]})'
+            )
+        self.finished.set_result(code)
+
+    def close(self) -> None:
+        """Before the node goes: let every reader acknowledge the last samples and the state."""
+        publishers = [self._desired_pub, self._run_state_pub, self._run_info_pub]
+        if self._reference_pub is not None:
+            publishers.append(self._reference_pub)
+        wait_until_acked(self, publishers)
+
+
+def main(args: list[str] | None = None) -> None:
+    """Run one test; exit 0 when finished, 3 when aborted, 2 on a refused configuration."""
+    sys.exit(run_node(SubstructureNode, args=args))
+
+
+if __name__ == '__main__':
+    main()

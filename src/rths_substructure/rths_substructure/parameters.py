@@ -1,0 +1,350 @@
+"""The substructure node's parameters and how they build its core (no rclpy)."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from rths_msgs_py.files import resolve_path
+from rths_msgs_py.params import EXPECTED_RECORDERS, LOOP_RATE, ParameterSpec, resolve
+from rths_substructure.dynamics.frame import load_frame
+from rths_substructure.dynamics.ground_motion import GroundMotion, blwn_motion, record_motion
+from rths_substructure.dynamics.integrators import INTEGRATORS
+from rths_substructure.dynamics.signals import (
+    BandLimitedWhiteNoise,
+    CsvSignal,
+    FloatArray,
+    occupied_band,
+)
+from rths_substructure.dynamics.structure import ReferenceResponse, StructureSetup
+
+PARAMETERS: tuple[ParameterSpec, ...] = (
+    LOOP_RATE,
+    ParameterSpec(
+        name='mode',
+        default='signal',
+        description='signal: play a desired displacement; structure: RTHS of a frame.',
+        read_only=True,
+        choices=('signal', 'structure'),
+    ),
+    ParameterSpec(
+        name='structure.frame_file',
+        default='',
+        description='Frame file (YAML, e.g. config/frames/paper_frame.yaml) in structure mode.',
+        read_only=True,
+    ),
+    ParameterSpec(
+        name='structure.integrator',
+        default='cr',
+        description='cr: Chen-Ricles; newmark: average acceleration (operator splitting).',
+        read_only=True,
+        choices=INTEGRATORS,
+    ),
+    ParameterSpec(
+        name='ground.source',
+        default='file',
+        description='file: a record (CSV time_s,accel_g or PEER .AT2); blwn: white noise.',
+        read_only=True,
+        choices=('file', 'blwn'),
+    ),
+    ParameterSpec(
+        name='ground.file',
+        default='',
+        description='Ground-motion record when ground.source is file.',
+        read_only=True,
+    ),
+    ParameterSpec(
+        name='ground.time_step_s',
+        default=0.0,
+        description='Record time step (s): required for a one-column CSV, checked otherwise.',
+        read_only=True,
+        min_value=0.0,
+    ),
+    ParameterSpec(
+        name='ground.max_duration_s',
+        default=0.0,
+        description='Play only the first seconds of a record (0: the whole record).',
+        read_only=True,
+        min_value=0.0,
+    ),
+    ParameterSpec(
+        name='ground.peak_g',
+        default=0.033,
+        description='Peak ground acceleration the motion is scaled to (g).',
+        read_only=True,
+        min_value=0.0,
+        max_value=5.0,
+    ),
+    ParameterSpec(
+        name='ground.bandwidth_hz',
+        default=20.0,
+        description='BLWN ground acceleration band 0..bandwidth (Hz).',
+        read_only=True,
+        min_value=0.0,
+    ),
+    ParameterSpec(
+        name='ground.duration_s',
+        default=20.0,
+        description='BLWN ground acceleration duration (s).',
+        read_only=True,
+        min_value=0.0,
+        max_value=86400.0,
+    ),
+    ParameterSpec(
+        name='ground.seed',
+        default=1,
+        description='BLWN ground acceleration seed.',
+        read_only=True,
+        min_value=0,
+    ),
+    ParameterSpec(
+        name='ground.taper_s',
+        default=0.5,
+        description='BLWN ground acceleration fade in and out (s).',
+        read_only=True,
+        min_value=0.0,
+    ),
+    ParameterSpec(
+        name='signal.source',
+        default='blwn',
+        description='blwn: band-limited white noise; csv: a displacement file.',
+        read_only=True,
+        choices=('blwn', 'csv'),
+    ),
+    ParameterSpec(
+        name='signal.bandwidth_hz',
+        default=20.0,
+        description='BLWN band 0..bandwidth in Hz (below Nyquist).',
+        read_only=True,
+        min_value=0.0,
+    ),
+    ParameterSpec(
+        name='signal.peak_m',
+        default=0.00508,
+        description='BLWN peak displacement in m.',
+        read_only=True,
+        min_value=0.0,
+    ),
+    ParameterSpec(
+        name='signal.duration_s',
+        default=20.0,
+        description='BLWN duration in s.',
+        read_only=True,
+        min_value=0.0,
+        max_value=86400.0,
+    ),
+    ParameterSpec(
+        name='signal.seed',
+        default=1,
+        description='BLWN random seed.',
+        read_only=True,
+        min_value=0,
+    ),
+    ParameterSpec(
+        name='signal.taper_s',
+        default=0.5,
+        description='Raised-cosine fade in and out in s.',
+        read_only=True,
+        min_value=0.0,
+    ),
+    ParameterSpec(
+        name='signal.csv_file',
+        default='',
+        description='CSV file (displacement in m, or time in s and displacement in m).',
+        read_only=True,
+    ),
+    ParameterSpec(
+        name='signal.csv_scale',
+        default=1.0,
+        description='Factor applied to the CSV values (0.001 for a file in mm).',
+        read_only=True,
+    ),
+    ParameterSpec(
+        name='pacing',
+        default='lockstep',
+        description=(
+            'lockstep: step k+1 as soon as step k is measured; realtime: also not before its '
+            'wall-clock time k/rate (deadlines timed and counted).'
+        ),
+        read_only=True,
+        choices=('lockstep', 'realtime'),
+    ),
+    ParameterSpec(
+        name='realtime.max_consecutive_misses',
+        default=20,
+        description='Real-time pacing: stop the test after this many late steps in a row.',
+        read_only=True,
+        min_value=1,
+    ),
+    ParameterSpec(
+        name='realtime.diagnostics_period_s',
+        default=1.0,
+        description='Period of the loop timing published on /diagnostics (s).',
+        read_only=True,
+        min_value=0.05,
+    ),
+    EXPECTED_RECORDERS,
+    ParameterSpec(
+        name='measurement_timeout_s',
+        default=2.0,
+        description='Abort the test when a measurement is this late (s).',
+        min_value=0.001,
+    ),
+    ParameterSpec(
+        name='start_timeout_s',
+        default=30.0,
+        description='Give up when the other nodes have not connected after this long (s).',
+        min_value=0.1,
+    ),
+)
+
+
+class SubstructureConfigError(ValueError):
+    """A refused substructure configuration; the message names the parameter."""
+
+
+@dataclass(frozen=True, kw_only=True)
+class SignalPlan:
+    """The desired displacement to play and what the analysis needs to know of it."""
+
+    desired: FloatArray
+    rate_hz: float
+    band_hz: tuple[float, float]
+    description: dict[str, Any]
+
+    @property
+    def steps(self) -> int:
+        """Number of loop steps."""
+        return int(self.desired.size)
+
+
+def plan_signal(given: Mapping[str, Any], *, base_dir: Path | None = None) -> SignalPlan:
+    """Build the desired displacement from the substructure's parameter values.
+
+    Args:
+        given: Parameter values (defaults filled in for the rest).
+        base_dir: Folder that relative CSV paths are taken from (default: the working folder).
+
+    Raises:
+        ParameterError: A refused value.
+        SignalError: A signal that cannot be made.
+
+    """
+    values = resolve(PARAMETERS, given)
+    rate = float(values['loop_rate_hz'])
+    source = values['signal.source']
+    description: dict[str, Any] = {'source': source}
+    if source == 'blwn':
+        signal = BandLimitedWhiteNoise(
+            bandwidth_hz=float(values['signal.bandwidth_hz']),
+            peak_m=float(values['signal.peak_m']),
+            duration_s=float(values['signal.duration_s']),
+            seed=int(values['signal.seed']),
+            taper_s=float(values['signal.taper_s']),
+        )
+        desired = signal.generate(rate)
+        band = signal.band_hz()
+        description |= {
+            'bandwidth_hz': signal.bandwidth_hz,
+            'peak_m': signal.peak_m,
+            'duration_s': signal.duration_s,
+            'seed': signal.seed,
+        }
+    else:
+        raw = str(values['signal.csv_file'])
+        if not raw:
+            msg = 'signal.csv_file: required when signal.source is csv'
+            raise SubstructureConfigError(msg)
+        path = resolve_path(raw, base_dir)
+        desired = CsvSignal(path=path, scale=float(values['signal.csv_scale'])).generate(rate)
+        band = occupied_band(desired, rate)
+        description |= {'csv_file': str(path)}
+    if not np.all(np.isfinite(desired)):
+        msg = 'signal: the desired displacement is not finite'
+        raise SubstructureConfigError(msg)
+    return SignalPlan(desired=desired, rate_hz=rate, band_hz=band, description=description)
+
+
+@dataclass(frozen=True, kw_only=True)
+class StructurePlan:
+    """A structure-mode test: the partitioned frame and ground motion, and its reference."""
+
+    setup: StructureSetup
+    reference: ReferenceResponse
+    rate_hz: float
+    band_hz: tuple[float, float]
+    description: dict[str, Any]
+
+    @property
+    def steps(self) -> int:
+        """Number of loop steps."""
+        return self.setup.steps
+
+
+TestPlan = SignalPlan | StructurePlan
+
+
+def plan_ground_motion(values: Mapping[str, Any], *, base_dir: Path | None = None) -> GroundMotion:
+    """The ground motion the (resolved) parameter values describe, at the loop rate."""
+    rate = float(values['loop_rate_hz'])
+    peak = float(values['ground.peak_g'])
+    if values['ground.source'] == 'blwn':
+        return blwn_motion(
+            rate_hz=rate,
+            peak_g=peak,
+            bandwidth_hz=float(values['ground.bandwidth_hz']),
+            duration_s=float(values['ground.duration_s']),
+            seed=int(values['ground.seed']),
+            taper_s=float(values['ground.taper_s']),
+        )
+    raw = str(values['ground.file'])
+    if not raw:
+        msg = 'ground.file: required when ground.source is file'
+        raise SubstructureConfigError(msg)
+    step = float(values['ground.time_step_s'])
+    return record_motion(
+        resolve_path(raw, base_dir),
+        rate_hz=rate,
+        peak_g=peak,
+        time_step_s=step or None,
+        max_duration_s=float(values['ground.max_duration_s']) or None,
+    )
+
+
+def plan_structure(given: Mapping[str, Any], *, base_dir: Path | None = None) -> StructurePlan:
+    """Build a structure-mode test (frame, ground motion, reference) from parameter values.
+
+    Raises:
+        ParameterError, FrameError, GroundMotionError: A refused value, named.
+
+    """
+    values = resolve(PARAMETERS, given)
+    raw = str(values['structure.frame_file'])
+    if not raw:
+        msg = 'structure.frame_file: required in structure mode'
+        raise SubstructureConfigError(msg)
+    frame = load_frame(resolve_path(raw, base_dir)).partition()
+    ground = plan_ground_motion(values, base_dir=base_dir)
+    setup = StructureSetup(
+        frame=frame, ground=ground, integrator=str(values['structure.integrator'])
+    )
+    reference = setup.reference()
+    return StructurePlan(
+        setup=setup,
+        reference=reference,
+        rate_hz=setup.rate_hz,
+        band_hz=reference.band_hz(),
+        description={'source': 'structure', **setup.describe()},
+    )
+
+
+def plan_test(given: Mapping[str, Any], *, base_dir: Path | None = None) -> TestPlan:
+    """The test the substructure's parameters describe, by ``mode``."""
+    values = resolve(PARAMETERS, given)
+    if values['mode'] == 'structure':
+        return plan_structure(values, base_dir=base_dir)
+    return plan_signal(values, base_dir=base_dir)

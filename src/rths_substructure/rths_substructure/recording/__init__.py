@@ -1,0 +1,1 @@
+"""Bag I/O on rosbags: the recorder core that writes a run and the type store that reads it."""

@@ -1,0 +1,1 @@
+"""Studies on the cores: characterisation, the compensator sweep, the RTHS campaign, main job."""
