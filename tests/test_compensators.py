@@ -8,14 +8,7 @@ import yaml
 from conftest import run_rths
 from scipy.signal import lfilter
 
-from rths_compensator.design.compensators import (
-    Compensator,
-    CompensatorError,
-    CompensatorSpec,
-    build_design,
-    read_design,
-    write_design,
-)
+from rths_compensator.design.compensator_design import CompensatorError, read_design, write_design
 from rths_compensator.design.fir_problem import (
     DesignError,
     FirProblem,
@@ -24,6 +17,8 @@ from rths_compensator.design.fir_problem import (
 )
 from rths_compensator.identification.arx_fit import read_model
 from rths_compensator.metrics import mean_delay
+from rths_compensator.registry import CompensatorSpec, build_design
+from rths_compensator.runtime.compensator import Compensator
 
 RATE = 1024.0
 EQ16_B_MINUS = np.array([-5.508e-5, 9.164e-5])  # the paper's B-* (zero at z = 1.664)
@@ -115,8 +110,8 @@ def test_stopband_bound_is_kept():
 
 def fir(model, n, fc, scheme='ls'):
     return build_design(
-        CompensatorSpec(
-            type='fir', model_file=str(model), scheme=scheme, n_taps=n, fc_hz=fc, epsilon=0.05
+        CompensatorSpec.of(
+            'fir', model_file=str(model), scheme=scheme, n_taps=n, fc_hz=fc, epsilon=0.05
         ),
         rate_hz=RATE,
     )
@@ -159,7 +154,7 @@ def test_predicted_rms_error_is_what_a_blwn_test_on_the_model_measures(identifie
         bandwidth_hz=20.0, peak_m=0.00508, duration_s=20.0, seed=3
     ).generate(RATE)
     npz_ignore = build_design(
-        CompensatorSpec(type='npz_ignore', model_file=str(identified_model2)), rate_hz=RATE
+        CompensatorSpec.of('npz_ignore', model_file=str(identified_model2)), rate_hz=RATE
     )
     predicted = {}
     for design in (fir(identified_model2, 200, 64.0), npz_ignore):
@@ -228,12 +223,12 @@ def test_baselines_have_their_defining_property(identified_model2):
     _b_plus, b_minus = model.split_zeros()
     q = b_minus.size - 1
     zmetc = build_design(
-        CompensatorSpec(type='zmetc', model_file=str(identified_model2)), rate_hz=RATE
+        CompensatorSpec.of('zmetc', model_file=str(identified_model2)), rate_hz=RATE
     )
     t_z = model.frequency_response(f) * zmetc.frequency_response(f)
     np.testing.assert_allclose(np.abs(t_z), 1.0, rtol=1e-6)  # unit magnitude everywhere
     zpetc = build_design(
-        CompensatorSpec(type='zpetc', model_file=str(identified_model2)), rate_hz=RATE
+        CompensatorSpec.of('zpetc', model_file=str(identified_model2)), rate_hz=RATE
     )
     t_p = model.frequency_response(f[1:256]) * zpetc.frequency_response(f[1:256])
     phase = np.unwrap(np.angle(t_p))
@@ -241,7 +236,7 @@ def test_baselines_have_their_defining_property(identified_model2):
     np.testing.assert_allclose(phase, -q * w, atol=1e-6)  # linear phase: q steps
     assert zpetc.report['zpetc_delay_steps'] == q
     npz = build_design(
-        CompensatorSpec(type='npz_ignore', model_file=str(identified_model2)), rate_hz=RATE
+        CompensatorSpec.of('npz_ignore', model_file=str(identified_model2)), rate_hz=RATE
     )
     dc = model.frequency_response([0.0])[0] * npz.frequency_response([0.0])[0]
     assert dc == pytest.approx(1.0, abs=1e-9)
@@ -250,7 +245,7 @@ def test_baselines_have_their_defining_property(identified_model2):
 @pytest.mark.parametrize('method', ['zoh', 'tustin', 'matched'])
 def test_model_based_feedforward(method):
     design = build_design(
-        CompensatorSpec(type='model_ff', alpha=5.0, plant_model='model1', discretisation=method),
+        CompensatorSpec.of('model_ff', alpha=5.0, plant_model='model1', discretisation=method),
         rate_hz=RATE,
     )
     assert design.frequency_response([0.0])[0] == pytest.approx(1.0, abs=1e-9)
@@ -258,12 +253,12 @@ def test_model_based_feedforward(method):
     if method != 'zoh':  # tustin and matched keep the continuous response at low frequency
         assert design.report['predicted_delay_ms_0_20hz'] < 6.0
     with pytest.raises(CompensatorError, match='alpha: 60 puts the compensated poles'):
-        build_design(CompensatorSpec(type='model_ff', alpha=60.0), rate_hz=RATE)
+        build_design(CompensatorSpec.of('model_ff', alpha=60.0), rate_hz=RATE)
 
 
 def test_design_file_round_trip_runs_as_lfilter(identified_model2, tmp_path):
     design = build_design(
-        CompensatorSpec(type='npz_ignore', model_file=str(identified_model2)), rate_hz=RATE
+        CompensatorSpec.of('npz_ignore', model_file=str(identified_model2)), rate_hz=RATE
     )
     path = tmp_path / 'comp.yaml'
     write_design(path, design)
@@ -280,9 +275,9 @@ def test_design_file_round_trip_runs_as_lfilter(identified_model2, tmp_path):
 
 def test_unstable_or_missing_designs_are_refused(tmp_path):
     with pytest.raises(CompensatorError, match='model_file: fir is designed from an identified'):
-        CompensatorSpec(type='fir')
+        CompensatorSpec.of('fir')
     with pytest.raises(CompensatorError, match='no such model file'):
-        build_design(CompensatorSpec(type='fir', model_file=str(tmp_path / 'x.yaml')), rate_hz=RATE)
+        build_design(CompensatorSpec.of('fir', model_file=str(tmp_path / 'x.yaml')), rate_hz=RATE)
     path = tmp_path / 'bad.yaml'
     path.write_text('type: fir\nrate_hz: 1024\nnum: [1.0]\nden: [1.0, -1.5]\n')
     with pytest.raises(CompensatorError, match='unstable compensator'):

@@ -6,12 +6,7 @@ import numpy as np
 import pytest
 from scipy.signal import lfilter
 
-from rths_compensator.design.compensators import (
-    Compensator,
-    CompensatorError,
-    CompensatorSpec,
-    build_design,
-)
+from rths_compensator.design.compensator_design import CompensatorError
 from rths_compensator.metrics import (
     MetricError,
     delay_per_frequency,
@@ -21,6 +16,8 @@ from rths_compensator.metrics import (
     relative_rms_error,
 )
 from rths_compensator.parameters import design_from_parameters
+from rths_compensator.registry import CompensatorSpec, build_design
+from rths_compensator.runtime.compensator import Compensator
 from rths_compensator.runtime.filters import FilterError, StreamingFilter
 from rths_msgs_py.models.plants import MODEL_1, discretise
 from rths_msgs_py.params import ParameterError
@@ -58,7 +55,7 @@ def test_bad_coefficients_are_refused():
 
 
 def test_compensator_none_passes_the_desired_displacement():
-    comp = Compensator(build_design(CompensatorSpec(type='none'), rate_hz=RATE))
+    comp = Compensator(build_design(CompensatorSpec.of('none'), rate_hz=RATE))
     assert comp.step(0.00123) == 0.00123
     assert comp.design.summary()['type'] == 'none'
 
@@ -67,7 +64,7 @@ def test_unknown_compensator_type_names_the_field():
     with pytest.raises(
         CompensatorError, match=r"type: unknown compensator type 'pid' \(choose from none, fir"
     ):
-        CompensatorSpec(type='pid')
+        CompensatorSpec.of('pid')
     with pytest.raises(ParameterError, match='type: must be one of none, fir, npz_ignore'):
         design_from_parameters({'type': 'pid'})
 

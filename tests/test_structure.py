@@ -10,8 +10,8 @@ import pytest
 import yaml
 from conftest import CONFIG, ROOT
 
-from rths_compensator.design.compensators import Compensator
 from rths_compensator.metrics import relative_rms_error
+from rths_compensator.runtime.compensator import Compensator
 from rths_substructure.analysis.run import tracking_metrics
 from rths_substructure.dynamics.frame import (
     FrameError,

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from scipy.signal import lfilter
 
-from rths_compensator.design.compensators import CompensatorSpec, build_design
+from rths_compensator.registry import CompensatorSpec, build_design
 from rths_compensator.runtime.switching import SwitchingCompensator
 from rths_substructure.dynamics.signals import BandLimitedWhiteNoise
 
@@ -15,8 +15,8 @@ RATE = 1024.0
 
 @pytest.fixture(scope='module')
 def designs():
-    none = build_design(CompensatorSpec(type='none'), rate_hz=RATE)
-    lead = build_design(CompensatorSpec(type='model_ff', alpha=5.0), rate_hz=RATE)
+    none = build_design(CompensatorSpec.of('none'), rate_hz=RATE)
+    lead = build_design(CompensatorSpec.of('model_ff', alpha=5.0), rate_hz=RATE)
     return none, lead
 
 
@@ -61,7 +61,7 @@ def test_a_switch_is_continuous_and_ends_on_the_new_filters_output(designs):
 
 def test_a_later_request_replaces_an_earlier_one(designs):
     none, lead = designs
-    lead3 = build_design(CompensatorSpec(type='model_ff', alpha=3.0), rate_hz=RATE)
+    lead3 = build_design(CompensatorSpec.of('model_ff', alpha=3.0), rate_hz=RATE)
     sw = SwitchingCompensator(none)
     assert sw.request(lead)
     assert sw.request(lead3)
@@ -73,7 +73,7 @@ def test_a_later_request_replaces_an_earlier_one(designs):
 def test_requesting_the_running_filter_switches_nothing(designs):
     none, lead = designs
     sw = SwitchingCompensator(lead)
-    same = build_design(CompensatorSpec(type='model_ff', alpha=5.0, n_taps=3), rate_hz=RATE)
+    same = build_design(CompensatorSpec.of('model_ff', alpha=5.0, n_taps=3), rate_hz=RATE)
     assert not sw.request(same)  # n_taps is not a model_ff parameter: the same filter
     _, event = sw.step(0.001)
     assert event is None

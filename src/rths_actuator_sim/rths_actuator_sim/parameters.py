@@ -26,6 +26,7 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
         default='',
         description='YAML plant file (tf, zpk, ss or arx) when plant is file.',
         read_only=True,
+        path=True,
     ),
     ParameterSpec(
         name='delay_s',

@@ -1,4 +1,9 @@
-"""``rths design``: one compensator into a design file (no rclpy)."""
+"""``rths design``: one compensator into a design file (no rclpy).
+
+The options are the registered compensator types' parameters
+(:func:`rths_compensator.registry.parameter_specs`): each parameter's option, type, default
+and help come from its :class:`~rths_msgs_py.params.ParameterSpec`.
+"""
 
 from __future__ import annotations
 
@@ -8,16 +13,16 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
-from rths_compensator.design.compensators import (
-    COMPENSATOR_TYPES,
-    DISCRETISATIONS,
-    CompensatorError,
+from rths_compensator.compensators.fir import cross_check
+from rths_compensator.design.compensator_design import CompensatorError, write_design
+from rths_compensator.registry import (
     CompensatorSpec,
+    DesignContext,
     build_design,
-    cross_check_fir,
-    write_design,
+    compensator_types,
+    parameter_specs,
 )
-from rths_compensator.design.fir_problem import DEFAULT_EPSILON, SCHEMES
+from rths_msgs_py.contract import EXIT_FINISHED, EXIT_REFUSED
 
 RESIDUALS = {
     'eq12_dc_error': 'Eq.12 |T(0)-1|',
@@ -28,68 +33,72 @@ RESIDUALS = {
 """The constraint residuals printed for each solver (Eqs. 12-14 and the pointwise bound)."""
 
 
+def _print_solutions(report: dict[str, Any]) -> None:
+    solutions = [report['optimisation']] if 'optimisation' in report else []
+    solutions += list(report.get('cross_check', {}).values())
+    if not solutions:
+        return
+    print(
+        f'{"solver":<22}{"objective":>13}{"time s":>8}'
+        + ''.join(f'{label:>15}' for label in RESIDUALS.values())
+    )
+    for opt in solutions:
+        print(
+            f'{opt["solver"]:<22}{opt["objective"]:>13.6g}{opt["solve_time_s"]:>8.2f}'
+            + ''.join(f'{opt[r]:>15.4g}' for r in RESIDUALS)
+            + f'  {opt["status"]}'
+        )
+    print(f'stopband peak {solutions[0]["stopband_peak_gain"]:.4g} (convex design)')
+
+
 def cmd_design(args: argparse.Namespace) -> int:
     """``rths design``."""
+    given = {
+        spec.name: getattr(args, spec.name)
+        for spec in parameter_specs()
+        if getattr(args, spec.name, None) is not None
+    }
     try:
-        spec = CompensatorSpec(
-            type=args.type,
-            model_file=args.model or '',
-            scheme=args.scheme,
-            n_taps=args.n,
-            fc_hz=args.fc,
-            epsilon=args.epsilon,
-            n_freq=args.n_freq,
-            stopband_bound=args.stopband_bound,
-            alpha=args.alpha,
-            plant_model=args.plant_model,
-            discretisation=args.discretisation,
-        )
+        spec = CompensatorSpec.of(args.type, **given)
         design = build_design(spec, rate_hz=args.rate)
         if args.cross_check:
-            cross = cross_check_fir(spec, rate_hz=args.rate)
+            cross = cross_check(spec, DesignContext(rate_hz=args.rate))
             design = replace(design, report={**design.report, 'cross_check': cross})
     except (CompensatorError, ValueError) as err:
         print(f'error: {err}', file=sys.stderr)
-        return 2
+        return EXIT_REFUSED
     write_design(Path(args.out), design)
-    report: dict[str, Any] = design.report
-    solutions = [report['optimisation']] if 'optimisation' in report else []
-    solutions += list(report.get('cross_check', {}).values())
-    if solutions:
-        print(
-            f'{"solver":<22}{"objective":>13}{"time s":>8}'
-            + ''.join(f'{label:>15}' for label in RESIDUALS.values())
-        )
-        for opt in solutions:
-            print(
-                f'{opt["solver"]:<22}{opt["objective"]:>13.6g}{opt["solve_time_s"]:>8.2f}'
-                + ''.join(f'{opt[r]:>15.4g}' for r in RESIDUALS)
-                + f'  {opt["status"]}'
-            )
-        print(f'stopband peak {solutions[0]["stopband_peak_gain"]:.4g} (convex design)')
-    print(', '.join(f'{k} {v:.4g}' for k, v in report.items() if isinstance(v, float)))
+    _print_solutions(design.report)
+    print(', '.join(f'{k} {v:.4g}' for k, v in design.report.items() if isinstance(v, float)))
     print(f'design: {args.out}')
-    return 0
+    return EXIT_FINISHED
 
 
 def add_command(sub: Any) -> None:
-    """Add ``design`` to the ``rths`` parser."""
-    design = sub.add_parser('design', help='design a compensator into a design file')
-    design.add_argument(
-        '--type', required=True, choices=[t for t in COMPENSATOR_TYPES if t != 'file']
+    """Add ``design`` to the ``rths`` parser, its options from the registry."""
+    kinds = [kind for kind in compensator_types() if kind.designable]
+    design = sub.add_parser(
+        'design',
+        help='design a compensator into a design file',
+        description='Types: ' + '; '.join(f'{k.name}: {k.summary}' for k in kinds),
     )
-    design.add_argument('--model', help='identified model file (fir, npz_ignore, zpetc, zmetc)')
-    design.add_argument('--scheme', default='ls', choices=SCHEMES)
-    design.add_argument('--n', type=int, default=200, help='FIR parameters n')
-    design.add_argument('--fc', type=float, default=64.0, help='FIR cut-off (Hz)')
-    design.add_argument('--epsilon', type=float, default=DEFAULT_EPSILON)
-    design.add_argument('--n-freq', type=int, default=1024, help='design frequency points N')
-    design.add_argument(
-        '--stopband-bound', type=float, default=0.0, help='bound on |T_com| above fc (0: none)'
-    )
-    design.add_argument('--alpha', type=float, default=5.0, help='model_ff alpha')
-    design.add_argument('--plant-model', default='model1', choices=('model1', 'model2'))
-    design.add_argument('--discretisation', default='tustin', choices=DISCRETISATIONS)
+    design.add_argument('--type', required=True, choices=[k.name for k in kinds])
+    users: dict[str, list[str]] = {}
+    for kind in kinds:
+        for spec in kind.all_parameters:
+            users.setdefault(spec.name, []).append(kind.name)
+    for spec in parameter_specs():
+        if spec.name not in users:
+            continue
+        extra = {'choices': spec.choices} if spec.choices else {}
+        design.add_argument(
+            spec.option,
+            dest=spec.name,
+            type=type(spec.default),
+            default=None,
+            help=f'{spec.description} [{", ".join(users[spec.name])}; default {spec.default!r}]',
+            **extra,
+        )
     design.add_argument('--rate', type=float, default=1024.0, help='loop rate (Hz)')
     design.add_argument(
         '--cross-check',

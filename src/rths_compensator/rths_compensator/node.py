@@ -1,7 +1,7 @@
 """The ``compensator`` node: receives the desired displacement, publishes the command.
 
 Thin over :mod:`rths_compensator.design.compensators`: it declares the parameters of
-:data:`rths_compensator.parameters.PARAMETERS`, builds the design they describe, and applies it
+:func:`rths_compensator.parameters.node_parameters`, builds the design they describe, and applies it
 one step per message. The active compensator is announced on ``/rths/compensator/state``.
 
 The design parameters can be changed while a test runs (standard parameter services, so
@@ -28,8 +28,8 @@ from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
-from rths_compensator.design.compensators import CompensatorDesign
-from rths_compensator.parameters import PARAMETERS, design_from_parameters
+from rths_compensator.design.compensator_design import CompensatorDesign
+from rths_compensator.parameters import design_from_parameters, node_parameters
 from rths_compensator.runtime.switching import SwitchEvent, SwitchingCompensator
 from rths_msgs_py.contract import (
     TOPIC_COMMAND,
@@ -99,7 +99,7 @@ class CompensatorNode(Node):
 
     def __init__(self, loop: LoopThread) -> None:
         super().__init__('compensator')
-        self._values = declare_parameters(self, PARAMETERS)
+        self._values = declare_parameters(self, node_parameters())
         self._rate_hz = float(self._values['loop_rate_hz'])
         self._compensator = SwitchingCompensator(
             design_from_parameters(self._values),

@@ -1,4 +1,9 @@
-"""The compensator node's parameters and how they build the core (no rclpy)."""
+"""The compensator node's parameters and how they build the core (no rclpy).
+
+The node's own parameters (the loop rate, the switch) are listed here; the ``type`` parameter
+and every design parameter come from the compensator registry
+(:mod:`rths_compensator.registry`), so a registered type's parameters are the node's.
+"""
 
 from __future__ import annotations
 
@@ -6,23 +11,16 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-from rths_compensator.design.compensators import (
-    COMPENSATOR_TYPES,
-    DISCRETISATIONS,
-    CompensatorDesign,
-    CompensatorSpec,
-    build_design,
-)
-from rths_compensator.design.fir_problem import DEFAULT_EPSILON, SCHEMES
+from rths_compensator.design.compensator_design import CompensatorDesign
+from rths_compensator.registry import CompensatorSpec, build_design, parameter_specs, type_names
 from rths_msgs_py.params import (
     EXPECTED_RECORDERS,
     LOOP_RATE,
-    ParameterError,
     ParameterSpec,
     resolve,
 )
 
-PARAMETERS: tuple[ParameterSpec, ...] = (
+NODE_PARAMETERS: tuple[ParameterSpec, ...] = (
     LOOP_RATE,
     EXPECTED_RECORDERS,
     ParameterSpec(
@@ -41,76 +39,32 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
         min_value=0.0,
         max_value=600.0,
     ),
-    ParameterSpec(
-        name='type',
-        default='none',
-        description='Active compensator type.',
-        choices=COMPENSATOR_TYPES,
-    ),
-    ParameterSpec(
-        name='model_file',
-        default='',
-        description='Identified ARX model file (fir, npz_ignore, zpetc, zmetc).',
-    ),
-    ParameterSpec(
-        name='design_file',
-        default='',
-        description='Design file written by rths design (type file).',
-    ),
-    ParameterSpec(
-        name='scheme', default='ls', description='FIR scheme (Eqs. 10-11).', choices=SCHEMES
-    ),
-    ParameterSpec(
-        name='n_taps', default=200, description='FIR parameters n.', min_value=1, max_value=2000
-    ),
-    ParameterSpec(
-        name='fc_hz', default=64.0, description='FIR cut-off frequency (Hz).', min_value=0.0
-    ),
-    ParameterSpec(
-        name='epsilon',
-        default=DEFAULT_EPSILON,
-        description='Tolerance of Eqs. 12-14.',
-        min_value=0.0,
-        max_value=1.0,
-    ),
-    ParameterSpec(
-        name='n_freq',
-        default=1024,
-        description='FIR design frequency points N.',
-        min_value=16,
-        max_value=16384,
-    ),
-    ParameterSpec(
-        name='stopband_bound',
-        default=0.0,
-        description='Bound on |T_com| above fc (0: none).',
-        min_value=0.0,
-    ),
-    ParameterSpec(name='alpha', default=5.0, description='model_ff alpha.', min_value=1.0),
-    ParameterSpec(
-        name='plant_model',
-        default='model1',
-        description='model_ff plant (Table 3).',
-        choices=('model1', 'model2'),
-    ),
-    ParameterSpec(
-        name='discretisation',
-        default='tustin',
-        description='model_ff discretisation.',
-        choices=DISCRETISATIONS,
-    ),
 )
-SPEC_FIELDS = tuple(name for name in CompensatorSpec.__dataclass_fields__)
+"""The node's own parameters (not a compensator type's)."""
+
+
+def node_parameters() -> tuple[ParameterSpec, ...]:
+    """Every parameter the node declares: its own, ``type``, and every registered type's."""
+    kind = ParameterSpec(
+        name='type', default='none', description='Active compensator type.', choices=type_names()
+    )
+    return (*NODE_PARAMETERS, kind, *parameter_specs())
 
 
 def spec_from_parameters(given: Mapping[str, Any]) -> tuple[CompensatorSpec, float]:
-    """The compensator specification and loop rate the parameter values describe."""
-    values = resolve(PARAMETERS, given)
+    """The compensator specification and loop rate the parameter values describe.
+
+    Raises:
+        ParameterError: A refused value.
+        CompensatorError: A refused combination for the active type.
+
+    """
+    values = resolve(node_parameters(), given)
     rate = float(values['loop_rate_hz'])
-    if not 0 < float(values['fc_hz']) < rate / 2:  # a cross-parameter check
-        msg = f'fc_hz: must be above 0 and below Nyquist ({rate / 2:g} Hz), got {values["fc_hz"]:g}'
-        raise ParameterError(msg)
-    spec = CompensatorSpec(**{name: values[name] for name in SPEC_FIELDS})
+    own = {spec.name for spec in NODE_PARAMETERS} | {'type'}
+    design_values = {k: v for k, v in values.items() if k not in own}
+    spec = CompensatorSpec.of(str(values['type']), **design_values)
+    spec.check_for_rate(rate)  # the type's cross-parameter checks
     return spec, rate
 
 

@@ -32,6 +32,9 @@ class ParameterSpec:
         min_value: Inclusive lower bound for numbers.
         max_value: Inclusive upper bound for numbers.
         choices: Allowed values for strings.
+        flag: The command-line option of the parameter where one takes it (``n`` for
+            ``--n``); by default the name with ``-`` for ``_``.
+        path: A file path: a relative one is taken from the experiment file's folder.
 
     """
 
@@ -42,6 +45,13 @@ class ParameterSpec:
     min_value: float | None = None
     max_value: float | None = None
     choices: tuple[str, ...] = ()
+    flag: str = ''
+    path: bool = False
+
+    @property
+    def option(self) -> str:
+        """The command-line option, ``--`` and the flag."""
+        return '--' + (self.flag or self.name.replace('_', '-').replace('.', '-'))
 
     def check(self, value: Any) -> ParameterValue:
         """Return ``value`` converted to this parameter's type, or raise ParameterError."""

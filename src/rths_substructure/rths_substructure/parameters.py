@@ -36,6 +36,7 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
         default='',
         description='Frame file (YAML, e.g. config/frames/paper_frame.yaml) in structure mode.',
         read_only=True,
+        path=True,
     ),
     ParameterSpec(
         name='structure.integrator',
@@ -56,6 +57,7 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
         default='',
         description='Ground-motion record when ground.source is file.',
         read_only=True,
+        path=True,
     ),
     ParameterSpec(
         name='ground.time_step_s',
@@ -156,6 +158,7 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
         default='',
         description='CSV file (displacement in m, or time in s and displacement in m).',
         read_only=True,
+        path=True,
     ),
     ParameterSpec(
         name='signal.csv_scale',

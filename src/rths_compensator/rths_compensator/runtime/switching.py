@@ -21,7 +21,8 @@ from typing import Any
 
 import numpy as np
 
-from rths_compensator.design.compensators import Compensator, CompensatorDesign
+from rths_compensator.design.compensator_design import CompensatorDesign
+from rths_compensator.runtime.compensator import Compensator
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -144,7 +144,7 @@ def bench_filter(*, steps: int = 20000) -> dict[int, tuple[float, float, float]]
     """
     from scipy.signal import lfilter
 
-    from rths_compensator.design.compensators import CompensatorDesign
+    from rths_compensator.design.compensator_design import CompensatorDesign
     from rths_compensator.runtime.filters import StreamingFilter
     from rths_compensator.runtime.switching import SwitchingCompensator
 
@@ -258,7 +258,7 @@ LOOP_RATES_HZ = (1024.0, 2048.0, 4096.0)
 def _paced_in_process(experiment: object, rate_hz: float) -> dict[str, object]:
     """The same loop in one process, paced by the wall clock like ``pacing: realtime``."""
     from rths_actuator_sim.parameters import build_simulator
-    from rths_compensator.design.compensators import Compensator
+    from rths_compensator.runtime.compensator import Compensator
     from rths_substructure.analysis.timing import LoopTiming
 
     exp = experiment

@@ -10,7 +10,6 @@ from typing import Any
 
 import numpy as np
 
-from rths_compensator.design.compensators import Compensator, CompensatorSpec, build_design
 from rths_compensator.design.fir_problem import DEFAULT_EPSILON
 from rths_compensator.identification.arx_fit import write_model
 from rths_compensator.metrics import (
@@ -19,6 +18,8 @@ from rths_compensator.metrics import (
     mean_delay,
     relative_rms_error,
 )
+from rths_compensator.registry import CompensatorSpec, build_design
+from rths_compensator.runtime.compensator import Compensator
 from rths_msgs_py.models.plants import MODEL_1, MODEL_2, discretise
 from rths_substructure.analysis.paper import TABLE4_UNCOMPENSATED
 from rths_substructure.dynamics.signals import BandLimitedWhiteNoise
@@ -197,7 +198,7 @@ def table4_rows(*, duration_s: float = 20.0, seed: int = 1) -> list[dict[str, An
             ).generate(rate)
             record = run_tracking(
                 desired,
-                compensator=Compensator(build_design(CompensatorSpec(), rate_hz=rate)),
+                compensator=Compensator(build_design(CompensatorSpec.of('none'), rate_hz=rate)),
                 actuator=ActuatorSimulator(
                     plant=discretise(plant, rate_hz=rate), specimen=Specimen()
                 ),

@@ -19,9 +19,10 @@ from typing import Any, TypeVar
 from rths_actuator_sim.parameters import PARAMETERS as ACTUATOR_PARAMETERS
 from rths_actuator_sim.parameters import build_simulator
 from rths_actuator_sim.simulator import ActuatorSimulator
-from rths_compensator.design.compensators import Compensator, CompensatorDesign
-from rths_compensator.parameters import PARAMETERS as COMPENSATOR_PARAMETERS
+from rths_compensator.design.compensator_design import CompensatorDesign
 from rths_compensator.parameters import design_from_parameters
+from rths_compensator.parameters import node_parameters as compensator_parameters
+from rths_compensator.runtime.compensator import Compensator
 from rths_msgs_py.files import read_mapping
 from rths_msgs_py.params import ParameterSpec, resolve
 from rths_substructure.experiment.in_process import LoopRecord, run_structure, run_tracking
@@ -29,22 +30,21 @@ from rths_substructure.parameters import PARAMETERS as SUBSTRUCTURE_PARAMETERS
 from rths_substructure.parameters import SignalPlan, StructurePlan, TestPlan, plan_test
 from rths_substructure.recording.bag import RECORDER_PARAMETERS
 
-NODE_PARAMETERS: dict[str, tuple[ParameterSpec, ...]] = {
-    'substructure': SUBSTRUCTURE_PARAMETERS,
-    'compensator': COMPENSATOR_PARAMETERS,
-    'actuator_sim': ACTUATOR_PARAMETERS,
-    'recorder': RECORDER_PARAMETERS,
-}
+
+def node_parameters() -> dict[str, tuple[ParameterSpec, ...]]:
+    """Each node's declared parameters (the compensator's from the registry, as it is now)."""
+    return {
+        'substructure': SUBSTRUCTURE_PARAMETERS,
+        'compensator': compensator_parameters(),
+        'actuator_sim': ACTUATOR_PARAMETERS,
+        'recorder': RECORDER_PARAMETERS,
+    }
+
+
 WILDCARD = '/**'
 TOOL_SECTION = 'rths'
 """A section for the rths tool itself (e.g. a characterisation campaign); no node reads it."""
 T = TypeVar('T')
-PATH_PARAMETERS: dict[str, tuple[str, ...]] = {
-    'substructure': ('signal.csv_file', 'structure.frame_file', 'ground.file'),
-    'actuator_sim': ('plant_file',),
-    'compensator': ('model_file', 'design_file'),
-}
-"""File parameters; relative paths are taken from the experiment file's folder."""
 LAUNCHER_SET = {
     'recorder': ('output',),
     'substructure': ('expected_recorders',),
@@ -104,8 +104,8 @@ class Experiment:
     def path_overrides(self) -> dict[str, dict[str, str]]:
         """File parameters as absolute paths, for nodes started in another folder."""
         out: dict[str, dict[str, str]] = {}
-        for node, names in PATH_PARAMETERS.items():
-            for name in names:
+        for node, specs in node_parameters().items():
+            for name in (spec.name for spec in specs if spec.path):
                 raw = str(self.parameters[node].get(name, ''))
                 if raw and not Path(raw).is_absolute():
                     out.setdefault(node, {})[name] = str((self.path.parent / raw).resolve())
@@ -155,20 +155,20 @@ def read_parameters_file(path: Path) -> dict[str, dict[str, Any]]:
             raise ExperimentError(msg)
         if name == TOOL_SECTION:
             continue
-        if name != WILDCARD and name not in NODE_PARAMETERS:
-            msg = f'{path}: {node}: unknown node (known: {", ".join(NODE_PARAMETERS)})'
+        if name != WILDCARD and name not in node_parameters():
+            msg = f'{path}: {node}: unknown node (known: {", ".join(node_parameters())})'
             raise ExperimentError(msg)
         flat: dict[str, Any] = {}
         _flatten('', body['ros__parameters'] or {}, flat)
         sections[name] = flat
     shared = sections.pop(WILDCARD, {})
     result: dict[str, dict[str, Any]] = {}
-    for node, specs in NODE_PARAMETERS.items():
+    for node, specs in node_parameters().items():
         known = {spec.name for spec in specs}
         merged = {k: v for k, v in shared.items() if k in known} | sections.get(node, {})
         result[node] = merged
     unknown_shared = sorted(
-        k for k in shared if not any(k in {s.name for s in sp} for sp in NODE_PARAMETERS.values())
+        k for k in shared if not any(k in {s.name for s in sp} for sp in node_parameters().values())
     )
     if unknown_shared:
         msg = f'{path}: /**.{unknown_shared[0]}: no node has this parameter'
@@ -190,7 +190,7 @@ def load_experiment(path: Path) -> Experiment:
                 msg = f'{path}: {node}.{name}: set by rths run, remove it from the file'
                 raise ExperimentError(msg)
     checked: dict[str, dict[str, Any]] = {}
-    for node, specs in NODE_PARAMETERS.items():
+    for node, specs in node_parameters().items():
         checked[node] = _checked(path, node, lambda n=node, sp=specs: resolve(sp, params[n]))
     rates = {
         node: values['loop_rate_hz'] for node, values in checked.items() if 'loop_rate_hz' in values
@@ -222,7 +222,7 @@ def _checked(path: Path, node: str, build: Callable[[], T]) -> T:
         return build()
     except ValueError as err:
         text = str(err)
-        names = {spec.name for spec in NODE_PARAMETERS[node]}
+        names = {spec.name for spec in node_parameters()[node]}
         field = text.split(':', 1)[0]
         joiner = (
             '.'

@@ -15,7 +15,7 @@ import numpy as np
 import numpy.typing as npt
 
 from rths_actuator_sim.simulator import ActuatorSimulator, Trip
-from rths_compensator.design.compensators import Compensator
+from rths_compensator.runtime.compensator import Compensator
 from rths_substructure.dynamics.integrators import IntegrationError
 from rths_substructure.dynamics.structure import NumericalSubstructure
 

@@ -28,7 +28,7 @@ import yaml
 
 from rths_msgs_py.contract import EXIT_ABORTED, EXIT_FINISHED, EXIT_REFUSED
 from rths_msgs_py.runtime.realtime import die_with_parent
-from rths_substructure.experiment.config import NODE_PARAMETERS, WILDCARD, Experiment
+from rths_substructure.experiment.config import WILDCARD, Experiment, node_parameters
 
 NODE_MODULES: dict[str, str] = {
     'recorder': 'rths_substructure.nodes.recorder',
@@ -160,8 +160,9 @@ def write_run_config(experiment: Experiment, out: Path) -> None:
     doc = yaml.safe_load(experiment.path.read_text(encoding='utf-8'))
     for key, section in doc.items():
         node = str(key).lstrip('/')
-        if node in NODE_PARAMETERS or key == WILDCARD:
-            specs = NODE_PARAMETERS.get(node) or [s for v in NODE_PARAMETERS.values() for s in v]
+        declared = node_parameters()
+        if node in declared or key == WILDCARD:
+            specs = declared.get(node) or [s for v in declared.values() for s in v]
             floats = {spec.name for spec in specs if isinstance(spec.default, float)}
             _floats_as_floats(section.get('ros__parameters') or {}, '', floats)
     for node, values in experiment.path_overrides().items():

@@ -21,7 +21,6 @@ import numpy as np
 import yaml
 
 from rths_actuator_sim.parameters import build_simulator
-from rths_compensator.design.compensators import Compensator
 from rths_compensator.identification.arx_fit import (
     CRITERIA,
     MAX_ORDER,
@@ -31,6 +30,7 @@ from rths_compensator.identification.arx_fit import (
 )
 from rths_compensator.identification.continuous_fit import ContinuousFit, fit_all_pole
 from rths_compensator.metrics import FrequencyResponseEstimate, estimate_frequency_response_many
+from rths_compensator.runtime.compensator import Compensator
 from rths_substructure.dynamics.signals import BandLimitedWhiteNoise
 from rths_substructure.experiment.config import Experiment, ExperimentError
 

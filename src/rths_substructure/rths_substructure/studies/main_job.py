@@ -17,12 +17,12 @@ from typing import Any
 
 import yaml
 
-from rths_compensator.design.compensators import CompensatorSpec, build_design, write_design
+from rths_compensator.design.compensator_design import write_design
+from rths_compensator.registry import CompensatorSpec, build_design
 
 IDENTIFY_CONFIG = 'identify_model2.yaml'
 RTHS_CONFIG = 'rths_elcentro.yaml'
 FIR: dict[str, Any] = {
-    'type': 'fir',
     'scheme': 'ls',
     'n_taps': 200,
     'fc_hz': 32.0,
@@ -96,7 +96,7 @@ def run_main_job(
     model_file, line = identify(config_dir, out, progress=progress)
     say(f'    {line}: {model_file}')
     say('2/4 designing the FIR compensator (LS, n = 200, fc = 32 Hz, epsilon 0.005)')
-    spec = CompensatorSpec(**FIR, model_file=str(model_file))
+    spec = CompensatorSpec.of('fir', **FIR, model_file=str(model_file))
     design = build_design(spec, rate_hz=1024.0)
     design_file = out / 'design' / 'fir_ls_n200_fc32.yaml'
     write_design(design_file, design)

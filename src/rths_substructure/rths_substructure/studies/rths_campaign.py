@@ -12,7 +12,6 @@ RTHS error (Eq. 19) against the reference simulation of the whole frame.
 from __future__ import annotations
 
 import csv
-import itertools
 import multiprocessing
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -20,49 +19,19 @@ from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
-from rths_compensator.design.compensators import (
-    Compensator,
-    CompensatorDesign,
-    CompensatorSpec,
-    write_design,
-)
+from rths_compensator.design.compensator_design import CompensatorDesign, write_design
+from rths_compensator.registry import CompensatorSpec, study_variants
+from rths_compensator.runtime.compensator import Compensator
 from rths_substructure.studies.sweep import design_all
 
 GROUND_MOTIONS: dict[str, str] = {'elcentro': 'rths_elcentro.yaml', 'blwn': 'rths_blwn.yaml'}
 """The study's two motions and the experiment files (under ``config/``) that describe them."""
-FIR_TAPS = (75, 100, 200, 300, 400)
-FIR_CUTOFF_HZ = 32.0
-ALPHAS = (5.0, 7.0, 10.0)
 METRICS = ('delay_ms', 'rmse_percent', 'rmse_rths_percent')
 
 
 def study_specs(model_file: Path, *, epsilon: float) -> list[tuple[str, CompensatorSpec]]:
-    """Every compensator of the campaign, labelled."""
-    out = [('none', CompensatorSpec())]
-    for scheme, n in itertools.product(('ls', 'wls', 'mm'), FIR_TAPS):
-        out.append(
-            (
-                f'fir-{scheme}-n{n}',
-                CompensatorSpec(
-                    type='fir',
-                    model_file=str(model_file),
-                    scheme=scheme,
-                    n_taps=n,
-                    fc_hz=FIR_CUTOFF_HZ,
-                    epsilon=epsilon,
-                ),
-            )
-        )
-    for plant, alpha in itertools.product(('model1', 'model2'), ALPHAS):
-        out.append(
-            (
-                f'model_ff-{plant}-a{alpha:g}',
-                CompensatorSpec(type='model_ff', plant_model=plant, alpha=alpha),
-            )
-        )
-    for kind in ('npz_ignore', 'zmetc', 'zpetc'):
-        out.append((kind, CompensatorSpec(type=kind, model_file=str(model_file))))
-    return out
+    """Every compensator of the campaign, labelled: each registered type's ``rths`` variants."""
+    return study_variants('rths', common={'model_file': str(model_file), 'epsilon': epsilon})
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -14,7 +14,6 @@ Python) and measures delay (Eq. 17, from the H1 estimate) and RMS error (Eq. 18)
 from __future__ import annotations
 
 import csv
-import itertools
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -24,25 +23,19 @@ from typing import Any
 import numpy as np
 from scipy.signal import lfilter
 
-from rths_compensator.design.compensators import (
-    CompensatorDesign,
-    CompensatorError,
-    CompensatorSpec,
-    build_design,
-)
-from rths_compensator.design.fir_problem import DEFAULT_EPSILON
+from rths_compensator.compensators.fir import SWEEP_CUTOFFS_HZ, SWEEP_TAPS
+from rths_compensator.design.compensator_design import CompensatorDesign, CompensatorError
+from rths_compensator.design.fir_problem import DEFAULT_EPSILON, SCHEMES
 from rths_compensator.identification.arx_fit import read_model
 from rths_compensator.metrics import (
     estimate_frequency_response,
     mean_delay,
     relative_rms_error,
 )
+from rths_compensator.registry import CompensatorSpec, build_design, design_cost, study_variants
 from rths_msgs_py.models.plants import BUILTIN_PLANTS, discretise
 from rths_substructure.dynamics.signals import BandLimitedWhiteNoise
 
-SCHEMES = ('ls', 'wls', 'mm')
-TAPS = (25, 50, 75, 100, 200, 300)
-CUTOFFS_HZ = (32.0, 64.0, 96.0, 128.0)
 BANDS_HZ = (10.0, 20.0, 30.0)
 PEAK_M = 0.00508
 
@@ -64,9 +57,9 @@ class SweepRow:
         return {
             'compensator': self.label,
             'type': self.spec.type,
-            'scheme': self.spec.scheme if self.spec.type == 'fir' else '',
-            'n': self.spec.n_taps if self.spec.type == 'fir' else '',
-            'fc_hz': self.spec.fc_hz if self.spec.type == 'fir' else '',
+            'scheme': self.spec.values.get('scheme', ''),
+            'n': self.spec.values.get('n_taps', ''),
+            'fc_hz': self.spec.values.get('fc_hz', ''),
             'status': opt.get('status', 'ok') if self.design else f'refused: {self.error}',
             'design_s': round(self.design_s, 3),
             'noise_gain': self.design.report.get('noise_gain', '') if self.design else '',
@@ -80,40 +73,21 @@ class SweepGrid:
     """Which FIR designs a sweep makes (the paper's 72 by default)."""
 
     schemes: tuple[str, ...] = SCHEMES
-    taps: tuple[int, ...] = TAPS
-    cutoffs_hz: tuple[float, ...] = CUTOFFS_HZ
+    taps: tuple[int, ...] = SWEEP_TAPS
+    cutoffs_hz: tuple[float, ...] = SWEEP_CUTOFFS_HZ
 
 
 def specs(
     model_file: Path, *, epsilon: float, grid: SweepGrid | None = None
 ) -> list[tuple[str, CompensatorSpec]]:
-    """Every compensator of the study, labelled."""
+    """Every compensator of the study, labelled: each registered type's ``sweep`` variants."""
     grid = grid or SweepGrid()
-    out = [('none', CompensatorSpec())]
-    for scheme, n, fc in itertools.product(grid.schemes, grid.taps, grid.cutoffs_hz):
-        out.append(
-            (
-                f'fir-{scheme}-n{n}-fc{fc:g}',
-                CompensatorSpec(
-                    type='fir',
-                    model_file=str(model_file),
-                    scheme=scheme,
-                    n_taps=n,
-                    fc_hz=fc,
-                    epsilon=epsilon,
-                ),
-            )
-        )
-    for kind in ('npz_ignore', 'zpetc', 'zmetc'):
-        out.append((kind, CompensatorSpec(type=kind, model_file=str(model_file))))
-    for plant, alpha in itertools.product(('model1', 'model2'), (3.0, 5.0, 7.0)):
-        out.append(
-            (
-                f'model_ff-{plant}-a{alpha:g}',
-                CompensatorSpec(type='model_ff', plant_model=plant, alpha=alpha),
-            )
-        )
-    return out
+    fir_axes = {'scheme': grid.schemes, 'n_taps': grid.taps, 'fc_hz': grid.cutoffs_hz}
+    return study_variants(
+        'sweep',
+        common={'model_file': str(model_file), 'epsilon': epsilon},
+        axes={'fir': fir_axes},
+    )
 
 
 def evaluate(
@@ -171,12 +145,7 @@ def design_all(
     context = multiprocessing.get_context('spawn')
     with context.Pool(workers) as pool:
         # the slow designs (many taps, MiniMax) first, so that the pool ends together
-        order = sorted(
-            work,
-            key=lambda j: (
-                -(j[1].n_taps * (3 if j[1].scheme == 'mm' else 1) if j[1].type == 'fir' else 0)
-            ),
-        )
+        order = sorted(work, key=lambda job: -design_cost(job[1]))
         for label, design, error, seconds in pool.imap_unordered(_design_worker, order):
             out[label] = (design, error, seconds)
             if progress:
@@ -279,23 +248,23 @@ def write_figures(
         fig, axes = plt.subplots(2, 3, figsize=(13, 7), sharex=True, sharey=True)
         for col, scheme in enumerate(SCHEMES):
             for row_i, study in enumerate(('num', 'exp')):
-                grid = np.full((len(CUTOFFS_HZ), len(TAPS)), np.nan)
-                for i, fc in enumerate(CUTOFFS_HZ):
-                    for j, n in enumerate(TAPS):
+                grid = np.full((len(SWEEP_CUTOFFS_HZ), len(SWEEP_TAPS)), np.nan)
+                for i, fc in enumerate(SWEEP_CUTOFFS_HZ):
+                    for j, n in enumerate(SWEEP_TAPS):
                         r = by.get(f'fir-{scheme}-n{n}-fc{fc:g}')
                         if r is not None and r.results:
                             grid[i, j] = r.results[f'{metric}_{study}_20hz']
                 ax = axes[row_i, col]
                 mesh = ax.pcolormesh(
-                    np.arange(len(TAPS) + 1),
-                    np.arange(len(CUTOFFS_HZ) + 1),
+                    np.arange(len(SWEEP_TAPS) + 1),
+                    np.arange(len(SWEEP_CUTOFFS_HZ) + 1),
                     grid,
                     shading='flat',
                     cmap='viridis',
                 )
                 fig.colorbar(mesh, ax=ax)
-                for i in range(len(CUTOFFS_HZ)):
-                    for j in range(len(TAPS)):
+                for i in range(len(SWEEP_CUTOFFS_HZ)):
+                    for j in range(len(SWEEP_TAPS)):
                         if np.isfinite(grid[i, j]):
                             ax.text(
                                 j + 0.5,
@@ -307,8 +276,10 @@ def write_figures(
                                 color='w',
                             )
                 ax.set_title(f'{scheme.upper()} {"numerical" if study == "num" else "simulator"}')
-                ax.set_xticks(np.arange(len(TAPS)) + 0.5, [str(n) for n in TAPS])
-                ax.set_yticks(np.arange(len(CUTOFFS_HZ)) + 0.5, [f'{f:g}' for f in CUTOFFS_HZ])
+                ax.set_xticks(np.arange(len(SWEEP_TAPS)) + 0.5, [str(n) for n in SWEEP_TAPS])
+                ax.set_yticks(
+                    np.arange(len(SWEEP_CUTOFFS_HZ)) + 0.5, [f'{f:g}' for f in SWEEP_CUTOFFS_HZ]
+                )
         for ax in axes[-1]:
             ax.set_xlabel('n')
         for ax in axes[:, 0]:
@@ -342,7 +313,7 @@ def write_figures(
     fig.savefig(out / 'bode_fig3.png', dpi=100)
     plt.close(fig)
     # Fig. 7: every compensator under BLWN 0-30 Hz on the simulator
-    shown = [r for r in rows if r.results and (r.spec.type != 'fir' or r.spec.fc_hz == 64.0)]
+    shown = [r for r in rows if r.results and (r.spec.type != 'fir' or r.spec['fc_hz'] == 64.0)]
     labels = [r.label for r in shown]
     fig, axes = plt.subplots(2, 1, figsize=(12, 7), sharex=True)
     axes[0].bar(labels, [r.results['delay_ms_exp_30hz'] for r in shown])

@@ -1,0 +1,173 @@
+"""``fir``: the paper's optimal FIR compensator, ``G = A*/B+* . H`` (Eq. 6).
+
+``H`` is an ``n``-tap FIR that approximates the inverse of the unstable zeros ``B-*`` up to the
+cut-off ``f_c``, found by LS, WLS or MiniMax under the constraints of Eqs. 12-14
+(:mod:`rths_compensator.design.fir_problem`).
+"""
+
+from __future__ import annotations
+
+import contextlib
+from collections.abc import Iterator, Mapping
+from typing import Any
+
+import numpy as np
+
+from rths_compensator.compensators.model_inverse import FloatArray, design_on_model
+from rths_compensator.design.compensator_design import CompensatorDesign, CompensatorError
+from rths_compensator.design.fir_problem import (
+    SCHEMES,
+    DesignError,
+    FirProblem,
+    design_convex,
+    design_slsqp,
+)
+from rths_compensator.registry import (
+    EPSILON,
+    CompensatorSpec,
+    CompensatorType,
+    DesignContext,
+    StudyVariants,
+)
+from rths_msgs_py.params import ParameterError, ParameterSpec, ParameterValue
+
+SWEEP_TAPS = (25, 50, 75, 100, 200, 300)
+SWEEP_CUTOFFS_HZ = (32.0, 64.0, 96.0, 128.0)
+"""The paper's compensator study: 3 schemes x 6 tap counts x 4 cut-offs = 72 designs."""
+RTHS_TAPS = (75, 100, 200, 300, 400)
+RTHS_CUTOFF_HZ = 32.0
+"""The paper's RTHS campaign (Section 6.2): every scheme at these tap counts, f_c = 32 Hz."""
+
+PARAMETERS = (
+    ParameterSpec(
+        name='scheme', default='ls', description='FIR scheme (Eqs. 10-11).', choices=SCHEMES
+    ),
+    ParameterSpec(
+        name='n_taps',
+        default=200,
+        description='FIR parameters n.',
+        min_value=1,
+        max_value=2000,
+        flag='n',
+    ),
+    ParameterSpec(
+        name='fc_hz',
+        default=64.0,
+        description='FIR cut-off frequency (Hz), below Nyquist.',
+        min_value=0.0,
+        flag='fc',
+    ),
+    EPSILON,
+    ParameterSpec(
+        name='n_freq',
+        default=1024,
+        description='FIR design frequency points N.',
+        min_value=16,
+        max_value=16384,
+    ),
+    ParameterSpec(
+        name='stopband_bound',
+        default=0.0,
+        description='Bound on |T_com| above fc (0: none).',
+        min_value=0.0,
+    ),
+)
+
+
+def validate(values: Mapping[str, ParameterValue], rate_hz: float) -> None:
+    """``0 < f_c < f_s / 2``.
+
+    Raises:
+        ParameterError: ``fc_hz`` outside it.
+
+    """
+    fc = float(values['fc_hz'])
+    if not 0 < fc < rate_hz / 2:
+        msg = f'fc_hz: must be above 0 and below Nyquist ({rate_hz / 2:g} Hz), got {fc:g}'
+        raise ParameterError(msg)
+
+
+@contextlib.contextmanager
+def _fir_refusal() -> Iterator[None]:
+    """An FIR problem or solve refused (``DesignError``) as a ``CompensatorError``."""
+    try:
+        yield
+    except DesignError as err:
+        msg = f'fir: {err}'
+        raise CompensatorError(msg) from None
+
+
+def fir_problem(spec: CompensatorSpec, b_minus: FloatArray, rate_hz: float) -> FirProblem:
+    """The FIR design problem (Eqs. 6-14) ``spec`` asks for on ``B-*``."""
+    with _fir_refusal():
+        return FirProblem(
+            b_minus=b_minus,
+            rate_hz=rate_hz,
+            n_taps=int(spec['n_taps']),
+            fc_hz=float(spec['fc_hz']),
+            scheme=str(spec['scheme']),
+            epsilon=float(spec['epsilon']),
+            n_freq=int(spec['n_freq']),
+            stopband_bound=float(spec['stopband_bound']) or None,
+        )
+
+
+def build(spec: CompensatorSpec, context: DesignContext) -> CompensatorDesign:
+    """The convex optimum of the FIR problem, ``A* H`` over ``B+*``."""
+
+    def inversion(a_star: FloatArray, b_plus: FloatArray, b_minus: FloatArray) -> tuple:
+        with _fir_refusal():
+            solution = design_convex(fir_problem(spec, b_minus, context.rate_hz))
+        report = {'optimisation': solution.as_dict(), 'h': [float(v) for v in solution.h]}
+        return np.convolve(a_star, solution.h), b_plus, report
+
+    return design_on_model(spec, context, inversion)
+
+
+def cross_check(spec: CompensatorSpec, context: DesignContext) -> dict[str, dict[str, Any]]:
+    """The FIR problem of ``spec`` solved locally with SLSQP, beside the convex design.
+
+    Both formulations, from NPZ-Ignore's start: ``literal`` (the paper's Eqs. 12-14 as norms
+    of the passband magnitude and phase errors) and ``pointwise`` (the convex problem's
+    constraints). Each entry holds the solver, status, objective, Eq. 12-14 residuals and
+    solve time, as the convex design's ``optimisation`` report does.
+
+    Raises:
+        CompensatorError: ``spec`` is not an FIR, or its model or problem is refused.
+
+    """
+    if spec.type != TYPE.name:
+        msg = f'cross-check: only an FIR design has one, not {spec.type}'
+        raise CompensatorError(msg)
+    _, b_minus = context.model(spec).split_zeros()
+    problem = fir_problem(spec, b_minus, context.rate_hz)
+    with _fir_refusal():
+        return {
+            form: design_slsqp(problem, formulation=form).as_dict()
+            for form in ('literal', 'pointwise')
+        }
+
+
+def cost(values: Mapping[str, ParameterValue]) -> float:
+    """Relative solve time: the taps, three times over for MiniMax."""
+    return float(values['n_taps']) * (3.0 if values['scheme'] == 'mm' else 1.0)
+
+
+TYPE = CompensatorType(
+    name='fir',
+    summary="The paper's optimal FIR: A*/B+* . H, H by LS, WLS or MiniMax (Eqs. 6-14).",
+    build=build,
+    parameters=PARAMETERS,
+    needs_model=True,
+    validate=validate,
+    studies={
+        'sweep': StudyVariants(
+            axes={'scheme': SCHEMES, 'n_taps': SWEEP_TAPS, 'fc_hz': SWEEP_CUTOFFS_HZ}
+        ),
+        'rths': StudyVariants(
+            axes={'scheme': SCHEMES, 'n_taps': RTHS_TAPS}, fixed={'fc_hz': RTHS_CUTOFF_HZ}
+        ),
+    },
+    labels={'n_taps': 'n', 'fc_hz': 'fc'},
+    cost=cost,
+)

@@ -1,0 +1,117 @@
+"""``model_ff``: model-based feedforward on the poles of Model #1 or #2 (Table 2, Table 3).
+
+``G(s) = alpha^k prod(s - p_i) / prod(s - alpha p_i)``: the plant's ``k`` poles cancelled and
+moved ``alpha`` times further out, discretised at the loop rate by ``zoh``, ``tustin`` or
+``matched``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+
+import numpy as np
+
+from rths_compensator.design.compensator_design import (
+    CompensatorDesign,
+    CompensatorError,
+    checked_on,
+)
+from rths_compensator.registry import (
+    EPSILON,
+    CompensatorSpec,
+    CompensatorType,
+    DesignContext,
+    StudyVariants,
+)
+from rths_msgs_py.models.plants import (
+    BUILTIN_PLANTS,
+    ContinuousPlant,
+    discrete_equivalent,
+    discretise,
+)
+from rths_msgs_py.params import ParameterError, ParameterSpec, ParameterValue
+
+DISCRETISATIONS = ('zoh', 'tustin', 'matched')
+
+PARAMETERS = (
+    ParameterSpec(
+        name='alpha',
+        default=5.0,
+        description='model_ff alpha: the compensated poles are alpha times the plant poles.',
+        min_value=1.0,
+    ),
+    ParameterSpec(
+        name='plant_model',
+        default='model1',
+        description='model_ff plant (Table 3).',
+        choices=tuple(BUILTIN_PLANTS),
+    ),
+    ParameterSpec(
+        name='discretisation',
+        default='tustin',
+        description='model_ff discretisation.',
+        choices=DISCRETISATIONS,
+    ),
+    EPSILON,
+)
+
+
+def validate(values: Mapping[str, ParameterValue], rate_hz: float) -> None:
+    """``alpha > 1`` and the compensated poles below Nyquist.
+
+    Raises:
+        ParameterError: Either is not so.
+
+    """
+    a = float(values['alpha'])
+    if a <= 1.0:
+        msg = f'alpha: must be above 1 (it scales the poles out), got {a:g}'
+        raise ParameterError(msg)
+    fastest = float(np.max(np.abs(a * np.asarray(BUILTIN_PLANTS[values['plant_model']].poles))))
+    if fastest / (2 * np.pi) >= rate_hz / 2:
+        msg = (
+            f'alpha: {a:g} puts the compensated poles beyond Nyquist '
+            f'({fastest / 2 / np.pi:.0f} Hz at {rate_hz:g} Hz)'
+        )
+        raise ParameterError(msg)
+
+
+def build(spec: CompensatorSpec, context: DesignContext) -> CompensatorDesign:
+    """The discretised lead on the Table 3 plant's poles, checked on that plant."""
+    plant = BUILTIN_PLANTS[str(spec['plant_model'])]
+    poles = np.asarray(plant.poles)
+    a = float(spec['alpha'])
+    compensator = ContinuousPlant(
+        name='model_ff',
+        num=tuple(a**poles.size * np.real(np.poly(poles))),
+        den=tuple(np.real(np.poly(a * poles))),
+    )
+    try:
+        num, den = discrete_equivalent(
+            compensator, rate_hz=context.rate_hz, method=str(spec['discretisation'])
+        )
+    except ValueError as err:
+        raise CompensatorError(f'model_ff: {err}') from None
+    design = CompensatorDesign(
+        type=spec.type, rate_hz=context.rate_hz, num=num, den=den, parameters=dict(spec.values)
+    )
+    model = discretise(plant, rate_hz=context.rate_hz)
+    return checked_on(design, model, epsilon=float(spec['epsilon']), dc_gain=1.0)
+
+
+TYPE = CompensatorType(
+    name='model_ff',
+    summary='Model-based feedforward: the Table 3 plant poles cancelled, alpha times out.',
+    build=build,
+    parameters=PARAMETERS,
+    validate=validate,
+    studies={
+        'sweep': StudyVariants(
+            axes={'plant_model': tuple(BUILTIN_PLANTS), 'alpha': (3.0, 5.0, 7.0)}
+        ),
+        'rths': StudyVariants(
+            axes={'plant_model': tuple(BUILTIN_PLANTS), 'alpha': (5.0, 7.0, 10.0)}
+        ),
+    },
+    labels={'alpha': 'a'},
+)

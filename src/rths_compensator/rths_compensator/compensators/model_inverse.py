@@ -1,0 +1,52 @@
+"""What the types designed from an identified ARX model share: the inversion of ``A*/B+*``.
+
+Each of ``fir``, ``npz_ignore``, ``zpetc`` and ``zmetc`` inverts the model's poles and stable
+zeros (``A*/B+*``, Eqs. 2-3) and differs only in what it does with the unstable zeros ``B-*``;
+:func:`design_on_model` does the rest once: load the model, split its zeros, check the result
+on the model and predict its performance.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from rths_compensator.design.compensator_design import CompensatorDesign, checked_on
+from rths_compensator.registry import CompensatorSpec, DesignContext
+
+FloatArray = npt.NDArray[np.float64]
+
+Inversion = Callable[[FloatArray, FloatArray, FloatArray], tuple[Any, Any, dict[str, Any]]]
+"""``(A*, B+*, B-*) -> (num, den, report)``: one type's treatment of the unstable zeros."""
+
+
+def reverse(poly: FloatArray) -> FloatArray:
+    """``B-(z^-1) = z^-q B-*(z)``: the coefficients in reverse order (Table 2)."""
+    return np.asarray(poly, dtype=float)[::-1].copy()
+
+
+def design_on_model(
+    spec: CompensatorSpec, context: DesignContext, inversion: Inversion
+) -> CompensatorDesign:
+    """The design ``inversion`` makes of the model ``spec`` names, checked on that model.
+
+    Raises:
+        CompensatorError: The model is refused, or the design fails its checks.
+
+    """
+    model = context.model(spec)
+    b_plus, b_minus = model.split_zeros()
+    num, den, report = inversion(model.a, b_plus, b_minus)
+    design = CompensatorDesign(
+        type=spec.type,
+        rate_hz=context.rate_hz,
+        num=np.asarray(num, float),
+        den=np.asarray(den, float),
+        parameters=dict(spec.values),
+        report={'unstable_zeros': int(b_minus.size - 1), **report},
+    )
+    dc_gain = float(np.sum(model.b) / np.sum(model.a))
+    return checked_on(design, model, epsilon=float(spec['epsilon']), dc_gain=dc_gain)

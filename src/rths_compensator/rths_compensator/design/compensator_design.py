@@ -1,0 +1,209 @@
+"""A compensator design: its transfer function, its checks, its predicted performance, its file.
+
+Every compensator is reduced to its overall discrete transfer function ``G = num/den`` in
+powers of ``z^-1`` at the loop rate, and runs as one
+:class:`~rths_compensator.runtime.filters.StreamingFilter`. Every design is checked before it
+is used or written (:func:`checked_on`): finite coefficients, poles strictly inside the unit
+circle, and unit DC gain of the compensated plant within epsilon; a design that fails is
+refused with the reason. What the plant model predicts for it (delay, Eq. 17, and RMS error,
+Eq. 18, per band; noise and peak gains) goes into its report.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any, Protocol
+
+import numpy as np
+import numpy.typing as npt
+import yaml
+from scipy.signal import lfilter
+
+from rths_compensator.metrics import mean_delay
+from rths_msgs_py.files import read_mapping
+
+FloatArray = npt.NDArray[np.float64]
+
+REPORT_BANDS_HZ = (10.0, 20.0, 30.0)
+"""Bands ``0..bw`` of the predicted delay and RMS error in a design's report."""
+IMPULSE_LENGTH = 1 << 15
+"""Samples of the impulse response the noise gain is summed over."""
+
+
+class CompensatorError(ValueError):
+    """A compensator that cannot be built; the message says which field and why."""
+
+
+class FrequencyResponse(Protocol):
+    """A plant model a design is checked and predicted on."""
+
+    def frequency_response(self, freqs_hz: npt.ArrayLike) -> npt.NDArray[np.complex128]:
+        """The response on the unit circle (or the imaginary axis) at ``freqs_hz``."""
+        ...
+
+
+@dataclass(frozen=True, kw_only=True)
+class CompensatorDesign:
+    """A built compensator: its overall transfer function and a report of its design."""
+
+    type: str
+    rate_hz: float
+    num: FloatArray = field(repr=False)
+    den: FloatArray = field(repr=False)
+    parameters: dict[str, Any] = field(default_factory=dict)
+    report: dict[str, Any] = field(default_factory=dict)
+
+    def summary(self) -> dict[str, Any]:
+        """A JSON-friendly description for status topics and reports."""
+        return {
+            'type': self.type,
+            'rate_hz': self.rate_hz,
+            'num_len': int(self.num.size),
+            'den_len': int(self.den.size),
+            **self.parameters,
+            **{k: v for k, v in self.report.items() if not isinstance(v, (dict, list))},
+        }
+
+    def frequency_response(self, freqs_hz: npt.ArrayLike) -> npt.NDArray[np.complex128]:
+        """``G`` on the unit circle."""
+        zinv = np.exp(-2j * np.pi * np.asarray(freqs_hz, dtype=float) / self.rate_hz)
+        return np.polyval(self.num[::-1], zinv) / np.polyval(self.den[::-1], zinv)
+
+
+def check_design(design: CompensatorDesign, model_dc: float | None, epsilon: float) -> None:
+    """Refuse a design with non-finite coefficients, an unstable pole or a DC gain off 1.
+
+    Args:
+        design: The design.
+        model_dc: DC gain of the plant model it compensates (``None``: no DC check).
+        epsilon: Tolerance of the compensated DC gain.
+
+    Raises:
+        CompensatorError: The reason.
+
+    """
+    for name, values in (('num', design.num), ('den', design.den)):
+        if values.size == 0 or not np.all(np.isfinite(values)):
+            msg = f'{design.type}: {name} has non-finite coefficients; refused'
+            raise CompensatorError(msg)
+    if design.den[0] == 0:
+        msg = f'{design.type}: leading denominator coefficient is zero; refused'
+        raise CompensatorError(msg)
+    if design.den.size > 1:
+        radius = float(np.max(np.abs(np.roots(design.den))))
+        if radius >= 1.0:
+            msg = (
+                f'{design.type}: unstable compensator (a pole at |z| = {radius:.6g}); a zero of '
+                'the model on or outside the unit circle cannot be inverted; refused'
+            )
+            raise CompensatorError(msg)
+    if model_dc is None:
+        return
+    dc = model_dc * float(np.sum(design.num) / np.sum(design.den))
+    if abs(dc - 1.0) > epsilon * (1 + 1e-6):
+        msg = f'{design.type}: the compensated plant has DC gain {dc:.6g}, not 1 +- {epsilon:g}'
+        raise CompensatorError(msg)
+
+
+def predicted_performance(design: CompensatorDesign, plant_response: Any) -> dict[str, Any]:
+    """What the model predicts for the compensated plant: delay and RMS error per band, noise.
+
+    The RMS error is Eq. 18's expectation under white noise band-limited to ``0..bw``: the
+    error is ``(T G - 1) x``, so its RMS relative to ``x``'s is the RMS of ``|T G - 1|`` over
+    the band (transients and the signal's taper aside).
+    """
+    f = np.arange(0.0, 31.0)
+    t_g = plant_response(f) * design.frequency_response(f)
+    impulse = lfilter(design.num, design.den, np.r_[1.0, np.zeros(IMPULSE_LENGTH - 1)])
+    report: dict[str, Any] = {
+        f'predicted_delay_ms_0_{int(bw)}hz': 1e3 * mean_delay(f, t_g, (0.0, bw))
+        for bw in REPORT_BANDS_HZ
+    }
+    for bw in REPORT_BANDS_HZ:
+        band = np.linspace(0.0, bw, 1 + int(bw * 20))[1:]  # 0.05 Hz apart
+        error = plant_response(band) * design.frequency_response(band) - 1.0
+        report[f'predicted_rms_error_pct_0_{int(bw)}hz'] = float(
+            100 * np.sqrt(np.mean(np.abs(error) ** 2))
+        )
+    grid = np.linspace(0.0, design.rate_hz / 2, 2049)
+    report['noise_gain'] = float(np.sum(impulse**2))
+    report['compensator_peak_gain'] = float(np.max(np.abs(design.frequency_response(grid))))
+    report['compensated_peak_gain'] = float(
+        np.max(np.abs(plant_response(grid) * design.frequency_response(grid)))
+    )
+    return report
+
+
+def checked_on(
+    design: CompensatorDesign, plant: FrequencyResponse, *, epsilon: float, dc_gain: float
+) -> CompensatorDesign:
+    """``design`` checked against the plant model it compensates, with its prediction.
+
+    Args:
+        design: The design (its report may hold the type's own entries already).
+        plant: The plant model (an identified ARX model, a Table 3 model).
+        epsilon: Tolerance of the compensated DC gain.
+        dc_gain: The plant model's DC gain.
+
+    Raises:
+        CompensatorError: The design is refused (the reason).
+
+    """
+    check_design(design, dc_gain, epsilon)
+    report = design.report | predicted_performance(design, plant.frequency_response)
+    return replace(design, report=report)
+
+
+def write_design(path: Path, design: CompensatorDesign) -> None:
+    """Write a design file (YAML): type, parameters, rate, num, den, report."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    doc = {
+        'type': design.type,
+        'rate_hz': design.rate_hz,
+        'parameters': design.parameters,
+        'num': [float(v) for v in design.num],
+        'den': [float(v) for v in design.den],
+        'report': design.report,
+    }
+    path.write_text(yaml.safe_dump(doc, sort_keys=False), encoding='utf-8')
+
+
+def read_design(path: Path, *, rate_hz: float) -> CompensatorDesign:
+    """Read and check a design file.
+
+    Raises:
+        CompensatorError: Missing file, bad field (named), another rate, unstable filter.
+
+    """
+    doc = read_mapping(
+        path,
+        error=CompensatorError,
+        missing='design_file: no such file: {path}',
+        shape='a mapping with type, rate_hz, num, den',
+    )
+    try:
+        num = np.asarray(doc.get('num'), dtype=float).reshape(-1)
+        den = np.asarray(doc.get('den'), dtype=float).reshape(-1)
+        rate = float(doc.get('rate_hz'))
+    except (TypeError, ValueError):
+        msg = f'{path}: num, den, rate_hz: must be numbers'
+        raise CompensatorError(msg) from None
+    if abs(rate - rate_hz) > 1e-9 * rate_hz:
+        msg = f'{path}: rate_hz: designed for {rate:g} Hz, the loop runs at {rate_hz:g} Hz'
+        raise CompensatorError(msg)
+    kind = str(doc.get('type', 'file'))
+    design = CompensatorDesign(
+        type=kind,
+        rate_hz=rate,
+        num=num,
+        den=den,
+        parameters=dict(doc.get('parameters') or {}),
+        report=dict(doc.get('report') or {}),
+    )
+    try:
+        check_design(design, None, 0.0)
+    except CompensatorError as err:
+        msg = f'{path}: {err}'
+        raise CompensatorError(msg) from None
+    return design
