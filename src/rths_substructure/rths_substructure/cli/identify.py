@@ -1,4 +1,8 @@
-"""``rths identify`` and ``rths table4``: characterising the plant, in files and reports."""
+"""``rths identify``, ``rths sweep`` and ``rths table4``: their arguments and what they print.
+
+The work is done in :mod:`rths_substructure.studies` (:mod:`~.studies.identification`,
+:mod:`~.studies.sweep`, :mod:`~.studies.table4`).
+"""
 
 from __future__ import annotations
 
@@ -8,153 +12,11 @@ import time
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
-from rths_compensator.design.compensators import Compensator, CompensatorSpec, build_design
 from rths_compensator.design.fir_problem import DEFAULT_EPSILON
-from rths_compensator.identification.arx_fit import write_model
-from rths_compensator.metrics import (
-    estimate_frequency_response,
-    fitted_line_delay,
-    mean_delay,
-    relative_rms_error,
-)
-from rths_msgs_py.models.plants import MODEL_1, MODEL_2, discretise
-from rths_substructure.analysis.paper import TABLE4_UNCOMPENSATED
-from rths_substructure.dynamics.signals import BandLimitedWhiteNoise
-from rths_substructure.studies.characterisation import (
-    Campaign,
-    CampaignData,
-    Characterisation,
-    campaign_of,
-    characterise,
-    records_from_bags,
-    run_in_process,
-    run_through_graph,
-)
-
-
-def _progress(total: int) -> Any:
-    from tqdm import tqdm
-
-    return tqdm(total=total, unit='test', file=sys.stderr, disable=None)  # off without a tty
-
-
-def gather(args: argparse.Namespace) -> tuple[CampaignData, Campaign, Any]:
-    """Run (or read) the campaign the argument names; returns data, campaign, experiment."""
-    from rths_substructure.experiment.config import load_experiment
-
-    source = Path(args.source)
-    if source.is_dir():
-        return records_from_bags(source), Campaign(), None
-    experiment = load_experiment(source)
-    campaign = campaign_of(experiment)
-    total = len(list(campaign.signals()))
-    bar = _progress(total)
-    try:
-        if args.graph:
-            work = Path(args.work) if args.work else Path(args.out).with_suffix('')
-            data = run_through_graph(
-                experiment,
-                campaign,
-                work,
-                domain_id=args.domain_id,
-                progress=lambda _: bar.update(),
-            )
-        else:
-            data = run_in_process(experiment, campaign, progress=lambda _: bar.update())
-    finally:
-        bar.close()
-    return data, campaign, experiment
-
-
-def report_identification(
-    result: Characterisation, out: Path, report_dir: Path, *, true_plant: Any, seconds: float
-) -> list[str]:
-    """Write the model file and the report; return the summary lines printed."""
-    from rths_substructure.analysis.plots import bode_comparison, order_histogram
-
-    ident = result.identification
-    model = ident.model
-    b_plus, b_minus = model.split_zeros()
-    histogram = [{'na': na, 'nb': nb, 'count': c} for (na, nb), c in ident.histogram.items()]
-    f = result.measured.freqs_hz
-    band = (f > 0) & (f <= 30)
-    measured = result.measured.response
-    model_h = model.frequency_response(f)
-    fit = {
-        'validation_fit_percent': result.validation_fit_percent,
-        'max_magnitude_error_percent_0_30hz_vs_measured': float(
-            100 * np.max(np.abs(np.abs(model_h[band]) / np.abs(measured[band]) - 1))
-        ),
-        'max_phase_error_deg_0_30hz_vs_measured': float(
-            np.max(np.abs(np.degrees(np.angle(model_h[band] / measured[band]))))
-        ),
-    }
-    write_model(
-        out,
-        model,
-        fit=fit,
-        histogram=histogram,
-        criterion=result.campaign.criterion,
-        continuous_fits={f'{k}_poles': v.as_dict() for k, v in result.fits.items()},
-        seconds=seconds,
-    )
-    report_dir.mkdir(parents=True, exist_ok=True)
-    order_histogram(
-        report_dir / 'histogram.png',
-        ident.histogram,
-        title=f'BIC winners over {len(ident.winners)} validation sets',
-    )
-    curves = {f'ARX na={model.na} nb={model.nb}': model_h}
-    for k, v in result.fits.items():
-        curves[f'{k}-pole fit'] = discretise(v.plant, rate_hz=model.rate_hz).frequency_response(f)
-    if true_plant is not None:
-        curves['true plant (simulator)'] = true_plant.frequency_response(f)
-    bode_comparison(
-        report_dir / 'frequency_response.png',
-        f,
-        curves,
-        measured=measured,
-        title='plant: desired to measured displacement',
-    )
-    lines = [
-        f'identified ARX model: na = {model.na}, nb = {model.nb} '
-        f'(won {ident.histogram[ident.best]} of {len(ident.winners)} validation sets)',
-        'unstable zeros: '
-        + (', '.join(f'{z:.4g}' for z in model.zeros[np.abs(model.zeros) >= 1]) or 'none'),
-        f'B+* degree {b_plus.size - 1}, B-* degree {b_minus.size - 1}',
-        f'validation fit {result.validation_fit_percent:.3f} %; model vs measured 0-30 Hz: '
-        f'{fit["max_magnitude_error_percent_0_30hz_vs_measured"]:.3f} % magnitude, '
-        f'{fit["max_phase_error_deg_0_30hz_vs_measured"]:.3f} deg phase',
-    ]
-    if true_plant is not None:
-        t = true_plant.frequency_response(f[band])
-        mag = 100 * np.max(np.abs(np.abs(model_h[band]) / np.abs(t) - 1))
-        ph = np.max(np.abs(np.degrees(np.angle(model_h[band] / t))))
-        lines.append(f'model vs true plant 0-30 Hz: {mag:.4f} % magnitude, {ph:.4f} deg phase')
-    for k, v in result.fits.items():
-        poles = ', '.join(f'{p.real:.2f}{p.imag:+.2f}j' for p in v.poles)
-        lines.append(f'{k}-pole fit: poles {poles} rad/s, K = {v.gain:.4g}')
-    lines.append(
-        'histogram (na, nb: count): '
-        + ', '.join(f'({h["na"]},{h["nb"]}): {h["count"]}' for h in histogram[:8])
-    )
-    text = [
-        '# Plant identification',
-        '',
-        f'- model file: `{out}`',
-        f'- identification took {seconds:.1f} s',
-        '',
-        *[f'- {ln}' for ln in lines],
-        '',
-        '![BIC histogram](histogram.png)',
-        '',
-        '![frequency response](frequency_response.png)',
-        '',
-    ]
-    (report_dir / 'report.md').write_text('\n'.join(text), encoding='utf-8')
-    return lines
+from rths_substructure.studies.characterisation import characterise
+from rths_substructure.studies.identification import gather, report_identification
+from rths_substructure.studies.progress import progress_bar
+from rths_substructure.studies.table4 import table4_markdown, table4_rows
 
 
 def cmd_identify(args: argparse.Namespace) -> int:
@@ -165,7 +27,11 @@ def cmd_identify(args: argparse.Namespace) -> int:
     from rths_substructure.studies.characterisation import CampaignError
 
     try:
-        data, campaign, experiment = gather(args)
+        source = Path(args.source)
+        work = Path(args.work) if args.work else Path(args.out).with_suffix('')
+        data, campaign, experiment = gather(
+            source, graph=args.graph, work=work, domain_id=args.domain_id
+        )
     except (ExperimentError, CampaignError, AnalysisError, IdentificationError) as err:
         print(f'error: {err}', file=sys.stderr)
         return 2
@@ -181,58 +47,6 @@ def cmd_identify(args: argparse.Namespace) -> int:
         print(line)
     print(f'model: {out}  report: {report_dir / "report.md"}')
     return 0
-
-
-def table4_rows(*, duration_s: float = 20.0, seed: int = 1) -> list[dict[str, Any]]:
-    """Table 4 in simulation: no compensation, BLWN 0.2 in, Models #1 and #2, in process."""
-    from rths_actuator_sim.simulator import ActuatorSimulator, Specimen
-    from rths_substructure.experiment.in_process import run_tracking
-
-    rate = 1024.0
-    rows = []
-    for plant in (MODEL_1, MODEL_2):
-        for bw, paper in TABLE4_UNCOMPENSATED.items():
-            desired = BandLimitedWhiteNoise(
-                bandwidth_hz=bw, peak_m=0.00508, duration_s=duration_s, seed=seed
-            ).generate(rate)
-            record = run_tracking(
-                desired,
-                compensator=Compensator(build_design(CompensatorSpec(), rate_hz=rate)),
-                actuator=ActuatorSimulator(
-                    plant=discretise(plant, rate_hz=rate), specimen=Specimen()
-                ),
-                rate_hz=rate,
-            )
-            est = estimate_frequency_response(record.desired, record.displacement, rate_hz=rate)
-            rows.append(
-                {
-                    'model': plant.name,
-                    'bandwidth_hz': bw,
-                    'delay_ms': 1e3 * mean_delay(est.freqs_hz, est.response, (0.0, bw)),
-                    'fitted_delay_ms': 1e3
-                    * fitted_line_delay(est.freqs_hz, est.response, (0.0, bw)),
-                    'rmse_percent': relative_rms_error(record.displacement, record.desired),
-                    'paper': paper,
-                }
-            )
-    return rows
-
-
-def table4_markdown(rows: list[dict[str, Any]]) -> str:
-    """Rows as a Markdown table beside the paper's measured values."""
-    lines = [
-        '| input | model | delay Eq. 17 (ms) | paper | fitted-line delay (ms) | paper '
-        '| RMS error (%) | paper |',
-        '| --- | --- | ---: | ---: | ---: | ---: | ---: | ---: |',
-    ]
-    for r in rows:
-        p = r['paper']
-        lines.append(
-            f'| BLWN 0-{r["bandwidth_hz"]:g} Hz | {r["model"]} | {r["delay_ms"]:.1f} | '
-            f'{p["delay_ms"]} | {r["fitted_delay_ms"]:.1f} | {p["fitted_delay_ms"]} | '
-            f'{r["rmse_percent"]:.1f} | {p["rmse_percent"]} |'
-        )
-    return '\n'.join(lines)
 
 
 def cmd_table4(args: argparse.Namespace) -> int:
@@ -259,7 +73,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     except IdentificationError as err:
         print(f'error: {err}', file=sys.stderr)
         return 2
-    bar = _progress(len(specs(model, epsilon=args.epsilon)))
+    bar = progress_bar(len(specs(model, epsilon=args.epsilon)))
     start = time.perf_counter()
     try:
         rows = run_sweep(

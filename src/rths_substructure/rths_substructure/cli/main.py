@@ -115,7 +115,7 @@ def cmd_study(args: argparse.Namespace) -> int:
     import time
 
     from rths_compensator.identification.arx_fit import IdentificationError, read_model
-    from rths_substructure.cli.identify import _progress
+    from rths_substructure.studies.progress import progress_bar
     from rths_substructure.studies.rths_campaign import GROUND_MOTIONS, run_study, study_specs
     from rths_substructure.studies.rths_campaign import write_figures as write_study_figures
     from rths_substructure.studies.rths_campaign import write_tables as write_study_tables
@@ -132,7 +132,7 @@ def cmd_study(args: argparse.Namespace) -> int:
     if unknown:
         return _fail(f'--only: unknown compensator {unknown[0]!r} (known: {", ".join(labels)})')
     n = len(only) if only else len(labels)
-    bar = _progress(n * (1 + len(GROUND_MOTIONS)))
+    bar = progress_bar(n * (1 + len(GROUND_MOTIONS)))
     start = time.perf_counter()
     try:
         rows = run_study(
@@ -160,13 +160,13 @@ def cmd_study(args: argparse.Namespace) -> int:
 
 def cmd_main(args: argparse.Namespace) -> int:
     """``rths main``: the main job of ``make run``."""
-    from rths_substructure.cli.identify import _progress
     from rths_substructure.studies.main_job import run_main_job
+    from rths_substructure.studies.progress import progress_bar
 
     out = Path(args.out)
     if (out / 'report.md').exists():
         return _fail(f'--out: {out} already holds a main job; choose a new folder')
-    bar = _progress(82)
+    bar = progress_bar(82)
     try:
         result = run_main_job(
             Path(args.config_dir),

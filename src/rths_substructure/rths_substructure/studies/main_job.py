@@ -33,9 +33,9 @@ FIR: dict[str, Any] = {
 
 def identify(config_dir: Path, out: Path, *, progress: Callable[[str], None]) -> tuple[Path, str]:
     """Step 1: the identified model file, and a line saying what was identified."""
-    from rths_substructure.cli.identify import report_identification
     from rths_substructure.experiment.config import load_experiment
     from rths_substructure.studies.characterisation import campaign_of, characterise, run_in_process
+    from rths_substructure.studies.identification import report_identification
 
     experiment = load_experiment(config_dir / IDENTIFY_CONFIG)
     campaign = campaign_of(experiment)

@@ -1,0 +1,166 @@
+"""Plant identification from a campaign: its data gathered, the model file and its report.
+
+:func:`gather` runs (or reads) a campaign; :func:`report_identification` writes what
+:func:`~rths_substructure.studies.characterisation.characterise` found as a model file and a
+report with its figures (``rths identify`` and the main job).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from rths_compensator.identification.arx_fit import write_model
+from rths_msgs_py.models.plants import discretise
+from rths_substructure.experiment.config import Experiment
+from rths_substructure.studies.characterisation import (
+    Campaign,
+    CampaignData,
+    CampaignError,
+    Characterisation,
+    campaign_of,
+    records_from_bags,
+    run_in_process,
+    run_through_graph,
+)
+from rths_substructure.studies.progress import progress_bar
+
+
+def gather(
+    source: Path,
+    *,
+    graph: bool = False,
+    work: Path | None = None,
+    domain_id: int | None = None,
+) -> tuple[CampaignData, Campaign, Experiment | None]:
+    """Run (or read) a campaign, with a progress bar over its tests.
+
+    Args:
+        source: A campaign file (an experiment file), or a folder of recorded tests
+            (``estimation/*/run/bag``, ``validation/*/run/bag``).
+        graph: Run each test through the node graph (one bag each) instead of in process.
+        work: Folder for the tests run through the graph (needed with ``graph``).
+        domain_id: ``ROS_DOMAIN_ID`` of the graph's nodes.
+
+    Returns:
+        The data, the campaign, and the experiment (``None`` for a folder of recorded tests).
+
+    Raises:
+        CampaignError: ``graph`` without a ``work`` folder.
+    """
+    from rths_substructure.experiment.config import load_experiment
+
+    if source.is_dir():
+        return records_from_bags(source), Campaign(), None
+    experiment = load_experiment(source)
+    campaign = campaign_of(experiment)
+    if graph and work is None:
+        msg = 'work: a folder is needed to run the tests through the graph'
+        raise CampaignError(msg)
+    bar = progress_bar(len(list(campaign.signals())))
+    try:
+        if graph:
+            assert work is not None
+            data = run_through_graph(
+                experiment,
+                campaign,
+                work,
+                domain_id=domain_id,
+                progress=lambda _: bar.update(),
+            )
+        else:
+            data = run_in_process(experiment, campaign, progress=lambda _: bar.update())
+    finally:
+        bar.close()
+    return data, campaign, experiment
+
+
+def report_identification(
+    result: Characterisation, out: Path, report_dir: Path, *, true_plant: Any, seconds: float
+) -> list[str]:
+    """Write the model file and the report; return the summary lines printed."""
+    from rths_substructure.analysis.plots import bode_comparison, order_histogram
+
+    ident = result.identification
+    model = ident.model
+    b_plus, b_minus = model.split_zeros()
+    histogram = [{'na': na, 'nb': nb, 'count': c} for (na, nb), c in ident.histogram.items()]
+    f = result.measured.freqs_hz
+    band = (f > 0) & (f <= 30)
+    measured = result.measured.response
+    model_h = model.frequency_response(f)
+    fit = {
+        'validation_fit_percent': result.validation_fit_percent,
+        'max_magnitude_error_percent_0_30hz_vs_measured': float(
+            100 * np.max(np.abs(np.abs(model_h[band]) / np.abs(measured[band]) - 1))
+        ),
+        'max_phase_error_deg_0_30hz_vs_measured': float(
+            np.max(np.abs(np.degrees(np.angle(model_h[band] / measured[band]))))
+        ),
+    }
+    write_model(
+        out,
+        model,
+        fit=fit,
+        histogram=histogram,
+        criterion=result.campaign.criterion,
+        continuous_fits={f'{k}_poles': v.as_dict() for k, v in result.fits.items()},
+        seconds=seconds,
+    )
+    report_dir.mkdir(parents=True, exist_ok=True)
+    order_histogram(
+        report_dir / 'histogram.png',
+        ident.histogram,
+        title=f'BIC winners over {len(ident.winners)} validation sets',
+    )
+    curves = {f'ARX na={model.na} nb={model.nb}': model_h}
+    for k, v in result.fits.items():
+        curves[f'{k}-pole fit'] = discretise(v.plant, rate_hz=model.rate_hz).frequency_response(f)
+    if true_plant is not None:
+        curves['true plant (simulator)'] = true_plant.frequency_response(f)
+    bode_comparison(
+        report_dir / 'frequency_response.png',
+        f,
+        curves,
+        measured=measured,
+        title='plant: desired to measured displacement',
+    )
+    lines = [
+        f'identified ARX model: na = {model.na}, nb = {model.nb} '
+        f'(won {ident.histogram[ident.best]} of {len(ident.winners)} validation sets)',
+        'unstable zeros: '
+        + (', '.join(f'{z:.4g}' for z in model.zeros[np.abs(model.zeros) >= 1]) or 'none'),
+        f'B+* degree {b_plus.size - 1}, B-* degree {b_minus.size - 1}',
+        f'validation fit {result.validation_fit_percent:.3f} %; model vs measured 0-30 Hz: '
+        f'{fit["max_magnitude_error_percent_0_30hz_vs_measured"]:.3f} % magnitude, '
+        f'{fit["max_phase_error_deg_0_30hz_vs_measured"]:.3f} deg phase',
+    ]
+    if true_plant is not None:
+        t = true_plant.frequency_response(f[band])
+        mag = 100 * np.max(np.abs(np.abs(model_h[band]) / np.abs(t) - 1))
+        ph = np.max(np.abs(np.degrees(np.angle(model_h[band] / t))))
+        lines.append(f'model vs true plant 0-30 Hz: {mag:.4f} % magnitude, {ph:.4f} deg phase')
+    for k, v in result.fits.items():
+        poles = ', '.join(f'{p.real:.2f}{p.imag:+.2f}j' for p in v.poles)
+        lines.append(f'{k}-pole fit: poles {poles} rad/s, K = {v.gain:.4g}')
+    lines.append(
+        'histogram (na, nb: count): '
+        + ', '.join(f'({h["na"]},{h["nb"]}): {h["count"]}' for h in histogram[:8])
+    )
+    text = [
+        '# Plant identification',
+        '',
+        f'- model file: `{out}`',
+        f'- identification took {seconds:.1f} s',
+        '',
+        *[f'- {ln}' for ln in lines],
+        '',
+        '![BIC histogram](histogram.png)',
+        '',
+        '![frequency response](frequency_response.png)',
+        '',
+    ]
+    (report_dir / 'report.md').write_text('\n'.join(text), encoding='utf-8')
+    return lines

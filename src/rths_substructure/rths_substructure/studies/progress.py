@@ -1,0 +1,20 @@
+"""A progress bar over a study's tests, on stderr and only on a terminal."""
+
+from __future__ import annotations
+
+import sys
+from typing import Any
+
+
+def progress_bar(total: int) -> Any:
+    """A ``tqdm`` bar of ``total`` tests on stderr; it shows nothing without a tty.
+
+    Args:
+        total: Number of tests the bar counts (``bar.update()`` once per test).
+
+    Returns:
+        The bar; close it with ``bar.close()`` when the study ends.
+    """
+    from tqdm import tqdm
+
+    return tqdm(total=total, unit='test', file=sys.stderr, disable=None)  # off without a tty
