@@ -12,20 +12,20 @@ from rths_compensator.identification.arx_fit import (
     ArxModel,
     IdentificationError,
     IoRecord,
-    _model_responses,
-    _simulation_mse,
     fit_all,
     identify,
+    model_responses,
     read_model,
     score_bic,
+    simulation_mse,
     write_model,
 )
 from rths_compensator.identification.continuous_fit import FitError, fit_all_pole
 from rths_compensator.metrics import estimate_frequency_response_many, mean_delay
 from rths_msgs_py.models.plants import MODEL_1, MODEL_2, discretise
-from rths_substructure.cli.identify import table4_rows
 from rths_substructure.dynamics.signals import BandLimitedWhiteNoise
 from rths_substructure.studies.characterisation import Campaign, CampaignError
+from rths_substructure.studies.table4 import table4_rows
 
 RATE = 1024.0
 PEAKS = (0.00254, 0.00508, 0.0127, 0.0254, 0.0381)
@@ -91,8 +91,8 @@ def test_simulation_error_by_fft_equals_time_domain_simulation(model2_noisy):
     keys = sorted(models)
     rec = val[0]
     length = 2 * rec.y.size
-    responses = _model_responses([models[k] for k in keys], length)
-    mse = _simulation_mse(responses, np.abs(responses) ** 2, rec, length)
+    responses = model_responses([models[k] for k in keys], length)
+    mse = simulation_mse(responses, np.abs(responses) ** 2, rec, length)
     pad = np.zeros(rec.y.size)
     for j in (0, 7, 20, 35):
         m = models[keys[j]]

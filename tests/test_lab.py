@@ -253,7 +253,7 @@ def test_the_actuator_holds_position_when_commands_stop(tmp_path):
 
 
 def test_realtime_pacing_times_every_step_and_reports_it(tmp_path):
-    from rths_substructure.bench.benchmarks import _bag_span_s
+    from rths_substructure.bench.benchmarks import bag_span_s
 
     config = write_experiment(
         tmp_path / 'rt.yaml',
@@ -275,7 +275,7 @@ def test_realtime_pacing_times_every_step_and_reports_it(tmp_path):
         assert segment[key] is not None
     assert segment['latency_max_ms'] >= segment['latency_p999_ms'] >= segment['latency_p50_ms']
     # paced by the wall clock: 768 steps at 256 Hz take 3 s, where lock-step takes about 1.3 s
-    assert _bag_span_s(out / 'bag') == pytest.approx(767 / 256.0, abs=0.3)
+    assert bag_span_s(out / 'bag') == pytest.approx(767 / 256.0, abs=0.3)
     assert 'loop timing (realtime' in proc.stdout
     from rosbags.highlevel import AnyReader
 

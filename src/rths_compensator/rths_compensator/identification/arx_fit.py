@@ -207,7 +207,7 @@ def fit_all(
 CRITERIA = ('simulation', 'prediction')
 
 
-def _model_responses(models: list[ArxModel], length: int) -> ComplexArray:
+def model_responses(models: list[ArxModel], length: int) -> ComplexArray:
     """``B/A`` of each model on the ``rfft`` grid of ``length`` points; ``nan`` if unstable."""
     zinv = np.exp(-2j * np.pi * np.fft.rfftfreq(length))
     out = np.empty((len(models), zinv.size), dtype=complex)
@@ -219,7 +219,7 @@ def _model_responses(models: list[ArxModel], length: int) -> ComplexArray:
     return out
 
 
-def _simulation_mse(
+def simulation_mse(
     responses: ComplexArray, power: FloatArray, rec: IoRecord, length: int
 ) -> FloatArray:
     """Mean square of ``y - (B/A) u`` over the record, for every model at once.
@@ -279,7 +279,7 @@ def score_bic(
             theta[max_na : max_na + nb, j] = models[na, nb].b
     if criterion == 'simulation':
         length = 2 * max(rec.y.size for rec in validation)
-        responses = _model_responses([models[k] for k in keys], length)
+        responses = model_responses([models[k] for k in keys], length)
         power = np.abs(responses) ** 2
     for s, rec in enumerate(validation):
         n = rec.y.size - start if criterion == 'prediction' else rec.y.size
@@ -288,7 +288,7 @@ def score_bic(
             residual = phi[:, -1:] - phi[:, :-1] @ theta
             mse = np.einsum('ij,ij->j', residual, residual) / n
         else:
-            mse = _simulation_mse(responses, power, rec, length)
+            mse = simulation_mse(responses, power, rec, length)
         values = np.log(mse) + np.log(n) * dims / n
         for j, (na, nb) in enumerate(keys):
             bic[s, na - 1, nb - 1] = values[j]

@@ -17,7 +17,7 @@ from rths_substructure.experiment.config import load_experiment
 from rths_substructure.graph.launch import run_experiment
 
 
-def _bag_span_s(bag: Path) -> float:
+def bag_span_s(bag: Path) -> float:
     """Wall time from the first desired to the last measured message, from the log times."""
     from rosbags.highlevel import AnyReader
 
@@ -70,7 +70,7 @@ def bench_throughput(*, steps: int, domain_id: int | None = None) -> dict[str, f
         if not result.ok:
             msg = f'DDS benchmark run failed: {result.fault or result.substructure_code}'
             raise RuntimeError(msg)
-        dds = steps / _bag_span_s(result.bag)
+        dds = steps / bag_span_s(result.bag)
     print(f'lock-step loop throughput, {steps} steps (compensator none, Model #1):')
     print(f'  {"path":<34}{"steps/s":>12}{"x real time @1024 Hz":>24}')
     print(f'  {"in-process (same cores)":<34}{in_process:>12.0f}{in_process / rate:>24.2f}')
@@ -278,7 +278,7 @@ def _paced_in_process(experiment: object, rate_hz: float) -> dict[str, object]:
     return timing.summary()
 
 
-def _machine_floor(steps: int, rate_hz: float) -> dict[str, object]:
+def machine_floor(steps: int, rate_hz: float) -> dict[str, object]:
     """The same pacing with no work at all: what this machine's scheduling alone costs.
 
     A step's "latency" is how late the thread woke for it; a wake-up more than a period late
@@ -346,7 +346,7 @@ def bench_loop(*, seconds: float = 60.0, domain_id: int | None = None) -> list[d
             experiment = load_experiment(config)
             row: dict[str, object] = {'rate_hz': rate}
             row['in_process'] = _paced_in_process(experiment, rate)
-            row['floor'] = _machine_floor(experiment.plan.desired.size, rate)
+            row['floor'] = machine_floor(experiment.plan.desired.size, rate)
             start = time.perf_counter()
             for path in ('processes', 'composed'):
                 result = run_experiment(
