@@ -5,7 +5,6 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import yaml
-from conftest import run_rths
 from scipy.signal import lfilter
 
 from rths_compensator.design.compensators import (
@@ -24,6 +23,8 @@ from rths_compensator.design.fir_problem import (
 )
 from rths_compensator.identification.arx_fit import read_model
 from rths_compensator.metrics import mean_delay
+
+from helpers import run_rths
 
 RATE = 1024.0
 EQ16_B_MINUS = np.array([-5.508e-5, 9.164e-5])  # the paper's B-* (zero at z = 1.664)

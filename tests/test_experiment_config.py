@@ -5,13 +5,14 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
-from conftest import CONFIG, run_rths, write_experiment
 
 from rths_substructure.experiment.config import (
     ExperimentError,
     load_experiment,
     read_parameters_file,
 )
+
+from helpers import CONFIG, run_rths, write_experiment
 
 
 def test_standard_tracking_test_is_the_papers():

@@ -17,19 +17,20 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
-from conftest import (
-    assert_no_process_left,
-    isolated_env,
-    run_rths,
-    standalone_compensator,
-    write_experiment,
-)
 
 from rths_compensator.metrics import mean_delay
 from rths_msgs_py.contract import LOOP_TOPICS, TOPIC_TYPES
 from rths_msgs_py.models.plants import MODEL_1
 from rths_substructure.analysis.run import loop_arrays, read_run
 from rths_substructure.experiment.config import load_experiment
+
+from helpers import (
+    assert_no_process_left,
+    isolated_env,
+    run_rths,
+    standalone_compensator,
+    write_experiment,
+)
 
 pytestmark = pytest.mark.ros
 

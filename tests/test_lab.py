@@ -9,7 +9,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import (
+
+from rths_substructure.analysis.run import loop_arrays, read_run
+
+from helpers import (
     RTHS,
     assert_no_process_left,
     isolated_env,
@@ -18,8 +21,6 @@ from conftest import (
     standalone_compensator,
     write_experiment,
 )
-
-from rths_substructure.analysis.run import loop_arrays, read_run
 
 pytestmark = pytest.mark.ros
 

@@ -8,13 +8,14 @@ import time
 import pytest
 import rclpy
 import yaml
-from conftest import isolated_env
 from rosbags.rosbag2 import Reader
 from sensor_msgs.msg import JointState
 
 from rths_msgs_py.contract import TOPIC_COMMAND, TOPIC_MEASURED, LoopSample
 from rths_msgs_py.runtime.ros import LOOP_QOS, LoopThread, from_joint_state, to_joint_state
 from rths_substructure.recording.bag import TYPESTORE, BagWriterThread
+
+from helpers import isolated_env
 
 pytestmark = pytest.mark.ros
 

@@ -11,7 +11,8 @@ from configparser import ConfigParser
 from pathlib import Path
 
 import pytest
-from conftest import ROOT
+
+from helpers import ROOT
 
 PACKAGES = {
     'rths_msgs_py': [],

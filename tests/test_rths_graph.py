@@ -8,11 +8,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
-from conftest import CONFIG, assert_no_process_left, isolated_env, run_rths, run_with_fake_node
 
 from rths_substructure.analysis.run import analyze_run, loop_arrays, read_run
 from rths_substructure.experiment.config import load_experiment
 from rths_substructure.graph.launch import write_run_config
+
+from helpers import CONFIG, assert_no_process_left, isolated_env, run_rths, run_with_fake_node
 
 pytestmark = pytest.mark.ros
 

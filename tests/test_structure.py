@@ -8,7 +8,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
-from conftest import CONFIG, ROOT
 
 from rths_compensator.design.compensators import Compensator
 from rths_compensator.metrics import relative_rms_error
@@ -35,6 +34,8 @@ from rths_substructure.dynamics.integrators import (
 from rths_substructure.dynamics.structure import exact_interface_response
 from rths_substructure.experiment.config import ExperimentError, load_experiment
 from rths_substructure.experiment.in_process import run_structure
+
+from helpers import CONFIG, ROOT
 
 RATE = 1024.0
 FRAME_FILE = CONFIG / 'frames' / 'paper_frame.yaml'

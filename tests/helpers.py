@@ -1,0 +1,147 @@
+"""Helpers the tests share: the repository's paths, an isolated ROS 2 environment, runners.
+
+Fixtures and pytest hooks live in ``conftest.py``; everything else a test imports is here
+(``from helpers import ...``; ``tests`` is on pytest's ``pythonpath``).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import signal
+import subprocess
+import sys
+from collections.abc import Iterator
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+CONFIG = ROOT / 'config'
+RTHS = Path(sys.executable).parent / 'rths'
+
+
+_next_domain = iter(range(101, 0, -1))
+
+
+def isolated_env() -> dict[str, str]:
+    """Environment with a ROS_DOMAIN_ID of its own and localhost-only discovery."""
+    env = dict(os.environ)
+    env['ROS_DOMAIN_ID'] = str(next(_next_domain) - os.getpid() % 10)
+    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    return env
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    return Path(f'/proc/{pid}/stat').read_text().split()[2] != 'Z'
+
+
+def assert_no_process_left(out: Path) -> None:
+    """Every process ``rths run`` started (``processes.json``) has ended."""
+    import json
+    import time
+
+    pids = json.loads((out / 'processes.json').read_text())
+    deadline = time.monotonic() + 5
+    while time.monotonic() < deadline and any(_alive(p) for p in pids.values()):
+        time.sleep(0.1)
+    assert not [n for n, p in pids.items() if _alive(p)]
+
+
+def run_rths(
+    *args: str | Path, env: dict[str, str] | None = None, timeout: float = 300
+) -> subprocess.CompletedProcess[str]:
+    """Run the installed ``rths`` tool and capture its output."""
+    return subprocess.run(
+        [str(RTHS), *map(str, args)],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        check=False,
+    )
+
+
+def write_experiment(path: Path, *, duration_s: float = 6.0, **sections: dict) -> Path:
+    """An experiment file based on the standard tracking test, with overrides per node."""
+    import yaml
+
+    doc = yaml.safe_load((CONFIG / 'tracking_blwn.yaml').read_text())
+    doc['substructure']['ros__parameters']['signal']['duration_s'] = duration_s
+    for node, params in sections.items():
+        target = doc.setdefault(node, {'ros__parameters': {}})['ros__parameters']
+        for key, value in params.items():
+            *parents, leaf = key.split('.')
+            for part in parents:
+                target = target.setdefault(part, {})
+            target[leaf] = value
+            target = doc[node]['ros__parameters']
+    path.write_text(yaml.safe_dump(doc))
+    return path
+
+
+@contextlib.contextmanager
+def standalone_compensator(env: dict[str, str]) -> Iterator[list[str | int]]:
+    """A compensator node on its own (``python -m rths_compensator.node``) for the block.
+
+    It is stopped with SIGINT when the block ends; the yielded list then holds its output and
+    its exit code.
+    """
+    node = subprocess.Popen(
+        [sys.executable, '-m', 'rths_compensator.node'],
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
+    output: list[str | int] = []
+    try:
+        yield output
+    finally:
+        node.send_signal(signal.SIGINT)
+        output += [node.communicate(timeout=20)[0], node.returncode]
+
+
+def run_with_fake_node(
+    fake_script: str, fake_arg: str, config: Path, bag: Path, *, real: tuple[str, ...]
+) -> str:
+    """Run the ``real`` nodes (the recorder and the substructure among them) against a fake
+    node (a Python script taking one argument) until the substructure exits with 3 (aborted)
+    and the recorder has closed the bag; stop everything; return the substructure's output."""
+    from rths_substructure.graph.launch import node_argv
+
+    env = isolated_env()
+    procs = {
+        'fake': subprocess.Popen(
+            [sys.executable, '-c', fake_script, fake_arg],
+            env=env,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+        )
+    }
+    for name in real:
+        overrides = {'output': str(bag)} if name == 'recorder' else {'expected_recorders': 1}
+        procs[name] = subprocess.Popen(
+            node_argv(name, config, overrides),
+            env=env,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            text=True,
+        )
+    try:
+        out, _ = procs['substructure'].communicate(timeout=120)
+        assert procs['substructure'].returncode == 3, out
+        procs['recorder'].wait(timeout=30)
+        return out
+    finally:
+        for p in procs.values():
+            if p.poll() is None:
+                p.terminate()
+        for p in procs.values():
+            try:
+                p.communicate(timeout=10)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.communicate()
