@@ -1,4 +1,4 @@
-"""The loop's plumbing: the wait-set loop thread and the bag writer thread."""
+"""The loop's plumbing: the wait-set loop thread (over DDS) and the bag writer thread (no DDS)."""
 
 from __future__ import annotations
 
@@ -16,8 +16,6 @@ from rths_msgs_py.runtime.ros import LOOP_QOS, LoopThread, from_joint_state, to_
 from rths_substructure.recording.bag import TYPESTORE, BagWriterThread
 
 from helpers import isolated_env
-
-pytestmark = pytest.mark.ros
 
 
 @pytest.fixture
@@ -37,6 +35,7 @@ def _wait(condition, timeout: float = 10.0) -> None:
         time.sleep(0.01)
 
 
+@pytest.mark.ros
 def test_loop_thread_relays_in_one_pass_and_isolates_a_failing_callback(context):
     """Two composed nodes on one loop thread: a relay, and a callback that fails once."""
     loop = LoopThread()
