@@ -1,0 +1,223 @@
+"""The code's layout, read from the source (no import): who may import the CLI and rclpy.
+
+* The command-line tool is the top layer: no other module imports a ``*.cli`` module (the
+  CLI's own modules import each other, and ``rths_compensator.cli`` adds ``rths design`` to the
+  ``rths`` parser), and tests reach the CLI through the installed ``rths`` only.
+* Each package's core has no ROS 2 import: only the node modules, ``rths_msgs_py.runtime``'s
+  ROS wrapper and ``rths param`` import rclpy or ROS message packages.
+* Tests use public names only: no ``from x import _y``, no ``module._y``, no private name
+  handed to ``monkeypatch.setattr`` and the like.
+"""
+
+from __future__ import annotations
+
+import ast
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+
+from helpers import ROOT
+
+SRC = ROOT / 'src'
+TESTS = ROOT / 'tests'
+PACKAGES = ('rths_msgs_py', 'rths_compensator', 'rths_actuator_sim', 'rths_substructure')
+
+ROS_IMPORTERS = frozenset(
+    {
+        'rths_actuator_sim.node',
+        'rths_compensator.node',
+        'rths_msgs_py.runtime.ros',
+        'rths_substructure.cli.param',
+        'rths_substructure.nodes.recorder',
+        'rths_substructure.nodes.substructure',
+    }
+)
+"""The modules that import rclpy or a ROS message package themselves."""
+
+ROS_WRAPPER = 'rths_msgs_py.runtime.ros'
+ROS_WRAPPER_IMPORTERS = frozenset(
+    {
+        'rths_actuator_sim.node',
+        'rths_compensator.node',
+        'rths_substructure.nodes.container',
+        'rths_substructure.nodes.recorder',
+        'rths_substructure.nodes.substructure',
+        # from_joint_state, for messages read from a bag; a ratchet: this list only shrinks
+        'rths_substructure.analysis.run',
+    }
+)
+"""The modules that import rclpy through ``rths_msgs_py.runtime.ros``."""
+
+
+def source_modules() -> Iterator[tuple[str, Path]]:
+    """Every module of the four packages: its dotted name and its file."""
+    for package in PACKAGES:
+        base = SRC / package
+        for path in sorted((base / package).rglob('*.py')):
+            parts = path.relative_to(base).with_suffix('').parts
+            if parts[-1] == '__init__':
+                parts = parts[:-1]
+            yield '.'.join(parts), path
+
+
+def suite_files() -> list[Path]:
+    """Every Python file of the test suite (tests, helpers and conftest)."""
+    return sorted(TESTS.glob('*.py'))
+
+
+def imported_modules(tree: ast.Module, module: str, *, is_package: bool) -> set[str]:
+    """Every module an ``import`` or ``from ... import`` names, at any depth of the file.
+
+    ``from a.b import c`` gives ``a.b`` and ``a.b.c`` (``c`` may be a module); relative
+    imports are resolved against ``module``.
+    """
+    names: set[str] = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            names.update(alias.name for alias in node.names)
+        elif isinstance(node, ast.ImportFrom):
+            base = node.module or ''
+            if node.level:
+                parent = module.split('.')
+                parent = parent[: len(parent) - node.level + (1 if is_package else 0)]
+                base = '.'.join([*parent, base] if base else parent)
+            names.add(base)
+            names.update(f'{base}.{alias.name}' for alias in node.names)
+    return names
+
+
+def is_cli(module: str) -> bool:
+    """A module of the command-line tool (``rths_substructure.cli.*``, ``rths_compensator.cli``)."""
+    parts = module.split('.')
+    return parts[0] in PACKAGES and 'cli' in parts
+
+
+def is_ros(module: str) -> bool:
+    """rclpy or a ROS 2 interface package (``sensor_msgs``, ``rcl_interfaces``, ...)."""
+    top = module.partition('.')[0]
+    return top == 'rclpy' or top.endswith(('_msgs', '_interfaces'))
+
+
+def parsed(path: Path) -> ast.Module:
+    return ast.parse(path.read_text(encoding='utf-8'), filename=str(path))
+
+
+MODULES = {
+    name: (path, imported_modules(parsed(path), name, is_package=path.name == '__init__.py'))
+    for name, path in source_modules()
+}
+
+
+def test_the_walk_finds_every_package_and_the_modules_named_here():
+    assert {name.partition('.')[0] for name in MODULES} == set(PACKAGES)
+    assert len(MODULES) > 40
+    for name in ROS_IMPORTERS | ROS_WRAPPER_IMPORTERS | {ROS_WRAPPER}:
+        assert name in MODULES, f'{name}: no such module'
+    assert is_cli('rths_substructure.cli.identify')
+    assert is_cli('rths_compensator.cli')
+    assert not is_cli('rths_substructure.studies.identification')
+
+
+def test_no_module_outside_the_cli_imports_the_cli():
+    offenders = {
+        name: sorted(m for m in imports if is_cli(m))
+        for name, (_, imports) in MODULES.items()
+        if not is_cli(name)
+    }
+    assert {name: cli for name, cli in offenders.items() if cli} == {}
+
+
+def test_only_the_node_modules_import_rclpy():
+    importers = {name for name, (_, imports) in MODULES.items() if any(map(is_ros, imports))}
+    assert importers <= ROS_IMPORTERS, sorted(importers - ROS_IMPORTERS)
+
+
+def test_only_the_node_modules_import_the_ros_wrapper():
+    importers = {
+        name
+        for name, (_, imports) in MODULES.items()
+        if name != ROS_WRAPPER and any(m.startswith(ROS_WRAPPER) for m in imports)
+    }
+    assert importers <= ROS_WRAPPER_IMPORTERS, sorted(importers - ROS_WRAPPER_IMPORTERS)
+
+
+def test_no_test_imports_the_cli():
+    offenders = {
+        path.name: sorted(
+            m for m in imported_modules(parsed(path), '', is_package=False) if is_cli(m)
+        )
+        for path in suite_files()
+    }
+    assert {name: cli for name, cli in offenders.items() if cli} == {}
+
+
+def is_private(name: str) -> bool:
+    """``_name`` but not ``__dunder__``."""
+    return name.startswith('_') and not name.startswith('__')
+
+
+def private_uses(tree: ast.Module) -> list[str]:
+    """Private names a test file takes from elsewhere, each as ``line: what``.
+
+    ``from x import _y``; ``z._y`` where ``z`` is a name an import of an rths module binds
+    (a module, or a class or function taken from one); and a private name in a string handed
+    to ``setattr``/``delattr``/``getattr``/``patch`` (``monkeypatch.setattr(mod, '_y', ...)``,
+    ``mock.patch('a.b._y')``).
+    """
+    found: list[str] = []
+    bound: set[str] = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.ImportFrom):
+            for alias in node.names:
+                if is_private(alias.name):
+                    found.append(f'{node.lineno}: from {node.module} import {alias.name}')
+                if (node.module or '').partition('.')[0] in PACKAGES:
+                    bound.add(alias.asname or alias.name)
+        elif isinstance(node, ast.Import):
+            for alias in node.names:
+                if alias.name.partition('.')[0] in PACKAGES:
+                    bound.add(alias.asname or alias.name.partition('.')[0])
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Attribute) and is_private(node.attr):
+            root = node.value
+            while isinstance(root, ast.Attribute):
+                root = root.value
+            if isinstance(root, ast.Name) and root.id in bound:
+                found.append(f'{node.lineno}: {ast.unparse(node)}')
+        elif isinstance(node, ast.Call):
+            func = node.func
+            called = func.attr if isinstance(func, ast.Attribute) else getattr(func, 'id', '')
+            if called in ('setattr', 'delattr', 'getattr', 'patch', 'object'):
+                for arg in node.args:
+                    if (
+                        isinstance(arg, ast.Constant)
+                        and isinstance(arg.value, str)
+                        and any(is_private(part) for part in arg.value.split('.'))
+                    ):
+                        found.append(f'{node.lineno}: {ast.unparse(node)}')
+    return found
+
+
+@pytest.mark.parametrize('path', suite_files(), ids=lambda p: p.name)
+def test_tests_use_public_names_only(path):
+    assert private_uses(parsed(path)) == []
+
+
+def test_the_private_name_check_sees_each_kind_of_use():
+    source = '\n'.join(
+        [
+            'import rths_substructure.bench.benchmarks',
+            'from rths_compensator.identification import arx_fit',
+            'from rths_substructure.bench.benchmarks import _machine_floor, bench_loop',
+            'import numpy as np',
+            'arx_fit._simulation_mse',
+            'rths_substructure.bench.benchmarks._bag_span_s',
+            'bench_loop._cache',
+            "monkeypatch.setattr(arx_fit, '_model_responses', None)",
+            "monkeypatch.setattr('rths_compensator.metrics._window', None)",
+            'np._core, arx_fit.__name__, _local()',
+        ]
+    )
+    found = [use.split(':')[0] for use in private_uses(ast.parse(source))]
+    assert sorted(map(int, found)) == [3, 5, 6, 7, 8, 9]
