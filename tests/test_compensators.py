@@ -5,7 +5,6 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import yaml
-from conftest import run_rths
 from scipy.signal import lfilter
 
 from rths_compensator.design.compensator_design import CompensatorError, read_design, write_design
@@ -19,6 +18,8 @@ from rths_compensator.identification.arx_fit import read_model
 from rths_compensator.metrics import mean_delay
 from rths_compensator.registry import CompensatorSpec, build_design
 from rths_compensator.runtime.compensator import Compensator
+
+from helpers import run_rths
 
 RATE = 1024.0
 EQ16_B_MINUS = np.array([-5.508e-5, 9.164e-5])  # the paper's B-* (zero at z = 1.664)

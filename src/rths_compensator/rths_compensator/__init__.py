@@ -1,7 +1,10 @@
 """rths_compensator: actuator delay compensators for RTHS.
 
-Pure cores: :mod:`rths_compensator.runtime.filters` (streaming discrete filters),
-:mod:`rths_compensator.design.compensators` (the compensator types and their construction) and
-:mod:`rths_compensator.metrics` (delay and RMS error). The ROS node is
-:mod:`rths_compensator.node`.
+Pure cores (numpy/scipy, no rclpy): :mod:`rths_compensator.registry` (the compensator types and
+how a specification is built), :mod:`rths_compensator.compensators` (one module per type),
+:mod:`rths_compensator.design` (the design record and the FIR problem of Eqs. 6-14),
+:mod:`rths_compensator.identification` (ARX by BIC, Section 4), :mod:`rths_compensator.runtime`
+(the streaming filter and the bumpless switch) and :mod:`rths_compensator.metrics` (delay,
+Eq. 17, and RMS error, Eq. 18). The ROS node is :mod:`rths_compensator.node`; it depends on
+:mod:`rths_msgs_py` only, not on the simulator.
 """

@@ -1,8 +1,8 @@
 """The ``compensator`` node: receives the desired displacement, publishes the command.
 
-Thin over :mod:`rths_compensator.design.compensators`: it declares the parameters of
-:func:`rths_compensator.parameters.node_parameters`, builds the design they describe, and applies it
-one step per message. The active compensator is announced on ``/rths/compensator/state``.
+Thin over :mod:`rths_compensator.registry`: it declares the parameters of
+:func:`rths_compensator.parameters.node_parameters`, builds the design they describe, and
+applies it one step per message. The active compensator is announced on ``/rths/compensator/state``.
 
 The design parameters can be changed while a test runs (standard parameter services, so
 ``ros2 param set`` or ``rths param set``): the on-set callback designs with the proposed values
