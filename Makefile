@@ -1,6 +1,7 @@
 # rths: two commands on a fresh machine.
 #   make run    set up if needed, then run the main job (characterise, identify, design, El Centro RTHS)
 #   make test   set up if needed, then run the whole test suite
+#   make test-fast   the tests not marked ros (no node processes over DDS)
 SHELL := /bin/bash
 PYTHON ?= python3
 VENV := .venv
@@ -10,7 +11,7 @@ PACKAGES := rths_msgs_py rths_compensator rths_actuator_sim rths_substructure
 PKG_FILES := $(foreach p,$(PACKAGES),src/$(p)/setup.py src/$(p)/setup.cfg src/$(p)/package.xml)
 RUN_OUT ?= runs/main-$(shell date +%Y%m%d-%H%M%S)
 
-.PHONY: setup run test bench lint constraints clean
+.PHONY: setup run test test-fast bench lint constraints clean
 
 setup: $(STAMP)
 
@@ -30,6 +31,9 @@ run: setup
 
 test: setup
 	$(BIN)/python -m pytest
+
+test-fast: setup
+	$(BIN)/python -m pytest -m "not ros"
 
 bench: setup
 	$(BIN)/rths bench

@@ -11,6 +11,7 @@ Subcommands:
 * ``rths study rths [--graph]``: the paper's RTHS campaign (Section 6.2, Figs. 10-12).
 * ``rths param get|set|list NODE [NAME [VALUE]]``: a running node's parameters.
 * ``rths bench [throughput|loop|filter|identify|sweep]``: the project's benchmarks.
+* ``rths docs parameters [--out FILE]``: the parameter reference (``docs/parameters.md``).
 
 A refused input (bad configuration, missing file) prints one line naming the field and exits
 with code 2; a test that did not finish exits with 1.
@@ -284,12 +285,14 @@ def build_parser() -> argparse.ArgumentParser:
     bench.set_defaults(func=cmd_bench)
 
     from rths_compensator.cli import add_command as add_design
+    from rths_substructure.cli.docs import add_command as add_docs
     from rths_substructure.cli.identify import add_commands
     from rths_substructure.cli.param import add_command as add_param
 
     add_commands(sub)
     add_design(sub)
     add_param(sub)
+    add_docs(sub)
     return parser
 
 
