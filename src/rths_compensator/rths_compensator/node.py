@@ -55,13 +55,11 @@ from rths_msgs_py.runtime.wire import decode_loop_sample, encode_loop_sample
 class DesignProcess:
     """Designs made in a worker process of their own, so that they never stall the loop.
 
-    A design on a thread of the node's process still shares the interpreter lock with the
-    loop thread: measured here, a MiniMax design of 2.5 s held a 0.5 ms ticker thread up for
-    as long as 34 ms, and switching to a MiniMax FIR during a real-time test gave a largest
-    latency of 33.7 ms with the design on a thread, 22.2 ms in a process (the rest is the two
-    cores' CPU, which the design shares with the loop either way). The worker
-    is started (and its imports made) when the node starts; a worker that dies is replaced
-    at the next design.
+    A design on a thread of the node's process would share the interpreter lock with the
+    loop thread, and a MiniMax design of seconds would hold steps up (measured figures in
+    docs/performance.md); in a process of its own it shares only the CPU with the loop. The
+    worker is started (and its imports made) when the node starts; a worker that dies is
+    replaced at the next design.
     """
 
     def __init__(self) -> None:

@@ -121,8 +121,8 @@ def _rate_fraction(rate_hz: float) -> tuple[int, int]:
 def _round_div(a: int, b: int) -> int:
     """``round(a / b)`` exactly for integers (``b > 0``), halves to even as ``round`` does.
 
-    Integer arithmetic instead of :class:`~fractions.Fraction` (a loop message needs two of
-    these; the fraction version cost about 10 us each).
+    Integer arithmetic instead of :class:`~fractions.Fraction`: a loop message needs two of
+    these, and a ``Fraction`` per message is a measurable share of a step.
     """
     q, r = divmod(a, b)
     twice = 2 * r

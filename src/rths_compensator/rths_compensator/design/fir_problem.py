@@ -318,8 +318,8 @@ def design_convex(problem: FirProblem, *, accept_inaccurate: bool = True) -> Fir
     needs_stopband = problem.scheme == 'mm' or problem.stopband_bound is not None
     # Retries: the epigraph form of the objective; for stopband cones, another starting subset.
     # MiniMax starts from the whole stopband: its optimum is nearly equiripple, so constraint
-    # generation from a subset adds a few points per solve and ends with most of them anyway
-    # (measured, n = 300, fc = 32 Hz: six solves, 15.3 s, against one solve of all, 5.6 s).
+    # generation from a subset adds a few points per solve and ends with most of them anyway,
+    # in more solves than one of all (timings in docs/performance.md).
     if problem.scheme == 'mm':
         attempts = [('quadratic', 1), ('quadratic', 3)]
     elif needs_stopband:

@@ -6,15 +6,16 @@ compensator's design worker) from outliving its parent.
 Two things cost a Python loop at 1 kHz time without doing any of its work:
 
 * The cyclic garbage collector. A process that has imported rclpy, numpy and scipy holds
-  about 80 000 tracked objects; a full collection walks all of them (13-22 ms here) and even
-  a middle-generation one took up to 1.5 ms in a loop-node process. :func:`settle_process`
-  freezes everything built while setting up (``gc.freeze``), so later collections only walk
-  what the loop itself allocates.
+  tens of thousands of tracked objects, and a full collection walks all of them, for longer
+  than a step. :func:`settle_process` freezes everything built while setting up
+  (``gc.freeze``), so later collections only walk what the loop itself allocates.
 * Linux timer slack. A thread's sleep may end up to its timer slack (50 us by default) late
-  so that the kernel can batch wake-ups. At a 977 us period that is 5 % of the step thrown
-  away on every wake-up; a bare sleep-paced loop here woke a median 0.10 ms late with the
-  default and 0.05 ms with a slack of 1 ns. The slack is per thread and inherited by threads
-  created afterwards, so settle the process before starting its threads.
+  so that the kernel can batch wake-ups: at a 977 us period (1024 Hz) that is 5 % of the
+  step thrown away on every wake-up. :func:`settle_process` sets a slack of 1 ns. The slack
+  is per thread and inherited by threads created afterwards, so settle the process before
+  starting its threads.
+
+Measured effects of both are in docs/performance.md.
 
 What neither can remove is the machine's own scheduling: see ``rths bench loop``'s
 ``machine floor`` row.

@@ -243,9 +243,8 @@ class LoopThread:
     """The loop topics of a process, taken by a wait set of their own on a thread of their own.
 
     rclpy's executors rebuild their wait set from every entity of a node (parameter services,
-    timers, latched topics) and go through a generator and a task for each message; measured
-    on this 2-core machine that is about 0.17 ms a hop (a three-hop ping-pong: median 1.02 ms
-    with ``SingleThreadedExecutor``, 0.52 ms with a wait set on the one subscription). Here
+    timers, latched topics) and go through a generator and a task for each message, which
+    costs a loop hop a large share of its latency (measured in docs/performance.md). Here
     a node's loop publishers and subscriptions live on a loop node of its own
     (:meth:`loop_node`, no parameter services) that no executor spins; this thread waits on
     the subscriptions handed to it (:meth:`take`) and a guard condition only, takes every

@@ -2,11 +2,10 @@
 
 The loop nodes publish and take their per-step messages serialized (rclpy's ``publish`` of
 ``bytes`` and ``raw=True`` subscriptions). Building a ``JointState`` object, converting it to C
-and back costs more than the rest of a node's step: measured here, a publish of the message
-object 40-49 us against 26 us for the same bytes, and a take into a message object 40 us
-against 9 us raw. A loop message is five numbers, so it is encoded and decoded here with
-``struct``, exactly as the CDR (XCDR1, little endian) rclpy and every other ROS 2 tool
-reads and writes (tested against both rclpy's and rosbags' serializers).
+and back costs more than the rest of a node's step (measured in docs/performance.md). A loop
+message is five numbers, so it is encoded and decoded here with ``struct``, exactly as the CDR
+(XCDR1, little endian) rclpy and every other ROS 2 tool reads and writes (tested against both
+rclpy's and rosbags' serializers).
 
 Layout, offsets from the end of the 4-byte encapsulation header (XCDR1 aligns each primitive
 to its size from there): ``header.stamp`` (``int32 sec``, ``uint32 nanosec``),

@@ -6,7 +6,7 @@ releases, supports, the slab's added mass, Rayleigh damping and the RTHS partiti
 member, the interface DOF and the test bed that stands in for it). Everything is converted to
 SI on reading.
 
-Modelling (each choice is named in the file and documented in the README):
+Modelling (each choice is named in the file and documented in docs/methods.md):
 
 * Elements are 2-node Euler-Bernoulli frame elements, axial and bending, with consistent mass.
 * A released member end (the pinned upper-left joint) gets its own rotation DOF, so the moment
