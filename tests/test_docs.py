@@ -6,10 +6,11 @@ import importlib.util
 import re
 from pathlib import Path
 
-from conftest import ROOT, run_rths
-
 from rths_msgs_py.params import ParameterSpec
-from rths_substructure.experiment.parameters_doc import node_parameters, parameters_markdown
+from rths_substructure.experiment.config import node_parameters
+from rths_substructure.experiment.parameters_doc import parameters_markdown
+
+from helpers import ROOT, run_rths
 
 PAGE = ROOT / 'docs' / 'parameters.md'
 MODULE_PATH = re.compile(r'\brths_(?:msgs_py|compensator|actuator_sim|substructure)(?:\.\w+)+')

@@ -10,7 +10,7 @@ from rths_msgs_py.params import ParameterSpec
 DESIGN_FILE = ParameterSpec(
     name='design_file',
     default='',
-    description='Design file written by rths design (type file), relative to the experiment.',
+    description='Design file written by rths design (type file).',
     path=True,
 )
 

@@ -11,12 +11,8 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 
-import rths_actuator_sim.parameters as actuator_parameters
-import rths_compensator.parameters as compensator_parameters
-import rths_substructure.parameters as substructure_parameters
-import rths_substructure.recording.bag as recorder_parameters
 from rths_msgs_py.params import ParameterSpec, ParameterValue
-from rths_substructure.experiment.config import LAUNCHER_SET, PATH_PARAMETERS
+from rths_substructure.experiment.config import LAUNCHER_SET, node_parameters
 
 LOOP_NODES: tuple[str, ...] = ('substructure', 'compensator', 'actuator_sim')
 """The nodes on the loop topics; the parameters all of them declare are listed once."""
@@ -111,17 +107,30 @@ def _cell(text: str) -> str:
     return text.replace('|', '\\|').replace('\n', ' ')
 
 
+def _compensator_types_using() -> dict[str, list[str]]:
+    """Parameter name to the registered compensator types that take it."""
+    from rths_compensator.registry import compensator_types
+
+    users: dict[str, list[str]] = {}
+    for kind in compensator_types():
+        for spec in kind.all_parameters:
+            users.setdefault(spec.name, []).append(f'`{kind.name}`')
+    return users
+
+
 def _table(node: str | None, specs: Sequence[ParameterSpec]) -> list[str]:
     """One Markdown table of ``specs``; ``node`` names the notes' node (``None``: any)."""
-    paths = {n for k, names in PATH_PARAMETERS.items() if node in (None, k) for n in names}
     launcher = {n for k, names in LAUNCHER_SET.items() if node in (None, k) for n in names}
     lines = [
         '| parameter | type | default | allowed | read-only | description |',
         '| --- | --- | --- | --- | --- | --- |',
     ]
+    users = _compensator_types_using() if node == 'compensator' else {}
     for spec in specs:
         notes = [spec.description]
-        if spec.name in paths:
+        if spec.name in users:
+            notes.append(f'Types: {", ".join(users[spec.name])}.')
+        if spec.path:
             notes.append("A relative path is taken from the experiment file's folder.")
         if spec.name in launcher:
             notes.append('Set by `rths run`.')
@@ -131,16 +140,6 @@ def _table(node: str | None, specs: Sequence[ParameterSpec]) -> list[str]:
             f'| {_cell(" ".join(notes))} |'
         )
     return lines
-
-
-def node_parameters() -> dict[str, tuple[ParameterSpec, ...]]:
-    """Each node's parameter specs, read from the node packages now (not at import time)."""
-    return {
-        'substructure': tuple(substructure_parameters.PARAMETERS),
-        'compensator': tuple(compensator_parameters.PARAMETERS),
-        'actuator_sim': tuple(actuator_parameters.PARAMETERS),
-        'recorder': tuple(recorder_parameters.RECORDER_PARAMETERS),
-    }
 
 
 def parameters_markdown(nodes: Mapping[str, Sequence[ParameterSpec]] | None = None) -> str:
