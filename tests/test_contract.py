@@ -182,3 +182,15 @@ def test_status_payloads():
         decode_status('[1, 2]')
     with pytest.raises(ContractError):
         decode_status('not json')
+
+
+def test_step_sequence_takes_each_step_once_in_order_and_names_the_lost():
+    from rths_msgs_py.contract import StepSequence
+
+    seq = StepSequence('command')
+    assert seq.admit(0) == (True, '')
+    assert seq.admit(1) == (True, '')
+    assert seq.admit(1) == (False, 'duplicate or late command for step 1 ignored')
+    assert seq.admit(5) == (True, 'command for steps 2..4 were lost')
+    assert seq.admit(3) == (False, 'duplicate or late command for step 3 ignored')
+    assert seq.next_step == 6

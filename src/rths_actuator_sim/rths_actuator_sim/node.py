@@ -30,6 +30,7 @@ from rths_msgs_py.contract import (
     TOPIC_RUN_STATE,
     ContractError,
     LoopSample,
+    StepSequence,
 )
 from rths_msgs_py.runtime.ros import (
     LATCHED_QOS,
@@ -39,6 +40,7 @@ from rths_msgs_py.runtime.ros import (
     declare_parameters,
     from_status,
     run_node,
+    take_in_order,
     to_status,
     wait_until_acked,
 )
@@ -53,7 +55,7 @@ class ActuatorSimNode(Node):
         values = declare_parameters(self, PARAMETERS)
         self._rate_hz = float(values['loop_rate_hz'])
         self._simulator = build_simulator(values)
-        self._next_step = 0
+        self._sequence = StepSequence('command')
         self._lock = threading.Lock()  # the simulator and the trip, loop thread vs watchdog
         self._interlock_publisher = self.create_publisher(String, TOPIC_INTERLOCK, LATCHED_QOS)
         self._trip_announced = False
@@ -132,14 +134,8 @@ class ActuatorSimNode(Node):
         except ContractError as err:
             self.get_logger().error(f'command refused: {err}')
             return
-        if sample.step < self._next_step:
-            self.get_logger().warning(f'duplicate or late command for step {sample.step} ignored')
+        if not take_in_order(self._sequence, sample.step, self.get_logger()):
             return
-        if sample.step > self._next_step:
-            self.get_logger().error(
-                f'commands for steps {self._next_step}..{sample.step - 1} were lost'
-            )
-        self._next_step = sample.step + 1
         with self._lock:
             self._last_command_at = time.monotonic()
             m = self._simulator.step(sample.position)

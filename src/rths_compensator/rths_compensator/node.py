@@ -37,6 +37,7 @@ from rths_msgs_py.contract import (
     TOPIC_DESIRED,
     ContractError,
     LoopSample,
+    StepSequence,
 )
 from rths_msgs_py.runtime.realtime import die_with_parent
 from rths_msgs_py.runtime.ros import (
@@ -46,6 +47,7 @@ from rths_msgs_py.runtime.ros import (
     ReadinessAnnouncer,
     declare_parameters,
     run_node,
+    take_in_order,
     to_status,
     wait_until_acked,
 )
@@ -104,7 +106,7 @@ class CompensatorNode(Node):
             history_steps=round(float(self._values['switch.history_s']) * self._rate_hz),
             blend_steps=round(float(self._values['switch.blend_s']) * self._rate_hz),
         )
-        self._next_step = 0
+        self._sequence = StepSequence('desired displacement')
         self._state_publisher = self.create_publisher(String, TOPIC_COMPENSATOR_STATE, LATCHED_QOS)
         # The loop topics: taken by the process's LoopThread, so that a design made in a
         # parameter callback here never holds a step up, and no executor sits on their path.
@@ -174,12 +176,8 @@ class CompensatorNode(Node):
         except ContractError as err:
             self.get_logger().error(f'desired displacement refused: {err}')
             return
-        if sample.step < self._next_step:
-            self.get_logger().warning(f'duplicate or late step {sample.step} ignored')
+        if not take_in_order(self._sequence, sample.step, self.get_logger()):
             return
-        if sample.step > self._next_step:
-            self.get_logger().error(f'steps {self._next_step}..{sample.step - 1} were lost')
-        self._next_step = sample.step + 1
         command, event = self._compensator.step(sample.position)
         self._publisher.publish(
             encode_loop_sample(LoopSample(step=sample.step, position=command), self._rate_hz)

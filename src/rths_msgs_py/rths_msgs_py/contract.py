@@ -235,6 +235,40 @@ class StepAudit:
         )
 
 
+class StepSequence:
+    """The order a loop node takes steps in: each step once, in order; what was lost is said.
+
+    Every node that answers a loop message with one of its own (the compensator, the actuator)
+    takes the steps through one of these: a step below the next one expected is a duplicate or
+    arrived late and is dropped; a step above it means the ones between were lost (the node
+    answers the step it got and says which were lost).
+
+    Args:
+        what: What a step carries, for the messages (``command``, ``desired displacement``).
+
+    """
+
+    def __init__(self, what: str) -> None:
+        self.what = what
+        self.next_step = 0
+
+    def admit(self, step: int) -> tuple[bool, str]:
+        """Whether to answer ``step``, and what to log about it (empty: nothing).
+
+        Returns:
+            ``(True, '')`` for the expected step, ``(True, message)`` when steps before it
+            were lost, ``(False, message)`` for a duplicate or late step (drop it).
+
+        """
+        if step < self.next_step:
+            return False, f'duplicate or late {self.what} for step {step} ignored'
+        note = ''
+        if step > self.next_step:
+            note = f'{self.what} for steps {self.next_step}..{step - 1} were lost'
+        self.next_step = step + 1
+        return True, note
+
+
 @dataclass(frozen=True, kw_only=True)
 class LoopSample:
     """One loop message in SI units (m, m/s, N); absent fields are ``nan``."""

@@ -19,8 +19,8 @@ from __future__ import annotations
 import contextlib
 import sys
 import threading
-from collections.abc import Iterable, Sequence
-from typing import Any
+from collections.abc import Callable, Iterable, Sequence
+from typing import Any, Protocol, runtime_checkable
 
 import rclpy
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
@@ -36,6 +36,7 @@ from rths_msgs_py.contract import (
     INTERFACE_JOINT,
     TOPIC_NODE_STATE,
     LoopSample,
+    StepSequence,
     decode_status,
     encode_status,
     loop_sample_of,
@@ -148,12 +149,52 @@ def declare_parameters(node: Any, specs: Iterable[ParameterSpec]) -> dict[str, P
     return values
 
 
-def run_node(node_factory: Any, *, args: list[str] | None = None) -> int:
+@runtime_checkable
+class LoopNode(Protocol):
+    """What :func:`run_nodes` needs of a node of the rths graph (an ``rclpy`` ``Node``).
+
+    ``close`` runs at shutdown, after the loop thread has stopped and before the node is
+    destroyed: it lets readers acknowledge the last messages and stops the node's workers.
+    """
+
+    def get_name(self) -> str:
+        """The node's name."""
+        ...
+
+    def close(self) -> None:
+        """Finish before the node goes (it may wait briefly for acknowledgements)."""
+        ...
+
+    def destroy_node(self) -> None:
+        """Release the node's entities."""
+        ...
+
+
+@runtime_checkable
+class RunMaster(LoopNode, Protocol):
+    """A node whose run decides the process's end: ``finished`` completes with the exit code."""
+
+    finished: Any
+
+
+NodeFactory = Callable[['LoopThread'], LoopNode]
+"""Builds one node on the process's loop thread (a node class taking the loop thread)."""
+
+
+def take_in_order(sequence: StepSequence, step: int, logger: Any) -> bool:
+    """Admit ``step`` through ``sequence``, logging what it says; whether to answer the step."""
+    accepted, note = sequence.admit(step)
+    if note:
+        (logger.error if accepted else logger.warning)(note)
+    return accepted
+
+
+def run_node(node_factory: NodeFactory, *, args: list[str] | None = None) -> int:
     """Run one node in this process (see :func:`run_nodes`)."""
     return run_nodes([node_factory], args=args)
 
 
-def run_nodes(node_factories: Sequence[Any], *, args: list[str] | None = None) -> int:
+def run_nodes(node_factories: Sequence[NodeFactory], *, args: list[str] | None = None) -> int:
     """Init rclpy, build the nodes, spin them until one finishes or a signal arrives, shut down.
 
     Each factory is called with the process's :class:`LoopThread` and returns a node. The
@@ -174,7 +215,7 @@ def run_nodes(node_factories: Sequence[Any], *, args: list[str] | None = None) -
     from rclpy.signals import SignalHandlerOptions
 
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.ALL)
-    nodes: list[Any] = []
+    nodes: list[LoopNode] = []
     loop: LoopThread | None = None
     sides: list[tuple[Any, threading.Thread]] = []
     code = 0
@@ -187,7 +228,7 @@ def run_nodes(node_factories: Sequence[Any], *, args: list[str] | None = None) -
             print(f'error: {err}', file=sys.stderr)
             return EXIT_REFUSED
         settle_process()  # before the executor and loop threads: they inherit the timer slack
-        master = next((n for n in nodes if hasattr(n, 'finished')), nodes[0])
+        master = next((n for n in nodes if isinstance(n, RunMaster)), nodes[0])
         executor = SingleThreadedExecutor()
         executor.add_node(master)
         for node in nodes:
@@ -198,10 +239,10 @@ def run_nodes(node_factories: Sequence[Any], *, args: list[str] | None = None) -
                 thread.start()
                 sides.append((side, thread))
         loop.start()
-        finished = getattr(master, 'finished', None)
-        if finished is None:
+        if not isinstance(master, RunMaster):
             executor.spin()
         else:
+            finished = master.finished
             executor.spin_until_future_complete(finished)
             code = int(finished.result()) if finished.done() else EXIT_INTERRUPTED
     except (KeyboardInterrupt, ExternalShutdownException):
@@ -210,12 +251,10 @@ def run_nodes(node_factories: Sequence[Any], *, args: list[str] | None = None) -
         if loop is not None:
             loop.stop()  # first: nothing is taken while the nodes close and go
         for node in nodes:
-            close = getattr(node, 'close', None)
-            if close is not None:
-                try:
-                    close()
-                except Exception as err:  # e.g. the context is already shut down by a signal
-                    print(f'{node.get_name()}: close: {type(err).__name__}: {err}', file=sys.stderr)
+            try:
+                node.close()
+            except Exception as err:  # e.g. the context is already shut down by a signal
+                print(f'{node.get_name()}: close: {type(err).__name__}: {err}', file=sys.stderr)
         for side, thread in sides:
             side.shutdown(timeout_sec=2.0)
             thread.join(timeout=2.0)
