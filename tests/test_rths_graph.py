@@ -131,8 +131,6 @@ def test_a_non_finite_integration_through_the_graph_stops_and_keeps_the_bag(tmp_
     )
     assert 'non-finite at step 300' in out
     analysis = analyze_run(read_run(bag))
-    assert (
-        analysis['outcome'] == 'aborted: the numerical substructure became non-finite at step 300'
-    )
-    assert analysis['steps_run'] == 301
-    assert analysis['topics']['/rths/measured']['received'] == 301
+    assert analysis.outcome == 'aborted: the numerical substructure became non-finite at step 300'
+    assert analysis.steps_run == 301
+    assert analysis.topics['/rths/measured'].received == 301

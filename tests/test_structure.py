@@ -309,11 +309,11 @@ def test_fir_compensator_brings_the_el_centro_rths_error_under_3_percent():
             reference=exp.plan.reference.displacement,
         )
     none, fir = results['rths_elcentro.yaml'], results['rths_elcentro_fir.yaml']
-    assert 14.0 < none['delay_ms'] < 18.0  # the paper: 16.03 ms
-    assert 10.0 < none['rmse_rths_percent'] < 20.0  # the paper: 16.39 %
-    assert abs(fir['delay_ms']) < 1.0
-    assert fir['rmse_rths_percent'] < 3.0
-    assert fir['rmse_rths_percent'] <= none['rmse_rths_percent'] / 3
+    assert 14.0 < none.delay_ms < 18.0  # the paper: 16.03 ms
+    assert 10.0 < none.rmse_rths_percent < 20.0  # the paper: 16.39 %
+    assert abs(fir.delay_ms) < 1.0
+    assert fir.rmse_rths_percent < 3.0
+    assert fir.rmse_rths_percent <= none.rmse_rths_percent / 3
 
 
 def test_newmark_gives_the_same_rths_as_cr_within_the_integration_error(experiment_file):

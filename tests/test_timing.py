@@ -39,11 +39,11 @@ def test_deadlines_are_the_next_steps_due_time():
 def test_latency_summary_counts_steps_over_one_period_and_ignores_missing():
     lat = np.array([0.1e-3, 0.2e-3, 2e-3, np.nan, 0.3e-3])
     s = latency_summary(lat, period_s=1e-3)
-    assert s['deadline_misses'] == 1
-    assert s['latency_max_ms'] == pytest.approx(2.0)
-    assert s['latency_p50_ms'] == pytest.approx(0.25)
+    assert s.deadline_misses == 1
+    assert s.latency_max_ms == pytest.approx(2.0)
+    assert s.latency_p50_ms == pytest.approx(0.25)
     empty = latency_summary(np.array([np.nan]), period_s=1e-3)
-    assert empty['latency_p50_ms'] is None
+    assert empty.latency_p50_ms is None
 
 
 def _in_a_thread(fn: Callable[[], T]) -> T:

@@ -10,10 +10,13 @@ import numpy as np
 from rths_substructure.analysis.paper import FIR_WORDING, rths_paper_row, table4_row
 
 if TYPE_CHECKING:
+    from collections.abc import Mapping
+
+    from rths_substructure.analysis.results import RunAnalysis
     from rths_substructure.analysis.run import RecordedRun
 
 
-def ground_name(signal: dict[str, Any]) -> str:
+def ground_name(signal: Mapping[str, Any]) -> str:
     """``elcentro``, ``blwn`` or the record's file name, for a structure-mode run."""
     ground = signal.get('ground', {})
     if ground.get('source') == 'blwn':
@@ -22,64 +25,64 @@ def ground_name(signal: dict[str, Any]) -> str:
     return 'elcentro' if 'elcentro' in name or 'elc' in name else name
 
 
-def _rths_comparison(analysis: dict[str, Any]) -> list[str]:
-    ground = ground_name(analysis['signal'])
+def _rths_comparison(analysis: RunAnalysis) -> list[str]:
+    ground = ground_name(analysis.signal)
     lines = []
-    for seg in analysis['segments']:
-        row = rths_paper_row(ground, seg['compensator'])
-        if row is None or seg['delay_ms'] is None:
+    for seg in analysis.segments:
+        row = rths_paper_row(ground, seg.compensator)
+        m = seg.metrics
+        if row is None or m.delay_ms is None:
             continue
-        fir = seg['compensator'].startswith('fir')
+        fir = seg.compensator.startswith('fir')
 
         def paper(metric: str, unit: str, row: dict[str, float] = row, fir: bool = fir) -> str:
             words = f'{FIR_WORDING[metric]} ' if fir else ''
             return f'(paper: {words}{row[metric]:g} {unit})'
 
-        parts = [f'delay {seg["delay_ms"]:.2f} ms {paper("delay_ms", "ms")}']
+        parts = [f'delay {m.delay_ms:.2f} ms {paper("delay_ms", "ms")}']
         if 'rmse_percent' in row:
-            parts.append(f'RMS error {seg["rmse_percent"]:.2f} % {paper("rmse_percent", "%")}')
+            parts.append(f'RMS error {m.rmse_percent:.2f} % {paper("rmse_percent", "%")}')
         if 'rmse_rths_percent' in row:
             parts.append(
-                f'RTHS error {seg["rmse_rths_percent"]:.2f} % {paper("rmse_rths_percent", "%")}'
+                f'RTHS error {m.rmse_rths_percent:.2f} % {paper("rmse_rths_percent", "%")}'
             )
-        lines.append(f'RTHS, {ground}, {seg["compensator"]}: ' + ', '.join(parts))
+        lines.append(f'RTHS, {ground}, {seg.compensator}: ' + ', '.join(parts))
     return lines
 
 
-def paper_comparison(analysis: dict[str, Any]) -> list[str]:
+def paper_comparison(analysis: RunAnalysis) -> list[str]:
     """Lines comparing a run with the paper: Table 4 (BLWN tracking) or Section 6.2 (RTHS)."""
-    signal = analysis.get('signal', {})
+    signal = analysis.signal
     if signal.get('source') == 'structure':
         return _rths_comparison(analysis)
     if signal.get('source') != 'blwn':
         return []
     row = table4_row(signal.get('bandwidth_hz', -1))
     lines = []
-    for seg in analysis['segments']:
-        if seg['compensator'] != 'none' or row is None or seg['delay_ms'] is None:
+    for seg in analysis.segments:
+        m = seg.metrics
+        if seg.compensator != 'none' or row is None or m.delay_ms is None:
             continue
         lines.append(
             f'BLWN 0-{signal["bandwidth_hz"]:g} Hz, no compensation: delay '
-            f'{seg["delay_ms"]:.1f} ms (paper, Table 4: {row["delay_ms"]} ms), fitted-line '
-            f'{seg["fitted_delay_ms"]:.1f} ms (paper: {row["fitted_delay_ms"]} ms), RMS error '
-            f'{seg["rmse_percent"]:.1f} % (paper: {row["rmse_percent"]} %)'
+            f'{m.delay_ms:.1f} ms (paper, Table 4: {row["delay_ms"]} ms), fitted-line '
+            f'{m.fitted_delay_ms:.1f} ms (paper: {row["fitted_delay_ms"]} ms), RMS error '
+            f'{m.rmse_percent:.1f} % (paper: {row["rmse_percent"]} %)'
         )
     return lines
 
 
 def markdown_report(
-    analysis: dict[str, Any], *, config: str, table: str, figures: dict[str, str] | None = None
+    analysis: RunAnalysis, *, config: str, table: str, figures: dict[str, str] | None = None
 ) -> str:
     """The run's report: what ran, how it ended, the segment table, the paper's figures."""
     lines = [
         '# rths run report',
         '',
         f'- configuration: `{config}`',
-        f'- outcome: **{analysis["outcome"]}**'
-        + (f' ({analysis["fault"]})' if analysis.get('fault') else ''),
-        f'- steps: {analysis["steps_run"]} of {analysis["steps_planned"]} at '
-        f'{analysis["rate_hz"]:g} Hz',
-        f'- bag: `{analysis["bag"]}`',
+        f'- outcome: **{analysis.outcome}**' + (f' ({analysis.fault})' if analysis.fault else ''),
+        f'- steps: {analysis.steps_run} of {analysis.steps_planned} at {analysis.rate_hz:g} Hz',
+        f'- bag: `{analysis.bag}`',
         '',
         '## Segments',
         '',
@@ -92,7 +95,7 @@ def markdown_report(
         'error: Eq. 18. RTHS error: Eq. 19, measured interface displacement against the',
         'reference simulation of the whole frame.',
     ]
-    structure = analysis.get('signal', {})
+    structure = analysis.signal
     if structure.get('source') == 'structure':
         lines += [
             '',
@@ -126,18 +129,19 @@ def run_figures(run: RecordedRun, out_dir: Path) -> dict[str, str]:
         rths_time_histories,
         tracking_time_histories,
     )
-    from rths_substructure.analysis.run import _segments, loop_arrays, welch_segment_s
+    from rths_substructure.analysis.results import welch_segment_s
+    from rths_substructure.analysis.run import loop_arrays, split_segments
 
     arrays = loop_arrays(run)
     figures: dict[str, str] = {}
     if run.steps_run < 2:
         return figures
     band = (float(run.run_info['band_hz'][0]), float(run.run_info['band_hz'][1]))
-    segments = _segments(run)
+    segments = split_segments(run)
     responses = {}
-    for start, stop, kind in segments:
-        d = arrays['desired'][start:stop]
-        m = arrays['displacement'][start:stop]
+    for seg in segments:
+        d = arrays['desired'][seg.start : seg.stop]
+        m = arrays['displacement'][seg.start : seg.stop]
         if not (np.all(np.isfinite(d)) and np.all(np.isfinite(m))):
             continue
         try:
@@ -146,7 +150,10 @@ def run_figures(run: RecordedRun, out_dir: Path) -> dict[str, str]:
             )
         except MetricError:
             continue
-        responses[f'{kind} (steps {start}-{stop - 1})'] = (est.freqs_hz, est.response)
+        responses[f'{seg.compensator} (steps {seg.start}-{seg.stop - 1})'] = (
+            est.freqs_hz,
+            est.response,
+        )
     if responses:
         response_with_delay(out_dir / 'fig3_response.png', responses, band_hz=band)
         figures['Fig. 3: measured response and delay per frequency'] = 'fig3_response.png'
@@ -155,7 +162,7 @@ def run_figures(run: RecordedRun, out_dir: Path) -> dict[str, str]:
         rate_hz=run.rate_hz,
         desired=arrays['desired'],
         measured=arrays['displacement'],
-        switches=[start for start, _, _ in segments[1:]],
+        switches=[seg.start for seg in segments[1:]],
     )
     figures['Fig. 6: desired and measured displacement'] = 'fig6_time_histories.png'
     if 'reference_displacement' in arrays:
@@ -172,7 +179,7 @@ def run_figures(run: RecordedRun, out_dir: Path) -> dict[str, str]:
 
 
 def write_report(
-    run: RecordedRun, analysis: dict[str, Any], out_dir: Path, *, config: str = ''
+    run: RecordedRun, analysis: RunAnalysis, out_dir: Path, *, config: str = ''
 ) -> Path:
     """Write ``report.md`` and its figures into ``out_dir``; return the report's path."""
     from rths_substructure.analysis.run import format_table

@@ -12,20 +12,13 @@ interrupted, a node killed) is analysed up to its last measured step.
 from __future__ import annotations
 
 from collections.abc import Iterator
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 from rosbags.highlevel import AnyReader
 
-from rths_compensator.metrics import (
-    MetricError,
-    estimate_frequency_response,
-    fitted_line_delay,
-    mean_delay,
-    relative_rms_error,
-)
 from rths_msgs_py.contract import (
     LOOP_TOPICS,
     TOPIC_COMMAND,
@@ -42,23 +35,17 @@ from rths_msgs_py.contract import (
     decode_status,
 )
 from rths_msgs_py.runtime.ros import from_joint_state
+from rths_substructure.analysis.results import (
+    RunAnalysis,
+    RunTiming,
+    SegmentAnalysis,
+    SegmentSignals,
+    TrackingMetrics,
+    evaluate_metrics,
+    registered_metrics,
+)
 from rths_substructure.analysis.timing import latency_summary
 from rths_substructure.recording.bag import TYPESTORE
-
-MIN_SEGMENT_S = 1.0
-"""Shortest segment whose frequency response is estimated (one Welch segment)."""
-BINS_IN_BAND = 8
-"""Welch segments are made long enough for this many frequencies in the input's band."""
-
-
-def welch_segment_s(band_hz: tuple[float, float], duration_s: float) -> float:
-    """Welch segment length for Eq. 17.
-
-    1 s (1 Hz bins) for wide bands, longer for narrow ones (an earthquake's interface response
-    sits below about 1 Hz), at most a quarter of the run.
-    """
-    wanted = max(MIN_SEGMENT_S, BINS_IN_BAND / max(band_hz[1] - band_hz[0], 1e-9))
-    return max(MIN_SEGMENT_S, min(wanted, duration_s / 4))
 
 
 class AnalysisError(ValueError):
@@ -203,8 +190,21 @@ def read_run(path: Path) -> RecordedRun:
     )
 
 
-def _segments(run: RecordedRun) -> list[tuple[int, int, str]]:
-    """``(start, stop, compensator type)`` for each compensator in turn."""
+@dataclass(frozen=True, kw_only=True)
+class Segment:
+    """Steps ``start..stop-1`` of a run, under one compensator."""
+
+    start: int
+    stop: int
+    compensator: str
+
+
+def split_segments(run: RecordedRun) -> tuple[Segment, ...]:
+    """The run split at its compensator changes (``/rths/compensator/state``), in order.
+
+    The first segment starts at step 0 whatever the first state's step; a change at or after
+    the last step run, or two changes at one step, leave no empty segment.
+    """
     changes = sorted(
         ((int(s.get('step', 0)), str(s.get('type', 'unknown'))) for s in run.compensator_states),
         key=lambda c: c[0],
@@ -214,8 +214,8 @@ def _segments(run: RecordedRun) -> list[tuple[int, int, str]]:
     for i, (start, kind) in enumerate(changes):
         stop = changes[i + 1][0] if i + 1 < len(changes) else run.steps_run
         if stop > start:
-            bounds.append((start, min(stop, run.steps_run), kind))
-    return bounds
+            bounds.append(Segment(start=start, stop=min(stop, run.steps_run), compensator=kind))
+    return tuple(bounds)
 
 
 def tracking_metrics(
@@ -225,46 +225,24 @@ def tracking_metrics(
     rate_hz: float,
     band_hz: tuple[float, float],
     reference: np.ndarray | None = None,
-) -> dict[str, Any]:
-    """Delay (Eq. 17, mean and fitted-line) and RMS errors (Eq. 18; Eq. 19 with a reference).
+) -> TrackingMetrics:
+    """The registered metrics: delay (Eq. 17, mean and fitted-line), RMS errors (Eqs. 18-19).
 
     Used on a recorded run's segments and on an in-process run alike. Steps missing from the
     record (``nan``) are left out of the RMS errors; the delay then is not estimated.
 
     Returns:
-        ``delay_ms``, ``fitted_delay_ms``, ``rmse_percent`` (and ``rmse_rths_percent`` with a
-        reference); ``None`` where not estimated, with the reason in ``note``.
+        Every registered metric (the RTHS error only with a reference); ``None`` where not
+        estimated, with the first reason in ``note``.
 
     """
-    d, m = np.asarray(desired, dtype=float), np.asarray(measured, dtype=float)
-    out: dict[str, Any] = {'delay_ms': None, 'fitted_delay_ms': None, 'rmse_percent': None}
-    if reference is not None:
-        out['rmse_rths_percent'] = None
-    ok = np.isfinite(d) & np.isfinite(m)
-    try:
-        out['rmse_percent'] = relative_rms_error(m[ok], d[ok])
-        if reference is not None:
-            both = ok & np.isfinite(reference)
-            out['rmse_rths_percent'] = relative_rms_error(m[both], reference[both])
-        if ok.sum() < MIN_SEGMENT_S * rate_hz or not ok.all():
-            out['note'] = (
-                'too short for a frequency response'
-                if ok.all()
-                else 'steps missing: delay not estimated'
-            )
-        else:
-            est = estimate_frequency_response(
-                d, m, rate_hz=rate_hz, segment_s=welch_segment_s(band_hz, d.size / rate_hz)
-            )
-            out['delay_ms'] = 1e3 * mean_delay(est.freqs_hz, est.response, band_hz)
-            out['fitted_delay_ms'] = 1e3 * fitted_line_delay(est.freqs_hz, est.response, band_hz)
-    except MetricError as err:
-        out['note'] = str(err)
-    return out
+    return evaluate_metrics(
+        SegmentSignals.of(desired, measured, rate_hz=rate_hz, band_hz=band_hz, reference=reference)
+    )
 
 
-def analyze_run(run: RecordedRun) -> dict[str, Any]:
-    """The analysis of a recorded run, as written to ``analysis.json``."""
+def analyze_run(run: RecordedRun) -> RunAnalysis:
+    """The analysis of a recorded run (its :meth:`~RunAnalysis.as_json` is ``analysis.json``)."""
     n = run.steps_run
     grid = {topic: s.on_grid(n) for topic, s in run.series.items()}
     desired = grid[TOPIC_DESIRED].position
@@ -273,55 +251,47 @@ def analyze_run(run: RecordedRun) -> dict[str, Any]:
     band = (float(run.run_info['band_hz'][0]), float(run.run_info['band_hz'][1]))
     # loop latency as the recorder saw it: measurement k received after desired k
     latency = run.received_on_grid(TOPIC_MEASURED) - run.received_on_grid(TOPIC_DESIRED)
+    paced = run.run_info.get('pacing') == 'realtime'  # lock-step: no clock, no deadlines
     segments = []
-    for start, stop, kind in _segments(run):
+    for seg in split_segments(run):
+        start, stop = seg.start, seg.stop
         sl = slice(start, stop)
         audits = [
             StepAudit.of(steps[(steps >= start) & (steps < stop)] - start, expected=stop - start)
             for steps in (run.series[t].step for t in LOOP_TOPICS)
         ]
-        lost = max(a.lost for a in audits)
-        duplicated = max(a.duplicated for a in audits)
-        segment: dict[str, Any] = {
-            'compensator': kind,
-            'start_step': start,
-            'steps': stop - start,
-            'lost_steps': lost,
-            'duplicated_steps': duplicated,
-            'band_hz': list(band),
-            **tracking_metrics(
-                desired[sl],
-                measured[sl],
-                rate_hz=run.rate_hz,
+        timing = latency_summary(latency[sl], period_s=1.0 / run.rate_hz)
+        segments.append(
+            SegmentAnalysis(
+                compensator=seg.compensator,
+                start_step=start,
+                steps=stop - start,
+                lost_steps=max(a.lost for a in audits),
+                duplicated_steps=max(a.duplicated for a in audits),
                 band_hz=band,
-                reference=None if reference is None else reference[sl],
-            ),
-            **latency_summary(latency[sl], period_s=1.0 / run.rate_hz),
-        }
-        if run.run_info.get('pacing') != 'realtime':  # lock-step: no clock, no deadlines
-            segment['deadline_misses'] = None
-        segments.append(segment)
-    return {
-        'bag': str(run.path),
-        'outcome': run.outcome,
-        'rate_hz': run.rate_hz,
-        'steps_planned': int(run.run_info['steps']),
-        'steps_run': n,
-        'complete': run.outcome == 'finished' and n == int(run.run_info['steps']),
-        'signal': run.run_info.get('signal', {}),
-        'topics': {
-            topic: {
-                'received': audit.received,
-                'lost': audit.lost,
-                'duplicated': audit.duplicated,
-                'reordered': audit.reordered,
-            }
-            for topic, audit in run.audits.items()
-        },
-        'segments': segments,
-        'timing': next((s['timing'] for s in reversed(run.run_states) if 'timing' in s), None),
-        **({'bag_note': run.storage_note} if run.storage_note else {}),
-    }
+                metrics=tracking_metrics(
+                    desired[sl],
+                    measured[sl],
+                    rate_hz=run.rate_hz,
+                    band_hz=band,
+                    reference=None if reference is None else reference[sl],
+                ),
+                latency=timing if paced else replace(timing, deadline_misses=None),
+            )
+        )
+    timing_payload = next((s['timing'] for s in reversed(run.run_states) if 'timing' in s), None)
+    return RunAnalysis(
+        bag=run.path,
+        outcome=run.outcome,
+        rate_hz=run.rate_hz,
+        steps_planned=int(run.run_info['steps']),
+        steps_run=n,
+        signal=run.run_info.get('signal', {}),
+        topics=dict(run.audits),
+        segments=tuple(segments),
+        timing=None if timing_payload is None else RunTiming.from_payload(timing_payload),
+        bag_note=run.storage_note,
+    )
 
 
 def loop_arrays(run: RecordedRun) -> dict[str, np.ndarray]:
@@ -348,42 +318,36 @@ def loop_arrays(run: RecordedRun) -> dict[str, np.ndarray]:
     return out
 
 
-def _fmt(value: float | None, spec: str) -> str:
-    return '-' if value is None else format(value, spec)
-
-
-def format_table(analysis: dict[str, Any]) -> str:
-    """A plain-text table of the segments."""
-    head = (
-        f'{"compensator":<14}{"steps":>8}{"lost":>6}{"dup":>5}{"band Hz":>11}'
-        f'{"delay ms":>10}{"fit ms":>9}{"RMSE %":>9}{"RTHS %":>9}'
+def format_table(analysis: RunAnalysis) -> str:
+    """A plain-text table of the segments, a column per registered metric."""
+    metrics = registered_metrics()
+    head = f'{"compensator":<14}{"steps":>8}{"lost":>6}{"dup":>5}{"band Hz":>11}' + ''.join(
+        f'{m.header:>{m.width}}' for m in metrics
     )
     lines = [
-        f'{analysis["bag"]}: {analysis["outcome"]}, '
-        f'{analysis["steps_run"]}/{analysis["steps_planned"]} steps',
-        *([f'note: {analysis["bag_note"]}'] if analysis.get('bag_note') else []),
+        f'{analysis.bag}: {analysis.outcome}, {analysis.steps_run}/{analysis.steps_planned} steps',
+        *([f'note: {analysis.bag_note}'] if analysis.bag_note else []),
         head,
     ]
-    for s in analysis['segments']:
-        band = f'{s["band_hz"][0]:.3g}-{s["band_hz"][1]:.3g}'
+    for s in analysis.segments:
+        band = f'{s.band_hz[0]:.3g}-{s.band_hz[1]:.3g}'
         lines.append(
-            f'{s["compensator"]:<14}{s["steps"]:>8}{s["lost_steps"]:>6}'
-            f'{s["duplicated_steps"]:>5}{band:>11}{_fmt(s["delay_ms"], ".2f"):>10}'
-            f'{_fmt(s["fitted_delay_ms"], ".2f"):>9}{_fmt(s["rmse_percent"], ".2f"):>9}'
-            f'{_fmt(s.get("rmse_rths_percent"), ".2f"):>9}'
+            f'{s.compensator:<14}{s.steps:>8}{s.lost_steps:>6}{s.duplicated_steps:>5}{band:>11}'
+            + ''.join(m.cell(s.metrics.value(m.key)) for m in metrics)
         )
-        if s.get('note'):
-            lines.append(f'  note: {s["note"]}')
-    timing = analysis.get('timing')
-    if timing and timing.get('latency_p50_ms') is not None:
+        if s.metrics.note:
+            lines.append(f'  note: {s.metrics.note}')
+    timing = analysis.timing
+    if timing and timing.latency.latency_p50_ms is not None:
+        t = timing.latency
         lines.append(
-            f'loop timing ({timing["pacing"]}, measured by the substructure): latency p50 '
-            f'{timing["latency_p50_ms"]:.3f} ms, p99 {timing["latency_p99_ms"]:.3f} ms, '
-            f'p99.9 {timing["latency_p999_ms"]:.3f} ms, max {timing["latency_max_ms"]:.3f} ms; '
+            f'loop timing ({timing.pacing}, measured by the substructure): latency p50 '
+            f'{t.latency_p50_ms:.3f} ms, p99 {t.latency_p99_ms:.3f} ms, '
+            f'p99.9 {t.latency_p999_ms:.3f} ms, max {t.latency_max_ms:.3f} ms; '
             + (
                 'not paced, no deadlines'
-                if timing['deadline_misses'] is None
-                else f'{timing["deadline_misses"]} deadline misses'
+                if t.deadline_misses is None
+                else f'{t.deadline_misses} deadline misses'
             )
         )
     return '\n'.join(lines)

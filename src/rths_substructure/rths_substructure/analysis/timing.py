@@ -8,7 +8,9 @@ counted, never dropped: the next step then goes out as soon as the late measurem
 
 from __future__ import annotations
 
-from typing import Any
+from collections.abc import Mapping
+from dataclasses import asdict, dataclass
+from typing import Any, ClassVar
 
 import numpy as np
 import numpy.typing as npt
@@ -16,17 +18,56 @@ import numpy.typing as npt
 PERCENTILES = {'latency_p50_ms': 50.0, 'latency_p99_ms': 99.0, 'latency_p999_ms': 99.9}
 
 
-def latency_summary(latency_s: npt.ArrayLike, *, period_s: float) -> dict[str, Any]:
-    """``deadline_misses`` (latency over one period) and the latency percentiles in ms."""
+@dataclass(frozen=True, kw_only=True)
+class LatencySummary:
+    """Deadline misses and latency percentiles of a run or segment (``None``: nothing timed).
+
+    Attributes:
+        deadline_misses: Steps whose latency exceeded one period (``None`` when no step was
+            timed, or the loop is not paced by the clock).
+        latency_p50_ms: Median latency.
+        latency_p99_ms: 99th percentile.
+        latency_p999_ms: 99.9th percentile.
+        latency_max_ms: Largest latency.
+
+    """
+
+    KEYS: ClassVar[tuple[str, ...]] = (
+        'deadline_misses',
+        *PERCENTILES,
+        'latency_max_ms',
+    )
+
+    deadline_misses: int | None = None
+    latency_p50_ms: float | None = None
+    latency_p99_ms: float | None = None
+    latency_p999_ms: float | None = None
+    latency_max_ms: float | None = None
+
+    @classmethod
+    def from_json(cls, payload: Mapping[str, Any]) -> LatencySummary:
+        """Read the summary's keys from a JSON object (others are ignored)."""
+        return cls(**{key: payload.get(key) for key in cls.KEYS})
+
+    def as_json(self) -> dict[str, Any]:
+        """``deadline_misses`` then the percentiles and the maximum, in ms."""
+        return asdict(self)
+
+
+def latency_summary(latency_s: npt.ArrayLike, *, period_s: float) -> LatencySummary:
+    """Deadline misses (latency over one period) and the latency percentiles in ms."""
     lat = np.asarray(latency_s, dtype=float)
     lat = lat[np.isfinite(lat)]
     if lat.size == 0:
-        return {'deadline_misses': None, **dict.fromkeys(PERCENTILES), 'latency_max_ms': None}
-    out: dict[str, Any] = {'deadline_misses': int(np.count_nonzero(lat > period_s))}
-    for name, q in PERCENTILES.items():
-        out[name] = float(np.percentile(lat, q) * 1e3)
-    out['latency_max_ms'] = float(lat.max() * 1e3)
-    return out
+        return LatencySummary()
+    p50, p99, p999 = (float(np.percentile(lat, q) * 1e3) for q in PERCENTILES.values())
+    return LatencySummary(
+        deadline_misses=int(np.count_nonzero(lat > period_s)),
+        latency_p50_ms=p50,
+        latency_p99_ms=p99,
+        latency_p999_ms=p999,
+        latency_max_ms=float(lat.max() * 1e3),
+    )
 
 
 class LoopTiming:
@@ -70,7 +111,7 @@ class LoopTiming:
 
     def summary(self) -> dict[str, Any]:
         """Latency percentiles, the maximum and the deadline misses so far."""
-        out = latency_summary(self.received - self.sent, period_s=self.period_s)
+        out = latency_summary(self.received - self.sent, period_s=self.period_s).as_json()
         out['deadline_misses'] = self.misses
         out['steps_timed'] = int(np.count_nonzero(np.isfinite(self.received)))
         return out

@@ -359,7 +359,8 @@ def bench_loop(*, seconds: float = 60.0, domain_id: int | None = None) -> list[d
                 if not result.ok:
                     msg = f'bench loop at {rate:g} Hz ({path}): {result.fault or "aborted"}'
                     raise RuntimeError(msg)
-                row[path] = analyze_run(read_run(result.bag))['timing'] or {}
+                timing = analyze_run(read_run(result.bag)).timing
+                row[path] = {} if timing is None else timing.as_json()
             rows.append(row)
             print(f'  {rate:g} Hz done in {time.perf_counter() - start:.0f} s', flush=True)
     print(f'loop latency in real-time pacing, {seconds:g} s of BLWN per rate (p = percentile):')

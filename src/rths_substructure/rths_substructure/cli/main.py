@@ -78,18 +78,19 @@ def cmd_run(args: argparse.Namespace) -> int:
         analysis = analyze_run(run)
     except AnalysisError as err:
         return _fail(f'no analysis: {err}', EXIT_FAILED)
-    analysis['fault'] = result.fault
-    if result.fault_noticed_at is not None:
-        analysis['fault_noticed_monotonic_s'] = result.fault_noticed_at
-    analysis['process_exit_codes'] = result.exit_codes
+    analysis = analysis.with_launch(
+        fault=result.fault,
+        fault_noticed_monotonic_s=result.fault_noticed_at,
+        process_exit_codes=result.exit_codes,
+    )
     table = format_table(analysis)
-    _write_json(out / 'analysis.json', analysis)
+    _write_json(out / 'analysis.json', analysis.as_json())
     write_report(run, analysis, out, config=str(args.config))
     print(table)
     for line in paper_comparison(analysis):
         print(line)
     print(f'report: {out / "report.md"}  analysis: {out / "analysis.json"}')
-    return EXIT_OK if result.ok and analysis['complete'] else EXIT_FAILED
+    return EXIT_OK if result.ok and analysis.complete else EXIT_FAILED
 
 
 def cmd_analyze(args: argparse.Namespace) -> int:
@@ -104,7 +105,7 @@ def cmd_analyze(args: argparse.Namespace) -> int:
         return _fail(str(err))
     print(format_table(analysis))
     if args.json:
-        _write_json(Path(args.json), analysis)
+        _write_json(Path(args.json), analysis.as_json())
     if args.report:
         print(f'report: {write_report(run, analysis, Path(args.report))}')
     return EXIT_OK

@@ -13,11 +13,14 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import yaml
 
 from rths_compensator.design.compensators import CompensatorSpec, build_design, write_design
+
+if TYPE_CHECKING:
+    from rths_substructure.analysis.results import RunAnalysis
 
 IDENTIFY_CONFIG = 'identify_model2.yaml'
 RTHS_CONFIG = 'rths_elcentro.yaml'
@@ -104,7 +107,7 @@ def run_main_job(
         f'    predicted delay 0-10 Hz {design.report["predicted_delay_ms_0_10hz"]:.2f} ms, '
         f'stopband peak |T G| {design.report["compensated_peak_gain"]:.1f}: {design_file}'
     )
-    analyses: dict[str, dict[str, Any]] = {}
+    analyses: dict[str, RunAnalysis] = {}
     arrays: dict[str, dict[str, Any]] = {}
     configs = rths_configs(config_dir, design_file, out)
     for i, (kind, config) in enumerate(configs.items(), start=3):
@@ -114,8 +117,7 @@ def run_main_job(
             load_experiment(config), out / f'elcentro_{kind}', domain_id=domain_id, say=say
         )
         run = read_run(result.bag)
-        analyses[kind] = analyze_run(run)
-        analyses[kind]['fault'] = result.fault
+        analyses[kind] = analyze_run(run).with_launch(fault=result.fault)
         arrays[kind] = loop_arrays(run)
     figure = out / 'fig9_time_histories.png'
     reference = arrays['none']
@@ -159,5 +161,5 @@ def run_main_job(
         'comparison': comparison,
         'report': report,
         'seconds': time.perf_counter() - start,
-        'complete': all(a['complete'] and not a['fault'] for a in analyses.values()),
+        'complete': all(a.complete and not a.fault for a in analyses.values()),
     }

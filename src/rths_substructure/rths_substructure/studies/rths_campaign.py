@@ -101,7 +101,7 @@ def _run_in_process(job: tuple[str, str, str, CompensatorDesign]) -> tuple[str, 
         rate_hz=exp.rate_hz,
         band_hz=exp.plan.band_hz,
         reference=exp.plan.reference.displacement[: record.steps],
-    )
+    ).as_json()
     metrics['steps'] = record.steps
     metrics['outcome'] = (
         f'trip: {record.trip.reason}' if record.trip else record.error or 'finished'
@@ -131,10 +131,10 @@ def _run_through_graph(
     test_file.write_text(yaml.safe_dump(doc, sort_keys=False), encoding='utf-8')
     result = run_experiment(load_experiment(test_file), folder / 'run', say=lambda _: None)
     analysis = analyze_run(read_run(result.bag))
-    (segment,) = analysis['segments'][:1]
-    metrics = {k: segment.get(k) for k in METRICS}
-    metrics['steps'] = analysis['steps_run']
-    metrics['outcome'] = analysis['outcome'] if not result.fault else f'fault: {result.fault}'
+    (segment,) = analysis.segments[:1]
+    metrics: dict[str, Any] = {k: segment.metrics.value(k) for k in METRICS}
+    metrics['steps'] = analysis.steps_run
+    metrics['outcome'] = analysis.outcome if not result.fault else f'fault: {result.fault}'
     metrics['bag'] = str(result.bag)
     return metrics
 

@@ -1,0 +1,524 @@
+"""Typed results of a run's analysis and the registry of per-segment metrics (pure; no rclpy).
+
+:class:`RunAnalysis` is what :func:`rths_substructure.analysis.run.analyze_run` returns: the
+run, its step audit per topic, its segments (:class:`SegmentAnalysis`, one per compensator in
+turn) with their :class:`TrackingMetrics` and loop latency, and the substructure's own timing.
+Each result's ``as_json()`` is the object written to ``analysis.json``.
+
+The per-segment metrics are the entries of a registry (:class:`Metric`). An entry names its
+JSON key, unit and table column and says how it is computed from a segment's signals
+(:class:`SegmentSignals`: desired, measured and, in an RTHS, reference displacement, with the
+input's band). :func:`evaluate_metrics`, the JSON and the segment table all follow the
+registry, so a new metric is one :func:`register_metric` call. The built-in entries are the
+paper's delay (Eq. 17, averaged over the band, and as the slope of a fitted phase line), the
+relative RMS error (Eq. 18) and the RTHS error (Eq. 19); their mathematics lives in
+:mod:`rths_compensator.metrics`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field, replace
+from functools import cached_property
+from pathlib import Path
+from types import MappingProxyType
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from rths_compensator.metrics import (
+    FrequencyResponseEstimate,
+    MetricError,
+    estimate_frequency_response,
+    fitted_line_delay,
+    mean_delay,
+    relative_rms_error,
+)
+from rths_msgs_py.contract import StepAudit
+from rths_substructure.analysis.timing import LatencySummary
+
+MIN_SEGMENT_S = 1.0
+"""Shortest segment whose frequency response is estimated (one Welch segment)."""
+BINS_IN_BAND = 8
+"""Welch segments are made long enough for this many frequencies in the input's band."""
+
+
+class MetricRegistryError(ValueError):
+    """A metric registered twice, under a reserved key, or unregistered without being there."""
+
+
+def welch_segment_s(band_hz: tuple[float, float], duration_s: float) -> float:
+    """Welch segment length for Eq. 17.
+
+    1 s (1 Hz bins) for wide bands, longer for narrow ones (an earthquake's interface response
+    sits below about 1 Hz), at most a quarter of the run.
+    """
+    wanted = max(MIN_SEGMENT_S, BINS_IN_BAND / max(band_hz[1] - band_hz[0], 1e-9))
+    return max(MIN_SEGMENT_S, min(wanted, duration_s / 4))
+
+
+@dataclass(frozen=True, kw_only=True, eq=False)
+class SegmentSignals:
+    """A segment's signals on the step grid, what every metric is computed from.
+
+    Steps missing from the record are ``nan``. The quantities several metrics share (the
+    finite steps, the RMS errors, the frequency response) are computed once.
+
+    Attributes:
+        desired: Desired displacement.
+        measured: Measured displacement.
+        rate_hz: Loop rate.
+        band_hz: Band of the input, where the delay is averaged.
+        reference: The reference simulation's interface displacement (RTHS), if recorded.
+
+    """
+
+    desired: npt.NDArray[np.float64]
+    measured: npt.NDArray[np.float64]
+    rate_hz: float
+    band_hz: tuple[float, float]
+    reference: npt.NDArray[np.float64] | None = None
+
+    @classmethod
+    def of(
+        cls,
+        desired: npt.ArrayLike,
+        measured: npt.ArrayLike,
+        *,
+        rate_hz: float,
+        band_hz: tuple[float, float],
+        reference: npt.ArrayLike | None = None,
+    ) -> SegmentSignals:
+        """The signals as float arrays."""
+        return cls(
+            desired=np.asarray(desired, dtype=float),
+            measured=np.asarray(measured, dtype=float),
+            rate_hz=float(rate_hz),
+            band_hz=(float(band_hz[0]), float(band_hz[1])),
+            reference=None if reference is None else np.asarray(reference, dtype=float),
+        )
+
+    @cached_property
+    def finite(self) -> npt.NDArray[np.bool_]:
+        """Steps where both desired and measured were recorded."""
+        return np.isfinite(self.desired) & np.isfinite(self.measured)
+
+    @property
+    def rmse_percent(self) -> float:
+        """Relative RMS error of Eq. 18 over the recorded steps, in %.
+
+        Raises:
+            MetricError: No recorded step, or the desired displacement is identically zero.
+
+        """
+        ok = self.finite
+        return relative_rms_error(self.measured[ok], self.desired[ok])
+
+    @property
+    def rmse_rths_percent(self) -> float:
+        """RTHS error of Eq. 19 (measured against the reference) over the recorded steps, in %.
+
+        Reported only where Eq. 18 is.
+
+        Raises:
+            MetricError: No reference, Eq. 18 undefined, or no step or a zero reference.
+
+        """
+        if self.reference is None:
+            msg = 'no reference simulation recorded'
+            raise MetricError(msg)
+        self.rmse_percent  # noqa: B018 - Eq. 19 only where Eq. 18 is defined
+        both = self.finite & np.isfinite(self.reference)
+        return relative_rms_error(self.measured[both], self.reference[both])
+
+    @cached_property
+    def frequency_response(self) -> FrequencyResponseEstimate:
+        """The H1 estimate of the desired-to-measured response, for the delay of Eq. 17.
+
+        Estimated only on signals whose RMS errors (Eqs. 18-19) are defined, with every step
+        recorded and at least one Welch segment of them.
+
+        Raises:
+            MetricError: Those conditions not met (the reason in the message).
+
+        """
+        self.rmse_percent  # noqa: B018 - raises the reason the signals are unusable
+        if self.reference is not None:
+            self.rmse_rths_percent  # noqa: B018
+        ok = self.finite
+        if not ok.all():
+            msg = 'steps missing: delay not estimated'
+            raise MetricError(msg)
+        if ok.sum() < MIN_SEGMENT_S * self.rate_hz:
+            msg = 'too short for a frequency response'
+            raise MetricError(msg)
+        segment_s = welch_segment_s(self.band_hz, self.desired.size / self.rate_hz)
+        return estimate_frequency_response(
+            self.desired, self.measured, rate_hz=self.rate_hz, segment_s=segment_s
+        )
+
+
+@dataclass(frozen=True, kw_only=True)
+class Metric:
+    """One per-segment metric: its key, unit, table column and computation.
+
+    Attributes:
+        key: Key in a segment's JSON (and for :meth:`TrackingMetrics.value`).
+        unit: Unit of the value.
+        description: What the metric is (one line; the paper's equation where it has one).
+        compute: The value from a segment's signals; raises
+            :class:`~rths_compensator.metrics.MetricError` (with the reason) when it cannot be
+            computed, and the value is then ``None``.
+        header: Column header in :func:`~rths_substructure.analysis.run.format_table`.
+        spec: Format spec of the value in the table.
+        width: Column width in the table.
+        needs_reference: Present only for a segment with a reference simulation (RTHS).
+
+    """
+
+    key: str
+    unit: str
+    description: str
+    compute: Callable[[SegmentSignals], float]
+    header: str
+    spec: str = '.2f'
+    width: int = 9
+    needs_reference: bool = False
+
+    def applies_to(self, signals: SegmentSignals) -> bool:
+        """Whether the metric is reported for a segment with these signals."""
+        return signals.reference is not None or not self.needs_reference
+
+    def cell(self, value: float | None) -> str:
+        """The value as a table cell (``-`` where not computed)."""
+        text = '-' if value is None else format(value, self.spec)
+        return f'{text:>{self.width}}'
+
+
+def _delay_ms(signals: SegmentSignals) -> float:
+    est = signals.frequency_response
+    return 1e3 * mean_delay(est.freqs_hz, est.response, signals.band_hz)
+
+
+def _fitted_delay_ms(signals: SegmentSignals) -> float:
+    est = signals.frequency_response
+    return 1e3 * fitted_line_delay(est.freqs_hz, est.response, signals.band_hz)
+
+
+BUILTIN_METRICS: tuple[Metric, ...] = (
+    Metric(
+        key='delay_ms',
+        unit='ms',
+        description='delay of Eq. 17 averaged over the input band',
+        compute=_delay_ms,
+        header='delay ms',
+        width=10,
+    ),
+    Metric(
+        key='fitted_delay_ms',
+        unit='ms',
+        description='delay as the slope of the phase line fitted over the band (Table 4)',
+        compute=_fitted_delay_ms,
+        header='fit ms',
+    ),
+    Metric(
+        key='rmse_percent',
+        unit='%',
+        description='relative RMS error of Eq. 18, measured against desired',
+        compute=lambda s: s.rmse_percent,
+        header='RMSE %',
+    ),
+    Metric(
+        key='rmse_rths_percent',
+        unit='%',
+        description='RTHS error of Eq. 19, measured against the reference simulation',
+        compute=lambda s: s.rmse_rths_percent,
+        header='RTHS %',
+        needs_reference=True,
+    ),
+)
+"""The paper's metrics, in the order of the JSON and the table."""
+
+RESERVED_KEYS = frozenset(
+    {
+        'compensator',
+        'start_step',
+        'steps',
+        'lost_steps',
+        'duplicated_steps',
+        'band_hz',
+        'note',
+        *LatencySummary.KEYS,
+    }
+)
+"""Keys of a segment's JSON that are not metrics."""
+
+_REGISTRY: list[Metric] = list(BUILTIN_METRICS)
+
+
+def registered_metrics() -> tuple[Metric, ...]:
+    """The registered metrics, in the order of the JSON and the table."""
+    return tuple(_REGISTRY)
+
+
+def register_metric(metric: Metric) -> Metric:
+    """Add a metric after the registered ones; return it.
+
+    Raises:
+        MetricRegistryError: Its key is taken or reserved.
+
+    """
+    if metric.key in RESERVED_KEYS or any(m.key == metric.key for m in _REGISTRY):
+        msg = f'metric {metric.key!r}: the key is taken'
+        raise MetricRegistryError(msg)
+    _REGISTRY.append(metric)
+    return metric
+
+
+def unregister_metric(key: str) -> Metric:
+    """Remove the metric registered under ``key``; return it.
+
+    Raises:
+        MetricRegistryError: No metric has that key.
+
+    """
+    for i, metric in enumerate(_REGISTRY):
+        if metric.key == key:
+            return _REGISTRY.pop(i)
+    msg = f'metric {key!r}: not registered'
+    raise MetricRegistryError(msg)
+
+
+@dataclass(frozen=True, kw_only=True)
+class TrackingMetrics:
+    """The registered metrics of one segment (or one in-process run).
+
+    Attributes:
+        values: Value per metric key in registry order; ``None`` where not computed. Metrics
+            that need a reference are absent without one.
+        note: Why the first metric not computed was not (empty when all were).
+
+    """
+
+    values: Mapping[str, float | None]
+    note: str = ''
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, 'values', MappingProxyType(dict(self.values)))
+
+    def value(self, key: str) -> float | None:
+        """The value of the metric ``key`` (``None`` if not computed or not reported)."""
+        return self.values.get(key)
+
+    @property
+    def delay_ms(self) -> float | None:
+        """Delay of Eq. 17 averaged over the band, in ms."""
+        return self.value('delay_ms')
+
+    @property
+    def fitted_delay_ms(self) -> float | None:
+        """Fitted-line delay, in ms."""
+        return self.value('fitted_delay_ms')
+
+    @property
+    def rmse_percent(self) -> float | None:
+        """Relative RMS error of Eq. 18, in %."""
+        return self.value('rmse_percent')
+
+    @property
+    def rmse_rths_percent(self) -> float | None:
+        """RTHS error of Eq. 19, in % (``None`` without a reference)."""
+        return self.value('rmse_rths_percent')
+
+    def as_json(self) -> dict[str, Any]:
+        """The metrics as in ``analysis.json``: each value, then ``note`` if there is one."""
+        return {**self.values, **({'note': self.note} if self.note else {})}
+
+
+def evaluate_metrics(
+    signals: SegmentSignals, metrics: tuple[Metric, ...] | None = None
+) -> TrackingMetrics:
+    """Compute every metric (by default the registered ones) on a segment's signals."""
+    values: dict[str, float | None] = {}
+    note = ''
+    for metric in registered_metrics() if metrics is None else metrics:
+        if not metric.applies_to(signals):
+            continue
+        try:
+            values[metric.key] = float(metric.compute(signals))
+        except MetricError as err:
+            values[metric.key] = None
+            note = note or str(err)
+    return TrackingMetrics(values=values, note=note)
+
+
+@dataclass(frozen=True, kw_only=True)
+class SegmentAnalysis:
+    """One segment of a run: the steps under one compensator.
+
+    Attributes:
+        compensator: Type of the active compensator.
+        start_step: First step of the segment.
+        steps: Steps in the segment.
+        lost_steps: Steps of the segment missing on some loop topic (the worst topic).
+        duplicated_steps: Duplicated messages of the segment (the worst loop topic).
+        band_hz: Band of the input.
+        metrics: The registered metrics.
+        latency: Loop latency as the recorder saw it (measurement ``k`` received after
+            desired ``k``); ``deadline_misses`` is ``None`` without real-time pacing.
+
+    """
+
+    compensator: str
+    start_step: int
+    steps: int
+    lost_steps: int
+    duplicated_steps: int
+    band_hz: tuple[float, float]
+    metrics: TrackingMetrics
+    latency: LatencySummary
+
+    @property
+    def stop_step(self) -> int:
+        """The step after the segment's last."""
+        return self.start_step + self.steps
+
+    def as_json(self) -> dict[str, Any]:
+        """The segment as in ``analysis.json``."""
+        return {
+            'compensator': self.compensator,
+            'start_step': self.start_step,
+            'steps': self.steps,
+            'lost_steps': self.lost_steps,
+            'duplicated_steps': self.duplicated_steps,
+            'band_hz': list(self.band_hz),
+            **self.metrics.as_json(),
+            **self.latency.as_json(),
+        }
+
+
+@dataclass(frozen=True, kw_only=True)
+class RunTiming:
+    """The loop's timing as the substructure measured it (its last ``/rths/run_state``).
+
+    Attributes:
+        pacing: ``lockstep`` or ``realtime``.
+        latency: Latency percentiles and deadline misses (``None`` when not paced).
+        steps_timed: Steps whose measurement arrived.
+
+    """
+
+    pacing: str
+    latency: LatencySummary
+    steps_timed: int | None = None
+
+    @classmethod
+    def from_payload(cls, payload: Mapping[str, Any]) -> RunTiming:
+        """Read the ``timing`` object of a run-state message."""
+        steps = payload.get('steps_timed')
+        return cls(
+            pacing=str(payload.get('pacing', '')),
+            latency=LatencySummary.from_json(payload),
+            steps_timed=None if steps is None else int(steps),
+        )
+
+    def as_json(self) -> dict[str, Any]:
+        """The timing as in ``analysis.json`` (keys sorted, as the status message carries it)."""
+        out = {
+            **self.latency.as_json(),
+            'pacing': self.pacing,
+            'steps_timed': self.steps_timed,
+        }
+        return dict(sorted(out.items()))
+
+
+def audit_json(audit: StepAudit) -> dict[str, int]:
+    """A topic's step audit as in ``analysis.json``."""
+    return {
+        'received': audit.received,
+        'lost': audit.lost,
+        'duplicated': audit.duplicated,
+        'reordered': audit.reordered,
+    }
+
+
+@dataclass(frozen=True, kw_only=True)
+class RunAnalysis:
+    """The analysis of a recorded run, what ``analysis.json`` holds.
+
+    Attributes:
+        bag: The bag folder.
+        outcome: ``finished``, ``aborted: <reason>`` or ``interrupted``.
+        rate_hz: Loop rate.
+        steps_planned: Steps the run was to take.
+        steps_run: Steps analysed (up to the last measured one).
+        signal: The run's input as described in its ``/rths/run_info``.
+        topics: Step audit per loop topic.
+        segments: One per compensator in turn.
+        timing: The substructure's own loop timing (``None`` if the run's end is missing).
+        bag_note: How a damaged bag was read (empty for a complete one).
+        fault: The launcher's fault (empty: none); ``None`` when the run was not launched
+            with the analysis (``rths analyze``), and the key is then left out of the JSON.
+        fault_noticed_monotonic_s: When the launcher noticed the fault (monotonic clock).
+        process_exit_codes: Exit code per node process (``None``: not launched here).
+
+    """
+
+    bag: Path
+    outcome: str
+    rate_hz: float
+    steps_planned: int
+    steps_run: int
+    signal: Mapping[str, Any] = field(default_factory=dict)
+    topics: Mapping[str, StepAudit] = field(default_factory=dict)
+    segments: tuple[SegmentAnalysis, ...] = ()
+    timing: RunTiming | None = None
+    bag_note: str = ''
+    fault: str | None = None
+    fault_noticed_monotonic_s: float | None = None
+    process_exit_codes: Mapping[str, int | None] | None = None
+
+    @property
+    def complete(self) -> bool:
+        """Finished with every planned step."""
+        return self.outcome == 'finished' and self.steps_run == self.steps_planned
+
+    def with_launch(
+        self,
+        *,
+        fault: str,
+        fault_noticed_monotonic_s: float | None = None,
+        process_exit_codes: Mapping[str, int | None] | None = None,
+    ) -> RunAnalysis:
+        """The analysis with what the launcher saw of the run's processes."""
+        return replace(
+            self,
+            fault=fault,
+            fault_noticed_monotonic_s=fault_noticed_monotonic_s,
+            process_exit_codes=None if process_exit_codes is None else dict(process_exit_codes),
+        )
+
+    def as_json(self) -> dict[str, Any]:
+        """The analysis as written to ``analysis.json``."""
+        out: dict[str, Any] = {
+            'bag': str(self.bag),
+            'outcome': self.outcome,
+            'rate_hz': self.rate_hz,
+            'steps_planned': self.steps_planned,
+            'steps_run': self.steps_run,
+            'complete': self.complete,
+            'signal': dict(self.signal),
+            'topics': {topic: audit_json(audit) for topic, audit in self.topics.items()},
+            'segments': [s.as_json() for s in self.segments],
+            'timing': None if self.timing is None else self.timing.as_json(),
+        }
+        if self.bag_note:
+            out['bag_note'] = self.bag_note
+        if self.fault is not None:
+            out['fault'] = self.fault
+        if self.fault_noticed_monotonic_s is not None:
+            out['fault_noticed_monotonic_s'] = self.fault_noticed_monotonic_s
+        if self.process_exit_codes is not None:
+            out['process_exit_codes'] = dict(self.process_exit_codes)
+        return out
