@@ -13,12 +13,6 @@ import numpy as np
 from rths_compensator.design.compensators import Compensator, CompensatorSpec, build_design
 from rths_compensator.design.fir_problem import DEFAULT_EPSILON
 from rths_compensator.identification.arx_fit import write_model
-from rths_compensator.metrics import (
-    estimate_frequency_response,
-    fitted_line_delay,
-    mean_delay,
-    relative_rms_error,
-)
 from rths_msgs_py.models.plants import MODEL_1, MODEL_2, discretise
 from rths_substructure.analysis.paper import TABLE4_UNCOMPENSATED
 from rths_substructure.dynamics.signals import BandLimitedWhiteNoise
@@ -186,6 +180,7 @@ def cmd_identify(args: argparse.Namespace) -> int:
 def table4_rows(*, duration_s: float = 20.0, seed: int = 1) -> list[dict[str, Any]]:
     """Table 4 in simulation: no compensation, BLWN 0.2 in, Models #1 and #2, in process."""
     from rths_actuator_sim.simulator import ActuatorSimulator, Specimen
+    from rths_substructure.analysis.run import tracking_metrics
     from rths_substructure.experiment.in_process import run_tracking
 
     rate = 1024.0
@@ -203,15 +198,16 @@ def table4_rows(*, duration_s: float = 20.0, seed: int = 1) -> list[dict[str, An
                 ),
                 rate_hz=rate,
             )
-            est = estimate_frequency_response(record.desired, record.displacement, rate_hz=rate)
+            metrics = tracking_metrics(
+                record.desired, record.displacement, rate_hz=rate, band_hz=(0.0, bw)
+            )
             rows.append(
                 {
                     'model': plant.name,
                     'bandwidth_hz': bw,
-                    'delay_ms': 1e3 * mean_delay(est.freqs_hz, est.response, (0.0, bw)),
-                    'fitted_delay_ms': 1e3
-                    * fitted_line_delay(est.freqs_hz, est.response, (0.0, bw)),
-                    'rmse_percent': relative_rms_error(record.displacement, record.desired),
+                    'delay_ms': metrics.delay_ms,
+                    'fitted_delay_ms': metrics.fitted_delay_ms,
+                    'rmse_percent': metrics.rmse_percent,
                     'paper': paper,
                 }
             )
