@@ -63,7 +63,8 @@ class SegmentSignals:
     """A segment's signals on the step grid, what every metric is computed from.
 
     Steps missing from the record are ``nan``. The quantities several metrics share (the
-    finite steps, the RMS errors, the frequency response) are computed once.
+    finite steps, the RMS errors, the frequency response) are computed once; one that cannot
+    be computed raises :class:`~rths_compensator.metrics.MetricError` with the reason.
 
     Attributes:
         desired: Desired displacement.
@@ -104,7 +105,7 @@ class SegmentSignals:
         """Steps where both desired and measured were recorded."""
         return np.isfinite(self.desired) & np.isfinite(self.measured)
 
-    @property
+    @cached_property
     def rmse_percent(self) -> float:
         """Relative RMS error of Eq. 18 over the recorded steps, in %.
 
@@ -115,7 +116,7 @@ class SegmentSignals:
         ok = self.finite
         return relative_rms_error(self.measured[ok], self.desired[ok])
 
-    @property
+    @cached_property
     def rmse_rths_percent(self) -> float:
         """RTHS error of Eq. 19 (measured against the reference) over the recorded steps, in %.
 
@@ -128,7 +129,7 @@ class SegmentSignals:
         if self.reference is None:
             msg = 'no reference simulation recorded'
             raise MetricError(msg)
-        self.rmse_percent  # noqa: B018 - Eq. 19 only where Eq. 18 is defined
+        _ = self.rmse_percent  # raises where Eq. 18 is undefined
         both = self.finite & np.isfinite(self.reference)
         return relative_rms_error(self.measured[both], self.reference[both])
 
@@ -143,9 +144,9 @@ class SegmentSignals:
             MetricError: Those conditions not met (the reason in the message).
 
         """
-        self.rmse_percent  # noqa: B018 - raises the reason the signals are unusable
+        _ = self.rmse_percent  # raises the reason the signals cannot be judged
         if self.reference is not None:
-            self.rmse_rths_percent  # noqa: B018
+            _ = self.rmse_rths_percent
         ok = self.finite
         if not ok.all():
             msg = 'steps missing: delay not estimated'
