@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from rths_compensator.compensators.model_inverse import FloatArray, design_on_model
+from rths_compensator.compensators.model_inverse import FloatArray, InversionResult, design_on_model
 from rths_compensator.design.compensator_design import CompensatorDesign, CompensatorError
 from rths_compensator.design.fir_problem import (
     SCHEMES,
@@ -115,7 +115,7 @@ def fir_problem(spec: CompensatorSpec, b_minus: FloatArray, rate_hz: float) -> F
 def build(spec: CompensatorSpec, context: DesignContext) -> CompensatorDesign:
     """The convex optimum of the FIR problem, ``A* H`` over ``B+*``."""
 
-    def inversion(a_star: FloatArray, b_plus: FloatArray, b_minus: FloatArray) -> tuple:
+    def inversion(a_star: FloatArray, b_plus: FloatArray, b_minus: FloatArray) -> InversionResult:
         with _fir_refusal():
             solution = design_convex(fir_problem(spec, b_minus, context.rate_hz))
         report = {'optimisation': solution.as_dict(), 'h': [float(v) for v in solution.h]}

@@ -3,7 +3,8 @@
 Each of ``fir``, ``npz_ignore``, ``zpetc`` and ``zmetc`` inverts the model's poles and stable
 zeros (``A*/B+*``, Eqs. 2-3) and differs only in what it does with the unstable zeros ``B-*``;
 :func:`design_on_model` does the rest once: load the model, split its zeros, check the result
-on the model and predict its performance.
+on the model and predict its performance; :func:`model_inverse_type` makes the registry entry
+of a type that is only an inversion.
 """
 
 from __future__ import annotations
@@ -15,11 +16,19 @@ import numpy as np
 import numpy.typing as npt
 
 from rths_compensator.design.compensator_design import CompensatorDesign, checked_on
-from rths_compensator.registry import CompensatorSpec, DesignContext
+from rths_compensator.registry import (
+    EPSILON,
+    CompensatorSpec,
+    CompensatorType,
+    DesignContext,
+    StudyVariants,
+)
 
 FloatArray = npt.NDArray[np.float64]
 
-Inversion = Callable[[FloatArray, FloatArray, FloatArray], tuple[Any, Any, dict[str, Any]]]
+InversionResult = tuple[FloatArray, FloatArray, dict[str, Any]]
+"""``(num, den, report)``: a compensator's polynomials and its own report entries."""
+Inversion = Callable[[FloatArray, FloatArray, FloatArray], InversionResult]
 """``(A*, B+*, B-*) -> (num, den, report)``: one type's treatment of the unstable zeros."""
 
 
@@ -50,3 +59,23 @@ def design_on_model(
     )
     dc_gain = float(np.sum(model.b) / np.sum(model.a))
     return checked_on(design, model, epsilon=float(spec['epsilon']), dc_gain=dc_gain)
+
+
+def model_inverse_type(*, name: str, summary: str, inversion: Inversion) -> CompensatorType:
+    """The registry entry of a type that is ``inversion`` on the identified model.
+
+    Its parameters are ``model_file`` and ``epsilon`` (the DC-gain check); it takes part in
+    the sweep and the RTHS campaign as one design each.
+    """
+
+    def build(spec: CompensatorSpec, context: DesignContext) -> CompensatorDesign:
+        return design_on_model(spec, context, inversion)
+
+    return CompensatorType(
+        name=name,
+        summary=summary,
+        build=build,
+        parameters=(EPSILON,),
+        needs_model=True,
+        studies={'sweep': StudyVariants(), 'rths': StudyVariants()},
+    )

@@ -4,32 +4,20 @@ from __future__ import annotations
 
 import numpy as np
 
-from rths_compensator.compensators.model_inverse import FloatArray, design_on_model
-from rths_compensator.design.compensator_design import CompensatorDesign
-from rths_compensator.registry import (
-    EPSILON,
-    CompensatorSpec,
-    CompensatorType,
-    DesignContext,
-    StudyVariants,
+from rths_compensator.compensators.model_inverse import (
+    FloatArray,
+    InversionResult,
+    model_inverse_type,
 )
 
 
-def inversion(a_star: FloatArray, b_plus: FloatArray, b_minus: FloatArray) -> tuple:
+def inversion(a_star: FloatArray, b_plus: FloatArray, b_minus: FloatArray) -> InversionResult:
     """``A* / B-*(1)`` over ``B+*``: unit DC gain, the unstable zeros left in the plant."""
     return a_star / float(np.sum(b_minus)), b_plus, {}
 
 
-def build(spec: CompensatorSpec, context: DesignContext) -> CompensatorDesign:
-    """NPZ-Ignore on the identified model."""
-    return design_on_model(spec, context, inversion)
-
-
-TYPE = CompensatorType(
+TYPE = model_inverse_type(
     name='npz_ignore',
     summary='NPZ-Ignore: poles and stable zeros inverted, unstable zeros kept at unit DC gain.',
-    build=build,
-    parameters=(EPSILON,),
-    needs_model=True,
-    studies={'sweep': StudyVariants(), 'rths': StudyVariants()},
+    inversion=inversion,
 )

@@ -4,34 +4,23 @@ from __future__ import annotations
 
 import numpy as np
 
-from rths_compensator.compensators.model_inverse import FloatArray, design_on_model, reverse
-from rths_compensator.design.compensator_design import CompensatorDesign
-from rths_compensator.registry import (
-    EPSILON,
-    CompensatorSpec,
-    CompensatorType,
-    DesignContext,
-    StudyVariants,
+from rths_compensator.compensators.model_inverse import (
+    FloatArray,
+    InversionResult,
+    model_inverse_type,
+    reverse,
 )
 
 
-def inversion(a_star: FloatArray, b_plus: FloatArray, b_minus: FloatArray) -> tuple:
+def inversion(a_star: FloatArray, b_plus: FloatArray, b_minus: FloatArray) -> InversionResult:
     """``B-* B-`` is zero-phase: the compensated plant lags exactly ``q`` steps."""
     gain_1 = float(np.sum(b_minus))
     num = np.convolve(a_star, reverse(b_minus)) / gain_1**2
     return num, b_plus, {'zpetc_delay_steps': int(b_minus.size - 1)}
 
 
-def build(spec: CompensatorSpec, context: DesignContext) -> CompensatorDesign:
-    """ZPETC on the identified model."""
-    return design_on_model(spec, context, inversion)
-
-
-TYPE = CompensatorType(
+TYPE = model_inverse_type(
     name='zpetc',
     summary='ZPETC: zero-phase error tracking (the unstable zeros as a q-step lag).',
-    build=build,
-    parameters=(EPSILON,),
-    needs_model=True,
-    studies={'sweep': StudyVariants(), 'rths': StudyVariants()},
+    inversion=inversion,
 )
