@@ -17,9 +17,8 @@ from dataclasses import dataclass, field
 import numpy as np
 import numpy.typing as npt
 
+from rths_msgs_py.arrays import FloatArray
 from rths_msgs_py.models.plants import DiscretePlant, PlantError
-
-FloatArray = npt.NDArray[np.float64]
 
 __all__ = [
     'ActuatorLimits',

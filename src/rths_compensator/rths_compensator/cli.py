@@ -18,6 +18,7 @@ from rths_compensator.design.compensators import (
     write_design,
 )
 from rths_compensator.design.fir_problem import DEFAULT_EPSILON, SCHEMES
+from rths_msgs_py.errors import ExitCode
 
 RESIDUALS = {
     'eq12_dc_error': 'Eq.12 |T(0)-1|',
@@ -50,7 +51,7 @@ def cmd_design(args: argparse.Namespace) -> int:
             design = replace(design, report={**design.report, 'cross_check': cross})
     except (CompensatorError, ValueError) as err:
         print(f'error: {err}', file=sys.stderr)
-        return 2
+        return ExitCode.REFUSED
     write_design(Path(args.out), design)
     report: dict[str, Any] = design.report
     solutions = [report['optimisation']] if 'optimisation' in report else []
@@ -69,7 +70,7 @@ def cmd_design(args: argparse.Namespace) -> int:
         print(f'stopband peak {solutions[0]["stopband_peak_gain"]:.4g} (convex design)')
     print(', '.join(f'{k} {v:.4g}' for k, v in report.items() if isinstance(v, float)))
     print(f'design: {args.out}')
-    return 0
+    return ExitCode.OK
 
 
 def add_command(sub: Any) -> None:

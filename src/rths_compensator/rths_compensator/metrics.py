@@ -12,11 +12,11 @@ import numpy as np
 import numpy.typing as npt
 from scipy.signal import csd, welch
 
-FloatArray = npt.NDArray[np.float64]
-ComplexArray = npt.NDArray[np.complex128]
+from rths_msgs_py.arrays import BoolArray, ComplexArray, FloatArray
+from rths_msgs_py.errors import RthsError
 
 
-class MetricError(ValueError):
+class MetricError(RthsError, ValueError):
     """Signals or bands that a metric cannot be computed on."""
 
 
@@ -37,7 +37,7 @@ def delay_per_frequency(freqs_hz: npt.ArrayLike, response: npt.ArrayLike) -> Flo
         return np.where(f > 0, -phase / (2 * np.pi * f), np.nan)
 
 
-def _band_mask(freqs_hz: FloatArray, band_hz: tuple[float, float]) -> npt.NDArray[np.bool_]:
+def _band_mask(freqs_hz: FloatArray, band_hz: tuple[float, float]) -> BoolArray:
     lo, hi = band_hz
     if not (0 <= lo < hi):
         msg = f'band must satisfy 0 <= lo < hi, got {band_hz}'

@@ -53,6 +53,9 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from rths_msgs_py.arrays import FloatArray, IntArray
+from rths_msgs_py.errors import RthsError
+
 TOPIC_DESIRED = '/rths/desired'
 TOPIC_COMMAND = '/rths/command'
 TOPIC_MEASURED = '/rths/measured'
@@ -92,19 +95,10 @@ INTERFACE_JOINT = 'interface'
 
 RUN_STATES = ('running', 'finished', 'aborted')
 
-EXIT_FINISHED = 0
-"""A node process's exit code: its run finished (the recorder: the bag is closed)."""
-EXIT_REFUSED = 2
-"""Exit code: the node refused its configuration (one line names the field)."""
-EXIT_ABORTED = 3
-"""Exit code of the substructure: the test was aborted (interlock, watchdog, bad sample)."""
-EXIT_INTERRUPTED = 130
-"""Exit code: a signal (SIGINT, SIGTERM) ended the node before its run did."""
-
 NS_PER_S = 1_000_000_000
 
 
-class ContractError(ValueError):
+class ContractError(RthsError, ValueError):
     """A message or value does not follow the rths loop contract."""
 
 
@@ -279,10 +273,10 @@ def loop_sample_of(
 class LoopSeries:
     """Loop messages of one topic as numpy arrays, indexed by arrival order."""
 
-    step: npt.NDArray[np.int64]
-    position: npt.NDArray[np.float64]
-    velocity: npt.NDArray[np.float64]
-    effort: npt.NDArray[np.float64]
+    step: IntArray
+    position: FloatArray
+    velocity: FloatArray
+    effort: FloatArray
 
     @classmethod
     def from_samples(cls, samples: list[LoopSample]) -> LoopSeries:

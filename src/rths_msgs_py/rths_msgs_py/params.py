@@ -13,10 +13,12 @@ from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from typing import Any
 
+from rths_msgs_py.errors import RthsError
+
 ParameterValue = bool | int | float | str
 
 
-class ParameterError(ValueError):
+class ParameterError(RthsError, ValueError):
     """A parameter value is refused; the message starts with the parameter's name."""
 
 

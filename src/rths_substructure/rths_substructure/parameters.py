@@ -9,6 +9,8 @@ from typing import Any
 
 import numpy as np
 
+from rths_msgs_py.arrays import FloatArray
+from rths_msgs_py.errors import RthsError
 from rths_msgs_py.files import resolve_path
 from rths_msgs_py.params import EXPECTED_RECORDERS, LOOP_RATE, ParameterSpec, resolve
 from rths_substructure.dynamics.frame import load_frame
@@ -17,7 +19,6 @@ from rths_substructure.dynamics.integrators import INTEGRATORS
 from rths_substructure.dynamics.signals import (
     BandLimitedWhiteNoise,
     CsvSignal,
-    FloatArray,
     occupied_band,
 )
 from rths_substructure.dynamics.structure import ReferenceResponse, StructureSetup
@@ -203,7 +204,7 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
 )
 
 
-class SubstructureConfigError(ValueError):
+class SubstructureConfigError(RthsError, ValueError):
     """A refused substructure configuration; the message names the parameter."""
 
 

@@ -39,7 +39,9 @@ from scipy.signal import lfilter
 
 from rths_compensator.design.fir_problem import DEFAULT_EPSILON
 from rths_compensator.identification.arx_fit import ArxModel, IdentificationError, read_model
-from rths_compensator.runtime.filters import FloatArray, StreamingFilter
+from rths_compensator.runtime.filters import StreamingFilter
+from rths_msgs_py.arrays import FloatArray
+from rths_msgs_py.errors import RthsError
 from rths_msgs_py.files import read_mapping, resolve_path
 
 COMPENSATOR_TYPES: tuple[str, ...] = (
@@ -58,7 +60,7 @@ REPORT_BANDS_HZ = (10.0, 20.0, 30.0)
 IMPULSE_LENGTH = 1 << 15
 
 
-class CompensatorError(ValueError):
+class CompensatorError(RthsError, ValueError):
     """A compensator that cannot be built; the message says which field and why."""
 
 

@@ -32,8 +32,8 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-FloatArray = npt.NDArray[np.float64]
-ComplexArray = npt.NDArray[np.complex128]
+from rths_msgs_py.arrays import BoolArray, ComplexArray, FloatArray
+from rths_msgs_py.errors import RthsError
 
 SCHEMES = ('ls', 'wls', 'mm')
 WLS_PASSBAND_WEIGHT = 1000.0
@@ -45,7 +45,7 @@ CONSTRAINT_SLACK = 1e-6
 """Relative slack allowed when the constraints are verified after a solve."""
 
 
-class DesignError(ValueError):
+class DesignError(RthsError, ValueError):
     """A design that cannot be made (infeasible, solver failure, bad parameters)."""
 
 
@@ -106,7 +106,7 @@ class FirProblem:
         return np.linspace(0.0, self.rate_hz / 2, self.n_freq)
 
     @property
-    def passband(self) -> npt.NDArray[np.bool_]:
+    def passband(self) -> BoolArray:
         """Points of ``0..fc`` (DC included)."""
         return self.freqs_hz <= self.fc_hz
 

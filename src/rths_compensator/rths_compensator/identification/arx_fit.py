@@ -30,17 +30,16 @@ import numpy.typing as npt
 import yaml
 from scipy.linalg import qr, solve_triangular
 
+from rths_msgs_py.arrays import ComplexArray, FloatArray
+from rths_msgs_py.errors import RthsError
 from rths_msgs_py.files import read_mapping
-
-FloatArray = npt.NDArray[np.float64]
-ComplexArray = npt.NDArray[np.complex128]
 
 MAX_ORDER = 29
 UNIT_CIRCLE_TOLERANCE = 1e-6
 """Zeros with ``|z| >= 1 - tolerance`` are treated as unstable (not inverted)."""
 
 
-class IdentificationError(ValueError):
+class IdentificationError(RthsError, ValueError):
     """Data or a model file that identification cannot use; the message names the field."""
 
 

@@ -16,13 +16,12 @@ import numpy as np
 import numpy.typing as npt
 from scipy.optimize import least_squares
 
+from rths_msgs_py.arrays import ComplexArray, FloatArray
+from rths_msgs_py.errors import RthsError
 from rths_msgs_py.models.plants import ContinuousPlant, discretise
 
-FloatArray = npt.NDArray[np.float64]
-ComplexArray = npt.NDArray[np.complex128]
 
-
-class FitError(ValueError):
+class FitError(RthsError, ValueError):
     """A fit that cannot be made (unsupported pole count, no data in the band)."""
 
 

@@ -8,10 +8,11 @@ import numpy as np
 import numpy.typing as npt
 from scipy.signal import lfilter
 
-FloatArray = npt.NDArray[np.float64]
+from rths_msgs_py.arrays import FloatArray
+from rths_msgs_py.errors import RthsError
 
 
-class FilterError(ValueError):
+class FilterError(RthsError, ValueError):
     """Filter coefficients that cannot run (empty, non-finite, zero leading denominator)."""
 
 

@@ -35,15 +35,15 @@ import numpy.typing as npt
 from scipy.linalg import expm
 from scipy.signal import ss2tf, tf2ss, zpk2tf
 
+from rths_msgs_py.arrays import ComplexArray, FloatArray
+from rths_msgs_py.errors import RthsError
 from rths_msgs_py.files import read_mapping
 
-FloatArray = npt.NDArray[np.float64]
-ComplexArray = npt.NDArray[np.complex128]
 DELAY_TOLERANCE_STEPS = 1e-6
 """A delay in seconds on a discrete plant must be this close to a whole number of steps."""
 
 
-class PlantError(ValueError):
+class PlantError(RthsError, ValueError):
     """A plant that cannot be simulated; the message names the field."""
 
 

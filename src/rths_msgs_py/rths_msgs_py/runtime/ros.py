@@ -31,8 +31,6 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
 from rths_msgs_py.contract import (
-    EXIT_INTERRUPTED,
-    EXIT_REFUSED,
     INTERFACE_JOINT,
     TOPIC_NODE_STATE,
     LoopSample,
@@ -42,6 +40,7 @@ from rths_msgs_py.contract import (
     split_stamp,
     step_to_stamp_ns,
 )
+from rths_msgs_py.errors import ExitCode
 from rths_msgs_py.params import ParameterError, ParameterSpec, ParameterValue
 from rths_msgs_py.runtime.realtime import settle_process
 
@@ -177,7 +176,7 @@ def run_nodes(node_factories: Sequence[Any], *, args: list[str] | None = None) -
     nodes: list[Any] = []
     loop: LoopThread | None = None
     sides: list[tuple[Any, threading.Thread]] = []
-    code = 0
+    code: int = ExitCode.OK
     try:
         loop = LoopThread()
         try:
@@ -185,7 +184,7 @@ def run_nodes(node_factories: Sequence[Any], *, args: list[str] | None = None) -
                 nodes.append(factory(loop))
         except (ValueError, InvalidParameterValueException) as err:
             print(f'error: {err}', file=sys.stderr)
-            return EXIT_REFUSED
+            return ExitCode.REFUSED
         settle_process()  # before the executor and loop threads: they inherit the timer slack
         master = next((n for n in nodes if hasattr(n, 'finished')), nodes[0])
         executor = SingleThreadedExecutor()
@@ -203,9 +202,9 @@ def run_nodes(node_factories: Sequence[Any], *, args: list[str] | None = None) -
             executor.spin()
         else:
             executor.spin_until_future_complete(finished)
-            code = int(finished.result()) if finished.done() else EXIT_INTERRUPTED
+            code = int(finished.result()) if finished.done() else ExitCode.INTERRUPTED
     except (KeyboardInterrupt, ExternalShutdownException):
-        code = EXIT_INTERRUPTED if code == 0 else code
+        code = ExitCode.INTERRUPTED if code == ExitCode.OK else code
     finally:
         if loop is not None:
             loop.stop()  # first: nothing is taken while the nodes close and go

@@ -41,6 +41,7 @@ from rths_msgs_py.contract import (
     StepAudit,
     decode_status,
 )
+from rths_msgs_py.errors import RthsError
 from rths_msgs_py.runtime.ros import from_joint_state
 from rths_substructure.analysis.timing import latency_summary
 from rths_substructure.recording.bag import TYPESTORE
@@ -61,7 +62,7 @@ def welch_segment_s(band_hz: tuple[float, float], duration_s: float) -> float:
     return max(MIN_SEGMENT_S, min(wanted, duration_s / 4))
 
 
-class AnalysisError(ValueError):
+class AnalysisError(RthsError, ValueError):
     """A bag that cannot be analysed (missing, not an rths run)."""
 
 

@@ -19,6 +19,7 @@ from rths_compensator.metrics import (
     mean_delay,
     relative_rms_error,
 )
+from rths_msgs_py.errors import ExitCode
 from rths_msgs_py.models.plants import MODEL_1, MODEL_2, discretise
 from rths_substructure.analysis.paper import TABLE4_UNCOMPENSATED
 from rths_substructure.dynamics.signals import BandLimitedWhiteNoise
@@ -168,7 +169,7 @@ def cmd_identify(args: argparse.Namespace) -> int:
         data, campaign, experiment = gather(args)
     except (ExperimentError, CampaignError, AnalysisError, IdentificationError) as err:
         print(f'error: {err}', file=sys.stderr)
-        return 2
+        return ExitCode.REFUSED
     start = time.perf_counter()
     result = characterise(data, campaign)
     seconds = time.perf_counter() - start
@@ -180,7 +181,7 @@ def cmd_identify(args: argparse.Namespace) -> int:
     ):
         print(line)
     print(f'model: {out}  report: {report_dir / "report.md"}')
-    return 0
+    return ExitCode.OK
 
 
 def table4_rows(*, duration_s: float = 20.0, seed: int = 1) -> list[dict[str, Any]]:
@@ -245,7 +246,7 @@ def cmd_table4(args: argparse.Namespace) -> int:
             '# Table 4 in simulation (no compensation, BLWN 0.2 in)\n\n' + table + '\n',
             encoding='utf-8',
         )
-    return 0
+    return ExitCode.OK
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:
@@ -258,7 +259,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         read_model(model)
     except IdentificationError as err:
         print(f'error: {err}', file=sys.stderr)
-        return 2
+        return ExitCode.REFUSED
     bar = _progress(len(specs(model, epsilon=args.epsilon)))
     start = time.perf_counter()
     try:
@@ -283,7 +284,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     for r in refused:
         print(f'  refused {r.label}: {r.error}')
     print(f'tables: {out / "sweep.csv"}, {out / "sweep.md"}; figures in {out}')
-    return 0
+    return ExitCode.OK
 
 
 def add_commands(sub: Any) -> None:

@@ -25,19 +25,15 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from rths_msgs_py.contract import EXIT_INTERRUPTED
-
-EXIT_OK = 0
-EXIT_FAILED = 1
-EXIT_USAGE = 2
+from rths_msgs_py.errors import ExitCode
 
 
 class _Parser(argparse.ArgumentParser):
     def error(self, message: str) -> None:  # one line, code 2
-        self.exit(EXIT_USAGE, f'{self.prog}: error: {message}\n')
+        self.exit(ExitCode.REFUSED, f'{self.prog}: error: {message}\n')
 
 
-def _fail(message: str, code: int = EXIT_USAGE) -> int:
+def _fail(message: str, code: int = ExitCode.REFUSED) -> int:
     print(f'error: {message}', file=sys.stderr)
     return code
 
@@ -70,14 +66,14 @@ def cmd_run(args: argparse.Namespace) -> int:
         return _fail(str(err))
     if result.fault:
         print(f'fault: {result.fault}', file=sys.stderr)
-    elif result.substructure_code != 0:
+    elif result.substructure_code != ExitCode.OK:
         log = CONTAINER if args.compose else 'substructure'
         print(f'test aborted (see {out / "logs" / f"{log}.log"})', file=sys.stderr)
     try:
         run = read_run(result.bag)
         analysis = analyze_run(run)
     except AnalysisError as err:
-        return _fail(f'no analysis: {err}', EXIT_FAILED)
+        return _fail(f'no analysis: {err}', ExitCode.FAILED)
     analysis['fault'] = result.fault
     if result.fault_noticed_at is not None:
         analysis['fault_noticed_monotonic_s'] = result.fault_noticed_at
@@ -89,7 +85,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     for line in paper_comparison(analysis):
         print(line)
     print(f'report: {out / "report.md"}  analysis: {out / "analysis.json"}')
-    return EXIT_OK if result.ok and analysis['complete'] else EXIT_FAILED
+    return ExitCode.OK if result.ok and analysis['complete'] else ExitCode.FAILED
 
 
 def cmd_analyze(args: argparse.Namespace) -> int:
@@ -107,7 +103,7 @@ def cmd_analyze(args: argparse.Namespace) -> int:
         _write_json(Path(args.json), analysis)
     if args.report:
         print(f'report: {write_report(run, analysis, Path(args.report))}')
-    return EXIT_OK
+    return ExitCode.OK
 
 
 def cmd_study(args: argparse.Namespace) -> int:
@@ -155,7 +151,7 @@ def cmd_study(args: argparse.Namespace) -> int:
         f'{time.perf_counter() - start:.0f} s'
     )
     print(f'tables: {out / "rths_study.csv"}, {out / "rths_study.md"}; Figs. 10-12 in {out}')
-    return EXIT_OK
+    return ExitCode.OK
 
 
 def cmd_main(args: argparse.Namespace) -> int:
@@ -182,7 +178,7 @@ def cmd_main(args: argparse.Namespace) -> int:
     for line in result['comparison']:
         print(line)
     print(f'main job in {result["seconds"]:.0f} s; report: {result["report"]}')
-    return EXIT_OK if result['complete'] else EXIT_FAILED
+    return ExitCode.OK if result['complete'] else ExitCode.FAILED
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
@@ -205,7 +201,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
         bench_identify(model_out=args.model)
     if args.which in ('all', 'sweep'):
         bench_sweep(Path(args.model))
-    return EXIT_OK
+    return ExitCode.OK
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -305,7 +301,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return int(args.func(args))
     except KeyboardInterrupt:
-        return EXIT_INTERRUPTED
+        return ExitCode.INTERRUPTED
 
 
 if __name__ == '__main__':

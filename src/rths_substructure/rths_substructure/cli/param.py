@@ -14,14 +14,15 @@ from typing import Any
 
 import yaml
 
-EXIT_OK, EXIT_CHANGE_REFUSED, EXIT_USAGE = 0, 1, 2
+from rths_msgs_py.errors import ExitCode, RthsError
+
 TIMEOUT_S = 10.0
 
 
-class ParamToolError(Exception):
+class ParamToolError(RthsError):
     """Why the tool stops: the message to print and the exit code."""
 
-    def __init__(self, message: str, code: int = EXIT_USAGE) -> None:
+    def __init__(self, message: str, code: int = ExitCode.REFUSED) -> None:
         super().__init__(message)
         self.code = code
 
@@ -94,7 +95,7 @@ def _act(session: _Session, args: argparse.Namespace) -> str:
         raise ParamToolError(msg) from None
     (result,) = session.call(session.client.set_parameters([parameter])).results
     if not result.successful:
-        raise ParamToolError(f'refused: {result.reason}', EXIT_CHANGE_REFUSED)
+        raise ParamToolError(f'refused: {result.reason}', ExitCode.FAILED)
     return f'set {args.node} {args.name} = {value!r}'
 
 
@@ -115,7 +116,7 @@ def run_param(args: argparse.Namespace) -> int:
         if session is not None:
             session.node.destroy_node()
         rclpy.shutdown()
-    return EXIT_OK
+    return ExitCode.OK
 
 
 def add_command(sub: Any) -> None:

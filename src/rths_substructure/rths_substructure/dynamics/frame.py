@@ -29,15 +29,14 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import numpy.typing as npt
 from scipy.linalg import eigh
 from scipy.optimize import brentq
 
 from rths_actuator_sim.simulator import Specimen
+from rths_msgs_py.arrays import FloatArray
+from rths_msgs_py.errors import RthsError
 from rths_msgs_py.files import read_mapping
 from rths_msgs_py.models.plants import PlantError
-
-FloatArray = npt.NDArray[np.float64]
 
 __all__ = [
     'FrameError',
@@ -68,7 +67,7 @@ UNITS: dict[str, dict[str, float]] = {
 DOF_NAMES = ('ux', 'uy', 'rz')
 
 
-class FrameError(ValueError):
+class FrameError(RthsError, ValueError):
     """A frame file or model that cannot be used; the message names the field."""
 
 

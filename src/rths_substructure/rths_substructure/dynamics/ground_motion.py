@@ -15,10 +15,10 @@ from typing import Any
 
 import numpy as np
 
+from rths_msgs_py.arrays import FloatArray
 from rths_substructure.dynamics.signals import (
     BandLimitedWhiteNoise,
     CsvSignal,
-    FloatArray,
     SignalError,
     resample_linear,
 )

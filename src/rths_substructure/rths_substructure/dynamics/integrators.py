@@ -24,15 +24,15 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import numpy.typing as npt
 from scipy.linalg import lu_factor, lu_solve
 
-FloatArray = npt.NDArray[np.float64]
+from rths_msgs_py.arrays import FloatArray
+from rths_msgs_py.errors import RthsError
 
 INTEGRATORS = ('cr', 'newmark')
 
 
-class IntegrationError(ArithmeticError):
+class IntegrationError(RthsError, ArithmeticError):
     """The integration became unstable (a non-finite state)."""
 
 

@@ -9,10 +9,11 @@ from pathlib import Path
 import numpy as np
 import numpy.typing as npt
 
-FloatArray = npt.NDArray[np.float64]
+from rths_msgs_py.arrays import FloatArray
+from rths_msgs_py.errors import RthsError
 
 
-class SignalError(ValueError):
+class SignalError(RthsError, ValueError):
     """A signal that cannot be made; the message names the parameter, or the file and line."""
 
 

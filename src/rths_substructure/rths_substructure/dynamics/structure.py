@@ -26,6 +26,7 @@ import numpy as np
 from scipy.linalg import expm
 
 from rths_actuator_sim.simulator import ActuatorLimits, ActuatorSimulator, Specimen
+from rths_msgs_py.arrays import FloatArray
 from rths_msgs_py.models.plants import IDEAL, discretise
 from rths_substructure.dynamics.frame import PartitionedFrame, StructuralModel
 from rths_substructure.dynamics.ground_motion import GroundMotion
@@ -35,7 +36,7 @@ from rths_substructure.dynamics.integrators import (
     NewmarkOperatorSplitting,
     make_integrator,
 )
-from rths_substructure.dynamics.signals import FloatArray, occupied_band
+from rths_substructure.dynamics.signals import occupied_band
 
 REFERENCE_LIMITS = ActuatorLimits(stroke_m=1e9, force_n=1e18)
 """A perfect transfer system has no interlock."""

@@ -22,6 +22,7 @@ from rths_actuator_sim.simulator import ActuatorSimulator
 from rths_compensator.design.compensators import Compensator, CompensatorDesign
 from rths_compensator.parameters import PARAMETERS as COMPENSATOR_PARAMETERS
 from rths_compensator.parameters import design_from_parameters
+from rths_msgs_py.errors import RthsError
 from rths_msgs_py.files import read_mapping
 from rths_msgs_py.params import ParameterSpec, resolve
 from rths_substructure.experiment.in_process import LoopRecord, run_structure, run_tracking
@@ -53,7 +54,7 @@ LAUNCHER_SET = {
 }
 
 
-class ExperimentError(ValueError):
+class ExperimentError(RthsError, ValueError):
     """A refused experiment file; the message names the file and the field."""
 
 

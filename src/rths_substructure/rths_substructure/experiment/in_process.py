@@ -16,10 +16,9 @@ import numpy.typing as npt
 
 from rths_actuator_sim.simulator import ActuatorSimulator, Trip
 from rths_compensator.design.compensators import Compensator
+from rths_msgs_py.arrays import FloatArray
 from rths_substructure.dynamics.integrators import IntegrationError
 from rths_substructure.dynamics.structure import NumericalSubstructure
-
-FloatArray = npt.NDArray[np.float64]
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -26,7 +26,7 @@ from typing import IO, Any
 
 import yaml
 
-from rths_msgs_py.contract import EXIT_ABORTED, EXIT_FINISHED, EXIT_REFUSED
+from rths_msgs_py.errors import ExitCode
 from rths_msgs_py.runtime.realtime import die_with_parent
 from rths_substructure.experiment.config import NODE_PARAMETERS, WILDCARD, Experiment
 
@@ -136,7 +136,7 @@ class RunResult:
     @property
     def ok(self) -> bool:
         """Finished with every step measured and no fault."""
-        return self.substructure_code == 0 and not self.fault
+        return self.substructure_code == ExitCode.OK and not self.fault
 
 
 def _floats_as_floats(tree: dict[str, Any], prefix: str, floats: set[str]) -> None:
@@ -297,13 +297,15 @@ def run_experiment(
                 code = exited[master]
                 # Its run ended (finished, aborted) or never began (refused); anything else
                 # (killed: a negative code, interrupted by a signal, crashed) is a fault.
-                if code not in (EXIT_FINISHED, EXIT_ABORTED, EXIT_REFUSED):
+                if code not in (ExitCode.OK, ExitCode.ABORTED, ExitCode.REFUSED):
                     fault = f'{master} exited unexpectedly ({_exit_how(code)}); test stopped'
                     noticed = time.monotonic()
                 break
             # The recorder leaves by itself (code 0) once the run has ended and is drained.
             others = {
-                n: c for n, c in exited.items() if n != master and not (n == 'recorder' and c == 0)
+                n: c
+                for n, c in exited.items()
+                if n != master and not (n == 'recorder' and c == ExitCode.OK)
             }
             if others:
                 name, rc = next(iter(others.items()))
@@ -311,7 +313,7 @@ def run_experiment(
                 noticed = time.monotonic()
                 break
             time.sleep(0.02)
-        if code == EXIT_REFUSED:
+        if code == ExitCode.REFUSED:
             fault = f'{master} refused its configuration (see logs/{master}.log)'
         if fault:
             group.stop(loop_processes)

@@ -30,6 +30,7 @@ from rths_msgs_py.contract import (
     ContractError,
     decode_status,
 )
+from rths_msgs_py.errors import ExitCode
 from rths_msgs_py.runtime.ros import (
     LATCHED_QOS,
     LOOP_QOS,
@@ -105,7 +106,7 @@ class RecorderNode(Node):
 
     def _on_loop_error(self, err: BaseException) -> None:
         """The bag could not be written: stop, so that the test stops (a fault)."""
-        if self._end_with(1):
+        if self._end_with(ExitCode.FAILED):
             self.get_logger().error(f'recording failed: {type(err).__name__}: {err}')
 
     def _end_with(self, code: int) -> bool:
@@ -143,7 +144,7 @@ class RecorderNode(Node):
             for topic, count in missing.items():
                 self.get_logger().error(f'{count} steps of {topic} never arrived')
             self.close()
-            self._end_with(0)
+            self._end_with(ExitCode.OK)
 
     def close(self) -> None:
         """Close the bag (idempotent); a storage failure is logged (what was written stays)."""

@@ -39,8 +39,6 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
 from rths_msgs_py.contract import (
-    EXIT_ABORTED,
-    EXIT_FINISHED,
     TOPIC_DESIRED,
     TOPIC_DIAGNOSTICS,
     TOPIC_INTERLOCK,
@@ -53,6 +51,7 @@ from rths_msgs_py.contract import (
     LoopSample,
     run_state_payload,
 )
+from rths_msgs_py.errors import ExitCode
 from rths_msgs_py.runtime.ros import (
     LATCHED_QOS,
     LOOP_QOS,
@@ -285,11 +284,11 @@ class SubstructureNode(Node):
         if sample.step + 1 < self._plan.steps:
             self._send(sample.step + 1)
         else:
-            self._finish('finished', EXIT_FINISHED, '')
+            self._finish('finished', ExitCode.OK, '')
 
     def _abort(self, reason: str) -> None:
         self.get_logger().error(f'test aborted: {reason}')
-        self._finish('aborted', EXIT_ABORTED, reason)
+        self._finish('aborted', ExitCode.ABORTED, reason)
 
     def _finish(self, state: str, code: int, reason: str) -> None:
         with self._lock:

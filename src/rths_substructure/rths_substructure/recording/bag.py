@@ -17,6 +17,7 @@ from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 
 from rths_msgs_py.contract import RECORDED_LOOP_TOPICS, TOPIC_TYPES
+from rths_msgs_py.errors import RthsError
 from rths_msgs_py.params import ParameterSpec
 
 STORAGES = {'mcap': StoragePlugin.MCAP, 'sqlite3': StoragePlugin.SQLITE3}
@@ -56,7 +57,7 @@ RECORDER_PARAMETERS: tuple[ParameterSpec, ...] = (
 )
 
 
-class RecorderError(ValueError):
+class RecorderError(RthsError, ValueError):
     """A bag that cannot be written (existing folder, unknown storage)."""
 
 

@@ -31,6 +31,7 @@ from rths_compensator.identification.arx_fit import (
 )
 from rths_compensator.identification.continuous_fit import ContinuousFit, fit_all_pole
 from rths_compensator.metrics import FrequencyResponseEstimate, estimate_frequency_response_many
+from rths_msgs_py.errors import RthsError
 from rths_substructure.dynamics.signals import BandLimitedWhiteNoise
 from rths_substructure.experiment.config import Experiment, ExperimentError
 
@@ -39,7 +40,7 @@ PAPER_PEAKS_M = tuple(p * INCH for p in (0.1, 0.2, 0.5, 1.0, 1.5))
 PAPER_BANDWIDTHS_HZ = (64.0, 128.0)
 
 
-class CampaignError(ValueError):
+class CampaignError(RthsError, ValueError):
     """A campaign definition that cannot run; the message names the field."""
 
 
