@@ -100,3 +100,26 @@ def test_array_types_are_numpy_arrays():
     assert ComplexArray.__args__[1].__args__[0] is np.complex128
     assert IntArray.__args__[1].__args__[0] is np.int64
     assert BoolArray.__args__[1].__args__[0] is np.bool_
+
+
+def test_one_arx_model_serves_plants_and_identification():
+    import numpy as np
+
+    from rths_actuator_sim.simulator import ActuatorSimulator, Specimen
+    from rths_msgs_py.models.arx import ArxModel, ModelError
+    from rths_msgs_py.models.plants import PlantError, arx_to_discrete
+
+    model = ArxModel(a=[1.0, -1.2, 0.5], b=[0.1, 0.15, 0.05], rate_hz=1024.0, delay_steps=3)
+    plant = arx_to_discrete(model, rate_hz=1024.0, delay_s=2 / 1024.0)
+    assert plant.delay_steps == 5
+    f = np.linspace(0.0, 500.0, 40)
+    shifted = np.exp(-2j * np.pi * f * 2 / 1024.0) * model.frequency_response(f)
+    np.testing.assert_allclose(plant.frequency_response(f), shifted, rtol=1e-12)
+    assert model.dc_gain == pytest.approx(model.frequency_response(0.0).real, rel=1e-12)
+    u = np.random.default_rng(0).standard_normal(200) * 1e-3
+    y = ActuatorSimulator(plant=arx_to_discrete(model, rate_hz=1024.0), specimen=Specimen())
+    np.testing.assert_allclose(y.run(u).displacement, model.simulate(u), atol=1e-16)
+    with pytest.raises(ModelError, match=r'plant.a: the first coefficient'):
+        ArxModel(a=[2.0], b=[1.0], rate_hz=1024.0)
+    with pytest.raises(PlantError, match=r'plant.a: A\(z\^-1\) has poles'):
+        arx_to_discrete(ArxModel(a=[1.0, -1.5], b=[1.0], rate_hz=1024.0), rate_hz=1024.0)

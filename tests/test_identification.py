@@ -9,7 +9,6 @@ from scipy.signal import lfilter
 
 from rths_actuator_sim.simulator import ActuatorSimulator, SensorNoise, Specimen
 from rths_compensator.identification.arx_fit import (
-    ArxModel,
     IdentificationError,
     IoRecord,
     _model_responses,
@@ -22,6 +21,7 @@ from rths_compensator.identification.arx_fit import (
 )
 from rths_compensator.identification.continuous_fit import FitError, fit_all_pole
 from rths_compensator.metrics import estimate_frequency_response_many, mean_delay
+from rths_msgs_py.models.arx import ArxModel
 from rths_msgs_py.models.plants import MODEL_1, MODEL_2, discretise
 from rths_substructure.cli.identify import table4_rows
 from rths_substructure.dynamics.signals import BandLimitedWhiteNoise

@@ -38,11 +38,12 @@ import yaml
 from scipy.signal import lfilter
 
 from rths_compensator.design.fir_problem import DEFAULT_EPSILON
-from rths_compensator.identification.arx_fit import ArxModel, IdentificationError, read_model
+from rths_compensator.identification.arx_fit import IdentificationError, read_model
 from rths_compensator.runtime.filters import StreamingFilter
 from rths_msgs_py.arrays import FloatArray
 from rths_msgs_py.errors import RthsError
 from rths_msgs_py.files import read_mapping, resolve_path
+from rths_msgs_py.models.arx import ArxModel
 
 COMPENSATOR_TYPES: tuple[str, ...] = (
     'none',

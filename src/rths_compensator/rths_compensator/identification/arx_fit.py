@@ -11,11 +11,8 @@ error (see :func:`score_bic`); the model chosen most often is the identified mod
 
 Speed: one QR factorisation per ``na`` of the stacked regressors ``[-y lags | u lags | y]``
 gives the least-squares solution of every ``nb`` at once (a leading block of ``R``), and each
-validation record is scored for all 841 models with one matrix product. The transfer function
-of Eq. 5 is split into stable and unstable zeros, ``B* = B+* B-*`` (Eq. 3): ``B+*`` is monic
-and holds the zeros strictly inside the unit circle, ``B-*`` the gain and every zero on or
-outside it (within :data:`UNIT_CIRCLE_TOLERANCE` of the circle counts as outside, since it
-cannot be inverted stably).
+validation record is scored for all 841 models with one matrix product. The model itself,
+with its B+*/B-* split (Eq. 3), is :class:`rths_msgs_py.models.arx.ArxModel`.
 """
 
 from __future__ import annotations
@@ -26,17 +23,15 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import numpy.typing as npt
 import yaml
 from scipy.linalg import qr, solve_triangular
 
 from rths_msgs_py.arrays import ComplexArray, FloatArray
 from rths_msgs_py.errors import RthsError
 from rths_msgs_py.files import read_mapping
+from rths_msgs_py.models.arx import UNIT_CIRCLE_TOLERANCE, ArxModel, ModelError
 
 MAX_ORDER = 29
-UNIT_CIRCLE_TOLERANCE = 1e-6
-"""Zeros with ``|z| >= 1 - tolerance`` are treated as unstable (not inverted)."""
 
 
 class IdentificationError(RthsError, ValueError):
@@ -77,85 +72,10 @@ def regressors(u: FloatArray, y: FloatArray, *, max_na: int, max_nb: int) -> Flo
     return np.column_stack(cols)
 
 
-@dataclass(frozen=True, kw_only=True)
-class ArxModel:
-    """An identified ARX model (Eqs. 4-5) at a sample rate.
-
-    Attributes:
-        a: ``[1, a_1, ..., a_na]``.
-        b: ``[b_1, ..., b_nb]``.
-        rate_hz: Sample rate.
-
-    """
-
-    a: FloatArray
-    b: FloatArray
-    rate_hz: float
-
-    def __post_init__(self) -> None:
-        for name, values in (('plant.a', self.a), ('plant.b', self.b)):
-            if values.ndim != 1 or values.size == 0 or not np.all(np.isfinite(values)):
-                msg = f'{name}: must be a non-empty list of finite coefficients'
-                raise IdentificationError(msg)
-        if self.a[0] != 1.0:
-            msg = f'plant.a: the first coefficient a0 must be 1, got {self.a[0]!r}'
-            raise IdentificationError(msg)
-        if not np.isfinite(self.rate_hz) or self.rate_hz <= 0:
-            msg = f'plant.fs: must be a positive rate in Hz, got {self.rate_hz!r}'
-            raise IdentificationError(msg)
-
-    @property
-    def is_stable(self) -> bool:
-        """All poles strictly inside the unit circle."""
-        return self.na == 0 or bool(np.max(np.abs(self.poles)) < 1.0)
-
-    def require_stable(self) -> ArxModel:
-        """Return ``self``, or raise when A has poles on or outside the unit circle."""
-        if not self.is_stable:
-            msg = 'plant.a: A(z^-1) has poles on or outside the unit circle (unstable)'
-            raise IdentificationError(msg)
-        return self
-
-    @property
-    def na(self) -> int:
-        """Number of poles."""
-        return int(self.a.size - 1)
-
-    @property
-    def nb(self) -> int:
-        """Number of zeros plus one."""
-        return int(self.b.size)
-
-    @property
-    def poles(self) -> ComplexArray:
-        """Poles in z."""
-        return np.roots(self.a) if self.na else np.zeros(0, complex)
-
-    @property
-    def zeros(self) -> ComplexArray:
-        """Zeros in z, the roots of ``B*``."""
-        return np.roots(self.b) if self.nb > 1 else np.zeros(0, complex)
-
-    def split_zeros(
-        self, tolerance: float = UNIT_CIRCLE_TOLERANCE
-    ) -> tuple[FloatArray, FloatArray]:
-        """``(B+*, B-*)`` of Eq. 3 in powers of ``z^-1``: monic stable part, the rest with gain."""
-        zeros = self.zeros
-        stable = zeros[np.abs(zeros) < 1.0 - tolerance]
-        unstable = zeros[np.abs(zeros) >= 1.0 - tolerance]
-        b_plus = np.real(np.poly(stable)) if stable.size else np.array([1.0])
-        b_minus = self.b[0] * (np.real(np.poly(unstable)) if unstable.size else np.array([1.0]))
-        return b_plus, b_minus
-
-    def frequency_response(self, freqs_hz: npt.ArrayLike) -> ComplexArray:
-        """``B*(z^-1) / A*(z^-1)`` on the unit circle."""
-        zinv = np.exp(-2j * np.pi * np.asarray(freqs_hz, dtype=float) / self.rate_hz)
-        return np.polyval(self.b[::-1], zinv) / np.polyval(self.a[::-1], zinv)
-
-    def predict(self, u: FloatArray, y: FloatArray) -> FloatArray:
-        """One-step-ahead prediction of ``y`` (measured outputs as the past)."""
-        phi = regressors(u, y, max_na=self.na, max_nb=self.nb)
-        return phi[:, :-1] @ np.r_[self.a[1:], self.b]
+def predict(model: ArxModel, u: FloatArray, y: FloatArray) -> FloatArray:
+    """One-step-ahead prediction of ``y`` by ``model`` (measured outputs as the past)."""
+    phi = regressors(u, y, max_na=model.na, max_nb=model.nb)
+    return phi[:, :-1] @ np.r_[model.a[1:], model.b]
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -210,6 +130,7 @@ def _model_responses(models: list[ArxModel], length: int) -> ComplexArray:
     """``B/A`` of each model on the ``rfft`` grid of ``length`` points; ``nan`` if unstable."""
     zinv = np.exp(-2j * np.pi * np.fft.rfftfreq(length))
     out = np.empty((len(models), zinv.size), dtype=complex)
+    # By hand, not python-control: 841 models on a grid of 2 N points, one polyval each.
     for i, m in enumerate(models):
         if not m.is_stable:
             out[i] = np.nan
@@ -342,13 +263,7 @@ def model_document(model: ArxModel, **extra: Any) -> dict[str, Any]:
     """
     b_plus, b_minus = model.split_zeros()
     return {
-        'plant': {
-            'type': 'arx',
-            'name': 'identified',
-            'fs': float(model.rate_hz),
-            'a': [float(v) for v in model.a],
-            'b': [float(v) for v in model.b],
-        },
+        'plant': {**model.as_mapping(), 'name': 'identified'},
         'identified': {
             'na': model.na,
             'nb': model.nb,
@@ -412,6 +327,6 @@ def read_model(path: Path) -> ArxModel:
             raise IdentificationError(msg)
     try:
         return ArxModel(a=a, b=b, rate_hz=rate).require_stable()
-    except IdentificationError as err:
+    except ModelError as err:
         msg = f'{path}: {err}'
         raise IdentificationError(msg) from None

@@ -36,14 +36,14 @@ from scipy.linalg import expm
 from scipy.signal import ss2tf, tf2ss, zpk2tf
 
 from rths_msgs_py.arrays import ComplexArray, FloatArray
-from rths_msgs_py.errors import RthsError
 from rths_msgs_py.files import read_mapping
+from rths_msgs_py.models.arx import ArxModel, ModelError
 
 DELAY_TOLERANCE_STEPS = 1e-6
 """A delay in seconds on a discrete plant must be this close to a whole number of steps."""
 
 
-class PlantError(RthsError, ValueError):
+class PlantError(ModelError):
     """A plant that cannot be simulated; the message names the field."""
 
 
@@ -173,37 +173,6 @@ TABLE3_GAINS: dict[str, float] = {'model1': 1.155e6, 'model2': 3.834e8}
 def table3_dc_gain(name: str) -> float:
     """DC gain the rounded Table 3 gain would give, ``K_table / prod(-p_i)``."""
     return TABLE3_GAINS[name] / BUILTIN_PLANTS[name].den[-1]
-
-
-@dataclass(frozen=True, kw_only=True)
-class DiscreteArxPlant:
-    """A discrete ARX plant of Eq. 4: ``A(z^-1) y = B(z^-1) u`` at a fixed sample rate.
-
-    Attributes:
-        name: Label.
-        a: ``[1, a_1, ..., a_na]``.
-        b: ``[b_1, ..., b_nb]``; ``b_1`` multiplies ``u(t)`` (direct feedthrough).
-        rate_hz: The rate the model was identified at.
-
-    """
-
-    name: str
-    a: tuple[float, ...]
-    b: tuple[float, ...]
-    rate_hz: float
-
-    def __post_init__(self) -> None:
-        a = _finite_vector('plant.a', self.a)
-        _finite_vector('plant.b', self.b)
-        if a[0] != 1.0:
-            msg = f'plant.a: the first coefficient a0 must be 1, got {a[0]!r}'
-            raise PlantError(msg)
-        if a.size > 1 and np.max(np.abs(np.roots(a))) >= 1.0:
-            msg = 'plant.a: A(z^-1) has poles on or outside the unit circle (unstable)'
-            raise PlantError(msg)
-        if not np.isfinite(self.rate_hz) or self.rate_hz <= 0:
-            msg = f'plant.fs: must be a positive rate in Hz, got {self.rate_hz!r}'
-            raise PlantError(msg)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -393,13 +362,18 @@ def discrete_equivalent(
     return np.asarray(num[0], dtype=float), np.asarray(den, dtype=float)
 
 
-def arx_to_discrete(
-    plant: DiscreteArxPlant, *, rate_hz: float, delay_s: float = 0.0, delay_steps: int = 0
-) -> DiscretePlant:
-    """An ARX plant at the loop rate; refused if it was identified at another rate."""
-    if abs(plant.rate_hz - rate_hz) > 1e-9 * rate_hz:
+def arx_to_discrete(model: ArxModel, *, rate_hz: float, delay_s: float = 0.0) -> DiscretePlant:
+    """An ARX plant at the loop rate, ``delay_s`` added to its own delay.
+
+    Refused if the model is unstable or was identified at another rate.
+    """
+    try:
+        model.require_stable()
+    except ModelError as err:
+        raise PlantError(str(err)) from None
+    if abs(model.rate_hz - rate_hz) > 1e-9 * rate_hz:
         msg = (
-            f'plant.fs: the ARX model is at {plant.rate_hz:g} Hz and cannot run in a '
+            f'plant.fs: the ARX model is at {model.rate_hz:g} Hz and cannot run in a '
             f'{rate_hz:g} Hz loop'
         )
         raise PlantError(msg)
@@ -407,18 +381,20 @@ def arx_to_discrete(
     if abs(steps_f - round(steps_f)) > DELAY_TOLERANCE_STEPS:
         msg = f'plant.delay_s: {delay_s:g} s is not a whole number of {rate_hz:g} Hz steps'
         raise PlantError(msg)
-    a = np.asarray(plant.a, dtype=float)
-    b = np.asarray(plant.b, dtype=float)
-    size = max(a.size, b.size)
-    am, bm, cm, dm = tf2ss(np.pad(b, (0, size - b.size)), np.pad(a, (0, size - a.size)))
+    size = max(model.a.size, model.b.size)
+    # scipy's controllable canonical form: its round-off is lfilter's (python-control's tf2ss
+    # may choose another realisation, through slycot where it is installed).
+    am, bm, cm, dm = tf2ss(
+        np.pad(model.b, (0, size - model.b.size)), np.pad(model.a, (0, size - model.a.size))
+    )
     return DiscretePlant(
-        name=plant.name,
+        name=model.name,
         rate_hz=rate_hz,
         a=np.asarray(am, dtype=float).reshape(size - 1, size - 1),
         b=np.asarray(bm, dtype=float).reshape(-1),
         c=np.asarray(cm, dtype=float).reshape(1, -1),
         d=np.asarray(dm, dtype=float).reshape(-1),
-        delay_steps=round(steps_f) + delay_steps,
+        delay_steps=round(steps_f) + model.delay_steps,
     )
 
 
@@ -480,13 +456,17 @@ def plant_from_mapping(
             name, doc.get('A'), doc.get('B'), doc.get('C'), doc.get('D', 0.0)
         )
     elif kind == 'arx':
-        arx = DiscreteArxPlant(
-            name=name,
-            a=tuple(_finite_vector('plant.a', doc.get('a'))),
-            b=tuple(_finite_vector('plant.b', doc.get('b'))),
-            rate_hz=float(doc.get('fs', float('nan'))),
-        )
-        return arx_to_discrete(arx, rate_hz=rate_hz, delay_s=delay_s, delay_steps=delay_steps)
+        try:
+            arx = ArxModel(
+                name=name,
+                a=_finite_vector('plant.a', doc.get('a')),
+                b=_finite_vector('plant.b', doc.get('b')),
+                rate_hz=float(doc.get('fs', float('nan'))),
+                delay_steps=delay_steps,
+            )
+        except ModelError as err:
+            raise PlantError(str(err)) from None
+        return arx_to_discrete(arx, rate_hz=rate_hz, delay_s=delay_s)
     else:
         msg = f'plant.type: must be one of tf, zpk, ss, arx, got {kind!r}'
         raise PlantError(msg)

@@ -315,11 +315,9 @@ def characterise(data: CampaignData, campaign: Campaign) -> Characterisation:
         for k in (3, 4)
     }
     model = result.model
-    from scipy.signal import lfilter
-
     fit_pcts = []
     for rec in data.validation:
-        sim = lfilter(model.b, model.a, rec.u)
+        sim = model.simulate(rec.u)
         fit_pcts.append(
             100 * (1 - np.linalg.norm(rec.y - sim) / np.linalg.norm(rec.y - rec.y.mean()))
         )
