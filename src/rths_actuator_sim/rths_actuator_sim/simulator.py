@@ -236,6 +236,7 @@ class ActuatorSimulator:
             v = s.delay_line.pop(0)
         else:
             v = command
+        # The state-space update by hand (not python-control): once per loop step.
         y = plant.c @ s.x + plant.d * v
         x_next = plant.a @ s.x + plant.b * v
         disp = float(y[0])

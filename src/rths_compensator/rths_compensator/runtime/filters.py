@@ -60,6 +60,7 @@ class StreamingFilter:
 
     def step(self, x: float) -> float:
         """Filter one sample."""
+        # By hand, not python-control: this runs once per loop step, inside the deadline.
         if self._is_gain:
             return float(self.num[0] * x)
         z = self._state

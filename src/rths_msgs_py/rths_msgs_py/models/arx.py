@@ -25,6 +25,7 @@ from scipy.signal import lfilter
 
 from rths_msgs_py.arrays import ComplexArray, FloatArray
 from rths_msgs_py.errors import RthsError
+from rths_msgs_py.models.lti import evaluate, from_z_inverse
 
 UNIT_CIRCLE_TOLERANCE = 1e-6
 """Zeros with ``|z| >= 1 - tolerance`` are treated as unstable (not inverted)."""
@@ -141,17 +142,12 @@ class ArxModel:
 
     def as_control(self) -> control.TransferFunction:
         """The model as a python-control discrete transfer function (``dt = 1 / rate_hz``)."""
-        num, den = self.transfer_function()
-        size = max(num.size, den.size)  # powers of z^-1 to powers of z: pad to one length
-        return control.tf(
-            np.pad(num, (0, size - num.size)), np.pad(den, (0, size - den.size)), 1 / self.rate_hz
-        )
+        return from_z_inverse(*self.transfer_function(), 1 / self.rate_hz)
 
     def frequency_response(self, freqs_hz: npt.ArrayLike) -> ComplexArray:
         """``T(z)`` on the unit circle at ``freqs_hz``."""
         z = np.exp(2j * np.pi * np.asarray(freqs_hz, dtype=float) / self.rate_hz)
-        response = self.as_control()(z.reshape(-1))  # python-control takes 1-D points only
-        return np.asarray(response, dtype=complex).reshape(z.shape)
+        return evaluate(self.as_control(), z)
 
     def simulate(self, u: FloatArray) -> FloatArray:
         """The response to ``u`` from rest."""

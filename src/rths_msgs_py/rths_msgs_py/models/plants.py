@@ -30,14 +30,16 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import control
 import numpy as np
 import numpy.typing as npt
 from scipy.linalg import expm
-from scipy.signal import ss2tf, tf2ss, zpk2tf
+from scipy.signal import tf2ss
 
 from rths_msgs_py.arrays import ComplexArray, FloatArray
 from rths_msgs_py.files import read_mapping
 from rths_msgs_py.models.arx import ArxModel, ModelError
+from rths_msgs_py.models.lti import evaluate, z_inverse_coefficients
 
 DELAY_TOLERANCE_STEPS = 1e-6
 """A delay in seconds on a discrete plant must be this close to a whole number of steps."""
@@ -114,8 +116,8 @@ class ContinuousPlant:
             if not np.allclose(np.sort_complex(roots), np.sort_complex(roots.conj())):
                 msg = f'plant.{label}: complex values must come in conjugate pairs'
                 raise PlantError(msg)
-        num, den = zpk2tf(z, p, gain)
-        return cls(name=name, num=tuple(np.real(num)), den=tuple(np.real(den)))
+        nums, dens = control.tfdata(control.zpk(z, p, gain))
+        return cls(name=name, num=tuple(np.real(nums[0][0])), den=tuple(np.real(dens[0][0])))
 
     @classmethod
     def from_state_space(cls, name: str, a: Any, b: Any, c: Any, d: Any) -> ContinuousPlant:
@@ -132,8 +134,8 @@ class ContinuousPlant:
         if a_m.shape != (n, n) or b_m.shape[0] != n or c_m.shape[1] != n:
             msg = f'plant.A: shapes do not fit (A {a_m.shape}, B {b_m.shape}, C {c_m.shape})'
             raise PlantError(msg)
-        num, den = ss2tf(a_m, b_m, c_m, d_m)
-        num = np.asarray(num[0], dtype=float)
+        nums, dens = control.tfdata(control.ss2tf(a_m, b_m, c_m, d_m))
+        num, den = np.asarray(nums[0][0], dtype=float), dens[0][0]
         while num.size > 1 and abs(num[0]) <= 1e-12 * np.max(np.abs(num)):
             num = num[1:]  # ss2tf round-off where the true leading coefficients are zero
         return cls(name=name, num=tuple(num), den=tuple(den))
@@ -148,10 +150,13 @@ class ContinuousPlant:
         """Denominator degree minus numerator degree."""
         return len(self.den) - len(self.num)
 
+    def as_control(self) -> control.TransferFunction:
+        """The plant as a python-control transfer function."""
+        return control.tf(self.num, self.den)
+
     def frequency_response(self, freqs_hz: npt.ArrayLike) -> ComplexArray:
         """``T(j 2 pi f)``."""
-        s = 2j * np.pi * np.asarray(freqs_hz, dtype=float)
-        return np.polyval(self.num, s) / np.polyval(self.den, s)
+        return evaluate(self.as_control(), 2j * np.pi * np.asarray(freqs_hz, dtype=float))
 
 
 MODEL_1 = ContinuousPlant.all_pole('model1', (-128.06, -32.08 + 87.34j, -32.08 - 87.34j))
@@ -212,28 +217,22 @@ class DiscretePlant:
         """Whether velocity and acceleration are outputs of the model."""
         return self.c.shape[0] == 3
 
+    def as_control(self) -> control.StateSpace:
+        """Command to displacement as a python-control system (``dt = 1 / rate_hz``), no delay."""
+        b = self.b.reshape(-1, 1)
+        return control.ss(self.a, b, self.c[:1], self.d[:1].reshape(1, 1), 1 / self.rate_hz)
+
     def transfer_function(self) -> tuple[FloatArray, FloatArray]:
         """Command-to-displacement ``(num, den)`` in powers of ``z^-1``, delay included."""
-        if self.order == 0:
-            return np.r_[np.zeros(self.delay_steps), self.d[:1]], np.array([1.0])
-        num, den = ss2tf(self.a, self.b.reshape(-1, 1), self.c[:1], self.d[:1].reshape(1, 1))
-        num = np.asarray(num[0], dtype=float)
+        num, den = z_inverse_coefficients(self.as_control())
         while num.size > 1 and abs(num[-1]) <= 1e-12 * np.max(np.abs(num)):
             num = num[:-1]  # round-off left where the true coefficient is zero
-        return np.r_[np.zeros(self.delay_steps), num], np.asarray(den, dtype=float)
+        return np.r_[np.zeros(self.delay_steps), num], den
 
     def frequency_response(self, freqs_hz: npt.ArrayLike) -> ComplexArray:
         """Command-to-displacement response at ``freqs_hz``."""
         z = np.exp(2j * np.pi * np.asarray(freqs_hz, dtype=float) / self.rate_hz)
-        eye = np.eye(self.order)
-        out = np.array(
-            [
-                (self.c[0] @ np.linalg.solve(zk * eye - self.a, self.b) if self.order else 0.0)
-                + self.d[0]
-                for zk in z.reshape(-1)
-            ]
-        )
-        return out.reshape(np.shape(z)) * z ** (-self.delay_steps)
+        return evaluate(self.as_control(), z) * z ** (-self.delay_steps)
 
 
 def _phase_variable_realisation(
@@ -301,6 +300,8 @@ def discretise(plant: ContinuousPlant, *, rate_hz: float, delay_s: float = 0.0) 
             delay_steps=steps,
         )
 
+    # By hand: python-control's sample_system has no fractional input delay and keeps C, D
+    # (here the output is read at the end of the interval).
     def hold(t: float) -> tuple[FloatArray, FloatArray]:
         m = np.zeros((n + 1, n + 1))
         m[:n, :n] = a_c * t
@@ -336,9 +337,8 @@ def discrete_equivalent(
     transfer-function route loses the low-frequency response); ``matched`` maps poles and zeros
     by ``z = e^{sh}`` and matches the DC gain.
     """
-    from scipy.signal import cont2discrete
-
     h = 1.0 / rate_hz
+    # matched by hand: python-control's leaves the zeros at infinity there, this puts them at 0.
     if method == 'matched':
         num = (
             np.real(np.poly(np.exp(np.roots(plant.num) * h)))
@@ -353,13 +353,8 @@ def discrete_equivalent(
     if method not in ('zoh', 'tustin'):
         msg = f'discretisation: must be zoh, tustin or matched, got {method!r}'
         raise PlantError(msg)
-    a_d, b_d, c_d, d_d, _ = cont2discrete(
-        (a_c, b_c.reshape(-1, 1), c_c[:1], d_c[:1].reshape(1, 1)),
-        h,
-        method='zoh' if method == 'zoh' else 'bilinear',
-    )
-    num, den = ss2tf(a_d, b_d, c_d, d_d)
-    return np.asarray(num[0], dtype=float), np.asarray(den, dtype=float)
+    continuous = control.ss(a_c, b_c.reshape(-1, 1), c_c[:1], d_c[:1].reshape(1, 1))
+    return z_inverse_coefficients(control.sample_system(continuous, h, method=method))
 
 
 def arx_to_discrete(model: ArxModel, *, rate_hz: float, delay_s: float = 0.0) -> DiscretePlant:

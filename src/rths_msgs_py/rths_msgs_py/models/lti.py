@@ -1,0 +1,38 @@
+"""Helpers between python-control's LTI systems and the coefficient arrays rths stores.
+
+python-control writes discrete transfer functions in powers of ``z`` (and drops leading zero
+coefficients); rths's filters, model files and the paper write them in powers of ``z^-1``.
+"""
+
+from __future__ import annotations
+
+import control
+import numpy as np
+import numpy.typing as npt
+
+from rths_msgs_py.arrays import ComplexArray, FloatArray
+
+
+def evaluate(system: control.LTI, points: npt.ArrayLike) -> ComplexArray:
+    """``system`` (single input, single output) at the complex ``points``, of any shape."""
+    x = np.asarray(points, dtype=complex)
+    response = system(x.reshape(-1))  # python-control takes 1-D points only
+    return np.asarray(response, dtype=complex).reshape(x.shape)
+
+
+def z_inverse_coefficients(system: control.LTI) -> tuple[FloatArray, FloatArray]:
+    """``(num, den)`` in powers of ``z^-1`` of a proper discrete system, of one length."""
+    tf = control.ss2tf(system) if isinstance(system, control.StateSpace) else system
+    nums, dens = control.tfdata(tf)
+    num = np.asarray(nums[0][0], dtype=float)
+    den = np.asarray(dens[0][0], dtype=float)
+    size = max(num.size, den.size)
+    return np.pad(num, (size - num.size, 0)), np.pad(den, (size - den.size, 0))
+
+
+def from_z_inverse(num: npt.ArrayLike, den: npt.ArrayLike, dt: float) -> control.TransferFunction:
+    """The discrete transfer function ``num(z^-1) / den(z^-1)``, coefficients from ``z^0``."""
+    n = np.atleast_1d(np.asarray(num, dtype=float))
+    d = np.atleast_1d(np.asarray(den, dtype=float))
+    size = max(n.size, d.size)  # times z^(size - 1): powers of z, one length
+    return control.tf(np.pad(n, (0, size - n.size)), np.pad(d, (0, size - d.size)), dt)
