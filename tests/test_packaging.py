@@ -1,7 +1,8 @@
-"""Each package is a valid ament_python package; colcon builds the workspace."""
+"""Each package is a valid ament_python package that declares what it imports; colcon builds it."""
 
 from __future__ import annotations
 
+import ast
 import os
 import shutil
 import subprocess
@@ -19,6 +20,57 @@ PACKAGES = {
     'rths_actuator_sim': ['actuator_sim'],
     'rths_substructure': ['rths', 'substructure', 'recorder'],
 }
+ROS_PACKAGES = {'rclpy', 'rcl_interfaces', 'std_msgs', 'sensor_msgs', 'diagnostic_msgs'}
+"""Imported ROS packages: exec_depend by their own name, from pip as the distributions below."""
+DISTRIBUTIONS = {
+    'yaml': 'pyyaml',
+    'rclpy': 'ros-jazzy-rclpy',
+    'rcl_interfaces': 'ros-jazzy-rclpy',
+    'std_msgs': 'ros-jazzy-common-interfaces',
+    'sensor_msgs': 'ros-jazzy-common-interfaces',
+    'diagnostic_msgs': 'ros-jazzy-common-interfaces',
+}
+"""Import name to pip distribution, where the two differ."""
+ROSDEP_KEYS = {'yaml': 'python3-yaml'}
+PIP_ONLY = {'control', 'cvxpy', 'clarabel', 'mcap', 'rosbags'}
+"""Not packaged by the distribution: rosdep's ``python3-<name>-pip`` keys."""
+USED_BY_NAME = {'rths_compensator': {'clarabel'}}
+"""Needed at run time but never imported: cvxpy runs the solver ``cp.CLARABEL``."""
+
+
+def imported(name: str) -> set[str]:
+    """Top-level modules that package ``name`` imports (anywhere in it), less its own and stdlib."""
+    mods = set()
+    for path in (ROOT / 'src' / name / name).rglob('*.py'):
+        for node in ast.walk(ast.parse(path.read_text(encoding='utf-8'))):
+            if isinstance(node, ast.Import):
+                mods |= {alias.name.split('.')[0] for alias in node.names}
+            elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+                mods.add(node.module.split('.')[0])
+    return {m for m in mods if m not in sys.stdlib_module_names and m != name} | USED_BY_NAME.get(
+        name, set()
+    )
+
+
+def install_requires(name: str) -> set[str]:
+    tree = ast.parse((ROOT / 'src' / name / 'setup.py').read_text(encoding='utf-8'))
+    for node in ast.walk(tree):
+        if isinstance(node, ast.keyword) and node.arg == 'install_requires':
+            return set(ast.literal_eval(node.value))
+    raise AssertionError(f'{name}/setup.py: no install_requires')
+
+
+def exec_depends(name: str) -> set[str]:
+    xml = ET.parse(ROOT / 'src' / name / 'package.xml').getroot()
+    return {e.text for e in xml.findall('exec_depend')}
+
+
+def rosdep_key(module: str) -> str:
+    if module in ROS_PACKAGES or module in PACKAGES:
+        return module
+    if module in ROSDEP_KEYS:
+        return ROSDEP_KEYS[module]
+    return f'python3-{module}-pip' if module in PIP_ONLY else f'python3-{module}'
 
 
 @pytest.mark.parametrize('name', sorted(PACKAGES))
@@ -38,15 +90,29 @@ def test_package_layout(name):
     assert (root / 'setup.py').is_file()
 
 
-def test_package_xml_lists_the_packages_imported():
-    """A package's own rths imports appear as exec_depend in its package.xml."""
-    for name in PACKAGES:
-        xml = ET.parse(ROOT / 'src' / name / 'package.xml').getroot()
-        depends = {e.text for e in xml.findall('exec_depend')}
-        source = '\n'.join(p.read_text() for p in (ROOT / 'src' / name / name).glob('*.py'))
-        for other in PACKAGES:
-            if other != name and f'from {other}' in source:
-                assert other in depends, f'{name} imports {other} but does not depend on it'
+@pytest.mark.parametrize('name', sorted(PACKAGES))
+def test_setup_py_and_package_xml_declare_exactly_what_the_package_imports(name):
+    modules = imported(name)
+    assert install_requires(name) == {DISTRIBUTIONS.get(m, m) for m in modules}
+    assert exec_depends(name) == {rosdep_key(m) for m in modules}
+
+
+def test_the_compensator_needs_no_simulator():
+    assert 'rths_actuator_sim' not in imported('rths_compensator')
+    assert 'rths_actuator_sim' not in install_requires('rths_compensator')
+    assert 'rths_actuator_sim' not in exec_depends('rths_compensator')
+
+
+def test_requirements_txt_lists_every_package_dependency():
+    """The run-time part of requirements.txt (above the tools) is the packages' dependencies."""
+    text = (ROOT / 'requirements.txt').read_text(encoding='utf-8').split('# build and test tools')
+    listed = {
+        line.split('[')[0].strip().lower()
+        for line in text[0].splitlines()
+        if line.strip() and not line.startswith('#')
+    }
+    needed = {d.lower() for name in PACKAGES for d in install_requires(name)} - set(PACKAGES)
+    assert listed == needed
 
 
 def test_colcon_builds_every_package_with_node_executables_where_ros2_run_looks(tmp_path):

@@ -13,7 +13,12 @@ setup(
         ('share/ament_index/resource_index/packages', ['resource/' + PACKAGE]),
         ('share/' + PACKAGE, ['package.xml']),
     ],
-    install_requires=['numpy', 'scipy', 'pyyaml', 'rths_msgs_py'],
+    install_requires=[
+        'numpy',
+        'ros-jazzy-rclpy',
+        'ros-jazzy-common-interfaces',
+        'rths_msgs_py',
+    ],
     zip_safe=False,
     maintainer='rths maintainers',
     maintainer_email='maintainers@rths.invalid',
