@@ -17,9 +17,8 @@ from dataclasses import dataclass, field
 import numpy as np
 import numpy.typing as npt
 
+from rths_msgs_py.arrays import FloatArray
 from rths_msgs_py.models.plants import DiscretePlant, PlantError
-
-FloatArray = npt.NDArray[np.float64]
 
 __all__ = [
     'ActuatorLimits',
@@ -237,6 +236,7 @@ class ActuatorSimulator:
             v = s.delay_line.pop(0)
         else:
             v = command
+        # The state-space update by hand (not python-control): once per loop step.
         y = plant.c @ s.x + plant.d * v
         x_next = plant.a @ s.x + plant.b * v
         disp = float(y[0])

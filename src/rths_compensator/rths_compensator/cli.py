@@ -22,7 +22,7 @@ from rths_compensator.registry import (
     compensator_types,
     parameter_specs,
 )
-from rths_msgs_py.contract import EXIT_FINISHED, EXIT_REFUSED
+from rths_msgs_py.errors import ExitCode
 
 RESIDUALS = {
     'eq12_dc_error': 'Eq.12 |T(0)-1|',
@@ -66,12 +66,12 @@ def cmd_design(args: argparse.Namespace) -> int:
             design = replace(design, report={**design.report, 'cross_check': cross})
     except (CompensatorError, ValueError) as err:
         print(f'error: {err}', file=sys.stderr)
-        return EXIT_REFUSED
+        return ExitCode.REFUSED
     write_design(Path(args.out), design)
     _print_solutions(design.report)
     print(', '.join(f'{k} {v:.4g}' for k, v in design.report.items() if isinstance(v, float)))
     print(f'design: {args.out}')
-    return EXIT_FINISHED
+    return ExitCode.OK
 
 
 def add_command(sub: Any) -> None:

@@ -13,7 +13,6 @@ from collections.abc import Callable
 from typing import Any
 
 import numpy as np
-import numpy.typing as npt
 
 from rths_compensator.design.compensator_design import CompensatorDesign, checked_on
 from rths_compensator.registry import (
@@ -23,8 +22,7 @@ from rths_compensator.registry import (
     DesignContext,
     StudyVariants,
 )
-
-FloatArray = npt.NDArray[np.float64]
+from rths_msgs_py.arrays import FloatArray
 
 InversionResult = tuple[FloatArray, FloatArray, dict[str, Any]]
 """``(num, den, report)``: a compensator's polynomials and its own report entries."""

@@ -21,9 +21,9 @@ import yaml
 from scipy.signal import lfilter
 
 from rths_compensator.metrics import mean_delay
+from rths_msgs_py.arrays import FloatArray
+from rths_msgs_py.errors import RthsError
 from rths_msgs_py.files import read_mapping
-
-FloatArray = npt.NDArray[np.float64]
 
 REPORT_BANDS_HZ = (10.0, 20.0, 30.0)
 """Bands ``0..bw`` of the predicted delay and RMS error in a design's report."""
@@ -31,7 +31,7 @@ IMPULSE_LENGTH = 1 << 15
 """Samples of the impulse response the noise gain is summed over."""
 
 
-class CompensatorError(ValueError):
+class CompensatorError(RthsError, ValueError):
     """A compensator that cannot be built; the message says which field and why."""
 
 

@@ -2,13 +2,9 @@
 
 from __future__ import annotations
 
-import numpy as np
-import numpy.typing as npt
-
 from rths_compensator.design.compensator_design import CompensatorDesign
 from rths_compensator.runtime.filters import StreamingFilter
-
-FloatArray = npt.NDArray[np.float64]
+from rths_msgs_py.arrays import FloatArray
 
 
 class Compensator:

@@ -8,10 +8,11 @@ import numpy as np
 import numpy.typing as npt
 from scipy.signal import lfilter
 
-FloatArray = npt.NDArray[np.float64]
+from rths_msgs_py.arrays import FloatArray
+from rths_msgs_py.errors import RthsError
 
 
-class FilterError(ValueError):
+class FilterError(RthsError, ValueError):
     """Filter coefficients that cannot run (empty, non-finite, zero leading denominator)."""
 
 
@@ -59,6 +60,7 @@ class StreamingFilter:
 
     def step(self, x: float) -> float:
         """Filter one sample."""
+        # By hand, not python-control: this runs once per loop step, inside the deadline.
         if self._is_gain:
             return float(self.num[0] * x)
         z = self._state

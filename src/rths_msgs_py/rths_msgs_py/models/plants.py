@@ -30,20 +30,22 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import control
 import numpy as np
 import numpy.typing as npt
 from scipy.linalg import expm
-from scipy.signal import ss2tf, tf2ss, zpk2tf
+from scipy.signal import tf2ss
 
+from rths_msgs_py.arrays import ComplexArray, FloatArray
 from rths_msgs_py.files import read_mapping
+from rths_msgs_py.models.arx import ArxModel, ModelError
+from rths_msgs_py.models.lti import evaluate, z_inverse_coefficients
 
-FloatArray = npt.NDArray[np.float64]
-ComplexArray = npt.NDArray[np.complex128]
 DELAY_TOLERANCE_STEPS = 1e-6
 """A delay in seconds on a discrete plant must be this close to a whole number of steps."""
 
 
-class PlantError(ValueError):
+class PlantError(ModelError):
     """A plant that cannot be simulated; the message names the field."""
 
 
@@ -114,8 +116,8 @@ class ContinuousPlant:
             if not np.allclose(np.sort_complex(roots), np.sort_complex(roots.conj())):
                 msg = f'plant.{label}: complex values must come in conjugate pairs'
                 raise PlantError(msg)
-        num, den = zpk2tf(z, p, gain)
-        return cls(name=name, num=tuple(np.real(num)), den=tuple(np.real(den)))
+        nums, dens = control.tfdata(control.zpk(z, p, gain))
+        return cls(name=name, num=tuple(np.real(nums[0][0])), den=tuple(np.real(dens[0][0])))
 
     @classmethod
     def from_state_space(cls, name: str, a: Any, b: Any, c: Any, d: Any) -> ContinuousPlant:
@@ -132,8 +134,8 @@ class ContinuousPlant:
         if a_m.shape != (n, n) or b_m.shape[0] != n or c_m.shape[1] != n:
             msg = f'plant.A: shapes do not fit (A {a_m.shape}, B {b_m.shape}, C {c_m.shape})'
             raise PlantError(msg)
-        num, den = ss2tf(a_m, b_m, c_m, d_m)
-        num = np.asarray(num[0], dtype=float)
+        nums, dens = control.tfdata(control.ss2tf(a_m, b_m, c_m, d_m))
+        num, den = np.asarray(nums[0][0], dtype=float), dens[0][0]
         while num.size > 1 and abs(num[0]) <= 1e-12 * np.max(np.abs(num)):
             num = num[1:]  # ss2tf round-off where the true leading coefficients are zero
         return cls(name=name, num=tuple(num), den=tuple(den))
@@ -148,10 +150,13 @@ class ContinuousPlant:
         """Denominator degree minus numerator degree."""
         return len(self.den) - len(self.num)
 
+    def as_control(self) -> control.TransferFunction:
+        """The plant as a python-control transfer function."""
+        return control.tf(self.num, self.den)
+
     def frequency_response(self, freqs_hz: npt.ArrayLike) -> ComplexArray:
         """``T(j 2 pi f)``."""
-        s = 2j * np.pi * np.asarray(freqs_hz, dtype=float)
-        return np.polyval(self.num, s) / np.polyval(self.den, s)
+        return evaluate(self.as_control(), 2j * np.pi * np.asarray(freqs_hz, dtype=float))
 
 
 MODEL_1 = ContinuousPlant.all_pole('model1', (-128.06, -32.08 + 87.34j, -32.08 - 87.34j))
@@ -173,37 +178,6 @@ TABLE3_GAINS: dict[str, float] = {'model1': 1.155e6, 'model2': 3.834e8}
 def table3_dc_gain(name: str) -> float:
     """DC gain the rounded Table 3 gain would give, ``K_table / prod(-p_i)``."""
     return TABLE3_GAINS[name] / BUILTIN_PLANTS[name].den[-1]
-
-
-@dataclass(frozen=True, kw_only=True)
-class DiscreteArxPlant:
-    """A discrete ARX plant of Eq. 4: ``A(z^-1) y = B(z^-1) u`` at a fixed sample rate.
-
-    Attributes:
-        name: Label.
-        a: ``[1, a_1, ..., a_na]``.
-        b: ``[b_1, ..., b_nb]``; ``b_1`` multiplies ``u(t)`` (direct feedthrough).
-        rate_hz: The rate the model was identified at.
-
-    """
-
-    name: str
-    a: tuple[float, ...]
-    b: tuple[float, ...]
-    rate_hz: float
-
-    def __post_init__(self) -> None:
-        a = _finite_vector('plant.a', self.a)
-        _finite_vector('plant.b', self.b)
-        if a[0] != 1.0:
-            msg = f'plant.a: the first coefficient a0 must be 1, got {a[0]!r}'
-            raise PlantError(msg)
-        if a.size > 1 and np.max(np.abs(np.roots(a))) >= 1.0:
-            msg = 'plant.a: A(z^-1) has poles on or outside the unit circle (unstable)'
-            raise PlantError(msg)
-        if not np.isfinite(self.rate_hz) or self.rate_hz <= 0:
-            msg = f'plant.fs: must be a positive rate in Hz, got {self.rate_hz!r}'
-            raise PlantError(msg)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -243,28 +217,22 @@ class DiscretePlant:
         """Whether velocity and acceleration are outputs of the model."""
         return self.c.shape[0] == 3
 
+    def as_control(self) -> control.StateSpace:
+        """Command to displacement as a python-control system (``dt = 1 / rate_hz``), no delay."""
+        b = self.b.reshape(-1, 1)
+        return control.ss(self.a, b, self.c[:1], self.d[:1].reshape(1, 1), 1 / self.rate_hz)
+
     def transfer_function(self) -> tuple[FloatArray, FloatArray]:
         """Command-to-displacement ``(num, den)`` in powers of ``z^-1``, delay included."""
-        if self.order == 0:
-            return np.r_[np.zeros(self.delay_steps), self.d[:1]], np.array([1.0])
-        num, den = ss2tf(self.a, self.b.reshape(-1, 1), self.c[:1], self.d[:1].reshape(1, 1))
-        num = np.asarray(num[0], dtype=float)
+        num, den = z_inverse_coefficients(self.as_control())
         while num.size > 1 and abs(num[-1]) <= 1e-12 * np.max(np.abs(num)):
             num = num[:-1]  # round-off left where the true coefficient is zero
-        return np.r_[np.zeros(self.delay_steps), num], np.asarray(den, dtype=float)
+        return np.r_[np.zeros(self.delay_steps), num], den
 
     def frequency_response(self, freqs_hz: npt.ArrayLike) -> ComplexArray:
         """Command-to-displacement response at ``freqs_hz``."""
         z = np.exp(2j * np.pi * np.asarray(freqs_hz, dtype=float) / self.rate_hz)
-        eye = np.eye(self.order)
-        out = np.array(
-            [
-                (self.c[0] @ np.linalg.solve(zk * eye - self.a, self.b) if self.order else 0.0)
-                + self.d[0]
-                for zk in z.reshape(-1)
-            ]
-        )
-        return out.reshape(np.shape(z)) * z ** (-self.delay_steps)
+        return evaluate(self.as_control(), z) * z ** (-self.delay_steps)
 
 
 def _phase_variable_realisation(
@@ -332,6 +300,8 @@ def discretise(plant: ContinuousPlant, *, rate_hz: float, delay_s: float = 0.0) 
             delay_steps=steps,
         )
 
+    # By hand: python-control's sample_system has no fractional input delay and keeps C, D
+    # (here the output is read at the end of the interval).
     def hold(t: float) -> tuple[FloatArray, FloatArray]:
         m = np.zeros((n + 1, n + 1))
         m[:n, :n] = a_c * t
@@ -367,9 +337,8 @@ def discrete_equivalent(
     transfer-function route loses the low-frequency response); ``matched`` maps poles and zeros
     by ``z = e^{sh}`` and matches the DC gain.
     """
-    from scipy.signal import cont2discrete
-
     h = 1.0 / rate_hz
+    # matched by hand: python-control's leaves the zeros at infinity there, this puts them at 0.
     if method == 'matched':
         num = (
             np.real(np.poly(np.exp(np.roots(plant.num) * h)))
@@ -384,22 +353,22 @@ def discrete_equivalent(
     if method not in ('zoh', 'tustin'):
         msg = f'discretisation: must be zoh, tustin or matched, got {method!r}'
         raise PlantError(msg)
-    a_d, b_d, c_d, d_d, _ = cont2discrete(
-        (a_c, b_c.reshape(-1, 1), c_c[:1], d_c[:1].reshape(1, 1)),
-        h,
-        method='zoh' if method == 'zoh' else 'bilinear',
-    )
-    num, den = ss2tf(a_d, b_d, c_d, d_d)
-    return np.asarray(num[0], dtype=float), np.asarray(den, dtype=float)
+    continuous = control.ss(a_c, b_c.reshape(-1, 1), c_c[:1], d_c[:1].reshape(1, 1))
+    return z_inverse_coefficients(control.sample_system(continuous, h, method=method))
 
 
-def arx_to_discrete(
-    plant: DiscreteArxPlant, *, rate_hz: float, delay_s: float = 0.0, delay_steps: int = 0
-) -> DiscretePlant:
-    """An ARX plant at the loop rate; refused if it was identified at another rate."""
-    if abs(plant.rate_hz - rate_hz) > 1e-9 * rate_hz:
+def arx_to_discrete(model: ArxModel, *, rate_hz: float, delay_s: float = 0.0) -> DiscretePlant:
+    """An ARX plant at the loop rate, ``delay_s`` added to its own delay.
+
+    Refused if the model is unstable or was identified at another rate.
+    """
+    try:
+        model.require_stable()
+    except ModelError as err:
+        raise PlantError(str(err)) from None
+    if abs(model.rate_hz - rate_hz) > 1e-9 * rate_hz:
         msg = (
-            f'plant.fs: the ARX model is at {plant.rate_hz:g} Hz and cannot run in a '
+            f'plant.fs: the ARX model is at {model.rate_hz:g} Hz and cannot run in a '
             f'{rate_hz:g} Hz loop'
         )
         raise PlantError(msg)
@@ -407,18 +376,20 @@ def arx_to_discrete(
     if abs(steps_f - round(steps_f)) > DELAY_TOLERANCE_STEPS:
         msg = f'plant.delay_s: {delay_s:g} s is not a whole number of {rate_hz:g} Hz steps'
         raise PlantError(msg)
-    a = np.asarray(plant.a, dtype=float)
-    b = np.asarray(plant.b, dtype=float)
-    size = max(a.size, b.size)
-    am, bm, cm, dm = tf2ss(np.pad(b, (0, size - b.size)), np.pad(a, (0, size - a.size)))
+    size = max(model.a.size, model.b.size)
+    # scipy's controllable canonical form: its round-off is lfilter's (python-control's tf2ss
+    # may choose another realisation, through slycot where it is installed).
+    am, bm, cm, dm = tf2ss(
+        np.pad(model.b, (0, size - model.b.size)), np.pad(model.a, (0, size - model.a.size))
+    )
     return DiscretePlant(
-        name=plant.name,
+        name=model.name,
         rate_hz=rate_hz,
         a=np.asarray(am, dtype=float).reshape(size - 1, size - 1),
         b=np.asarray(bm, dtype=float).reshape(-1),
         c=np.asarray(cm, dtype=float).reshape(1, -1),
         d=np.asarray(dm, dtype=float).reshape(-1),
-        delay_steps=round(steps_f) + delay_steps,
+        delay_steps=round(steps_f) + model.delay_steps,
     )
 
 
@@ -480,13 +451,17 @@ def plant_from_mapping(
             name, doc.get('A'), doc.get('B'), doc.get('C'), doc.get('D', 0.0)
         )
     elif kind == 'arx':
-        arx = DiscreteArxPlant(
-            name=name,
-            a=tuple(_finite_vector('plant.a', doc.get('a'))),
-            b=tuple(_finite_vector('plant.b', doc.get('b'))),
-            rate_hz=float(doc.get('fs', float('nan'))),
-        )
-        return arx_to_discrete(arx, rate_hz=rate_hz, delay_s=delay_s, delay_steps=delay_steps)
+        try:
+            arx = ArxModel(
+                name=name,
+                a=_finite_vector('plant.a', doc.get('a')),
+                b=_finite_vector('plant.b', doc.get('b')),
+                rate_hz=float(doc.get('fs', float('nan'))),
+                delay_steps=delay_steps,
+            )
+        except ModelError as err:
+            raise PlantError(str(err)) from None
+        return arx_to_discrete(arx, rate_hz=rate_hz, delay_s=delay_s)
     else:
         msg = f'plant.type: must be one of tf, zpk, ss, arx, got {kind!r}'
         raise PlantError(msg)

@@ -31,8 +31,6 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
 from rths_msgs_py.contract import (
-    EXIT_INTERRUPTED,
-    EXIT_REFUSED,
     INTERFACE_JOINT,
     TOPIC_NODE_STATE,
     LoopSample,
@@ -43,6 +41,7 @@ from rths_msgs_py.contract import (
     split_stamp,
     step_to_stamp_ns,
 )
+from rths_msgs_py.errors import ExitCode
 from rths_msgs_py.params import ParameterError, ParameterSpec, ParameterValue
 from rths_msgs_py.runtime.realtime import settle_process
 
@@ -218,7 +217,7 @@ def run_nodes(node_factories: Sequence[NodeFactory], *, args: list[str] | None =
     nodes: list[LoopNode] = []
     loop: LoopThread | None = None
     sides: list[tuple[Any, threading.Thread]] = []
-    code = 0
+    code: int = ExitCode.OK
     try:
         loop = LoopThread()
         try:
@@ -226,7 +225,7 @@ def run_nodes(node_factories: Sequence[NodeFactory], *, args: list[str] | None =
                 nodes.append(factory(loop))
         except (ValueError, InvalidParameterValueException) as err:
             print(f'error: {err}', file=sys.stderr)
-            return EXIT_REFUSED
+            return ExitCode.REFUSED
         settle_process()  # before the executor and loop threads: they inherit the timer slack
         master = next((n for n in nodes if isinstance(n, RunMaster)), nodes[0])
         executor = SingleThreadedExecutor()
@@ -244,9 +243,9 @@ def run_nodes(node_factories: Sequence[NodeFactory], *, args: list[str] | None =
         else:
             finished = master.finished
             executor.spin_until_future_complete(finished)
-            code = int(finished.result()) if finished.done() else EXIT_INTERRUPTED
+            code = int(finished.result()) if finished.done() else ExitCode.INTERRUPTED
     except (KeyboardInterrupt, ExternalShutdownException):
-        code = EXIT_INTERRUPTED if code == 0 else code
+        code = ExitCode.INTERRUPTED if code == ExitCode.OK else code
     finally:
         if loop is not None:
             loop.stop()  # first: nothing is taken while the nodes close and go

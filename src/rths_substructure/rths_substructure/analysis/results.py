@@ -36,6 +36,7 @@ from rths_compensator.metrics import (
     relative_rms_error,
 )
 from rths_msgs_py.contract import StepAudit
+from rths_msgs_py.errors import RthsError
 from rths_substructure.analysis.timing import LatencySummary
 
 MIN_SEGMENT_S = 1.0
@@ -44,7 +45,7 @@ BINS_IN_BAND = 8
 """Welch segments are made long enough for this many frequencies in the input's band."""
 
 
-class MetricRegistryError(ValueError):
+class MetricRegistryError(RthsError, ValueError):
     """A metric registered twice, under a reserved key, or unregistered without being there."""
 
 

@@ -34,6 +34,7 @@ from rths_msgs_py.contract import (
     StepAudit,
     decode_status,
 )
+from rths_msgs_py.errors import RthsError
 from rths_msgs_py.runtime.ros import from_joint_state
 from rths_substructure.analysis.results import (
     RunAnalysis,
@@ -48,7 +49,7 @@ from rths_substructure.analysis.timing import latency_summary
 from rths_substructure.recording.bag import TYPESTORE
 
 
-class AnalysisError(ValueError):
+class AnalysisError(RthsError, ValueError):
     """A bag that cannot be analysed (missing, not an rths run)."""
 
 

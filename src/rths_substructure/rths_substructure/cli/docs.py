@@ -6,6 +6,8 @@ import argparse
 from pathlib import Path
 from typing import Any
 
+from rths_msgs_py.errors import ExitCode
+
 
 def run_docs(args: argparse.Namespace) -> int:
     """``rths docs parameters [--out FILE]``: the parameter reference, to FILE or stdout."""
@@ -19,7 +21,7 @@ def run_docs(args: argparse.Namespace) -> int:
         print(f'wrote {out}')
     else:
         print(text, end='')
-    return 0
+    return ExitCode.OK
 
 
 def add_command(sub: Any) -> None:

@@ -13,6 +13,7 @@ from pathlib import Path
 from typing import Any
 
 from rths_compensator.design.fir_problem import DEFAULT_EPSILON
+from rths_msgs_py.errors import ExitCode
 from rths_substructure.studies.characterisation import characterise
 from rths_substructure.studies.identification import gather, report_identification
 from rths_substructure.studies.progress import progress_bar
@@ -34,7 +35,7 @@ def cmd_identify(args: argparse.Namespace) -> int:
         )
     except (ExperimentError, CampaignError, AnalysisError, IdentificationError) as err:
         print(f'error: {err}', file=sys.stderr)
-        return 2
+        return ExitCode.REFUSED
     start = time.perf_counter()
     result = characterise(data, campaign)
     seconds = time.perf_counter() - start
@@ -46,7 +47,7 @@ def cmd_identify(args: argparse.Namespace) -> int:
     ):
         print(line)
     print(f'model: {out}  report: {report_dir / "report.md"}')
-    return 0
+    return ExitCode.OK
 
 
 def cmd_table4(args: argparse.Namespace) -> int:
@@ -59,7 +60,7 @@ def cmd_table4(args: argparse.Namespace) -> int:
             '# Table 4 in simulation (no compensation, BLWN 0.2 in)\n\n' + table + '\n',
             encoding='utf-8',
         )
-    return 0
+    return ExitCode.OK
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:
@@ -72,7 +73,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         read_model(model)
     except IdentificationError as err:
         print(f'error: {err}', file=sys.stderr)
-        return 2
+        return ExitCode.REFUSED
     bar = progress_bar(len(specs(model, epsilon=args.epsilon)))
     start = time.perf_counter()
     try:
@@ -97,7 +98,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     for r in refused:
         print(f'  refused {r.label}: {r.error}')
     print(f'tables: {out / "sweep.csv"}, {out / "sweep.md"}; figures in {out}')
-    return 0
+    return ExitCode.OK
 
 
 def add_commands(sub: Any) -> None:
