@@ -158,7 +158,7 @@ def test_a_plugin_type_reaches_rths_design_with_no_project_file_edited(toy_packa
 def test_a_registered_type_runs_in_process_and_joins_node_and_studies(toy_type, tmp_path):
     assert 'toy_lead' in type_names()
     node = {spec.name: spec for spec in node_parameters()}
-    assert 'toy_lead' in node['type'].choices
+    assert 'toy_lead' in node['type'].allowed_choices
     assert node['toy_tau_s'].default == 0.01
     none = _delay_ms(_tracking_experiment(tmp_path / 'none.yaml', {'type': 'none'}))
     lead = _delay_ms(

@@ -8,8 +8,20 @@ from typing import Any
 
 from rths_actuator_sim.simulator import ActuatorLimits, ActuatorSimulator, SensorNoise, Specimen
 from rths_msgs_py.files import resolve_path
-from rths_msgs_py.models.plants import SIMULATED_PLANTS, DiscretePlant, discretise, load_plant_file
+from rths_msgs_py.models.plants import (
+    DiscretePlant,
+    discretise,
+    load_plant_file,
+    named_plant,
+    plant_names,
+)
 from rths_msgs_py.params import EXPECTED_RECORDERS, LOOP_RATE, ParameterSpec, resolve
+
+
+def _plant_choices() -> tuple[str, ...]:
+    """The registered plants, and ``file``."""
+    return (*plant_names(), 'file')
+
 
 PARAMETERS: tuple[ParameterSpec, ...] = (
     LOOP_RATE,
@@ -17,9 +29,9 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
     ParameterSpec(
         name='plant',
         default='model1',
-        description='model1 or model2 (Table 3), ideal (plant = 1), or file (plant_file).',
+        description='A registered plant (model1, model2: Table 3; ideal: plant = 1) or file.',
         read_only=True,
-        choices=(*SIMULATED_PLANTS, 'file'),
+        choices_from=_plant_choices,
     ),
     ParameterSpec(
         name='plant_file',
@@ -122,7 +134,7 @@ def build_plant(values: Mapping[str, Any], *, base_dir: Path | None = None) -> D
             raise ValueError(msg)
         return plant
     return discretise(
-        SIMULATED_PLANTS[str(values['plant'])], rate_hz=rate, delay_s=float(values['delay_s'])
+        named_plant(str(values['plant'])).model, rate_hz=rate, delay_s=float(values['delay_s'])
     )
 
 

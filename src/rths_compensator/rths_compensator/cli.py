@@ -90,7 +90,7 @@ def add_command(sub: Any) -> None:
     for spec in parameter_specs():
         if spec.name not in users:
             continue
-        extra = {'choices': spec.choices} if spec.choices else {}
+        extra = {'choices': spec.allowed_choices} if spec.allowed_choices else {}
         design.add_argument(
             spec.option,
             dest=spec.name,

@@ -46,7 +46,10 @@ NODE_PARAMETERS: tuple[ParameterSpec, ...] = (
 def node_parameters() -> tuple[ParameterSpec, ...]:
     """Every parameter the node declares: its own, ``type``, and every registered type's."""
     kind = ParameterSpec(
-        name='type', default='none', description='Active compensator type.', choices=type_names()
+        name='type',
+        default='none',
+        description='Active compensator type.',
+        choices_from=type_names,
     )
     return (*NODE_PARAMETERS, kind, *parameter_specs())
 

@@ -9,7 +9,7 @@ with the field's name and nothing is lost.
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable, Mapping
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
 from typing import Any
 
@@ -34,6 +34,8 @@ class ParameterSpec:
         min_value: Inclusive lower bound for numbers.
         max_value: Inclusive upper bound for numbers.
         choices: Allowed values for strings.
+        choices_from: Gives the allowed values when they are asked for, for choices that a
+            registry holds (the registered plants); used instead of ``choices``.
         flag: The command-line option of the parameter where one takes it (``n`` for
             ``--n``); by default the name with ``-`` for ``_``.
         path: A file path: a relative one is taken from the experiment file's folder.
@@ -47,8 +49,14 @@ class ParameterSpec:
     min_value: float | None = None
     max_value: float | None = None
     choices: tuple[str, ...] = ()
+    choices_from: Callable[[], tuple[str, ...]] | None = None
     flag: str = ''
     path: bool = False
+
+    @property
+    def allowed_choices(self) -> tuple[str, ...]:
+        """The allowed values of a string parameter (empty: any)."""
+        return self.choices_from() if self.choices_from is not None else self.choices
 
     @property
     def option(self) -> str:
@@ -72,8 +80,9 @@ class ParameterSpec:
         if self.max_value is not None and value > self.max_value:
             msg = f'{self.name}: must be <= {self.max_value:g}, got {value!r}'
             raise ParameterError(msg)
-        if self.choices and value not in self.choices:
-            msg = f'{self.name}: must be one of {", ".join(self.choices)}, got {value!r}'
+        allowed = self.allowed_choices
+        if allowed and value not in allowed:
+            msg = f'{self.name}: must be one of {", ".join(allowed)}, got {value!r}'
             raise ParameterError(msg)
         return value
 

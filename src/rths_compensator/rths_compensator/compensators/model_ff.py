@@ -24,14 +24,23 @@ from rths_compensator.registry import (
     StudyVariants,
 )
 from rths_msgs_py.models.plants import (
-    BUILTIN_PLANTS,
     ContinuousPlant,
     discrete_equivalent,
     discretise,
+    named_plant,
+    plant_names,
 )
 from rths_msgs_py.params import ParameterError, ParameterSpec, ParameterValue
 
 DISCRETISATIONS = ('zoh', 'tustin', 'matched')
+TABLE3_PLANTS = ('model1', 'model2')
+"""The plants of the paper's studies (Table 3)."""
+
+
+def model_based_plants() -> tuple[str, ...]:
+    """The registered plants a compensator may be designed on (``plant_model``'s choices)."""
+    return plant_names(model_based=True)
+
 
 PARAMETERS = (
     ParameterSpec(
@@ -44,7 +53,7 @@ PARAMETERS = (
         name='plant_model',
         default='model1',
         description='model_ff plant (Table 3).',
-        choices=tuple(BUILTIN_PLANTS),
+        choices_from=model_based_plants,
     ),
     ParameterSpec(
         name='discretisation',
@@ -67,7 +76,9 @@ def validate(values: Mapping[str, ParameterValue], rate_hz: float) -> None:
     if a <= 1.0:
         msg = f'alpha: must be above 1 (it scales the poles out), got {a:g}'
         raise ParameterError(msg)
-    fastest = float(np.max(np.abs(a * np.asarray(BUILTIN_PLANTS[values['plant_model']].poles))))
+    fastest = float(
+        np.max(np.abs(a * np.asarray(named_plant(str(values['plant_model'])).model.poles)))
+    )
     if fastest / (2 * np.pi) >= rate_hz / 2:
         msg = (
             f'alpha: {a:g} puts the compensated poles beyond Nyquist '
@@ -78,7 +89,7 @@ def validate(values: Mapping[str, ParameterValue], rate_hz: float) -> None:
 
 def build(spec: CompensatorSpec, context: DesignContext) -> CompensatorDesign:
     """The discretised lead on the Table 3 plant's poles, checked on that plant."""
-    plant = BUILTIN_PLANTS[str(spec['plant_model'])]
+    plant = named_plant(str(spec['plant_model'])).model
     poles = np.asarray(plant.poles)
     a = float(spec['alpha'])
     compensator = ContinuousPlant(
@@ -106,12 +117,8 @@ TYPE = CompensatorType(
     parameters=PARAMETERS,
     validate=validate,
     studies={
-        'sweep': StudyVariants(
-            axes={'plant_model': tuple(BUILTIN_PLANTS), 'alpha': (3.0, 5.0, 7.0)}
-        ),
-        'rths': StudyVariants(
-            axes={'plant_model': tuple(BUILTIN_PLANTS), 'alpha': (5.0, 7.0, 10.0)}
-        ),
+        'sweep': StudyVariants(axes={'plant_model': TABLE3_PLANTS, 'alpha': (3.0, 5.0, 7.0)}),
+        'rths': StudyVariants(axes={'plant_model': TABLE3_PLANTS, 'alpha': (5.0, 7.0, 10.0)}),
     },
     labels={'alpha': 'a'},
 )

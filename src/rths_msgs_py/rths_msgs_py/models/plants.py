@@ -14,6 +14,10 @@ A user plant comes from a YAML file (:func:`load_plant_file`): a continuous tran
 (``a``, ``b``, ``fs``) of Eq. 4; each with an optional pure transport delay (``delay_s`` or
 ``delay_steps``).
 
+The plant registry lives here: the plants offered by name (:class:`NamedPlant`, registered
+with :func:`register_plant`; ``model1``, ``model2``, ``ideal``) and the plant-file types
+(:class:`PlantFileKind`, :func:`register_plant_file_kind`; ``tf``, ``zpk``, ``ss``, ``arx``).
+
 Every plant becomes a :class:`DiscretePlant` at the loop rate. Continuous plants are
 discretised exactly by zero-order hold, a fractional delay included (the held command reaches
 the plant part-way through an interval). One loop step holds the command ``u_k`` over one
@@ -25,7 +29,7 @@ is 2 or more, velocity and acceleration are exact outputs of the discretised mod
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -167,17 +171,122 @@ MODEL_2 = ContinuousPlant.all_pole(
 )
 """The paper's Model #2 (Table 3, 4 poles), with unit DC gain."""
 
-BUILTIN_PLANTS: dict[str, ContinuousPlant] = {MODEL_1.name: MODEL_1, MODEL_2.name: MODEL_2}
 IDEAL = ContinuousPlant(name='ideal', num=(1.0,), den=(1.0,))
 """A perfect transfer system: the measured displacement is the command (RTHS checks)."""
-SIMULATED_PLANTS: dict[str, ContinuousPlant] = {**BUILTIN_PLANTS, IDEAL.name: IDEAL}
-"""The plants the actuator simulator offers by name."""
+
+
+@dataclass(frozen=True, kw_only=True)
+class NamedPlant:
+    """A plant offered by name: the simulator's ``plant`` parameter, ``model_ff``'s model.
+
+    Attributes:
+        name: The name (``model1``).
+        summary: One line for help texts and docs.
+        model: The continuous model.
+        model_based: Compensators may be designed on it (its poles: ``model_ff``'s
+            ``plant_model``; the sweep's true plant). ``False`` for ``ideal``.
+
+    """
+
+    name: str
+    summary: str
+    model: ContinuousPlant
+    model_based: bool = True
+
+
+PlantFileParser = Callable[[Mapping[str, Any], str, int], 'ContinuousPlant | ArxModel']
+"""``(plant mapping, name, delay_steps) -> model``: one plant-file kind's reader."""
+
+
+@dataclass(frozen=True, kw_only=True)
+class PlantFileKind:
+    """A ``type`` of plant file: which fields it reads and how it makes the model.
+
+    Attributes:
+        name: The ``plant.type`` value (``tf``).
+        summary: The fields it reads, for help texts and docs.
+        parse: Reads the mapping into a continuous plant (discretised exactly at the loop
+            rate, the file's delay included) or a discrete ARX model (at its own rate).
+
+    """
+
+    name: str
+    summary: str
+    parse: PlantFileParser
+
+
+_NAMED: dict[str, NamedPlant] = {}
+_FILE_KINDS: dict[str, PlantFileKind] = {}
+
+
+def register_plant(plant: NamedPlant) -> NamedPlant:
+    """Offer a plant by name; returns it.
+
+    Raises:
+        PlantError: The name is taken (or is ``file``, the plant-file choice).
+
+    """
+    if plant.name in _NAMED or plant.name == 'file':
+        msg = f'{plant.name}: a plant of this name is registered already'
+        raise PlantError(msg)
+    _NAMED[plant.name] = plant
+    return plant
+
+
+def register_plant_file_kind(kind: PlantFileKind) -> PlantFileKind:
+    """Add a ``plant.type`` that plant files may use; returns it.
+
+    Raises:
+        PlantError: The type is taken.
+
+    """
+    if kind.name in _FILE_KINDS:
+        msg = f'{kind.name}: a plant-file type of this name is registered already'
+        raise PlantError(msg)
+    _FILE_KINDS[kind.name] = kind
+    return kind
+
+
+def unregister_plant(name: str) -> None:
+    """Remove a named plant (tests and interactive sessions)."""
+    _NAMED.pop(name, None)
+
+
+def unregister_plant_file_kind(name: str) -> None:
+    """Remove a plant-file type (tests and interactive sessions)."""
+    _FILE_KINDS.pop(name, None)
+
+
+def named_plant(name: str) -> NamedPlant:
+    """The plant registered as ``name``.
+
+    Raises:
+        PlantError: No such plant (the message lists the registered ones).
+
+    """
+    try:
+        return _NAMED[name]
+    except KeyError:
+        msg = f'plant: unknown plant {name!r} (choose from {", ".join(_NAMED)})'
+        raise PlantError(msg) from None
+
+
+def plant_names(*, model_based: bool = False) -> tuple[str, ...]:
+    """The registered plant names (only those compensators may be designed on, if asked)."""
+    return tuple(p.name for p in _NAMED.values() if p.model_based or not model_based)
+
+
+def plant_file_kinds() -> tuple[PlantFileKind, ...]:
+    """The registered plant-file types, in registration order."""
+    return tuple(_FILE_KINDS.values())
+
+
 TABLE3_GAINS: dict[str, float] = {'model1': 1.155e6, 'model2': 3.834e8}
 
 
 def table3_dc_gain(name: str) -> float:
     """DC gain the rounded Table 3 gain would give, ``K_table / prod(-p_i)``."""
-    return TABLE3_GAINS[name] / BUILTIN_PLANTS[name].den[-1]
+    return TABLE3_GAINS[name] / named_plant(name).model.den[-1]
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -433,48 +542,82 @@ def plant_from_mapping(
         msg = f'plant.delay_steps: must be >= 0, got {delay_steps}'
         raise PlantError(msg)
     delay_total_s = delay_s + delay_steps / rate_hz
-    if kind == 'tf':
-        cont = ContinuousPlant(
-            name=name,
-            num=tuple(_finite_vector('plant.num', doc.get('num'))),
-            den=tuple(_finite_vector('plant.den', doc.get('den'))),
-        )
-    elif kind == 'zpk':
-        cont = ContinuousPlant.from_zpk(
-            name,
-            _complex_list('plant.zeros', doc.get('zeros', [])),
-            _complex_list('plant.poles', doc.get('poles')),
-            float(doc.get('gain', 1.0)),
-        )
-    elif kind == 'ss':
-        cont = ContinuousPlant.from_state_space(
-            name, doc.get('A'), doc.get('B'), doc.get('C'), doc.get('D', 0.0)
-        )
-    elif kind == 'arx':
-        try:
-            arx = ArxModel(
-                name=name,
-                a=_finite_vector('plant.a', doc.get('a')),
-                b=_finite_vector('plant.b', doc.get('b')),
-                rate_hz=float(doc.get('fs', float('nan'))),
-                delay_steps=delay_steps,
-            )
-        except ModelError as err:
-            raise PlantError(str(err)) from None
-        return arx_to_discrete(arx, rate_hz=rate_hz, delay_s=delay_s)
-    else:
-        msg = f'plant.type: must be one of tf, zpk, ss, arx, got {kind!r}'
+    if kind not in _FILE_KINDS:
+        msg = f'plant.type: must be one of {", ".join(_FILE_KINDS)}, got {kind!r}'
         raise PlantError(msg)
-    return discretise(cont, rate_hz=rate_hz, delay_s=delay_total_s)
+    try:
+        model = _FILE_KINDS[kind].parse(doc, name, delay_steps)
+    except ModelError as err:
+        raise PlantError(str(err)) from None
+    if isinstance(model, ArxModel):  # discrete, at its own rate; its delay_steps is in it
+        return arx_to_discrete(model, rate_hz=rate_hz, delay_s=delay_s)
+    return discretise(model, rate_hz=rate_hz, delay_s=delay_total_s)
+
+
+def _read_tf(doc: Mapping[str, Any], name: str, _delay_steps: int) -> ContinuousPlant:
+    return ContinuousPlant(
+        name=name,
+        num=tuple(_finite_vector('plant.num', doc.get('num'))),
+        den=tuple(_finite_vector('plant.den', doc.get('den'))),
+    )
+
+
+def _read_zpk(doc: Mapping[str, Any], name: str, _delay_steps: int) -> ContinuousPlant:
+    return ContinuousPlant.from_zpk(
+        name,
+        _complex_list('plant.zeros', doc.get('zeros', [])),
+        _complex_list('plant.poles', doc.get('poles')),
+        float(doc.get('gain', 1.0)),
+    )
+
+
+def _read_ss(doc: Mapping[str, Any], name: str, _delay_steps: int) -> ContinuousPlant:
+    return ContinuousPlant.from_state_space(
+        name, doc.get('A'), doc.get('B'), doc.get('C'), doc.get('D', 0.0)
+    )
+
+
+def _read_arx(doc: Mapping[str, Any], name: str, delay_steps: int) -> ArxModel:
+    return ArxModel(
+        name=name,
+        a=_finite_vector('plant.a', doc.get('a')),
+        b=_finite_vector('plant.b', doc.get('b')),
+        rate_hz=float(doc.get('fs', float('nan'))),
+        delay_steps=delay_steps,
+    )
+
+
+for _kind in (
+    PlantFileKind(
+        name='tf', summary='num, den: a continuous transfer function (s)', parse=_read_tf
+    ),
+    PlantFileKind(
+        name='zpk', summary='zeros, poles (rad/s), gain: zeros-poles-gain', parse=_read_zpk
+    ),
+    PlantFileKind(name='ss', summary='A, B, C, D: continuous state space', parse=_read_ss),
+    PlantFileKind(
+        name='arx', summary='a, b, fs: a discrete ARX model (Eq. 4; rths identify)', parse=_read_arx
+    ),
+):
+    register_plant_file_kind(_kind)
+for _plant in (
+    NamedPlant(name='model1', summary="the paper's Model #1 (Table 3, 3 poles)", model=MODEL_1),
+    NamedPlant(name='model2', summary="the paper's Model #2 (Table 3, 4 poles)", model=MODEL_2),
+    NamedPlant(
+        name='ideal', summary='measured = commanded (RTHS checks)', model=IDEAL, model_based=False
+    ),
+):
+    register_plant(_plant)
 
 
 def load_plant_file(path: Path, *, rate_hz: float) -> DiscretePlant:
     """Read a plant from YAML: a top-level ``plant:`` mapping with a ``type``.
 
-    ``type: tf`` (``num``, ``den`` in s, highest power first), ``zpk`` (``zeros``, ``poles``
-    in rad/s, ``gain``), ``ss`` (``A``, ``B``, ``C``, ``D``), or ``arx`` (``a`` with
-    ``a0 = 1``, ``b`` with ``b1`` the direct term, ``fs``); optional ``delay_s`` or
-    ``delay_steps``. Model files written by ``rths identify`` are ARX plant files.
+    The types are the registered :class:`PlantFileKind` entries: ``tf`` (``num``, ``den`` in
+    s, highest power first), ``zpk`` (``zeros``, ``poles`` in rad/s, ``gain``), ``ss`` (``A``,
+    ``B``, ``C``, ``D``), ``arx`` (``a`` with ``a0 = 1``, ``b`` with ``b1`` the direct term,
+    ``fs``); each with an optional ``delay_s`` or ``delay_steps``. Model files written by
+    ``rths identify`` are ARX plant files.
 
     Raises:
         PlantError: Missing file, bad YAML or a bad field (named, with the file).

@@ -114,7 +114,9 @@ def descriptor_of(spec: ParameterSpec) -> ParameterDescriptor:
         name=spec.name,
         description=spec.description,
         read_only=spec.read_only,
-        additional_constraints=f'one of: {", ".join(spec.choices)}' if spec.choices else '',
+        additional_constraints=(
+            f'one of: {", ".join(spec.allowed_choices)}' if spec.allowed_choices else ''
+        ),
     )
     bounded = spec.min_value is not None or spec.max_value is not None
     if bounded and isinstance(spec.default, float):

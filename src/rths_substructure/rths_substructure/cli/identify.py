@@ -14,6 +14,7 @@ from typing import Any
 
 from rths_compensator.design.fir_problem import DEFAULT_EPSILON
 from rths_msgs_py.errors import ExitCode
+from rths_msgs_py.models.plants import plant_names
 from rths_substructure.studies.characterisation import characterise
 from rths_substructure.studies.identification import gather, report_identification
 from rths_substructure.studies.progress import progress_bar
@@ -123,7 +124,7 @@ def add_commands(sub: Any) -> None:
     sweep.add_argument(
         '--plant',
         default='model2',
-        choices=('model1', 'model2'),
+        choices=plant_names(model_based=True),
         help='the simulated actuator (true plant) of the experimental study',
     )
     sweep.add_argument('--epsilon', type=float, default=DEFAULT_EPSILON)

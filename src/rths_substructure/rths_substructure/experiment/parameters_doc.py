@@ -90,8 +90,8 @@ def _bound(value: float) -> str:
 
 def _allowed(spec: ParameterSpec) -> str:
     """Choices or range of a parameter; empty when any value of its type is accepted."""
-    if spec.choices:
-        return ', '.join(f'`{c}`' for c in spec.choices)
+    if spec.allowed_choices:
+        return ', '.join(f'`{c}`' for c in spec.allowed_choices)
     low, high = spec.min_value, spec.max_value
     if low is not None and high is not None:
         return f'{_bound(low)} .. {_bound(high)}'

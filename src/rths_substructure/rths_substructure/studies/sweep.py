@@ -33,7 +33,7 @@ from rths_compensator.metrics import (
     relative_rms_error,
 )
 from rths_compensator.registry import CompensatorSpec, build_design, design_cost, study_variants
-from rths_msgs_py.models.plants import BUILTIN_PLANTS, discretise
+from rths_msgs_py.models.plants import discretise, named_plant
 from rths_substructure.dynamics.signals import BandLimitedWhiteNoise
 
 BANDS_HZ = (10.0, 20.0, 30.0)
@@ -167,7 +167,7 @@ def run_sweep(
     """Design and evaluate every compensator of the study."""
     model = read_model(model_file)
     truth_num, truth_den = discretise(
-        BUILTIN_PLANTS[true_plant], rate_hz=rate_hz
+        named_plant(true_plant).model, rate_hz=rate_hz
     ).transfer_function()
     signals = {
         bw: BandLimitedWhiteNoise(
