@@ -73,3 +73,16 @@ def test_module_paths_in_the_docs_exist():
             else:
                 missing.append(f'{path.name}: {dotted}')
     assert not missing, missing
+
+
+def test_the_module_map_lists_every_module():
+    """docs/architecture.md names every module under src/ (a new module gets its line)."""
+    text = (ROOT / 'docs' / 'architecture.md').read_text(encoding='utf-8')
+    missing = []
+    for path in sorted((ROOT / 'src').glob('*/*/**/*.py')):
+        parts = path.relative_to(ROOT / 'src').with_suffix('').parts[1:]
+        if parts[-1] == '__init__' or 'egg-info' in str(path):
+            continue
+        if f'`{".".join(parts)}`' not in text:
+            missing.append('.'.join(parts))
+    assert not missing, f'add to docs/architecture.md: {missing}'
