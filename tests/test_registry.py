@@ -183,6 +183,18 @@ def test_every_node_parameter_of_a_type_comes_from_its_entry():
     assert next(iter(fir.values)) == 'model_file'
 
 
+def test_a_node_value_is_checked_whatever_type_is_active():
+    from rths_compensator.parameters import spec_from_parameters
+
+    spec, rate = spec_from_parameters({'type': 'zpetc', 'model_file': 'm.yaml', 'fc_hz': 100.0})
+    assert spec.type == 'zpetc'
+    assert rate == 1024.0
+    with pytest.raises(CompensatorError, match='fc_hz: must be above 0 and below Nyquist'):
+        spec_from_parameters({'type': 'zpetc', 'model_file': 'm.yaml', 'fc_hz': 600.0})
+    with pytest.raises(CompensatorError, match='alpha: must be above 1'):
+        spec_from_parameters({'type': 'none', 'alpha': 1.0})
+
+
 def test_registry_refusals_name_the_field():
     with pytest.raises(CompensatorError, match='type: unknown compensator type'):
         CompensatorSpec.of('pid')

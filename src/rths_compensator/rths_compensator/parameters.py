@@ -12,7 +12,13 @@ from pathlib import Path
 from typing import Any
 
 from rths_compensator.design.compensator_design import CompensatorDesign
-from rths_compensator.registry import CompensatorSpec, build_design, parameter_specs, type_names
+from rths_compensator.registry import (
+    CompensatorSpec,
+    build_design,
+    parameter_specs,
+    type_names,
+    validate_parameters,
+)
 from rths_msgs_py.params import (
     EXPECTED_RECORDERS,
     LOOP_RATE,
@@ -66,9 +72,8 @@ def spec_from_parameters(given: Mapping[str, Any]) -> tuple[CompensatorSpec, flo
     rate = float(values['loop_rate_hz'])
     own = {spec.name for spec in NODE_PARAMETERS} | {'type'}
     design_values = {k: v for k, v in values.items() if k not in own}
-    spec = CompensatorSpec.of(str(values['type']), **design_values)
-    spec.check_for_rate(rate)  # the type's cross-parameter checks
-    return spec, rate
+    validate_parameters(design_values, rate_hz=rate)  # every type's cross-parameter checks
+    return CompensatorSpec.of(str(values['type']), **design_values), rate
 
 
 def design_from_parameters(

@@ -313,6 +313,26 @@ class CompensatorSpec:
                 raise CompensatorError(str(err)) from None
 
 
+def validate_parameters(values: Mapping[str, ParameterValue], *, rate_hz: float) -> None:
+    """Every type's cross-parameter checks on a node's values, whichever type is active.
+
+    A node holds every type's parameters; a value that its type would refuse (``fc_hz`` above
+    Nyquist while ``zpetc`` runs) is refused when it is set, not when that type is chosen.
+
+    Raises:
+        CompensatorError: The first refused value (named).
+
+    """
+    for kind in compensator_types():
+        if kind.validate is None:
+            continue
+        own = {s.name: values[s.name] for s in kind.all_parameters if s.name in values}
+        try:
+            kind.validate(own, rate_hz)
+        except ParameterError as err:
+            raise CompensatorError(str(err)) from None
+
+
 def build_design(
     spec: CompensatorSpec, *, rate_hz: float, base_dir: Path | None = None
 ) -> CompensatorDesign:
