@@ -215,3 +215,12 @@ def test_registry_refusals_name_the_field():
     assert 'clash' not in type_names()
     with pytest.raises(RegistryError, match='registered already'):
         register(CompensatorType(name='fir', summary='', build=lambda spec, context: None))
+
+
+def test_a_type_may_not_take_the_nodes_own_names():
+    own = ParameterSpec(name='switch.blend_s', default=0.1, description='the node')
+    with pytest.raises(RegistryError, match="parameter switch.blend_s is the node's own"):
+        register(CompensatorType(name='own', summary='', build=None, parameters=(own,)))
+    with pytest.raises(RegistryError, match='type: reserved name'):
+        register(CompensatorType(name='type', summary='', build=None))
+    assert 'own' not in type_names()

@@ -13,6 +13,7 @@ from rths_msgs_py.models.plants import (
     discretise,
     load_plant_file,
     named_plant,
+    plant_file_kinds,
     plant_names,
 )
 from rths_msgs_py.params import EXPECTED_RECORDERS, LOOP_RATE, ParameterSpec, resolve
@@ -36,14 +37,17 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
     ParameterSpec(
         name='plant_file',
         default='',
-        description='YAML plant file (tf, zpk, ss or arx) when plant is file.',
+        description=(
+            'YAML plant file when plant is file; plant.type one of '
+            + ', '.join(kind.name for kind in plant_file_kinds())
+        ),
         read_only=True,
         path=True,
     ),
     ParameterSpec(
         name='delay_s',
         default=0.0,
-        description='Transport delay added in front of a built-in model (s).',
+        description='Transport delay added in front of a named plant (s).',
         read_only=True,
         min_value=0.0,
         max_value=1.0,

@@ -1,7 +1,7 @@
 """The compensator node's parameters and how they build the core (no rclpy).
 
-The node's own parameters (the loop rate, the switch) are listed here; the ``type`` parameter
-and every design parameter come from the compensator registry
+The node's own parameters (the loop rate, the recorders it waits for, the switch) are listed
+here; the ``type`` parameter and every design parameter come from the compensator registry
 (:mod:`rths_compensator.registry`), so a registered type's parameters are the node's.
 """
 

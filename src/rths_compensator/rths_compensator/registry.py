@@ -167,8 +167,10 @@ def _builtins_and_plugins() -> None:
         if not isinstance(kind, CompensatorType):
             msg = f'entry point {point.name} ({point.value}): not a CompensatorType'
             raise RegistryError(msg)
-        if kind.name not in _REGISTRY:
-            register(kind)
+        if kind.name in _REGISTRY:
+            msg = f'entry point {point.name} ({point.value}): the type {kind.name} is taken'
+            raise RegistryError(msg)
+        register(kind)
 
 
 def register(kind: CompensatorType) -> CompensatorType:
@@ -181,12 +183,12 @@ def register(kind: CompensatorType) -> CompensatorType:
     if kind.name in _REGISTRY:
         msg = f'{kind.name}: a compensator type of this name is registered already'
         raise RegistryError(msg)
-    if kind.name in _NODE_PARAMETER_NAMES:
+    if _reserved(kind.name):
         msg = f'{kind.name}: reserved name'
         raise RegistryError(msg)
     shared = {spec.name: spec for spec in parameter_specs(loaded=False)}
     for spec in kind.all_parameters:
-        if spec.name in _NODE_PARAMETER_NAMES:
+        if _reserved(spec.name):
             msg = f"{kind.name}: parameter {spec.name} is the node's own"
             raise RegistryError(msg)
         if spec.name in shared and shared[spec.name] != spec:
@@ -232,6 +234,12 @@ def compensator_types() -> Iterator[CompensatorType]:
 
 
 _NODE_PARAMETER_NAMES = frozenset({'type', 'loop_rate_hz', 'expected_recorders'})
+_NODE_PARAMETER_GROUPS = ('switch.',)
+"""The compensator node's own parameters (and groups of them): no type may take these names."""
+
+
+def _reserved(name: str) -> bool:
+    return name in _NODE_PARAMETER_NAMES or name.startswith(_NODE_PARAMETER_GROUPS)
 
 
 def parameter_specs(*, loaded: bool = True) -> tuple[ParameterSpec, ...]:

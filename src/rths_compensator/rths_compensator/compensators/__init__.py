@@ -13,8 +13,8 @@ type               compensator G                                      compensate
 =================  =================================================  =========================
 
 with the identified plant ``T = B*/A* = B+* B-*/A*`` (Eqs. 2-3; Table 2). A new type is a
-module here with a ``TYPE`` (:class:`~rths_compensator.registry.CompensatorType`) and one line
-in :data:`BUILTIN`.
+module here with a ``TYPE`` (:class:`~rths_compensator.registry.CompensatorType`), imported
+below and named in :data:`BUILTIN`.
 """
 
 from __future__ import annotations

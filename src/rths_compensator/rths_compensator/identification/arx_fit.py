@@ -9,9 +9,11 @@ is fitted by least squares to the identification records for every ``na`` and ``
 (Eq. 15), ``BIC = ln(MSE) + ln(N) (na + nb) / N`` with ``MSE`` the mean square simulation
 error (see :func:`score_bic`); the model chosen most often is the identified model.
 
-Speed: one QR factorisation per ``na`` of the stacked regressors ``[-y lags | u lags | y]``
-gives the least-squares solution of every ``nb`` at once (a leading block of ``R``), and each
-validation record is scored for all 841 models with one matrix product. The model itself,
+Speed: one QR factorisation of all the stacked regressors ``[-y lags | u lags | y]``, then a
+small QR per ``na`` of the triangle, gives the least-squares solution of every ``nb`` at once
+(a leading block of ``R``). The default ``simulation`` criterion scores every model on each
+validation record through its frequency response (rFFT and Parseval); the ``prediction``
+criterion scores all models with one matrix product. The model itself,
 with its B+*/B-* split (Eq. 3), is :class:`rths_msgs_py.models.arx.ArxModel`.
 """
 

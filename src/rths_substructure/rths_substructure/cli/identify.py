@@ -103,7 +103,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 
 
 def add_commands(sub: Any) -> None:
-    """Add ``identify`` and ``table4`` to the ``rths`` parser."""
+    """Add ``identify``, ``table4`` and ``sweep`` to the ``rths`` parser."""
     identify = sub.add_parser('identify', help='characterise the plant: BLWN tests, ARX by BIC')
     identify.add_argument(
         'source',

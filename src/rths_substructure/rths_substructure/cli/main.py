@@ -7,6 +7,7 @@ Subcommands:
 * ``rths analyze BAG [--json FILE]``: delay, RMS error and step audit of a recorded run.
 * ``rths identify CAMPAIGN|FOLDER --out MODEL.yaml``: characterise the plant (Section 4).
 * ``rths table4``: the paper's Table 4 in simulation.
+* ``rths sweep --model MODEL.yaml --out DIR``: the compensator study (Section 5).
 * ``rths design --type T ... --out COMP.yaml``: one compensator into a design file.
 * ``rths study rths [--graph]``: the paper's RTHS campaign (Section 6.2, Figs. 10-12).
 * ``rths param get|set|list NODE [NAME [VALUE]]``: a running node's parameters.
@@ -14,7 +15,7 @@ Subcommands:
 * ``rths docs parameters [--out FILE]``: the parameter reference (``docs/parameters.md``).
 
 A refused input (bad configuration, missing file) prints one line naming the field and exits
-with code 2; a test that did not finish exits with 1.
+with code 2; a test that did not finish exits with 1 (:class:`~rths_msgs_py.errors.ExitCode`).
 """
 
 from __future__ import annotations

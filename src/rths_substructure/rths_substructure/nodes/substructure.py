@@ -17,7 +17,8 @@ waits until the compensator, the actuator and the expected recorders report read
 (``/rths/node_state``: their endpoints have matched every peer), and it publishes the run's
 description on ``/rths/run_info``. The run ends with ``finished`` (every step measured) or
 ``aborted`` (a measurement timed out, a message broke the contract, the integration became
-non-finite) on ``/rths/run_state``; the node's exit code is 0 or 3.
+non-finite) on ``/rths/run_state``; the node's exit code is an
+:class:`~rths_msgs_py.errors.ExitCode` (0 finished, 3 aborted, 2 refused, 130 a signal).
 
 The loop topics (``/rths/desired``, ``/rths/reference`` out, ``/rths/measured`` in) are on a
 process's :class:`~rths_msgs_py.runtime.ros.LoopThread` (node ``substructure_loop``): a measurement
