@@ -1,0 +1,482 @@
+"""The vRTHS benchmark's partitioned structure (Silva, Gomez, Dyke et al., MSSP 2020).
+
+The reference structure is a three-storey frame condensed to 3 DOF,
+``M x'' + C x' + K x = -M iota xg''`` with ``iota = [1, 1, 1]``. The experimental substructure
+(the specimen: ``me = 29.13 kg``, ``ke = 1190e3 N/m``, ``ce = 2 * 0.0097 * sqrt(ke me)``) sits
+at one DOF (DOF 1 of the benchmark, ``experimental_dof = 0`` here); ``ME, KE, CE`` are zero
+except their ``(dof, dof)`` entry, and the numerical substructure is ``MN = M - ME``,
+``KN = K - KE``, ``CN = C - CE``. A building-case file (``config/vrths/case_n.yaml``) gives
+``M, K, C``, the DOF and the specimen.
+
+The numerical substructure runs in state space, ``z = [x; x']``::
+
+    z' = A z + B [xg''; fe]
+    A = [[0, I], [-MN^-1 KN, -MN^-1 CN]]
+    B = [[0, 0], [-MN^-1 M iota, -MN^-1 e_dof]]
+
+where ``fe`` is the measured force of the specimen at the DOF. Both inputs are held over each
+sample interval (zero-order hold) and the system is discretised exactly for that hold
+(``scipy.linalg.expm`` of the augmented matrix). As in the benchmark's Simulink model, the
+measured force reaches the numerical substructure through a one-sample delay: the force used
+over interval ``k`` (from step ``k`` to ``k + 1``) is the one measured at step ``k - 1``, and
+zero over interval 0.
+
+:func:`reference_response` is the whole structure (specimen included in ``M, K, C``) under the
+same held ground acceleration, discretised the same way: what the criteria compare the
+partitioned test with.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+from scipy.linalg import expm
+
+from rths_msgs_py.arrays import FloatArray
+from rths_msgs_py.errors import RthsError
+from rths_msgs_py.files import read_mapping
+from rths_substructure.dynamics.signals import resample_linear
+
+__all__ = [
+    'FrameCase',
+    'PartitionError',
+    'PartitionedSubstructure',
+    'ground_motion',
+    'load_frame_case',
+    'numerical_state_space',
+    'reference_response',
+    'reference_state_space',
+    'specimen_damping',
+    'zoh',
+]
+
+CASE_FIELDS = ('M_kg', 'K_n_per_m', 'C_n_s_per_m', 'experimental_dof', 'specimen')
+SPECIMEN_FIELDS = ('mass_kg', 'stiffness_n_per_m', 'damping_ratio')
+SYMMETRY_TOLERANCE = 1e-9
+"""Relative asymmetry allowed in ``M``, ``K``, ``C`` (the package's ``K`` is symmetric only to
+its printed digits)."""
+
+
+class PartitionError(RthsError, ValueError):
+    """A building case, ground motion or substructure call that cannot be used.
+
+    The message names the file and the field (``case_1.yaml: specimen.mass_kg: ...``).
+    """
+
+
+def specimen_damping(*, mass_kg: float, stiffness_n_per_m: float, damping_ratio: float) -> float:
+    """The specimen's viscous damping ``ce = 2 zeta sqrt(ke me)`` in N s/m.
+
+    The benchmark's ``ce = 2 * 0.0097 * sqrt(ke * me)``; a perturbed trial draws ``ke`` and
+    ``ce`` follows it.
+    """
+    return 2.0 * damping_ratio * math.sqrt(stiffness_n_per_m * mass_kg)
+
+
+@dataclass(frozen=True, kw_only=True)
+class FrameCase:
+    """A partitioning case of the benchmark: the whole structure and its specimen (SI).
+
+    Attributes:
+        m: Mass matrix of the whole structure (kg), ``n x n`` (3 in the benchmark).
+        k: Stiffness matrix (N/m).
+        c: Damping matrix (N s/m).
+        experimental_dof: Zero-based DOF of the experimental substructure (0: the first floor).
+        specimen_mass_kg: ``me``.
+        specimen_stiffness_n_per_m: ``ke``.
+        specimen_damping_n_s_per_m: ``ce``.
+        path: The file it was read from, if any.
+
+    """
+
+    m: FloatArray
+    k: FloatArray
+    c: FloatArray
+    experimental_dof: int
+    specimen_mass_kg: float
+    specimen_stiffness_n_per_m: float
+    specimen_damping_n_s_per_m: float
+    path: Path | None = None
+
+    @property
+    def size(self) -> int:
+        """Number of DOFs."""
+        return int(self.m.shape[0])
+
+    def experimental(self) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """``(ME, KE, CE)``: zero except their ``(dof, dof)`` entry, ``me``, ``ke``, ``ce``."""
+        out = []
+        for value in (
+            self.specimen_mass_kg,
+            self.specimen_stiffness_n_per_m,
+            self.specimen_damping_n_s_per_m,
+        ):
+            e = np.zeros_like(self.m)
+            e[self.experimental_dof, self.experimental_dof] = value
+            out.append(e)
+        return out[0], out[1], out[2]
+
+    def numerical(self) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """``(MN, KN, CN) = (M - ME, K - KE, C - CE)``, the numerical substructure."""
+        me, ke, ce = self.experimental()
+        return self.m - me, self.k - ke, self.c - ce
+
+    def with_specimen(self, mass: float, stiffness: float, damping: float) -> FrameCase:
+        """The same structure with another specimen (a perturbed trial).
+
+        The whole structure's ``(dof, dof)`` entries change by the difference, so ``MN, KN,
+        CN`` stay those of the file and the reference includes the new specimen.
+
+        Args:
+            mass: ``me`` in kg.
+            stiffness: ``ke`` in N/m.
+            damping: ``ce`` in N s/m (see :func:`specimen_damping`).
+
+        Raises:
+            PartitionError: A value that is not finite and positive (``damping`` may be 0).
+
+        """
+        for name, value in (('mass', mass), ('stiffness', stiffness)):
+            if not math.isfinite(value) or value <= 0:
+                msg = f'specimen.{name}: must be a positive number, got {value!r}'
+                raise PartitionError(msg)
+        if not math.isfinite(damping) or damping < 0:
+            msg = f'specimen.damping: must be >= 0, got {damping!r}'
+            raise PartitionError(msg)
+        mn, kn, cn = self.numerical()
+        d = self.experimental_dof
+        m, k, c = mn.copy(), kn.copy(), cn.copy()
+        m[d, d] += mass
+        k[d, d] += stiffness
+        c[d, d] += damping
+        return replace(
+            self,
+            m=m,
+            k=k,
+            c=c,
+            specimen_mass_kg=float(mass),
+            specimen_stiffness_n_per_m=float(stiffness),
+            specimen_damping_n_s_per_m=float(damping),
+        )
+
+
+def load_frame_case(path: Path) -> FrameCase:
+    """Read a building-case file (``config/vrths/case_n.yaml``).
+
+    Fields: ``M_kg``, ``K_n_per_m``, ``C_n_s_per_m`` (square, same size, finite, symmetric,
+    ``M`` positive definite), ``experimental_dof`` (zero-based), ``specimen: {mass_kg,
+    stiffness_n_per_m, damping_ratio}``; ``ce = 2 damping_ratio sqrt(ke me)``.
+
+    Raises:
+        PartitionError: Missing file, bad YAML, or a bad field, in one line
+            (``FILE: field: reason``).
+
+    """
+    doc = read_mapping(
+        path,
+        error=PartitionError,
+        missing='{path}: no such building-case file',
+        shape='a mapping with M_kg, K_n_per_m, C_n_s_per_m, experimental_dof, specimen',
+    )
+    try:
+        return _case_from_mapping(doc, path)
+    except PartitionError as err:
+        msg = f'{path}: {err}'
+        raise PartitionError(msg) from None
+
+
+def _case_from_mapping(doc: Mapping[str, Any], path: Path) -> FrameCase:
+    unknown = sorted(str(key) for key in doc if key not in CASE_FIELDS)
+    if unknown:
+        msg = f'{unknown[0]}: unknown field (expected {", ".join(CASE_FIELDS)})'
+        raise PartitionError(msg)
+    m = _matrix(doc, 'M_kg')
+    k = _matrix(doc, 'K_n_per_m', size=m.shape[0])
+    c = _matrix(doc, 'C_n_s_per_m', size=m.shape[0])
+    if np.linalg.eigvalsh((m + m.T) / 2).min() <= 0:
+        msg = 'M_kg: must be positive definite'
+        raise PartitionError(msg)
+    dof = doc.get('experimental_dof')
+    if isinstance(dof, bool) or not isinstance(dof, int) or not 0 <= dof < m.shape[0]:
+        msg = f'experimental_dof: must be an integer in 0..{m.shape[0] - 1}, got {dof!r}'
+        raise PartitionError(msg)
+    spec = doc.get('specimen')
+    if not isinstance(spec, Mapping):
+        msg = f'specimen: expected a mapping with {", ".join(SPECIMEN_FIELDS)}'
+        raise PartitionError(msg)
+    unknown = sorted(str(key) for key in spec if key not in SPECIMEN_FIELDS)
+    if unknown:
+        msg = f'specimen.{unknown[0]}: unknown field (expected {", ".join(SPECIMEN_FIELDS)})'
+        raise PartitionError(msg)
+    me = _number(spec, 'mass_kg')
+    ke = _number(spec, 'stiffness_n_per_m')
+    zeta = _number(spec, 'damping_ratio', positive=False)
+    if me >= m[dof, dof]:
+        msg = f'specimen.mass_kg: {me} kg is not less than M_kg[{dof}][{dof}] = {m[dof, dof]} kg'
+        raise PartitionError(msg)
+    return FrameCase(
+        m=m,
+        k=k,
+        c=c,
+        experimental_dof=dof,
+        specimen_mass_kg=me,
+        specimen_stiffness_n_per_m=ke,
+        specimen_damping_n_s_per_m=specimen_damping(
+            mass_kg=me, stiffness_n_per_m=ke, damping_ratio=zeta
+        ),
+        path=path,
+    )
+
+
+def _matrix(doc: Mapping[str, Any], key: str, *, size: int | None = None) -> FloatArray:
+    raw = doc.get(key)
+    if raw is None:
+        msg = f'{key}: missing (a square matrix, a list of rows)'
+        raise PartitionError(msg)
+    try:
+        a = np.array(raw, dtype=float)
+    except (TypeError, ValueError):
+        msg = f'{key}: expected a square matrix of numbers (a list of rows)'
+        raise PartitionError(msg) from None
+    if a.ndim != 2 or a.shape[0] != a.shape[1] or a.shape[0] == 0:
+        msg = f'{key}: expected a square matrix (a list of rows), got shape {a.shape}'
+        raise PartitionError(msg)
+    if size is not None and a.shape[0] != size:
+        msg = f'{key}: expected {size} x {size} like M_kg, got {a.shape[0]} x {a.shape[1]}'
+        raise PartitionError(msg)
+    if not np.all(np.isfinite(a)):
+        msg = f'{key}: every entry must be a finite number'
+        raise PartitionError(msg)
+    if np.max(np.abs(a - a.T)) > SYMMETRY_TOLERANCE * np.max(np.abs(a)):
+        msg = f'{key}: must be symmetric'
+        raise PartitionError(msg)
+    return a
+
+
+def _number(tree: Mapping[str, Any], key: str, *, positive: bool = True) -> float:
+    value = tree.get(key)
+    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+        msg = f'specimen.{key}: must be a finite number, got {value!r}'
+        raise PartitionError(msg)
+    if (positive and value <= 0) or value < 0:
+        msg = f'specimen.{key}: must be {"> 0" if positive else ">= 0"}, got {value!r}'
+        raise PartitionError(msg)
+    return float(value)
+
+
+def ground_motion(path: Path, *, scale: float, rate_hz: float) -> FloatArray:
+    """A benchmark ground acceleration at the loop rate, in m/s^2, times ``scale``.
+
+    The file is a CSV ``time_s,accel_m_per_s2`` (one header line, time increasing from 0;
+    ``data/ground_motions/vrths/``). The record is linearly interpolated at ``k / rate_hz``
+    for ``k = 0, 1, ...`` up to its last time, then multiplied by ``scale`` (the benchmark's
+    ``eq_intensity = 0.4``).
+
+    Raises:
+        PartitionError: Missing file, a line that is not two numbers, time not starting at 0
+            or not increasing (``FILE:LINE: reason``), or a bad ``scale`` or ``rate_hz``.
+
+    """
+    if not math.isfinite(scale):
+        msg = f'scale: must be a finite number, got {scale!r}'
+        raise PartitionError(msg)
+    if not math.isfinite(rate_hz) or rate_hz <= 0:
+        msg = f'rate_hz: must be a positive number, got {rate_hz!r}'
+        raise PartitionError(msg)
+    if not path.is_file():
+        msg = f'{path}: no such ground-motion file'
+        raise PartitionError(msg)
+    rows: list[tuple[float, float]] = []
+    lines = path.read_text(encoding='utf-8').splitlines()
+    for number, line in enumerate(lines[1:], start=2):
+        if not line.strip():
+            continue
+        fields = line.split(',')
+        try:
+            t, a = (float(f) for f in fields) if len(fields) == 2 else (math.nan, math.nan)
+        except ValueError:
+            t, a = math.nan, math.nan
+        if not (math.isfinite(t) and math.isfinite(a)):
+            msg = f'{path}:{number}: expected two numbers "time_s,accel_m_per_s2", got {line!r}'
+            raise PartitionError(msg)
+        if rows and t <= rows[-1][0]:
+            msg = f'{path}:{number}: time {t} s does not increase'
+            raise PartitionError(msg)
+        if not rows and abs(t) > 1e-9:
+            msg = f'{path}:{number}: the record must start at time 0, got {t} s'
+            raise PartitionError(msg)
+        rows.append((t, a))
+    if len(rows) < 2:
+        msg = f'{path}: fewer than two samples'
+        raise PartitionError(msg)
+    data = np.array(rows)
+    return scale * resample_linear(data[:, 0], data[:, 1], rate_hz)
+
+
+def numerical_state_space(case: FrameCase) -> tuple[FloatArray, FloatArray]:
+    """``(A, B)`` of the numerical substructure, inputs ``[xg'', fe]`` (fe at the DOF)."""
+    mn, kn, cn = case.numerical()
+    n = case.size
+    e_dof = np.zeros(n)
+    e_dof[case.experimental_dof] = 1.0
+    inputs = np.column_stack([case.m @ np.ones(n), e_dof])
+    return _second_order(mn, kn, cn, inputs)
+
+
+def reference_state_space(case: FrameCase) -> tuple[FloatArray, FloatArray]:
+    """``(A, B)`` of the whole structure (specimen included), input ``xg''``."""
+    return _second_order(case.m, case.k, case.c, (case.m @ np.ones(case.size))[:, None])
+
+
+def _second_order(
+    m: FloatArray, k: FloatArray, c: FloatArray, loads: FloatArray
+) -> tuple[FloatArray, FloatArray]:
+    """``M x'' + C x' + K x = -loads u`` as ``z' = A z + B u``, ``z = [x; x']``."""
+    n = m.shape[0]
+    m_inv = np.linalg.inv(m)
+    a = np.block([[np.zeros((n, n)), np.eye(n)], [-m_inv @ k, -m_inv @ c]])
+    b = np.vstack([np.zeros((n, loads.shape[1])), -m_inv @ loads])
+    return a, b
+
+
+def zoh(a: FloatArray, b: FloatArray, *, rate_hz: float) -> tuple[FloatArray, FloatArray]:
+    """Exact zero-order-hold discretisation: ``(e^{Ah}, int_0^h e^{As} ds B)``, ``h = 1/rate``.
+
+    Both come from one matrix exponential, ``expm([[A, B], [0, 0]] h)``.
+    """
+    if not math.isfinite(rate_hz) or rate_hz <= 0:
+        msg = f'rate_hz: must be a positive number, got {rate_hz!r}'
+        raise PartitionError(msg)
+    n, p = a.shape[0], b.shape[1]
+    big = np.zeros((n + p, n + p))
+    big[:n, :n] = a / rate_hz
+    big[:n, n:] = b / rate_hz
+    e = expm(big)
+    return e[:n, :n], e[:n, n:]
+
+
+def _ground(ground_accel: npt.ArrayLike) -> FloatArray:
+    ag = np.asarray(ground_accel, dtype=float)
+    if ag.ndim != 1 or ag.size == 0 or not np.all(np.isfinite(ag)):
+        msg = 'ground_accel: expected a non-empty 1-D array of finite accelerations (m/s^2)'
+        raise PartitionError(msg)
+    return ag
+
+
+class PartitionedSubstructure:
+    """The numerical substructure of the benchmark, one loop step at a time.
+
+    Step ``k`` (``0 <= k < steps``) of a test::
+
+        x = sub.target           # DOF experimental_dof at step k: the transfer system's target
+        f = ...                  # the specimen force measured at step k
+        sub.advance(f)           # step k -> k + 1
+
+    ``advance`` integrates interval ``k`` exactly with the ground acceleration of step ``k``
+    and the force measured at step ``k - 1`` (0 over interval 0), both held; the force passed
+    at step ``k`` is used over interval ``k + 1``. This is the benchmark's one-sample delay on
+    the measured force.
+    """
+
+    def __init__(self, case: FrameCase, *, ground_accel: FloatArray, rate_hz: float) -> None:
+        """Start at rest at step 0.
+
+        Args:
+            case: The building case.
+            ground_accel: Ground acceleration in m/s^2, one sample per step (already scaled).
+            rate_hz: Loop rate; the ZOH step is ``1 / rate_hz``.
+
+        Raises:
+            PartitionError: An empty or non-finite ``ground_accel``, or a bad ``rate_hz``.
+
+        """
+        self._ag = _ground(ground_accel)
+        self.case = case
+        self.rate_hz = float(rate_hz)
+        self._ad, bd = zoh(*numerical_state_space(case), rate_hz=rate_hz)
+        self._bd_ground = bd[:, 0].copy()
+        self._bd_force = bd[:, 1].copy()
+        self._z = np.zeros(2 * case.size)
+        self._force = 0.0
+        self._k = 0
+
+    @property
+    def discrete(self) -> tuple[FloatArray, FloatArray]:
+        """``(Ad, Bd)`` of the ZOH discretisation (inputs ``[xg'', fe]``), copies."""
+        return self._ad.copy(), np.column_stack([self._bd_ground, self._bd_force])
+
+    @property
+    def step(self) -> int:
+        """The current step ``k`` (0 before the first ``advance``)."""
+        return self._k
+
+    @property
+    def steps(self) -> int:
+        """Number of steps of the test: the ground record's length."""
+        return int(self._ag.size)
+
+    @property
+    def target(self) -> float:
+        """Displacement (m) of the numerical DOF ``experimental_dof`` at step ``k``."""
+        return float(self._z[self.case.experimental_dof])
+
+    @property
+    def floors(self) -> FloatArray:
+        """The numerical displacements (m) at step ``k`` (a copy, one per DOF)."""
+        return self._z[: self.case.size].copy()
+
+    @property
+    def state(self) -> FloatArray:
+        """``z_k = [x; x']`` at step ``k`` (a copy)."""
+        return self._z.copy()
+
+    def advance(self, measured_force: float) -> None:
+        """Close step ``k`` with the force (N) measured at step ``k``, and move to ``k + 1``.
+
+        Interval ``k`` uses the force measured at step ``k - 1`` (one-sample delay, 0 for
+        ``k = 0``); ``measured_force`` is kept for interval ``k + 1``.
+
+        Raises:
+            PartitionError: A non-finite force, or a call after the last step.
+
+        """
+        if not math.isfinite(measured_force):
+            msg = f'measured_force: must be finite, got {measured_force!r} at step {self._k}'
+            raise PartitionError(msg)
+        if self._k >= self._ag.size:
+            msg = f'advance: the test has {self._ag.size} steps and they are all closed'
+            raise PartitionError(msg)
+        self._z = (
+            self._ad @ self._z + self._bd_ground * self._ag[self._k] + self._bd_force * self._force
+        )
+        self._force = float(measured_force)
+        self._k += 1
+
+
+def reference_response(case: FrameCase, *, ground_accel: FloatArray, rate_hz: float) -> FloatArray:
+    """The whole structure's displacements (m), shape ``(steps, n)``, row ``k`` at step ``k``.
+
+    ``M x'' + C x' + K x = -M iota xg''`` (specimen included), from rest, with ``xg''`` held
+    over each interval and discretised exactly (ZOH): the same sampling as
+    :attr:`PartitionedSubstructure.floors`.
+
+    Raises:
+        PartitionError: An empty or non-finite ``ground_accel``, or a bad ``rate_hz``.
+
+    """
+    ag = _ground(ground_accel)
+    ad, bd = zoh(*reference_state_space(case), rate_hz=rate_hz)
+    n = case.size
+    out = np.empty((ag.size, n))
+    z = np.zeros(2 * n)
+    b = bd[:, 0]
+    for k in range(ag.size):
+        out[k] = z[:n]
+        z = ad @ z + b * ag[k]
+    return out
