@@ -15,6 +15,7 @@ setup(
     ],
     install_requires=[
         'clarabel',
+        'control',
         'cvxpy',
         'numpy',
         'scipy',

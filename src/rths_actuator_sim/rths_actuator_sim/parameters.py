@@ -6,7 +6,14 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-from rths_actuator_sim.simulator import ActuatorLimits, ActuatorSimulator, SensorNoise, Specimen
+from rths_actuator_sim.models import PHYSICAL_PLANTS
+from rths_actuator_sim.simulator import (
+    ActuatorLimits,
+    ActuatorSimulator,
+    Converters,
+    SensorNoise,
+    Specimen,
+)
 from rths_msgs_py.files import resolve_path
 from rths_msgs_py.models.plants import (
     DiscretePlant,
@@ -20,8 +27,8 @@ from rths_msgs_py.params import EXPECTED_RECORDERS, LOOP_RATE, ParameterSpec, re
 
 
 def _plant_choices() -> tuple[str, ...]:
-    """The registered plants, and ``file``."""
-    return (*plant_names(), 'file')
+    """The registered plants, the physical ones, and ``file``."""
+    return (*plant_names(), *PHYSICAL_PLANTS, 'file')
 
 
 PARAMETERS: tuple[ParameterSpec, ...] = (
@@ -30,7 +37,10 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
     ParameterSpec(
         name='plant',
         default='model1',
-        description='A registered plant (model1, model2: Table 3; ideal: plant = 1) or file.',
+        description=(
+            'A registered plant (model1, model2: Table 3; ideal: plant = 1), a physical one '
+            '(vrths: the benchmark transfer system with the specimen as states), or file.'
+        ),
         read_only=True,
         choices_from=_plant_choices,
     ),
@@ -72,6 +82,26 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
         description='Specimen viscous damping in N s/m.',
         read_only=True,
         min_value=0.0,
+    ),
+    ParameterSpec(
+        name='transfer_system.trial',
+        default=1,
+        description='A physical plant: 1 nominal, later trials drawn (the benchmark uncertainty).',
+        read_only=True,
+        min_value=1,
+    ),
+    ParameterSpec(
+        name='transfer_system.seed',
+        default=1,
+        description='A physical plant: seed of the drawn trials.',
+        read_only=True,
+        min_value=0,
+    ),
+    ParameterSpec(
+        name='converters.enabled',
+        default=False,
+        description='18-bit D/A on the command and A/D on the displacement, +-3.8 (the benchmark).',
+        read_only=True,
     ),
     ParameterSpec(
         name='noise.displacement_std_m',
@@ -137,6 +167,18 @@ def build_plant(values: Mapping[str, Any], *, base_dir: Path | None = None) -> D
             msg = 'delay_s: give the delay of a plant file inside the file'
             raise ValueError(msg)
         return plant
+    if values['plant'] in PHYSICAL_PLANTS:
+        if float(values['delay_s']):
+            msg = 'delay_s: a physical plant has no added delay'
+            raise ValueError(msg)
+        return PHYSICAL_PLANTS[str(values['plant'])](
+            rate_hz=rate,
+            mass_kg=float(values['specimen.mass_kg']),
+            stiffness_n_per_m=float(values['specimen.stiffness_n_per_m']),
+            damping_n_s_per_m=float(values['specimen.damping_n_s_per_m']),
+            trial=int(values['transfer_system.trial']),
+            seed=int(values['transfer_system.seed']),
+        )
     return discretise(
         named_plant(str(values['plant'])).model, rate_hz=rate, delay_s=float(values['delay_s'])
     )
@@ -168,4 +210,5 @@ def build_simulator(given: Mapping[str, Any], *, base_dir: Path | None = None) -
             force_std_n=float(values['noise.force_std_n']),
             seed=int(values['noise.seed']),
         ),
+        converters=Converters() if values['converters.enabled'] else None,
     )

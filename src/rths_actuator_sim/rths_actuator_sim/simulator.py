@@ -23,6 +23,7 @@ from rths_msgs_py.models.plants import DiscretePlant, PlantError
 __all__ = [
     'ActuatorLimits',
     'ActuatorSimulator',
+    'Converters',
     'Measurement',
     'MeasurementSeries',
     'PlantError',
@@ -106,6 +107,30 @@ class SensorNoise:
 
 
 @dataclass(frozen=True, kw_only=True)
+class Converters:
+    """The D/A on the command and the A/D on the measured displacement: quantised, saturated.
+
+    The vRTHS benchmark's converters: 18-bit quantisation (a step of ``2^-18``) and saturation
+    at +-3.8, applied to the signals in metres as its package does.
+    """
+
+    step: float = 2.0**-18
+    saturation: float = 3.8
+
+    def __post_init__(self) -> None:
+        for name in ('step', 'saturation'):
+            value = getattr(self, name)
+            if not np.isfinite(value) or value <= 0:
+                msg = f'converters.{name}: must be positive, got {value!r}'
+                raise PlantError(msg)
+
+    def convert(self, value: float) -> float:
+        """The converted value: saturated, then rounded to the nearest step."""
+        held = min(max(value, -self.saturation), self.saturation)
+        return round(held / self.step) * self.step
+
+
+@dataclass(frozen=True, kw_only=True)
 class Trip:
     """An interlock trip: the step it happened at and why."""
 
@@ -152,6 +177,7 @@ class ActuatorSimulator:
         specimen: The specimen whose restoring force is measured.
         limits: Interlock limits.
         noise: Sensor noise.
+        converters: D/A and A/D converters (``None``: ideal).
 
     """
 
@@ -162,11 +188,13 @@ class ActuatorSimulator:
         specimen: Specimen,
         limits: ActuatorLimits | None = None,
         noise: SensorNoise | None = None,
+        converters: Converters | None = None,
     ) -> None:
         self.plant = plant
         self.specimen = specimen
         self.limits = limits or ActuatorLimits()
         self.noise = noise or SensorNoise()
+        self.converters = converters
         self._dt = 1.0 / plant.rate_hz
         self.reset()
 
@@ -231,6 +259,8 @@ class ActuatorSimulator:
             self._trip(f'command {command!r} m beyond the stroke +-{self.limits.stroke_m:g} m')
             return s.trip  # type: ignore[return-value]
         plant = self.plant
+        if self.converters is not None:  # the D/A
+            command = self.converters.convert(command)
         if s.delay_line:
             s.delay_line.append(command)
             v = s.delay_line.pop(0)
@@ -245,7 +275,10 @@ class ActuatorSimulator:
         else:  # backward differences
             vel = (disp - s.prev_displacement) / self._dt
             acc = (vel - s.prev_velocity) / self._dt
-        force = self.specimen.restoring_force(disp, vel, acc)
+        if plant.measures_force:  # the actuator's force, from the plant's own state
+            force = float(y[3])
+        else:
+            force = self.specimen.restoring_force(disp, vel, acc)
         reason = self._fault(disp, vel, force, x_next)
         if reason:
             self._trip(reason)
@@ -254,15 +287,16 @@ class ActuatorSimulator:
         s.prev_displacement, s.prev_velocity = disp, vel
         s.step += 1
         s.last = Measurement(displacement=disp, velocity=vel, force=force)
-        noise = self.noise
+        noise, converters = self.noise, self.converters
+        if not (noise.displacement_std_m or noise.force_std_n or converters):
+            return s.last
         if noise.displacement_std_m or noise.force_std_n:
             e = s.rng.standard_normal(2)
-            return Measurement(
-                displacement=disp + noise.displacement_std_m * float(e[0]),
-                velocity=vel,
-                force=force + noise.force_std_n * float(e[1]),
-            )
-        return s.last
+            disp += noise.displacement_std_m * float(e[0])
+            force += noise.force_std_n * float(e[1])
+        if converters is not None:  # the A/D
+            disp = converters.convert(disp)
+        return Measurement(displacement=disp, velocity=vel, force=force)
 
     def run(self, commands: npt.ArrayLike) -> MeasurementSeries:
         """Apply a command history with :meth:`step` (the node's arithmetic), up to a trip."""

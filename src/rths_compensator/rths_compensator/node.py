@@ -35,6 +35,7 @@ from rths_msgs_py.contract import (
     TOPIC_COMMAND,
     TOPIC_COMPENSATOR_STATE,
     TOPIC_DESIRED,
+    TOPIC_MEASURED,
     ContractError,
     LoopSample,
     StepSequence,
@@ -116,11 +117,20 @@ class CompensatorNode(Node):
             JointState, TOPIC_DESIRED, self._on_desired, LOOP_QOS, raw=True
         )
         loop.take(self._subscription, on_error=self._on_loop_error)
+        # The last measured displacement, for a feedback compensator (the vRTHS sample
+        # controller): taken on the same loop thread, so the command of step k uses the
+        # measurement of step k - 1 (the command of step k is not sent before it is made).
+        self._measured = 0.0
+        self._measured_step = -1
+        self._measured_subscription = loop_node.create_subscription(
+            JointState, TOPIC_MEASURED, self._on_measured, LOOP_QOS, raw=True
+        )
+        loop.take(self._measured_subscription, on_error=self._on_loop_error)
         recorders = int(self._values['expected_recorders'])
         self._readiness = ReadinessAnnouncer(
             self,
             publishers=[(self._publisher, 1 + recorders)],
-            subscriptions=[(self._subscription, 1)],
+            subscriptions=[(self._subscription, 1), (self._measured_subscription, 1)],
         )
         self._pending: CompensatorDesign | None = None
         self._designer = DesignProcess()
@@ -170,6 +180,15 @@ class CompensatorNode(Node):
                 )
             self._pending = None
 
+    def _on_measured(self, data: bytes) -> None:
+        try:
+            sample = decode_loop_sample(data, self._rate_hz)
+        except ContractError as err:
+            self.get_logger().error(f'measurement refused: {err}')
+            return
+        if sample.step > self._measured_step:  # the latest only; a late duplicate is dropped
+            self._measured, self._measured_step = sample.position, sample.step
+
     def _on_desired(self, data: bytes) -> None:
         try:
             sample = decode_loop_sample(data, self._rate_hz)
@@ -178,7 +197,7 @@ class CompensatorNode(Node):
             return
         if not take_in_order(self._sequence, sample.step, self.get_logger()):
             return
-        command, event = self._compensator.step(sample.position)
+        command, event = self._compensator.step(sample.position, self._measured)
         self._publisher.publish(
             encode_loop_sample(LoopSample(step=sample.step, position=command), self._rate_hz)
         )

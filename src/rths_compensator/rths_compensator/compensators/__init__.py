@@ -9,6 +9,7 @@ type               compensator G                                      compensate
 ``zpetc``          A* B- / (B+* B-*(1)^2), B- = z^-q B-*(z)           B-* B- / B-*(1)^2
 ``zmetc``          A* / (B+* B-)                                      B-*/B- (all-pass)
 ``model_ff``       alpha^k prod(s - p_i) / prod(s - alpha p_i)        alpha^k K / prod(s-alpha p_i)
+``sample``         G_C (G_T y1 - x_m): the vRTHS benchmark's controller  (closed loop)
 ``file``           a design file written by ``rths design``           (as designed)
 =================  =================================================  =========================
 
@@ -25,12 +26,13 @@ from rths_compensator.compensators import (
     model_ff,
     none,
     npz_ignore,
+    sample,
     zmetc,
     zpetc,
 )
 from rths_compensator.registry import register
 
-BUILTIN = (none, fir, npz_ignore, zpetc, zmetc, model_ff, design_file)
+BUILTIN = (none, fir, npz_ignore, zpetc, zmetc, model_ff, sample, design_file)
 """The built-in type modules, in the order the registry lists them."""
 
 for _module in BUILTIN:

@@ -45,7 +45,13 @@ class FrequencyResponse(Protocol):
 
 @dataclass(frozen=True, kw_only=True)
 class CompensatorDesign:
-    """A built compensator: its overall transfer function and a report of its design."""
+    """A built compensator: its overall transfer function and a report of its design.
+
+    A feedforward compensator's command is ``u = G(desired)``, ``G = num/den``. With a
+    feedback filter ``G_C = feedback_num/feedback_den`` (the vRTHS sample controller's PI) the
+    command is ``u = G_C(G(desired) - measured)``, the measurement being the last one the loop
+    has (that of the previous step's command, never a later one).
+    """
 
     type: str
     rate_hz: float
@@ -53,6 +59,13 @@ class CompensatorDesign:
     den: FloatArray = field(repr=False)
     parameters: dict[str, Any] = field(default_factory=dict)
     report: dict[str, Any] = field(default_factory=dict)
+    feedback_num: FloatArray = field(default_factory=lambda: np.zeros(0), repr=False)
+    feedback_den: FloatArray = field(default_factory=lambda: np.zeros(0), repr=False)
+
+    @property
+    def has_feedback(self) -> bool:
+        """Whether the command uses the measurement (a feedback filter is set)."""
+        return self.feedback_num.size > 0
 
     def summary(self) -> dict[str, Any]:
         """A JSON-friendly description for status topics and reports."""
@@ -61,6 +74,7 @@ class CompensatorDesign:
             'rate_hz': self.rate_hz,
             'num_len': int(self.num.size),
             'den_len': int(self.den.size),
+            **({'feedback': True} if self.has_feedback else {}),
             **self.parameters,
             **{k: v for k, v in self.report.items() if not isinstance(v, (dict, list))},
         }
@@ -98,12 +112,27 @@ def check_design(design: CompensatorDesign, model_dc: float | None, epsilon: flo
                 'the model on or outside the unit circle cannot be inverted; refused'
             )
             raise CompensatorError(msg)
+    if design.has_feedback:
+        _check_feedback(design)
     if model_dc is None:
         return
     dc = model_dc * float(np.sum(design.num) / np.sum(design.den))
     if abs(dc - 1.0) > epsilon * (1 + 1e-6):
         msg = f'{design.type}: the compensated plant has DC gain {dc:.6g}, not 1 +- {epsilon:g}'
         raise CompensatorError(msg)
+
+
+def _check_feedback(design: CompensatorDesign) -> None:
+    """A feedback filter: finite, and no pole outside the unit circle (an integrator is fine)."""
+    num, den = design.feedback_num, design.feedback_den
+    if den.size == 0 or den[0] == 0 or not np.all(np.isfinite(np.r_[num, den])):
+        msg = f'{design.type}: the feedback filter has non-finite or no coefficients; refused'
+        raise CompensatorError(msg)
+    if den.size > 1:
+        radius = float(np.max(np.abs(np.roots(den))))
+        if radius > 1.0 + 1e-9:
+            msg = f'{design.type}: unstable feedback filter (a pole at |z| = {radius:.6g}); refused'
+            raise CompensatorError(msg)
 
 
 def predicted_performance(design: CompensatorDesign, plant_response: Any) -> dict[str, Any]:
@@ -156,16 +185,19 @@ def checked_on(
 
 
 def write_design(path: Path, design: CompensatorDesign) -> None:
-    """Write a design file (YAML): type, parameters, rate, num, den, report."""
+    """Write a design file (YAML): type, parameters, rate, num, den (feedback), report."""
     path.parent.mkdir(parents=True, exist_ok=True)
-    doc = {
+    doc: dict[str, Any] = {
         'type': design.type,
         'rate_hz': design.rate_hz,
         'parameters': design.parameters,
         'num': [float(v) for v in design.num],
         'den': [float(v) for v in design.den],
-        'report': design.report,
     }
+    if design.has_feedback:
+        doc['feedback_num'] = [float(v) for v in design.feedback_num]
+        doc['feedback_den'] = [float(v) for v in design.feedback_den]
+    doc['report'] = design.report
     path.write_text(yaml.safe_dump(doc, sort_keys=False), encoding='utf-8')
 
 
@@ -192,6 +224,14 @@ def read_design(path: Path, *, rate_hz: float) -> CompensatorDesign:
     if abs(rate - rate_hz) > 1e-9 * rate_hz:
         msg = f'{path}: rate_hz: designed for {rate:g} Hz, the loop runs at {rate_hz:g} Hz'
         raise CompensatorError(msg)
+    try:
+        feedback = {
+            name: np.asarray(doc.get(name, []), dtype=float).reshape(-1)
+            for name in ('feedback_num', 'feedback_den')
+        }
+    except (TypeError, ValueError):
+        msg = f'{path}: feedback_num, feedback_den: must be numbers'
+        raise CompensatorError(msg) from None
     kind = str(doc.get('type', 'file'))
     design = CompensatorDesign(
         type=kind,
@@ -200,6 +240,7 @@ def read_design(path: Path, *, rate_hz: float) -> CompensatorDesign:
         den=den,
         parameters=dict(doc.get('parameters') or {}),
         report=dict(doc.get('report') or {}),
+        **feedback,
     )
     try:
         check_design(design, None, 0.0)

@@ -67,6 +67,7 @@ class SwitchingCompensator:
         self._lock = threading.Lock()  # requests come from another thread than the steps
         self._offset = 0.0
         self._blend_left = 0
+        self._measured = 0.0
         self.step_index = 0
 
     @property
@@ -106,7 +107,7 @@ class SwitchingCompensator:
     ) -> tuple[float, SwitchEvent]:
         new = Compensator(design)
         new.prime(self._history_in_order())  # warm start on the input history
-        new_output = new.step(x)
+        new_output = new.step(x, self._measured)
         event = SwitchEvent(
             step=self.step_index,
             old=self.compensator.design.summary(),
@@ -118,10 +119,15 @@ class SwitchingCompensator:
         self._blend_left = self.blend_steps
         return new_output, event
 
-    def step(self, x: float) -> tuple[float, SwitchEvent | None]:
-        """The command for this step's desired displacement, and the switch made at it."""
+    def step(self, x: float, measured: float = 0.0) -> tuple[float, SwitchEvent | None]:
+        """The command for this step's desired displacement, and the switch made at it.
+
+        ``measured`` is the last measurement (that of the previous step's command); only a
+        feedback design uses it.
+        """
         event = None
-        y = self.compensator.step(x)
+        self._measured = measured
+        y = self.compensator.step(x, measured)
         if self._pending is not None:
             with self._lock:
                 design, self._pending = self._pending, None

@@ -295,7 +295,8 @@ class DiscretePlant:
 
     ``v_k = u_{k - delay_steps}``; ``x_{k+1} = A x_k + B v_k``; ``y_k = C x_k + D v_k``. The
     rows of ``y`` are the displacement and, when ``exact_derivatives``, velocity and
-    acceleration.
+    acceleration; a physical model of the transfer system with its specimen has a fourth row,
+    the force the actuator applies (``measures_force``).
 
     Attributes:
         name: Label.
@@ -324,7 +325,12 @@ class DiscretePlant:
     @property
     def exact_derivatives(self) -> bool:
         """Whether velocity and acceleration are outputs of the model."""
-        return self.c.shape[0] == 3
+        return self.c.shape[0] >= 3
+
+    @property
+    def measures_force(self) -> bool:
+        """Whether the applied force is an output of the model (a physical plant)."""
+        return self.c.shape[0] == 4
 
     def as_control(self) -> control.StateSpace:
         """Command to displacement as a python-control system (``dt = 1 / rate_hz``), no delay."""

@@ -381,3 +381,24 @@ def bench_loop(*, seconds: float = 60.0, domain_id: int | None = None) -> list[d
                 f'{t.get("deadline_misses", "-"):>10}{steps:>10}'
             )
     return rows
+
+
+def bench_vrths(*, config_dir: Path, data_dir: Path) -> dict[str, float]:
+    """One nominal trial of the vRTHS benchmark (case 1, El Centro, the sample controller).
+
+    Timed in process; the figure is the ratio of the record's length to the wall time of the
+    trial (above 1: faster than real time). Returns the trial's seconds, the record's seconds
+    and their ratio.
+    """
+    from rths_compensator.registry import CompensatorSpec
+    from rths_substructure.studies.vrths import RATE_HZ, TrialSpec, design_for, run_trial
+
+    design = design_for('sample', CompensatorSpec.of('sample'))
+    start = time.perf_counter()
+    result = run_trial(TrialSpec(case=1), design=design, config_dir=config_dir, data_dir=data_dir)
+    seconds = time.perf_counter() - start
+    record_s = result.steps / RATE_HZ
+    print(f'vRTHS benchmark, one trial at {RATE_HZ:g} Hz ({result.steps} steps, {record_s:.1f} s):')
+    print(f'  in process: {seconds:.2f} s, {record_s / seconds:.2f} x real time')
+    print('  through the node graph: not measured (the benchmark runs in process only so far)')
+    return {'trial_s': seconds, 'record_s': record_s, 'x_real_time': record_s / seconds}

@@ -11,8 +11,9 @@ Subcommands:
 * ``rths design --type T ... --out COMP.yaml``: one compensator into a design file.
 * ``rths study rths [--graph]``: the paper's RTHS campaign (Section 6.2, Figs. 10-12).
 * ``rths param get|set|list NODE [NAME [VALUE]]``: a running node's parameters.
-* ``rths bench [throughput|loop|filter|identify|sweep]``: the project's benchmarks.
+* ``rths bench [throughput|loop|filter|identify|sweep|vrths]``: the project's benchmarks.
 * ``rths docs parameters [--out FILE]``: the parameter reference (``docs/parameters.md``).
+* ``rths benchmark vrths --case N --trials N --compensator SPEC --out DIR``: the vRTHS benchmark.
 
 A refused input (bad configuration, missing file) prints one line naming the field and exits
 with code 2; a test that did not finish exits with 1 (:class:`~rths_msgs_py.errors.ExitCode`).
@@ -192,6 +193,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
         bench_loop,
         bench_sweep,
         bench_throughput,
+        bench_vrths,
     )
 
     if args.which in ('all', 'throughput'):
@@ -204,6 +206,8 @@ def cmd_bench(args: argparse.Namespace) -> int:
         bench_identify(model_out=args.model)
     if args.which in ('all', 'sweep'):
         bench_sweep(Path(args.model))
+    if args.which in ('all', 'vrths'):
+        bench_vrths(config_dir=Path('config'), data_dir=Path('data'))
     return ExitCode.OK
 
 
@@ -267,7 +271,7 @@ def build_parser() -> argparse.ArgumentParser:
         'which',
         nargs='?',
         default='all',
-        choices=('all', 'throughput', 'loop', 'filter', 'identify', 'sweep'),
+        choices=('all', 'throughput', 'loop', 'filter', 'identify', 'sweep', 'vrths'),
     )
     bench.add_argument(
         '--loop-seconds', type=float, default=60.0, help='BLWN seconds per rate (bench loop)'
@@ -283,6 +287,7 @@ def build_parser() -> argparse.ArgumentParser:
     bench.set_defaults(func=cmd_bench)
 
     from rths_compensator.cli import add_command as add_design
+    from rths_substructure.cli.benchmark import add_command as add_benchmark
     from rths_substructure.cli.docs import add_command as add_docs
     from rths_substructure.cli.identify import add_commands
     from rths_substructure.cli.param import add_command as add_param
@@ -291,6 +296,7 @@ def build_parser() -> argparse.ArgumentParser:
     add_design(sub)
     add_param(sub)
     add_docs(sub)
+    add_benchmark(sub)
     return parser
 
 

@@ -55,13 +55,15 @@ def run_tracking(
     out = np.empty((4, d.size))
     trip = None
     steps = d.size
+    measured = 0.0  # the last measurement: that of the previous step's command
     for k, x_d in enumerate(d):
-        u = compensator.step(float(x_d))
+        u = compensator.step(float(x_d), measured)
         m = actuator.step(u)
         if isinstance(m, Trip):
             trip, steps = m, k
             break
         out[:, k] = (u, m.displacement, m.velocity, m.force)
+        measured = m.displacement
     return LoopRecord(
         rate_hz=rate_hz,
         desired=d[:steps],
@@ -88,9 +90,11 @@ def run_structure(
     out = np.empty((5, steps))
     trip, error, done = None, '', steps
     x_d = substructure.desired()
+    measured = 0.0  # the last measurement: that of the previous step's command
     for k in range(steps):
-        u = compensator.step(x_d)
+        u = compensator.step(x_d, measured)
         m = actuator.step(u)
+        measured = m.displacement if not isinstance(m, Trip) else measured
         if isinstance(m, Trip):
             trip, done = m, k
             break

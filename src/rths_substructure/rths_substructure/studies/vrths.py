@@ -1,0 +1,416 @@
+"""The vRTHS benchmark control problem (Silva, Gomez, Dyke et al., MSSP 2020) in process.
+
+One trial is the benchmark's loop at its controller rate (4096 Hz): the partitioned frame's
+numerical substructure (:mod:`rths_substructure.dynamics.partitioned`) gives the target, the
+compensator turns it (and, for a feedback compensator, the last measurement) into the command,
+the physical transfer system with its specimen
+(:mod:`rths_actuator_sim.models.transfer_system`) imposes it through the D/A, and the measured
+displacement (A/D) and force come back, with the benchmark's sensor noise. The force reaches the
+numerical substructure one sample later, as in the benchmark.
+
+Timing: the benchmark samples the target and the measured displacement at the same tick. rths's
+simulator holds command ``k`` over one interval and measures at its end, so its measurement of
+step ``k`` is the displacement at tick ``k + 1``. The trial therefore records, at tick ``k``,
+the target ``y1[k]`` beside the measurement of step ``k - 1`` (zero at tick 0), and the
+criteria J1-J9 compare samples of the same instant (``docs/methods.md``, The vRTHS benchmark).
+
+Trial 1 is the nominal plant; trial ``i >= 2`` draws ``a3``, ``b1``, ``b2``, ``ke`` (``ce``
+follows ``ke``) with a seed; the specimen of the reference structure is the trial's. A trial
+whose actuator force reaches the capacity (8900 N) is invalid: the interlock stops it, its data
+up to then are kept, and it is reported so.
+"""
+
+from __future__ import annotations
+
+import csv
+from collections.abc import Callable, Sequence
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from rths_actuator_sim.models.transfer_system import TransferSystem
+from rths_actuator_sim.simulator import (
+    ActuatorLimits,
+    ActuatorSimulator,
+    Converters,
+    SensorNoise,
+    Specimen,
+    Trip,
+)
+from rths_compensator.design.compensator_design import CompensatorDesign
+from rths_compensator.registry import CompensatorSpec, build_design
+from rths_compensator.runtime.compensator import Compensator
+from rths_msgs_py.arrays import FloatArray
+from rths_msgs_py.errors import RthsError
+from rths_substructure.analysis.vrths_criteria import (
+    VrthsCriteria,
+    VrthsCriteriaError,
+    vrths_criteria,
+)
+from rths_substructure.dynamics.partitioned import (
+    FrameCase,
+    PartitionedSubstructure,
+    ground_motion,
+    load_frame_case,
+    reference_response,
+)
+
+RATE_HZ = 4096.0
+"""The benchmark's controller rate."""
+INTENSITY = 0.4
+"""The benchmark's scale of the ground motions (``eq_intensity``)."""
+RECORDS = ('elcentro', 'kobe', 'morgan_hill')
+DISPLACEMENT_NOISE_M = 1.6e-5
+FORCE_NOISE_N = 2.18
+"""Sensor noise rms (band-limited white noise of power 6.25e-14 and 1.16e-3 at 1/4096 s)."""
+FORCE_CAPACITY_N = 8900.0
+"""A run whose actuator force reaches this is invalid."""
+LIMITS = ActuatorLimits(stroke_m=0.1, force_n=FORCE_CAPACITY_N, velocity_m_s=5.0)
+"""The interlock: the capacity as the benchmark has it; stroke and velocity are not the
+benchmark's criteria of validity (it states +-7 mm and 300 mm/s for the actuator), so they trip
+only far beyond."""
+
+
+class BenchmarkError(RthsError, ValueError):
+    """A benchmark run that cannot be made (a bad case, record or trial); the message says why."""
+
+
+@dataclass(frozen=True, kw_only=True)
+class TrialSpec:
+    """One trial of the benchmark.
+
+    Attributes:
+        case: The partitioning case, 1-4.
+        record: ``elcentro``, ``kobe`` or ``morgan_hill``.
+        trial: 1 for the nominal plant, later ones perturbed.
+        seed: Seed of the perturbation and of the sensor noise.
+        compensator: Label of the compensator.
+        noise: Sensor noise on (the benchmark's) or off.
+        intensity: Scale of the ground motion.
+
+    """
+
+    case: int
+    record: str = 'elcentro'
+    trial: int = 1
+    seed: int = 1
+    compensator: str = 'sample'
+    noise: bool = True
+    intensity: float = INTENSITY
+
+
+@dataclass(frozen=True, kw_only=True)
+class TrialResult:
+    """A trial's outcome: its plant, validity, criteria and (optionally) its time histories."""
+
+    spec: TrialSpec
+    plant: dict[str, float]
+    steps: int
+    planned_steps: int
+    peak_force_n: float
+    valid: bool
+    outcome: str
+    criteria: VrthsCriteria | None
+    series: dict[str, FloatArray] = field(default_factory=dict, repr=False)
+
+    def row(self) -> dict[str, Any]:
+        """The trial's row of ``benchmark.csv``."""
+        j = self.criteria.as_json() if self.criteria else {}
+        return {
+            'case': self.spec.case,
+            'record': self.spec.record,
+            'trial': self.spec.trial,
+            'compensator': self.spec.compensator,
+            **{k: round(v, 6) for k, v in self.plant.items()},
+            'peak_force_n': round(self.peak_force_n, 3),
+            'valid': self.valid,
+            'steps': self.steps,
+            'outcome': self.outcome,
+            **j,
+        }
+
+
+def case_file(case: int, config_dir: Path) -> Path:
+    """The frame file of a partitioning case (``config/vrths/case_N.yaml``).
+
+    Raises:
+        BenchmarkError: No such case.
+
+    """
+    if case not in (1, 2, 3, 4):
+        msg = f'--case: must be 1, 2, 3 or 4, got {case}'
+        raise BenchmarkError(msg)
+    return config_dir / 'vrths' / f'case_{case}.yaml'
+
+
+def record_file(record: str, data_dir: Path) -> Path:
+    """The unscaled ground acceleration of a record.
+
+    Raises:
+        BenchmarkError: Not one of the benchmark's records.
+
+    """
+    if record not in RECORDS:
+        msg = f'--record: must be one of {", ".join(RECORDS)}, got {record!r}'
+        raise BenchmarkError(msg)
+    return data_dir / 'ground_motions' / 'vrths' / f'{record}_accel_unscaled.csv'
+
+
+def _specimen_case(case: FrameCase, plant: TransferSystem) -> FrameCase:
+    """The frame with the trial's specimen (its stiffness, and its damping following it)."""
+    return case.with_specimen(plant.me, plant.ke, float(plant.ce))  # type: ignore[arg-type]
+
+
+def run_trial(
+    spec: TrialSpec,
+    *,
+    design: CompensatorDesign,
+    config_dir: Path,
+    data_dir: Path,
+    keep_series: bool = False,
+) -> TrialResult:
+    """One trial of the benchmark's loop, in this process.
+
+    Raises:
+        BenchmarkError: A bad case or record, or a design for another rate.
+
+    """
+    if abs(design.rate_hz - RATE_HZ) > 1e-9:
+        msg = f'compensator: designed for {design.rate_hz:g} Hz, the benchmark runs at 4096 Hz'
+        raise BenchmarkError(msg)
+    plant = TransferSystem().trial(spec.trial, seed=spec.seed)
+    case = _specimen_case(load_frame_case(case_file(spec.case, config_dir)), plant)
+    accel = ground_motion(record_file(spec.record, data_dir), scale=spec.intensity, rate_hz=RATE_HZ)
+    substructure = PartitionedSubstructure(case, ground_accel=accel, rate_hz=RATE_HZ)
+    reference = reference_response(case, ground_accel=accel, rate_hz=RATE_HZ)
+    simulator = ActuatorSimulator(
+        plant=plant.discretise(rate_hz=RATE_HZ),
+        specimen=Specimen(
+            mass_kg=plant.me, stiffness_n_per_m=plant.ke, damping_n_s_per_m=float(plant.ce)
+        ),
+        limits=LIMITS,
+        noise=SensorNoise(
+            displacement_std_m=DISPLACEMENT_NOISE_M if spec.noise else 0.0,
+            force_std_n=FORCE_NOISE_N if spec.noise else 0.0,
+            seed=spec.seed * 1000 + spec.trial,
+        ),
+        converters=Converters(),
+    )
+    compensator = Compensator(design)
+    steps = substructure.steps
+    target, measured, force, command = (np.zeros(steps) for _ in range(4))
+    floors = np.zeros((steps, 3))
+    x_m = f_m = 0.0  # the measurement at this tick: that of the previous step's command
+    done, outcome = steps, 'finished'
+    for k in range(steps):
+        y1 = substructure.target
+        target[k], measured[k], force[k] = y1, x_m, f_m
+        floors[k] = substructure.floors
+        u = compensator.step(y1, x_m)
+        command[k] = u
+        m = simulator.step(u)
+        if isinstance(m, Trip):
+            done, outcome = k + 1, f'invalid: {m.reason} (step {m.step})'
+            break
+        substructure.advance(f_m)
+        x_m, f_m = m.displacement, m.force
+    peak = float(np.max(np.abs(force[:done]))) if done else 0.0
+    valid = outcome == 'finished' and peak < FORCE_CAPACITY_N
+    criteria = None
+    try:
+        criteria = vrths_criteria(
+            target=target[:done],
+            measured=measured[:done],
+            reference=reference[:done],
+            floors=floors[:done],
+            rate_hz=RATE_HZ,
+        )
+    except VrthsCriteriaError as err:  # a run cut before the motion began, say
+        outcome = f'{outcome}; no criteria: {err}'
+    series = (
+        {
+            'target': target[:done],
+            'measured': measured[:done],
+            'reference': reference[:done],
+            'floors': floors[:done],
+            'force': force[:done],
+            'command': command[:done],
+        }
+        if keep_series
+        else {}
+    )
+    return TrialResult(
+        spec=spec,
+        plant=plant.drawn_parameters(),
+        steps=done,
+        planned_steps=steps,
+        peak_force_n=peak,
+        valid=valid,
+        outcome=outcome,
+        criteria=criteria,
+        series=series,
+    )
+
+
+def _trial_job(job: tuple[TrialSpec, CompensatorDesign, Path, Path]) -> TrialResult:
+    spec, design, config_dir, data_dir = job
+    return run_trial(spec, design=design, config_dir=config_dir, data_dir=data_dir)
+
+
+def run_trials(
+    specs: Sequence[TrialSpec],
+    *,
+    designs: dict[str, CompensatorDesign],
+    config_dir: Path,
+    data_dir: Path,
+    workers: int = 1,
+    progress: Callable[[TrialResult], None] | None = None,
+) -> list[TrialResult]:
+    """Every trial, in ``workers`` processes (1: in this process), in the order given."""
+    jobs = [(s, designs[s.compensator], config_dir, data_dir) for s in specs]
+    results: list[TrialResult] = []
+    if workers <= 1:
+        for job in jobs:
+            results.append(_trial_job(job))
+            if progress:
+                progress(results[-1])
+        return results
+    import multiprocessing
+
+    with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context('spawn')) as pool:
+        for result in pool.map(_trial_job, jobs):
+            results.append(result)
+            if progress:
+                progress(result)
+    return results
+
+
+def design_for(label: str, spec: CompensatorSpec) -> CompensatorDesign:
+    """The compensator ``spec`` asks for, at the benchmark's rate.
+
+    Raises:
+        BenchmarkError: The design is refused (the reason, named).
+
+    """
+    try:
+        return build_design(spec, rate_hz=RATE_HZ)
+    except ValueError as err:
+        msg = f'{label}: {err}'
+        raise BenchmarkError(msg) from None
+
+
+J_KEYS = ('j1_ms', *(f'j{i}_pct' for i in range(2, 10)))
+
+
+def summary_rows(results: Sequence[TrialResult]) -> list[dict[str, Any]]:
+    """Mean, sample standard deviation and worst of each J per compensator and case."""
+    groups: dict[tuple[str, int, str], list[TrialResult]] = {}
+    for r in results:
+        groups.setdefault((r.spec.compensator, r.spec.case, r.spec.record), []).append(r)
+    rows = []
+    for (label, case, record), members in groups.items():
+        scored = [r.criteria.as_json() for r in members if r.criteria is not None and r.valid]
+        row: dict[str, Any] = {
+            'compensator': label,
+            'case': case,
+            'record': record,
+            'trials': len(members),
+            'valid': sum(r.valid for r in members),
+            'peak_force_n': max(r.peak_force_n for r in members),
+        }
+        for key in J_KEYS:
+            values = np.array([s[key] for s in scored], dtype=float)
+            row[f'{key}_mean'] = float(values.mean()) if values.size else None
+            row[f'{key}_std'] = float(values.std(ddof=1)) if values.size > 1 else None
+            row[f'{key}_worst'] = float(values.max()) if values.size else None
+        rows.append(row)
+    return rows
+
+
+def write_tables(results: Sequence[TrialResult], out: Path) -> list[dict[str, Any]]:
+    """``benchmark.csv`` (one row per trial) and ``benchmark.md`` (per compensator and case)."""
+    out.mkdir(parents=True, exist_ok=True)
+    rows = [r.row() for r in results]
+    names = list(dict.fromkeys(k for row in rows for k in row))
+    with (out / 'benchmark.csv').open('w', newline='', encoding='utf-8') as handle:
+        writer = csv.DictWriter(handle, fieldnames=names)
+        writer.writeheader()
+        writer.writerows(rows)
+    summary = summary_rows(results)
+
+    def cell(value: float | None, spec: str) -> str:
+        return '-' if value is None else format(value, spec)
+
+    lines = [
+        '# vRTHS benchmark',
+        '',
+        'Mean (worst over the valid trials) of each criterion; J1 in ms, J2-J9 in %.',
+        '',
+        '| compensator | case | record | trials | valid | peak force N | '
+        + ' | '.join(k.split('_')[0].upper() for k in J_KEYS)
+        + ' |',
+        '| --- | ---: | --- | ---: | ---: | ---: | ' + ' | '.join('---:' for _ in J_KEYS) + ' |',
+    ]
+    for s in summary:
+        cells = [
+            f'{cell(s[f"{k}_mean"], ".1f" if k == "j1_ms" else ".2f")} '
+            f'({cell(s[f"{k}_worst"], ".1f" if k == "j1_ms" else ".2f")})'
+            for k in J_KEYS
+        ]
+        lines.append(
+            f'| {s["compensator"]} | {s["case"]} | {s["record"]} | {s["trials"]} | '
+            f'{s["valid"]} | {s["peak_force_n"]:.0f} | ' + ' | '.join(cells) + ' |'
+        )
+    (out / 'benchmark.md').write_text('\n'.join(lines) + '\n', encoding='utf-8')
+    return summary
+
+
+def write_figures(nominal: TrialResult, results: Sequence[TrialResult], out: Path) -> list[Path]:
+    """Floor-1 time histories of the nominal trial (with a zoom) and the J bars per compensator."""
+    import matplotlib
+
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+
+    written = []
+    s = nominal.series
+    if s:
+        t = np.arange(s['target'].size) / RATE_HZ
+        fig, (full, zoom) = plt.subplots(2, 1, figsize=(10, 6))
+        peak = int(np.argmax(np.abs(s['reference'][:, 0])))
+        window = slice(max(0, peak - 1024), peak + 1024)
+        for ax, part in ((full, slice(None)), (zoom, window)):
+            ax.plot(t[part], 1e3 * s['reference'][part, 0], label='reference x_r1', lw=1.2)
+            ax.plot(t[part], 1e3 * s['target'][part], label='target y1', lw=0.9)
+            ax.plot(t[part], 1e3 * s['measured'][part], label='measured x_m', lw=0.9, ls='--')
+            ax.set_ylabel('floor 1 (mm)')
+            ax.grid(alpha=0.3)
+        zoom.set_xlabel('time (s)')
+        full.legend(loc='upper right')
+        full.set_title(
+            f'vRTHS case {nominal.spec.case}, {nominal.spec.record}, {nominal.spec.compensator}'
+        )
+        fig.tight_layout()
+        path = out / 'time_histories_floor1.png'
+        fig.savefig(path, dpi=120)
+        plt.close(fig)
+        written.append(path)
+    summary = summary_rows(results)
+    if summary:
+        fig, axes = plt.subplots(3, 3, figsize=(12, 9))
+        labels = [f'{r["compensator"]}\ncase {r["case"]}' for r in summary]
+        for ax, key in zip(axes.flat, J_KEYS, strict=True):
+            means = [r[f'{key}_mean'] or 0.0 for r in summary]
+            spread = [r[f'{key}_std'] or 0.0 for r in summary]
+            ax.bar(range(len(summary)), means, yerr=spread, capsize=3)
+            ax.set_xticks(range(len(summary)), labels, fontsize=6, rotation=45)
+            ax.set_title(key)
+        fig.tight_layout()
+        path = out / 'criteria_bars.png'
+        fig.savefig(path, dpi=120)
+        plt.close(fig)
+        written.append(path)
+    return written

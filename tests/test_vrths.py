@@ -1,0 +1,171 @@
+"""The vRTHS benchmark: its transfer system, converters, sample controller, criteria, runner."""
+
+from __future__ import annotations
+
+import csv
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from rths_actuator_sim.models.transfer_system import UNCERTAINTY_STD, TransferSystem
+from rths_actuator_sim.simulator import ActuatorSimulator, Converters, Specimen
+from rths_compensator.design.compensator_design import CompensatorDesign, CompensatorError
+from rths_compensator.registry import CompensatorSpec, build_design
+from rths_compensator.runtime.compensator import Compensator
+from rths_msgs_py.models.plants import PlantError
+from rths_substructure.experiment.in_process import run_tracking
+from rths_substructure.studies.vrths import TrialSpec, design_for, run_trial
+
+from helpers import CONFIG, ROOT, run_rths
+
+DATA = ROOT / 'data'
+PUBLISHED_CASE_1 = (4.6, 10.4, 11.5, 36.1, 19.0, 32.3, 32.4, 14.8, 14.8)
+"""The benchmark paper's Table 3, case 1: the sample controller, nominal plant, El Centro x 0.4."""
+
+
+def test_the_physical_transfer_system_is_eq_22_in_frequency_response():
+    plant = TransferSystem()
+    closed = plant.closed_form()
+    a, b, c, _d = plant.state_space()
+    f = np.array([0.0, 0.5, 3.0, 20.0, 67.0, 150.0, 800.0])
+    s = 2j * np.pi * f
+    physical = np.array([(c[0] @ np.linalg.solve(si * np.eye(5) - a, b)) for si in s])
+    np.testing.assert_allclose(physical, closed.frequency_response(f), rtol=1e-9, atol=0)
+    assert abs(closed.frequency_response([0.0])[0] - 1.0075) < 1e-4  # the stated DC gain
+    num, _ = plant.discretise(rate_hz=4096.0).transfer_function()
+    assert np.count_nonzero(np.abs(np.roots(num)) > 1) == 2  # two zeros outside, as stated
+
+
+def test_the_specimen_changes_the_plants_dynamics():
+    soft = TransferSystem(ke=0.6 * 1190e3)
+    f = [10.0, 40.0]
+    assert np.all(
+        np.abs(soft.closed_form().frequency_response(f))
+        != np.abs(TransferSystem().closed_form().frequency_response(f))
+    )
+    sim = ActuatorSimulator(
+        plant=TransferSystem().discretise(rate_hz=4096.0),
+        specimen=Specimen(mass_kg=29.13, stiffness_n_per_m=1190e3),
+    )
+    m = None
+    for _ in range(4096):  # one second of a 1 mm command: the force is the actuator's
+        m = sim.step(0.001)
+    assert m is not None
+    # at rest, the actuator's force holds the specimen's spring: ke x
+    assert m.force == pytest.approx(1190e3 * m.displacement, rel=1e-3)
+
+
+def test_trials_draw_the_stated_parameters_with_a_seed():
+    nominal = TransferSystem()
+    assert nominal.trial(1, seed=7) == nominal
+    draws = [nominal.trial(i, seed=7) for i in range(2, 202)]
+    assert draws[0] == nominal.trial(2, seed=7)  # reproducible
+    assert draws[0] != nominal.trial(2, seed=8)
+    for name, std in UNCERTAINTY_STD.items():
+        values = np.array([getattr(p, name) for p in draws])
+        assert abs(values.mean() - getattr(nominal, name)) < 4 * std / math.sqrt(values.size)
+        assert 0.8 * std < values.std(ddof=1) < 1.2 * std
+    p = draws[0]
+    assert p.ce == pytest.approx(2 * 0.0097 * math.sqrt(p.ke * p.me))  # ce follows ke
+    assert set(p.drawn_parameters()) == {'a3', 'b1', 'b2', 'ke', 'ce'}
+    with pytest.raises(PlantError, match='trial: must be >= 1'):
+        nominal.trial(0, seed=1)
+
+
+def test_converters_quantise_to_18_bits_and_saturate():
+    conv = Converters()
+    assert conv.convert(1e-6) == 0.0  # below half a step of 2^-18 = 3.8 um
+    assert conv.convert(3e-6) == pytest.approx(2**-18)
+    assert conv.convert(10.0) == pytest.approx(3.8, abs=2**-18)
+    assert conv.convert(-10.0) == pytest.approx(-3.8, abs=2**-18)
+
+
+def test_a_feedback_compensator_uses_the_previous_steps_measurement_never_a_later_one():
+    design = build_design(CompensatorSpec.of('sample'), rate_hz=4096.0)
+    assert design.has_feedback
+    sim = ActuatorSimulator(
+        plant=TransferSystem().discretise(rate_hz=4096.0),
+        specimen=Specimen(mass_kg=29.13, stiffness_n_per_m=1190e3),
+    )
+    desired = 0.002 * np.sin(2 * np.pi * 2.0 * np.arange(2048) / 4096.0)
+    record = run_tracking(desired, compensator=Compensator(design), actuator=sim, rate_hz=4096.0)
+    replay = Compensator(design)
+    measured = np.r_[0.0, record.displacement[:-1]]  # step k sees the measurement of k - 1
+    expected = [replay.step(float(x), float(m)) for x, m in zip(desired, measured, strict=True)]
+    np.testing.assert_allclose(record.command, expected, rtol=0, atol=1e-15)
+    with pytest.raises(CompensatorError, match='no open-loop command history'):
+        Compensator(design).filter(desired)
+
+
+def test_the_sample_controller_reproduces_the_published_table_for_case_1():
+    result = run_trial(
+        TrialSpec(case=1),
+        design=design_for('sample', CompensatorSpec.of('sample')),
+        config_dir=CONFIG,
+        data_dir=DATA,
+    )
+    assert result.valid
+    assert result.steps == result.planned_steps
+    j = list(result.criteria.as_json().values())
+    assert abs(j[0] - PUBLISHED_CASE_1[0]) <= 0.2  # J1 within 0.2 ms
+    for ours, published in zip(j[1:], PUBLISHED_CASE_1[1:], strict=True):
+        assert abs(ours - published) <= 1.0  # J2-J9 within 1 percentage point
+    assert 3000 < result.peak_force_n < 8900
+
+
+def test_a_run_that_reaches_the_force_capacity_is_invalid_and_keeps_its_data():
+    bad = CompensatorDesign(type='gain', rate_hz=4096.0, num=np.array([40.0]), den=np.array([1.0]))
+    result = run_trial(
+        TrialSpec(case=1, compensator='gain'),
+        design=bad,
+        config_dir=CONFIG,
+        data_dir=DATA,
+        keep_series=True,
+    )
+    assert not result.valid
+    assert 'force' in result.outcome
+    assert 'capacity 8900' in result.outcome
+    assert 0 < result.steps < result.planned_steps
+    assert result.series['measured'].size == result.steps  # every sample up to the trip
+    assert result.row()['valid'] is False
+
+
+def test_rths_benchmark_vrths_writes_its_tables_and_figures(tmp_path):
+    out = tmp_path / 'bench'
+    done = run_rths(
+        'benchmark',
+        'vrths',
+        '--case',
+        '2',
+        '--trials',
+        '2',
+        '--workers',
+        '1',
+        '--config-dir',
+        CONFIG,
+        '--data-dir',
+        DATA,
+        '--out',
+        out,
+        timeout=600,
+    )
+    assert done.returncode == 0, done.stderr
+    rows = list(csv.DictReader((out / 'benchmark.csv').open()))
+    assert [r['trial'] for r in rows] == ['1', '2']
+    assert rows[0]['ke'] == '1190000.0'
+    assert rows[1]['ke'] != rows[0]['ke']  # the perturbed trial's drawn stiffness is recorded
+    assert {f'j{i}_pct' for i in range(2, 10)} | {'j1_ms', 'peak_force_n', 'valid'} <= set(rows[0])
+    assert '| sample | 2 | elcentro | 2 | 2 |' in (out / 'benchmark.md').read_text()
+    for name in ('time_histories_floor1.png', 'criteria_bars.png'):
+        assert (out / name).stat().st_size > 10_000
+    refused = run_rths('benchmark', 'vrths', '--compensator', 'pid', '--out', out)
+    assert refused.returncode == 2
+    assert "unknown compensator type 'pid'" in refused.stderr
+
+
+def test_the_benchmark_refuses_a_design_for_another_rate(tmp_path: Path):
+    design = build_design(CompensatorSpec.of('sample'), rate_hz=1024.0)
+    with pytest.raises(ValueError, match='designed for 1024 Hz'):
+        run_trial(TrialSpec(case=1), design=design, config_dir=CONFIG, data_dir=DATA)
