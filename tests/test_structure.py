@@ -380,13 +380,14 @@ def test_frame_file_is_data_other_frames_can_use(tmp_path):
 
 
 def test_the_rths_study_writes_its_table_and_figures(tmp_path):
+    from rths_substructure.studies.executor import LocalExecutor
     from rths_substructure.studies.rths_campaign import run_study, write_figures, write_tables
 
     rows = run_study(
         CONFIG,
         CONFIG / 'models' / 'model2_identified.yaml',
         only={'none', 'fir-ls-n75', 'zpetc', 'model_ff-model2-a10'},
-        workers=1,
+        executor=LocalExecutor(workers=1),
     )
     by = {r.label: r.results for r in rows}
     for ground in ('elcentro', 'blwn'):

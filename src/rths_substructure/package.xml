@@ -15,6 +15,7 @@
   <exec_depend>rths_msgs_py</exec_depend>
   <exec_depend>rths_compensator</exec_depend>
   <exec_depend>rths_actuator_sim</exec_depend>
+  <exec_depend>python3-distributed</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-mcap-pip</exec_depend>
   <exec_depend>python3-numpy</exec_depend>

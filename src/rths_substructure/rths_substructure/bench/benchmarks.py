@@ -195,6 +195,7 @@ def bench_sweep(model_file: Path) -> dict[str, float]:
         design_slsqp,
     )
     from rths_compensator.identification.arx_fit import read_model
+    from rths_substructure.studies.executor import LocalExecutor
     from rths_substructure.studies.sweep import design_all, run_sweep, specs, write_study
 
     fir_jobs = [
@@ -203,7 +204,7 @@ def bench_sweep(model_file: Path) -> dict[str, float]:
         if spec.type == 'fir'
     ]
     start = time.perf_counter()
-    designs = design_all(fir_jobs, rate_hz=1024.0, workers=2)
+    designs = design_all(fir_jobs, rate_hz=1024.0, executor=LocalExecutor(workers=2))
     refused = sum(1 for design, _, _ in designs.values() if design is None)
     total = time.perf_counter() - start
     print(
@@ -212,7 +213,7 @@ def bench_sweep(model_file: Path) -> dict[str, float]:
     )
     with tempfile.TemporaryDirectory(prefix='rths-bench-sweep-') as tmp:
         start = time.perf_counter()
-        rows = run_sweep(model_file, workers=2)
+        rows = run_sweep(model_file, executor=LocalExecutor(workers=2))
         write_study(rows, model_file, Path(tmp))
         whole = time.perf_counter() - start
     print(

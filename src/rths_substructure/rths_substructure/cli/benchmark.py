@@ -9,6 +9,7 @@ from pathlib import Path
 from typing import Any
 
 from rths_msgs_py.errors import ExitCode
+from rths_substructure.cli.options import add_executor_options, executor_of
 
 
 def parse_compensator(text: str) -> tuple[str, Any]:
@@ -95,7 +96,7 @@ def run_benchmark(args: argparse.Namespace) -> int:
                 designs=designs,
                 config_dir=config_dir,
                 data_dir=data_dir,
-                workers=args.workers,
+                executor=executor_of(args),
                 progress=lambda _: bar.update(),
             )
         finally:
@@ -145,7 +146,7 @@ def add_command(sub: Any) -> None:
     bench.add_argument('--intensity', type=float, default=0.4, help='ground-motion scale')
     bench.add_argument('--seed', type=int, default=1, help='seed of the draws and the noise')
     bench.add_argument('--no-noise', action='store_true', help='without the sensor noise')
-    bench.add_argument('--workers', type=int, default=2, help='worker processes for the trials')
+    add_executor_options(bench)
     bench.add_argument('--graph', action='store_true', help='through the node graph (not yet)')
     bench.add_argument('--config-dir', default='config', help='folder holding vrths/case_N.yaml')
     bench.add_argument('--data-dir', default='data', help='folder holding ground_motions/vrths')

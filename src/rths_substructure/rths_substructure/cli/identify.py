@@ -15,6 +15,7 @@ from typing import Any
 from rths_compensator.design.fir_problem import DEFAULT_EPSILON
 from rths_msgs_py.errors import ExitCode
 from rths_msgs_py.models.plants import plant_names
+from rths_substructure.cli.options import add_executor_options, executor_of
 from rths_substructure.studies.characterisation import characterise
 from rths_substructure.studies.identification import gather, report_identification
 from rths_substructure.studies.progress import progress_bar
@@ -75,6 +76,11 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     except IdentificationError as err:
         print(f'error: {err}', file=sys.stderr)
         return ExitCode.REFUSED
+    try:
+        executor = executor_of(args)
+    except ValueError as err:
+        print(f'error: {err}', file=sys.stderr)
+        return ExitCode.REFUSED
     bar = progress_bar(len(specs(model, epsilon=args.epsilon)))
     start = time.perf_counter()
     try:
@@ -83,6 +89,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
             true_plant=args.plant,
             epsilon=args.epsilon,
             duration_s=args.duration,
+            executor=executor,
             progress=lambda _: bar.update(),
         )
     finally:
@@ -130,6 +137,7 @@ def add_commands(sub: Any) -> None:
     sweep.add_argument('--epsilon', type=float, default=DEFAULT_EPSILON)
     sweep.add_argument('--duration', type=float, default=20.0, help='length of each test (s)')
     sweep.add_argument('--out', required=True, help='folder for tables and figures')
+    add_executor_options(sweep)
     sweep.set_defaults(func=cmd_sweep)
 
     table4 = sub.add_parser('table4', help="the paper's Table 4 in simulation (Models #1, #2)")

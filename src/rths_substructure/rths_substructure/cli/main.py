@@ -29,6 +29,7 @@ from pathlib import Path
 from typing import Any
 
 from rths_msgs_py.errors import ExitCode
+from rths_substructure.cli.options import add_executor_options, executor_of
 
 
 class _Parser(argparse.ArgumentParser):
@@ -131,6 +132,10 @@ def cmd_study(args: argparse.Namespace) -> int:
     unknown = sorted((only or set()) - set(labels))
     if unknown:
         return _fail(f'--only: unknown compensator {unknown[0]!r} (known: {", ".join(labels)})')
+    try:
+        executor = executor_of(args)
+    except ValueError as err:
+        return _fail(str(err))
     n = len(only) if only else len(labels)
     bar = progress_bar(n * (1 + len(GROUND_MOTIONS)))
     start = time.perf_counter()
@@ -142,6 +147,7 @@ def cmd_study(args: argparse.Namespace) -> int:
             graph=args.graph,
             work=out / 'runs',
             only=only,
+            executor=executor,
             progress=lambda _: bar.update(),
         )
     finally:
@@ -264,6 +270,7 @@ def build_parser() -> argparse.ArgumentParser:
         help='comma-separated compensator labels to run (e.g. none,fir-ls-n200; default: all)',
     )
     study.add_argument('--out', default='runs/study_rths', help='folder for tables and figures')
+    add_executor_options(study)
     study.set_defaults(func=cmd_study)
 
     bench = sub.add_parser('bench', help='run benchmarks and print their figures')

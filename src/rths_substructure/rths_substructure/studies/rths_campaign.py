@@ -12,7 +12,6 @@ RTHS error (Eq. 19) against the reference simulation of the whole frame.
 from __future__ import annotations
 
 import csv
-import multiprocessing
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from functools import lru_cache
@@ -22,6 +21,7 @@ from typing import Any
 from rths_compensator.design.compensator_design import CompensatorDesign, write_design
 from rths_compensator.registry import CompensatorSpec, study_variants
 from rths_compensator.runtime.compensator import Compensator
+from rths_substructure.studies.executor import Executor, LocalExecutor
 from rths_substructure.studies.sweep import design_all
 
 GROUND_MOTIONS: dict[str, str] = {'elcentro': 'rths_elcentro.yaml', 'blwn': 'rths_blwn.yaml'}
@@ -115,7 +115,7 @@ def run_study(
     epsilon: float = 0.005,
     graph: bool = False,
     work: Path | None = None,
-    workers: int = 2,
+    executor: Executor | None = None,
     only: set[str] | None = None,
     progress: Callable[[str], None] | None = None,
 ) -> list[StudyRow]:
@@ -127,7 +127,8 @@ def run_study(
         epsilon: Tolerance of the FIR designs.
         graph: Run each test through the node graph (recorded) instead of in process.
         work: Folder for the graph runs' bags and designs.
-        workers: Processes for the designs and the in-process tests.
+        executor: Where the designs and the in-process tests run (default: two local worker
+            processes).
         only: Labels of the compensators to run (default: all of :func:`study_specs`).
         progress: Called once per design and once per test.
 
@@ -135,7 +136,8 @@ def run_study(
     jobs = [j for j in study_specs(model_file, epsilon=epsilon) if only is None or j[0] in only]
     configs = {g: config_dir / name for g, name in GROUND_MOTIONS.items()}
     rate = _experiment(str(configs['elcentro'])).rate_hz
-    designs = design_all(jobs, rate_hz=rate, workers=workers, progress=progress)
+    executor = executor or LocalExecutor(workers=2)
+    designs = design_all(jobs, rate_hz=rate, executor=executor, progress=progress)
     results: dict[str, dict[str, dict[str, Any]]] = {label: {} for label, _ in jobs}
     tests = [
         (label, ground, str(configs[ground]), designs[label][0])
@@ -150,19 +152,14 @@ def run_study(
             )
             if progress:
                 progress(f'{ground} {label}')
-    elif workers <= 1:
-        for job in tests:
-            label, ground, metrics = _run_in_process(job)
-            results[label][ground] = metrics
-            if progress:
-                progress(f'{ground} {label}')
     else:
-        context = multiprocessing.get_context('spawn')
-        with context.Pool(workers) as pool:
-            for label, ground, metrics in pool.imap_unordered(_run_in_process, tests):
-                results[label][ground] = metrics
-                if progress:
-                    progress(f'{ground} {label}')
+        done = executor.map(
+            _run_in_process,
+            tests,
+            progress=(lambda r: progress(f'{r[1]} {r[0]}')) if progress else None,
+        )
+        for label, ground, metrics in done:
+            results[label][ground] = metrics
     return [
         StudyRow(label=label, spec=spec, design_error=designs[label][1], results=results[label])
         for label, spec in jobs

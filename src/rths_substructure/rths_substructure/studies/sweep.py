@@ -35,6 +35,7 @@ from rths_compensator.metrics import (
 from rths_compensator.registry import CompensatorSpec, build_design, design_cost, study_variants
 from rths_msgs_py.models.plants import discretise, named_plant
 from rths_substructure.dynamics.signals import BandLimitedWhiteNoise
+from rths_substructure.studies.executor import Executor, LocalExecutor
 
 BANDS_HZ = (10.0, 20.0, 30.0)
 PEAK_M = 0.00508
@@ -127,30 +128,18 @@ def design_all(
     jobs: list[tuple[str, CompensatorSpec]],
     *,
     rate_hz: float,
-    workers: int,
+    executor: Executor | None = None,
     progress: Callable[[str], None] | None = None,
 ) -> dict[str, tuple[Any, str, float]]:
-    """Every design, in ``workers`` processes (1: in this process)."""
-    out: dict[str, tuple[Any, str, float]] = {}
-    work = [(label, spec, rate_hz) for label, spec in jobs]
-    if workers <= 1:
-        results = map(_design_worker, work)
-        for label, design, error, seconds in results:
-            out[label] = (design, error, seconds)
-            if progress:
-                progress(label)
-        return out
-    import multiprocessing
-
-    context = multiprocessing.get_context('spawn')
-    with context.Pool(workers) as pool:
-        # the slow designs (many taps, MiniMax) first, so that the pool ends together
-        order = sorted(work, key=lambda job: -design_cost(job[1]))
-        for label, design, error, seconds in pool.imap_unordered(_design_worker, order):
-            out[label] = (design, error, seconds)
-            if progress:
-                progress(label)
-    return out
+    """Every design, through ``executor`` (default: two local worker processes)."""
+    # the slow designs (many taps, MiniMax) first, so that the workers end together
+    work = sorted(
+        ((label, spec, rate_hz) for label, spec in jobs), key=lambda job: -design_cost(job[1])
+    )
+    results = (executor or LocalExecutor(workers=2)).map(
+        _design_worker, work, progress=(lambda r: progress(r[0])) if progress else None
+    )
+    return {label: (design, error, seconds) for label, design, error, seconds in results}
 
 
 def run_sweep(
@@ -161,7 +150,7 @@ def run_sweep(
     duration_s: float = 20.0,
     rate_hz: float = 1024.0,
     grid: SweepGrid | None = None,
-    workers: int = 2,
+    executor: Executor | None = None,
     progress: Callable[[str], None] | None = None,
 ) -> list[SweepRow]:
     """Design and evaluate every compensator of the study."""
@@ -176,7 +165,7 @@ def run_sweep(
         for bw in BANDS_HZ
     }
     jobs = specs(model_file, epsilon=epsilon, grid=grid)
-    designs = design_all(jobs, rate_hz=rate_hz, workers=workers, progress=progress)
+    designs = design_all(jobs, rate_hz=rate_hz, executor=executor, progress=progress)
     rows = []
     for label, spec in jobs:
         design, error, seconds = designs[label]

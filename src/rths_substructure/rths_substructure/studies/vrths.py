@@ -24,7 +24,6 @@ from __future__ import annotations
 
 import csv
 from collections.abc import Callable, Sequence
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -57,6 +56,7 @@ from rths_substructure.dynamics.partitioned import (
     load_frame_case,
     reference_response,
 )
+from rths_substructure.studies.executor import Executor, LocalExecutor
 
 RATE_HZ = 4096.0
 """The benchmark's controller rate."""
@@ -266,26 +266,12 @@ def run_trials(
     designs: dict[str, CompensatorDesign],
     config_dir: Path,
     data_dir: Path,
-    workers: int = 1,
+    executor: Executor | None = None,
     progress: Callable[[TrialResult], None] | None = None,
 ) -> list[TrialResult]:
-    """Every trial, in ``workers`` processes (1: in this process), in the order given."""
-    jobs = [(s, designs[s.compensator], config_dir, data_dir) for s in specs]
-    results: list[TrialResult] = []
-    if workers <= 1:
-        for job in jobs:
-            results.append(_trial_job(job))
-            if progress:
-                progress(results[-1])
-        return results
-    import multiprocessing
-
-    with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context('spawn')) as pool:
-        for result in pool.map(_trial_job, jobs):
-            results.append(result)
-            if progress:
-                progress(result)
-    return results
+    """Every trial through ``executor`` (default: in this process), in the order given."""
+    jobs = [(s, designs[s.compensator], config_dir.resolve(), data_dir.resolve()) for s in specs]
+    return (executor or LocalExecutor()).map(_trial_job, jobs, progress=progress)
 
 
 def design_for(label: str, spec: CompensatorSpec) -> CompensatorDesign:
