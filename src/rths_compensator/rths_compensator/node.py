@@ -11,6 +11,10 @@ in a worker process (:class:`DesignProcess`) while the loop runs on its own thre
 reason if it cannot, and the accepted design takes effect at the next step boundary without a
 bump (:mod:`rths_compensator.runtime.switching`). Each switch is announced (step, previous, new
 design) on the latched state topic.
+
+A feedback compensator (the vRTHS sample controller) uses the last measured displacement: the
+node takes ``/rths/measured`` on its loop thread, and the command of step k waits for the
+measurement of step k - 1.
 """
 
 from __future__ import annotations
@@ -122,6 +126,7 @@ class CompensatorNode(Node):
         # measurement of step k - 1 (the command of step k is not sent before it is made).
         self._measured = 0.0
         self._measured_step = -1
+        self._held: LoopSample | None = None  # a desired step waiting for its measurement
         self._measured_subscription = loop_node.create_subscription(
             JointState, TOPIC_MEASURED, self._on_measured, LOOP_QOS, raw=True
         )
@@ -188,6 +193,10 @@ class CompensatorNode(Node):
             return
         if sample.step > self._measured_step:  # the latest only; a late duplicate is dropped
             self._measured, self._measured_step = sample.position, sample.step
+        held = self._held
+        if held is not None and self._measured_step >= held.step - 1:
+            self._held = None
+            self._answer(held)
 
     def _on_desired(self, data: bytes) -> None:
         try:
@@ -197,6 +206,15 @@ class CompensatorNode(Node):
             return
         if not take_in_order(self._sequence, sample.step, self.get_logger()):
             return
+        if self._compensator.compensator.uses_measurement and self._measured_step < sample.step - 1:
+            # The desired displacement can overtake the measurement it follows (two readers
+            # of one message): a feedback command waits for the measurement of step k - 1.
+            self._held = sample
+            return
+        self._answer(sample)
+
+    def _answer(self, sample: LoopSample) -> None:
+        """Publish the command of ``sample``'s step (with the last measurement)."""
         command, event = self._compensator.step(sample.position, self._measured)
         self._publisher.publish(
             encode_loop_sample(LoopSample(step=sample.step, position=command), self._rate_hz)
