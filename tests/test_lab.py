@@ -88,9 +88,11 @@ def test_switching_the_compensator_while_a_test_runs(tmp_path, identified_model2
     arrays = loop_arrays(read_run(out / 'bag'))
     command = arrays['command']
     at = zpetc['start_step']
-    jump = abs(command[at] - command[at - 1])
-    typical = np.percentile(np.abs(np.diff(arrays['desired'])), 99)
-    assert jump < typical  # no bump at the switch
+    desired = arrays['desired']
+    # no bump: the switching step still gives the old filter's output (none: the desired
+    # displacement), and the fade of the difference starts from there
+    assert abs(command[at] - desired[at]) <= 1e-9 * np.max(np.abs(desired))
+    assert abs(command[at] - command[at - 1]) <= np.max(np.abs(np.diff(desired)))
     assert_no_process_left(out)
 
 
