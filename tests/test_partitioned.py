@@ -12,6 +12,7 @@ import yaml
 from scipy.linalg import eigh
 from scipy.signal import cont2discrete, dlsim
 
+from rths_actuator_sim.simulator import specimen_damping
 from rths_substructure.analysis.vrths_criteria import vrths_criteria
 from rths_substructure.dynamics.partitioned import (
     FrameCase,
@@ -22,7 +23,6 @@ from rths_substructure.dynamics.partitioned import (
     numerical_state_space,
     reference_response,
     reference_state_space,
-    specimen_damping,
     zoh,
 )
 

@@ -17,7 +17,6 @@ setup(
         'numpy',
         'ros-jazzy-rclpy',
         'ros-jazzy-common-interfaces',
-        'scipy',
         'rths_msgs_py',
     ],
     zip_safe=False,

@@ -12,6 +12,7 @@ last safe position and reports the :class:`Trip` (step and reason) instead of ad
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -30,7 +31,17 @@ __all__ = [
     'SensorNoise',
     'Specimen',
     'Trip',
+    'specimen_damping',
 ]
+
+
+def specimen_damping(*, mass_kg: float, stiffness_n_per_m: float, damping_ratio: float) -> float:
+    """The specimen's viscous damping ``ce = 2 zeta sqrt(ke me)`` in N s/m.
+
+    The benchmark's ``ce = 2 * 0.0097 * sqrt(ke * me)``; a perturbed trial draws ``ke`` and
+    ``ce`` follows it.
+    """
+    return 2.0 * damping_ratio * math.sqrt(stiffness_n_per_m * mass_kg)
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -126,6 +126,7 @@ class CompensatorNode(Node):
         # measurement of step k - 1 (the command of step k is not sent before it is made).
         self._measured = 0.0
         self._measured_step = -1
+        self._measured_raw: bytes | None = None  # decoded only when a feedback design needs it
         self._held: LoopSample | None = None  # a desired step waiting for its measurement
         self._measured_subscription = loop_node.create_subscription(
             JointState, TOPIC_MEASURED, self._on_measured, LOOP_QOS, raw=True
@@ -186,17 +187,27 @@ class CompensatorNode(Node):
             self._pending = None
 
     def _on_measured(self, data: bytes) -> None:
+        self._measured_raw = data
+        if self._held is None and not self._compensator.uses_measurement:
+            return  # a feedforward compensator: nothing to decode on the loop's path
+        self._take_measurement()
+        held = self._held
+        if held is not None and self._measured_step >= held.step - 1:
+            self._held = None
+            self._answer(held)
+
+    def _take_measurement(self) -> None:
+        """Decode the last measurement received, if it is newer than the one held."""
+        raw, self._measured_raw = self._measured_raw, None
+        if raw is None:
+            return
         try:
-            sample = decode_loop_sample(data, self._rate_hz)
+            sample = decode_loop_sample(raw, self._rate_hz)
         except ContractError as err:
             self.get_logger().error(f'measurement refused: {err}')
             return
         if sample.step > self._measured_step:  # the latest only; a late duplicate is dropped
             self._measured, self._measured_step = sample.position, sample.step
-        held = self._held
-        if held is not None and self._measured_step >= held.step - 1:
-            self._held = None
-            self._answer(held)
 
     def _on_desired(self, data: bytes) -> None:
         try:
@@ -206,11 +217,13 @@ class CompensatorNode(Node):
             return
         if not take_in_order(self._sequence, sample.step, self.get_logger()):
             return
-        if self._compensator.compensator.uses_measurement and self._measured_step < sample.step - 1:
-            # The desired displacement can overtake the measurement it follows (two readers
-            # of one message): a feedback command waits for the measurement of step k - 1.
-            self._held = sample
-            return
+        if self._compensator.uses_measurement:
+            self._take_measurement()
+            if self._measured_step < sample.step - 1:
+                # The desired displacement can overtake the measurement it follows (two
+                # readers of one message): a feedback command waits for that of step k - 1.
+                self._held = sample
+                return
         self._answer(sample)
 
     def _answer(self, sample: LoopSample) -> None:

@@ -23,9 +23,10 @@ from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
-from scipy.linalg import expm
 
+from rths_actuator_sim.simulator import specimen_damping
 from rths_msgs_py.arrays import FloatArray
+from rths_msgs_py.models.lti import zero_order_hold
 from rths_msgs_py.models.plants import ContinuousPlant, DiscretePlant, PlantError
 
 SPECIMEN_DAMPING_RATIO = 0.0097
@@ -64,9 +65,10 @@ class TransferSystem:
 
     def __post_init__(self) -> None:
         if self.ce is None:
-            object.__setattr__(
-                self, 'ce', 2 * SPECIMEN_DAMPING_RATIO * math.sqrt(self.ke * self.me)
+            ce = specimen_damping(
+                mass_kg=self.me, stiffness_n_per_m=self.ke, damping_ratio=SPECIMEN_DAMPING_RATIO
             )
+            object.__setattr__(self, 'ce', ce)
         for name in ('gain', 'a1b0', 'a2', 'a3', 'b1', 'b2', 'me', 'ke', 'ce'):
             value = getattr(self, name)
             if not math.isfinite(value) or value < 0 or (value == 0 and name in ('me', 'a1b0')):
@@ -117,13 +119,7 @@ class TransferSystem:
             msg = f'loop_rate_hz: must be positive, got {rate_hz!r}'
             raise PlantError(msg)
         a_c, b_c, c_c, d_c = self.state_space()
-        n = a_c.shape[0]
-        # By hand, as for the other plants: the output is read at the end of the interval.
-        m = np.zeros((n + 1, n + 1))
-        m[:n, :n] = a_c / rate_hz
-        m[:n, n] = b_c / rate_hz
-        e = expm(m)
-        phi, gamma = e[:n, :n], e[:n, n]
+        phi, gamma = zero_order_hold(a_c, b_c, 1.0 / rate_hz)  # outputs at the interval's end
         return DiscretePlant(
             name='vrths_transfer_system',
             rate_hz=rate_hz,
@@ -155,7 +151,9 @@ class TransferSystem:
                 value = float(getattr(self, name) + std * rng.standard_normal())
             drawn[name] = value
         ratio = float(self.ce) / (2 * math.sqrt(self.ke * self.me))  # type: ignore[arg-type]
-        drawn['ce'] = 2 * ratio * math.sqrt(drawn['ke'] * self.me)
+        drawn['ce'] = specimen_damping(
+            mass_kg=self.me, stiffness_n_per_m=drawn['ke'], damping_ratio=ratio
+        )
         return replace(self, **drawn)
 
     def drawn_parameters(self) -> dict[str, Any]:

@@ -71,6 +71,12 @@ class SwitchingCompensator:
         self.step_index = 0
 
     @property
+    def uses_measurement(self) -> bool:
+        """Whether the next step needs the last measurement (the active or pending design's)."""
+        pending = self._pending  # one reference read: no lock needed
+        return self.compensator.uses_measurement or (pending is not None and pending.has_feedback)
+
+    @property
     def design(self) -> CompensatorDesign:
         """The active design."""
         return self.compensator.design

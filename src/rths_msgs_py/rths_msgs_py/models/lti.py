@@ -9,6 +9,7 @@ from __future__ import annotations
 import control
 import numpy as np
 import numpy.typing as npt
+from scipy.linalg import expm
 
 from rths_msgs_py.arrays import ComplexArray, FloatArray
 
@@ -36,3 +37,23 @@ def from_z_inverse(num: npt.ArrayLike, den: npt.ArrayLike, dt: float) -> control
     d = np.atleast_1d(np.asarray(den, dtype=float))
     size = max(n.size, d.size)  # times z^(size - 1): powers of z, one length
     return control.tf(np.pad(n, (0, size - n.size)), np.pad(d, (0, size - d.size)), dt)
+
+
+def zero_order_hold(a: npt.ArrayLike, b: npt.ArrayLike, dt: float) -> tuple[FloatArray, FloatArray]:
+    """Exact hold of ``x' = A x + B u`` over ``dt``: ``(e^{A dt}, int_0^dt e^{As} ds B)``.
+
+    Both from one matrix exponential, ``expm([[A, B], [0, 0]] dt)``; ``B`` a vector (one
+    input, the result a vector) or a matrix. By hand rather than ``control.sample_system``:
+    the plants need the hold over part of an interval (a fractional delay) and their own
+    output rows.
+    """
+    a_m = np.atleast_2d(np.asarray(a, dtype=float))
+    b_in = np.asarray(b, dtype=float)
+    b_m = b_in.reshape(-1, 1) if b_in.ndim == 1 else b_in
+    n, p = a_m.shape[0], b_m.shape[1]
+    big = np.zeros((n + p, n + p))
+    big[:n, :n] = a_m * dt
+    big[:n, n:] = b_m * dt
+    e = expm(big)
+    gamma = e[:n, n:]
+    return e[:n, :n], gamma[:, 0] if b_in.ndim == 1 else gamma

@@ -37,13 +37,12 @@ from typing import Any
 import control
 import numpy as np
 import numpy.typing as npt
-from scipy.linalg import expm
 from scipy.signal import tf2ss
 
 from rths_msgs_py.arrays import ComplexArray, FloatArray
 from rths_msgs_py.files import read_mapping
 from rths_msgs_py.models.arx import ArxModel, ModelError
-from rths_msgs_py.models.lti import evaluate, z_inverse_coefficients
+from rths_msgs_py.models.lti import evaluate, z_inverse_coefficients, zero_order_hold
 
 DELAY_TOLERANCE_STEPS = 1e-6
 """A delay in seconds on a discrete plant must be this close to a whole number of steps."""
@@ -418,11 +417,7 @@ def discretise(plant: ContinuousPlant, *, rate_hz: float, delay_s: float = 0.0) 
     # By hand: python-control's sample_system has no fractional input delay and keeps C, D
     # (here the output is read at the end of the interval).
     def hold(t: float) -> tuple[FloatArray, FloatArray]:
-        m = np.zeros((n + 1, n + 1))
-        m[:n, :n] = a_c * t
-        m[:n, n] = b_c * t
-        e = expm(m)
-        return e[:n, :n], e[:n, n]
+        return zero_order_hold(a_c, b_c, t)
 
     phi, g_full = hold(h)
     if delta == 0.0:

@@ -51,7 +51,6 @@ def run_benchmark(args: argparse.Namespace) -> int:
         RECORDS,
         TrialSpec,
         design_for,
-        run_trial,
         run_trials,
         write_figures,
         write_tables,
@@ -101,18 +100,11 @@ def run_benchmark(args: argparse.Namespace) -> int:
             )
         finally:
             bar.close()
-        nominal = run_trial(
-            specs[0],
-            design=designs[specs[0].compensator],
-            config_dir=config_dir,
-            data_dir=data_dir,
-            keep_series=True,
-        )
     except ValueError as err:
         print(f'error: {err}', file=sys.stderr)
         return ExitCode.REFUSED
     summary = write_tables(results, out)
-    write_figures(nominal, results, out)
+    write_figures(results[0], results, out)
     print((out / 'benchmark.md').read_text(encoding='utf-8'), end='')
     invalid = [r for r in results if not r.valid]
     for r in invalid:

@@ -36,11 +36,12 @@ from typing import Any
 
 import numpy as np
 import numpy.typing as npt
-from scipy.linalg import expm
 
+from rths_actuator_sim.simulator import specimen_damping
 from rths_msgs_py.arrays import FloatArray
 from rths_msgs_py.errors import RthsError
 from rths_msgs_py.files import read_mapping
+from rths_msgs_py.models.lti import zero_order_hold
 from rths_substructure.dynamics.signals import resample_linear
 
 __all__ = [
@@ -52,7 +53,6 @@ __all__ = [
     'numerical_state_space',
     'reference_response',
     'reference_state_space',
-    'specimen_damping',
     'zoh',
 ]
 
@@ -68,15 +68,6 @@ class PartitionError(RthsError, ValueError):
 
     The message names the file and the field (``case_1.yaml: specimen.mass_kg: ...``).
     """
-
-
-def specimen_damping(*, mass_kg: float, stiffness_n_per_m: float, damping_ratio: float) -> float:
-    """The specimen's viscous damping ``ce = 2 zeta sqrt(ke me)`` in N s/m.
-
-    The benchmark's ``ce = 2 * 0.0097 * sqrt(ke * me)``; a perturbed trial draws ``ke`` and
-    ``ce`` follows it.
-    """
-    return 2.0 * damping_ratio * math.sqrt(stiffness_n_per_m * mass_kg)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -346,19 +337,16 @@ def _second_order(
 
 
 def zoh(a: FloatArray, b: FloatArray, *, rate_hz: float) -> tuple[FloatArray, FloatArray]:
-    """Exact zero-order-hold discretisation: ``(e^{Ah}, int_0^h e^{As} ds B)``, ``h = 1/rate``.
+    """Exact zero-order hold over one loop step (``models.lti.zero_order_hold``).
 
-    Both come from one matrix exponential, ``expm([[A, B], [0, 0]] h)``.
+    Raises:
+        PartitionError: A rate that is not a positive number.
+
     """
     if not math.isfinite(rate_hz) or rate_hz <= 0:
         msg = f'rate_hz: must be a positive number, got {rate_hz!r}'
         raise PartitionError(msg)
-    n, p = a.shape[0], b.shape[1]
-    big = np.zeros((n + p, n + p))
-    big[:n, :n] = a / rate_hz
-    big[:n, n:] = b / rate_hz
-    e = expm(big)
-    return e[:n, :n], e[:n, n:]
+    return zero_order_hold(a, b, 1.0 / rate_hz)
 
 
 def _ground(ground_accel: npt.ArrayLike) -> FloatArray:

@@ -255,9 +255,11 @@ def run_trial(
     )
 
 
-def _trial_job(job: tuple[TrialSpec, CompensatorDesign, Path, Path]) -> TrialResult:
-    spec, design, config_dir, data_dir = job
-    return run_trial(spec, design=design, config_dir=config_dir, data_dir=data_dir)
+def _trial_job(job: tuple[TrialSpec, CompensatorDesign, Path, Path, bool]) -> TrialResult:
+    spec, design, config_dir, data_dir, keep_series = job
+    return run_trial(
+        spec, design=design, config_dir=config_dir, data_dir=data_dir, keep_series=keep_series
+    )
 
 
 def run_trials(
@@ -269,8 +271,14 @@ def run_trials(
     executor: Executor | None = None,
     progress: Callable[[TrialResult], None] | None = None,
 ) -> list[TrialResult]:
-    """Every trial through ``executor`` (default: in this process), in the order given."""
-    jobs = [(s, designs[s.compensator], config_dir.resolve(), data_dir.resolve()) for s in specs]
+    """Every trial through ``executor`` (default: in this process), in the order given.
+
+    The first trial keeps its time histories (for the figures).
+    """
+    jobs = [
+        (s, designs[s.compensator], config_dir.resolve(), data_dir.resolve(), i == 0)
+        for i, s in enumerate(specs)
+    ]
     return (executor or LocalExecutor()).map(_trial_job, jobs, progress=progress)
 
 
