@@ -12,9 +12,9 @@ reason if it cannot, and the accepted design takes effect at the next step bound
 bump (:mod:`rths_compensator.runtime.switching`). Each switch is announced (step, previous, new
 design) on the latched state topic.
 
-A feedback compensator (the vRTHS sample controller) uses the last measured displacement: the
-node takes ``/rths/measured`` on its loop thread, and the command of step k waits for the
-measurement of step k - 1.
+A feedback compensator (the vRTHS sample controller) uses the last measured displacement: a
+node started with one takes ``/rths/measured`` on its loop thread, and the command of step k
+waits for the measurement of step k - 1.
 """
 
 from __future__ import annotations
@@ -124,19 +124,25 @@ class CompensatorNode(Node):
         # The last measured displacement, for a feedback compensator (the vRTHS sample
         # controller): taken on the same loop thread, so the command of step k uses the
         # measurement of step k - 1 (the command of step k is not sent before it is made).
+        # Only a node started with a feedback design reads it: the others keep the graph's
+        # links as they were (one reader fewer on every measurement).
         self._measured = 0.0
         self._measured_step = -1
         self._measured_raw: bytes | None = None  # decoded only when a feedback design needs it
         self._held: LoopSample | None = None  # a desired step waiting for its measurement
-        self._measured_subscription = loop_node.create_subscription(
-            JointState, TOPIC_MEASURED, self._on_measured, LOOP_QOS, raw=True
-        )
-        loop.take(self._measured_subscription, on_error=self._on_loop_error)
+        subscriptions = [(self._subscription, 1)]
+        self._measured_subscription = None
+        if self._compensator.uses_measurement:
+            self._measured_subscription = loop_node.create_subscription(
+                JointState, TOPIC_MEASURED, self._on_measured, LOOP_QOS, raw=True
+            )
+            loop.take(self._measured_subscription, on_error=self._on_loop_error)
+            subscriptions.append((self._measured_subscription, 1))
         recorders = int(self._values['expected_recorders'])
         self._readiness = ReadinessAnnouncer(
             self,
             publishers=[(self._publisher, 1 + recorders)],
-            subscriptions=[(self._subscription, 1), (self._measured_subscription, 1)],
+            subscriptions=subscriptions,
         )
         self._pending: CompensatorDesign | None = None
         self._designer = DesignProcess()
@@ -166,6 +172,13 @@ class CompensatorNode(Node):
         proposed = dict(self._values) | {p.name: p.value for p in params}
         try:
             self._pending = self._designer.design(proposed)
+            if self._pending.has_feedback and self._measured_subscription is None:
+                msg = (
+                    f'type: {self._pending.type} uses the measured displacement; this node was '
+                    'started with a feedforward compensator and does not read /rths/measured '
+                    '(start it with a feedback type)'
+                )
+                raise ValueError(msg)
         except ValueError as err:
             self._pending = None
             self.get_logger().warning(f'parameter change refused: {err}')
