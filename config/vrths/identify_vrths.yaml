@@ -1,7 +1,10 @@
 # Characterisation of the vRTHS benchmark's transfer system at its controller rate (4096 Hz),
 # in process: BLWN identification tests (0-64 and 0-128 Hz), the benchmark's sensor noise and
-# converters, 841 ARX models chosen by BIC. The FIR and the model-inverting baselines are then
-# designed from the identified model, not from the plant's equations:
+# converters, ARX models up to order 6 (the physical model is fifth order; orders up to 10 pick
+# the same winners) refined by Steiglitz-McBride (the plain least squares is biased by sensor
+# noise at 4096 Hz far above the excited band: 17 unstable zeros, 6.6 % off the plant), chosen
+# by BIC. The FIR and the model-inverting baselines are then designed from the identified model,
+# not from the plant's equations:
 #   rths identify config/vrths/identify_vrths.yaml --out runs/vrths/model.yaml
 /**:
   ros__parameters:
@@ -27,7 +30,8 @@ rths:
       duration_s: 10.0
       validation_sets: 24
       seed: 100
-      max_na: 29
-      max_nb: 29
+      max_na: 6
+      max_nb: 6
       criterion: simulation
+      estimator: steiglitz_mcbride
       fit_band_hz: [0.0, 100.0]

@@ -68,11 +68,16 @@ TOPIC_REFERENCE = '/rths/reference'
 """Structure mode: the reference simulation's interface displacement (position) and test-bed
 force (effort) for each step, published beside the desired displacement for the record."""
 
+TOPIC_FLOORS = '/rths/floors'
+"""Partitioned mode: per step, the numerical substructure's displacement of every floor
+(joints ``floor_1`` ... ``floor_n``) and the reference structure's (``reference_floor_1`` ...),
+for criteria over the whole structure (the vRTHS benchmark's J4-J9)."""
+
 TOPIC_DIAGNOSTICS = '/diagnostics'
 """The loop's timing while it runs (``diagnostic_msgs/DiagnosticArray``, the ROS 2 standard)."""
 
 LOOP_TOPICS = (TOPIC_DESIRED, TOPIC_COMMAND, TOPIC_MEASURED)
-RECORDED_LOOP_TOPICS = (*LOOP_TOPICS, TOPIC_REFERENCE)
+RECORDED_LOOP_TOPICS = (*LOOP_TOPICS, TOPIC_REFERENCE, TOPIC_FLOORS)
 """Per-step topics the recorder takes with the loop's QoS."""
 STATUS_TOPICS = (
     TOPIC_INTERLOCK,
@@ -300,6 +305,47 @@ def loop_sample_of(
         position=float(position[0]),
         velocity=float(velocity[0]) if len(velocity) else float('nan'),
         effort=float(effort[0]) if len(effort) else float('nan'),
+    )
+
+
+def floor_joint_names(floors: int) -> list[str]:
+    """The joints of a ``/rths/floors`` message: ``floor_1..n``, then ``reference_floor_1..n``."""
+    return [f'floor_{i}' for i in range(1, floors + 1)] + [
+        f'reference_floor_{i}' for i in range(1, floors + 1)
+    ]
+
+
+@dataclass(frozen=True, kw_only=True)
+class FloorsSample:
+    """One ``/rths/floors`` message: every floor's displacement (m), numerical and reference."""
+
+    step: int
+    numerical: tuple[float, ...]
+    reference: tuple[float, ...]
+
+
+def floors_sample_of(
+    *, names: list[str], sec: int, nanosec: int, position: Sequence[float], rate_hz: float
+) -> FloorsSample:
+    """The :class:`FloorsSample` of a ``JointState``'s fields.
+
+    Raises:
+        ContractError: Names other than :func:`floor_joint_names`, a position per joint
+            missing, or a stamp off the loop grid.
+
+    """
+    floors = len(names) // 2
+    if floors < 1 or list(names) != floor_joint_names(floors) or len(position) != len(names):
+        msg = (
+            f'floors message must carry joints floor_1..n then reference_floor_1..n with one '
+            f'position each, got names {names} and {len(position)} positions'
+        )
+        raise ContractError(msg)
+    values = tuple(float(v) for v in position)
+    return FloorsSample(
+        step=stamp_ns_to_step(sec * NS_PER_S + nanosec, rate_hz),
+        numerical=values[:floors],
+        reference=values[floors:],
     )
 
 

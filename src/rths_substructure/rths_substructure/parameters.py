@@ -9,6 +9,7 @@ from typing import Any
 
 import numpy as np
 
+from rths_actuator_sim.simulator import specimen_damping
 from rths_msgs_py.arrays import FloatArray
 from rths_msgs_py.errors import RthsError
 from rths_msgs_py.files import resolve_path
@@ -16,21 +17,69 @@ from rths_msgs_py.params import EXPECTED_RECORDERS, LOOP_RATE, ParameterSpec, re
 from rths_substructure.dynamics.frame import load_frame
 from rths_substructure.dynamics.ground_motion import GroundMotion, blwn_motion, record_motion
 from rths_substructure.dynamics.integrators import INTEGRATORS
+from rths_substructure.dynamics.partitioned import (
+    FrameCase,
+    PartitionedLoop,
+    PartitionedSubstructure,
+    ground_motion,
+    load_frame_case,
+    reference_specimen_force,
+    reference_states,
+)
 from rths_substructure.dynamics.signals import (
     BandLimitedWhiteNoise,
     CsvSignal,
     occupied_band,
 )
-from rths_substructure.dynamics.structure import ReferenceResponse, StructureSetup
+from rths_substructure.dynamics.structure import (
+    NumericalSubstructure,
+    ReferenceResponse,
+    StructureSetup,
+)
 
 PARAMETERS: tuple[ParameterSpec, ...] = (
     LOOP_RATE,
     ParameterSpec(
         name='mode',
         default='signal',
-        description='signal: play a desired displacement; structure: RTHS of a frame.',
+        description=(
+            'signal: play a desired displacement; structure: RTHS of a frame; partitioned: RTHS '
+            'of a frame given by M, K, C (the vRTHS benchmark).'
+        ),
         read_only=True,
-        choices=('signal', 'structure'),
+        choices=('signal', 'structure', 'partitioned'),
+    ),
+    ParameterSpec(
+        name='partitioned.case_file',
+        default='',
+        description='Partitioned mode: the frame (M, K, C, experimental DOF, specimen; YAML).',
+        read_only=True,
+        path=True,
+    ),
+    ParameterSpec(
+        name='partitioned.ground_file',
+        default='',
+        description='Partitioned mode: ground acceleration CSV time_s,accel_m_per_s2.',
+        read_only=True,
+        path=True,
+    ),
+    ParameterSpec(
+        name='partitioned.ground_scale',
+        default=0.4,
+        description="Partitioned mode: scale of the record (the benchmark's 0.4).",
+        read_only=True,
+        min_value=0.0,
+        max_value=100.0,
+    ),
+    ParameterSpec(
+        name='partitioned.specimen_stiffness_n_per_m',
+        default=0.0,
+        description=(
+            "Partitioned mode: the reference's specimen stiffness (a perturbed trial's ke; its "
+            "damping follows at the file's ratio); 0: the case file's."
+        ),
+        read_only=True,
+        min_value=0.0,
     ),
     ParameterSpec(
         name='structure.frame_file',
@@ -288,8 +337,44 @@ class StructurePlan:
         """Number of loop steps."""
         return self.setup.steps
 
+    def substructure(self) -> NumericalSubstructure:
+        """A fresh numerical substructure at rest."""
+        return self.setup.substructure()
 
-TestPlan = SignalPlan | StructurePlan
+
+@dataclass(frozen=True, kw_only=True)
+class PartitionedPlan:
+    """A partitioned-mode test: the frame of M, K, C, its ground motion and its reference.
+
+    Attributes:
+        case: The frame with the reference's specimen.
+        ground_accel: Ground acceleration per step (m/s^2, scaled).
+        reference: The whole structure's displacement and specimen force at the DOF.
+        reference_floors: The whole structure's displacements, ``(steps, n)``.
+
+    """
+
+    case: FrameCase
+    ground_accel: FloatArray
+    reference: ReferenceResponse
+    reference_floors: FloatArray
+    rate_hz: float
+    band_hz: tuple[float, float]
+    description: dict[str, Any]
+
+    @property
+    def steps(self) -> int:
+        """Number of loop steps."""
+        return int(self.ground_accel.size)
+
+    def substructure(self) -> PartitionedLoop:
+        """A fresh numerical substructure at rest, as the node graph steps it."""
+        return PartitionedLoop(
+            PartitionedSubstructure(self.case, ground_accel=self.ground_accel, rate_hz=self.rate_hz)
+        )
+
+
+TestPlan = SignalPlan | StructurePlan | PartitionedPlan
 
 
 def plan_ground_motion(values: Mapping[str, Any], *, base_dir: Path | None = None) -> GroundMotion:
@@ -346,9 +431,76 @@ def plan_structure(given: Mapping[str, Any], *, base_dir: Path | None = None) ->
     )
 
 
+def plan_partitioned(given: Mapping[str, Any], *, base_dir: Path | None = None) -> PartitionedPlan:
+    """Build a partitioned-mode test (frame of M, K, C, ground motion, reference).
+
+    Raises:
+        ParameterError, PartitionError: A refused value, named.
+
+    """
+    values = resolve(PARAMETERS, given)
+    files = {}
+    for name in ('partitioned.case_file', 'partitioned.ground_file'):
+        raw = str(values[name])
+        if not raw:
+            msg = f'{name}: required in partitioned mode'
+            raise SubstructureConfigError(msg)
+        files[name] = resolve_path(raw, base_dir)
+    rate = float(values['loop_rate_hz'])
+    case = load_frame_case(files['partitioned.case_file'])
+    stiffness = float(values['partitioned.specimen_stiffness_n_per_m'])
+    if stiffness:
+        ratio = case.specimen_damping_n_s_per_m / (
+            2 * np.sqrt(case.specimen_stiffness_n_per_m * case.specimen_mass_kg)
+        )
+        case = case.with_specimen(
+            case.specimen_mass_kg,
+            stiffness,
+            specimen_damping(
+                mass_kg=case.specimen_mass_kg, stiffness_n_per_m=stiffness, damping_ratio=ratio
+            ),
+        )
+    scale = float(values['partitioned.ground_scale'])
+    accel = ground_motion(files['partitioned.ground_file'], scale=scale, rate_hz=rate)
+    duration = float(values['ground.max_duration_s'])
+    if duration:
+        accel = accel[: max(1, round(duration * rate))]
+    states = reference_states(case, ground_accel=accel, rate_hz=rate)
+    interface = states[:, case.experimental_dof]
+    reference = ReferenceResponse(
+        displacement=interface,
+        force=reference_specimen_force(case, states, ground_accel=accel),
+        rate_hz=rate,
+    )
+    return PartitionedPlan(
+        case=case,
+        ground_accel=accel,
+        reference=reference,
+        reference_floors=states[:, : case.size],
+        rate_hz=rate,
+        band_hz=reference.band_hz(),
+        description={
+            'source': 'partitioned',
+            'case_file': str(files['partitioned.case_file']),
+            'ground_file': str(files['partitioned.ground_file']),
+            'ground_scale': scale,
+            'duration_s': accel.size / rate,
+            'experimental_dof': case.experimental_dof,
+            'floors': case.size,
+            'specimen': {
+                'mass_kg': case.specimen_mass_kg,
+                'stiffness_n_per_m': case.specimen_stiffness_n_per_m,
+                'damping_n_s_per_m': case.specimen_damping_n_s_per_m,
+            },
+        },
+    )
+
+
 def plan_test(given: Mapping[str, Any], *, base_dir: Path | None = None) -> TestPlan:
     """The test the substructure's parameters describe, by ``mode``."""
     values = resolve(PARAMETERS, given)
     if values['mode'] == 'structure':
         return plan_structure(values, base_dir=base_dir)
+    if values['mode'] == 'partitioned':
+        return plan_partitioned(values, base_dir=base_dir)
     return plan_signal(values, base_dir=base_dir)

@@ -27,6 +27,7 @@ from typing import Any
 import numpy as np
 import yaml
 from scipy.linalg import qr, solve_triangular
+from scipy.signal import lfilter
 
 from rths_msgs_py.arrays import ComplexArray, FloatArray
 from rths_msgs_py.errors import RthsError
@@ -126,6 +127,57 @@ def fit_all(
 
 
 CRITERIA = ('simulation', 'prediction')
+ESTIMATORS = ('arx', 'steiglitz_mcbride')
+STEIGLITZ_MCBRIDE_ITERATIONS = 30
+STEIGLITZ_MCBRIDE_TOLERANCE = 1e-9
+
+
+def fit_one(records: list[IoRecord], *, na: int, nb: int) -> ArxModel:
+    """The least-squares ARX model of orders ``na``, ``nb`` on ``records`` (equation error)."""
+    stacked = np.vstack([regressors(r.u, r.y, max_na=na, max_nb=nb) for r in records])
+    (r_all,) = qr(stacked, mode='r', overwrite_a=True, check_finite=False)
+    k = na + nb
+    theta = solve_triangular(r_all[:k, :k], r_all[:k, k], check_finite=False)
+    return ArxModel(a=np.r_[1.0, theta[:na]], b=theta[na:], rate_hz=records[0].rate_hz)
+
+
+def steiglitz_mcbride(
+    records: list[IoRecord],
+    start: ArxModel,
+    *,
+    iterations: int = STEIGLITZ_MCBRIDE_ITERATIONS,
+    tolerance: float = STEIGLITZ_MCBRIDE_TOLERANCE,
+) -> ArxModel:
+    """Refine ``start`` towards the output-error fit: refit on the data filtered by ``1/A``.
+
+    Stops when the coefficients change by less than ``tolerance`` (relative) or after
+    ``iterations``; an iterate whose ``A`` is unstable cannot be a filter, and the last stable
+    one is returned.
+    """
+    model = start
+    theta = np.r_[model.a[1:], model.b]
+    for _ in range(iterations):
+        if not model.is_stable:
+            break
+        filtered = [
+            IoRecord(
+                u=lfilter([1.0], model.a, r.u),
+                y=lfilter([1.0], model.a, r.y),
+                rate_hz=r.rate_hz,
+                label=r.label,
+            )
+            for r in records
+        ]
+        candidate = fit_one(filtered, na=model.na, nb=model.nb)
+        if not candidate.is_stable:
+            break
+        new_theta = np.r_[candidate.a[1:], candidate.b]
+        model = candidate
+        change = np.linalg.norm(new_theta - theta) / max(np.linalg.norm(new_theta), 1e-300)
+        theta = new_theta
+        if change < tolerance:
+            break
+    return model
 
 
 def model_responses(models: list[ArxModel], length: int) -> ComplexArray:
@@ -224,12 +276,22 @@ def identify(
     max_na: int = MAX_ORDER,
     max_nb: int = MAX_ORDER,
     criterion: str = 'simulation',
+    estimator: str = 'arx',
 ) -> IdentificationResult:
-    """Fit every model, let each validation record pick by BIC, take the most frequent."""
+    """Fit every model, let each validation record pick by BIC, take the most frequent.
+
+    ``estimator`` is ``arx`` (equation-error least squares, the paper's) or
+    ``steiglitz_mcbride`` (each ARX fit refined towards the output-error fit; see the module).
+    """
     if not validation:
         msg = 'identification: no validation records'
         raise IdentificationError(msg)
+    if estimator not in ESTIMATORS:
+        msg = f'estimator: must be one of {", ".join(ESTIMATORS)}, got {estimator!r}'
+        raise IdentificationError(msg)
     models = fit_all(estimation, max_na=max_na, max_nb=max_nb)
+    if estimator == 'steiglitz_mcbride':
+        models = {key: steiglitz_mcbride(estimation, m) for key, m in models.items()}
     bic = score_bic(models, validation, max_na=max_na, max_nb=max_nb, criterion=criterion)
     winners = []
     for s in range(bic.shape[0]):

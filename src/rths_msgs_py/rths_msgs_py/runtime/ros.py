@@ -33,10 +33,13 @@ from std_msgs.msg import String
 from rths_msgs_py.contract import (
     INTERFACE_JOINT,
     TOPIC_NODE_STATE,
+    FloorsSample,
     LoopSample,
     StepSequence,
     decode_status,
     encode_status,
+    floor_joint_names,
+    floors_sample_of,
     loop_sample_of,
     split_stamp,
     step_to_stamp_ns,
@@ -94,6 +97,34 @@ def from_joint_state(msg: Any, rate_hz: float) -> LoopSample:
         position=msg.position,
         velocity=msg.velocity,
         effort=msg.effort,
+        rate_hz=rate_hz,
+    )
+
+
+def to_floors_state(sample: FloorsSample, rate_hz: float) -> JointState:
+    """Build the ``/rths/floors`` message of ``sample``."""
+    msg = JointState()
+    sec, nanosec = split_stamp(step_to_stamp_ns(sample.step, rate_hz))
+    msg.header.stamp.sec = sec
+    msg.header.stamp.nanosec = nanosec
+    msg.name = floor_joint_names(len(sample.numerical))
+    msg.position = [*sample.numerical, *sample.reference]
+    return msg
+
+
+def from_floors_state(msg: Any, rate_hz: float) -> FloorsSample:
+    """Read a ``/rths/floors`` message (from rclpy or a bag reader).
+
+    Raises:
+        ContractError: Not the floors' joints, or a stamp off the loop grid.
+
+    """
+    stamp = msg.header.stamp
+    return floors_sample_of(
+        names=list(msg.name),
+        sec=stamp.sec,
+        nanosec=stamp.nanosec,
+        position=msg.position,
         rate_hz=rate_hz,
     )
 

@@ -38,6 +38,7 @@ from rths_compensator.metrics import (
 from rths_msgs_py.contract import StepAudit
 from rths_msgs_py.errors import RthsError
 from rths_substructure.analysis.timing import LatencySummary
+from rths_substructure.analysis.vrths_criteria import VrthsCriteria
 
 MIN_SEGMENT_S = 1.0
 """Shortest segment whose frequency response is estimated (one Welch segment)."""
@@ -464,6 +465,8 @@ class RunAnalysis:
             with the analysis (``rths analyze``), and the key is then left out of the JSON.
         fault_noticed_monotonic_s: When the launcher noticed the fault (monotonic clock).
         process_exit_codes: Exit code per node process (``None``: not launched here).
+        benchmark: J1-J9 of a partitioned-mode run (the vRTHS benchmark's criteria).
+        benchmark_note: Why a partitioned-mode run has no J1-J9.
 
     """
 
@@ -480,6 +483,8 @@ class RunAnalysis:
     fault: str | None = None
     fault_noticed_monotonic_s: float | None = None
     process_exit_codes: Mapping[str, int | None] | None = None
+    benchmark: VrthsCriteria | None = None
+    benchmark_note: str = ''
 
     @property
     def complete(self) -> bool:
@@ -523,4 +528,8 @@ class RunAnalysis:
             out['fault_noticed_monotonic_s'] = self.fault_noticed_monotonic_s
         if self.process_exit_codes is not None:
             out['process_exit_codes'] = dict(self.process_exit_codes)
+        if self.benchmark is not None:
+            out['vrths_criteria'] = self.benchmark.as_json()
+        if self.benchmark_note:
+            out['vrths_criteria_note'] = self.benchmark_note
         return out

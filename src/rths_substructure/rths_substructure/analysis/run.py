@@ -24,18 +24,20 @@ from rths_msgs_py.contract import (
     TOPIC_COMMAND,
     TOPIC_COMPENSATOR_STATE,
     TOPIC_DESIRED,
+    TOPIC_FLOORS,
     TOPIC_MEASURED,
     TOPIC_REFERENCE,
     TOPIC_RUN_INFO,
     TOPIC_RUN_STATE,
     TOPIC_TYPES,
     ContractError,
+    FloorsSample,
     LoopSeries,
     StepAudit,
     decode_status,
 )
 from rths_msgs_py.errors import RthsError
-from rths_msgs_py.runtime.ros import from_joint_state
+from rths_msgs_py.runtime.ros import from_floors_state, from_joint_state
 from rths_substructure.analysis.results import (
     RunAnalysis,
     RunTiming,
@@ -46,6 +48,12 @@ from rths_substructure.analysis.results import (
     registered_metrics,
 )
 from rths_substructure.analysis.timing import latency_summary
+from rths_substructure.analysis.vrths_criteria import (
+    VrthsCriteria,
+    VrthsCriteriaError,
+    measurement_at_ticks,
+    vrths_criteria,
+)
 from rths_substructure.recording.bag import TYPESTORE
 
 
@@ -66,6 +74,24 @@ class RecordedRun:
     steps_run: int
     received_ns: dict[str, np.ndarray] = field(default_factory=dict)
     storage_note: str = ''
+    floors: list[FloorsSample] = field(default_factory=list, repr=False)
+
+    def floors_on_grid(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """Numerical and reference floor displacements, ``(steps_run, n)`` each.
+
+        ``nan`` where a step is missing; ``None`` when the run has no ``/rths/floors`` (not
+        partitioned mode).
+        """
+        if not self.floors:
+            return None
+        n = len(self.floors[0].numerical)
+        numerical = np.full((self.steps_run, n), np.nan)
+        reference = np.full((self.steps_run, n), np.nan)
+        for sample in reversed(self.floors):  # a duplicated step keeps its first arrival
+            if 0 <= sample.step < self.steps_run and len(sample.numerical) == n:
+                numerical[sample.step] = sample.numerical
+                reference[sample.step] = sample.reference
+        return numerical, reference
 
     def received_on_grid(self, topic: str) -> np.ndarray:
         """When the recorder received each step's message on ``topic`` (s; ``nan`` if never)."""
@@ -154,17 +180,25 @@ def read_run(path: Path) -> RecordedRun:
             raise AnalysisError(msg) from None
         messages, note = salvaged
     received: dict[str, list[int]] = {topic: [] for topic in raw_loop}
+    raw_floors: list[Any] = []
     for topic, stamp, msg in messages:
         if topic in status:
             status[topic].append(decode_status(msg.data))
         elif topic in raw_loop:
             raw_loop[topic].append(msg)
             received[topic].append(stamp)
+        elif topic == TOPIC_FLOORS:
+            raw_floors.append(msg)
     if not status[TOPIC_RUN_INFO]:
         msg = f'{path}: no /rths/run_info in the bag (the run never started)'
         raise AnalysisError(msg)
     info = status[TOPIC_RUN_INFO][-1]
     rate = float(info['rate_hz'])
+    try:
+        floors = [from_floors_state(m, rate) for m in raw_floors]
+    except ContractError as err:
+        msg = f'{path}: {TOPIC_FLOORS}: {err}'
+        raise AnalysisError(msg) from None
     series = {
         topic: LoopSeries.from_samples([from_joint_state(m, rate) for m in msgs])
         for topic, msgs in raw_loop.items()
@@ -188,6 +222,7 @@ def read_run(path: Path) -> RecordedRun:
         steps_run=steps_run,
         received_ns={t: np.asarray(v, dtype=np.int64) for t, v in received.items()},
         storage_note=note,
+        floors=floors,
     )
 
 
@@ -281,6 +316,7 @@ def analyze_run(run: RecordedRun) -> RunAnalysis:
             )
         )
     timing_payload = next((s['timing'] for s in reversed(run.run_states) if 'timing' in s), None)
+    benchmark, benchmark_note = benchmark_criteria(run)
     return RunAnalysis(
         bag=run.path,
         outcome=run.outcome,
@@ -292,7 +328,40 @@ def analyze_run(run: RecordedRun) -> RunAnalysis:
         segments=tuple(segments),
         timing=None if timing_payload is None else RunTiming.from_payload(timing_payload),
         bag_note=run.storage_note,
+        benchmark=benchmark,
+        benchmark_note=benchmark_note,
     )
+
+
+def benchmark_criteria(run: RecordedRun) -> tuple[VrthsCriteria | None, str]:
+    """J1-J9 of a partitioned-mode run (the vRTHS benchmark's criteria).
+
+    With the benchmark's timing: the measurement at tick ``k`` is rths's measurement of step
+    ``k - 1`` (:func:`~rths_substructure.analysis.vrths_criteria.measurement_at_ticks`).
+
+    Returns:
+        The criteria over the steps run (``None`` without ``/rths/floors``, or when a step is
+        missing or the run is too short: the reason is the note).
+
+    """
+    floors = run.floors_on_grid()
+    if floors is None:
+        return None, ''
+    numerical, reference = floors
+    n = run.steps_run
+    desired = run.series[TOPIC_DESIRED].on_grid(n).position
+    measured = measurement_at_ticks(run.series[TOPIC_MEASURED].on_grid(n).position)
+    try:
+        criteria = vrths_criteria(
+            target=desired,
+            measured=measured,
+            reference=reference,
+            floors=numerical,
+            rate_hz=run.rate_hz,
+        )
+    except VrthsCriteriaError as err:
+        return None, f'no J1-J9: {err}'
+    return criteria, ''
 
 
 def loop_arrays(run: RecordedRun) -> dict[str, np.ndarray]:

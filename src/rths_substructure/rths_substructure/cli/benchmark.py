@@ -25,7 +25,7 @@ def parse_compensator(text: str) -> tuple[str, Any]:
     from rths_compensator.design.compensator_design import CompensatorError
     from rths_compensator.registry import CompensatorSpec, parameter_specs
 
-    if text.endswith(('.yaml', '.yml')):
+    if ':' not in text and text.endswith(('.yaml', '.yml')):
         return Path(text).stem, CompensatorSpec.of('file', design_file=str(Path(text).resolve()))
     kind, _, rest = text.partition(':')
     specs = {spec.name: spec for spec in parameter_specs()}

@@ -42,17 +42,21 @@ from rths_msgs_py.arrays import FloatArray
 from rths_msgs_py.errors import RthsError
 from rths_msgs_py.files import read_mapping
 from rths_msgs_py.models.lti import zero_order_hold
+from rths_substructure.dynamics.integrators import IntegrationError
 from rths_substructure.dynamics.signals import resample_linear
 
 __all__ = [
     'FrameCase',
     'PartitionError',
+    'PartitionedLoop',
     'PartitionedSubstructure',
     'ground_motion',
     'load_frame_case',
     'numerical_state_space',
     'reference_response',
+    'reference_specimen_force',
     'reference_state_space',
+    'reference_states',
     'zoh',
 ]
 
@@ -447,8 +451,8 @@ class PartitionedSubstructure:
         self._k += 1
 
 
-def reference_response(case: FrameCase, *, ground_accel: FloatArray, rate_hz: float) -> FloatArray:
-    """The whole structure's displacements (m), shape ``(steps, n)``, row ``k`` at step ``k``.
+def reference_states(case: FrameCase, *, ground_accel: FloatArray, rate_hz: float) -> FloatArray:
+    """The whole structure's states ``z_k = [x; x']``, shape ``(steps, 2 n)``, row ``k`` at ``k``.
 
     ``M x'' + C x' + K x = -M iota xg''`` (specimen included), from rest, with ``xg''`` held
     over each interval and discretised exactly (ZOH): the same sampling as
@@ -460,11 +464,94 @@ def reference_response(case: FrameCase, *, ground_accel: FloatArray, rate_hz: fl
     """
     ag = _ground(ground_accel)
     ad, bd = zoh(*reference_state_space(case), rate_hz=rate_hz)
-    n = case.size
-    out = np.empty((ag.size, n))
-    z = np.zeros(2 * n)
+    out = np.empty((ag.size, 2 * case.size))
+    z = np.zeros(2 * case.size)
     b = bd[:, 0]
     for k in range(ag.size):
-        out[k] = z[:n]
+        out[k] = z
         z = ad @ z + b * ag[k]
     return out
+
+
+def reference_response(case: FrameCase, *, ground_accel: FloatArray, rate_hz: float) -> FloatArray:
+    """The whole structure's displacements (m), shape ``(steps, n)``: :func:`reference_states`."""
+    return reference_states(case, ground_accel=ground_accel, rate_hz=rate_hz)[:, : case.size]
+
+
+def reference_specimen_force(
+    case: FrameCase, states: FloatArray, *, ground_accel: FloatArray
+) -> FloatArray:
+    """The force the specimen takes in the whole structure, ``me x'' + ce x' + ke x`` at its DOF.
+
+    What the actuator's load cell would read if the transfer system were perfect (relative
+    motion; the specimen's share of the earthquake force is applied numerically), with
+    ``x'' = -M^-1 (C x' + K x) - iota xg''`` from the states of :func:`reference_states`.
+    """
+    n, d = case.size, case.experimental_dof
+    x, v = states[:, :n], states[:, n:]
+    accel = (
+        -np.linalg.solve(case.m, (x @ case.k.T + v @ case.c.T).T).T
+        - _ground(ground_accel)[: states.shape[0], None]
+    )
+    return (
+        case.specimen_mass_kg * accel[:, d]
+        + case.specimen_damping_n_s_per_m * v[:, d]
+        + case.specimen_stiffness_n_per_m * x[:, d]
+    )
+
+
+class PartitionedLoop:
+    """The partitioned frame as the node graph steps it: a measurement in, the next target out.
+
+    The graph's measurement of step ``k`` is taken at the end of command ``k``'s hold, at tick
+    ``k + 1``; the benchmark closes tick ``k`` with the force sampled at tick ``k``, which is
+    the graph's measurement of step ``k - 1``. So this loop holds one measurement back:
+    :meth:`advance` with the force of measurement ``k`` closes step ``k`` with that of
+    measurement ``k - 1`` (0 at step 0), and the graph performs the in-process benchmark's
+    arithmetic (:func:`rths_substructure.studies.vrths.run_trial`) step for step.
+    """
+
+    def __init__(self, substructure: PartitionedSubstructure) -> None:
+        self._sub = substructure
+        self._held = 0.0
+
+    @property
+    def step(self) -> int:
+        """The step whose measurement is awaited."""
+        return self._sub.step
+
+    @property
+    def steps(self) -> int:
+        """Steps of the test."""
+        return self._sub.steps
+
+    @property
+    def rate_hz(self) -> float:
+        """The loop rate."""
+        return self._sub.rate_hz
+
+    @property
+    def floors(self) -> FloatArray:
+        """The numerical displacements at the current step (m)."""
+        return self._sub.floors
+
+    def desired(self) -> float:
+        """The target of the current step (m)."""
+        return self._sub.target
+
+    def advance(self, force: float) -> float:
+        """Take measurement ``k``'s force, close step ``k``; return step ``k + 1``'s target.
+
+        Raises:
+            IntegrationError: A non-finite force or state (the step and the force named).
+
+        """
+        if not math.isfinite(force):
+            msg = f'integration: measured force {force!r} at step {self._sub.step} is not finite'
+            raise IntegrationError(msg)
+        held, self._held = self._held, float(force)
+        self._sub.advance(held)
+        if not np.all(np.isfinite(self._sub.state)):
+            msg = f'integration: the state is not finite after step {self._sub.step - 1}'
+            raise IntegrationError(msg)
+        return self._sub.target

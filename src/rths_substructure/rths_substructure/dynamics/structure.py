@@ -158,6 +158,16 @@ class NumericalSubstructure:
         """The step whose force is awaited."""
         return self._integrator.step
 
+    @property
+    def steps(self) -> int:
+        """Steps of the test."""
+        return self.setup.steps
+
+    @property
+    def rate_hz(self) -> float:
+        """The loop rate."""
+        return self.setup.rate_hz
+
     def desired(self) -> float:
         """The interface displacement to impose at the current step (m)."""
         return self._integrator.interface_displacement()

@@ -28,7 +28,7 @@ from rths_msgs_py.files import read_mapping
 from rths_msgs_py.params import ParameterSpec, resolve
 from rths_substructure.experiment.in_process import LoopRecord, run_structure, run_tracking
 from rths_substructure.parameters import PARAMETERS as SUBSTRUCTURE_PARAMETERS
-from rths_substructure.parameters import SignalPlan, StructurePlan, TestPlan, plan_test
+from rths_substructure.parameters import SignalPlan, TestPlan, plan_test
 from rths_substructure.recording.bag import RECORDER_PARAMETERS
 
 
@@ -94,9 +94,9 @@ class Experiment:
         """
         actuator = build_simulator(self.parameters['actuator_sim'], base_dir=self.path.parent)
         compensator = Compensator(self.compensator)
-        if isinstance(self.plan, StructurePlan):
+        if not isinstance(self.plan, SignalPlan):
             return run_structure(
-                self.plan.setup.substructure(), compensator=compensator, actuator=actuator
+                self.plan.substructure(), compensator=compensator, actuator=actuator
             )
         return run_tracking(
             self.plan.desired, compensator=compensator, actuator=actuator, rate_hz=self.rate_hz

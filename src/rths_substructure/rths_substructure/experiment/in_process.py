@@ -10,6 +10,7 @@ force and gives the next desired displacement.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Protocol
 
 import numpy as np
 import numpy.typing as npt
@@ -18,7 +19,28 @@ from rths_actuator_sim.simulator import ActuatorSimulator, Trip
 from rths_compensator.runtime.compensator import Compensator
 from rths_msgs_py.arrays import FloatArray
 from rths_substructure.dynamics.integrators import IntegrationError
-from rths_substructure.dynamics.structure import NumericalSubstructure
+
+
+class SteppedSubstructure(Protocol):
+    """A numerical substructure the loop steps.
+
+    The frame's (structure mode) or the benchmark's partitioned frame
+    (:class:`~rths_substructure.dynamics.partitioned.PartitionedLoop`).
+    """
+
+    @property
+    def steps(self) -> int:
+        """Steps of the test."""
+
+    @property
+    def rate_hz(self) -> float:
+        """The loop rate."""
+
+    def desired(self) -> float:
+        """The displacement to impose at the current step."""
+
+    def advance(self, force: float) -> float:
+        """Close the current step with its measured force; return the next displacement."""
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -76,7 +98,7 @@ def run_tracking(
 
 
 def run_structure(
-    substructure: NumericalSubstructure,
+    substructure: SteppedSubstructure,
     *,
     compensator: Compensator,
     actuator: ActuatorSimulator,
@@ -86,7 +108,7 @@ def run_structure(
     An interlock trip at step k keeps steps ``0..k-1``; a numerical substructure that becomes
     non-finite after step k's measurement keeps steps ``0..k`` and says why in ``error``.
     """
-    steps = substructure.setup.steps
+    steps = substructure.steps
     out = np.empty((5, steps))
     trip, error, done = None, '', steps
     x_d = substructure.desired()
@@ -105,7 +127,7 @@ def run_structure(
             error, done = str(err), k + 1
             break
     return LoopRecord(
-        rate_hz=substructure.setup.rate_hz,
+        rate_hz=substructure.rate_hz,
         desired=out[0, :done],
         command=out[1, :done],
         displacement=out[2, :done],

@@ -23,7 +23,6 @@ from rths_msgs_py.contract import (
     LOOP_TOPICS,
     RECORDED_LOOP_TOPICS,
     TOPIC_DIAGNOSTICS,
-    TOPIC_REFERENCE,
     TOPIC_RUN_INFO,
     TOPIC_RUN_STATE,
     TOPIC_TYPES,
@@ -138,7 +137,7 @@ class RecorderNode(Node):
         ended_at, steps = self._end
         # Every loop topic must be in: the measurements can be complete while commands sent
         # earlier are still being repaired (reliable delivery under load).
-        topics = [*LOOP_TOPICS, *([TOPIC_REFERENCE] if self._bag.counts[TOPIC_REFERENCE] else [])]
+        topics = [t for t in RECORDED_LOOP_TOPICS if t in LOOP_TOPICS or self._bag.counts[t]]
         missing = {t: steps - self._bag.counts[t] for t in topics if self._bag.counts[t] < steps}
         if not missing or time.monotonic() - ended_at > float(self._values['drain_timeout_s']):
             for topic, count in missing.items():

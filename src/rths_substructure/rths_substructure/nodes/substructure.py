@@ -4,7 +4,9 @@ In ``signal`` mode it plays a desired displacement (:mod:`rths_substructure.dyna
 ``structure`` mode it is the numerical substructure of an RTHS
 (:mod:`rths_substructure.dynamics.structure`): each measured force closes a step of the frame's
 integration and gives the next desired displacement, and the reference simulation's interface
-response goes out on ``/rths/reference`` beside it, for the record.
+response goes out on ``/rths/reference`` beside it, for the record. ``partitioned`` mode is the
+same for a frame of M, K, C (the vRTHS benchmark, :mod:`rths_substructure.dynamics.partitioned`),
+and every floor's displacement, numerical and reference, goes out on ``/rths/floors``.
 
 In lock-step it sends step ``k + 1`` only after step ``k``'s measurement arrived, so nothing is
 dropped and the run through DDS performs exactly the in-process arithmetic. With
@@ -42,6 +44,7 @@ from std_msgs.msg import String
 from rths_msgs_py.contract import (
     TOPIC_DESIRED,
     TOPIC_DIAGNOSTICS,
+    TOPIC_FLOORS,
     TOPIC_INTERLOCK,
     TOPIC_MEASURED,
     TOPIC_NODE_STATE,
@@ -49,6 +52,7 @@ from rths_msgs_py.contract import (
     TOPIC_RUN_INFO,
     TOPIC_RUN_STATE,
     ContractError,
+    FloorsSample,
     LoopSample,
     run_state_payload,
 )
@@ -60,13 +64,14 @@ from rths_msgs_py.runtime.ros import (
     declare_parameters,
     from_status,
     run_node,
+    to_floors_state,
     to_status,
     wait_until_acked,
 )
 from rths_msgs_py.runtime.wire import decode_loop_sample, encode_loop_sample
 from rths_substructure.analysis.timing import LoopTiming
 from rths_substructure.dynamics.integrators import IntegrationError
-from rths_substructure.parameters import PARAMETERS, StructurePlan, plan_test
+from rths_substructure.parameters import PARAMETERS, PartitionedPlan, SignalPlan, plan_test
 
 SETTLE_S = 0.1
 """Pause between every peer reporting ready and step 0."""
@@ -81,9 +86,7 @@ class SubstructureNode(Node):
         super().__init__('substructure')
         self._values = declare_parameters(self, PARAMETERS)
         self._plan = plan_test(self._values)
-        self._structure = (
-            self._plan.setup.substructure() if isinstance(self._plan, StructurePlan) else None
-        )
+        self._structure = None if isinstance(self._plan, SignalPlan) else self._plan.substructure()
         self._next_desired = 0.0
         self._realtime = self._values['pacing'] == 'realtime'
         self._timing = LoopTiming(steps=self._plan.steps, rate_hz=self._plan.rate_hz)
@@ -106,6 +109,11 @@ class SubstructureNode(Node):
         self._reference_pub = (
             loop_node.create_publisher(JointState, TOPIC_REFERENCE, LOOP_QOS)
             if self._structure is not None
+            else None
+        )
+        self._floors_pub = (
+            loop_node.create_publisher(JointState, TOPIC_FLOORS, LOOP_QOS)
+            if isinstance(self._plan, PartitionedPlan)
             else None
         )
         self._measured_sub = loop_node.create_subscription(
@@ -168,9 +176,10 @@ class SubstructureNode(Node):
             {'compensator', 'actuator_sim'} <= self._ready_nodes
             and recorders_ready >= self._recorders
             and self._desired_pub.get_subscription_count() >= 1 + self._recorders
-            and (
-                self._reference_pub is None
-                or self._reference_pub.get_subscription_count() >= self._recorders
+            and all(
+                pub.get_subscription_count() >= self._recorders
+                for pub in (self._reference_pub, self._floors_pub)
+                if pub is not None
             )
             and self._measured_sub.get_publisher_count() >= 1
         )
@@ -249,6 +258,17 @@ class SubstructureNode(Node):
         sample = LoopSample(step=step, position=position)
         self._desired_pub.publish(encode_loop_sample(sample, self._rate_hz))
         self._timing.sent_at(step, self._sent_at)
+        if self._floors_pub is not None:  # for the record, after the loop's message
+            self._floors_pub.publish(
+                to_floors_state(
+                    FloorsSample(
+                        step=step,
+                        numerical=tuple(self._structure.floors),  # type: ignore[union-attr]
+                        reference=tuple(self._plan.reference_floors[step]),  # type: ignore[union-attr]
+                    ),
+                    self._rate_hz,
+                )
+            )
 
     def _on_measured(self, data: bytes) -> None:
         now = time.monotonic()
@@ -317,8 +337,7 @@ class SubstructureNode(Node):
     def close(self) -> None:
         """Before the node goes: let every reader acknowledge the last samples and the state."""
         publishers = [self._desired_pub, self._run_state_pub, self._run_info_pub]
-        if self._reference_pub is not None:
-            publishers.append(self._reference_pub)
+        publishers += [p for p in (self._reference_pub, self._floors_pub) if p is not None]
         wait_until_acked(self, publishers)
 
 

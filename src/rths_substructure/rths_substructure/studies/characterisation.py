@@ -23,6 +23,7 @@ import yaml
 from rths_actuator_sim.parameters import build_simulator
 from rths_compensator.identification.arx_fit import (
     CRITERIA,
+    ESTIMATORS,
     MAX_ORDER,
     IdentificationResult,
     IoRecord,
@@ -57,6 +58,8 @@ class Campaign:
         max_na: Largest ``na`` tried.
         max_nb: Largest ``nb`` tried.
         criterion: Error used in BIC: ``simulation`` or ``prediction``.
+        estimator: ``arx`` (the paper's least squares) or ``steiglitz_mcbride`` (refined to the
+            output-error fit; for sensor noise far above the excited band).
         fit_band_hz: Band of the continuous fits.
 
     """
@@ -69,6 +72,7 @@ class Campaign:
     max_na: int = MAX_ORDER
     max_nb: int = MAX_ORDER
     criterion: str = 'simulation'
+    estimator: str = 'arx'
     fit_band_hz: tuple[float, float] = (0.0, 100.0)
 
     @classmethod
@@ -110,6 +114,9 @@ class Campaign:
             raise CampaignError(msg)
         if self.criterion not in CRITERIA:
             msg = f'identification.criterion: must be one of {", ".join(CRITERIA)}'
+            raise CampaignError(msg)
+        if self.estimator not in ESTIMATORS:
+            msg = f'identification.estimator: must be one of {", ".join(ESTIMATORS)}'
             raise CampaignError(msg)
         if self.duration_s <= 0:
             msg = 'identification.duration_s: must be positive'
@@ -300,6 +307,7 @@ def characterise(data: CampaignData, campaign: Campaign) -> Characterisation:
         max_na=campaign.max_na,
         max_nb=campaign.max_nb,
         criterion=campaign.criterion,
+        estimator=campaign.estimator,
     )
     rate = data.estimation[0].rate_hz
     measured = estimate_frequency_response_many([(r.u, r.y) for r in data.estimation], rate_hz=rate)
