@@ -5,18 +5,21 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import yaml
-from scipy.signal import lfilter
+from scipy.signal import butter, lfilter
 
 from rths_actuator_sim.simulator import ActuatorSimulator, SensorNoise, Specimen
 from rths_compensator.identification.arx_fit import (
+    ESTIMATORS,
     IdentificationError,
     IoRecord,
     fit_all,
+    fit_one,
     identify,
     model_responses,
     read_model,
     score_bic,
     simulation_mse,
+    steiglitz_mcbride,
     write_model,
 )
 from rths_compensator.identification.continuous_fit import FitError, fit_all_pole
@@ -215,3 +218,116 @@ def test_campaign_is_the_papers_and_refuses_bad_fields():
         Campaign.from_mapping({'criterion': 'aic'})
     with pytest.raises(CampaignError, match='identification.max_na'):
         Campaign.from_mapping({'max_na': 40})
+
+
+# -- Steiglitz-McBride: the output-error refinement of an ARX fit -------------------------------
+FAST_RATE = 4096.0
+LOW_PASS = butter(2, 20.0, fs=FAST_RATE)  # (b, a): B has 3 coefficients, A 2 poles
+BAND = np.linspace(0.25, 30.0, 120)
+Split = tuple[list[IoRecord], list[IoRecord]]  # estimation and validation records
+
+
+def low_pass_records(*, count: int, noise: float, seed: int) -> list[IoRecord]:
+    """Records of the 20 Hz low-pass driven by noise low-passed at 60 Hz (4 s each).
+
+    White noise of ``noise`` times the output's standard deviation is added to the output only.
+    """
+    b, a = LOW_PASS
+    input_filter = butter(4, 60.0, fs=FAST_RATE)
+    rng = np.random.default_rng(seed)
+    out = []
+    for i in range(count):
+        u = lfilter(*input_filter, rng.normal(size=int(4 * FAST_RATE)))
+        y = lfilter(b, a, u)
+        y = y + noise * np.std(y) * rng.normal(size=y.size)
+        out.append(IoRecord(u=u, y=y, rate_hz=FAST_RATE, label=str(i)))
+    return out
+
+
+def low_pass_error(model: ArxModel) -> float:
+    """Largest relative error of ``model``'s frequency response to the plant's over 0-30 Hz."""
+    b, a = LOW_PASS
+    truth = ArxModel(a=a, b=b, rate_hz=FAST_RATE).frequency_response(BAND)
+    return float(np.max(np.abs(model.frequency_response(BAND) / truth - 1)))
+
+
+@pytest.fixture(scope='module')
+def low_pass_noisy() -> Split:
+    return (
+        low_pass_records(count=4, noise=0.03, seed=1),
+        low_pass_records(count=6, noise=0.03, seed=100),
+    )
+
+
+def test_equation_error_arx_is_biased_by_white_output_noise(low_pass_noisy: Split) -> None:
+    """3 % white noise on y: the ARX fit of the true orders is off by > 30 % (measured 48 %).
+
+    The noise enters the regressors; the fit trades the complex pole pair for two real poles
+    (measured 0.989 and -0.404, 0.024 from the nearest true pole).
+    """
+    est, _ = low_pass_noisy
+    arx = fit_one(est, na=2, nb=3)
+    assert (arx.na, arx.nb) == (2, 3)
+    assert low_pass_error(arx) > 0.3
+    true_poles = np.roots(LOW_PASS[1])
+    assert np.all(np.abs(true_poles.imag) > 0.005)
+    assert np.max(np.abs(arx.poles.imag)) < 1e-12  # a real pair, not the true complex one
+    assert min(abs(p - q) for p in arx.poles for q in true_poles) > 0.005
+
+
+def test_steiglitz_mcbride_removes_the_bias_and_recovers_the_poles(low_pass_noisy: Split) -> None:
+    """From the biased ARX start, SM comes within 0.3 % of the plant (measured 0.039 %).
+
+    Its poles are within 1e-4 of the true pair (measured 5.5e-6; the pair is 0.030 from z = 1).
+    """
+    est, _ = low_pass_noisy
+    start = fit_one(est, na=2, nb=3)
+    sm = steiglitz_mcbride(est, start)
+    assert (sm.na, sm.nb, sm.rate_hz) == (2, 3, FAST_RATE)
+    assert sm.is_stable
+    assert low_pass_error(sm) < 0.003
+    assert low_pass_error(sm) < 0.01 * low_pass_error(start)
+    true_poles = np.roots(LOW_PASS[1])
+    for p in true_poles:
+        assert np.min(np.abs(sm.poles - p)) < 1e-4
+    np.testing.assert_allclose(sm.a, LOW_PASS[1], rtol=0, atol=1e-4)
+    # no iteration at all leaves the start as it was
+    np.testing.assert_array_equal(steiglitz_mcbride(est, start, iterations=0).a, start.a)
+
+
+def test_identify_with_steiglitz_mcbride_picks_an_unbiased_model(low_pass_noisy: Split) -> None:
+    """Orders 1..3: SM's winner is within 0.5 % (measured 0.041 %, (2, 2)); ARX's off by 40 %."""
+    est, val = low_pass_noisy
+    sm = identify(est, val, max_na=3, max_nb=3, estimator='steiglitz_mcbride')
+    assert len(sm.models) == 9
+    assert sum(sm.histogram.values()) == 6
+    assert sm.model.na >= 2  # the pole pair is there
+    assert low_pass_error(sm.model) < 0.005
+    arx = identify(est, val, max_na=3, max_nb=3, estimator='arx')
+    assert low_pass_error(arx.model) > 0.2
+    assert ESTIMATORS == ('arx', 'steiglitz_mcbride')
+
+
+def test_an_unknown_estimator_is_refused_naming_it(low_pass_noisy: Split) -> None:
+    """``identify`` and a campaign file refuse an estimator that is not one of ESTIMATORS."""
+    est, val = low_pass_noisy
+    with pytest.raises(IdentificationError, match=r"^estimator: .*got 'bogus'"):
+        identify(est, val, max_na=2, max_nb=2, estimator='bogus')
+    with pytest.raises(CampaignError, match=r'identification\.estimator'):
+        Campaign.from_mapping({'estimator': 'bogus'})
+    assert Campaign.from_mapping({'estimator': 'steiglitz_mcbride'}).estimator == (
+        'steiglitz_mcbride'
+    )
+
+
+def test_steiglitz_mcbride_keeps_an_exact_arx_fit() -> None:
+    """Noise-free data: ARX is the plant (to 1e-13), and SM returns it unchanged (to 1e-11)."""
+    est = low_pass_records(count=2, noise=0.0, seed=3)
+    b, a = LOW_PASS
+    arx = fit_one(est, na=2, nb=3)
+    sm = steiglitz_mcbride(est, arx)
+    np.testing.assert_allclose(arx.a, a, rtol=0, atol=1e-10)
+    np.testing.assert_allclose(arx.b, b, rtol=1e-8)
+    np.testing.assert_allclose(sm.a, arx.a, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(sm.b, arx.b, rtol=1e-10)
+    assert low_pass_error(sm) < 1e-8

@@ -13,18 +13,23 @@ from scipy.linalg import eigh
 from scipy.signal import cont2discrete, dlsim
 
 from rths_actuator_sim.simulator import specimen_damping
-from rths_substructure.analysis.vrths_criteria import vrths_criteria
+from rths_substructure.analysis.vrths_criteria import measurement_at_ticks, vrths_criteria
+from rths_substructure.dynamics.integrators import IntegrationError
 from rths_substructure.dynamics.partitioned import (
     FrameCase,
+    PartitionedLoop,
     PartitionedSubstructure,
     PartitionError,
     ground_motion,
     load_frame_case,
     numerical_state_space,
     reference_response,
+    reference_specimen_force,
     reference_state_space,
+    reference_states,
     zoh,
 )
+from rths_substructure.parameters import PartitionedPlan, SubstructureConfigError, plan_test
 
 from helpers import CONFIG, ROOT
 
@@ -343,3 +348,150 @@ def test_bad_arguments_are_refused_naming_them(tmp_path):
     sub = PartitionedSubstructure(case, ground_accel=np.zeros(3), rate_hz=RATE)
     with pytest.raises(PartitionError, match='^measured_force: must be finite, got nan at step 0'):
         sub.advance(math.nan)
+
+
+# -- the loop as the node graph steps it, the reference force, the node's plan ----------------
+def test_measurement_at_ticks_is_the_previous_measurement() -> None:
+    """Tick k holds measurement k - 1, tick 0 the rest position; an empty run stays empty."""
+    np.testing.assert_array_equal(measurement_at_ticks([1.0, 2.0, 3.0]), [0.0, 1.0, 2.0])
+    np.testing.assert_array_equal(measurement_at_ticks(np.array([[4.0], [5.0]])), [0.0, 4.0])
+    empty = measurement_at_ticks(np.array([]))
+    assert empty.shape == (0,)
+
+
+def test_the_loop_holds_one_measurement_back() -> None:
+    """Forces f0, f1, ... into the loop give exactly the bare substructure's targets for 0, f0, ...
+
+    And not those of f0, f1, ... fed directly: the one-measurement hold is there.
+    """
+    case = load_frame_case(CASES[0])
+    rng = np.random.default_rng(11)
+    ag, force = rng.normal(size=300), rng.normal(scale=2e3, size=300)
+    loop = PartitionedLoop(PartitionedSubstructure(case, ground_accel=ag, rate_hz=RATE))
+    held = PartitionedSubstructure(case, ground_accel=ag, rate_hz=RATE)
+    unheld = PartitionedSubstructure(case, ground_accel=ag, rate_hz=RATE)
+    assert (loop.step, loop.steps, loop.rate_hz) == (0, 300, RATE)
+    assert loop.desired() == 0.0
+    got, expected, direct = np.empty(300), np.empty(300), np.empty(300)
+    previous = 0.0
+    for k in range(300):
+        assert loop.step == k
+        assert loop.desired() == held.target
+        np.testing.assert_array_equal(loop.floors, held.floors)
+        got[k] = loop.advance(float(force[k]))
+        held.advance(previous)
+        unheld.advance(float(force[k]))
+        previous = float(force[k])
+        expected[k], direct[k] = held.target, unheld.target
+    assert loop.step == 300
+    np.testing.assert_array_equal(got, expected)
+    assert np.max(np.abs(got - direct)) > 1e-3 * np.max(np.abs(got))
+
+
+def test_the_loop_refuses_a_non_finite_force_naming_the_step() -> None:
+    """A nan or inf force raises IntegrationError at its step, and the loop does not move."""
+    case = load_frame_case(CASES[0])
+    loop = PartitionedLoop(PartitionedSubstructure(case, ground_accel=np.ones(10), rate_hz=RATE))
+    for _ in range(3):
+        loop.advance(1.0)
+    for bad in (math.nan, math.inf):
+        with pytest.raises(IntegrationError, match=r'measured force .* at step 3 is not finite'):
+            loop.advance(bad)
+    assert loop.step == 3
+    assert math.isfinite(loop.advance(1.0))
+
+
+def test_the_reference_specimen_force_is_me_a_plus_ce_v_plus_ke_x(elcentro: np.ndarray) -> None:
+    """El Centro, 7 s: ``(F - ce v - ke x) / me`` is the acceleration of the velocity states.
+
+    The held ground acceleration jumps at each sample, so the central difference of ``v`` is the
+    mean of the accelerations either side: ``a(k+) + (ag[k] - ag[k-1]) / 2``. Corrected so,
+    it agrees to 1.3e-5 of the peak (measured; 1.6e-3 uncorrected).
+    """
+    case = load_frame_case(CASES[0])
+    ag = elcentro[: 7 * 4096]  # the record is 0 for its first 5 s
+    states = reference_states(case, ground_accel=ag, rate_hz=RATE)
+    force = reference_specimen_force(case, states, ground_accel=ag)
+    assert force.shape == (ag.size,)
+    me, ke = case.specimen_mass_kg, case.specimen_stiffness_n_per_m
+    ce = case.specimen_damping_n_s_per_m
+    x, v = states[:, 0], states[:, 3]
+    accel = (force - ce * v - ke * x) / me
+    central = (v[2:] - v[:-2]) * RATE / 2 - (ag[1:-1] - ag[:-2]) / 2
+    peak = np.max(np.abs(accel))
+    assert peak > 0.5  # m/s^2: the motion is there
+    np.testing.assert_allclose(accel[1:-1], central, rtol=0, atol=1e-3 * peak)
+
+
+def test_the_reference_specimen_force_is_ke_x_at_rest_under_a_steady_ground_acceleration() -> None:
+    """After 16 s of a constant 0.5 m/s^2 the specimen carries ``ke x`` (measured to 4e-11).
+
+    The frame sits at ``x = -K^-1 M iota ag``: the inertial and damping terms have vanished.
+    """
+    case = load_frame_case(CASES[0])
+    ag = np.full(16 * 4096, 0.5)
+    states = reference_states(case, ground_accel=ag, rate_hz=RATE)
+    force = reference_specimen_force(case, states, ground_accel=ag)
+    static = -np.linalg.solve(case.k, case.m @ np.ones(3) * 0.5)
+    np.testing.assert_allclose(states[-1, :3], static, rtol=1e-8)
+    assert force[-1] == pytest.approx(case.specimen_stiffness_n_per_m * static[0], rel=1e-8)
+
+
+PLAN = {
+    'mode': 'partitioned',
+    'loop_rate_hz': RATE,
+    'partitioned.case_file': str(CASES[0]),
+    'partitioned.ground_file': str(ELCENTRO),
+}
+
+
+def test_partitioned_mode_plans_the_case_its_ground_motion_and_reference(
+    elcentro: np.ndarray,
+) -> None:
+    """7 s of El Centro at 0.4: 28672 steps, the reference of the case file, the node's loop."""
+    plan = plan_test({**PLAN, 'ground.max_duration_s': 7.0})
+    assert isinstance(plan, PartitionedPlan)
+    assert plan.steps == 28672
+    np.testing.assert_array_equal(plan.ground_accel, elcentro[:28672])
+    assert plan.reference_floors.shape == (28672, 3)
+    np.testing.assert_array_equal(plan.reference.displacement, plan.reference_floors[:, 0])
+    assert np.max(np.abs(plan.reference.displacement)) > 1e-3  # m: not at rest
+    case = load_frame_case(CASES[0])
+    np.testing.assert_allclose(
+        plan.reference_floors,
+        reference_response(case, ground_accel=elcentro[:28672], rate_hz=RATE),
+        rtol=0,
+        atol=1e-15,
+    )
+    loop = plan.substructure()
+    assert isinstance(loop, PartitionedLoop)
+    assert (loop.step, loop.steps, loop.rate_hz) == (0, 28672, RATE)
+    short = plan_test({**PLAN, 'ground.max_duration_s': 2.0})
+    assert short.steps == 8192
+    assert short.reference_floors.shape == (8192, 3)
+    np.testing.assert_array_equal(short.reference.displacement, short.reference_floors[:, 0])
+
+
+def test_partitioned_mode_needs_its_files() -> None:
+    """Without ``partitioned.case_file`` (or ground file) the plan is refused, naming it."""
+    for name in ('partitioned.case_file', 'partitioned.ground_file'):
+        given = {key: value for key, value in PLAN.items() if key != name}
+        with pytest.raises(SubstructureConfigError, match=rf'^{name}: required'):
+            plan_test(given)
+
+
+def test_a_specimen_stiffness_override_scales_the_damping_at_the_files_ratio() -> None:
+    """``ke = 1.3e6``: ``ce`` grows by ``sqrt(1.3e6 / 1.19e6)``, ``K[0, 0]`` by 0.11e6."""
+    case = load_frame_case(CASES[0])
+    plan = plan_test(
+        {**PLAN, 'ground.max_duration_s': 2.0, 'partitioned.specimen_stiffness_n_per_m': 1.3e6}
+    )
+    assert plan.steps == 8192
+    assert plan.case.specimen_stiffness_n_per_m == 1.3e6
+    assert plan.case.specimen_mass_kg == case.specimen_mass_kg
+    assert plan.case.specimen_damping_n_s_per_m == pytest.approx(
+        case.specimen_damping_n_s_per_m * math.sqrt(1.3e6 / 1.19e6), rel=1e-12
+    )
+    assert plan.case.k[0, 0] == pytest.approx(case.k[0, 0] + 0.11e6, rel=1e-14)
+    for a, b in zip(plan.case.numerical(), case.numerical(), strict=True):
+        np.testing.assert_allclose(a, b, rtol=1e-14, atol=1e-6)

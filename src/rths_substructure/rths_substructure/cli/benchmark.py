@@ -44,6 +44,44 @@ def parse_compensator(text: str) -> tuple[str, Any]:
     return text, CompensatorSpec.of(kind, **given)
 
 
+CAMPAIGN_COMPENSATORS = (
+    ('sample', 'sample'),
+    ('fir_ls_n200_fc32', 'fir:scheme=ls,n_taps=200,fc_hz=32,epsilon=0.01,model_file={model}'),
+    ('fir_ls_n200_fc64', 'fir:scheme=ls,n_taps=200,fc_hz=64,epsilon=0.01,model_file={model}'),
+    ('npz_ignore', 'npz_ignore:model_file={model}'),
+    ('zpetc', 'zpetc:model_file={model}'),
+    ('zmetc', 'zmetc:model_file={model}'),
+    ('model_ff', 'model_ff:model_file={model}'),
+)
+"""``--all``: the campaign's compensators (label, ``--compensator`` text); the model-based ones
+designed from ``rths identify`` on the benchmark plant (``{model}``)."""
+CAMPAIGN_TRIALS = 20
+IDENTIFICATION_FILE = Path('vrths') / 'identify_vrths.yaml'
+"""The identification campaign ``--all`` runs when no ``--model`` is given (in --config-dir)."""
+
+
+def identified_model(args: argparse.Namespace, out: Path) -> Path:
+    """``--model``, or the benchmark plant identified now (``rths identify`` on its campaign)."""
+    if args.model:
+        return Path(args.model).resolve()
+    from rths_substructure.studies.identification import identify_campaign
+
+    model = out / 'model' / 'model.yaml'
+    print(f'identifying the benchmark plant: {Path(args.config_dir) / IDENTIFICATION_FILE}')
+    for line in identify_campaign(Path(args.config_dir) / IDENTIFICATION_FILE, model):
+        print(f'  {line}')
+    return model.resolve()
+
+
+def requested_compensators(args: argparse.Namespace, out: Path) -> list[tuple[str, str]]:
+    """``(label, text)`` of every compensator to run: ``--all``'s or the ``--compensator``s."""
+    if args.all:
+        model = identified_model(args, out)
+        return [(label, text.format(model=model)) for label, text in CAMPAIGN_COMPENSATORS]
+    texts = args.compensator or ['sample']
+    return [(text, text) for text in texts]
+
+
 def run_benchmark(args: argparse.Namespace) -> int:
     """``rths benchmark vrths``."""
     from rths_substructure.studies.progress import progress_bar
@@ -52,27 +90,33 @@ def run_benchmark(args: argparse.Namespace) -> int:
         TrialSpec,
         design_for,
         run_trials,
+        run_trials_graph,
         write_figures,
         write_tables,
     )
 
-    if args.graph:
+    if args.all and args.compensator:
+        print('error: --all runs its own compensators; leave out --compensator', file=sys.stderr)
+        return ExitCode.REFUSED
+    if args.graph and args.executor != 'local':
         print(
-            'error: --graph: the benchmark runs in process only so far (the graph carries one '
-            'interface DOF; see docs/methods.md, The vRTHS benchmark)',
+            'error: --graph runs the trials one after another on this machine (each takes '
+            'its cores); --executor applies to in-process trials',
             file=sys.stderr,
         )
         return ExitCode.REFUSED
-    if args.trials < 1:
-        print(f'error: --trials: must be >= 1, got {args.trials}', file=sys.stderr)
+    trials = CAMPAIGN_TRIALS if args.all and args.trials is None else (args.trials or 1)
+    if trials < 1:
+        print(f'error: --trials: must be >= 1, got {trials}', file=sys.stderr)
         return ExitCode.REFUSED
     config_dir, data_dir, out = Path(args.config_dir), Path(args.data_dir), Path(args.out)
+    cases = [1, 2, 3, 4] if args.case == 0 or (args.all and args.case is None) else [args.case or 1]
+    start = time.perf_counter()
     try:
-        designs = dict(
-            (label, design_for(label, spec))
-            for label, spec in map(parse_compensator, args.compensator or ['sample'])
-        )
-        cases = [1, 2, 3, 4] if args.case == 0 else [args.case]
+        parsed = {
+            label: parse_compensator(text)[1] for label, text in requested_compensators(args, out)
+        }
+        designs = {label: design_for(label, spec) for label, spec in parsed.items()}
         specs = [
             TrialSpec(
                 case=case,
@@ -82,22 +126,33 @@ def run_benchmark(args: argparse.Namespace) -> int:
                 compensator=label,
                 noise=not args.no_noise,
                 intensity=args.intensity,
+                duration_s=args.duration,
             )
             for label in designs
             for case in cases
-            for trial in range(1, args.trials + 1)
+            for trial in range(1, trials + 1)
         ]
-        start = time.perf_counter()
         bar = progress_bar(len(specs))
         try:
-            results = run_trials(
-                specs,
-                designs=designs,
-                config_dir=config_dir,
-                data_dir=data_dir,
-                executor=executor_of(args),
-                progress=lambda _: bar.update(),
-            )
+            if args.graph:
+                results = run_trials_graph(
+                    specs,
+                    compensators=parsed,
+                    config_dir=config_dir,
+                    data_dir=data_dir,
+                    out_dir=out,
+                    domain_id=args.domain_id,
+                    progress=lambda _: bar.update(),
+                )
+            else:
+                results = run_trials(
+                    specs,
+                    designs=designs,
+                    config_dir=config_dir,
+                    data_dir=data_dir,
+                    executor=executor_of(args),
+                    progress=lambda _: bar.update(),
+                )
         finally:
             bar.close()
     except ValueError as err:
@@ -110,9 +165,10 @@ def run_benchmark(args: argparse.Namespace) -> int:
     for r in invalid:
         print(f'invalid: {r.spec.compensator} case {r.spec.case} trial {r.spec.trial}: {r.outcome}')
     seconds = time.perf_counter() - start
+    where = 'through the node graph' if args.graph else 'in process'
     print(
-        f'{len(results)} trials ({len(summary)} groups, records: {", ".join(RECORDS)} offered) '
-        f'in {seconds:.0f} s; tables and figures in {out}'
+        f'{len(results)} trials {where} ({len(summary)} groups, records: {", ".join(RECORDS)} '
+        f'offered) in {seconds:.0f} s; tables and figures in {out}'
     )
     return ExitCode.OK if not invalid else ExitCode.FAILED
 
@@ -124,22 +180,49 @@ def add_command(sub: Any) -> None:
     bench.add_argument(
         '--case',
         type=int,
-        default=1,
+        default=None,
         choices=(0, 1, 2, 3, 4),
-        help='partitioning case 1-4 (0: all four)',
+        help='partitioning case 1-4 (0: all four; default 1, with --all all four)',
     )
     bench.add_argument('--record', default='elcentro', choices=('elcentro', 'kobe', 'morgan_hill'))
-    bench.add_argument('--trials', type=int, default=1, help='trial 1 nominal, later perturbed')
+    bench.add_argument(
+        '--trials',
+        type=int,
+        default=None,
+        help='trial 1 nominal, later perturbed (default 1, with --all 20)',
+    )
     bench.add_argument(
         '--compensator',
         action='append',
         help='TYPE[:name=value,...] or a design file; repeat for several (default: sample)',
     )
     bench.add_argument('--intensity', type=float, default=0.4, help='ground-motion scale')
+    bench.add_argument(
+        '--duration', type=float, default=0.0, help='play only the first seconds (0: all)'
+    )
     bench.add_argument('--seed', type=int, default=1, help='seed of the draws and the noise')
     bench.add_argument('--no-noise', action='store_true', help='without the sensor noise')
     add_executor_options(bench)
-    bench.add_argument('--graph', action='store_true', help='through the node graph (not yet)')
+    bench.add_argument(
+        '--all',
+        action='store_true',
+        help=(
+            'the campaign: cases 1-4, 20 trials, the sample controller, FIR LS n = 200 at 32 and '
+            '64 Hz, NPZ-Ignore, ZPETC, ZMETC and model-based feedforward designed from '
+            'rths identify on the benchmark plant'
+        ),
+    )
+    bench.add_argument(
+        '--model',
+        default='',
+        help='with --all: an identified model file instead of identifying the plant now',
+    )
+    bench.add_argument(
+        '--graph',
+        action='store_true',
+        help='through the node graph (lock-step, one trial after another; a run folder each)',
+    )
+    bench.add_argument('--domain-id', type=int, default=None, help='ROS_DOMAIN_ID with --graph')
     bench.add_argument('--config-dir', default='config', help='folder holding vrths/case_N.yaml')
     bench.add_argument('--data-dir', default='data', help='folder holding ground_motions/vrths')
     bench.add_argument('--out', required=True, help='folder for the tables and figures')

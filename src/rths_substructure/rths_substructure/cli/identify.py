@@ -16,8 +16,7 @@ from rths_compensator.design.fir_problem import DEFAULT_EPSILON
 from rths_msgs_py.errors import ExitCode
 from rths_msgs_py.models.plants import plant_names
 from rths_substructure.cli.options import add_executor_options, executor_of
-from rths_substructure.studies.characterisation import characterise
-from rths_substructure.studies.identification import gather, report_identification
+from rths_substructure.studies.identification import identify_campaign
 from rths_substructure.studies.progress import progress_bar
 from rths_substructure.studies.table4 import table4_markdown, table4_rows
 
@@ -30,25 +29,19 @@ def cmd_identify(args: argparse.Namespace) -> int:
     from rths_substructure.studies.characterisation import CampaignError
 
     try:
-        source = Path(args.source)
-        work = Path(args.work) if args.work else Path(args.out).with_suffix('')
-        data, campaign, experiment = gather(
-            source, graph=args.graph, work=work, domain_id=args.domain_id
+        lines = identify_campaign(
+            Path(args.source),
+            Path(args.out),
+            report_dir=Path(args.report) if args.report else None,
+            graph=args.graph,
+            work=Path(args.work) if args.work else None,
+            domain_id=args.domain_id,
         )
     except (ExperimentError, CampaignError, AnalysisError, IdentificationError) as err:
         print(f'error: {err}', file=sys.stderr)
         return ExitCode.REFUSED
-    start = time.perf_counter()
-    result = characterise(data, campaign)
-    seconds = time.perf_counter() - start
-    out = Path(args.out)
-    report_dir = Path(args.report) if args.report else out.parent / f'{out.stem}_report'
-    true_plant = experiment.actuator.plant if experiment is not None else None
-    for line in report_identification(
-        result, out, report_dir, true_plant=true_plant, seconds=seconds
-    ):
+    for line in lines:
         print(line)
-    print(f'model: {out}  report: {report_dir / "report.md"}')
     return ExitCode.OK
 
 

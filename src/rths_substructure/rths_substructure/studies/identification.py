@@ -21,6 +21,7 @@ from rths_substructure.studies.characterisation import (
     CampaignError,
     Characterisation,
     campaign_of,
+    characterise,
     records_from_bags,
     run_in_process,
     run_through_graph,
@@ -164,3 +165,35 @@ def report_identification(
     ]
     (report_dir / 'report.md').write_text('\n'.join(text), encoding='utf-8')
     return lines
+
+
+def identify_campaign(
+    source: Path,
+    out: Path,
+    *,
+    report_dir: Path | None = None,
+    graph: bool = False,
+    work: Path | None = None,
+    domain_id: int | None = None,
+) -> list[str]:
+    """``rths identify``: gather the campaign, characterise, write the model and its report.
+
+    Returns:
+        The summary lines (the report is in ``report_dir``, by default next to the model).
+
+    Raises:
+        ExperimentError, CampaignError, AnalysisError, IdentificationError: Named.
+
+    """
+    import time
+
+    data, campaign, experiment = gather(
+        source, graph=graph, work=work or out.with_suffix(''), domain_id=domain_id
+    )
+    start = time.perf_counter()
+    result = characterise(data, campaign)
+    seconds = time.perf_counter() - start
+    report = report_dir or out.parent / f'{out.stem}_report'
+    true_plant = experiment.actuator.plant if experiment is not None else None
+    lines = report_identification(result, out, report, true_plant=true_plant, seconds=seconds)
+    return [*lines, f'model: {out}  report: {report / "report.md"}']

@@ -23,6 +23,7 @@ up to then are kept, and it is reported so.
 from __future__ import annotations
 
 import csv
+import json
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -47,6 +48,7 @@ from rths_msgs_py.errors import RthsError
 from rths_substructure.analysis.vrths_criteria import (
     VrthsCriteria,
     VrthsCriteriaError,
+    measurement_at_ticks,
     vrths_criteria,
 )
 from rths_substructure.dynamics.partitioned import (
@@ -90,6 +92,7 @@ class TrialSpec:
         compensator: Label of the compensator.
         noise: Sensor noise on (the benchmark's) or off.
         intensity: Scale of the ground motion.
+        duration_s: Play only the first seconds of the record (0: all of it).
 
     """
 
@@ -100,6 +103,7 @@ class TrialSpec:
     compensator: str = 'sample'
     noise: bool = True
     intensity: float = INTENSITY
+    duration_s: float = 0.0
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -184,6 +188,8 @@ def run_trial(
     plant = TransferSystem().trial(spec.trial, seed=spec.seed)
     case = _specimen_case(load_frame_case(case_file(spec.case, config_dir)), plant)
     accel = ground_motion(record_file(spec.record, data_dir), scale=spec.intensity, rate_hz=RATE_HZ)
+    if spec.duration_s:
+        accel = accel[: max(1, round(spec.duration_s * RATE_HZ))]
     substructure = PartitionedSubstructure(case, ground_accel=accel, rate_hz=RATE_HZ)
     reference = reference_response(case, ground_accel=accel, rate_hz=RATE_HZ)
     simulator = ActuatorSimulator(
@@ -253,6 +259,181 @@ def run_trial(
         criteria=criteria,
         series=series,
     )
+
+
+def trial_experiment(
+    spec: TrialSpec, compensator: CompensatorSpec, *, config_dir: Path, data_dir: Path
+) -> dict[str, Any]:
+    """The experiment file (ROS 2 parameters) of one trial through the node graph.
+
+    The substructure runs the case in partitioned mode with the trial's specimen in its
+    reference; the actuator runs the benchmark's transfer system with the trial's draw, the
+    sensor noise (seeded as in :func:`run_trial`) and the converters; the compensator is
+    ``compensator``'s type and values. In lock-step it gives :func:`run_trial`'s numbers.
+    """
+    nominal = TransferSystem()
+    plant = nominal.trial(spec.trial, seed=spec.seed)
+    values = {
+        name: str(Path(str(value)).resolve()) if name.endswith('_file') and value else value
+        for name, value in compensator.values.items()
+    }
+    return {
+        '/**': {'ros__parameters': {'loop_rate_hz': RATE_HZ}},
+        'substructure': {
+            'ros__parameters': {
+                'mode': 'partitioned',
+                'partitioned': {
+                    'case_file': str(case_file(spec.case, config_dir).resolve()),
+                    'ground_file': str(record_file(spec.record, data_dir).resolve()),
+                    'ground_scale': float(spec.intensity),
+                    'specimen_stiffness_n_per_m': float(plant.ke),
+                },
+                'ground': {'max_duration_s': float(spec.duration_s)},
+            }
+        },
+        'compensator': {'ros__parameters': {'type': compensator.type, **values}},
+        'actuator_sim': {
+            'ros__parameters': {
+                'plant': 'vrths',
+                'transfer_system': {'trial': spec.trial, 'seed': spec.seed},
+                'specimen': {
+                    'mass_kg': nominal.me,
+                    'stiffness_n_per_m': nominal.ke,
+                    'damping_n_s_per_m': float(nominal.ce),  # type: ignore[arg-type]
+                },
+                'converters': {'enabled': True},
+                'limits': {
+                    'stroke_m': LIMITS.stroke_m,
+                    'force_n': LIMITS.force_n,
+                    'velocity_m_s': LIMITS.velocity_m_s,
+                },
+                'noise': {
+                    'displacement_std_m': DISPLACEMENT_NOISE_M if spec.noise else 0.0,
+                    'force_std_n': FORCE_NOISE_N if spec.noise else 0.0,
+                    'seed': spec.seed * 1000 + spec.trial,
+                },
+            }
+        },
+        'recorder': {'ros__parameters': {'storage': 'mcap'}},
+    }
+
+
+def run_trial_graph(
+    spec: TrialSpec,
+    *,
+    compensator: CompensatorSpec,
+    config_dir: Path,
+    data_dir: Path,
+    out_dir: Path,
+    domain_id: int | None = None,
+    keep_series: bool = False,
+) -> TrialResult:
+    """One trial through the node graph (lock-step, loop nodes composed in one process).
+
+    The run's folder (``out_dir``: experiment file, bag, ``analysis.json``, logs) is kept. A
+    trial whose actuator trips (the force capacity) ends aborted, with its steps up to the
+    trip in the bag, and is invalid.
+
+    Raises:
+        BenchmarkError: A bad case or record, or a run that could not start.
+
+    """
+    import yaml
+
+    from rths_substructure.analysis.run import analyze_run, loop_arrays, read_run
+    from rths_substructure.experiment.config import load_experiment
+    from rths_substructure.graph.launch import run_experiment
+
+    out_dir.mkdir(parents=True, exist_ok=True)
+    path = out_dir / 'experiment.yaml'
+    doc = trial_experiment(spec, compensator, config_dir=config_dir, data_dir=data_dir)
+    path.write_text(yaml.safe_dump(doc, sort_keys=False), encoding='utf-8')
+    result = run_experiment(
+        load_experiment(path),
+        out_dir / 'run',
+        domain_id=domain_id,
+        compose=True,
+        say=lambda _: None,
+    )
+    try:
+        run = read_run(result.bag)
+    except RthsError as err:
+        msg = f'trial {spec.trial} (case {spec.case}, {spec.compensator}): {err}'
+        raise BenchmarkError(msg) from None
+    analysis = analyze_run(run)
+    (out_dir / 'run' / 'analysis.json').write_text(
+        json.dumps(analysis.as_json(), indent=2), encoding='utf-8'
+    )
+    arrays = loop_arrays(run)
+    force = measurement_at_ticks(arrays['force'])
+    done = run.steps_run
+    peak = float(np.nanmax(np.abs(force))) if done else 0.0
+    outcome = run.outcome if not result.fault else f'{run.outcome}; fault: {result.fault}'
+    if run.outcome.startswith('aborted'):
+        outcome = f'invalid: {run.outcome.removeprefix("aborted: ")}'
+    valid = run.outcome == 'finished' and not result.fault and peak < FORCE_CAPACITY_N
+    if analysis.benchmark_note:
+        outcome = f'{outcome}; {analysis.benchmark_note}'
+    series: dict[str, FloatArray] = {}
+    floors = run.floors_on_grid()
+    if keep_series and floors is not None:
+        series = {
+            'target': arrays['desired'],
+            'measured': measurement_at_ticks(arrays['displacement']),
+            'reference': floors[1],
+            'floors': floors[0],
+            'force': force,
+            'command': arrays['command'],
+        }
+    return TrialResult(
+        spec=spec,
+        plant=TransferSystem().trial(spec.trial, seed=spec.seed).drawn_parameters(),
+        steps=done,
+        planned_steps=int(run.run_info['steps']),
+        peak_force_n=peak,
+        valid=valid,
+        outcome=outcome,
+        criteria=analysis.benchmark,
+        series=series,
+    )
+
+
+def run_trials_graph(
+    specs: Sequence[TrialSpec],
+    *,
+    compensators: dict[str, CompensatorSpec],
+    config_dir: Path,
+    data_dir: Path,
+    out_dir: Path,
+    domain_id: int | None = None,
+    progress: Callable[[TrialResult], None] | None = None,
+) -> list[TrialResult]:
+    """Every trial through the node graph, one after another (each run takes the machine).
+
+    Trial ``i``'s folder is ``out_dir/trials/<compensator>-case<c>-trial<i>``; the first trial
+    keeps its time histories (for the figures).
+    """
+    results = []
+    for i, spec in enumerate(specs):
+        name = f'{_slug(spec.compensator)}-case{spec.case}-{spec.record}-trial{spec.trial}'
+        results.append(
+            run_trial_graph(
+                spec,
+                compensator=compensators[spec.compensator],
+                config_dir=config_dir,
+                data_dir=data_dir,
+                out_dir=out_dir / 'trials' / name,
+                domain_id=domain_id,
+                keep_series=i == 0,
+            )
+        )
+        if progress:
+            progress(results[-1])
+    return results
+
+
+def _slug(label: str) -> str:
+    return ''.join(c if c.isalnum() or c in '-_.' else '_' for c in label)[:80]
 
 
 def _trial_job(job: tuple[TrialSpec, CompensatorDesign, Path, Path, bool]) -> TrialResult:
