@@ -145,3 +145,29 @@ def run_with_fake_node(
             except subprocess.TimeoutExpired:
                 p.kill()
                 p.communicate()
+
+
+def write_vrths_model(path: Path) -> Path:
+    """A model file of the vRTHS transfer system at 4096 Hz as ``rths identify`` writes one.
+
+    The ARX model is the plant's exact ZOH discretisation (no identification run); its
+    "3-pole continuous fit" is the closed form's three slowest poles at the plant's DC gain
+    (a fit proper takes minutes at 4096 Hz), so that the model-based compensators can be
+    designed on the benchmark quickly.
+    """
+    import numpy as np
+
+    from rths_actuator_sim.models.transfer_system import TransferSystem
+    from rths_compensator.identification.arx_fit import write_model
+    from rths_msgs_py.models.arx import ArxModel
+
+    system = TransferSystem()
+    plant = system.discretise(rate_hz=4096.0)
+    num, den = plant.transfer_function()
+    model = ArxModel(a=den / den[0], b=np.trim_zeros(num, 'b') / den[0], rate_hz=4096.0)
+    poles = np.roots(system.closed_form().den)
+    slow = poles[np.argsort(np.abs(poles))][:3]
+    gain = float(np.real(np.prod(-slow))) * model.dc_gain
+    fit = {'poles': [[float(p.real), float(p.imag)] for p in slow], 'K': gain}
+    write_model(path, model, continuous_fits={'3_poles': fit})
+    return path

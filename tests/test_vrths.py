@@ -12,13 +12,15 @@ import pytest
 from rths_actuator_sim.models.transfer_system import UNCERTAINTY_STD, TransferSystem
 from rths_actuator_sim.simulator import ActuatorSimulator, Converters, Specimen
 from rths_compensator.design.compensator_design import CompensatorDesign, CompensatorError
+from rths_compensator.identification.arx_fit import read_continuous_fit, read_model
+from rths_compensator.metrics import mean_delay
 from rths_compensator.registry import CompensatorSpec, build_design
 from rths_compensator.runtime.compensator import Compensator
 from rths_msgs_py.models.plants import PlantError
 from rths_substructure.experiment.in_process import run_tracking
 from rths_substructure.studies.vrths import TrialSpec, design_for, run_trial
 
-from helpers import CONFIG, ROOT, run_rths
+from helpers import CONFIG, ROOT, run_rths, write_vrths_model
 
 DATA = ROOT / 'data'
 PUBLISHED_CASE_1 = (4.6, 10.4, 11.5, 36.1, 19.0, 32.3, 32.4, 14.8, 14.8)
@@ -169,3 +171,59 @@ def test_the_benchmark_refuses_a_design_for_another_rate(tmp_path: Path):
     design = build_design(CompensatorSpec.of('sample'), rate_hz=1024.0)
     with pytest.raises(ValueError, match='designed for 1024 Hz'):
         run_trial(TrialSpec(case=1), design=design, config_dir=CONFIG, data_dir=DATA)
+
+
+def test_model_ff_on_the_identified_fit_cancels_its_poles_alpha_times_out(tmp_path: Path):
+    """``plant_model: identified``: the 3-pole fit of the model file, moved alpha times out
+    (Tustin), checked on the identified ARX model; a model file without the fit is refused."""
+    model = write_vrths_model(tmp_path / 'model.yaml')
+    spec = CompensatorSpec.of(
+        'model_ff', plant_model='identified', model_file=str(model), alpha=5.0
+    )
+    design = build_design(spec, rate_hz=4096.0)
+    fit = read_continuous_fit(model)
+    prewarp = 2 * 4096.0
+    expected = (prewarp + 5.0 * np.asarray(fit.poles)) / (prewarp - 5.0 * np.asarray(fit.poles))
+    np.testing.assert_allclose(
+        np.sort_complex(np.roots(design.den)), np.sort_complex(expected), rtol=1e-9
+    )
+    assert abs(design.frequency_response([0.0])[0] - 1) < 1e-9  # unit DC gain
+    f = np.arange(0.0, 31.0)
+    plant_delay_ms = 1e3 * mean_delay(f, read_model(model).frequency_response(f), (0.0, 10.0))
+    assert plant_delay_ms > 20.0  # the benchmark's transfer system lags by 22 ms
+    assert design.report['predicted_delay_ms_0_10hz'] < plant_delay_ms / 3
+    bare = tmp_path / 'bare.yaml'
+    text = model.read_text().split('  continuous_fits:')[0]
+    bare.write_text(text)
+    with pytest.raises(CompensatorError, match=r'identified\.continuous_fits\.3_poles: missing'):
+        build_design(
+            CompensatorSpec.of('model_ff', plant_model='identified', model_file=str(bare)),
+            rate_hz=4096.0,
+        )
+    with pytest.raises(CompensatorError, match='model_file: plant_model identified needs'):
+        build_design(CompensatorSpec.of('model_ff', plant_model='identified'), rate_hz=4096.0)
+
+
+def test_the_campaign_runs_the_seven_compensators_on_an_identified_model(tmp_path: Path):
+    """``--all --model``: the sample controller, two FIRs, NPZ-Ignore, ZPETC, ZMETC, model-based
+    feedforward, all valid; the FIR's delay and tracking error below the sample controller's."""
+    model = write_vrths_model(tmp_path / 'model.yaml')
+    out = tmp_path / 'all'
+    done = run_rths(
+        'benchmark', 'vrths', '--all', '--model', model, '--case', '1', '--trials', '1',
+        '--duration', '8', '--config-dir', CONFIG, '--data-dir', DATA, '--out', out,
+        timeout=600,
+    )  # fmt: skip
+    assert done.returncode == 0, done.stdout + done.stderr
+    rows = {r['compensator']: r for r in csv.DictReader((out / 'benchmark.csv').open())}
+    assert list(rows) == [
+        'sample', 'fir_ls_n200_fc32', 'fir_ls_n200_fc64', 'npz_ignore', 'zpetc', 'zmetc',
+        'model_ff',
+    ]  # fmt: skip
+    assert all(r['valid'] == 'True' for r in rows.values())
+    for fir in ('fir_ls_n200_fc32', 'fir_ls_n200_fc64'):
+        assert float(rows[fir]['j1_ms']) < float(rows['sample']['j1_ms']) - 2.0
+        assert float(rows[fir]['j2_pct']) < float(rows['sample']['j2_pct']) / 2
+    refused = run_rths('benchmark', 'vrths', '--all', '--compensator', 'sample', '--out', out)
+    assert refused.returncode == 2
+    assert '--all runs its own compensators' in refused.stderr

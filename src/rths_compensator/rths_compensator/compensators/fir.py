@@ -71,6 +71,15 @@ PARAMETERS = (
         description='Bound on |T_com| above fc (0: none).',
         min_value=0.0,
     ),
+    ParameterSpec(
+        name='max_gain',
+        default=0.0,
+        description=(
+            "Bound on the compensator's gain |G(f)| at every frequency (0: none); a bound "
+            'that a tight tolerance cannot meet relaxes epsilon to the best it allows.'
+        ),
+        min_value=0.0,
+    ),
 )
 
 
@@ -97,8 +106,17 @@ def _fir_refusal() -> Iterator[None]:
         raise CompensatorError(msg) from None
 
 
-def fir_problem(spec: CompensatorSpec, b_minus: FloatArray, rate_hz: float) -> FirProblem:
-    """The FIR design problem (Eqs. 6-14) ``spec`` asks for on ``B-*``."""
+def fir_problem(
+    spec: CompensatorSpec,
+    b_minus: FloatArray,
+    rate_hz: float,
+    *,
+    prefix: tuple[FloatArray, FloatArray] | None = None,
+) -> FirProblem:
+    """The FIR design problem (Eqs. 6-14) ``spec`` asks for on ``B-*``.
+
+    ``prefix`` is ``(A*, B+*)``, which a ``max_gain`` bound needs.
+    """
     with _fir_refusal():
         return FirProblem(
             b_minus=b_minus,
@@ -109,6 +127,8 @@ def fir_problem(spec: CompensatorSpec, b_minus: FloatArray, rate_hz: float) -> F
             epsilon=float(spec['epsilon']),
             n_freq=int(spec['n_freq']),
             stopband_bound=float(spec['stopband_bound']) or None,
+            max_gain=float(spec['max_gain']) or None,
+            prefix=prefix,
         )
 
 
@@ -117,7 +137,8 @@ def build(spec: CompensatorSpec, context: DesignContext) -> CompensatorDesign:
 
     def inversion(a_star: FloatArray, b_plus: FloatArray, b_minus: FloatArray) -> InversionResult:
         with _fir_refusal():
-            solution = design_convex(fir_problem(spec, b_minus, context.rate_hz))
+            problem = fir_problem(spec, b_minus, context.rate_hz, prefix=(a_star, b_plus))
+            solution = design_convex(problem)
         report = {'optimisation': solution.as_dict(), 'h': [float(v) for v in solution.h]}
         return np.convolve(a_star, solution.h), b_plus, report
 
@@ -139,8 +160,9 @@ def cross_check(spec: CompensatorSpec, context: DesignContext) -> dict[str, dict
     if spec.type != TYPE.name:
         msg = f'cross-check: only an FIR design has one, not {spec.type}'
         raise CompensatorError(msg)
-    _, b_minus = context.model(spec).split_zeros()
-    problem = fir_problem(spec, b_minus, context.rate_hz)
+    model = context.model(spec)
+    b_plus, b_minus = model.split_zeros()
+    problem = fir_problem(spec, b_minus, context.rate_hz, prefix=(model.a, b_plus))
     with _fir_refusal():
         return {
             form: design_slsqp(problem, formulation=form).as_dict()

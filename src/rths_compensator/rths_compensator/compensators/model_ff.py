@@ -2,7 +2,9 @@
 
 ``G(s) = alpha^k prod(s - p_i) / prod(s - alpha p_i)``: the plant's ``k`` poles cancelled and
 moved ``alpha`` times further out, discretised at the loop rate by ``zoh``, ``tustin`` or
-``matched``.
+``matched``. ``plant_model: identified`` takes the poles of the 3-pole continuous fit (Eq. 1,
+Table 3's form) that ``rths identify`` recorded in ``model_file``: the design from the lab's own
+identification of another plant (the vRTHS benchmark's).
 """
 
 from __future__ import annotations
@@ -16,13 +18,16 @@ from rths_compensator.design.compensator_design import (
     CompensatorError,
     checked_on,
 )
+from rths_compensator.identification.arx_fit import IdentificationError, read_continuous_fit
 from rths_compensator.registry import (
     EPSILON,
+    MODEL_FILE,
     CompensatorSpec,
     CompensatorType,
     DesignContext,
     StudyVariants,
 )
+from rths_msgs_py.files import resolve_path
 from rths_msgs_py.models.plants import (
     ContinuousPlant,
     discrete_equivalent,
@@ -37,9 +42,16 @@ TABLE3_PLANTS = ('model1', 'model2')
 """The plants of the paper's studies (Table 3)."""
 
 
+IDENTIFIED = 'identified'
+"""``plant_model``: the 3-pole continuous fit of ``model_file`` (``rths identify``)."""
+
+
 def model_based_plants() -> tuple[str, ...]:
-    """The registered plants a compensator may be designed on (``plant_model``'s choices)."""
-    return plant_names(model_based=True)
+    """The plants a compensator may be designed on (``plant_model``'s choices).
+
+    The registered ones and the identified model's fit.
+    """
+    return (*plant_names(model_based=True), IDENTIFIED)
 
 
 PARAMETERS = (
@@ -52,9 +64,10 @@ PARAMETERS = (
     ParameterSpec(
         name='plant_model',
         default='model1',
-        description='model_ff plant (Table 3).',
+        description='model_ff plant (Table 3), or identified: the 3-pole fit of model_file.',
         choices_from=model_based_plants,
     ),
+    MODEL_FILE,
     ParameterSpec(
         name='discretisation',
         default='tustin',
@@ -76,6 +89,8 @@ def validate(values: Mapping[str, ParameterValue], rate_hz: float) -> None:
     if a <= 1.0:
         msg = f'alpha: must be above 1 (it scales the poles out), got {a:g}'
         raise ParameterError(msg)
+    if values['plant_model'] == IDENTIFIED:  # its poles are read when it is built
+        return
     fastest = float(
         np.max(np.abs(a * np.asarray(named_plant(str(values['plant_model'])).model.poles)))
     )
@@ -89,9 +104,13 @@ def validate(values: Mapping[str, ParameterValue], rate_hz: float) -> None:
 
 def build(spec: CompensatorSpec, context: DesignContext) -> CompensatorDesign:
     """The discretised lead on the Table 3 plant's poles, checked on that plant."""
-    plant = named_plant(str(spec['plant_model'])).model
+    plant = model_ff_plant(spec, context)
     poles = np.asarray(plant.poles)
     a = float(spec['alpha'])
+    fastest = float(np.max(np.abs(a * poles))) / (2 * np.pi)
+    if fastest >= context.rate_hz / 2:
+        msg = f'model_ff: alpha {a:g} puts the poles beyond Nyquist ({fastest:.0f} Hz)'
+        raise CompensatorError(msg)
     compensator = ContinuousPlant(
         name='model_ff',
         num=tuple(a**poles.size * np.real(np.poly(poles))),
@@ -106,8 +125,32 @@ def build(spec: CompensatorSpec, context: DesignContext) -> CompensatorDesign:
     design = CompensatorDesign(
         type=spec.type, rate_hz=context.rate_hz, num=num, den=den, parameters=dict(spec.values)
     )
+    if spec['plant_model'] == IDENTIFIED:  # checked on the identified model itself
+        arx = context.model(spec)
+        return checked_on(design, arx, epsilon=float(spec['epsilon']), dc_gain=arx.dc_gain)
     model = discretise(plant, rate_hz=context.rate_hz)
     return checked_on(design, model, epsilon=float(spec['epsilon']), dc_gain=1.0)
+
+
+def model_ff_plant(spec: CompensatorSpec, context: DesignContext) -> ContinuousPlant:
+    """The continuous plant ``spec`` designs on: a registered one or the identified fit.
+
+    Raises:
+        CompensatorError: ``identified`` without a usable ``model_file`` (named).
+
+    """
+    name = str(spec['plant_model'])
+    if name != IDENTIFIED:
+        return named_plant(name).model
+    raw = str(spec['model_file'])
+    if not raw:
+        msg = 'model_file: plant_model identified needs the model file of rths identify'
+        raise CompensatorError(msg)
+    try:
+        return read_continuous_fit(resolve_path(raw, context.base_dir))
+    except IdentificationError as err:
+        msg = f'model_file: {err}'
+        raise CompensatorError(msg) from None
 
 
 TYPE = CompensatorType(

@@ -43,6 +43,15 @@ DEFAULT_EPSILON = 0.05
 feasible on the Eq. 16 numerator. The node, ``rths design`` and ``rths sweep`` share it."""
 CONSTRAINT_SLACK = 1e-6
 """Relative slack allowed when the constraints are verified after a solve."""
+GAIN_GRID_FACTOR = 2
+"""The gain bound is imposed on a grid this much finer than the design grid, with a margin of
+``GAIN_MARGIN``, and verified on one ``GAIN_CHECK_FACTOR`` times finer (the gain's ripple
+between the imposed points stays inside the margin)."""
+GAIN_CHECK_FACTOR = 8
+GAIN_MARGIN = 1e-3
+MAX_RELAXED_EPSILON = 0.5
+"""Under a gain bound the passband tolerance may relax to this at most; a bound that needs more
+is refused with the smallest bound that meets it."""
 
 
 class DesignError(RthsError, ValueError):
@@ -62,6 +71,9 @@ class FirProblem:
         epsilon: Tolerance of Eqs. 12-14.
         n_freq: Number ``N`` of frequency points from 0 to Nyquist.
         stopband_bound: Optional bound on ``|T_com|`` over the stopband (``None``: no bound).
+        max_gain: Optional bound on the compensator's gain ``|G(f)|`` at every frequency
+            (``None``: no bound); needs ``prefix``.
+        prefix: ``(A*, B+*)`` in powers of ``z^-1``: ``G = A*/B+* . H`` (Eq. 6), for the gain.
 
     """
 
@@ -73,6 +85,8 @@ class FirProblem:
     epsilon: float = DEFAULT_EPSILON
     n_freq: int = 1024
     stopband_bound: float | None = None
+    max_gain: float | None = None
+    prefix: tuple[FloatArray, FloatArray] | None = field(default=None, repr=False)
 
     def __post_init__(self) -> None:
         if self.scheme not in SCHEMES:
@@ -94,6 +108,12 @@ class FirProblem:
             raise DesignError(msg)
         if self.stopband_bound is not None and self.stopband_bound <= 0:
             msg = f'stopband_bound: must be positive, got {self.stopband_bound}'
+            raise DesignError(msg)
+        if self.max_gain is not None and (not np.isfinite(self.max_gain) or self.max_gain <= 0):
+            msg = f'max_gain: must be a positive number, got {self.max_gain}'
+            raise DesignError(msg)
+        if self.max_gain is not None and self.prefix is None:
+            msg = 'max_gain: the bound on |G| needs the prefix A*/B+* of the design'
             raise DesignError(msg)
         b = np.asarray(self.b_minus, dtype=float)
         if b.ndim != 1 or b.size == 0 or not np.all(np.isfinite(b)) or not np.any(b):
@@ -130,6 +150,26 @@ class FirProblem:
         zinv = np.exp(-1j * w)
         b_minus = np.polyval(np.asarray(self.b_minus, dtype=float)[::-1], zinv) / self.scale
         return b_minus[:, None] * np.exp(-1j * np.outer(w, np.arange(self.n_taps)))
+
+    def gain_freqs_hz(self, factor: int = GAIN_GRID_FACTOR) -> FloatArray:
+        """A grid ``factor`` times finer than the design grid, for the gain bound."""
+        return np.linspace(0.0, self.rate_hz / 2, factor * (self.n_freq - 1) + 1)
+
+    def gain_matrix(self, factor: int = GAIN_GRID_FACTOR) -> ComplexArray:
+        """``G(f_i) = K_i x`` on :meth:`gain_freqs_hz`: ``A*/B+*(f_i) e^{-j w_i k} / g``.
+
+        Raises:
+            DesignError: No prefix (see ``max_gain``).
+
+        """
+        if self.prefix is None:
+            msg = 'max_gain: the bound on |G| needs the prefix A*/B+* of the design'
+            raise DesignError(msg)
+        w = 2 * np.pi * self.gain_freqs_hz(factor) / self.rate_hz
+        zinv = np.exp(-1j * w)
+        a_star, b_plus = (np.asarray(c, dtype=float)[::-1] for c in self.prefix)
+        front = np.polyval(a_star, zinv) / np.polyval(b_plus, zinv) / self.scale
+        return front[:, None] * np.exp(-1j * np.outer(w, np.arange(self.n_taps)))
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -174,7 +214,9 @@ def residuals(problem: FirProblem, t_com: ComplexArray) -> dict[str, float]:
     }
 
 
-def _verify(problem: FirProblem, t_com: ComplexArray, solver: str) -> None:
+def _verify(
+    problem: FirProblem, t_com: ComplexArray, solver: str, x: FloatArray | None = None
+) -> None:
     limit = problem.epsilon * (1 + CONSTRAINT_SLACK) + 1e-12
     worst = float(np.max(np.abs(t_com[problem.passband] - 1)))
     if worst > limit:
@@ -188,6 +230,14 @@ def _verify(problem: FirProblem, t_com: ComplexArray, solver: str) -> None:
         if peak > problem.stopband_bound * (1 + CONSTRAINT_SLACK) + 1e-12:
             msg = f'{solver}: stopband gain {peak:.3g} above the bound; refused'
             raise DesignError(msg)
+    if problem.max_gain is not None and x is not None:
+        peak = float(np.max(np.abs(problem.gain_matrix(GAIN_CHECK_FACTOR) @ x)))
+        if peak > problem.max_gain * (1 + CONSTRAINT_SLACK):
+            msg = (
+                f'{solver}: compensator gain {peak:.4g} above max_gain {problem.max_gain:g}; '
+                'refused'
+            )
+            raise DesignError(msg)
 
 
 @dataclass(frozen=True)
@@ -198,6 +248,8 @@ class _Conditioned:
     r: FloatArray  # R^T R = Re(M^H W M)
     d: FloatArray  # LS objective = |z - d|^2 + const
     m_z: ComplexArray  # T_com = m_z @ z
+    k: ComplexArray | None = None  # G on the gain grid = k @ x (with max_gain)
+    k_z: ComplexArray | None = None  # G = k_z @ z
 
     @classmethod
     def of(cls, problem: FirProblem) -> _Conditioned:
@@ -207,7 +259,13 @@ class _Conditioned:
         q = (q + q.T) / 2
         r = np.linalg.cholesky(q + 1e-13 * np.trace(q) / q.shape[0] * np.eye(q.shape[0])).T
         d = np.linalg.solve(r.T, np.real(m.conj().T @ weights))
-        return cls(m=m, r=r, d=d, m_z=m @ np.linalg.inv(r))
+        r_inv = np.linalg.inv(r)
+        k = problem.gain_matrix() if problem.max_gain is not None else None
+        return cls(m=m, r=r, d=d, m_z=m @ r_inv, k=k, k_z=None if k is None else k @ r_inv)
+
+    def gain(self, x: FloatArray) -> ComplexArray | None:
+        """``G`` on the gain grid for the unknown ``x`` (``None`` without a gain bound)."""
+        return None if self.k is None else self.k @ x
 
 
 def smallest_feasible_epsilon(problem: FirProblem) -> float:
@@ -234,6 +292,70 @@ def smallest_feasible_epsilon(problem: FirProblem) -> float:
     return float(np.max(np.abs(t_p - 1)))
 
 
+def _bounded_chebyshev(
+    problem: FirProblem, cond: _Conditioned, *, epsilon: float | None, max_gain: float | None
+) -> float:
+    """The best passband error under a gain bound, or the smallest bound for a tolerance.
+
+    With ``epsilon`` None: ``min t`` with ``|T_com - 1| <= t`` over the passband and ``|G| <=
+    max_gain``; with ``max_gain`` None: the smallest bound ``t`` on ``|G|`` with the passband
+    within ``epsilon`` (the peak on the check grid). Returns ``inf`` if the solver fails.
+    """
+    import cvxpy as cp
+
+    p = problem.passband
+    t_p = cond.m_z[p]
+    z = cp.Variable(problem.n_taps)
+    t = cp.Variable()
+    bound = t if max_gain is None else max_gain * (1 - GAIN_MARGIN)
+    tol = t if epsilon is None else epsilon * (1 - SOLVE_MARGIN)
+    constraints = [
+        cp.norm(cp.vstack([t_p.real @ z - 1, t_p.imag @ z]), 2, axis=0) <= tol,
+        *_gain_cones(cond, z, np.arange(cond.k.shape[0]), bound),  # type: ignore[union-attr]
+    ]
+    prob = cp.Problem(cp.Minimize(t), constraints)
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter('ignore')
+            prob.solve(solver=cp.CLARABEL, max_threads=SOLVER_THREADS, max_iter=MAX_ITERATIONS)
+    except cp.error.SolverError:
+        return float('inf')
+    if prob.status not in ('optimal', 'optimal_inaccurate') or z.value is None:
+        return float('inf')
+    x = np.linalg.solve(cond.r, np.asarray(z.value, dtype=float))
+    if epsilon is None:
+        return float(np.max(np.abs(cond.m[p] @ x - 1)))
+    return float(np.max(np.abs(problem.gain_matrix(GAIN_CHECK_FACTOR) @ x)))
+
+
+def relaxed_for_gain(problem: FirProblem) -> tuple[FirProblem, float]:
+    """The problem with the tolerance the gain bound allows, and the smallest reachable one.
+
+    A bound on ``|G|`` often cannot coexist with a tight passband tolerance; then the design
+    minimises the objective at the smallest tolerance the bound allows (just above it).
+
+    Raises:
+        DesignError: The bound needs a tolerance above ``MAX_RELAXED_EPSILON``: refused with the
+            smallest bound that meets the requested tolerance and the one that meets 0.5.
+
+    """
+    cond = _Conditioned.of(problem)
+    reached = _bounded_chebyshev(problem, cond, epsilon=None, max_gain=problem.max_gain)
+    if reached <= problem.epsilon * (1 - SOLVE_MARGIN):
+        return problem, reached
+    if reached > MAX_RELAXED_EPSILON:
+        needed = _bounded_chebyshev(problem, cond, epsilon=problem.epsilon, max_gain=None)
+        loose = _bounded_chebyshev(problem, cond, epsilon=MAX_RELAXED_EPSILON, max_gain=None)
+        msg = (
+            f'max_gain: no {problem.n_taps}-tap FIR keeps |G| <= {problem.max_gain:g} with the '
+            f'passband within {MAX_RELAXED_EPSILON:g} up to {problem.fc_hz:g} Hz; '
+            f'max_gain >= {needed:.4g} meets epsilon {problem.epsilon:g}, >= {loose:.4g} '
+            f'meets {MAX_RELAXED_EPSILON:g}'
+        )
+        raise DesignError(msg)
+    return replace(problem, epsilon=min(MAX_RELAXED_EPSILON, reached * 1.001 + 1e-9)), reached
+
+
 SOLVER_THREADS = 0
 """Clarabel's threads (0: its default); a sweep running designs in parallel processes sets 1."""
 
@@ -245,8 +367,27 @@ SOLVE_MARGIN = 1e-5
 """The solver is given ``eps (1 - margin)``, so that its own tolerance cannot break ``eps``."""
 
 
+def _gain_cones(cond: _Conditioned, z: Any, idx: npt.NDArray[Any], bound: Any) -> list[Any]:
+    """``|G(f_i)| <= bound`` at the gain-grid points ``idx`` (second-order cones)."""
+    import cvxpy as cp
+
+    if cond.k_z is None or not idx.size:
+        return []
+    k = cond.k_z[idx]
+    scale = float(np.max(np.abs(k)))  # cones of order 1 for the solver
+    return [
+        cp.norm(cp.vstack([(k.real / scale) @ z, (k.imag / scale) @ z]), 2, axis=0) <= bound / scale
+    ]
+
+
 def _solve_once(
-    problem: FirProblem, cond: _Conditioned, form: str, eps: float, stop_idx: npt.NDArray[Any]
+    problem: FirProblem,
+    cond: _Conditioned,
+    form: str,
+    eps: float,
+    stop_idx: npt.NDArray[Any],
+    *,
+    gain_idx: npt.NDArray[Any] | None = None,
 ) -> tuple[str, FloatArray, float, float]:
     """One cvxpy/Clarabel solve; returns ``(status, x, t, seconds)``."""
     import cvxpy as cp
@@ -258,6 +399,8 @@ def _solve_once(
     constraints = [
         cp.norm(cp.vstack([(t_p.real @ z - 1) / eps, t_p.imag @ z / eps]), 2, axis=0) <= 1
     ]
+    if problem.max_gain is not None and gain_idx is not None:
+        constraints += _gain_cones(cond, z, gain_idx, problem.max_gain * (1 - GAIN_MARGIN))
     t_s = m_z[stop_idx]
     t = cp.Variable()
     if problem.stopband_bound is not None and stop_idx.size:
@@ -292,7 +435,9 @@ def _solve_once(
     return status, x, t_value, seconds
 
 
-def design_convex(problem: FirProblem, *, accept_inaccurate: bool = True) -> FirSolution:
+def design_convex(
+    problem: FirProblem, *, accept_inaccurate: bool = True, _relaxed: bool = False
+) -> FirSolution:
     """The global optimum of the pointwise-constrained problem (Clarabel via cvxpy).
 
     The unknown is expressed in the basis that makes the least-squares objective the identity
@@ -305,10 +450,31 @@ def design_convex(problem: FirProblem, *, accept_inaccurate: bool = True) -> Fir
     the constraints verify and no other attempt is accurate, and then it says so in its
     status; with ``accept_inaccurate=False`` it is refused.
 
+    With ``max_gain``, the tolerance is first checked against the bound
+    (:func:`relaxed_for_gain`): a tolerance the bound cannot meet is relaxed to the best it
+    allows, and the report says so (``epsilon_requested``, ``epsilon_reached``).
+
     Raises:
         DesignError: Infeasible (too few taps for the tolerance, say), or no accurate optimum.
 
     """
+    if problem.max_gain is not None and not _relaxed:
+        relaxed, reached = relaxed_for_gain(problem)
+        if relaxed is not problem:
+            solution = design_convex(relaxed, accept_inaccurate=accept_inaccurate, _relaxed=True)
+            return replace(
+                solution,
+                residuals=solution.residuals
+                | {
+                    'epsilon_requested': problem.epsilon,
+                    'epsilon_reached': relaxed.epsilon,
+                    'epsilon_note': (
+                        f'|G| <= {problem.max_gain:g} leaves a best passband error of '
+                        f'{reached:.4g} above epsilon {problem.epsilon:g}: designed at '
+                        f'{relaxed.epsilon:.4g}'
+                    ),
+                },
+            )
     cond = _Conditioned.of(problem)
     m = cond.m
     p = problem.passband
@@ -327,13 +493,18 @@ def design_convex(problem: FirProblem, *, accept_inaccurate: bool = True) -> Fir
     else:
         attempts = [('quadratic', 8), ('epigraph', 8)]
     inaccurate: FirSolution | None = None
+    gain_all = np.arange(cond.k.shape[0]) if cond.k is not None else None
     for form, stride in attempts:
-        # Stopband cones by constraint generation: start from every stride-th stopband point,
-        # add the points the solution exceeds, until none does (the full grid's optimum).
+        # Stopband (and gain) cones by constraint generation: start from every stride-th
+        # stopband point (every design-grid point of the gain grid), add the points the
+        # solution exceeds, until none does (the full grid's optimum).
         active = stop_all[::stride] if needs_stopband else stop_all[:0]
+        active_gain = gain_all  # the gain grid whole: a binding bound is broad
         elapsed = 0.0
         for _ in range(12):
-            status, x, t_value, seconds = _solve_once(problem, cond, form, eps, active)
+            status, x, t_value, seconds = _solve_once(
+                problem, cond, form, eps, active, gain_idx=active_gain
+            )
             elapsed += seconds
             if status not in ('optimal', 'optimal_inaccurate') or not needs_stopband:
                 break
@@ -347,19 +518,29 @@ def design_convex(problem: FirProblem, *, accept_inaccurate: bool = True) -> Fir
             active = np.union1d(active, new)
         if status in ('optimal', 'optimal_inaccurate'):
             t_com = m @ x
+            peak = (
+                {}
+                if problem.max_gain is None
+                else {
+                    'max_gain': problem.max_gain,
+                    'compensator_peak_gain_check_grid': float(
+                        np.max(np.abs(problem.gain_matrix(GAIN_CHECK_FACTOR) @ x))
+                    ),
+                }
+            )
             solution = FirSolution(
                 h=x / problem.scale,
                 solver=f'clarabel ({form})',
                 status=status,
                 objective=objective_value(problem, t_com),
                 solve_time_s=elapsed,
-                residuals=residuals(problem, t_com),
+                residuals=residuals(problem, t_com) | peak,
             )
             if status == 'optimal':
-                _verify(problem, t_com, 'clarabel')
+                _verify(problem, t_com, 'clarabel', x)
                 return solution
             try:
-                _verify(problem, t_com, 'clarabel')
+                _verify(problem, t_com, 'clarabel', x)
             except DesignError:
                 pass
             else:

@@ -33,6 +33,7 @@ from rths_msgs_py.arrays import ComplexArray, FloatArray
 from rths_msgs_py.errors import RthsError
 from rths_msgs_py.files import read_mapping
 from rths_msgs_py.models.arx import UNIT_CIRCLE_TOLERANCE, ArxModel, ModelError
+from rths_msgs_py.models.plants import ContinuousPlant, PlantError
 
 MAX_ORDER = 29
 
@@ -393,4 +394,35 @@ def read_model(path: Path) -> ArxModel:
         return ArxModel(a=a, b=b, rate_hz=rate).require_stable()
     except ModelError as err:
         msg = f'{path}: {err}'
+        raise IdentificationError(msg) from None
+
+
+def read_continuous_fit(path: Path, *, poles: int = 3) -> ContinuousPlant:
+    """The ``poles``-pole continuous fit (Eq. 1) recorded in a model file by ``rths identify``.
+
+    Raises:
+        IdentificationError: No such file, or no such fit in it (the field named).
+
+    """
+    doc = read_mapping(
+        path,
+        error=IdentificationError,
+        missing='{path}: no such model file',
+        shape='a model file (plant: {type: arx, a, b, fs})',
+    )
+    key = f'{poles}_poles'
+    fit = ((doc.get('identified') or {}).get('continuous_fits') or {}).get(key)
+    if not isinstance(fit, dict):
+        msg = f'{path}: identified.continuous_fits.{key}: missing (run rths identify again)'
+        raise IdentificationError(msg)
+    try:
+        values = tuple(complex(float(re), float(im)) for re, im in fit['poles'])
+        gain = float(fit['K'])
+    except (KeyError, TypeError, ValueError):
+        msg = f'{path}: identified.continuous_fits.{key}: poles [[re, im], ...] and K expected'
+        raise IdentificationError(msg) from None
+    try:
+        return ContinuousPlant.all_pole(f'identified {key.replace("_", " ")}', values, gain)
+    except PlantError as err:
+        msg = f'{path}: identified.continuous_fits.{key}: {err}'
         raise IdentificationError(msg) from None

@@ -107,6 +107,17 @@ def markdown_report(
             + ', '.join(f'{f:.3f} Hz' for f in structure.get('frequencies_hz', [])),
             f'- ground motion: {structure.get("ground")}',
         ]
+    if structure.get('source') == 'partitioned':
+        lines += [
+            '',
+            '## Partitioned structure (vRTHS benchmark)',
+            '',
+            f'- case: `{structure.get("case_file")}`, experimental DOF '
+            f'{structure.get("experimental_dof")}, specimen {structure.get("specimen")}',
+            f'- ground motion: `{structure.get("ground_file")}` x {structure.get("ground_scale")}',
+            "- J1-J9 (the benchmark's criteria; the measurement at tick k is the measurement of "
+            'step k - 1): see the table above and `analysis.json` (`vrths_criteria`)',
+        ]
     for caption, name in (figures or {}).items():
         lines += ['', f'## {caption}', '', f'![{caption}]({name})']
     comparison = paper_comparison(analysis)

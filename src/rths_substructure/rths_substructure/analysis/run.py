@@ -420,4 +420,17 @@ def format_table(analysis: RunAnalysis) -> str:
                 else f'{t.deadline_misses} deadline misses'
             )
         )
+    if analysis.benchmark is not None:
+        j = analysis.benchmark.as_json()
+        lines.append(
+            'vRTHS criteria: '
+            + ', '.join(
+                f'{k.split("_")[0].upper()} {v:.1f} ms'
+                if k == 'j1_ms'
+                else f'{k[:2].upper()} {v:.2f} %'
+                for k, v in j.items()
+            )
+        )
+    elif analysis.benchmark_note:
+        lines.append(f'vRTHS criteria: {analysis.benchmark_note}')
     return '\n'.join(lines)

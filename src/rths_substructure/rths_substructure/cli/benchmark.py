@@ -51,7 +51,7 @@ CAMPAIGN_COMPENSATORS = (
     ('npz_ignore', 'npz_ignore:model_file={model}'),
     ('zpetc', 'zpetc:model_file={model}'),
     ('zmetc', 'zmetc:model_file={model}'),
-    ('model_ff', 'model_ff:model_file={model}'),
+    ('model_ff', 'model_ff:plant_model=identified,model_file={model}'),
 )
 """``--all``: the campaign's compensators (label, ``--compensator`` text); the model-based ones
 designed from ``rths identify`` on the benchmark plant (``{model}``)."""
