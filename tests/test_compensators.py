@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import csv
+
 import numpy as np
 import pytest
 import yaml
@@ -19,7 +21,7 @@ from rths_compensator.metrics import mean_delay
 from rths_compensator.registry import CompensatorSpec, build_design
 from rths_compensator.runtime.compensator import Compensator
 
-from helpers import run_rths
+from helpers import ROOT, run_rths
 
 RATE = 1024.0
 EQ16_B_MINUS = np.array([-5.508e-5, 9.164e-5])  # the paper's B-* (zero at z = 1.664)
@@ -283,3 +285,78 @@ def test_unstable_or_missing_designs_are_refused(tmp_path):
     path.write_text('type: fir\nrate_hz: 1024\nnum: [1.0]\nden: [1.0, -1.5]\n')
     with pytest.raises(CompensatorError, match='unstable compensator'):
         read_design(path, rate_hz=RATE)
+
+
+MODEL2_FILE = ROOT / 'config' / 'models' / 'model2_identified.yaml'
+
+
+def bounded_fir(max_gain: float):
+    return build_design(
+        CompensatorSpec.of(
+            'fir',
+            model_file=str(MODEL2_FILE),
+            n_taps=200,
+            fc_hz=32.0,
+            epsilon=0.005,
+            max_gain=max_gain,
+        ),
+        rate_hz=RATE,
+    )
+
+
+def test_max_gain_bounds_the_compensator_everywhere_and_relaxes_the_tolerance():
+    """``max_gain 100`` on the identified Model #2 (n = 200, fc = 32 Hz, eps = 0.005): |G| at
+    most 100 on a grid 20 times the design's, the tolerance relaxed to what the bound allows
+    and reported; the unbounded design's peak gain is 3.2e4."""
+    free = bounded_fir(0.0)
+    assert free.report['compensator_peak_gain'] > 3e4
+    bounded = bounded_fir(100.0)
+    grid = np.linspace(0.0, RATE / 2, 20_001)
+    assert np.max(np.abs(bounded.frequency_response(grid))) <= 100.0 * (1 + 1e-6)
+    optimisation = bounded.report['optimisation']
+    assert optimisation['epsilon_requested'] == 0.005
+    reached = optimisation['epsilon_reached']
+    assert 0.1 < reached < 0.2  # |G| <= 100 leaves a best passband error near 0.15
+    model = read_model(MODEL2_FILE)
+    f = np.linspace(0.0, RATE / 2, 1024)  # the design grid's passband
+    f = f[f <= 32.0]
+    t_g = model.frequency_response(f) * bounded.frequency_response(f)
+    assert np.max(np.abs(t_g - 1)) <= reached * (1 + 1e-3)  # the passband within it
+    assert np.max(np.abs(t_g - 1)) > 0.9 * reached  # and no better: the bound binds
+    assert 'leaves a best passband error' in optimisation['epsilon_note']
+
+
+def test_an_inactive_gain_bound_changes_nothing_and_an_impossible_one_is_refused():
+    free = bounded_fir(0.0)
+    loose = bounded_fir(1e6)  # above the unbounded design's 3.2e4
+    assert 'epsilon_reached' not in loose.report['optimisation']
+    np.testing.assert_allclose(loose.num, free.num, rtol=1e-4, atol=1e-6 * np.abs(free.num).max())
+    with pytest.raises(
+        CompensatorError, match=r'max_gain >= [0-9.]+ meets 0.5; the unbounded'
+    ) as err:
+        bounded_fir(0.5)
+    smallest = float(str(err.value).split('max_gain >= ')[1].split()[0])
+    assert 1.0 < smallest < 100.0  # a bound that can be met (below the 100 of the test above)
+
+
+def test_rths_design_pareto_prices_the_gain_bound(tmp_path):
+    """``--pareto`` on Model #2 (n = 200, fc = 32 Hz): the unbounded design, a bound of 100
+    (kept, less noise gain, more tolerance and RMS error) and an impossible bound of 0.5
+    (refused, with its reason, in its row); the CSV and the plot are written."""
+    out = tmp_path / 'pareto'
+    done = run_rths(
+        'design', '--type', 'fir', '--model', MODEL2_FILE, '--n', '200', '--fc', '32',
+        '--epsilon', '0.005', '--pareto', '--bounds', '100,0.5', '--out', out, timeout=600,
+    )  # fmt: skip
+    assert done.returncode == 0, done.stdout + done.stderr
+    free, bounded, impossible = csv.DictReader((out / 'pareto.csv').open())
+    assert float(free['max_gain']) == 0.0
+    assert float(free['peak_gain']) > 3e4
+    assert float(bounded['peak_gain']) <= 100 * (1 + 1e-3)
+    assert float(bounded['noise_gain']) < float(free['noise_gain']) / 1000
+    assert float(free['epsilon_reached']) == 0.005 < float(bounded['epsilon_reached'])
+    assert float(free['rms_error_pct']) < float(bounded['rms_error_pct'])
+    assert float(free['delay_ms']) < float(bounded['delay_ms'])
+    assert 'max_gain >=' in impossible['refused']
+    assert not impossible['peak_gain']
+    assert (out / 'pareto.png').stat().st_size > 10_000

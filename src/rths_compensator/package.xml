@@ -14,6 +14,7 @@
   <exec_depend>rths_msgs_py</exec_depend>
   <exec_depend>python3-clarabel-pip</exec_depend>
   <exec_depend>python3-cvxpy-pip</exec_depend>
+  <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-control-pip</exec_depend>
   <exec_depend>python3-scipy</exec_depend>

@@ -17,6 +17,7 @@ setup(
         'clarabel',
         'control',
         'cvxpy',
+        'matplotlib',
         'numpy',
         'scipy',
         'pyyaml',

@@ -58,6 +58,8 @@ def cmd_design(args: argparse.Namespace) -> int:
         for spec in parameter_specs()
         if getattr(args, spec.name, None) is not None
     }
+    if args.pareto:
+        return _pareto(args, given)
     try:
         spec = CompensatorSpec.of(args.type, **given)
         design = build_design(spec, rate_hz=args.rate)
@@ -71,6 +73,49 @@ def cmd_design(args: argparse.Namespace) -> int:
     _print_solutions(design.report)
     print(', '.join(f'{k} {v:.4g}' for k, v in design.report.items() if isinstance(v, float)))
     print(f'design: {args.out}')
+    return ExitCode.OK
+
+
+def _pareto(args: argparse.Namespace, given: dict[str, Any]) -> int:
+    """``rths design --pareto``: the FIR at several gain bounds, a table and a plot."""
+    import csv
+
+    from rths_compensator.design.pareto import pareto_front, plot_front
+
+    try:
+        bounds = [float(b) for b in args.bounds.split(',')] if args.bounds else None
+    except ValueError:
+        print(f'error: --bounds: expected numbers separated by commas, got {args.bounds!r}')
+        return ExitCode.REFUSED
+    out = Path(args.out)
+    try:
+        points = pareto_front(
+            CompensatorSpec.of(args.type, **given), rate_hz=args.rate, bounds=bounds
+        )
+    except (CompensatorError, ValueError) as err:
+        print(f'error: {err}', file=sys.stderr)
+        return ExitCode.REFUSED
+    out.mkdir(parents=True, exist_ok=True)
+    with (out / 'pareto.csv').open('w', newline='', encoding='utf-8') as handle:
+        writer = csv.DictWriter(handle, fieldnames=list(points[0].row()))
+        writer.writeheader()
+        writer.writerows(p.row() for p in points)
+    plot_front(
+        {f'n {given.get("n_taps", 200)}, fc {given.get("fc_hz", 64.0):g} Hz': points},
+        out / 'pareto.png',
+    )
+    print(
+        f'{"max_gain":>10}{"peak gain":>12}{"noise gain":>12}{"eps":>8}{"delay ms":>10}{"RMS %":>8}'
+    )
+    for p in points:
+        if p.refused:
+            print(f'{p.max_gain:>10.4g}  refused: {p.refused}')
+            continue
+        print(
+            f'{p.max_gain or float("inf"):>10.4g}{p.peak_gain:>12.4g}{p.noise_gain:>12.4g}'
+            f'{p.epsilon_reached:>8.4g}{p.delay_ms:>10.3f}{p.rms_error_pct:>8.3f}'
+        )
+    print(f'pareto: {out / "pareto.csv"}, {out / "pareto.png"}')
     return ExitCode.OK
 
 
@@ -105,6 +150,18 @@ def add_command(sub: Any) -> None:
         action='store_true',
         help="fir: also solve with SLSQP (the paper's literal Eqs. 12-14 and the pointwise "
         'form, from NPZ-Ignore) and report both beside the convex optimum',
+    )
+    design.add_argument(
+        '--pareto',
+        action='store_true',
+        help='fir: design at several max_gain bounds and write pareto.csv and pareto.png to '
+        '--out (a folder): delay and RMS error against peak gain and noise gain',
+    )
+    design.add_argument(
+        '--bounds',
+        default='',
+        help='with --pareto: the bounds, comma-separated (default: '
+        '0.3, 0.1, ... 0.001 of the unbounded peak gain)',
     )
     design.add_argument('--out', required=True, help='design file to write (YAML)')
     design.set_defaults(func=cmd_design)

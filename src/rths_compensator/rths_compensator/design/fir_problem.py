@@ -308,9 +308,10 @@ def _bounded_chebyshev(
     z = cp.Variable(problem.n_taps)
     t = cp.Variable()
     bound = t if max_gain is None else max_gain * (1 - GAIN_MARGIN)
-    tol = t if epsilon is None else epsilon * (1 - SOLVE_MARGIN)
+    tol = 1.0 if epsilon is None else epsilon * (1 - SOLVE_MARGIN)  # cones of order 1
     constraints = [
-        cp.norm(cp.vstack([t_p.real @ z - 1, t_p.imag @ z]), 2, axis=0) <= tol,
+        cp.norm(cp.vstack([(t_p.real @ z - 1) / tol, t_p.imag @ z / tol]), 2, axis=0)
+        <= (t if epsilon is None else 1.0),
         *_gain_cones(cond, z, np.arange(cond.k.shape[0]), bound),  # type: ignore[union-attr]
     ]
     prob = cp.Problem(cp.Minimize(t), constraints)
@@ -336,7 +337,7 @@ def relaxed_for_gain(problem: FirProblem) -> tuple[FirProblem, float]:
 
     Raises:
         DesignError: The bound needs a tolerance above ``MAX_RELAXED_EPSILON``: refused with the
-            smallest bound that meets the requested tolerance and the one that meets 0.5.
+            smallest bound that meets it and the unbounded design's peak gain.
 
     """
     cond = _Conditioned.of(problem)
@@ -344,13 +345,18 @@ def relaxed_for_gain(problem: FirProblem) -> tuple[FirProblem, float]:
     if reached <= problem.epsilon * (1 - SOLVE_MARGIN):
         return problem, reached
     if reached > MAX_RELAXED_EPSILON:
-        needed = _bounded_chebyshev(problem, cond, epsilon=problem.epsilon, max_gain=None)
         loose = _bounded_chebyshev(problem, cond, epsilon=MAX_RELAXED_EPSILON, max_gain=None)
+        try:
+            free = design_convex(replace(problem, max_gain=None))
+            x = free.h * problem.scale
+            unbounded = float(np.max(np.abs(problem.gain_matrix(GAIN_CHECK_FACTOR) @ x)))
+            meets = f'; the unbounded design (peak gain {unbounded:.4g}) meets {problem.epsilon:g}'
+        except DesignError:
+            meets = ''
         msg = (
             f'max_gain: no {problem.n_taps}-tap FIR keeps |G| <= {problem.max_gain:g} with the '
             f'passband within {MAX_RELAXED_EPSILON:g} up to {problem.fc_hz:g} Hz; '
-            f'max_gain >= {needed:.4g} meets epsilon {problem.epsilon:g}, >= {loose:.4g} '
-            f'meets {MAX_RELAXED_EPSILON:g}'
+            f'max_gain >= {loose:.4g} meets {MAX_RELAXED_EPSILON:g}{meets}'
         )
         raise DesignError(msg)
     return replace(problem, epsilon=min(MAX_RELAXED_EPSILON, reached * 1.001 + 1e-9)), reached
@@ -459,6 +465,23 @@ def design_convex(
 
     """
     if problem.max_gain is not None and not _relaxed:
+        # A bound the unbounded optimum keeps already does not bind: that optimum is the answer.
+        try:
+            free = design_convex(
+                replace(problem, max_gain=None), accept_inaccurate=accept_inaccurate
+            )
+        except DesignError:
+            free = None
+        if free is not None:
+            peak = float(
+                np.max(np.abs(problem.gain_matrix(GAIN_CHECK_FACTOR) @ (free.h * problem.scale)))
+            )
+            if peak <= problem.max_gain:
+                return replace(
+                    free,
+                    residuals=free.residuals
+                    | {'max_gain': problem.max_gain, 'compensator_peak_gain_check_grid': peak},
+                )
         relaxed, reached = relaxed_for_gain(problem)
         if relaxed is not problem:
             solution = design_convex(relaxed, accept_inaccurate=accept_inaccurate, _relaxed=True)
@@ -565,13 +588,37 @@ def design_convex(
             'or lower fc_hz'
         )
         raise DesignError(msg)
+    if problem.stopband_bound is not None and status == 'infeasible':
+        smallest = _smallest_stopband_bound(problem)
+        msg = (
+            f'infeasible: no {problem.n_taps}-tap FIR keeps |T_com| <= '
+            f'{problem.stopband_bound:g} above {problem.fc_hz:g} Hz with |T_com - 1| <= '
+            f'{problem.epsilon:g} below it; '
+            + (
+                f'the smallest bound that can be met is {smallest:.4g}'
+                if np.isfinite(smallest)
+                else 'raise stopband_bound or epsilon, or lower fc_hz'
+            )
+            + _edge_note(problem, bounded=True)
+        )
+        raise DesignError(msg)
     msg = (
-        f'clarabel found no accurate optimum ({"; ".join(failures)}); refused{_edge_note(problem)}'
+        f'clarabel found no accurate optimum ({"; ".join(failures)}); refused'
+        f'{_edge_note(problem, bounded=problem.stopband_bound is not None)}'
     )
     raise DesignError(msg)
 
 
-def _edge_note(problem: FirProblem) -> str:
+def _smallest_stopband_bound(problem: FirProblem) -> float:
+    """The smallest stopband peak any design meeting the passband has: MiniMax's optimum."""
+    try:
+        mm = design_convex(replace(problem, scheme='mm', stopband_bound=None, max_gain=None))
+    except DesignError:
+        return float('inf')
+    return float(mm.residuals['stopband_peak_gain'])
+
+
+def _edge_note(problem: FirProblem, *, bounded: bool = False) -> str:
     """Why a feasible design can still fail: an unstable zero just above the passband.
 
     Meeting the passband up to ``fc`` next to a zero near the unit circle takes a huge gain
@@ -588,8 +635,8 @@ def _edge_note(problem: FirProblem) -> str:
     k = int(np.argmin(np.where(above, freqs, np.inf)))
     return (
         f' (an unstable zero of the plant sits at {freqs[k]:.0f} Hz, |z| = '
-        f'{abs(zeros[k]):.3f}, just above fc = {problem.fc_hz:g} Hz: lower fc_hz or set '
-        'stopband_bound)'
+        f'{abs(zeros[k]):.3f}, just above fc = {problem.fc_hz:g} Hz: lower fc_hz'
+        + (')' if bounded else ' or set stopband_bound)')
     )
 
 
