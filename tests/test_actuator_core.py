@@ -40,7 +40,9 @@ def test_step_equals_continuous_response_under_zero_order_hold(plant):
     """Exact ZOH: for a piecewise-constant input, samples equal the continuous response."""
     rng = np.random.default_rng(3)
     u = np.repeat(rng.standard_normal(40), 16) * 1e-3  # held over 16 steps each
-    sim = ActuatorSimulator(plant=discretise(plant, rate_hz=RATE), specimen=Specimen())
+    sim = ActuatorSimulator(
+        sampling='end_of_hold', plant=discretise(plant, rate_hz=RATE), specimen=Specimen()
+    )
     measured = sim.run(u)
     cont = StateSpace(*_tf_to_ss(plant))
     t = np.arange(u.size + 1) / RATE
@@ -57,7 +59,9 @@ def _tf_to_ss(plant: ContinuousPlant):
 
 def test_restoring_force_is_k_x_plus_c_v_plus_m_a():
     specimen = Specimen(mass_kg=580.0, stiffness_n_per_m=1.403e6, damping_n_s_per_m=2000.0)
-    sim = ActuatorSimulator(plant=discretise(MODEL_1, rate_hz=RATE), specimen=specimen)
+    sim = ActuatorSimulator(
+        sampling='end_of_hold', plant=discretise(MODEL_1, rate_hz=RATE), specimen=specimen
+    )
     t = np.arange(4096) / RATE
     u = 0.005 * np.sin(2 * np.pi * 2.0 * t)
     m = sim.run(u)
@@ -81,7 +85,7 @@ def test_restoring_force_is_k_x_plus_c_v_plus_m_a():
 def test_step_by_step_equals_lfilter_of_its_transfer_function():
     disc = discretise(MODEL_2, rate_hz=RATE)
     u = np.random.default_rng(0).standard_normal(3000) * 1e-3
-    m = ActuatorSimulator(plant=disc, specimen=Specimen()).run(u)
+    m = ActuatorSimulator(sampling='end_of_hold', plant=disc, specimen=Specimen()).run(u)
     num, den = disc.transfer_function()
     np.testing.assert_allclose(m.displacement, lfilter(num, den, u), atol=1e-15)
 
@@ -113,6 +117,7 @@ def test_the_velocity_interlock_trips_and_holds_the_last_safe_position():
     from rths_msgs_py.models.plants import MODEL_1, discretise
 
     sim = ActuatorSimulator(
+        sampling='end_of_hold',
         plant=discretise(MODEL_1, rate_hz=1024.0),
         specimen=Specimen(),
         limits=ActuatorLimits(velocity_m_s=0.05),
@@ -134,7 +139,9 @@ def test_a_watchdog_hold_stops_the_actuator():
     from rths_actuator_sim.simulator import ActuatorSimulator, Specimen, Trip
     from rths_msgs_py.models.plants import MODEL_1, discretise
 
-    sim = ActuatorSimulator(plant=discretise(MODEL_1, rate_hz=1024.0), specimen=Specimen())
+    sim = ActuatorSimulator(
+        sampling='end_of_hold', plant=discretise(MODEL_1, rate_hz=1024.0), specimen=Specimen()
+    )
     for k in range(100):
         sim.step(0.001 * k / 100)
     trip = sim.hold('no command for 1.2 s')

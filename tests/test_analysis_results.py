@@ -56,6 +56,8 @@ RUN_KEYS = [
     'steps_planned',
     'steps_run',
     'complete',
+    'sampling',
+    'recorded_sampling',
     'signal',
     'topics',
     'segments',
@@ -84,6 +86,14 @@ SEGMENT_LATENCY = [
 ]
 
 
+SEGMENT_COMMAND_NOISE = [
+    'command_noise_above_hz',
+    'command_rms_above_fc_m',
+    'desired_rms_above_fc_m',
+    'command_noise_ratio',
+]
+
+
 def segment_keys(*, rths: bool, note: bool) -> list[str]:
     return [
         *SEGMENT_HEAD,
@@ -91,6 +101,7 @@ def segment_keys(*, rths: bool, note: bool) -> list[str]:
         *(['rmse_rths_percent'] if rths else []),
         *(['note'] if note else []),
         *SEGMENT_LATENCY,
+        *SEGMENT_COMMAND_NOISE,
     ]
 
 

@@ -118,7 +118,9 @@ def test_one_arx_model_serves_plants_and_identification():
     np.testing.assert_allclose(plant.frequency_response(f), shifted, rtol=1e-12)
     assert model.dc_gain == pytest.approx(model.frequency_response(0.0).real, rel=1e-12)
     u = np.random.default_rng(0).standard_normal(200) * 1e-3
-    y = ActuatorSimulator(plant=arx_to_discrete(model, rate_hz=1024.0), specimen=Specimen())
+    y = ActuatorSimulator(
+        sampling='end_of_hold', plant=arx_to_discrete(model, rate_hz=1024.0), specimen=Specimen()
+    )
     np.testing.assert_allclose(y.run(u).displacement, model.simulate(u), atol=1e-16)
     with pytest.raises(ModelError, match=r'plant.a: the first coefficient'):
         ArxModel(a=[2.0], b=[1.0], rate_hz=1024.0)

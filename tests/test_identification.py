@@ -34,7 +34,7 @@ RATE = 1024.0
 PEAKS = (0.00254, 0.00508, 0.0127, 0.0254, 0.0381)
 
 
-def records(plant, *, count, duration_s, noise_m, seed0):
+def records(plant, *, count, duration_s, noise_m, seed0, sampling='end_of_hold'):
     disc = discretise(plant, rate_hz=RATE)
     out = []
     for i in range(count):
@@ -47,6 +47,7 @@ def records(plant, *, count, duration_s, noise_m, seed0):
             plant=disc,
             specimen=Specimen(),
             noise=SensorNoise(displacement_std_m=noise_m, seed=seed0 + 7 * i),
+            sampling=sampling,
         )
         out.append(IoRecord(u=u, y=sim.run(u).displacement, rate_hz=RATE, label=str(i)))
     return out
@@ -70,6 +71,19 @@ def test_noise_free_data_is_fitted_exactly_by_the_true_orders():
         # no smaller model reaches the round-off floor, so none wins
         assert all(na >= 4 and nb >= 4 for na, nb in result.winners)
         assert np.all(result.bic[:, 3, 3] < result.bic[:, 2, 3] - 10)
+
+
+def test_tick_data_are_fitted_exactly_with_one_more_input_lag_and_no_direct_term():
+    """Noise-free tick records: the (4, 5) model is exact and its direct term b1 vanishes."""
+    est = records(MODEL_2, count=4, duration_s=4.0, noise_m=0.0, seed0=1, sampling='tick')
+    val = records(MODEL_2, count=6, duration_s=4.0, noise_m=0.0, seed0=90, sampling='tick')
+    f = np.linspace(0.5, 200, 40)
+    truth = discretise(MODEL_2, rate_hz=RATE).as_sampled('tick').frequency_response(f)
+    result = identify(est, val, max_na=6, max_nb=6)
+    model = result.models[4, 5]
+    np.testing.assert_allclose(model.frequency_response(f), truth, rtol=1e-7)
+    assert abs(model.b[0]) < 1e-9 * np.max(np.abs(model.b))
+    np.testing.assert_allclose(result.model.frequency_response(f), truth, rtol=1e-6)
 
 
 def test_identified_model2_matches_the_plant_and_is_non_minimum_phase(model2_noisy):
@@ -193,9 +207,8 @@ def test_table4_in_simulation_follows_the_models():
     for row in rows:
         plant = MODEL_1 if row['model'] == 'model1' else MODEL_2
         f = np.arange(1.0, row['bandwidth_hz'] + 1)
-        model_delay = 1e3 * mean_delay(
-            f, discretise(plant, rate_hz=RATE).frequency_response(f), (0.0, row['bandwidth_hz'])
-        )
+        truth = discretise(plant, rate_hz=RATE).as_sampled('tick')  # the paper's convention
+        model_delay = 1e3 * mean_delay(f, truth.frequency_response(f), (0.0, row['bandwidth_hz']))
         assert row['delay_ms'] == pytest.approx(model_delay, abs=0.3)
         assert 10 < row['delay_ms'] < 25
         assert row['rmse_percent'] > 50  # an uncompensated 15-20 ms lag, as Table 4

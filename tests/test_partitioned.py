@@ -13,7 +13,7 @@ from scipy.linalg import eigh
 from scipy.signal import cont2discrete, dlsim
 
 from rths_actuator_sim.simulator import specimen_damping
-from rths_substructure.analysis.vrths_criteria import measurement_at_ticks, vrths_criteria
+from rths_substructure.analysis.vrths_criteria import vrths_criteria
 from rths_substructure.dynamics.integrators import IntegrationError
 from rths_substructure.dynamics.partitioned import (
     FrameCase,
@@ -351,14 +351,6 @@ def test_bad_arguments_are_refused_naming_them(tmp_path):
 
 
 # -- the loop as the node graph steps it, the reference force, the node's plan ----------------
-def test_measurement_at_ticks_is_the_previous_measurement() -> None:
-    """Tick k holds measurement k - 1, tick 0 the rest position; an empty run stays empty."""
-    np.testing.assert_array_equal(measurement_at_ticks([1.0, 2.0, 3.0]), [0.0, 1.0, 2.0])
-    np.testing.assert_array_equal(measurement_at_ticks(np.array([[4.0], [5.0]])), [0.0, 4.0])
-    empty = measurement_at_ticks(np.array([]))
-    assert empty.shape == (0,)
-
-
 def test_the_loop_holds_one_measurement_back() -> None:
     """Forces f0, f1, ... into the loop give exactly the bare substructure's targets for 0, f0, ...
 

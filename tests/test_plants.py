@@ -53,7 +53,7 @@ def test_arx_file_runs_at_its_own_rate_only(tmp_path):
     path = write(tmp_path, {'type': 'arx', 'a': den.tolist(), 'b': num.tolist(), 'fs': 1024})
     plant = load_plant_file(path, rate_hz=RATE)
     u = np.random.default_rng(0).standard_normal(500) * 1e-3
-    sim = ActuatorSimulator(plant=plant, specimen=Specimen())
+    sim = ActuatorSimulator(sampling='end_of_hold', plant=plant, specimen=Specimen())
     np.testing.assert_allclose(sim.run(u).displacement, lfilter(num, den, u), atol=1e-16)
     assert not plant.exact_derivatives
     with pytest.raises(PlantError, match=r'plant.fs: the ARX model is at 1024 Hz .* 2048 Hz'):
@@ -100,8 +100,16 @@ def test_whole_step_delay_shifts_the_response(tmp_path):
         rate_hz=RATE,
     )
     u = np.random.default_rng(1).standard_normal(300) * 1e-3
-    y0 = ActuatorSimulator(plant=base, specimen=Specimen()).run(u).displacement
-    y5 = ActuatorSimulator(plant=delayed, specimen=Specimen()).run(u).displacement
+    y0 = (
+        ActuatorSimulator(sampling='end_of_hold', plant=base, specimen=Specimen())
+        .run(u)
+        .displacement
+    )
+    y5 = (
+        ActuatorSimulator(sampling='end_of_hold', plant=delayed, specimen=Specimen())
+        .run(u)
+        .displacement
+    )
     np.testing.assert_array_equal(y5[:5], 0.0)
     np.testing.assert_allclose(y5[5:], y0[:-5], atol=1e-15)
 
@@ -111,7 +119,11 @@ def test_fractional_delay_is_exact_under_zero_order_hold():
     plant = discretise(MODEL_1, rate_hz=RATE, delay_s=tau)
     assert plant.delay_steps == 2
     u = np.repeat(np.random.default_rng(2).standard_normal(30), 8) * 1e-3
-    y = ActuatorSimulator(plant=plant, specimen=Specimen()).run(u).displacement
+    y = (
+        ActuatorSimulator(sampling='end_of_hold', plant=plant, specimen=Specimen())
+        .run(u)
+        .displacement
+    )
     fine = 20  # the delayed input switches on a grid of h/20
     t = np.arange((u.size + 1) * fine) / (RATE * fine)
     u_delayed = np.r_[np.zeros(round(2.5 * fine)), np.repeat(u, fine)][: t.size]
@@ -122,7 +134,7 @@ def test_fractional_delay_is_exact_under_zero_order_hold():
 def test_first_order_plant_has_derivatives_by_differences():
     plant = discretise(ContinuousPlant(name='lag', num=(50.0,), den=(1.0, 50.0)), rate_hz=RATE)
     assert not plant.exact_derivatives
-    sim = ActuatorSimulator(plant=plant, specimen=Specimen())
+    sim = ActuatorSimulator(sampling='end_of_hold', plant=plant, specimen=Specimen())
     m = sim.run(np.full(3, 0.001))
     assert m.velocity[0] == pytest.approx(m.displacement[0] * RATE)
 
@@ -130,10 +142,14 @@ def test_first_order_plant_has_derivatives_by_differences():
 def test_sensor_noise_is_seeded_and_leaves_the_plant_alone():
     plant = discretise(MODEL_1, rate_hz=RATE)
     u = 0.005 * np.sin(2 * np.pi * 3 * np.arange(20000) / RATE)
-    clean = ActuatorSimulator(plant=plant, specimen=Specimen()).run(u)
+    clean = ActuatorSimulator(sampling='end_of_hold', plant=plant, specimen=Specimen()).run(u)
     noise = SensorNoise(displacement_std_m=1e-5, force_std_n=20.0, seed=3)
-    a = ActuatorSimulator(plant=plant, specimen=Specimen(), noise=noise).run(u)
-    b = ActuatorSimulator(plant=plant, specimen=Specimen(), noise=noise).run(u)
+    a = ActuatorSimulator(
+        sampling='end_of_hold', plant=plant, specimen=Specimen(), noise=noise
+    ).run(u)
+    b = ActuatorSimulator(
+        sampling='end_of_hold', plant=plant, specimen=Specimen(), noise=noise
+    ).run(u)
     np.testing.assert_array_equal(a.displacement, b.displacement)
     assert np.std(a.displacement - clean.displacement) == pytest.approx(1e-5, rel=0.03)
     assert np.std(a.force - clean.force) == pytest.approx(20.0, rel=0.03)
@@ -141,7 +157,9 @@ def test_sensor_noise_is_seeded_and_leaves_the_plant_alone():
 
 
 def test_command_beyond_the_stroke_trips_and_holds():
-    sim = ActuatorSimulator(plant=discretise(MODEL_1, rate_hz=RATE), specimen=Specimen())
+    sim = ActuatorSimulator(
+        sampling='end_of_hold', plant=discretise(MODEL_1, rate_hz=RATE), specimen=Specimen()
+    )
     commands = np.r_[np.full(200, 0.01), 0.3, np.full(10, 0.0)]
     m = sim.run(commands)
     assert m.trip == Trip(step=200, reason='command 0.3 m beyond the stroke +-0.254 m')
@@ -152,6 +170,7 @@ def test_command_beyond_the_stroke_trips_and_holds():
 
 def test_force_capacity_and_non_finite_command_trip():
     sim = ActuatorSimulator(
+        sampling='end_of_hold',
         plant=discretise(MODEL_1, rate_hz=RATE),
         specimen=Specimen(),
         limits=ActuatorLimits(force_n=10e3),
@@ -160,7 +179,9 @@ def test_force_capacity_and_non_finite_command_trip():
     assert m.trip is not None
     assert 'beyond the capacity 10000 N' in m.trip.reason
     assert abs(m.force[-1]) <= 10e3
-    sim2 = ActuatorSimulator(plant=discretise(MODEL_1, rate_hz=RATE), specimen=Specimen())
+    sim2 = ActuatorSimulator(
+        sampling='end_of_hold', plant=discretise(MODEL_1, rate_hz=RATE), specimen=Specimen()
+    )
     assert isinstance(sim2.step(float('inf')), Trip)
 
 

@@ -284,7 +284,14 @@ def experiment_file(tmp_path):
 
 
 def test_with_an_ideal_actuator_rths_equals_the_reference(experiment_file):
-    exp = load_experiment(experiment_file('rths_elcentro.yaml', actuator_sim={'plant': 'ideal'}))
+    """Plant 1 measured at the end of the hold: the measurement of step k is its desired."""
+    exp = load_experiment(
+        experiment_file(
+            'rths_elcentro.yaml',
+            actuator_sim={'plant': 'ideal'},
+            **{'/**': {'sampling': 'end_of_hold'}},
+        )
+    )
     record = exp.run_in_process()
     assert record.steps == exp.plan.steps
     assert record.trip is None

@@ -23,7 +23,7 @@ from rths_msgs_py.models.plants import (
     plant_file_kinds,
     plant_names,
 )
-from rths_msgs_py.params import EXPECTED_RECORDERS, LOOP_RATE, ParameterSpec, resolve
+from rths_msgs_py.params import EXPECTED_RECORDERS, LOOP_RATE, SAMPLING, ParameterSpec, resolve
 
 
 def _plant_choices() -> tuple[str, ...]:
@@ -34,6 +34,7 @@ def _plant_choices() -> tuple[str, ...]:
 PARAMETERS: tuple[ParameterSpec, ...] = (
     LOOP_RATE,
     EXPECTED_RECORDERS,
+    SAMPLING,
     ParameterSpec(
         name='plant',
         default='model1',
@@ -211,4 +212,5 @@ def build_simulator(given: Mapping[str, Any], *, base_dir: Path | None = None) -
             seed=int(values['noise.seed']),
         ),
         converters=Converters() if values['converters.enabled'] else None,
+        sampling=values['sampling'],  # type: ignore[arg-type]
     )

@@ -1,9 +1,13 @@
 """The simulated actuator: plant, specimen, sensors and interlocks, one loop step at a time.
 
 :class:`ActuatorSimulator` holds the command ``u_k`` for one interval through the plant of
-:mod:`rths_msgs_py.models.plants` and measures at the end: displacement, velocity and the
-specimen's restoring force ``f = k x + c v + m a`` (the paper's 580 kg / 1403 kN/m spring-mass
-test bed by default), with optional seeded sensor noise on displacement and force.
+:mod:`rths_msgs_py.models.plants` and measures displacement, velocity and the specimen's
+restoring force ``f = k x + c v + m a`` (the paper's 580 kg / 1403 kN/m spring-mass test bed by
+default), with optional seeded sensor noise on displacement and force. Which measurement step
+``k`` returns is the sampling convention (:mod:`rths_msgs_py.sampling`): ``tick``, the one
+taken when command ``k`` is sent (at rest for step 0), or ``end_of_hold``, the one at the end
+of its hold. The plant's arithmetic is the same in both; ``tick`` returns each measurement one
+step later.
 
 Interlocks (the paper's actuator: stroke +-0.254 m, capacity 489 kN; and a velocity limit): a
 command or a state beyond a limit, or not finite, trips the actuator. From then on it holds its
@@ -20,6 +24,7 @@ import numpy.typing as npt
 
 from rths_msgs_py.arrays import FloatArray
 from rths_msgs_py.models.plants import DiscretePlant, PlantError
+from rths_msgs_py.sampling import DEFAULT_SAMPLING, Sampling, check_sampling
 
 __all__ = [
     'ActuatorLimits',
@@ -173,6 +178,7 @@ class _State:
     x: FloatArray
     delay_line: list[float]
     last: Measurement
+    held: Measurement  # tick: the measurement taken at the end of the last hold, not yet returned
     prev_displacement: float = 0.0
     prev_velocity: float = 0.0
     step: int = 0
@@ -189,6 +195,7 @@ class ActuatorSimulator:
         limits: Interlock limits.
         noise: Sensor noise.
         converters: D/A and A/D converters (``None``: ideal).
+        sampling: Which measurement :meth:`step` returns (``tick`` or ``end_of_hold``).
 
     """
 
@@ -200,7 +207,12 @@ class ActuatorSimulator:
         limits: ActuatorLimits | None = None,
         noise: SensorNoise | None = None,
         converters: Converters | None = None,
+        sampling: Sampling = DEFAULT_SAMPLING,
     ) -> None:
+        try:
+            self.sampling: Sampling = check_sampling(sampling)
+        except ValueError as err:
+            raise PlantError(str(err)) from None
         self.plant = plant
         self.specimen = specimen
         self.limits = limits or ActuatorLimits()
@@ -215,8 +227,14 @@ class ActuatorSimulator:
             x=np.zeros(self.plant.order),
             delay_line=[0.0] * self.plant.delay_steps,
             last=Measurement(displacement=0.0, velocity=0.0, force=0.0),
+            held=Measurement(displacement=0.0, velocity=0.0, force=0.0),
             rng=np.random.default_rng(self.noise.seed),
         )
+
+    @property
+    def measured_plant(self) -> DiscretePlant:
+        """The plant from command ``k`` to the displacement this simulator returns for step k."""
+        return self.plant.as_sampled(self.sampling)
 
     @property
     def last(self) -> Measurement:
@@ -259,8 +277,12 @@ class ActuatorSimulator:
     def step(self, command: float) -> Measurement | Trip:
         """Hold ``command`` (m) over one interval and measure at its end.
 
+        The interlock watches the state at the end of the hold in both conventions.
+
         Returns:
-            The measurement, or the :class:`Trip` when the interlock trips now or has tripped.
+            This step's measurement (``tick``: the one taken when the command arrived, 0 at rest
+            for the first; ``end_of_hold``: the one just taken), or the :class:`Trip` when the
+            interlock trips now or has tripped.
 
         """
         s = self._s
@@ -298,6 +320,15 @@ class ActuatorSimulator:
         s.prev_displacement, s.prev_velocity = disp, vel
         s.step += 1
         s.last = Measurement(displacement=disp, velocity=vel, force=force)
+        taken = self._sensed(disp, vel, force)
+        if self.sampling == 'end_of_hold':
+            return taken
+        out, s.held = s.held, taken
+        return out
+
+    def _sensed(self, disp: float, vel: float, force: float) -> Measurement:
+        """What the sensors read of the state just reached: noise, then the A/D."""
+        s = self._s
         noise, converters = self.noise, self.converters
         if not (noise.displacement_std_m or noise.force_std_n or converters):
             return s.last

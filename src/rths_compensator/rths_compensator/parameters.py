@@ -11,7 +11,7 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-from rths_compensator.design.compensator_design import CompensatorDesign
+from rths_compensator.design.compensator_design import CompensatorDesign, check_gain_limit
 from rths_compensator.registry import (
     CompensatorSpec,
     build_design,
@@ -26,9 +26,21 @@ from rths_msgs_py.params import (
     resolve,
 )
 
+GAIN_LIMIT = ParameterSpec(
+    name='gain_limit',
+    default=100.0,
+    description=(
+        "The node's guard: a design whose gain |G(f)| exceeds it anywhere is refused, at start "
+        'and at a switch (0: no limit; raise it explicitly for a design that needs more).'
+    ),
+    min_value=0.0,
+)
+"""The compensator node's guard on a design's peak gain (docs/methods.md, The node's guard)."""
+
 NODE_PARAMETERS: tuple[ParameterSpec, ...] = (
     LOOP_RATE,
     EXPECTED_RECORDERS,
+    GAIN_LIMIT,
     ParameterSpec(
         name='switch.blend_s',
         default=0.1,
@@ -79,12 +91,16 @@ def spec_from_parameters(given: Mapping[str, Any]) -> tuple[CompensatorSpec, flo
 def design_from_parameters(
     given: Mapping[str, Any], *, base_dir: Path | None = None
 ) -> CompensatorDesign:
-    """Build the design the parameter values describe.
+    """Build the design the parameter values describe, within the node's ``gain_limit``.
 
     Raises:
         ParameterError: A refused value.
-        CompensatorError: A design that cannot be made.
+        CompensatorError: A design that cannot be made, or one above ``gain_limit``.
 
     """
     spec, rate_hz = spec_from_parameters(given)
-    return build_design(spec, rate_hz=rate_hz, base_dir=base_dir)
+    design = build_design(spec, rate_hz=rate_hz, base_dir=base_dir)
+    limit = float(given.get('gain_limit', GAIN_LIMIT.default))
+    if limit:
+        check_gain_limit(design, limit)
+    return design

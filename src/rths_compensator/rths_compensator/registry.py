@@ -233,7 +233,7 @@ def compensator_types() -> Iterator[CompensatorType]:
     yield from list(_REGISTRY.values())
 
 
-_NODE_PARAMETER_NAMES = frozenset({'type', 'loop_rate_hz', 'expected_recorders'})
+_NODE_PARAMETER_NAMES = frozenset({'type', 'loop_rate_hz', 'expected_recorders', 'gain_limit'})
 _NODE_PARAMETER_GROUPS = ('switch.',)
 """The compensator node's own parameters (and groups of them): no type may take these names."""
 

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from rths_msgs_py.errors import RthsError
+from rths_msgs_py.sampling import DEFAULT_SAMPLING, SAMPLINGS
 
 ParameterValue = bool | int | float | str
 
@@ -94,6 +95,17 @@ LOOP_RATE = ParameterSpec(
     read_only=True,
     min_value=1.0,
     max_value=65536.0,
+)
+
+SAMPLING = ParameterSpec(
+    name='sampling',
+    default=DEFAULT_SAMPLING,
+    description=(
+        'When the measurement of step k is taken: tick (when command k is sent, as a lab '
+        'records; the paper) or end_of_hold (when command k has been held one period).'
+    ),
+    read_only=True,
+    choices=SAMPLINGS,
 )
 
 

@@ -13,7 +13,7 @@ from rths_actuator_sim.simulator import specimen_damping
 from rths_msgs_py.arrays import FloatArray
 from rths_msgs_py.errors import RthsError
 from rths_msgs_py.files import resolve_path
-from rths_msgs_py.params import EXPECTED_RECORDERS, LOOP_RATE, ParameterSpec, resolve
+from rths_msgs_py.params import EXPECTED_RECORDERS, LOOP_RATE, SAMPLING, ParameterSpec, resolve
 from rths_substructure.dynamics.frame import load_frame
 from rths_substructure.dynamics.ground_motion import GroundMotion, blwn_motion, record_motion
 from rths_substructure.dynamics.integrators import INTEGRATORS
@@ -39,6 +39,7 @@ from rths_substructure.dynamics.structure import (
 
 PARAMETERS: tuple[ParameterSpec, ...] = (
     LOOP_RATE,
+    SAMPLING,  # the actuator's: recorded in the run description for the analysis
     ParameterSpec(
         name='mode',
         default='signal',

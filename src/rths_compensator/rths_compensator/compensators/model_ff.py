@@ -10,6 +10,7 @@ identification of another plant (the vRTHS benchmark's).
 from __future__ import annotations
 
 from collections.abc import Mapping
+from dataclasses import replace
 
 import numpy as np
 
@@ -36,6 +37,7 @@ from rths_msgs_py.models.plants import (
     plant_names,
 )
 from rths_msgs_py.params import ParameterError, ParameterSpec, ParameterValue
+from rths_msgs_py.sampling import DEFAULT_SAMPLING
 
 DISCRETISATIONS = ('zoh', 'tustin', 'matched')
 TABLE3_PLANTS = ('model1', 'model2')
@@ -128,7 +130,9 @@ def build(spec: CompensatorSpec, context: DesignContext) -> CompensatorDesign:
     if spec['plant_model'] == IDENTIFIED:  # checked on the identified model itself
         arx = context.model(spec)
         return checked_on(design, arx, epsilon=float(spec['epsilon']), dc_gain=arx.dc_gain)
-    model = discretise(plant, rate_hz=context.rate_hz)
+    # predicted as the paper's loop records it (the default sampling convention, tick)
+    model = discretise(plant, rate_hz=context.rate_hz).as_sampled(DEFAULT_SAMPLING)
+    design = replace(design, report={'predicted_sampling': DEFAULT_SAMPLING})
     return checked_on(design, model, epsilon=float(spec['epsilon']), dc_gain=1.0)
 
 

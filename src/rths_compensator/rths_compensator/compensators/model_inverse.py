@@ -53,7 +53,15 @@ def design_on_model(
         num=np.asarray(num, float),
         den=np.asarray(den, float),
         parameters=dict(spec.values),
-        report={'unstable_zeros': int(b_minus.size - 1), **report},
+        report={
+            'unstable_zeros': int(b_minus.size - 1),
+            # which zeros are inverted exactly (B+*) and which only by the type's B-* treatment
+            'zeros': [
+                {k: r[k] for k in ('magnitude', 'frequency_hz', 'part')}
+                for r in model.zero_table()
+            ],
+            **report,
+        },
     )
     dc_gain = float(np.sum(model.b) / np.sum(model.a))
     # A design whose tolerance was relaxed (an FIR under max_gain) is checked at what it reached.

@@ -122,6 +122,43 @@ def check_design(design: CompensatorDesign, model_dc: float | None, epsilon: flo
         raise CompensatorError(msg)
 
 
+GAIN_GRID_POINTS = 1 << 14
+"""Frequencies from 0 to Nyquist on which a gain limit is checked."""
+
+
+def peak_gain(design: CompensatorDesign) -> tuple[float, float]:
+    """``max |G(f)|`` from 0 to Nyquist and the frequency (Hz) where it is reached."""
+    grid = np.linspace(0.0, design.rate_hz / 2, GAIN_GRID_POINTS + 1)
+    gain = np.abs(design.frequency_response(grid))
+    at = int(np.argmax(gain))
+    return float(gain[at]), float(grid[at])
+
+
+def check_gain_limit(design: CompensatorDesign, limit: float) -> None:
+    """Refuse a design whose gain ``|G(f)|`` exceeds ``limit`` anywhere (the node's guard).
+
+    Raises:
+        CompensatorError: The peak, where it is, and what would be accepted.
+
+    """
+    peak, at_hz = peak_gain(design)
+    if peak <= limit:
+        return
+    bound = ' (or design it with max_gain at most the limit)' if design.type == 'fir' else ''
+    msg = (
+        f"{design.type}: the compensator's gain reaches {peak:.4g} at {at_hz:.4g} Hz, above "
+        f'gain_limit {limit:g}; refused. Lower fc or the taps{bound}, or set gain_limit to '
+        f'{_round_up(peak)} or more (0: no limit) to run it'
+    )
+    raise CompensatorError(msg)
+
+
+def _round_up(value: float) -> str:
+    """``value`` rounded up to two significant figures, for a limit to suggest."""
+    exponent = int(np.floor(np.log10(value))) - 1
+    return f'{np.ceil(value / 10.0**exponent) * 10.0**exponent:.4g}'
+
+
 def _check_feedback(design: CompensatorDesign) -> None:
     """A feedback filter: finite, and no pole outside the unit circle (an integrator is fine)."""
     num, den = design.feedback_num, design.feedback_den

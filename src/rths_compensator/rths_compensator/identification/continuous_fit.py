@@ -3,8 +3,9 @@
 ``T(s) = K / prod_{i=1}^{k} (s - p_i)`` with 3 poles (one real, one complex pair) or 4 poles
 (two complex pairs), as Table 3, by nonlinear least squares on the poles and the gain. The
 model is compared with the measurement as the digital loop sees it: discretised exactly
-(zero-order hold, measured at the end of the step) at the measurement's rate, so the sampling
-does not bias the poles. Several starting points are tried; the best fit is kept.
+(zero-order hold) at the measurement's rate, in its sampling convention (one more step of
+delay under ``tick``), so the sampling does not bias the poles. Several starting points are
+tried; the best fit is kept.
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ from scipy.optimize import least_squares
 from rths_msgs_py.arrays import ComplexArray, FloatArray
 from rths_msgs_py.errors import RthsError
 from rths_msgs_py.models.plants import ContinuousPlant, discretise
+from rths_msgs_py.sampling import Sampling
 
 
 class FitError(RthsError, ValueError):
@@ -91,6 +93,7 @@ def fit_all_pole(
     rate_hz: float,
     band_hz: tuple[float, float] = (0.0, 100.0),
     weights: npt.ArrayLike | None = None,
+    sampling: Sampling = 'end_of_hold',
 ) -> ContinuousFit:
     """Fit Eq. 1 with ``poles`` = 3 or 4 to a measured response over ``band_hz``.
 
@@ -101,6 +104,8 @@ def fit_all_pole(
         rate_hz: The loop rate the measurement was taken at.
         band_hz: Frequencies fitted.
         weights: Per-frequency weights (e.g. the coherence).
+        sampling: The convention the measurement was recorded in (``tick``: one more step of
+            delay than the plant's end-of-hold response).
 
     """
     if poles not in (3, 4):
@@ -115,9 +120,12 @@ def fit_all_pole(
         raise FitError(msg)
     f, h, sw = f[mask], h[mask], np.sqrt(w[mask])
 
+    def sampled(plant: ContinuousPlant) -> ComplexArray:
+        return discretise(plant, rate_hz=rate_hz).as_sampled(sampling).frequency_response(f)
+
     def residual(theta: FloatArray) -> FloatArray:
         plant, _, _ = _model(theta, poles)
-        diff = (discretise(plant, rate_hz=rate_hz).frequency_response(f) - h) * sw
+        diff = (sampled(plant) - h) * sw
         return np.r_[diff.real, diff.imag]
 
     best = None
@@ -127,7 +135,7 @@ def fit_all_pole(
             best = sol
     assert best is not None
     plant, p, gain = _model(best.x, poles)
-    err = discretise(plant, rate_hz=rate_hz).frequency_response(f) - h
+    err = sampled(plant) - h
     order = np.argsort(np.abs(p))
     return ContinuousFit(
         plant=plant, poles=p[order], gain=gain, rms_error=float(np.sqrt(np.mean(np.abs(err) ** 2)))

@@ -136,6 +136,27 @@ class ArxModel:
         b_minus = self.b[0] * (np.real(np.poly(unstable)) if unstable.size else np.array([1.0]))
         return b_plus, b_minus
 
+    def zero_table(self, *, excited_band_hz: float | None = None) -> list[dict[str, Any]]:
+        """Each zero of ``B*``: where it is, whether it is inverted exactly, what data support it.
+
+        A zero's frequency is its angle, ``|arg z| f_s / 2 pi``; ``B+*`` (inverted exactly)
+        holds the stable ones, ``B-*`` the rest (approximated by the FIR up to ``fc``, ignored
+        or phase-matched by the baselines). ``in_excited_band`` (with ``excited_band_hz``, the
+        identification data's upper band edge) says whether the data excite its frequency.
+        """
+        out = []
+        for z in self.zeros:
+            row: dict[str, Any] = {
+                'zero': [float(z.real), float(z.imag)],
+                'magnitude': float(abs(z)),
+                'frequency_hz': float(abs(np.angle(z)) * self.rate_hz / (2 * np.pi)),
+                'part': 'B+*' if abs(z) < 1.0 - UNIT_CIRCLE_TOLERANCE else 'B-*',
+            }
+            if excited_band_hz is not None:
+                row['in_excited_band'] = bool(row['frequency_hz'] <= excited_band_hz)
+            out.append(row)
+        return out
+
     def transfer_function(self) -> tuple[FloatArray, FloatArray]:
         """``(num, den)`` in powers of ``z^-1``, the delay as leading zeros of ``num``."""
         return np.r_[np.zeros(self.delay_steps), self.b], self.a.copy()

@@ -30,7 +30,7 @@ is 2 or more, velocity and acceleration are exact outputs of the discretised mod
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -43,6 +43,7 @@ from rths_msgs_py.arrays import ComplexArray, FloatArray
 from rths_msgs_py.files import read_mapping
 from rths_msgs_py.models.arx import ArxModel, ModelError
 from rths_msgs_py.models.lti import evaluate, z_inverse_coefficients, zero_order_hold
+from rths_msgs_py.sampling import Sampling, check_sampling
 
 DELAY_TOLERANCE_STEPS = 1e-6
 """A delay in seconds on a discrete plant must be this close to a whole number of steps."""
@@ -347,6 +348,15 @@ class DiscretePlant:
         """Command-to-displacement response at ``freqs_hz``."""
         z = np.exp(2j * np.pi * np.asarray(freqs_hz, dtype=float) / self.rate_hz)
         return evaluate(self.as_control(), z) * z ** (-self.delay_steps)
+
+    def as_sampled(self, sampling: Sampling) -> DiscretePlant:
+        """The plant from command ``k`` to the measurement of step ``k`` under ``sampling``.
+
+        The state-space form measures at the end of the hold; under ``tick`` the measurement of
+        step ``k`` responds to commands up to ``k - 1``: one more step of delay.
+        """
+        extra = 1 if check_sampling(sampling) == 'tick' else 0
+        return replace(self, delay_steps=self.delay_steps + extra)
 
 
 def _phase_variable_realisation(

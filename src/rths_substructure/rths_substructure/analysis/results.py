@@ -35,6 +35,7 @@ from rths_compensator.metrics import (
     mean_delay,
     relative_rms_error,
 )
+from rths_msgs_py.arrays import FloatArray
 from rths_msgs_py.contract import StepAudit
 from rths_msgs_py.errors import RthsError
 from rths_substructure.analysis.timing import LatencySummary
@@ -253,6 +254,11 @@ RESERVED_KEYS = frozenset(
         'band_hz',
         'note',
         *LatencySummary.KEYS,
+        'command_noise_above_hz',
+        'command_rms_above_fc_m',
+        'desired_rms_above_fc_m',
+        'command_noise_ratio',
+        'command_noise_note',
     }
 )
 """Keys of a segment's JSON that are not metrics."""
@@ -357,6 +363,57 @@ def evaluate_metrics(
 
 
 @dataclass(frozen=True, kw_only=True)
+class CommandNoise:
+    """What a segment's command carries above the compensator's band (the noise cost).
+
+    Attributes:
+        above_hz: The frequency above which it is measured: the design's ``fc_hz``, or the
+            input band's upper edge for a compensator without one.
+        command_rms_m: RMS of the command's content above ``above_hz``.
+        desired_rms_m: RMS of the desired displacement's content above it.
+        ratio: ``command_rms_m / desired_rms_m`` (``None`` when the desired has none).
+        note: Why it was not estimated (empty when it was).
+
+    """
+
+    above_hz: float
+    command_rms_m: float | None = None
+    desired_rms_m: float | None = None
+    ratio: float | None = None
+    note: str = ''
+
+    @classmethod
+    def of(
+        cls, command: FloatArray, desired: FloatArray, *, rate_hz: float, above_hz: float
+    ) -> CommandNoise:
+        """The content of both signals above ``above_hz`` (Parseval on the mean-removed FFT)."""
+        if command.size < 16 or not (np.all(np.isfinite(command)) and np.all(np.isfinite(desired))):
+            return cls(above_hz=above_hz, note='too short or steps missing: not estimated')
+        freqs = np.fft.rfftfreq(command.size, 1.0 / rate_hz)
+        above = freqs > above_hz
+
+        def rms_above(x: FloatArray) -> float:
+            spectrum = np.fft.rfft(x - np.mean(x))
+            weight = np.where((freqs == 0) | (freqs == rate_hz / 2), 1.0, 2.0)
+            return float(np.sqrt(np.sum(weight[above] * np.abs(spectrum[above]) ** 2)) / x.size)
+
+        c, d = rms_above(command), rms_above(desired)
+        return cls(above_hz=above_hz, command_rms_m=c, desired_rms_m=d, ratio=c / d if d else None)
+
+    def as_json(self) -> dict[str, Any]:
+        """The entries of a segment in ``analysis.json``."""
+        out = {
+            'command_noise_above_hz': self.above_hz,
+            'command_rms_above_fc_m': self.command_rms_m,
+            'desired_rms_above_fc_m': self.desired_rms_m,
+            'command_noise_ratio': self.ratio,
+        }
+        if self.note:
+            out['command_noise_note'] = self.note
+        return out
+
+
+@dataclass(frozen=True, kw_only=True)
 class SegmentAnalysis:
     """One segment of a run: the steps under one compensator.
 
@@ -370,6 +427,7 @@ class SegmentAnalysis:
         metrics: The registered metrics.
         latency: Loop latency as the recorder saw it (measurement ``k`` received after
             desired ``k``); ``deadline_misses`` is ``None`` without real-time pacing.
+        command_noise: The command's content above the compensator's band.
 
     """
 
@@ -381,6 +439,7 @@ class SegmentAnalysis:
     band_hz: tuple[float, float]
     metrics: TrackingMetrics
     latency: LatencySummary
+    command_noise: CommandNoise | None = None
 
     @property
     def stop_step(self) -> int:
@@ -398,6 +457,7 @@ class SegmentAnalysis:
             'band_hz': list(self.band_hz),
             **self.metrics.as_json(),
             **self.latency.as_json(),
+            **(self.command_noise.as_json() if self.command_noise else {}),
         }
 
 
@@ -467,6 +527,8 @@ class RunAnalysis:
         process_exit_codes: Exit code per node process (``None``: not launched here).
         benchmark: J1-J9 of a partitioned-mode run (the vRTHS benchmark's criteria).
         benchmark_note: Why a partitioned-mode run has no J1-J9.
+        sampling: The sampling convention the metrics are reported in.
+        recorded_sampling: The one the run was recorded in.
 
     """
 
@@ -485,6 +547,8 @@ class RunAnalysis:
     process_exit_codes: Mapping[str, int | None] | None = None
     benchmark: VrthsCriteria | None = None
     benchmark_note: str = ''
+    sampling: str = 'tick'
+    recorded_sampling: str = 'tick'
 
     @property
     def complete(self) -> bool:
@@ -515,6 +579,8 @@ class RunAnalysis:
             'steps_planned': self.steps_planned,
             'steps_run': self.steps_run,
             'complete': self.complete,
+            'sampling': self.sampling,
+            'recorded_sampling': self.recorded_sampling,
             'signal': dict(self.signal),
             'topics': {topic: audit_json(audit) for topic, audit in self.topics.items()},
             'segments': [s.as_json() for s in self.segments],

@@ -38,7 +38,9 @@ from rths_msgs_py.contract import (
 )
 from rths_msgs_py.errors import RthsError
 from rths_msgs_py.runtime.ros import from_floors_state, from_joint_state
+from rths_msgs_py.sampling import Sampling, check_sampling, convert_measured, recorded_sampling
 from rths_substructure.analysis.results import (
+    CommandNoise,
     RunAnalysis,
     RunTiming,
     SegmentAnalysis,
@@ -51,7 +53,6 @@ from rths_substructure.analysis.timing import latency_summary
 from rths_substructure.analysis.vrths_criteria import (
     VrthsCriteria,
     VrthsCriteriaError,
-    measurement_at_ticks,
     vrths_criteria,
 )
 from rths_substructure.recording.bag import TYPESTORE
@@ -228,11 +229,18 @@ def read_run(path: Path) -> RecordedRun:
 
 @dataclass(frozen=True, kw_only=True)
 class Segment:
-    """Steps ``start..stop-1`` of a run, under one compensator."""
+    """Steps ``start..stop-1`` of a run, under one compensator (``fc_hz``: its design's cut-off)."""
 
     start: int
     stop: int
     compensator: str
+    fc_hz: float | None = None
+
+
+def _fc_of(state: dict[str, Any]) -> float | None:
+    """The cut-off of a compensator state's design, if it has one."""
+    value = state.get('fc_hz')
+    return float(value) if isinstance(value, (int, float)) and value > 0 else None
 
 
 def split_segments(run: RecordedRun) -> tuple[Segment, ...]:
@@ -242,15 +250,20 @@ def split_segments(run: RecordedRun) -> tuple[Segment, ...]:
     the last step run, or two changes at one step, leave no empty segment.
     """
     changes = sorted(
-        ((int(s.get('step', 0)), str(s.get('type', 'unknown'))) for s in run.compensator_states),
+        (
+            (int(s.get('step', 0)), str(s.get('type', 'unknown')), _fc_of(s))
+            for s in run.compensator_states
+        ),
         key=lambda c: c[0],
-    ) or [(0, 'unknown')]
-    changes[0] = (0, changes[0][1])
+    ) or [(0, 'unknown', None)]
+    changes[0] = (0, *changes[0][1:])
     bounds = []
-    for i, (start, kind) in enumerate(changes):
+    for i, (start, kind, fc) in enumerate(changes):
         stop = changes[i + 1][0] if i + 1 < len(changes) else run.steps_run
         if stop > start:
-            bounds.append(Segment(start=start, stop=min(stop, run.steps_run), compensator=kind))
+            bounds.append(
+                Segment(start=start, stop=min(stop, run.steps_run), compensator=kind, fc_hz=fc)
+            )
     return tuple(bounds)
 
 
@@ -277,12 +290,23 @@ def tracking_metrics(
     )
 
 
-def analyze_run(run: RecordedRun) -> RunAnalysis:
-    """The analysis of a recorded run (its :meth:`~RunAnalysis.as_json` is ``analysis.json``)."""
+def analyze_run(run: RecordedRun, *, sampling: Sampling | None = None) -> RunAnalysis:
+    """The analysis of a recorded run (its :meth:`~RunAnalysis.as_json` is ``analysis.json``).
+
+    Args:
+        run: The run read back from its bag.
+        sampling: The convention to report the metrics in (:mod:`rths_msgs_py.sampling`); by
+            default the one the run was recorded in. The other shifts the measured series one
+            step against the desired.
+
+    """
     n = run.steps_run
+    recorded = recorded_sampling(run.run_info)
+    wanted = recorded if sampling is None else check_sampling(sampling)
     grid = {topic: s.on_grid(n) for topic, s in run.series.items()}
     desired = grid[TOPIC_DESIRED].position
-    measured = grid[TOPIC_MEASURED].position
+    command = grid[TOPIC_COMMAND].position
+    measured = convert_measured(grid[TOPIC_MEASURED].position, recorded=recorded, wanted=wanted)
     reference = grid[TOPIC_REFERENCE].position if TOPIC_REFERENCE in grid else None
     band = (float(run.run_info['band_hz'][0]), float(run.run_info['band_hz'][1]))
     # loop latency as the recorder saw it: measurement k received after desired k
@@ -313,6 +337,12 @@ def analyze_run(run: RecordedRun) -> RunAnalysis:
                     reference=None if reference is None else reference[sl],
                 ),
                 latency=timing if paced else replace(timing, deadline_misses=None),
+                command_noise=CommandNoise.of(
+                    command[sl],
+                    desired[sl],
+                    rate_hz=run.rate_hz,
+                    above_hz=seg.fc_hz if seg.fc_hz is not None else band[1],
+                ),
             )
         )
     timing_payload = next((s['timing'] for s in reversed(run.run_states) if 'timing' in s), None)
@@ -330,14 +360,16 @@ def analyze_run(run: RecordedRun) -> RunAnalysis:
         bag_note=run.storage_note,
         benchmark=benchmark,
         benchmark_note=benchmark_note,
+        sampling=wanted,
+        recorded_sampling=recorded,
     )
 
 
 def benchmark_criteria(run: RecordedRun) -> tuple[VrthsCriteria | None, str]:
     """J1-J9 of a partitioned-mode run (the vRTHS benchmark's criteria).
 
-    With the benchmark's timing: the measurement at tick ``k`` is rths's measurement of step
-    ``k - 1`` (:func:`~rths_substructure.analysis.vrths_criteria.measurement_at_ticks`).
+    With the benchmark's timing: the measurement at each tick (:mod:`rths_msgs_py.sampling`),
+    whatever convention the run was recorded in.
 
     Returns:
         The criteria over the steps run (``None`` without ``/rths/floors``, or when a step is
@@ -350,7 +382,11 @@ def benchmark_criteria(run: RecordedRun) -> tuple[VrthsCriteria | None, str]:
     numerical, reference = floors
     n = run.steps_run
     desired = run.series[TOPIC_DESIRED].on_grid(n).position
-    measured = measurement_at_ticks(run.series[TOPIC_MEASURED].on_grid(n).position)
+    measured = convert_measured(
+        run.series[TOPIC_MEASURED].on_grid(n).position,
+        recorded=recorded_sampling(run.run_info),
+        wanted='tick',
+    )
     try:
         criteria = vrths_criteria(
             target=desired,
@@ -394,8 +430,14 @@ def format_table(analysis: RunAnalysis) -> str:
     head = f'{"compensator":<14}{"steps":>8}{"lost":>6}{"dup":>5}{"band Hz":>11}' + ''.join(
         f'{m.header:>{m.width}}' for m in metrics
     )
+    sampling = (
+        analysis.sampling
+        if analysis.sampling == analysis.recorded_sampling
+        else f'{analysis.sampling} (recorded {analysis.recorded_sampling})'
+    )
     lines = [
-        f'{analysis.bag}: {analysis.outcome}, {analysis.steps_run}/{analysis.steps_planned} steps',
+        f'{analysis.bag}: {analysis.outcome}, {analysis.steps_run}/{analysis.steps_planned} steps,'
+        f' sampling {sampling}',
         *([f'note: {analysis.bag_note}'] if analysis.bag_note else []),
         head,
     ]

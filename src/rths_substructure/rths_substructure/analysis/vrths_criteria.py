@@ -117,17 +117,6 @@ def _ratio_peak(error: FloatArray, base: FloatArray, name: str) -> float:
     return 100.0 * float(np.max(np.abs(error))) / den
 
 
-def measurement_at_ticks(measurements: npt.ArrayLike) -> FloatArray:
-    """The measured displacement at each controller tick, as the benchmark samples it.
-
-    rths measures step ``k`` at the end of command ``k``'s hold, which is tick ``k + 1``; the
-    benchmark samples the target and the measurement at the same tick. So the measurement at
-    tick ``k`` is rths's measurement of step ``k - 1``, and 0 (at rest) at tick 0.
-    """
-    m = np.asarray(measurements, dtype=float).reshape(-1)
-    return np.r_[0.0, m[:-1]] if m.size else m
-
-
 def vrths_criteria(
     *,
     target: FloatArray,

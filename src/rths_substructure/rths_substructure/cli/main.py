@@ -100,7 +100,7 @@ def cmd_analyze(args: argparse.Namespace) -> int:
 
     try:
         run = read_run(Path(args.bag))
-        analysis = analyze_run(run)
+        analysis = analyze_run(run, sampling=args.sampling)
     except AnalysisError as err:
         return _fail(str(err))
     print(format_table(analysis))
@@ -185,6 +185,8 @@ def cmd_main(args: argparse.Namespace) -> int:
         bar.close()
     for table in result['tables']:
         print(table)
+    for line in result['rows']:
+        print(line)
     for line in result['comparison']:
         print(line)
     print(f'main job in {result["seconds"]:.0f} s; report: {result["report"]}')
@@ -242,6 +244,12 @@ def build_parser() -> argparse.ArgumentParser:
     analyze.add_argument('bag', help='rosbag2 folder')
     analyze.add_argument('--json', help='write the analysis to this file')
     analyze.add_argument('--report', help='write report.md with its figures into this folder')
+    analyze.add_argument(
+        '--sampling',
+        choices=('tick', 'end_of_hold'),
+        default=None,
+        help='report the metrics in this sampling convention (default: the recorded one)',
+    )
     analyze.set_defaults(func=cmd_analyze)
 
     main = sub.add_parser(

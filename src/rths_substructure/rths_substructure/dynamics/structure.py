@@ -90,11 +90,16 @@ class StructureSetup:
         return NumericalSubstructure(self)
 
     def reference(self) -> ReferenceResponse:
-        """The reference: the same loop with a perfect transfer system and no compensator."""
+        """The reference: the same loop with a perfect transfer system and no compensator.
+
+        Perfect: the displacement of step ``k`` is the desired of step ``k`` and the integrator
+        closes step ``k`` with its force, in either sampling convention.
+        """
         perfect = ActuatorSimulator(
             plant=discretise(IDEAL, rate_hz=self.rate_hz),
             specimen=self.test_bed,
             limits=REFERENCE_LIMITS,
+            sampling='end_of_hold',
         )
         sub = self.substructure()
         displacement = np.empty(self.steps)

@@ -193,12 +193,11 @@ def load_experiment(path: Path) -> Experiment:
     checked: dict[str, dict[str, Any]] = {}
     for node, specs in node_parameters().items():
         checked[node] = _checked(path, node, lambda n=node, sp=specs: resolve(sp, params[n]))
-    rates = {
-        node: values['loop_rate_hz'] for node, values in checked.items() if 'loop_rate_hz' in values
-    }
-    if len(set(rates.values())) > 1:
-        msg = f'{path}: loop_rate_hz: nodes disagree ({rates}); set it once under /**'
-        raise ExperimentError(msg)
+    for shared in ('loop_rate_hz', 'sampling'):  # one value for every node that declares it
+        seen = {node: values[shared] for node, values in checked.items() if shared in values}
+        if len(set(seen.values())) > 1:
+            msg = f'{path}: {shared}: nodes disagree ({seen}); set it once under /**'
+            raise ExperimentError(msg)
     base = path.parent
     plan = _checked(path, 'substructure', lambda: plan_test(checked['substructure'], base_dir=base))
     compensator = _checked(

@@ -142,6 +142,7 @@ class SubstructureNode(Node):
         return {
             'mode': self._values['mode'],
             'rate_hz': self._rate_hz,
+            'sampling': self._values['sampling'],
             'steps': self._plan.steps,
             'band_hz': list(self._plan.band_hz),
             'pacing': self._values['pacing'],

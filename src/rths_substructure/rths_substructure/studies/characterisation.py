@@ -33,6 +33,7 @@ from rths_compensator.identification.continuous_fit import ContinuousFit, fit_al
 from rths_compensator.metrics import FrequencyResponseEstimate, estimate_frequency_response_many
 from rths_compensator.runtime.compensator import Compensator
 from rths_msgs_py.errors import RthsError
+from rths_msgs_py.sampling import DEFAULT_SAMPLING, Sampling, recorded_sampling
 from rths_substructure.dynamics.signals import BandLimitedWhiteNoise
 from rths_substructure.experiment.config import Experiment, ExperimentError
 
@@ -149,10 +150,11 @@ class Campaign:
 
 @dataclass(frozen=True, kw_only=True)
 class CampaignData:
-    """The tests' records, by set."""
+    """The tests' records, by set, and the sampling convention they were recorded in."""
 
     estimation: list[IoRecord] = field(repr=False)
     validation: list[IoRecord] = field(repr=False)
+    sampling: Sampling = DEFAULT_SAMPLING
 
 
 def campaign_of(experiment: Experiment) -> Campaign:
@@ -186,6 +188,7 @@ def run_in_process(
     """Run every test of the campaign in this process with the experiment's actuator."""
     rate = experiment.rate_hz
     sets: dict[str, list[IoRecord]] = {'estimation': [], 'validation': []}
+    sampling = experiment.actuator.sampling
     for index, (which, label, signal) in enumerate(campaign.signals()):
         actuator = build_simulator(
             _test_parameters(experiment, index), base_dir=experiment.path.parent
@@ -204,7 +207,9 @@ def run_in_process(
         )
         if progress:
             progress(label)
-    return CampaignData(estimation=sets['estimation'], validation=sets['validation'])
+    return CampaignData(
+        estimation=sets['estimation'], validation=sets['validation'], sampling=sampling
+    )
 
 
 def write_test_files(
@@ -243,9 +248,11 @@ def records_from_bags(folder: Path) -> CampaignData:
     from rths_substructure.analysis.run import loop_arrays, read_run
 
     sets: dict[str, list[IoRecord]] = {'estimation': [], 'validation': []}
+    conventions: set[Sampling] = set()
     for which, records in sets.items():
         for bag in sorted((folder / which).glob('*/run/bag')):
             run = read_run(bag)
+            conventions.add(recorded_sampling(run.run_info))
             arrays = loop_arrays(run)
             if not np.all(np.isfinite(arrays['displacement'])):
                 msg = f'{bag}: steps are missing; the test did not complete'
@@ -261,7 +268,10 @@ def records_from_bags(folder: Path) -> CampaignData:
     if not sets['estimation'] or not sets['validation']:
         msg = f'{folder}: expected bags in estimation/*/run/bag and validation/*/run/bag'
         raise CampaignError(msg)
-    return CampaignData(**sets)
+    if len(conventions) > 1:
+        msg = f'{folder}: the tests were recorded in different sampling conventions'
+        raise CampaignError(msg)
+    return CampaignData(**sets, sampling=conventions.pop())
 
 
 def run_through_graph(
@@ -297,6 +307,7 @@ class Characterisation:
     measured: FrequencyResponseEstimate = field(repr=False)
     fits: dict[int, ContinuousFit]
     validation_fit_percent: float
+    sampling: Sampling = DEFAULT_SAMPLING
 
 
 def characterise(data: CampaignData, campaign: Campaign) -> Characterisation:
@@ -319,6 +330,7 @@ def characterise(data: CampaignData, campaign: Campaign) -> Characterisation:
             rate_hz=rate,
             band_hz=campaign.fit_band_hz,
             weights=measured.coherence,
+            sampling=data.sampling,
         )
         for k in (3, 4)
     }
@@ -335,6 +347,7 @@ def characterise(data: CampaignData, campaign: Campaign) -> Characterisation:
         measured=measured,
         fits=fits,
         validation_fit_percent=float(np.mean(fit_pcts)),
+        sampling=data.sampling,
     )
 
 

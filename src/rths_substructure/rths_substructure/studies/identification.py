@@ -87,6 +87,7 @@ def report_identification(
     ident = result.identification
     model = ident.model
     b_plus, b_minus = model.split_zeros()
+    excited = float(max(result.campaign.bandwidths_hz))  # the data's upper band edge
     histogram = [{'na': na, 'nb': nb, 'count': c} for (na, nb), c in ident.histogram.items()]
     f = result.measured.freqs_hz
     band = (f > 0) & (f <= 30)
@@ -108,6 +109,9 @@ def report_identification(
         histogram=histogram,
         criterion=result.campaign.criterion,
         continuous_fits={f'{k}_poles': v.as_dict() for k, v in result.fits.items()},
+        sampling=result.sampling,
+        excited_band_hz=[0.0, excited],
+        zero_support=model.zero_table(excited_band_hz=excited),
         seconds=seconds,
     )
     report_dir.mkdir(parents=True, exist_ok=True)
@@ -118,7 +122,9 @@ def report_identification(
     )
     curves = {f'ARX na={model.na} nb={model.nb}': model_h}
     for k, v in result.fits.items():
-        curves[f'{k}-pole fit'] = discretise(v.plant, rate_hz=model.rate_hz).frequency_response(f)
+        curves[f'{k}-pole fit'] = (
+            discretise(v.plant, rate_hz=model.rate_hz).as_sampled(result.sampling)
+        ).frequency_response(f)
     if true_plant is not None:
         curves['true plant (simulator)'] = true_plant.frequency_response(f)
     bode_comparison(
@@ -130,10 +136,20 @@ def report_identification(
     )
     lines = [
         f'identified ARX model: na = {model.na}, nb = {model.nb} '
-        f'(won {ident.histogram[ident.best]} of {len(ident.winners)} validation sets)',
+        f'(won {ident.histogram[ident.best]} of {len(ident.winners)} validation sets), '
+        f'data recorded in the {result.sampling} sampling convention',
         'unstable zeros: '
         + (', '.join(f'{z:.4g}' for z in model.zeros[np.abs(model.zeros) >= 1]) or 'none'),
         f'B+* degree {b_plus.size - 1}, B-* degree {b_minus.size - 1}',
+        f'zeros against the data (excited to {excited:g} Hz): '
+        + (
+            ', '.join(
+                f'{r["part"]} |z| {r["magnitude"]:.3g} at {r["frequency_hz"]:.1f} Hz '
+                + ('(in band)' if r['in_excited_band'] else '(beyond the band)')
+                for r in model.zero_table(excited_band_hz=excited)
+            )
+            or 'none'
+        ),
         f'validation fit {result.validation_fit_percent:.3f} %; model vs measured 0-30 Hz: '
         f'{fit["max_magnitude_error_percent_0_30hz_vs_measured"]:.3f} % magnitude, '
         f'{fit["max_phase_error_deg_0_30hz_vs_measured"]:.3f} deg phase',
@@ -194,6 +210,6 @@ def identify_campaign(
     result = characterise(data, campaign)
     seconds = time.perf_counter() - start
     report = report_dir or out.parent / f'{out.stem}_report'
-    true_plant = experiment.actuator.plant if experiment is not None else None
+    true_plant = experiment.actuator.measured_plant if experiment is not None else None
     lines = report_identification(result, out, report, true_plant=true_plant, seconds=seconds)
     return [*lines, f'model: {out}  report: {report / "report.md"}']

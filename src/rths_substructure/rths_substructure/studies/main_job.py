@@ -2,10 +2,14 @@
 
 1. Characterise the simulated actuator (Section 4): the BLWN campaign of
    ``config/identify_model2.yaml`` in process, 841 ARX models, BIC.
-2. Design the FIR compensator from the identified model: LS, n = 200, f_c = 32 Hz.
+2. Design the FIR compensator from the identified model: LS, n = 200, f_c = 32 Hz, the
+   paper's design, and the same with its gain bounded by the compensator node's default
+   ``gain_limit`` (``max_gain``), the design a lab runs without raising the limit.
 3. Run the El Centro RTHS of the paper's frame (Section 6) through the node graph without
-   compensation and with the new design, recorded and analysed.
-4. Print the comparison beside the paper's figures and write one report with Fig. 9.
+   compensation and with each design, recorded and analysed; the paper's design runs with the
+   node's limit raised explicitly to its peak gain.
+4. Print the comparison beside the paper's figures, a row per design (delay, RMS error, RTHS
+   error, peak gain, command noise ratio), and write one report with Fig. 9.
 """
 
 from __future__ import annotations
@@ -17,7 +21,8 @@ from typing import TYPE_CHECKING, Any
 
 import yaml
 
-from rths_compensator.design.compensator_design import write_design
+from rths_compensator.design.compensator_design import CompensatorDesign, peak_gain, write_design
+from rths_compensator.parameters import GAIN_LIMIT
 from rths_compensator.registry import CompensatorSpec, build_design
 
 if TYPE_CHECKING:
@@ -32,6 +37,13 @@ FIR: dict[str, Any] = {
     'epsilon': 0.005,
 }
 """The compensator of ``config/rths_elcentro_fir.yaml``, designed from the new model."""
+BOUNDED_FIR: dict[str, Any] = {**FIR, 'max_gain': float(GAIN_LIMIT.default)}
+"""The same within the compensator node's default gain limit."""
+DESIGNS: dict[str, tuple[dict[str, Any], str]] = {
+    'fir': (FIR, "FIR LS n=200 fc=32 Hz (the paper's)"),
+    'fir_bounded': (BOUNDED_FIR, f'FIR LS n=200 fc=32 Hz, |G| <= {GAIN_LIMIT.default:g}'),
+}
+"""Each design of step 2: its parameters and its label."""
 
 
 def identify(config_dir: Path, out: Path, *, progress: Callable[[str], None]) -> tuple[Path, str]:
@@ -50,7 +62,7 @@ def identify(config_dir: Path, out: Path, *, progress: Callable[[str], None]) ->
         result,
         model_file,
         out / 'model' / 'report',
-        true_plant=experiment.actuator.plant,
+        true_plant=experiment.actuator.measured_plant,
         seconds=time.perf_counter() - start,
     )
     m = result.identification.model
@@ -60,23 +72,59 @@ def identify(config_dir: Path, out: Path, *, progress: Callable[[str], None]) ->
     )
 
 
-def rths_configs(config_dir: Path, design_file: Path, out: Path) -> dict[str, Path]:
-    """Step 3's two experiment files: El Centro without and with the new design."""
+def rths_configs(
+    config_dir: Path, designs: dict[str, tuple[Path, CompensatorDesign]], out: Path
+) -> dict[str, Path]:
+    """Step 3's experiment files: El Centro without compensation and with each design.
+
+    A design above the node's default ``gain_limit`` runs with the limit raised to its peak
+    gain, explicitly in its file.
+    """
     from rths_substructure.experiment.config import load_experiment
     from rths_substructure.graph.launch import write_run_config
 
     base = out / 'configs'
     base.mkdir(parents=True, exist_ok=True)
-    configs = {'none': base / 'elcentro_none.yaml', 'fir': base / 'elcentro_fir.yaml'}
     experiment = load_experiment(config_dir / RTHS_CONFIG)
+    configs = {'none': base / 'elcentro_none.yaml'}
     write_run_config(experiment, configs['none'])
-    write_run_config(experiment, configs['fir'])
-    doc = yaml.safe_load(configs['fir'].read_text(encoding='utf-8'))
-    doc['compensator'] = {
-        'ros__parameters': {'type': 'file', 'design_file': str(design_file.resolve())}
-    }
-    configs['fir'].write_text(yaml.safe_dump(doc, sort_keys=False), encoding='utf-8')
+    for kind, (design_file, design) in designs.items():
+        configs[kind] = base / f'elcentro_{kind}.yaml'
+        write_run_config(experiment, configs[kind])
+        doc = yaml.safe_load(configs[kind].read_text(encoding='utf-8'))
+        values: dict[str, Any] = {'type': 'file', 'design_file': str(design_file.resolve())}
+        peak, _ = peak_gain(design)
+        if peak > GAIN_LIMIT.default:  # the paper's design: the limit raised, on purpose
+            values['gain_limit'] = float(f'{peak * 1.01:.3g}')
+        doc['compensator'] = {'ros__parameters': values}
+        configs[kind].write_text(yaml.safe_dump(doc, sort_keys=False), encoding='utf-8')
     return configs
+
+
+def design_rows(
+    analyses: dict[str, RunAnalysis], designs: dict[str, tuple[Path, CompensatorDesign]]
+) -> list[str]:
+    """A row per RTHS: delay, RMS error, RTHS error, peak gain, command noise ratio."""
+    lines = [
+        f'{"run":<14}{"delay ms":>10}{"RMS %":>8}{"RTHS %":>8}{"peak |G|":>11}'
+        f'{"cmd noise ratio":>17}{"above Hz":>10}'
+    ]
+    for kind, analysis in analyses.items():
+        seg = analysis.segments[0]
+        m = seg.metrics
+        peak = peak_gain(designs[kind][1])[0] if kind in designs else 1.0
+        noise = seg.command_noise
+
+        def cell(value: float | None, width: int, fmt: str) -> str:
+            return f'{"-":>{width}}' if value is None else f'{value:>{width}{fmt}}'
+
+        lines.append(
+            f'{kind:<14}{cell(m.delay_ms, 10, ".2f")}{cell(m.rmse_percent, 8, ".2f")}'
+            f'{cell(m.rmse_rths_percent, 8, ".2f")}{peak:>11.4g}'
+            f'{cell(noise.ratio if noise else None, 17, ".4g")}'
+            f'{cell(noise.above_hz if noise else None, 10, ".3g")}'
+        )
+    return lines
 
 
 def run_main_job(
@@ -98,21 +146,30 @@ def run_main_job(
     say('1/4 characterising the simulated actuator (BLWN campaign, in process)')
     model_file, line = identify(config_dir, out, progress=progress)
     say(f'    {line}: {model_file}')
-    say('2/4 designing the FIR compensator (LS, n = 200, fc = 32 Hz, epsilon 0.005)')
-    spec = CompensatorSpec.of('fir', **FIR, model_file=str(model_file))
-    design = build_design(spec, rate_hz=1024.0)
-    design_file = out / 'design' / 'fir_ls_n200_fc32.yaml'
-    write_design(design_file, design)
     say(
-        f'    predicted delay 0-10 Hz {design.report["predicted_delay_ms_0_10hz"]:.2f} ms, '
-        f'stopband peak |T G| {design.report["compensated_peak_gain"]:.1f}: {design_file}'
+        '2/4 designing the FIR compensator (LS, n = 200, fc = 32 Hz, epsilon 0.005), and the '
+        f"same with |G| <= {GAIN_LIMIT.default:g} (the node's default gain_limit)"
     )
+    designs: dict[str, tuple[Path, CompensatorDesign]] = {}
+    for kind, (values, label) in DESIGNS.items():
+        spec = CompensatorSpec.of('fir', **values, model_file=str(model_file))
+        design = build_design(spec, rate_hz=1024.0)
+        design_file = out / 'design' / f'{kind}_ls_n200_fc32.yaml'
+        write_design(design_file, design)
+        designs[kind] = (design_file, design)
+        r = design.report
+        say(
+            f'    {label}: predicted delay 0-10 Hz {r["predicted_delay_ms_0_10hz"]:.2f} ms, '
+            f'peak |G| {peak_gain(design)[0]:.4g}, stopband peak |T G| '
+            f'{r["compensated_peak_gain"]:.1f}, epsilon reached '
+            f'{r.get("epsilon_reached", values["epsilon"]):.3g}: {design_file}'
+        )
     analyses: dict[str, RunAnalysis] = {}
     arrays: dict[str, dict[str, Any]] = {}
-    configs = rths_configs(config_dir, design_file, out)
-    for i, (kind, config) in enumerate(configs.items(), start=3):
-        what = 'without compensation' if kind == 'none' else 'with the FIR compensator'
-        say(f'{i}/4 El Centro RTHS {what}, through the node graph')
+    configs = rths_configs(config_dir, designs, out)
+    for i, (kind, config) in enumerate(configs.items(), start=1):
+        what = 'without compensation' if kind == 'none' else f'with {DESIGNS[kind][1]}'
+        say(f'3/4 ({i}/{len(configs)}) El Centro RTHS {what}, through the node graph')
         result = run_experiment(
             load_experiment(config), out / f'elcentro_{kind}', domain_id=domain_id, say=say
         )
@@ -126,11 +183,15 @@ def run_main_job(
         rate_hz=1024.0,
         runs={
             'no compensation': (arrays['none']['displacement'], arrays['none']['force']),
-            'FIR LS n=200 fc=32 Hz': (arrays['fir']['displacement'], arrays['fir']['force']),
+            **{
+                DESIGNS[kind][1]: (arrays[kind]['displacement'], arrays[kind]['force'])
+                for kind in designs
+            },
         },
         reference=(reference['reference_displacement'], reference['reference_force']),
         title='El Centro 0.033 g: RTHS at the interface DOF against the whole frame',
     )
+    rows = design_rows(analyses, designs)
     tables = [format_table(a) for a in analyses.values()]
     comparison = [c for a in analyses.values() for c in paper_comparison(a)]
     report = out / 'report.md'
@@ -140,11 +201,15 @@ def run_main_job(
                 '# rths main job: characterise, identify, design, RTHS',
                 '',
                 f'- identified model: `{model_file}` ({line}); report `model/report/report.md`',
-                f'- FIR design: `{design_file}`',
+                *[f'- {DESIGNS[k][1]}: `{f}`' for k, (f, _) in designs.items()],
                 *[f'- {kind}: `{out / f"elcentro_{kind}"}`' for kind in configs],
                 '',
                 '```',
                 *tables,
+                '```',
+                '',
+                '```',
+                *rows,
                 '```',
                 '',
                 *[f'- {c}' for c in comparison],
@@ -158,6 +223,7 @@ def run_main_job(
     return {
         'analyses': analyses,
         'tables': tables,
+        'rows': rows,
         'comparison': comparison,
         'report': report,
         'seconds': time.perf_counter() - start,

@@ -34,6 +34,7 @@ from rths_compensator.metrics import (
 )
 from rths_compensator.registry import CompensatorSpec, build_design, design_cost, study_variants
 from rths_msgs_py.models.plants import discretise, named_plant
+from rths_msgs_py.sampling import DEFAULT_SAMPLING, Sampling
 from rths_substructure.dynamics.signals import BandLimitedWhiteNoise
 from rths_substructure.studies.executor import Executor, LocalExecutor
 
@@ -146,6 +147,7 @@ def run_sweep(
     model_file: Path,
     *,
     true_plant: str = 'model2',
+    sampling: Sampling = DEFAULT_SAMPLING,
     epsilon: float = DEFAULT_EPSILON,
     duration_s: float = 20.0,
     rate_hz: float = 1024.0,
@@ -153,11 +155,17 @@ def run_sweep(
     executor: Executor | None = None,
     progress: Callable[[str], None] | None = None,
 ) -> list[SweepRow]:
-    """Design and evaluate every compensator of the study."""
+    """Design and evaluate every compensator of the study.
+
+    The simulated actuator (``true_plant``) is measured in ``sampling``'s convention, which
+    should be the identified model's.
+    """
     model = read_model(model_file)
-    truth_num, truth_den = discretise(
-        named_plant(true_plant).model, rate_hz=rate_hz
-    ).transfer_function()
+    truth_num, truth_den = (
+        discretise(named_plant(true_plant).model, rate_hz=rate_hz)
+        .as_sampled(sampling)
+        .transfer_function()
+    )
     signals = {
         bw: BandLimitedWhiteNoise(
             bandwidth_hz=bw, peak_m=PEAK_M, duration_s=duration_s, seed=1

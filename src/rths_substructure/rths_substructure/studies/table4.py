@@ -12,7 +12,10 @@ from rths_substructure.dynamics.signals import BandLimitedWhiteNoise
 
 
 def table4_rows(*, duration_s: float = 20.0, seed: int = 1) -> list[dict[str, Any]]:
-    """Table 4 in simulation: no compensation, BLWN 0.2 in, Models #1 and #2, in process."""
+    """Table 4 in simulation: no compensation, BLWN 0.2 in, Models #1 and #2, in process.
+
+    Measured in the paper's sampling convention (``tick``, the simulator's default).
+    """
     from rths_actuator_sim.simulator import ActuatorSimulator, Specimen
     from rths_substructure.analysis.run import tracking_metrics
     from rths_substructure.experiment.in_process import run_tracking

@@ -45,10 +45,10 @@ from rths_compensator.registry import CompensatorSpec, build_design
 from rths_compensator.runtime.compensator import Compensator
 from rths_msgs_py.arrays import FloatArray
 from rths_msgs_py.errors import RthsError
+from rths_msgs_py.sampling import Sampling, convert_measured
 from rths_substructure.analysis.vrths_criteria import (
     VrthsCriteria,
     VrthsCriteriaError,
-    measurement_at_ticks,
     vrths_criteria,
 )
 from rths_substructure.dynamics.partitioned import (
@@ -70,6 +70,11 @@ FORCE_NOISE_N = 2.18
 """Sensor noise rms (band-limited white noise of power 6.25e-14 and 1.16e-3 at 1/4096 s)."""
 FORCE_CAPACITY_N = 8900.0
 """A run whose actuator force reaches this is invalid."""
+# The benchmark's own timing: the actuator measures at the end of each hold, the measured force
+# reaches the numerical substructure one sample later (PartitionedLoop holds it back) and J1-J9
+# take the measurement at each tick; together the tick convention, as the benchmark's Simulink
+# model samples it.
+SAMPLING: Sampling = 'end_of_hold'
 LIMITS = ActuatorLimits(stroke_m=0.1, force_n=FORCE_CAPACITY_N, velocity_m_s=5.0)
 """The interlock: the capacity as the benchmark has it; stroke and velocity are not the
 benchmark's criteria of validity (it states +-7 mm and 300 mm/s for the actuator), so they trip
@@ -204,6 +209,7 @@ def run_trial(
             seed=spec.seed * 1000 + spec.trial,
         ),
         converters=Converters(),
+        sampling=SAMPLING,
     )
     compensator = Compensator(design)
     steps = substructure.steps
@@ -278,7 +284,7 @@ def trial_experiment(
         for name, value in compensator.values.items()
     }
     return {
-        '/**': {'ros__parameters': {'loop_rate_hz': RATE_HZ}},
+        '/**': {'ros__parameters': {'loop_rate_hz': RATE_HZ, 'sampling': SAMPLING}},
         'substructure': {
             'ros__parameters': {
                 'mode': 'partitioned',
@@ -291,7 +297,10 @@ def trial_experiment(
                 'ground': {'max_duration_s': float(spec.duration_s)},
             }
         },
-        'compensator': {'ros__parameters': {'type': compensator.type, **values}},
+        # the benchmark judges each design as given, in process and here alike: no gain guard
+        'compensator': {
+            'ros__parameters': {'type': compensator.type, 'gain_limit': 0.0, **values}
+        },
         'actuator_sim': {
             'ros__parameters': {
                 'plant': 'vrths',
@@ -365,7 +374,7 @@ def run_trial_graph(
         json.dumps(analysis.as_json(), indent=2), encoding='utf-8'
     )
     arrays = loop_arrays(run)
-    force = measurement_at_ticks(arrays['force'])
+    force = convert_measured(arrays['force'], recorded=SAMPLING, wanted='tick')
     done = run.steps_run
     peak = float(np.nanmax(np.abs(force))) if done else 0.0
     outcome = run.outcome if not result.fault else f'{run.outcome}; fault: {result.fault}'
@@ -379,7 +388,7 @@ def run_trial_graph(
     if keep_series and floors is not None:
         series = {
             'target': arrays['desired'],
-            'measured': measurement_at_ticks(arrays['displacement']),
+            'measured': convert_measured(arrays['displacement'], recorded=SAMPLING, wanted='tick'),
             'reference': floors[1],
             'floors': floors[0],
             'force': force,
