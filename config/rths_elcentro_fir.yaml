@@ -30,8 +30,8 @@ compensator:
     fc_hz: 32.0
     epsilon: 0.005
     # The paper's design is unbounded: its gain |G| reaches 7.6e4 (at 402 Hz, far above the
-    # frame's band), which the node's default gain_limit (100) refuses. Raised on purpose to
-    # reproduce the paper; a lab's test would set max_gain: 100 instead (docs/methods.md).
+    # frame's band), which the node's default gain_limit (1000) refuses. Raised on purpose to
+    # reproduce the paper; a lab's test would set max_gain: 1000 instead (docs/methods.md).
     gain_limit: 80000.0
 
 actuator_sim:

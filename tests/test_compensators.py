@@ -307,7 +307,7 @@ def bounded_fir(max_gain: float):
 def test_max_gain_bounds_the_compensator_everywhere_and_relaxes_the_tolerance():
     """``max_gain 100`` on the identified Model #2 (n = 200, fc = 32 Hz, eps = 0.005): |G| at
     most 100 on a grid 20 times the design's, the tolerance relaxed to what the bound allows
-    and reported; the unbounded design's peak gain is 3.2e4."""
+    and reported; the unbounded design's peak gain is 7.6e4."""
     free = bounded_fir(0.0)
     assert free.report['compensator_peak_gain'] > 3e4
     bounded = bounded_fir(100.0)
@@ -316,7 +316,7 @@ def test_max_gain_bounds_the_compensator_everywhere_and_relaxes_the_tolerance():
     optimisation = bounded.report['optimisation']
     assert optimisation['epsilon_requested'] == 0.005
     reached = optimisation['epsilon_reached']
-    assert 0.1 < reached < 0.2  # |G| <= 100 leaves a best passband error near 0.15
+    assert 0.15 < reached < 0.25  # |G| <= 100 leaves a best passband error near 0.2
     model = read_model(MODEL2_FILE)
     f = np.linspace(0.0, RATE / 2, 1024)  # the design grid's passband
     f = f[f <= 32.0]
@@ -328,7 +328,7 @@ def test_max_gain_bounds_the_compensator_everywhere_and_relaxes_the_tolerance():
 
 def test_an_inactive_gain_bound_changes_nothing_and_an_impossible_one_is_refused():
     free = bounded_fir(0.0)
-    loose = bounded_fir(1e6)  # above the unbounded design's 3.2e4
+    loose = bounded_fir(1e6)  # above the unbounded design's 7.6e4
     assert 'epsilon_reached' not in loose.report['optimisation']
     np.testing.assert_allclose(loose.num, free.num, rtol=1e-4, atol=1e-6 * np.abs(free.num).max())
     with pytest.raises(

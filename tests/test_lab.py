@@ -71,6 +71,16 @@ def test_switching_the_compensator_while_a_test_runs(tmp_path, identified_model2
         assert 'infeasible: no 3-tap FIR' in fir.stderr, fir.stderr
         still = run_rths('param', 'get', 'compensator', 'type', env=env, timeout=60)
         assert still.stdout.strip() == 'zpetc', (still.stdout, still.stderr)
+        # the paper's unbounded FIR: made, but above the node's gain_limit; refused with its
+        # peak and a limit that would accept it, and ZPETC runs on
+        taps = run_rths('param', 'set', 'compensator', 'n_taps', '200', env=env, timeout=60)
+        assert taps.returncode == 0, taps.stderr
+        fir = run_rths('param', 'set', 'compensator', 'type', 'fir', env=env, timeout=120)
+        assert fir.returncode == 1, fir.stderr
+        assert 'above gain_limit 1000; refused' in fir.stderr, fir.stderr
+        assert 'set gain_limit to' in fir.stderr, fir.stderr
+        still = run_rths('param', 'get', 'compensator', 'type', env=env, timeout=60)
+        assert still.stdout.strip() == 'zpetc', (still.stdout, still.stderr)
         _, stderr = run.communicate(timeout=240)
     finally:
         if run.poll() is None:

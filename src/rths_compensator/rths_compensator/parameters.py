@@ -28,7 +28,7 @@ from rths_msgs_py.params import (
 
 GAIN_LIMIT = ParameterSpec(
     name='gain_limit',
-    default=100.0,
+    default=1000.0,
     description=(
         "The node's guard: a design whose gain |G(f)| exceeds it anywhere is refused, at start "
         'and at a switch (0: no limit; raise it explicitly for a design that needs more).'
@@ -36,6 +36,8 @@ GAIN_LIMIT = ParameterSpec(
     min_value=0.0,
 )
 """The compensator node's guard on a design's peak gain (docs/methods.md, The node's guard)."""
+AS_GIVEN: dict[str, float] = {GAIN_LIMIT.name: 0.0}
+"""Node values for a study that judges each design as given (in process there is no guard)."""
 
 NODE_PARAMETERS: tuple[ParameterSpec, ...] = (
     LOOP_RATE,

@@ -57,8 +57,7 @@ def design_on_model(
             'unstable_zeros': int(b_minus.size - 1),
             # which zeros are inverted exactly (B+*) and which only by the type's B-* treatment
             'zeros': [
-                {k: r[k] for k in ('magnitude', 'frequency_hz', 'part')}
-                for r in model.zero_table()
+                {k: r[k] for k in ('magnitude', 'frequency_hz', 'part')} for r in model.zero_table()
             ],
             **report,
         },

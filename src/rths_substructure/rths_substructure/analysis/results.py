@@ -371,7 +371,8 @@ class CommandNoise:
             input band's upper edge for a compensator without one.
         command_rms_m: RMS of the command's content above ``above_hz``.
         desired_rms_m: RMS of the desired displacement's content above it.
-        ratio: ``command_rms_m / desired_rms_m`` (``None`` when the desired has none).
+        ratio: ``command_rms_m / desired_rms_m`` (``None`` when the desired has none above
+            round-off).
         note: Why it was not estimated (empty when it was).
 
     """
@@ -398,7 +399,10 @@ class CommandNoise:
             return float(np.sqrt(np.sum(weight[above] * np.abs(spectrum[above]) ** 2)) / x.size)
 
         c, d = rms_above(command), rms_above(desired)
-        return cls(above_hz=above_hz, command_rms_m=c, desired_rms_m=d, ratio=c / d if d else None)
+        floor = 1e-12 * float(np.std(desired))  # below it the desired has only round-off there
+        return cls(
+            above_hz=above_hz, command_rms_m=c, desired_rms_m=d, ratio=c / d if d > floor else None
+        )
 
     def as_json(self) -> dict[str, Any]:
         """The entries of a segment in ``analysis.json``."""

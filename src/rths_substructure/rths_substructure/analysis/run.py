@@ -449,6 +449,13 @@ def format_table(analysis: RunAnalysis) -> str:
         )
         if s.metrics.note:
             lines.append(f'  note: {s.metrics.note}')
+        noise = s.command_noise
+        if noise is not None and noise.command_rms_m is not None:
+            ratio = 'no desired content there' if noise.ratio is None else f'{noise.ratio:.4g}'
+            lines.append(
+                f'  command above {noise.above_hz:g} Hz: {1e6 * noise.command_rms_m:.4g} um rms '
+                f"(desired's {1e6 * (noise.desired_rms_m or 0.0):.4g} um; ratio {ratio})"
+            )
     timing = analysis.timing
     if timing and timing.latency.latency_p50_ms is not None:
         t = timing.latency

@@ -6,8 +6,9 @@
    paper's design, and the same with its gain bounded by the compensator node's default
    ``gain_limit`` (``max_gain``), the design a lab runs without raising the limit.
 3. Run the El Centro RTHS of the paper's frame (Section 6) through the node graph without
-   compensation and with each design, recorded and analysed; the paper's design runs with the
-   node's limit raised explicitly to its peak gain.
+   compensation and with each design, and with each design again under 1 um / 10 N sensor
+   noise, recorded and analysed; the paper's design runs with the node's limit raised
+   explicitly to its peak gain.
 4. Print the comparison beside the paper's figures, a row per design (delay, RMS error, RTHS
    error, peak gain, command noise ratio), and write one report with Fig. 9.
 """
@@ -72,10 +73,26 @@ def identify(config_dir: Path, out: Path, *, progress: Callable[[str], None]) ->
     )
 
 
+SENSOR_NOISE: dict[str, float | int] = {
+    'displacement_std_m': 1e-6,
+    'force_std_n': 10.0,
+    'seed': 7,
+}
+"""The sensor noise of the noisy runs: 1 um on the displacement, 10 N on the force."""
+RUNS: dict[str, tuple[str | None, bool]] = {
+    'none': (None, False),
+    'fir': ('fir', False),
+    'fir_bounded': ('fir_bounded', False),
+    'fir_noise': ('fir', True),
+    'fir_bounded_noise': ('fir_bounded', True),
+}
+"""Step 3's runs: the design each uses (``None``: no compensation) and whether sensors are noisy."""
+
+
 def rths_configs(
     config_dir: Path, designs: dict[str, tuple[Path, CompensatorDesign]], out: Path
 ) -> dict[str, Path]:
-    """Step 3's experiment files: El Centro without compensation and with each design.
+    """Step 3's experiment files, one per entry of :data:`RUNS`.
 
     A design above the node's default ``gain_limit`` runs with the limit raised to its peak
     gain, explicitly in its file.
@@ -86,18 +103,22 @@ def rths_configs(
     base = out / 'configs'
     base.mkdir(parents=True, exist_ok=True)
     experiment = load_experiment(config_dir / RTHS_CONFIG)
-    configs = {'none': base / 'elcentro_none.yaml'}
-    write_run_config(experiment, configs['none'])
-    for kind, (design_file, design) in designs.items():
-        configs[kind] = base / f'elcentro_{kind}.yaml'
-        write_run_config(experiment, configs[kind])
-        doc = yaml.safe_load(configs[kind].read_text(encoding='utf-8'))
-        values: dict[str, Any] = {'type': 'file', 'design_file': str(design_file.resolve())}
-        peak, _ = peak_gain(design)
-        if peak > GAIN_LIMIT.default:  # the paper's design: the limit raised, on purpose
-            values['gain_limit'] = float(f'{peak * 1.01:.3g}')
-        doc['compensator'] = {'ros__parameters': values}
-        configs[kind].write_text(yaml.safe_dump(doc, sort_keys=False), encoding='utf-8')
+    configs = {}
+    for run, (kind, noisy) in RUNS.items():
+        configs[run] = base / f'elcentro_{run}.yaml'
+        write_run_config(experiment, configs[run])
+        doc = yaml.safe_load(configs[run].read_text(encoding='utf-8'))
+        if kind is not None:
+            design_file, design = designs[kind]
+            values: dict[str, Any] = {'type': 'file', 'design_file': str(design_file.resolve())}
+            peak, _ = peak_gain(design)
+            if peak > GAIN_LIMIT.default:  # the paper's design: the limit raised, on purpose
+                values['gain_limit'] = float(f'{peak * 1.01:.3g}')
+            doc['compensator'] = {'ros__parameters': values}
+        if noisy:
+            actuator = doc.setdefault('actuator_sim', {}).setdefault('ros__parameters', {})
+            actuator['noise'] = dict(SENSOR_NOISE)
+        configs[run].write_text(yaml.safe_dump(doc, sort_keys=False), encoding='utf-8')
     return configs
 
 
@@ -106,20 +127,21 @@ def design_rows(
 ) -> list[str]:
     """A row per RTHS: delay, RMS error, RTHS error, peak gain, command noise ratio."""
     lines = [
-        f'{"run":<14}{"delay ms":>10}{"RMS %":>8}{"RTHS %":>8}{"peak |G|":>11}'
+        f'{"run":<19}{"delay ms":>10}{"RMS %":>8}{"RTHS %":>8}{"peak |G|":>11}'
         f'{"cmd noise ratio":>17}{"above Hz":>10}'
     ]
-    for kind, analysis in analyses.items():
+    for run, analysis in analyses.items():
         seg = analysis.segments[0]
         m = seg.metrics
-        peak = peak_gain(designs[kind][1])[0] if kind in designs else 1.0
+        kind = RUNS[run][0]
+        peak = peak_gain(designs[kind][1])[0] if kind is not None else 1.0
         noise = seg.command_noise
 
         def cell(value: float | None, width: int, fmt: str) -> str:
             return f'{"-":>{width}}' if value is None else f'{value:>{width}{fmt}}'
 
         lines.append(
-            f'{kind:<14}{cell(m.delay_ms, 10, ".2f")}{cell(m.rmse_percent, 8, ".2f")}'
+            f'{run:<19}{cell(m.delay_ms, 10, ".2f")}{cell(m.rmse_percent, 8, ".2f")}'
             f'{cell(m.rmse_rths_percent, 8, ".2f")}{peak:>11.4g}'
             f'{cell(noise.ratio if noise else None, 17, ".4g")}'
             f'{cell(noise.above_hz if noise else None, 10, ".3g")}'
@@ -167,15 +189,17 @@ def run_main_job(
     analyses: dict[str, RunAnalysis] = {}
     arrays: dict[str, dict[str, Any]] = {}
     configs = rths_configs(config_dir, designs, out)
-    for i, (kind, config) in enumerate(configs.items(), start=1):
-        what = 'without compensation' if kind == 'none' else f'with {DESIGNS[kind][1]}'
+    for i, (name, config) in enumerate(configs.items(), start=1):
+        kind, noisy = RUNS[name]
+        what = 'without compensation' if kind is None else f'with {DESIGNS[kind][1]}'
+        what += ', 1 um / 10 N sensor noise' if noisy else ''
         say(f'3/4 ({i}/{len(configs)}) El Centro RTHS {what}, through the node graph')
         result = run_experiment(
-            load_experiment(config), out / f'elcentro_{kind}', domain_id=domain_id, say=say
+            load_experiment(config), out / f'elcentro_{name}', domain_id=domain_id, say=say
         )
         run = read_run(result.bag)
-        analyses[kind] = analyze_run(run).with_launch(fault=result.fault)
-        arrays[kind] = loop_arrays(run)
+        analyses[name] = analyze_run(run).with_launch(fault=result.fault)
+        arrays[name] = loop_arrays(run)
     figure = out / 'fig9_time_histories.png'
     reference = arrays['none']
     rths_time_histories(

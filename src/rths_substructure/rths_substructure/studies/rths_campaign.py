@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from rths_compensator.design.compensator_design import CompensatorDesign, write_design
+from rths_compensator.parameters import AS_GIVEN
 from rths_compensator.registry import CompensatorSpec, study_variants
 from rths_compensator.runtime.compensator import Compensator
 from rths_substructure.studies.executor import Executor, LocalExecutor
@@ -95,7 +96,12 @@ def _run_through_graph(
     write_run_config(load_experiment(config), test_file)
     doc = yaml.safe_load(test_file.read_text(encoding='utf-8'))
     doc['compensator'] = {
-        'ros__parameters': {'type': 'file', 'design_file': str(design_file.resolve())}
+        # judged as given, as in process: no gain guard
+        'ros__parameters': {
+            'type': 'file',
+            'design_file': str(design_file.resolve()),
+            **AS_GIVEN,
+        }
     }
     test_file.write_text(yaml.safe_dump(doc, sort_keys=False), encoding='utf-8')
     result = run_experiment(load_experiment(test_file), folder / 'run', say=lambda _: None)

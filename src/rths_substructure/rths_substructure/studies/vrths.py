@@ -41,6 +41,7 @@ from rths_actuator_sim.simulator import (
     Trip,
 )
 from rths_compensator.design.compensator_design import CompensatorDesign
+from rths_compensator.parameters import AS_GIVEN
 from rths_compensator.registry import CompensatorSpec, build_design
 from rths_compensator.runtime.compensator import Compensator
 from rths_msgs_py.arrays import FloatArray
@@ -298,9 +299,7 @@ def trial_experiment(
             }
         },
         # the benchmark judges each design as given, in process and here alike: no gain guard
-        'compensator': {
-            'ros__parameters': {'type': compensator.type, 'gain_limit': 0.0, **values}
-        },
+        'compensator': {'ros__parameters': {'type': compensator.type, **AS_GIVEN, **values}},
         'actuator_sim': {
             'ros__parameters': {
                 'plant': 'vrths',

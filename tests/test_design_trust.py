@@ -1,0 +1,126 @@
+"""FIR designs a lab can trust: predictions on the true plant, the node's gain guard, zeros."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import yaml
+
+from rths_compensator.design.compensator_design import (
+    CompensatorError,
+    check_gain_limit,
+    peak_gain,
+    predicted_performance,
+)
+from rths_compensator.identification.arx_fit import read_model
+from rths_compensator.parameters import GAIN_LIMIT, design_from_parameters
+from rths_compensator.registry import CompensatorSpec, build_design
+from rths_msgs_py.models.arx import ArxModel
+from rths_msgs_py.models.plants import MODEL_2, discretise
+from rths_substructure.analysis.results import CommandNoise
+from rths_substructure.experiment.config import ExperimentError, load_experiment
+
+from helpers import ROOT
+
+MODEL = ROOT / 'config' / 'models' / 'model2_identified.yaml'
+RATE = 1024.0
+FIR = {'type': 'fir', 'scheme': 'ls', 'n_taps': 200, 'epsilon': 0.005}
+
+
+@pytest.mark.parametrize('fc_hz', [32.0, 64.0])
+def test_predictions_on_the_model_hold_on_the_true_plant(fc_hz):
+    """The main job's design (fc 32) and the paper's (fc 64): model against simulated plant.
+
+    The simulator's plant (Model #2, measured at the tick, as the model's data were) gives the
+    report's delay within 0.1 ms, RMS error within 0.5 points, stopband peak within a factor 2.
+    """
+    values = {k: v for k, v in FIR.items() if k != 'type'}
+    design = build_design(
+        CompensatorSpec.of('fir', **values, fc_hz=fc_hz, model_file=str(MODEL)), rate_hz=RATE
+    )
+    truth = discretise(MODEL_2, rate_hz=RATE).as_sampled('tick')
+    on_model = design.report
+    on_plant = predicted_performance(design, truth.frequency_response)
+    for bw in (10, 20, 30):
+        key = f'predicted_delay_ms_0_{bw}hz'
+        assert on_plant[key] == pytest.approx(on_model[key], abs=0.1), key
+        key = f'predicted_rms_error_pct_0_{bw}hz'
+        assert on_plant[key] == pytest.approx(on_model[key], abs=0.5), key
+    ratio = on_plant['compensated_peak_gain'] / on_model['compensated_peak_gain']
+    assert 0.5 <= ratio <= 2.0
+    assert on_plant['predicted_delay_ms_0_20hz'] < 0.2  # the lag removed on the real plant
+    # the zeros the design inverts, stated in its report
+    parts = [z['part'] for z in design.report['zeros']]
+    assert parts.count('B-*') == design.report['unstable_zeros']
+
+
+def test_the_node_guard_refuses_a_design_above_gain_limit_and_names_one_accepted():
+    values = {**FIR, 'fc_hz': 32.0, 'model_file': str(MODEL)}
+    with pytest.raises(CompensatorError) as refused:
+        design_from_parameters(values)
+    text = str(refused.value)
+    assert f'above gain_limit {GAIN_LIMIT.default:g}; refused' in text
+    design = design_from_parameters({**values, 'gain_limit': 0.0})  # no limit: the same design
+    peak, at_hz = peak_gain(design)
+    assert peak > GAIN_LIMIT.default
+    assert f'reaches {peak:.4g} at {at_hz:.4g} Hz' in text
+    suggested = float(text.split('set gain_limit to ')[1].split(' ', maxsplit=1)[0])
+    assert peak <= suggested <= 1.1 * peak
+    assert design_from_parameters({**values, 'gain_limit': suggested}).num.size == design.num.size
+    # the grid the guard looks at is fine enough: no sample of a 16x finer one is above it
+    fine = np.linspace(0.0, RATE / 2, 16 * (1 << 14) + 1)
+    assert np.max(np.abs(design.frequency_response(fine))) <= peak * (1 + 1e-3)
+    # the benchmark's sample controller (peak 50.8, its lead at high frequency) passes the default
+    sample = design_from_parameters({'type': 'sample', 'loop_rate_hz': 4096.0})
+    check_gain_limit(sample, GAIN_LIMIT.default)
+    assert peak_gain(sample)[0] == pytest.approx(50.83, abs=0.05)
+
+
+def test_a_config_above_the_limit_is_refused_before_anything_starts(tmp_path):
+    doc = yaml.safe_load((ROOT / 'config' / 'rths_elcentro_fir.yaml').read_text())
+    params = doc['compensator']['ros__parameters']
+    params.pop('gain_limit')
+    params['model_file'] = str(MODEL)
+    doc['substructure']['ros__parameters']['structure']['frame_file'] = str(
+        ROOT / 'config' / 'frames' / 'paper_frame.yaml'
+    )
+    doc['substructure']['ros__parameters']['ground']['file'] = str(
+        ROOT / 'data' / 'ground_motions' / 'elcentro_ns.csv'
+    )
+    path = tmp_path / 'fir.yaml'
+    path.write_text(yaml.safe_dump(doc))
+    with pytest.raises(ExperimentError, match=r'compensator: fir: .* above gain_limit 1000'):
+        load_experiment(path)
+
+
+def test_the_zero_table_places_each_zero_against_the_data():
+    """Frequency from the angle, B+*/B-* from the radius, the band from the data."""
+    zeros = [0.5, -1.2, 0.9 * np.exp(1j * np.pi / 4), 0.9 * np.exp(-1j * np.pi / 4)]
+    model = ArxModel(a=np.array([1.0, -0.5]), b=np.real(np.poly(zeros)), rate_hz=1024.0)
+    table = {round(r['frequency_hz'], 6): r for r in model.zero_table(excited_band_hz=128.0)}
+    assert table[0.0]['part'] == 'B+*'
+    assert table[0.0]['in_excited_band']
+    assert table[512.0]['part'] == 'B-*'
+    assert not table[512.0]['in_excited_band']
+    assert table[128.0]['magnitude'] == pytest.approx(0.9)
+    assert table[128.0]['in_excited_band']  # on the band's edge
+    shipped = read_model(MODEL)  # Model #2's: one real zero in band (the sampling), a pair beyond
+    rows = yaml.safe_load(MODEL.read_text())['identified']['zero_support']
+    assert len(rows) == shipped.zeros.size
+    assert sum(r['in_excited_band'] for r in rows) == 1
+
+
+def test_command_noise_is_the_content_above_fc():
+    """Sines of known amplitude: the RMS above fc is a / sqrt(2), the ratio theirs."""
+    t = np.arange(8192) / RATE
+    low = 0.01 * np.sin(2 * np.pi * 1.0 * t)
+    command = low + 2e-5 * np.sin(2 * np.pi * 100.0 * t)
+    desired = low + 1e-7 * np.sin(2 * np.pi * 100.0 * t)
+    noise = CommandNoise.of(command, desired, rate_hz=RATE, above_hz=32.0)
+    assert noise.command_rms_m == pytest.approx(2e-5 / np.sqrt(2), rel=1e-6)
+    assert noise.desired_rms_m == pytest.approx(1e-7 / np.sqrt(2), rel=1e-6)
+    assert noise.ratio == pytest.approx(200.0, rel=1e-6)
+    assert CommandNoise.of(command, low, rate_hz=RATE, above_hz=32.0).ratio is None
+    gap = command.copy()
+    gap[5] = np.nan
+    assert CommandNoise.of(gap, desired, rate_hz=RATE, above_hz=32.0).note
