@@ -89,8 +89,11 @@ def test_delay_from_the_bag_matches_the_models_transfer_function(tracking_run):
     f = np.arange(1.0, 21.0)  # the analysis' 1 Hz grid over the band 0-20 Hz
     exp = load_experiment(out / 'config.yaml')
     continuous = 1e3 * mean_delay(f, MODEL_1.frequency_response(f), (0.0, 20.0))
-    discrete = 1e3 * mean_delay(f, exp.actuator.plant.frequency_response(f), (0.0, 20.0))
-    assert abs(measured - continuous) < 1.5
+    discrete = 1e3 * mean_delay(f, exp.actuator.measured_plant.frequency_response(f), (0.0, 20.0))
+    assert analysis['sampling'] == 'tick'
+    # the continuous plant's lag and half a sample for the hold (the end-of-hold convention
+    # reads half a sample less than the continuous plant, the tick half a sample more)
+    assert abs(measured - (continuous + 0.5e3 / exp.rate_hz)) < 0.3
     assert abs(measured - discrete) < 0.3
     assert 15.0 < measured < 25.0  # an uncompensated servo-hydraulic delay, as Table 4
 
@@ -475,7 +478,8 @@ def test_fir_compensator_through_the_graph_removes_the_delay(identified_model2, 
         tmp_path / 'fir_run.yaml',
         duration_s=4.0,
         substructure={'signal.bandwidth_hz': 30.0},
-        compensator={'type': 'file', 'design_file': str(comp)},
+        # the unbounded design's gain is above the node's default limit: raised on purpose
+        compensator={'type': 'file', 'design_file': str(comp), 'gain_limit': 0.0},
         actuator_sim={'plant': 'model2'},
     )
     out = tmp_path / 'out'

@@ -58,6 +58,12 @@ def test_switching_the_compensator_while_a_test_runs(tmp_path, identified_model2
         assert switched.returncode == 0, switched.stderr
         got = run_rths('param', 'get', 'compensator', 'type', env=env, timeout=60)
         assert got.stdout.strip() == 'zpetc', got.stderr
+        # the paper's unbounded FIR (n = 200, fc = 64 Hz): made, but above the node's
+        # gain_limit; refused with its peak and a limit that would accept it, ZPETC runs on
+        fir = run_rths('param', 'set', 'compensator', 'type', 'fir', env=env, timeout=120)
+        assert fir.returncode == 1, fir.stderr
+        assert 'above gain_limit 1000; refused' in fir.stderr, fir.stderr
+        assert 'set gain_limit to' in fir.stderr, fir.stderr
         refused = run_rths('param', 'set', 'compensator', 'fc_hz', '600', env=env, timeout=60)
         assert refused.returncode == 1, refused.stderr
         assert 'fc_hz' in refused.stderr
@@ -69,16 +75,6 @@ def test_switching_the_compensator_while_a_test_runs(tmp_path, identified_model2
         fir = run_rths('param', 'set', 'compensator', 'type', 'fir', env=env, timeout=120)
         assert fir.returncode == 1, fir.stderr
         assert 'infeasible: no 3-tap FIR' in fir.stderr, fir.stderr
-        still = run_rths('param', 'get', 'compensator', 'type', env=env, timeout=60)
-        assert still.stdout.strip() == 'zpetc', (still.stdout, still.stderr)
-        # the paper's unbounded FIR: made, but above the node's gain_limit; refused with its
-        # peak and a limit that would accept it, and ZPETC runs on
-        taps = run_rths('param', 'set', 'compensator', 'n_taps', '200', env=env, timeout=60)
-        assert taps.returncode == 0, taps.stderr
-        fir = run_rths('param', 'set', 'compensator', 'type', 'fir', env=env, timeout=120)
-        assert fir.returncode == 1, fir.stderr
-        assert 'above gain_limit 1000; refused' in fir.stderr, fir.stderr
-        assert 'set gain_limit to' in fir.stderr, fir.stderr
         still = run_rths('param', 'get', 'compensator', 'type', env=env, timeout=60)
         assert still.stdout.strip() == 'zpetc', (still.stdout, still.stderr)
         _, stderr = run.communicate(timeout=240)

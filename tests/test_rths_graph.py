@@ -25,7 +25,7 @@ def _copy(tmp_path: Path, base: str, **sections: dict) -> Path:
     write_run_config(exp, path)
     doc = yaml.safe_load(path.read_text())
     for node, values in sections.items():
-        target = doc[node]['ros__parameters']
+        target = doc.setdefault(node, {}).setdefault('ros__parameters', {})
         for key, value in values.items():
             if isinstance(value, dict):
                 target.setdefault(key, {}).update(value)
@@ -75,6 +75,8 @@ def test_with_an_ideal_actuator_the_graph_reproduces_the_reference(tmp_path):
         'rths_elcentro.yaml',
         substructure={'ground': {'max_duration_s': 4.0}},
         actuator_sim={'plant': 'ideal'},
+        # plant 1 measured at the end of the hold: the measurement of step k is its desired
+        **{'/**': {'sampling': 'end_of_hold'}},
     )
     out = tmp_path / 'out'
     proc = run_rths('run', config, '--out', out, env=isolated_env(), timeout=300)

@@ -194,11 +194,27 @@ def predicted_performance(design: CompensatorDesign, plant_response: Any) -> dic
         )
     grid = np.linspace(0.0, design.rate_hz / 2, 2049)
     report['noise_gain'] = float(np.sum(impulse**2))
+    report['command_noise_per_displacement_noise'] = _feedback_noise_ratio(design, plant_response)
     report['compensator_peak_gain'] = float(np.max(np.abs(design.frequency_response(grid))))
     report['compensated_peak_gain'] = float(
         np.max(np.abs(plant_response(grid) * design.frequency_response(grid)))
     )
     return report
+
+
+def _feedback_noise_ratio(design: CompensatorDesign, plant_response: Any) -> float:
+    """RMS command per RMS of white displacement-sensor noise, in a tracking test.
+
+    0 for a feedforward design (the measurement never reaches its command); for a feedback
+    one the closed loop ``u = -G_C / (1 + G_C T) n`` over 0..Nyquist, on the model.
+    """
+    if not design.has_feedback:
+        return 0.0
+    f = np.linspace(0.0, design.rate_hz / 2, 4097)[1:]
+    zinv = np.exp(-2j * np.pi * f / design.rate_hz)
+    g_c = np.polyval(design.feedback_num[::-1], zinv) / np.polyval(design.feedback_den[::-1], zinv)
+    closed = g_c / (1.0 + g_c * plant_response(f))
+    return float(np.sqrt(np.mean(np.abs(closed) ** 2)))
 
 
 def checked_on(

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
+from dataclasses import replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -163,6 +164,7 @@ def run_main_job(
     from rths_substructure.analysis.run import analyze_run, format_table, loop_arrays, read_run
     from rths_substructure.experiment.config import load_experiment
     from rths_substructure.graph.launch import run_experiment
+    from rths_substructure.studies.noise_cost import expected_command_noise
 
     start = time.perf_counter()
     say('1/4 characterising the simulated actuator (BLWN campaign, in process)')
@@ -173,9 +175,19 @@ def run_main_job(
         f"same with |G| <= {GAIN_LIMIT.default:g} (the node's default gain_limit)"
     )
     designs: dict[str, tuple[Path, CompensatorDesign]] = {}
+    rths_experiment = load_experiment(config_dir / RTHS_CONFIG)
     for kind, (values, label) in DESIGNS.items():
         spec = CompensatorSpec.of('fir', **values, model_file=str(model_file))
         design = build_design(spec, rate_hz=1024.0)
+        noise = expected_command_noise(
+            design,
+            rths_experiment,
+            displacement_std_m=float(SENSOR_NOISE['displacement_std_m']),
+            force_std_n=float(SENSOR_NOISE['force_std_n']),
+        )
+        design = replace(
+            design, report={**design.report, 'expected_command_noise': noise.as_json()}
+        )
         design_file = out / 'design' / f'{kind}_ls_n200_fc32.yaml'
         write_design(design_file, design)
         designs[kind] = (design_file, design)
@@ -185,6 +197,11 @@ def run_main_job(
             f'peak |G| {peak_gain(design)[0]:.4g}, stopband peak |T G| '
             f'{r["compensated_peak_gain"]:.1f}, epsilon reached '
             f'{r.get("epsilon_reached", values["epsilon"]):.3g}: {design_file}'
+        )
+        say(
+            f'    expected command noise in the El Centro RTHS for 1 um / 10 N sensor noise: '
+            f'{1e6 * noise.command_rms_m:.3g} um rms, {1e6 * noise.command_rms_above_fc_m:.3g} '
+            f'um above {noise.above_hz:g} Hz'
         )
     analyses: dict[str, RunAnalysis] = {}
     arrays: dict[str, dict[str, Any]] = {}

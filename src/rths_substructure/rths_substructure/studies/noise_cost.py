@@ -1,0 +1,126 @@
+"""The command noise a design will carry in an RTHS: sensor noise through the whole loop.
+
+In an RTHS the measured force closes the numerical substructure's next step, so force-sensor
+noise reaches the desired displacement and the compensator amplifies it into the command (and
+displacement-sensor noise reaches a feedback compensator's command directly). The loop is
+linear (frame, plant model, compensator), so the noise's share of the command is exactly the
+difference between the same test run with and without the sensor noise. The prediction runs
+the experiment in process with the design's own plant model as the actuator (the ARX model,
+which already holds its data's sampling convention), not the simulated one: it is what the
+design promises before any test.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from rths_actuator_sim.simulator import ActuatorSimulator, SensorNoise
+from rths_compensator.design.compensator_design import CompensatorDesign
+from rths_compensator.identification.arx_fit import read_model
+from rths_compensator.runtime.compensator import Compensator
+from rths_msgs_py.errors import RthsError
+from rths_msgs_py.models.plants import arx_to_discrete
+from rths_substructure.analysis.results import CommandNoise
+from rths_substructure.experiment.config import Experiment
+from rths_substructure.experiment.in_process import run_structure
+
+
+class NoiseCostError(RthsError, ValueError):
+    """A design or experiment the command noise cannot be predicted for (named)."""
+
+
+@dataclass(frozen=True, kw_only=True)
+class ExpectedCommandNoise:
+    """The command noise a design is expected to carry in an RTHS, for a stated sensor noise.
+
+    Attributes:
+        displacement_std_m: The displacement-sensor noise assumed (rms).
+        force_std_n: The force-sensor noise assumed (rms).
+        command_rms_m: RMS of the noise's share of the command.
+        command_rms_above_fc_m: The same above ``above_hz``.
+        above_hz: The design's ``fc_hz`` (or the run's band edge without one).
+        experiment: The experiment file it was predicted on.
+
+    """
+
+    displacement_std_m: float
+    force_std_n: float
+    command_rms_m: float
+    command_rms_above_fc_m: float
+    above_hz: float
+    experiment: str
+
+    def as_json(self) -> dict[str, Any]:
+        """The entry of a design report (``expected_command_noise``)."""
+        return {
+            'displacement_std_m': self.displacement_std_m,
+            'force_std_n': self.force_std_n,
+            'command_rms_m': self.command_rms_m,
+            'command_rms_above_fc_m': self.command_rms_above_fc_m,
+            'above_hz': self.above_hz,
+            'through': f'the RTHS of {self.experiment}, in process, on the design model',
+        }
+
+
+def expected_command_noise(
+    design: CompensatorDesign,
+    experiment: Experiment,
+    *,
+    displacement_std_m: float,
+    force_std_n: float,
+    seed: int = 7,
+) -> ExpectedCommandNoise:
+    """The command noise ``design`` carries in ``experiment``'s RTHS for this sensor noise.
+
+    Raises:
+        NoiseCostError: The design has no model file, or the experiment is not an RTHS.
+
+    """
+    raw = str(design.parameters.get('model_file', ''))
+    if not raw:
+        msg = f'{design.type}: no model_file: the command noise is predicted on the design model'
+        raise NoiseCostError(msg)
+    if not hasattr(experiment.plan, 'substructure'):
+        msg = f'{experiment.path}: substructure.mode: an RTHS (structure mode) is needed here'
+        raise NoiseCostError(msg)
+    path = (
+        Path(raw) if Path(raw).is_absolute() or Path(raw).exists() else experiment.path.parent / raw
+    )
+    model = read_model(path)
+    plant = arx_to_discrete(model, rate_hz=experiment.rate_hz)
+    specimen = experiment.actuator.specimen
+
+    def command(noise: SensorNoise) -> np.ndarray:
+        actuator = ActuatorSimulator(
+            plant=plant, specimen=specimen, noise=noise, sampling='end_of_hold'
+        )
+        record = run_structure(
+            experiment.plan.substructure(),  # type: ignore[union-attr]
+            compensator=Compensator(design),
+            actuator=actuator,
+        )
+        if record.steps != experiment.plan.steps:
+            msg = f'{experiment.path}: the RTHS on the design model stopped at {record.steps}'
+            raise NoiseCostError(msg)
+        return record.command
+
+    clean = command(SensorNoise())
+    noisy = command(
+        SensorNoise(displacement_std_m=displacement_std_m, force_std_n=force_std_n, seed=seed)
+    )
+    share = noisy - clean
+    fc = design.parameters.get('fc_hz')
+    above = float(fc) if fc else float(experiment.plan.band_hz[1])
+    split = CommandNoise.of(share, share, rate_hz=experiment.rate_hz, above_hz=above)
+    return ExpectedCommandNoise(
+        displacement_std_m=displacement_std_m,
+        force_std_n=force_std_n,
+        command_rms_m=float(np.sqrt(np.mean(share**2))),
+        command_rms_above_fc_m=float(split.command_rms_m or 0.0),
+        above_hz=above,
+        experiment=str(experiment.path),
+    )
