@@ -124,6 +124,7 @@ def write_bag(
     duplicated: tuple[int, ...] = (),
     finished: bool = True,
     quiet: int = 0,
+    sampling: str | None = None,
 ) -> Path:
     """A bag as the recorder writes it: band-limited desired, measured 16 steps late.
 
@@ -137,6 +138,7 @@ def write_bag(
         duplicated: Steps whose measurement reaches the bag twice.
         finished: Whether the run's end is recorded (else it looks interrupted).
         quiet: Desired and measured are zero before this step.
+        sampling: The run description's sampling convention (``None``: none recorded).
 
     """
     lag = 16
@@ -157,6 +159,7 @@ def write_bag(
         'band_hz': [0.0, 20.0],
         'pacing': pacing,
         'signal': {'source': 'blwn', 'bandwidth_hz': 20.0, 'peak_m': 0.005},
+        **({'sampling': sampling} if sampling else {}),
     }
     bag.write(TOPIC_RUN_INFO, t0, _status(info))
     bag.write(TOPIC_RUN_STATE, t0 + 1, _status({'state': 'running', 'step': 0, 'reason': ''}))
@@ -408,3 +411,24 @@ def test_report_reads_the_typed_results(analyses):
     )
     assert '- outcome: **finished** (recorder exited)' in text
     assert f'- bag: `{analysis.bag}`' in text
+
+
+def test_a_run_is_reported_in_either_sampling_convention(tmp_path):
+    """Measured 16 steps late in a tick record: 15 at the end of the hold, 17 at the tick of an
+    end-of-hold (or older) record: one period either way."""
+    period_ms = 1e3 / RATE
+    tick = read_run(write_bag(tmp_path / 'tick', switch_at=None, sampling='tick'))
+    legacy = read_run(write_bag(tmp_path / 'legacy', switch_at=None))
+    as_recorded = analyze_run(tick)
+    assert (as_recorded.sampling, as_recorded.recorded_sampling) == ('tick', 'tick')
+    ends = analyze_run(tick, sampling='end_of_hold')
+    assert ends.as_json()['sampling'] == 'end_of_hold'
+    assert ends.as_json()['recorded_sampling'] == 'tick'
+    delay = as_recorded.segments[0].metrics.delay_ms
+    assert delay == pytest.approx(16 * period_ms, abs=0.05)
+    assert ends.segments[0].metrics.delay_ms == pytest.approx(delay - period_ms, abs=0.02)
+    assert 'sampling end_of_hold (recorded tick)' in format_table(ends)
+    old = analyze_run(legacy)  # no sampling in its run description: recorded at the hold's end
+    assert old.recorded_sampling == 'end_of_hold'
+    at_ticks = analyze_run(legacy, sampling='tick')
+    assert at_ticks.segments[0].metrics.delay_ms == pytest.approx(delay + period_ms, abs=0.02)

@@ -313,9 +313,12 @@ def analyze_run(run: RecordedRun, *, sampling: Sampling | None = None) -> RunAna
     latency = run.received_on_grid(TOPIC_MEASURED) - run.received_on_grid(TOPIC_DESIRED)
     paced = run.run_info.get('pacing') == 'realtime'  # lock-step: no clock, no deadlines
     segments = []
+    # a tick record read at the end of the hold has no measurement for its last step
+    measured_steps = n - 1 if (recorded, wanted) == ('tick', 'end_of_hold') else n
     for seg in split_segments(run):
         start, stop = seg.start, seg.stop
         sl = slice(start, stop)
+        judged = slice(start, max(start, min(stop, measured_steps)))
         audits = [
             StepAudit.of(steps[(steps >= start) & (steps < stop)] - start, expected=stop - start)
             for steps in (run.series[t].step for t in LOOP_TOPICS)
@@ -330,11 +333,11 @@ def analyze_run(run: RecordedRun, *, sampling: Sampling | None = None) -> RunAna
                 duplicated_steps=max(a.duplicated for a in audits),
                 band_hz=band,
                 metrics=tracking_metrics(
-                    desired[sl],
-                    measured[sl],
+                    desired[judged],
+                    measured[judged],
                     rate_hz=run.rate_hz,
                     band_hz=band,
-                    reference=None if reference is None else reference[sl],
+                    reference=None if reference is None else reference[judged],
                 ),
                 latency=timing if paced else replace(timing, deadline_misses=None),
                 command_noise=CommandNoise.of(
