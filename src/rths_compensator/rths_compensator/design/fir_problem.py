@@ -618,6 +618,10 @@ def _smallest_stopband_bound(problem: FirProblem) -> float:
     return float(mm.residuals['stopband_peak_gain'])
 
 
+EDGE_ZERO_RADIUS = 1.5
+"""An unstable zero closer than this to the origin counts as near the unit circle."""
+
+
 def _edge_note(problem: FirProblem, *, bounded: bool = False) -> str:
     """Why a feasible design can still fail: an unstable zero just above the passband.
 
@@ -629,7 +633,13 @@ def _edge_note(problem: FirProblem, *, bounded: bool = False) -> str:
     """
     zeros = np.roots(np.asarray(problem.b_minus, dtype=float))
     freqs = np.abs(np.angle(zeros)) * problem.rate_hz / (2 * np.pi)
-    above = (np.abs(zeros) > 1) & (freqs > problem.fc_hz)
+    # near the circle and within an octave above fc: a zero far from either does not need it
+    above = (
+        (np.abs(zeros) > 1)
+        & (np.abs(zeros) < EDGE_ZERO_RADIUS)
+        & (freqs > problem.fc_hz)
+        & (freqs <= 2 * problem.fc_hz)
+    )
     if not np.any(above):
         return ''
     k = int(np.argmin(np.where(above, freqs, np.inf)))
