@@ -20,7 +20,7 @@ from rths_msgs_py.models.plants import MODEL_2, discretise
 from rths_substructure.analysis.results import CommandNoise
 from rths_substructure.experiment.config import ExperimentError, load_experiment
 
-from helpers import ROOT
+from helpers import ROOT, run_rths
 
 MODEL = ROOT / 'config' / 'models' / 'model2_identified.yaml'
 RATE = 1024.0
@@ -124,3 +124,67 @@ def test_command_noise_is_the_content_above_fc():
     gap = command.copy()
     gap[5] = np.nan
     assert CommandNoise.of(gap, desired, rate_hz=RATE, above_hz=32.0).note
+
+
+def test_the_expected_command_noise_is_what_the_simulated_rths_carries():
+    """The design report's RTHS command noise (on the model) against the simulated actuator.
+
+    The main job's design under El Centro with 1 um / 10 N of sensor noise: the noise's share
+    of the command, measured as the noisy run's command minus the clean run's on the true
+    plant (Model #2 measured at the tick), within 5 % of the prediction, in total and above fc.
+    """
+    from rths_actuator_sim.simulator import ActuatorSimulator, SensorNoise
+    from rths_compensator.runtime.compensator import Compensator
+    from rths_substructure.experiment.in_process import run_structure
+    from rths_substructure.studies.noise_cost import NoiseCostError, expected_command_noise
+
+    experiment = load_experiment(ROOT / 'config' / 'rths_elcentro.yaml')
+    values = {k: v for k, v in FIR.items() if k != 'type'}
+    design = build_design(
+        CompensatorSpec.of('fir', **values, fc_hz=32.0, model_file=str(MODEL)), rate_hz=RATE
+    )
+    expected = expected_command_noise(
+        design, experiment, displacement_std_m=1e-6, force_std_n=10.0, seed=3
+    )
+
+    def command(noise: SensorNoise) -> np.ndarray:
+        sim = experiment.actuator  # the experiment's simulated actuator, with this noise
+        actuator = ActuatorSimulator(
+            plant=sim.plant,
+            specimen=sim.specimen,
+            limits=sim.limits,
+            noise=noise,
+            sampling=sim.sampling,
+        )
+        record = run_structure(
+            experiment.plan.substructure(), compensator=Compensator(design), actuator=actuator
+        )
+        return record.command
+
+    share = command(SensorNoise(displacement_std_m=1e-6, force_std_n=10.0, seed=3)) - command(
+        SensorNoise()
+    )
+    measured = CommandNoise.of(share, share, rate_hz=RATE, above_hz=32.0)
+    assert float(np.sqrt(np.mean(share**2))) == pytest.approx(expected.command_rms_m, rel=0.05)
+    assert measured.command_rms_m == pytest.approx(expected.command_rms_above_fc_m, rel=0.05)
+    assert expected.command_rms_m > 1e-8  # the force noise does reach the command
+    tracking = load_experiment(ROOT / 'config' / 'tracking_blwn.yaml')
+    with pytest.raises(NoiseCostError, match='an RTHS'):
+        expected_command_noise(design, tracking, displacement_std_m=1e-6, force_std_n=10.0)
+
+
+def test_rths_design_noise_in_writes_the_expected_command_noise(tmp_path):
+    out = tmp_path / 'fir.yaml'
+    args = ['design', '--type', 'fir', '--model', MODEL, '--n', '200', '--fc', '32']
+    args += ['--epsilon', '0.005', '--out', out]
+    proc = run_rths(*args, '--noise-in', ROOT / 'config' / 'rths_elcentro.yaml', timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    assert 'expected command noise in' in proc.stdout
+    noise = yaml.safe_load(out.read_text())['report']['expected_command_noise']
+    assert noise['force_std_n'] == 10.0
+    assert 1e-8 < noise['command_rms_above_fc_m'] <= noise['command_rms_m']
+    bad = run_rths(
+        *args, '--noise-in', ROOT / 'config' / 'rths_elcentro.yaml', '--sensor-noise', 'x'
+    )
+    assert bad.returncode == 2
+    assert '--sensor-noise: expected DISP_M,FORCE_N' in bad.stderr

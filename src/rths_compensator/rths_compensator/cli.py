@@ -119,8 +119,8 @@ def _pareto(args: argparse.Namespace, given: dict[str, Any]) -> int:
     return ExitCode.OK
 
 
-def add_command(sub: Any) -> None:
-    """Add ``design`` to the ``rths`` parser, its options from the registry."""
+def add_command(sub: Any) -> argparse.ArgumentParser:
+    """Add ``design`` to the ``rths`` parser, its options from the registry; return it."""
     kinds = [kind for kind in compensator_types() if kind.designable]
     design = sub.add_parser(
         'design',
@@ -165,3 +165,4 @@ def add_command(sub: Any) -> None:
     )
     design.add_argument('--out', required=True, help='design file to write (YAML)')
     design.set_defaults(func=cmd_design)
+    return design

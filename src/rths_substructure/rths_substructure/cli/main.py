@@ -25,6 +25,7 @@ import argparse
 import json
 import signal
 import sys
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -193,6 +194,43 @@ def cmd_main(args: argparse.Namespace) -> int:
     return ExitCode.OK if result['complete'] else ExitCode.FAILED
 
 
+def cmd_design_noise(args: argparse.Namespace) -> int:
+    """``rths design`` and, with ``--noise-in``, the expected command noise in the report."""
+    from rths_compensator.cli import cmd_design
+    from rths_compensator.design.compensator_design import read_design, write_design
+    from rths_substructure.experiment.config import ExperimentError, load_experiment
+    from rths_substructure.studies.noise_cost import NoiseCostError, expected_command_noise
+
+    try:
+        disp_m, force_n = (float(v) for v in args.sensor_noise.split(','))
+    except ValueError:
+        return _fail(f'--sensor-noise: expected DISP_M,FORCE_N, got {args.sensor_noise!r}')
+    if not args.noise_in or args.pareto:
+        return cmd_design(args)
+    try:
+        experiment = load_experiment(Path(args.noise_in))
+    except ExperimentError as err:
+        return _fail(f'--noise-in: {err}')
+    code = cmd_design(args)
+    if code != ExitCode.OK:
+        return code
+    design = read_design(Path(args.out), rate_hz=args.rate)
+    try:
+        noise = expected_command_noise(
+            design, experiment, displacement_std_m=disp_m, force_std_n=force_n
+        )
+    except (NoiseCostError, ValueError) as err:
+        return _fail(f'--noise-in: {err}')
+    report = {**design.report, 'expected_command_noise': noise.as_json()}
+    write_design(Path(args.out), replace(design, report=report))
+    print(
+        f'expected command noise in {args.noise_in} for {disp_m:g} m / {force_n:g} N sensor '
+        f'noise: {1e6 * noise.command_rms_m:.3g} um rms, {1e6 * noise.command_rms_above_fc_m:.3g}'
+        f' um above {noise.above_hz:g} Hz'
+    )
+    return ExitCode.OK
+
+
 def cmd_bench(args: argparse.Namespace) -> int:
     """``rths bench``."""
     from rths_substructure.bench.benchmarks import (
@@ -308,7 +346,21 @@ def build_parser() -> argparse.ArgumentParser:
     from rths_substructure.cli.param import add_command as add_param
 
     add_commands(sub)
-    add_design(sub)
+    design = add_design(sub)
+    design.add_argument(
+        '--noise-in',
+        metavar='CONFIG',
+        default='',
+        help='an RTHS experiment file: add to the report the command noise the design is '
+        'expected to carry in it for --sensor-noise (through the loop, on the design model)',
+    )
+    design.add_argument(
+        '--sensor-noise',
+        default='1e-6,10',
+        metavar='DISP_M,FORCE_N',
+        help='with --noise-in: the displacement (m) and force (N) sensor noise, rms',
+    )
+    design.set_defaults(func=cmd_design_noise)
     add_param(sub)
     add_docs(sub)
     add_benchmark(sub)
