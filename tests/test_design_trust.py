@@ -188,3 +188,44 @@ def test_rths_design_noise_in_writes_the_expected_command_noise(tmp_path):
     )
     assert bad.returncode == 2
     assert '--sensor-noise: expected DISP_M,FORCE_N' in bad.stderr
+
+
+def _elcentro(tmp_path, **shared):
+    """``config/rths_elcentro.yaml`` with absolute paths and ``/**`` values replaced."""
+    doc = yaml.safe_load((ROOT / 'config' / 'rths_elcentro.yaml').read_text())
+    sub = doc['substructure']['ros__parameters']
+    sub['structure']['frame_file'] = str(ROOT / 'config' / 'frames' / 'paper_frame.yaml')
+    sub['ground']['file'] = str(ROOT / 'data' / 'ground_motions' / 'elcentro_ns.csv')
+    doc['/**']['ros__parameters'].update(shared)
+    path = tmp_path / 'elcentro.yaml'
+    path.write_text(yaml.safe_dump(doc))
+    return path
+
+
+def test_a_prediction_in_another_convention_than_the_models_is_refused(tmp_path):
+    from rths_compensator.identification.arx_fit import model_sampling
+    from rths_substructure.studies.noise_cost import NoiseCostError, expected_command_noise
+
+    assert model_sampling(MODEL) == 'tick'
+    legacy = tmp_path / 'legacy.yaml'  # a model file from before the convention was recorded
+    doc = yaml.safe_load(MODEL.read_text())
+    del doc['identified']['sampling']
+    legacy.write_text(yaml.safe_dump(doc))
+    assert model_sampling(legacy) == 'end_of_hold'
+    values = {k: v for k, v in FIR.items() if k != 'type'}
+    design = build_design(
+        CompensatorSpec.of('fir', **values, fc_hz=32.0, model_file=str(MODEL)), rate_hz=RATE
+    )
+    at_hold = load_experiment(_elcentro(tmp_path, sampling='end_of_hold'))
+    with pytest.raises(
+        NoiseCostError, match='identified from tick data .* measures in end_of_hold'
+    ):
+        expected_command_noise(design, at_hold, displacement_std_m=1e-6, force_std_n=10.0)
+    ok = load_experiment(_elcentro(tmp_path))
+    with pytest.raises(NoiseCostError, match='^force_std_n: the sensor noise must be'):
+        expected_command_noise(design, ok, displacement_std_m=1e-6, force_std_n=-1.0)
+    args = ['design', '--type', 'fir', '--model', MODEL, '--fc', '32', '--out', tmp_path / 'd.yaml']
+    mismatch = run_rths(*args, '--noise-in', _elcentro(tmp_path, sampling='end_of_hold'))
+    assert mismatch.returncode == 2
+    assert '--noise-in: the model was identified from tick data' in mismatch.stderr
+    assert not (tmp_path / 'd.yaml').exists()  # refused before anything was designed

@@ -188,7 +188,8 @@ def test_bad_model_files_are_refused_naming_the_field(tmp_path, edit, message):
 
 @pytest.mark.parametrize(('plant', 'poles'), [(MODEL_1, 3), (MODEL_2, 4)])
 def test_continuous_fit_recovers_table3_poles(plant, poles):
-    est = records(plant, count=4, duration_s=10.0, noise_m=1e-6, seed0=3)
+    """From tick records (the default convention the fit assumes): the Table 3 poles to 5 %."""
+    est = records(plant, count=4, duration_s=10.0, noise_m=1e-6, seed0=3, sampling='tick')
     measured = estimate_frequency_response_many([(r.u, r.y) for r in est], rate_hz=RATE)
     fit = fit_all_pole(
         measured.freqs_hz, measured.response, poles=poles, rate_hz=RATE, weights=measured.coherence

@@ -432,6 +432,7 @@ def test_the_reference_specimen_force_is_ke_x_at_rest_under_a_steady_ground_acce
 PLAN = {
     'mode': 'partitioned',
     'loop_rate_hz': RATE,
+    'sampling': 'end_of_hold',
     'partitioned.case_file': str(CASES[0]),
     'partitioned.ground_file': str(ELCENTRO),
 }
@@ -465,7 +466,12 @@ def test_partitioned_mode_plans_the_case_its_ground_motion_and_reference(
 
 
 def test_partitioned_mode_needs_its_files() -> None:
-    """Without ``partitioned.case_file`` (or ground file) the plan is refused, naming it."""
+    """Without ``partitioned.case_file`` (or ground file) the plan is refused, naming it.
+
+    So is the tick convention: the benchmark's timing is built on end-of-hold measurements.
+    """
+    with pytest.raises(SubstructureConfigError, match='^sampling: partitioned mode runs the vRTHS'):
+        plan_test({**PLAN, 'sampling': 'tick'})
     for name in ('partitioned.case_file', 'partitioned.ground_file'):
         given = {key: value for key, value in PLAN.items() if key != name}
         with pytest.raises(SubstructureConfigError, match=rf'^{name}: required'):

@@ -7,6 +7,9 @@
 /**:
   ros__parameters:
     loop_rate_hz: 4096.0
+    # the benchmark's timing: measured at the end of each hold, the force held back one
+    # sample, J1-J9 read at the ticks (docs/methods.md, Sampling)
+    sampling: end_of_hold
 
 substructure:
   ros__parameters:

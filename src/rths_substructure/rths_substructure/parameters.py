@@ -440,6 +440,14 @@ def plan_partitioned(given: Mapping[str, Any], *, base_dir: Path | None = None) 
 
     """
     values = resolve(PARAMETERS, given)
+    if values['sampling'] != 'end_of_hold':
+        # PartitionedLoop holds the measured force back one sample and J1-J9 read the
+        # measurement at each tick: the benchmark's timing, built on end-of-hold measurements
+        msg = (
+            "sampling: partitioned mode runs the vRTHS benchmark's own timing, which needs "
+            f'end_of_hold (set it under /**), got {values["sampling"]!r}'
+        )
+        raise SubstructureConfigError(msg)
     files = {}
     for name in ('partitioned.case_file', 'partitioned.ground_file'):
         raw = str(values[name])

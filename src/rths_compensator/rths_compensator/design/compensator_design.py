@@ -206,14 +206,15 @@ def _feedback_noise_ratio(design: CompensatorDesign, plant_response: Any) -> flo
     """RMS command per RMS of white displacement-sensor noise, in a tracking test.
 
     0 for a feedforward design (the measurement never reaches its command); for a feedback
-    one the closed loop ``u = -G_C / (1 + G_C T) n`` over 0..Nyquist, on the model.
+    one the closed loop ``u = -G_C / (1 + G_C z^-1 T) n`` over 0..Nyquist on the model (the
+    command of step k takes the measurement of step k - 1).
     """
     if not design.has_feedback:
         return 0.0
     f = np.linspace(0.0, design.rate_hz / 2, 4097)[1:]
     zinv = np.exp(-2j * np.pi * f / design.rate_hz)
     g_c = np.polyval(design.feedback_num[::-1], zinv) / np.polyval(design.feedback_den[::-1], zinv)
-    closed = g_c / (1.0 + g_c * plant_response(f))
+    closed = g_c / (1.0 + g_c * zinv * plant_response(f))
     return float(np.sqrt(np.mean(np.abs(closed) ** 2)))
 
 

@@ -34,6 +34,7 @@ from rths_msgs_py.errors import RthsError
 from rths_msgs_py.files import read_mapping
 from rths_msgs_py.models.arx import UNIT_CIRCLE_TOLERANCE, ArxModel, ModelError
 from rths_msgs_py.models.plants import ContinuousPlant, PlantError
+from rths_msgs_py.sampling import LEGACY_SAMPLING, Sampling, SamplingError, check_sampling
 
 MAX_ORDER = 29
 
@@ -351,6 +352,31 @@ def write_model(path: Path, model: ArxModel, **extra: Any) -> None:
     path.write_text(
         yaml.safe_dump(model_document(model, **extra), sort_keys=False), encoding='utf-8'
     )
+
+
+def model_sampling(path: Path) -> Sampling:
+    """The sampling convention a model file's data were recorded in.
+
+    A file written before the convention was recorded is ``end_of_hold``.
+
+    Raises:
+        IdentificationError: No such file, or an unknown convention (named).
+
+    """
+    doc = read_mapping(
+        path,
+        error=IdentificationError,
+        missing='{path}: no such model file',
+        shape='a model file (plant: {type: arx, a, b, fs})',
+    )
+    info = doc.get('identified') or {}
+    try:
+        return check_sampling(
+            info.get('sampling', LEGACY_SAMPLING) if isinstance(info, dict) else LEGACY_SAMPLING,
+            field=f'{path}: identified.sampling',
+        )
+    except SamplingError as err:
+        raise IdentificationError(str(err)) from None
 
 
 def read_model(path: Path) -> ArxModel:

@@ -20,7 +20,7 @@ from scipy.optimize import least_squares
 from rths_msgs_py.arrays import ComplexArray, FloatArray
 from rths_msgs_py.errors import RthsError
 from rths_msgs_py.models.plants import ContinuousPlant, discretise
-from rths_msgs_py.sampling import Sampling
+from rths_msgs_py.sampling import DEFAULT_SAMPLING, Sampling
 
 
 class FitError(RthsError, ValueError):
@@ -93,7 +93,7 @@ def fit_all_pole(
     rate_hz: float,
     band_hz: tuple[float, float] = (0.0, 100.0),
     weights: npt.ArrayLike | None = None,
-    sampling: Sampling = 'end_of_hold',
+    sampling: Sampling = DEFAULT_SAMPLING,
 ) -> ContinuousFit:
     """Fit Eq. 1 with ``poles`` = 3 or 4 to a measured response over ``band_hz``.
 

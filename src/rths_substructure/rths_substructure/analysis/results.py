@@ -38,6 +38,7 @@ from rths_compensator.metrics import (
 from rths_msgs_py.arrays import FloatArray
 from rths_msgs_py.contract import StepAudit
 from rths_msgs_py.errors import RthsError
+from rths_msgs_py.sampling import DEFAULT_SAMPLING, Sampling
 from rths_substructure.analysis.timing import LatencySummary
 from rths_substructure.analysis.vrths_criteria import VrthsCriteria
 
@@ -551,8 +552,8 @@ class RunAnalysis:
     process_exit_codes: Mapping[str, int | None] | None = None
     benchmark: VrthsCriteria | None = None
     benchmark_note: str = ''
-    sampling: str = 'tick'
-    recorded_sampling: str = 'tick'
+    sampling: Sampling = DEFAULT_SAMPLING
+    recorded_sampling: Sampling = DEFAULT_SAMPLING
 
     @property
     def complete(self) -> bool:

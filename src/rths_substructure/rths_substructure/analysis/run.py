@@ -38,7 +38,13 @@ from rths_msgs_py.contract import (
 )
 from rths_msgs_py.errors import RthsError
 from rths_msgs_py.runtime.ros import from_floors_state, from_joint_state
-from rths_msgs_py.sampling import Sampling, check_sampling, convert_measured, recorded_sampling
+from rths_msgs_py.sampling import (
+    Sampling,
+    SamplingError,
+    check_sampling,
+    convert_measured,
+    recorded_sampling,
+)
 from rths_substructure.analysis.results import (
     CommandNoise,
     RunAnalysis,
@@ -194,6 +200,11 @@ def read_run(path: Path) -> RecordedRun:
         msg = f'{path}: no /rths/run_info in the bag (the run never started)'
         raise AnalysisError(msg)
     info = status[TOPIC_RUN_INFO][-1]
+    try:
+        recorded_sampling(info)
+    except SamplingError as err:
+        msg = f'{path}: {err}'
+        raise AnalysisError(msg) from None
     rate = float(info['rate_hz'])
     try:
         floors = [from_floors_state(m, rate) for m in raw_floors]

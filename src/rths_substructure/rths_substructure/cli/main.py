@@ -194,25 +194,63 @@ def cmd_main(args: argparse.Namespace) -> int:
     return ExitCode.OK if result['complete'] else ExitCode.FAILED
 
 
-def cmd_design_noise(args: argparse.Namespace) -> int:
-    """``rths design`` and, with ``--noise-in``, the expected command noise in the report."""
-    from rths_compensator.cli import cmd_design
-    from rths_compensator.design.compensator_design import read_design, write_design
+def _noise_request(args: argparse.Namespace) -> tuple[float, float, Any]:
+    """``--sensor-noise`` and ``--noise-in``'s experiment, checked before anything is designed.
+
+    Returns:
+        Displacement noise (m), force noise (N), and the experiment (``None`` without
+        ``--noise-in``).
+
+    Raises:
+        ValueError: The option that is refused, and why.
+
+    """
+    from rths_compensator.identification.arx_fit import IdentificationError, model_sampling
     from rths_substructure.experiment.config import ExperimentError, load_experiment
-    from rths_substructure.studies.noise_cost import NoiseCostError, expected_command_noise
 
     try:
         disp_m, force_n = (float(v) for v in args.sensor_noise.split(','))
     except ValueError:
-        return _fail(f'--sensor-noise: expected DISP_M,FORCE_N, got {args.sensor_noise!r}')
-    if not args.noise_in or args.pareto:
-        return cmd_design(args)
+        msg = f'--sensor-noise: expected DISP_M,FORCE_N, got {args.sensor_noise!r}'
+        raise ValueError(msg) from None
+    if not (disp_m >= 0 and force_n >= 0):  # nan too
+        msg = f'--sensor-noise: must be >= 0, got {args.sensor_noise!r}'
+        raise ValueError(msg)
+    if not args.noise_in:
+        return disp_m, force_n, None
+    if args.pareto:
+        msg = '--noise-in: not with --pareto (it predicts one design)'
+        raise ValueError(msg)
+    if not getattr(args, 'model_file', None):
+        msg = '--noise-in: the prediction runs on the design model: give --model'
+        raise ValueError(msg)
     try:
         experiment = load_experiment(Path(args.noise_in))
-    except ExperimentError as err:
-        return _fail(f'--noise-in: {err}')
+        recorded = model_sampling(Path(args.model_file))
+    except (ExperimentError, IdentificationError) as err:
+        msg = f'--noise-in: {err}'
+        raise ValueError(msg) from None
+    if recorded != experiment.actuator.sampling:
+        msg = (
+            f'--noise-in: the model was identified from {recorded} data and {args.noise_in} '
+            f'measures in {experiment.actuator.sampling}'
+        )
+        raise ValueError(msg)
+    return disp_m, force_n, experiment
+
+
+def cmd_design_noise(args: argparse.Namespace) -> int:
+    """``rths design`` and, with ``--noise-in``, the expected command noise in the report."""
+    from rths_compensator.cli import cmd_design
+    from rths_compensator.design.compensator_design import read_design, write_design
+    from rths_substructure.studies.noise_cost import NoiseCostError, expected_command_noise
+
+    try:
+        disp_m, force_n, experiment = _noise_request(args)
+    except ValueError as err:
+        return _fail(str(err))
     code = cmd_design(args)
-    if code != ExitCode.OK:
+    if experiment is None or code != ExitCode.OK:
         return code
     design = read_design(Path(args.out), rate_hz=args.rate)
     try:

@@ -132,6 +132,9 @@ def design_rows(
         f'{"cmd noise ratio":>17}{"above Hz":>10}'
     ]
     for run, analysis in analyses.items():
+        if not analysis.segments:  # nothing ran (a launch fault): a row that says so
+            lines.append(f'{run:<19}  no steps recorded ({analysis.outcome})')
+            continue
         seg = analysis.segments[0]
         m = seg.metrics
         kind = RUNS[run][0]
@@ -196,7 +199,8 @@ def run_main_job(
             f'    {label}: predicted delay 0-10 Hz {r["predicted_delay_ms_0_10hz"]:.2f} ms, '
             f'peak |G| {peak_gain(design)[0]:.4g}, stopband peak |T G| '
             f'{r["compensated_peak_gain"]:.1f}, epsilon reached '
-            f'{r.get("epsilon_reached", values["epsilon"]):.3g}: {design_file}'
+            f'{r.get("optimisation", {}).get("epsilon_reached", values["epsilon"]):.3g}: '
+            f'{design_file}'
         )
         say(
             f'    expected command noise in the El Centro RTHS for 1 um / 10 N sensor noise: '

@@ -20,13 +20,18 @@ import numpy as np
 
 from rths_actuator_sim.simulator import ActuatorSimulator, SensorNoise
 from rths_compensator.design.compensator_design import CompensatorDesign
-from rths_compensator.identification.arx_fit import read_model
+from rths_compensator.identification.arx_fit import (
+    IdentificationError,
+    model_sampling,
+    read_model,
+)
 from rths_compensator.runtime.compensator import Compensator
 from rths_msgs_py.errors import RthsError
 from rths_msgs_py.models.plants import arx_to_discrete
 from rths_substructure.analysis.results import CommandNoise
 from rths_substructure.experiment.config import Experiment
 from rths_substructure.experiment.in_process import run_structure
+from rths_substructure.parameters import StructurePlan
 
 
 class NoiseCostError(RthsError, ValueError):
@@ -76,21 +81,46 @@ def expected_command_noise(
 ) -> ExpectedCommandNoise:
     """The command noise ``design`` carries in ``experiment``'s RTHS for this sensor noise.
 
+    Args:
+        design: A design made from an identified model (``model_file`` in its parameters).
+        experiment: An RTHS of the paper's frame (structure mode).
+        displacement_std_m: The displacement-sensor noise (rms, m).
+        force_std_n: The force-sensor noise (rms, N).
+        seed: Seed of the noise.
+
+    Returns:
+        The noise's share of the command, in total and above the design's cut-off.
+
     Raises:
-        NoiseCostError: The design has no model file, or the experiment is not an RTHS.
+        NoiseCostError: No model file, not a structure-mode RTHS, negative noise, or a model
+            recorded in another sampling convention than the experiment's actuator.
 
     """
     raw = str(design.parameters.get('model_file', ''))
     if not raw:
         msg = f'{design.type}: no model_file: the command noise is predicted on the design model'
         raise NoiseCostError(msg)
-    if not hasattr(experiment.plan, 'substructure'):
+    if not isinstance(experiment.plan, StructurePlan):
         msg = f'{experiment.path}: substructure.mode: an RTHS (structure mode) is needed here'
         raise NoiseCostError(msg)
-    path = (
-        Path(raw) if Path(raw).is_absolute() or Path(raw).exists() else experiment.path.parent / raw
-    )
-    model = read_model(path)
+    for name, value in (('displacement_std_m', displacement_std_m), ('force_std_n', force_std_n)):
+        if not np.isfinite(value) or value < 0:
+            msg = f'{name}: the sensor noise must be finite and >= 0, got {value!r}'
+            raise NoiseCostError(msg)
+    path = Path(raw)
+    if not (path.is_absolute() or path.exists()):
+        path = experiment.path.parent / raw
+    try:
+        model = read_model(path)
+        recorded = model_sampling(path)
+    except IdentificationError as err:
+        raise NoiseCostError(f'model_file: {err}') from None
+    if recorded != experiment.actuator.sampling:
+        msg = (
+            f'model_file: {path} was identified from {recorded} data and {experiment.path} '
+            f'measures in {experiment.actuator.sampling}: predict in one convention'
+        )
+        raise NoiseCostError(msg)
     plant = arx_to_discrete(model, rate_hz=experiment.rate_hz)
     specimen = experiment.actuator.specimen
 
@@ -99,7 +129,7 @@ def expected_command_noise(
             plant=plant, specimen=specimen, noise=noise, sampling='end_of_hold'
         )
         record = run_structure(
-            experiment.plan.substructure(),  # type: ignore[union-attr]
+            experiment.plan.substructure(),
             compensator=Compensator(design),
             actuator=actuator,
         )

@@ -26,7 +26,7 @@ from scipy.signal import lfilter
 from rths_compensator.compensators.fir import SWEEP_CUTOFFS_HZ, SWEEP_TAPS
 from rths_compensator.design.compensator_design import CompensatorDesign, CompensatorError
 from rths_compensator.design.fir_problem import DEFAULT_EPSILON, SCHEMES
-from rths_compensator.identification.arx_fit import read_model
+from rths_compensator.identification.arx_fit import model_sampling, read_model
 from rths_compensator.metrics import (
     estimate_frequency_response,
     mean_delay,
@@ -34,7 +34,7 @@ from rths_compensator.metrics import (
 )
 from rths_compensator.registry import CompensatorSpec, build_design, design_cost, study_variants
 from rths_msgs_py.models.plants import discretise, named_plant
-from rths_msgs_py.sampling import DEFAULT_SAMPLING, Sampling
+from rths_msgs_py.sampling import Sampling
 from rths_substructure.dynamics.signals import BandLimitedWhiteNoise
 from rths_substructure.studies.executor import Executor, LocalExecutor
 
@@ -147,7 +147,7 @@ def run_sweep(
     model_file: Path,
     *,
     true_plant: str = 'model2',
-    sampling: Sampling = DEFAULT_SAMPLING,
+    sampling: Sampling | None = None,
     epsilon: float = DEFAULT_EPSILON,
     duration_s: float = 20.0,
     rate_hz: float = 1024.0,
@@ -157,10 +157,11 @@ def run_sweep(
 ) -> list[SweepRow]:
     """Design and evaluate every compensator of the study.
 
-    The simulated actuator (``true_plant``) is measured in ``sampling``'s convention, which
-    should be the identified model's.
+    The simulated actuator (``true_plant``) is measured in ``sampling``'s convention, by
+    default the one the model file's data were recorded in.
     """
     model = read_model(model_file)
+    sampling = sampling or model_sampling(model_file)
     truth_num, truth_den = (
         discretise(named_plant(true_plant).model, rate_hz=rate_hz)
         .as_sampled(sampling)
