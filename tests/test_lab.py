@@ -39,7 +39,7 @@ def _wait_for_steps(out: Path, env: dict[str, str], timeout: float = 60.0) -> No
 def test_switching_the_compensator_while_a_test_runs(tmp_path, identified_model2):
     config = write_experiment(
         tmp_path / 'switch.yaml',
-        duration_s=60.0,
+        duration_s=90.0,
         compensator={'type': 'none', 'model_file': str(identified_model2)},
     )
     out = tmp_path / 'out'
@@ -53,7 +53,7 @@ def test_switching_the_compensator_while_a_test_runs(tmp_path, identified_model2
     )
     try:
         _wait_for_steps(out, env)
-        time.sleep(4.0)  # a few thousand steps without compensation (the run lasts ~45 s)
+        time.sleep(4.0)  # a few thousand steps without compensation (the run lasts ~70 s)
         switched = run_rths('param', 'set', 'compensator', 'type', 'zpetc', env=env, timeout=60)
         assert switched.returncode == 0, switched.stderr
         got = run_rths('param', 'get', 'compensator', 'type', env=env, timeout=60)
