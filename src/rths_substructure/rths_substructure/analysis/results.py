@@ -363,6 +363,15 @@ def evaluate_metrics(
     return TrackingMetrics(values=values, note=note)
 
 
+def rms_above(signal: FloatArray, *, rate_hz: float, above_hz: float) -> float:
+    """RMS of a signal's content above ``above_hz`` (Parseval on the mean-removed FFT)."""
+    freqs = np.fft.rfftfreq(signal.size, 1.0 / rate_hz)
+    above = freqs > above_hz
+    spectrum = np.fft.rfft(signal - np.mean(signal))
+    weight = np.where((freqs == 0) | (freqs == rate_hz / 2), 1.0, 2.0)
+    return float(np.sqrt(np.sum(weight[above] * np.abs(spectrum[above]) ** 2)) / signal.size)
+
+
 @dataclass(frozen=True, kw_only=True)
 class CommandNoise:
     """What a segment's command carries above the compensator's band (the noise cost).
@@ -391,15 +400,8 @@ class CommandNoise:
         """The content of both signals above ``above_hz`` (Parseval on the mean-removed FFT)."""
         if command.size < 16 or not (np.all(np.isfinite(command)) and np.all(np.isfinite(desired))):
             return cls(above_hz=above_hz, note='too short or steps missing: not estimated')
-        freqs = np.fft.rfftfreq(command.size, 1.0 / rate_hz)
-        above = freqs > above_hz
-
-        def rms_above(x: FloatArray) -> float:
-            spectrum = np.fft.rfft(x - np.mean(x))
-            weight = np.where((freqs == 0) | (freqs == rate_hz / 2), 1.0, 2.0)
-            return float(np.sqrt(np.sum(weight[above] * np.abs(spectrum[above]) ** 2)) / x.size)
-
-        c, d = rms_above(command), rms_above(desired)
+        c = rms_above(command, rate_hz=rate_hz, above_hz=above_hz)
+        d = rms_above(desired, rate_hz=rate_hz, above_hz=above_hz)
         floor = 1e-12 * float(np.std(desired))  # below it the desired has only round-off there
         return cls(
             above_hz=above_hz, command_rms_m=c, desired_rms_m=d, ratio=c / d if d > floor else None

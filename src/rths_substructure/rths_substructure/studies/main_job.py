@@ -123,6 +123,11 @@ def rths_configs(
     return configs
 
 
+def _cell(value: float | None, width: int, fmt: str) -> str:
+    """A right-aligned table cell, ``-`` where there is no value."""
+    return f'{"-":>{width}}' if value is None else f'{value:>{width}{fmt}}'
+
+
 def design_rows(
     analyses: dict[str, RunAnalysis], designs: dict[str, tuple[Path, CompensatorDesign]]
 ) -> list[str]:
@@ -140,15 +145,11 @@ def design_rows(
         kind = RUNS[run][0]
         peak = peak_gain(designs[kind][1])[0] if kind is not None else 1.0
         noise = seg.command_noise
-
-        def cell(value: float | None, width: int, fmt: str) -> str:
-            return f'{"-":>{width}}' if value is None else f'{value:>{width}{fmt}}'
-
         lines.append(
-            f'{run:<19}{cell(m.delay_ms, 10, ".2f")}{cell(m.rmse_percent, 8, ".2f")}'
-            f'{cell(m.rmse_rths_percent, 8, ".2f")}{peak:>11.4g}'
-            f'{cell(noise.ratio if noise else None, 17, ".4g")}'
-            f'{cell(noise.above_hz if noise else None, 10, ".3g")}'
+            f'{run:<19}{_cell(m.delay_ms, 10, ".2f")}{_cell(m.rmse_percent, 8, ".2f")}'
+            f'{_cell(m.rmse_rths_percent, 8, ".2f")}{peak:>11.4g}'
+            f'{_cell(noise.ratio if noise else None, 17, ".4g")}'
+            f'{_cell(noise.above_hz if noise else None, 10, ".3g")}'
         )
     return lines
 

@@ -28,7 +28,7 @@ from rths_compensator.identification.arx_fit import (
 from rths_compensator.runtime.compensator import Compensator
 from rths_msgs_py.errors import RthsError
 from rths_msgs_py.models.plants import arx_to_discrete
-from rths_substructure.analysis.results import CommandNoise
+from rths_substructure.analysis.results import rms_above
 from rths_substructure.experiment.config import Experiment
 from rths_substructure.experiment.in_process import run_structure
 from rths_substructure.parameters import StructurePlan
@@ -145,12 +145,11 @@ def expected_command_noise(
     share = noisy - clean
     fc = design.parameters.get('fc_hz')
     above = float(fc) if fc else float(experiment.plan.band_hz[1])
-    split = CommandNoise.of(share, share, rate_hz=experiment.rate_hz, above_hz=above)
     return ExpectedCommandNoise(
         displacement_std_m=displacement_std_m,
         force_std_n=force_std_n,
         command_rms_m=float(np.sqrt(np.mean(share**2))),
-        command_rms_above_fc_m=float(split.command_rms_m or 0.0),
+        command_rms_above_fc_m=rms_above(share, rate_hz=experiment.rate_hz, above_hz=above),
         above_hz=above,
         experiment=str(experiment.path),
     )
