@@ -71,7 +71,9 @@ def test_the_node_guard_refuses_a_design_above_gain_limit_and_names_one_accepted
     fine = np.linspace(0.0, RATE / 2, 16 * (1 << 14) + 1)
     assert np.max(np.abs(design.frequency_response(fine))) <= peak * (1 + 1e-3)
     # the benchmark's sample controller (peak 50.8, its lead at high frequency) passes the default
-    sample = design_from_parameters({'type': 'sample', 'loop_rate_hz': 4096.0})
+    sample = design_from_parameters(
+        {'type': 'sample', 'loop_rate_hz': 4096.0, 'sampling': 'end_of_hold'}
+    )
     check_gain_limit(sample, GAIN_LIMIT.default)
     assert peak_gain(sample)[0] == pytest.approx(50.83, abs=0.05)
 

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 from scipy.signal import StateSpace, lsim, tf2ss
@@ -119,3 +121,24 @@ def test_the_convention_is_a_checked_parameter():
     assert recorded_sampling({}) == 'end_of_hold'  # a run recorded before the choice
     with pytest.raises(SamplingError, match='^run_info.sampling: must be one of'):
         recorded_sampling({'sampling': 3})
+
+
+def test_a_feedback_compensator_is_refused_under_tick(tmp_path):
+    """Under tick, command k would read the displacement of tick k - 1: refused, with the way."""
+    from rths_compensator.design.compensator_design import CompensatorError
+    from rths_compensator.parameters import design_from_parameters
+    from rths_substructure.experiment.config import ExperimentError, load_experiment
+
+    values = {'type': 'sample', 'loop_rate_hz': 4096.0}
+    with pytest.raises(CompensatorError, match=r'^sample: a feedback compensator needs sampling'):
+        design_from_parameters({**values, 'sampling': 'tick'})
+    assert design_from_parameters({**values, 'sampling': 'end_of_hold'}).has_feedback
+    assert not design_from_parameters({'type': 'model_ff', 'sampling': 'tick'}).has_feedback
+
+    config = Path(__file__).parents[1] / 'config' / 'vrths' / 'tracking_vrths_sample.yaml'
+    text = config.read_text().replace('sampling: end_of_hold', 'sampling: tick')
+    edited = tmp_path / 'tick.yaml'
+    edited.write_text(text)
+    with pytest.raises(ExperimentError, match=r'compensator: sample: a feedback compensator'):
+        load_experiment(edited)
+    assert load_experiment(config).compensator.has_feedback

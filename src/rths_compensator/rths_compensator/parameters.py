@@ -11,7 +11,11 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-from rths_compensator.design.compensator_design import CompensatorDesign, check_gain_limit
+from rths_compensator.design.compensator_design import (
+    CompensatorDesign,
+    CompensatorError,
+    check_gain_limit,
+)
 from rths_compensator.registry import (
     CompensatorSpec,
     build_design,
@@ -22,6 +26,7 @@ from rths_compensator.registry import (
 from rths_msgs_py.params import (
     EXPECTED_RECORDERS,
     LOOP_RATE,
+    SAMPLING,
     ParameterSpec,
     resolve,
 )
@@ -41,6 +46,7 @@ AS_GIVEN: dict[str, float] = {GAIN_LIMIT.name: 0.0}
 
 NODE_PARAMETERS: tuple[ParameterSpec, ...] = (
     LOOP_RATE,
+    SAMPLING,  # the actuator's: a feedback design needs the measurement of its own tick
     EXPECTED_RECORDERS,
     GAIN_LIMIT,
     ParameterSpec(
@@ -97,12 +103,36 @@ def design_from_parameters(
 
     Raises:
         ParameterError: A refused value.
-        CompensatorError: A design that cannot be made, or one above ``gain_limit``.
+        CompensatorError: A design that cannot be made, one above ``gain_limit``, or a
+            feedback design under a sampling that would feed it a stale measurement.
 
     """
     spec, rate_hz = spec_from_parameters(given)
     design = build_design(spec, rate_hz=rate_hz, base_dir=base_dir)
+    check_feedback_sampling(design, str(given.get('sampling', SAMPLING.default)))
     limit = float(given.get('gain_limit', GAIN_LIMIT.default))
     if limit:
         check_gain_limit(design, limit)
     return design
+
+
+def check_feedback_sampling(design: CompensatorDesign, sampling: str) -> None:
+    """Refuse a feedback design under ``tick`` sampling (docs/methods.md, Sampling).
+
+    Command ``k`` is computed before the answer to it arrives, so a feedback design reads the
+    measurement of step ``k - 1``: under ``end_of_hold`` that is the displacement at tick ``k``,
+    the freshest a controller has; under ``tick`` it is the displacement at tick ``k - 1``, one
+    sample older than a lab controller's.
+
+    Raises:
+        CompensatorError: A feedback design with ``sampling: tick``.
+
+    """
+    if design.has_feedback and sampling == 'tick':
+        msg = (
+            f'{design.type}: a feedback compensator needs sampling: end_of_hold (under tick it '
+            'would read the displacement one sample older than a lab controller does); set '
+            "sampling: end_of_hold under /** and report in the paper's convention with "
+            'rths analyze --sampling tick'
+        )
+        raise CompensatorError(msg)
