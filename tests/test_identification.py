@@ -22,7 +22,11 @@ from rths_compensator.identification.arx_fit import (
     steiglitz_mcbride,
     write_model,
 )
-from rths_compensator.identification.continuous_fit import FitError, fit_all_pole
+from rths_compensator.identification.continuous_fit import (
+    FitError,
+    fit_all_pole,
+    zoh_all_pole_response,
+)
 from rths_compensator.metrics import estimate_frequency_response_many, mean_delay
 from rths_msgs_py.models.arx import ArxModel
 from rths_msgs_py.models.plants import MODEL_1, MODEL_2, discretise
@@ -345,3 +349,19 @@ def test_steiglitz_mcbride_keeps_an_exact_arx_fit() -> None:
     np.testing.assert_allclose(sm.a, arx.a, rtol=0, atol=1e-12)
     np.testing.assert_allclose(sm.b, arx.b, rtol=1e-10)
     assert low_pass_error(sm) < 1e-8
+
+
+@pytest.mark.parametrize('plant', [MODEL_1, MODEL_2], ids=['model1', 'model2'])
+def test_the_fits_hand_written_zoh_equals_the_exact_discretisation(plant):
+    """The fit's fast ZOH response is the tick-sampled exact discretisation, to round-off."""
+    f = np.linspace(0.0, 512.0, 700)
+    z_inv = np.exp(-2j * np.pi * f / 1024.0)
+    poles = np.roots(plant.den)
+    gain = plant.num[-1]
+    fast = zoh_all_pole_response(poles, gain, rate_hz=1024.0, z_inv=z_inv)
+    exact = discretise(plant, rate_hz=1024.0).as_sampled('tick').frequency_response(f)
+    assert np.max(np.abs(fast - exact)) < 1e-12
+    # a repeated pole has no partial fractions: the caller discretises exactly
+    assert (
+        zoh_all_pole_response(np.array([-50.0, -50.0]), 2500.0, rate_hz=1024.0, z_inv=z_inv) is None
+    )

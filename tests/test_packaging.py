@@ -30,9 +30,10 @@ DISTRIBUTIONS = {
     'std_msgs': 'ros-jazzy-common-interfaces',
     'sensor_msgs': 'ros-jazzy-common-interfaces',
     'diagnostic_msgs': 'ros-jazzy-common-interfaces',
+    'foxglove': 'foxglove-sdk',
 }
 """Import name to pip distribution, where the two differ."""
-ROSDEP_KEYS = {'yaml': 'python3-yaml'}
+ROSDEP_KEYS = {'yaml': 'python3-yaml', 'foxglove': 'python3-foxglove-sdk-pip'}
 PIP_ONLY = {'control', 'cvxpy', 'clarabel', 'mcap', 'rosbags'}
 """Not packaged by the distribution: rosdep's ``python3-<name>-pip`` keys."""
 USED_BY_NAME = {'rths_compensator': {'clarabel'}}

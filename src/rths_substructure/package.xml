@@ -16,6 +16,8 @@
   <exec_depend>rths_compensator</exec_depend>
   <exec_depend>rths_actuator_sim</exec_depend>
   <exec_depend>python3-distributed</exec_depend>
+  <exec_depend>python3-foxglove-sdk-pip</exec_depend>
+  <exec_depend>python3-h5py</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-mcap-pip</exec_depend>
   <exec_depend>python3-numpy</exec_depend>

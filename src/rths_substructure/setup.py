@@ -15,6 +15,8 @@ setup(
     ],
     install_requires=[
         'distributed',
+        'foxglove-sdk',
+        'h5py',
         'matplotlib',
         'mcap',
         'numpy',

@@ -85,6 +85,36 @@ def _starts(k: int) -> list[FloatArray]:
     return starts
 
 
+def zoh_all_pole_response(
+    poles: ComplexArray, gain: float, *, rate_hz: float, z_inv: ComplexArray
+) -> ComplexArray | None:
+    """The exact ZOH equivalent of ``gain / prod(s - p_i)`` at ``z_inv = e^(-j w T)``.
+
+    The measurement at tick ``k`` of commands held up to ``k - 1`` (``tick`` sampling). By
+    partial fractions of ``G(s)/s``: ``G_zoh(z) = r_0 + (1 - z^-1) sum r_i / (1 - e^(p_i T)
+    z^-1)`` with ``r_0 = G(0)`` and ``r_i`` the residue at ``p_i``. Written by hand because the
+    fit evaluates it a few thousand times (python-control's discretisation costs 15 ms a call);
+    :func:`~rths_msgs_py.models.plants.discretise` gives the same to round-off (tested).
+
+    Returns:
+        The response, or ``None`` for poles too close to each other (or to 0) for partial
+        fractions to be accurate; the caller then discretises exactly.
+
+    """
+    p = np.asarray(poles, dtype=complex)
+    scale = float(np.max(np.abs(p)))
+    diff = p[:, None] - p[None, :]
+    np.fill_diagonal(diff, scale)
+    if np.min(np.abs(p)) < 1e-9 * scale or np.min(np.abs(diff)) < 1e-6 * scale:
+        return None
+    np.fill_diagonal(diff, 1.0)
+    r0 = gain / np.prod(-p)
+    residues = gain / (p * np.prod(diff, axis=1))
+    decay = np.exp(p / rate_hz)
+    terms = residues[None, :] / (1.0 - decay[None, :] * z_inv[:, None])
+    return r0 + (1.0 - z_inv) * np.sum(terms, axis=1)
+
+
 def fit_all_pole(
     freqs_hz: npt.ArrayLike,
     response: npt.ArrayLike,
@@ -123,9 +153,15 @@ def fit_all_pole(
     def sampled(plant: ContinuousPlant) -> ComplexArray:
         return discretise(plant, rate_hz=rate_hz).as_sampled(sampling).frequency_response(f)
 
+    z_inv = np.exp(-2j * np.pi * f / rate_hz)
+    # the textbook ZOH equivalent is the tick's response; the end of the hold is a step earlier
+    timing = 1.0 if sampling == 'tick' else 1.0 / z_inv
+
     def residual(theta: FloatArray) -> FloatArray:
-        plant, _, _ = _model(theta, poles)
-        diff = (sampled(plant) - h) * sw
+        plant, p, gain = _model(theta, poles)
+        fast = zoh_all_pole_response(p, gain, rate_hz=rate_hz, z_inv=z_inv)
+        diff = ((fast * timing) if fast is not None else sampled(plant)) - h
+        diff = diff * sw
         return np.r_[diff.real, diff.imag]
 
     best = None

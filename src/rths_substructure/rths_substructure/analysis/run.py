@@ -62,6 +62,7 @@ from rths_substructure.analysis.vrths_criteria import (
     vrths_criteria,
 )
 from rths_substructure.recording.bag import TYPESTORE
+from rths_substructure.recording.lab_data import LabRecording
 
 
 class AnalysisError(RthsError, ValueError):
@@ -238,6 +239,80 @@ def read_run(path: Path) -> RecordedRun:
     )
 
 
+POWER_BAND_FRACTION = 0.99
+"""A lab recording's default band: from 0 to where this fraction of the desired's power lies."""
+
+
+def power_band_hz(desired: np.ndarray, *, rate_hz: float) -> tuple[float, float]:
+    """``(0, f)`` with ``f`` where :data:`POWER_BAND_FRACTION` of the desired's power lies.
+
+    Rounded up to 0.5 Hz: the band a lab recording is judged over when none is given.
+    """
+    power = np.abs(np.fft.rfft(desired - np.mean(desired))) ** 2
+    freqs = np.fft.rfftfreq(desired.size, 1.0 / rate_hz)
+    total = float(np.sum(power))
+    if total <= 0:
+        msg = 'the desired displacement is constant: give --band'
+        raise AnalysisError(msg)
+    edge = float(freqs[int(np.searchsorted(np.cumsum(power) / total, POWER_BAND_FRACTION))])
+    return 0.0, min(rate_hz / 2, float(np.ceil(max(edge, 0.5) * 2) / 2))
+
+
+def run_from_recording(
+    recording: LabRecording,
+    *,
+    band_hz: tuple[float, float] | None = None,
+    sampling: Sampling = 'tick',
+) -> RecordedRun:
+    """A lab's recording as a :class:`RecordedRun`, so that it is analysed as a bag is.
+
+    One segment (compensator ``lab recording``), every step present; without a command column
+    the run has no command topic and its segment no command noise.
+
+    Args:
+        recording: The series read by :func:`~rths_substructure.recording.lab_data.read_recording`.
+        band_hz: The band the delay and RMS error are judged over (default: :func:`power_band_hz`).
+        sampling: The convention the lab recorded in (a lab controller's is ``tick``).
+
+    """
+    n = recording.steps
+    band = band_hz or power_band_hz(recording.desired, rate_hz=recording.rate_hz)
+    if not 0 <= band[0] < band[1] <= recording.rate_hz / 2:
+        msg = (
+            f'--band: must be 0 <= low < high <= Nyquist ({recording.rate_hz / 2:g} Hz), got {band}'
+        )
+        raise AnalysisError(msg)
+    step = np.arange(n, dtype=np.int64)
+    empty = np.full(n, np.nan)
+
+    def series(values: np.ndarray) -> LoopSeries:
+        return LoopSeries(step=step, position=values, velocity=empty, effort=empty)
+
+    loops = {TOPIC_DESIRED: series(recording.desired), TOPIC_MEASURED: series(recording.measured)}
+    if recording.command is not None:
+        loops[TOPIC_COMMAND] = series(recording.command)
+    info = {
+        'mode': 'lab recording',
+        'source': str(recording.path),
+        'rate_hz': recording.rate_hz,
+        'steps': n,
+        'band_hz': [float(band[0]), float(band[1])],
+        'sampling': check_sampling(sampling),
+        'notes': list(recording.notes),
+    }
+    return RecordedRun(
+        path=recording.path,
+        run_info=info,
+        run_states=[{'state': 'finished', 'step': n}],
+        compensator_states=[{'type': 'lab recording', 'step': 0}],
+        series=loops,
+        audits={t: StepAudit.of(step, expected=n) for t in loops},
+        steps_run=n,
+        received_ns={t: np.full(n, np.nan) for t in loops},
+        storage_note='; '.join(recording.notes),
+    )
+
+
 @dataclass(frozen=True, kw_only=True)
 class Segment:
     """Steps ``start..stop-1`` of a run, under one compensator (``fc_hz``: its design's cut-off)."""
@@ -316,7 +391,7 @@ def analyze_run(run: RecordedRun, *, sampling: Sampling | None = None) -> RunAna
     wanted = recorded if sampling is None else check_sampling(sampling)
     grid = {topic: s.on_grid(n) for topic, s in run.series.items()}
     desired = grid[TOPIC_DESIRED].position
-    command = grid[TOPIC_COMMAND].position
+    command = grid[TOPIC_COMMAND].position if TOPIC_COMMAND in grid else None  # a lab file's
     measured = convert_measured(grid[TOPIC_MEASURED].position, recorded=recorded, wanted=wanted)
     reference = grid[TOPIC_REFERENCE].position if TOPIC_REFERENCE in grid else None
     band = (float(run.run_info['band_hz'][0]), float(run.run_info['band_hz'][1]))
@@ -332,7 +407,7 @@ def analyze_run(run: RecordedRun, *, sampling: Sampling | None = None) -> RunAna
         judged = slice(start, max(start, min(stop, measured_steps)))
         audits = [
             StepAudit.of(steps[(steps >= start) & (steps < stop)] - start, expected=stop - start)
-            for steps in (run.series[t].step for t in LOOP_TOPICS)
+            for steps in (run.series[t].step for t in LOOP_TOPICS if t in run.series)
         ]
         timing = latency_summary(latency[sl], period_s=1.0 / run.rate_hz)
         segments.append(
@@ -351,7 +426,9 @@ def analyze_run(run: RecordedRun, *, sampling: Sampling | None = None) -> RunAna
                     reference=None if reference is None else reference[judged],
                 ),
                 latency=timing if paced else replace(timing, deadline_misses=None),
-                command_noise=CommandNoise.of(
+                command_noise=None
+                if command is None
+                else CommandNoise.of(
                     command[sl],
                     desired[sl],
                     rate_hz=run.rate_hz,
@@ -418,15 +495,16 @@ def loop_arrays(run: RecordedRun) -> dict[str, np.ndarray]:
     """The run's signals on the step grid.
 
     Desired, command, displacement, velocity, force, and in structure mode the reference's
-    displacement and force.
+    displacement and force; ``nan`` where the run has no such series (a lab recording without
+    a command).
     """
     n = run.steps_run
     desired = run.series[TOPIC_DESIRED].on_grid(n)
-    command = run.series[TOPIC_COMMAND].on_grid(n)
     measured = run.series[TOPIC_MEASURED].on_grid(n)
+    command = run.series[TOPIC_COMMAND].on_grid(n).position if TOPIC_COMMAND in run.series else None
     out = {
         'desired': desired.position,
-        'command': command.position,
+        'command': np.full(n, np.nan) if command is None else command,
         'displacement': measured.position,
         'velocity': measured.velocity,
         'force': measured.effort,

@@ -13,9 +13,16 @@ from pathlib import Path
 from typing import Any
 
 from rths_compensator.design.fir_problem import DEFAULT_EPSILON
+from rths_compensator.identification.arx_fit import CRITERIA, ESTIMATORS, MAX_ORDER
 from rths_msgs_py.errors import ExitCode
 from rths_msgs_py.models.plants import plant_names
-from rths_substructure.cli.options import add_executor_options, executor_of
+from rths_msgs_py.sampling import DEFAULT_SAMPLING, SAMPLINGS
+from rths_substructure.cli.options import (
+    add_executor_options,
+    add_lab_data_options,
+    channels_of,
+    executor_of,
+)
 from rths_substructure.studies.identification import identify_campaign
 from rths_substructure.studies.progress import progress_bar
 from rths_substructure.studies.table4 import table4_markdown, table4_rows
@@ -26,18 +33,40 @@ def cmd_identify(args: argparse.Namespace) -> int:
     from rths_compensator.identification.arx_fit import IdentificationError
     from rths_substructure.analysis.run import AnalysisError
     from rths_substructure.experiment.config import ExperimentError
+    from rths_substructure.recording.lab_data import LabDataError
     from rths_substructure.studies.characterisation import CampaignError
+    from rths_substructure.studies.identification import LabSources
 
+    settings = {
+        name: getattr(args, name)
+        for name in ('estimator', 'max_na', 'max_nb', 'criterion')
+        if getattr(args, name) is not None
+    }
     try:
+        channels = channels_of(args)
+        sources = [Path(s) for s in args.source]
+        lab = LabSources(
+            more=tuple(sources[1:]),
+            channels=channels,
+            sampling=args.sampling,
+            campaign=settings,
+        )
         lines = identify_campaign(
-            Path(args.source),
+            sources[0],
             Path(args.out),
             report_dir=Path(args.report) if args.report else None,
             graph=args.graph,
             work=Path(args.work) if args.work else None,
             domain_id=args.domain_id,
+            lab=lab,
         )
-    except (ExperimentError, CampaignError, AnalysisError, IdentificationError) as err:
+    except (
+        ExperimentError,
+        CampaignError,
+        AnalysisError,
+        IdentificationError,
+        LabDataError,
+    ) as err:
         print(f'error: {err}', file=sys.stderr)
         return ExitCode.REFUSED
     for line in lines:
@@ -107,8 +136,10 @@ def add_commands(sub: Any) -> None:
     identify = sub.add_parser('identify', help='characterise the plant: BLWN tests, ARX by BIC')
     identify.add_argument(
         'source',
-        help='campaign file (e.g. config/identify_model2.yaml) or '
-        'a folder of recorded tests (estimation/*/run/bag, validation/*/...)',
+        nargs='+',
+        help='campaign file (e.g. config/identify_model2.yaml), a folder of recorded tests '
+        "(estimation/*/run/bag, validation/*/...), or with --desired/--measured a lab's "
+        'files: CSV, .mat or bags (files, folders of them, or estimation/ and validation/)',
     )
     identify.add_argument('--out', required=True, help='model file to write (YAML)')
     identify.add_argument('--report', help='report folder (default: next to the model file)')
@@ -117,6 +148,20 @@ def add_commands(sub: Any) -> None:
     )
     identify.add_argument('--work', help='folder for the tests run through the graph')
     identify.add_argument('--domain-id', type=int, default=None)
+    add_lab_data_options(identify)
+    recorded = identify.add_argument_group(
+        "recorded tests (a folder of bags or a lab's files; a campaign file sets these itself)"
+    )
+    recorded.add_argument(
+        '--sampling',
+        choices=SAMPLINGS,
+        default=DEFAULT_SAMPLING,
+        help="lab files: the convention they were recorded in (a lab controller's: tick)",
+    )
+    recorded.add_argument('--estimator', choices=ESTIMATORS, help='default: arx')
+    recorded.add_argument('--max-na', type=int, help=f'largest na tried (default {MAX_ORDER})')
+    recorded.add_argument('--max-nb', type=int, help=f'largest nb tried (default {MAX_ORDER})')
+    recorded.add_argument('--criterion', choices=CRITERIA, help='BIC error (default: simulation)')
     identify.set_defaults(func=cmd_identify)
 
     sweep = sub.add_parser('sweep', help="the paper's compensator study (72 FIR + baselines)")

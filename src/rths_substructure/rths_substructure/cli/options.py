@@ -1,4 +1,8 @@
-"""Options several ``rths`` verbs share: where a study's jobs run (``--executor``)."""
+"""Options several ``rths`` verbs share.
+
+Where a study's jobs run (``--executor``), and where a lab's own recording keeps its series
+(``--desired``, ``--measured``, ...).
+"""
 
 from __future__ import annotations
 
@@ -28,3 +32,39 @@ def executor_of(args: argparse.Namespace) -> Any:
     from rths_substructure.studies.executor import make_executor
 
     return make_executor(args.executor, workers=args.workers, scheduler=args.scheduler)
+
+
+def add_lab_data_options(parser: Any) -> None:
+    """Where a lab's own recording (CSV, ``.mat``, a foreign bag) keeps its series."""
+    group = parser.add_argument_group(
+        'lab recordings (CSV, MATLAB .mat, bags of other tools; docs/with_your_lab.md)'
+    )
+    group.add_argument('--desired', help='column, variable (a.b for a struct) or topic: desired')
+    group.add_argument('--measured', help='column, variable or topic: measured displacement')
+    group.add_argument('--command', help='optional column, variable or topic: the command sent')
+    group.add_argument('--time', help='time column or variable (s); not for bags')
+    group.add_argument('--rate', type=float, help='sample rate (Hz), without a time column')
+
+
+def channels_of(args: argparse.Namespace) -> Any:
+    """The :class:`~rths_substructure.recording.lab_data.Channels` the options name, or ``None``.
+
+    Raises:
+        LabDataError: Only one of ``--desired`` and ``--measured``, or a bad rate.
+
+    """
+    from rths_substructure.recording.lab_data import Channels, LabDataError
+
+    given = [args.desired, args.measured, args.command, args.time, args.rate]
+    if all(v is None for v in given):
+        return None
+    if not args.desired or not args.measured:
+        msg = '--desired and --measured: a lab recording needs both (with --time or --rate)'
+        raise LabDataError(msg)
+    return Channels(
+        desired=args.desired,
+        measured=args.measured,
+        command=args.command,
+        time=args.time,
+        rate_hz=args.rate,
+    )

@@ -12,10 +12,10 @@ continuous 3- and 4-pole models of Table 3 to the measured frequency response.
 from __future__ import annotations
 
 import itertools
-from collections.abc import Callable, Iterator, Mapping
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import yaml
@@ -33,9 +33,12 @@ from rths_compensator.identification.continuous_fit import ContinuousFit, fit_al
 from rths_compensator.metrics import FrequencyResponseEstimate, estimate_frequency_response_many
 from rths_compensator.runtime.compensator import Compensator
 from rths_msgs_py.errors import RthsError
-from rths_msgs_py.sampling import DEFAULT_SAMPLING, Sampling, recorded_sampling
+from rths_msgs_py.sampling import DEFAULT_SAMPLING, Sampling, check_sampling, recorded_sampling
 from rths_substructure.dynamics.signals import BandLimitedWhiteNoise
 from rths_substructure.experiment.config import Experiment, ExperimentError
+
+if TYPE_CHECKING:
+    from rths_substructure.recording.lab_data import Channels
 
 INCH = 0.0254
 PAPER_PEAKS_M = tuple(p * INCH for p in (0.1, 0.2, 0.5, 1.0, 1.5))
@@ -272,6 +275,80 @@ def records_from_bags(folder: Path) -> CampaignData:
         msg = f'{folder}: the tests were recorded in different sampling conventions'
         raise CampaignError(msg)
     return CampaignData(**sets, sampling=conventions.pop())
+
+
+def lab_tests(sources: Sequence[Path]) -> dict[str, list[Path]]:
+    """A lab's tests, one file (or bag folder) each, split into estimation and validation.
+
+    A folder with ``estimation/`` and ``validation/`` subfolders gives their entries; otherwise
+    every file or bag given (a plain folder: its entries, sorted) is one test, and the tests
+    go to estimation and validation in turn (the 1st, 3rd, ... estimate; the 2nd, 4th, ...
+    validate).
+
+    Raises:
+        LabDataError: No test, or fewer than two.
+
+    """
+    from rths_substructure.recording.lab_data import LabDataError, recording_format
+
+    def entries(folder: Path) -> list[Path]:
+        return sorted(p for p in folder.iterdir() if not p.name.startswith('.'))
+
+    if len(sources) == 1 and (sources[0] / 'estimation').is_dir():
+        folder = sources[0]
+        sets = {which: entries(folder / which) for which in ('estimation', 'validation')}
+        if not sets['validation']:
+            msg = f'{folder}/validation: no test there'
+            raise LabDataError(msg)
+    else:
+        tests: list[Path] = []
+        for source in sources:
+            is_bag = source.is_dir() and recording_format(source) == 'rosbag2'
+            tests += entries(source) if source.is_dir() and not is_bag else [source]
+        if len(tests) < 2:
+            msg = f'{", ".join(map(str, sources))}: need at least two tests (estimate, validate)'
+            raise LabDataError(msg)
+        sets = {'estimation': tests[0::2], 'validation': tests[1::2]}
+    if not sets['estimation']:
+        msg = f'{sources[0]}/estimation: no test there'
+        raise LabDataError(msg)
+    return sets
+
+
+def records_from_lab_files(
+    sources: Sequence[Path], *, channels: Channels, sampling: Sampling = DEFAULT_SAMPLING
+) -> CampaignData:
+    """A lab's recordings (CSV, ``.mat``, bags of other tools) as a campaign's data.
+
+    Args:
+        sources: Files, bag folders or folders of them (:func:`lab_tests`).
+        channels: Where the desired and measured series are in each.
+        sampling: The convention they were recorded in (a lab controller's is ``tick``).
+
+    Raises:
+        LabDataError: A file that cannot be read as stated (named), or tests at different rates.
+
+    """
+    from rths_substructure.recording.lab_data import RATE_TOLERANCE, LabDataError, read_recording
+
+    sets: dict[str, list[IoRecord]] = {'estimation': [], 'validation': []}
+    rates = set()
+    for which, paths in lab_tests(sources).items():
+        for path in paths:
+            recording = read_recording(path, channels=channels)
+            rates.add(recording.rate_hz)
+            sets[which].append(
+                IoRecord(
+                    u=recording.desired,
+                    y=recording.measured,
+                    rate_hz=recording.rate_hz,
+                    label=path.stem,
+                )
+            )
+    if max(rates) > min(rates) * (1 + RATE_TOLERANCE):
+        msg = f'the tests are at different rates ({", ".join(f"{r:g}" for r in sorted(rates))} Hz)'
+        raise LabDataError(msg)
+    return CampaignData(**sets, sampling=check_sampling(sampling))
 
 
 def run_through_graph(

@@ -7,6 +7,8 @@ report with its figures (``rths identify`` and the main job).
 
 from __future__ import annotations
 
+from collections.abc import Mapping
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -14,7 +16,9 @@ import numpy as np
 
 from rths_compensator.identification.arx_fit import write_model
 from rths_msgs_py.models.plants import discretise
+from rths_msgs_py.sampling import DEFAULT_SAMPLING, Sampling
 from rths_substructure.experiment.config import Experiment
+from rths_substructure.recording.lab_data import Channels
 from rths_substructure.studies.characterisation import (
     Campaign,
     CampaignData,
@@ -23,10 +27,30 @@ from rths_substructure.studies.characterisation import (
     campaign_of,
     characterise,
     records_from_bags,
+    records_from_lab_files,
     run_in_process,
     run_through_graph,
+    with_campaign,
 )
 from rths_substructure.studies.progress import progress_bar
+
+
+@dataclass(frozen=True, kw_only=True)
+class LabSources:
+    """Recorded tests beyond the first source, where their series are, how to identify.
+
+    Attributes:
+        more: The other files, bags or folders (the first is ``gather``'s ``source``).
+        channels: Columns, variables or topics of a lab's files (``None``: rths bags).
+        sampling: The convention the lab recorded in.
+        campaign: Identification settings (``estimator``, ``max_na``, ``max_nb``, ``criterion``).
+
+    """
+
+    more: tuple[Path, ...] = ()
+    channels: Channels | None = None
+    sampling: Sampling = DEFAULT_SAMPLING
+    campaign: Mapping[str, Any] = field(default_factory=dict)
 
 
 def gather(
@@ -35,6 +59,7 @@ def gather(
     graph: bool = False,
     work: Path | None = None,
     domain_id: int | None = None,
+    lab: LabSources | None = None,
 ) -> tuple[CampaignData, Campaign, Experiment | None]:
     """Run (or read) a campaign, with a progress bar over its tests.
 
@@ -44,17 +69,34 @@ def gather(
         graph: Run each test through the node graph (one bag each) instead of in process.
         work: Folder for the tests run through the graph (needed with ``graph``).
         domain_id: ``ROS_DOMAIN_ID`` of the graph's nodes.
+        lab: A lab's own recordings (``source`` is the first of them; CSV, ``.mat``, bags of
+            other tools), with where their series are and the campaign settings to identify by.
 
     Returns:
-        The data, the campaign, and the experiment (``None`` for a folder of recorded tests).
+        The data, the campaign, and the experiment (``None`` for recorded tests).
 
     Raises:
-        CampaignError: ``graph`` without a ``work`` folder.
+        CampaignError: ``graph`` without a ``work`` folder, or campaign settings given for a
+            campaign file (they are in the file).
+        LabDataError: A lab's file that cannot be read as stated.
     """
     from rths_substructure.experiment.config import load_experiment
 
+    recorded = (lab is not None and lab.channels is not None) or source.is_dir()
+    changes = dict(lab.campaign) if lab is not None else {}
+    if not recorded and changes:
+        msg = f'{source}: a campaign file sets the identification in its rths section'
+        raise CampaignError(msg)
+    campaign = with_campaign(Campaign(), **changes) if changes else Campaign()
+    if lab is not None and lab.channels is not None:
+        sources = [source, *lab.more]
+        data = records_from_lab_files(sources, channels=lab.channels, sampling=lab.sampling)
+        return data, campaign, None
+    if lab is not None and lab.more:
+        msg = 'several sources: only for lab recordings (give --desired and --measured)'
+        raise CampaignError(msg)
     if source.is_dir():
-        return records_from_bags(source), Campaign(), None
+        return records_from_bags(source), campaign, None
     experiment = load_experiment(source)
     campaign = campaign_of(experiment)
     if graph and work is None:
@@ -191,6 +233,7 @@ def identify_campaign(
     graph: bool = False,
     work: Path | None = None,
     domain_id: int | None = None,
+    lab: LabSources | None = None,
 ) -> list[str]:
     """``rths identify``: gather the campaign, characterise, write the model and its report.
 
@@ -204,7 +247,7 @@ def identify_campaign(
     import time
 
     data, campaign, experiment = gather(
-        source, graph=graph, work=work or out.with_suffix(''), domain_id=domain_id
+        source, graph=graph, work=work or out.with_suffix(''), domain_id=domain_id, lab=lab
     )
     start = time.perf_counter()
     result = characterise(data, campaign)
