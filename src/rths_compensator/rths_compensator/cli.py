@@ -1,8 +1,10 @@
-"""``rths design``: one compensator into a design file (no rclpy).
+"""``rths design``: one compensator into a design file; ``rths export``: a design out (no rclpy).
 
 The options are the registered compensator types' parameters
 (:func:`rths_compensator.registry.parameter_specs`): each parameter's option, type, default
-and help come from its :class:`~rths_msgs_py.params.ParameterSpec`.
+and help come from its :class:`~rths_msgs_py.params.ParameterSpec`. ``rths design --export``
+and ``rths export`` write a design for a lab's controller
+(:mod:`rths_compensator.design.export`: MATLAB/Simulink, CSV, JSON, C).
 """
 
 from __future__ import annotations
@@ -14,7 +16,20 @@ from pathlib import Path
 from typing import Any
 
 from rths_compensator.compensators.fir import cross_check
-from rths_compensator.design.compensator_design import CompensatorError, write_design
+from rths_compensator.design.compensator_design import (
+    CompensatorDesign,
+    CompensatorError,
+    write_design,
+)
+from rths_compensator.design.export import (
+    DEFAULT_NAME,
+    FORMATS,
+    ExportError,
+    default_target,
+    export_design,
+    export_targets,
+    read_design_file,
+)
 from rths_compensator.registry import (
     CompensatorSpec,
     DesignContext,
@@ -58,6 +73,11 @@ def cmd_design(args: argparse.Namespace) -> int:
         for spec in parameter_specs()
         if getattr(args, spec.name, None) is not None
     }
+    out = Path(args.out)
+    try:
+        export_to = _design_outputs(args, out)
+    except ExportError as err:
+        return _refuse(str(err))
     if args.pareto:
         return _pareto(args, given)
     try:
@@ -66,13 +86,98 @@ def cmd_design(args: argparse.Namespace) -> int:
         if args.cross_check:
             cross = cross_check(spec, DesignContext(rate_hz=args.rate))
             design = replace(design, report={**design.report, 'cross_check': cross})
+        _write_design_file(out, design)
     except (CompensatorError, ValueError) as err:
-        print(f'error: {err}', file=sys.stderr)
-        return ExitCode.REFUSED
-    write_design(Path(args.out), design)
+        return _refuse(str(err))
     _print_solutions(design.report)
     print(', '.join(f'{k} {v:.4g}' for k, v in design.report.items() if isinstance(v, float)))
     print(f'design: {args.out}')
+    if export_to is not None:
+        try:
+            written = export_design(
+                design, fmt=args.export, out=export_to, name=args.name or DEFAULT_NAME
+            )
+        except ExportError as err:
+            return _refuse(str(err))
+        print(f'export: {", ".join(map(str, written))}')
+    return ExitCode.OK
+
+
+def _design_outputs(args: argparse.Namespace, out: Path) -> Path | None:
+    """``rths design``'s outputs checked before the design: where to export (or ``None``).
+
+    Raises:
+        ExportError: ``--export`` with ``--pareto``, ``--name`` without ``--export c``, a
+            design file that is a folder, or a bad export target.
+
+    """
+    if args.export and args.pareto:
+        msg = '--export: not with --pareto (export one design file)'
+        raise ExportError(msg)
+    if args.name is not None and args.export != 'c':
+        msg = '--name: only with --export c'
+        raise ExportError(msg)
+    if args.pareto:
+        return None
+    if out.is_dir():
+        msg = f'--out: {out} is a folder; give the design file to write (YAML)'
+        raise ExportError(msg)
+    return _export_target(out, args.export, args.name, given_out=None) if args.export else None
+
+
+def _write_design_file(path: Path, design: CompensatorDesign) -> None:
+    """:func:`write_design`, an unwritable path refused in one line.
+
+    Raises:
+        ExportError: The file cannot be written (its reason).
+
+    """
+    try:
+        write_design(path, design)
+    except OSError as err:
+        msg = f'--out: {path}: cannot write ({err.strerror or err})'
+        raise ExportError(msg) from None
+
+
+def _refuse(message: str) -> int:
+    """Print ``error: message`` (one line) and return the refusal's exit code."""
+    print(f'error: {message}', file=sys.stderr)
+    return ExitCode.REFUSED
+
+
+def _export_target(
+    design_file: Path, fmt: str, name: str | None, *, given_out: Path | None
+) -> Path:
+    """Where to export (``given_out`` or beside the design file), checked before writing.
+
+    Raises:
+        ExportError: ``--name`` without ``c`` or not a C identifier, a target that is a
+            folder, or an export that would overwrite the design file.
+
+    """
+    if name is not None and fmt != 'c':
+        msg = f'--name: only with the c format, not {fmt}'
+        raise ExportError(msg)
+    target = given_out if given_out is not None else default_target(design_file, fmt=fmt)
+    for path in export_targets(fmt=fmt, out=target, name=name or DEFAULT_NAME):
+        if path.resolve() == design_file.resolve():
+            msg = f'{path}: is the design file; the export would overwrite it (give --out)'
+            raise ExportError(msg)
+    return target
+
+
+def cmd_export(args: argparse.Namespace) -> int:
+    """``rths export``."""
+    source = Path(args.design)
+    try:
+        target = _export_target(
+            source, args.format, args.name, given_out=Path(args.out) if args.out else None
+        )
+        design = read_design_file(source)
+        written = export_design(design, fmt=args.format, out=target, name=args.name or DEFAULT_NAME)
+    except (ExportError, CompensatorError) as err:
+        return _refuse(str(err))
+    print(f'export: {", ".join(map(str, written))}')
     return ExitCode.OK
 
 
@@ -120,7 +225,12 @@ def _pareto(args: argparse.Namespace, given: dict[str, Any]) -> int:
 
 
 def add_command(sub: Any) -> argparse.ArgumentParser:
-    """Add ``design`` to the ``rths`` parser, its options from the registry; return it."""
+    """Add ``design`` (its options from the registry) and ``export`` to the ``rths`` parser.
+
+    Returns:
+        The ``design`` parser.
+
+    """
     kinds = [kind for kind in compensator_types() if kind.designable]
     design = sub.add_parser(
         'design',
@@ -164,5 +274,48 @@ def add_command(sub: Any) -> argparse.ArgumentParser:
         '0.3, 0.1, ... 0.001 of the unbounded peak gain)',
     )
     design.add_argument('--out', required=True, help='design file to write (YAML)')
+    design.add_argument(
+        '--export',
+        choices=FORMATS,
+        default=None,
+        help='also export the design beside --out (comp.yaml: comp.mat, comp.csv, comp.json; '
+        "c: NAME.h and NAME.c in --out's folder)",
+    )
+    design.add_argument(
+        '--name',
+        default=None,
+        help=f'with --export c: the C prefix of the files, types and functions '
+        f'(a C identifier; default {DEFAULT_NAME})',
+    )
     design.set_defaults(func=cmd_design)
+    _add_export(sub)
     return design
+
+
+def _add_export(sub: Any) -> argparse.ArgumentParser:
+    """Add ``export`` to the ``rths`` parser; return it."""
+    export = sub.add_parser(
+        'export',
+        help='export a design file for a lab controller (mat, csv, json, c)',
+        description='mat: Numerator/Denominator (padded to one length, for a Simulink '
+        'Discrete Filter or Discrete Transfer Fcn block), Ts, rate_hz, type, taps (fir), '
+        'FeedbackNumerator/FeedbackDenominator; csv: array,index,value rows; json: the '
+        'coefficients and the report figures; c: NAME.h and NAME.c, a C99 filter without '
+        'heap (NAME_reset, NAME_step; NAME_feedback_* for a feedback filter).',
+    )
+    export.add_argument('design', help='the design file (YAML, from rths design)')
+    export.add_argument('--format', required=True, choices=FORMATS, help='the export format')
+    export.add_argument(
+        '--name',
+        default=None,
+        help=f'c: the prefix of the files, types and functions (a C identifier; default '
+        f'{DEFAULT_NAME})',
+    )
+    export.add_argument(
+        '--out',
+        default=None,
+        help='the file to write (mat, csv, json; default: beside the design file, its suffix '
+        "changed) or the folder (c; default: the design file's folder)",
+    )
+    export.set_defaults(func=cmd_export)
+    return export
