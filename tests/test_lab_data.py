@@ -425,3 +425,16 @@ def test_a_bag_without_a_rate_takes_its_header_stamps(tmp_path, series):
     )
     assert recording.rate_hz == 1000.0  # header stamps every 1 ms, whatever the receive jitter
     assert recording.notes[0].startswith('rate 1000 Hz from the stamps of /lab/desired')
+
+
+def test_a_foreign_bag_without_its_topics_named_says_how_to_read_it(tmp_path, series):
+    from rths_substructure.analysis.run import AnalysisError
+
+    desired, measured = series
+    bag = write_foreign_bag(tmp_path / 'bag', desired[:100], measured[:100], kind='float64')
+    with pytest.raises(AnalysisError) as err:
+        read_run(bag)
+    assert str(err.value) == (
+        f'{bag}: not an rths bag (no /rths topics); to read a bag of another tool, name its '
+        'topics with --desired and --measured'
+    )

@@ -198,6 +198,12 @@ def read_run(path: Path) -> RecordedRun:
         elif topic == TOPIC_FLOORS:
             raw_floors.append(msg)
     if not status[TOPIC_RUN_INFO]:
+        if messages and not any(topic in TOPIC_TYPES for topic, _, _ in messages):
+            msg = (
+                f'{path}: not an rths bag (no /rths topics); to read a bag of another tool, '
+                'name its topics with --desired and --measured'
+            )
+            raise AnalysisError(msg)
         msg = f'{path}: no /rths/run_info in the bag (the run never started)'
         raise AnalysisError(msg)
     info = status[TOPIC_RUN_INFO][-1]
