@@ -129,3 +129,22 @@ def test_rths_identify_refuses_a_folder_without_bags(tmp_path):
     assert proc.returncode == 2
     assert 'not a rosbag2 folder' in proc.stderr
     assert 'Traceback' not in proc.stderr
+
+
+def test_exponent_floats_are_doubles_as_rclpy_reads_them(tmp_path):
+    """``1.19e6`` and ``5e-3`` are doubles to rclpy's parameter parser: so they are here."""
+    path = write_experiment(tmp_path / 'e.yaml')
+    text = path.read_text()
+    text = text.replace('stiffness_n_per_m: 1403000.0', 'stiffness_n_per_m: 1.19e6')
+    text = text.replace('peak_m: 0.00508', 'peak_m: 5e-3')
+    path.write_text(text)
+    params = read_parameters_file(path)
+    assert params['actuator_sim']['specimen.stiffness_n_per_m'] == 1.19e6
+    assert params['substructure']['signal.peak_m'] == 0.005
+    experiment = load_experiment(path)
+    assert experiment.actuator.specimen.stiffness_n_per_m == 1.19e6
+    assert max(abs(experiment.signal.desired)) == pytest.approx(0.005)
+    # quoted, it is a string to both parsers: refused, naming the field
+    path.write_text(text.replace('peak_m: 5e-3', "peak_m: '5e-3'"))
+    with pytest.raises(ExperimentError, match=r'substructure\.signal\.peak_m'):
+        load_experiment(path)

@@ -1,11 +1,41 @@
-"""Reading the project's YAML files and resolving their paths, with errors that name the file."""
+"""Reading the project's YAML files and resolving their paths, with errors that name the file.
+
+Every YAML file rths reads is read by :func:`load_yaml`, whose scalars follow rclpy's
+parameter-file parser (``rcl_yaml_param_parser``) where YAML 1.1 differs: a plain scalar in
+exponent form without a dot or a sign in the exponent (``1e6``, ``5e-3``, ``1.403e6``) is a
+double there, and a string to PyYAML's YAML 1.1 resolver. One parser, the same answer as the
+nodes.
+"""
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 from typing import Any
 
 import yaml
+
+_EXPONENT_FLOAT = re.compile(r'^[-+]?(?:[0-9][0-9_]*(?:\.[0-9_]*)?|\.[0-9_]+)[eE][-+]?[0-9]+$')
+"""Floats in exponent form that YAML 1.1 leaves as strings (its own need ``1.0e+6``)."""
+
+
+class ParameterLoader(yaml.SafeLoader):
+    """PyYAML's safe loader with the doubles of rclpy's parameter files (module docstring)."""
+
+
+ParameterLoader.add_implicit_resolver(
+    'tag:yaml.org,2002:float', _EXPONENT_FLOAT, list('-+0123456789.')
+)
+
+
+def load_yaml(text: str) -> Any:
+    """Parse YAML text as a ROS 2 parameters file is parsed (module docstring).
+
+    Raises:
+        yaml.YAMLError: Not valid YAML.
+
+    """
+    return yaml.load(text, Loader=ParameterLoader)  # noqa: S506 - a SafeLoader subclass
 
 
 def read_mapping(
@@ -26,7 +56,7 @@ def read_mapping(
     if not path.is_file():
         raise error(missing.format(path=path))
     try:
-        doc = yaml.safe_load(path.read_text(encoding='utf-8'))
+        doc = load_yaml(path.read_text(encoding='utf-8'))
     except yaml.YAMLError as err:
         msg = f'{path}: not valid YAML ({err})'.replace('\n', ' ')
         raise error(msg) from None

@@ -15,6 +15,7 @@ from typing import Any
 import yaml
 
 from rths_msgs_py.errors import ExitCode, RthsError
+from rths_msgs_py.files import load_yaml
 
 TIMEOUT_S = 10.0
 
@@ -64,7 +65,7 @@ def _parse(text: str, kind: int) -> Any:
     from rcl_interfaces.msg import ParameterType
 
     try:
-        value = yaml.safe_load(text)
+        value = load_yaml(text)
     except yaml.YAMLError:
         value = text
     if kind == ParameterType.PARAMETER_DOUBLE and isinstance(value, int):

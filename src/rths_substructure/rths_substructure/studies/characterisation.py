@@ -33,6 +33,7 @@ from rths_compensator.identification.continuous_fit import ContinuousFit, fit_al
 from rths_compensator.metrics import FrequencyResponseEstimate, estimate_frequency_response_many
 from rths_compensator.runtime.compensator import Compensator
 from rths_msgs_py.errors import RthsError
+from rths_msgs_py.files import load_yaml
 from rths_msgs_py.sampling import DEFAULT_SAMPLING, Sampling, check_sampling, recorded_sampling
 from rths_substructure.dynamics.signals import BandLimitedWhiteNoise
 from rths_substructure.experiment.config import Experiment, ExperimentError
@@ -219,7 +220,7 @@ def write_test_files(
     experiment: Experiment, campaign: Campaign, out_dir: Path
 ) -> list[tuple[str, str, Path]]:
     """One experiment file per test (signal and noise seed set), for runs through the graph."""
-    base = yaml.safe_load(experiment.path.read_text(encoding='utf-8'))
+    base = load_yaml(experiment.path.read_text(encoding='utf-8'))
     base.pop('rths', None)
     files = []
     for index, (which, label, signal) in enumerate(campaign.signals()):

@@ -26,6 +26,7 @@ import yaml
 from rths_compensator.design.compensator_design import CompensatorDesign, peak_gain, write_design
 from rths_compensator.parameters import GAIN_LIMIT
 from rths_compensator.registry import CompensatorSpec, build_design
+from rths_msgs_py.files import load_yaml
 
 if TYPE_CHECKING:
     from rths_substructure.analysis.results import RunAnalysis
@@ -108,7 +109,7 @@ def rths_configs(
     for run, (kind, noisy) in RUNS.items():
         configs[run] = base / f'elcentro_{run}.yaml'
         write_run_config(experiment, configs[run])
-        doc = yaml.safe_load(configs[run].read_text(encoding='utf-8'))
+        doc = load_yaml(configs[run].read_text(encoding='utf-8'))
         if kind is not None:
             design_file, design = designs[kind]
             values: dict[str, Any] = {'type': 'file', 'design_file': str(design_file.resolve())}

@@ -22,6 +22,7 @@ from rths_compensator.design.compensator_design import CompensatorDesign, write_
 from rths_compensator.parameters import AS_GIVEN
 from rths_compensator.registry import CompensatorSpec, study_variants
 from rths_compensator.runtime.compensator import Compensator
+from rths_msgs_py.files import load_yaml
 from rths_substructure.studies.executor import Executor, LocalExecutor
 from rths_substructure.studies.sweep import design_all
 
@@ -94,7 +95,7 @@ def _run_through_graph(
     write_design(design_file, design)
     test_file = folder / 'test.yaml'
     write_run_config(load_experiment(config), test_file)
-    doc = yaml.safe_load(test_file.read_text(encoding='utf-8'))
+    doc = load_yaml(test_file.read_text(encoding='utf-8'))
     doc['compensator'] = {
         # judged as given, as in process: no gain guard
         'ros__parameters': {
