@@ -18,6 +18,7 @@ setup(
         'ros-jazzy-rclpy',
         'ros-jazzy-common-interfaces',
         'rths_msgs_py',
+        'scipy',
     ],
     zip_safe=False,
     maintainer='rths maintainers',

@@ -16,12 +16,15 @@ from __future__ import annotations
 import sys
 import threading
 import time
+from typing import Any
 
+from rclpy.exceptions import InvalidParameterTypeException
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
-from rths_actuator_sim.parameters import PARAMETERS, build_simulator
+from rths_actuator_sim.parameters import PARAMETERS, DoubleArraySpec, build_simulator
 from rths_actuator_sim.simulator import Trip
 from rths_msgs_py.contract import (
     TOPIC_COMMAND,
@@ -32,12 +35,14 @@ from rths_msgs_py.contract import (
     LoopSample,
     StepSequence,
 )
+from rths_msgs_py.params import ParameterError
 from rths_msgs_py.runtime.ros import (
     LATCHED_QOS,
     LOOP_QOS,
     LoopThread,
     ReadinessAnnouncer,
     declare_parameters,
+    descriptor_of,
     from_status,
     run_node,
     take_in_order,
@@ -52,7 +57,10 @@ class ActuatorSimNode(Node):
 
     def __init__(self, loop: LoopThread) -> None:
         super().__init__('actuator_sim')
-        values = declare_parameters(self, PARAMETERS)
+        values = declare_parameters(
+            self, [spec for spec in PARAMETERS if not isinstance(spec, DoubleArraySpec)]
+        )
+        values.update(self._declare_arrays())
         self._rate_hz = float(values['loop_rate_hz'])
         self._simulator = build_simulator(values)
         self._sequence = StepSequence('command')
@@ -127,6 +135,27 @@ class ActuatorSimNode(Node):
         self._interlock_publisher.publish(
             to_status({'node': self.get_name(), 'step': trip.step, 'reason': trip.reason})
         )
+
+    def _declare_arrays(self) -> dict[str, Any]:
+        """Declare the ``double_array`` parameters as such (an empty default has no type).
+
+        Raises:
+            ParameterError: A value that is not a list of doubles.
+
+        """
+        values: dict[str, Any] = {}
+        for spec in PARAMETERS:
+            if not isinstance(spec, DoubleArraySpec):
+                continue
+            try:
+                param = self.declare_parameter(
+                    spec.name, Parameter.Type.DOUBLE_ARRAY, descriptor_of(spec)
+                )
+            except InvalidParameterTypeException:
+                msg = f'{spec.name}: expected a list of doubles (e.g. [10.0, 20.0])'
+                raise ParameterError(msg) from None
+            values[spec.name] = spec.check([] if param.value is None else list(param.value))
+        return values
 
     def _on_command(self, data: bytes) -> None:
         try:

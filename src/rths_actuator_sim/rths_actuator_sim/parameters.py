@@ -2,17 +2,27 @@
 
 from __future__ import annotations
 
+import array
+import math
 from collections.abc import Mapping
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from rths_actuator_sim.models import PHYSICAL_PLANTS
+from rths_actuator_sim.models import PHYSICAL_MODELS, PHYSICAL_PLANTS
+from rths_actuator_sim.models.transfer_system import TransferSystem
 from rths_actuator_sim.simulator import (
     ActuatorLimits,
     ActuatorSimulator,
     Converters,
     SensorNoise,
     Specimen,
+)
+from rths_actuator_sim.specimens import (
+    SCHEDULE_MODES,
+    SPECIMEN_MODELS,
+    BoucWen,
+    StiffnessSchedule,
 )
 from rths_msgs_py.files import resolve_path
 from rths_msgs_py.models.plants import (
@@ -23,7 +33,51 @@ from rths_msgs_py.models.plants import (
     plant_file_kinds,
     plant_names,
 )
-from rths_msgs_py.params import EXPECTED_RECORDERS, LOOP_RATE, SAMPLING, ParameterSpec, resolve
+from rths_msgs_py.params import (
+    EXPECTED_RECORDERS,
+    LOOP_RATE,
+    SAMPLING,
+    ParameterError,
+    ParameterSpec,
+    resolve,
+)
+
+
+class DoubleArray(tuple[float, ...]):
+    """A ``double_array`` parameter's value, written as a parameters file writes it."""
+
+    __slots__ = ()
+
+    def __repr__(self) -> str:
+        return '[' + ', '.join(repr(v) for v in self) + ']'
+
+
+@dataclass(frozen=True, kw_only=True)
+class DoubleArraySpec(ParameterSpec):
+    """A ``double_array`` parameter (ROS 2 has no list of pairs: parallel arrays instead).
+
+    The node declares it as ``Parameter.Type.DOUBLE_ARRAY`` (an empty default would otherwise
+    be taken for a byte array). A whole number is refused: ROS 2 reads ``[10]`` as an integer
+    array, which the node could not take, so the experiment file is refused before the run.
+    """
+
+    def check(self, value: Any) -> DoubleArray:  # type: ignore[override]
+        """``value`` as a :class:`DoubleArray` of finite numbers, or ParameterError."""
+        if not isinstance(value, (list, tuple, array.array)):
+            msg = f'{self.name}: expected a list of doubles, got {value!r}'
+            raise ParameterError(msg)
+        out: list[float] = []
+        for i, v in enumerate(value):
+            if not isinstance(v, float):
+                hint = f' (write {float(v)!r}: ROS 2 reads {v!r} as an integer)'
+                whole = isinstance(v, int) and not isinstance(v, bool)
+                msg = f'{self.name}[{i}]: expected a double{hint if whole else ""}, got {v!r}'
+                raise ParameterError(msg)
+            if not math.isfinite(v):
+                msg = f'{self.name}[{i}]: must be finite, got {v!r}'
+                raise ParameterError(msg)
+            out.append(float(v))
+        return DoubleArray(out)
 
 
 def _plant_choices() -> tuple[str, ...]:
@@ -83,6 +137,104 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
         description='Specimen viscous damping in N s/m.',
         read_only=True,
         min_value=0.0,
+    ),
+    ParameterSpec(
+        name='specimen.model',
+        default='linear',
+        description=(
+            'The specimen: linear (k x + c v + m a) or bouc_wen (hysteretic, specimen.bouc_wen.*; '
+            "the initial stiffness is specimen.stiffness_n_per_m, a trial's ke for vrths)."
+        ),
+        read_only=True,
+        choices=SPECIMEN_MODELS,
+    ),
+    DoubleArraySpec(
+        name='specimen.schedule.times_s',
+        default=DoubleArray(),
+        description=(
+            "Times (s, increasing, >= 0) of the stiffness schedule's points; empty: no change. "
+            'With vrths the plant is re-discretised (exact ZOH) for each factor before the run.'
+        ),
+        read_only=True,
+    ),
+    DoubleArraySpec(
+        name='specimen.schedule.factors',
+        default=DoubleArray(),
+        description='Stiffness factors (> 0, 1 = nominal) at specimen.schedule.times_s.',
+        read_only=True,
+    ),
+    ParameterSpec(
+        name='specimen.schedule_mode',
+        default='step',
+        description=(
+            'step: each factor holds from its time on; ramp: linear between points (1 before the '
+            'first), held over segments of specimen.schedule.ramp_step_s.'
+        ),
+        read_only=True,
+        choices=SCHEDULE_MODES,
+    ),
+    ParameterSpec(
+        name='specimen.schedule.ramp_step_s',
+        default=0.01,
+        description=(
+            'A ramp is constant over segments this long, each at its midpoint value '
+            '(0: every loop step).'
+        ),
+        read_only=True,
+        min_value=0.0,
+        max_value=10.0,
+    ),
+    ParameterSpec(
+        name='specimen.bouc_wen.alpha',
+        default=0.1,
+        description='Bouc-Wen: post-yield stiffness ratio (1: linear).',
+        read_only=True,
+        min_value=0.0,
+        max_value=1.0,
+    ),
+    ParameterSpec(
+        name='specimen.bouc_wen.A',
+        default=1.0,
+        description='Bouc-Wen: A (> 0); the ultimate z is (A / (beta + gamma))^(1/n).',
+        read_only=True,
+        min_value=0.0,
+    ),
+    ParameterSpec(
+        name='specimen.bouc_wen.beta',
+        default=0.5,
+        description='Bouc-Wen: beta (beta + gamma > 0, beta - gamma >= 0).',
+        read_only=True,
+    ),
+    ParameterSpec(
+        name='specimen.bouc_wen.gamma',
+        default=0.5,
+        description='Bouc-Wen: gamma.',
+        read_only=True,
+    ),
+    ParameterSpec(
+        name='specimen.bouc_wen.n',
+        default=1.0,
+        description='Bouc-Wen: smoothness of the yield transition (>= 1).',
+        read_only=True,
+        min_value=1.0,
+        max_value=50.0,
+    ),
+    ParameterSpec(
+        name='specimen.bouc_wen.yield_displacement_m',
+        default=0.005,
+        description='Bouc-Wen: yield displacement x_y (m); the yield force is k x_y.',
+        read_only=True,
+        min_value=0.0,
+    ),
+    ParameterSpec(
+        name='specimen.bouc_wen.substeps',
+        default=4,
+        description=(
+            'Bouc-Wen: sub-steps per loop step (RK4 of z; with vrths also of the force coupling).'
+        ),
+        read_only=True,
+        min_value=1,
+        max_value=64,
     ),
     ParameterSpec(
         name='transfer_system.trial',
@@ -185,22 +337,64 @@ def build_plant(values: Mapping[str, Any], *, base_dir: Path | None = None) -> D
     )
 
 
+def build_physical(values: Mapping[str, Any]) -> TransferSystem | None:
+    """The continuous model of a physical plant (``None`` for the others)."""
+    if values['plant'] not in PHYSICAL_MODELS:
+        return None
+    return PHYSICAL_MODELS[str(values['plant'])](
+        mass_kg=float(values['specimen.mass_kg']),
+        stiffness_n_per_m=float(values['specimen.stiffness_n_per_m']),
+        damping_n_s_per_m=float(values['specimen.damping_n_s_per_m']),
+        trial=int(values['transfer_system.trial']),
+        seed=int(values['transfer_system.seed']),
+    )
+
+
+def build_specimen(values: Mapping[str, Any]) -> Specimen:
+    """The specimen the (resolved) parameter values describe: schedule and hysteresis.
+
+    Raises:
+        SpecimenError: A refused schedule or hysteresis (the message names the field).
+
+    """
+    bouc_wen = None
+    if values['specimen.model'] == 'bouc_wen':
+        bouc_wen = BoucWen(
+            alpha=float(values['specimen.bouc_wen.alpha']),
+            a=float(values['specimen.bouc_wen.A']),
+            beta=float(values['specimen.bouc_wen.beta']),
+            gamma=float(values['specimen.bouc_wen.gamma']),
+            n=float(values['specimen.bouc_wen.n']),
+            yield_displacement_m=float(values['specimen.bouc_wen.yield_displacement_m']),
+            substeps=int(values['specimen.bouc_wen.substeps']),
+        )
+    return Specimen(
+        mass_kg=float(values['specimen.mass_kg']),
+        stiffness_n_per_m=float(values['specimen.stiffness_n_per_m']),
+        damping_n_s_per_m=float(values['specimen.damping_n_s_per_m']),
+        schedule=StiffnessSchedule(
+            times_s=tuple(values['specimen.schedule.times_s']),
+            factors=tuple(values['specimen.schedule.factors']),
+            mode=values['specimen.schedule_mode'],
+            ramp_step_s=float(values['specimen.schedule.ramp_step_s']),
+        ),
+        bouc_wen=bouc_wen,
+    )
+
+
 def build_simulator(given: Mapping[str, Any], *, base_dir: Path | None = None) -> ActuatorSimulator:
     """Build the simulator from parameter values (defaults filled in).
 
     Raises:
         ParameterError: A refused value (the message names the parameter).
-        PlantError: A plant that cannot be simulated.
+        PlantError: A plant that cannot be simulated, or a refused specimen (``SpecimenError``).
 
     """
     values = resolve(PARAMETERS, given)
     return ActuatorSimulator(
         plant=build_plant(values, base_dir=base_dir),
-        specimen=Specimen(
-            mass_kg=float(values['specimen.mass_kg']),
-            stiffness_n_per_m=float(values['specimen.stiffness_n_per_m']),
-            damping_n_s_per_m=float(values['specimen.damping_n_s_per_m']),
-        ),
+        specimen=build_specimen(values),
+        physical=build_physical(values),
         limits=ActuatorLimits(
             stroke_m=float(values['limits.stroke_m']),
             force_n=float(values['limits.force_n']),

@@ -12,6 +12,14 @@ step later.
 Interlocks (the paper's actuator: stroke +-0.254 m, capacity 489 kN; and a velocity limit): a
 command or a state beyond a limit, or not finite, trips the actuator. From then on it holds its
 last safe position and reports the :class:`Trip` (step and reason) instead of advancing.
+
+A specimen can change during a test (:mod:`rths_actuator_sim.specimens`): a stiffness schedule
+and a Bouc-Wen hysteretic specimen. With the Table 3 plants (displacement out) only the
+specimen's force changes; with a physical plant (``physical``: the specimen is in its states)
+the dynamics change with it: each scheduled factor's plant is discretised exactly (ZOH) before
+the run and swapped in at its step, and a Bouc-Wen specimen keeps its linear part
+``alpha k`` in the states and feeds its hysteretic part ``(1 - alpha) k x_y z`` back as a second
+input, held over each of ``substeps`` sub-steps of the loop step.
 """
 
 from __future__ import annotations
@@ -22,6 +30,14 @@ from dataclasses import dataclass, field
 import numpy as np
 import numpy.typing as npt
 
+from rths_actuator_sim.specimens import (
+    BoucWen,
+    HystereticPlant,
+    PhysicalPlant,
+    SpecimenError,
+    StiffnessSchedule,
+    factor_changes,
+)
 from rths_msgs_py.arrays import FloatArray
 from rths_msgs_py.models.plants import DiscretePlant, PlantError
 from rths_msgs_py.sampling import DEFAULT_SAMPLING, Sampling, check_sampling
@@ -35,6 +51,7 @@ __all__ = [
     'PlantError',
     'SensorNoise',
     'Specimen',
+    'SpecimenError',
     'Trip',
     'specimen_damping',
 ]
@@ -51,18 +68,23 @@ def specimen_damping(*, mass_kg: float, stiffness_n_per_m: float, damping_ratio:
 
 @dataclass(frozen=True, kw_only=True)
 class Specimen:
-    """A linear spring-mass specimen (the paper's test bed, Fig. 2).
+    """A spring-mass specimen (the paper's test bed, Fig. 2), linear or hysteretic.
 
     Attributes:
         mass_kg: Moving mass (580 kg in the paper).
-        stiffness_n_per_m: Spring stiffness (8 kips/in = 1403 kN/m).
+        stiffness_n_per_m: Spring stiffness (8 kips/in = 1403 kN/m); the initial stiffness ``k``
+            of a Bouc-Wen specimen.
         damping_n_s_per_m: Viscous damping (not given by the paper; 0 by default).
+        schedule: The stiffness factor over the test (empty: constant).
+        bouc_wen: The hysteresis (``None``: the linear spring ``k x``).
 
     """
 
     mass_kg: float = 580.0
     stiffness_n_per_m: float = 1.403e6
     damping_n_s_per_m: float = 0.0
+    schedule: StiffnessSchedule = field(default_factory=StiffnessSchedule)
+    bouc_wen: BoucWen | None = None
 
     def __post_init__(self) -> None:
         for name in ('mass_kg', 'stiffness_n_per_m', 'damping_n_s_per_m'):
@@ -173,12 +195,23 @@ class MeasurementSeries:
     trip: Trip | None = None
 
 
+_NEVER = 2**62
+"""The step of a change that never comes."""
+
+
 @dataclass
 class _State:
     x: FloatArray
     delay_line: list[float]
     last: Measurement
     held: Measurement  # tick: the measurement taken at the end of the last hold, not yet returned
+    plant: DiscretePlant  # the plant of the current stiffness
+    hysteretic: HystereticPlant | None = None  # a Bouc-Wen specimen on a physical plant
+    stiffness: float = 0.0  # the current linear stiffness: factor k (alpha factor k: Bouc-Wen)
+    hysteretic_stiffness: float = 0.0  # (1 - alpha) factor k x_y: f_h = this z
+    z: float = 0.0  # the Bouc-Wen variable
+    next_change: int = _NEVER  # the step of the next stiffness change
+    change: int = 0  # index of the next change in the simulator's list
     prev_displacement: float = 0.0
     prev_velocity: float = 0.0
     step: int = 0
@@ -196,6 +229,14 @@ class ActuatorSimulator:
         noise: Sensor noise.
         converters: D/A and A/D converters (``None``: ideal).
         sampling: Which measurement :meth:`step` returns (``tick`` or ``end_of_hold``).
+        physical: The continuous model behind a physical ``plant`` (its specimen in the states):
+            needed for a specimen that changes the plant's dynamics (a schedule, Bouc-Wen). Its
+            stiffness is the nominal ``k`` of the schedule and the hysteresis (a trial's drawn
+            ``ke``), not ``specimen.stiffness_n_per_m``.
+
+    Raises:
+        PlantError: A bad sampling, or a changing specimen on a physical plant without its
+            model.
 
     """
 
@@ -208,6 +249,7 @@ class ActuatorSimulator:
         noise: SensorNoise | None = None,
         converters: Converters | None = None,
         sampling: Sampling = DEFAULT_SAMPLING,
+        physical: PhysicalPlant | None = None,
     ) -> None:
         try:
             self.sampling: Sampling = check_sampling(sampling)
@@ -218,8 +260,80 @@ class ActuatorSimulator:
         self.limits = limits or ActuatorLimits()
         self.noise = noise or SensorNoise()
         self.converters = converters
+        self.physical = physical
         self._dt = 1.0 / plant.rate_hz
+        self._changes = factor_changes(specimen.schedule, rate_hz=plant.rate_hz)
+        self._build_plants()
         self.reset()
+
+    def _build_plants(self) -> None:
+        """Every plant the specimen will need, one per distinct stiffness factor, before a run."""
+        bw, physical = self.specimen.bouc_wen, self.physical
+        changing = bool(self._changes) or bw is not None
+        if self.plant.measures_force and changing and physical is None:
+            msg = (
+                'specimen: a changing specimen on a physical plant needs its model '
+                '(ActuatorSimulator(physical=...)) to change the dynamics with it'
+            )
+            raise SpecimenError(msg)
+        self._plants: dict[float, DiscretePlant] = {1.0: self.plant}
+        self._hysteretic: dict[float, HystereticPlant] = {}
+        if physical is None:
+            return
+        k0 = physical.stiffness_n_per_m
+        rate = self.plant.rate_hz
+        factors = sorted({1.0, *(f for _, f in self._changes)})
+        if bw is not None:
+            for factor in factors:
+                self._hysteretic[factor] = physical.with_stiffness(
+                    bw.alpha * factor * k0
+                ).discretise_hysteretic(rate_hz=rate, substeps=bw.substeps)
+            return
+        factors.remove(1.0)  # the nominal plant is the one given
+        plants = physical.discretise_stiffnesses([f * k0 for f in factors], rate_hz=rate)
+        self._plants.update(zip(factors, plants, strict=True))
+
+    def _nominal_stiffness(self) -> float:
+        """``k``: the physical model's (a trial's drawn ``ke``) or the specimen's."""
+        if self.physical is not None:
+            return self.physical.stiffness_n_per_m
+        return self.specimen.stiffness_n_per_m
+
+    def _set_factor(self, factor: float) -> None:
+        """Make ``factor`` the stiffness factor from this step on (plants built beforehand)."""
+        s, bw = self._s, self.specimen.bouc_wen
+        k = factor * self._nominal_stiffness()
+        s.plant = self._plants.get(factor, self.plant)
+        if bw is None:
+            s.stiffness = k
+            return
+        s.stiffness = bw.alpha * k
+        s.hysteretic_stiffness = (1.0 - bw.alpha) * k * bw.yield_displacement_m
+        s.hysteretic = self._hysteretic.get(factor)
+
+    def _next_change(self) -> None:
+        """Apply the change due at this step and arm the next one."""
+        s = self._s
+        _, factor = self._changes[s.change]
+        self._set_factor(factor)
+        s.change += 1
+        s.next_change = self._changes[s.change][0] if s.change < len(self._changes) else _NEVER
+
+    @property
+    def stiffness_factor(self) -> float:
+        """The specimen's current stiffness factor (1 = nominal)."""
+        s = self._s
+        return self._changes[s.change - 1][1] if s.change else 1.0
+
+    @property
+    def state(self) -> FloatArray:
+        """A copy of the plant's state (the start of the next step)."""
+        return self._s.x.copy()
+
+    @property
+    def hysteretic_variable(self) -> float:
+        """The Bouc-Wen variable ``z`` (0 for a linear specimen)."""
+        return self._s.z
 
     def reset(self) -> None:
         """Return to rest (zero state, no trip, noise generator re-seeded)."""
@@ -228,8 +342,12 @@ class ActuatorSimulator:
             delay_line=[0.0] * self.plant.delay_steps,
             last=Measurement(displacement=0.0, velocity=0.0, force=0.0),
             held=Measurement(displacement=0.0, velocity=0.0, force=0.0),
+            plant=self.plant,
             rng=np.random.default_rng(self.noise.seed),
         )
+        self._set_factor(1.0)
+        if self._changes:
+            self._s.next_change = self._changes[0][0]
 
     @property
     def measured_plant(self) -> DiscretePlant:
@@ -250,9 +368,8 @@ class ActuatorSimulator:
         s = self._s
         s.trip = Trip(step=s.step, reason=reason)
         held = s.last.displacement  # hold the last safe position
-        s.last = Measurement(
-            displacement=held, velocity=0.0, force=self.specimen.stiffness_n_per_m * held
-        )
+        force = s.stiffness * held + s.hysteretic_stiffness * s.z
+        s.last = Measurement(displacement=held, velocity=0.0, force=force)
 
     def _fault(self, disp: float, vel: float, force: float, x_next: FloatArray) -> str:
         """Why this step trips the interlock ('' when it does not)."""
@@ -291,7 +408,8 @@ class ActuatorSimulator:
         if not np.isfinite(command) or abs(command) > self.limits.stroke_m:
             self._trip(f'command {command!r} m beyond the stroke +-{self.limits.stroke_m:g} m')
             return s.trip  # type: ignore[return-value]
-        plant = self.plant
+        if s.step == s.next_change:  # the specimen's stiffness changes from this step on
+            self._next_change()
         if self.converters is not None:  # the D/A
             command = self.converters.convert(command)
         if s.delay_line:
@@ -299,24 +417,34 @@ class ActuatorSimulator:
             v = s.delay_line.pop(0)
         else:
             v = command
-        # The state-space update by hand (not python-control): once per loop step.
-        y = plant.c @ s.x + plant.d * v
-        x_next = plant.a @ s.x + plant.b * v
-        disp = float(y[0])
-        if plant.exact_derivatives:
-            vel, acc = float(y[1]), float(y[2])
-        else:  # backward differences
-            vel = (disp - s.prev_displacement) / self._dt
-            acc = (vel - s.prev_velocity) / self._dt
-        if plant.measures_force:  # the actuator's force, from the plant's own state
-            force = float(y[3])
+        z = s.z
+        if s.hysteretic is not None:
+            disp, vel, acc, force, x_next, z = self._hysteretic_step(v)
         else:
-            force = self.specimen.restoring_force(disp, vel, acc)
+            plant = s.plant
+            # The state-space update by hand (not python-control): once per loop step.
+            y = plant.c @ s.x + plant.d * v
+            x_next = plant.a @ s.x + plant.b * v
+            disp = float(y[0])
+            if plant.exact_derivatives:
+                vel, acc = float(y[1]), float(y[2])
+            else:  # backward differences
+                vel = (disp - s.prev_displacement) / self._dt
+                acc = (vel - s.prev_velocity) / self._dt
+            if plant.measures_force:  # the actuator's force, from the plant's own state
+                force = float(y[3])
+            else:
+                spec, bw = self.specimen, self.specimen.bouc_wen
+                spring = s.stiffness * disp
+                if bw is not None:  # z over the step's displacement increment
+                    z = bw.advance(z, (disp - s.prev_displacement) / bw.yield_displacement_m)
+                    spring += s.hysteretic_stiffness * z
+                force = spring + spec.damping_n_s_per_m * vel + spec.mass_kg * acc
         reason = self._fault(disp, vel, force, x_next)
         if reason:
             self._trip(reason)
             return s.trip  # type: ignore[return-value]
-        s.x = x_next
+        s.x, s.z = x_next, z
         s.prev_displacement, s.prev_velocity = disp, vel
         s.step += 1
         s.last = Measurement(displacement=disp, velocity=vel, force=force)
@@ -325,6 +453,33 @@ class ActuatorSimulator:
             return taken
         out, s.held = s.held, taken
         return out
+
+    def _hysteretic_step(self, v: float) -> tuple[float, float, float, float, FloatArray, float]:
+        """One loop step of a physical plant with a Bouc-Wen specimen, in sub-steps.
+
+        Each sub-step holds the command and the hysteretic force ``f_h = (1 - alpha) k x_y z``
+        of its start (exact ZOH of the linear part), then advances ``z`` over the sub-step's
+        displacement increment (one RK4 step in displacement). The outputs are read at the
+        step's end with ``f_h`` of the end.
+
+        Returns:
+            ``(displacement, velocity, acceleration, force, state, z)`` at the step's end.
+
+        """
+        s = self._s
+        hp: HystereticPlant = s.hysteretic  # type: ignore[assignment]
+        bw: BoucWen = self.specimen.bouc_wen  # type: ignore[assignment]
+        i, x_y, kh = hp.displacement_state, bw.yield_displacement_m, s.hysteretic_stiffness
+        x, z = s.x, s.z
+        u_v = hp.g_u * v
+        xd = float(x[i])
+        for _ in range(hp.substeps):
+            x = hp.phi @ x + u_v + hp.g_f * (kh * z)
+            xd_next = float(x[i])
+            z = bw.advance(z, (xd_next - xd) / x_y, steps=1)  # one RK4 step per sub-step
+            xd = xd_next
+        y = hp.c @ x + hp.d_f * (kh * z)
+        return float(y[0]), float(y[1]), float(y[2]), float(y[3]), x, z
 
     def _sensed(self, disp: float, vel: float, force: float) -> Measurement:
         """What the sensors read of the state just reached: noise, then the A/D."""

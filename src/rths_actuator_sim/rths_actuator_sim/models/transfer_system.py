@@ -19,12 +19,15 @@ ratio) with a seed (:meth:`TransferSystem.trial`).
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
+from scipy.linalg import expm
 
 from rths_actuator_sim.simulator import specimen_damping
+from rths_actuator_sim.specimens import HystereticPlant
 from rths_msgs_py.arrays import FloatArray
 from rths_msgs_py.models.lti import zero_order_hold
 from rths_msgs_py.models.plants import ContinuousPlant, DiscretePlant, PlantError
@@ -128,6 +131,85 @@ class TransferSystem:
             c=c_c @ phi,
             d=c_c @ gamma + d_c,
         )
+
+    @property
+    def stiffness_n_per_m(self) -> float:
+        """The specimen's stiffness ``ke`` (N/m)."""
+        return self.ke
+
+    def with_stiffness(self, stiffness_n_per_m: float) -> TransferSystem:
+        """The same plant with the specimen's stiffness ``ke`` changed; ``ce`` and ``me`` kept.
+
+        A softening or a stiffening of the spring alone: the damping stays what it was.
+        """
+        return replace(self, ke=stiffness_n_per_m)
+
+    def discretise_stiffnesses(
+        self, stiffnesses: Sequence[float], *, rate_hz: float
+    ) -> list[DiscretePlant]:
+        """:meth:`discretise` of this plant with each specimen stiffness, in one batched ``expm``.
+
+        The plants a stiffness schedule needs, built before the run (a ramp can need
+        thousands): one ``scipy.linalg.expm`` of the stacked augmented matrices.
+
+        Raises:
+            PlantError: A rate that is not positive.
+
+        """
+        if not math.isfinite(rate_hz) or rate_hz <= 0:
+            msg = f'loop_rate_hz: must be positive, got {rate_hz!r}'
+            raise PlantError(msg)
+        if not stiffnesses:
+            return []
+        dt = 1.0 / rate_hz
+        a_c, b_c, c_c, d_c = self.state_space()
+        big = np.zeros((len(stiffnesses), 6, 6))
+        big[:, :5, :5] = a_c * dt
+        big[:, 4, 3] = -np.asarray(stiffnesses, dtype=float) / self.me * dt
+        big[:, :5, 5] = b_c * dt
+        e = expm(big)
+        plants = []
+        for k, e_k in zip(stiffnesses, e, strict=True):
+            c_k = c_c.copy()
+            c_k[2, 3] = -k / self.me  # the acceleration row is the specimen's row of A
+            phi, gamma = e_k[:5, :5].copy(), e_k[:5, 5].copy()
+            plants.append(
+                DiscretePlant(
+                    name='vrths_transfer_system',
+                    rate_hz=rate_hz,
+                    a=phi,
+                    b=gamma,
+                    c=c_k @ phi,
+                    d=c_k @ gamma + d_c,
+                )
+            )
+        return plants
+
+    def discretise_hysteretic(self, *, rate_hz: float, substeps: int) -> HystereticPlant:
+        """Exact ZOH over ``dt / substeps`` with a second input: a force on the specimen.
+
+        The specimen becomes ``me x'' + ce x' + ke x + f_h = F``: ``ke`` is its linear part (a
+        Bouc-Wen specimen's ``alpha k``), ``f_h`` the hysteretic force, held over each sub-step.
+
+        Raises:
+            PlantError: A rate that is not positive or fewer than one sub-step.
+
+        """
+        if not math.isfinite(rate_hz) or rate_hz <= 0:
+            msg = f'loop_rate_hz: must be positive, got {rate_hz!r}'
+            raise PlantError(msg)
+        if substeps < 1:
+            msg = f'specimen.bouc_wen.substeps: must be >= 1, got {substeps!r}'
+            raise PlantError(msg)
+        a_c, b_c, c_c, _d = self.state_space()
+        h = 1.0 / (rate_hz * substeps)
+        phi, g_u = zero_order_hold(a_c, b_c, h)
+        b_f = np.zeros(5)
+        b_f[4] = -1.0 / self.me
+        _phi, g_f = zero_order_hold(a_c, b_f, h)
+        d_f = np.zeros(4)
+        d_f[2] = -1.0 / self.me  # the acceleration row
+        return HystereticPlant(substeps=substeps, phi=phi, g_u=g_u, g_f=g_f, c=c_c, d_f=d_f)
 
     def trial(self, index: int, *, seed: int) -> TransferSystem:
         """The plant of trial ``index`` (1: nominal; later: drawn with ``seed`` and the index).

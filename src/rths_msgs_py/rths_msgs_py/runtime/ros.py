@@ -216,8 +216,12 @@ NodeFactory = Callable[['LoopThread'], LoopNode]
 def take_in_order(sequence: StepSequence, step: int, logger: Any) -> bool:
     """Admit ``step`` through ``sequence``, logging what it says; whether to answer the step."""
     accepted, note = sequence.admit(step)
-    if note:
-        (logger.error if accepted else logger.warning)(note)
+    # One call site per severity: rclpy refuses a call site whose severity changes
+    # ("Logger severity cannot be changed between calls").
+    if note and accepted:
+        logger.error(note)
+    elif note:
+        logger.warning(note)
     return accepted
 
 

@@ -30,7 +30,7 @@ from pathlib import Path
 from typing import Any
 
 from rths_msgs_py.errors import ExitCode
-from rths_substructure.cli.options import add_executor_options, executor_of
+from rths_substructure.cli.options import add_executor_options, add_lab_data_options, executor_of
 
 
 class _Parser(argparse.ArgumentParser):
@@ -53,7 +53,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     from rths_substructure.analysis.report import paper_comparison, write_report
     from rths_substructure.analysis.run import AnalysisError, analyze_run, format_table, read_run
     from rths_substructure.experiment.config import ExperimentError, load_experiment
-    from rths_substructure.graph.launch import CONTAINER, run_experiment
+    from rths_substructure.graph.launch import CONTAINER, LiveOptions, run_experiment
 
     try:
         experiment = load_experiment(Path(args.config))
@@ -64,8 +64,16 @@ def cmd_run(args: argparse.Namespace) -> int:
         return _fail(f'--out: {out} already holds a run (bag/); choose a new folder')
     remote = frozenset(n.strip() for n in args.remote.split(',') if n.strip())
     try:
+        live = LiveOptions(port=args.live_port, host=args.live_host) if args.live else None
+        if live is not None and not 0 <= live.port <= 65535:
+            return _fail(f'--live-port: must be 0 (any free port) to 65535, got {live.port}')
         result = run_experiment(
-            experiment, out, domain_id=args.domain_id, remote=remote, compose=args.compose
+            experiment,
+            out,
+            domain_id=args.domain_id,
+            remote=remote,
+            compose=args.compose,
+            live=live,
         )
     except ValueError as err:
         return _fail(str(err))
@@ -94,15 +102,47 @@ def cmd_run(args: argparse.Namespace) -> int:
     return ExitCode.OK if result.ok and analysis.complete else ExitCode.FAILED
 
 
+def _band_of(text: str | None) -> tuple[float, float] | None:
+    """``--band LO,HI`` (Hz)."""
+    from rths_substructure.recording.lab_data import LabDataError
+
+    if text is None:
+        return None
+    try:
+        low, high = (float(v) for v in text.split(','))
+    except ValueError:
+        msg = f'--band: expected LOW,HIGH in Hz, got {text!r}'
+        raise LabDataError(msg) from None
+    return low, high
+
+
 def cmd_analyze(args: argparse.Namespace) -> int:
     """``rths analyze``."""
     from rths_substructure.analysis.report import write_report
-    from rths_substructure.analysis.run import AnalysisError, analyze_run, format_table, read_run
+    from rths_substructure.analysis.run import (
+        AnalysisError,
+        analyze_run,
+        format_table,
+        read_run,
+        run_from_recording,
+    )
+    from rths_substructure.cli.options import channels_of
+    from rths_substructure.recording.lab_data import LabDataError, read_recording
 
     try:
-        run = read_run(Path(args.bag))
+        channels = channels_of(args)
+        band = _band_of(args.band)
+        if channels is None:
+            if band is not None:
+                return _fail('--band: an rths bag is judged over its own band (run_info)')
+            run = read_run(Path(args.bag))
+        else:
+            recording = read_recording(Path(args.bag), channels=channels)
+            run = run_from_recording(recording, band_hz=band)
+            for note in recording.notes:
+                print(f'note: {note}')
         analysis = analyze_run(run, sampling=args.sampling)
-    except AnalysisError as err:
+    except (AnalysisError, LabDataError) as err:
         return _fail(str(err))
     print(format_table(analysis))
     if args.json:
@@ -314,18 +354,45 @@ def build_parser() -> argparse.ArgumentParser:
         action='store_true',
         help='run the three loop nodes in one process (loop_container): the lowest latency',
     )
+    run.add_argument(
+        '--live',
+        action='store_true',
+        help='serve the run live over the Foxglove WebSocket protocol (open it in Foxglove)',
+    )
+    run.add_argument(
+        '--live-port',
+        type=int,
+        default=8765,
+        help='port of the live view (default 8765; 0: any free port)',
+    )
+    run.add_argument(
+        '--live-host',
+        default='127.0.0.1',
+        help='address of the live view (default 127.0.0.1: this computer only)',
+    )
     run.set_defaults(func=cmd_run)
 
-    analyze = sub.add_parser('analyze', help='analyse a recorded run (rosbag2 folder)')
-    analyze.add_argument('bag', help='rosbag2 folder')
+    analyze = sub.add_parser(
+        'analyze', help="analyse a recorded run (an rths bag, or a lab's CSV, .mat or bag)"
+    )
+    analyze.add_argument(
+        'bag', help='rths bag folder, or with --desired/--measured a CSV, .mat file or bag'
+    )
     analyze.add_argument('--json', help='write the analysis to this file')
     analyze.add_argument('--report', help='write report.md with its figures into this folder')
     analyze.add_argument(
         '--sampling',
         choices=('tick', 'end_of_hold'),
         default=None,
-        help='report the metrics in this sampling convention (default: the recorded one)',
+        help='report the metrics in this sampling convention (default: the recorded one; a '
+        "lab recording's is tick)",
     )
+    analyze.add_argument(
+        '--band',
+        help='lab recordings: the band LOW,HIGH (Hz) the delay and RMS error are judged over '
+        "(default: 0 to where 99 %% of the desired's power lies)",
+    )
+    add_lab_data_options(analyze)
     analyze.set_defaults(func=cmd_analyze)
 
     main = sub.add_parser(

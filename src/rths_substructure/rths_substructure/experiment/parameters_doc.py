@@ -81,6 +81,8 @@ def _kind(value: ParameterValue) -> str:
         return 'integer'
     if isinstance(value, float):
         return 'double'
+    if isinstance(value, (tuple, list)):
+        return 'double array'
     return 'string'
 
 

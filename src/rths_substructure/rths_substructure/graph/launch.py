@@ -214,6 +214,62 @@ class _Progress:
         self._bar.close()
 
 
+@dataclass(frozen=True, kw_only=True)
+class LiveOptions:
+    """``rths run --live``: the recorder's live view.
+
+    Attributes:
+        port: The recorder's ``live_port`` (0: any free port, said once the recorder serves).
+        host: The recorder's ``live_host`` (``127.0.0.1``: this computer only).
+
+    """
+
+    port: int = 8765
+    host: str = '127.0.0.1'
+
+    def parameters(self) -> dict[str, Any]:
+        """The recorder's parameters for this view."""
+        return {'live': True, 'live_port': int(self.port), 'live_host': str(self.host)}
+
+
+def set_node_parameters(params_file: Path, node: str, values: dict[str, Any]) -> None:
+    """Set ``values`` in ``node``'s section of a parameters file :func:`write_run_config` wrote.
+
+    In the file, not as ``-p``: a ``-p`` would lose to a value the node's section sets.
+    """
+    text = params_file.read_text(encoding='utf-8')
+    head = ''.join(line + '\n' for line in text.splitlines() if line.startswith('#'))
+    doc = yaml.safe_load(text) or {}
+    key = next((k for k in doc if str(k).lstrip('/') == node), node)
+    section = doc.setdefault(key, {}) or {}
+    doc[key] = section
+    params = section.setdefault('ros__parameters', {}) or {}
+    section['ros__parameters'] = params
+    params.update(values)
+    params_file.write_text(head + yaml.safe_dump(doc, sort_keys=False), encoding='utf-8')
+
+
+class _LiveNotice:
+    """Says the recorder's ``live view`` line (its address, or why it is off) once."""
+
+    def __init__(self, log: Path, *, say: Callable[[str], None]) -> None:
+        self._log = log
+        self._say = say
+        self._checked = 0.0
+        self.done = False
+
+    def update(self) -> None:
+        now = time.monotonic()
+        if self.done or now - self._checked < 0.5 or not self._log.is_file():
+            return
+        self._checked = now
+        text = self._log.read_text(encoding='utf-8', errors='replace')
+        found = re.search(r'(live view: ws://\S+.*|live: .*recording without the live view)', text)
+        if found:
+            self.done = True
+            self._say(found.group(1).strip())
+
+
 def node_argv(name: str, params_file: Path, overrides: dict[str, Any]) -> list[str]:
     """Command line of one node: ``python -m module --ros-args --params-file F -p k:=v``."""
     argv = [
@@ -240,6 +296,7 @@ def run_experiment(
     domain_id: int | None = None,
     remote: frozenset[str] = frozenset(),
     compose: bool = False,
+    live: LiveOptions | None = None,
     say: Callable[[str], None] = print,
 ) -> RunResult:
     """Run one experiment through the node graph; the bag goes to ``out_dir/bag``.
@@ -249,7 +306,9 @@ def run_experiment(
     ``remote`` are not started here: they run on another computer (with the same parameters
     file and ``ROS_DOMAIN_ID``) and the substructure waits for them as for any peer. With
     ``compose`` the three loop nodes run in one process (``loop_container``, its log
-    ``logs/loop_container.log``) beside the recorder's.
+    ``logs/loop_container.log``) beside the recorder's. With ``live`` the recorder (always a
+    process of its own) also serves the run over the Foxglove WebSocket protocol; its address
+    (or why it could not serve) is said once the recorder has started.
     """
     unknown = sorted(remote - set(NODE_MODULES) | (remote & {'substructure', 'recorder'}))
     if unknown:
@@ -265,6 +324,8 @@ def run_experiment(
     bag = out_dir / 'bag'
     params_file = out_dir / 'config.yaml'
     write_run_config(experiment, params_file)
+    if live is not None:
+        set_node_parameters(params_file, 'recorder', live.parameters())
     group = ProcessGroup(
         log_dir=out_dir / 'logs', env=ros_environment(domain_id, remote=bool(remote))
     )
@@ -280,6 +341,7 @@ def run_experiment(
     noticed: float | None = None
     code: int | None = None
     progress = _Progress(out_dir / 'logs' / f'{master}.log', total=experiment.plan.steps)
+    live_notice = _LiveNotice(out_dir / 'logs' / 'recorder.log', say=say) if live else None
     try:
         for name in names:
             group.start(name, node_argv(name, params_file, overrides.get(name, {})))
@@ -293,6 +355,8 @@ def run_experiment(
         )
         while True:
             progress.update()
+            if live_notice is not None:
+                live_notice.update()
             exited = group.exited()
             if master in exited:
                 code = exited[master]

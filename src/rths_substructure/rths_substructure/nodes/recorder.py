@@ -4,6 +4,11 @@ Loop topics are received with the loop's QoS (reliable, keep-all), so a step is 
 between a node and the bag. With ``stop_on_finish`` the recorder closes the bag and exits once
 the run state says ``finished`` or ``aborted`` and every loop topic has the run's steps; on SIGINT
 or SIGTERM it closes the bag too, so the bag stays readable up to that point.
+
+With ``live`` the recorder also serves every topic it records over the Foxglove WebSocket
+protocol (:mod:`rths_substructure.recording.live`): the callbacks hand each message to a
+bounded queue after queueing it for the bag, and a thread of its own serves it, so a slow or
+disconnected viewer never costs the bag a step.
 """
 
 from __future__ import annotations
@@ -40,6 +45,7 @@ from rths_msgs_py.runtime.ros import (
     run_node,
 )
 from rths_substructure.recording.bag import RECORDER_PARAMETERS, TYPESTORE, BagWriterThread
+from rths_substructure.recording.live import LiveConfig, LiveError, LiveView
 
 MSG_CLASSES = {
     'sensor_msgs/msg/JointState': JointState,
@@ -59,6 +65,7 @@ class RecorderNode(Node):
             raise ValueError(msg)
         self._values = values
         self._bag = BagWriterThread(Path(str(values['output'])), storage=str(values['storage']))
+        self._live = self._start_live(values) if values['live'] else None
         self.finished = Future()
         self._end_lock = threading.Lock()
         self._end: tuple[float, int] | None = None  # (time the run ended, steps measured)
@@ -89,13 +96,30 @@ class RecorderNode(Node):
         self._timer = self.create_timer(0.05, self._check_drained)
         self.get_logger().info(f'recording to {self._bag.path} ({values["storage"]})')
 
+    def _start_live(self, values: dict) -> LiveView | None:
+        """The live view, or ``None`` (said once) when it cannot serve: the bag goes on."""
+        try:
+            config = LiveConfig(host=str(values['live_host']), port=int(values['live_port']))
+            view = LiveView.start(config=config, warn=self.get_logger().warning)
+        except LiveError as err:
+            self.get_logger().warning(f'{err}; recording without the live view')
+            return None
+        self.get_logger().info(
+            f'live view: {view.url} (Foxglove: Open connection, Foxglove WebSocket)'
+        )
+        return view
+
     def _writer_for(self, topic: str):  # noqa: ANN202 - rclpy callback
         def write(data: bytes) -> None:
+            stamp = time.time_ns()
             try:
-                self._bag.write(topic, time.time_ns(), data)  # after close(): not written
+                self._bag.write(topic, stamp, data)  # after close(): not written
             except Exception as err:  # the storage failed earlier: stop recording
                 self._on_loop_error(err)
                 return
+            live = self._live  # close() may clear it meanwhile
+            if live is not None:  # a bounded queue: never blocks, never raises
+                live.offer(topic, stamp, data)
             if topic == TOPIC_RUN_INFO:
                 self._bag.set_custom_data('rths.run_info', self._decode(data))
             elif topic == TOPIC_RUN_STATE:
@@ -146,7 +170,17 @@ class RecorderNode(Node):
             self._end_with(ExitCode.OK)
 
     def close(self) -> None:
-        """Close the bag (idempotent); a storage failure is logged (what was written stays)."""
+        """Close the bag (idempotent); a storage failure is logged (what was written stays).
+
+        The live view (``live``) stops with it.
+        """
+        if self._live is not None:
+            live, self._live = self._live, None
+            live.close()
+            self.get_logger().info(
+                f'live view closed: {live.forwarded} messages served, '
+                f'{live.dropped} dropped for the viewer'
+            )
         if not self._bag.is_open:
             return
         try:

@@ -54,6 +54,35 @@ RECORDER_PARAMETERS: tuple[ParameterSpec, ...] = (
         ),
         min_value=0.0,
     ),
+    ParameterSpec(
+        name='live',
+        default=False,
+        description=(
+            'Also serve every recorded topic live over the Foxglove WebSocket protocol '
+            '(foxglove-sdk; open ws://localhost:8765 in Foxglove), with the derived '
+            '/rths/live/delay (Eq. 17 over a moving window) and /rths/live/status; a slow or '
+            'absent viewer only misses messages, the bag never does; if the port is taken the '
+            'recorder warns once and records without the view (rths run --live).'
+        ),
+        read_only=True,
+    ),
+    ParameterSpec(
+        name='live_port',
+        default=8765,
+        description='TCP port of the live view (0: any free port, logged by the recorder).',
+        read_only=True,
+        min_value=0,
+        max_value=65535,
+    ),
+    ParameterSpec(
+        name='live_host',
+        default='127.0.0.1',
+        description=(
+            'Address the live view listens on: 127.0.0.1 serves this computer only; 0.0.0.0 '
+            'serves every network the computer is on (unauthenticated).'
+        ),
+        read_only=True,
+    ),
 )
 
 
