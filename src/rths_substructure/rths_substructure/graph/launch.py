@@ -27,6 +27,7 @@ from typing import IO, Any
 import yaml
 
 from rths_msgs_py.errors import ExitCode
+from rths_msgs_py.files import load_yaml
 from rths_msgs_py.runtime.realtime import die_with_parent
 from rths_substructure.experiment.config import WILDCARD, Experiment, node_parameters
 
@@ -157,7 +158,7 @@ def write_run_config(experiment: Experiment, out: Path) -> None:
     The paths go into the nodes' own sections: a ``-p`` on the command line would lose to them
     (ROS 2 ranks a node's section in a parameters file above a global override).
     """
-    doc = yaml.safe_load(experiment.path.read_text(encoding='utf-8'))
+    doc = load_yaml(experiment.path.read_text(encoding='utf-8'))
     for key, section in doc.items():
         node = str(key).lstrip('/')
         declared = node_parameters()
@@ -239,7 +240,7 @@ def set_node_parameters(params_file: Path, node: str, values: dict[str, Any]) ->
     """
     text = params_file.read_text(encoding='utf-8')
     head = ''.join(line + '\n' for line in text.splitlines() if line.startswith('#'))
-    doc = yaml.safe_load(text) or {}
+    doc = load_yaml(text) or {}
     key = next((k for k in doc if str(k).lstrip('/') == node), node)
     section = doc.setdefault(key, {}) or {}
     doc[key] = section
