@@ -12,9 +12,10 @@ reason if it cannot, and the accepted design takes effect at the next step bound
 bump (:mod:`rths_compensator.runtime.switching`). Each switch is announced (step, previous, new
 design) on the latched state topic.
 
-A feedback compensator (the vRTHS sample controller) uses the last measured displacement: a
-node started with one takes ``/rths/measured`` on its loop thread, and the command of step k
-waits for the measurement of step k - 1.
+A feedback compensator (the vRTHS sample controller) uses the last measured displacement, and
+an adaptive one (``ats``, ``amb``) adapts from it: a node started with either takes
+``/rths/measured`` on its loop thread, and the command of step k waits for the measurement of
+step k - 1 (so that an adaptive one adapts from the same measurements as in process).
 """
 
 from __future__ import annotations
@@ -172,11 +173,11 @@ class CompensatorNode(Node):
         proposed = dict(self._values) | {p.name: p.value for p in params}
         try:
             self._pending = self._designer.design(proposed)
-            if self._pending.has_feedback and self._measured_subscription is None:
+            if self._pending.needs_measurement and self._measured_subscription is None:
                 msg = (
                     f'type: {self._pending.type} uses the measured displacement; this node was '
                     'started with a feedforward compensator and does not read /rths/measured '
-                    '(start it with a feedback type)'
+                    '(start it with a feedback or adaptive type)'
                 )
                 raise ValueError(msg)
         except ValueError as err:

@@ -10,6 +10,9 @@ type               compensator G                                      compensate
 ``zmetc``          A* / (B+* B-)                                      B-*/B- (all-pass)
 ``model_ff``       alpha^k prod(s - p_i) / prod(s - alpha p_i)        alpha^k K / prod(s-alpha p_i)
 ``sample``         G_C (G_T y1 - x_m): the vRTHS benchmark's controller  (closed loop)
+``extrapolation``  Lagrange extrapolation over delay_s (Horiuchi)     T G
+``ats``            a0 x + a1 x' + a2 x'', LS-fitted online (Chae)     T G, G adapted
+``amb``            a0 x + .. + a3 x''', gradient online (Fermandois)  T G, G adapted
 ``file``           a design file written by ``rths design``           (as designed)
 =================  =================================================  =========================
 
@@ -21,7 +24,10 @@ below and named in :data:`BUILTIN`.
 from __future__ import annotations
 
 from rths_compensator.compensators import (
+    amb,
+    ats,
     design_file,
+    extrapolation,
     fir,
     model_ff,
     none,
@@ -32,7 +38,19 @@ from rths_compensator.compensators import (
 )
 from rths_compensator.registry import register
 
-BUILTIN = (none, fir, npz_ignore, zpetc, zmetc, model_ff, sample, design_file)
+BUILTIN = (
+    none,
+    fir,
+    npz_ignore,
+    zpetc,
+    zmetc,
+    model_ff,
+    sample,
+    extrapolation,
+    ats,
+    amb,
+    design_file,
+)
 """The built-in type modules, in the order the registry lists them."""
 
 for _module in BUILTIN:

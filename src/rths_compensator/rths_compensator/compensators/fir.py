@@ -9,12 +9,17 @@ from __future__ import annotations
 
 import contextlib
 from collections.abc import Iterator, Mapping
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
 
 from rths_compensator.compensators.model_inverse import FloatArray, InversionResult, design_on_model
-from rths_compensator.design.compensator_design import CompensatorDesign, CompensatorError
+from rths_compensator.design.compensator_design import (
+    CompensatorDesign,
+    CompensatorError,
+    predicted_performance,
+)
 from rths_compensator.design.fir_problem import (
     SCHEMES,
     DesignError,
@@ -22,6 +27,8 @@ from rths_compensator.design.fir_problem import (
     design_convex,
     design_slsqp,
 )
+from rths_compensator.design.robust_fir import OBJECTIVES, RobustFirProblem, design_robust
+from rths_compensator.identification.arx_fit import IdentificationError, model_sampling, read_model
 from rths_compensator.registry import (
     EPSILON,
     CompensatorSpec,
@@ -29,6 +36,8 @@ from rths_compensator.registry import (
     DesignContext,
     StudyVariants,
 )
+from rths_msgs_py.files import resolve_path
+from rths_msgs_py.models.arx import ArxModel
 from rths_msgs_py.params import ParameterError, ParameterSpec, ParameterValue
 
 SWEEP_TAPS = (25, 50, 75, 100, 200, 300)
@@ -79,6 +88,21 @@ PARAMETERS = (
             'that a tight tolerance cannot meet relaxes epsilon to the best it allows.'
         ),
         min_value=0.0,
+    ),
+    ParameterSpec(
+        name='robust_models',
+        default='',
+        description=(
+            'Robust FIR: more identified model files (comma-separated; e.g. one per specimen '
+            'state), designed for with the nominal model_file at once (needs max_gain; empty: '
+            'the nominal design).'
+        ),
+    ),
+    ParameterSpec(
+        name='robust_objective',
+        default='worst',
+        description="Robust FIR: minimise the members' passband error: worst case or mean.",
+        choices=OBJECTIVES,
     ),
 )
 
@@ -132,17 +156,83 @@ def fir_problem(
         )
 
 
+def robust_members(spec: CompensatorSpec, context: DesignContext) -> list[tuple[str, ArxModel]]:
+    """The robust design's member models: the nominal ``model_file`` and ``robust_models``.
+
+    Raises:
+        CompensatorError: A member file that cannot be read, at another rate, or recorded in
+            another sampling convention than the nominal model (named).
+
+    """
+    nominal_file = str(spec['model_file'])
+    members = [(nominal_file, context.model(spec))]
+    nominal_sampling = model_sampling(resolve_path(nominal_file, context.base_dir))
+    for raw in (p.strip() for p in str(spec['robust_models']).split(',')):
+        if not raw:
+            continue
+        path = resolve_path(raw, context.base_dir)
+        try:
+            model = read_model(path)
+            sampling = model_sampling(path)
+        except IdentificationError as err:
+            msg = f'robust_models: {err}'
+            raise CompensatorError(msg) from None
+        if abs(model.rate_hz - context.rate_hz) > 1e-9 * context.rate_hz:
+            msg = (
+                f'robust_models: {path} is at {model.rate_hz:g} Hz, '
+                f'the loop at {context.rate_hz:g} Hz'
+            )
+            raise CompensatorError(msg)
+        if sampling != nominal_sampling:
+            msg = (
+                f'robust_models: {path} was recorded in {sampling} sampling, the nominal model '
+                f'in {nominal_sampling}'
+            )
+            raise CompensatorError(msg)
+        members.append((raw, model))
+    return members
+
+
 def build(spec: CompensatorSpec, context: DesignContext) -> CompensatorDesign:
-    """The convex optimum of the FIR problem, ``A* H`` over ``B+*``."""
+    """The convex optimum of the FIR problem, ``A* H`` over ``B+*`` (robust with members)."""
+    members = robust_members(spec, context) if str(spec['robust_models']).strip() else []
 
     def inversion(a_star: FloatArray, b_plus: FloatArray, b_minus: FloatArray) -> InversionResult:
         with _fir_refusal():
             problem = fir_problem(spec, b_minus, context.rate_hz, prefix=(a_star, b_plus))
-            solution = design_convex(problem)
-        report = {'optimisation': solution.as_dict(), 'h': [float(v) for v in solution.h]}
+            if members:
+                f = problem.freqs_hz
+                responses = np.array([model.frequency_response(f) for _, model in members])
+                robust = RobustFirProblem(
+                    nominal=problem, responses=responses, objective=str(spec['robust_objective'])
+                )
+                solution = design_robust(robust)
+            else:
+                solution = design_convex(problem)
+        report: dict[str, Any] = {
+            'optimisation': solution.as_dict(),
+            'h': [float(v) for v in solution.h],
+        }
+        if members:
+            report['robust'] = {'objective': str(spec['robust_objective']), 'members': []}
         return np.convolve(a_star, solution.h), b_plus, report
 
-    return design_on_model(spec, context, inversion)
+    design = design_on_model(spec, context, inversion)
+    if members:
+        rows = [{'model': name, **_member_prediction(design, model)} for name, model in members]
+        report = dict(design.report)
+        report['robust'] = {**report['robust'], 'members': rows}
+        for key in ('predicted_delay_ms_0_20hz', 'predicted_rms_error_pct_0_20hz'):
+            report[f'robust_worst_{key}'] = max(abs(r[key]) for r in rows)
+        design = replace(design, report=report)
+    return design
+
+
+def _member_prediction(design: CompensatorDesign, model: ArxModel) -> dict[str, float]:
+    """The design's predicted delay and RMS error over 0-20 Hz on one member model."""
+    predicted = predicted_performance(design, model.frequency_response)
+    keys = ('predicted_delay_ms_0_20hz', 'predicted_rms_error_pct_0_20hz')
+    return {k: float(predicted[k]) for k in keys}
 
 
 def cross_check(spec: CompensatorSpec, context: DesignContext) -> dict[str, dict[str, Any]]:

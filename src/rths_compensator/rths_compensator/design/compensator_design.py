@@ -35,6 +35,44 @@ class CompensatorError(RthsError, ValueError):
     """A compensator that cannot be built; the message says which field and why."""
 
 
+class AdaptiveLaw(Protocol):
+    """The running state of an adaptive compensator: its command, adapted from the measurement.
+
+    The same object runs in process and in the compensator node: :meth:`step` takes this
+    step's desired displacement and the last measurement (that of the previous step's command)
+    and returns the command.
+    """
+
+    @property
+    def coefficients(self) -> tuple[float, ...]:
+        """The coefficients the command is made with now."""
+        ...
+
+    def step(self, desired: float, measured: float) -> float:
+        """Adapt from ``measured``, then return the command for ``desired``."""
+        ...
+
+    def prime(self, history: FloatArray) -> None:
+        """Take the input state it would have after ``history`` (coefficients at the start)."""
+        ...
+
+    def reset(self) -> None:
+        """Return to rest, with the start coefficients."""
+        ...
+
+
+class Adaptation(Protocol):
+    """How an adaptive design's coefficients follow the measurement.
+
+    A frozen, picklable configuration: the node's design worker process sends it with the
+    design.
+    """
+
+    def start(self, rate_hz: float) -> AdaptiveLaw:
+        """A law at rest with the start coefficients, for the loop rate."""
+        ...
+
+
 class FrequencyResponse(Protocol):
     """A plant model a design is checked and predicted on."""
 
@@ -61,11 +99,22 @@ class CompensatorDesign:
     report: dict[str, Any] = field(default_factory=dict)
     feedback_num: FloatArray = field(default_factory=lambda: np.zeros(0), repr=False)
     feedback_den: FloatArray = field(default_factory=lambda: np.zeros(0), repr=False)
+    adaptation: Adaptation | None = field(default=None, repr=False)
 
     @property
     def has_feedback(self) -> bool:
         """Whether the command uses the measurement (a feedback filter is set)."""
         return self.feedback_num.size > 0
+
+    @property
+    def adaptive(self) -> bool:
+        """Whether the coefficients adapt from the measurement (the command is feedforward)."""
+        return self.adaptation is not None
+
+    @property
+    def needs_measurement(self) -> bool:
+        """Whether the running compensator takes the measurement (feedback or adaptation)."""
+        return self.has_feedback or self.adaptive
 
     def summary(self) -> dict[str, Any]:
         """A JSON-friendly description for status topics and reports."""
@@ -75,6 +124,7 @@ class CompensatorDesign:
             'num_len': int(self.num.size),
             'den_len': int(self.den.size),
             **({'feedback': True} if self.has_feedback else {}),
+            **({'adaptive': True} if self.adaptive else {}),
             **self.parameters,
             **{k: v for k, v in self.report.items() if not isinstance(v, (dict, list))},
         }

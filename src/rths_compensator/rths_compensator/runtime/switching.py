@@ -74,7 +74,9 @@ class SwitchingCompensator:
     def uses_measurement(self) -> bool:
         """Whether the next step needs the last measurement (the active or pending design's)."""
         pending = self._pending  # one reference read: no lock needed
-        return self.compensator.uses_measurement or (pending is not None and pending.has_feedback)
+        return self.compensator.uses_measurement or (
+            pending is not None and pending.needs_measurement
+        )
 
     @property
     def design(self) -> CompensatorDesign:
@@ -89,7 +91,7 @@ class SwitchingCompensator:
 
         Returns:
             Whether a switch is pending now (``False``: ``design`` is the running filter, the
-            same type, ``num`` and ``den``).
+            same type, ``num``, ``den`` and adaptive law).
 
         """
         with self._lock:  # the step takes a pending design and swaps under the same lock
@@ -98,6 +100,7 @@ class SwitchingCompensator:
                 design.type == active.type
                 and np.array_equal(design.num, active.num)
                 and np.array_equal(design.den, active.den)
+                and design.adaptation == active.adaptation  # an adaptive law's settings too
             )
             self._pending = None if same else design
         return not same
