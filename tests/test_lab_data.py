@@ -37,7 +37,12 @@ from rths_substructure.recording.lab_data import (
     read_recording,
     recording_format,
 )
-from rths_substructure.studies.characterisation import campaign_of, run_in_process, with_campaign
+from rths_substructure.studies.characterisation import (
+    campaign_of,
+    records_from_lab_files,
+    run_in_process,
+    with_campaign,
+)
 
 from helpers import CONFIG, run_rths
 
@@ -255,6 +260,28 @@ def test_identify_from_csv_files_gives_the_model_of_the_equivalent_bags(tmp_path
             folder = tmp_path / 'lab' / which
             folder.mkdir(parents=True, exist_ok=True)
             write_csv(folder / f'{rec.label}.csv', rec.u, rec.y)
+    # the same tests as .mat (v5, v7.3) and foreign bags: the same records, so the same model
+    lab_csv = records_from_lab_files([tmp_path / 'lab'], channels=CSV)
+    for kind in ('mat5', 'mat73', 'bag'):
+        for which in ('estimation', 'validation'):
+            folder = tmp_path / kind / which
+            folder.mkdir(parents=True)
+            for rec in getattr(data, which):
+                if kind == 'mat5':
+                    scipy.io.savemat(folder / f'{rec.label}.mat', {'xd': rec.u, 'xm': rec.y})
+                elif kind == 'mat73':
+                    write_mat73(folder / f'{rec.label}.mat', {'xd': rec.u, 'xm': rec.y})
+                else:
+                    write_foreign_bag(folder / rec.label, rec.u, rec.y, kind='float64')
+        names = ('/lab/desired', '/lab/measured') if kind == 'bag' else ('xd', 'xm')
+        other = records_from_lab_files(
+            [tmp_path / kind], channels=Channels(desired=names[0], measured=names[1], rate_hz=RATE)
+        )
+        for which in ('estimation', 'validation'):
+            for a, b in zip(getattr(lab_csv, which), getattr(other, which), strict=True):
+                np.testing.assert_array_equal(a.u, b.u, err_msg=kind)
+                np.testing.assert_array_equal(a.y, b.y, err_msg=kind)
+                assert (a.label, a.rate_hz) == (b.label, b.rate_hz)
     settings = ['--estimator', 'steiglitz_mcbride', '--max-na', '5', '--max-nb', '5']
     from_bags = run_rths('identify', tmp_path / 'bags', '--out', tmp_path / 'bags.yaml', *settings)
     assert from_bags.returncode == 0, from_bags.stderr

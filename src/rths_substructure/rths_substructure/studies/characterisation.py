@@ -343,7 +343,7 @@ def records_from_lab_files(
                     u=recording.desired,
                     y=recording.measured,
                     rate_hz=recording.rate_hz,
-                    label=path.stem,
+                    label=path.name if path.is_dir() else path.stem,
                 )
             )
     if max(rates) > min(rates) * (1 + RATE_TOLERANCE):
