@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import functools
 
 import numpy as np
 import pytest
@@ -290,7 +291,9 @@ def test_unstable_or_missing_designs_are_refused(tmp_path):
 MODEL2_FILE = ROOT / 'config' / 'models' / 'model2_identified.yaml'
 
 
+@functools.cache
 def bounded_fir(max_gain: float):
+    """The FIR on the identified Model #2 under a gain bound (each bound designed once)."""
     return build_design(
         CompensatorSpec.of(
             'fir',
@@ -340,12 +343,12 @@ def test_an_inactive_gain_bound_changes_nothing_and_an_impossible_one_is_refused
 
 
 def test_rths_design_pareto_prices_the_gain_bound(tmp_path):
-    """``--pareto`` on Model #2 (n = 200, fc = 32 Hz): the unbounded design, a bound of 100
+    """``--pareto`` on Model #2 (n = 100, fc = 32 Hz): the unbounded design, a bound of 100
     (kept, less noise gain, more tolerance and RMS error) and an impossible bound of 0.5
     (refused, with its reason, in its row); the CSV and the plot are written."""
     out = tmp_path / 'pareto'
     done = run_rths(
-        'design', '--type', 'fir', '--model', MODEL2_FILE, '--n', '200', '--fc', '32',
+        'design', '--type', 'fir', '--model', MODEL2_FILE, '--n', '100', '--fc', '32',
         '--epsilon', '0.005', '--pareto', '--bounds', '100,0.5', '--out', out, timeout=600,
     )  # fmt: skip
     assert done.returncode == 0, done.stdout + done.stderr

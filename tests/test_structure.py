@@ -394,7 +394,7 @@ def test_the_rths_study_writes_its_table_and_figures(tmp_path):
         CONFIG,
         CONFIG / 'models' / 'model2_identified.yaml',
         only={'none', 'fir-ls-n75', 'zpetc', 'model_ff-model2-a10'},
-        executor=LocalExecutor(workers=1),
+        executor=LocalExecutor(workers=2),
     )
     by = {r.label: r.results for r in rows}
     for ground in ('elcentro', 'blwn'):
