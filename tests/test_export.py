@@ -429,54 +429,35 @@ def test_rths_design_export_c_writes_beside_the_design_file(tmp_path):
     assert sorted(p.name for p in comp.parent.iterdir()) == ['npz.yaml', 'npz_ff.c', 'npz_ff.h']
 
 
-def _in_process(capsys: pytest.CaptureFixture[str], *args: object) -> subprocess.CompletedProcess:
-    """``rths ARGS`` through the tool's own ``main`` in this process, as a finished process."""
-    from rths_substructure.cli.main import main
-
-    try:
-        code = main([str(a) for a in args])
-    except SystemExit as exc:  # argparse refuses a bad option this way
-        code = exc.code if isinstance(exc.code, int) else 2
-    out = capsys.readouterr()
-    return subprocess.CompletedProcess(list(args), code, out.out, out.err)
-
-
-def test_rths_export_refuses_bad_input_in_one_line(tmp_path, npz, capsys):
-    """One real process for the first refusal, the rest through the same ``main`` in process."""
+def test_rths_export_refuses_bad_input_in_one_line(tmp_path, npz):
     comp = tmp_path / 'comp.yaml'
     write_design(comp, npz)
     assert 'xls' in _one_error_line(run_rths('export', comp, '--format', 'xls'))
-    missing = _one_error_line(
-        _in_process(capsys, 'export', tmp_path / 'nope.yaml', '--format', 'mat')
-    )
+    missing = _one_error_line(run_rths('export', tmp_path / 'nope.yaml', '--format', 'mat'))
     assert missing.startswith('error: ')
     assert 'nope.yaml' in missing
     assert '--name' in _one_error_line(
-        _in_process(capsys, 'export', comp, '--format', 'c', '--name', 'bad-name')
+        run_rths('export', comp, '--format', 'c', '--name', 'bad-name')
     )
-    assert '--name' in _one_error_line(
-        _in_process(capsys, 'export', comp, '--format', 'csv', '--name', 'x')
-    )
+    assert '--name' in _one_error_line(run_rths('export', comp, '--format', 'csv', '--name', 'x'))
     assert 'is a folder' in _one_error_line(
-        _in_process(capsys, 'export', comp, '--format', 'json', '--out', tmp_path)
+        run_rths('export', comp, '--format', 'json', '--out', tmp_path)
     )
     assert 'overwrite' in _one_error_line(
-        _in_process(capsys, 'export', comp, '--format', 'json', '--out', comp)
+        run_rths('export', comp, '--format', 'json', '--out', comp)
     )
     blocker = tmp_path / 'a_file'
     blocker.write_text('')
     assert 'cannot write' in _one_error_line(
-        _in_process(capsys, 'export', comp, '--format', 'csv', '--out', blocker / 'c.csv')
+        run_rths('export', comp, '--format', 'csv', '--out', blocker / 'c.csv')
     )
     bad = tmp_path / 'bad.yaml'
     bad.write_text('type: file\nrate_hz: 1024\nnum: [1.0]\nden: [1.0, -1.5]\n')
-    assert 'unstable' in _one_error_line(_in_process(capsys, 'export', bad, '--format', 'csv'))
+    assert 'unstable' in _one_error_line(run_rths('export', bad, '--format', 'csv'))
     assert not (tmp_path / 'bad.csv').exists()
     # design with a bad --export: refused by the parser before anything is designed
     assert 'xls' in _one_error_line(
-        _in_process(
-            capsys, 'design', '--type', 'sample', '--out', tmp_path / 's.yaml', '--export', 'xls'
-        )
+        run_rths('design', '--type', 'sample', '--out', tmp_path / 's.yaml', '--export', 'xls')
     )
     assert not (tmp_path / 's.yaml').exists()
 

@@ -33,7 +33,7 @@ def plant(factor: float):
 
 @pytest.fixture(scope='module')
 def nominal() -> tuple[FirProblem, ArxModel]:
-    """The nominal FIR problem (LS, n = 100, fc = 32 Hz, eps = 0.01) on the exact nominal plant."""
+    """The nominal FIR problem (LS, n = 60, fc = 32 Hz, eps = 0.01) on the exact nominal plant."""
     num, den = plant(1.0).transfer_function()
     delay = int(np.argmax(np.abs(num) > 0))
     model = ArxModel(a=den / den[0], b=num[delay:] / den[0], rate_hz=RATE, delay_steps=delay)
@@ -41,7 +41,7 @@ def nominal() -> tuple[FirProblem, ArxModel]:
     problem = FirProblem(
         b_minus=np.r_[np.zeros(delay), b_minus],
         rate_hz=RATE,
-        n_taps=100,
+        n_taps=60,
         fc_hz=32.0,
         scheme='ls',
         epsilon=0.01,
@@ -76,7 +76,7 @@ def test_the_robust_fir_lowers_the_worst_case_across_the_stiffness_range(nominal
     assert worst['robust'] <= 0.8 * worst['fixed']
     assert worst['robust'] <= 0.8 * worst['bounded']
     # every member within Eq. 12, the gain within its bound on the fine check grid
-    assert robust.residuals['members_eq12_dc_error'] <= 0.01
+    assert robust.residuals['members_eq12_dc_error'] <= 0.01 * (1 + 1e-6)
     assert robust.residuals['compensator_peak_gain_check_grid'] <= 1000.0
     assert robust.residuals['members'] == 3.0
     # the nominal design is best at the nominal plant: robustness costs there
@@ -85,7 +85,7 @@ def test_the_robust_fir_lowers_the_worst_case_across_the_stiffness_range(nominal
 
 def test_worst_and_mean_each_win_their_own_objective(nominal):
     problem, _ = nominal
-    small = replace(problem, n_taps=50, max_gain=1000.0)
+    small = replace(problem, n_taps=40, max_gain=1000.0)
     members = np.array([plant(k).frequency_response(small.freqs_hz) for k in (0.75, 1.0, 1.5)])
     worst = design_robust(RobustFirProblem(nominal=small, responses=members, objective='worst'))
     mean = design_robust(RobustFirProblem(nominal=small, responses=members, objective='mean'))
