@@ -17,6 +17,7 @@ QoS profiles:
 from __future__ import annotations
 
 import contextlib
+import signal
 import sys
 import threading
 from collections.abc import Callable, Iterable, Sequence
@@ -299,6 +300,11 @@ def run_nodes(node_factories: Sequence[NodeFactory], *, args: list[str] | None =
         for node in nodes:
             node.destroy_node()
         rclpy.try_shutdown()
+        # The run's code is decided: a stop signal from the launcher during the interpreter's
+        # own teardown (rclpy's handlers are gone) would end the process as killed (-2)
+        # instead of with that code; the launcher's SIGKILL fallback still ends a hang.
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)
     return code
 
 
