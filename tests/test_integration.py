@@ -248,7 +248,7 @@ def test_a_node_killed_midway_stops_the_test_and_keeps_the_bag(tmp_path, node, s
     assert node in analysis['fault']
     codes = analysis['process_exit_codes']
     assert codes[node] == exit_code
-    assert all(c >= 0 for n, c in codes.items() if n != node)  # the rest stopped cleanly
+    assert all(c >= 0 for n, c in codes.items() if n != node), codes  # the rest stopped cleanly
     if sig == signal.SIGKILL:  # a clean shutdown (SIGTERM) takes its own time to close
         assert analysis['fault_noticed_monotonic_s'] - killed_at[0] < 0.1  # within 100 ms
     assert 0 < analysis['steps_run'] < analysis['steps_planned']

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import signal
 import subprocess
 import time
 from pathlib import Path
@@ -39,7 +40,7 @@ def _wait_for_steps(out: Path, env: dict[str, str], timeout: float = 60.0) -> No
 def test_switching_the_compensator_while_a_test_runs(tmp_path, identified_model2):
     config = write_experiment(
         tmp_path / 'switch.yaml',
-        duration_s=90.0,
+        duration_s=120.0,  # longer than the checks take: ended by Ctrl-C
         compensator={'type': 'none', 'model_file': str(identified_model2)},
     )
     out = tmp_path / 'out'
@@ -53,7 +54,7 @@ def test_switching_the_compensator_while_a_test_runs(tmp_path, identified_model2
     )
     try:
         _wait_for_steps(out, env)
-        time.sleep(4.0)  # a few thousand steps without compensation (the run lasts ~70 s)
+        time.sleep(4.0)  # a few thousand steps without compensation
         switched = run_rths('param', 'set', 'compensator', 'type', 'zpetc', env=env, timeout=60)
         assert switched.returncode == 0, switched.stderr
         got = run_rths('param', 'get', 'compensator', 'type', env=env, timeout=60)
@@ -77,13 +78,17 @@ def test_switching_the_compensator_while_a_test_runs(tmp_path, identified_model2
         assert 'infeasible: no 3-tap FIR' in fir.stderr, fir.stderr
         still = run_rths('param', 'get', 'compensator', 'type', env=env, timeout=60)
         assert still.stdout.strip() == 'zpetc', (still.stdout, still.stderr)
-        _, stderr = run.communicate(timeout=240)
+        time.sleep(3.0)  # seconds of ZPETC to judge, then the operator ends the test (Ctrl-C)
+        run.send_signal(signal.SIGINT)
+        _, stderr = run.communicate(timeout=120)
     finally:
         if run.poll() is None:
             run.terminate()
             run.wait(timeout=30)
-    assert run.returncode == 0, stderr
+    assert run.returncode == 1, stderr
+    assert 'interrupted' in stderr
     analysis = json.loads((out / 'analysis.json').read_text())
+    assert analysis['outcome'] == 'interrupted'
     kinds = [s['compensator'] for s in analysis['segments']]
     assert kinds == ['none', 'zpetc']
     none, zpetc = analysis['segments']

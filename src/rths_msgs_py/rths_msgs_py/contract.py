@@ -25,8 +25,8 @@ Step index and time stamp: ``header.stamp`` is the *experiment time* of the step
 more than a nanosecond, the step index is recovered exactly as ``k = round(t * rate)``; a stamp
 that is not on the loop's grid (a sender running at another rate) is an error. Every loop
 message carries its step this way, so loss, reordering and duplication are detected by
-:class:`StepAudit` without an extra field. Wall-clock receive times are kept by the recorder
-as the bag's log time.
+:class:`StepAudit` without an extra field. The wall-clock time each message was sent (its
+source timestamp) is the bag's log time.
 
 Status topics (``std_msgs/msg/String`` holding one JSON object, latched):
 

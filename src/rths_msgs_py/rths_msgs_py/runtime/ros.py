@@ -28,6 +28,7 @@ from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescri
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.guard_condition import GuardCondition
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.subscription import Subscription
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
@@ -355,7 +356,9 @@ class LoopThread:
         """Take ``subscription``'s messages on this thread (before :meth:`start`).
 
         ``on_error`` is called with an exception its callback raised; the subscription is
-        not taken from any more (the node ends or holds its test).
+        not taken from any more (the node ends or holds its test). A callback of two
+        arguments gets the message info as well (``source_timestamp``,
+        ``received_timestamp``), as rclpy's executor gives it.
         """
         if self._thread is not None:
             msg = 'subscriptions must be handed over before the loop starts'
@@ -437,7 +440,10 @@ class LoopThread:
             if taken is None:
                 return None
             try:
-                subscription.callback(taken[0])
+                if subscription._callback_type is Subscription.CallbackType.WithMessageInfo:
+                    subscription.callback(*taken)  # rclpy's own rule for the callback's arity
+                else:
+                    subscription.callback(taken[0])
             except Exception as err:  # handed to the node's on_error by the loop
                 return err
         return None

@@ -432,8 +432,8 @@ class SegmentAnalysis:
         duplicated_steps: Duplicated messages of the segment (the worst loop topic).
         band_hz: Band of the input.
         metrics: The registered metrics.
-        latency: Loop latency as the recorder saw it (measurement ``k`` received after
-            desired ``k``); ``deadline_misses`` is ``None`` without real-time pacing.
+        latency: Loop latency from the bag (measurement ``k`` sent after desired ``k``);
+            ``deadline_misses`` is ``None`` without real-time pacing.
         command_noise: The command's content above the compensator's band.
 
     """

@@ -80,7 +80,7 @@ class RecordedRun:
     series: dict[str, LoopSeries]
     audits: dict[str, StepAudit]
     steps_run: int
-    received_ns: dict[str, np.ndarray] = field(default_factory=dict)
+    sent_ns: dict[str, np.ndarray] = field(default_factory=dict)
     storage_note: str = ''
     floors: list[FloorsSample] = field(default_factory=list, repr=False)
 
@@ -101,12 +101,12 @@ class RecordedRun:
                 reference[sample.step] = sample.reference
         return numerical, reference
 
-    def received_on_grid(self, topic: str) -> np.ndarray:
-        """When the recorder received each step's message on ``topic`` (s; ``nan`` if never)."""
+    def sent_on_grid(self, topic: str) -> np.ndarray:
+        """When each step's message on ``topic`` was sent (the bag's time, s; ``nan`` if never)."""
         out = np.full(self.steps_run, np.nan)
         steps = self.series[topic].step
         ok = (steps >= 0) & (steps < self.steps_run)
-        out[steps[ok]] = self.received_ns[topic][ok] * 1e-9
+        out[steps[ok]] = self.sent_ns[topic][ok] * 1e-9
         return out
 
     @property
@@ -125,7 +125,7 @@ class RecordedRun:
 
 
 def _bag_messages(path: Path) -> Iterator[tuple[str, int, Any]]:
-    """``(topic, time received ns, message)`` of a complete bag, read with ``rosbags``."""
+    """``(topic, time sent ns, message)`` of a complete bag, read with ``rosbags``."""
     with AnyReader([path], default_typestore=TYPESTORE) as reader:
         for connection, stamp, rawdata in reader.messages(connections=reader.connections):
             yield connection.topic, stamp, reader.deserialize(rawdata, connection.msgtype)
@@ -239,7 +239,7 @@ def read_run(path: Path) -> RecordedRun:
         series=series,
         audits=audits,
         steps_run=steps_run,
-        received_ns={t: np.asarray(v, dtype=np.int64) for t, v in received.items()},
+        sent_ns={t: np.asarray(v, dtype=np.int64) for t, v in received.items()},
         storage_note=note,
         floors=floors,
     )
@@ -314,7 +314,7 @@ def run_from_recording(
         series=loops,
         audits={t: StepAudit.of(step, expected=n) for t in loops},
         steps_run=n,
-        received_ns={t: np.full(n, np.nan) for t in loops},
+        sent_ns={t: np.full(n, np.nan) for t in loops},
         storage_note='; '.join(recording.notes),
     )
 
@@ -401,8 +401,8 @@ def analyze_run(run: RecordedRun, *, sampling: Sampling | None = None) -> RunAna
     measured = convert_measured(grid[TOPIC_MEASURED].position, recorded=recorded, wanted=wanted)
     reference = grid[TOPIC_REFERENCE].position if TOPIC_REFERENCE in grid else None
     band = (float(run.run_info['band_hz'][0]), float(run.run_info['band_hz'][1]))
-    # loop latency as the recorder saw it: measurement k received after desired k
-    latency = run.received_on_grid(TOPIC_MEASURED) - run.received_on_grid(TOPIC_DESIRED)
+    # loop latency from the bag: measurement k sent after desired k (source timestamps)
+    latency = run.sent_on_grid(TOPIC_MEASURED) - run.sent_on_grid(TOPIC_DESIRED)
     paced = run.run_info.get('pacing') == 'realtime'  # lock-step: no clock, no deadlines
     segments = []
     # a tick record read at the end of the hold has no measurement for its last step

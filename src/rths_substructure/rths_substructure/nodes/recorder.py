@@ -110,8 +110,12 @@ class RecorderNode(Node):
         return view
 
     def _writer_for(self, topic: str):  # noqa: ANN202 - rclpy callback
-        def write(data: bytes) -> None:
-            stamp = time.time_ns()
+        def write(data: bytes, info: dict) -> None:
+            # The bag's time is when the publisher sent the message (the middleware's source
+            # timestamp), not when it arrived or this callback ran: on one machine it keeps
+            # the loop's causal order (desired k, command k, measured k) however late the
+            # recorder takes them, and the loop's latency is in the bag.
+            stamp = info.get('source_timestamp') or time.time_ns()
             try:
                 self._bag.write(topic, stamp, data)  # after close(): not written
             except Exception as err:  # the storage failed earlier: stop recording
