@@ -286,6 +286,12 @@ def run_nodes(node_factories: Sequence[NodeFactory], *, args: list[str] | None =
     except (KeyboardInterrupt, ExternalShutdownException):
         code = ExitCode.INTERRUPTED if code == ExitCode.OK else code
     finally:
+        # The run's code is decided: a stop signal from the launcher while the nodes close
+        # (waiting for the recorder's acknowledgements) or during the interpreter's teardown
+        # must not raise in the middle (a traceback, and -2 instead of that code); the close
+        # is bounded, and the launcher's SIGKILL fallback still ends a hang.
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)
         if loop is not None:
             loop.stop()  # first: nothing is taken while the nodes close and go
         for node in nodes:
@@ -301,11 +307,6 @@ def run_nodes(node_factories: Sequence[NodeFactory], *, args: list[str] | None =
         for node in nodes:
             node.destroy_node()
         rclpy.try_shutdown()
-        # The run's code is decided: a stop signal from the launcher during the interpreter's
-        # own teardown (rclpy's handlers are gone) would end the process as killed (-2)
-        # instead of with that code; the launcher's SIGKILL fallback still ends a hang.
-        signal.signal(signal.SIGINT, signal.SIG_IGN)
-        signal.signal(signal.SIGTERM, signal.SIG_IGN)
     return code
 
 
@@ -454,14 +455,21 @@ def wait_until_acked(node: Any, publishers: Iterable[Any], *, timeout_s: float =
 
     Needed where a node's process ends right after its last message (the loop nodes composed
     in one process end together when the substructure finishes: without this the recorder
-    lost the last measurements). Skipped once a signal has shut rclpy down.
+    lost the last measurements). ``timeout_s`` bounds the whole wait (a reader that died
+    never acknowledges), so a node closes well within the launcher's grace period. Skipped
+    once a signal has shut rclpy down.
     """
+    import time
+
     from rclpy.duration import Duration
 
     if not node.context.ok():
         return
+    deadline = time.monotonic() + timeout_s
     for publisher in publishers:
-        publisher.wait_for_all_acked(Duration(seconds=timeout_s))
+        left = deadline - time.monotonic()
+        if left <= 0 or not publisher.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9))):
+            return
 
 
 class ReadinessAnnouncer:

@@ -472,13 +472,25 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _param_parser() -> argparse.ArgumentParser:
+    """``rths`` with only its ``param`` command (the same options as in :func:`build_parser`)."""
+    from rths_substructure.cli.param import add_command as add_param
+
+    parser = _Parser(prog='rths', description='Real-time hybrid simulation on ROS 2.')
+    add_param(parser.add_subparsers(dest='command', required=True, parser_class=_Parser))
+    return parser
+
+
 def _interrupt(signum: int, frame: object) -> None:
     raise KeyboardInterrupt
 
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``rths``; SIGINT and SIGTERM stop a run in order."""
-    args = build_parser().parse_args(argv)
+    argv = sys.argv[1:] if argv is None else argv
+    # `rths param` is what an operator types during a test: parsed without the design
+    # options (their registry imports every compensator), it answers in a fraction of a second
+    args = (_param_parser() if argv[:1] == ['param'] else build_parser()).parse_args(argv)
     signal.signal(signal.SIGINT, _interrupt)
     signal.signal(signal.SIGTERM, _interrupt)
     try:
