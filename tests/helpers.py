@@ -20,6 +20,7 @@ RTHS = Path(sys.executable).parent / 'rths'
 
 
 _next_domain = iter(range(101, 0, -1))
+_next_tag = iter(range(1_000_000))
 
 
 def isolated_env() -> dict[str, str]:
@@ -27,7 +28,23 @@ def isolated_env() -> dict[str, str]:
     env = dict(os.environ)
     env['ROS_DOMAIN_ID'] = str(next(_next_domain) - os.getpid() % 10)
     env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    # every process started with this environment carries the tag, its children too (a
+    # compensator's design worker): how assert_no_process_left finds what was orphaned
+    env['RTHS_TEST_TAG'] = f'{os.getpid()}-{env["ROS_DOMAIN_ID"]}-{next(_next_tag)}'
     return env
+
+
+def tagged_processes(env: dict[str, str]) -> list[int]:
+    """The live processes started with ``env`` (from :func:`isolated_env`) or by them."""
+    tag = f'RTHS_TEST_TAG={env["RTHS_TEST_TAG"]}'.encode()
+    found = []
+    for entry in Path('/proc').iterdir():
+        if not entry.name.isdigit():
+            continue
+        with contextlib.suppress(OSError):
+            if tag in (entry / 'environ').read_bytes().split(b'\0') and _alive(int(entry.name)):
+                found.append(int(entry.name))
+    return found
 
 
 def _alive(pid: int) -> bool:
@@ -38,8 +55,12 @@ def _alive(pid: int) -> bool:
     return Path(f'/proc/{pid}/stat').read_text().split()[2] != 'Z'
 
 
-def assert_no_process_left(out: Path) -> None:
-    """Every process ``rths run`` started (``processes.json``) has ended."""
+def assert_no_process_left(out: Path, env: dict[str, str] | None = None) -> None:
+    """Every process ``rths run`` started (``processes.json``) has ended.
+
+    With the run's ``env``, so has every process they started (a design worker, its resource
+    tracker), whoever their parent is now.
+    """
     import json
     import time
 
@@ -48,6 +69,11 @@ def assert_no_process_left(out: Path) -> None:
     while time.monotonic() < deadline and any(_alive(p) for p in pids.values()):
         time.sleep(0.1)
     assert not [n for n, p in pids.items() if _alive(p)]
+    if env is not None:
+        while time.monotonic() < deadline and tagged_processes(env):
+            time.sleep(0.1)
+        left = {p: Path(f'/proc/{p}/cmdline').read_bytes()[:120] for p in tagged_processes(env)}
+        assert not left, left
 
 
 def run_rths(

@@ -55,6 +55,7 @@ RUN_KEYS = [
     'rate_hz',
     'steps_planned',
     'steps_run',
+    'steps_missing',
     'complete',
     'sampling',
     'recorded_sampling',
@@ -307,6 +308,15 @@ def test_segments_audits_and_notes_are_what_the_bags_hold(analyses):
     assert all(s.metrics.delay_ms is None for s in lost.segments)
     assert all(s.latency.deadline_misses is None for s in lost.segments)  # lock-step
     assert lost.topics['/rths/measured'].lost == 2
+    # finished with every step run, but not every step in the bag: not complete, and said so
+    assert lost.outcome == 'finished'
+    assert lost.steps_run == lost.steps_planned
+    assert lost.steps_missing == 2
+    assert not lost.complete
+    assert (
+        f'finished, {lost.steps_run}/{lost.steps_run} steps (2 of them missing from the bag)'
+        in (format_table(lost))
+    )
     structure = analyses['structure']
     assert structure.complete
     assert [s.compensator for s in structure.segments] == ['none', 'zpetc']

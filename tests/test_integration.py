@@ -25,6 +25,7 @@ from rths_substructure.analysis.run import loop_arrays, read_run
 from rths_substructure.experiment.config import load_experiment
 
 from helpers import (
+    RTHS,
     assert_no_process_left,
     isolated_env,
     run_rths,
@@ -195,13 +196,19 @@ def test_sqlite3_storage(tmp_path):
     assert_no_process_left(out)
 
 
-def _interrupt_midway(tmp_path: Path, kill, after_s: float = 2.0) -> tuple[Path, int, str]:
-    """Start a 60 s run, call ``kill(pids, launcher)`` ``after_s`` into the loop, wait."""
+def _interrupt_midway(
+    tmp_path: Path, kill, after_s: float = 2.0, *, compose: bool = False
+) -> tuple[Path, int, str]:
+    """Start a 60 s run, call ``kill(pids, launcher)`` ``after_s`` into the loop, wait.
+
+    Then no process the run started is left, nor any of theirs (a design worker).
+    """
     config = write_experiment(tmp_path / 'long.yaml', duration_s=60.0)
     out = tmp_path / 'out'
+    env = isolated_env()
     launcher = subprocess.Popen(
-        [str(Path(sys.executable).parent / 'rths'), 'run', str(config), '--out', str(out)],
-        env=isolated_env(),
+        [str(RTHS), 'run', str(config), '--out', str(out), *(['--compose'] if compose else [])],
+        env=env,
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
@@ -209,9 +216,9 @@ def _interrupt_midway(tmp_path: Path, kill, after_s: float = 2.0) -> tuple[Path,
     try:
         deadline = time.monotonic() + 60
         started = False
+        log = out / 'logs' / ('loop_container.log' if compose else 'substructure.log')
         while time.monotonic() < deadline and not started:
-            time.sleep(0.2)
-            log = out / 'logs' / 'substructure.log'
+            time.sleep(0.05)
             started = log.is_file() and 'starting' in log.read_text()
         assert started, 'the loop did not start'
         time.sleep(after_s)
@@ -220,7 +227,22 @@ def _interrupt_midway(tmp_path: Path, kill, after_s: float = 2.0) -> tuple[Path,
     finally:
         if launcher.poll() is None:
             launcher.kill()
+    assert_no_process_left(out, env)
     return out, launcher.returncode, stderr
+
+
+def test_a_killed_loop_container_leaves_no_process_behind(tmp_path):
+    """--compose, the loop's process SIGKILLed just after it starts: its design worker and
+    that worker's resource tracker end with it (_interrupt_midway checks)."""
+    out, code, stderr = _interrupt_midway(
+        tmp_path,
+        lambda pids, _: os.kill(pids['loop_container'], signal.SIGKILL),
+        after_s=0.3,
+        compose=True,
+    )
+    assert code == 1
+    assert 'loop_container exited unexpectedly (signal 9)' in stderr
+    assert 'loop_container' in json.loads((out / 'analysis.json').read_text())['fault']
 
 
 @pytest.mark.parametrize(
@@ -307,11 +329,27 @@ def test_a_killed_recorder_leaves_a_bag_read_up_to_the_cut(tmp_path):
     assert_no_process_left(out)
 
 
-@pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM], ids=['SIGINT', 'SIGTERM'])
-def test_ctrl_c_stops_every_process_and_closes_the_bag(tmp_path, sig):
-    out, code, stderr = _interrupt_midway(tmp_path, lambda _, launcher: launcher.send_signal(sig))
+def _signal_times(sig: int, times: int):
+    def send(_, launcher) -> None:
+        for _ in range(times):  # a repeated Ctrl-C: a fraction of a second apart
+            launcher.send_signal(sig)
+            time.sleep(0.15)
+
+    return send
+
+
+@pytest.mark.parametrize(
+    ('sig', 'times'),
+    [(signal.SIGINT, 1), (signal.SIGTERM, 1), (signal.SIGINT, 3)],
+    ids=['SIGINT', 'SIGTERM', 'SIGINT-3-times'],
+)
+def test_ctrl_c_stops_every_process_and_closes_the_bag(tmp_path, sig, times):
+    out, code, stderr = _interrupt_midway(tmp_path, _signal_times(sig, times))
     assert code == 1
     assert 'interrupted' in stderr
+    # the repeated signals neither cut the stop short nor lose the analysis and report
+    assert ('please wait' in stderr) == (times > 1)
+    assert (out / 'report.md').is_file()
     assert 'Traceback' not in stderr
     meta = yaml.safe_load((out / 'bag' / 'metadata.yaml').read_text())
     assert meta['rosbag2_bagfile_information']['message_count'] > 1000

@@ -22,6 +22,8 @@ from __future__ import annotations
 
 import dataclasses
 import multiprocessing
+import os
+import signal
 import sys
 from concurrent.futures import ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
@@ -78,7 +80,8 @@ class DesignProcess:
         self._pool = ProcessPoolExecutor(
             max_workers=1,
             mp_context=multiprocessing.get_context('spawn'),
-            initializer=die_with_parent,  # the worker never outlives the node
+            initializer=die_with_parent,  # the worker never outlives the node,
+            initargs=(signal.SIGTERM, os.getpid()),  # even one killed while the worker started
         )
         self._pool.submit(design_from_parameters, {})  # start it and make its imports now
 

@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import ctypes
 import gc
+import os
 import signal
 import sys
 from dataclasses import dataclass
@@ -71,9 +72,17 @@ def _prctl(option: int, value: int = 0) -> int | None:
     return None if result < 0 else result
 
 
-def die_with_parent(sig: int = signal.SIGTERM) -> bool:
-    """Have the calling process get ``sig`` when its parent dies (never orphaned); whether set."""
-    return _prctl(PR_SET_PDEATHSIG, int(sig)) == 0
+def die_with_parent(sig: int = signal.SIGTERM, parent_pid: int | None = None) -> bool:
+    """Have the calling process get ``sig`` when its parent dies (never orphaned); whether set.
+
+    ``parent_pid`` closes the race of a child that sets this only after a start of its own
+    (a ``spawn`` worker imports its parent's modules first): if that parent has already died,
+    the child gets ``sig`` at once instead of never.
+    """
+    done = _prctl(PR_SET_PDEATHSIG, int(sig)) == 0
+    if parent_pid is not None and os.getppid() != parent_pid:
+        os.kill(os.getpid(), int(sig))
+    return done
 
 
 def set_timer_slack(slack_ns: int = TIMER_SLACK_NS) -> bool:

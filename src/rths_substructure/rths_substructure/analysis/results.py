@@ -558,9 +558,18 @@ class RunAnalysis:
     recorded_sampling: Sampling = DEFAULT_SAMPLING
 
     @property
+    def steps_missing(self) -> int:
+        """Steps run that the bag does not hold on some loop topic (the worst topic)."""
+        return max((audit.lost for audit in self.topics.values()), default=0)
+
+    @property
     def complete(self) -> bool:
-        """Finished with every planned step."""
-        return self.outcome == 'finished' and self.steps_run == self.steps_planned
+        """Finished with every planned step, and every one of them in the bag."""
+        return (
+            self.outcome == 'finished'
+            and self.steps_run == self.steps_planned
+            and self.steps_missing == 0
+        )
 
     def with_launch(
         self,
@@ -585,6 +594,7 @@ class RunAnalysis:
             'rate_hz': self.rate_hz,
             'steps_planned': self.steps_planned,
             'steps_run': self.steps_run,
+            'steps_missing': self.steps_missing,
             'complete': self.complete,
             'sampling': self.sampling,
             'recorded_sampling': self.recorded_sampling,

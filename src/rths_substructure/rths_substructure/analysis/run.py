@@ -534,8 +534,13 @@ def format_table(analysis: RunAnalysis) -> str:
         else f'{analysis.sampling} (recorded {analysis.recorded_sampling})'
     )
     lines = [
-        f'{analysis.bag}: {analysis.outcome}, {analysis.steps_run}/{analysis.steps_planned} steps,'
-        f' sampling {sampling}',
+        f'{analysis.bag}: {analysis.outcome}, {analysis.steps_run}/{analysis.steps_planned} steps'
+        + (
+            f' ({analysis.steps_missing} of them missing from the bag)'
+            if analysis.steps_missing
+            else ''
+        )
+        + f', sampling {sampling}',
         *([f'note: {analysis.bag_note}'] if analysis.bag_note else []),
         head,
     ]

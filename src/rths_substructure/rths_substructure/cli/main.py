@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import signal
 import sys
 from dataclasses import replace
@@ -482,7 +483,21 @@ def _param_parser() -> argparse.ArgumentParser:
 
 
 def _interrupt(signum: int, frame: object) -> None:
+    # The first stop signal stops the run in order; a repeated Ctrl-C must not interrupt
+    # that stop, nor the analysis and report of what was recorded.
+    signal.signal(signal.SIGINT, _already_stopping)
+    signal.signal(signal.SIGTERM, _already_stopping)
     raise KeyboardInterrupt
+
+
+def _already_stopping(signum: int, frame: object) -> None:
+    if not getattr(_already_stopping, 'said', False):
+        _already_stopping.said = True  # type: ignore[attr-defined]
+        os.write(  # not print(): the handler may run in the middle of one
+            sys.stderr.fileno(),
+            b'stopping: the nodes are being stopped in order and what was recorded is kept; '
+            b'please wait\n',
+        )
 
 
 def main(argv: list[str] | None = None) -> int:
