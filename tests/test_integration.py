@@ -319,7 +319,7 @@ def test_a_killed_recorder_leaves_a_bag_read_up_to_the_cut(tmp_path):
     analysis = json.loads((out / 'analysis.json').read_text())
     assert 'cut short' in analysis['bag_note']
     assert analysis['outcome'] == 'interrupted'
-    assert analysis['steps_run'] > 1024  # the chunks that reached the disk (1 MiB each)
+    assert analysis['steps_run'] > 1024  # all but the last 0.25 s (flushed at that interval)
     measured = loop_arrays(read_run(out / 'bag'))['displacement']
     assert np.all(np.isfinite(measured))
     proc = run_rths('analyze', out / 'bag')

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 from collections.abc import Iterator
 from dataclasses import dataclass, field, replace
+from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
@@ -131,32 +132,105 @@ def _bag_messages(path: Path) -> Iterator[tuple[str, int, Any]]:
             yield connection.topic, stamp, reader.deserialize(rawdata, connection.msgtype)
 
 
+def _mcap_records(buf: memoryview, channels: dict[int, str]) -> Iterator[tuple[str, int, bytes]]:
+    """``(topic, log time ns, CDR)`` of the MCAP records in ``buf``, up to a record cut short.
+
+    Walks the records one by one (opcode, length, body), into uncompressed chunks too, so a
+    file cut in the middle of a chunk keeps that chunk's complete messages.
+    """
+    at = 0
+    while at + 9 <= len(buf):
+        opcode, length = buf[at], int.from_bytes(buf[at + 1 : at + 9], 'little')
+        body = buf[at + 9 : at + 9 + length]
+        at += 9 + length
+        if opcode == 0x04 and len(body) >= 8:  # Channel: id, schema id, topic, ...
+            size = int.from_bytes(body[4:8], 'little')
+            channels[int.from_bytes(body[0:2], 'little')] = bytes(body[8 : 8 + size]).decode()
+        elif opcode == 0x05 and len(body) == length and length >= 22:  # Message
+            topic = channels.get(int.from_bytes(body[0:2], 'little'))
+            if topic is not None:
+                yield topic, int.from_bytes(body[6:14], 'little'), bytes(body[22:])
+        elif opcode == 0x06 and len(body) >= 36:  # Chunk: times, size, crc, compression, data
+            size = int.from_bytes(body[28:32], 'little')
+            compression = bytes(body[32 : 32 + size]).decode()
+            records = body[32 + size + 8 :]
+            if compression:  # a compressed chunk is whole or lost
+                if len(body) < length:
+                    return
+                from mcap.records import Chunk
+                from mcap.stream_reader import get_chunk_data_stream
+
+                stream = get_chunk_data_stream(
+                    Chunk(0, 0, int.from_bytes(body[16:24], 'little'), 0, compression, records),
+                    validate_crc=False,
+                )
+                records = memoryview(stream.read(int.from_bytes(body[16:24], 'little')))
+            yield from _mcap_records(records, channels)
+        if len(body) < length:
+            return  # the cut
+
+
 def _salvage_mcap(path: Path) -> tuple[list[tuple[str, int, Any]], str] | None:
     """The messages of an MCAP file cut short (its recorder was killed), up to the cut.
 
-    Such a file has no summary, and its bag no ``metadata.yaml``; the records that reached the
-    disk are read in order with the ``mcap`` stream reader until the file ends.
+    Such a file has no summary, and its bag no ``metadata.yaml``; every complete message record
+    that reached the disk is read, in order, up to the first record cut short.
     """
-    from mcap.records import Channel, Message
-    from mcap.stream_reader import StreamReader
-
     files = sorted(path.glob('*.mcap'))
     if not files:
         return None
+    data = files[0].read_bytes()
     out: list[tuple[str, int, Any]] = []
     channels: dict[int, str] = {}
-    with files[0].open('rb') as handle:
+    last = 0
+    for topic, stamp, cdr in _mcap_records(memoryview(data)[8:], channels):
+        if topic in TOPIC_TYPES:
+            try:
+                out.append((topic, stamp, TYPESTORE.deserialize_cdr(cdr, TOPIC_TYPES[topic])))
+            except Exception:
+                break
+            last = stamp
+    when = f' at {datetime.fromtimestamp(last * 1e-9, tz=UTC):%H:%M:%S.%f}'[:-3] if out else ''
+    return out, (
+        f'{files[0].name} was cut short (no summary): {len(out)} messages read up to the '
+        f'cut{when} UTC'
+    )
+
+
+def _salvage_sqlite3(path: Path) -> tuple[list[tuple[str, int, Any]], str] | None:
+    """The committed messages of a sqlite3 bag whose recorder was killed (no metadata).
+
+    The database is read from a copy (with its journal, which sqlite rolls back there): the
+    recording folder is never changed.
+    """
+    import shutil
+    import sqlite3
+    import tempfile
+
+    files = sorted(path.glob('*.db3'))
+    if not files:
+        return None
+    with tempfile.TemporaryDirectory() as tmp:
+        for part in path.glob(f'{files[0].name}*'):  # the database and its journal, if any
+            shutil.copy(part, Path(tmp) / part.name)
+        conn = sqlite3.connect(Path(tmp) / files[0].name)
         try:
-            for record in StreamReader(handle, skip_magic=False).records:
-                if isinstance(record, Channel):
-                    channels[record.id] = record.topic
-                elif isinstance(record, Message) and channels.get(record.channel_id) in TOPIC_TYPES:
-                    topic = channels[record.channel_id]
-                    msg = TYPESTORE.deserialize_cdr(record.data, TOPIC_TYPES[topic])
-                    out.append((topic, record.log_time, msg))
-        except Exception:  # noqa: S110 - the cut: everything before it is kept
-            pass
-    return out, f'{files[0].name} was cut short (no summary): read up to the cut'
+            rows = conn.execute(
+                'SELECT topics.name, messages.timestamp, messages.data FROM messages '
+                'JOIN topics ON messages.topic_id = topics.id ORDER BY messages.id'
+            ).fetchall()
+        except sqlite3.DatabaseError as err:
+            msg = f'{files[0]}: cannot read the database ({err})'
+            raise AnalysisError(msg) from None
+        finally:
+            conn.close()
+    out = [
+        (topic, int(stamp), TYPESTORE.deserialize_cdr(bytes(data), TOPIC_TYPES[topic]))
+        for topic, stamp, data in rows
+        if topic in TOPIC_TYPES
+    ]
+    note = f'{files[0].name} has no metadata (its recorder was killed): {len(out)} committed'
+    return out, f'{note} messages read, up to the last commit'
 
 
 def read_run(path: Path) -> RecordedRun:
@@ -166,7 +240,9 @@ def read_run(path: Path) -> RecordedRun:
         AnalysisError: No bag there, or no run description in it.
 
     """
-    if not (path / 'metadata.yaml').is_file() and not any(path.glob('*.mcap')):
+    if not (path / 'metadata.yaml').is_file() and not any(
+        path.glob(pattern) for pattern in ('*.mcap', '*.db3')
+    ):
         msg = f'{path}: not a rosbag2 folder'
         raise AnalysisError(msg)
     status: dict[str, list[dict[str, Any]]] = {
@@ -182,7 +258,7 @@ def read_run(path: Path) -> RecordedRun:
         msg = f'{path}: {err}'
         raise AnalysisError(msg) from None
     except Exception as err:  # rosbags raises several unrelated types for damaged bags
-        salvaged = _salvage_mcap(path)
+        salvaged = _salvage_mcap(path) or _salvage_sqlite3(path)
         if salvaged is None:
             msg = f'{path}: cannot read the bag ({type(err).__name__}: {err})'
             raise AnalysisError(msg) from None

@@ -3,12 +3,19 @@
 Messages arrive already serialized (CDR, as on the wire) and are written unchanged, so the
 recorder costs one copy per message. The bag's metadata is completed on :meth:`close`; the
 run's description (``/rths/run_info``) is also stored in the metadata's ``custom_data``.
+
+Crash-safe: what was written is put on disk every :data:`FLUSH_INTERVAL_S` (MCAP: the chunk is
+closed and the file flushed, instead of at 1 MiB, about 1.7 s of a 1024 Hz loop; sqlite3: the
+transaction is committed), so a recorder killed at any moment loses at most that interval
+plus what it had not yet taken. The reader salvages such a bag up to the cut
+(:func:`rths_substructure.analysis.run.read_run`).
 """
 
 from __future__ import annotations
 
 import queue
 import threading
+import time
 from pathlib import Path
 
 from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability
@@ -24,6 +31,9 @@ STORAGES = {'mcap': StoragePlugin.MCAP, 'sqlite3': StoragePlugin.SQLITE3}
 TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
 
 _INFINITE = _QosTime(sec=0x7FFFFFFF, nsec=0xFFFFFFFF)
+
+FLUSH_INTERVAL_S = 0.25
+"""How often the recorder puts what it wrote on disk: the most a killed recorder loses."""
 
 RECORDER_PARAMETERS: tuple[ParameterSpec, ...] = (
     ParameterSpec(
@@ -132,11 +142,35 @@ class BagRecorder:
         }
         self.counts = dict.fromkeys(TOPIC_TYPES, 0)
         self.is_open = True
+        self._storage_name = storage
+        self._flushed_at = -FLUSH_INTERVAL_S  # the first message goes to disk at once
+        self._unflushed = 0
 
     def write(self, topic: str, stamp_ns: int, data: bytes) -> None:
-        """Write one serialized message received at ``stamp_ns`` (wall clock)."""
+        """Write one serialized message sent at ``stamp_ns`` (wall clock)."""
         self._writer.write(self._connections[topic], stamp_ns, data)
         self.counts[topic] += 1
+        self._unflushed += 1
+        if time.monotonic() - self._flushed_at >= FLUSH_INTERVAL_S:
+            self.flush()
+
+    def flush(self) -> None:
+        """Put what was written on disk: an MCAP chunk closed, or a sqlite3 commit."""
+        self._flushed_at = time.monotonic()
+        if not self._unflushed or not self.is_open:
+            return
+        self._unflushed = 0
+        storage = self._writer.storage  # rosbags' storage writer: no public flush upstream
+        if self._storage_name == 'mcap':
+            storage.close_chunk()  # type: ignore[union-attr]
+            storage.bio.flush()  # type: ignore[union-attr]
+        else:
+            storage.conn.commit()  # type: ignore[union-attr]
+
+    def flush_due(self) -> None:
+        """:meth:`flush` if the interval has passed (while no message arrives)."""
+        if time.monotonic() - self._flushed_at >= FLUSH_INTERVAL_S:
+            self.flush()
 
     def set_custom_data(self, key: str, value: str) -> None:
         """Store a string in the bag's metadata."""
@@ -229,7 +263,14 @@ class BagWriterThread:
             return
         self._opened.set()
         try:
-            while (item := self._queue.get()) is not None:
+            while True:
+                try:
+                    item = self._queue.get(timeout=FLUSH_INTERVAL_S)
+                except queue.Empty:  # nothing arrives: what was written still goes to disk
+                    bag.flush_due()
+                    continue
+                if item is None:
+                    break
                 if item[0] == 'write':
                     bag.write(*item[1:])  # type: ignore[arg-type]
                 else:

@@ -1,0 +1,162 @@
+"""Crash-safe recording: a recorder killed at any moment, or a bag cut short, loses at most
+``FLUSH_INTERVAL_S`` plus a little, and what is on disk is read up to the cut (no ROS: the
+recorder's own writer in a child process, killed with SIGKILL)."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from rths_substructure.analysis.run import analyze_run, loop_arrays, read_run
+from rths_substructure.recording.bag import FLUSH_INTERVAL_S, BagRecorder
+
+from helpers import run_rths
+
+RATE = 1024.0
+LOSS_BOUND_S = 0.5
+"""The loss the docs state for a killed recorder (data/faults in docs/lab.md)."""
+
+# A paced writer as the recorder is one: the loop's three topics at 1024 Hz through the
+# recorder's writer thread; it prints each step it has queued, then is killed.
+CHILD = """
+import sys, time
+from pathlib import Path
+from rths_msgs_py.contract import (
+    TOPIC_COMMAND, TOPIC_DESIRED, TOPIC_MEASURED, TOPIC_RUN_INFO, TOPIC_RUN_STATE, LoopSample,
+    encode_status,
+)
+from rths_msgs_py.runtime.wire import encode_loop_sample
+from rths_substructure.recording.bag import TYPESTORE, BagWriterThread
+
+RATE = 1024.0
+STRING = TYPESTORE.types['std_msgs/msg/String']
+def status(payload):
+    return bytes(TYPESTORE.serialize_cdr(STRING(data=encode_status(payload)), STRING.__msgtype__))
+
+bag = BagWriterThread(Path(sys.argv[1]), storage=sys.argv[2])
+info = {'mode': 'tracking', 'rate_hz': RATE, 'steps': 1_000_000, 'band_hz': [0.0, 20.0],
+        'pacing': 'realtime', 'sampling': 'tick',
+        'signal': {'source': 'blwn', 'bandwidth_hz': 20.0, 'peak_m': 0.005}}
+bag.write(TOPIC_RUN_INFO, time.time_ns(), status(info))
+bag.write(TOPIC_RUN_STATE, time.time_ns(), status({'state': 'running', 'step': 0, 'reason': ''}))
+start = time.monotonic()
+for k in range(1_000_000):
+    due = start + k / RATE
+    if due > time.monotonic():
+        time.sleep(due - time.monotonic())
+    x = 0.001 * (k % 97)
+    for topic in (TOPIC_DESIRED, TOPIC_COMMAND, TOPIC_MEASURED):
+        bag.write(topic, time.time_ns(), encode_loop_sample(LoopSample(step=k, position=x), RATE))
+    print(k, flush=True)
+"""
+
+
+def _killed_recording(tmp_path: Path, storage: str, after_s: float) -> tuple[Path, int]:
+    """The bag of a writer SIGKILLed ``after_s`` into its run, and the last step it queued."""
+    script = tmp_path / 'writer.py'
+    script.write_text(CHILD)
+    bag = tmp_path / 'bag'
+    child = subprocess.Popen(
+        [sys.executable, str(script), str(bag), storage], stdout=subprocess.PIPE, text=True
+    )
+    try:
+        assert child.stdout is not None
+        first = child.stdout.readline()  # the first step queued: the run has begun
+        assert first.strip() == '0'
+        time.sleep(after_s)
+        os.kill(child.pid, signal.SIGKILL)
+        rest = child.stdout.read().split()
+        child.wait(timeout=10)
+    finally:
+        if child.poll() is None:
+            child.kill()
+    return bag, int(rest[-1]) if rest else 0
+
+
+@pytest.mark.parametrize('storage', ['mcap', 'sqlite3'])
+@pytest.mark.parametrize('after_s', [0.15, 1.3, 2.6])
+def test_a_killed_recorder_loses_at_most_the_stated_interval(tmp_path, storage, after_s):
+    bag, queued = _killed_recording(tmp_path, storage, after_s)
+    assert not (bag / 'metadata.yaml').exists()  # killed: never closed
+    run = read_run(bag)
+    assert 'cut' in run.storage_note or 'last commit' in run.storage_note
+    on_disk = run.steps_run  # the steps every loop topic holds
+    assert queued - on_disk <= LOSS_BOUND_S * RATE, (queued, on_disk)
+    if after_s > 2 * FLUSH_INTERVAL_S:
+        assert on_disk > 0
+        arrays = loop_arrays(run)
+        assert np.all(np.isfinite(arrays['displacement']))
+        expected = 0.001 * (np.arange(on_disk) % 97)
+        np.testing.assert_array_equal(arrays['displacement'], expected)  # in order, intact
+        analysis = analyze_run(run)
+        assert analysis.outcome == 'interrupted'
+        assert analysis.steps_missing == 0
+
+
+def test_rths_analyze_reads_a_killed_sqlite3_bag_and_says_where_it_was_cut(tmp_path):
+    bag, _ = _killed_recording(tmp_path, 'sqlite3', 1.0)
+    proc = run_rths('analyze', bag)
+    assert proc.returncode == 0, proc.stderr
+    assert 'Traceback' not in proc.stderr
+    assert 'has no metadata (its recorder was killed)' in proc.stdout
+    assert 'up to the last commit' in proc.stdout
+
+
+def _complete_bag(path: Path, steps: int) -> Path:
+    from rths_msgs_py.contract import (
+        TOPIC_COMMAND,
+        TOPIC_DESIRED,
+        TOPIC_MEASURED,
+        TOPIC_RUN_INFO,
+        LoopSample,
+        encode_status,
+    )
+    from rths_msgs_py.runtime.wire import encode_loop_sample
+    from rths_substructure.recording.bag import TYPESTORE
+
+    string = TYPESTORE.types['std_msgs/msg/String']
+    info = {
+        'mode': 'tracking',
+        'rate_hz': RATE,
+        'steps': steps,
+        'band_hz': [0.0, 20.0],
+        'pacing': 'lockstep',
+        'signal': {'source': 'blwn', 'bandwidth_hz': 20.0, 'peak_m': 0.005},
+    }
+    bag = BagRecorder(path)
+    t0 = 1_700_000_000_000_000_000
+    status = TYPESTORE.serialize_cdr(string(data=encode_status(info)), string.__msgtype__)
+    bag.write(TOPIC_RUN_INFO, t0, bytes(status))
+    for k in range(steps):
+        for topic in (TOPIC_DESIRED, TOPIC_COMMAND, TOPIC_MEASURED):
+            sample = encode_loop_sample(LoopSample(step=k, position=1e-4 * k), RATE)
+            bag.write(topic, t0 + 1000 * (k + 1), sample)
+    bag.close()
+    return path
+
+
+@pytest.mark.parametrize('fraction', [0.5, 0.9])
+def test_a_truncated_mcap_is_read_record_by_record_up_to_the_cut(tmp_path, fraction):
+    """One chunk of about 1 MiB (written faster than the flush interval), cut inside it: the
+    chunk's complete messages are kept (a chunk-by-chunk reader loses all of them)."""
+    whole = _complete_bag(tmp_path / 'whole', 2000)
+    cut = tmp_path / 'cut'
+    shutil.copytree(whole, cut)
+    (cut / 'metadata.yaml').unlink()
+    (mcap,) = cut.glob('*.mcap')
+    data = mcap.read_bytes()
+    mcap.write_bytes(data[: int(fraction * len(data))])
+    run = read_run(cut)
+    assert 'cut short' in run.storage_note
+    # the file is the messages' records (about 99 %) and a summary at its end
+    assert run.steps_run >= (fraction - 0.05) * 2000
+    arrays = loop_arrays(run)
+    np.testing.assert_array_equal(arrays['desired'], 1e-4 * np.arange(run.steps_run))
