@@ -38,6 +38,34 @@ def load_yaml(text: str) -> Any:
     return yaml.load(text, Loader=ParameterLoader)  # noqa: S506 - a SafeLoader subclass
 
 
+def read_text_file(path: Path, *, error: type[ValueError]) -> str:
+    """The UTF-8 text of ``path``; ``error`` naming the file if it cannot be read as text.
+
+    A binary file (a bag, a ``.mat`` file given where a YAML file belongs), a folder or an
+    unreadable file is refused in one line, not with the decoder's traceback.
+    """
+    try:
+        return path.read_text(encoding='utf-8')
+    except UnicodeDecodeError as err:
+        msg = (
+            f'{path}: not a text file (byte 0x{err.object[err.start]:02x} at offset '
+            f'{err.start} is not UTF-8); expected a YAML file'
+        )
+        raise error(msg) from None
+    except OSError as err:
+        msg = f'{path}: cannot be read ({err.strerror or err})'
+        raise error(msg) from None
+
+
+def load_yaml_file(path: Path, *, error: type[ValueError]) -> Any:
+    """:func:`load_yaml` of a file; ``error`` naming the file for unreadable text or YAML."""
+    try:
+        return load_yaml(read_text_file(path, error=error))
+    except yaml.YAMLError as err:
+        msg = f'{path}: not valid YAML ({err})'.replace('\n', ' ')
+        raise error(msg) from None
+
+
 def read_mapping(
     path: Path, *, error: type[ValueError], missing: str, shape: str
 ) -> dict[str, Any]:
@@ -55,11 +83,7 @@ def read_mapping(
     """
     if not path.is_file():
         raise error(missing.format(path=path))
-    try:
-        doc = load_yaml(path.read_text(encoding='utf-8'))
-    except yaml.YAMLError as err:
-        msg = f'{path}: not valid YAML ({err})'.replace('\n', ' ')
-        raise error(msg) from None
+    doc = load_yaml_file(path, error=error)
     if not isinstance(doc, dict):
         msg = f'{path}: expected {shape}'
         raise error(msg)

@@ -9,7 +9,7 @@ from pathlib import Path
 from typing import Any
 
 from rths_msgs_py.errors import ExitCode
-from rths_substructure.cli.options import add_executor_options, executor_of
+from rths_substructure.cli.options import add_executor_options, domain_id, executor_of
 
 
 def parse_compensator(text: str) -> tuple[str, Any]:
@@ -222,7 +222,9 @@ def add_command(sub: Any) -> None:
         action='store_true',
         help='through the node graph (lock-step, one trial after another; a run folder each)',
     )
-    bench.add_argument('--domain-id', type=int, default=None, help='ROS_DOMAIN_ID with --graph')
+    bench.add_argument(
+        '--domain-id', type=domain_id, default=None, help='ROS_DOMAIN_ID with --graph'
+    )
     bench.add_argument('--config-dir', default='config', help='folder holding vrths/case_N.yaml')
     bench.add_argument('--data-dir', default='data', help='folder holding ground_motions/vrths')
     bench.add_argument('--out', required=True, help='folder for the tables and figures')

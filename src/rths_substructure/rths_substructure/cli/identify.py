@@ -21,6 +21,7 @@ from rths_substructure.cli.options import (
     add_executor_options,
     add_lab_data_options,
     channels_of,
+    domain_id,
     executor_of,
 )
 from rths_substructure.studies.identification import identify_campaign
@@ -147,7 +148,7 @@ def add_commands(sub: Any) -> None:
         '--graph', action='store_true', help='run the tests through the node graph (one bag each)'
     )
     identify.add_argument('--work', help='folder for the tests run through the graph')
-    identify.add_argument('--domain-id', type=int, default=None)
+    identify.add_argument('--domain-id', type=domain_id, default=None)
     add_lab_data_options(identify)
     recorded = identify.add_argument_group(
         "recorded tests (a folder of bags or a lab's files; a campaign file sets these itself)"

@@ -31,7 +31,12 @@ from pathlib import Path
 from typing import Any
 
 from rths_msgs_py.errors import ExitCode
-from rths_substructure.cli.options import add_executor_options, add_lab_data_options, executor_of
+from rths_substructure.cli.options import (
+    add_executor_options,
+    add_lab_data_options,
+    domain_id,
+    executor_of,
+)
 
 
 class _Parser(argparse.ArgumentParser):
@@ -53,11 +58,16 @@ def cmd_run(args: argparse.Namespace) -> int:
     """``rths run``."""
     from rths_substructure.analysis.report import paper_comparison, write_report
     from rths_substructure.analysis.run import AnalysisError, analyze_run, format_table, read_run
-    from rths_substructure.experiment.config import ExperimentError, load_experiment
+    from rths_substructure.experiment.config import (
+        ExperimentError,
+        load_experiment,
+        require_test,
+    )
     from rths_substructure.graph.launch import CONTAINER, LiveOptions, run_experiment
 
     try:
         experiment = load_experiment(Path(args.config))
+        require_test(experiment)
     except ExperimentError as err:
         return _fail(str(err))
     out = Path(args.out)
@@ -344,7 +354,9 @@ def build_parser() -> argparse.ArgumentParser:
     run = sub.add_parser('run', help='run an experiment through the node graph and analyse it')
     run.add_argument('config', help='experiment file (ROS 2 parameters file)')
     run.add_argument('--out', required=True, help='folder for the bag, analysis and report')
-    run.add_argument('--domain-id', type=int, default=None, help='ROS_DOMAIN_ID for the nodes')
+    run.add_argument(
+        '--domain-id', type=domain_id, default=None, help='ROS_DOMAIN_ID for the nodes'
+    )
     run.add_argument(
         '--remote',
         default='',
@@ -401,7 +413,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     main.add_argument('--out', required=True, help='folder for the model, design, runs, report')
     main.add_argument('--config-dir', default='config', help='folder of the experiment files')
-    main.add_argument('--domain-id', type=int, default=None, help='ROS_DOMAIN_ID for the nodes')
+    main.add_argument(
+        '--domain-id', type=domain_id, default=None, help='ROS_DOMAIN_ID for the nodes'
+    )
     main.set_defaults(func=cmd_main)
 
     study = sub.add_parser('study', help="the paper's RTHS campaign (Section 6.2, Figs. 10-12)")
@@ -436,7 +450,7 @@ def build_parser() -> argparse.ArgumentParser:
         '--loop-seconds', type=float, default=60.0, help='BLWN seconds per rate (bench loop)'
     )
     bench.add_argument('--steps', type=int, default=10240, help='loop steps per measurement')
-    bench.add_argument('--domain-id', type=int, default=None)
+    bench.add_argument('--domain-id', type=domain_id, default=None)
     bench.add_argument(
         '--model',
         default='runs/bench/model2.yaml',
@@ -506,12 +520,34 @@ def main(argv: list[str] | None = None) -> int:
     # `rths param` is what an operator types during a test: parsed without the design
     # options (their registry imports every compensator), it answers in a fraction of a second
     args = (_param_parser() if argv[:1] == ['param'] else build_parser()).parse_args(argv)
+    refused = _output_refusal(getattr(args, 'out', None))
+    if refused:
+        print(f'error: --out: {refused}', file=sys.stderr)
+        return ExitCode.REFUSED
     signal.signal(signal.SIGINT, _interrupt)
     signal.signal(signal.SIGTERM, _interrupt)
     try:
         return int(args.func(args))
     except KeyboardInterrupt:
         return ExitCode.INTERRUPTED
+    except OSError as err:  # a path the system refused (a file where a folder goes, no room)
+        where = f'{err.filename}: ' if err.filename else ''
+        print(f'error: {where}{err.strerror or err}', file=sys.stderr)
+        return ExitCode.FAILED
+
+
+def _output_refusal(out: str | Path | None) -> str:
+    """Why ``--out`` cannot be written (empty if it can), checked before anything starts."""
+    if not out:
+        return ''
+    path = Path(out)
+    existing = next((p for p in (path, *path.parents) if p.exists()), Path('.'))
+    if existing != path and not existing.is_dir():
+        return f'{path}: {existing} is a file, not a folder'
+    folder = existing if existing.is_dir() else existing.parent
+    if not os.access(folder, os.W_OK | os.X_OK):
+        return f'{path}: {folder} is not writable'
+    return ''
 
 
 if __name__ == '__main__':

@@ -68,3 +68,23 @@ def channels_of(args: argparse.Namespace) -> Any:
         time=args.time,
         rate_hz=args.rate,
     )
+
+
+MAX_DOMAIN_ID = 232
+"""The largest ``ROS_DOMAIN_ID`` Fast DDS can open ports for (7400 + 250 id + ... < 65536)."""
+
+
+def domain_id(text: str) -> int:
+    """``--domain-id``: a ROS 2 domain the middleware accepts, checked before anything starts."""
+    try:
+        value = int(text)
+    except ValueError:
+        msg = f'expected a whole number, got {text!r}'
+        raise argparse.ArgumentTypeError(msg) from None
+    if not 0 <= value <= MAX_DOMAIN_ID:
+        msg = (
+            f'{value} is outside 0-{MAX_DOMAIN_ID}, the domains Fast DDS can open ports for '
+            '(0-101 stay clear of Linux ephemeral ports)'
+        )
+        raise argparse.ArgumentTypeError(msg)
+    return value

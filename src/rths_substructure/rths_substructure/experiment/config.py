@@ -216,6 +216,25 @@ def load_experiment(path: Path) -> Experiment:
     )
 
 
+def require_test(experiment: Experiment) -> None:
+    """Refuse a file that names no test for ``rths run`` (it would run a default one in silence).
+
+    Raises:
+        ExperimentError: No ``substructure`` section (a campaign file for ``rths identify``,
+            for example).
+
+    """
+    if 'substructure' in {str(node).lstrip('/') for node in _read_document(experiment.path)}:
+        return
+    what = (
+        'a campaign file (its rths section has identification): run it with rths identify'
+        if 'identification' in experiment.tool
+        else 'no substructure section, so no test is given'
+    )
+    msg = f'{experiment.path}: not an experiment file for rths run: {what}'
+    raise ExperimentError(msg)
+
+
 def _checked(path: Path, node: str, build: Callable[[], T]) -> T:
     """Run ``build``; a refusal becomes ``FILE: node.field: reason``."""
     try:

@@ -1,0 +1,104 @@
+"""Bad input, by class: each refused in one line that names the file or option, with exit 2 (or
+1 where the system refused a path), no traceback, and nothing started or written.
+
+The classes are those of the bad-input probe (issue 18): binary files where YAML belongs,
+output paths that cannot be folders, options the middleware would refuse later, and files of
+another kind given to ``rths run``. Each case runs the installed ``rths`` as a user does.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from helpers import CONFIG, run_rths
+
+TRACKING = CONFIG / 'tracking_blwn.yaml'
+
+
+@pytest.fixture
+def binary(tmp_path: Path) -> Path:
+    path = tmp_path / 'looks_like.yaml'
+    path.write_bytes(bytes([0xAC, 0x00, 0xFF, 0x13]) * 700)
+    return path
+
+
+def assert_one_line_refusal(proc, *, code: int, names: str) -> None:
+    assert proc.returncode == code, (proc.returncode, proc.stdout, proc.stderr)
+    assert 'Traceback' not in proc.stderr, proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1, proc.stderr
+    assert names in lines[0], lines[0]
+
+
+@pytest.mark.parametrize(
+    'command',
+    [
+        ('run', '{file}', '--out', '{tmp}/out'),
+        ('identify', '{file}', '--out', '{tmp}/model.yaml'),
+        ('export', '{file}', '--format', 'c', '--out', '{tmp}/c'),
+        ('design', '--type', 'fir', '--model', '{file}', '--out', '{tmp}/design.yaml'),
+    ],
+    ids=['run', 'identify', 'export', 'design'],
+)
+def test_a_binary_file_where_yaml_belongs_is_named(tmp_path, binary, command):
+    args = [a.format(file=binary, tmp=tmp_path) for a in command]
+    proc = run_rths(*args)
+    assert_one_line_refusal(proc, code=2, names=f'{binary}: not a text file (byte 0xac')
+    assert sorted(p.name for p in tmp_path.iterdir()) == [binary.name]  # nothing written
+
+
+def test_an_output_folder_inside_a_file_is_refused_before_anything_starts(tmp_path):
+    blocker = tmp_path / 'a_file'
+    blocker.write_text('not a folder\n')
+    proc = run_rths('run', TRACKING, '--out', blocker / 'run')
+    assert_one_line_refusal(proc, code=2, names=f'--out: {blocker / "run"}: {blocker} is a file')
+    proc = run_rths('main', '--out', blocker / 'main')
+    assert_one_line_refusal(proc, code=2, names=f'{blocker} is a file, not a folder')
+
+
+def test_an_output_folder_that_is_a_file_is_one_line(tmp_path):
+    blocker = tmp_path / 'a_file'
+    blocker.write_text('not a folder\n')
+    proc = run_rths('run', TRACKING, '--out', blocker)
+    assert_one_line_refusal(proc, code=1, names=f'{blocker}: File exists')
+    assert blocker.read_text() == 'not a folder\n'  # untouched
+
+
+@pytest.mark.parametrize(
+    'command',
+    [
+        ('run', str(TRACKING), '--out', '{tmp}/out'),
+        ('main', '--out', '{tmp}/out'),
+        ('identify', str(CONFIG / 'identify_model2.yaml'), '--out', '{tmp}/out/m.yaml'),
+        ('benchmark', 'vrths', '--graph', '--out', '{tmp}/out'),
+    ],
+    ids=['run', 'main', 'identify', 'benchmark'],
+)
+@pytest.mark.parametrize('domain', ['233', '-1', 'seven'])
+def test_a_domain_id_the_middleware_refuses_is_refused_before_anything_starts(
+    tmp_path, command, domain
+):
+    args = [a.format(tmp=tmp_path) for a in command]
+    proc = run_rths(*args, '--domain-id', domain)
+    assert_one_line_refusal(proc, code=2, names='argument --domain-id:')
+    assert ('outside 0-232' in proc.stderr) == (domain != 'seven')
+    assert not (tmp_path / 'out').exists()
+
+
+@pytest.mark.parametrize(
+    ('text', 'reason'),
+    [
+        ((CONFIG / 'identify_model2.yaml').read_text(), 'a campaign file'),
+        ('/**:\n  ros__parameters:\n    loop_rate_hz: 1024.0\n', 'no substructure section'),
+    ],
+    ids=['campaign', 'no-test'],
+)
+def test_a_file_that_names_no_test_is_not_run_with_a_default_one(tmp_path, text, reason):
+    config = tmp_path / 'not_a_run.yaml'
+    config.write_text(text)
+    proc = run_rths('run', config, '--out', tmp_path / 'out')
+    assert_one_line_refusal(proc, code=2, names=f'{config}: not an experiment file for rths run')
+    assert reason in proc.stderr
+    assert not (tmp_path / 'out').exists()
