@@ -102,3 +102,20 @@ def test_a_file_that_names_no_test_is_not_run_with_a_default_one(tmp_path, text,
     assert_one_line_refusal(proc, code=2, names=f'{config}: not an experiment file for rths run')
     assert reason in proc.stderr
     assert not (tmp_path / 'out').exists()
+
+
+def test_a_design_file_of_an_unknown_type_is_refused(tmp_path):
+    design = tmp_path / 'bogus.yaml'
+    design.write_text('type: bogus\nrate_hz: 1024.0\nnum: [1.0]\nden: [1.0]\n')
+    proc = run_rths('export', design, '--format', 'json', '--out', tmp_path / 'out')
+    assert_one_line_refusal(proc, code=2, names=f"{design}: type: 'bogus' is not a compensator")
+    assert 'type: file' in proc.stderr  # what a filter made elsewhere is
+    assert not (tmp_path / 'out').exists()
+
+
+@pytest.mark.parametrize('rate', ['-1024', '0', 'nan', 'fast'])
+def test_a_design_at_a_rate_that_is_not_one_is_not_written(tmp_path, rate):
+    out = tmp_path / 'design.yaml'
+    proc = run_rths('design', '--type', 'none', '--rate', rate, '--out', out)
+    assert_one_line_refusal(proc, code=2, names='argument --rate:')
+    assert not out.exists()

@@ -84,7 +84,7 @@ def test_the_partitioned_benchmark_through_the_graph_gives_the_in_process_criter
 def test_a_graph_trial_that_reaches_the_force_capacity_is_invalid_and_keeps_its_data(tmp_path):
     """A gain of 40 drives the actuator past 8900 N: the interlock stops the run, the trial is
     invalid with the reason, and the bag keeps every step up to the trip."""
-    bad = CompensatorDesign(type='gain', rate_hz=4096.0, num=np.array([40.0]), den=np.array([1.0]))
+    bad = CompensatorDesign(type='file', rate_hz=4096.0, num=np.array([40.0]), den=np.array([1.0]))
     design = tmp_path / 'gain40.yaml'
     write_design(design, bad)
     out = tmp_path / 'bad'

@@ -10,6 +10,7 @@ and ``rths export`` write a design for a lab's controller
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from dataclasses import replace
 from pathlib import Path
@@ -224,6 +225,19 @@ def _pareto(args: argparse.Namespace, given: dict[str, Any]) -> int:
     return ExitCode.OK
 
 
+def _rate_hz(text: str) -> float:
+    """``--rate``: a positive, finite loop rate in Hz."""
+    try:
+        value = float(text)
+    except ValueError:
+        msg = f'expected a rate in Hz, got {text!r}'
+        raise argparse.ArgumentTypeError(msg) from None
+    if not (math.isfinite(value) and value > 0):
+        msg = f'must be a positive rate in Hz, got {text}'
+        raise argparse.ArgumentTypeError(msg)
+    return value
+
+
 def add_command(sub: Any) -> argparse.ArgumentParser:
     """Add ``design`` (its options from the registry) and ``export`` to the ``rths`` parser.
 
@@ -254,7 +268,7 @@ def add_command(sub: Any) -> argparse.ArgumentParser:
             help=f'{spec.description} [{", ".join(users[spec.name])}; default {spec.default!r}]',
             **extra,
         )
-    design.add_argument('--rate', type=float, default=1024.0, help='loop rate (Hz)')
+    design.add_argument('--rate', type=_rate_hz, default=1024.0, help='loop rate (Hz)')
     design.add_argument(
         '--cross-check',
         action='store_true',

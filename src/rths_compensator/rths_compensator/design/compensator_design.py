@@ -337,6 +337,14 @@ def read_design(path: Path, *, rate_hz: float) -> CompensatorDesign:
         msg = f'{path}: feedback_num, feedback_den: must be numbers'
         raise CompensatorError(msg) from None
     kind = str(doc.get('type', 'file'))
+    from rths_compensator.registry import type_names  # the registry imports this module
+
+    if kind not in (*type_names(), 'file'):
+        msg = (
+            f'{path}: type: {kind!r} is not a compensator type (known: '
+            f'{", ".join(type_names())}; a filter made elsewhere is type: file)'
+        )
+        raise CompensatorError(msg)
     design = CompensatorDesign(
         type=kind,
         rate_hz=rate,
