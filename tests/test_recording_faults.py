@@ -160,3 +160,14 @@ def test_a_truncated_mcap_is_read_record_by_record_up_to_the_cut(tmp_path, fract
     assert run.steps_run >= (fraction - 0.05) * 2000
     arrays = loop_arrays(run)
     np.testing.assert_array_equal(arrays['desired'], 1e-4 * np.arange(run.steps_run))
+
+
+def test_a_complete_mcap_without_its_metadata_is_not_called_cut_short(tmp_path):
+    whole = _complete_bag(tmp_path / 'whole', 500)
+    (whole / 'metadata.yaml').unlink()
+    run = read_run(whole)
+    assert run.storage_note.startswith('no metadata.yaml; ')
+    assert 'is complete' in run.storage_note
+    assert 'cut' not in run.storage_note
+    assert run.steps_run == 500
+    assert all(a.clean for a in run.audits.values())

@@ -132,6 +132,10 @@ def _bag_messages(path: Path) -> Iterator[tuple[str, int, Any]]:
             yield connection.topic, stamp, reader.deserialize(rawdata, connection.msgtype)
 
 
+MCAP_MAGIC = b'\x89MCAP0\r\n'
+"""The first and last 8 bytes of a complete MCAP file."""
+
+
 def _mcap_records(buf: memoryview, channels: dict[int, str]) -> Iterator[tuple[str, int, bytes]]:
     """``(topic, log time ns, CDR)`` of the MCAP records in ``buf``, up to a record cut short.
 
@@ -190,6 +194,8 @@ def _salvage_mcap(path: Path) -> tuple[list[tuple[str, int, Any]], str] | None:
             except Exception:
                 break
             last = stamp
+    if data[-8:] == MCAP_MAGIC and data[:8] == MCAP_MAGIC:  # whole: only metadata.yaml is gone
+        return out, f'no metadata.yaml; {files[0].name} is complete: {len(out)} messages read'
     when = f' at {datetime.fromtimestamp(last * 1e-9, tz=UTC):%H:%M:%S.%f}'[:-3] if out else ''
     return out, (
         f'{files[0].name} was cut short (no summary): {len(out)} messages read up to the '
