@@ -309,6 +309,26 @@ def test_a_hung_actuator_makes_the_substructure_abort_on_its_measurement_watchdo
     assert_no_process_left(out)
 
 
+def test_a_stopped_substructure_is_blamed_not_the_actuator(tmp_path):
+    """SIGSTOP the substructure for 3 s: the actuator's command watchdog trips meanwhile, and
+    the abort says that the substructure itself did not run, whichever watchdog it reads."""
+
+    def freeze(pids, _):
+        os.kill(pids['substructure'], signal.SIGSTOP)
+        time.sleep(3.0)
+        os.kill(pids['substructure'], signal.SIGCONT)
+
+    out, code, stderr = _interrupt_midway(tmp_path, freeze)
+    assert code == 1
+    assert 'Traceback' not in stderr
+    analysis = json.loads((out / 'analysis.json').read_text())
+    assert analysis['outcome'].startswith('aborted: ')
+    assert 'the substructure itself did not run for ' in analysis['outcome']
+    assert 'it was stopped or starved' in analysis['outcome']
+    measured = loop_arrays(read_run(out / 'bag'))['displacement']
+    assert np.all(np.isfinite(measured))
+
+
 def test_a_killed_recorder_leaves_a_bag_read_up_to_the_cut(tmp_path):
     out, code, stderr = _interrupt_midway(
         tmp_path, lambda pids, _: os.kill(pids['recorder'], signal.SIGKILL), after_s=15.0

@@ -127,6 +127,7 @@ class SubstructureNode(Node):
         self._interlock_sub = self.create_subscription(
             String, TOPIC_INTERLOCK, self._on_interlock, LATCHED_QOS
         )
+        self._timer_at = time.monotonic()
         self._timer = self.create_timer(0.02, self._on_timer)
         self._diagnostics_pub = self.create_publisher(DiagnosticArray, TOPIC_DIAGNOSTICS, 10)
         self._diagnostics_timer = self.create_timer(
@@ -168,7 +169,17 @@ class SubstructureNode(Node):
             trip = {'reason': f'unreadable interlock message ({err})'}
         self._abort(
             f'interlock of {trip.get("node", "?")} at step {trip.get("step", "?")}: '
-            f'{trip.get("reason", "")}'
+            f'{trip.get("reason", "")}{self._unscheduled_note(time.monotonic())}'
+        )
+
+    def _unscheduled_note(self, now: float) -> str:
+        """Why a watchdog fired if this process itself was not running (its 20 ms timer late)."""
+        gap_s = now - self._timer_at
+        if gap_s <= float(self._values['measurement_timeout_s']) / 4:
+            return ''
+        return (
+            f' (the substructure itself did not run for {gap_s:.1f} s before it: it was '
+            'stopped or starved)'
         )
 
     def _peers_ready(self) -> bool:
@@ -187,6 +198,10 @@ class SubstructureNode(Node):
 
     def _on_timer(self) -> None:
         now = time.monotonic()
+        # A 20 ms timer that did not run for long: this process was stopped (SIGSTOP, a
+        # debugger) or starved, and a watchdog that fires now says so.
+        unscheduled = self._unscheduled_note(now)
+        self._timer_at = now
         if self._step < 0:
             if not self._peers_ready():
                 self._ready_since = None
@@ -201,11 +216,9 @@ class SubstructureNode(Node):
         if now - self._progress_at >= PROGRESS_S:
             self._progress_at = now
             self.get_logger().info(f'progress: step {self._step} of {self._plan.steps}')
-        if now - self._sent_at > float(self._values['measurement_timeout_s']):
-            self._abort(
-                f'no measurement for step {self._step} within '
-                f'{self._values["measurement_timeout_s"]:g} s'
-            )
+        timeout_s = float(self._values['measurement_timeout_s'])
+        if now - self._sent_at > timeout_s:
+            self._abort(f'no measurement for step {self._step} within {timeout_s:g} s{unscheduled}')
 
     def _start(self) -> None:
         with self._lock:
