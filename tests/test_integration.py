@@ -309,6 +309,33 @@ def test_a_hung_actuator_makes_the_substructure_abort_on_its_measurement_watchdo
     assert_no_process_left(out)
 
 
+@pytest.mark.parametrize(
+    ('target', 'after_s', 'compose'),
+    [('compensator', 0.0, False), ('recorder', 2.0, True)],
+    ids=['compensator-at-start-up', 'recorder-composed'],
+)
+def test_a_process_killed_at_another_moment_or_composed_keeps_the_guarantees(
+    tmp_path, target, after_s, compose
+):
+    """Nothing left running (checked by _interrupt_midway), the fault named, the bag read up
+    to the fault and analysed."""
+    out, code, stderr = _interrupt_midway(
+        tmp_path, lambda pids, _: os.kill(pids[target], signal.SIGKILL), after_s, compose=compose
+    )
+    assert code == 1
+    assert f'{target} exited unexpectedly (signal 9)' in stderr
+    assert 'Traceback' not in stderr
+    analysis = json.loads((out / 'analysis.json').read_text())
+    assert target in analysis['fault']
+    assert not analysis['complete']
+    run = read_run(out / 'bag')
+    measured = loop_arrays(run)['displacement']
+    assert np.all(np.isfinite(measured))
+    if target == 'recorder':  # the bag was cut: at most the flush interval lost before it
+        assert 'cut short' in analysis['bag_note']
+        assert analysis['steps_run'] > 1024
+
+
 def test_a_stopped_substructure_is_blamed_not_the_actuator(tmp_path):
     """SIGSTOP the substructure for 3 s: the actuator's command watchdog trips meanwhile, and
     the abort says that the substructure itself did not run, whichever watchdog it reads."""
