@@ -96,3 +96,12 @@ def test_occupied_band_of_blwn():
     lo, hi = occupied_band(x, RATE)
     assert lo == 0.0
     assert 28.0 < hi <= 30.5
+
+
+@pytest.mark.parametrize('taper_s', [2.6, -0.1])
+def test_a_taper_that_does_not_fit_the_signal_is_refused_not_clamped(taper_s):
+    signal = BandLimitedWhiteNoise(bandwidth_hz=20.0, peak_m=0.005, duration_s=5.0, taper_s=taper_s)
+    with pytest.raises(SignalError, match=r'signal\.taper_s: the fade-in and fade-out of'):
+        signal.generate(1024.0)
+    fits = BandLimitedWhiteNoise(bandwidth_hz=20.0, peak_m=0.005, duration_s=5.0, taper_s=2.5)
+    assert np.max(np.abs(fits.generate(1024.0))) == pytest.approx(0.005)  # half of it: fits

@@ -68,6 +68,12 @@ class BandLimitedWhiteNoise:
         if n < 2:
             msg = f'{self.field}.duration_s: {self.duration_s:g} s gives fewer than 2 samples'
             raise SignalError(msg)
+        if not 0 <= 2 * self.taper_s <= self.duration_s:
+            msg = (
+                f'{self.field}.taper_s: the fade-in and fade-out of {self.taper_s:g} s each do '
+                f'not fit in the {self.duration_s:g} s signal (at most half of it, at least 0)'
+            )
+            raise SignalError(msg)
         rng = np.random.default_rng(self.seed)
         spectrum = np.fft.rfft(rng.standard_normal(n))
         freqs = np.fft.rfftfreq(n, d=1.0 / rate_hz)
