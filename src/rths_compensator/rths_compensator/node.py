@@ -97,9 +97,19 @@ class DesignProcess:
             raise ValueError(msg) from None
 
     def close(self) -> None:
-        """Stop the worker (a design still running there ends with the node's process)."""
+        """Stop the worker at once, abandoning a design still running there.
+
+        The node's exit never waits for the worker's design or start-up imports: a compensator
+        that took seconds to exit let the actuator's command watchdog trip first, which hid
+        the real cause of the stop.
+        """
         if self._pool is not None:
+            workers = list((self._pool._processes or {}).values())  # no public API in 3.11
+            for worker in workers:
+                worker.terminate()
             self._pool.shutdown(wait=False, cancel_futures=True)
+            for worker in workers:
+                worker.join(timeout=1.0)
             self._pool = None
 
 

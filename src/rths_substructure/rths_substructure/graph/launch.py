@@ -120,6 +120,30 @@ class ProcessGroup:
             log.close()
 
 
+ABORT_CAUSE_WAIT_S = 0.5
+"""After the loop's master aborts: how long a node that is ending on its own may take to be
+seen as the cause (a node stopped by SIGTERM closes first, while its peers' watchdogs trip)."""
+
+
+def _ended_meanwhile(
+    group: ProcessGroup, master: str, names: list[str]
+) -> tuple[str, float | None]:
+    """The fault of a loop process that ended by itself just as the master aborted, if any."""
+    deadline = time.monotonic() + ABORT_CAUSE_WAIT_S
+    while True:
+        ended = {
+            n: c
+            for n, c in group.exited().items()
+            if n in names and n != master and c != ExitCode.OK
+        }
+        if ended:
+            name, rc = next(iter(ended.items()))
+            return f'{name} exited unexpectedly ({_exit_how(rc)}); test stopped', time.monotonic()
+        if time.monotonic() >= deadline:
+            return '', None
+        time.sleep(0.02)
+
+
 @dataclass(frozen=True, kw_only=True)
 class RunResult:
     """How a run ended."""
@@ -366,6 +390,8 @@ def run_experiment(
                 if code not in (ExitCode.OK, ExitCode.ABORTED, ExitCode.REFUSED):
                     fault = f'{master} exited unexpectedly ({_exit_how(code)}); test stopped'
                     noticed = time.monotonic()
+                elif code == ExitCode.ABORTED:  # the cause may be a node that is just ending
+                    fault, noticed = _ended_meanwhile(group, master, loop_processes)
                 break
             # The recorder leaves by itself (code 0) once the run has ended and is drained.
             others = {
