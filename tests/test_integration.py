@@ -358,7 +358,7 @@ def test_a_stopped_substructure_is_blamed_not_the_actuator(tmp_path):
 
 def test_a_killed_recorder_leaves_a_bag_read_up_to_the_cut(tmp_path):
     out, code, stderr = _interrupt_midway(
-        tmp_path, lambda pids, _: os.kill(pids['recorder'], signal.SIGKILL), after_s=15.0
+        tmp_path, lambda pids, _: os.kill(pids['recorder'], signal.SIGKILL), after_s=5.0
     )
     assert code == 1
     assert 'recorder exited unexpectedly (signal 9)' in stderr
