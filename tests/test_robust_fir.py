@@ -14,8 +14,10 @@ import pytest
 import yaml
 
 from rths_actuator_sim.models.transfer_system import TransferSystem
+from rths_compensator.design.compensator_design import read_design
 from rths_compensator.design.fir_problem import DesignError, FirProblem, design_convex
 from rths_compensator.design.robust_fir import RobustFirProblem, design_robust
+from rths_compensator.identification.arx_fit import model_sampling, read_model
 from rths_msgs_py.models.arx import ArxModel
 
 from helpers import CONFIG, run_rths
@@ -135,3 +137,48 @@ def test_rths_design_takes_member_model_files(tmp_path):
     assert refused.stderr.strip() == (
         f'error: robust_models: {tmp_path / "missing.yaml"}: no such model file'
     )
+
+
+def test_one_fir_for_draws_of_the_benchmark_plant(tmp_path):
+    """`rths benchmark vrths --write-plants` writes the trials' exact plants; a robust FIR over
+    that folder has a worst case over the draws no larger than the nominal design's."""
+    plants = tmp_path / 'plants'
+    wrote = run_rths(
+        'benchmark', 'vrths', '--write-plants', '--trials', '4', '--seed', '5',
+        '--rate', str(RATE), '--out', plants,
+    )  # fmt: skip
+    assert wrote.returncode == 0, wrote.stderr
+    files = sorted(plants.glob('*.yaml'))
+    assert [f.name for f in files] == [f'trial_{i:03d}.yaml' for i in range(1, 5)]
+    members = [read_model(f) for f in files]
+    for index, model in enumerate(members, start=1):  # each the exact draw, measured at the tick
+        exact = TransferSystem().trial(index, seed=5).discretise(rate_hz=RATE).as_sampled('tick')
+        np.testing.assert_allclose(
+            model.frequency_response(BAND), exact.frequency_response(BAND), rtol=1e-9
+        )
+    assert model_sampling(files[1]) == 'tick'
+    assert members[1].dc_gain != pytest.approx(members[0].dc_gain, rel=1e-3)  # a draw
+
+    common = ['--type', 'fir', '--rate', str(RATE), '--model', files[0], '--n', '40']
+    common += ['--fc', '32', '--epsilon', '0.02', '--max-gain', '1000']
+    designs = {}
+    for name, extra in (('nominal', []), ('robust', ['--robust-models', plants])):
+        out = tmp_path / f'{name}.yaml'
+        made = run_rths('design', *common, *extra, '--out', out)
+        assert made.returncode == 0, made.stderr
+        designs[name] = read_design(out, rate_hz=RATE)
+    rows = designs['robust'].report['robust']['members']
+    assert [r['model'] for r in rows] == [str(f) for f in files]  # the nominal counted once
+
+    def worst_rms_pct(design) -> float:
+        g = design.frequency_response(BAND)
+        return max(
+            100 * float(np.sqrt(np.mean(np.abs(m.frequency_response(BAND) * g - 1) ** 2)))
+            for m in members
+        )
+
+    robust, nominal = worst_rms_pct(designs['robust']), worst_rms_pct(designs['nominal'])
+    assert robust == pytest.approx(
+        designs['robust'].report['robust_worst_predicted_rms_error_pct_0_20hz'], rel=1e-2
+    )
+    assert robust < nominal

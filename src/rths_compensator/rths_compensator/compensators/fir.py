@@ -10,6 +10,7 @@ from __future__ import annotations
 import contextlib
 from collections.abc import Iterator, Mapping
 from dataclasses import replace
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -93,9 +94,10 @@ PARAMETERS = (
         name='robust_models',
         default='',
         description=(
-            'Robust FIR: more identified model files (comma-separated; e.g. one per specimen '
-            'state), designed for with the nominal model_file at once (needs max_gain; empty: '
-            'the nominal design).'
+            'Robust FIR: more model files (comma-separated; a folder stands for its *.yaml, '
+            "e.g. the benchmark plant's draws of rths benchmark vrths --write-plants), "
+            'designed for with the nominal model_file at once (needs max_gain; empty: the '
+            'nominal design).'
         ),
     ),
     ParameterSpec(
@@ -156,6 +158,24 @@ def fir_problem(
         )
 
 
+def _member_files(given: str, base_dir: Path | None) -> list[tuple[str, Path]]:
+    """``robust_models``' files: each comma-separated entry, a folder for its ``*.yaml``."""
+    out = []
+    for raw in (p.strip() for p in given.split(',')):
+        if not raw:
+            continue
+        path = resolve_path(raw, base_dir)
+        if path.is_dir():
+            found = sorted(path.glob('*.yaml'))
+            if not found:
+                msg = f'robust_models: {path} holds no model file (*.yaml)'
+                raise CompensatorError(msg)
+            out += [(str(f), f) for f in found]
+        else:
+            out.append((raw, path))
+    return out
+
+
 def robust_members(spec: CompensatorSpec, context: DesignContext) -> list[tuple[str, ArxModel]]:
     """The robust design's member models: the nominal ``model_file`` and ``robust_models``.
 
@@ -167,10 +187,10 @@ def robust_members(spec: CompensatorSpec, context: DesignContext) -> list[tuple[
     nominal_file = str(spec['model_file'])
     members = [(nominal_file, context.model(spec))]
     nominal_sampling = model_sampling(resolve_path(nominal_file, context.base_dir))
-    for raw in (p.strip() for p in str(spec['robust_models']).split(',')):
-        if not raw:
+    nominal_path = resolve_path(nominal_file, context.base_dir).resolve()
+    for raw, path in _member_files(str(spec['robust_models']), context.base_dir):
+        if path.resolve() == nominal_path:  # a folder that holds the nominal model too
             continue
-        path = resolve_path(raw, context.base_dir)
         try:
             model = read_model(path)
             sampling = model_sampling(path)

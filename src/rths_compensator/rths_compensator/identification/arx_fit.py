@@ -404,6 +404,10 @@ def read_model(path: Path) -> ArxModel:
     except (TypeError, ValueError):
         msg = f'{path}: plant.a, plant.b, plant.fs: must be numbers'
         raise IdentificationError(msg) from None
+    delay = plant.get('delay_steps', 0)  # written by write_model; an identified model's is 0
+    if isinstance(delay, bool) or not isinstance(delay, int) or delay < 0:
+        msg = f'{path}: plant.delay_steps: must be a whole number of steps >= 0, got {delay!r}'
+        raise IdentificationError(msg)
     if a.ndim != 1 or b.ndim != 1 or a.size < 1 or b.size < 1:
         msg = f'{path}: plant.a and plant.b: must be non-empty lists of numbers'
         raise IdentificationError(msg)
@@ -417,7 +421,7 @@ def read_model(path: Path) -> ArxModel:
             )
             raise IdentificationError(msg)
     try:
-        return ArxModel(a=a, b=b, rate_hz=rate).require_stable()
+        return ArxModel(a=a, b=b, rate_hz=rate, delay_steps=delay).require_stable()
     except ModelError as err:
         msg = f'{path}: {err}'
         raise IdentificationError(msg) from None

@@ -349,6 +349,14 @@ class DiscretePlant:
         z = np.exp(2j * np.pi * np.asarray(freqs_hz, dtype=float) / self.rate_hz)
         return evaluate(self.as_control(), z) * z ** (-self.delay_steps)
 
+    def as_arx(self) -> ArxModel:
+        """The exact command-to-displacement model as an ARX model (a model file's form)."""
+        num, den = self.transfer_function()
+        delay = int(np.argmax(np.abs(num) > 0))
+        return ArxModel(
+            a=den / den[0], b=num[delay:] / den[0], rate_hz=self.rate_hz, delay_steps=delay
+        )
+
     def as_sampled(self, sampling: Sampling) -> DiscretePlant:
         """The plant from command ``k`` to the measurement of step ``k`` under ``sampling``.
 

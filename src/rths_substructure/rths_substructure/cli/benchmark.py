@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 import time
 from pathlib import Path
@@ -82,6 +83,28 @@ def requested_compensators(args: argparse.Namespace, out: Path) -> list[tuple[st
     return [(text, text) for text in texts]
 
 
+def _write_plants(args: argparse.Namespace, trials: int) -> int:
+    """``rths benchmark vrths --write-plants``: the trials' plants as model files."""
+    from rths_substructure.studies.vrths import BenchmarkError, write_trial_plants
+
+    if not (math.isfinite(args.rate) and args.rate > 0):
+        print(f'error: --rate: must be a positive rate in Hz, got {args.rate:g}', file=sys.stderr)
+        return ExitCode.REFUSED
+    try:
+        paths = write_trial_plants(
+            Path(args.out), trials=trials, seed=args.seed, rate_hz=args.rate, sampling=args.sampling
+        )
+    except BenchmarkError as err:
+        print(f'error: {err}', file=sys.stderr)
+        return ExitCode.REFUSED
+    print(
+        f'{len(paths)} plants (trial 1 nominal, {len(paths) - 1} drawn with seed {args.seed}) at '
+        f'{args.rate:g} Hz, {args.sampling} sampling, in {args.out}: rths design --type fir '
+        f'--rate {args.rate:g} --model {paths[0]} --robust-models {args.out} --max-gain G ...'
+    )
+    return ExitCode.OK
+
+
 def run_benchmark(args: argparse.Namespace) -> int:
     """``rths benchmark vrths``."""
     from rths_substructure.studies.progress import progress_bar
@@ -106,6 +129,8 @@ def run_benchmark(args: argparse.Namespace) -> int:
         )
         return ExitCode.REFUSED
     trials = CAMPAIGN_TRIALS if args.all and args.trials is None else (args.trials or 1)
+    if args.write_plants:
+        return _write_plants(args, trials)
     if trials < 1:
         print(f'error: --trials: must be >= 1, got {trials}', file=sys.stderr)
         return ExitCode.REFUSED
@@ -227,5 +252,18 @@ def add_command(sub: Any) -> None:
     )
     bench.add_argument('--config-dir', default='config', help='folder holding vrths/case_N.yaml')
     bench.add_argument('--data-dir', default='data', help='folder holding ground_motions/vrths')
+    bench.add_argument(
+        '--write-plants',
+        action='store_true',
+        help=(
+            'write the transfer system of trials 1..--trials (1 nominal, later the draws of '
+            'its uncertainty with --seed) as model files in --out, at --rate and --sampling, '
+            'for rths design --type fir --robust-models FOLDER; nothing is run'
+        ),
+    )
+    bench.add_argument('--rate', type=float, default=4096.0, help='with --write-plants (Hz)')
+    bench.add_argument(
+        '--sampling', default='tick', choices=('tick', 'end_of_hold'), help='with --write-plants'
+    )
     bench.add_argument('--out', required=True, help='folder for the tables and figures')
     bench.set_defaults(func=run_benchmark)

@@ -169,6 +169,42 @@ def record_file(record: str, data_dir: Path) -> Path:
     return data_dir / 'ground_motions' / 'vrths' / f'{record}_accel_unscaled.csv'
 
 
+def write_trial_plants(
+    out_dir: Path, *, trials: int, seed: int, rate_hz: float, sampling: Sampling
+) -> list[Path]:
+    """Write the transfer system of trials ``1..trials`` as model files, for a robust FIR.
+
+    Trial 1 is the nominal plant, the later ones the benchmark's draws of its uncertainty
+    (:meth:`~rths_actuator_sim.models.transfer_system.TransferSystem.trial`, as the trials of
+    a campaign with ``seed`` are drawn); each is the exact ZOH model at ``rate_hz``, measured
+    under ``sampling``, with the drawn parameters in the file. ``rths design --type fir
+    --robust-models DIR`` designs one FIR for all of them.
+
+    Raises:
+        BenchmarkError: Fewer than one trial.
+
+    """
+    from rths_compensator.identification.arx_fit import write_model
+
+    if trials < 1:
+        msg = f'--trials: at least 1 plant to write, got {trials}'
+        raise BenchmarkError(msg)
+    paths = []
+    for index in range(1, trials + 1):
+        plant = TransferSystem().trial(index, seed=seed)
+        model = plant.discretise(rate_hz=rate_hz).as_sampled(sampling).as_arx()
+        path = out_dir / f'trial_{index:03d}.yaml'
+        write_model(
+            path,
+            model,
+            sampling=sampling,
+            source=f'vRTHS transfer system, trial {index} (seed {seed})',
+            drawn={k: float(v) for k, v in plant.drawn_parameters().items()},
+        )
+        paths.append(path)
+    return paths
+
+
 def _specimen_case(case: FrameCase, plant: TransferSystem) -> FrameCase:
     """The frame with the trial's specimen (its stiffness, and its damping following it)."""
     return case.with_specimen(plant.me, plant.ke, float(plant.ce))  # type: ignore[arg-type]
