@@ -80,6 +80,9 @@ def test_arx_file_runs_at_its_own_rate_only(tmp_path):
         ({'type': 'tf', 'num': [1.0, 0.0, 0.0], 'den': [1.0, 1.0]}, 'plant.num: improper'),
         ({'type': 'lti'}, 'plant.type: must be one of'),
         ({'type': 'zpk', 'poles': ['-1+2j'], 'gain': 1}, 'plant.poles: complex values'),
+        ({'type': 'zpk', 'poles': [-100.0], 'gain': 'fast'}, 'plant.gain: expected a finite'),
+        ({'type': 'zpk', 'poles': [-100.0], 'gain': float('nan')}, 'plant.gain: expected'),
+        ({'type': 'zpk', 'poles': [-100.0], 'gain': 0.0}, 'plant.gain: expected a finite, non'),
     ],
 )
 def test_bad_plant_files_are_refused_naming_file_and_field(tmp_path, doc, field):

@@ -29,6 +29,7 @@ is 2 or more, velocity and acceleration are exact outputs of the discretised mod
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -582,11 +583,19 @@ def _read_tf(doc: Mapping[str, Any], name: str, _delay_steps: int) -> Continuous
 
 
 def _read_zpk(doc: Mapping[str, Any], name: str, _delay_steps: int) -> ContinuousPlant:
+    gain = doc.get('gain', 1.0)
+    try:
+        k = float(gain)
+    except (TypeError, ValueError):
+        k = math.nan
+    if isinstance(gain, bool) or not math.isfinite(k) or k == 0:
+        msg = f'plant.gain: expected a finite, non-zero number, got {gain!r}'
+        raise PlantError(msg)
     return ContinuousPlant.from_zpk(
         name,
         _complex_list('plant.zeros', doc.get('zeros', [])),
         _complex_list('plant.poles', doc.get('poles')),
-        float(doc.get('gain', 1.0)),
+        k,
     )
 
 
