@@ -256,8 +256,11 @@ def test_model_based_feedforward(method):
     assert np.all(np.abs(np.roots(design.den)) < 1)
     if method != 'zoh':  # tustin and matched keep the continuous response at low frequency
         assert design.report['predicted_delay_ms_0_20hz'] < 6.0
-    with pytest.raises(CompensatorError, match='alpha: 60 puts the compensated poles'):
+    with pytest.raises(CompensatorError, match=r'alpha, loop_rate_hz: .*alpha 60 times'):
         build_design(CompensatorSpec.of('model_ff', alpha=60.0), rate_hz=RATE)
+    # a loop rate too low for a sound alpha: both named, and what to change
+    with pytest.raises(CompensatorError, match=r'at a loop rate of 20 Hz .*raise the loop rate'):
+        build_design(CompensatorSpec.of('model_ff', alpha=1.5), rate_hz=20.0)
 
 
 def test_design_file_round_trip_runs_as_lfilter(identified_model2, tmp_path):

@@ -98,8 +98,9 @@ def validate(values: Mapping[str, ParameterValue], rate_hz: float) -> None:
     )
     if fastest / (2 * np.pi) >= rate_hz / 2:
         msg = (
-            f'alpha: {a:g} puts the compensated poles beyond Nyquist '
-            f'({fastest / 2 / np.pi:.0f} Hz at {rate_hz:g} Hz)'
+            f"alpha, loop_rate_hz: the compensated poles (alpha {a:g} times the plant's, up to "
+            f'{fastest / 2 / np.pi:.0f} Hz) are beyond Nyquist at a loop rate of {rate_hz:g} Hz '
+            f'({rate_hz / 2:g} Hz): lower alpha or raise the loop rate'
         )
         raise ParameterError(msg)
 
