@@ -448,9 +448,9 @@ def test_rths_export_refuses_bad_input_in_one_line(tmp_path, npz):
     )
     blocker = tmp_path / 'a_file'
     blocker.write_text('')
-    assert 'cannot write' in _one_error_line(
+    assert f'--out: {blocker / "c.csv"}: {blocker} is a file, not a folder' in _one_error_line(
         run_rths('export', comp, '--format', 'csv', '--out', blocker / 'c.csv')
-    )
+    )  # checked by rths before the export starts
     bad = tmp_path / 'bad.yaml'
     bad.write_text('type: file\nrate_hz: 1024\nnum: [1.0]\nden: [1.0, -1.5]\n')
     assert 'unstable' in _one_error_line(run_rths('export', bad, '--format', 'csv'))

@@ -247,7 +247,7 @@ def read_run(path: Path) -> RecordedRun:
 
     """
     if not (path / 'metadata.yaml').is_file() and not any(
-        path.glob(pattern) for pattern in ('*.mcap', '*.db3')
+        any(path.glob(pattern)) for pattern in ('*.mcap', '*.db3')
     ):
         msg = f'{path}: not a rosbag2 folder'
         raise AnalysisError(msg)
