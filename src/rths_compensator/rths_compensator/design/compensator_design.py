@@ -339,7 +339,9 @@ def read_design(path: Path, *, rate_hz: float) -> CompensatorDesign:
     kind = str(doc.get('type', 'file'))
     from rths_compensator.registry import type_names  # the registry imports this module
 
-    if kind not in (*type_names(), 'file'):
+    # A design rths wrote (with its report) runs whatever made it (a plugin not installed
+    # here: the filter is in the file); a hand-written type that is none is a mistake.
+    if kind not in (*type_names(), 'file') and 'report' not in doc:
         msg = (
             f'{path}: type: {kind!r} is not a compensator type (known: '
             f'{", ".join(type_names())}; a filter made elsewhere is type: file)'
