@@ -225,7 +225,7 @@ def _pareto(args: argparse.Namespace, given: dict[str, Any]) -> int:
     return ExitCode.OK
 
 
-def _rate_hz(text: str) -> float:
+def rate_hz_option(text: str) -> float:
     """``--rate``: a positive, finite loop rate in Hz."""
     try:
         value = float(text)
@@ -268,7 +268,7 @@ def add_command(sub: Any) -> argparse.ArgumentParser:
             help=f'{spec.description} [{", ".join(users[spec.name])}; default {spec.default!r}]',
             **extra,
         )
-    design.add_argument('--rate', type=_rate_hz, default=1024.0, help='loop rate (Hz)')
+    design.add_argument('--rate', type=rate_hz_option, default=1024.0, help='loop rate (Hz)')
     design.add_argument(
         '--cross-check',
         action='store_true',

@@ -341,6 +341,7 @@ class LoopThread:
     def __init__(self) -> None:
         self._nodes: list[Any] = []
         self._entries: list[tuple[Any, Any]] = []
+        self._with_info: dict[int, bool] = {}
         self._wake: GuardCondition | None = None
         self._stopping = threading.Event()
         self._thread: threading.Thread | None = None
@@ -364,6 +365,9 @@ class LoopThread:
         if self._thread is not None:
             msg = 'subscriptions must be handed over before the loop starts'
             raise RuntimeError(msg)
+        # rclpy's own rule for the callback's arity, decided once here, not per message
+        with_info = subscription._callback_type is Subscription.CallbackType.WithMessageInfo
+        self._with_info[id(subscription)] = with_info
         self._entries.append((subscription, on_error))
 
     def start(self) -> None:
@@ -436,13 +440,14 @@ class LoopThread:
 
     def _take_all(self, subscription: Any) -> Exception | None:
         """Take and handle every ready message; the exception a callback raised, if one did."""
+        with_info = self._with_info[id(subscription)]
         while not self._stopping.is_set():
             taken = subscription.handle.take_message(subscription.msg_type, subscription.raw)
             if taken is None:
                 return None
             try:
-                if subscription._callback_type is Subscription.CallbackType.WithMessageInfo:
-                    subscription.callback(*taken)  # rclpy's own rule for the callback's arity
+                if with_info:
+                    subscription.callback(*taken)
                 else:
                     subscription.callback(taken[0])
             except Exception as err:  # handed to the node's on_error by the loop

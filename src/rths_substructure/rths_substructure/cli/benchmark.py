@@ -3,12 +3,12 @@
 from __future__ import annotations
 
 import argparse
-import math
 import sys
 import time
 from pathlib import Path
 from typing import Any
 
+from rths_compensator.cli import rate_hz_option
 from rths_msgs_py.errors import ExitCode
 from rths_substructure.cli.options import add_executor_options, domain_id, executor_of
 
@@ -87,9 +87,6 @@ def _write_plants(args: argparse.Namespace, trials: int) -> int:
     """``rths benchmark vrths --write-plants``: the trials' plants as model files."""
     from rths_substructure.studies.vrths import BenchmarkError, write_trial_plants
 
-    if not (math.isfinite(args.rate) and args.rate > 0):
-        print(f'error: --rate: must be a positive rate in Hz, got {args.rate:g}', file=sys.stderr)
-        return ExitCode.REFUSED
     try:
         paths = write_trial_plants(
             Path(args.out), trials=trials, seed=args.seed, rate_hz=args.rate, sampling=args.sampling
@@ -261,7 +258,9 @@ def add_command(sub: Any) -> None:
             'for rths design --type fir --robust-models FOLDER; nothing is run'
         ),
     )
-    bench.add_argument('--rate', type=float, default=4096.0, help='with --write-plants (Hz)')
+    bench.add_argument(
+        '--rate', type=rate_hz_option, default=4096.0, help='with --write-plants (Hz)'
+    )
     bench.add_argument(
         '--sampling', default='tick', choices=('tick', 'end_of_hold'), help='with --write-plants'
     )

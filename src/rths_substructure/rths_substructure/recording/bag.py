@@ -151,8 +151,7 @@ class BagRecorder:
         self._writer.write(self._connections[topic], stamp_ns, data)
         self.counts[topic] += 1
         self._unflushed += 1
-        if time.monotonic() - self._flushed_at >= FLUSH_INTERVAL_S:
-            self.flush()
+        self.flush_due()
 
     def flush(self) -> None:
         """Put what was written on disk: an MCAP chunk closed, or a sqlite3 commit."""
