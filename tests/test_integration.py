@@ -231,6 +231,14 @@ def _interrupt_midway(
     return out, launcher.returncode, stderr
 
 
+def _log_tails(out: Path, lines: int = 40) -> str:
+    """The last lines of every node's log of a run (for a failure's message)."""
+    return '\n'.join(
+        f'--- {log.name}\n' + '\n'.join(log.read_text(errors='replace').splitlines()[-lines:])
+        for log in sorted((out / 'logs').glob('*.log'))
+    )
+
+
 def test_a_killed_loop_container_leaves_no_process_behind(tmp_path):
     """--compose, the loop's process SIGKILLed just after it starts: its design worker and
     that worker's resource tracker end with it (_interrupt_midway checks)."""
@@ -270,7 +278,8 @@ def test_a_node_killed_midway_stops_the_test_and_keeps_the_bag(tmp_path, node, s
     assert node in analysis['fault']
     codes = analysis['process_exit_codes']
     assert codes[node] == exit_code
-    assert all(c >= 0 for n, c in codes.items() if n != node), codes  # the rest stopped cleanly
+    # the rest stopped cleanly (on failure: where the others' logs ended)
+    assert all(c >= 0 for n, c in codes.items() if n != node), (codes, _log_tails(out))
     if sig == signal.SIGKILL:  # a clean shutdown (SIGTERM) takes its own time to close
         assert analysis['fault_noticed_monotonic_s'] - killed_at[0] < 0.1  # within 100 ms
     assert 0 < analysis['steps_run'] < analysis['steps_planned']

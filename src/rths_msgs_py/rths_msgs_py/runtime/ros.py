@@ -17,6 +17,8 @@ QoS profiles:
 from __future__ import annotations
 
 import contextlib
+import faulthandler
+import os
 import signal
 import sys
 import threading
@@ -286,12 +288,11 @@ def run_nodes(node_factories: Sequence[NodeFactory], *, args: list[str] | None =
     except (KeyboardInterrupt, ExternalShutdownException):
         code = ExitCode.INTERRUPTED if code == ExitCode.OK else code
     finally:
-        # The run's code is decided: a stop signal from the launcher while the nodes close
-        # (waiting for the recorder's acknowledgements) or during the interpreter's teardown
-        # must not raise in the middle (a traceback, and -2 instead of that code); the close
-        # is bounded, and the launcher's SIGKILL fallback still ends a hang.
-        signal.signal(signal.SIGINT, signal.SIG_IGN)
-        signal.signal(signal.SIGTERM, signal.SIG_IGN)
+        # The run's code is decided. From here the close is bounded (_ClosePhase), and a stop
+        # signal from the launcher (while the nodes wait for the recorder's acknowledgements,
+        # or during the interpreter's teardown) must not raise in the middle: a traceback, and
+        # -2 instead of that code.
+        closing = _ClosePhase(code)
         if loop is not None:
             loop.stop()  # first: nothing is taken while the nodes close and go
         for node in nodes:
@@ -300,14 +301,91 @@ def run_nodes(node_factories: Sequence[NodeFactory], *, args: list[str] | None =
             except Exception as err:  # e.g. the context is already shut down by a signal
                 print(f'{node.get_name()}: close: {type(err).__name__}: {err}', file=sys.stderr)
         for side, thread in sides:
-            side.shutdown(timeout_sec=2.0)
-            thread.join(timeout=2.0)
+            side.shutdown(timeout_sec=1.0)
+            thread.join(timeout=1.0)
         if loop is not None:
             loop.destroy()
         for node in nodes:
             node.destroy_node()
         rclpy.try_shutdown()
+        closing.done()
     return code
+
+
+CLOSE_LIMIT_S = 4.0
+"""How long a node process may take to close once its run's code is decided: below the
+launcher's grace for SIGINT (``STOP_GRACE_S``, 5 s), so that a close that hangs ends with the
+decided code and every thread's stack in the node's log, not with the launcher's SIGKILL."""
+
+ACK_WAIT_S = 2.0
+"""How long the nodes of a process wait for their readers' acknowledgements, all together,
+when they close (a dead reader never acknowledges); well inside :data:`CLOSE_LIMIT_S`."""
+
+
+class _AckBudget:
+    """What is left of the process's time for acknowledgements (shared by its nodes)."""
+
+    def __init__(self) -> None:
+        self.hurry = threading.Event()  # a stop signal during the close: skip what is left
+        self.until = float('inf')  # monotonic time; set when the close begins
+
+    def left(self, deadline: float) -> float:
+        """Seconds left before ``deadline`` or the close's own, 0 if hurried."""
+        import time
+
+        if self.hurry.is_set():
+            return 0.0
+        return min(deadline, self.until) - time.monotonic()
+
+
+_ACKS = _AckBudget()
+
+
+class _ClosePhase:
+    """The close of a node process: stop signals hurry it, a watchdog bounds it.
+
+    A stop signal no longer raises (SIGINT and SIGTERM are the launcher's: the first says
+    "stop", the second "you are late"); it cuts short the waits for acknowledgements. If the
+    close has not ended after :data:`CLOSE_LIMIT_S`, the watchdog prints every thread's stack
+    and ends the process with the decided code.
+    """
+
+    def __init__(self, code: int) -> None:
+        import time
+
+        self._code = code
+        self._done = threading.Event()
+        _ACKS.until = time.monotonic() + ACK_WAIT_S
+        signal.signal(signal.SIGINT, self._hurry)
+        signal.signal(signal.SIGTERM, self._hurry)
+        threading.Thread(target=self._watch, name='rths-close-watchdog', daemon=True).start()
+        # If the interpreter holds the lock the watchdog needs, the C-level backstop still ends
+        # the process (code 1) a moment later; cancelled when the close ends in time.
+        faulthandler.dump_traceback_later(CLOSE_LIMIT_S + 1.0, exit=True, file=sys.stderr)
+
+    def done(self) -> None:
+        """The close ended (the interpreter's teardown follows)."""
+        self._done.set()
+        faulthandler.cancel_dump_traceback_later()
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)
+
+    @staticmethod
+    def _hurry(signum: int, frame: Any) -> None:
+        _ACKS.hurry.set()
+
+    def _watch(self) -> None:
+        if self._done.wait(CLOSE_LIMIT_S):
+            return
+        print(
+            f'close did not end within {CLOSE_LIMIT_S:g} s; ending with code {self._code}; '
+            'where each thread was:',
+            file=sys.stderr,
+            flush=True,
+        )
+        faulthandler.dump_traceback(file=sys.stderr, all_threads=True)
+        sys.stdout.flush()
+        os._exit(self._code)
 
 
 def _spin_quietly(executor: Any) -> None:
@@ -455,14 +533,16 @@ class LoopThread:
         return None
 
 
-def wait_until_acked(node: Any, publishers: Iterable[Any], *, timeout_s: float = 5.0) -> None:
+def wait_until_acked(
+    node: Any, publishers: Iterable[Any], *, timeout_s: float = ACK_WAIT_S
+) -> None:
     """Before a node goes: let every reader acknowledge what ``publishers`` sent.
 
     Needed where a node's process ends right after its last message (the loop nodes composed
     in one process end together when the substructure finishes: without this the recorder
     lost the last measurements). ``timeout_s`` bounds the whole wait (a reader that died
-    never acknowledges), so a node closes well within the launcher's grace period. Skipped
-    once a signal has shut rclpy down.
+    never acknowledges); during a process's close, the nodes share :data:`ACK_WAIT_S`, and a
+    stop signal cuts the wait short. Skipped once a signal has shut rclpy down.
     """
     import time
 
@@ -471,10 +551,15 @@ def wait_until_acked(node: Any, publishers: Iterable[Any], *, timeout_s: float =
     if not node.context.ok():
         return
     deadline = time.monotonic() + timeout_s
+    slice_s = 0.05  # how often a stop signal is looked at
     for publisher in publishers:
-        left = deadline - time.monotonic()
-        if left <= 0 or not publisher.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9))):
-            return
+        while True:
+            left = _ACKS.left(deadline)
+            if left <= 0:
+                return
+            wait = Duration(nanoseconds=int(min(slice_s, left) * 1e9))
+            if publisher.wait_for_all_acked(wait):
+                break
 
 
 class ReadinessAnnouncer:

@@ -1,0 +1,145 @@
+"""A node process's close is bounded: acknowledgement waits share a budget, a stop signal cuts
+them short, and a close that hangs ends with the run's code (rths_msgs_py.runtime.ros)."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+
+import pytest
+
+from helpers import isolated_env
+
+NODE_SCRIPT = textwrap.dedent(
+    """
+    import sys, time
+    from pathlib import Path
+    from rclpy.node import Node
+    from rclpy.task import Future
+    from std_msgs.msg import String
+    from rths_msgs_py.runtime.ros import LATCHED_QOS, run_node, wait_until_acked
+
+    HOW, END = sys.argv[1], Path(sys.argv[2])  # how to close; the run ends when END exists
+
+    class Closing(Node):
+        def __init__(self, loop):
+            super().__init__('closing')
+            self._pub = self.create_publisher(String, 'rths_close_test', LATCHED_QOS)
+            self.finished = Future()
+            self.create_timer(0.01, self._publish)
+
+        def _publish(self):
+            self._pub.publish(String(data='x' * 1000))
+            if END.exists() and not self.finished.done():
+                self.finished.set_result(0)
+
+        def close(self):
+            print('closing', flush=True)
+            if HOW == 'acks':
+                wait_until_acked(self, [self._pub], timeout_s=60.0)  # the close's budget wins
+            else:
+                time.sleep(60.0)  # a close that hangs
+
+    sys.exit(run_node(Closing))
+    """
+)
+
+READER_SCRIPT = textwrap.dedent(
+    """
+    import rclpy
+    from std_msgs.msg import String
+    from rths_msgs_py.runtime.ros import LATCHED_QOS
+    rclpy.init()
+    node = rclpy.create_node('reader')
+    node.create_subscription(String, 'rths_close_test', lambda m: None, LATCHED_QOS)
+    print('reading', flush=True)
+    rclpy.spin(node)
+    """
+)
+
+
+def _start(script: str, *args: str, env: dict[str, str]) -> subprocess.Popen:
+    return subprocess.Popen(
+        [sys.executable, '-c', script, *args],
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+
+
+def _wait_for_line(proc: subprocess.Popen, line: str, timeout: float = 30.0) -> None:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if proc.stdout.readline().strip() == line:
+            return
+    pytest.fail(f'no {line!r} from the process')
+
+
+def _closed_in(proc: subprocess.Popen, timeout: float = 15.0) -> float:
+    """Seconds from now until ``proc`` ends."""
+    t0 = time.monotonic()
+    proc.wait(timeout=timeout)
+    return time.monotonic() - t0
+
+
+@pytest.mark.ros
+@pytest.mark.parametrize('hurried', [False, True])
+def test_acknowledgements_a_stopped_reader_never_sends_are_waited_for_a_bounded_time(
+    tmp_path, hurried
+):
+    """The run ends by itself; its reader is SIGSTOPped, so it never acknowledges. The close
+    waits ACK_WAIT_S (2 s), not the 60 s the node asked for; a SIGINT (the launcher's stop)
+    during the close cuts even that short."""
+    env = isolated_env()
+    end = tmp_path / 'end'
+    reader = _start(READER_SCRIPT, env=env)
+    node = None
+    try:
+        _wait_for_line(reader, 'reading')
+        node = _start(NODE_SCRIPT, 'acks', str(end), env=env)
+        time.sleep(4.0)  # matched, publishing
+        os.kill(reader.pid, signal.SIGSTOP)
+        time.sleep(0.5)  # unacknowledged samples pile up
+        end.touch()
+        _wait_for_line(node, 'closing')
+        if hurried:
+            time.sleep(0.3)
+            node.send_signal(signal.SIGINT)
+        took = _closed_in(node)
+        assert node.returncode == 0  # the code the run had when the close began
+        if hurried:
+            assert took < 1.0, took
+        else:
+            assert 1.5 < took < 3.5, took  # ACK_WAIT_S, and well inside CLOSE_LIMIT_S
+        assert 'close did not end' not in node.stderr.read()
+    finally:
+        for proc in (reader, node):
+            if proc is not None and proc.poll() is None:
+                os.kill(proc.pid, signal.SIGCONT)
+                proc.kill()
+                proc.wait()
+
+
+@pytest.mark.ros
+def test_a_close_that_hangs_ends_with_the_runs_code_and_says_where(tmp_path):
+    env = isolated_env()
+    node = _start(NODE_SCRIPT, 'hang', str(tmp_path / 'never'), env=env)
+    try:
+        time.sleep(3.0)
+        node.send_signal(signal.SIGINT)
+        _wait_for_line(node, 'closing')
+        took = _closed_in(node)
+        stderr = node.stderr.read()
+        assert node.returncode == 130, stderr
+        assert 3.5 < took < 4.8, took  # CLOSE_LIMIT_S (4 s), before the launcher's SIGTERM
+        assert 'close did not end within 4 s; ending with code 130' in stderr
+        assert 'in close' in stderr  # the hanging thread's stack names the function
+    finally:
+        if node.poll() is None:
+            node.kill()
+            node.wait()
