@@ -119,3 +119,103 @@ def test_a_design_at_a_rate_that_is_not_one_is_not_written(tmp_path, rate):
     proc = run_rths('design', '--type', 'none', '--rate', rate, '--out', out)
     assert_one_line_refusal(proc, code=2, names='argument --rate:')
     assert not out.exists()
+
+
+def _bag_with_run_info(path: Path, run_info: str) -> Path:
+    """A short finished run whose ``/rths/run_info`` message is ``run_info`` (raw text)."""
+    from rths_msgs_py.contract import (
+        TOPIC_COMMAND,
+        TOPIC_DESIRED,
+        TOPIC_MEASURED,
+        TOPIC_RUN_INFO,
+        TOPIC_RUN_STATE,
+        LoopSample,
+    )
+    from rths_msgs_py.runtime.wire import encode_loop_sample
+    from rths_substructure.recording.bag import TYPESTORE, BagRecorder
+
+    string = TYPESTORE.types['std_msgs/msg/String']
+
+    def text(data: str) -> bytes:
+        return bytes(TYPESTORE.serialize_cdr(string(data=data), string.__msgtype__))
+
+    bag = BagRecorder(path)
+    t0 = 1_700_000_000_000_000_000
+    bag.write(TOPIC_RUN_INFO, t0, text(run_info))
+    for k in range(100):
+        sample = encode_loop_sample(LoopSample(step=k, position=1e-3 * k), 1024.0)
+        for topic in (TOPIC_DESIRED, TOPIC_COMMAND, TOPIC_MEASURED):
+            bag.write(topic, t0 + 1000 * (k + 1), sample)
+    bag.write(TOPIC_RUN_STATE, t0 + 10**9, text('{"state": "finished", "step": 100}'))
+    bag.close()
+    return path
+
+
+GOOD_INFO = (
+    '"mode": "tracking", "steps": 100, "pacing": "lockstep", "sampling": "tick", '
+    '"signal": {"source": "blwn"}'
+)
+
+
+@pytest.mark.parametrize(
+    ('run_info', 'names'),
+    [
+        ('{"rate_hz": 1024.0, "band_hz": [0, 20], ' + GOOD_INFO[:-1], '/rths/run_info at '),
+        ('[1024.0]', 'must be a JSON object'),
+        ('{"band_hz": [0, 20], ' + GOOD_INFO + '}', 'rate_hz must be a positive number (missing)'),
+        ('{"rate_hz": "fast", "band_hz": [0, 20], ' + GOOD_INFO + '}', 'rate_hz must be a positi'),
+        ('{"rate_hz": -1024, "band_hz": [0, 20], ' + GOOD_INFO + '}', 'rate_hz must be a positi'),
+        ('{"rate_hz": 1024.0, "band_hz": 20, ' + GOOD_INFO + '}', 'band_hz must be a band'),
+        ('{"rate_hz": 1024.0, "band_hz": [20, 0], ' + GOOD_INFO + '}', 'band_hz must be a band'),
+        (
+            '{"rate_hz": 1024.0, "band_hz": [0, 20], ' + GOOD_INFO.replace('100', '"many"') + '}',
+            "steps must be a whole number of steps ('many')",
+        ),
+    ],
+    ids=[
+        'not-json',
+        'not-an-object',
+        'no-rate',
+        'rate-text',
+        'rate-negative',
+        'band-number',
+        'band-reversed',
+        'steps-text',
+    ],
+)
+def test_a_malformed_run_description_names_its_field(tmp_path, run_info, names):
+    bag = _bag_with_run_info(tmp_path / 'bag', run_info)
+    assert_one_line_refusal(run_rths('analyze', str(bag)), code=2, names=names)
+
+
+def test_the_well_formed_description_of_those_bags_is_analysed(tmp_path):
+    """The control: the same bag with every field right is analysed (exit 0)."""
+    bag = _bag_with_run_info(
+        tmp_path / 'bag', '{"rate_hz": 1024.0, "band_hz": [0, 20], ' + GOOD_INFO + '}'
+    )
+    proc = run_rths('analyze', str(bag))
+    assert proc.returncode == 0, proc.stderr
+    assert 'finished, 100/100 steps' in proc.stdout
+
+
+@pytest.mark.parametrize(
+    ('content', 'names'),
+    [
+        (b'', 'bag_0.mcap: not an MCAP file (it is empty)'),
+        (bytes(range(256)) * 20, 'bag_0.mcap: not an MCAP file (it does not begin with the MCAP'),
+    ],
+    ids=['empty', 'random-bytes'],
+)
+def test_a_bag_file_that_is_no_mcap_is_named(tmp_path, content, names):
+    bag = tmp_path / 'bag'
+    bag.mkdir()
+    (bag / 'bag_0.mcap').write_bytes(content)
+    assert_one_line_refusal(run_rths('analyze', str(bag)), code=2, names=names)
+
+
+def test_a_bag_file_that_is_a_folder_is_one_line(tmp_path):
+    """What the system refuses to read is one line with the path (exit 1, as for --out)."""
+    bag = tmp_path / 'bag'
+    (bag / 'bag_0.mcap').mkdir(parents=True)
+    proc = run_rths('analyze', str(bag))
+    assert_one_line_refusal(proc, code=1, names='bag_0.mcap: Is a directory')

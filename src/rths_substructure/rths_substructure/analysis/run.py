@@ -184,6 +184,10 @@ def _salvage_mcap(path: Path) -> tuple[list[tuple[str, int, Any]], str] | None:
     if not files:
         return None
     data = files[0].read_bytes()
+    if data[:8] != MCAP_MAGIC:
+        what = 'it is empty' if not data else 'it does not begin with the MCAP magic'
+        msg = f'{files[0]}: not an MCAP file ({what})'
+        raise AnalysisError(msg)
     out: list[tuple[str, int, Any]] = []
     channels: dict[int, str] = {}
     last = 0
@@ -239,6 +243,43 @@ def _salvage_sqlite3(path: Path) -> tuple[list[tuple[str, int, Any]], str] | Non
     return out, f'{note} messages read, up to the last commit'
 
 
+def _run_info_fields(info: dict[str, Any]) -> float:
+    """Check the run description's fields the analysis reads; the loop's rate.
+
+    Raises:
+        ValueError: A field is missing or not what it must be (named).
+
+    """
+
+    def bad(field: str, must: str) -> ValueError:
+        shown = repr(info[field]) if field in info else 'missing'
+        return ValueError(f'{TOPIC_RUN_INFO}: {field} must be {must} ({shown})')
+
+    def number(value: Any) -> float:
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise TypeError
+        return float(value)
+
+    try:
+        rate = number(info['rate_hz'])
+        if not (np.isfinite(rate) and rate > 0):
+            raise TypeError
+    except (KeyError, TypeError):
+        raise bad('rate_hz', 'a positive number') from None
+    steps = info.get('steps')
+    if isinstance(steps, bool) or not isinstance(steps, int) or steps < 0:
+        raise bad('steps', 'a whole number of steps')
+    try:
+        low, high = (number(f) for f in info['band_hz'])
+        if not 0 <= low < high:
+            raise TypeError
+    except (KeyError, TypeError, ValueError):
+        raise bad('band_hz', 'a band [low, high] in Hz') from None
+    if not isinstance(info.get('signal', {}), dict):
+        raise bad('signal', 'a mapping')
+    return rate
+
+
 def read_run(path: Path) -> RecordedRun:
     """Read a bag folder written by the rths recorder.
 
@@ -273,7 +314,11 @@ def read_run(path: Path) -> RecordedRun:
     raw_floors: list[Any] = []
     for topic, stamp, msg in messages:
         if topic in status:
-            status[topic].append(decode_status(msg.data))
+            try:
+                status[topic].append(decode_status(msg.data))
+            except ContractError as err:
+                text = f'{path}: {topic} at {stamp} ns: {err}'
+                raise AnalysisError(text) from None
         elif topic in raw_loop:
             raw_loop[topic].append(msg)
             received[topic].append(stamp)
@@ -291,10 +336,10 @@ def read_run(path: Path) -> RecordedRun:
     info = status[TOPIC_RUN_INFO][-1]
     try:
         recorded_sampling(info)
-    except SamplingError as err:
+        rate = _run_info_fields(info)
+    except (SamplingError, ValueError) as err:
         msg = f'{path}: {err}'
         raise AnalysisError(msg) from None
-    rate = float(info['rate_hz'])
     try:
         floors = [from_floors_state(m, rate) for m in raw_floors]
     except ContractError as err:
