@@ -219,3 +219,35 @@ def test_a_bag_file_that_is_a_folder_is_one_line(tmp_path):
     (bag / 'bag_0.mcap').mkdir(parents=True)
     proc = run_rths('analyze', str(bag))
     assert_one_line_refusal(proc, code=1, names='bag_0.mcap: Is a directory')
+
+
+def test_a_design_too_large_for_the_memory_is_refused_before_it_starts():
+    """A design the checks allow (n <= 2000, N <= 16384) can still need more memory than the
+    machine has (mm at 2000 x 16384: more than 12 GiB when it was stopped): refused up front,
+    by the solve's measured cost per tap and point, against the memory available."""
+    import numpy as np
+
+    from rths_compensator.design.fir_problem import (
+        SOLVE_BYTES_PER_TAP_POINT,
+        DesignError,
+        FirProblem,
+        check_solve_memory,
+        solve_memory_bytes,
+    )
+
+    big = FirProblem(
+        b_minus=np.array([-5.508e-5, 9.164e-5]),
+        rate_hz=1024.0,
+        n_taps=2000,
+        fc_hz=32.0,
+        scheme='mm',
+        n_freq=16384,
+    )
+    need = solve_memory_bytes(big)
+    assert need == SOLVE_BYTES_PER_TAP_POINT['mm'] * 2000 * 16384
+    with pytest.raises(DesignError, match=r'2000 x 16384 \(mm\) needs about 17\.1 GiB') as err:
+        check_solve_memory(big, available=16 * 2**30)
+    assert 'of the 16.0 GiB available: lower n_taps or n_freq' in str(err.value)
+    check_solve_memory(big, available=32 * 2**30)  # enough: no refusal
+    with pytest.raises(DesignError, match='for 3 plants'):  # a robust set costs per member
+        check_solve_memory(big, members=3, available=32 * 2**30)

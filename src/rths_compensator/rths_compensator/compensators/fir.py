@@ -25,6 +25,7 @@ from rths_compensator.design.fir_problem import (
     SCHEMES,
     DesignError,
     FirProblem,
+    check_solve_memory,
     design_convex,
     design_slsqp,
 )
@@ -130,6 +131,9 @@ def _fir_refusal() -> Iterator[None]:
     except DesignError as err:
         msg = f'fir: {err}'
         raise CompensatorError(msg) from None
+    except MemoryError:  # the estimate of check_solve_memory was short: refused all the same
+        msg = 'fir: the design ran out of memory: lower n_taps or n_freq'
+        raise CompensatorError(msg) from None
 
 
 def fir_problem(
@@ -220,6 +224,7 @@ def build(spec: CompensatorSpec, context: DesignContext) -> CompensatorDesign:
     def inversion(a_star: FloatArray, b_plus: FloatArray, b_minus: FloatArray) -> InversionResult:
         with _fir_refusal():
             problem = fir_problem(spec, b_minus, context.rate_hz, prefix=(a_star, b_plus))
+            check_solve_memory(problem, members=1 + len(members))
             if members:
                 f = problem.freqs_hz
                 responses = np.array([model.frequency_response(f) for _, model in members])

@@ -49,6 +49,14 @@ GAIN_GRID_FACTOR = 2
 between the imposed points stays inside the margin)."""
 GAIN_CHECK_FACTOR = 8
 GAIN_MARGIN = 1e-3
+SOLVE_BYTES_PER_TAP_POINT = {'ls': 120.0, 'wls': 120.0, 'mm': 560.0}
+"""Memory a convex solve takes per tap and frequency point, by scheme (cvxpy's canonical
+form and Clarabel's factorisation), measured with the peak RSS of ``rths design`` at
+n x N from 200 x 1024 to 800 x 4096 (docs/methods.md); a little above the largest seen."""
+MEMORY_SHARE = 0.8
+"""A design may use at most this share of the memory the system has available."""
+
+
 MAX_RELAXED_EPSILON = 0.5
 """Under a gain bound the passband tolerance may relax to this at most; a bound that needs more
 is refused with the smallest bound that meets it."""
@@ -439,6 +447,52 @@ def _solve_once(
     x = np.linalg.solve(cond.r, np.asarray(z.value, dtype=float))
     t_value = float(t.value) if t.value is not None else 0.0
     return status, x, t_value, seconds
+
+
+def available_memory_bytes() -> int | None:
+    """The memory the system can give without swapping (Linux ``MemAvailable``), if known."""
+    try:
+        with open('/proc/meminfo', encoding='ascii') as handle:
+            for line in handle:
+                if line.startswith('MemAvailable:'):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        return None
+    return None
+
+
+def solve_memory_bytes(problem: FirProblem, *, members: int = 1) -> float:
+    """About how much memory the convex solve of ``problem`` takes (``members`` plants)."""
+    per_point = SOLVE_BYTES_PER_TAP_POINT[problem.scheme]
+    gain_rows = GAIN_GRID_FACTOR if problem.max_gain is not None else 0
+    return per_point * problem.n_taps * problem.n_freq * (members + gain_rows)
+
+
+def check_solve_memory(
+    problem: FirProblem, *, members: int = 1, available: int | None = None
+) -> None:
+    """Refuse, before it starts, a solve that would exhaust the machine's memory.
+
+    ``available`` is the memory to compare with (default: :func:`available_memory_bytes`;
+    no check where the system does not say).
+
+    Raises:
+        DesignError: The solve needs more than :data:`MEMORY_SHARE` of the available memory.
+
+    """
+    available = available_memory_bytes() if available is None else available
+    if available is None:
+        return
+    need = solve_memory_bytes(problem, members=members)
+    if need > MEMORY_SHARE * available:
+        plants = f' for {members} plants' if members > 1 else ''
+        msg = (
+            f'n_taps x n_freq = {problem.n_taps} x {problem.n_freq} ({problem.scheme}'
+            f'{plants}) needs about {need / 2**30:.1f} GiB to solve, more than '
+            f'{MEMORY_SHARE:.0%} of the {available / 2**30:.1f} GiB available: lower n_taps '
+            'or n_freq'
+        )
+        raise DesignError(msg)
 
 
 def design_convex(
