@@ -23,6 +23,7 @@ from rths_msgs_py.contract import LOOP_TOPICS, TOPIC_TYPES
 from rths_msgs_py.models.plants import MODEL_1
 from rths_substructure.analysis.run import loop_arrays, read_run
 from rths_substructure.experiment.config import load_experiment
+from rths_substructure.graph.launch import NODE_MODULES
 
 from helpers import (
     RTHS,
@@ -67,6 +68,11 @@ def test_run_finishes_with_every_step_recorded(tracking_run):
         }
     assert (out / 'report.md').read_text().startswith('# rths run report')
     assert 'delay ms' in proc.stdout
+    # each process's peak memory, from wait4 (a Python process with rclpy: 60-400 MB), and
+    # the compensator's design worker, sampled while it ran
+    memory = analysis['process_peak_memory_mb']
+    assert set(memory) >= {*NODE_MODULES, 'compensator children'}, memory
+    assert all(60 < mb < 400 for mb in memory.values()), memory
     assert_no_process_left(out)
 
 

@@ -18,7 +18,7 @@ T = TypeVar('T')
 
 
 def test_deadlines_are_the_next_steps_due_time():
-    timing = LoopTiming(steps=5, rate_hz=1000.0)
+    timing = LoopTiming(rate_hz=1000.0)
     timing.sent_at(0, 10.0)
     assert not timing.received_at(0, 10.0009)  # back before step 1 was due
     timing.sent_at(1, 10.001)
@@ -33,7 +33,30 @@ def test_deadlines_are_the_next_steps_due_time():
     assert summary['deadline_misses'] == 2
     assert summary['steps_timed'] == 4
     assert summary['latency_max_ms'] == pytest.approx(1.1)
-    assert summary['latency_p50_ms'] == pytest.approx(0.95)  # of 0.9, 1.1, 1.0, 0.4 ms
+    assert summary['latency_p50_ms'] == pytest.approx(0.95, abs=1e-3)  # 0.9, 1.1, 1.0, 0.4 ms
+
+
+def test_the_loops_percentiles_are_numpys_to_a_microsecond_in_memory_that_does_not_grow():
+    """200 000 steps of skewed latencies, a few beyond the histogram's 100 ms: the percentiles
+    are numpy's to 1 us, the maximum and the misses exact; nothing is kept per step."""
+    rng = np.random.default_rng(3)
+    latency = rng.lognormal(np.log(0.4e-3), 0.6, 200_000)
+    latency[rng.choice(latency.size, 50, replace=False)] = rng.uniform(0.1, 0.3, 50)
+    timing = LoopTiming(rate_hz=1024.0)
+    t = 0.0
+    for k, lat in enumerate(latency):
+        t = max(t, k / 1024.0)
+        timing.sent_at(k, t)
+        timing.received_at(k, t + lat)
+        t += lat
+    summary = timing.summary()
+    exact = latency_summary(latency, period_s=1 / 1024.0)
+    for key in ('latency_p50_ms', 'latency_p99_ms'):
+        assert summary[key] == pytest.approx(getattr(exact, key), abs=1e-3), key
+    assert summary['latency_max_ms'] == pytest.approx(exact.latency_max_ms, rel=1e-12)
+    assert summary['steps_timed'] == latency.size
+    assert not timing._in_flight  # every step answered: no send time kept
+    assert timing._counts.size == 100_000  # the same for a day of steps
 
 
 def test_latency_summary_counts_steps_over_one_period_and_ignores_missing():

@@ -532,6 +532,8 @@ class RunAnalysis:
             with the analysis (``rths analyze``), and the key is then left out of the JSON.
         fault_noticed_monotonic_s: When the launcher noticed the fault (monotonic clock).
         process_exit_codes: Exit code per node process (``None``: not launched here).
+        process_peak_memory_mb: Peak resident memory per process started (MB), and of its
+            own children (``<name> children``).
         benchmark: J1-J9 of a partitioned-mode run (the vRTHS benchmark's criteria).
         benchmark_note: Why a partitioned-mode run has no J1-J9.
         sampling: The sampling convention the metrics are reported in.
@@ -552,6 +554,7 @@ class RunAnalysis:
     fault: str | None = None
     fault_noticed_monotonic_s: float | None = None
     process_exit_codes: Mapping[str, int | None] | None = None
+    process_peak_memory_mb: Mapping[str, float] | None = None
     benchmark: VrthsCriteria | None = None
     benchmark_note: str = ''
     sampling: Sampling = DEFAULT_SAMPLING
@@ -577,6 +580,7 @@ class RunAnalysis:
         fault: str,
         fault_noticed_monotonic_s: float | None = None,
         process_exit_codes: Mapping[str, int | None] | None = None,
+        process_peak_memory_mb: Mapping[str, float] | None = None,
     ) -> RunAnalysis:
         """The analysis with what the launcher saw of the run's processes."""
         return replace(
@@ -584,6 +588,9 @@ class RunAnalysis:
             fault=fault,
             fault_noticed_monotonic_s=fault_noticed_monotonic_s,
             process_exit_codes=None if process_exit_codes is None else dict(process_exit_codes),
+            process_peak_memory_mb=(
+                None if process_peak_memory_mb is None else dict(process_peak_memory_mb)
+            ),
         )
 
     def as_json(self) -> dict[str, Any]:
@@ -611,6 +618,10 @@ class RunAnalysis:
             out['fault_noticed_monotonic_s'] = self.fault_noticed_monotonic_s
         if self.process_exit_codes is not None:
             out['process_exit_codes'] = dict(self.process_exit_codes)
+        if self.process_peak_memory_mb is not None:
+            out['process_peak_memory_mb'] = {
+                n: round(mb, 1) for n, mb in self.process_peak_memory_mb.items()
+            }
         if self.benchmark is not None:
             out['vrths_criteria'] = self.benchmark.as_json()
         if self.benchmark_note:

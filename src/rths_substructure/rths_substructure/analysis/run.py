@@ -38,7 +38,8 @@ from rths_msgs_py.contract import (
     decode_status,
 )
 from rths_msgs_py.errors import RthsError
-from rths_msgs_py.runtime.ros import from_floors_state, from_joint_state
+from rths_msgs_py.runtime.ros import from_floors_state
+from rths_msgs_py.runtime.wire import decode_loop_sample
 from rths_msgs_py.sampling import (
     Sampling,
     SamplingError,
@@ -125,11 +126,11 @@ class RecordedRun:
         return end['state'] if end['state'] == 'finished' else f'aborted: {end.get("reason")}'
 
 
-def _bag_messages(path: Path) -> Iterator[tuple[str, int, Any]]:
-    """``(topic, time sent ns, message)`` of a complete bag, read with ``rosbags``."""
+def _bag_records(path: Path) -> Iterator[tuple[str, int, bytes]]:
+    """``(topic, time sent ns, CDR)`` of a complete bag, read with ``rosbags``."""
     with AnyReader([path], default_typestore=TYPESTORE) as reader:
         for connection, stamp, rawdata in reader.messages(connections=reader.connections):
-            yield connection.topic, stamp, reader.deserialize(rawdata, connection.msgtype)
+            yield connection.topic, stamp, rawdata
 
 
 MCAP_MAGIC = b'\x89MCAP0\r\n'
@@ -174,7 +175,7 @@ def _mcap_records(buf: memoryview, channels: dict[int, str]) -> Iterator[tuple[s
             return  # the cut
 
 
-def _salvage_mcap(path: Path) -> tuple[list[tuple[str, int, Any]], str] | None:
+def _salvage_mcap(path: Path) -> tuple[list[tuple[str, int, bytes]], str] | None:
     """The messages of an MCAP file cut short (its recorder was killed), up to the cut.
 
     Such a file has no summary, and its bag no ``metadata.yaml``; every complete message record
@@ -188,15 +189,12 @@ def _salvage_mcap(path: Path) -> tuple[list[tuple[str, int, Any]], str] | None:
         what = 'it is empty' if not data else 'it does not begin with the MCAP magic'
         msg = f'{files[0]}: not an MCAP file ({what})'
         raise AnalysisError(msg)
-    out: list[tuple[str, int, Any]] = []
+    out: list[tuple[str, int, bytes]] = []
     channels: dict[int, str] = {}
     last = 0
     for topic, stamp, cdr in _mcap_records(memoryview(data)[8:], channels):
         if topic in TOPIC_TYPES:
-            try:
-                out.append((topic, stamp, TYPESTORE.deserialize_cdr(cdr, TOPIC_TYPES[topic])))
-            except Exception:
-                break
+            out.append((topic, stamp, cdr))
             last = stamp
     if data[-8:] == MCAP_MAGIC and data[:8] == MCAP_MAGIC:  # whole: only metadata.yaml is gone
         return out, f'no metadata.yaml; {files[0].name} is complete: {len(out)} messages read'
@@ -207,7 +205,7 @@ def _salvage_mcap(path: Path) -> tuple[list[tuple[str, int, Any]], str] | None:
     )
 
 
-def _salvage_sqlite3(path: Path) -> tuple[list[tuple[str, int, Any]], str] | None:
+def _salvage_sqlite3(path: Path) -> tuple[list[tuple[str, int, bytes]], str] | None:
     """The committed messages of a sqlite3 bag whose recorder was killed (no metadata).
 
     The database is read from a copy (with its journal, which sqlite rolls back there): the
@@ -234,11 +232,7 @@ def _salvage_sqlite3(path: Path) -> tuple[list[tuple[str, int, Any]], str] | Non
             raise AnalysisError(msg) from None
         finally:
             conn.close()
-    out = [
-        (topic, int(stamp), TYPESTORE.deserialize_cdr(bytes(data), TOPIC_TYPES[topic]))
-        for topic, stamp, data in rows
-        if topic in TOPIC_TYPES
-    ]
+    out = [(topic, int(stamp), bytes(data)) for topic, stamp, data in rows if topic in TOPIC_TYPES]
     note = f'{files[0].name} has no metadata (its recorder was killed): {len(out)} committed'
     return out, f'{note} messages read, up to the last commit'
 
@@ -280,11 +274,96 @@ def _run_info_fields(info: dict[str, Any]) -> float:
     return rate
 
 
+class _Collected:
+    """What :func:`read_run` keeps of a bag's messages as it reads them, message by message.
+
+    A loop message is five numbers (decoded from its CDR at once, into typed arrays), so the
+    memory of a long run's analysis is that of its arrays, not of a message object per step.
+    Loop messages before the run's description (which gives the rate their stamps need) are
+    kept as bytes until it comes.
+    """
+
+    def __init__(self) -> None:
+        from array import array
+
+        self.status: dict[str, list[dict[str, Any]]] = {
+            TOPIC_RUN_INFO: [],
+            TOPIC_RUN_STATE: [],
+            TOPIC_COMPENSATOR_STATE: [],
+        }
+        self.columns = {
+            topic: tuple(array(code) for code in 'qdddq')  # step, x, v, f, time sent
+            for topic in (*LOOP_TOPICS, TOPIC_REFERENCE)
+        }
+        self.floors: list[FloorsSample] = []
+        self.rate: float | None = None
+        self.count = 0
+        self.others = 0
+        self._early: list[tuple[str, int, bytes]] = []
+
+    def add(self, topic: str, stamp: int, raw: bytes) -> None:
+        """Take one message (``ContractError`` or ``ValueError``: it is malformed)."""
+        self.count += 1
+        if topic in self.status:
+            text = TYPESTORE.deserialize_cdr(raw, TOPIC_TYPES[topic]).data
+            try:
+                self.status[topic].append(decode_status(text))
+            except ContractError as err:
+                msg = f'{topic} at {stamp} ns: {err}'
+                raise ContractError(msg) from None
+            if topic == TOPIC_RUN_INFO and self.rate is None:
+                self.rate = _run_info_fields(self.status[topic][0])
+                early, self._early = self._early, []
+                for message in early:
+                    self.add(*message)
+                self.count -= len(early)
+        elif topic in self.columns or topic == TOPIC_FLOORS:
+            if self.rate is None:
+                self._early.append((topic, stamp, raw))
+            elif topic == TOPIC_FLOORS:
+                msg = TYPESTORE.deserialize_cdr(raw, TOPIC_TYPES[topic])
+                self.floors.append(from_floors_state(msg, self.rate))
+            else:
+                sample = decode_loop_sample(raw, self.rate)
+                step, x, v, f, sent = self.columns[topic]
+                step.append(sample.step)
+                x.append(sample.position)
+                v.append(sample.velocity)
+                f.append(sample.effort)
+                sent.append(stamp)
+        else:
+            self.others += 1
+
+    def series(self, topic: str) -> LoopSeries:
+        """The topic's messages as arrays, in arrival order."""
+        step, x, v, f, _ = (np.frombuffer(c, dtype=c.typecode) for c in self.columns[topic])
+        return LoopSeries(step=step.astype(np.int64), position=x, velocity=v, effort=f)
+
+    def sent_ns(self, topic: str) -> np.ndarray:
+        """When each of the topic's messages was sent (ns), in arrival order."""
+        return np.frombuffer(self.columns[topic][4], dtype=np.int64)
+
+
+def _collect(path: Path, records: Iterator[tuple[str, int, bytes]]) -> _Collected:
+    """Read ``records`` into a :class:`_Collected` (a malformed one is named)."""
+    collected = _Collected()
+    for topic, stamp, raw in records:  # a damaged bag raises here (its reader's error)
+        try:
+            collected.add(topic, stamp, raw)
+        except (ContractError, SamplingError, ValueError) as err:
+            msg = f'{path}: {err}'
+            raise AnalysisError(msg) from None
+        except Exception as err:  # the CDR of a message itself (rosbags' deserializer)
+            msg = f'{path}: {topic} at {stamp} ns: cannot decode ({type(err).__name__}: {err})'
+            raise AnalysisError(msg) from None
+    return collected
+
+
 def read_run(path: Path) -> RecordedRun:
-    """Read a bag folder written by the rths recorder.
+    """Read a bag folder written by the rths recorder (message by message, in bounded memory).
 
     Raises:
-        AnalysisError: No bag there, or no run description in it.
+        AnalysisError: No bag there, no run description in it, or a malformed message.
 
     """
     if not (path / 'metadata.yaml').is_file() and not any(
@@ -292,40 +371,22 @@ def read_run(path: Path) -> RecordedRun:
     ):
         msg = f'{path}: not a rosbag2 folder'
         raise AnalysisError(msg)
-    status: dict[str, list[dict[str, Any]]] = {
-        TOPIC_RUN_INFO: [],
-        TOPIC_RUN_STATE: [],
-        TOPIC_COMPENSATOR_STATE: [],
-    }
-    raw_loop: dict[str, list[Any]] = {topic: [] for topic in (*LOOP_TOPICS, TOPIC_REFERENCE)}
     note = ''
     try:
-        messages = list(_bag_messages(path))
-    except ContractError as err:
-        msg = f'{path}: {err}'
-        raise AnalysisError(msg) from None
+        collected = _collect(path, _bag_records(path))
+    except AnalysisError:
+        raise
     except Exception as err:  # rosbags raises several unrelated types for damaged bags
         salvaged = _salvage_mcap(path) or _salvage_sqlite3(path)
         if salvaged is None:
             msg = f'{path}: cannot read the bag ({type(err).__name__}: {err})'
             raise AnalysisError(msg) from None
-        messages, note = salvaged
-    received: dict[str, list[int]] = {topic: [] for topic in raw_loop}
-    raw_floors: list[Any] = []
-    for topic, stamp, msg in messages:
-        if topic in status:
-            try:
-                status[topic].append(decode_status(msg.data))
-            except ContractError as err:
-                text = f'{path}: {topic} at {stamp} ns: {err}'
-                raise AnalysisError(text) from None
-        elif topic in raw_loop:
-            raw_loop[topic].append(msg)
-            received[topic].append(stamp)
-        elif topic == TOPIC_FLOORS:
-            raw_floors.append(msg)
+        records, note = salvaged
+        collected = _collect(path, iter(records))
+        del records
+    status = collected.status
     if not status[TOPIC_RUN_INFO]:
-        if messages and not any(topic in TOPIC_TYPES for topic, _, _ in messages):
+        if collected.count and collected.others == collected.count:
             msg = (
                 f'{path}: not an rths bag (no /rths topics); to read a bag of another tool, '
                 'name its topics with --desired and --measured'
@@ -336,19 +397,16 @@ def read_run(path: Path) -> RecordedRun:
     info = status[TOPIC_RUN_INFO][-1]
     try:
         recorded_sampling(info)
-        rate = _run_info_fields(info)
+        if _run_info_fields(info) != collected.rate:
+            msg = f'{TOPIC_RUN_INFO}: rate_hz changed during the run'
+            raise ValueError(msg)
     except (SamplingError, ValueError) as err:
         msg = f'{path}: {err}'
         raise AnalysisError(msg) from None
-    try:
-        floors = [from_floors_state(m, rate) for m in raw_floors]
-    except ContractError as err:
-        msg = f'{path}: {TOPIC_FLOORS}: {err}'
-        raise AnalysisError(msg) from None
     series = {
-        topic: LoopSeries.from_samples([from_joint_state(m, rate) for m in msgs])
-        for topic, msgs in raw_loop.items()
-        if topic in LOOP_TOPICS or msgs
+        topic: collected.series(topic)
+        for topic in collected.columns
+        if topic in LOOP_TOPICS or collected.columns[topic][0]
     }
     ends = [s for s in status[TOPIC_RUN_STATE] if s.get('state') in ('finished', 'aborted')]
     if ends:
@@ -366,9 +424,9 @@ def read_run(path: Path) -> RecordedRun:
         series=series,
         audits=audits,
         steps_run=steps_run,
-        sent_ns={t: np.asarray(v, dtype=np.int64) for t, v in received.items()},
+        sent_ns={t: collected.sent_ns(t) for t in collected.columns},
         storage_note=note,
-        floors=floors,
+        floors=collected.floors,
     )
 
 

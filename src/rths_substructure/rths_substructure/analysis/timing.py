@@ -70,22 +70,34 @@ def latency_summary(latency_s: npt.ArrayLike, *, period_s: float) -> LatencySumm
     )
 
 
+LATENCY_BIN_S = 1e-6
+"""The resolution of the loop's own latency percentiles (1 us)."""
+LATENCY_BINS = 100_000
+"""Bins of :data:`LATENCY_BIN_S` from 0 (to 100 ms); a longer latency is counted in the last
+one (its value is then the maximum, which is kept exactly)."""
+
+
 class LoopTiming:
-    """Timing of a run, step by step.
+    """Timing of a run, step by step, in memory that does not grow with the run.
+
+    Only the steps in flight keep their send time; each latency goes into a histogram of
+    :data:`LATENCY_BINS` bins of :data:`LATENCY_BIN_S` (0.8 MB), from which the percentiles are
+    read to 1 us. Deadline misses, the steps timed and the maximum are exact.
 
     Args:
-        steps: Steps of the run.
         rate_hz: Loop rate (the deadline of a step is one period after it was due).
 
     """
 
-    def __init__(self, *, steps: int, rate_hz: float) -> None:
+    def __init__(self, *, rate_hz: float) -> None:
         self.period_s = 1.0 / rate_hz
-        self.sent = np.full(steps, np.nan)
-        self.received = np.full(steps, np.nan)
         self.start: float | None = None
         self.misses = 0
         self.consecutive_misses = 0
+        self.steps_timed = 0
+        self._in_flight: dict[int, float] = {}
+        self._counts = np.zeros(LATENCY_BINS, dtype=np.int64)
+        self._max_s = 0.0
 
     def due(self, step: int) -> float:
         """When ``step`` is due (the clock of :meth:`sent_at`), once the run has started."""
@@ -96,11 +108,16 @@ class LoopTiming:
         """Step ``step`` went out at ``now`` (the first one starts the clock)."""
         if self.start is None:
             self.start = now
-        self.sent[step] = now
+        self._in_flight[step] = now
 
     def received_at(self, step: int, now: float) -> bool:
         """Step ``step``'s measurement arrived at ``now``; whether it missed its deadline."""
-        self.received[step] = now
+        sent = self._in_flight.pop(step, None)
+        if sent is not None:  # timed once (a duplicate, or a step never sent, is not)
+            latency = now - sent
+            self._counts[min(max(int(latency / LATENCY_BIN_S), 0), LATENCY_BINS - 1)] += 1
+            self._max_s = max(self._max_s, latency)
+            self.steps_timed += 1
         late = now > self.due(step + 1)
         if late:
             self.misses += 1
@@ -109,9 +126,33 @@ class LoopTiming:
             self.consecutive_misses = 0
         return late
 
+    def _percentile_s(self, q: float) -> float:
+        """The ``q``-th percentile (numpy's linear rule, each bin's values spread evenly)."""
+        cumulative = np.cumsum(self._counts)
+        rank = q / 100.0 * (self.steps_timed - 1)
+
+        def at(j: int) -> float:  # the j-th smallest latency (0-based)
+            i = int(np.searchsorted(cumulative, j, side='right'))
+            if i == LATENCY_BINS - 1 and self._counts[i]:
+                return self._max_s if j == self.steps_timed - 1 else LATENCY_BINS * LATENCY_BIN_S
+            before = int(cumulative[i - 1]) if i else 0
+            value = (i + (j - before + 0.5) / self._counts[i]) * LATENCY_BIN_S
+            return min(value, self._max_s)
+
+        low = int(np.floor(rank))
+        high = min(low + 1, self.steps_timed - 1)
+        return at(low) + (rank - low) * (at(high) - at(low))
+
     def summary(self) -> dict[str, Any]:
         """Latency percentiles, the maximum and the deadline misses so far."""
-        out = latency_summary(self.received - self.sent, period_s=self.period_s).as_json()
+        if not self.steps_timed:
+            out = LatencySummary().as_json()
+        else:
+            out = LatencySummary(
+                deadline_misses=self.misses,
+                latency_max_ms=self._max_s * 1e3,
+                **{key: self._percentile_s(q) * 1e3 for key, q in PERCENTILES.items()},
+            ).as_json()
         out['deadline_misses'] = self.misses
-        out['steps_timed'] = int(np.count_nonzero(np.isfinite(self.received)))
+        out['steps_timed'] = self.steps_timed
         return out

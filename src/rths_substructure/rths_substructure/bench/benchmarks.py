@@ -266,7 +266,7 @@ def _paced_in_process(experiment: object, rate_hz: float) -> dict[str, object]:
     desired = exp.plan.desired  # type: ignore[attr-defined]
     compensator = Compensator(exp.compensator)  # type: ignore[attr-defined]
     actuator = build_simulator(exp.parameters['actuator_sim'])  # type: ignore[attr-defined]
-    timing = LoopTiming(steps=desired.size, rate_hz=rate_hz)
+    timing = LoopTiming(rate_hz=rate_hz)
     settle_process()
     for k, x in enumerate(desired):
         if timing.start is not None:
@@ -287,7 +287,7 @@ def machine_floor(steps: int, rate_hz: float) -> dict[str, object]:
     """
     from rths_substructure.analysis.timing import LoopTiming
 
-    timing = LoopTiming(steps=steps, rate_hz=rate_hz)
+    timing = LoopTiming(rate_hz=rate_hz)
     settle_process()
     now = time.monotonic()
     timing.sent_at(0, now)
@@ -438,3 +438,64 @@ def bench_vrths(
         f'in-process trial; J1-J9 {"equal" if same else "DIFFER"}'
     )
     return out | {'graph_s': graph_s, 'graph_x_real_time': record_s / graph_s}
+
+
+def _analysis_peak_mb(bag: Path) -> float:
+    """Peak resident memory (MB) of ``rths analyze BAG`` in a process of its own."""
+    import os
+    import subprocess
+    import sys
+
+    proc = subprocess.Popen(  # noqa: S603 - our own interpreter and module
+        [sys.executable, '-m', 'rths_substructure.cli.main', 'analyze', str(bag)],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+    )
+    _, status, usage = os.wait4(proc.pid, 0)
+    proc.returncode = os.waitstatus_to_exitcode(status)
+    if proc.returncode != 0:
+        assert proc.stderr is not None
+        msg = f'rths analyze {bag} failed: {proc.stderr.read().decode(errors="replace")}'
+        raise RuntimeError(msg)
+    return usage.ru_maxrss / 1024
+
+
+def bench_memory(
+    *, minutes: tuple[float, float] = (1.0, 10.0), domain_id: int | None = None
+) -> dict[str, dict[str, float]]:
+    """Peak memory of every process of a short and a long run (and of their analyses).
+
+    The run is ``config/tracking_blwn.yaml`` (BLWN 0-20 Hz at 1024 Hz, lock-step, separate
+    processes) lengthened to each duration; the launcher reaps each node with ``wait4`` (its
+    exact peak) and samples the nodes' own children (the compensator's design worker).
+    """
+    base = yaml.safe_load(Path('config/tracking_blwn.yaml').read_text())
+    peaks: dict[str, dict[str, float]] = {}
+    with tempfile.TemporaryDirectory(prefix='rths-bench-memory-') as tmp:
+        for duration in minutes:
+            tree = yaml.safe_load(yaml.safe_dump(base))
+            tree['substructure']['ros__parameters']['signal']['duration_s'] = 60.0 * duration
+            config = Path(tmp) / f'memory_{duration:g}min.yaml'
+            config.write_text(yaml.safe_dump(tree))
+            out = Path(tmp) / f'run_{duration:g}min'
+            start = time.perf_counter()
+            result = run_experiment(
+                load_experiment(config), out, domain_id=domain_id, say=lambda _: None
+            )
+            if not result.ok:
+                msg = f'memory benchmark run failed: {result.fault or result.substructure_code}'
+                raise RuntimeError(msg)
+            took = time.perf_counter() - start
+            peaks[f'{duration:g}'] = {
+                **result.peak_memory_mb,
+                'rths analyze': _analysis_peak_mb(result.bag),
+            }
+            print(f'  {duration:g} min of BLWN at 1024 Hz, lock-step: ran in {took:.0f} s')
+    short, long = (f'{m:g}' for m in minutes)
+    extra = minutes[1] - minutes[0]
+    print(f'peak resident memory (MB), {short} min against {long} min of the same test:')
+    print(f'  {"process":<24}{short + " min":>10}{long + " min":>10}{"ratio":>8}{"MB/min":>9}')
+    for name in sorted(set(peaks[short]) | set(peaks[long])):
+        a, b = peaks[short].get(name, float('nan')), peaks[long].get(name, float('nan'))
+        print(f'  {name:<24}{a:>10.1f}{b:>10.1f}{b / a:>8.2f}{(b - a) / extra:>9.2f}')
+    return peaks

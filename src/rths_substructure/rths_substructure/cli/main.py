@@ -102,6 +102,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         fault=result.fault,
         fault_noticed_monotonic_s=result.fault_noticed_at,
         process_exit_codes=result.exit_codes,
+        process_peak_memory_mb=result.peak_memory_mb,
     )
     table = format_table(analysis)
     _write_json(out / 'analysis.json', analysis.as_json())
@@ -326,6 +327,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
         bench_filter,
         bench_identify,
         bench_loop,
+        bench_memory,
         bench_sweep,
         bench_throughput,
         bench_vrths,
@@ -343,6 +345,8 @@ def cmd_bench(args: argparse.Namespace) -> int:
         bench_sweep(Path(args.model))
     if args.which in ('all', 'vrths'):
         bench_vrths(config_dir=Path('config'), data_dir=Path('data'))
+    if args.which in ('all', 'memory'):
+        bench_memory(minutes=tuple(args.memory_minutes), domain_id=args.domain_id)
     return ExitCode.OK
 
 
@@ -444,12 +448,20 @@ def build_parser() -> argparse.ArgumentParser:
         'which',
         nargs='?',
         default='all',
-        choices=('all', 'throughput', 'loop', 'filter', 'identify', 'sweep', 'vrths'),
+        choices=('all', 'throughput', 'loop', 'filter', 'identify', 'sweep', 'vrths', 'memory'),
     )
     bench.add_argument(
         '--loop-seconds', type=float, default=60.0, help='BLWN seconds per rate (bench loop)'
     )
     bench.add_argument('--steps', type=int, default=10240, help='loop steps per measurement')
+    bench.add_argument(
+        '--memory-minutes',
+        type=float,
+        nargs=2,
+        default=(1.0, 10.0),
+        metavar=('SHORT', 'LONG'),
+        help='bench memory: the two test lengths compared (default 1 and 10 minutes)',
+    )
     bench.add_argument('--domain-id', type=domain_id, default=None)
     bench.add_argument(
         '--model',

@@ -11,7 +11,6 @@ Each child's output goes to ``DIR/logs/<node>.log``.
 
 from __future__ import annotations
 
-import contextlib
 import json
 import os
 import re
@@ -64,14 +63,56 @@ def ros_environment(domain_id: int | None, *, remote: bool = False) -> dict[str,
     return env
 
 
+def _descendants(pid: int) -> list[int]:
+    """Every process below ``pid`` (Linux ``/proc``; none where it cannot be read)."""
+    out: list[int] = []
+    todo = [pid]
+    while todo:
+        parent = todo.pop()
+        try:
+            tasks = list(Path(f'/proc/{parent}/task').iterdir())
+        except OSError:
+            continue
+        for task in tasks:
+            try:
+                children = [int(c) for c in (task / 'children').read_text().split()]
+            except (OSError, ValueError):
+                continue
+            out += children
+            todo += children
+    return out
+
+
+def _peak_rss_kb(pid: int) -> int:
+    """The peak resident memory of a live process (``VmHWM``, KiB; 0 if unknown)."""
+    try:
+        for line in Path(f'/proc/{pid}/status').read_text().splitlines():
+            if line.startswith('VmHWM:'):
+                return int(line.split()[1])
+    except (OSError, ValueError, IndexError):
+        return 0
+    return 0
+
+
+MEMORY_SAMPLE_S = 0.5
+"""How often the peak memory of the children's own children (a design worker) is read."""
+
+
 class ProcessGroup:
-    """Child processes of one run, started and stopped together."""
+    """Child processes of one run, started and stopped together.
+
+    Each child is reaped with ``wait4``, which gives its peak resident memory exactly
+    (:attr:`peak_rss_kb`); the children's own children (the compensator's design worker) are
+    sampled every :data:`MEMORY_SAMPLE_S` while they run (``<name> children``: their sum).
+    """
 
     def __init__(self, *, log_dir: Path, env: dict[str, str]) -> None:
         self.log_dir = log_dir
         self.env = env
         self.processes: dict[str, subprocess.Popen[bytes]] = {}
+        self.peak_rss_kb: dict[str, int] = {}
         self._logs: list[IO[bytes]] = []
+        self._sampled_at = 0.0
 
     def start(self, name: str, argv: list[str]) -> subprocess.Popen[bytes]:
         """Start ``argv`` as ``name``, output to ``logs/<name>.log``."""
@@ -88,30 +129,58 @@ class ProcessGroup:
         self.processes[name] = proc
         return proc
 
+    def _reap(self, name: str) -> int | None:
+        """The child's exit code if it has exited (reaped here, with its peak memory)."""
+        proc = self.processes[name]
+        if proc.returncode is not None:
+            return proc.returncode
+        try:
+            pid, status, usage = os.wait4(proc.pid, os.WNOHANG)
+        except ChildProcessError:  # reaped elsewhere
+            return proc.poll()
+        if pid == 0:
+            return None
+        proc.returncode = os.waitstatus_to_exitcode(status)
+        self.peak_rss_kb[name] = max(self.peak_rss_kb.get(name, 0), int(usage.ru_maxrss))
+        return proc.returncode
+
+    def sample_memory(self) -> None:
+        """Read the peak memory of the children's own children (at most every 0.5 s)."""
+        now = time.monotonic()
+        if now - self._sampled_at < MEMORY_SAMPLE_S:
+            return
+        self._sampled_at = now
+        for name, proc in self.processes.items():
+            if proc.returncode is None:
+                below = sum(_peak_rss_kb(pid) for pid in _descendants(proc.pid))
+                key = f'{name} children'
+                if below:
+                    self.peak_rss_kb[key] = max(self.peak_rss_kb.get(key, 0), below)
+
     def exited(self) -> dict[str, int]:
         """Children that have exited, with their return codes."""
-        return {n: p.returncode for n, p in self.processes.items() if p.poll() is not None}
+        codes = {n: self._reap(n) for n in self.processes}
+        return {n: c for n, c in codes.items() if c is not None}
 
     def wait(self, name: str, timeout: float) -> int | None:
         """Wait for one child; ``None`` if still running after ``timeout``."""
-        try:
-            return self.processes[name].wait(timeout=timeout)
-        except subprocess.TimeoutExpired:
-            return None
+        deadline = time.monotonic() + timeout
+        while (code := self._reap(name)) is None and time.monotonic() < deadline:
+            time.sleep(0.01)
+        return code
 
     def stop(self, names: list[str], *, grace_s: float = STOP_GRACE_S) -> None:
         """SIGINT, then SIGTERM, then SIGKILL, each after ``grace_s``; waits for every one."""
         names = [n for n in names if n in self.processes]  # remote nodes are not ours
         for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGKILL):
-            alive = [self.processes[n] for n in names if self.processes[n].poll() is None]
+            alive = [n for n in names if self._reap(n) is None]
             if not alive:
                 break
-            for proc in alive:
-                proc.send_signal(sig)
+            for name in alive:
+                self.processes[name].send_signal(sig)
             deadline = time.monotonic() + grace_s
-            for proc in alive:
-                with contextlib.suppress(subprocess.TimeoutExpired):
-                    proc.wait(timeout=max(0.0, deadline - time.monotonic()))
+            for name in alive:
+                self.wait(name, max(0.0, deadline - time.monotonic()))
 
     def close(self) -> None:
         """Stop everything still running and close the logs."""
@@ -157,6 +226,8 @@ class RunResult:
     exit_codes: dict[str, int | None] = field(default_factory=dict)
     """Each process started here and its exit code (negative: the signal that killed it, as
     :mod:`subprocess` reports it; ``None``: not reaped). Remote nodes are not in it."""
+    peak_memory_mb: dict[str, float] = field(default_factory=dict)
+    """Each process's peak resident memory (MB), and its own children's (``<name> children``)."""
 
     @property
     def ok(self) -> bool:
@@ -383,6 +454,7 @@ def run_experiment(
             if live_notice is not None:
                 live_notice.update()
             exited = group.exited()
+            group.sample_memory()
             if master in exited:
                 code = exited[master]
                 # Its run ended (finished, aborted) or never began (refused); anything else
@@ -427,4 +499,5 @@ def run_experiment(
         fault=fault,
         fault_noticed_at=noticed,
         exit_codes={n: p.returncode for n, p in group.processes.items()},
+        peak_memory_mb={n: kb / 1024 for n, kb in group.peak_rss_kb.items()},
     )

@@ -89,7 +89,7 @@ class SubstructureNode(Node):
         self._structure = None if isinstance(self._plan, SignalPlan) else self._plan.substructure()
         self._next_desired = 0.0
         self._realtime = self._values['pacing'] == 'realtime'
-        self._timing = LoopTiming(steps=self._plan.steps, rate_hz=self._plan.rate_hz)
+        self._timing = LoopTiming(rate_hz=self._plan.rate_hz)
         self._max_misses = int(self._values['realtime.max_consecutive_misses'])
         self._rate_hz = self._plan.rate_hz
         self._recorders = int(self._values['expected_recorders'])
