@@ -203,13 +203,15 @@ def test_sqlite3_storage(tmp_path):
 
 
 def _interrupt_midway(
-    tmp_path: Path, kill, after_s: float = 2.0, *, compose: bool = False
+    tmp_path: Path, kill, after_s: float = 2.0, *, compose: bool = False, storage: str = 'mcap'
 ) -> tuple[Path, int, str]:
     """Start a 60 s run, call ``kill(pids, launcher)`` ``after_s`` into the loop, wait.
 
     Then no process the run started is left, nor any of theirs (a design worker).
     """
-    config = write_experiment(tmp_path / 'long.yaml', duration_s=60.0)
+    config = write_experiment(
+        tmp_path / 'long.yaml', duration_s=60.0, recorder={'storage': storage}
+    )
     out = tmp_path / 'out'
     env = isolated_env()
     launcher = subprocess.Popen(
@@ -371,24 +373,78 @@ def test_a_stopped_substructure_is_blamed_not_the_actuator(tmp_path):
     assert np.all(np.isfinite(measured))
 
 
-def test_a_killed_recorder_leaves_a_bag_read_up_to_the_cut(tmp_path):
+@pytest.mark.parametrize(
+    ('storage', 'after_s', 'note'),
+    [('mcap', 5.0, 'cut short'), ('sqlite3', 2.3, 'has no metadata (its recorder was killed)')],
+    ids=['mcap', 'sqlite3'],
+)
+def test_a_killed_recorder_leaves_a_bag_read_up_to_the_cut(tmp_path, storage, after_s, note):
+    """The issue's case as written for sqlite3 (killed 2-2.6 s in: the database had 0
+    messages and no metadata): what was committed is read, with a note."""
     out, code, stderr = _interrupt_midway(
-        tmp_path, lambda pids, _: os.kill(pids['recorder'], signal.SIGKILL), after_s=5.0
+        tmp_path,
+        lambda pids, _: os.kill(pids['recorder'], signal.SIGKILL),
+        after_s=after_s,
+        storage=storage,
     )
     assert code == 1
     assert 'recorder exited unexpectedly (signal 9)' in stderr
     assert not (out / 'bag' / 'metadata.yaml').exists()  # never closed
     analysis = json.loads((out / 'analysis.json').read_text())
-    assert 'cut short' in analysis['bag_note']
+    assert note in analysis['bag_note']
     assert analysis['outcome'] == 'interrupted'
-    assert analysis['steps_run'] > 1024  # all but the last 0.25 s (flushed at that interval)
+    # all but the last flush interval (0.25 s) and what was in flight: the stated 0.5 s
+    assert analysis['steps_run'] > (after_s - 0.5) * 1024, analysis['steps_run']
     measured = loop_arrays(read_run(out / 'bag'))['displacement']
     assert np.all(np.isfinite(measured))
     proc = run_rths('analyze', out / 'bag')
     assert proc.returncode == 0
     assert 'Traceback' not in proc.stderr
-    assert 'cut short' in proc.stdout
+    assert note in proc.stdout
     assert_no_process_left(out)
+
+
+def test_a_loop_killed_while_the_bag_drains_is_counted_from_the_bag(tmp_path):
+    """--compose, loop_container SIGKILLed the moment it logs that the run finished, before
+    the recorder has everything: the headline and analysis.json count what the bag holds."""
+    config = write_experiment(tmp_path / 'short.yaml', duration_s=5.0)
+    out = tmp_path / 'out'
+    env = isolated_env()
+    launcher = subprocess.Popen(
+        [str(RTHS), 'run', str(config), '--out', str(out), '--compose'],
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        log = out / 'logs' / 'loop_container.log'
+        deadline = time.monotonic() + 90
+        while not (log.is_file() and 'finished: ' in log.read_text()):
+            assert time.monotonic() < deadline, 'the run did not finish'
+            time.sleep(0.002)
+        os.kill(json.loads((out / 'processes.json').read_text())['loop_container'], 9)
+        stdout, stderr = launcher.communicate(timeout=60)
+    finally:
+        if launcher.poll() is None:
+            launcher.kill()
+    assert 'Traceback' not in stderr
+    analysis = json.loads((out / 'analysis.json').read_text())
+    run = read_run(out / 'bag')
+    steps = analysis['steps_run']
+    missing = max(  # counted here from the bag's own steps, per topic
+        steps - np.unique(run.series[t].step[run.series[t].step < steps]).size for t in LOOP_TOPICS
+    )
+    if analysis['process_exit_codes']['loop_container'] == -9:  # killed before it ended
+        assert launcher.returncode == 1
+        assert 'loop_container exited unexpectedly (signal 9)' in stderr
+    assert analysis['steps_missing'] == missing
+    # complete: the data are (a kill after the last step is a fault all the same, exit 1)
+    finished = analysis['outcome'] == 'finished' and steps == analysis['steps_planned']
+    assert analysis['complete'] == (finished and missing == 0)
+    if analysis['steps_missing']:
+        assert f'{analysis["steps_missing"]} of them missing from the bag' in stdout
+    assert_no_process_left(out, env)
 
 
 def _signal_times(sig: int, times: int):

@@ -111,3 +111,31 @@ def test_machine_floor_times_every_wake_up_against_its_due_time():
     assert floor['steps_timed'] == 256
     assert 0.0 <= floor['latency_p50_ms'] <= floor['latency_max_ms']  # never woken early
     assert 0 <= floor['deadline_misses'] <= 256
+
+
+def test_the_summary_read_while_the_loop_times_steps_is_consistent():
+    """The substructure publishes its summary from the executor thread while the loop thread
+    times steps (a summary once read an index past the histogram's end there)."""
+    timing = LoopTiming(rate_hz=1024.0)
+    rng = np.random.default_rng(5)
+    latency = rng.lognormal(np.log(0.4e-3), 0.8, 300_000)
+    done = threading.Event()
+
+    def loop() -> None:
+        for k, lat in enumerate(latency):
+            timing.sent_at(k, k * 1e-3)
+            timing.received_at(k, k * 1e-3 + lat)
+        done.set()
+
+    thread = threading.Thread(target=loop)
+    thread.start()
+    summaries = []
+    while not done.is_set():
+        summaries.append(timing.summary())
+    thread.join()
+    summaries.append(timing.summary())
+    assert len(summaries) > 10
+    for s in summaries[1:]:
+        if s['steps_timed']:
+            assert s['latency_p50_ms'] <= s['latency_p99_ms'] <= s['latency_max_ms'] + 1e-3
+    assert summaries[-1]['steps_timed'] == latency.size

@@ -126,33 +126,43 @@ class LoopTiming:
             self.consecutive_misses = 0
         return late
 
-    def _percentile_s(self, q: float) -> float:
+    @staticmethod
+    def _percentile_s(counts: np.ndarray, q: float, max_s: float) -> float:
         """The ``q``-th percentile (numpy's linear rule, each bin's values spread evenly)."""
-        cumulative = np.cumsum(self._counts)
-        rank = q / 100.0 * (self.steps_timed - 1)
+        cumulative = np.cumsum(counts)
+        timed = int(cumulative[-1])
+        rank = q / 100.0 * (timed - 1)
 
         def at(j: int) -> float:  # the j-th smallest latency (0-based)
             i = int(np.searchsorted(cumulative, j, side='right'))
-            if i == LATENCY_BINS - 1 and self._counts[i]:
-                return self._max_s if j == self.steps_timed - 1 else LATENCY_BINS * LATENCY_BIN_S
+            if i == LATENCY_BINS - 1:  # beyond the histogram: the largest is exact
+                return max_s if j == timed - 1 else max(LATENCY_BINS * LATENCY_BIN_S, max_s)
             before = int(cumulative[i - 1]) if i else 0
-            value = (i + (j - before + 0.5) / self._counts[i]) * LATENCY_BIN_S
-            return min(value, self._max_s)
+            return min((i + (j - before + 0.5) / counts[i]) * LATENCY_BIN_S, max_s)
 
         low = int(np.floor(rank))
-        high = min(low + 1, self.steps_timed - 1)
+        high = min(low + 1, timed - 1)
         return at(low) + (rank - low) * (at(high) - at(low))
 
     def summary(self) -> dict[str, Any]:
-        """Latency percentiles, the maximum and the deadline misses so far."""
-        if not self.steps_timed:
+        """Latency percentiles, the maximum and the deadline misses so far.
+
+        Called from another thread than the loop's: it reads one copy of the histogram, so
+        its figures agree with each other while the loop goes on.
+        """
+        max_s, counts = self._max_s, self._counts.copy()
+        timed = int(counts.sum())
+        if not timed:
             out = LatencySummary().as_json()
         else:
             out = LatencySummary(
                 deadline_misses=self.misses,
-                latency_max_ms=self._max_s * 1e3,
-                **{key: self._percentile_s(q) * 1e3 for key, q in PERCENTILES.items()},
+                latency_max_ms=max_s * 1e3,
+                **{
+                    key: self._percentile_s(counts, q, max_s) * 1e3
+                    for key, q in PERCENTILES.items()
+                },
             ).as_json()
         out['deadline_misses'] = self.misses
-        out['steps_timed'] = self.steps_timed
+        out['steps_timed'] = timed
         return out

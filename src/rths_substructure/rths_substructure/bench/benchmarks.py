@@ -461,36 +461,47 @@ def _analysis_peak_mb(bag: Path) -> float:
 
 
 def bench_memory(
-    *, minutes: tuple[float, float] = (1.0, 10.0), domain_id: int | None = None
+    *,
+    minutes: tuple[float, float] = (1.0, 10.0),
+    out_dir: Path | str = 'runs/bench/memory',
+    domain_id: int | None = None,
 ) -> dict[str, dict[str, float]]:
     """Peak memory of every process of a short and a long run (and of their analyses).
 
     The run is ``config/tracking_blwn.yaml`` (BLWN 0-20 Hz at 1024 Hz, lock-step, separate
-    processes) lengthened to each duration; the launcher reaps each node with ``wait4`` (its
-    exact peak) and samples the nodes' own children (the compensator's design worker).
+    processes) lengthened to each duration, in ``out_dir/<N>min``; the launcher reaps each node
+    with ``wait4`` (its exact peak) and samples the nodes' own children (the compensator's
+    design worker).
     """
+    import shutil
+
     base = yaml.safe_load(Path('config/tracking_blwn.yaml').read_text())
     peaks: dict[str, dict[str, float]] = {}
-    with tempfile.TemporaryDirectory(prefix='rths-bench-memory-') as tmp:
-        for duration in minutes:
-            tree = yaml.safe_load(yaml.safe_dump(base))
-            tree['substructure']['ros__parameters']['signal']['duration_s'] = 60.0 * duration
-            config = Path(tmp) / f'memory_{duration:g}min.yaml'
-            config.write_text(yaml.safe_dump(tree))
-            out = Path(tmp) / f'run_{duration:g}min'
-            start = time.perf_counter()
-            result = run_experiment(
-                load_experiment(config), out, domain_id=domain_id, say=lambda _: None
+    folder = Path(out_dir)
+    for duration in minutes:
+        tree = yaml.safe_load(yaml.safe_dump(base))
+        tree['substructure']['ros__parameters']['signal']['duration_s'] = 60.0 * duration
+        out = folder / f'{duration:g}min'
+        shutil.rmtree(out, ignore_errors=True)  # the previous benchmark's run
+        out.mkdir(parents=True)
+        config = out / 'experiment.yaml'
+        config.write_text(yaml.safe_dump(tree))
+        start = time.perf_counter()
+        result = run_experiment(
+            load_experiment(config), out, domain_id=domain_id, say=lambda _: None
+        )
+        if not result.ok:
+            msg = (
+                f'memory benchmark run failed: {result.fault or result.substructure_code} '
+                f'(logs in {out / "logs"})'
             )
-            if not result.ok:
-                msg = f'memory benchmark run failed: {result.fault or result.substructure_code}'
-                raise RuntimeError(msg)
-            took = time.perf_counter() - start
-            peaks[f'{duration:g}'] = {
-                **result.peak_memory_mb,
-                'rths analyze': _analysis_peak_mb(result.bag),
-            }
-            print(f'  {duration:g} min of BLWN at 1024 Hz, lock-step: ran in {took:.0f} s')
+            raise RuntimeError(msg)
+        took = time.perf_counter() - start
+        peaks[f'{duration:g}'] = {
+            **result.peak_memory_mb,
+            'rths analyze': _analysis_peak_mb(result.bag),
+        }
+        print(f'  {duration:g} min of BLWN at 1024 Hz, lock-step: ran in {took:.0f} s ({out})')
     short, long = (f'{m:g}' for m in minutes)
     extra = minutes[1] - minutes[0]
     print(f'peak resident memory (MB), {short} min against {long} min of the same test:')
