@@ -93,7 +93,7 @@ def test_acknowledgements_a_stopped_reader_never_sends_are_waited_for_a_bounded_
     tmp_path, hurried
 ):
     """The run ends by itself; its reader is SIGSTOPped, so it never acknowledges. The close
-    waits ACK_WAIT_S (2 s), not the 60 s the node asked for; a SIGINT (the launcher's stop)
+    waits ACK_WAIT_S (1.5 s), not the 60 s the node asked for; a SIGINT (the launcher's stop)
     during the close cuts even that short."""
     env = isolated_env()
     end = tmp_path / 'end'
@@ -115,7 +115,7 @@ def test_acknowledgements_a_stopped_reader_never_sends_are_waited_for_a_bounded_
         if hurried:
             assert took < 1.0, took
         else:
-            assert 1.5 < took < 3.5, took  # ACK_WAIT_S, and well inside CLOSE_LIMIT_S
+            assert 1.3 < took < 3.0, took  # ACK_WAIT_S (1.5 s), and well inside CLOSE_LIMIT_S
         assert 'close did not end' not in node.stderr.read()
     finally:
         for proc in (reader, node):

@@ -463,7 +463,9 @@ def available_memory_bytes() -> int | None:
 
 def solve_memory_bytes(problem: FirProblem, *, members: int = 1) -> float:
     """About how much memory the convex solve of ``problem`` takes (``members`` plants)."""
-    per_point = SOLVE_BYTES_PER_TAP_POINT[problem.scheme]
+    # an infeasible stopband bound is explained by the MiniMax optimum: an mm solve
+    scheme = 'mm' if problem.stopband_bound is not None else problem.scheme
+    per_point = SOLVE_BYTES_PER_TAP_POINT[scheme]
     gain_rows = GAIN_GRID_FACTOR if problem.max_gain is not None else 0
     return per_point * problem.n_taps * problem.n_freq * (members + gain_rows)
 

@@ -266,7 +266,8 @@ def run_nodes(node_factories: Sequence[NodeFactory], *, args: list[str] | None =
                 nodes.append(factory(loop))
         except (ValueError, InvalidParameterValueException) as err:
             print(f'error: {err}', file=sys.stderr)
-            return ExitCode.REFUSED
+            code = ExitCode.REFUSED
+            return code
         settle_process()  # before the executor and loop threads: they inherit the timer slack
         master = next((n for n in nodes if isinstance(n, RunMaster)), nodes[0])
         executor = SingleThreadedExecutor()
@@ -287,37 +288,48 @@ def run_nodes(node_factories: Sequence[NodeFactory], *, args: list[str] | None =
             code = int(finished.result()) if finished.done() else ExitCode.INTERRUPTED
     except (KeyboardInterrupt, ExternalShutdownException):
         code = ExitCode.INTERRUPTED if code == ExitCode.OK else code
+    except BaseException:  # a node's own error: the traceback follows, the close still runs
+        code = ExitCode.FAILED
+        raise
     finally:
         # The run's code is decided. From here the close is bounded (_ClosePhase), and a stop
         # signal from the launcher (while the nodes wait for the recorder's acknowledgements,
         # or during the interpreter's teardown) must not raise in the middle: a traceback, and
-        # -2 instead of that code.
-        closing = _ClosePhase(code)
-        if loop is not None:
-            loop.stop()  # first: nothing is taken while the nodes close and go
-        for node in nodes:
-            try:
-                node.close()
-            except Exception as err:  # e.g. the context is already shut down by a signal
-                print(f'{node.get_name()}: close: {type(err).__name__}: {err}', file=sys.stderr)
-        for side, thread in sides:
-            side.shutdown(timeout_sec=1.0)
-            thread.join(timeout=1.0)
-        if loop is not None:
-            loop.destroy()
-        for node in nodes:
-            node.destroy_node()
-        rclpy.try_shutdown()
-        closing.done()
+        # -2 instead of that code. A node that must finish its close (the recorder writing its
+        # backlog) sets ``close_limit_s = None``: only the launcher's SIGKILL bounds it then.
+        limits = [getattr(node, 'close_limit_s', CLOSE_LIMIT_S) for node in nodes]
+        closing = _ClosePhase(code, limit_s=None if None in limits else CLOSE_LIMIT_S)
+        try:
+            if loop is not None:
+                loop.stop(timeout_s=0.5)  # first: nothing is taken while the nodes close
+            _ACKS.begin()
+            for node in nodes:
+                try:
+                    node.close()
+                except Exception as err:  # e.g. the context is already shut down by a signal
+                    name = node.get_name()
+                    print(f'{name}: close: {type(err).__name__}: {err}', file=sys.stderr)
+            for side, thread in sides:
+                side.shutdown(timeout_sec=0.5)
+                thread.join(timeout=0.5)
+            if loop is not None:
+                loop.destroy()
+            for node in nodes:
+                node.destroy_node()
+            rclpy.try_shutdown()
+        finally:
+            closing.done()
     return code
 
 
 CLOSE_LIMIT_S = 4.0
 """How long a node process may take to close once its run's code is decided: below the
 launcher's grace for SIGINT (``STOP_GRACE_S``, 5 s), so that a close that hangs ends with the
-decided code and every thread's stack in the node's log, not with the launcher's SIGKILL."""
+decided code and every thread's stack in the node's log, not with the launcher's SIGKILL. Its
+parts: the loop thread's join (0.5 s), the acknowledgements (:data:`ACK_WAIT_S`), each other
+node's executor (0.5 + 0.5 s)."""
 
-ACK_WAIT_S = 2.0
+ACK_WAIT_S = 1.5
 """How long the nodes of a process wait for their readers' acknowledgements, all together,
 when they close (a dead reader never acknowledges); well inside :data:`CLOSE_LIMIT_S`."""
 
@@ -328,6 +340,12 @@ class _AckBudget:
     def __init__(self) -> None:
         self.hurry = threading.Event()  # a stop signal during the close: skip what is left
         self.until = float('inf')  # monotonic time; set when the close begins
+
+    def begin(self) -> None:
+        """The nodes' closes begin: :data:`ACK_WAIT_S` from now for all of them."""
+        import time
+
+        self.until = time.monotonic() + ACK_WAIT_S
 
     def left(self, deadline: float) -> float:
         """Seconds left before ``deadline`` or the close's own, 0 if hurried."""
@@ -350,23 +368,23 @@ class _ClosePhase:
     and ends the process with the decided code.
     """
 
-    def __init__(self, code: int) -> None:
-        import time
-
+    def __init__(self, code: int, *, limit_s: float | None = CLOSE_LIMIT_S) -> None:
         self._code = code
+        self._limit_s = limit_s
         self._done = threading.Event()
-        _ACKS.until = time.monotonic() + ACK_WAIT_S
         signal.signal(signal.SIGINT, self._hurry)
         signal.signal(signal.SIGTERM, self._hurry)
-        threading.Thread(target=self._watch, name='rths-close-watchdog', daemon=True).start()
-        # If the interpreter holds the lock the watchdog needs, the C-level backstop still ends
-        # the process (code 1) a moment later; cancelled when the close ends in time.
-        faulthandler.dump_traceback_later(CLOSE_LIMIT_S + 1.0, exit=True, file=sys.stderr)
+        if limit_s is not None:
+            threading.Thread(target=self._watch, name='rths-close-watchdog', daemon=True).start()
+            # If the interpreter holds the lock the watchdog needs, the C-level backstop still
+            # ends the process (code 1) a moment later; cancelled when the close ends in time.
+            faulthandler.dump_traceback_later(limit_s + 1.0, exit=True, file=sys.stderr)
 
     def done(self) -> None:
         """The close ended (the interpreter's teardown follows)."""
         self._done.set()
-        faulthandler.cancel_dump_traceback_later()
+        if self._limit_s is not None:
+            faulthandler.cancel_dump_traceback_later()
         signal.signal(signal.SIGINT, signal.SIG_IGN)
         signal.signal(signal.SIGTERM, signal.SIG_IGN)
 
@@ -375,10 +393,11 @@ class _ClosePhase:
         _ACKS.hurry.set()
 
     def _watch(self) -> None:
-        if self._done.wait(CLOSE_LIMIT_S):
+        assert self._limit_s is not None
+        if self._done.wait(self._limit_s):
             return
         print(
-            f'close did not end within {CLOSE_LIMIT_S:g} s; ending with code {self._code}; '
+            f'close did not end within {self._limit_s:g} s; ending with code {self._code}; '
             'where each thread was:',
             file=sys.stderr,
             flush=True,

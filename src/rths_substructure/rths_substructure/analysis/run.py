@@ -258,7 +258,7 @@ def _run_info_fields(info: dict[str, Any]) -> float:
         rate = number(info['rate_hz'])
         if not (np.isfinite(rate) and rate > 0):
             raise TypeError
-    except (KeyError, TypeError):
+    except (KeyError, TypeError, OverflowError):
         raise bad('rate_hz', 'a positive number') from None
     steps = info.get('steps')
     if isinstance(steps, bool) or not isinstance(steps, int) or steps < 0:
@@ -267,7 +267,7 @@ def _run_info_fields(info: dict[str, Any]) -> float:
         low, high = (number(f) for f in info['band_hz'])
         if not 0 <= low < high:
             raise TypeError
-    except (KeyError, TypeError, ValueError):
+    except (KeyError, TypeError, ValueError, OverflowError):
         raise bad('band_hz', 'a band [low, high] in Hz') from None
     if not isinstance(info.get('signal', {}), dict):
         raise bad('signal', 'a mapping')
@@ -320,18 +320,23 @@ class _Collected:
         elif topic in self.columns or topic == TOPIC_FLOORS:
             if self.rate is None:
                 self._early.append((topic, stamp, raw))
-            elif topic == TOPIC_FLOORS:
-                msg = TYPESTORE.deserialize_cdr(raw, TOPIC_TYPES[topic])
-                self.floors.append(from_floors_state(msg, self.rate))
-            else:
+                return
+            try:
+                if topic == TOPIC_FLOORS:
+                    msg = TYPESTORE.deserialize_cdr(raw, TOPIC_TYPES[topic])
+                    self.floors.append(from_floors_state(msg, self.rate))
+                    return
                 sample = decode_loop_sample(raw, self.rate)
-                step, x, v, f, sent = self.columns[topic]
-                step.append(sample.step)
-                x.append(sample.position)
-                v.append(sample.velocity)
-                f.append(sample.effort)
-                sent.append(stamp)
-        else:
+            except ContractError as err:
+                msg = f'{topic} at {stamp} ns: {err}'
+                raise ContractError(msg) from None
+            step, x, v, f, sent = self.columns[topic]
+            step.append(sample.step)
+            x.append(sample.position)
+            v.append(sample.velocity)
+            f.append(sample.effort)
+            sent.append(stamp)
+        elif topic not in TOPIC_TYPES:  # a topic of another tool (rths topics not read here)
             self.others += 1
 
     def series(self, topic: str) -> LoopSeries:
@@ -344,19 +349,29 @@ class _Collected:
         return np.frombuffer(self.columns[topic][4], dtype=np.int64)
 
 
-def _collect(path: Path, records: Iterator[tuple[str, int, bytes]]) -> _Collected:
-    """Read ``records`` into a :class:`_Collected` (a malformed one is named)."""
+def _collect(
+    path: Path, records: Iterator[tuple[str, int, bytes]], *, salvage: bool = False
+) -> tuple[_Collected, str]:
+    """Read ``records`` into a :class:`_Collected`, and a note.
+
+    A malformed message is refused, named; in a bag being salvaged (``salvage``) the reading
+    stops there instead, keeping what came before, and the note says where.
+    """
     collected = _Collected()
     for topic, stamp, raw in records:  # a damaged bag raises here (its reader's error)
         try:
             collected.add(topic, stamp, raw)
-        except (ContractError, SamplingError, ValueError) as err:
-            msg = f'{path}: {err}'
-            raise AnalysisError(msg) from None
+        except (ContractError, SamplingError, ValueError, OverflowError) as err:
+            problem = str(err)
         except Exception as err:  # the CDR of a message itself (rosbags' deserializer)
-            msg = f'{path}: {topic} at {stamp} ns: cannot decode ({type(err).__name__}: {err})'
+            problem = f'{topic} at {stamp} ns: cannot decode ({type(err).__name__}: {err})'
+        else:
+            continue
+        if not salvage or not collected.status[TOPIC_RUN_INFO]:
+            msg = f'{path}: {problem}'
             raise AnalysisError(msg) from None
-    return collected
+        return collected, f'read up to a message it could not decode ({problem})'
+    return collected, ''
 
 
 def read_run(path: Path) -> RecordedRun:
@@ -373,7 +388,7 @@ def read_run(path: Path) -> RecordedRun:
         raise AnalysisError(msg)
     note = ''
     try:
-        collected = _collect(path, _bag_records(path))
+        collected, _ = _collect(path, _bag_records(path))
     except AnalysisError:
         raise
     except Exception as err:  # rosbags raises several unrelated types for damaged bags
@@ -382,7 +397,8 @@ def read_run(path: Path) -> RecordedRun:
             msg = f'{path}: cannot read the bag ({type(err).__name__}: {err})'
             raise AnalysisError(msg) from None
         records, note = salvaged
-        collected = _collect(path, iter(records))
+        collected, stopped = _collect(path, iter(records), salvage=True)
+        note = f'{note}; {stopped}' if stopped else note
         del records
     status = collected.status
     if not status[TOPIC_RUN_INFO]:

@@ -80,7 +80,8 @@ one (its value is then the maximum, which is kept exactly)."""
 class LoopTiming:
     """Timing of a run, step by step, in memory that does not grow with the run.
 
-    Only the steps in flight keep their send time; each latency goes into a histogram of
+    Only the steps in flight keep their send time (a step never answered stays: the watchdog
+    ends such a run); each latency goes into a histogram of
     :data:`LATENCY_BINS` bins of :data:`LATENCY_BIN_S` (0.8 MB), from which the percentiles are
     read to 1 us. Deadline misses, the steps timed and the maximum are exact.
 
@@ -150,7 +151,8 @@ class LoopTiming:
         Called from another thread than the loop's: it reads one copy of the histogram, so
         its figures agree with each other while the loop goes on.
         """
-        max_s, counts = self._max_s, self._counts.copy()
+        counts = self._counts.copy()
+        max_s = self._max_s  # after the copy: at least every latency in it
         timed = int(counts.sum())
         if not timed:
             out = LatencySummary().as_json()

@@ -446,17 +446,18 @@ def _analysis_peak_mb(bag: Path) -> float:
     import subprocess
     import sys
 
-    proc = subprocess.Popen(  # noqa: S603 - our own interpreter and module
-        [sys.executable, '-m', 'rths_substructure.cli.main', 'analyze', str(bag)],
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.PIPE,
-    )
-    _, status, usage = os.wait4(proc.pid, 0)
-    proc.returncode = os.waitstatus_to_exitcode(status)
-    if proc.returncode != 0:
-        assert proc.stderr is not None
-        msg = f'rths analyze {bag} failed: {proc.stderr.read().decode(errors="replace")}'
-        raise RuntimeError(msg)
+    with tempfile.TemporaryFile() as errors:
+        proc = subprocess.Popen(  # noqa: S603 - our own interpreter and module
+            [sys.executable, '-m', 'rths_substructure.cli.main', 'analyze', str(bag)],
+            stdout=subprocess.DEVNULL,
+            stderr=errors,
+        )
+        _, status, usage = os.wait4(proc.pid, 0)
+        proc.returncode = os.waitstatus_to_exitcode(status)
+        if proc.returncode != 0:
+            errors.seek(0)
+            msg = f'rths analyze {bag} failed: {errors.read().decode(errors="replace")}'
+            raise RuntimeError(msg)
     return usage.ru_maxrss / 1024
 
 
@@ -475,6 +476,9 @@ def bench_memory(
     """
     import shutil
 
+    if minutes[1] <= minutes[0]:
+        msg = f'bench memory: the long test must be longer than the short one, got {minutes}'
+        raise ValueError(msg)
     base = yaml.safe_load(Path('config/tracking_blwn.yaml').read_text())
     peaks: dict[str, dict[str, float]] = {}
     folder = Path(out_dir)

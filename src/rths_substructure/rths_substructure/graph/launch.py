@@ -102,7 +102,8 @@ class ProcessGroup:
     """Child processes of one run, started and stopped together.
 
     Each child is reaped with ``wait4``, which gives its peak resident memory exactly
-    (:attr:`peak_rss_kb`); the children's own children (the compensator's design worker) are
+    (:attr:`peak_rss_kb`; Linux reports the larger of its own and that of the children it
+    reaped itself); the children's own children (the compensator's design worker) are
     sampled every :data:`MEMORY_SAMPLE_S` while they run (``<name> children``: their sum).
     """
 
@@ -176,8 +177,8 @@ class ProcessGroup:
             alive = [n for n in names if self._reap(n) is None]
             if not alive:
                 break
-            for name in alive:
-                self.processes[name].send_signal(sig)
+            for name in alive:  # not Popen.send_signal: it may reap, losing the rusage
+                os.kill(self.processes[name].pid, sig)  # unreaped: the pid is still its
             deadline = time.monotonic() + grace_s
             for name in alive:
                 self.wait(name, max(0.0, deadline - time.monotonic()))

@@ -57,6 +57,10 @@ MSG_CLASSES = {
 class RecorderNode(Node):
     """Subscribes to every rths topic (serialized) and writes a rosbag2."""
 
+    close_limit_s = None
+    """Its close writes the backlog and the metadata: not cut short by the close's watchdog
+    (:data:`rths_msgs_py.runtime.ros.CLOSE_LIMIT_S`); the launcher's SIGKILL still bounds it."""
+
     def __init__(self, loop: LoopThread) -> None:
         super().__init__('recorder')
         values = declare_parameters(self, RECORDER_PARAMETERS)
