@@ -171,3 +171,25 @@ def test_a_complete_mcap_without_its_metadata_is_not_called_cut_short(tmp_path):
     assert 'cut' not in run.storage_note
     assert run.steps_run == 500
     assert all(a.clean for a in run.audits.values())
+
+
+def test_a_cut_mcap_with_an_undecodable_message_is_read_up_to_it(tmp_path):
+    """A record whole in length but not a loop message (its CDR header broken) in a bag being
+    salvaged: what came before is kept, and the note says where the reading stopped."""
+    import struct
+
+    whole = _complete_bag(tmp_path / 'whole', 2000)
+    cut = tmp_path / 'cut'
+    shutil.copytree(whole, cut)
+    (cut / 'metadata.yaml').unlink()
+    (mcap,) = cut.glob('*.mcap')
+    data = bytearray(mcap.read_bytes()[: int(0.9 * mcap.stat().st_size)])
+    at = data.index(struct.pack('<d', 1e-4 * 1000))  # step 1000's desired position
+    header = data.rindex(b'\x00\x01\x00\x00', 0, at)  # its CDR encapsulation
+    data[header : header + 2] = b'\x00\x00'  # big-endian CDR: not a loop message rths reads
+    mcap.write_bytes(bytes(data))
+    run = read_run(cut)
+    assert 'cut short' in run.storage_note
+    assert 'read up to a message it could not decode (/rths/desired at ' in run.storage_note
+    assert run.steps_run == 1000  # every topic up to the broken message
+    np.testing.assert_array_equal(loop_arrays(run)['desired'], 1e-4 * np.arange(1000))
