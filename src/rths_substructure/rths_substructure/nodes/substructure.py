@@ -128,6 +128,7 @@ class SubstructureNode(Node):
             String, TOPIC_INTERLOCK, self._on_interlock, LATCHED_QOS
         )
         self._timer_at = time.monotonic()
+        self._stall: tuple[float, float] | None = None  # the last stall: seconds, resumed at
         self._timer = self.create_timer(0.02, self._on_timer)
         self._diagnostics_pub = self.create_publisher(DiagnosticArray, TOPIC_DIAGNOSTICS, 10)
         self._diagnostics_timer = self.create_timer(
@@ -173,10 +174,18 @@ class SubstructureNode(Node):
         )
 
     def _unscheduled_note(self, now: float) -> str:
-        """Why a watchdog fired if this process itself was not running (its 20 ms timer late)."""
+        """Why a watchdog fired if this process itself was not running (its 20 ms timer late).
+
+        The stall is remembered for ``measurement_timeout_s`` after the process runs again: a
+        peer's trip that it caused may be read after the timer has already run once more (the
+        loop thread took a pending measurement first, so the timer saw no late step).
+        """
+        window_s = float(self._values['measurement_timeout_s'])
         gap_s = now - self._timer_at
-        if gap_s <= float(self._values['measurement_timeout_s']) / 4:
-            return ''
+        if gap_s <= window_s / 4:
+            if self._stall is None or now - self._stall[1] > window_s:
+                return ''
+            gap_s = self._stall[0]
         return (
             f' (the substructure itself did not run for {gap_s:.1f} s before it: it was '
             'stopped or starved)'
@@ -201,6 +210,8 @@ class SubstructureNode(Node):
         # A 20 ms timer that did not run for long: this process was stopped (SIGSTOP, a
         # debugger) or starved, and a watchdog that fires now says so.
         unscheduled = self._unscheduled_note(now)
+        if now - self._timer_at > float(self._values['measurement_timeout_s']) / 4:
+            self._stall = (now - self._timer_at, now)  # how long, and when it ran again
         self._timer_at = now
         if self._step < 0:
             if not self._peers_ready():
