@@ -196,7 +196,7 @@ def _salvage_mcap(path: Path) -> tuple[list[tuple[str, int, bytes]], str] | None
         if topic in TOPIC_TYPES:
             out.append((topic, stamp, cdr))
             last = stamp
-    if data[-8:] == MCAP_MAGIC and data[:8] == MCAP_MAGIC:  # whole: only metadata.yaml is gone
+    if data[-8:] == MCAP_MAGIC:  # whole (it begins with the magic): only metadata.yaml is gone
         return out, f'no metadata.yaml; {files[0].name} is complete: {len(out)} messages read'
     when = f' at {datetime.fromtimestamp(last * 1e-9, tz=UTC):%H:%M:%S.%f}'[:-3] if out else ''
     return out, (

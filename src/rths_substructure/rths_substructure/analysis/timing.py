@@ -128,9 +128,8 @@ class LoopTiming:
         return late
 
     @staticmethod
-    def _percentile_s(counts: np.ndarray, q: float, max_s: float) -> float:
+    def _percentile_s(counts: np.ndarray, cumulative: np.ndarray, q: float, max_s: float) -> float:
         """The ``q``-th percentile (numpy's linear rule, each bin's values spread evenly)."""
-        cumulative = np.cumsum(counts)
         timed = int(cumulative[-1])
         rank = q / 100.0 * (timed - 1)
 
@@ -153,7 +152,8 @@ class LoopTiming:
         """
         counts = self._counts.copy()
         max_s = self._max_s  # after the copy: at least every latency in it
-        timed = int(counts.sum())
+        cumulative = np.cumsum(counts)
+        timed = int(cumulative[-1])
         if not timed:
             out = LatencySummary().as_json()
         else:
@@ -161,7 +161,7 @@ class LoopTiming:
                 deadline_misses=self.misses,
                 latency_max_ms=max_s * 1e3,
                 **{
-                    key: self._percentile_s(counts, q, max_s) * 1e3
+                    key: self._percentile_s(counts, cumulative, q, max_s) * 1e3
                     for key, q in PERCENTILES.items()
                 },
             ).as_json()
