@@ -381,22 +381,26 @@ def test_a_stopped_substructure_is_blamed_not_the_actuator(tmp_path):
 def test_a_killed_recorder_leaves_a_bag_read_up_to_the_cut(tmp_path, storage, after_s, note):
     """The issue's case as written for sqlite3 (killed 2-2.6 s in: the database had 0
     messages and no metadata): what was committed is read, with a note."""
-    out, code, stderr = _interrupt_midway(
-        tmp_path,
-        lambda pids, _: os.kill(pids['recorder'], signal.SIGKILL),
-        after_s=after_s,
-        storage=storage,
-    )
+    killed_ns: list[int] = []
+
+    def kill(pids, _):
+        killed_ns.append(time.time_ns())
+        os.kill(pids['recorder'], signal.SIGKILL)
+
+    out, code, stderr = _interrupt_midway(tmp_path, kill, after_s=after_s, storage=storage)
     assert code == 1
     assert 'recorder exited unexpectedly (signal 9)' in stderr
     assert not (out / 'bag' / 'metadata.yaml').exists()  # never closed
     analysis = json.loads((out / 'analysis.json').read_text())
     assert note in analysis['bag_note']
     assert analysis['outcome'] == 'interrupted'
-    # all but the last flush interval (0.25 s) and what was in flight: the stated 0.5 s
-    assert analysis['steps_run'] > (after_s - 0.5) * 1024, analysis['steps_run']
-    measured = loop_arrays(read_run(out / 'bag'))['displacement']
-    assert np.all(np.isfinite(measured))
+    run = read_run(out / 'bag')
+    assert analysis['steps_run'] == run.steps_run > 0
+    # all but the last flush interval (0.25 s) and what was in flight: the stated 0.5 s, on the
+    # recorder's own clock (a loop that ran late under load has fewer steps, not fewer seconds)
+    lost_s = [(killed_ns[0] - int(run.sent_ns[t].max())) / 1e9 for t in LOOP_TOPICS]
+    assert max(lost_s) < 0.5, (lost_s, _log_tails(out))
+    assert np.all(np.isfinite(loop_arrays(run)['displacement']))
     proc = run_rths('analyze', out / 'bag')
     assert proc.returncode == 0
     assert 'Traceback' not in proc.stderr
