@@ -4,6 +4,10 @@
 /**:
   ros__parameters:
     loop_rate_hz: 1024.0
+    realtime:                    # every loop process (docs/performance.md, Real-time settings)
+      scheduling: fifo           # the loop thread at SCHED_FIFO (root or CAP_SYS_NICE)
+      priority: 80
+      lock_memory: true          # mlockall: no page fault in the loop
 
 substructure:
   ros__parameters:

@@ -76,6 +76,7 @@ class ActuatorSimNode(Node):
         recorders = int(values['expected_recorders'])
         self._readiness = ReadinessAnnouncer(
             self,
+            loop=loop,
             publishers=[(self._publisher, 1 + recorders)],
             subscriptions=[(self._subscription, 1)],
         )

@@ -41,6 +41,7 @@ from rths_msgs_py.params import (
     ParameterSpec,
     resolve,
 )
+from rths_msgs_py.runtime.realtime import REALTIME_PARAMETERS
 
 
 class DoubleArray(tuple[float, ...]):
@@ -89,6 +90,7 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
     LOOP_RATE,
     EXPECTED_RECORDERS,
     SAMPLING,
+    *REALTIME_PARAMETERS,
     ParameterSpec(
         name='plant',
         default='model1',

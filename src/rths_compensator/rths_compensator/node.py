@@ -155,6 +155,7 @@ class CompensatorNode(Node):
         recorders = int(self._values['expected_recorders'])
         self._readiness = ReadinessAnnouncer(
             self,
+            loop=loop,
             publishers=[(self._publisher, 1 + recorders)],
             subscriptions=subscriptions,
         )

@@ -30,6 +30,7 @@ from rths_msgs_py.params import (
     ParameterSpec,
     resolve,
 )
+from rths_msgs_py.runtime.realtime import REALTIME_PARAMETERS
 
 GAIN_LIMIT = ParameterSpec(
     name='gain_limit',
@@ -48,6 +49,7 @@ NODE_PARAMETERS: tuple[ParameterSpec, ...] = (
     LOOP_RATE,
     SAMPLING,  # the actuator's: a feedback design needs the measurement of its own tick
     EXPECTED_RECORDERS,
+    *REALTIME_PARAMETERS,
     GAIN_LIMIT,
     ParameterSpec(
         name='switch.blend_s',

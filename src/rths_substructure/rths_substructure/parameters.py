@@ -14,6 +14,7 @@ from rths_msgs_py.arrays import FloatArray
 from rths_msgs_py.errors import RthsError
 from rths_msgs_py.files import resolve_path
 from rths_msgs_py.params import EXPECTED_RECORDERS, LOOP_RATE, SAMPLING, ParameterSpec, resolve
+from rths_msgs_py.runtime.realtime import REALTIME_PARAMETERS
 from rths_substructure.dynamics.frame import load_frame
 from rths_substructure.dynamics.ground_motion import GroundMotion, blwn_motion, record_motion
 from rths_substructure.dynamics.integrators import INTEGRATORS
@@ -234,6 +235,18 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
         read_only=True,
         min_value=1,
     ),
+    ParameterSpec(
+        name='realtime.spin_margin_s',
+        default=0.0,
+        description=(
+            'Real-time pacing: sleep until this long before a step is due, then spin on the '
+            'clock (s; 0: sleep only).'
+        ),
+        read_only=True,
+        min_value=0.0,
+        max_value=0.01,
+    ),
+    *REALTIME_PARAMETERS,
     ParameterSpec(
         name='realtime.diagnostics_period_s',
         default=1.0,

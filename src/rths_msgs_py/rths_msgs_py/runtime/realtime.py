@@ -28,7 +28,14 @@ import gc
 import os
 import signal
 import sys
+import time
+from collections.abc import Mapping
 from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from rths_msgs_py.errors import RthsError
+from rths_msgs_py.params import ParameterSpec
 
 PR_SET_TIMERSLACK = 29
 """``prctl`` option setting the calling thread's timer slack (linux/prctl.h)."""
@@ -106,3 +113,234 @@ def settle_process() -> Settled:
     gc.freeze()
     set_timer_slack()
     return Settled(frozen_objects=gc.get_freeze_count(), timer_slack_ns=timer_slack_ns())
+
+
+# --- Real-time scheduling of a loop process --------------------------------------------------
+
+SCHEDULING_POLICIES: dict[str, int] = {
+    'other': os.SCHED_OTHER,
+    'fifo': getattr(os, 'SCHED_FIFO', 1),
+    'rr': getattr(os, 'SCHED_RR', 2),
+}
+"""``realtime.scheduling``'s choices: Linux's normal time sharing, and the two real-time
+policies (a ``fifo`` thread runs until it blocks; ``rr`` shares a priority in time slices)."""
+
+MCL_CURRENT = 1
+MCL_FUTURE = 2
+"""``mlockall`` flags (sys/mman.h): lock what is mapped now and what is mapped later."""
+
+DEFAULT_PRIORITY = 80
+"""The loop thread's real-time priority where one is used: above the kernel's threaded
+interrupts (50) and below its watchdogs (99), as the PREEMPT_RT guides advise."""
+
+
+class RealtimeError(RthsError, ValueError):
+    """A ``realtime`` setting is refused (a malformed CPU list, a priority out of range)."""
+
+
+def _parse_cpus(text: str) -> tuple[int, ...]:
+    """``'1'``, ``'0,1'``, ``'0-3'`` as CPU numbers; ``''`` is no pinning."""
+    cpus: set[int] = set()
+    for part in filter(None, (p.strip() for p in text.split(','))):
+        low, _, high = part.partition('-')
+        try:
+            first, last = int(low), int(high or low)
+        except ValueError:
+            msg = f'realtime.cpus: expected CPU numbers like "1" or "0,1" or "0-3", got {text!r}'
+            raise RealtimeError(msg) from None
+        if first < 0 or last < first:
+            msg = f'realtime.cpus: {part!r} is not a range of CPU numbers'
+            raise RealtimeError(msg)
+        cpus.update(range(first, last + 1))
+    return tuple(sorted(cpus))
+
+
+@dataclass(frozen=True, kw_only=True)
+class RealtimeSettings:
+    """How a loop process asks to be scheduled (the nodes' ``realtime.*`` parameters).
+
+    Attributes:
+        scheduling: A key of :data:`SCHEDULING_POLICIES`, for the loop thread.
+        priority: Its real-time priority (1-99; ignored with ``other``).
+        lock_memory: ``mlockall`` the process (no page fault in the loop).
+        cpus: CPUs the loop thread may run on (empty: any).
+
+    """
+
+    scheduling: str = 'other'
+    priority: int = DEFAULT_PRIORITY
+    lock_memory: bool = False
+    cpus: tuple[int, ...] = ()
+
+    def __post_init__(self) -> None:
+        if self.scheduling not in SCHEDULING_POLICIES:
+            msg = (
+                f'realtime.scheduling: must be one of {", ".join(SCHEDULING_POLICIES)}, '
+                f'got {self.scheduling!r}'
+            )
+            raise RealtimeError(msg)
+        if not 1 <= self.priority <= 99:
+            msg = f'realtime.priority: must be 1-99, got {self.priority}'
+            raise RealtimeError(msg)
+
+    @classmethod
+    def from_parameters(cls, values: Mapping[str, Any]) -> RealtimeSettings:
+        """The settings from a node's checked parameter values (``realtime.*``)."""
+        return cls(
+            scheduling=str(values['realtime.scheduling']),
+            priority=int(values['realtime.priority']),
+            lock_memory=bool(values['realtime.lock_memory']),
+            cpus=_parse_cpus(str(values['realtime.cpus'])),
+        )
+
+    @property
+    def is_default(self) -> bool:
+        """Nothing asked beyond a normal process."""
+        return self == RealtimeSettings()
+
+
+@dataclass(frozen=True, kw_only=True)
+class RealtimeInForce:
+    """What a loop thread runs with after :func:`apply_to_thread` (read back from the kernel).
+
+    Attributes:
+        scheduling: The thread's policy (a key of :data:`SCHEDULING_POLICIES`).
+        priority: Its real-time priority (0 with ``other``).
+        memory_locked: Whether the process's memory is locked.
+        cpus: The CPUs the thread may run on.
+        refused: One line for each setting that was asked and not granted.
+
+    """
+
+    scheduling: str
+    priority: int
+    memory_locked: bool
+    cpus: tuple[int, ...]
+    refused: tuple[str, ...] = ()
+
+    def as_json(self) -> dict[str, Any]:
+        """For ``/rths/node_state``, the run's description and ``analysis.json``."""
+        return {
+            'scheduling': self.scheduling,
+            'priority': self.priority,
+            'memory_locked': self.memory_locked,
+            'cpus': list(self.cpus),
+            'refused': list(self.refused),
+        }
+
+
+def lock_memory() -> str:
+    """``mlockall`` the process now and for the future; ``''`` or why it was refused."""
+    if not sys.platform.startswith('linux'):
+        return f'lock_memory: not available on {sys.platform}'
+    libc = ctypes.CDLL(None, use_errno=True)
+    if libc.mlockall(MCL_CURRENT | MCL_FUTURE) != 0:
+        return f'lock_memory: mlockall refused ({os.strerror(ctypes.get_errno())})'
+    return ''
+
+
+def unlock_memory() -> None:
+    """Undo :func:`lock_memory` (a benchmark that measures with and without)."""
+    if sys.platform.startswith('linux'):
+        ctypes.CDLL(None).munlockall()
+
+
+def memory_locked() -> bool:
+    """Whether this process has locked memory (``VmLck`` of ``/proc/self/status``)."""
+    try:
+        status = Path('/proc/self/status').read_text()
+    except OSError:
+        return False
+    for line in status.splitlines():
+        if line.startswith('VmLck:'):
+            return int(line.split()[1]) > 0
+    return False
+
+
+def thread_in_force(refused: tuple[str, ...] = ()) -> RealtimeInForce:
+    """The calling thread's scheduling, read back from the kernel."""
+    if not hasattr(os, 'sched_getscheduler'):
+        return RealtimeInForce(
+            scheduling='other', priority=0, memory_locked=False, cpus=(), refused=refused
+        )
+    policy = os.sched_getscheduler(0)
+    name = next((k for k, v in SCHEDULING_POLICIES.items() if v == policy), str(policy))
+    return RealtimeInForce(
+        scheduling=name,
+        priority=os.sched_getparam(0).sched_priority,
+        memory_locked=memory_locked(),
+        cpus=tuple(sorted(os.sched_getaffinity(0))),
+        refused=refused,
+    )
+
+
+def apply_to_thread(settings: RealtimeSettings) -> RealtimeInForce:
+    """Schedule the calling thread as ``settings`` ask, and report what is in force.
+
+    On Linux the policy and the affinity are the thread's own. A setting the system does not
+    permit (no privilege, a CPU that is not there, not Linux) is not an error: the thread runs
+    on with what it has, and :attr:`RealtimeInForce.refused` says why.
+    """
+    refused: list[str] = []
+    if settings.cpus:
+        try:
+            os.sched_setaffinity(0, settings.cpus)
+        except (OSError, AttributeError) as err:
+            refused.append(f'cpus {list(settings.cpus)}: {err}')
+    if settings.scheduling != 'other':
+        policy = SCHEDULING_POLICIES[settings.scheduling]
+        try:
+            os.sched_setscheduler(0, policy, os.sched_param(settings.priority))
+        except (OSError, AttributeError) as err:
+            refused.append(f'scheduling {settings.scheduling} {settings.priority}: {err}')
+    return thread_in_force(tuple(refused))
+
+
+def wait_until(deadline: float, *, spin_s: float = 0.0) -> None:
+    """Return at ``deadline`` (``time.monotonic``): sleep until ``spin_s`` before it, then spin.
+
+    A sleeping thread wakes when the scheduler gets to it; the spin's last stretch on the
+    clock takes that wake-up's lateness out of the step (the cost is a core busy for
+    ``spin_s`` each period).
+    """
+    remaining = deadline - time.monotonic()
+    if remaining > spin_s:
+        time.sleep(remaining - spin_s)
+    while time.monotonic() < deadline:
+        pass
+
+
+REALTIME_PARAMETERS: tuple[ParameterSpec, ...] = (
+    ParameterSpec(
+        name='realtime.scheduling',
+        default='other',
+        description=(
+            "The loop thread's scheduling: other (Linux's normal), fifo or rr (real-time; needs "
+            'root or CAP_SYS_NICE, else the node says so and runs on with other).'
+        ),
+        read_only=True,
+        choices=tuple(SCHEDULING_POLICIES),
+    ),
+    ParameterSpec(
+        name='realtime.priority',
+        default=DEFAULT_PRIORITY,
+        description="The loop thread's real-time priority with fifo or rr (1-99).",
+        read_only=True,
+        min_value=1,
+        max_value=99,
+    ),
+    ParameterSpec(
+        name='realtime.lock_memory',
+        default=False,
+        description="mlockall the loop process's memory (no page fault while the loop runs).",
+        read_only=True,
+    ),
+    ParameterSpec(
+        name='realtime.cpus',
+        default='',
+        description='CPUs the loop thread may run on ("1", "0,1", "0-3"; empty: any).',
+        read_only=True,
+    ),
+)
+"""The scheduling of a loop process, declared by each loop node (``/**`` in a file sets it for
+all three; nodes composed in one process must agree)."""

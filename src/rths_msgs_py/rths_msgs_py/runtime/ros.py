@@ -23,6 +23,7 @@ import signal
 import sys
 import threading
 from collections.abc import Callable, Iterable, Sequence
+from dataclasses import replace
 from typing import Any, Protocol, runtime_checkable
 
 import rclpy
@@ -50,7 +51,15 @@ from rths_msgs_py.contract import (
 )
 from rths_msgs_py.errors import ExitCode
 from rths_msgs_py.params import ParameterError, ParameterSpec, ParameterValue
-from rths_msgs_py.runtime.realtime import settle_process
+from rths_msgs_py.runtime.realtime import (
+    REALTIME_PARAMETERS,
+    RealtimeError,
+    RealtimeInForce,
+    RealtimeSettings,
+    apply_to_thread,
+    lock_memory,
+    settle_process,
+)
 
 LOOP_QOS = QoSProfile(
     reliability=ReliabilityPolicy.RELIABLE,
@@ -264,6 +273,7 @@ def run_nodes(node_factories: Sequence[NodeFactory], *, args: list[str] | None =
         try:
             for factory in node_factories:
                 nodes.append(factory(loop))
+            settings = asked_realtime(nodes)
         except (ValueError, InvalidParameterValueException) as err:
             print(f'error: {err}', file=sys.stderr)
             code = ExitCode.REFUSED
@@ -279,7 +289,8 @@ def run_nodes(node_factories: Sequence[NodeFactory], *, args: list[str] | None =
                 thread = threading.Thread(target=_spin_quietly, args=(side,), daemon=True)
                 thread.start()
                 sides.append((side, thread))
-        loop.start()
+        loop.start(settings)
+        _say_realtime(master, settings, loop.in_force)
         if not isinstance(master, RunMaster):
             executor.spin()
         else:
@@ -320,6 +331,43 @@ def run_nodes(node_factories: Sequence[NodeFactory], *, args: list[str] | None =
         finally:
             closing.done()
     return code
+
+
+def asked_realtime(nodes: Sequence[Any]) -> RealtimeSettings:
+    """The scheduling the loop nodes of a process ask for (their ``realtime.*`` parameters).
+
+    Raises:
+        RealtimeError: A malformed setting, or nodes of one process that disagree.
+
+    """
+    asked: dict[str, RealtimeSettings] = {}
+    for node in nodes:
+        if node.has_parameter(REALTIME_PARAMETERS[0].name):
+            values = {
+                spec.name: node.get_parameter(spec.name).value for spec in REALTIME_PARAMETERS
+            }
+            asked[node.get_name()] = RealtimeSettings.from_parameters(values)
+    if len(set(asked.values())) > 1:
+        shown = '; '.join(f'{name}: {settings}' for name, settings in asked.items())
+        msg = (
+            f'realtime: the nodes of one process ask for different settings ({shown}): '
+            'set them once under /**'
+        )
+        raise RealtimeError(msg)
+    return next(iter(asked.values()), RealtimeSettings())
+
+
+def _say_realtime(node: Any, settings: RealtimeSettings, in_force: RealtimeInForce | None) -> None:
+    """Log once what the loop thread was granted, and what it was refused."""
+    if in_force is None or (settings.is_default and not in_force.refused):
+        return
+    cpus = ','.join(map(str, in_force.cpus))
+    node.get_logger().info(
+        f'realtime: loop thread {in_force.scheduling} {in_force.priority}, CPUs {cpus}, '
+        f'memory {"locked" if in_force.memory_locked else "not locked"}'
+    )
+    for refusal in in_force.refused:
+        node.get_logger().warning(f'realtime: not in force: {refusal}; running on without it')
 
 
 CLOSE_LIMIT_S = 4.0
@@ -442,6 +490,10 @@ class LoopThread:
         self._wake: GuardCondition | None = None
         self._stopping = threading.Event()
         self._thread: threading.Thread | None = None
+        self._settings = RealtimeSettings()
+        self._scheduled = threading.Event()
+        self.in_force: RealtimeInForce | None = None
+        """The loop thread's scheduling once started (``None``: no loop topics here)."""
 
     def loop_node(self, name: str) -> Any:
         """A node for loop topics (e.g. ``compensator_loop``), destroyed with the thread."""
@@ -467,13 +519,23 @@ class LoopThread:
         self._with_info[id(subscription)] = with_info
         self._entries.append((subscription, on_error))
 
-    def start(self) -> None:
-        """Start taking messages."""
+    def start(self, settings: RealtimeSettings | None = None) -> None:
+        """Start taking messages, the thread scheduled as ``settings`` ask.
+
+        The memory is locked here (it is the process's); the policy, priority and CPUs are
+        set by the thread on itself before it takes anything. :attr:`in_force` then says what
+        was granted.
+        """
         if not self._nodes:
             return
+        self._settings = settings or RealtimeSettings()
+        refused = lock_memory() if self._settings.lock_memory else ''
         self._wake = GuardCondition(None, None, context=self._nodes[0].context)
         self._thread = threading.Thread(target=self._run, name='rths-loop', daemon=True)
         self._thread.start()
+        self._scheduled.wait(timeout=2.0)
+        if self.in_force is not None and refused:
+            self.in_force = replace(self.in_force, refused=(refused, *self.in_force.refused))
 
     def stop(self, timeout_s: float = 2.0) -> None:
         """Stop taking messages and join the thread (idempotent)."""
@@ -498,6 +560,8 @@ class LoopThread:
         from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 
         assert self._wake is not None
+        self.in_force = apply_to_thread(self._settings)
+        self._scheduled.set()
         entries = list(self._entries)
         context = self._nodes[0].context
         try:
@@ -589,6 +653,7 @@ class ReadinessAnnouncer:
         publishers: ``(publisher, readers expected)`` pairs.
         subscriptions: ``(subscription, writers expected)`` pairs.
         name: The name announced (default: the node's).
+        loop: The process's loop thread: its scheduling is announced with the readiness.
 
     """
 
@@ -599,8 +664,10 @@ class ReadinessAnnouncer:
         publishers: Iterable[tuple[Any, int]] = (),
         subscriptions: Iterable[tuple[Any, int]] = (),
         name: str | None = None,
+        loop: LoopThread | None = None,
     ) -> None:
         self._node = node
+        self._loop = loop
         self._name = name or node.get_name()
         self._publishers = list(publishers)
         self._subscriptions = list(subscriptions)
@@ -614,4 +681,7 @@ class ReadinessAnnouncer:
         ):
             self.ready = True
             self._timer.cancel()
-            self._state.publish(to_status({'node': self._name, 'ready': True}))
+            state: dict[str, Any] = {'node': self._name, 'ready': True}
+            if self._loop is not None and self._loop.in_force is not None:
+                state['realtime'] = self._loop.in_force.as_json()
+            self._state.publish(to_status(state))

@@ -527,6 +527,8 @@ class RunAnalysis:
         topics: Step audit per loop topic.
         segments: One per compensator in turn.
         timing: The substructure's own loop timing (``None`` if the run's end is missing).
+        realtime: The scheduling in force on each loop node's thread (policy, priority,
+            memory lock, CPUs, what was refused).
         bag_note: How a damaged bag was read (empty for a complete one).
         fault: The launcher's fault (empty: none); ``None`` when the run was not launched
             with the analysis (``rths analyze``), and the key is then left out of the JSON.
@@ -550,6 +552,7 @@ class RunAnalysis:
     topics: Mapping[str, StepAudit] = field(default_factory=dict)
     segments: tuple[SegmentAnalysis, ...] = ()
     timing: RunTiming | None = None
+    realtime: Mapping[str, Any] = field(default_factory=dict)
     bag_note: str = ''
     fault: str | None = None
     fault_noticed_monotonic_s: float | None = None
@@ -609,6 +612,7 @@ class RunAnalysis:
             'topics': {topic: audit_json(audit) for topic, audit in self.topics.items()},
             'segments': [s.as_json() for s in self.segments],
             'timing': None if self.timing is None else self.timing.as_json(),
+            'realtime': dict(self.realtime),
         }
         if self.bag_note:
             out['bag_note'] = self.bag_note

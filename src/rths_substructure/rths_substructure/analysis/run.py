@@ -27,6 +27,7 @@ from rths_msgs_py.contract import (
     TOPIC_DESIRED,
     TOPIC_FLOORS,
     TOPIC_MEASURED,
+    TOPIC_NODE_STATE,
     TOPIC_REFERENCE,
     TOPIC_RUN_INFO,
     TOPIC_RUN_STATE,
@@ -85,6 +86,23 @@ class RecordedRun:
     sent_ns: dict[str, np.ndarray] = field(default_factory=dict)
     storage_note: str = ''
     floors: list[FloorsSample] = field(default_factory=list, repr=False)
+    node_states: list[dict[str, Any]] = field(default_factory=list)
+
+    @property
+    def realtime(self) -> dict[str, Any]:
+        """The scheduling each loop node's thread had, by node.
+
+        From the readiness messages and the substructure's run description; empty for a run
+        recorded before rths reported it.
+        """
+        found = {
+            str(state['node']): state['realtime']
+            for state in self.node_states
+            if isinstance(state.get('realtime'), dict)
+        }
+        if isinstance(self.run_info.get('realtime'), dict):
+            found['substructure'] = self.run_info['realtime']
+        return dict(sorted(found.items()))
 
     def floors_on_grid(self) -> tuple[np.ndarray, np.ndarray] | None:
         """Numerical and reference floor displacements, ``(steps_run, n)`` each.
@@ -290,6 +308,7 @@ class _Collected:
             TOPIC_RUN_INFO: [],
             TOPIC_RUN_STATE: [],
             TOPIC_COMPENSATOR_STATE: [],
+            TOPIC_NODE_STATE: [],
         }
         self.columns = {
             topic: tuple(array(code) for code in 'qdddq')  # step, x, v, f, time sent
@@ -443,6 +462,7 @@ def read_run(path: Path) -> RecordedRun:
         sent_ns={t: collected.sent_ns(t) for t in collected.columns},
         storage_note=note,
         floors=collected.floors,
+        node_states=status[TOPIC_NODE_STATE],
     )
 
 
@@ -655,6 +675,7 @@ def analyze_run(run: RecordedRun, *, sampling: Sampling | None = None) -> RunAna
         topics=dict(run.audits),
         segments=tuple(segments),
         timing=None if timing_payload is None else RunTiming.from_payload(timing_payload),
+        realtime=run.realtime,
         bag_note=run.storage_note,
         benchmark=benchmark,
         benchmark_note=benchmark_note,

@@ -12,7 +12,8 @@ In lock-step it sends step ``k + 1`` only after step ``k``'s measurement arrived
 dropped and the run through DDS performs exactly the in-process arithmetic. With
 ``pacing: realtime`` it also waits for step ``k + 1``'s wall-clock time (``k + 1`` periods
 after step 0): every step is timed (latency from sending to its measurement, and whether it
-came back before the next step was due), late steps are counted and never dropped, and past
+came back before the next step was due; ``realtime.spin_margin_s`` before it is due the loop
+thread stops sleeping and spins on the clock), late steps are counted and never dropped, and past
 ``realtime.max_consecutive_misses`` late steps in a row the test stops. The timing goes to
 ``/diagnostics`` while running and into the final run state. Before step 0 it
 waits until the compensator, the actuator and the expected recorders report ready
@@ -57,6 +58,7 @@ from rths_msgs_py.contract import (
     run_state_payload,
 )
 from rths_msgs_py.errors import ExitCode
+from rths_msgs_py.runtime.realtime import wait_until
 from rths_msgs_py.runtime.ros import (
     LATCHED_QOS,
     LOOP_QOS,
@@ -91,6 +93,8 @@ class SubstructureNode(Node):
         self._realtime = self._values['pacing'] == 'realtime'
         self._timing = LoopTiming(rate_hz=self._plan.rate_hz)
         self._max_misses = int(self._values['realtime.max_consecutive_misses'])
+        self._spin_s = float(self._values['realtime.spin_margin_s'])
+        self._loop = loop
         self._rate_hz = self._plan.rate_hz
         self._recorders = int(self._values['expected_recorders'])
         self.finished = Future()
@@ -149,6 +153,7 @@ class SubstructureNode(Node):
             'band_hz': list(self._plan.band_hz),
             'pacing': self._values['pacing'],
             'signal': self._plan.description,
+            'realtime': None if self._loop.in_force is None else self._loop.in_force.as_json(),
         }
 
     def _on_node_state(self, msg: String) -> None:
@@ -261,9 +266,7 @@ class SubstructureNode(Node):
     def _send(self, step: int) -> None:
         self._step = step
         if self._realtime and self._timing.start is not None:
-            wait = self._timing.due(step) - time.monotonic()
-            if wait > 0:
-                time.sleep(wait)
+            wait_until(self._timing.due(step), spin_s=self._spin_s)
         self._sent_at = time.monotonic()
         if self._structure is None:
             position = float(self._plan.desired[step])  # type: ignore[union-attr]
