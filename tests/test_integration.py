@@ -39,11 +39,11 @@ pytestmark = pytest.mark.ros
 
 @pytest.fixture(scope='module')
 def tracking_run(tmp_path_factory):
-    """A 6 s BLWN 0-20 Hz tracking test through the node graph, recorded to MCAP."""
+    """A 6 s BLWN 0-20 Hz tracking test through the node graph as separate processes."""
     tmp = tmp_path_factory.mktemp('tracking')
     config = write_experiment(tmp / 'tracking.yaml', duration_s=6.0)
     out = tmp / 'out'
-    proc = run_rths('run', config, '--out', out, env=isolated_env(), timeout=300)
+    proc = run_rths('run', config, '--out', out, '--processes', env=isolated_env(), timeout=300)
     return config, out, proc
 
 
@@ -170,10 +170,11 @@ def test_rths_analyze_writes_a_report_with_its_figures(tracking_run, tmp_path):
 
 
 def test_composed_loop_nodes_give_the_in_process_numbers(tmp_path):
-    """--compose: the three loop nodes in one process, over DDS as before, same arithmetic."""
+    """Lock-step composes by default (as --compose): the three loop nodes in one process,
+    over DDS as before, the same arithmetic."""
     config = write_experiment(tmp_path / 'c.yaml', duration_s=3.0)
     out = tmp_path / 'out'
-    proc = run_rths('run', config, '--out', out, '--compose', env=isolated_env(), timeout=300)
+    proc = run_rths('run', config, '--out', out, env=isolated_env(), timeout=300)
     assert proc.returncode == 0, proc.stdout + proc.stderr
     assert json.loads((out / 'processes.json').read_text()).keys() == {'recorder', 'loop_container'}
     log = (out / 'logs' / 'loop_container.log').read_text()
@@ -215,7 +216,14 @@ def _interrupt_midway(
     out = tmp_path / 'out'
     env = isolated_env()
     launcher = subprocess.Popen(
-        [str(RTHS), 'run', str(config), '--out', str(out), *(['--compose'] if compose else [])],
+        [
+            str(RTHS),
+            'run',
+            str(config),
+            '--out',
+            str(out),
+            '--compose' if compose else '--processes',
+        ],
         env=env,
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,

@@ -46,7 +46,7 @@ def test_switching_the_compensator_while_a_test_runs(tmp_path, identified_model2
     out = tmp_path / 'out'
     env = isolated_env()
     run = subprocess.Popen(
-        [str(RTHS), 'run', str(config), '--out', str(out)],
+        [str(RTHS), 'run', str(config), '--out', str(out), '--processes'],
         env=env,
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,

@@ -83,7 +83,7 @@ def cmd_run(args: argparse.Namespace) -> int:
             out,
             domain_id=args.domain_id,
             remote=remote,
-            compose=args.compose,
+            compose=True if args.compose else False if args.processes else None,
             live=live,
         )
     except ValueError as err:
@@ -91,7 +91,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     if result.fault:
         print(f'fault: {result.fault}', file=sys.stderr)
     elif result.substructure_code != ExitCode.OK:
-        log = CONTAINER if args.compose else 'substructure'
+        log = CONTAINER if result.composed else 'substructure'
         print(f'test aborted (see {out / "logs" / f"{log}.log"})', file=sys.stderr)
     try:
         run = read_run(result.bag)
@@ -366,10 +366,17 @@ def build_parser() -> argparse.ArgumentParser:
         default='',
         help='nodes started on another computer, not here (e.g. actuator_sim)',
     )
-    run.add_argument(
+    arrangement = run.add_mutually_exclusive_group()
+    arrangement.add_argument(
         '--compose',
         action='store_true',
-        help='run the three loop nodes in one process (loop_container): the lowest latency',
+        help='run the three loop nodes in one process (loop_container): the lowest latency '
+        '(the default in lock-step)',
+    )
+    arrangement.add_argument(
+        '--processes',
+        action='store_true',
+        help='run the three loop nodes as three processes (the default in real-time pacing)',
     )
     run.add_argument(
         '--live',

@@ -229,6 +229,8 @@ class RunResult:
     :mod:`subprocess` reports it; ``None``: not reaped). Remote nodes are not in it."""
     peak_memory_mb: dict[str, float] = field(default_factory=dict)
     """Each process's peak resident memory (MB), and its own children's (``<name> children``)."""
+    composed: bool = False
+    """Whether the loop nodes ran in one process (``loop_container``)."""
 
     @property
     def ok(self) -> bool:
@@ -386,13 +388,24 @@ def _exit_how(code: int) -> str:
     return f'signal {-code}' if code < 0 else f'code {code}'
 
 
+def composes(experiment: Experiment, *, remote: frozenset[str] = frozenset()) -> bool:
+    """Whether a run's loop nodes go in one process when the user does not say.
+
+    A lock-step run has no clock to wait for: it runs as fast as its messages go, and in one
+    process a step is handed from node to node without waking another process (docs/
+    performance.md, Lock-step throughput). So lock-step composes unless a node runs on
+    another computer; real-time pacing keeps the three processes a lab runs.
+    """
+    return not remote and experiment.parameters['substructure'].get('pacing') != 'realtime'
+
+
 def run_experiment(
     experiment: Experiment,
     out_dir: Path,
     *,
     domain_id: int | None = None,
     remote: frozenset[str] = frozenset(),
-    compose: bool = False,
+    compose: bool | None = None,
     live: LiveOptions | None = None,
     say: Callable[[str], None] = print,
 ) -> RunResult:
@@ -403,7 +416,8 @@ def run_experiment(
     ``remote`` are not started here: they run on another computer (with the same parameters
     file and ``ROS_DOMAIN_ID``) and the substructure waits for them as for any peer. With
     ``compose`` the three loop nodes run in one process (``loop_container``, its log
-    ``logs/loop_container.log``) beside the recorder's. With ``live`` the recorder (always a
+    ``logs/loop_container.log``) beside the recorder's; ``False`` runs them as three processes;
+    ``None`` chooses (:func:`composes`). With ``live`` the recorder (always a
     process of its own) also serves the run over the Foxglove WebSocket protocol; its address
     (or why it could not serve) is said once the recorder has started.
     """
@@ -414,6 +428,7 @@ def run_experiment(
     if compose and remote:
         msg = '--compose puts the loop nodes in one process: it cannot go with --remote'
         raise ValueError(msg)
+    compose = composes(experiment, remote=remote) if compose is None else compose
     loop_processes = [CONTAINER] if compose else ['substructure', 'compensator', 'actuator_sim']
     master = loop_processes[0]
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -501,4 +516,5 @@ def run_experiment(
         fault_noticed_at=noticed,
         exit_codes={n: p.returncode for n, p in group.processes.items()},
         peak_memory_mb={n: kb / 1024 for n, kb in group.peak_rss_kb.items()},
+        composed=compose,
     )

@@ -1,0 +1,148 @@
+"""Real-time settings of a loop process: parsed, applied to a thread, read back, refused."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import threading
+import time
+
+import pytest
+
+from rths_msgs_py.runtime.realtime import (
+    REALTIME_PARAMETERS,
+    RealtimeError,
+    RealtimeSettings,
+    apply_to_thread,
+    thread_in_force,
+    wait_until,
+)
+from rths_substructure.experiment.config import load_experiment
+from rths_substructure.graph.launch import composes
+
+from helpers import CONFIG, run_rths, write_experiment
+
+LINUX_ROOT = sys.platform.startswith('linux') and os.geteuid() == 0
+
+
+def _values(**given: object) -> dict[str, object]:
+    return {
+        spec.name: given.get(spec.name.split('.')[1], spec.default) for spec in REALTIME_PARAMETERS
+    }
+
+
+def test_settings_from_the_parameters():
+    settings = RealtimeSettings.from_parameters(
+        _values(scheduling='fifo', priority=70, lock_memory=True, cpus='0-2,5')
+    )
+    assert settings == RealtimeSettings(
+        scheduling='fifo', priority=70, lock_memory=True, cpus=(0, 1, 2, 5)
+    )
+    assert RealtimeSettings.from_parameters(_values()).is_default
+
+
+@pytest.mark.parametrize(
+    ('cpus', 'message'),
+    [('one', 'expected CPU numbers'), ('3-1', "'3-1' is not a range"), ('-1', 'expected CPU')],
+)
+def test_a_malformed_cpu_list_is_refused_naming_the_field(cpus, message):
+    with pytest.raises(RealtimeError, match='realtime.cpus') as err:
+        RealtimeSettings.from_parameters(_values(cpus=cpus))
+    assert message in str(err.value)
+
+
+def _in_thread(settings: RealtimeSettings):
+    out = []
+    thread = threading.Thread(target=lambda: out.append(apply_to_thread(settings)))
+    thread.start()
+    thread.join()
+    return out[0]
+
+
+@pytest.mark.skipif(not LINUX_ROOT, reason='SCHED_FIFO needs root on Linux')
+def test_fifo_and_affinity_are_the_threads_own_and_read_back():
+    cpu = max(os.sched_getaffinity(0))
+    in_force = _in_thread(RealtimeSettings(scheduling='fifo', priority=42, cpus=(cpu,)))
+    assert (in_force.scheduling, in_force.priority, in_force.cpus) == ('fifo', 42, (cpu,))
+    assert in_force.refused == ()
+    # the calling thread is untouched: policy and affinity are per thread
+    here = thread_in_force()
+    assert (here.scheduling, here.priority) == ('other', 0)
+    assert len(here.cpus) == len(os.sched_getaffinity(0))
+
+
+def test_a_cpu_that_is_not_there_is_refused_and_the_thread_runs_on():
+    in_force = _in_thread(RealtimeSettings(cpus=(4096,)))
+    assert len(in_force.refused) == 1
+    assert in_force.refused[0].startswith('cpus [4096]: ')
+    assert in_force.cpus == tuple(sorted(os.sched_getaffinity(0)))
+
+
+REFUSED_WITHOUT_PRIVILEGE = r"""
+import json, os, threading
+from rths_msgs_py.runtime.realtime import RealtimeSettings, apply_to_thread, lock_memory
+os.setgid(65534); os.setuid(65534)  # nobody: no CAP_SYS_NICE, RLIMIT_RTPRIO 0
+fifo = RealtimeSettings(scheduling='fifo')
+out = []
+t = threading.Thread(target=lambda: out.append(apply_to_thread(fifo)))
+t.start(); t.join()
+print(json.dumps({'in_force': out[0].as_json(), 'lock': lock_memory()}))
+"""
+
+
+@pytest.mark.skipif(not LINUX_ROOT, reason='dropping privileges needs root')
+def test_without_privilege_fifo_is_refused_and_said():
+    import json
+    import resource
+
+    proc = subprocess.run(
+        [sys.executable, '-c', REFUSED_WITHOUT_PRIVILEGE],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        check=True,
+        preexec_fn=lambda: resource.setrlimit(resource.RLIMIT_MEMLOCK, (0, 0)),
+    )
+    got = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert got['in_force']['scheduling'] == 'other'
+    (refusal,) = got['in_force']['refused']
+    assert refusal.startswith('scheduling fifo 80: ')
+    assert 'mlockall refused' in got['lock']
+
+
+def test_wait_until_returns_at_the_deadline_not_before():
+    for spin_s in (0.0, 0.002):
+        deadline = time.monotonic() + 0.02
+        wait_until(deadline, spin_s=spin_s)
+        late = time.monotonic() - deadline
+        assert 0 <= late < 0.015, (spin_s, late)
+
+
+def test_lock_step_composes_and_real_time_pacing_keeps_three_processes(tmp_path):
+    lockstep = load_experiment(write_experiment(tmp_path / 'l.yaml', duration_s=1.0))
+    assert composes(lockstep)
+    assert not composes(lockstep, remote=frozenset({'actuator_sim'}))
+    assert not composes(load_experiment(CONFIG / 'tracking_blwn_realtime.yaml'))
+
+
+def test_compose_and_processes_together_are_refused(tmp_path):
+    proc = run_rths(
+        'run', CONFIG / 'tracking_blwn.yaml', '--out', tmp_path, '--compose', '--processes'
+    )
+    assert proc.returncode == 2
+    assert 'not allowed with argument' in proc.stderr
+    assert not (tmp_path / 'bag').exists()
+
+
+def test_composed_nodes_that_disagree_are_refused(tmp_path):
+    config = write_experiment(
+        tmp_path / 'd.yaml',
+        duration_s=1.0,
+        compensator={'realtime.priority': 70},
+    )
+    proc = run_rths('run', config, '--out', tmp_path / 'out', '--compose', timeout=120)
+    assert proc.returncode != 0
+    log = (tmp_path / 'out' / 'logs' / 'loop_container.log').read_text()
+    assert 'realtime: the nodes of one process ask for different settings' in log
+    assert 'set them once under /**' in log
