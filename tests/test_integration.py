@@ -177,6 +177,9 @@ def test_composed_loop_nodes_give_the_in_process_numbers(tmp_path):
     proc = run_rths('run', config, '--out', out, env=isolated_env(), timeout=300)
     assert proc.returncode == 0, proc.stdout + proc.stderr
     assert json.loads((out / 'processes.json').read_text()).keys() == {'recorder', 'loop_container'}
+    realtime = json.loads((out / 'analysis.json').read_text())['realtime']
+    assert set(realtime) == {'substructure', 'compensator', 'actuator_sim'}
+    assert all(r['scheduling'] == 'other' and not r['memory_locked'] for r in realtime.values())
     log = (out / 'logs' / 'loop_container.log').read_text()
     for node in ('[actuator_sim]', '[compensator]', '[substructure]'):
         assert node in log

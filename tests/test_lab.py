@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import signal
 import subprocess
 import time
@@ -272,13 +273,31 @@ def test_realtime_pacing_times_every_step_and_reports_it(tmp_path):
     config = write_experiment(
         tmp_path / 'rt.yaml',
         duration_s=3.0,
-        **{'/**': {'loop_rate_hz': 256.0}},
+        **{
+            '/**': {
+                'loop_rate_hz': 256.0,
+                'realtime.scheduling': 'fifo',
+                'realtime.priority': 61,
+                'realtime.lock_memory': True,
+            }
+        },
         substructure={'pacing': 'realtime', 'realtime.max_consecutive_misses': 100000},
     )
     out = tmp_path / 'out'
     proc = run_rths('run', config, '--out', out, env=isolated_env(), timeout=200)
     assert proc.returncode == 0, proc.stderr
     analysis = json.loads((out / 'analysis.json').read_text())
+    # the settings in force on each loop process's thread (three processes in real time)
+    assert set(analysis['realtime']) == {'substructure', 'compensator', 'actuator_sim'}
+    for node, in_force in analysis['realtime'].items():
+        if os.geteuid() == 0:
+            assert (in_force['scheduling'], in_force['priority']) == ('fifo', 61), node
+            assert (in_force['memory_locked'], in_force['refused']) == (True, []), node
+        else:  # refused and said, the run went on
+            assert in_force['scheduling'] == 'other', node
+            assert in_force['refused'], node
+    log = (out / 'logs' / 'compensator.log').read_text()
+    assert 'realtime: loop thread ' in log
     timing = analysis['timing']
     assert timing['pacing'] == 'realtime'
     assert timing['steps_timed'] == 768

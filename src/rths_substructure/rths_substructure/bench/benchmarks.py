@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import tempfile
+import threading
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -11,7 +12,14 @@ import numpy as np
 import yaml
 
 from rths_msgs_py.contract import TOPIC_DESIRED, TOPIC_MEASURED
-from rths_msgs_py.runtime.realtime import settle_process
+from rths_msgs_py.runtime.realtime import (
+    RealtimeSettings,
+    apply_to_thread,
+    lock_memory,
+    settle_process,
+    unlock_memory,
+    wait_until,
+)
 from rths_substructure.analysis.run import analyze_run, read_run
 from rths_substructure.experiment.config import load_experiment
 from rths_substructure.graph.launch import run_experiment
@@ -38,8 +46,13 @@ def bag_span_s(bag: Path) -> float:
 
 
 def bench_throughput(*, steps: int, domain_id: int | None = None) -> dict[str, float]:
-    """Lock-step throughput through DDS (three nodes and the recorder) and in one process."""
+    """Lock-step throughput in one process and through DDS, composed and as processes.
+
+    Steps per second over the bag's span (first desired to last measurement), as a ratio to
+    real time at the loop's 1024 Hz.
+    """
     rate = 1024.0
+    figures: dict[str, float] = {}
     with tempfile.TemporaryDirectory(prefix='rths-bench-') as tmp:
         config = Path(tmp) / 'bench.yaml'
         config.write_text(
@@ -63,20 +76,32 @@ def bench_throughput(*, steps: int, domain_id: int | None = None) -> dict[str, f
         experiment = load_experiment(config)
         start = time.perf_counter()
         record = experiment.run_in_process()
-        in_process = record.steps / (time.perf_counter() - start)
-        result = run_experiment(
-            load_experiment(config), Path(tmp) / 'run', domain_id=domain_id, say=lambda _: None
-        )
-        if not result.ok:
-            msg = f'DDS benchmark run failed: {result.fault or result.substructure_code}'
-            raise RuntimeError(msg)
-        dds = steps / bag_span_s(result.bag)
+        figures['in_process'] = record.steps / (time.perf_counter() - start)
+        for path in ('composed', 'processes'):
+            result = run_experiment(
+                load_experiment(config),
+                Path(tmp) / path,
+                domain_id=domain_id,
+                compose=path == 'composed',
+                say=lambda _: None,
+            )
+            if not result.ok:
+                msg = (
+                    f'DDS benchmark run ({path}) failed: {result.fault or result.substructure_code}'
+                )
+                raise RuntimeError(msg)
+            figures[path] = steps / bag_span_s(result.bag)
+    labels = {
+        'in_process': 'in-process (same cores)',
+        'composed': 'DDS, 3 nodes composed + recorder',
+        'processes': 'DDS, 3 node processes + recorder',
+    }
     print(f'lock-step loop throughput, {steps} steps (compensator none, Model #1):')
-    print(f'  {"path":<34}{"steps/s":>12}{"x real time @1024 Hz":>24}')
-    print(f'  {"in-process (same cores)":<34}{in_process:>12.0f}{in_process / rate:>24.2f}')
-    print(f'  {"DDS, 3 nodes + recorder":<34}{dds:>12.0f}{dds / rate:>24.2f}')
-    print(f'  in-process / DDS: {in_process / dds:.1f}')
-    return {'in_process_steps_per_s': in_process, 'dds_steps_per_s': dds}
+    print(f'  {"path":<36}{"steps/s":>10}{"x real time @1024 Hz":>24}')
+    for path, label in labels.items():
+        print(f'  {label:<36}{figures[path]:>10.0f}{figures[path] / rate:>24.2f}')
+    print(f'  composed / processes: {figures["composed"] / figures["processes"]:.2f}')
+    return {f'{path}_steps_per_s': value for path, value in figures.items()}
 
 
 def bench_identify(
@@ -255,6 +280,35 @@ def bench_sweep(model_file: Path) -> dict[str, float]:
 
 LOOP_RATES_HZ = (1024.0, 2048.0, 4096.0)
 
+LOOP_SCHEDULING: dict[str, RealtimeSettings] = {
+    'default': RealtimeSettings(),
+    'realtime': RealtimeSettings(scheduling='fifo', lock_memory=True),
+}
+"""The two ways ``rths bench loop`` schedules every loop (its no-work floor included): a normal
+process, and the real-time settings of ``config/tracking_blwn_realtime.yaml``."""
+
+
+def _on_a_thread(
+    settings: RealtimeSettings, work: Callable[..., dict[str, object]], *args: object
+) -> dict[str, object]:
+    """``work(*args)`` on a new thread scheduled as ``settings`` ask (memory locked meanwhile)."""
+    out: list[dict[str, object]] = []
+    if settings.lock_memory:
+        lock_memory()
+    try:
+
+        def body() -> None:
+            apply_to_thread(settings)
+            out.append(work(*args))
+
+        thread = threading.Thread(target=body, name='rths-bench-loop')
+        thread.start()
+        thread.join()
+    finally:
+        if settings.lock_memory:
+            unlock_memory()
+    return out[0]
+
 
 def _paced_in_process(experiment: object, rate_hz: float) -> dict[str, object]:
     """The same loop in one process, paced by the wall clock like ``pacing: realtime``."""
@@ -270,9 +324,7 @@ def _paced_in_process(experiment: object, rate_hz: float) -> dict[str, object]:
     settle_process()
     for k, x in enumerate(desired):
         if timing.start is not None:
-            wait = timing.due(k) - time.monotonic()
-            if wait > 0:
-                time.sleep(wait)
+            wait_until(timing.due(k))
         timing.sent_at(k, time.monotonic())
         actuator.step(compensator.step(float(x)))
         timing.received_at(k, time.monotonic())
@@ -293,95 +345,123 @@ def machine_floor(steps: int, rate_hz: float) -> dict[str, object]:
     timing.sent_at(0, now)
     timing.received_at(0, now)
     for k in range(1, steps):
-        wait = timing.due(k) - time.monotonic()
-        if wait > 0:
-            time.sleep(wait)
+        wait_until(timing.due(k))
         timing.sent_at(k, timing.due(k))
         timing.received_at(k, time.monotonic())
     return timing.summary()
 
 
 LOOP_PATHS = {
-    'processes': 'DDS, 3+1',
-    'composed': 'DDS, 1+1',
-    'in_process': 'in process',
     'floor': 'no work',
+    'in_process': 'in process',
+    'composed': 'DDS, 1+1',
+    'processes': 'DDS, 3+1',
 }
-"""The loop's paths in ``rths bench loop``: three node processes and the recorder's; the three
-nodes composed in one process (``rths run --compose``) and the recorder's; no DDS at all; and
-the machine floor, the pacing alone with no work (a wake-up's lateness as its latency)."""
+"""The loop's paths in ``rths bench loop``: the machine floor, the pacing alone with no work (a
+wake-up's lateness as its latency); the loop in one process without DDS; the three nodes
+composed in one process (``rths run --compose``) and the recorder's; three node processes and
+the recorder's."""
 
 
-def bench_loop(*, seconds: float = 60.0, domain_id: int | None = None) -> list[dict[str, object]]:
-    """The three-node loop in real-time pacing at 1024, 2048 and 4096 Hz, three ways.
+def _loop_config(path: Path, rate: float, seconds: float, settings: RealtimeSettings) -> Path:
+    """The standard BLWN test in real-time pacing at ``rate``, every loop node scheduled so."""
+    shared: dict[str, object] = {'loop_rate_hz': rate}
+    if not settings.is_default:
+        shared['realtime'] = {
+            'scheduling': settings.scheduling,
+            'priority': settings.priority,
+            'lock_memory': settings.lock_memory,
+            'cpus': ','.join(map(str, settings.cpus)),
+        }
+    substructure = {
+        'pacing': 'realtime',
+        'realtime': {'max_consecutive_misses': 10**9},
+        'signal': {
+            'source': 'blwn',
+            'bandwidth_hz': 20.0,
+            'peak_m': 0.00508,
+            'duration_s': seconds,
+            'seed': 7,
+        },
+    }
+    path.write_text(
+        yaml.safe_dump(
+            {
+                '/**': {'ros__parameters': shared},
+                'substructure': {'ros__parameters': substructure},
+            }
+        )
+    )
+    return path
 
-    Each rate runs ``seconds`` of the standard BLWN test (its steps; the run takes longer
-    than that when the loop cannot keep the pace: a late step delays the next one) through
-    the node graph as separate processes, with the loop nodes composed in one process, and in
-    one process without DDS, and the pacing alone with no work (:data:`LOOP_PATHS`).
+
+def bench_loop(*, seconds: float = 20.0, domain_id: int | None = None) -> list[dict[str, object]]:
+    """The three-node loop in real-time pacing at 1024, 2048 and 4096 Hz, each beside its floor.
+
+    For each rate and each scheduling of :data:`LOOP_SCHEDULING` it runs ``seconds`` of the
+    standard BLWN test (its steps; the run takes longer when the loop cannot keep the pace: a
+    late step delays the next one) in the ways of :data:`LOOP_PATHS`, the no-work floor first,
+    so that each loop's late steps are printed as a ratio to the floor of the same scheduling
+    measured minutes before it.
     """
     rows: list[dict[str, object]] = []
     with tempfile.TemporaryDirectory(prefix='rths-bench-loop-') as tmp:
         for rate in LOOP_RATES_HZ:
-            config = Path(tmp) / f'loop{rate:g}.yaml'
-            config.write_text(
-                yaml.safe_dump(
-                    {
-                        '/**': {'ros__parameters': {'loop_rate_hz': rate}},
-                        'substructure': {
-                            'ros__parameters': {
-                                'pacing': 'realtime',
-                                'realtime': {'max_consecutive_misses': 10**9},
-                                'signal': {
-                                    'source': 'blwn',
-                                    'bandwidth_hz': 20.0,
-                                    'peak_m': 0.00508,
-                                    'duration_s': seconds,
-                                    'seed': 7,
-                                },
-                            }
-                        },
-                    }
-                )
-            )
-            experiment = load_experiment(config)
-            row: dict[str, object] = {'rate_hz': rate}
-            row['in_process'] = _paced_in_process(experiment, rate)
-            row['floor'] = machine_floor(experiment.plan.desired.size, rate)
-            start = time.perf_counter()
-            for path in ('processes', 'composed'):
-                result = run_experiment(
-                    experiment,
-                    Path(tmp) / f'{path}{rate:g}',
-                    domain_id=domain_id,
-                    compose=path == 'composed',
-                    say=lambda _: None,
-                )
-                if not result.ok:
-                    msg = f'bench loop at {rate:g} Hz ({path}): {result.fault or "aborted"}'
-                    raise RuntimeError(msg)
-                timing = analyze_run(read_run(result.bag)).timing
-                row[path] = {} if timing is None else timing.as_json()
-            rows.append(row)
-            print(f'  {rate:g} Hz done in {time.perf_counter() - start:.0f} s', flush=True)
-    print(f'loop latency in real-time pacing, {seconds:g} s of BLWN per rate (p = percentile):')
-    head = f'  {"rate":>6} {"path":<12}{"p50 ms":>9}{"p99 ms":>9}{"p99.9 ms":>10}{"max ms":>9}'
-    print(head + f'{"missed":>10}{"of steps":>10}')
+            for name, settings in LOOP_SCHEDULING.items():
+                start = time.perf_counter()
+                config = _loop_config(Path(tmp) / f'{name}{rate:g}.yaml', rate, seconds, settings)
+                experiment = load_experiment(config)
+                steps = experiment.plan.desired.size
+                row: dict[str, object] = {'rate_hz': rate, 'scheduling': name, 'steps': steps}
+                row['floor'] = _on_a_thread(settings, machine_floor, steps, rate)
+                row['in_process'] = _on_a_thread(settings, _paced_in_process, experiment, rate)
+                for path in ('composed', 'processes'):
+                    result = run_experiment(
+                        experiment,
+                        Path(tmp) / f'{name}{path}{rate:g}',
+                        domain_id=domain_id,
+                        compose=path == 'composed',
+                        say=lambda _: None,
+                    )
+                    if not result.ok:
+                        msg = f'bench loop at {rate:g} Hz ({path}): {result.fault or "aborted"}'
+                        raise RuntimeError(msg)
+                    analysis = analyze_run(read_run(result.bag))
+                    timing = analysis.timing
+                    row[path] = {} if timing is None else timing.as_json()
+                    row[f'{path}_realtime'] = dict(analysis.realtime)
+                rows.append(row)
+                took = time.perf_counter() - start
+                print(f'  {rate:g} Hz {name} done in {took:.0f} s', flush=True)
+    print_loop_table(rows, seconds=seconds)
+    return rows
+
+
+def print_loop_table(rows: list[dict[str, object]], *, seconds: float) -> None:
+    """The table of :func:`bench_loop`: each path's late steps beside its own floor's."""
+    print(f'loop latency in real-time pacing, {seconds:g} s of BLWN per row (p = percentile):')
+    head = f'  {"rate":>6} {"scheduling":<10} {"path":<12}{"p50 ms":>9}{"p99 ms":>9}'
+    print(head + f'{"p99.9 ms":>10}{"max ms":>9}{"late":>9}{"on time %":>11}{"x floor":>9}')
     for row in rows:
+        floor_late = row['floor'].get('deadline_misses') or 0  # type: ignore[attr-defined]
         for path, label in LOOP_PATHS.items():
             t = row[path]  # type: ignore[index]
-            steps = int(float(row['rate_hz']) * seconds)  # type: ignore[arg-type]
 
             def ms(key: str, t: dict = t) -> str:  # type: ignore[type-arg]
                 value = t.get(key)
                 return '-' if value is None else f'{value:.3f}'
 
+            late = t.get('deadline_misses')
+            steps = int(row['steps'])  # type: ignore[call-overload]
+            on_time = '-' if late is None else f'{100 * (1 - late / steps):.2f}'
+            ratio = '-' if late is None else f'{late / max(floor_late, 1):.1f}'
             print(
-                f'  {row["rate_hz"]:>6g} {label:<12}{ms("latency_p50_ms"):>9}'
-                f'{ms("latency_p99_ms"):>9}{ms("latency_p999_ms"):>10}{ms("latency_max_ms"):>9}'
-                f'{t.get("deadline_misses", "-"):>10}{steps:>10}'
+                f'  {row["rate_hz"]:>6g} {row["scheduling"]:<10} {label:<12}'
+                f'{ms("latency_p50_ms"):>9}{ms("latency_p99_ms"):>9}{ms("latency_p999_ms"):>10}'
+                f'{ms("latency_max_ms"):>9}{"-" if late is None else late:>9}{on_time:>11}'
+                f'{ratio:>9}'
             )
-    return rows
+    print("  x floor: late steps over the no-work floor's, same rate and scheduling (at least 1)")
 
 
 def bench_vrths(

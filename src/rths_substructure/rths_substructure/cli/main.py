@@ -458,7 +458,10 @@ def build_parser() -> argparse.ArgumentParser:
         choices=('all', 'throughput', 'loop', 'filter', 'identify', 'sweep', 'vrths', 'memory'),
     )
     bench.add_argument(
-        '--loop-seconds', type=float, default=60.0, help='BLWN seconds per rate (bench loop)'
+        '--loop-seconds',
+        type=float,
+        default=20.0,
+        help='BLWN seconds per rate and scheduling (bench loop)',
     )
     bench.add_argument('--steps', type=int, default=10240, help='loop steps per measurement')
     bench.add_argument(
