@@ -91,6 +91,81 @@ def test_loop_thread_relays_in_one_pass_and_isolates_a_failing_callback(context)
     assert seen == [0, 1, 2]  # the failing subscription is not taken from any more
 
 
+@pytest.mark.ros
+def test_local_hops_hand_a_step_over_in_order_and_still_publish_it(context):
+    """local_hops (the composed container): a relay and a failing sink in one process get the
+    messages straight from the loop publishers, in order, on the loop thread, with no DDS
+    reader of their own; a DDS reader elsewhere (the recorder) still gets every message."""
+    from rths_msgs_py.runtime.wire import decode_loop_sample, encode_loop_sample
+
+    loop = LoopThread(local_hops=True)
+    relay_node = loop.loop_node('relay_loop')
+    sink_node = loop.loop_node('sink_loop')
+    command = loop.publisher(relay_node, TOPIC_COMMAND)
+    measured = loop.publisher(relay_node, TOPIC_MEASURED)
+    order: list[tuple[str, int]] = []
+    errors: list[BaseException] = []
+    threads: set[str] = set()
+
+    def relay(data: bytes) -> None:
+        threads.add(threading.current_thread().name)
+        sample = decode_loop_sample(data, 1024.0)
+        order.append(('relay', sample.step))
+        measured.publish(
+            encode_loop_sample(LoopSample(step=sample.step, position=2 * sample.position), 1024.0)
+        )
+
+    def sink(data: bytes) -> None:
+        sample = decode_loop_sample(data, 1024.0)
+        if sample.step == 3:
+            raise RuntimeError('step 3 is refused')
+        order.append(('sink', sample.step))
+
+    relay_sub = loop.subscribe(relay_node, TOPIC_COMMAND, relay, on_error=errors.append)
+    loop.subscribe(sink_node, TOPIC_MEASURED, sink, on_error=errors.append)
+    recorder = rclpy.create_node('recorder')
+    recorded: list[float] = []
+    recorder.create_subscription(
+        JointState, TOPIC_MEASURED, lambda m: recorded.append(m.position[0]), LOOP_QOS
+    )
+    loop.start()
+    try:
+        # matched: the local readers count as readers, the recorder over DDS as well
+        _wait(lambda: measured.get_subscription_count() == 2)
+        assert command.get_subscription_count() == 1  # the relay only, not over DDS
+        assert relay_sub.get_publisher_count() == 1
+        with pytest.raises(RuntimeError, match='before the loop starts'):
+            loop.subscribe(relay_node, 'x', relay, on_error=print)
+        for step in range(6):  # from this thread, as the substructure's step 0
+            command.publish(
+                encode_loop_sample(LoopSample(step=step, position=0.001 * step), 1024.0)
+            )
+            time.sleep(0.02)
+        _wait(lambda: len(errors) == 1 and len(order) >= 9)
+        deadline = time.monotonic() + 10
+        while len(recorded) < 6 and time.monotonic() < deadline:
+            rclpy.spin_once(recorder, timeout_sec=0.1)
+    finally:
+        loop.stop()
+        loop.destroy()
+        recorder.destroy_node()
+    assert threads == {'rths-loop'}
+    assert 'step 3' in str(errors[0])
+    # each step relayed, then its measurement taken, before the next step
+    assert order == [
+        ('relay', 0),
+        ('sink', 0),
+        ('relay', 1),
+        ('sink', 1),
+        ('relay', 2),
+        ('sink', 2),
+        ('relay', 3),
+        ('relay', 4),
+        ('relay', 5),
+    ]
+    assert recorded == pytest.approx([0.002 * k for k in range(6)])
+
+
 def test_bag_writer_thread_writes_sqlite3_from_any_thread(tmp_path):
     """sqlite3 objects stay on the writer's thread; messages come from others."""
     bag = BagWriterThread(tmp_path / 'bag', storage='sqlite3')

@@ -21,7 +21,6 @@ from typing import Any
 from rclpy.exceptions import InvalidParameterTypeException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
 from rths_actuator_sim.parameters import PARAMETERS, DoubleArraySpec, build_simulator
@@ -38,7 +37,6 @@ from rths_msgs_py.contract import (
 from rths_msgs_py.params import ParameterError
 from rths_msgs_py.runtime.ros import (
     LATCHED_QOS,
-    LOOP_QOS,
     LoopThread,
     ReadinessAnnouncer,
     declare_parameters,
@@ -68,11 +66,10 @@ class ActuatorSimNode(Node):
         self._interlock_publisher = self.create_publisher(String, TOPIC_INTERLOCK, LATCHED_QOS)
         self._trip_announced = False
         loop_node = loop.loop_node('actuator_sim_loop')
-        self._publisher = loop_node.create_publisher(JointState, TOPIC_MEASURED, LOOP_QOS)
-        self._subscription = loop_node.create_subscription(
-            JointState, TOPIC_COMMAND, self._on_command, LOOP_QOS, raw=True
+        self._publisher = loop.publisher(loop_node, TOPIC_MEASURED)
+        self._subscription = loop.subscribe(
+            loop_node, TOPIC_COMMAND, self._on_command, on_error=self._on_loop_error
         )
-        loop.take(self._subscription, on_error=self._on_loop_error)
         recorders = int(values['expected_recorders'])
         self._readiness = ReadinessAnnouncer(
             self,

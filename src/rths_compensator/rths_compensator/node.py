@@ -32,7 +32,6 @@ from typing import Any
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
 from rths_compensator.design.compensator_design import CompensatorDesign
@@ -50,7 +49,6 @@ from rths_msgs_py.contract import (
 from rths_msgs_py.runtime.realtime import die_with_parent
 from rths_msgs_py.runtime.ros import (
     LATCHED_QOS,
-    LOOP_QOS,
     LoopThread,
     ReadinessAnnouncer,
     declare_parameters,
@@ -130,11 +128,10 @@ class CompensatorNode(Node):
         # The loop topics: taken by the process's LoopThread, so that a design made in a
         # parameter callback here never holds a step up, and no executor sits on their path.
         loop_node = loop.loop_node('compensator_loop')
-        self._publisher = loop_node.create_publisher(JointState, TOPIC_COMMAND, LOOP_QOS)
-        self._subscription = loop_node.create_subscription(
-            JointState, TOPIC_DESIRED, self._on_desired, LOOP_QOS, raw=True
+        self._publisher = loop.publisher(loop_node, TOPIC_COMMAND)
+        self._subscription = loop.subscribe(
+            loop_node, TOPIC_DESIRED, self._on_desired, on_error=self._on_loop_error
         )
-        loop.take(self._subscription, on_error=self._on_loop_error)
         # The last measured displacement, for a feedback compensator (the vRTHS sample
         # controller): taken on the same loop thread, so the command of step k uses the
         # measurement of step k - 1 (the command of step k is not sent before it is made).
@@ -147,10 +144,9 @@ class CompensatorNode(Node):
         subscriptions = [(self._subscription, 1)]
         self._measured_subscription = None
         if self._compensator.uses_measurement:
-            self._measured_subscription = loop_node.create_subscription(
-                JointState, TOPIC_MEASURED, self._on_measured, LOOP_QOS, raw=True
+            self._measured_subscription = loop.subscribe(
+                loop_node, TOPIC_MEASURED, self._on_measured, on_error=self._on_loop_error
             )
-            loop.take(self._measured_subscription, on_error=self._on_loop_error)
             subscriptions.append((self._measured_subscription, 1))
         recorders = int(self._values['expected_recorders'])
         self._readiness = ReadinessAnnouncer(

@@ -16,6 +16,7 @@ QoS profiles:
 
 from __future__ import annotations
 
+import collections
 import contextlib
 import faulthandler
 import os
@@ -243,7 +244,12 @@ def run_node(node_factory: NodeFactory, *, args: list[str] | None = None) -> int
     return run_nodes([node_factory], args=args)
 
 
-def run_nodes(node_factories: Sequence[NodeFactory], *, args: list[str] | None = None) -> int:
+def run_nodes(
+    node_factories: Sequence[NodeFactory],
+    *,
+    args: list[str] | None = None,
+    local_hops: bool = False,
+) -> int:
     """Init rclpy, build the nodes, spin them until one finishes or a signal arrives, shut down.
 
     Each factory is called with the process's :class:`LoopThread` and returns a node. The
@@ -258,7 +264,8 @@ def run_nodes(node_factories: Sequence[NodeFactory], *, args: list[str] | None =
     SIGTERM end the spin and shut down cleanly: the loop thread is stopped first, then each
     node's ``close()`` runs (a failure there is printed, the shutdown goes on), then the nodes
     are destroyed. Once built, the process is settled for the loop
-    (:func:`rths_msgs_py.runtime.realtime.settle_process`).
+    (:func:`rths_msgs_py.runtime.realtime.settle_process`). With ``local_hops`` the nodes'
+    loop messages are handed to each other in the process (:class:`LoopThread`).
     """
     from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
     from rclpy.signals import SignalHandlerOptions
@@ -269,7 +276,7 @@ def run_nodes(node_factories: Sequence[NodeFactory], *, args: list[str] | None =
     sides: list[tuple[Any, threading.Thread]] = []
     code: int = ExitCode.OK
     try:
-        loop = LoopThread()
+        loop = LoopThread(local_hops=local_hops)
         try:
             for factory in node_factories:
                 nodes.append(factory(loop))
@@ -280,6 +287,9 @@ def run_nodes(node_factories: Sequence[NodeFactory], *, args: list[str] | None =
             return code
         settle_process()  # before the executor and loop threads: they inherit the timer slack
         master = next((n for n in nodes if isinstance(n, RunMaster)), nodes[0])
+        # the loop thread first: what it was granted is known before any node announces it
+        loop.start(settings)
+        _say_realtime(master, settings, loop.in_force)
         executor = SingleThreadedExecutor()
         executor.add_node(master)
         for node in nodes:
@@ -289,8 +299,6 @@ def run_nodes(node_factories: Sequence[NodeFactory], *, args: list[str] | None =
                 thread = threading.Thread(target=_spin_quietly, args=(side,), daemon=True)
                 thread.start()
                 sides.append((side, thread))
-        loop.start(settings)
-        _say_realtime(master, settings, loop.in_force)
         if not isinstance(master, RunMaster):
             executor.spin()
         else:
@@ -478,12 +486,27 @@ class LoopThread:
     the subscriptions handed to it (:meth:`take`) and a guard condition only, takes every
     message that is ready and calls its callback at once. Everything else of a node stays on
     the executor, so the loop callbacks run concurrently with those: shared state needs a
-    lock. Nodes composed in one process share the thread: a step one of them publishes is
-    taken by the next at the thread's next wait, which returns at once, with no other thread
-    or process to wake.
+    lock. Nodes composed in one process share the thread.
+
+    With ``local_hops`` (the composed ``loop_container``) a loop topic's readers in this
+    process are not DDS readers: what a loop publisher (:meth:`publisher`) sends goes to DDS,
+    for the recorder and any tool, and is handed to this process's readers of the topic
+    (:meth:`subscribe`) by this thread, in the order it was sent, without a DDS delivery, a
+    take or a wait. The nodes see the same bytes as over DDS, so the arithmetic is the same.
+    Without it (a node process of its own) :meth:`subscribe` is a DDS subscription taken by
+    this thread's wait set.
+
+    Args:
+        local_hops: Hand loop messages to this process's readers directly.
+
     """
 
-    def __init__(self) -> None:
+    def __init__(self, *, local_hops: bool = False) -> None:
+        self._local_hops = local_hops
+        self._local_readers: dict[str, list[LocalSubscription]] = {}
+        self._local_publishers: dict[str, int] = {}
+        self._handed: collections.deque[tuple[str, bytes]] = collections.deque()
+        self._thread_id: int | None = None
         self._nodes: list[Any] = []
         self._entries: list[tuple[Any, Any]] = []
         self._with_info: dict[int, bool] = {}
@@ -502,6 +525,59 @@ class LoopThread:
         node = Node(name, start_parameter_services=False)
         self._nodes.append(node)
         return node
+
+    def publisher(self, node: Any, topic: str) -> LoopPublisher:
+        """A loop publisher of ``topic`` on ``node`` (a :meth:`loop_node`)."""
+        if self._local_hops:
+            self._local_publishers[topic] = self._local_publishers.get(topic, 0) + 1
+        return LoopPublisher(node.create_publisher(JointState, topic, LOOP_QOS), self, topic)
+
+    def subscribe(self, node: Any, topic: str, callback: Any, *, on_error: Any) -> Any:
+        """``callback(data)`` with the CDR bytes of each ``topic`` message, on this thread.
+
+        A DDS subscription on ``node`` taken by this thread (:meth:`take`); with
+        ``local_hops`` a :class:`LocalSubscription` fed by this process's loop publishers.
+        """
+        if self._thread is not None:
+            msg = 'subscriptions must be made before the loop starts'
+            raise RuntimeError(msg)
+        if self._local_hops:
+            local = LocalSubscription(self, topic, callback, on_error)
+            self._local_readers.setdefault(topic, []).append(local)
+            return local
+        subscription = node.create_subscription(JointState, topic, callback, LOOP_QOS, raw=True)
+        self.take(subscription, on_error=on_error)
+        return subscription
+
+    def local_readers(self, topic: str) -> int:
+        """Readers of ``topic`` in this process that are handed its messages directly."""
+        return len(self._local_readers.get(topic, ()))
+
+    def local_publishers(self, topic: str) -> int:
+        """Loop publishers of ``topic`` in this process (with ``local_hops``)."""
+        return self._local_publishers.get(topic, 0)
+
+    def hand_over(self, topic: str, data: bytes) -> None:
+        """Queue ``data`` for this process's readers of ``topic`` (any thread)."""
+        if topic not in self._local_readers:
+            return
+        self._handed.append((topic, data))
+        if threading.get_ident() != self._thread_id and self._wake is not None:
+            with contextlib.suppress(Exception):  # the context may already be shut down
+                self._wake.trigger()
+
+    def _drain_handed(self) -> None:
+        """Call the local readers of every queued message, in order, until none is left."""
+        while self._handed and not self._stopping.is_set():
+            topic, data = self._handed.popleft()
+            for reader in self._local_readers[topic]:
+                if reader.failed:
+                    continue
+                try:
+                    reader.callback(data)
+                except Exception as err:  # that reader is not fed any more
+                    reader.failed = True
+                    reader.on_error(err)
 
     def take(self, subscription: Any, *, on_error: Any) -> None:
         """Take ``subscription``'s messages on this thread (before :meth:`start`).
@@ -560,12 +636,13 @@ class LoopThread:
         from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 
         assert self._wake is not None
+        self._thread_id = threading.get_ident()
         self.in_force = apply_to_thread(self._settings)
         self._scheduled.set()
         entries = list(self._entries)
         context = self._nodes[0].context
         try:
-            while entries and not self._stopping.is_set():
+            while (entries or self._local_readers) and not self._stopping.is_set():
                 failed = None
                 # Hold every handle while the wait set uses it, as rclpy's executor does: a
                 # node destroyed meanwhile is freed only when the handles are let go.
@@ -576,6 +653,9 @@ class LoopThread:
                     held.enter_context(self._wake.handle)
                     wait_set = _rclpy.WaitSet(len(entries), 1, 0, 0, 0, 0, context.handle)
                     while failed is None and not self._stopping.is_set():
+                        if self._handed:  # handed over from another thread (step 0)
+                            self._drain_handed()
+                            continue
                         wait_set.clear_entities()
                         for subscription, _ in entries:
                             wait_set.add_subscription(subscription.handle)
@@ -587,6 +667,8 @@ class LoopThread:
                                 if error is not None:
                                     failed = (entry, error)
                                     break
+                        if failed is None:
+                            self._drain_handed()
                 if failed is not None and not context.ok():
                     return  # a signal shut rclpy down under a callback: not the node's fault
                 if failed is not None:  # that subscription is not taken from any more
@@ -614,6 +696,48 @@ class LoopThread:
             except Exception as err:  # handed to the node's on_error by the loop
                 return err
         return None
+
+
+class LoopPublisher:
+    """A loop topic's publisher: to DDS, and to this process's readers of the topic.
+
+    What the nodes call of an rclpy publisher: :meth:`publish` (CDR bytes),
+    :meth:`get_subscription_count` (DDS readers and this process's own) and
+    :meth:`wait_for_all_acked`.
+    """
+
+    def __init__(self, publisher: Any, loop: LoopThread, topic: str) -> None:
+        self._publisher = publisher
+        self._loop = loop
+        self.topic = topic
+
+    def publish(self, data: bytes) -> None:
+        """Send one loop message (its CDR bytes)."""
+        self._publisher.publish(data)
+        self._loop.hand_over(self.topic, data)
+
+    def get_subscription_count(self) -> int:
+        """Readers matched over DDS and in this process."""
+        return int(self._publisher.get_subscription_count()) + self._loop.local_readers(self.topic)
+
+    def wait_for_all_acked(self, timeout: Any) -> bool:
+        """Whether every DDS reader acknowledged what was sent (rclpy's call)."""
+        return bool(self._publisher.wait_for_all_acked(timeout))
+
+
+class LocalSubscription:
+    """A loop topic's reader fed by this process's loop publishers (``local_hops``)."""
+
+    def __init__(self, loop: LoopThread, topic: str, callback: Any, on_error: Any) -> None:
+        self._loop = loop
+        self.topic = topic
+        self.callback = callback
+        self.on_error = on_error
+        self.failed = False
+
+    def get_publisher_count(self) -> int:
+        """Loop publishers of the topic in this process."""
+        return self._loop.local_publishers(self.topic)
 
 
 def wait_until_acked(

@@ -33,7 +33,9 @@ COMPOSED_NODES = ('actuator_sim', 'compensator', 'substructure')
 
 def main(args: list[str] | None = None) -> None:
     """Run one test with the three loop nodes in this process."""
-    sys.exit(run_nodes([ActuatorSimNode, CompensatorNode, SubstructureNode], args=args))
+    sys.exit(
+        run_nodes([ActuatorSimNode, CompensatorNode, SubstructureNode], args=args, local_hops=True)
+    )
 
 
 if __name__ == '__main__':

@@ -39,7 +39,6 @@ import time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.node import Node
 from rclpy.task import Future
-from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
 from rths_msgs_py.contract import (
@@ -61,7 +60,6 @@ from rths_msgs_py.errors import ExitCode
 from rths_msgs_py.runtime.realtime import wait_until
 from rths_msgs_py.runtime.ros import (
     LATCHED_QOS,
-    LOOP_QOS,
     LoopThread,
     declare_parameters,
     from_status,
@@ -109,21 +107,18 @@ class SubstructureNode(Node):
         # move the run on: one re-entrant lock keeps a step and the run's end apart.
         self._lock = threading.RLock()
         loop_node = loop.loop_node('substructure_loop')
-        self._desired_pub = loop_node.create_publisher(JointState, TOPIC_DESIRED, LOOP_QOS)
+        self._desired_pub = loop.publisher(loop_node, TOPIC_DESIRED)
         self._reference_pub = (
-            loop_node.create_publisher(JointState, TOPIC_REFERENCE, LOOP_QOS)
-            if self._structure is not None
-            else None
+            loop.publisher(loop_node, TOPIC_REFERENCE) if self._structure is not None else None
         )
         self._floors_pub = (
-            loop_node.create_publisher(JointState, TOPIC_FLOORS, LOOP_QOS)
+            loop.publisher(loop_node, TOPIC_FLOORS)
             if isinstance(self._plan, PartitionedPlan)
             else None
         )
-        self._measured_sub = loop_node.create_subscription(
-            JointState, TOPIC_MEASURED, self._on_measured, LOOP_QOS, raw=True
+        self._measured_sub = loop.subscribe(
+            loop_node, TOPIC_MEASURED, self._on_measured, on_error=self._on_loop_error
         )
-        loop.take(self._measured_sub, on_error=self._on_loop_error)
         self._ready_nodes: set[str] = set()
         self._node_state_sub = self.create_subscription(
             String, TOPIC_NODE_STATE, self._on_node_state, LATCHED_QOS
