@@ -82,3 +82,42 @@ def test_requesting_the_running_filter_switches_nothing(designs):
     _, event = sw.step(0.001)
     assert event is None
     assert sw.design is lead
+
+
+def test_a_warm_start_made_off_the_loop_catches_up_with_the_steps_taken_meanwhile(
+    designs, monkeypatch
+):
+    """request() warms the new filter up on the requester's thread while the loop steps on:
+    the step that takes it runs it over the inputs that came since, and it is exactly the
+    new filter as if it had run all along."""
+    from rths_compensator.runtime.compensator import Compensator
+
+    none, lead = designs
+    x = BandLimitedWhiteNoise(bandwidth_hz=10.0, peak_m=0.005, duration_s=6.0, seed=4).generate(
+        RATE
+    )
+    sw = SwitchingCompensator(none, history_steps=4096, blend_steps=102)
+    out = [sw.step(float(v))[0] for v in x[:3000]]
+    warm_start = Compensator.prime
+
+    def loop_steps_meanwhile(self, history):  # seven steps of the loop during the warm start
+        warm_start(self, history)
+        out.extend(sw.step(float(v))[0] for v in x[len(out) : len(out) + 7])
+
+    monkeypatch.setattr(Compensator, 'prime', loop_steps_meanwhile)
+    assert sw.request(lead)
+    monkeypatch.undo()
+    events = []
+    for v in x[len(out) :]:
+        y, event = sw.step(float(v))
+        out.append(y)
+        events += [event] if event else []
+    (event,) = events
+    assert event.step == 3007  # taken at the first step after the request returned
+    np.testing.assert_array_equal(out[:3007], x[:3007])
+    full = lfilter(lead.num, lead.den, x)
+    # at the switch the new filter's output is that of the filter run all along (its state
+    # caught up with the seven inputs); the offset blended out is the old output's difference
+    assert event.offset == pytest.approx(x[3007] - full[3007], abs=1e-15)
+    np.testing.assert_allclose(out[3007 + 102 :], full[3007 + 102 :], rtol=0, atol=1e-12)
+    assert abs(out[3007] - out[3006]) < np.percentile(np.abs(np.diff(x)), 99)  # no bump

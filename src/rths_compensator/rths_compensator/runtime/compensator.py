@@ -75,6 +75,17 @@ class Compensator:
         if self._feedback is not None:
             self._feedback.reset()
 
+    def advance(self, inputs: FloatArray) -> None:
+        """Continue the shaping filter's state over ``inputs``, outputs dropped.
+
+        A warm start (:meth:`prime`) brought up to date with the inputs that came since. Not
+        for an adaptive law: prime that again.
+        """
+        if self._law is not None:
+            msg = f'{self.design.type}: an adaptive law is primed again, not advanced'
+            raise CompensatorError(msg)
+        self._filter.filter(inputs)
+
     def prime(self, history: FloatArray) -> None:
         """Take the state it would have after running on ``history`` (a bumpless start)."""
         self._filter.prime(history)

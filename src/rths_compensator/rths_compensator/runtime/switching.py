@@ -6,7 +6,10 @@ next :meth:`step`):
 
 1. Warm start: the new filter is run over the input history from rest, so its state is the one
    it would have had if it had been running (exact once the history outlasts the filter's
-   memory: an FIR's taps, an IIR's slowest pole).
+   memory: an FIR's taps, an IIR's slowest pole). This is done by :meth:`request`, on the
+   requester's thread (a parameter callback), not on the loop's: the step that takes the
+   new filter only runs it over the few inputs that came since (an adaptive law is primed
+   again on the history, which is cheap), so a switch does not hold a step up.
 2. Blend: the two filters' outputs for the switching step still differ (they are different
    filters), so the difference is added to the new output and faded out with a raised cosine
    over ``blend_steps``; the command is continuous at the switch and equals the new filter's
@@ -23,6 +26,15 @@ import numpy as np
 
 from rths_compensator.design.compensator_design import CompensatorDesign
 from rths_compensator.runtime.compensator import Compensator
+
+
+@dataclass(frozen=True)
+class _Prepared:
+    """A requested design, built and warmed up on the history up to step ``since``."""
+
+    compensator: Compensator
+    summary: dict[str, Any]
+    since: int
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -63,8 +75,9 @@ class SwitchingCompensator:
         self._filled = 0  # samples written to the history so far (capped at its size)
         self._head = 0
         self.blend_steps = max(0, blend_steps)
-        self._pending: CompensatorDesign | None = None
+        self._pending: _Prepared | None = None
         self._lock = threading.Lock()  # requests come from another thread than the steps
+        self._tickets = 0  # requests so far: a later request replaces an earlier one
         self._offset = 0.0
         self._blend_left = 0
         self._measured = 0.0
@@ -75,7 +88,7 @@ class SwitchingCompensator:
         """Whether the next step needs the last measurement (the active or pending design's)."""
         pending = self._pending  # one reference read: no lock needed
         return self.compensator.uses_measurement or (
-            pending is not None and pending.needs_measurement
+            pending is not None and pending.compensator.design.needs_measurement
         )
 
     @property
@@ -102,8 +115,19 @@ class SwitchingCompensator:
                 and np.array_equal(design.den, active.den)
                 and design.adaptation == active.adaptation  # an adaptive law's settings too
             )
-            self._pending = None if same else design
-        return not same
+            self._tickets += 1
+            ticket = self._tickets
+            if same:
+                self._pending = None
+                return False
+            history, since = self._history_in_order().copy(), self.step_index
+        new = Compensator(design)  # built and warmed up here, off the loop's thread
+        new.prime(history)
+        prepared = _Prepared(compensator=new, summary=design.summary(), since=since)
+        with self._lock:
+            if ticket == self._tickets:  # no later request came meanwhile
+                self._pending = prepared
+        return True
 
     def _history_in_order(self) -> np.ndarray:
         n = self._filled
@@ -112,15 +136,19 @@ class SwitchingCompensator:
         return np.roll(self._history, -self._head)
 
     def _switch(
-        self, design: CompensatorDesign, x: float, old_output: float
+        self, prepared: _Prepared, x: float, old_output: float
     ) -> tuple[float, SwitchEvent]:
-        new = Compensator(design)
-        new.prime(self._history_in_order())  # warm start on the input history
+        new = prepared.compensator
+        came_since = self.step_index - prepared.since  # inputs after its warm start
+        if came_since and (new.law is not None or came_since >= self._history.size):
+            new.prime(self._history_in_order())  # a law: primed again (cheap); or too late
+        elif came_since:
+            new.advance(self._history_in_order()[-came_since:])
         new_output = new.step(x, self._measured)
         event = SwitchEvent(
             step=self.step_index,
             old=self.compensator.design.summary(),
-            new=design.summary(),
+            new=prepared.summary,
             offset=old_output - new_output,
         )
         self.compensator = new
@@ -139,9 +167,9 @@ class SwitchingCompensator:
         y = self.compensator.step(x, measured)
         if self._pending is not None:
             with self._lock:
-                design, self._pending = self._pending, None
-                if design is not None:
-                    y, event = self._switch(design, x, y)
+                prepared, self._pending = self._pending, None
+            if prepared is not None:
+                y, event = self._switch(prepared, x, y)
         if self._blend_left > 0:
             # raised cosine from 1 (this step: the old filter's output) to 0 after the blend
             w = 0.5 + 0.5 * np.cos(np.pi * (self.blend_steps - self._blend_left) / self.blend_steps)

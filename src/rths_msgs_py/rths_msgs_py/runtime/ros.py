@@ -23,8 +23,9 @@ import os
 import signal
 import sys
 import threading
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, MutableMapping, Sequence
 from dataclasses import replace
+from pathlib import Path
 from typing import Any, Protocol, runtime_checkable
 
 import rclpy
@@ -239,6 +240,27 @@ def take_in_order(sequence: StepSequence, step: int, logger: Any) -> bool:
     return accepted
 
 
+FASTDDS_PROFILE = Path(__file__).with_name('fastdds_profile.xml')
+"""The Fast DDS profile of rths node processes: shared memory with a deep port queue."""
+PROFILE_VARIABLES = (
+    'FASTRTPS_DEFAULT_PROFILES_FILE',
+    'FASTDDS_DEFAULT_PROFILES_FILE',
+    'FASTDDS_BUILTIN_TRANSPORTS',
+)
+"""Environment variables by which a user chooses Fast DDS's transports: any one set wins."""
+
+
+def use_rths_transports(environ: MutableMapping[str, str] = os.environ) -> bool:
+    """Point Fast DDS at :data:`FASTDDS_PROFILE` unless the user chose transports; whether set.
+
+    Call before the process's first node (its DDS participant reads the profile then).
+    """
+    if any(environ.get(name) for name in PROFILE_VARIABLES):
+        return False
+    environ['FASTRTPS_DEFAULT_PROFILES_FILE'] = str(FASTDDS_PROFILE)
+    return True
+
+
 def run_node(node_factory: NodeFactory, *, args: list[str] | None = None) -> int:
     """Run one node in this process (see :func:`run_nodes`)."""
     return run_nodes([node_factory], args=args)
@@ -270,6 +292,7 @@ def run_nodes(
     from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
     from rclpy.signals import SignalHandlerOptions
 
+    use_rths_transports()
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.ALL)
     nodes: list[LoopNode] = []
     loop: LoopThread | None = None

@@ -1,0 +1,34 @@
+<?xml version="1.0" encoding="UTF-8"?>
+<!--
+  The Fast DDS profile of every rths node process (rths_msgs_py.runtime.ros.use_rths_transports).
+
+  Shared memory with a deep port queue, and UDPv4 as Fast DDS has them by default. A reader's
+  shared-memory port holds 512 messages by default; a lock-step loop can run ahead of the
+  recorder by more than that (five loop topics at 4096 Hz), and a message pushed into a full
+  port is dropped, to be sent again only after the writer's next heartbeat: a process that
+  ends meanwhile takes those messages with it (measured: up to 575 steps of a topic missing
+  from a bag). 16384 messages hold more than three seconds of the loop.
+-->
+<profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
+  <transport_descriptors>
+    <transport_descriptor>
+      <transport_id>rths_shm</transport_id>
+      <type>SHM</type>
+      <segment_size>16777216</segment_size>
+      <port_queue_capacity>16384</port_queue_capacity>
+    </transport_descriptor>
+    <transport_descriptor>
+      <transport_id>rths_udp</transport_id>
+      <type>UDPv4</type>
+    </transport_descriptor>
+  </transport_descriptors>
+  <participant profile_name="rths" is_default_profile="true">
+    <rtps>
+      <userTransports>
+        <transport_id>rths_shm</transport_id>
+        <transport_id>rths_udp</transport_id>
+      </userTransports>
+      <useBuiltinTransports>false</useBuiltinTransports>
+    </rtps>
+  </participant>
+</profiles>
