@@ -7,7 +7,9 @@
   recorder by more than that (five loop topics at 4096 Hz), and a message pushed into a full
   port is dropped, to be sent again only after the writer's next heartbeat: a process that
   ends meanwhile takes those messages with it (measured: up to 575 steps of a topic missing
-  from a bag). 16384 messages hold more than three seconds of the loop.
+  from a bag). 16384 messages hold more than three seconds of the loop. Every writer sends a
+  heartbeat every 50 ms (Fast DDS: 3 s), so that a message lost anyway is asked for and sent
+  again well inside the acknowledgement wait of a process's close (ACK_WAIT_S, 1.5 s).
 -->
 <profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <transport_descriptors>
@@ -31,4 +33,12 @@
       <useBuiltinTransports>false</useBuiltinTransports>
     </rtps>
   </participant>
+  <data_writer profile_name="rths_writer" is_default_profile="true">
+    <times>
+      <heartbeatPeriod>
+        <sec>0</sec>
+        <nanosec>50000000</nanosec>
+      </heartbeatPeriod>
+    </times>
+  </data_writer>
 </profiles>
