@@ -363,6 +363,14 @@ composed in one process (``rths run --compose``) and the recorder's; three node 
 the recorder's."""
 
 
+def _log_tails(out_dir: Path, lines: int = 30) -> str:
+    """The last lines of each node's log of a failed run (its folder goes with the bench's)."""
+    return ''.join(
+        f'\n--- {log.name}\n' + '\n'.join(log.read_text(errors='replace').splitlines()[-lines:])
+        for log in sorted((out_dir / 'logs').glob('*.log'))
+    )
+
+
 def _loop_config(path: Path, rate: float, seconds: float, settings: RealtimeSettings) -> Path:
     """The standard BLWN test in real-time pacing at ``rate``, every loop node scheduled so."""
     shared: dict[str, object] = {'loop_rate_hz': rate}
@@ -424,7 +432,10 @@ def bench_loop(*, seconds: float = 20.0, domain_id: int | None = None) -> list[d
                         say=lambda _: None,
                     )
                     if not result.ok:
-                        msg = f'bench loop at {rate:g} Hz ({path}): {result.fault or "aborted"}'
+                        msg = (
+                            f'bench loop at {rate:g} Hz ({path}): {result.fault or "aborted"}'
+                            f'{_log_tails(result.out_dir)}'
+                        )
                         raise RuntimeError(msg)
                     analysis = analyze_run(read_run(result.bag))
                     timing = analysis.timing
