@@ -63,6 +63,7 @@ RUN_KEYS = [
     'topics',
     'segments',
     'timing',
+    'realtime',  # the scheduling in force on each loop thread (issue 17); {} for these bags
 ]
 LAUNCH_KEYS = ['fault', 'fault_noticed_monotonic_s', 'process_exit_codes']
 TOPIC_KEYS = ['received', 'lost', 'duplicated', 'reordered']
