@@ -10,7 +10,6 @@
   <exec_depend>rclpy</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>std_msgs</exec_depend>
-  <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>rths_msgs_py</exec_depend>
   <exec_depend>python3-clarabel-pip</exec_depend>
   <exec_depend>python3-cvxpy-pip</exec_depend>
