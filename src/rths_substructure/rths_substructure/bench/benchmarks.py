@@ -21,7 +21,7 @@ from rths_msgs_py.runtime.realtime import (
     wait_until,
 )
 from rths_substructure.analysis.run import analyze_run, read_run
-from rths_substructure.experiment.config import load_experiment
+from rths_substructure.experiment.config import Experiment, load_experiment
 from rths_substructure.graph.launch import run_experiment
 
 
@@ -78,19 +78,10 @@ def bench_throughput(*, steps: int, domain_id: int | None = None) -> dict[str, f
         record = experiment.run_in_process()
         figures['in_process'] = record.steps / (time.perf_counter() - start)
         for path in ('composed', 'processes'):
-            result = run_experiment(
-                load_experiment(config),
-                Path(tmp) / path,
-                domain_id=domain_id,
-                compose=path == 'composed',
-                say=lambda _: None,
+            bag = _run_through_graph(
+                experiment, Path(tmp) / path, path=path, domain_id=domain_id, label='throughput'
             )
-            if not result.ok:
-                msg = (
-                    f'DDS benchmark run ({path}) failed: {result.fault or result.substructure_code}'
-                )
-                raise RuntimeError(msg)
-            figures[path] = steps / bag_span_s(result.bag)
+            figures[path] = steps / bag_span_s(bag)
     labels = {
         'in_process': 'in-process (same cores)',
         'composed': 'DDS, 3 nodes composed + recorder',
@@ -371,6 +362,24 @@ def _log_tails(out_dir: Path, lines: int = 30) -> str:
     )
 
 
+def _run_through_graph(
+    experiment: Experiment, out_dir: Path, *, path: str, domain_id: int | None, label: str
+) -> Path:
+    """Run ``experiment`` composed or as processes (``path``); its bag, or raise with the logs."""
+    result = run_experiment(
+        experiment,
+        out_dir,
+        domain_id=domain_id,
+        compose=path == 'composed',
+        say=lambda _: None,
+    )
+    if not result.ok:
+        why = result.fault or f'substructure code {result.substructure_code}'
+        msg = f'bench {label} ({path}): {why}{_log_tails(result.out_dir)}'
+        raise RuntimeError(msg)
+    return result.bag
+
+
 def _loop_config(path: Path, rate: float, seconds: float, settings: RealtimeSettings) -> Path:
     """The standard BLWN test in real-time pacing at ``rate``, every loop node scheduled so."""
     shared: dict[str, object] = {'loop_rate_hz': rate}
@@ -424,20 +433,14 @@ def bench_loop(*, seconds: float = 20.0, domain_id: int | None = None) -> list[d
                 row['floor'] = _on_a_thread(settings, machine_floor, steps, rate)
                 row['in_process'] = _on_a_thread(settings, _paced_in_process, experiment, rate)
                 for path in ('composed', 'processes'):
-                    result = run_experiment(
+                    bag = _run_through_graph(
                         experiment,
                         Path(tmp) / f'{name}{path}{rate:g}',
+                        path=path,
                         domain_id=domain_id,
-                        compose=path == 'composed',
-                        say=lambda _: None,
+                        label=f'loop at {rate:g} Hz',
                     )
-                    if not result.ok:
-                        msg = (
-                            f'bench loop at {rate:g} Hz ({path}): {result.fault or "aborted"}'
-                            f'{_log_tails(result.out_dir)}'
-                        )
-                        raise RuntimeError(msg)
-                    analysis = analyze_run(read_run(result.bag))
+                    analysis = analyze_run(read_run(bag))
                     timing = analysis.timing
                     row[path] = {} if timing is None else timing.as_json()
                     row[f'{path}_realtime'] = dict(analysis.realtime)
