@@ -159,7 +159,7 @@ def test_one_fir_for_draws_of_the_benchmark_plant(tmp_path):
     assert model_sampling(files[1]) == 'tick'
     assert members[1].dc_gain != pytest.approx(members[0].dc_gain, rel=1e-3)  # a draw
 
-    common = ['--type', 'fir', '--rate', str(RATE), '--model', files[0], '--n', '40']
+    common = ['--type', 'fir', '--rate', str(RATE), '--model', files[0], '--n', '60']
     common += ['--fc', '32', '--epsilon', '0.02', '--max-gain', '1000']
     designs = {}
     for name, extra in (('nominal', []), ('robust', ['--robust-models', plants])):
@@ -182,3 +182,24 @@ def test_one_fir_for_draws_of_the_benchmark_plant(tmp_path):
         designs['robust'].report['robust_worst_predicted_rms_error_pct_0_20hz'], rel=1e-2
     )
     assert robust < nominal
+
+
+def test_a_model_with_a_transport_delay_is_compensated_for_it(tmp_path):
+    """A model file's ``delay_steps`` belongs with B-* (Eq. 3): the FIR on the benchmark's
+    exact plant (one step of delay) leaves about half a step of delay and 5 % RMS error over
+    0-20 Hz (1.46 ms and 10.9 % when the delay was dropped), and ZPETC counts the step."""
+    from rths_compensator.identification.arx_fit import write_model
+    from rths_compensator.registry import CompensatorSpec, build_design
+
+    model = plant(1.0).as_arx()
+    assert model.delay_steps == 1
+    path = tmp_path / 'plant.yaml'
+    write_model(path, model, sampling='tick')
+    fir = build_design(
+        CompensatorSpec.of('fir', model_file=str(path), n_taps=200, fc_hz=32.0), rate_hz=RATE
+    )
+    t = model.frequency_response(BAND) * fir.frequency_response(BAND)
+    assert 0.3 < fir.report['predicted_delay_ms_0_20hz'] < 0.7
+    assert 100 * np.sqrt(np.mean(np.abs(t - 1) ** 2)) < 6.0
+    zpetc = build_design(CompensatorSpec.of('zpetc', model_file=str(path)), rate_hz=RATE)
+    assert zpetc.report['zpetc_delay_steps'] == 3  # two unstable zeros and the transport step

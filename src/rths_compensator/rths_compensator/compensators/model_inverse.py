@@ -46,6 +46,8 @@ def design_on_model(
     """
     model = context.model(spec)
     b_plus, b_minus = model.split_zeros()
+    # The transport delay z^-d is not invertible either: it belongs with B-* (Eq. 3).
+    b_minus = np.r_[np.zeros(model.delay_steps), b_minus]
     num, den, report = inversion(model.a, b_plus, b_minus)
     design = CompensatorDesign(
         type=spec.type,
