@@ -13,9 +13,12 @@ bump (:mod:`rths_compensator.runtime.switching`). Each switch is announced (step
 design) on the latched state topic.
 
 A feedback compensator (the vRTHS sample controller) uses the last measured displacement, and
-an adaptive one (``ats``, ``amb``) adapts from it: a node started with either takes
-``/rths/measured`` on its loop thread, and the command of step k waits for the measurement of
-step k - 1 (so that an adaptive one adapts from the same measurements as in process).
+an adaptive one (``ats``, ``amb``, the adaptive FIR) adapts from it: a node started with either
+takes ``/rths/measured`` on its loop thread, and the command of step k waits for the
+measurement of step k - 1 (so that an adaptive one adapts from the same measurements as in
+process). The adaptive FIR's redesigns (:mod:`rths_compensator.runtime.retuning`) run in the
+design worker too; each outcome is announced on ``/rths/compensator/adaptation``, and
+``adaptive.freeze`` and ``adaptive.min_gap_s`` steer them while the test runs.
 """
 
 from __future__ import annotations
@@ -25,7 +28,7 @@ import multiprocessing
 import os
 import signal
 import sys
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import Future, ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 from typing import Any
 
@@ -35,9 +38,20 @@ from rclpy.parameter import Parameter
 from std_msgs.msg import String
 
 from rths_compensator.design.compensator_design import CompensatorDesign
-from rths_compensator.parameters import design_from_parameters, node_parameters
-from rths_compensator.runtime.switching import SwitchEvent, SwitchingCompensator
+from rths_compensator.parameters import (
+    RETUNING_CONTROLS,
+    design_from_parameters,
+    node_parameters,
+    running_compensator,
+)
+from rths_compensator.runtime.retuning import (
+    RedesignOutcome,
+    RedesignRequest,
+    redesign,
+)
+from rths_compensator.runtime.switching import SwitchEvent
 from rths_msgs_py.contract import (
+    TOPIC_ADAPTATION,
     TOPIC_COMMAND,
     TOPIC_COMPENSATOR_STATE,
     TOPIC_DESIRED,
@@ -94,6 +108,19 @@ class DesignProcess:
             msg = 'the design worker died; it was restarted (try again)'
             raise ValueError(msg) from None
 
+    def redesign(self, request: RedesignRequest) -> Future[RedesignOutcome]:
+        """An adaptive FIR's redesign (:func:`redesign`) started in the worker.
+
+        A worker that died fails the future; the retuning refuses that redesign with the reason.
+        """
+        assert self._pool is not None
+        try:
+            return self._pool.submit(redesign, request)
+        except BrokenProcessPool:
+            self._pool.shutdown(wait=False, cancel_futures=True)
+            self._start()
+            return self._pool.submit(redesign, request)
+
     def close(self) -> None:
         """Stop the worker at once, abandoning a design still running there.
 
@@ -118,13 +145,20 @@ class CompensatorNode(Node):
         super().__init__('compensator')
         self._values = declare_parameters(self, node_parameters())
         self._rate_hz = float(self._values['loop_rate_hz'])
-        self._compensator = SwitchingCompensator(
+        self._designer = DesignProcess()
+        self._step_now = 0  # the step being answered (switches are announced with it)
+        # Switches and redesign outcomes of a step, announced once its command is out.
+        self._news: list[tuple[SwitchEvent | RedesignOutcome, int]] = []
+        self._compensator = running_compensator(
+            self._values,
             design_from_parameters(self._values),
-            history_steps=round(float(self._values['switch.history_s']) * self._rate_hz),
-            blend_steps=round(float(self._values['switch.blend_s']) * self._rate_hz),
+            designer=self._designer.redesign,
+            on_switch=lambda event: self._news.append((event, self._step_now)),
+            on_outcome=lambda outcome, step: self._news.append((outcome, step)),
         )
         self._sequence = StepSequence('desired displacement')
         self._state_publisher = self.create_publisher(String, TOPIC_COMPENSATOR_STATE, LATCHED_QOS)
+        self._adaptation_publisher = self.create_publisher(String, TOPIC_ADAPTATION, LATCHED_QOS)
         # The loop topics: taken by the process's LoopThread, so that a design made in a
         # parameter callback here never holds a step up, and no executor sits on their path.
         loop_node = loop.loop_node('compensator_loop')
@@ -156,7 +190,6 @@ class CompensatorNode(Node):
             subscriptions=subscriptions,
         )
         self._pending: CompensatorDesign | None = None
-        self._designer = DesignProcess()
         self.add_on_set_parameters_callback(self._check_parameters)
         self.add_post_set_parameters_callback(self._apply_parameters)
         summary = self._compensator.design.summary()
@@ -165,22 +198,41 @@ class CompensatorNode(Node):
 
     def close(self) -> None:
         """Before the node goes: stop the design worker, let the readers acknowledge."""
+        self._compensator.close()
         self._designer.close()
-        wait_until_acked(self, [self._publisher, self._state_publisher])
+        wait_until_acked(self, [self._publisher, self._state_publisher, self._adaptation_publisher])
 
     def _on_loop_error(self, err: BaseException) -> None:
         self.get_logger().error(f'compensator loop stopped: {type(err).__name__}: {err}')
 
-    def _announce(self, event: SwitchEvent) -> None:
+    def _announce(self, event: SwitchEvent, step: int) -> None:
+        event = dataclasses.replace(event, step=step)
         self._state_publisher.publish(to_status(event.as_status()))
+        what = 'redesign' if 'retune_update' in event.new else 'switched'
         self.get_logger().info(
-            f'switched from {event.old.get("type")} to {event.new.get("type")} at step '
+            f'{what}: from {event.old.get("type")} to {event.new.get("type")} at step '
             f'{event.step} (bump {event.offset:.3g} m faded out)'
         )
+
+    def _announce_outcome(self, outcome: RedesignOutcome, step: int) -> None:
+        """An adaptive FIR's redesign came back: announced (and recorded), logged."""
+        self._adaptation_publisher.publish(to_status(outcome.as_status(taken_up_at=step)))
+        if outcome.accepted:
+            self.get_logger().info(
+                f'adaptive FIR: the model of the window before step {outcome.step} explains '
+                f'the held-out data better ({outcome.new_error:.4g} against '
+                f'{outcome.running_error:.4g}); its design takes over now'
+            )
+        else:
+            self.get_logger().info(
+                f'adaptive FIR: window before step {outcome.step} not used: {outcome.reason}'
+            )
 
     def _check_parameters(self, params: list[Parameter]) -> SetParametersResult:
         """Design with the proposed values; refuse (and keep running as before) if it fails."""
         proposed = dict(self._values) | {p.name: p.value for p in params}
+        if all(p.name in RETUNING_CONTROLS for p in params):
+            return SetParametersResult(successful=True)  # no design: they steer the retuning
         try:
             self._pending = self._designer.design(proposed)
             if self._pending.needs_measurement and self._measured_subscription is None:
@@ -199,6 +251,8 @@ class CompensatorNode(Node):
     def _apply_parameters(self, params: list[Parameter]) -> None:
         """The change was accepted: switch to the design made in the check at the next step."""
         self._values |= {p.name: p.value for p in params}
+        self._compensator.frozen = bool(self._values['adaptive.freeze'])
+        self._compensator.min_gap_s = float(self._values['adaptive.min_gap_s'])
         if self._pending is not None:
             if self._compensator.request(self._pending):
                 self.get_logger().info(
@@ -252,12 +306,17 @@ class CompensatorNode(Node):
 
     def _answer(self, sample: LoopSample) -> None:
         """Publish the command of ``sample``'s step (with the last measurement)."""
-        command, event = self._compensator.step(sample.position, self._measured)
+        self._step_now = sample.step
+        command = self._compensator.step(sample.position, self._measured)
         self._publisher.publish(
             encode_loop_sample(LoopSample(step=sample.step, position=command), self._rate_hz)
         )
-        if event is not None:
-            self._announce(dataclasses.replace(event, step=sample.step))
+        while self._news:
+            news, step = self._news.pop(0)
+            if isinstance(news, SwitchEvent):
+                self._announce(news, step)
+            else:
+                self._announce_outcome(news, step)
 
 
 def main(args: list[str] | None = None) -> None:

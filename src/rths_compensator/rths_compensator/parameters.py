@@ -23,6 +23,8 @@ from rths_compensator.registry import (
     type_names,
     validate_parameters,
 )
+from rths_compensator.runtime.retuning import RetuningCompensator
+from rths_compensator.runtime.switching import SwitchingCompensator
 from rths_msgs_py.params import (
     EXPECTED_RECORDERS,
     LOOP_RATE,
@@ -60,6 +62,24 @@ NODE_PARAMETERS: tuple[ParameterSpec, ...] = (
         max_value=10.0,
     ),
     ParameterSpec(
+        name='adaptive.freeze',
+        default=False,
+        description=(
+            'Adaptive FIR: no re-identification while true (the running design stays); '
+            'settable while the test runs.'
+        ),
+    ),
+    ParameterSpec(
+        name='adaptive.min_gap_s',
+        default=0.0,
+        description=(
+            'Adaptive FIR: at least this long between two switches to a redesign (the rate '
+            'limit; 0: one per adapt_interval_s at most); settable while the test runs.'
+        ),
+        min_value=0.0,
+        max_value=3600.0,
+    ),
+    ParameterSpec(
         name='switch.history_s',
         default=4.0,
         description='Input history a new design is warmed up on at a switch (s).',
@@ -69,6 +89,8 @@ NODE_PARAMETERS: tuple[ParameterSpec, ...] = (
     ),
 )
 """The node's own parameters (not a compensator type's)."""
+RETUNING_CONTROLS = frozenset({'adaptive.freeze', 'adaptive.min_gap_s'})
+"""Node parameters that steer the adaptive FIR without a new design."""
 
 
 def node_parameters() -> tuple[ParameterSpec, ...]:
@@ -138,3 +160,34 @@ def check_feedback_sampling(design: CompensatorDesign, sampling: str) -> None:
             'rths analyze --sampling tick'
         )
         raise CompensatorError(msg)
+
+
+def running_compensator(
+    given: Mapping[str, Any], design: CompensatorDesign, **hooks: Any
+) -> RetuningCompensator:
+    """The running compensator the node runs for ``design`` under its parameter values.
+
+    The switch's history and blend, the gain limit and the adaptive FIR's controls come from
+    ``given`` (defaults filled in); ``hooks`` are :class:`RetuningCompensator`'s designer and
+    callbacks. The in-process run makes the same object, so both run the same arithmetic.
+
+    Raises:
+        ParameterError: A refused value.
+
+    """
+    values = resolve(NODE_PARAMETERS, {k: v for k, v in given.items() if k in _OWN_NAMES})
+    rate_hz = float(values['loop_rate_hz'])
+    return RetuningCompensator(
+        SwitchingCompensator(
+            design,
+            history_steps=round(float(values['switch.history_s']) * rate_hz),
+            blend_steps=round(float(values['switch.blend_s']) * rate_hz),
+        ),
+        gain_limit=float(values['gain_limit']),
+        min_gap_s=float(values['adaptive.min_gap_s']),
+        frozen=bool(values['adaptive.freeze']),
+        **hooks,
+    )
+
+
+_OWN_NAMES = frozenset(spec.name for spec in NODE_PARAMETERS)

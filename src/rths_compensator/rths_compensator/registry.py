@@ -76,24 +76,31 @@ class DesignContext:
 
     rate_hz: float
     base_dir: Path | None = None
+    given_model: ArxModel | None = None
 
     def model(self, spec: CompensatorSpec) -> ArxModel:
         """The identified model ``spec`` names, refused unless it is at the loop rate.
+
+        ``given_model`` (an adaptive FIR's re-identified model) stands in for the file.
 
         Raises:
             CompensatorError: No such file, a bad field in it, or another rate.
 
         """
-        try:
-            model = read_model(resolve_path(str(spec.values['model_file']), self.base_dir))
-        except IdentificationError as err:
-            msg = f'model_file: {err}'
-            raise CompensatorError(msg) from None
+        model = self.given_model if self.given_model is not None else self._read_model(spec)
         if abs(model.rate_hz - self.rate_hz) > 1e-9 * self.rate_hz:
             msg = (
                 f'model_file: the model is at {model.rate_hz:g} Hz, the loop at {self.rate_hz:g} Hz'
             )
             raise CompensatorError(msg)
+        return model
+
+    def _read_model(self, spec: CompensatorSpec) -> ArxModel:
+        try:
+            model = read_model(resolve_path(str(spec.values['model_file']), self.base_dir))
+        except IdentificationError as err:
+            msg = f'model_file: {err}'
+            raise CompensatorError(msg) from None
         return model
 
 
@@ -234,7 +241,7 @@ def compensator_types() -> Iterator[CompensatorType]:
 
 
 _NODE_PARAMETER_NAMES = frozenset({'type', 'loop_rate_hz', 'expected_recorders', 'gain_limit'})
-_NODE_PARAMETER_GROUPS = ('switch.',)
+_NODE_PARAMETER_GROUPS = ('switch.', 'adaptive.', 'realtime.')
 """The compensator node's own parameters (and groups of them): no type may take these names."""
 
 
@@ -342,16 +349,23 @@ def validate_parameters(values: Mapping[str, ParameterValue], *, rate_hz: float)
 
 
 def build_design(
-    spec: CompensatorSpec, *, rate_hz: float, base_dir: Path | None = None
+    spec: CompensatorSpec,
+    *,
+    rate_hz: float,
+    base_dir: Path | None = None,
+    model: ArxModel | None = None,
 ) -> CompensatorDesign:
     """Build and check the compensator ``spec`` describes, for the loop rate.
+
+    ``model`` replaces the model file of a model-based type (the adaptive FIR's redesigns).
 
     Raises:
         CompensatorError: The design cannot be made (the message says why).
 
     """
     spec.check_for_rate(rate_hz)
-    return spec.kind.build(spec, DesignContext(rate_hz=rate_hz, base_dir=base_dir))
+    context = DesignContext(rate_hz=rate_hz, base_dir=base_dir, given_model=model)
+    return spec.kind.build(spec, context)
 
 
 def study_variants(

@@ -62,6 +62,8 @@ TOPIC_MEASURED = '/rths/measured'
 TOPIC_RUN_INFO = '/rths/run_info'
 TOPIC_RUN_STATE = '/rths/run_state'
 TOPIC_COMPENSATOR_STATE = '/rths/compensator/state'
+TOPIC_ADAPTATION = '/rths/compensator/adaptation'
+"""The adaptive FIR's re-identifications: each outcome (switched to or not, and why)."""
 TOPIC_NODE_STATE = '/rths/node_state'
 TOPIC_INTERLOCK = '/rths/interlock'
 TOPIC_REFERENCE = '/rths/reference'
@@ -84,6 +86,7 @@ STATUS_TOPICS = (
     TOPIC_RUN_INFO,
     TOPIC_RUN_STATE,
     TOPIC_COMPENSATOR_STATE,
+    TOPIC_ADAPTATION,
     TOPIC_NODE_STATE,
 )
 

@@ -38,6 +38,7 @@ from rths_compensator.registry import (
     DesignContext,
     StudyVariants,
 )
+from rths_compensator.runtime.retuning import Retuning
 from rths_msgs_py.files import resolve_path
 from rths_msgs_py.models.arx import ArxModel
 from rths_msgs_py.params import ParameterError, ParameterSpec, ParameterValue
@@ -102,6 +103,46 @@ PARAMETERS = (
         ),
     ),
     ParameterSpec(
+        name='adapt_interval_s',
+        default=0.0,
+        description=(
+            'Adaptive FIR: re-identify the plant from the loop data and redesign every this '
+            'many seconds while the test runs (0: a fixed FIR).'
+        ),
+        min_value=0.0,
+        max_value=3600.0,
+    ),
+    ParameterSpec(
+        name='adapt_window_s',
+        default=2.0,
+        description=(
+            'Adaptive FIR: the commands and measurements each re-identification fits (the '
+            'last 0.3 of it held out to judge the new model against the running one), s.'
+        ),
+        min_value=0.05,
+        max_value=600.0,
+    ),
+    ParameterSpec(
+        name='adapt_min_improvement',
+        default=0.2,
+        description=(
+            "Adaptive FIR: switch only when the new model's held-out simulation error is at "
+            "most 1 - this times the running model's."
+        ),
+        min_value=0.0,
+        max_value=1.0,
+    ),
+    ParameterSpec(
+        name='adapt_apply_s',
+        default=0.5,
+        description=(
+            'Adaptive FIR: from the end of the window to the step the new design takes effect '
+            '(the time the design may take; the loop waits there if it is not ready), s.'
+        ),
+        min_value=0.0,
+        max_value=60.0,
+    ),
+    ParameterSpec(
         name='robust_objective',
         default='worst',
         description="Robust FIR: minimise the members' passband error: worst case or mean.",
@@ -120,6 +161,12 @@ def validate(values: Mapping[str, ParameterValue], rate_hz: float) -> None:
     fc = float(values['fc_hz'])
     if not 0 < fc < rate_hz / 2:
         msg = f'fc_hz: must be above 0 and below Nyquist ({rate_hz / 2:g} Hz), got {fc:g}'
+        raise ParameterError(msg)
+    if float(values.get('adapt_interval_s', 0.0)) and str(values.get('robust_models', '')).strip():
+        msg = (
+            'adapt_interval_s: an adaptive FIR follows one re-identified model; '
+            'robust_models must be empty'
+        )
         raise ParameterError(msg)
 
 
@@ -243,6 +290,16 @@ def build(spec: CompensatorSpec, context: DesignContext) -> CompensatorDesign:
         return np.convolve(a_star, solution.h), b_plus, report
 
     design = design_on_model(spec, context, inversion)
+    if float(spec['adapt_interval_s']):
+        retuning = Retuning(
+            interval_s=float(spec['adapt_interval_s']),
+            window_s=float(spec['adapt_window_s']),
+            min_improvement=float(spec['adapt_min_improvement']),
+            apply_s=float(spec['adapt_apply_s']),
+            model=context.model(spec),
+            values=dict(spec.values),
+        )
+        design = replace(design, retuning=retuning)
     if members:
         rows = [{'model': name, **_member_prediction(design, model)} for name, model in members]
         report = dict(design.report)

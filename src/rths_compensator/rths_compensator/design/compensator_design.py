@@ -13,7 +13,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any, Protocol
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 import numpy.typing as npt
@@ -24,6 +24,9 @@ from rths_compensator.metrics import mean_delay
 from rths_msgs_py.arrays import FloatArray
 from rths_msgs_py.errors import RthsError
 from rths_msgs_py.files import read_mapping
+
+if TYPE_CHECKING:
+    from rths_compensator.runtime.retuning import Retuning
 
 REPORT_BANDS_HZ = (10.0, 20.0, 30.0)
 """Bands ``0..bw`` of the predicted delay and RMS error in a design's report."""
@@ -100,6 +103,7 @@ class CompensatorDesign:
     feedback_num: FloatArray = field(default_factory=lambda: np.zeros(0), repr=False)
     feedback_den: FloatArray = field(default_factory=lambda: np.zeros(0), repr=False)
     adaptation: Adaptation | None = field(default=None, repr=False)
+    retuning: Retuning | None = field(default=None, repr=False)
 
     @property
     def has_feedback(self) -> bool:
@@ -113,8 +117,11 @@ class CompensatorDesign:
 
     @property
     def needs_measurement(self) -> bool:
-        """Whether the running compensator takes the measurement (feedback or adaptation)."""
-        return self.has_feedback or self.adaptive
+        """Whether the running compensator takes the measurement.
+
+        A feedback filter, an adaptive law and the adaptive FIR's re-identification do.
+        """
+        return self.has_feedback or self.adaptive or self.retuning is not None
 
     def summary(self) -> dict[str, Any]:
         """A JSON-friendly description for status topics and reports."""
@@ -125,6 +132,7 @@ class CompensatorDesign:
             'den_len': int(self.den.size),
             **({'feedback': True} if self.has_feedback else {}),
             **({'adaptive': True} if self.adaptive else {}),
+            **({'retuned': True} if self.retuning is not None else {}),
             **self.parameters,
             **{k: v for k, v in self.report.items() if not isinstance(v, (dict, list))},
         }

@@ -20,9 +20,8 @@ from rths_actuator_sim.parameters import PARAMETERS as ACTUATOR_PARAMETERS
 from rths_actuator_sim.parameters import build_simulator
 from rths_actuator_sim.simulator import ActuatorSimulator
 from rths_compensator.design.compensator_design import CompensatorDesign
-from rths_compensator.parameters import design_from_parameters
+from rths_compensator.parameters import design_from_parameters, running_compensator
 from rths_compensator.parameters import node_parameters as compensator_parameters
-from rths_compensator.runtime.compensator import Compensator
 from rths_msgs_py.errors import RthsError
 from rths_msgs_py.files import read_mapping
 from rths_msgs_py.params import ParameterSpec, resolve
@@ -93,7 +92,7 @@ class Experiment:
         Through the node graph in lock-step the same test gives the same numbers.
         """
         actuator = build_simulator(self.parameters['actuator_sim'], base_dir=self.path.parent)
-        compensator = Compensator(self.compensator)
+        compensator = running_compensator(self.parameters['compensator'], self.compensator)
         if not isinstance(self.plan, SignalPlan):
             return run_structure(
                 self.plan.substructure(), compensator=compensator, actuator=actuator

@@ -16,9 +16,19 @@ import numpy as np
 import numpy.typing as npt
 
 from rths_actuator_sim.simulator import ActuatorSimulator, Trip
-from rths_compensator.runtime.compensator import Compensator
 from rths_msgs_py.arrays import FloatArray
 from rths_substructure.dynamics.integrators import IntegrationError
+
+
+class SteppedCompensator(Protocol):
+    """A running compensator the loop steps.
+
+    A :class:`~rths_compensator.runtime.compensator.Compensator`, or the node's own
+    :class:`~rths_compensator.runtime.retuning.RetuningCompensator` (an adaptive FIR).
+    """
+
+    def step(self, desired: float, measured: float = 0.0) -> float:
+        """The command for this step's desired displacement (and the last measurement)."""
 
 
 class SteppedSubstructure(Protocol):
@@ -65,7 +75,7 @@ class LoopRecord:
 def run_tracking(
     desired: npt.ArrayLike,
     *,
-    compensator: Compensator,
+    compensator: SteppedCompensator,
     actuator: ActuatorSimulator,
     rate_hz: float,
 ) -> LoopRecord:
@@ -100,7 +110,7 @@ def run_tracking(
 def run_structure(
     substructure: SteppedSubstructure,
     *,
-    compensator: Compensator,
+    compensator: SteppedCompensator,
     actuator: ActuatorSimulator,
 ) -> LoopRecord:
     """Run an RTHS test step by step in this process.
