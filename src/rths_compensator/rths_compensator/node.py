@@ -253,6 +253,7 @@ class CompensatorNode(Node):
         self._values |= {p.name: p.value for p in params}
         self._compensator.frozen = bool(self._values['adaptive.freeze'])
         self._compensator.min_gap_s = float(self._values['adaptive.min_gap_s'])
+        self._compensator.wait_for_design = bool(self._values['adaptive.wait_for_design'])
         if self._pending is not None:
             if self._compensator.request(self._pending):
                 self.get_logger().info(

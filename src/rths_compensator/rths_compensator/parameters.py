@@ -70,6 +70,15 @@ NODE_PARAMETERS: tuple[ParameterSpec, ...] = (
         ),
     ),
     ParameterSpec(
+        name='adaptive.wait_for_design',
+        default=True,
+        description=(
+            'Adaptive FIR: at the switching step (adapt_apply_s after the window), wait for a '
+            'redesign still being made (lock-step: the in-process numbers); false: take it up '
+            'at the first step after it is made (real time: the loop never waits).'
+        ),
+    ),
+    ParameterSpec(
         name='adaptive.min_gap_s',
         default=0.0,
         description=(
@@ -89,7 +98,7 @@ NODE_PARAMETERS: tuple[ParameterSpec, ...] = (
     ),
 )
 """The node's own parameters (not a compensator type's)."""
-RETUNING_CONTROLS = frozenset({'adaptive.freeze', 'adaptive.min_gap_s'})
+RETUNING_CONTROLS = frozenset({'adaptive.freeze', 'adaptive.min_gap_s', 'adaptive.wait_for_design'})
 """Node parameters that steer the adaptive FIR without a new design."""
 
 
@@ -186,6 +195,7 @@ def running_compensator(
         gain_limit=float(values['gain_limit']),
         min_gap_s=float(values['adaptive.min_gap_s']),
         frozen=bool(values['adaptive.freeze']),
+        wait_for_design=bool(values['adaptive.wait_for_design']),
         **hooks,
     )
 

@@ -14,7 +14,9 @@ switch of :mod:`rths_compensator.runtime.switching`.
 The switch takes effect ``apply_s`` after the window ends, at a step fixed in advance: the
 loop waits there for the designer if it has not answered, so that a lock-step run through the
 node graph and the in-process run switch at the same step, with the same design, and give the
-same numbers.
+same numbers. A real-time run sets ``wait_for_design`` off (the node's
+``adaptive.wait_for_design``): a redesign late for its step is then taken up at the first step
+after it came back, and the loop never waits.
 """
 
 from __future__ import annotations
@@ -246,6 +248,9 @@ class RetuningCompensator:
         gain_limit: The node's guard on a design's peak gain (0: none).
         min_gap_s: At least this long between two switches to a redesign (the rate limit).
         frozen: No re-identification while set.
+        wait_for_design: At the switching step, wait for a redesign that has not come back
+            (lock-step: the same numbers as in process); else take it up at the first step
+            after it has come back (real time: the loop never waits).
         on_switch: Called with each switch that takes effect (a user's, or a redesign's).
         on_outcome: Called with each redesign's outcome at the step it is taken up.
 
@@ -259,6 +264,7 @@ class RetuningCompensator:
         gain_limit: float = 0.0,
         min_gap_s: float = 0.0,
         frozen: bool = False,
+        wait_for_design: bool = True,
         on_switch: Callable[[SwitchEvent], None] | None = None,
         on_outcome: Callable[[RedesignOutcome, int], None] | None = None,
     ) -> None:
@@ -267,6 +273,7 @@ class RetuningCompensator:
         self.gain_limit = gain_limit
         self.min_gap_s = min_gap_s
         self.frozen = frozen
+        self.wait_for_design = wait_for_design
         self.on_switch = on_switch
         self.on_outcome = on_outcome
         self.outcomes: deque[RedesignOutcome] = deque(maxlen=1000)
@@ -331,6 +338,8 @@ class RetuningCompensator:
         flight = self._in_flight
         if flight is None or self.step_index < flight.apply_at:
             return
+        if not self.wait_for_design and not flight.future.done():
+            return  # taken up at the first step after it has come back
         self._in_flight = None
         try:
             outcome = flight.future.result()  # waits here if the designer has not answered

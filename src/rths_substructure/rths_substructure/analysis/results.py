@@ -17,7 +17,7 @@ relative RMS error (Eq. 18) and the RTHS error (Eq. 19); their mathematics lives
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from functools import cached_property
 from pathlib import Path
@@ -529,6 +529,8 @@ class RunAnalysis:
         timing: The substructure's own loop timing (``None`` if the run's end is missing).
         realtime: The scheduling in force on each loop node's thread (policy, priority,
             memory lock, CPUs, what was refused).
+        adaptation: The adaptive FIR's re-identifications, in order (what each window gave,
+            whether its design was switched to, and why not); empty for any other design.
         bag_note: How a damaged bag was read (empty for a complete one).
         fault: The launcher's fault (empty: none); ``None`` when the run was not launched
             with the analysis (``rths analyze``), and the key is then left out of the JSON.
@@ -553,6 +555,7 @@ class RunAnalysis:
     segments: tuple[SegmentAnalysis, ...] = ()
     timing: RunTiming | None = None
     realtime: Mapping[str, Any] = field(default_factory=dict)
+    adaptation: Sequence[Mapping[str, Any]] = ()
     bag_note: str = ''
     fault: str | None = None
     fault_noticed_monotonic_s: float | None = None
@@ -614,6 +617,8 @@ class RunAnalysis:
             'timing': None if self.timing is None else self.timing.as_json(),
             'realtime': dict(self.realtime),
         }
+        if self.adaptation:
+            out['adaptation'] = [dict(a) for a in self.adaptation]
         if self.bag_note:
             out['bag_note'] = self.bag_note
         if self.fault is not None:

@@ -22,6 +22,7 @@ from rosbags.highlevel import AnyReader
 
 from rths_msgs_py.contract import (
     LOOP_TOPICS,
+    TOPIC_ADAPTATION,
     TOPIC_COMMAND,
     TOPIC_COMPENSATOR_STATE,
     TOPIC_DESIRED,
@@ -87,6 +88,7 @@ class RecordedRun:
     storage_note: str = ''
     floors: list[FloorsSample] = field(default_factory=list, repr=False)
     node_states: list[dict[str, Any]] = field(default_factory=list)
+    adaptations: list[dict[str, Any]] = field(default_factory=list)
 
     @property
     def realtime(self) -> dict[str, Any]:
@@ -308,6 +310,7 @@ class _Collected:
             TOPIC_RUN_INFO: [],
             TOPIC_RUN_STATE: [],
             TOPIC_COMPENSATOR_STATE: [],
+            TOPIC_ADAPTATION: [],
             TOPIC_NODE_STATE: [],
         }
         self.columns = {
@@ -463,6 +466,7 @@ def read_run(path: Path) -> RecordedRun:
         storage_note=note,
         floors=collected.floors,
         node_states=status[TOPIC_NODE_STATE],
+        adaptations=status[TOPIC_ADAPTATION],
     )
 
 
@@ -560,12 +564,14 @@ def split_segments(run: RecordedRun) -> tuple[Segment, ...]:
     """The run split at its compensator changes (``/rths/compensator/state``), in order.
 
     The first segment starts at step 0 whatever the first state's step; a change at or after
-    the last step run, or two changes at one step, leave no empty segment.
+    the last step run, or two changes at one step, leave no empty segment. An adaptive FIR's
+    redesign (``retune_update``) is not a change: its run is one segment.
     """
     changes = sorted(
         (
             (int(s.get('step', 0)), str(s.get('type', 'unknown')), _fc_of(s))
             for s in run.compensator_states
+            if 'retune_update' not in s
         ),
         key=lambda c: c[0],
     ) or [(0, 'unknown', None)]
@@ -676,6 +682,7 @@ def analyze_run(run: RecordedRun, *, sampling: Sampling | None = None) -> RunAna
         segments=tuple(segments),
         timing=None if timing_payload is None else RunTiming.from_payload(timing_payload),
         realtime=run.realtime,
+        adaptation=[{k: v for k, v in a.items() if k != 'model'} for a in run.adaptations],
         bag_note=run.storage_note,
         benchmark=benchmark,
         benchmark_note=benchmark_note,
