@@ -65,3 +65,20 @@ identified:
     b2: 99976.0
     ke: 1190000.0
     ce: 114.22086714782024
+  continuous_fits:
+    3_poles:
+      poles:
+      - - -46.482682274377986
+        - 0.0
+      - - -113.85332880101852
+        - 220.00718594324368
+      - - -113.85332880101852
+        - -220.00718594324368
+      K: 2909654.513472938
+      dc_gain: 1.0200565561980202
+      rms_error: 0.011411229787359697
+note: 'The vRTHS transfer system at its nominal specimen, exact ZOH at 1024 Hz, measured
+  at the tick (rths benchmark vrths --write-plants --trials 1 --rate 1024 --sampling
+  tick); identified.continuous_fits.3_poles: Eq. 1 fitted to its exact response over
+  0-30 Hz (rths_compensator.identification.continuous_fit.fit_all_pole), for model_ff
+  plant_model: identified.'

@@ -164,9 +164,70 @@ def cmd_analyze(args: argparse.Namespace) -> int:
     return ExitCode.OK
 
 
-def cmd_study(args: argparse.Namespace) -> int:
-    """``rths study rths``."""
+def cmd_study_robustness(args: argparse.Namespace) -> int:
+    """``rths study robustness``: every compensator on specimens that change."""
     import time
+
+    from rths_substructure.studies.progress import progress_bar
+    from rths_substructure.studies.robustness import (
+        CASES,
+        RobustnessError,
+        compensator_specs,
+        run_study,
+        write_figures,
+        write_tables,
+    )
+    from rths_substructure.studies.robustness import beds as study_beds
+
+    out = Path(args.out)
+    bed_names = [b.strip() for b in args.beds.split(',') if b.strip()]
+    only = {x.strip() for x in args.only.split(',') if x.strip()} or None
+    known = study_beds(Path(args.config_dir))
+    try:
+        executor = executor_of(args)
+    except ValueError as err:
+        return _fail(str(err))
+    total = sum(
+        len([lb for lb, _ in compensator_specs(known[b]) if not only or lb in only])
+        for b in bed_names
+        if b in known
+    )
+    print(f'designing, then {total * len(CASES)} tests ({total} compensators x {len(CASES)} cases)')
+    bar = progress_bar(total * len(CASES))
+    start = time.perf_counter()
+    try:
+        rows, design_s = run_study(
+            Path(args.config_dir),
+            out / 'work',
+            bed_names=bed_names,
+            only=only,
+            duration_s=args.duration,
+            executor=executor,
+            progress=lambda _: bar.update(),
+        )
+    except RobustnessError as err:
+        return _fail(str(err))
+    finally:
+        bar.close()
+    table = write_tables(rows, out)
+    figures = write_figures(rows, out)
+    print(table.read_text(encoding='utf-8'))
+    slow = ', '.join(f'{k} {v:.0f} s' for k, v in design_s.items() if v >= 1.0)
+    print(
+        f'{len(rows)} tests in {time.perf_counter() - start:.0f} s '
+        f'(designs taking a second or more: {slow or "none"})'
+    )
+    print(f'tables: {table}, {out / "robustness.csv"}; figures: {", ".join(map(str, figures))}')
+    return ExitCode.OK
+
+
+def cmd_study(args: argparse.Namespace) -> int:
+    """``rths study rths`` (and ``robustness``)."""
+    import time
+
+    args.out = args.out or f'runs/study_{args.which}'
+    if args.which == 'robustness':
+        return cmd_study_robustness(args)
 
     from rths_compensator.identification.arx_fit import IdentificationError, read_model
     from rths_substructure.studies.progress import progress_bar
@@ -429,8 +490,15 @@ def build_parser() -> argparse.ArgumentParser:
     )
     main.set_defaults(func=cmd_main)
 
-    study = sub.add_parser('study', help="the paper's RTHS campaign (Section 6.2, Figs. 10-12)")
-    study.add_argument('which', choices=('rths',), help='the study to run')
+    study = sub.add_parser(
+        'study',
+        help="the paper's RTHS campaign (Section 6.2, Figs. 10-12), or the robustness study",
+    )
+    study.add_argument(
+        'which',
+        choices=('rths', 'robustness'),
+        help='rths: the RTHS campaign; robustness: every compensator on specimens that change',
+    )
     study.add_argument(
         '--model', default='config/models/model2_identified.yaml', help='identified model file'
     )
@@ -446,7 +514,17 @@ def build_parser() -> argparse.ArgumentParser:
         default='',
         help='comma-separated compensator labels to run (e.g. none,fir-ls-n200; default: all)',
     )
-    study.add_argument('--out', default='runs/study_rths', help='folder for tables and figures')
+    study.add_argument(
+        '--out', default=None, help='folder for tables and figures (runs/study_WHICH)'
+    )
+    study.add_argument(
+        '--beds',
+        default='benchmark,paper',
+        help='robustness: test beds (benchmark: the vRTHS transfer system; paper: Model #2)',
+    )
+    study.add_argument(
+        '--duration', type=float, default=20.0, help='robustness: seconds of each test'
+    )
     add_executor_options(study)
     study.set_defaults(func=cmd_study)
 
