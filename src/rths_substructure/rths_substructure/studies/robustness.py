@@ -26,6 +26,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from rths_actuator_sim.parameters import build_simulator
 from rths_compensator.design.compensator_design import CompensatorDesign
 from rths_compensator.parameters import running_compensator
@@ -199,9 +201,12 @@ class Row:
     redesigns: int
     seconds: float
     note: str = ''
+    error_trace: tuple[float, ...] = field(default=(), repr=False)
+    """RMS of measured minus desired over each quarter second, relative to the desired's RMS
+    over the test (%)."""
 
     def as_json(self) -> dict[str, Any]:
-        """The row as written to ``robustness.json`` and ``robustness.csv``."""
+        """The row as written to ``robustness.json`` (``robustness.csv``: no trace)."""
         return dict(self.__dict__)
 
 
@@ -231,12 +236,13 @@ def run_job(job: Job) -> Row:
         record.desired[span], record.displacement[span], rate_hz=RATE_HZ, band_hz=BAND_HZ
     )
     fc = job.design.parameters.get('fc_hz')
-    noise = CommandNoise.of(
-        record.command[span],
-        record.desired[span],
-        rate_hz=RATE_HZ,
-        above_hz=float(fc) if fc else BAND_HZ[1],
+    noise = CommandNoise.of(  # over the whole test: it starts and ends at rest (no leakage)
+        record.command, record.desired, rate_hz=RATE_HZ, above_hz=float(fc) if fc else BAND_HZ[1]
     )
+    quarter = round(0.25 * RATE_HZ)
+    blocks = (record.displacement - record.desired)[: record.steps // quarter * quarter]
+    scale = float(np.sqrt(np.mean(record.desired**2))) or 1.0
+    trace = np.sqrt(np.mean(blocks.reshape(-1, quarter) ** 2, axis=1)) / scale * 100
     note = metrics.note
     if record.trip is not None:
         note = f'tripped at step {record.steps}: {record.trip.reason}'
@@ -251,6 +257,7 @@ def run_job(job: Job) -> Row:
         redesigns=sum(1 for o in compensator.outcomes if o.accepted),
         seconds=time.perf_counter() - started,
         note=note,
+        error_trace=tuple(float(v) for v in trace),
     )
 
 
@@ -323,7 +330,8 @@ def write_tables(rows: Sequence[Row], out: Path) -> Path:
     """``robustness.csv``, ``robustness.json`` and ``robustness.md`` (one table per bed)."""
     out.mkdir(parents=True, exist_ok=True)
     with (out / 'robustness.csv').open('w', newline='', encoding='utf-8') as f:
-        writer = csv.DictWriter(f, fieldnames=list(rows[0].as_json()))
+        fields = [k for k in rows[0].as_json() if k != 'error_trace']
+        writer = csv.DictWriter(f, fieldnames=fields, extrasaction='ignore')
         writer.writeheader()
         writer.writerows(r.as_json() for r in rows)
     (out / 'robustness.json').write_text(json.dumps([r.as_json() for r in rows], indent=1))
@@ -332,7 +340,8 @@ def write_tables(rows: Sequence[Row], out: Path) -> Path:
         '',
         f'BLWN 0-{BAND_HZ[1]:g} Hz, 2 mm peak, {RATE_HZ:g} Hz, tick; sensor noise 1 um and 0.1 N. '
         'Each cell: RMS error % / delay ms (Eq. 17) over the whole test; the step case over '
-        f'its last {JUDGED_AFTER_STEP_S:g} s.',
+        f"its last {JUDGED_AFTER_STEP_S:g} s. The command noise ratio (the command's content "
+        "above the design's fc, or 20 Hz, over the desired's) is over the whole test.",
     ]
     for bed in dict.fromkeys(r.bed for r in rows):
         mine = [r for r in rows if r.bed == bed]
@@ -388,4 +397,22 @@ def write_figures(rows: Sequence[Row], out: Path) -> list[Path]:
         fig.savefig(path, dpi=120)
         plt.close(fig)
         paths.append(path)
+        stepped = [r for r in rows if r.bed == bed and r.case.startswith('step') and r.error_trace]
+        if stepped:
+            fig, ax = plt.subplots(figsize=(10, 4), constrained_layout=True)
+            for r in stepped:
+                if r.compensator == 'none':
+                    continue
+                t = (np.arange(len(r.error_trace)) + 0.5) * 0.25
+                ax.plot(t, r.error_trace, label=r.compensator, lw=1.2)
+            ax.axvline(STEP_AT_S, color='k', ls=':', lw=1)
+            ax.set_yscale('log')
+            ax.set_xlabel('time (s); the stiffness steps from 1 to 0.6 times at the dotted line')
+            ax.set_ylabel('RMS error per 0.25 s (%)')
+            ax.grid(True, which='both', alpha=0.3)
+            ax.legend(fontsize=7, ncol=3)
+            path = out / f'robustness_{bed}_step.png'
+            fig.savefig(path, dpi=120)
+            plt.close(fig)
+            paths.append(path)
     return paths
