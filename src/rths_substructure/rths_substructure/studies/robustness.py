@@ -375,6 +375,12 @@ def write_figures(rows: Sequence[Row], out: Path) -> list[Path]:
     mpl.use('Agg')
     import matplotlib.pyplot as plt
 
+    names = list(dict.fromkeys(r.compensator for r in rows))
+    palette = plt.get_cmap('tab20').colors
+    style = {  # one colour and line style per compensator, the same in every figure
+        name: {'color': palette[(2 * i) % 20 + (i // 10) % 2], 'ls': ('-', '--', ':')[i % 3]}
+        for i, name in enumerate(names)
+    }
     paths = []
     for bed in dict.fromkeys(r.bed for r in rows):
         mine = [r for r in rows if r.bed == bed and r.rmse_percent is not None]
@@ -382,11 +388,12 @@ def write_figures(rows: Sequence[Row], out: Path) -> list[Path]:
         for comp in dict.fromkeys(r.compensator for r in mine):
             steady = [r for r in mine if r.compensator == comp and not r.case.startswith('step')]
             x = [float(r.case[1:]) for r in steady]
-            ax_rms.plot(x, [r.rmse_percent for r in steady], marker='o', label=comp)
-            ax_delay.plot(x, [r.delay_ms for r in steady], marker='o', label=comp)
+            ax_rms.plot(x, [r.rmse_percent for r in steady], marker='o', label=comp, **style[comp])
+            ax_delay.plot(x, [r.delay_ms for r in steady], marker='o', label=comp, **style[comp])
         for ax, name in ((ax_rms, 'RMS error (%)'), (ax_delay, 'delay (ms, Eq. 17)')):
             ax.set_xscale('log')
             ax.set_xticks(FACTORS, [f'{f:g}' for f in FACTORS])
+            ax.set_xticks([], minor=True)
             ax.set_xlabel('specimen stiffness / nominal')
             ax.set_ylabel(name)
             ax.grid(True, which='both', alpha=0.3)
@@ -404,7 +411,7 @@ def write_figures(rows: Sequence[Row], out: Path) -> list[Path]:
                 if r.compensator == 'none':
                     continue
                 t = (np.arange(len(r.error_trace)) + 0.5) * 0.25
-                ax.plot(t, r.error_trace, label=r.compensator, lw=1.2)
+                ax.plot(t, r.error_trace, label=r.compensator, lw=1.2, **style[r.compensator])
             ax.axvline(STEP_AT_S, color='k', ls=':', lw=1)
             ax.set_yscale('log')
             ax.set_xlabel('time (s); the stiffness steps from 1 to 0.6 times at the dotted line')
