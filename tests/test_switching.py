@@ -121,3 +121,41 @@ def test_a_warm_start_made_off_the_loop_catches_up_with_the_steps_taken_meanwhil
     assert event.offset == pytest.approx(x[3007] - full[3007], abs=1e-15)
     np.testing.assert_allclose(out[3007 + 102 :], full[3007 + 102 :], rtol=0, atol=1e-12)
     assert abs(out[3007] - out[3006]) < np.percentile(np.abs(np.diff(x)), 99)  # no bump
+
+
+def test_a_scheduled_switch_takes_effect_at_its_step_whenever_it_was_prepared(designs):
+    """schedule() (an adaptive FIR's redesign): warmed up on the history of the snapshot,
+    taken at its step exactly, the same whether it was prepared at once or 300 steps later;
+    refused when a user's request came since the snapshot or another switch is pending."""
+    none, lead = designs
+    x = BandLimitedWhiteNoise(bandwidth_hz=10.0, peak_m=0.005, duration_s=6.0, seed=5).generate(
+        RATE
+    )
+    runs = []
+    for prepared_after in (0, 300):
+        sw = SwitchingCompensator(none, history_steps=4096, blend_steps=102)
+        out = [sw.step(float(v))[0] for v in x[:2000]]
+        snapshot = sw.snapshot()
+        out += [sw.step(float(v))[0] for v in x[2000 : 2000 + prepared_after]]
+        ticket = sw.schedule(lead, snapshot=snapshot, at_step=2512, replacing=none)
+        assert ticket
+        assert sw.pending_ticket == ticket
+        events = []
+        for v in x[len(out) :]:
+            y, event = sw.step(float(v))
+            out.append(y)
+            events += [event] if event else []
+        (event,) = events
+        assert event.step == 2512
+        runs.append(np.array(out))
+    np.testing.assert_array_equal(runs[0], runs[1])
+    full = lfilter(lead.num, lead.den, x)
+    np.testing.assert_allclose(runs[0][2512 + 102 :], full[2512 + 102 :], rtol=0, atol=1e-12)
+
+    sw = SwitchingCompensator(none, history_steps=4096, blend_steps=102)
+    for v in x[:100]:
+        sw.step(float(v))
+    snapshot = sw.snapshot()
+    assert sw.request(lead)  # a user's switch after the snapshot
+    assert sw.schedule(lead, snapshot=snapshot, at_step=200, replacing=none) == 0
+    assert sw.schedule(none, snapshot=sw.snapshot(), at_step=200, replacing=none) == 0  # pending

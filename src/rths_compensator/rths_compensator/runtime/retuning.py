@@ -14,13 +14,17 @@ switch of :mod:`rths_compensator.runtime.switching`.
 The switch takes effect ``apply_s`` after the window ends, at a step fixed in advance: the
 loop waits there for the designer if it has not answered, so that a lock-step run through the
 node graph and the in-process run switch at the same step, with the same design, and give the
-same numbers. A real-time run sets ``wait_for_design`` off (the node's
+same numbers. The new filter is warmed up when the design comes back, on the designer's
+thread, on the input history as it was when the window was handed over
+(:meth:`SwitchingCompensator.schedule`), so the switching step only catches up with the inputs
+since. A real-time run sets ``wait_for_design`` off (the node's
 ``adaptive.wait_for_design``): a redesign late for its step is then taken up at the first step
 after it came back, and the loop never waits.
 """
 
 from __future__ import annotations
 
+import threading
 import time
 from collections import deque
 from collections.abc import Callable, Mapping
@@ -37,7 +41,7 @@ from rths_compensator.design.compensator_design import (
     check_gain_limit,
 )
 from rths_compensator.identification.arx_fit import IdentificationError, IoRecord, fit_one
-from rths_compensator.runtime.switching import SwitchEvent, SwitchingCompensator
+from rths_compensator.runtime.switching import Snapshot, SwitchEvent, SwitchingCompensator
 from rths_msgs_py.arrays import FloatArray
 from rths_msgs_py.models.arx import ArxModel
 
@@ -231,9 +235,15 @@ def design_now(request: RedesignRequest) -> Future[RedesignOutcome]:
 
 @dataclass
 class _InFlight:
-    future: Future[RedesignOutcome]
+    """A redesign asked for: its switch is prepared on the designer's thread when it is back."""
+
     apply_at: int
     design: CompensatorDesign  # the running design it was asked for
+    snapshot: Snapshot  # the input history at the ask, for the new filter's warm start
+    future: Future[RedesignOutcome] | None = None
+    outcome: RedesignOutcome | None = None
+    ticket: int = 0
+    ready: threading.Event = field(default_factory=threading.Event)
 
 
 class RetuningCompensator:
@@ -330,31 +340,52 @@ class RetuningCompensator:
         request = RedesignRequest(
             step=k, retuning=retuning, rate_hz=rate, gain_limit=self.gain_limit, u=u, y=y
         )
-        self._in_flight = _InFlight(
-            future=self.designer(request), apply_at=k + apply, design=self.design
+        flight = _InFlight(
+            apply_at=k + apply, design=self.design, snapshot=self.switching.snapshot()
         )
+        self._in_flight = flight
+        flight.future = self.designer(request)
+        # when it is back (at once in process): the switch is warmed up on that thread
+        flight.future.add_done_callback(lambda future: self._prepare(flight, future))
+
+    def _prepare(self, flight: _InFlight, future: Future[RedesignOutcome]) -> None:
+        """On the designer's thread: schedule the accepted design's switch for its step."""
+        try:
+            outcome = future.result()
+        except Exception as err:  # a designer that failed (its worker died): refused, named
+            reason = f'designer: {type(err).__name__}: {err}'
+            outcome = RedesignOutcome(step=flight.snapshot.since, accepted=False, reason=reason)
+        if outcome.accepted and outcome.design is not None:
+            flight.ticket = self.switching.schedule(
+                outcome.design,
+                snapshot=flight.snapshot,
+                at_step=flight.apply_at,
+                replacing=flight.design,
+            )
+            if not flight.ticket:
+                outcome = _superseded(outcome)
+        flight.outcome = outcome
+        flight.ready.set()
 
     def _take_up(self) -> None:
+        """At the switching step (or the first after it, not waiting): announce the outcome."""
         flight = self._in_flight
         if flight is None or self.step_index < flight.apply_at:
             return
-        if not self.wait_for_design and not flight.future.done():
+        if not self.wait_for_design and not flight.ready.is_set():
             return  # taken up at the first step after it has come back
+        flight.ready.wait()  # here if the designer has not answered yet
         self._in_flight = None
-        try:
-            outcome = flight.future.result()  # waits here if the designer has not answered
-        except Exception as err:  # a designer that failed (its worker died): refused, named
-            reason = f'designer: {type(err).__name__}: {err}'
-            outcome = RedesignOutcome(step=flight.apply_at, accepted=False, reason=reason)
-        if outcome.accepted and self.design is not flight.design:
-            outcome = replace(
-                outcome, accepted=False, design=None, reason='the design was changed meanwhile'
-            )
+        outcome = flight.outcome
+        assert outcome is not None
+        if outcome.accepted and not (
+            self.switching.pending_ticket == flight.ticket or self.design is outcome.design
+        ):
+            outcome = _superseded(outcome)  # a user's switch replaced it before its step
         self.outcomes.append(outcome)
         if self.on_outcome is not None:
             self.on_outcome(outcome, self.step_index)
-        if outcome.accepted and outcome.design is not None:
-            self.switching.request(outcome.design)
+        if outcome.accepted:
             self._last_switch = self.step_index
 
     def step(self, desired: float, measured: float = 0.0) -> float:
@@ -379,6 +410,10 @@ class RetuningCompensator:
 
     def close(self) -> None:
         """Drop a redesign in flight (its result is not waited for)."""
-        if self._in_flight is not None:
-            self._in_flight.future.cancel()
-            self._in_flight = None
+        flight, self._in_flight = self._in_flight, None
+        if flight is not None and flight.future is not None:
+            flight.future.cancel()
+
+
+def _superseded(outcome: RedesignOutcome) -> RedesignOutcome:
+    return replace(outcome, accepted=False, design=None, reason='the design was changed meanwhile')

@@ -35,6 +35,17 @@ class _Prepared:
     compensator: Compensator
     summary: dict[str, Any]
     since: int
+    at_step: int = 0  # not taken before this step
+    ticket: int = 0
+
+
+@dataclass(frozen=True)
+class Snapshot:
+    """The input history up to step ``since``, and the requests made by then."""
+
+    history: np.ndarray = field(repr=False)
+    since: int
+    tickets: int
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -121,13 +132,75 @@ class SwitchingCompensator:
                 self._pending = None
                 return False
             history, since = self._history_in_order().copy(), self.step_index
+        self._prepare(design, history=history, since=since, at_step=0, ticket=ticket)
+        return True
+
+    def snapshot(self) -> Snapshot:
+        """The input history so far (a copy), for a switch prepared later on another thread."""
+        with self._lock:
+            return Snapshot(
+                history=self._history_in_order().copy(),
+                since=self.step_index,
+                tickets=self._tickets,
+            )
+
+    def schedule(
+        self,
+        design: CompensatorDesign,
+        *,
+        snapshot: Snapshot,
+        at_step: int,
+        replacing: CompensatorDesign,
+    ) -> int:
+        """Switch from ``replacing`` to ``design`` at step ``at_step``, warmed up on ``snapshot``.
+
+        For a switch decided in advance (an adaptive FIR's redesign): the warm start is made
+        here, on the caller's thread, from the history as it was at ``snapshot.since``, so the
+        switch is the same whichever step this runs at. Nothing is scheduled if ``replacing``
+        is no longer running, another switch is pending, or any request came since the
+        snapshot: a user's switch is never overridden.
+
+        Returns:
+            The switch's ticket (:attr:`pending_ticket` while it is pending), 0 if refused.
+
+        """
+        with self._lock:
+            if (
+                self._tickets != snapshot.tickets
+                or self._pending is not None
+                or self.compensator.design is not replacing
+            ):
+                return 0
+            self._tickets += 1
+            ticket = self._tickets
+        self._prepare(
+            design, history=snapshot.history, since=snapshot.since, at_step=at_step, ticket=ticket
+        )
+        return ticket if self.pending_ticket == ticket else 0
+
+    @property
+    def pending_ticket(self) -> int:
+        """The ticket of the switch pending now (0: none)."""
+        pending = self._pending
+        return 0 if pending is None else pending.ticket
+
+    def _prepare(
+        self,
+        design: CompensatorDesign,
+        *,
+        history: np.ndarray,
+        since: int,
+        at_step: int,
+        ticket: int,
+    ) -> None:
         new = Compensator(design)  # built and warmed up here, off the loop's thread
         new.prime(history)
-        prepared = _Prepared(compensator=new, summary=design.summary(), since=since)
+        prepared = _Prepared(
+            compensator=new, summary=design.summary(), since=since, at_step=at_step, ticket=ticket
+        )
         with self._lock:
             if ticket == self._tickets:  # no later request came meanwhile
                 self._pending = prepared
-        return True
 
     def _history_in_order(self) -> np.ndarray:
         n = self._filled
@@ -165,9 +238,14 @@ class SwitchingCompensator:
         event = None
         self._measured = measured
         y = self.compensator.step(x, measured)
-        if self._pending is not None:
-            with self._lock:
-                prepared, self._pending = self._pending, None
+        pending = self._pending
+        if pending is not None and pending.at_step <= self.step_index:
+            with self._lock:  # taken only if still due (a request may have replaced it)
+                prepared = self._pending
+                if prepared is not None and prepared.at_step <= self.step_index:
+                    self._pending = None
+                else:
+                    prepared = None
             if prepared is not None:
                 y, event = self._switch(prepared, x, y)
         if self._blend_left > 0:
