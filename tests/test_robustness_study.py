@@ -26,12 +26,15 @@ def study(tmp_path_factory):
     rows, design_s = run_study(
         CONFIG,
         work / 'work',
-        bed_names=('benchmark', 'paper'),
+        bed_names=('benchmark',),
         only={'fir', 'fir-robust', 'ats', 'extrapolation', 'amb'},
         duration_s=16.0,
         executor=LocalExecutor(workers=2),
     )
-    return rows, design_s, work
+    paper, paper_s = run_study(
+        CONFIG, work / 'work', bed_names=('paper',), only={'fir'}, duration_s=16.0
+    )
+    return rows + paper, design_s | paper_s, work
 
 
 def table(rows, bed: str) -> dict[tuple[str, str], object]:

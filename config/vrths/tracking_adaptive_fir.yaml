@@ -14,6 +14,9 @@
 substructure:
   ros__parameters:
     signal: {source: blwn, bandwidth_hz: 20.0, peak_m: 0.002, duration_s: 20.0, seed: 1}
+    # lock-step: the loop waits for a redesign at its switching step (a failed solve took
+    # 1.4 s here, longer on a loaded machine), so both watchdogs allow 30 s
+    measurement_timeout_s: 30.0
 
 compensator:
   ros__parameters:
@@ -40,9 +43,7 @@ actuator_sim:
       damping_n_s_per_m: 114.2208
       schedule: {times_s: [0.0, 10.0], factors: [1.0, 0.6]}
     noise: {displacement_std_m: 1.0e-06, force_std_n: 0.1, seed: 7}
-    # lock-step: the loop waits for a redesign at its switching step (adaptive.wait_for_design);
-    # a failed solve can take over a second, so the command watchdog allows more
-    command_timeout_s: 5.0
+    command_timeout_s: 30.0
 
 recorder:
   ros__parameters: {storage: mcap}
