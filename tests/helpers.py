@@ -7,6 +7,7 @@ Fixtures and pytest hooks live in ``conftest.py``; everything else a test import
 from __future__ import annotations
 
 import contextlib
+import json
 import os
 import signal
 import subprocess
@@ -109,14 +110,15 @@ def write_experiment(path: Path, *, duration_s: float = 6.0, **sections: dict) -
 
 
 @contextlib.contextmanager
-def standalone_compensator(env: dict[str, str]) -> Iterator[list[str | int]]:
+def standalone_compensator(env: dict[str, str], *ros_args: str) -> Iterator[list[str | int]]:
     """A compensator node on its own (``python -m rths_compensator.node``) for the block.
 
-    It is stopped with SIGINT when the block ends; the yielded list then holds its output and
-    its exit code.
+    ``ros_args`` follow ``--ros-args`` (``-p name:=value`` ...). It is stopped with SIGINT when
+    the block ends; the yielded list then holds its output and its exit code.
     """
+    extra = ['--ros-args', *ros_args] if ros_args else []
     node = subprocess.Popen(
-        [sys.executable, '-m', 'rths_compensator.node'],
+        [sys.executable, '-m', 'rths_compensator.node', *extra],
         env=env,
         stdout=subprocess.PIPE,
         stderr=subprocess.STDOUT,
@@ -197,3 +199,17 @@ def write_vrths_model(path: Path) -> Path:
     fit = {'poles': [[float(p.real), float(p.imag)] for p in slow], 'K': gain}
     write_model(path, model, continuous_fits={'3_poles': fit})
     return path
+
+
+def param_client(script: str, env: dict[str, str], *argv: str) -> dict:
+    """Run a parameter-client script (it prints one JSON line last) and return that line."""
+    proc = subprocess.run(
+        [sys.executable, '-c', script, *argv],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=False,
+    )
+    assert proc.returncode == 0, proc.stderr
+    return json.loads(proc.stdout.strip().splitlines()[-1])

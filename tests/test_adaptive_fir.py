@@ -7,8 +7,6 @@ The plant is the vRTHS benchmark's transfer system, whose dynamics change with t
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 from concurrent.futures import Future
 from dataclasses import replace
 
@@ -30,7 +28,7 @@ from rths_compensator.runtime.switching import SwitchingCompensator
 from rths_substructure.analysis.run import tracking_metrics
 from rths_substructure.experiment.config import load_experiment
 
-from helpers import CONFIG, isolated_env, run_rths
+from helpers import CONFIG, isolated_env, param_client, run_rths, standalone_compensator
 
 RATE = 1024.0
 CASE = CONFIG / 'vrths' / 'tracking_adaptive_fir.yaml'
@@ -321,30 +319,12 @@ rclpy.shutdown()
 def test_the_node_is_frozen_at_run_time_without_a_redesign(tmp_path):
     env = isolated_env()
     args = [
-        '--ros-args', '-p', 'type:=fir', '-p', f'model_file:={NOMINAL}', '-p', 'n_taps:=200',
+        '-p', 'type:=fir', '-p', f'model_file:={NOMINAL}', '-p', 'n_taps:=200',
         '-p', 'fc_hz:=32.0', '-p', 'adapt_interval_s:=1.0', '-p', 'gain_limit:=0.0',
     ]  # fmt: skip
-    node = subprocess.Popen(
-        [sys.executable, '-m', 'rths_compensator.node', *args],
-        env=env,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.STDOUT,
-        text=True,
-    )
-    try:
-        proc = subprocess.run(
-            [sys.executable, '-c', FREEZE_CLIENT],
-            env=env,
-            capture_output=True,
-            text=True,
-            timeout=120,
-            check=False,
-        )
-        assert proc.returncode == 0, proc.stderr
-        out = json.loads(proc.stdout.strip().splitlines()[-1])
-    finally:
-        node.send_signal(2)
-        log = node.communicate(timeout=20)[0]
+    with standalone_compensator(env, *args) as output:
+        out = param_client(FREEZE_CLIENT, env)
+    log, _ = output
     assert out['freeze'] == [[True, '']]
     ((ok, reason),) = out['bad_gap']
     assert not ok

@@ -29,6 +29,7 @@ from helpers import (
     RTHS,
     assert_no_process_left,
     isolated_env,
+    param_client,
     run_rths,
     standalone_compensator,
     write_experiment,
@@ -603,16 +604,7 @@ rclpy.shutdown()
 def test_compensator_node_refuses_a_design_it_cannot_make(identified_model2):
     env = isolated_env()
     with standalone_compensator(env) as output:
-        proc = subprocess.run(
-            [sys.executable, '-c', PARAM_CLIENT, str(identified_model2)],
-            env=env,
-            capture_output=True,
-            text=True,
-            timeout=120,
-            check=False,
-        )
-        assert proc.returncode == 0, proc.stderr
-        out = json.loads(proc.stdout.strip().splitlines()[-1])
+        out = param_client(PARAM_CLIENT, env, str(identified_model2))
     log, code = output
     ((ok, reason),) = out['refused']
     assert not ok
