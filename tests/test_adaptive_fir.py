@@ -219,6 +219,46 @@ def test_frozen_rate_limited_and_superseded_redesigns():
     assert comp.design.retuning.updates == 0
 
 
+def test_a_freeze_a_failing_designer_and_a_silent_window_switch_nothing():
+    held = ScriptedDesigner(hold=True)
+    comp = retuning_compensator(held)
+    run_steps(comp, 2100)
+    held.answer(held.futures[0], held.requests[0])  # scheduled for step 2560 ...
+    comp.frozen = True  # ... and frozen before it
+    run_steps(comp, 600)
+    (outcome,) = comp.outcomes
+    assert outcome.reason == 'frozen before its switching step'
+    assert list(comp.switches) == []
+
+    def broken(request):
+        raise RuntimeError('the design worker is closed')
+
+    comp = retuning_compensator(broken)
+    run_steps(comp, 2600)  # the loop runs on
+    (outcome,) = comp.outcomes
+    assert outcome.reason == 'designer: RuntimeError: the design worker is closed'
+
+    design = adaptive_design()
+    silent = redesign(
+        RedesignRequest(
+            step=9,
+            retuning=design.retuning,
+            rate_hz=RATE,
+            gain_limit=0.0,
+            u=np.zeros(2048),
+            y=np.zeros(2048),
+        )
+    )
+    assert silent.reason == 'the held-out part of the window has no signal to judge on'
+    assert silent.as_status()['running_error'] is None  # JSON has no Infinity
+
+
+def test_changing_an_adaptive_setting_is_a_switch():
+    sw = SwitchingCompensator(BASE, history_steps=4096, blend_steps=102)
+    assert not sw.request(adaptive_design())  # the same filter, the same settings
+    assert sw.request(adaptive_design(adapt_min_improvement=0.5))
+
+
 def test_a_late_redesign_waits_or_is_taken_up_when_it_comes():
     late = ScriptedDesigner(hold=True)
     comp = retuning_compensator(late, wait_for_design=False)

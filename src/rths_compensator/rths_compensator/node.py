@@ -28,6 +28,7 @@ import multiprocessing
 import os
 import signal
 import sys
+import threading
 from concurrent.futures import Future, ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 from typing import Any
@@ -86,6 +87,8 @@ class DesignProcess:
 
     def __init__(self) -> None:
         self._pool: ProcessPoolExecutor | None = None
+        self._lock = threading.Lock()  # a parameter callback's design and a redesign's submit
+        self._closed = False
         self._start()
 
     def _start(self) -> None:
@@ -99,27 +102,48 @@ class DesignProcess:
 
     def design(self, values: dict[str, Any]) -> CompensatorDesign:
         """The design ``values`` describe (as :func:`design_from_parameters`, same errors)."""
-        assert self._pool is not None
         try:
-            return self._pool.submit(design_from_parameters, dict(values)).result()
+            return self._submit(design_from_parameters, dict(values)).result()
         except BrokenProcessPool:
-            self._pool.shutdown(wait=False, cancel_futures=True)
-            self._start()
+            with self._lock:
+                self._restart()
             msg = 'the design worker died; it was restarted (try again)'
             raise ValueError(msg) from None
+        except RuntimeError as err:  # closed: the node is going
+            raise ValueError(str(err)) from None
+
+    def _submit(self, fn: Any, arg: Any) -> Future[Any]:
+        """``fn(arg)`` in the worker (one restart if it had died).
+
+        Raises:
+            RuntimeError: The worker was closed (the node is going).
+
+        """
+        with self._lock:
+            if self._pool is None or self._closed:
+                msg = 'the design worker is closed'
+                raise RuntimeError(msg)
+            try:
+                return self._pool.submit(fn, arg)
+            except BrokenProcessPool:
+                self._restart()
+                assert self._pool is not None
+                return self._pool.submit(fn, arg)
+
+    def _restart(self) -> None:
+        """A new worker for one that died (under the lock; never after :meth:`close`)."""
+        if self._closed:
+            return
+        if self._pool is not None:
+            self._pool.shutdown(wait=False, cancel_futures=True)
+        self._start()
 
     def redesign(self, request: RedesignRequest) -> Future[RedesignOutcome]:
         """An adaptive FIR's redesign (:func:`redesign`) started in the worker.
 
         A worker that died fails the future; the retuning refuses that redesign with the reason.
         """
-        assert self._pool is not None
-        try:
-            return self._pool.submit(redesign, request)
-        except BrokenProcessPool:
-            self._pool.shutdown(wait=False, cancel_futures=True)
-            self._start()
-            return self._pool.submit(redesign, request)
+        return self._submit(redesign, request)
 
     def close(self) -> None:
         """Stop the worker at once, abandoning a design still running there.
@@ -128,14 +152,15 @@ class DesignProcess:
         that took seconds to exit let the actuator's command watchdog trip first, which hid
         the real cause of the stop.
         """
-        if self._pool is not None:
-            workers = list((self._pool._processes or {}).values())  # no public API in 3.11
+        with self._lock:
+            pool, self._pool, self._closed = self._pool, None, True
+        if pool is not None:
+            workers = list((pool._processes or {}).values())  # no public API in 3.11
             for worker in workers:
                 worker.terminate()
-            self._pool.shutdown(wait=False, cancel_futures=True)
+            pool.shutdown(wait=False, cancel_futures=True)
             for worker in workers:
                 worker.join(timeout=1.0)
-            self._pool = None
 
 
 class CompensatorNode(Node):
@@ -154,7 +179,13 @@ class CompensatorNode(Node):
             design_from_parameters(self._values),
             designer=self._designer.redesign,
             on_switch=lambda event: self._news.append((event, self._step_now)),
-            on_outcome=lambda outcome, step: self._news.append((outcome, step)),
+            # announced in the loop's step numbers (the compensator counts the steps it answered)
+            on_outcome=lambda outcome, step: self._news.append(
+                (
+                    dataclasses.replace(outcome, step=outcome.step + self._step_now - step),
+                    self._step_now,
+                )
+            ),
         )
         self._sequence = StepSequence('desired displacement')
         self._state_publisher = self.create_publisher(String, TOPIC_COMPENSATOR_STATE, LATCHED_QOS)
@@ -254,6 +285,7 @@ class CompensatorNode(Node):
         self._compensator.frozen = bool(self._values['adaptive.freeze'])
         self._compensator.min_gap_s = float(self._values['adaptive.min_gap_s'])
         self._compensator.wait_for_design = bool(self._values['adaptive.wait_for_design'])
+        self._compensator.gain_limit = float(self._values['gain_limit'])
         if self._pending is not None:
             if self._compensator.request(self._pending):
                 self.get_logger().info(

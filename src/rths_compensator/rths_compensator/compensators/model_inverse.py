@@ -56,7 +56,8 @@ def design_on_model(
         den=np.asarray(den, float),
         parameters=dict(spec.values),
         report={
-            'unstable_zeros': int(b_minus.size - 1),
+            'unstable_zeros': int(b_minus.size - 1 - model.delay_steps),
+            **({'delay_steps': model.delay_steps} if model.delay_steps else {}),
             # which zeros are inverted exactly (B+*) and which only by the type's B-* treatment
             'zeros': [
                 {k: r[k] for k in ('magnitude', 'frequency_hz', 'part')} for r in model.zero_table()

@@ -43,7 +43,7 @@ from rths_compensator.design.compensator_design import (
 from rths_compensator.identification.arx_fit import IdentificationError, IoRecord, fit_one
 from rths_compensator.runtime.switching import Snapshot, SwitchEvent, SwitchingCompensator
 from rths_msgs_py.arrays import FloatArray
-from rths_msgs_py.models.arx import ArxModel
+from rths_msgs_py.models.arx import ArxModel, ModelError
 
 HOLDOUT_FRACTION = 0.3
 """The last part of each window, held out to judge the new model against the running one."""
@@ -127,8 +127,8 @@ class RedesignOutcome:
             'taken_up_at': taken_up_at,
             'accepted': self.accepted,
             'reason': self.reason,
-            'running_error': self.running_error,
-            'new_error': self.new_error,
+            'running_error': _finite(self.running_error),
+            'new_error': _finite(self.new_error),
             'seconds': self.seconds,
         }
         if self.design is not None and self.design.retuning is not None:
@@ -140,6 +140,11 @@ class RedesignOutcome:
             }
             out |= {k: v for k, v in self.design.report.items() if k.startswith('predicted_')}
         return out
+
+
+def _finite(value: float | None) -> float | None:
+    """``value``, or ``None`` where it is not finite (the payload is JSON)."""
+    return value if value is not None and np.isfinite(value) else None
 
 
 def fit_like(model: ArxModel, u: FloatArray, y: FloatArray) -> ArxModel:
@@ -186,9 +191,11 @@ def redesign(request: RedesignRequest) -> RedesignOutcome:
         )
 
     running_error = simulation_error(running, request.u, request.y, start=split)
+    if not np.isfinite(running_error):
+        return refused('the held-out part of the window has no signal to judge on')
     try:
         new = fit_like(running, request.u[:split], request.y[:split])
-    except (IdentificationError, np.linalg.LinAlgError) as err:
+    except (IdentificationError, ModelError, np.linalg.LinAlgError, ValueError) as err:
         return refused(f'fit: {err}', running_error=running_error)
     if not new.is_stable:
         return refused('the fitted model is unstable', running_error=running_error)
@@ -227,9 +234,15 @@ Designer = Callable[[RedesignRequest], 'Future[RedesignOutcome]']
 
 
 def design_now(request: RedesignRequest) -> Future[RedesignOutcome]:
-    """The in-process designer: :func:`redesign` at once, on this thread."""
+    """The in-process designer: :func:`redesign` at once, on this thread.
+
+    What it raises fails the future, as a worker's error does in the node.
+    """
     future: Future[RedesignOutcome] = Future()
-    future.set_result(redesign(request))
+    try:
+        future.set_result(redesign(request))
+    except Exception as err:  # the same outcome in process as through the node's worker
+        future.set_exception(err)
     return future
 
 
@@ -344,28 +357,41 @@ class RetuningCompensator:
             apply_at=k + apply, design=self.design, snapshot=self.switching.snapshot()
         )
         self._in_flight = flight
-        flight.future = self.designer(request)
+        try:
+            flight.future = self.designer(request)
+        except Exception as err:  # a designer that cannot take it (its worker is gone)
+            flight.future = Future()
+            flight.future.set_exception(err)
         # when it is back (at once in process): the switch is warmed up on that thread
         flight.future.add_done_callback(lambda future: self._prepare(flight, future))
 
     def _prepare(self, flight: _InFlight, future: Future[RedesignOutcome]) -> None:
-        """On the designer's thread: schedule the accepted design's switch for its step."""
+        """On the designer's thread: schedule the accepted design's switch for its step.
+
+        Never raises, and always marks the flight ready (the loop may be waiting for it).
+        """
+        outcome: RedesignOutcome | None = None
         try:
             outcome = future.result()
-        except Exception as err:  # a designer that failed (its worker died): refused, named
+            if outcome.accepted and outcome.design is not None:
+                flight.ticket = self.switching.schedule(
+                    outcome.design,
+                    snapshot=flight.snapshot,
+                    at_step=flight.apply_at,
+                    replacing=flight.design,
+                )
+                if not flight.ticket:
+                    outcome = _superseded(outcome)
+        except Exception as err:  # a designer or a warm start that failed: refused, named
             reason = f'designer: {type(err).__name__}: {err}'
             outcome = RedesignOutcome(step=flight.snapshot.since, accepted=False, reason=reason)
-        if outcome.accepted and outcome.design is not None:
-            flight.ticket = self.switching.schedule(
-                outcome.design,
-                snapshot=flight.snapshot,
-                at_step=flight.apply_at,
-                replacing=flight.design,
-            )
-            if not flight.ticket:
-                outcome = _superseded(outcome)
-        flight.outcome = outcome
-        flight.ready.set()
+        finally:
+            if outcome is None:  # a BaseException on its way out: the loop must not hang
+                outcome = RedesignOutcome(
+                    step=flight.snapshot.since, accepted=False, reason='designer: interrupted'
+                )
+            flight.outcome = outcome
+            flight.ready.set()
 
     def _take_up(self) -> None:
         """At the switching step (or the first after it, not waiting): announce the outcome."""
@@ -382,6 +408,10 @@ class RetuningCompensator:
             self.switching.pending_ticket == flight.ticket or self.design is outcome.design
         ):
             outcome = _superseded(outcome)  # a user's switch replaced it before its step
+        if outcome.accepted and self.frozen and self.switching.cancel(flight.ticket):
+            outcome = replace(
+                outcome, accepted=False, design=None, reason='frozen before its switching step'
+            )
         self.outcomes.append(outcome)
         if self.on_outcome is not None:
             self.on_outcome(outcome, self.step_index)

@@ -2,14 +2,15 @@
 
 A :class:`SwitchingCompensator` applies the active design step by step and keeps the recent
 history of its input. A new design takes effect at a step boundary (:meth:`request`, then the
-next :meth:`step`):
+next :meth:`step`; or :meth:`schedule`, at a step named in advance):
 
 1. Warm start: the new filter is run over the input history from rest, so its state is the one
    it would have had if it had been running (exact once the history outlasts the filter's
-   memory: an FIR's taps, an IIR's slowest pole). This is done by :meth:`request`, on the
-   requester's thread (a parameter callback), not on the loop's: the step that takes the
-   new filter only runs it over the few inputs that came since (an adaptive law is primed
-   again on the history, which is cheap), so a switch does not hold a step up.
+   memory: an FIR's taps, an IIR's slowest pole). This is done by :meth:`request` (or
+   :meth:`schedule`) on the caller's thread (a parameter callback, the designer's callback),
+   not on the loop's: the step that takes the new filter only runs it over the inputs that
+   came since (an adaptive law is primed again on the history, which is cheap), so a switch
+   does not hold a step up.
 2. Blend: the two filters' outputs for the switching step still differ (they are different
    filters), so the difference is added to the new output and faded out with a raised cosine
    over ``blend_steps``; the command is continuous at the switch and equals the new filter's
@@ -89,6 +90,7 @@ class SwitchingCompensator:
         self._pending: _Prepared | None = None
         self._lock = threading.Lock()  # requests come from another thread than the steps
         self._tickets = 0  # requests so far: a later request replaces an earlier one
+        self._warming = 0  # requests whose warm start is still being made
         self._offset = 0.0
         self._blend_left = 0
         self._measured = 0.0
@@ -125,6 +127,7 @@ class SwitchingCompensator:
                 and np.array_equal(design.num, active.num)
                 and np.array_equal(design.den, active.den)
                 and design.adaptation == active.adaptation  # an adaptive law's settings too
+                and _retuning_settings(design) == _retuning_settings(active)
             )
             self._tickets += 1
             ticket = self._tickets
@@ -132,7 +135,12 @@ class SwitchingCompensator:
                 self._pending = None
                 return False
             history, since = self._history_in_order().copy(), self.step_index
-        self._prepare(design, history=history, since=since, at_step=0, ticket=ticket)
+            self._warming += 1
+        try:
+            self._prepare(design, history=history, since=since, at_step=0, ticket=ticket)
+        finally:
+            with self._lock:
+                self._warming -= 1
         return True
 
     def snapshot(self) -> Snapshot:
@@ -167,16 +175,25 @@ class SwitchingCompensator:
         with self._lock:
             if (
                 self._tickets != snapshot.tickets
+                or self._warming
                 or self._pending is not None
                 or self.compensator.design is not replacing
             ):
                 return 0
             self._tickets += 1
             ticket = self._tickets
-        self._prepare(
+        stored = self._prepare(
             design, history=snapshot.history, since=snapshot.since, at_step=at_step, ticket=ticket
         )
-        return ticket if self.pending_ticket == ticket else 0
+        return ticket if stored else 0
+
+    def cancel(self, ticket: int) -> bool:
+        """Drop the pending switch of ``ticket`` (a scheduled one), if it has not happened."""
+        with self._lock:
+            if self._pending is None or self._pending.ticket != ticket:
+                return False
+            self._pending = None
+            return True
 
     @property
     def pending_ticket(self) -> int:
@@ -192,7 +209,8 @@ class SwitchingCompensator:
         since: int,
         at_step: int,
         ticket: int,
-    ) -> None:
+    ) -> bool:
+        """Warm ``design`` up and make it the pending switch; whether it was stored."""
         new = Compensator(design)  # built and warmed up here, off the loop's thread
         new.prime(history)
         prepared = _Prepared(
@@ -201,6 +219,8 @@ class SwitchingCompensator:
         with self._lock:
             if ticket == self._tickets:  # no later request came meanwhile
                 self._pending = prepared
+                return True
+            return False
 
     def _history_in_order(self) -> np.ndarray:
         n = self._filled
@@ -258,3 +278,9 @@ class SwitchingCompensator:
         self._filled = min(self._filled + 1, self._history.size)
         self.step_index += 1
         return y, event
+
+
+def _retuning_settings(design: CompensatorDesign) -> tuple[Any, ...] | None:
+    """An adaptive FIR's settings (not its model): a change of them is a switch."""
+    r = design.retuning
+    return None if r is None else (r.interval_s, r.window_s, r.min_improvement, r.apply_s)

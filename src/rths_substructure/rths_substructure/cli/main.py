@@ -168,6 +168,7 @@ def cmd_study_robustness(args: argparse.Namespace) -> int:
     """``rths study robustness``: every compensator on specimens that change."""
     import time
 
+    from rths_compensator.design.compensator_design import CompensatorError
     from rths_substructure.studies.progress import progress_bar
     from rths_substructure.studies.robustness import (
         CASES,
@@ -205,7 +206,7 @@ def cmd_study_robustness(args: argparse.Namespace) -> int:
             executor=executor,
             progress=lambda _: bar.update(),
         )
-    except RobustnessError as err:
+    except (RobustnessError, CompensatorError) as err:
         return _fail(str(err))
     finally:
         bar.close()

@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 
 from rths_actuator_sim.parameters import build_simulator
-from rths_compensator.design.compensator_design import CompensatorDesign
+from rths_compensator.design.compensator_design import CompensatorDesign, check_gain_limit
 from rths_compensator.parameters import running_compensator
 from rths_compensator.registry import CompensatorSpec, build_design
 from rths_msgs_py.errors import RthsError
@@ -230,7 +230,9 @@ def run_job(job: Job) -> Row:
         {'loop_rate_hz': RATE_HZ, 'gain_limit': job.bed.gain_limit}, job.design
     )
     record = run_tracking(desired, compensator=compensator, actuator=actuator, rate_hz=RATE_HZ)
-    judged = round(JUDGED_AFTER_STEP_S * RATE_HZ) if job.case.stepped else record.steps
+    judged = record.steps
+    if job.case.stepped:
+        judged = min(record.steps, round(JUDGED_AFTER_STEP_S * RATE_HZ))
     span = slice(record.steps - judged, record.steps)
     metrics = tracking_metrics(
         record.desired[span], record.displacement[span], rate_hz=RATE_HZ, band_hz=BAND_HZ
@@ -264,7 +266,12 @@ def run_job(job: Job) -> Row:
 def design_all(
     chosen: Sequence[Bed], *, only: set[str] | None = None
 ) -> list[tuple[Bed, str, CompensatorDesign, float]]:
-    """Every compensator of every bed, designed once: ``(bed, label, design, seconds)``."""
+    """Every compensator of every bed, designed once: ``(bed, label, design, seconds)``.
+
+    Raises:
+        CompensatorError: A design that cannot be made, or one above the bed's gain limit.
+
+    """
     out = []
     for bed in chosen:
         for label, spec in compensator_specs(bed):
@@ -272,6 +279,7 @@ def design_all(
                 continue
             started = time.perf_counter()
             design = build_design(spec, rate_hz=RATE_HZ)
+            check_gain_limit(design, bed.gain_limit)  # the guard its redesigns meet as well
             out.append((bed, label, design, time.perf_counter() - started))
     return out
 
