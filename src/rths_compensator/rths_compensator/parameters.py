@@ -98,6 +98,7 @@ NODE_PARAMETERS: tuple[ParameterSpec, ...] = (
     ),
 )
 """The node's own parameters (not a compensator type's)."""
+_OWN_NAMES = frozenset(spec.name for spec in NODE_PARAMETERS)
 RETUNING_CONTROLS = frozenset({'adaptive.freeze', 'adaptive.min_gap_s', 'adaptive.wait_for_design'})
 """Node parameters that steer the adaptive FIR without a new design."""
 
@@ -198,6 +199,3 @@ def running_compensator(
         wait_for_design=bool(values['adaptive.wait_for_design']),
         **hooks,
     )
-
-
-_OWN_NAMES = frozenset(spec.name for spec in NODE_PARAMETERS)

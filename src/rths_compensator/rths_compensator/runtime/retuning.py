@@ -33,7 +33,6 @@ from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
-from scipy.signal import lfilter
 
 from rths_compensator.design.compensator_design import (
     CompensatorDesign,
@@ -159,9 +158,7 @@ def fit_like(model: ArxModel, u: FloatArray, y: FloatArray) -> ArxModel:
 
 def simulation_error(model: ArxModel, u: FloatArray, y: FloatArray, *, start: int) -> float:
     """Relative RMS of ``y - model(u)`` from ``start`` on (simulated from rest at 0)."""
-    d = model.delay_steps
-    shifted = np.r_[np.zeros(d), u[: u.size - d]] if d else u
-    simulated = lfilter(model.b, model.a, shifted)
+    simulated = model.simulate(u)
     scale = float(np.sqrt(np.mean(y[start:] ** 2)))
     if scale == 0.0:
         return float('inf')
@@ -424,8 +421,7 @@ class RetuningCompensator:
             i = self._pairs % self._u.size
             self._u[i], self._y[i] = self._last_command, measured
             self._pairs += 1
-        retuning = self.design.retuning
-        if retuning is not None or self._in_flight is not None:
+        if self.design.retuning is not None or self._in_flight is not None:
             self._take_up()
             if self.design.retuning is not None:
                 self._maybe_ask(self.design.retuning)

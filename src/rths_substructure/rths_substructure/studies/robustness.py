@@ -22,7 +22,7 @@ import csv
 import json
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -153,8 +153,6 @@ def _member_file(bed: Bed, factor: float) -> Path:
 
 def write_members(bed: Bed, work: Path) -> Bed:
     """Write the robust FIR's member plants (the transfer system at ``ROBUST_MEMBERS``)."""
-    from dataclasses import replace
-
     from rths_actuator_sim.models.transfer_system import TransferSystem
     from rths_compensator.identification.arx_fit import write_model
 
