@@ -12,6 +12,7 @@ import pytest
 
 from rths_msgs_py.runtime.realtime import (
     REALTIME_PARAMETERS,
+    REALTIME_SWITCH_INTERVAL_S,
     RealtimeError,
     RealtimeSettings,
     apply_to_thread,
@@ -63,9 +64,16 @@ def _in_thread(settings: RealtimeSettings):
 @pytest.mark.skipif(not LINUX_ROOT, reason='SCHED_FIFO needs root on Linux')
 def test_fifo_and_affinity_are_the_threads_own_and_read_back():
     cpu = max(os.sched_getaffinity(0))
-    in_force = _in_thread(RealtimeSettings(scheduling='fifo', priority=42, cpus=(cpu,)))
+    before = sys.getswitchinterval()
+    try:
+        in_force = _in_thread(RealtimeSettings(scheduling='fifo', priority=42, cpus=(cpu,)))
+        # a real-time loop thread gets the interpreter's lock within 0.1 ms, not Python's 5
+        assert sys.getswitchinterval() == pytest.approx(REALTIME_SWITCH_INTERVAL_S) == 1e-4
+    finally:
+        sys.setswitchinterval(before)
     assert (in_force.scheduling, in_force.priority, in_force.cpus) == ('fifo', 42, (cpu,))
     assert in_force.refused == ()
+    assert in_force.switch_interval_s == pytest.approx(REALTIME_SWITCH_INTERVAL_S)
     # the calling thread is untouched: policy and affinity are per thread
     here = thread_in_force()
     assert (here.scheduling, here.priority) == ('other', 0)
@@ -74,6 +82,7 @@ def test_fifo_and_affinity_are_the_threads_own_and_read_back():
 
 def test_a_cpu_that_is_not_there_is_refused_and_the_thread_runs_on():
     in_force = _in_thread(RealtimeSettings(cpus=(4096,)))
+    assert in_force.switch_interval_s == sys.getswitchinterval()  # not real-time: untouched
     assert len(in_force.refused) == 1
     assert in_force.refused[0].startswith('cpus [4096]: ')
     assert in_force.cpus == tuple(sorted(os.sched_getaffinity(0)))

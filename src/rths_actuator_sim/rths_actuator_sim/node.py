@@ -46,6 +46,7 @@ from rths_msgs_py.runtime.ros import (
     take_in_order,
     to_status,
     wait_until_acked,
+    watchdog_period_s,
 )
 from rths_msgs_py.runtime.wire import decode_loop_sample, encode_loop_sample
 
@@ -83,7 +84,7 @@ class ActuatorSimNode(Node):
         self._run_state_sub = self.create_subscription(
             String, TOPIC_RUN_STATE, self._on_run_state, LATCHED_QOS
         )
-        self._watchdog = self.create_timer(min(0.05, self._command_timeout_s / 4), self._check)
+        self._watchdog = self.create_timer(watchdog_period_s(self._command_timeout_s), self._check)
         plant = self._simulator.plant
         self.get_logger().info(
             f'plant {plant.name} ({plant.order} states, delay {plant.delay_steps} steps) at '

@@ -374,8 +374,8 @@ class ActuatorSimulator:
     def _fault(self, disp: float, vel: float, force: float, x_next: FloatArray) -> str:
         """Why this step trips the interlock ('' when it does not)."""
         stroke, capacity = self.limits.stroke_m, self.limits.force_n
-        finite = np.isfinite(disp) and np.isfinite(vel) and np.isfinite(force)
-        if not (finite and np.all(np.isfinite(x_next))):
+        finite = math.isfinite(disp) and math.isfinite(vel) and math.isfinite(force)
+        if not (finite and np.isfinite(x_next).all()):
             return 'the plant state is not finite'
         if abs(disp) > stroke:
             return f'displacement {disp:.4g} m beyond the stroke +-{stroke:g} m'
@@ -405,7 +405,7 @@ class ActuatorSimulator:
         s = self._s
         if s.trip is not None:
             return s.trip
-        if not np.isfinite(command) or abs(command) > self.limits.stroke_m:
+        if not math.isfinite(command) or abs(command) > self.limits.stroke_m:
             self._trip(f'command {command!r} m beyond the stroke +-{self.limits.stroke_m:g} m')
             return s.trip  # type: ignore[return-value]
         if s.step == s.next_change:  # the specimen's stiffness changes from this step on

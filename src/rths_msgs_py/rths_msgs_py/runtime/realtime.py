@@ -209,6 +209,8 @@ class RealtimeInForce:
         memory_locked: Whether the process's memory is locked.
         cpus: The CPUs the thread may run on.
         refused: One line for each setting that was asked and not granted.
+        switch_interval_s: The process's Python thread switch interval
+            (:data:`REALTIME_SWITCH_INTERVAL_S` once a real-time policy is granted).
 
     """
 
@@ -217,6 +219,7 @@ class RealtimeInForce:
     memory_locked: bool
     cpus: tuple[int, ...]
     refused: tuple[str, ...] = ()
+    switch_interval_s: float = 0.005
 
     def as_json(self) -> dict[str, Any]:
         """For ``/rths/node_state``, the run's description and ``analysis.json``."""
@@ -226,6 +229,7 @@ class RealtimeInForce:
             'memory_locked': self.memory_locked,
             'cpus': list(self.cpus),
             'refused': list(self.refused),
+            'switch_interval_s': self.switch_interval_s,
         }
 
 
@@ -261,7 +265,12 @@ def thread_in_force(refused: tuple[str, ...] = ()) -> RealtimeInForce:
     """The calling thread's scheduling, read back from the kernel."""
     if not hasattr(os, 'sched_getscheduler'):
         return RealtimeInForce(
-            scheduling='other', priority=0, memory_locked=False, cpus=(), refused=refused
+            scheduling='other',
+            priority=0,
+            memory_locked=False,
+            cpus=(),
+            refused=refused,
+            switch_interval_s=sys.getswitchinterval(),
         )
     policy = os.sched_getscheduler(0)
     name = next((k for k, v in SCHEDULING_POLICIES.items() if v == policy), str(policy))
@@ -271,13 +280,26 @@ def thread_in_force(refused: tuple[str, ...] = ()) -> RealtimeInForce:
         memory_locked=memory_locked(),
         cpus=tuple(sorted(os.sched_getaffinity(0))),
         refused=refused,
+        switch_interval_s=sys.getswitchinterval(),
     )
+
+
+REALTIME_SWITCH_INTERVAL_S = 1e-4
+"""Python's thread switch interval in a process whose loop thread is real-time (s).
+
+The interpreter runs one thread at a time. A thread that wants the lock waits this long
+before it asks the running one to let go (Python's default: 5 ms); the kernel's priorities do
+not enter into it. When an executor's thread runs Python (a timer's tick, a parameter call),
+a real-time loop thread that wakes for its step waits up to this interval for the lock, on
+top of what the scheduler gives it (docs/performance.md, Real-time pacing)."""
 
 
 def apply_to_thread(settings: RealtimeSettings) -> RealtimeInForce:
     """Schedule the calling thread as ``settings`` ask, and report what is in force.
 
-    On Linux the policy and the affinity are the thread's own. A setting the system does not
+    On Linux the policy and the affinity are the thread's own; with a real-time policy granted
+    the process's thread switch interval becomes :data:`REALTIME_SWITCH_INTERVAL_S`. A setting
+    the system does not
     permit (no privilege, a CPU that is not there, not Linux) is not an error: the thread runs
     on with what it has, and :attr:`RealtimeInForce.refused` says why.
     """
@@ -293,6 +315,8 @@ def apply_to_thread(settings: RealtimeSettings) -> RealtimeInForce:
             os.sched_setscheduler(0, policy, os.sched_param(settings.priority))
         except (OSError, AttributeError) as err:
             refused.append(f'scheduling {settings.scheduling} {settings.priority}: {err}')
+        else:
+            sys.setswitchinterval(REALTIME_SWITCH_INTERVAL_S)
     return thread_in_force(tuple(refused))
 
 

@@ -497,6 +497,19 @@ def _spin_quietly(executor: Any) -> None:
 WAKE_NS = 100_000_000
 """The loop thread looks at its stop flag at least this often (ns)."""
 
+WATCHDOG_PERIOD_S = 0.25
+"""The longest period of a running node's watchdog timer (s).
+
+A timer's tick wakes its node's executor, whose Python holds the interpreter's lock while it
+runs: in the process of a real-time loop thread every tick can delay a step
+(docs/performance.md, Real-time pacing). So a watchdog ticks no more often than its timeout
+needs (:func:`watchdog_period_s`)."""
+
+
+def watchdog_period_s(timeout_s: float) -> float:
+    """A watchdog timer's period for ``timeout_s``: an eighth of it, at most 0.25 s."""
+    return min(WATCHDOG_PERIOD_S, timeout_s / 8)
+
 
 class LoopThread:
     """The loop topics of a process, taken by a wait set of their own on a thread of their own.

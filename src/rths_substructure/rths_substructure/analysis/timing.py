@@ -150,7 +150,10 @@ class LoopTiming:
         Called from another thread than the loop's: it reads one copy of the histogram, so
         its figures agree with each other while the loop goes on.
         """
-        counts = self._counts.copy()
+        # Only the bins up to the largest latency so far: a copy of the whole histogram (and
+        # its cumulative sum) would hold the interpreter long enough to delay the loop.
+        top = min(int(self._max_s / LATENCY_BIN_S) + 1, LATENCY_BINS)
+        counts = self._counts[:top].copy()
         max_s = self._max_s  # after the copy: at least every latency in it
         cumulative = np.cumsum(counts)
         timed = int(cumulative[-1])

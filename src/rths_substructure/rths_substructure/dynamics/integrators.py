@@ -21,10 +21,11 @@ the interface. Each step is a matrix-vector product and one solve with a factor 
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.linalg import lu_factor, lu_solve
+from scipy.linalg import get_lapack_funcs, lu_factor
 
 from rths_msgs_py.arrays import FloatArray
 from rths_msgs_py.errors import RthsError
@@ -80,6 +81,25 @@ class EquationOfMotion:
         return load
 
 
+def _lu_solver(matrix: FloatArray) -> Callable[[FloatArray], FloatArray]:
+    """``x = matrix^-1 b`` by the matrix's LU factors, for once per loop step.
+
+    LAPACK's ``getrs`` on the factors of ``scipy.linalg.lu_factor``: the numbers of
+    ``scipy.linalg.lu_solve`` without its per-call checks, which cost more than the solve.
+    """
+    lu, piv = lu_factor(matrix)
+    (getrs,) = get_lapack_funcs(('getrs',), (lu,))
+
+    def solve(b: FloatArray) -> FloatArray:
+        x, info = getrs(lu, piv, b)
+        if info != 0:  # pragma: no cover - lu_factor already refused a singular matrix
+            msg = f'LAPACK getrs failed (info {info})'
+            raise IntegrationError(msg)
+        return x
+
+    return solve
+
+
 class _Integrator:
     """State ``(d, v, a)`` and the interface bookkeeping shared by both schemes."""
 
@@ -91,7 +111,7 @@ class _Integrator:
         self.completed = np.zeros(n)
         """Displacement of the step last completed (the corrected one for Newmark)."""
         self._load = equation.ground_load()
-        self._mass_lu = lu_factor(equation.mass)
+        self._mass_solve = _lu_solver(equation.mass)
         self._k, self._c = equation.stiffness, equation.damping
         self.step = 0
 
@@ -102,7 +122,7 @@ class _Integrator:
         return rhs
 
     def _check(self) -> None:
-        if not (np.all(np.isfinite(self.d)) and np.all(np.isfinite(self.a))):
+        if not (np.isfinite(self.d).all() and np.isfinite(self.a).all()):
             msg = f'the numerical substructure became non-finite at step {self.step}'
             raise IntegrationError(msg)
 
@@ -127,9 +147,7 @@ class ChenRicles(_Integrator):
 
     def complete(self, *, ground_acc: float, restoring: float) -> None:
         """Close step k with its measured interface force, then predict step k + 1."""
-        self.a = lu_solve(
-            self._mass_lu, self._rhs(ground_acc, restoring, self.d, self.v), check_finite=False
-        )
+        self.a = self._mass_solve(self._rhs(ground_acc, restoring, self.d, self.v))
         self._check()
         self.completed = self.d
         alpha_a = self._alpha @ self.a
@@ -149,7 +167,7 @@ class NewmarkOperatorSplitting(_Integrator):
         k0 = equation.initial_stiffness()
         self._k0_interface = equation.interface_stiffness
         lhs = equation.mass + self.gamma * dt * equation.damping + self.beta * dt**2 * k0
-        self._lhs_lu = lu_factor(lhs)
+        self._lhs_solve = _lu_solver(lhs)
         self._d_pred, self._v_pred = self.d.copy(), self.v.copy()
         self._started = False
 
@@ -160,14 +178,12 @@ class NewmarkOperatorSplitting(_Integrator):
     def complete(self, *, ground_acc: float, restoring: float) -> None:
         """Correct step k with the force measured at the predictor, then predict step k + 1."""
         if not self._started:  # step 0: initial acceleration from equilibrium at rest
-            self.a = lu_solve(
-                self._mass_lu, self._rhs(ground_acc, restoring, self.d, self.v), check_finite=False
-            )
+            self.a = self._mass_solve(self._rhs(ground_acc, restoring, self.d, self.v))
             self._started = True
         else:
             # Eq. of motion at k with r ~ r~ + k0 (d - d~), d = d~ + beta dt^2 a, v = v~ + g dt a
             rhs = self._rhs(ground_acc, restoring, self._d_pred, self._v_pred)
-            self.a = lu_solve(self._lhs_lu, rhs, check_finite=False)
+            self.a = self._lhs_solve(rhs)
             self.d = self._d_pred + self.beta * self.dt**2 * self.a
             self.v = self._v_pred + self.gamma * self.dt * self.a
         self._check()

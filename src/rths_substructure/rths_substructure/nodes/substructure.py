@@ -67,6 +67,7 @@ from rths_msgs_py.runtime.ros import (
     to_floors_state,
     to_status,
     wait_until_acked,
+    watchdog_period_s,
 )
 from rths_msgs_py.runtime.wire import decode_loop_sample, encode_loop_sample
 from rths_substructure.analysis.timing import LoopTiming
@@ -174,7 +175,7 @@ class SubstructureNode(Node):
         )
 
     def _unscheduled_note(self, now: float) -> str:
-        """Why a watchdog fired if this process itself was not running (its 20 ms timer late).
+        """Why a watchdog fired if this process itself was not running (its timer late).
 
         The stall is remembered for ``measurement_timeout_s`` after the process runs again: a
         peer's trip that it caused may be read after the timer has already run once more (the
@@ -207,7 +208,7 @@ class SubstructureNode(Node):
 
     def _on_timer(self) -> None:
         now = time.monotonic()
-        # A 20 ms timer that did not run for long: this process was stopped (SIGSTOP, a
+        # A timer that did not run for long: this process was stopped (SIGSTOP, a
         # debugger) or starved, and a watchdog that fires now says so.
         unscheduled = self._unscheduled_note(now)
         if now - self._timer_at > float(self._values['measurement_timeout_s']) / 4:
@@ -239,6 +240,10 @@ class SubstructureNode(Node):
             self._run_state_pub.publish(to_status(run_state_payload('running', step=0)))
             self.get_logger().info('all peers connected: starting')
             self._send(0)
+            # From here the timer is a watchdog: it ticks as its timeout needs, not every 20 ms
+            self._timer.timer_period_ns = int(
+                watchdog_period_s(float(self._values['measurement_timeout_s'])) * 1e9
+            )
 
     def _publish_diagnostics(self) -> None:
         if self._timing.start is None or self.finished.done():
