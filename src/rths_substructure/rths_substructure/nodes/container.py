@@ -6,12 +6,11 @@ every step run in one process (a component container) instead of three. Here the
 with an executor of its own on a thread of its own (their parameters, timers and status
 topics, as separate nodes: ``rths param`` and ``ros2 param`` see each of them; a design in the
 compensator's parameter callback holds up no other node's timers), and one
-:class:`~rths_msgs_py.runtime.ros.LoopThread` that takes the three loop
-topics. The messages still go
-over DDS (Fast DDS delivers within the process without a transport, and to the recorder's
-process as usual), so a bag, the analysis and every tool see the same topics as with separate
-processes; what goes away is the wake-up of another process at every hop: the loop thread
-that published a step takes it for the next node at its next wait, which returns at once.
+:class:`~rths_msgs_py.runtime.ros.LoopThread` that runs the three nodes' loop callbacks. A loop
+message is handed straight to the process's own readers, in order, on that thread (the same
+CDR bytes), and published over DDS for the recorder's process and any other reader, so a bag,
+the analysis and every tool see the same topics as with separate processes; what goes away is
+the wake-up of another process at every hop.
 
 It runs one test like the ``substructure`` node and exits with its code (0 finished,
 3 aborted, 2 a refused configuration). ``rths run --compose`` starts it in place of the three
