@@ -22,10 +22,12 @@ from functools import lru_cache
 
 from rths_msgs_py.contract import (
     INTERFACE_JOINT,
+    NS_PER_S,
     ContractError,
     LoopSample,
     loop_sample_of,
     split_stamp,
+    stamp_ns_to_step,
     step_to_stamp_ns,
 )
 
@@ -81,6 +83,47 @@ def encode_loop_sample(sample: LoopSample, rate_hz: float) -> bytes:
     return CDR_LE + _layout(with_velocity, with_effort).pack(*values)
 
 
+_NAN = float('nan')
+
+_ENCODED_LAYOUTS: dict[int, list[tuple[struct.Struct, bool, bool]]] = {}
+for _v in (True, False):
+    for _e in (True, False):
+        _ENCODED_LAYOUTS.setdefault(len(CDR_LE) + _layout(_v, _e).size, []).append(
+            (_layout(_v, _e), _v, _e)
+        )
+
+
+def _decode_encoded(data: bytes, rate_hz: float) -> LoopSample | None:
+    """A message exactly as :func:`encode_loop_sample` writes it, in one unpack (else ``None``).
+
+    Every loop node's own messages take this path; anything else (another tool's encoding)
+    goes through the general reader, which gives the same sample.
+    """
+    for layout, with_velocity, with_effort in _ENCODED_LAYOUTS.get(len(data), ()):
+        values = layout.unpack_from(data, len(CDR_LE))
+        sec, nanosec, frame_id, names, name_length, name, positions = values[:7]
+        if (frame_id, names, name_length, name, positions) != (1, 1, len(_NAME), _NAME, 1):
+            continue
+        rest = values[8:]
+        if with_velocity:
+            if rest[0] != 1:
+                continue
+            velocity, rest = rest[1], rest[2:]
+        else:
+            if rest[0] != 0:
+                continue
+            velocity, rest = _NAN, rest[1:]
+        if rest[0] != (1 if with_effort else 0):
+            continue
+        return LoopSample(
+            step=stamp_ns_to_step(sec * NS_PER_S + nanosec, rate_hz),
+            position=values[7],
+            velocity=velocity,
+            effort=rest[1] if with_effort else _NAN,
+        )
+    return None
+
+
 def decode_loop_sample(data: bytes, rate_hz: float) -> LoopSample:
     """Read a loop message from its CDR bytes (any valid ``JointState`` encoding).
 
@@ -89,6 +132,8 @@ def decode_loop_sample(data: bytes, rate_hz: float) -> LoopSample:
             position, or a stamp off the loop grid.
 
     """
+    if data[:4] == CDR_LE and (sample := _decode_encoded(data, rate_hz)) is not None:
+        return sample
     if data[:2] != CDR_LE[:2]:
         msg = f'loop message is not little-endian CDR (header {bytes(data[:4])!r})'
         raise ContractError(msg)
