@@ -141,30 +141,23 @@ def test_wire_codec_is_the_cdr_of_rclpy_and_rosbags(sample):
 
 
 @pytest.mark.parametrize('sample', WIRE_SAMPLES)
-def test_the_one_unpack_read_of_a_nodes_own_message_is_the_general_read(sample):
-    """A loop node's own message is read in one unpack; it gives the general reader's sample."""
+def test_the_one_unpack_read_takes_only_a_nodes_own_layout(sample):
+    """A node's own message is read in one unpack; one of its size naming another joint is not."""
     from rths_msgs_py.contract import INTERFACE_JOINT
-    from rths_msgs_py.runtime.wire import _decode_encoded
     from rths_substructure.recording.bag import TYPESTORE
 
     data = encode_loop_sample(sample, 1024.0)
-    quick = _decode_encoded(data, 1024.0)
-    assert quick is not None
-    assert _same(quick, sample)
-    # the same message through the general reader (a frame id keeps it off the quick path)
+    assert _same(decode_loop_sample(data, 1024.0), sample)
     other = TYPESTORE.deserialize_cdr(data, JOINT_STATE_TYPE)
-    other.header.frame_id = 'x'
-    framed = TYPESTORE.serialize_cdr(other, JOINT_STATE_TYPE)
-    assert _decode_encoded(framed, 1024.0) is None
-    assert _same(decode_loop_sample(framed, 1024.0), quick)
-    # a message of the same layout naming another joint is not taken for a loop message
-    other.header.frame_id = ''
     other.name = ['x' * len(INTERFACE_JOINT)]
     renamed = TYPESTORE.serialize_cdr(other, JOINT_STATE_TYPE)
-    assert len(renamed) == len(data)
-    assert _decode_encoded(renamed, 1024.0) is None
+    assert len(renamed) == len(data)  # the same layout, byte for byte, but another joint
     with pytest.raises(ContractError, match='one joint'):
         decode_loop_sample(renamed, 1024.0)
+    other.name = [INTERFACE_JOINT]
+    other.position = np.array([0.5, 0.25])  # two positions: longer, the general reader refuses
+    with pytest.raises(ContractError, match='one joint'):
+        decode_loop_sample(TYPESTORE.serialize_cdr(other, JOINT_STATE_TYPE), 1024.0)
 
 
 def test_wire_codec_refuses_what_breaks_the_contract():
