@@ -299,9 +299,8 @@ def apply_to_thread(settings: RealtimeSettings) -> RealtimeInForce:
 
     On Linux the policy and the affinity are the thread's own; with a real-time policy granted
     the process's thread switch interval becomes :data:`REALTIME_SWITCH_INTERVAL_S`. A setting
-    the system does not
-    permit (no privilege, a CPU that is not there, not Linux) is not an error: the thread runs
-    on with what it has, and :attr:`RealtimeInForce.refused` says why.
+    the system does not permit (no privilege, a CPU that is not there, not Linux) is not an
+    error: the thread runs on with what it has, and :attr:`RealtimeInForce.refused` says why.
     """
     refused: list[str] = []
     if settings.cpus:

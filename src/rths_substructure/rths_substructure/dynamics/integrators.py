@@ -92,7 +92,8 @@ def _lu_solver(matrix: FloatArray) -> Callable[[FloatArray], FloatArray]:
 
     def solve(b: FloatArray) -> FloatArray:
         x, info = getrs(lu, piv, b)
-        if info != 0:  # pragma: no cover - lu_factor already refused a singular matrix
+        if info != 0:  # pragma: no cover - only for illegal arguments (a singular matrix
+            # gives a non-finite state, which the integrator's check reports)
             msg = f'LAPACK getrs failed (info {info})'
             raise IntegrationError(msg)
         return x
