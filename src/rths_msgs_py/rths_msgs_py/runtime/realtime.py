@@ -208,9 +208,9 @@ class RealtimeInForce:
         priority: Its real-time priority (0 with ``other``).
         memory_locked: Whether the process's memory is locked.
         cpus: The CPUs the thread may run on.
-        refused: One line for each setting that was asked and not granted.
         switch_interval_s: The process's Python thread switch interval
             (:data:`REALTIME_SWITCH_INTERVAL_S` once a real-time policy is granted).
+        refused: One line for each setting that was asked and not granted.
 
     """
 
@@ -218,8 +218,8 @@ class RealtimeInForce:
     priority: int
     memory_locked: bool
     cpus: tuple[int, ...]
+    switch_interval_s: float
     refused: tuple[str, ...] = ()
-    switch_interval_s: float = 0.005
 
     def as_json(self) -> dict[str, Any]:
         """For ``/rths/node_state``, the run's description and ``analysis.json``."""

@@ -85,12 +85,16 @@ def encode_loop_sample(sample: LoopSample, rate_hz: float) -> bytes:
 
 _NAN = float('nan')
 
-_ENCODED_LAYOUTS: dict[int, list[tuple[struct.Struct, bool, bool]]] = {}
-for _v in (True, False):
-    for _e in (True, False):
-        _ENCODED_LAYOUTS.setdefault(len(CDR_LE) + _layout(_v, _e).size, []).append(
-            (_layout(_v, _e), _v, _e)
-        )
+
+@lru_cache(maxsize=8)
+def _layouts_of_size(size: int) -> tuple[tuple[struct.Struct, bool, bool], ...]:
+    """The layouts :func:`encode_loop_sample` writes that make ``size`` bytes with the header."""
+    return tuple(
+        (_layout(v, e), v, e)
+        for v in (True, False)
+        for e in (True, False)
+        if len(CDR_LE) + _layout(v, e).size == size
+    )
 
 
 def _decode_encoded(data: bytes, rate_hz: float) -> LoopSample | None:
@@ -99,27 +103,20 @@ def _decode_encoded(data: bytes, rate_hz: float) -> LoopSample | None:
     Every loop node's own messages take this path; anything else (another tool's encoding)
     goes through the general reader, which gives the same sample.
     """
-    for layout, with_velocity, with_effort in _ENCODED_LAYOUTS.get(len(data), ()):
+    for layout, with_velocity, with_effort in _layouts_of_size(len(data)):
         values = layout.unpack_from(data, len(CDR_LE))
-        sec, nanosec, frame_id, names, name_length, name, positions = values[:7]
-        if (frame_id, names, name_length, name, positions) != (1, 1, len(_NAME), _NAME, 1):
+        # sec, nanosec, frame id length, name count, name length, name, position count, position
+        if values[2:7] != (1, 1, len(_NAME), _NAME, 1):
             continue
-        rest = values[8:]
-        if with_velocity:
-            if rest[0] != 1:
-                continue
-            velocity, rest = rest[1], rest[2:]
-        else:
-            if rest[0] != 0:
-                continue
-            velocity, rest = _NAN, rest[1:]
-        if rest[0] != (1 if with_effort else 0):
+        # then the velocity count and its value if any, the effort count and its value if any
+        effort_count = values[10 if with_velocity else 9]
+        if (values[8], effort_count) != (int(with_velocity), int(with_effort)):
             continue
         return LoopSample(
-            step=stamp_ns_to_step(sec * NS_PER_S + nanosec, rate_hz),
+            step=stamp_ns_to_step(values[0] * NS_PER_S + values[1], rate_hz),
             position=values[7],
-            velocity=velocity,
-            effort=rest[1] if with_effort else _NAN,
+            velocity=values[9] if with_velocity else _NAN,
+            effort=values[-1] if with_effort else _NAN,
         )
     return None
 
