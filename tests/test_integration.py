@@ -208,14 +208,24 @@ def test_sqlite3_storage(tmp_path):
 
 
 def _interrupt_midway(
-    tmp_path: Path, kill, after_s: float = 2.0, *, compose: bool = False, storage: str = 'mcap'
+    tmp_path: Path,
+    kill,
+    after_s: float = 2.0,
+    *,
+    compose: bool = False,
+    storage: str = 'mcap',
+    sections: dict[str, dict] | None = None,
 ) -> tuple[Path, int, str]:
     """Start a 60 s run, call ``kill(pids, launcher)`` ``after_s`` into the loop, wait.
 
-    Then no process the run started is left, nor any of theirs (a design worker).
+    ``sections`` are parameter overrides by node (:func:`write_experiment`). Then no process
+    the run started is left, nor any of theirs (a design worker).
     """
     config = write_experiment(
-        tmp_path / 'long.yaml', duration_s=60.0, recorder={'storage': storage}
+        tmp_path / 'long.yaml',
+        duration_s=60.0,
+        recorder={'storage': storage},
+        **(sections or {}),
     )
     out = tmp_path / 'out'
     env = isolated_env()
@@ -289,7 +299,16 @@ def test_a_node_killed_midway_stops_the_test_and_keeps_the_bag(tmp_path, node, s
         os.kill(pids[node], sig)
         killed_at.append(time.monotonic())
 
-    out, code, stderr = _interrupt_midway(tmp_path, kill)
+    # A node shut down cleanly closes first (up to CLOSE_LIMIT_S, 4 s): the watchdogs (1 s of
+    # no command at the actuator, 2 s of no measurement) must not end the test before it exits,
+    # or the launcher rightly reports that abort instead (seen once on a fresh clone).
+    patient = {
+        'actuator_sim': {'command_timeout_s': 10.0},
+        'substructure': {'measurement_timeout_s': 10.0},
+    }
+    out, code, stderr = _interrupt_midway(
+        tmp_path, kill, sections=patient if sig == signal.SIGTERM else None
+    )
     assert code == 1
     assert f'{node} exited unexpectedly ({how})' in stderr
     assert 'Traceback' not in stderr
