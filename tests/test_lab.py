@@ -293,6 +293,10 @@ def test_realtime_pacing_times_every_step_and_reports_it(tmp_path):
         if os.geteuid() == 0:
             assert (in_force['scheduling'], in_force['priority']) == ('fifo', 61), node
             assert (in_force['memory_locked'], in_force['refused']) == (True, []), node
+            # the Fast DDS threads that carry the loop messages: one priority below the loop's
+            dds = {(t['scheduling'], t['priority']) for t in in_force['dds_threads']}
+            assert dds == {('fifo', 60)}, node
+            assert any(t['name'].startswith('dds.shm.') for t in in_force['dds_threads']), node
         else:  # refused and said, the run went on
             assert in_force['scheduling'] == 'other', node
             assert in_force['refused'], node

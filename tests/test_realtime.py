@@ -80,6 +80,67 @@ def test_fifo_and_affinity_are_the_threads_own_and_read_back():
     assert len(here.cpus) == len(os.sched_getaffinity(0))
 
 
+class _NamedThread:
+    """A thread of this process with a kernel name of its own (as Fast DDS names its)."""
+
+    def __init__(self, name: str) -> None:
+        self._named = threading.Event()
+        self._end = threading.Event()
+        self.tid = 0
+        self._thread = threading.Thread(target=self._run, args=(name,))
+
+    def _run(self, name: str) -> None:
+        self.tid = threading.get_native_id()
+        with open(f'/proc/self/task/{self.tid}/comm', 'w') as comm:
+            comm.write(name)
+        self._named.set()
+        self._end.wait(30)
+
+    def __enter__(self) -> _NamedThread:
+        self._thread.start()
+        assert self._named.wait(5)
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self._end.set()
+        self._thread.join()
+
+    def policy(self) -> tuple[int, int]:
+        return os.sched_getscheduler(self.tid), os.sched_getparam(self.tid).sched_priority
+
+
+@pytest.mark.skipif(not LINUX_ROOT, reason='SCHED_FIFO needs root on Linux')
+@pytest.mark.parametrize(('dds_threads', 'expected'), [('below_loop', 41), ('normal', 0)])
+def test_the_dds_threads_go_one_priority_below_the_loop_thread(dds_threads, expected):
+    before = sys.getswitchinterval()
+    with _NamedThread('dds.shm.7411') as dds, _NamedThread('python') as other:
+        try:
+            in_force = _in_thread(
+                RealtimeSettings(scheduling='fifo', priority=42, dds_threads=dds_threads)
+            )
+        finally:
+            sys.setswitchinterval(before)
+        fifo = os.SCHED_FIFO if expected else os.SCHED_OTHER
+        assert dds.policy() == (fifo, expected)
+        assert other.policy() == (os.SCHED_OTHER, 0)  # only the threads named dds.*
+        assert in_force.dds_threads == (
+            ('dds.shm.7411', 'fifo' if expected else 'other', expected),
+        )
+        assert in_force.as_json()['dds_threads'] == [
+            {
+                'name': 'dds.shm.7411',
+                'scheduling': 'fifo' if expected else 'other',
+                'priority': expected,
+            }
+        ]
+        assert in_force.refused == ()
+
+
+def test_an_unknown_dds_threads_choice_is_refused_naming_the_field():
+    with pytest.raises(RealtimeError, match='realtime.dds_threads: must be one of below_loop, '):
+        RealtimeSettings.from_parameters(_values(dds_threads='high'))
+
+
 def test_a_cpu_that_is_not_there_is_refused_and_the_thread_runs_on():
     in_force = _in_thread(RealtimeSettings(cpus=(4096,)))
     assert in_force.switch_interval_s == sys.getswitchinterval()  # not real-time: untouched

@@ -133,6 +133,14 @@ DEFAULT_PRIORITY = 80
 """The loop thread's real-time priority where one is used: above the kernel's threaded
 interrupts (50) and below its watchdogs (99), as the PREEMPT_RT guides advise."""
 
+DDS_THREAD_PREFIX = 'dds.'
+"""How Fast DDS names its threads (``dds.shm.<port>``, ``dds.udp.<port>`` receive, ``dds.ev.*``
+runs the timed events, ``dds.asyn.*`` sends): the threads a loop message goes through."""
+
+DDS_THREAD_CHOICES = ('below_loop', 'normal')
+"""``realtime.dds_threads``: the process's DDS threads at the loop thread's policy one priority
+below it, or left to Linux's normal scheduling."""
+
 
 class RealtimeError(RthsError, ValueError):
     """A ``realtime`` setting is refused (a malformed CPU list, a priority out of range)."""
@@ -164,6 +172,8 @@ class RealtimeSettings:
         priority: Its real-time priority (1-99; ignored with ``other``).
         lock_memory: ``mlockall`` the process (no page fault in the loop).
         cpus: CPUs the loop thread may run on (empty: any).
+        dds_threads: A choice of :data:`DDS_THREAD_CHOICES`: how the process's DDS threads
+            are scheduled once the loop thread has a real-time policy.
 
     """
 
@@ -171,6 +181,7 @@ class RealtimeSettings:
     priority: int = DEFAULT_PRIORITY
     lock_memory: bool = False
     cpus: tuple[int, ...] = ()
+    dds_threads: str = 'below_loop'
 
     def __post_init__(self) -> None:
         if self.scheduling not in SCHEDULING_POLICIES:
@@ -182,6 +193,12 @@ class RealtimeSettings:
         if not 1 <= self.priority <= 99:
             msg = f'realtime.priority: must be 1-99, got {self.priority}'
             raise RealtimeError(msg)
+        if self.dds_threads not in DDS_THREAD_CHOICES:
+            msg = (
+                f'realtime.dds_threads: must be one of {", ".join(DDS_THREAD_CHOICES)}, '
+                f'got {self.dds_threads!r}'
+            )
+            raise RealtimeError(msg)
 
     @classmethod
     def from_parameters(cls, values: Mapping[str, Any]) -> RealtimeSettings:
@@ -191,6 +208,7 @@ class RealtimeSettings:
             priority=int(values['realtime.priority']),
             lock_memory=bool(values['realtime.lock_memory']),
             cpus=_parse_cpus(str(values['realtime.cpus'])),
+            dds_threads=str(values['realtime.dds_threads']),
         )
 
     @property
@@ -210,6 +228,8 @@ class RealtimeInForce:
         cpus: The CPUs the thread may run on.
         switch_interval_s: The process's Python thread switch interval
             (:data:`REALTIME_SWITCH_INTERVAL_S` once a real-time policy is granted).
+        dds_threads: Each DDS thread of the process (:data:`DDS_THREAD_PREFIX`) as
+            ``(name, scheduling, priority)``.
         refused: One line for each setting that was asked and not granted.
 
     """
@@ -219,6 +239,7 @@ class RealtimeInForce:
     memory_locked: bool
     cpus: tuple[int, ...]
     switch_interval_s: float
+    dds_threads: tuple[tuple[str, str, int], ...]
     refused: tuple[str, ...] = ()
 
     def as_json(self) -> dict[str, Any]:
@@ -230,6 +251,10 @@ class RealtimeInForce:
             'cpus': list(self.cpus),
             'refused': list(self.refused),
             'switch_interval_s': self.switch_interval_s,
+            'dds_threads': [
+                {'name': name, 'scheduling': policy, 'priority': priority}
+                for name, policy, priority in self.dds_threads
+            ],
         }
 
 
@@ -261,8 +286,44 @@ def memory_locked() -> bool:
     return False
 
 
+def _policy_name(policy: int) -> str:
+    return next((k for k, v in SCHEDULING_POLICIES.items() if v == policy), str(policy))
+
+
+def threads_named(prefix: str) -> dict[int, str]:
+    """The threads of this process whose kernel name starts with ``prefix``, by id (Linux).
+
+    Threads that end while they are listed are left out; elsewhere than Linux, none.
+    """
+    found: dict[int, str] = {}
+    try:
+        tasks = list(Path('/proc/self/task').iterdir())
+    except OSError:
+        return found
+    for task in tasks:
+        try:
+            name = (task / 'comm').read_text().strip()
+        except OSError:  # the thread ended meanwhile
+            continue
+        if name.startswith(prefix):
+            found[int(task.name)] = name
+    return found
+
+
+def _dds_threads_in_force() -> tuple[tuple[str, str, int], ...]:
+    """Each DDS thread's name, policy and priority, read back from the kernel."""
+    read: list[tuple[str, str, int]] = []
+    for tid, name in sorted(threads_named(DDS_THREAD_PREFIX).items()):
+        try:
+            policy, priority = os.sched_getscheduler(tid), os.sched_getparam(tid).sched_priority
+        except OSError:  # the thread ended meanwhile
+            continue
+        read.append((name, _policy_name(policy), priority))
+    return tuple(read)
+
+
 def thread_in_force(refused: tuple[str, ...] = ()) -> RealtimeInForce:
-    """The calling thread's scheduling, read back from the kernel."""
+    """The calling thread's scheduling (and the process's DDS threads'), read back."""
     if not hasattr(os, 'sched_getscheduler'):
         return RealtimeInForce(
             scheduling='other',
@@ -271,17 +332,30 @@ def thread_in_force(refused: tuple[str, ...] = ()) -> RealtimeInForce:
             cpus=(),
             refused=refused,
             switch_interval_s=sys.getswitchinterval(),
+            dds_threads=(),
         )
-    policy = os.sched_getscheduler(0)
-    name = next((k for k, v in SCHEDULING_POLICIES.items() if v == policy), str(policy))
     return RealtimeInForce(
-        scheduling=name,
+        scheduling=_policy_name(os.sched_getscheduler(0)),
         priority=os.sched_getparam(0).sched_priority,
         memory_locked=memory_locked(),
         cpus=tuple(sorted(os.sched_getaffinity(0))),
         refused=refused,
         switch_interval_s=sys.getswitchinterval(),
+        dds_threads=_dds_threads_in_force(),
     )
+
+
+def _schedule_dds_threads(policy: int, priority: int) -> list[str]:
+    """Put every DDS thread of the process at ``policy``/``priority``; what was refused."""
+    refused: list[str] = []
+    for tid, name in sorted(threads_named(DDS_THREAD_PREFIX).items()):
+        try:
+            os.sched_setscheduler(tid, policy, os.sched_param(priority))
+        except ProcessLookupError:  # the thread ended meanwhile
+            continue
+        except OSError as err:
+            refused.append(f'dds_threads below_loop: {name}: {err}')
+    return refused
 
 
 REALTIME_SWITCH_INTERVAL_S = 1e-4
@@ -298,9 +372,13 @@ def apply_to_thread(settings: RealtimeSettings) -> RealtimeInForce:
     """Schedule the calling thread as ``settings`` ask, and report what is in force.
 
     On Linux the policy and the affinity are the thread's own; with a real-time policy granted
-    the process's thread switch interval becomes :data:`REALTIME_SWITCH_INTERVAL_S`. A setting
-    the system does not permit (no privilege, a CPU that is not there, not Linux) is not an
-    error: the thread runs on with what it has, and :attr:`RealtimeInForce.refused` says why.
+    the process's thread switch interval becomes :data:`REALTIME_SWITCH_INTERVAL_S`, and with
+    ``dds_threads: below_loop`` every DDS thread of the process gets the same policy one
+    priority below (at least 1; their CPUs are left alone). A loop message goes through those
+    threads on its way in (docs/performance.md, Real-time settings): left to normal scheduling
+    they wait behind any other process's work. A setting the system does not permit (no
+    privilege, a CPU that is not there, not Linux) is not an error: the thread runs on with
+    what it has, and :attr:`RealtimeInForce.refused` says why.
     """
     refused: list[str] = []
     if settings.cpus:
@@ -316,6 +394,8 @@ def apply_to_thread(settings: RealtimeSettings) -> RealtimeInForce:
             refused.append(f'scheduling {settings.scheduling} {settings.priority}: {err}')
         else:
             sys.setswitchinterval(REALTIME_SWITCH_INTERVAL_S)
+            if settings.dds_threads == 'below_loop':
+                refused += _schedule_dds_threads(policy, max(settings.priority - 1, 1))
     return thread_in_force(tuple(refused))
 
 
@@ -363,6 +443,17 @@ REALTIME_PARAMETERS: tuple[ParameterSpec, ...] = (
         default='',
         description='CPUs the loop thread may run on ("1", "0,1", "0-3"; empty: any).',
         read_only=True,
+    ),
+    ParameterSpec(
+        name='realtime.dds_threads',
+        default='below_loop',
+        description=(
+            "With a real-time loop thread, the process's DDS threads (Fast DDS's dds.*, which "
+            'carry the loop messages): below_loop (the same policy, one priority below the loop '
+            "thread) or normal (Linux's normal scheduling)."
+        ),
+        read_only=True,
+        choices=DDS_THREAD_CHOICES,
     ),
 )
 """The scheduling of a loop process, declared by each loop node (``/**`` in a file sets it for

@@ -393,9 +393,11 @@ def _say_realtime(node: Any, settings: RealtimeSettings, in_force: RealtimeInFor
     if in_force is None or (settings.is_default and not in_force.refused):
         return
     cpus = ','.join(map(str, in_force.cpus))
+    dds = collections.Counter(f'{policy} {prio}' for _, policy, prio in in_force.dds_threads)
     node.get_logger().info(
         f'realtime: loop thread {in_force.scheduling} {in_force.priority}, CPUs {cpus}, '
-        f'memory {"locked" if in_force.memory_locked else "not locked"}'
+        f'memory {"locked" if in_force.memory_locked else "not locked"}, DDS threads '
+        + (', '.join(f'{n} at {what}' for what, n in sorted(dds.items())) or 'none')
     )
     for refusal in in_force.refused:
         node.get_logger().warning(f'realtime: not in force: {refusal}; running on without it')

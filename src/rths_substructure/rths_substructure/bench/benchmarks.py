@@ -389,6 +389,7 @@ def _loop_config(path: Path, rate: float, seconds: float, settings: RealtimeSett
             'priority': settings.priority,
             'lock_memory': settings.lock_memory,
             'cpus': ','.join(map(str, settings.cpus)),
+            'dds_threads': settings.dds_threads,
         }
     substructure = {
         'pacing': 'realtime',
