@@ -92,6 +92,35 @@ def test_loop_thread_relays_in_one_pass_and_isolates_a_failing_callback(context)
 
 
 @pytest.mark.ros
+def test_call_soon_runs_on_the_loop_thread_in_order_and_reports_an_error(context):
+    """What another thread decides (the step that starts a run) runs on the loop thread."""
+    loop = LoopThread()
+    node = loop.loop_node('caller_loop')
+    loop.take(
+        node.create_subscription(JointState, TOPIC_COMMAND, lambda m: None, LOOP_QOS),
+        on_error=print,
+    )
+    ran: list[tuple[int, str]] = []
+    errors: list[BaseException] = []
+
+    def call(k: int) -> None:
+        ran.append((k, threading.current_thread().name))
+        if k == 1:
+            raise ValueError('call 1 fails')
+
+    loop.start()
+    try:
+        for k in range(3):
+            loop.call_soon(lambda k=k: call(k), on_error=errors.append)
+        _wait(lambda: len(ran) == 3)
+    finally:
+        loop.stop()
+        loop.destroy()
+    assert ran == [(0, 'rths-loop'), (1, 'rths-loop'), (2, 'rths-loop')]
+    assert [str(e) for e in errors] == ['call 1 fails']  # and the calls after it still ran
+
+
+@pytest.mark.ros
 def test_local_hops_hand_a_step_over_in_order_and_still_publish_it(context):
     """local_hops (the composed container): a relay and a failing sink in one process get the
     messages straight from the loop publishers, in order, on the loop thread, with no DDS

@@ -544,6 +544,8 @@ class LoopThread:
         self._local_readers: dict[str, list[LocalSubscription]] = {}
         self._local_publishers: dict[str, int] = {}
         self._handed: collections.deque[tuple[str, bytes]] = collections.deque()
+        self._calls: collections.deque[tuple[Callable[[], None], Callable[[Exception], None]]]
+        self._calls = collections.deque()
         self._thread_id: int | None = None
         self._nodes: list[Any] = []
         self._entries: list[tuple[Any, Any]] = []
@@ -603,6 +605,30 @@ class LoopThread:
         if threading.get_ident() != self._thread_id and self._wake is not None:
             with contextlib.suppress(Exception):  # the context may already be shut down
                 self._wake.trigger()
+
+    def call_soon(
+        self, callback: Callable[[], None], *, on_error: Callable[[Exception], None]
+    ) -> None:
+        """Run ``callback()`` on this thread next, at its scheduling (from any thread).
+
+        For what must go out from the loop thread though another thread decides it: the step
+        that starts a run, decided by the substructure's executor, is sent by the real-time
+        thread like every other step. ``on_error`` is called with an exception it raised.
+        """
+        self._calls.append((callback, on_error))
+        if threading.get_ident() != self._thread_id and self._wake is not None:
+            with contextlib.suppress(Exception):  # the context may already be shut down
+                self._wake.trigger()
+
+    def _run_queued(self) -> None:
+        """Run the calls asked for (:meth:`call_soon`), then hand over the queued messages."""
+        while self._calls and not self._stopping.is_set():
+            callback, on_error = self._calls.popleft()
+            try:
+                callback()
+            except Exception as err:  # the node's to handle, as a loop callback's
+                on_error(err)
+        self._drain_handed()
 
     def _drain_handed(self) -> None:
         """Call the local readers of every queued message, in order, until none is left."""
@@ -691,8 +717,8 @@ class LoopThread:
                     held.enter_context(self._wake.handle)
                     wait_set = _rclpy.WaitSet(len(entries), 1, 0, 0, 0, 0, context.handle)
                     while failed is None and not self._stopping.is_set():
-                        if self._handed:  # handed over from another thread (step 0)
-                            self._drain_handed()
+                        if self._handed or self._calls:  # asked for from another thread
+                            self._run_queued()
                             continue
                         wait_set.clear_entities()
                         for subscription, _ in entries:
@@ -706,7 +732,7 @@ class LoopThread:
                                     failed = (entry, error)
                                     break
                         if failed is None:
-                            self._drain_handed()
+                            self._run_queued()
                 if failed is not None and not context.ok():
                     return  # a signal shut rclpy down under a callback: not the node's fault
                 if failed is not None:  # that subscription is not taken from any more

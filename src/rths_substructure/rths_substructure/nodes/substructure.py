@@ -239,11 +239,19 @@ class SubstructureNode(Node):
             self._run_info_pub.publish(to_status(self.run_info()))
             self._run_state_pub.publish(to_status(run_state_payload('running', step=0)))
             self.get_logger().info('all peers connected: starting')
-            self._send(0)
+            # Step 0 goes out from the loop thread, at its scheduling, as every other step
+            self._step = 0
+            self._sent_at = time.monotonic()  # the measurement watchdog counts from here
+            self._loop.call_soon(self._send_first, on_error=self._on_loop_error)
             # From here the timer is a watchdog: it ticks as its timeout needs, not every 20 ms
             self._timer.timer_period_ns = int(
                 watchdog_period_s(float(self._values['measurement_timeout_s'])) * 1e9
             )
+
+    def _send_first(self) -> None:
+        with self._lock:
+            if not self.finished.done():  # not ended meanwhile (an interlock, a signal)
+                self._send(0)
 
     def _publish_diagnostics(self) -> None:
         if self._timing.start is None or self.finished.done():
