@@ -347,15 +347,19 @@ def thread_in_force(refused: tuple[str, ...] = ()) -> RealtimeInForce:
 
 def _schedule_dds_threads(policy: int, priority: int) -> list[str]:
     """Put every DDS thread of the process at ``policy``/``priority``; what was refused."""
-    refused: list[str] = []
+    refused: dict[str, str] = {}
     for tid, name in sorted(threads_named(DDS_THREAD_PREFIX).items()):
         try:
             os.sched_setscheduler(tid, policy, os.sched_param(priority))
         except ProcessLookupError:  # the thread ended meanwhile
             continue
         except OSError as err:
-            refused.append(f'dds_threads below_loop: {name}: {err}')
-    return refused
+            refused[name] = str(err)
+    if not refused:
+        return []
+    return [
+        f'dds_threads below_loop {priority}: {", ".join(refused)}: {next(iter(refused.values()))}'
+    ]
 
 
 REALTIME_SWITCH_INTERVAL_S = 1e-4
@@ -374,9 +378,10 @@ def apply_to_thread(settings: RealtimeSettings) -> RealtimeInForce:
     On Linux the policy and the affinity are the thread's own; with a real-time policy granted
     the process's thread switch interval becomes :data:`REALTIME_SWITCH_INTERVAL_S`, and with
     ``dds_threads: below_loop`` every DDS thread of the process gets the same policy one
-    priority below (at least 1; their CPUs are left alone). A loop message goes through those
-    threads on its way in (docs/performance.md, Real-time settings): left to normal scheduling
-    they wait behind any other process's work. A setting the system does not permit (no
+    priority below (at least 1; their CPUs are left alone): the threads there are now, so call it
+    once the process's DDS participant exists. A loop message goes through those threads on its
+    way in (docs/lab.md, Real-time settings): left to normal scheduling they wait behind any
+    other process's work. A setting the system does not permit (no
     privilege, a CPU that is not there, not Linux) is not an error: the thread runs on with
     what it has, and :attr:`RealtimeInForce.refused` says why.
     """

@@ -227,6 +227,9 @@ class RunMaster(LoopNode, Protocol):
 NodeFactory = Callable[['LoopThread'], LoopNode]
 """Builds one node on the process's loop thread (a node class taking the loop thread)."""
 
+QueuedCall = tuple[Callable[[], None], Callable[[Exception], None]]
+"""A call queued for the loop thread (:meth:`LoopThread.call_soon`) and its error handler."""
+
 
 def take_in_order(sequence: StepSequence, step: int, logger: Any) -> bool:
     """Admit ``step`` through ``sequence``, logging what it says; whether to answer the step."""
@@ -544,8 +547,7 @@ class LoopThread:
         self._local_readers: dict[str, list[LocalSubscription]] = {}
         self._local_publishers: dict[str, int] = {}
         self._handed: collections.deque[tuple[str, bytes]] = collections.deque()
-        self._calls: collections.deque[tuple[Callable[[], None], Callable[[Exception], None]]]
-        self._calls = collections.deque()
+        self._calls: collections.deque[QueuedCall] = collections.deque()
         self._thread_id: int | None = None
         self._nodes: list[Any] = []
         self._entries: list[tuple[Any, Any]] = []
@@ -602,9 +604,7 @@ class LoopThread:
         if topic not in self._local_readers:
             return
         self._handed.append((topic, data))
-        if threading.get_ident() != self._thread_id and self._wake is not None:
-            with contextlib.suppress(Exception):  # the context may already be shut down
-                self._wake.trigger()
+        self._wake_from_elsewhere()
 
     def call_soon(
         self, callback: Callable[[], None], *, on_error: Callable[[Exception], None]
@@ -616,6 +616,10 @@ class LoopThread:
         thread like every other step. ``on_error`` is called with an exception it raised.
         """
         self._calls.append((callback, on_error))
+        self._wake_from_elsewhere()
+
+    def _wake_from_elsewhere(self) -> None:
+        """Wake this thread's wait for what another thread queued (on it, nothing to do)."""
         if threading.get_ident() != self._thread_id and self._wake is not None:
             with contextlib.suppress(Exception):  # the context may already be shut down
                 self._wake.trigger()
