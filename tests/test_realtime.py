@@ -80,60 +80,56 @@ def test_fifo_and_affinity_are_the_threads_own_and_read_back():
     assert len(here.cpus) == len(os.sched_getaffinity(0))
 
 
-class _NamedThread:
-    """A thread of this process with a kernel name of its own (as Fast DDS names its)."""
-
-    def __init__(self, name: str) -> None:
-        self._named = threading.Event()
-        self._end = threading.Event()
-        self.tid = 0
-        self._thread = threading.Thread(target=self._run, args=(name,))
-
-    def _run(self, name: str) -> None:
-        self.tid = threading.get_native_id()
-        with open(f'/proc/self/task/{self.tid}/comm', 'w') as comm:
-            comm.write(name)
-        self._named.set()
-        self._end.wait(30)
-
-    def __enter__(self) -> _NamedThread:
-        self._thread.start()
-        assert self._named.wait(5)
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self._end.set()
-        self._thread.join()
-
-    def policy(self) -> tuple[int, int]:
-        return os.sched_getscheduler(self.tid), os.sched_getparam(self.tid).sched_priority
+DDS_THREADS_SCHEDULED = r"""
+import json, os, sys, threading
+from rths_msgs_py.runtime.realtime import RealtimeSettings, apply_to_thread
+named, end = threading.Event(), threading.Event()
+tids = {}
+def named_thread(name):  # a thread with a kernel name of its own, as Fast DDS names its
+    tids[name] = threading.get_native_id()
+    with open(f'/proc/self/task/{tids[name]}/comm', 'w') as comm:
+        comm.write(name)
+    named.set()
+    end.wait(30)
+threads = [threading.Thread(target=named_thread, args=(n,)) for n in ('dds.shm.7411', 'python')]
+for t in threads:
+    named.clear(); t.start(); named.wait(5)
+out = []
+settings = RealtimeSettings(scheduling='fifo', priority=42, dds_threads=sys.argv[1])
+loop = threading.Thread(target=lambda: out.append(apply_to_thread(settings)))
+loop.start(); loop.join()
+policies = {n: [os.sched_getscheduler(t), os.sched_getparam(t).sched_priority]
+            for n, t in tids.items()}
+end.set()
+print(json.dumps({'in_force': out[0].as_json(), 'policies': policies}))
+"""
 
 
 @pytest.mark.skipif(not LINUX_ROOT, reason='SCHED_FIFO needs root on Linux')
 @pytest.mark.parametrize(('dds_threads', 'expected'), [('below_loop', 41), ('normal', 0)])
 def test_the_dds_threads_go_one_priority_below_the_loop_thread(dds_threads, expected):
-    before = sys.getswitchinterval()
-    with _NamedThread('dds.shm.7411') as dds, _NamedThread('python') as other:
-        try:
-            in_force = _in_thread(
-                RealtimeSettings(scheduling='fifo', priority=42, dds_threads=dds_threads)
-            )
-        finally:
-            sys.setswitchinterval(before)
-        fifo = os.SCHED_FIFO if expected else os.SCHED_OTHER
-        assert dds.policy() == (fifo, expected)
-        assert other.policy() == (os.SCHED_OTHER, 0)  # only the threads named dds.*
-        assert in_force.dds_threads == (
-            ('dds.shm.7411', 'fifo' if expected else 'other', expected),
-        )
-        assert in_force.as_json()['dds_threads'] == [
-            {
-                'name': 'dds.shm.7411',
-                'scheduling': 'fifo' if expected else 'other',
-                'priority': expected,
-            }
-        ]
-        assert in_force.refused == ()
+    """In a process of its own: this one may hold real DDS threads of earlier tests."""
+    import json
+
+    proc = subprocess.run(
+        [sys.executable, '-c', DDS_THREADS_SCHEDULED, dds_threads],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        check=True,
+    )
+    got = json.loads(proc.stdout.strip().splitlines()[-1])
+    fifo = os.SCHED_FIFO if expected else os.SCHED_OTHER
+    assert got['policies']['dds.shm.7411'] == [fifo, expected]
+    assert got['policies']['python'] == [os.SCHED_OTHER, 0]  # only the threads named dds.*
+    assert got['in_force']['dds_threads'] == [
+        {
+            'name': 'dds.shm.7411',
+            'scheduling': 'fifo' if expected else 'other',
+            'priority': expected,
+        }
+    ]
+    assert got['in_force']['refused'] == []
 
 
 def test_an_unknown_dds_threads_choice_is_refused_naming_the_field():
