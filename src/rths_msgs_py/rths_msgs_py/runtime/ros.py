@@ -625,18 +625,19 @@ class LoopThread:
                 self._wake.trigger()
 
     def _run_queued(self) -> None:
-        """Run the calls asked for (:meth:`call_soon`), then hand over the queued messages."""
-        while self._calls and not self._stopping.is_set():
-            callback, on_error = self._calls.popleft()
-            try:
-                callback()
-            except Exception as err:  # the node's to handle, as a loop callback's
-                on_error(err)
-        self._drain_handed()
+        """Run what is queued for this thread, in order, until none is left.
 
-    def _drain_handed(self) -> None:
-        """Call the local readers of every queued message, in order, until none is left."""
-        while self._handed and not self._stopping.is_set():
+        The calls asked for (:meth:`call_soon`) go first, then each handed-over message to its
+        local readers: one pass over both queues per wake-up of the loop.
+        """
+        while (self._calls or self._handed) and not self._stopping.is_set():
+            if self._calls:
+                callback, on_error = self._calls.popleft()
+                try:
+                    callback()
+                except Exception as err:  # the node's to handle, as a loop callback's
+                    on_error(err)
+                continue
             topic, data = self._handed.popleft()
             for reader in self._local_readers[topic]:
                 if reader.failed:
