@@ -48,6 +48,7 @@ from rths_msgs_py.runtime.ros import (
     wait_until_acked,
     watchdog_period_s,
 )
+from rths_msgs_py.runtime.ticker import Ticker
 from rths_msgs_py.runtime.wire import decode_loop_sample, encode_loop_sample
 
 
@@ -84,13 +85,21 @@ class ActuatorSimNode(Node):
         self._run_state_sub = self.create_subscription(
             String, TOPIC_RUN_STATE, self._on_run_state, LATCHED_QOS
         )
-        self._watchdog = self.create_timer(watchdog_period_s(self._command_timeout_s), self._check)
+        # on a thread of its own: an executor's tick would hold the interpreter's lock from the
+        # loop thread (rths_msgs_py.runtime.ticker)
+        self._watchdog = Ticker(
+            watchdog_period_s(self._command_timeout_s),
+            self._check,
+            name='actuator-watchdog',
+            on_error=self._on_watchdog_error,
+        )
         plant = self._simulator.plant
         self.get_logger().info(
             f'plant {plant.name} ({plant.order} states, delay {plant.delay_steps} steps) at '
             f'{self._rate_hz:g} Hz, specimen {self._simulator.specimen}, '
             f'limits {self._simulator.limits}, noise {self._simulator.noise}'
         )
+        self._watchdog.start()  # last: it must not tick on a node half built
 
     def _on_run_state(self, msg: String) -> None:
         try:
@@ -101,13 +110,20 @@ class ActuatorSimNode(Node):
             self._run_ended = True
 
     def close(self) -> None:
-        """Before the node goes: let the readers acknowledge the last measurements."""
+        """Before the node goes: stop the watchdog, let the readers acknowledge the last ones."""
+        self._watchdog.stop()
         wait_until_acked(self, [self._publisher, self._interlock_publisher])
 
     def _on_loop_error(self, err: BaseException) -> None:
         """A command broke the loop: hold position, as for a trip."""
         with self._lock:
             reason = f'actuator loop failed: {type(err).__name__}: {err}'
+            self._announce(self._simulator.hold(reason))
+
+    def _on_watchdog_error(self, err: Exception) -> None:
+        """The watchdog itself failed: it cannot watch any more, so hold position."""
+        with self._lock:
+            reason = f'actuator watchdog failed: {type(err).__name__}: {err}'
             self._announce(self._simulator.hold(reason))
 
     def _check(self) -> None:

@@ -87,6 +87,7 @@ class DesignProcess:
 
     def __init__(self) -> None:
         self._pool: ProcessPoolExecutor | None = None
+        self._warming: Future[Any] | None = None
         self._lock = threading.Lock()  # a parameter callback's design and a redesign's submit
         self._closed = False
         self._start()
@@ -98,7 +99,16 @@ class DesignProcess:
             initializer=die_with_parent,  # the worker never outlives the node,
             initargs=(signal.SIGTERM, os.getpid()),  # even one killed while the worker started
         )
-        self._pool.submit(design_from_parameters, {})  # start it and make its imports now
+        # start it and make its imports now (seconds of a CPU: the node is ready once done)
+        self._warming = self._pool.submit(design_from_parameters, {})
+
+    def started(self) -> bool:
+        """Whether the worker has made its imports (or failed to: the next design restarts it).
+
+        A run must not begin before: the worker's start-up takes most of a CPU for seconds,
+        which on a small machine the loop would share.
+        """
+        return self._warming is None or self._warming.done()
 
     def design(self, values: dict[str, Any]) -> CompensatorDesign:
         """The design ``values`` describe (as :func:`design_from_parameters`, same errors)."""
@@ -219,6 +229,7 @@ class CompensatorNode(Node):
             loop=loop,
             publishers=[(self._publisher, 1 + recorders)],
             subscriptions=subscriptions,
+            also=[self._designer.started],
         )
         self._pending: CompensatorDesign | None = None
         self.add_on_set_parameters_callback(self._check_parameters)

@@ -503,16 +503,16 @@ WAKE_NS = 100_000_000
 """The loop thread looks at its stop flag at least this often (ns)."""
 
 WATCHDOG_PERIOD_S = 0.25
-"""The longest period of a running node's watchdog timer (s).
+"""The longest period of a running node's watchdog (s).
 
-A timer's tick wakes its node's executor, whose Python holds the interpreter's lock while it
-runs: in the process of a real-time loop thread every tick can delay a step
-(docs/performance.md, Real-time pacing). So a watchdog ticks no more often than its timeout
-needs (:func:`watchdog_period_s`)."""
+Every tick is Python that shares the interpreter's lock with a real-time loop thread in the
+same process, so a watchdog ticks no more often than its timeout needs
+(:func:`watchdog_period_s`), and on a thread of its own rather than the executor
+(:class:`rths_msgs_py.runtime.ticker.Ticker`)."""
 
 
 def watchdog_period_s(timeout_s: float) -> float:
-    """A watchdog timer's period for ``timeout_s``: an eighth of it, at most 0.25 s."""
+    """A watchdog's period for ``timeout_s``: an eighth of it, at most 0.25 s."""
     return min(WATCHDOG_PERIOD_S, timeout_s / 8)
 
 
@@ -847,6 +847,8 @@ class ReadinessAnnouncer:
         subscriptions: ``(subscription, writers expected)`` pairs.
         name: The name announced (default: the node's).
         loop: The process's loop thread: its scheduling is announced with the readiness.
+        also: Other conditions of the node's readiness, each checked until it holds (e.g.
+            the compensator's design worker has started).
 
     """
 
@@ -858,19 +860,23 @@ class ReadinessAnnouncer:
         subscriptions: Iterable[tuple[Any, int]] = (),
         name: str | None = None,
         loop: LoopThread | None = None,
+        also: Iterable[Callable[[], bool]] = (),
     ) -> None:
         self._node = node
         self._loop = loop
         self._name = name or node.get_name()
         self._publishers = list(publishers)
         self._subscriptions = list(subscriptions)
+        self._also = list(also)
         self._state = node.create_publisher(String, TOPIC_NODE_STATE, LATCHED_QOS)
         self.ready = False
         self._timer = node.create_timer(0.02, self._check)
 
     def _check(self) -> None:
-        if all(p.get_subscription_count() >= n for p, n in self._publishers) and all(
-            s.get_publisher_count() >= n for s, n in self._subscriptions
+        if (
+            all(p.get_subscription_count() >= n for p, n in self._publishers)
+            and all(s.get_publisher_count() >= n for s, n in self._subscriptions)
+            and all(condition() for condition in self._also)
         ):
             self.ready = True
             self._timer.cancel()

@@ -69,6 +69,7 @@ from rths_msgs_py.runtime.ros import (
     wait_until_acked,
     watchdog_period_s,
 )
+from rths_msgs_py.runtime.ticker import Ticker
 from rths_msgs_py.runtime.wire import decode_loop_sample, encode_loop_sample
 from rths_substructure.analysis.timing import LoopTiming
 from rths_substructure.dynamics.integrators import IntegrationError
@@ -129,10 +130,22 @@ class SubstructureNode(Node):
         )
         self._timer_at = time.monotonic()
         self._stall: tuple[float, float] | None = None  # the last stall: seconds, resumed at
+        # Until the run starts, a timer of the executor connects and starts it. From the start,
+        # the watchdog and the timing on /diagnostics tick on threads of their own: an
+        # executor's tick would hold the interpreter's lock from the loop thread (ticker.py).
         self._timer = self.create_timer(0.02, self._on_timer)
         self._diagnostics_pub = self.create_publisher(DiagnosticArray, TOPIC_DIAGNOSTICS, 10)
-        self._diagnostics_timer = self.create_timer(
-            float(self._values['realtime.diagnostics_period_s']), self._publish_diagnostics
+        self._watchdog = Ticker(
+            watchdog_period_s(float(self._values['measurement_timeout_s'])),
+            self._on_watchdog,
+            name='substructure-watchdog',
+            on_error=self._on_tick_error,
+        )
+        self._diagnostics_ticker = Ticker(
+            float(self._values['realtime.diagnostics_period_s']),
+            self._publish_diagnostics,
+            name='substructure-diagnostics',
+            on_error=self._on_tick_error,
         )
         self.get_logger().info(
             f'{self._plan.steps} steps at {self._rate_hz:g} Hz '
@@ -206,24 +219,38 @@ class SubstructureNode(Node):
             and self._measured_sub.get_publisher_count() >= 1
         )
 
-    def _on_timer(self) -> None:
+    def _tick(self) -> tuple[float, str]:
+        """The time of a timer's or watchdog's tick, and why it is late if it is.
+
+        A tick that did not come for long: this process was stopped (SIGSTOP, a debugger) or
+        starved, and a watchdog that fires now says so.
+        """
         now = time.monotonic()
-        # A timer that did not run for long: this process was stopped (SIGSTOP, a
-        # debugger) or starved, and a watchdog that fires now says so.
         unscheduled = self._unscheduled_note(now)
         if now - self._timer_at > float(self._values['measurement_timeout_s']) / 4:
             self._stall = (now - self._timer_at, now)  # how long, and when it ran again
         self._timer_at = now
-        if self._step < 0:
-            if not self._peers_ready():
-                self._ready_since = None
-                if now - self._started_at > float(self._values['start_timeout_s']):
-                    self._abort('the compensator, actuator or recorder did not connect')
-                return
-            if self._ready_since is None:
-                self._ready_since = now
-            if now - self._ready_since >= SETTLE_S:
-                self._start()
+        return now, unscheduled
+
+    def _on_timer(self) -> None:
+        """Before the run: wait for every peer, let them settle, start."""
+        now, _ = self._tick()
+        if self._step >= 0:
+            return
+        if not self._peers_ready():
+            self._ready_since = None
+            if now - self._started_at > float(self._values['start_timeout_s']):
+                self._abort('the compensator, actuator or recorder did not connect')
+            return
+        if self._ready_since is None:
+            self._ready_since = now
+        if now - self._ready_since >= SETTLE_S:
+            self._start()
+
+    def _on_watchdog(self) -> None:
+        """During the run (on its own thread): the progress, and no measurement for too long."""
+        now, unscheduled = self._tick()
+        if self.finished.done():
             return
         if now - self._progress_at >= PROGRESS_S:
             self._progress_at = now
@@ -231,6 +258,9 @@ class SubstructureNode(Node):
         timeout_s = float(self._values['measurement_timeout_s'])
         if now - self._sent_at > timeout_s:
             self._abort(f'no measurement for step {self._step} within {timeout_s:g} s{unscheduled}')
+
+    def _on_tick_error(self, err: Exception) -> None:
+        self._abort(f'the watchdog failed: {type(err).__name__}: {err}')
 
     def _start(self) -> None:
         with self._lock:
@@ -243,10 +273,10 @@ class SubstructureNode(Node):
             self._step = 0
             self._sent_at = time.monotonic()  # the measurement watchdog counts from here
             self._loop.call_soon(self._send_first, on_error=self._on_loop_error)
-            # From here the timer is a watchdog: it ticks as its timeout needs, not every 20 ms
-            self._timer.timer_period_ns = int(
-                watchdog_period_s(float(self._values['measurement_timeout_s'])) * 1e9
-            )
+            # From here no timer of the executor ticks: the watchdogs have threads of their own
+            self._timer.cancel()
+            self._watchdog.start()
+            self._diagnostics_ticker.start()
 
     def _send_first(self) -> None:
         with self._lock:
@@ -354,6 +384,9 @@ class SubstructureNode(Node):
 
     def _end_run(self, state: str, code: int, reason: str) -> None:
         self._timer.cancel()
+        # not joined: a tick may be waiting for the lock held here (or be this very call)
+        self._watchdog.stop(timeout_s=0.0)
+        self._diagnostics_ticker.stop(timeout_s=0.0)
         steps = max(self._step + 1, 0) if state == 'finished' else max(self._step, 0)
         payload = run_state_payload(state, step=steps, reason=reason)
         payload['timing'] = {'pacing': self._values['pacing'], **self._timing.summary()}
@@ -371,7 +404,9 @@ class SubstructureNode(Node):
         self.finished.set_result(code)
 
     def close(self) -> None:
-        """Before the node goes: let every reader acknowledge the last samples and the state."""
+        """Before the node goes: stop the watchdogs, let the readers acknowledge the last sample."""
+        self._watchdog.stop()
+        self._diagnostics_ticker.stop()
         publishers = [self._desired_pub, self._run_state_pub, self._run_info_pub]
         publishers += [p for p in (self._reference_pub, self._floors_pub) if p is not None]
         wait_until_acked(self, publishers)
