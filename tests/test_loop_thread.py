@@ -10,9 +10,18 @@ import rclpy
 import yaml
 from rosbags.rosbag2 import Reader
 from sensor_msgs.msg import JointState
+from std_msgs.msg import String
 
-from rths_msgs_py.contract import TOPIC_COMMAND, TOPIC_MEASURED, LoopSample
-from rths_msgs_py.runtime.ros import LOOP_QOS, LoopThread, from_joint_state, to_joint_state
+from rths_msgs_py.contract import TOPIC_COMMAND, TOPIC_MEASURED, TOPIC_NODE_STATE, LoopSample
+from rths_msgs_py.runtime.ros import (
+    LATCHED_QOS,
+    LOOP_QOS,
+    LoopThread,
+    ReadinessAnnouncer,
+    from_joint_state,
+    from_status,
+    to_joint_state,
+)
 from rths_substructure.recording.bag import TYPESTORE, BagWriterThread
 
 from helpers import isolated_env
@@ -193,6 +202,37 @@ def test_local_hops_hand_a_step_over_in_order_and_still_publish_it(context):
         ('relay', 5),
     ]
     assert recorded == pytest.approx([0.002 * k for k in range(6)])
+
+
+@pytest.mark.ros
+def test_a_node_is_announced_ready_only_once_its_other_conditions_hold(context):
+    """``also``: e.g. the compensator's design worker has made its imports (a run must not
+    begin while it takes a CPU)."""
+    node = rclpy.create_node('announcer_under_test')
+    listener = rclpy.create_node('node_state_listener')
+    states: list[dict] = []
+    listener.create_subscription(
+        String, TOPIC_NODE_STATE, lambda msg: states.append(from_status(msg)), LATCHED_QOS
+    )
+    worker_started = threading.Event()
+    announcer = ReadinessAnnouncer(node, also=[worker_started.is_set])
+    try:
+        deadline = time.monotonic() + 1.0  # 50 ticks of its 20 ms timer
+        while time.monotonic() < deadline:
+            rclpy.spin_once(node, timeout_sec=0.02)
+            rclpy.spin_once(listener, timeout_sec=0.0)
+        assert not announcer.ready
+        assert states == []
+        worker_started.set()
+        deadline = time.monotonic() + 10.0
+        while not states and time.monotonic() < deadline:
+            rclpy.spin_once(node, timeout_sec=0.02)
+            rclpy.spin_once(listener, timeout_sec=0.02)
+        assert announcer.ready
+        assert states == [{'node': 'announcer_under_test', 'ready': True}]
+    finally:
+        node.destroy_node()
+        listener.destroy_node()
 
 
 def test_bag_writer_thread_writes_sqlite3_from_any_thread(tmp_path):
