@@ -1,11 +1,11 @@
 """A node's periodic checks on a thread of their own, not on the node's executor (pure).
 
 A tick of an rclpy timer wakes the node's executor, and rclpy's executor then rebuilds its
-wait set from every entity of the node in Python: about a millisecond of the interpreter's
-lock per tick, measured in a running loop process (docs/performance.md, "Ticks off the
-executor"). A real-time loop thread in that process waits for the lock, in slices of the
-switch interval, whatever its priority. A :class:`Ticker` costs a tick only the check itself,
-and the check still runs on a thread other than the loop's, so a watchdog sees a hung loop.
+wait set from every entity of the node in Python, holding the interpreter's lock all the while
+(measured in docs/performance.md, Real-time pacing: "What the loop still waited for"). A
+real-time loop thread in that process waits for the lock, in slices of the switch interval,
+whatever its priority. A :class:`Ticker` costs a tick only the check itself, and the check
+still runs on a thread other than the loop's, so a watchdog sees a hung loop.
 """
 
 from __future__ import annotations
