@@ -29,19 +29,20 @@ def _collect(period_s: float, *, ticks: int, work_s: float = 0.0) -> list[float]
 
 
 def test_ticks_stay_on_the_grid_of_their_period() -> None:
-    times = _collect(0.05, ticks=6)
-    # tick n at n * period (not n * (period + the tick's own time)): no drift
+    times = _collect(0.05, ticks=10, work_s=0.02)
+    # tick n at n * period, not n * (period + the tick's own 20 ms): 0.50 s, not 0.70 s
     for n, t in enumerate(times, start=1):
-        assert t == pytest.approx(n * 0.05, abs=0.03)
-    assert times[-1] == pytest.approx(0.30, abs=0.03)
+        assert t >= n * 0.05 - 0.005  # never early
+    assert 0.495 <= times[-1] < 0.62
 
 
 def test_a_tick_longer_than_the_period_skips_to_the_next_grid_point() -> None:
     times = _collect(0.1, ticks=3, work_s=0.25)
-    # ticks at 0.1; the next grid points 0.2 and 0.3 pass during the tick; then 0.4 and 0.7
-    assert times[0] == pytest.approx(0.1, abs=0.04)
-    assert times[1] == pytest.approx(0.4, abs=0.04)
-    assert times[2] == pytest.approx(0.7, abs=0.04)
+    # ticks at 0.1; the grid points 0.2 and 0.3 pass during that tick and are not made up
+    # for; then 0.4 and 0.7 (not 0.35 and 0.6, one period after each tick's end)
+    assert times[0] >= 0.095
+    assert 0.395 <= times[1] < 0.5
+    assert 0.695 <= times[2] < 0.8
 
 
 def test_a_failing_tick_is_reported_and_the_ticking_goes_on() -> None:
