@@ -131,6 +131,8 @@ class ActuatorSimNode(Node):
         with self._lock:
             if self._last_command_at is None or self._run_ended or self._trip_announced:
                 return
+            if not self.context.ok():  # shutting down (a signal): nothing to hold any more
+                return
             quiet = time.monotonic() - self._last_command_at
             if quiet > self._command_timeout_s:
                 held = self._simulator.last.displacement

@@ -847,8 +847,8 @@ class ReadinessAnnouncer:
         subscriptions: ``(subscription, writers expected)`` pairs.
         name: The name announced (default: the node's).
         loop: The process's loop thread: its scheduling is announced with the readiness.
-        also: Other conditions of the node's readiness, each checked until it holds (e.g.
-            the compensator's design worker has started).
+        also: Other conditions of the node's readiness, checked with the endpoints at every
+            check until all hold (e.g. the compensator's design worker has started).
 
     """
 

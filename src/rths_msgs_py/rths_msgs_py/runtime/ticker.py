@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import threading
 import time
+import traceback
 from collections.abc import Callable
 
 from rths_msgs_py.errors import RthsError
@@ -67,7 +68,12 @@ class Ticker:
         self._thread.start()
 
     def stop(self, timeout_s: float = 1.0) -> None:
-        """Stop ticking (idempotent); waits for a tick in progress unless called from one."""
+        """Stop ticking (idempotent); waits for a tick in progress unless called from one.
+
+        Args:
+            timeout_s: The longest wait for a tick in progress (0: do not wait).
+
+        """
         self._stopping.set()
         if self._thread.is_alive() and threading.current_thread() is not self._thread:
             self._thread.join(timeout=timeout_s)
@@ -78,7 +84,10 @@ class Ticker:
             try:
                 self._callback()
             except Exception as err:  # reported; the watchdog keeps watching
-                self._on_error(err)
+                try:
+                    self._on_error(err)
+                except Exception:  # the report failed too: said on stderr, still ticking
+                    traceback.print_exc()
             now = time.monotonic()
             due += self.period_s
             if due <= now:  # the process did not run for a while: back onto the grid

@@ -145,7 +145,7 @@ class SubstructureNode(Node):
             float(self._values['realtime.diagnostics_period_s']),
             self._publish_diagnostics,
             name='substructure-diagnostics',
-            on_error=self._on_tick_error,
+            on_error=self._on_diagnostics_error,
         )
         self.get_logger().info(
             f'{self._plan.steps} steps at {self._rate_hz:g} Hz '
@@ -188,11 +188,11 @@ class SubstructureNode(Node):
         )
 
     def _unscheduled_note(self, now: float) -> str:
-        """Why a watchdog fired if this process itself was not running (its timer late).
+        """Why a watchdog fired if this process itself was not running (its ticks late).
 
         The stall is remembered for ``measurement_timeout_s`` after the process runs again: a
-        peer's trip that it caused may be read after the timer has already run once more (the
-        loop thread took a pending measurement first, so the timer saw no late step).
+        peer's trip that it caused may be read after the watchdog has already ticked once more
+        (the loop thread took a pending measurement first, so that tick saw no late step).
         """
         window_s = float(self._values['measurement_timeout_s'])
         gap_s = now - self._timer_at
@@ -240,7 +240,9 @@ class SubstructureNode(Node):
         if not self._peers_ready():
             self._ready_since = None
             if now - self._started_at > float(self._values['start_timeout_s']):
-                self._abort('the compensator, actuator or recorder did not connect')
+                self._abort(
+                    'the compensator (or its design worker), actuator or recorder did not connect'
+                )
             return
         if self._ready_since is None:
             self._ready_since = now
@@ -250,17 +252,27 @@ class SubstructureNode(Node):
     def _on_watchdog(self) -> None:
         """During the run (on its own thread): the progress, and no measurement for too long."""
         now, unscheduled = self._tick()
-        if self.finished.done():
+        if self.finished.done() or not self.context.ok():  # ended, or shutting down
             return
         if now - self._progress_at >= PROGRESS_S:
             self._progress_at = now
             self.get_logger().info(f'progress: step {self._step} of {self._plan.steps}')
         timeout_s = float(self._values['measurement_timeout_s'])
-        if now - self._sent_at > timeout_s:
-            self._abort(f'no measurement for step {self._step} within {timeout_s:g} s{unscheduled}')
+        with self._lock:  # not while the loop thread takes a measurement or ends the run
+            if not self.finished.done() and time.monotonic() - self._sent_at > timeout_s:
+                self._abort(
+                    f'no measurement for step {self._step} within {timeout_s:g} s{unscheduled}'
+                )
 
     def _on_tick_error(self, err: Exception) -> None:
         self._abort(f'the watchdog failed: {type(err).__name__}: {err}')
+
+    def _on_diagnostics_error(self, err: Exception) -> None:
+        """The timing on /diagnostics failed: said once, the run goes on without it."""
+        self._diagnostics_ticker.stop(timeout_s=0.0)
+        self.get_logger().error(
+            f'/diagnostics stopped: {type(err).__name__}: {err} (the run goes on)'
+        )
 
     def _start(self) -> None:
         with self._lock:
@@ -284,7 +296,7 @@ class SubstructureNode(Node):
                 self._send(0)
 
     def _publish_diagnostics(self) -> None:
-        if self._timing.start is None or self.finished.done():
+        if self._timing.start is None or self.finished.done() or not self.context.ok():
             return
         summary = self._timing.summary()
         status = DiagnosticStatus(
@@ -374,8 +386,11 @@ class SubstructureNode(Node):
             self._finish('finished', ExitCode.OK, '')
 
     def _abort(self, reason: str) -> None:
-        self.get_logger().error(f'test aborted: {reason}')
-        self._finish('aborted', ExitCode.ABORTED, reason)
+        with self._lock:
+            if self.finished.done():  # ended meanwhile: nothing to abort
+                return
+            self.get_logger().error(f'test aborted: {reason}')
+            self._finish('aborted', ExitCode.ABORTED, reason)
 
     def _finish(self, state: str, code: int, reason: str) -> None:
         with self._lock:
