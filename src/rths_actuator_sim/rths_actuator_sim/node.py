@@ -116,15 +116,15 @@ class ActuatorSimNode(Node):
 
     def _on_loop_error(self, err: BaseException) -> None:
         """A command broke the loop: hold position, as for a trip."""
-        with self._lock:
-            reason = f'actuator loop failed: {type(err).__name__}: {err}'
-            self._announce(self._simulator.hold(reason))
+        self._hold_after_failure('actuator loop', err)
 
     def _on_watchdog_error(self, err: Exception) -> None:
         """The watchdog itself failed: it cannot watch any more, so hold position."""
+        self._hold_after_failure('actuator watchdog', err)
+
+    def _hold_after_failure(self, what: str, err: BaseException) -> None:
         with self._lock:
-            reason = f'actuator watchdog failed: {type(err).__name__}: {err}'
-            self._announce(self._simulator.hold(reason))
+            self._announce(self._simulator.hold(f'{what} failed: {type(err).__name__}: {err}'))
 
     def _check(self) -> None:
         """Watchdog: commands stopped mid-run -> hold position and say so."""

@@ -139,7 +139,7 @@ class SubstructureNode(Node):
             watchdog_period_s(float(self._values['measurement_timeout_s'])),
             self._on_watchdog,
             name='substructure-watchdog',
-            on_error=self._on_tick_error,
+            on_error=self._on_watchdog_error,
         )
         self._diagnostics_ticker = Ticker(
             float(self._values['realtime.diagnostics_period_s']),
@@ -259,12 +259,12 @@ class SubstructureNode(Node):
             self.get_logger().info(f'progress: step {self._step} of {self._plan.steps}')
         timeout_s = float(self._values['measurement_timeout_s'])
         with self._lock:  # not while the loop thread takes a measurement or ends the run
-            if not self.finished.done() and time.monotonic() - self._sent_at > timeout_s:
+            if time.monotonic() - self._sent_at > timeout_s:  # (_abort: not once it has ended)
                 self._abort(
                     f'no measurement for step {self._step} within {timeout_s:g} s{unscheduled}'
                 )
 
-    def _on_tick_error(self, err: Exception) -> None:
+    def _on_watchdog_error(self, err: Exception) -> None:
         self._abort(f'the watchdog failed: {type(err).__name__}: {err}')
 
     def _on_diagnostics_error(self, err: Exception) -> None:
