@@ -8,6 +8,7 @@
       scheduling: fifo           # the loop thread at SCHED_FIFO (root or CAP_SYS_NICE)
       priority: 80
       lock_memory: true          # mlockall: no page fault in the loop
+      cpu_latency_us: 0          # idle CPUs poll while the loop runs: no wake-up from a halt
 
 substructure:
   ros__parameters:

@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from rths_msgs_py.runtime.realtime import CPU_LATENCY_DEVICE, cpu_latency_limit_us
 from rths_substructure.analysis.run import loop_arrays, read_run
 
 from helpers import (
@@ -279,11 +280,13 @@ def test_realtime_pacing_times_every_step_and_reports_it(tmp_path):
                 'realtime.scheduling': 'fifo',
                 'realtime.priority': 61,
                 'realtime.lock_memory': True,
+                'realtime.cpu_latency_us': 0,
             }
         },
         substructure={'pacing': 'realtime', 'realtime.max_consecutive_misses': 100000},
     )
     out = tmp_path / 'out'
+    limit_before = cpu_latency_limit_us()
     proc = run_rths('run', config, '--out', out, env=isolated_env(), timeout=200)
     assert proc.returncode == 0, proc.stderr
     analysis = json.loads((out / 'analysis.json').read_text())
@@ -297,11 +300,16 @@ def test_realtime_pacing_times_every_step_and_reports_it(tmp_path):
             dds = {(t['scheduling'], t['priority']) for t in in_force['dds_threads']}
             assert dds == {('fifo', 60)}, node
             assert any(t['name'].startswith('dds.shm.') for t in in_force['dds_threads']), node
+            if os.access(CPU_LATENCY_DEVICE, os.W_OK):  # idle CPUs polled while the loop ran
+                assert in_force['cpu_latency_limit_us'] == 0, node
         else:  # refused and said, the run went on
             assert in_force['scheduling'] == 'other', node
             assert in_force['refused'], node
     log = (out / 'logs' / 'compensator.log').read_text()
     assert 'realtime: loop thread ' in log
+    if os.geteuid() == 0 and os.access(CPU_LATENCY_DEVICE, os.W_OK):
+        assert ', idle CPUs polling' in log
+        assert cpu_latency_limit_us() == limit_before  # the run's requests ended with it
     timing = analysis['timing']
     assert timing['pacing'] == 'realtime'
     assert timing['steps_timed'] == 768

@@ -11,11 +11,15 @@ import time
 import pytest
 
 from rths_msgs_py.runtime.realtime import (
+    CPU_LATENCY_DEVICE,
+    CPU_LATENCY_MAX_US,
     REALTIME_PARAMETERS,
     REALTIME_SWITCH_INTERVAL_S,
+    CpuLatencyRequest,
     RealtimeError,
     RealtimeSettings,
     apply_to_thread,
+    cpu_latency_limit_us,
     thread_in_force,
     wait_until,
 )
@@ -25,6 +29,7 @@ from rths_substructure.graph.launch import composes
 from helpers import CONFIG, run_rths, write_experiment
 
 LINUX_ROOT = sys.platform.startswith('linux') and os.geteuid() == 0
+CPU_LATENCY_WRITABLE = LINUX_ROOT and os.access(CPU_LATENCY_DEVICE, os.W_OK)
 
 
 def _values(**given: object) -> dict[str, object]:
@@ -35,12 +40,19 @@ def _values(**given: object) -> dict[str, object]:
 
 def test_settings_from_the_parameters():
     settings = RealtimeSettings.from_parameters(
-        _values(scheduling='fifo', priority=70, lock_memory=True, cpus='0-2,5')
+        _values(scheduling='fifo', priority=70, lock_memory=True, cpus='0-2,5', cpu_latency_us=0)
     )
     assert settings == RealtimeSettings(
-        scheduling='fifo', priority=70, lock_memory=True, cpus=(0, 1, 2, 5)
+        scheduling='fifo', priority=70, lock_memory=True, cpus=(0, 1, 2, 5), cpu_latency_us=0
     )
     assert RealtimeSettings.from_parameters(_values()).is_default
+    assert RealtimeSettings().cpu_latency_us == -1  # a normal process asks nothing of the CPUs
+
+
+@pytest.mark.parametrize('latency_us', [-2, CPU_LATENCY_MAX_US + 1])
+def test_a_cpu_latency_out_of_range_is_refused_naming_the_field(latency_us):
+    with pytest.raises(RealtimeError, match=r'realtime.cpu_latency_us: must be -1 \(no request'):
+        RealtimeSettings(cpu_latency_us=latency_us)
 
 
 @pytest.mark.parametrize(
@@ -132,6 +144,48 @@ def test_the_dds_threads_go_one_priority_below_the_loop_thread(dds_threads, expe
     assert got['in_force']['refused'] == []
 
 
+@pytest.mark.skipif(not CPU_LATENCY_WRITABLE, reason='PM QoS requests need root on Linux')
+def test_a_cpu_latency_request_holds_the_machines_limit_until_released():
+    before = cpu_latency_limit_us()
+    assert before is not None
+    request = CpuLatencyRequest(0)
+    try:
+        assert (request.held, request.refused) == (True, '')
+        assert cpu_latency_limit_us() == 0  # the smallest request held is the machine's limit
+        assert thread_in_force().cpu_latency_limit_us == 0
+        assert thread_in_force().as_json()['cpu_latency_limit_us'] == 0
+    finally:
+        request.release()
+    request.release()  # idempotent
+    assert not request.held
+    assert cpu_latency_limit_us() == before
+
+
+HELD_THEN_KILLED = r"""
+import sys, time
+from rths_msgs_py.runtime.realtime import CpuLatencyRequest
+request = CpuLatencyRequest(7)
+print(request.refused or 'held', flush=True)
+time.sleep(60)
+"""
+
+
+@pytest.mark.skipif(not CPU_LATENCY_WRITABLE, reason='PM QoS requests need root on Linux')
+def test_a_cpu_latency_request_ends_with_its_process_however_it_ends():
+    before = cpu_latency_limit_us()
+    proc = subprocess.Popen(
+        [sys.executable, '-c', HELD_THEN_KILLED], stdout=subprocess.PIPE, text=True
+    )
+    try:
+        assert proc.stdout is not None
+        assert proc.stdout.readline().strip() == 'held'
+        assert cpu_latency_limit_us() == min(7, before)
+    finally:
+        proc.kill()
+        proc.wait(timeout=30)
+    assert cpu_latency_limit_us() == before
+
+
 def test_an_unknown_dds_threads_choice_is_refused_naming_the_field():
     with pytest.raises(RealtimeError, match='realtime.dds_threads: must be one of below_loop, '):
         RealtimeSettings.from_parameters(_values(dds_threads='high'))
@@ -147,13 +201,16 @@ def test_a_cpu_that_is_not_there_is_refused_and_the_thread_runs_on():
 
 REFUSED_WITHOUT_PRIVILEGE = r"""
 import json, os, threading
-from rths_msgs_py.runtime.realtime import RealtimeSettings, apply_to_thread, lock_memory
+from rths_msgs_py.runtime.realtime import (
+    CpuLatencyRequest, RealtimeSettings, apply_to_thread, lock_memory)
 os.setgid(65534); os.setuid(65534)  # nobody: no CAP_SYS_NICE, RLIMIT_RTPRIO 0
 fifo = RealtimeSettings(scheduling='fifo')
 out = []
 t = threading.Thread(target=lambda: out.append(apply_to_thread(fifo)))
 t.start(); t.join()
-print(json.dumps({'in_force': out[0].as_json(), 'lock': lock_memory()}))
+latency = CpuLatencyRequest(0)
+print(json.dumps({'in_force': out[0].as_json(), 'lock': lock_memory(),
+                  'latency': [latency.held, latency.refused]}))
 """
 
 
@@ -175,6 +232,9 @@ def test_without_privilege_fifo_is_refused_and_said():
     (refusal,) = got['in_force']['refused']
     assert refusal.startswith('scheduling fifo 80: ')
     assert 'mlockall refused' in got['lock']
+    held, why = got['latency']
+    assert not held
+    assert why == f'cpu_latency_us 0: {CPU_LATENCY_DEVICE}: Permission denied'
 
 
 def test_wait_until_returns_at_the_deadline_not_before():

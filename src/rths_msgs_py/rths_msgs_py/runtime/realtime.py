@@ -23,6 +23,7 @@ What neither can remove is the machine's own scheduling: see ``rths bench loop``
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import gc
 import os
@@ -142,6 +143,19 @@ DDS_THREAD_CHOICES = ('below_loop', 'normal')
 below it, or left to Linux's normal scheduling."""
 
 
+CPU_LATENCY_DEVICE = Path('/dev/cpu_dma_latency')
+"""Linux's CPU latency request (PM QoS). While a process holds it open with a value written,
+no CPU of the machine enters an idle state that takes longer than that many microseconds to
+leave; with 0 an idle CPU polls instead of halting. The request ends when the file is closed,
+so also when the process ends, however it ends."""
+
+CPU_LATENCY_ANY = -1
+"""``realtime.cpu_latency_us`` asking nothing: the machine's idle states are left alone."""
+
+CPU_LATENCY_MAX_US = 2_000_000_000
+"""The largest request the kernel takes (its default, "no limit", in microseconds)."""
+
+
 class RealtimeError(RthsError, ValueError):
     """A ``realtime`` setting is refused (a malformed CPU list, a priority out of range)."""
 
@@ -174,6 +188,9 @@ class RealtimeSettings:
         cpus: CPUs the loop thread may run on (empty: any).
         dds_threads: A choice of :data:`DDS_THREAD_CHOICES`: how the process's DDS threads
             are scheduled once the loop thread has a real-time policy.
+        cpu_latency_us: The CPU wake-up latency the process asks of the machine while its
+            loop runs (:class:`CpuLatencyRequest`; 0: idle CPUs poll), or
+            :data:`CPU_LATENCY_ANY`.
 
     """
 
@@ -182,6 +199,7 @@ class RealtimeSettings:
     lock_memory: bool = False
     cpus: tuple[int, ...] = ()
     dds_threads: str = 'below_loop'
+    cpu_latency_us: int = CPU_LATENCY_ANY
 
     def __post_init__(self) -> None:
         if self.scheduling not in SCHEDULING_POLICIES:
@@ -199,6 +217,12 @@ class RealtimeSettings:
                 f'got {self.dds_threads!r}'
             )
             raise RealtimeError(msg)
+        if not CPU_LATENCY_ANY <= self.cpu_latency_us <= CPU_LATENCY_MAX_US:
+            msg = (
+                f'realtime.cpu_latency_us: must be {CPU_LATENCY_ANY} (no request) or 0-'
+                f'{CPU_LATENCY_MAX_US} microseconds, got {self.cpu_latency_us}'
+            )
+            raise RealtimeError(msg)
 
     @classmethod
     def from_parameters(cls, values: Mapping[str, Any]) -> RealtimeSettings:
@@ -209,6 +233,7 @@ class RealtimeSettings:
             lock_memory=bool(values['realtime.lock_memory']),
             cpus=_parse_cpus(str(values['realtime.cpus'])),
             dds_threads=str(values['realtime.dds_threads']),
+            cpu_latency_us=int(values['realtime.cpu_latency_us']),
         )
 
     @property
@@ -230,6 +255,8 @@ class RealtimeInForce:
             (:data:`REALTIME_SWITCH_INTERVAL_S` once a real-time policy is granted).
         dds_threads: Each DDS thread of the process (:data:`DDS_THREAD_PREFIX`) as
             ``(name, scheduling, priority)``.
+        cpu_latency_limit_us: The machine's CPU wake-up latency limit, whoever asked for it
+            (:func:`cpu_latency_limit_us`; ``None`` where it cannot be read).
         refused: One line for each setting that was asked and not granted.
 
     """
@@ -240,6 +267,7 @@ class RealtimeInForce:
     cpus: tuple[int, ...]
     switch_interval_s: float
     dds_threads: tuple[tuple[str, str, int], ...]
+    cpu_latency_limit_us: int | None = None
     refused: tuple[str, ...] = ()
 
     def as_json(self) -> dict[str, Any]:
@@ -255,6 +283,7 @@ class RealtimeInForce:
                 {'name': name, 'scheduling': policy, 'priority': priority}
                 for name, policy, priority in self.dds_threads
             ],
+            'cpu_latency_limit_us': self.cpu_latency_limit_us,
         }
 
 
@@ -284,6 +313,58 @@ def memory_locked() -> bool:
         if line.startswith('VmLck:'):
             return int(line.split()[1]) > 0
     return False
+
+
+class CpuLatencyRequest:
+    """The process's request on the machine's CPU wake-up latency, held until :meth:`release`.
+
+    A CPU that has nothing to run idles, and waking it for a thread costs the idle state's exit
+    latency; in a virtual machine a halted virtual CPU has to be woken by the host, which takes
+    a millisecond and more at times. A wake-up of that kind is on every hop of a loop message
+    between processes. Holding a request of 0 (:data:`CPU_LATENCY_DEVICE`) keeps every idle CPU
+    polling, as ``cyclictest`` does while it measures: the cost is every CPU of the machine
+    busy while the request is held. A request that cannot be made (no such device, not root)
+    is not an error: :attr:`refused` says why.
+
+    Args:
+        latency_us: The largest exit latency allowed (0-:data:`CPU_LATENCY_MAX_US`).
+
+    """
+
+    def __init__(self, latency_us: int) -> None:
+        self.refused = ''
+        """Why the request could not be made (``''``: it is held)."""
+        self._fd: int | None = None
+        try:
+            self._fd = os.open(CPU_LATENCY_DEVICE, os.O_WRONLY | os.O_CLOEXEC)
+            os.write(self._fd, latency_us.to_bytes(4, sys.byteorder, signed=True))
+        except OSError as err:
+            self.release()
+            self.refused = f'cpu_latency_us {latency_us}: {CPU_LATENCY_DEVICE}: {err.strerror}'
+
+    @property
+    def held(self) -> bool:
+        """Whether the request is in force (made and not yet released)."""
+        return self._fd is not None
+
+    def release(self) -> None:
+        """Let the machine's CPUs idle as they would again (idempotent)."""
+        if self._fd is not None:
+            with contextlib.suppress(OSError):
+                os.close(self._fd)
+            self._fd = None
+
+
+def cpu_latency_limit_us() -> int | None:
+    """The machine's CPU wake-up latency limit in microseconds (the smallest request held).
+
+    :data:`CPU_LATENCY_MAX_US` when nobody asks; ``None`` where it cannot be read.
+    """
+    try:
+        with CPU_LATENCY_DEVICE.open('rb') as device:
+            return int.from_bytes(device.read(4), sys.byteorder, signed=True)
+    except OSError:
+        return None
 
 
 def _policy_name(policy: int) -> str:
@@ -333,6 +414,7 @@ def thread_in_force(refused: tuple[str, ...] = ()) -> RealtimeInForce:
             refused=refused,
             switch_interval_s=sys.getswitchinterval(),
             dds_threads=(),
+            cpu_latency_limit_us=cpu_latency_limit_us(),
         )
     return RealtimeInForce(
         scheduling=_policy_name(os.sched_getscheduler(0)),
@@ -342,6 +424,7 @@ def thread_in_force(refused: tuple[str, ...] = ()) -> RealtimeInForce:
         refused=refused,
         switch_interval_s=sys.getswitchinterval(),
         dds_threads=_dds_threads_in_force(),
+        cpu_latency_limit_us=cpu_latency_limit_us(),
     )
 
 
@@ -459,6 +542,18 @@ REALTIME_PARAMETERS: tuple[ParameterSpec, ...] = (
         ),
         read_only=True,
         choices=DDS_THREAD_CHOICES,
+    ),
+    ParameterSpec(
+        name='realtime.cpu_latency_us',
+        default=CPU_LATENCY_ANY,
+        description=(
+            'The CPU wake-up latency the loop process asks of the machine while its loop runs '
+            '(Linux PM QoS, /dev/cpu_dma_latency; needs root): 0 keeps idle CPUs polling '
+            '(every CPU busy meanwhile); -1 asks nothing.'
+        ),
+        read_only=True,
+        min_value=CPU_LATENCY_ANY,
+        max_value=CPU_LATENCY_MAX_US,
     ),
 )
 """The scheduling of a loop process, declared by each loop node (``/**`` in a file sets it for

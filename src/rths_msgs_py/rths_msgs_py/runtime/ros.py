@@ -54,7 +54,10 @@ from rths_msgs_py.contract import (
 from rths_msgs_py.errors import ExitCode
 from rths_msgs_py.params import ParameterError, ParameterSpec, ParameterValue
 from rths_msgs_py.runtime.realtime import (
+    CPU_LATENCY_ANY,
+    CPU_LATENCY_MAX_US,
     REALTIME_PARAMETERS,
+    CpuLatencyRequest,
     RealtimeError,
     RealtimeInForce,
     RealtimeSettings,
@@ -391,6 +394,13 @@ def asked_realtime(nodes: Sequence[Any]) -> RealtimeSettings:
     return next(iter(asked.values()), RealtimeSettings())
 
 
+def _cpu_latency_said(limit_us: int | None) -> str:
+    """The machine's CPU wake-up latency limit for the log line ('' when there is none)."""
+    if limit_us is None or limit_us >= CPU_LATENCY_MAX_US:
+        return ''
+    return ', idle CPUs polling' if limit_us == 0 else f', CPU wake-up latency {limit_us} us'
+
+
 def _say_realtime(node: Any, settings: RealtimeSettings, in_force: RealtimeInForce | None) -> None:
     """Log once what the loop thread was granted, and what it was refused."""
     if in_force is None or (settings.is_default and not in_force.refused):
@@ -401,6 +411,7 @@ def _say_realtime(node: Any, settings: RealtimeSettings, in_force: RealtimeInFor
         f'realtime: loop thread {in_force.scheduling} {in_force.priority}, CPUs {cpus}, '
         f'memory {"locked" if in_force.memory_locked else "not locked"}, DDS threads '
         + (', '.join(f'{n} at {what}' for what, n in sorted(dds.items())) or 'none')
+        + _cpu_latency_said(in_force.cpu_latency_limit_us)
     )
     for refusal in in_force.refused:
         node.get_logger().warning(f'realtime: not in force: {refusal}; running on without it')
@@ -557,6 +568,7 @@ class LoopThread:
         self._thread: threading.Thread | None = None
         self._settings = RealtimeSettings()
         self._scheduled = threading.Event()
+        self._cpu_latency: CpuLatencyRequest | None = None
         self.in_force: RealtimeInForce | None = None
         """The loop thread's scheduling once started (``None``: no loop topics here)."""
 
@@ -674,17 +686,23 @@ class LoopThread:
         if not self._nodes:
             return
         self._settings = settings or RealtimeSettings()
-        refused = lock_memory() if self._settings.lock_memory else ''
+        refused = [lock_memory() if self._settings.lock_memory else '']
+        if self._settings.cpu_latency_us != CPU_LATENCY_ANY:
+            self._cpu_latency = CpuLatencyRequest(self._settings.cpu_latency_us)
+            refused.append(self._cpu_latency.refused)
         self._wake = GuardCondition(None, None, context=self._nodes[0].context)
         self._thread = threading.Thread(target=self._run, name='rths-loop', daemon=True)
         self._thread.start()
         self._scheduled.wait(timeout=2.0)
+        refused = [why for why in refused if why]
         if self.in_force is not None and refused:
-            self.in_force = replace(self.in_force, refused=(refused, *self.in_force.refused))
+            self.in_force = replace(self.in_force, refused=(*refused, *self.in_force.refused))
 
     def stop(self, timeout_s: float = 2.0) -> None:
-        """Stop taking messages and join the thread (idempotent)."""
+        """Stop taking messages, join the thread, let the CPUs idle again (idempotent)."""
         self._stopping.set()
+        if self._cpu_latency is not None:
+            self._cpu_latency.release()
         if self._wake is not None:
             with contextlib.suppress(Exception):  # the context may already be shut down
                 self._wake.trigger()

@@ -13,6 +13,8 @@ import yaml
 
 from rths_msgs_py.contract import TOPIC_DESIRED, TOPIC_MEASURED
 from rths_msgs_py.runtime.realtime import (
+    CPU_LATENCY_ANY,
+    CpuLatencyRequest,
     RealtimeSettings,
     apply_to_thread,
     lock_memory,
@@ -273,7 +275,7 @@ LOOP_RATES_HZ = (1024.0, 2048.0, 4096.0)
 
 LOOP_SCHEDULING: dict[str, RealtimeSettings] = {
     'default': RealtimeSettings(),
-    'realtime': RealtimeSettings(scheduling='fifo', lock_memory=True),
+    'realtime': RealtimeSettings(scheduling='fifo', lock_memory=True, cpu_latency_us=0),
 }
 """The two ways ``rths bench loop`` schedules every loop (its no-work floor included): a normal
 process, and the real-time settings of ``config/tracking_blwn_realtime.yaml``."""
@@ -286,6 +288,11 @@ def _on_a_thread(
     out: list[dict[str, object]] = []
     if settings.lock_memory:
         lock_memory()
+    cpu_latency = (
+        CpuLatencyRequest(settings.cpu_latency_us)
+        if settings.cpu_latency_us != CPU_LATENCY_ANY
+        else None
+    )
     try:
 
         def body() -> None:
@@ -296,6 +303,8 @@ def _on_a_thread(
         thread.start()
         thread.join()
     finally:
+        if cpu_latency is not None:
+            cpu_latency.release()
         if settings.lock_memory:
             unlock_memory()
     return out[0]
@@ -390,6 +399,7 @@ def _loop_config(path: Path, rate: float, seconds: float, settings: RealtimeSett
             'lock_memory': settings.lock_memory,
             'cpus': ','.join(map(str, settings.cpus)),
             'dds_threads': settings.dds_threads,
+            'cpu_latency_us': settings.cpu_latency_us,
         }
     substructure = {
         'pacing': 'realtime',
