@@ -319,12 +319,12 @@ class CpuLatencyRequest:
     """The process's request on the machine's CPU wake-up latency, held until :meth:`release`.
 
     A CPU that has nothing to run idles, and waking it for a thread costs the idle state's exit
-    latency; in a virtual machine a halted virtual CPU has to be woken by the host, which takes
-    a millisecond and more at times. A wake-up of that kind is on every hop of a loop message
-    between processes. Holding a request of 0 (:data:`CPU_LATENCY_DEVICE`) keeps every idle CPU
-    polling, as ``cyclictest`` does while it measures: the cost is every CPU of the machine
-    busy while the request is held. A request that cannot be made (no such device, not root)
-    is not an error: :attr:`refused` says why.
+    latency; in a virtual machine a halted virtual CPU has to be woken by the host, which may
+    take longer than a loop's period (docs/performance.md, Idle CPUs polling). A wake-up of
+    that kind is on every hop of a loop message between processes. Holding a request of 0
+    (:data:`CPU_LATENCY_DEVICE`) keeps every idle CPU polling, as ``cyclictest`` does while it
+    measures: the cost is every CPU of the machine busy while the request is held. A request
+    that cannot be made (no such device, not root) is not an error: :attr:`refused` says why.
 
     Args:
         latency_us: The largest exit latency allowed (0-:data:`CPU_LATENCY_MAX_US`).
@@ -336,7 +336,7 @@ class CpuLatencyRequest:
         """Why the request could not be made (``''``: it is held)."""
         self._fd: int | None = None
         try:
-            self._fd = os.open(CPU_LATENCY_DEVICE, os.O_WRONLY | os.O_CLOEXEC)
+            self._fd = os.open(CPU_LATENCY_DEVICE, os.O_WRONLY | getattr(os, 'O_CLOEXEC', 0))
             os.write(self._fd, latency_us.to_bytes(4, sys.byteorder, signed=True))
         except OSError as err:
             self.release()
