@@ -24,6 +24,16 @@ _next_domain = iter(range(101, 0, -1))
 _next_tag = iter(range(1_000_000))
 
 
+def cpu_latency_requests_possible() -> bool:
+    """Whether this process may hold a CPU latency request (tried with one that changes nothing)."""
+    from rths_msgs_py.runtime.realtime import CPU_LATENCY_MAX_US, CpuLatencyRequest
+
+    probe = CpuLatencyRequest(CPU_LATENCY_MAX_US)
+    held = probe.held
+    probe.release()
+    return held
+
+
 def isolated_env() -> dict[str, str]:
     """Environment with a ROS_DOMAIN_ID of its own and localhost-only discovery."""
     env = dict(os.environ)

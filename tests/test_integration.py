@@ -181,6 +181,7 @@ def test_composed_loop_nodes_give_the_in_process_numbers(tmp_path):
     realtime = json.loads((out / 'analysis.json').read_text())['realtime']
     assert set(realtime) == {'substructure', 'compensator', 'actuator_sim'}
     assert all(r['scheduling'] == 'other' and not r['memory_locked'] for r in realtime.values())
+    assert all(r['cpu_latency_held_us'] is None for r in realtime.values())  # none asked
     log = (out / 'logs' / 'loop_container.log').read_text()
     for node in ('[actuator_sim]', '[compensator]', '[substructure]'):
         assert node in log

@@ -6,18 +6,20 @@ import json
 import os
 import signal
 import subprocess
+import threading
 import time
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from rths_msgs_py.runtime.realtime import CPU_LATENCY_DEVICE, cpu_latency_limit_us
+from rths_msgs_py.runtime.realtime import cpu_latency_limit_us
 from rths_substructure.analysis.run import loop_arrays, read_run
 
 from helpers import (
     RTHS,
     assert_no_process_left,
+    cpu_latency_requests_possible,
     isolated_env,
     run_rths,
     run_with_fake_node,
@@ -286,8 +288,24 @@ def test_realtime_pacing_times_every_step_and_reports_it(tmp_path):
         substructure={'pacing': 'realtime', 'realtime.max_consecutive_misses': 100000},
     )
     out = tmp_path / 'out'
+    requests_possible = cpu_latency_requests_possible()
     limit_before = cpu_latency_limit_us()
-    proc = run_rths('run', config, '--out', out, env=isolated_env(), timeout=200)
+    polled: list[int | None] = []  # the machine's limit every 50 ms while the run runs
+    running = threading.Event()
+    running.set()
+
+    def poll() -> None:
+        while running.is_set():
+            polled.append(cpu_latency_limit_us())
+            time.sleep(0.05)
+
+    poller = threading.Thread(target=poll)
+    poller.start()
+    try:
+        proc = run_rths('run', config, '--out', out, env=isolated_env(), timeout=200)
+    finally:
+        running.clear()
+        poller.join()
     assert proc.returncode == 0, proc.stderr
     analysis = json.loads((out / 'analysis.json').read_text())
     # the settings in force on each loop process's thread (three processes in real time)
@@ -295,21 +313,29 @@ def test_realtime_pacing_times_every_step_and_reports_it(tmp_path):
     for node, in_force in analysis['realtime'].items():
         if os.geteuid() == 0:
             assert (in_force['scheduling'], in_force['priority']) == ('fifo', 61), node
-            assert (in_force['memory_locked'], in_force['refused']) == (True, []), node
+            assert in_force['memory_locked'], node
+            if requests_possible:  # idle CPUs polled while the loop ran
+                assert in_force['refused'] == [], node
+                assert in_force['cpu_latency_held_us'] == 0, node
+                assert in_force['cpu_latency_limit_us'] == 0, node
+            else:  # no such device, or not permitted here: said, and the run went on
+                (refusal,) = in_force['refused']
+                assert refusal.startswith('cpu_latency_us 0: '), node
+                assert in_force['cpu_latency_held_us'] is None, node
             # the Fast DDS threads that carry the loop messages: one priority below the loop's
             dds = {(t['scheduling'], t['priority']) for t in in_force['dds_threads']}
             assert dds == {('fifo', 60)}, node
             assert any(t['name'].startswith('dds.shm.') for t in in_force['dds_threads']), node
-            if os.access(CPU_LATENCY_DEVICE, os.W_OK):  # idle CPUs polled while the loop ran
-                assert in_force['cpu_latency_limit_us'] == 0, node
         else:  # refused and said, the run went on
             assert in_force['scheduling'] == 'other', node
             assert in_force['refused'], node
     log = (out / 'logs' / 'compensator.log').read_text()
     assert 'realtime: loop thread ' in log
-    if os.geteuid() == 0 and os.access(CPU_LATENCY_DEVICE, os.W_OK):
+    if requests_possible:
         assert ', idle CPUs polling' in log
         assert cpu_latency_limit_us() == limit_before  # the run's requests ended with it
+        if limit_before != 0:  # held for the loop's 3 s, not only at its start
+            assert polled.count(0) >= 30, polled
     timing = analysis['timing']
     assert timing['pacing'] == 'realtime'
     assert timing['steps_timed'] == 768

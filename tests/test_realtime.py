@@ -26,10 +26,10 @@ from rths_msgs_py.runtime.realtime import (
 from rths_substructure.experiment.config import load_experiment
 from rths_substructure.graph.launch import composes
 
-from helpers import CONFIG, run_rths, write_experiment
+from helpers import CONFIG, cpu_latency_requests_possible, run_rths, write_experiment
 
 LINUX_ROOT = sys.platform.startswith('linux') and os.geteuid() == 0
-CPU_LATENCY_WRITABLE = LINUX_ROOT and os.access(CPU_LATENCY_DEVICE, os.W_OK)
+CPU_LATENCY_REQUESTS = cpu_latency_requests_possible()
 
 
 def _values(**given: object) -> dict[str, object]:
@@ -47,12 +47,15 @@ def test_settings_from_the_parameters():
     )
     assert RealtimeSettings.from_parameters(_values()).is_default
     assert RealtimeSettings().cpu_latency_us == -1  # a normal process asks nothing of the CPUs
+    assert CpuLatencyRequest.asked_by(RealtimeSettings()) is None
 
 
 @pytest.mark.parametrize('latency_us', [-2, CPU_LATENCY_MAX_US + 1])
 def test_a_cpu_latency_out_of_range_is_refused_naming_the_field(latency_us):
     with pytest.raises(RealtimeError, match=r'realtime.cpu_latency_us: must be -1 \(no request'):
         RealtimeSettings(cpu_latency_us=latency_us)
+    with pytest.raises(RealtimeError, match='cpu_latency_us: must be 0-2000000000 microseconds'):
+        CpuLatencyRequest(latency_us)
 
 
 @pytest.mark.parametrize(
@@ -144,10 +147,12 @@ def test_the_dds_threads_go_one_priority_below_the_loop_thread(dds_threads, expe
     assert got['in_force']['refused'] == []
 
 
-@pytest.mark.skipif(not CPU_LATENCY_WRITABLE, reason='PM QoS requests need root on Linux')
+@pytest.mark.skipif(not CPU_LATENCY_REQUESTS, reason='PM QoS requests need root on Linux')
 def test_a_cpu_latency_request_holds_the_machines_limit_until_released():
     before = cpu_latency_limit_us()
     assert before is not None
+    if before == 0:
+        pytest.skip('another process holds a request of 0 already')
     request = CpuLatencyRequest(0)
     try:
         assert (request.held, request.refused) == (True, '')
@@ -170,16 +175,19 @@ time.sleep(60)
 """
 
 
-@pytest.mark.skipif(not CPU_LATENCY_WRITABLE, reason='PM QoS requests need root on Linux')
+@pytest.mark.skipif(not CPU_LATENCY_REQUESTS, reason='PM QoS requests need root on Linux')
 def test_a_cpu_latency_request_ends_with_its_process_however_it_ends():
     before = cpu_latency_limit_us()
+    assert before is not None
+    if before <= 7:
+        pytest.skip('another process holds a request of 7 us or less already')
     proc = subprocess.Popen(
         [sys.executable, '-c', HELD_THEN_KILLED], stdout=subprocess.PIPE, text=True
     )
     try:
         assert proc.stdout is not None
         assert proc.stdout.readline().strip() == 'held'
-        assert cpu_latency_limit_us() == min(7, before)
+        assert cpu_latency_limit_us() == 7
     finally:
         proc.kill()
         proc.wait(timeout=30)
@@ -234,7 +242,7 @@ def test_without_privilege_fifo_is_refused_and_said():
     assert 'mlockall refused' in got['lock']
     held, why = got['latency']
     assert not held
-    assert why == f'cpu_latency_us 0: {CPU_LATENCY_DEVICE}: Permission denied'
+    assert why.startswith(f'cpu_latency_us 0: {CPU_LATENCY_DEVICE}: ')  # and the OS's reason
 
 
 def test_wait_until_returns_at_the_deadline_not_before():

@@ -255,8 +255,11 @@ class RealtimeInForce:
             (:data:`REALTIME_SWITCH_INTERVAL_S` once a real-time policy is granted).
         dds_threads: Each DDS thread of the process (:data:`DDS_THREAD_PREFIX`) as
             ``(name, scheduling, priority)``.
-        cpu_latency_limit_us: The machine's CPU wake-up latency limit, whoever asked for it
-            (:func:`cpu_latency_limit_us`; ``None`` where it cannot be read).
+        cpu_latency_limit_us: The machine's CPU wake-up latency limit when the loop started,
+            whoever asked for it (:func:`cpu_latency_limit_us`; ``None`` where it cannot be
+            read).
+        cpu_latency_held_us: The request this process holds for its loop
+            (:class:`CpuLatencyRequest`), ``None`` if none.
         refused: One line for each setting that was asked and not granted.
 
     """
@@ -268,6 +271,7 @@ class RealtimeInForce:
     switch_interval_s: float
     dds_threads: tuple[tuple[str, str, int], ...]
     cpu_latency_limit_us: int | None = None
+    cpu_latency_held_us: int | None = None
     refused: tuple[str, ...] = ()
 
     def as_json(self) -> dict[str, Any]:
@@ -284,6 +288,7 @@ class RealtimeInForce:
                 for name, policy, priority in self.dds_threads
             ],
             'cpu_latency_limit_us': self.cpu_latency_limit_us,
+            'cpu_latency_held_us': self.cpu_latency_held_us,
         }
 
 
@@ -332,15 +337,27 @@ class CpuLatencyRequest:
     """
 
     def __init__(self, latency_us: int) -> None:
+        if not 0 <= latency_us <= CPU_LATENCY_MAX_US:
+            msg = f'cpu_latency_us: must be 0-{CPU_LATENCY_MAX_US} microseconds, got {latency_us}'
+            raise RealtimeError(msg)
+        self.latency_us = latency_us
+        """The latency asked for."""
         self.refused = ''
         """Why the request could not be made (``''``: it is held)."""
         self._fd: int | None = None
-        try:
-            self._fd = os.open(CPU_LATENCY_DEVICE, os.O_WRONLY | getattr(os, 'O_CLOEXEC', 0))
+        try:  # the descriptor is not inherited by a program the process starts
+            self._fd = os.open(CPU_LATENCY_DEVICE, os.O_WRONLY)
             os.write(self._fd, latency_us.to_bytes(4, sys.byteorder, signed=True))
         except OSError as err:
             self.release()
             self.refused = f'cpu_latency_us {latency_us}: {CPU_LATENCY_DEVICE}: {err.strerror}'
+
+    @classmethod
+    def asked_by(cls, settings: RealtimeSettings) -> CpuLatencyRequest | None:
+        """The request ``settings`` ask for, made now; ``None`` when they ask for none."""
+        if settings.cpu_latency_us == CPU_LATENCY_ANY:
+            return None
+        return cls(settings.cpu_latency_us)
 
     @property
     def held(self) -> bool:
@@ -362,9 +379,10 @@ def cpu_latency_limit_us() -> int | None:
     """
     try:
         with CPU_LATENCY_DEVICE.open('rb') as device:
-            return int.from_bytes(device.read(4), sys.byteorder, signed=True)
+            read = device.read(4)
     except OSError:
         return None
+    return int.from_bytes(read, sys.byteorder, signed=True) if len(read) == 4 else None
 
 
 def _policy_name(policy: int) -> str:

@@ -54,7 +54,6 @@ from rths_msgs_py.contract import (
 from rths_msgs_py.errors import ExitCode
 from rths_msgs_py.params import ParameterError, ParameterSpec, ParameterValue
 from rths_msgs_py.runtime.realtime import (
-    CPU_LATENCY_ANY,
     CPU_LATENCY_MAX_US,
     REALTIME_PARAMETERS,
     CpuLatencyRequest,
@@ -687,27 +686,35 @@ class LoopThread:
             return
         self._settings = settings or RealtimeSettings()
         refused = [lock_memory() if self._settings.lock_memory else '']
-        if self._settings.cpu_latency_us != CPU_LATENCY_ANY:
-            self._cpu_latency = CpuLatencyRequest(self._settings.cpu_latency_us)
+        self._cpu_latency = CpuLatencyRequest.asked_by(self._settings)
+        held = None
+        if self._cpu_latency is not None:
             refused.append(self._cpu_latency.refused)
+            held = self._cpu_latency.latency_us if self._cpu_latency.held else None
         self._wake = GuardCondition(None, None, context=self._nodes[0].context)
         self._thread = threading.Thread(target=self._run, name='rths-loop', daemon=True)
         self._thread.start()
         self._scheduled.wait(timeout=2.0)
         refused = [why for why in refused if why]
-        if self.in_force is not None and refused:
-            self.in_force = replace(self.in_force, refused=(*refused, *self.in_force.refused))
+        if self.in_force is not None:
+            self.in_force = replace(
+                self.in_force,
+                cpu_latency_held_us=held,
+                refused=(*refused, *self.in_force.refused),
+            )
 
     def stop(self, timeout_s: float = 2.0) -> None:
         """Stop taking messages, join the thread, let the CPUs idle again (idempotent)."""
         self._stopping.set()
-        if self._cpu_latency is not None:
-            self._cpu_latency.release()
-        if self._wake is not None:
-            with contextlib.suppress(Exception):  # the context may already be shut down
-                self._wake.trigger()
-        if self._thread is not None:
-            self._thread.join(timeout=timeout_s)
+        try:
+            if self._wake is not None:
+                with contextlib.suppress(Exception):  # the context may already be shut down
+                    self._wake.trigger()
+            if self._thread is not None:
+                self._thread.join(timeout=timeout_s)
+        finally:  # once the loop has ended, or given up on
+            if self._cpu_latency is not None:
+                self._cpu_latency.release()
 
     def destroy(self) -> None:
         """Destroy the loop nodes (after :meth:`stop`; not while the thread still runs)."""

@@ -13,7 +13,6 @@ import yaml
 
 from rths_msgs_py.contract import TOPIC_DESIRED, TOPIC_MEASURED
 from rths_msgs_py.runtime.realtime import (
-    CPU_LATENCY_ANY,
     CpuLatencyRequest,
     RealtimeSettings,
     apply_to_thread,
@@ -286,13 +285,11 @@ def _on_a_thread(
 ) -> dict[str, object]:
     """``work(*args)`` on a new thread scheduled as ``settings`` ask (memory locked meanwhile)."""
     out: list[dict[str, object]] = []
-    if settings.lock_memory:
-        lock_memory()
-    cpu_latency = (
-        CpuLatencyRequest(settings.cpu_latency_us)
-        if settings.cpu_latency_us != CPU_LATENCY_ANY
-        else None
-    )
+    refused = [lock_memory() if settings.lock_memory else '']
+    cpu_latency = CpuLatencyRequest.asked_by(settings)
+    refused.append('' if cpu_latency is None else cpu_latency.refused)
+    for why in filter(None, refused):
+        print(f'  not in force: {why}', flush=True)
     try:
 
         def body() -> None:
