@@ -57,8 +57,10 @@ def window_on(model, seconds: float = 2.0, seed: int = 3) -> tuple[np.ndarray, n
 def test_the_nominal_file_is_the_exact_plant():
     model = read_model(NOMINAL)
     f = np.linspace(0.5, 30.0, 60)
+    # to 1e-7: the response near z = 1 of five poles there magnifies the last bits of the
+    # discretisation (matrix exponential), which differ from one CPU's vector code to another's
     np.testing.assert_allclose(
-        model.frequency_response(f), plant_at(1.0).frequency_response(f), rtol=1e-9
+        model.frequency_response(f), plant_at(1.0).frequency_response(f), rtol=1e-7
     )
     assert (model.na, model.nb, model.delay_steps) == (5, 6, 1)
 

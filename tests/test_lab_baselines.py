@@ -114,7 +114,8 @@ def test_extrapolation_tracking_error_on_a_delay_is_its_frequency_response(order
     if freq_hz == 0.5:
         assert math.isclose(predicted, leading, rel_tol=0.05)
     # the stepwise core gives lfilter's commands
-    np.testing.assert_allclose(Compensator(built).filter(x), u, rtol=0, atol=1e-15)
+    # to rounding (a few ulps of commands up to 16): the two sum in their own orders
+    np.testing.assert_allclose(Compensator(built).filter(x), u, rtol=1e-14, atol=1e-14)
 
 
 def test_ats_converges_to_the_delay_on_a_pure_delay():
