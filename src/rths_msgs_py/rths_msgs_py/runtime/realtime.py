@@ -364,6 +364,11 @@ class CpuLatencyRequest:
         """Whether the request is in force (made and not yet released)."""
         return self._fd is not None
 
+    @property
+    def held_us(self) -> int | None:
+        """The latency held (:attr:`latency_us`), ``None`` once released or when refused."""
+        return self.latency_us if self.held else None
+
     def release(self) -> None:
         """Let the machine's CPUs idle as they would again (idempotent)."""
         if self._fd is not None:

@@ -687,10 +687,10 @@ class LoopThread:
         self._settings = settings or RealtimeSettings()
         refused = [lock_memory() if self._settings.lock_memory else '']
         self._cpu_latency = CpuLatencyRequest.asked_by(self._settings)
-        held = None
+        held_us = None
         if self._cpu_latency is not None:
             refused.append(self._cpu_latency.refused)
-            held = self._cpu_latency.latency_us if self._cpu_latency.held else None
+            held_us = self._cpu_latency.held_us
         self._wake = GuardCondition(None, None, context=self._nodes[0].context)
         self._thread = threading.Thread(target=self._run, name='rths-loop', daemon=True)
         self._thread.start()
@@ -699,7 +699,7 @@ class LoopThread:
         if self.in_force is not None:
             self.in_force = replace(
                 self.in_force,
-                cpu_latency_held_us=held,
+                cpu_latency_held_us=held_us,
                 refused=(*refused, *self.in_force.refused),
             )
 
