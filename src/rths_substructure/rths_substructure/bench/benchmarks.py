@@ -22,6 +22,7 @@ from rths_msgs_py.runtime.realtime import (
     wait_until,
 )
 from rths_substructure.analysis.run import analyze_run, read_run
+from rths_substructure.bench.stalls import CpuStalls, measure_stalls, print_stalls
 from rths_substructure.experiment.config import Experiment, load_experiment
 from rths_substructure.graph.launch import run_experiment
 
@@ -427,9 +428,16 @@ def bench_loop(*, seconds: float = 20.0, domain_id: int | None = None) -> list[d
     standard BLWN test (its steps; the run takes longer when the loop cannot keep the pace: a
     late step delays the next one) in the ways of :data:`LOOP_PATHS`, the no-work floor first,
     so that each loop's late steps are printed as a ratio to the floor of the same scheduling
-    measured minutes before it.
+    measured minutes before it. First, for each scheduling, ``seconds`` of a spinning thread on
+    each CPU (:func:`~rths_substructure.bench.stalls.measure_stalls`): how much of the CPUs the
+    machine itself takes away, which a step crossing both CPUs meets on the way.
     """
     rows: list[dict[str, object]] = []
+    stalls: dict[str, list[CpuStalls]] = {}
+    for name, settings in LOOP_SCHEDULING.items():
+        start = time.perf_counter()
+        stalls[name] = measure_stalls(seconds=seconds, settings=settings)
+        print(f'  CPU stalls {name} done in {time.perf_counter() - start:.0f} s', flush=True)
     with tempfile.TemporaryDirectory(prefix='rths-bench-loop-') as tmp:
         for rate in LOOP_RATES_HZ:
             for name, settings in LOOP_SCHEDULING.items():
@@ -438,6 +446,7 @@ def bench_loop(*, seconds: float = 20.0, domain_id: int | None = None) -> list[d
                 experiment = load_experiment(config)
                 steps = experiment.plan.desired.size
                 row: dict[str, object] = {'rate_hz': rate, 'scheduling': name, 'steps': steps}
+                row['stalls'] = [cpu.as_json() for cpu in stalls[name]]
                 row['floor'] = _on_a_thread(settings, machine_floor, steps, rate)
                 row['in_process'] = _on_a_thread(settings, _paced_in_process, experiment, rate)
                 for path in ('composed', 'processes'):
@@ -455,6 +464,8 @@ def bench_loop(*, seconds: float = 20.0, domain_id: int | None = None) -> list[d
                 rows.append(row)
                 took = time.perf_counter() - start
                 print(f'  {rate:g} Hz {name} done in {took:.0f} s', flush=True)
+    for name, measured in stalls.items():
+        print_stalls(measured, scheduling=name)
     print_loop_table(rows, seconds=seconds)
     return rows
 
