@@ -53,16 +53,20 @@ def test_every_gap_over_the_threshold_is_counted_and_no_rest_is(monkeypatch):
 
 
 def test_a_stopped_spinner_reports_the_time_it_was_stopped():
-    """The real spinner process, stopped for 50 ms by SIGSTOP: the host taking its CPU away."""
+    """The real spinner process, stopped for 50 ms by SIGSTOP: the host taking its CPU away.
+
+    0.85 s is one window (no rest), so the stop falls in the spinning however late it comes.
+    """
+    cpu = str(min(os.sched_getaffinity(0)))
     spinner = subprocess.Popen(
-        [sys.executable, '-m', 'rths_substructure.bench.stalls', '--cpu', '0', '--seconds', '1.5'],
+        [sys.executable, '-m', 'rths_substructure.bench.stalls', '--cpu', cpu, '--seconds', '0.85'],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
     )
     try:
         assert spinner.stderr is not None
-        assert spinner.stderr.readline().strip() == 'spinning on CPU 0'
+        assert spinner.stderr.readline().strip() == f'spinning on CPU {cpu}'
         time.sleep(0.2)
         os.kill(spinner.pid, signal.SIGSTOP)
         time.sleep(0.05)
@@ -74,7 +78,7 @@ def test_a_stopped_spinner_reports_the_time_it_was_stopped():
             spinner.wait()
     report = json.loads(out)
     assert spinner.returncode == 0
-    assert report['observed_s'] == pytest.approx(1.5, abs=0.05)
+    assert report['observed_s'] == pytest.approx(0.85, abs=0.05)
     longest = max(report['gaps_ns'])
     assert 45e6 <= longest < 1e9
     assert report['refused'] == []  # nothing was asked beyond a normal process
