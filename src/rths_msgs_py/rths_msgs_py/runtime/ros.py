@@ -663,9 +663,14 @@ class LoopThread:
         """Run what is queued for this thread, in order, until none is left.
 
         The calls asked for (:meth:`call_soon`) go first, then each handed-over message to its
-        local readers: one pass over both queues per wake-up of the loop.
+        local readers: one pass over both queues per wake-up of the loop. Composed in lock-step
+        the nodes hand each other every step of a run here without a wait, so the record
+        batches go from here too once they are overdue.
         """
+        records = self._records
         while (self._calls or self._handed) and not self._stopping.is_set():
+            if records is not None:
+                records.send_if_due(overdue=True)
             if self._calls:
                 callback, on_error = self._calls.popleft()
                 try:
@@ -890,20 +895,30 @@ class RecordBatcher:
         self._kept.setdefault(topic, collections.deque())
 
     def keep(self, topic: str, data: bytes) -> None:
-        """Keep one loop message of ``topic`` for the record, stamped now (any thread)."""
+        """Keep one loop message of ``topic`` (its CDR bytes) for the record, stamped now.
+
+        Raises:
+            TypeError: ``data`` is not bytes (a message object is serialized first).
+
+        """
+        if not isinstance(data, bytes):
+            msg = f'{topic}: a loop message is sent as its CDR bytes, not {type(data).__name__}'
+            raise TypeError(msg)
         self._kept[topic].append((time.time_ns(), data))
 
-    def send_if_due(self, *, before: float | None = None) -> None:
+    def send_if_due(self, *, before: float | None = None, overdue: bool = False) -> None:
         """Send the batches if ``period_s`` has passed since the last sending.
 
         Args:
             before: A ``time.monotonic()`` by which the caller must be free again (the next
                 step's due time): with less than :data:`RECORD_SEND_MARGIN_S` left, the
                 batches wait for the next call.
+            overdue: Only if twice ``period_s`` has passed (a loop thread that is never idle,
+                as in lock-step with the nodes composed).
 
         """
         now = time.monotonic()
-        if now - self._sent_at < self.period_s:
+        if now - self._sent_at < self.period_s * (2 if overdue else 1):
             return
         if before is not None and before - now < RECORD_SEND_MARGIN_S:
             return
@@ -913,14 +928,24 @@ class RecordBatcher:
             self._report(err)
 
     def send(self) -> None:
-        """Send one batch of each topic with messages kept since the last."""
+        """Send one batch of each topic with messages kept since the last.
+
+        The topics go in the reverse of the order they were added: the substructure's
+        record-only topics (``/rths/reference``, ``/rths/floors``, added after
+        ``/rths/desired``) before the loop topic whose completeness the recorder waits for at
+        the end of a run.
+        """
         with self._sending:
             self._sent_at = time.monotonic()
-            for topic, kept in self._kept.items():
+            for topic, kept in reversed(self._kept.items()):
                 count = len(kept)
                 if count:
                     records = [kept.popleft() for _ in range(count)]
-                    self.publisher.publish(encode_record_batch(topic, records))
+                    try:
+                        self.publisher.publish(encode_record_batch(topic, records))
+                    except BaseException:
+                        kept.extendleft(reversed(records))  # kept for the next sending
+                        raise
                     self.records_sent += count
 
     def stop(self) -> None:

@@ -4,10 +4,11 @@ The loop topics come in the loop processes' record batches (:data:`TOPIC_RECORD`
 :data:`~rths_msgs_py.contract.RECORD_PERIOD_S`; :class:`rths_msgs_py.runtime.ros.RecordBatcher`)
 with the loop's QoS (reliable, keep-all), so a step is never lost between a node and the bag,
 and the recorder is not a reader on the loop's path. Each record goes into the bag under its
-own topic, at the time its node sent it. With ``stop_on_finish`` the recorder closes the bag
-and exits once the run state says ``finished`` or ``aborted`` and every loop topic has the
-run's steps; on SIGINT or SIGTERM it closes the bag too, so the bag stays readable up to that
-point.
+own topic, at the time its node sent it. A loop topic named in ``direct_topics`` (that of a
+node of the lab's own, which sends no batches) is read from its own messages instead. With
+``stop_on_finish`` the recorder closes the bag and exits once the run state says ``finished``
+or ``aborted`` and every loop topic has the run's steps; on SIGINT or SIGTERM it closes the
+bag too, so the bag stays readable up to that point.
 
 With ``live`` the recorder also serves every topic it records over the Foxglove WebSocket
 protocol (:mod:`rths_substructure.recording.live`): the callbacks hand each message to a
@@ -50,7 +51,12 @@ from rths_msgs_py.runtime.ros import (
     run_node,
 )
 from rths_msgs_py.runtime.wire import decode_record_batch
-from rths_substructure.recording.bag import RECORDER_PARAMETERS, TYPESTORE, BagWriterThread
+from rths_substructure.recording.bag import (
+    RECORDER_PARAMETERS,
+    TYPESTORE,
+    BagWriterThread,
+    direct_topics_of,
+)
 from rths_substructure.recording.live import LiveConfig, LiveError, LiveView
 
 MSG_CLASSES = {
@@ -87,6 +93,15 @@ class RecorderNode(Node):
             UInt8MultiArray, TOPIC_RECORD, self._on_batch, LOOP_QOS, raw=True
         )
         loop.take(self._batches, on_error=self._on_loop_error)
+        self._direct = direct_topics_of(str(values['direct_topics']))
+        direct = {
+            topic: loop_node.create_subscription(
+                JointState, topic, self._writer_for(topic), LOOP_QOS, raw=True
+            )
+            for topic in self._direct
+        }
+        for subscription in direct.values():
+            loop.take(subscription, on_error=self._on_loop_error)
         self._subscriptions_by_topic = {
             topic: self.create_subscription(
                 MSG_CLASSES[msgtype],
@@ -98,7 +113,9 @@ class RecorderNode(Node):
             for topic, msgtype in TOPIC_TYPES.items()
             if topic not in RECORDED_LOOP_TOPICS
         }
-        self._readiness = ReadinessAnnouncer(self, subscriptions=[(self._batches, 1)])
+        self._readiness = ReadinessAnnouncer(
+            self, subscriptions=[(self._batches, 1), *((sub, 1) for sub in direct.values())]
+        )
         self._timer = self.create_timer(0.05, self._check_drained)
         self.get_logger().info(f'recording to {self._bag.path} ({values["storage"]})')
 
@@ -140,6 +157,8 @@ class RecorderNode(Node):
         if topic not in RECORDED_LOOP_TOPICS:
             msg = f'{TOPIC_RECORD}: a batch of {topic!r}, not a loop topic'
             raise ContractError(msg)
+        if topic in self._direct:  # read from its own messages (direct_topics)
+            return
         for stamp, record in records:
             if not self._record(topic, stamp, record):
                 return

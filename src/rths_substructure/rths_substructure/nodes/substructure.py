@@ -38,6 +38,7 @@ import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.node import Node
+from rclpy.serialization import serialize_message
 from rclpy.task import Future
 from std_msgs.msg import String
 
@@ -337,13 +338,15 @@ class SubstructureNode(Node):
         self._timing.sent_at(step, self._sent_at)
         if self._floors_pub is not None:  # for the record, after the loop's message
             self._floors_pub.publish(
-                to_floors_state(
-                    FloorsSample(
-                        step=step,
-                        numerical=tuple(self._structure.floors),  # type: ignore[union-attr]
-                        reference=tuple(self._plan.reference_floors[step]),  # type: ignore[union-attr]
-                    ),
-                    self._rate_hz,
+                serialize_message(
+                    to_floors_state(
+                        FloorsSample(
+                            step=step,
+                            numerical=tuple(self._structure.floors),  # type: ignore[union-attr]
+                            reference=tuple(self._plan.reference_floors[step]),  # type: ignore[union-attr]
+                        ),
+                        self._rate_hz,
+                    )
                 )
             )
 
