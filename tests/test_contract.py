@@ -208,28 +208,6 @@ def test_a_record_batch_is_the_cdr_of_rclpy_and_rosbags_and_keeps_its_records_in
     assert decode_record_batch(encode_record_batch('/rths/command', [])) == ('/rths/command', [])
 
 
-@pytest.mark.parametrize('floors', [1, 3, 5])
-def test_a_floors_message_is_the_cdr_of_rclpy_and_rosbags(floors):
-    from rclpy.serialization import deserialize_message
-    from sensor_msgs.msg import JointState
-
-    from rths_msgs_py.contract import FloorsSample, floor_joint_names
-    from rths_msgs_py.runtime.ros import from_floors_state
-    from rths_msgs_py.runtime.wire import encode_floors_sample
-    from rths_substructure.recording.bag import TYPESTORE
-
-    sample = FloorsSample(
-        step=4099,
-        numerical=tuple(0.001 * (i + 1) for i in range(floors)),
-        reference=tuple(-0.002 * (i + 1) for i in range(floors)),
-    )
-    data = encode_floors_sample(sample, 4096.0)
-    assert from_floors_state(deserialize_message(data, JointState), 4096.0) == sample
-    theirs = TYPESTORE.deserialize_cdr(data, JOINT_STATE_TYPE)
-    assert list(theirs.name) == floor_joint_names(floors)
-    assert bytes(TYPESTORE.serialize_cdr(theirs, JOINT_STATE_TYPE)) == data  # byte for byte
-
-
 def test_a_record_batch_that_does_not_add_up_is_refused():
     from rths_msgs_py.contract import RECORD_TYPE
     from rths_substructure.recording.bag import TYPESTORE

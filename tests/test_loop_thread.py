@@ -14,7 +14,6 @@ from std_msgs.msg import String, UInt8MultiArray
 
 import rths_msgs_py.runtime.ros as ros_runtime
 from rths_msgs_py.contract import (
-    RECORD_BATCH_MAX,
     RECORD_SEND_MARGIN_S,
     TOPIC_COMMAND,
     TOPIC_DESIRED,
@@ -320,28 +319,6 @@ def test_record_batches_go_when_due_with_room_left_in_order_and_lose_nothing(mon
         (TOPIC_MEASURED, [(100_051_000_000, b'm0'), (100_111_000_000, b'm1')])
     ]
     assert batcher.records_sent == 5
-
-
-def test_record_batches_are_cut_at_their_most_records_and_go_when_that_many_are_kept(
-    monkeypatch,
-):
-    clock = _Clock()
-    monkeypatch.setattr(ros_runtime, 'time', clock)
-    node = _RecordNode()
-    batcher = RecordBatcher(node, period_s=0.05)
-    batcher.add(TOPIC_DESIRED)
-    for k in range(2 * RECORD_BATCH_MAX + 88):
-        batcher.keep(TOPIC_DESIRED, k.to_bytes(4, 'little'))
-        batcher.send_if_due(overdue=True)  # as a composed lock-step loop does, at no time
-        if k == RECORD_BATCH_MAX - 2:
-            assert node.sent == []  # neither the period nor the most records yet
-    sizes = [len(decode_record_batch(data)[1]) for data in node.sent]
-    assert sizes == [RECORD_BATCH_MAX, RECORD_BATCH_MAX]  # sent as each batch filled
-    batcher.stop()
-    records = [r for data in node.sent for _, r in decode_record_batch(data)[1]]
-    assert [int.from_bytes(r, 'little') for r in records] == list(range(2 * RECORD_BATCH_MAX + 88))
-    with pytest.raises(TypeError, match='as its CDR bytes, not JointState'):
-        batcher.keep(TOPIC_DESIRED, JointState())
 
 
 @pytest.mark.ros

@@ -84,10 +84,6 @@ not a reader of the loop topics and wakes no process at each step."""
 RECORD_PERIOD_S = 0.05
 """How often a loop process sends its record batches (about what a killed one loses)."""
 
-RECORD_BATCH_MAX = 256
-"""The most records in one batch (a floors batch stays under 64 kB, one UDP datagram); a loop
-process that keeps this many sends them without waiting for the period (lock-step)."""
-
 RECORD_SEND_MARGIN_S = 0.0003
 """A loop thread sends its record batches only with this long left before its next step."""
 

@@ -40,7 +40,6 @@ from std_msgs.msg import String, UInt8MultiArray
 
 from rths_msgs_py.contract import (
     INTERFACE_JOINT,
-    RECORD_BATCH_MAX,
     RECORD_PERIOD_S,
     RECORD_SEND_MARGIN_S,
     TOPIC_NODE_STATE,
@@ -888,7 +887,6 @@ class RecordBatcher:
         self._kept: dict[str, collections.deque[tuple[int, bytes]]] = {}
         self._sending = threading.Lock()  # the loop thread's batches and the last ones
         self._sent_at = time.monotonic()
-        self._kept_since = 0  # records kept since the last sending, every topic
         self._reported = False
         self.records_sent = 0
 
@@ -907,12 +905,9 @@ class RecordBatcher:
             msg = f'{topic}: a loop message is sent as its CDR bytes, not {type(data).__name__}'
             raise TypeError(msg)
         self._kept[topic].append((time.time_ns(), data))
-        self._kept_since += 1
 
     def send_if_due(self, *, before: float | None = None, overdue: bool = False) -> None:
-        """Send the batches once ``period_s`` has passed since the last sending.
-
-        Also once :data:`RECORD_BATCH_MAX` records were kept since then.
+        """Send the batches if ``period_s`` has passed since the last sending.
 
         Args:
             before: A ``time.monotonic()`` by which the caller must be free again (the next
@@ -923,10 +918,7 @@ class RecordBatcher:
 
         """
         now = time.monotonic()
-        if (
-            now - self._sent_at < self.period_s * (2 if overdue else 1)
-            and self._kept_since < RECORD_BATCH_MAX
-        ):
+        if now - self._sent_at < self.period_s * (2 if overdue else 1):
             return
         if before is not None and before - now < RECORD_SEND_MARGIN_S:
             return
@@ -936,7 +928,7 @@ class RecordBatcher:
             self._report(err)
 
     def send(self) -> None:
-        """Send what each topic kept since the last, in batches of at most RECORD_BATCH_MAX.
+        """Send one batch of each topic with messages kept since the last.
 
         The topics go in the reverse of the order they were added: the substructure's
         record-only topics (``/rths/reference``, ``/rths/floors``, added after
@@ -945,10 +937,9 @@ class RecordBatcher:
         """
         with self._sending:
             self._sent_at = time.monotonic()
-            self._kept_since = 0
             for topic, kept in reversed(self._kept.items()):
-                while kept:  # batches of at most RECORD_BATCH_MAX: no fragmented sample
-                    count = min(len(kept), RECORD_BATCH_MAX)
+                count = len(kept)
+                if count:
                     records = [kept.popleft() for _ in range(count)]
                     try:
                         self.publisher.publish(encode_record_batch(topic, records))

@@ -27,9 +27,7 @@ from rths_msgs_py.contract import (
     INTERFACE_JOINT,
     NS_PER_S,
     ContractError,
-    FloorsSample,
     LoopSample,
-    floor_joint_names,
     loop_sample_of,
     split_stamp,
     stamp_ns_to_step,
@@ -248,62 +246,3 @@ def decode_record_batch(data: bytes) -> tuple[str, list[tuple[int, bytes]]]:
         msg = f'record batch of {topic}: {len(records)} records, its layout says {count}'
         raise ContractError(msg)
     return topic, records
-
-
-@lru_cache(maxsize=8)
-def _named_prefix(names: tuple[str, ...]) -> tuple[bytes, int]:
-    """A ``JointState``'s bytes from ``frame_id`` to the position count; the padding after it.
-
-    Offsets count from the end of the encapsulation header, the stamp's 8 bytes first.
-    """
-    out = bytearray(_U32.pack(1) + b'\x00')  # frame_id: length 1, the NUL
-    offset = 8 + len(out)
-    out += b'\x00' * _pad(offset, 4) + _U32.pack(len(names))
-    for name in names:
-        raw = name.encode() + b'\x00'
-        offset = 8 + len(out)
-        out += b'\x00' * _pad(offset, 4) + _U32.pack(len(raw)) + raw
-    offset = 8 + len(out)
-    out += b'\x00' * _pad(offset, 4)
-    return bytes(out), _pad(8 + len(out) + 4, 8)
-
-
-def encode_named_positions(
-    step: int, rate_hz: float, names: Sequence[str], positions: Sequence[float]
-) -> bytes:
-    """A ``JointState`` (CDR) of ``names`` at ``positions`` at the step's time, no velocities.
-
-    Its effort is empty too.
-
-    Raises:
-        ContractError: Not one position a name.
-
-    """
-    values = [float(v) for v in positions]
-    if len(values) != len(names):
-        msg = f'{len(names)} joint names and {len(values)} positions'
-        raise ContractError(msg)
-    sec, nanosec = split_stamp(step_to_stamp_ns(step, rate_hz))
-    prefix, pad = _named_prefix(tuple(names))
-    return b''.join(
-        (
-            CDR_LE,
-            _STAMP.pack(sec, nanosec),
-            prefix,
-            _U32.pack(len(values)),
-            b'\x00' * pad if values else b'',
-            struct.pack(f'<{len(values)}d', *values),
-            _U32.pack(0),
-            _U32.pack(0),
-        )
-    )
-
-
-def encode_floors_sample(sample: FloorsSample, rate_hz: float) -> bytes:
-    """The ``/rths/floors`` message of ``sample``, CDR bytes (as ``to_floors_state`` builds it)."""
-    return encode_named_positions(
-        sample.step,
-        rate_hz,
-        floor_joint_names(len(sample.numerical)),
-        (*sample.numerical, *sample.reference),
-    )

@@ -38,6 +38,7 @@ import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.node import Node
+from rclpy.serialization import serialize_message
 from rclpy.task import Future
 from std_msgs.msg import String
 
@@ -64,12 +65,13 @@ from rths_msgs_py.runtime.ros import (
     declare_parameters,
     from_status,
     run_node,
+    to_floors_state,
     to_status,
     wait_until_acked,
     watchdog_period_s,
 )
 from rths_msgs_py.runtime.ticker import Ticker
-from rths_msgs_py.runtime.wire import decode_loop_sample, encode_floors_sample, encode_loop_sample
+from rths_msgs_py.runtime.wire import decode_loop_sample, encode_loop_sample
 from rths_substructure.analysis.timing import LoopTiming
 from rths_substructure.dynamics.integrators import IntegrationError
 from rths_substructure.parameters import PARAMETERS, PartitionedPlan, SignalPlan, plan_test
@@ -336,13 +338,15 @@ class SubstructureNode(Node):
         self._timing.sent_at(step, self._sent_at)
         if self._floors_pub is not None:  # for the record, after the loop's message
             self._floors_pub.publish(
-                encode_floors_sample(
-                    FloorsSample(
-                        step=step,
-                        numerical=tuple(self._structure.floors),  # type: ignore[union-attr]
-                        reference=tuple(self._plan.reference_floors[step]),  # type: ignore[union-attr]
-                    ),
-                    self._rate_hz,
+                serialize_message(
+                    to_floors_state(
+                        FloorsSample(
+                            step=step,
+                            numerical=tuple(self._structure.floors),  # type: ignore[union-attr]
+                            reference=tuple(self._plan.reference_floors[step]),  # type: ignore[union-attr]
+                        ),
+                        self._rate_hz,
+                    )
                 )
             )
 
