@@ -143,18 +143,11 @@ def standalone_compensator(env: dict[str, str], *ros_args: str) -> Iterator[list
 
 
 def run_with_fake_node(
-    fake_script: str,
-    fake_arg: str,
-    config: Path,
-    bag: Path,
-    *,
-    real: tuple[str, ...],
-    direct: tuple[str, ...],
+    fake_script: str, fake_arg: str, config: Path, bag: Path, *, real: tuple[str, ...]
 ) -> str:
     """Run the ``real`` nodes (the recorder and the substructure among them) against a fake
     node (a Python script taking one argument) until the substructure exits with 3 (aborted)
-    and the recorder has closed the bag; stop everything; return the substructure's output.
-    The fake sends no record batches: the recorder reads its ``direct`` topics directly."""
+    and the recorder has closed the bag; stop everything; return the substructure's output."""
     from rths_substructure.graph.launch import node_argv
 
     env = isolated_env()
@@ -167,11 +160,7 @@ def run_with_fake_node(
         )
     }
     for name in real:
-        overrides = (
-            {'output': str(bag), 'direct_topics': ','.join(direct)}
-            if name == 'recorder'
-            else {'expected_recorders': 1}
-        )
+        overrides = {'output': str(bag)} if name == 'recorder' else {'expected_recorders': 1}
         procs[name] = subprocess.Popen(
             node_argv(name, config, overrides),
             env=env,

@@ -28,12 +28,7 @@ from rths_msgs_py.runtime.ros import (
     from_joint_state,
     to_joint_state,
 )
-from rths_msgs_py.runtime.wire import (
-    decode_loop_sample,
-    decode_record_batch,
-    encode_loop_sample,
-    encode_record_batch,
-)
+from rths_msgs_py.runtime.wire import decode_loop_sample, encode_loop_sample
 
 
 @pytest.mark.parametrize('rate', [1024.0, 2048.0, 4096.0, 1000.0, 333.0])
@@ -180,54 +175,6 @@ def test_wire_codec_refuses_what_breaks_the_contract():
     two.position = np.array([0.0, 1.0])
     with pytest.raises(ContractError, match='one joint'):
         decode_loop_sample(TYPESTORE.serialize_cdr(two, JOINT_STATE_TYPE), 1024.0)
-
-
-def test_a_record_batch_is_the_cdr_of_rclpy_and_rosbags_and_keeps_its_records_in_order():
-    from rclpy.serialization import deserialize_message, serialize_message
-    from std_msgs.msg import UInt8MultiArray
-
-    from rths_msgs_py.contract import RECORD_TYPE, TOPIC_FLOORS
-    from rths_substructure.recording.bag import TYPESTORE
-
-    records = [
-        (1_797_586_572_000_000_000 + 976_563 * k, encode_loop_sample(sample, 1024.0))
-        for k, sample in enumerate(WIRE_SAMPLES)
-    ]
-    records.append((1_797_586_573_000_000_001, b'\x00\x01\x00\x00odd length'))
-    for topic in ('/rths/desired', TOPIC_FLOORS, '/x'):  # label lengths 14, 13, 3: padding
-        data = encode_record_batch(topic, records)
-        assert decode_record_batch(data) == (topic, records)
-        theirs = TYPESTORE.deserialize_cdr(data, RECORD_TYPE)
-        assert theirs.layout.dim[0].label == topic
-        assert theirs.layout.dim[0].size == len(records)
-        assert bytes(TYPESTORE.serialize_cdr(theirs, RECORD_TYPE)) == data
-        msg = deserialize_message(data, UInt8MultiArray)
-        assert msg.layout.dim[0].label == topic
-        # rclpy leaves the padding bytes as they were in memory: equal once read
-        assert decode_record_batch(bytes(serialize_message(msg))) == (topic, records)
-    assert decode_record_batch(encode_record_batch('/rths/command', [])) == ('/rths/command', [])
-
-
-def test_a_record_batch_that_does_not_add_up_is_refused():
-    from rths_msgs_py.contract import RECORD_TYPE
-    from rths_substructure.recording.bag import TYPESTORE
-
-    data = encode_record_batch('/rths/measured', [(1, b'abcdef'), (2, b'gh')])
-    with pytest.raises(ContractError, match='little-endian'):
-        decode_record_batch(b'\x00\x00' + data[2:])
-    with pytest.raises(ContractError, match='data truncated'):
-        decode_record_batch(data[:-3])
-    msg = TYPESTORE.deserialize_cdr(data, RECORD_TYPE)
-    msg.layout.dim[0].size = 3
-    with pytest.raises(ContractError, match='2 records, its layout says 3'):
-        decode_record_batch(bytes(TYPESTORE.serialize_cdr(msg, RECORD_TYPE)))
-    msg.layout.dim[0].size = 2
-    msg.data = msg.data[:-1]  # the last record's bytes one short
-    with pytest.raises(ContractError, match='runs past the data'):
-        decode_record_batch(bytes(TYPESTORE.serialize_cdr(msg, RECORD_TYPE)))
-    msg.layout.dim = []
-    with pytest.raises(ContractError, match='no topic'):
-        decode_record_batch(bytes(TYPESTORE.serialize_cdr(msg, RECORD_TYPE)))
 
 
 def test_joint_state_with_two_joints_is_refused():

@@ -19,13 +19,7 @@ import pytest
 import yaml
 
 from rths_compensator.metrics import mean_delay
-from rths_msgs_py.contract import (
-    LOOP_TOPICS,
-    TOPIC_COMMAND,
-    TOPIC_DESIRED,
-    TOPIC_MEASURED,
-    TOPIC_TYPES,
-)
+from rths_msgs_py.contract import LOOP_TOPICS, TOPIC_TYPES
 from rths_msgs_py.models.plants import MODEL_1
 from rths_substructure.analysis.run import loop_arrays, read_run
 from rths_substructure.experiment.config import load_experiment
@@ -301,12 +295,10 @@ def test_a_killed_loop_container_leaves_no_process_behind(tmp_path):
 )
 def test_a_node_killed_midway_stops_the_test_and_keeps_the_bag(tmp_path, node, sig, how, exit_code):
     killed_at = []
-    killed_wall_ns = []
 
     def kill(pids, _):
         os.kill(pids[node], sig)
         killed_at.append(time.monotonic())
-        killed_wall_ns.append(time.time_ns())
 
     # A node shut down cleanly closes first (up to CLOSE_LIMIT_S, 4 s): the watchdogs (1 s of
     # no command at the actuator, 2 s of no measurement) must not end the test before it exits,
@@ -334,11 +326,6 @@ def test_a_node_killed_midway_stops_the_test_and_keeps_the_bag(tmp_path, node, s
     run = read_run(out / 'bag')
     measured = loop_arrays(run)['displacement']
     assert np.all(np.isfinite(measured))  # every step up to the fault is in the bag
-    # what the node sent for the record before the signal is there (docs/lab.md): it loses
-    # at most what it had kept since its last record batch (about 0.05 s; a signal shuts its
-    # rclpy context down before the last batches could go)
-    own = {'actuator_sim': TOPIC_MEASURED, 'compensator': TOPIC_COMMAND}.get(node, TOPIC_DESIRED)
-    assert killed_wall_ns[0] - int(run.sent_ns[own].max()) < 0.15e9
     assert_no_process_left(out)
 
 

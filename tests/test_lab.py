@@ -260,12 +260,7 @@ def test_the_actuator_holds_position_when_commands_stop(tmp_path):
     )
     bag = tmp_path / 'bag'
     run_with_fake_node(
-        FAKE_COMPENSATOR,
-        '700',
-        config,
-        bag,
-        real=('recorder', 'actuator_sim', 'substructure'),
-        direct=('/rths/command',),  # the fake's: a node of the lab's own, without batches
+        FAKE_COMPENSATOR, '700', config, bag, real=('recorder', 'actuator_sim', 'substructure')
     )
     run = read_run(bag)
     # the actuator's watchdog (0.5 s) ended it, not the substructure's 60 s measurement timeout

@@ -10,29 +10,18 @@ import rclpy
 import yaml
 from rosbags.rosbag2 import Reader
 from sensor_msgs.msg import JointState
-from std_msgs.msg import String, UInt8MultiArray
+from std_msgs.msg import String
 
-import rths_msgs_py.runtime.ros as ros_runtime
-from rths_msgs_py.contract import (
-    RECORD_SEND_MARGIN_S,
-    TOPIC_COMMAND,
-    TOPIC_DESIRED,
-    TOPIC_MEASURED,
-    TOPIC_NODE_STATE,
-    TOPIC_RECORD,
-    LoopSample,
-)
+from rths_msgs_py.contract import TOPIC_COMMAND, TOPIC_MEASURED, TOPIC_NODE_STATE, LoopSample
 from rths_msgs_py.runtime.ros import (
     LATCHED_QOS,
     LOOP_QOS,
     LoopThread,
     ReadinessAnnouncer,
-    RecordBatcher,
     from_joint_state,
     from_status,
     to_joint_state,
 )
-from rths_msgs_py.runtime.wire import decode_record_batch, encode_loop_sample
 from rths_substructure.recording.bag import TYPESTORE, BagWriterThread
 
 from helpers import isolated_env
@@ -244,130 +233,6 @@ def test_a_node_is_announced_ready_only_once_its_other_conditions_hold(context):
     finally:
         node.destroy_node()
         listener.destroy_node()
-
-
-class _Clock:
-    """``time`` for the record batcher: a monotonic clock moved by hand."""
-
-    def __init__(self) -> None:
-        self.now = 100.0
-
-    def monotonic(self) -> float:
-        return self.now
-
-    def time_ns(self) -> int:
-        return int(self.now * 1e9)
-
-
-class _RecordNode:
-    """A node whose one publisher keeps what it sends, and can be made to fail."""
-
-    def __init__(self) -> None:
-        self.sent: list[bytes] = []
-        self.failing = False
-
-    def create_publisher(self, msg_type, topic, qos):
-        assert (msg_type.__name__, topic, qos) == ('UInt8MultiArray', TOPIC_RECORD, LOOP_QOS)
-        return self
-
-    def publish(self, data: bytes) -> None:
-        if self.failing:
-            raise RuntimeError('context is shut down')
-        self.sent.append(data)
-
-
-def test_record_batches_go_when_due_with_room_left_in_order_and_lose_nothing(monkeypatch, capsys):
-    clock = _Clock()
-    monkeypatch.setattr(ros_runtime, 'time', clock)
-    node = _RecordNode()
-    batcher = RecordBatcher(node, period_s=0.05)
-    for topic in (TOPIC_DESIRED, TOPIC_COMMAND, TOPIC_MEASURED):
-        batcher.add(topic)
-    batcher.keep(TOPIC_DESIRED, b'd0')
-    clock.now += 0.001
-    batcher.keep(TOPIC_COMMAND, b'c0')
-    batcher.keep(TOPIC_DESIRED, b'd1')
-    clock.now += 0.048  # 49 ms since the batcher began: not yet due
-    batcher.send_if_due()
-    assert node.sent == []
-    clock.now += 0.002
-    batcher.send_if_due(before=clock.now + RECORD_SEND_MARGIN_S / 2)  # no room before a step
-    assert node.sent == []
-    batcher.send_if_due(before=clock.now + 2 * RECORD_SEND_MARGIN_S)
-    # the topics in the reverse of their adding (record-only ones before the loop's);
-    # no batch of a topic with nothing kept
-    assert [decode_record_batch(data) for data in node.sent] == [
-        (TOPIC_COMMAND, [(100_001_000_000, b'c0')]),
-        (TOPIC_DESIRED, [(100_000_000_000, b'd0'), (100_001_000_000, b'd1')]),
-    ]
-    assert batcher.records_sent == 3
-    node.sent.clear()
-    batcher.keep(TOPIC_MEASURED, b'm0')
-    clock.now += 0.01
-    batcher.send_if_due()  # 10 ms after the last sending
-    assert node.sent == []
-    node.failing = True
-    clock.now += 0.05
-    batcher.send_if_due()  # fails: said once, the record kept
-    batcher.keep(TOPIC_MEASURED, b'm1')
-    clock.now += 0.05
-    batcher.send_if_due()  # fails again: not said again
-    assert capsys.readouterr().err.count('record batches: RuntimeError: context is shut down') == 1
-    node.failing = False
-    batcher.stop()  # the rest, whatever the period
-    assert [decode_record_batch(data) for data in node.sent] == [
-        (TOPIC_MEASURED, [(100_051_000_000, b'm0'), (100_111_000_000, b'm1')])
-    ]
-    assert batcher.records_sent == 5
-
-
-@pytest.mark.ros
-def test_a_loop_process_sends_its_loop_messages_for_the_record_in_batches(context):
-    """Over DDS: the loop publishers' messages, sent by the loop thread while it waits and
-    the rest when it stops, in order, each with the time it was sent."""
-    loop = LoopThread()
-    node = loop.loop_node('source_loop')
-    command = loop.publisher(node, TOPIC_COMMAND)
-    measured = loop.publisher(node, TOPIC_MEASURED)
-    loop.subscribe(node, TOPIC_DESIRED, lambda _: None, on_error=print)  # a loop to wait in
-    recorder = rclpy.create_node('recorder')
-    batches: list[bytes] = []
-    recorder.create_subscription(UInt8MultiArray, TOPIC_RECORD, batches.append, LOOP_QOS, raw=True)
-    loop.start()
-    payloads = [encode_loop_sample(LoopSample(step=k, position=1e-3 * k), 1024.0) for k in range(8)]
-    try:
-        _wait(lambda: loop.records.publisher.get_subscription_count() == 1)
-        assert command.get_subscription_count() == 0  # the recorder reads no loop topic
-        began = time.time_ns()
-        for data in payloads[:4]:
-            command.publish(data)
-        measured.publish(payloads[4])
-        # the loop thread wakes at least every 0.1 s and sends what is due before it waits
-        deadline = time.monotonic() + 10
-        while len(batches) < 2 and time.monotonic() < deadline:
-            rclpy.spin_once(recorder, timeout_sec=0.05)
-        assert len(batches) >= 2  # sent while the loop waited
-        sent_while_running = len(batches)
-        for data in payloads[5:]:
-            command.publish(data)
-    finally:
-        loop.stop()  # sends the rest
-        deadline = time.monotonic() + 10
-        while sum(len(r) for _, r in map(decode_record_batch, batches)) < 8:
-            assert time.monotonic() < deadline, 'the last records never came'
-            rclpy.spin_once(recorder, timeout_sec=0.05)
-        loop.destroy()
-        recorder.destroy_node()
-    assert len(batches) > sent_while_running
-    records: dict[str, list[tuple[int, bytes]]] = {TOPIC_COMMAND: [], TOPIC_MEASURED: []}
-    for topic, batch in map(decode_record_batch, batches):
-        records[topic] += batch
-    assert [data for _, data in records[TOPIC_COMMAND]] == payloads[:4] + payloads[5:]
-    assert [data for _, data in records[TOPIC_MEASURED]] == payloads[4:5]
-    stamps = [stamp for stamp, _ in records[TOPIC_COMMAND]]
-    assert began <= stamps[0] <= stamps[-1] <= time.time_ns()
-    assert stamps == sorted(stamps)
-    assert loop.records.records_sent == 8
 
 
 def test_bag_writer_thread_writes_sqlite3_from_any_thread(tmp_path):

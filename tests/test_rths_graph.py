@@ -130,12 +130,7 @@ def test_a_non_finite_integration_through_the_graph_stops_and_keeps_the_bag(tmp_
     config = _copy(tmp_path, 'rths_elcentro.yaml', substructure={'ground': {'max_duration_s': 3.0}})
     bag = tmp_path / 'bag'
     out = run_with_fake_node(
-        FAKE_ACTUATOR,
-        '300',
-        config,
-        bag,
-        real=('recorder', 'compensator', 'substructure'),
-        direct=('/rths/measured',),  # the fake's: a node of the lab's own, without batches
+        FAKE_ACTUATOR, '300', config, bag, real=('recorder', 'compensator', 'substructure')
     )
     assert 'non-finite at step 300' in out
     analysis = analyze_run(read_run(bag))

@@ -76,7 +76,7 @@ class ActuatorSimNode(Node):
         self._readiness = ReadinessAnnouncer(
             self,
             loop=loop,
-            publishers=[(self._publisher, 1), (loop.records.publisher, recorders)],
+            publishers=[(self._publisher, 1 + recorders)],
             subscriptions=[(self._subscription, 1)],
         )
         self._command_timeout_s = float(values['command_timeout_s'])

@@ -227,7 +227,7 @@ class CompensatorNode(Node):
         self._readiness = ReadinessAnnouncer(
             self,
             loop=loop,
-            publishers=[(self._publisher, 1), (loop.records.publisher, recorders)],
+            publishers=[(self._publisher, 1 + recorders)],
             subscriptions=subscriptions,
             also=[self._designer.started],
         )

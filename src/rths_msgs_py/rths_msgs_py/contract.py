@@ -75,26 +75,12 @@ TOPIC_FLOORS = '/rths/floors'
 (joints ``floor_1`` ... ``floor_n``) and the reference structure's (``reference_floor_1`` ...),
 for criteria over the whole structure (the vRTHS benchmark's J4-J9)."""
 
-TOPIC_RECORD = '/rths/record'
-"""The loop messages for the record, in batches (``std_msgs/msg/UInt8MultiArray``, one loop
-topic a message: :func:`rths_msgs_py.runtime.wire.encode_record_batch`). Each loop process
-sends what its loop publishers sent about every :data:`RECORD_PERIOD_S`, so the recorder is
-not a reader of the loop topics and wakes no process at each step."""
-
-RECORD_PERIOD_S = 0.05
-"""How often a loop process sends its record batches (about what a killed one loses)."""
-
-RECORD_SEND_MARGIN_S = 0.0003
-"""A loop thread sends its record batches only with this long left before its next step."""
-
-RECORD_TYPE = 'std_msgs/msg/UInt8MultiArray'
-
 TOPIC_DIAGNOSTICS = '/diagnostics'
 """The loop's timing while it runs (``diagnostic_msgs/DiagnosticArray``, the ROS 2 standard)."""
 
 LOOP_TOPICS = (TOPIC_DESIRED, TOPIC_COMMAND, TOPIC_MEASURED)
 RECORDED_LOOP_TOPICS = (*LOOP_TOPICS, TOPIC_REFERENCE, TOPIC_FLOORS)
-"""Per-step topics recorded; the recorder has them from :data:`TOPIC_RECORD`."""
+"""Per-step topics the recorder takes with the loop's QoS."""
 STATUS_TOPICS = (
     TOPIC_INTERLOCK,
     TOPIC_RUN_INFO,

@@ -23,7 +23,6 @@ import os
 import signal
 import sys
 import threading
-import time
 from collections.abc import Callable, Iterable, MutableMapping, Sequence
 from dataclasses import replace
 from pathlib import Path
@@ -36,14 +35,11 @@ from rclpy.guard_condition import GuardCondition
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.subscription import Subscription
 from sensor_msgs.msg import JointState
-from std_msgs.msg import String, UInt8MultiArray
+from std_msgs.msg import String
 
 from rths_msgs_py.contract import (
     INTERFACE_JOINT,
-    RECORD_PERIOD_S,
-    RECORD_SEND_MARGIN_S,
     TOPIC_NODE_STATE,
-    TOPIC_RECORD,
     FloorsSample,
     LoopSample,
     StepSequence,
@@ -68,7 +64,6 @@ from rths_msgs_py.runtime.realtime import (
     lock_memory,
     settle_process,
 )
-from rths_msgs_py.runtime.wire import encode_record_batch
 
 LOOP_QOS = QoSProfile(
     reliability=ReliabilityPolicy.RELIABLE,
@@ -355,8 +350,6 @@ def run_nodes(
             if loop is not None:
                 loop.stop(timeout_s=0.5)  # first: nothing is taken while the nodes close
             _ACKS.begin()
-            if loop is not None and loop._records is not None and nodes:  # the last batches
-                wait_until_acked(nodes[0], [loop._records.publisher])
             for node in nodes:
                 try:
                     node.close()
@@ -575,22 +568,8 @@ class LoopThread:
         self._settings = RealtimeSettings()
         self._scheduled = threading.Event()
         self._cpu_latency: CpuLatencyRequest | None = None
-        self._records: RecordBatcher | None = None  # made with the first loop publisher
         self.in_force: RealtimeInForce | None = None
         """The loop thread's scheduling once started (``None``: no loop topics here)."""
-
-    @property
-    def records(self) -> RecordBatcher:
-        """What this process's loop publishers send, for the recorder.
-
-        Raises:
-            RuntimeError: No loop publisher made yet (:meth:`publisher`).
-
-        """
-        if self._records is None:
-            msg = 'no loop publisher in this process yet: nothing is recorded from it'
-            raise RuntimeError(msg)
-        return self._records
 
     def loop_node(self, name: str) -> Any:
         """A node for loop topics (e.g. ``compensator_loop``), destroyed with the thread."""
@@ -604,9 +583,6 @@ class LoopThread:
         """A loop publisher of ``topic`` on ``node`` (a :meth:`loop_node`)."""
         if self._local_hops:
             self._local_publishers[topic] = self._local_publishers.get(topic, 0) + 1
-        if self._records is None:
-            self._records = RecordBatcher(node)
-        self._records.add(topic)
         return LoopPublisher(node.create_publisher(JointState, topic, LOOP_QOS), self, topic)
 
     def subscribe(self, node: Any, topic: str, callback: Any, *, on_error: Any) -> Any:
@@ -663,14 +639,9 @@ class LoopThread:
         """Run what is queued for this thread, in order, until none is left.
 
         The calls asked for (:meth:`call_soon`) go first, then each handed-over message to its
-        local readers: one pass over both queues per wake-up of the loop. Composed in lock-step
-        the nodes hand each other every step of a run here without a wait, so the record
-        batches go from here too once they are overdue.
+        local readers: one pass over both queues per wake-up of the loop.
         """
-        records = self._records
         while (self._calls or self._handed) and not self._stopping.is_set():
-            if records is not None:
-                records.send_if_due(overdue=True)
             if self._calls:
                 callback, on_error = self._calls.popleft()
                 try:
@@ -733,11 +704,7 @@ class LoopThread:
             )
 
     def stop(self, timeout_s: float = 2.0) -> None:
-        """Stop taking messages, join the thread, let the CPUs idle again (idempotent).
-
-        Then what the loop publishers sent and the recorder has not had yet goes out (the last
-        record batches), before the nodes close and wait for their readers' acknowledgements.
-        """
+        """Stop taking messages, join the thread, let the CPUs idle again (idempotent)."""
         self._stopping.set()
         try:
             if self._wake is not None:
@@ -748,8 +715,6 @@ class LoopThread:
         finally:  # once the loop has ended, or given up on
             if self._cpu_latency is not None:
                 self._cpu_latency.release()
-            if self._records is not None:
-                self._records.stop()
 
     def destroy(self) -> None:
         """Destroy the loop nodes (after :meth:`stop`; not while the thread still runs)."""
@@ -769,7 +734,6 @@ class LoopThread:
         self.in_force = apply_to_thread(self._settings)
         self._scheduled.set()
         entries = list(self._entries)
-        records = self._records
         context = self._nodes[0].context
         try:
             while (entries or self._local_readers) and not self._stopping.is_set():
@@ -790,8 +754,6 @@ class LoopThread:
                         for subscription, _ in entries:
                             wait_set.add_subscription(subscription.handle)
                         wait_set.add_guard_condition(self._wake.handle)
-                        if records is not None:  # nothing else to do: the record's turn
-                            records.send_if_due()
                         wait_set.wait(WAKE_NS)  # the guard wakes it at once on stop
                         for index, entry in enumerate(entries):
                             if wait_set.is_ready('subscription', index):
@@ -841,12 +803,10 @@ class LoopPublisher:
     def __init__(self, publisher: Any, loop: LoopThread, topic: str) -> None:
         self._publisher = publisher
         self._loop = loop
-        self._records = loop.records
         self.topic = topic
 
     def publish(self, data: bytes) -> None:
-        """Send one loop message (its CDR bytes), and keep it for the record."""
-        self._records.keep(self.topic, data)
+        """Send one loop message (its CDR bytes)."""
         self._publisher.publish(data)
         self._loop.hand_over(self.topic, data)
 
@@ -857,109 +817,6 @@ class LoopPublisher:
     def wait_for_all_acked(self, timeout: Any) -> bool:
         """Whether every DDS reader acknowledged what was sent (rclpy's call)."""
         return bool(self._publisher.wait_for_all_acked(timeout))
-
-
-class RecordBatcher:
-    """What a process's loop publishers send, to the recorder in batches (:data:`TOPIC_RECORD`).
-
-    The recorder is not a reader of the loop topics: a reader there is one more delivery at
-    every step, and one more process woken twice, on the loop's path (measured in
-    docs/performance.md). A loop publisher keeps each message with the time it sent it
-    (:meth:`keep`: a ``deque`` append). The loop thread sends what was kept, one batch a
-    topic (:func:`rths_msgs_py.runtime.wire.encode_record_batch`) in the order it was sent,
-    with the loop's QoS (reliable, keep-all), at most every ``period_s``, when it has nothing
-    else to do (:meth:`send_if_due`): before it waits for its next message, and in the
-    substructure before it sleeps until the next step is due. No other thread takes the
-    interpreter's lock for it while a step is on its way. :meth:`stop` sends the rest. The
-    recorder writes each record into the bag under its own topic at the time it was sent, as
-    if it had read it.
-
-    Args:
-        node: The loop node whose publisher sends the batches.
-        period_s: The shortest time between two sendings.
-
-    """
-
-    def __init__(self, node: Any, *, period_s: float = RECORD_PERIOD_S) -> None:
-        self.publisher = node.create_publisher(UInt8MultiArray, TOPIC_RECORD, LOOP_QOS)
-        """The batches' publisher: the recorder's readiness and acknowledgements are here."""
-        self.period_s = float(period_s)
-        self._kept: dict[str, collections.deque[tuple[int, bytes]]] = {}
-        self._sending = threading.Lock()  # the loop thread's batches and the last ones
-        self._sent_at = time.monotonic()
-        self._reported = False
-        self.records_sent = 0
-
-    def add(self, topic: str) -> None:
-        """Keep ``topic``'s messages (before the loop starts)."""
-        self._kept.setdefault(topic, collections.deque())
-
-    def keep(self, topic: str, data: bytes) -> None:
-        """Keep one loop message of ``topic`` (its CDR bytes) for the record, stamped now.
-
-        Raises:
-            TypeError: ``data`` is not bytes (a message object is serialized first).
-
-        """
-        if not isinstance(data, bytes):
-            msg = f'{topic}: a loop message is sent as its CDR bytes, not {type(data).__name__}'
-            raise TypeError(msg)
-        self._kept[topic].append((time.time_ns(), data))
-
-    def send_if_due(self, *, before: float | None = None, overdue: bool = False) -> None:
-        """Send the batches if ``period_s`` has passed since the last sending.
-
-        Args:
-            before: A ``time.monotonic()`` by which the caller must be free again (the next
-                step's due time): with less than :data:`RECORD_SEND_MARGIN_S` left, the
-                batches wait for the next call.
-            overdue: Only if twice ``period_s`` has passed (a loop thread that is never idle,
-                as in lock-step with the nodes composed).
-
-        """
-        now = time.monotonic()
-        if now - self._sent_at < self.period_s * (2 if overdue else 1):
-            return
-        if before is not None and before - now < RECORD_SEND_MARGIN_S:
-            return
-        try:
-            self.send()
-        except Exception as err:  # said once; what was kept goes with the last batches
-            self._report(err)
-
-    def send(self) -> None:
-        """Send one batch of each topic with messages kept since the last.
-
-        The topics go in the reverse of the order they were added: the substructure's
-        record-only topics (``/rths/reference``, ``/rths/floors``, added after
-        ``/rths/desired``) before the loop topic whose completeness the recorder waits for at
-        the end of a run.
-        """
-        with self._sending:
-            self._sent_at = time.monotonic()
-            for topic, kept in reversed(self._kept.items()):
-                count = len(kept)
-                if count:
-                    records = [kept.popleft() for _ in range(count)]
-                    try:
-                        self.publisher.publish(encode_record_batch(topic, records))
-                    except BaseException:
-                        kept.extendleft(reversed(records))  # kept for the next sending
-                        raise
-                    self.records_sent += count
-
-    def stop(self) -> None:
-        """Send what is left (after the loop thread has stopped; idempotent)."""
-        try:
-            self.send()
-        except Exception as err:  # the context is already shut down (a signal)
-            self._report(err)
-
-    def _report(self, err: Exception) -> None:
-        """A batch could not be sent: said once on stderr."""
-        if not self._reported:
-            self._reported = True
-            print(f'record batches: {type(err).__name__}: {err}', file=sys.stderr)
 
 
 class LocalSubscription:

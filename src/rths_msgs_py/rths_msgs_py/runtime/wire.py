@@ -1,7 +1,5 @@
 """The loop message on the wire: ``sensor_msgs/msg/JointState`` in CDR, by hand (no rclpy).
 
-And the loop's record batches (:func:`encode_record_batch`, ``std_msgs/msg/UInt8MultiArray``).
-
 The loop nodes publish and take their per-step messages serialized (rclpy's ``publish`` of
 ``bytes`` and ``raw=True`` subscriptions). Building a ``JointState`` object, converting it to C
 and back costs more than the rest of a node's step (measured in docs/performance.md). A loop
@@ -20,7 +18,6 @@ from __future__ import annotations
 
 import math
 import struct
-from collections.abc import Sequence
 from functools import lru_cache
 
 from rths_msgs_py.contract import (
@@ -175,74 +172,3 @@ def decode_loop_sample(data: bytes, rate_hz: float) -> LoopSample:
         effort=effort,
         rate_hz=rate_hz,
     )
-
-
-_RECORD = struct.Struct('<qI')
-"""A record in a batch's data: the time it was sent (ns since the epoch), its length."""
-
-
-def encode_record_batch(topic: str, records: Sequence[tuple[int, bytes]]) -> bytes:
-    """One ``std_msgs/msg/UInt8MultiArray`` (CDR) carrying ``records`` of ``topic`` in order.
-
-    ``layout.dim[0]`` names the topic (``label``) and the number of records (``size``;
-    ``stride``: the data's length); the data is, for each record, its send time (``int64``
-    ns), its length (``uint32``) and its CDR bytes, little endian.
-    """
-    label = topic.encode() + b'\x00'
-    body = b''.join(_RECORD.pack(stamp, len(data)) + data for stamp, data in records)
-    head = _U32.pack(1) + _U32.pack(len(label)) + label
-    head += b'\x00' * _pad(len(head), 4)
-    head += struct.pack('<III', len(records), len(body), 0)  # size, stride, data_offset
-    return CDR_LE + head + _U32.pack(len(body)) + body
-
-
-def decode_record_batch(data: bytes) -> tuple[str, list[tuple[int, bytes]]]:
-    """The topic and the ``(sent ns, CDR bytes)`` records of a batch (:func:`encode_record_batch`).
-
-    Raises:
-        ContractError: Not little-endian CDR, truncated, or its records do not add up.
-
-    """
-    if data[:4] != CDR_LE:
-        msg = f'record batch is not little-endian CDR (header {bytes(data[:4])!r})'
-        raise ContractError(msg)
-    buf = memoryview(data)[4:]
-    try:
-        (dims,) = _U32.unpack_from(buf, 0)
-        if dims < 1:
-            msg = 'record batch: layout.dim is empty (no topic)'
-            raise ContractError(msg)
-        (length,) = _U32.unpack_from(buf, 4)
-        topic = bytes(buf[8 : 8 + length - 1]).decode('utf-8')
-        offset = 8 + length
-        offset += _pad(offset, 4)
-        (count,) = _U32.unpack_from(buf, offset)
-        offset += 8  # size, stride
-        for _ in range(dims - 1):  # further dimensions: not ours, skipped
-            (length,) = _U32.unpack_from(buf, offset)
-            offset += 4 + length
-            offset += _pad(offset, 4) + 8
-        offset += 4  # data_offset
-        (size,) = _U32.unpack_from(buf, offset)
-        offset += 4
-        body = buf[offset : offset + size]
-        if len(body) != size:
-            msg = f'record batch of {topic}: data truncated ({len(body)} of {size} bytes)'
-            raise ContractError(msg)
-        records = []
-        at = 0
-        while at < size:
-            stamp, length = _RECORD.unpack_from(body, at)
-            at += _RECORD.size
-            if at + length > size:
-                msg = f'record batch of {topic}: a record runs past the data'
-                raise ContractError(msg)
-            records.append((stamp, bytes(body[at : at + length])))
-            at += length
-    except (struct.error, UnicodeDecodeError) as err:
-        msg = f'record batch is not a valid UInt8MultiArray encoding ({err})'
-        raise ContractError(msg) from None
-    if len(records) != count:
-        msg = f'record batch of {topic}: {len(records)} records, its layout says {count}'
-        raise ContractError(msg)
-    return topic, records

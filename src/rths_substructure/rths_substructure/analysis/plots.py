@@ -188,7 +188,7 @@ def tracking_time_histories(
     d = np.asarray(desired, dtype=float)
     m = np.asarray(measured, dtype=float)
     t = np.arange(d.size) / rate_hz
-    peak = int(np.nanargmax(np.abs(d))) if np.isfinite(d).any() else 0  # none: a lost topic
+    peak = int(np.nanargmax(np.abs(d))) if d.size else 0
     zoom = (t >= t[peak] - 0.25) & (t <= t[peak] + 0.25) if d.size else slice(0)
     fig, (ax_all, ax_zoom) = plt.subplots(2, 1, figsize=(10, 7))
     ax_all.plot(t, d * 1e3, 'k', lw=0.8, label='desired')

@@ -1,14 +1,9 @@
 """The ``recorder`` node: every rths topic into a rosbag2 folder (MCAP by default).
 
-The loop topics come in the loop processes' record batches (:data:`TOPIC_RECORD`, every
-:data:`~rths_msgs_py.contract.RECORD_PERIOD_S`; :class:`rths_msgs_py.runtime.ros.RecordBatcher`)
-with the loop's QoS (reliable, keep-all), so a step is never lost between a node and the bag,
-and the recorder is not a reader on the loop's path. Each record goes into the bag under its
-own topic, at the time its node sent it. A loop topic named in ``direct_topics`` (that of a
-node of the lab's own, which sends no batches) is read from its own messages instead. With
-``stop_on_finish`` the recorder closes the bag and exits once the run state says ``finished``
-or ``aborted`` and every loop topic has the run's steps; on SIGINT or SIGTERM it closes the
-bag too, so the bag stays readable up to that point.
+Loop topics are received with the loop's QoS (reliable, keep-all), so a step is never lost
+between a node and the bag. With ``stop_on_finish`` the recorder closes the bag and exits once
+the run state says ``finished`` or ``aborted`` and every loop topic has the run's steps; on SIGINT
+or SIGTERM it closes the bag too, so the bag stays readable up to that point.
 
 With ``live`` the recorder also serves every topic it records over the Foxglove WebSocket
 protocol (:mod:`rths_substructure.recording.live`): the callbacks hand each message to a
@@ -27,13 +22,12 @@ from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.node import Node
 from rclpy.task import Future
 from sensor_msgs.msg import JointState
-from std_msgs.msg import String, UInt8MultiArray
+from std_msgs.msg import String
 
 from rths_msgs_py.contract import (
     LOOP_TOPICS,
     RECORDED_LOOP_TOPICS,
     TOPIC_DIAGNOSTICS,
-    TOPIC_RECORD,
     TOPIC_RUN_INFO,
     TOPIC_RUN_STATE,
     TOPIC_TYPES,
@@ -50,13 +44,7 @@ from rths_msgs_py.runtime.ros import (
     declare_parameters,
     run_node,
 )
-from rths_msgs_py.runtime.wire import decode_record_batch
-from rths_substructure.recording.bag import (
-    RECORDER_PARAMETERS,
-    TYPESTORE,
-    BagWriterThread,
-    direct_topics_of,
-)
+from rths_substructure.recording.bag import RECORDER_PARAMETERS, TYPESTORE, BagWriterThread
 from rths_substructure.recording.live import LiveConfig, LiveError, LiveView
 
 MSG_CLASSES = {
@@ -85,36 +73,29 @@ class RecorderNode(Node):
         self.finished = Future()
         self._end_lock = threading.Lock()
         self._end: tuple[float, int] | None = None  # (time the run ended, steps measured)
-        # The record batches on the LoopThread (node recorder_loop): no executor work per
-        # batch. The bag is written on a thread of its own (BagWriterThread): callbacks only
-        # queue. The status topics are read as they are sent.
+        # Per-step topics on the LoopThread (node recorder_loop): no executor work per
+        # message, so the recorder takes little of the CPU the loop's nodes share with it.
+        # The bag is written on a thread of its own (BagWriterThread): callbacks only queue.
         loop_node = loop.loop_node('recorder_loop')
-        self._batches = loop_node.create_subscription(
-            UInt8MultiArray, TOPIC_RECORD, self._on_batch, LOOP_QOS, raw=True
-        )
-        loop.take(self._batches, on_error=self._on_loop_error)
-        self._direct = direct_topics_of(str(values['direct_topics']))
-        direct = {
-            topic: loop_node.create_subscription(
-                JointState, topic, self._writer_for(topic), LOOP_QOS, raw=True
-            )
-            for topic in self._direct
-        }
-        for subscription in direct.values():
-            loop.take(subscription, on_error=self._on_loop_error)
         self._subscriptions_by_topic = {
-            topic: self.create_subscription(
+            topic: (loop_node if topic in RECORDED_LOOP_TOPICS else self).create_subscription(
                 MSG_CLASSES[msgtype],
                 topic,
                 self._writer_for(topic),
-                MONITOR_QOS if topic == TOPIC_DIAGNOSTICS else LATCHED_QOS,
+                LOOP_QOS
+                if topic in RECORDED_LOOP_TOPICS
+                else MONITOR_QOS
+                if topic == TOPIC_DIAGNOSTICS
+                else LATCHED_QOS,
                 raw=True,
             )
             for topic, msgtype in TOPIC_TYPES.items()
-            if topic not in RECORDED_LOOP_TOPICS
         }
+        for topic in RECORDED_LOOP_TOPICS:
+            loop.take(self._subscriptions_by_topic[topic], on_error=self._on_loop_error)
         self._readiness = ReadinessAnnouncer(
-            self, subscriptions=[(self._batches, 1), *((sub, 1) for sub in direct.values())]
+            self,
+            subscriptions=[(self._subscriptions_by_topic[t], 1) for t in LOOP_TOPICS],
         )
         self._timer = self.create_timer(0.05, self._check_drained)
         self.get_logger().info(f'recording to {self._bag.path} ({values["storage"]})')
@@ -135,45 +116,24 @@ class RecorderNode(Node):
     def _writer_for(self, topic: str):  # noqa: ANN202 - rclpy callback
         def write(data: bytes, info: dict) -> None:
             # The bag's time is when the publisher sent the message (the middleware's source
-            # timestamp), not when it arrived or this callback ran, as for the loop's records.
+            # timestamp), not when it arrived or this callback ran: on one machine it keeps
+            # the loop's causal order (desired k, command k, measured k) however late the
+            # recorder takes them, and the loop's latency is in the bag.
             stamp = info.get('source_timestamp') or time.time_ns()
-            if not self._record(topic, stamp, data):
+            try:
+                self._bag.write(topic, stamp, data)  # after close(): not written
+            except Exception as err:  # the storage failed earlier: stop recording
+                self._on_loop_error(err)
                 return
+            live = self._live  # close() may clear it meanwhile
+            if live is not None:  # a bounded queue: never blocks, never raises
+                live.offer(topic, stamp, data)
             if topic == TOPIC_RUN_INFO:
                 self._bag.set_custom_data('rths.run_info', self._decode(data))
             elif topic == TOPIC_RUN_STATE:
                 self._on_run_state(self._decode(data))
 
         return write
-
-    def _on_batch(self, data: bytes) -> None:
-        """A loop process's record batch: each record into the bag at the time it was sent.
-
-        The time is the sending node's, so on one machine the bag keeps the loop's causal
-        order (desired k, command k, measured k) however late the batches come, and the
-        loop's latency is in the bag. A batch that is not the loop's stops the recording.
-        """
-        topic, records = decode_record_batch(data)
-        if topic not in RECORDED_LOOP_TOPICS:
-            msg = f'{TOPIC_RECORD}: a batch of {topic!r}, not a loop topic'
-            raise ContractError(msg)
-        if topic in self._direct:  # read from its own messages (direct_topics)
-            return
-        for stamp, record in records:
-            if not self._record(topic, stamp, record):
-                return
-
-    def _record(self, topic: str, stamp: int, data: bytes) -> bool:
-        """Into the bag and the live view; ``False`` once the storage has failed."""
-        try:
-            self._bag.write(topic, stamp, data)  # after close(): not written
-        except Exception as err:  # the storage failed earlier: stop recording
-            self._on_loop_error(err)
-            return False
-        live = self._live  # close() may clear it meanwhile
-        if live is not None:  # a bounded queue: never blocks, never raises
-            live.offer(topic, stamp, data)
-        return True
 
     def _on_loop_error(self, err: BaseException) -> None:
         """The bag could not be written: stop, so that the test stops (a fault)."""

@@ -38,7 +38,6 @@ import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.node import Node
-from rclpy.serialization import serialize_message
 from rclpy.task import Future
 from std_msgs.msg import String
 
@@ -122,7 +121,6 @@ class SubstructureNode(Node):
         self._measured_sub = loop.subscribe(
             loop_node, TOPIC_MEASURED, self._on_measured, on_error=self._on_loop_error
         )
-        self._records = loop.records
         self._ready_nodes: set[str] = set()
         self._node_state_sub = self.create_subscription(
             String, TOPIC_NODE_STATE, self._on_node_state, LATCHED_QOS
@@ -212,8 +210,12 @@ class SubstructureNode(Node):
         return (
             {'compensator', 'actuator_sim'} <= self._ready_nodes
             and recorders_ready >= self._recorders
-            and self._desired_pub.get_subscription_count() >= 1
-            and self._records.publisher.get_subscription_count() >= self._recorders
+            and self._desired_pub.get_subscription_count() >= 1 + self._recorders
+            and all(
+                pub.get_subscription_count() >= self._recorders
+                for pub in (self._reference_pub, self._floors_pub)
+                if pub is not None
+            )
             and self._measured_sub.get_publisher_count() >= 1
         )
 
@@ -314,9 +316,7 @@ class SubstructureNode(Node):
     def _send(self, step: int) -> None:
         self._step = step
         if self._realtime and self._timing.start is not None:
-            due = self._timing.due(step)
-            self._records.send_if_due(before=due)  # the step's slack, not its path
-            wait_until(due, spin_s=self._spin_s)
+            wait_until(self._timing.due(step), spin_s=self._spin_s)
         self._sent_at = time.monotonic()
         if self._structure is None:
             position = float(self._plan.desired[step])  # type: ignore[union-attr]
@@ -338,15 +338,13 @@ class SubstructureNode(Node):
         self._timing.sent_at(step, self._sent_at)
         if self._floors_pub is not None:  # for the record, after the loop's message
             self._floors_pub.publish(
-                serialize_message(
-                    to_floors_state(
-                        FloorsSample(
-                            step=step,
-                            numerical=tuple(self._structure.floors),  # type: ignore[union-attr]
-                            reference=tuple(self._plan.reference_floors[step]),  # type: ignore[union-attr]
-                        ),
-                        self._rate_hz,
-                    )
+                to_floors_state(
+                    FloorsSample(
+                        step=step,
+                        numerical=tuple(self._structure.floors),  # type: ignore[union-attr]
+                        reference=tuple(self._plan.reference_floors[step]),  # type: ignore[union-attr]
+                    ),
+                    self._rate_hz,
                 )
             )
 

@@ -65,17 +65,6 @@ RECORDER_PARAMETERS: tuple[ParameterSpec, ...] = (
         min_value=0.0,
     ),
     ParameterSpec(
-        name='direct_topics',
-        default='',
-        description=(
-            'Loop topics read directly, comma-separated (e.g. /rths/measured): those of a node '
-            'of your own that sends no record batches on /rths/record. The rths nodes send '
-            'their loop topics in batches; a topic named here is taken from its own messages '
-            'instead, and its batches are left out.'
-        ),
-        read_only=True,
-    ),
-    ParameterSpec(
         name='live',
         default=False,
         description=(
@@ -109,24 +98,6 @@ RECORDER_PARAMETERS: tuple[ParameterSpec, ...] = (
 
 class RecorderError(RthsError, ValueError):
     """A bag that cannot be written (existing folder, unknown storage)."""
-
-
-def direct_topics_of(text: str) -> tuple[str, ...]:
-    """The loop topics of the recorder's ``direct_topics`` parameter (``''``: none).
-
-    Raises:
-        RecorderError: A name that is not a recorded loop topic.
-
-    """
-    topics = tuple(dict.fromkeys(t.strip() for t in text.split(',') if t.strip()))
-    unknown = [t for t in topics if t not in RECORDED_LOOP_TOPICS]
-    if unknown:
-        msg = (
-            f'direct_topics: {", ".join(unknown)} not a loop topic (one of '
-            f'{", ".join(RECORDED_LOOP_TOPICS)})'
-        )
-        raise RecorderError(msg)
-    return topics
 
 
 def _offered_qos(topic: str) -> Qos:
