@@ -124,8 +124,9 @@ def spin_for_gaps(
         stop = start + min(window_ns, left_ns)
         while previous < stop:
             reading = now()
-            if reading - previous > min_gap_ns:
-                gaps.append(reading - previous)
+            gap = reading - previous
+            if gap > min_gap_ns:
+                gaps.append(gap)
             previous = reading
         observed_ns += previous - start
         left_ns -= previous - start
