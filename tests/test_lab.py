@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from rths_msgs_py.runtime.realtime import cpu_latency_limit_us
+from rths_msgs_py.runtime.realtime import STACKS_SIGNAL, cpu_latency_limit_us
 from rths_substructure.analysis.run import loop_arrays, read_run
 
 from helpers import (
@@ -203,7 +203,15 @@ def test_the_actuator_on_another_host_over_a_veth_pair(tmp_path, two_hosts):
         )
     finally:
         actuator.terminate()
-        log, _ = actuator.communicate(timeout=30)
+        try:
+            log, _ = actuator.communicate(timeout=30)
+        except subprocess.TimeoutExpired:  # where it was stuck, then ended: nothing left behind
+            actuator.send_signal(STACKS_SIGNAL)
+            time.sleep(0.5)
+            actuator.kill()
+            log, _ = actuator.communicate()
+            pytest.fail(f'the remote actuator did not end on SIGTERM:\n{log}')
+    assert actuator.returncode == 130, log  # ended by the signal, cleanly
     assert run.returncode == 0, run.stderr + log
     analysis = json.loads((out / 'analysis.json').read_text())
     assert analysis['complete']

@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import contextlib
 import ctypes
+import faulthandler
 import gc
 import os
 import signal
@@ -91,6 +92,25 @@ def die_with_parent(sig: int = signal.SIGTERM, parent_pid: int | None = None) ->
     if parent_pid is not None and os.getppid() != parent_pid:
         os.kill(os.getpid(), int(sig))
     return done
+
+
+STACKS_SIGNAL = signal.SIGUSR1
+"""The signal on which a node process prints every thread's stack to its log and runs on
+(``kill -USR1 <pid>``). The launcher sends it to a node that outlived its SIGTERM, just
+before the SIGKILL, so that the log says where the node was stuck."""
+
+
+def dump_stacks_on_signal() -> bool:
+    """Have :data:`STACKS_SIGNAL` print every thread's stack on stderr; whether it was set.
+
+    ``faulthandler`` writes from the signal handler itself, in C, so the stacks come even
+    while a thread holds the interpreter's lock or the main thread waits in a C call.
+    """
+    try:
+        faulthandler.register(STACKS_SIGNAL, file=sys.stderr, all_threads=True)
+    except (AttributeError, ValueError, RuntimeError, OSError):  # no usable stderr
+        return False
+    return True
 
 
 def set_timer_slack(slack_ns: int = TIMER_SLACK_NS) -> bool:

@@ -61,9 +61,11 @@ from rths_msgs_py.runtime.realtime import (
     RealtimeInForce,
     RealtimeSettings,
     apply_to_thread,
+    dump_stacks_on_signal,
     lock_memory,
     settle_process,
 )
+from rths_msgs_py.runtime.ticker import Ticker
 
 LOOP_QOS = QoSProfile(
     reliability=ReliabilityPolicy.RELIABLE,
@@ -298,10 +300,12 @@ def run_nodes(
     from rclpy.signals import SignalHandlerOptions
 
     use_rths_transports()
+    dump_stacks_on_signal()
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.ALL)
     nodes: list[LoopNode] = []
     loop: LoopThread | None = None
     sides: list[tuple[Any, threading.Thread]] = []
+    watch: Ticker | None = None
     code: int = ExitCode.OK
     try:
         loop = LoopThread(local_hops=local_hops)
@@ -327,6 +331,7 @@ def run_nodes(
                 thread = threading.Thread(target=_spin_quietly, args=(side,), daemon=True)
                 thread.start()
                 sides.append((side, thread))
+        watch = wake_on_shutdown(master.context, [executor, *(side for side, _ in sides)])
         if not isinstance(master, RunMaster):
             executor.spin()
         else:
@@ -347,6 +352,8 @@ def run_nodes(
         limits = [getattr(node, 'close_limit_s', CLOSE_LIMIT_S) for node in nodes]
         closing = _ClosePhase(code, limit_s=None if None in limits else CLOSE_LIMIT_S)
         try:
+            if watch is not None:
+                watch.stop(timeout_s=0.0)
             if loop is not None:
                 loop.stop(timeout_s=0.5)  # first: nothing is taken while the nodes close
             _ACKS.begin()
@@ -499,6 +506,42 @@ class _ClosePhase:
         faulthandler.dump_traceback(file=sys.stderr, all_threads=True)
         sys.stdout.flush()
         os._exit(self._code)
+
+
+SHUTDOWN_WATCH_S = 0.2
+"""How often a node process looks whether rclpy was shut down under its executors (s)."""
+
+
+def wake_on_shutdown(context: Any, executors: Sequence[Any]) -> Ticker:
+    """Wake ``executors`` once ``context`` is shut down, however that came about; started.
+
+    On SIGINT or SIGTERM rclpy's signal thread triggers the executors' signal guard first and
+    shuts the contexts down after. An executor that wakes in between finds the context still
+    up and waits again; with no timer of its own (the watchdogs tick on :class:`Ticker`
+    threads) nothing wakes it any more, and the process sits out the signal that stopped it.
+    This ticker looks every :data:`SHUTDOWN_WATCH_S`, wakes each executor once the context is
+    down (they then end with ``ExternalShutdownException``), and stops. A tick is one call of
+    ``context.ok()``: nothing like an executor's wake-up for the loop thread to wait for.
+
+    Returns:
+        The running ticker; stop it when the spin has ended.
+
+    """
+    watch: Ticker
+
+    def look() -> None:
+        if context.ok():
+            return
+        for executor in executors:
+            executor.wake()
+        watch.stop(timeout_s=0.0)
+
+    def report(err: Exception) -> None:
+        print(f'shutdown watch: {type(err).__name__}: {err}', file=sys.stderr)
+
+    watch = Ticker(SHUTDOWN_WATCH_S, look, name='rths-shutdown-watch', on_error=report)
+    watch.start()
+    return watch
 
 
 def _spin_quietly(executor: Any) -> None:

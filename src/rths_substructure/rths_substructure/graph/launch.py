@@ -27,7 +27,7 @@ import yaml
 
 from rths_msgs_py.errors import ExitCode
 from rths_msgs_py.files import load_yaml
-from rths_msgs_py.runtime.realtime import die_with_parent
+from rths_msgs_py.runtime.realtime import STACKS_SIGNAL, die_with_parent
 from rths_substructure.experiment.config import WILDCARD, Experiment, node_parameters
 
 NODE_MODULES: dict[str, str] = {
@@ -42,6 +42,9 @@ CONTAINER_MODULE = 'rths_substructure.nodes.container'
 """``--compose``: the three loop nodes in one process (:mod:`rths_substructure.nodes.container`)."""
 
 STOP_GRACE_S = 5.0
+
+STACKS_WAIT_S = 0.5
+"""How long a child that outlived its SIGTERM has to print its threads' stacks before SIGKILL."""
 
 
 def _die_with_parent() -> None:  # runs in the child between fork and exec
@@ -171,10 +174,19 @@ class ProcessGroup:
         return code
 
     def stop(self, names: list[str], *, grace_s: float = STOP_GRACE_S) -> None:
-        """SIGINT, then SIGTERM, then SIGKILL, each after ``grace_s``; waits for every one."""
+        """SIGINT, then SIGTERM, then SIGKILL, each after ``grace_s``; waits for every one.
+
+        Before the SIGKILL, a child still running is sent :data:`STACKS_SIGNAL` and given
+        :data:`STACKS_WAIT_S`: a node process then prints where each of its threads was stuck.
+        """
         names = [n for n in names if n in self.processes]  # remote nodes are not ours
         for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGKILL):
             alive = [n for n in names if self._reap(n) is None]
+            if alive and sig == signal.SIGKILL:
+                for name in alive:
+                    os.kill(self.processes[name].pid, STACKS_SIGNAL)
+                time.sleep(STACKS_WAIT_S)
+                alive = [n for n in alive if self._reap(n) is None]  # one without the handler
             if not alive:
                 break
             for name in alive:  # not Popen.send_signal: it may reap, losing the rusage

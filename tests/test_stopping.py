@@ -1,0 +1,188 @@
+"""Stopping node processes: each ends on the signal that stops it, even when rclpy's wake-up is
+lost (rths_msgs_py.runtime.ros.wake_on_shutdown); one that does not end says where it was stuck
+before the launcher kills it (rths_substructure.graph.launch.ProcessGroup.stop).
+
+rclpy's signal thread triggers the executors' signal guard, then shuts the contexts down. An
+executor that woke in between waits again and, with no timer, is never woken: the process
+ignores its SIGTERM (seen in CI as a remote actuator that did not end in 30 s). The tests make
+that order certain by shutting the context down the way rclpy's signal thread does, without
+the guard.
+"""
+
+from __future__ import annotations
+
+import signal
+import subprocess
+import sys
+import textwrap
+import threading
+import time
+
+import pytest
+
+from rths_msgs_py.runtime.realtime import STACKS_SIGNAL
+from rths_msgs_py.runtime.ros import SHUTDOWN_WATCH_S, wake_on_shutdown
+from rths_substructure.graph.launch import ProcessGroup
+
+from helpers import isolated_env
+
+# A node with no timer of its own; its context is shut down behind the executor's back
+# (``context.handle.shutdown()``: what rclpy's signal thread calls after its guard trigger).
+LOST_WAKE_SCRIPT = textwrap.dedent(
+    """
+    import sys, threading
+    import rclpy
+    from rclpy.node import Node
+    from rclpy.task import Future
+
+    HOW = sys.argv[1]
+
+    class Quiet(Node):
+        def __init__(self, loop=None):
+            super().__init__('quiet')
+            if HOW == 'run_master':
+                self.finished = Future()
+            threading.Timer(1.0, self.context.handle.shutdown).start()
+
+    if HOW == 'bare':
+        from rclpy.executors import SingleThreadedExecutor
+        rclpy.init()
+        executor = SingleThreadedExecutor()
+        executor.add_node(Quiet())
+        try:
+            executor.spin()
+        except Exception as err:
+            print(type(err).__name__)
+        sys.exit(0)
+    from rths_msgs_py.runtime.ros import run_node
+    sys.exit(run_node(Quiet))
+    """
+)
+
+
+def _ended_in(how: str, timeout: float) -> tuple[float | None, subprocess.CompletedProcess | None]:
+    """Seconds the script took to end after its shutdown (None: still running at ``timeout``)."""
+    t0 = time.monotonic()
+    try:
+        done = subprocess.run(
+            [sys.executable, '-c', LOST_WAKE_SCRIPT, how],
+            env=isolated_env(),
+            capture_output=True,
+            text=True,
+            timeout=timeout,
+            check=False,
+        )
+    except subprocess.TimeoutExpired:  # run() has killed it
+        return None, None
+    return time.monotonic() - t0, done
+
+
+@pytest.mark.ros
+def test_a_bare_rclpy_executor_misses_a_shutdown_without_its_wake_up():
+    """The upstream behaviour the watch is for: with no timer, the spin never ends."""
+    took, _ = _ended_in('bare', timeout=12.0)
+    assert took is None, f'the bare executor ended after {took:.1f} s: is the watch still needed?'
+
+
+@pytest.mark.ros
+@pytest.mark.parametrize('how', ['spinning', 'run_master'])
+def test_a_node_process_ends_when_its_context_is_shut_down_behind_its_executor(how):
+    took, done = _ended_in(how, timeout=30.0)
+    assert done is not None, 'the node process did not end after its context was shut down'
+    assert done.returncode == 130, done.stderr  # interrupted, as for SIGINT/SIGTERM
+    assert 'close did not end' not in done.stderr
+    assert took < 12.0, took  # start-up, 1 s, then a watch tick (0.2 s) and the close
+
+
+class _Context:
+    """Up for ``up_for`` looks, then down."""
+
+    def __init__(self, up_for: int) -> None:
+        self.looks = 0
+        self._up_for = up_for
+
+    def ok(self) -> bool:
+        self.looks += 1
+        return self.looks <= self._up_for
+
+
+class _Executor:
+    def __init__(self) -> None:
+        self.wakes = 0
+        self.woken = threading.Event()
+
+    def wake(self) -> None:
+        self.wakes += 1
+        self.woken.set()
+
+
+def test_the_watch_wakes_every_executor_once_when_the_context_goes_down_then_stops():
+    context = _Context(up_for=3)
+    executors = [_Executor(), _Executor()]
+    watch = wake_on_shutdown(context, executors)
+    try:
+        assert executors[1].woken.wait(timeout=10 * SHUTDOWN_WATCH_S)
+        deadline = time.monotonic() + 5 * SHUTDOWN_WATCH_S
+        while watch.running and time.monotonic() < deadline:
+            time.sleep(0.01)
+        assert not watch.running
+        time.sleep(2 * SHUTDOWN_WATCH_S)  # no tick after it stopped
+        assert [e.wakes for e in executors] == [1, 1]
+        assert context.looks == 4  # three looks while up, the fourth saw it down
+    finally:
+        watch.stop()
+
+
+def test_the_watch_does_not_wake_anything_while_the_context_is_up():
+    context = _Context(up_for=10**6)
+    executor = _Executor()
+    watch = wake_on_shutdown(context, [executor])
+    try:
+        time.sleep(3.5 * SHUTDOWN_WATCH_S)
+        assert executor.wakes == 0
+        assert 2 <= context.looks <= 4  # one look a period
+    finally:
+        watch.stop()
+
+
+STUCK_SCRIPT = textwrap.dedent(
+    """
+    import signal, sys, time
+    from rths_msgs_py.runtime.realtime import dump_stacks_on_signal
+
+    if sys.argv[1] == 'with_stacks':
+        dump_stacks_on_signal()
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
+
+    def stuck_in_its_close():
+        print('stuck', flush=True)
+        while True:
+            time.sleep(0.05)
+
+    stuck_in_its_close()
+    """
+)
+
+
+@pytest.mark.parametrize('how', ['with_stacks', 'without'])
+def test_a_child_that_outlives_sigterm_prints_its_stacks_then_is_killed(tmp_path, how):
+    group = ProcessGroup(log_dir=tmp_path, env=isolated_env())
+    proc = group.start('stuck', [sys.executable, '-c', STUCK_SCRIPT, how])
+    try:
+        deadline = time.monotonic() + 30.0
+        while 'stuck' not in (tmp_path / 'stuck.log').read_text() and time.monotonic() < deadline:
+            time.sleep(0.05)
+        t0 = time.monotonic()
+        group.stop(['stuck'], grace_s=0.3)
+        took = time.monotonic() - t0
+    finally:
+        group.close()
+    log = (tmp_path / 'stuck.log').read_text()
+    assert 0.6 < took < 3.0, took  # two graces, then the stacks' wait (0.5 s) if it lived on
+    if how == 'with_stacks':
+        assert proc.returncode == -signal.SIGKILL
+        assert 'in stuck_in_its_close' in log, log  # the stuck thread's stack, by name
+    else:  # no handler: the stacks' signal ends it, and no SIGKILL is needed
+        assert proc.returncode == -STACKS_SIGNAL
+        assert 'stuck_in_its_close' not in log
