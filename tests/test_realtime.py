@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import os
 import subprocess
 import sys
@@ -192,6 +193,41 @@ def test_a_cpu_latency_request_ends_with_its_process_however_it_ends():
         proc.kill()
         proc.wait(timeout=30)
     assert cpu_latency_limit_us() == before
+
+
+PROCESS_HOLD = r"""
+import json
+from rths_msgs_py.runtime.realtime import (
+    ProcessHold, RealtimeSettings, cpu_latency_limit_us, memory_locked)
+none = ProcessHold.take(RealtimeSettings())
+out = {'none': [list(none.refused), none.request is None, none.cpu_latency_held_us,
+                memory_locked()]}
+hold = ProcessHold.take(RealtimeSettings(lock_memory=True, cpu_latency_us=7))
+out['taken'] = [list(hold.refused), hold.cpu_latency_held_us, memory_locked(),
+                cpu_latency_limit_us()]
+hold.release()
+out['released'] = [hold.cpu_latency_held_us, memory_locked(), cpu_latency_limit_us()]
+hold.release(unlock_memory_too=True)
+out['unlocked'] = memory_locked()
+print(json.dumps(out))
+"""
+
+
+@pytest.mark.skipif(not CPU_LATENCY_REQUESTS, reason='PM QoS requests need root on Linux')
+def test_a_process_hold_locks_memory_and_holds_the_cpu_latency_until_released():
+    """In a process of its own: a locked pytest would keep its memory locked for the suite."""
+    before = cpu_latency_limit_us()
+    assert before is not None
+    if before <= 7:
+        pytest.skip('another process holds a request of 7 us or less already')
+    done = subprocess.run(
+        [sys.executable, '-c', PROCESS_HOLD], capture_output=True, text=True, timeout=60, check=True
+    )
+    out = json.loads(done.stdout)
+    assert out['none'] == [[], True, None, False]  # nothing asked, nothing taken
+    assert out['taken'] == [[], 7, True, 7]
+    assert out['released'] == [None, True, before]  # the CPUs idle again, the memory stays
+    assert out['unlocked'] is False
 
 
 def test_an_unknown_dds_threads_choice_is_refused_naming_the_field():

@@ -36,13 +36,15 @@ LOST_WAKE_SCRIPT = textwrap.dedent(
     from rclpy.task import Future
 
     HOW = sys.argv[1]
+    AFTER_S = float(sys.argv[2]) if len(sys.argv) > 2 else 1.0
 
     class Quiet(Node):
         def __init__(self, loop=None):
             super().__init__('quiet')
             if HOW == 'run_master':
                 self.finished = Future()
-            threading.Timer(1.0, self.context.handle.shutdown).start()
+            threading.Timer(AFTER_S, self.context.handle.shutdown).start()
+            print('built', flush=True)
 
     if HOW == 'bare':
         from rclpy.executors import SingleThreadedExecutor
@@ -92,6 +94,28 @@ def test_a_node_process_ends_when_its_context_is_shut_down_behind_its_executor(h
     assert done.returncode == 130, done.stderr  # interrupted, as for SIGINT/SIGTERM
     assert 'close did not end' not in done.stderr
     assert took < 12.0, took  # start-up, 1 s, then a watch tick (0.2 s) and the close
+
+
+@pytest.mark.ros
+def test_a_node_process_prints_its_stacks_on_the_stacks_signal_and_runs_on():
+    proc = subprocess.Popen(
+        [sys.executable, '-c', LOST_WAKE_SCRIPT, 'spinning', '4.0'],
+        env=isolated_env(),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        assert proc.stdout.readline().strip() == 'built'
+        time.sleep(1.0)  # spinning
+        proc.send_signal(STACKS_SIGNAL)
+        _, stderr = proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 130, stderr  # it ran on, until its context went down at 4 s
+    assert 'in run_nodes' in stderr, stderr  # the main thread's stack, where it spins
 
 
 class _Context:

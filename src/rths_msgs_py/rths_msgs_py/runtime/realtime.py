@@ -397,6 +397,53 @@ class CpuLatencyRequest:
             self._fd = None
 
 
+@dataclass(frozen=True)
+class ProcessHold:
+    """What a process takes for its real-time loop before the loop's thread starts.
+
+    The memory locked and a CPU latency request, each only if ``settings`` ask for it; the
+    loop's thread then applies the rest to itself (:func:`apply_to_thread`). One place for
+    the node processes' loop thread, the bench's loops and its CPU-stall spinners.
+
+    Attributes:
+        settings: What was asked.
+        request: The CPU latency request made, if one was asked for.
+        refused: Why a part was not granted, one line each (empty when all was).
+
+    """
+
+    settings: RealtimeSettings
+    request: CpuLatencyRequest | None
+    refused: tuple[str, ...]
+
+    @classmethod
+    def take(cls, settings: RealtimeSettings) -> ProcessHold:
+        """Lock the memory and make the CPU latency request, as ``settings`` ask."""
+        refused = [lock_memory() if settings.lock_memory else '']
+        request = CpuLatencyRequest.asked_by(settings)
+        if request is not None:
+            refused.append(request.refused)
+        return cls(settings=settings, request=request, refused=tuple(filter(None, refused)))
+
+    @property
+    def cpu_latency_held_us(self) -> int | None:
+        """The CPU latency held (``None``: none asked, refused, or released)."""
+        return None if self.request is None else self.request.held_us
+
+    def release(self, *, unlock_memory_too: bool = False) -> None:
+        """Let the CPUs idle again (idempotent); also unlock the memory if asked to.
+
+        Args:
+            unlock_memory_too: A bench that measures with and without between its loops; a
+                node process keeps its memory locked until it ends.
+
+        """
+        if self.request is not None:
+            self.request.release()
+        if unlock_memory_too and self.settings.lock_memory:
+            unlock_memory()
+
+
 def cpu_latency_limit_us() -> int | None:
     """The machine's CPU wake-up latency limit in microseconds (the smallest request held).
 

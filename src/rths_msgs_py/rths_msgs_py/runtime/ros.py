@@ -56,13 +56,12 @@ from rths_msgs_py.params import ParameterError, ParameterSpec, ParameterValue
 from rths_msgs_py.runtime.realtime import (
     CPU_LATENCY_MAX_US,
     REALTIME_PARAMETERS,
-    CpuLatencyRequest,
+    ProcessHold,
     RealtimeError,
     RealtimeInForce,
     RealtimeSettings,
     apply_to_thread,
     dump_stacks_on_signal,
-    lock_memory,
     settle_process,
 )
 from rths_msgs_py.runtime.ticker import Ticker
@@ -610,7 +609,7 @@ class LoopThread:
         self._thread: threading.Thread | None = None
         self._settings = RealtimeSettings()
         self._scheduled = threading.Event()
-        self._cpu_latency: CpuLatencyRequest | None = None
+        self._hold: ProcessHold | None = None
         self.in_force: RealtimeInForce | None = None
         """The loop thread's scheduling once started (``None``: no loop topics here)."""
 
@@ -728,22 +727,16 @@ class LoopThread:
         if not self._nodes:
             return
         self._settings = settings or RealtimeSettings()
-        refused = [lock_memory() if self._settings.lock_memory else '']
-        self._cpu_latency = CpuLatencyRequest.asked_by(self._settings)
-        held_us = None
-        if self._cpu_latency is not None:
-            refused.append(self._cpu_latency.refused)
-            held_us = self._cpu_latency.held_us
+        self._hold = ProcessHold.take(self._settings)
         self._wake = GuardCondition(None, None, context=self._nodes[0].context)
         self._thread = threading.Thread(target=self._run, name='rths-loop', daemon=True)
         self._thread.start()
         self._scheduled.wait(timeout=2.0)
-        refused = [why for why in refused if why]
         if self.in_force is not None:
             self.in_force = replace(
                 self.in_force,
-                cpu_latency_held_us=held_us,
-                refused=(*refused, *self.in_force.refused),
+                cpu_latency_held_us=self._hold.cpu_latency_held_us,
+                refused=(*self._hold.refused, *self.in_force.refused),
             )
 
     def stop(self, timeout_s: float = 2.0) -> None:
@@ -756,8 +749,8 @@ class LoopThread:
             if self._thread is not None:
                 self._thread.join(timeout=timeout_s)
         finally:  # once the loop has ended, or given up on
-            if self._cpu_latency is not None:
-                self._cpu_latency.release()
+            if self._hold is not None:
+                self._hold.release()
 
     def destroy(self) -> None:
         """Destroy the loop nodes (after :meth:`stop`; not while the thread still runs)."""

@@ -13,12 +13,10 @@ import yaml
 
 from rths_msgs_py.contract import TOPIC_DESIRED, TOPIC_MEASURED
 from rths_msgs_py.runtime.realtime import (
-    CpuLatencyRequest,
+    ProcessHold,
     RealtimeSettings,
     apply_to_thread,
-    lock_memory,
     settle_process,
-    unlock_memory,
     wait_until,
 )
 from rths_substructure.analysis.run import analyze_run, read_run
@@ -286,10 +284,8 @@ def _on_a_thread(
 ) -> dict[str, object]:
     """``work(*args)`` on a new thread scheduled as ``settings`` ask (memory locked meanwhile)."""
     out: list[dict[str, object]] = []
-    refused = [lock_memory() if settings.lock_memory else '']
-    cpu_latency = CpuLatencyRequest.asked_by(settings)
-    refused.append('' if cpu_latency is None else cpu_latency.refused)
-    for why in filter(None, refused):
+    hold = ProcessHold.take(settings)
+    for why in hold.refused:
         print(f'  not in force: {why}', flush=True)
     try:
 
@@ -301,10 +297,7 @@ def _on_a_thread(
         thread.start()
         thread.join()
     finally:
-        if cpu_latency is not None:
-            cpu_latency.release()
-        if settings.lock_memory:
-            unlock_memory()
+        hold.release(unlock_memory_too=True)
     return out[0]
 
 

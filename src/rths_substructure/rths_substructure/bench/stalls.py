@@ -27,12 +27,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 from rths_msgs_py.errors import RthsError
-from rths_msgs_py.runtime.realtime import (
-    CpuLatencyRequest,
-    RealtimeSettings,
-    apply_to_thread,
-    lock_memory,
-)
+from rths_msgs_py.runtime.realtime import ProcessHold, RealtimeSettings, apply_to_thread
 
 MIN_GAP_NS = 50_000
 """The shortest gap between two clock readings counted as a stall (a reading takes well under
@@ -230,17 +225,14 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     fields = json.loads(args.settings)
     settings = RealtimeSettings(**{**fields, 'cpus': (args.cpu,)})
-    refused = [lock_memory() if settings.lock_memory else '']
-    request = CpuLatencyRequest.asked_by(settings)
-    refused.append('' if request is None else request.refused)
+    hold = ProcessHold.take(settings)
     try:
-        refused.extend(apply_to_thread(settings).refused)
+        refused = [*hold.refused, *apply_to_thread(settings).refused]
         print(f'spinning on CPU {args.cpu}', file=sys.stderr, flush=True)
         observed_s, gaps = spin_for_gaps(args.seconds, min_gap_ns=args.min_gap_ns)
     finally:
-        if request is not None:
-            request.release()
-    report = {'observed_s': observed_s, 'gaps_ns': gaps, 'refused': [r for r in refused if r]}
+        hold.release()
+    report = {'observed_s': observed_s, 'gaps_ns': gaps, 'refused': refused}
     print(json.dumps(report), flush=True)
     return 0
 
