@@ -118,6 +118,54 @@ def test_a_node_process_prints_its_stacks_on_the_stacks_signal_and_runs_on():
     assert 'in run_nodes' in stderr, stderr  # the main thread's stack, where it spins
 
 
+# A signal between the executor's ``context.ok()`` and its wait set's construction, made
+# certain: the wait set is built once more after the node asks for it, the context shut down
+# first (as rclpy's signal thread does), so rclpy raises RCLError "context is not valid".
+MID_WAIT_SET_SCRIPT = textwrap.dedent(
+    """
+    import sys, threading
+    import rclpy.executors
+    from rclpy.node import Node
+    from rths_msgs_py.runtime.ros import run_node
+
+    real, shut = rclpy.executors._rclpy, threading.Event()
+
+    class Between:
+        def __getattr__(self, name):
+            return getattr(real, name)
+
+        def WaitSet(self, *args):
+            if shut.is_set():
+                args[-1].shutdown()  # the wait set's context handle
+            return real.WaitSet(*args)
+
+    rclpy.executors._rclpy = Between()
+
+    class Ticking(Node):
+        def __init__(self, loop=None):
+            super().__init__('ticking')
+            self.create_timer(0.2, lambda: None)  # the executor builds its wait set again
+            threading.Timer(1.0, shut.set).start()
+
+    sys.exit(run_node(Ticking))
+    """
+)
+
+
+@pytest.mark.ros
+def test_a_stop_signal_while_the_executor_builds_its_wait_set_is_a_stop_not_a_failure():
+    done = subprocess.run(
+        [sys.executable, '-c', MID_WAIT_SET_SCRIPT],
+        env=isolated_env(),
+        capture_output=True,
+        text=True,
+        timeout=60,
+        check=False,
+    )
+    assert 'the given context is not valid' not in done.stderr, done.stderr  # no traceback
+    assert done.returncode == 130, done.stderr  # interrupted, as for SIGINT/SIGTERM; not 1
+
+
 class _Context:
     """Up for ``up_for`` looks, then down."""
 

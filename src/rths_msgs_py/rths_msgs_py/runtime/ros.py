@@ -339,9 +339,12 @@ def run_nodes(
             code = int(finished.result()) if finished.done() else ExitCode.INTERRUPTED
     except (KeyboardInterrupt, ExternalShutdownException):
         code = ExitCode.INTERRUPTED if code == ExitCode.OK else code
-    except BaseException:  # a node's own error: the traceback follows, the close still runs
-        code = ExitCode.FAILED
-        raise
+    except BaseException as err:
+        if shut_down_under_the_spin(err, nodes[0].context if nodes else None):
+            code = ExitCode.INTERRUPTED if code == ExitCode.OK else code
+        else:  # a node's own error: the traceback follows, the close still runs
+            code = ExitCode.FAILED
+            raise
     finally:
         # The run's code is decided. From here the close is bounded (_ClosePhase), and a stop
         # signal from the launcher (while the nodes wait for the recorder's acknowledgements,
@@ -543,12 +546,29 @@ def wake_on_shutdown(context: Any, executors: Sequence[Any]) -> Ticker:
     return watch
 
 
+def shut_down_under_the_spin(err: BaseException, context: Any) -> bool:
+    """Whether ``err`` is rclpy's executor failing because a stop signal shut ``context`` down.
+
+    The executor looks at ``context.ok()`` and then builds its wait set; a signal in between
+    makes the wait set's construction raise ``RCLError`` ("the given context is not valid")
+    instead of ``ExternalShutdownException``. That is a stop, not a node's failure.
+    """
+    from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+
+    return isinstance(err, _rclpy.RCLError) and context is not None and not context.ok()
+
+
 def _spin_quietly(executor: Any) -> None:
     """Spin a node's executor on its own thread until rclpy shuts down."""
     from rclpy.executors import ExternalShutdownException
 
-    with contextlib.suppress(ExternalShutdownException, KeyboardInterrupt):
+    try:
         executor.spin()
+    except (ExternalShutdownException, KeyboardInterrupt):
+        pass
+    except Exception as err:
+        if not shut_down_under_the_spin(err, executor.context):
+            raise
 
 
 WAKE_NS = 100_000_000
