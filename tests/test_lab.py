@@ -180,6 +180,7 @@ def test_the_actuator_on_another_host_over_a_veth_pair(tmp_path, two_hosts):
         text=True,
     )
     out = tmp_path / 'out'
+    hung = False
     try:
         run = subprocess.run(
             [
@@ -210,9 +211,10 @@ def test_the_actuator_on_another_host_over_a_veth_pair(tmp_path, two_hosts):
             time.sleep(0.5)
             actuator.kill()
             log, _ = actuator.communicate()
-            pytest.fail(f'the remote actuator did not end on SIGTERM:\n{log}')
-    assert actuator.returncode == 130, log  # ended by the signal, cleanly
+            hung = True
     assert run.returncode == 0, run.stderr + log
+    assert not hung, f'the remote actuator did not end on SIGTERM:\n{log}'
+    assert actuator.returncode == 130, log  # ended by the signal, cleanly
     analysis = json.loads((out / 'analysis.json').read_text())
     assert analysis['complete']
     assert all(t['lost'] == 0 for t in analysis['topics'].values())

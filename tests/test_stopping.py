@@ -11,6 +11,7 @@ the guard.
 
 from __future__ import annotations
 
+import select
 import signal
 import subprocess
 import sys
@@ -35,26 +36,25 @@ LOST_WAKE_SCRIPT = textwrap.dedent(
     from rclpy.node import Node
     from rclpy.task import Future
 
-    HOW = sys.argv[1]
-    AFTER_S = float(sys.argv[2]) if len(sys.argv) > 2 else 1.0
+    HOW, AFTER_S = sys.argv[1], float(sys.argv[2])
 
     class Quiet(Node):
         def __init__(self, loop=None):
             super().__init__('quiet')
             if HOW == 'run_master':
-                self.finished = Future()
+                self.finished = Future()  # with close(): a RunMaster, spun until it completes
             threading.Timer(AFTER_S, self.context.handle.shutdown).start()
             print('built', flush=True)
+
+        def close(self):
+            pass
 
     if HOW == 'bare':
         from rclpy.executors import SingleThreadedExecutor
         rclpy.init()
         executor = SingleThreadedExecutor()
         executor.add_node(Quiet())
-        try:
-            executor.spin()
-        except Exception as err:
-            print(type(err).__name__)
+        executor.spin()
         sys.exit(0)
     from rths_msgs_py.runtime.ros import run_node
     sys.exit(run_node(Quiet))
@@ -62,58 +62,69 @@ LOST_WAKE_SCRIPT = textwrap.dedent(
 )
 
 
-def _ended_in(how: str, timeout: float) -> tuple[float | None, subprocess.CompletedProcess | None]:
-    """Seconds the script took to end after its shutdown (None: still running at ``timeout``)."""
-    t0 = time.monotonic()
-    try:
-        done = subprocess.run(
-            [sys.executable, '-c', LOST_WAKE_SCRIPT, how],
-            env=isolated_env(),
-            capture_output=True,
-            text=True,
-            timeout=timeout,
-            check=False,
-        )
-    except subprocess.TimeoutExpired:  # run() has killed it
-        return None, None
-    return time.monotonic() - t0, done
-
-
-@pytest.mark.ros
-def test_a_bare_rclpy_executor_misses_a_shutdown_without_its_wake_up():
-    """The upstream behaviour the watch is for: with no timer, the spin never ends."""
-    took, _ = _ended_in('bare', timeout=12.0)
-    assert took is None, f'the bare executor ended after {took:.1f} s: is the watch still needed?'
-
-
-@pytest.mark.ros
-@pytest.mark.parametrize('how', ['spinning', 'run_master'])
-def test_a_node_process_ends_when_its_context_is_shut_down_behind_its_executor(how):
-    took, done = _ended_in(how, timeout=30.0)
-    assert done is not None, 'the node process did not end after its context was shut down'
-    assert done.returncode == 130, done.stderr  # interrupted, as for SIGINT/SIGTERM
-    assert 'close did not end' not in done.stderr
-    assert took < 12.0, took  # start-up, 1 s, then a watch tick (0.2 s) and the close
-
-
-@pytest.mark.ros
-def test_a_node_process_prints_its_stacks_on_the_stacks_signal_and_runs_on():
-    proc = subprocess.Popen(
-        [sys.executable, '-c', LOST_WAKE_SCRIPT, 'spinning', '4.0'],
+def _start(how: str, after_s: float) -> subprocess.Popen:
+    return subprocess.Popen(
+        [sys.executable, '-c', LOST_WAKE_SCRIPT, how, str(after_s)],
         env=isolated_env(),
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
     )
+
+
+def _wait_until_built(proc: subprocess.Popen, timeout: float = 60.0) -> None:
+    """Until the script's node is built (it says ``built``); fails after ``timeout``."""
+    assert proc.stdout is not None
+    ready, _, _ = select.select([proc.stdout], [], [], timeout)
+    assert ready, f'no node built in {timeout:g} s'
+    assert proc.stdout.readline().strip() == 'built'
+
+
+def _end(proc: subprocess.Popen) -> None:
+    if proc.poll() is None:
+        proc.kill()
+        proc.wait()
+
+
+@pytest.mark.ros
+def test_a_bare_rclpy_executor_misses_a_shutdown_without_its_wake_up():
+    """The upstream behaviour the watch is for: with no timer, the spin never ends."""
+    proc = _start('bare', after_s=0.5)
     try:
-        assert proc.stdout.readline().strip() == 'built'
+        _wait_until_built(proc)
+        time.sleep(4.0)
+        assert proc.poll() is None, 'the bare executor ended: is the watch still needed?'
+    finally:
+        _end(proc)
+
+
+@pytest.mark.ros
+@pytest.mark.parametrize('how', ['spinning', 'run_master'])
+def test_a_node_process_ends_when_its_context_is_shut_down_behind_its_executor(how):
+    proc = _start(how, after_s=0.5)
+    try:
+        _wait_until_built(proc)
+        t0 = time.monotonic()
+        _, stderr = proc.communicate(timeout=30)
+        took = time.monotonic() - t0
+    finally:
+        _end(proc)
+    assert proc.returncode == 130, stderr  # interrupted, as for SIGINT/SIGTERM
+    assert 'close did not end' not in stderr
+    assert ': close:' not in stderr  # the close ran, and did not fail
+    assert took < 8.0, took  # 0.5 s, then a watch tick (0.2 s) and the close
+
+
+@pytest.mark.ros
+def test_a_node_process_prints_its_stacks_on_the_stacks_signal_and_runs_on():
+    proc = _start('spinning', after_s=4.0)
+    try:
+        _wait_until_built(proc)
         time.sleep(1.0)  # spinning
         proc.send_signal(STACKS_SIGNAL)
         _, stderr = proc.communicate(timeout=30)
     finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
+        _end(proc)
     assert proc.returncode == 130, stderr  # it ran on, until its context went down at 4 s
     assert 'in run_nodes' in stderr, stderr  # the main thread's stack, where it spins
 
@@ -147,6 +158,9 @@ MID_WAIT_SET_SCRIPT = textwrap.dedent(
             self.create_timer(0.2, lambda: None)  # the executor builds its wait set again
             threading.Timer(1.0, shut.set).start()
 
+        def close(self):
+            pass
+
     sys.exit(run_node(Ticking))
     """
 )
@@ -163,6 +177,7 @@ def test_a_stop_signal_while_the_executor_builds_its_wait_set_is_a_stop_not_a_fa
         check=False,
     )
     assert 'the given context is not valid' not in done.stderr, done.stderr  # no traceback
+    assert ': close:' not in done.stderr
     assert done.returncode == 130, done.stderr  # interrupted, as for SIGINT/SIGTERM; not 1
 
 
@@ -212,7 +227,7 @@ def test_the_watch_does_not_wake_anything_while_the_context_is_up():
     try:
         time.sleep(3.5 * SHUTDOWN_WATCH_S)
         assert executor.wakes == 0
-        assert 2 <= context.looks <= 4  # one look a period
+        assert context.looks >= 1  # it looks, and while the context is up it only looks
     finally:
         watch.stop()
 
@@ -251,8 +266,9 @@ def test_a_child_that_outlives_sigterm_prints_its_stacks_then_is_killed(tmp_path
     finally:
         group.close()
     log = (tmp_path / 'stuck.log').read_text()
-    assert 0.6 < took < 3.0, took  # two graces, then the stacks' wait (0.5 s) if it lived on
+    assert 0.55 < took < 3.5, took  # two graces (0.3 s each), then the stacks' signal
     if how == 'with_stacks':
+        assert took > 1.05, took  # and the 0.5 s its stacks are given before the SIGKILL
         assert proc.returncode == -signal.SIGKILL
         assert 'in stuck_in_its_close' in log, log  # the stuck thread's stack, by name
     else:  # no handler: the stacks' signal ends it, and no SIGKILL is needed

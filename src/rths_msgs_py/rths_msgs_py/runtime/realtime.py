@@ -397,7 +397,7 @@ class CpuLatencyRequest:
             self._fd = None
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class ProcessHold:
     """What a process takes for its real-time loop before the loop's thread starts.
 
@@ -434,8 +434,8 @@ class ProcessHold:
         """Let the CPUs idle again (idempotent); also unlock the memory if asked to.
 
         Args:
-            unlock_memory_too: A bench that measures with and without between its loops; a
-                node process keeps its memory locked until it ends.
+            unlock_memory_too: Unlock the process's memory as well, if it was locked (for a
+                bench that measures with and without; a node process keeps it locked).
 
         """
         if self.request is not None:

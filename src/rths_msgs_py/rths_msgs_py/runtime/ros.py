@@ -332,7 +332,8 @@ def run_nodes(
                 sides.append((side, thread))
         watch = wake_on_shutdown(master.context, [executor, *(side for side, _ in sides)])
         if not isinstance(master, RunMaster):
-            executor.spin()
+            executor.spin()  # returns, without raising, if a signal came during a callback
+            code = ExitCode.OK if master.context.ok() else ExitCode.INTERRUPTED
         else:
             finished = master.finished
             executor.spin_until_future_complete(finished)
@@ -340,7 +341,7 @@ def run_nodes(
     except (KeyboardInterrupt, ExternalShutdownException):
         code = ExitCode.INTERRUPTED if code == ExitCode.OK else code
     except BaseException as err:
-        if shut_down_under_the_spin(err, nodes[0].context if nodes else None):
+        if shut_down_under_the_spin(err, rclpy.get_default_context()):
             code = ExitCode.INTERRUPTED if code == ExitCode.OK else code
         else:  # a node's own error: the traceback follows, the close still runs
             code = ExitCode.FAILED
@@ -534,9 +535,14 @@ def wake_on_shutdown(context: Any, executors: Sequence[Any]) -> Ticker:
     def look() -> None:
         if context.ok():
             return
-        for executor in executors:
-            executor.wake()
-        watch.stop(timeout_s=0.0)
+        try:
+            for executor in executors:
+                try:
+                    executor.wake()
+                except Exception as err:  # e.g. one already shut down: the others still wake
+                    report(err)
+        finally:
+            watch.stop(timeout_s=0.0)
 
     def report(err: Exception) -> None:
         print(f'shutdown watch: {type(err).__name__}: {err}', file=sys.stderr)
@@ -547,11 +553,12 @@ def wake_on_shutdown(context: Any, executors: Sequence[Any]) -> Ticker:
 
 
 def shut_down_under_the_spin(err: BaseException, context: Any) -> bool:
-    """Whether ``err`` is rclpy's executor failing because a stop signal shut ``context`` down.
+    """Whether ``err`` is rclpy failing because a stop signal shut ``context`` down under it.
 
-    The executor looks at ``context.ok()`` and then builds its wait set; a signal in between
-    makes the wait set's construction raise ``RCLError`` ("the given context is not valid")
-    instead of ``ExternalShutdownException``. That is a stop, not a node's failure.
+    rclpy's executor looks at ``context.ok()`` and then builds its wait set; a signal in
+    between makes the wait set's construction raise ``RCLError`` ("the given context is not
+    valid") instead of ``ExternalShutdownException``. Any ``RCLError`` once the context is down
+    counts (a node still being built, the loop's guard condition): a stop, not a failure.
     """
     from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 

@@ -185,7 +185,9 @@ class ProcessGroup:
             if alive and sig == signal.SIGKILL:
                 for name in alive:
                     os.kill(self.processes[name].pid, STACKS_SIGNAL)
-                time.sleep(STACKS_WAIT_S)
+                deadline = time.monotonic() + STACKS_WAIT_S  # or until every one has ended
+                while time.monotonic() < deadline and any(self._reap(n) is None for n in alive):
+                    time.sleep(0.01)
                 alive = [n for n in alive if self._reap(n) is None]  # one without the handler
             if not alive:
                 break
