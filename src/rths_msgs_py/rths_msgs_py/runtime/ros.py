@@ -295,7 +295,7 @@ def run_nodes(
     (:func:`rths_msgs_py.runtime.realtime.settle_process`). With ``local_hops`` the nodes'
     loop messages are handed to each other in the process (:class:`LoopThread`).
     """
-    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+    from rclpy.executors import SingleThreadedExecutor
     from rclpy.signals import SignalHandlerOptions
 
     use_rths_transports()
@@ -338,14 +338,11 @@ def run_nodes(
             finished = master.finished
             executor.spin_until_future_complete(finished)
             code = int(finished.result()) if finished.done() else ExitCode.INTERRUPTED
-    except (KeyboardInterrupt, ExternalShutdownException):
-        code = ExitCode.INTERRUPTED if code == ExitCode.OK else code
     except BaseException as err:
-        if shut_down_under_the_spin(err, rclpy.get_default_context()):
-            code = ExitCode.INTERRUPTED if code == ExitCode.OK else code
-        else:  # a node's own error: the traceback follows, the close still runs
-            code = ExitCode.FAILED
+        if not shut_down_under_the_spin(err, rclpy.get_default_context()):
+            code = ExitCode.FAILED  # a node's own error: the traceback follows, the close runs
             raise
+        code = ExitCode.INTERRUPTED if code == ExitCode.OK else code
     finally:
         # The run's code is decided. From here the close is bounded (_ClosePhase), and a stop
         # signal from the launcher (while the nodes wait for the recorder's acknowledgements,
@@ -553,27 +550,27 @@ def wake_on_shutdown(context: Any, executors: Sequence[Any]) -> Ticker:
 
 
 def shut_down_under_the_spin(err: BaseException, context: Any) -> bool:
-    """Whether ``err`` is rclpy failing because a stop signal shut ``context`` down under it.
+    """Whether ``err`` ended a spin because a stop signal shut ``context`` down: not a failure.
 
-    rclpy's executor looks at ``context.ok()`` and then builds its wait set; a signal in
+    Besides ``KeyboardInterrupt`` and ``ExternalShutdownException``, rclpy's own word for it:
+    its executor looks at ``context.ok()`` and then builds its wait set, and a signal in
     between makes the wait set's construction raise ``RCLError`` ("the given context is not
-    valid") instead of ``ExternalShutdownException``. Any ``RCLError`` once the context is down
-    counts (a node still being built, the loop's guard condition): a stop, not a failure.
+    valid"). Any ``RCLError`` once the context is down counts (a node still being built, the
+    loop's guard condition).
     """
+    from rclpy.executors import ExternalShutdownException
     from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 
-    return isinstance(err, _rclpy.RCLError) and context is not None and not context.ok()
+    if isinstance(err, (KeyboardInterrupt, ExternalShutdownException)):
+        return True
+    return isinstance(err, _rclpy.RCLError) and not context.ok()
 
 
 def _spin_quietly(executor: Any) -> None:
     """Spin a node's executor on its own thread until rclpy shuts down."""
-    from rclpy.executors import ExternalShutdownException
-
     try:
         executor.spin()
-    except (ExternalShutdownException, KeyboardInterrupt):
-        pass
-    except Exception as err:
+    except BaseException as err:
         if not shut_down_under_the_spin(err, executor.context):
             raise
 

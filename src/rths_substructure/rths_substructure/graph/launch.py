@@ -186,8 +186,8 @@ class ProcessGroup:
                 for name in alive:
                     os.kill(self.processes[name].pid, STACKS_SIGNAL)
                 deadline = time.monotonic() + STACKS_WAIT_S  # or until every one has ended
-                while time.monotonic() < deadline and any(self._reap(n) is None for n in alive):
-                    time.sleep(0.01)
+                for name in alive:
+                    self.wait(name, max(0.0, deadline - time.monotonic()))
                 alive = [n for n in alive if self._reap(n) is None]  # one without the handler
             if not alive:
                 break
