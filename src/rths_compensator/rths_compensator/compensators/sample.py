@@ -9,23 +9,24 @@ compensator the last measured displacement.
 
 from __future__ import annotations
 
-import control
-
 from rths_compensator.design.compensator_design import CompensatorDesign, check_design
 from rths_compensator.registry import CompensatorSpec, CompensatorType, DesignContext
 from rths_msgs_py.models.lti import z_inverse_coefficients
 
-LEAD = control.tf([50.8316, 8570.40], [1.0, 8570.40])
-"""``G_T``: the phase-lead feedforward."""
-PI = control.tf([2.0, 95.0], [1.0, 0.0])
-"""``G_C``: the PI feedback, ``2 + 95/s``."""
+LEAD = ((50.8316, 8570.40), (1.0, 8570.40))
+"""``G_T``: the phase-lead feedforward, ``(num, den)`` in powers of ``s``."""
+PI = ((2.0, 95.0), (1.0, 0.0))
+"""``G_C``: the PI feedback, ``2 + 95/s``, ``(num, den)`` in powers of ``s``."""
 
 
 def build(spec: CompensatorSpec, context: DesignContext) -> CompensatorDesign:
     """``G_T`` and ``G_C`` by Tustin at the loop rate."""
+    import control
+
     dt = 1.0 / context.rate_hz
-    num, den = z_inverse_coefficients(control.sample_system(LEAD, dt, method='tustin'))
-    fb_num, fb_den = z_inverse_coefficients(control.sample_system(PI, dt, method='tustin'))
+    lead, pi = control.tf(*LEAD), control.tf(*PI)
+    num, den = z_inverse_coefficients(control.sample_system(lead, dt, method='tustin'))
+    fb_num, fb_den = z_inverse_coefficients(control.sample_system(pi, dt, method='tustin'))
     design = CompensatorDesign(
         type=spec.type,
         rate_hz=context.rate_hz,

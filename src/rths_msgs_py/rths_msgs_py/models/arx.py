@@ -16,16 +16,18 @@ stably).
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-import control
 import numpy as np
 import numpy.typing as npt
 from scipy.signal import lfilter
 
 from rths_msgs_py.arrays import ComplexArray, FloatArray
 from rths_msgs_py.errors import RthsError
-from rths_msgs_py.models.lti import evaluate, from_z_inverse
+from rths_msgs_py.models.lti import from_z_inverse
+
+if TYPE_CHECKING:
+    import control
 
 UNIT_CIRCLE_TOLERANCE = 1e-6
 """Zeros with ``|z| >= 1 - tolerance`` are treated as unstable (not inverted)."""
@@ -167,8 +169,9 @@ class ArxModel:
 
     def frequency_response(self, freqs_hz: npt.ArrayLike) -> ComplexArray:
         """``T(z)`` on the unit circle at ``freqs_hz``."""
-        z = np.exp(2j * np.pi * np.asarray(freqs_hz, dtype=float) / self.rate_hz)
-        return evaluate(self.as_control(), z)
+        z_inv = np.exp(-2j * np.pi * np.asarray(freqs_hz, dtype=float) / self.rate_hz)
+        num = np.polyval(self.b[::-1], z_inv) * z_inv**self.delay_steps
+        return num / np.polyval(self.a[::-1], z_inv)
 
     def simulate(self, u: FloatArray) -> FloatArray:
         """The response to ``u`` from rest."""

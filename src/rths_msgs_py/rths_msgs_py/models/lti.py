@@ -6,12 +6,16 @@ coefficients); rths's filters, model files and the paper write them in powers of
 
 from __future__ import annotations
 
-import control
+from typing import TYPE_CHECKING
+
 import numpy as np
 import numpy.typing as npt
 from scipy.linalg import expm
 
 from rths_msgs_py.arrays import ComplexArray, FloatArray
+
+if TYPE_CHECKING:
+    import control
 
 
 def evaluate(system: control.LTI, points: npt.ArrayLike) -> ComplexArray:
@@ -23,6 +27,8 @@ def evaluate(system: control.LTI, points: npt.ArrayLike) -> ComplexArray:
 
 def z_inverse_coefficients(system: control.LTI) -> tuple[FloatArray, FloatArray]:
     """``(num, den)`` in powers of ``z^-1`` of a proper discrete system, of one length."""
+    import control
+
     tf = control.ss2tf(system) if isinstance(system, control.StateSpace) else system
     nums, dens = control.tfdata(tf)
     num = np.asarray(nums[0][0], dtype=float)
@@ -36,6 +42,8 @@ def from_z_inverse(num: npt.ArrayLike, den: npt.ArrayLike, dt: float) -> control
     n = np.atleast_1d(np.asarray(num, dtype=float))
     d = np.atleast_1d(np.asarray(den, dtype=float))
     size = max(n.size, d.size)  # times z^(size - 1): powers of z, one length
+    import control
+
     return control.tf(np.pad(n, (0, size - n.size)), np.pad(d, (0, size - d.size)), dt)
 
 

@@ -33,9 +33,8 @@ import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-import control
 import numpy as np
 import numpy.typing as npt
 from scipy.signal import tf2ss
@@ -45,6 +44,9 @@ from rths_msgs_py.files import read_mapping
 from rths_msgs_py.models.arx import ArxModel, ModelError
 from rths_msgs_py.models.lti import evaluate, z_inverse_coefficients, zero_order_hold
 from rths_msgs_py.sampling import Sampling, check_sampling
+
+if TYPE_CHECKING:
+    import control
 
 DELAY_TOLERANCE_STEPS = 1e-6
 """A delay in seconds on a discrete plant must be this close to a whole number of steps."""
@@ -121,6 +123,8 @@ class ContinuousPlant:
             if not np.allclose(np.sort_complex(roots), np.sort_complex(roots.conj())):
                 msg = f'plant.{label}: complex values must come in conjugate pairs'
                 raise PlantError(msg)
+        import control
+
         nums, dens = control.tfdata(control.zpk(z, p, gain))
         return cls(name=name, num=tuple(np.real(nums[0][0])), den=tuple(np.real(dens[0][0])))
 
@@ -139,6 +143,8 @@ class ContinuousPlant:
         if a_m.shape != (n, n) or b_m.shape[0] != n or c_m.shape[1] != n:
             msg = f'plant.A: shapes do not fit (A {a_m.shape}, B {b_m.shape}, C {c_m.shape})'
             raise PlantError(msg)
+        import control
+
         nums, dens = control.tfdata(control.ss2tf(a_m, b_m, c_m, d_m))
         num, den = np.asarray(nums[0][0], dtype=float), dens[0][0]
         while num.size > 1 and abs(num[0]) <= 1e-12 * np.max(np.abs(num)):
@@ -157,11 +163,14 @@ class ContinuousPlant:
 
     def as_control(self) -> control.TransferFunction:
         """The plant as a python-control transfer function."""
+        import control
+
         return control.tf(self.num, self.den)
 
     def frequency_response(self, freqs_hz: npt.ArrayLike) -> ComplexArray:
         """``T(j 2 pi f)``."""
-        return evaluate(self.as_control(), 2j * np.pi * np.asarray(freqs_hz, dtype=float))
+        s = 2j * np.pi * np.asarray(freqs_hz, dtype=float)
+        return np.polyval(self.num, s) / np.polyval(self.den, s)
 
 
 MODEL_1 = ContinuousPlant.all_pole('model1', (-128.06, -32.08 + 87.34j, -32.08 - 87.34j))
@@ -335,6 +344,8 @@ class DiscretePlant:
 
     def as_control(self) -> control.StateSpace:
         """Command to displacement as a python-control system (``dt = 1 / rate_hz``), no delay."""
+        import control
+
         b = self.b.reshape(-1, 1)
         return control.ss(self.a, b, self.c[:1], self.d[:1].reshape(1, 1), 1 / self.rate_hz)
 
@@ -482,6 +493,8 @@ def discrete_equivalent(
     if method not in ('zoh', 'tustin'):
         msg = f'discretisation: must be zoh, tustin or matched, got {method!r}'
         raise PlantError(msg)
+    import control
+
     continuous = control.ss(a_c, b_c.reshape(-1, 1), c_c[:1], d_c[:1].reshape(1, 1))
     return z_inverse_coefficients(control.sample_system(continuous, h, method=method))
 
