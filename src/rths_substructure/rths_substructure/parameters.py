@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass
+from functools import cached_property
 from pathlib import Path
 from typing import Any
 
@@ -338,13 +339,26 @@ def plan_signal(given: Mapping[str, Any], *, base_dir: Path | None = None) -> Si
 
 @dataclass(frozen=True, kw_only=True)
 class StructurePlan:
-    """A structure-mode test: the partitioned frame and ground motion, and its reference."""
+    """A structure-mode test: the partitioned frame and ground motion, and its reference.
+
+    The reference (the whole loop with a perfect transfer system) is simulated when it is
+    first asked for: a file is checked, and a run launched, without it; the node that
+    publishes it, and the studies that compare against it, compute it once.
+    """
 
     setup: StructureSetup
-    reference: ReferenceResponse
     rate_hz: float
-    band_hz: tuple[float, float]
     description: dict[str, Any]
+
+    @cached_property
+    def reference(self) -> ReferenceResponse:
+        """The reference response at the interface."""
+        return self.setup.reference()
+
+    @cached_property
+    def band_hz(self) -> tuple[float, float]:
+        """The band holding 99 % of the reference's interface displacement power."""
+        return self.reference.band_hz()
 
     @property
     def steps(self) -> int:
@@ -435,12 +449,9 @@ def plan_structure(given: Mapping[str, Any], *, base_dir: Path | None = None) ->
     setup = StructureSetup(
         frame=frame, ground=ground, integrator=str(values['structure.integrator'])
     )
-    reference = setup.reference()
     return StructurePlan(
         setup=setup,
-        reference=reference,
         rate_hz=setup.rate_hz,
-        band_hz=reference.band_hz(),
         description={'source': 'structure', **setup.describe()},
     )
 

@@ -88,6 +88,8 @@ class SubstructureNode(Node):
         super().__init__('substructure')
         self._values = declare_parameters(self, PARAMETERS)
         self._plan = plan_test(self._values)
+        if not isinstance(self._plan, SignalPlan):  # its reference now, not at step 0
+            _ = self._plan.reference
         self._structure = None if isinstance(self._plan, SignalPlan) else self._plan.substructure()
         self._next_desired = 0.0
         self._realtime = self._values['pacing'] == 'realtime'
