@@ -1,7 +1,7 @@
 # rths: two commands on a fresh machine.
 #   make run    set up if needed, then run the main job (characterise, identify, design, El Centro RTHS)
 #   make test   set up if needed, then run the whole test suite
-#   make test-fast  the tests that start no ROS 2 node or DDS process (not marked ros)
+#   make test-fast  the tests that start no ROS 2 node and are not marked slow
 SHELL := /bin/bash
 PYTHON ?= python3
 VENV := .venv
@@ -29,11 +29,15 @@ $(STAMP): requirements.txt constraints.txt $(PKG_FILES)
 run: setup
 	$(BIN)/rths main --out $(RUN_OUT)
 
+# Tests run on every core (pytest-xdist), a module's tests on one worker so that they share its
+# fixtures (one graph run read by several tests).
+PYTEST_PARALLEL ?= -n auto --dist loadscope
+
 test: setup
-	$(BIN)/python -m pytest
+	$(BIN)/python -m pytest $(PYTEST_PARALLEL)
 
 test-fast: setup
-	$(BIN)/python -m pytest -m "not ros"
+	$(BIN)/python -m pytest $(PYTEST_PARALLEL) -m "not ros and not slow"
 
 bench: setup
 	$(BIN)/rths bench

@@ -20,7 +20,20 @@ CONFIG = ROOT / 'config'
 RTHS = Path(sys.executable).parent / 'rths'
 
 
-_next_domain = iter(range(101, 0, -1))
+def _worker() -> tuple[int, int]:
+    """This pytest process's index and the number of processes of the run (pytest-xdist)."""
+    name = os.environ.get('PYTEST_XDIST_WORKER', 'gw0')
+    return int(name[2:] or 0), int(os.environ.get('PYTEST_XDIST_WORKER_COUNT', '1'))
+
+
+_index, _count = _worker()
+_next_domain = iter(
+    range(
+        101 - _index - (0 if 'PYTEST_XDIST_WORKER' in os.environ else os.getpid() % 10), 0, -_count
+    )
+)
+"""Domain ids from 101 down: each worker of a parallel run takes every ``count``-th one (a lone
+pytest process starts lower by its pid, away from another one's)."""
 _next_tag = iter(range(1_000_000))
 
 
@@ -37,7 +50,7 @@ def cpu_latency_requests_possible() -> bool:
 def isolated_env() -> dict[str, str]:
     """Environment with a ROS_DOMAIN_ID of its own and localhost-only discovery."""
     env = dict(os.environ)
-    env['ROS_DOMAIN_ID'] = str(next(_next_domain) - os.getpid() % 10)
+    env['ROS_DOMAIN_ID'] = str(next(_next_domain))
     env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     # every process started with this environment carries the tag, its children too (a
     # compensator's design worker): how assert_no_process_left finds what was orphaned
@@ -87,18 +100,86 @@ def assert_no_process_left(out: Path, env: dict[str, str] | None = None) -> None
         assert not left, left
 
 
+IN_PROCESS_VERBS = frozenset(
+    {'analyze', 'benchmark', 'design', 'docs', 'export', 'identify', 'main', 'run', 'study'}
+)
+"""Verbs :func:`run_rths` calls through ``main(argv)`` in this process: no process boundary of
+their own is under test (``rths run`` still starts its nodes as processes). ``rths param``
+(an rclpy client) and ``--help`` (the installed script) run as processes."""
+_DEFAULT_WARNING_FILTERS = (
+    ('default', DeprecationWarning, '__main__'),
+    ('ignore', DeprecationWarning, ''),
+    ('ignore', PendingDeprecationWarning, ''),
+    ('ignore', ImportWarning, ''),
+    ('ignore', ResourceWarning, ''),
+)
+"""The interpreter's own warning filters, as a fresh ``rths`` process has them."""
+
+
 def run_rths(
-    *args: str | Path, env: dict[str, str] | None = None, timeout: float = 300
+    *args: str | Path,
+    env: dict[str, str] | None = None,
+    timeout: float = 300,
+    subprocess_: bool = False,
 ) -> subprocess.CompletedProcess[str]:
-    """Run the installed ``rths`` tool and capture its output."""
-    return subprocess.run(
-        [str(RTHS), *map(str, args)],
-        env=env,
-        capture_output=True,
-        text=True,
-        timeout=timeout,
-        check=False,
-    )
+    """Run the ``rths`` tool and capture its output, exit code and warnings.
+
+    A verb of :data:`IN_PROCESS_VERBS` runs in this process (``main(argv)``, with ``env`` as
+    the environment while it runs) unless ``subprocess_``; the result is what the installed
+    tool would give: its stdout, its stderr with any warning or traceback, its exit code.
+    """
+    argv = [str(a) for a in args]
+    if subprocess_ or not argv or argv[0] not in IN_PROCESS_VERBS:
+        return subprocess.run(
+            [str(RTHS), *argv],
+            env=env,
+            capture_output=True,
+            text=True,
+            timeout=timeout,
+            check=False,
+        )
+    return _rths_in_process(argv, env)
+
+
+def _rths_in_process(argv: list[str], env: dict[str, str] | None) -> subprocess.CompletedProcess:
+    import io
+    import traceback
+    import warnings
+
+    from rths_substructure.cli.main import main
+
+    out, err = io.StringIO(), io.StringIO()
+    handlers = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+    environ = dict(os.environ)
+    try:
+        if env is not None:
+            os.environ.clear()
+            os.environ.update(env)
+        with (
+            contextlib.redirect_stdout(out),
+            contextlib.redirect_stderr(err),
+            warnings.catch_warnings(record=True) as caught,
+        ):
+            warnings.resetwarnings()
+            for action, category, module in reversed(_DEFAULT_WARNING_FILTERS):
+                warnings.filterwarnings(action, category=category, module=module)
+            try:
+                code = main(argv)
+            except SystemExit as exit_:  # argparse, or a verb that exits
+                code = exit_.code if isinstance(exit_.code, int) else int(exit_.code is not None)
+                if isinstance(exit_.code, str):
+                    print(exit_.code, file=sys.stderr)
+            except Exception:  # as the interpreter would: the traceback, exit code 1
+                traceback.print_exc()
+                code = 1
+        for w in caught:
+            err.write(warnings.formatwarning(w.message, w.category, w.filename, w.lineno))
+    finally:
+        os.environ.clear()
+        os.environ.update(environ)
+        for sig, handler in handlers.items():
+            signal.signal(sig, handler)
+    return subprocess.CompletedProcess([str(RTHS), *argv], code, out.getvalue(), err.getvalue())
 
 
 def write_experiment(path: Path, *, duration_s: float = 6.0, **sections: dict) -> Path:
