@@ -142,10 +142,16 @@ def test_only_the_node_modules_import_the_ros_wrapper():
     assert importers <= ROS_WRAPPER_IMPORTERS, sorted(importers - ROS_WRAPPER_IMPORTERS)
 
 
-def test_no_test_imports_the_cli():
+CLI_ENTRY = 'rths_substructure.cli.main'
+"""The tool's entry point, which ``helpers.run_rths`` calls in process (``main(argv)``)."""
+
+
+def test_tests_reach_the_cli_only_through_run_rths():
     offenders = {
         path.name: sorted(
-            m for m in imported_modules(parsed(path), '', is_package=False) if is_cli(m)
+            m
+            for m in imported_modules(parsed(path), '', is_package=False)
+            if is_cli(m) and not (path.name == 'helpers.py' and m.startswith(CLI_ENTRY))
         )
         for path in suite_files()
     }
