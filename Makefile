@@ -29,9 +29,9 @@ $(STAMP): requirements.txt constraints.txt $(PKG_FILES)
 run: setup
 	$(BIN)/rths main --out $(RUN_OUT)
 
-# Tests run on every core (pytest-xdist), a module's tests on one worker so that they share its
-# fixtures (one graph run read by several tests).
-PYTEST_PARALLEL ?= -n auto --dist loadscope
+# Tests run on every core (pytest-xdist); the tests that share a module-scoped fixture (one graph
+# run read by several tests) stay on one worker (tests/conftest.py).
+PYTEST_PARALLEL ?= -n auto --dist loadgroup
 
 test: setup
 	$(BIN)/python -m pytest $(PYTEST_PARALLEL)

@@ -7,6 +7,20 @@ from pathlib import Path
 import pytest
 
 
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """Keep a module's tests that share a module-scoped fixture on one worker.
+
+    With ``pytest -n N --dist loadgroup`` (``make test``) every other test goes to whichever
+    worker is free; the tests that read one module-scoped run (a graph run, a campaign) stay
+    together, so that the run is made once.
+    """
+    for item in items:
+        info = getattr(item, '_fixtureinfo', None)
+        defs = info.name2fixturedefs.values() if info is not None else ()
+        if any(d.scope == 'module' for chain in defs for d in chain):
+            item.add_marker(pytest.mark.xdist_group(item.nodeid.split('::')[0]))
+
+
 @pytest.fixture(scope='session')
 def identified_model2(tmp_path_factory) -> Path:
     """An ARX model identified by BIC from Model #2 data with 1 um sensor noise (a model file).
