@@ -31,7 +31,7 @@ import sys
 import threading
 from concurrent.futures import Future, ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
-from typing import Any
+from typing import Any, ClassVar
 
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
@@ -85,22 +85,44 @@ class DesignProcess:
     replaced at the next design.
     """
 
+    _forked: ClassVar[tuple[ProcessPoolExecutor, Future[Any]] | None] = None
+    """The worker :meth:`fork_before_rclpy` started, until a node takes it."""
+
     def __init__(self) -> None:
         self._pool: ProcessPoolExecutor | None = None
         self._warming: Future[Any] | None = None
         self._lock = threading.Lock()  # a parameter callback's design and a redesign's submit
         self._closed = False
-        self._start()
+        forked, DesignProcess._forked = DesignProcess._forked, None
+        if forked is not None:
+            self._pool, self._warming = forked
+        else:
+            self._start('spawn')
 
-    def _start(self) -> None:
-        self._pool = ProcessPoolExecutor(
+    @classmethod
+    def fork_before_rclpy(cls) -> None:
+        """Start the worker now by ``fork``, before rclpy (and its threads) start.
+
+        The worker inherits the imports this process has made, so it is ready at once instead
+        of after seconds of its own imports; forking later, with DDS threads running, would
+        not be safe, so a worker started after this (a restart) is spawned.
+        """
+        if cls._forked is None:
+            cls._forked = cls._new_pool('fork')
+
+    @staticmethod
+    def _new_pool(method: str) -> tuple[ProcessPoolExecutor, Future[Any]]:
+        pool = ProcessPoolExecutor(
             max_workers=1,
-            mp_context=multiprocessing.get_context('spawn'),
+            mp_context=multiprocessing.get_context(method),
             initializer=die_with_parent,  # the worker never outlives the node,
             initargs=(signal.SIGTERM, os.getpid()),  # even one killed while the worker started
         )
         # start it and make its imports now (seconds of a CPU: the node is ready once done)
-        self._warming = self._pool.submit(design_from_parameters, {})
+        return pool, pool.submit(design_from_parameters, {})
+
+    def _start(self, method: str) -> None:
+        self._pool, self._warming = self._new_pool(method)
 
     def started(self) -> bool:
         """Whether the worker has made its imports (or failed to: the next design restarts it).
@@ -146,7 +168,7 @@ class DesignProcess:
             return
         if self._pool is not None:
             self._pool.shutdown(wait=False, cancel_futures=True)
-        self._start()
+        self._start('spawn')
 
     def redesign(self, request: RedesignRequest) -> Future[RedesignOutcome]:
         """An adaptive FIR's redesign (:func:`redesign`) started in the worker.
@@ -175,6 +197,11 @@ class DesignProcess:
 
 class CompensatorNode(Node):
     """Applies the active compensator to ``/rths/desired`` and publishes ``/rths/command``."""
+
+    @staticmethod
+    def prepare_process() -> None:
+        """Before rclpy starts in the node's process: fork the design worker."""
+        DesignProcess.fork_before_rclpy()
 
     def __init__(self, loop: LoopThread) -> None:
         super().__init__('compensator')

@@ -10,6 +10,12 @@
   from a bag). 16384 messages hold more than three seconds of the loop. Every writer sends a
   heartbeat every 50 ms (Fast DDS: 3 s), so that a message lost anyway is asked for and sent
   again well inside the acknowledgement wait of a process's close (ACK_WAIT_S, 1.5 s).
+
+  Every participant announces itself every 0.25 s (Fast DDS: 3 s). A participant that starts
+  after another is known to it at once (its initial announcements), but learns of the other
+  only from the other's next periodic announcement: with Fast DDS's period a node process
+  waited up to 3 s (1.5-2.4 s measured) for a recorder already running before its first
+  publisher matched.
 -->
 <profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <transport_descriptors>
@@ -31,6 +37,14 @@
         <transport_id>rths_udp</transport_id>
       </userTransports>
       <useBuiltinTransports>false</useBuiltinTransports>
+      <builtin>
+        <discovery_config>
+          <leaseAnnouncement>
+            <sec>0</sec>
+            <nanosec>250000000</nanosec>
+          </leaseAnnouncement>
+        </discovery_config>
+      </builtin>
     </rtps>
   </participant>
   <data_writer profile_name="rths_writer" is_default_profile="true">

@@ -287,7 +287,9 @@ def run_nodes(
     first node) on this thread and the others each on a thread of its own, so that one node's
     slow callback (a design in a parameter callback) never holds up another's timers. If a
     node has a ``finished`` future its result is the exit code and spinning stops when it
-    completes (130 if a signal ended it first). A refused configuration (``ValueError``
+    completes (130 if a signal ended it first). A factory's ``prepare_process()``, if it has
+    one, is called before rclpy starts (a node's worker process forked while no DDS thread
+    runs). A refused configuration (``ValueError``
     raised while building a node) prints one line naming the field and returns 2. SIGINT and
     SIGTERM end the spin and shut down cleanly: the loop thread is stopped first, then each
     node's ``close()`` runs (a failure there is printed, the shutdown goes on), then the nodes
@@ -300,6 +302,10 @@ def run_nodes(
 
     use_rths_transports()
     dump_stacks_on_signal()
+    for factory in node_factories:  # what must happen before rclpy starts its threads
+        prepare = getattr(factory, 'prepare_process', None)
+        if prepare is not None:
+            prepare()
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.ALL)
     nodes: list[LoopNode] = []
     loop: LoopThread | None = None
