@@ -4,9 +4,12 @@ from __future__ import annotations
 
 import time
 
+import pytest
+
 from rths_compensator.node import DesignProcess
 
 
+@pytest.mark.slow
 def test_the_design_worker_is_started_only_once_its_imports_are_made():
     """The node is not ready before (ReadinessAnnouncer ``also``): the worker's start takes
     most of a CPU for seconds, which the loop would share on a small machine."""

@@ -20,6 +20,7 @@ def _square(x: int) -> int:
     return x * x
 
 
+@pytest.mark.slow
 def test_local_executor_keeps_the_order_in_process_and_in_workers():
     jobs = list(range(7))
     seen: list[int] = []
@@ -37,6 +38,7 @@ def test_executor_refusals_name_the_option():
         make_executor('dask')
 
 
+@pytest.mark.slow
 def test_a_dask_cluster_of_two_workers_gives_the_same_benchmark_table():
     from distributed import Client, LocalCluster
 

@@ -111,6 +111,7 @@ def test_rths_analyze_refuses_a_folder_that_is_not_a_bag(tmp_path):
     assert 'Traceback' not in proc.stderr
 
 
+@pytest.mark.slow
 def test_help_lists_the_subcommands():
     proc = run_rths('--help', timeout=60)
     assert proc.returncode == 0

@@ -243,6 +243,7 @@ def test_the_cli_analyses_a_lab_file_and_states_its_defaults(tmp_path, series):
     assert '--desired and --measured' in only_one.stderr
 
 
+@pytest.mark.slow
 def test_identify_from_csv_files_gives_the_model_of_the_equivalent_bags(tmp_path):
     """The standard identification campaign (shortened), as rths bags and as a lab's CSVs."""
     experiment = load_experiment(CONFIG / 'identify_model2.yaml')

@@ -117,6 +117,7 @@ def test_requirements_txt_lists_every_package_dependency():
     assert listed == needed
 
 
+@pytest.mark.slow
 def test_colcon_builds_every_package_with_node_executables_where_ros2_run_looks(tmp_path):
     colcon = Path(sys.executable).parent / 'colcon'
     work = tmp_path / 'ws'

@@ -126,6 +126,7 @@ def test_the_ground_motions_resample_to_the_loop_rate(elcentro):
 
 # -- the partitioned substructure against the reference -----------------------------------------
 @pytest.mark.parametrize(('path', 'bound'), [(CASES[0], 2.0), (CASES[3], 3.5)], ids=['1', '4'])
+@pytest.mark.slow
 def test_an_ideal_transfer_system_approaches_the_reference(path, bound, elcentro):
     """Measured: J4, J6, J7 1.76 %, J5, J8, J9 0.94 % (case 1); 3.0 % and 1.5 % (case 4).
 
@@ -146,6 +147,7 @@ def test_an_ideal_transfer_system_approaches_the_reference(path, bound, elcentro
     assert min(j.j4_pct, j.j5_pct) > 0.1  # the delay is there: not the reference itself
 
 
+@pytest.mark.slow
 def test_an_exact_coupling_without_delay_matches_the_reference(elcentro):
     """The specimen force of the reference itself, with the one-sample delay undone.
 

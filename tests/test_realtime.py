@@ -305,6 +305,7 @@ def test_compose_and_processes_together_are_refused(tmp_path):
     assert not (tmp_path / 'bag').exists()
 
 
+@pytest.mark.slow
 def test_composed_nodes_that_disagree_are_refused(tmp_path):
     config = write_experiment(
         tmp_path / 'd.yaml',

@@ -83,6 +83,7 @@ def _killed_recording(tmp_path: Path, storage: str, after_s: float) -> tuple[Pat
 
 @pytest.mark.parametrize('storage', ['mcap', 'sqlite3'])
 @pytest.mark.parametrize('after_s', [0.15, 1.3, 2.6])
+@pytest.mark.slow
 def test_a_killed_recorder_loses_at_most_the_stated_interval(tmp_path, storage, after_s):
     bag, queued = _killed_recording(tmp_path, storage, after_s)
     assert not (bag / 'metadata.yaml').exists()  # killed: never closed
@@ -101,6 +102,7 @@ def test_a_killed_recorder_loses_at_most_the_stated_interval(tmp_path, storage, 
         assert analysis.steps_missing == 0
 
 
+@pytest.mark.slow
 def test_rths_analyze_reads_a_killed_sqlite3_bag_and_says_where_it_was_cut(tmp_path):
     bag, _ = _killed_recording(tmp_path, 'sqlite3', 1.0)
     proc = run_rths('analyze', bag)

@@ -122,6 +122,7 @@ def _tracking_experiment(path: Path, compensator: dict) -> Path:
     return path
 
 
+@pytest.mark.slow
 def test_a_plugin_type_reaches_rths_design_with_no_project_file_edited(toy_package, tmp_path):
     env = dict(
         os.environ, PYTHONPATH=os.pathsep.join([str(toy_package), os.environ.get('PYTHONPATH', '')])

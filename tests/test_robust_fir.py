@@ -85,6 +85,7 @@ def test_the_robust_fir_lowers_the_worst_case_across_the_stiffness_range(nominal
     assert rms_error_pct(robust.h, model, 1.0) > rms_error_pct(fixed.h, model, 1.0)
 
 
+@pytest.mark.slow
 def test_worst_and_mean_each_win_their_own_objective(nominal):
     problem, _ = nominal
     small = replace(problem, n_taps=40, max_gain=1000.0)
@@ -113,6 +114,7 @@ def test_a_set_the_constraints_cannot_serve_is_refused_with_what_can(nominal):
         RobustFirProblem(nominal=problem, responses=members, objective='median')
 
 
+@pytest.mark.slow
 def test_rths_design_takes_member_model_files(tmp_path):
     doc = yaml.safe_load((CONFIG / 'models' / 'model2_identified.yaml').read_text())
     doc['plant']['b'] = [0.95 * v for v in doc['plant']['b']]

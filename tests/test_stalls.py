@@ -84,6 +84,7 @@ def test_a_stopped_spinner_reports_the_time_it_was_stopped():
     assert report['refused'] == []  # nothing was asked beyond a normal process
 
 
+@pytest.mark.slow
 def test_one_spinner_per_cpu_and_a_refusal_said():
     cpus = sorted(os.sched_getaffinity(0))
     stalls = measure_stalls(seconds=0.3, settings=RealtimeSettings())

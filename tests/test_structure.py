@@ -283,6 +283,7 @@ def experiment_file(tmp_path):
     return make
 
 
+@pytest.mark.slow
 def test_with_an_ideal_actuator_rths_equals_the_reference(experiment_file):
     """Plant 1 measured at the end of the hold: the measurement of step k is its desired."""
     exp = load_experiment(
@@ -303,6 +304,7 @@ def test_with_an_ideal_actuator_rths_equals_the_reference(experiment_file):
     assert relative_rms_error(exp.plan.reference.displacement, exact) < 0.01
 
 
+@pytest.mark.slow
 def test_fir_compensator_brings_the_el_centro_rths_error_under_3_percent():
     results = {}
     for name in ('rths_elcentro.yaml', 'rths_elcentro_fir.yaml'):
@@ -324,6 +326,7 @@ def test_fir_compensator_brings_the_el_centro_rths_error_under_3_percent():
     assert fir.rmse_rths_percent <= none.rmse_rths_percent / 3
 
 
+@pytest.mark.slow
 def test_newmark_gives_the_same_rths_as_cr_within_the_integration_error(experiment_file):
     cr = load_experiment(CONFIG / 'rths_elcentro.yaml')
     nm = load_experiment(
@@ -348,6 +351,7 @@ class _ForceSensorFailsAt:
         return dataclasses.replace(m, force=float('nan')) if self.k > self.fail_at else m
 
 
+@pytest.mark.slow
 def test_a_non_finite_integration_stops_the_test_and_keeps_the_steps():
     exp = load_experiment(CONFIG / 'rths_elcentro.yaml')
     sensor = _ForceSensorFailsAt(exp.actuator, 500)
@@ -386,6 +390,7 @@ def test_frame_file_is_data_other_frames_can_use(tmp_path):
     )
 
 
+@pytest.mark.slow
 def test_the_rths_study_writes_its_table_and_figures(tmp_path):
     from rths_substructure.studies.executor import LocalExecutor
     from rths_substructure.studies.rths_campaign import run_study, write_figures, write_tables

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import csv
 
+import pytest
+
 from rths_substructure.studies.sweep import SweepGrid, run_sweep, specs, write_figures, write_tables
 
 
@@ -13,6 +15,7 @@ def test_the_papers_study_has_72_fir_designs_and_the_baselines(tmp_path):
     assert {'none', 'npz_ignore', 'zpetc', 'zmetc', 'model_ff-model2-a7'} <= set(labels)
 
 
+@pytest.mark.slow
 def test_reduced_sweep_evaluates_and_writes_its_outputs(identified_model2, tmp_path):
     grid = SweepGrid(schemes=('ls', 'wls'), taps=(50, 200), cutoffs_hz=(32.0, 64.0))
     rows = run_sweep(identified_model2, grid=grid, duration_s=8.0)

@@ -113,6 +113,7 @@ def test_machine_floor_times_every_wake_up_against_its_due_time():
     assert 0 <= floor['deadline_misses'] <= 256
 
 
+@pytest.mark.slow
 def test_the_summary_read_while_the_loop_times_steps_is_consistent():
     """The substructure publishes its summary from the executor thread while the loop thread
     times steps (a summary once read an index past the histogram's end there)."""

@@ -101,6 +101,7 @@ def test_a_feedback_compensator_uses_the_previous_steps_measurement_never_a_late
         Compensator(design).filter(desired)
 
 
+@pytest.mark.slow
 def test_the_sample_controller_reproduces_the_published_table_for_case_1():
     result = run_trial(
         TrialSpec(case=1),
@@ -134,6 +135,7 @@ def test_a_run_that_reaches_the_force_capacity_is_invalid_and_keeps_its_data():
     assert result.row()['valid'] is False
 
 
+@pytest.mark.slow
 def test_rths_benchmark_vrths_writes_its_tables_and_figures(tmp_path):
     out = tmp_path / 'bench'
     done = run_rths(
