@@ -20,6 +20,14 @@ the dynamics change with it: each scheduled factor's plant is discretised exactl
 the run and swapped in at its step, and a Bouc-Wen specimen keeps its linear part
 ``alpha k`` in the states and feeds its hysteretic part ``(1 - alpha) k x_y z`` back as a second
 input, held over each of ``substeps`` sub-steps of the loop step.
+
+``ActuatorSimulator.run(commands, whole_record=True)`` simulates a whole command history at
+once where nothing in the loop changes within it (a linear plant, a fixed linear specimen): the
+plant's exact discrete state-space solution over the record, with the same delay line,
+converters, noise draws, derivatives and specimen force as :meth:`ActuatorSimulator.step`, and
+the same numbers to round-off. The interlock is screened over the record; the first step that
+may trip it and those after are stepped, so a trip is the one :meth:`ActuatorSimulator.step`
+reports.
 """
 
 from __future__ import annotations
@@ -29,6 +37,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import numpy.typing as npt
+from scipy.linalg import toeplitz
 
 from rths_actuator_sim.specimens import (
     BoucWen,
@@ -49,6 +58,7 @@ __all__ = [
     'Measurement',
     'MeasurementSeries',
     'PlantError',
+    'PlantResponse',
     'SensorNoise',
     'Specimen',
     'SpecimenError',
@@ -162,10 +172,16 @@ class Converters:
                 msg = f'converters.{name}: must be positive, got {value!r}'
                 raise PlantError(msg)
 
-    def convert(self, value: float) -> float:
-        """The converted value: saturated, then rounded to the nearest step."""
-        held = min(max(value, -self.saturation), self.saturation)
-        return round(held / self.step) * self.step
+    def convert(self, value: FloatArray | float) -> FloatArray | float:
+        """The converted value (or values): saturated, then rounded to the nearest step.
+
+        Rounding is to the nearest step, half to even: Python's ``round`` on one value (a loop
+        step's, with Python's arithmetic), ``numpy.rint`` on an array, which round alike.
+        """
+        if isinstance(value, float):
+            return round(min(max(value, -self.saturation), self.saturation) / self.step) * self.step
+        held = np.minimum(np.maximum(value, -self.saturation), self.saturation)
+        return np.rint(held / self.step) * self.step
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -197,6 +213,106 @@ class MeasurementSeries:
 
 _NEVER = 2**62
 """The step of a change that never comes."""
+
+_BLOCK_STEPS = 64
+"""Steps per block of :class:`PlantResponse` (its work grows with it, its carries shrink)."""
+
+_SAFE_STATE = 1e300
+"""A bound on a block's states below which none can overflow a double."""
+
+
+class PlantResponse:
+    """A plant's response to a whole input from a state: its outputs at every step, its states.
+
+    The exact discrete solution by superposition over blocks of ``L`` (:data:`_BLOCK_STEPS`) steps:
+    within a block, ``y_i = C A^i x + sum_j C A^(i-1-j) B v_j + D v_i`` from the block's first
+    state ``x``, for every block in one matrix product each (the forced part: the block's inputs
+    through the Toeplitz matrix of the impulse response ``C A^m B``); each block's first state
+    is carried from the one before, ``x' = A^L x + sum_j A^(L-1-j) B v_j``.
+
+    The powers of ``A``, the carried states and the free responses ``C A^i x`` are kept in
+    ``numpy.longdouble`` (extended precision where the platform has it). A realisation far from
+    normal (the companion form of an ARX plant with poles near ``z = 1``: ``|A^i|`` grows a
+    thousandfold before it decays, its states are thousands of times its output) would magnify
+    their round-off in double precision well beyond that of the stepped recursion, whose
+    round-off enters along ``B`` only. The input's convolution with the output's impulse
+    response ``C A^m B`` stays in double precision.
+
+    Args:
+        plant: The plant.
+        x0: The state before the first input, ``(n,)``.
+        v: The inputs ``v_0 .. v_{N-1}`` (after the delay line).
+
+    Attributes:
+        outputs: ``(N, rows)``: row ``k`` is ``y_k = C x_k + D v_k``.
+        safe_steps: The steps whose end states are certainly finite in double precision (a
+            bound on each block's states, ``max |A^i| |x| + sum |A^m B| max |v|``, far below
+            the largest double): all of them, or those before the first block that might not be.
+
+    """
+
+    def __init__(self, plant: DiscretePlant, x0: FloatArray, v: FloatArray) -> None:
+        n, steps, size = plant.order, v.size, _BLOCK_STEPS
+        rows = plant.c.shape[0]
+        blocks = -(-steps // size)
+        ext = np.longdouble
+        self._size = size
+        self._inputs = np.zeros((blocks, size))
+        self._inputs.reshape(-1)[:steps] = v
+        self.safe_steps = steps
+        self.outputs: FloatArray = v[:, None] * plant.d
+        self._starts = np.asarray(x0, dtype=ext).reshape(1, n)
+        if n == 0 or steps == 0:
+            return
+        a = plant.a.astype(ext)
+        powers = np.empty((size + 1, n, n), dtype=ext)  # A^0 .. A^size
+        powers[0] = np.eye(n)
+        for i in range(size):
+            powers[i + 1] = a @ powers[i]
+        impulse = powers[:size] @ plant.b.astype(ext)  # A^m B
+        observed = plant.c.astype(ext) @ powers[:size]  # C A^i, (size, rows, n)
+        markov = (observed @ plant.b.astype(ext)).astype(float)  # C A^m B, (size, rows)
+        # free[m, i rows + r]: a block's first state m in its output i, row r ((C A^i)[r, m])
+        free = observed.transpose(2, 0, 1).reshape(n, size * rows)
+        carried = self._inputs.astype(ext) @ impulse[::-1]  # sum_j A^(size-1-j) B v_j
+        starts = np.empty((blocks + 1, n), dtype=ext)
+        starts[0] = x0
+        for k in range(blocks):  # each block starts where the one before ended
+            starts[k + 1] = powers[size] @ starts[k] + carried[k]
+        response = (starts[:blocks] @ free).astype(float).reshape(blocks, size, rows)
+        # forced[j, i, r]: a block's input j in its output i, row r (C A^(i-1-j) B for i > j)
+        forced = np.stack(
+            [toeplitz(np.zeros(size), np.r_[0.0, markov[:-1, r]]) for r in range(rows)], axis=-1
+        )
+        # einsum's own loops, not BLAS, whose threads cost more than they give on products this size
+        response += np.einsum('bj,jir->bir', self._inputs, forced)
+        self.outputs += response.reshape(blocks * size, rows)[:steps]
+        growth = np.abs(powers).sum(axis=2).max()  # max_i |A^i| (infinity norm)
+        gain = np.abs(impulse).max(axis=1).sum()  # sum_m |A^m B|
+        bound = growth * np.abs(starts[:blocks]).max(axis=1)
+        bound += gain * np.abs(self._inputs).max(axis=1)
+        unsafe = ~(bound < _SAFE_STATE)
+        if unsafe.any():
+            self.safe_steps = int(np.argmax(unsafe)) * size
+        self._starts, self._powers, self._impulse = starts, powers, impulse
+
+    def state(self, step: int) -> FloatArray:
+        """The state ``x_step`` (``0 <= step <= N``)."""
+        if self._starts.shape[1] == 0 or step == 0:  # a static plant, or the first state
+            return np.asarray(self._starts[0], dtype=float)
+        block, into = divmod(step, self._size)
+        x = self._starts[block]
+        if into:
+            inputs = self._inputs[block, :into].astype(np.longdouble)
+            x = self._powers[into] @ x + inputs @ self._impulse[into - 1 :: -1]
+        return np.asarray(x, dtype=float)
+
+
+def _backward_difference(
+    value: FloatArray | float, previous: FloatArray | float, dt: float
+) -> FloatArray | float:
+    """``(value - previous) / dt``: the velocity (acceleration) of a plant without them."""
+    return (value - previous) / dt
 
 
 @dataclass
@@ -411,7 +527,7 @@ class ActuatorSimulator:
         if s.step == s.next_change:  # the specimen's stiffness changes from this step on
             self._next_change()
         if self.converters is not None:  # the D/A
-            command = self.converters.convert(command)
+            command = self.converters.convert(command)  # type: ignore[assignment]
         if s.delay_line:
             s.delay_line.append(command)
             v = s.delay_line.pop(0)
@@ -429,17 +545,17 @@ class ActuatorSimulator:
             if plant.exact_derivatives:
                 vel, acc = float(y[1]), float(y[2])
             else:  # backward differences
-                vel = (disp - s.prev_displacement) / self._dt
-                acc = (vel - s.prev_velocity) / self._dt
+                vel = float(_backward_difference(disp, s.prev_displacement, self._dt))
+                acc = float(_backward_difference(vel, s.prev_velocity, self._dt))
             if plant.measures_force:  # the actuator's force, from the plant's own state
                 force = float(y[3])
             else:
-                spec, bw = self.specimen, self.specimen.bouc_wen
+                bw = self.specimen.bouc_wen
                 spring = s.stiffness * disp
                 if bw is not None:  # z over the step's displacement increment
                     z = bw.advance(z, (disp - s.prev_displacement) / bw.yield_displacement_m)
                     spring += s.hysteretic_stiffness * z
-                force = spring + spec.damping_n_s_per_m * vel + spec.mass_kg * acc
+                force = float(self._force(spring, vel, acc))
         reason = self._fault(disp, vel, force, x_next)
         if reason:
             self._trip(reason)
@@ -481,23 +597,76 @@ class ActuatorSimulator:
         y = hp.c @ x + hp.d_f * (kh * z)
         return float(y[0]), float(y[1]), float(y[2]), float(y[3]), x, z
 
+    def _force(
+        self, spring: FloatArray | float, vel: FloatArray | float, acc: FloatArray | float
+    ) -> FloatArray | float:
+        """The specimen's restoring force from its spring force, velocity and acceleration."""
+        spec = self.specimen
+        return spring + spec.damping_n_s_per_m * vel + spec.mass_kg * acc
+
     def _sensed(self, disp: float, vel: float, force: float) -> Measurement:
         """What the sensors read of the state just reached: noise, then the A/D."""
         s = self._s
         noise, converters = self.noise, self.converters
         if not (noise.displacement_std_m or noise.force_std_n or converters):
             return s.last
-        if noise.displacement_std_m or noise.force_std_n:
-            e = s.rng.standard_normal(2)
-            disp += noise.displacement_std_m * float(e[0])
-            force += noise.force_std_n * float(e[1])
-        if converters is not None:  # the A/D
-            disp = converters.convert(disp)
-        return Measurement(displacement=disp, velocity=vel, force=force)
+        read_disp, read_force = self._read(disp, force, s.rng)
+        return Measurement(displacement=float(read_disp), velocity=vel, force=float(read_force))
 
-    def run(self, commands: npt.ArrayLike) -> MeasurementSeries:
-        """Apply a command history with :meth:`step` (the node's arithmetic), up to a trip."""
+    def _read(
+        self, disp: FloatArray | float, force: FloatArray | float, rng: np.random.Generator
+    ) -> tuple[FloatArray | float, FloatArray | float]:
+        """The displacement and force the sensors read (one step's, or every step's in order).
+
+        Noise, one pair of draws per step in the steps' order (displacement, force), then the
+        A/D on the displacement.
+        """
+        noise = self.noise
+        if noise.displacement_std_m or noise.force_std_n:
+            if isinstance(disp, float):  # one step's pair, in Python floats
+                e_disp, e_force = rng.standard_normal(2).tolist()
+            else:  # a pair per step, in the steps' order: the same draws
+                e_disp, e_force = rng.standard_normal((disp.size, 2)).T
+            disp = disp + noise.displacement_std_m * e_disp
+            force = force + noise.force_std_n * e_force
+        if self.converters is not None:  # the A/D
+            disp = self.converters.convert(disp)
+        return disp, force
+
+    def why_stepped(self, steps: int) -> str:
+        """Why :meth:`run` steps the next ``steps`` commands one by one ('' when it need not).
+
+        The whole record is one linear system when the specimen is linear, its stiffness does
+        not change within the record and the interlock has not tripped.
+        """
+        s = self._s
+        if s.trip is not None:
+            return 'the interlock has tripped'
+        if self.specimen.bouc_wen is not None:
+            return 'a hysteretic (Bouc-Wen) specimen'
+        if s.next_change < s.step + steps:
+            return "the specimen's stiffness changes during the test"
+        return ''
+
+    def run(self, commands: npt.ArrayLike, *, whole_record: bool = False) -> MeasurementSeries:
+        """Apply a command history, up to a trip.
+
+        By default with :meth:`step`, the node's arithmetic bit for bit. With ``whole_record``
+        the record is simulated at once where :meth:`why_stepped` allows: the same numbers to
+        round-off (the plant's states are summed in another order), much faster.
+
+        Args:
+            commands: The commands (m), one per step.
+            whole_record: Simulate the record at once where it can be.
+
+        """
         cmds = np.asarray(commands, dtype=float).reshape(-1)
+        if whole_record and not self.why_stepped(cmds.size):
+            return self._run_whole_record(cmds)
+        return self._run_stepped(cmds)
+
+    def _run_stepped(self, cmds: FloatArray) -> MeasurementSeries:
+        """Apply the commands with :meth:`step` (the node's arithmetic), up to a trip."""
         out = np.empty((3, cmds.size))
         for k, u in enumerate(cmds):
             m = self.step(float(u))
@@ -507,3 +676,71 @@ class ActuatorSimulator:
                 )
             out[:, k] = (m.displacement, m.velocity, m.force)
         return MeasurementSeries(displacement=out[0], velocity=out[1], force=out[2])
+
+    def _run_whole_record(self, cmds: FloatArray) -> MeasurementSeries:
+        """:meth:`step` over every command at once (a linear plant, a fixed linear specimen).
+
+        Every step is computed as :meth:`step` computes it, on arrays: the D/A, the delay line,
+        the plant's outputs and states (:class:`PlantResponse`), the derivatives, the force,
+        the interlock's limits, the sensors (one noise pair per step, in order) and the
+        sampling convention. The steps before the first command refused or state that may trip
+        are committed; from that step on :meth:`step` runs, and reports the trip.
+        """
+        s, plant, limits = self._s, self._s.plant, self.limits
+        accepted = np.isfinite(cmds) & (np.abs(cmds) <= limits.stroke_m)
+        ok = cmds.size if accepted.all() else int(np.argmin(accepted))
+        held = cmds[:ok] if self.converters is None else self.converters.convert(cmds[:ok])
+        line = np.concatenate([np.asarray(s.delay_line, dtype=float), held])
+        v = line[:ok]
+        with np.errstate(over='ignore', invalid='ignore'):
+            response = PlantResponse(plant, s.x, v)
+            y = response.outputs
+            disp = y[:, 0]
+            if plant.exact_derivatives:
+                vel, acc = y[:, 1], y[:, 2]
+            else:
+                vel = _backward_difference(disp, np.r_[s.prev_displacement, disp[:-1]], self._dt)
+                acc = _backward_difference(vel, np.r_[s.prev_velocity, vel[:-1]], self._dt)
+            spring = s.stiffness * disp
+            force = y[:, 3] if plant.measures_force else self._force(spring, vel, acc)
+            within = (
+                np.isfinite(disp)
+                & np.isfinite(vel)
+                & np.isfinite(force)
+                & (np.arange(ok) < response.safe_steps)
+                & (np.abs(disp) <= limits.stroke_m)
+                & (np.abs(vel) <= limits.velocity_m_s)
+                & (np.abs(force) <= limits.force_n)
+            )
+        done = ok if within.all() else int(np.argmin(within))
+        read_disp, read_force = self._read(disp[:done], force[:done], s.rng)
+        out = np.stack([read_disp, vel[:done], read_force])
+        if done:
+            last = Measurement(
+                displacement=float(disp[done - 1]),
+                velocity=float(vel[done - 1]),
+                force=float(force[done - 1]),
+            )
+            s.x = response.state(done)
+            s.delay_line = line[done : done + plant.delay_steps].tolist()
+            s.prev_displacement, s.prev_velocity = last.displacement, last.velocity
+            s.step += done
+            s.last = last
+            if self.sampling == 'tick':  # each measurement is returned one step later
+                first = (s.held.displacement, s.held.velocity, s.held.force)
+                s.held = Measurement(
+                    displacement=float(out[0, -1]),
+                    velocity=float(out[1, -1]),
+                    force=float(out[2, -1]),
+                )
+                out[:, 1:] = out[:, :-1]
+                out[:, 0] = first
+        if done == cmds.size:
+            return MeasurementSeries(displacement=out[0], velocity=out[1], force=out[2])
+        rest = self._run_stepped(cmds[done:])
+        return MeasurementSeries(
+            displacement=np.r_[out[0], rest.displacement],
+            velocity=np.r_[out[1], rest.velocity],
+            force=np.r_[out[2], rest.force],
+            trip=rest.trip,
+        )

@@ -5,6 +5,12 @@ give the same numbers, because each step performs the same arithmetic in the sam
 compensator turns the desired displacement into the command, the actuator holds the command for
 one interval and measures, and in structure mode the numerical substructure takes the measured
 force and gives the next desired displacement.
+
+An actuator-tracking test whose compensator is a fixed filter (its commands do not depend on the
+measurements) and whose specimen is linear and does not change is simulated whole: the commands
+are the compensator's output for the whole desired history, and the actuator simulates the whole
+record at once (:meth:`~rths_actuator_sim.simulator.ActuatorSimulator.run`), with the stepped
+run's numbers to round-off. :attr:`LoopRecord.simulation` says which way a run went.
 """
 
 from __future__ import annotations
@@ -16,6 +22,7 @@ import numpy as np
 import numpy.typing as npt
 
 from rths_actuator_sim.simulator import ActuatorSimulator, Trip
+from rths_compensator.runtime.compensator import Compensator
 from rths_msgs_py.arrays import FloatArray
 from rths_substructure.dynamics.integrators import IntegrationError
 
@@ -53,9 +60,16 @@ class SteppedSubstructure(Protocol):
         """Close the current step with its measured force; return the next displacement."""
 
 
+WHOLE_RECORD = 'simulated whole-record (linear plant, fixed specimen)'
+""":attr:`LoopRecord.simulation` of a run simulated at once."""
+
+
 @dataclass(frozen=True, kw_only=True)
 class LoopRecord:
-    """Every step's signals of a run (SI units), up to a trip or an integration failure."""
+    """Every step's signals of a run (SI units), up to a trip or an integration failure.
+
+    ``simulation`` says how the run was simulated: :data:`WHOLE_RECORD`, or ``stepped (why)``.
+    """
 
     rate_hz: float
     desired: FloatArray
@@ -65,11 +79,21 @@ class LoopRecord:
     force: FloatArray
     trip: Trip | None = None
     error: str = ''
+    simulation: str = ''
 
     @property
     def steps(self) -> int:
         """Steps run."""
         return int(self.desired.size)
+
+
+def why_stepped(compensator: SteppedCompensator, actuator: ActuatorSimulator, steps: int) -> str:
+    """Why a tracking test of ``steps`` steps is stepped ('' when it is simulated whole)."""
+    if not isinstance(compensator, Compensator):
+        return 'a running compensator that can switch or retune'
+    if compensator.uses_measurement:
+        return f'a {compensator.design.type} compensator that uses the measurement'
+    return actuator.why_stepped(steps)
 
 
 def run_tracking(
@@ -78,12 +102,39 @@ def run_tracking(
     compensator: SteppedCompensator,
     actuator: ActuatorSimulator,
     rate_hz: float,
+    whole_record: bool = True,
 ) -> LoopRecord:
-    """Run an actuator-tracking test step by step in this process, up to an interlock trip.
+    """Run an actuator-tracking test in this process, up to an interlock trip.
 
-    A trip at step k ends the run as in the node graph: steps ``0..k-1`` are kept.
+    A trip at step k ends the run as in the node graph: steps ``0..k-1`` are kept. A test
+    :func:`why_stepped` finds no reason to step is simulated whole (the numbers of the stepped
+    run; after a trip the compensator has filtered the whole desired history).
+
+    Args:
+        desired: The desired displacement of every step (m).
+        compensator: The running compensator.
+        actuator: The actuator simulator.
+        rate_hz: The loop rate.
+        whole_record: Simulate the test whole where it can be (``False``: always step).
+
     """
     d = np.asarray(desired, dtype=float).reshape(-1)
+    reason = why_stepped(compensator, actuator, d.size) if whole_record else 'asked to step'
+    if not reason:
+        assert isinstance(compensator, Compensator)  # a fixed filter: why_stepped
+        commands = compensator.filter(d)
+        series = actuator.run(commands, whole_record=True)
+        steps = series.displacement.size
+        return LoopRecord(
+            rate_hz=rate_hz,
+            desired=d[:steps],
+            command=commands[:steps],
+            displacement=series.displacement,
+            velocity=series.velocity,
+            force=series.force,
+            trip=series.trip,
+            simulation=WHOLE_RECORD,
+        )
     out = np.empty((4, d.size))
     trip = None
     steps = d.size
@@ -104,6 +155,7 @@ def run_tracking(
         velocity=out[2, :steps],
         force=out[3, :steps],
         trip=trip,
+        simulation=f'stepped ({reason})',
     )
 
 
@@ -145,4 +197,5 @@ def run_structure(
         force=out[4, :done],
         trip=trip,
         error=error,
+        simulation='stepped (the numerical substructure closes the loop)',
     )

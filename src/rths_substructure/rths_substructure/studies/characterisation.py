@@ -5,13 +5,16 @@ and 0-128 Hz, peaks 0.1, 0.2, 0.5, 1 and 1.5 in), and a separate validation set 
 default, the same grid with their own seeds). Each test runs the actuator simulator of an
 experiment file, either in this process (:func:`run_in_process`) or through the node graph,
 one recorded bag per test (:func:`run_through_graph`); both give the same data, since they run
-the same cores. :func:`characterise` then identifies the ARX model by BIC and fits the
-continuous 3- and 4-pole models of Table 3 to the measured frequency response.
+the same cores. In process, a test whose plant allows it is simulated whole rather than step by
+step (:func:`~rths_substructure.experiment.in_process.run_tracking`), as
+:attr:`CampaignData.simulation` states. :func:`characterise` then identifies the ARX model by
+BIC and fits the continuous 3- and 4-pole models of Table 3 to the measured frequency response.
 """
 
 from __future__ import annotations
 
 import itertools
+from collections import Counter
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -154,11 +157,16 @@ class Campaign:
 
 @dataclass(frozen=True, kw_only=True)
 class CampaignData:
-    """The tests' records, by set, and the sampling convention they were recorded in."""
+    """The tests' records, by set, and the sampling convention they were recorded in.
+
+    ``simulation`` is the log's line on how tests run in process were simulated (how many
+    whole, how many stepped and why); empty for recorded tests.
+    """
 
     estimation: list[IoRecord] = field(repr=False)
     validation: list[IoRecord] = field(repr=False)
     sampling: Sampling = DEFAULT_SAMPLING
+    simulation: str = ''
 
 
 def campaign_of(experiment: Experiment) -> Campaign:
@@ -188,20 +196,37 @@ def run_in_process(
     campaign: Campaign,
     *,
     progress: Callable[[str], None] | None = None,
+    whole_record: bool = True,
 ) -> CampaignData:
-    """Run every test of the campaign in this process with the experiment's actuator."""
+    """Run every test of the campaign in this process with the experiment's actuator.
+
+    Args:
+        experiment: The experiment file (actuator and compensator).
+        campaign: The tests.
+        progress: Called with each test's label once it has run.
+        whole_record: Simulate each test whole where its plant allows (``False``: step).
+
+    """
+    from rths_substructure.experiment.in_process import run_tracking
+
     rate = experiment.rate_hz
     sets: dict[str, list[IoRecord]] = {'estimation': [], 'validation': []}
     sampling = experiment.actuator.sampling
+    simulations: Counter[str] = Counter()
     for index, (which, label, signal) in enumerate(campaign.signals()):
         actuator = build_simulator(
             _test_parameters(experiment, index), base_dir=experiment.path.parent
         )
         compensator = Compensator(experiment.compensator)
         desired = signal.generate(rate)
-        from rths_substructure.experiment.in_process import run_tracking
-
-        record = run_tracking(desired, compensator=compensator, actuator=actuator, rate_hz=rate)
+        record = run_tracking(
+            desired,
+            compensator=compensator,
+            actuator=actuator,
+            rate_hz=rate,
+            whole_record=whole_record,
+        )
+        simulations[record.simulation] += 1
         if record.trip is not None:
             trip = record.trip
             msg = f'test {label}: the actuator tripped at step {trip.step}: {trip.reason}'
@@ -212,7 +237,10 @@ def run_in_process(
         if progress:
             progress(label)
     return CampaignData(
-        estimation=sets['estimation'], validation=sets['validation'], sampling=sampling
+        estimation=sets['estimation'],
+        validation=sets['validation'],
+        sampling=sampling,
+        simulation='; '.join(f'{n} tests {how}' for how, n in simulations.items()),
     )
 
 

@@ -255,4 +255,5 @@ def identify_campaign(
     report = report_dir or out.parent / f'{out.stem}_report'
     true_plant = experiment.actuator.measured_plant if experiment is not None else None
     lines = report_identification(result, out, report, true_plant=true_plant, seconds=seconds)
-    return [*lines, f'model: {out}  report: {report / "report.md"}']
+    simulated = [data.simulation] if data.simulation else []
+    return [*simulated, *lines, f'model: {out}  report: {report / "report.md"}']
