@@ -298,14 +298,15 @@ def cmd_main(args: argparse.Namespace) -> int:
         )
     finally:
         bar.close()
-    for table in result['tables']:
+    for table in result.tables:
         print(table)
-    for line in result['rows']:
+    for line in result.rows:
         print(line)
-    for line in result['comparison']:
+    for line in result.comparison:
         print(line)
-    print(f'main job in {result["seconds"]:.0f} s; report: {result["report"]}')
-    return ExitCode.OK if result['complete'] else ExitCode.FAILED
+    print('; '.join(stage.line() for stage in result.stages))
+    print(f'main job in {result.seconds:.0f} s; report: {result.report}')
+    return ExitCode.OK if result.complete else ExitCode.FAILED
 
 
 def _noise_request(args: argparse.Namespace) -> tuple[float, float, Any]:

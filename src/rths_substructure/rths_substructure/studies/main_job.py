@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -49,15 +49,65 @@ DESIGNS: dict[str, tuple[dict[str, Any], str]] = {
 """Each design of step 2: its parameters and its label."""
 
 
-def identify(config_dir: Path, out: Path, *, progress: Callable[[str], None]) -> tuple[Path, str]:
-    """Step 1: the identified model file, and a line saying what was identified."""
+@dataclass(frozen=True, kw_only=True)
+class Stage:
+    """One stage of the main job: its wall time and the seconds of test it simulated."""
+
+    name: str
+    seconds: float
+    simulated_s: float = 0.0
+
+    def line(self) -> str:
+        """``name: wall s`` and, for a simulation, the ratio to the test time it covered."""
+        text = f'{self.name}: {self.seconds:.1f} s'
+        if self.simulated_s:
+            text += (
+                f' for {self.simulated_s:.0f} s of test ({self.simulated_s / self.seconds:.1f} x '
+                'real time)'
+            )
+        return text
+
+
+@dataclass(frozen=True, kw_only=True)
+class MainJobResult:
+    """What the main job produced: each run's analysis, the printed tables, the stages."""
+
+    analyses: dict[str, RunAnalysis]
+    tables: list[str]
+    rows: list[str]
+    comparison: list[str]
+    report: Path
+    stages: list[Stage]
+
+    @property
+    def seconds(self) -> float:
+        """The whole job's wall time."""
+        return sum(stage.seconds for stage in self.stages)
+
+    @property
+    def complete(self) -> bool:
+        """Every run finished with every step and no fault."""
+        return all(a.complete and not a.fault for a in self.analyses.values())
+
+
+def identify(
+    config_dir: Path, out: Path, *, progress: Callable[[str], None]
+) -> tuple[Path, str, list[Stage]]:
+    """Step 1: the identified model file, a line saying what was identified, its two stages."""
     from rths_substructure.experiment.config import load_experiment
     from rths_substructure.studies.characterisation import campaign_of, characterise, run_in_process
     from rths_substructure.studies.identification import report_identification
 
+    start = time.perf_counter()
     experiment = load_experiment(config_dir / IDENTIFY_CONFIG)
     campaign = campaign_of(experiment)
     data = run_in_process(experiment, campaign, progress=progress)
+    tests_s = sum(r.u.size / r.rate_hz for r in (*data.estimation, *data.validation))
+    tested = Stage(
+        name='characterisation (in process)',
+        seconds=time.perf_counter() - start,
+        simulated_s=tests_s,
+    )
     start = time.perf_counter()
     result = characterise(data, campaign)
     model_file = out / 'model' / 'identified.yaml'
@@ -69,9 +119,11 @@ def identify(config_dir: Path, out: Path, *, progress: Callable[[str], None]) ->
         seconds=time.perf_counter() - start,
     )
     m = result.identification.model
+    identified = Stage(name='identification', seconds=time.perf_counter() - start)
     return (
         model_file,
-        f'identified ARX (na={m.na}, nb={m.nb}) in {time.perf_counter() - start:.1f} s',
+        f'identified ARX (na={m.na}, nb={m.nb}) in {identified.seconds:.1f} s',
+        [tested, identified],
     )
 
 
@@ -162,8 +214,8 @@ def run_main_job(
     domain_id: int | None = None,
     say: Callable[[str], None] = print,
     progress: Callable[[str], None] = lambda _: None,
-) -> dict[str, Any]:
-    """Run the four steps; return each run's analysis and where the report is."""
+) -> MainJobResult:
+    """Run the four steps; each run's analysis, the tables, the report and the stages' times."""
     from rths_substructure.analysis.plots import rths_time_histories
     from rths_substructure.analysis.report import paper_comparison
     from rths_substructure.analysis.run import analyze_run, format_table, loop_arrays, read_run
@@ -171,10 +223,10 @@ def run_main_job(
     from rths_substructure.graph.launch import run_experiment
     from rths_substructure.studies.noise_cost import expected_command_noise
 
-    start = time.perf_counter()
     say('1/4 characterising the simulated actuator (BLWN campaign, in process)')
-    model_file, line = identify(config_dir, out, progress=progress)
+    model_file, line, stages = identify(config_dir, out, progress=progress)
     say(f'    {line}: {model_file}')
+    start = time.perf_counter()
     say(
         '2/4 designing the FIR compensator (LS, n = 200, fc = 32 Hz, epsilon 0.005), and the '
         f"same with |G| <= {GAIN_LIMIT.default:g} (the node's default gain_limit)"
@@ -209,6 +261,10 @@ def run_main_job(
             f'{1e6 * noise.command_rms_m:.3g} um rms, {1e6 * noise.command_rms_above_fc_m:.3g} '
             f'um above {noise.above_hz:g} Hz'
         )
+    stages.append(
+        Stage(name='designs (two, with their noise)', seconds=time.perf_counter() - start)
+    )
+    start = time.perf_counter()
     analyses: dict[str, RunAnalysis] = {}
     arrays: dict[str, dict[str, Any]] = {}
     configs = rths_configs(config_dir, designs, out)
@@ -223,6 +279,14 @@ def run_main_job(
         run = read_run(result.bag)
         analyses[name] = analyze_run(run).with_launch(fault=result.fault)
         arrays[name] = loop_arrays(run)
+    stages.append(
+        Stage(
+            name=f'{len(configs)} RTHS through the graph (with start-up and analysis)',
+            seconds=time.perf_counter() - start,
+            simulated_s=len(configs) * rths_experiment.plan.steps / rths_experiment.rate_hz,
+        )
+    )
+    start = time.perf_counter()
     figure = out / 'fig9_time_histories.png'
     reference = arrays['none']
     rths_time_histories(
@@ -267,12 +331,12 @@ def run_main_job(
         ),
         encoding='utf-8',
     )
-    return {
-        'analyses': analyses,
-        'tables': tables,
-        'rows': rows,
-        'comparison': comparison,
-        'report': report,
-        'seconds': time.perf_counter() - start,
-        'complete': all(a.complete and not a.fault for a in analyses.values()),
-    }
+    stages.append(Stage(name='report and Fig. 9', seconds=time.perf_counter() - start))
+    return MainJobResult(
+        analyses=analyses,
+        tables=tables,
+        rows=rows,
+        comparison=comparison,
+        report=report,
+        stages=stages,
+    )
