@@ -47,7 +47,7 @@ def identified_model2(tmp_path_factory) -> Path:
             specimen=Specimen(),
             noise=SensorNoise(displacement_std_m=1e-6, seed=1000 + i),
         )
-        return IoRecord(u=u, y=sim.run(u).displacement, rate_hz=1024.0)
+        return IoRecord(u=u, y=sim.run(u, whole_record=True).displacement, rate_hz=1024.0)
 
     result = identify([record(i) for i in range(10)], [record(100 + i) for i in range(12)])
     path = tmp_path_factory.mktemp('model') / 'model2.yaml'

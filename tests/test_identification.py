@@ -53,7 +53,8 @@ def records(plant, *, count, duration_s, noise_m, seed0, sampling='end_of_hold')
             noise=SensorNoise(displacement_std_m=noise_m, seed=seed0 + 7 * i),
             sampling=sampling,
         )
-        out.append(IoRecord(u=u, y=sim.run(u).displacement, rate_hz=RATE, label=str(i)))
+        y = sim.run(u, whole_record=True).displacement
+        out.append(IoRecord(u=u, y=y, rate_hz=RATE, label=str(i)))
     return out
 
 
