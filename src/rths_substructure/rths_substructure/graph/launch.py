@@ -56,12 +56,16 @@ def ros_environment(domain_id: int | None, *, remote: bool = False) -> dict[str,
     """The children's environment: this one, a domain id, discovery on this machine.
 
     Discovery reaches the subnet instead when some nodes run on another computer (``remote``);
-    a ``ROS_AUTOMATIC_DISCOVERY_RANGE`` already set is kept.
+    a ``ROS_AUTOMATIC_DISCOVERY_RANGE`` already set is kept. A node's numpy runs one BLAS thread
+    unless ``OPENBLAS_NUM_THREADS`` says otherwise: a node's arithmetic is small products on
+    the loop's thread, and a BLAS thread pool beside it only takes CPU from the loop and its
+    peers.
     """
     env = dict(os.environ)
     if domain_id is not None:
         env['ROS_DOMAIN_ID'] = str(domain_id)
     env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'SUBNET' if remote else 'LOCALHOST')
+    env.setdefault('OPENBLAS_NUM_THREADS', '1')
     env['PYTHONUNBUFFERED'] = '1'
     return env
 
