@@ -11,11 +11,14 @@
   heartbeat every 50 ms (Fast DDS: 3 s), so that a message lost anyway is asked for and sent
   again well inside the acknowledgement wait of a process's close (ACK_WAIT_S, 1.5 s).
 
-  Every participant announces itself every 0.25 s (Fast DDS: 3 s). A participant that starts
-  after another is known to it at once (its initial announcements), but learns of the other
-  only from the other's next periodic announcement: with Fast DDS's period a node process
-  waited up to 3 s (1.5-2.4 s measured) for a recorder already running before its first
-  publisher matched.
+  A participant announces itself 50 times 0.1 s apart when it starts (Fast DDS: 5 times), then
+  every 3 s as Fast DDS does. One that starts after another is known to it at once, but learns
+  of the other only from the other's next announcement: with Fast DDS's 5 initial ones a loop
+  process started beside the recorder waited for the recorder's periodic one (1.5-2.4 s
+  measured) before its first publisher matched; the processes of a run start within a few
+  seconds of each other, inside the other's 5 s of initial announcements. The period itself
+  stays 3 s: each announcement is 64 UDP sends that a loop write of the same process waits
+  for (docs/performance.md), and a shorter period would put them in the run.
 -->
 <profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <transport_descriptors>
@@ -39,10 +42,13 @@
       <useBuiltinTransports>false</useBuiltinTransports>
       <builtin>
         <discovery_config>
-          <leaseAnnouncement>
-            <sec>0</sec>
-            <nanosec>250000000</nanosec>
-          </leaseAnnouncement>
+          <initialAnnouncements>
+            <count>50</count>
+            <period>
+              <sec>0</sec>
+              <nanosec>100000000</nanosec>
+            </period>
+          </initialAnnouncements>
         </discovery_config>
       </builtin>
     </rtps>
