@@ -88,9 +88,12 @@ def bench_throughput(*, steps: int, domain_id: int | None = None) -> dict[str, f
         'processes': 'DDS, 3 node processes + recorder',
     }
     print(f'lock-step loop throughput, {steps} steps (compensator none, Model #1):')
-    print(f'  {"path":<36}{"steps/s":>10}{"x real time @1024 Hz":>24}')
+    print(f'  {"path":<36}{"steps/s":>10}{"x real time @1024 Hz":>24}{"/ in process":>14}')
     for path, label in labels.items():
-        print(f'  {label:<36}{figures[path]:>10.0f}{figures[path] / rate:>24.2f}')
+        print(
+            f'  {label:<36}{figures[path]:>10.0f}{figures[path] / rate:>24.2f}'
+            f'{figures[path] / figures["in_process"]:>14.3f}'
+        )
     print(f'  composed / processes: {figures["composed"] / figures["processes"]:.2f}')
     return {f'{path}_steps_per_s': value for path, value in figures.items()}
 
@@ -620,3 +623,33 @@ def bench_memory(
         a, b = peaks[short].get(name, float('nan')), peaks[long].get(name, float('nan'))
         print(f'  {name:<24}{a:>10.1f}{b:>10.1f}{b / a:>8.2f}{(b - a) / extra:>9.2f}')
     return peaks
+
+
+def bench_main(*, domain_id: int | None = None) -> list[dict[str, float | str]]:
+    """The main job (``rths main``) in a scratch folder: each stage beside the test it simulates.
+
+    A stage that simulates (the characterisation's tests, the RTHS runs) is printed with the
+    seconds of test it covered and their ratio to its wall time; the whole job beside the sum.
+    """
+    from rths_substructure.studies.main_job import run_main_job
+
+    with tempfile.TemporaryDirectory(prefix='rths-bench-main-') as tmp:
+        result = run_main_job(
+            Path('config'), Path(tmp) / 'main', domain_id=domain_id, say=lambda _: None
+        )
+    simulated = sum(stage.simulated_s for stage in result.stages)
+    print('main job (rths main), each stage:')
+    print(f'  {"stage":<58}{"wall s":>8}{"test s":>9}{"x real time":>13}')
+    for stage in result.stages:
+        ratio = f'{stage.simulated_s / stage.seconds:>13.1f}' if stage.simulated_s else ''
+        test = f'{stage.simulated_s:>9.1f}' if stage.simulated_s else f'{"":>9}'
+        print(f'  {stage.name:<58}{stage.seconds:>8.1f}{test}{ratio}')
+    print(
+        f'  {"the whole job":<58}{result.seconds:>8.1f}{simulated:>9.1f}'
+        f'{simulated / result.seconds:>13.1f}'
+    )
+    if not result.complete:
+        print('  (a run did not complete: see its analysis)')
+    return [
+        {'stage': s.name, 'seconds': s.seconds, 'simulated_s': s.simulated_s} for s in result.stages
+    ]

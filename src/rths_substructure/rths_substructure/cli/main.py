@@ -390,6 +390,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
         bench_filter,
         bench_identify,
         bench_loop,
+        bench_main,
         bench_memory,
         bench_sweep,
         bench_throughput,
@@ -410,6 +411,8 @@ def cmd_bench(args: argparse.Namespace) -> int:
         bench_vrths(config_dir=Path('config'), data_dir=Path('data'))
     if args.which in ('all', 'memory'):
         bench_memory(minutes=tuple(args.memory_minutes), domain_id=args.domain_id)
+    if args.which in ('all', 'main'):
+        bench_main(domain_id=args.domain_id)
     return ExitCode.OK
 
 
@@ -535,7 +538,17 @@ def build_parser() -> argparse.ArgumentParser:
         'which',
         nargs='?',
         default='all',
-        choices=('all', 'throughput', 'loop', 'filter', 'identify', 'sweep', 'vrths', 'memory'),
+        choices=(
+            'all',
+            'throughput',
+            'loop',
+            'filter',
+            'identify',
+            'sweep',
+            'vrths',
+            'memory',
+            'main',
+        ),
     )
     bench.add_argument(
         '--loop-seconds',
