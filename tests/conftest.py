@@ -2,9 +2,20 @@
 
 from __future__ import annotations
 
+import re
+from functools import cache
 from pathlib import Path
 
 import pytest
+
+MODULE_FIXTURE = re.compile(r"@pytest\.fixture\(scope='module'\)\s*\ndef (\w+)")
+"""A module-scoped fixture in a test file's source (the fixtures it shares between its tests)."""
+
+
+@cache
+def module_fixtures(path: Path) -> frozenset[str]:
+    """The names of the module-scoped fixtures a test file defines."""
+    return frozenset(MODULE_FIXTURE.findall(path.read_text(encoding='utf-8')))
 
 
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
@@ -15,9 +26,8 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
     together, so that the run is made once.
     """
     for item in items:
-        info = getattr(item, '_fixtureinfo', None)
-        defs = info.name2fixturedefs.values() if info is not None else ()
-        if any(d.scope == 'module' for chain in defs for d in chain):
+        shared = module_fixtures(Path(str(item.path))) & set(getattr(item, 'fixturenames', ()))
+        if shared:
             item.add_marker(pytest.mark.xdist_group(item.nodeid.split('::')[0]))
 
 
