@@ -298,6 +298,7 @@ def last_5_s(record) -> dict[str, float]:
     return dict(metrics.values)
 
 
+@pytest.mark.slow
 def test_after_the_stiffness_step_the_adaptive_fir_tracks(in_process):
     """Issue 15's target: RMS error under 2 % and delay within +-0.3 ms over the last 5 s."""
     adaptive, fixed = in_process
@@ -308,6 +309,7 @@ def test_after_the_stiffness_step_the_adaptive_fir_tracks(in_process):
     assert f['delay_ms'] < -0.6  # and -0.8 ms
 
 
+@pytest.mark.slow
 def test_a_lock_step_run_through_the_graph_equals_the_in_process_run(in_process, tmp_path):
     adaptive, _ = in_process
     out = tmp_path / 'run'

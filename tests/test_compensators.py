@@ -345,6 +345,7 @@ def test_an_inactive_gain_bound_changes_nothing_and_an_impossible_one_is_refused
     assert 1.0 < smallest < 100.0  # a bound that can be met (below the 100 of the test above)
 
 
+@pytest.mark.slow
 def test_rths_design_pareto_prices_the_gain_bound(tmp_path):
     """``--pareto`` on Model #2 (n = 100, fc = 32 Hz): the unbounded design, a bound of 100
     (kept, less noise gain, more tolerance and RMS error) and an impossible bound of 0.5

@@ -128,6 +128,7 @@ def test_command_noise_is_the_content_above_fc():
     assert CommandNoise.of(gap, desired, rate_hz=RATE, above_hz=32.0).note
 
 
+@pytest.mark.slow
 def test_the_expected_command_noise_is_what_the_simulated_rths_carries():
     """The design report's RTHS command noise (on the model) against the simulated actuator.
 

@@ -61,6 +61,7 @@ def rms_error_pct(h: np.ndarray, model: ArxModel, factor: float) -> float:
     return float(100 * np.sqrt(np.mean(np.abs(error) ** 2)))
 
 
+@pytest.mark.slow
 def test_the_robust_fir_lowers_the_worst_case_across_the_stiffness_range(nominal):
     problem, model = nominal
     fixed = design_convex(problem)
@@ -141,6 +142,7 @@ def test_rths_design_takes_member_model_files(tmp_path):
     )
 
 
+@pytest.mark.slow
 def test_one_fir_for_draws_of_the_benchmark_plant(tmp_path):
     """`rths benchmark vrths --write-plants` writes the trials' exact plants; a robust FIR over
     that folder has a worst case over the draws no larger than the nominal design's."""

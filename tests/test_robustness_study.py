@@ -41,6 +41,7 @@ def table(rows, bed: str) -> dict[tuple[str, str], object]:
     return {(r.compensator, r.case): r for r in rows if r.bed == bed}
 
 
+@pytest.mark.slow
 def test_every_compensator_runs_every_case(study):
     rows, design_s, _ = study
     bench = table(rows, 'benchmark')
@@ -55,6 +56,7 @@ def test_every_compensator_runs_every_case(study):
     assert design_s['benchmark/fir-robust'] > design_s['benchmark/fir']
 
 
+@pytest.mark.slow
 def test_the_robust_fir_lowers_the_worst_case_over_075_to_15(study):
     """Issue 15: at most 0.8 times the nominal design's worst case over 0.75-1.5 times."""
     bench = table(study[0], 'benchmark')
@@ -65,12 +67,14 @@ def test_the_robust_fir_lowers_the_worst_case_over_075_to_15(study):
     assert bench['fir', 'x0.5'].delay_ms < -0.8 < 1.8 < bench['fir', 'x2'].delay_ms
 
 
+@pytest.mark.slow
 def test_on_the_paper_bed_the_specimen_changes_nothing_the_compensator_sees(study):
     paper = table(study[0], 'paper')
     values = [paper['fir', c.label].rmse_percent for c in CASES if not c.stepped]
     assert max(values) - min(values) < 0.05 * min(values)
 
 
+@pytest.mark.slow
 def test_tables_and_figures(study):
     rows, _, work = study
     md = write_tables(rows, work)

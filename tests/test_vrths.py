@@ -206,6 +206,7 @@ def test_model_ff_on_the_identified_fit_cancels_its_poles_alpha_times_out(tmp_pa
         build_design(CompensatorSpec.of('model_ff', plant_model='identified'), rate_hz=4096.0)
 
 
+@pytest.mark.slow
 def test_the_campaign_runs_the_seven_compensators_on_an_identified_model(tmp_path: Path):
     """``--all --model``: the sample controller, two FIRs, NPZ-Ignore, ZPETC, ZMETC, model-based
     feedforward, all valid; the FIR's delay and tracking error below the sample controller's."""
