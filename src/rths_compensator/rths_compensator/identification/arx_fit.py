@@ -9,24 +9,37 @@ is fitted by least squares to the identification records for every ``na`` and ``
 (Eq. 15), ``BIC = ln(MSE) + ln(N) (na + nb) / N`` with ``MSE`` the mean square simulation
 error (see :func:`score_bic`); the model chosen most often is the identified model.
 
-Speed: one QR factorisation of all the stacked regressors ``[-y lags | u lags | y]``, then a
-small QR per ``na`` of the triangle, gives the least-squares solution of every ``nb`` at once
-(a leading block of ``R``). The default ``simulation`` criterion scores every model on each
-validation record through its frequency response (rFFT and Parseval); the ``prediction``
-criterion scores all models with one matrix product. The model itself,
-with its B+*/B-* split (Eq. 3), is :class:`rths_msgs_py.models.arx.ArxModel`.
+Speed: every least-squares fit works on the triangle ``R`` of the QR factorisation of the
+stacked regressors ``[-y lags | u lags | y]`` (:func:`triangle`), a tall-skinny QR: leaves of
+rows small enough for a core's cache are written straight from the signals in Fortran order
+and factorised by LAPACK's Householder QR, their triangles stacked and factorised again. One
+triangle for the largest orders, then a small QR per ``na`` of it, gives the least-squares
+solution of every ``nb`` at once (a leading block of ``R``). A single fit (:func:`fit_one`,
+each Steiglitz-McBride refit) takes one step of iterative refinement where ``R`` is well
+conditioned, which gives back the digits that factorising leaf by leaf loses. Steiglitz-McBride
+filters all the records in one call per iteration, and the models' refinements, independent of
+one another, run side by side on threads (the filter and LAPACK release Python's lock). The
+default ``simulation`` criterion scores every model on each validation record through its
+frequency response (rFFT and Parseval); the ``prediction`` criterion scores all models with one
+matrix product. The model itself, with its B+*/B-* split (Eq. 3), is
+:class:`rths_msgs_py.models.arx.ArxModel`.
 """
 
 from __future__ import annotations
 
+import os
 from collections import Counter
+from collections.abc import Callable, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import yaml
-from scipy.linalg import qr, solve_triangular
+from numpy.lib.stride_tricks import sliding_window_view
+from scipy.linalg import solve_triangular
+from scipy.linalg.lapack import dgeqrf, dtrcon
 from scipy.signal import lfilter
 
 from rths_msgs_py.arrays import ComplexArray, FloatArray
@@ -61,20 +74,108 @@ class IoRecord:
             raise IdentificationError(msg)
 
 
+Signals = Sequence[tuple[FloatArray, FloatArray]]  # (u, y) of each record
+# A leaf of the tall-skinny QR holds about this many numbers: it stays in a core's cache, and
+# its BLAS calls are below the size at which OpenBLAS spreads one call over threads (waking the
+# other threads costs more than such a call, and far more on a busy machine).
+LEAF_ELEMENTS = 8192
+# One step of iterative refinement shrinks a fit's error by a factor of about cond(R)^2 eps; it
+# is taken where LAPACK's estimate of 1 / cond(R) is above this.
+REFINE_RCOND = 1e-6
+
+
+def _first_row(size: int, *, na: int, nb: int) -> int:
+    """The first usable ``t`` of a record of ``size`` samples: ``max(na, nb - 1)``.
+
+    Raises:
+        IdentificationError: The record leaves no more rows than the model has coefficients.
+
+    """
+    start = max(na, nb - 1)
+    if size - start <= na + nb:
+        msg = f'a record of {size} samples is too short for orders up to {na}, {nb}'
+        raise IdentificationError(msg)
+    return start
+
+
+def _regressor_leaves(
+    u: FloatArray, y: FloatArray, *, na: int, nb: int, leaf_rows: int | None = None
+) -> FloatArray:
+    """The regressors of one record, cut into leaves of ``leaf_rows`` rows (``None``: one leaf).
+
+    The row of ``t`` is ``[-y(t-1) .. -y(t-na), u(t) .. u(t-nb+1), y(t)]``, for every ``t``
+    from :func:`_first_row` on. The result has shape ``(leaves, na + nb + 1, leaf_rows)``: leaf
+    ``l``'s matrix is ``out[l].T``, in Fortran order (each column contiguous, as LAPACK takes
+    it). Rows past the record's end, in the last leaf, are zero (they change no fit).
+    """
+    t0 = _first_row(y.size, na=na, nb=nb)
+    rows = y.size - t0
+    size = rows if leaf_rows is None else leaf_rows
+    full, rest = divmod(rows, size)
+    out = np.empty((full + (rest > 0), na + nb + 1, size))
+    columns = [(y, i, True) for i in range(1, na + 1)] + [(u, j, False) for j in range(nb)]
+    for c, (x, lag, negate) in enumerate([*columns, (y, 0, False)]):
+        src = x[t0 - lag : t0 - lag + rows]
+        whole = src[: full * size].reshape(full, size)
+        if negate:
+            np.negative(whole, out=out[:full, c])
+        else:
+            out[:full, c] = whole
+        if rest:
+            out[full, c, :rest] = -src[full * size :] if negate else src[full * size :]
+            out[full, c, rest:] = 0.0
+    return out
+
+
 def regressors(u: FloatArray, y: FloatArray, *, max_na: int, max_nb: int) -> FloatArray:
     """Rows ``[-y(t-1) .. -y(t-max_na), u(t) .. u(t-max_nb+1), y(t)]`` for every usable ``t``.
 
-    Rows start at ``t = max(max_na, max_nb - 1)`` so that every model sees the same samples.
+    Rows start at ``t = max(max_na, max_nb - 1)`` so that every model sees the same samples;
+    the array is in Fortran order.
     """
-    start = max(max_na, max_nb - 1)
-    n = y.size - start
-    if n <= max_na + max_nb:
-        msg = f'a record of {y.size} samples is too short for orders up to {max_na}, {max_nb}'
-        raise IdentificationError(msg)
-    cols = [-y[start - i : start - i + n] for i in range(1, max_na + 1)]
-    cols += [u[start - j : start - j + n] for j in range(max_nb)]
-    cols.append(y[start:])
-    return np.column_stack(cols)
+    return _regressor_leaves(u, y, na=max_na, nb=max_nb)[0].T
+
+
+def _r_factor(a: FloatArray) -> FloatArray:
+    """The upper triangle ``R`` of ``a = QR`` (Householder, LAPACK); a Fortran ``a`` is reused."""
+    factored, _tau, _work, _info = dgeqrf(a, overwrite_a=True)
+    return np.triu(factored[: min(a.shape)])
+
+
+def triangle(signals: Signals, *, na: int, nb: int) -> FloatArray:
+    """``R`` of the QR of all the records' regressors (orders ``na``, ``nb``) stacked.
+
+    A tall-skinny QR: the regressors are cut into leaves of about :data:`LEAF_ELEMENTS`
+    numbers, each factorised by LAPACK's Householder QR; the leaves' triangles are stacked, as
+    many as make a leaf, and factorised again, until one leaf is left. Backward stable like
+    one Householder QR of the whole. ``R`` has ``na + nb + 1`` rows; for any set ``S`` of its
+    columns, ``min |Phi_S t - y| = min |R_S t - r_y|``.
+
+    Raises:
+        IdentificationError: A record too short for the orders.
+
+    """
+    width = na + nb + 1
+    per_leaf = max(2, LEAF_ELEMENTS // width**2)  # triangles stacked into one leaf
+    rows = per_leaf * width
+    level = [_regressor_leaves(u, y, na=na, nb=nb, leaf_rows=rows) for u, y in signals]
+    # Leaves are stored transposed (see _regressor_leaves), so a triangle R enters the next
+    # level as R.T; what LAPACK leaves under R's diagonal (its reflectors) is cleared for all
+    # the triangles of a level by one product with this mask.
+    lower = np.tile(np.tril(np.ones((width, width))), per_leaf)
+    while len(level) > 1 or level[0].shape[0] > 1:
+        count = sum(leaves.shape[0] for leaves in level)
+        stacked = np.zeros((-(-count // per_leaf), width, rows))
+        slot = 0
+        for leaves in level:
+            for leaf in leaves:
+                factored, _tau, _work, _info = dgeqrf(leaf.T, overwrite_a=True)
+                g, k = divmod(slot, per_leaf)
+                stacked[g, :, k * width : (k + 1) * width] = factored[:width].T
+                slot += 1
+        stacked *= lower
+        level = [stacked]
+    return _r_factor(level[0][0].T)
 
 
 def predict(model: ArxModel, u: FloatArray, y: FloatArray) -> FloatArray:
@@ -111,15 +212,13 @@ def fit_all(
         msg = 'identification: no identification records'
         raise IdentificationError(msg)
     rate = records[0].rate_hz
-    stacked = np.vstack([regressors(r.u, r.y, max_na=max_na, max_nb=max_nb) for r in records])
-    # One QR of all the data: for any set of columns S, min |Phi_S t - y| = min |R_S t - r_y|,
-    # so every model is solved from the small triangle R (59 x 59) instead of the data.
-    (r_all,) = qr(stacked, mode='r', overwrite_a=True, check_finite=False)
-    r_all = r_all[: stacked.shape[1]]
+    # For any set of columns S, min |Phi_S t - y| = min |R_S t - r_y|: every model is solved
+    # from the small triangle R (59 x 59 for the paper's orders) instead of the data.
+    r_all = triangle([(r.u, r.y) for r in records], na=max_na, nb=max_nb)
     u_cols = r_all[:, max_na : max_na + max_nb]
     models: dict[tuple[int, int], ArxModel] = {}
     for na in range(1, max_na + 1):
-        (r,) = qr(np.hstack([r_all[:, :na], u_cols, r_all[:, -1:]]), mode='r')
+        r = _r_factor(np.asfortranarray(np.hstack([r_all[:, :na], u_cols, r_all[:, -1:]])))
         qty = r[: na + max_nb, -1]
         for nb in range(1, max_nb + 1):
             k = na + nb
@@ -136,11 +235,46 @@ STEIGLITZ_MCBRIDE_TOLERANCE = 1e-9
 
 def fit_one(records: list[IoRecord], *, na: int, nb: int) -> ArxModel:
     """The least-squares ARX model of orders ``na``, ``nb`` on ``records`` (equation error)."""
-    stacked = np.vstack([regressors(r.u, r.y, max_na=na, max_nb=nb) for r in records])
-    (r_all,) = qr(stacked, mode='r', overwrite_a=True, check_finite=False)
+    return _fit_signals([(r.u, r.y) for r in records], na=na, nb=nb, rate_hz=records[0].rate_hz)
+
+
+def _fit_signals(signals: Signals, *, na: int, nb: int, rate_hz: float) -> ArxModel:
+    """:func:`fit_one` on ``(u, y)`` pairs.
+
+    ``theta = R^-1 r_y`` from the triangle, then, where ``R`` is well conditioned
+    (:data:`REFINE_RCOND`), one step of the corrected semi-normal equations: ``theta`` plus
+    ``(R^T R)^-1 Phi^T (y - Phi theta)``, with the residual from the signals.
+    """
+    r = triangle(signals, na=na, nb=nb)
     k = na + nb
-    theta = solve_triangular(r_all[:k, :k], r_all[:k, k], check_finite=False)
-    return ArxModel(a=np.r_[1.0, theta[:na]], b=theta[na:], rate_hz=records[0].rate_hz)
+    r11 = r[:k, :k]
+    theta = solve_triangular(r11, r[:k, k], check_finite=False)
+    rcond, _info = dtrcon(r11)
+    if rcond > REFINE_RCOND:
+        g = _normal_residual(signals, theta, na=na, nb=nb)
+        z = solve_triangular(r11, g, trans='T', check_finite=False)
+        theta = theta + solve_triangular(r11, z, check_finite=False)
+    return ArxModel(a=np.r_[1.0, theta[:na]], b=theta[na:], rate_hz=rate_hz)
+
+
+def _normal_residual(signals: Signals, theta: FloatArray, *, na: int, nb: int) -> FloatArray:
+    """``Phi^T (y - Phi theta)`` over all the records, from the signals (no regressors built).
+
+    The residual is ``A y - B u`` (two FIR filters); its products with the lagged signals are
+    sums over windows of the signals (views), by ``einsum``: a BLAS dot product this long is
+    spread by OpenBLAS over its threads, which stalls when two refinements call it at once.
+    """
+    a = np.r_[1.0, theta[:na]]
+    b = theta[na:]
+    g = np.zeros(na + nb)
+    for u, y in signals:
+        t0 = _first_row(y.size, na=na, nb=nb)
+        e = lfilter(a, [1.0], y)[t0:] - lfilter(b, [1.0], u)[t0:]
+        y_lags = sliding_window_view(y[t0 - na : y.size - 1], e.size)  # lags na .. 1
+        u_lags = sliding_window_view(u[t0 - nb + 1 :], e.size)  # lags nb - 1 .. 0
+        g[:na] -= np.einsum('lt,t->l', y_lags, e)[::-1]
+        g[na:] += np.einsum('lt,t->l', u_lags, e)[::-1]
+    return g
 
 
 def steiglitz_mcbride(
@@ -154,23 +288,42 @@ def steiglitz_mcbride(
 
     Stops when the coefficients change by less than ``tolerance`` (relative) or after
     ``iterations``; an iterate whose ``A`` is unstable cannot be a filter, and the last stable
-    one is returned.
+    one is returned. All the records are filtered in one call: ``u`` and ``y`` of every record
+    as the rows of one array, the shorter ones padded with zeros at the end (the filter is
+    causal, so a record's samples do not see the padding).
+    """
+    rate = records[0].rate_hz
+    sizes = [r.y.size for r in records]
+    stacked = np.zeros((2 * len(records), max(sizes)))
+    for i, r in enumerate(records):
+        stacked[2 * i, : r.u.size] = r.u
+        stacked[2 * i + 1, : r.y.size] = r.y
+
+    def refit(a: FloatArray) -> ArxModel:
+        filtered = lfilter([1.0], a, stacked, axis=-1)
+        signals = [(filtered[2 * i, :n], filtered[2 * i + 1, :n]) for i, n in enumerate(sizes)]
+        return _fit_signals(signals, na=start.na, nb=start.nb, rate_hz=rate)
+
+    return _iterate(start, refit, iterations=iterations, tolerance=tolerance)
+
+
+def _iterate(
+    start: ArxModel,
+    refit: Callable[[FloatArray], ArxModel],
+    *,
+    iterations: int,
+    tolerance: float,
+) -> ArxModel:
+    """The Steiglitz-McBride iteration and its stopping rule.
+
+    ``refit(a)`` fits the model's orders on the records filtered by ``1/a``.
     """
     model = start
     theta = np.r_[model.a[1:], model.b]
     for _ in range(iterations):
         if not model.is_stable:
             break
-        filtered = [
-            IoRecord(
-                u=lfilter([1.0], model.a, r.u),
-                y=lfilter([1.0], model.a, r.y),
-                rate_hz=r.rate_hz,
-                label=r.label,
-            )
-            for r in records
-        ]
-        candidate = fit_one(filtered, na=model.na, nb=model.nb)
+        candidate = refit(model.a)
         if not candidate.is_stable:
             break
         new_theta = np.r_[candidate.a[1:], candidate.b]
@@ -180,6 +333,32 @@ def steiglitz_mcbride(
         if change < tolerance:
             break
     return model
+
+
+def refine_all(
+    records: list[IoRecord],
+    models: dict[tuple[int, int], ArxModel],
+    *,
+    workers: int | None = None,
+) -> dict[tuple[int, int], ArxModel]:
+    """:func:`steiglitz_mcbride` of every model, on ``workers`` threads (``None``: the cores).
+
+    The refinements are independent and their heavy steps (the filter, LAPACK's QR) release
+    Python's lock, so they run side by side; each model's result is the same on any number of
+    threads.
+    """
+    count = len(os.sched_getaffinity(0)) if workers is None else workers
+    keys = sorted(models, key=lambda k: -(k[0] + k[1]))  # the largest (slowest) first
+    if count <= 1 or len(keys) <= 1:
+        return {k: steiglitz_mcbride(records, models[k]) for k in sorted(models)}
+    pool = ThreadPoolExecutor(max_workers=count)
+    try:
+        refined = dict(
+            zip(keys, pool.map(lambda k: steiglitz_mcbride(records, models[k]), keys), strict=True)
+        )
+    finally:  # a stop (Ctrl-C) waits for the refinements under way, not for the queued ones
+        pool.shutdown(wait=True, cancel_futures=True)
+    return {k: refined[k] for k in sorted(models)}
 
 
 def model_responses(models: list[ArxModel], length: int) -> ComplexArray:
@@ -279,11 +458,13 @@ def identify(
     max_nb: int = MAX_ORDER,
     criterion: str = 'simulation',
     estimator: str = 'arx',
+    workers: int | None = None,
 ) -> IdentificationResult:
     """Fit every model, let each validation record pick by BIC, take the most frequent.
 
     ``estimator`` is ``arx`` (equation-error least squares, the paper's) or
-    ``steiglitz_mcbride`` (each ARX fit refined towards the output-error fit; see the module).
+    ``steiglitz_mcbride`` (each ARX fit refined towards the output-error fit, on ``workers``
+    threads: see :func:`refine_all`).
     """
     if not validation:
         msg = 'identification: no validation records'
@@ -293,7 +474,7 @@ def identify(
         raise IdentificationError(msg)
     models = fit_all(estimation, max_na=max_na, max_nb=max_nb)
     if estimator == 'steiglitz_mcbride':
-        models = {key: steiglitz_mcbride(estimation, m) for key, m in models.items()}
+        models = refine_all(estimation, models, workers=workers)
     bic = score_bic(models, validation, max_na=max_na, max_nb=max_nb, criterion=criterion)
     winners = []
     for s in range(bic.shape[0]):
@@ -307,7 +488,7 @@ def identify(
 def naive_fit_all(
     records: list[IoRecord], *, orders: list[tuple[int, int]], max_na: int, max_nb: int
 ) -> dict[tuple[int, int], ArxModel]:
-    """The baseline for the benchmark: one ``numpy.linalg.lstsq`` per model."""
+    """The baseline for the benchmark and the tests: one ``numpy.linalg.lstsq`` per model."""
     stacked = np.vstack([regressors(r.u, r.y, max_na=max_na, max_nb=max_nb) for r in records])
     out = {}
     for na, nb in orders:
@@ -315,6 +496,30 @@ def naive_fit_all(
         theta, *_ = np.linalg.lstsq(phi, stacked[:, -1], rcond=None)
         out[na, nb] = ArxModel(a=np.r_[1.0, theta[:na]], b=theta[na:], rate_hz=records[0].rate_hz)
     return out
+
+
+def naive_steiglitz_mcbride(
+    records: list[IoRecord],
+    start: ArxModel,
+    *,
+    iterations: int = STEIGLITZ_MCBRIDE_ITERATIONS,
+    tolerance: float = STEIGLITZ_MCBRIDE_TOLERANCE,
+) -> ArxModel:
+    """The baseline of :func:`steiglitz_mcbride` for the benchmark and the tests.
+
+    The same iteration and stopping rule; each refit filters every record on its own and
+    solves by :func:`naive_fit_all`.
+    """
+    na, nb = start.na, start.nb
+
+    def refit(a: FloatArray) -> ArxModel:
+        filtered = [
+            IoRecord(u=lfilter([1.0], a, r.u), y=lfilter([1.0], a, r.y), rate_hz=r.rate_hz)
+            for r in records
+        ]
+        return naive_fit_all(filtered, orders=[(na, nb)], max_na=na, max_nb=nb)[na, nb]
+
+    return _iterate(start, refit, iterations=iterations, tolerance=tolerance)
 
 
 def _complex_pairs(values: ComplexArray) -> list[list[float]]:
