@@ -12,20 +12,30 @@ all under the constraints of Eqs. 12-14 (unit steady-state gain, unit passband m
 passband phase) with a tolerance ``epsilon``. Written pointwise as ``|T_com(f_i) - 1| <= eps``
 (DC and every passband point), which bounds both the magnitude error and the phase
 (``|arg T| <= asin(eps)``), the problems are convex: a second-order cone program, solved to
-its global optimum by Clarabel through cvxpy (:func:`design_convex`). The paper's literal
-formulation (Eqs. 12-14 as aggregate norms of magnitude and phase errors) is solved with
-SLSQP as a cross-check (:func:`design_slsqp`).
+its global optimum (:func:`design_convex`) from the cone matrices built here (their structure
+is fixed, so a modelling layer's canonicalisation would only cost time). The paper's literal
+formulation (Eqs. 12-14 as aggregate norms of magnitude and phase errors) is solved with SLSQP
+as a cross-check (:func:`design_slsqp`).
 
 Conditioning: ``B-*`` is of order 1e-5 (the plant's gain) and the taps of order 1e5, so the
 unknown is scaled, ``x = g h`` with ``g = |B-*(1)|``; the least-squares objective is reduced
-to an ``n x n`` Cholesky factor; every solver status is checked and the constraints are
-verified afterwards: an inaccurate or infeasible result is refused, never returned.
+to an ``n x n`` Cholesky factor (of a Toeplitz matrix: the basis is a Fourier one); every
+solver status is checked and the constraints are verified afterwards: an inaccurate or
+infeasible result is refused, never returned.
+
+Every constraint is a three-dimensional second-order cone whose rows are dense in the taps
+(thousands of them with a gain bound), so the cone programs are solved by a dense
+interior-point method (:func:`_dense_ipm`: one matrix product and one Cholesky factor an
+iteration), where Clarabel's sparse factorisation takes the dense rows one at a time;
+Clarabel solves what it does not finish (an infeasible problem, say) and says why.
 """
 
 from __future__ import annotations
 
+import contextlib
+import functools
 import time
-import warnings
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field, replace
 from typing import Any
 
@@ -152,19 +162,27 @@ class FirProblem:
             w[self.passband] = WLS_PASSBAND_WEIGHT
         return w
 
+    @functools.cached_property
+    def _front(self) -> ComplexArray:
+        """``B-*(f_i) / g`` on the design grid."""
+        zinv = np.exp(-2j * np.pi * self.freqs_hz / self.rate_hz)
+        return np.polyval(np.asarray(self.b_minus, dtype=float)[::-1], zinv) / self.scale
+
     def matrix(self) -> ComplexArray:
         """``T_com(f_i) = M_i x``: ``M[i, k] = B-*(f_i) e^{-j w_i k} / g``."""
         w = 2 * np.pi * self.freqs_hz / self.rate_hz
-        zinv = np.exp(-1j * w)
-        b_minus = np.polyval(np.asarray(self.b_minus, dtype=float)[::-1], zinv) / self.scale
-        return b_minus[:, None] * np.exp(-1j * np.outer(w, np.arange(self.n_taps)))
+        return self._front[:, None] * np.exp(-1j * np.outer(w, np.arange(self.n_taps)))
+
+    def response(self, x: FloatArray) -> ComplexArray:
+        """``T_com`` on the design grid for the unknown ``x``: ``matrix() @ x``, by an FFT."""
+        return self._front * taps_response(x, self.n_freq)
 
     def gain_freqs_hz(self, factor: int = GAIN_GRID_FACTOR) -> FloatArray:
         """A grid ``factor`` times finer than the design grid, for the gain bound."""
         return np.linspace(0.0, self.rate_hz / 2, factor * (self.n_freq - 1) + 1)
 
-    def gain_matrix(self, factor: int = GAIN_GRID_FACTOR) -> ComplexArray:
-        """``G(f_i) = K_i x`` on :meth:`gain_freqs_hz`: ``A*/B+*(f_i) e^{-j w_i k} / g``.
+    def _gain_front(self, freqs_hz: FloatArray) -> ComplexArray:
+        """``A*/B+*(f) / g``.
 
         Raises:
             DesignError: No prefix (see ``max_gain``).
@@ -173,11 +191,42 @@ class FirProblem:
         if self.prefix is None:
             msg = 'max_gain: the bound on |G| needs the prefix A*/B+* of the design'
             raise DesignError(msg)
-        w = 2 * np.pi * self.gain_freqs_hz(factor) / self.rate_hz
-        zinv = np.exp(-1j * w)
+        zinv = np.exp(-2j * np.pi * freqs_hz / self.rate_hz)
         a_star, b_plus = (np.asarray(c, dtype=float)[::-1] for c in self.prefix)
-        front = np.polyval(a_star, zinv) / np.polyval(b_plus, zinv) / self.scale
-        return front[:, None] * np.exp(-1j * np.outer(w, np.arange(self.n_taps)))
+        return np.polyval(a_star, zinv) / np.polyval(b_plus, zinv) / self.scale
+
+    def gain_matrix(self, factor: int = GAIN_GRID_FACTOR) -> ComplexArray:
+        """``G(f_i) = K_i x`` on :meth:`gain_freqs_hz`: ``A*/B+*(f_i) e^{-j w_i k} / g``.
+
+        Raises:
+            DesignError: No prefix (see ``max_gain``).
+
+        """
+        f = self.gain_freqs_hz(factor)
+        w = 2 * np.pi * f / self.rate_hz
+        return self._gain_front(f)[:, None] * np.exp(-1j * np.outer(w, np.arange(self.n_taps)))
+
+    def gain(self, x: FloatArray, factor: int = GAIN_CHECK_FACTOR) -> ComplexArray:
+        """``G`` on the grid ``factor`` times finer for the unknown ``x``, by an FFT.
+
+        Raises:
+            DesignError: No prefix (see ``max_gain``).
+
+        """
+        n_points = factor * (self.n_freq - 1) + 1
+        return self._gain_front(self.gain_freqs_hz(factor)) * taps_response(x, n_points)
+
+
+def taps_response(x: FloatArray, n_points: int) -> ComplexArray:
+    """``sum_k x_k e^{-j w k}`` at ``n_points`` frequencies ``w`` from 0 to Nyquist (an FFT).
+
+    Taps beyond the FFT's length are folded onto it: at its own frequencies the sum is the same.
+    """
+    length = 2 * (n_points - 1)
+    x = np.asarray(x, dtype=float)
+    if x.size > length:
+        x = np.pad(x, (0, -x.size % length)).reshape(-1, length).sum(axis=0)
+    return np.fft.rfft(x, n=length)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -239,7 +288,7 @@ def _verify(
             msg = f'{solver}: stopband gain {peak:.3g} above the bound; refused'
             raise DesignError(msg)
     if problem.max_gain is not None and x is not None:
-        peak = float(np.max(np.abs(problem.gain_matrix(GAIN_CHECK_FACTOR) @ x)))
+        peak = float(np.max(np.abs(problem.gain(x))))
         if peak > problem.max_gain * (1 + CONSTRAINT_SLACK):
             msg = (
                 f'{solver}: compensator gain {peak:.4g} above max_gain {problem.max_gain:g}; '
@@ -250,124 +299,41 @@ def _verify(
 
 @dataclass(frozen=True)
 class _Conditioned:
-    """The problem in well-conditioned coordinates ``z = R x`` (see :func:`design_convex`)."""
+    """The problem in well-conditioned coordinates ``z = R x`` (see :func:`design_convex`).
+
+    It does not depend on the tolerance: a problem relaxed to another one keeps it.
+    """
 
     m: ComplexArray  # T_com = m @ x
     r: FloatArray  # R^T R = Re(M^H W M)
     d: FloatArray  # LS objective = |z - d|^2 + const
-    m_z: ComplexArray  # T_com = m_z @ z
-    k: ComplexArray | None = None  # G on the gain grid = k @ x (with max_gain)
-    k_z: ComplexArray | None = None  # G = k_z @ z
+    r_inv: FloatArray
 
     @classmethod
     def of(cls, problem: FirProblem) -> _Conditioned:
+        import scipy.linalg
+
         m = problem.matrix()
         weights = problem.weights() / np.sum(problem.weights())
-        q = np.real((m.conj().T * weights) @ m)
-        q = (q + q.T) / 2
-        r = np.linalg.cholesky(q + 1e-13 * np.trace(q) / q.shape[0] * np.eye(q.shape[0])).T
-        d = np.linalg.solve(r.T, np.real(m.conj().T @ weights))
-        r_inv = np.linalg.inv(r)
-        k = problem.gain_matrix() if problem.max_gain is not None else None
-        return cls(m=m, r=r, d=d, m_z=m @ r_inv, k=k, k_z=None if k is None else k @ r_inv)
+        # Re(M^H W M)[k, l] = sum_i w_i |B-*(f_i) / g|^2 cos(w_i (k - l)): a Toeplitz matrix
+        column = np.real((weights * problem._front).conj() @ m)
+        column[0] *= 1 + 1e-13
+        r = np.linalg.cholesky(scipy.linalg.toeplitz(column)).T
+        d = scipy.linalg.solve_triangular(r, weights @ m.real, trans='T')
+        return cls(m=m, r=r, d=d, r_inv=np.linalg.inv(r))
 
-    def gain(self, x: FloatArray) -> ComplexArray | None:
-        """``G`` on the gain grid for the unknown ``x`` (``None`` without a gain bound)."""
-        return None if self.k is None else self.k @ x
+    def to_z(self, rows: ComplexArray) -> ComplexArray:
+        """Rows acting on ``x`` as rows acting on ``z``: ``rows @ R^-1``."""
+        return rows.real @ self.r_inv + 1j * (rows.imag @ self.r_inv)
 
+    @functools.cached_property
+    def m_z(self) -> ComplexArray:
+        """``T_com = m_z @ z``."""
+        return self.to_z(self.m)
 
-def smallest_feasible_epsilon(problem: FirProblem) -> float:
-    """The smallest tolerance any ``n``-tap FIR can meet: ``min_h max_passband |T_com - 1|``.
-
-    Solved in the orthonormal basis of the passband rows (a truncated SVD), where the
-    Chebyshev problem is well conditioned.
-    """
-    import cvxpy as cp
-
-    m_p = problem.matrix()[problem.passband]
-    a = np.vstack([m_p.real, m_p.imag])
-    u, sv, _ = np.linalg.svd(a, full_matrices=False)
-    u = u[:, sv > 1e-12 * sv[0]]
-    half = m_p.shape[0]
-    c = cp.Variable(u.shape[1])
-    t = cp.Variable()
-    re, im = u[:half] @ c, u[half:] @ c
-    prob = cp.Problem(cp.Minimize(t), [cp.norm(cp.vstack([re - 1, im]), 2, axis=0) <= t])
-    with warnings.catch_warnings():
-        warnings.simplefilter('ignore')
-        prob.solve(solver=cp.CLARABEL)
-    t_p = u[:half] @ c.value + 1j * (u[half:] @ c.value)
-    return float(np.max(np.abs(t_p - 1)))
-
-
-def _bounded_chebyshev(
-    problem: FirProblem, cond: _Conditioned, *, epsilon: float | None, max_gain: float | None
-) -> float:
-    """The best passband error under a gain bound, or the smallest bound for a tolerance.
-
-    With ``epsilon`` None: ``min t`` with ``|T_com - 1| <= t`` over the passband and ``|G| <=
-    max_gain``; with ``max_gain`` None: the smallest bound ``t`` on ``|G|`` with the passband
-    within ``epsilon`` (the peak on the check grid). Returns ``inf`` if the solver fails.
-    """
-    import cvxpy as cp
-
-    p = problem.passband
-    t_p = cond.m_z[p]
-    z = cp.Variable(problem.n_taps)
-    t = cp.Variable()
-    bound = t if max_gain is None else max_gain * (1 - GAIN_MARGIN)
-    tol = 1.0 if epsilon is None else epsilon * (1 - SOLVE_MARGIN)  # cones of order 1
-    constraints = [
-        cp.norm(cp.vstack([(t_p.real @ z - 1) / tol, t_p.imag @ z / tol]), 2, axis=0)
-        <= (t if epsilon is None else 1.0),
-        *_gain_cones(cond, z, np.arange(cond.k.shape[0]), bound),  # type: ignore[union-attr]
-    ]
-    prob = cp.Problem(cp.Minimize(t), constraints)
-    try:
-        with warnings.catch_warnings():
-            warnings.simplefilter('ignore')
-            prob.solve(solver=cp.CLARABEL, max_threads=SOLVER_THREADS, max_iter=MAX_ITERATIONS)
-    except cp.error.SolverError:
-        return float('inf')
-    if prob.status not in ('optimal', 'optimal_inaccurate') or z.value is None:
-        return float('inf')
-    x = np.linalg.solve(cond.r, np.asarray(z.value, dtype=float))
-    if epsilon is None:
-        return float(np.max(np.abs(cond.m[p] @ x - 1)))
-    return float(np.max(np.abs(problem.gain_matrix(GAIN_CHECK_FACTOR) @ x)))
-
-
-def relaxed_for_gain(problem: FirProblem) -> tuple[FirProblem, float]:
-    """The problem with the tolerance the gain bound allows, and the smallest reachable one.
-
-    A bound on ``|G|`` often cannot coexist with a tight passband tolerance; then the design
-    minimises the objective at the smallest tolerance the bound allows (just above it).
-
-    Raises:
-        DesignError: The bound needs a tolerance above ``MAX_RELAXED_EPSILON``: refused with the
-            smallest bound that meets it and the unbounded design's peak gain.
-
-    """
-    cond = _Conditioned.of(problem)
-    reached = _bounded_chebyshev(problem, cond, epsilon=None, max_gain=problem.max_gain)
-    if reached <= problem.epsilon * (1 - SOLVE_MARGIN):
-        return problem, reached
-    if reached > MAX_RELAXED_EPSILON:
-        loose = _bounded_chebyshev(problem, cond, epsilon=MAX_RELAXED_EPSILON, max_gain=None)
-        try:
-            free = design_convex(replace(problem, max_gain=None))
-            x = free.h * problem.scale
-            unbounded = float(np.max(np.abs(problem.gain_matrix(GAIN_CHECK_FACTOR) @ x)))
-            meets = f'; the unbounded design (peak gain {unbounded:.4g}) meets {problem.epsilon:g}'
-        except DesignError:
-            meets = ''
-        msg = (
-            f'max_gain: no {problem.n_taps}-tap FIR keeps |G| <= {problem.max_gain:g} with the '
-            f'passband within {MAX_RELAXED_EPSILON:g} up to {problem.fc_hz:g} Hz; '
-            f'max_gain >= {loose:.4g} meets {MAX_RELAXED_EPSILON:g}{meets}'
-        )
-        raise DesignError(msg)
-    return replace(problem, epsilon=min(MAX_RELAXED_EPSILON, reached * 1.001 + 1e-9)), reached
+    def x_of(self, z: FloatArray) -> FloatArray:
+        """The unknown ``x`` for ``z``."""
+        return self.r_inv @ z
 
 
 SOLVER_THREADS = 0
@@ -380,18 +346,651 @@ ends inaccurate anyway (and is retried or refused)."""
 SOLVE_MARGIN = 1e-5
 """The solver is given ``eps (1 - margin)``, so that its own tolerance cannot break ``eps``."""
 
+SOLVE_TOLERANCE = 1e-8
+"""Relative primal and dual residuals and duality gap an optimum is accepted at (Clarabel's
+defaults, which it uses)."""
+GAP_FLOOR = 1e-6
+"""The dense solve's duality gap is relative to the objective down to this (Clarabel's down to
+one): a Chebyshev optimum well below one is then known to the tolerance of itself, as the
+passband tolerance relaxed to it must be."""
 
-def _gain_cones(cond: _Conditioned, z: Any, idx: npt.NDArray[Any], bound: Any) -> list[Any]:
-    """``|G(f_i)| <= bound`` at the gain-grid points ``idx`` (second-order cones)."""
-    import cvxpy as cp
+_STATUS = {
+    'Solved': 'optimal',
+    'AlmostSolved': 'optimal_inaccurate',
+    'PrimalInfeasible': 'infeasible',
+    'AlmostPrimalInfeasible': 'infeasible_inaccurate',
+    'DualInfeasible': 'unbounded',
+    'AlmostDualInfeasible': 'unbounded_inaccurate',
+    'MaxIterations': 'user_limit',
+    'MaxTime': 'user_limit',
+}
+"""Clarabel's statuses by cvxpy's names; any other (a numerical failure) is ``solver error``."""
 
-    if cond.k_z is None or not idx.size:
-        return []
-    k = cond.k_z[idx]
+_BLAS_THREAD_SETTERS = (
+    ('scipy_openblas_get_num_threads64_', 'scipy_openblas_set_num_threads64_'),
+    ('scipy_openblas_get_num_threads', 'scipy_openblas_set_num_threads'),
+    ('openblas_get_num_threads64_', 'openblas_set_num_threads64_'),
+    ('openblas_get_num_threads', 'openblas_set_num_threads'),
+)
+"""OpenBLAS's thread count accessors, by build (numpy's and scipy's wheels, system ones)."""
+
+
+@contextlib.contextmanager
+def one_blas_thread() -> Iterator[None]:
+    """The process's OpenBLAS libraries on one thread for the duration, then as they were.
+
+    The design's matrices are a few hundred columns wide: more BLAS threads gain little on
+    them, and on a loaded machine they wait for each other, many times longer than one thread
+    takes. Found where threadpoolctl finds them (the shared libraries the process has loaded);
+    where there are none (or no ``/proc``), a no-op.
+    """
+    import ctypes
+
+    restore = []
+    try:
+        with open('/proc/self/maps', encoding='utf-8') as handle:
+            paths = {line.split()[-1] for line in handle if 'openblas' in line.lower()}
+    except OSError:
+        paths = set()
+    for path in sorted(paths):
+        try:
+            lib = ctypes.CDLL(path)
+        except OSError:
+            continue
+        for get, set_ in _BLAS_THREAD_SETTERS:
+            if hasattr(lib, get) and hasattr(lib, set_):
+                before = int(getattr(lib, get)())
+                getattr(lib, set_)(1)
+                restore.append((getattr(lib, set_), before))
+                break
+    try:
+        yield
+    finally:
+        for set_, before in restore:
+            set_(before)
+
+
+@dataclass(frozen=True)
+class _Cones:
+    """Second-order cones, ``b_i - A_i v`` in the cone of dimension ``dim`` for each ``i``.
+
+    Attributes:
+        a: ``(count, dim, n_vars)``.
+        b: ``(count, dim)``.
+
+    """
+
+    a: FloatArray
+    b: FloatArray
+
+    @property
+    def dim(self) -> int:
+        """The cones' dimension."""
+        return int(self.b.shape[1])
+
+
+def _pointwise_cones(
+    rows: ComplexArray, *, target: float, bound: float | None, scale: float, n_vars: int
+) -> _Cones:
+    """``|rows_i @ z - target| <= bound`` for every row, each divided by ``scale``.
+
+    ``bound`` None bounds them by the last variable, ``t``; the scale makes the cones of order
+    one for the solver.
+    """
+    count, n = rows.shape
+    a = np.zeros((count, 3, n_vars))
+    b = np.zeros((count, 3))
+    if bound is None:
+        a[:, 0, -1] = -1.0 / scale
+    else:
+        b[:, 0] = bound / scale
+    a[:, 1, :n] = -rows.real / scale
+    a[:, 2, :n] = -rows.imag / scale
+    b[:, 1] = -target / scale
+    return _Cones(a=a, b=b)
+
+
+def _gain_cones(
+    problem: FirProblem, cond: _Conditioned, bound: float | None, n_vars: int
+) -> _Cones:
+    """``|G(f_i)| <= bound`` (``None``: ``t``) on the gain grid."""
+    k = cond.to_z(problem.gain_matrix())
     scale = float(np.max(np.abs(k)))  # cones of order 1 for the solver
-    return [
-        cp.norm(cp.vstack([(k.real / scale) @ z, (k.imag / scale) @ z]), 2, axis=0) <= bound / scale
+    return _pointwise_cones(k, target=0.0, bound=bound, scale=scale, n_vars=n_vars)
+
+
+def _solve_cones(
+    cones: list[_Cones],
+    *,
+    q: FloatArray,
+    p_diag: FloatArray | None = None,
+    accept: Callable[[FloatArray], bool] | None = None,
+) -> tuple[str, FloatArray | None, float, str]:
+    """``min v^T P v / 2 + q^T v`` under ``cones``, ``P = diag(p_diag)`` (zero-padded).
+
+    Three-dimensional cones (every pointwise constraint) go to :func:`_dense_ipm` first (which
+    ``accept`` may end early); what it does not solve, and any other cone, to Clarabel.
+    Returns ``(status, v, seconds, solver)``: the status by cvxpy's name for Clarabel's, ``v``
+    for an optimal or inaccurate (Clarabel's reduced tolerances) end, else ``None``.
+    """
+    diagonal = np.zeros(q.size)
+    if p_diag is not None:
+        diagonal[: p_diag.size] = p_diag
+    start = time.perf_counter()
+    if all(c.dim == 3 for c in cones):
+        a = np.concatenate([c.a for c in cones])
+        b = np.concatenate([c.b for c in cones])
+        v = _dense_ipm(a, b, q=q, p_diag=diagonal, accept=accept)
+        if v is not None:
+            return 'optimal', v, time.perf_counter() - start, 'interior point'
+    status, v = _clarabel(cones, q=q, p_diag=diagonal)
+    return status, v, time.perf_counter() - start, 'clarabel'
+
+
+def _clarabel(
+    cones: list[_Cones], *, q: FloatArray, p_diag: FloatArray
+) -> tuple[str, FloatArray | None]:
+    """One Clarabel solve for :func:`_solve_cones`."""
+    import clarabel
+    from scipy import sparse
+
+    n_vars = q.size
+    settings = clarabel.DefaultSettings()
+    settings.verbose = False
+    settings.max_iter = MAX_ITERATIONS
+    settings.max_threads = SOLVER_THREADS
+    solver = clarabel.DefaultSolver(
+        sparse.diags(p_diag, format='csc'),
+        q,
+        sparse.csc_matrix(np.vstack([c.a.reshape(-1, n_vars) for c in cones])),
+        np.concatenate([c.b.reshape(-1) for c in cones]),
+        [clarabel.SecondOrderConeT(c.dim) for c in cones for _ in range(c.b.shape[0])],
+        settings,
+    )
+    solution = solver.solve()
+    status = _STATUS.get(str(solution.status), 'solver error')
+    if status not in ('optimal', 'optimal_inaccurate'):
+        return status, None
+    return status, np.asarray(solution.x, dtype=float)
+
+
+_J = np.array([1.0, -1.0, -1.0])  # u^T J u: the cone's "determinant"
+_E = np.array([1.0, 0.0, 0.0])  # the cone's identity
+DIVERGENCE = 10.0
+"""A dense solve whose complementarity ``s^T z`` has grown this many times above its lowest
+stops (an infeasible problem's grows without bound), and Clarabel is asked instead."""
+CHECKED_STEPS_BELOW = 1e-5
+"""The dense solve checks (and refines) its Newton steps once its residuals and gap are under
+this."""
+_DETERMINANT_FLOOR = 2 * float(np.finfo(float).eps)
+"""``u^T J u`` is resolved no finer than the rounding of ``u0^2``: a point closer to the cone's
+boundary (near a degenerate optimum) counts as this close."""
+
+
+def _soc_determinant(u: FloatArray) -> FloatArray:
+    """``u^T J u = u0^2 - |u1|^2`` for points ``(count, 3)`` of the cones, floored."""
+    r = np.hypot(u[:, 1], u[:, 2])
+    return np.maximum((u[:, 0] - r) * (u[:, 0] + r), _DETERMINANT_FLOOR * u[:, 0] ** 2)
+
+
+def _soc_norm(u: FloatArray) -> FloatArray:
+    """``sqrt(u^T J u)``."""
+    return np.sqrt(_soc_determinant(u))
+
+
+def _soc_step(u: FloatArray, du: FloatArray) -> float:
+    """The largest ``alpha`` with every ``u + alpha du`` in its cone (``inf``: no limit).
+
+    The first positive root of ``(u0 + a du0)^2 - |u1 + a du1|^2``, in the form without
+    cancellation for the sign of its linear term.
+    """
+    c = _soc_determinant(u)
+    a = du[:, 0] ** 2 - du[:, 1] ** 2 - du[:, 2] ** 2
+    b = u[:, 0] * du[:, 0] - u[:, 1] * du[:, 1] - u[:, 2] * du[:, 2]
+    disc = b * b - a * c
+    root = np.sqrt(np.maximum(disc, 0.0))
+    with np.errstate(divide='ignore', invalid='ignore'):
+        step = np.where(b <= 0, c / (root - b), np.where(a < 0, (b + root) / -a, np.inf))
+    step = np.where((disc < 0) | ~(step > 0), np.inf, step)
+    return float(np.min(step))
+
+
+def _soc_product(u: FloatArray, v: FloatArray) -> FloatArray:
+    """The cones' Jordan product ``u o v = (u^T v, u0 v1 + v0 u1)``."""
+    out = u[:, :1] * v + v[:, :1] * u
+    out[:, 0] = np.sum(u * v, axis=1)
+    return out
+
+
+def _soc_divide(lam: FloatArray, d: FloatArray) -> FloatArray:
+    """``u`` with ``lam o u = d``."""
+    det = lam[:, 0] ** 2 - lam[:, 1] ** 2 - lam[:, 2] ** 2
+    u0 = (lam[:, 0] * d[:, 0] - lam[:, 1] * d[:, 1] - lam[:, 2] * d[:, 2]) / det
+    out = (d - u0[:, None] * lam) / lam[:, :1]
+    out[:, 0] = u0
+    return out
+
+
+@dataclass(frozen=True)
+class _Scaling:
+    """The Nesterov-Todd scaling of cone points ``s``, ``z``: ``W = beta (2 w w^T - J)``.
+
+    ``W`` is symmetric and ``W z = W^-1 s`` (``lam``, the scaled point).
+    """
+
+    w: FloatArray  # (count, 3), w^T J w = 1
+    beta: FloatArray  # (count, 1)
+
+    @classmethod
+    def of(cls, s: FloatArray, z: FloatArray) -> _Scaling:
+        s_norm, z_norm = _soc_norm(s), _soc_norm(z)
+        s_bar, z_bar = s / s_norm[:, None], z / z_norm[:, None]
+        w = (s_bar + z_bar * _J) / np.sqrt(2 * (1 + np.sum(s_bar * z_bar, axis=1)))[:, None]
+        w[:, 0] += 1.0
+        w /= np.sqrt(2 * w[:, :1])
+        return cls(w=w, beta=np.sqrt(s_norm / z_norm)[:, None])
+
+    def apply(self, u: FloatArray) -> FloatArray:
+        """``W u`` for ``u`` of shape ``(count, 3)``."""
+        return self.beta * (2 * self.w * np.sum(self.w * u, axis=1)[:, None] - u * _J)
+
+    def inverse(self, u: FloatArray) -> FloatArray:
+        """``W^-1 u`` (``W^-1 = (2 J w w^T J - J) / beta``)."""
+        jw = self.w * _J
+        return (2 * jw * np.sum(jw * u, axis=1)[:, None] - u * _J) / self.beta
+
+    def inverse_squared(self) -> FloatArray:
+        """``W^-2``, ``(count, 3, 3)``."""
+        jw = self.w * _J
+        inverse = (2 * jw[:, :, None] * jw[:, None, :] - np.diag(_J)) / self.beta[:, :, None]
+        return inverse @ inverse
+
+
+@dataclass(frozen=True)
+class _ConeRows:
+    """The ``A`` of :func:`_dense_ipm` in the structure of the pointwise cones.
+
+    In each cone the first row bounds by the last variable ``t`` (coefficient ``t_coef``, zero
+    for a constant bound) and the other two act on the rest (``rows``).
+    """
+
+    t_coef: FloatArray  # (count,)
+    rows: FloatArray  # (count, 2, n_z)
+    with_t: bool
+
+    @classmethod
+    def of(cls, a: FloatArray) -> _ConeRows | None:
+        """``A`` given as ``(count, 3, n_vars)``; ``None`` if it has not that structure."""
+        with_t = bool(np.any(a[:, 0, -1]))
+        n_z = a.shape[2] - 1 if with_t else a.shape[2]
+        if np.any(a[:, 0, :n_z]) or np.any(a[:, 1:, n_z:]):
+            return None
+        return cls(
+            t_coef=a[:, 0, -1].copy(), rows=np.ascontiguousarray(a[:, 1:, :n_z]), with_t=with_t
+        )
+
+    def times(self, v: FloatArray) -> FloatArray:
+        """``A v``, ``(count, 3)``."""
+        out = np.empty((self.rows.shape[0], 3))
+        out[:, 0] = self.t_coef * v[-1] if self.with_t else 0.0
+        out[:, 1:] = (self.rows.reshape(-1, self.rows.shape[2]) @ v[: self.rows.shape[2]]).reshape(
+            -1, 2
+        )
+        return out
+
+    def transposed_times(self, u: FloatArray) -> FloatArray:
+        """``A^T u`` for ``u`` of shape ``(count, 3)``."""
+        out = self.rows.reshape(-1, self.rows.shape[2]).T @ u[:, 1:].reshape(-1)
+        return np.r_[out, self.t_coef @ u[:, 0]] if self.with_t else out
+
+    def normal(self, scaling: _Scaling) -> FloatArray:
+        """``A^T W^-2 A``: the two rows through the Cholesky factor of their 2 x 2 block."""
+        m2 = scaling.inverse_squared()
+        l11 = np.sqrt(m2[:, 1, 1])
+        l21 = m2[:, 2, 1] / l11
+        l22 = np.sqrt(np.maximum(m2[:, 2, 2] - l21**2, 0.0))
+        count, _, n_z = self.rows.shape
+        scaled = np.empty((2, count, n_z))
+        np.multiply(self.rows[:, 0, :], l11[:, None], out=scaled[0])
+        scaled[0] += self.rows[:, 1, :] * l21[:, None]
+        np.multiply(self.rows[:, 1, :], l22[:, None], out=scaled[1])
+        flat = scaled.reshape(2 * count, n_z)
+        if not self.with_t:
+            return flat.T @ flat
+        out = np.empty((n_z + 1, n_z + 1))
+        out[:n_z, :n_z] = flat.T @ flat
+        cross = np.zeros((count, 3))
+        cross[:, 1:] = m2[:, 1:, 0] * self.t_coef[:, None]
+        out[:n_z, n_z] = out[n_z, :n_z] = self.transposed_times(cross)[:n_z]
+        out[n_z, n_z] = float(np.sum(m2[:, 0, 0] * self.t_coef**2))
+        return out
+
+    def scaled_rows(self, scaling: _Scaling) -> FloatArray:
+        """The rows of ``W^-1 A``, ``(3 count, n_vars)``."""
+        count, _, n_z = self.rows.shape
+        a = np.zeros((count, 3, n_z + int(self.with_t)))
+        a[:, 1:, :n_z] = self.rows
+        if self.with_t:
+            a[:, 0, -1] = self.t_coef
+        jw = scaling.w * _J
+        along = np.einsum('ci,cin->cn', jw, a)
+        return (
+            (2 * jw[:, :, None] * along[:, None, :] - _J[:, None] * a) / scaling.beta[:, :, None]
+        ).reshape(3 * count, -1)
+
+
+@dataclass(frozen=True)
+class _Newton:
+    """One iteration's Newton system of :func:`_dense_ipm`, factorised.
+
+    ``P dx + A^T dz = -r1``, ``A dx + ds = -r2``, ``lam o (W dz + W^-1 ds) = r3``, reduced to
+    ``(P + A^T W^-2 A) dx = ...``: by Cholesky of that matrix, or (``qr``) by the QR factor of
+    ``[W^-1 A; sqrt(P)]`` with its rows by decreasing norm, which does not square their range
+    (near a degenerate optimum the scaled rows span many orders of magnitude, and the products
+    of the normal matrix lose the small ones).
+    """
+
+    a: _ConeRows
+    p_diag: FloatArray
+    scaling: _Scaling
+    lam: FloatArray  # W z
+    r: FloatArray  # upper triangular, R^T R = P + A^T W^-2 A
+
+    @classmethod
+    def of(
+        cls, a: _ConeRows, p_diag: FloatArray, scaling: _Scaling, lam: FloatArray, *, qr: bool
+    ) -> _Newton | None:
+        """The system at ``scaling``; ``None`` if its matrix is not positive definite."""
+        import scipy.linalg
+
+        if qr:
+            rows = np.vstack([a.scaled_rows(scaling), np.diag(np.sqrt(p_diag))[p_diag > 0]])
+            rows = rows[np.argsort(-np.einsum('ij,ij->i', rows, rows))]
+            r = scipy.linalg.qr(rows, mode='r', check_finite=False)[0][: p_diag.size]
+        else:
+            normal = a.normal(scaling)
+            normal[np.diag_indices(p_diag.size)] += p_diag
+            try:
+                r = scipy.linalg.cholesky(normal, check_finite=False)
+            except np.linalg.LinAlgError:
+                return None
+        if not np.all(np.abs(np.diag(r)) > 0):
+            return None
+        return cls(a=a, p_diag=p_diag, scaling=scaling, lam=lam, r=r)
+
+    def solve(
+        self, r1: FloatArray, r2: FloatArray, r3: FloatArray
+    ) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """``(dx, ds, dz)``."""
+        import scipy.linalg
+
+        ld = _soc_divide(self.lam, r3)
+        u = self.scaling.inverse(-r2 - self.scaling.apply(ld))
+        rhs = self.a.transposed_times(self.scaling.inverse(u)) - r1
+        dx = scipy.linalg.solve_triangular(
+            self.r,
+            scipy.linalg.solve_triangular(self.r, rhs, trans='T', check_finite=False),
+            check_finite=False,
+        )
+        w_dz = self.scaling.inverse(self.a.times(dx)) - u
+        return dx, self.scaling.apply(ld - w_dz), self.scaling.inverse(w_dz)
+
+    def refined(
+        self,
+        step: tuple[FloatArray, FloatArray, FloatArray],
+        r1: FloatArray,
+        r2: FloatArray,
+        limits: tuple[float, float] | None,
+        *,
+        final: bool = False,
+    ) -> tuple[FloatArray, FloatArray, FloatArray] | None:
+        """``step`` with its residuals under ``limits`` (after one refinement if need be).
+
+        Returns ``None`` if they are not (``final``: the step refined all the same); the first
+        two equations are checked, the third holds to rounding. ``limits`` None: unchecked.
+        """
+        if limits is None:
+            return step
+        for attempt in range(2):
+            dx, ds, dz = step
+            e1 = self.p_diag * dx + self.a.transposed_times(dz) + r1
+            e2 = self.a.times(dx) + ds + r2
+            if np.max(np.abs(e1)) <= limits[0] and np.max(np.abs(e2)) <= limits[1]:
+                return step
+            if attempt == 0:
+                correction = self.solve(e1, e2, np.zeros_like(ds))
+                step = (dx + correction[0], ds + correction[1], dz + correction[2])
+        return step if final else None
+
+
+def _dense_start(
+    rows: _ConeRows, b: FloatArray, q: FloatArray, p_diag: FloatArray
+) -> tuple[FloatArray, FloatArray, FloatArray] | None:
+    """CVXOPT's start for :func:`_dense_ipm` (``None`` if the system is singular).
+
+    The least-squares point (``W = I``: ``P x + A^T z = -q``, ``A x - z = b``), its slacks and
+    multipliers moved into the cones.
+    """
+    m = b.shape[0]
+    unit = np.tile(_E, (m, 1))
+    system = _Newton.of(rows, p_diag, _Scaling.of(unit, unit), unit, qr=False)
+    if system is None:
+        return None
+    x = system.solve(q, -b, np.zeros((m, 3)))[0]
+    s = b - rows.times(x)
+    z = -s
+    for u in (s, z):
+        deepest = float(np.min(u[:, 0] - np.hypot(u[:, 1], u[:, 2])))
+        if deepest <= 0:
+            u[:, 0] += 1 - deepest
+    return x, s, z
+
+
+def _dense_ipm(
+    a: FloatArray,
+    b: FloatArray,
+    *,
+    q: FloatArray,
+    p_diag: FloatArray,
+    accept: Callable[[FloatArray], bool] | None = None,
+) -> FloatArray | None:
+    """``min v^T diag(p) v / 2 + q^T v`` with every ``b_i - A_i v`` in the 3-d cone.
+
+    A primal-dual interior-point method (CVXOPT's ``coneqp``: Nesterov-Todd scaling,
+    Mehrotra's predictor and corrector, the Newton systems reduced to the normal equations)
+    with Clarabel's termination tests (the gap's stricter: :data:`GAP_FLOOR`). Every cone row
+    of these problems is dense in the taps; a sparse factorisation (Clarabel's) takes such rows
+    one at a time, here they are one matrix product an iteration. A Newton step whose
+    residuals are not small enough is refined once, and if it still is not, the rest of the
+    solve factorises by QR (:class:`_Newton`). It has no infeasibility certificate: it returns
+    ``None`` unless it converges to :data:`SOLVE_TOLERANCE` (or if ``A`` has not the structure
+    of :class:`_ConeRows`), and the problem is Clarabel's to answer. ``accept`` ends it early
+    at an iterate it accepts.
+    """
+    rows = _ConeRows.of(a)
+    begun = None if rows is None else _dense_start(rows, b, q, p_diag)
+    if rows is None or begun is None:
+        return None
+    x, s, z = begun
+    m = b.shape[0]
+    b_norm = float(np.max(np.abs(b)))
+    q_norm = float(np.max(np.abs(q)))
+    lowest = np.inf  # the smallest complementarity so far
+    qr = False
+    for _ in range(MAX_ITERATIONS):
+        px = p_diag * x
+        r_x = px + rows.transposed_times(z) + q
+        r_z = rows.times(x) + s - b
+        primal = 0.5 * x @ px + q @ x
+        dual = -0.5 * x @ px - float(np.sum(b * z))
+        # Clarabel's measures: residuals relative to the data's and the iterates' sizes, and
+        # the gap relative to the objective (down to GAP_FLOOR)
+        x_norm = float(np.max(np.abs(x)))
+        p_scale = max(1.0, b_norm + x_norm + float(np.max(np.abs(s))))
+        d_scale = max(1.0, q_norm + x_norm + float(np.max(np.abs(z))))
+        p_res = float(np.max(np.abs(r_z))) / p_scale
+        d_res = float(np.max(np.abs(r_x))) / d_scale
+        gap = abs(primal - dual) / max(GAP_FLOOR, min(abs(primal), abs(dual)))
+        if max(p_res, d_res, gap) < SOLVE_TOLERANCE or (accept is not None and accept(x)):
+            return x
+        mu = float(np.sum(s * z)) / m
+        lowest = min(lowest, mu)
+        if mu > DIVERGENCE * lowest:
+            break  # the complementarity grows: an infeasible problem, most often
+        scaling = _Scaling.of(s, z)
+        lam = scaling.apply(z)
+        d_aff = -_soc_product(lam, lam)
+        # Near the end, a step's residuals must be well under the ones it removes and under
+        # the tolerance (before, the normal equations are accurate enough, unchecked).
+        limits = None
+        if max(p_res, d_res, gap) < CHECKED_STEPS_BELOW:
+            limits = (
+                0.1 * max(float(np.max(np.abs(r_x))), SOLVE_TOLERANCE * d_scale),
+                0.1 * max(float(np.max(np.abs(r_z))), SOLVE_TOLERANCE * p_scale),
+            )
+        for factorisation in ('cholesky', 'qr'):
+            if factorisation == 'cholesky' and qr:
+                continue
+            qr = factorisation == 'qr'
+            system = _Newton.of(rows, p_diag, scaling, lam, qr=qr)
+            if system is not None:
+                step_aff = system.refined(system.solve(r_x, r_z, d_aff), r_x, r_z, limits)
+                if step_aff is not None:
+                    break
+        else:
+            break
+        _, ds, dz = step_aff
+        alpha = min(1.0, _soc_step(s, ds), _soc_step(z, dz))
+        ratio = float(np.sum((s + alpha * ds) * (z + alpha * dz))) / (m * mu)
+        sigma = min(1.0, max(0.0, ratio)) ** 3
+        d = d_aff - _soc_product(scaling.inverse(ds), scaling.apply(dz)) + sigma * mu * _E
+        step = system.refined(system.solve(r_x, r_z, d), r_x, r_z, limits, final=True)
+        dx, ds, dz = step
+        alpha = min(1.0, 0.99 * min(_soc_step(s, ds), _soc_step(z, dz)))
+        if alpha < 1e-10:
+            break
+        x = x + alpha * dx
+        s = s + alpha * ds
+        z = z + alpha * dz
+    return None
+
+
+def smallest_feasible_epsilon(problem: FirProblem) -> float:
+    """The smallest tolerance any ``n``-tap FIR can meet: ``min_h max_passband |T_com - 1|``.
+
+    Solved in the orthonormal basis of the passband rows (a truncated SVD), where the
+    Chebyshev problem is well conditioned; ``inf`` if the solver fails.
+    """
+    m_p = problem.matrix()[problem.passband]
+    a = np.vstack([m_p.real, m_p.imag])
+    u, sv, _ = np.linalg.svd(a, full_matrices=False)
+    u = u[:, sv > 1e-12 * sv[0]]
+    half = m_p.shape[0]
+    basis = u[:half] + 1j * u[half:]
+    q = np.zeros(basis.shape[1] + 1)
+    q[-1] = 1.0
+    cones = [_pointwise_cones(basis, target=1.0, bound=None, scale=1.0, n_vars=q.size)]
+    _, v, _, _ = _solve_cones(cones, q=q)
+    if v is None:
+        return float('inf')
+    return float(np.max(np.abs(basis @ v[:-1] - 1)))
+
+
+def _bounded_chebyshev(
+    problem: FirProblem,
+    cond: _Conditioned,
+    *,
+    epsilon: float | None,
+    max_gain: float | None,
+    enough: float | None = None,
+) -> float:
+    """The best passband error under a gain bound, or the smallest bound for a tolerance.
+
+    With ``epsilon`` None: ``min t`` with ``|T_com - 1| <= t`` over the passband and ``|G| <=
+    max_gain``; with ``max_gain`` None: the smallest bound ``t`` on ``|G|`` with the passband
+    within ``epsilon`` (the peak on the check grid). Returns ``inf`` if the solver fails.
+    ``enough`` (with ``epsilon`` None) stops at the first iterate that, scaled to keep the
+    bound, has a passband error within it, and returns that error.
+    """
+    n = problem.n_taps
+    p = problem.passband
+    n_vars = n + 1
+    tol = 1.0 if epsilon is None else epsilon * (1 - SOLVE_MARGIN)  # cones of order 1
+    bound = None if max_gain is None else max_gain * (1 - GAIN_MARGIN)
+    cones = [
+        _pointwise_cones(
+            cond.to_z(cond.m[p]),
+            target=1.0,
+            bound=None if epsilon is None else tol,
+            scale=tol,
+            n_vars=n_vars,
+        ),
+        _gain_cones(problem, cond, bound, n_vars),
     ]
+    q = np.zeros(n_vars)
+    q[-1] = 1.0
+
+    def kept(v: FloatArray) -> float:
+        """The passband error of ``c x``, ``c <= 1`` the largest with ``|G| <= bound``."""
+        x = cond.x_of(v[:n])
+        peak = float(np.max(np.abs(problem.gain(x, GAIN_GRID_FACTOR))))
+        c = min(1.0, float(bound or 0.0) / peak) if peak > 0 else 1.0
+        return float(np.max(np.abs(c * (cond.m[p] @ x) - 1)))
+
+    accept = None
+    if enough is not None and bound is not None:
+        accept = lambda v: kept(v) <= enough  # noqa: E731
+    _, v, _, _ = _solve_cones(cones, q=q, accept=accept)
+    if v is None:
+        return float('inf')
+    if accept is not None and accept(v):
+        return kept(v)
+    x = cond.x_of(v[:n])
+    if epsilon is None:
+        return float(np.max(np.abs(cond.m[p] @ x - 1)))
+    return float(np.max(np.abs(problem.gain(x))))
+
+
+def relaxed_for_gain(
+    problem: FirProblem, *, unbounded: FirSolution | None = None
+) -> tuple[FirProblem, float]:
+    """The problem with the tolerance the gain bound allows, and the passband error reached.
+
+    A bound on ``|G|`` often cannot coexist with a tight passband tolerance; then the design
+    minimises the objective at the smallest tolerance the bound allows (just above it), and the
+    error returned is that smallest one; a tolerance the bound allows is kept, with an error
+    within it that the bound allows (the search stops there).
+    ``unbounded`` is the design without the bound if it is at hand (for a refusal; else it is
+    designed then).
+
+    Raises:
+        DesignError: The bound needs a tolerance above ``MAX_RELAXED_EPSILON``: refused with the
+            smallest bound that meets it and the unbounded design's peak gain.
+
+    """
+    cond = _Conditioned.of(problem)
+    within = problem.epsilon * (1 - SOLVE_MARGIN)
+    reached = _bounded_chebyshev(
+        problem, cond, epsilon=None, max_gain=problem.max_gain, enough=within
+    )
+    if reached <= within:
+        return problem, reached
+    if reached > MAX_RELAXED_EPSILON:
+        loose = _bounded_chebyshev(problem, cond, epsilon=MAX_RELAXED_EPSILON, max_gain=None)
+        if unbounded is None:
+            with contextlib.suppress(DesignError):
+                unbounded = design_convex(replace(problem, max_gain=None))
+        meets = ''
+        if unbounded is not None:
+            peak = float(np.max(np.abs(problem.gain(unbounded.h * problem.scale))))
+            meets = f'; the unbounded design (peak gain {peak:.4g}) meets {problem.epsilon:g}'
+        msg = (
+            f'max_gain: no {problem.n_taps}-tap FIR keeps |G| <= {problem.max_gain:g} with the '
+            f'passband within {MAX_RELAXED_EPSILON:g} up to {problem.fc_hz:g} Hz; '
+            f'max_gain >= {loose:.4g} meets {MAX_RELAXED_EPSILON:g}{meets}'
+        )
+        raise DesignError(msg)
+    return replace(problem, epsilon=min(MAX_RELAXED_EPSILON, reached * 1.001 + 1e-9)), reached
 
 
 def _solve_once(
@@ -399,54 +998,43 @@ def _solve_once(
     cond: _Conditioned,
     form: str,
     eps: float,
-    stop_idx: npt.NDArray[Any],
-    *,
-    gain_idx: npt.NDArray[Any] | None = None,
-) -> tuple[str, FloatArray, float, float]:
-    """One cvxpy/Clarabel solve; returns ``(status, x, t, seconds)``."""
-    import cvxpy as cp
-
+    stop_idx: npt.NDArray[np.intp],
+) -> tuple[str, FloatArray, float, float, str]:
+    """One solve; returns ``(status, x, t, seconds, solver)`` (``x`` zero unless optimal)."""
+    n = problem.n_taps
+    with_t = problem.scheme == 'mm' or form == 'epigraph'
+    n_vars = n + 1 if with_t else n
     p = problem.passband
-    m_z = cond.m_z
-    z = cp.Variable(problem.n_taps)
-    t_p = m_z[p]
-    constraints = [
-        cp.norm(cp.vstack([(t_p.real @ z - 1) / eps, t_p.imag @ z / eps]), 2, axis=0) <= 1
+    cones = [
+        _pointwise_cones(cond.to_z(cond.m[p]), target=1.0, bound=eps, scale=eps, n_vars=n_vars)
     ]
-    if problem.max_gain is not None and gain_idx is not None:
-        constraints += _gain_cones(cond, z, gain_idx, problem.max_gain * (1 - GAIN_MARGIN))
-    t_s = m_z[stop_idx]
-    t = cp.Variable()
-    if problem.stopband_bound is not None and stop_idx.size:
+    if problem.max_gain is not None:
+        cones.append(_gain_cones(problem, cond, problem.max_gain * (1 - GAIN_MARGIN), n_vars))
+    t_s = cond.to_z(cond.m[stop_idx]) if stop_idx.size else None
+    if problem.stopband_bound is not None and t_s is not None:
         bound = problem.stopband_bound * (1 - SOLVE_MARGIN)
-        constraints.append(
-            cp.norm(cp.vstack([t_s.real @ z / bound, t_s.imag @ z / bound]), 2, axis=0) <= 1
-        )
+        cones.append(_pointwise_cones(t_s, target=0.0, bound=bound, scale=bound, n_vars=n_vars))
+    q = np.zeros(n_vars)
+    p_diag = None
     if problem.scheme == 'mm':
-        constraints.append(cp.norm(cp.vstack([t_s.real @ z, t_s.imag @ z]), 2, axis=0) <= t)
-        objective = cp.Minimize(t)
-    elif form == 'quadratic':
-        objective = cp.Minimize(cp.sum_squares(z - cond.d))
-    else:
-        constraints.append(cp.norm(z - cond.d) <= t)
-        objective = cp.Minimize(t)
-    prob = cp.Problem(objective, constraints)
-    start = time.perf_counter()
-    try:
-        with warnings.catch_warnings():
-            warnings.simplefilter('ignore')  # the status is checked by the caller
-            prob.solve(solver=cp.CLARABEL, max_threads=SOLVER_THREADS, max_iter=MAX_ITERATIONS)
-        status = str(prob.status)
-    except cp.error.SolverError:
-        status = 'solver error'
-    seconds = time.perf_counter() - start
-    if status in (cp.INFEASIBLE, cp.INFEASIBLE_INACCURATE):
+        if t_s is not None:
+            cones.append(_pointwise_cones(t_s, target=0.0, bound=None, scale=1.0, n_vars=n_vars))
+        q[-1] = 1.0
+    elif form == 'quadratic':  # |z - d|^2 up to a constant
+        q = -2 * cond.d
+        p_diag = np.full(n, 2.0)
+    else:  # |z - d| <= t
+        a = np.zeros((1, n + 1, n_vars))
+        a[0, 0, -1] = -1.0
+        a[0, 1:, :n] = -np.eye(n)
+        cones.append(_Cones(a=a, b=np.r_[0.0, -cond.d][None, :]))
+        q[-1] = 1.0
+    status, v, seconds, solver = _solve_cones(cones, q=q, p_diag=p_diag)
+    if status in ('infeasible', 'infeasible_inaccurate'):
         status = 'infeasible'
-    if status != 'optimal':
-        return status, np.zeros(problem.n_taps), 0.0, seconds
-    x = np.linalg.solve(cond.r, np.asarray(z.value, dtype=float))
-    t_value = float(t.value) if t.value is not None else 0.0
-    return status, x, t_value, seconds
+    if status != 'optimal' or v is None:
+        return status, np.zeros(n), 0.0, seconds, solver
+    return status, cond.x_of(v[:n]), float(v[n]) if with_t else 0.0, seconds, solver
 
 
 def available_memory_bytes() -> int | None:
@@ -497,16 +1085,27 @@ def check_solve_memory(
         raise DesignError(msg)
 
 
-def design_convex(
-    problem: FirProblem, *, accept_inaccurate: bool = True, _relaxed: bool = False
-) -> FirSolution:
-    """The global optimum of the pointwise-constrained problem (Clarabel via cvxpy).
+@dataclass(frozen=True)
+class _Outcome:
+    """How the attempts of :func:`_attempts` ended."""
+
+    solution: FirSolution | None  # optimal and verified
+    inaccurate: FirSolution | None  # within reduced tolerances, verified
+    refusal: DesignError | None  # an optimal solve that does not verify
+    status: str
+    failures: list[str]
+
+
+def design_convex(problem: FirProblem, *, accept_inaccurate: bool = True) -> FirSolution:
+    """The global optimum of the pointwise-constrained problem (a conic solve, verified).
 
     The unknown is expressed in the basis that makes the least-squares objective the identity
     (``z = R x``, ``R^T R = Re(M^H W M)``) and each passband cone is scaled by ``1/eps``: the
     passband rows are nearly collinear (a narrow band, many taps), and without this the
     interior-point solver stalls ("numerical error", "inaccurate") on the paper's problems.
     If the quadratic form still fails, the same problem is solved once more in epigraph form.
+    Each solve is the dense interior-point method's (:func:`_dense_ipm`) where it converges,
+    Clarabel's where it does not.
 
     A solve that ends "optimal_inaccurate" (Clarabel's reduced tolerances) is used only when
     the constraints verify and no other attempt is accurate, and then it says so in its
@@ -520,41 +1119,46 @@ def design_convex(
         DesignError: Infeasible (too few taps for the tolerance, say), or no accurate optimum.
 
     """
-    if problem.max_gain is not None and not _relaxed:
+    with one_blas_thread():
+        return _design(problem, accept_inaccurate=accept_inaccurate)
+
+
+def _design(problem: FirProblem, *, accept_inaccurate: bool, relaxed: bool = False) -> FirSolution:
+    """:func:`design_convex` (``relaxed``: the tolerance is the one the gain bound allows)."""
+    if problem.max_gain is not None and not relaxed:
         # A bound the unbounded optimum keeps already does not bind: that optimum is the answer.
-        try:
-            free = design_convex(
-                replace(problem, max_gain=None), accept_inaccurate=accept_inaccurate
-            )
-        except DesignError:
-            free = None
+        free: FirSolution | None = None
+        with contextlib.suppress(DesignError):
+            free = _design(replace(problem, max_gain=None), accept_inaccurate=accept_inaccurate)
         if free is not None:
-            peak = float(
-                np.max(np.abs(problem.gain_matrix(GAIN_CHECK_FACTOR) @ (free.h * problem.scale)))
-            )
+            peak = float(np.max(np.abs(problem.gain(free.h * problem.scale))))
             if peak <= problem.max_gain:
                 return replace(
                     free,
                     residuals=free.residuals
                     | {'max_gain': problem.max_gain, 'compensator_peak_gain_check_grid': peak},
                 )
-        relaxed, reached = relaxed_for_gain(problem)
-        if relaxed is not problem:
-            solution = design_convex(relaxed, accept_inaccurate=accept_inaccurate, _relaxed=True)
+        allowed, reached = relaxed_for_gain(problem, unbounded=free)
+        if allowed is not problem:
+            solution = _design(allowed, accept_inaccurate=accept_inaccurate, relaxed=True)
             return replace(
                 solution,
                 residuals=solution.residuals
                 | {
                     'epsilon_requested': problem.epsilon,
-                    'epsilon_reached': relaxed.epsilon,
+                    'epsilon_reached': allowed.epsilon,
                     'epsilon_note': (
                         f'|G| <= {problem.max_gain:g} leaves a best passband error of '
                         f'{reached:.4g} above epsilon {problem.epsilon:g}: designed at '
-                        f'{relaxed.epsilon:.4g}'
+                        f'{allowed.epsilon:.4g}'
                     ),
                 },
             )
-    cond = _Conditioned.of(problem)
+    return _concluded(problem, _attempts(problem, _Conditioned.of(problem)), accept_inaccurate)
+
+
+def _attempts(problem: FirProblem, cond: _Conditioned) -> _Outcome:
+    """The solves of :func:`design_convex` at the problem's tolerance, until one is optimal."""
     m = cond.m
     p = problem.passband
     eps = problem.epsilon * (1 - SOLVE_MARGIN)
@@ -572,18 +1176,14 @@ def design_convex(
     else:
         attempts = [('quadratic', 8), ('epigraph', 8)]
     inaccurate: FirSolution | None = None
-    gain_all = np.arange(cond.k.shape[0]) if cond.k is not None else None
+    status = ''
     for form, stride in attempts:
-        # Stopband (and gain) cones by constraint generation: start from every stride-th
-        # stopband point (every design-grid point of the gain grid), add the points the
-        # solution exceeds, until none does (the full grid's optimum).
+        # Stopband cones by constraint generation: start from every stride-th stopband point,
+        # add the points the solution exceeds, until none does (the full grid's optimum).
         active = stop_all[::stride] if needs_stopband else stop_all[:0]
-        active_gain = gain_all  # the gain grid whole: a binding bound is broad
         elapsed = 0.0
         for _ in range(12):
-            status, x, t_value, seconds = _solve_once(
-                problem, cond, form, eps, active, gain_idx=active_gain
-            )
+            status, x, t_value, seconds, solver = _solve_once(problem, cond, form, eps, active)
             elapsed += seconds
             if status not in ('optimal', 'optimal_inaccurate') or not needs_stopband:
                 break
@@ -596,30 +1196,31 @@ def design_convex(
                 break
             active = np.union1d(active, new)
         if status in ('optimal', 'optimal_inaccurate'):
-            t_com = m @ x
+            t_com = problem.response(x)
             peak = (
                 {}
                 if problem.max_gain is None
                 else {
                     'max_gain': problem.max_gain,
-                    'compensator_peak_gain_check_grid': float(
-                        np.max(np.abs(problem.gain_matrix(GAIN_CHECK_FACTOR) @ x))
-                    ),
+                    'compensator_peak_gain_check_grid': float(np.max(np.abs(problem.gain(x)))),
                 }
             )
             solution = FirSolution(
                 h=x / problem.scale,
-                solver=f'clarabel ({form})',
+                solver=f'{solver} ({form})',
                 status=status,
                 objective=objective_value(problem, t_com),
                 solve_time_s=elapsed,
                 residuals=residuals(problem, t_com) | peak,
             )
             if status == 'optimal':
-                _verify(problem, t_com, 'clarabel', x)
-                return solution
+                try:
+                    _verify(problem, t_com, solver, x)
+                except DesignError as err:
+                    return _Outcome(None, inaccurate, err, status, failures)
+                return _Outcome(solution, inaccurate, None, status, failures)
             try:
-                _verify(problem, t_com, 'clarabel', x)
+                _verify(problem, t_com, solver, x)
             except DesignError:
                 pass
             else:
@@ -628,11 +1229,25 @@ def design_convex(
         if status == 'infeasible':
             break
         failures.append(f'{form}: {status}')
-    if inaccurate is not None and accept_inaccurate:
+    return _Outcome(None, inaccurate, None, status, failures)
+
+
+def _concluded(problem: FirProblem, outcome: _Outcome, accept_inaccurate: bool) -> FirSolution:
+    """The design the attempts found, or the refusal that says why there is none.
+
+    Raises:
+        DesignError: Infeasible, or no accurate optimum.
+
+    """
+    if outcome.solution is not None:
+        return outcome.solution
+    if outcome.refusal is not None:
+        raise outcome.refusal
+    if outcome.inaccurate is not None and accept_inaccurate:
         # Clarabel met only its reduced tolerances (a relative gap of about 1e-5) but the
         # constraints hold: the design is usable and is reported as not certified optimal.
         return replace(
-            inaccurate,
+            outcome.inaccurate,
             status='optimal_inaccurate (constraints verified, '
             'optimality within reduced tolerances)',
         )
@@ -644,7 +1259,7 @@ def design_convex(
             'or lower fc_hz'
         )
         raise DesignError(msg)
-    if problem.stopband_bound is not None and status == 'infeasible':
+    if problem.stopband_bound is not None and outcome.status == 'infeasible':
         smallest = _smallest_stopband_bound(problem)
         msg = (
             f'infeasible: no {problem.n_taps}-tap FIR keeps |T_com| <= '
@@ -659,7 +1274,7 @@ def design_convex(
         )
         raise DesignError(msg)
     msg = (
-        f'clarabel found no accurate optimum ({"; ".join(failures)}); refused'
+        f'clarabel found no accurate optimum ({"; ".join(outcome.failures)}); refused'
         f'{_edge_note(problem, bounded=problem.stopband_bound is not None)}'
     )
     raise DesignError(msg)
