@@ -99,7 +99,7 @@ def test_the_design_is_the_optimum_of_the_problem_cvxpy_states(values, bound):
 def test_a_solve_the_dense_method_gives_up_is_clarabels(monkeypatch):
     problem = small_problem(max_gain=3000.0)
     dense = design_convex(problem)
-    monkeypatch.setattr(fir_problem, '_dense_ipm', lambda *_, **__: None)
+    monkeypatch.setattr(fir_problem, 'dense_ipm', lambda *_, **__: None)
     sparse = design_convex(problem)
     assert sparse.solver == 'clarabel (quadratic)'
     assert sparse.objective == pytest.approx(dense.objective, rel=1e-6)
@@ -110,8 +110,8 @@ def test_an_infeasible_tolerance_ends_the_dense_solve_and_clarabel_says_why():
     problem = FirProblem(
         b_minus=EQ16_B_MINUS, rate_hz=1024.0, n_taps=3, fc_hz=128.0, scheme='ls', epsilon=0.001
     )
-    cond = fir_problem._Conditioned.of(problem)
-    status, _, _, _, solver = fir_problem._solve_once(
+    cond = fir_problem.ConditionedProblem.of(problem)
+    status, _, _, _, solver = fir_problem.solve_once(
         problem, cond, 'quadratic', problem.epsilon, np.arange(0)
     )
     assert (status, solver) == ('infeasible', 'clarabel')
@@ -138,17 +138,17 @@ def test_nesterov_todd_scaling_and_the_step_to_the_cones_boundary():
         return u
 
     s, z = interior(50), interior(50)
-    scaling = fir_problem._Scaling.of(s, z)
+    scaling = fir_problem.ConeScaling.of(s, z)
     np.testing.assert_allclose(scaling.apply(z), scaling.inverse(s), rtol=1e-10)
     u = rng.standard_normal((50, 3))
     np.testing.assert_allclose(scaling.inverse(scaling.apply(u)), u, rtol=1e-10, atol=1e-12)
     direction = rng.standard_normal((50, 3))
-    alpha = fir_problem._soc_step(s, direction)
+    alpha = fir_problem.soc_step(s, direction)
     moved = s + alpha * direction
     depth = moved[:, 0] - np.hypot(moved[:, 1], moved[:, 2])
     assert np.min(depth) == pytest.approx(0.0, abs=1e-12)  # one reaches the boundary
     assert np.all(depth >= -1e-12)  # none leaves its cone
-    assert fir_problem._soc_step(s, np.tile([1.0, 0.0, 0.0], (50, 1))) == np.inf
+    assert fir_problem.soc_step(s, np.tile([1.0, 0.0, 0.0], (50, 1))) == np.inf
 
 
 def _openblas_threads() -> list[int]:
@@ -158,7 +158,7 @@ def _openblas_threads() -> list[int]:
     counts = []
     for path in paths:
         lib = ctypes.CDLL(path)
-        for get, _ in fir_problem._BLAS_THREAD_SETTERS:
+        for get, _ in fir_problem.BLAS_THREAD_SETTERS:
             if hasattr(lib, get):
                 counts.append(int(getattr(lib, get)()))
                 break

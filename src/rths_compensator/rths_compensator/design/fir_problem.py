@@ -25,7 +25,7 @@ infeasible result is refused, never returned.
 
 Every constraint is a three-dimensional second-order cone whose rows are dense in the taps
 (thousands of them with a gain bound), so the cone programs are solved by a dense
-interior-point method (:func:`_dense_ipm`: one matrix product and one Cholesky factor an
+interior-point method (:func:`dense_ipm`: one matrix product and one Cholesky factor an
 iteration), where Clarabel's sparse factorisation takes the dense rows one at a time;
 Clarabel solves what it does not finish (an infeasible problem, say) and says why.
 """
@@ -298,7 +298,7 @@ def _verify(
 
 
 @dataclass(frozen=True)
-class _Conditioned:
+class ConditionedProblem:
     """The problem in well-conditioned coordinates ``z = R x`` (see :func:`design_convex`).
 
     It does not depend on the tolerance: a problem relaxed to another one keeps it.
@@ -310,7 +310,8 @@ class _Conditioned:
     r_inv: FloatArray
 
     @classmethod
-    def of(cls, problem: FirProblem) -> _Conditioned:
+    def of(cls, problem: FirProblem) -> ConditionedProblem:
+        """The problem in the coordinates its least-squares triangle makes well conditioned."""
         import scipy.linalg
 
         m = problem.matrix()
@@ -366,7 +367,7 @@ _STATUS = {
 }
 """Clarabel's statuses by cvxpy's names; any other (a numerical failure) is ``solver error``."""
 
-_BLAS_THREAD_SETTERS = (
+BLAS_THREAD_SETTERS = (
     ('scipy_openblas_get_num_threads64_', 'scipy_openblas_set_num_threads64_'),
     ('scipy_openblas_get_num_threads', 'scipy_openblas_set_num_threads'),
     ('openblas_get_num_threads64_', 'openblas_set_num_threads64_'),
@@ -397,7 +398,7 @@ def one_blas_thread() -> Iterator[None]:
             lib = ctypes.CDLL(path)
         except OSError:
             continue
-        for get, set_ in _BLAS_THREAD_SETTERS:
+        for get, set_ in BLAS_THREAD_SETTERS:
             if hasattr(lib, get) and hasattr(lib, set_):
                 before = int(getattr(lib, get)())
                 getattr(lib, set_)(1)
@@ -451,7 +452,7 @@ def _pointwise_cones(
 
 
 def _gain_cones(
-    problem: FirProblem, cond: _Conditioned, bound: float | None, n_vars: int
+    problem: FirProblem, cond: ConditionedProblem, bound: float | None, n_vars: int
 ) -> _Cones:
     """``|G(f_i)| <= bound`` (``None``: ``t``) on the gain grid."""
     k = cond.to_z(problem.gain_matrix())
@@ -468,7 +469,7 @@ def _solve_cones(
 ) -> tuple[str, FloatArray | None, float, str]:
     """``min v^T P v / 2 + q^T v`` under ``cones``, ``P = diag(p_diag)`` (zero-padded).
 
-    Three-dimensional cones (every pointwise constraint) go to :func:`_dense_ipm` first (which
+    Three-dimensional cones (every pointwise constraint) go to :func:`dense_ipm` first (which
     ``accept`` may end early); what it does not solve, and any other cone, to Clarabel.
     Returns ``(status, v, seconds, solver)``: the status by cvxpy's name for Clarabel's, ``v``
     for an optimal or inaccurate (Clarabel's reduced tolerances) end, else ``None``.
@@ -480,7 +481,7 @@ def _solve_cones(
     if all(c.dim == 3 for c in cones):
         a = np.concatenate([c.a for c in cones])
         b = np.concatenate([c.b for c in cones])
-        v = _dense_ipm(a, b, q=q, p_diag=diagonal, accept=accept)
+        v = dense_ipm(a, b, q=q, p_diag=diagonal, accept=accept)
         if v is not None:
             return 'optimal', v, time.perf_counter() - start, 'interior point'
     status, v = _clarabel(cones, q=q, p_diag=diagonal)
@@ -538,7 +539,7 @@ def _soc_norm(u: FloatArray) -> FloatArray:
     return np.sqrt(_soc_determinant(u))
 
 
-def _soc_step(u: FloatArray, du: FloatArray) -> float:
+def soc_step(u: FloatArray, du: FloatArray) -> float:
     """The largest ``alpha`` with every ``u + alpha du`` in its cone (``inf``: no limit).
 
     The first positive root of ``(u0 + a du0)^2 - |u1 + a du1|^2``, in the form without
@@ -572,7 +573,7 @@ def _soc_divide(lam: FloatArray, d: FloatArray) -> FloatArray:
 
 
 @dataclass(frozen=True)
-class _Scaling:
+class ConeScaling:
     """The Nesterov-Todd scaling of cone points ``s``, ``z``: ``W = beta (2 w w^T - J)``.
 
     ``W`` is symmetric and ``W z = W^-1 s`` (``lam``, the scaled point).
@@ -582,7 +583,8 @@ class _Scaling:
     beta: FloatArray  # (count, 1)
 
     @classmethod
-    def of(cls, s: FloatArray, z: FloatArray) -> _Scaling:
+    def of(cls, s: FloatArray, z: FloatArray) -> ConeScaling:
+        """The Nesterov-Todd scaling of the cone pair ``(s, z)``."""
         s_norm, z_norm = _soc_norm(s), _soc_norm(z)
         s_bar, z_bar = s / s_norm[:, None], z / z_norm[:, None]
         w = (s_bar + z_bar * _J) / np.sqrt(2 * (1 + np.sum(s_bar * z_bar, axis=1)))[:, None]
@@ -608,7 +610,7 @@ class _Scaling:
 
 @dataclass(frozen=True)
 class _ConeRows:
-    """The ``A`` of :func:`_dense_ipm` in the structure of the pointwise cones.
+    """The ``A`` of :func:`dense_ipm` in the structure of the pointwise cones.
 
     In each cone the first row bounds by the last variable ``t`` (coefficient ``t_coef``, zero
     for a constant bound) and the other two act on the rest (``rows``).
@@ -643,7 +645,7 @@ class _ConeRows:
         out = self.rows.reshape(-1, self.rows.shape[2]).T @ u[:, 1:].reshape(-1)
         return np.r_[out, self.t_coef @ u[:, 0]] if self.with_t else out
 
-    def normal(self, scaling: _Scaling) -> FloatArray:
+    def normal(self, scaling: ConeScaling) -> FloatArray:
         """``A^T W^-2 A``: the two rows through the Cholesky factor of their 2 x 2 block."""
         m2 = scaling.inverse_squared()
         l11 = np.sqrt(m2[:, 1, 1])
@@ -665,7 +667,7 @@ class _ConeRows:
         out[n_z, n_z] = float(np.sum(m2[:, 0, 0] * self.t_coef**2))
         return out
 
-    def scaled_rows(self, scaling: _Scaling) -> FloatArray:
+    def scaled_rows(self, scaling: ConeScaling) -> FloatArray:
         """The rows of ``W^-1 A``, ``(3 count, n_vars)``."""
         count, _, n_z = self.rows.shape
         a = np.zeros((count, 3, n_z + int(self.with_t)))
@@ -681,7 +683,7 @@ class _ConeRows:
 
 @dataclass(frozen=True)
 class _Newton:
-    """One iteration's Newton system of :func:`_dense_ipm`, factorised.
+    """One iteration's Newton system of :func:`dense_ipm`, factorised.
 
     ``P dx + A^T dz = -r1``, ``A dx + ds = -r2``, ``lam o (W dz + W^-1 ds) = r3``, reduced to
     ``(P + A^T W^-2 A) dx = ...``: by Cholesky of that matrix, or (``qr``) by the QR factor of
@@ -692,13 +694,13 @@ class _Newton:
 
     a: _ConeRows
     p_diag: FloatArray
-    scaling: _Scaling
+    scaling: ConeScaling
     lam: FloatArray  # W z
     r: FloatArray  # upper triangular, R^T R = P + A^T W^-2 A
 
     @classmethod
     def of(
-        cls, a: _ConeRows, p_diag: FloatArray, scaling: _Scaling, lam: FloatArray, *, qr: bool
+        cls, a: _ConeRows, p_diag: FloatArray, scaling: ConeScaling, lam: FloatArray, *, qr: bool
     ) -> _Newton | None:
         """The system at ``scaling``; ``None`` if its matrix is not positive definite."""
         import scipy.linalg
@@ -766,14 +768,14 @@ class _Newton:
 def _dense_start(
     rows: _ConeRows, b: FloatArray, q: FloatArray, p_diag: FloatArray
 ) -> tuple[FloatArray, FloatArray, FloatArray] | None:
-    """CVXOPT's start for :func:`_dense_ipm` (``None`` if the system is singular).
+    """CVXOPT's start for :func:`dense_ipm` (``None`` if the system is singular).
 
     The least-squares point (``W = I``: ``P x + A^T z = -q``, ``A x - z = b``), its slacks and
     multipliers moved into the cones.
     """
     m = b.shape[0]
     unit = np.tile(_E, (m, 1))
-    system = _Newton.of(rows, p_diag, _Scaling.of(unit, unit), unit, qr=False)
+    system = _Newton.of(rows, p_diag, ConeScaling.of(unit, unit), unit, qr=False)
     if system is None:
         return None
     x = system.solve(q, -b, np.zeros((m, 3)))[0]
@@ -786,7 +788,7 @@ def _dense_start(
     return x, s, z
 
 
-def _dense_ipm(
+def dense_ipm(
     a: FloatArray,
     b: FloatArray,
     *,
@@ -837,7 +839,7 @@ def _dense_ipm(
         lowest = min(lowest, mu)
         if mu > DIVERGENCE * lowest:
             break  # the complementarity grows: an infeasible problem, most often
-        scaling = _Scaling.of(s, z)
+        scaling = ConeScaling.of(s, z)
         lam = scaling.apply(z)
         d_aff = -_soc_product(lam, lam)
         # Near the end, a step's residuals must be well under the ones it removes and under
@@ -860,13 +862,13 @@ def _dense_ipm(
         else:
             break
         _, ds, dz = step_aff
-        alpha = min(1.0, _soc_step(s, ds), _soc_step(z, dz))
+        alpha = min(1.0, soc_step(s, ds), soc_step(z, dz))
         ratio = float(np.sum((s + alpha * ds) * (z + alpha * dz))) / (m * mu)
         sigma = min(1.0, max(0.0, ratio)) ** 3
         d = d_aff - _soc_product(scaling.inverse(ds), scaling.apply(dz)) + sigma * mu * _E
         step = system.refined(system.solve(r_x, r_z, d), r_x, r_z, limits, final=True)
         dx, ds, dz = step
-        alpha = min(1.0, 0.99 * min(_soc_step(s, ds), _soc_step(z, dz)))
+        alpha = min(1.0, 0.99 * min(soc_step(s, ds), soc_step(z, dz)))
         if alpha < 1e-10:
             break
         x = x + alpha * dx
@@ -898,7 +900,7 @@ def smallest_feasible_epsilon(problem: FirProblem) -> float:
 
 def _bounded_chebyshev(
     problem: FirProblem,
-    cond: _Conditioned,
+    cond: ConditionedProblem,
     *,
     epsilon: float | None,
     max_gain: float | None,
@@ -968,7 +970,7 @@ def relaxed_for_gain(
             smallest bound that meets it and the unbounded design's peak gain.
 
     """
-    cond = _Conditioned.of(problem)
+    cond = ConditionedProblem.of(problem)
     within = problem.epsilon * (1 - SOLVE_MARGIN)
     reached = _bounded_chebyshev(
         problem, cond, epsilon=None, max_gain=problem.max_gain, enough=within
@@ -993,9 +995,9 @@ def relaxed_for_gain(
     return replace(problem, epsilon=min(MAX_RELAXED_EPSILON, reached * 1.001 + 1e-9)), reached
 
 
-def _solve_once(
+def solve_once(
     problem: FirProblem,
-    cond: _Conditioned,
+    cond: ConditionedProblem,
     form: str,
     eps: float,
     stop_idx: npt.NDArray[np.intp],
@@ -1104,7 +1106,7 @@ def design_convex(problem: FirProblem, *, accept_inaccurate: bool = True) -> Fir
     passband rows are nearly collinear (a narrow band, many taps), and without this the
     interior-point solver stalls ("numerical error", "inaccurate") on the paper's problems.
     If the quadratic form still fails, the same problem is solved once more in epigraph form.
-    Each solve is the dense interior-point method's (:func:`_dense_ipm`) where it converges,
+    Each solve is the dense interior-point method's (:func:`dense_ipm`) where it converges,
     Clarabel's where it does not.
 
     A solve that ends "optimal_inaccurate" (Clarabel's reduced tolerances) is used only when
@@ -1154,10 +1156,12 @@ def _design(problem: FirProblem, *, accept_inaccurate: bool, relaxed: bool = Fal
                     ),
                 },
             )
-    return _concluded(problem, _attempts(problem, _Conditioned.of(problem)), accept_inaccurate)
+    return _concluded(
+        problem, _attempts(problem, ConditionedProblem.of(problem)), accept_inaccurate
+    )
 
 
-def _attempts(problem: FirProblem, cond: _Conditioned) -> _Outcome:
+def _attempts(problem: FirProblem, cond: ConditionedProblem) -> _Outcome:
     """The solves of :func:`design_convex` at the problem's tolerance, until one is optimal."""
     m = cond.m
     p = problem.passband
@@ -1183,7 +1187,7 @@ def _attempts(problem: FirProblem, cond: _Conditioned) -> _Outcome:
         active = stop_all[::stride] if needs_stopband else stop_all[:0]
         elapsed = 0.0
         for _ in range(12):
-            status, x, t_value, seconds, solver = _solve_once(problem, cond, form, eps, active)
+            status, x, t_value, seconds, solver = solve_once(problem, cond, form, eps, active)
             elapsed += seconds
             if status not in ('optimal', 'optimal_inaccurate') or not needs_stopband:
                 break
@@ -1341,7 +1345,7 @@ def design_slsqp(
     if formulation not in ('literal', 'pointwise'):
         msg = f'formulation: literal or pointwise, got {formulation!r}'
         raise DesignError(msg)
-    cond = _Conditioned.of(problem)
+    cond = ConditionedProblem.of(problem)
     p = problem.passband
     mp = cond.m_z[p]
     stop = cond.m_z[~p]
