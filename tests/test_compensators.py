@@ -29,6 +29,7 @@ EQ16_B_MINUS = np.array([-5.508e-5, 9.164e-5])  # the paper's B-* (zero at z = 1
 
 
 @pytest.mark.parametrize('scheme', ['ls', 'wls', 'mm'])
+@pytest.mark.slow
 def test_eq16_designs_meet_their_constraints_and_beat_slsqp(scheme):
     problem = FirProblem(
         b_minus=EQ16_B_MINUS, rate_hz=RATE, n_taps=50, fc_hz=32.0, scheme=scheme, epsilon=0.05

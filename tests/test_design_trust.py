@@ -176,6 +176,7 @@ def test_the_expected_command_noise_is_what_the_simulated_rths_carries():
         expected_command_noise(design, tracking, displacement_std_m=1e-6, force_std_n=10.0)
 
 
+@pytest.mark.slow
 def test_rths_design_noise_in_writes_the_expected_command_noise(tmp_path):
     out = tmp_path / 'fir.yaml'
     args = ['design', '--type', 'fir', '--model', MODEL, '--n', '200', '--fc', '32']
