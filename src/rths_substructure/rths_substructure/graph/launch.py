@@ -411,7 +411,7 @@ def composes(experiment: Experiment, *, remote: frozenset[str] = frozenset()) ->
 
     A lock-step run has no clock to wait for: it runs as fast as its messages go, and in one
     process a step is handed from node to node without waking another process (docs/
-    performance.md, Lock-step throughput). So lock-step composes unless a node runs on
+    performance.md, Today's figures). So lock-step composes unless a node runs on
     another computer; real-time pacing keeps the three processes a lab runs.
     """
     return not remote and experiment.parameters['substructure'].get('pacing') != 'realtime'
