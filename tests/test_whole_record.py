@@ -400,12 +400,9 @@ def open_loop_designs() -> dict[str, object]:
     }
 
 
-@pytest.mark.parametrize('kind', ['none', 'model_ff', 'fir'])
-def test_a_fixed_compensator_runs_the_test_whole_with_the_stepped_numbers(kind):
-    design = open_loop_designs()[kind]
-    given = {'plant': 'model2', 'noise.displacement_std_m': 1e-6, 'converters.enabled': True}
-    d = blwn(1024.0)
-    records = [
+def stepped_and_whole(d, design, given):
+    """The tracking test of ``d`` on a fresh actuator of ``given``, stepped and whole-record."""
+    return [
         run_tracking(
             d,
             compensator=Compensator(design),
@@ -415,6 +412,14 @@ def test_a_fixed_compensator_runs_the_test_whole_with_the_stepped_numbers(kind):
         )
         for whole in (False, True)
     ]
+
+
+@pytest.mark.parametrize('kind', ['none', 'model_ff', 'fir'])
+def test_a_fixed_compensator_runs_the_test_whole_with_the_stepped_numbers(kind):
+    design = open_loop_designs()[kind]
+    given = {'plant': 'model2', 'noise.displacement_std_m': 1e-6, 'converters.enabled': True}
+    d = blwn(1024.0)
+    records = stepped_and_whole(d, design, given)
     assert records[0].simulation == 'stepped (asked to step)'
     assert records[1].simulation == WHOLE_RECORD
     for name in ('desired', 'command', 'displacement', 'velocity', 'force'):
@@ -427,16 +432,7 @@ def test_a_trip_in_a_whole_test_keeps_the_steps_before_it():
     design = open_loop_designs()['model_ff']
     given = {'plant': 'model1', 'limits.velocity_m_s': 0.05}
     d = 0.004 * np.sin(2 * np.pi * 5.0 * np.arange(2048) / 1024.0)
-    records = [
-        run_tracking(
-            d,
-            compensator=Compensator(design),
-            actuator=build_simulator(given),
-            rate_hz=1024.0,
-            whole_record=whole,
-        )
-        for whole in (False, True)
-    ]
+    records = stepped_and_whole(d, design, given)
     assert records[0].trip is not None
     assert records[1].trip == records[0].trip
     assert records[1].steps == records[0].steps == records[0].trip.step
