@@ -50,8 +50,7 @@ bag.write(TOPIC_RUN_STATE, time.time_ns(), status({'state': 'running', 'step': 0
 start = time.monotonic()
 for k in range(1_000_000):
     due = start + k / RATE
-    if due > time.monotonic():
-        time.sleep(due - time.monotonic())
+    time.sleep(max(0.0, due - time.monotonic()))
     x = 0.001 * (k % 97)
     for topic in (TOPIC_DESIRED, TOPIC_COMMAND, TOPIC_MEASURED):
         bag.write(topic, time.time_ns(), encode_loop_sample(LoopSample(step=k, position=x), RATE))

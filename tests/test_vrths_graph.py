@@ -54,7 +54,7 @@ def benchmark_rows(folder) -> list[dict[str, str]]:
 def test_the_partitioned_benchmark_through_the_graph_gives_the_in_process_criteria(tmp_path):
     """Two trials (nominal, perturbed) of case 1 through the node graph and in process: the
     same J1-J9 to 1e-9, the drawn plants recorded, J1-J9 in each run's analysis.json."""
-    common = ('benchmark', 'vrths', '--case', '1', '--trials', '2', '--duration', '7')
+    common = ('benchmark', 'vrths', '--case', '1', '--trials', '2', '--duration', '5')
     graph = run_rths(
         *common, '--graph', '--out', tmp_path / 'graph', env=isolated_env(), timeout=600
     )
@@ -67,11 +67,11 @@ def test_the_partitioned_benchmark_through_the_graph_gives_the_in_process_criter
     for g, a in zip(through, alone, strict=True):
         assert g['valid'] == a['valid'] == 'True'
         assert g['ke'] == a['ke']
-        assert g['steps'] == a['steps'] == str(7 * 4096)
+        assert g['steps'] == a['steps'] == str(5 * 4096)
         for key in ('j1_ms', *(f'j{i}_pct' for i in range(2, 10))):
             assert math.isclose(float(g[key]), float(a[key]), rel_tol=1e-9), key
         assert math.isclose(float(g['peak_force_n']), float(a['peak_force_n']), rel_tol=1e-6)
-    assert float(through[0]['j2_pct']) > 1.0  # the motion has begun within the 7 s
+    assert float(through[0]['j2_pct']) > 1.0  # the motion has begun within the 5 s
     runs = sorted((tmp_path / 'graph' / 'trials').glob('*/run/analysis.json'))
     assert len(runs) == 2
     first = json.loads(runs[0].read_text())

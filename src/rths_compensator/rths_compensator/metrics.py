@@ -10,7 +10,6 @@ from dataclasses import dataclass
 
 import numpy as np
 import numpy.typing as npt
-from scipy.signal import csd, welch
 
 from rths_msgs_py.arrays import BoolArray, ComplexArray, FloatArray
 from rths_msgs_py.errors import RthsError
@@ -120,6 +119,8 @@ def estimate_frequency_response(
     if xs.size < nperseg:
         msg = f'need at least {nperseg} samples ({segment_s} s) to estimate a response'
         raise MetricError(msg)
+    from scipy.signal import csd, welch  # here, not at the top: a node starts without it
+
     f, sxx = welch(xs, fs=rate_hz, nperseg=nperseg, detrend=False)
     _, syy = welch(ys, fs=rate_hz, nperseg=nperseg, detrend=False)
     _, sxy = csd(xs, ys, fs=rate_hz, nperseg=nperseg, detrend=False)
@@ -136,6 +137,8 @@ def estimate_frequency_response_many(
     if not pairs:
         msg = 'no records to estimate a response from'
         raise MetricError(msg)
+    from scipy.signal import csd, welch  # here, not at the top: a node starts without it
+
     nperseg = round(segment_s * rate_hz)
     sxx = syy = sxy = 0.0
     f = np.zeros(0)

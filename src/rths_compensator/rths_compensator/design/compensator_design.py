@@ -18,7 +18,6 @@ from typing import TYPE_CHECKING, Any, Protocol
 import numpy as np
 import numpy.typing as npt
 import yaml
-from scipy.signal import lfilter
 
 from rths_compensator.metrics import mean_delay
 from rths_msgs_py.arrays import FloatArray
@@ -230,6 +229,21 @@ def _check_feedback(design: CompensatorDesign) -> None:
             raise CompensatorError(msg)
 
 
+def _impulse_response(design: CompensatorDesign, length: int) -> FloatArray:
+    """The first ``length`` samples of the design's impulse response.
+
+    An FIR's is its numerator; scipy.signal is imported only for a recursive design, so that a
+    node that builds an FIR starts without it.
+    """
+    if design.den.size == 1:
+        return np.r_[design.num / design.den[0], np.zeros(max(0, length - design.num.size))][
+            :length
+        ]
+    from scipy.signal import lfilter
+
+    return np.asarray(lfilter(design.num, design.den, np.r_[1.0, np.zeros(length - 1)]))
+
+
 def predicted_performance(design: CompensatorDesign, plant_response: Any) -> dict[str, Any]:
     """What the model predicts for the compensated plant: delay and RMS error per band, noise.
 
@@ -239,7 +253,7 @@ def predicted_performance(design: CompensatorDesign, plant_response: Any) -> dic
     """
     f = np.arange(0.0, 31.0)
     t_g = plant_response(f) * design.frequency_response(f)
-    impulse = lfilter(design.num, design.den, np.r_[1.0, np.zeros(IMPULSE_LENGTH - 1)])
+    impulse = _impulse_response(design, IMPULSE_LENGTH)
     report: dict[str, Any] = {
         f'predicted_delay_ms_0_{int(bw)}hz': 1e3 * mean_delay(f, t_g, (0.0, bw))
         for bw in REPORT_BANDS_HZ

@@ -40,7 +40,6 @@ import yaml
 from numpy.lib.stride_tricks import sliding_window_view
 from scipy.linalg import solve_triangular
 from scipy.linalg.lapack import dgeqrf, dtrcon
-from scipy.signal import lfilter
 
 from rths_msgs_py.arrays import ComplexArray, FloatArray
 from rths_msgs_py.errors import RthsError
@@ -264,6 +263,8 @@ def _normal_residual(signals: Signals, theta: FloatArray, *, na: int, nb: int) -
     sums over windows of the signals (views), by ``einsum``: a BLAS dot product this long is
     spread by OpenBLAS over its threads, which stalls when two refinements call it at once.
     """
+    from scipy.signal import lfilter  # here, not at the top: a node starts without it
+
     a = np.r_[1.0, theta[:na]]
     b = theta[na:]
     g = np.zeros(na + nb)
@@ -292,6 +293,8 @@ def steiglitz_mcbride(
     as the rows of one array, the shorter ones padded with zeros at the end (the filter is
     causal, so a record's samples do not see the padding).
     """
+    from scipy.signal import lfilter  # here, not at the top: a node starts without it
+
     rate = records[0].rate_hz
     sizes = [r.y.size for r in records]
     stacked = np.zeros((2 * len(records), max(sizes)))
@@ -510,6 +513,8 @@ def naive_steiglitz_mcbride(
     The same iteration and stopping rule; each refit filters every record on its own and
     solves by :func:`naive_fit_all`.
     """
+    from scipy.signal import lfilter  # here, not at the top: a node starts without it
+
     na, nb = start.na, start.nb
 
     def refit(a: FloatArray) -> ArxModel:

@@ -6,7 +6,6 @@ from collections.abc import Sequence
 
 import numpy as np
 import numpy.typing as npt
-from scipy.signal import lfilter
 
 from rths_msgs_py.arrays import FloatArray
 from rths_msgs_py.errors import RthsError
@@ -76,6 +75,8 @@ class StreamingFilter:
         self.reset()
         xs = np.asarray(history, dtype=float).reshape(-1)
         if xs.size and not self._is_gain:
+            from scipy.signal import lfilter  # here: a node process starts without it
+
             _, zf = lfilter(self.num, self.den, xs, zi=self._state)
             self._state = np.asarray(zf, dtype=float)
 
@@ -84,6 +85,8 @@ class StreamingFilter:
         xs = np.asarray(x, dtype=float).reshape(-1)
         if self._is_gain:
             return self.num[0] * xs
+        from scipy.signal import lfilter  # here: a node process starts without it
+
         y, zf = lfilter(self.num, self.den, xs, zi=self._state)
         self._state = np.asarray(zf, dtype=float)
         return np.asarray(y, dtype=float)

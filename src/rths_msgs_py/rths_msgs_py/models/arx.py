@@ -20,7 +20,6 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import numpy.typing as npt
-from scipy.signal import lfilter
 
 from rths_msgs_py.arrays import ComplexArray, FloatArray
 from rths_msgs_py.errors import RthsError
@@ -175,6 +174,8 @@ class ArxModel:
 
     def simulate(self, u: FloatArray) -> FloatArray:
         """The response to ``u`` from rest."""
+        from scipy.signal import lfilter  # here, not at the top: a node starts without it
+
         shifted = np.r_[np.zeros(self.delay_steps), np.asarray(u, dtype=float)][: np.size(u)]
         return np.asarray(lfilter(self.b, self.a, shifted), dtype=float)
 

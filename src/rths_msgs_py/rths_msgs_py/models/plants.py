@@ -37,7 +37,6 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import numpy.typing as npt
-from scipy.signal import tf2ss
 
 from rths_msgs_py.arrays import ComplexArray, FloatArray
 from rths_msgs_py.files import read_mapping
@@ -518,6 +517,8 @@ def arx_to_discrete(model: ArxModel, *, rate_hz: float, delay_s: float = 0.0) ->
     if abs(steps_f - round(steps_f)) > DELAY_TOLERANCE_STEPS:
         msg = f'plant.delay_s: {delay_s:g} s is not a whole number of {rate_hz:g} Hz steps'
         raise PlantError(msg)
+    from scipy.signal import tf2ss  # here, not at the top: a node starts without it
+
     size = max(model.a.size, model.b.size)
     # scipy's controllable canonical form: its round-off is lfilter's (python-control's tf2ss
     # may choose another realisation, through slycot where it is installed).
