@@ -8,6 +8,7 @@ another kind given to ``rths run``. Each case runs the installed ``rths`` as a u
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import pytest
@@ -85,6 +86,35 @@ def test_a_domain_id_the_middleware_refuses_is_refused_before_anything_starts(
     assert_one_line_refusal(proc, code=2, names='argument --domain-id:')
     assert ('outside 0-232' in proc.stderr) == (domain != 'seven')
     assert not (tmp_path / 'out').exists()
+
+
+@pytest.mark.parametrize(
+    'command',
+    [
+        ('run', str(TRACKING), '--out', '{tmp}/out'),
+        ('benchmark', 'vrths', '--graph', '--out', '{tmp}/out'),
+        ('param', 'list', 'compensator'),
+    ],
+    ids=['run', 'benchmark', 'param'],
+)
+@pytest.mark.parametrize('domain', ['233', 'seven'])
+def test_a_domain_in_the_environment_is_checked_as_the_option_is(tmp_path, command, domain):
+    args = [a.format(tmp=tmp_path) for a in command]
+    env = {**os.environ, 'ROS_DOMAIN_ID': domain}
+    proc = run_rths(*args, env=env)
+    assert_one_line_refusal(proc, code=2, names=f"ROS_DOMAIN_ID='{domain}' in the environment:")
+    assert ('outside 0-232' in proc.stderr) == (domain != 'seven')
+    assert not (tmp_path / 'out').exists()
+
+
+def test_the_option_overrides_a_refused_domain_in_the_environment(tmp_path):
+    """With ``--domain-id`` the environment's value is not used: the run goes on to its file."""
+    env = {**os.environ, 'ROS_DOMAIN_ID': '400'}
+    missing = tmp_path / 'missing.yaml'
+    proc = run_rths('run', missing, '--domain-id', '3', '--out', tmp_path / 'out', env=env)
+    assert proc.returncode == 2, proc.stderr
+    assert 'ROS_DOMAIN_ID' not in proc.stderr
+    assert str(missing) in proc.stderr
 
 
 @pytest.mark.parametrize(

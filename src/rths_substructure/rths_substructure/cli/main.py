@@ -639,6 +639,11 @@ def main(argv: list[str] | None = None) -> int:
     if refused:
         print(f'error: --out: {refused}', file=sys.stderr)
         return ExitCode.REFUSED
+    if argv[:1] == ['param'] or getattr(args, 'domain_id', 0) is None:
+        refused = _environment_domain_refusal()
+        if refused:
+            print(f'error: {refused}', file=sys.stderr)
+            return ExitCode.REFUSED
     signal.signal(signal.SIGINT, _interrupt)
     signal.signal(signal.SIGTERM, _interrupt)
     try:
@@ -649,6 +654,22 @@ def main(argv: list[str] | None = None) -> int:
         where = f'{err.filename}: ' if err.filename else ''
         print(f'error: {where}{err.strerror or err}', file=sys.stderr)
         return ExitCode.FAILED
+
+
+def _environment_domain_refusal() -> str:
+    """Why the environment's ``ROS_DOMAIN_ID`` cannot be used (empty if it can).
+
+    The nodes take the domain from the environment when ``--domain-id`` is not given; it is
+    checked as the option is, before any node starts (an empty value is ROS 2's default).
+    """
+    text = os.environ.get('ROS_DOMAIN_ID', '').strip()
+    if not text:
+        return ''
+    try:
+        domain_id(text)
+    except argparse.ArgumentTypeError as err:
+        return f'ROS_DOMAIN_ID={text!r} in the environment: {err} (or give --domain-id)'
+    return ''
 
 
 def _output_refusal(out: str | Path | None) -> str:
