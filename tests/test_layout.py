@@ -27,6 +27,7 @@ ROS_IMPORTERS = frozenset(
     {
         'rths_actuator_sim.node',
         'rths_compensator.node',
+        'rths_msgs_py.runtime.domain',
         'rths_msgs_py.runtime.ros',
         'rths_substructure.cli.param',
         'rths_substructure.nodes.recorder',
@@ -40,6 +41,7 @@ ROS_WRAPPER_IMPORTERS = frozenset(
     {
         'rths_actuator_sim.node',
         'rths_compensator.node',
+        'rths_msgs_py.runtime.domain',
         'rths_substructure.nodes.container',
         'rths_substructure.nodes.recorder',
         'rths_substructure.nodes.substructure',

@@ -410,6 +410,26 @@ def decode_status(text: str) -> dict[str, Any]:
     return value
 
 
+def new_run_id() -> str:
+    """A run's identity for ``/rths/run_info``: twelve random hexadecimal digits."""
+    import uuid
+
+    return uuid.uuid4().hex[:12]
+
+
+def describe_run(info: dict[str, Any]) -> str:
+    """A run's description in a few words: its id, mode, length, signal (for messages)."""
+    what = f'run {info.get("run_id", "(no id)")}: {info.get("mode", "?")} test'
+    steps, rate = info.get('steps'), info.get('rate_hz')
+    if isinstance(steps, int) and isinstance(rate, int | float) and rate > 0:
+        what += f' of {steps} steps at {rate:g} Hz'
+    signal = info.get('signal')
+    if isinstance(signal, dict) and 'source' in signal:
+        seed = f', seed {signal["seed"]}' if 'seed' in signal else ''
+        what += f' ({signal["source"]}{seed})'
+    return what
+
+
 def run_state_payload(state: str, *, step: int, reason: str = '') -> dict[str, Any]:
     """Build a ``/rths/run_state`` payload.
 

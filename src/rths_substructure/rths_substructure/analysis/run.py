@@ -11,6 +11,7 @@ interrupted, a node killed) is analysed up to its last measured step.
 
 from __future__ import annotations
 
+import json
 from collections.abc import Iterator
 from dataclasses import dataclass, field, replace
 from datetime import UTC, datetime
@@ -38,6 +39,7 @@ from rths_msgs_py.contract import (
     LoopSeries,
     StepAudit,
     decode_status,
+    describe_run,
 )
 from rths_msgs_py.errors import RthsError
 from rths_msgs_py.runtime.ros import from_floors_state
@@ -432,12 +434,19 @@ def read_run(path: Path) -> RecordedRun:
             raise AnalysisError(msg)
         msg = f'{path}: no /rths/run_info in the bag (the run never started)'
         raise AnalysisError(msg)
+    runs = {json.dumps(i, sort_keys=True): i for i in status[TOPIC_RUN_INFO]}  # sent once a run
+    if len(runs) > 1:
+        named = '; '.join(describe_run(i) for i in runs.values())
+        msg = (
+            f'{path}: the bag holds {len(runs)} runs ({named}): another run shared the ROS 2 '
+            'domain, and their loop messages cannot be told apart; run each on a domain of '
+            'its own'
+        )
+        raise AnalysisError(msg)
     info = status[TOPIC_RUN_INFO][-1]
     try:
         recorded_sampling(info)
-        if _run_info_fields(info) != collected.rate:
-            msg = f'{TOPIC_RUN_INFO}: rate_hz changed during the run'
-            raise ValueError(msg)
+        _run_info_fields(info)
     except (SamplingError, ValueError) as err:
         msg = f'{path}: {err}'
         raise AnalysisError(msg) from None

@@ -31,6 +31,7 @@ from pathlib import Path
 from typing import Any
 
 from rths_msgs_py.errors import ExitCode
+from rths_msgs_py.runtime.domain import DomainInUseError
 from rths_substructure.cli.options import (
     add_executor_options,
     add_lab_data_options,
@@ -650,6 +651,9 @@ def main(argv: list[str] | None = None) -> int:
         return int(args.func(args))
     except KeyboardInterrupt:
         return ExitCode.INTERRUPTED
+    except DomainInUseError as err:  # another run on the domain: nothing was started
+        print(f'error: {err}', file=sys.stderr)
+        return ExitCode.REFUSED
     except OSError as err:  # a path the system refused (a file where a folder goes, no room)
         where = f'{err.filename}: ' if err.filename else ''
         print(f'error: {where}{err.strerror or err}', file=sys.stderr)

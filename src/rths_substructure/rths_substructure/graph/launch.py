@@ -27,6 +27,7 @@ import yaml
 
 from rths_msgs_py.errors import ExitCode
 from rths_msgs_py.files import load_yaml
+from rths_msgs_py.runtime.domain import hold_domain, require_free_domain
 from rths_msgs_py.runtime.realtime import STACKS_SIGNAL, die_with_parent
 from rths_substructure.experiment.config import WILDCARD, Experiment, node_parameters
 
@@ -447,6 +448,32 @@ def run_experiment(
         msg = '--compose puts the loop nodes in one process: it cannot go with --remote'
         raise ValueError(msg)
     compose = composes(experiment, remote=remote) if compose is None else compose
+    domain = domain_id if domain_id is not None else int(os.environ.get('ROS_DOMAIN_ID') or 0)
+    with hold_domain(domain, out_dir=out_dir):  # one run per domain on this computer
+        if remote:  # discovery reaches other computers: look at the domain itself too
+            require_free_domain(domain, expected=remote)
+        return _run_launched(
+            experiment,
+            out_dir,
+            domain_id=domain_id,
+            remote=remote,
+            compose=compose,
+            live=live,
+            say=say,
+        )
+
+
+def _run_launched(
+    experiment: Experiment,
+    out_dir: Path,
+    *,
+    domain_id: int | None,
+    remote: frozenset[str],
+    compose: bool,
+    live: LiveOptions | None,
+    say: Callable[[str], None],
+) -> RunResult:
+    """:func:`run_experiment` once its options are checked and its domain is held."""
     loop_processes = [CONTAINER] if compose else ['substructure', 'compensator', 'actuator_sim']
     master = loop_processes[0]
     out_dir.mkdir(parents=True, exist_ok=True)

@@ -54,6 +54,7 @@ from rths_msgs_py.contract import (
     ContractError,
     FloorsSample,
     LoopSample,
+    new_run_id,
     run_state_payload,
 )
 from rths_msgs_py.errors import ExitCode
@@ -105,6 +106,7 @@ class SubstructureNode(Node):
         self._ready_since: float | None = None
         self._started_at = time.monotonic()
         self._progress_at = self._started_at
+        self._run_id = new_run_id()
         self._run_info_pub = self.create_publisher(String, TOPIC_RUN_INFO, LATCHED_QOS)
         self._run_state_pub = self.create_publisher(String, TOPIC_RUN_STATE, LATCHED_QOS)
         # The loop thread (measurements) and the executor (start, timeouts, interlock) both
@@ -157,6 +159,7 @@ class SubstructureNode(Node):
     def run_info(self) -> dict[str, object]:
         """The run's description published before step 0."""
         return {
+            'run_id': self._run_id,
             'mode': self._values['mode'],
             'rate_hz': self._rate_hz,
             'sampling': self._values['sampling'],
