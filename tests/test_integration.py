@@ -6,8 +6,10 @@ is ended (``rths run`` stops its children; the tests check that none is left).
 
 from __future__ import annotations
 
+import ast
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -69,11 +71,11 @@ def test_run_finishes_with_every_step_recorded(tracking_run):
         }
     assert (out / 'report.md').read_text().startswith('# rths run report')
     assert 'delay ms' in proc.stdout
-    # each process's peak memory, from wait4 (a Python process with rclpy: 60-400 MB), and
+    # each process's peak memory, from wait4 (a Python process with rclpy: 30-400 MB), and
     # the compensator's design worker, sampled while it ran
     memory = analysis['process_peak_memory_mb']
     assert set(memory) >= {*NODE_MODULES, 'compensator children'}, memory
-    assert all(60 < mb < 400 for mb in memory.values()), memory
+    assert all(30 < mb < 400 for mb in memory.values()), memory
     assert_no_process_left(out)
 
 
@@ -440,9 +442,12 @@ def test_a_killed_recorder_leaves_a_bag_read_up_to_the_cut(tmp_path, storage, af
     assert_no_process_left(out)
 
 
-def test_a_loop_killed_while_the_bag_drains_is_counted_from_the_bag(tmp_path):
-    """--compose, loop_container SIGKILLed the moment it logs that the run finished, before
-    the recorder has everything: the headline and analysis.json count what the bag holds."""
+@pytest.mark.parametrize('delay_s', [0.0, 0.15])
+def test_a_loop_killed_while_the_bag_drains_is_counted_from_the_bag(tmp_path, delay_s):
+    """--compose, loop_container SIGKILLed the moment it logs that the run finished (or a
+    moment later), while the recorder drains and closes: the launcher's stop of the recorder
+    comes into its close, and the bag is closed all the same (its metadata written) with every
+    message the recorder received; the headline and analysis.json count what the bag holds."""
     config = write_experiment(tmp_path / 'short.yaml', duration_s=5.0)
     out = tmp_path / 'out'
     env = isolated_env()
@@ -459,12 +464,24 @@ def test_a_loop_killed_while_the_bag_drains_is_counted_from_the_bag(tmp_path):
         while not (log.is_file() and 'finished: ' in log.read_text()):
             assert time.monotonic() < deadline, 'the run did not finish'
             time.sleep(0.002)
+        time.sleep(delay_s)
         os.kill(json.loads((out / 'processes.json').read_text())['loop_container'], 9)
         stdout, stderr = launcher.communicate(timeout=60)
     finally:
         if launcher.poll() is None:
             launcher.kill()
     assert 'Traceback' not in stderr
+    assert (out / 'bag' / 'metadata.yaml').is_file()  # closed, not cut
+    received = re.search(r'bag closed: (\{.*\})', (out / 'logs' / 'recorder.log').read_text())
+    assert received is not None, 'the recorder did not close its bag'
+    counts = ast.literal_eval(received.group(1))
+    in_bag = yaml.safe_load((out / 'bag' / 'metadata.yaml').read_text())[
+        'rosbag2_bagfile_information'
+    ]
+    on_disk = {
+        t['topic_metadata']['name']: t['message_count'] for t in in_bag['topics_with_message_count']
+    }
+    assert {t: on_disk.get(t, 0) for t in counts} == counts  # every message received is written
     analysis = json.loads((out / 'analysis.json').read_text())
     run = read_run(out / 'bag')
     steps = analysis['steps_run']

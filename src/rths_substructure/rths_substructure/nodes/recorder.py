@@ -174,7 +174,8 @@ class RecorderNode(Node):
         if not missing or time.monotonic() - ended_at > float(self._values['drain_timeout_s']):
             for topic, count in missing.items():
                 self.get_logger().error(f'{count} steps of {topic} never arrived')
-            self.close()
+            # The bag is closed by close(), in the process's close phase, where a stop signal
+            # (the launcher's, once a peer died) cannot cut the writer short.
             self._end_with(ExitCode.OK)
 
     def close(self) -> None:
@@ -189,10 +190,10 @@ class RecorderNode(Node):
                 f'live view closed: {live.forwarded} messages served, '
                 f'{live.dropped} dropped for the viewer'
             )
-        if not self._bag.is_open:
+        if self._bag.is_written:
             return
         try:
-            self._bag.close()
+            self._bag.close()  # takes up a close a stop signal cut short
         except Exception as err:  # the failure was reported; the bag holds what came before it
             self.get_logger().error(f'bag closed after a failure: {type(err).__name__}: {err}')
             return

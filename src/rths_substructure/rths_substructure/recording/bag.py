@@ -220,6 +220,11 @@ class BagWriterThread:
         """Whether messages are still taken."""
         return not self._closed
 
+    @property
+    def is_written(self) -> bool:
+        """Whether the bag is closed on disk: every queued message written, the metadata too."""
+        return self._closed and not self._thread.is_alive()
+
     def write(self, topic: str, stamp_ns: int, data: bytes) -> None:
         """Queue one serialized message received at ``stamp_ns`` (wall clock).
 
@@ -242,6 +247,9 @@ class BagWriterThread:
     def close(self) -> None:
         """Write what is queued, complete the metadata and close (idempotent).
 
+        A close cut short (a ``KeyboardInterrupt`` while it waits for the writer) is taken up
+        by the next call, which waits for the same writer: nothing queued is dropped.
+
         Raises:
             Exception: The storage failed (what was written before stays readable).
 
@@ -249,7 +257,7 @@ class BagWriterThread:
         if not self._closed:
             self._closed = True
             self._queue.put(None)
-            self._thread.join()
+        self._thread.join()
         if self.error is not None:
             raise self.error
 
