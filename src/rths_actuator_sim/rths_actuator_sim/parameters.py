@@ -14,6 +14,7 @@ from rths_actuator_sim.models.transfer_system import TransferSystem
 from rths_actuator_sim.simulator import (
     ActuatorLimits,
     ActuatorSimulator,
+    CommandLimits,
     Converters,
     SensorNoise,
     Specimen,
@@ -294,6 +295,36 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
         read_only=True,
     ),
     ParameterSpec(
+        name='command_limits.displacement_m',
+        default=0.0,
+        description=(
+            'Command limit, +- (m): a command beyond it trips the interlock before it is '
+            'applied. 0: none of its own (rths run and the studies derive it from the test).'
+        ),
+        min_value=0.0,
+        read_only=True,
+    ),
+    ParameterSpec(
+        name='command_limits.velocity_m_s',
+        default=0.0,
+        description=(
+            'Command velocity limit, +- (m/s), over 10 ms: trips the interlock before the '
+            'command is applied. 0: none of its own (derived from the test by rths run).'
+        ),
+        min_value=0.0,
+        read_only=True,
+    ),
+    ParameterSpec(
+        name='command_limits.step_m',
+        default=0.0,
+        description=(
+            'Command jump limit (m): the most a command may differ from the one before. '
+            '0: none of its own (derived from the test by rths run).'
+        ),
+        min_value=0.0,
+        read_only=True,
+    ),
+    ParameterSpec(
         name='command_timeout_s',
         default=1.0,
         description='Watchdog: hold position and trip when commands stop this long mid-run (s).',
@@ -401,6 +432,12 @@ def build_simulator(given: Mapping[str, Any], *, base_dir: Path | None = None) -
             stroke_m=float(values['limits.stroke_m']),
             force_n=float(values['limits.force_n']),
             velocity_m_s=float(values['limits.velocity_m_s']),
+        ),
+        command_limits=CommandLimits(
+            **{
+                name: float(values[f'command_limits.{name}']) or math.inf
+                for name in ('displacement_m', 'velocity_m_s', 'step_m')
+            }
         ),
         noise=SensorNoise(
             displacement_std_m=float(values['noise.displacement_std_m']),

@@ -138,6 +138,38 @@ class ActuatorLimits:
                 raise PlantError(msg)
 
 
+COMMAND_VELOCITY_WINDOW_S = 0.01
+"""The command's velocity is its change over this long (one step is its jump)."""
+
+
+@dataclass(frozen=True, kw_only=True)
+class CommandLimits:
+    """The limits a lab's controller puts on the command, checked before the command is applied.
+
+    A command beyond one trips the interlock at its step and is never applied: the actuator
+    holds its last position. The jump is the change from the previous command (from rest for
+    the first); the velocity is the change over :data:`COMMAND_VELOCITY_WINDOW_S`, so that a
+    sustained run-away is caught as well as a single step. ``inf``: no limit (the actuator's
+    own stroke and velocity limits still apply).
+    """
+
+    displacement_m: float = math.inf
+    velocity_m_s: float = math.inf
+    step_m: float = math.inf
+
+    def __post_init__(self) -> None:
+        for name in ('displacement_m', 'velocity_m_s', 'step_m'):
+            value = getattr(self, name)
+            if math.isnan(value) or value <= 0:
+                msg = f'command_limits.{name}: must be positive, got {value!r}'
+                raise PlantError(msg)
+
+    @property
+    def limited(self) -> bool:
+        """Whether any limit is finite."""
+        return not all(math.isinf(v) for v in (self.displacement_m, self.velocity_m_s, self.step_m))
+
+
 @dataclass(frozen=True, kw_only=True)
 class SensorNoise:
     """Gaussian sensor noise added to the published measurements (not to the plant's state)."""
@@ -333,6 +365,7 @@ class _State:
     step: int = 0
     trip: Trip | None = None
     rng: np.random.Generator = field(default_factory=np.random.default_rng)
+    commands: list[float] = field(default_factory=list)  # the last applied (command limits)
 
 
 class ActuatorSimulator:
@@ -342,6 +375,7 @@ class ActuatorSimulator:
         plant: The plant at the loop rate.
         specimen: The specimen whose restoring force is measured.
         limits: Interlock limits.
+        command_limits: The controller's limits on the command (none by default).
         noise: Sensor noise.
         converters: D/A and A/D converters (``None``: ideal).
         sampling: Which measurement :meth:`step` returns (``tick`` or ``end_of_hold``).
@@ -362,6 +396,7 @@ class ActuatorSimulator:
         plant: DiscretePlant,
         specimen: Specimen,
         limits: ActuatorLimits | None = None,
+        command_limits: CommandLimits | None = None,
         noise: SensorNoise | None = None,
         converters: Converters | None = None,
         sampling: Sampling = DEFAULT_SAMPLING,
@@ -374,6 +409,8 @@ class ActuatorSimulator:
         self.plant = plant
         self.specimen = specimen
         self.limits = limits or ActuatorLimits()
+        self.command_limits = command_limits or CommandLimits()
+        self._window = max(1, round(COMMAND_VELOCITY_WINDOW_S * plant.rate_hz))
         self.noise = noise or SensorNoise()
         self.converters = converters
         self.physical = physical
@@ -487,6 +524,44 @@ class ActuatorSimulator:
         force = s.stiffness * held + s.hysteretic_stiffness * s.z
         s.last = Measurement(displacement=held, velocity=0.0, force=force)
 
+    def _command_fault(self, command: float) -> str:
+        """Why ``command`` is beyond the command limits ('' when it is not)."""
+        limits, recent = self.command_limits, self._s.commands
+        if abs(command) > limits.displacement_m:
+            return (
+                f'command {command:.4g} m beyond the command limit +-{limits.displacement_m:.4g} m'
+            )
+        jump = command - (recent[-1] if recent else 0.0)
+        if abs(jump) > limits.step_m:
+            return (
+                f'command jumped {jump:.4g} m in one step, beyond the command limit '
+                f'{limits.step_m:.4g} m'
+            )
+        ago = recent[-self._window] if len(recent) >= self._window else 0.0  # from rest
+        velocity = (command - ago) / (self._window * self._dt)
+        if abs(velocity) > limits.velocity_m_s:
+            return (
+                f'command moved at {velocity:.4g} m/s over {self._window} steps, beyond the '
+                f'command limit +-{limits.velocity_m_s:.4g} m/s'
+            )
+        return ''
+
+    def _command_history(self, cmds: FloatArray) -> FloatArray:
+        """The last :attr:`_window` applied commands (rest before the first), then ``cmds``."""
+        recent = np.asarray(self._s.commands, dtype=float)
+        return np.r_[np.zeros(self._window - recent.size), recent, cmds]
+
+    def _within_command_limits(self, cmds: FloatArray) -> npt.NDArray[np.bool_]:
+        """Per command, whether :meth:`_command_fault` lets it through (all before it applied)."""
+        limits, w = self.command_limits, self._window
+        full = self._command_history(cmds)
+        with np.errstate(invalid='ignore'):
+            return (
+                (np.abs(cmds) <= limits.displacement_m)
+                & (np.abs(cmds - full[w - 1 : -1]) <= limits.step_m)
+                & (np.abs((cmds - full[: cmds.size]) / (w * self._dt)) <= limits.velocity_m_s)
+            )
+
     def _fault(self, disp: float, vel: float, force: float, x_next: FloatArray) -> str:
         """Why this step trips the interlock ('' when it does not)."""
         stroke, capacity = self.limits.stroke_m, self.limits.force_n
@@ -524,6 +599,13 @@ class ActuatorSimulator:
         if not math.isfinite(command) or abs(command) > self.limits.stroke_m:
             self._trip(f'command {command!r} m beyond the stroke +-{self.limits.stroke_m:g} m')
             return s.trip  # type: ignore[return-value]
+        if self.command_limits.limited:
+            reason = self._command_fault(command)
+            if reason:
+                self._trip(reason)
+                return s.trip  # type: ignore[return-value]
+            s.commands.append(command)
+            del s.commands[: -self._window]
         if s.step == s.next_change:  # the specimen's stiffness changes from this step on
             self._next_change()
         if self.converters is not None:  # the D/A
@@ -688,6 +770,8 @@ class ActuatorSimulator:
         """
         s, plant, limits = self._s, self._s.plant, self.limits
         accepted = np.isfinite(cmds) & (np.abs(cmds) <= limits.stroke_m)
+        if self.command_limits.limited:
+            accepted &= self._within_command_limits(cmds)
         ok = cmds.size if accepted.all() else int(np.argmin(accepted))
         held = cmds[:ok] if self.converters is None else self.converters.convert(cmds[:ok])
         line = np.concatenate([np.asarray(s.delay_line, dtype=float), held])
@@ -724,6 +808,8 @@ class ActuatorSimulator:
             s.x = response.state(done)
             s.delay_line = line[done : done + plant.delay_steps].tolist()
             s.prev_displacement, s.prev_velocity = last.displacement, last.velocity
+            if self.command_limits.limited:
+                s.commands = self._command_history(cmds[:done])[done:].tolist()
             s.step += done
             s.last = last
             if self.sampling == 'tick':  # each measurement is returned one step later

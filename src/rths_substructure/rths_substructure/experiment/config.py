@@ -12,7 +12,7 @@ refused with the field's name before any process starts, and nothing is half-run
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, TypeVar
 
@@ -25,6 +25,7 @@ from rths_compensator.parameters import node_parameters as compensator_parameter
 from rths_msgs_py.errors import RthsError
 from rths_msgs_py.files import read_mapping
 from rths_msgs_py.params import ParameterSpec, resolve
+from rths_substructure.experiment.command_limits import derived_command_limits
 from rths_substructure.experiment.in_process import LoopRecord, run_structure, run_tracking
 from rths_substructure.parameters import PARAMETERS as SUBSTRUCTURE_PARAMETERS
 from rths_substructure.parameters import SignalPlan, TestPlan, plan_test
@@ -67,6 +68,10 @@ class Experiment:
     compensator: CompensatorDesign
     actuator: ActuatorSimulator
     tool: dict[str, Any]
+    derived: dict[str, dict[str, Any]] = field(default_factory=dict)
+    """Parameters the file leaves unset that rths derives from this test (the command limits):
+    a run of the test (:meth:`run_in_process`, the node graph) applies them; ``parameters``
+    and ``actuator`` are the file's alone, for the studies that vary the test."""
 
     @property
     def rate_hz(self) -> float:
@@ -91,7 +96,10 @@ class Experiment:
 
         Through the node graph in lock-step the same test gives the same numbers.
         """
-        actuator = build_simulator(self.parameters['actuator_sim'], base_dir=self.path.parent)
+        actuator = build_simulator(
+            self.parameters['actuator_sim'] | self.derived.get('actuator_sim', {}),
+            base_dir=self.path.parent,
+        )
         compensator = running_compensator(self.parameters['compensator'], self.compensator)
         if not isinstance(self.plan, SignalPlan):
             return run_structure(
@@ -101,9 +109,13 @@ class Experiment:
             self.plan.desired, compensator=compensator, actuator=actuator, rate_hz=self.rate_hz
         )
 
-    def path_overrides(self) -> dict[str, dict[str, str]]:
-        """File parameters as absolute paths, for nodes started in another folder."""
-        out: dict[str, dict[str, str]] = {}
+    def run_overrides(self) -> dict[str, dict[str, Any]]:
+        """What a run's parameters file adds to the experiment file, per node.
+
+        File parameters as absolute paths (nodes start in another folder), and the
+        parameters derived from the test (:attr:`derived`).
+        """
+        out: dict[str, dict[str, Any]] = {n: dict(v) for n, v in self.derived.items() if v}
         for node, specs in node_parameters().items():
             for name in (spec.name for spec in specs if spec.path):
                 raw = str(self.parameters[node].get(name, ''))
@@ -202,6 +214,7 @@ def load_experiment(path: Path) -> Experiment:
     compensator = _checked(
         path, 'compensator', lambda: design_from_parameters(checked['compensator'], base_dir=base)
     )
+    derived = {'actuator_sim': derived_command_limits(plan, checked['actuator_sim'])}
     actuator = _checked(
         path, 'actuator_sim', lambda: build_simulator(checked['actuator_sim'], base_dir=base)
     )
@@ -212,6 +225,7 @@ def load_experiment(path: Path) -> Experiment:
         compensator=compensator,
         actuator=actuator,
         tool=read_tool_section(path),
+        derived=derived,
     )
 
 

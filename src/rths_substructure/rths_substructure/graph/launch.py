@@ -268,7 +268,10 @@ def _floats_as_floats(tree: dict[str, Any], prefix: str, floats: set[str]) -> No
 
 
 def write_run_config(experiment: Experiment, out: Path) -> None:
-    """Copy the experiment file to ``out`` with its relative file paths made absolute.
+    """Copy the experiment file to ``out`` as the nodes read it.
+
+    Its relative file paths are made absolute and the parameters derived from the test (the
+    command limits) are added.
 
     Whole numbers given for float parameters are written as floats, as ``rths`` reads them.
 
@@ -283,9 +286,11 @@ def write_run_config(experiment: Experiment, out: Path) -> None:
             specs = declared.get(node) or [s for v in declared.values() for s in v]
             floats = {spec.name for spec in specs if isinstance(spec.default, float)}
             _floats_as_floats(section.get('ros__parameters') or {}, '', floats)
-    for node, values in experiment.path_overrides().items():
-        key = next(k for k in doc if str(k).lstrip('/') == node)
-        params = doc[key]['ros__parameters']
+    for node, values in experiment.run_overrides().items():
+        key = next((k for k in doc if str(k).lstrip('/') == node), node)
+        section = doc.setdefault(key, {})
+        params = section.get('ros__parameters') or {}
+        section['ros__parameters'] = params
         for dotted, value in values.items():
             parts = dotted.split('.')
             tree = params

@@ -1,0 +1,65 @@
+"""The command limits of a test, derived from what the test plans to impose.
+
+A lab's controller has limits on the command (displacement, velocity, step-to-step jump) set
+for each test from its expected motion; a compensator that misbehaves (a run-time redesign
+far from sensible values, a wrong model) then trips the interlock before the specimen is
+driven far past the test. rths derives them from the planned interface displacement (the
+desired signal of a tracking test, the reference response of a structure test) unless the
+experiment file sets them (``actuator_sim.command_limits.*``), and the in-process run and the
+node graph apply the same values.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from rths_actuator_sim.simulator import COMMAND_VELOCITY_WINDOW_S
+from rths_msgs_py.arrays import FloatArray
+from rths_substructure.parameters import PartitionedPlan, SignalPlan, StructurePlan, TestPlan
+
+MARGINS: dict[str, float] = {'displacement_m': 3.0, 'velocity_m_s': 5.0, 'step_m': 5.0}
+"""Each limit as a multiple of the planned motion's peak: a compensator's command leads and
+amplifies the desired displacement, within these."""
+
+FLOORS: dict[str, float] = {'displacement_m': 1e-3, 'velocity_m_s': 1e-2, 'step_m': 1e-4}
+"""The least of each limit (m, m/s, m): sensor noise through a compensator moves a command
+by micrometres a step even where the planned motion is still."""
+
+
+def planned_displacement(plan: TestPlan) -> FloatArray:
+    """The interface displacement the test plans to impose, per step."""
+    if isinstance(plan, SignalPlan):
+        return plan.desired
+    if isinstance(plan, StructurePlan):  # the monolithic frame, solved exactly (fast)
+        return plan.setup.exact_reference()
+    if isinstance(plan, PartitionedPlan):
+        return plan.reference.displacement
+    msg = f'no planned displacement for a {type(plan).__name__}'
+    raise TypeError(msg)
+
+
+def derived_command_limits(plan: TestPlan, given: dict[str, Any]) -> dict[str, float]:
+    """The ``command_limits.*`` parameters the file leaves at 0, derived from ``plan``.
+
+    Returns:
+        Only the derived values (what the file sets is kept as it is).
+
+    """
+    unset = [n for n in MARGINS if not float(given.get(f'command_limits.{n}', 0.0))]
+    if not unset:
+        return {}
+    x = planned_displacement(plan)
+    window = max(1, round(COMMAND_VELOCITY_WINDOW_S * plan.rate_hz))
+    rest = np.r_[np.zeros(window), x]
+    peaks = {
+        'displacement_m': float(np.max(np.abs(x), initial=0.0)),
+        'velocity_m_s': float(
+            np.max(np.abs(rest[window:] - rest[:-window]), initial=0.0) * plan.rate_hz / window
+        ),
+        'step_m': float(np.max(np.abs(np.diff(np.r_[0.0, x])), initial=0.0)),
+    }
+    return {
+        f'command_limits.{n}': float(f'{max(MARGINS[n] * peaks[n], FLOORS[n]):.4g}') for n in unset
+    }
