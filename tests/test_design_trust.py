@@ -78,6 +78,32 @@ def test_the_node_guard_refuses_a_design_above_gain_limit_and_names_one_accepted
     assert peak_gain(sample)[0] == pytest.approx(50.83, abs=0.05)
 
 
+def test_a_design_predicted_worse_than_none_is_refused_with_both_figures(tmp_path):
+    """fc 2 Hz: the model predicts more error over 0-10 Hz than the plant alone gives; the
+    node's design refuses it, and so does rths design (nothing written); fc 32 Hz passes."""
+    values = {**FIR, 'fc_hz': 2.0, 'model_file': str(MODEL), 'gain_limit': 0.0}
+    given = {k: v for k, v in values.items() if k not in ('type', 'gain_limit')}
+    unchecked = build_design(CompensatorSpec.of('fir', **given), rate_hz=RATE)
+    worse = unchecked.report['predicted_rms_error_pct_0_10hz']
+    alone = unchecked.report['uncompensated_rms_error_pct_0_10hz']
+    assert worse > alone > 50.0  # the plant alone: about 72 % over 0-10 Hz
+    with pytest.raises(CompensatorError) as refused:
+        design_from_parameters(values)
+    assert f'an RMS tracking error of {worse:.3g} % over 0-10 Hz, above the {alone:.3g} %' in str(
+        refused.value
+    )
+    good = design_from_parameters({**values, 'fc_hz': 32.0})
+    assert good.report['predicted_rms_error_pct_0_10hz'] < 1.0
+    out = tmp_path / 'low.yaml'
+    proc = run_rths(
+        'design', '--type', 'fir', '--scheme', 'ls', '--n', '200', '--fc', '2',
+        '--epsilon', '0.005', '--model', MODEL, '--out', out,
+    )  # fmt: skip
+    assert proc.returncode == 2, proc.stdout + proc.stderr
+    assert f'above the {alone:.3g} % of no compensation; refused' in proc.stderr
+    assert not out.exists()
+
+
 def test_a_config_above_the_limit_is_refused_before_anything_starts(tmp_path):
     doc = yaml.safe_load((ROOT / 'config' / 'rths_elcentro_fir.yaml').read_text())
     params = doc['compensator']['ros__parameters']

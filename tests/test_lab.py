@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import signal
 import subprocess
 import threading
@@ -126,6 +127,18 @@ def test_rths_param_lists_gets_and_refuses_out_of_range_values(tmp_path):
         missing = run_rths('param', 'get', 'compensator', 'no_such', env=env, timeout=60)
         assert missing.returncode == 2
         assert "has no parameter 'no_such'" in missing.stderr
+        before = run_rths('param', 'get', 'compensator', 'fc_hz', env=env, timeout=60).stdout
+        # a cut-off far below the band: a design the model predicts worse than none, refused
+        # with both figures (as rths design refuses it); the node runs on with its old one
+        low = run_rths('param', 'set', 'compensator', 'fc_hz', '2', env=env, timeout=120)
+        assert low.returncode == 1, low.stderr
+        assert re.search(
+            r'predicts an RMS tracking error of [\d.]+ % over 0-10 Hz, above the [\d.]+ % of no '
+            r'compensation; refused',
+            low.stderr,
+        ), low.stderr
+        after = run_rths('param', 'get', 'compensator', 'fc_hz', env=env, timeout=60).stdout
+        assert after == before
 
 
 def _ip(*args: str) -> None:

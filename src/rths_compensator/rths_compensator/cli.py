@@ -20,6 +20,7 @@ from rths_compensator.compensators.fir import cross_check
 from rths_compensator.design.compensator_design import (
     CompensatorDesign,
     CompensatorError,
+    check_improvement,
     write_design,
 )
 from rths_compensator.design.export import (
@@ -84,6 +85,7 @@ def cmd_design(args: argparse.Namespace) -> int:
     try:
         spec = CompensatorSpec.of(args.type, **given)
         design = build_design(spec, rate_hz=args.rate)
+        check_improvement(design)  # refused as the node refuses it
         if args.cross_check:
             cross = cross_check(spec, DesignContext(rate_hz=args.rate))
             design = replace(design, report={**design.report, 'cross_check': cross})

@@ -15,6 +15,7 @@ from rths_compensator.design.compensator_design import (
     CompensatorDesign,
     CompensatorError,
     check_gain_limit,
+    check_improvement,
 )
 from rths_compensator.registry import (
     CompensatorSpec,
@@ -137,12 +138,14 @@ def design_from_parameters(
 
     Raises:
         ParameterError: A refused value.
-        CompensatorError: A design that cannot be made, one above ``gain_limit``, or a
+        CompensatorError: A design that cannot be made, one the model predicts to track worse
+            than no compensation (:func:`check_improvement`), one above ``gain_limit``, or a
             feedback design under a sampling that would feed it a stale measurement.
 
     """
     spec, rate_hz = spec_from_parameters(given)
     design = build_design(spec, rate_hz=rate_hz, base_dir=base_dir)
+    check_improvement(design)
     check_feedback_sampling(design, str(given.get('sampling', SAMPLING.default)))
     limit = float(given.get('gain_limit', GAIN_LIMIT.default))
     if limit:

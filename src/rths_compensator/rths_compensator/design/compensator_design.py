@@ -210,6 +210,35 @@ def check_gain_limit(design: CompensatorDesign, limit: float) -> None:
     raise CompensatorError(msg)
 
 
+IMPROVEMENT_BAND_HZ = REPORT_BANDS_HZ[0]
+"""The band ``0..bw`` in which a design must be predicted to track better than none."""
+
+
+def check_improvement(design: CompensatorDesign) -> None:
+    """Refuse a design the model predicts to track worse than no compensation (the node's guard).
+
+    Its RMS error over ``0..IMPROVEMENT_BAND_HZ`` (Eq. 18's expectation, in the design's
+    report) is compared with the plant's own; a design without a model's prediction (a design
+    file, a gain) passes.
+
+    Raises:
+        CompensatorError: Both figures, and what to look at.
+
+    """
+    band = f'0_{int(IMPROVEMENT_BAND_HZ)}hz'
+    predicted = design.report.get(f'predicted_rms_error_pct_{band}')
+    alone = design.report.get(f'uncompensated_rms_error_pct_{band}')
+    if not isinstance(predicted, float) or not isinstance(alone, float) or predicted <= alone:
+        return
+    msg = (
+        f'{design.type}: the model predicts an RMS tracking error of {predicted:.3g} % over '
+        f'0-{IMPROVEMENT_BAND_HZ:g} Hz, above the {alone:.3g} % of no compensation; refused '
+        '(it would drive the specimen further from the test than no compensator): check its '
+        'parameters (fc_hz, n_taps) and the model'
+    )
+    raise CompensatorError(msg)
+
+
 def _round_up(value: float) -> str:
     """``value`` rounded up to two significant figures, for a limit to suggest."""
     exponent = int(np.floor(np.log10(value))) - 1
@@ -260,9 +289,13 @@ def predicted_performance(design: CompensatorDesign, plant_response: Any) -> dic
     }
     for bw in REPORT_BANDS_HZ:
         band = np.linspace(0.0, bw, 1 + int(bw * 20))[1:]  # 0.05 Hz apart
-        error = plant_response(band) * design.frequency_response(band) - 1.0
+        plant = plant_response(band)
+        error = plant * design.frequency_response(band) - 1.0
         report[f'predicted_rms_error_pct_0_{int(bw)}hz'] = float(
             100 * np.sqrt(np.mean(np.abs(error) ** 2))
+        )
+        report[f'uncompensated_rms_error_pct_0_{int(bw)}hz'] = float(
+            100 * np.sqrt(np.mean(np.abs(plant - 1.0) ** 2))
         )
     grid = np.linspace(0.0, design.rate_hz / 2, 2049)
     report['noise_gain'] = float(np.sum(impulse**2))

@@ -19,9 +19,11 @@ from rths_actuator_sim.simulator import COMMAND_VELOCITY_WINDOW_S
 from rths_msgs_py.arrays import FloatArray
 from rths_substructure.parameters import PartitionedPlan, SignalPlan, StructurePlan, TestPlan
 
-MARGINS: dict[str, float] = {'displacement_m': 3.0, 'velocity_m_s': 5.0, 'step_m': 5.0}
-"""Each limit as a multiple of the planned motion's peak: a compensator's command leads and
-amplifies the desired displacement, within these."""
+MARGINS: dict[str, float] = {'displacement_m': 3.0, 'velocity_m_s': 10.0, 'step_m': 10.0}
+"""Each limit as a multiple of the planned motion's peak. A compensator's command leads and
+amplifies the desired displacement, and a high-gain one (the paper's FIR) amplifies a broadband
+signal's steps several times (up to about 7 at a BLWN test's start, measured); a run-away
+(a command 8 times the test, a 14 mm jump within 12 ms) is far beyond them."""
 
 FLOORS: dict[str, float] = {'displacement_m': 1e-3, 'velocity_m_s': 1e-2, 'step_m': 1e-4}
 """The least of each limit (m, m/s, m): sensor noise through a compensator moves a command
