@@ -281,3 +281,73 @@ def test_a_design_too_large_for_the_memory_is_refused_before_it_starts():
     check_solve_memory(big, available=32 * 2**30)  # enough: no refusal
     with pytest.raises(DesignError, match='for 3 plants'):  # a robust set costs per member
         check_solve_memory(big, members=3, available=32 * 2**30)
+
+
+def _lab_csv(path, bad: str):
+    """A lab recording (time, desired, measured) with ``bad`` as the measurement on line 702."""
+    import numpy as np
+
+    t = np.arange(2000) / 1024.0
+    desired = 0.005 * np.sin(2 * np.pi * t)
+    measured = [repr(float(v)) for v in np.r_[0.0, desired[:-1]]]
+    measured[700] = bad
+    rows = [f'{float(a)!r},{float(b)!r},{c}' for a, b, c in zip(t, desired, measured, strict=True)]
+    path.write_text('time,desired,measured\n' + '\n'.join(rows) + '\n')
+    return path
+
+
+@pytest.mark.parametrize(
+    ('bad', 'said'),
+    [
+        ('1e300', 'is 1e+300, beyond +-1e+150'),
+        ('inf', 'is infinite'),
+        ('-1.7e308', 'is -1.7e+308, beyond'),
+    ],
+)
+def test_a_lab_value_that_would_overflow_is_refused_with_its_column_and_line(tmp_path, bad, said):
+    recording = _lab_csv(tmp_path / 'lab.csv', bad)
+    json_out = tmp_path / 'a.json'
+    proc = run_rths(
+        'analyze', recording, '--desired', 'desired', '--measured', 'measured',
+        '--time', 'time', '--json', json_out,
+    )  # fmt: skip
+    assert_one_line_refusal(proc, code=2, names=f"{recording}: 'measured' at line 702 {said}")
+    assert not json_out.exists()
+
+
+def test_a_ground_motion_value_that_would_overflow_is_refused_with_its_line(tmp_path):
+    import yaml
+
+    record = tmp_path / 'ground.csv'
+    record.write_text('time_s,accel_g\n0.0,0.0\n0.02,0.01\n0.04,1.7e308\n0.06,0.0\n')
+    doc = yaml.safe_load((CONFIG / 'rths_elcentro.yaml').read_text())
+    sub = doc['substructure']['ros__parameters']
+    sub['ground']['file'] = str(record)
+    sub['structure']['frame_file'] = str(CONFIG / 'frames' / 'paper_frame.yaml')
+    config = tmp_path / 'run.yaml'
+    config.write_text(yaml.safe_dump(doc))
+    proc = run_rths('run', config, '--out', tmp_path / 'out')
+    assert_one_line_refusal(proc, code=2, names=f'{record}:4: column 2: 1.7e308 is beyond +-1e+150')
+    assert not (tmp_path / 'out').exists()
+
+
+def test_json_is_written_without_infinity_or_nan(tmp_path):
+    """A figure that could not be computed is null: strict JSON readers take the file."""
+    import json
+
+    from rths_msgs_py.files import finite_json
+
+    data = {'rmse': float('inf'), 'rows': [1.0, float('nan'), {'x': -float('inf')}], 'n': 3}
+    assert finite_json(data) == {'rmse': None, 'rows': [1.0, None, {'x': None}], 'n': 3}
+    recording = _lab_csv(tmp_path / 'lab.csv', '0.0')
+    json_out = tmp_path / 'a.json'
+    proc = run_rths(
+        'analyze', recording, '--desired', 'desired', '--measured', 'measured',
+        '--time', 'time', '--json', json_out,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+
+    def refuse(token: str) -> None:
+        raise ValueError(token)
+
+    json.loads(json_out.read_text(), parse_constant=refuse)  # no NaN / Infinity in it

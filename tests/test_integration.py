@@ -510,12 +510,17 @@ def _signal_times(sig: int, times: int):
 
 
 @pytest.mark.parametrize(
-    ('sig', 'times'),
-    [(signal.SIGINT, 1), (signal.SIGTERM, 1), (signal.SIGINT, 3)],
-    ids=['SIGINT', 'SIGTERM', 'SIGINT-3-times'],
-)
-def test_ctrl_c_stops_every_process_and_closes_the_bag(tmp_path, sig, times):
-    out, code, stderr = _interrupt_midway(tmp_path, _signal_times(sig, times))
+    ('sig', 'times', 'compose'),
+    [(signal.SIGINT, 1, False), (signal.SIGTERM, 1, False), (signal.SIGINT, 3, False),
+     (signal.SIGINT, 1, True)],
+    ids=['SIGINT', 'SIGTERM', 'SIGINT-3-times', 'SIGINT-composed'],
+)  # fmt: skip
+def test_ctrl_c_stops_every_process_and_closes_the_bag(tmp_path, sig, times, compose):
+    out, code, stderr = _interrupt_midway(tmp_path, _signal_times(sig, times), compose=compose)
+    # an ordinary stop is not a failure: no node logs an error, no warning on the console
+    logs = {p.name: p.read_text() for p in (out / 'logs').glob('*.log')}
+    assert not {n: t for n, t in logs.items() if '[ERROR]' in t}, logs
+    assert 'leaked' not in stderr + ''.join(logs.values())
     assert code == 1
     assert 'interrupted' in stderr
     # the repeated signals neither cut the stop short nor lose the analysis and report
@@ -530,11 +535,10 @@ def test_ctrl_c_stops_every_process_and_closes_the_bag(tmp_path, sig, times):
     assert analysis['segments'][0]['deadline_misses'] is None  # lock-step: no deadlines
     assert analysis['segments'][0]['latency_p50_ms'] > 0  # but every step is still timed
     codes = analysis['process_exit_codes']
-    assert set(codes) == {'substructure', 'compensator', 'actuator_sim', 'recorder'}
+    loop = ('loop_container',) if compose else ('substructure', 'compensator', 'actuator_sim')
+    assert set(codes) == {*loop, 'recorder'}
     # each node shut down on its own (no SIGKILL fallback, no traceback's code 1)
-    assert {n: c for n, c in codes.items() if n != 'recorder'} == dict.fromkeys(
-        ('substructure', 'compensator', 'actuator_sim'), 130
-    )
+    assert {n: c for n, c in codes.items() if n != 'recorder'} == dict.fromkeys(loop, 130)
     assert codes['recorder'] in (0, 130)
     assert_no_process_left(out)
 

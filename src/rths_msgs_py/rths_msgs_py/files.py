@@ -9,6 +9,7 @@ nodes.
 
 from __future__ import annotations
 
+import math
 import re
 from pathlib import Path
 from typing import Any
@@ -94,3 +95,27 @@ def resolve_path(raw: str, base_dir: Path | None) -> Path:
     """``raw`` as a path; a relative one is taken from ``base_dir`` (when given)."""
     path = Path(raw)
     return path if path.is_absolute() or base_dir is None else base_dir / path
+
+
+LARGEST_VALUE = 1e150
+"""The largest magnitude a number read from a file may have: a larger one's square (an RMS, a
+power spectrum) overflows a double, so it is refused where it is read, with its place."""
+
+
+def too_large(value: float) -> bool:
+    """Whether ``value`` is infinite or beyond :data:`LARGEST_VALUE` in magnitude (not nan)."""
+    return abs(value) > LARGEST_VALUE
+
+
+def finite_json(value: Any) -> Any:
+    """``value`` with every non-finite float replaced by ``None``: what ``json`` can write.
+
+    JSON has no ``NaN`` or ``Infinity``; a figure that could not be computed is ``null``.
+    """
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, dict):
+        return {k: finite_json(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [finite_json(v) for v in value]
+    return value

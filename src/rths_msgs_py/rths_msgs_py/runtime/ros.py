@@ -719,6 +719,8 @@ class LoopThread:
                 try:
                     callback()
                 except Exception as err:  # the node's to handle, as a loop callback's
+                    if self._shut_down_under(err):
+                        return
                     on_error(err)
                 continue
             topic, data = self._handed.popleft()
@@ -728,8 +730,18 @@ class LoopThread:
                 try:
                     reader.callback(data)
                 except Exception as err:  # that reader is not fed any more
+                    if self._shut_down_under(err):
+                        return
                     reader.failed = True
                     reader.on_error(err)
+
+    def _shut_down_under(self, err: Exception) -> bool:
+        """Whether a stop signal shut rclpy down under a callback (its publish then fails).
+
+        That is the process stopping, not the node's fault: nothing is reported (a clean stop
+        logs no error).
+        """
+        return bool(self._nodes) and shut_down_under_the_spin(err, self._nodes[0].context)
 
     def take(self, subscription: Any, *, on_error: Any) -> None:
         """Take ``subscription``'s messages on this thread (before :meth:`start`).

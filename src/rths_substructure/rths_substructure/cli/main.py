@@ -31,6 +31,7 @@ from pathlib import Path
 from typing import Any
 
 from rths_msgs_py.errors import ExitCode
+from rths_msgs_py.files import finite_json
 from rths_msgs_py.runtime.domain import DomainInUseError
 from rths_substructure.cli.options import (
     add_executor_options,
@@ -52,7 +53,8 @@ def _fail(message: str, code: int = ExitCode.REFUSED) -> int:
 
 def _write_json(path: Path, data: dict[str, Any]) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(data, indent=2) + '\n', encoding='utf-8')
+    text = json.dumps(finite_json(data), indent=2, allow_nan=False)  # valid JSON: no Infinity
+    path.write_text(text + '\n', encoding='utf-8')
 
 
 def cmd_run(args: argparse.Namespace) -> int:

@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from rths_msgs_py.arrays import FloatArray
+from rths_msgs_py.files import LARGEST_VALUE, too_large
 from rths_substructure.dynamics.signals import (
     BandLimitedWhiteNoise,
     CsvSignal,
@@ -92,6 +93,11 @@ def read_at2(path: Path) -> tuple[float, FloatArray]:
                 raise GroundMotionError(msg) from None
             if not np.isfinite(value):
                 msg = f'{path}:{lineno}: not finite: {token!r}'
+                raise GroundMotionError(msg)
+            if too_large(value):
+                msg = (
+                    f'{path}:{lineno}: {token} is beyond +-{LARGEST_VALUE:g} (its square overflows)'
+                )
                 raise GroundMotionError(msg)
             values.append(value)
     if len(values) != npts:

@@ -11,6 +11,7 @@ import numpy.typing as npt
 
 from rths_msgs_py.arrays import FloatArray
 from rths_msgs_py.errors import RthsError
+from rths_msgs_py.files import LARGEST_VALUE, too_large
 
 
 class SignalError(RthsError, ValueError):
@@ -145,6 +146,13 @@ class CsvSignal:
                     raise SignalError(msg)
                 if len(values) not in (1, 2) or not np.all(np.isfinite(values)):
                     msg = f'{self.path}:{lineno}: need 1 or 2 finite columns'
+                    raise SignalError(msg)
+                big = next((c for c, v in enumerate(values, 1) if too_large(v)), 0)
+                if big:
+                    msg = (
+                        f'{self.path}:{lineno}: column {big}: {cells[big - 1]} is beyond '
+                        f'+-{LARGEST_VALUE:g} (its square overflows a double)'
+                    )
                     raise SignalError(msg)
                 rows.append(values)
                 lines.append(lineno)

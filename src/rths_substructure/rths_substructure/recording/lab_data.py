@@ -28,6 +28,7 @@ import numpy as np
 
 from rths_msgs_py.arrays import FloatArray
 from rths_msgs_py.errors import RthsError
+from rths_msgs_py.files import LARGEST_VALUE
 
 MIN_SAMPLES = 64
 """Fewer samples than this are refused (no delay or spectrum can be estimated)."""
@@ -420,6 +421,17 @@ def _assemble(
             + ')'
         )
     series = {role: (name, values[:n]) for role, (name, values) in series.items()}
+    for name, values in series.values():  # nan is a missing sample; inf and huge are refused
+        with np.errstate(invalid='ignore'):
+            huge = np.flatnonzero(np.abs(values) > LARGEST_VALUE)
+        if huge.size:
+            value = values[huge[0]]
+            what = 'infinite' if np.isinf(value) else f'{value:g}, beyond +-{LARGEST_VALUE:g}'
+            msg = (
+                f'{path}: {name!r} at {where(int(huge[0]))} is {what} (a value this large '
+                'overflows a double in the analysis)'
+            )
+            raise LabDataError(msg)
     finite = np.all([np.isfinite(values) for _, values in series.values()], axis=0)
     if not np.any(finite):
         msg = f'{path}: no row where every channel is a number'
