@@ -351,3 +351,31 @@ def test_json_is_written_without_infinity_or_nan(tmp_path):
         raise ValueError(token)
 
     json.loads(json_out.read_text(), parse_constant=refuse)  # no NaN / Infinity in it
+
+
+@pytest.mark.parametrize(
+    ('file', 'said'),
+    [
+        (CONFIG / 'models' / 'model2_identified.yaml', 'it is an identified model file'),
+        ('design', 'it is a compensator design file'),
+    ],
+)
+def test_a_model_or_design_file_given_to_rths_run_is_named_as_what_it_is(tmp_path, file, said):
+    if file == 'design':
+        file = tmp_path / 'design.yaml'
+        proc = run_rths(
+            'design', '--type', 'fir', '--scheme', 'ls', '--n', '50', '--fc', '20',
+            '--model', CONFIG / 'models' / 'model2_identified.yaml', '--out', file,
+        )  # fmt: skip
+        assert proc.returncode == 0, proc.stderr
+    proc = run_rths('run', file, '--out', tmp_path / 'out')
+    assert_one_line_refusal(proc, code=2, names=f'{file}: not an experiment file')
+    assert said in proc.stderr
+    assert not (tmp_path / 'out').exists()
+
+
+@pytest.mark.parametrize('out', ['/proc/rths_out', '/sys/kernel/rths_out'])
+def test_an_output_under_a_pseudo_filesystem_is_refused_naming_it(out):
+    proc = run_rths('run', TRACKING, '--out', out)
+    assert_one_line_refusal(proc, code=2, names=f'--out: {out}: /')
+    assert 'pseudo-filesystem' in proc.stderr

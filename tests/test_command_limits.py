@@ -23,7 +23,7 @@ from rths_actuator_sim.simulator import (
 )
 from rths_compensator.design.compensator_design import CompensatorDesign, write_design
 from rths_msgs_py.models.plants import MODEL_2, PlantError, discretise
-from rths_substructure.experiment.command_limits import MARGINS, planned_displacement
+from rths_substructure.experiment.command_limits import FLOORS, MARGINS, planned_displacement
 from rths_substructure.experiment.config import load_experiment
 from rths_substructure.graph.launch import write_run_config
 
@@ -113,9 +113,9 @@ def test_the_limits_of_a_structure_test_come_from_its_reference_and_reach_the_gr
     assert derived['command_limits.displacement_m'] == pytest.approx(
         MARGINS['displacement_m'] * np.max(np.abs(x)), rel=1e-3
     )
-    assert derived['command_limits.step_m'] == pytest.approx(
-        MARGINS['step_m'] * np.max(np.abs(np.diff(x))), rel=1e-3
-    )
+    # El Centro's steps (63 um at most) times the margin are under the floor: the floor holds
+    assert MARGINS['step_m'] * np.max(np.abs(np.diff(x))) < FLOORS['step_m']
+    assert derived['command_limits.step_m'] == FLOORS['step_m']
     assert 0.02 < derived['command_limits.displacement_m'] < 0.1  # El Centro's 14.5 mm peak
     write_run_config(experiment, tmp_path / 'run.yaml')  # what the nodes read
     as_run = load_experiment(tmp_path / 'run.yaml')
@@ -191,3 +191,23 @@ def test_a_command_eight_times_the_test_trips_the_graphs_interlock_at_the_same_s
     assert analysis['outcome'].endswith(expected.trip.reason)
     assert analysis['steps_run'] == expected.trip.step  # every step before the trip recorded
     assert analysis['steps_missing'] == 0
+
+
+def test_command_limits_switched_off_are_neither_derived_nor_applied(tmp_path):
+    """``command_limits.enabled: false`` (the vRTHS benchmark judges designs as given)."""
+    path = tmp_path / 'off.yaml'
+    write_run_config(load_experiment(CONFIG / 'rths_elcentro.yaml'), path)
+    doc = yaml.safe_load(path.read_text())
+    doc['actuator_sim']['ros__parameters'] = {'command_limits': {'enabled': False}}
+    doc['compensator'] = {
+        'ros__parameters': {
+            'type': 'file',
+            'design_file': str(gain_design(tmp_path / 'g8.yaml', 8.0)),
+            'gain_limit': 100.0,
+        }
+    }
+    path.write_text(yaml.safe_dump(doc))
+    experiment = load_experiment(path)
+    assert experiment.derived['actuator_sim'] == {}
+    record = experiment.run_in_process()
+    assert record.trip is None or 'command limit' not in record.trip.reason

@@ -18,6 +18,7 @@ from rths_msgs_py.runtime.realtime import STACKS_SIGNAL, cpu_latency_limit_us
 from rths_substructure.analysis.run import loop_arrays, read_run
 
 from helpers import (
+    CONFIG,
     RTHS,
     assert_no_process_left,
     cpu_latency_requests_possible,
@@ -127,9 +128,15 @@ def test_rths_param_lists_gets_and_refuses_out_of_range_values(tmp_path):
         missing = run_rths('param', 'get', 'compensator', 'no_such', env=env, timeout=60)
         assert missing.returncode == 2
         assert "has no parameter 'no_such'" in missing.stderr
-        before = run_rths('param', 'get', 'compensator', 'fc_hz', env=env, timeout=60).stdout
-        # a cut-off far below the band: a design the model predicts worse than none, refused
-        # with both figures (as rths design refuses it); the node runs on with its old one
+
+
+def test_a_run_time_cut_off_the_model_predicts_worse_than_none_is_refused_with_both_figures():
+    """fc_hz 2 under a running FIR: the redesign is refused with the predicted error and no
+    compensation's (as rths design refuses it), and the node runs on with its design."""
+    env = isolated_env()
+    model = CONFIG / 'models' / 'model2_identified.yaml'
+    args = ('-p', 'type:=fir', '-p', f'model_file:={model}', '-p', 'fc_hz:=20.0')
+    with standalone_compensator(env, *args, '-p', 'gain_limit:=0.0'):
         low = run_rths('param', 'set', 'compensator', 'fc_hz', '2', env=env, timeout=120)
         assert low.returncode == 1, low.stderr
         assert re.search(
@@ -137,8 +144,8 @@ def test_rths_param_lists_gets_and_refuses_out_of_range_values(tmp_path):
             r'compensation; refused',
             low.stderr,
         ), low.stderr
-        after = run_rths('param', 'get', 'compensator', 'fc_hz', env=env, timeout=60).stdout
-        assert after == before
+        after = run_rths('param', 'get', 'compensator', 'fc_hz', env=env, timeout=60)
+        assert after.stdout.strip() == '20.0', after.stderr
 
 
 def _ip(*args: str) -> None:

@@ -194,3 +194,56 @@ def test_a_cut_mcap_with_an_undecodable_message_is_read_up_to_it(tmp_path):
     assert 'read up to a message it could not decode (/rths/desired at ' in run.storage_note
     assert run.steps_run == 1000  # every topic up to the broken message
     np.testing.assert_array_equal(loop_arrays(run)['desired'], 1e-4 * np.arange(1000))
+
+
+def test_a_complete_bag_with_an_undecodable_message_is_read_up_to_it_and_says_so(tmp_path):
+    """The metadata is there: the note says the bag is damaged (not that metadata is missing)
+    and where the reading stopped; the steps before it are kept."""
+    import struct
+
+    bag = _complete_bag(tmp_path / 'bag', 2000)
+    (mcap,) = bag.glob('*.mcap')
+    data = bytearray(mcap.read_bytes())
+    at = data.index(struct.pack('<d', 1e-4 * 1000))  # step 1000's desired position
+    header = data.rindex(b'\x00\x01\x00\x00', 0, at)
+    data[header : header + 2] = b'\x00\x00'
+    mcap.write_bytes(bytes(data))
+    run = read_run(bag)
+    assert (bag / 'metadata.yaml').is_file()
+    assert run.storage_note.startswith('the bag is damaged: read up to a message it could not')
+    assert 'metadata' not in run.storage_note
+    assert run.steps_run == 1000
+    proc = run_rths('analyze', bag)
+    assert proc.returncode == 0, proc.stderr
+    assert 'note: the bag is damaged' in proc.stdout
+
+
+@pytest.mark.parametrize('where', ['after the header', 'a chunk'])
+def test_an_mcap_damaged_past_its_header_is_named_damaged_with_the_byte(tmp_path, where):
+    """Garbage after a valid header, or a chunk's record overwritten: the analysis names the
+    file damaged at a byte, keeps what came before, and never says the run did not start."""
+    import os
+
+    bag = _complete_bag(tmp_path / 'bag', 2000)
+    (mcap,) = bag.glob('*.mcap')
+    data = bytearray(mcap.read_bytes())
+    if where == 'after the header':
+        (bag / 'metadata.yaml').unlink()
+        cut = data.index(b'\x04', 8)  # the header record's end: the first channel record
+        data[cut:] = b'\xee' + os.urandom(50_000)
+    else:
+        chunks = [i for i in range(len(data) - 1) if data[i] == 0x06 and data[i + 9] in (0, 1)]
+        at = chunks[len(chunks) // 2]  # a chunk in the middle: its opcode made garbage
+        data[at] = 0xEE
+    mcap.write_bytes(bytes(data))
+    proc = run_rths('analyze', bag)
+    assert 'Traceback' not in proc.stderr
+    assert 'never started' not in proc.stdout + proc.stderr
+    assert 'is damaged' in proc.stdout + proc.stderr, proc.stdout + proc.stderr
+    if where == 'after the header':
+        assert proc.returncode == 2
+        assert 'no /rths/run_info could be read: bag.mcap is damaged from byte' in proc.stderr
+    else:
+        assert proc.returncode == 0, proc.stderr
+        run = read_run(bag)
+        assert 0 < run.steps_run < 2000

@@ -295,6 +295,15 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
         read_only=True,
     ),
     ParameterSpec(
+        name='command_limits.enabled',
+        default=True,
+        description=(
+            'Whether the command limits apply (false: only the actuator limits, as a benchmark '
+            'that judges each design as given runs).'
+        ),
+        read_only=True,
+    ),
+    ParameterSpec(
         name='command_limits.displacement_m',
         default=0.0,
         description=(
@@ -438,7 +447,9 @@ def build_simulator(given: Mapping[str, Any], *, base_dir: Path | None = None) -
                 name: float(values[f'command_limits.{name}']) or math.inf
                 for name in ('displacement_m', 'velocity_m_s', 'step_m')
             }
-        ),
+        )
+        if values['command_limits.enabled']
+        else CommandLimits(),
         noise=SensorNoise(
             displacement_std_m=float(values['noise.displacement_std_m']),
             force_std_n=float(values['noise.force_std_n']),

@@ -159,6 +159,18 @@ MCAP_MAGIC = b'\x89MCAP0\r\n'
 """The first and last 8 bytes of a complete MCAP file."""
 
 
+_MCAP_OPCODES = frozenset(range(0x01, 0x11))
+"""The record opcodes of the MCAP specification (Header 0x01 to DataEnd 0x0F, 0x10)."""
+
+
+class _McapDamageError(Exception):
+    """The MCAP walk met bytes that are no record: the file is damaged from ``offset`` on."""
+
+    def __init__(self, offset: int) -> None:
+        super().__init__(offset)
+        self.offset = offset
+
+
 def _mcap_records(buf: memoryview, channels: dict[int, str]) -> Iterator[tuple[str, int, bytes]]:
     """``(topic, log time ns, CDR)`` of the MCAP records in ``buf``, up to a record cut short.
 
@@ -170,16 +182,25 @@ def _mcap_records(buf: memoryview, channels: dict[int, str]) -> Iterator[tuple[s
         opcode, length = buf[at], int.from_bytes(buf[at + 1 : at + 9], 'little')
         body = buf[at + 9 : at + 9 + length]
         at += 9 + length
+        if opcode not in _MCAP_OPCODES:  # not a record: the bytes from here are damaged
+            raise _McapDamageError(at - 9 - length)
         if opcode == 0x04 and len(body) >= 8:  # Channel: id, schema id, topic, ...
             size = int.from_bytes(body[4:8], 'little')
-            channels[int.from_bytes(body[0:2], 'little')] = bytes(body[8 : 8 + size]).decode()
+            try:
+                topic = bytes(body[8 : 8 + size]).decode()
+            except UnicodeDecodeError:
+                raise _McapDamageError(at - 9 - length) from None
+            channels[int.from_bytes(body[0:2], 'little')] = topic
         elif opcode == 0x05 and len(body) == length and length >= 22:  # Message
             topic = channels.get(int.from_bytes(body[0:2], 'little'))
             if topic is not None:
                 yield topic, int.from_bytes(body[6:14], 'little'), bytes(body[22:])
         elif opcode == 0x06 and len(body) >= 36:  # Chunk: times, size, crc, compression, data
             size = int.from_bytes(body[28:32], 'little')
-            compression = bytes(body[32 : 32 + size]).decode()
+            try:
+                compression = bytes(body[32 : 32 + size]).decode()
+            except UnicodeDecodeError:
+                raise _McapDamageError(at - 9 - length) from None
             records = body[32 + size + 8 :]
             if compression:  # a compressed chunk is whole or lost
                 if len(body) < length:
@@ -197,7 +218,7 @@ def _mcap_records(buf: memoryview, channels: dict[int, str]) -> Iterator[tuple[s
             return  # the cut
 
 
-def _salvage_mcap(path: Path) -> tuple[list[tuple[str, int, bytes]], str] | None:
+def _salvage_mcap(path: Path, error: str = '') -> tuple[list[tuple[str, int, bytes]], str] | None:
     """The messages of an MCAP file cut short (its recorder was killed), up to the cut.
 
     Such a file has no summary, and its bag no ``metadata.yaml``; every complete message record
@@ -214,16 +235,31 @@ def _salvage_mcap(path: Path) -> tuple[list[tuple[str, int, bytes]], str] | None
     out: list[tuple[str, int, bytes]] = []
     channels: dict[int, str] = {}
     last = 0
-    for topic, stamp, cdr in _mcap_records(memoryview(data)[8:], channels):
-        if topic in TOPIC_TYPES:
-            out.append((topic, stamp, cdr))
-            last = stamp
-    if data[-8:] == MCAP_MAGIC:  # whole (it begins with the magic): only metadata.yaml is gone
-        return out, f'no metadata.yaml; {files[0].name} is complete: {len(out)} messages read'
+    damaged_at: int | None = None
+    try:
+        for topic, stamp, cdr in _mcap_records(memoryview(data)[8:], channels):
+            if topic in TOPIC_TYPES:
+                out.append((topic, stamp, cdr))
+                last = stamp
+    except _McapDamageError as damage:
+        damaged_at = 8 + damage.offset
     when = f' at {datetime.fromtimestamp(last * 1e-9, tz=UTC):%H:%M:%S.%f}'[:-3] if out else ''
+    name = files[0].name
+    if damaged_at is not None:
+        return out, (
+            f'{name} is damaged from byte {damaged_at} of {len(data)} (no record there): '
+            f'{len(out)} messages read before it{when and when + " UTC"}'
+        )
+    if (path / 'metadata.yaml').is_file():  # complete and described, yet unreadable whole
+        why = f' ({error})' if error else ''
+        return out, (
+            f'{name} is damaged{why}: {len(out)} messages read in order up to the damage'
+            f'{when and when + " UTC"}'
+        )
+    if data[-8:] == MCAP_MAGIC:  # whole (it begins with the magic): only metadata.yaml is gone
+        return out, f'no metadata.yaml; {name} is complete: {len(out)} messages read'
     return out, (
-        f'{files[0].name} was cut short (no summary): {len(out)} messages read up to the '
-        f'cut{when} UTC'
+        f'{name} was cut short (no summary): {len(out)} messages read up to the cut{when} UTC'
     )
 
 
@@ -413,10 +449,11 @@ def read_run(path: Path) -> RecordedRun:
     note = ''
     try:
         collected, _ = _collect(path, _bag_records(path))
-    except AnalysisError:
-        raise
+    except AnalysisError:  # a malformed message in a bag that reads: kept up to it, said
+        collected, stopped = _collect(path, _bag_records(path), salvage=True)
+        note = f'the bag is damaged: {stopped}'
     except Exception as err:  # rosbags raises several unrelated types for damaged bags
-        salvaged = _salvage_mcap(path) or _salvage_sqlite3(path)
+        salvaged = _salvage_mcap(path, f'{type(err).__name__}: {err}') or _salvage_sqlite3(path)
         if salvaged is None:
             msg = f'{path}: cannot read the bag ({type(err).__name__}: {err})'
             raise AnalysisError(msg) from None
@@ -431,6 +468,9 @@ def read_run(path: Path) -> RecordedRun:
                 f'{path}: not an rths bag (no /rths topics); to read a bag of another tool, '
                 'name its topics with --desired and --measured'
             )
+            raise AnalysisError(msg)
+        if note:  # a damaged or cut file: what could be read holds no run description
+            msg = f'{path}: no /rths/run_info could be read: {note}'
             raise AnalysisError(msg)
         msg = f'{path}: no /rths/run_info in the bag (the run never started)'
         raise AnalysisError(msg)

@@ -687,9 +687,43 @@ def _output_refusal(out: str | Path | None) -> str:
     if existing != path and not existing.is_dir():
         return f'{path}: {existing} is a file, not a folder'
     folder = existing if existing.is_dir() else existing.parent
+    pseudo = _pseudo_filesystem(folder)
+    if pseudo:
+        mount, kind = pseudo
+        return (
+            f"{path}: {mount} is a {kind} pseudo-filesystem (the kernel's, not a disk): a "
+            "run's files cannot be written there; choose a folder on a disk"
+        )
     if not os.access(folder, os.W_OK | os.X_OK):
         return f'{path}: {folder} is not writable'
     return ''
+
+
+PSEUDO_FILESYSTEMS = frozenset(
+    {'proc', 'sysfs', 'devtmpfs', 'devpts', 'cgroup', 'cgroup2', 'debugfs', 'tracefs',
+     'securityfs', 'pstore', 'bpf', 'configfs', 'fusectl', 'mqueue', 'hugetlbfs', 'efivarfs',
+     'binfmt_misc', 'autofs', 'rpc_pipefs', 'nsfs'}
+)  # fmt: skip
+"""Filesystem types that hold the kernel's objects, where no file of a run can be written."""
+
+
+def _pseudo_filesystem(folder: Path) -> tuple[str, str] | None:
+    """The mount point and type of ``folder``'s filesystem if it is a pseudo-filesystem."""
+    try:
+        mounts = Path('/proc/self/mounts').read_text(encoding='utf-8').splitlines()
+    except OSError:  # no /proc: nothing to tell
+        return None
+    target = str(folder.resolve())
+    best: tuple[str, str] | None = None
+    for line in mounts:
+        fields = line.split()
+        if len(fields) < 3:
+            continue
+        mount = fields[1].replace('\\040', ' ')
+        inside = target == mount or target.startswith(mount.rstrip('/') + '/')
+        if inside and (best is None or len(mount) > len(best[0])):
+            best = (mount, fields[2])
+    return best if best is not None and best[1] in PSEUDO_FILESYSTEMS else None
 
 
 if __name__ == '__main__':

@@ -25,9 +25,11 @@ amplifies the desired displacement, and a high-gain one (the paper's FIR) amplif
 signal's steps several times (up to about 7 at a BLWN test's start, measured); a run-away
 (a command 8 times the test, a 14 mm jump within 12 ms) is far beyond them."""
 
-FLOORS: dict[str, float] = {'displacement_m': 1e-3, 'velocity_m_s': 1e-2, 'step_m': 1e-4}
-"""The least of each limit (m, m/s, m): sensor noise through a compensator moves a command
-by micrometres a step even where the planned motion is still."""
+FLOORS: dict[str, float] = {'displacement_m': 2e-3, 'velocity_m_s': 0.1, 'step_m': 1e-3}
+"""The least of each limit (m, m/s, m). Sensor noise through a high-gain compensator moves a
+command by up to a tenth of a millimetre a step, 0.01 m/s over 10 ms, where the planned motion
+is still (the vRTHS benchmark's sample controller, measured); these floors are ten times that,
+and still far below a run-away's (1.1 m/s in the case that asked for the limits)."""
 
 
 def planned_displacement(plan: TestPlan) -> FloatArray:
@@ -49,6 +51,8 @@ def derived_command_limits(plan: TestPlan, given: dict[str, Any]) -> dict[str, f
         Only the derived values (what the file sets is kept as it is).
 
     """
+    if not given.get('command_limits.enabled', True):
+        return {}
     unset = [n for n in MARGINS if not float(given.get(f'command_limits.{n}', 0.0))]
     if not unset:
         return {}

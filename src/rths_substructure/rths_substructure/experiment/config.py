@@ -151,6 +151,27 @@ def read_tool_section(path: Path) -> dict[str, Any]:
     return dict(body.get('ros__parameters') or {})
 
 
+def _another_kind(doc: Mapping[str, Any]) -> str:
+    """What a YAML document with no ``ros__parameters`` section is, if rths wrote it ('' if not).
+
+    A design or model file given where an experiment file goes is named as what it is, with
+    where it belongs, rather than refused for its first key.
+    """
+    if any(isinstance(body, Mapping) and 'ros__parameters' in body for body in doc.values()):
+        return ''
+    if {'type', 'rate_hz', 'num'} <= set(doc):
+        return (
+            'it is a compensator design file (rths design writes these); run it from an '
+            'experiment file with compensator: type: file and design_file: this file'
+        )
+    if {'plant', 'identified'} <= set(doc):
+        return (
+            'it is an identified model file (rths identify writes these); design from it with '
+            'an experiment file whose compensator has model_file: this file'
+        )
+    return ''
+
+
 def read_parameters_file(path: Path) -> dict[str, dict[str, Any]]:
     """Read a ROS 2 parameters file into ``{node: {dotted_name: value}}`` (``/**`` merged in).
 
@@ -159,6 +180,10 @@ def read_parameters_file(path: Path) -> dict[str, dict[str, Any]]:
 
     """
     doc = _read_document(path)
+    other = _another_kind(doc)
+    if other:
+        msg = f'{path}: not an experiment file (node: ros__parameters: sections): {other}'
+        raise ExperimentError(msg)
     sections: dict[str, dict[str, Any]] = {}
     for node, body in doc.items():
         name = str(node).lstrip('/') if node != WILDCARD else WILDCARD

@@ -351,6 +351,8 @@ def trial_experiment(
                     'force_n': LIMITS.force_n,
                     'velocity_m_s': LIMITS.velocity_m_s,
                 },
+                # the benchmark's own validity (its force capacity) judges a design as given
+                'command_limits': {'enabled': False},
                 'noise': {
                     'displacement_std_m': DISPLACEMENT_NOISE_M if spec.noise else 0.0,
                     'force_std_n': FORCE_NOISE_N if spec.noise else 0.0,
