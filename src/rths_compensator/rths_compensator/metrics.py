@@ -19,6 +19,15 @@ class MetricError(RthsError, ValueError):
     """Signals or bands that a metric cannot be computed on."""
 
 
+def warm_up() -> None:
+    """Import what the spectral estimates need (scipy.signal), ahead of their first use.
+
+    Imported on first use so that a process that never estimates starts without it; a live
+    view that will estimate during a run calls this while the run starts.
+    """
+    import scipy.signal  # noqa: F401
+
+
 def unwrapped_phase(freqs_hz: npt.ArrayLike, response: npt.ArrayLike) -> FloatArray:
     """Phase in rad, unwrapped upward from the lowest frequency (which must be the nearest DC)."""
     f = np.asarray(freqs_hz, dtype=float)

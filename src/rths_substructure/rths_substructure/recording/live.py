@@ -571,6 +571,9 @@ class LiveView:
             with contextlib.suppress(OSError, AttributeError):
                 tid = threading.get_native_id()
                 os.setpriority(os.PRIO_PROCESS, tid, os.getpriority(os.PRIO_PROCESS, tid) + 10)
+        # The estimate's imports (scipy.signal's Welch) before the loop starts, not at its
+        # first estimate: they take a second or more, and a short run would end first.
+        _metrics()[0].warm_up()
         while not self._stop.wait(self.config.poll_s):
             try:
                 while batch := self.queue.drain(limit=self.config.batch):
