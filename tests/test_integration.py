@@ -46,7 +46,11 @@ def tracking_run(tmp_path_factory):
     tmp = tmp_path_factory.mktemp('tracking')
     config = write_experiment(tmp / 'tracking.yaml', duration_s=6.0)
     out = tmp / 'out'
+    # the launcher (this process) holds 512 MB more than usual while it runs: no child may
+    # count it as its own (a forked child holds the parent's pages until it executes)
+    ballast = np.ones(64_000_000)
     proc = run_rths('run', config, '--out', out, '--processes', env=isolated_env(), timeout=300)
+    del ballast
     return config, out, proc
 
 
@@ -71,8 +75,8 @@ def test_run_finishes_with_every_step_recorded(tracking_run):
         }
     assert (out / 'report.md').read_text().startswith('# rths run report')
     assert 'delay ms' in proc.stdout
-    # each process's peak memory, from wait4 (a Python process with rclpy: 30-400 MB), and
-    # the compensator's design worker, sampled while it ran
+    # each process's peak memory since it started (a Python process with rclpy: 30-400 MB,
+    # not the launcher's 512 MB of ballast), and the compensator's design worker's
     memory = analysis['process_peak_memory_mb']
     assert set(memory) >= {*NODE_MODULES, 'compensator children'}, memory
     assert all(30 < mb < 400 for mb in memory.values()), memory

@@ -109,10 +109,12 @@ MEMORY_SAMPLE_S = 0.5
 class ProcessGroup:
     """Child processes of one run, started and stopped together.
 
-    Each child is reaped with ``wait4``, which gives its peak resident memory exactly
-    (:attr:`peak_rss_kb`; Linux reports the larger of its own and that of the children it
-    reaped itself); the children's own children (the compensator's design worker) are
-    sampled every :data:`MEMORY_SAMPLE_S` while they run (``<name> children``: their sum).
+    A child's peak resident memory (:attr:`peak_rss_kb`) is its own program's: the kernel's
+    high-water mark of the memory it has had since it started (``VmHWM``), read while it runs
+    at every :meth:`sample_memory`. Not ``wait4``'s: that counts the launcher's memory the
+    child held for a moment between ``fork`` and ``exec`` (a recorder started by a launcher
+    of 790 MB reported 790 MB). The children's own children (the compensator's design worker)
+    are sampled every :data:`MEMORY_SAMPLE_S` while they run (``<name> children``: their sum).
     """
 
     def __init__(self, *, log_dir: Path, env: dict[str, str]) -> None:
@@ -139,22 +141,24 @@ class ProcessGroup:
         return proc
 
     def _reap(self, name: str) -> int | None:
-        """The child's exit code if it has exited (reaped here, with its peak memory)."""
+        """The child's exit code if it has exited (reaped here)."""
         proc = self.processes[name]
         if proc.returncode is not None:
             return proc.returncode
         try:
-            pid, status, usage = os.wait4(proc.pid, os.WNOHANG)
+            pid, status, _usage = os.wait4(proc.pid, os.WNOHANG)
         except ChildProcessError:  # reaped elsewhere
             return proc.poll()
         if pid == 0:
             return None
         proc.returncode = os.waitstatus_to_exitcode(status)
-        self.peak_rss_kb[name] = max(self.peak_rss_kb.get(name, 0), int(usage.ru_maxrss))
         return proc.returncode
 
     def sample_memory(self) -> None:
-        """Read the peak memory of the children's own children (at most every 0.5 s)."""
+        """Read each child's peak memory, and its own children's (at most every 0.5 s)."""
+        for name, proc in self.processes.items():
+            if proc.returncode is None and (own := _peak_rss_kb(proc.pid)):
+                self.peak_rss_kb[name] = max(self.peak_rss_kb.get(name, 0), own)
         now = time.monotonic()
         if now - self._sampled_at < MEMORY_SAMPLE_S:
             return
@@ -175,6 +179,7 @@ class ProcessGroup:
         """Wait for one child; ``None`` if still running after ``timeout``."""
         deadline = time.monotonic() + timeout
         while (code := self._reap(name)) is None and time.monotonic() < deadline:
+            self.sample_memory()
             time.sleep(0.01)
         return code
 
