@@ -78,6 +78,7 @@ class ActuatorSimNode(Node):
             loop=loop,
             publishers=[(self._publisher, 1 + recorders)],
             subscriptions=[(self._subscription, 1)],
+            describe={'plant': self._simulator.plant.name},  # the analysis compares by it
         )
         self._command_timeout_s = float(values['command_timeout_s'])
         self._last_command_at: float | None = None  # armed by the first command

@@ -952,6 +952,7 @@ class ReadinessAnnouncer:
         loop: The process's loop thread: its scheduling is announced with the readiness.
         also: Other conditions of the node's readiness, checked with the endpoints at every
             check until all hold (e.g. the compensator's design worker has started).
+        describe: Fields announced with the readiness, for the record (the actuator's plant).
 
     """
 
@@ -964,8 +965,10 @@ class ReadinessAnnouncer:
         name: str | None = None,
         loop: LoopThread | None = None,
         also: Iterable[Callable[[], bool]] = (),
+        describe: dict[str, Any] | None = None,
     ) -> None:
         self._node = node
+        self._describe = dict(describe or {})
         self._loop = loop
         self._name = name or node.get_name()
         self._publishers = list(publishers)
@@ -983,7 +986,7 @@ class ReadinessAnnouncer:
         ):
             self.ready = True
             self._timer.cancel()
-            state: dict[str, Any] = {'node': self._name, 'ready': True}
+            state: dict[str, Any] = {**self._describe, 'node': self._name, 'ready': True}
             if self._loop is not None and self._loop.in_force is not None:
                 state['realtime'] = self._loop.in_force.as_json()
             self._state.publish(to_status(state))

@@ -50,8 +50,18 @@ def _rths_comparison(analysis: RunAnalysis) -> list[str]:
     return lines
 
 
+PAPER_PLANTS = frozenset({'model1', 'model2'})
+"""The simulator's plants of the paper's actuator (Models #1 and #2), which its tables describe."""
+
+
 def paper_comparison(analysis: RunAnalysis) -> list[str]:
-    """Lines comparing a run with the paper: Table 4 (BLWN tracking) or Section 6.2 (RTHS)."""
+    """Lines comparing a run with the paper: Table 4 (BLWN tracking) or Section 6.2 (RTHS).
+
+    Only for the paper's plants (:data:`PAPER_PLANTS`, or a bag that does not name its plant):
+    a user's own plant is not the paper's actuator, and its figures are not the paper's.
+    """
+    if analysis.plant and analysis.plant not in PAPER_PLANTS:
+        return []
     signal = analysis.signal
     if signal.get('source') == 'structure':
         return _rths_comparison(analysis)

@@ -524,6 +524,7 @@ class RunAnalysis:
         steps_planned: Steps the run was to take.
         steps_run: Steps analysed (up to the last measured one).
         signal: The run's input as described in its ``/rths/run_info``.
+        plant: The simulated actuator's plant (its name; '' when the bag does not say).
         topics: Step audit per loop topic.
         segments: One per compensator in turn.
         timing: The substructure's own loop timing (``None`` if the run's end is missing).
@@ -551,6 +552,7 @@ class RunAnalysis:
     steps_planned: int
     steps_run: int
     signal: Mapping[str, Any] = field(default_factory=dict)
+    plant: str = ''
     topics: Mapping[str, StepAudit] = field(default_factory=dict)
     segments: tuple[SegmentAnalysis, ...] = ()
     timing: RunTiming | None = None
@@ -612,6 +614,7 @@ class RunAnalysis:
             'sampling': self.sampling,
             'recorded_sampling': self.recorded_sampling,
             'signal': dict(self.signal),
+            'plant': self.plant or None,
             'topics': {topic: audit_json(audit) for topic, audit in self.topics.items()},
             'segments': [s.as_json() for s in self.segments],
             'timing': None if self.timing is None else self.timing.as_json(),

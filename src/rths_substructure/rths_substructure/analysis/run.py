@@ -93,6 +93,18 @@ class RecordedRun:
     adaptations: list[dict[str, Any]] = field(default_factory=list)
 
     @property
+    def plant(self) -> str:
+        """The actuator simulator's plant, as its readiness announced it ('' if not recorded)."""
+        return next(
+            (
+                str(state['plant'])
+                for state in self.node_states
+                if state.get('node') == 'actuator_sim' and 'plant' in state
+            ),
+            '',
+        )
+
+    @property
     def realtime(self) -> dict[str, Any]:
         """The scheduling each loop node's thread had, by node.
 
@@ -727,6 +739,7 @@ def analyze_run(run: RecordedRun, *, sampling: Sampling | None = None) -> RunAna
         steps_planned=int(run.run_info['steps']),
         steps_run=n,
         signal=run.run_info.get('signal', {}),
+        plant=run.plant,
         topics=dict(run.audits),
         segments=tuple(segments),
         timing=None if timing_payload is None else RunTiming.from_payload(timing_payload),

@@ -207,6 +207,17 @@ def design_rows(
     return lines
 
 
+def comparison_lines(analyses: dict[str, RunAnalysis]) -> list[str]:
+    """The comparison with the paper, each line named by its run.
+
+    Four runs use the FIR (the paper's and the bounded design, each also with sensor noise):
+    the compensator's type alone would label them all ``fir``.
+    """
+    from rths_substructure.analysis.report import paper_comparison
+
+    return [f'{run}: {line}' for run, a in analyses.items() for line in paper_comparison(a)]
+
+
 def run_main_job(
     config_dir: Path,
     out: Path,
@@ -217,7 +228,6 @@ def run_main_job(
 ) -> MainJobResult:
     """Run the four steps; each run's analysis, the tables, the report and the stages' times."""
     from rths_substructure.analysis.plots import rths_time_histories
-    from rths_substructure.analysis.report import paper_comparison
     from rths_substructure.analysis.run import analyze_run, format_table, loop_arrays, read_run
     from rths_substructure.experiment.config import load_experiment
     from rths_substructure.graph.launch import run_experiment
@@ -304,7 +314,7 @@ def run_main_job(
     )
     rows = design_rows(analyses, designs)
     tables = [format_table(a) for a in analyses.values()]
-    comparison = [c for a in analyses.values() for c in paper_comparison(a)]
+    comparison = comparison_lines(analyses)
     report = out / 'report.md'
     report.write_text(
         '\n'.join(
