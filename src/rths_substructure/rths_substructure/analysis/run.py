@@ -175,7 +175,7 @@ _MCAP_OPCODES = frozenset(range(0x01, 0x11))
 """The record opcodes of the MCAP specification (Header 0x01 to DataEnd 0x0F, 0x10)."""
 
 
-class _McapDamageError(Exception):
+class _McapDamageError(RthsError):
     """The MCAP walk met bytes that are no record: the file is damaged from ``offset`` on."""
 
     def __init__(self, offset: int) -> None:
