@@ -207,6 +207,32 @@ def test_continuous_fit_recovers_table3_poles(plant, poles):
         fit_all_pole(measured.freqs_hz, measured.response, poles=5, rate_hz=RATE)
 
 
+def test_a_fit_of_more_poles_than_the_data_hold_says_so_without_warnings():
+    """Four poles fitted to a one-pair plant: the extra pair runs to the imaginary axis. The
+    fit ends (no exact discretisation thousands of times where poles merge), warns nothing on
+    the console, and its note says the data do not support 4 poles; the 4 poles of Model #2
+    carry no note."""
+    import warnings
+
+    from rths_msgs_py.models.plants import ContinuousPlant, discretise
+
+    f = np.linspace(0.5, 100.0, 200)
+    pair = ContinuousPlant.all_pole('pair', (-30 + 50j, -30 - 50j), 3400.0)
+    h = discretise(pair, rate_hz=RATE).as_sampled('tick').frequency_response(f)
+    with warnings.catch_warnings():
+        warnings.simplefilter('error')  # an overflow warning would fail here
+        fit = fit_all_pole(f, h, poles=4, rate_hz=RATE, sampling='tick')
+    assert fit.note.startswith('a pole pair on the imaginary axis')
+    assert 'the data do not support 4 poles' in fit.note
+    assert fit.as_dict()['note'] == fit.note
+    nearest = fit.poles[np.argmin(np.abs(fit.poles - (-30 + 50j)))]
+    assert abs(nearest - (-30 + 50j)) < 1e-3  # the pair the data hold is still found
+    h2 = discretise(MODEL_2, rate_hz=RATE).as_sampled('tick').frequency_response(f)
+    good = fit_all_pole(f, h2, poles=4, rate_hz=RATE, sampling='tick')
+    assert good.note == ''
+    assert 'note' not in good.as_dict()
+
+
 def test_table4_in_simulation_follows_the_models():
     rows = table4_rows(duration_s=10.0)
     assert len(rows) == 6

@@ -6,7 +6,7 @@ PACKAGE = 'rths_compensator'
 
 setup(
     name=PACKAGE,
-    version='0.2.0',
+    version='0.3.0',
     packages=find_packages(exclude=['test']),
     package_data={PACKAGE: ['py.typed']},
     data_files=[

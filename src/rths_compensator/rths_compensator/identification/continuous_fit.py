@@ -36,15 +36,20 @@ class ContinuousFit:
     gain: float
     rms_error: float
     """RMS of ``|T_fit - T_measured|`` over the fitted band (relative to DC gain 1)."""
+    note: str = ''
+    """Why the data do not support this many poles (empty when they do)."""
 
     def as_dict(self) -> dict[str, object]:
         """JSON/YAML-friendly description."""
-        return {
+        out: dict[str, object] = {
             'poles': [[float(p.real), float(p.imag)] for p in self.poles],
             'K': self.gain,
             'dc_gain': float(self.plant.frequency_response([0.0])[0].real),
             'rms_error': self.rms_error,
         }
+        if self.note:
+            out['note'] = self.note
+        return out
 
 
 def _poles(theta: FloatArray, k: int) -> ComplexArray:
@@ -157,22 +162,51 @@ def fit_all_pole(
     # the textbook ZOH equivalent is the tick's response; the end of the hold is a step earlier
     timing = 1.0 if sampling == 'tick' else 1.0 / z_inv
 
+    penalty = np.full(2 * f.size, 1e3 * (1.0 + float(np.max(np.abs(h)))))
+
     def residual(theta: FloatArray) -> FloatArray:
-        plant, p, gain = _model(theta, poles)
+        if not np.all(np.abs(theta) < MAX_LOG_PARAMETER):  # a pole run off to 0 or infinity
+            return penalty
+        _, p, gain = _model(theta, poles)
         fast = zoh_all_pole_response(p, gain, rate_hz=rate_hz, z_inv=z_inv)
-        diff = ((fast * timing) if fast is not None else sampled(plant)) - h
-        diff = diff * sw
+        if fast is None or not np.all(np.isfinite(fast)):  # poles merged: no model of k poles
+            return penalty
+        diff = (fast * timing - h) * sw
         return np.r_[diff.real, diff.imag]
 
     best = None
-    for start in _starts(poles):
-        sol = least_squares(residual, start, method='lm', xtol=1e-12, ftol=1e-12, max_nfev=2000)
-        if best is None or sol.cost < best.cost:
-            best = sol
+    with np.errstate(over='ignore', invalid='ignore', divide='ignore'):
+        for start in _starts(poles):
+            sol = least_squares(residual, start, method='lm', xtol=1e-12, ftol=1e-12, max_nfev=2000)
+            if best is None or sol.cost < best.cost:
+                best = sol
     assert best is not None
     plant, p, gain = _model(best.x, poles)
     err = sampled(plant) - h
     order = np.argsort(np.abs(p))
     return ContinuousFit(
-        plant=plant, poles=p[order], gain=gain, rms_error=float(np.sqrt(np.mean(np.abs(err) ** 2)))
+        plant=plant,
+        poles=p[order],
+        gain=gain,
+        rms_error=float(np.sqrt(np.mean(np.abs(err) ** 2))),
+        note=_unsupported(p[order], poles),
     )
+
+
+MAX_LOG_PARAMETER = 20.0
+"""The fit's parameters are logarithms of rad/s (and of the gain): beyond +-20 (a pole below
+2e-9 or above 5e8 rad/s) a pole has left the plant's frequencies, and the fit turns back."""
+
+UNDAMPED = 1e-3
+"""A pole pair with less damping than this (``-Re p / |p|``) is on the imaginary axis."""
+
+
+def _unsupported(p: ComplexArray, k: int) -> str:
+    """Why the data do not support a fit of ``k`` poles ('' when they do)."""
+    undamped = [q for q in p if q.imag > 0 and -q.real < UNDAMPED * abs(q)]
+    if undamped:
+        return (
+            f'a pole pair on the imaginary axis ({undamped[0]:.4g} rad/s, damping under '
+            f'{UNDAMPED:g}): the data do not support {k} poles; use the other fit'
+        )
+    return ''

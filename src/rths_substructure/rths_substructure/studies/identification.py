@@ -204,6 +204,8 @@ def report_identification(
     for k, v in result.fits.items():
         poles = ', '.join(f'{p.real:.2f}{p.imag:+.2f}j' for p in v.poles)
         lines.append(f'{k}-pole fit: poles {poles} rad/s, K = {v.gain:.4g}')
+        if v.note:
+            lines.append(f'{k}-pole fit: {v.note}')
     lines.append(
         'histogram (na, nb: count): '
         + ', '.join(f'({h["na"]},{h["nb"]}): {h["count"]}' for h in histogram[:8])
