@@ -60,6 +60,7 @@ RUN_KEYS = [
     'sampling',
     'recorded_sampling',
     'signal',
+    'plant',  # the simulated actuator's plant (issue 32); null for these bags
     'topics',
     'segments',
     'timing',
