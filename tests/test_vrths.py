@@ -147,6 +147,8 @@ def test_rths_benchmark_vrths_writes_its_tables_and_figures(tmp_path):
         '2',
         '--workers',
         '1',
+        '--duration',
+        '10',  # the motion's first 10 s: every criterion, both trials valid
         '--config-dir',
         CONFIG,
         '--data-dir',
