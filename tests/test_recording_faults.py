@@ -229,7 +229,8 @@ def test_an_mcap_damaged_past_its_header_is_named_damaged_with_the_byte(tmp_path
     data = bytearray(mcap.read_bytes())
     if where == 'after the header':
         (bag / 'metadata.yaml').unlink()
-        cut = data.index(b'\x04', 8)  # the header record's end: the first channel record
+        assert data[8] == 0x01  # the header record, right after the magic
+        cut = 17 + int.from_bytes(data[9:17], 'little')  # its end
         data[cut:] = b'\xee' + os.urandom(50_000)
     else:
         chunks = [i for i in range(len(data) - 1) if data[i] == 0x06 and data[i + 9] in (0, 1)]
