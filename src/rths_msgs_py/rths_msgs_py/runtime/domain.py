@@ -215,7 +215,7 @@ def hold_domain(domain_id: int, *, out_dir: Path) -> Iterator[None]:
         holder = {
             'out_dir': str(out_dir.resolve()),
             'pid': os.getpid(),
-            'user': getpass.getuser(),
+            'user': _user(),
             'host': socket.gethostname(),
             'started': datetime.now(UTC).isoformat(timespec='seconds'),
         }
@@ -230,6 +230,14 @@ def hold_domain(domain_id: int, *, out_dir: Path) -> Iterator[None]:
             fcntl.flock(fd, fcntl.LOCK_UN)
     finally:
         os.close(fd)
+
+
+def _user() -> str:
+    """The user name of this process (its uid where the system has no name for it)."""
+    try:
+        return getpass.getuser()
+    except (KeyError, OSError):  # a uid with no passwd entry (a container)
+        return f'uid {os.getuid()}'
 
 
 def _holder(path: Path) -> str:
