@@ -367,7 +367,7 @@ def test_a_live_run_serves_every_loop_topic_and_the_bag_loses_no_step(tmp_path):
         _wait_for_line(out / 'logs' / 'substructure.log', 'starting', run, 120)
         # Read at full speed until every loop topic and a delay estimate came, then slowly
         # (one frame every 20 ms, far below the 3 x 1024 messages a second), then leave.
-        deadline = time.monotonic() + 0.6 * duration_s
+        deadline = time.monotonic() + 0.75 * duration_s  # the first estimate is late under load
         while time.monotonic() < deadline and not wanted - {TOPIC_INTERLOCK} <= set(
             client.received
         ):

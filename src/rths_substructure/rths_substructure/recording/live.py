@@ -489,6 +489,10 @@ class LiveView:
         """
         view = cls(config=config, topics=topics, warn=warn)
         view._open()
+        # The estimate's imports (scipy.signal's Welch) now, before the run starts, not on
+        # the viewer's thread at its first estimate: it runs niced, and under load a short
+        # run would end before they are done.
+        _metrics()[0].warm_up()
         view._thread.start()
         return view
 
@@ -571,9 +575,6 @@ class LiveView:
             with contextlib.suppress(OSError, AttributeError):
                 tid = threading.get_native_id()
                 os.setpriority(os.PRIO_PROCESS, tid, os.getpriority(os.PRIO_PROCESS, tid) + 10)
-        # The estimate's imports (scipy.signal's Welch) before the loop starts, not at its
-        # first estimate: they take a second or more, and a short run would end first.
-        _metrics()[0].warm_up()
         while not self._stop.wait(self.config.poll_s):
             try:
                 while batch := self.queue.drain(limit=self.config.batch):
