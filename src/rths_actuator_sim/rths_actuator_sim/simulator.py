@@ -410,6 +410,7 @@ class ActuatorSimulator:
         self.specimen = specimen
         self.limits = limits or ActuatorLimits()
         self.command_limits = command_limits or CommandLimits()
+        self._limit_commands = self.command_limits.limited  # once, not at every step
         self._window = max(1, round(COMMAND_VELOCITY_WINDOW_S * plant.rate_hz))
         self.noise = noise or SensorNoise()
         self.converters = converters
@@ -599,7 +600,7 @@ class ActuatorSimulator:
         if not math.isfinite(command) or abs(command) > self.limits.stroke_m:
             self._trip(f'command {command!r} m beyond the stroke +-{self.limits.stroke_m:g} m')
             return s.trip  # type: ignore[return-value]
-        if self.command_limits.limited:
+        if self._limit_commands:
             reason = self._command_fault(command)
             if reason:
                 self._trip(reason)
@@ -770,7 +771,7 @@ class ActuatorSimulator:
         """
         s, plant, limits = self._s, self._s.plant, self.limits
         accepted = np.isfinite(cmds) & (np.abs(cmds) <= limits.stroke_m)
-        if self.command_limits.limited:
+        if self._limit_commands:
             accepted &= self._within_command_limits(cmds)
         ok = cmds.size if accepted.all() else int(np.argmin(accepted))
         held = cmds[:ok] if self.converters is None else self.converters.convert(cmds[:ok])
@@ -808,7 +809,7 @@ class ActuatorSimulator:
             s.x = response.state(done)
             s.delay_line = line[done : done + plant.delay_steps].tolist()
             s.prev_displacement, s.prev_velocity = last.displacement, last.velocity
-            if self.command_limits.limited:
+            if self._limit_commands:
                 s.commands = self._command_history(cmds[:done])[done:].tolist()
             s.step += done
             s.last = last
