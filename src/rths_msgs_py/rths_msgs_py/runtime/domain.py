@@ -86,11 +86,10 @@ def look_at_domain(domain_id: int, *, wait_s: float = PROBE_S) -> DomainPeers:
     import rclpy
     from rclpy.context import Context
     from rclpy.executors import SingleThreadedExecutor
-    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
     from rclpy.signals import SignalHandlerOptions
     from std_msgs.msg import String
 
-    from rths_msgs_py.runtime.ros import use_rths_transports
+    from rths_msgs_py.runtime.ros import LATCHED_QOS, use_rths_transports
 
     use_rths_transports()
     context = Context()
@@ -109,13 +108,7 @@ def look_at_domain(domain_id: int, *, wait_s: float = PROBE_S) -> DomainPeers:
             with contextlib.suppress(ContractError):
                 runs.append(decode_status(msg.data))
 
-        latched = QoSProfile(
-            reliability=ReliabilityPolicy.RELIABLE,
-            history=HistoryPolicy.KEEP_LAST,
-            depth=10,
-            durability=DurabilityPolicy.TRANSIENT_LOCAL,
-        )
-        node.create_subscription(String, TOPIC_RUN_INFO, take, latched)
+        node.create_subscription(String, TOPIC_RUN_INFO, take, LATCHED_QOS)
         executor = SingleThreadedExecutor(context=context)
         executor.add_node(node)
         end = time.monotonic() + wait_s
