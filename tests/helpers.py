@@ -9,9 +9,11 @@ from __future__ import annotations
 import contextlib
 import json
 import os
+import select
 import signal
 import subprocess
 import sys
+import time
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -35,6 +37,8 @@ _next_domain = iter(
 """Domain ids from 101 down: each worker of a parallel run takes every ``count``-th one (a lone
 pytest process starts lower by its pid, away from another one's)."""
 _next_tag = iter(range(1_000_000))
+_unread: dict[int, bytes] = {}
+"""What :func:`wait_for_line` read past the line it waited for, by process id."""
 
 
 def cpu_latency_requests_possible() -> bool:
@@ -48,9 +52,16 @@ def cpu_latency_requests_possible() -> bool:
 
 
 def isolated_env() -> dict[str, str]:
-    """Environment with a ROS_DOMAIN_ID of its own and localhost-only discovery."""
+    """Environment with a ROS_DOMAIN_ID of its own and localhost-only discovery.
+
+    The domain's shared-memory ports that killed processes left (an earlier run's faults) are
+    removed, as the launcher removes them: a node opening one would wait forever.
+    """
+    from rths_msgs_py.runtime.shared_memory import remove_stale_ports
+
     env = dict(os.environ)
     env['ROS_DOMAIN_ID'] = str(next(_next_domain))
+    remove_stale_ports(int(env['ROS_DOMAIN_ID']))
     env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     # every process started with this environment carries the tag, its children too (a
     # compensator's design worker): how assert_no_process_left finds what was orphaned
@@ -198,6 +209,35 @@ def write_experiment(path: Path, *, duration_s: float = 6.0, **sections: dict) -
             target = doc[node]['ros__parameters']
     path.write_text(yaml.safe_dump(doc))
     return path
+
+
+def wait_for_line(proc: subprocess.Popen, line: str, *, timeout: float = 30.0) -> None:
+    """Until ``proc`` prints ``line`` (a whole line of its stdout, a pipe); fails at ``timeout``.
+
+    Reads the pipe's descriptor with a deadline, so a process that never prints the line fails
+    the test in ``timeout`` with what it did print, instead of blocking in ``readline``.
+    """
+    assert proc.stdout is not None
+    fd = proc.stdout.fileno()
+    pending = _unread.pop(proc.pid, b'')
+    deadline = time.monotonic() + timeout
+    wanted = line.encode()
+    printed: list[bytes] = []
+    while True:
+        while b'\n' in pending:
+            one, pending = pending.split(b'\n', 1)
+            printed.append(one)
+            if one.strip() == wanted:
+                _unread[proc.pid] = pending
+                return
+        left = deadline - time.monotonic()
+        ready = select.select([fd], [], [], left)[0] if left > 0 else []
+        chunk = os.read(fd, 65536) if ready else b''
+        if not chunk:
+            ended = 'it ended' if proc.poll() is not None else f'{timeout:g} s passed'
+            shown = b' | '.join([*printed, pending]).decode(errors='replace')
+            raise AssertionError(f'no {line!r} from the process ({ended}); it printed: {shown!r}')
+        pending += chunk
 
 
 @contextlib.contextmanager

@@ -9,10 +9,11 @@ import subprocess
 import sys
 import textwrap
 import time
+from pathlib import Path
 
 import pytest
 
-from helpers import isolated_env
+from helpers import isolated_env, wait_for_line
 
 NODE_SCRIPT = textwrap.dedent(
     """
@@ -30,10 +31,15 @@ NODE_SCRIPT = textwrap.dedent(
             super().__init__('closing')
             self._pub = self.create_publisher(String, 'rths_close_test', LATCHED_QOS)
             self.finished = Future()
+            self._matched = False
             self.create_timer(0.01, self._publish)
+            print('up', flush=True)
 
         def _publish(self):
             self._pub.publish(String(data='x' * 1000))
+            if not self._matched and self._pub.get_subscription_count() > 0:
+                self._matched = True
+                print('matched', flush=True)
             if END.exists() and not self.finished.done():
                 self.finished.set_result(0)
 
@@ -62,22 +68,13 @@ READER_SCRIPT = textwrap.dedent(
 )
 
 
-def _start(script: str, *args: str, env: dict[str, str]) -> subprocess.Popen:
-    return subprocess.Popen(
-        [sys.executable, '-c', script, *args],
-        env=env,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
-
-
-def _wait_for_line(proc: subprocess.Popen, line: str, timeout: float = 30.0) -> None:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if proc.stdout.readline().strip() == line:
-            return
-    pytest.fail(f'no {line!r} from the process')
+def _start(script: str, *args: str, env: dict[str, str], stderr: Path) -> subprocess.Popen:
+    """``script`` in a process; its stderr goes to the file ``stderr`` (a pipe nobody reads
+    could fill and stop it)."""
+    with stderr.open('w') as err:
+        return subprocess.Popen(
+            [sys.executable, '-c', script, *args], env=env, stdout=subprocess.PIPE, stderr=err
+        )
 
 
 def _closed_in(proc: subprocess.Popen, timeout: float = 15.0) -> float:
@@ -97,16 +94,19 @@ def test_acknowledgements_a_stopped_reader_never_sends_are_waited_for_a_bounded_
     during the close cuts even that short."""
     env = isolated_env()
     end = tmp_path / 'end'
-    reader = _start(READER_SCRIPT, env=env)
+    reader = _start(READER_SCRIPT, env=env, stderr=tmp_path / 'reader.err')
     node = None
     try:
-        _wait_for_line(reader, 'reading')
-        node = _start(NODE_SCRIPT, 'acks', str(end), env=env)
-        time.sleep(4.0)  # matched, publishing
+        wait_for_line(reader, 'reading')
+        node = _start(NODE_SCRIPT, 'acks', str(end), env=env, stderr=tmp_path / 'node.err')
+        # Stopped only once the node is up: a process stopped while another one's participant
+        # is created can hold the shared-memory discovery port, and the creation then waits.
+        wait_for_line(node, 'matched', timeout=60.0)
+        time.sleep(0.5)  # publishing to the reader
         os.kill(reader.pid, signal.SIGSTOP)
         time.sleep(0.5)  # unacknowledged samples pile up
         end.touch()
-        _wait_for_line(node, 'closing')
+        wait_for_line(node, 'closing')
         if hurried:
             time.sleep(0.3)
             node.send_signal(signal.SIGINT)
@@ -116,7 +116,7 @@ def test_acknowledgements_a_stopped_reader_never_sends_are_waited_for_a_bounded_
             assert took < 1.0, took
         else:
             assert 1.3 < took < 3.0, took  # ACK_WAIT_S (1.5 s), and well inside CLOSE_LIMIT_S
-        assert 'close did not end' not in node.stderr.read()
+        assert 'close did not end' not in (tmp_path / 'node.err').read_text()
     finally:
         for proc in (reader, node):
             if proc is not None and proc.poll() is None:
@@ -128,13 +128,14 @@ def test_acknowledgements_a_stopped_reader_never_sends_are_waited_for_a_bounded_
 @pytest.mark.ros
 def test_a_close_that_hangs_ends_with_the_runs_code_and_says_where(tmp_path):
     env = isolated_env()
-    node = _start(NODE_SCRIPT, 'hang', str(tmp_path / 'never'), env=env)
+    node = _start(NODE_SCRIPT, 'hang', str(tmp_path / 'never'), env=env, stderr=tmp_path / 'err')
     try:
-        time.sleep(3.0)
+        wait_for_line(node, 'up', timeout=60.0)
+        time.sleep(0.5)  # spinning
         node.send_signal(signal.SIGINT)
-        _wait_for_line(node, 'closing')
+        wait_for_line(node, 'closing')
         took = _closed_in(node)
-        stderr = node.stderr.read()
+        stderr = (tmp_path / 'err').read_text()
         assert node.returncode == 130, stderr
         assert 3.5 < took < 4.8, took  # CLOSE_LIMIT_S (4 s), before the launcher's SIGTERM
         assert 'close did not end within 4 s; ending with code 130' in stderr

@@ -26,6 +26,7 @@ from rths_msgs_py.runtime.domain import (
     hold_domain,
     look_at_domain,
 )
+from rths_msgs_py.runtime.shared_memory import SHARED_MEMORY, domain_ports
 from rths_substructure.analysis.run import AnalysisError, read_run
 from rths_substructure.recording.bag import TYPESTORE, BagRecorder
 
@@ -121,10 +122,18 @@ def test_a_second_run_on_the_domain_is_refused_and_the_first_records_only_itself
     """Two ``rths run`` 3 s apart on one domain: the second refuses in one line naming the
     first, starts nothing and writes nothing; the first completes with its own run only. The
     domain's look (for runs with nodes on other computers) sees the first run's nodes, its
-    description and its recorder's folder."""
+    description and its recorder's folder. A port of the domain that a killed process left
+    is removed before the first run's nodes start, and said."""
     env = isolated_env()
     first_out = tmp_path / 'first'
     config = write_experiment(tmp_path / 'test.yaml', duration_s=12.0)
+    left_port = domain_ports(int(env['ROS_DOMAIN_ID']))[-1]
+    left = [
+        SHARED_MEMORY / f'fastrtps_port{left_port}',
+        SHARED_MEMORY / f'sem.fastrtps_port{left_port}_mutex',
+    ]
+    for path in left:
+        path.write_bytes(b'')
     first = subprocess.Popen(
         [str(RTHS), 'run', str(config), '--out', str(first_out), '--processes'],
         env=env,
@@ -152,12 +161,17 @@ def test_a_second_run_on_the_domain_is_refused_and_the_first_records_only_itself
         ), peers
         assert 'signal test of 12288 steps at 1024 Hz (blwn, seed 1)' in said, said
         assert str(first_out / 'bag') in said, said
-        _, stderr = first.communicate(timeout=120)
+        stdout, stderr = first.communicate(timeout=120)
     finally:
         if first.poll() is None:
             first.kill()
             first.wait(timeout=30)
+        for path in left:
+            path.unlink(missing_ok=True)
     assert first.returncode == 0, stderr
+    said = f'removed the shared-memory port {left_port} of domain {env["ROS_DOMAIN_ID"]}, left'
+    assert said in stdout + stderr
+    assert not any(path.exists() for path in left)
     run = read_run(first_out / 'bag')
     assert run.run_info['run_id'] == peers.runs[0]['run_id']
     assert len(run.run_info['run_id']) == 12

@@ -29,6 +29,7 @@ from rths_msgs_py.errors import ExitCode
 from rths_msgs_py.files import load_yaml
 from rths_msgs_py.runtime.domain import hold_domain, require_free_domain
 from rths_msgs_py.runtime.realtime import STACKS_SIGNAL, die_with_parent
+from rths_msgs_py.runtime.shared_memory import remove_stale_ports
 from rths_substructure.experiment.config import WILDCARD, Experiment, node_parameters
 
 NODE_MODULES: dict[str, str] = {
@@ -462,6 +463,13 @@ def run_experiment(
     with hold_domain(domain, out_dir=out_dir):  # one run per domain on this computer
         if remote:  # discovery reaches other computers: look at the domain itself too
             require_free_domain(domain, expected=remote)
+        stale = remove_stale_ports(domain)  # before any node: none of ours is opening one
+        if stale:
+            ports = 's' * (len(stale) > 1) + ' ' + ', '.join(map(str, stale))
+            say(
+                f'removed the shared-memory port{ports} of domain {domain}, left by a killed '
+                'process (a node opening one would have waited forever)'
+            )
         return _run_launched(
             experiment,
             out_dir,
