@@ -108,7 +108,8 @@ def test_a_limit_that_is_not_positive_is_refused_naming_it(bad):
 
 def test_the_limits_of_a_structure_test_come_from_its_reference_and_reach_the_graph(tmp_path):
     experiment = load_experiment(CONFIG / 'rths_elcentro_fir.yaml')
-    x = planned_displacement(experiment.plan)
+    motion = planned_displacement(experiment.plan)
+    x = motion.samples(0, motion.steps)
     derived = experiment.derived['actuator_sim']
     assert derived['command_limits.displacement_m'] == pytest.approx(
         MARGINS['displacement_m'] * np.max(np.abs(x)), rel=1e-3

@@ -31,6 +31,8 @@ from rths_substructure.dynamics.partitioned import (
 from rths_substructure.dynamics.signals import (
     BandLimitedWhiteNoise,
     CsvSignal,
+    SampleArray,
+    SignalSamples,
     occupied_band,
 )
 from rths_substructure.dynamics.structure import (
@@ -187,7 +189,7 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
     ParameterSpec(
         name='signal.duration_s',
         default=20.0,
-        description='BLWN duration in s.',
+        description='BLWN duration in s (beyond 1 h made in 60 s segments as it is played).',
         read_only=True,
         min_value=0.0,
         max_value=86400.0,
@@ -277,9 +279,19 @@ class SubstructureConfigError(RthsError, ValueError):
 
 @dataclass(frozen=True, kw_only=True)
 class SignalPlan:
-    """The desired displacement to play and what the analysis needs to know of it."""
+    """The desired displacement to play and what the analysis needs to know of it.
 
-    desired: FloatArray
+    Attributes:
+        source: The desired displacement by range of steps: held whole, or made segment by
+            segment as it is read (a long band-limited white noise), so that a plan's memory
+            does not grow with the test's length.
+        rate_hz: The loop rate.
+        band_hz: The signal's band.
+        description: What the run's description and analysis say of the signal.
+
+    """
+
+    source: SignalSamples
     rate_hz: float
     band_hz: tuple[float, float]
     description: dict[str, Any]
@@ -287,7 +299,12 @@ class SignalPlan:
     @property
     def steps(self) -> int:
         """Number of loop steps."""
-        return int(self.desired.size)
+        return self.source.steps
+
+    @cached_property
+    def desired(self) -> FloatArray:
+        """The whole desired displacement at once (for in-process runs and studies)."""
+        return self.source.samples(0, self.steps)
 
 
 def plan_signal(given: Mapping[str, Any], *, base_dir: Path | None = None) -> SignalPlan:
@@ -314,7 +331,7 @@ def plan_signal(given: Mapping[str, Any], *, base_dir: Path | None = None) -> Si
             seed=int(values['signal.seed']),
             taper_s=float(values['signal.taper_s']),
         )
-        desired = signal.generate(rate)
+        source: SignalSamples = signal.samples(rate)
         band = signal.band_hz()
         description |= {
             'bandwidth_hz': signal.bandwidth_hz,
@@ -329,12 +346,13 @@ def plan_signal(given: Mapping[str, Any], *, base_dir: Path | None = None) -> Si
             raise SubstructureConfigError(msg)
         path = resolve_path(raw, base_dir)
         desired = CsvSignal(path=path, scale=float(values['signal.csv_scale'])).generate(rate)
+        if not np.all(np.isfinite(desired)):
+            msg = 'signal: the desired displacement is not finite'
+            raise SubstructureConfigError(msg)
+        source = SampleArray(values=desired)
         band = occupied_band(desired, rate)
         description |= {'csv_file': str(path)}
-    if not np.all(np.isfinite(desired)):
-        msg = 'signal: the desired displacement is not finite'
-        raise SubstructureConfigError(msg)
-    return SignalPlan(desired=desired, rate_hz=rate, band_hz=band, description=description)
+    return SignalPlan(source=source, rate_hz=rate, band_hz=band, description=description)
 
 
 @dataclass(frozen=True, kw_only=True)

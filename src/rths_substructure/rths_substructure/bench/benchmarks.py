@@ -662,25 +662,99 @@ def bench_vrths(
     return out | {'graph_s': graph_s, 'graph_x_real_time': record_s / graph_s}
 
 
-def _analysis_peak_mb(bag: Path) -> float:
-    """Peak resident memory (MB) of ``rths analyze BAG`` in a process of its own."""
+def _peak_of(argv: list[str], what: str) -> tuple[float, str]:
+    """Peak resident memory (MB) of ``argv`` in a process of its own, and what it printed."""
     import os
     import subprocess
-    import sys
 
-    with tempfile.TemporaryFile() as errors:
-        proc = subprocess.Popen(  # noqa: S603 - our own interpreter and module
-            [sys.executable, '-m', 'rths_substructure.cli.main', 'analyze', str(bag)],
-            stdout=subprocess.DEVNULL,
-            stderr=errors,
-        )
+    with tempfile.TemporaryFile() as errors, tempfile.TemporaryFile() as output:
+        proc = subprocess.Popen(argv, stdout=output, stderr=errors)  # noqa: S603 - our own
         _, status, usage = os.wait4(proc.pid, 0)
         proc.returncode = os.waitstatus_to_exitcode(status)
         if proc.returncode != 0:
             errors.seek(0)
-            msg = f'rths analyze {bag} failed: {errors.read().decode(errors="replace")}'
+            msg = f'{what} failed: {errors.read().decode(errors="replace")}'
             raise RuntimeError(msg)
-    return usage.ru_maxrss / 1024
+        output.seek(0)
+        return usage.ru_maxrss / 1024, output.read().decode()
+
+
+def _analysis_peak_mb(bag: Path) -> float:
+    """Peak resident memory (MB) of ``rths analyze BAG`` in a process of its own."""
+    import sys
+
+    argv = [sys.executable, '-m', 'rths_substructure.cli.main', 'analyze', str(bag)]
+    return _peak_of(argv, f'rths analyze {bag}')[0]
+
+
+_PLAN_SCRIPTS = {
+    'launcher': """
+import sys, time
+t = time.perf_counter()
+from rths_substructure.experiment.config import load_experiment
+from rths_substructure.graph.launch import write_run_config
+experiment = load_experiment(sys.argv[1])
+write_run_config(experiment, sys.argv[2])
+print(time.perf_counter() - t)
+""",
+    'substructure node': """
+import sys, time
+t = time.perf_counter()
+from rths_substructure.experiment.config import load_experiment
+from rths_substructure.dynamics.signals import SamplePlayer
+from rths_substructure.parameters import plan_test
+values = load_experiment(sys.argv[2]).parameters['substructure']
+player = SamplePlayer(plan_test(values).source)
+player(0)
+print(time.perf_counter() - t)
+""",
+    'whole record (before)': """
+import sys, time
+t = time.perf_counter()
+import numpy as np
+from rths_substructure.dynamics.signals import band_limited_record, fade_window
+from rths_substructure.experiment.config import load_experiment
+noise = load_experiment(sys.argv[1]).parameters['substructure']['signal']
+rate = 1024.0
+n = round(noise['duration_s'] * rate)
+x = band_limited_record(
+    n, rate_hz=rate, bandwidth_hz=noise['bandwidth_hz'], peak=noise['peak_m'],
+    rng=np.random.default_rng(noise['seed']), fade=fade_window(n, round(0.5 * rate)),
+)
+velocity = np.max(np.abs(np.diff(np.r_[np.zeros(10), x], 10)))
+print(time.perf_counter() - t)
+""",
+}
+"""What happens before a long test's first step: the launcher (its experiment checked, its
+command limits derived, its run's parameters written) and the substructure node (its plan
+and first block of samples); against them the same noise held whole as one record, as every
+BLWN was before long ones were streamed."""
+
+
+def bench_plan(*, hours: float = 24.0) -> dict[str, tuple[float, float]]:
+    """Seconds and peak memory before a long BLWN test starts, against holding it whole.
+
+    The test is ``config/tracking_blwn.yaml`` lengthened to ``hours``; each stage runs in a
+    process of its own (its peak from the kernel's ``wait4``), from a cold interpreter.
+    """
+    import sys
+
+    base = yaml.safe_load(Path('config/tracking_blwn.yaml').read_text())
+    base['substructure']['ros__parameters']['signal']['duration_s'] = 3600.0 * hours
+    figures: dict[str, tuple[float, float]] = {}
+    with tempfile.TemporaryDirectory() as scratch:
+        config = Path(scratch) / 'long.yaml'
+        config.write_text(yaml.safe_dump(base))
+        run_config = Path(scratch) / 'config.yaml'
+        for name, script in _PLAN_SCRIPTS.items():
+            argv = [sys.executable, '-c', script, str(config), str(run_config)]
+            peak, printed = _peak_of(argv, f'bench plan ({name})')
+            figures[name] = (float(printed.split()[-1]), peak)
+    print(f'before the first step of {hours:g} h of BLWN at 1024 Hz (a process each, cold):')
+    print(f'  {"stage":<26}{"seconds":>9}{"peak MB":>9}')
+    for name, (seconds, peak) in figures.items():
+        print(f'  {name:<26}{seconds:>9.1f}{peak:>9.0f}')
+    return figures
 
 
 def bench_memory(

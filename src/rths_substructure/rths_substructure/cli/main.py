@@ -395,6 +395,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
         bench_loop,
         bench_main,
         bench_memory,
+        bench_plan,
         bench_sweep,
         bench_throughput,
         bench_vrths,
@@ -414,6 +415,8 @@ def cmd_bench(args: argparse.Namespace) -> int:
         bench_vrths(config_dir=Path('config'), data_dir=Path('data'))
     if args.which in ('all', 'memory'):
         bench_memory(minutes=tuple(args.memory_minutes), domain_id=args.domain_id)
+    if args.which in ('all', 'plan'):
+        bench_plan(hours=args.plan_hours)
     if args.which in ('all', 'main'):
         bench_main(domain_id=args.domain_id)
     return ExitCode.OK
@@ -550,6 +553,7 @@ def build_parser() -> argparse.ArgumentParser:
             'sweep',
             'vrths',
             'memory',
+            'plan',
             'main',
         ),
     )
@@ -567,6 +571,12 @@ def build_parser() -> argparse.ArgumentParser:
         default=(1.0, 10.0),
         metavar=('SHORT', 'LONG'),
         help='bench memory: the two test lengths compared (default 1 and 10 minutes)',
+    )
+    bench.add_argument(
+        '--plan-hours',
+        type=float,
+        default=24.0,
+        help='bench plan: the length of the BLWN test planned (default 24 hours)',
     )
     bench.add_argument('--domain-id', type=domain_id, default=None)
     bench.add_argument(

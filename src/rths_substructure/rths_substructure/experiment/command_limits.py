@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 
 from rths_actuator_sim.simulator import COMMAND_VELOCITY_WINDOW_S
-from rths_msgs_py.arrays import FloatArray
+from rths_substructure.dynamics.signals import SampleArray, SignalSamples, blocks_of
 from rths_substructure.parameters import PartitionedPlan, SignalPlan, StructurePlan, TestPlan
 
 MARGINS: dict[str, float] = {'displacement_m': 3.0, 'velocity_m_s': 10.0, 'step_m': 10.0}
@@ -32,16 +32,41 @@ is still (the vRTHS benchmark's sample controller, measured); these floors are t
 and still far below a run-away's (1.1 m/s in the case that asked for the limits)."""
 
 
-def planned_displacement(plan: TestPlan) -> FloatArray:
-    """The interface displacement the test plans to impose, per step."""
+def planned_displacement(plan: TestPlan) -> SignalSamples:
+    """The interface displacement the test plans to impose, per step (read by range)."""
     if isinstance(plan, SignalPlan):
-        return plan.desired
+        return plan.source
     if isinstance(plan, StructurePlan):  # the monolithic frame, solved exactly (fast)
-        return plan.setup.exact_reference()
+        return SampleArray(values=plan.setup.exact_reference())
     if isinstance(plan, PartitionedPlan):
-        return plan.reference.displacement
+        return SampleArray(values=plan.reference.displacement)
     msg = f'no planned displacement for a {type(plan).__name__}'
     raise TypeError(msg)
+
+
+BLOCK = 1 << 18
+"""Samples read at a time when a plan's motion is measured: a long one is never held whole."""
+
+
+def planned_peaks(plan: TestPlan) -> dict[str, float]:
+    """The planned motion's peaks, read block by block.
+
+    Its displacement, its velocity over the command-velocity window (from rest before step 0)
+    and its step-to-step jump (from 0 before step 0).
+    """
+    window = max(1, round(COMMAND_VELOCITY_WINDOW_S * plan.rate_hz))
+    before = np.zeros(window)  # the motion's last ``window`` samples before a block: at rest
+    peaks = dict.fromkeys(MARGINS, 0.0)
+    for x in blocks_of(planned_displacement(plan), BLOCK):
+        rest = np.r_[before, x]
+        peaks['displacement_m'] = max(peaks['displacement_m'], float(np.max(np.abs(x))))
+        peaks['velocity_m_s'] = max(
+            peaks['velocity_m_s'], float(np.max(np.abs(rest[window:] - rest[:-window])))
+        )
+        peaks['step_m'] = max(peaks['step_m'], float(np.max(np.abs(np.diff(rest[-x.size - 1 :])))))
+        before = rest[-window:]
+    peaks['velocity_m_s'] *= plan.rate_hz / window
+    return peaks
 
 
 def derived_command_limits(plan: TestPlan, given: dict[str, Any]) -> dict[str, float]:
@@ -56,16 +81,7 @@ def derived_command_limits(plan: TestPlan, given: dict[str, Any]) -> dict[str, f
     unset = [n for n in MARGINS if not float(given.get(f'command_limits.{n}', 0.0))]
     if not unset:
         return {}
-    x = planned_displacement(plan)
-    window = max(1, round(COMMAND_VELOCITY_WINDOW_S * plan.rate_hz))
-    rest = np.r_[np.zeros(window), x]
-    peaks = {
-        'displacement_m': float(np.max(np.abs(x), initial=0.0)),
-        'velocity_m_s': float(
-            np.max(np.abs(rest[window:] - rest[:-window]), initial=0.0) * plan.rate_hz / window
-        ),
-        'step_m': float(np.max(np.abs(np.diff(np.r_[0.0, x])), initial=0.0)),
-    }
+    peaks = planned_peaks(plan)
     return {
         f'command_limits.{n}': float(f'{max(MARGINS[n] * peaks[n], FLOORS[n]):.4g}') for n in unset
     }

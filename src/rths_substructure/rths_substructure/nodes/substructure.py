@@ -74,6 +74,7 @@ from rths_msgs_py.runtime.ticker import Ticker
 from rths_msgs_py.runtime.wire import decode_loop_sample, encode_loop_sample
 from rths_substructure.analysis.timing import LoopTiming
 from rths_substructure.dynamics.integrators import IntegrationError
+from rths_substructure.dynamics.signals import SamplePlayer
 from rths_substructure.parameters import PARAMETERS, PartitionedPlan, SignalPlan, plan_test
 
 SETTLE_S = 0.1
@@ -92,6 +93,9 @@ class SubstructureNode(Node):
         if not isinstance(self._plan, SignalPlan):  # its reference now, not at step 0
             _ = self._plan.reference
         self._structure = None if isinstance(self._plan, SignalPlan) else self._plan.substructure()
+        self._desired = (  # read a block at a time: a long noise is made as it is played
+            SamplePlayer(self._plan.source) if isinstance(self._plan, SignalPlan) else None
+        )
         self._next_desired = 0.0
         self._realtime = self._values['pacing'] == 'realtime'
         self._timing = LoopTiming(rate_hz=self._plan.rate_hz)
@@ -320,11 +324,13 @@ class SubstructureNode(Node):
 
     def _send(self, step: int) -> None:
         self._step = step
+        # read before the wait: the read can make the next segment of a long noise
+        planned = None if self._desired is None else self._desired(step)
         if self._realtime and self._timing.start is not None:
             wait_until(self._timing.due(step), spin_s=self._spin_s)
         self._sent_at = time.monotonic()
-        if self._structure is None:
-            position = float(self._plan.desired[step])  # type: ignore[union-attr]
+        if planned is not None:
+            position = planned
         else:
             position = self._next_desired
             reference = self._plan.reference  # type: ignore[union-attr]
