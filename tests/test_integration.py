@@ -24,6 +24,7 @@ from rths_compensator.metrics import mean_delay
 from rths_msgs_py.contract import LOOP_TOPICS, TOPIC_TYPES
 from rths_msgs_py.models.plants import MODEL_1
 from rths_substructure.analysis.run import loop_arrays, read_run
+from rths_substructure.dynamics.signals import STREAMED_ABOVE_S, NoiseSegments
 from rths_substructure.experiment.config import load_experiment
 from rths_substructure.graph.launch import NODE_MODULES
 
@@ -222,15 +223,17 @@ def _interrupt_midway(
     compose: bool = False,
     storage: str = 'mcap',
     sections: dict[str, dict] | None = None,
+    duration_s: float = 60.0,
 ) -> tuple[Path, int, str]:
-    """Start a 60 s run, call ``kill(pids, launcher)`` ``after_s`` into the loop, wait.
+    """Start a run (60 s by default), call ``kill(pids, launcher)`` ``after_s`` into the loop,
+    wait.
 
     ``sections`` are parameter overrides by node (:func:`write_experiment`). Then no process
     the run started is left, nor any of theirs (a design worker).
     """
     config = write_experiment(
         tmp_path / 'long.yaml',
-        duration_s=60.0,
+        duration_s=duration_s,
         recorder={'storage': storage},
         **(sections or {}),
     )
@@ -520,7 +523,12 @@ def _signal_times(sig: int, times: int):
     ids=['SIGINT', 'SIGTERM', 'SIGINT-3-times', 'SIGINT-composed'],
 )  # fmt: skip
 def test_ctrl_c_stops_every_process_and_closes_the_bag(tmp_path, sig, times, compose):
-    out, code, stderr = _interrupt_midway(tmp_path, _signal_times(sig, times), compose=compose)
+    """The composed case plans two hours of BLWN, which the substructure makes in segments as
+    it plays them: the bag's desired displacement is the plan's, sample for sample."""
+    duration_s = 7200.0 if compose else 60.0
+    out, code, stderr = _interrupt_midway(
+        tmp_path, _signal_times(sig, times), compose=compose, duration_s=duration_s
+    )
     # an ordinary stop is not a failure: no node logs an error, no warning on the console
     logs = {p.name: p.read_text() for p in (out / 'logs').glob('*.log')}
     assert not {n: t for n, t in logs.items() if '[ERROR]' in t}, logs
@@ -545,6 +553,11 @@ def test_ctrl_c_stops_every_process_and_closes_the_bag(tmp_path, sig, times, com
     assert {n: c for n, c in codes.items() if n != 'recorder'} == dict.fromkeys(loop, 130)
     assert codes['recorder'] in (0, 130)
     assert_no_process_left(out)
+    if duration_s > STREAMED_ABOVE_S:
+        desired = loop_arrays(read_run(out / 'bag'))['desired']
+        plan = load_experiment(tmp_path / 'long.yaml').signal.source
+        assert isinstance(plan, NoiseSegments)
+        np.testing.assert_array_equal(desired, plan.samples(0, desired.size))
 
 
 def test_interlock_trip_ends_the_test_and_keeps_the_data(tmp_path):

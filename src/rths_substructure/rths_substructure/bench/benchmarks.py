@@ -690,36 +690,39 @@ def _analysis_peak_mb(bag: Path) -> float:
 _PLAN_SCRIPTS = {
     'launcher': """
 import sys, time
+from pathlib import Path
 t = time.perf_counter()
 from rths_substructure.experiment.config import load_experiment
 from rths_substructure.graph.launch import write_run_config
-experiment = load_experiment(sys.argv[1])
-write_run_config(experiment, sys.argv[2])
+experiment = load_experiment(Path(sys.argv[1]))
+write_run_config(experiment, Path(sys.argv[2]))
 print(time.perf_counter() - t)
 """,
     'substructure node': """
 import sys, time
+from pathlib import Path
 t = time.perf_counter()
 from rths_substructure.experiment.config import load_experiment
 from rths_substructure.dynamics.signals import SamplePlayer
 from rths_substructure.parameters import plan_test
-values = load_experiment(sys.argv[2]).parameters['substructure']
+values = load_experiment(Path(sys.argv[2])).parameters['substructure']
 player = SamplePlayer(plan_test(values).source)
 player(0)
 print(time.perf_counter() - t)
 """,
     'whole record (before)': """
 import sys, time
+from pathlib import Path
 t = time.perf_counter()
 import numpy as np
 from rths_substructure.dynamics.signals import band_limited_record, fade_window
 from rths_substructure.experiment.config import load_experiment
-noise = load_experiment(sys.argv[1]).parameters['substructure']['signal']
+given = load_experiment(Path(sys.argv[1])).parameters['substructure']
 rate = 1024.0
-n = round(noise['duration_s'] * rate)
+n = round(given['signal.duration_s'] * rate)
 x = band_limited_record(
-    n, rate_hz=rate, bandwidth_hz=noise['bandwidth_hz'], peak=noise['peak_m'],
-    rng=np.random.default_rng(noise['seed']), fade=fade_window(n, round(0.5 * rate)),
+    n, rate_hz=rate, bandwidth_hz=given['signal.bandwidth_hz'], peak=given['signal.peak_m'],
+    rng=np.random.default_rng(given['signal.seed']), fade=fade_window(n, round(0.5 * rate)),
 )
 velocity = np.max(np.abs(np.diff(np.r_[np.zeros(10), x], 10)))
 print(time.perf_counter() - t)
