@@ -42,9 +42,13 @@ test-fast: setup
 bench: setup
 	$(BIN)/rths bench
 
+# Style, the import contracts (import-linter, [tool.importlinter] in pyproject.toml) and the
+# types (mypy, [tool.mypy]).
 lint: setup
 	$(BIN)/ruff check src tests
 	$(BIN)/ruff format --check src tests
+	$(BIN)/lint-imports --no-cache
+	$(BIN)/mypy
 
 # Re-pin every dependency from requirements.txt in a scratch venv.
 constraints:

@@ -1,10 +1,10 @@
-"""The code's layout, read from the source (no import): who may import the CLI and rclpy.
+"""The code's layout: its import contracts, and how the tests reach the code.
 
-* The command-line tool is the top layer: no other module imports a ``*.cli`` module (the
-  CLI's own modules import each other, and ``rths_compensator.cli`` adds ``rths design`` to the
-  ``rths`` parser), and tests reach the CLI through the installed ``rths`` only.
-* Each package's core has no ROS 2 import: only the node modules, ``rths_msgs_py.runtime``'s
-  ROS wrapper and ``rths param`` import rclpy or ROS message packages.
+* The layers are import-linter contracts (``[tool.importlinter]`` in pyproject.toml, run by
+  ``make lint`` too): the packages and the layers inside each, the command-line tool on top,
+  ROS 2 only in the node modules, the ROS runtime wrapper only in the nodes. They hold, and an
+  import that breaks one fails (a scratch copy with one added).
+* Tests reach the CLI through ``helpers.run_rths`` only.
 * Tests use public names only: no ``from x import _y``, no ``module._y``, no private name
   handed to ``monkeypatch.setattr`` and the like.
 """
@@ -12,6 +12,10 @@
 from __future__ import annotations
 
 import ast
+import os
+import shutil
+import subprocess
+import sys
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -22,34 +26,6 @@ from helpers import ROOT
 SRC = ROOT / 'src'
 TESTS = ROOT / 'tests'
 PACKAGES = ('rths_msgs_py', 'rths_compensator', 'rths_actuator_sim', 'rths_substructure')
-
-ROS_IMPORTERS = frozenset(
-    {
-        'rths_actuator_sim.node',
-        'rths_compensator.node',
-        'rths_msgs_py.runtime.domain',
-        'rths_msgs_py.runtime.ros',
-        'rths_substructure.cli.param',
-        'rths_substructure.nodes.recorder',
-        'rths_substructure.nodes.substructure',
-    }
-)
-"""The modules that import rclpy or a ROS message package themselves."""
-
-ROS_WRAPPER = 'rths_msgs_py.runtime.ros'
-ROS_WRAPPER_IMPORTERS = frozenset(
-    {
-        'rths_actuator_sim.node',
-        'rths_compensator.node',
-        'rths_msgs_py.runtime.domain',
-        'rths_substructure.nodes.container',
-        'rths_substructure.nodes.recorder',
-        'rths_substructure.nodes.substructure',
-        # from_joint_state, for messages read from a bag; a ratchet: this list only shrinks
-        'rths_substructure.analysis.run',
-    }
-)
-"""The modules that import rclpy through ``rths_msgs_py.runtime.ros``."""
 
 
 def source_modules() -> Iterator[tuple[str, Path]]:
@@ -95,12 +71,6 @@ def is_cli(module: str) -> bool:
     return parts[0] in PACKAGES and 'cli' in parts
 
 
-def is_ros(module: str) -> bool:
-    """rclpy or a ROS 2 interface package (``sensor_msgs``, ``rcl_interfaces``, ...)."""
-    top = module.partition('.')[0]
-    return top == 'rclpy' or top.endswith(('_msgs', '_interfaces'))
-
-
 def parsed(path: Path) -> ast.Module:
     return ast.parse(path.read_text(encoding='utf-8'), filename=str(path))
 
@@ -111,37 +81,54 @@ MODULES = {
 }
 
 
-def test_the_walk_finds_every_package_and_the_modules_named_here():
+def test_the_walk_finds_every_package():
     assert {name.partition('.')[0] for name in MODULES} == set(PACKAGES)
     assert len(MODULES) > 40
-    for name in ROS_IMPORTERS | ROS_WRAPPER_IMPORTERS | {ROS_WRAPPER}:
-        assert name in MODULES, f'{name}: no such module'
     assert is_cli('rths_substructure.cli.identify')
     assert is_cli('rths_compensator.cli')
     assert not is_cli('rths_substructure.studies.identification')
 
 
-def test_no_module_outside_the_cli_imports_the_cli():
-    offenders = {
-        name: sorted(m for m in imports if is_cli(m))
-        for name, (_, imports) in MODULES.items()
-        if not is_cli(name)
-    }
-    assert {name: cli for name, cli in offenders.items() if cli} == {}
+def lint_imports(cwd: Path, env: dict[str, str] | None = None) -> subprocess.CompletedProcess:
+    """``lint-imports`` (import-linter) on the contracts of ``cwd/pyproject.toml``."""
+    return subprocess.run(
+        [str(Path(sys.executable).parent / 'lint-imports'), '--no-cache'],
+        cwd=cwd,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=300,
+        check=False,
+    )
 
 
-def test_only_the_node_modules_import_rclpy():
-    importers = {name for name, (_, imports) in MODULES.items() if any(map(is_ros, imports))}
-    assert importers <= ROS_IMPORTERS, sorted(importers - ROS_IMPORTERS)
+def test_the_import_contracts_hold():
+    """The layers of pyproject.toml's [tool.importlinter] (also run by ``make lint``)."""
+    result = lint_imports(ROOT)
+    assert result.returncode == 0, result.stdout + result.stderr
+    assert 'Contracts: 9 kept, 0 broken.' in result.stdout, result.stdout
 
 
-def test_only_the_node_modules_import_the_ros_wrapper():
-    importers = {
-        name
-        for name, (_, imports) in MODULES.items()
-        if name != ROS_WRAPPER and any(m.startswith(ROS_WRAPPER) for m in imports)
-    }
-    assert importers <= ROS_WRAPPER_IMPORTERS, sorted(importers - ROS_WRAPPER_IMPORTERS)
+def test_a_forbidden_import_breaks_the_contracts(tmp_path):
+    """A scratch copy of the packages: ROS in a core module, and the actuator simulator
+    reaching into the compensator (independent packages); each breaks its contract alone."""
+    for package in PACKAGES:
+        shutil.copytree(
+            SRC / package / package, tmp_path / package, ignore=shutil.ignore_patterns('*.pyc')
+        )
+    shutil.copy(ROOT / 'pyproject.toml', tmp_path)
+    with (tmp_path / 'rths_compensator' / 'metrics.py').open('a') as module:
+        module.write('\nimport rclpy  # noqa\n')
+    with (tmp_path / 'rths_actuator_sim' / 'specimens.py').open('a') as module:
+        module.write('\nimport rths_compensator.metrics  # noqa\n')
+    env = dict(os.environ, PYTHONPATH=str(tmp_path))
+    result = lint_imports(tmp_path, env)
+    assert result.returncode == 1, result.stdout + result.stderr
+    out = ' '.join(result.stdout.split())
+    assert 'Contracts: 7 kept, 2 broken.' in out, out
+    assert 'rths_compensator.metrics -> rclpy' in out
+    assert 'rths_actuator_sim.specimens -> rths_compensator.metrics' in out
+    assert 'Only the node modules, the ROS runtime and rths param import ROS 2 BROKEN' in out
 
 
 CLI_ENTRY = 'rths_substructure.cli.main'

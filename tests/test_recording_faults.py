@@ -163,6 +163,50 @@ def test_a_truncated_mcap_is_read_record_by_record_up_to_the_cut(tmp_path, fract
     np.testing.assert_array_equal(arrays['desired'], 1e-4 * np.arange(run.steps_run))
 
 
+def _recompressed(mcap_file: Path, compression: str) -> None:
+    """Rewrite ``mcap_file`` with its chunks compressed (as other tools write bags)."""
+    from mcap.reader import make_reader
+    from mcap.writer import CompressionType, Writer
+
+    with mcap_file.open('rb') as source:
+        reader = make_reader(source)
+        summary = reader.get_summary()
+        assert summary is not None
+        messages = list(reader.iter_messages())
+    with mcap_file.open('wb') as target:
+        writer = Writer(target, compression=CompressionType[compression.upper()])
+        writer.start(profile='ros2', library='test')
+        for schema in summary.schemas.values():
+            writer.register_schema(schema.name, schema.encoding, schema.data)
+        for channel in summary.channels.values():
+            writer.register_channel(
+                channel.topic, channel.message_encoding, channel.schema_id, channel.metadata
+            )
+        for _, channel, message in messages:
+            writer.add_message(channel.id, message.log_time, message.data, message.publish_time)
+        writer.finish()
+
+
+@pytest.mark.parametrize('compression', ['lz4', 'zstd'])
+def test_a_cut_mcap_of_compressed_chunks_is_read_up_to_the_cut(tmp_path, compression):
+    """Chunks compressed by another tool's writer, the file cut inside one: every whole
+    chunk's messages are kept (the salvage once failed on them with a TypeError)."""
+    whole = _complete_bag(tmp_path / 'whole', 20000)
+    (mcap,) = whole.glob('*.mcap')
+    _recompressed(mcap, compression)
+    assert read_run(whole).steps_run == 20000  # the rewrite keeps every message
+    cut = tmp_path / 'cut'
+    shutil.copytree(whole, cut)
+    (cut / 'metadata.yaml').unlink()
+    (cut_mcap,) = cut.glob('*.mcap')
+    data = cut_mcap.read_bytes()
+    cut_mcap.write_bytes(data[: len(data) // 2])
+    run = read_run(cut)
+    assert 'cut short' in run.storage_note
+    assert 1000 < run.steps_run < 20000  # whole chunks before the cut, none after it
+    np.testing.assert_array_equal(loop_arrays(run)['desired'], 1e-4 * np.arange(run.steps_run))
+
+
 def test_a_complete_mcap_without_its_metadata_is_not_called_cut_short(tmp_path):
     whole = _complete_bag(tmp_path / 'whole', 500)
     (whole / 'metadata.yaml').unlink()

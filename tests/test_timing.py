@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from rths_msgs_py.runtime.realtime import TIMER_SLACK_NS, settle_process, timer_slack_ns
-from rths_substructure.analysis.timing import LoopTiming, latency_summary
+from rths_substructure.timing import LoopTiming, latency_summary
 
 T = TypeVar('T')
 

@@ -7,7 +7,7 @@ import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 from rths_actuator_sim.models import PHYSICAL_MODELS, PHYSICAL_PLANTS
 from rths_actuator_sim.models.transfer_system import TransferSystem
@@ -40,6 +40,7 @@ from rths_msgs_py.params import (
     SAMPLING,
     ParameterError,
     ParameterSpec,
+    ParameterValue,
     resolve,
 )
 from rths_msgs_py.runtime.realtime import REALTIME_PARAMETERS
@@ -153,7 +154,7 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
     ),
     DoubleArraySpec(
         name='specimen.schedule.times_s',
-        default=DoubleArray(),
+        default=cast('ParameterValue', DoubleArray()),  # ParameterValue names scalars only
         description=(
             "Times (s, increasing, >= 0) of the stiffness schedule's points; empty: no change. "
             'With vrths the plant is re-discretised (exact ZOH) for each factor before the run.'
@@ -162,7 +163,7 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
     ),
     DoubleArraySpec(
         name='specimen.schedule.factors',
-        default=DoubleArray(),
+        default=cast('ParameterValue', DoubleArray()),  # ParameterValue names scalars only
         description='Stiffness factors (> 0, 1 = nominal) at specimen.schedule.times_s.',
         read_only=True,
     ),

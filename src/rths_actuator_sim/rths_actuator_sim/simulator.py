@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import TypeVar
 
 import numpy as np
 import numpy.typing as npt
@@ -340,9 +341,11 @@ class PlantResponse:
         return np.asarray(x, dtype=float)
 
 
-def _backward_difference(
-    value: FloatArray | float, previous: FloatArray | float, dt: float
-) -> FloatArray | float:
+_Signal = TypeVar('_Signal', FloatArray, float)
+"""A signal's value: one step's (a float) or a record's (an array)."""
+
+
+def _backward_difference(value: _Signal, previous: _Signal, dt: float) -> _Signal:
     """``(value - previous) / dt``: the velocity (acceleration) of a plant without them."""
     return (value - previous) / dt
 
@@ -680,9 +683,7 @@ class ActuatorSimulator:
         y = hp.c @ x + hp.d_f * (kh * z)
         return float(y[0]), float(y[1]), float(y[2]), float(y[3]), x, z
 
-    def _force(
-        self, spring: FloatArray | float, vel: FloatArray | float, acc: FloatArray | float
-    ) -> FloatArray | float:
+    def _force(self, spring: _Signal, vel: _Signal, acc: _Signal) -> _Signal:
         """The specimen's restoring force from its spring force, velocity and acceleration."""
         spec = self.specimen
         return spring + spec.damping_n_s_per_m * vel + spec.mass_kg * acc

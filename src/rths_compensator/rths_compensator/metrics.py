@@ -104,6 +104,22 @@ class FrequencyResponseEstimate:
     coherence: FloatArray
 
 
+MIN_SEGMENT_S = 1.0
+"""Shortest segment whose frequency response is estimated (one Welch segment)."""
+BINS_IN_BAND = 8
+"""Welch segments are made long enough for this many frequencies in the input's band."""
+
+
+def welch_segment_s(band_hz: tuple[float, float], duration_s: float) -> float:
+    """Welch segment length for Eq. 17.
+
+    1 s (1 Hz bins) for wide bands, longer for narrow ones (an earthquake's interface response
+    sits below about 1 Hz), at most a quarter of the run.
+    """
+    wanted = max(MIN_SEGMENT_S, BINS_IN_BAND / max(band_hz[1] - band_hz[0], 1e-9))
+    return max(MIN_SEGMENT_S, min(wanted, duration_s / 4))
+
+
 def estimate_frequency_response(
     x: npt.ArrayLike, y: npt.ArrayLike, *, rate_hz: float, segment_s: float = 1.0
 ) -> FrequencyResponseEstimate:

@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, cast
 
 from rths_msgs_py.errors import RthsError
 from rths_msgs_py.sampling import DEFAULT_SAMPLING, SAMPLINGS
@@ -72,13 +72,15 @@ class ParameterSpec:
         if type(value) is not kind:
             msg = f'{self.name}: expected {kind.__name__}, got {value!r}'
             raise ParameterError(msg)
-        if kind is float and not math.isfinite(value):
+        if kind is float and isinstance(value, float) and not math.isfinite(value):
             msg = f'{self.name}: must be finite, got {value!r}'
             raise ParameterError(msg)
-        if self.min_value is not None and value < self.min_value:
+        # only a number has bounds (given to a string, they raise the comparison's TypeError)
+        number = cast('float', value)
+        if self.min_value is not None and number < self.min_value:
             msg = f'{self.name}: must be >= {self.min_value:g}, got {value!r}'
             raise ParameterError(msg)
-        if self.max_value is not None and value > self.max_value:
+        if self.max_value is not None and number > self.max_value:
             msg = f'{self.name}: must be <= {self.max_value:g}, got {value!r}'
             raise ParameterError(msg)
         allowed = self.allowed_choices

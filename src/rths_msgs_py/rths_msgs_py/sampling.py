@@ -49,7 +49,7 @@ def check_sampling(value: object, *, field: str = 'sampling') -> Sampling:
     if value not in SAMPLINGS:
         msg = f'{field}: must be one of {", ".join(SAMPLINGS)}, got {value!r}'
         raise SamplingError(msg)
-    return value  # type: ignore[return-value]
+    return value
 
 
 def recorded_sampling(run_info: dict[str, object]) -> Sampling:

@@ -321,9 +321,9 @@ def plan_signal(given: Mapping[str, Any], *, base_dir: Path | None = None) -> Si
     """
     values = resolve(PARAMETERS, given)
     rate = float(values['loop_rate_hz'])
-    source = values['signal.source']
-    description: dict[str, Any] = {'source': source}
-    if source == 'blwn':
+    kind = values['signal.source']
+    description: dict[str, Any] = {'source': kind}
+    if kind == 'blwn':
         signal = BandLimitedWhiteNoise(
             bandwidth_hz=float(values['signal.bandwidth_hz']),
             peak_m=float(values['signal.peak_m']),

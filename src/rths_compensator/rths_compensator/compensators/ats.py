@@ -107,7 +107,7 @@ SKIPPED_ROWS = 2
 
 
 def _values(values: Mapping[str, ParameterValue], name: str) -> float:
-    return float(values[f'ats.{name}'])  # type: ignore[arg-type]
+    return float(values[f'ats.{name}'])
 
 
 @dataclass(frozen=True, kw_only=True)

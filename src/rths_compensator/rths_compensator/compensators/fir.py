@@ -301,7 +301,9 @@ def build(spec: CompensatorSpec, context: DesignContext) -> CompensatorDesign:
         )
         design = replace(design, retuning=retuning)
     if members:
-        rows = [{'model': name, **_member_prediction(design, model)} for name, model in members]
+        rows: list[dict[str, Any]] = [
+            {'model': name, **_member_prediction(design, model)} for name, model in members
+        ]
         report = dict(design.report)
         report['robust'] = {**report['robust'], 'members': rows}
         for key in ('predicted_delay_ms_0_20hz', 'predicted_rms_error_pct_0_20hz'):

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Protocol
+from typing import TYPE_CHECKING, Any, Protocol, cast
 
 import numpy as np
 import numpy.typing as npt
@@ -139,7 +139,11 @@ class CompensatorDesign:
     def frequency_response(self, freqs_hz: npt.ArrayLike) -> npt.NDArray[np.complex128]:
         """``G`` on the unit circle."""
         zinv = np.exp(-2j * np.pi * np.asarray(freqs_hz, dtype=float) / self.rate_hz)
-        return np.polyval(self.num[::-1], zinv) / np.polyval(self.den[::-1], zinv)
+        # complex already (numpy's stubs say float); a scalar frequency gives a scalar
+        return cast(
+            'npt.NDArray[np.complex128]',
+            np.polyval(self.num[::-1], zinv) / np.polyval(self.den[::-1], zinv),
+        )
 
 
 def check_design(design: CompensatorDesign, model_dc: float | None, epsilon: float) -> None:
@@ -376,7 +380,7 @@ def read_design(path: Path, *, rate_hz: float) -> CompensatorDesign:
     try:
         num = np.asarray(doc.get('num'), dtype=float).reshape(-1)
         den = np.asarray(doc.get('den'), dtype=float).reshape(-1)
-        rate = float(doc.get('rate_hz'))
+        rate = float(cast('Any', doc.get('rate_hz')))  # None: the TypeError below
     except (TypeError, ValueError):
         msg = f'{path}: num, den, rate_hz: must be numbers'
         raise CompensatorError(msg) from None
@@ -409,7 +413,8 @@ def read_design(path: Path, *, rate_hz: float) -> CompensatorDesign:
         den=den,
         parameters=dict(doc.get('parameters') or {}),
         report=dict(doc.get('report') or {}),
-        **feedback,
+        feedback_num=feedback['feedback_num'],
+        feedback_den=feedback['feedback_den'],
     )
     try:
         check_design(design, None, 0.0)

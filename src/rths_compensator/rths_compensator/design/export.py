@@ -30,9 +30,8 @@ import io
 import json
 import math
 import re
-from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
@@ -147,7 +146,7 @@ def read_design_file(path: Path) -> CompensatorDesign:
         shape='a mapping with type, rate_hz, num, den',
     )
     try:
-        rate = float(doc.get('rate_hz'))
+        rate = float(cast('Any', doc.get('rate_hz')))  # None: the TypeError below
     except (TypeError, ValueError):
         msg = f'{path}: rate_hz: must be a number'
         raise CompensatorError(msg) from None
@@ -257,7 +256,7 @@ def json_document(design: CompensatorDesign) -> dict[str, Any]:
     return doc
 
 
-def _c_array(name: str, values: Sequence[float]) -> str:
+def _c_array(name: str, values: FloatArray) -> str:
     body = ''.join(f'    {float(v)!r},\n' for v in values)
     return f'static const double {name}[{len(values)}] = {{\n{body}}};\n'
 

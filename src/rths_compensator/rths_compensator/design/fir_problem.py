@@ -37,7 +37,7 @@ import functools
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field, replace
-from typing import Any
+from typing import Any, Literal, overload
 
 import numpy as np
 import numpy.typing as npt
@@ -166,7 +166,8 @@ class FirProblem:
     def _front(self) -> ComplexArray:
         """``B-*(f_i) / g`` on the design grid."""
         zinv = np.exp(-2j * np.pi * self.freqs_hz / self.rate_hz)
-        return np.polyval(np.asarray(self.b_minus, dtype=float)[::-1], zinv) / self.scale
+        front = np.polyval(np.asarray(self.b_minus, dtype=float)[::-1], zinv) / self.scale
+        return np.asarray(front, dtype=complex)  # complex already: numpy's stubs say float
 
     def matrix(self) -> ComplexArray:
         """``T_com(f_i) = M_i x``: ``M[i, k] = B-*(f_i) e^{-j w_i k} / g``."""
@@ -193,7 +194,8 @@ class FirProblem:
             raise DesignError(msg)
         zinv = np.exp(-2j * np.pi * freqs_hz / self.rate_hz)
         a_star, b_plus = (np.asarray(c, dtype=float)[::-1] for c in self.prefix)
-        return np.polyval(a_star, zinv) / np.polyval(b_plus, zinv) / self.scale
+        front = np.polyval(a_star, zinv) / np.polyval(b_plus, zinv) / self.scale
+        return np.asarray(front, dtype=complex)  # complex already: numpy's stubs say float
 
     def gain_matrix(self, factor: int = GAIN_GRID_FACTOR) -> ComplexArray:
         """``G(f_i) = K_i x`` on :meth:`gain_freqs_hz`: ``A*/B+*(f_i) e^{-j w_i k} / g``.
@@ -238,7 +240,7 @@ class FirSolution:
     status: str
     objective: float
     solve_time_s: float
-    residuals: dict[str, float]
+    residuals: dict[str, float | str]
 
     def as_dict(self) -> dict[str, Any]:
         """Report entries."""
@@ -259,7 +261,7 @@ def objective_value(problem: FirProblem, t_com: ComplexArray) -> float:
     return float(np.sum(w * np.abs(t_com - 1) ** 2) / np.sum(w))
 
 
-def residuals(problem: FirProblem, t_com: ComplexArray) -> dict[str, float]:
+def residuals(problem: FirProblem, t_com: ComplexArray) -> dict[str, float | str]:
     """How ``T_com`` meets Eqs. 12-14 (and the pointwise form), and its stopband peak."""
     p = problem.passband
     return {
@@ -737,6 +739,28 @@ class _Newton:
         w_dz = self.scaling.inverse(self.a.times(dx)) - u
         return dx, self.scaling.apply(ld - w_dz), self.scaling.inverse(w_dz)
 
+    @overload
+    def refined(
+        self,
+        step: tuple[FloatArray, FloatArray, FloatArray],
+        r1: FloatArray,
+        r2: FloatArray,
+        limits: tuple[float, float] | None,
+        *,
+        final: Literal[True],
+    ) -> tuple[FloatArray, FloatArray, FloatArray]: ...
+
+    @overload
+    def refined(
+        self,
+        step: tuple[FloatArray, FloatArray, FloatArray],
+        r1: FloatArray,
+        r2: FloatArray,
+        limits: tuple[float, float] | None,
+        *,
+        final: bool = False,
+    ) -> tuple[FloatArray, FloatArray, FloatArray] | None: ...
+
     def refined(
         self,
         step: tuple[FloatArray, FloatArray, FloatArray],
@@ -823,8 +847,8 @@ def dense_ipm(
         px = p_diag * x
         r_x = px + rows.transposed_times(z) + q
         r_z = rows.times(x) + s - b
-        primal = 0.5 * x @ px + q @ x
-        dual = -0.5 * x @ px - float(np.sum(b * z))
+        primal = float(0.5 * x @ px + q @ x)
+        dual = float(-0.5 * x @ px) - float(np.sum(b * z))
         # Clarabel's measures: residuals relative to the data's and the iterates' sizes, and
         # the gap relative to the objective (down to GAP_FLOOR)
         x_norm = float(np.max(np.abs(x)))
@@ -861,6 +885,7 @@ def dense_ipm(
                     break
         else:
             break
+        assert step_aff is not None  # the loop above breaks only on a step
         _, ds, dz = step_aff
         alpha = min(1.0, soc_step(s, ds), soc_step(z, dz))
         ratio = float(np.sum((s + alpha * ds) * (z + alpha * dz))) / (m * mu)

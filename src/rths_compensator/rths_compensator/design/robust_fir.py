@@ -22,6 +22,7 @@ from __future__ import annotations
 import time
 import warnings
 from dataclasses import dataclass, field
+from typing import cast
 
 import numpy as np
 
@@ -87,7 +88,8 @@ class RobustFirProblem:
         """``A0*/B0+*`` at ``freqs_hz``."""
         zinv = np.exp(-2j * np.pi * freqs_hz / self.nominal.rate_hz)
         a_star, b_plus = (np.asarray(c, dtype=float)[::-1] for c in self.nominal.prefix or ())
-        return np.polyval(a_star, zinv) / np.polyval(b_plus, zinv)
+        response = np.polyval(a_star, zinv) / np.polyval(b_plus, zinv)
+        return np.asarray(response, dtype=complex)  # complex already: numpy's stubs say float
 
     def scale(self) -> float:
         """``g``: the unknown is ``x = g h`` (``|T_0 P0|`` at DC: taps of order 1)."""
@@ -126,7 +128,8 @@ class _Basis:
         p = problem.nominal.passband
         k = problem.gain_matrix(2) / max_gain
         rows = [np.vstack([mi[p].real, mi[p].imag]) for mi in m] + [np.vstack([k.real, k.imag])]
-        r = np.linalg.qr(np.vstack(rows), mode='r')
+        # mode='r' gives R alone; numpy's stubs type every mode as a QRResult
+        r = cast('FloatArray', np.linalg.qr(np.vstack(rows), mode='r'))
         r_inv = np.linalg.inv(r)
         return cls(
             m=m,

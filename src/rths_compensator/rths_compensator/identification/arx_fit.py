@@ -33,7 +33,7 @@ from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 import yaml
@@ -331,7 +331,9 @@ def _iterate(
             break
         new_theta = np.r_[candidate.a[1:], candidate.b]
         model = candidate
-        change = np.linalg.norm(new_theta - theta) / max(np.linalg.norm(new_theta), 1e-300)
+        change = float(np.linalg.norm(new_theta - theta)) / max(
+            float(np.linalg.norm(new_theta)), 1e-300
+        )
         theta = new_theta
         if change < tolerance:
             break
@@ -497,7 +499,8 @@ def naive_fit_all(
     for na, nb in orders:
         phi = np.hstack([stacked[:, :na], stacked[:, max_na : max_na + nb]])
         theta, *_ = np.linalg.lstsq(phi, stacked[:, -1], rcond=None)
-        out[na, nb] = ArxModel(a=np.r_[1.0, theta[:na]], b=theta[na:], rate_hz=records[0].rate_hz)
+        b = np.asarray(theta[na:], dtype=float)  # float64 already: the stubs say floating
+        out[na, nb] = ArxModel(a=np.r_[1.0, theta[:na]], b=b, rate_hz=records[0].rate_hz)
     return out
 
 
@@ -527,7 +530,7 @@ def naive_steiglitz_mcbride(
     return _iterate(start, refit, iterations=iterations, tolerance=tolerance)
 
 
-def _complex_pairs(values: ComplexArray) -> list[list[float]]:
+def _complex_pairs(values: FloatArray | ComplexArray) -> list[list[float]]:
     return [[float(v.real), float(v.imag)] for v in values]
 
 
@@ -610,7 +613,7 @@ def read_model(path: Path) -> ArxModel:
     try:
         a = np.asarray(plant.get('a'), dtype=float)
         b = np.asarray(plant.get('b'), dtype=float)
-        rate = float(plant.get('fs'))
+        rate = float(cast('Any', plant.get('fs')))  # None: the TypeError below
     except (TypeError, ValueError):
         msg = f'{path}: plant.a, plant.b, plant.fs: must be numbers'
         raise IdentificationError(msg) from None

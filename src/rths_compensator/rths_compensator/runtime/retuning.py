@@ -30,7 +30,7 @@ from collections import deque
 from collections.abc import Callable, Mapping
 from concurrent.futures import Future
 from dataclasses import dataclass, field, replace
-from typing import Any
+from typing import Any, TypedDict, Unpack
 
 import numpy as np
 
@@ -94,6 +94,13 @@ class RedesignRequest:
     gain_limit: float
     u: FloatArray = field(repr=False)
     y: FloatArray = field(repr=False)
+
+
+class _HeldOutErrors(TypedDict, total=False):
+    """The held-out errors of a :class:`RedesignOutcome`, as its keyword arguments."""
+
+    running_error: float | None
+    new_error: float | None
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -178,7 +185,7 @@ def redesign(request: RedesignRequest) -> RedesignOutcome:
     running = retuning.model
     split = round(request.u.size * (1.0 - HOLDOUT_FRACTION))
 
-    def refused(reason: str, **errors: float | None) -> RedesignOutcome:
+    def refused(reason: str, **errors: Unpack[_HeldOutErrors]) -> RedesignOutcome:
         return RedesignOutcome(
             step=request.step,
             accepted=False,
@@ -197,7 +204,7 @@ def redesign(request: RedesignRequest) -> RedesignOutcome:
     if not new.is_stable:
         return refused('the fitted model is unstable', running_error=running_error)
     new_error = simulation_error(new, request.u, request.y, start=split)
-    errors = {'running_error': running_error, 'new_error': new_error}
+    errors: _HeldOutErrors = {'running_error': running_error, 'new_error': new_error}
     if not new_error <= (1.0 - retuning.min_improvement) * running_error:
         return refused(
             f'the new model does not explain the held-out data better by '

@@ -16,7 +16,7 @@ stably).
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 import numpy.typing as npt
@@ -97,14 +97,18 @@ class ArxModel:
         return int(self.b.size)
 
     @property
-    def poles(self) -> ComplexArray:
-        """Poles in z."""
-        return np.roots(self.a) if self.na else np.zeros(0, complex)
+    def poles(self) -> FloatArray | ComplexArray:
+        """Poles in z (float64 when every pole is real, as :func:`numpy.roots` gives them)."""
+        if not self.na:
+            return np.zeros(0, complex)
+        return cast('FloatArray | ComplexArray', np.roots(self.a))
 
     @property
-    def zeros(self) -> ComplexArray:
-        """Zeros in z, the roots of ``B*``."""
-        return np.roots(self.b) if self.nb > 1 else np.zeros(0, complex)
+    def zeros(self) -> FloatArray | ComplexArray:
+        """Zeros in z, the roots of ``B*`` (float64 when every zero is real)."""
+        if self.nb <= 1:
+            return np.zeros(0, complex)
+        return cast('FloatArray | ComplexArray', np.roots(self.b))
 
     @property
     def is_stable(self) -> bool:

@@ -33,7 +33,7 @@ import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 import numpy.typing as npt
@@ -151,9 +151,9 @@ class ContinuousPlant:
         return cls(name=name, num=tuple(num), den=tuple(den))
 
     @property
-    def poles(self) -> ComplexArray:
-        """Poles in rad/s."""
-        return np.roots(self.den)
+    def poles(self) -> FloatArray | ComplexArray:
+        """Poles in rad/s (float64 when every pole is real, as :func:`numpy.roots` gives them)."""
+        return cast('FloatArray | ComplexArray', np.roots(self.den))
 
     @property
     def relative_degree(self) -> int:
@@ -169,7 +169,8 @@ class ContinuousPlant:
     def frequency_response(self, freqs_hz: npt.ArrayLike) -> ComplexArray:
         """``T(j 2 pi f)``."""
         s = 2j * np.pi * np.asarray(freqs_hz, dtype=float)
-        return np.polyval(self.num, s) / np.polyval(self.den, s)
+        # complex already (numpy's stubs say float); a scalar frequency gives a scalar
+        return cast('ComplexArray', np.polyval(self.num, s) / np.polyval(self.den, s))
 
 
 MODEL_1 = ContinuousPlant.all_pole('model1', (-128.06, -32.08 + 87.34j, -32.08 - 87.34j))

@@ -26,7 +26,7 @@ import threading
 from collections.abc import Callable, Iterable, MutableMapping, Sequence
 from dataclasses import replace
 from pathlib import Path
-from typing import Any, Protocol, runtime_checkable
+from typing import TYPE_CHECKING, Any, Protocol, cast, runtime_checkable
 
 import rclpy
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
@@ -65,6 +65,9 @@ from rths_msgs_py.runtime.realtime import (
     settle_process,
 )
 from rths_msgs_py.runtime.ticker import Ticker
+
+if TYPE_CHECKING:
+    from rclpy.node import Node
 
 LOOP_QOS = QoSProfile(
     reliability=ReliabilityPolicy.RELIABLE,
@@ -327,19 +330,21 @@ def run_nodes(
         # the loop thread first: what it was granted is known before any node announces it
         loop.start(settings)
         _say_realtime(master, settings, loop.in_force)
+        # every LoopNode is an rclpy Node (the protocol names only what run_nodes calls)
+        master_node = cast('Node', master)
         executor = SingleThreadedExecutor()
-        executor.add_node(master)
+        executor.add_node(master_node)
         for node in nodes:
             if node is not master:
                 side = SingleThreadedExecutor()
-                side.add_node(node)
+                side.add_node(cast('Node', node))
                 thread = threading.Thread(target=_spin_quietly, args=(side,), daemon=True)
                 thread.start()
                 sides.append((side, thread))
-        watch = wake_on_shutdown(master.context, [executor, *(side for side, _ in sides)])
+        watch = wake_on_shutdown(master_node.context, [executor, *(side for side, _ in sides)])
         if not isinstance(master, RunMaster):
             executor.spin()  # returns, without raising, if a signal came during a callback
-            code = ExitCode.OK if master.context.ok() else ExitCode.INTERRUPTED
+            code = ExitCode.OK if master_node.context.ok() else ExitCode.INTERRUPTED
         else:
             finished = master.finished
             executor.spin_until_future_complete(finished)

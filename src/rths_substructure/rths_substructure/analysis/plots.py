@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from pathlib import Path
 
 import matplotlib as mpl
@@ -15,7 +16,7 @@ import numpy.typing as npt
 def bode_comparison(
     path: Path,
     freqs_hz: npt.ArrayLike,
-    curves: dict[str, npt.ArrayLike],
+    curves: Mapping[str, npt.ArrayLike],
     *,
     measured: npt.ArrayLike | None = None,
     f_max: float = 128.0,
@@ -80,7 +81,7 @@ def rths_time_histories(
     path: Path,
     *,
     rate_hz: float,
-    runs: dict[str, tuple[npt.ArrayLike, npt.ArrayLike]],
+    runs: Mapping[str, tuple[npt.ArrayLike, npt.ArrayLike]],
     reference: tuple[npt.ArrayLike, npt.ArrayLike],
     title: str = '',
 ) -> None:
@@ -135,7 +136,7 @@ def rths_time_histories(
 
 def response_with_delay(
     path: Path,
-    segments: dict[str, tuple[npt.ArrayLike, npt.ArrayLike]],
+    segments: Mapping[str, tuple[npt.ArrayLike, npt.ArrayLike]],
     *,
     band_hz: tuple[float, float],
     title: str = '',

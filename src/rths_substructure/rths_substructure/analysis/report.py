@@ -144,13 +144,12 @@ def run_figures(run: RecordedRun, out_dir: Path) -> dict[str, str]:
     Fig. 9 (restoring force, displacement, a zoom, force against displacement with the fitted
     stiffness) of the RTHS against the reference.
     """
-    from rths_compensator.metrics import MetricError, estimate_frequency_response
+    from rths_compensator.metrics import MetricError, estimate_frequency_response, welch_segment_s
     from rths_substructure.analysis.plots import (
         response_with_delay,
         rths_time_histories,
         tracking_time_histories,
     )
-    from rths_substructure.analysis.results import welch_segment_s
     from rths_substructure.analysis.run import loop_arrays, split_segments
 
     arrays = loop_arrays(run)

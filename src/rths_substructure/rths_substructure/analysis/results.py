@@ -28,38 +28,25 @@ import numpy as np
 import numpy.typing as npt
 
 from rths_compensator.metrics import (
+    MIN_SEGMENT_S,
     FrequencyResponseEstimate,
     MetricError,
     estimate_frequency_response,
     fitted_line_delay,
     mean_delay,
     relative_rms_error,
+    welch_segment_s,
 )
 from rths_msgs_py.arrays import FloatArray
 from rths_msgs_py.contract import StepAudit
 from rths_msgs_py.errors import RthsError
 from rths_msgs_py.sampling import DEFAULT_SAMPLING, Sampling
-from rths_substructure.analysis.timing import LatencySummary
 from rths_substructure.analysis.vrths_criteria import VrthsCriteria
-
-MIN_SEGMENT_S = 1.0
-"""Shortest segment whose frequency response is estimated (one Welch segment)."""
-BINS_IN_BAND = 8
-"""Welch segments are made long enough for this many frequencies in the input's band."""
+from rths_substructure.timing import LatencySummary
 
 
 class MetricRegistryError(RthsError, ValueError):
     """A metric registered twice, under a reserved key, or unregistered without being there."""
-
-
-def welch_segment_s(band_hz: tuple[float, float], duration_s: float) -> float:
-    """Welch segment length for Eq. 17.
-
-    1 s (1 Hz bins) for wide bands, longer for narrow ones (an earthquake's interface response
-    sits below about 1 Hz), at most a quarter of the run.
-    """
-    wanted = max(MIN_SEGMENT_S, BINS_IN_BAND / max(band_hz[1] - band_hz[0], 1e-9))
-    return max(MIN_SEGMENT_S, min(wanted, duration_s / 4))
 
 
 @dataclass(frozen=True, kw_only=True, eq=False)
@@ -409,7 +396,7 @@ class CommandNoise:
 
     def as_json(self) -> dict[str, Any]:
         """The entries of a segment in ``analysis.json``."""
-        out = {
+        out: dict[str, Any] = {
             'command_noise_above_hz': self.above_hz,
             'command_rms_above_fc_m': self.command_rms_m,
             'desired_rms_above_fc_m': self.desired_rms_m,

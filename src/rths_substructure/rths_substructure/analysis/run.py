@@ -16,7 +16,7 @@ from collections.abc import Iterator
 from dataclasses import dataclass, field, replace
 from datetime import UTC, datetime
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 from rosbags.highlevel import AnyReader
@@ -61,14 +61,14 @@ from rths_substructure.analysis.results import (
     evaluate_metrics,
     registered_metrics,
 )
-from rths_substructure.analysis.timing import latency_summary
 from rths_substructure.analysis.vrths_criteria import (
     VrthsCriteria,
     VrthsCriteriaError,
     vrths_criteria,
 )
-from rths_substructure.recording.bag import TYPESTORE
+from rths_substructure.recording.bag import TYPESTORE, StringMessage
 from rths_substructure.recording.lab_data import LabRecording
+from rths_substructure.timing import latency_summary
 
 
 class AnalysisError(RthsError, ValueError):
@@ -204,9 +204,9 @@ def _mcap_records(buf: memoryview, channels: dict[int, str]) -> Iterator[tuple[s
                 raise _McapDamageError(at - 9 - length) from None
             channels[int.from_bytes(body[0:2], 'little')] = topic
         elif opcode == 0x05 and len(body) == length and length >= 22:  # Message
-            topic = channels.get(int.from_bytes(body[0:2], 'little'))
-            if topic is not None:
-                yield topic, int.from_bytes(body[6:14], 'little'), bytes(body[22:])
+            known = channels.get(int.from_bytes(body[0:2], 'little'))
+            if known is not None:
+                yield known, int.from_bytes(body[6:14], 'little'), bytes(body[22:])
         elif opcode == 0x06 and len(body) >= 36:  # Chunk: times, size, crc, compression, data
             size = int.from_bytes(body[28:32], 'little')
             try:
@@ -220,11 +220,17 @@ def _mcap_records(buf: memoryview, channels: dict[int, str]) -> Iterator[tuple[s
                 from mcap.records import Chunk
                 from mcap.stream_reader import get_chunk_data_stream
 
-                stream = get_chunk_data_stream(
-                    Chunk(0, 0, int.from_bytes(body[16:24], 'little'), 0, compression, records),
-                    validate_crc=False,
+                uncompressed_size = int.from_bytes(body[16:24], 'little')
+                chunk = Chunk(
+                    compression=compression,
+                    data=bytes(records),
+                    message_end_time=0,
+                    message_start_time=0,
+                    uncompressed_crc=0,
+                    uncompressed_size=uncompressed_size,
                 )
-                records = memoryview(stream.read(int.from_bytes(body[16:24], 'little')))
+                stream, _ = get_chunk_data_stream(chunk, validate_crc=False)
+                records = memoryview(stream.read(uncompressed_size))
             yield from _mcap_records(records, channels)
         if len(body) < length:
             return  # the cut
@@ -363,7 +369,7 @@ class _Collected:
             TOPIC_ADAPTATION: [],
             TOPIC_NODE_STATE: [],
         }
-        self.columns = {
+        self.columns: dict[str, tuple[array[Any], ...]] = {
             topic: tuple(array(code) for code in 'qdddq')  # step, x, v, f, time sent
             for topic in (*LOOP_TOPICS, TOPIC_REFERENCE)
         }
@@ -377,7 +383,7 @@ class _Collected:
         """Take one message (``ContractError`` or ``ValueError``: it is malformed)."""
         self.count += 1
         if topic in self.status:
-            text = TYPESTORE.deserialize_cdr(raw, TOPIC_TYPES[topic]).data
+            text = cast(StringMessage, TYPESTORE.deserialize_cdr(raw, TOPIC_TYPES[topic])).data
             try:
                 self.status[topic].append(decode_status(text))
             except ContractError as err:
@@ -395,8 +401,8 @@ class _Collected:
                 return
             try:
                 if topic == TOPIC_FLOORS:
-                    msg = TYPESTORE.deserialize_cdr(raw, TOPIC_TYPES[topic])
-                    self.floors.append(from_floors_state(msg, self.rate))
+                    state = TYPESTORE.deserialize_cdr(raw, TOPIC_TYPES[topic])
+                    self.floors.append(from_floors_state(state, self.rate))
                     return
                 sample = decode_loop_sample(raw, self.rate)
             except ContractError as err:

@@ -5,8 +5,9 @@ from __future__ import annotations
 import tempfile
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
+from typing import Any, cast
 
 import numpy as np
 import yaml
@@ -23,6 +24,7 @@ from rths_substructure.analysis.run import analyze_run, read_run
 from rths_substructure.bench.stalls import CpuStalls, measure_stalls, print_stalls
 from rths_substructure.experiment.config import Experiment, load_experiment
 from rths_substructure.graph.launch import run_experiment
+from rths_substructure.parameters import SignalPlan
 
 
 def bag_span_s(bag: Path) -> float:
@@ -157,7 +159,7 @@ def bench_identify(
     )
     figures: dict[str, float] = {}
     # The main job's identification, then the paper's.
-    cases = (
+    cases: tuple[tuple[str, dict[str, Any], str], ...] = (
         (
             f'main job: {campaign.max_na * campaign.max_nb} models, orders 1..{campaign.max_na}, '
             f'{campaign.estimator}',
@@ -421,7 +423,7 @@ def _paced_in_process(experiment: object, rate_hz: float) -> dict[str, object]:
     """The same loop in one process, paced by the wall clock like ``pacing: realtime``."""
     from rths_actuator_sim.parameters import build_simulator
     from rths_compensator.runtime.compensator import Compensator
-    from rths_substructure.analysis.timing import LoopTiming
+    from rths_substructure.timing import LoopTiming
 
     exp = experiment
     desired = exp.plan.desired  # type: ignore[attr-defined]
@@ -444,7 +446,7 @@ def machine_floor(steps: int, rate_hz: float) -> dict[str, object]:
     A step's "latency" is how late the thread woke for it; a wake-up more than a period late
     would have missed the step's deadline whatever the loop did.
     """
-    from rths_substructure.analysis.timing import LoopTiming
+    from rths_substructure.timing import LoopTiming
 
     timing = LoopTiming(rate_hz=rate_hz)
     settle_process()
@@ -553,7 +555,7 @@ def bench_loop(*, seconds: float = 20.0, domain_id: int | None = None) -> list[d
                 start = time.perf_counter()
                 config = _loop_config(Path(tmp) / f'{name}{rate:g}.yaml', rate, seconds, settings)
                 experiment = load_experiment(config)
-                steps = experiment.plan.desired.size
+                steps = cast(SignalPlan, experiment.plan).desired.size
                 row: dict[str, object] = {'rate_hz': rate, 'scheduling': name, 'steps': steps}
                 row['stalls'] = [cpu.as_json() for cpu in stalls[name]]
                 row['floor'] = _on_a_thread(settings, machine_floor, steps, rate)
@@ -579,22 +581,22 @@ def bench_loop(*, seconds: float = 20.0, domain_id: int | None = None) -> list[d
     return rows
 
 
-def print_loop_table(rows: list[dict[str, object]], *, seconds: float) -> None:
+def print_loop_table(rows: Sequence[Mapping[str, Any]], *, seconds: float) -> None:
     """The table of :func:`bench_loop`: each path's late steps beside its own floor's."""
     print(f'loop latency in real-time pacing, {seconds:g} s of BLWN per row (p = percentile):')
     head = f'  {"rate":>6} {"scheduling":<10} {"path":<12}{"p50 ms":>9}{"p99 ms":>9}'
     print(head + f'{"p99.9 ms":>10}{"max ms":>9}{"late":>9}{"on time %":>11}{"x floor":>9}')
     for row in rows:
-        floor_late = row['floor'].get('deadline_misses') or 0  # type: ignore[attr-defined]
+        floor_late = row['floor'].get('deadline_misses') or 0
         for path, label in LOOP_PATHS.items():
-            t = row[path]  # type: ignore[index]
+            t = row[path]
 
-            def ms(key: str, t: dict = t) -> str:  # type: ignore[type-arg]
+            def ms(key: str, t: dict[str, Any] = t) -> str:
                 value = t.get(key)
                 return '-' if value is None else f'{value:.3f}'
 
             late = t.get('deadline_misses')
-            steps = int(row['steps'])  # type: ignore[call-overload]
+            steps = int(row['steps'])
             on_time = '-' if late is None else f'{100 * (1 - late / steps):.2f}'
             ratio = '-' if late is None else f'{late / max(floor_late, 1):.1f}'
             print(

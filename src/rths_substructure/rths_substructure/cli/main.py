@@ -28,7 +28,7 @@ import signal
 import sys
 from dataclasses import replace
 from pathlib import Path
-from typing import Any
+from typing import Any, NoReturn
 
 from rths_msgs_py.errors import ExitCode
 from rths_msgs_py.files import finite_json
@@ -42,7 +42,7 @@ from rths_substructure.cli.options import (
 
 
 class _Parser(argparse.ArgumentParser):
-    def error(self, message: str) -> None:  # one line, code 2
+    def error(self, message: str) -> NoReturn:  # one line, code 2
         self.exit(ExitCode.REFUSED, f'{self.prog}: error: {message}\n')
 
 

@@ -236,7 +236,7 @@ class FrameModel:
         *,
         without: str | None,
         bed: Specimen | None,
-        damping_from: tuple[FloatArray, FloatArray] | None = None,
+        damping_from: tuple[float, float] | None = None,
     ) -> StructuralModel:
         m, k, labels, horizontal = self.assemble(slab_mass_per_length, without=without)
         influence = np.zeros(len(labels))

@@ -11,7 +11,7 @@ from __future__ import annotations
 import re
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
@@ -125,7 +125,7 @@ def read_record(path: Path, *, time_step_s: float | None = None) -> tuple[FloatA
         if time_step_s is not None and abs(dt - time_step_s) > 1e-6 * time_step_s:
             msg = f'{path}:{AT2_HEADER_LINES}: DT={dt:g} s, expected {time_step_s:g} s'
             raise GroundMotionError(msg)
-        return np.arange(acc.size) * dt, acc
+        return cast(FloatArray, np.arange(acc.size) * dt), acc
     try:
         t, acc = CsvSignal(path=path, time_step_s=time_step_s, field='ground.file').read()
     except SignalError as err:

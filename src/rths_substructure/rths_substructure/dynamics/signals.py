@@ -12,7 +12,7 @@ import csv
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Protocol
+from typing import Protocol, cast
 
 import numpy as np
 import numpy.typing as npt
@@ -361,7 +361,8 @@ class CsvSignal:
         if data.shape[1] == 1:
             if self.time_step_s is None:
                 return None, data[:, 0] * self.scale
-            return np.arange(data.shape[0]) * self.time_step_s, data[:, 0] * self.scale
+            t_uniform = cast(FloatArray, np.arange(data.shape[0]) * self.time_step_s)
+            return t_uniform, data[:, 0] * self.scale
         t = data[:, 0]
         dt = np.diff(t)
         step = dt[0] if self.time_step_s is None else self.time_step_s

@@ -24,7 +24,7 @@ from rths_compensator.parameters import design_from_parameters, running_compensa
 from rths_compensator.parameters import node_parameters as compensator_parameters
 from rths_msgs_py.errors import RthsError
 from rths_msgs_py.files import read_mapping
-from rths_msgs_py.params import ParameterSpec, resolve
+from rths_msgs_py.params import ParameterSpec, ParameterValue, resolve
 from rths_substructure.experiment.command_limits import derived_command_limits
 from rths_substructure.experiment.in_process import LoopRecord, run_structure, run_tracking
 from rths_substructure.parameters import PARAMETERS as SUBSTRUCTURE_PARAMETERS
@@ -228,7 +228,13 @@ def load_experiment(path: Path) -> Experiment:
                 raise ExperimentError(msg)
     checked: dict[str, dict[str, Any]] = {}
     for node, specs in node_parameters().items():
-        checked[node] = _checked(path, node, lambda n=node, sp=specs: resolve(sp, params[n]))
+
+        def resolved(
+            n: str = node, sp: tuple[ParameterSpec, ...] = specs
+        ) -> dict[str, ParameterValue]:
+            return resolve(sp, params[n])
+
+        checked[node] = _checked(path, node, resolved)
     for shared in ('loop_rate_hz', 'sampling'):  # one value for every node that declares it
         seen = {node: values[shared] for node, values in checked.items() if shared in values}
         if len(set(seen.values())) > 1:

@@ -17,6 +17,7 @@ import sys
 import threading
 import time
 from pathlib import Path
+from typing import cast
 
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.node import Node
@@ -44,7 +45,12 @@ from rths_msgs_py.runtime.ros import (
     declare_parameters,
     run_node,
 )
-from rths_substructure.recording.bag import RECORDER_PARAMETERS, TYPESTORE, BagWriterThread
+from rths_substructure.recording.bag import (
+    RECORDER_PARAMETERS,
+    TYPESTORE,
+    BagWriterThread,
+    StringMessage,
+)
 from rths_substructure.recording.live import LiveConfig, LiveError, LiveView
 
 MSG_CLASSES = {
@@ -150,7 +156,8 @@ class RecorderNode(Node):
 
     @staticmethod
     def _decode(data: bytes) -> str:
-        return str(TYPESTORE.deserialize_cdr(data, 'std_msgs/msg/String').data)
+        message = cast(StringMessage, TYPESTORE.deserialize_cdr(data, 'std_msgs/msg/String'))
+        return str(message.data)
 
     def _on_run_state(self, text: str) -> None:
         try:

@@ -72,10 +72,10 @@ from rths_msgs_py.runtime.ros import (
 )
 from rths_msgs_py.runtime.ticker import Ticker
 from rths_msgs_py.runtime.wire import decode_loop_sample, encode_loop_sample
-from rths_substructure.analysis.timing import LoopTiming
 from rths_substructure.dynamics.integrators import IntegrationError
 from rths_substructure.dynamics.signals import SamplePlayer
 from rths_substructure.parameters import PARAMETERS, PartitionedPlan, SignalPlan, plan_test
+from rths_substructure.timing import LoopTiming
 
 SETTLE_S = 0.1
 """Pause between every peer reporting ready and step 0."""

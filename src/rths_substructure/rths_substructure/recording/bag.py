@@ -17,6 +17,7 @@ import queue
 import threading
 import time
 from pathlib import Path
+from typing import Protocol
 
 from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability
 from rosbags.interfaces import QosTime as _QosTime
@@ -29,6 +30,13 @@ from rths_msgs_py.params import ParameterSpec
 
 STORAGES = {'mcap': StoragePlugin.MCAP, 'sqlite3': StoragePlugin.SQLITE3}
 TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
+
+
+class StringMessage(Protocol):
+    """A ``std_msgs/msg/String`` as :data:`TYPESTORE` deserializes it (typed as ``object``)."""
+
+    data: str
+
 
 _INFINITE = _QosTime(sec=0x7FFFFFFF, nsec=0xFFFFFFFF)
 

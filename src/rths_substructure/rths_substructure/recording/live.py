@@ -265,7 +265,7 @@ class DelayEstimator:
     ``every_s`` of experiment time the last steps of the window, when they are contiguous,
     give an estimate with the functions the run's analysis uses
     (:func:`~rths_compensator.metrics.estimate_frequency_response`, Welch segments as
-    :func:`~rths_substructure.analysis.results.welch_segment_s`, and
+    :func:`~rths_compensator.metrics.welch_segment_s`, and
     :func:`~rths_compensator.metrics.mean_delay` over the band). The measured displacement is
     taken as recorded (the run's sampling convention, as ``rths analyze`` reports by default).
 
@@ -356,7 +356,7 @@ class DelayEstimator:
         return estimate
 
     def _estimate(self, last: int) -> DelayEstimate | None:
-        metrics, welch_segment_s = _metrics()
+        metrics = _metrics()
         size = min(self.window, last + 1)
         steps = np.arange(last - size + 1, last + 1)
         slots = steps % self.window
@@ -368,7 +368,7 @@ class DelayEstimator:
             slots = slots[-size:]
         desired, measured = self._d[slots], self._m[slots]
         window_s = size / self.rate_hz
-        segment_s = welch_segment_s(self.band_hz, window_s)
+        segment_s = metrics.welch_segment_s(self.band_hz, window_s)
         try:
             est = metrics.estimate_frequency_response(
                 desired, measured, rate_hz=self.rate_hz, segment_s=segment_s
@@ -414,12 +414,11 @@ def loop_step_and_position(data: bytes, rate_hz: float) -> tuple[int, float]:
     return sample.step, sample.position
 
 
-def _metrics() -> tuple[ModuleType, Callable[[tuple[float, float], float], float]]:
+def _metrics() -> ModuleType:
     """The metrics the run's analysis uses (imported on first use: scipy is slow to load)."""
     from rths_compensator import metrics
-    from rths_substructure.analysis.results import welch_segment_s
 
-    return metrics, welch_segment_s
+    return metrics
 
 
 class LiveView:
@@ -492,7 +491,7 @@ class LiveView:
         # The estimate's imports (scipy.signal's Welch) now, before the run starts, not on
         # the viewer's thread at its first estimate: it runs niced, and under load a short
         # run would end before they are done.
-        _metrics()[0].warm_up()
+        _metrics().warm_up()
         view._thread.start()
         return view
 

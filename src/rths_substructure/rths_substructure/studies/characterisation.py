@@ -303,7 +303,11 @@ def records_from_bags(folder: Path) -> CampaignData:
     if len(conventions) > 1:
         msg = f'{folder}: the tests were recorded in different sampling conventions'
         raise CampaignError(msg)
-    return CampaignData(**sets, sampling=conventions.pop())
+    return CampaignData(
+        estimation=sets['estimation'],
+        validation=sets['validation'],
+        sampling=conventions.pop(),
+    )
 
 
 def lab_tests(sources: Sequence[Path]) -> dict[str, list[Path]]:
@@ -377,7 +381,11 @@ def records_from_lab_files(
     if max(rates) > min(rates) * (1 + RATE_TOLERANCE):
         msg = f'the tests are at different rates ({", ".join(f"{r:g}" for r in sorted(rates))} Hz)'
         raise LabDataError(msg)
-    return CampaignData(**sets, sampling=check_sampling(sampling))
+    return CampaignData(
+        estimation=sets['estimation'],
+        validation=sets['validation'],
+        sampling=check_sampling(sampling),
+    )
 
 
 def run_through_graph(

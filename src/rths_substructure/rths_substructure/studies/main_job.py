@@ -19,7 +19,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, cast
 
 import yaml
 
@@ -166,7 +166,8 @@ def rths_configs(
             design_file, design = designs[kind]
             values: dict[str, Any] = {'type': 'file', 'design_file': str(design_file.resolve())}
             peak, _ = peak_gain(design)
-            if peak > GAIN_LIMIT.default:  # the paper's design: the limit raised, on purpose
+            gain_limit = cast(float, GAIN_LIMIT.default)
+            if peak > gain_limit:  # the paper's design: the limit raised, on purpose
                 values['gain_limit'] = float(f'{peak * 1.01:.3g}')
             doc['compensator'] = {'ros__parameters': values}
         if noisy:
@@ -279,8 +280,8 @@ def run_main_job(
     arrays: dict[str, dict[str, Any]] = {}
     configs = rths_configs(config_dir, designs, out)
     for i, (name, config) in enumerate(configs.items(), start=1):
-        kind, noisy = RUNS[name]
-        what = 'without compensation' if kind is None else f'with {DESIGNS[kind][1]}'
+        run_kind, noisy = RUNS[name]
+        what = 'without compensation' if run_kind is None else f'with {DESIGNS[run_kind][1]}'
         what += ', 1 um / 10 N sensor noise' if noisy else ''
         say(f'3/4 ({i}/{len(configs)}) El Centro RTHS {what}, through the node graph')
         result = run_experiment(

@@ -123,17 +123,18 @@ def expected_command_noise(
         raise NoiseCostError(msg)
     plant = arx_to_discrete(model, rate_hz=experiment.rate_hz)
     specimen = experiment.actuator.specimen
+    structure = experiment.plan  # a StructurePlan (checked above), for the closure
 
     def command(noise: SensorNoise) -> np.ndarray:
         actuator = ActuatorSimulator(
             plant=plant, specimen=specimen, noise=noise, sampling='end_of_hold'
         )
         record = run_structure(
-            experiment.plan.substructure(),
+            structure.substructure(),
             compensator=Compensator(design),
             actuator=actuator,
         )
-        if record.steps != experiment.plan.steps:
+        if record.steps != structure.steps:
             msg = f'{experiment.path}: the RTHS on the design model stopped at {record.steps}'
             raise NoiseCostError(msg)
         return record.command

@@ -24,7 +24,7 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 
@@ -38,6 +38,9 @@ from rths_substructure.analysis.run import tracking_metrics
 from rths_substructure.dynamics.signals import BandLimitedWhiteNoise
 from rths_substructure.experiment.in_process import run_tracking
 from rths_substructure.studies.executor import Executor, LocalExecutor
+
+if TYPE_CHECKING:
+    from matplotlib.colors import ListedColormap
 
 RATE_HZ = 1024.0
 BAND_HZ = (0.0, 20.0)
@@ -382,8 +385,10 @@ def write_figures(rows: Sequence[Row], out: Path) -> list[Path]:
     import matplotlib.pyplot as plt
 
     names = list(dict.fromkeys(r.compensator for r in rows))
-    palette = plt.get_cmap('tab20').colors
-    style = {  # one colour and line style per compensator, the same in every figure
+    tab20 = cast('ListedColormap', plt.get_cmap('tab20'))  # get_cmap is typed as any Colormap
+    palette = cast('Sequence[tuple[float, float, float]]', tab20.colors)  # typed as ArrayLike
+    # one colour and line style per compensator, the same in every figure
+    style: dict[str, dict[str, Any]] = {
         name: {'color': palette[(2 * i) % 20 + (i // 10) % 2], 'ls': ('-', '--', ':')[i % 3]}
         for i, name in enumerate(names)
     }

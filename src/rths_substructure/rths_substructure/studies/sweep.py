@@ -34,6 +34,7 @@ from rths_compensator.metrics import (
 )
 from rths_compensator.registry import CompensatorSpec, build_design, design_cost, study_variants
 from rths_msgs_py.models.plants import discretise, named_plant
+from rths_msgs_py.params import ParameterValue
 from rths_msgs_py.sampling import Sampling
 from rths_substructure.dynamics.signals import BandLimitedWhiteNoise
 from rths_substructure.studies.executor import Executor, LocalExecutor
@@ -84,7 +85,11 @@ def specs(
 ) -> list[tuple[str, CompensatorSpec]]:
     """Every compensator of the study, labelled: each registered type's ``sweep`` variants."""
     grid = grid or SweepGrid()
-    fir_axes = {'scheme': grid.schemes, 'n_taps': grid.taps, 'fc_hz': grid.cutoffs_hz}
+    fir_axes: dict[str, tuple[ParameterValue, ...]] = {
+        'scheme': grid.schemes,
+        'n_taps': grid.taps,
+        'fc_hz': grid.cutoffs_hz,
+    }
     return study_variants(
         'sweep',
         common={'model_file': str(model_file), 'epsilon': epsilon},

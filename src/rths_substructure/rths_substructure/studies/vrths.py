@@ -27,7 +27,7 @@ import json
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
@@ -237,7 +237,9 @@ def run_trial(
     simulator = ActuatorSimulator(
         plant=plant.discretise(rate_hz=RATE_HZ),
         specimen=Specimen(
-            mass_kg=plant.me, stiffness_n_per_m=plant.ke, damping_n_s_per_m=float(plant.ce)
+            mass_kg=plant.me,
+            stiffness_n_per_m=plant.ke,
+            damping_n_s_per_m=float(cast(float, plant.ce)),
         ),
         limits=LIMITS,
         noise=SensorNoise(
