@@ -23,6 +23,7 @@ import yaml
 from rths_compensator.metrics import mean_delay
 from rths_msgs_py.contract import LOOP_TOPICS, TOPIC_TYPES
 from rths_msgs_py.models.plants import MODEL_1
+from rths_msgs_py.status import read_status
 from rths_substructure.analysis.run import loop_arrays, read_run
 from rths_substructure.dynamics.signals import STREAMED_ABOVE_S, NoiseSegments
 from rths_substructure.experiment.config import load_experiment
@@ -58,6 +59,9 @@ def tracking_run(tmp_path_factory):
 def test_run_finishes_with_every_step_recorded(tracking_run):
     _, out, proc = tracking_run
     assert proc.returncode == 0, proc.stdout + proc.stderr
+    # what the substructure told the launcher, in its status file (not in its log's wording)
+    status = read_status(out / 'status' / 'substructure.json')
+    assert status == {'step': 6 * 1024, 'steps': 6 * 1024, 'state': 'finished'}
     analysis = json.loads((out / 'analysis.json').read_text())
     assert analysis['outcome'] == 'finished'
     assert analysis['complete']

@@ -154,3 +154,21 @@ def test_colcon_builds_every_package_with_node_executables_where_ros2_run_looks(
             path = prefix / 'lib' / name / exe
             assert path.is_file(), f'{path} missing'
             assert os.access(path, os.X_OK)
+
+
+def test_the_packages_share_one_version_the_changelogs_latest_release():
+    """package.xml holds each package's version (setup.py reads it there); all four agree,
+    the installed distributions report it, and it is the CHANGELOG's latest release."""
+    import re
+    from importlib.metadata import version
+
+    versions = {
+        name: ET.parse(ROOT / 'src' / name / 'package.xml').findtext('version') for name in PACKAGES
+    }
+    assert len(set(versions.values())) == 1, versions
+    (shared,) = set(versions.values())
+    assert {name: version(name) for name in PACKAGES} == versions
+    for name in PACKAGES:
+        assert "version='" not in (ROOT / 'src' / name / 'setup.py').read_text()
+    released = re.findall(r'^## \[(\d+\.\d+\.\d+)\]', (ROOT / 'CHANGELOG.md').read_text(), re.M)
+    assert released[0] == shared, (released[:2], shared)

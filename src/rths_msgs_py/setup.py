@@ -1,12 +1,19 @@
 """ament_python package rths_msgs_py."""
 
+import re
+from pathlib import Path
+
 from setuptools import find_packages, setup
 
 PACKAGE = 'rths_msgs_py'
+VERSION = re.findall(
+    r'<version>(.+?)</version>', Path(__file__).with_name('package.xml').read_text()
+)[0]
+"""The version is package.xml's (the one colcon reads); the four packages share it."""
 
 setup(
     name=PACKAGE,
-    version='0.3.0',
+    version=VERSION,
     packages=find_packages(exclude=['test']),
     package_data={PACKAGE: ['py.typed', 'runtime/fastdds_profile.xml']},
     data_files=[
@@ -28,7 +35,7 @@ setup(
         'RTHS message contract: topics, standard types, SI units, step indices, QoS, numpy.'
     ),
     license='Apache-2.0',
-    python_requires='>=3.10',
+    python_requires='>=3.11',
     entry_points={
         'console_scripts': [],
     },

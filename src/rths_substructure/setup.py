@@ -1,12 +1,19 @@
 """ament_python package rths_substructure."""
 
+import re
+from pathlib import Path
+
 from setuptools import find_packages, setup
 
 PACKAGE = 'rths_substructure'
+VERSION = re.findall(
+    r'<version>(.+?)</version>', Path(__file__).with_name('package.xml').read_text()
+)[0]
+"""The version is package.xml's (the one colcon reads); the four packages share it."""
 
 setup(
     name=PACKAGE,
-    version='0.3.0',
+    version=VERSION,
     packages=find_packages(exclude=['test']),
     package_data={PACKAGE: ['py.typed']},
     data_files=[
@@ -35,7 +42,7 @@ setup(
     maintainer_email='maintainers@rths.invalid',
     description=('RTHS numerical substructure, recorder, launcher, analysis and the rths tool.'),
     license='Apache-2.0',
-    python_requires='>=3.10',
+    python_requires='>=3.11',
     entry_points={
         'console_scripts': [
             'rths = rths_substructure.cli.main:main',

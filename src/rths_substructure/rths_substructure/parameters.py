@@ -16,6 +16,7 @@ from rths_msgs_py.errors import RthsError
 from rths_msgs_py.files import resolve_path
 from rths_msgs_py.params import EXPECTED_RECORDERS, LOOP_RATE, SAMPLING, ParameterSpec, resolve
 from rths_msgs_py.runtime.realtime import REALTIME_PARAMETERS
+from rths_msgs_py.status import STATUS_FILE
 from rths_substructure.dynamics.frame import load_frame
 from rths_substructure.dynamics.ground_motion import GroundMotion, blwn_motion, record_motion
 from rths_substructure.dynamics.integrators import INTEGRATORS
@@ -250,6 +251,7 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
         max_value=0.01,
     ),
     *REALTIME_PARAMETERS,
+    STATUS_FILE,
     ParameterSpec(
         name='realtime.diagnostics_period_s',
         default=1.0,

@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import json
 import os
-import re
 import signal
 import subprocess
 import sys
@@ -30,6 +29,7 @@ from rths_msgs_py.files import load_yaml
 from rths_msgs_py.runtime.domain import hold_domain, require_free_domain
 from rths_msgs_py.runtime.realtime import STACKS_SIGNAL, die_with_parent
 from rths_msgs_py.runtime.shared_memory import remove_stale_ports
+from rths_msgs_py.status import read_status
 from rths_substructure.experiment.config import WILDCARD, Experiment, node_parameters
 
 NODE_MODULES: dict[str, str] = {
@@ -316,28 +316,23 @@ def write_run_config(experiment: Experiment, out: Path) -> None:
 
 
 class _Progress:
-    """A progress bar (on a terminal) fed by the substructure's ``progress:`` log lines."""
+    """A progress bar (on a terminal) fed by the substructure's status (its ``step``)."""
 
-    def __init__(self, log: Path, *, total: int) -> None:
+    def __init__(self, status: Path, *, total: int) -> None:
         from tqdm import tqdm
 
-        self._log = log
-        self._offset = 0
+        self._status = status
         self._checked = 0.0
         self._bar = tqdm(total=total, unit='step', file=sys.stderr, disable=None, leave=False)
 
     def update(self) -> None:
         now = time.monotonic()
-        if now - self._checked < 1.0 or not self._log.is_file():
+        if now - self._checked < 1.0:
             return
         self._checked = now
-        with self._log.open('rb') as handle:
-            handle.seek(self._offset)
-            text = handle.read().decode('utf-8', 'replace')
-            self._offset = handle.tell()
-        steps = re.findall(r'progress: step (\d+) of', text)
-        if steps:
-            self._bar.update(int(steps[-1]) - self._bar.n)
+        step = read_status(self._status).get('step')
+        if isinstance(step, int):
+            self._bar.update(step - self._bar.n)
 
     def close(self) -> None:
         self._bar.close()
@@ -379,24 +374,28 @@ def set_node_parameters(params_file: Path, node: str, values: dict[str, Any]) ->
 
 
 class _LiveNotice:
-    """Says the recorder's ``live view`` line (its address, or why it is off) once."""
+    """Says once where the recorder's live view is served, or why it is not (its status)."""
 
-    def __init__(self, log: Path, *, say: Callable[[str], None]) -> None:
-        self._log = log
+    def __init__(self, status: Path, *, say: Callable[[str], None]) -> None:
+        self._status = status
         self._say = say
         self._checked = 0.0
         self.done = False
 
     def update(self) -> None:
         now = time.monotonic()
-        if self.done or now - self._checked < 0.5 or not self._log.is_file():
+        if self.done or now - self._checked < 0.5:
             return
         self._checked = now
-        text = self._log.read_text(encoding='utf-8', errors='replace')
-        found = re.search(r'(live view: ws://\S+.*|live: .*recording without the live view)', text)
-        if found:
+        found = read_status(self._status)
+        if 'live_url' in found:
             self.done = True
-            self._say(found.group(1).strip())
+            self._say(
+                f'live view: {found["live_url"]} (Foxglove: Open connection, Foxglove WebSocket)'
+            )
+        elif 'live_off' in found:
+            self.done = True
+            self._say(f'{found["live_off"]}; recording without the live view')
 
 
 def node_argv(name: str, params_file: Path, overrides: dict[str, Any]) -> list[str]:
@@ -504,19 +503,22 @@ def _run_launched(
     group = ProcessGroup(
         log_dir=out_dir / 'logs', env=ros_environment(domain_id, remote=bool(remote))
     )
+    status = out_dir / 'status'  # what the nodes tell the launcher (rths_msgs_py.status)
+    status.mkdir(exist_ok=True)
+    progress_file, live_file = status / 'substructure.json', status / 'recorder.json'
     overrides: dict[str, dict[str, Any]] = {
-        'recorder': {'output': str(bag)},
-        'substructure': {'expected_recorders': 1},
+        'recorder': {'output': str(bag), 'status_file': str(live_file)},
+        'substructure': {'expected_recorders': 1, 'status_file': str(progress_file)},
         'compensator': {'expected_recorders': 1},
         'actuator_sim': {'expected_recorders': 1},
-        CONTAINER: {'expected_recorders': 1},
+        CONTAINER: {'expected_recorders': 1, 'status_file': str(progress_file)},
     }
     names = ['recorder', CONTAINER] if compose else [n for n in NODE_MODULES if n not in remote]
     fault = ''
     noticed: float | None = None
     code: int | None = None
-    progress = _Progress(out_dir / 'logs' / f'{master}.log', total=experiment.plan.steps)
-    live_notice = _LiveNotice(out_dir / 'logs' / 'recorder.log', say=say) if live else None
+    progress = _Progress(progress_file, total=experiment.plan.steps)
+    live_notice = _LiveNotice(live_file, say=say) if live else None
     try:
         for name in names:
             group.start(name, node_argv(name, params_file, overrides.get(name, {})))

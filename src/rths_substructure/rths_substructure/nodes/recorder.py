@@ -45,6 +45,7 @@ from rths_msgs_py.runtime.ros import (
     declare_parameters,
     run_node,
 )
+from rths_msgs_py.status import write_status
 from rths_substructure.recording.bag import (
     RECORDER_PARAMETERS,
     TYPESTORE,
@@ -113,11 +114,21 @@ class RecorderNode(Node):
             view = LiveView.start(config=config, warn=self.get_logger().warning)
         except LiveError as err:
             self.get_logger().warning(f'{err}; recording without the live view')
+            self._report(values, {'live_off': str(err)})
             return None
         self.get_logger().info(
             f'live view: {view.url} (Foxglove: Open connection, Foxglove WebSocket)'
         )
+        self._report(values, {'live_url': view.url})
         return view
+
+    def _report(self, values: dict, fields: dict[str, str]) -> None:
+        """The status for the launcher (``status_file``); a failure to write it is said."""
+        if values['status_file']:
+            try:
+                write_status(Path(str(values['status_file'])), fields)
+            except OSError as err:
+                self.get_logger().warning(f'status_file: {err}')
 
     def _writer_for(self, topic: str):  # noqa: ANN202 - rclpy callback
         def write(data: bytes, info: dict) -> None:

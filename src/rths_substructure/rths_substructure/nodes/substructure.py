@@ -35,6 +35,7 @@ from __future__ import annotations
 import sys
 import threading
 import time
+from pathlib import Path
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.node import Node
@@ -72,6 +73,7 @@ from rths_msgs_py.runtime.ros import (
 )
 from rths_msgs_py.runtime.ticker import Ticker
 from rths_msgs_py.runtime.wire import decode_loop_sample, encode_loop_sample
+from rths_msgs_py.status import write_status
 from rths_substructure.dynamics.integrators import IntegrationError
 from rths_substructure.dynamics.signals import SamplePlayer
 from rths_substructure.parameters import PARAMETERS, PartitionedPlan, SignalPlan, plan_test
@@ -110,6 +112,7 @@ class SubstructureNode(Node):
         self._ready_since: float | None = None
         self._started_at = time.monotonic()
         self._progress_at = self._started_at
+        self._status_file = str(self._values['status_file'])
         self._run_id = new_run_id()
         self._run_info_pub = self.create_publisher(String, TOPIC_RUN_INFO, LATCHED_QOS)
         self._run_state_pub = self.create_publisher(String, TOPIC_RUN_STATE, LATCHED_QOS)
@@ -258,6 +261,16 @@ class SubstructureNode(Node):
         if now - self._ready_since >= SETTLE_S:
             self._start()
 
+    def _report(self, fields: dict[str, int | str]) -> None:
+        """The status for the launcher (``status_file``); a failure to write it is said once."""
+        if not self._status_file:
+            return
+        try:
+            write_status(Path(self._status_file), fields)
+        except OSError as err:
+            self.get_logger().warning(f'status_file: {err}; no more status written')
+            self._status_file = ''
+
     def _on_watchdog(self) -> None:
         """During the run (on its own thread): the progress, and no measurement for too long."""
         now, unscheduled = self._tick()
@@ -266,6 +279,7 @@ class SubstructureNode(Node):
         if now - self._progress_at >= PROGRESS_S:
             self._progress_at = now
             self.get_logger().info(f'progress: step {self._step} of {self._plan.steps}')
+            self._report({'step': max(self._step, 0), 'steps': self._plan.steps})
         timeout_s = float(self._values['measurement_timeout_s'])
         with self._lock:  # not while the loop thread takes a measurement or ends the run
             if time.monotonic() - self._sent_at > timeout_s:  # (_abort: not once it has ended)
@@ -420,6 +434,7 @@ class SubstructureNode(Node):
             payload['timing']['deadline_misses'] = None
         self._run_state_pub.publish(to_status(payload))
         self._publish_diagnostics()
+        self._report({'step': steps, 'steps': self._plan.steps, 'state': state})
         if state == 'finished':
             t = payload['timing']
             self.get_logger().info(

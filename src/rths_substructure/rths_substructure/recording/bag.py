@@ -27,6 +27,7 @@ from rosbags.typesys import Stores, get_typestore
 from rths_msgs_py.contract import RECORDED_LOOP_TOPICS, TOPIC_TYPES
 from rths_msgs_py.errors import RthsError
 from rths_msgs_py.params import ParameterSpec
+from rths_msgs_py.status import STATUS_FILE
 
 STORAGES = {'mcap': StoragePlugin.MCAP, 'sqlite3': StoragePlugin.SQLITE3}
 TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
@@ -101,6 +102,7 @@ RECORDER_PARAMETERS: tuple[ParameterSpec, ...] = (
         ),
         read_only=True,
     ),
+    STATUS_FILE,
 )
 
 
