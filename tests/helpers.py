@@ -19,6 +19,8 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = ROOT / 'config'
+CHILDREN = ROOT / 'tests' / 'children'
+"""The programs the tests start as child processes (scripts ruff checks like the rest)."""
 RTHS = Path(sys.executable).parent / 'rths'
 
 
@@ -264,17 +266,18 @@ def standalone_compensator(env: dict[str, str], *ros_args: str) -> Iterator[list
 
 
 def run_with_fake_node(
-    fake_script: str, fake_arg: str, config: Path, bag: Path, *, real: tuple[str, ...]
+    fake_script: Path, fake_arg: str, config: Path, bag: Path, *, real: tuple[str, ...]
 ) -> str:
     """Run the ``real`` nodes (the recorder and the substructure among them) against a fake
-    node (a Python script taking one argument) until the substructure exits with 3 (aborted)
-    and the recorder has closed the bag; stop everything; return the substructure's output."""
+    node (a script of ``CHILDREN`` taking one argument) until the substructure exits with 3
+    (aborted) and the recorder has closed the bag; stop everything; return the substructure's
+    output."""
     from rths_substructure.graph.launch import node_argv
 
     env = isolated_env()
     procs = {
         'fake': subprocess.Popen(
-            [sys.executable, '-c', fake_script, fake_arg],
+            [sys.executable, str(fake_script), fake_arg],
             env=env,
             stdout=subprocess.DEVNULL,
             stderr=subprocess.DEVNULL,
@@ -332,10 +335,10 @@ def write_vrths_model(path: Path) -> Path:
     return path
 
 
-def param_client(script: str, env: dict[str, str], *argv: str) -> dict:
+def param_client(script: Path, env: dict[str, str], *argv: str) -> dict:
     """Run a parameter-client script (it prints one JSON line last) and return that line."""
     proc = subprocess.run(
-        [sys.executable, '-c', script, *argv],
+        [sys.executable, str(script), *argv],
         env=env,
         capture_output=True,
         text=True,

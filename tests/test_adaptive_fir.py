@@ -28,7 +28,7 @@ from rths_compensator.runtime.switching import SwitchingCompensator
 from rths_substructure.analysis.run import tracking_metrics
 from rths_substructure.experiment.config import load_experiment
 
-from helpers import CONFIG, isolated_env, param_client, run_rths, standalone_compensator
+from helpers import CHILDREN, CONFIG, isolated_env, param_client, run_rths, standalone_compensator
 
 RATE = 1024.0
 CASE = CONFIG / 'vrths' / 'tracking_adaptive_fir.yaml'
@@ -334,29 +334,7 @@ def test_a_lock_step_run_through_the_graph_equals_the_in_process_run(in_process,
     assert [s['step'] for s in states] == [o['taken_up_at'] for o in accepted]
 
 
-FREEZE_CLIENT = r"""
-import json, sys
-import rclpy
-from rclpy.parameter import Parameter
-from rclpy.parameter_client import AsyncParameterClient
-rclpy.init()
-node = rclpy.create_node('param_probe')
-client = AsyncParameterClient(node, 'compensator')
-assert client.wait_for_services(timeout_sec=20.0)
-def call(future):
-    rclpy.spin_until_future_complete(node, future, timeout_sec=30.0)
-    return future.result()
-out = {}
-res = call(client.set_parameters([Parameter('adaptive.freeze', value=True)]))
-out['freeze'] = [(r.successful, r.reason) for r in res.results]
-res = call(client.set_parameters([Parameter('adaptive.min_gap_s', value=-1.0)]))
-out['bad_gap'] = [(r.successful, r.reason) for r in res.results]
-got = call(client.get_parameters(['adaptive.freeze', 'adaptive.min_gap_s'])).values
-out['after'] = [got[0].bool_value, got[1].double_value]
-print(json.dumps(out))
-node.destroy_node()
-rclpy.shutdown()
-"""
+FREEZE_CLIENT = CHILDREN / 'freeze_client.py'
 
 
 @pytest.mark.ros

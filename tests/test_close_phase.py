@@ -7,73 +7,24 @@ import os
 import signal
 import subprocess
 import sys
-import textwrap
 import time
 from pathlib import Path
 
 import pytest
 
-from helpers import isolated_env, wait_for_line
+from helpers import CHILDREN, isolated_env, wait_for_line
 
-NODE_SCRIPT = textwrap.dedent(
-    """
-    import sys, time
-    from pathlib import Path
-    from rclpy.node import Node
-    from rclpy.task import Future
-    from std_msgs.msg import String
-    from rths_msgs_py.runtime.ros import LATCHED_QOS, run_node, wait_until_acked
+NODE_SCRIPT = CHILDREN / 'closing_node.py'
 
-    HOW, END = sys.argv[1], Path(sys.argv[2])  # how to close; the run ends when END exists
-
-    class Closing(Node):
-        def __init__(self, loop):
-            super().__init__('closing')
-            self._pub = self.create_publisher(String, 'rths_close_test', LATCHED_QOS)
-            self.finished = Future()
-            self._matched = False
-            self.create_timer(0.01, self._publish)
-            print('up', flush=True)
-
-        def _publish(self):
-            self._pub.publish(String(data='x' * 1000))
-            if not self._matched and self._pub.get_subscription_count() > 0:
-                self._matched = True
-                print('matched', flush=True)
-            if END.exists() and not self.finished.done():
-                self.finished.set_result(0)
-
-        def close(self):
-            print('closing', flush=True)
-            if HOW == 'acks':
-                wait_until_acked(self, [self._pub], timeout_s=60.0)  # the close's budget wins
-            else:
-                time.sleep(60.0)  # a close that hangs
-
-    sys.exit(run_node(Closing))
-    """
-)
-
-READER_SCRIPT = textwrap.dedent(
-    """
-    import rclpy
-    from std_msgs.msg import String
-    from rths_msgs_py.runtime.ros import LATCHED_QOS
-    rclpy.init()
-    node = rclpy.create_node('reader')
-    node.create_subscription(String, 'rths_close_test', lambda m: None, LATCHED_QOS)
-    print('reading', flush=True)
-    rclpy.spin(node)
-    """
-)
+READER_SCRIPT = CHILDREN / 'stopped_reader.py'
 
 
-def _start(script: str, *args: str, env: dict[str, str], stderr: Path) -> subprocess.Popen:
+def _start(script: Path, *args: str, env: dict[str, str], stderr: Path) -> subprocess.Popen:
     """``script`` in a process; its stderr goes to the file ``stderr`` (a pipe nobody reads
     could fill and stop it)."""
     with stderr.open('w') as err:
         return subprocess.Popen(
-            [sys.executable, '-c', script, *args], env=env, stdout=subprocess.PIPE, stderr=err
+            [sys.executable, str(script), *args], env=env, stdout=subprocess.PIPE, stderr=err
         )
 
 

@@ -30,6 +30,7 @@ from rths_substructure.experiment.config import load_experiment
 from rths_substructure.graph.launch import NODE_MODULES
 
 from helpers import (
+    CHILDREN,
     RTHS,
     assert_no_process_left,
     isolated_env,
@@ -637,30 +638,7 @@ def test_characterisation_through_the_graph_gives_the_in_process_data(tmp_path):
     assert (tmp_path / 'm_report' / 'frequency_response.png').is_file()
 
 
-PARAM_CLIENT = r"""
-import json, sys, time
-import rclpy
-from rclpy.parameter import Parameter
-from rclpy.parameter_client import AsyncParameterClient
-rclpy.init()
-node = rclpy.create_node('param_probe')
-client = AsyncParameterClient(node, 'compensator')
-assert client.wait_for_services(timeout_sec=20.0)
-out = {}
-def call(future):
-    rclpy.spin_until_future_complete(node, future, timeout_sec=30.0)
-    return future.result()
-res = call(client.set_parameters([Parameter('type', value='fir')]))
-out['refused'] = [(r.successful, r.reason) for r in res.results]
-out['after_refusal'] = call(client.get_parameters(['type'])).values[0].string_value
-res = call(client.set_parameters([Parameter('model_file', value=sys.argv[1]),
-                                  Parameter('type', value='npz_ignore')]))
-out['accepted'] = [(r.successful, r.reason) for r in res.results]
-out['after'] = call(client.get_parameters(['type'])).values[0].string_value
-print(json.dumps(out))
-node.destroy_node()
-rclpy.shutdown()
-"""
+PARAM_CLIENT = CHILDREN / 'param_client.py'
 
 
 def test_compensator_node_refuses_a_design_it_cannot_make(identified_model2):

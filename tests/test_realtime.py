@@ -27,7 +27,7 @@ from rths_msgs_py.runtime.realtime import (
 from rths_substructure.experiment.config import load_experiment
 from rths_substructure.graph.launch import composes
 
-from helpers import CONFIG, cpu_latency_requests_possible, run_rths, write_experiment
+from helpers import CHILDREN, CONFIG, cpu_latency_requests_possible, run_rths, write_experiment
 
 LINUX_ROOT = sys.platform.startswith('linux') and os.geteuid() == 0
 CPU_LATENCY_REQUESTS = cpu_latency_requests_possible()
@@ -96,29 +96,7 @@ def test_fifo_and_affinity_are_the_threads_own_and_read_back():
     assert len(here.cpus) == len(os.sched_getaffinity(0))
 
 
-DDS_THREADS_SCHEDULED = r"""
-import json, os, sys, threading
-from rths_msgs_py.runtime.realtime import RealtimeSettings, apply_to_thread
-named, end = threading.Event(), threading.Event()
-tids = {}
-def named_thread(name):  # a thread with a kernel name of its own, as Fast DDS names its
-    tids[name] = threading.get_native_id()
-    with open(f'/proc/self/task/{tids[name]}/comm', 'w') as comm:
-        comm.write(name)
-    named.set()
-    end.wait(30)
-threads = [threading.Thread(target=named_thread, args=(n,)) for n in ('dds.shm.7411', 'python')]
-for t in threads:
-    named.clear(); t.start(); named.wait(5)
-out = []
-settings = RealtimeSettings(scheduling='fifo', priority=42, dds_threads=sys.argv[1])
-loop = threading.Thread(target=lambda: out.append(apply_to_thread(settings)))
-loop.start(); loop.join()
-policies = {n: [os.sched_getscheduler(t), os.sched_getparam(t).sched_priority]
-            for n, t in tids.items()}
-end.set()
-print(json.dumps({'in_force': out[0].as_json(), 'policies': policies}))
-"""
+DDS_THREADS_SCHEDULED = CHILDREN / 'dds_threads_scheduled.py'
 
 
 @pytest.mark.skipif(not LINUX_ROOT, reason='SCHED_FIFO needs root on Linux')
@@ -128,7 +106,7 @@ def test_the_dds_threads_go_one_priority_below_the_loop_thread(dds_threads, expe
     import json
 
     proc = subprocess.run(
-        [sys.executable, '-c', DDS_THREADS_SCHEDULED, dds_threads],
+        [sys.executable, str(DDS_THREADS_SCHEDULED), dds_threads],
         capture_output=True,
         text=True,
         timeout=60,
@@ -167,13 +145,7 @@ def test_a_cpu_latency_request_holds_the_machines_limit_until_released():
     assert cpu_latency_limit_us() == before
 
 
-HELD_THEN_KILLED = r"""
-import sys, time
-from rths_msgs_py.runtime.realtime import CpuLatencyRequest
-request = CpuLatencyRequest(7)
-print(request.refused or 'held', flush=True)
-time.sleep(60)
-"""
+HELD_THEN_KILLED = CHILDREN / 'latency_held_then_killed.py'
 
 
 @pytest.mark.skipif(not CPU_LATENCY_REQUESTS, reason='PM QoS requests need root on Linux')
@@ -183,7 +155,7 @@ def test_a_cpu_latency_request_ends_with_its_process_however_it_ends():
     if before <= 7:
         pytest.skip('another process holds a request of 7 us or less already')
     proc = subprocess.Popen(
-        [sys.executable, '-c', HELD_THEN_KILLED], stdout=subprocess.PIPE, text=True
+        [sys.executable, str(HELD_THEN_KILLED)], stdout=subprocess.PIPE, text=True
     )
     try:
         assert proc.stdout is not None
@@ -195,22 +167,7 @@ def test_a_cpu_latency_request_ends_with_its_process_however_it_ends():
     assert cpu_latency_limit_us() == before
 
 
-PROCESS_HOLD = r"""
-import json
-from rths_msgs_py.runtime.realtime import (
-    ProcessHold, RealtimeSettings, cpu_latency_limit_us, memory_locked)
-none = ProcessHold.take(RealtimeSettings())
-out = {'none': [list(none.refused), none.request is None, none.cpu_latency_held_us,
-                memory_locked()]}
-hold = ProcessHold.take(RealtimeSettings(lock_memory=True, cpu_latency_us=7))
-out['taken'] = [list(hold.refused), hold.cpu_latency_held_us, memory_locked(),
-                cpu_latency_limit_us()]
-hold.release()
-out['released'] = [hold.cpu_latency_held_us, memory_locked(), cpu_latency_limit_us()]
-hold.release(unlock_memory_too=True)
-out['unlocked'] = memory_locked()
-print(json.dumps(out))
-"""
+PROCESS_HOLD = CHILDREN / 'process_hold.py'
 
 
 @pytest.mark.skipif(not CPU_LATENCY_REQUESTS, reason='PM QoS requests need root on Linux')
@@ -221,7 +178,7 @@ def test_a_process_hold_locks_memory_and_holds_the_cpu_latency_until_released():
     if before <= 7:
         pytest.skip('another process holds a request of 7 us or less already')
     done = subprocess.run(
-        [sys.executable, '-c', PROCESS_HOLD], capture_output=True, text=True, timeout=60, check=True
+        [sys.executable, str(PROCESS_HOLD)], capture_output=True, text=True, timeout=60, check=True
     )
     out = json.loads(done.stdout)
     assert out['none'] == [[], True, None, False]  # nothing asked, nothing taken
@@ -243,19 +200,7 @@ def test_a_cpu_that_is_not_there_is_refused_and_the_thread_runs_on():
     assert in_force.cpus == tuple(sorted(os.sched_getaffinity(0)))
 
 
-REFUSED_WITHOUT_PRIVILEGE = r"""
-import json, os, threading
-from rths_msgs_py.runtime.realtime import (
-    CpuLatencyRequest, RealtimeSettings, apply_to_thread, lock_memory)
-os.setgid(65534); os.setuid(65534)  # nobody: no CAP_SYS_NICE, RLIMIT_RTPRIO 0
-fifo = RealtimeSettings(scheduling='fifo')
-out = []
-t = threading.Thread(target=lambda: out.append(apply_to_thread(fifo)))
-t.start(); t.join()
-latency = CpuLatencyRequest(0)
-print(json.dumps({'in_force': out[0].as_json(), 'lock': lock_memory(),
-                  'latency': [latency.held, latency.refused]}))
-"""
+REFUSED_WITHOUT_PRIVILEGE = CHILDREN / 'refused_without_privilege.py'
 
 
 @pytest.mark.skipif(not LINUX_ROOT, reason='dropping privileges needs root')
@@ -264,7 +209,7 @@ def test_without_privilege_fifo_is_refused_and_said():
     import resource
 
     proc = subprocess.run(
-        [sys.executable, '-c', REFUSED_WITHOUT_PRIVILEGE],
+        [sys.executable, str(REFUSED_WITHOUT_PRIVILEGE)],
         capture_output=True,
         text=True,
         timeout=60,

@@ -18,7 +18,7 @@ import pytest
 from rths_substructure.analysis.run import analyze_run, loop_arrays, read_run
 from rths_substructure.recording.bag import FLUSH_INTERVAL_S, BagRecorder
 
-from helpers import run_rths
+from helpers import CHILDREN, run_rths
 
 RATE = 1024.0
 LOSS_BOUND_S = 0.5
@@ -26,45 +26,14 @@ LOSS_BOUND_S = 0.5
 
 # A paced writer as the recorder is one: the loop's three topics at 1024 Hz through the
 # recorder's writer thread; it prints each step it has queued, then is killed.
-CHILD = """
-import sys, time
-from pathlib import Path
-from rths_msgs_py.contract import (
-    TOPIC_COMMAND, TOPIC_DESIRED, TOPIC_MEASURED, TOPIC_RUN_INFO, TOPIC_RUN_STATE, LoopSample,
-    encode_status,
-)
-from rths_msgs_py.runtime.wire import encode_loop_sample
-from rths_substructure.recording.bag import TYPESTORE, BagWriterThread
-
-RATE = 1024.0
-STRING = TYPESTORE.types['std_msgs/msg/String']
-def status(payload):
-    return bytes(TYPESTORE.serialize_cdr(STRING(data=encode_status(payload)), STRING.__msgtype__))
-
-bag = BagWriterThread(Path(sys.argv[1]), storage=sys.argv[2])
-info = {'mode': 'tracking', 'rate_hz': RATE, 'steps': 1_000_000, 'band_hz': [0.0, 20.0],
-        'pacing': 'realtime', 'sampling': 'tick',
-        'signal': {'source': 'blwn', 'bandwidth_hz': 20.0, 'peak_m': 0.005}}
-bag.write(TOPIC_RUN_INFO, time.time_ns(), status(info))
-bag.write(TOPIC_RUN_STATE, time.time_ns(), status({'state': 'running', 'step': 0, 'reason': ''}))
-start = time.monotonic()
-for k in range(1_000_000):
-    due = start + k / RATE
-    time.sleep(max(0.0, due - time.monotonic()))
-    x = 0.001 * (k % 97)
-    for topic in (TOPIC_DESIRED, TOPIC_COMMAND, TOPIC_MEASURED):
-        bag.write(topic, time.time_ns(), encode_loop_sample(LoopSample(step=k, position=x), RATE))
-    print(k, flush=True)
-"""
+CHILD = CHILDREN / 'killed_recorder.py'
 
 
 def _killed_recording(tmp_path: Path, storage: str, after_s: float) -> tuple[Path, int]:
     """The bag of a writer SIGKILLed ``after_s`` into its run, and the last step it queued."""
-    script = tmp_path / 'writer.py'
-    script.write_text(CHILD)
     bag = tmp_path / 'bag'
     child = subprocess.Popen(
-        [sys.executable, str(script), str(bag), storage], stdout=subprocess.PIPE, text=True
+        [sys.executable, str(CHILD), str(bag), storage], stdout=subprocess.PIPE, text=True
     )
     try:
         assert child.stdout is not None

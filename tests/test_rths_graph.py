@@ -13,7 +13,14 @@ from rths_substructure.analysis.run import analyze_run, loop_arrays, read_run
 from rths_substructure.experiment.config import load_experiment
 from rths_substructure.graph.launch import write_run_config
 
-from helpers import CONFIG, assert_no_process_left, isolated_env, run_rths, run_with_fake_node
+from helpers import (
+    CHILDREN,
+    CONFIG,
+    assert_no_process_left,
+    isolated_env,
+    run_rths,
+    run_with_fake_node,
+)
 
 pytestmark = pytest.mark.ros
 
@@ -90,40 +97,7 @@ def test_with_an_ideal_actuator_the_graph_reproduces_the_reference(tmp_path):
     assert_no_process_left(out)
 
 
-FAKE_ACTUATOR = r"""
-import sys
-import rclpy
-from rclpy.node import Node
-from sensor_msgs.msg import JointState
-from rths_msgs_py.contract import LoopSample, TOPIC_COMMAND, TOPIC_MEASURED
-from rths_msgs_py.runtime.ros import LOOP_QOS, ReadinessAnnouncer, from_joint_state, to_joint_state
-
-FAIL_AT = int(sys.argv[1])
-
-
-class Fake(Node):
-    # an actuator whose force sensor reads nan from one step on (the run must stop there)
-    def __init__(self):
-        super().__init__('actuator_sim')
-        self.pub = self.create_publisher(JointState, TOPIC_MEASURED, LOOP_QOS)
-        self.sub = self.create_subscription(JointState, TOPIC_COMMAND, self.on_command, LOOP_QOS)
-        self.ready = ReadinessAnnouncer(self, publishers=[(self.pub, 2)],
-                                        subscriptions=[(self.sub, 1)])
-
-    def on_command(self, msg):
-        s = from_joint_state(msg, 1024.0)
-        force = 1.403e6 * s.position if s.step < FAIL_AT else float('nan')
-        self.pub.publish(to_joint_state(
-            LoopSample(step=s.step, position=s.position, velocity=0.0, effort=force), 1024.0))
-
-
-rclpy.init()
-node = Fake()
-try:
-    rclpy.spin(node)
-except Exception:
-    pass
-"""
+FAKE_ACTUATOR = CHILDREN / 'fake_actuator.py'
 
 
 def test_a_non_finite_integration_through_the_graph_stops_and_keeps_the_bag(tmp_path):

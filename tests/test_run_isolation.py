@@ -30,16 +30,9 @@ from rths_msgs_py.runtime.shared_memory import SHARED_MEMORY, domain_ports
 from rths_substructure.analysis.run import AnalysisError, read_run
 from rths_substructure.recording.bag import TYPESTORE, BagRecorder
 
-from helpers import RTHS, isolated_env, run_rths, write_experiment
+from helpers import CHILDREN, RTHS, isolated_env, run_rths, write_experiment
 
-HOLD = """
-import sys, time
-from pathlib import Path
-from rths_msgs_py.runtime.domain import hold_domain
-with hold_domain(int(sys.argv[1]), out_dir=Path(sys.argv[2])):
-    print('held', flush=True)
-    time.sleep(60)
-"""
+HOLD = CHILDREN / 'domain_holder.py'
 
 
 def test_a_held_domain_is_refused_naming_its_run_and_free_again_after(tmp_path):
@@ -64,7 +57,7 @@ def test_a_killed_launcher_frees_its_domain(tmp_path):
     """The kernel releases the lock of a launcher however it ends (SIGKILL here)."""
     domain = 200 + (os.getpid() + 7) % 30
     holder = subprocess.Popen(
-        [sys.executable, '-c', HOLD, str(domain), str(tmp_path / 'first')],
+        [sys.executable, str(HOLD), str(domain), str(tmp_path / 'first')],
         stdout=subprocess.PIPE,
         text=True,
     )
@@ -142,7 +135,13 @@ def test_a_second_run_on_the_domain_is_refused_and_the_first_records_only_itself
         text=True,
     )
     try:
-        time.sleep(3.0)
+        # 3 s apart, and not before the first holds the domain (a loaded machine starts it late)
+        started = time.monotonic()
+        lock = domain_lock_path(int(env['ROS_DOMAIN_ID']))
+        while f'"pid": {first.pid}' not in (lock.read_text() if lock.is_file() else ''):
+            assert time.monotonic() < started + 60, 'the first run never took the domain'
+            time.sleep(0.05)
+        time.sleep(max(0.0, 3.0 - (time.monotonic() - started)))
         second = run_rths('run', config, '--out', tmp_path / 'second', env=env, timeout=120)
         assert second.returncode == 2, second.stdout + second.stderr
         lines = second.stderr.strip().splitlines()

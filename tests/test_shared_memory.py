@@ -9,7 +9,6 @@ import re
 import signal
 import subprocess
 import sys
-import textwrap
 
 import pytest
 
@@ -20,7 +19,7 @@ from rths_msgs_py.runtime.shared_memory import (
     stale_ports,
 )
 
-from helpers import isolated_env, wait_for_line
+from helpers import CHILDREN, isolated_env, wait_for_line
 
 PORT_FILE = re.compile(r'(?:sem\.)?fastrtps_port(\d+)(?:_el|_sl|_mutex)?')
 
@@ -70,17 +69,7 @@ def test_a_missing_folder_has_no_stale_ports(tmp_path):
     assert stale_ports(0, directory=tmp_path / 'absent') == []
 
 
-NODE_SCRIPT = textwrap.dedent(
-    """
-    import rclpy
-    from std_msgs.msg import String
-    rclpy.init()
-    node = rclpy.create_node('shm_user')
-    node.create_publisher(String, 'rths_shm_test', 10)
-    print('up', flush=True)
-    rclpy.spin(node)
-    """
-)
+NODE_SCRIPT = CHILDREN / 'shared_memory_user.py'
 
 
 @pytest.mark.ros
@@ -91,7 +80,7 @@ def test_a_live_participants_ports_are_kept_and_a_killed_ones_are_removed():
 
     def start():
         return subprocess.Popen(
-            [sys.executable, '-c', NODE_SCRIPT],
+            [sys.executable, str(NODE_SCRIPT)],
             env=env,
             stdout=subprocess.PIPE,
             stderr=subprocess.DEVNULL,

@@ -15,22 +15,12 @@ import sys
 
 import pytest
 
-from helpers import ROOT
+from helpers import CHILDREN, ROOT
 
 HEAVY = ('scipy.signal', 'scipy.stats', 'control', 'matplotlib', 'cvxpy')
 """Modules no loop process imports to build its nodes."""
 
-BUILD = """
-import json, sys
-from pathlib import Path
-import rths_substructure.nodes.container
-import rths_substructure.nodes.recorder
-from rths_substructure.experiment.config import load_experiment
-experiment = load_experiment(Path(sys.argv[1]))
-plan = experiment.plan
-getattr(plan, 'reference', None)  # what the substructure node computes before it is ready
-print(json.dumps(sorted(m for m in json.loads(sys.argv[2]) if m in sys.modules)))
-"""
+BUILD = CHILDREN / 'build_loop_nodes.py'
 
 
 @pytest.mark.parametrize(
@@ -38,7 +28,7 @@ print(json.dumps(sorted(m for m in json.loads(sys.argv[2]) if m in sys.modules))
 )
 def test_the_loop_nodes_build_a_run_without_the_heavy_libraries(config):
     proc = subprocess.run(
-        [sys.executable, '-c', BUILD, str(ROOT / 'config' / config), json.dumps(HEAVY)],
+        [sys.executable, str(BUILD), str(ROOT / 'config' / config), json.dumps(HEAVY)],
         capture_output=True,
         text=True,
         timeout=120,
@@ -53,10 +43,10 @@ def test_the_check_sees_a_heavy_import():
     proc = subprocess.run(
         [
             sys.executable,
-            '-c',
-            'import scipy.signal\n' + BUILD,
+            str(BUILD),
             str(ROOT / 'config' / 'tracking_blwn.yaml'),
             json.dumps(HEAVY),
+            'scipy.signal',
         ],
         capture_output=True,
         text=True,

@@ -15,7 +15,6 @@ import select
 import signal
 import subprocess
 import sys
-import textwrap
 import threading
 import time
 
@@ -25,46 +24,16 @@ from rths_msgs_py.runtime.realtime import STACKS_SIGNAL
 from rths_msgs_py.runtime.ros import SHUTDOWN_WATCH_S, wake_on_shutdown
 from rths_substructure.graph.launch import ProcessGroup
 
-from helpers import isolated_env
+from helpers import CHILDREN, isolated_env
 
 # A node with no timer of its own; its context is shut down behind the executor's back
 # (``context.handle.shutdown()``: what rclpy's signal thread calls after its guard trigger).
-LOST_WAKE_SCRIPT = textwrap.dedent(
-    """
-    import sys, threading
-    import rclpy
-    from rclpy.node import Node
-    from rclpy.task import Future
-
-    HOW, AFTER_S = sys.argv[1], float(sys.argv[2])
-
-    class Quiet(Node):
-        def __init__(self, loop=None):
-            super().__init__('quiet')
-            if HOW == 'run_master':
-                self.finished = Future()  # with close(): a RunMaster, spun until it completes
-            threading.Timer(AFTER_S, self.context.handle.shutdown).start()
-            print('built', flush=True)
-
-        def close(self):
-            pass
-
-    if HOW == 'bare':
-        from rclpy.executors import SingleThreadedExecutor
-        rclpy.init()
-        executor = SingleThreadedExecutor()
-        executor.add_node(Quiet())
-        executor.spin()
-        sys.exit(0)
-    from rths_msgs_py.runtime.ros import run_node
-    sys.exit(run_node(Quiet))
-    """
-)
+LOST_WAKE_SCRIPT = CHILDREN / 'lost_wake.py'
 
 
 def _start(how: str, after_s: float) -> subprocess.Popen:
     return subprocess.Popen(
-        [sys.executable, '-c', LOST_WAKE_SCRIPT, how, str(after_s)],
+        [sys.executable, str(LOST_WAKE_SCRIPT), how, str(after_s)],
         env=isolated_env(),
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
@@ -132,44 +101,13 @@ def test_a_node_process_prints_its_stacks_on_the_stacks_signal_and_runs_on():
 # A signal between the executor's ``context.ok()`` and its wait set's construction, made
 # certain: the wait set is built once more after the node asks for it, the context shut down
 # first (as rclpy's signal thread does), so rclpy raises RCLError "context is not valid".
-MID_WAIT_SET_SCRIPT = textwrap.dedent(
-    """
-    import sys, threading
-    import rclpy.executors
-    from rclpy.node import Node
-    from rths_msgs_py.runtime.ros import run_node
-
-    real, shut = rclpy.executors._rclpy, threading.Event()
-
-    class Between:
-        def __getattr__(self, name):
-            return getattr(real, name)
-
-        def WaitSet(self, *args):
-            if shut.is_set():
-                args[-1].shutdown()  # the wait set's context handle
-            return real.WaitSet(*args)
-
-    rclpy.executors._rclpy = Between()
-
-    class Ticking(Node):
-        def __init__(self, loop=None):
-            super().__init__('ticking')
-            self.create_timer(0.2, lambda: None)  # the executor builds its wait set again
-            threading.Timer(1.0, shut.set).start()
-
-        def close(self):
-            pass
-
-    sys.exit(run_node(Ticking))
-    """
-)
+MID_WAIT_SET_SCRIPT = CHILDREN / 'stop_mid_wait_set.py'
 
 
 @pytest.mark.ros
 def test_a_stop_signal_while_the_executor_builds_its_wait_set_is_a_stop_not_a_failure():
     done = subprocess.run(
-        [sys.executable, '-c', MID_WAIT_SET_SCRIPT],
+        [sys.executable, str(MID_WAIT_SET_SCRIPT)],
         env=isolated_env(),
         capture_output=True,
         text=True,
@@ -232,30 +170,13 @@ def test_the_watch_does_not_wake_anything_while_the_context_is_up():
         watch.stop()
 
 
-STUCK_SCRIPT = textwrap.dedent(
-    """
-    import signal, sys, time
-    from rths_msgs_py.runtime.realtime import dump_stacks_on_signal
-
-    if sys.argv[1] == 'with_stacks':
-        dump_stacks_on_signal()
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    signal.signal(signal.SIGTERM, signal.SIG_IGN)
-
-    def stuck_in_its_close():
-        print('stuck', flush=True)
-        while True:
-            time.sleep(0.05)
-
-    stuck_in_its_close()
-    """
-)
+STUCK_SCRIPT = CHILDREN / 'stuck_in_close.py'
 
 
 @pytest.mark.parametrize('how', ['with_stacks', 'without'])
 def test_a_child_that_outlives_sigterm_prints_its_stacks_then_is_killed(tmp_path, how):
     group = ProcessGroup(log_dir=tmp_path, env=isolated_env())
-    proc = group.start('stuck', [sys.executable, '-c', STUCK_SCRIPT, how])
+    proc = group.start('stuck', [sys.executable, str(STUCK_SCRIPT), how])
     try:
         deadline = time.monotonic() + 30.0
         while 'stuck' not in (tmp_path / 'stuck.log').read_text() and time.monotonic() < deadline:
