@@ -120,8 +120,13 @@ def test_help_lists_the_subcommands():
 
 
 def test_every_config_file_in_the_repository_loads():
-    for path in Path(CONFIG).glob('*.yaml'):
-        load_experiment(path)
+    paths = sorted(Path(CONFIG).glob('*.yaml'))
+    assert len(paths) >= 5, paths  # the glob looks where the configs are
+    for path in paths:
+        experiment = load_experiment(path)
+        assert experiment.plan.steps > 0, path
+        assert experiment.rate_hz > 0, path
+        assert set(experiment.parameters) >= {'substructure', 'compensator', 'actuator_sim'}, path
 
 
 def test_rths_identify_refuses_a_folder_without_bags(tmp_path):
