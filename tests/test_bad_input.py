@@ -73,7 +73,7 @@ def test_an_output_folder_that_is_a_file_is_one_line(tmp_path):
         ('run', str(TRACKING), '--out', '{tmp}/out'),
         ('main', '--out', '{tmp}/out'),
         ('identify', str(CONFIG / 'identify_model2.yaml'), '--out', '{tmp}/out/m.yaml'),
-        ('benchmark', 'vrths', '--graph', '--out', '{tmp}/out'),
+        ('vrths', '--graph', '--out', '{tmp}/out'),
     ],
     ids=['run', 'main', 'identify', 'benchmark'],
 )
@@ -92,7 +92,7 @@ def test_a_domain_id_the_middleware_refuses_is_refused_before_anything_starts(
     'command',
     [
         ('run', str(TRACKING), '--out', '{tmp}/out'),
-        ('benchmark', 'vrths', '--graph', '--out', '{tmp}/out'),
+        ('vrths', '--graph', '--out', '{tmp}/out'),
         ('param', 'list', 'compensator'),
     ],
     ids=['run', 'benchmark', 'param'],

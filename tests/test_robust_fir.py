@@ -144,11 +144,11 @@ def test_rths_design_takes_member_model_files(tmp_path):
 
 @pytest.mark.slow
 def test_one_fir_for_draws_of_the_benchmark_plant(tmp_path):
-    """`rths benchmark vrths --write-plants` writes the trials' exact plants; a robust FIR over
+    """`rths vrths --write-plants` writes the trials' exact plants; a robust FIR over
     that folder has a worst case over the draws no larger than the nominal design's."""
     plants = tmp_path / 'plants'
     wrote = run_rths(
-        'benchmark', 'vrths', '--write-plants', '--trials', '4', '--seed', '5',
+        'vrths', '--write-plants', '--trials', '4', '--seed', '5',
         '--rate', str(RATE), '--out', plants,
     )  # fmt: skip
     assert wrote.returncode == 0, wrote.stderr

@@ -136,10 +136,9 @@ def test_a_run_that_reaches_the_force_capacity_is_invalid_and_keeps_its_data():
 
 
 @pytest.mark.slow
-def test_rths_benchmark_vrths_writes_its_tables_and_figures(tmp_path):
+def test_rths_vrths_writes_its_tables_and_figures(tmp_path):
     out = tmp_path / 'bench'
     done = run_rths(
-        'benchmark',
         'vrths',
         '--case',
         '2',
@@ -166,7 +165,7 @@ def test_rths_benchmark_vrths_writes_its_tables_and_figures(tmp_path):
     assert '| sample | 2 | elcentro | 2 | 2 |' in (out / 'benchmark.md').read_text()
     for name in ('time_histories_floor1.png', 'criteria_bars.png'):
         assert (out / name).stat().st_size > 10_000
-    refused = run_rths('benchmark', 'vrths', '--compensator', 'pid', '--out', out)
+    refused = run_rths('vrths', '--compensator', 'pid', '--out', out)
     assert refused.returncode == 2
     assert "unknown compensator type 'pid'" in refused.stderr
 
@@ -215,7 +214,7 @@ def test_the_campaign_runs_the_seven_compensators_on_an_identified_model(tmp_pat
     model = write_vrths_model(tmp_path / 'model.yaml')
     out = tmp_path / 'all'
     done = run_rths(
-        'benchmark', 'vrths', '--all', '--model', model, '--case', '1', '--trials', '1',
+        'vrths', '--all', '--model', model, '--case', '1', '--trials', '1',
         '--duration', '8', '--config-dir', CONFIG, '--data-dir', DATA, '--out', out,
         timeout=600,
     )  # fmt: skip
@@ -229,6 +228,6 @@ def test_the_campaign_runs_the_seven_compensators_on_an_identified_model(tmp_pat
     for fir in ('fir_ls_n200_fc32', 'fir_ls_n200_fc64'):
         assert float(rows[fir]['j1_ms']) < float(rows['sample']['j1_ms']) - 2.0
         assert float(rows[fir]['j2_pct']) < float(rows['sample']['j2_pct']) / 2
-    refused = run_rths('benchmark', 'vrths', '--all', '--compensator', 'sample', '--out', out)
+    refused = run_rths('vrths', '--all', '--compensator', 'sample', '--out', out)
     assert refused.returncode == 2
     assert '--all runs its own compensators' in refused.stderr

@@ -54,7 +54,7 @@ def benchmark_rows(folder) -> list[dict[str, str]]:
 def test_the_partitioned_benchmark_through_the_graph_gives_the_in_process_criteria(tmp_path):
     """Two trials (nominal, perturbed) of case 1 through the node graph and in process: the
     same J1-J9 to 1e-9, the drawn plants recorded, J1-J9 in each run's analysis.json."""
-    common = ('benchmark', 'vrths', '--case', '1', '--trials', '2', '--duration', '5')
+    common = ('vrths', '--case', '1', '--trials', '2', '--duration', '5')
     graph = run_rths(
         *common, '--graph', '--out', tmp_path / 'graph', env=isolated_env(), timeout=600
     )
@@ -89,7 +89,7 @@ def test_a_graph_trial_that_reaches_the_force_capacity_is_invalid_and_keeps_its_
     write_design(design, bad)
     out = tmp_path / 'bad'
     done = run_rths(
-        'benchmark', 'vrths', '--case', '1', '--duration', '8', '--graph',
+        'vrths', '--case', '1', '--duration', '8', '--graph',
         '--compensator', design, '--out', out, env=isolated_env(), timeout=400,
     )  # fmt: skip
     assert done.returncode == 1, done.stdout + done.stderr

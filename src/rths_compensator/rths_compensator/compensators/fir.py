@@ -97,7 +97,7 @@ PARAMETERS = (
         default='',
         description=(
             'Robust FIR: more model files (comma-separated; a folder stands for its *.yaml, '
-            "e.g. the benchmark plant's draws of rths benchmark vrths --write-plants), "
+            "e.g. the benchmark plant's draws of rths vrths --write-plants), "
             'designed for with the nominal model_file at once (needs max_gain; empty: the '
             'nominal design).'
         ),

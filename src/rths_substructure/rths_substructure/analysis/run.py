@@ -66,6 +66,7 @@ from rths_substructure.analysis.vrths_criteria import (
     VrthsCriteriaError,
     vrths_criteria,
 )
+from rths_substructure.dynamics.signals import occupied_band
 from rths_substructure.recording.bag import TYPESTORE, StringMessage
 from rths_substructure.recording.lab_data import LabRecording
 from rths_substructure.timing import latency_summary
@@ -544,15 +545,13 @@ POWER_BAND_FRACTION = 0.99
 def power_band_hz(desired: np.ndarray, *, rate_hz: float) -> tuple[float, float]:
     """``(0, f)`` with ``f`` where :data:`POWER_BAND_FRACTION` of the desired's power lies.
 
-    Rounded up to 0.5 Hz: the band a lab recording is judged over when none is given.
+    The signal's occupied band (:func:`~rths_substructure.dynamics.signals.occupied_band`)
+    rounded up to 0.5 Hz: the band a lab recording is judged over when none is given.
     """
-    power = np.abs(np.fft.rfft(desired - np.mean(desired))) ** 2
-    freqs = np.fft.rfftfreq(desired.size, 1.0 / rate_hz)
-    total = float(np.sum(power))
-    if total <= 0:
+    if np.ptp(desired) == 0:
         msg = 'the desired displacement is constant: give --band'
         raise AnalysisError(msg)
-    edge = float(freqs[int(np.searchsorted(np.cumsum(power) / total, POWER_BAND_FRACTION))])
+    edge = occupied_band(desired, rate_hz, fraction=POWER_BAND_FRACTION)[1]
     return 0.0, min(rate_hz / 2, float(np.ceil(max(edge, 0.5) * 2) / 2))
 
 

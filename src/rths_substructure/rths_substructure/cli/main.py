@@ -13,7 +13,7 @@ Subcommands:
 * ``rths param get|set|list NODE [NAME [VALUE]]``: a running node's parameters.
 * ``rths bench [throughput|loop|filter|identify|sweep|vrths]``: the project's benchmarks.
 * ``rths docs parameters [--out FILE]``: the parameter reference (``docs/parameters.md``).
-* ``rths benchmark vrths --case N --trials N --compensator SPEC --out DIR``: the vRTHS benchmark.
+* ``rths vrths --case N --trials N --compensator SPEC --out DIR``: the vRTHS benchmark.
 
 A refused input (bad configuration, missing file) prints one line naming the field and exits
 with code 2; a test that did not finish exits with 1 (:class:`~rths_msgs_py.errors.ExitCode`).
@@ -284,13 +284,13 @@ def cmd_study(args: argparse.Namespace) -> int:
 
 def cmd_main(args: argparse.Namespace) -> int:
     """``rths main``: the main job of ``make run``."""
-    from rths_substructure.studies.main_job import run_main_job
+    from rths_substructure.studies.main_job import progress_total, run_main_job
     from rths_substructure.studies.progress import progress_bar
 
     out = Path(args.out)
     if (out / 'report.md').exists():
         return _fail(f'--out: {out} already holds a main job; choose a new folder')
-    bar = progress_bar(82)
+    bar = progress_bar(progress_total(Path(args.config_dir)))
     try:
         result = run_main_job(
             Path(args.config_dir),
@@ -588,10 +588,10 @@ def build_parser() -> argparse.ArgumentParser:
     bench.set_defaults(func=cmd_bench)
 
     from rths_compensator.cli import add_command as add_design
-    from rths_substructure.cli.benchmark import add_command as add_benchmark
     from rths_substructure.cli.docs import add_command as add_docs
     from rths_substructure.cli.identify import add_commands
     from rths_substructure.cli.param import add_command as add_param
+    from rths_substructure.cli.vrths import add_command as add_vrths
 
     add_commands(sub)
     design = add_design(sub)
@@ -611,7 +611,7 @@ def build_parser() -> argparse.ArgumentParser:
     design.set_defaults(func=cmd_design_noise)
     add_param(sub)
     add_docs(sub)
-    add_benchmark(sub)
+    add_vrths(sub)
     return parser
 
 

@@ -1,6 +1,6 @@
 """Where a study's independent jobs run: this process, local worker processes, or a Dask cluster.
 
-The trials of ``rths benchmark`` and the designs of ``rths sweep`` and ``rths study`` go through
+The trials of ``rths vrths`` and the designs of ``rths sweep`` and ``rths study`` go through
 one interface, :class:`Executor`: ``map`` a picklable function over picklable jobs and get the
 results in the jobs' order. :class:`LocalExecutor` uses worker processes of this machine
 (``spawn``, so that every worker imports rths afresh); :class:`DaskExecutor` sends the jobs to a

@@ -90,6 +90,18 @@ class MainJobResult:
         return all(a.complete and not a.fault for a in self.analyses.values())
 
 
+def progress_total(config_dir: Path) -> int:
+    """How many times :func:`run_main_job` calls its ``progress``.
+
+    Once per characterisation test of the campaign in ``config_dir``.
+    """
+    from rths_substructure.experiment.config import load_experiment
+    from rths_substructure.studies.characterisation import campaign_of
+
+    campaign = campaign_of(load_experiment(config_dir / IDENTIFY_CONFIG))
+    return sum(1 for _ in campaign.signals())
+
+
 def identify(
     config_dir: Path, out: Path, *, progress: Callable[[str], None]
 ) -> tuple[Path, str, list[Stage]]:

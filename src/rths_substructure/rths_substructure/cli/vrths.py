@@ -1,4 +1,4 @@
-"""``rths benchmark vrths``: the vRTHS benchmark control problem, its arguments and its output."""
+"""``rths vrths``: the vRTHS benchmark control problem, its arguments and its output."""
 
 from __future__ import annotations
 
@@ -84,7 +84,7 @@ def requested_compensators(args: argparse.Namespace, out: Path) -> list[tuple[st
 
 
 def _write_plants(args: argparse.Namespace, trials: int) -> int:
-    """``rths benchmark vrths --write-plants``: the trials' plants as model files."""
+    """``rths vrths --write-plants``: the trials' plants as model files."""
     from rths_substructure.studies.vrths import BenchmarkError, write_trial_plants
 
     try:
@@ -103,7 +103,7 @@ def _write_plants(args: argparse.Namespace, trials: int) -> int:
 
 
 def run_benchmark(args: argparse.Namespace) -> int:
-    """``rths benchmark vrths``."""
+    """``rths vrths``."""
     from rths_substructure.studies.progress import progress_bar
     from rths_substructure.studies.vrths import (
         RECORDS,
@@ -196,9 +196,8 @@ def run_benchmark(args: argparse.Namespace) -> int:
 
 
 def add_command(sub: Any) -> None:
-    """Add ``benchmark`` to the ``rths`` parser."""
-    bench = sub.add_parser('benchmark', help='the vRTHS benchmark control problem (4096 Hz)')
-    bench.add_argument('which', choices=('vrths',), help='the benchmark to run')
+    """Add ``vrths`` to the ``rths`` parser."""
+    bench = sub.add_parser('vrths', help='the vRTHS benchmark control problem (4096 Hz)')
     bench.add_argument(
         '--case',
         type=int,
