@@ -114,7 +114,7 @@ def assert_no_process_left(out: Path, env: dict[str, str] | None = None) -> None
 
 
 IN_PROCESS_VERBS = frozenset(
-    {'analyze', 'benchmark', 'design', 'docs', 'export', 'identify', 'main', 'run', 'study'}
+    {'analyze', 'design', 'docs', 'export', 'identify', 'main', 'run', 'study', 'vrths'}
 )
 """Verbs :func:`run_rths` calls through ``main(argv)`` in this process: no process boundary of
 their own is under test (``rths run`` still starts its nodes as processes). ``rths param``

@@ -75,7 +75,7 @@ def test_an_output_folder_that_is_a_file_is_one_line(tmp_path):
         ('identify', str(CONFIG / 'identify_model2.yaml'), '--out', '{tmp}/out/m.yaml'),
         ('vrths', '--graph', '--out', '{tmp}/out'),
     ],
-    ids=['run', 'main', 'identify', 'benchmark'],
+    ids=['run', 'main', 'identify', 'vrths'],
 )
 @pytest.mark.parametrize('domain', ['233', '-1', 'seven'])
 def test_a_domain_id_the_middleware_refuses_is_refused_before_anything_starts(
@@ -95,7 +95,7 @@ def test_a_domain_id_the_middleware_refuses_is_refused_before_anything_starts(
         ('vrths', '--graph', '--out', '{tmp}/out'),
         ('param', 'list', 'compensator'),
     ],
-    ids=['run', 'benchmark', 'param'],
+    ids=['run', 'vrths', 'param'],
 )
 @pytest.mark.parametrize('domain', ['233', 'seven'])
 def test_a_domain_in_the_environment_is_checked_as_the_option_is(tmp_path, command, domain):
