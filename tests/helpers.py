@@ -43,6 +43,11 @@ _unread: dict[int, bytes] = {}
 """What :func:`wait_for_line` read past the line it waited for, by process id."""
 
 
+MACHINE_CPU_LATENCY = 'machine_cpu_latency'
+"""The xdist group of the tests that hold or read the machine's CPU latency limit (one limit
+for the whole machine): they run one after another on one worker, never beside each other."""
+
+
 def cpu_latency_requests_possible() -> bool:
     """Whether this process may hold a CPU latency request (tried with one that changes nothing)."""
     from rths_msgs_py.runtime.realtime import CPU_LATENCY_MAX_US, CpuLatencyRequest

@@ -20,6 +20,7 @@ from rths_substructure.analysis.run import loop_arrays, read_run
 from helpers import (
     CHILDREN,
     CONFIG,
+    MACHINE_CPU_LATENCY,
     RTHS,
     assert_no_process_left,
     cpu_latency_requests_possible,
@@ -268,6 +269,7 @@ def test_the_actuator_holds_position_when_commands_stop(tmp_path):
     assert np.all(np.isfinite(loop_arrays(run)['displacement']))
 
 
+@pytest.mark.xdist_group(MACHINE_CPU_LATENCY)  # it compares the machine's limit before and after
 def test_realtime_pacing_times_every_step_and_reports_it(tmp_path):
     from rths_substructure.bench.benchmarks import bag_span_s
 

@@ -27,7 +27,16 @@ from rths_msgs_py.runtime.realtime import (
 from rths_substructure.experiment.config import load_experiment
 from rths_substructure.graph.launch import composes
 
-from helpers import CHILDREN, CONFIG, cpu_latency_requests_possible, run_rths, write_experiment
+from helpers import (
+    CHILDREN,
+    CONFIG,
+    MACHINE_CPU_LATENCY,
+    cpu_latency_requests_possible,
+    run_rths,
+    write_experiment,
+)
+
+pytestmark = pytest.mark.xdist_group(MACHINE_CPU_LATENCY)
 
 LINUX_ROOT = sys.platform.startswith('linux') and os.geteuid() == 0
 CPU_LATENCY_REQUESTS = cpu_latency_requests_possible()
