@@ -160,10 +160,10 @@ def _recompressed(mcap_file: Path, compression: str) -> None:
 def test_a_cut_mcap_of_compressed_chunks_is_read_up_to_the_cut(tmp_path, compression):
     """Chunks compressed by another tool's writer, the file cut inside one: every whole
     chunk's messages are kept (the salvage once failed on them with a TypeError)."""
-    whole = _complete_bag(tmp_path / 'whole', 20000)
+    whole = _complete_bag(tmp_path / 'whole', 8000)  # chunks of 1 MiB: about three
     (mcap,) = whole.glob('*.mcap')
     _recompressed(mcap, compression)
-    assert read_run(whole).steps_run == 20000  # the rewrite keeps every message
+    assert read_run(whole).steps_run == 8000  # the rewrite keeps every message
     cut = tmp_path / 'cut'
     shutil.copytree(whole, cut)
     (cut / 'metadata.yaml').unlink()
@@ -172,7 +172,7 @@ def test_a_cut_mcap_of_compressed_chunks_is_read_up_to_the_cut(tmp_path, compres
     cut_mcap.write_bytes(data[: len(data) // 2])
     run = read_run(cut)
     assert 'cut short' in run.storage_note
-    assert 1000 < run.steps_run < 20000  # whole chunks before the cut, none after it
+    assert 1000 < run.steps_run < 8000  # whole chunks before the cut, none after it
     np.testing.assert_array_equal(loop_arrays(run)['desired'], 1e-4 * np.arange(run.steps_run))
 
 
