@@ -288,11 +288,20 @@ class SubstructureNode(Node):
                 )
 
     def _on_watchdog_error(self, err: Exception) -> None:
+        if not self.context.ok():  # a stop signal shut rclpy down under the tick: a stop
+            self._watchdog.stop(timeout_s=0.0)
+            return
         self._abort(f'the watchdog failed: {type(err).__name__}: {err}')
 
     def _on_diagnostics_error(self, err: Exception) -> None:
-        """The timing on /diagnostics failed: said once, the run goes on without it."""
+        """The timing on /diagnostics failed: said once, the run goes on without it.
+
+        A publish that fails because a stop signal shut rclpy down meanwhile is the stop, not
+        a failure: the ticker ends without a word.
+        """
         self._diagnostics_ticker.stop(timeout_s=0.0)
+        if not self.context.ok():
+            return
         self.get_logger().error(
             f'/diagnostics stopped: {type(err).__name__}: {err} (the run goes on)'
         )
