@@ -11,7 +11,6 @@ the guard.
 
 from __future__ import annotations
 
-import select
 import signal
 import subprocess
 import sys
@@ -24,7 +23,7 @@ from rths_msgs_py.runtime.realtime import STACKS_SIGNAL
 from rths_msgs_py.runtime.ros import SHUTDOWN_WATCH_S, wake_on_shutdown
 from rths_substructure.graph.launch import ProcessGroup
 
-from helpers import CHILDREN, isolated_env
+from helpers import CHILDREN, isolated_env, wait_for_line
 
 # A node with no timer of its own; its context is shut down behind the executor's back
 # (``context.handle.shutdown()``: what rclpy's signal thread calls after its guard trigger).
@@ -41,14 +40,6 @@ def _start(how: str, after_s: float) -> subprocess.Popen:
     )
 
 
-def _wait_until_built(proc: subprocess.Popen, timeout: float = 60.0) -> None:
-    """Until the script's node is built (it says ``built``); fails after ``timeout``."""
-    assert proc.stdout is not None
-    ready, _, _ = select.select([proc.stdout], [], [], timeout)
-    assert ready, f'no node built in {timeout:g} s'
-    assert proc.stdout.readline().strip() == 'built'
-
-
 def _end(proc: subprocess.Popen) -> None:
     if proc.poll() is None:
         proc.kill()
@@ -60,7 +51,7 @@ def test_a_bare_rclpy_executor_misses_a_shutdown_without_its_wake_up():
     """The upstream behaviour the watch is for: with no timer, the spin never ends."""
     proc = _start('bare', after_s=0.5)
     try:
-        _wait_until_built(proc)
+        wait_for_line(proc, 'built', timeout=60.0)
         time.sleep(4.0)
         assert proc.poll() is None, 'the bare executor ended: is the watch still needed?'
     finally:
@@ -72,7 +63,7 @@ def test_a_bare_rclpy_executor_misses_a_shutdown_without_its_wake_up():
 def test_a_node_process_ends_when_its_context_is_shut_down_behind_its_executor(how):
     proc = _start(how, after_s=0.5)
     try:
-        _wait_until_built(proc)
+        wait_for_line(proc, 'built', timeout=60.0)
         t0 = time.monotonic()
         _, stderr = proc.communicate(timeout=30)
         took = time.monotonic() - t0
@@ -88,7 +79,7 @@ def test_a_node_process_ends_when_its_context_is_shut_down_behind_its_executor(h
 def test_a_node_process_prints_its_stacks_on_the_stacks_signal_and_runs_on():
     proc = _start('spinning', after_s=4.0)
     try:
-        _wait_until_built(proc)
+        wait_for_line(proc, 'built', timeout=60.0)
         time.sleep(1.0)  # spinning
         proc.send_signal(STACKS_SIGNAL)
         _, stderr = proc.communicate(timeout=30)
