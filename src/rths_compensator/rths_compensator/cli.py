@@ -240,20 +240,11 @@ def rate_hz_option(text: str) -> float:
     return value
 
 
-def add_command(sub: Any) -> argparse.ArgumentParser:
-    """Add ``design`` (its options from the registry) and ``export`` to the ``rths`` parser.
-
-    Returns:
-        The ``design`` parser.
-
-    """
+def configure_design(parser: argparse.ArgumentParser) -> None:
+    """The arguments of ``rths design``: the registered types' parameters as options."""
     kinds = [kind for kind in compensator_types() if kind.designable]
-    design = sub.add_parser(
-        'design',
-        help='design a compensator into a design file',
-        description='Types: ' + '; '.join(f'{k.name}: {k.summary}' for k in kinds),
-    )
-    design.add_argument('--type', required=True, choices=[k.name for k in kinds])
+    parser.description = 'Types: ' + '; '.join(f'{k.name}: {k.summary}' for k in kinds)
+    parser.add_argument('--type', required=True, choices=[k.name for k in kinds])
     users: dict[str, list[str]] = {}
     for kind in kinds:
         for spec in kind.all_parameters:
@@ -261,8 +252,8 @@ def add_command(sub: Any) -> argparse.ArgumentParser:
     for spec in parameter_specs():
         if spec.name not in users:
             continue
-        extra = {'choices': spec.allowed_choices} if spec.allowed_choices else {}
-        design.add_argument(
+        extra: dict[str, Any] = {'choices': spec.allowed_choices} if spec.allowed_choices else {}
+        parser.add_argument(
             spec.option,
             dest=spec.name,
             type=type(spec.default),
@@ -270,68 +261,63 @@ def add_command(sub: Any) -> argparse.ArgumentParser:
             help=f'{spec.description} [{", ".join(users[spec.name])}; default {spec.default!r}]',
             **extra,
         )
-    design.add_argument('--rate', type=rate_hz_option, default=1024.0, help='loop rate (Hz)')
-    design.add_argument(
+    parser.add_argument('--rate', type=rate_hz_option, default=1024.0, help='loop rate (Hz)')
+    parser.add_argument(
         '--cross-check',
         action='store_true',
         help="fir: also solve with SLSQP (the paper's literal Eqs. 12-14 and the pointwise "
         'form, from NPZ-Ignore) and report both beside the convex optimum',
     )
-    design.add_argument(
+    parser.add_argument(
         '--pareto',
         action='store_true',
         help='fir: design at several max_gain bounds and write pareto.csv and pareto.png to '
         '--out (a folder): delay and RMS error against peak gain and noise gain',
     )
-    design.add_argument(
+    parser.add_argument(
         '--bounds',
         default='',
         help='with --pareto: the bounds, comma-separated (default: '
         '0.3, 0.1, ... 0.001 of the unbounded peak gain)',
     )
-    design.add_argument('--out', required=True, help='design file to write (YAML)')
-    design.add_argument(
+    parser.add_argument('--out', required=True, help='design file to write (YAML)')
+    parser.add_argument(
         '--export',
         choices=FORMATS,
         default=None,
         help='also export the design beside --out (comp.yaml: comp.mat, comp.csv, comp.json; '
         "c: NAME.h and NAME.c in --out's folder)",
     )
-    design.add_argument(
+    parser.add_argument(
         '--name',
         default=None,
         help=f'with --export c: the C prefix of the files, types and functions '
         f'(a C identifier; default {DEFAULT_NAME})',
     )
-    design.set_defaults(func=cmd_design)
-    _add_export(sub)
-    return design
+    parser.set_defaults(func=cmd_design)
 
 
-def _add_export(sub: Any) -> argparse.ArgumentParser:
-    """Add ``export`` to the ``rths`` parser; return it."""
-    export = sub.add_parser(
-        'export',
-        help='export a design file for a lab controller (mat, csv, json, c)',
-        description='mat: Numerator/Denominator (padded to one length, for a Simulink '
+def configure_export(parser: argparse.ArgumentParser) -> None:
+    """The arguments of ``rths export``."""
+    parser.description = (
+        'mat: Numerator/Denominator (padded to one length, for a Simulink '
         'Discrete Filter or Discrete Transfer Fcn block), Ts, rate_hz, type, taps (fir), '
         'FeedbackNumerator/FeedbackDenominator; csv: array,index,value rows; json: the '
         'coefficients and the report figures; c: NAME.h and NAME.c, a C99 filter without '
-        'heap (NAME_reset, NAME_step; NAME_feedback_* for a feedback filter).',
+        'heap (NAME_reset, NAME_step; NAME_feedback_* for a feedback filter).'
     )
-    export.add_argument('design', help='the design file (YAML, from rths design)')
-    export.add_argument('--format', required=True, choices=FORMATS, help='the export format')
-    export.add_argument(
+    parser.add_argument('design', help='the design file (YAML, from rths design)')
+    parser.add_argument('--format', required=True, choices=FORMATS, help='the export format')
+    parser.add_argument(
         '--name',
         default=None,
         help=f'c: the prefix of the files, types and functions (a C identifier; default '
         f'{DEFAULT_NAME})',
     )
-    export.add_argument(
+    parser.add_argument(
         '--out',
         default=None,
         help='the file to write (mat, csv, json; default: beside the design file, its suffix '
         "changed) or the folder (c; default: the design file's folder)",
     )
-    export.set_defaults(func=cmd_export)
-    return export
+    parser.set_defaults(func=cmd_export)

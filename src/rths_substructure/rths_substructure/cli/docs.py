@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
-from typing import Any
 
 from rths_msgs_py.errors import ExitCode
 
@@ -24,9 +23,8 @@ def run_docs(args: argparse.Namespace) -> int:
     return ExitCode.OK
 
 
-def add_command(sub: Any) -> None:
-    """Add ``docs`` to the ``rths`` parser."""
-    docs = sub.add_parser('docs', help='write the generated reference pages (docs/)')
-    docs.add_argument('which', choices=('parameters',), help='the page to generate')
-    docs.add_argument('--out', help='file to write (default: print to stdout)')
-    docs.set_defaults(func=run_docs)
+def configure(parser: argparse.ArgumentParser) -> None:
+    """The arguments of ``rths docs``."""
+    parser.add_argument('which', choices=('parameters',), help='the page to generate')
+    parser.add_argument('--out', help='file to write (default: print to stdout)')
+    parser.set_defaults(func=run_docs)

@@ -120,11 +120,10 @@ def run_param(args: argparse.Namespace) -> int:
     return ExitCode.OK
 
 
-def add_command(sub: Any) -> None:
-    """Add ``param`` to the ``rths`` parser."""
-    param = sub.add_parser('param', help="get, set or list a running node's parameters")
-    param.add_argument('action', choices=('get', 'set', 'list'))
-    param.add_argument('node', help='node name, e.g. compensator')
-    param.add_argument('name', nargs='?', help='parameter name')
-    param.add_argument('value', nargs='?', help='new value (YAML: fir, 200, 32.0, true)')
-    param.set_defaults(func=run_param)
+def configure(parser: argparse.ArgumentParser) -> None:
+    """The arguments of ``rths param``."""
+    parser.add_argument('action', choices=('get', 'set', 'list'))
+    parser.add_argument('node', help='node name, e.g. compensator')
+    parser.add_argument('name', nargs='?', help='parameter name')
+    parser.add_argument('value', nargs='?', help='new value (YAML: fir, 200, 32.0, true)')
+    parser.set_defaults(func=run_param)

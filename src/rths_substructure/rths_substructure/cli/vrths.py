@@ -195,36 +195,35 @@ def run_benchmark(args: argparse.Namespace) -> int:
     return ExitCode.OK if not invalid else ExitCode.FAILED
 
 
-def add_command(sub: Any) -> None:
-    """Add ``vrths`` to the ``rths`` parser."""
-    bench = sub.add_parser('vrths', help='the vRTHS benchmark control problem (4096 Hz)')
-    bench.add_argument(
+def configure(parser: argparse.ArgumentParser) -> None:
+    """The arguments of ``rths vrths``."""
+    parser.add_argument(
         '--case',
         type=int,
         default=None,
         choices=(0, 1, 2, 3, 4),
         help='partitioning case 1-4 (0: all four; default 1, with --all all four)',
     )
-    bench.add_argument('--record', default='elcentro', choices=('elcentro', 'kobe', 'morgan_hill'))
-    bench.add_argument(
+    parser.add_argument('--record', default='elcentro', choices=('elcentro', 'kobe', 'morgan_hill'))
+    parser.add_argument(
         '--trials',
         type=int,
         default=None,
         help='trial 1 nominal, later perturbed (default 1, with --all 20)',
     )
-    bench.add_argument(
+    parser.add_argument(
         '--compensator',
         action='append',
         help='TYPE[:name=value,...] or a design file; repeat for several (default: sample)',
     )
-    bench.add_argument('--intensity', type=float, default=0.4, help='ground-motion scale')
-    bench.add_argument(
+    parser.add_argument('--intensity', type=float, default=0.4, help='ground-motion scale')
+    parser.add_argument(
         '--duration', type=float, default=0.0, help='play only the first seconds (0: all)'
     )
-    bench.add_argument('--seed', type=int, default=1, help='seed of the draws and the noise')
-    bench.add_argument('--no-noise', action='store_true', help='without the sensor noise')
-    add_executor_options(bench)
-    bench.add_argument(
+    parser.add_argument('--seed', type=int, default=1, help='seed of the draws and the noise')
+    parser.add_argument('--no-noise', action='store_true', help='without the sensor noise')
+    add_executor_options(parser)
+    parser.add_argument(
         '--all',
         action='store_true',
         help=(
@@ -233,22 +232,22 @@ def add_command(sub: Any) -> None:
             'rths identify on the benchmark plant'
         ),
     )
-    bench.add_argument(
+    parser.add_argument(
         '--model',
         default='',
         help='with --all: an identified model file instead of identifying the plant now',
     )
-    bench.add_argument(
+    parser.add_argument(
         '--graph',
         action='store_true',
         help='through the node graph (lock-step, one trial after another; a run folder each)',
     )
-    bench.add_argument(
+    parser.add_argument(
         '--domain-id', type=domain_id, default=None, help='ROS_DOMAIN_ID with --graph'
     )
-    bench.add_argument('--config-dir', default='config', help='folder holding vrths/case_N.yaml')
-    bench.add_argument('--data-dir', default='data', help='folder holding ground_motions/vrths')
-    bench.add_argument(
+    parser.add_argument('--config-dir', default='config', help='folder holding vrths/case_N.yaml')
+    parser.add_argument('--data-dir', default='data', help='folder holding ground_motions/vrths')
+    parser.add_argument(
         '--write-plants',
         action='store_true',
         help=(
@@ -257,11 +256,11 @@ def add_command(sub: Any) -> None:
             'for rths design --type fir --robust-models FOLDER; nothing is run'
         ),
     )
-    bench.add_argument(
+    parser.add_argument(
         '--rate', type=rate_hz_option, default=4096.0, help='with --write-plants (Hz)'
     )
-    bench.add_argument(
+    parser.add_argument(
         '--sampling', default='tick', choices=('tick', 'end_of_hold'), help='with --write-plants'
     )
-    bench.add_argument('--out', required=True, help='folder for the tables and figures')
-    bench.set_defaults(func=run_benchmark)
+    parser.add_argument('--out', required=True, help='folder for the tables and figures')
+    parser.set_defaults(func=run_benchmark)
