@@ -7,7 +7,7 @@ import pytest
 from scipy.signal import StateSpace, lfilter, lsim
 
 from rths_actuator_sim.parameters import build_simulator
-from rths_actuator_sim.simulator import ActuatorSimulator, PlantError, Specimen
+from rths_actuator_sim.simulator import ActuatorSimulator, PlantError
 from rths_msgs_py.models.plants import (
     MODEL_1,
     MODEL_2,
@@ -15,6 +15,7 @@ from rths_msgs_py.models.plants import (
     discretise,
     table3_dc_gain,
 )
+from rths_msgs_py.models.specimen import Specimen
 from rths_msgs_py.params import ParameterError
 
 RATE = 1024.0
@@ -113,8 +114,9 @@ def test_specimen_natural_frequency_of_the_test_bed():
 
 
 def test_the_velocity_interlock_trips_and_holds_the_last_safe_position():
-    from rths_actuator_sim.simulator import ActuatorLimits, ActuatorSimulator, Specimen, Trip
+    from rths_actuator_sim.simulator import ActuatorLimits, ActuatorSimulator, Trip
     from rths_msgs_py.models.plants import MODEL_1, discretise
+    from rths_msgs_py.models.specimen import Specimen
 
     sim = ActuatorSimulator(
         sampling='end_of_hold',
@@ -136,8 +138,9 @@ def test_the_velocity_interlock_trips_and_holds_the_last_safe_position():
 
 
 def test_a_watchdog_hold_stops_the_actuator():
-    from rths_actuator_sim.simulator import ActuatorSimulator, Specimen, Trip
+    from rths_actuator_sim.simulator import ActuatorSimulator, Trip
     from rths_msgs_py.models.plants import MODEL_1, discretise
+    from rths_msgs_py.models.specimen import Specimen
 
     sim = ActuatorSimulator(
         sampling='end_of_hold', plant=discretise(MODEL_1, rate_hz=1024.0), specimen=Specimen()

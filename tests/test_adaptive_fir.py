@@ -325,7 +325,7 @@ def test_a_lock_step_run_through_the_graph_equals_the_in_process_run(in_process,
     assert accepted
     assert all(o['step'] >= 10 * 1024 for o in accepted)
     assert all(o['taken_up_at'] == o['step'] + 512 for o in outcomes)
-    from rths_substructure.analysis.run import read_run
+    from rths_substructure.recording.recorded_run import read_run
 
     run = read_run(out / 'bag')
     command = run.series['/rths/command'].position

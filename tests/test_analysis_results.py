@@ -36,11 +36,11 @@ from rths_substructure.analysis.results import (
 from rths_substructure.analysis.run import (
     analyze_run,
     format_table,
-    read_run,
     split_segments,
     tracking_metrics,
 )
 from rths_substructure.recording.bag import TYPESTORE, BagRecorder
+from rths_substructure.recording.recorded_run import read_run
 
 from helpers import run_rths
 

@@ -18,11 +18,11 @@ from rths_actuator_sim.simulator import (
     COMMAND_VELOCITY_WINDOW_S,
     ActuatorSimulator,
     CommandLimits,
-    Specimen,
     Trip,
 )
 from rths_compensator.design.compensator_design import CompensatorDesign, write_design
 from rths_msgs_py.models.plants import MODEL_2, PlantError, discretise
+from rths_msgs_py.models.specimen import Specimen
 from rths_substructure.experiment.command_limits import FLOORS, MARGINS, planned_displacement
 from rths_substructure.experiment.config import load_experiment
 from rths_substructure.graph.launch import write_run_config

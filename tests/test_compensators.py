@@ -292,6 +292,21 @@ def test_unstable_or_missing_designs_are_refused(tmp_path):
         read_design(path, rate_hz=RATE)
 
 
+def test_a_hand_written_design_of_an_unknown_type_is_refused_where_the_types_are_known(tmp_path):
+    """The ``file`` type knows the registry's types; a file rths wrote (a report) runs anyway."""
+    hand = tmp_path / 'hand.yaml'
+    hand.write_text('type: fri\nrate_hz: 1024\nnum: [0.5, 0.5]\nden: [1.0]\n')
+    spec = CompensatorSpec.of('file', design_file=str(hand))
+    with pytest.raises(CompensatorError, match=r"type: 'fri' is not a compensator type \(known: "):
+        build_design(spec, rate_hz=RATE)
+    np.testing.assert_array_equal(read_design(hand, rate_hz=RATE).num, [0.5, 0.5])  # no types
+    written = tmp_path / 'written.yaml'
+    written.write_text(hand.read_text() + 'report: {made_by: a plugin not installed here}\n')
+    design = build_design(CompensatorSpec.of('file', design_file=str(written)), rate_hz=RATE)
+    assert design.type == 'fri'
+    np.testing.assert_array_equal(design.num, [0.5, 0.5])
+
+
 MODEL2_FILE = ROOT / 'config' / 'models' / 'model2_identified.yaml'
 
 

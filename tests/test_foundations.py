@@ -106,9 +106,10 @@ def test_array_types_are_numpy_arrays():
 def test_one_arx_model_serves_plants_and_identification():
     import numpy as np
 
-    from rths_actuator_sim.simulator import ActuatorSimulator, Specimen
+    from rths_actuator_sim.simulator import ActuatorSimulator
     from rths_msgs_py.models.arx import ArxModel, ModelError
     from rths_msgs_py.models.plants import PlantError, arx_to_discrete
+    from rths_msgs_py.models.specimen import Specimen
 
     model = ArxModel(a=[1.0, -1.2, 0.5], b=[0.1, 0.15, 0.05], rate_hz=1024.0, delay_steps=3)
     plant = arx_to_discrete(model, rate_hz=1024.0, delay_s=2 / 1024.0)

@@ -7,7 +7,7 @@ import pytest
 import yaml
 from scipy.signal import butter, lfilter
 
-from rths_actuator_sim.simulator import ActuatorSimulator, SensorNoise, Specimen
+from rths_actuator_sim.simulator import ActuatorSimulator, SensorNoise
 from rths_compensator.identification.arx_fit import (
     ESTIMATORS,
     IdentificationError,
@@ -30,6 +30,7 @@ from rths_compensator.identification.continuous_fit import (
 from rths_compensator.metrics import estimate_frequency_response_many, mean_delay
 from rths_msgs_py.models.arx import ArxModel
 from rths_msgs_py.models.plants import MODEL_1, MODEL_2, discretise
+from rths_msgs_py.models.specimen import Specimen
 from rths_substructure.dynamics.signals import BandLimitedWhiteNoise
 from rths_substructure.studies.characterisation import Campaign, CampaignError
 from rths_substructure.studies.table4 import table4_rows

@@ -24,10 +24,10 @@ from rths_compensator.metrics import mean_delay
 from rths_msgs_py.contract import LOOP_TOPICS, TOPIC_TYPES
 from rths_msgs_py.models.plants import MODEL_1
 from rths_msgs_py.status import read_status
-from rths_substructure.analysis.run import loop_arrays, read_run
 from rths_substructure.dynamics.signals import STREAMED_ABOVE_S, NoiseSegments
 from rths_substructure.experiment.config import load_experiment
 from rths_substructure.graph.launch import NODE_MODULES
+from rths_substructure.recording.recorded_run import loop_arrays, read_run
 
 from helpers import (
     CHILDREN,

@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from rths_msgs_py.runtime.realtime import STACKS_SIGNAL, cpu_latency_limit_us
-from rths_substructure.analysis.run import loop_arrays, read_run
+from rths_substructure.recording.recorded_run import loop_arrays, read_run
 
 from helpers import (
     CHILDREN,

@@ -18,8 +18,8 @@ from rths_compensator.design.compensator_design import CompensatorDesign, Compen
 from rths_compensator.parameters import check_feedback_sampling, design_from_parameters
 from rths_compensator.registry import CompensatorSpec, build_design, type_names
 from rths_compensator.runtime.compensator import Compensator
-from rths_substructure.analysis.run import loop_arrays, read_run
 from rths_substructure.experiment.config import load_experiment
+from rths_substructure.recording.recorded_run import loop_arrays, read_run
 
 from helpers import assert_no_process_left, isolated_env, run_rths, write_experiment
 

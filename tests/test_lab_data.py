@@ -28,7 +28,7 @@ from rths_msgs_py.contract import (
     encode_status,
 )
 from rths_msgs_py.runtime.wire import encode_loop_sample
-from rths_substructure.analysis.run import analyze_run, power_band_hz, read_run, run_from_recording
+from rths_substructure.analysis.run import analyze_run, power_band_hz, run_from_recording
 from rths_substructure.experiment.config import load_experiment
 from rths_substructure.recording.bag import TYPESTORE, BagRecorder
 from rths_substructure.recording.lab_data import (
@@ -37,6 +37,7 @@ from rths_substructure.recording.lab_data import (
     read_recording,
     recording_format,
 )
+from rths_substructure.recording.recorded_run import read_run
 from rths_substructure.studies.characterisation import (
     campaign_of,
     records_from_lab_files,
@@ -144,8 +145,9 @@ def write_foreign_bag(
 @pytest.fixture(scope='module')
 def series() -> tuple[np.ndarray, np.ndarray]:
     """Desired and measured of a 0-20 Hz BLWN test on the simulated Model #2 (tick)."""
-    from rths_actuator_sim.simulator import ActuatorSimulator, SensorNoise, Specimen
+    from rths_actuator_sim.simulator import ActuatorSimulator, SensorNoise
     from rths_msgs_py.models.plants import MODEL_2, discretise
+    from rths_msgs_py.models.specimen import Specimen
     from rths_substructure.dynamics.signals import BandLimitedWhiteNoise
 
     desired = BandLimitedWhiteNoise(bandwidth_hz=20.0, peak_m=0.005, duration_s=6.0, seed=4)
@@ -456,11 +458,11 @@ def test_a_bag_without_a_rate_takes_its_header_stamps(tmp_path, series):
 
 
 def test_a_foreign_bag_without_its_topics_named_says_how_to_read_it(tmp_path, series):
-    from rths_substructure.analysis.run import AnalysisError
+    from rths_substructure.recording.salvage import BagReadError
 
     desired, measured = series
     bag = write_foreign_bag(tmp_path / 'bag', desired[:100], measured[:100], kind='float64')
-    with pytest.raises(AnalysisError) as err:
+    with pytest.raises(BagReadError) as err:
         read_run(bag)
     assert str(err.value) == (
         f'{bag}: not an rths bag (no /rths topics); to read a bag of another tool, name its '

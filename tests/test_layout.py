@@ -119,7 +119,7 @@ def test_a_forbidden_import_breaks_the_contracts(tmp_path):
     shutil.copy(ROOT / 'pyproject.toml', tmp_path)
     with (tmp_path / 'rths_compensator' / 'metrics.py').open('a') as module:
         module.write('\nimport rclpy  # noqa\n')
-    with (tmp_path / 'rths_actuator_sim' / 'specimens.py').open('a') as module:
+    with (tmp_path / 'rths_actuator_sim' / 'physical_plants.py').open('a') as module:
         module.write('\nimport rths_compensator.metrics  # noqa\n')
     env = dict(os.environ, PYTHONPATH=str(tmp_path))
     result = lint_imports(tmp_path, env)
@@ -127,7 +127,7 @@ def test_a_forbidden_import_breaks_the_contracts(tmp_path):
     out = ' '.join(result.stdout.split())
     assert 'Contracts: 7 kept, 2 broken.' in out, out
     assert 'rths_compensator.metrics -> rclpy' in out
-    assert 'rths_actuator_sim.specimens -> rths_compensator.metrics' in out
+    assert 'rths_actuator_sim.physical_plants -> rths_compensator.metrics' in out
     assert 'Only the node modules, the ROS runtime and rths param import ROS 2 BROKEN' in out
 
 

@@ -18,8 +18,9 @@ from rths_msgs_py.contract import (
 )
 from rths_msgs_py.runtime.wire import encode_loop_sample
 from rths_substructure.analysis.report import paper_comparison
-from rths_substructure.analysis.run import analyze_run, read_run
+from rths_substructure.analysis.run import analyze_run
 from rths_substructure.recording.bag import TYPESTORE, BagRecorder
+from rths_substructure.recording.recorded_run import read_run
 
 RATE = 1024.0
 STEPS = 8192

@@ -12,7 +12,7 @@ import yaml
 from scipy.linalg import eigh
 from scipy.signal import cont2discrete, dlsim
 
-from rths_actuator_sim.simulator import specimen_damping
+from rths_msgs_py.models.specimen import specimen_damping
 from rths_substructure.analysis.vrths_criteria import vrths_criteria
 from rths_substructure.dynamics.integrators import IntegrationError
 from rths_substructure.dynamics.partitioned import (

@@ -8,13 +8,7 @@ import yaml
 from scipy.signal import lfilter, lsim, tf2ss
 
 from rths_actuator_sim.parameters import build_simulator
-from rths_actuator_sim.simulator import (
-    ActuatorLimits,
-    ActuatorSimulator,
-    SensorNoise,
-    Specimen,
-    Trip,
-)
+from rths_actuator_sim.simulator import ActuatorLimits, ActuatorSimulator, SensorNoise, Trip
 from rths_msgs_py.models.plants import (
     MODEL_1,
     ContinuousPlant,
@@ -22,6 +16,7 @@ from rths_msgs_py.models.plants import (
     discretise,
     load_plant_file,
 )
+from rths_msgs_py.models.specimen import Specimen
 
 RATE = 1024.0
 F = np.linspace(0.5, 100, 50)

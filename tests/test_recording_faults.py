@@ -15,8 +15,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from rths_substructure.analysis.run import analyze_run, loop_arrays, read_run
+from rths_substructure.analysis.run import analyze_run
 from rths_substructure.recording.bag import FLUSH_INTERVAL_S, BagRecorder
+from rths_substructure.recording.recorded_run import loop_arrays, read_run
 
 from helpers import CHILDREN, run_rths
 

@@ -9,9 +9,10 @@ import numpy as np
 import pytest
 import yaml
 
-from rths_substructure.analysis.run import analyze_run, loop_arrays, read_run
+from rths_substructure.analysis.run import analyze_run
 from rths_substructure.experiment.config import load_experiment
 from rths_substructure.graph.launch import write_run_config
+from rths_substructure.recording.recorded_run import loop_arrays, read_run
 
 from helpers import (
     CHILDREN,

@@ -27,8 +27,9 @@ from rths_msgs_py.runtime.domain import (
     look_at_domain,
 )
 from rths_msgs_py.runtime.shared_memory import SHARED_MEMORY, domain_ports
-from rths_substructure.analysis.run import AnalysisError, read_run
 from rths_substructure.recording.bag import TYPESTORE, BagRecorder
+from rths_substructure.recording.recorded_run import read_run
+from rths_substructure.recording.salvage import BagReadError
 
 from helpers import CHILDREN, RTHS, isolated_env, run_rths, write_experiment
 
@@ -97,7 +98,7 @@ def _bag_of_two_runs(path: Path) -> Path:
 
 def test_a_bag_holding_two_runs_is_refused_naming_both(tmp_path):
     bag = _bag_of_two_runs(tmp_path / 'bag')
-    with pytest.raises(AnalysisError) as refused:
+    with pytest.raises(BagReadError) as refused:
         read_run(bag)
     text = str(refused.value)
     assert 'the bag holds 2 runs' in text

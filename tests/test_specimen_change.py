@@ -16,9 +16,9 @@ from scipy import signal
 
 from rths_actuator_sim.models.transfer_system import TransferSystem
 from rths_actuator_sim.parameters import build_simulator
-from rths_actuator_sim.simulator import ActuatorSimulator, Specimen, Trip
-from rths_actuator_sim.specimens import BoucWen, StiffnessSchedule, factor_changes
+from rths_actuator_sim.simulator import ActuatorSimulator, Trip
 from rths_msgs_py.errors import RthsError
+from rths_msgs_py.models.specimen import BoucWen, Specimen, StiffnessSchedule, factor_changes
 from rths_msgs_py.params import ParameterError
 
 ME, KE, CE = 29.13, 1190e3, 114.2

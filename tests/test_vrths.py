@@ -10,13 +10,14 @@ import numpy as np
 import pytest
 
 from rths_actuator_sim.models.transfer_system import UNCERTAINTY_STD, TransferSystem
-from rths_actuator_sim.simulator import ActuatorSimulator, Converters, Specimen
+from rths_actuator_sim.simulator import ActuatorSimulator, Converters
 from rths_compensator.design.compensator_design import CompensatorDesign, CompensatorError
 from rths_compensator.identification.arx_fit import read_continuous_fit, read_model
 from rths_compensator.metrics import mean_delay
 from rths_compensator.registry import CompensatorSpec, build_design
 from rths_compensator.runtime.compensator import Compensator
 from rths_msgs_py.models.plants import PlantError
+from rths_msgs_py.models.specimen import Specimen
 from rths_substructure.experiment.in_process import run_tracking
 from rths_substructure.studies.vrths import TrialSpec, design_for, run_trial
 

@@ -12,8 +12,8 @@ import yaml
 
 from rths_compensator.design.compensator_design import CompensatorDesign, write_design
 from rths_compensator.runtime.compensator import Compensator
-from rths_substructure.analysis.run import loop_arrays, read_run
 from rths_substructure.experiment.config import load_experiment
+from rths_substructure.recording.recorded_run import loop_arrays, read_run
 
 from helpers import CONFIG, assert_no_process_left, isolated_env, run_rths
 

@@ -26,13 +26,13 @@ from rths_actuator_sim.simulator import (
     Converters,
     MeasurementSeries,
     PlantResponse,
-    Specimen,
     Trip,
 )
 from rths_compensator.parameters import running_compensator
 from rths_compensator.registry import CompensatorSpec, build_design
 from rths_compensator.runtime.compensator import Compensator
 from rths_msgs_py.models.plants import MODEL_1, DiscretePlant
+from rths_msgs_py.models.specimen import Specimen
 from rths_substructure.dynamics.signals import BandLimitedWhiteNoise
 from rths_substructure.experiment.in_process import WHOLE_RECORD, run_tracking, why_stepped
 

@@ -31,7 +31,8 @@ import numpy as np
 import yaml
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-from rths_substructure.analysis.run import analyze_run, read_run
+from rths_substructure.analysis.run import analyze_run
+from rths_substructure.recording.recorded_run import read_run
 
 from helpers import RTHS, isolated_env, write_experiment
 

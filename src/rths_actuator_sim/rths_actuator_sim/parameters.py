@@ -17,13 +17,6 @@ from rths_actuator_sim.simulator import (
     CommandLimits,
     Converters,
     SensorNoise,
-    Specimen,
-)
-from rths_actuator_sim.specimens import (
-    SCHEDULE_MODES,
-    SPECIMEN_MODELS,
-    BoucWen,
-    StiffnessSchedule,
 )
 from rths_msgs_py.files import resolve_path
 from rths_msgs_py.models.plants import (
@@ -33,6 +26,13 @@ from rths_msgs_py.models.plants import (
     named_plant,
     plant_file_kinds,
     plant_names,
+)
+from rths_msgs_py.models.specimen import (
+    SCHEDULE_MODES,
+    SPECIMEN_MODELS,
+    BoucWen,
+    Specimen,
+    StiffnessSchedule,
 )
 from rths_msgs_py.params import (
     EXPECTED_RECORDERS,

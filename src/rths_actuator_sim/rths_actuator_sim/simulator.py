@@ -13,7 +13,7 @@ Interlocks (the paper's actuator: stroke +-0.254 m, capacity 489 kN; and a veloc
 command or a state beyond a limit, or not finite, trips the actuator. From then on it holds its
 last safe position and reports the :class:`Trip` (step and reason) instead of advancing.
 
-A specimen can change during a test (:mod:`rths_actuator_sim.specimens`): a stiffness schedule
+A specimen can change during a test (:mod:`rths_msgs_py.models.specimen`): a stiffness schedule
 and a Bouc-Wen hysteretic specimen. With the Table 3 plants (displacement out) only the
 specimen's force changes; with a physical plant (``physical``: the specimen is in its states)
 the dynamics change with it: each scheduled factor's plant is discretised exactly (ZOH) before
@@ -40,16 +40,15 @@ import numpy as np
 import numpy.typing as npt
 from scipy.linalg import toeplitz
 
-from rths_actuator_sim.specimens import (
-    BoucWen,
-    HystereticPlant,
-    PhysicalPlant,
-    SpecimenError,
-    StiffnessSchedule,
-    factor_changes,
-)
+from rths_actuator_sim.physical_plants import HystereticPlant, PhysicalPlant
 from rths_msgs_py.arrays import FloatArray
 from rths_msgs_py.models.plants import DiscretePlant, PlantError
+from rths_msgs_py.models.specimen import (
+    BoucWen,
+    Specimen,
+    SpecimenError,
+    factor_changes,
+)
 from rths_msgs_py.sampling import DEFAULT_SAMPLING, Sampling, check_sampling
 
 __all__ = [
@@ -61,61 +60,8 @@ __all__ = [
     'PlantError',
     'PlantResponse',
     'SensorNoise',
-    'Specimen',
-    'SpecimenError',
     'Trip',
-    'specimen_damping',
 ]
-
-
-def specimen_damping(*, mass_kg: float, stiffness_n_per_m: float, damping_ratio: float) -> float:
-    """The specimen's viscous damping ``ce = 2 zeta sqrt(ke me)`` in N s/m.
-
-    The benchmark's ``ce = 2 * 0.0097 * sqrt(ke * me)``; a perturbed trial draws ``ke`` and
-    ``ce`` follows it.
-    """
-    return 2.0 * damping_ratio * math.sqrt(stiffness_n_per_m * mass_kg)
-
-
-@dataclass(frozen=True, kw_only=True)
-class Specimen:
-    """A spring-mass specimen (the paper's test bed, Fig. 2), linear or hysteretic.
-
-    Attributes:
-        mass_kg: Moving mass (580 kg in the paper).
-        stiffness_n_per_m: Spring stiffness (8 kips/in = 1403 kN/m); the initial stiffness ``k``
-            of a Bouc-Wen specimen.
-        damping_n_s_per_m: Viscous damping (not given by the paper; 0 by default).
-        schedule: The stiffness factor over the test (empty: constant).
-        bouc_wen: The hysteresis (``None``: the linear spring ``k x``).
-
-    """
-
-    mass_kg: float = 580.0
-    stiffness_n_per_m: float = 1.403e6
-    damping_n_s_per_m: float = 0.0
-    schedule: StiffnessSchedule = field(default_factory=StiffnessSchedule)
-    bouc_wen: BoucWen | None = None
-
-    def __post_init__(self) -> None:
-        for name in ('mass_kg', 'stiffness_n_per_m', 'damping_n_s_per_m'):
-            value = getattr(self, name)
-            if not np.isfinite(value) or value < 0:
-                msg = f'specimen.{name}: must be finite and >= 0, got {value!r}'
-                raise PlantError(msg)
-
-    @property
-    def natural_frequency_hz(self) -> float:
-        """``sqrt(k/m) / 2 pi``."""
-        return float(np.sqrt(self.stiffness_n_per_m / self.mass_kg) / (2 * np.pi))
-
-    def restoring_force(self, displacement: float, velocity: float, acceleration: float) -> float:
-        """``k x + c v + m a`` in N."""
-        return (
-            self.stiffness_n_per_m * displacement
-            + self.damping_n_s_per_m * velocity
-            + self.mass_kg * acceleration
-        )
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -12,6 +12,7 @@ from __future__ import annotations
 import argparse
 import math
 import sys
+from collections.abc import Callable
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -38,6 +39,7 @@ from rths_compensator.registry import (
     build_design,
     compensator_types,
     parameter_specs,
+    type_names,
 )
 from rths_msgs_py.errors import ExitCode
 
@@ -68,8 +70,19 @@ def _print_solutions(report: dict[str, Any]) -> None:
     print(f'stopband peak {solutions[0]["stopband_peak_gain"]:.4g} (convex design)')
 
 
-def cmd_design(args: argparse.Namespace) -> int:
-    """``rths design``."""
+def cmd_design(
+    args: argparse.Namespace,
+    *,
+    amend: Callable[[CompensatorDesign], CompensatorDesign] | None = None,
+) -> int:
+    """``rths design``.
+
+    Args:
+        args: The parsed options.
+        amend: Applied to the design before its file is written (``rths design --noise-in``
+            adds its prediction to the report); a ``ValueError`` from it refuses the design.
+
+    """
     given = {
         spec.name: getattr(args, spec.name)
         for spec in parameter_specs()
@@ -89,6 +102,8 @@ def cmd_design(args: argparse.Namespace) -> int:
         if args.cross_check:
             cross = cross_check(spec, DesignContext(rate_hz=args.rate))
             design = replace(design, report={**design.report, 'cross_check': cross})
+        if amend is not None:
+            design = amend(design)
         _write_design_file(out, design)
     except (CompensatorError, ValueError) as err:
         return _refuse(str(err))
@@ -176,7 +191,7 @@ def cmd_export(args: argparse.Namespace) -> int:
         target = _export_target(
             source, args.format, args.name, given_out=Path(args.out) if args.out else None
         )
-        design = read_design_file(source)
+        design = read_design_file(source, known_types=type_names())
         written = export_design(design, fmt=args.format, out=target, name=args.name or DEFAULT_NAME)
     except (ExportError, CompensatorError) as err:
         return _refuse(str(err))
@@ -188,7 +203,7 @@ def _pareto(args: argparse.Namespace, given: dict[str, Any]) -> int:
     """``rths design --pareto``: the FIR at several gain bounds, a table and a plot."""
     import csv
 
-    from rths_compensator.design.pareto import pareto_front, plot_front
+    from rths_compensator.pareto import pareto_front, plot_front
 
     try:
         bounds = [float(b) for b in args.bounds.split(',')] if args.bounds else None

@@ -10,10 +10,10 @@ from typing import Any
 
 import numpy as np
 
-from rths_actuator_sim.simulator import specimen_damping
 from rths_msgs_py.arrays import FloatArray
 from rths_msgs_py.errors import RthsError
 from rths_msgs_py.files import resolve_path
+from rths_msgs_py.models.specimen import specimen_damping
 from rths_msgs_py.params import EXPECTED_RECORDERS, LOOP_RATE, SAMPLING, ParameterSpec, resolve
 from rths_msgs_py.runtime.realtime import REALTIME_PARAMETERS
 from rths_msgs_py.status import STATUS_FILE

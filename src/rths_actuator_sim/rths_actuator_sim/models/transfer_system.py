@@ -26,11 +26,11 @@ from typing import Any
 import numpy as np
 from scipy.linalg import expm
 
-from rths_actuator_sim.simulator import specimen_damping
-from rths_actuator_sim.specimens import HystereticPlant
+from rths_actuator_sim.physical_plants import HystereticPlant
 from rths_msgs_py.arrays import FloatArray
 from rths_msgs_py.models.lti import zero_order_hold
 from rths_msgs_py.models.plants import ContinuousPlant, DiscretePlant, PlantError
+from rths_msgs_py.models.specimen import specimen_damping
 
 SPECIMEN_DAMPING_RATIO = 0.0097
 """The benchmark specimen's damping ratio: ``ce = 2 zeta sqrt(ke me)``."""

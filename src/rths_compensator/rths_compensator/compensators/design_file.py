@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from rths_compensator.design.compensator_design import CompensatorDesign, read_design
-from rths_compensator.registry import CompensatorSpec, CompensatorType, DesignContext
+from rths_compensator.registry import CompensatorSpec, CompensatorType, DesignContext, type_names
 from rths_msgs_py.files import resolve_path
 from rths_msgs_py.params import ParameterSpec
 
@@ -18,7 +18,7 @@ DESIGN_FILE = ParameterSpec(
 def build(spec: CompensatorSpec, context: DesignContext) -> CompensatorDesign:
     """The design in the file, refused unless it is for the loop rate and stable."""
     path = resolve_path(str(spec['design_file']), context.base_dir)
-    return read_design(path, rate_hz=context.rate_hz)
+    return read_design(path, rate_hz=context.rate_hz, known_types=type_names())
 
 
 TYPE = CompensatorType(

@@ -19,6 +19,7 @@ from rths_compensator.compensators.model_inverse import FloatArray, InversionRes
 from rths_compensator.design.compensator_design import (
     CompensatorDesign,
     CompensatorError,
+    Retuning,
     predicted_performance,
 )
 from rths_compensator.design.fir_problem import (
@@ -37,8 +38,8 @@ from rths_compensator.registry import (
     CompensatorType,
     DesignContext,
     StudyVariants,
+    build_design,
 )
-from rths_compensator.runtime.retuning import Retuning
 from rths_msgs_py.files import resolve_path
 from rths_msgs_py.models.arx import ArxModel
 from rths_msgs_py.params import ParameterError, ParameterSpec, ParameterValue
@@ -264,6 +265,11 @@ def robust_members(spec: CompensatorSpec, context: DesignContext) -> list[tuple[
     return members
 
 
+def redesign_on(values: Mapping[str, Any], *, rate_hz: float, model: ArxModel) -> CompensatorDesign:
+    """The FIR of ``values`` designed on ``model`` (an adaptive FIR's redesign)."""
+    return build_design(CompensatorSpec.of('fir', **dict(values)), rate_hz=rate_hz, model=model)
+
+
 def build(spec: CompensatorSpec, context: DesignContext) -> CompensatorDesign:
     """The convex optimum of the FIR problem, ``A* H`` over ``B+*`` (robust with members)."""
     members = robust_members(spec, context) if str(spec['robust_models']).strip() else []
@@ -298,6 +304,7 @@ def build(spec: CompensatorSpec, context: DesignContext) -> CompensatorDesign:
             apply_s=float(spec['adapt_apply_s']),
             model=context.model(spec),
             values=dict(spec.values),
+            design=redesign_on,
         )
         design = replace(design, retuning=retuning)
     if members:

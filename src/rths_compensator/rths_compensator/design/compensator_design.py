@@ -11,9 +11,10 @@ Eq. 18, per band; noise and peak gains) goes into its report.
 
 from __future__ import annotations
 
+from collections.abc import Collection, Mapping
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Protocol, cast
+from typing import Any, Protocol, cast
 
 import numpy as np
 import numpy.typing as npt
@@ -23,9 +24,7 @@ from rths_compensator.metrics import mean_delay
 from rths_msgs_py.arrays import FloatArray
 from rths_msgs_py.errors import RthsError
 from rths_msgs_py.files import read_mapping
-
-if TYPE_CHECKING:
-    from rths_compensator.runtime.retuning import Retuning
+from rths_msgs_py.models.arx import ArxModel
 
 REPORT_BANDS_HZ = (10.0, 20.0, 30.0)
 """Bands ``0..bw`` of the predicted delay and RMS error in a design's report."""
@@ -81,6 +80,55 @@ class FrequencyResponse(Protocol):
     def frequency_response(self, freqs_hz: npt.ArrayLike) -> npt.NDArray[np.complex128]:
         """The response on the unit circle (or the imaginary axis) at ``freqs_hz``."""
         ...
+
+
+class RedesignBuilder(Protocol):
+    """Makes a compensator's design from its parameter values on a newly identified model.
+
+    A module-level function (the design worker process receives it by reference).
+    """
+
+    def __call__(
+        self, values: Mapping[str, Any], *, rate_hz: float, model: ArxModel
+    ) -> CompensatorDesign:
+        """The design of ``values`` at ``rate_hz`` on ``model``."""
+        ...
+
+
+@dataclass(frozen=True, kw_only=True)
+class Retuning:
+    """How an adaptive FIR follows the plant, and the model its running design was made on.
+
+    Attributes:
+        interval_s: Time between two re-identifications.
+        window_s: The history each one fits and judges (the last 30 % held out).
+        min_improvement: The new model's held-out error must be at most ``1 - min_improvement``
+            times the running model's.
+        apply_s: From the end of the window to the step the new design takes effect.
+        model: The model the running design was made on (the identified file at the start).
+        values: The FIR's parameter values, which every redesign keeps.
+        updates: Redesigns switched to so far (0: the design from the model file).
+        design: Makes the design of ``values`` on a new model (the compensator type's, set
+            where the type is built: this record and the runtime import no registry).
+
+    """
+
+    interval_s: float
+    window_s: float
+    min_improvement: float
+    apply_s: float
+    model: ArxModel = field(repr=False)
+    values: Mapping[str, Any] = field(default_factory=dict, repr=False)
+    updates: int = 0
+    design: RedesignBuilder = field(repr=False)
+
+    def steps(self, rate_hz: float) -> tuple[int, int, int]:
+        """``(interval, window, apply)`` in steps at the loop rate (each at least one)."""
+        return (
+            max(1, round(self.interval_s * rate_hz)),
+            max(1, round(self.window_s * rate_hz)),
+            max(1, round(self.apply_s * rate_hz)),
+        )
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -364,11 +412,22 @@ def write_design(path: Path, design: CompensatorDesign) -> None:
     path.write_text(yaml.safe_dump(doc, sort_keys=False), encoding='utf-8')
 
 
-def read_design(path: Path, *, rate_hz: float) -> CompensatorDesign:
+def read_design(
+    path: Path, *, rate_hz: float, known_types: Collection[str] | None = None
+) -> CompensatorDesign:
     """Read and check a design file.
 
+    Args:
+        path: The design file.
+        rate_hz: The loop rate it must be designed for.
+        known_types: The compensator types of the registry (the caller's: this record
+            imports nothing above it); with them, a hand-written file (no ``report``) whose
+            ``type`` is none of them nor ``file`` is refused as a mistake. A file rths wrote
+            runs whatever made it (a plugin not installed here: the filter is in the file).
+
     Raises:
-        CompensatorError: Missing file, bad field (named), another rate, unstable filter.
+        CompensatorError: Missing file, bad field (named), another rate, unstable filter, an
+            unknown type in a hand-written file.
 
     """
     doc = read_mapping(
@@ -396,14 +455,10 @@ def read_design(path: Path, *, rate_hz: float) -> CompensatorDesign:
         msg = f'{path}: feedback_num, feedback_den: must be numbers'
         raise CompensatorError(msg) from None
     kind = str(doc.get('type', 'file'))
-    from rths_compensator.registry import type_names  # the registry imports this module
-
-    # A design rths wrote (with its report) runs whatever made it (a plugin not installed
-    # here: the filter is in the file); a hand-written type that is none is a mistake.
-    if kind not in (*type_names(), 'file') and 'report' not in doc:
+    if known_types is not None and kind not in (*known_types, 'file') and 'report' not in doc:
         msg = (
             f'{path}: type: {kind!r} is not a compensator type (known: '
-            f'{", ".join(type_names())}; a filter made elsewhere is type: file)'
+            f'{", ".join(known_types)}; a filter made elsewhere is type: file)'
         )
         raise CompensatorError(msg)
     design = CompensatorDesign(

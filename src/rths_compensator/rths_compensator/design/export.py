@@ -30,6 +30,7 @@ import io
 import json
 import math
 import re
+from collections.abc import Collection
 from pathlib import Path
 from typing import Any, cast
 
@@ -132,8 +133,12 @@ def export_targets(*, fmt: str, out: Path, name: str = DEFAULT_NAME) -> list[Pat
     return targets
 
 
-def read_design_file(path: Path) -> CompensatorDesign:
+def read_design_file(
+    path: Path, *, known_types: Collection[str] | None = None
+) -> CompensatorDesign:
     """Read and check a design file at the rate it states.
+
+    ``known_types``: as :func:`~rths_compensator.design.compensator_design.read_design`.
 
     Raises:
         CompensatorError: Missing file, bad field (named), unstable filter.
@@ -153,7 +158,7 @@ def read_design_file(path: Path) -> CompensatorDesign:
     if not math.isfinite(rate) or rate <= 0:
         msg = f'{path}: rate_hz: must be above 0, got {rate:g}'
         raise CompensatorError(msg)
-    return read_design(path, rate_hz=rate)
+    return read_design(path, rate_hz=rate, known_types=known_types)
 
 
 def fir_taps(design: CompensatorDesign) -> FloatArray | None:

@@ -27,7 +27,7 @@ from __future__ import annotations
 import threading
 import time
 from collections import deque
-from collections.abc import Callable, Mapping
+from collections.abc import Callable
 from concurrent.futures import Future
 from dataclasses import dataclass, field, replace
 from typing import Any, TypedDict, Unpack
@@ -37,6 +37,7 @@ import numpy as np
 from rths_compensator.design.compensator_design import (
     CompensatorDesign,
     CompensatorError,
+    Retuning,
     check_gain_limit,
 )
 from rths_compensator.identification.arx_fit import IdentificationError, IoRecord, fit_one
@@ -46,39 +47,6 @@ from rths_msgs_py.models.arx import ArxModel, ModelError
 
 HOLDOUT_FRACTION = 0.3
 """The last part of each window, held out to judge the new model against the running one."""
-
-
-@dataclass(frozen=True, kw_only=True)
-class Retuning:
-    """How an adaptive FIR follows the plant, and the model its running design was made on.
-
-    Attributes:
-        interval_s: Time between two re-identifications.
-        window_s: The history each one fits and judges (the last 30 % held out).
-        min_improvement: The new model's held-out error must be at most ``1 - min_improvement``
-            times the running model's.
-        apply_s: From the end of the window to the step the new design takes effect.
-        model: The model the running design was made on (the identified file at the start).
-        values: The FIR's parameter values, which every redesign keeps.
-        updates: Redesigns switched to so far (0: the design from the model file).
-
-    """
-
-    interval_s: float
-    window_s: float
-    min_improvement: float
-    apply_s: float
-    model: ArxModel = field(repr=False)
-    values: Mapping[str, Any] = field(default_factory=dict, repr=False)
-    updates: int = 0
-
-    def steps(self, rate_hz: float) -> tuple[int, int, int]:
-        """``(interval, window, apply)`` in steps at the loop rate (each at least one)."""
-        return (
-            max(1, round(self.interval_s * rate_hz)),
-            max(1, round(self.window_s * rate_hz)),
-            max(1, round(self.apply_s * rate_hz)),
-        )
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -178,8 +146,6 @@ def redesign(request: RedesignRequest) -> RedesignOutcome:
     Never raises for what the data or the design lead to: a refusal is an outcome, with the
     reason, and the running design stays.
     """
-    from rths_compensator.registry import CompensatorSpec, build_design  # imports this module
-
     started = time.perf_counter()
     retuning = request.retuning
     running = retuning.model
@@ -211,9 +177,8 @@ def redesign(request: RedesignRequest) -> RedesignOutcome:
             f'{retuning.min_improvement:g} ({new_error:.4g} against {running_error:.4g})',
             **errors,
         )
-    spec = CompensatorSpec.of('fir', **dict(retuning.values))
     try:
-        design = build_design(spec, rate_hz=request.rate_hz, model=new)
+        design = retuning.design(retuning.values, rate_hz=request.rate_hz, model=new)
         if request.gain_limit:
             check_gain_limit(design, request.gain_limit)
     except CompensatorError as err:

@@ -13,7 +13,7 @@ if TYPE_CHECKING:
     from collections.abc import Mapping
 
     from rths_substructure.analysis.results import RunAnalysis
-    from rths_substructure.analysis.run import RecordedRun
+    from rths_substructure.recording.recorded_run import RecordedRun
 
 
 def ground_name(signal: Mapping[str, Any]) -> str:
@@ -150,7 +150,8 @@ def run_figures(run: RecordedRun, out_dir: Path) -> dict[str, str]:
         rths_time_histories,
         tracking_time_histories,
     )
-    from rths_substructure.analysis.run import loop_arrays, split_segments
+    from rths_substructure.analysis.run import split_segments
+    from rths_substructure.recording.recorded_run import loop_arrays
 
     arrays = loop_arrays(run)
     figures: dict[str, str] = {}

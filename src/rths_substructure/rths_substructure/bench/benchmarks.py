@@ -20,11 +20,12 @@ from rths_msgs_py.runtime.realtime import (
     settle_process,
     wait_until,
 )
-from rths_substructure.analysis.run import analyze_run, read_run
+from rths_substructure.analysis.run import analyze_run
 from rths_substructure.bench.stalls import CpuStalls, measure_stalls, print_stalls
 from rths_substructure.experiment.config import Experiment, load_experiment
 from rths_substructure.graph.launch import run_experiment
 from rths_substructure.parameters import SignalPlan
+from rths_substructure.recording.recorded_run import read_run
 
 
 def bag_span_s(bag: Path) -> float:

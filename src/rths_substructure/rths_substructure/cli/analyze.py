@@ -54,11 +54,12 @@ def cmd_analyze(args: argparse.Namespace) -> int:
         AnalysisError,
         analyze_run,
         format_table,
-        read_run,
         run_from_recording,
     )
     from rths_substructure.cli.options import channels_of
     from rths_substructure.recording.lab_data import LabDataError, read_recording
+    from rths_substructure.recording.recorded_run import read_run
+    from rths_substructure.recording.salvage import BagReadError
 
     try:
         channels = channels_of(args)
@@ -73,7 +74,7 @@ def cmd_analyze(args: argparse.Namespace) -> int:
             for note in recording.notes:
                 print(f'note: {note}')
         analysis = analyze_run(run, sampling=args.sampling)
-    except (AnalysisError, LabDataError) as err:
+    except (BagReadError, AnalysisError, LabDataError) as err:
         return fail(str(err))
     print(format_table(analysis))
     if args.json:

@@ -12,6 +12,7 @@ from pathlib import Path
 from typing import Any
 
 from rths_compensator.cli import cmd_design, configure_design
+from rths_compensator.design.compensator_design import CompensatorDesign
 from rths_msgs_py.errors import ExitCode
 from rths_substructure.cli.common import fail
 
@@ -82,25 +83,31 @@ def _noise_request(args: argparse.Namespace) -> tuple[float, float, Any]:
 
 def cmd_design_noise(args: argparse.Namespace) -> int:
     """``rths design`` and, with ``--noise-in``, the expected command noise in the report."""
-    from rths_compensator.design.compensator_design import read_design, write_design
     from rths_substructure.studies.noise_cost import NoiseCostError, expected_command_noise
 
     try:
         disp_m, force_n, experiment = _noise_request(args)
     except ValueError as err:
         return fail(str(err))
-    code = cmd_design(args)
-    if experiment is None or code != ExitCode.OK:
+    if experiment is None:
+        return cmd_design(args)
+    predicted: list[Any] = []
+
+    def with_noise(design: CompensatorDesign) -> CompensatorDesign:
+        try:
+            noise = expected_command_noise(
+                design, experiment, displacement_std_m=disp_m, force_std_n=force_n
+            )
+        except (NoiseCostError, ValueError) as err:
+            msg = f'--noise-in: {err}'
+            raise ValueError(msg) from None
+        predicted.append(noise)
+        return replace(design, report={**design.report, 'expected_command_noise': noise.as_json()})
+
+    code = cmd_design(args, amend=with_noise)
+    if code != ExitCode.OK:
         return code
-    design = read_design(Path(args.out), rate_hz=args.rate)
-    try:
-        noise = expected_command_noise(
-            design, experiment, displacement_std_m=disp_m, force_std_n=force_n
-        )
-    except (NoiseCostError, ValueError) as err:
-        return fail(f'--noise-in: {err}')
-    report = {**design.report, 'expected_command_noise': noise.as_json()}
-    write_design(Path(args.out), replace(design, report=report))
+    (noise,) = predicted
     print(
         f'expected command noise in {args.noise_in} for {disp_m:g} m / {force_n:g} N sensor '
         f'noise: {1e6 * noise.command_rms_m:.3g} um rms, {1e6 * noise.command_rms_above_fc_m:.3g}'

@@ -57,13 +57,15 @@ def configure(parser: argparse.ArgumentParser) -> None:
 def cmd_run(args: argparse.Namespace) -> int:
     """``rths run``."""
     from rths_substructure.analysis.report import paper_comparison, write_report
-    from rths_substructure.analysis.run import AnalysisError, analyze_run, format_table, read_run
+    from rths_substructure.analysis.run import AnalysisError, analyze_run, format_table
     from rths_substructure.experiment.config import (
         ExperimentError,
         load_experiment,
         require_test,
     )
     from rths_substructure.graph.launch import CONTAINER, LiveOptions, run_experiment
+    from rths_substructure.recording.recorded_run import read_run
+    from rths_substructure.recording.salvage import BagReadError
 
     try:
         experiment = load_experiment(Path(args.config))
@@ -96,7 +98,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     try:
         run = read_run(result.bag)
         analysis = analyze_run(run)
-    except AnalysisError as err:
+    except (BagReadError, AnalysisError) as err:
         return fail(f'no analysis: {err}', ExitCode.FAILED)
     analysis = analysis.with_launch(
         fault=result.fault,

@@ -30,13 +30,12 @@ from typing import Any
 
 import numpy as np
 from scipy.linalg import eigh
-from scipy.optimize import brentq
 
-from rths_actuator_sim.simulator import Specimen
 from rths_msgs_py.arrays import FloatArray
 from rths_msgs_py.errors import RthsError
 from rths_msgs_py.files import read_mapping
 from rths_msgs_py.models.plants import PlantError
+from rths_msgs_py.models.specimen import Specimen
 
 __all__ = [
     'FrameError',
@@ -273,6 +272,8 @@ class FrameModel:
                 f'(bare frame {gap(lo) + self.first_frequency_hz:.4g} Hz)'
             )
             raise FrameError(msg)
+        from scipy.optimize import brentq  # here: the loop processes need no scipy.optimize
+
         return float(brentq(gap, lo, hi, xtol=1e-9, rtol=1e-13))
 
     def partition(self) -> PartitionedFrame:

@@ -37,11 +37,11 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from rths_actuator_sim.simulator import specimen_damping
 from rths_msgs_py.arrays import FloatArray
 from rths_msgs_py.errors import RthsError
 from rths_msgs_py.files import read_mapping
 from rths_msgs_py.models.lti import zero_order_hold
+from rths_msgs_py.models.specimen import specimen_damping
 from rths_substructure.dynamics.integrators import IntegrationError
 from rths_substructure.dynamics.signals import resample_linear
 

@@ -25,9 +25,10 @@ from typing import Any
 import numpy as np
 from scipy.linalg import expm
 
-from rths_actuator_sim.simulator import ActuatorLimits, ActuatorSimulator, Specimen
+from rths_actuator_sim.simulator import ActuatorLimits, ActuatorSimulator
 from rths_msgs_py.arrays import FloatArray
 from rths_msgs_py.models.plants import IDEAL, discretise
+from rths_msgs_py.models.specimen import Specimen
 from rths_substructure.dynamics.frame import PartitionedFrame, StructuralModel
 from rths_substructure.dynamics.ground_motion import GroundMotion
 from rths_substructure.dynamics.integrators import (

@@ -277,7 +277,7 @@ def write_test_files(
 
 def records_from_bags(folder: Path) -> CampaignData:
     """Read a campaign run through the graph: ``folder/{estimation,validation}/*/run/bag``."""
-    from rths_substructure.analysis.run import loop_arrays, read_run
+    from rths_substructure.recording.recorded_run import loop_arrays, read_run
 
     sets: dict[str, list[IoRecord]] = {'estimation': [], 'validation': []}
     conventions: set[Sampling] = set()

@@ -243,7 +243,8 @@ def identify_campaign(
         The summary lines (the report is in ``report_dir``, by default next to the model).
 
     Raises:
-        ExperimentError, CampaignError, AnalysisError, IdentificationError: Named.
+        ExperimentError, CampaignError, BagReadError, AnalysisError, IdentificationError:
+            Named.
 
     """
     import time

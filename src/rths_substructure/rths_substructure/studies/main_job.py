@@ -241,9 +241,10 @@ def run_main_job(
 ) -> MainJobResult:
     """Run the four steps; each run's analysis, the tables, the report and the stages' times."""
     from rths_substructure.analysis.plots import rths_time_histories
-    from rths_substructure.analysis.run import analyze_run, format_table, loop_arrays, read_run
+    from rths_substructure.analysis.run import analyze_run, format_table
     from rths_substructure.experiment.config import load_experiment
     from rths_substructure.graph.launch import run_experiment
+    from rths_substructure.recording.recorded_run import loop_arrays, read_run
     from rths_substructure.studies.noise_cost import expected_command_noise
 
     say('1/4 characterising the simulated actuator (BLWN campaign, in process)')

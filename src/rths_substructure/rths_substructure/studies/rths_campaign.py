@@ -86,9 +86,10 @@ def _run_through_graph(
     """One recorded test through the node graph, the compensator from a design file."""
     import yaml
 
-    from rths_substructure.analysis.run import analyze_run, read_run
+    from rths_substructure.analysis.run import analyze_run
     from rths_substructure.experiment.config import load_experiment
     from rths_substructure.graph.launch import run_experiment, write_run_config
+    from rths_substructure.recording.recorded_run import read_run
 
     folder = work / ground / label
     design_file = folder / 'design.yaml'

@@ -16,7 +16,8 @@ def table4_rows(*, duration_s: float = 20.0, seed: int = 1) -> list[dict[str, An
 
     Measured in the paper's sampling convention (``tick``, the simulator's default).
     """
-    from rths_actuator_sim.simulator import ActuatorSimulator, Specimen
+    from rths_actuator_sim.simulator import ActuatorSimulator
+    from rths_msgs_py.models.specimen import Specimen
     from rths_substructure.analysis.run import tracking_metrics
     from rths_substructure.experiment.in_process import run_tracking
 

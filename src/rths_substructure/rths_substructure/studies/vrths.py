@@ -37,7 +37,6 @@ from rths_actuator_sim.simulator import (
     ActuatorSimulator,
     Converters,
     SensorNoise,
-    Specimen,
     Trip,
 )
 from rths_compensator.design.compensator_design import CompensatorDesign
@@ -46,6 +45,7 @@ from rths_compensator.registry import CompensatorSpec, build_design
 from rths_compensator.runtime.compensator import Compensator
 from rths_msgs_py.arrays import FloatArray
 from rths_msgs_py.errors import RthsError
+from rths_msgs_py.models.specimen import Specimen
 from rths_msgs_py.sampling import Sampling, convert_measured
 from rths_substructure.analysis.vrths_criteria import (
     VrthsCriteria,
@@ -388,9 +388,10 @@ def run_trial_graph(
     """
     import yaml
 
-    from rths_substructure.analysis.run import analyze_run, loop_arrays, read_run
+    from rths_substructure.analysis.run import analyze_run
     from rths_substructure.experiment.config import load_experiment
     from rths_substructure.graph.launch import run_experiment
+    from rths_substructure.recording.recorded_run import loop_arrays, read_run
 
     out_dir.mkdir(parents=True, exist_ok=True)
     path = out_dir / 'experiment.yaml'

@@ -1,4 +1,9 @@
-"""Specimens that change during a test: a scheduled stiffness and the Bouc-Wen hysteresis.
+"""The specimen: a spring-mass test bed, its damping, and how it changes during a test.
+
+:class:`Specimen` is the physical model of the experimental substructure the simulated
+actuator loads and the numerical substructure is partitioned against (the paper's test bed,
+Fig. 2): mass, stiffness, viscous damping (:func:`specimen_damping` from a damping ratio), a
+stiffness schedule and an optional Bouc-Wen hysteresis.
 
 :class:`StiffnessSchedule` is a list of ``(time_s, factor)`` points for the specimen's stiffness
 factor (1 = nominal), stepped (the factor holds from each time on) or ramped (linear between
@@ -27,24 +32,24 @@ References:
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Literal, Protocol
+from typing import Literal
 
-from rths_msgs_py.arrays import FloatArray
-from rths_msgs_py.models.plants import DiscretePlant, PlantError
+import numpy as np
+
+from rths_msgs_py.models.plants import PlantError
 
 __all__ = [
     'SCHEDULE_MODES',
     'SPECIMEN_MODELS',
     'BoucWen',
-    'HystereticPlant',
-    'PhysicalPlant',
     'ScheduleMode',
+    'Specimen',
     'SpecimenError',
     'SpecimenModel',
     'StiffnessSchedule',
     'factor_changes',
+    'specimen_damping',
 ]
 
 ScheduleMode = Literal['step', 'ramp']
@@ -244,55 +249,51 @@ class BoucWen:
         return z
 
 
-@dataclass(frozen=True, kw_only=True)
-class HystereticPlant:
-    """A physical plant over one sub-step with a second input, the specimen's hysteretic force.
+def specimen_damping(*, mass_kg: float, stiffness_n_per_m: float, damping_ratio: float) -> float:
+    """The specimen's viscous damping ``ce = 2 zeta sqrt(ke me)`` in N s/m.
 
-    ``x+ = phi x + g_u v + g_f f_h`` (both inputs held over the sub-step, exact ZOH); the outputs
-    ``[x, x', x'', F] = c x + d_f f_h`` at any instant.
+    The benchmark's ``ce = 2 * 0.0097 * sqrt(ke * me)``; a perturbed trial draws ``ke`` and
+    ``ce`` follows it.
+    """
+    return 2.0 * damping_ratio * math.sqrt(stiffness_n_per_m * mass_kg)
+
+
+@dataclass(frozen=True, kw_only=True)
+class Specimen:
+    """A spring-mass specimen (the paper's test bed, Fig. 2), linear or hysteretic.
 
     Attributes:
-        substeps: Sub-steps per loop step.
-        phi: ``e^{A h}`` with ``h = dt / substeps``.
-        g_u: Command input over the sub-step.
-        g_f: Hysteretic-force input over the sub-step.
-        c: Continuous output matrix ``(4, n)``.
-        d_f: The hysteretic force's direct term on the outputs ``(4,)``.
-        displacement_state: Index of the specimen's displacement in the state.
+        mass_kg: Moving mass (580 kg in the paper).
+        stiffness_n_per_m: Spring stiffness (8 kips/in = 1403 kN/m); the initial stiffness ``k``
+            of a Bouc-Wen specimen.
+        damping_n_s_per_m: Viscous damping (not given by the paper; 0 by default).
+        schedule: The stiffness factor over the test (empty: constant).
+        bouc_wen: The hysteresis (``None``: the linear spring ``k x``).
 
     """
 
-    substeps: int
-    phi: FloatArray = field(repr=False)
-    g_u: FloatArray = field(repr=False)
-    g_f: FloatArray = field(repr=False)
-    c: FloatArray = field(repr=False)
-    d_f: FloatArray = field(repr=False)
-    displacement_state: int = 3
+    mass_kg: float = 580.0
+    stiffness_n_per_m: float = 1.403e6
+    damping_n_s_per_m: float = 0.0
+    schedule: StiffnessSchedule = field(default_factory=StiffnessSchedule)
+    bouc_wen: BoucWen | None = None
 
-
-class PhysicalPlant(Protocol):
-    """A physical model whose specimen is part of the states (the vRTHS transfer system)."""
+    def __post_init__(self) -> None:
+        for name in ('mass_kg', 'stiffness_n_per_m', 'damping_n_s_per_m'):
+            value = getattr(self, name)
+            if not np.isfinite(value) or value < 0:
+                msg = f'specimen.{name}: must be finite and >= 0, got {value!r}'
+                raise PlantError(msg)
 
     @property
-    def stiffness_n_per_m(self) -> float:
-        """The specimen's stiffness in the model."""
-        ...
+    def natural_frequency_hz(self) -> float:
+        """``sqrt(k/m) / 2 pi``."""
+        return float(np.sqrt(self.stiffness_n_per_m / self.mass_kg) / (2 * np.pi))
 
-    def with_stiffness(self, stiffness_n_per_m: float) -> PhysicalPlant:
-        """The same model with another specimen stiffness (damping and mass unchanged)."""
-        ...
-
-    def discretise(self, *, rate_hz: float) -> DiscretePlant:
-        """Exact ZOH at the loop rate."""
-        ...
-
-    def discretise_stiffnesses(
-        self, stiffnesses: Sequence[float], *, rate_hz: float
-    ) -> list[DiscretePlant]:
-        """:meth:`discretise` with each of these specimen stiffnesses (batched)."""
-        ...
-
-    def discretise_hysteretic(self, *, rate_hz: float, substeps: int) -> HystereticPlant:
-        """Exact ZOH over a sub-step, with the hysteretic force as a second input."""
-        ...
+    def restoring_force(self, displacement: float, velocity: float, acceleration: float) -> float:
+        """``k x + c v + m a`` in N."""
+        return (
+            self.stiffness_n_per_m * displacement
+            + self.damping_n_s_per_m * velocity
+            + self.mass_kg * acceleration
+        )

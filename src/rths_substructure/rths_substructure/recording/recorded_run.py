@@ -1,0 +1,390 @@
+"""A recorded run read back from its bag: every loop topic on the step grid, the run's states.
+
+:func:`read_run` reads a rosbag2 folder the recorder wrote (MCAP or sqlite3; a damaged or cut
+one through :mod:`~rths_substructure.recording.salvage`), checks its run description
+(``/rths/run_info``: one run, the fields the analysis reads) and returns a
+:class:`RecordedRun`, in bounded memory (message by message into column arrays).
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, cast
+
+import numpy as np
+
+from rths_msgs_py.contract import (
+    LOOP_TOPICS,
+    TOPIC_ADAPTATION,
+    TOPIC_COMMAND,
+    TOPIC_COMPENSATOR_STATE,
+    TOPIC_DESIRED,
+    TOPIC_FLOORS,
+    TOPIC_MEASURED,
+    TOPIC_NODE_STATE,
+    TOPIC_REFERENCE,
+    TOPIC_RUN_INFO,
+    TOPIC_RUN_STATE,
+    TOPIC_TYPES,
+    ContractError,
+    FloorsSample,
+    LoopSeries,
+    StepAudit,
+    decode_status,
+    describe_run,
+    floors_sample_of,
+)
+from rths_msgs_py.runtime.wire import decode_loop_sample
+from rths_msgs_py.sampling import SamplingError, recorded_sampling
+from rths_substructure.recording.bag import TYPESTORE, StringMessage
+from rths_substructure.recording.salvage import (
+    BagReadError,
+    bag_records,
+    salvage_mcap,
+    salvage_sqlite3,
+)
+
+
+@dataclass(frozen=True, kw_only=True)
+class RecordedRun:
+    """A run read back from its bag."""
+
+    path: Path
+    run_info: dict[str, Any]
+    run_states: list[dict[str, Any]]
+    compensator_states: list[dict[str, Any]]
+    series: dict[str, LoopSeries]
+    audits: dict[str, StepAudit]
+    steps_run: int
+    sent_ns: dict[str, np.ndarray] = field(default_factory=dict)
+    storage_note: str = ''
+    floors: list[FloorsSample] = field(default_factory=list, repr=False)
+    node_states: list[dict[str, Any]] = field(default_factory=list)
+    adaptations: list[dict[str, Any]] = field(default_factory=list)
+
+    @property
+    def plant(self) -> str:
+        """The actuator simulator's plant, as its readiness announced it ('' if not recorded)."""
+        return next(
+            (
+                str(state['plant'])
+                for state in self.node_states
+                if state.get('node') == 'actuator_sim' and 'plant' in state
+            ),
+            '',
+        )
+
+    @property
+    def realtime(self) -> dict[str, Any]:
+        """The scheduling each loop node's thread had, by node.
+
+        From the readiness messages and the substructure's run description; empty for a run
+        recorded before rths reported it.
+        """
+        found = {
+            str(state['node']): state['realtime']
+            for state in self.node_states
+            if isinstance(state.get('realtime'), dict)
+        }
+        if isinstance(self.run_info.get('realtime'), dict):
+            found['substructure'] = self.run_info['realtime']
+        return dict(sorted(found.items()))
+
+    def floors_on_grid(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """Numerical and reference floor displacements, ``(steps_run, n)`` each.
+
+        ``nan`` where a step is missing; ``None`` when the run has no ``/rths/floors`` (not
+        partitioned mode).
+        """
+        if not self.floors:
+            return None
+        n = len(self.floors[0].numerical)
+        numerical = np.full((self.steps_run, n), np.nan)
+        reference = np.full((self.steps_run, n), np.nan)
+        for sample in reversed(self.floors):  # a duplicated step keeps its first arrival
+            if 0 <= sample.step < self.steps_run and len(sample.numerical) == n:
+                numerical[sample.step] = sample.numerical
+                reference[sample.step] = sample.reference
+        return numerical, reference
+
+    def sent_on_grid(self, topic: str) -> np.ndarray:
+        """When each step's message on ``topic`` was sent (the bag's time, s; ``nan`` if never)."""
+        out = np.full(self.steps_run, np.nan)
+        steps = self.series[topic].step
+        ok = (steps >= 0) & (steps < self.steps_run)
+        out[steps[ok]] = self.sent_ns[topic][ok] * 1e-9
+        return out
+
+    @property
+    def rate_hz(self) -> float:
+        """The loop rate."""
+        return float(self.run_info['rate_hz'])
+
+    @property
+    def outcome(self) -> str:
+        """``finished``, ``aborted`` (with the reason), or ``interrupted`` (no end recorded)."""
+        ends = [s for s in self.run_states if s.get('state') in ('finished', 'aborted')]
+        if not ends:
+            return 'interrupted'
+        end = ends[-1]
+        return end['state'] if end['state'] == 'finished' else f'aborted: {end.get("reason")}'
+
+
+def _run_info_fields(info: dict[str, Any]) -> float:
+    """Check the run description's fields the analysis reads; the loop's rate.
+
+    Raises:
+        ValueError: A field is missing or not what it must be (named).
+
+    """
+
+    def bad(field: str, must: str) -> ValueError:
+        shown = repr(info[field]) if field in info else 'missing'
+        return ValueError(f'{TOPIC_RUN_INFO}: {field} must be {must} ({shown})')
+
+    def number(value: Any) -> float:
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise TypeError
+        return float(value)
+
+    try:
+        rate = number(info['rate_hz'])
+        if not (np.isfinite(rate) and rate > 0):
+            raise TypeError
+    except (KeyError, TypeError, OverflowError):
+        raise bad('rate_hz', 'a positive number') from None
+    steps = info.get('steps')
+    if isinstance(steps, bool) or not isinstance(steps, int) or steps < 0:
+        raise bad('steps', 'a whole number of steps')
+    try:
+        low, high = (number(f) for f in info['band_hz'])
+        if not 0 <= low < high:
+            raise TypeError
+    except (KeyError, TypeError, ValueError, OverflowError):
+        raise bad('band_hz', 'a band [low, high] in Hz') from None
+    if not isinstance(info.get('signal', {}), dict):
+        raise bad('signal', 'a mapping')
+    return rate
+
+
+class _Collected:
+    """What :func:`read_run` keeps of a bag's messages as it reads them, message by message.
+
+    A loop message is five numbers (decoded from its CDR at once, into typed arrays), so the
+    memory of a long run's analysis is that of its arrays, not of a message object per step.
+    Loop messages before the run's description (which gives the rate their stamps need) are
+    kept as bytes until it comes.
+    """
+
+    def __init__(self) -> None:
+        from array import array
+
+        self.status: dict[str, list[dict[str, Any]]] = {
+            TOPIC_RUN_INFO: [],
+            TOPIC_RUN_STATE: [],
+            TOPIC_COMPENSATOR_STATE: [],
+            TOPIC_ADAPTATION: [],
+            TOPIC_NODE_STATE: [],
+        }
+        self.columns: dict[str, tuple[array[Any], ...]] = {
+            topic: tuple(array(code) for code in 'qdddq')  # step, x, v, f, time sent
+            for topic in (*LOOP_TOPICS, TOPIC_REFERENCE)
+        }
+        self.floors: list[FloorsSample] = []
+        self.rate: float | None = None
+        self.count = 0
+        self.others = 0
+        self._early: list[tuple[str, int, bytes]] = []
+
+    def add(self, topic: str, stamp: int, raw: bytes) -> None:
+        """Take one message (``ContractError`` or ``ValueError``: it is malformed)."""
+        self.count += 1
+        if topic in self.status:
+            text = cast(StringMessage, TYPESTORE.deserialize_cdr(raw, TOPIC_TYPES[topic])).data
+            try:
+                self.status[topic].append(decode_status(text))
+            except ContractError as err:
+                msg = f'{topic} at {stamp} ns: {err}'
+                raise ContractError(msg) from None
+            if topic == TOPIC_RUN_INFO and self.rate is None:
+                self.rate = _run_info_fields(self.status[topic][0])
+                early, self._early = self._early, []
+                for message in early:
+                    self.add(*message)
+                self.count -= len(early)
+        elif topic in self.columns or topic == TOPIC_FLOORS:
+            if self.rate is None:
+                self._early.append((topic, stamp, raw))
+                return
+            try:
+                if topic == TOPIC_FLOORS:
+                    state: Any = TYPESTORE.deserialize_cdr(raw, TOPIC_TYPES[topic])
+                    self.floors.append(
+                        floors_sample_of(
+                            names=list(state.name),
+                            sec=state.header.stamp.sec,
+                            nanosec=state.header.stamp.nanosec,
+                            position=state.position,
+                            rate_hz=self.rate,
+                        )
+                    )
+                    return
+                sample = decode_loop_sample(raw, self.rate)
+            except ContractError as err:
+                msg = f'{topic} at {stamp} ns: {err}'
+                raise ContractError(msg) from None
+            step, x, v, f, sent = self.columns[topic]
+            step.append(sample.step)
+            x.append(sample.position)
+            v.append(sample.velocity)
+            f.append(sample.effort)
+            sent.append(stamp)
+        elif topic not in TOPIC_TYPES:  # a topic of another tool (rths topics not read here)
+            self.others += 1
+
+    def series(self, topic: str) -> LoopSeries:
+        """The topic's messages as arrays, in arrival order."""
+        step, x, v, f, _ = (np.frombuffer(c, dtype=c.typecode) for c in self.columns[topic])
+        return LoopSeries(step=step.astype(np.int64), position=x, velocity=v, effort=f)
+
+    def sent_ns(self, topic: str) -> np.ndarray:
+        """When each of the topic's messages was sent (ns), in arrival order."""
+        return np.frombuffer(self.columns[topic][4], dtype=np.int64)
+
+
+def _collect(
+    path: Path, records: Iterator[tuple[str, int, bytes]], *, salvage: bool = False
+) -> tuple[_Collected, str]:
+    """Read ``records`` into a :class:`_Collected`, and a note.
+
+    A malformed message is refused, named; in a bag being salvaged (``salvage``) the reading
+    stops there instead, keeping what came before, and the note says where.
+    """
+    collected = _Collected()
+    for topic, stamp, raw in records:  # a damaged bag raises here (its reader's error)
+        try:
+            collected.add(topic, stamp, raw)
+        except (ContractError, SamplingError, ValueError, OverflowError) as err:
+            problem = str(err)
+        except Exception as err:  # the CDR of a message itself (rosbags' deserializer)
+            problem = f'{topic} at {stamp} ns: cannot decode ({type(err).__name__}: {err})'
+        else:
+            continue
+        if not salvage or not collected.status[TOPIC_RUN_INFO]:
+            msg = f'{path}: {problem}'
+            raise BagReadError(msg) from None
+        return collected, f'read up to a message it could not decode ({problem})'
+    return collected, ''
+
+
+def read_run(path: Path) -> RecordedRun:
+    """Read a bag folder written by the rths recorder (message by message, in bounded memory).
+
+    Raises:
+        BagReadError: No bag there, no run description in it, or a malformed message.
+
+    """
+    if not (path / 'metadata.yaml').is_file() and not any(
+        any(path.glob(pattern)) for pattern in ('*.mcap', '*.db3')
+    ):
+        msg = f'{path}: not a rosbag2 folder'
+        raise BagReadError(msg)
+    note = ''
+    try:
+        collected, _ = _collect(path, bag_records(path))
+    except BagReadError:  # a malformed message in a bag that reads: kept up to it, said
+        collected, stopped = _collect(path, bag_records(path), salvage=True)
+        note = f'the bag is damaged: {stopped}'
+    except Exception as err:  # rosbags raises several unrelated types for damaged bags
+        salvaged = salvage_mcap(path, f'{type(err).__name__}: {err}') or salvage_sqlite3(path)
+        if salvaged is None:
+            msg = f'{path}: cannot read the bag ({type(err).__name__}: {err})'
+            raise BagReadError(msg) from None
+        records, note = salvaged
+        collected, stopped = _collect(path, iter(records), salvage=True)
+        note = f'{note}; {stopped}' if stopped else note
+        del records
+    status = collected.status
+    if not status[TOPIC_RUN_INFO]:
+        if collected.count and collected.others == collected.count:
+            msg = (
+                f'{path}: not an rths bag (no /rths topics); to read a bag of another tool, '
+                'name its topics with --desired and --measured'
+            )
+            raise BagReadError(msg)
+        if note:  # a damaged or cut file: what could be read holds no run description
+            msg = f'{path}: no /rths/run_info could be read: {note}'
+            raise BagReadError(msg)
+        msg = f'{path}: no /rths/run_info in the bag (the run never started)'
+        raise BagReadError(msg)
+    runs = {json.dumps(i, sort_keys=True): i for i in status[TOPIC_RUN_INFO]}  # sent once a run
+    if len(runs) > 1:
+        named = '; '.join(describe_run(i) for i in runs.values())
+        msg = (
+            f'{path}: the bag holds {len(runs)} runs ({named}): another run shared the ROS 2 '
+            'domain, and their loop messages cannot be told apart; run each on a domain of '
+            'its own'
+        )
+        raise BagReadError(msg)
+    info = status[TOPIC_RUN_INFO][-1]
+    try:
+        recorded_sampling(info)
+        _run_info_fields(info)
+    except (SamplingError, ValueError) as err:
+        msg = f'{path}: {err}'
+        raise BagReadError(msg) from None
+    series = {
+        topic: collected.series(topic)
+        for topic in collected.columns
+        if topic in LOOP_TOPICS or collected.columns[topic][0]
+    }
+    ends = [s for s in status[TOPIC_RUN_STATE] if s.get('state') in ('finished', 'aborted')]
+    if ends:
+        steps_run = int(ends[-1]['step'])
+    else:  # interrupted: the steps that reached the bag on every loop topic
+        steps_run = min(
+            int(series[t].step.max()) + 1 if series[t].step.size else 0 for t in LOOP_TOPICS
+        )
+    audits = {t: StepAudit.of(series[t].step, expected=steps_run) for t in LOOP_TOPICS}
+    return RecordedRun(
+        path=path,
+        run_info=info,
+        run_states=status[TOPIC_RUN_STATE],
+        compensator_states=status[TOPIC_COMPENSATOR_STATE],
+        series=series,
+        audits=audits,
+        steps_run=steps_run,
+        sent_ns={t: collected.sent_ns(t) for t in collected.columns},
+        storage_note=note,
+        floors=collected.floors,
+        node_states=status[TOPIC_NODE_STATE],
+        adaptations=status[TOPIC_ADAPTATION],
+    )
+
+
+def loop_arrays(run: RecordedRun) -> dict[str, np.ndarray]:
+    """The run's signals on the step grid.
+
+    Desired, command, displacement, velocity, force, and in structure mode the reference's
+    displacement and force; ``nan`` where the run has no such series (a lab recording without
+    a command).
+    """
+    n = run.steps_run
+    desired = run.series[TOPIC_DESIRED].on_grid(n)
+    measured = run.series[TOPIC_MEASURED].on_grid(n)
+    command = run.series[TOPIC_COMMAND].on_grid(n).position if TOPIC_COMMAND in run.series else None
+    out = {
+        'desired': desired.position,
+        'command': np.full(n, np.nan) if command is None else command,
+        'displacement': measured.position,
+        'velocity': measured.velocity,
+        'force': measured.effort,
+    }
+    if TOPIC_REFERENCE in run.series:
+        reference = run.series[TOPIC_REFERENCE].on_grid(n)
+        out['reference_displacement'] = reference.position
+        out['reference_force'] = reference.effort
+    return out
