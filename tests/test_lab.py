@@ -271,7 +271,7 @@ def test_the_actuator_holds_position_when_commands_stop(tmp_path):
 
 @pytest.mark.xdist_group(MACHINE_CPU_LATENCY)  # it compares the machine's limit before and after
 def test_realtime_pacing_times_every_step_and_reports_it(tmp_path):
-    from rths_substructure.bench.benchmarks import bag_span_s
+    from rths_substructure.bench.throughput import bag_span_s
 
     config = write_experiment(
         tmp_path / 'rt.yaml',

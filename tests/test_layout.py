@@ -202,12 +202,12 @@ def test_tests_use_public_names_only(path):
 def test_the_private_name_check_sees_each_kind_of_use():
     source = '\n'.join(
         [
-            'import rths_substructure.bench.benchmarks',
+            'import rths_substructure.bench.loop',
             'from rths_compensator.identification import arx_fit',
-            'from rths_substructure.bench.benchmarks import _machine_floor, bench_loop',
+            'from rths_substructure.bench.loop import _machine_floor, bench_loop',
             'import numpy as np',
             'arx_fit._simulation_mse',
-            'rths_substructure.bench.benchmarks._bag_span_s',
+            'rths_substructure.bench.loop._bag_span_s',
             'bench_loop._cache',
             "monkeypatch.setattr(arx_fit, '_model_responses', None)",
             "monkeypatch.setattr('rths_compensator.metrics._window', None)",

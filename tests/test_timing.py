@@ -102,7 +102,7 @@ def test_settle_process_freezes_the_setup_and_cuts_the_timer_slack_of_later_thre
 
 
 def test_machine_floor_times_every_wake_up_against_its_due_time():
-    from rths_substructure.bench.benchmarks import machine_floor
+    from rths_substructure.bench.loop import machine_floor
 
     try:
         floor = _in_a_thread(lambda: machine_floor(256, 1024.0))  # keeps this thread's slack

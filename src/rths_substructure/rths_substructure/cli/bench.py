@@ -61,17 +61,14 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 def cmd_bench(args: argparse.Namespace) -> int:
     """``rths bench``."""
-    from rths_substructure.bench.benchmarks import (
-        bench_filter,
-        bench_identify,
-        bench_loop,
-        bench_main,
-        bench_memory,
-        bench_plan,
-        bench_sweep,
-        bench_throughput,
-        bench_vrths,
-    )
+    from rths_substructure.bench.designs import bench_sweep
+    from rths_substructure.bench.filter import bench_filter
+    from rths_substructure.bench.identify import bench_identify
+    from rths_substructure.bench.loop import bench_loop
+    from rths_substructure.bench.main_job import bench_main
+    from rths_substructure.bench.memory import bench_memory, bench_plan
+    from rths_substructure.bench.throughput import bench_throughput
+    from rths_substructure.bench.vrths import bench_vrths
 
     if args.which in ('all', 'throughput'):
         bench_throughput(steps=args.steps, domain_id=args.domain_id)
