@@ -39,8 +39,10 @@ def identified_model2(tmp_path_factory) -> Path:
     """
     import numpy as np
 
-    from rths_actuator_sim.simulator import ActuatorSimulator, SensorNoise
-    from rths_compensator.identification.arx_fit import IoRecord, identify, write_model
+    from rths_actuator_sim.sensors import SensorNoise
+    from rths_actuator_sim.simulator import ActuatorSimulator
+    from rths_compensator.identification.arx_fit import IoRecord, identify
+    from rths_compensator.identification.model_files import write_model
     from rths_msgs_py.models.plants import MODEL_2, discretise
     from rths_msgs_py.models.specimen import Specimen
     from rths_substructure.dynamics.signals import BandLimitedWhiteNoise

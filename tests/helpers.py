@@ -325,7 +325,7 @@ def write_vrths_model(path: Path) -> Path:
     import numpy as np
 
     from rths_actuator_sim.models.transfer_system import TransferSystem
-    from rths_compensator.identification.arx_fit import write_model
+    from rths_compensator.identification.model_files import write_model
     from rths_msgs_py.models.arx import ArxModel
 
     system = TransferSystem()

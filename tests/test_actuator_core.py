@@ -7,11 +7,12 @@ import pytest
 from scipy.signal import StateSpace, lfilter, lsim
 
 from rths_actuator_sim.parameters import build_simulator
-from rths_actuator_sim.simulator import ActuatorSimulator, PlantError
+from rths_actuator_sim.simulator import ActuatorSimulator
 from rths_msgs_py.models.plants import (
     MODEL_1,
     MODEL_2,
     ContinuousPlant,
+    PlantError,
     discretise,
     table3_dc_gain,
 )
@@ -114,7 +115,8 @@ def test_specimen_natural_frequency_of_the_test_bed():
 
 
 def test_the_velocity_interlock_trips_and_holds_the_last_safe_position():
-    from rths_actuator_sim.simulator import ActuatorLimits, ActuatorSimulator, Trip
+    from rths_actuator_sim.limits import ActuatorLimits, Trip
+    from rths_actuator_sim.simulator import ActuatorSimulator
     from rths_msgs_py.models.plants import MODEL_1, discretise
     from rths_msgs_py.models.specimen import Specimen
 
@@ -138,7 +140,8 @@ def test_the_velocity_interlock_trips_and_holds_the_last_safe_position():
 
 
 def test_a_watchdog_hold_stops_the_actuator():
-    from rths_actuator_sim.simulator import ActuatorSimulator, Trip
+    from rths_actuator_sim.limits import Trip
+    from rths_actuator_sim.simulator import ActuatorSimulator
     from rths_msgs_py.models.plants import MODEL_1, discretise
     from rths_msgs_py.models.specimen import Specimen
 

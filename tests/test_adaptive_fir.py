@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from rths_actuator_sim.models.transfer_system import TransferSystem
-from rths_compensator.identification.arx_fit import read_model
+from rths_compensator.identification.model_files import read_model
 from rths_compensator.registry import CompensatorSpec, build_design
 from rths_compensator.runtime.retuning import (
     RedesignOutcome,

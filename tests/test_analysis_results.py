@@ -24,20 +24,20 @@ from rths_msgs_py.contract import (
 )
 from rths_msgs_py.runtime.wire import encode_loop_sample
 from rths_substructure.analysis.report import markdown_report, paper_comparison
-from rths_substructure.analysis.results import (
-    Metric,
-    MetricRegistryError,
-    RunAnalysis,
-    SegmentSignals,
-    register_metric,
-    registered_metrics,
-    unregister_metric,
-)
+from rths_substructure.analysis.results import RunAnalysis
 from rths_substructure.analysis.run import (
     analyze_run,
     format_table,
     split_segments,
     tracking_metrics,
+)
+from rths_substructure.analysis.segment_metrics import (
+    Metric,
+    MetricRegistryError,
+    SegmentSignals,
+    register_metric,
+    registered_metrics,
+    unregister_metric,
 )
 from rths_substructure.recording.bag import TYPESTORE, BagRecorder
 from rths_substructure.recording.recorded_run import read_run

@@ -379,3 +379,40 @@ def test_an_output_under_a_pseudo_filesystem_is_refused_naming_it(out):
     proc = run_rths('run', TRACKING, '--out', out)
     assert_one_line_refusal(proc, code=2, names=f'--out: {out}: /')
     assert 'pseudo-filesystem' in proc.stderr
+
+
+class _FieldError(ValueError):
+    pass
+
+
+@pytest.mark.parametrize(
+    ('value', 'bounds', 'message'),
+    [
+        (True, {}, 'f.k: must be a finite number, got True'),
+        ('3', {}, "f.k: must be a finite number, got '3'"),
+        (float('nan'), {}, 'f.k: must be a finite number, got nan'),
+        (None, {}, 'f.k: must be a finite number, got None'),
+        (0.0, {'minimum': 0.0, 'above': True}, 'f.k: must be > 0, got 0.0'),
+        (-1, {'minimum': 0.0}, 'f.k: must be >= 0, got -1'),
+    ],
+)
+def test_a_number_field_names_the_field_and_the_bound(value, bounds, message):
+    from rths_msgs_py.files import number_field
+
+    with pytest.raises(_FieldError) as refused:
+        number_field({'k': value}, 'k', where='f', error=_FieldError, **bounds)
+    assert str(refused.value) == message
+    assert number_field({'k': 0}, 'k', where='f', error=_FieldError, minimum=0.0) == 0.0
+    assert number_field({'k': -2.5}, 'k', where='f', error=_FieldError) == -2.5
+
+
+def test_flag_and_mapping_fields_name_the_field():
+    from rths_msgs_py.files import flag_field, mapping_field
+
+    assert flag_field({}, 'rigid', where='frame.slab', error=_FieldError, default=True) is True
+    with pytest.raises(_FieldError, match=r"^frame.slab.rigid: expected true or false, got 'yes'$"):
+        flag_field({'rigid': 'yes'}, 'rigid', where='frame.slab', error=_FieldError, default=False)
+    assert mapping_field({'m': {'a': 1}}, 'm', where='frame', error=_FieldError) == {'a': 1}
+    for bad in ({}, {'m': {}}, {'m': [1]}):
+        with pytest.raises(_FieldError, match=r'^frame.m: expected a mapping$'):
+            mapping_field(bad, 'm', where='frame', error=_FieldError)

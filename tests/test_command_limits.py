@@ -14,12 +14,8 @@ import numpy as np
 import pytest
 import yaml
 
-from rths_actuator_sim.simulator import (
-    COMMAND_VELOCITY_WINDOW_S,
-    ActuatorSimulator,
-    CommandLimits,
-    Trip,
-)
+from rths_actuator_sim.limits import COMMAND_VELOCITY_WINDOW_S, CommandLimits, Trip
+from rths_actuator_sim.simulator import ActuatorSimulator
 from rths_compensator.design.compensator_design import CompensatorDesign, write_design
 from rths_msgs_py.models.plants import MODEL_2, PlantError, discretise
 from rths_msgs_py.models.specimen import Specimen

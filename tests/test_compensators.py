@@ -17,7 +17,7 @@ from rths_compensator.design.fir_problem import (
     design_convex,
     design_slsqp,
 )
-from rths_compensator.identification.arx_fit import read_model
+from rths_compensator.identification.model_files import read_model
 from rths_compensator.metrics import mean_delay
 from rths_compensator.registry import CompensatorSpec, build_design
 from rths_compensator.runtime.compensator import Compensator

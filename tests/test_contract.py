@@ -28,7 +28,7 @@ from rths_msgs_py.runtime.ros import (
     from_joint_state,
     to_joint_state,
 )
-from rths_msgs_py.runtime.wire import decode_loop_sample, encode_loop_sample
+from rths_msgs_py.runtime.wire import decode_loop_sample, decode_string, encode_loop_sample
 
 
 @pytest.mark.parametrize('rate', [1024.0, 2048.0, 4096.0, 1000.0, 333.0])
@@ -175,6 +175,22 @@ def test_wire_codec_refuses_what_breaks_the_contract():
     two.position = np.array([0.0, 1.0])
     with pytest.raises(ContractError, match='one joint'):
         decode_loop_sample(TYPESTORE.serialize_cdr(two, JOINT_STATE_TYPE), 1024.0)
+
+
+@pytest.mark.parametrize('text', ['', '{"state": "running", "step": 5}', 'Grüße, 測試'])
+def test_the_string_decoder_reads_what_rosbags_writes_in_either_byte_order(text):
+    from rths_substructure.recording.bag import TYPESTORE
+
+    msg = TYPESTORE.types['std_msgs/msg/String'](data=text)
+    little = bytes(TYPESTORE.serialize_cdr(msg, 'std_msgs/msg/String'))
+    big = bytes(TYPESTORE.serialize_cdr(msg, 'std_msgs/msg/String', little_endian=False))
+    assert little[:2] == b'\x00\x01'
+    assert big[:2] == b'\x00\x00'
+    assert decode_string(little) == decode_string(big) == text
+    with pytest.raises(ContractError, match='cut short'):
+        decode_string(little[:-2] if text else little[:7] + b'\x00')
+    with pytest.raises(ContractError, match='not CDR'):
+        decode_string(b'\x07' + little[1:])
 
 
 def test_joint_state_with_two_joints_is_refused():

@@ -12,7 +12,7 @@ from rths_compensator.design.compensator_design import (
     peak_gain,
     predicted_performance,
 )
-from rths_compensator.identification.arx_fit import read_model
+from rths_compensator.identification.model_files import read_model
 from rths_compensator.parameters import GAIN_LIMIT, design_from_parameters
 from rths_compensator.registry import CompensatorSpec, build_design
 from rths_msgs_py.models.arx import ArxModel
@@ -162,7 +162,8 @@ def test_the_expected_command_noise_is_what_the_simulated_rths_carries():
     of the command, measured as the noisy run's command minus the clean run's on the true
     plant (Model #2 measured at the tick), within 5 % of the prediction, in total and above fc.
     """
-    from rths_actuator_sim.simulator import ActuatorSimulator, SensorNoise
+    from rths_actuator_sim.sensors import SensorNoise
+    from rths_actuator_sim.simulator import ActuatorSimulator
     from rths_compensator.runtime.compensator import Compensator
     from rths_substructure.experiment.in_process import run_structure
     from rths_substructure.studies.noise_cost import NoiseCostError, expected_command_noise
@@ -233,7 +234,7 @@ def _elcentro(tmp_path, **shared):
 
 
 def test_a_prediction_in_another_convention_than_the_models_is_refused(tmp_path):
-    from rths_compensator.identification.arx_fit import model_sampling
+    from rths_compensator.identification.model_files import model_sampling
     from rths_substructure.studies.noise_cost import NoiseCostError, expected_command_noise
 
     assert model_sampling(MODEL) == 'tick'

@@ -20,7 +20,7 @@ from rths_compensator.design.fir_problem import (
     design_convex,
     objective_value,
 )
-from rths_compensator.identification.arx_fit import read_model
+from rths_compensator.identification.model_files import read_model
 
 from helpers import ROOT
 

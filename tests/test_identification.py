@@ -7,7 +7,8 @@ import pytest
 import yaml
 from scipy.signal import butter, lfilter
 
-from rths_actuator_sim.simulator import ActuatorSimulator, SensorNoise
+from rths_actuator_sim.sensors import SensorNoise
+from rths_actuator_sim.simulator import ActuatorSimulator
 from rths_compensator.identification.arx_fit import (
     ESTIMATORS,
     IdentificationError,
@@ -16,17 +17,16 @@ from rths_compensator.identification.arx_fit import (
     fit_one,
     identify,
     model_responses,
-    read_model,
     score_bic,
     simulation_mse,
     steiglitz_mcbride,
-    write_model,
 )
 from rths_compensator.identification.continuous_fit import (
     FitError,
     fit_all_pole,
     zoh_all_pole_response,
 )
+from rths_compensator.identification.model_files import read_model, write_model
 from rths_compensator.metrics import estimate_frequency_response_many, mean_delay
 from rths_msgs_py.models.arx import ArxModel
 from rths_msgs_py.models.plants import MODEL_1, MODEL_2, discretise
@@ -148,7 +148,7 @@ def test_b_plus_b_minus_split_of_eq16():
 
 
 def test_model_file_round_trip_runs_as_a_plant(tmp_path):
-    from rths_msgs_py.models.plants import load_plant_file
+    from rths_msgs_py.models.plant_files import load_plant_file
 
     num, den = discretise(MODEL_1, rate_hz=RATE).transfer_function()
     model = ArxModel(a=den, b=num, rate_hz=RATE)

@@ -14,7 +14,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from rths_msgs_py.runtime.realtime import STACKS_SIGNAL, cpu_latency_limit_us
+from rths_msgs_py.runtime.process_settings import STACKS_SIGNAL
+from rths_msgs_py.runtime.realtime import cpu_latency_limit_us
 from rths_substructure.recording.recorded_run import loop_arrays, read_run
 
 from helpers import (

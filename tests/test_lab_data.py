@@ -145,7 +145,8 @@ def write_foreign_bag(
 @pytest.fixture(scope='module')
 def series() -> tuple[np.ndarray, np.ndarray]:
     """Desired and measured of a 0-20 Hz BLWN test on the simulated Model #2 (tick)."""
-    from rths_actuator_sim.simulator import ActuatorSimulator, SensorNoise
+    from rths_actuator_sim.sensors import SensorNoise
+    from rths_actuator_sim.simulator import ActuatorSimulator
     from rths_msgs_py.models.plants import MODEL_2, discretise
     from rths_msgs_py.models.specimen import Specimen
     from rths_substructure.dynamics.signals import BandLimitedWhiteNoise

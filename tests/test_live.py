@@ -1,6 +1,6 @@
 """The live view (issue 16): the recorder's topics over the Foxglove WebSocket protocol.
 
-The core (:mod:`rths_substructure.recording.live`) is tested without ROS: the queue's
+The core (:mod:`rths_substructure.live`) is tested without ROS: the queue's
 dropping policy, the moving-window delay against the analysis' metric, and the server
 spoken to by a client of the ``websockets`` package. The graph test (marked ``ros``) runs
 ``rths run --live`` with a client that connects, reads slowly and disconnects mid-run, and
@@ -34,18 +34,17 @@ from rths_msgs_py.contract import (
 )
 from rths_msgs_py.errors import RthsError
 from rths_msgs_py.runtime.wire import encode_loop_sample
-from rths_substructure.recording.bag import TYPESTORE
-from rths_substructure.recording.live import (
+from rths_substructure.live.config import (
     LIVE_TOPICS,
     SUBPROTOCOL,
     TOPIC_LIVE_DELAY,
-    DelayEstimator,
-    DropQueue,
     LiveConfig,
     LiveError,
-    LiveView,
-    loop_step_and_position,
 )
+from rths_substructure.live.delay import DelayEstimator
+from rths_substructure.live.queue import DropQueue
+from rths_substructure.live.view import LiveView
+from rths_substructure.recording.bag import TYPESTORE
 
 from helpers import CONFIG, ROOT, RTHS, assert_no_process_left, isolated_env
 
@@ -153,33 +152,6 @@ def test_a_view_with_a_full_queue_drops_without_raising():
     for step in range(10):
         view.offer(TOPIC_DESIRED, step, b'x')
     assert (len(view.queue), view.dropped) == (2, 8)
-
-
-def test_the_quick_read_of_a_loop_message_is_the_full_decode():
-    from rths_msgs_py.contract import ContractError
-    from rths_msgs_py.runtime.wire import decode_loop_sample
-
-    for sample in (
-        LoopSample(step=12345, position=-1.5e-3),
-        LoopSample(step=7, position=2.0, velocity=0.1, effort=-3.0),
-    ):
-        data = encode_loop_sample(sample, RATE)
-        assert loop_step_and_position(data, RATE) == (sample.step, sample.position)
-    msg = TYPESTORE.types['sensor_msgs/msg/JointState'](
-        header=TYPESTORE.types['std_msgs/msg/Header'](
-            stamp=TYPESTORE.types['builtin_interfaces/msg/Time'](sec=2, nanosec=0),
-            frame_id='base',  # another layout than rths sends: read in full
-        ),
-        name=['interface'],
-        position=np.array([0.25]),
-        velocity=np.array([]),
-        effort=np.array([]),
-    )
-    data = bytes(TYPESTORE.serialize_cdr(msg, 'sensor_msgs/msg/JointState'))
-    assert loop_step_and_position(data, RATE) == (2048, 0.25)
-    assert decode_loop_sample(data, RATE).step == 2048
-    with pytest.raises(ContractError):
-        loop_step_and_position(data[:20], RATE)
 
 
 @pytest.mark.parametrize(

@@ -8,19 +8,21 @@ import yaml
 
 from rths_actuator_sim.parameters import PARAMETERS, build_simulator
 from rths_compensator.registry import CompensatorSpec, build_design
+from rths_msgs_py.models.plant_files import (
+    PlantFileKind,
+    load_plant_file,
+    register_plant_file_kind,
+    unregister_plant_file_kind,
+)
 from rths_msgs_py.models.plants import (
     ContinuousPlant,
     NamedPlant,
     PlantError,
-    PlantFileKind,
     discretise,
-    load_plant_file,
     named_plant,
     plant_names,
     register_plant,
-    register_plant_file_kind,
     unregister_plant,
-    unregister_plant_file_kind,
 )
 
 RATE = 1024.0

@@ -7,15 +7,12 @@ import pytest
 import yaml
 from scipy.signal import lfilter, lsim, tf2ss
 
+from rths_actuator_sim.limits import ActuatorLimits, Trip
 from rths_actuator_sim.parameters import build_simulator
-from rths_actuator_sim.simulator import ActuatorLimits, ActuatorSimulator, SensorNoise, Trip
-from rths_msgs_py.models.plants import (
-    MODEL_1,
-    ContinuousPlant,
-    PlantError,
-    discretise,
-    load_plant_file,
-)
+from rths_actuator_sim.sensors import SensorNoise
+from rths_actuator_sim.simulator import ActuatorSimulator
+from rths_msgs_py.models.plant_files import load_plant_file
+from rths_msgs_py.models.plants import MODEL_1, ContinuousPlant, PlantError, discretise
 from rths_msgs_py.models.specimen import Specimen
 
 RATE = 1024.0

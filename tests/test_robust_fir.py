@@ -17,7 +17,7 @@ from rths_actuator_sim.models.transfer_system import TransferSystem
 from rths_compensator.design.compensator_design import read_design
 from rths_compensator.design.fir_problem import DesignError, FirProblem, design_convex
 from rths_compensator.design.robust_fir import RobustFirProblem, design_robust
-from rths_compensator.identification.arx_fit import model_sampling, read_model
+from rths_compensator.identification.model_files import model_sampling, read_model
 from rths_msgs_py.models.arx import ArxModel
 
 from helpers import CONFIG, run_rths
@@ -192,7 +192,7 @@ def test_a_model_with_a_transport_delay_is_compensated_for_it(tmp_path):
     """A model file's ``delay_steps`` belongs with B-* (Eq. 3): the FIR on the benchmark's
     exact plant (one step of delay) leaves about half a step of delay and 5 % RMS error over
     0-20 Hz (1.46 ms and 10.9 % when the delay was dropped), and ZPETC counts the step."""
-    from rths_compensator.identification.arx_fit import write_model
+    from rths_compensator.identification.model_files import write_model
     from rths_compensator.registry import CompensatorSpec, build_design
 
     model = plant(1.0).as_arx()

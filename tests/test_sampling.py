@@ -9,9 +9,10 @@ import pytest
 from scipy.signal import StateSpace, lsim, tf2ss
 
 from rths_actuator_sim.parameters import build_simulator
-from rths_actuator_sim.simulator import ActuatorSimulator, PlantError, SensorNoise
+from rths_actuator_sim.sensors import SensorNoise
+from rths_actuator_sim.simulator import ActuatorSimulator
 from rths_compensator.metrics import mean_delay
-from rths_msgs_py.models.plants import MODEL_1, MODEL_2, discretise
+from rths_msgs_py.models.plants import MODEL_1, MODEL_2, PlantError, discretise
 from rths_msgs_py.models.specimen import Specimen
 from rths_msgs_py.params import ParameterError
 from rths_msgs_py.sampling import SamplingError, convert_measured, recorded_sampling

@@ -14,9 +14,10 @@ import numpy as np
 import pytest
 from scipy import signal
 
+from rths_actuator_sim.limits import Trip
 from rths_actuator_sim.models.transfer_system import TransferSystem
 from rths_actuator_sim.parameters import build_simulator
-from rths_actuator_sim.simulator import ActuatorSimulator, Trip
+from rths_actuator_sim.simulator import ActuatorSimulator
 from rths_msgs_py.errors import RthsError
 from rths_msgs_py.models.specimen import BoucWen, Specimen, StiffnessSchedule, factor_changes
 from rths_msgs_py.params import ParameterError

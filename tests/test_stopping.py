@@ -19,7 +19,7 @@ import time
 
 import pytest
 
-from rths_msgs_py.runtime.realtime import STACKS_SIGNAL
+from rths_msgs_py.runtime.process_settings import STACKS_SIGNAL
 from rths_msgs_py.runtime.ros import SHUTDOWN_WATCH_S, wake_on_shutdown
 from rths_substructure.graph.launch import ProcessGroup
 

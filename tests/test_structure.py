@@ -15,11 +15,10 @@ from rths_substructure.analysis.run import tracking_metrics
 from rths_substructure.dynamics.frame import (
     FrameError,
     StructuralModel,
-    frame_from_mapping,
-    load_frame,
     modal_damping_ratios,
     natural_frequencies,
 )
+from rths_substructure.dynamics.frame_files import frame_from_mapping, load_frame
 from rths_substructure.dynamics.ground_motion import (
     G,
     GroundMotionError,

@@ -11,7 +11,7 @@ from typing import TypeVar
 import numpy as np
 import pytest
 
-from rths_msgs_py.runtime.realtime import TIMER_SLACK_NS, settle_process, timer_slack_ns
+from rths_msgs_py.runtime.process_settings import TIMER_SLACK_NS, settle_process, timer_slack_ns
 from rths_substructure.timing import LoopTiming, latency_summary
 
 T = TypeVar('T')

@@ -10,9 +10,10 @@ import numpy as np
 import pytest
 
 from rths_actuator_sim.models.transfer_system import UNCERTAINTY_STD, TransferSystem
-from rths_actuator_sim.simulator import ActuatorSimulator, Converters
+from rths_actuator_sim.sensors import Converters
+from rths_actuator_sim.simulator import ActuatorSimulator
 from rths_compensator.design.compensator_design import CompensatorDesign, CompensatorError
-from rths_compensator.identification.arx_fit import read_continuous_fit, read_model
+from rths_compensator.identification.model_files import read_continuous_fit, read_model
 from rths_compensator.metrics import mean_delay
 from rths_compensator.registry import CompensatorSpec, build_design
 from rths_compensator.runtime.compensator import Compensator

@@ -19,15 +19,11 @@ import pytest
 import yaml
 from scipy.signal import tf2ss
 
+from rths_actuator_sim.limits import ActuatorLimits, Trip
 from rths_actuator_sim.parameters import build_simulator
-from rths_actuator_sim.simulator import (
-    ActuatorLimits,
-    ActuatorSimulator,
-    Converters,
-    MeasurementSeries,
-    PlantResponse,
-    Trip,
-)
+from rths_actuator_sim.plant_response import PlantResponse
+from rths_actuator_sim.sensors import Converters, MeasurementSeries
+from rths_actuator_sim.simulator import ActuatorSimulator
 from rths_compensator.parameters import running_compensator
 from rths_compensator.registry import CompensatorSpec, build_design
 from rths_compensator.runtime.compensator import Compensator

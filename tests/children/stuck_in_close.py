@@ -2,7 +2,7 @@ import signal
 import sys
 import time
 
-from rths_msgs_py.runtime.realtime import dump_stacks_on_signal
+from rths_msgs_py.runtime.process_settings import dump_stacks_on_signal
 
 if sys.argv[1] == 'with_stacks':
     dump_stacks_on_signal()

@@ -23,8 +23,8 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from std_msgs.msg import String
 
+from rths_actuator_sim.limits import Trip
 from rths_actuator_sim.parameters import PARAMETERS, DoubleArraySpec, build_simulator
-from rths_actuator_sim.simulator import Trip
 from rths_msgs_py.contract import (
     TOPIC_COMMAND,
     TOPIC_INTERLOCK,
@@ -43,7 +43,7 @@ from rths_msgs_py.runtime.ros import (
     descriptor_of,
     from_status,
     run_node,
-    take_in_order,
+    should_answer_step,
     to_status,
     wait_until_acked,
     watchdog_period_s,
@@ -181,7 +181,7 @@ class ActuatorSimNode(Node):
         except ContractError as err:
             self.get_logger().error(f'command refused: {err}')
             return
-        if not take_in_order(self._sequence, sample.step, self.get_logger()):
+        if not should_answer_step(self._sequence, sample.step, self.get_logger()):
             return
         with self._lock:
             self._last_command_at = time.monotonic()

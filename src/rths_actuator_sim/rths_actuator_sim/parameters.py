@@ -9,24 +9,14 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, cast
 
+from rths_actuator_sim.limits import ActuatorLimits, CommandLimits
 from rths_actuator_sim.models import PHYSICAL_MODELS, PHYSICAL_PLANTS
 from rths_actuator_sim.models.transfer_system import TransferSystem
-from rths_actuator_sim.simulator import (
-    ActuatorLimits,
-    ActuatorSimulator,
-    CommandLimits,
-    Converters,
-    SensorNoise,
-)
+from rths_actuator_sim.sensors import Converters, SensorNoise
+from rths_actuator_sim.simulator import ActuatorSimulator
 from rths_msgs_py.files import resolve_path
-from rths_msgs_py.models.plants import (
-    DiscretePlant,
-    discretise,
-    load_plant_file,
-    named_plant,
-    plant_file_kinds,
-    plant_names,
-)
+from rths_msgs_py.models.plant_files import load_plant_file, plant_file_kinds
+from rths_msgs_py.models.plants import DiscretePlant, discretise, named_plant, plant_names
 from rths_msgs_py.models.specimen import (
     SCHEDULE_MODES,
     SPECIMEN_MODELS,

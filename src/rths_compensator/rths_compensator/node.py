@@ -61,14 +61,14 @@ from rths_msgs_py.contract import (
     LoopSample,
     StepSequence,
 )
-from rths_msgs_py.runtime.realtime import die_with_parent
+from rths_msgs_py.runtime.process_settings import die_with_parent
 from rths_msgs_py.runtime.ros import (
     LATCHED_QOS,
     LoopThread,
     ReadinessAnnouncer,
     declare_parameters,
     run_node,
-    take_in_order,
+    should_answer_step,
     to_status,
     wait_until_acked,
 )
@@ -364,7 +364,7 @@ class CompensatorNode(Node):
         except ContractError as err:
             self.get_logger().error(f'desired displacement refused: {err}')
             return
-        if not take_in_order(self._sequence, sample.step, self.get_logger()):
+        if not should_answer_step(self._sequence, sample.step, self.get_logger()):
             return
         if self._compensator.uses_measurement:
             self._take_measurement()

@@ -25,7 +25,8 @@ from typing import Any
 
 from rths_compensator.design.compensator_design import CompensatorDesign, CompensatorError
 from rths_compensator.design.fir_problem import DEFAULT_EPSILON
-from rths_compensator.identification.arx_fit import IdentificationError, read_model
+from rths_compensator.identification.arx_fit import IdentificationError
+from rths_compensator.identification.model_files import read_model
 from rths_msgs_py.files import resolve_path
 from rths_msgs_py.models.arx import ArxModel
 from rths_msgs_py.params import ParameterError, ParameterSpec, ParameterValue

@@ -1,5 +1,9 @@
 """Reading the project's YAML files and resolving their paths, with errors that name the file.
 
+The typed fields of a file's mappings are read with :func:`number_field`,
+:func:`flag_field` and :func:`mapping_field`, whose errors name the field as
+``where.key`` (the caller adds the file).
+
 Every YAML file rths reads is read by :func:`load_yaml`, whose scalars follow rclpy's
 parameter-file parser (``rcl_yaml_param_parser``) where YAML 1.1 differs: a plain scalar in
 exponent form without a dot or a sign in the exponent (``1e6``, ``5e-3``, ``1.403e6``) is a
@@ -11,6 +15,7 @@ from __future__ import annotations
 
 import math
 import re
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -89,6 +94,63 @@ def read_mapping(
         msg = f'{path}: expected {shape}'
         raise error(msg)
     return doc
+
+
+def number_field(
+    tree: Mapping[str, Any],
+    key: str,
+    *,
+    where: str,
+    error: type[ValueError],
+    minimum: float | None = None,
+    above: bool = False,
+) -> float:
+    """``tree[key]`` as a finite number (not a bool), at least ``minimum`` (above it, if asked).
+
+    Raises:
+        error: ``where.key: must be a finite number`` or ``must be > (>=) minimum``.
+
+    """
+    value = tree.get(key)
+    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+        msg = f'{where}.{key}: must be a finite number, got {value!r}'
+        raise error(msg)
+    if minimum is not None and (value <= minimum if above else value < minimum):
+        msg = f'{where}.{key}: must be {">" if above else ">="} {minimum:g}, got {value!r}'
+        raise error(msg)
+    return float(value)
+
+
+def flag_field(
+    tree: Mapping[str, Any], key: str, *, where: str, error: type[ValueError], default: bool
+) -> bool:
+    """``tree[key]`` as ``true`` or ``false`` (``default`` when absent).
+
+    Raises:
+        error: ``where.key: expected true or false``.
+
+    """
+    value = tree.get(key, default)
+    if not isinstance(value, bool):
+        msg = f'{where}.{key}: expected true or false, got {value!r}'
+        raise error(msg)
+    return value
+
+
+def mapping_field(
+    tree: Mapping[str, Any], key: str, *, where: str, error: type[ValueError]
+) -> Mapping[str, Any]:
+    """``tree[key]`` as a mapping that is not empty.
+
+    Raises:
+        error: ``where.key: expected a mapping``.
+
+    """
+    value = tree.get(key)
+    if not isinstance(value, Mapping) or not value:
+        msg = f'{where}.{key}: expected a mapping'
+        raise error(msg)
+    return value
 
 
 def resolve_path(raw: str, base_dir: Path | None) -> Path:

@@ -17,7 +17,7 @@ from rths_msgs_py.models.specimen import specimen_damping
 from rths_msgs_py.params import EXPECTED_RECORDERS, LOOP_RATE, SAMPLING, ParameterSpec, resolve
 from rths_msgs_py.runtime.realtime import REALTIME_PARAMETERS
 from rths_msgs_py.status import STATUS_FILE
-from rths_substructure.dynamics.frame import load_frame
+from rths_substructure.dynamics.frame_files import load_frame
 from rths_substructure.dynamics.ground_motion import GroundMotion, blwn_motion, record_motion
 from rths_substructure.dynamics.integrators import INTEGRATORS
 from rths_substructure.dynamics.partitioned import (

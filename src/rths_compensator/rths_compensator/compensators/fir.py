@@ -31,7 +31,8 @@ from rths_compensator.design.fir_problem import (
     design_slsqp,
 )
 from rths_compensator.design.robust_fir import OBJECTIVES, RobustFirProblem, design_robust
-from rths_compensator.identification.arx_fit import IdentificationError, model_sampling, read_model
+from rths_compensator.identification.arx_fit import IdentificationError
+from rths_compensator.identification.model_files import model_sampling, read_model
 from rths_compensator.registry import (
     EPSILON,
     CompensatorSpec,

@@ -19,7 +19,8 @@ from rths_compensator.design.compensator_design import (
     CompensatorError,
     checked_on,
 )
-from rths_compensator.identification.arx_fit import IdentificationError, read_continuous_fit
+from rths_compensator.identification.arx_fit import IdentificationError
+from rths_compensator.identification.model_files import read_continuous_fit
 from rths_compensator.registry import (
     EPSILON,
     MODEL_FILE,

@@ -9,14 +9,14 @@ with ``K = prod_i (-p_i)``, which gives T(0) = 1 exactly (unit DC gain). The gai
 Table 3 (1.155e6 and 3.834e8) are rounded: they would give DC gains of 1.042 and 1.022
 (:func:`table3_dc_gain`).
 
-A user plant comes from a YAML file (:func:`load_plant_file`): a continuous transfer function
-(``num``/``den``), zeros-poles-gain, a continuous state-space model, or a discrete ARX model
-(``a``, ``b``, ``fs``) of Eq. 4; each with an optional pure transport delay (``delay_s`` or
-``delay_steps``).
+A user plant comes from a YAML file (:mod:`rths_msgs_py.models.plant_files`): a continuous
+transfer function (``num``/``den``), zeros-poles-gain, a continuous state-space model, or a
+discrete ARX model (``a``, ``b``, ``fs``) of Eq. 4; each with an optional pure transport delay
+(``delay_s`` or ``delay_steps``).
 
-The plant registry lives here: the plants offered by name (:class:`NamedPlant`, registered
-with :func:`register_plant`; ``model1``, ``model2``, ``ideal``) and the plant-file types
-(:class:`PlantFileKind`, :func:`register_plant_file_kind`; ``tf``, ``zpk``, ``ss``, ``arx``).
+The plants offered by name are registered here (:class:`NamedPlant`, :func:`register_plant`;
+``model1``, ``model2``, ``ideal``); the plant-file types in
+:mod:`~rths_msgs_py.models.plant_files`.
 
 Every plant becomes a :class:`DiscretePlant` at the loop rate. Continuous plants are
 discretised exactly by zero-order hold, a fractional delay included (the held command reaches
@@ -29,17 +29,13 @@ is 2 or more, velocity and acceleration are exact outputs of the discretised mod
 
 from __future__ import annotations
 
-import math
-from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field, replace
-from pathlib import Path
 from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 import numpy.typing as npt
 
 from rths_msgs_py.arrays import ComplexArray, FloatArray
-from rths_msgs_py.files import read_mapping
 from rths_msgs_py.models.arx import ArxModel, ModelError
 from rths_msgs_py.models.lti import evaluate, z_inverse_coefficients, zero_order_hold
 from rths_msgs_py.sampling import Sampling, check_sampling
@@ -55,7 +51,8 @@ class PlantError(ModelError):
     """A plant that cannot be simulated; the message names the field."""
 
 
-def _finite_vector(name: str, values: Any) -> FloatArray:
+def finite_vector(name: str, values: Any) -> FloatArray:
+    """A plant field as a non-empty vector of finite numbers (``PlantError`` names ``name``)."""
     try:
         arr = np.atleast_1d(np.asarray(values, dtype=float))
     except (TypeError, ValueError):
@@ -86,8 +83,8 @@ class ContinuousPlant:
     den: tuple[float, ...]
 
     def __post_init__(self) -> None:
-        num = np.trim_zeros(_finite_vector('plant.num', self.num), 'f')
-        den = np.trim_zeros(_finite_vector('plant.den', self.den), 'f')
+        num = np.trim_zeros(finite_vector('plant.num', self.num), 'f')
+        den = np.trim_zeros(finite_vector('plant.den', self.den), 'f')
         if den.size == 0 or num.size == 0:
             msg = 'plant: numerator and denominator must not be zero'
             raise PlantError(msg)
@@ -204,29 +201,7 @@ class NamedPlant:
     model_based: bool = True
 
 
-PlantFileParser = Callable[[Mapping[str, Any], str, int], 'ContinuousPlant | ArxModel']
-"""``(plant mapping, name, delay_steps) -> model``: one plant-file kind's reader."""
-
-
-@dataclass(frozen=True, kw_only=True)
-class PlantFileKind:
-    """A ``type`` of plant file: which fields it reads and how it makes the model.
-
-    Attributes:
-        name: The ``plant.type`` value (``tf``).
-        summary: The fields it reads, for help texts and docs.
-        parse: Reads the mapping into a continuous plant (discretised exactly at the loop
-            rate, the file's delay included) or a discrete ARX model (at its own rate).
-
-    """
-
-    name: str
-    summary: str
-    parse: PlantFileParser
-
-
 _NAMED: dict[str, NamedPlant] = {}
-_FILE_KINDS: dict[str, PlantFileKind] = {}
 
 
 def register_plant(plant: NamedPlant) -> NamedPlant:
@@ -243,28 +218,9 @@ def register_plant(plant: NamedPlant) -> NamedPlant:
     return plant
 
 
-def register_plant_file_kind(kind: PlantFileKind) -> PlantFileKind:
-    """Add a ``plant.type`` that plant files may use; returns it.
-
-    Raises:
-        PlantError: The type is taken.
-
-    """
-    if kind.name in _FILE_KINDS:
-        msg = f'{kind.name}: a plant-file type of this name is registered already'
-        raise PlantError(msg)
-    _FILE_KINDS[kind.name] = kind
-    return kind
-
-
 def unregister_plant(name: str) -> None:
     """Remove a named plant (tests and interactive sessions)."""
     _NAMED.pop(name, None)
-
-
-def unregister_plant_file_kind(name: str) -> None:
-    """Remove a plant-file type (tests and interactive sessions)."""
-    _FILE_KINDS.pop(name, None)
 
 
 def named_plant(name: str) -> NamedPlant:
@@ -284,11 +240,6 @@ def named_plant(name: str) -> NamedPlant:
 def plant_names(*, model_based: bool = False) -> tuple[str, ...]:
     """The registered plant names (only those compensators may be designed on, if asked)."""
     return tuple(p.name for p in _NAMED.values() if p.model_based or not model_based)
-
-
-def plant_file_kinds() -> tuple[PlantFileKind, ...]:
-    """The registered plant-file types, in registration order."""
-    return tuple(_FILE_KINDS.values())
 
 
 TABLE3_GAINS: dict[str, float] = {'model1': 1.155e6, 'model2': 3.834e8}
@@ -537,112 +488,6 @@ def arx_to_discrete(model: ArxModel, *, rate_hz: float, delay_s: float = 0.0) ->
     )
 
 
-def _complex_list(name: str, values: Any) -> list[complex]:
-    if not isinstance(values, list):
-        msg = f'{name}: expected a list'
-        raise PlantError(msg)
-    out = []
-    for v in values:
-        try:
-            out.append(
-                complex(v[0], v[1]) if isinstance(v, list) else complex(str(v).replace(' ', ''))
-            )
-        except (TypeError, ValueError, IndexError):
-            msg = f'{name}: {v!r} is not a number (use -3, "-1+2j" or [re, im])'
-            raise PlantError(msg) from None
-    return out
-
-
-def plant_from_mapping(
-    doc: Mapping[str, Any], *, rate_hz: float, source: str = 'plant'
-) -> DiscretePlant:
-    """Build a plant from a parsed ``plant:`` mapping (see :func:`load_plant_file`).
-
-    Raises:
-        PlantError: The first problem, naming the field.
-
-    """
-    kind = doc.get('type')
-    name = str(doc.get('name', source))
-    if 'delay_s' in doc and 'delay_steps' in doc:
-        msg = 'plant: give delay_s or delay_steps, not both'
-        raise PlantError(msg)
-    try:
-        delay_s = float(doc.get('delay_s', 0.0))
-        delay_steps = int(doc.get('delay_steps', 0))
-    except (TypeError, ValueError):
-        msg = 'plant.delay_s: must be a number (delay_steps: a whole number)'
-        raise PlantError(msg) from None
-    if delay_steps < 0:
-        msg = f'plant.delay_steps: must be >= 0, got {delay_steps}'
-        raise PlantError(msg)
-    delay_total_s = delay_s + delay_steps / rate_hz
-    if kind not in _FILE_KINDS:
-        msg = f'plant.type: must be one of {", ".join(_FILE_KINDS)}, got {kind!r}'
-        raise PlantError(msg)
-    try:
-        model = _FILE_KINDS[kind].parse(doc, name, delay_steps)
-    except ModelError as err:
-        raise PlantError(str(err)) from None
-    if isinstance(model, ArxModel):  # discrete, at its own rate; its delay_steps is in it
-        return arx_to_discrete(model, rate_hz=rate_hz, delay_s=delay_s)
-    return discretise(model, rate_hz=rate_hz, delay_s=delay_total_s)
-
-
-def _read_tf(doc: Mapping[str, Any], name: str, _delay_steps: int) -> ContinuousPlant:
-    return ContinuousPlant(
-        name=name,
-        num=tuple(_finite_vector('plant.num', doc.get('num'))),
-        den=tuple(_finite_vector('plant.den', doc.get('den'))),
-    )
-
-
-def _read_zpk(doc: Mapping[str, Any], name: str, _delay_steps: int) -> ContinuousPlant:
-    gain = doc.get('gain', 1.0)
-    try:
-        k = float(gain)
-    except (TypeError, ValueError):
-        k = math.nan
-    if isinstance(gain, bool) or not math.isfinite(k) or k == 0:
-        msg = f'plant.gain: expected a finite, non-zero number, got {gain!r}'
-        raise PlantError(msg)
-    return ContinuousPlant.from_zpk(
-        name,
-        _complex_list('plant.zeros', doc.get('zeros', [])),
-        _complex_list('plant.poles', doc.get('poles')),
-        k,
-    )
-
-
-def _read_ss(doc: Mapping[str, Any], name: str, _delay_steps: int) -> ContinuousPlant:
-    return ContinuousPlant.from_state_space(
-        name, doc.get('A'), doc.get('B'), doc.get('C'), doc.get('D', 0.0)
-    )
-
-
-def _read_arx(doc: Mapping[str, Any], name: str, delay_steps: int) -> ArxModel:
-    return ArxModel(
-        name=name,
-        a=_finite_vector('plant.a', doc.get('a')),
-        b=_finite_vector('plant.b', doc.get('b')),
-        rate_hz=float(doc.get('fs', float('nan'))),
-        delay_steps=delay_steps,
-    )
-
-
-for _kind in (
-    PlantFileKind(
-        name='tf', summary='num, den: a continuous transfer function (s)', parse=_read_tf
-    ),
-    PlantFileKind(
-        name='zpk', summary='zeros, poles (rad/s), gain: zeros-poles-gain', parse=_read_zpk
-    ),
-    PlantFileKind(name='ss', summary='A, B, C, D: continuous state space', parse=_read_ss),
-    PlantFileKind(
-        name='arx', summary='a, b, fs: a discrete ARX model (Eq. 4; rths identify)', parse=_read_arx
-    ),
-):
-    register_plant_file_kind(_kind)
 for _plant in (
     NamedPlant(name='model1', summary="the paper's Model #1 (Table 3, 3 poles)", model=MODEL_1),
     NamedPlant(name='model2', summary="the paper's Model #2 (Table 3, 4 poles)", model=MODEL_2),
@@ -651,32 +496,3 @@ for _plant in (
     ),
 ):
     register_plant(_plant)
-
-
-def load_plant_file(path: Path, *, rate_hz: float) -> DiscretePlant:
-    """Read a plant from YAML: a top-level ``plant:`` mapping with a ``type``.
-
-    The types are the registered :class:`PlantFileKind` entries: ``tf`` (``num``, ``den`` in
-    s, highest power first), ``zpk`` (``zeros``, ``poles`` in rad/s, ``gain``), ``ss`` (``A``,
-    ``B``, ``C``, ``D``), ``arx`` (``a`` with ``a0 = 1``, ``b`` with ``b1`` the direct term,
-    ``fs``); each with an optional ``delay_s`` or ``delay_steps``. Model files written by
-    ``rths identify`` are ARX plant files.
-
-    Raises:
-        PlantError: Missing file, bad YAML or a bad field (named, with the file).
-
-    """
-    doc = read_mapping(
-        path,
-        error=PlantError,
-        missing='plant_file: no such file: {path}',
-        shape='a top-level "plant:" mapping',
-    )
-    if not isinstance(doc.get('plant'), Mapping):
-        msg = f'{path}: expected a top-level "plant:" mapping'
-        raise PlantError(msg)
-    try:
-        return plant_from_mapping(doc['plant'], rate_hz=rate_hz, source=path.stem)
-    except PlantError as err:
-        msg = f'{path}: {err}'
-        raise PlantError(msg) from None

@@ -172,3 +172,21 @@ def decode_loop_sample(data: bytes, rate_hz: float) -> LoopSample:
         effort=effort,
         rate_hz=rate_hz,
     )
+
+
+def decode_string(data: bytes) -> str:
+    """The text of a ``std_msgs/msg/String`` from its CDR bytes (little or big endian).
+
+    Raises:
+        ContractError: Not CDR, or cut short.
+
+    """
+    if len(data) < 8 or data[:1] != b'\x00' or data[1:2] not in (b'\x00', b'\x01'):
+        msg = f'string message is not CDR (header {bytes(data[:4])!r})'
+        raise ContractError(msg)
+    order = '<' if data[1:2] == b'\x01' else '>'
+    (length,) = struct.unpack_from(f'{order}I', data, 4)
+    if length < 1 or len(data) < 8 + length:
+        msg = f'string message cut short: {len(data)} bytes for a string of {length}'
+        raise ContractError(msg)
+    return bytes(data[8 : 8 + length - 1]).decode('utf-8')

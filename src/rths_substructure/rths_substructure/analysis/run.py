@@ -32,11 +32,8 @@ from rths_msgs_py.sampling import (
     convert_measured,
     recorded_sampling,
 )
-from rths_substructure.analysis.results import (
-    CommandNoise,
-    RunAnalysis,
-    RunTiming,
-    SegmentAnalysis,
+from rths_substructure.analysis.results import CommandNoise, RunAnalysis, RunTiming, SegmentAnalysis
+from rths_substructure.analysis.segment_metrics import (
     SegmentSignals,
     TrackingMetrics,
     evaluate_metrics,

@@ -67,7 +67,7 @@ def bench_sweep(model_file: Path) -> dict[str, float]:
         design_convex,
         design_slsqp,
     )
-    from rths_compensator.identification.arx_fit import read_model
+    from rths_compensator.identification.model_files import read_model
     from rths_substructure.studies.executor import LocalExecutor
     from rths_substructure.studies.sweep import design_all, run_sweep, specs, write_study
 

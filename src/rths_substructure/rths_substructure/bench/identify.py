@@ -37,8 +37,8 @@ def bench_identify(
         naive_fit_all,
         naive_steiglitz_mcbride,
         regressors,
-        write_model,
     )
+    from rths_compensator.identification.model_files import write_model
     from rths_msgs_py.models.arx import ArxModel
     from rths_substructure.studies.characterisation import campaign_of, run_in_process
 

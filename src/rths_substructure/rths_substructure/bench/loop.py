@@ -11,13 +11,8 @@ from typing import Any, cast
 
 import yaml
 
-from rths_msgs_py.runtime.realtime import (
-    ProcessHold,
-    RealtimeSettings,
-    apply_to_thread,
-    settle_process,
-    wait_until,
-)
+from rths_msgs_py.runtime.process_settings import settle_process
+from rths_msgs_py.runtime.realtime import ProcessHold, RealtimeSettings, apply_to_thread, wait_until
 from rths_substructure.analysis.run import analyze_run
 from rths_substructure.bench.graph_run import run_through_graph
 from rths_substructure.bench.stalls import CpuStalls, measure_stalls, print_stalls

@@ -47,7 +47,8 @@ def _noise_request(args: argparse.Namespace) -> tuple[float, float, Any]:
         ValueError: The option that is refused, and why.
 
     """
-    from rths_compensator.identification.arx_fit import IdentificationError, model_sampling
+    from rths_compensator.identification.arx_fit import IdentificationError
+    from rths_compensator.identification.model_files import model_sampling
     from rths_substructure.experiment.config import ExperimentError, load_experiment
 
     try:

@@ -113,7 +113,8 @@ def cmd_study(args: argparse.Namespace) -> int:
     if args.which == 'robustness':
         return cmd_study_robustness(args)
 
-    from rths_compensator.identification.arx_fit import IdentificationError, read_model
+    from rths_compensator.identification.arx_fit import IdentificationError
+    from rths_compensator.identification.model_files import read_model
     from rths_substructure.studies.progress import progress_bar
     from rths_substructure.studies.rths_campaign import GROUND_MOTIONS, run_study, study_specs
     from rths_substructure.studies.rths_campaign import write_figures as write_study_figures

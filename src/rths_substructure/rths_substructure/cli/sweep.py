@@ -35,7 +35,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 def cmd_sweep(args: argparse.Namespace) -> int:
     """``rths sweep``."""
-    from rths_compensator.identification.arx_fit import IdentificationError, read_model
+    from rths_compensator.identification.arx_fit import IdentificationError
+    from rths_compensator.identification.model_files import read_model
     from rths_substructure.studies.progress import progress_bar
     from rths_substructure.studies.sweep import run_sweep, specs, write_study
 

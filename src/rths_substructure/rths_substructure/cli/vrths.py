@@ -111,9 +111,8 @@ def run_benchmark(args: argparse.Namespace) -> int:
         design_for,
         run_trials,
         run_trials_graph,
-        write_figures,
-        write_tables,
     )
+    from rths_substructure.studies.vrths_outputs import write_figures, write_tables
 
     if args.all and args.compensator:
         print('error: --all runs its own compensators; leave out --compensator', file=sys.stderr)

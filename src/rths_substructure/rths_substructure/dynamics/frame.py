@@ -23,7 +23,6 @@ Modelling (each choice is named in the file and documented in docs/methods.md):
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -33,8 +32,6 @@ from scipy.linalg import eigh
 
 from rths_msgs_py.arrays import FloatArray
 from rths_msgs_py.errors import RthsError
-from rths_msgs_py.files import read_mapping
-from rths_msgs_py.models.plants import PlantError
 from rths_msgs_py.models.specimen import Specimen
 
 __all__ = [
@@ -44,7 +41,6 @@ __all__ = [
     'PartitionedFrame',
     'Section',
     'StructuralModel',
-    'load_frame',
     'modal_damping_ratios',
     'natural_frequencies',
     'rayleigh_coefficients',
@@ -439,178 +435,3 @@ def modal_damping_ratios(model: StructuralModel) -> FloatArray:
 
 
 # -- reading -----------------------------------------------------------------------------------
-def _number(tree: Mapping[str, Any], key: str, where: str, *, positive: bool = True) -> float:
-    value = tree.get(key)
-    if isinstance(value, bool) or not isinstance(value, int | float) or not np.isfinite(value):
-        msg = f'{where}.{key}: expected a number, got {value!r}'
-        raise FrameError(msg)
-    if positive and value <= 0:
-        msg = f'{where}.{key}: must be positive, got {value!r}'
-        raise FrameError(msg)
-    return float(value)
-
-
-def _flag(tree: Mapping[str, Any], key: str, where: str) -> bool:
-    value = tree.get(key, False)
-    if not isinstance(value, bool):
-        msg = f'{where}.{key}: expected true or false, got {value!r}'
-        raise FrameError(msg)
-    return value
-
-
-def _mapping(tree: Mapping[str, Any], key: str, where: str) -> Mapping[str, Any]:
-    value = tree.get(key)
-    if not isinstance(value, Mapping) or not value:
-        msg = f'{where}.{key}: expected a mapping'
-        raise FrameError(msg)
-    return value
-
-
-def frame_from_mapping(doc: Mapping[str, Any], *, path: Path | None = None) -> FrameModel:
-    """Build a :class:`FrameModel` from a frame file's ``frame:`` mapping.
-
-    Raises:
-        FrameError: A missing or invalid field, named ``frame.<field>``.
-
-    """
-    where = 'frame'
-    units_name = doc.get('units', 'si')
-    if units_name not in UNITS:
-        msg = f'frame.units: must be one of {", ".join(UNITS)}, got {units_name!r}'
-        raise FrameError(msg)
-    u = UNITS[units_name]
-    modulus = _number(doc, 'elastic_modulus', where) * u['modulus']
-    nodes: dict[str, tuple[float, float]] = {}
-    for name, xy in _mapping(doc, 'nodes', where).items():
-        if not isinstance(xy, Sequence) or len(xy) != 2:
-            msg = f'frame.nodes.{name}: expected [x, y]'
-            raise FrameError(msg)
-        xy_pair = (
-            _number(dict(x=xy[0]), 'x', f'frame.nodes.{name}', positive=False),
-            _number(dict(y=xy[1]), 'y', f'frame.nodes.{name}', positive=False),
-        )
-        nodes[str(name)] = (xy_pair[0] * u['length'], xy_pair[1] * u['length'])
-    sections = {}
-    for name, props in _mapping(doc, 'sections', where).items():
-        w = f'frame.sections.{name}'
-        if not isinstance(props, Mapping):
-            msg = f'{w}: expected a mapping'
-            raise FrameError(msg)
-        sections[str(name)] = Section(
-            name=str(name),
-            area=_number(props, 'area', w) * u['area'],
-            inertia=_number(props, 'inertia', w) * u['inertia'],
-            mass_per_length=_number(props, 'mass_per_length', w) * u['mass_per_length'],
-        )
-    members = []
-    for name, props in _mapping(doc, 'members', where).items():
-        w = f'frame.members.{name}'
-        if not isinstance(props, Mapping):
-            msg = f'{w}: expected a mapping'
-            raise FrameError(msg)
-        for key in ('start', 'end'):
-            if props.get(key) not in nodes:
-                msg = f'{w}.{key}: unknown node {props.get(key)!r}'
-                raise FrameError(msg)
-        if props.get('section') not in sections:
-            msg = f'{w}.section: unknown section {props.get("section")!r}'
-            raise FrameError(msg)
-        releases = props.get('releases', [])
-        if not isinstance(releases, list) or set(releases) - {'start', 'end'}:
-            msg = f'{w}.releases: expected a list of start and/or end'
-            raise FrameError(msg)
-        elements = props.get('elements', 1)
-        if not isinstance(elements, int) or isinstance(elements, bool) or elements < 1:
-            msg = f'{w}.elements: expected a positive integer, got {elements!r}'
-            raise FrameError(msg)
-        members.append(
-            Member(
-                name=str(name),
-                start=str(props['start']),
-                end=str(props['end']),
-                section=str(props['section']),
-                elements=elements,
-                release_start='start' in releases,
-                release_end='end' in releases,
-            )
-        )
-    supports: dict[str, tuple[str, ...]] = {}
-    kinds = {'fixed': ('ux', 'uy', 'rz'), 'pinned': ('ux', 'uy')}
-    for node, kind in _mapping(doc, 'supports', where).items():
-        if node not in nodes or kind not in kinds:
-            msg = f'frame.supports.{node}: expected a known node and fixed or pinned'
-            raise FrameError(msg)
-        supports[str(node)] = kinds[kind]
-    member_names = {m.name for m in members}
-    slab = _mapping(doc, 'slab', where)
-    if slab.get('member') not in member_names:
-        msg = f'frame.slab.member: unknown member {slab.get("member")!r}'
-        raise FrameError(msg)
-    directions = slab.get('directions', 'horizontal')
-    if directions not in ('horizontal', 'both'):
-        msg = f'frame.slab.directions: must be horizontal or both, got {directions!r}'
-        raise FrameError(msg)
-    damping = _mapping(doc, 'damping', where)
-    modes = damping.get('modes', [1, 2])
-    if not (isinstance(modes, list) and len(modes) == 2 and all(isinstance(m, int) for m in modes)):
-        msg = 'frame.damping.modes: expected two mode numbers, e.g. [1, 2]'
-        raise FrameError(msg)
-    rths = _mapping(doc, 'rths', where)
-    if rths.get('experimental_member') not in member_names:
-        msg = f'frame.rths.experimental_member: unknown member {rths.get("experimental_member")!r}'
-        raise FrameError(msg)
-    if rths.get('interface_node') not in nodes:
-        msg = f'frame.rths.interface_node: unknown node {rths.get("interface_node")!r}'
-        raise FrameError(msg)
-    bed = _mapping(rths, 'test_bed', 'frame.rths')
-    w = 'frame.rths.test_bed'
-    try:
-        test_bed = Specimen(
-            mass_kg=_number(bed, 'mass_kg', w, positive=False),
-            stiffness_n_per_m=_number(bed, 'stiffness_n_per_m', w),
-            damping_n_s_per_m=_number(
-                {'damping_n_s_per_m': bed.get('damping_n_s_per_m', 0.0)},
-                'damping_n_s_per_m',
-                w,
-                positive=False,
-            ),
-        )
-    except PlantError as err:
-        msg = f'frame.rths.test_bed: {err}'
-        raise FrameError(msg) from None
-    return FrameModel(
-        path=path,
-        modulus=modulus,
-        nodes=nodes,
-        sections=sections,
-        members=tuple(members),
-        supports=supports,
-        slab_member=str(slab['member']),
-        slab_directions=str(directions),
-        rigid_floor=_flag(slab, 'rigid', 'frame.slab'),
-        first_frequency_hz=_number(slab, 'first_frequency_hz', 'frame.slab'),
-        damping_ratio=_number(damping, 'ratio', 'frame.damping'),
-        damping_modes=(int(modes[0]), int(modes[1])),
-        experimental_member=str(rths['experimental_member']),
-        interface_node=str(rths['interface_node']),
-        test_bed=test_bed,
-    )
-
-
-def load_frame(path: Path) -> FrameModel:
-    """Read a frame file (YAML with a top-level ``frame:``).
-
-    Raises:
-        FrameError: Missing file, bad YAML, or a bad field (``FILE: frame.field: reason``).
-
-    """
-    doc = read_mapping(path, error=FrameError, missing='{path}: no such frame file', shape='frame:')
-    body = doc.get('frame')
-    if not isinstance(body, Mapping):
-        msg = f'{path}: expected a top-level "frame:" mapping'
-        raise FrameError(msg)
-    try:
-        return frame_from_mapping(body, path=path)
-    except FrameError as err:
-        msg = f'{path}: {err}'
-        raise FrameError(msg) from None

@@ -39,7 +39,7 @@ import numpy.typing as npt
 
 from rths_msgs_py.arrays import FloatArray
 from rths_msgs_py.errors import RthsError
-from rths_msgs_py.files import read_mapping
+from rths_msgs_py.files import number_field, read_mapping
 from rths_msgs_py.models.lti import zero_order_hold
 from rths_msgs_py.models.specimen import specimen_damping
 from rths_substructure.dynamics.integrators import IntegrationError
@@ -255,14 +255,9 @@ def _matrix(doc: Mapping[str, Any], key: str, *, size: int | None = None) -> Flo
 
 
 def _number(tree: Mapping[str, Any], key: str, *, positive: bool = True) -> float:
-    value = tree.get(key)
-    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
-        msg = f'specimen.{key}: must be a finite number, got {value!r}'
-        raise PartitionError(msg)
-    if (positive and value <= 0) or value < 0:
-        msg = f'specimen.{key}: must be {"> 0" if positive else ">= 0"}, got {value!r}'
-        raise PartitionError(msg)
-    return float(value)
+    return number_field(
+        tree, key, where='specimen', error=PartitionError, minimum=0.0, above=positive
+    )
 
 
 def ground_motion(path: Path, *, scale: float, rate_hz: float) -> FloatArray:

@@ -25,7 +25,8 @@ from typing import Any
 import numpy as np
 from scipy.linalg import expm
 
-from rths_actuator_sim.simulator import ActuatorLimits, ActuatorSimulator
+from rths_actuator_sim.limits import ActuatorLimits
+from rths_actuator_sim.simulator import ActuatorSimulator
 from rths_msgs_py.arrays import FloatArray
 from rths_msgs_py.models.plants import IDEAL, discretise
 from rths_msgs_py.models.specimen import Specimen

@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from rths_actuator_sim.simulator import COMMAND_VELOCITY_WINDOW_S
+from rths_actuator_sim.limits import COMMAND_VELOCITY_WINDOW_S
 from rths_substructure.dynamics.signals import SampleArray, SignalSamples, blocks_of
 from rths_substructure.parameters import PartitionedPlan, SignalPlan, StructurePlan, TestPlan
 

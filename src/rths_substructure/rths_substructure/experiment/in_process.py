@@ -21,7 +21,8 @@ from typing import Protocol
 import numpy as np
 import numpy.typing as npt
 
-from rths_actuator_sim.simulator import ActuatorSimulator, Trip
+from rths_actuator_sim.limits import Trip
+from rths_actuator_sim.simulator import ActuatorSimulator
 from rths_compensator.runtime.compensator import Compensator
 from rths_msgs_py.arrays import FloatArray
 from rths_substructure.dynamics.integrators import IntegrationError

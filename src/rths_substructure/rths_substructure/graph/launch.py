@@ -27,7 +27,7 @@ import yaml
 from rths_msgs_py.errors import ExitCode
 from rths_msgs_py.files import load_yaml
 from rths_msgs_py.runtime.domain import hold_domain, require_free_domain
-from rths_msgs_py.runtime.realtime import STACKS_SIGNAL, die_with_parent
+from rths_msgs_py.runtime.process_settings import STACKS_SIGNAL, die_with_parent
 from rths_msgs_py.runtime.shared_memory import remove_stale_ports
 from rths_msgs_py.status import read_status
 from rths_substructure.experiment.config import WILDCARD, Experiment, node_parameters
@@ -220,9 +220,7 @@ ABORT_CAUSE_WAIT_S = 0.5
 seen as the cause (a node stopped by SIGTERM closes first, while its peers' watchdogs trip)."""
 
 
-def _ended_meanwhile(
-    group: ProcessGroup, master: str, names: list[str]
-) -> tuple[str, float | None]:
+def _cause_of_abort(group: ProcessGroup, master: str, names: list[str]) -> tuple[str, float | None]:
     """The fault of a loop process that ended by itself just as the master aborted, if any."""
     deadline = time.monotonic() + ABORT_CAUSE_WAIT_S
     while True:
@@ -544,7 +542,7 @@ def _run_launched(
                     fault = f'{master} exited unexpectedly ({_exit_how(code)}); test stopped'
                     noticed = time.monotonic()
                 elif code == ExitCode.ABORTED:  # the cause may be a node that is just ending
-                    fault, noticed = _ended_meanwhile(group, master, loop_processes)
+                    fault, noticed = _cause_of_abort(group, master, loop_processes)
                 break
             # The recorder leaves by itself (code 0) once the run has ended and is drained.
             others = {

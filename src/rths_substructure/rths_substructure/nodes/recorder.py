@@ -6,7 +6,7 @@ the run state says ``finished`` or ``aborted`` and every loop topic has the run'
 or SIGTERM it closes the bag too, so the bag stays readable up to that point.
 
 With ``live`` the recorder also serves every topic it records over the Foxglove WebSocket
-protocol (:mod:`rths_substructure.recording.live`): the callbacks hand each message to a
+protocol (:mod:`rths_substructure.live`): the callbacks hand each message to a
 bounded queue after queueing it for the bag, and a thread of its own serves it, so a slow or
 disconnected viewer never costs the bag a step.
 """
@@ -46,13 +46,14 @@ from rths_msgs_py.runtime.ros import (
     run_node,
 )
 from rths_msgs_py.status import write_status
+from rths_substructure.live.config import LiveConfig, LiveError
+from rths_substructure.live.view import LiveView
 from rths_substructure.recording.bag import (
     RECORDER_PARAMETERS,
     TYPESTORE,
     BagWriterThread,
     StringMessage,
 )
-from rths_substructure.recording.live import LiveConfig, LiveError, LiveView
 
 MSG_CLASSES = {
     'sensor_msgs/msg/JointState': JointState,

@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from rths_compensator.identification.arx_fit import write_model
+from rths_compensator.identification.model_files import write_model
 from rths_msgs_py.models.plants import discretise
 from rths_msgs_py.sampling import DEFAULT_SAMPLING, Sampling
 from rths_substructure.experiment.config import Experiment

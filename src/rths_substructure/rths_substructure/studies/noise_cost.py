@@ -18,13 +18,11 @@ from typing import Any
 
 import numpy as np
 
-from rths_actuator_sim.simulator import ActuatorSimulator, SensorNoise
+from rths_actuator_sim.sensors import SensorNoise
+from rths_actuator_sim.simulator import ActuatorSimulator
 from rths_compensator.design.compensator_design import CompensatorDesign
-from rths_compensator.identification.arx_fit import (
-    IdentificationError,
-    model_sampling,
-    read_model,
-)
+from rths_compensator.identification.arx_fit import IdentificationError
+from rths_compensator.identification.model_files import model_sampling, read_model
 from rths_compensator.runtime.compensator import Compensator
 from rths_msgs_py.errors import RthsError
 from rths_msgs_py.models.plants import arx_to_discrete

@@ -157,7 +157,7 @@ def _member_file(bed: Bed, factor: float) -> Path:
 def write_members(bed: Bed, work: Path) -> Bed:
     """Write the robust FIR's member plants (the transfer system at ``ROBUST_MEMBERS``)."""
     from rths_actuator_sim.models.transfer_system import TransferSystem
-    from rths_compensator.identification.arx_fit import write_model
+    from rths_compensator.identification.model_files import write_model
 
     model_file = work / bed.model_file.name
     model_file.parent.mkdir(parents=True, exist_ok=True)

@@ -26,7 +26,7 @@ from scipy.signal import lfilter
 from rths_compensator.compensators.fir import SWEEP_CUTOFFS_HZ, SWEEP_TAPS
 from rths_compensator.design.compensator_design import CompensatorDesign, CompensatorError
 from rths_compensator.design.fir_problem import DEFAULT_EPSILON, SCHEMES
-from rths_compensator.identification.arx_fit import model_sampling, read_model
+from rths_compensator.identification.model_files import model_sampling, read_model
 from rths_compensator.metrics import (
     estimate_frequency_response,
     mean_delay,

@@ -10,11 +10,11 @@ The modules, each on the ones listed before it only:
 * :mod:`~rths_msgs_py.runtime.ros.parameters`: node parameters declared from their
   :class:`~rths_msgs_py.params.ParameterSpec` (``descriptor_of``, ``declare_parameters``).
 * :mod:`~rths_msgs_py.runtime.ros.shutdown`: a stop signal under rclpy, told from a failure
-  (``shut_down_under_the_spin``), and executors it left waiting woken
+  (``is_stop_signal_shutdown``), and executors it left waiting woken
   (``wake_on_shutdown``).
 * :mod:`~rths_msgs_py.runtime.ros.loop`: the loop topics' own wait set and thread
   (``LoopThread``, ``LoopPublisher``, ``LocalSubscription``), what a loop node is
-  (``LoopNode``, ``RunMaster``, ``NodeFactory``), ``take_in_order`` and the watchdogs' period.
+  (``LoopNode``, ``RunMaster``, ``NodeFactory``), ``should_answer_step`` and the watchdogs' period.
 * :mod:`~rths_msgs_py.runtime.ros.readiness`: ``ReadinessAnnouncer``, a node's readiness on
   ``/rths/node_state`` once its endpoints have matched.
 * :mod:`~rths_msgs_py.runtime.ros.process`: a node process's life: the Fast DDS profile
@@ -38,7 +38,7 @@ from rths_msgs_py.runtime.ros.loop import (
     NodeFactory,
     QueuedCall,
     RunMaster,
-    take_in_order,
+    should_answer_step,
     watchdog_period_s,
 )
 from rths_msgs_py.runtime.ros.messages import (
@@ -65,7 +65,7 @@ from rths_msgs_py.runtime.ros.qos import LATCHED_QOS, LOOP_QOS, MONITOR_QOS
 from rths_msgs_py.runtime.ros.readiness import ReadinessAnnouncer
 from rths_msgs_py.runtime.ros.shutdown import (
     SHUTDOWN_WATCH_S,
-    shut_down_under_the_spin,
+    is_stop_signal_shutdown,
     wake_on_shutdown,
 )
 
@@ -94,10 +94,10 @@ __all__ = [
     'from_floors_state',
     'from_joint_state',
     'from_status',
+    'is_stop_signal_shutdown',
     'run_node',
     'run_nodes',
-    'shut_down_under_the_spin',
-    'take_in_order',
+    'should_answer_step',
     'to_floors_state',
     'to_joint_state',
     'to_status',

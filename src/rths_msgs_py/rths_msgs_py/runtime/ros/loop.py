@@ -3,7 +3,7 @@
 :class:`LoopNode` and :class:`RunMaster` are what
 :func:`~rths_msgs_py.runtime.ros.process.run_nodes` needs of a node; :class:`LoopThread`
 takes the loop topics of a process's nodes off rclpy's executors; :class:`LoopPublisher` and
-:class:`LocalSubscription` are its loop topics' ends. :func:`take_in_order` and
+:class:`LocalSubscription` are its loop topics' ends. :func:`should_answer_step` and
 :func:`watchdog_period_s` are for the nodes' loop callbacks and watchdogs.
 """
 
@@ -28,7 +28,7 @@ from rths_msgs_py.runtime.realtime import (
     apply_to_thread,
 )
 from rths_msgs_py.runtime.ros.qos import LOOP_QOS
-from rths_msgs_py.runtime.ros.shutdown import shut_down_under_the_spin
+from rths_msgs_py.runtime.ros.shutdown import is_stop_signal_shutdown
 
 
 @runtime_checkable
@@ -66,7 +66,7 @@ QueuedCall = tuple[Callable[[], None], Callable[[Exception], None]]
 """A call queued for the loop thread (:meth:`LoopThread.call_soon`) and its error handler."""
 
 
-def take_in_order(sequence: StepSequence, step: int, logger: Any) -> bool:
+def should_answer_step(sequence: StepSequence, step: int, logger: Any) -> bool:
     """Admit ``step`` through ``sequence``, logging what it says; whether to answer the step."""
     accepted, note = sequence.admit(step)
     # One call site per severity: rclpy refuses a call site whose severity changes
@@ -238,7 +238,7 @@ class LoopThread:
         That is the process stopping, not the node's fault: nothing is reported (a clean stop
         logs no error).
         """
-        return bool(self._nodes) and shut_down_under_the_spin(err, self._nodes[0].context)
+        return bool(self._nodes) and is_stop_signal_shutdown(err, self._nodes[0].context)
 
     def take(self, subscription: Any, *, on_error: Any) -> None:
         """Take ``subscription``'s messages on this thread (before :meth:`start`).

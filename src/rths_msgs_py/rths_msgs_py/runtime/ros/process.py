@@ -23,17 +23,16 @@ import rclpy
 from rclpy.exceptions import InvalidParameterValueException
 
 from rths_msgs_py.errors import ExitCode
+from rths_msgs_py.runtime.process_settings import dump_stacks_on_signal, settle_process
 from rths_msgs_py.runtime.realtime import (
     CPU_LATENCY_MAX_US,
     REALTIME_PARAMETERS,
     RealtimeError,
     RealtimeInForce,
     RealtimeSettings,
-    dump_stacks_on_signal,
-    settle_process,
 )
 from rths_msgs_py.runtime.ros.loop import LoopNode, LoopThread, NodeFactory, RunMaster
-from rths_msgs_py.runtime.ros.shutdown import shut_down_under_the_spin, wake_on_shutdown
+from rths_msgs_py.runtime.ros.shutdown import is_stop_signal_shutdown, wake_on_shutdown
 from rths_msgs_py.runtime.ticker import Ticker
 
 if TYPE_CHECKING:
@@ -87,7 +86,7 @@ def run_nodes(
     SIGTERM end the spin and shut down cleanly: the loop thread is stopped first, then each
     node's ``close()`` runs (a failure there is printed, the shutdown goes on), then the nodes
     are destroyed. Once built, the process is settled for the loop
-    (:func:`rths_msgs_py.runtime.realtime.settle_process`). With ``local_hops`` the nodes'
+    (:func:`rths_msgs_py.runtime.process_settings.settle_process`). With ``local_hops`` the nodes'
     loop messages are handed to each other in the process (:class:`LoopThread`).
     """
     from rclpy.executors import SingleThreadedExecutor
@@ -140,7 +139,7 @@ def run_nodes(
             executor.spin_until_future_complete(finished)
             code = int(finished.result()) if finished.done() else ExitCode.INTERRUPTED
     except BaseException as err:
-        if not shut_down_under_the_spin(err, rclpy.get_default_context()):
+        if not is_stop_signal_shutdown(err, rclpy.get_default_context()):
             code = ExitCode.FAILED  # a node's own error: the traceback follows, the close runs
             raise
         code = ExitCode.INTERRUPTED if code == ExitCode.OK else code
@@ -314,7 +313,7 @@ def _spin_quietly(executor: Any) -> None:
     try:
         executor.spin()
     except BaseException as err:
-        if not shut_down_under_the_spin(err, executor.context):
+        if not is_stop_signal_shutdown(err, executor.context):
             raise
 
 

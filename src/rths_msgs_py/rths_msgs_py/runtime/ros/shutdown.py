@@ -2,7 +2,7 @@
 
 The process lifecycle (:mod:`rths_msgs_py.runtime.ros.process`) and the loop thread
 (:mod:`rths_msgs_py.runtime.ros.loop`) both need to know when an exception is only rclpy
-being shut down by SIGINT or SIGTERM (:func:`shut_down_under_the_spin`).
+being shut down by SIGINT or SIGTERM (:func:`is_stop_signal_shutdown`).
 """
 
 from __future__ import annotations
@@ -54,7 +54,7 @@ def wake_on_shutdown(context: Any, executors: Sequence[Any]) -> Ticker:
     return watch
 
 
-def shut_down_under_the_spin(err: BaseException, context: Any) -> bool:
+def is_stop_signal_shutdown(err: BaseException, context: Any) -> bool:
     """Whether ``err`` ended a spin because a stop signal shut ``context`` down: not a failure.
 
     Besides ``KeyboardInterrupt`` and ``ExternalShutdownException``, rclpy's own word for it:
