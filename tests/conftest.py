@@ -67,3 +67,37 @@ def identified_model2(tmp_path_factory) -> Path:
     write_model(path, result.model)
     _ = np
     return path
+
+
+class PlottedAxes:
+    """What one axes of a saved figure drew: its labels, lines (by label) and bar heights."""
+
+    def __init__(self, ax) -> None:
+        import numpy as np
+
+        self.title = ax.get_title()
+        self.ylabel = ax.get_ylabel()
+        self.lines = {
+            line.get_label(): (np.asarray(line.get_xdata()), np.asarray(line.get_ydata()))
+            for line in ax.get_lines()
+        }
+        self.bars = [patch.get_height() for patch in ax.patches if hasattr(patch, 'get_height')]
+
+
+@pytest.fixture
+def saved_figures(monkeypatch):
+    """Every figure saved while the test runs (in this process), by file name: its axes' data.
+
+    Figure tests assert on what was plotted, not on a file's size.
+    """
+    from matplotlib.figure import Figure
+
+    saved: dict[str, list[PlottedAxes]] = {}
+    original = Figure.savefig
+
+    def recording(self, fname, *args, **kwargs):
+        saved[Path(fname).name] = [PlottedAxes(ax) for ax in self.axes]
+        return original(self, fname, *args, **kwargs)
+
+    monkeypatch.setattr(Figure, 'savefig', recording)
+    return saved

@@ -362,7 +362,7 @@ def test_an_inactive_gain_bound_changes_nothing_and_an_impossible_one_is_refused
 
 
 @pytest.mark.slow
-def test_rths_design_pareto_prices_the_gain_bound(tmp_path):
+def test_rths_design_pareto_prices_the_gain_bound(tmp_path, saved_figures):
     """``--pareto`` on Model #2 (n = 100, fc = 32 Hz): the unbounded design, a bound of 100
     (kept, less noise gain, more tolerance and RMS error) and an impossible bound of 0.5
     (refused, with its reason, in its row); the CSV and the plot are written."""
@@ -382,4 +382,14 @@ def test_rths_design_pareto_prices_the_gain_bound(tmp_path):
     assert float(free['delay_ms']) < float(bounded['delay_ms'])
     assert 'max_gain >=' in impossible['refused']
     assert not impossible['peak_gain']
-    assert (out / 'pareto.png').stat().st_size > 10_000
+    # the plot: delay and RMS error against peak and noise gain, the refused bound left out
+    (by_peak, by_noise, error_by_peak, _) = saved_figures['pareto.png']
+    made = (free, bounded)
+    for ax, gain, metric in (
+        (by_peak, 'peak_gain', 'delay_ms'),
+        (by_noise, 'noise_gain', 'delay_ms'),
+        (error_by_peak, 'peak_gain', 'rms_error_pct'),
+    ):
+        ((x, y),) = ax.lines.values()
+        np.testing.assert_allclose(x, [float(r[gain]) for r in made], rtol=1e-9)
+        np.testing.assert_allclose(y, [float(r[metric]) for r in made], rtol=1e-9)

@@ -170,14 +170,30 @@ def test_rths_analyze_reproduces_the_runs_analysis(tracking_run, tmp_path):
     assert 'none' in proc.stdout
 
 
-def test_rths_analyze_writes_a_report_with_its_figures(tracking_run, tmp_path):
+def test_rths_analyze_writes_a_report_with_its_figures(tracking_run, tmp_path, saved_figures):
     _, out, _ = tracking_run
     proc = run_rths('analyze', out / 'bag', '--report', tmp_path / 'report', timeout=120)
     assert proc.returncode == 0, proc.stderr
     report = (tmp_path / 'report' / 'report.md').read_text()
     for name in ('fig3_response.png', 'fig6_time_histories.png'):
         assert f']({name})' in report
-        assert (tmp_path / 'report' / name).stat().st_size > 10_000
+        assert (tmp_path / 'report' / name).is_file()
+    # Fig. 6 plots the recorded desired and measured displacement, in mm, over the run
+    arrays = loop_arrays(read_run(out / 'bag'))
+    whole = saved_figures['fig6_time_histories.png'][0]
+    t, desired = whole.lines['desired']
+    np.testing.assert_array_equal(desired, 1e3 * arrays['desired'])
+    np.testing.assert_array_equal(whole.lines['measured'][1], 1e3 * arrays['displacement'])
+    assert t[-1] == pytest.approx((arrays['desired'].size - 1) / 1024.0)
+    # Fig. 3: the measured response of the one segment, its delay panel in ms near the run's
+    magnitude, _, delay = saved_figures['fig3_response.png']
+    (label,) = magnitude.lines
+    assert label.startswith('none (steps 0-')
+    freqs, delay_ms = next(iter(delay.lines.values()))  # the segment's line, drawn first
+    segment = json.loads((out / 'analysis.json').read_text())['segments'][0]
+    low, high = segment['band_hz']
+    in_band = (freqs >= low) & (freqs <= high)
+    assert np.mean(delay_ms[in_band]) == pytest.approx(segment['delay_ms'], abs=1.0)
     assert 'fig9' not in report  # a tracking run has no RTHS panels
     assert '| none' in report or 'none ' in report
 

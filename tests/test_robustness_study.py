@@ -75,7 +75,7 @@ def test_on_the_paper_bed_the_specimen_changes_nothing_the_compensator_sees(stud
 
 
 @pytest.mark.slow
-def test_tables_and_figures(study):
+def test_tables_and_figures(study, saved_figures):
     rows, _, work = study
     md = write_tables(rows, work)
     text = md.read_text()
@@ -95,7 +95,17 @@ def test_tables_and_figures(study):
         'robustness_paper.png',
         'robustness_paper_step.png',
     ]
-    assert all(f.stat().st_size > 10_000 for f in figures)
+    # each compensator's RMS error and delay against the stiffness factor; the step's trace
+    rms, delay = saved_figures['robustness_benchmark.png']
+    for comp in ('fir', 'fir-robust'):
+        steady = [r for r in rows if (r.bed, r.compensator) == ('benchmark', comp)]
+        steady = [r for r in steady if not r.case.startswith('step')]
+        x, y = rms.lines[comp]
+        assert list(x) == [float(r.case[1:]) for r in steady] == [0.5, 0.75, 1.0, 1.5, 2.0]
+        assert list(y) == [r.rmse_percent for r in steady]
+        assert list(delay.lines[comp][1]) == [r.delay_ms for r in steady]
+    (trace,) = saved_figures['robustness_benchmark_step.png']
+    assert list(trace.lines['fir'][1]) == list(step.error_trace)
 
 
 def test_bad_requests_are_named(tmp_path):

@@ -43,7 +43,7 @@ def _copy(tmp_path: Path, base: str, **sections: dict) -> Path:
     return path
 
 
-def test_el_centro_rths_with_the_fir_compensator_through_the_graph(tmp_path):
+def test_el_centro_rths_with_the_fir_compensator_through_the_graph(tmp_path, saved_figures):
     """LS n=200 fc=32: delay < 1 ms, RTHS error < 3 %, equal to the in-process run to 1e-9."""
     out = tmp_path / 'out'
     proc = run_rths(
@@ -57,7 +57,6 @@ def test_el_centro_rths_with_the_fir_compensator_through_the_graph(tmp_path):
     assert abs(segment['delay_ms']) < 1.0
     assert segment['rmse_rths_percent'] < 3.0
     assert 'RTHS error' in proc.stdout  # the paper's figure printed beside ours
-    assert (out / 'fig9_time_histories.png').stat().st_size > 10_000
     exp = load_experiment(CONFIG / 'rths_elcentro_fir.yaml')
     record = exp.run_in_process()
     run = read_run(out / 'bag')
@@ -66,6 +65,13 @@ def test_el_centro_rths_with_the_fir_compensator_through_the_graph(tmp_path):
         scale = np.max(np.abs(getattr(record, name)))
         np.testing.assert_allclose(arrays[name], getattr(record, name), rtol=0, atol=1e-9 * scale)
     np.testing.assert_array_equal(arrays['reference_displacement'], exp.plan.reference.displacement)
+    # Fig. 9 (b) plots the RTHS and the reference's interface displacement in mm; (a) the forces
+    force, displacement = saved_figures['fig9_time_histories.png'][:2]
+    np.testing.assert_array_equal(displacement.lines['RTHS'][1], 1e3 * arrays['displacement'])
+    np.testing.assert_array_equal(
+        displacement.lines['reference (whole frame)'][1], 1e3 * exp.plan.reference.displacement
+    )
+    np.testing.assert_array_equal(force.lines['RTHS'][1], arrays['force'] / 1e3)
     without = load_experiment(CONFIG / 'rths_elcentro.yaml')
     base = without.run_in_process()
     from rths_compensator.metrics import relative_rms_error

@@ -390,7 +390,7 @@ def test_frame_file_is_data_other_frames_can_use(tmp_path):
 
 
 @pytest.mark.slow
-def test_the_rths_study_writes_its_table_and_figures(tmp_path):
+def test_the_rths_study_writes_its_table_and_figures(tmp_path, saved_figures):
     from rths_substructure.studies.executor import LocalExecutor
     from rths_substructure.studies.rths_campaign import run_study, write_figures, write_tables
 
@@ -413,5 +413,11 @@ def test_the_rths_study_writes_its_table_and_figures(tmp_path):
     assert '| paper (no compensation) | 16.03 | 4.7 | 16.39 |' in table
     lines = (tmp_path / 'rths_study.csv').read_text().splitlines()
     assert len(lines) == 1 + 4 * 2
-    for name in ('fig10_delay.png', 'fig11_rmse.png', 'fig12_rmse_rths.png'):
-        assert (tmp_path / name).stat().st_size > 10_000
+    # Figs. 10-12: a bar per compensator, its metric under each motion (El Centro, then BLWN)
+    for name, metric in (
+        ('fig10_delay.png', 'delay_ms'),
+        ('fig11_rmse.png', 'rmse_percent'),
+        ('fig12_rmse_rths.png', 'rmse_rths_percent'),
+    ):
+        for ax, ground in zip(saved_figures[name], ('elcentro', 'blwn'), strict=True):
+            assert ax.bars == pytest.approx([r.results[ground][metric] for r in rows], rel=1e-12)

@@ -16,7 +16,7 @@ def test_the_papers_study_has_72_fir_designs_and_the_baselines(tmp_path):
 
 
 @pytest.mark.slow
-def test_reduced_sweep_evaluates_and_writes_its_outputs(identified_model2, tmp_path):
+def test_reduced_sweep_evaluates_and_writes_its_outputs(identified_model2, tmp_path, saved_figures):
     grid = SweepGrid(schemes=('ls', 'wls'), taps=(50, 200), cutoffs_hz=(32.0, 64.0))
     rows = run_sweep(identified_model2, grid=grid, duration_s=8.0)
     by = {r.label: r for r in rows}
@@ -34,11 +34,11 @@ def test_reduced_sweep_evaluates_and_writes_its_outputs(identified_model2, tmp_p
     write_figures(rows, identified_model2, tmp_path, true_plant='model2')
     table = list(csv.DictReader((tmp_path / 'sweep.csv').open()))
     assert len(table) == len(rows)
-    for name in (
-        'surface_delay_ms.png',
-        'surface_rmse_pct.png',
-        'bode_fig3.png',
-        'bars_fig7.png',
-        'sweep.md',
-    ):
-        assert (tmp_path / name).stat().st_size > 1000
+    assert (tmp_path / 'sweep.md').stat().st_size > 1000
+    assert {'surface_delay_ms.png', 'surface_rmse_pct.png', 'bode_fig3.png'} <= set(saved_figures)
+    # Fig. 7: a bar per compensator (the FIRs at fc = 64 Hz) of its delay and RMS error
+    delay, error = saved_figures['bars_fig7.png']
+    shown = [r for r in rows if r.results and (r.spec.type != 'fir' or r.spec['fc_hz'] == 64.0)]
+    assert len(shown) > 3
+    assert delay.bars == pytest.approx([r.results['delay_ms_exp_30hz'] for r in shown], rel=1e-12)
+    assert error.bars == pytest.approx([r.results['rmse_pct_exp_30hz'] for r in shown], rel=1e-12)

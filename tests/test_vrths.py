@@ -138,7 +138,7 @@ def test_a_run_that_reaches_the_force_capacity_is_invalid_and_keeps_its_data():
 
 
 @pytest.mark.slow
-def test_rths_vrths_writes_its_tables_and_figures(tmp_path):
+def test_rths_vrths_writes_its_tables_and_figures(tmp_path, saved_figures):
     out = tmp_path / 'bench'
     done = run_rths(
         'vrths',
@@ -165,8 +165,16 @@ def test_rths_vrths_writes_its_tables_and_figures(tmp_path):
     assert rows[1]['ke'] != rows[0]['ke']  # the perturbed trial's drawn stiffness is recorded
     assert {f'j{i}_pct' for i in range(2, 10)} | {'j1_ms', 'peak_force_n', 'valid'} <= set(rows[0])
     assert '| sample | 2 | elcentro | 2 | 2 |' in (out / 'benchmark.md').read_text()
-    for name in ('time_histories_floor1.png', 'criteria_bars.png'):
-        assert (out / name).stat().st_size > 10_000
+    # the J bars are each criterion's mean over the two trials; the time histories the whole
+    # 10 s of floor 1 (mm), and the zoom the window around the reference's peak
+    bars = {ax.title: ax.bars for ax in saved_figures['criteria_bars.png']}
+    for key in ('j1_ms', *(f'j{i}_pct' for i in range(2, 10))):
+        assert bars[key] == pytest.approx([np.mean([float(r[key]) for r in rows])], rel=1e-9)
+    full, zoom = saved_figures['time_histories_floor1.png']
+    assert set(full.lines) == {'reference x_r1', 'target y1', 'measured x_m'}
+    assert {y.size for _, y in full.lines.values()} == {10 * 4096}
+    reference = full.lines['reference x_r1'][1]
+    assert np.max(np.abs(zoom.lines['reference x_r1'][1])) == np.max(np.abs(reference)) > 0
     refused = run_rths('vrths', '--compensator', 'pid', '--out', out)
     assert refused.returncode == 2
     assert "unknown compensator type 'pid'" in refused.stderr
