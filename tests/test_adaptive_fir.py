@@ -313,7 +313,7 @@ def test_after_the_stiffness_step_the_adaptive_fir_tracks(in_process):
 def test_a_lock_step_run_through_the_graph_equals_the_in_process_run(in_process, tmp_path):
     adaptive, _ = in_process
     out = tmp_path / 'run'
-    proc = run_rths('run', CASE, '--out', out, env=isolated_env(), timeout=300)
+    proc = run_rths('run', CASE, '--out', out, '--no-figures', env=isolated_env(), timeout=300)
     assert proc.returncode == 0, proc.stdout + proc.stderr
     analysis = json.loads((out / 'analysis.json').read_text())
     assert analysis['outcome'] == 'finished'

@@ -178,7 +178,7 @@ def test_a_command_eight_times_the_test_trips_the_graphs_interlock_at_the_same_s
     config = elcentro_with(tmp_path, gain_design(tmp_path / 'g8.yaml', 8.0))
     expected = load_experiment(config).run_in_process()
     out = tmp_path / 'out'
-    proc = run_rths('run', config, '--out', out, env=isolated_env(), timeout=300)
+    proc = run_rths('run', config, '--out', out, '--no-figures', env=isolated_env(), timeout=300)
     assert proc.returncode == 1, proc.stdout + proc.stderr
     assert 'Traceback' not in proc.stderr
     analysis = yaml.safe_load((out / 'analysis.json').read_text())

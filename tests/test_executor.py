@@ -43,7 +43,7 @@ def test_a_dask_cluster_of_two_workers_gives_the_same_benchmark_table():
     from distributed import Client, LocalCluster
 
     designs = {'sample': design_for('sample', CompensatorSpec.of('sample'))}
-    specs = [TrialSpec(case=1, trial=t, seed=3, duration_s=10.0) for t in (1, 2)]
+    specs = [TrialSpec(case=1, trial=t, seed=3, duration_s=5.0) for t in (1, 2)]
     local = run_trials(specs, designs=designs, config_dir=CONFIG, data_dir=ROOT / 'data')
     cluster = LocalCluster(
         n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None

@@ -52,7 +52,9 @@ def tracking_run(tmp_path_factory):
     # the launcher (this process) holds 512 MB more than usual while it runs: no child may
     # count it as its own (a forked child holds the parent's pages until it executes)
     ballast = np.ones(64_000_000)
-    proc = run_rths('run', config, '--out', out, '--processes', env=isolated_env(), timeout=300)
+    proc = run_rths(
+        'run', config, '--out', out, '--processes', '--no-figures', env=isolated_env(), timeout=300
+    )
     del ballast
     return config, out, proc
 
@@ -79,7 +81,13 @@ def test_run_finishes_with_every_step_recorded(tracking_run):
             'duplicated': 0,
             'reordered': 0,
         }
-    assert (out / 'report.md').read_text().startswith('# rths run report')
+    report = (out / 'report.md').read_text()
+    assert report.startswith('# rths run report')
+    # run with --no-figures: the report says how to draw them, and none was drawn
+    assert (
+        f'Not drawn (`rths run --no-figures`); `rths analyze {out / "bag"} --report DIR`' in report
+    )
+    assert not list(out.glob('*.png'))
     assert 'delay ms' in proc.stdout
     # each process's peak memory since it started (a Python process with rclpy: 30-400 MB,
     # not the launcher's 512 MB of ballast), and the compensator's design worker's
@@ -203,7 +211,7 @@ def test_composed_loop_nodes_give_the_in_process_numbers(tmp_path):
     over DDS as before, the same arithmetic."""
     config = write_experiment(tmp_path / 'c.yaml', duration_s=3.0)
     out = tmp_path / 'out'
-    proc = run_rths('run', config, '--out', out, env=isolated_env(), timeout=300)
+    proc = run_rths('run', config, '--out', out, '--no-figures', env=isolated_env(), timeout=300)
     assert proc.returncode == 0, proc.stdout + proc.stderr
     assert json.loads((out / 'processes.json').read_text()).keys() == {'recorder', 'loop_container'}
     realtime = json.loads((out / 'analysis.json').read_text())['realtime']
@@ -228,7 +236,7 @@ def test_composed_loop_nodes_give_the_in_process_numbers(tmp_path):
 def test_sqlite3_storage(tmp_path):
     config = write_experiment(tmp_path / 's.yaml', duration_s=2.0, recorder={'storage': 'sqlite3'})
     out = tmp_path / 'out'
-    proc = run_rths('run', config, '--out', out, env=isolated_env(), timeout=300)
+    proc = run_rths('run', config, '--out', out, '--no-figures', env=isolated_env(), timeout=300)
     assert proc.returncode == 0, proc.stdout + proc.stderr
     assert list((out / 'bag').glob('*.db3'))
     run = read_run(out / 'bag')
@@ -268,6 +276,7 @@ def _interrupt_midway(
             '--out',
             str(out),
             '--compose' if compose else '--processes',
+            '--no-figures',
         ],
         env=env,
         stdout=subprocess.PIPE,
@@ -480,7 +489,7 @@ def test_a_loop_killed_while_the_bag_drains_is_counted_from_the_bag(tmp_path, de
     out = tmp_path / 'out'
     env = isolated_env()
     launcher = subprocess.Popen(
-        [str(RTHS), 'run', str(config), '--out', str(out), '--compose'],
+        [str(RTHS), 'run', str(config), '--out', str(out), '--compose', '--no-figures'],
         env=env,
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
@@ -587,7 +596,7 @@ def test_interlock_trip_ends_the_test_and_keeps_the_data(tmp_path):
         tmp_path / 'trip.yaml', duration_s=4.0, actuator_sim={'limits.stroke_m': 0.004}
     )
     out = tmp_path / 'out'
-    proc = run_rths('run', config, '--out', out, env=isolated_env(), timeout=300)
+    proc = run_rths('run', config, '--out', out, '--no-figures', env=isolated_env(), timeout=300)
     assert proc.returncode == 1
     analysis = json.loads((out / 'analysis.json').read_text())
     assert analysis['outcome'].startswith('aborted: interlock of actuator_sim at step')
@@ -702,7 +711,7 @@ def test_fir_compensator_through_the_graph_removes_the_delay(identified_model2, 
         actuator_sim={'plant': 'model2'},
     )
     out = tmp_path / 'out'
-    proc = run_rths('run', config, '--out', out, env=isolated_env(), timeout=300)
+    proc = run_rths('run', config, '--out', out, '--no-figures', env=isolated_env(), timeout=300)
     assert proc.returncode == 0, proc.stdout + proc.stderr
     analysis = json.loads((out / 'analysis.json').read_text())
     (segment,) = analysis['segments']

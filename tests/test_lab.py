@@ -55,7 +55,7 @@ def test_switching_the_compensator_while_a_test_runs(tmp_path, identified_model2
     out = tmp_path / 'out'
     env = isolated_env()
     run = subprocess.Popen(
-        [str(RTHS), 'run', str(config), '--out', str(out), '--processes'],
+        [str(RTHS), 'run', str(config), '--out', str(out), '--processes', '--no-figures'],
         env=env,
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
@@ -63,7 +63,7 @@ def test_switching_the_compensator_while_a_test_runs(tmp_path, identified_model2
     )
     try:
         _wait_for_steps(out, env)
-        time.sleep(4.0)  # a few thousand steps without compensation
+        time.sleep(3.0)  # a few thousand steps without compensation
         switched = run_rths('param', 'set', 'compensator', 'type', 'zpetc', env=env, timeout=60)
         assert switched.returncode == 0, switched.stderr
         got = run_rths('param', 'get', 'compensator', 'type', env=env, timeout=60)
@@ -303,7 +303,9 @@ def test_realtime_pacing_times_every_step_and_reports_it(tmp_path):
     poller = threading.Thread(target=poll)
     poller.start()
     try:
-        proc = run_rths('run', config, '--out', out, env=isolated_env(), timeout=200)
+        proc = run_rths(
+            'run', config, '--out', out, '--no-figures', env=isolated_env(), timeout=200
+        )
     finally:
         running.clear()
         poller.join()
@@ -370,7 +372,7 @@ def test_realtime_pacing_stops_after_consecutive_misses(tmp_path):
         substructure={'pacing': 'realtime', 'realtime.max_consecutive_misses': 5},
     )
     out = tmp_path / 'out'
-    proc = run_rths('run', config, '--out', out, env=isolated_env(), timeout=200)
+    proc = run_rths('run', config, '--out', out, '--no-figures', env=isolated_env(), timeout=200)
     assert proc.returncode == 1
     analysis = json.loads((out / 'analysis.json').read_text())
     assert '6 steps in a row missed their deadline' in analysis['outcome']

@@ -234,7 +234,7 @@ def test_the_extrapolation_design_is_a_plain_feedforward_filter():
 def test_each_baseline_through_the_graph_gives_the_in_process_commands(tmp_path, kind):
     config = write_experiment(tmp_path / f'{kind}.yaml', duration_s=3.0, compensator={'type': kind})
     out = tmp_path / 'out'
-    proc = run_rths('run', config, '--out', out, env=isolated_env(), timeout=300)
+    proc = run_rths('run', config, '--out', out, '--no-figures', env=isolated_env(), timeout=300)
     assert proc.returncode == 0, proc.stdout + proc.stderr
     run = read_run(out / 'bag')
     assert all(a.clean and a.received == 3 * 1024 for a in run.audits.values())

@@ -5,7 +5,6 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from rths_substructure.studies.executor import LocalExecutor
 from rths_substructure.studies.robustness import (
     CASES,
     RobustnessError,
@@ -29,8 +28,7 @@ def study(tmp_path_factory):
         bed_names=('benchmark',),
         only={'fir', 'fir-robust', 'ats', 'extrapolation', 'amb'},
         duration_s=16.0,
-        executor=LocalExecutor(workers=2),
-    )
+    )  # in this process: the suite's workers keep the cores busy, a pool would only add its start
     paper, paper_s = run_study(
         CONFIG, work / 'work', bed_names=('paper',), only={'fir'}, duration_s=16.0
     )

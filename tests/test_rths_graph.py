@@ -93,7 +93,7 @@ def test_with_an_ideal_actuator_the_graph_reproduces_the_reference(tmp_path):
         **{'/**': {'sampling': 'end_of_hold'}},
     )
     out = tmp_path / 'out'
-    proc = run_rths('run', config, '--out', out, env=isolated_env(), timeout=300)
+    proc = run_rths('run', config, '--out', out, '--no-figures', env=isolated_env(), timeout=300)
     assert proc.returncode == 0, proc.stderr
     arrays = loop_arrays(read_run(out / 'bag'))
     assert arrays['displacement'].size == 4096

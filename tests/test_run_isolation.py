@@ -129,7 +129,7 @@ def test_a_second_run_on_the_domain_is_refused_and_the_first_records_only_itself
     for path in left:
         path.write_bytes(b'')
     first = subprocess.Popen(
-        [str(RTHS), 'run', str(config), '--out', str(first_out), '--processes'],
+        [str(RTHS), 'run', str(config), '--out', str(first_out), '--processes', '--no-figures'],
         env=env,
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,

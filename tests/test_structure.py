@@ -391,15 +391,13 @@ def test_frame_file_is_data_other_frames_can_use(tmp_path):
 
 @pytest.mark.slow
 def test_the_rths_study_writes_its_table_and_figures(tmp_path, saved_figures):
-    from rths_substructure.studies.executor import LocalExecutor
     from rths_substructure.studies.rths_campaign import run_study, write_figures, write_tables
 
     rows = run_study(
         CONFIG,
         CONFIG / 'models' / 'model2_identified.yaml',
         only={'none', 'fir-ls-n75', 'zpetc', 'model_ff-model2-a10'},
-        executor=LocalExecutor(workers=2),
-    )
+    )  # in this process: the suite's workers keep the cores busy, a pool would only add its start
     by = {r.label: r.results for r in rows}
     for ground in ('elcentro', 'blwn'):
         assert 14.0 < by['none'][ground]['delay_ms'] < 19.0  # the paper: 16.03 / 16.33 ms

@@ -26,7 +26,7 @@ def test_the_sample_controller_through_the_graph_gives_the_in_process_numbers(tm
     config = tmp_path / 'vrths.yaml'
     config.write_text(yaml.safe_dump(doc))
     out = tmp_path / 'out'
-    proc = run_rths('run', config, '--out', out, env=isolated_env(), timeout=400)
+    proc = run_rths('run', config, '--out', out, '--no-figures', env=isolated_env(), timeout=400)
     assert proc.returncode == 0, proc.stdout + proc.stderr
     run = read_run(out / 'bag')
     assert all(a.clean and a.received == 3 * 4096 for a in run.audits.values())

@@ -85,7 +85,11 @@ def paper_comparison(analysis: RunAnalysis) -> list[str]:
 def markdown_report(
     analysis: RunAnalysis, *, config: str, table: str, figures: dict[str, str] | None = None
 ) -> str:
-    """The run's report: what ran, how it ended, the segment table, the paper's figures."""
+    """The run's report: what ran, how it ended, the segment table, the paper's figures.
+
+    ``figures`` is ``caption -> file name``; ``None``: the figures were not drawn, and the
+    report says how to draw them.
+    """
     lines = [
         '# rths run report',
         '',
@@ -127,6 +131,14 @@ def markdown_report(
             f'- ground motion: `{structure.get("ground_file")}` x {structure.get("ground_scale")}',
             "- J1-J9 (the benchmark's criteria; the measurement at tick k is the measurement of "
             'step k - 1): see the table above and `analysis.json` (`vrths_criteria`)',
+        ]
+    if figures is None:
+        lines += [
+            '',
+            '## Figures',
+            '',
+            f'Not drawn (`rths run --no-figures`); `rths analyze {analysis.bag} --report DIR` '
+            'draws them.',
         ]
     for caption, name in (figures or {}).items():
         lines += ['', f'## {caption}', '', f'![{caption}]({name})']
@@ -200,13 +212,23 @@ def run_figures(run: RecordedRun, out_dir: Path) -> dict[str, str]:
 
 
 def write_report(
-    run: RecordedRun, analysis: RunAnalysis, out_dir: Path, *, config: str = ''
+    run: RecordedRun,
+    analysis: RunAnalysis,
+    out_dir: Path,
+    *,
+    config: str = '',
+    draw_figures: bool = True,
 ) -> Path:
-    """Write ``report.md`` and its figures into ``out_dir``; return the report's path."""
+    """Write ``report.md`` and (unless ``draw_figures`` is false) its figures into ``out_dir``.
+
+    Returns:
+        The report's path.
+
+    """
     from rths_substructure.analysis.run import format_table
 
     out_dir.mkdir(parents=True, exist_ok=True)
-    figures = run_figures(run, out_dir)
+    figures = run_figures(run, out_dir) if draw_figures else None
     report = out_dir / 'report.md'
     report.write_text(
         markdown_report(

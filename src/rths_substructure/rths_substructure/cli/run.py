@@ -51,6 +51,12 @@ def configure(parser: argparse.ArgumentParser) -> None:
         default='127.0.0.1',
         help='address of the live view (default 127.0.0.1: this computer only)',
     )
+    parser.add_argument(
+        '--no-figures',
+        action='store_true',
+        help='write the report without its figures (seconds sooner; rths analyze BAG --report '
+        'DIR draws them later)',
+    )
     parser.set_defaults(func=cmd_run)
 
 
@@ -108,7 +114,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     )
     table = format_table(analysis)
     write_json(out / 'analysis.json', analysis.as_json())
-    write_report(run, analysis, out, config=str(args.config))
+    write_report(run, analysis, out, config=str(args.config), draw_figures=not args.no_figures)
     print(table)
     for line in paper_comparison(analysis):
         print(line)
