@@ -47,10 +47,6 @@ def _noise_request(args: argparse.Namespace) -> tuple[float, float, Any]:
         ValueError: The option that is refused, and why.
 
     """
-    from rths_compensator.identification.arx_fit import IdentificationError
-    from rths_compensator.identification.model_files import model_sampling
-    from rths_substructure.experiment.config import ExperimentError, load_experiment
-
     try:
         disp_m, force_n = (float(v) for v in args.sensor_noise.split(','))
     except ValueError:
@@ -67,6 +63,10 @@ def _noise_request(args: argparse.Namespace) -> tuple[float, float, Any]:
     if not getattr(args, 'model_file', None):
         msg = '--noise-in: the prediction runs on the design model: give --model'
         raise ValueError(msg)
+    from rths_compensator.identification.arx_fit import IdentificationError
+    from rths_compensator.identification.model_files import model_sampling
+    from rths_substructure.experiment.config import ExperimentError, load_experiment
+
     try:
         experiment = load_experiment(Path(args.noise_in))
         recorded = model_sampling(Path(args.model_file))
@@ -84,14 +84,13 @@ def _noise_request(args: argparse.Namespace) -> tuple[float, float, Any]:
 
 def cmd_design_noise(args: argparse.Namespace) -> int:
     """``rths design`` and, with ``--noise-in``, the expected command noise in the report."""
-    from rths_substructure.studies.noise_cost import NoiseCostError, expected_command_noise
-
     try:
         disp_m, force_n, experiment = _noise_request(args)
     except ValueError as err:
         return fail(str(err))
     if experiment is None:
         return cmd_design(args)
+    from rths_substructure.studies.noise_cost import NoiseCostError, expected_command_noise
     predicted: list[Any] = []
 
     def with_noise(design: CompensatorDesign) -> CompensatorDesign:
