@@ -1197,7 +1197,7 @@ def _attempts(problem: FirProblem, cond: ConditionedProblem) -> _Outcome:
     # Retries: the epigraph form of the objective; for stopband cones, another starting subset.
     # MiniMax starts from the whole stopband: its optimum is nearly equiripple, so constraint
     # generation from a subset adds a few points per solve and ends with most of them anyway,
-    # in more solves than one of all (timings in docs/performance.md).
+    # in more solves than one of all.
     if problem.scheme == 'mm':
         attempts = [('quadratic', 1), ('quadratic', 3)]
     elif needs_stopband:

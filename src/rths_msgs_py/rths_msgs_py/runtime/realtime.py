@@ -232,7 +232,7 @@ class CpuLatencyRequest:
 
     A CPU that has nothing to run idles, and waking it for a thread costs the idle state's exit
     latency; in a virtual machine a halted virtual CPU has to be woken by the host, which may
-    take longer than a loop's period (docs/performance.md, Idle CPUs polling). A wake-up of
+    take longer than a loop's period (docs/performance.md, Real-time pacing). A wake-up of
     that kind is on every hop of a loop message between processes. Holding a request of 0
     (:data:`CPU_LATENCY_DEVICE`) keeps every idle CPU polling, as ``cyclictest`` does while it
     measures: the cost is every CPU of the machine busy while the request is held. A request

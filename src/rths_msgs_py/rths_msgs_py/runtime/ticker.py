@@ -2,7 +2,7 @@
 
 A tick of an rclpy timer wakes the node's executor, and rclpy's executor then rebuilds its
 wait set from every entity of the node in Python, holding the interpreter's lock all the while
-(measured in docs/performance.md, Real-time pacing: "What the loop still waited for"). A
+(docs/performance.md, Real-time pacing). A
 real-time loop thread in that process waits for the lock, in slices of the switch interval,
 whatever its priority. A :class:`Ticker` costs a tick only the check itself, and the check
 still runs on a thread other than the loop's, so a watchdog sees a hung loop.

@@ -91,6 +91,7 @@ def cmd_design_noise(args: argparse.Namespace) -> int:
     if experiment is None:
         return cmd_design(args)
     from rths_substructure.studies.noise_cost import NoiseCostError, expected_command_noise
+
     predicted: list[Any] = []
 
     def with_noise(design: CompensatorDesign) -> CompensatorDesign:
