@@ -30,6 +30,7 @@ from rths_msgs_py.files import load_yaml
 
 if TYPE_CHECKING:
     from rths_substructure.analysis.results import RunAnalysis
+    from rths_substructure.experiment.config import Experiment
 
 IDENTIFY_CONFIG = 'identify_model2.yaml'
 RTHS_CONFIG = 'rths_elcentro.yaml'
@@ -231,30 +232,13 @@ def comparison_lines(analyses: dict[str, RunAnalysis]) -> list[str]:
     return [f'{run}: {line}' for run, a in analyses.items() for line in paper_comparison(a)]
 
 
-def run_main_job(
-    config_dir: Path,
-    out: Path,
-    *,
-    domain_id: int | None = None,
-    say: Callable[[str], None] = print,
-    progress: Callable[[str], None] = lambda _: None,
-) -> MainJobResult:
-    """Run the four steps; each run's analysis, the tables, the report and the stages' times."""
-    from rths_substructure.analysis.plots import rths_time_histories
-    from rths_substructure.analysis.run import analyze_run, format_table
+def _designs(
+    config_dir: Path, out: Path, model_file: Path, say: Callable[[str], None]
+) -> tuple[dict[str, tuple[Path, CompensatorDesign]], Experiment]:
+    """Step 2: both FIR designs with their expected command noise, written; and the RTHS file."""
     from rths_substructure.experiment.config import load_experiment
-    from rths_substructure.graph.launch import run_experiment
-    from rths_substructure.recording.recorded_run import loop_arrays, read_run
     from rths_substructure.studies.noise_cost import expected_command_noise
 
-    say('1/4 characterising the simulated actuator (BLWN campaign, in process)')
-    model_file, line, stages = identify(config_dir, out, progress=progress)
-    say(f'    {line}: {model_file}')
-    start = time.perf_counter()
-    say(
-        '2/4 designing the FIR compensator (LS, n = 200, fc = 32 Hz, epsilon 0.005), and the '
-        f"same with |G| <= {GAIN_LIMIT.default:g} (the node's default gain_limit)"
-    )
     designs: dict[str, tuple[Path, CompensatorDesign]] = {}
     rths_experiment = load_experiment(config_dir / RTHS_CONFIG)
     for kind, (values, label) in DESIGNS.items():
@@ -285,13 +269,24 @@ def run_main_job(
             f'{1e6 * noise.command_rms_m:.3g} um rms, {1e6 * noise.command_rms_above_fc_m:.3g} '
             f'um above {noise.above_hz:g} Hz'
         )
-    stages.append(
-        Stage(name='designs (two, with their noise)', seconds=time.perf_counter() - start)
-    )
-    start = time.perf_counter()
+    return designs, rths_experiment
+
+
+def _rths_runs(
+    configs: dict[str, Path],
+    out: Path,
+    *,
+    domain_id: int | None,
+    say: Callable[[str], None],
+) -> tuple[dict[str, RunAnalysis], dict[str, dict[str, Any]]]:
+    """Step 3: each El Centro RTHS through the graph; its analysis and its signals by name."""
+    from rths_substructure.analysis.run import analyze_run
+    from rths_substructure.experiment.config import load_experiment
+    from rths_substructure.graph.launch import run_experiment
+    from rths_substructure.recording.recorded_run import loop_arrays, read_run
+
     analyses: dict[str, RunAnalysis] = {}
     arrays: dict[str, dict[str, Any]] = {}
-    configs = rths_configs(config_dir, designs, out)
     for i, (name, config) in enumerate(configs.items(), start=1):
         run_kind, noisy = RUNS[name]
         what = 'without compensation' if run_kind is None else f'with {DESIGNS[run_kind][1]}'
@@ -303,18 +298,24 @@ def run_main_job(
         run = read_run(result.bag)
         analyses[name] = analyze_run(run).with_launch(fault=result.fault)
         arrays[name] = loop_arrays(run)
-    stages.append(
-        Stage(
-            name=f'{len(configs)} RTHS through the graph (with start-up and analysis)',
-            seconds=time.perf_counter() - start,
-            simulated_s=len(configs) * rths_experiment.plan.steps / rths_experiment.rate_hz,
-        )
-    )
-    start = time.perf_counter()
-    figure = out / 'fig9_time_histories.png'
+    return analyses, arrays
+
+
+def _report(
+    out: Path,
+    *,
+    model: tuple[Path, str],
+    designs: dict[str, tuple[Path, CompensatorDesign]],
+    analyses: dict[str, RunAnalysis],
+    arrays: dict[str, dict[str, Any]],
+) -> tuple[Path, list[str], list[str], list[str]]:
+    """Step 4: Fig. 9 and ``report.md``; the report, the tables, the rows, the comparison."""
+    from rths_substructure.analysis.plots import rths_time_histories
+    from rths_substructure.analysis.run import format_table
+
     reference = arrays['none']
     rths_time_histories(
-        figure,
+        out / 'fig9_time_histories.png',
         rate_hz=1024.0,
         runs={
             'no compensation': (arrays['none']['displacement'], arrays['none']['force']),
@@ -329,6 +330,7 @@ def run_main_job(
     rows = design_rows(analyses, designs)
     tables = [format_table(a) for a in analyses.values()]
     comparison = comparison_lines(analyses)
+    model_file, line = model
     report = out / 'report.md'
     report.write_text(
         '\n'.join(
@@ -337,7 +339,7 @@ def run_main_job(
                 '',
                 f'- identified model: `{model_file}` ({line}); report `model/report/report.md`',
                 *[f'- {DESIGNS[k][1]}: `{f}`' for k, (f, _) in designs.items()],
-                *[f'- {kind}: `{out / f"elcentro_{kind}"}`' for kind in configs],
+                *[f'- {kind}: `{out / f"elcentro_{kind}"}`' for kind in analyses],
                 '',
                 '```',
                 *tables,
@@ -354,6 +356,44 @@ def run_main_job(
             ]
         ),
         encoding='utf-8',
+    )
+    return report, tables, rows, comparison
+
+
+def run_main_job(
+    config_dir: Path,
+    out: Path,
+    *,
+    domain_id: int | None = None,
+    say: Callable[[str], None] = print,
+    progress: Callable[[str], None] = lambda _: None,
+) -> MainJobResult:
+    """Run the four steps; each run's analysis, the tables, the report and the stages' times."""
+    say('1/4 characterising the simulated actuator (BLWN campaign, in process)')
+    model_file, line, stages = identify(config_dir, out, progress=progress)
+    say(f'    {line}: {model_file}')
+    start = time.perf_counter()
+    say(
+        '2/4 designing the FIR compensator (LS, n = 200, fc = 32 Hz, epsilon 0.005), and the '
+        f"same with |G| <= {GAIN_LIMIT.default:g} (the node's default gain_limit)"
+    )
+    designs, rths_experiment = _designs(config_dir, out, model_file, say)
+    stages.append(
+        Stage(name='designs (two, with their noise)', seconds=time.perf_counter() - start)
+    )
+    start = time.perf_counter()
+    configs = rths_configs(config_dir, designs, out)
+    analyses, arrays = _rths_runs(configs, out, domain_id=domain_id, say=say)
+    stages.append(
+        Stage(
+            name=f'{len(configs)} RTHS through the graph (with start-up and analysis)',
+            seconds=time.perf_counter() - start,
+            simulated_s=len(configs) * rths_experiment.plan.steps / rths_experiment.rate_hz,
+        )
+    )
+    start = time.perf_counter()
+    report, tables, rows, comparison = _report(
+        out, model=(model_file, line), designs=designs, analyses=analyses, arrays=arrays
     )
     stages.append(Stage(name='report and Fig. 9', seconds=time.perf_counter() - start))
     return MainJobResult(
