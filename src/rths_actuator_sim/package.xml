@@ -2,7 +2,7 @@
 <?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
 <package format="3">
   <name>rths_actuator_sim</name>
-  <version>0.3.0</version>
+  <version>0.4.0</version>
   <description>Simulated servo-hydraulic actuator with a spring-mass specimen for RTHS.</description>
   <maintainer email="maintainers@rths.invalid">rths maintainers</maintainer>
   <license>Apache-2.0</license>

@@ -2,7 +2,7 @@
 <?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
 <package format="3">
   <name>rths_substructure</name>
-  <version>0.3.0</version>
+  <version>0.4.0</version>
   <description>RTHS numerical substructure (loop master), recorder, launcher, analysis and the rths tool.</description>
   <maintainer email="maintainers@rths.invalid">rths maintainers</maintainer>
   <license>Apache-2.0</license>
