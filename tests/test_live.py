@@ -317,7 +317,9 @@ def _wait_for_line(log: Path, marker: str, proc: subprocess.Popen, timeout: floa
 
 @pytest.mark.ros
 def test_a_live_run_serves_every_loop_topic_and_the_bag_loses_no_step(tmp_path):
-    duration_s = 8.0
+    # long enough that the view's niced thread gives its first estimate within 0.75 of the run
+    # on a loaded machine (it came after 6 s of an 8 s run once in a full suite)
+    duration_s = 12.0
     steps = int(duration_s * RATE)
     config = _realtime_experiment(tmp_path / 'live.yaml', duration_s=duration_s)
     out = tmp_path / 'out'
