@@ -30,13 +30,13 @@ from rths_msgs_py.contract import (
 from rths_msgs_py.runtime.wire import encode_loop_sample
 from rths_substructure.analysis.run import analyze_run, power_band_hz, run_from_recording
 from rths_substructure.experiment.config import load_experiment
-from rths_substructure.recording.bag import TYPESTORE, BagRecorder
-from rths_substructure.recording.lab_data import (
+from rths_substructure.lab_data import (
     Channels,
     LabDataError,
     read_recording,
     recording_format,
 )
+from rths_substructure.recording.bag import TYPESTORE, BagRecorder
 from rths_substructure.recording.recorded_run import read_run
 from rths_substructure.studies.characterisation import (
     campaign_of,

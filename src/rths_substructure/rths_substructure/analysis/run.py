@@ -45,7 +45,7 @@ from rths_substructure.analysis.vrths_criteria import (
     vrths_criteria,
 )
 from rths_substructure.dynamics.signals import occupied_band
-from rths_substructure.recording.lab_data import LabRecording
+from rths_substructure.lab_data import LabRecording
 from rths_substructure.recording.recorded_run import RecordedRun
 from rths_substructure.timing import latency_summary
 
@@ -83,7 +83,7 @@ def run_from_recording(
     the run has no command topic and its segment no command noise.
 
     Args:
-        recording: The series read by :func:`~rths_substructure.recording.lab_data.read_recording`.
+        recording: The series read by :func:`~rths_substructure.lab_data.read_recording`.
         band_hz: The band the delay and RMS error are judged over (default: :func:`power_band_hz`).
         sampling: The convention the lab recorded in (a lab controller's is ``tick``).
 

@@ -35,7 +35,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 def _band_of(text: str | None) -> tuple[float, float] | None:
     """``--band LO,HI`` (Hz)."""
-    from rths_substructure.recording.lab_data import LabDataError
+    from rths_substructure.lab_data import LabDataError
 
     if text is None:
         return None
@@ -57,7 +57,7 @@ def cmd_analyze(args: argparse.Namespace) -> int:
         run_from_recording,
     )
     from rths_substructure.cli.options import channels_of
-    from rths_substructure.recording.lab_data import LabDataError, read_recording
+    from rths_substructure.lab_data import LabDataError, read_recording
     from rths_substructure.recording.recorded_run import read_run
     from rths_substructure.recording.salvage import BagReadError
 

@@ -54,7 +54,7 @@ def cmd_identify(args: argparse.Namespace) -> int:
     from rths_compensator.identification.arx_fit import IdentificationError
     from rths_substructure.analysis.run import AnalysisError
     from rths_substructure.experiment.config import ExperimentError
-    from rths_substructure.recording.lab_data import LabDataError
+    from rths_substructure.lab_data import LabDataError
     from rths_substructure.recording.salvage import BagReadError
     from rths_substructure.studies.characterisation import CampaignError
     from rths_substructure.studies.identification import LabSources, identify_campaign

@@ -47,13 +47,13 @@ def add_lab_data_options(parser: Any) -> None:
 
 
 def channels_of(args: argparse.Namespace) -> Any:
-    """The :class:`~rths_substructure.recording.lab_data.Channels` the options name, or ``None``.
+    """The :class:`~rths_substructure.lab_data.Channels` the options name, or ``None``.
 
     Raises:
         LabDataError: Only one of ``--desired`` and ``--measured``, or a bad rate.
 
     """
-    from rths_substructure.recording.lab_data import Channels, LabDataError
+    from rths_substructure.lab_data import Channels, LabDataError
 
     given = [args.desired, args.measured, args.command, args.time, args.rate]
     if all(v is None for v in given):

@@ -42,7 +42,7 @@ from rths_substructure.dynamics.signals import BandLimitedWhiteNoise
 from rths_substructure.experiment.config import Experiment, ExperimentError
 
 if TYPE_CHECKING:
-    from rths_substructure.recording.lab_data import Channels
+    from rths_substructure.lab_data import Channels
 
 INCH = 0.0254
 PAPER_PEAKS_M = tuple(p * INCH for p in (0.1, 0.2, 0.5, 1.0, 1.5))
@@ -322,7 +322,7 @@ def lab_tests(sources: Sequence[Path]) -> dict[str, list[Path]]:
         LabDataError: No test, or fewer than two.
 
     """
-    from rths_substructure.recording.lab_data import LabDataError, recording_format
+    from rths_substructure.lab_data import LabDataError, recording_format
 
     def entries(folder: Path) -> list[Path]:
         return sorted(p for p in folder.iterdir() if not p.name.startswith('.'))
@@ -362,7 +362,7 @@ def records_from_lab_files(
         LabDataError: A file that cannot be read as stated (named), or tests at different rates.
 
     """
-    from rths_substructure.recording.lab_data import RATE_TOLERANCE, LabDataError, read_recording
+    from rths_substructure.lab_data import RATE_TOLERANCE, LabDataError, read_recording
 
     sets: dict[str, list[IoRecord]] = {'estimation': [], 'validation': []}
     rates = set()

@@ -18,7 +18,7 @@ from rths_compensator.identification.model_files import write_model
 from rths_msgs_py.models.plants import discretise
 from rths_msgs_py.sampling import DEFAULT_SAMPLING, Sampling
 from rths_substructure.experiment.config import Experiment
-from rths_substructure.recording.lab_data import Channels
+from rths_substructure.lab_data import Channels
 from rths_substructure.studies.characterisation import (
     Campaign,
     CampaignData,
