@@ -152,13 +152,14 @@ def test_a_second_run_on_the_domain_is_refused_and_the_first_records_only_itself
         assert f'process {first.pid} ' in lines[0]
         assert not (tmp_path / 'second').exists()
         deadline = time.monotonic() + 60
+        wanted = {'/substructure', '/recorder', '/compensator', '/actuator_sim'}
         peers = look_at_domain(int(env['ROS_DOMAIN_ID']))
-        while not peers.runs and time.monotonic() < deadline:  # its run_info once it starts
+        # its run_info once it starts, and every node once discovery has found it (a look is a
+        # moment of an asynchronous discovery: under load a node can be missing from one)
+        while not (peers.runs and wanted <= set(peers.nodes)) and time.monotonic() < deadline:
             peers = look_at_domain(int(env['ROS_DOMAIN_ID']))
         said = peers.describe_other_run()
-        assert {'/substructure', '/recorder', '/compensator', '/actuator_sim'} <= set(
-            peers.nodes
-        ), peers
+        assert wanted <= set(peers.nodes), peers
         assert 'signal test of 12288 steps at 1024 Hz (blwn, seed 1)' in said, said
         assert str(first_out / 'bag') in said, said
         stdout, stderr = first.communicate(timeout=120)
