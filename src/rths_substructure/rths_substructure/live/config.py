@@ -88,6 +88,19 @@ class LiveConfig:
             raise LiveError(msg)
 
 
+DELAY_SCHEMA: dict[str, Any] = {
+    'type': 'object',
+    'title': 'rths.LiveDelay',
+    'properties': {
+        'step': {'type': 'integer', 'description': 'last step of the window'},
+        'time_s': {'type': 'number', 'description': 'experiment time of that step (s)'},
+        'delay_ms': {'type': 'number', 'description': 'delay of Eq. 17 over the band (ms)'},
+        'rms_error_pct': {'type': 'number', 'description': 'relative RMS error, Eq. 18 (%)'},
+        'window_s': {'type': 'number', 'description': 'length of the moving window (s)'},
+        'band_lo_hz': {'type': 'number'},
+        'band_hi_hz': {'type': 'number'},
+    },
+}
 STATUS_SCHEMA: dict[str, Any] = {
     'type': 'object',
     'title': 'rths.LiveStatus',

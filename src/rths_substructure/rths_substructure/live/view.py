@@ -25,13 +25,14 @@ from rths_msgs_py.contract import (
 )
 from rths_msgs_py.runtime.wire import decode_loop_sample, decode_string
 from rths_substructure.live.config import (
+    DELAY_SCHEMA,
     STATUS_SCHEMA,
     TOPIC_LIVE_DELAY,
     TOPIC_LIVE_STATUS,
     LiveConfig,
     LiveError,
 )
-from rths_substructure.live.delay import DELAY_SCHEMA, DelayEstimator, metrics_module
+from rths_substructure.live.delay import DelayEstimator, metrics_module
 from rths_substructure.live.queue import DropQueue
 
 
