@@ -9,6 +9,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.rths-installed
 PACKAGES := rths_msgs_py rths_compensator rths_actuator_sim rths_substructure
 PKG_FILES := $(foreach p,$(PACKAGES),src/$(p)/setup.py src/$(p)/setup.cfg src/$(p)/package.xml)
+UV := uv==0.13.8
 RUN_OUT ?= runs/main-$(shell date +%Y%m%d-%H%M%S)
 
 .PHONY: setup run test test-fast bench lint constraints clean
@@ -17,7 +18,11 @@ setup: $(STAMP)
 
 $(STAMP): requirements.txt constraints.txt $(PKG_FILES)
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
-	$(BIN)/python -m pip install --quiet --disable-pip-version-check \
+	# The dependencies through uv (pinned in constraints.txt): the same packages as pip's, in a
+	# tenth of its time. Our own four packages through pip (setuptools' develop mode), which puts
+	# their executables in lib/<pkg>, where `ros2 run` looks.
+	$(BIN)/python -m pip install --quiet --disable-pip-version-check $(UV)
+	$(BIN)/uv pip install --quiet --python $(BIN)/python --compile-bytecode \
 		-c constraints.txt -r requirements.txt
 	$(BIN)/python -m pip install --quiet --disable-pip-version-check --no-deps \
 		--no-build-isolation $(foreach p,$(PACKAGES),-e src/$(p))
