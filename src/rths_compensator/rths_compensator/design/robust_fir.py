@@ -14,7 +14,9 @@ the nominal):
 The pointwise passband constraints of the nominal design are not imposed: a set whose members
 differ by more than ``eps`` cannot meet them, and the objective is their robust form. It is a
 second-order cone program, solved in the basis that makes every constraint row of order one
-(a QR factor of the stacked passband and gain rows), and verified afterwards.
+(a QR factor of the stacked passband and gain rows), and verified afterwards. The worst case
+is solved in its epigraph form; the same problem with squared errors is solved only when that
+solve fails or its solution misses a constraint.
 """
 
 from __future__ import annotations
@@ -225,13 +227,15 @@ def design_robust(problem: RobustFirProblem) -> FirSolution:
         if why:
             failures.append(f'{form}: {why}')
             continue
-        if status == 'optimal':
-            kept = (status, x)
-            break
-        kept = kept or (
-            'optimal_inaccurate (constraints verified, optimality within reduced tolerances)',
-            x,
+        kept = (
+            (status, x)
+            if status == 'optimal'
+            else (
+                'optimal_inaccurate (constraints verified, optimality within reduced tolerances)',
+                x,
+            )
         )
+        break  # the next form is for a solve that fails or misses a constraint
     if kept is None:
         msg = f'robust: clarabel found no design that verifies ({"; ".join(failures)}); refused'
         raise DesignError(msg)
