@@ -36,13 +36,16 @@ run: setup
 
 # Tests run on every core (pytest-xdist); the tests that share a module-scoped fixture (one graph
 # run read by several tests) stay on one worker (tests/conftest.py).
+# One BLAS (and Rust solver) thread per test process: the workers already fill the cores, and
+# a thread pool in each of them only takes turns with the other's.
 PYTEST_PARALLEL ?= -n auto --dist loadgroup
+PYTEST_ENV := OPENBLAS_NUM_THREADS=1 RAYON_NUM_THREADS=1
 
 test: setup
-	$(BIN)/python -m pytest $(PYTEST_PARALLEL)
+	$(PYTEST_ENV) $(BIN)/python -m pytest $(PYTEST_PARALLEL)
 
 test-fast: setup
-	$(BIN)/python -m pytest $(PYTEST_PARALLEL) -m "not ros and not slow"
+	$(PYTEST_ENV) $(BIN)/python -m pytest $(PYTEST_PARALLEL) -m "not ros and not slow"
 
 bench: setup
 	$(BIN)/rths bench

@@ -192,14 +192,23 @@ GOOD_INFO = (
     [
         ('{"rate_hz": 1024.0, "band_hz": [0, 20], ' + GOOD_INFO[:-1], '/rths/run_info at '),
         ('[1024.0]', 'must be a JSON object'),
-        ('{"band_hz": [0, 20], ' + GOOD_INFO + '}', 'rate_hz must be a positive number (missing)'),
-        ('{"rate_hz": "fast", "band_hz": [0, 20], ' + GOOD_INFO + '}', 'rate_hz must be a positi'),
-        ('{"rate_hz": -1024, "band_hz": [0, 20], ' + GOOD_INFO + '}', 'rate_hz must be a positi'),
-        ('{"rate_hz": 1024.0, "band_hz": 20, ' + GOOD_INFO + '}', 'band_hz must be a band'),
-        ('{"rate_hz": 1024.0, "band_hz": [20, 0], ' + GOOD_INFO + '}', 'band_hz must be a band'),
+        (
+            '{"band_hz": [0, 20], ' + GOOD_INFO + '}',
+            'rate_hz: must be a finite number, got nothing (missing)',
+        ),
+        (
+            '{"rate_hz": "fast", "band_hz": [0, 20], ' + GOOD_INFO + '}',
+            "rate_hz: must be a finite number, got 'fast'",
+        ),
+        (
+            '{"rate_hz": -1024, "band_hz": [0, 20], ' + GOOD_INFO + '}',
+            'rate_hz: must be > 0, got -1024',
+        ),
+        ('{"rate_hz": 1024.0, "band_hz": 20, ' + GOOD_INFO + '}', 'band_hz: must be a band'),
+        ('{"rate_hz": 1024.0, "band_hz": [20, 0], ' + GOOD_INFO + '}', 'band_hz: must be a band'),
         (
             '{"rate_hz": 1024.0, "band_hz": [0, 20], ' + GOOD_INFO.replace('100', '"many"') + '}',
-            "steps must be a whole number of steps ('many')",
+            "steps: must be a whole number >= 0, got 'many'",
         ),
     ],
     ids=[

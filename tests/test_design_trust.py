@@ -104,7 +104,8 @@ def test_a_design_predicted_worse_than_none_is_refused_with_both_figures(tmp_pat
     assert not out.exists()
 
 
-def test_a_config_above_the_limit_is_refused_before_anything_starts(tmp_path):
+def _above_the_limit(tmp_path):
+    """The paper's unbounded FIR (peak gain 7.6e4) under the node's default gain_limit."""
     doc = yaml.safe_load((ROOT / 'config' / 'rths_elcentro_fir.yaml').read_text())
     params = doc['compensator']['ros__parameters']
     params.pop('gain_limit')
@@ -117,8 +118,42 @@ def test_a_config_above_the_limit_is_refused_before_anything_starts(tmp_path):
     )
     path = tmp_path / 'fir.yaml'
     path.write_text(yaml.safe_dump(doc))
+    return path
+
+
+def test_loading_an_experiment_checks_it_without_designing(tmp_path, monkeypatch):
+    """The file is checked (values, files); the design is made once, when first asked for."""
+    from rths_compensator import parameters
+
+    path = _above_the_limit(tmp_path)
+    made = []
+    real = parameters.build_design
+    monkeypatch.setattr(parameters, 'build_design', lambda *a, **k: made.append(1) or real(*a, **k))
+    experiment = load_experiment(path)
+    assert made == []
     with pytest.raises(ExperimentError, match=r'compensator: fir: .* above gain_limit 1000'):
-        load_experiment(path)
+        _ = experiment.compensator
+    assert made == [1]
+    bad = tmp_path / 'bad.yaml'
+    bad.write_text(path.read_text().replace(str(MODEL), str(tmp_path / 'gone.yaml')))
+    with pytest.raises(ExperimentError, match=r'compensator.model_file: no such file: .*gone'):
+        load_experiment(bad)  # a file named and not there is found without designing
+
+
+@pytest.mark.ros
+def test_a_config_above_the_limit_is_refused_before_the_test_starts(tmp_path):
+    """Through the graph the node designs, refuses, and says why: no step runs."""
+    from helpers import isolated_env
+
+    out = tmp_path / 'out'
+    proc = run_rths(
+        'run', _above_the_limit(tmp_path), '--out', out, '--no-figures', env=isolated_env()
+    )
+    assert proc.returncode != 0
+    said = proc.stdout + proc.stderr
+    assert 'loop_container refused its configuration: fir: ' in said  # composed: lock-step
+    assert 'above gain_limit 1000' in said
+    assert 'the run never started' in said
 
 
 def test_the_zero_table_places_each_zero_against_the_data():

@@ -84,6 +84,7 @@ def test_a_registered_plant_file_type_is_read_like_the_builtin_ones(tmp_path):
     finally:
         unregister_plant_file_kind('first_order')
     with pytest.raises(
-        PlantError, match="plant.type: must be one of tf, zpk, ss, arx, got 'first_order'"
+        PlantError,
+        match=r"plant.type: unknown plant-file type 'first_order' \(choose from tf, zpk, ss, arx",
     ):
         load_plant_file(path, rate_hz=RATE)

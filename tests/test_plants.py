@@ -70,7 +70,7 @@ def test_arx_file_runs_at_its_own_rate_only(tmp_path):
             'plant.a: the first coefficient',
         ),
         ({'type': 'tf', 'num': [1.0, 0.0, 0.0], 'den': [1.0, 1.0]}, 'plant.num: improper'),
-        ({'type': 'lti'}, 'plant.type: must be one of'),
+        ({'type': 'lti'}, "plant.type: unknown plant-file type 'lti' (choose from"),
         ({'type': 'zpk', 'poles': ['-1+2j'], 'gain': 1}, 'plant.poles: complex values'),
         ({'type': 'zpk', 'poles': [-100.0], 'gain': 'fast'}, 'plant.gain: expected a finite'),
         ({'type': 'zpk', 'poles': [-100.0], 'gain': float('nan')}, 'plant.gain: expected'),

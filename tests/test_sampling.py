@@ -142,5 +142,5 @@ def test_a_feedback_compensator_is_refused_under_tick(tmp_path):
     edited = tmp_path / 'tick.yaml'
     edited.write_text(text)
     with pytest.raises(ExperimentError, match=r'compensator: sample: a feedback compensator'):
-        load_experiment(edited)
+        _ = load_experiment(edited).compensator  # the design is made when first asked for
     assert load_experiment(config).compensator.has_feedback

@@ -131,6 +131,32 @@ def spec_from_parameters(given: Mapping[str, Any]) -> tuple[CompensatorSpec, flo
     return CompensatorSpec.of(str(values['type']), **design_values), rate
 
 
+def check_parameters(given: Mapping[str, Any], *, base_dir: Path | None = None) -> CompensatorSpec:
+    """Check the parameter values without designing; the active type's specification.
+
+    Each value is checked, each type's cross-parameter checks are run, and every file the
+    values name must be there.
+
+    What only the design can tell (an infeasible problem, a gain above ``gain_limit``) is
+    found when the design is made (:func:`design_from_parameters`).
+
+    Raises:
+        ParameterError: A refused value.
+        CompensatorError: A refused combination, or a file that is not there.
+
+    """
+    spec, _rate_hz = spec_from_parameters(given)
+    for param in node_parameters():
+        raw = str(given.get(param.name, '') or '')
+        if not param.path or not raw:
+            continue
+        path = Path(raw) if base_dir is None or Path(raw).is_absolute() else base_dir / raw
+        if not path.is_file():
+            msg = f'{param.name}: no such file: {path}'
+            raise CompensatorError(msg)
+    return spec
+
+
 def design_from_parameters(
     given: Mapping[str, Any], *, base_dir: Path | None = None
 ) -> CompensatorDesign:

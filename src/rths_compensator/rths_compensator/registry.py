@@ -30,6 +30,7 @@ from rths_compensator.identification.model_files import read_model
 from rths_msgs_py.files import resolve_path
 from rths_msgs_py.models.arx import ArxModel
 from rths_msgs_py.params import ParameterError, ParameterSpec, ParameterValue
+from rths_msgs_py.registry import Registry
 
 ENTRY_POINT_GROUP = 'rths.compensators'
 """Entry-point group through which a package of a lab's own adds compensator types."""
@@ -54,7 +55,7 @@ EPSILON = ParameterSpec(
 
 
 class RegistryError(CompensatorError):
-    """A compensator type that cannot be registered (a clash of names or parameters)."""
+    """A compensator type that cannot be registered (a clash), or one that is not registered."""
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -154,7 +155,13 @@ class CompensatorType:
         return '-'.join(parts)
 
 
-_REGISTRY: dict[str, CompensatorType] = {}
+_REGISTRY: Registry[CompensatorType] = Registry(
+    what='compensator type',
+    field='type',
+    name_of=lambda kind: kind.name,
+    error=RegistryError,
+    reserved=lambda name: _reserved(name),  # noqa: PLW0108 - defined below
+)
 _loaded = False
 
 
@@ -188,12 +195,8 @@ def register(kind: CompensatorType) -> CompensatorType:
         RegistryError: The name is taken, or a parameter clashes with another type's.
 
     """
-    if kind.name in _REGISTRY:
-        msg = f'{kind.name}: a compensator type of this name is registered already'
-        raise RegistryError(msg)
-    if _reserved(kind.name):
-        msg = f'{kind.name}: reserved name'
-        raise RegistryError(msg)
+    if kind.name in _REGISTRY or _reserved(kind.name):
+        return _REGISTRY.register(kind)  # refused, with the reason
     shared = {spec.name: spec for spec in parameter_specs(loaded=False)}
     for spec in kind.all_parameters:
         if _reserved(spec.name):
@@ -205,13 +208,17 @@ def register(kind: CompensatorType) -> CompensatorType:
                 '(a shared parameter is one node parameter: declare it identically)'
             )
             raise RegistryError(msg)
-    _REGISTRY[kind.name] = kind
-    return kind
+    return _REGISTRY.register(kind)
 
 
-def unregister(name: str) -> None:
-    """Remove a type (tests and interactive sessions; the built-ins stay in other processes)."""
-    _REGISTRY.pop(name, None)
+def unregister(name: str) -> CompensatorType:
+    """Remove a type (tests and interactive sessions; the built-ins stay in other processes).
+
+    Raises:
+        RegistryError: No such type.
+
+    """
+    return _REGISTRY.unregister(name)
 
 
 def compensator_type(name: str) -> CompensatorType:
@@ -222,23 +229,19 @@ def compensator_type(name: str) -> CompensatorType:
 
     """
     _builtins_and_plugins()
-    try:
-        return _REGISTRY[name]
-    except KeyError:
-        msg = f'type: unknown compensator type {name!r} (choose from {", ".join(type_names())})'
-        raise CompensatorError(msg) from None
+    return _REGISTRY.get(name)
 
 
 def type_names() -> tuple[str, ...]:
     """The registered type names, in registration order."""
     _builtins_and_plugins()
-    return tuple(_REGISTRY)
+    return _REGISTRY.names()
 
 
 def compensator_types() -> Iterator[CompensatorType]:
     """The registered types, in registration order."""
     _builtins_and_plugins()
-    yield from list(_REGISTRY.values())
+    yield from _REGISTRY
 
 
 _NODE_PARAMETER_NAMES = frozenset({'type', 'loop_rate_hz', 'expected_recorders', 'gain_limit'})
@@ -255,7 +258,7 @@ def parameter_specs(*, loaded: bool = True) -> tuple[ParameterSpec, ...]:
     if loaded:
         _builtins_and_plugins()
     seen: dict[str, ParameterSpec] = {}
-    for kind in _REGISTRY.values():
+    for kind in _REGISTRY:
         for spec in kind.all_parameters:
             seen.setdefault(spec.name, spec)
     return tuple(seen.values())

@@ -96,59 +96,118 @@ def read_mapping(
     return doc
 
 
+def _field(key: str, where: str, file: Path | str | None) -> str:
+    """A field's name in a message: ``FILE: where.key`` (each part when given)."""
+    name = f'{where}.{key}' if where else key
+    return f'{file}: {name}' if file is not None else name
+
+
+def _given(tree: Mapping[str, Any], key: str) -> str:
+    return repr(tree[key]) if key in tree else 'nothing (missing)'
+
+
 def number_field(
     tree: Mapping[str, Any],
     key: str,
     *,
-    where: str,
     error: type[ValueError],
+    where: str = '',
+    file: Path | str | None = None,
     minimum: float | None = None,
     above: bool = False,
+    default: float | None = None,
 ) -> float:
     """``tree[key]`` as a finite number (not a bool), at least ``minimum`` (above it, if asked).
 
+    ``default`` is the value when the key is absent (``None``: the key is required).
+
     Raises:
-        error: ``where.key: must be a finite number`` or ``must be > (>=) minimum``.
+        error: ``FILE: where.key: must be a finite number`` or ``must be > (>=) minimum``.
 
     """
+    if key not in tree and default is not None:
+        return default
     value = tree.get(key)
     if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
-        msg = f'{where}.{key}: must be a finite number, got {value!r}'
+        msg = f'{_field(key, where, file)}: must be a finite number, got {_given(tree, key)}'
         raise error(msg)
     if minimum is not None and (value <= minimum if above else value < minimum):
-        msg = f'{where}.{key}: must be {">" if above else ">="} {minimum:g}, got {value!r}'
+        bound = f'{">" if above else ">="} {minimum:g}'
+        msg = f'{_field(key, where, file)}: must be {bound}, got {value!r}'
         raise error(msg)
     return float(value)
 
 
+def whole_number_field(
+    tree: Mapping[str, Any],
+    key: str,
+    *,
+    error: type[ValueError],
+    where: str = '',
+    file: Path | str | None = None,
+    minimum: int = 0,
+    default: int | None = None,
+) -> int:
+    """``tree[key]`` as a whole number (not a bool, not a float) of at least ``minimum``.
+
+    ``default`` is the value when the key is absent (``None``: the key is required).
+
+    Raises:
+        error: ``FILE: where.key: must be a whole number >= minimum``.
+
+    """
+    if key not in tree and default is not None:
+        return default
+    value = tree.get(key)
+    if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
+        msg = (
+            f'{_field(key, where, file)}: must be a whole number >= {minimum}, '
+            f'got {_given(tree, key)}'
+        )
+        raise error(msg)
+    return value
+
+
 def flag_field(
-    tree: Mapping[str, Any], key: str, *, where: str, error: type[ValueError], default: bool
+    tree: Mapping[str, Any],
+    key: str,
+    *,
+    error: type[ValueError],
+    default: bool,
+    where: str = '',
+    file: Path | str | None = None,
 ) -> bool:
     """``tree[key]`` as ``true`` or ``false`` (``default`` when absent).
 
     Raises:
-        error: ``where.key: expected true or false``.
+        error: ``FILE: where.key: expected true or false``.
 
     """
     value = tree.get(key, default)
     if not isinstance(value, bool):
-        msg = f'{where}.{key}: expected true or false, got {value!r}'
+        msg = f'{_field(key, where, file)}: expected true or false, got {value!r}'
         raise error(msg)
     return value
 
 
 def mapping_field(
-    tree: Mapping[str, Any], key: str, *, where: str, error: type[ValueError]
+    tree: Mapping[str, Any],
+    key: str,
+    *,
+    error: type[ValueError],
+    where: str = '',
+    file: Path | str | None = None,
+    empty: bool = False,
 ) -> Mapping[str, Any]:
-    """``tree[key]`` as a mapping that is not empty.
+    """``tree[key]`` as a mapping (one that is not empty, unless ``empty``).
 
     Raises:
-        error: ``where.key: expected a mapping``.
+        error: ``FILE: where.key: expected a mapping``.
 
     """
     value = tree.get(key)
-    if not isinstance(value, Mapping) or not value:
-        msg = f'{where}.{key}: expected a mapping'
+    if not isinstance(value, Mapping) or (not value and not empty):
+        msg = f'{_field(key, where, file)}: expected a mapping'
         raise error(msg)
     return value
 

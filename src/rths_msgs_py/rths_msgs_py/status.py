@@ -4,6 +4,8 @@ The launcher learns a run's progress and the live view's address from these file
 the wording of a node's log. A node given a ``status_file`` (:data:`STATUS_FILE`) replaces the
 whole file at each change (a new file renamed over the old one), so a reader sees the last
 complete status or none; the fields are each node's own (:data:`PROGRESS`, :data:`LIVE_VIEW`).
+A process whose configuration is refused says why in a file of its own (:data:`REFUSED`,
+:data:`PROCESS_STATUS_ENV`).
 """
 
 from __future__ import annotations
@@ -32,6 +34,12 @@ PROGRESS = ('step', 'steps', 'state')
 ended its state (``finished`` or ``aborted``)."""
 LIVE_VIEW = ('live_url', 'live_off')
 """The recorder's fields: the live view's address, or why it is not served."""
+REFUSED = 'refused'
+"""A node process's field when its configuration is refused at start-up: the reason."""
+PROCESS_STATUS_ENV = 'RTHS_PROCESS_STATUS'
+"""The environment variable that names a node process's own status file (the launcher sets it
+for each process it starts): the process writes :data:`REFUSED` there, since a node refused
+while it is made has no parameters to read a ``status_file`` from."""
 
 
 def write_status(path: Path, fields: Mapping[str, Any]) -> None:

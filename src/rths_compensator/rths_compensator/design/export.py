@@ -32,7 +32,7 @@ import math
 import re
 from collections.abc import Collection
 from pathlib import Path
-from typing import Any, cast
+from typing import Any
 
 import numpy as np
 
@@ -43,7 +43,7 @@ from rths_compensator.design.compensator_design import (
 )
 from rths_msgs_py.arrays import FloatArray
 from rths_msgs_py.errors import RthsError
-from rths_msgs_py.files import read_mapping
+from rths_msgs_py.files import number_field, read_mapping
 
 FORMATS = ('mat', 'csv', 'json', 'c')
 """The export formats."""
@@ -150,14 +150,7 @@ def read_design_file(
         missing='{path}: no such design file',
         shape='a mapping with type, rate_hz, num, den',
     )
-    try:
-        rate = float(cast('Any', doc.get('rate_hz')))  # None: the TypeError below
-    except (TypeError, ValueError):
-        msg = f'{path}: rate_hz: must be a number'
-        raise CompensatorError(msg) from None
-    if not math.isfinite(rate) or rate <= 0:
-        msg = f'{path}: rate_hz: must be above 0, got {rate:g}'
-        raise CompensatorError(msg)
+    rate = number_field(doc, 'rate_hz', file=path, error=CompensatorError, minimum=0, above=True)
     return read_design(path, rate_hz=rate, known_types=known_types)
 
 

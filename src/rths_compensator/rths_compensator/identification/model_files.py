@@ -3,14 +3,14 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any, cast
+from typing import Any
 
 import numpy as np
 import yaml
 
 from rths_compensator.identification.arx_fit import IdentificationError
 from rths_msgs_py.arrays import ComplexArray, FloatArray
-from rths_msgs_py.files import read_mapping
+from rths_msgs_py.files import number_field, read_mapping, whole_number_field
 from rths_msgs_py.models.arx import UNIT_CIRCLE_TOLERANCE, ArxModel, ModelError
 from rths_msgs_py.models.plants import ContinuousPlant, PlantError
 from rths_msgs_py.sampling import LEGACY_SAMPLING, Sampling, SamplingError, check_sampling
@@ -99,14 +99,13 @@ def read_model(path: Path) -> ArxModel:
     try:
         a = np.asarray(plant.get('a'), dtype=float)
         b = np.asarray(plant.get('b'), dtype=float)
-        rate = float(cast('Any', plant.get('fs')))  # None: the TypeError below
     except (TypeError, ValueError):
-        msg = f'{path}: plant.a, plant.b, plant.fs: must be numbers'
+        msg = f'{path}: plant.a, plant.b: must be lists of numbers'
         raise IdentificationError(msg) from None
-    delay = plant.get('delay_steps', 0)  # written by write_model; an identified model's is 0
-    if isinstance(delay, bool) or not isinstance(delay, int) or delay < 0:
-        msg = f'{path}: plant.delay_steps: must be a whole number of steps >= 0, got {delay!r}'
-        raise IdentificationError(msg)
+    fields: dict[str, Any] = {'where': 'plant', 'file': path, 'error': IdentificationError}
+    rate = number_field(plant, 'fs', minimum=0, above=True, **fields)
+    # written by write_model; an identified model's is 0
+    delay = whole_number_field(plant, 'delay_steps', default=0, **fields)
     if a.ndim != 1 or b.ndim != 1 or a.size < 1 or b.size < 1:
         msg = f'{path}: plant.a and plant.b: must be non-empty lists of numbers'
         raise IdentificationError(msg)

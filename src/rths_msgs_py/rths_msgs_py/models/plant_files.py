@@ -14,7 +14,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from rths_msgs_py.files import read_mapping
+from rths_msgs_py.files import number_field, read_mapping, whole_number_field
 from rths_msgs_py.models.arx import ArxModel, ModelError
 from rths_msgs_py.models.plants import (
     ContinuousPlant,
@@ -24,6 +24,7 @@ from rths_msgs_py.models.plants import (
     discretise,
     finite_vector,
 )
+from rths_msgs_py.registry import Registry
 
 PlantFileParser = Callable[[Mapping[str, Any], str, int], 'ContinuousPlant | ArxModel']
 """``(plant mapping, name, delay_steps) -> model``: one plant-file kind's reader."""
@@ -46,7 +47,9 @@ class PlantFileKind:
     parse: PlantFileParser
 
 
-_FILE_KINDS: dict[str, PlantFileKind] = {}
+_FILE_KINDS: Registry[PlantFileKind] = Registry(
+    what='plant-file type', field='plant.type', name_of=lambda kind: kind.name, error=PlantError
+)
 
 
 def register_plant_file_kind(kind: PlantFileKind) -> PlantFileKind:
@@ -56,21 +59,22 @@ def register_plant_file_kind(kind: PlantFileKind) -> PlantFileKind:
         PlantError: The type is taken.
 
     """
-    if kind.name in _FILE_KINDS:
-        msg = f'{kind.name}: a plant-file type of this name is registered already'
-        raise PlantError(msg)
-    _FILE_KINDS[kind.name] = kind
-    return kind
+    return _FILE_KINDS.register(kind)
 
 
-def unregister_plant_file_kind(name: str) -> None:
-    """Remove a plant-file type (tests and interactive sessions)."""
-    _FILE_KINDS.pop(name, None)
+def unregister_plant_file_kind(name: str) -> PlantFileKind:
+    """Remove a plant-file type (tests and interactive sessions); returns it.
+
+    Raises:
+        PlantError: No such type.
+
+    """
+    return _FILE_KINDS.unregister(name)
 
 
 def plant_file_kinds() -> tuple[PlantFileKind, ...]:
     """The registered plant-file types, in registration order."""
-    return tuple(_FILE_KINDS.values())
+    return _FILE_KINDS.items()
 
 
 def _complex_list(name: str, values: Any) -> list[complex]:
@@ -103,21 +107,12 @@ def plant_from_mapping(
     if 'delay_s' in doc and 'delay_steps' in doc:
         msg = 'plant: give delay_s or delay_steps, not both'
         raise PlantError(msg)
-    try:
-        delay_s = float(doc.get('delay_s', 0.0))
-        delay_steps = int(doc.get('delay_steps', 0))
-    except (TypeError, ValueError):
-        msg = 'plant.delay_s: must be a number (delay_steps: a whole number)'
-        raise PlantError(msg) from None
-    if delay_steps < 0:
-        msg = f'plant.delay_steps: must be >= 0, got {delay_steps}'
-        raise PlantError(msg)
+    delay_s = number_field(doc, 'delay_s', where='plant', error=PlantError, default=0.0)
+    delay_steps = whole_number_field(doc, 'delay_steps', where='plant', error=PlantError, default=0)
     delay_total_s = delay_s + delay_steps / rate_hz
-    if kind not in _FILE_KINDS:
-        msg = f'plant.type: must be one of {", ".join(_FILE_KINDS)}, got {kind!r}'
-        raise PlantError(msg)
+    parse = _FILE_KINDS.get(str(kind)).parse
     try:
-        model = _FILE_KINDS[kind].parse(doc, name, delay_steps)
+        model = parse(doc, name, delay_steps)
     except ModelError as err:
         raise PlantError(str(err)) from None
     if isinstance(model, ArxModel):  # discrete, at its own rate; its delay_steps is in it

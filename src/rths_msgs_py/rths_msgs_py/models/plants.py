@@ -38,6 +38,7 @@ import numpy.typing as npt
 from rths_msgs_py.arrays import ComplexArray, FloatArray
 from rths_msgs_py.models.arx import ArxModel, ModelError
 from rths_msgs_py.models.lti import evaluate, z_inverse_coefficients, zero_order_hold
+from rths_msgs_py.registry import Registry
 from rths_msgs_py.sampling import Sampling, check_sampling
 
 if TYPE_CHECKING:
@@ -201,7 +202,13 @@ class NamedPlant:
     model_based: bool = True
 
 
-_NAMED: dict[str, NamedPlant] = {}
+_NAMED: Registry[NamedPlant] = Registry(
+    what='plant',
+    field='plant',
+    name_of=lambda plant: plant.name,
+    error=PlantError,
+    reserved=lambda name: name == 'file',  # the plant-file choice
+)
 
 
 def register_plant(plant: NamedPlant) -> NamedPlant:
@@ -211,16 +218,17 @@ def register_plant(plant: NamedPlant) -> NamedPlant:
         PlantError: The name is taken (or is ``file``, the plant-file choice).
 
     """
-    if plant.name in _NAMED or plant.name == 'file':
-        msg = f'{plant.name}: a plant of this name is registered already'
-        raise PlantError(msg)
-    _NAMED[plant.name] = plant
-    return plant
+    return _NAMED.register(plant)
 
 
-def unregister_plant(name: str) -> None:
-    """Remove a named plant (tests and interactive sessions)."""
-    _NAMED.pop(name, None)
+def unregister_plant(name: str) -> NamedPlant:
+    """Remove a named plant (tests and interactive sessions); returns it.
+
+    Raises:
+        PlantError: No such plant.
+
+    """
+    return _NAMED.unregister(name)
 
 
 def named_plant(name: str) -> NamedPlant:
@@ -230,16 +238,12 @@ def named_plant(name: str) -> NamedPlant:
         PlantError: No such plant (the message lists the registered ones).
 
     """
-    try:
-        return _NAMED[name]
-    except KeyError:
-        msg = f'plant: unknown plant {name!r} (choose from {", ".join(_NAMED)})'
-        raise PlantError(msg) from None
+    return _NAMED.get(name)
 
 
 def plant_names(*, model_based: bool = False) -> tuple[str, ...]:
     """The registered plant names (only those compensators may be designed on, if asked)."""
-    return tuple(p.name for p in _NAMED.values() if p.model_based or not model_based)
+    return tuple(p.name for p in _NAMED if p.model_based or not model_based)
 
 
 TABLE3_GAINS: dict[str, float] = {'model1': 1.155e6, 'model2': 3.834e8}

@@ -32,6 +32,7 @@ from rths_compensator.metrics import (
     welch_segment_s,
 )
 from rths_msgs_py.errors import RthsError
+from rths_msgs_py.registry import Registry
 from rths_substructure.timing import LatencySummary
 
 
@@ -241,12 +242,19 @@ RESERVED_KEYS = frozenset(
 )
 """Keys of a segment's JSON that are not metrics."""
 
-_REGISTRY: list[Metric] = list(BUILTIN_METRICS)
+_REGISTRY: Registry[Metric] = Registry(
+    what='metric',
+    field='metric',
+    name_of=lambda metric: metric.key,
+    error=MetricRegistryError,
+    reserved=lambda key: key in RESERVED_KEYS,
+    items=BUILTIN_METRICS,
+)
 
 
 def registered_metrics() -> tuple[Metric, ...]:
     """The registered metrics, in the order of the JSON and the table."""
-    return tuple(_REGISTRY)
+    return _REGISTRY.items()
 
 
 def register_metric(metric: Metric) -> Metric:
@@ -256,11 +264,7 @@ def register_metric(metric: Metric) -> Metric:
         MetricRegistryError: Its key is taken or reserved.
 
     """
-    if metric.key in RESERVED_KEYS or any(m.key == metric.key for m in _REGISTRY):
-        msg = f'metric {metric.key!r}: the key is taken'
-        raise MetricRegistryError(msg)
-    _REGISTRY.append(metric)
-    return metric
+    return _REGISTRY.register(metric)
 
 
 def unregister_metric(key: str) -> Metric:
@@ -270,11 +274,7 @@ def unregister_metric(key: str) -> Metric:
         MetricRegistryError: No metric has that key.
 
     """
-    for i, metric in enumerate(_REGISTRY):
-        if metric.key == key:
-            return _REGISTRY.pop(i)
-    msg = f'metric {key!r}: not registered'
-    raise MetricRegistryError(msg)
+    return _REGISTRY.unregister(key)
 
 
 @dataclass(frozen=True, kw_only=True)

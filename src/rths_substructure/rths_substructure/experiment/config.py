@@ -13,6 +13,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
+from functools import cached_property
 from pathlib import Path
 from typing import Any, TypeVar
 
@@ -20,7 +21,11 @@ from rths_actuator_sim.parameters import PARAMETERS as ACTUATOR_PARAMETERS
 from rths_actuator_sim.parameters import build_simulator
 from rths_actuator_sim.simulator import ActuatorSimulator
 from rths_compensator.design.compensator_design import CompensatorDesign
-from rths_compensator.parameters import design_from_parameters, running_compensator
+from rths_compensator.parameters import (
+    check_parameters,
+    design_from_parameters,
+    running_compensator,
+)
 from rths_compensator.parameters import node_parameters as compensator_parameters
 from rths_msgs_py.errors import RthsError
 from rths_msgs_py.files import read_mapping
@@ -65,7 +70,6 @@ class Experiment:
     path: Path
     parameters: dict[str, dict[str, Any]]
     plan: TestPlan
-    compensator: CompensatorDesign
     actuator: ActuatorSimulator
     tool: dict[str, Any]
     derived: dict[str, dict[str, Any]] = field(default_factory=dict)
@@ -77,6 +81,25 @@ class Experiment:
     def rate_hz(self) -> float:
         """The loop rate."""
         return self.plan.rate_hz
+
+    @cached_property
+    def compensator(self) -> CompensatorDesign:
+        """The compensator's design, made when first asked for (and then kept).
+
+        :func:`load_experiment` checks the compensator's parameters without designing: a run
+        through the node graph leaves the design to the compensator node, so that it is made
+        once.
+
+        Raises:
+            ExperimentError: A design that cannot be made, as ``FILE: compensator...: reason``.
+
+        """
+        given = self.parameters['compensator']
+        return _checked(
+            self.path,
+            'compensator',
+            lambda: design_from_parameters(given, base_dir=self.path.parent),
+        )
 
     @property
     def signal(self) -> SignalPlan:
@@ -242,9 +265,9 @@ def load_experiment(path: Path) -> Experiment:
             raise ExperimentError(msg)
     base = path.parent
     plan = _checked(path, 'substructure', lambda: plan_test(checked['substructure'], base_dir=base))
-    compensator = _checked(
-        path, 'compensator', lambda: design_from_parameters(checked['compensator'], base_dir=base)
-    )
+    _checked(
+        path, 'compensator', lambda: check_parameters(checked['compensator'], base_dir=base)
+    )  # the design itself is made when it is first needed (Experiment.compensator)
     derived = {'actuator_sim': derived_command_limits(plan, checked['actuator_sim'])}
     actuator = _checked(
         path, 'actuator_sim', lambda: build_simulator(checked['actuator_sim'], base_dir=base)
@@ -253,7 +276,6 @@ def load_experiment(path: Path) -> Experiment:
         path=path,
         parameters=checked,
         plan=plan,
-        compensator=compensator,
         actuator=actuator,
         tool=read_tool_section(path),
         derived=derived,

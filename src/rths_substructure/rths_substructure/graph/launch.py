@@ -29,7 +29,7 @@ from rths_msgs_py.files import load_yaml
 from rths_msgs_py.runtime.domain import hold_domain, require_free_domain
 from rths_msgs_py.runtime.process_settings import STACKS_SIGNAL, die_with_parent
 from rths_msgs_py.runtime.shared_memory import remove_stale_ports
-from rths_msgs_py.status import read_status
+from rths_msgs_py.status import PROCESS_STATUS_ENV, REFUSED, read_status
 from rths_substructure.experiment.config import WILDCARD, Experiment, node_parameters
 
 NODE_MODULES: dict[str, str] = {
@@ -118,9 +118,12 @@ class ProcessGroup:
     are sampled every :data:`MEMORY_SAMPLE_S` while they run (``<name> children``: their sum).
     """
 
-    def __init__(self, *, log_dir: Path, env: dict[str, str]) -> None:
+    def __init__(
+        self, *, log_dir: Path, env: dict[str, str], status_dir: Path | None = None
+    ) -> None:
         self.log_dir = log_dir
         self.env = env
+        self.status_dir = status_dir
         self.processes: dict[str, subprocess.Popen[bytes]] = {}
         self.peak_rss_kb: dict[str, int] = {}
         self._logs: list[IO[bytes]] = []
@@ -130,9 +133,12 @@ class ProcessGroup:
         """Start ``argv`` as ``name``, output to ``logs/<name>.log``."""
         log = (self.log_dir / f'{name}.log').open('wb')
         self._logs.append(log)
+        env = self.env
+        if self.status_dir is not None:
+            env = {**env, PROCESS_STATUS_ENV: str(self.process_status(name))}
         proc = subprocess.Popen(  # noqa: S603 - our own interpreter and modules
             argv,
-            env=self.env,
+            env=env,
             stdin=subprocess.DEVNULL,
             stdout=log,
             stderr=subprocess.STDOUT,
@@ -140,6 +146,17 @@ class ProcessGroup:
         )
         self.processes[name] = proc
         return proc
+
+    def process_status(self, name: str) -> Path:
+        """The status file of the process ``name`` (:data:`rths_msgs_py.status.REFUSED`)."""
+        assert self.status_dir is not None
+        return self.status_dir / f'process-{name}.json'
+
+    def refusal(self, name: str) -> str:
+        """Why the process ``name`` refused its configuration, as it said (``''``: unsaid)."""
+        if self.status_dir is None:
+            return ''
+        return str(read_status(self.process_status(name)).get(REFUSED, ''))
 
     def _reap(self, name: str) -> int | None:
         """The child's exit code if it has exited (reaped here)."""
@@ -411,6 +428,14 @@ def node_argv(name: str, params_file: Path, overrides: dict[str, Any]) -> list[s
     return argv
 
 
+def _ended_early(group: ProcessGroup, name: str, code: int) -> str:
+    """The fault of a process that ended before the run: refused (with its reason) or not."""
+    if code != ExitCode.REFUSED:
+        return f'{name} exited unexpectedly ({_exit_how(code)}); test stopped'
+    reason = group.refusal(name) or f'see logs/{name}.log'
+    return f'{name} refused its configuration: {reason}'
+
+
 def _exit_how(code: int) -> str:
     return f'signal {-code}' if code < 0 else f'code {code}'
 
@@ -498,11 +523,13 @@ def _run_launched(
     write_run_config(experiment, params_file)
     if live is not None:
         set_node_parameters(params_file, 'recorder', live.parameters())
-    group = ProcessGroup(
-        log_dir=out_dir / 'logs', env=ros_environment(domain_id, remote=bool(remote))
-    )
     status = out_dir / 'status'  # what the nodes tell the launcher (rths_msgs_py.status)
     status.mkdir(exist_ok=True)
+    group = ProcessGroup(
+        log_dir=out_dir / 'logs',
+        env=ros_environment(domain_id, remote=bool(remote)),
+        status_dir=status,
+    )
     progress_file, live_file = status / 'substructure.json', status / 'recorder.json'
     overrides: dict[str, dict[str, Any]] = {
         'recorder': {'output': str(bag), 'status_file': str(live_file)},
@@ -552,12 +579,12 @@ def _run_launched(
             }
             if others:
                 name, rc = next(iter(others.items()))
-                fault = f'{name} exited unexpectedly ({_exit_how(rc)}); test stopped'
+                fault = _ended_early(group, name, rc)
                 noticed = time.monotonic()
                 break
             time.sleep(0.02)
         if code == ExitCode.REFUSED:
-            fault = f'{master} refused its configuration (see logs/{master}.log)'
+            fault = _ended_early(group, master, code)
         if fault:
             group.stop(loop_processes)
             group.stop(['recorder'])

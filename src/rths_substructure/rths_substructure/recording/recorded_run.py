@@ -9,6 +9,7 @@ one through :mod:`~rths_substructure.recording.salvage`), checks its run descrip
 from __future__ import annotations
 
 import json
+import math
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -37,6 +38,7 @@ from rths_msgs_py.contract import (
     describe_run,
     floors_sample_of,
 )
+from rths_msgs_py.files import mapping_field, number_field, whole_number_field
 from rths_msgs_py.runtime.wire import decode_loop_sample
 from rths_msgs_py.sampling import SamplingError, recorded_sampling
 from rths_substructure.recording.bag import TYPESTORE, StringMessage
@@ -140,33 +142,20 @@ def _run_info_fields(info: dict[str, Any]) -> float:
         ValueError: A field is missing or not what it must be (named).
 
     """
-
-    def bad(field: str, must: str) -> ValueError:
-        shown = repr(info[field]) if field in info else 'missing'
-        return ValueError(f'{TOPIC_RUN_INFO}: {field} must be {must} ({shown})')
-
-    def number(value: Any) -> float:
-        if isinstance(value, bool) or not isinstance(value, int | float):
-            raise TypeError
-        return float(value)
-
-    try:
-        rate = number(info['rate_hz'])
-        if not (np.isfinite(rate) and rate > 0):
-            raise TypeError
-    except (KeyError, TypeError, OverflowError):
-        raise bad('rate_hz', 'a positive number') from None
-    steps = info.get('steps')
-    if isinstance(steps, bool) or not isinstance(steps, int) or steps < 0:
-        raise bad('steps', 'a whole number of steps')
-    try:
-        low, high = (number(f) for f in info['band_hz'])
-        if not 0 <= low < high:
-            raise TypeError
-    except (KeyError, TypeError, ValueError, OverflowError):
-        raise bad('band_hz', 'a band [low, high] in Hz') from None
-    if not isinstance(info.get('signal', {}), dict):
-        raise bad('signal', 'a mapping')
+    fields: dict[str, Any] = {'where': TOPIC_RUN_INFO, 'error': ValueError}
+    rate = number_field(info, 'rate_hz', minimum=0, above=True, **fields)
+    whole_number_field(info, 'steps', **fields)
+    band = info.get('band_hz')
+    if not (
+        isinstance(band, list | tuple)
+        and len(band) == 2
+        and all(not isinstance(f, bool) and isinstance(f, int | float) for f in band)
+        and 0 <= band[0] < band[1] < math.inf
+    ):
+        msg = f'{TOPIC_RUN_INFO}.band_hz: must be a band [low, high] in Hz, got {band!r}'
+        raise ValueError(msg)
+    if 'signal' in info:
+        mapping_field(info, 'signal', empty=True, **fields)
     return rate
 
 

@@ -8,6 +8,8 @@ each with a note that says what was read and where the file ends.
 
 from __future__ import annotations
 
+import io
+import struct
 from collections.abc import Iterator
 from datetime import UTC, datetime
 from pathlib import Path
@@ -36,6 +38,7 @@ MCAP_MAGIC = b'\x89MCAP0\r\n'
 
 _MCAP_OPCODES = frozenset(range(0x01, 0x11))
 """The record opcodes of the MCAP specification (Header 0x01 to DataEnd 0x0F, 0x10)."""
+_CHUNK_OPCODE = 0x06
 
 
 class _McapDamageError(RthsError):
@@ -46,57 +49,64 @@ class _McapDamageError(RthsError):
         self.offset = offset
 
 
-def _mcap_records(buf: memoryview, channels: dict[int, str]) -> Iterator[tuple[str, int, bytes]]:
-    """``(topic, log time ns, CDR)`` of the MCAP records in ``buf``, up to a record cut short.
+def _mcap_records(data: bytes, channels: dict[int, str]) -> Iterator[tuple[str, int, bytes]]:
+    """``(topic, log time ns, CDR)`` of the MCAP records in ``data``, up to a record cut short.
 
-    Walks the records one by one (opcode, length, body), into uncompressed chunks too, so a
-    file cut in the middle of a chunk keeps that chunk's complete messages.
+    ``data`` is the file after its leading magic; the ``mcap`` package reads its records in
+    order (:class:`mcap.stream_reader.StreamReader`). A byte that is no record's opcode where a
+    record begins is damage (:class:`_McapDamageError`, at its offset); a record cut short ends
+    the walk, and an uncompressed chunk cut short still gives its complete messages.
     """
-    at = 0
-    while at + 9 <= len(buf):
-        opcode, length = buf[at], int.from_bytes(buf[at + 1 : at + 9], 'little')
-        body = buf[at + 9 : at + 9 + length]
-        at += 9 + length
-        if opcode not in _MCAP_OPCODES:  # not a record: the bytes from here are damaged
-            raise _McapDamageError(at - 9 - length)
-        if opcode == 0x04 and len(body) >= 8:  # Channel: id, schema id, topic, ...
-            size = int.from_bytes(body[4:8], 'little')
-            try:
-                topic = bytes(body[8 : 8 + size]).decode()
-            except UnicodeDecodeError:
-                raise _McapDamageError(at - 9 - length) from None
-            channels[int.from_bytes(body[0:2], 'little')] = topic
-        elif opcode == 0x05 and len(body) == length and length >= 22:  # Message
-            known = channels.get(int.from_bytes(body[0:2], 'little'))
-            if known is not None:
-                yield known, int.from_bytes(body[6:14], 'little'), bytes(body[22:])
-        elif opcode == 0x06 and len(body) >= 36:  # Chunk: times, size, crc, compression, data
-            size = int.from_bytes(body[28:32], 'little')
-            try:
-                compression = bytes(body[32 : 32 + size]).decode()
-            except UnicodeDecodeError:
-                raise _McapDamageError(at - 9 - length) from None
-            records = body[32 + size + 8 :]
-            if compression:  # a compressed chunk is whole or lost
-                if len(body) < length:
-                    return
-                from mcap.records import Chunk
-                from mcap.stream_reader import get_chunk_data_stream
+    from mcap.exceptions import EndOfFile, RecordLengthLimitExceeded
+    from mcap.records import Channel, Chunk, Footer, Message
+    from mcap.stream_reader import StreamReader, breakup_chunk
 
-                uncompressed_size = int.from_bytes(body[16:24], 'little')
-                chunk = Chunk(
-                    compression=compression,
-                    data=bytes(records),
-                    message_end_time=0,
-                    message_start_time=0,
-                    uncompressed_crc=0,
-                    uncompressed_size=uncompressed_size,
-                )
-                stream, _ = get_chunk_data_stream(chunk, validate_crc=False)
-                records = memoryview(stream.read(uncompressed_size))
-            yield from _mcap_records(records, channels)
-        if len(body) < length:
-            return  # the cut
+    stream = io.BytesIO(data)
+    records = StreamReader(stream, skip_magic=True, emit_chunks=True).records
+    while True:
+        at = stream.tell()
+        if at < len(data) and data[at] not in _MCAP_OPCODES:
+            raise _McapDamageError(at)
+        try:
+            record = next(records)
+        except StopIteration:
+            return
+        except (EndOfFile, struct.error):  # the cut (mcap reads a short field as either)
+            if at < len(data) and data[at] == _CHUNK_OPCODE:
+                yield from _cut_chunk(data[at + 9 :], channels)
+            return
+        except (RecordLengthLimitExceeded, UnicodeDecodeError):
+            raise _McapDamageError(at) from None
+        if isinstance(record, Footer):  # the last record: the closing magic follows
+            return
+        inner = breakup_chunk(record) if isinstance(record, Chunk) else [record]
+        for item in inner:
+            if isinstance(item, Channel):
+                channels[item.id] = item.topic
+            elif isinstance(item, Message) and item.channel_id in channels:
+                yield channels[item.channel_id], item.log_time, item.data
+
+
+def _cut_chunk(body: bytes, channels: dict[int, str]) -> Iterator[tuple[str, int, bytes]]:
+    """The complete records of a chunk cut short; none if it is compressed (whole or lost)."""
+    from mcap.data_stream import ReadDataStream
+    from mcap.exceptions import EndOfFile
+
+    header = ReadDataStream(io.BytesIO(body))
+    try:
+        for _ in range(3):  # message start and end times, uncompressed size
+            header.read8()
+        header.read4()  # uncompressed CRC
+        compression = header.read_prefixed_string()
+        header.read8()  # the records' length
+    except (EndOfFile, struct.error, UnicodeDecodeError):
+        return
+    if compression:
+        return
+    try:
+        yield from _mcap_records(body[header.count :], channels)
+    except _McapDamageError:
+        return  # the cut fell inside a record of the chunk
 
 
 def salvage_mcap(path: Path, error: str = '') -> tuple[list[tuple[str, int, bytes]], str] | None:
@@ -118,7 +128,7 @@ def salvage_mcap(path: Path, error: str = '') -> tuple[list[tuple[str, int, byte
     last = 0
     damaged_at: int | None = None
     try:
-        for topic, stamp, cdr in _mcap_records(memoryview(data)[8:], channels):
+        for topic, stamp, cdr in _mcap_records(data[8:], channels):
             if topic in TOPIC_TYPES:
                 out.append((topic, stamp, cdr))
                 last = stamp

@@ -34,6 +34,7 @@ from rths_msgs_py.runtime.realtime import (
 from rths_msgs_py.runtime.ros.loop import LoopNode, LoopThread, NodeFactory, RunMaster
 from rths_msgs_py.runtime.ros.shutdown import is_stop_signal_shutdown, wake_on_shutdown
 from rths_msgs_py.runtime.ticker import Ticker
+from rths_msgs_py.status import PROCESS_STATUS_ENV, REFUSED, write_status
 
 if TYPE_CHECKING:
     from rclpy.node import Node
@@ -112,6 +113,7 @@ def run_nodes(
             settings = asked_realtime(nodes)
         except (ValueError, InvalidParameterValueException) as err:
             print(f'error: {err}', file=sys.stderr)
+            _tell_refusal(str(err))
             code = ExitCode.REFUSED
             return code
         settle_process()  # before the executor and loop threads: they inherit the timer slack
@@ -221,6 +223,17 @@ def _say_realtime(node: Any, settings: RealtimeSettings, in_force: RealtimeInFor
     )
     for refusal in in_force.refused:
         node.get_logger().warning(f'realtime: not in force: {refusal}; running on without it')
+
+
+def _tell_refusal(reason: str) -> None:
+    """Write why the process's configuration was refused to its status file, if it has one."""
+    where = os.environ.get(PROCESS_STATUS_ENV)
+    if not where:
+        return
+    try:
+        write_status(Path(where), {REFUSED: reason})
+    except OSError as err:
+        print(f'error: cannot write the status file {where}: {err}', file=sys.stderr)
 
 
 CLOSE_LIMIT_S = 4.0
