@@ -278,7 +278,7 @@ def in_process():
     adaptive = experiment.run_in_process()
     fixed = replace(
         experiment,
-        compensator=build_design(
+        design=build_design(
             CompensatorSpec.of(
                 'fir', model_file=str(NOMINAL), n_taps=200, fc_hz=32.0, epsilon=0.01
             ),

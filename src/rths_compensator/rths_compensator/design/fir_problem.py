@@ -1350,6 +1350,75 @@ def _edge_note(problem: FirProblem, *, bounded: bool = False) -> str:
     )
 
 
+def _passband_constraint(
+    formulation: str,
+    mp: ComplexArray,
+    eps: float,
+    split: Callable[[FloatArray], tuple[FloatArray, float]],
+    pad: Callable[[FloatArray], FloatArray],
+) -> dict[str, Any]:
+    """SLSQP's passband constraint with its Jacobian.
+
+    ``pointwise`` is the convex problem's constraint set; ``literal``, the paper's Eqs. 12-14.
+    """
+    if formulation == 'pointwise':
+
+        def c_pt(v: FloatArray) -> FloatArray:
+            return 1.0 - np.abs((mp @ split(v)[0] - 1) / eps) ** 2
+
+        def j_pt(v: FloatArray) -> FloatArray:
+            e = (mp @ split(v)[0] - 1) / eps
+            return pad(-2 * np.real(e.conj()[:, None] * mp) / eps)
+
+        return {'type': 'ineq', 'fun': c_pt, 'jac': j_pt}
+
+    def c_lit(v: FloatArray) -> FloatArray:
+        t_p = mp @ split(v)[0]
+        return (
+            1.0
+            - np.array(
+                [
+                    abs(t_p[0] - 1),
+                    np.sqrt(np.sum((np.abs(t_p) - 1) ** 2)),
+                    np.sqrt(np.sum(np.angle(t_p) ** 2)),
+                ]
+            )
+            / eps
+        )
+
+    def j_lit(v: FloatArray) -> FloatArray:
+        t_p = mp @ split(v)[0]
+        d_re, d_im = mp.real, mp.imag
+        mag = np.abs(t_p)
+        e0 = t_p[0] - 1
+        j12 = (e0.real * d_re[0] + e0.imag * d_im[0]) / max(abs(e0), 1e-300)
+        dmag = (t_p.real[:, None] * d_re + t_p.imag[:, None] * d_im) / mag[:, None]
+        j13 = ((mag - 1) @ dmag) / max(np.sqrt(np.sum((mag - 1) ** 2)), 1e-300)
+        ang = np.angle(t_p)
+        dang = (t_p.real[:, None] * d_im - t_p.imag[:, None] * d_re) / (mag**2)[:, None]
+        j14 = (ang @ dang) / max(np.sqrt(np.sum(ang**2)), 1e-300)
+        return pad(-np.vstack([j12, j13, j14]) / eps)
+
+    return {'type': 'ineq', 'fun': c_lit, 'jac': j_lit}
+
+
+def _minimax_constraint(
+    stop: ComplexArray, split: Callable[[FloatArray], tuple[FloatArray, float]]
+) -> dict[str, Any]:
+    """SLSQP's MiniMax epigraph: every stopband ``|T_com|`` below the extra variable ``t``."""
+
+    def c_mm(v: FloatArray) -> FloatArray:
+        z, t = split(v)
+        return t**2 - np.abs(stop @ z) ** 2
+
+    def j_mm(v: FloatArray) -> FloatArray:
+        z, t = split(v)
+        jz = -2 * np.real((stop @ z).conj()[:, None] * stop)
+        return np.hstack([jz, np.full((stop.shape[0], 1), 2 * t)])
+
+    return {'type': 'ineq', 'fun': c_mm, 'jac': j_mm}
+
+
 def design_slsqp(
     problem: FirProblem,
     *,
@@ -1400,59 +1469,9 @@ def design_slsqp(
     def pad(jac: FloatArray) -> FloatArray:
         return np.hstack([jac, np.zeros((jac.shape[0], 1))]) if mm else jac
 
-    cons = []
-    if formulation == 'pointwise':
-
-        def c_pt(v: FloatArray) -> FloatArray:
-            return 1.0 - np.abs((mp @ split(v)[0] - 1) / eps) ** 2
-
-        def j_pt(v: FloatArray) -> FloatArray:
-            e = (mp @ split(v)[0] - 1) / eps
-            return pad(-2 * np.real(e.conj()[:, None] * mp) / eps)
-
-        cons.append({'type': 'ineq', 'fun': c_pt, 'jac': j_pt})
-    else:
-
-        def c_lit(v: FloatArray) -> FloatArray:
-            t_p = mp @ split(v)[0]
-            return (
-                1.0
-                - np.array(
-                    [
-                        abs(t_p[0] - 1),
-                        np.sqrt(np.sum((np.abs(t_p) - 1) ** 2)),
-                        np.sqrt(np.sum(np.angle(t_p) ** 2)),
-                    ]
-                )
-                / eps
-            )
-
-        def j_lit(v: FloatArray) -> FloatArray:
-            t_p = mp @ split(v)[0]
-            d_re, d_im = mp.real, mp.imag
-            mag = np.abs(t_p)
-            e0 = t_p[0] - 1
-            j12 = (e0.real * d_re[0] + e0.imag * d_im[0]) / max(abs(e0), 1e-300)
-            dmag = (t_p.real[:, None] * d_re + t_p.imag[:, None] * d_im) / mag[:, None]
-            j13 = ((mag - 1) @ dmag) / max(np.sqrt(np.sum((mag - 1) ** 2)), 1e-300)
-            ang = np.angle(t_p)
-            dang = (t_p.real[:, None] * d_im - t_p.imag[:, None] * d_re) / (mag**2)[:, None]
-            j14 = (ang @ dang) / max(np.sqrt(np.sum(ang**2)), 1e-300)
-            return pad(-np.vstack([j12, j13, j14]) / eps)
-
-        cons.append({'type': 'ineq', 'fun': c_lit, 'jac': j_lit})
+    cons = [_passband_constraint(formulation, mp, eps, split, pad)]
     if mm:
-
-        def c_mm(v: FloatArray) -> FloatArray:
-            z, t = split(v)
-            return t**2 - np.abs(stop @ z) ** 2
-
-        def j_mm(v: FloatArray) -> FloatArray:
-            z, t = split(v)
-            jz = -2 * np.real((stop @ z).conj()[:, None] * stop)
-            return np.hstack([jz, np.full((stop.shape[0], 1), 2 * t)])
-
-        cons.append({'type': 'ineq', 'fun': c_mm, 'jac': j_mm})
+        cons.append(_minimax_constraint(stop, split))
     v0 = np.r_[z0, np.max(np.abs(stop @ z0))] if mm else z0
     start = time.perf_counter()
     sol = minimize(

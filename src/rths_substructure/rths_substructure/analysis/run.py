@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 
+from rths_msgs_py.arrays import FloatArray
 from rths_msgs_py.contract import (
     LOOP_TOPICS,
     TOPIC_COMMAND,
@@ -191,6 +192,52 @@ def tracking_metrics(
     )
 
 
+def _segment_analysis(
+    run: RecordedRun,
+    seg: Segment,
+    *,
+    signals: tuple[FloatArray, FloatArray, FloatArray | None, FloatArray | None],
+    latency: FloatArray,
+    measured_steps: int,
+) -> SegmentAnalysis:
+    """One segment's analysis; ``signals``: desired, measured, command, reference on the grid."""
+    desired, measured, command, reference = signals
+    band = (float(run.run_info['band_hz'][0]), float(run.run_info['band_hz'][1]))
+    paced = run.run_info.get('pacing') == 'realtime'  # lock-step: no clock, no deadlines
+    start, stop = seg.start, seg.stop
+    sl = slice(start, stop)
+    judged = slice(start, max(start, min(stop, measured_steps)))
+    audits = [
+        StepAudit.of(steps[(steps >= start) & (steps < stop)] - start, expected=stop - start)
+        for steps in (run.series[t].step for t in LOOP_TOPICS if t in run.series)
+    ]
+    timing = latency_summary(latency[sl], period_s=1.0 / run.rate_hz)
+    return SegmentAnalysis(
+        compensator=seg.compensator,
+        start_step=start,
+        steps=stop - start,
+        lost_steps=max(a.lost for a in audits),
+        duplicated_steps=max(a.duplicated for a in audits),
+        band_hz=band,
+        metrics=tracking_metrics(
+            desired[judged],
+            measured[judged],
+            rate_hz=run.rate_hz,
+            band_hz=band,
+            reference=None if reference is None else reference[judged],
+        ),
+        latency=timing if paced else replace(timing, deadline_misses=None),
+        command_noise=None
+        if command is None
+        else CommandNoise.of(
+            command[sl],
+            desired[sl],
+            rate_hz=run.rate_hz,
+            above_hz=seg.fc_hz if seg.fc_hz is not None else band[1],
+        ),
+    )
+
+
 def analyze_run(run: RecordedRun, *, sampling: Sampling | None = None) -> RunAnalysis:
     """The analysis of a recorded run (its :meth:`~RunAnalysis.as_json` is ``analysis.json``).
 
@@ -209,48 +256,20 @@ def analyze_run(run: RecordedRun, *, sampling: Sampling | None = None) -> RunAna
     command = grid[TOPIC_COMMAND].position if TOPIC_COMMAND in grid else None  # a lab file's
     measured = convert_measured(grid[TOPIC_MEASURED].position, recorded=recorded, wanted=wanted)
     reference = grid[TOPIC_REFERENCE].position if TOPIC_REFERENCE in grid else None
-    band = (float(run.run_info['band_hz'][0]), float(run.run_info['band_hz'][1]))
     # loop latency from the bag: measurement k sent after desired k (source timestamps)
     latency = run.sent_on_grid(TOPIC_MEASURED) - run.sent_on_grid(TOPIC_DESIRED)
-    paced = run.run_info.get('pacing') == 'realtime'  # lock-step: no clock, no deadlines
-    segments = []
     # a tick record read at the end of the hold has no measurement for its last step
     measured_steps = n - 1 if (recorded, wanted) == ('tick', 'end_of_hold') else n
-    for seg in split_segments(run):
-        start, stop = seg.start, seg.stop
-        sl = slice(start, stop)
-        judged = slice(start, max(start, min(stop, measured_steps)))
-        audits = [
-            StepAudit.of(steps[(steps >= start) & (steps < stop)] - start, expected=stop - start)
-            for steps in (run.series[t].step for t in LOOP_TOPICS if t in run.series)
-        ]
-        timing = latency_summary(latency[sl], period_s=1.0 / run.rate_hz)
-        segments.append(
-            SegmentAnalysis(
-                compensator=seg.compensator,
-                start_step=start,
-                steps=stop - start,
-                lost_steps=max(a.lost for a in audits),
-                duplicated_steps=max(a.duplicated for a in audits),
-                band_hz=band,
-                metrics=tracking_metrics(
-                    desired[judged],
-                    measured[judged],
-                    rate_hz=run.rate_hz,
-                    band_hz=band,
-                    reference=None if reference is None else reference[judged],
-                ),
-                latency=timing if paced else replace(timing, deadline_misses=None),
-                command_noise=None
-                if command is None
-                else CommandNoise.of(
-                    command[sl],
-                    desired[sl],
-                    rate_hz=run.rate_hz,
-                    above_hz=seg.fc_hz if seg.fc_hz is not None else band[1],
-                ),
-            )
+    segments = [
+        _segment_analysis(
+            run,
+            seg,
+            signals=(desired, measured, command, reference),
+            latency=latency,
+            measured_steps=measured_steps,
         )
+        for seg in split_segments(run)
+    ]
     timing_payload = next((s['timing'] for s in reversed(run.run_states) if 'timing' in s), None)
     benchmark, benchmark_note = benchmark_criteria(run)
     return RunAnalysis(

@@ -6,11 +6,16 @@ import argparse
 import sys
 import time
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from rths_compensator.cli import rate_hz_option
 from rths_msgs_py.errors import ExitCode
 from rths_substructure.cli.options import add_executor_options, domain_id, executor_of
+
+if TYPE_CHECKING:
+    from rths_compensator.design.compensator_design import CompensatorDesign
+    from rths_compensator.registry import CompensatorSpec
+    from rths_substructure.studies.vrths import TrialResult, TrialSpec
 
 
 def parse_compensator(text: str) -> tuple[str, Any]:
@@ -102,16 +107,43 @@ def _write_plants(args: argparse.Namespace, trials: int) -> int:
     return ExitCode.OK
 
 
+def _run_specs(
+    args: argparse.Namespace,
+    specs: list[TrialSpec],
+    parsed: dict[str, CompensatorSpec],
+    designs: dict[str, CompensatorDesign],
+) -> list[TrialResult]:
+    """The trials, in process or through the graph (``--graph``), under a progress bar."""
+    from rths_substructure.studies.progress import progress_bar
+    from rths_substructure.studies.vrths import run_trials, run_trials_graph
+
+    bar = progress_bar(len(specs))
+    try:
+        if args.graph:
+            return run_trials_graph(
+                specs,
+                compensators=parsed,
+                config_dir=Path(args.config_dir),
+                data_dir=Path(args.data_dir),
+                out_dir=Path(args.out),
+                domain_id=args.domain_id,
+                progress=lambda _: bar.update(),
+            )
+        return run_trials(
+            specs,
+            designs=designs,
+            config_dir=Path(args.config_dir),
+            data_dir=Path(args.data_dir),
+            executor=executor_of(args),
+            progress=lambda _: bar.update(),
+        )
+    finally:
+        bar.close()
+
+
 def run_benchmark(args: argparse.Namespace) -> int:
     """``rths vrths``."""
-    from rths_substructure.studies.progress import progress_bar
-    from rths_substructure.studies.vrths import (
-        RECORDS,
-        TrialSpec,
-        design_for,
-        run_trials,
-        run_trials_graph,
-    )
+    from rths_substructure.studies.vrths import RECORDS, TrialSpec, design_for
     from rths_substructure.studies.vrths_outputs import write_figures, write_tables
 
     if args.all and args.compensator:
@@ -130,7 +162,7 @@ def run_benchmark(args: argparse.Namespace) -> int:
     if trials < 1:
         print(f'error: --trials: must be >= 1, got {trials}', file=sys.stderr)
         return ExitCode.REFUSED
-    config_dir, data_dir, out = Path(args.config_dir), Path(args.data_dir), Path(args.out)
+    out = Path(args.out)
     cases = [1, 2, 3, 4] if args.case == 0 or (args.all and args.case is None) else [args.case or 1]
     start = time.perf_counter()
     try:
@@ -153,29 +185,7 @@ def run_benchmark(args: argparse.Namespace) -> int:
             for case in cases
             for trial in range(1, trials + 1)
         ]
-        bar = progress_bar(len(specs))
-        try:
-            if args.graph:
-                results = run_trials_graph(
-                    specs,
-                    compensators=parsed,
-                    config_dir=config_dir,
-                    data_dir=data_dir,
-                    out_dir=out,
-                    domain_id=args.domain_id,
-                    progress=lambda _: bar.update(),
-                )
-            else:
-                results = run_trials(
-                    specs,
-                    designs=designs,
-                    config_dir=config_dir,
-                    data_dir=data_dir,
-                    executor=executor_of(args),
-                    progress=lambda _: bar.update(),
-                )
-        finally:
-            bar.close()
+        results = _run_specs(args, specs, parsed, designs)
     except ValueError as err:
         print(f'error: {err}', file=sys.stderr)
         return ExitCode.REFUSED

@@ -76,6 +76,9 @@ class Experiment:
     """Parameters the file leaves unset that rths derives from this test (the command limits):
     a run of the test (:meth:`run_in_process`, the node graph) applies them; ``parameters``
     and ``actuator`` are the file's alone, for the studies that vary the test."""
+    design: CompensatorDesign | None = field(default=None, repr=False)
+    """A design made elsewhere, run instead of the one the parameters describe (a study's
+    variant: ``dataclasses.replace(experiment, design=...)``)."""
 
     @property
     def rate_hz(self) -> float:
@@ -94,6 +97,8 @@ class Experiment:
             ExperimentError: A design that cannot be made, as ``FILE: compensator...: reason``.
 
         """
+        if self.design is not None:
+            return self.design
         given = self.parameters['compensator']
         return _checked(
             self.path,

@@ -503,6 +503,50 @@ def run_experiment(
         )
 
 
+def _watch(
+    group: ProcessGroup,
+    master: str,
+    loop_processes: list[str],
+    progress: _Progress,
+    live_notice: _LiveNotice | None,
+) -> tuple[int | None, str, float | None]:
+    """Watch the run until its master ends or another process dies.
+
+    Returns ``(the master's code, the fault, when it was noticed)``; the progress bar and the
+    live notice are kept up meanwhile.
+    """
+    while True:
+        progress.update()
+        if live_notice is not None:
+            live_notice.update()
+        exited = group.exited()
+        group.sample_memory()
+        if master in exited:
+            code = exited[master]
+            # Its run ended (finished, aborted) or never began (refused); anything else
+            # (killed: a negative code, interrupted by a signal, crashed) is a fault.
+            if code not in (ExitCode.OK, ExitCode.ABORTED, ExitCode.REFUSED):
+                return (
+                    code,
+                    f'{master} exited unexpectedly ({_exit_how(code)}); test stopped',
+                    (time.monotonic()),
+                )
+            if code == ExitCode.ABORTED:  # the cause may be a node that is just ending
+                fault, noticed = _cause_of_abort(group, master, loop_processes)
+                return code, fault, noticed
+            return code, '', None
+        # The recorder leaves by itself (code 0) once the run has ended and is drained.
+        others = {
+            n: c
+            for n, c in exited.items()
+            if n != master and not (n == 'recorder' and c == ExitCode.OK)
+        }
+        if others:
+            name, rc = next(iter(others.items()))
+            return None, _ended_early(group, name, rc), time.monotonic()
+        time.sleep(0.02)
+
+
 def _run_launched(
     experiment: Experiment,
     out_dir: Path,
@@ -555,34 +599,7 @@ def _run_launched(
             f'through the node graph{" (loop nodes composed in one process)" if compose else ""}'
             f' (logs in {out_dir / "logs"})'
         )
-        while True:
-            progress.update()
-            if live_notice is not None:
-                live_notice.update()
-            exited = group.exited()
-            group.sample_memory()
-            if master in exited:
-                code = exited[master]
-                # Its run ended (finished, aborted) or never began (refused); anything else
-                # (killed: a negative code, interrupted by a signal, crashed) is a fault.
-                if code not in (ExitCode.OK, ExitCode.ABORTED, ExitCode.REFUSED):
-                    fault = f'{master} exited unexpectedly ({_exit_how(code)}); test stopped'
-                    noticed = time.monotonic()
-                elif code == ExitCode.ABORTED:  # the cause may be a node that is just ending
-                    fault, noticed = _cause_of_abort(group, master, loop_processes)
-                break
-            # The recorder leaves by itself (code 0) once the run has ended and is drained.
-            others = {
-                n: c
-                for n, c in exited.items()
-                if n != master and not (n == 'recorder' and c == ExitCode.OK)
-            }
-            if others:
-                name, rc = next(iter(others.items()))
-                fault = _ended_early(group, name, rc)
-                noticed = time.monotonic()
-                break
-            time.sleep(0.02)
+        code, fault, noticed = _watch(group, master, loop_processes, progress, live_notice)
         if code == ExitCode.REFUSED:
             fault = _ended_early(group, master, code)
         if fault:

@@ -269,18 +269,8 @@ def _collect(
     return collected, ''
 
 
-def read_run(path: Path) -> RecordedRun:
-    """Read a bag folder written by the rths recorder (message by message, in bounded memory).
-
-    Raises:
-        BagReadError: No bag there, no run description in it, or a malformed message.
-
-    """
-    if not (path / 'metadata.yaml').is_file() and not any(
-        any(path.glob(pattern)) for pattern in ('*.mcap', '*.db3')
-    ):
-        msg = f'{path}: not a rosbag2 folder'
-        raise BagReadError(msg)
+def _read_messages(path: Path) -> tuple[_Collected, str]:
+    """The bag's messages, salvaged where it cannot be read whole; a note of what was read."""
     note = ''
     try:
         collected, _ = _collect(path, bag_records(path))
@@ -296,6 +286,17 @@ def read_run(path: Path) -> RecordedRun:
         collected, stopped = _collect(path, iter(records), salvage=True)
         note = f'{note}; {stopped}' if stopped else note
         del records
+    return collected, note
+
+
+def _the_run_description(path: Path, collected: _Collected, note: str) -> dict[str, Any]:
+    """The bag's one run description, checked.
+
+    Raises:
+        BagReadError: None (with why: not an rths bag, a damaged file, a run never started),
+            two runs in one bag, or a malformed field.
+
+    """
     status = collected.status
     if not status[TOPIC_RUN_INFO]:
         if collected.count and collected.others == collected.count:
@@ -325,6 +326,24 @@ def read_run(path: Path) -> RecordedRun:
     except (SamplingError, ValueError) as err:
         msg = f'{path}: {err}'
         raise BagReadError(msg) from None
+    return info
+
+
+def read_run(path: Path) -> RecordedRun:
+    """Read a bag folder written by the rths recorder (message by message, in bounded memory).
+
+    Raises:
+        BagReadError: No bag there, no run description in it, or a malformed message.
+
+    """
+    if not (path / 'metadata.yaml').is_file() and not any(
+        any(path.glob(pattern)) for pattern in ('*.mcap', '*.db3')
+    ):
+        msg = f'{path}: not a rosbag2 folder'
+        raise BagReadError(msg)
+    collected, note = _read_messages(path)
+    info = _the_run_description(path, collected, note)
+    status = collected.status
     series = {
         topic: collected.series(topic)
         for topic in collected.columns

@@ -120,43 +120,15 @@ def gather(
     return data, campaign, experiment
 
 
-def report_identification(
-    result: Characterisation, out: Path, report_dir: Path, *, true_plant: Any, seconds: float
-) -> list[str]:
-    """Write the model file and the report; return the summary lines printed."""
+def _identification_figures(result: Characterisation, report_dir: Path, *, true_plant: Any) -> None:
+    """The report's figures: the BIC winners' histogram and the frequency responses."""
     from rths_substructure.analysis.plots import bode_comparison, order_histogram
 
     ident = result.identification
     model = ident.model
-    b_plus, b_minus = model.split_zeros()
-    excited = float(max(result.campaign.bandwidths_hz))  # the data's upper band edge
-    histogram = [{'na': na, 'nb': nb, 'count': c} for (na, nb), c in ident.histogram.items()]
     f = result.measured.freqs_hz
-    band = (f > 0) & (f <= 30)
     measured = result.measured.response
     model_h = model.frequency_response(f)
-    fit = {
-        'validation_fit_percent': result.validation_fit_percent,
-        'max_magnitude_error_percent_0_30hz_vs_measured': float(
-            100 * np.max(np.abs(np.abs(model_h[band]) / np.abs(measured[band]) - 1))
-        ),
-        'max_phase_error_deg_0_30hz_vs_measured': float(
-            np.max(np.abs(np.degrees(np.angle(model_h[band] / measured[band]))))
-        ),
-    }
-    write_model(
-        out,
-        model,
-        fit=fit,
-        histogram=histogram,
-        criterion=result.campaign.criterion,
-        continuous_fits={f'{k}_poles': v.as_dict() for k, v in result.fits.items()},
-        sampling=result.sampling,
-        excited_band_hz=[0.0, excited],
-        zero_support=model.zero_table(excited_band_hz=excited),
-        seconds=seconds,
-    )
-    report_dir.mkdir(parents=True, exist_ok=True)
     order_histogram(
         report_dir / 'histogram.png',
         ident.histogram,
@@ -176,6 +148,23 @@ def report_identification(
         measured=measured,
         title='plant: desired to measured displacement',
     )
+
+
+def _summary_lines(
+    result: Characterisation,
+    fit: dict[str, float],
+    histogram: list[dict[str, int]],
+    *,
+    true_plant: Any,
+) -> list[str]:
+    """What the identification found, as the lines printed and put in the report."""
+    ident = result.identification
+    model = ident.model
+    b_plus, b_minus = model.split_zeros()
+    excited = float(max(result.campaign.bandwidths_hz))
+    f = result.measured.freqs_hz
+    band = (f > 0) & (f <= 30)
+    model_h = model.frequency_response(f)
     lines = [
         f'identified ARX model: na = {model.na}, nb = {model.nb} '
         f'(won {ident.histogram[ident.best]} of {len(ident.winners)} validation sets), '
@@ -210,6 +199,45 @@ def report_identification(
         'histogram (na, nb: count): '
         + ', '.join(f'({h["na"]},{h["nb"]}): {h["count"]}' for h in histogram[:8])
     )
+    return lines
+
+
+def report_identification(
+    result: Characterisation, out: Path, report_dir: Path, *, true_plant: Any, seconds: float
+) -> list[str]:
+    """Write the model file and the report; return the summary lines printed."""
+    ident = result.identification
+    model = ident.model
+    excited = float(max(result.campaign.bandwidths_hz))  # the data's upper band edge
+    histogram = [{'na': na, 'nb': nb, 'count': c} for (na, nb), c in ident.histogram.items()]
+    f = result.measured.freqs_hz
+    band = (f > 0) & (f <= 30)
+    measured = result.measured.response
+    model_h = model.frequency_response(f)
+    fit = {
+        'validation_fit_percent': result.validation_fit_percent,
+        'max_magnitude_error_percent_0_30hz_vs_measured': float(
+            100 * np.max(np.abs(np.abs(model_h[band]) / np.abs(measured[band]) - 1))
+        ),
+        'max_phase_error_deg_0_30hz_vs_measured': float(
+            np.max(np.abs(np.degrees(np.angle(model_h[band] / measured[band]))))
+        ),
+    }
+    write_model(
+        out,
+        model,
+        fit=fit,
+        histogram=histogram,
+        criterion=result.campaign.criterion,
+        continuous_fits={f'{k}_poles': v.as_dict() for k, v in result.fits.items()},
+        sampling=result.sampling,
+        excited_band_hz=[0.0, excited],
+        zero_support=model.zero_table(excited_band_hz=excited),
+        seconds=seconds,
+    )
+    report_dir.mkdir(parents=True, exist_ok=True)
+    _identification_figures(result, report_dir, true_plant=true_plant)
+    lines = _summary_lines(result, fit, histogram, true_plant=true_plant)
     text = [
         '# Plant identification',
         '',

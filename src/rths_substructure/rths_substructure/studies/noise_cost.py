@@ -25,6 +25,7 @@ from rths_compensator.identification.arx_fit import IdentificationError
 from rths_compensator.identification.model_files import model_sampling, read_model
 from rths_compensator.runtime.compensator import Compensator
 from rths_msgs_py.errors import RthsError
+from rths_msgs_py.models.arx import ArxModel
 from rths_msgs_py.models.plants import arx_to_discrete
 from rths_substructure.analysis.results import rms_above
 from rths_substructure.experiment.config import Experiment
@@ -69,6 +70,31 @@ class ExpectedCommandNoise:
         }
 
 
+def _design_model(raw: str, experiment: Experiment) -> ArxModel:
+    """The design's model file (relative to the experiment's folder if not found as given).
+
+    Raises:
+        NoiseCostError: A model that cannot be read, or one identified in another sampling
+            convention than the experiment's actuator measures in.
+
+    """
+    path = Path(raw)
+    if not (path.is_absolute() or path.exists()):
+        path = experiment.path.parent / raw
+    try:
+        model = read_model(path)
+        recorded = model_sampling(path)
+    except IdentificationError as err:
+        raise NoiseCostError(f'model_file: {err}') from None
+    if recorded != experiment.actuator.sampling:
+        msg = (
+            f'model_file: {path} was identified from {recorded} data and {experiment.path} '
+            f'measures in {experiment.actuator.sampling}: predict in one convention'
+        )
+        raise NoiseCostError(msg)
+    return model
+
+
 def expected_command_noise(
     design: CompensatorDesign,
     experiment: Experiment,
@@ -105,20 +131,7 @@ def expected_command_noise(
         if not np.isfinite(value) or value < 0:
             msg = f'{name}: the sensor noise must be finite and >= 0, got {value!r}'
             raise NoiseCostError(msg)
-    path = Path(raw)
-    if not (path.is_absolute() or path.exists()):
-        path = experiment.path.parent / raw
-    try:
-        model = read_model(path)
-        recorded = model_sampling(path)
-    except IdentificationError as err:
-        raise NoiseCostError(f'model_file: {err}') from None
-    if recorded != experiment.actuator.sampling:
-        msg = (
-            f'model_file: {path} was identified from {recorded} data and {experiment.path} '
-            f'measures in {experiment.actuator.sampling}: predict in one convention'
-        )
-        raise NoiseCostError(msg)
+    model = _design_model(raw, experiment)
     plant = arx_to_discrete(model, rate_hz=experiment.rate_hz)
     specimen = experiment.actuator.specimen
     structure = experiment.plan  # a StructurePlan (checked above), for the closure

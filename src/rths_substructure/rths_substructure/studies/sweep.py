@@ -244,9 +244,16 @@ def write_figures(
     rows: list[SweepRow], model_file: Path, out: Path, *, true_plant: str, rate_hz: float = 1024.0
 ) -> None:
     """Surfaces over (n, fc) per scheme (Figs. 4-5), the Bode plot (Fig. 3), bars (Fig. 7)."""
+    by = {r.label: r for r in rows}
+    _surface_figures(by, out)
+    _bode_figure(by, model_file, out)
+    _bar_figure(rows, out, true_plant=true_plant)
+
+
+def _surface_figures(by: dict[str, SweepRow], out: Path) -> None:
+    """Figs. 4-5: the delay and the RMS error over (n, fc), per scheme, both studies."""
     from rths_substructure.analysis.plots import plt
 
-    by = {r.label: r for r in rows}
     for metric, title in (('delay_ms', 'delay (ms)'), ('rmse_pct', 'RMS error (%)')):
         fig, axes = plt.subplots(2, 3, figsize=(13, 7), sharex=True, sharey=True)
         for col, scheme in enumerate(SCHEMES):
@@ -291,7 +298,12 @@ def write_figures(
         fig.tight_layout()
         fig.savefig(out / f'surface_{metric}.png', dpi=100)
         plt.close(fig)
-    # Fig. 3: Bode with the delay curve, before and after the LS n = 200, fc = 64 Hz compensator
+
+
+def _bode_figure(by: dict[str, SweepRow], model_file: Path, out: Path) -> None:
+    """Fig. 3: the model's Bode plot and delay, before and after the LS n = 200, fc = 64 Hz FIR."""
+    from rths_substructure.analysis.plots import plt
+
     model = read_model(model_file)
     f = np.linspace(0.25, 64, 256)
     t = model.frequency_response(f)
@@ -315,7 +327,12 @@ def write_figures(
     fig.tight_layout()
     fig.savefig(out / 'bode_fig3.png', dpi=100)
     plt.close(fig)
-    # Fig. 7: every compensator under BLWN 0-30 Hz on the simulator
+
+
+def _bar_figure(rows: list[SweepRow], out: Path, *, true_plant: str) -> None:
+    """Fig. 7: every compensator under BLWN 0-30 Hz on the simulator."""
+    from rths_substructure.analysis.plots import plt
+
     shown = [r for r in rows if r.results and (r.spec.type != 'fir' or r.spec['fc_hz'] == 64.0)]
     labels = [r.label for r in shown]
     fig, axes = plt.subplots(2, 1, figsize=(12, 7), sharex=True)

@@ -205,6 +205,54 @@ def _specimen_case(case: FrameCase, plant: TransferSystem) -> FrameCase:
     return case.with_specimen(plant.me, plant.ke, float(plant.ce))  # type: ignore[arg-type]
 
 
+def _trial_simulator(spec: TrialSpec, plant: Any) -> ActuatorSimulator:
+    """The trial's actuator: the drawn plant at the loop rate, its specimen, the sensors."""
+    return ActuatorSimulator(
+        plant=plant.discretise(rate_hz=RATE_HZ),
+        specimen=Specimen(
+            mass_kg=plant.me,
+            stiffness_n_per_m=plant.ke,
+            damping_n_s_per_m=float(cast(float, plant.ce)),
+        ),
+        limits=LIMITS,
+        noise=SensorNoise(
+            displacement_std_m=DISPLACEMENT_NOISE_M if spec.noise else 0.0,
+            force_std_n=FORCE_NOISE_N if spec.noise else 0.0,
+            seed=spec.seed * 1000 + spec.trial,
+        ),
+        converters=Converters(),
+        sampling=SAMPLING,
+    )
+
+
+def _step_trial(
+    substructure: PartitionedSubstructure, compensator: Compensator, simulator: ActuatorSimulator
+) -> tuple[tuple[FloatArray, ...], int, str]:
+    """The benchmark's loop, step by step, until the record ends or the actuator trips.
+
+    Returns the series (target, measured, force, command, floors), the steps done and the
+    outcome.
+    """
+    steps = substructure.steps
+    target, measured, force, command = (np.zeros(steps) for _ in range(4))
+    floors = np.zeros((steps, 3))
+    x_m = f_m = 0.0  # the measurement at this tick: that of the previous step's command
+    done, outcome = steps, 'finished'
+    for k in range(steps):
+        y1 = substructure.target
+        target[k], measured[k], force[k] = y1, x_m, f_m
+        floors[k] = substructure.floors
+        u = compensator.step(y1, x_m)
+        command[k] = u
+        m = simulator.step(u)
+        if isinstance(m, Trip):
+            done, outcome = k + 1, f'invalid: {m.reason} (step {m.step})'
+            break
+        substructure.advance(f_m)
+        x_m, f_m = m.displacement, m.force
+    return (target, measured, force, command, floors), done, outcome
+
+
 def run_trial(
     spec: TrialSpec,
     *,
@@ -229,40 +277,10 @@ def run_trial(
         accel = accel[: max(1, round(spec.duration_s * RATE_HZ))]
     substructure = PartitionedSubstructure(case, ground_accel=accel, rate_hz=RATE_HZ)
     reference = reference_response(case, ground_accel=accel, rate_hz=RATE_HZ)
-    simulator = ActuatorSimulator(
-        plant=plant.discretise(rate_hz=RATE_HZ),
-        specimen=Specimen(
-            mass_kg=plant.me,
-            stiffness_n_per_m=plant.ke,
-            damping_n_s_per_m=float(cast(float, plant.ce)),
-        ),
-        limits=LIMITS,
-        noise=SensorNoise(
-            displacement_std_m=DISPLACEMENT_NOISE_M if spec.noise else 0.0,
-            force_std_n=FORCE_NOISE_N if spec.noise else 0.0,
-            seed=spec.seed * 1000 + spec.trial,
-        ),
-        converters=Converters(),
-        sampling=SAMPLING,
+    simulator = _trial_simulator(spec, plant)
+    (target, measured, force, command, floors), done, outcome = _step_trial(
+        substructure, Compensator(design), simulator
     )
-    compensator = Compensator(design)
-    steps = substructure.steps
-    target, measured, force, command = (np.zeros(steps) for _ in range(4))
-    floors = np.zeros((steps, 3))
-    x_m = f_m = 0.0  # the measurement at this tick: that of the previous step's command
-    done, outcome = steps, 'finished'
-    for k in range(steps):
-        y1 = substructure.target
-        target[k], measured[k], force[k] = y1, x_m, f_m
-        floors[k] = substructure.floors
-        u = compensator.step(y1, x_m)
-        command[k] = u
-        m = simulator.step(u)
-        if isinstance(m, Trip):
-            done, outcome = k + 1, f'invalid: {m.reason} (step {m.step})'
-            break
-        substructure.advance(f_m)
-        x_m, f_m = m.displacement, m.force
     peak = float(np.max(np.abs(force[:done]))) if done else 0.0
     valid = outcome == 'finished' and peak < FORCE_CAPACITY_N
     criteria = None
@@ -292,7 +310,7 @@ def run_trial(
         spec=spec,
         plant=plant.drawn_parameters(),
         steps=done,
-        planned_steps=steps,
+        planned_steps=substructure.steps,
         peak_force_n=peak,
         valid=valid,
         outcome=outcome,

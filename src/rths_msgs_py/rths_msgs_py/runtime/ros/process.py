@@ -125,13 +125,7 @@ def run_nodes(
         master_node = cast('Node', master)
         executor = SingleThreadedExecutor()
         executor.add_node(master_node)
-        for node in nodes:
-            if node is not master:
-                side = SingleThreadedExecutor()
-                side.add_node(cast('Node', node))
-                thread = threading.Thread(target=_spin_quietly, args=(side,), daemon=True)
-                thread.start()
-                sides.append((side, thread))
+        sides = _spin_on_threads([node for node in nodes if node is not master])
         watch = wake_on_shutdown(master_node.context, [executor, *(side for side, _ in sides)])
         if not isinstance(master, RunMaster):
             executor.spin()  # returns, without raising, if a signal came during a callback
@@ -146,36 +140,61 @@ def run_nodes(
             raise
         code = ExitCode.INTERRUPTED if code == ExitCode.OK else code
     finally:
-        # The run's code is decided. From here the close is bounded (_ClosePhase), and a stop
-        # signal from the launcher (while the nodes wait for the recorder's acknowledgements,
-        # or during the interpreter's teardown) must not raise in the middle: a traceback, and
-        # -2 instead of that code. A node that must finish its close (the recorder writing its
-        # backlog) sets ``close_limit_s = None``: only the launcher's SIGKILL bounds it then.
-        limits = [getattr(node, 'close_limit_s', CLOSE_LIMIT_S) for node in nodes]
-        closing = _ClosePhase(code, limit_s=None if None in limits else CLOSE_LIMIT_S)
-        try:
-            if watch is not None:
-                watch.stop(timeout_s=0.0)
-            if loop is not None:
-                loop.stop(timeout_s=0.5)  # first: nothing is taken while the nodes close
-            _ACKS.begin()
-            for node in nodes:
-                try:
-                    node.close()
-                except Exception as err:  # e.g. the context is already shut down by a signal
-                    name = node.get_name()
-                    print(f'{name}: close: {type(err).__name__}: {err}', file=sys.stderr)
-            for side, thread in sides:
-                side.shutdown(timeout_sec=0.5)
-                thread.join(timeout=0.5)
-            if loop is not None:
-                loop.destroy()
-            for node in nodes:
-                node.destroy_node()
-            rclpy.try_shutdown()
-        finally:
-            closing.done()
+        _close(code, nodes, loop, sides, watch)
     return code
+
+
+def _spin_on_threads(nodes: Sequence[LoopNode]) -> list[tuple[Any, threading.Thread]]:
+    """An executor for each node, spun on a thread of its own; the executors and threads."""
+    from rclpy.executors import SingleThreadedExecutor
+
+    sides = []
+    for node in nodes:
+        side = SingleThreadedExecutor()
+        side.add_node(cast('Node', node))
+        thread = threading.Thread(target=_spin_quietly, args=(side,), daemon=True)
+        thread.start()
+        sides.append((side, thread))
+    return sides
+
+
+def _close(
+    code: int,
+    nodes: Sequence[LoopNode],
+    loop: LoopThread | None,
+    sides: Sequence[tuple[Any, threading.Thread]],
+    watch: Ticker | None,
+) -> None:
+    """The process's close once the run's code is decided: the loop thread, the nodes, rclpy."""
+    # The run's code is decided. From here the close is bounded (_ClosePhase), and a stop
+    # signal from the launcher (while the nodes wait for the recorder's acknowledgements,
+    # or during the interpreter's teardown) must not raise in the middle: a traceback, and
+    # -2 instead of that code. A node that must finish its close (the recorder writing its
+    # backlog) sets ``close_limit_s = None``: only the launcher's SIGKILL bounds it then.
+    limits = [getattr(node, 'close_limit_s', CLOSE_LIMIT_S) for node in nodes]
+    closing = _ClosePhase(code, limit_s=None if None in limits else CLOSE_LIMIT_S)
+    try:
+        if watch is not None:
+            watch.stop(timeout_s=0.0)
+        if loop is not None:
+            loop.stop(timeout_s=0.5)  # first: nothing is taken while the nodes close
+        _ACKS.begin()
+        for node in nodes:
+            try:
+                node.close()
+            except Exception as err:  # e.g. the context is already shut down by a signal
+                name = node.get_name()
+                print(f'{name}: close: {type(err).__name__}: {err}', file=sys.stderr)
+        for side, thread in sides:
+            side.shutdown(timeout_sec=0.5)
+            thread.join(timeout=0.5)
+        if loop is not None:
+            loop.destroy()
+        for node in nodes:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    finally:
+        closing.done()
 
 
 def asked_realtime(nodes: Sequence[Any]) -> RealtimeSettings:
