@@ -34,7 +34,7 @@ from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 
 import numpy as np
-from numpy.lib.stride_tricks import sliding_window_view
+from numpy.lib.stride_tricks import as_strided, sliding_window_view
 from scipy.linalg import solve_triangular
 from scipy.linalg.lapack import dgeqrf, dtrcon
 
@@ -135,6 +135,25 @@ def _r_factor(a: FloatArray) -> FloatArray:
     return np.triu(factored[: min(a.shape)])
 
 
+def _lagged_columns(
+    u: FloatArray, y: FloatArray, *, na: int, nb: int
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Views of a record's regressor columns from :func:`_first_row` on, without copies.
+
+    ``(y lags 1..na, u lags 0..nb-1, y)``: the lagged ones ``(lags, rows)``, strided views of
+    the signal (lag ``i`` is the signal ``i`` samples back), the last ``(rows,)``.
+    """
+    t0 = _first_row(y.size, na=na, nb=nb)
+    rows = y.size - t0
+    y_lags = as_strided(
+        y[t0 - 1 :], shape=(na, rows), strides=(-y.strides[0], y.strides[0]), writeable=False
+    )
+    u_lags = as_strided(
+        u[t0:], shape=(nb, rows), strides=(-u.strides[0], u.strides[0]), writeable=False
+    )
+    return y_lags, u_lags, y[t0:]
+
+
 def triangle(signals: Signals, *, na: int, nb: int) -> FloatArray:
     """``R`` of the QR of all the records' regressors (orders ``na``, ``nb``) stacked.
 
@@ -142,7 +161,10 @@ def triangle(signals: Signals, *, na: int, nb: int) -> FloatArray:
     numbers, each factorised by LAPACK's Householder QR; the leaves' triangles are stacked, as
     many as make a leaf, and factorised again, until one leaf is left. Backward stable like
     one Householder QR of the whole. ``R`` has ``na + nb + 1`` rows; for any set ``S`` of its
-    columns, ``min |Phi_S t - y| = min |R_S t - r_y|``.
+    columns, ``min |Phi_S t - y| = min |R_S t - r_y|``. The first level's leaves are written
+    from views of the signals (:func:`_lagged_columns`) one at a time into one buffer, which
+    stays in the core's cache while LAPACK factorises it (the leaves
+    :func:`_regressor_leaves` cuts, in the same order: the same ``R`` to the bit).
 
     Raises:
         IdentificationError: A record too short for the orders.
@@ -151,24 +173,42 @@ def triangle(signals: Signals, *, na: int, nb: int) -> FloatArray:
     width = na + nb + 1
     per_leaf = max(2, LEAF_ELEMENTS // width**2)  # triangles stacked into one leaf
     rows = per_leaf * width
-    level = [_regressor_leaves(u, y, na=na, nb=nb, leaf_rows=rows) for u, y in signals]
+    columns = [
+        _lagged_columns(
+            np.ascontiguousarray(u, float), np.ascontiguousarray(y, float), na=na, nb=nb
+        )
+        for u, y in signals
+    ]
+    count = sum(-(-target.size // rows) for _, _, target in columns)
     # Leaves are stored transposed (see _regressor_leaves), so a triangle R enters the next
     # level as R.T; what LAPACK leaves under R's diagonal (its reflectors) is cleared for all
     # the triangles of a level by one product with this mask.
     lower = np.tile(np.tril(np.ones((width, width))), per_leaf)
-    while len(level) > 1 or level[0].shape[0] > 1:
-        count = sum(leaves.shape[0] for leaves in level)
-        stacked = np.zeros((-(-count // per_leaf), width, rows))
-        slot = 0
-        for leaves in level:
-            for leaf in leaves:
-                factored, _tau, _work, _info = dgeqrf(leaf.T, overwrite_a=True)
-                g, k = divmod(slot, per_leaf)
-                stacked[g, :, k * width : (k + 1) * width] = factored[:width].T
-                slot += 1
+    stacked = np.zeros((-(-count // per_leaf), width, rows))
+    leaf = np.empty((width, rows))
+    slot = 0
+    for y_lags, u_lags, target in columns:
+        for first in range(0, target.size, rows):
+            n = min(rows, target.size - first)
+            np.negative(y_lags[:, first : first + n], out=leaf[:na, :n])
+            leaf[na:-1, :n] = u_lags[:, first : first + n]
+            leaf[-1, :n] = target[first : first + n]
+            if n < rows:  # the record's last leaf: its rows past the end are zero
+                leaf[:, n:] = 0.0
+            factored, _tau, _work, _info = dgeqrf(leaf.T, overwrite_a=True)
+            g, k = divmod(slot, per_leaf)
+            stacked[g, :, k * width : (k + 1) * width] = factored[:width].T
+            slot += 1
+    stacked *= lower
+    while stacked.shape[0] > 1:
+        level = stacked
+        stacked = np.zeros((-(-level.shape[0] // per_leaf), width, rows))
+        for slot, leaf_t in enumerate(level):
+            factored, _tau, _work, _info = dgeqrf(leaf_t.T, overwrite_a=True)
+            g, k = divmod(slot, per_leaf)
+            stacked[g, :, k * width : (k + 1) * width] = factored[:width].T
         stacked *= lower
-        level = [stacked]
-    return _r_factor(level[0][0].T)
+    return _r_factor(stacked[0].T)
 
 
 def predict(model: ArxModel, u: FloatArray, y: FloatArray) -> FloatArray:

@@ -8,7 +8,7 @@ Crash-safe: what was written is put on disk every :data:`FLUSH_INTERVAL_S` (MCAP
 closed and the file flushed, instead of at 1 MiB, about 1.7 s of a 1024 Hz loop; sqlite3: the
 transaction is committed), so a recorder killed at any moment loses at most that interval
 plus what it had not yet taken. The reader salvages such a bag up to the cut
-(:func:`rths_substructure.analysis.run.read_run`).
+(:func:`rths_substructure.recording.recorded_run.read_run`).
 """
 
 from __future__ import annotations
