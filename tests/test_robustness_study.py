@@ -116,3 +116,20 @@ def test_bad_requests_are_named(tmp_path):
     proc = run_rths('study', 'robustness', '--beds', 'lab', '--out', tmp_path / 'o')
     assert proc.returncode == 2
     assert "--beds: unknown test bed 'lab'" in proc.stderr
+
+
+def test_every_design_of_the_paper_bed_is_within_its_gain_limit():
+    """The whole default study designs on the paper's bed: no design above the bed's guard
+    (ZMETC's inverse of the identified model, the largest, reaches 1.01e5; the FIR 6.0e4)."""
+    from rths_compensator.design.compensator_design import peak_gain
+    from rths_substructure.studies.robustness import beds, design_all
+
+    bed = beds(CONFIG)['paper']
+    designed = {label: design for _, label, design, _ in design_all([bed])}
+    assert set(designed) == {
+        'none', 'fir', 'fir-bounded', 'fir-adaptive', 'npz_ignore', 'zpetc', 'zmetc',
+        'model_ff', 'ats', 'extrapolation', 'amb',
+    }  # fmt: skip
+    peaks = {label: peak_gain(design)[0] for label, design in designed.items()}
+    assert max(peaks, key=peaks.__getitem__) == 'zmetc'
+    assert 1e5 < peaks['zmetc'] < bed.gain_limit

@@ -98,7 +98,9 @@ def beds(config_dir: Path) -> dict[str, Bed]:
             },
             model_file=config_dir / 'models' / 'model2_identified.yaml',
             model_ff={'plant_model': 'model2'},
-            gain_limit=8e4,  # the paper's unbounded FIR: 7.6e4 (config/rths_blwn_fir.yaml)
+            # ZMETC on this model: 1.01e5, the largest of the bed's designs (the study's FIR:
+            # 6.0e4; the paper's unbounded FIR at epsilon 0.005: 7.6e4)
+            gain_limit=2e5,
             robust=False,
         ),
     }
