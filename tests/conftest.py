@@ -19,16 +19,12 @@ def module_fixtures(path: Path) -> frozenset[str]:
 
 
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
-    """Run the modules that start nodes first; keep tests that share a module fixture together.
+    """Keep a module's tests that share a module-scoped fixture on one worker.
 
     With ``pytest -n N --dist loadgroup`` (``make test``) every other test goes to whichever
-    worker is free. The modules with ``ros`` tests (node processes, the longest tests) go
-    first, each module's tests in their order, so that the suite ends on the short in-process
-    tests, which fill both workers to the end. The tests that read one module-scoped run (a
-    graph run, a campaign) stay on one worker, so that the run is made once.
+    worker is free; the tests that read one module-scoped run (a graph run, a campaign) stay
+    together, so that the run is made once.
     """
-    starts_nodes = {item.path for item in items if item.get_closest_marker('ros')}
-    items.sort(key=lambda item: item.path not in starts_nodes)  # stable: modules stay whole
     for item in items:
         shared = module_fixtures(Path(str(item.path))) & set(getattr(item, 'fixturenames', ()))
         if shared:
