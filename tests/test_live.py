@@ -317,9 +317,10 @@ def _wait_for_line(log: Path, marker: str, proc: subprocess.Popen, timeout: floa
 
 @pytest.mark.ros
 def test_a_live_run_serves_every_loop_topic_and_the_bag_loses_no_step(tmp_path):
-    # long enough that the view's niced thread gives its first estimate within 0.75 of the run
-    # on a loaded machine (it came after 6 s of an 8 s run once in a full suite)
-    duration_s = 12.0
+    # long enough that the view's niced thread gives its first estimate on a loaded machine (it
+    # came after 6 s of an 8 s run once in a full suite, and after more than 9 s of a 12 s run
+    # once at a slow hour)
+    duration_s = 16.0
     steps = int(duration_s * RATE)
     config = _realtime_experiment(tmp_path / 'live.yaml', duration_s=duration_s)
     out = tmp_path / 'out'
@@ -341,7 +342,9 @@ def test_a_live_run_serves_every_loop_topic_and_the_bag_loses_no_step(tmp_path):
         _wait_for_line(out / 'logs' / 'substructure.log', 'starting', run, 120)
         # Read at full speed until every loop topic and a delay estimate came, then slowly
         # (one frame every 20 ms, far below the 3 x 1024 messages a second), then leave.
-        deadline = time.monotonic() + 0.75 * duration_s  # the first estimate is late under load
+        # the first estimate is late under load: wait for it until 3 s of the run are left (the
+        # slow reading below, then the viewer leaves mid-run)
+        deadline = time.monotonic() + duration_s - 3.0
         while time.monotonic() < deadline and not wanted - {TOPIC_INTERLOCK} <= set(
             client.received
         ):
