@@ -26,6 +26,7 @@ from rths_compensator.registry import (
 )
 from rths_compensator.runtime.retuning import RetuningCompensator
 from rths_compensator.runtime.switching import SwitchingCompensator
+from rths_msgs_py.files import resolve_path
 from rths_msgs_py.params import (
     EXPECTED_RECORDERS,
     LOOP_RATE,
@@ -150,7 +151,7 @@ def check_parameters(given: Mapping[str, Any], *, base_dir: Path | None = None) 
         raw = str(given.get(param.name, '') or '')
         if not param.path or not raw:
             continue
-        path = Path(raw) if base_dir is None or Path(raw).is_absolute() else base_dir / raw
+        path = resolve_path(raw, base_dir)
         if not path.is_file():
             msg = f'{param.name}: no such file: {path}'
             raise CompensatorError(msg)
