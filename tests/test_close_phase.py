@@ -12,6 +12,8 @@ from pathlib import Path
 
 import pytest
 
+from rths_substructure.graph.launch import ProcessGroup
+
 from helpers import CHILDREN, isolated_env, wait_for_line
 
 NODE_SCRIPT = CHILDREN / 'closing_node.py'
@@ -95,3 +97,27 @@ def test_a_close_that_hangs_ends_with_the_runs_code_and_says_where(tmp_path):
         if node.poll() is None:
             node.kill()
             node.wait()
+
+
+@pytest.mark.ros
+def test_a_teardown_that_hangs_holding_the_interpreter_keeps_the_runs_result(tmp_path):
+    """The run finishes (code 0); then destroying the node hangs in C with the GIL held, as a
+    DDS library's teardown did in CI. Only the C-level backstop can end the process then, with
+    code 1; the launcher takes the code the process decided when its close began."""
+    end = tmp_path / 'end'
+    group = ProcessGroup(log_dir=tmp_path, env=isolated_env(), status_dir=tmp_path)
+    try:
+        group.start('closing', [sys.executable, str(NODE_SCRIPT), 'hang_in_destroy', str(end)])
+        log = tmp_path / 'closing.log'
+        deadline = time.monotonic() + 60.0
+        while 'up' not in log.read_text() and time.monotonic() < deadline:
+            time.sleep(0.05)
+        end.touch()
+        assert group.wait('closing', timeout=15.0) == 0
+        assert group.close_overruns == {'closing': (0, 1)}
+        assert group.processes['closing'].returncode == 1  # what the backstop ended it with
+        told = log.read_text()
+        assert 'Timeout (0:00:05)!' in told, told
+        assert 'in destroy_node' in told, told
+    finally:
+        group.close()

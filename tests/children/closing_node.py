@@ -1,3 +1,4 @@
+import ctypes
 import sys
 import time
 from pathlib import Path
@@ -32,8 +33,13 @@ class Closing(Node):
         print('closing', flush=True)
         if HOW == 'acks':
             wait_until_acked(self, [self._pub], timeout_s=60.0)  # the close's budget wins
-        else:
+        elif HOW == 'hang':
             time.sleep(60.0)  # a close that hangs
+
+    def destroy_node(self):
+        if HOW == 'hang_in_destroy':  # a DDS teardown that hangs in C, holding the GIL
+            ctypes.PyDLL(None).sleep(60)
+        super().destroy_node()
 
 
 sys.exit(run_node(Closing))

@@ -4,7 +4,8 @@ The launcher learns a run's progress and the live view's address from these file
 the wording of a node's log. A node given a ``status_file`` (:data:`STATUS_FILE`) replaces the
 whole file at each change (a new file renamed over the old one), so a reader sees the last
 complete status or none; the fields are each node's own (:data:`PROGRESS`, :data:`LIVE_VIEW`).
-A process whose configuration is refused says why in a file of its own (:data:`REFUSED`,
+A node process says in a file of its own why its configuration was refused (:data:`REFUSED`),
+and the code its run ended with once its close begins (:data:`CLOSING_WITH`;
 :data:`PROCESS_STATUS_ENV`).
 """
 
@@ -36,10 +37,15 @@ LIVE_VIEW = ('live_url', 'live_off')
 """The recorder's fields: the live view's address, or why it is not served."""
 REFUSED = 'refused'
 """A node process's field when its configuration is refused at start-up: the reason."""
+CLOSING_WITH = 'closing_with'
+"""A node process's field once its run's exit code is decided and its close begins: that code.
+The close after it (the DDS entities' destruction) can overrun in a library and be ended by a
+backstop with another code; the launcher takes the process's result from this field."""
 PROCESS_STATUS_ENV = 'RTHS_PROCESS_STATUS'
 """The environment variable that names a node process's own status file (the launcher sets it
-for each process it starts): the process writes :data:`REFUSED` there, since a node refused
-while it is made has no parameters to read a ``status_file`` from."""
+for each process it starts): the process writes :data:`REFUSED` and :data:`CLOSING_WITH`
+there, since a node refused while it is made has no parameters to read a ``status_file``
+from."""
 
 
 def write_status(path: Path, fields: Mapping[str, Any]) -> None:
@@ -52,6 +58,16 @@ def write_status(path: Path, fields: Mapping[str, Any]) -> None:
     partial = path.with_name(f'.{path.name}.{os.getpid()}')
     partial.write_text(json.dumps(dict(fields), allow_nan=False), encoding='utf-8')
     os.replace(partial, path)
+
+
+def add_status(path: Path, fields: Mapping[str, Any]) -> None:
+    """Add ``fields`` to the status at ``path`` (its other fields kept), all at once.
+
+    Raises:
+        OSError: The folder cannot be written.
+
+    """
+    write_status(path, {**read_status(path), **fields})
 
 
 def read_status(path: Path) -> dict[str, Any]:

@@ -69,7 +69,12 @@ def cmd_run(args: argparse.Namespace) -> int:
         load_experiment,
         require_test,
     )
-    from rths_substructure.graph.launch import CONTAINER, LiveOptions, run_experiment
+    from rths_substructure.graph.launch import (
+        CONTAINER,
+        LiveOptions,
+        describe_exit,
+        run_experiment,
+    )
     from rths_substructure.recording.recorded_run import read_run
     from rths_substructure.recording.salvage import BagReadError
 
@@ -96,6 +101,13 @@ def cmd_run(args: argparse.Namespace) -> int:
         )
     except ValueError as err:
         return fail(str(err))
+    for name, (decided, ended) in result.close_overruns.items():
+        print(
+            f'note: {name} ended its run with code {decided}, then its close overran and was '
+            f'ended with {describe_exit(ended)} (where its threads were: '
+            f'{out / "logs" / f"{name}.log"})',
+            file=sys.stderr,
+        )
     if result.fault:
         print(f'fault: {result.fault}', file=sys.stderr)
     elif result.substructure_code != ExitCode.OK:

@@ -29,7 +29,7 @@ from rths_msgs_py.files import load_yaml
 from rths_msgs_py.runtime.domain import hold_domain, require_free_domain
 from rths_msgs_py.runtime.process_settings import STACKS_SIGNAL, die_with_parent
 from rths_msgs_py.runtime.shared_memory import remove_stale_ports
-from rths_msgs_py.status import PROCESS_STATUS_ENV, REFUSED, read_status
+from rths_msgs_py.status import CLOSING_WITH, PROCESS_STATUS_ENV, REFUSED, read_status
 from rths_substructure.experiment.config import WILDCARD, Experiment, node_parameters
 
 NODE_MODULES: dict[str, str] = {
@@ -116,6 +116,11 @@ class ProcessGroup:
     child held for a moment between ``fork`` and ``exec`` (a recorder started by a launcher
     of 790 MB reported 790 MB). The children's own children (the compensator's design worker)
     are sampled every :data:`MEMORY_SAMPLE_S` while they run (``<name> children``: their sum).
+
+    A node process's result is the code it decided when its run ended
+    (:data:`rths_msgs_py.status.CLOSING_WITH`), not what a backstop ended an overrunning close
+    with: a DDS library that hangs in its teardown after every message was acknowledged does
+    not make a finished run a fault. Such overruns are kept in :attr:`close_overruns`.
     """
 
     def __init__(
@@ -126,6 +131,8 @@ class ProcessGroup:
         self.status_dir = status_dir
         self.processes: dict[str, subprocess.Popen[bytes]] = {}
         self.peak_rss_kb: dict[str, int] = {}
+        self.close_overruns: dict[str, tuple[int, int]] = {}
+        """Each process whose close overran: (the code it decided, the code it ended with)."""
         self._logs: list[IO[bytes]] = []
         self._sampled_at = 0.0
 
@@ -158,19 +165,34 @@ class ProcessGroup:
             return ''
         return str(read_status(self.process_status(name)).get(REFUSED, ''))
 
-    def _reap(self, name: str) -> int | None:
-        """The child's exit code if it has exited (reaped here)."""
-        proc = self.processes[name]
-        if proc.returncode is not None:
-            return proc.returncode
-        try:
-            pid, status, _usage = os.wait4(proc.pid, os.WNOHANG)
-        except ChildProcessError:  # reaped elsewhere
-            return proc.poll()
-        if pid == 0:
+    def _decided_code(self, name: str) -> int | None:
+        """The code the process ``name`` said its run ended with, if it said one."""
+        if self.status_dir is None:
             return None
-        proc.returncode = os.waitstatus_to_exitcode(status)
-        return proc.returncode
+        decided = read_status(self.process_status(name)).get(CLOSING_WITH)
+        return decided if type(decided) is int else None
+
+    def _reap(self, name: str) -> int | None:
+        """The child's result if it has exited (reaped here): the code it decided, if any."""
+        proc = self.processes[name]
+        if proc.returncode is None:
+            try:
+                pid, status, _usage = os.wait4(proc.pid, os.WNOHANG)
+            except ChildProcessError:  # reaped elsewhere
+                pid, status = proc.pid, None
+            if pid == 0:
+                return None
+            if status is None:
+                proc.poll()
+            else:
+                proc.returncode = os.waitstatus_to_exitcode(status)
+            if proc.returncode is None:
+                return None
+            decided = self._decided_code(name)
+            if decided is not None and decided != proc.returncode:
+                self.close_overruns[name] = (decided, proc.returncode)
+        overrun = self.close_overruns.get(name)
+        return proc.returncode if overrun is None else overrun[0]
 
     def sample_memory(self) -> None:
         """Read each child's peak memory, and its own children's (at most every 0.5 s)."""
@@ -248,7 +270,10 @@ def _cause_of_abort(group: ProcessGroup, master: str, names: list[str]) -> tuple
         }
         if ended:
             name, rc = next(iter(ended.items()))
-            return f'{name} exited unexpectedly ({_exit_how(rc)}); test stopped', time.monotonic()
+            return (
+                f'{name} exited unexpectedly ({describe_exit(rc)}); test stopped',
+                time.monotonic(),
+            )
         if time.monotonic() >= deadline:
             return '', None
         time.sleep(0.02)
@@ -266,11 +291,16 @@ class RunResult:
     """``time.monotonic()`` (the system's monotonic clock) when a node's death was noticed."""
     exit_codes: dict[str, int | None] = field(default_factory=dict)
     """Each process started here and its exit code (negative: the signal that killed it, as
-    :mod:`subprocess` reports it; ``None``: not reaped). Remote nodes are not in it."""
+    :mod:`subprocess` reports it; ``None``: not reaped; a close that overran: the code the
+    process decided, :attr:`close_overruns`). Remote nodes are not in it."""
     peak_memory_mb: dict[str, float] = field(default_factory=dict)
     """Each process's peak resident memory (MB), and its own children's (``<name> children``)."""
     composed: bool = False
     """Whether the loop nodes ran in one process (``loop_container``)."""
+    close_overruns: dict[str, tuple[int, int]] = field(default_factory=dict)
+    """Each process whose close overran once its run had ended: (the code it decided, the code
+    a backstop ended it with). Its result (:attr:`exit_codes`) is the decided code; where its
+    threads were is in its log."""
 
     @property
     def ok(self) -> bool:
@@ -431,12 +461,13 @@ def node_argv(name: str, params_file: Path, overrides: dict[str, Any]) -> list[s
 def _ended_early(group: ProcessGroup, name: str, code: int) -> str:
     """The fault of a process that ended before the run: refused (with its reason) or not."""
     if code != ExitCode.REFUSED:
-        return f'{name} exited unexpectedly ({_exit_how(code)}); test stopped'
+        return f'{name} exited unexpectedly ({describe_exit(code)}); test stopped'
     reason = group.refusal(name) or f'see logs/{name}.log'
     return f'{name} refused its configuration: {reason}'
 
 
-def _exit_how(code: int) -> str:
+def describe_exit(code: int) -> str:
+    """A process's exit code as said to a user: ``code 1``, ``signal 9``."""
     return f'signal {-code}' if code < 0 else f'code {code}'
 
 
@@ -528,7 +559,7 @@ def _watch(
             if code not in (ExitCode.OK, ExitCode.ABORTED, ExitCode.REFUSED):
                 return (
                     code,
-                    f'{master} exited unexpectedly ({_exit_how(code)}); test stopped',
+                    f'{master} exited unexpectedly ({describe_exit(code)}); test stopped',
                     (time.monotonic()),
                 )
             if code == ExitCode.ABORTED:  # the cause may be a node that is just ending
@@ -621,7 +652,8 @@ def _run_launched(
         substructure_code=code,
         fault=fault,
         fault_noticed_at=noticed,
-        exit_codes={n: p.returncode for n, p in group.processes.items()},
+        exit_codes={n: group.exited().get(n) for n in group.processes},
+        close_overruns=dict(group.close_overruns),
         peak_memory_mb={n: kb / 1024 for n, kb in group.peak_rss_kb.items()},
         composed=compose,
     )

@@ -34,7 +34,7 @@ from rths_msgs_py.runtime.realtime import (
 from rths_msgs_py.runtime.ros.loop import LoopNode, LoopThread, NodeFactory, RunMaster
 from rths_msgs_py.runtime.ros.shutdown import is_stop_signal_shutdown, wake_on_shutdown
 from rths_msgs_py.runtime.ticker import Ticker
-from rths_msgs_py.status import PROCESS_STATUS_ENV, REFUSED, write_status
+from rths_msgs_py.status import CLOSING_WITH, PROCESS_STATUS_ENV, REFUSED, add_status
 
 if TYPE_CHECKING:
     from rclpy.node import Node
@@ -113,7 +113,7 @@ def run_nodes(
             settings = asked_realtime(nodes)
         except (ValueError, InvalidParameterValueException) as err:
             print(f'error: {err}', file=sys.stderr)
-            _tell_refusal(str(err))
+            _tell_launcher({REFUSED: str(err)})
             code = ExitCode.REFUSED
             return code
         settle_process()  # before the executor and loop threads: they inherit the timer slack
@@ -173,6 +173,7 @@ def _close(
     # backlog) sets ``close_limit_s = None``: only the launcher's SIGKILL bounds it then.
     limits = [getattr(node, 'close_limit_s', CLOSE_LIMIT_S) for node in nodes]
     closing = _ClosePhase(code, limit_s=None if None in limits else CLOSE_LIMIT_S)
+    _tell_launcher({CLOSING_WITH: code})
     try:
         if watch is not None:
             watch.stop(timeout_s=0.0)
@@ -244,13 +245,13 @@ def _say_realtime(node: Any, settings: RealtimeSettings, in_force: RealtimeInFor
         node.get_logger().warning(f'realtime: not in force: {refusal}; running on without it')
 
 
-def _tell_refusal(reason: str) -> None:
-    """Write why the process's configuration was refused to its status file, if it has one."""
+def _tell_launcher(fields: dict[str, Any]) -> None:
+    """Add ``fields`` to the process's status file, if it has one (:data:`PROCESS_STATUS_ENV`)."""
     where = os.environ.get(PROCESS_STATUS_ENV)
     if not where:
         return
     try:
-        write_status(Path(where), {REFUSED: reason})
+        add_status(Path(where), fields)
     except OSError as err:
         print(f'error: cannot write the status file {where}: {err}', file=sys.stderr)
 
