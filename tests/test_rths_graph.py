@@ -43,21 +43,28 @@ def _copy(tmp_path: Path, base: str, **sections: dict) -> Path:
     return path
 
 
+EL_CENTRO_S = 8.0
+"""The record's strong motion, through the graph (the whole record's error is checked in
+process, tests/test_structure.py, and by the main job)."""
+
+
 def test_el_centro_rths_with_the_fir_compensator_through_the_graph(tmp_path, saved_figures):
-    """LS n=200 fc=32: delay < 1 ms, RTHS error < 3 %, equal to the in-process run to 1e-9."""
+    """LS n=200 fc=32: delay < 1 ms, RTHS error < 3 % and a third of no compensation's, equal
+    to the in-process run to 1e-9."""
+    ground = {'ground': {'max_duration_s': EL_CENTRO_S}}
+    config = _copy(tmp_path, 'rths_elcentro_fir.yaml', substructure=ground)
     out = tmp_path / 'out'
-    proc = run_rths(
-        'run', CONFIG / 'rths_elcentro_fir.yaml', '--out', out, env=isolated_env(), timeout=400
-    )
+    proc = run_rths('run', config, '--out', out, env=isolated_env(), timeout=400)
     assert proc.returncode == 0, proc.stderr
     analysis = json.loads((out / 'analysis.json').read_text())
     (segment,) = analysis['segments']
     assert segment['compensator'] == 'fir'
+    assert segment['steps'] == EL_CENTRO_S * 1024
     assert segment['lost_steps'] == 0
     assert abs(segment['delay_ms']) < 1.0
     assert segment['rmse_rths_percent'] < 3.0
     assert 'RTHS error' in proc.stdout  # the paper's figure printed beside ours
-    exp = load_experiment(CONFIG / 'rths_elcentro_fir.yaml')
+    exp = load_experiment(config)
     record = exp.run_in_process()
     run = read_run(out / 'bag')
     arrays = loop_arrays(run)
@@ -72,7 +79,7 @@ def test_el_centro_rths_with_the_fir_compensator_through_the_graph(tmp_path, sav
         displacement.lines['reference (whole frame)'][1], 1e3 * exp.plan.reference.displacement
     )
     np.testing.assert_array_equal(force.lines['RTHS'][1], arrays['force'] / 1e3)
-    without = load_experiment(CONFIG / 'rths_elcentro.yaml')
+    without = load_experiment(_copy(tmp_path, 'rths_elcentro.yaml', substructure=ground))
     base = without.run_in_process()
     from rths_compensator.metrics import relative_rms_error
 
