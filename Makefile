@@ -17,6 +17,17 @@ RUN_OUT ?= runs/main-$(shell date +%Y%m%d-%H%M%S)
 setup: $(STAMP)
 
 $(STAMP): requirements.txt constraints.txt $(PKG_FILES)
+	# OpenSeesPy links the system's BLAS and LAPACK: installed here when missing (as root), or
+	# the one command to run is printed.
+	@if ! ldconfig -p | grep -q 'libblas.so.3 ' || ! ldconfig -p | grep -q 'liblapack.so.3 '; then \
+	  if [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null; then \
+	    echo 'installing the system BLAS and LAPACK for OpenSeesPy (apt-get install libblas3 liblapack3)'; \
+	    DEBIAN_FRONTEND=noninteractive apt-get install -y -q libblas3 liblapack3 >/dev/null \
+	      || { apt-get update -q >/dev/null && DEBIAN_FRONTEND=noninteractive apt-get install -y -q libblas3 liblapack3 >/dev/null; }; \
+	  else \
+	    echo 'OpenSeesPy needs the system BLAS and LAPACK: run  sudo apt-get install libblas3 liblapack3'; exit 1; \
+	  fi; \
+	fi
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	# The dependencies through uv (pinned in constraints.txt): the same packages as pip's, in a
 	# tenth of its time. Our own four packages through pip (setuptools' develop mode), which puts

@@ -34,7 +34,7 @@ DISTRIBUTIONS = {
 }
 """Import name to pip distribution, where the two differ."""
 ROSDEP_KEYS = {'yaml': 'python3-yaml', 'foxglove': 'python3-foxglove-sdk-pip'}
-PIP_ONLY = {'control', 'cvxpy', 'clarabel', 'mcap', 'rosbags'}
+PIP_ONLY = {'control', 'cvxpy', 'clarabel', 'mcap', 'openseespy', 'rosbags'}
 """Not packaged by the distribution: rosdep's ``python3-<name>-pip`` keys."""
 USED_BY_NAME = {'rths_compensator': {'clarabel'}}
 """Needed at run time but never imported: cvxpy runs the solver ``cp.CLARABEL``."""

@@ -27,6 +27,7 @@ setup(
         'matplotlib',
         'mcap',
         'numpy',
+        'openseespy',
         'pyyaml',
         'ros-jazzy-common-interfaces',
         'ros-jazzy-rclpy',

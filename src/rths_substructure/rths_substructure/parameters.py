@@ -6,7 +6,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from functools import cached_property
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -42,6 +42,9 @@ from rths_substructure.dynamics.structure import (
     StructureSetup,
 )
 
+if TYPE_CHECKING:
+    from rths_substructure.dynamics.opensees_setup import OpenSeesSetup
+
 PARAMETERS: tuple[ParameterSpec, ...] = (
     LOOP_RATE,
     SAMPLING,  # the actuator's: recorded in the run description for the analysis
@@ -49,11 +52,12 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
         name='mode',
         default='signal',
         description=(
-            'signal: play a desired displacement; structure: RTHS of a frame; partitioned: RTHS '
-            'of a frame given by M, K, C (the vRTHS benchmark).'
+            'signal: play a desired displacement; structure: RTHS of a frame; opensees: RTHS of '
+            'an OpenSees model; partitioned: RTHS of a frame given by M, K, C (the vRTHS '
+            'benchmark).'
         ),
         read_only=True,
-        choices=('signal', 'structure', 'partitioned'),
+        choices=('signal', 'structure', 'opensees', 'partitioned'),
     ),
     ParameterSpec(
         name='partitioned.case_file',
@@ -95,9 +99,22 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
         path=True,
     ),
     ParameterSpec(
+        name='opensees.model',
+        default='',
+        description=(
+            'OpenSees mode: the model script (an OpenSeesPy file defining build(ops, rths); '
+            'e.g. config/opensees/paper_frame.py).'
+        ),
+        read_only=True,
+        path=True,
+    ),
+    ParameterSpec(
         name='structure.integrator',
         default='cr',
-        description='cr: Chen-Ricles; newmark: average acceleration (operator splitting).',
+        description=(
+            'cr: Chen-Ricles; newmark: average acceleration (operator splitting); structure and '
+            'opensees modes.'
+        ),
         read_only=True,
         choices=INTEGRATORS,
     ),
@@ -366,7 +383,7 @@ class StructurePlan:
     publishes it, and the studies that compare against it, compute it once.
     """
 
-    setup: StructureSetup
+    setup: StructureSetup | OpenSeesSetup
     rate_hz: float
     description: dict[str, Any]
 
@@ -476,6 +493,33 @@ def plan_structure(given: Mapping[str, Any], *, base_dir: Path | None = None) ->
     )
 
 
+def plan_opensees(given: Mapping[str, Any], *, base_dir: Path | None = None) -> StructurePlan:
+    """Build an OpenSees-mode test (the model script's substructure, ground motion, reference).
+
+    Raises:
+        ParameterError, OpenSeesModelError, GroundMotionError: A refused value, named.
+
+    """
+    from rths_substructure.dynamics.opensees_model import load_opensees_model
+    from rths_substructure.dynamics.opensees_setup import OpenSeesSetup
+
+    values = resolve(PARAMETERS, given)
+    raw = str(values['opensees.model'])
+    if not raw:
+        msg = 'opensees.model: required in opensees mode'
+        raise SubstructureConfigError(msg)
+    model = load_opensees_model(resolve_path(raw, base_dir))
+    ground = plan_ground_motion(values, base_dir=base_dir)
+    setup = OpenSeesSetup(
+        model=model, ground=ground, integrator=str(values['structure.integrator'])
+    )
+    return StructurePlan(
+        setup=setup,
+        rate_hz=setup.rate_hz,
+        description={'source': 'structure', **setup.describe()},
+    )
+
+
 def plan_partitioned(given: Mapping[str, Any], *, base_dir: Path | None = None) -> PartitionedPlan:
     """Build a partitioned-mode test (frame of M, K, C, ground motion, reference).
 
@@ -554,6 +598,8 @@ def plan_test(given: Mapping[str, Any], *, base_dir: Path | None = None) -> Test
     values = resolve(PARAMETERS, given)
     if values['mode'] == 'structure':
         return plan_structure(values, base_dir=base_dir)
+    if values['mode'] == 'opensees':
+        return plan_opensees(values, base_dir=base_dir)
     if values['mode'] == 'partitioned':
         return plan_partitioned(values, base_dir=base_dir)
     return plan_signal(values, base_dir=base_dir)

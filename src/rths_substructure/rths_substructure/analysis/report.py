@@ -25,6 +25,11 @@ def ground_name(signal: Mapping[str, Any]) -> str:
     return 'elcentro' if 'elcentro' in name or 'elc' in name else name
 
 
+def _structure_kind(structure: Mapping[str, Any]) -> str:
+    """Whose frequencies a structure's description gives."""
+    return 'numerical substructure' if 'opensees_model' in structure else 'whole frame'
+
+
 def _rths_comparison(analysis: RunAnalysis) -> list[str]:
     ground = ground_name(analysis.signal)
     lines = []
@@ -115,9 +120,11 @@ def markdown_report(
             '',
             '## Structure',
             '',
-            f'- frame: `{structure.get("frame_file")}`, integrator {structure.get("integrator")}, '
+            f'- {"OpenSees model" if "opensees_model" in structure else "frame"}: '
+            f'`{structure.get("opensees_model", structure.get("frame_file"))}`, '
+            f'integrator {structure.get("integrator")}, '
             f'interface DOF `{structure.get("interface")}`',
-            '- natural frequencies of the whole frame: '
+            f'- natural frequencies of the {_structure_kind(structure)}: '
             + ', '.join(f'{f:.3f} Hz' for f in structure.get('frequencies_hz', [])),
             f'- ground motion: {structure.get("ground")}',
         ]

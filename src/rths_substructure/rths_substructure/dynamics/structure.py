@@ -44,20 +44,16 @@ REFERENCE_LIMITS = ActuatorLimits(stroke_m=1e9, force_n=1e18)
 """A perfect transfer system has no interlock."""
 
 
-@dataclass(frozen=True, kw_only=True)
-class StructureSetup:
-    """Everything a structure-mode test needs.
+class LoopSetup:
+    """What a structure-mode test steps: an equation of motion, its ground motion, its test bed.
 
-    Attributes:
-        frame: The partitioned frame.
-        ground: The ground motion at the loop rate.
-        integrator: ``cr`` or ``newmark``.
-
+    The numerical substructure and the reference are the same for any source of the equation
+    (a frame file, :class:`StructureSetup`; an OpenSees model,
+    :class:`~rths_substructure.dynamics.opensees_setup.OpenSeesSetup`).
     """
 
-    frame: PartitionedFrame
     ground: GroundMotion
-    integrator: str = 'cr'
+    integrator: str
 
     @property
     def rate_hz(self) -> float:
@@ -72,20 +68,11 @@ class StructureSetup:
     @property
     def test_bed(self) -> Specimen:
         """The test bed standing in for the experimental member."""
-        return self.frame.frame.test_bed
+        raise NotImplementedError
 
     def equation(self) -> EquationOfMotion:
         """The numerical substructure's equation of motion."""
-        model = self.frame.numerical
-        return EquationOfMotion(
-            mass=model.mass,
-            damping=model.damping,
-            stiffness=model.stiffness,
-            influence=model.influence,
-            interface=model.interface,
-            interface_stiffness=self.test_bed.stiffness_n_per_m,
-            interface_ground_mass=self.test_bed.mass_kg,
-        )
+        raise NotImplementedError
 
     def substructure(self) -> NumericalSubstructure:
         """A fresh numerical substructure at rest."""
@@ -112,6 +99,40 @@ class StructureSetup:
             displacement[k], force[k] = m.displacement, m.force  # type: ignore[union-attr]
             sub.advance(m.force)  # type: ignore[union-attr]
         return ReferenceResponse(displacement=displacement, force=force, rate_hz=self.rate_hz)
+
+
+@dataclass(frozen=True, kw_only=True)
+class StructureSetup(LoopSetup):
+    """Everything a structure-mode test of a frame file needs.
+
+    Attributes:
+        frame: The partitioned frame.
+        ground: The ground motion at the loop rate.
+        integrator: ``cr`` or ``newmark``.
+
+    """
+
+    frame: PartitionedFrame
+    ground: GroundMotion
+    integrator: str = 'cr'
+
+    @property
+    def test_bed(self) -> Specimen:
+        """The test bed standing in for the experimental member."""
+        return self.frame.frame.test_bed
+
+    def equation(self) -> EquationOfMotion:
+        """The numerical substructure's equation of motion."""
+        model = self.frame.numerical
+        return EquationOfMotion(
+            mass=model.mass,
+            damping=model.damping,
+            stiffness=model.stiffness,
+            influence=model.influence,
+            interface=model.interface,
+            interface_stiffness=self.test_bed.stiffness_n_per_m,
+            interface_ground_mass=self.test_bed.mass_kg,
+        )
 
     def exact_reference(self) -> FloatArray:
         """The interface displacement of the monolithic reference frame, solved exactly.
@@ -153,7 +174,7 @@ class ReferenceResponse:
 class NumericalSubstructure:
     """The numerical substructure stepped by the loop: desired displacement out, force in."""
 
-    def __init__(self, setup: StructureSetup) -> None:
+    def __init__(self, setup: LoopSetup) -> None:
         self.setup = setup
         self._ground = setup.ground.acceleration
         self._integrator: ChenRicles | NewmarkOperatorSplitting = make_integrator(

@@ -1,0 +1,68 @@
+"""A structure-mode test whose numerical substructure is an OpenSees model."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from rths_msgs_py.arrays import FloatArray
+from rths_msgs_py.models.specimen import Specimen
+from rths_substructure.dynamics.frame import StructuralModel
+from rths_substructure.dynamics.ground_motion import GroundMotion
+from rths_substructure.dynamics.integrators import EquationOfMotion
+from rths_substructure.dynamics.opensees_model import OpenSeesModel
+from rths_substructure.dynamics.structure import LoopSetup, exact_interface_response
+
+
+@dataclass(frozen=True, kw_only=True)
+class OpenSeesSetup(LoopSetup):
+    """An OpenSees model, its ground motion and rths's integrator for it.
+
+    Attributes:
+        model: The model read from its script.
+        ground: The ground motion at the loop rate.
+        integrator: ``cr`` or ``newmark``.
+
+    """
+
+    model: OpenSeesModel
+    ground: GroundMotion
+    integrator: str = 'cr'
+
+    @property
+    def test_bed(self) -> Specimen:
+        """The test bed the script declares."""
+        return self.model.test_bed
+
+    def equation(self) -> EquationOfMotion:
+        """The model's equation of motion."""
+        return self.model.equation()
+
+    def exact_reference(self) -> FloatArray:
+        """The interface displacement of the model with the test bed in it, solved exactly."""
+        model, bed = self.model, self.model.test_bed
+        e = np.zeros(model.size)
+        e[model.interface] = 1.0
+        outer = np.outer(e, e)
+        whole = StructuralModel(
+            mass=model.mass + bed.mass_kg * outer,
+            stiffness=model.stiffness + bed.stiffness_n_per_m * outer,
+            damping=model.damping + bed.damping_n_s_per_m * outer,
+            influence=model.influence,
+            labels=model.labels,
+            interface=model.interface,
+        )
+        return exact_interface_response(whole, self.ground.acceleration, rate_hz=self.rate_hz)
+
+    def describe(self) -> dict[str, Any]:
+        """The model's description for the run's record."""
+        return {
+            'opensees_model': str(self.model.path),
+            'integrator': self.integrator,
+            'interface': self.model.labels[self.model.interface],
+            'equations': self.model.size,
+            'frequencies_hz': [float(f) for f in self.model.natural_frequencies_hz()[:2]],
+            'ground': self.ground.description,
+        }

@@ -1,0 +1,170 @@
+"""Numerical substructures from OpenSees models (rths_substructure.dynamics.opensees_model)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+from scipy.linalg import eigh
+
+from rths_compensator.metrics import relative_rms_error
+from rths_substructure.dynamics.frame_files import load_frame
+from rths_substructure.dynamics.opensees_model import OpenSeesModelError, load_opensees_model
+from rths_substructure.experiment.config import load_experiment
+from rths_substructure.graph.launch import write_run_config
+from rths_substructure.recording.recorded_run import loop_arrays, read_run
+
+from helpers import CONFIG, assert_no_process_left, isolated_env, run_rths
+
+PAPER_FRAME = CONFIG / 'opensees' / 'paper_frame.py'
+
+
+def _frequencies_hz(mass, stiffness):
+    return np.sqrt(np.clip(eigh(stiffness, mass, eigvals_only=True), 0, None)) / (2 * np.pi)
+
+
+def test_the_paper_frame_script_is_the_frame_files_numerical_substructure():
+    """OpenSees assembles the same M, C and K (up to the order of the equations): the same
+    modes, the same interface mass, stiffness and damping, the same ground load."""
+    model = load_opensees_model(PAPER_FRAME)
+    frame = load_frame(CONFIG / 'frames' / 'paper_frame.yaml').partition().numerical
+    assert model.size == frame.size == 23
+    np.testing.assert_allclose(
+        model.natural_frequencies_hz(), _frequencies_hz(frame.mass, frame.stiffness), rtol=1e-11
+    )
+    i, j = model.interface, frame.interface
+    for name in ('mass', 'stiffness', 'damping'):
+        ours, theirs = getattr(model, name), getattr(frame, name)
+        assert ours[i, i] == pytest.approx(theirs[j, j], rel=1e-12), name
+    np.testing.assert_allclose(
+        np.sort(model.mass @ model.influence), np.sort(frame.mass @ frame.influence), rtol=1e-12
+    )
+    assert model.labels[i] == '1.1'
+    assert model.test_bed.stiffness_n_per_m == 1403000.0
+
+
+def _opensees_config(tmp_path: Path, *, seconds: float | None = None) -> Path:
+    config = tmp_path / 'opensees.yaml'
+    write_run_config(load_experiment(CONFIG / 'rths_elcentro_fir_opensees.yaml'), config)
+    if seconds is not None:
+        doc = yaml.safe_load(config.read_text())
+        doc['substructure']['ros__parameters']['ground']['max_duration_s'] = seconds
+        config.write_text(yaml.safe_dump(doc))
+    return config
+
+
+def test_the_el_centro_rths_of_the_opensees_frame_is_the_frame_files():
+    """The paper's El Centro RTHS with the FIR, the frame from OpenSees against the frame file:
+    the same loop to 1e-9 (1e-11 measured), the same RTHS error."""
+    opensees = load_experiment(CONFIG / 'rths_elcentro_fir_opensees.yaml')
+    builtin = load_experiment(CONFIG / 'rths_elcentro_fir.yaml')
+    ours, theirs = opensees.run_in_process(), builtin.run_in_process()
+    for name in ('desired', 'command', 'displacement', 'force'):
+        expected = getattr(theirs, name)
+        np.testing.assert_allclose(
+            getattr(ours, name),
+            expected,
+            rtol=0,
+            atol=1e-9 * np.max(np.abs(expected)),
+            err_msg=name,
+        )
+    error = relative_rms_error(ours.displacement, opensees.plan.reference.displacement)
+    assert error == pytest.approx(
+        relative_rms_error(theirs.displacement, builtin.plan.reference.displacement), rel=1e-9
+    )
+    assert 1.0 < error < 1.5  # the paper's frame: 1.27 %
+
+
+def _script(tmp_path: Path, body: str) -> Path:
+    path = tmp_path / 'model.py'
+    path.write_text(body)
+    return path
+
+
+ONE_DOF = """
+def build(ops, rths):
+    ops.model('basic', '-ndm', 1, '-ndf', 1)
+    ops.node(1, 0.0)
+    ops.node(2, 1.0, '-mass', 1000.0)
+    ops.fix(1, 1)
+    ops.uniaxialMaterial('Elastic', 1, 1.0e6)
+    ops.element('zeroLength', 1, 1, 2, '-mat', 1, '-dir', 1)
+"""
+
+
+@pytest.mark.parametrize(
+    ('body', 'match'),
+    [
+        (ONE_DOF + "    raise RuntimeError('no column here')\n", r'model\.py:9: RuntimeError'),
+        (ONE_DOF + '    ops.node(2, 3.0)\n', r'model\.py:9: OpenSeesError'),
+        (ONE_DOF, r'does not declare rths\.interface\(\.\.\.\), rths\.ground'),
+        (
+            ONE_DOF
+            + '    rths.interface(node=7, dof=1)\n    rths.ground(direction=1)\n'
+            + '    rths.test_bed(mass_kg=1.0, stiffness_n_per_m=1.0)\n',
+            'rths.interface: the model has no node 7',
+        ),
+        (
+            ONE_DOF
+            + '    rths.interface(node=1, dof=1)\n    rths.ground(direction=1)\n'
+            + '    rths.test_bed(mass_kg=1.0, stiffness_n_per_m=1.0)\n',
+            'DOF 1 of node 1 is fixed',
+        ),
+        ('x = 1\n', r'defines no build\(ops, rths\) function'),
+    ],
+    ids=['raises', 'opensees-error', 'undeclared', 'no-node', 'fixed-dof', 'no-build'],
+)
+def test_a_bad_model_script_is_refused_naming_the_file_and_why(tmp_path, body, match):
+    with pytest.raises(OpenSeesModelError, match=match):
+        load_opensees_model(_script(tmp_path, body))
+
+
+def test_a_one_dof_script_gives_its_equation_of_motion(tmp_path):
+    path = _script(
+        tmp_path,
+        ONE_DOF
+        + '    ops.rayleigh(0.5, 0.0, 0.0, 0.0)\n'
+        + '    rths.interface(node=2, dof=1)\n    rths.ground(direction=1)\n'
+        + '    rths.test_bed(mass_kg=10.0, stiffness_n_per_m=2.0e5)\n',
+    )
+    equation = load_opensees_model(path).equation()
+    assert equation.mass.tolist() == [[1000.0]]
+    assert equation.stiffness.tolist() == [[1.0e6]]
+    assert equation.damping.tolist() == [[500.0]]
+    assert equation.ground_load().tolist() == [-1010.0]  # the test bed's mass moves too
+    assert equation.initial_stiffness().tolist() == [[1.2e6]]
+
+
+def test_a_bad_model_file_in_an_experiment_is_refused_before_the_test_starts(tmp_path):
+    config = _opensees_config(tmp_path)
+    doc = yaml.safe_load(config.read_text())
+    broken = _script(tmp_path, ONE_DOF + "    raise ValueError('a typo')\n")
+    doc['substructure']['ros__parameters']['opensees']['model'] = str(broken)
+    config.write_text(yaml.safe_dump(doc))
+    out = tmp_path / 'out'
+    proc = run_rths('run', config, '--out', out, env=isolated_env())
+    assert proc.returncode == 2, proc.stdout + proc.stderr
+    assert 'model.py:9: ValueError: a typo' in proc.stderr
+    assert not (out / 'bag').exists()
+
+
+@pytest.mark.ros
+def test_the_opensees_frame_through_the_graph_gives_the_in_process_numbers(tmp_path):
+    config = _opensees_config(tmp_path, seconds=4.0)
+    out = tmp_path / 'out'
+    proc = run_rths('run', config, '--out', out, '--no-figures', env=isolated_env(), timeout=300)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    recorded = loop_arrays(read_run(out / 'bag'))
+    reference = load_experiment(config).run_in_process()
+    assert recorded['desired'].size == 4096
+    for name in ('desired', 'command', 'displacement', 'force'):
+        expected = getattr(reference, name)
+        np.testing.assert_allclose(
+            recorded[name], expected, rtol=0, atol=1e-9 * np.max(np.abs(expected)), err_msg=name
+        )
+    analysis = json.loads((out / 'analysis.json').read_text())
+    assert analysis['signal']['opensees_model'].endswith('paper_frame.py')
+    assert_no_process_left(out)
