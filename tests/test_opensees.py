@@ -168,3 +168,109 @@ def test_the_opensees_frame_through_the_graph_gives_the_in_process_numbers(tmp_p
     analysis = json.loads((out / 'analysis.json').read_text())
     assert analysis['signal']['opensees_model'].endswith('paper_frame.py')
     assert_no_process_left(out)
+
+
+def _stepped(tmp_path: Path, model: Path, *, seconds: float, peak_g: float | None = None) -> Path:
+    """The El Centro FIR test with ``model`` stepped by OpenSees (a shortened record)."""
+    config = _opensees_config(tmp_path, seconds=seconds)
+    doc = yaml.safe_load(config.read_text())
+    sub = doc['substructure']['ros__parameters']
+    sub['opensees']['model'] = str(model)
+    sub['structure']['integrator'] = 'opensees'
+    if peak_g is not None:
+        sub['ground']['peak_g'] = peak_g
+    config.write_text(yaml.safe_dump(doc))
+    return config
+
+
+def test_opensees_stepping_the_paper_frame_gives_the_frame_files_rths_error(tmp_path):
+    """OpenSees's Newmark (operator-splitting form of the measured force) against rths's CR on
+    the frame file: the El Centro RTHS error within 0.05 percentage points (10 s of record)."""
+    opensees = load_experiment(_stepped(tmp_path, PAPER_FRAME, seconds=10.0))
+    builtin_config = tmp_path / 'builtin.yaml'
+    write_run_config(load_experiment(CONFIG / 'rths_elcentro_fir.yaml'), builtin_config)
+    doc = yaml.safe_load(builtin_config.read_text())
+    doc['substructure']['ros__parameters']['ground']['max_duration_s'] = 10.0
+    builtin_config.write_text(yaml.safe_dump(doc))
+    builtin = load_experiment(builtin_config)
+    ours, theirs = opensees.run_in_process(), builtin.run_in_process()
+    assert ours.error == ''
+    ours_pct = relative_rms_error(ours.displacement, opensees.plan.reference.displacement)
+    theirs_pct = relative_rms_error(theirs.displacement, builtin.plan.reference.displacement)
+    assert abs(ours_pct - theirs_pct) < 0.05, (ours_pct, theirs_pct)
+    assert ours_pct != theirs_pct  # another integrator: close, not the same numbers
+
+
+def _perfect_loop(model_file: Path, *, peak_g: float, seconds: float) -> dict[str, np.ndarray]:
+    """The model stepped by OpenSees under El Centro with a perfect transfer system."""
+    from rths_actuator_sim.simulator import ActuatorSimulator
+    from rths_msgs_py.models.plants import IDEAL, discretise
+    from rths_substructure.dynamics.ground_motion import record_motion
+    from rths_substructure.dynamics.opensees_model import OpenSeesStepper
+    from rths_substructure.dynamics.structure import REFERENCE_LIMITS
+
+    ground = record_motion(
+        CONFIG.parent / 'data' / 'ground_motions' / 'elcentro_ns.csv',
+        rate_hz=1024.0,
+        peak_g=peak_g,
+        max_duration_s=seconds,
+    )
+    model = load_opensees_model(model_file)
+    stepper = OpenSeesStepper(model, ground_accel=ground.acceleration, rate_hz=1024.0)
+    perfect = ActuatorSimulator(
+        plant=discretise(IDEAL, rate_hz=1024.0),
+        specimen=model.test_bed,
+        limits=REFERENCE_LIMITS,
+        sampling='end_of_hold',
+    )
+    for _ in range(stepper.steps):
+        stepper.advance(perfect.step(stepper.desired()).force)
+    return stepper.recorded()
+
+
+def test_the_fibre_column_yields_where_the_elastic_one_does_not():
+    """El Centro at 0.15 g, 8 s: the Steel02 column's base shear saturates and its hysteresis
+    dissipates energy; the elastic column's shear grows on and its loop stores, not spends."""
+    nonlinear = PAPER_FRAME.with_name('paper_frame_nonlinear.py')
+    elastic = _perfect_loop(PAPER_FRAME, peak_g=0.15, seconds=8.0)
+    fibre = _perfect_loop(nonlinear, peak_g=0.15, seconds=8.0)
+    assert elastic['base_shear_n'].size == fibre['drift_m'].size == 8 * 1024
+
+    def dissipated(rec):  # the work done on the column, less what it stores at the end
+        work = -np.trapezoid(rec['base_shear_n'], rec['drift_m'])
+        stored = -0.5 * rec['base_shear_n'][-1] * rec['drift_m'][-1]
+        return work - stored
+
+    assert np.max(np.abs(fibre['base_shear_n'])) < 0.7 * np.max(np.abs(elastic['base_shear_n']))
+    assert dissipated(fibre) > 5000.0  # J (8.4 kJ)
+    assert abs(dissipated(elastic)) < 0.05 * dissipated(fibre)
+
+
+FAILING = """
+def build(ops, rths):
+    ops.model('basic', '-ndm', 1, '-ndf', 1)
+    ops.node(1, 0.0)
+    ops.node(2, 1.0, '-mass', 1000.0)
+    ops.node(3, 2.0)  # no mass: held by the two springs only
+    ops.fix(1, 1)
+    ops.uniaxialMaterial('ENT', 1, 1.0e6)  # no stiffness in tension
+    ops.element('zeroLength', 1, 1, 3, '-mat', 1, '-dir', 1)
+    ops.element('zeroLength', 2, 3, 2, '-mat', 1, '-dir', 1)
+    rths.interface(node=2, dof=1)
+    rths.ground(direction=1)
+    rths.test_bed(mass_kg=580.0, stiffness_n_per_m=1403000.0)
+    rths.analysis(integrator=('Newmark', 0.5, 0.25))
+"""
+
+
+def test_a_failed_analysis_step_stops_the_run_at_that_step_with_opensees_message(tmp_path):
+    """Two no-tension springs in series hold a massless node: once they are pulled, it is held
+    by nothing and OpenSees cannot solve the step; the run stops there with its message, the
+    steps before it kept."""
+    config = _stepped(tmp_path, _script(tmp_path, FAILING), seconds=8.0)
+    record = load_experiment(config).run_in_process()
+    steps = record.displacement.size
+    assert 0 < steps < 8 * 1024
+    assert f'OpenSees could not complete step {steps - 1}' in record.error
+    assert 'model.py: analyze failed: ' in record.error
+    assert np.all(np.isfinite(record.displacement))

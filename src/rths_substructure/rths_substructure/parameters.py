@@ -43,6 +43,7 @@ from rths_substructure.dynamics.structure import (
 )
 
 if TYPE_CHECKING:
+    from rths_substructure.dynamics.opensees_model import OpenSeesStepper
     from rths_substructure.dynamics.opensees_setup import OpenSeesSetup
 
 PARAMETERS: tuple[ParameterSpec, ...] = (
@@ -112,11 +113,11 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
         name='structure.integrator',
         default='cr',
         description=(
-            'cr: Chen-Ricles; newmark: average acceleration (operator splitting); structure and '
-            'opensees modes.'
+            'cr: Chen-Ricles; newmark: average acceleration (operator splitting); opensees (in '
+            'opensees mode): OpenSees steps the model as its script declares.'
         ),
         read_only=True,
-        choices=INTEGRATORS,
+        choices=(*INTEGRATORS, 'opensees'),
     ),
     ParameterSpec(
         name='ground.source',
@@ -402,7 +403,7 @@ class StructurePlan:
         """Number of loop steps."""
         return self.setup.steps
 
-    def substructure(self) -> NumericalSubstructure:
+    def substructure(self) -> NumericalSubstructure | OpenSeesStepper:
         """A fresh numerical substructure at rest."""
         return self.setup.substructure()
 
@@ -481,6 +482,12 @@ def plan_structure(given: Mapping[str, Any], *, base_dir: Path | None = None) ->
     if not raw:
         msg = 'structure.frame_file: required in structure mode'
         raise SubstructureConfigError(msg)
+    if values['structure.integrator'] not in INTEGRATORS:
+        msg = (
+            f'structure.integrator: {values["structure.integrator"]} steps OpenSees models '
+            f'(mode opensees); a frame file takes {" or ".join(INTEGRATORS)}'
+        )
+        raise SubstructureConfigError(msg)
     frame = load_frame(resolve_path(raw, base_dir)).partition()
     ground = plan_ground_motion(values, base_dir=base_dir)
     setup = StructureSetup(
@@ -509,6 +516,12 @@ def plan_opensees(given: Mapping[str, Any], *, base_dir: Path | None = None) -> 
         msg = 'opensees.model: required in opensees mode'
         raise SubstructureConfigError(msg)
     model = load_opensees_model(resolve_path(raw, base_dir))
+    if values['structure.integrator'] == 'opensees' and model.stepping is None:
+        msg = (
+            f'structure.integrator: opensees needs the model to say how OpenSees steps it: '
+            f'{model.path} calls no rths.analysis(integrator=...)'
+        )
+        raise SubstructureConfigError(msg)
     ground = plan_ground_motion(values, base_dir=base_dir)
     setup = OpenSeesSetup(
         model=model, ground=ground, integrator=str(values['structure.integrator'])

@@ -28,22 +28,28 @@ from __future__ import annotations
 
 import importlib.util
 import math
+import tempfile
 import traceback
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from types import ModuleType
+from typing import Any
 
 import numpy as np
 
 from rths_msgs_py.arrays import FloatArray
 from rths_msgs_py.errors import RthsError
 from rths_msgs_py.models.specimen import Specimen
-from rths_substructure.dynamics.integrators import EquationOfMotion
+from rths_substructure.dynamics.integrators import EquationOfMotion, IntegrationError
 
 __all__ = [
     'ModelDeclaration',
+    'OpenSeesAnalysis',
     'OpenSeesModel',
     'OpenSeesModelError',
+    'OpenSeesRecord',
+    'OpenSeesStepper',
     'load_opensees_model',
 ]
 
@@ -58,6 +64,43 @@ class _Interface:
     dof: int
 
 
+@dataclass(frozen=True, kw_only=True)
+class OpenSeesRecord:
+    """A response the loop records at every step when OpenSees steps the model.
+
+    Attributes:
+        name: What it is called in the recording.
+        node: A node tag, for its displacement at ``dof`` (1-based); or
+        element: an element tag, for component ``component`` of ``ops.eleResponse(element,
+            *response)`` (e.g. ``('force',)``: the element's resisting forces, global).
+
+    """
+
+    name: str
+    node: int | None = None
+    dof: int = 1
+    element: int | None = None
+    response: tuple[str, ...] = ('force',)
+    component: int = 0
+
+
+@dataclass(frozen=True, kw_only=True)
+class OpenSeesAnalysis:
+    """How OpenSees steps the model itself (``structure.integrator: opensees``).
+
+    Attributes:
+        integrator: The arguments of ``ops.integrator`` (e.g. ``('Newmark', 0.5, 0.25)``).
+        algorithm: The arguments of ``ops.algorithm`` (``('Linear',)``, ``('Newton',)``).
+        iterations: The fixed number of iterations of each step (``test FixedNumIter``): a
+            step's cost is bounded.
+
+    """
+
+    integrator: tuple[Any, ...]
+    algorithm: tuple[Any, ...] = ('Linear',)
+    iterations: int = 1
+
+
 class ModelDeclaration:
     """What a model script declares to rths (the ``rths`` argument of ``build(ops, rths)``)."""
 
@@ -65,6 +108,8 @@ class ModelDeclaration:
         self.interface_dof: _Interface | None = None
         self.ground_direction: int | None = None
         self.bed: Specimen | None = None
+        self.stepping: OpenSeesAnalysis | None = None
+        self.records: list[OpenSeesRecord] = []
 
     def interface(self, *, node: int, dof: int) -> None:
         """The interface DOF: OpenSees node tag and DOF (1-based, as ``ops.fix`` counts)."""
@@ -84,6 +129,56 @@ class ModelDeclaration:
             damping_n_s_per_m=float(damping_n_s_per_m),
         )
 
+    def record(
+        self,
+        name: str,
+        *,
+        node: int | None = None,
+        dof: int = 1,
+        element: int | None = None,
+        response: Sequence[str] = ('force',),
+        component: int = 0,
+    ) -> None:
+        """Record a node's displacement or an element's response at every step (OpenSees steps).
+
+        Raises:
+            OpenSeesModelError: Neither or both of ``node`` and ``element``, or a name taken.
+
+        """
+        if (node is None) == (element is None) or name in {r.name for r in self.records}:
+            msg = f'rths.record({name!r}): give a new name and one of node= or element='
+            raise OpenSeesModelError(msg)
+        self.records.append(
+            OpenSeesRecord(
+                name=str(name),
+                node=None if node is None else int(node),
+                dof=int(dof),
+                element=None if element is None else int(element),
+                response=tuple(response),
+                component=int(component),
+            )
+        )
+
+    def analysis(
+        self,
+        *,
+        integrator: Sequence[Any],
+        algorithm: Sequence[Any] = ('Linear',),
+        iterations: int = 1,
+    ) -> None:
+        """How OpenSees steps the model when ``structure.integrator`` is ``opensees``.
+
+        Raises:
+            OpenSeesModelError: No integrator named, or fewer than one iteration.
+
+        """
+        if not integrator or int(iterations) < 1:
+            msg = 'rths.analysis: an integrator and at least one iteration per step'
+            raise OpenSeesModelError(msg)
+        self.stepping = OpenSeesAnalysis(
+            integrator=tuple(integrator), algorithm=tuple(algorithm), iterations=int(iterations)
+        )
+
 
 @dataclass(frozen=True, kw_only=True)
 class OpenSeesModel:
@@ -98,6 +193,11 @@ class OpenSeesModel:
         interface: The interface DOF's equation.
         test_bed: The declared test bed.
         labels: ``node.dof`` of each equation (its first node and DOF in OpenSees).
+        interface_node: The interface's node tag.
+        interface_dof: The interface's DOF at that node (1-based).
+        ground_direction: The direction the ground moves (1-based).
+        stepping: How OpenSees steps the model itself, if the script says.
+        records: The responses recorded at every step when OpenSees steps the model.
 
     """
 
@@ -109,6 +209,11 @@ class OpenSeesModel:
     interface: int
     test_bed: Specimen
     labels: tuple[str, ...]
+    interface_node: int
+    interface_dof: int
+    ground_direction: int
+    stepping: OpenSeesAnalysis | None = None
+    records: tuple[OpenSeesRecord, ...] = ()
 
     @property
     def size(self) -> int:
@@ -116,7 +221,19 @@ class OpenSeesModel:
         return int(self.mass.shape[0])
 
     def equation(self) -> EquationOfMotion:
-        """The equation of motion the loop integrates (the test bed's stiffness in ``K_0``)."""
+        """The equation of motion rths's integrators step (the test bed's stiffness in ``K_0``).
+
+        Raises:
+            OpenSeesModelError: A singular mass matrix (a free DOF without mass): rths's
+                integrators need ``M^-1``; OpenSees's own may step such a model.
+
+        """
+        if not np.all(np.isfinite(self.mass)) or np.linalg.cond(self.mass) > 1e14:
+            msg = (
+                f'opensees.model: {self.path}: the mass matrix is singular (a free DOF without '
+                'mass): step it with structure.integrator: opensees'
+            )
+            raise OpenSeesModelError(msg)
         return EquationOfMotion(
             mass=self.mass,
             damping=self.damping,
@@ -128,10 +245,17 @@ class OpenSeesModel:
         )
 
     def natural_frequencies_hz(self) -> FloatArray:
-        """The undamped natural frequencies of the numerical substructure (Hz, ascending)."""
-        from scipy.linalg import eigh
+        """The undamped natural frequencies of the numerical substructure (Hz, ascending).
 
-        omega2 = eigh(self.stiffness, self.mass, eigvals_only=True)
+        DOFs without mass have none (an infinite eigenvalue): the list is then shorter.
+        """
+        from scipy.linalg import eig, eigh
+
+        try:
+            omega2 = eigh(self.stiffness, self.mass, eigvals_only=True)
+        except np.linalg.LinAlgError:  # a singular M: the finite eigenvalues of the pencil
+            values = eig(self.stiffness, self.mass, right=False)
+            omega2 = np.sort(values[np.isfinite(values)].real)
         return np.sqrt(np.clip(omega2, 0.0, None)) / (2 * math.pi)
 
 
@@ -180,13 +304,19 @@ def _run_script(path: Path, ops: ModuleType) -> ModelDeclaration:
 
 
 def _system_matrix(ops: ModuleType, m: float, c: float, k: float) -> FloatArray:
-    """``m M + c C + k K`` on OpenSees's equations, as OpenSees assembles it."""
+    """``m M + c C + k K`` on OpenSees's equations, as OpenSees assembles it.
+
+    The assembled matrix is kept when only its solve fails (a singular ``M``: DOFs without
+    mass, which OpenSees's own integrators may step).
+    """
     ops.integrator('GimmeMCK', m, c, k)
-    if ops.analyze(1, 0.0) != 0:
-        msg = 'OpenSees could not assemble the model (analyze failed)'
-        raise OpenSeesModelError(msg)
+    ops.analyze(1, 0.0)
     n = int(ops.systemSize())
-    return np.array(ops.printA('-ret'), dtype=float).reshape(n, n)
+    matrix = np.array(ops.printA('-ret'), dtype=float) if n else np.empty(0)
+    if n == 0 or matrix.size != n * n or not np.all(np.isfinite(matrix)):
+        msg = 'OpenSees could not assemble the model (no equations, or a non-finite matrix)'
+        raise OpenSeesModelError(msg)
+    return matrix.reshape(n, n)
 
 
 def _equations(ops: ModuleType) -> dict[tuple[int, int], int]:
@@ -241,14 +371,14 @@ def load_opensees_model(path: Path) -> OpenSeesModel:
     """Build the script's model in OpenSees and read its equation of motion.
 
     Raises:
-        OpenSeesModelError: OpenSeesPy missing, a script that raises (its file and line), a
-            declaration missing or naming a node or DOF the model does not have, or a
-            singular mass matrix.
+        OpenSeesModelError: OpenSeesPy missing, a script that raises (its file and line), or
+            a declaration missing or naming a node or DOF the model does not have.
 
     """
     path = Path(path)
     ops = _openseespy()
-    interface, direction, bed = _checked(_run_script(path, ops), path)
+    declared = _run_script(path, ops)
+    interface, direction, bed = _checked(declared, path)
     if interface.node not in ops.getNodeTags():
         msg = f'opensees.model: {path}: rths.interface: the model has no node {interface.node}'
         raise OpenSeesModelError(msg)
@@ -281,9 +411,6 @@ def load_opensees_model(path: Path) -> OpenSeesModel:
             if dof == direction:
                 influence[number] = 1.0
     ops.wipe()
-    if not np.all(np.isfinite(mass)) or np.linalg.cond(mass) > 1e14:
-        msg = f'opensees.model: {path}: the mass matrix is singular (a free DOF without mass)'
-        raise OpenSeesModelError(msg)
     return OpenSeesModel(
         path=path,
         mass=mass,
@@ -293,4 +420,152 @@ def load_opensees_model(path: Path) -> OpenSeesModel:
         interface=int(eq),
         test_bed=bed,
         labels=tuple(labels.get(i, f'eq{i}') for i in range(mass.shape[0])),
+        interface_node=interface.node,
+        interface_dof=interface.dof,
+        ground_direction=direction,
+        stepping=declared.stepping,
+        records=tuple(declared.records),
     )
+
+
+_DOMAIN: list[object] = [None]
+"""The stepper whose model OpenSees's one domain of this process holds."""
+
+
+class OpenSeesStepper:
+    """The numerical substructure stepped by OpenSees itself, one analysis step per loop step.
+
+    Each step ``k`` imposes the interface's displacement ``d_k``; its measured force ``r_k``
+    closes the step, and one ``analyze`` gives ``d_{k+1}`` with the declared integrator and a
+    fixed number of iterations. The force enters in operator-splitting form: a linear spring of
+    the test bed's stiffness ``k_0`` is added at the interface (to a fixed node of its own),
+    and the interface load is ``-(r_k - k_0 d_k) - m a_g``, so that an implicit integrator
+    carries the test bed's stiffness implicitly and only the measured force's departure from
+    it a step late. The ground moves the model through a uniform excitation of the record.
+
+    Raises:
+        OpenSeesModelError: The model declares no analysis, or its build fails.
+
+    """
+
+    def __init__(self, model: OpenSeesModel, *, ground_accel: FloatArray, rate_hz: float) -> None:
+        if model.stepping is None:
+            msg = (
+                f'structure.integrator: opensees needs the model to say how to step it: '
+                f'{model.path} calls no rths.analysis(integrator=...)'
+            )
+            raise OpenSeesModelError(msg)
+        self._ops = ops = _openseespy()
+        self._model = model
+        self._ground = np.asarray(ground_accel, dtype=float)
+        self._dt = 1.0 / rate_hz
+        self._rate_hz = rate_hz
+        self._log = Path(tempfile.mkstemp(prefix='rths-opensees-', suffix='.log')[1])
+        ops.logFile(str(self._log))  # OpenSees's messages: in the process's log and here
+        _run_script(model.path, ops)
+        _DOMAIN[0] = self
+        node, dof, bed = model.interface_node, model.interface_dof, model.test_bed
+        self._k0 = bed.stiffness_n_per_m
+        ndf = int(ops.getNDF(node)[0])
+        anchor = max(ops.getNodeTags()) + 1
+        ops.node(anchor, *ops.nodeCoord(node))
+        ops.fix(anchor, *([1] * ndf))
+        tags = _free_tags(ops)
+        ops.uniaxialMaterial('Elastic', tags['material'], self._k0)
+        ops.element('zeroLength', tags['element'], anchor, node, '-mat', tags['material'],
+                    '-dir', dof)  # fmt: skip
+        ops.timeSeries('Path', tags['series'], '-dt', self._dt, '-values', *self._ground)
+        ops.pattern('UniformExcitation', tags['pattern'], model.ground_direction, '-accel',
+                    tags['series'])  # fmt: skip
+        ops.timeSeries('Constant', tags['series'] + 1)
+        ops.pattern('Plain', tags['pattern'] + 1, tags['series'] + 1)
+        ops.load(node, *[0.0] * ndf)
+        ops.parameter(tags['parameter'], 'loadPattern', tags['pattern'] + 1, 'loadAtNode', node,
+                      dof)  # fmt: skip
+        self._parameter = tags['parameter']
+        stepping = model.stepping
+        ops.constraints('Transformation')
+        ops.numberer('RCM')
+        ops.system('UmfPack')
+        ops.test('FixedNumIter', stepping.iterations)
+        ops.algorithm(*stepping.algorithm)
+        ops.integrator(*stepping.integrator)
+        ops.analysis('Transient')
+        self._node, self._dof = node, dof
+        self._d = 0.0
+        self._recorded: dict[str, list[float]] = {r.name: [] for r in model.records}
+        self.step = 0
+
+    @property
+    def steps(self) -> int:
+        """Steps of the test."""
+        return int(self._ground.size)
+
+    @property
+    def rate_hz(self) -> float:
+        """The loop rate."""
+        return self._rate_hz
+
+    def desired(self) -> float:
+        """The interface displacement to impose at the current step (m)."""
+        return self._d
+
+    def advance(self, force: float) -> float:
+        """Close the current step with its measured force; return the next step's displacement.
+
+        Raises:
+            IntegrationError: OpenSees's analysis step failed (its message), or the state
+                became non-finite.
+            OpenSeesModelError: Another OpenSees model was built in this process meanwhile.
+
+        """
+        ops = self._ops
+        if _DOMAIN[0] is not self:
+            msg = 'another OpenSees model was built in this process; this one is gone'
+            raise OpenSeesModelError(msg)
+        k = self.step
+        ground = float(self._ground[k + 1]) if k + 1 < self._ground.size else 0.0
+        load = -(force - self._k0 * self._d) - self._model.test_bed.mass_kg * ground
+        ops.updateParameter(self._parameter, load)
+        if ops.analyze(1, self._dt) != 0:
+            said = _last_lines(self._log)
+            msg = f'OpenSees could not complete step {k} of {self._model.path}: analyze failed' + (
+                f': {said}' if said else ''
+            )
+            raise IntegrationError(msg)
+        d = float(ops.nodeDisp(self._node, self._dof))
+        if not math.isfinite(d):
+            msg = f'the OpenSees model became non-finite at step {k}'
+            raise IntegrationError(msg)
+        self._d = d
+        self.step = k + 1
+        for record in self._model.records:
+            self._recorded[record.name].append(self._response(record))
+        return d
+
+    def recorded(self) -> dict[str, FloatArray]:
+        """Each declared record after each completed step (``k + 1`` for step ``k``)."""
+        return {name: np.array(values) for name, values in self._recorded.items()}
+
+    def _response(self, record: OpenSeesRecord) -> float:
+        ops = self._ops
+        if record.node is not None:
+            return float(ops.nodeDisp(record.node, record.dof))
+        values = ops.eleResponse(record.element, *record.response)
+        return float(values[record.component]) if len(values) > record.component else math.nan
+
+
+def _last_lines(path: Path, count: int = 3) -> str:
+    """OpenSees's last messages in its log file, on one line."""
+    try:
+        lines = [line.strip() for line in path.read_text(errors='replace').splitlines()]
+    except OSError:
+        return ''
+    return ' / '.join([line for line in lines if line][-count:])
+
+
+def _free_tags(ops: ModuleType) -> dict[str, int]:
+    """Tags above the script's own for what rths adds to the model."""
+    element = max(ops.getEleTags(), default=0) + 1
+    return {'material': 990001, 'element': element, 'series': 990001, 'pattern': 990001,
+            'parameter': 990001}  # fmt: skip

@@ -12,8 +12,12 @@ from rths_msgs_py.models.specimen import Specimen
 from rths_substructure.dynamics.frame import StructuralModel
 from rths_substructure.dynamics.ground_motion import GroundMotion
 from rths_substructure.dynamics.integrators import EquationOfMotion
-from rths_substructure.dynamics.opensees_model import OpenSeesModel
-from rths_substructure.dynamics.structure import LoopSetup, exact_interface_response
+from rths_substructure.dynamics.opensees_model import OpenSeesModel, OpenSeesStepper
+from rths_substructure.dynamics.structure import (
+    LoopSetup,
+    NumericalSubstructure,
+    exact_interface_response,
+)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -23,7 +27,8 @@ class OpenSeesSetup(LoopSetup):
     Attributes:
         model: The model read from its script.
         ground: The ground motion at the loop rate.
-        integrator: ``cr`` or ``newmark``.
+        integrator: ``cr`` or ``newmark`` (rths's integrators on the model's ``M``, ``C``,
+            ``K``), or ``opensees`` (OpenSees steps the model, as its script declares).
 
     """
 
@@ -39,6 +44,14 @@ class OpenSeesSetup(LoopSetup):
     def equation(self) -> EquationOfMotion:
         """The model's equation of motion."""
         return self.model.equation()
+
+    def substructure(self) -> NumericalSubstructure | OpenSeesStepper:  # type: ignore[override]
+        """A fresh numerical substructure at rest (OpenSees's domain rebuilt for ``opensees``)."""
+        if self.integrator == 'opensees':
+            return OpenSeesStepper(
+                self.model, ground_accel=self.ground.acceleration, rate_hz=self.rate_hz
+            )
+        return NumericalSubstructure(self)
 
     def exact_reference(self) -> FloatArray:
         """The interface displacement of the model with the test bed in it, solved exactly."""
