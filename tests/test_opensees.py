@@ -274,3 +274,36 @@ def test_a_failed_analysis_step_stops_the_run_at_that_step_with_opensees_message
     assert f'OpenSees could not complete step {steps - 1}' in record.error
     assert 'model.py: analyze failed: ' in record.error
     assert np.all(np.isfinite(record.displacement))
+
+
+@pytest.mark.ros
+def test_the_yielding_frame_through_the_graph_records_its_hysteresis(tmp_path, saved_figures):
+    """The nonlinear example (Steel02 fibre column, OpenSees stepping, the FIR), 4 s through the
+    node graph: the in-process loop to 1e-9, the column's drift and base shear recorded at
+    every step, and the report's hysteresis drawn from them."""
+    config = tmp_path / 'nonlinear.yaml'
+    write_run_config(load_experiment(CONFIG / 'rths_elcentro_fir_opensees_nonlinear.yaml'), config)
+    doc = yaml.safe_load(config.read_text())
+    doc['substructure']['ros__parameters']['ground']['max_duration_s'] = 4.0
+    config.write_text(yaml.safe_dump(doc))
+    out = tmp_path / 'out'
+    proc = run_rths('run', config, '--out', out, env=isolated_env(), timeout=300)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    run = read_run(out / 'bag')
+    recorded = loop_arrays(run)
+    reference = load_experiment(config).run_in_process()
+    for name in ('desired', 'command', 'displacement', 'force'):
+        expected = getattr(reference, name)
+        np.testing.assert_allclose(
+            recorded[name], expected, rtol=0, atol=1e-9 * np.max(np.abs(expected)), err_msg=name
+        )
+    records = run.records_on_grid()
+    assert sorted(records) == ['base_shear_n', 'drift_m']
+    assert all(np.all(np.isfinite(v)) and v.size == 4096 for v in records.values())
+    assert records['drift_m'][0] == 0.0  # step 0: the model at rest
+    assert np.max(np.abs(records['drift_m'])) > 1e-3
+    (panel,) = saved_figures['substructure_hysteresis.png']
+    x, y = panel.lines['base_shear_n against drift_m']
+    np.testing.assert_array_equal(x, records['drift_m'])
+    np.testing.assert_array_equal(y, records['base_shear_n'])
+    assert_no_process_left(out)

@@ -75,5 +75,5 @@ def build(ops, rths):
     rths.analysis(integrator=('Newmark', 0.5, 0.25), algorithm=('Linear',), iterations=1)
     # the right column's base shear (its base element's force, global x at its first node)
     # against the storey's drift, recorded at every step when OpenSees steps the model
-    rths.record('base_shear_n', element=100, response=('force',), component=0)
     rths.record('drift_m', node=TOP_RIGHT, dof=1)
+    rths.record('base_shear_n', element=100, response=('force',), component=0, against='drift_m')

@@ -75,5 +75,5 @@ def build(ops, rths):
     rths.test_bed(**bed)
     rths.analysis(integrator=('Newmark', 0.5, 0.25), algorithm=('Newton',), iterations=3)
     # the right column's hysteresis: its base shear against the storey's drift
-    rths.record('base_shear_n', element=100, response=('force',), component=0)
     rths.record('drift_m', node=TOP_RIGHT, dof=1)
+    rths.record('base_shear_n', element=100, response=('force',), component=0, against='drift_m')

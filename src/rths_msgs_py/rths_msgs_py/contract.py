@@ -75,11 +75,16 @@ TOPIC_FLOORS = '/rths/floors'
 (joints ``floor_1`` ... ``floor_n``) and the reference structure's (``reference_floor_1`` ...),
 for criteria over the whole structure (the vRTHS benchmark's J4-J9)."""
 
+TOPIC_RECORDS = '/rths/substructure/records'
+"""OpenSees mode: per step, the responses the model script records (``rths.record``), one
+joint per record named as the script names it (its value in ``position``), at the state of
+that step."""
+
 TOPIC_DIAGNOSTICS = '/diagnostics'
 """The loop's timing while it runs (``diagnostic_msgs/DiagnosticArray``, the ROS 2 standard)."""
 
 LOOP_TOPICS = (TOPIC_DESIRED, TOPIC_COMMAND, TOPIC_MEASURED)
-RECORDED_LOOP_TOPICS = (*LOOP_TOPICS, TOPIC_REFERENCE, TOPIC_FLOORS)
+RECORDED_LOOP_TOPICS = (*LOOP_TOPICS, TOPIC_REFERENCE, TOPIC_FLOORS, TOPIC_RECORDS)
 """Per-step topics the recorder takes with the loop's QoS."""
 STATUS_TOPICS = (
     TOPIC_INTERLOCK,
@@ -349,6 +354,36 @@ def floors_sample_of(
         step=stamp_ns_to_step(sec * NS_PER_S + nanosec, rate_hz),
         numerical=values[:floors],
         reference=values[floors:],
+    )
+
+
+@dataclass(frozen=True, kw_only=True)
+class RecordsSample:
+    """One ``/rths/substructure/records`` message: each record's value at the step."""
+
+    step: int
+    values: dict[str, float]
+
+
+def records_sample_of(
+    *, names: list[str], sec: int, nanosec: int, position: Sequence[float], rate_hz: float
+) -> RecordsSample:
+    """The :class:`RecordsSample` of a ``JointState``'s fields.
+
+    Raises:
+        ContractError: No names, names repeated, a position per name missing, or a stamp off
+            the loop grid.
+
+    """
+    if not names or len(set(names)) != len(names) or len(position) != len(names):
+        msg = (
+            f'records message must carry distinct named joints with one position each, got '
+            f'names {names} and {len(position)} positions'
+        )
+        raise ContractError(msg)
+    return RecordsSample(
+        step=stamp_ns_to_step(sec * NS_PER_S + nanosec, rate_hz),
+        values={str(n): float(v) for n, v in zip(names, position, strict=True)},
     )
 
 

@@ -206,3 +206,33 @@ def tracking_time_histories(
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
+
+
+def hysteresis(
+    path: Path,
+    *,
+    curves: Mapping[str, tuple[npt.ArrayLike, npt.ArrayLike]],
+    title: str = '',
+) -> None:
+    """Responses of the numerical substructure against each other, one panel per pair.
+
+    Args:
+        path: PNG to write.
+        curves: ``"y against x" -> (x, y)`` (the recorded responses, SI).
+        title: Figure title.
+
+    """
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, len(curves), figsize=(5.5 * len(curves), 4.5), squeeze=False)
+    for ax, (label, (x, y)) in zip(axes[0], curves.items(), strict=True):
+        y_name, _, x_name = label.partition(' against ')
+        ax.plot(np.asarray(x, dtype=float), np.asarray(y, dtype=float), lw=0.8, label=label)
+        ax.set_xlabel(x_name)
+        ax.set_ylabel(y_name)
+        ax.grid(True, alpha=0.3)
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

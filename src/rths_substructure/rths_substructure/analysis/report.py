@@ -161,7 +161,8 @@ def run_figures(run: RecordedRun, out_dir: Path) -> dict[str, str]:
     Every run: the measured frequency response with the delay curve per segment (Fig. 3 from
     data) and the time histories with a zoom (Fig. 6), the switches marked. Structure mode:
     Fig. 9 (restoring force, displacement, a zoom, force against displacement with the fitted
-    stiffness) of the RTHS against the reference.
+    stiffness) of the RTHS against the reference. An OpenSees model that records responses
+    against each other: those curves (a column's hysteresis).
     """
     from rths_compensator.metrics import MetricError, estimate_frequency_response, welch_segment_s
     from rths_substructure.analysis.plots import (
@@ -215,6 +216,18 @@ def run_figures(run: RecordedRun, out_dir: Path) -> dict[str, str]:
             title=f'RTHS at the interface DOF ({run.path})',
         )
         figures['Fig. 9: time histories at the interface DOF'] = name
+    pairs = run.run_info.get('signal', {}).get('hysteresis', [])
+    records = run.records_on_grid() if pairs else {}
+    curves = {
+        f'{y} against {x}': (records[x], records[y])
+        for x, y in pairs
+        if x in records and y in records
+    }
+    if curves:
+        from rths_substructure.analysis.plots import hysteresis
+
+        hysteresis(out_dir / 'substructure_hysteresis.png', curves=curves, title=str(run.path))
+        figures['The numerical substructure: recorded responses'] = 'substructure_hysteresis.png'
     return figures
 
 

@@ -73,6 +73,7 @@ class OpenSeesRecord:
         node: A node tag, for its displacement at ``dof`` (1-based); or
         element: an element tag, for component ``component`` of ``ops.eleResponse(element,
             *response)`` (e.g. ``('force',)``: the element's resisting forces, global).
+        against: Another record the report plots this one against (a hysteresis), if any.
 
     """
 
@@ -82,6 +83,7 @@ class OpenSeesRecord:
     element: int | None = None
     response: tuple[str, ...] = ('force',)
     component: int = 0
+    against: str | None = None
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -138,15 +140,24 @@ class ModelDeclaration:
         element: int | None = None,
         response: Sequence[str] = ('force',),
         component: int = 0,
+        against: str | None = None,
     ) -> None:
         """Record a node's displacement or an element's response at every step (OpenSees steps).
 
+        ``against`` names a record declared before this one: the report plots this record
+        against it (the element's force against a drift: its hysteresis).
+
         Raises:
-            OpenSeesModelError: Neither or both of ``node`` and ``element``, or a name taken.
+            OpenSeesModelError: Neither or both of ``node`` and ``element``, a name taken, or
+                ``against`` naming no record declared before.
 
         """
-        if (node is None) == (element is None) or name in {r.name for r in self.records}:
+        names = {r.name for r in self.records}
+        if (node is None) == (element is None) or name in names:
             msg = f'rths.record({name!r}): give a new name and one of node= or element='
+            raise OpenSeesModelError(msg)
+        if against is not None and against not in names:
+            msg = f'rths.record({name!r}): against={against!r} names no record declared before'
             raise OpenSeesModelError(msg)
         self.records.append(
             OpenSeesRecord(
@@ -156,6 +167,7 @@ class ModelDeclaration:
                 element=None if element is None else int(element),
                 response=tuple(response),
                 component=int(component),
+                against=against,
             )
         )
 
@@ -539,9 +551,13 @@ class OpenSeesStepper:
             raise IntegrationError(msg)
         self._d = d
         self.step = k + 1
-        for record in self._model.records:
-            self._recorded[record.name].append(self._response(record))
+        for name, value in self.responses().items():
+            self._recorded[name].append(value)
         return d
+
+    def responses(self) -> dict[str, float]:
+        """Each declared record at the current step's state (``{}``: none declared)."""
+        return {record.name: self._response(record) for record in self._model.records}
 
     def recorded(self) -> dict[str, FloatArray]:
         """Each declared record after each completed step (``k + 1`` for step ``k``)."""

@@ -54,23 +54,40 @@ class OpenSeesSetup(LoopSetup):
         return NumericalSubstructure(self)
 
     def exact_reference(self) -> FloatArray:
-        """The interface displacement of the model with the test bed in it, solved exactly."""
+        """The interface displacement of the model with the test bed in it, solved exactly.
+
+        Of the model as assembled at rest (its linear part); DOFs without mass (a force-based
+        element's rotations) are condensed out statically first.
+        """
         model, bed = self.model, self.model.test_bed
         e = np.zeros(model.size)
         e[model.interface] = 1.0
         outer = np.outer(e, e)
+        mass = model.mass + bed.mass_kg * outer
+        stiffness = model.stiffness + bed.stiffness_n_per_m * outer
+        damping = model.damping + bed.damping_n_s_per_m * outer
+        massless = ~np.any(mass != 0.0, axis=1)
+        massless[model.interface] = False  # imposed: kept whatever its mass
+        kept = np.flatnonzero(~massless)
+        transform = np.eye(model.size)[:, kept]
+        if massless.any():
+            gone = np.flatnonzero(massless)
+            transform[gone] = -np.linalg.solve(
+                stiffness[np.ix_(gone, gone)], stiffness[np.ix_(gone, kept)]
+            )
         whole = StructuralModel(
-            mass=model.mass + bed.mass_kg * outer,
-            stiffness=model.stiffness + bed.stiffness_n_per_m * outer,
-            damping=model.damping + bed.damping_n_s_per_m * outer,
-            influence=model.influence,
-            labels=model.labels,
-            interface=model.interface,
+            mass=transform.T @ mass @ transform,
+            stiffness=transform.T @ stiffness @ transform,
+            damping=transform.T @ damping @ transform,
+            influence=model.influence[kept],
+            labels=tuple(model.labels[i] for i in kept),
+            interface=int(np.flatnonzero(kept == model.interface)[0]),
         )
         return exact_interface_response(whole, self.ground.acceleration, rate_hz=self.rate_hz)
 
     def describe(self) -> dict[str, Any]:
-        """The model's description for the run's record."""
+        """The model's description for the run's record (its records when OpenSees steps it)."""
+        stepped = self.integrator == 'opensees'
         return {
             'opensees_model': str(self.model.path),
             'integrator': self.integrator,
@@ -78,4 +95,8 @@ class OpenSeesSetup(LoopSetup):
             'equations': self.model.size,
             'frequencies_hz': [float(f) for f in self.model.natural_frequencies_hz()[:2]],
             'ground': self.ground.description,
+            'records': [r.name for r in self.model.records] if stepped else [],
+            'hysteresis': [
+                [r.against, r.name] for r in self.model.records if stepped and r.against
+            ],
         }

@@ -49,12 +49,14 @@ from rths_msgs_py.contract import (
     TOPIC_INTERLOCK,
     TOPIC_MEASURED,
     TOPIC_NODE_STATE,
+    TOPIC_RECORDS,
     TOPIC_REFERENCE,
     TOPIC_RUN_INFO,
     TOPIC_RUN_STATE,
     ContractError,
     FloorsSample,
     LoopSample,
+    RecordsSample,
     new_run_id,
     run_state_payload,
 )
@@ -67,6 +69,7 @@ from rths_msgs_py.runtime.ros import (
     from_status,
     run_node,
     to_floors_state,
+    to_records_state,
     to_status,
     wait_until_acked,
     watchdog_period_s,
@@ -128,6 +131,11 @@ class SubstructureNode(Node):
             loop.publisher(loop_node, TOPIC_FLOORS)
             if isinstance(self._plan, PartitionedPlan)
             else None
+        )
+        responses = getattr(self._structure, 'responses', None)
+        self._responses = responses if responses is not None and responses() else None
+        self._records_pub = (
+            loop.publisher(loop_node, TOPIC_RECORDS) if self._responses is not None else None
         )
         self._measured_sub = loop.subscribe(
             loop_node, TOPIC_MEASURED, self._on_measured, on_error=self._on_loop_error
@@ -370,6 +378,10 @@ class SubstructureNode(Node):
         sample = LoopSample(step=step, position=position)
         self._desired_pub.publish(encode_loop_sample(sample, self._rate_hz))
         self._timing.sent_at(step, self._sent_at)
+        if self._records_pub is not None and self._responses is not None:  # for the record
+            self._records_pub.publish(
+                to_records_state(RecordsSample(step=step, values=self._responses()), self._rate_hz)
+            )
         if self._floors_pub is not None:  # for the record, after the loop's message
             self._floors_pub.publish(
                 to_floors_state(

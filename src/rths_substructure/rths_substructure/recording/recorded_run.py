@@ -26,6 +26,7 @@ from rths_msgs_py.contract import (
     TOPIC_FLOORS,
     TOPIC_MEASURED,
     TOPIC_NODE_STATE,
+    TOPIC_RECORDS,
     TOPIC_REFERENCE,
     TOPIC_RUN_INFO,
     TOPIC_RUN_STATE,
@@ -33,10 +34,12 @@ from rths_msgs_py.contract import (
     ContractError,
     FloorsSample,
     LoopSeries,
+    RecordsSample,
     StepAudit,
     decode_status,
     describe_run,
     floors_sample_of,
+    records_sample_of,
 )
 from rths_msgs_py.files import mapping_field, number_field, whole_number_field
 from rths_msgs_py.runtime.wire import decode_loop_sample
@@ -64,6 +67,7 @@ class RecordedRun:
     sent_ns: dict[str, np.ndarray] = field(default_factory=dict)
     storage_note: str = ''
     floors: list[FloorsSample] = field(default_factory=list, repr=False)
+    records: list[RecordsSample] = field(default_factory=list, repr=False)
     node_states: list[dict[str, Any]] = field(default_factory=list)
     adaptations: list[dict[str, Any]] = field(default_factory=list)
 
@@ -111,6 +115,18 @@ class RecordedRun:
                 numerical[sample.step] = sample.numerical
                 reference[sample.step] = sample.reference
         return numerical, reference
+
+    def records_on_grid(self) -> dict[str, np.ndarray]:
+        """Each recorded response of the numerical substructure per step (``nan``: missing).
+
+        Empty when the run has no ``/rths/substructure/records`` (a model that records none).
+        """
+        out: dict[str, np.ndarray] = {}
+        for sample in reversed(self.records):  # a duplicated step keeps its first arrival
+            if 0 <= sample.step < self.steps_run:
+                for name, value in sample.values.items():
+                    out.setdefault(name, np.full(self.steps_run, np.nan))[sample.step] = value
+        return dict(sorted(out.items()))
 
     def sent_on_grid(self, topic: str) -> np.ndarray:
         """When each step's message on ``topic`` was sent (the bag's time, s; ``nan`` if never)."""
@@ -183,6 +199,7 @@ class _Collected:
             for topic in (*LOOP_TOPICS, TOPIC_REFERENCE)
         }
         self.floors: list[FloorsSample] = []
+        self.records: list[RecordsSample] = []
         self.rate: float | None = None
         self.count = 0
         self.others = 0
@@ -204,13 +221,25 @@ class _Collected:
                 for message in early:
                     self.add(*message)
                 self.count -= len(early)
-        elif topic in self.columns or topic == TOPIC_FLOORS:
+        elif topic in self.columns or topic in (TOPIC_FLOORS, TOPIC_RECORDS):
             if self.rate is None:
                 self._early.append((topic, stamp, raw))
                 return
             try:
-                if topic == TOPIC_FLOORS:
+                if topic == TOPIC_RECORDS:
                     state: Any = TYPESTORE.deserialize_cdr(raw, TOPIC_TYPES[topic])
+                    self.records.append(
+                        records_sample_of(
+                            names=list(state.name),
+                            sec=state.header.stamp.sec,
+                            nanosec=state.header.stamp.nanosec,
+                            position=state.position,
+                            rate_hz=self.rate,
+                        )
+                    )
+                    return
+                if topic == TOPIC_FLOORS:
+                    state = TYPESTORE.deserialize_cdr(raw, TOPIC_TYPES[topic])
                     self.floors.append(
                         floors_sample_of(
                             names=list(state.name),
@@ -368,6 +397,7 @@ def read_run(path: Path) -> RecordedRun:
         sent_ns={t: collected.sent_ns(t) for t in collected.columns},
         storage_note=note,
         floors=collected.floors,
+        records=collected.records,
         node_states=status[TOPIC_NODE_STATE],
         adaptations=status[TOPIC_ADAPTATION],
     )

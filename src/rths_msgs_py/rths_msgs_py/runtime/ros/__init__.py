@@ -47,6 +47,7 @@ from rths_msgs_py.runtime.ros.messages import (
     from_status,
     to_floors_state,
     to_joint_state,
+    to_records_state,
     to_status,
 )
 from rths_msgs_py.runtime.ros.parameters import declare_parameters, descriptor_of
@@ -100,6 +101,7 @@ __all__ = [
     'should_answer_step',
     'to_floors_state',
     'to_joint_state',
+    'to_records_state',
     'to_status',
     'use_rths_transports',
     'wait_until_acked',

@@ -15,6 +15,7 @@ from rths_msgs_py.contract import (
     INTERFACE_JOINT,
     FloorsSample,
     LoopSample,
+    RecordsSample,
     decode_status,
     encode_status,
     floor_joint_names,
@@ -85,6 +86,17 @@ def from_floors_state(msg: Any, rate_hz: float) -> FloorsSample:
         position=msg.position,
         rate_hz=rate_hz,
     )
+
+
+def to_records_state(sample: RecordsSample, rate_hz: float) -> JointState:
+    """Build the ``/rths/substructure/records`` message of ``sample``."""
+    msg = JointState()
+    sec, nanosec = split_stamp(step_to_stamp_ns(sample.step, rate_hz))
+    msg.header.stamp.sec = sec
+    msg.header.stamp.nanosec = nanosec
+    msg.name = list(sample.values)
+    msg.position = list(sample.values.values())
+    return msg
 
 
 def to_status(payload: dict[str, Any]) -> String:
