@@ -149,11 +149,10 @@ def test_a_config_above_the_limit_is_refused_before_the_test_starts(tmp_path):
     proc = run_rths(
         'run', _above_the_limit(tmp_path), '--out', out, '--no-figures', env=isolated_env()
     )
-    assert proc.returncode != 0
+    assert proc.returncode == 2  # refused before anything ran: no analysis to write
     said = proc.stdout + proc.stderr
     assert 'loop_container refused its configuration: fir: ' in said  # composed: lock-step
     assert 'above gain_limit 1000' in said
-    assert 'the run never started' in said
 
 
 def test_the_zero_table_places_each_zero_against_the_data():

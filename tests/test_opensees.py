@@ -307,3 +307,19 @@ def test_the_yielding_frame_through_the_graph_records_its_hysteresis(tmp_path, s
     np.testing.assert_array_equal(x, records['drift_m'])
     np.testing.assert_array_equal(y, records['base_shear_n'])
     assert_no_process_left(out)
+
+
+@pytest.mark.ros
+def test_a_model_whose_reference_fails_is_refused_before_the_test_starts(tmp_path):
+    """The FAILING model breaks under the perfect transfer system too: its reference (the node
+    simulates it before step 0) cannot be made, so the test is refused with OpenSees's reason,
+    before any step is sent."""
+    config = _stepped(tmp_path, _script(tmp_path, FAILING), seconds=8.0)
+    out = tmp_path / 'out'
+    proc = run_rths('run', config, '--out', out, '--no-figures', env=isolated_env(), timeout=300)
+    assert proc.returncode == 2, proc.stdout + proc.stderr
+    said = proc.stdout + proc.stderr
+    assert 'refused its configuration: the reference simulation failed: OpenSees could not' in said
+    assert 'analyze failed: ' in said
+    assert not (out / 'analysis.json').exists()
+    assert_no_process_left(out)

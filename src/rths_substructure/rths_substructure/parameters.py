@@ -19,7 +19,7 @@ from rths_msgs_py.runtime.realtime import REALTIME_PARAMETERS
 from rths_msgs_py.status import STATUS_FILE
 from rths_substructure.dynamics.frame_files import load_frame
 from rths_substructure.dynamics.ground_motion import GroundMotion, blwn_motion, record_motion
-from rths_substructure.dynamics.integrators import INTEGRATORS
+from rths_substructure.dynamics.integrators import INTEGRATORS, IntegrationError
 from rths_substructure.dynamics.partitioned import (
     FrameCase,
     PartitionedLoop,
@@ -390,8 +390,18 @@ class StructurePlan:
 
     @cached_property
     def reference(self) -> ReferenceResponse:
-        """The reference response at the interface."""
-        return self.setup.reference()
+        """The reference response at the interface.
+
+        Raises:
+            SubstructureConfigError: The reference cannot be simulated (its integration
+                failed, e.g. an OpenSees model's analysis step): the test cannot be judged.
+
+        """
+        try:
+            return self.setup.reference()
+        except IntegrationError as err:
+            msg = f'the reference simulation failed: {err}'
+            raise SubstructureConfigError(msg) from err
 
     @cached_property
     def band_hz(self) -> tuple[float, float]:

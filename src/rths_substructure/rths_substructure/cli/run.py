@@ -5,10 +5,14 @@ from __future__ import annotations
 import argparse
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from rths_msgs_py.errors import ExitCode
 from rths_substructure.cli.common import fail, write_json
 from rths_substructure.cli.options import domain_id
+
+if TYPE_CHECKING:
+    from rths_substructure.graph.launch import RunResult
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
@@ -62,21 +66,12 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 def cmd_run(args: argparse.Namespace) -> int:
     """``rths run``."""
-    from rths_substructure.analysis.report import paper_comparison, write_report
-    from rths_substructure.analysis.run import AnalysisError, analyze_run, format_table
     from rths_substructure.experiment.config import (
         ExperimentError,
         load_experiment,
         require_test,
     )
-    from rths_substructure.graph.launch import (
-        CONTAINER,
-        LiveOptions,
-        describe_exit,
-        run_experiment,
-    )
-    from rths_substructure.recording.recorded_run import read_run
-    from rths_substructure.recording.salvage import BagReadError
+    from rths_substructure.graph.launch import LiveOptions, run_experiment
 
     try:
         experiment = load_experiment(Path(args.config))
@@ -101,6 +96,16 @@ def cmd_run(args: argparse.Namespace) -> int:
         )
     except ValueError as err:
         return fail(str(err))
+    _say_how_it_ended(result, out)
+    if result.fault and result.substructure_code == ExitCode.REFUSED:
+        return ExitCode.REFUSED  # no step ran: nothing to analyse
+    return _analyse_and_report(result, out, config=str(args.config), figures=not args.no_figures)
+
+
+def _say_how_it_ended(result: RunResult, out: Path) -> None:
+    """The close overruns, the fault or the abort, on stderr."""
+    from rths_substructure.graph.launch import CONTAINER, describe_exit
+
     for name, (decided, ended) in result.close_overruns.items():
         print(
             f'note: {name} ended its run with code {decided}, then its close overran and was '
@@ -113,6 +118,15 @@ def cmd_run(args: argparse.Namespace) -> int:
     elif result.substructure_code != ExitCode.OK:
         log = CONTAINER if result.composed else 'substructure'
         print(f'test aborted (see {out / "logs" / f"{log}.log"})', file=sys.stderr)
+
+
+def _analyse_and_report(result: RunResult, out: Path, *, config: str, figures: bool) -> int:
+    """Read the bag, write analysis.json and the report, print the table; the exit code."""
+    from rths_substructure.analysis.report import paper_comparison, write_report
+    from rths_substructure.analysis.run import AnalysisError, analyze_run, format_table
+    from rths_substructure.recording.recorded_run import read_run
+    from rths_substructure.recording.salvage import BagReadError
+
     try:
         run = read_run(result.bag)
         analysis = analyze_run(run)
@@ -126,7 +140,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     )
     table = format_table(analysis)
     write_json(out / 'analysis.json', analysis.as_json())
-    write_report(run, analysis, out, config=str(args.config), draw_figures=not args.no_figures)
+    write_report(run, analysis, out, config=config, draw_figures=figures)
     print(table)
     for line in paper_comparison(analysis):
         print(line)

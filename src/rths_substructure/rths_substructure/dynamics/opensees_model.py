@@ -289,7 +289,11 @@ def _where(path: Path, err: BaseException) -> str:
     return f'{path}:{frames[-1].lineno}' if frames else str(path)
 
 
-def _run_script(path: Path, ops: ModuleType) -> ModelDeclaration:
+def _run_script(path: Path, ops: ModuleType, *, log: Path | None = None) -> ModelDeclaration:
+    """Run the script's ``build`` in OpenSees's emptied domain.
+
+    An error names the file and line, and OpenSees's last words from ``log`` if given.
+    """
     if not path.is_file():
         msg = f'opensees.model: {path} is not a file'
         raise OpenSeesModelError(msg)
@@ -310,9 +314,19 @@ def _run_script(path: Path, ops: ModuleType) -> ModelDeclaration:
     except OpenSeesModelError:
         raise
     except Exception as err:
-        msg = f'opensees.model: {_where(path, err)}: {type(err).__name__}: {err}'
+        said = _last_lines(log) if log is not None else ''
+        msg = f'opensees.model: {_where(path, err)}: {type(err).__name__}: {err}' + (
+            f' (OpenSees: {said})' if said else ''
+        )
         raise OpenSeesModelError(msg) from err
     return declared
+
+
+def _quiet_log(ops: ModuleType) -> Path:
+    """A file for OpenSees's messages, not echoed: loading a model keeps the console clean."""
+    log = Path(tempfile.mkstemp(prefix='rths-opensees-load-', suffix='.log')[1])
+    ops.logFile(str(log), '-noEcho')
+    return log
 
 
 def _system_matrix(ops: ModuleType, m: float, c: float, k: float) -> FloatArray:
@@ -389,7 +403,16 @@ def load_opensees_model(path: Path) -> OpenSeesModel:
     """
     path = Path(path)
     ops = _openseespy()
-    declared = _run_script(path, ops)
+    log = _quiet_log(ops)
+    try:
+        return _read_model(path, ops, log)
+    finally:
+        log.unlink(missing_ok=True)
+
+
+def _read_model(path: Path, ops: ModuleType, log: Path) -> OpenSeesModel:
+    """:func:`load_opensees_model` once OpenSees's messages go to ``log``."""
+    declared = _run_script(path, ops, log=log)
     interface, direction, bed = _checked(declared, path)
     if interface.node not in ops.getNodeTags():
         msg = f'opensees.model: {path}: rths.interface: the model has no node {interface.node}'
