@@ -323,3 +323,14 @@ def test_a_model_whose_reference_fails_is_refused_before_the_test_starts(tmp_pat
     assert 'analyze failed: ' in said
     assert not (out / 'analysis.json').exists()
     assert_no_process_left(out)
+
+
+def test_the_opensees_bench_times_every_case_beside_the_built_in_frame(capsys):
+    from rths_substructure.bench.opensees import CASES, bench_opensees
+
+    costs = bench_opensees(config_dir=CONFIG, steps=64)
+    assert list(costs) == [label for label, _, _ in CASES]
+    assert all(0.0 < cost < 1e5 for cost in costs.values())
+    printed = capsys.readouterr().out
+    assert 'x the built-in frame' in printed
+    assert printed.count('\n') == 1 + len(CASES)

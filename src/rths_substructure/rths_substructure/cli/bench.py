@@ -20,6 +20,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
             'throughput',
             'loop',
             'filter',
+            'opensees',
             'identify',
             'sweep',
             'vrths',
@@ -67,6 +68,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
     from rths_substructure.bench.loop import bench_loop
     from rths_substructure.bench.main_job import bench_main
     from rths_substructure.bench.memory import bench_memory, bench_plan
+    from rths_substructure.bench.opensees import bench_opensees
     from rths_substructure.bench.throughput import bench_throughput
     from rths_substructure.bench.vrths import bench_vrths
 
@@ -76,6 +78,8 @@ def cmd_bench(args: argparse.Namespace) -> int:
         bench_loop(seconds=args.loop_seconds, domain_id=args.domain_id)
     if args.which in ('all', 'filter'):
         bench_filter()
+    if args.which in ('all', 'opensees'):
+        bench_opensees(config_dir=Path('config'))
     if args.which in ('all', 'identify', 'sweep'):
         bench_identify(model_out=args.model)
     if args.which in ('all', 'sweep'):
