@@ -302,6 +302,7 @@ def test_the_yielding_frame_through_the_graph_records_its_hysteresis(tmp_path, s
     assert all(np.all(np.isfinite(v)) and v.size == 4096 for v in records.values())
     assert records['drift_m'][0] == 0.0  # step 0: the model at rest
     assert np.max(np.abs(records['drift_m'])) > 1e-3
+    assert 'paper: ' not in proc.stdout  # a user's model is not the paper's frame file
     (panel,) = saved_figures['substructure_hysteresis.png']
     x, y = panel.lines['base_shear_n against drift_m']
     np.testing.assert_array_equal(x, records['drift_m'])

@@ -63,13 +63,14 @@ def paper_comparison(analysis: RunAnalysis) -> list[str]:
     """Lines comparing a run with the paper: Table 4 (BLWN tracking) or Section 6.2 (RTHS).
 
     Only for the paper's plants (:data:`PAPER_PLANTS`, or a bag that does not name its plant):
-    a user's own plant is not the paper's actuator, and its figures are not the paper's.
+    a user's own plant is not the paper's actuator, and its figures are not the paper's; nor is
+    a user's OpenSees model the paper's frame file.
     """
     if analysis.plant and analysis.plant not in PAPER_PLANTS:
         return []
     signal = analysis.signal
     if signal.get('source') == 'structure':
-        return _rths_comparison(analysis)
+        return [] if 'opensees_model' in signal else _rths_comparison(analysis)
     if signal.get('source') != 'blwn':
         return []
     row = table4_row(signal.get('bandwidth_hz', -1))
