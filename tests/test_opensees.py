@@ -56,6 +56,7 @@ def _opensees_config(tmp_path: Path, *, seconds: float | None = None) -> Path:
     return config
 
 
+@pytest.mark.slow
 def test_the_el_centro_rths_of_the_opensees_frame_is_the_frame_files():
     """The paper's El Centro RTHS with the FIR, the frame from OpenSees against the frame file:
     the same loop to 1e-9 (1e-11 measured), the same RTHS error."""
@@ -183,6 +184,7 @@ def _stepped(tmp_path: Path, model: Path, *, seconds: float, peak_g: float | Non
     return config
 
 
+@pytest.mark.slow
 def test_opensees_stepping_the_paper_frame_gives_the_frame_files_rths_error(tmp_path):
     """OpenSees's Newmark (operator-splitting form of the measured force) against rths's CR on
     the frame file: the El Centro RTHS error within 0.05 percentage points (10 s of record)."""
@@ -228,6 +230,7 @@ def _perfect_loop(model_file: Path, *, peak_g: float, seconds: float) -> dict[st
     return stepper.recorded()
 
 
+@pytest.mark.slow
 def test_the_fibre_column_yields_where_the_elastic_one_does_not():
     """El Centro at 0.15 g, 8 s: the Steel02 column's base shear saturates and its hysteresis
     dissipates energy; the elastic column's shear grows on and its loop stores, not spends."""
