@@ -1,7 +1,8 @@
 # The paper's frame with a right column that yields (opensees/paper_frame_nonlinear.py:
 # Steel02 fibre sections), stepped by OpenSees (Newmark, three Newton iterations a step),
 # under El Centro 1940 NS at 0.15 g (the column's base shear saturates near 95 kN, 2.2 % drift),
-# with the FIR compensator of rths_elcentro_fir.yaml.
+# with the FIR compensator of rths_elcentro_fir.yaml; the reference is the whole frame with the
+# test bed modelled, stepped by OpenSees.
 /**:
   ros__parameters:
     loop_rate_hz: 1024.0
@@ -11,6 +12,7 @@ substructure:
     mode: opensees
     opensees:
       model: opensees/paper_frame_nonlinear.py
+      reference: model  # the reference: the whole yielding frame with the test bed, by OpenSees
     structure:
       integrator: opensees
     ground:

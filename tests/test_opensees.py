@@ -300,6 +300,7 @@ def test_the_yielding_frame_through_the_graph_records_its_hysteresis(tmp_path, s
         np.testing.assert_allclose(
             recorded[name], expected, rtol=0, atol=1e-9 * np.max(np.abs(expected)), err_msg=name
         )
+    assert run.run_info['signal']['reference_from'] == 'model'  # the whole frame, by OpenSees
     records = run.records_on_grid()
     assert sorted(records) == ['base_shear_n', 'drift_m']
     assert all(np.all(np.isfinite(v)) and v.size == 4096 for v in records.values())
@@ -338,3 +339,27 @@ def test_the_opensees_bench_times_every_case_beside_the_built_in_frame(capsys):
     printed = capsys.readouterr().out
     assert 'x the built-in frame' in printed
     assert printed.count('\n') == 1 + len(CASES)
+
+
+def test_the_reference_from_the_model_is_the_frame_with_its_test_bed_solved_by_opensees(tmp_path):
+    """``opensees.reference: model``: the script's whole frame (the test bed modelled) stepped
+    by OpenSees. It is the monolithic frame's exact response to 1e-3 of its peak, and the RTHS
+    error against it is the loop reference's to 0.05 percentage points."""
+    config = _opensees_config(tmp_path, seconds=10.0)
+    doc = yaml.safe_load(config.read_text())
+    doc['substructure']['ros__parameters']['opensees']['reference'] = 'model'
+    by_model = tmp_path / 'by_model.yaml'
+    by_model.write_text(yaml.safe_dump(doc))
+    loop, model = load_experiment(config), load_experiment(by_model)
+    assert model.plan.description['reference_from'] == 'model'
+    ours = model.plan.reference
+    exact = model.plan.setup.exact_reference()
+    peak = np.max(np.abs(exact))
+    assert np.max(np.abs(ours.displacement - exact)) < 1e-3 * peak
+    assert not np.array_equal(ours.displacement, loop.plan.reference.displacement)
+    run = loop.run_in_process()
+    against_model = relative_rms_error(run.displacement, ours.displacement)
+    against_loop = relative_rms_error(run.displacement, loop.plan.reference.displacement)
+    assert abs(against_model - against_loop) < 0.05, (against_model, against_loop)
+    # the specimen's force is its spring's: the test bed's stiffness times the displacement
+    np.testing.assert_allclose(ours.force, 1403000.0 * ours.displacement, rtol=1e-9, atol=1e-9)

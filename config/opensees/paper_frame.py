@@ -7,6 +7,10 @@ the upper-left joint is released (a node of its own tied to the joint in transla
 floor is a rigid diaphragm (every beam node tied to the interface's sway); the removed column's
 axial stiffness is kept as a rigid vertical support at the interface node.
 
+Built with ``rths.part == 'reference'`` it is the whole frame instead: the test bed modelled at
+the interface (its mass on the node, its spring, and a dashpot for its stiffness's Rayleigh
+damping and its own), its force read as the spring's.
+
 Two numbers come from rths's solution of the frame file (``load_frame(...).partition()``): the
 slab's mass per length, which puts the whole frame's first mode at 0.480 Hz, and the Rayleigh
 coefficients for 5 % in the first two modes of the frame with the test bed. The numerical
@@ -59,12 +63,21 @@ def build(ops, rths):
     ops.equalDOF(INTERFACE, RELEASED, 1, 2)  # pinned: translations shared, rotation free
     for node in beam[1:]:
         ops.equalDOF(INTERFACE, node, 1)  # the rigid diaphragm
-    ops.mass(INTERFACE, SLAB_MASS_PER_LENGTH * SPAN, 0.0, 0.0)  # the slab, on the diaphragm
+    # the slab on the diaphragm, and in the reference the test bed's mass (ops.mass sets a
+    # node's mass, it does not add to it)
+    bed_mass = BED['mass_kg'] if rths.part == 'reference' else 0.0
+    ops.mass(INTERFACE, SLAB_MASS_PER_LENGTH * SPAN + bed_mass, 0.0, 0.0)
     ops.rayleigh(A0, A1, 0.0, 0.0)
-    # the Rayleigh damping of the test bed's mass and stiffness, which the numerical part keeps
     ops.node(GROUND, 0.0, HEIGHT)
     ops.fix(GROUND, 1, 1, 1)
-    bed_damping = A0 * BED['mass_kg'] + A1 * BED['stiffness_n_per_m'] - BED['damping_n_s_per_m']
+    if rths.part == 'reference':  # the whole frame: the test bed modelled at the interface
+        ops.uniaxialMaterial('Elastic', 2, BED['stiffness_n_per_m'])
+        ops.element('zeroLength', 901, GROUND, INTERFACE, '-mat', 2, '-dir', 1)
+        rths.specimen_force(element=901, response=('basicForce',))
+        # the Rayleigh damping of the bed's stiffness, and its own (its mass has alphaM)
+        bed_damping = A1 * BED['stiffness_n_per_m'] + BED['damping_n_s_per_m']
+    else:  # the Rayleigh damping of the test bed's mass and stiffness, kept numerically
+        bed_damping = A0 * BED['mass_kg'] + A1 * BED['stiffness_n_per_m'] - BED['damping_n_s_per_m']
     ops.uniaxialMaterial('Viscous', 1, bed_damping, 1.0)
     ops.element('zeroLength', 900, GROUND, INTERFACE, '-mat', 1, '-dir', 1)
     rths.interface(node=INTERFACE, dof=1)

@@ -5,7 +5,8 @@ of W12x19 fibre sections (flanges and web, A992 steel: Steel02 with a yield stre
 1 % hardening), five Gauss-Lobatto points each. The beam, the slab, the ties and the damping
 are paper_frame.py's (its Rayleigh stiffness part on the initial stiffness: the column's
 yielding adds no damping). OpenSees steps it (``structure.integrator: opensees``): Newmark
-average acceleration, three Newton iterations a step.
+average acceleration, three Newton iterations a step. Built with ``rths.part == 'reference'`` it
+is the whole frame, the test bed modelled as in paper_frame.py.
 """
 
 from pathlib import Path
@@ -59,15 +60,20 @@ def build(ops, rths):
     ops.equalDOF(INTERFACE, RELEASED, 1, 2)
     for node in beam[1:]:
         ops.equalDOF(INTERFACE, node, 1)
-    ops.mass(INTERFACE, LINEAR['SLAB_MASS_PER_LENGTH'] * SPAN, 0.0, 0.0)
-    ops.rayleigh(LINEAR['A0'], 0.0, LINEAR['A1'], 0.0)
     bed = LINEAR['BED']
+    bed_mass = bed['mass_kg'] if rths.part == 'reference' else 0.0
+    ops.mass(INTERFACE, LINEAR['SLAB_MASS_PER_LENGTH'] * SPAN + bed_mass, 0.0, 0.0)
+    ops.rayleigh(LINEAR['A0'], 0.0, LINEAR['A1'], 0.0)
     ops.node(GROUND, 0.0, HEIGHT)
     ops.fix(GROUND, 1, 1, 1)
-    bed_damping = (
-        LINEAR['A0'] * bed['mass_kg'] + LINEAR['A1'] * bed['stiffness_n_per_m']
-        - bed['damping_n_s_per_m']
-    )  # fmt: skip
+    a0, a1 = LINEAR['A0'], LINEAR['A1']
+    if rths.part == 'reference':  # the whole frame, the test bed modelled (paper_frame.py)
+        ops.uniaxialMaterial('Elastic', 3, bed['stiffness_n_per_m'])
+        ops.element('zeroLength', 901, GROUND, INTERFACE, '-mat', 3, '-dir', 1)
+        rths.specimen_force(element=901, response=('basicForce',))
+        bed_damping = a1 * bed['stiffness_n_per_m'] + bed['damping_n_s_per_m']
+    else:
+        bed_damping = a0 * bed['mass_kg'] + a1 * bed['stiffness_n_per_m'] - bed['damping_n_s_per_m']
     ops.uniaxialMaterial('Viscous', 1, bed_damping, 1.0)
     ops.element('zeroLength', 900, GROUND, INTERFACE, '-mat', 1, '-dir', 1)
     rths.interface(node=INTERFACE, dof=1)

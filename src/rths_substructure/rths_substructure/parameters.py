@@ -110,6 +110,17 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
         path=True,
     ),
     ParameterSpec(
+        name='opensees.reference',
+        default='loop',
+        description=(
+            'OpenSees mode: loop: the reference is the loop with a perfect transfer system; '
+            "model: the script's whole structure (rths.part == 'reference', the specimen "
+            'modelled) stepped by OpenSees.'
+        ),
+        read_only=True,
+        choices=('loop', 'model'),
+    ),
+    ParameterSpec(
         name='structure.integrator',
         default='cr',
         description=(
@@ -534,7 +545,10 @@ def plan_opensees(given: Mapping[str, Any], *, base_dir: Path | None = None) -> 
         raise SubstructureConfigError(msg)
     ground = plan_ground_motion(values, base_dir=base_dir)
     setup = OpenSeesSetup(
-        model=model, ground=ground, integrator=str(values['structure.integrator'])
+        model=model,
+        ground=ground,
+        integrator=str(values['structure.integrator']),
+        reference_from=str(values['opensees.reference']),
     )
     return StructurePlan(
         setup=setup,

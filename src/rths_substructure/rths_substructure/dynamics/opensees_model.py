@@ -51,6 +51,7 @@ __all__ = [
     'OpenSeesRecord',
     'OpenSeesStepper',
     'load_opensees_model',
+    'opensees_reference',
 ]
 
 
@@ -103,10 +104,22 @@ class OpenSeesAnalysis:
     iterations: int = 1
 
 
-class ModelDeclaration:
-    """What a model script declares to rths (the ``rths`` argument of ``build(ops, rths)``)."""
+PARTS = ('numerical', 'reference')
+"""What a script is asked to build (``rths.part``): the numerical substructure, or the whole
+structure with a model of the specimen at the interface (the reference)."""
 
-    def __init__(self) -> None:
+
+class ModelDeclaration:
+    """What a model script declares to rths (the ``rths`` argument of ``build(ops, rths)``).
+
+    Attributes:
+        part: What rths asks the script to build (:data:`PARTS`).
+
+    """
+
+    def __init__(self, *, part: str = 'numerical') -> None:
+        self.part = part
+        self.specimen: OpenSeesRecord | None = None
         self.interface_dof: _Interface | None = None
         self.ground_direction: int | None = None
         self.bed: Specimen | None = None
@@ -169,6 +182,21 @@ class ModelDeclaration:
                 component=int(component),
                 against=against,
             )
+        )
+
+    def specimen_force(
+        self, *, element: int, response: Sequence[str] = ('force',), component: int = 0
+    ) -> None:
+        """Where the reference model's specimen force is read (``rths.part == 'reference'``).
+
+        Component ``component`` of ``ops.eleResponse(element, *response)``: the force the
+        specimen element carries, as a load cell at the interface would read it.
+        """
+        self.specimen = OpenSeesRecord(
+            name='specimen_force',
+            element=int(element),
+            response=tuple(response),
+            component=int(component),
         )
 
     def analysis(
@@ -289,7 +317,9 @@ def _where(path: Path, err: BaseException) -> str:
     return f'{path}:{frames[-1].lineno}' if frames else str(path)
 
 
-def _run_script(path: Path, ops: ModuleType, *, log: Path | None = None) -> ModelDeclaration:
+def _run_script(
+    path: Path, ops: ModuleType, *, log: Path | None = None, part: str = 'numerical'
+) -> ModelDeclaration:
     """Run the script's ``build`` in OpenSees's emptied domain.
 
     An error names the file and line, and OpenSees's last words from ``log`` if given.
@@ -302,7 +332,7 @@ def _run_script(path: Path, ops: ModuleType, *, log: Path | None = None) -> Mode
         msg = f'opensees.model: {path} is not a Python script'
         raise OpenSeesModelError(msg)
     module = importlib.util.module_from_spec(spec)
-    declared = ModelDeclaration()
+    declared = ModelDeclaration(part=part)
     try:
         spec.loader.exec_module(module)
         build = getattr(module, 'build', None)
@@ -310,6 +340,7 @@ def _run_script(path: Path, ops: ModuleType, *, log: Path | None = None) -> Mode
             msg = f'opensees.model: {path} defines no build(ops, rths) function'
             raise OpenSeesModelError(msg)
         ops.wipe()
+        _DOMAIN[0] = None  # a stepper of the model OpenSees held is gone with it
         build(ops, declared)
     except OpenSeesModelError:
         raise
@@ -590,8 +621,7 @@ class OpenSeesStepper:
         ops = self._ops
         if record.node is not None:
             return float(ops.nodeDisp(record.node, record.dof))
-        values = ops.eleResponse(record.element, *record.response)
-        return float(values[record.component]) if len(values) > record.component else math.nan
+        return _element_response(ops, record)
 
 
 def _last_lines(path: Path, count: int = 3) -> str:
@@ -608,3 +638,65 @@ def _free_tags(ops: ModuleType) -> dict[str, int]:
     element = max(ops.getEleTags(), default=0) + 1
     return {'material': 990001, 'element': element, 'series': 990001, 'pattern': 990001,
             'parameter': 990001}  # fmt: skip
+
+
+def _element_response(ops: ModuleType, record: OpenSeesRecord) -> float:
+    values = ops.eleResponse(record.element, *record.response)
+    return float(values[record.component]) if len(values) > record.component else math.nan
+
+
+def opensees_reference(
+    model: OpenSeesModel, *, ground_accel: FloatArray, rate_hz: float
+) -> tuple[FloatArray, FloatArray]:
+    """The reference simulated by OpenSees: the script's whole structure under the record.
+
+    The script is built with ``rths.part == 'reference'`` (the specimen modelled at the
+    interface, its force declared with ``rths.specimen_force``) and stepped with its declared
+    analysis under the ground motion alone. Returns the interface displacement and the
+    specimen's force at each step (before that step's analysis: the state at step ``k``).
+
+    Raises:
+        OpenSeesModelError: The script declares no analysis or no specimen force for its
+            reference, or its build fails.
+        IntegrationError: An analysis step failed (OpenSees's message).
+
+    """
+    ops = _openseespy()
+    log = Path(tempfile.mkstemp(prefix='rths-opensees-reference-', suffix='.log')[1])
+    ops.logFile(str(log))
+    try:
+        declared = _run_script(model.path, ops, log=log, part='reference')
+        if declared.stepping is None or declared.specimen is None:
+            msg = (
+                f'opensees.reference: model: {model.path} must declare rths.analysis(...) and, '
+                "when rths.part == 'reference', rths.specimen_force(...)"
+            )
+            raise OpenSeesModelError(msg)
+        dt = 1.0 / rate_hz
+        ground = np.asarray(ground_accel, dtype=float)
+        tags = _free_tags(ops)
+        ops.timeSeries('Path', tags['series'], '-dt', dt, '-values', *ground)
+        ops.pattern('UniformExcitation', tags['pattern'], model.ground_direction, '-accel',
+                    tags['series'])  # fmt: skip
+        ops.constraints('Transformation')
+        ops.numberer('RCM')
+        ops.system('UmfPack')
+        ops.test('FixedNumIter', declared.stepping.iterations)
+        ops.algorithm(*declared.stepping.algorithm)
+        ops.integrator(*declared.stepping.integrator)
+        ops.analysis('Transient')
+        displacement = np.empty(ground.size)
+        force = np.empty(ground.size)
+        for k in range(ground.size):
+            displacement[k] = ops.nodeDisp(model.interface_node, model.interface_dof)
+            force[k] = _element_response(ops, declared.specimen)
+            if k + 1 < ground.size and ops.analyze(1, dt) != 0:
+                said = _last_lines(log)
+                msg = (
+                    f'OpenSees could not complete step {k} of the reference of {model.path}: '
+                    'analyze failed' + (f': {said}' if said else '')
+                )
+                raise IntegrationError(msg)
+        return displacement, force
+    finally:
+        log.unlink(missing_ok=True)

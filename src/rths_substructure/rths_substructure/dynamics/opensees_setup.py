@@ -12,10 +12,15 @@ from rths_msgs_py.models.specimen import Specimen
 from rths_substructure.dynamics.frame import StructuralModel
 from rths_substructure.dynamics.ground_motion import GroundMotion
 from rths_substructure.dynamics.integrators import EquationOfMotion
-from rths_substructure.dynamics.opensees_model import OpenSeesModel, OpenSeesStepper
+from rths_substructure.dynamics.opensees_model import (
+    OpenSeesModel,
+    OpenSeesStepper,
+    opensees_reference,
+)
 from rths_substructure.dynamics.structure import (
     LoopSetup,
     NumericalSubstructure,
+    ReferenceResponse,
     exact_interface_response,
 )
 
@@ -29,12 +34,25 @@ class OpenSeesSetup(LoopSetup):
         ground: The ground motion at the loop rate.
         integrator: ``cr`` or ``newmark`` (rths's integrators on the model's ``M``, ``C``,
             ``K``), or ``opensees`` (OpenSees steps the model, as its script declares).
+        reference_from: ``loop`` (the loop with a perfect transfer system and the declared
+            test bed) or ``model`` (the script's whole structure, its specimen modelled,
+            stepped by OpenSees: :func:`opensees_reference`).
 
     """
 
     model: OpenSeesModel
     ground: GroundMotion
     integrator: str = 'cr'
+    reference_from: str = 'loop'
+
+    def reference(self) -> ReferenceResponse:
+        """The reference, from the loop (:meth:`LoopSetup.reference`) or from the model."""
+        if self.reference_from != 'model':
+            return super().reference()
+        displacement, force = opensees_reference(
+            self.model, ground_accel=self.ground.acceleration, rate_hz=self.rate_hz
+        )
+        return ReferenceResponse(displacement=displacement, force=force, rate_hz=self.rate_hz)
 
     @property
     def test_bed(self) -> Specimen:
@@ -91,6 +109,7 @@ class OpenSeesSetup(LoopSetup):
         return {
             'opensees_model': str(self.model.path),
             'integrator': self.integrator,
+            'reference_from': self.reference_from,
             'interface': self.model.labels[self.model.interface],
             'equations': self.model.size,
             'frequencies_hz': [float(f) for f in self.model.natural_frequencies_hz()[:2]],
