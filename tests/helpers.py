@@ -119,11 +119,12 @@ def assert_no_process_left(out: Path, env: dict[str, str] | None = None) -> None
 
 
 IN_PROCESS_VERBS = frozenset(
-    {'analyze', 'design', 'docs', 'export', 'identify', 'main', 'run', 'study', 'vrths'}
+    {'analyze', 'design', 'docs', 'export', 'identify', 'main', 'param', 'run', 'study', 'vrths'}
 )
 """Verbs :func:`run_rths` calls through ``main(argv)`` in this process: no process boundary of
-their own is under test (``rths run`` still starts its nodes as processes). ``rths param``
-(an rclpy client) and ``--help`` (the installed script) run as processes."""
+their own is under test (``rths run`` still starts its nodes as processes; ``rths param`` inits
+and shuts down rclpy's default context around its call). ``--help`` (the installed script)
+runs as a process."""
 _DEFAULT_WARNING_FILTERS = (
     ('default', DeprecationWarning, '__main__'),
     ('ignore', DeprecationWarning, ''),

@@ -185,7 +185,9 @@ def test_the_actuator_on_another_host_over_a_veth_pair(tmp_path, two_hosts):
     from rths_substructure.graph.launch import node_argv
 
     host_a, host_b = two_hosts
-    config = write_experiment(tmp_path / 'remote.yaml', duration_s=4.0)
+    config = write_experiment(
+        tmp_path / 'remote.yaml', duration_s=2.0
+    )  # what crosses, not how long
     env = isolated_env()
     env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'SUBNET'
     env['FASTDDS_BUILTIN_TRANSPORTS'] = 'UDPv4'  # no shared memory: every byte crosses the veth

@@ -281,13 +281,13 @@ def test_a_failed_analysis_step_stops_the_run_at_that_step_with_opensees_message
 
 @pytest.mark.ros
 def test_the_yielding_frame_through_the_graph_records_its_hysteresis(tmp_path, saved_figures):
-    """The nonlinear example (Steel02 fibre column, OpenSees stepping, the FIR), 4 s through the
+    """The nonlinear example (Steel02 fibre column, OpenSees stepping, the FIR), 3 s through the
     node graph: the in-process loop to 1e-9, the column's drift and base shear recorded at
     every step, and the report's hysteresis drawn from them."""
     config = tmp_path / 'nonlinear.yaml'
     write_run_config(load_experiment(CONFIG / 'rths_elcentro_fir_opensees_nonlinear.yaml'), config)
     doc = yaml.safe_load(config.read_text())
-    doc['substructure']['ros__parameters']['ground']['max_duration_s'] = 4.0
+    doc['substructure']['ros__parameters']['ground']['max_duration_s'] = 3.0
     config.write_text(yaml.safe_dump(doc))
     out = tmp_path / 'out'
     proc = run_rths('run', config, '--out', out, env=isolated_env(), timeout=300)
@@ -303,7 +303,7 @@ def test_the_yielding_frame_through_the_graph_records_its_hysteresis(tmp_path, s
     assert run.run_info['signal']['reference_from'] == 'model'  # the whole frame, by OpenSees
     records = run.records_on_grid()
     assert sorted(records) == ['base_shear_n', 'drift_m']
-    assert all(np.all(np.isfinite(v)) and v.size == 4096 for v in records.values())
+    assert all(np.all(np.isfinite(v)) and v.size == 3072 for v in records.values())
     assert records['drift_m'][0] == 0.0  # step 0: the model at rest
     assert np.max(np.abs(records['drift_m'])) > 1e-3
     assert 'paper: ' not in proc.stdout  # a user's model is not the paper's frame file
