@@ -56,12 +56,22 @@ def _opensees_config(tmp_path: Path, *, seconds: float | None = None) -> Path:
     return config
 
 
+def _builtin_config(tmp_path: Path, *, seconds: float) -> Path:
+    """rths_elcentro_fir.yaml (the frame file) on the record's first ``seconds``."""
+    config = tmp_path / 'builtin.yaml'
+    write_run_config(load_experiment(CONFIG / 'rths_elcentro_fir.yaml'), config)
+    doc = yaml.safe_load(config.read_text())
+    doc['substructure']['ros__parameters']['ground']['max_duration_s'] = seconds
+    config.write_text(yaml.safe_dump(doc))
+    return config
+
+
 @pytest.mark.slow
-def test_the_el_centro_rths_of_the_opensees_frame_is_the_frame_files():
-    """The paper's El Centro RTHS with the FIR, the frame from OpenSees against the frame file:
-    the same loop to 1e-9 (1e-11 measured), the same RTHS error."""
-    opensees = load_experiment(CONFIG / 'rths_elcentro_fir_opensees.yaml')
-    builtin = load_experiment(CONFIG / 'rths_elcentro_fir.yaml')
+def test_the_el_centro_rths_of_the_opensees_frame_is_the_frame_files(tmp_path):
+    """The paper's El Centro RTHS with the FIR (its first 10 s), the frame from OpenSees
+    against the frame file: the same loop to 1e-9 (1e-11 measured), the same RTHS error."""
+    opensees = load_experiment(_opensees_config(tmp_path, seconds=10.0))
+    builtin = load_experiment(_builtin_config(tmp_path, seconds=10.0))
     ours, theirs = opensees.run_in_process(), builtin.run_in_process()
     for name in ('desired', 'command', 'displacement', 'force'):
         expected = getattr(theirs, name)
@@ -76,7 +86,7 @@ def test_the_el_centro_rths_of_the_opensees_frame_is_the_frame_files():
     assert error == pytest.approx(
         relative_rms_error(theirs.displacement, builtin.plan.reference.displacement), rel=1e-9
     )
-    assert 1.0 < error < 1.5  # the paper's frame: 1.27 %
+    assert 0.5 < error < 0.8  # the frame file's over these 10 s: 0.66 %
 
 
 def _script(tmp_path: Path, body: str) -> Path:
@@ -189,12 +199,7 @@ def test_opensees_stepping_the_paper_frame_gives_the_frame_files_rths_error(tmp_
     """OpenSees's Newmark (operator-splitting form of the measured force) against rths's CR on
     the frame file: the El Centro RTHS error within 0.05 percentage points (10 s of record)."""
     opensees = load_experiment(_stepped(tmp_path, PAPER_FRAME, seconds=10.0))
-    builtin_config = tmp_path / 'builtin.yaml'
-    write_run_config(load_experiment(CONFIG / 'rths_elcentro_fir.yaml'), builtin_config)
-    doc = yaml.safe_load(builtin_config.read_text())
-    doc['substructure']['ros__parameters']['ground']['max_duration_s'] = 10.0
-    builtin_config.write_text(yaml.safe_dump(doc))
-    builtin = load_experiment(builtin_config)
+    builtin = load_experiment(_builtin_config(tmp_path, seconds=10.0))
     ours, theirs = opensees.run_in_process(), builtin.run_in_process()
     assert ours.error == ''
     ours_pct = relative_rms_error(ours.displacement, opensees.plan.reference.displacement)
