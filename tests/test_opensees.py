@@ -346,6 +346,7 @@ def test_the_opensees_bench_times_every_case_beside_the_built_in_frame(capsys):
     assert printed.count('\n') == 1 + len(CASES)
 
 
+@pytest.mark.slow
 def test_the_reference_from_the_model_is_the_frame_with_its_test_bed_solved_by_opensees(tmp_path):
     """``opensees.reference: model``: the script's whole frame (the test bed modelled) stepped
     by OpenSees. It is the monolithic frame's exact response to 1e-3 of its peak, and the RTHS
