@@ -369,3 +369,74 @@ def test_the_reference_from_the_model_is_the_frame_with_its_test_bed_solved_by_o
     assert abs(against_model - against_loop) < 0.05, (against_model, against_loop)
     # the specimen's force is its spring's: the test bed's stiffness times the displacement
     np.testing.assert_allclose(ours.force, 1403000.0 * ours.displacement, rtol=1e-9, atol=1e-9)
+
+
+VRTHS_CASE1 = CONFIG / 'opensees' / 'vrths_case1.py'
+
+
+def test_the_vrths_case_script_is_the_benchmark_case_file():
+    """The vRTHS building (case 1) from OpenSees: the case file's M, K, C to 1e-15 of their
+    largest entries, its experimental DOF and its specimen."""
+    from rths_substructure.dynamics.partitioned import load_frame_case
+
+    ours = load_frame_case(VRTHS_CASE1)
+    theirs = load_frame_case(CONFIG / 'vrths' / 'case_1.yaml')
+    for name in ('m', 'k', 'c'):
+        expected = getattr(theirs, name)
+        np.testing.assert_allclose(
+            getattr(ours, name),
+            expected,
+            rtol=0,
+            atol=1e-15 * np.max(np.abs(expected)),
+            err_msg=name,
+        )
+    assert ours.experimental_dof == theirs.experimental_dof == 0
+    assert ours.specimen_mass_kg == theirs.specimen_mass_kg
+    assert ours.specimen_stiffness_n_per_m == theirs.specimen_stiffness_n_per_m
+    assert ours.specimen_damping_n_s_per_m == pytest.approx(
+        theirs.specimen_damping_n_s_per_m, rel=1e-15
+    )
+
+
+@pytest.mark.ros
+def test_the_vrths_case_script_through_the_graph_gives_the_case_files_numbers(tmp_path):
+    """The benchmark's sample controller on case 1 with the building from OpenSees, 2 s of El
+    Centro through the node graph: no step lost, the in-process numbers of the case file."""
+    source = CONFIG.parent / 'data' / 'ground_motions' / 'vrths' / 'elcentro_accel_unscaled.csv'
+    lines = source.read_text().splitlines()
+    ground = tmp_path / 'elcentro_2s.csv'
+    ground.write_text('\n'.join(line for line in lines if _before(line, 2.0)) + '\n')
+    runs = {}
+    for name, case in (('opensees', VRTHS_CASE1), ('case_file', CONFIG / 'vrths' / 'case_1.yaml')):
+        config = tmp_path / f'{name}.yaml'
+        write_run_config(load_experiment(CONFIG / 'vrths' / 'rths_case1_sample.yaml'), config)
+        doc = yaml.safe_load(config.read_text())
+        doc['substructure']['ros__parameters']['partitioned'].update(
+            case_file=str(case), ground_file=str(ground)
+        )
+        config.write_text(yaml.safe_dump(doc))
+        runs[name] = config
+    out = tmp_path / 'out'
+    proc = run_rths('run', runs['opensees'], '--out', out, '--no-figures', env=isolated_env())
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    run = read_run(out / 'bag')
+    experiment = load_experiment(runs['case_file'])
+    assert experiment.plan.steps > 1.5 * 4096
+    assert all(a.clean and a.received == experiment.plan.steps for a in run.audits.values())
+    recorded = loop_arrays(run)
+    reference = experiment.run_in_process()
+    for name in ('desired', 'command', 'displacement', 'force'):
+        expected = getattr(reference, name)
+        np.testing.assert_allclose(
+            recorded[name], expected, rtol=0, atol=1e-9 * np.max(np.abs(expected)), err_msg=name
+        )
+    assert_no_process_left(out)
+
+
+def _before(line: str, seconds: float) -> bool:
+    """A ground-motion CSV line to keep: the header, or a sample before ``seconds``."""
+    first = line.split(',', maxsplit=1)[0]
+    try:
+        return float(first) < seconds
+    except ValueError:
+        return True

@@ -424,8 +424,10 @@ def _checked(declared: ModelDeclaration, path: Path) -> tuple[_Interface, int, S
     return declared.interface_dof, declared.ground_direction, declared.bed
 
 
-def load_opensees_model(path: Path) -> OpenSeesModel:
+def load_opensees_model(path: Path, *, part: str = 'numerical') -> OpenSeesModel:
     """Build the script's model in OpenSees and read its equation of motion.
+
+    ``part`` is what the script is asked to build (``rths.part``, :data:`PARTS`).
 
     Raises:
         OpenSeesModelError: OpenSeesPy missing, a script that raises (its file and line), or
@@ -436,14 +438,14 @@ def load_opensees_model(path: Path) -> OpenSeesModel:
     ops = _openseespy()
     log = _quiet_log(ops)
     try:
-        return _read_model(path, ops, log)
+        return _read_model(path, ops, log, part=part)
     finally:
         log.unlink(missing_ok=True)
 
 
-def _read_model(path: Path, ops: ModuleType, log: Path) -> OpenSeesModel:
+def _read_model(path: Path, ops: ModuleType, log: Path, *, part: str) -> OpenSeesModel:
     """:func:`load_opensees_model` once OpenSees's messages go to ``log``."""
-    declared = _run_script(path, ops, log=log)
+    declared = _run_script(path, ops, log=log, part=part)
     interface, direction, bed = _checked(declared, path)
     if interface.node not in ops.getNodeTags():
         msg = f'opensees.model: {path}: rths.interface: the model has no node {interface.node}'

@@ -162,17 +162,24 @@ class FrameCase:
 
 
 def load_frame_case(path: Path) -> FrameCase:
-    """Read a building-case file (``config/vrths/case_n.yaml``).
+    """Read a building-case file (``config/vrths/case_n.yaml``), or an OpenSees model of one.
 
     Fields: ``M_kg``, ``K_n_per_m``, ``C_n_s_per_m`` (square, same size, finite, symmetric,
     ``M`` positive definite), ``experimental_dof`` (zero-based), ``specimen: {mass_kg,
-    stiffness_n_per_m, damping_ratio}``; ``ce = 2 damping_ratio sqrt(ke me)``.
+    stiffness_n_per_m, damping_ratio}``; ``ce = 2 damping_ratio sqrt(ke me)``. A ``.py`` file
+    is an OpenSees model script of the whole structure
+    (:mod:`rths_substructure.dynamics.opensees_model`, e.g. ``config/opensees/vrths_case1.py``):
+    its ``M``, ``K``, ``C`` as OpenSees assembles them, its interface as the experimental DOF
+    and its test bed as the specimen.
 
     Raises:
         PartitionError: Missing file, bad YAML, or a bad field, in one line
             (``FILE: field: reason``).
+        OpenSeesModelError: A model script that cannot be used (its file and line).
 
     """
+    if Path(path).suffix == '.py':
+        return _case_from_opensees(Path(path))
     doc = read_mapping(
         path,
         error=PartitionError,
@@ -184,6 +191,29 @@ def load_frame_case(path: Path) -> FrameCase:
     except PartitionError as err:
         msg = f'{path}: {err}'
         raise PartitionError(msg) from None
+
+
+def _case_from_opensees(path: Path) -> FrameCase:
+    from rths_substructure.dynamics.opensees_model import load_opensees_model
+
+    model = load_opensees_model(path, part='reference')
+    bed = model.test_bed
+    if bed.mass_kg >= model.mass[model.interface, model.interface]:
+        msg = (
+            f"{path}: rths.test_bed: {bed.mass_kg} kg is not less than the whole structure's "
+            f'{model.mass[model.interface, model.interface]} kg at the interface'
+        )
+        raise PartitionError(msg)
+    return FrameCase(
+        m=model.mass,
+        k=model.stiffness,
+        c=model.damping,
+        experimental_dof=model.interface,
+        specimen_mass_kg=bed.mass_kg,
+        specimen_stiffness_n_per_m=bed.stiffness_n_per_m,
+        specimen_damping_n_s_per_m=bed.damping_n_s_per_m,
+        path=path,
+    )
 
 
 def _case_from_mapping(doc: Mapping[str, Any], path: Path) -> FrameCase:
