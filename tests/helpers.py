@@ -140,14 +140,19 @@ def run_rths(
     env: dict[str, str] | None = None,
     timeout: float = 300,
     subprocess_: bool = False,
+    figures: bool = False,
 ) -> subprocess.CompletedProcess[str]:
     """Run the ``rths`` tool and capture its output, exit code and warnings.
 
     A verb of :data:`IN_PROCESS_VERBS` runs in this process (``main(argv)``, with ``env`` as
     the environment while it runs) unless ``subprocess_``; the result is what the installed
     tool would give: its stdout, its stderr with any warning or traceback, its exit code.
+    ``rths run`` draws its report's figures only with ``figures`` (a test that asserts on
+    them): drawing them costs a run seconds the test is not about.
     """
     argv = [str(a) for a in args]
+    if argv[:1] == ['run'] and not figures and '--no-figures' not in argv:
+        argv.append('--no-figures')
     if subprocess_ or not argv or argv[0] not in IN_PROCESS_VERBS:
         return subprocess.run(
             [str(RTHS), *argv],

@@ -295,7 +295,7 @@ def test_the_yielding_frame_through_the_graph_records_its_hysteresis(tmp_path, s
     doc['substructure']['ros__parameters']['ground']['max_duration_s'] = 3.0
     config.write_text(yaml.safe_dump(doc))
     out = tmp_path / 'out'
-    proc = run_rths('run', config, '--out', out, env=isolated_env(), timeout=300)
+    proc = run_rths('run', config, '--out', out, env=isolated_env(), timeout=300, figures=True)
     assert proc.returncode == 0, proc.stdout + proc.stderr
     run = read_run(out / 'bag')
     recorded = loop_arrays(run)

@@ -54,7 +54,7 @@ def test_el_centro_rths_with_the_fir_compensator_through_the_graph(tmp_path, sav
     ground = {'ground': {'max_duration_s': EL_CENTRO_S}}
     config = _copy(tmp_path, 'rths_elcentro_fir.yaml', substructure=ground)
     out = tmp_path / 'out'
-    proc = run_rths('run', config, '--out', out, env=isolated_env(), timeout=400)
+    proc = run_rths('run', config, '--out', out, env=isolated_env(), timeout=400, figures=True)
     assert proc.returncode == 0, proc.stderr
     analysis = json.loads((out / 'analysis.json').read_text())
     (segment,) = analysis['segments']
