@@ -440,3 +440,48 @@ def _before(line: str, seconds: float) -> bool:
         return float(first) < seconds
     except ValueError:
         return True
+
+
+OWN_PATTERN = """
+def build(ops, rths):
+    ops.model('basic', '-ndm', 1, '-ndf', 1)
+    ops.node(1, 0.0)
+    ops.node(2, 1.0, '-mass', 1000.0)
+    ops.fix(1, 1)
+    ops.uniaxialMaterial('Elastic', 1, 1.0e6)
+    ops.element('zeroLength', 1, 1, 2, '-mat', 1, '-dir', 1)
+    ops.rayleigh(0.5, 0.0, 0.0, 0.0)
+    rths.interface(node=2, dof=1)
+    rths.test_bed(mass_kg=580.0, stiffness_n_per_m=1403000.0)
+    rths.analysis(integrator=('Newmark', 0.5, 0.25))
+    if OWN:  # the record as the script's own pattern: the mass's inertial force, -m a_g
+        rths.ground(direction=1, own_pattern=True)
+        if rths.ground_accel is not None:
+            ops.timeSeries('Path', 7, '-dt', rths.dt, '-values', *rths.ground_accel)
+            ops.pattern('Plain', 7, 7)
+            ops.load(2, -1000.0)
+    else:
+        rths.ground(direction=1)
+"""
+
+
+def test_a_script_that_applies_the_ground_motion_itself_gives_the_uniform_excitations_rths(
+    tmp_path,
+):
+    """``rths.ground(own_pattern=True)``: the script's own load pattern of the record (the
+    mass's inertial force) in place of rths's uniform excitation, OpenSees stepping: the same
+    loop to 1e-12, and the same matrices read without the record."""
+    records = {}
+    for own in (True, False):
+        folder = tmp_path / str(own)
+        folder.mkdir()
+        script = _script(folder, f'OWN = {own}\n' + OWN_PATTERN)
+        assert load_opensees_model(script).own_pattern is own
+        records[own] = load_experiment(_stepped(folder, script, seconds=4.0)).run_in_process()
+    assert records[True].error == records[False].error == ''
+    for name in ('desired', 'command', 'displacement', 'force'):
+        expected = getattr(records[False], name)
+        assert np.max(np.abs(expected)) > 0
+        np.testing.assert_allclose(
+            getattr(records[True], name), expected, rtol=0, atol=1e-12 * np.max(np.abs(expected))
+        )

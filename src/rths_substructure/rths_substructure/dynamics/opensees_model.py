@@ -114,11 +114,24 @@ class ModelDeclaration:
 
     Attributes:
         part: What rths asks the script to build (:data:`PARTS`).
+        ground_accel: The ground acceleration per step (m/s^2) when OpenSees is to step the
+            model, for a script that applies it itself (``rths.ground(own_pattern=True)``);
+            ``None`` when rths only reads the model's matrices.
+        dt: The loop step (s) with ``ground_accel``, else ``None``.
 
     """
 
-    def __init__(self, *, part: str = 'numerical') -> None:
+    def __init__(
+        self,
+        *,
+        part: str = 'numerical',
+        ground_accel: FloatArray | None = None,
+        dt: float | None = None,
+    ) -> None:
         self.part = part
+        self.ground_accel = ground_accel
+        self.dt = dt
+        self.own_pattern = False
         self.specimen: OpenSeesRecord | None = None
         self.interface_dof: _Interface | None = None
         self.ground_direction: int | None = None
@@ -130,9 +143,16 @@ class ModelDeclaration:
         """The interface DOF: OpenSees node tag and DOF (1-based, as ``ops.fix`` counts)."""
         self.interface_dof = _Interface(node=int(node), dof=int(dof))
 
-    def ground(self, *, direction: int) -> None:
-        """The DOF direction (1-based) the ground acceleration moves."""
+    def ground(self, *, direction: int, own_pattern: bool = False) -> None:
+        """The DOF direction (1-based) the ground acceleration moves.
+
+        ``own_pattern``: when OpenSees steps the model, the script applies the record itself
+        (its own load pattern of ``ground_accel`` at ``dt``: a multi-support excitation, a
+        distribution of its own) and rths adds no uniform excitation. ``direction`` still
+        gives the influence vector rths's integrators and the command limits use.
+        """
         self.ground_direction = int(direction)
+        self.own_pattern = bool(own_pattern)
 
     def test_bed(
         self, *, mass_kg: float, stiffness_n_per_m: float, damping_n_s_per_m: float = 0.0
@@ -238,6 +258,7 @@ class OpenSeesModel:
         ground_direction: The direction the ground moves (1-based).
         stepping: How OpenSees steps the model itself, if the script says.
         records: The responses recorded at every step when OpenSees steps the model.
+        own_pattern: The script applies the ground motion itself when OpenSees steps it.
 
     """
 
@@ -254,6 +275,7 @@ class OpenSeesModel:
     ground_direction: int
     stepping: OpenSeesAnalysis | None = None
     records: tuple[OpenSeesRecord, ...] = ()
+    own_pattern: bool = False
 
     @property
     def size(self) -> int:
@@ -318,7 +340,13 @@ def _where(path: Path, err: BaseException) -> str:
 
 
 def _run_script(
-    path: Path, ops: ModuleType, *, log: Path | None = None, part: str = 'numerical'
+    path: Path,
+    ops: ModuleType,
+    *,
+    log: Path | None = None,
+    part: str = 'numerical',
+    ground_accel: FloatArray | None = None,
+    dt: float | None = None,
 ) -> ModelDeclaration:
     """Run the script's ``build`` in OpenSees's emptied domain.
 
@@ -332,7 +360,7 @@ def _run_script(
         msg = f'opensees.model: {path} is not a Python script'
         raise OpenSeesModelError(msg)
     module = importlib.util.module_from_spec(spec)
-    declared = ModelDeclaration(part=part)
+    declared = ModelDeclaration(part=part, ground_accel=ground_accel, dt=dt)
     try:
         spec.loader.exec_module(module)
         build = getattr(module, 'build', None)
@@ -493,6 +521,7 @@ def _read_model(path: Path, ops: ModuleType, log: Path, *, part: str) -> OpenSee
         ground_direction=direction,
         stepping=declared.stepping,
         records=tuple(declared.records),
+        own_pattern=declared.own_pattern,
     )
 
 
@@ -530,7 +559,7 @@ class OpenSeesStepper:
         self._rate_hz = rate_hz
         self._log = Path(tempfile.mkstemp(prefix='rths-opensees-', suffix='.log')[1])
         ops.logFile(str(self._log))  # OpenSees's messages: in the process's log and here
-        _run_script(model.path, ops)
+        _run_script(model.path, ops, ground_accel=self._ground, dt=self._dt)
         _DOMAIN[0] = self
         node, dof, bed = model.interface_node, model.interface_dof, model.test_bed
         self._k0 = bed.stiffness_n_per_m
@@ -542,9 +571,10 @@ class OpenSeesStepper:
         ops.uniaxialMaterial('Elastic', tags['material'], self._k0)
         ops.element('zeroLength', tags['element'], anchor, node, '-mat', tags['material'],
                     '-dir', dof)  # fmt: skip
-        ops.timeSeries('Path', tags['series'], '-dt', self._dt, '-values', *self._ground)
-        ops.pattern('UniformExcitation', tags['pattern'], model.ground_direction, '-accel',
-                    tags['series'])  # fmt: skip
+        if not model.own_pattern:
+            ops.timeSeries('Path', tags['series'], '-dt', self._dt, '-values', *self._ground)
+            ops.pattern('UniformExcitation', tags['pattern'], model.ground_direction, '-accel',
+                        tags['series'])  # fmt: skip
         ops.timeSeries('Constant', tags['series'] + 1)
         ops.pattern('Plain', tags['pattern'] + 1, tags['series'] + 1)
         ops.load(node, *[0.0] * ndf)
@@ -667,19 +697,22 @@ def opensees_reference(
     log = Path(tempfile.mkstemp(prefix='rths-opensees-reference-', suffix='.log')[1])
     ops.logFile(str(log))
     try:
-        declared = _run_script(model.path, ops, log=log, part='reference')
+        dt = 1.0 / rate_hz
+        ground = np.asarray(ground_accel, dtype=float)
+        declared = _run_script(
+            model.path, ops, log=log, part='reference', ground_accel=ground, dt=dt
+        )
         if declared.stepping is None or declared.specimen is None:
             msg = (
                 f'opensees.reference: model: {model.path} must declare rths.analysis(...) and, '
                 "when rths.part == 'reference', rths.specimen_force(...)"
             )
             raise OpenSeesModelError(msg)
-        dt = 1.0 / rate_hz
-        ground = np.asarray(ground_accel, dtype=float)
         tags = _free_tags(ops)
-        ops.timeSeries('Path', tags['series'], '-dt', dt, '-values', *ground)
-        ops.pattern('UniformExcitation', tags['pattern'], model.ground_direction, '-accel',
-                    tags['series'])  # fmt: skip
+        if not declared.own_pattern:
+            ops.timeSeries('Path', tags['series'], '-dt', dt, '-values', *ground)
+            ops.pattern('UniformExcitation', tags['pattern'], model.ground_direction, '-accel',
+                        tags['series'])  # fmt: skip
         ops.constraints('Transformation')
         ops.numberer('RCM')
         ops.system('UmfPack')
