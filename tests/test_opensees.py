@@ -465,6 +465,7 @@ def build(ops, rths):
 """
 
 
+@pytest.mark.slow
 def test_a_script_that_applies_the_ground_motion_itself_gives_the_uniform_excitations_rths(
     tmp_path,
 ):
@@ -485,3 +486,37 @@ def test_a_script_that_applies_the_ground_motion_itself_gives_the_uniform_excita
         np.testing.assert_allclose(
             getattr(records[True], name), expected, rtol=0, atol=1e-12 * np.max(np.abs(expected))
         )
+
+
+@pytest.mark.slow
+def test_an_explicit_opensees_integrator_steps_the_model_once_a_step(tmp_path):
+    """Central difference stepped by OpenSees, the measured force of step k closing step k as
+    rths's Chen-Ricles does: on the one-DOF model the two runs agree to 3 % (1.7 % measured)
+    and their RTHS errors to half a point; they are not the same run."""
+    runs = {}
+    for integrator in ('opensees', 'cr'):
+        folder = tmp_path / integrator
+        folder.mkdir()
+        body = f'OWN = False\n{OWN_PATTERN}'.replace(
+            "rths.analysis(integrator=('Newmark', 0.5, 0.25))",
+            "rths.analysis(integrator=('CentralDifference',))",
+        )
+        config = _stepped(folder, _script(folder, body), seconds=4.0)
+        doc = yaml.safe_load(config.read_text())
+        doc['substructure']['ros__parameters']['structure']['integrator'] = integrator
+        config.write_text(yaml.safe_dump(doc))
+        experiment = load_experiment(config)
+        record = experiment.run_in_process()
+        assert record.error == ''
+        runs[integrator] = (record, experiment.plan.reference.displacement)
+    (explicit, explicit_ref), (cr, cr_ref) = runs['opensees'], runs['cr']
+    assert explicit.displacement.size == cr.displacement.size == 4 * 1024
+    assert relative_rms_error(explicit.displacement, cr.displacement) < 3.0
+    assert (
+        abs(
+            relative_rms_error(explicit.displacement, explicit_ref)
+            - relative_rms_error(cr.displacement, cr_ref)
+        )
+        < 0.5
+    )
+    assert not np.array_equal(explicit.displacement, cr.displacement)
