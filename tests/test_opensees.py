@@ -230,9 +230,12 @@ def _perfect_loop(model_file: Path, *, peak_g: float, seconds: float) -> dict[st
         limits=REFERENCE_LIMITS,
         sampling='end_of_hold',
     )
+    recorded: dict[str, list[float]] = {record.name: [] for record in model.records}
     for _ in range(stepper.steps):
         stepper.advance(perfect.step(stepper.desired()).force)
-    return stepper.recorded()
+        for name, value in stepper.responses().items():  # after each completed step
+            recorded[name].append(value)
+    return {name: np.array(values) for name, values in recorded.items()}
 
 
 @pytest.mark.slow
@@ -442,15 +445,9 @@ def _before(line: str, seconds: float) -> bool:
         return True
 
 
-OWN_PATTERN = """
-def build(ops, rths):
-    ops.model('basic', '-ndm', 1, '-ndf', 1)
-    ops.node(1, 0.0)
-    ops.node(2, 1.0, '-mass', 1000.0)
-    ops.fix(1, 1)
-    ops.uniaxialMaterial('Elastic', 1, 1.0e6)
-    ops.element('zeroLength', 1, 1, 2, '-mat', 1, '-dir', 1)
-    ops.rayleigh(0.5, 0.0, 0.0, 0.0)
+OWN_PATTERN = (
+    ONE_DOF
+    + """    ops.rayleigh(0.5, 0.0, 0.0, 0.0)
     rths.interface(node=2, dof=1)
     rths.test_bed(mass_kg=580.0, stiffness_n_per_m=1403000.0)
     rths.analysis(integrator=('Newmark', 0.5, 0.25))
@@ -463,6 +460,7 @@ def build(ops, rths):
     else:
         rths.ground(direction=1)
 """
+)
 
 
 @pytest.mark.slow

@@ -572,26 +572,16 @@ class OpenSeesStepper:
         ops.element('zeroLength', tags['element'], anchor, node, '-mat', tags['material'],
                     '-dir', dof)  # fmt: skip
         if not model.own_pattern:
-            ops.timeSeries('Path', tags['series'], '-dt', self._dt, '-values', *self._ground)
-            ops.pattern('UniformExcitation', tags['pattern'], model.ground_direction, '-accel',
-                        tags['series'])  # fmt: skip
+            _uniform_excitation(ops, tags, model.ground_direction, dt=self._dt, ground=self._ground)
         ops.timeSeries('Constant', tags['series'] + 1)
         ops.pattern('Plain', tags['pattern'] + 1, tags['series'] + 1)
         ops.load(node, *[0.0] * ndf)
         ops.parameter(tags['parameter'], 'loadPattern', tags['pattern'] + 1, 'loadAtNode', node,
                       dof)  # fmt: skip
         self._parameter = tags['parameter']
-        stepping = model.stepping
-        ops.constraints('Transformation')
-        ops.numberer('RCM')
-        ops.system('UmfPack')
-        ops.test('FixedNumIter', stepping.iterations)
-        ops.algorithm(*stepping.algorithm)
-        ops.integrator(*stepping.integrator)
-        ops.analysis('Transient')
+        _transient_analysis(ops, model.stepping)
         self._node, self._dof = node, dof
         self._d = 0.0
-        self._recorded: dict[str, list[float]] = {r.name: [] for r in model.records}
         self.step = 0
 
     @property
@@ -637,17 +627,11 @@ class OpenSeesStepper:
             raise IntegrationError(msg)
         self._d = d
         self.step = k + 1
-        for name, value in self.responses().items():
-            self._recorded[name].append(value)
         return d
 
     def responses(self) -> dict[str, float]:
         """Each declared record at the current step's state (``{}``: none declared)."""
         return {record.name: self._response(record) for record in self._model.records}
-
-    def recorded(self) -> dict[str, FloatArray]:
-        """Each declared record after each completed step (``k + 1`` for step ``k``)."""
-        return {name: np.array(values) for name, values in self._recorded.items()}
 
     def _response(self, record: OpenSeesRecord) -> float:
         ops = self._ops
@@ -663,6 +647,25 @@ def _last_lines(path: Path, count: int = 3) -> str:
     except OSError:
         return ''
     return ' / '.join([line for line in lines if line][-count:])
+
+
+def _uniform_excitation(
+    ops: ModuleType, tags: dict[str, int], direction: int, *, dt: float, ground: FloatArray
+) -> None:
+    """The record as a uniform excitation in ``direction`` (its own time series)."""
+    ops.timeSeries('Path', tags['series'], '-dt', dt, '-values', *ground)
+    ops.pattern('UniformExcitation', tags['pattern'], direction, '-accel', tags['series'])
+
+
+def _transient_analysis(ops: ModuleType, stepping: OpenSeesAnalysis) -> None:
+    """The declared transient analysis, a fixed number of iterations a step."""
+    ops.constraints('Transformation')
+    ops.numberer('RCM')
+    ops.system('UmfPack')
+    ops.test('FixedNumIter', stepping.iterations)
+    ops.algorithm(*stepping.algorithm)
+    ops.integrator(*stepping.integrator)
+    ops.analysis('Transient')
 
 
 def _free_tags(ops: ModuleType) -> dict[str, int]:
@@ -710,16 +713,8 @@ def opensees_reference(
             raise OpenSeesModelError(msg)
         tags = _free_tags(ops)
         if not declared.own_pattern:
-            ops.timeSeries('Path', tags['series'], '-dt', dt, '-values', *ground)
-            ops.pattern('UniformExcitation', tags['pattern'], model.ground_direction, '-accel',
-                        tags['series'])  # fmt: skip
-        ops.constraints('Transformation')
-        ops.numberer('RCM')
-        ops.system('UmfPack')
-        ops.test('FixedNumIter', declared.stepping.iterations)
-        ops.algorithm(*declared.stepping.algorithm)
-        ops.integrator(*declared.stepping.integrator)
-        ops.analysis('Transient')
+            _uniform_excitation(ops, tags, model.ground_direction, dt=dt, ground=ground)
+        _transient_analysis(ops, declared.stepping)
         displacement = np.empty(ground.size)
         force = np.empty(ground.size)
         for k in range(ground.size):

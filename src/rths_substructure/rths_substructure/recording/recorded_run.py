@@ -226,29 +226,19 @@ class _Collected:
                 self._early.append((topic, stamp, raw))
                 return
             try:
-                if topic == TOPIC_RECORDS:
+                if topic in (TOPIC_RECORDS, TOPIC_FLOORS):
                     state: Any = TYPESTORE.deserialize_cdr(raw, TOPIC_TYPES[topic])
-                    self.records.append(
-                        records_sample_of(
-                            names=list(state.name),
-                            sec=state.header.stamp.sec,
-                            nanosec=state.header.stamp.nanosec,
-                            position=state.position,
-                            rate_hz=self.rate,
-                        )
-                    )
-                    return
-                if topic == TOPIC_FLOORS:
-                    state = TYPESTORE.deserialize_cdr(raw, TOPIC_TYPES[topic])
-                    self.floors.append(
-                        floors_sample_of(
-                            names=list(state.name),
-                            sec=state.header.stamp.sec,
-                            nanosec=state.header.stamp.nanosec,
-                            position=state.position,
-                            rate_hz=self.rate,
-                        )
-                    )
+                    fields = {
+                        'names': list(state.name),
+                        'sec': state.header.stamp.sec,
+                        'nanosec': state.header.stamp.nanosec,
+                        'position': state.position,
+                        'rate_hz': self.rate,
+                    }
+                    if topic == TOPIC_RECORDS:
+                        self.records.append(records_sample_of(**fields))
+                    else:
+                        self.floors.append(floors_sample_of(**fields))
                     return
                 sample = decode_loop_sample(raw, self.rate)
             except ContractError as err:
