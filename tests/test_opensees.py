@@ -13,7 +13,7 @@ from scipy.linalg import eigh
 from rths_compensator.metrics import relative_rms_error
 from rths_substructure.dynamics.frame_files import load_frame
 from rths_substructure.dynamics.opensees_model import OpenSeesModelError, load_opensees_model
-from rths_substructure.experiment.config import load_experiment
+from rths_substructure.experiment.config import ExperimentError, load_experiment
 from rths_substructure.graph.launch import write_run_config
 from rths_substructure.recording.recorded_run import loop_arrays, read_run
 
@@ -401,48 +401,118 @@ def test_the_vrths_case_script_is_the_benchmark_case_file():
     )
 
 
-@pytest.mark.ros
-def test_the_vrths_case_script_through_the_graph_gives_the_case_files_numbers(tmp_path):
-    """The benchmark's sample controller on case 1 with the building from OpenSees, 2 s of El
-    Centro through the node graph: no step lost, the in-process numbers of the case file."""
-    source = CONFIG.parent / 'data' / 'ground_motions' / 'vrths' / 'elcentro_accel_unscaled.csv'
-    lines = source.read_text().splitlines()
-    ground = tmp_path / 'elcentro_2s.csv'
-    ground.write_text('\n'.join(line for line in lines if _before(line, 2.0)) + '\n')
+def _vrths_config(
+    tmp_path: Path, name: str, *, case: Path, integrator: str = 'zoh', seconds: float | None = None
+) -> Path:
+    """config/vrths/rths_case1_sample.yaml with another case file, integrator and length."""
+    config = tmp_path / f'{name}.yaml'
+    write_run_config(load_experiment(CONFIG / 'vrths' / 'rths_case1_sample.yaml'), config)
+    doc = yaml.safe_load(config.read_text())
+    params = doc['substructure']['ros__parameters']
+    params['partitioned'].update(case_file=str(case), integrator=integrator)
+    if seconds is not None:
+        params.setdefault('ground', {})['max_duration_s'] = seconds
+    config.write_text(yaml.safe_dump(doc))
+    return config
+
+
+@pytest.mark.slow
+def test_opensees_stepping_the_vrths_frame_gives_the_benchmarks_rths_error(tmp_path):
+    """The vRTHS sample-controller test on case 1 (8 s of El Centro x 0.4): the OpenSees case
+    script under the benchmark's exact discretisation is the case file's run to 1e-12; stepped
+    by OpenSees (Newmark, the held inputs as step loads) its RTHS error is within 0.05
+    percentage points of the case file's, and the run is another (within 0.5 %)."""
     runs = {}
-    for name, case in (('opensees', VRTHS_CASE1), ('case_file', CONFIG / 'vrths' / 'case_1.yaml')):
-        config = tmp_path / f'{name}.yaml'
-        write_run_config(load_experiment(CONFIG / 'vrths' / 'rths_case1_sample.yaml'), config)
-        doc = yaml.safe_load(config.read_text())
-        doc['substructure']['ros__parameters']['partitioned'].update(
-            case_file=str(case), ground_file=str(ground)
+    for name, case, integrator in (
+        ('case_file', CONFIG / 'vrths' / 'case_1.yaml', 'zoh'),
+        ('script', VRTHS_CASE1, 'zoh'),
+        ('opensees', VRTHS_CASE1, 'opensees'),
+    ):
+        config = _vrths_config(tmp_path, name, case=case, integrator=integrator, seconds=8.0)
+        experiment = load_experiment(config)
+        assert experiment.plan.description['integrator'] == integrator
+        record = experiment.run_in_process()
+        assert record.error == ''
+        assert record.displacement.size == 8 * 4096
+        runs[name] = (record, experiment.plan.reference.displacement)
+    (theirs, reference) = runs['case_file']
+    for name in ('desired', 'command', 'displacement', 'force'):
+        expected = getattr(theirs, name)
+        np.testing.assert_allclose(
+            getattr(runs['script'][0], name),
+            expected,
+            rtol=0,
+            atol=1e-12 * np.max(np.abs(expected)),
+            err_msg=name,
         )
-        config.write_text(yaml.safe_dump(doc))
-        runs[name] = config
+    stepped, stepped_reference = runs['opensees']
+    np.testing.assert_allclose(  # the whole structure, exact, from the script's matrices
+        stepped_reference, reference, rtol=0, atol=1e-12 * np.max(np.abs(reference))
+    )
+    error = relative_rms_error(theirs.displacement, reference)
+    assert error > 10.0  # the sample controller leaves a large error: the loop is sensitive
+    assert abs(relative_rms_error(stepped.displacement, reference) - error) < 0.05
+    assert 0.0 < relative_rms_error(stepped.displacement, theirs.displacement) < 0.5
+
+
+def test_opensees_stepping_a_partitioned_test_is_refused_without_a_fitting_script(tmp_path):
+    """``partitioned.integrator: opensees`` needs a script, its analysis, and a numerical part
+    that is the whole structure without its specimen; each refusal says which."""
+    with pytest.raises(ExperimentError, match=r'needs an OpenSees model as the case'):
+        load_experiment(
+            _vrths_config(
+                tmp_path, 'yaml', case=CONFIG / 'vrths' / 'case_1.yaml', integrator='opensees'
+            )
+        )
+    text = VRTHS_CASE1.read_text()
+    for name, (old, new), match in (
+        (
+            'no_analysis',
+            ("    rths.analysis(integrator=('Newmark', 0.5, 0.25))", ''),
+            r'calls no rths\.analysis',
+        ),
+        (
+            'whole',
+            ("whole = rths.part == 'reference'", 'whole = True'),
+            r"its M differs from the whole M less the specimen's by 29\.1",
+        ),
+    ):
+        assert old in text
+        script = tmp_path / f'{name}.py'
+        script.write_text(text.replace(old, new))
+        with pytest.raises(ExperimentError, match=match):
+            load_experiment(_vrths_config(tmp_path, name, case=script, integrator='opensees'))
+
+
+@pytest.mark.ros
+def test_the_vrths_frame_stepped_by_opensees_through_the_graph_gives_the_in_process_numbers(
+    tmp_path,
+):
+    """The benchmark's sample controller on case 1, the building from OpenSees and stepped by
+    OpenSees, 2 s of El Centro through the node graph: no step lost, the in-process numbers."""
+    config = _vrths_config(
+        tmp_path, 'opensees', case=VRTHS_CASE1, integrator='opensees', seconds=2.0
+    )
     out = tmp_path / 'out'
-    proc = run_rths('run', runs['opensees'], '--out', out, '--no-figures', env=isolated_env())
+    proc = run_rths('run', config, '--out', out, '--no-figures', env=isolated_env())
     assert proc.returncode == 0, proc.stdout + proc.stderr
     run = read_run(out / 'bag')
-    experiment = load_experiment(runs['case_file'])
-    assert experiment.plan.steps > 1.5 * 4096
+    experiment = load_experiment(config)
+    assert experiment.plan.steps == 2 * 4096
     assert all(a.clean and a.received == experiment.plan.steps for a in run.audits.values())
     recorded = loop_arrays(run)
-    reference = experiment.run_in_process()
+    in_process = experiment.run_in_process()
     for name in ('desired', 'command', 'displacement', 'force'):
-        expected = getattr(reference, name)
+        expected = getattr(in_process, name)
         np.testing.assert_allclose(
             recorded[name], expected, rtol=0, atol=1e-9 * np.max(np.abs(expected)), err_msg=name
         )
+    floors = run.floors_on_grid()
+    assert floors is not None
+    numerical = floors[0]
+    assert numerical.shape == (experiment.plan.steps, 3)  # OpenSees's three floor nodes
+    np.testing.assert_array_equal(numerical[:, 0], recorded['desired'])
     assert_no_process_left(out)
-
-
-def _before(line: str, seconds: float) -> bool:
-    """A ground-motion CSV line to keep: the header, or a sample before ``seconds``."""
-    first = line.split(',', maxsplit=1)[0]
-    try:
-        return float(first) < seconds
-    except ValueError:
-        return True
 
 
 OWN_PATTERN = (

@@ -7,8 +7,12 @@ entry a spring and a dashpot between the floors it couples (``-K_ij`` and ``-C_i
 the floor to the ground (the row's sum), so that OpenSees assembles exactly the benchmark's
 matrices. The first floor is the experimental DOF, its specimen the benchmark's.
 
-rths reads it as ``partitioned.case_file`` (the whole structure, specimen included, as the
-case files give it; rths takes the specimen out for the numerical substructure).
+rths reads it as ``partitioned.case_file``: the whole structure, specimen included, as the
+case files give it (``rths.part == 'reference'``), from which rths takes the specimen out for
+the numerical substructure. With ``partitioned.integrator: opensees`` OpenSees steps the
+numerical substructure itself: the script builds it when ``rths.part == 'numerical'``, the
+specimen's mass, stiffness and damping taken off the first floor (its link to the ground), and
+declares the analysis, Newmark's average acceleration with one linear solve a step.
 """
 
 import math
@@ -52,15 +56,30 @@ def _links(ops, matrix, first_material, first_element, kind):
             tag += 1
 
 
+def _less_specimen(matrix, value):
+    """``matrix`` with ``value`` taken off its first diagonal entry (the experimental DOF)."""
+    rows = [list(row) for row in matrix]
+    rows[0][0] -= value
+    return rows
+
+
 def build(ops, rths):
-    """The whole three-storey structure, floors 1-3 as nodes 1-3."""
+    """The three-storey structure, floors 1-3 as nodes 1-3: whole, or without the specimen."""
+    whole = rths.part == 'reference'
+    masses = list(M_KG)
+    stiffness, damping = K_N_PER_M, C_N_S_PER_M
+    if not whole:  # the numerical substructure: M - ME, K - KE, C - CE
+        masses[0] -= SPECIMEN['mass_kg']
+        stiffness = _less_specimen(K_N_PER_M, SPECIMEN['stiffness_n_per_m'])
+        damping = _less_specimen(C_N_S_PER_M, SPECIMEN['damping_n_s_per_m'])
     ops.model('basic', '-ndm', 1, '-ndf', 1)
     ops.node(GROUND, 0.0)
     ops.fix(GROUND, 1)
-    for floor, mass in enumerate(M_KG, start=1):
+    for floor, mass in enumerate(masses, start=1):
         ops.node(floor, 0.0, '-mass', mass)
-    _links(ops, K_N_PER_M, 1, 1, 'spring')
-    _links(ops, C_N_S_PER_M, 101, 101, 'dashpot')
+    _links(ops, stiffness, 1, 1, 'spring')
+    _links(ops, damping, 101, 101, 'dashpot')
     rths.interface(node=1, dof=1)
     rths.ground(direction=1)
     rths.test_bed(**SPECIMEN)
+    rths.analysis(integrator=('Newmark', 0.5, 0.25))

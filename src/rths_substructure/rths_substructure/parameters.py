@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 from functools import cached_property
@@ -43,7 +44,7 @@ from rths_substructure.dynamics.structure import (
 )
 
 if TYPE_CHECKING:
-    from rths_substructure.dynamics.opensees_model import OpenSeesStepper
+    from rths_substructure.dynamics.opensees_model import OpenSeesModel, OpenSeesStepper
     from rths_substructure.dynamics.opensees_setup import OpenSeesSetup
 
 PARAMETERS: tuple[ParameterSpec, ...] = (
@@ -81,6 +82,17 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
         read_only=True,
         min_value=0.0,
         max_value=100.0,
+    ),
+    ParameterSpec(
+        name='partitioned.integrator',
+        default='zoh',
+        description=(
+            "Partitioned mode: zoh: the benchmark's exact discretisation of M, K, C; opensees: "
+            "OpenSees steps the case file's model (a .py case file; rths.part == 'numerical' "
+            'builds it without its specimen) as its script declares.'
+        ),
+        read_only=True,
+        choices=('zoh', 'opensees'),
     ),
     ParameterSpec(
         name='partitioned.specimen_stiffness_n_per_m',
@@ -448,6 +460,7 @@ class PartitionedPlan:
     rate_hz: float
     band_hz: tuple[float, float]
     description: dict[str, Any]
+    opensees: OpenSeesModel | None = None
 
     @property
     def steps(self) -> int:
@@ -455,7 +468,18 @@ class PartitionedPlan:
         return int(self.ground_accel.size)
 
     def substructure(self) -> PartitionedLoop:
-        """A fresh numerical substructure at rest, as the node graph steps it."""
+        """A fresh numerical substructure at rest, as the node graph steps it.
+
+        The benchmark's exact discretisation, or OpenSees stepping :attr:`opensees` (its
+        domain rebuilt).
+        """
+        if self.opensees is not None:
+            from rths_substructure.dynamics.opensees_model import OpenSeesStepper
+
+            stepper = OpenSeesStepper(
+                self.opensees, ground_accel=self.ground_accel, rate_hz=self.rate_hz, held=True
+            )
+            return PartitionedLoop(stepper)
         return PartitionedLoop(
             PartitionedSubstructure(self.case, ground_accel=self.ground_accel, rate_hz=self.rate_hz)
         )
@@ -582,6 +606,11 @@ def plan_partitioned(given: Mapping[str, Any], *, base_dir: Path | None = None) 
         files[name] = resolve_path(raw, base_dir)
     rate = float(values['loop_rate_hz'])
     case = load_frame_case(files['partitioned.case_file'])
+    stepped = (
+        _partitioned_opensees(files['partitioned.case_file'], case)
+        if values['partitioned.integrator'] == 'opensees'
+        else None
+    )
     stiffness = float(values['partitioned.specimen_stiffness_n_per_m'])
     if stiffness:
         ratio = case.specimen_damping_n_s_per_m / (
@@ -613,6 +642,7 @@ def plan_partitioned(given: Mapping[str, Any], *, base_dir: Path | None = None) 
         reference_floors=states[:, : case.size],
         rate_hz=rate,
         band_hz=reference.band_hz(),
+        opensees=stepped,
         description={
             'source': 'partitioned',
             'case_file': str(files['partitioned.case_file']),
@@ -621,6 +651,7 @@ def plan_partitioned(given: Mapping[str, Any], *, base_dir: Path | None = None) 
             'duration_s': accel.size / rate,
             'experimental_dof': case.experimental_dof,
             'floors': case.size,
+            'integrator': str(values['partitioned.integrator']),
             'specimen': {
                 'mass_kg': case.specimen_mass_kg,
                 'stiffness_n_per_m': case.specimen_stiffness_n_per_m,
@@ -628,6 +659,54 @@ def plan_partitioned(given: Mapping[str, Any], *, base_dir: Path | None = None) 
             },
         },
     )
+
+
+PARTITION_TOLERANCE = 1e-9
+"""Relative difference allowed between a script's numerical part and the case's ``MN, KN, CN``."""
+
+
+def _partitioned_opensees(path: Path, case: FrameCase) -> OpenSeesModel:
+    """The case script's numerical part, for OpenSees to step (``partitioned.integrator``).
+
+    The script builds it when ``rths.part == 'numerical'``: the whole structure without its
+    specimen, which must be the case's ``(MN, KN, CN)``.
+
+    Raises:
+        SubstructureConfigError: Not a script, no declared analysis, or a numerical part that
+            is not the whole structure without its specimen (the matrix and the difference).
+
+    """
+    from rths_substructure.dynamics.opensees_model import load_opensees_model
+
+    if path.suffix != '.py':
+        msg = (
+            'partitioned.integrator: opensees needs an OpenSees model as the case file (a .py '
+            f'script), got {path}'
+        )
+        raise SubstructureConfigError(msg)
+    model = load_opensees_model(path, part='numerical')
+    if model.stepping is None:
+        msg = (
+            f'partitioned.integrator: opensees needs the model to say how OpenSees steps it: '
+            f'{path} calls no rths.analysis(integrator=...)'
+        )
+        raise SubstructureConfigError(msg)
+    for name, ours, theirs in zip(
+        ('M', 'K', 'C'),
+        (model.mass, model.stiffness, model.damping),
+        case.numerical(),
+        strict=True,
+    ):
+        scale = float(np.max(np.abs(theirs)))
+        gap = float(np.max(np.abs(ours - theirs))) if ours.shape == theirs.shape else math.inf
+        if gap > PARTITION_TOLERANCE * scale:
+            msg = (
+                f"partitioned.integrator: {path}: with rths.part == 'numerical' the script must "
+                f'build the whole structure without its specimen; its {name} differs from the '
+                f"whole {name} less the specimen's by {gap:.3g} (of {scale:.3g})"
+            )
+            raise SubstructureConfigError(msg)
+    return model
 
 
 def plan_test(given: Mapping[str, Any], *, base_dir: Path | None = None) -> TestPlan:

@@ -253,6 +253,7 @@ class OpenSeesModel:
         interface: The interface DOF's equation.
         test_bed: The declared test bed.
         labels: ``node.dof`` of each equation (its first node and DOF in OpenSees).
+        equation_dofs: ``(node, dof)`` of each equation (the same first node and DOF).
         interface_node: The interface's node tag.
         interface_dof: The interface's DOF at that node (1-based).
         ground_direction: The direction the ground moves (1-based).
@@ -270,6 +271,7 @@ class OpenSeesModel:
     interface: int
     test_bed: Specimen
     labels: tuple[str, ...]
+    equation_dofs: tuple[tuple[int, int], ...]
     interface_node: int
     interface_dof: int
     ground_direction: int
@@ -500,12 +502,15 @@ def _read_model(path: Path, ops: ModuleType, log: Path, *, part: str) -> OpenSee
         )
         raise OpenSeesModelError(msg)
     influence = np.zeros(mass.shape[0])
-    labels: dict[int, str] = {}
+    owners: dict[int, tuple[int, int]] = {}
     for (node, dof), number in sorted(equations.items()):
         if number >= 0:
-            labels.setdefault(number, f'{node}.{dof}')
+            owners.setdefault(number, (node, dof))
             if dof == direction:
                 influence[number] = 1.0
+    if len(owners) != mass.shape[0]:
+        msg = f'opensees.model: {path}: an equation that belongs to no node DOF'
+        raise OpenSeesModelError(msg)
     ops.wipe()
     return OpenSeesModel(
         path=path,
@@ -515,7 +520,8 @@ def _read_model(path: Path, ops: ModuleType, log: Path, *, part: str) -> OpenSee
         influence=influence,
         interface=int(eq),
         test_bed=bed,
-        labels=tuple(labels.get(i, f'eq{i}') for i in range(mass.shape[0])),
+        labels=tuple(f'{owners[i][0]}.{owners[i][1]}' for i in range(mass.shape[0])),
+        equation_dofs=tuple(owners[i] for i in range(mass.shape[0])),
         interface_node=interface.node,
         interface_dof=interface.dof,
         ground_direction=direction,
@@ -540,12 +546,27 @@ class OpenSeesStepper:
     carries the test bed's stiffness implicitly and only the measured force's departure from
     it a step late. The ground moves the model through a uniform excitation of the record.
 
+    With ``held=True`` the inputs are zero-order holds, as the vRTHS benchmark's exact
+    discretisation takes them: the force passed at step ``k`` acts over the next interval and
+    the ground acceleration ``a_k`` over interval ``k``. OpenSees's integrators take loads at
+    the steps, so each step's load is the mean of the two holds that meet there (the force
+    passed now and at the step before; ``(a_k + a_{k+1}) / 2``), no spring is added and the
+    force is applied as it is. A held input then acts at the time the exact discretisation
+    puts it, and the two differ by the integrator's own error.
+
     Raises:
         OpenSeesModelError: The model declares no analysis, or its build fails.
 
     """
 
-    def __init__(self, model: OpenSeesModel, *, ground_accel: FloatArray, rate_hz: float) -> None:
+    def __init__(
+        self,
+        model: OpenSeesModel,
+        *,
+        ground_accel: FloatArray,
+        rate_hz: float,
+        held: bool = False,
+    ) -> None:
         if model.stepping is None:
             msg = (
                 f'structure.integrator: opensees needs the model to say how to step it: '
@@ -555,6 +576,10 @@ class OpenSeesStepper:
         self._ops = ops = _openseespy()
         self._model = model
         self._ground = np.asarray(ground_accel, dtype=float)
+        if held:  # the held accelerations' value at each step: the mean of the two holds
+            self._ground = 0.5 * (self._ground + np.concatenate([[0.0], self._ground[:-1]]))
+        self._held = held
+        self._last_force = 0.0
         self._dt = 1.0 / rate_hz
         self._rate_hz = rate_hz
         self._log = Path(tempfile.mkstemp(prefix='rths-opensees-', suffix='.log')[1])
@@ -562,15 +587,16 @@ class OpenSeesStepper:
         _run_script(model.path, ops, ground_accel=self._ground, dt=self._dt)
         _DOMAIN[0] = self
         node, dof, bed = model.interface_node, model.interface_dof, model.test_bed
-        self._k0 = bed.stiffness_n_per_m
+        self._k0 = 0.0 if held else bed.stiffness_n_per_m
         ndf = int(ops.getNDF(node)[0])
-        anchor = max(ops.getNodeTags()) + 1
-        ops.node(anchor, *ops.nodeCoord(node))
-        ops.fix(anchor, *([1] * ndf))
         tags = _free_tags(ops)
-        ops.uniaxialMaterial('Elastic', tags['material'], self._k0)
-        ops.element('zeroLength', tags['element'], anchor, node, '-mat', tags['material'],
-                    '-dir', dof)  # fmt: skip
+        if not held:
+            anchor = max(ops.getNodeTags()) + 1
+            ops.node(anchor, *ops.nodeCoord(node))
+            ops.fix(anchor, *([1] * ndf))
+            ops.uniaxialMaterial('Elastic', tags['material'], self._k0)
+            ops.element('zeroLength', tags['element'], anchor, node, '-mat', tags['material'],
+                        '-dir', dof)  # fmt: skip
         if not model.own_pattern:
             _uniform_excitation(ops, tags, model.ground_direction, dt=self._dt, ground=self._ground)
         ops.timeSeries('Constant', tags['series'] + 1)
@@ -594,8 +620,19 @@ class OpenSeesStepper:
         """The loop rate."""
         return self._rate_hz
 
-    def desired(self) -> float:
+    @property
+    def target(self) -> float:
         """The interface displacement to impose at the current step (m)."""
+        return self._d
+
+    @property
+    def floors(self) -> FloatArray:
+        """The displacement of each equation's DOF at the current step (m, rad)."""
+        ops = self._ops
+        return np.array([ops.nodeDisp(node, dof) for node, dof in self._model.equation_dofs])
+
+    def desired(self) -> float:
+        """The interface displacement to impose at the current step (m): :attr:`target`."""
         return self._d
 
     def advance(self, force: float) -> float:
@@ -613,7 +650,11 @@ class OpenSeesStepper:
             raise OpenSeesModelError(msg)
         k = self.step
         ground = float(self._ground[k + 1]) if k + 1 < self._ground.size else 0.0
-        load = -(force - self._k0 * self._d) - self._model.test_bed.mass_kg * ground
+        if self._held:
+            applied, self._last_force = 0.5 * (self._last_force + force), force
+        else:
+            applied = force - self._k0 * self._d
+        load = -applied - self._model.test_bed.mass_kg * ground
         ops.updateParameter(self._parameter, load)
         if ops.analyze(1, self._dt) != 0:
             said = _last_lines(self._log)

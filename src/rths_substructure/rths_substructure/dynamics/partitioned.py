@@ -32,7 +32,7 @@ import math
 from collections.abc import Mapping
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 import numpy.typing as npt
@@ -49,6 +49,7 @@ __all__ = [
     'FrameCase',
     'PartitionError',
     'PartitionedLoop',
+    'PartitionedStepper',
     'PartitionedSubstructure',
     'ground_motion',
     'load_frame_case',
@@ -525,6 +526,43 @@ def reference_specimen_force(
     )
 
 
+class PartitionedStepper(Protocol):
+    """What steps the numerical substructure of a partitioned test, one loop step at a time.
+
+    :class:`PartitionedSubstructure` (the benchmark's exact discretisation) or an OpenSees
+    model of it (:class:`~rths_substructure.dynamics.opensees_model.OpenSeesStepper`).
+    """
+
+    @property
+    def step(self) -> int:
+        """The current step ``k``."""
+        ...
+
+    @property
+    def steps(self) -> int:
+        """Steps of the test."""
+        ...
+
+    @property
+    def rate_hz(self) -> float:
+        """The loop rate."""
+        ...
+
+    @property
+    def target(self) -> float:
+        """The experimental DOF's displacement at step ``k`` (m)."""
+        ...
+
+    @property
+    def floors(self) -> FloatArray:
+        """The numerical displacements at step ``k`` (m), one per DOF."""
+        ...
+
+    def advance(self, measured_force: float, /) -> object:
+        """Close step ``k`` with a force (N) and move to ``k + 1``."""
+        ...
+
+
 class PartitionedLoop:
     """The partitioned frame as the node graph steps it: a measurement in, the next target out.
 
@@ -533,10 +571,12 @@ class PartitionedLoop:
     the graph's measurement of step ``k - 1``. So this loop holds one measurement back:
     :meth:`advance` with the force of measurement ``k`` closes step ``k`` with that of
     measurement ``k - 1`` (0 at step 0), and the graph performs the in-process benchmark's
-    arithmetic (:func:`rths_substructure.studies.vrths.run_trial`) step for step.
+    arithmetic (:func:`rths_substructure.studies.vrths.run_trial`) step for step. An OpenSees
+    stepper closes step ``k`` with that force at once (its integrator's own timing, no
+    further sample of delay).
     """
 
-    def __init__(self, substructure: PartitionedSubstructure) -> None:
+    def __init__(self, substructure: PartitionedStepper) -> None:
         self._sub = substructure
         self._held = 0.0
 
@@ -576,7 +616,7 @@ class PartitionedLoop:
             raise IntegrationError(msg)
         held, self._held = self._held, float(force)
         self._sub.advance(held)
-        if not np.all(np.isfinite(self._sub.state)):
+        if not np.all(np.isfinite(self._sub.floors)):
             msg = f'integration: the state is not finite after step {self._sub.step - 1}'
             raise IntegrationError(msg)
         return self._sub.target
