@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-from rths_substructure.graph.launch import ProcessGroup
+from rths_substructure.graph.processes import ProcessGroup
 
 from helpers import CHILDREN, isolated_env, wait_for_line
 

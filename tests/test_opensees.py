@@ -213,7 +213,7 @@ def _perfect_loop(model_file: Path, *, peak_g: float, seconds: float) -> dict[st
     from rths_actuator_sim.simulator import ActuatorSimulator
     from rths_msgs_py.models.plants import IDEAL, discretise
     from rths_substructure.dynamics.ground_motion import record_motion
-    from rths_substructure.dynamics.opensees_model import OpenSeesStepper
+    from rths_substructure.dynamics.opensees_stepping import OpenSeesStepper
     from rths_substructure.dynamics.structure import REFERENCE_LIMITS
 
     ground = record_motion(
@@ -380,7 +380,7 @@ VRTHS_CASE1 = CONFIG / 'opensees' / 'vrths_case1.py'
 def test_the_vrths_case_script_is_the_benchmark_case_file():
     """The vRTHS building (case 1) from OpenSees: the case file's M, K, C to 1e-15 of their
     largest entries, its experimental DOF and its specimen."""
-    from rths_substructure.dynamics.partitioned import load_frame_case
+    from rths_substructure.dynamics.frame_cases import load_frame_case
 
     ours = load_frame_case(VRTHS_CASE1)
     theirs = load_frame_case(CONFIG / 'vrths' / 'case_1.yaml')

@@ -14,14 +14,12 @@ from scipy.signal import cont2discrete, dlsim
 
 from rths_msgs_py.models.specimen import specimen_damping
 from rths_substructure.analysis.vrths_criteria import vrths_criteria
+from rths_substructure.dynamics.frame_cases import FrameCase, PartitionError, load_frame_case
 from rths_substructure.dynamics.integrators import IntegrationError
 from rths_substructure.dynamics.partitioned import (
-    FrameCase,
     PartitionedLoop,
     PartitionedSubstructure,
-    PartitionError,
     ground_motion,
-    load_frame_case,
     numerical_state_space,
     reference_response,
     reference_specimen_force,
@@ -29,7 +27,7 @@ from rths_substructure.dynamics.partitioned import (
     reference_states,
     zoh,
 )
-from rths_substructure.parameters import PartitionedPlan, SubstructureConfigError, plan_test
+from rths_substructure.plans import PartitionedPlan, SubstructureConfigError, plan_test
 
 from helpers import CONFIG, ROOT
 

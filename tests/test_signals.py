@@ -20,7 +20,7 @@ from rths_substructure.dynamics.signals import (
     occupied_band,
 )
 from rths_substructure.experiment.command_limits import derived_command_limits, planned_peaks
-from rths_substructure.parameters import plan_signal
+from rths_substructure.plans import plan_signal
 
 RATE = 1024.0
 

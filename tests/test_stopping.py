@@ -1,6 +1,6 @@
 """Stopping node processes: each ends on the signal that stops it, even when rclpy's wake-up is
 lost (rths_msgs_py.runtime.ros.wake_on_shutdown); one that does not end says where it was stuck
-before the launcher kills it (rths_substructure.graph.launch.ProcessGroup.stop).
+before the launcher kills it (rths_substructure.graph.processes.ProcessGroup.stop).
 
 rclpy's signal thread triggers the executors' signal guard, then shuts the contexts down. An
 executor that woke in between waits again and, with no timer, is never woken: the process
@@ -21,7 +21,7 @@ import pytest
 
 from rths_msgs_py.runtime.process_settings import STACKS_SIGNAL
 from rths_msgs_py.runtime.ros import SHUTDOWN_WATCH_S, wake_on_shutdown
-from rths_substructure.graph.launch import ProcessGroup
+from rths_substructure.graph.processes import ProcessGroup
 
 from helpers import CHILDREN, isolated_env, wait_for_line
 

@@ -17,7 +17,7 @@ from rths_substructure.analysis.run import analyze_run
 from rths_substructure.bench.graph_run import run_through_graph
 from rths_substructure.bench.stalls import CpuStalls, measure_stalls, print_stalls
 from rths_substructure.experiment.config import load_experiment
-from rths_substructure.parameters import SignalPlan
+from rths_substructure.plans import SignalPlan
 from rths_substructure.recording.recorded_run import read_run
 
 LOOP_RATES_HZ = (1024.0, 2048.0, 4096.0)

@@ -54,7 +54,7 @@ from pathlib import Path
 t = time.perf_counter()
 from rths_substructure.experiment.config import load_experiment
 from rths_substructure.dynamics.signals import SamplePlayer
-from rths_substructure.parameters import plan_test
+from rths_substructure.plans import plan_test
 values = load_experiment(Path(sys.argv[2])).parameters['substructure']
 player = SamplePlayer(plan_test(values).source)
 player(0)

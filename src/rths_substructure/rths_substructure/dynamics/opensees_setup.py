@@ -12,11 +12,8 @@ from rths_msgs_py.models.specimen import Specimen
 from rths_substructure.dynamics.frame import StructuralModel
 from rths_substructure.dynamics.ground_motion import GroundMotion
 from rths_substructure.dynamics.integrators import EquationOfMotion
-from rths_substructure.dynamics.opensees_model import (
-    OpenSeesModel,
-    OpenSeesStepper,
-    opensees_reference,
-)
+from rths_substructure.dynamics.opensees_model import OpenSeesModel
+from rths_substructure.dynamics.opensees_stepping import OpenSeesStepper, opensees_reference
 from rths_substructure.dynamics.structure import (
     LoopSetup,
     NumericalSubstructure,

@@ -17,7 +17,7 @@ import numpy as np
 
 from rths_actuator_sim.limits import COMMAND_VELOCITY_WINDOW_S
 from rths_substructure.dynamics.signals import SampleArray, SignalSamples, blocks_of
-from rths_substructure.parameters import PartitionedPlan, SignalPlan, StructurePlan, TestPlan
+from rths_substructure.plans import PartitionedPlan, SignalPlan, StructurePlan, TestPlan
 
 MARGINS: dict[str, float] = {'displacement_m': 3.0, 'velocity_m_s': 10.0, 'step_m': 10.0}
 """Each limit as a multiple of the planned motion's peak. A compensator's command leads and

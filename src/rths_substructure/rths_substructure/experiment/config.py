@@ -33,7 +33,7 @@ from rths_msgs_py.params import ParameterSpec, ParameterValue, resolve
 from rths_substructure.experiment.command_limits import derived_command_limits
 from rths_substructure.experiment.in_process import LoopRecord, run_structure, run_tracking
 from rths_substructure.parameters import PARAMETERS as SUBSTRUCTURE_PARAMETERS
-from rths_substructure.parameters import SignalPlan, TestPlan, plan_test
+from rths_substructure.plans import SignalPlan, TestPlan, plan_test
 from rths_substructure.recording.bag import RECORDER_PARAMETERS
 
 

@@ -79,7 +79,8 @@ from rths_msgs_py.runtime.wire import decode_loop_sample, encode_loop_sample
 from rths_msgs_py.status import write_status
 from rths_substructure.dynamics.integrators import IntegrationError
 from rths_substructure.dynamics.signals import SamplePlayer
-from rths_substructure.parameters import PARAMETERS, PartitionedPlan, SignalPlan, plan_test
+from rths_substructure.parameters import PARAMETERS
+from rths_substructure.plans import PartitionedPlan, SignalPlan, plan_test
 from rths_substructure.timing import LoopTiming
 
 SETTLE_S = 0.1

@@ -30,7 +30,7 @@ from rths_msgs_py.models.plants import arx_to_discrete
 from rths_substructure.analysis.results import rms_above
 from rths_substructure.experiment.config import Experiment
 from rths_substructure.experiment.in_process import run_structure
-from rths_substructure.parameters import StructurePlan
+from rths_substructure.plans import StructurePlan
 
 
 class NoiseCostError(RthsError, ValueError):

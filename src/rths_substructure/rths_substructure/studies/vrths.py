@@ -47,11 +47,10 @@ from rths_substructure.analysis.vrths_criteria import (
     VrthsCriteriaError,
     vrths_criteria,
 )
+from rths_substructure.dynamics.frame_cases import FrameCase, load_frame_case
 from rths_substructure.dynamics.partitioned import (
-    FrameCase,
     PartitionedSubstructure,
     ground_motion,
-    load_frame_case,
     reference_response,
 )
 from rths_substructure.studies.executor import Executor, LocalExecutor
