@@ -182,10 +182,10 @@ def test_a_command_eight_times_the_test_trips_the_graphs_interlock_at_the_same_s
     assert proc.returncode == 1, proc.stdout + proc.stderr
     assert 'Traceback' not in proc.stderr
     analysis = yaml.safe_load((out / 'analysis.json').read_text())
+    # the outcome may go on with a note on the run's own timing (a starved substructure)
     assert analysis['outcome'].startswith(
-        f'aborted: interlock of actuator_sim at step {expected.trip.step}: '
+        f'aborted: interlock of actuator_sim at step {expected.trip.step}: {expected.trip.reason}'
     )
-    assert analysis['outcome'].endswith(expected.trip.reason)
     assert analysis['steps_run'] == expected.trip.step  # every step before the trip recorded
     assert analysis['steps_missing'] == 0
 
