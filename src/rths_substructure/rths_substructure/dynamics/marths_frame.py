@@ -1,0 +1,113 @@
+"""The maRTHS benchmark's frame: the reference structure, the physical bay and the partition.
+
+The reference is a 3-storey, 3-bay steel moment frame, 29 equations from its SAP2000 export
+(``config/marths/``: ``K`` and lumped ``M`` as CSV, the joint table), Rayleigh damping of 5 % at
+13.493 and 165.125 rad/s (the package's modal periods), the ground moving the three floor
+translations. The first storey's middle bay is tested physically: its ideal model (two S3x5.7
+columns pinned at the base and the beam between them, condensed to the first floor's
+translation and the two top joints' rotations) is taken off the reference for the numerical
+substructure; as in the benchmark, only its translational mass is taken off (the reference has
+no rotational mass). The coupler acts on joint 7: the interface is the first floor's
+translation and joint 7's rotation, with joint 6's rotation closed by the specimen's moment too
+(``config/marths/SOURCE.md``; the facts sheet's sections 2.1-2.6).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from rths_substructure.dynamics.fe_structure import (
+    FePart,
+    FeStructure,
+    rayleigh_coefficients,
+    read_joint_dofs,
+    read_matrix_csv,
+)
+
+__all__ = [
+    'FLOOR_DOFS',
+    'INTERFACE_DOFS',
+    'REFERENCE_DAMPING',
+    'ideal_bay',
+    'marths_numerical',
+    'marths_reference',
+]
+
+EQUATIONS = 29
+REFERENCE_DAMPING = (13.493, 165.125, 0.05)
+"""The reference's Rayleigh damping: 5 % at these two frequencies (rad/s)."""
+
+INTERFACE_DOFS = {'x': '5.Ux', 'theta': '7.Ry', 'theta_2': '6.Ry'}
+"""The first floor's translation (equation 27), the controlled joint 7's rotation (21) and the
+other top joint 6's (29); SAP2000's ``Ry`` is clockwise, the benchmark's rotation ``-Ry``."""
+
+FLOOR_DOFS = {'x2': '9.Ux', 'theta2': '12.Ry', 'x3': '13.Ux', 'theta3': '16.Ry'}
+"""The upper storeys' responses the criteria read (equations 26, 22, 13 and 3)."""
+
+
+def marths_reference(config_dir: Path) -> FeStructure:
+    """The reference structure from ``config_dir/marths`` (29 equations, SI).
+
+    Raises:
+        FeModelError: A matrix file or the joint table that cannot be used.
+
+    """
+    folder = config_dir / 'marths'
+    stiffness = read_matrix_csv(folder / 'reference_K.csv', size=EQUATIONS)
+    mass = read_matrix_csv(folder / 'reference_M.csv', size=EQUATIONS)
+    labels = read_joint_dofs(folder / 'joint_dofs.csv', equations=EQUATIONS)
+    omega_i, omega_j, zeta = REFERENCE_DAMPING
+    a_m, a_k = rayleigh_coefficients(omega_i=omega_i, omega_j=omega_j, zeta=zeta)
+    influence = np.array([label.endswith('.Ux') for label in labels], dtype=float)
+    return FeStructure(
+        mass=mass,
+        stiffness=stiffness,
+        damping=a_m * mass + a_k * stiffness,
+        influence=influence,
+        labels=labels,
+    )
+
+
+def ideal_bay() -> FePart:
+    """The physical bay's ideal model on ``(x, theta_6, theta_7)`` (the facts sheet's 2.5).
+
+    Columns 0.635 m long with pinned bases and the 0.762 m beam, E = 200 GPa; masses with the
+    package's density of 785e3 kg/m^3 as written; Rayleigh damping of 5 % at the model's
+    lowest and highest natural frequencies.
+    """
+    inch = 0.0254
+    length_b, length_c, modulus, rho = 0.762, 0.635, 200e9, 785e3
+    inertia_c, inertia_b = 2.520 * inch**4, 0.6132 * inch**4
+    area_c, area_b = 1.670 * inch**2, 0.947 * inch**2
+    mass_b, mass_c = rho * area_b * length_b, rho * area_c * length_c
+    translation = mass_b + mass_c
+    rotation = (mass_b / 2) * length_b**2 / 12 + (mass_c / 2) * length_c**2 / 12
+    mass = np.diag([translation, rotation, rotation])
+    column_shear = 3 * modulus * inertia_c / length_c**3
+    column_moment = 3 * modulus * inertia_c / length_c**2
+    rotational = 3 * modulus * inertia_c / length_c + 4 * modulus * inertia_b / length_b
+    coupling = 2 * modulus * inertia_b / length_b
+    stiffness = np.array(
+        [
+            [2 * column_shear, -column_moment, -column_moment],
+            [-column_moment, rotational, -coupling],
+            [-column_moment, -coupling, rotational],
+        ]
+    )
+    omegas = np.sqrt(np.linalg.eigvals(np.linalg.solve(mass, stiffness)).real)
+    a_m, a_k = rayleigh_coefficients(
+        omega_i=float(np.min(omegas)), omega_j=float(np.max(omegas)), zeta=0.05
+    )
+    return FePart(
+        dofs=(INTERFACE_DOFS['x'], INTERFACE_DOFS['theta_2'], INTERFACE_DOFS['theta']),
+        mass=mass,
+        stiffness=stiffness,
+        damping=a_m * mass + a_k * stiffness,
+    )
+
+
+def marths_numerical(reference: FeStructure) -> FeStructure:
+    """The numerical substructure: the reference less the ideal bay (its translational mass)."""
+    return reference.less(ideal_bay(), mass_dofs=(INTERFACE_DOFS['x'],))

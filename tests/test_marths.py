@@ -1,0 +1,368 @@
+"""The maRTHS benchmark's parts: the 2x2 plant and its draws, the coupler's kinematics."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from scipy.signal import cont2discrete
+
+from rths_msgs_py.models.coupler import MARTHS_COUPLER, Coupler, CouplerError
+from rths_msgs_py.models.marths_plant import (
+    NOMINAL,
+    RELATIVE_DEVIATIONS,
+    ContinuousStateSpace,
+    MarthsPlantError,
+    draw_plant,
+    sensor_noise_std_mm,
+    trial_plant,
+)
+from rths_substructure.dynamics.fe_structure import (
+    FeModelError,
+    NewmarkAverageAcceleration,
+    rayleigh_coefficients,
+    read_joint_dofs,
+    read_matrix_csv,
+)
+from rths_substructure.dynamics.marths_frame import ideal_bay, marths_numerical, marths_reference
+
+from helpers import CONFIG
+
+FREQUENCIES_HZ = np.concatenate([[0.0], np.geomspace(0.01, 500.0, 400)])
+
+
+def _relative_gap(ours: np.ndarray, theirs: np.ndarray) -> float:
+    return float(np.max(np.abs(ours - theirs) / np.abs(theirs)))
+
+
+def test_the_plants_state_space_is_its_zpk():
+    """The modal realisation's frequency response is each entry's zpk to 1e-9 (relative, 0 to
+    500 Hz), for the nominal plant and for drawn ones."""
+    for plant in (NOMINAL, trial_plant(2, seed=5), trial_plant(7, seed=5)):
+        ours = plant.state_space().frequency_response(FREQUENCIES_HZ)
+        assert _relative_gap(ours, plant.zpk_response(FREQUENCIES_HZ)) < 1e-9
+
+
+# The benchmark package's own realisation (plantFRAME_SS, facts sheet section 3.3).
+_BENCHMARK_A = np.zeros((8, 8))
+for (_row, _col), _value in {
+    (0, 0): -16.6504410640259,
+    (0, 1): 256.0,
+    (1, 1): -251.32741228718345,
+    (1, 2): 2048.0,
+    (2, 2): -314.1592653589793,
+    (2, 3): 2048.0,
+    (3, 2): -76.50871067953841,
+    (3, 3): -314.1592653589793,
+    (4, 4): -21.991148575128552,
+    (4, 5): 64.0,
+    (5, 5): -116.23892818282235,
+    (5, 6): 16777216.0,
+    (6, 6): -314.1592653589793,
+    (6, 7): 1.0,
+    (7, 6): -156689.83947169466,
+    (7, 7): -314.1592653589793,
+}.items():
+    _BENCHMARK_A[_row, _col] = _value
+_BENCHMARK_B = np.zeros((8, 2))
+_BENCHMARK_B[3, 0] = _BENCHMARK_B[7, 1] = 1.0
+_BENCHMARK_C = np.array(
+    [
+        [0.8160257972998122, 0.5428048242607264, 1.0572265625, 0, -0.013281540658050685,
+         0.2705693244934082, 0, 0],
+        [0.13188999989149702, 0.08773071690838778, 0.1708740234375, 0, 0.16886170805364972,
+         1.1466741561889648, 0, 0],
+    ]
+)  # fmt: skip
+
+
+def test_the_nominal_plant_is_the_benchmarks_own_state_space_and_dc_gains():
+    """The benchmark's 8-state realisation has our nominal plant's response to 1e-9 (its
+    printed digits allow no closer); the DC gains are the facts sheet's to its 8 digits."""
+    theirs = ContinuousStateSpace(
+        a=_BENCHMARK_A, b=_BENCHMARK_B, c=_BENCHMARK_C, d=np.zeros((2, 2))
+    ).frequency_response(FREQUENCIES_HZ)
+    assert _relative_gap(NOMINAL.state_space().frequency_response(FREQUENCIES_HZ), theirs) < 1e-9
+    np.testing.assert_allclose(
+        NOMINAL.dc_gain(), [[0.86381158, 0.13106996], [0.13961337, 0.92579194]], atol=6e-9
+    )
+    # the denominators' polynomials as the facts sheet prints them
+    np.testing.assert_allclose(
+        np.poly(NOMINAL.entry(0, 0)[1]).real,
+        [1, 896.29638407, 4.2794604683e5, 7.1067093094e7, 1.0687164392e9],
+        rtol=1e-10,
+    )
+    np.testing.assert_allclose(
+        np.poly(NOMINAL.entry(0, 1)[1]).real,
+        [1, 766.54860748, 3.4479462975e5, 3.6908135409e7, 6.5282442866e8],
+        rtol=1e-10,
+    )
+
+
+def test_the_zero_order_hold_is_scipys():
+    """At 1024 Hz the exact hold equals scipy.signal.cont2discrete's (zoh) to 1e-12."""
+    continuous = NOMINAL.state_space()
+    discrete = NOMINAL.discretise(rate_hz=1024.0)
+    ad, bd, *_ = cont2discrete(
+        (continuous.a, continuous.b, continuous.c, continuous.d), 1 / 1024.0, method='zoh'
+    )
+    np.testing.assert_allclose(discrete.a, ad, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(discrete.b, bd, rtol=0, atol=1e-12 * np.max(np.abs(bd)))
+    # the held plant at low frequency is the continuous one, half a sample late
+    f = np.array([0.5, 1.0, 2.0])
+    held = discrete.frequency_response(f)
+    late = continuous.frequency_response(f) * np.exp(-1j * np.pi * f / 1024.0)[:, None, None]
+    assert _relative_gap(held, late) < 1e-5
+    with pytest.raises(MarthsPlantError, match='rate_hz'):
+        NOMINAL.discretise(rate_hz=0.0)
+
+
+def test_a_drawn_plant_keeps_the_frame_damping_and_the_dc_gains():
+    """Trial 1 is nominal; a later trial scales each pole and zero, keeps the frame pole's
+    damping ratio and each entry's DC gain, and is the same for the same seed."""
+    assert trial_plant(1, seed=3) is NOMINAL
+    drawn = trial_plant(4, seed=3)
+    assert drawn == trial_plant(4, seed=3)
+    assert drawn != trial_plant(4, seed=4)
+    assert drawn != trial_plant(5, seed=3)
+    np.testing.assert_allclose(drawn.dc_gain(), NOMINAL.dc_gain(), rtol=1e-12)
+
+    def zeta(pole: complex) -> float:
+        return -pole.real / abs(pole)
+
+    assert zeta(drawn.frame_pole) == pytest.approx(zeta(NOMINAL.frame_pole), rel=1e-14)
+    assert drawn.frame_pole != NOMINAL.frame_pole
+    # the same nine normals by hand: trial 4 is the third group of the stream
+    normals = np.random.default_rng(3).standard_normal(27)[18:]
+    assert draw_plant(normals) == drawn
+    assert drawn.column1_zeros[0] == pytest.approx(
+        NOMINAL.column1_zeros[0] * (1 + 0.055 * normals[0]), rel=1e-15
+    )
+
+
+def test_the_draws_spread_as_the_benchmarks_deviations():
+    """Over 400 trials each parameter's relative change has the stated deviation (within 12 %)."""
+    plants = [trial_plant(t, seed=11) for t in range(2, 402)]
+    values = {
+        'column 1 zero 1': [p.column1_zeros[0] for p in plants],
+        'column 1 pole 2': [p.column1_poles[1] for p in plants],
+        'frame pole': [abs(p.frame_pole) for p in plants],
+        'H22 zero': [p.h22_zero for p in plants],
+    }
+    nominal = {
+        'column 1 zero 1': NOMINAL.column1_zeros[0],
+        'column 1 pole 2': NOMINAL.column1_poles[1],
+        'frame pole': abs(NOMINAL.frame_pole),
+        'H22 zero': NOMINAL.h22_zero,
+    }
+    deviation = dict(RELATIVE_DEVIATIONS)
+    for name, drawn in values.items():
+        spread = np.std(np.asarray(drawn) / nominal[name] - 1.0, ddof=1)
+        assert spread == pytest.approx(deviation[name], rel=0.12), name
+
+
+def test_bad_draws_and_trials_are_refused():
+    with pytest.raises(MarthsPlantError, match='expected 9 finite numbers'):
+        draw_plant([0.0] * 8)
+    with pytest.raises(MarthsPlantError, match='column 1 pole 1 scaled by'):
+        draw_plant([0, 0, -20.0, 0, 0, 0, 0, 0, 0])
+    for trial in (0, 1.5, True):
+        with pytest.raises(MarthsPlantError, match='trial'):
+            trial_plant(trial, seed=1)  # type: ignore[arg-type]
+    with pytest.raises(MarthsPlantError, match='seed'):
+        trial_plant(2, seed=-1)
+
+
+def test_the_sensor_noise_is_the_benchmarks_band_limited_white_noise():
+    """sqrt(1.5e-7 fs) mm: the facts sheet's 0.012394 mm at 1024 Hz and 0.024787 at 4096."""
+    assert sensor_noise_std_mm(1024.0) == pytest.approx(0.012394, abs=5e-7)
+    assert sensor_noise_std_mm(4096.0) == pytest.approx(0.024787, abs=5e-7)
+
+
+def test_the_coupler_round_trips_to_1e_12():
+    """Frame to actuators and back, exact: 1e-12 m and rad for |theta| <= 0.05 rad."""
+    x, theta = np.meshgrid(np.linspace(-0.05, 0.05, 41), np.linspace(-0.05, 0.05, 41))
+    strokes = MARTHS_COUPLER.to_actuators(x, theta)
+    assert strokes.shape == (41, 41, 2)
+    back_x, back_theta = MARTHS_COUPLER.to_frame(strokes)
+    assert np.max(np.abs(back_x - x)) < 1e-12
+    assert np.max(np.abs(back_theta - theta)) < 1e-12
+
+
+def test_the_coupler_is_the_benchmarks_geometry_and_linearisation():
+    """d = 0.29539446508 m, alpha = 25.46335 deg; at rest a stroke is x -+ 0.127 theta."""
+    d, alpha = MARTHS_COUPLER.arms()
+    np.testing.assert_allclose(d, 0.29539446508, rtol=1e-11)
+    np.testing.assert_allclose(np.degrees(alpha), [-25.46335, 25.46335], atol=1e-5)
+    np.testing.assert_array_equal(MARTHS_COUPLER.jacobian(), [[1.0, 0.127], [1.0, -0.127]])
+    small = MARTHS_COUPLER.to_actuators(0.001, 1e-5)
+    np.testing.assert_allclose(small, [0.001 + 0.127e-5, 0.001 - 0.127e-5], rtol=1e-6)
+
+
+def test_the_benchmarks_wired_inverse_is_exact_in_theta_and_third_order_in_x():
+    """The benchmark's own actuator-to-frame block: theta to 1e-15, x off by O(theta^3)."""
+    theta = np.array([0.0125, 0.025, 0.05])
+    strokes = MARTHS_COUPLER.to_actuators(0.01, theta)
+    x, back_theta = MARTHS_COUPLER.benchmark_to_frame(strokes)
+    np.testing.assert_allclose(back_theta, theta, rtol=1e-13)
+    error = np.abs(x - 0.01)
+    assert 1e-7 < error[-1] < 3e-6  # at 0.05 rad: 2.7e-6 m, under 3 um
+    # to first order, d |sin(alpha_1 + theta)| (theta - sin theta): theta^3 / 6 times the arm
+    d, alpha = MARTHS_COUPLER.arms()
+    leading = d[0] * np.abs(np.sin(alpha[0] + theta)) * (theta - np.sin(theta))
+    np.testing.assert_allclose(error, leading, rtol=0.02)
+
+
+def test_a_coupler_that_cannot_see_a_rotation_is_refused():
+    with pytest.raises(CouplerError, match='one height'):
+        Coupler(attachments_m=((0.3, 0.1), (0.2, 0.1)))
+    with pytest.raises(CouplerError, match='two or more'):
+        Coupler(attachments_m=((0.3, 0.1),))
+    with pytest.raises(CouplerError, match='strokes: expected finite values, 2 per pose'):
+        MARTHS_COUPLER.to_frame([0.0, 0.0, 0.0])
+    assert math.isclose(float(MARTHS_COUPLER.to_frame([0.001, 0.001])[1]), 0.0, abs_tol=1e-18)
+
+
+# -- the frame -----------------------------------------------------------------------------------
+
+
+def test_the_reference_frame_is_the_benchmarks():
+    """29 equations, 61 285.26 kg (30 642.63 kg on the three floor translations), Rayleigh
+    damping of the facts sheet, and the condensed frequencies it derives (rad/s)."""
+    frame = marths_reference(CONFIG)
+    assert frame.size == 29
+    assert float(np.trace(frame.mass)) == pytest.approx(61285.26, abs=0.01)
+    assert float(frame.influence @ frame.mass @ frame.influence) == pytest.approx(
+        30642.63, abs=0.01
+    )
+    assert [frame.labels[i] for i in (26, 25, 12, 20, 28)] == [
+        '5.Ux',
+        '9.Ux',
+        '13.Ux',
+        '7.Ry',
+        '6.Ry',
+    ]
+    a_m, a_k = rayleigh_coefficients(omega_i=13.493, omega_j=165.125, zeta=0.05)
+    assert a_m == pytest.approx(1.2473723952793112, rel=1e-12)
+    assert a_k == pytest.approx(5.598539900793874e-4, rel=1e-12)
+    np.testing.assert_allclose(
+        frame.natural_frequencies_rad_s()[:5],
+        [14.3964, 80.0981, 165.1242, 166.7253, 187.9452],
+        atol=5e-5,
+    )
+    i = [frame.index(label) for label in ('5.Ux', '6.Ry', '7.Ry')]
+    np.testing.assert_allclose(
+        frame.stiffness[np.ix_(i, i)],
+        [[2.75653872e8, 1.39583868e7, 1.15460324e7],
+         [1.39583868e7, 7.84766895e6, 2.26110978e5],
+         [1.15460324e7, 2.26110978e5, 8.96290245e6]],
+        rtol=5e-9,
+    )  # fmt: skip
+
+
+def test_the_ideal_bay_and_the_numerical_substructure_are_the_benchmarks():
+    """KP, MP, CP of the facts sheet's 2.5 to its digits; the numerical substructure's first
+    floor mass 6778.37554 kg and its condensed frequencies (2.6)."""
+    bay = ideal_bay()
+    np.testing.assert_allclose(np.diag(bay.mass), [902.52738, 17.86506, 17.86506], atol=5e-6)
+    np.testing.assert_allclose(
+        bay.stiffness,
+        [[4915814.4, -1560771.072, -1560771.072],
+         [-1560771.072, 1259050.901248, -133980.635264],
+         [-1560771.072, -133980.635264, 1259050.901248]],
+        rtol=1e-9,
+    )  # fmt: skip
+    np.testing.assert_allclose(
+        bay.damping,
+        [[3654.225386, -513.7797085, -513.7797085],
+         [-513.7797085, 454.7604709, -44.1041822],
+         [-513.7797085, -44.1041822, 454.7604709]],
+        rtol=1e-8,
+    )  # fmt: skip
+    reference = marths_reference(CONFIG)
+    numerical = marths_numerical(reference)
+    x = numerical.index('5.Ux')
+    assert numerical.mass[x, x] == pytest.approx(6778.37554, abs=1e-5)
+    assert np.count_nonzero(numerical.mass != reference.mass) == 1  # no rotational mass taken
+    np.testing.assert_allclose(
+        numerical.natural_frequencies_rad_s()[:3], [13.9843, 80.1302, 165.1240], atol=5e-5
+    )
+    assert not np.allclose(numerical.damping, 1.2473723952793112 * numerical.mass
+                           + 5.598539900793874e-4 * numerical.stiffness)  # fmt: skip
+
+
+def test_newmark_steps_the_reference_as_its_exact_solution():
+    """Newmark's average acceleration at 1024 Hz against the exact response of the condensed
+    frame (its ground acceleration linear between samples): 1e-3 of the peak on 10 s of El
+    Centro x 0.4, and second order (the error falls about four times at 2048 Hz)."""
+    from rths_substructure.dynamics.partitioned import ground_motion
+
+    frame = marths_reference(CONFIG)
+    record = CONFIG.parent / 'data' / 'ground_motions' / 'vrths' / 'elcentro_accel_unscaled.csv'
+    errors = []
+    for rate in (1024.0, 2048.0):
+        accel = ground_motion(record, scale=0.4, rate_hz=rate)[: int(10 * rate)]
+        stepped = NewmarkAverageAcceleration(frame, rate_hz=rate).response(accel)
+        x = frame.index('13.Ux')
+        exact = _exact_condensed(frame, accel, rate)[:, x]
+        peak = float(np.max(np.abs(exact)))
+        errors.append(float(np.max(np.abs(stepped[:, x] - exact))) / peak)
+    assert errors[0] < 1e-3
+    assert errors[0] / errors[1] == pytest.approx(4.0, rel=0.15)
+
+
+def _exact_condensed(frame, accel, rate):
+    """The frame's displacements, exactly for a piecewise-linear ground acceleration."""
+    from scipy.linalg import expm
+
+    massless = ~np.any(frame.mass != 0.0, axis=1)
+    kept, gone = np.flatnonzero(~massless), np.flatnonzero(massless)
+    t = np.eye(frame.size)[:, kept]
+    k = frame.stiffness
+    t[gone] = -np.linalg.solve(k[np.ix_(gone, gone)], k[np.ix_(gone, kept)])
+    m, kk, c = (t.T @ a @ t for a in (frame.mass, frame.stiffness, frame.damping))
+    load = t.T @ frame.mass @ frame.influence
+    n = m.shape[0]
+    a = np.block([[np.zeros((n, n)), np.eye(n)], [-np.linalg.solve(m, kk), -np.linalg.solve(m, c)]])
+    b = np.concatenate([np.zeros(n), -np.linalg.solve(m, load)])
+    dt = 1.0 / rate
+    # augmented with the input and its slope: exact for a first-order hold
+    big = np.zeros((2 * n + 2, 2 * n + 2))
+    big[: 2 * n, : 2 * n] = a
+    big[: 2 * n, 2 * n] = b
+    big[2 * n, 2 * n + 1] = 1.0
+    phi = expm(big * dt)
+    z = np.zeros(2 * n)
+    out = np.empty((accel.size, frame.size))
+    for k_step in range(accel.size):
+        previous = accel[k_step - 1] if k_step else 0.0
+        slope = (accel[k_step] - previous) / dt
+        z = (
+            phi[: 2 * n, : 2 * n] @ z
+            + phi[: 2 * n, 2 * n] * previous
+            + phi[: 2 * n, 2 * n + 1] * slope
+        )
+        out[k_step] = t @ z[:n]
+    return out
+
+
+def test_bad_matrix_files_and_joint_tables_are_refused(tmp_path):
+    bad = tmp_path / 'k.csv'
+    bad.write_text('1,2\n2,x\n')
+    with pytest.raises(FeModelError, match=r'k\.csv:2: column 2: not a finite number'):
+        read_matrix_csv(bad)
+    bad.write_text('1,2\n3,4\n')
+    with pytest.raises(FeModelError, match='not symmetric'):
+        read_matrix_csv(bad)
+    bad.write_text('1,2,3\n2,4\n')
+    with pytest.raises(FeModelError, match=r'k\.csv:2: 2 numbers, the first row has 3'):
+        read_matrix_csv(bad)
+    with pytest.raises(FeModelError, match='expected 3 x 3'):
+        read_matrix_csv(CONFIG / 'marths' / 'reference_M.csv', size=3)
+    table = tmp_path / 'joints.csv'
+    table.write_text('Joint,Ux,Uy,Uz,Rx,Ry,Rz\n1,0,0,0,0,40,0\n')
+    with pytest.raises(FeModelError, match=r'joints\.csv:2: equation 40 outside 1\.\.29'):
+        read_joint_dofs(table, equations=29)
+    with pytest.raises(FeModelError, match='no such equation'):
+        marths_reference(CONFIG).index('99.Ux')
