@@ -119,7 +119,19 @@ def assert_no_process_left(out: Path, env: dict[str, str] | None = None) -> None
 
 
 IN_PROCESS_VERBS = frozenset(
-    {'analyze', 'design', 'docs', 'export', 'identify', 'main', 'param', 'run', 'study', 'vrths'}
+    {
+        'analyze',
+        'design',
+        'docs',
+        'export',
+        'identify',
+        'main',
+        'marths',
+        'param',
+        'run',
+        'study',
+        'vrths',
+    }
 )
 """Verbs :func:`run_rths` calls through ``main(argv)`` in this process: no process boundary of
 their own is under test (``rths run`` still starts its nodes as processes; ``rths param`` inits

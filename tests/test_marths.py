@@ -18,6 +18,12 @@ from rths_msgs_py.models.marths_plant import (
     sensor_noise_std_mm,
     trial_plant,
 )
+from rths_msgs_py.models.marths_specimen import BAY_SPECIMEN, BayForces
+from rths_substructure.analysis.marths_criteria import (
+    MarthsCriteriaError,
+    find_delay,
+    marths_criteria,
+)
 from rths_substructure.dynamics.fe_structure import (
     FeModelError,
     NewmarkAverageAcceleration,
@@ -26,8 +32,9 @@ from rths_substructure.dynamics.fe_structure import (
     read_matrix_csv,
 )
 from rths_substructure.dynamics.marths_frame import ideal_bay, marths_numerical, marths_reference
+from rths_substructure.studies.marths import MarthsTrial, run_marths_trial
 
-from helpers import CONFIG
+from helpers import CONFIG, run_rths
 
 FREQUENCIES_HZ = np.concatenate([[0.0], np.geomspace(0.01, 500.0, 400)])
 
@@ -366,3 +373,198 @@ def test_bad_matrix_files_and_joint_tables_are_refused(tmp_path):
         read_joint_dofs(table, equations=29)
     with pytest.raises(FeModelError, match='no such equation'):
         marths_reference(CONFIG).index('99.Ux')
+
+
+# -- the specimen, the criteria and a trial ------------------------------------------------------
+
+
+def test_the_true_specimen_is_the_benchmarks():
+    """K5, M5, C5 and the condensation G of the facts sheet's 2.7 to its digits."""
+    np.testing.assert_allclose(
+        BAY_SPECIMEN.stiffness,
+        [[13359474.87, 2142024.802, 2142024.802, 2142024.802, 2142024.802],
+         [2142024.802, 1358243.706, 221192.6509, 0, 457929.2023],
+         [2142024.802, 221192.6509, 1358243.706, 457929.2023, 0],
+         [2142024.802, 0, 457929.2023, 915858.4046, 0],
+         [2142024.802, 457929.2023, 0, 0, 915858.4046]],
+        rtol=2e-9,
+    )  # fmt: skip
+    np.testing.assert_allclose(
+        np.diag(BAY_SPECIMEN.mass),
+        [8.453988996, 0.8904444862, 0.8904444862, 0.4090536697, 0.4090536697],
+        rtol=1e-8,
+    )
+    np.testing.assert_allclose(
+        BAY_SPECIMEN.damping,
+        [[810.1034312, 86.71576774, 86.71576774, 89.40011812, 89.40011812],
+         [86.71576774, 103.8403528, 6.749806416, -3.599057471, 14.31020255],
+         [86.71576774, 6.749806416, 103.8403528, 14.31020255, -3.599057471],
+         [89.40011812, -3.599057471, 14.31020255, 57.01541026, -2.976381915],
+         [89.40011812, 14.31020255, -3.599057471, -2.976381915, 57.01541026]],
+        rtol=2e-8, atol=1e-8,
+    )  # fmt: skip
+    np.testing.assert_allclose(
+        BAY_SPECIMEN.condensation,
+        [[-0.9484036286, -0.1958706664], [-1.864614745, 0.0979353332], [-2.338816559, -0.5]],
+        rtol=1e-9,
+    )
+
+
+def test_the_specimen_forces_are_stiffness_then_backward_differences():
+    """At rest the forces are K q with q from the condensation (f3's stiffness part is 0); a
+    pose held for two steps then moved gives the backward differences' damping and inertia."""
+    forces = BayForces(rate_hz=1000.0)
+    f_x, m_7, m_6 = forces.step(0.002, 0.001)
+    q = np.concatenate([[0.002, 0.001], BAY_SPECIMEN.condensation @ [0.002, 0.001]])
+    k_q = BAY_SPECIMEN.stiffness @ q
+    assert (f_x, m_7, m_6) == pytest.approx((k_q[0], -k_q[1], -k_q[2]), rel=1e-12)
+    assert abs(k_q[2]) < 1e-9 * abs(k_q[0])
+    forces.step(0.002, 0.001)
+    moved = forces.step(0.003, 0.001)
+    q2 = np.concatenate([[0.003, 0.001], BAY_SPECIMEN.condensation @ [0.003, 0.001]])
+    velocity = (q2 - q) * 1000.0
+    accel = velocity * 1000.0  # the previous velocity was 0
+    f = BAY_SPECIMEN.stiffness @ q2 + BAY_SPECIMEN.damping @ velocity + BAY_SPECIMEN.mass @ accel
+    assert moved == pytest.approx((f[0], -f[1], -f[2]), rel=1e-12)
+
+
+def test_find_delay_is_matlabs():
+    """The lag of the largest |normalised correlation|, positive when the second is late."""
+    rng = np.random.default_rng(4)
+    x = rng.standard_normal(2000)
+    assert find_delay(x, np.concatenate([np.zeros(7), x[:-7]])) == 7
+    assert find_delay(x, np.concatenate([x[5:], np.zeros(5)])) == -5
+    assert find_delay(x, -np.concatenate([np.zeros(3), x[:-3]])) == 3  # absolute correlation
+    assert find_delay(np.zeros(10), x[:10]) == 0
+
+
+def test_the_criteria_are_the_benchmarks_formulas():
+    """S (sample std of the difference over the reference's) and P (peaks) on known signals."""
+    t = np.arange(4096) / 1024.0
+    base = np.column_stack([np.sin(2 * np.pi * t), np.cos(3 * t)])
+    late = np.roll(base, 20, axis=0) * 1.1
+    storeys = np.column_stack([base, 2 * base])
+    criteria = marths_criteria(
+        {
+            'target_mm': base,
+            'measured_mm': late,
+            'estimate': base * 1.02,
+            'numerical': base,
+            'reference': base * 0.5,
+            'numerical_storeys': storeys,
+            'reference_storeys': storeys * 0.8,
+        },
+        rate_hz=1024.0,
+    )
+    assert criteria.j1_ms[0] == pytest.approx(20 / 1024 * 1000)
+    assert criteria.j4_ms == criteria.j1_ms
+    expected = np.std(late[:, 0] - base[:, 0], ddof=1) / np.std(base[:, 0], ddof=1) * 100
+    assert criteria.j2_pct[0] == pytest.approx(expected, rel=1e-12)
+    assert criteria.j5_pct == pytest.approx((2.0, 2.0), rel=1e-9)
+    assert criteria.j6_pct == pytest.approx((2.0, 2.0), rel=1e-9)
+    assert criteria.j7_pct == pytest.approx((104.0, 104.0), rel=1e-9)  # (1.02 - 0.5) / 0.5
+    assert criteria.j8_pct == pytest.approx((25.0,) * 4, rel=1e-9)
+    assert criteria.j10_pct == pytest.approx((25.0,) * 4, rel=1e-9)
+    with pytest.raises(MarthsCriteriaError, match='reference: a component does not move'):
+        marths_criteria(
+            {
+                'target_mm': base,
+                'measured_mm': late,
+                'estimate': base,
+                'numerical': base,
+                'reference': np.zeros_like(base),
+                'numerical_storeys': storeys,
+                'reference_storeys': storeys,
+            },
+            rate_hz=1024.0,
+        )
+
+
+def test_a_trials_signals_are_its_parts_stepped_in_the_benchmarks_order():
+    """12 s of El Centro x 0.4, nominal, no compensation: the measured strokes are the plant's
+    exact hold of the commands plus one noise sequence on both; the estimate is the benchmark's
+    inverse of them; the numerical substructure is Newmark under the logged specimen forces;
+    the reference is Newmark alone; the criteria are those of the logged signals."""
+    from rths_msgs_py.models.marths_plant import NOMINAL
+
+    spec = MarthsTrial(duration_s=12.0)
+    result = run_marths_trial(
+        spec, config_dir=CONFIG, data_dir=CONFIG.parent / 'data', keep_series=True
+    )
+    s = result.series
+    assert s is not None
+    steps = 12 * 1024
+    assert s['target_mm'].shape == (steps, 2)
+    np.testing.assert_array_equal(s['command_mm'], s['target_mm'])
+    plant = NOMINAL.discretise(rate_hz=1024.0)
+    state, clean = np.zeros(8), np.empty((steps, 2))
+    for k in range(steps):
+        clean[k] = plant.c @ state
+        state = plant.a @ state + plant.b @ s['command_mm'][k]
+    noise = s['measured_mm'] - clean
+    np.testing.assert_allclose(noise[:, 0], noise[:, 1], rtol=0, atol=1e-12)
+    assert np.std(noise[:, 0]) == pytest.approx(0.012394, rel=0.03)
+    est_x, est_theta = MARTHS_COUPLER.benchmark_to_frame(s['measured_mm'] / 1000.0)
+    np.testing.assert_allclose(
+        s['estimate'], np.column_stack([1000 * est_x, est_theta]), rtol=1e-12
+    )
+    reference = marths_reference(CONFIG)
+    numerical = marths_numerical(reference)
+    accel = ground_motion_of(CONFIG.parent / 'data', steps)
+    stepper = NewmarkAverageAcceleration(numerical, rate_hz=1024.0)
+    x, th, th2 = (numerical.index(d) for d in ('5.Ux', '7.Ry', '6.Ry'))
+    for k in range(steps):
+        force = np.zeros(numerical.size)
+        force[x], force[th], force[th2] = s['forces'][k]
+        u = stepper.step(float(accel[k]), force)
+    assert u[x] * 1000 == pytest.approx(s['numerical'][-1, 0], rel=1e-12)
+    ref = NewmarkAverageAcceleration(reference, rate_hz=1024.0).response(accel)
+    np.testing.assert_allclose(s['reference'][:, 0], 1000 * ref[:, x], rtol=0, atol=1e-12)
+    assert result.criteria == marths_criteria(s, rate_hz=1024.0)
+    assert result.criteria.j1_ms[0] > 10.0  # the uncompensated plant lags by tens of ms
+    assert result.realisable
+
+
+def ground_motion_of(data_dir, steps):
+    from rths_substructure.dynamics.partitioned import ground_motion
+
+    record = data_dir / 'ground_motions' / 'vrths' / 'elcentro_accel_unscaled.csv'
+    return ground_motion(record, scale=0.4, rate_hz=1024.0)[:steps]
+
+
+@pytest.mark.slow
+def test_rths_marths_writes_the_criteria_of_each_trial_and_the_nominal_figures(
+    tmp_path, saved_figures
+):
+    """Two trials of 8 s: the CSV has each trial's J1-J10, the table the nominal trial's and
+    the uncertain one's (its mean and worst); the figures plot the nominal trial's signals."""
+    import csv
+
+    out = tmp_path / 'out'
+    data = CONFIG.parent / 'data'
+    args = ['--trials', '2', '--duration', '8', '--config-dir', CONFIG, '--data-dir', data]
+    proc = run_rths('marths', *args, '--out', out)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert 'trial 2/2: J1' in proc.stdout
+    rows = list(csv.DictReader((out / 'marths.csv').open()))
+    assert [row['trial'] for row in rows] == ['1', '2']
+    nominal = run_marths_trial(
+        MarthsTrial(duration_s=8.0),
+        config_dir=CONFIG,
+        data_dir=CONFIG.parent / 'data',
+        keep_series=True,
+    )
+    assert float(rows[0]['J7_1']) == pytest.approx(nominal.criteria.j7_pct[0], rel=1e-12)
+    assert rows[0]['J7_1'] != rows[1]['J7_1']  # the drawn plant and its own noise
+    table = (out / 'marths.md').read_text()
+    j2 = float(rows[1]['J2_2'])
+    assert f'| J2 | act. 2 | {nominal.criteria.j2_pct[1]:.2f} | {j2:.2f} | {j2:.2f} |' in table
+    tracking = saved_figures['actuator_tracking.png'][1]
+    np.testing.assert_array_equal(
+        tracking.lines['measured xa2'][1], nominal.series['measured_mm'][:, 1]
+    )
+    response = saved_figures['global_response.png'][0]
+    np.testing.assert_array_equal(response.lines['reference'][1], nominal.series['reference'][:, 0])
+    refused = run_rths('marths', '--trials', '0', '--out', out)
+    assert refused.returncode == 2
+    assert refused.stderr.strip() == 'error: --trials: must be at least 1'

@@ -86,6 +86,11 @@ VERBS = (
         configure='rths_substructure.cli.vrths:configure',
     ),
     Verb(
+        name='marths',
+        help='the multi-axial RTHS benchmark (maRTHS), in process',
+        configure='rths_substructure.cli.marths:configure',
+    ),
+    Verb(
         name='param',
         help="get, set or list a running node's parameters",
         configure='rths_substructure.cli.param:configure',

@@ -1,0 +1,75 @@
+"""``rths marths``: the multi-axial RTHS benchmark (maRTHS) in process, its tables and figures."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+from rths_compensator.cli import rate_hz_option
+from rths_msgs_py.errors import ExitCode
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    """The arguments of ``rths marths``."""
+    parser.add_argument('--record', default='elcentro', choices=('elcentro', 'kobe', 'morgan_hill'))
+    parser.add_argument('--scale', type=float, default=0.4, help='ground-motion scale')
+    parser.add_argument(
+        '--trials', type=int, default=1, help='trial 1 nominal, later draws of the uncertainty'
+    )
+    parser.add_argument('--seed', type=int, default=1, help="seed of the plant's draws")
+    parser.add_argument('--rate', type=rate_hz_option, default=1024.0, help='loop rate (Hz)')
+    parser.add_argument('--no-noise', action='store_true', help='without the sensor noise')
+    parser.add_argument(
+        '--duration', type=float, default=0.0, help='play only the first seconds (0: all)'
+    )
+    parser.add_argument('--config-dir', default='config', help='folder holding marths/')
+    parser.add_argument('--data-dir', default='data', help='folder holding ground_motions/vrths')
+    parser.add_argument('--out', required=True, help='folder for the tables and figures')
+    parser.set_defaults(func=run_marths)
+
+
+def run_marths(args: argparse.Namespace) -> int:
+    """Run the trials without compensation; write ``marths.csv``, ``marths.md`` and figures."""
+    from rths_substructure.studies.marths import MarthsError, MarthsTrial, run_marths_trial
+    from rths_substructure.studies.marths_outputs import write_marths_outputs
+
+    if args.trials < 1:
+        print('error: --trials: must be at least 1', file=sys.stderr)
+        return ExitCode.REFUSED
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    results = []
+    started = time.monotonic()
+    for trial in range(1, args.trials + 1):
+        spec = MarthsTrial(
+            record=args.record,
+            scale=args.scale,
+            trial=trial,
+            seed=args.seed,
+            rate_hz=args.rate,
+            noise=not args.no_noise,
+            duration_s=args.duration,
+        )
+        try:
+            result = run_marths_trial(
+                spec,
+                config_dir=Path(args.config_dir),
+                data_dir=Path(args.data_dir),
+                keep_series=trial == 1,
+            )
+        except (MarthsError, ValueError) as err:
+            print(f'error: {err}', file=sys.stderr)
+            return ExitCode.REFUSED
+        results.append(result)
+        j1 = result.criteria.j1_ms
+        print(
+            f'trial {trial}/{args.trials}: J1 {j1[0]:.1f} / {j1[1]:.1f} ms, J2 '
+            f'{result.criteria.j2_pct[0]:.2f} / {result.criteria.j2_pct[1]:.2f} %, J7 '
+            f'{result.criteria.j7_pct[0]:.2f} / {result.criteria.j7_pct[1]:.2f} %'
+        )
+    for line in write_marths_outputs(results, out):
+        print(line)
+    print(f'{len(results)} trial(s) in {time.monotonic() - started:.1f} s; tables in {out}')
+    return ExitCode.OK
