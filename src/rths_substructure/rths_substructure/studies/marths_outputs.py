@@ -59,12 +59,17 @@ def write_marths_outputs(results: Sequence[MarthsTrialResult], out: Path) -> lis
         writer.writerows(rows)
     table = summary(results)
     first = results[0].trial
+    uncertain = sum(r.trial.trial > 1 for r in results)
+    over = (
+        f'; the mean and worst over the {uncertain} uncertain trials (seed {first.seed})'
+        if uncertain
+        else ''
+    )
     lines = [
         '# maRTHS benchmark',
         '',
-        f'{first.record} x {first.scale:g}, {first.rate_hz:g} Hz, no compensation, '
-        f'{len(results)} trial(s) (trial 1 nominal; the mean and worst over the uncertain '
-        f'trials, seed {first.seed}); J1 and J4 in ms, the others in %.',
+        f'{first.record} x {first.scale:g}, {first.rate_hz:g} Hz, no compensation: the nominal '
+        f'trial{over}. J1 and J4 in ms, the others in %.',
         '',
         '| criterion | component | ' + ' | '.join(_columns(table)) + ' |',
         '| --- | --- | ' + ' | '.join('---:' for _ in _columns(table)) + ' |',
