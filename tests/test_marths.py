@@ -32,7 +32,12 @@ from rths_substructure.dynamics.fe_structure import (
     read_matrix_csv,
 )
 from rths_substructure.dynamics.marths_frame import ideal_bay, marths_numerical, marths_reference
-from rths_substructure.studies.marths import MarthsTrial, run_marths_trial
+from rths_substructure.studies.marths import (
+    MarthsTrial,
+    identified_mimo_fir,
+    noise_floor_j2,
+    run_marths_trial,
+)
 
 from helpers import CONFIG, run_rths
 
@@ -568,3 +573,92 @@ def test_rths_marths_writes_the_criteria_of_each_trial_and_the_nominal_figures(
     refused = run_rths('marths', '--trials', '0', '--out', out)
     assert refused.returncode == 2
     assert refused.stderr.strip() == 'error: --trials: must be at least 1'
+
+
+# -- MIMO identification and the MIMO FIR --------------------------------------------------------
+
+
+def _clean_records(count: int, seconds: float) -> list:
+    """The nominal plant under uncorrelated white noise on both inputs, without sensor noise."""
+    from rths_compensator.identification.mimo_arx import MimoRecord
+
+    plant = NOMINAL.discretise(rate_hz=1024.0)
+    records = []
+    for i in range(count):
+        u = np.random.default_rng(i).standard_normal((int(seconds * 1024), 2))
+        x, y = np.zeros(8), np.empty_like(u)
+        for k in range(u.shape[0]):
+            y[k] = plant.c @ x
+            x = plant.a @ x + plant.b @ u[k]
+        records.append(MimoRecord(u=u, y=y, rate_hz=1024.0))
+    return records
+
+
+def test_the_mimo_arx_model_of_noiseless_data_is_the_plant():
+    """Each output's denominator is the least common multiple of its row's (order 6: four real
+    poles and the shared frame pair): from noiseless data the order-6 model is the plant's
+    response to 1e-6, and BIC picks no order below 6."""
+    from rths_compensator.identification.mimo_arx import identify_mimo
+
+    records = _clean_records(3, 3.0)
+    model, orders = identify_mimo(records[:2], records[2:], max_order=6)
+    assert orders == {0: (6, 6), 1: (6, 6)}
+    f = np.linspace(0.0, 100.0, 101)
+    truth = NOMINAL.discretise(rate_hz=1024.0).frequency_response(f)
+    assert _relative_gap(model.frequency_response(f), truth) < 1e-6
+    assert model.is_stable()
+    # the sampled plant's zero beyond -1 (relative degree three in column 2) is a transmission zero
+    assert any(z.real < -1.0 and abs(z.imag) < 1e-6 for z in model.transmission_zeros())
+
+
+def test_the_mimo_fir_on_the_true_plant_is_the_identity_below_fc():
+    """200 taps, fc 20 Hz, the stopband weight 1e-6: P G = I exactly at DC, within 2e-3 on
+    0-20 Hz; the loop's gain above fc stays below 5."""
+    from rths_compensator.design.mimo_fir import MimoFirFilter, design_mimo_fir
+
+    plant = NOMINAL.discretise(rate_hz=1024.0)
+    design = design_mimo_fir(
+        plant.frequency_response, n_taps=200, fc_hz=20.0, rate_hz=1024.0, stopband_weight=1e-6
+    )
+    f = np.linspace(0.0, 20.0, 81)
+    loop = np.einsum('fij,fjk->fik', plant.frequency_response(f), design.frequency_response(f))
+    np.testing.assert_allclose(loop[0], np.eye(2), atol=1e-10)
+    assert np.max(np.abs(loop - np.eye(2))) < 2e-3
+    high = np.linspace(20.0, 512.0, 200)
+    above = np.einsum(
+        'fij,fjk->fik', plant.frequency_response(high), design.frequency_response(high)
+    )
+    assert np.max(np.abs(above)) < 5.0
+    # the filter is the design's convolution
+    targets = np.random.default_rng(2).standard_normal((300, 2))
+    fir = MimoFirFilter(design)
+    commands = np.array([fir.step(t) for t in targets])
+    expected = sum(
+        np.vstack([np.zeros((k, 2)), targets[: 300 - k]]) @ design.taps[k].T for k in range(200)
+    )
+    np.testing.assert_allclose(commands, expected, rtol=0, atol=1e-9 * np.max(np.abs(expected)))
+
+
+@pytest.mark.slow
+def test_the_mimo_fir_from_the_identified_model_tracks_at_the_noise_floor():
+    """The nominal trial, El Centro x 0.4, the MIMO FIR designed on the model identified with
+    the benchmark's sensor noise (200 taps, fc 20 Hz, weight 1e-4): J1 = 0 ms on both
+    actuators and J2 within 1.15 times the noise floor (1.05 and 1.04 measured)."""
+    from rths_compensator.design.mimo_fir import MimoFirFilter
+
+    nominal = MarthsTrial()
+    design, said = identified_mimo_fir(nominal, n_taps=200, fc_hz=20.0, stopband_weight=1e-4)
+    assert said[0].startswith('identified 2x2 model: orders')
+    result = run_marths_trial(
+        nominal,
+        config_dir=CONFIG,
+        data_dir=CONFIG.parent / 'data',
+        compensator=lambda: MimoFirFilter(design),
+        keep_series=True,
+    )
+    assert result.criteria.j1_ms == (0.0, 0.0)
+    floor = noise_floor_j2(result)
+    assert floor[0] == pytest.approx(2.58, abs=0.05)
+    for j2, noise in zip(result.criteria.j2_pct, floor, strict=True):
+        assert noise < j2 < 1.15 * noise
+    assert result.realisable

@@ -5,10 +5,15 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from rths_compensator.cli import rate_hz_option
 from rths_msgs_py.errors import ExitCode
+
+if TYPE_CHECKING:
+    from rths_substructure.studies.marths import ChannelCompensator
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
@@ -23,6 +28,23 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--no-noise', action='store_true', help='without the sensor noise')
     parser.add_argument(
         '--duration', type=float, default=0.0, help='play only the first seconds (0: all)'
+    )
+    parser.add_argument(
+        '--compensator',
+        default='none',
+        choices=('none', 'mimo_fir'),
+        help=(
+            'none: the command is the target; mimo_fir: the FIR matrix designed on the 2x2 '
+            'model identified now from the nominal plant'
+        ),
+    )
+    parser.add_argument('--n-taps', type=int, default=200, help='mimo_fir: taps of each entry')
+    parser.add_argument('--fc', type=float, default=20.0, help='mimo_fir: cut-off (Hz)')
+    parser.add_argument(
+        '--stopband-weight',
+        type=float,
+        default=1e-4,
+        help='mimo_fir: weight of |P G|^2 above the cut-off',
     )
     parser.add_argument('--config-dir', default='config', help='folder holding marths/')
     parser.add_argument('--data-dir', default='data', help='folder holding ground_motions/vrths')
@@ -42,6 +64,13 @@ def run_marths(args: argparse.Namespace) -> int:
     out.mkdir(parents=True, exist_ok=True)
     results = []
     started = time.monotonic()
+    factory = None
+    if args.compensator == 'mimo_fir':
+        try:
+            factory = _mimo_fir(args)
+        except ValueError as err:
+            print(f'error: {err}', file=sys.stderr)
+            return ExitCode.REFUSED
     for trial in range(1, args.trials + 1):
         spec = MarthsTrial(
             record=args.record,
@@ -57,6 +86,7 @@ def run_marths(args: argparse.Namespace) -> int:
                 spec,
                 config_dir=Path(args.config_dir),
                 data_dir=Path(args.data_dir),
+                compensator=factory,
                 keep_series=trial == 1,
             )
         except (MarthsError, ValueError) as err:
@@ -69,7 +99,23 @@ def run_marths(args: argparse.Namespace) -> int:
             f'{result.criteria.j2_pct[0]:.2f} / {result.criteria.j2_pct[1]:.2f} %, J7 '
             f'{result.criteria.j7_pct[0]:.2f} / {result.criteria.j7_pct[1]:.2f} %'
         )
-    for line in write_marths_outputs(results, out):
+    for line in write_marths_outputs(results, out, compensator=args.compensator):
         print(line)
     print(f'{len(results)} trial(s) in {time.monotonic() - started:.1f} s; tables in {out}')
     return ExitCode.OK
+
+
+def _mimo_fir(args: argparse.Namespace) -> Callable[[], ChannelCompensator]:
+    """The MIMO FIR designed on the model identified now; what was found is printed."""
+    from rths_compensator.design.mimo_fir import MimoFirFilter
+    from rths_substructure.studies.marths import MarthsTrial, identified_mimo_fir
+
+    design, said = identified_mimo_fir(
+        MarthsTrial(rate_hz=args.rate, noise=not args.no_noise),
+        n_taps=args.n_taps,
+        fc_hz=args.fc,
+        stopband_weight=args.stopband_weight,
+    )
+    for line in said:
+        print(line)
+    return lambda: MimoFirFilter(design)

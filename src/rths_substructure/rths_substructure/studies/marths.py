@@ -18,13 +18,15 @@ target.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 
+from rths_compensator.design.mimo_fir import MimoFirDesign
+from rths_compensator.identification.mimo_arx import MimoRecord
 from rths_msgs_py.arrays import FloatArray
 from rths_msgs_py.errors import RthsError
 from rths_msgs_py.models.coupler import MARTHS_COUPLER
@@ -41,9 +43,13 @@ from rths_substructure.dynamics.marths_frame import (
 from rths_substructure.dynamics.partitioned import ground_motion
 
 __all__ = [
+    'ChannelCompensator',
     'MarthsError',
     'MarthsTrial',
     'MarthsTrialResult',
+    'characterise_marths',
+    'identified_mimo_fir',
+    'noise_floor_j2',
     'noise_seed',
     'run_marths_trial',
     'volts',
@@ -148,14 +154,23 @@ def _ground(spec: MarthsTrial, data_dir: Path) -> FloatArray:
     return accel
 
 
+class ChannelCompensator(Protocol):
+    """What turns a step's targets into its commands (mm, one per actuator)."""
+
+    def step(self, target: FloatArray, /) -> FloatArray:
+        """The commands for this step's targets."""
+        ...
+
+
 def run_marths_trial(
     spec: MarthsTrial,
     *,
     config_dir: Path,
     data_dir: Path,
+    compensator: Callable[[], ChannelCompensator] | None = None,
     keep_series: bool = False,
 ) -> MarthsTrialResult:
-    """One trial without compensation (the command is the target), in this process.
+    """One trial in this process; ``compensator`` makes a fresh one (None: command = target).
 
     Raises:
         MarthsError: A bad record, scale or trial.
@@ -192,22 +207,26 @@ def run_marths_trial(
             ('numerical_storeys', 4),
             ('reference_storeys', 4),
             ('forces', 3),
+            ('clean_mm', 2),
         )
     }
     state = np.zeros(plant.a.shape[0])
     force = np.zeros(numerical.size)
+    channel = None if compensator is None else compensator()
     for k in range(steps):
-        measured = plant.c @ state + noise[k]
+        clean = plant.c @ state
+        measured = clean + noise[k]
         est_x, est_theta = MARTHS_COUPLER.benchmark_to_frame(measured / 1000.0)
         f_x, m_7, m_6 = forces.step(float(est_x), float(est_theta))
         force[x], force[theta], force[theta_2] = f_x, m_7, m_6
         u = num_step.step(float(accel[k]), force)
         target = 1000.0 * MARTHS_COUPLER.to_actuators(u[x], -u[theta])
-        command = target  # no compensation
+        command = target if channel is None else channel.step(target)
         state = plant.a @ state + plant.b @ command
         r = ref_step.step(float(accel[k]))
         log['target_mm'][k] = target
         log['measured_mm'][k] = measured
+        log['clean_mm'][k] = clean
         log['command_mm'][k] = command
         log['estimate'][k] = (1000.0 * est_x, est_theta)
         log['numerical'][k] = (1000.0 * u[x], -u[theta])
@@ -224,6 +243,130 @@ def run_marths_trial(
         realisable=not bool(np.all(peak > VOLT_LIMIT)),
         series=log if keep_series else None,
     )
+
+
+CHARACTERISATION = (
+    (64.0, 5.0),
+    (128.0, 5.0),
+    (64.0, 10.0),
+    (128.0, 10.0),
+    (64.0, 8.0),
+    (128.0, 8.0),
+)
+"""The estimation tests: (bandwidth Hz, peak mm) of the band-limited white noise on each
+actuator, 20 s each; two validation tests follow at 6 mm."""
+VALIDATION = ((64.0, 6.0), (128.0, 6.0))
+
+
+def characterise_marths(
+    spec: MarthsTrial, *, duration_s: float = 20.0, seed: int = 1000
+) -> tuple[list[MimoRecord], list[MimoRecord]]:
+    """The trial's plant under independent band-limited white noise on both actuators.
+
+    Each test drives the two actuators with noises of one band and peak and different seeds
+    (uncorrelated inputs), and measures both strokes with the trial's sensor noise (one
+    sequence on both, as in the benchmark). Returns the estimation and the validation records.
+    """
+    from rths_substructure.dynamics.signals import BandLimitedWhiteNoise
+
+    plant = trial_plant(spec.trial, seed=spec.seed).discretise(rate_hz=spec.rate_hz)
+    std = sensor_noise_std_mm(spec.rate_hz) if spec.noise else 0.0
+
+    def test(index: int, bandwidth_hz: float, peak_mm: float) -> MimoRecord:
+        u = np.column_stack(
+            [
+                BandLimitedWhiteNoise(
+                    bandwidth_hz=bandwidth_hz,
+                    peak_m=peak_mm,
+                    duration_s=duration_s,
+                    seed=seed + 2 * index + channel,
+                ).generate(spec.rate_hz)
+                for channel in range(2)
+            ]
+        )
+        y = _hold_response(plant.a, plant.b, plant.c, u)
+        noise = np.random.default_rng([seed, index]).standard_normal(u.shape[0]) * std
+        return MimoRecord(u=u, y=y + np.asarray(noise)[:, None], rate_hz=spec.rate_hz)
+
+    estimation = [test(i, bw, peak) for i, (bw, peak) in enumerate(CHARACTERISATION)]
+    offset = len(CHARACTERISATION)
+    validation = [test(offset + i, bw, peak) for i, (bw, peak) in enumerate(VALIDATION)]
+    return estimation, validation
+
+
+def _hold_response(a: FloatArray, b: FloatArray, c: FloatArray, u: FloatArray) -> FloatArray:
+    """``y_k = C x_k``, ``x_{k+1} = A x_k + B u_k`` from rest, for the whole record at once."""
+    from scipy.signal import dlsim
+
+    _, y, _ = dlsim((a, b, c, np.zeros((c.shape[0], b.shape[1])), 1.0), u)
+    return np.asarray(y, dtype=float)
+
+
+def noise_floor_j2(result: MarthsTrialResult) -> tuple[float, float]:
+    """J2 of a perfect actuator with the trial's sensor noise: its std over the target's (%)."""
+    if result.series is None:
+        msg = 'noise_floor_j2: the trial kept no series'
+        raise MarthsError(msg)
+    s = result.series
+    noise = s['measured_mm'] - s['clean_mm']
+    return tuple(  # type: ignore[return-value]
+        float(np.std(noise[:, i], ddof=1) / np.std(s['target_mm'][:, i], ddof=1) * 100.0)
+        for i in range(2)
+    )
+
+
+def identified_mimo_fir(
+    nominal: MarthsTrial,
+    *,
+    n_taps: int,
+    fc_hz: float,
+    stopband_weight: float,
+) -> tuple[MimoFirDesign, list[str]]:
+    """The MIMO FIR designed on the 2x2 model identified from ``nominal``'s plant.
+
+    The plant is characterised (:func:`characterise_marths`) and identified
+    (:func:`~rths_compensator.identification.mimo_arx.identify_mimo`, orders up to 6), and the
+    FIR matrix designed on the model (:func:`~rths_compensator.design.mimo_fir.design_mimo_fir`).
+
+    Returns:
+        The design, and lines that say what was identified and designed (the model against
+        the true plant over 0-30 Hz, its transmission zeros outside the unit circle, the
+        design's passband error on the model).
+
+    """
+    from rths_compensator.design.mimo_fir import design_mimo_fir
+    from rths_compensator.identification.mimo_arx import identify_mimo
+
+    estimation, validation = characterise_marths(nominal)
+    model, orders = identify_mimo(estimation, validation, max_order=6)
+    band = np.linspace(0.0, 30.0, 61)
+    truth = (
+        trial_plant(nominal.trial, seed=nominal.seed)
+        .discretise(rate_hz=nominal.rate_hz)
+        .frequency_response(band)
+    )
+    gap = float(np.max(np.abs(model.frequency_response(band) - truth)) / np.max(np.abs(truth)))
+    outside = [z for z in model.transmission_zeros() if abs(z) >= 1.0]
+    zeros = ', '.join(
+        f'|z| {abs(z):.2f} at {abs(np.angle(z)) / (2 * np.pi) * nominal.rate_hz:.1f} Hz'
+        for z in outside
+    )
+    design = design_mimo_fir(
+        model.frequency_response,
+        n_taps=n_taps,
+        fc_hz=fc_hz,
+        rate_hz=nominal.rate_hz,
+        stopband_weight=stopband_weight,
+    )
+    bands = ', '.join(f'{bw:g}' for bw in sorted({bw for bw, _ in CHARACTERISATION}))
+    said = [
+        f'identified 2x2 model: orders (na, nb) {orders[0]} and {orders[1]} by output; 0-30 Hz '
+        f'within {100 * gap:.3f} % of the true plant',
+        f'transmission zeros outside the unit circle: {zeros or "none"} (the data to {bands} Hz)',
+        f'MIMO FIR: {n_taps} taps per entry, fc {fc_hz:g} Hz: |P G - I| within '
+        f'{design.passband_error:.2e} on the model below fc',
+    ]
+    return design, said
 
 
 def run_marths_trials(

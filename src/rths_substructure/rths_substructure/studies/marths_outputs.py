@@ -9,7 +9,7 @@ from typing import Any
 
 import numpy as np
 
-from rths_substructure.studies.marths import MarthsTrialResult
+from rths_substructure.studies.marths import MarthsTrialResult, noise_floor_j2
 
 COMPONENTS = {
     'J1': ('act. 1', 'act. 2'),
@@ -48,7 +48,9 @@ def summary(results: Sequence[MarthsTrialResult]) -> dict[str, dict[str, tuple[f
     return out
 
 
-def write_marths_outputs(results: Sequence[MarthsTrialResult], out: Path) -> list[str]:
+def write_marths_outputs(
+    results: Sequence[MarthsTrialResult], out: Path, *, compensator: str = 'none'
+) -> list[str]:
     """Write the tables and figures; return one line per file written."""
     out.mkdir(parents=True, exist_ok=True)
     rows = [r.row() for r in results]
@@ -68,8 +70,8 @@ def write_marths_outputs(results: Sequence[MarthsTrialResult], out: Path) -> lis
     lines = [
         '# maRTHS benchmark',
         '',
-        f'{first.record} x {first.scale:g}, {first.rate_hz:g} Hz, no compensation: the nominal '
-        f'trial{over}. J1 and J4 in ms, the others in %.',
+        f'{first.record} x {first.scale:g}, {first.rate_hz:g} Hz, compensator {compensator}: '
+        f'the nominal trial{over}. J1 and J4 in ms, the others in %.',
         '',
         '| criterion | component | ' + ' | '.join(_columns(table)) + ' |',
         '| --- | --- | ' + ' | '.join('---:' for _ in _columns(table)) + ' |',
@@ -78,6 +80,14 @@ def write_marths_outputs(results: Sequence[MarthsTrialResult], out: Path) -> lis
         for i, component in enumerate(components):
             cells = [format(table[name][c][i], '.2f') for c in _columns(table)]
             lines.append(f'| {name} | {component} | ' + ' | '.join(cells) + ' |')
+    nominal = next((r for r in results if r.trial.trial == 1 and r.series is not None), None)
+    if nominal is not None:
+        floor = noise_floor_j2(nominal)
+        lines += [
+            '',
+            f"The noise floor of J2 (a perfect actuator with the nominal trial's sensor noise): "
+            f'{floor[0]:.2f} / {floor[1]:.2f} %.',
+        ]
     realisable = sum(r.realisable for r in results)
     lines += ['', f'Realisable (the commands within 3.8 V): {realisable} of {len(results)}.', '']
     (out / 'marths.md').write_text('\n'.join(lines), encoding='utf-8')

@@ -1,0 +1,164 @@
+"""The MIMO FIR compensator: an FIR matrix whose product with the plant is the identity.
+
+For a plant ``P(z)`` with as many inputs as outputs, the compensator is
+``G(z) = sum_{k<n} G_k z^-k`` (square matrices ``G_k``) chosen, as the paper's FIR for one
+channel, by least squares on a frequency grid up to the cut-off ``fc``::
+
+    minimise   sum_w sum_ij | (P(e^{jw}) G(e^{jw}) - I)_ij |^2
+    subject to P(1) G(1) = I          (the steady state exact)
+
+Column ``j`` of ``P G`` depends only on column ``j`` of ``G``, so the problem splits into one
+equality-constrained least-squares problem per column, solved through its KKT system. The
+commands a target sequence gives are then ``u_k = sum_m G_m r_{k-m}``
+(:class:`MimoFirFilter`).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+
+from rths_msgs_py.arrays import ComplexArray, FloatArray
+from rths_msgs_py.errors import RthsError
+
+__all__ = ['MimoFirDesign', 'MimoFirError', 'MimoFirFilter', 'design_mimo_fir']
+
+GRID_PER_HZ = 8
+"""Design frequencies per hertz of the passband."""
+STOPBAND_WEIGHT = 1e-3
+"""The weight of ``|P G|^2`` above the cut-off, relative to the passband's error: it keeps the
+loop's gain beyond the band, where nothing is fitted, small (a specimen whose forces are
+differences of measured displacements amplifies what comes back there)."""
+STOPBAND_POINTS = 256
+"""Frequencies between the cut-off and Nyquist."""
+
+
+class MimoFirError(RthsError, ValueError):
+    """A design that cannot be made (bad taps, cut-off or plant); the message names it."""
+
+
+@dataclass(frozen=True, kw_only=True)
+class MimoFirDesign:
+    """An FIR matrix and what it was designed for.
+
+    Attributes:
+        taps: ``G_k``, shape ``(n, inputs, outputs)``.
+        rate_hz: The loop rate.
+        fc_hz: The cut-off of the design's passband.
+        passband_error: The largest ``|P G - I|`` entry over the design grid (predicted on the
+            plant it was designed on).
+
+    """
+
+    taps: FloatArray
+    rate_hz: float
+    fc_hz: float
+    passband_error: float
+
+    def frequency_response(self, frequencies_hz: npt.ArrayLike) -> ComplexArray:
+        """``G(e^{jw})``, shape ``(frequencies, inputs, outputs)``."""
+        f = np.atleast_1d(np.asarray(frequencies_hz, dtype=float))
+        powers = np.exp(-2j * np.pi * np.outer(f, np.arange(self.taps.shape[0])) / self.rate_hz)
+        return np.einsum('fk,kij->fij', powers, self.taps)
+
+
+def design_mimo_fir(
+    plant: Callable[[FloatArray], ComplexArray],
+    *,
+    n_taps: int,
+    fc_hz: float,
+    rate_hz: float,
+    stopband_weight: float = STOPBAND_WEIGHT,
+) -> MimoFirDesign:
+    """The LS FIR matrix for a plant given by its frequency response.
+
+    Args:
+        plant: ``P(e^{jw})`` at given frequencies (Hz), shape ``(frequencies, outputs,
+            inputs)``, square (a model's ``frequency_response``).
+        n_taps: Taps of each entry of ``G``.
+        fc_hz: The cut-off: ``P G = I`` is fitted on ``0..fc_hz`` (:data:`GRID_PER_HZ`
+            frequencies per hertz) with ``P(1) G(1) = I`` exact.
+        rate_hz: The loop rate.
+        stopband_weight: The weight of ``|P G|^2`` between the cut-off and Nyquist
+            (:data:`STOPBAND_POINTS` frequencies), relative to the passband's error.
+
+    Raises:
+        MimoFirError: Too few taps, a cut-off outside ``(0, Nyquist)``, a negative weight, or
+            a plant that is not square.
+
+    """
+    if isinstance(n_taps, bool) or not isinstance(n_taps, int) or n_taps < 1:
+        msg = f'n_taps: must be a positive integer, got {n_taps!r}'
+        raise MimoFirError(msg)
+    nyquist = rate_hz / 2
+    if not (math.isfinite(fc_hz) and 0.0 < fc_hz < nyquist):
+        msg = f'fc_hz: must be between 0 and the Nyquist frequency {nyquist:g} Hz, got {fc_hz!r}'
+        raise MimoFirError(msg)
+    if not (math.isfinite(stopband_weight) and stopband_weight >= 0):
+        msg = f'stopband_weight: must be a number >= 0, got {stopband_weight!r}'
+        raise MimoFirError(msg)
+    passband = np.linspace(0.0, fc_hz, max(2, round(fc_hz * GRID_PER_HZ) + 1))
+    stopband = np.linspace(fc_hz, nyquist, STOPBAND_POINTS + 1)[1:]
+    p_pass = np.asarray(plant(passband), dtype=complex)
+    p_stop = np.asarray(plant(stopband), dtype=complex)
+    if p_pass.ndim != 3 or p_pass.shape[1] != p_pass.shape[2]:
+        msg = f'plant: expected a square response, got shape {p_pass.shape[1:]}'
+        raise MimoFirError(msg)
+    channels = p_pass.shape[1]
+    dc = p_pass[0].real
+
+    def rows(response: ComplexArray, f: FloatArray) -> ComplexArray:
+        powers = np.exp(-2j * np.pi * np.outer(f, np.arange(n_taps)) / rate_hz)
+        return np.einsum('fil,fk->filk', response, powers).reshape(
+            f.size * channels, channels * n_taps
+        )
+
+    passing = rows(p_pass, passband)
+    scale = math.sqrt(stopband_weight * passband.size / stopband.size)
+    stopping = scale * rows(p_stop, stopband)
+    taps = np.zeros((n_taps, channels, channels))
+    worst = 0.0
+    for column in range(channels):
+        # unknowns: g[l, k] (input l's tap k of column `column`), flattened l-major
+        target = np.zeros((passband.size, channels), dtype=complex)
+        target[:, column] = 1.0
+        a = np.vstack([passing.real, passing.imag, stopping.real, stopping.imag])
+        rhs = np.concatenate(
+            [target.reshape(-1).real, target.reshape(-1).imag, np.zeros(2 * stopping.shape[0])]
+        )
+        constraint = np.kron(dc, np.ones((1, n_taps)))  # P(1) G(1) e_column
+        solution = _equality_least_squares(a, rhs, constraint, np.eye(channels)[:, column])
+        taps[:, :, column] = solution.reshape(channels, n_taps).T
+        residual = (passing @ solution).reshape(passband.size, channels) - target
+        worst = max(worst, float(np.max(np.abs(residual))))
+    return MimoFirDesign(taps=taps, rate_hz=rate_hz, fc_hz=fc_hz, passband_error=worst)
+
+
+def _equality_least_squares(
+    a: FloatArray, b: FloatArray, c: FloatArray, d: FloatArray
+) -> FloatArray:
+    """``min |A x - b|`` subject to ``C x = d``, by the null space of ``C`` (QR of ``C^T``)."""
+    q, r = np.linalg.qr(c.T, mode='complete')
+    rank = c.shape[0]
+    particular = q[:, :rank] @ np.linalg.solve(r[:rank, :rank].T, d)
+    null = q[:, rank:]
+    y = np.linalg.lstsq(a @ null, b - a @ particular, rcond=None)[0]
+    return particular + null @ y
+
+
+class MimoFirFilter:
+    """``u_k = sum_m G_m r_{k-m}``, one target vector a step, from rest."""
+
+    def __init__(self, design: MimoFirDesign) -> None:
+        self._taps = design.taps
+        self._history = np.zeros((design.taps.shape[0], design.taps.shape[2]))
+
+    def step(self, target: npt.ArrayLike) -> FloatArray:
+        """The commands for this step's targets."""
+        self._history = np.roll(self._history, 1, axis=0)
+        self._history[0] = target
+        return np.einsum('kij,kj->i', self._taps, self._history)
