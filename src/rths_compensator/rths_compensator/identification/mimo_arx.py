@@ -115,25 +115,31 @@ class MimoArxModel:
 
 def _regressors(
     record: tuple[FloatArray, FloatArray], output: int, *, na: int, nb: int
-) -> tuple[FloatArray, FloatArray]:
-    """``Phi`` and the target of output ``output``: ``[-y(t-1..na), u_1(t-1..nb), ...]``."""
+) -> FloatArray:
+    """``[-y(t-1..na), u_1(t-1..nb), .., target]`` of output ``output``, one row per sample."""
     u, y = record
     start = max(na, nb)
     rows = y.shape[0] - start
-    columns = [-y[start - lag : start - lag + rows, output] for lag in range(1, na + 1)]
+    out = np.empty((rows, na + u.shape[1] * nb + 1))
+    for lag in range(1, na + 1):
+        np.negative(y[start - lag : start - lag + rows, output], out=out[:, lag - 1])
     for j in range(u.shape[1]):
-        columns += [u[start - lag : start - lag + rows, j] for lag in range(1, nb + 1)]
-    return np.column_stack(columns), y[start:, output]
+        for lag in range(1, nb + 1):
+            out[:, na + j * nb + lag - 1] = u[start - lag : start - lag + rows, j]
+    out[:, -1] = y[start:, output]
+    return out
 
 
 def _fit(
     records: Sequence[tuple[FloatArray, FloatArray]], output: int, *, na: int, nb: int
 ) -> tuple[FloatArray, tuple[FloatArray, ...]]:
-    """Least-squares ``(a, (b_1, .., b_m))`` of one output on the records."""
-    blocks = [_regressors(r, output, na=na, nb=nb) for r in records]
-    phi = np.vstack([p for p, _ in blocks])
-    target = np.concatenate([t for _, t in blocks])
-    theta = np.linalg.lstsq(phi, target, rcond=None)[0]
+    """Least-squares ``(a, (b_1, .., b_m))`` of one output on the records (a QR of the stack)."""
+    from scipy.linalg import solve_triangular
+
+    stacked = np.vstack([_regressors(r, output, na=na, nb=nb) for r in records])
+    r = np.linalg.qr(stacked, mode='r')
+    k = stacked.shape[1] - 1
+    theta = solve_triangular(r[:k, :k], r[:k, k], check_finite=False)
     a = np.r_[1.0, theta[:na]]
     inputs = records[0][0].shape[1]
     b = tuple(np.r_[0.0, theta[na + j * nb : na + (j + 1) * nb]] for j in range(inputs))
