@@ -134,10 +134,10 @@ def _fit(
     records: Sequence[tuple[FloatArray, FloatArray]], output: int, *, na: int, nb: int
 ) -> tuple[FloatArray, tuple[FloatArray, ...]]:
     """Least-squares ``(a, (b_1, .., b_m))`` of one output on the records (a QR of the stack)."""
-    from scipy.linalg import solve_triangular
+    from scipy.linalg import qr, solve_triangular
 
     stacked = np.vstack([_regressors(r, output, na=na, nb=nb) for r in records])
-    r = np.linalg.qr(stacked, mode='r')
+    (r,) = qr(stacked, mode='r', overwrite_a=True, check_finite=False)
     k = stacked.shape[1] - 1
     theta = solve_triangular(r[:k, :k], r[:k, k], check_finite=False)
     a = np.r_[1.0, theta[:na]]
