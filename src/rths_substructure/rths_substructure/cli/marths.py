@@ -32,14 +32,15 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         '--compensator',
         default='none',
-        choices=('none', 'mimo_fir'),
+        choices=('none', 'mimo_fir', 'decentralised_fir'),
         help=(
             'none: the command is the target; mimo_fir: the FIR matrix designed on the 2x2 '
-            'model identified now from the nominal plant'
+            "model identified now from the nominal plant; decentralised_fir: the paper's FIR "
+            '(LS) per actuator, each on its diagonal entry of that model'
         ),
     )
-    parser.add_argument('--n-taps', type=int, default=200, help='mimo_fir: taps of each entry')
-    parser.add_argument('--fc', type=float, default=20.0, help='mimo_fir: cut-off (Hz)')
+    parser.add_argument('--n-taps', type=int, default=200, help='FIR taps (of each entry)')
+    parser.add_argument('--fc', type=float, default=20.0, help='FIR cut-off (Hz)')
     parser.add_argument(
         '--stopband-weight',
         type=float,
@@ -65,9 +66,9 @@ def run_marths(args: argparse.Namespace) -> int:
     results = []
     started = time.monotonic()
     factory = None
-    if args.compensator == 'mimo_fir':
+    if args.compensator != 'none':
         try:
-            factory = _mimo_fir(args)
+            factory = _compensator(args, out)
         except ValueError as err:
             print(f'error: {err}', file=sys.stderr)
             return ExitCode.REFUSED
@@ -105,17 +106,35 @@ def run_marths(args: argparse.Namespace) -> int:
     return ExitCode.OK
 
 
-def _mimo_fir(args: argparse.Namespace) -> Callable[[], ChannelCompensator]:
-    """The MIMO FIR designed on the model identified now; what was found is printed."""
-    from rths_compensator.design.mimo_fir import MimoFirFilter
-    from rths_substructure.studies.marths import MarthsTrial, identified_mimo_fir
+def _compensator(args: argparse.Namespace, out: Path) -> Callable[[], ChannelCompensator]:
+    """The compensator asked for, designed on the model identified now.
 
-    design, said = identified_mimo_fir(
-        MarthsTrial(rate_hz=args.rate, noise=not args.no_noise),
-        n_taps=args.n_taps,
-        fc_hz=args.fc,
-        stopband_weight=args.stopband_weight,
+    What was identified and designed is printed; the decentralised designs' model files go to
+    ``out/models``.
+    """
+    from rths_compensator.design.mimo_fir import MimoFirFilter
+    from rths_substructure.studies.marths import (
+        Decentralised,
+        MarthsTrial,
+        decentralised_for,
+        identify_nominal,
+        mimo_fir_for,
     )
+
+    model, said = identify_nominal(MarthsTrial(rate_hz=args.rate, noise=not args.no_noise))
     for line in said:
         print(line)
-    return lambda: MimoFirFilter(design)
+    if args.compensator == 'mimo_fir':
+        design, line = mimo_fir_for(
+            model, n_taps=args.n_taps, fc_hz=args.fc, stopband_weight=args.stopband_weight
+        )
+        print(line)
+        return lambda: MimoFirFilter(design)
+    designs, line = decentralised_for(
+        model,
+        'fir',
+        {'scheme': 'ls', 'n_taps': args.n_taps, 'fc_hz': args.fc},
+        folder=out / 'models',
+    )
+    print(line)
+    return lambda: Decentralised(designs)

@@ -18,15 +18,18 @@ target.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Protocol
 
 import numpy as np
 
+from rths_compensator.design.compensator_design import CompensatorDesign
 from rths_compensator.design.mimo_fir import MimoFirDesign
-from rths_compensator.identification.mimo_arx import MimoRecord
+from rths_compensator.identification.mimo_arx import MimoArxModel, MimoRecord
+from rths_compensator.registry import CompensatorSpec
+from rths_compensator.runtime.compensator import Compensator
 from rths_msgs_py.arrays import FloatArray
 from rths_msgs_py.errors import RthsError
 from rths_msgs_py.models.coupler import MARTHS_COUPLER
@@ -44,11 +47,15 @@ from rths_substructure.dynamics.partitioned import ground_motion
 
 __all__ = [
     'ChannelCompensator',
+    'Decentralised',
     'MarthsError',
     'MarthsTrial',
     'MarthsTrialResult',
     'characterise_marths',
+    'decentralised_for',
     'identified_mimo_fir',
+    'identify_nominal',
+    'mimo_fir_for',
     'noise_floor_j2',
     'noise_seed',
     'run_marths_trial',
@@ -315,26 +322,14 @@ def noise_floor_j2(result: MarthsTrialResult) -> tuple[float, float]:
     )
 
 
-def identified_mimo_fir(
-    nominal: MarthsTrial,
-    *,
-    n_taps: int,
-    fc_hz: float,
-    stopband_weight: float,
-) -> tuple[MimoFirDesign, list[str]]:
-    """The MIMO FIR designed on the 2x2 model identified from ``nominal``'s plant.
+def identify_nominal(nominal: MarthsTrial) -> tuple[MimoArxModel, list[str]]:
+    """The 2x2 model identified from ``nominal``'s plant, and lines that say what it is.
 
     The plant is characterised (:func:`characterise_marths`) and identified
-    (:func:`~rths_compensator.identification.mimo_arx.identify_mimo`, orders up to 6), and the
-    FIR matrix designed on the model (:func:`~rths_compensator.design.mimo_fir.design_mimo_fir`).
-
-    Returns:
-        The design, and lines that say what was identified and designed (the model against
-        the true plant over 0-30 Hz, its transmission zeros outside the unit circle, the
-        design's passband error on the model).
-
+    (:func:`~rths_compensator.identification.mimo_arx.identify_mimo`, orders up to 6); the
+    lines give its orders, its distance from the true plant over 0-30 Hz and its transmission
+    zeros outside the unit circle with their frequencies.
     """
-    from rths_compensator.design.mimo_fir import design_mimo_fir
     from rths_compensator.identification.mimo_arx import identify_mimo
 
     estimation, validation = characterise_marths(nominal)
@@ -351,22 +346,88 @@ def identified_mimo_fir(
         f'|z| {abs(z):.2f} at {abs(np.angle(z)) / (2 * np.pi) * nominal.rate_hz:.1f} Hz'
         for z in outside
     )
+    bands = ', '.join(f'{bw:g}' for bw in sorted({bw for bw, _ in CHARACTERISATION}))
+    return model, [
+        f'identified 2x2 model: orders (na, nb) {orders[0]} and {orders[1]} by output; 0-30 Hz '
+        f'within {100 * gap:.3f} % of the true plant',
+        f'transmission zeros outside the unit circle: {zeros or "none"} (the data to {bands} Hz)',
+    ]
+
+
+def mimo_fir_for(
+    model: MimoArxModel, *, n_taps: int, fc_hz: float, stopband_weight: float
+) -> tuple[MimoFirDesign, str]:
+    """The MIMO FIR designed on ``model``, and a line that says how well it fits it."""
+    from rths_compensator.design.mimo_fir import design_mimo_fir
+
     design = design_mimo_fir(
         model.frequency_response,
         n_taps=n_taps,
         fc_hz=fc_hz,
-        rate_hz=nominal.rate_hz,
+        rate_hz=model.rate_hz,
         stopband_weight=stopband_weight,
     )
-    bands = ', '.join(f'{bw:g}' for bw in sorted({bw for bw, _ in CHARACTERISATION}))
-    said = [
-        f'identified 2x2 model: orders (na, nb) {orders[0]} and {orders[1]} by output; 0-30 Hz '
-        f'within {100 * gap:.3f} % of the true plant',
-        f'transmission zeros outside the unit circle: {zeros or "none"} (the data to {bands} Hz)',
+    return design, (
         f'MIMO FIR: {n_taps} taps per entry, fc {fc_hz:g} Hz: |P G - I| within '
-        f'{design.passband_error:.2e} on the model below fc',
-    ]
-    return design, said
+        f'{design.passband_error:.2e} on the model below fc'
+    )
+
+
+def identified_mimo_fir(
+    nominal: MarthsTrial,
+    *,
+    n_taps: int,
+    fc_hz: float,
+    stopband_weight: float,
+) -> tuple[MimoFirDesign, list[str]]:
+    """:func:`identify_nominal`, then :func:`mimo_fir_for` on its model."""
+    model, said = identify_nominal(nominal)
+    design, line = mimo_fir_for(model, n_taps=n_taps, fc_hz=fc_hz, stopband_weight=stopband_weight)
+    return design, [*said, line]
+
+
+class Decentralised:
+    """One SISO compensator per actuator, each on its own target alone."""
+
+    def __init__(self, designs: Sequence[CompensatorDesign]) -> None:
+        self._channels = [Compensator(design) for design in designs]
+
+    def step(self, target: FloatArray) -> FloatArray:
+        """The commands: each channel's compensator on its target."""
+        return np.array(
+            [channel.step(float(t)) for channel, t in zip(self._channels, target, strict=True)]
+        )
+
+
+def decentralised_for(
+    model: MimoArxModel, kind: str, parameters: Mapping[str, Any], *, folder: Path
+) -> tuple[list[CompensatorDesign], str]:
+    """One design of the SISO type ``kind`` per actuator, on its diagonal entry of ``model``.
+
+    Each diagonal entry ``B_ii / A_i`` (its one step of delay kept) is written as a model file
+    ``folder/channel_i.yaml`` and ``kind`` (a model-based type, with ``parameters``) designed on
+    it: the coupling between the actuators is left to act.
+
+    Raises:
+        MarthsError: A type or a design it refuses (its reason, with the channel).
+
+    """
+    from rths_compensator.identification.model_files import write_model
+    from rths_compensator.registry import build_design
+    from rths_msgs_py.models.arx import ArxModel
+
+    designs = []
+    for i in range(model.outputs):
+        path = folder / f'channel_{i + 1}.yaml'
+        entry = ArxModel(a=model.a[i], b=model.b[i][i][1:], rate_hz=model.rate_hz, delay_steps=1)
+        write_model(path, entry, source=f'maRTHS identified model, H{i + 1}{i + 1}')
+        try:
+            spec = CompensatorSpec.of(kind, **{**parameters, 'model_file': str(path)})
+            designs.append(build_design(spec, rate_hz=model.rate_hz))
+        except ValueError as err:
+            msg = f'channel {i + 1}: {err}'
+            raise MarthsError(msg) from None
+    return designs, f'decentralised {kind}: one per actuator, on H11 and H22 of the model'
 
 
 def run_marths_trials(
