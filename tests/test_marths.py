@@ -662,3 +662,28 @@ def test_the_mimo_fir_from_the_identified_model_tracks_at_the_noise_floor():
     for j2, noise in zip(result.criteria.j2_pct, floor, strict=True):
         assert noise < j2 < 1.15 * noise
     assert result.realisable
+
+
+def test_a_robust_mimo_fir_serves_the_drawn_plants_better_than_the_nominal_one():
+    """Designed on the true nominal plant and 10 draws of the uncertainty, the FIR's mean
+    |P G - I| below fc over 10 other draws is below the nominal design's; on the nominal plant
+    it is worse (what the robustness costs)."""
+    from rths_compensator.design.mimo_fir import design_mimo_fir
+
+    rate = 1024.0
+    nominal = NOMINAL.discretise(rate_hz=rate)
+    drawn = [trial_plant(t, seed=31).discretise(rate_hz=rate) for t in range(2, 12)]
+    others = [trial_plant(t, seed=32).discretise(rate_hz=rate) for t in range(2, 12)]
+    common = {'n_taps': 120, 'fc_hz': 20.0, 'rate_hz': rate, 'stopband_weight': 1e-4}
+    plain = design_mimo_fir(nominal.frequency_response, **common)
+    robust = design_mimo_fir(
+        nominal.frequency_response, members=[d.frequency_response for d in drawn], **common
+    )
+    f = np.linspace(0.0, 20.0, 41)
+
+    def error(design, plant):
+        loop = np.einsum('fij,fjk->fik', plant.frequency_response(f), design.frequency_response(f))
+        return float(np.sqrt(np.mean(np.abs(loop - np.eye(2)) ** 2)))
+
+    assert np.mean([error(robust, p) for p in others]) < np.mean([error(plain, p) for p in others])
+    assert error(robust, nominal) > error(plain, nominal)

@@ -16,7 +16,7 @@ commands a target sequence gives are then ``u_k = sum_m G_m r_{k-m}``
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -73,6 +73,7 @@ def design_mimo_fir(
     fc_hz: float,
     rate_hz: float,
     stopband_weight: float = STOPBAND_WEIGHT,
+    members: Sequence[Callable[[FloatArray], ComplexArray]] = (),
 ) -> MimoFirDesign:
     """The LS FIR matrix for a plant given by its frequency response.
 
@@ -85,6 +86,9 @@ def design_mimo_fir(
         rate_hz: The loop rate.
         stopband_weight: The weight of ``|P G|^2`` between the cut-off and Nyquist
             (:data:`STOPBAND_POINTS` frequencies), relative to the passband's error.
+        members: Other plants the design is to serve too (a robust design over draws of an
+            uncertainty model): the objective is then the mean over ``plant`` and them, the
+            steady state exact on ``plant``.
 
     Raises:
         MimoFirError: Too few taps, a cut-off outside ``(0, Nyquist)``, a negative weight, or
@@ -120,15 +124,29 @@ def design_mimo_fir(
     passing = rows(p_pass, passband)
     scale = math.sqrt(stopband_weight * passband.size / stopband.size)
     stopping = scale * rows(p_stop, stopband)
+    others = [
+        (rows(np.asarray(m(passband), dtype=complex), passband),
+         scale * rows(np.asarray(m(stopband), dtype=complex), stopband))
+        for m in members
+    ]  # fmt: skip
     taps = np.zeros((n_taps, channels, channels))
     worst = 0.0
     for column in range(channels):
         # unknowns: g[l, k] (input l's tap k of column `column`), flattened l-major
         target = np.zeros((passband.size, channels), dtype=complex)
         target[:, column] = 1.0
-        a = np.vstack([passing.real, passing.imag, stopping.real, stopping.imag])
+        blocks = [(passing, stopping), *others]
+        a = np.vstack([part for pair in blocks for m in pair for part in (m.real, m.imag)])
         rhs = np.concatenate(
-            [target.reshape(-1).real, target.reshape(-1).imag, np.zeros(2 * stopping.shape[0])]
+            [
+                part
+                for _ in blocks
+                for part in (
+                    target.reshape(-1).real,
+                    target.reshape(-1).imag,
+                    np.zeros(2 * stopping.shape[0]),
+                )
+            ]
         )
         constraint = np.kron(dc, np.ones((1, n_taps)))  # P(1) G(1) e_column
         solution = _equality_least_squares(a, rhs, constraint, np.eye(channels)[:, column])

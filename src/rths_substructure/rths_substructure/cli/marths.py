@@ -47,6 +47,12 @@ def configure(parser: argparse.ArgumentParser) -> None:
         default=1e-4,
         help='mimo_fir: weight of |P G|^2 above the cut-off',
     )
+    parser.add_argument(
+        '--robust-draws',
+        type=int,
+        default=0,
+        help='mimo_fir: also serve this many draws of the uncertainty model (their mean)',
+    )
     parser.add_argument('--config-dir', default='config', help='folder holding marths/')
     parser.add_argument('--data-dir', default='data', help='folder holding ground_motions/vrths')
     parser.add_argument('--out', required=True, help='folder for the tables and figures')
@@ -126,7 +132,11 @@ def _compensator(args: argparse.Namespace, out: Path) -> Callable[[], ChannelCom
         print(line)
     if args.compensator == 'mimo_fir':
         design, line = mimo_fir_for(
-            model, n_taps=args.n_taps, fc_hz=args.fc, stopband_weight=args.stopband_weight
+            model,
+            n_taps=args.n_taps,
+            fc_hz=args.fc,
+            stopband_weight=args.stopband_weight,
+            robust_draws=args.robust_draws,
         )
         print(line)
         return lambda: MimoFirFilter(design)

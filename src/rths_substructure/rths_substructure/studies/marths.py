@@ -30,7 +30,7 @@ from rths_compensator.design.mimo_fir import MimoFirDesign
 from rths_compensator.identification.mimo_arx import MimoArxModel, MimoRecord
 from rths_compensator.registry import CompensatorSpec
 from rths_compensator.runtime.compensator import Compensator
-from rths_msgs_py.arrays import FloatArray
+from rths_msgs_py.arrays import ComplexArray, FloatArray
 from rths_msgs_py.errors import RthsError
 from rths_msgs_py.models.coupler import MARTHS_COUPLER
 from rths_msgs_py.models.marths_plant import sensor_noise_std_mm, trial_plant
@@ -354,11 +354,36 @@ def identify_nominal(nominal: MarthsTrial) -> tuple[MimoArxModel, list[str]]:
     ]
 
 
+ROBUST_SEED = 777
+"""The seed of a robust design's draws (apart from the trials' own)."""
+
+
 def mimo_fir_for(
-    model: MimoArxModel, *, n_taps: int, fc_hz: float, stopband_weight: float
+    model: MimoArxModel,
+    *,
+    n_taps: int,
+    fc_hz: float,
+    stopband_weight: float,
+    robust_draws: int = 0,
 ) -> tuple[MimoFirDesign, str]:
-    """The MIMO FIR designed on ``model``, and a line that says how well it fits it."""
+    """The MIMO FIR designed on ``model``, and a line that says how well it fits it.
+
+    With ``robust_draws`` the design also serves that many draws of the benchmark's
+    uncertainty model, each the identified model changed as the draw changes the nominal plant
+    (entry by entry, ``P_model P_draw / P_nominal``), drawn with :data:`ROBUST_SEED`: the
+    objective is their mean.
+    """
     from rths_compensator.design.mimo_fir import design_mimo_fir
+
+    nominal = trial_plant(1, seed=ROBUST_SEED).discretise(rate_hz=model.rate_hz)
+
+    def member(trial: int) -> Callable[[FloatArray], ComplexArray]:
+        drawn = trial_plant(trial, seed=ROBUST_SEED).discretise(rate_hz=model.rate_hz)
+        return lambda f: (
+            model.frequency_response(f)
+            * drawn.frequency_response(f)
+            / nominal.frequency_response(f)
+        )
 
     design = design_mimo_fir(
         model.frequency_response,
@@ -366,9 +391,11 @@ def mimo_fir_for(
         fc_hz=fc_hz,
         rate_hz=model.rate_hz,
         stopband_weight=stopband_weight,
+        members=[member(t) for t in range(2, 2 + robust_draws)],
     )
+    robust = f', robust over {robust_draws} draws of the uncertainty' if robust_draws else ''
     return design, (
-        f'MIMO FIR: {n_taps} taps per entry, fc {fc_hz:g} Hz: |P G - I| within '
+        f'MIMO FIR: {n_taps} taps per entry, fc {fc_hz:g} Hz{robust}: |P G - I| within '
         f'{design.passband_error:.2e} on the model below fc'
     )
 
