@@ -50,6 +50,17 @@ class MarthsPlantError(RthsError, ValueError):
     """A plant, trial or rate that cannot be used; the message names it."""
 
 
+def _transfer(
+    a: FloatArray, b: FloatArray, c: FloatArray, d: FloatArray, points: ComplexArray
+) -> ComplexArray:
+    """``C (p I - A)^-1 B + D`` at each complex point ``p``, ``(points, outputs, inputs)``."""
+    eye = np.eye(a.shape[0])
+    out = np.empty((points.size, c.shape[0], b.shape[1]), dtype=complex)
+    for i, p in enumerate(points):
+        out[i] = c @ np.linalg.solve(p * eye - a, b) + d
+    return out
+
+
 @dataclass(frozen=True, kw_only=True)
 class ContinuousStateSpace:
     """``x' = A x + B u``, ``y = C x + D u``.
@@ -70,12 +81,7 @@ class ContinuousStateSpace:
     def frequency_response(self, frequencies_hz: npt.ArrayLike) -> ComplexArray:
         """``C (j w I - A)^-1 B + D`` at each frequency, shape ``(frequencies, out, in)``."""
         f = np.atleast_1d(np.asarray(frequencies_hz, dtype=float))
-        n = self.a.shape[0]
-        out = np.empty((f.size, self.c.shape[0], self.b.shape[1]), dtype=complex)
-        for i, value in enumerate(f):
-            s = 1j * TWO_PI * value
-            out[i] = self.c @ np.linalg.solve(s * np.eye(n) - self.a, self.b) + self.d
-        return out
+        return _transfer(self.a, self.b, self.c, self.d, 1j * TWO_PI * f)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -91,12 +97,7 @@ class DiscreteStateSpace:
     def frequency_response(self, frequencies_hz: npt.ArrayLike) -> ComplexArray:
         """``C (z I - A)^-1 B + D`` at ``z = e^{j w / rate}``, shape ``(frequencies, out, in)``."""
         f = np.atleast_1d(np.asarray(frequencies_hz, dtype=float))
-        n = self.a.shape[0]
-        out = np.empty((f.size, self.c.shape[0], self.b.shape[1]), dtype=complex)
-        for i, value in enumerate(f):
-            z = np.exp(1j * TWO_PI * value / self.rate_hz)
-            out[i] = self.c @ np.linalg.solve(z * np.eye(n) - self.a, self.b) + self.d
-        return out
+        return _transfer(self.a, self.b, self.c, self.d, np.exp(1j * TWO_PI * f / self.rate_hz))
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import csv
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -10,6 +9,7 @@ from typing import Any
 import numpy as np
 
 from rths_substructure.studies.marths import MarthsTrialResult, noise_floor_j2
+from rths_substructure.studies.tables import write_rows_csv
 
 COMPONENTS = {
     'J1': ('act. 1', 'act. 2'),
@@ -53,12 +53,7 @@ def write_marths_outputs(
 ) -> list[str]:
     """Write the tables and figures; return one line per file written."""
     out.mkdir(parents=True, exist_ok=True)
-    rows = [r.row() for r in results]
-    names = list(dict.fromkeys(k for row in rows for k in row))
-    with (out / 'marths.csv').open('w', newline='', encoding='utf-8') as handle:
-        writer = csv.DictWriter(handle, fieldnames=names)
-        writer.writeheader()
-        writer.writerows(rows)
+    write_rows_csv(out / 'marths.csv', [r.row() for r in results])
     table = summary(results)
     first = results[0].trial
     uncertain = sum(r.trial.trial > 1 for r in results)

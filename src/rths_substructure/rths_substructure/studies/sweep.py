@@ -13,7 +13,6 @@ Python) and measures delay (Eq. 17, from the H1 estimate) and RMS error (Eq. 18)
 
 from __future__ import annotations
 
-import csv
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -38,6 +37,7 @@ from rths_msgs_py.params import ParameterValue
 from rths_msgs_py.sampling import Sampling
 from rths_substructure.dynamics.signals import BandLimitedWhiteNoise
 from rths_substructure.studies.executor import Executor, LocalExecutor
+from rths_substructure.studies.tables import write_rows_csv
 
 BANDS_HZ = (10.0, 20.0, 30.0)
 PEAK_M = 0.00508
@@ -215,11 +215,7 @@ def write_tables(rows: list[SweepRow], out: Path) -> None:
     """``sweep.csv`` and ``sweep.md``."""
     out.mkdir(parents=True, exist_ok=True)
     records = [r.as_record() for r in rows]
-    keys = list(dict.fromkeys(k for rec in records for k in rec))
-    with (out / 'sweep.csv').open('w', newline='', encoding='utf-8') as handle:
-        writer = csv.DictWriter(handle, fieldnames=keys)
-        writer.writeheader()
-        writer.writerows(records)
+    write_rows_csv(out / 'sweep.csv', records)
     cols = [
         'compensator',
         'status',

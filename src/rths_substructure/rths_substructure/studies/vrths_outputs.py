@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
-import csv
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from rths_substructure.studies.tables import write_rows_csv
 from rths_substructure.studies.vrths import RATE_HZ, TrialResult
 
 J_KEYS = ('j1_ms', *(f'j{i}_pct' for i in range(2, 10)))
@@ -42,12 +42,7 @@ def summary_rows(results: Sequence[TrialResult]) -> list[dict[str, Any]]:
 def write_tables(results: Sequence[TrialResult], out: Path) -> list[dict[str, Any]]:
     """``benchmark.csv`` (one row per trial) and ``benchmark.md`` (per compensator and case)."""
     out.mkdir(parents=True, exist_ok=True)
-    rows = [r.row() for r in results]
-    names = list(dict.fromkeys(k for row in rows for k in row))
-    with (out / 'benchmark.csv').open('w', newline='', encoding='utf-8') as handle:
-        writer = csv.DictWriter(handle, fieldnames=names)
-        writer.writeheader()
-        writer.writerows(rows)
+    write_rows_csv(out / 'benchmark.csv', [r.row() for r in results])
     summary = summary_rows(results)
 
     def cell(value: float | None, spec: str) -> str:
