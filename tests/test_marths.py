@@ -30,6 +30,7 @@ from rths_substructure.dynamics.fe_structure import (
     rayleigh_coefficients,
     read_joint_dofs,
     read_matrix_csv,
+    static_condensation,
 )
 from rths_substructure.dynamics.marths_frame import ideal_bay, marths_numerical, marths_reference
 from rths_substructure.studies.marths import (
@@ -328,11 +329,7 @@ def _exact_condensed(frame, accel, rate):
     """The frame's displacements, exactly for a piecewise-linear ground acceleration."""
     from scipy.linalg import expm
 
-    massless = ~np.any(frame.mass != 0.0, axis=1)
-    kept, gone = np.flatnonzero(~massless), np.flatnonzero(massless)
-    t = np.eye(frame.size)[:, kept]
-    k = frame.stiffness
-    t[gone] = -np.linalg.solve(k[np.ix_(gone, gone)], k[np.ix_(gone, kept)])
+    t, _ = static_condensation(frame.mass, frame.stiffness)
     m, kk, c = (t.T @ a @ t for a in (frame.mass, frame.stiffness, frame.damping))
     load = t.T @ frame.mass @ frame.influence
     n = m.shape[0]

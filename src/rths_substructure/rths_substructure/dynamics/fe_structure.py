@@ -33,6 +33,7 @@ __all__ = [
     'rayleigh_coefficients',
     'read_joint_dofs',
     'read_matrix_csv',
+    'static_condensation',
 ]
 
 SYMMETRY_TOLERANCE = 1e-9
@@ -155,6 +156,27 @@ def rayleigh_coefficients(*, omega_i: float, omega_j: float, zeta: float) -> tup
     return float(a_m), float(a_k)
 
 
+def static_condensation(
+    mass: FloatArray, stiffness: FloatArray, *, keep: int | None = None
+) -> tuple[FloatArray, npt.NDArray[np.intp]]:
+    """Guyan's condensation of the DOFs without mass (``keep`` kept whatever its mass).
+
+    Returns:
+        ``T`` (``u = T u_kept``, the massless DOFs following statically) and the kept DOFs.
+
+    """
+    massless = ~np.any(mass != 0.0, axis=1)
+    if keep is not None:
+        massless[keep] = False
+    kept, gone = np.flatnonzero(~massless), np.flatnonzero(massless)
+    transform = np.eye(mass.shape[0])[:, kept]
+    if gone.size:
+        transform[gone] = -np.linalg.solve(
+            stiffness[np.ix_(gone, gone)], stiffness[np.ix_(gone, kept)]
+        )
+    return transform, kept
+
+
 @dataclass(frozen=True, kw_only=True)
 class FePart:
     """A model of a part of a structure on some of its equations (the physical substructure).
@@ -212,12 +234,7 @@ class FeStructure:
 
     def condensed(self) -> tuple[FloatArray, FloatArray]:
         """``(M, K)`` with the DOFs without mass condensed out statically (Guyan)."""
-        massless = ~np.any(self.mass != 0.0, axis=1)
-        kept, gone = np.flatnonzero(~massless), np.flatnonzero(massless)
-        transform = np.eye(self.size)[:, kept]
-        if gone.size:
-            k = self.stiffness
-            transform[gone] = -np.linalg.solve(k[np.ix_(gone, gone)], k[np.ix_(gone, kept)])
+        transform, _ = static_condensation(self.mass, self.stiffness)
         return (
             transform.T @ self.mass @ transform,
             transform.T @ self.stiffness @ transform,

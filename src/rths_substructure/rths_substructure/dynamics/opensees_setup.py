@@ -9,6 +9,7 @@ import numpy as np
 
 from rths_msgs_py.arrays import FloatArray
 from rths_msgs_py.models.specimen import Specimen
+from rths_substructure.dynamics.fe_structure import static_condensation
 from rths_substructure.dynamics.frame import StructuralModel
 from rths_substructure.dynamics.ground_motion import GroundMotion
 from rths_substructure.dynamics.integrators import EquationOfMotion
@@ -81,15 +82,8 @@ class OpenSeesSetup(LoopSetup):
         mass = model.mass + bed.mass_kg * outer
         stiffness = model.stiffness + bed.stiffness_n_per_m * outer
         damping = model.damping + bed.damping_n_s_per_m * outer
-        massless = ~np.any(mass != 0.0, axis=1)
-        massless[model.interface] = False  # imposed: kept whatever its mass
-        kept = np.flatnonzero(~massless)
-        transform = np.eye(model.size)[:, kept]
-        if massless.any():
-            gone = np.flatnonzero(massless)
-            transform[gone] = -np.linalg.solve(
-                stiffness[np.ix_(gone, gone)], stiffness[np.ix_(gone, kept)]
-            )
+        # the interface is imposed: kept whatever its mass
+        transform, kept = static_condensation(mass, stiffness, keep=model.interface)
         whole = StructuralModel(
             mass=transform.T @ mass @ transform,
             stiffness=transform.T @ stiffness @ transform,

@@ -130,7 +130,7 @@ class OpenSeesStepper:
 
     def desired(self) -> float:
         """The interface displacement to impose at the current step (m): :attr:`target`."""
-        return self._d
+        return self.target
 
     def advance(self, force: float) -> float:
         """Close the current step with its measured force; return the next step's displacement.

@@ -239,6 +239,9 @@ class PartitionedSubstructure:
         )
         self._force = float(measured_force)
         self._k += 1
+        if not np.all(np.isfinite(self._z)):
+            msg = f'integration: the state is not finite after step {self._k - 1}'
+            raise IntegrationError(msg)
 
 
 def reference_states(case: FrameCase, *, ground_accel: FloatArray, rate_hz: float) -> FloatArray:
@@ -323,7 +326,12 @@ class PartitionedStepper(Protocol):
         ...
 
     def advance(self, measured_force: float, /) -> object:
-        """Close step ``k`` with a force (N) and move to ``k + 1``."""
+        """Close step ``k`` with a force (N) and move to ``k + 1``.
+
+        Raises:
+            IntegrationError: The state became non-finite.
+
+        """
         ...
 
 
@@ -380,7 +388,4 @@ class PartitionedLoop:
             raise IntegrationError(msg)
         held, self._held = self._held, float(force)
         self._sub.advance(held)
-        if not np.all(np.isfinite(self._sub.floors)):
-            msg = f'integration: the state is not finite after step {self._sub.step - 1}'
-            raise IntegrationError(msg)
         return self._sub.target

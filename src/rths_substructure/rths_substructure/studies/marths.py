@@ -455,10 +455,3 @@ def decentralised_for(
             msg = f'channel {i + 1}: {err}'
             raise MarthsError(msg) from None
     return designs, f'decentralised {kind}: one per actuator, on H11 and H22 of the model'
-
-
-def run_marths_trials(
-    specs: Sequence[MarthsTrial], *, config_dir: Path, data_dir: Path
-) -> list[MarthsTrialResult]:
-    """:func:`run_marths_trial` of each, in order."""
-    return [run_marths_trial(s, config_dir=config_dir, data_dir=data_dir) for s in specs]
