@@ -34,10 +34,11 @@ DISTRIBUTIONS = {
 }
 """Import name to pip distribution, where the two differ."""
 ROSDEP_KEYS = {'yaml': 'python3-yaml', 'foxglove': 'python3-foxglove-sdk-pip'}
-PIP_ONLY = {'control', 'cvxpy', 'clarabel', 'mcap', 'openseespy', 'rosbags'}
+PIP_ONLY = {'control', 'cvxpy', 'clarabel', 'mcap', 'openseespy', 'rosbags', 'ruamel.yaml.clib'}
 """Not packaged by the distribution: rosdep's ``python3-<name>-pip`` keys."""
-USED_BY_NAME = {'rths_compensator': {'clarabel'}}
-"""Needed at run time but never imported: cvxpy runs the solver ``cp.CLARABEL``."""
+USED_BY_NAME = {'rths_compensator': {'clarabel'}, 'rths_substructure': {'ruamel.yaml.clib'}}
+"""Needed at run time but never imported: cvxpy runs the solver ``cp.CLARABEL``; rosbags reads
+a bag's metadata with ruamel.yaml's C parser when it is installed."""
 
 
 def imported(name: str) -> set[str]:
@@ -172,3 +173,11 @@ def test_the_packages_share_one_version_the_changelogs_latest_release():
         assert "version='" not in (ROOT / 'src' / name / 'setup.py').read_text()
     released = re.findall(r'^## \[(\d+\.\d+\.\d+)\]', (ROOT / 'CHANGELOG.md').read_text(), re.M)
     assert released[0] == shared, (released[:2], shared)
+
+
+def test_rosbags_reads_a_bags_metadata_with_ruamels_c_parser():
+    """rosbags opens every bag through ``YAML(typ='safe')``: with ruamel.yaml.clib that is the
+    C parser (the pure-Python one took most of the time of reading a short run's bag)."""
+    from ruamel.yaml import YAML
+
+    assert YAML(typ='safe').Parser.__name__ == 'CParser'

@@ -32,6 +32,7 @@ setup(
         'ros-jazzy-common-interfaces',
         'ros-jazzy-rclpy',
         'rosbags',
+        'ruamel.yaml.clib',  # rosbags' metadata reader: the C parser
         'scipy',
         'tqdm',
         'rths_actuator_sim',
