@@ -230,9 +230,15 @@ def test_the_extrapolation_design_is_a_plain_feedforward_filter():
 
 
 @pytest.mark.ros
-@pytest.mark.parametrize('kind', ['extrapolation', 'ats', 'amb'])
-def test_each_baseline_through_the_graph_gives_the_in_process_commands(tmp_path, kind):
-    config = write_experiment(tmp_path / f'{kind}.yaml', duration_s=3.0, compensator={'type': kind})
+@pytest.mark.parametrize('kind', ['extrapolation', 'ats', 'amb', 'rodeac'])
+def test_each_baseline_through_the_graph_gives_the_in_process_commands(
+    tmp_path, kind, identified_model2
+):
+    compensator: dict[str, object] = {'type': kind}
+    if kind == 'rodeac':
+        # calibrated on the model: four taps that advance Model #2's 18 ms reach |G| ~ 1e4
+        compensator |= {'model_file': str(identified_model2), 'gain_limit': 20000.0}
+    config = write_experiment(tmp_path / f'{kind}.yaml', duration_s=3.0, compensator=compensator)
     out = tmp_path / 'out'
     proc = run_rths('run', config, '--out', out, '--no-figures', env=isolated_env(), timeout=300)
     assert proc.returncode == 0, proc.stdout + proc.stderr

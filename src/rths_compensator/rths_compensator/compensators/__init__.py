@@ -13,6 +13,7 @@ type               compensator G                                      compensate
 ``extrapolation``  Lagrange extrapolation over delay_s (Horiuchi)     T G
 ``ats``            a0 x + a1 x' + a2 x'', LS-fitted online (Chae)     T G, G adapted
 ``amb``            a0 x + .. + a3 x''', gradient online (Fermandois)  T G, G adapted
+``rodeac``         theta^T (x_k .. x_k-3), RLS inverse FIR (Quiroz)   T G, G adapted
 ``file``           a design file written by ``rths design``           (as designed)
 =================  =================================================  =========================
 
@@ -32,6 +33,7 @@ from rths_compensator.compensators import (
     model_ff,
     none,
     npz_ignore,
+    rodeac,
     sample,
     zmetc,
     zpetc,
@@ -49,6 +51,7 @@ BUILTIN = (
     extrapolation,
     ats,
     amb,
+    rodeac,
     design_file,
 )
 """The built-in type modules, in the order the registry lists them."""

@@ -175,8 +175,9 @@ class MimoFirFilter:
         self._taps = design.taps
         self._history = np.zeros((design.taps.shape[0], design.taps.shape[2]))
 
-    def step(self, target: npt.ArrayLike) -> FloatArray:
-        """The commands for this step's targets."""
+    def step(self, target: npt.ArrayLike, measured: npt.ArrayLike | None = None) -> FloatArray:
+        """The commands for this step's targets (feedforward: ``measured`` is not used)."""
+        del measured
         self._history = np.roll(self._history, 1, axis=0)
         self._history[0] = target
         return np.einsum('kij,kj->i', self._taps, self._history)

@@ -32,11 +32,13 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         '--compensator',
         default='none',
-        choices=('none', 'mimo_fir', 'decentralised_fir'),
+        choices=('none', 'mimo_fir', 'decentralised_fir', 'rodeac', 'rodeac_calibrated'),
         help=(
             'none: the command is the target; mimo_fir: the FIR matrix designed on the 2x2 '
             "model identified now from the nominal plant; decentralised_fir: the paper's FIR "
-            '(LS) per actuator, each on its diagonal entry of that model'
+            "(LS) per actuator, each on its diagonal entry of that model; rodeac: the lab's "
+            "RoDeAC with the benchmark package's stored start parameters; rodeac_calibrated: "
+            "RoDeAC calibrated now as the package's offline calibration does (99 runs)"
         ),
     )
     parser.add_argument('--n-taps', type=int, default=200, help='FIR taps (of each entry)')
@@ -127,6 +129,8 @@ def _compensator(args: argparse.Namespace, out: Path) -> Callable[[], ChannelCom
         mimo_fir_for,
     )
 
+    if args.compensator in ('rodeac', 'rodeac_calibrated'):
+        return _rodeac(args)
     model, said = identify_nominal(MarthsTrial(rate_hz=args.rate, noise=not args.no_noise))
     for line in said:
         print(line)
@@ -148,3 +152,28 @@ def _compensator(args: argparse.Namespace, out: Path) -> Callable[[], ChannelCom
     )
     print(line)
     return lambda: Decentralised(designs)
+
+
+def _rodeac(args: argparse.Namespace) -> Callable[[], ChannelCompensator]:
+    """RoDeAC with the stored or a new calibration; its taps' DC gains are printed."""
+    from rths_substructure.studies.marths_rodeac import (
+        Rodeac,
+        benchmark_rodeac,
+        calibrate_rodeac,
+    )
+
+    if args.compensator == 'rodeac':
+        calibration = benchmark_rodeac(Path(args.config_dir))
+    else:
+        started = time.monotonic()
+        calibration = calibrate_rodeac(
+            config_dir=Path(args.config_dir),
+            data_dir=Path(args.data_dir),
+            rate_hz=args.rate,
+            noise=not args.no_noise,
+        )
+        print(f'RoDeAC calibration in {time.monotonic() - started:.1f} s')
+    gains = ' / '.join(f'{sum(theta):.4f}' for theta in calibration.theta0)
+    print(f'RoDeAC from {calibration.source}: start taps of DC gain {gains}')
+    rate = args.rate
+    return lambda: Rodeac(calibration, rate)

@@ -53,6 +53,8 @@ __all__ = [
     'MarthsTrialResult',
     'characterise_marths',
     'decentralised_for',
+    'ground_acceleration',
+    'hold_response',
     'identified_mimo_fir',
     'identify_nominal',
     'mimo_fir_for',
@@ -147,7 +149,13 @@ def volts(command_mm: FloatArray) -> FloatArray:
     return out
 
 
-def _ground(spec: MarthsTrial, data_dir: Path) -> FloatArray:
+def ground_acceleration(spec: MarthsTrial, data_dir: Path) -> FloatArray:
+    """The trial's ground acceleration (m/s^2) at its rate, scaled and cut to its duration.
+
+    Raises:
+        MarthsError: A record the benchmark does not have, or a scale that is not positive.
+
+    """
     if spec.record not in RECORDS:
         msg = f'--record: must be one of {", ".join(RECORDS)}, got {spec.record!r}'
         raise MarthsError(msg)
@@ -164,8 +172,8 @@ def _ground(spec: MarthsTrial, data_dir: Path) -> FloatArray:
 class ChannelCompensator(Protocol):
     """What turns a step's targets into its commands (mm, one per actuator)."""
 
-    def step(self, target: FloatArray, /) -> FloatArray:
-        """The commands for this step's targets."""
+    def step(self, target: FloatArray, measured: FloatArray, /) -> FloatArray:
+        """The commands for this step's targets, given the strokes measured at its start."""
         ...
 
 
@@ -187,7 +195,7 @@ def run_marths_trial(
         plant = trial_plant(spec.trial, seed=spec.seed).discretise(rate_hz=spec.rate_hz)
     except ValueError as err:
         raise MarthsError(str(err)) from None
-    accel = _ground(spec, data_dir)
+    accel = ground_acceleration(spec, data_dir)
     reference = marths_reference(config_dir)
     numerical = marths_numerical(reference)
     num_step = NewmarkAverageAcceleration(numerical, rate_hz=spec.rate_hz)
@@ -228,7 +236,7 @@ def run_marths_trial(
         force[x], force[theta], force[theta_2] = f_x, m_7, m_6
         u = num_step.step(float(accel[k]), force)
         target = 1000.0 * MARTHS_COUPLER.to_actuators(u[x], -u[theta])
-        command = target if channel is None else channel.step(target)
+        command = target if channel is None else channel.step(target, measured)
         state = plant.a @ state + plant.b @ command
         r = ref_step.step(float(accel[k]))
         log['target_mm'][k] = target
@@ -291,7 +299,7 @@ def characterise_marths(
                 for channel in range(2)
             ]
         )
-        y = _hold_response(plant.a, plant.b, plant.c, u)
+        y = hold_response(plant.a, plant.b, plant.c, u)
         noise = np.random.default_rng([seed, index]).standard_normal(u.shape[0]) * std
         return MimoRecord(u=u, y=y + np.asarray(noise)[:, None], rate_hz=spec.rate_hz)
 
@@ -301,7 +309,7 @@ def characterise_marths(
     return estimation, validation
 
 
-def _hold_response(a: FloatArray, b: FloatArray, c: FloatArray, u: FloatArray) -> FloatArray:
+def hold_response(a: FloatArray, b: FloatArray, c: FloatArray, u: FloatArray) -> FloatArray:
     """``y_k = C x_k``, ``x_{k+1} = A x_k + B u_k`` from rest, for the whole record at once."""
     from scipy.signal import dlsim
 
@@ -414,15 +422,18 @@ def identified_mimo_fir(
 
 
 class Decentralised:
-    """One SISO compensator per actuator, each on its own target alone."""
+    """One SISO compensator per actuator, each on its own target and measured stroke alone."""
 
     def __init__(self, designs: Sequence[CompensatorDesign]) -> None:
         self._channels = [Compensator(design) for design in designs]
 
-    def step(self, target: FloatArray) -> FloatArray:
-        """The commands: each channel's compensator on its target."""
+    def step(self, target: FloatArray, measured: FloatArray) -> FloatArray:
+        """The commands: each channel's compensator on its target (and its stroke)."""
         return np.array(
-            [channel.step(float(t)) for channel, t in zip(self._channels, target, strict=True)]
+            [
+                channel.step(float(t), float(m))
+                for channel, t, m in zip(self._channels, target, measured, strict=True)
+            ]
         )
 
 
