@@ -634,6 +634,8 @@ def test_the_mimo_fir_on_the_true_plant_is_the_identity_below_fc():
         np.vstack([np.zeros((k, 2)), targets[: 300 - k]]) @ design.taps[k].T for k in range(200)
     )
     np.testing.assert_allclose(commands, expected, rtol=0, atol=1e-9 * np.max(np.abs(expected)))
+    whole = MimoFirFilter.commands(design, targets)  # the record at once: the same commands
+    np.testing.assert_allclose(whole, commands, rtol=0, atol=1e-12 * np.max(np.abs(commands)))
 
 
 @pytest.mark.slow

@@ -191,3 +191,45 @@ def test_rths_marths_runs_rodeac(tmp_path):
     assert 'RoDeAC from the benchmark package' in done.stdout
     assert 'DC gain 0.9149 / 1.0449' in done.stdout
     assert 'J1 0.0 / 0.0 ms' in done.stdout
+
+
+@pytest.mark.slow
+def test_adaptive_loops_before_the_mimo_fir_take_up_what_a_drawn_plant_leaves():
+    """A drawn plant (trial 4 of seed 1, the first 20 s) on which the MIMO FIR designed for the
+    nominal plant leaves the strokes one and three samples late: with a RoDeAC loop per
+    actuator before it (calibrated through it on one nominal run), J1 = 0 on both and J2 lower
+    on both."""
+    from rths_compensator.design.mimo_fir import MimoFirFilter, design_mimo_fir
+    from rths_msgs_py.models.marths_plant import NOMINAL
+    from rths_substructure.studies.marths_rodeac import TrimmedMimoFir
+
+    design = design_mimo_fir(
+        NOMINAL.discretise(rate_hz=1024.0).frequency_response,
+        n_taps=200,
+        fc_hz=20.0,
+        rate_hz=1024.0,
+        stopband_weight=1e-4,
+    )
+    calibration = calibrate_rodeac(
+        config_dir=CONFIG,
+        data_dir=DATA,
+        records=('elcentro',),
+        scales=(0.4,),
+        draws=0,
+        shaping=lambda targets: MimoFirFilter.commands(design, targets),
+        covariance_scale=1e3,
+    )
+    spec = MarthsTrial(trial=4, duration_s=20.0)
+    fixed = run_marths_trial(
+        spec, config_dir=CONFIG, data_dir=DATA, compensator=lambda: MimoFirFilter(design)
+    )
+    adapted = run_marths_trial(
+        spec,
+        config_dir=CONFIG,
+        data_dir=DATA,
+        compensator=lambda: TrimmedMimoFir(design, calibration),
+    )
+    assert fixed.criteria.j1_ms == (0.9765625, 2.9296875)
+    assert adapted.criteria.j1_ms == (0.0, 0.0)
+    for i in range(2):
+        assert adapted.criteria.j2_pct[i] < 0.8 * fixed.criteria.j2_pct[i]

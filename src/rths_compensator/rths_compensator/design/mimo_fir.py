@@ -181,3 +181,18 @@ class MimoFirFilter:
         self._history = np.roll(self._history, 1, axis=0)
         self._history[0] = target
         return np.einsum('kij,kj->i', self._taps, self._history)
+
+    @staticmethod
+    def commands(design: MimoFirDesign, targets: npt.ArrayLike) -> FloatArray:
+        """The commands of a whole target record ``(steps, outputs)`` from rest, at once.
+
+        Equal to :meth:`step` on each row in turn (one FIR per entry of ``G``, summed).
+        """
+        r = np.asarray(targets, dtype=float)
+        taps = design.taps
+        steps = r.shape[0]
+        out = np.zeros((steps, taps.shape[1]))
+        for i in range(taps.shape[1]):
+            for j in range(taps.shape[2]):
+                out[:, i] += np.convolve(r[:, j], taps[:, i, j])[:steps]
+        return out

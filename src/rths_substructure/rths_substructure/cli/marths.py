@@ -13,7 +13,11 @@ from rths_compensator.cli import rate_hz_option
 from rths_msgs_py.errors import ExitCode
 
 if TYPE_CHECKING:
+    from rths_compensator.design.mimo_fir import MimoFirDesign
     from rths_substructure.studies.marths import ChannelCompensator
+
+TRIM_COVARIANCE_SCALE = 1e3
+"""The adaptive MIMO FIR's loops start less far from their calibration than RoDeAC's (1e6)."""
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
@@ -32,10 +36,19 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         '--compensator',
         default='none',
-        choices=('none', 'mimo_fir', 'decentralised_fir', 'rodeac', 'rodeac_calibrated'),
+        choices=(
+            'none',
+            'mimo_fir',
+            'mimo_fir_adaptive',
+            'decentralised_fir',
+            'rodeac',
+            'rodeac_calibrated',
+        ),
         help=(
             'none: the command is the target; mimo_fir: the FIR matrix designed on the 2x2 '
-            "model identified now from the nominal plant; decentralised_fir: the paper's FIR "
+            'model identified now from the nominal plant; mimo_fir_adaptive: that FIR matrix '
+            'after a RoDeAC loop per actuator that adapts its target (calibrated with it); '
+            "decentralised_fir: the paper's FIR "
             "(LS) per actuator, each on its diagonal entry of that model; rodeac: the lab's "
             "RoDeAC with the benchmark package's stored start parameters; rodeac_calibrated: "
             "RoDeAC calibrated now as the package's offline calibration does (99 runs)"
@@ -54,6 +67,12 @@ def configure(parser: argparse.ArgumentParser) -> None:
         type=int,
         default=0,
         help='mimo_fir: also serve this many draws of the uncertainty model (their mean)',
+    )
+    parser.add_argument(
+        '--trim-covariance-scale',
+        type=float,
+        default=TRIM_COVARIANCE_SCALE,
+        help="mimo_fir_adaptive: the loops' start covariance over their calibration's",
     )
     parser.add_argument('--config-dir', default='config', help='folder holding marths/')
     parser.add_argument('--data-dir', default='data', help='folder holding ground_motions/vrths')
@@ -134,7 +153,7 @@ def _compensator(args: argparse.Namespace, out: Path) -> Callable[[], ChannelCom
     model, said = identify_nominal(MarthsTrial(rate_hz=args.rate, noise=not args.no_noise))
     for line in said:
         print(line)
-    if args.compensator == 'mimo_fir':
+    if args.compensator in ('mimo_fir', 'mimo_fir_adaptive'):
         design, line = mimo_fir_for(
             model,
             n_taps=args.n_taps,
@@ -143,6 +162,8 @@ def _compensator(args: argparse.Namespace, out: Path) -> Callable[[], ChannelCom
             robust_draws=args.robust_draws,
         )
         print(line)
+        if args.compensator == 'mimo_fir_adaptive':
+            return _trimmed(args, design)
         return lambda: MimoFirFilter(design)
     designs, line = decentralised_for(
         model,
@@ -177,3 +198,26 @@ def _rodeac(args: argparse.Namespace) -> Callable[[], ChannelCompensator]:
     print(f'RoDeAC from {calibration.source}: start taps of DC gain {gains}')
     rate = args.rate
     return lambda: Rodeac(calibration, rate)
+
+
+def _trimmed(args: argparse.Namespace, design: MimoFirDesign) -> Callable[[], ChannelCompensator]:
+    """The MIMO FIR after RoDeAC loops calibrated through it (the package's 99 runs)."""
+    from rths_compensator.design.mimo_fir import MimoFirFilter
+    from rths_substructure.studies.marths_rodeac import TrimmedMimoFir, calibrate_rodeac
+
+    started = time.monotonic()
+    calibration = calibrate_rodeac(
+        config_dir=Path(args.config_dir),
+        data_dir=Path(args.data_dir),
+        rate_hz=args.rate,
+        noise=not args.no_noise,
+        shaping=lambda targets: MimoFirFilter.commands(design, targets),
+        covariance_scale=args.trim_covariance_scale,
+    )
+    gains = ' / '.join(f'{sum(theta):.4f}' for theta in calibration.theta0)
+    print(
+        f'adaptive loops {calibration.source} through the MIMO FIR in '
+        f'{time.monotonic() - started:.1f} s: start taps of DC gain {gains}'
+    )
+    rate = args.rate
+    return lambda: TrimmedMimoFir(design, calibration, rate)

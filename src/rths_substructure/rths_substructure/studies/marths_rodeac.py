@@ -12,7 +12,7 @@ added, and each actuator's least-squares fit averaged over the runs.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -30,6 +30,7 @@ from rths_compensator.compensators.rodeac import (
     butterworth,
     calibrate,
 )
+from rths_compensator.design.mimo_fir import MimoFirDesign, MimoFirFilter
 from rths_msgs_py.arrays import FloatArray
 from rths_msgs_py.models.coupler import MARTHS_COUPLER
 from rths_msgs_py.models.marths_plant import sensor_noise_std_mm, trial_plant
@@ -94,6 +95,33 @@ class Rodeac:
                 for law, t, m in zip(self._laws, target, measured, strict=True)
             ]
         )
+
+
+class TrimmedMimoFir:
+    """The MIMO FIR after a RoDeAC loop per actuator that adapts the targets it is given.
+
+    Each loop's inverse FIR (:class:`RodeacLaw`) is fitted online, by recursive least squares,
+    from its actuator's measured stroke to the target it passed on; the plant it sees is the
+    MIMO FIR's compensated plant ``P G``, near the identity on the design's plant, so the loops
+    take up only what the drawn plant leaves (a fraction of a sample of delay, a gain).
+    ``calibration`` is made with the MIMO FIR as the shaping (:func:`calibrate_rodeac`).
+    """
+
+    def __init__(
+        self, design: MimoFirDesign, calibration: RodeacCalibration, rate_hz: float = RATE_HZ
+    ) -> None:
+        self._fir = MimoFirFilter(design)
+        self._laws = calibration.laws(rate_hz)
+
+    def step(self, target: FloatArray, measured: FloatArray) -> FloatArray:
+        """The commands (mm): the adapted targets through the MIMO FIR."""
+        adapted = np.array(
+            [
+                law.step(float(t), float(m))
+                for law, t, m in zip(self._laws, target, measured, strict=True)
+            ]
+        )
+        return self._fir.step(adapted)
 
 
 def _matrix(value: object, shape: tuple[int, ...], where: str) -> FloatArray:
@@ -180,14 +208,17 @@ def calibrate_rodeac(
     seed: int = CALIBRATION_SEED,
     rate_hz: float = RATE_HZ,
     noise: bool = True,
+    shaping: Callable[[FloatArray], FloatArray] | None = None,
+    covariance_scale: float = float(COVARIANCE_SCALE.default),
 ) -> RodeacCalibration:
     """The package's offline calibration: every record, intensity and plant, averaged.
 
     Each run plays one record's targets at one intensity (:func:`calibration_targets`) on one
     plant (the nominal, then ``draws`` draws of the uncertainty with ``seed``) with the command
-    equal to the target, adds the sensor noise (one sequence on both strokes, as in a trial),
-    and fits each actuator (:func:`rths_compensator.compensators.rodeac.calibrate`, in mm,
-    with the package's covariance scale).
+    equal to the target (or ``shaping`` of the targets: the loops then fit what is left of the
+    plant after it), adds the sensor noise (one sequence on both strokes, as in a trial), and
+    fits each actuator (:func:`rths_compensator.compensators.rodeac.calibrate`, in mm, with
+    ``covariance_scale``: the package's by default).
 
     Raises:
         MarthsError: A bad record, scale or count.
@@ -206,17 +237,16 @@ def calibrate_rodeac(
             targets = calibration_targets(
                 record, scale, config_dir=config_dir, data_dir=data_dir, rate_hz=rate_hz
             )
+            commands = targets if shaping is None else shaping(targets)
             for p, plant in enumerate(plants):
-                measured = hold_response(plant.a, plant.b, plant.c, targets)
+                measured = hold_response(plant.a, plant.b, plant.c, commands)
                 sensor = np.random.default_rng([NOISE_SEED, seed, r, s, p])
                 noise = np.asarray(sensor.standard_normal(targets.shape[0]), dtype=float) * std
                 measured = measured + noise[:, None]
                 for i in range(2):
                     pairs[i].append((targets[:, i], measured[:, i]))
     fits = [
-        calibrate(
-            channel, n_taps=int(N_TAPS.default), covariance_scale=float(COVARIANCE_SCALE.default)
-        )
+        calibrate(channel, n_taps=int(N_TAPS.default), covariance_scale=covariance_scale)
         for channel in pairs
     ]
     runs = len(records) * len(scales) * len(plants)
