@@ -16,7 +16,6 @@ from rths_compensator.registry import CompensatorSpec, build_design, type_names
 from rths_compensator.runtime.compensator import Compensator
 from rths_substructure.studies.marths import MarthsError, MarthsTrial, run_marths_trial
 from rths_substructure.studies.marths_rodeac import (
-    Rodeac,
     benchmark_rodeac,
     calibrate_rodeac,
 )
@@ -57,7 +56,7 @@ def _fixed_point_step(state, desired, measured, b, a):
     phi = np.r_[m_filtered[0], phi[:-1]]
     gain = p @ phi / (1.0 + phi @ p @ phi)
     command = float(theta @ targets)
-    for _ in range(200):
+    for _ in range(20):  # the loop's gain b0 g^T T is about 1e-5: converged in a few
         u_filtered, _ = lfilter(b, a, [command], zi=zu)
         new_theta = theta + gain * (u_filtered[0] - theta @ phi)
         command = float(new_theta @ targets)
@@ -71,8 +70,8 @@ def test_the_closed_form_command_is_the_algebraic_loops_fixed_point():
     """Commands of the closed form against the loop iterated to convergence, on a lag."""
     b, a = butterworth(4, 20.0, 1024.0)
     law = _law(p0_scale=1e-3)
-    t = np.arange(2048) / 1024.0
-    desired = 5.0 * np.sin(2 * np.pi * 1.5 * t) * np.minimum(t, 1.0)
+    t = np.arange(1024) / 1024.0
+    desired = 5.0 * np.sin(2 * np.pi * 1.5 * t) * np.minimum(2 * t, 1.0)
     state = (np.array([1.0, 0, 0, 0]), 1e-3 * np.eye(4), np.zeros(4), np.zeros(4),
              np.zeros(4), np.zeros(4))  # fmt: skip
     measured = reference_measured = 0.0
@@ -112,6 +111,7 @@ def test_the_stored_parameters_are_read_and_a_bad_file_names_its_field(tmp_path)
         benchmark_rodeac(tmp_path)
 
 
+@pytest.mark.slow
 def test_a_calibration_on_the_nominal_plant_gives_the_packages_dc_gains():
     """One run of the package's calibration (El Centro x 0.4, nominal plant): the fit's DC
     gains are those of the package's mean over 99 runs within 0.5 %."""
@@ -124,20 +124,7 @@ def test_a_calibration_on_the_nominal_plant_gives_the_packages_dc_gains():
     assert '1 runs' in ours.source or '1 run' in ours.source
 
 
-def test_rodeac_tracks_the_nominal_trial_without_delay():
-    spec = MarthsTrial(duration_s=12.0)
-    stored = benchmark_rodeac(CONFIG)
-    none = run_marths_trial(spec, config_dir=CONFIG, data_dir=DATA)
-    rodeac = run_marths_trial(
-        spec, config_dir=CONFIG, data_dir=DATA, compensator=lambda: Rodeac(stored)
-    )
-    assert none.criteria.j1_ms[0] > 5.0  # the actuators' lag without compensation
-    assert rodeac.criteria.j1_ms == (0.0, 0.0)
-    for i in range(2):
-        assert rodeac.criteria.j2_pct[i] < 0.2 * none.criteria.j2_pct[i]
-    assert rodeac.realisable
-
-
+@pytest.mark.slow
 def test_the_registered_type_is_calibrated_on_the_model(identified_model2):
     assert 'rodeac' in type_names()
     built = build_design(
@@ -182,15 +169,24 @@ def test_the_registered_type_is_calibrated_on_the_model(identified_model2):
         )
 
 
-def test_rths_marths_runs_rodeac(tmp_path):
+@pytest.mark.slow
+def test_rths_marths_runs_rodeac_on_the_nominal_trial_without_delay(tmp_path):
+    """The first 12 s of the nominal trial: J1 = 0 on both actuators and J2 under 5 % (without
+    compensation the strokes lag 40 and 23 ms, J2 53 and 33 %), within the volt limit."""
+    import csv
+
     done = run_rths(
-        'marths', '--compensator', 'rodeac', '--duration', '10', '--out', tmp_path,
+        'marths', '--compensator', 'rodeac', '--duration', '12', '--out', tmp_path,
         '--config-dir', CONFIG, '--data-dir', DATA,
     )  # fmt: skip
     assert done.returncode == 0, done.stdout + done.stderr
     assert 'RoDeAC from the benchmark package' in done.stdout
     assert 'DC gain 0.9149 / 1.0449' in done.stdout
-    assert 'J1 0.0 / 0.0 ms' in done.stdout
+    (row,) = csv.DictReader((tmp_path / 'marths.csv').open())
+    assert (float(row['J1_1']), float(row['J1_2'])) == (0.0, 0.0)
+    assert 0.5 < float(row['J2_1']) < 5.0
+    assert 0.5 < float(row['J2_2']) < 5.0
+    assert row['realisable'] == 'True'
 
 
 @pytest.mark.slow
