@@ -1,0 +1,70 @@
+"""``rths marths --all`` (issue 33): every compensator on the same trials, through an executor."""
+
+from __future__ import annotations
+
+import csv
+
+import pytest
+
+from rths_substructure.studies.executor import LocalExecutor
+from rths_substructure.studies.marths import MarthsError, MarthsTrial
+from rths_substructure.studies.marths_campaign import (
+    CompensatorSettings,
+    prepare,
+    run_campaign,
+    write_campaign,
+)
+
+from helpers import CONFIG, run_rths
+
+DATA = CONFIG.parent / 'data'
+
+
+@pytest.mark.slow
+def test_a_campaign_gives_the_same_numbers_in_worker_processes_and_writes_its_comparison(
+    tmp_path,
+):
+    prepared = prepare(
+        [('none', 'none', 0), ('rodeac', 'rodeac', 0)],
+        settings=CompensatorSettings(),
+        config_dir=CONFIG,
+        data_dir=DATA,
+        rate_hz=1024.0,
+        noise=True,
+        folder=tmp_path,
+    )
+    specs = [MarthsTrial(trial=t, duration_s=8.0) for t in (1, 2)]
+    here = run_campaign(prepared, specs, config_dir=CONFIG, data_dir=DATA)
+    there = run_campaign(
+        prepared, specs, config_dir=CONFIG, data_dir=DATA, executor=LocalExecutor(workers=2)
+    )
+    for label in ('none', 'rodeac'):
+        assert [r.trial.trial for r in there[label]] == [1, 2]
+        for a, b in zip(here[label], there[label], strict=True):
+            assert a.criteria.as_dict() == b.criteria.as_dict()  # the very same numbers
+    write_campaign(here, tmp_path)
+    rows = {r['compensator']: r for r in csv.DictReader((tmp_path / 'comparison.csv').open())}
+    assert rows['none']['j1_zero_on_both'] == '0'
+    assert rows['rodeac']['j1_zero_on_both'] == '2'
+    drawn = here['rodeac'][1].criteria.j2_pct[0]  # the one uncertain trial is the mean
+    assert float(rows['rodeac']['J2_act_1_mean']) == pytest.approx(drawn)
+    assert float(rows['none']['J2_act_1_mean']) > 10 * drawn
+    table = (tmp_path / 'comparison.md').read_text()
+    assert '| rodeac | 2 of 2 | 2 of 2 |' in table
+    assert (tmp_path / 'rodeac' / 'marths.md').is_file()
+
+
+def test_a_campaign_refuses_an_unknown_compensator_and_all_with_one(tmp_path):
+    with pytest.raises(MarthsError, match="unknown 'lqg'"):
+        prepare(
+            [('lqg', 'lqg', 0)],
+            settings=CompensatorSettings(),
+            config_dir=CONFIG,
+            data_dir=DATA,
+            rate_hz=1024.0,
+            noise=True,
+            folder=tmp_path,
+        )
+    done = run_rths('marths', '--all', '--compensator', 'rodeac', '--out', tmp_path)
+    assert done.returncode != 0
+    assert '--all runs its own compensators' in done.stderr
