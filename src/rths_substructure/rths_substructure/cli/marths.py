@@ -68,6 +68,24 @@ def configure(parser: argparse.ArgumentParser) -> None:
         help='mimo_fir: also serve this many draws of the uncertainty model (their mean)',
     )
     parser.add_argument(
+        '--scheme',
+        default='ls',
+        choices=('ls', 'wls', 'mm'),
+        help=(
+            'mimo_fir: the convex program generalised from the paper (ls: the closed form '
+            'unless a bound is given; wls; mm: the smallest stopband peak)'
+        ),
+    )
+    parser.add_argument(
+        '--channel-bound', type=float, help='mimo_fir: bound of each |T_jj - 1| below fc'
+    )
+    parser.add_argument(
+        '--coupling-bound', type=float, help='mimo_fir: bound of the coupling |T_ij| below fc'
+    )
+    parser.add_argument(
+        '--max-gain', type=float, help='mimo_fir: bound of every |G_ij| up to Nyquist'
+    )
+    parser.add_argument(
         '--trim-covariance-scale',
         type=float,
         default=1e3,
@@ -97,7 +115,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
 def run_marths(args: argparse.Namespace) -> int:
     """Design, run the trials, write ``marths.csv``/``.md`` and figures (``--all``: each)."""
     from rths_substructure.studies.executor import ExecutorError
-    from rths_substructure.studies.marths import MarthsError, MarthsTrial
+    from rths_substructure.studies.marths import MarthsError, MarthsTrial, MimoFirBounds
     from rths_substructure.studies.marths_campaign import (
         CAMPAIGN,
         CompensatorSettings,
@@ -127,6 +145,19 @@ def run_marths(args: argparse.Namespace) -> int:
             calibration_records=tuple(r for r in args.calibration_records.split(',') if r),
             calibration_scales=tuple(float(s) for s in args.calibration_scales.split(',') if s),
             calibration_draws=args.calibration_draws,
+            bounds=(
+                None
+                if args.scheme == 'ls'
+                and args.channel_bound is None
+                and args.coupling_bound is None
+                and args.max_gain is None
+                else MimoFirBounds(
+                    scheme=args.scheme,
+                    channel_bound=args.channel_bound,
+                    coupling_bound=args.coupling_bound,
+                    max_gain=args.max_gain,
+                )
+            ),
         )
         prepared = prepare(
             kinds,

@@ -51,6 +51,7 @@ __all__ = [
     'MarthsError',
     'MarthsTrial',
     'MarthsTrialResult',
+    'MimoFirBounds',
     'characterise_marths',
     'decentralised_for',
     'ground_acceleration',
@@ -78,6 +79,24 @@ VOLT_LIMIT = 3.8
 
 class MarthsError(RthsError, ValueError):
     """A trial that cannot be run (a bad record, scale, trial or rate); the message says why."""
+
+
+@dataclass(frozen=True, kw_only=True)
+class MimoFirBounds:
+    """The convex MIMO FIR's scheme and bounds (``None``: that bound not imposed).
+
+    Attributes:
+        scheme: ``ls``, ``wls`` or ``mm``.
+        channel_bound: Bound of each channel's ``|T_jj - 1|`` below the cut-off.
+        coupling_bound: Bound of the coupling terms ``|T_ij|`` below the cut-off.
+        max_gain: Bound of every entry ``|G_lj|`` to Nyquist.
+
+    """
+
+    scheme: str = 'ls'
+    channel_bound: float | None = None
+    coupling_bound: float | None = None
+    max_gain: float | None = None
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -373,15 +392,49 @@ def mimo_fir_for(
     fc_hz: float,
     stopband_weight: float,
     robust_draws: int = 0,
+    bounds: MimoFirBounds | None = None,
 ) -> tuple[MimoFirDesign, str]:
     """The MIMO FIR designed on ``model``, and a line that says how well it fits it.
 
     With ``robust_draws`` the design also serves that many draws of the benchmark's
     uncertainty model, each the identified model changed as the draw changes the nominal plant
     (entry by entry, ``P_model P_draw / P_nominal``), drawn with :data:`ROBUST_SEED`: the
-    objective is their mean.
+    objective is their mean. With ``bounds`` it is the convex program of
+    :mod:`rths_compensator.design.mimo_fir_convex` (its scheme and bounds).
+
+    Raises:
+        MarthsError: Bounds with robust draws, or a convex design refused (its reason).
+
     """
-    from rths_compensator.design.mimo_fir import design_mimo_fir
+    from rths_compensator.design.mimo_fir import MimoFirError, design_mimo_fir
+    from rths_compensator.design.mimo_fir_convex import MimoFirProblem, design_mimo_fir_convex
+
+    if bounds is not None:
+        if robust_draws:
+            msg = '--robust-draws: the convex MIMO FIR (a scheme or a bound) serves one plant'
+            raise MarthsError(msg)
+        try:
+            design, report = design_mimo_fir_convex(
+                model.frequency_response,
+                MimoFirProblem(
+                    n_taps=n_taps,
+                    fc_hz=fc_hz,
+                    rate_hz=model.rate_hz,
+                    stopband_weight=stopband_weight,
+                    scheme=bounds.scheme,
+                    channel_bound=bounds.channel_bound,
+                    coupling_bound=bounds.coupling_bound,
+                    max_gain=bounds.max_gain,
+                ),
+            )
+        except MimoFirError as err:
+            raise MarthsError(f'MIMO FIR: {err}') from None
+        return design, (
+            f'MIMO FIR ({bounds.scheme}, convex): {n_taps} taps per entry, fc {fc_hz:g} Hz: on '
+            f'the model below fc |T_jj - 1| within {report.channel_error:.2e}, coupling '
+            f'{report.coupling:.2e}; stopband peak {report.stopband_peak:.3g}, |G| peak '
+            f'{report.peak_gain:.4g} ({report.solve_time_s:.1f} s)'
+        )
 
     nominal = trial_plant(1, seed=ROBUST_SEED).discretise(rate_hz=model.rate_hz)
 

@@ -28,6 +28,7 @@ from rths_substructure.studies.marths import (
     MarthsError,
     MarthsTrial,
     MarthsTrialResult,
+    MimoFirBounds,
     decentralised_for,
     identify_nominal,
     mimo_fir_for,
@@ -80,6 +81,7 @@ class CompensatorSettings:
         calibration_records: The records of a calibration (RoDeAC's, the adaptive loops').
         calibration_scales: Its intensities.
         calibration_draws: Its drawn plants besides the nominal one.
+        bounds: The MIMO FIR's convex scheme and bounds (None: the closed-form LS design).
 
     """
 
@@ -91,6 +93,7 @@ class CompensatorSettings:
     calibration_records: tuple[str, ...] = ('elcentro', 'kobe', 'morgan_hill')
     calibration_scales: tuple[float, ...] = CALIBRATION_SCALES
     calibration_draws: int = CALIBRATION_DRAWS
+    bounds: MimoFirBounds | None = None
 
 
 @dataclass(frozen=True)
@@ -184,6 +187,7 @@ def prepare(
                 fc_hz=settings.fc_hz,
                 stopband_weight=settings.stopband_weight,
                 robust_draws=draws,
+                bounds=None if draws else settings.bounds,
             )
             say(f'{label}: {line}')
             calibration = None
