@@ -68,3 +68,10 @@ def test_a_campaign_refuses_an_unknown_compensator_and_all_with_one(tmp_path):
     done = run_rths('marths', '--all', '--compensator', 'rodeac', '--out', tmp_path)
     assert done.returncode != 0
     assert '--all runs its own compensators' in done.stderr
+
+
+def test_the_tools_choices_are_the_campaigns_kinds():
+    from rths_substructure.cli import marths as cli
+    from rths_substructure.studies import marths_campaign
+
+    assert cli.KINDS == marths_campaign.KINDS

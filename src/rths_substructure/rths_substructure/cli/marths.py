@@ -16,10 +16,20 @@ if TYPE_CHECKING:
     from rths_substructure.studies.marths import MarthsTrialResult
 
 
+KINDS = (
+    'none',
+    'mimo_fir',
+    'mimo_fir_adaptive',
+    'decentralised_fir',
+    'rodeac',
+    'rodeac_calibrated',
+)
+"""``--compensator``'s choices: the campaign's kinds, written here so that ``--help`` needs no
+import of the studies (a test keeps the two equal)."""
+
+
 def configure(parser: argparse.ArgumentParser) -> None:
     """The arguments of ``rths marths``."""
-    from rths_substructure.studies.marths_campaign import KINDS
-
     parser.add_argument('--record', default='elcentro', choices=('elcentro', 'kobe', 'morgan_hill'))
     parser.add_argument('--scale', type=float, default=0.4, help='ground-motion scale')
     parser.add_argument(
