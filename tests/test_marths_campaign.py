@@ -71,7 +71,7 @@ def test_a_campaign_refuses_an_unknown_compensator_and_all_with_one(tmp_path):
 
 
 def test_the_tools_choices_are_the_campaigns_kinds():
-    from rths_substructure.cli import marths as cli
-    from rths_substructure.studies import marths_campaign
+    from rths_substructure.studies.marths_campaign import KINDS
 
-    assert cli.KINDS == marths_campaign.KINDS
+    shown = run_rths('marths', '--help').stdout
+    assert '--compensator{' + ','.join(KINDS) + '}' in shown.replace('\n', '').replace(' ', '')
