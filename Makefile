@@ -12,7 +12,7 @@ PKG_FILES := $(foreach p,$(PACKAGES),src/$(p)/setup.py src/$(p)/setup.cfg src/$(
 UV := uv==0.13.8
 RUN_OUT ?= runs/main-$(shell date +%Y%m%d-%H%M%S)
 
-.PHONY: setup run test test-fast bench lint constraints clean
+.PHONY: setup bytecode run test test-fast bench lint constraints clean
 
 setup: $(STAMP)
 
@@ -42,7 +42,13 @@ $(STAMP): requirements.txt constraints.txt $(PKG_FILES)
 	ln -sf ../lib/rths_substructure/rths $(BIN)/rths
 	touch $(STAMP)
 
-run: setup
+# Our sources' bytecode, written ahead: every node process of a run imports them, and where
+# PYTHONDONTWRITEBYTECODE is set (as on these machines) each would compile them again (half a
+# second of a CPU per process). Only what changed since is compiled.
+bytecode: setup
+	@$(BIN)/python -m compileall -q -j 0 src >/dev/null
+
+run: setup bytecode
 	$(BIN)/rths main --out $(RUN_OUT)
 
 # Tests run on every core (pytest-xdist); the tests that share a module-scoped fixture (one graph
@@ -50,15 +56,17 @@ run: setup
 # One BLAS (and Rust solver) thread per test process: the workers already fill the cores, and
 # a thread pool in each of them only takes turns with the other's.
 PYTEST_PARALLEL ?= -n auto --dist loadgroup
-PYTEST_ENV := OPENBLAS_NUM_THREADS=1 RAYON_NUM_THREADS=1
+# PYTHONDONTWRITEBYTECODE empty: Python's default, so that pytest keeps its rewritten test
+# modules and a source edited since `make bytecode` is compiled once, not in every process.
+PYTEST_ENV := OPENBLAS_NUM_THREADS=1 RAYON_NUM_THREADS=1 PYTHONDONTWRITEBYTECODE=
 
-test: setup
+test: setup bytecode
 	$(PYTEST_ENV) $(BIN)/python -m pytest $(PYTEST_PARALLEL)
 
-test-fast: setup
+test-fast: setup bytecode
 	$(PYTEST_ENV) $(BIN)/python -m pytest $(PYTEST_PARALLEL) -m "not ros and not slow"
 
-bench: setup
+bench: setup bytecode
 	$(BIN)/rths bench
 
 # Style, the import contracts (import-linter, [tool.importlinter] in pyproject.toml) and the

@@ -28,7 +28,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from scipy.linalg import eigh
+from scipy.linalg import eig, eigh
 
 from rths_msgs_py.arrays import FloatArray
 from rths_msgs_py.errors import RthsError
@@ -60,6 +60,10 @@ UNITS: dict[str, dict[str, float]] = {
     'si': {'length': 1.0, 'area': 1.0, 'inertia': 1.0, 'mass_per_length': 1.0, 'modulus': 1.0},
 }
 DOF_NAMES = ('ux', 'uy', 'rz')
+
+
+SLAB_MASS_LIMIT = 1e8
+"""The largest slab mass per length (kg/m) a frame's first frequency is solved for."""
 
 
 class FrameError(RthsError, ValueError):
@@ -252,25 +256,30 @@ class FrameModel:
     def slab_mass_per_length(self) -> float:
         """The slab's mass per length (kg/m) that puts the whole frame's first mode on target.
 
+        The mass matrix is linear in the slab's mass, ``M(m) = M0 + m Ms``, and adding mass
+        lowers every frequency, so the wanted ``m`` is the smallest ``m >= 0`` at which
+        ``K - w^2 M(m)`` turns singular (``w`` the target): the smallest non-negative
+        eigenvalue of the pencil ``(K - w^2 M0, w^2 Ms)``, exact, with no iteration.
+
         Raises:
             FrameError: No slab mass in 0..1e8 kg/m reaches the target.
 
         """
-
-        def gap(mass: float) -> float:
-            m, k, _, _ = self.assemble(mass)
-            return natural_frequencies(m, k)[0] - self.first_frequency_hz
-
-        lo, hi = 0.0, 1e8
-        if gap(lo) < 0 or gap(hi) > 0:
+        m0, k, _, _ = self.assemble(0.0)
+        slab = self.assemble(1.0)[0] - m0
+        bare = float(natural_frequencies(m0, k)[0])
+        w2 = (2 * np.pi * self.first_frequency_hz) ** 2
+        roots = eig(k - w2 * m0, w2 * slab, right=False)
+        finite = roots[np.isfinite(roots)]
+        real = finite[np.abs(finite.imag) <= 1e-9 * np.abs(finite)].real
+        reachable = np.sort(real[(real >= 0) & (real <= SLAB_MASS_LIMIT)])
+        if bare < self.first_frequency_hz or reachable.size == 0:
             msg = (
                 f'slab.first_frequency_hz: {self.first_frequency_hz:g} Hz is out of reach '
-                f'(bare frame {gap(lo) + self.first_frequency_hz:.4g} Hz)'
+                f'(bare frame {bare:.4g} Hz)'
             )
             raise FrameError(msg)
-        from scipy.optimize import brentq  # here: the loop processes need no scipy.optimize
-
-        return float(brentq(gap, lo, hi, xtol=1e-9, rtol=1e-13))
+        return float(reachable[0])
 
     def partition(self) -> PartitionedFrame:
         """Split the frame for RTHS, with the slab mass solved for.
