@@ -686,3 +686,38 @@ def test_a_robust_mimo_fir_serves_the_drawn_plants_better_than_the_nominal_one()
 
     assert np.mean([error(robust, p) for p in others]) < np.mean([error(plain, p) for p in others])
     assert error(robust, nominal) > error(plain, nominal)
+
+
+def test_the_setup_is_data_the_benchmarks_coupler_and_a_bad_file_names_its_field(tmp_path):
+    """``config/marths/setup.yaml`` is the facts sheet's coupler; the trial runs on the file's
+    geometry (another file, other strokes for the same pose); bad fields are named."""
+    import shutil
+
+    from rths_msgs_py.models.coupler import read_setup
+
+    assert read_setup(CONFIG / 'marths' / 'setup.yaml') == MARTHS_COUPLER
+    other = tmp_path / 'config'
+    shutil.copytree(CONFIG / 'marths', other / 'marths')
+    (other / 'marths' / 'setup.yaml').write_text(
+        'setup:\n  type: rigid_coupler\n  attachments_m: [[0.2667, -0.2], [0.2667, 0.2]]\n'
+    )
+    spec = MarthsTrial(duration_s=8.0, noise=False)
+    data = CONFIG.parent / 'data'
+    base = run_marths_trial(spec, config_dir=CONFIG, data_dir=data, keep_series=True)
+    wide = run_marths_trial(spec, config_dir=other, data_dir=data, keep_series=True)
+    assert base.series is not None
+    assert wide.series is not None
+    k = int(np.argmax(np.abs(base.series['numerical'][:, 1])))  # the largest rotation
+    split = np.diff(base.series['target_mm'][k])[0], np.diff(wide.series['target_mm'][k])[0]
+    assert abs(split[1]) > 1.4 * abs(split[0]) > 0  # the strokes differ by 2 yv theta
+    bad = tmp_path / 'bad.yaml'
+    for text, field in (
+        ('setup:\n  type: hinge\n', 'setup.type'),
+        ('setup:\n  type: rigid_coupler\n  attachments_m: [[0.2, x], [0.2, 0.1]]\n',
+         r'setup.attachments_m\[0\]'),
+        ('setup:\n  type: rigid_coupler\n  attachments_m: [[0.2, 0.1], [0.3, 0.1]]\n',
+         'setup.attachments_m: the attachments are at one height'),
+    ):  # fmt: skip
+        bad.write_text(text)
+        with pytest.raises(CouplerError, match=field):
+            read_setup(bad)

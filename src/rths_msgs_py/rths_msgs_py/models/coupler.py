@@ -20,14 +20,16 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 import numpy.typing as npt
 
 from rths_msgs_py.arrays import FloatArray
 from rths_msgs_py.errors import RthsError
+from rths_msgs_py.files import read_mapping
 
-__all__ = ['MARTHS_COUPLER', 'Coupler', 'CouplerError']
+__all__ = ['MARTHS_COUPLER', 'Coupler', 'CouplerError', 'read_setup']
 
 NEWTON_ITERATIONS = 20
 NEWTON_TOLERANCE = 1e-15
@@ -152,3 +154,40 @@ class Coupler:
 MARTHS_COUPLER = Coupler(attachments_m=((0.2667, -0.127), (0.2667, 0.127)))
 """The maRTHS benchmark's coupler: actuator 1 0.127 m below the controlled node, actuator 2
 0.127 m above, both 0.2667 m from it horizontally."""
+
+
+def read_setup(path: Path) -> Coupler:
+    """The experimental setup a file describes (``setup: {type: rigid_coupler, attachments_m}``).
+
+    Raises:
+        CouplerError: A missing file, invalid YAML, or a field that cannot be used (named).
+
+    """
+    doc = read_mapping(
+        path,
+        error=CouplerError,
+        missing='{path}: no such setup file',
+        shape="a mapping with 'setup:'",
+    )
+    setup = doc.get('setup')
+    if not isinstance(setup, dict):
+        msg = f'{path}: setup: expected a mapping (type, attachments_m)'
+        raise CouplerError(msg)
+    if setup.get('type') != 'rigid_coupler':
+        msg = f"{path}: setup.type: must be 'rigid_coupler', got {setup.get('type')!r}"
+        raise CouplerError(msg)
+    attachments = setup.get('attachments_m')
+    pairs = []
+    for i, pair in enumerate(attachments if isinstance(attachments, list) else [None]):
+        if (
+            not isinstance(pair, list)
+            or len(pair) != 2
+            or not all(isinstance(v, int | float) and not isinstance(v, bool) for v in pair)
+        ):
+            msg = f'{path}: setup.attachments_m[{i}]: expected [xv, yv] in m, got {pair!r}'
+            raise CouplerError(msg)
+        pairs.append((float(pair[0]), float(pair[1])))
+    try:
+        return Coupler(attachments_m=tuple(pairs))
+    except CouplerError as err:
+        raise CouplerError(f'{path}: setup.{err}') from None

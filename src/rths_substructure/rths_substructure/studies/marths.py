@@ -32,7 +32,7 @@ from rths_compensator.registry import CompensatorSpec
 from rths_compensator.runtime.compensator import Compensator
 from rths_msgs_py.arrays import ComplexArray, FloatArray
 from rths_msgs_py.errors import RthsError
-from rths_msgs_py.models.coupler import MARTHS_COUPLER
+from rths_msgs_py.models.coupler import Coupler, CouplerError, read_setup
 from rths_msgs_py.models.marths_plant import sensor_noise_std_mm, trial_plant
 from rths_msgs_py.models.marths_specimen import BayForces
 from rths_substructure.analysis.marths_criteria import MarthsCriteria, marths_criteria
@@ -58,6 +58,7 @@ __all__ = [
     'hold_response',
     'identified_mimo_fir',
     'identify_nominal',
+    'marths_setup',
     'mimo_fir_for',
     'noise_floor_j2',
     'noise_seed',
@@ -168,6 +169,19 @@ def volts(command_mm: FloatArray) -> FloatArray:
     return out
 
 
+def marths_setup(config_dir: Path) -> Coupler:
+    """The benchmark's experimental setup, ``config_dir/marths/setup.yaml`` (the coupler).
+
+    Raises:
+        MarthsError: A missing file or a field that cannot be used (named).
+
+    """
+    try:
+        return read_setup(config_dir / 'marths' / 'setup.yaml')
+    except CouplerError as err:
+        raise MarthsError(str(err)) from None
+
+
 def ground_acceleration(spec: MarthsTrial, data_dir: Path) -> FloatArray:
     """The trial's ground acceleration (m/s^2) at its rate, scaled and cut to its duration.
 
@@ -206,6 +220,8 @@ def run_marths_trial(
 ) -> MarthsTrialResult:
     """One trial in this process; ``compensator`` makes a fresh one (None: command = target).
 
+    The coupler is the setup file's (:func:`marths_setup`).
+
     Raises:
         MarthsError: A bad record, scale or trial.
 
@@ -215,6 +231,7 @@ def run_marths_trial(
     except ValueError as err:
         raise MarthsError(str(err)) from None
     accel = ground_acceleration(spec, data_dir)
+    coupler = marths_setup(config_dir)
     reference = marths_reference(config_dir)
     numerical = marths_numerical(reference)
     num_step = NewmarkAverageAcceleration(numerical, rate_hz=spec.rate_hz)
@@ -250,11 +267,11 @@ def run_marths_trial(
     for k in range(steps):
         clean = plant.c @ state
         measured = clean + noise[k]
-        est_x, est_theta = MARTHS_COUPLER.benchmark_to_frame(measured / 1000.0)
+        est_x, est_theta = coupler.benchmark_to_frame(measured / 1000.0)
         f_x, m_7, m_6 = forces.step(float(est_x), float(est_theta))
         force[x], force[theta], force[theta_2] = f_x, m_7, m_6
         u = num_step.step(float(accel[k]), force)
-        target = 1000.0 * MARTHS_COUPLER.to_actuators(u[x], -u[theta])
+        target = 1000.0 * coupler.to_actuators(u[x], -u[theta])
         command = target if channel is None else channel.step(target, measured)
         state = plant.a @ state + plant.b @ command
         r = ref_step.step(float(accel[k]))

@@ -32,7 +32,6 @@ from rths_compensator.compensators.rodeac import (
 )
 from rths_compensator.design.mimo_fir import MimoFirDesign, MimoFirFilter
 from rths_msgs_py.arrays import FloatArray
-from rths_msgs_py.models.coupler import MARTHS_COUPLER
 from rths_msgs_py.models.marths_plant import sensor_noise_std_mm, trial_plant
 from rths_substructure.dynamics.fe_structure import NewmarkAverageAcceleration
 from rths_substructure.dynamics.marths_frame import (
@@ -48,6 +47,7 @@ from rths_substructure.studies.marths import (
     MarthsTrial,
     ground_acceleration,
     hold_response,
+    marths_setup,
 )
 
 CALIBRATION_SCALES = (0.2, 0.4, 0.6)
@@ -187,6 +187,7 @@ def calibration_targets(
 
     """
     accel = ground_acceleration(MarthsTrial(record=record, scale=scale, rate_hz=rate_hz), data_dir)
+    coupler = marths_setup(config_dir)
     numerical = marths_numerical(marths_reference(config_dir))
     step = NewmarkAverageAcceleration(numerical, rate_hz=rate_hz)
     x, theta = numerical.index(INTERFACE_DOFS['x']), numerical.index(INTERFACE_DOFS['theta'])
@@ -194,7 +195,7 @@ def calibration_targets(
     targets = np.empty((accel.size, 2))
     for k in range(accel.size):
         u = step.step(float(accel[k]), force)
-        targets[k] = 1000.0 * MARTHS_COUPLER.to_actuators(u[x], -u[theta])
+        targets[k] = 1000.0 * coupler.to_actuators(u[x], -u[theta])
     return targets
 
 
