@@ -6,7 +6,7 @@ import argparse
 import sys
 import time
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from rths_compensator.cli import rate_hz_option
 from rths_msgs_py.errors import ExitCode
@@ -134,6 +134,7 @@ def run_marths(args: argparse.Namespace) -> int:
         write_campaign,
     )
     from rths_substructure.studies.marths_outputs import write_marths_outputs
+    from rths_substructure.studies.progress import progress_bar
 
     if args.trials < 1:
         print('error: --trials: must be at least 1', file=sys.stderr)
@@ -191,14 +192,18 @@ def run_marths(args: argparse.Namespace) -> int:
             )
             for trial in range(1, args.trials + 1)
         ]
-        results = run_campaign(
-            prepared,
-            specs,
-            config_dir=config_dir,
-            data_dir=data_dir,
-            executor=executor_of(args),
-            progress=lambda done: _progress(done, args.trials, labelled=args.all),
-        )
+        bar = progress_bar(len(prepared) * len(specs))
+        try:
+            results = run_campaign(
+                prepared,
+                specs,
+                config_dir=config_dir,
+                data_dir=data_dir,
+                executor=executor_of(args),
+                progress=lambda done: _progress(done, args.trials, labelled=args.all, bar=bar),
+            )
+        finally:
+            bar.close()
     except (MarthsError, ExecutorError, ValueError) as err:
         print(f'error: {err}', file=sys.stderr)
         return ExitCode.REFUSED
@@ -214,10 +219,14 @@ def run_marths(args: argparse.Namespace) -> int:
     return ExitCode.OK
 
 
-def _progress(done: tuple[str, MarthsTrialResult], trials: int, *, labelled: bool) -> None:
+def _progress(
+    done: tuple[str, MarthsTrialResult], trials: int, *, labelled: bool, bar: Any
+) -> None:
+    """One trial's line (above the progress bar, which it moves on)."""
     label, result = done
     c = result.criteria
-    print(
+    bar.update()
+    bar.write(
         f'{label + ", " if labelled else ""}trial {result.trial.trial}/{trials}: J1 '
         f'{c.j1_ms[0]:.1f} / {c.j1_ms[1]:.1f} ms, J2 {c.j2_pct[0]:.2f} / {c.j2_pct[1]:.2f} %, '
         f'J7 {c.j7_pct[0]:.2f} / {c.j7_pct[1]:.2f} %'
