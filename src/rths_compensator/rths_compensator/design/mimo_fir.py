@@ -25,7 +25,14 @@ import numpy.typing as npt
 from rths_msgs_py.arrays import ComplexArray, FloatArray
 from rths_msgs_py.errors import RthsError
 
-__all__ = ['MimoFirDesign', 'MimoFirError', 'MimoFirFilter', 'design_mimo_fir']
+__all__ = [
+    'MimoFirDesign',
+    'MimoFirError',
+    'MimoFirFilter',
+    'design_grids',
+    'design_mimo_fir',
+    'square_responses',
+]
 
 GRID_PER_HZ = 8
 """Design frequencies per hertz of the passband."""
@@ -64,6 +71,29 @@ class MimoFirDesign:
         f = np.atleast_1d(np.asarray(frequencies_hz, dtype=float))
         powers = np.exp(-2j * np.pi * np.outer(f, np.arange(self.taps.shape[0])) / self.rate_hz)
         return np.einsum('fk,kij->fij', powers, self.taps)
+
+
+def design_grids(fc_hz: float, rate_hz: float) -> tuple[FloatArray, FloatArray]:
+    """The design's passband ``0..fc`` (:data:`GRID_PER_HZ` a hertz) and stopband to Nyquist."""
+    passband = np.linspace(0.0, fc_hz, max(2, round(fc_hz * GRID_PER_HZ) + 1))
+    return passband, np.linspace(fc_hz, rate_hz / 2, STOPBAND_POINTS + 1)[1:]
+
+
+def square_responses(
+    plant: Callable[[FloatArray], ComplexArray], *grids: FloatArray
+) -> list[ComplexArray]:
+    """The plant's response on each grid, ``(frequencies, outputs, inputs)``, square.
+
+    Raises:
+        MimoFirError: A response that is not a square matrix a frequency.
+
+    """
+    out = [np.asarray(plant(f), dtype=complex) for f in grids]
+    shape = out[0].shape
+    if len(shape) != 3 or shape[1] != shape[2]:
+        msg = f'plant: expected a square response, got shape {shape[1:]}'
+        raise MimoFirError(msg)
+    return out
 
 
 def design_mimo_fir(
@@ -105,13 +135,8 @@ def design_mimo_fir(
     if not (math.isfinite(stopband_weight) and stopband_weight >= 0):
         msg = f'stopband_weight: must be a number >= 0, got {stopband_weight!r}'
         raise MimoFirError(msg)
-    passband = np.linspace(0.0, fc_hz, max(2, round(fc_hz * GRID_PER_HZ) + 1))
-    stopband = np.linspace(fc_hz, nyquist, STOPBAND_POINTS + 1)[1:]
-    p_pass = np.asarray(plant(passband), dtype=complex)
-    p_stop = np.asarray(plant(stopband), dtype=complex)
-    if p_pass.ndim != 3 or p_pass.shape[1] != p_pass.shape[2]:
-        msg = f'plant: expected a square response, got shape {p_pass.shape[1:]}'
-        raise MimoFirError(msg)
+    passband, stopband = design_grids(fc_hz, rate_hz)
+    p_pass, p_stop = square_responses(plant, passband, stopband)
     channels = p_pass.shape[1]
     dc = p_pass[0].real
 

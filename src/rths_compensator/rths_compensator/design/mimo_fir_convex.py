@@ -35,10 +35,10 @@ from typing import cast
 import numpy as np
 
 from rths_compensator.design.mimo_fir import (
-    GRID_PER_HZ,
-    STOPBAND_POINTS,
     MimoFirDesign,
     MimoFirError,
+    design_grids,
+    square_responses,
 )
 from rths_msgs_py.arrays import ComplexArray, FloatArray
 
@@ -108,13 +108,13 @@ class MimoFirProblem:
 
     @property
     def passband_hz(self) -> FloatArray:
-        """The passband's grid, ``0..fc`` (:data:`GRID_PER_HZ` a hertz)."""
-        return np.linspace(0.0, self.fc_hz, max(2, round(self.fc_hz * GRID_PER_HZ) + 1))
+        """The passband's grid, ``0..fc`` (the closed-form design's)."""
+        return design_grids(self.fc_hz, self.rate_hz)[0]
 
     @property
     def stopband_hz(self) -> FloatArray:
         """The stopband's grid, above ``fc`` to Nyquist."""
-        return np.linspace(self.fc_hz, self.rate_hz / 2, STOPBAND_POINTS + 1)[1:]
+        return design_grids(self.fc_hz, self.rate_hz)[1]
 
     def basis(self, f: FloatArray) -> ComplexArray:
         """``e^{-j w k}``, ``(frequencies, n_taps)``."""
@@ -158,11 +158,7 @@ def design_mimo_fir_convex(
     import cvxpy as cp
 
     passband, stopband = problem.passband_hz, problem.stopband_hz
-    p_pass = np.asarray(plant(passband), dtype=complex)
-    p_stop = np.asarray(plant(stopband), dtype=complex)
-    if p_pass.ndim != 3 or p_pass.shape[1] != p_pass.shape[2]:
-        msg = f'plant: expected a square response, got shape {p_pass.shape[1:]}'
-        raise MimoFirError(msg)
+    p_pass, p_stop = square_responses(plant, passband, stopband)
     channels = p_pass.shape[1]
     n = problem.n_taps
     gain_f = np.linspace(0.0, problem.rate_hz / 2, GAIN_POINTS + 1)

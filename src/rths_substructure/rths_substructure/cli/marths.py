@@ -98,8 +98,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         '--trim-covariance-scale',
         type=float,
-        default=1e3,
-        help="mimo_fir_adaptive: the loops' start covariance over their calibration's",
+        help="mimo_fir_adaptive: the loops' start covariance over their calibration's (1e3)",
     )
     parser.add_argument(
         '--calibration-records',
@@ -152,7 +151,11 @@ def run_marths(args: argparse.Namespace) -> int:
             n_taps=args.n_taps,
             fc_hz=args.fc,
             stopband_weight=args.stopband_weight,
-            trim_covariance_scale=args.trim_covariance_scale,
+            **(
+                {}
+                if args.trim_covariance_scale is None
+                else {'trim_covariance_scale': args.trim_covariance_scale}
+            ),
             calibration_records=tuple(r for r in args.calibration_records.split(',') if r),
             calibration_scales=tuple(float(s) for s in args.calibration_scales.split(',') if s),
             calibration_draws=args.calibration_draws,
