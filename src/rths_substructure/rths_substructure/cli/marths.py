@@ -21,6 +21,7 @@ KINDS = (
     'mimo_fir',
     'mimo_fir_adaptive',
     'decentralised_fir',
+    'decentralised',
     'rodeac',
     'rodeac_calibrated',
 )
@@ -50,8 +51,10 @@ def configure(parser: argparse.ArgumentParser) -> None:
             'model identified now from the nominal plant; mimo_fir_adaptive: that FIR matrix '
             'after a RoDeAC loop per actuator that adapts its target (calibrated with it); '
             "decentralised_fir: the paper's FIR (LS) per actuator, each on its diagonal entry "
-            "of that model; rodeac: the lab's RoDeAC with the benchmark package's stored start "
-            "parameters; rodeac_calibrated: RoDeAC calibrated now as the package's offline "
+            'of that model; decentralised: --channel-compensator per actuator (a model-based '
+            "type on its diagonal entry); rodeac: the lab's RoDeAC with the benchmark "
+            "package's stored start parameters; rodeac_calibrated: RoDeAC calibrated now as "
+            "the package's offline "
             'calibration does (99 runs)'
         ),
     )
@@ -62,6 +65,11 @@ def configure(parser: argparse.ArgumentParser) -> None:
             'the comparison campaign: none, decentralised_fir, mimo_fir, mimo_fir with 20 '
             'robust draws, mimo_fir_adaptive and rodeac on the same trials (comparison.md)'
         ),
+    )
+    parser.add_argument(
+        '--channel-compensator',
+        default='fir:scheme=ls,n_taps=200,fc_hz=20',
+        help='decentralised: any registered SISO type, TYPE[:name=value,...] (e.g. zpetc, ats)',
     )
     parser.add_argument('--n-taps', type=int, default=200, help='FIR taps (of each entry)')
     parser.add_argument('--fc', type=float, default=20.0, help='FIR cut-off (Hz)')
@@ -123,6 +131,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 def run_marths(args: argparse.Namespace) -> int:
     """Design, run the trials, write ``marths.csv``/``.md`` and figures (``--all``: each)."""
+    from rths_substructure.cli.vrths import compensator_values
     from rths_substructure.studies.executor import ExecutorError
     from rths_substructure.studies.marths import MarthsError, MarthsTrial, MimoFirBounds
     from rths_substructure.studies.marths_campaign import (
@@ -147,6 +156,7 @@ def run_marths(args: argparse.Namespace) -> int:
     kinds = CAMPAIGN if args.all else ((args.compensator, args.compensator, args.robust_draws),)
     config_dir, data_dir = Path(args.config_dir), Path(args.data_dir)
     try:
+        channel_type, channel_values = compensator_values(args.channel_compensator)
         settings = CompensatorSettings(
             n_taps=args.n_taps,
             fc_hz=args.fc,
@@ -159,6 +169,8 @@ def run_marths(args: argparse.Namespace) -> int:
             calibration_records=tuple(r for r in args.calibration_records.split(',') if r),
             calibration_scales=tuple(float(s) for s in args.calibration_scales.split(',') if s),
             calibration_draws=args.calibration_draws,
+            channel_type=channel_type,
+            channel_parameters=channel_values,
             bounds=(
                 None
                 if args.scheme == 'ls'

@@ -28,11 +28,24 @@ def parse_compensator(text: str) -> tuple[str, Any]:
         CompensatorError: An unknown type, parameter or value (named).
 
     """
-    from rths_compensator.design.compensator_design import CompensatorError
-    from rths_compensator.registry import CompensatorSpec, parameter_specs
+    from rths_compensator.registry import CompensatorSpec
 
     if ':' not in text and text.endswith(('.yaml', '.yml')):
         return Path(text).stem, CompensatorSpec.of('file', design_file=str(Path(text).resolve()))
+    kind, given = compensator_values(text)
+    return text, CompensatorSpec.of(kind, **given)
+
+
+def compensator_values(text: str) -> tuple[str, dict[str, Any]]:
+    """``TYPE[:name=value,...]`` as the type and its given values, typed by the parameters.
+
+    Raises:
+        CompensatorError: An unknown parameter or a value of the wrong type (named).
+
+    """
+    from rths_compensator.design.compensator_design import CompensatorError
+    from rths_compensator.registry import parameter_specs
+
     kind, _, rest = text.partition(':')
     specs = {spec.name: spec for spec in parameter_specs()}
     given: dict[str, Any] = {}
@@ -47,7 +60,7 @@ def parse_compensator(text: str) -> tuple[str, Any]:
         except ValueError:
             msg = f'--compensator {text}: {name}: expected {kind_of.__name__}, got {raw!r}'
             raise CompensatorError(msg) from None
-    return text, CompensatorSpec.of(kind, **given)
+    return kind, given
 
 
 CAMPAIGN_COMPENSATORS = (

@@ -508,31 +508,52 @@ class Decentralised:
 
 
 def decentralised_for(
-    model: MimoArxModel, kind: str, parameters: Mapping[str, Any], *, folder: Path
+    model: MimoArxModel | None,
+    kind: str,
+    parameters: Mapping[str, Any],
+    *,
+    folder: Path,
+    rate_hz: float = RATE_HZ,
 ) -> tuple[list[CompensatorDesign], str]:
-    """One design of the SISO type ``kind`` per actuator, on its diagonal entry of ``model``.
+    """One design of the SISO type ``kind`` per actuator (a model-based one on its channel).
 
-    Each diagonal entry ``B_ii / A_i`` (its one step of delay kept) is written as a model file
-    ``folder/channel_i.yaml`` and ``kind`` (a model-based type, with ``parameters``) designed on
-    it: the coupling between the actuators is left to act.
+    For a model-based type each diagonal entry ``B_ii / A_i`` of ``model`` (its one step of
+    delay kept) is written as a model file ``folder/channel_i.yaml`` and ``kind`` (with
+    ``parameters``) designed on it; any other registered type is made as it is, one per
+    actuator, at ``rate_hz`` (``model`` may then be None). The coupling between the actuators
+    is left to act.
 
     Raises:
-        MarthsError: A type or a design it refuses (its reason, with the channel).
+        MarthsError: A type or a design it refuses (its reason, with the channel), or a
+            model-based type without a model.
 
     """
     from rths_compensator.identification.model_files import write_model
-    from rths_compensator.registry import build_design
+    from rths_compensator.registry import build_design, compensator_type
     from rths_msgs_py.models.arx import ArxModel
 
+    try:
+        needs_model = compensator_type(kind).needs_model
+    except ValueError as err:
+        raise MarthsError(f'decentralised: {err}') from None
+    if needs_model and model is None:
+        msg = f'decentralised: {kind} is designed on a model; none was identified'
+        raise MarthsError(msg)
+    rate = rate_hz if model is None else model.rate_hz
     designs = []
-    for i in range(model.outputs):
-        path = folder / f'channel_{i + 1}.yaml'
-        entry = ArxModel(a=model.a[i], b=model.b[i][i][1:], rate_hz=model.rate_hz, delay_steps=1)
-        write_model(path, entry, source=f'maRTHS identified model, H{i + 1}{i + 1}')
+    for i in range(2 if model is None else model.outputs):
+        values = dict(parameters)
+        if needs_model and model is not None:
+            path = folder / f'channel_{i + 1}.yaml'
+            entry = ArxModel(
+                a=model.a[i], b=model.b[i][i][1:], rate_hz=model.rate_hz, delay_steps=1
+            )
+            write_model(path, entry, source=f'maRTHS identified model, H{i + 1}{i + 1}')
+            values['model_file'] = str(path)
         try:
-            spec = CompensatorSpec.of(kind, **{**parameters, 'model_file': str(path)})
-            designs.append(build_design(spec, rate_hz=model.rate_hz))
+            designs.append(build_design(CompensatorSpec.of(kind, **values), rate_hz=rate))
         except ValueError as err:
             msg = f'channel {i + 1}: {err}'
             raise MarthsError(msg) from None
-    return designs, f'decentralised {kind}: one per actuator, on H11 and H22 of the model'
+    on = ', on H11 and H22 of the model' if needs_model else ''
+    return designs, f'decentralised {kind}: one per actuator{on}'

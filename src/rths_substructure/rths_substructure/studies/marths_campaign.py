@@ -10,10 +10,11 @@ cluster; the numbers are the same wherever a job runs), and writes each compensa
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from functools import partial
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -51,6 +52,7 @@ KINDS = (
     'mimo_fir',
     'mimo_fir_adaptive',
     'decentralised_fir',
+    'decentralised',
     'rodeac',
     'rodeac_calibrated',
 )
@@ -82,6 +84,8 @@ class CompensatorSettings:
         calibration_scales: Its intensities.
         calibration_draws: Its drawn plants besides the nominal one.
         bounds: The MIMO FIR's convex scheme and bounds (None: the closed-form LS design).
+        channel_type: ``decentralised``'s SISO type per actuator.
+        channel_parameters: Its parameters (``model_file`` is each channel's own).
 
     """
 
@@ -94,6 +98,8 @@ class CompensatorSettings:
     calibration_scales: tuple[float, ...] = CALIBRATION_SCALES
     calibration_draws: int = CALIBRATION_DRAWS
     bounds: MimoFirBounds | None = None
+    channel_type: str = 'fir'
+    channel_parameters: Mapping[str, Any] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -104,7 +110,7 @@ class MarthsCompensator:
         kind: One of :data:`KINDS`.
         mimo: The MIMO FIR (``mimo_fir``, ``mimo_fir_adaptive``).
         calibration: The RoDeAC loops' start parameters (``rodeac*``, ``mimo_fir_adaptive``).
-        designs: The per-actuator SISO designs (``decentralised_fir``).
+        designs: The per-actuator SISO designs (``decentralised_fir``, ``decentralised``).
         rate_hz: The loop rate.
 
     """
@@ -123,7 +129,7 @@ class MarthsCompensator:
             return TrimmedMimoFir(self.mimo, self.calibration, self.rate_hz)
         if self.kind.startswith('rodeac') and self.calibration is not None:
             return Rodeac(self.calibration, self.rate_hz)
-        if self.kind == 'decentralised_fir' and self.designs:
+        if self.kind.startswith('decentralised') and self.designs:
             return Decentralised(self.designs)
         msg = f'compensator {self.kind!r}: not designed'
         raise MarthsError(msg)
@@ -154,7 +160,14 @@ def prepare(
         msg = f'--compensator: unknown {unknown[0]!r} (known: {", ".join(KINDS)})'
         raise MarthsError(msg)
     model = None
-    if any(kind in ('mimo_fir', 'mimo_fir_adaptive', 'decentralised_fir') for _, kind, _ in kinds):
+    from rths_compensator.registry import compensator_type
+
+    def needs_model(kind: str) -> bool:
+        if kind.startswith(('mimo_fir', 'decentralised_fir')):
+            return True
+        return kind == 'decentralised' and compensator_type(settings.channel_type).needs_model
+
+    if any(needs_model(kind) for _, kind, _ in kinds):
         model, said = identify_nominal(MarthsTrial(rate_hz=rate_hz, noise=noise))
         for line in said:
             say(line)
@@ -199,13 +212,14 @@ def prepare(
             prepared[label] = MarthsCompensator(
                 kind, mimo=design, calibration=calibration, rate_hz=rate_hz
             )
-        elif kind == 'decentralised_fir':
-            assert model is not None
+        elif kind.startswith('decentralised'):
+            fir = {'scheme': 'ls', 'n_taps': settings.n_taps, 'fc_hz': settings.fc_hz}
             designs, line = decentralised_for(
                 model,
-                'fir',
-                {'scheme': 'ls', 'n_taps': settings.n_taps, 'fc_hz': settings.fc_hz},
+                'fir' if kind == 'decentralised_fir' else settings.channel_type,
+                fir if kind == 'decentralised_fir' else settings.channel_parameters,
                 folder=folder / 'models',
+                rate_hz=rate_hz,
             )
             say(f'{label}: {line}')
             prepared[label] = MarthsCompensator(kind, designs=tuple(designs), rate_hz=rate_hz)
