@@ -721,3 +721,42 @@ def test_the_setup_is_data_the_benchmarks_coupler_and_a_bad_file_names_its_field
         bad.write_text(text)
         with pytest.raises(CouplerError, match=field):
             read_setup(bad)
+
+
+def test_a_labs_own_structure_file_gives_the_same_structure_with_its_own_damping(tmp_path):
+    """``structure.yaml`` names the matrices: the benchmark's with Rayleigh damping is the
+    reference; the same K and M with that damping written as C.csv is the same structure;
+    bad fields are named."""
+    import shutil
+
+    from rths_substructure.dynamics.fe_structure import FeModelError, load_fe_structure
+
+    reference = marths_reference(CONFIG)
+    lab = tmp_path / 'lab'
+    shutil.copytree(CONFIG / 'marths', lab)
+    np.savetxt(lab / 'C.csv', reference.damping, delimiter=',', fmt='%.17g')
+    (lab / 'mine.yaml').write_text(
+        'structure:\n  stiffness: reference_K.csv\n  mass: reference_M.csv\n'
+        '  damping: {file: C.csv}\n  joints: joint_dofs.csv\n  ground: Ux\n'
+    )
+    mine = load_fe_structure(lab / 'mine.yaml')
+    assert mine.labels == reference.labels
+    np.testing.assert_array_equal(mine.influence, reference.influence)
+    np.testing.assert_allclose(mine.damping, reference.damping, rtol=1e-15)
+    np.testing.assert_allclose(
+        mine.natural_frequencies_rad_s()[:3], [14.3964, 80.0981, 165.1242], rtol=1e-5
+    )
+    for text, field in (
+        ('structure:\n  stiffness: reference_K.csv\n  mass: reference_M.csv\n'
+         '  damping: {}\n  joints: joint_dofs.csv\n  ground: Ux\n', 'structure.damping'),
+        ('structure:\n  stiffness: reference_K.csv\n  mass: reference_M.csv\n'
+         '  damping: {rayleigh: {omega_i_rad_s: 13.5, omega_j_rad_s: 165, zeta: -1}}\n'
+         '  joints: joint_dofs.csv\n  ground: Ux\n', 'structure.damping.rayleigh.zeta'),
+        ('structure:\n  stiffness: nothere.csv\n', 'nothere.csv: no such matrix file'),
+        ('structure:\n  stiffness: reference_K.csv\n  mass: reference_M.csv\n'
+         '  damping: {file: C.csv}\n  joints: joint_dofs.csv\n  ground: X\n',
+         'structure.ground: must be one of'),
+    ):  # fmt: skip
+        (lab / 'bad.yaml').write_text(text)
+        with pytest.raises(FeModelError, match=field):
+            load_fe_structure(lab / 'bad.yaml')

@@ -344,3 +344,70 @@ class NewmarkAverageAcceleration:
         for k, value in enumerate(ag):
             out[k] = self.step(float(value))
         return out
+
+
+def load_fe_structure(path: Path) -> FeStructure:
+    """A structure from a file that names its matrices (a lab's own K, M and C, or Rayleigh).
+
+    The file (YAML)::
+
+        structure:
+          stiffness: K.csv          # each relative to the file
+          mass: M.csv
+          damping: {rayleigh: {omega_i_rad_s: 13.493, omega_j_rad_s: 165.125, zeta: 0.05}}
+          # or damping: {file: C.csv}
+          joints: joint_dofs.csv    # the equations' names (JOINT.DOF)
+          ground: Ux                # the DOF the ground moves (influence 1)
+
+    Raises:
+        FeModelError: A missing file or field, or one that cannot be used (named).
+
+    """
+    from rths_msgs_py.files import number_field, read_mapping
+
+    doc = read_mapping(
+        path, error=FeModelError, missing='{path}: no such structure file', shape="'structure:'"
+    )
+    tree = doc.get('structure')
+    if not isinstance(tree, dict):
+        msg = f'{path}: structure: expected a mapping (stiffness, mass, damping, joints, ground)'
+        raise FeModelError(msg)
+
+    def named_file(key: str, tree: dict[str, object] = tree, where: str = 'structure') -> Path:
+        value = tree.get(key)
+        if not isinstance(value, str) or not value:
+            msg = f'{path}: {where}.{key}: expected a file name, got {value!r}'
+            raise FeModelError(msg)
+        return path.parent / value
+
+    stiffness = read_matrix_csv(named_file('stiffness'))
+    size = stiffness.shape[0]
+    mass = read_matrix_csv(named_file('mass'), size=size)
+    labels = read_joint_dofs(named_file('joints'), equations=size)
+    damping_tree = tree.get('damping')
+    if not isinstance(damping_tree, dict) or len(damping_tree) != 1:
+        msg = f'{path}: structure.damping: expected one of rayleigh: {{...}} or file: C.csv'
+        raise FeModelError(msg)
+    if 'file' in damping_tree:
+        damping = read_matrix_csv(named_file('file', damping_tree, 'structure.damping'), size=size)
+    elif isinstance(damping_tree.get('rayleigh'), dict):
+        ray = damping_tree['rayleigh']
+        where = 'structure.damping.rayleigh'
+        omega_i, omega_j, zeta = (
+            number_field(ray, key, error=FeModelError, where=where, file=path, minimum=0.0,
+                         above=True)
+            for key in ('omega_i_rad_s', 'omega_j_rad_s', 'zeta')
+        )  # fmt: skip
+        a_m, a_k = rayleigh_coefficients(omega_i=omega_i, omega_j=omega_j, zeta=zeta)
+        damping = a_m * mass + a_k * stiffness
+    else:
+        msg = f'{path}: structure.damping: expected one of rayleigh: {{...}} or file: C.csv'
+        raise FeModelError(msg)
+    ground = tree.get('ground')
+    if ground not in JOINT_DOFS:
+        msg = f'{path}: structure.ground: must be one of {", ".join(JOINT_DOFS)}, got {ground!r}'
+        raise FeModelError(msg)
+    influence = np.array([label.endswith(f'.{ground}') for label in labels], dtype=float)
+    return FeStructure(
+        mass=mass, stiffness=stiffness, damping=damping, influence=influence, labels=labels
+    )

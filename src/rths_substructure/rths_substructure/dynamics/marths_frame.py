@@ -1,11 +1,14 @@
 """The maRTHS benchmark's frame: the reference structure, the physical bay and the partition.
 
-The reference is a 3-storey, 3-bay steel moment frame, 29 equations from its SAP2000 export
-(``config/marths/``: ``K`` and lumped ``M`` as CSV, the joint table), Rayleigh damping of 5 % at
-13.493 and 165.125 rad/s (the package's modal periods), the ground moving the three floor
-translations. The first storey's middle bay is tested physically: its ideal model (two S3x5.7
-columns pinned at the base and the beam between them, condensed to the first floor's
-translation and the two top joints' rotations) is taken off the reference for the numerical
+The reference is a 3-storey, 3-bay steel moment frame, 29 equations from its SAP2000 export,
+as ``config/marths/structure.yaml`` describes it (``K`` and lumped ``M`` as CSV, the joint
+table, Rayleigh damping of 5 % at 13.493 and 165.125 rad/s, the package's modal periods, the
+ground moving the three floor translations;
+:func:`~rths_substructure.dynamics.fe_structure.load_fe_structure`).
+
+The first storey's middle bay is tested physically: its ideal model (two S3x5.7 columns
+pinned at the base and the beam between them, condensed to the first floor's translation and
+the two top joints' rotations) is taken off the reference for the numerical
 substructure; as in the benchmark, only its translational mass is taken off (the reference has
 no rotational mass). The coupler acts on joint 7: the interface is the first floor's
 translation and joint 7's rotation, with joint 6's rotation closed by the specimen's moment too
@@ -19,25 +22,22 @@ from pathlib import Path
 import numpy as np
 
 from rths_substructure.dynamics.fe_structure import (
+    FeModelError,
     FePart,
     FeStructure,
+    load_fe_structure,
     rayleigh_coefficients,
-    read_joint_dofs,
-    read_matrix_csv,
 )
 
 __all__ = [
     'FLOOR_DOFS',
     'INTERFACE_DOFS',
-    'REFERENCE_DAMPING',
     'ideal_bay',
     'marths_numerical',
     'marths_reference',
 ]
 
 EQUATIONS = 29
-REFERENCE_DAMPING = (13.493, 165.125, 0.05)
-"""The reference's Rayleigh damping: 5 % at these two frequencies (rad/s)."""
 
 INTERFACE_DOFS = {'x': '5.Ux', 'theta': '7.Ry', 'theta_2': '6.Ry'}
 """The first floor's translation (equation 27), the controlled joint 7's rotation (21) and the
@@ -48,26 +48,17 @@ FLOOR_DOFS = {'x2': '9.Ux', 'theta2': '12.Ry', 'x3': '13.Ux', 'theta3': '16.Ry'}
 
 
 def marths_reference(config_dir: Path) -> FeStructure:
-    """The reference structure from ``config_dir/marths`` (29 equations, SI).
+    """The reference structure, ``config_dir/marths/structure.yaml`` (29 equations, SI).
 
     Raises:
-        FeModelError: A matrix file or the joint table that cannot be used.
+        FeModelError: A structure file, matrix file or joint table that cannot be used.
 
     """
-    folder = config_dir / 'marths'
-    stiffness = read_matrix_csv(folder / 'reference_K.csv', size=EQUATIONS)
-    mass = read_matrix_csv(folder / 'reference_M.csv', size=EQUATIONS)
-    labels = read_joint_dofs(folder / 'joint_dofs.csv', equations=EQUATIONS)
-    omega_i, omega_j, zeta = REFERENCE_DAMPING
-    a_m, a_k = rayleigh_coefficients(omega_i=omega_i, omega_j=omega_j, zeta=zeta)
-    influence = np.array([label.endswith('.Ux') for label in labels], dtype=float)
-    return FeStructure(
-        mass=mass,
-        stiffness=stiffness,
-        damping=a_m * mass + a_k * stiffness,
-        influence=influence,
-        labels=labels,
-    )
+    structure = load_fe_structure(config_dir / 'marths' / 'structure.yaml')
+    if structure.size != EQUATIONS:
+        msg = f'{config_dir / "marths"}: the reference has {structure.size} equations, not 29'
+        raise FeModelError(msg)
+    return structure
 
 
 def ideal_bay() -> FePart:
