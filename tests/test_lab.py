@@ -155,6 +155,28 @@ def _ip(*args: str) -> None:
     subprocess.run(['ip', *args], check=True, capture_output=True, timeout=10)
 
 
+def _remove_abandoned_namespaces() -> None:
+    """Delete this test's namespaces a killed run left, those with no process in them.
+
+    A suite stopped by SIGKILL never runs the fixture's cleanup; a left namespace whose name
+    a later worker's pid maps to would make that run skip this test.
+    """
+    listed = subprocess.run(
+        ['ip', 'netns', 'list'], capture_output=True, text=True, timeout=10, check=False
+    )
+    for line in listed.stdout.splitlines():
+        name = line.split()[0] if line.split() else ''
+        if not name.startswith(('rths_a', 'rths_b')):
+            continue
+        pids = subprocess.run(
+            ['ip', 'netns', 'pids', name], capture_output=True, text=True, timeout=10, check=False
+        )
+        if not pids.stdout.strip():
+            subprocess.run(
+                ['ip', 'netns', 'del', name], capture_output=True, timeout=10, check=False
+            )
+
+
 @pytest.fixture
 def two_hosts():
     """Two network namespaces joined by a veth pair: two 'computers' with no other network."""
@@ -162,6 +184,7 @@ def two_hosts():
 
     tag = f'{os.getpid() % 10000}'
     a, b = f'rths_a{tag}', f'rths_b{tag}'
+    _remove_abandoned_namespaces()
     try:
         _ip('netns', 'add', a)
         _ip('netns', 'add', b)
