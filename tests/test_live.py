@@ -318,9 +318,9 @@ def _wait_for_line(log: Path, marker: str, proc: subprocess.Popen, timeout: floa
 @pytest.mark.ros
 def test_a_live_run_serves_every_loop_topic_and_the_bag_loses_no_step(tmp_path):
     # long enough that the view's niced thread gives its first estimate on a loaded machine (it
-    # came after 6 s of an 8 s run once in a full suite, and after more than 9 s of a 12 s run
-    # once at a slow hour)
-    duration_s = 16.0
+    # came after 6 s of an 8 s run once in a full suite, after more than 9 s of a 12 s run once
+    # at a slow hour, and after more than 13 s of a 16 s run in a full suite at a slower one)
+    duration_s = 24.0
     steps = int(duration_s * RATE)
     config = _realtime_experiment(tmp_path / 'live.yaml', duration_s=duration_s)
     out = tmp_path / 'out'
