@@ -189,19 +189,22 @@ def prepare(
         )
 
     prepared: dict[str, MarthsCompensator | None] = {}
+    mimo_designs: dict[int, tuple[MimoFirDesign, str]] = {}
     for label, kind, draws in kinds:
         if kind == 'none':
             prepared[label] = None
         elif kind in ('mimo_fir', 'mimo_fir_adaptive'):
             assert model is not None
-            design, line = mimo_fir_for(
-                model,
-                n_taps=settings.n_taps,
-                fc_hz=settings.fc_hz,
-                stopband_weight=settings.stopband_weight,
-                robust_draws=draws,
-                bounds=None if draws else settings.bounds,
-            )
+            if draws not in mimo_designs:  # the plain and the adaptive one share their FIR
+                mimo_designs[draws] = mimo_fir_for(
+                    model,
+                    n_taps=settings.n_taps,
+                    fc_hz=settings.fc_hz,
+                    stopband_weight=settings.stopband_weight,
+                    robust_draws=draws,
+                    bounds=None if draws else settings.bounds,
+                )
+            design, line = mimo_designs[draws]
             say(f'{label}: {line}')
             calibration = None
             if kind == 'mimo_fir_adaptive':
