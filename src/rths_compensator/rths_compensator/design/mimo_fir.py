@@ -197,15 +197,21 @@ class MimoFirFilter:
     """``u_k = sum_m G_m r_{k-m}``, one target vector a step, from rest."""
 
     def __init__(self, design: MimoFirDesign) -> None:
-        self._taps = design.taps
-        self._history = np.zeros((design.taps.shape[0], design.taps.shape[2]))
+        taps = design.taps
+        self._n, outputs, inputs = taps.shape
+        # row i: G_0[i, :], G_1[i, :], ...: the product with the window of targets, newest first
+        self._flat_taps = np.ascontiguousarray(taps.transpose(1, 0, 2).reshape(outputs, -1))
+        # each target written twice, so that the last n targets are one contiguous slice
+        self._window = np.zeros((2 * self._n, inputs))
+        self._newest = 0
 
     def step(self, target: npt.ArrayLike, measured: npt.ArrayLike | None = None) -> FloatArray:
         """The commands for this step's targets (feedforward: ``measured`` is not used)."""
         del measured
-        self._history = np.roll(self._history, 1, axis=0)
-        self._history[0] = target
-        return np.einsum('kij,kj->i', self._taps, self._history)
+        self._newest = (self._newest - 1) % self._n
+        self._window[self._newest] = self._window[self._newest + self._n] = target
+        recent = self._window[self._newest : self._newest + self._n]
+        return self._flat_taps @ recent.ravel()
 
     @staticmethod
     def commands(design: MimoFirDesign, targets: npt.ArrayLike) -> FloatArray:

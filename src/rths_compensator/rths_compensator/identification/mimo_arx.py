@@ -121,11 +121,15 @@ def _regressors(
     start = max(na, nb)
     rows = y.shape[0] - start
     out = np.empty((rows, na + u.shape[1] * nb + 1))
-    for lag in range(1, na + 1):
-        np.negative(y[start - lag : start - lag + rows, output], out=out[:, lag - 1])
+
+    def lags(signal: FloatArray, count: int) -> FloatArray:
+        """``signal(t-1), .., signal(t-count)`` for each ``t`` from ``start`` (a view)."""
+        windows = np.lib.stride_tricks.sliding_window_view(signal[:-1], count)
+        return windows[start - count :, ::-1]
+
+    np.negative(lags(y[:, output], na), out=out[:, :na])
     for j in range(u.shape[1]):
-        for lag in range(1, nb + 1):
-            out[:, na + j * nb + lag - 1] = u[start - lag : start - lag + rows, j]
+        out[:, na + j * nb : na + (j + 1) * nb] = lags(u[:, j], nb)
     out[:, -1] = y[start:, output]
     return out
 
@@ -134,10 +138,10 @@ def _fit(
     records: Sequence[tuple[FloatArray, FloatArray]], output: int, *, na: int, nb: int
 ) -> tuple[FloatArray, tuple[FloatArray, ...]]:
     """Least-squares ``(a, (b_1, .., b_m))`` of one output on the records (a QR of the stack)."""
-    from scipy.linalg import qr, solve_triangular
+    from scipy.linalg import solve_triangular
 
     stacked = np.vstack([_regressors(r, output, na=na, nb=nb) for r in records])
-    (r,) = qr(stacked, mode='r', overwrite_a=True, check_finite=False)
+    r = np.linalg.qr(stacked, mode='r')  # numpy's returns the square R alone, scipy's a tall one
     k = stacked.shape[1] - 1
     theta = solve_triangular(r[:k, :k], r[:k, k], check_finite=False)
     a = np.r_[1.0, theta[:na]]

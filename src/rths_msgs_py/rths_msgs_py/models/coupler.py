@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import cached_property
 from pathlib import Path
 
 import numpy as np
@@ -70,8 +71,18 @@ class Coupler:
 
     def arms(self) -> tuple[FloatArray, FloatArray]:
         """Each attachment's distance from the node (m) and angle from the horizontal (rad)."""
+        return self._arms
+
+    @cached_property
+    def _arms(self) -> tuple[FloatArray, FloatArray]:
+        """:meth:`arms`, computed once (read-only arrays: every step of a test asks for them)."""
         points = np.asarray(self.attachments_m, dtype=float)
-        return np.hypot(points[:, 0], points[:, 1]), np.arctan2(points[:, 1], points[:, 0])
+        distance, angle = (
+            np.hypot(points[:, 0], points[:, 1]),
+            np.arctan2(points[:, 1], points[:, 0]),
+        )
+        distance.flags.writeable = angle.flags.writeable = False
+        return distance, angle
 
     def to_actuators(self, x: npt.ArrayLike, theta: npt.ArrayLike) -> FloatArray:
         """Each actuator's stroke (m) for the node's ``x`` (m) and ``theta`` (rad).

@@ -20,7 +20,8 @@ from pathlib import Path
 
 import numpy as np
 import numpy.typing as npt
-from scipy.linalg import eigh, lu_factor, lu_solve
+from scipy.linalg import eigh, lu_factor
+from scipy.linalg.lapack import dgetrs
 
 from rths_msgs_py.arrays import FloatArray
 from rths_msgs_py.errors import RthsError
@@ -305,33 +306,50 @@ class NewmarkAverageAcceleration:
             dt * (1.0 - gamma),
             gamma * dt,
         )
-        a0, a1 = self._a[0], self._a[1]
-        self._m, self._c = structure.mass, structure.damping
+        a0, a1, a2, a3, a4, a5 = self._a[:6]
+        m, c = structure.mass, structure.damping
+        # The right-hand side's history terms as one product with the state (U_0, V_0, A_0).
+        self._history = np.hstack([a0 * m + a1 * c, a2 * m + a4 * c, a3 * m + a5 * c])
         self._ground_load = structure.mass @ structure.influence
-        self._factor = lu_factor(structure.stiffness + a0 * structure.mass + a1 * structure.damping)
+        self._lu, self._pivots = lu_factor(structure.stiffness + a0 * m + a1 * c)
         n = structure.size
-        self.displacement = np.zeros(n)
-        self.velocity = np.zeros(n)
-        self.acceleration = np.zeros(n)
+        self._state = np.zeros(3 * n)
+        self._size = n
+
+    @property
+    def displacement(self) -> FloatArray:
+        """The displacements ``U`` of the last step (a view; copy to keep)."""
+        return self._state[: self._size]
+
+    @property
+    def velocity(self) -> FloatArray:
+        """The velocities ``V`` of the last step (a view; copy to keep)."""
+        return self._state[self._size : 2 * self._size]
+
+    @property
+    def acceleration(self) -> FloatArray:
+        """The accelerations ``A`` of the last step (a view; copy to keep)."""
+        return self._state[2 * self._size :]
 
     def step(self, ground_accel: float, force: npt.ArrayLike | None = None) -> FloatArray:
         """Advance one step under ``ground_accel`` (m/s^2) and interface forces ``F``.
 
         Returns:
-            The new displacements (a view of :attr:`displacement`; copy to keep).
+            The new displacements (a copy).
 
         """
-        a0, a1, a2, a3, a4, a5, a6, a7 = self._a
-        u0, v0, acc0 = self.displacement, self.velocity, self.acceleration
-        rhs = self._m @ (a0 * u0 + a2 * v0 + a3 * acc0) + self._c @ (a1 * u0 + a4 * v0 + a5 * acc0)
-        rhs -= self._ground_load * ground_accel
+        a0, _, a2, a3, _, _, a6, a7 = self._a
+        n = self._size
+        state = self._state
+        rhs = self._history @ state - self._ground_load * ground_accel
         if force is not None:
             rhs -= np.asarray(force, dtype=float)
-        u1 = lu_solve(self._factor, rhs, check_finite=False)
+        u1 = dgetrs(self._lu, self._pivots, rhs)[0]
+        u0, v0, acc0 = state[:n], state[n : 2 * n], state[2 * n :]
         acc1 = a0 * (u1 - u0) - a2 * v0 - a3 * acc0
-        self.velocity = v0 + a7 * acc1 + a6 * acc0
-        self.acceleration = acc1
-        self.displacement = u1
+        state[n : 2 * n] = v0 + a7 * acc1 + a6 * acc0
+        state[2 * n :] = acc1
+        state[:n] = u1
         return u1
 
     def response(self, ground_accel: npt.ArrayLike) -> FloatArray:

@@ -347,10 +347,13 @@ def characterise_marths(
 
 def hold_response(a: FloatArray, b: FloatArray, c: FloatArray, u: FloatArray) -> FloatArray:
     """``y_k = C x_k``, ``x_{k+1} = A x_k + B u_k`` from rest, for the whole record at once."""
-    from scipy.signal import dlsim
-
-    _, y, _ = dlsim((a, b, c, np.zeros((c.shape[0], b.shape[1])), 1.0), u)
-    return np.asarray(y, dtype=float)
+    drive = np.asarray(u, dtype=float) @ b.T  # B u_k of every step
+    states = np.empty((drive.shape[0], a.shape[0]))
+    x = np.zeros(a.shape[0])
+    for k, pushed in enumerate(drive):
+        states[k] = x
+        x = a @ x + pushed
+    return states @ c.T
 
 
 def noise_floor_j2(result: MarthsTrialResult) -> tuple[float, float]:
