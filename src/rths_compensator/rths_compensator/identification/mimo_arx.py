@@ -141,7 +141,8 @@ def _fit(
     from scipy.linalg import solve_triangular
 
     stacked = np.vstack([_regressors(r, output, na=na, nb=nb) for r in records])
-    r = np.linalg.qr(stacked, mode='r')  # numpy's returns the square R alone, scipy's a tall one
+    # numpy's QR returns the square R alone (scipy's a tall one, cleared below the diagonal)
+    r: FloatArray = np.asarray(np.linalg.qr(stacked, mode='r'))
     k = stacked.shape[1] - 1
     theta = solve_triangular(r[:k, :k], r[:k, k], check_finite=False)
     a = np.r_[1.0, theta[:na]]
