@@ -19,7 +19,7 @@ def module_fixtures(path: Path) -> frozenset[str]:
 
 
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
-    """Keep a module's tests that share a module-scoped fixture on one worker.
+    """Keep a module's tests that share a module-scoped fixture on one worker; long tests first.
 
     With ``pytest -n N --dist loadgroup`` (``make test``) every other test goes to whichever
     worker is free; the tests that read one module-scoped run (a graph run, a campaign) stay
@@ -29,6 +29,11 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
         shared = module_fixtures(Path(str(item.path))) & set(getattr(item, 'fixturenames', ()))
         if shared:
             item.add_marker(pytest.mark.xdist_group(item.nodeid.split('::')[0]))
+    # The long tests first (those that start nodes or are marked slow), the quick ones after:
+    # the workers hand out tests in this order, so that the run does not end with one worker
+    # still in a long test while the others wait for it.
+    items.sort(key=lambda item: item.get_closest_marker('ros') is None
+               and item.get_closest_marker('slow') is None)  # fmt: skip
 
 
 @pytest.fixture(scope='session')

@@ -440,8 +440,20 @@ def test_a_compensator_that_uses_the_measurement_is_stepped():
     sim = build_simulator(PLANTS['vrths'])
     feedback = Compensator(build_design(CompensatorSpec.of('sample'), rate_hz=4096.0))
     assert 'sample compensator that uses the measurement' in why_stepped(feedback, sim, 10)
-    running = running_compensator({}, open_loop_designs()['none'])
-    assert why_stepped(running, sim, 10) == 'a running compensator that can switch or retune'
+    running = running_compensator({}, open_loop_designs()['fir'])
+    assert why_stepped(running, sim, 10) == ''  # a fixed filter while nothing can switch it
+    whole = run_tracking(blwn(4096.0), compensator=running, actuator=sim, rate_hz=4096.0)
+    assert whole.simulation == WHOLE_RECORD
+    sim.reset()
+    running = running_compensator({}, open_loop_designs()['fir'])
+    stepped = run_tracking(
+        blwn(4096.0), compensator=running, actuator=sim, rate_hz=4096.0, whole_record=False
+    )
+    assert_close(whole.command, stepped.command, 'command')
+    assert_close(whole.displacement, stepped.displacement, 'displacement')
+    assert why_stepped(running, sim, 10) == (
+        'a running compensator that has stepped, has a switch pending or retunes'
+    )
     record = run_tracking(blwn(4096.0), compensator=feedback, actuator=sim, rate_hz=4096.0)
     assert record.simulation.startswith('stepped (a sample compensator')
 

@@ -41,6 +41,7 @@ from rths_compensator.design.compensator_design import (
     check_gain_limit,
 )
 from rths_compensator.identification.arx_fit import IdentificationError, IoRecord, fit_one
+from rths_compensator.runtime.compensator import Compensator
 from rths_compensator.runtime.switching import Snapshot, SwitchEvent, SwitchingCompensator
 from rths_msgs_py.arrays import FloatArray
 from rths_msgs_py.models.arx import ArxModel, ModelError
@@ -287,6 +288,23 @@ class RetuningCompensator:
     def uses_measurement(self) -> bool:
         """Whether a step needs the last measurement (an adaptive FIR always does)."""
         return self.switching.uses_measurement or self.design.retuning is not None
+
+    def fixed_filter(self) -> Compensator | None:
+        """The filter this runs from now to the end of a test no one switches, if there is one.
+
+        That is the design's :class:`Compensator`, while no step has been taken, no switch is
+        pending and the design does not retune; ``None`` otherwise. A caller that runs the
+        filter instead of :meth:`step` advances the filter, not this object's step count.
+        """
+        switching = self.switching
+        if (
+            self.step_index
+            or switching.step_index
+            or switching.switching_pending
+            or self.design.retuning is not None
+        ):
+            return None
+        return switching.compensator
 
     def request(self, design: CompensatorDesign) -> bool:
         """A user's switch (:meth:`SwitchingCompensator.request`).

@@ -109,6 +109,11 @@ class SwitchingCompensator:
         """The active design."""
         return self.compensator.design
 
+    @property
+    def switching_pending(self) -> bool:
+        """Whether a switch is pending or its warm start is being made."""
+        return self._pending is not None or self._warming > 0
+
     def request(self, design: CompensatorDesign) -> bool:
         """Switch to ``design`` at the next step (a later request replaces an earlier one).
 

@@ -7,7 +7,8 @@ one interval and measures, and in structure mode the numerical substructure take
 force and gives the next desired displacement.
 
 An actuator-tracking test whose compensator is a fixed filter (its commands do not depend on the
-measurements) and whose specimen is linear and does not change is simulated whole: the commands
+measurements, and nothing switches or retunes it: :func:`fixed_filter`) and whose specimen is
+linear and does not change is simulated whole: the commands
 are the compensator's output for the whole desired history, and the actuator simulates the whole
 record at once (:meth:`~rths_actuator_sim.simulator.ActuatorSimulator.run`), with the stepped
 run's numbers to round-off. :attr:`LoopRecord.simulation` says which way a run went.
@@ -24,6 +25,7 @@ import numpy.typing as npt
 from rths_actuator_sim.limits import Trip
 from rths_actuator_sim.simulator import ActuatorSimulator
 from rths_compensator.runtime.compensator import Compensator
+from rths_compensator.runtime.retuning import RetuningCompensator
 from rths_msgs_py.arrays import FloatArray
 from rths_substructure.dynamics.integrators import IntegrationError
 
@@ -88,12 +90,27 @@ class LoopRecord:
         return int(self.desired.size)
 
 
+def fixed_filter(compensator: SteppedCompensator) -> Compensator | None:
+    """The fixed filter ``compensator`` applies over a whole in-process test, if it is one.
+
+    A :class:`Compensator` is; a running compensator is while it has taken no step, has no
+    switch pending and does not retune (in process no one else switches it):
+    :meth:`~rths_compensator.runtime.retuning.RetuningCompensator.fixed_filter`.
+    """
+    if isinstance(compensator, Compensator):
+        return compensator
+    if isinstance(compensator, RetuningCompensator):
+        return compensator.fixed_filter()
+    return None
+
+
 def why_stepped(compensator: SteppedCompensator, actuator: ActuatorSimulator, steps: int) -> str:
     """Why a tracking test of ``steps`` steps is stepped ('' when it is simulated whole)."""
-    if not isinstance(compensator, Compensator):
-        return 'a running compensator that can switch or retune'
-    if compensator.uses_measurement:
-        return f'a {compensator.design.type} compensator that uses the measurement'
+    fixed = fixed_filter(compensator)
+    if fixed is None:
+        return 'a running compensator that has stepped, has a switch pending or retunes'
+    if fixed.uses_measurement:
+        return f'a {fixed.design.type} compensator that uses the measurement'
     return actuator.why_stepped(steps)
 
 
@@ -121,9 +138,9 @@ def run_tracking(
     """
     d = np.asarray(desired, dtype=float).reshape(-1)
     reason = why_stepped(compensator, actuator, d.size) if whole_record else 'asked to step'
-    if not reason:
-        assert isinstance(compensator, Compensator)  # a fixed filter: why_stepped
-        commands = compensator.filter(d)
+    fixed = fixed_filter(compensator)
+    if not reason and fixed is not None:  # a fixed filter (why_stepped)
+        commands = fixed.filter(d)
         series = actuator.run(commands, whole_record=True)
         steps = series.displacement.size
         return LoopRecord(
