@@ -63,7 +63,7 @@ def bench_throughput(*, steps: int, domain_id: int | None = None) -> dict[str, f
         )
         experiment = load_experiment(config)
         start = time.perf_counter()
-        record = experiment.run_in_process()
+        record = experiment.run_in_process(whole_record=False)  # step by step, as the nodes
         figures['in_process'] = record.steps / (time.perf_counter() - start)
         for path in ('composed', 'processes'):
             bag = run_through_graph(
@@ -71,7 +71,7 @@ def bench_throughput(*, steps: int, domain_id: int | None = None) -> dict[str, f
             )
             figures[path] = steps / bag_span_s(bag)
     labels = {
-        'in_process': 'in-process (same cores)',
+        'in_process': 'in-process, stepped (same cores)',
         'composed': 'DDS, 3 nodes composed + recorder',
         'processes': 'DDS, 3 node processes + recorder',
     }

@@ -119,10 +119,12 @@ class Experiment:
             raise ExperimentError(msg)
         return self.plan
 
-    def run_in_process(self) -> LoopRecord:
+    def run_in_process(self, *, whole_record: bool = True) -> LoopRecord:
         """The whole test in this process, with the cores the nodes run (a fresh actuator).
 
-        Through the node graph in lock-step the same test gives the same numbers.
+        Through the node graph in lock-step the same test gives the same numbers. A tracking
+        test is simulated whole where it can be, unless ``whole_record`` is off
+        (:func:`~rths_substructure.experiment.in_process.run_tracking`).
         """
         actuator = build_simulator(
             self.parameters['actuator_sim'] | self.derived.get('actuator_sim', {}),
@@ -134,7 +136,11 @@ class Experiment:
                 self.plan.substructure(), compensator=compensator, actuator=actuator
             )
         return run_tracking(
-            self.plan.desired, compensator=compensator, actuator=actuator, rate_hz=self.rate_hz
+            self.plan.desired,
+            compensator=compensator,
+            actuator=actuator,
+            rate_hz=self.rate_hz,
+            whole_record=whole_record,
         )
 
     def run_overrides(self) -> dict[str, dict[str, Any]]:
