@@ -43,7 +43,7 @@ from rths_actuator_sim.limits import COMMAND_VELOCITY_WINDOW_S, ActuatorLimits, 
 from rths_actuator_sim.physical_plants import HystereticPlant, PhysicalPlant
 from rths_actuator_sim.plant_response import PlantResponse
 from rths_actuator_sim.sensors import Converters, Measurement, MeasurementSeries, SensorNoise
-from rths_msgs_py.arrays import FloatArray
+from rths_msgs_py.arrays import FloatArray, all_finite
 from rths_msgs_py.models.plants import DiscretePlant, PlantError
 from rths_msgs_py.models.specimen import (
     BoucWen,
@@ -288,7 +288,7 @@ class ActuatorSimulator:
         """Why this step trips the interlock ('' when it does not)."""
         stroke, capacity = self.limits.stroke_m, self.limits.force_n
         finite = math.isfinite(disp) and math.isfinite(vel) and math.isfinite(force)
-        if not (finite and np.isfinite(x_next).all()):
+        if not (finite and all_finite(x_next)):
             return 'the plant state is not finite'
         if abs(disp) > stroke:
             return f'displacement {disp:.4g} m beyond the stroke +-{stroke:g} m'

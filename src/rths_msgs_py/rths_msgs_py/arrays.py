@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import numpy.typing as npt
 
@@ -13,3 +15,14 @@ IntArray = npt.NDArray[np.int64]
 """An array of int64: step indices, counts."""
 BoolArray = npt.NDArray[np.bool_]
 """An array of booleans: masks."""
+
+
+def all_finite(values: FloatArray) -> bool:
+    """Whether every element is finite: one sum when they are (a loop step's check).
+
+    The sum of finite values is finite unless it overflows; only then, or when one is not
+    finite, are the elements looked at one by one.
+    """
+    if math.isfinite(float(np.add.reduce(values, axis=None))):
+        return True
+    return bool(np.isfinite(values).all())

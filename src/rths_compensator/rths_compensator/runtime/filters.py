@@ -10,6 +10,9 @@ import numpy.typing as npt
 from rths_msgs_py.arrays import FloatArray
 from rths_msgs_py.errors import RthsError
 
+SMALL_ORDER = 8
+"""Filters of at most this many delay elements step in Python floats, longer ones in numpy."""
+
 
 class FilterError(RthsError, ValueError):
     """Filter coefficients that cannot run (empty, non-finite, zero leading denominator)."""
@@ -47,24 +50,47 @@ class StreamingFilter:
         self.den = np.pad(a / a[0], (0, order - a.size))
         self._state = np.zeros(order - 1)
         self._is_gain = order == 1
+        # A short filter steps in Python floats (numpy's per-call cost exceeds its arithmetic),
+        # a long one in numpy; both compute z[i] + (b x - a y) in that order, the same numbers.
+        self._small = 1 < order <= SMALL_ORDER + 1
+        self._b, self._a = self.num.tolist(), self.den.tolist()
+        self._z = [0.0] * (order - 1)
 
     @property
     def order(self) -> int:
         """Number of delay elements."""
         return self._state.size
 
+    @property
+    def state(self) -> FloatArray:
+        """The delay elements (a copy)."""
+        return np.array(self._z) if self._small else self._state.copy()
+
+    def _set_state(self, state: FloatArray) -> None:
+        self._state = np.asarray(state, dtype=float)
+        self._z = self._state.tolist()
+
     def reset(self) -> None:
         """Return to rest."""
-        self._state[:] = 0.0
+        self._set_state(np.zeros(self.order))
 
     def step(self, x: float) -> float:
         """Filter one sample."""
         # By hand, not python-control: this runs once per loop step, inside the deadline.
         if self._is_gain:
             return float(self.num[0] * x)
+        if self._small:
+            b, a, z = self._b, self._a, self._z
+            y = b[0] * x + z[0]
+            last = len(z) - 1
+            # z[i] <- z[i+1] + (b[i+1] x - a[i+1] y), with z[order] = 0
+            for i in range(last):
+                z[i] = z[i + 1] + (b[i + 1] * x - a[i + 1] * y)
+            z[last] = 0.0 + (b[last + 1] * x - a[last + 1] * y)
+            return float(y)
         z = self._state
         y = self.num[0] * x + z[0]
-        # z[i] <- z[i+1] + b[i+1] x - a[i+1] y, with z[order] = 0
+        # z[i] <- z[i+1] + (b[i+1] x - a[i+1] y), with z[order] = 0
         z[:-1] = z[1:]
         z[-1] = 0.0
         z += self.num[1:] * x - self.den[1:] * y
@@ -77,8 +103,8 @@ class StreamingFilter:
         if xs.size and not self._is_gain:
             from scipy.signal import lfilter  # here: a node process starts without it
 
-            _, zf = lfilter(self.num, self.den, xs, zi=self._state)
-            self._state = np.asarray(zf, dtype=float)
+            _, zf = lfilter(self.num, self.den, xs, zi=self.state)
+            self._set_state(zf)
 
     def filter(self, x: npt.ArrayLike) -> FloatArray:
         """Filter a whole array, continuing from (and updating) the current state."""
@@ -87,6 +113,6 @@ class StreamingFilter:
             return self.num[0] * xs
         from scipy.signal import lfilter  # here: a node process starts without it
 
-        y, zf = lfilter(self.num, self.den, xs, zi=self._state)
-        self._state = np.asarray(zf, dtype=float)
+        y, zf = lfilter(self.num, self.den, xs, zi=self.state)
+        self._set_state(zf)
         return np.asarray(y, dtype=float)

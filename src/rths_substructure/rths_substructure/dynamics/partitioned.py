@@ -35,7 +35,7 @@ from typing import Protocol
 import numpy as np
 import numpy.typing as npt
 
-from rths_msgs_py.arrays import FloatArray
+from rths_msgs_py.arrays import FloatArray, all_finite
 from rths_msgs_py.models.lti import zero_order_hold
 from rths_substructure.dynamics.frame_cases import FrameCase, PartitionError
 from rths_substructure.dynamics.integrators import IntegrationError
@@ -239,7 +239,7 @@ class PartitionedSubstructure:
         )
         self._force = float(measured_force)
         self._k += 1
-        if not np.all(np.isfinite(self._z)):
+        if not all_finite(self._z):
             msg = f'integration: the state is not finite after step {self._k - 1}'
             raise IntegrationError(msg)
 
