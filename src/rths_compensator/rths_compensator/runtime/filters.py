@@ -88,13 +88,13 @@ class StreamingFilter:
                 z[i] = z[i + 1] + (b[i + 1] * x - a[i + 1] * y)
             z[last] = 0.0 + (b[last + 1] * x - a[last + 1] * y)
             return float(y)
-        z = self._state
-        y = self.num[0] * x + z[0]
+        state = self._state
+        out = self.num[0] * x + state[0]
         # z[i] <- z[i+1] + (b[i+1] x - a[i+1] y), with z[order] = 0
-        z[:-1] = z[1:]
-        z[-1] = 0.0
-        z += self.num[1:] * x - self.den[1:] * y
-        return float(y)
+        state[:-1] = state[1:]
+        state[-1] = 0.0
+        state += self.num[1:] * x - self.den[1:] * out
+        return float(out)
 
     def prime(self, history: npt.ArrayLike) -> None:
         """Set the state this filter would have after filtering ``history`` from rest."""
