@@ -544,7 +544,8 @@ def test_rths_marths_writes_the_criteria_of_each_trial_and_the_nominal_figures(
 
     out = tmp_path / 'out'
     data = CONFIG.parent / 'data'
-    args = ['--trials', '2', '--duration', '8', '--config-dir', CONFIG, '--data-dir', data]
+    args = ['--trials', '2', '--duration', '8', '--workers', '1', '--config-dir', CONFIG]
+    args += ['--data-dir', data]
     proc = run_rths('marths', *args, '--out', out)
     assert proc.returncode == 0, proc.stdout + proc.stderr
     assert 'trial 2/2: J1' in proc.stdout

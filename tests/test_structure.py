@@ -33,6 +33,7 @@ from rths_substructure.dynamics.integrators import (
 from rths_substructure.dynamics.structure import exact_interface_response
 from rths_substructure.experiment.config import ExperimentError, load_experiment
 from rths_substructure.experiment.in_process import run_structure
+from rths_substructure.studies.executor import LocalExecutor
 
 from helpers import CONFIG, ROOT
 
@@ -397,6 +398,7 @@ def test_the_rths_study_writes_its_table_and_figures(tmp_path, saved_figures):
         CONFIG,
         CONFIG / 'models' / 'model2_identified.yaml',
         only={'none', 'fir-ls-n75', 'zpetc', 'model_ff-model2-a10'},
+        executor=LocalExecutor(workers=1),
     )  # in this process: the suite's workers keep the cores busy, a pool would only add its start
     by = {r.label: r.results for r in rows}
     for ground in ('elcentro', 'blwn'):

@@ -6,6 +6,7 @@ import csv
 
 import pytest
 
+from rths_substructure.studies.executor import LocalExecutor
 from rths_substructure.studies.sweep import SweepGrid, run_sweep, specs, write_figures, write_tables
 
 
@@ -18,7 +19,10 @@ def test_the_papers_study_has_72_fir_designs_and_the_baselines(tmp_path):
 @pytest.mark.slow
 def test_reduced_sweep_evaluates_and_writes_its_outputs(identified_model2, tmp_path, saved_figures):
     grid = SweepGrid(schemes=('ls', 'wls'), taps=(50, 200), cutoffs_hz=(32.0, 64.0))
-    rows = run_sweep(identified_model2, grid=grid, duration_s=8.0)
+    # in this process: the suite's workers keep the cores busy, a pool would only add its start
+    rows = run_sweep(
+        identified_model2, grid=grid, duration_s=8.0, executor=LocalExecutor(workers=1)
+    )
     by = {r.label: r for r in rows}
     none = by['none'].results
     assert 15 < none['delay_ms_exp_20hz'] < 25  # the uncompensated plant

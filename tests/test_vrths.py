@@ -218,24 +218,48 @@ def test_model_ff_on_the_identified_fit_cancels_its_poles_alpha_times_out(tmp_pa
 
 
 @pytest.mark.slow
-def test_the_campaign_runs_the_seven_compensators_on_an_identified_model(tmp_path: Path):
-    """``--all --model``: the sample controller, two FIRs, NPZ-Ignore, ZPETC, ZMETC, model-based
-    feedforward, all valid; the FIR's delay and tracking error below the sample controller's."""
+def test_the_adaptive_fir_takes_up_a_drawn_plant_the_fixed_one_misses(tmp_path: Path):
+    """Case 1, trial 15 (the fixed FIR's worst of 20), the first 12 s: the FIR redesigned every
+    2 s on the loop's data (as the compensator node runs it) lowers the delay and the floor-1
+    error J4 that the same FIR left fixed gives (17.1 -> 13.3 % measured); on the nominal
+    trial it stays the fixed one (no redesign explains the data better)."""
+    model = write_vrths_model(tmp_path / 'model.yaml')
+    fir = {'scheme': 'ls', 'n_taps': 200, 'fc_hz': 32.0, 'epsilon': 0.01, 'model_file': str(model)}
+    fixed = build_design(CompensatorSpec.of('fir', **fir), rate_hz=4096.0)
+    adaptive = build_design(CompensatorSpec.of('fir', **fir, adapt_interval_s=2.0), rate_hz=4096.0)
+    common = {'config_dir': CONFIG, 'data_dir': DATA}
+    drawn = TrialSpec(case=1, trial=15, duration_s=12.0)
+    before = run_trial(drawn, design=fixed, **common).criteria
+    after = run_trial(drawn, design=adaptive, **common).criteria
+    assert after.j4_pct < 0.85 * before.j4_pct
+    assert after.j1_ms < before.j1_ms
+    nominal = TrialSpec(case=1, duration_s=12.0)
+    same = run_trial(nominal, design=fixed, **common).criteria
+    assert run_trial(nominal, design=adaptive, **common).criteria.j4_pct == pytest.approx(
+        same.j4_pct, rel=1e-9
+    )
+
+
+@pytest.mark.slow
+def test_the_campaign_runs_the_eight_compensators_on_an_identified_model(tmp_path: Path):
+    """``--all --model``: the sample controller, two FIRs, the adaptive FIR, NPZ-Ignore, ZPETC,
+    ZMETC, model-based feedforward, all valid; the FIRs' delay and tracking error below the
+    sample controller's."""
     model = write_vrths_model(tmp_path / 'model.yaml')
     out = tmp_path / 'all'
     done = run_rths(
-        'vrths', '--all', '--model', model, '--case', '1', '--trials', '1',
+        'vrths', '--all', '--model', model, '--case', '1', '--trials', '1', '--workers', '1',
         '--duration', '8', '--config-dir', CONFIG, '--data-dir', DATA, '--out', out,
         timeout=600,
     )  # fmt: skip
     assert done.returncode == 0, done.stdout + done.stderr
     rows = {r['compensator']: r for r in csv.DictReader((out / 'benchmark.csv').open())}
     assert list(rows) == [
-        'sample', 'fir_ls_n200_fc32', 'fir_ls_n200_fc64', 'npz_ignore', 'zpetc', 'zmetc',
-        'model_ff',
+        'sample', 'fir_ls_n200_fc32', 'fir_ls_n200_fc64', 'fir_ls_n200_fc32_adaptive',
+        'npz_ignore', 'zpetc', 'zmetc', 'model_ff',
     ]  # fmt: skip
     assert all(r['valid'] == 'True' for r in rows.values())
-    for fir in ('fir_ls_n200_fc32', 'fir_ls_n200_fc64'):
+    for fir in ('fir_ls_n200_fc32', 'fir_ls_n200_fc64', 'fir_ls_n200_fc32_adaptive'):
         assert float(rows[fir]['j1_ms']) < float(rows['sample']['j1_ms']) - 2.0
         assert float(rows[fir]['j2_pct']) < float(rows['sample']['j2_pct']) / 2
     refused = run_rths('vrths', '--all', '--compensator', 'sample', '--out', out)

@@ -59,7 +59,7 @@ def test_the_partitioned_benchmark_through_the_graph_gives_the_in_process_criter
         *common, '--graph', '--out', tmp_path / 'graph', env=isolated_env(), timeout=600
     )
     assert graph.returncode == 0, graph.stdout + graph.stderr
-    local = run_rths(*common, '--out', tmp_path / 'local', timeout=300)
+    local = run_rths(*common, '--workers', '1', '--out', tmp_path / 'local', timeout=300)
     assert local.returncode == 0, local.stdout + local.stderr
     through, alone = benchmark_rows(tmp_path / 'graph'), benchmark_rows(tmp_path / 'local')
     assert [r['trial'] for r in through] == ['1', '2']

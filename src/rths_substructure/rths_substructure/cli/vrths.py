@@ -67,6 +67,10 @@ CAMPAIGN_COMPENSATORS = (
     ('sample', 'sample'),
     ('fir_ls_n200_fc32', 'fir:scheme=ls,n_taps=200,fc_hz=32,epsilon=0.01,model_file={model}'),
     ('fir_ls_n200_fc64', 'fir:scheme=ls,n_taps=200,fc_hz=64,epsilon=0.01,model_file={model}'),
+    (
+        'fir_ls_n200_fc32_adaptive',
+        'fir:scheme=ls,n_taps=200,fc_hz=32,epsilon=0.01,model_file={model},adapt_interval_s=2',
+    ),
     ('npz_ignore', 'npz_ignore:model_file={model}'),
     ('zpetc', 'zpetc:model_file={model}'),
     ('zmetc', 'zmetc:model_file={model}'),
@@ -250,8 +254,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
         action='store_true',
         help=(
             'the campaign: cases 1-4, 20 trials, the sample controller, FIR LS n = 200 at 32 and '
-            '64 Hz, NPZ-Ignore, ZPETC, ZMETC and model-based feedforward designed from '
-            'rths identify on the benchmark plant'
+            '64 Hz, the adaptive FIR (32 Hz, redesigned every 2 s), NPZ-Ignore, ZPETC, ZMETC and '
+            'model-based feedforward designed from rths identify on the benchmark plant'
         ),
     )
     parser.add_argument(

@@ -35,9 +35,9 @@ from rths_actuator_sim.models.transfer_system import TransferSystem
 from rths_actuator_sim.sensors import Converters, SensorNoise
 from rths_actuator_sim.simulator import ActuatorSimulator
 from rths_compensator.design.compensator_design import CompensatorDesign
-from rths_compensator.parameters import AS_GIVEN
+from rths_compensator.parameters import AS_GIVEN, running_compensator
 from rths_compensator.registry import CompensatorSpec, build_design
-from rths_compensator.runtime.compensator import Compensator
+from rths_compensator.runtime.retuning import RetuningCompensator
 from rths_msgs_py.arrays import FloatArray
 from rths_msgs_py.errors import RthsError
 from rths_msgs_py.models.specimen import Specimen
@@ -225,7 +225,9 @@ def _trial_simulator(spec: TrialSpec, plant: Any) -> ActuatorSimulator:
 
 
 def _step_trial(
-    substructure: PartitionedSubstructure, compensator: Compensator, simulator: ActuatorSimulator
+    substructure: PartitionedSubstructure,
+    compensator: RetuningCompensator,
+    simulator: ActuatorSimulator,
 ) -> tuple[tuple[FloatArray, ...], int, str]:
     """The benchmark's loop, step by step, until the record ends or the actuator trips.
 
@@ -278,7 +280,10 @@ def run_trial(
     reference = reference_response(case, ground_accel=accel, rate_hz=RATE_HZ)
     simulator = _trial_simulator(spec, plant)
     (target, measured, force, command, floors), done, outcome = _step_trial(
-        substructure, Compensator(design), simulator
+        # the node's running compensator with the graph trial's values: an adaptive FIR adapts
+        substructure,
+        running_compensator({'loop_rate_hz': RATE_HZ, **AS_GIVEN}, design),
+        simulator,
     )
     peak = float(np.max(np.abs(force[:done]))) if done else 0.0
     valid = outcome == 'finished' and peak < FORCE_CAPACITY_N
