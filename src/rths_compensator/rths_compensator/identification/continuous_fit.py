@@ -61,9 +61,13 @@ def _poles(theta: FloatArray, k: int) -> ComplexArray:
     return np.array([pairs[0], np.conj(pairs[0]), pairs[1], np.conj(pairs[1])])
 
 
-def _model(theta: FloatArray, k: int) -> tuple[ContinuousPlant, ComplexArray, float]:
+def _poles_and_gain(theta: FloatArray, k: int) -> tuple[ComplexArray, float]:
     poles = _poles(theta, k)
-    gain = float(np.exp(theta[-1]) * np.real(np.prod(-poles)))
+    return poles, float(np.exp(theta[-1]) * np.real(np.prod(-poles)))
+
+
+def _model(theta: FloatArray, k: int) -> tuple[ContinuousPlant, ComplexArray, float]:
+    poles, gain = _poles_and_gain(theta, k)
     return ContinuousPlant.all_pole('fit', tuple(poles), gain), poles, gain
 
 
@@ -167,7 +171,7 @@ def fit_all_pole(
     def residual(theta: FloatArray) -> FloatArray:
         if not np.all(np.abs(theta) < MAX_LOG_PARAMETER):  # a pole run off to 0 or infinity
             return penalty
-        _, p, gain = _model(theta, poles)
+        p, gain = _poles_and_gain(theta, poles)  # the plant itself only for the result
         fast = zoh_all_pole_response(p, gain, rate_hz=rate_hz, z_inv=z_inv)
         if fast is None or not np.all(np.isfinite(fast)):  # poles merged: no model of k poles
             return penalty
