@@ -87,6 +87,28 @@ class _State:
     trip: Trip | None = None
     rng: np.random.Generator = field(default_factory=np.random.default_rng)
     commands: list[float] = field(default_factory=list)  # the last applied (command limits)
+    stepping: _Stepping | None = None  # the plant's update as one product (set with the plant)
+
+
+@dataclass(frozen=True)
+class _Stepping:
+    """A plant's step ``[x_next; y] = [A; C] x + [B; D] v`` as one product, and its outputs."""
+
+    update: FloatArray
+    drive: FloatArray
+    order: int
+    exact_derivatives: bool
+    measures_force: bool
+
+    @classmethod
+    def of(cls, plant: DiscretePlant) -> _Stepping:
+        return cls(
+            update=np.vstack([plant.a, plant.c]),
+            drive=np.concatenate([plant.b, plant.d]),
+            order=plant.order,
+            exact_derivatives=plant.exact_derivatives,
+            measures_force=plant.measures_force,
+        )
 
 
 class ActuatorSimulator:
@@ -152,6 +174,7 @@ class ActuatorSimulator:
             )
             raise SpecimenError(msg)
         self._plants: dict[float, DiscretePlant] = {1.0: self.plant}
+        self._steppings: dict[int, _Stepping] = {}  # by the plant's id: built once per plant
         self._hysteretic: dict[float, HystereticPlant] = {}
         if physical is None:
             return
@@ -179,6 +202,7 @@ class ActuatorSimulator:
         s, bw = self._s, self.specimen.bouc_wen
         k = factor * self._nominal_stiffness()
         s.plant = self._plants.get(factor, self.plant)
+        s.stepping = self._steppings.setdefault(id(s.plant), _Stepping.of(s.plant))
         if bw is None:
             s.stiffness = k
             return
@@ -341,18 +365,19 @@ class ActuatorSimulator:
         if s.hysteretic is not None:
             disp, vel, acc, force, x_next, z = self._hysteretic_step(v)
         else:
-            plant = s.plant
+            stepping: _Stepping = s.stepping  # type: ignore[assignment]
             # The state-space update by hand (not python-control): once per loop step.
-            y = plant.c @ s.x + plant.d * v
-            x_next = plant.a @ s.x + plant.b * v
-            disp = float(y[0])
-            if plant.exact_derivatives:
-                vel, acc = float(y[1]), float(y[2])
+            both = stepping.update @ s.x + stepping.drive * v
+            n = stepping.order
+            x_next = both[:n]
+            disp = float(both[n])
+            if stepping.exact_derivatives:
+                vel, acc = float(both[n + 1]), float(both[n + 2])
             else:  # backward differences
                 vel = float(_backward_difference(disp, s.prev_displacement, self._dt))
                 acc = float(_backward_difference(vel, s.prev_velocity, self._dt))
-            if plant.measures_force:  # the actuator's force, from the plant's own state
-                force = float(y[3])
+            if stepping.measures_force:  # the actuator's force, from the plant's own state
+                force = float(both[n + 3])
             else:
                 bw = self.specimen.bouc_wen
                 spring = s.stiffness * disp
