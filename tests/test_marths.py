@@ -611,7 +611,8 @@ def test_the_mimo_arx_model_of_noiseless_data_is_the_plant():
 
 def test_the_mimo_fir_on_the_true_plant_is_the_identity_below_fc():
     """200 taps, fc 20 Hz, the stopband weight 1e-6: P G = I exactly at DC, within 2e-3 on
-    0-20 Hz; the loop's gain above fc stays below 5."""
+    0-20 Hz; the loop's gain above fc stays below 5; each entry's noise gain is the variance of
+    its command under unit white noise on its target alone."""
     from rths_compensator.design.mimo_fir import MimoFirFilter, design_mimo_fir
 
     plant = NOMINAL.discretise(rate_hz=1024.0)
@@ -637,6 +638,16 @@ def test_the_mimo_fir_on_the_true_plant_is_the_identity_below_fc():
     np.testing.assert_allclose(commands, expected, rtol=0, atol=1e-9 * np.max(np.abs(expected)))
     whole = MimoFirFilter.commands(design, targets)  # the record at once: the same commands
     np.testing.assert_allclose(whole, commands, rtol=0, atol=1e-12 * np.max(np.abs(commands)))
+    # the noise gains: each command's variance under unit white noise on one target alone
+    gains = design.noise_gains
+    assert gains.shape == (2, 2)
+    assert abs(gains[0, 1] - gains[1, 0]) > 0.1 * gains.max()  # the entries are told apart
+    noise = np.random.default_rng(3).standard_normal(40000)
+    for j in range(2):
+        alone = np.zeros((noise.size, 2))
+        alone[:, j] = noise
+        spread = np.var(MimoFirFilter.commands(design, alone)[200:], axis=0)
+        np.testing.assert_allclose(spread, gains[:, j], rtol=0.03)
 
 
 @pytest.mark.slow

@@ -66,6 +66,15 @@ class MimoFirDesign:
     fc_hz: float
     passband_error: float
 
+    @property
+    def noise_gains(self) -> FloatArray:
+        """``sum_k G_k[i, j]^2`` of each entry, shape ``(outputs, inputs)``.
+
+        The variance of command ``i`` per unit variance of white noise on target ``j`` alone:
+        the SISO design report's ``noise_gain``, per entry of the matrix.
+        """
+        return np.asarray(np.sum(self.taps * self.taps, axis=0))
+
     def frequency_response(self, frequencies_hz: npt.ArrayLike) -> ComplexArray:
         """``G(e^{jw})``, shape ``(frequencies, inputs, outputs)``."""
         f = np.atleast_1d(np.asarray(frequencies_hz, dtype=float))

@@ -475,9 +475,11 @@ def mimo_fir_for(
         members=[member(t) for t in range(2, 2 + robust_draws)],
     )
     robust = f', robust over {robust_draws} draws of the uncertainty' if robust_draws else ''
+    gains = '; '.join(', '.join(f'{g:.3g}' for g in row) for row in design.noise_gains)
     return design, (
         f'MIMO FIR: {n_taps} taps per entry, fc {fc_hz:g} Hz{robust}: |P G - I| within '
-        f'{design.passband_error:.2e} on the model below fc'
+        f'{design.passband_error:.2e} on the model below fc; noise gains (sum of squared taps, '
+        f'command per target) [{gains}]'
     )
 
 
