@@ -75,6 +75,7 @@ class _State:
     last: Measurement
     held: Measurement  # tick: the measurement taken at the end of the last hold, not yet returned
     plant: DiscretePlant  # the plant of the current stiffness
+    stepping: _Stepping  # that plant's update as one product
     hysteretic: HystereticPlant | None = None  # a Bouc-Wen specimen on a physical plant
     stiffness: float = 0.0  # the current linear stiffness: factor k (alpha factor k: Bouc-Wen)
     hysteretic_stiffness: float = 0.0  # (1 - alpha) factor k x_y: f_h = this z
@@ -87,7 +88,6 @@ class _State:
     trip: Trip | None = None
     rng: np.random.Generator = field(default_factory=np.random.default_rng)
     commands: list[float] = field(default_factory=list)  # the last applied (command limits)
-    stepping: _Stepping | None = None  # the plant's update as one product (set with the plant)
 
 
 @dataclass(frozen=True)
@@ -191,6 +191,13 @@ class ActuatorSimulator:
         plants = physical.discretise_stiffnesses([f * k0 for f in factors], rate_hz=rate)
         self._plants.update(zip(factors, plants, strict=True))
 
+    def _stepping(self, plant: DiscretePlant) -> _Stepping:
+        """``plant``'s update as one product, built once per plant of the run."""
+        stepping = self._steppings.get(id(plant))
+        if stepping is None:
+            stepping = self._steppings[id(plant)] = _Stepping.of(plant)
+        return stepping
+
     def _nominal_stiffness(self) -> float:
         """``k``: the physical model's (a trial's drawn ``ke``) or the specimen's."""
         if self.physical is not None:
@@ -202,7 +209,7 @@ class ActuatorSimulator:
         s, bw = self._s, self.specimen.bouc_wen
         k = factor * self._nominal_stiffness()
         s.plant = self._plants.get(factor, self.plant)
-        s.stepping = self._steppings.setdefault(id(s.plant), _Stepping.of(s.plant))
+        s.stepping = self._stepping(s.plant)
         if bw is None:
             s.stiffness = k
             return
@@ -242,6 +249,7 @@ class ActuatorSimulator:
             last=Measurement(displacement=0.0, velocity=0.0, force=0.0),
             held=Measurement(displacement=0.0, velocity=0.0, force=0.0),
             plant=self.plant,
+            stepping=self._stepping(self.plant),
             rng=np.random.default_rng(self.noise.seed),
         )
         self._set_factor(1.0)
@@ -365,7 +373,7 @@ class ActuatorSimulator:
         if s.hysteretic is not None:
             disp, vel, acc, force, x_next, z = self._hysteretic_step(v)
         else:
-            stepping: _Stepping = s.stepping  # type: ignore[assignment]
+            stepping = s.stepping
             # The state-space update by hand (not python-control): once per loop step.
             both = stepping.update @ s.x + stepping.drive * v
             n = stepping.order

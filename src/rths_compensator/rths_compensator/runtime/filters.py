@@ -48,18 +48,21 @@ class StreamingFilter:
         order = max(b.size, a.size)
         self.num = np.pad(b / a[0], (0, order - b.size))
         self.den = np.pad(a / a[0], (0, order - a.size))
-        self._state = np.zeros(order - 1)
+        self._order = order - 1
         self._is_gain = order == 1
-        # A short filter steps in Python floats (numpy's per-call cost exceeds its arithmetic),
-        # a long one in numpy; both compute z[i] + (b x - a y) in that order, the same numbers.
+        # A short filter keeps its delay elements in Python floats (numpy's per-call cost exceeds
+        # its arithmetic), a long one in numpy (only one of the two is used); both compute
+        # z[i] + (b x - a y) in that order, the same numbers.
         self._small = 1 < order <= SMALL_ORDER + 1
         self._b, self._a = self.num.tolist(), self.den.tolist()
-        self._z = [0.0] * (order - 1)
+        self._z: list[float] = []
+        self._state = np.zeros(0)
+        self.reset()
 
     @property
     def order(self) -> int:
         """Number of delay elements."""
-        return self._state.size
+        return self._order
 
     @property
     def state(self) -> FloatArray:
@@ -67,8 +70,10 @@ class StreamingFilter:
         return np.array(self._z) if self._small else self._state.copy()
 
     def _set_state(self, state: FloatArray) -> None:
-        self._state = np.asarray(state, dtype=float)
-        self._z = self._state.tolist()
+        if self._small:
+            self._z = [float(v) for v in state]
+        else:
+            self._state = np.array(state, dtype=float)
 
     def reset(self) -> None:
         """Return to rest."""

@@ -138,8 +138,9 @@ def run_tracking(
     """
     d = np.asarray(desired, dtype=float).reshape(-1)
     reason = why_stepped(compensator, actuator, d.size) if whole_record else 'asked to step'
-    fixed = fixed_filter(compensator)
-    if not reason and fixed is not None:  # a fixed filter (why_stepped)
+    if not reason:
+        fixed = fixed_filter(compensator)
+        assert fixed is not None  # a fixed filter: why_stepped
         commands = fixed.filter(d)
         series = actuator.run(commands, whole_record=True)
         steps = series.displacement.size
