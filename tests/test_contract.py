@@ -11,10 +11,12 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, ReliabilityPolicy
 
 from rths_msgs_py.contract import (
     JOINT_STATE_TYPE,
+    ChannelSample,
     ContractError,
     LoopSample,
     LoopSeries,
     StepAudit,
+    actuator_joint_names,
     decode_status,
     encode_status,
     run_state_payload,
@@ -28,7 +30,13 @@ from rths_msgs_py.runtime.ros import (
     from_joint_state,
     to_joint_state,
 )
-from rths_msgs_py.runtime.wire import decode_loop_sample, decode_string, encode_loop_sample
+from rths_msgs_py.runtime.wire import (
+    decode_channel_sample,
+    decode_loop_sample,
+    decode_string,
+    encode_channel_sample,
+    encode_loop_sample,
+)
 
 
 @pytest.mark.parametrize('rate', [1024.0, 2048.0, 4096.0, 1000.0, 333.0])
@@ -230,3 +238,45 @@ def test_step_sequence_takes_each_step_once_in_order_and_names_the_lost():
     assert seq.admit(5) == (True, 'command for steps 2..4 were lost')
     assert seq.admit(3) == (False, 'duplicate or late command for step 3 ignored')
     assert seq.next_step == 6
+
+
+CHANNEL_SAMPLES = [
+    ChannelSample(step=0, names=actuator_joint_names(2), position=(0.0, 1e-3)),
+    ChannelSample(
+        step=12345,
+        names=(*actuator_joint_names(2), '5.Ux', '7.Ry', '6.Ry'),
+        position=(1e-3, -2e-3, 3e-3, 1e-4, -2e-4),
+        effort=(math.nan, math.nan, 1.5e3, -20.0, 7.0),
+    ),
+    ChannelSample(step=3, names=('a',), position=(0.5,), velocity=(2.0,), effort=(3.0,)),
+]
+
+
+@pytest.mark.parametrize('sample', CHANNEL_SAMPLES)
+def test_channel_codec_is_the_cdr_rosbags_writes_and_reads(sample):
+    """A multi-channel message is byte for byte what rosbags writes, and reads back the same."""
+    from rths_substructure.recording.bag import TYPESTORE
+
+    data = encode_channel_sample(sample, 1024.0)
+    msg = TYPESTORE.deserialize_cdr(data, JOINT_STATE_TYPE)
+    assert list(msg.name) == list(sample.names)
+    assert bytes(TYPESTORE.serialize_cdr(msg, JOINT_STATE_TYPE)) == data
+    assert repr(decode_channel_sample(data, 1024.0)) == repr(sample)
+    msg.header.frame_id = 'bay'  # another writer's frame id moves every field
+    assert repr(decode_channel_sample(TYPESTORE.serialize_cdr(msg, JOINT_STATE_TYPE), 1024.0)) == (
+        repr(sample)
+    )
+
+
+def test_channel_sample_names_what_it_lacks():
+    sample = CHANNEL_SAMPLES[1]
+    assert sample.positions(['actuator_2', '5.Ux']) == (-2e-3, 3e-3)
+    assert sample.efforts(['6.Ry']) == (7.0,)
+    with pytest.raises(ContractError, match="no joint '9.Ux'"):
+        sample.positions(['9.Ux'])
+    with pytest.raises(ContractError, match='carries no effort'):
+        CHANNEL_SAMPLES[0].efforts(['actuator_1'])
+    with pytest.raises(ContractError, match='distinct named joints'):
+        ChannelSample(step=0, names=('a', 'a'), position=(0.0, 1.0))
+    with pytest.raises(ContractError, match='1 effort values for 2 joints'):
+        ChannelSample(step=0, names=('a', 'b'), position=(0.0, 1.0), effort=(1.0,))

@@ -527,6 +527,34 @@ def test_a_trials_signals_are_its_parts_stepped_in_the_benchmarks_order():
     assert result.realisable
 
 
+def test_the_test_bed_keeps_the_step_order_and_draws_one_noise_sequence():
+    """Measure, then command, once per step; the noise drawn in blocks is the single draw's."""
+    from rths_actuator_sim.multi_axial import NOISE_BLOCK, MarthsTestBed, TestBedError
+    from rths_msgs_py.models.marths_plant import sensor_noise_std_mm
+
+    bed = MarthsTestBed(coupler=MARTHS_COUPLER, rate_hz=1024.0, noise_seed=123)
+    steps = NOISE_BLOCK + 10
+    noise = np.empty(steps)
+    for k in range(steps):
+        m = bed.measure()
+        noise[k] = m.strokes_mm[0] - m.clean_mm[0]
+        assert m.strokes_mm[1] - m.clean_mm[1] == noise[k]
+        bed.apply([0.0, 0.0])
+    expected = np.random.default_rng(123).standard_normal(steps) * sensor_noise_std_mm(1024.0)
+    np.testing.assert_allclose(noise, expected, rtol=0, atol=1e-15)
+    assert bed.step_index == steps
+    bed.measure()
+    with pytest.raises(TestBedError, match='measured already'):
+        bed.measure()
+    with pytest.raises(TestBedError, match='a command per actuator expected \\(2\\)'):
+        bed.apply([1.0])
+    bed.apply([1.0, 2.0])
+    with pytest.raises(TestBedError, match='a command before its measurement'):
+        bed.apply([1.0, 2.0])
+    with pytest.raises(TestBedError, match='trial'):
+        MarthsTestBed(coupler=MARTHS_COUPLER, trial=0, rate_hz=1024.0, noise_seed=None)
+
+
 def ground_motion_of(data_dir, steps):
     from rths_substructure.dynamics.partitioned import ground_motion
 

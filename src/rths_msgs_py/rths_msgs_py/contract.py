@@ -16,6 +16,16 @@ topic                         publisher           fields used
                                                   ``effort[0]`` restoring force (N)
 ============================  ==================  ==============================================
 
+A test with several actuators (the maRTHS benchmark, ``mode: marths``) sends the same three
+topics with one joint per actuator channel (``actuator_1..n``, :class:`ChannelSample`):
+``/rths/desired`` and ``/rths/command`` the targets and commands in ``position``;
+``/rths/measured`` the measured strokes in ``position`` and, as joints named by their DOF, the
+interface degrees of freedom the substructure closes its step with (the specimen's displacement
+in ``position``, its restoring force in ``effort``). There the measurement of step ``k`` is the
+one the controller samples at the start of step ``k``: the actuator sends step 0's (the rest
+position with its sensor noise) when the run starts and answers the command of step ``k`` with
+step ``k + 1``'s; the substructure ends the run on step ``steps``' (after the last command).
+
 Why ``JointState``: it is the standard message for "a named degree of freedom with position,
 velocity and effort", which is exactly an actuator's interface DOF; every ROS tool plots it; it
 carries a ``std_msgs/Header``; and ``effort`` holds the measured force without a custom type.
@@ -105,6 +115,9 @@ TOPIC_TYPES: dict[str, str] = {
 
 INTERFACE_JOINT = 'interface'
 """Name of the single joint in every loop message: the interface degree of freedom."""
+
+ACTUATOR_JOINT_PREFIX = 'actuator_'
+"""A multi-actuator test's channel joints are ``actuator_1..n`` (:class:`ChannelSample`)."""
 
 RUN_STATES = ('running', 'finished', 'aborted')
 
@@ -313,6 +326,112 @@ def loop_sample_of(
         position=float(position[0]),
         velocity=float(velocity[0]) if len(velocity) else float('nan'),
         effort=float(effort[0]) if len(effort) else float('nan'),
+    )
+
+
+def actuator_joint_names(channels: int) -> tuple[str, ...]:
+    """The joints of a multi-actuator test's actuator channels: ``actuator_1..n``."""
+    return tuple(f'{ACTUATOR_JOINT_PREFIX}{i}' for i in range(1, channels + 1))
+
+
+@dataclass(frozen=True, kw_only=True)
+class ChannelSample:
+    """One loop message of a test with several channels: a named joint each, SI units.
+
+    A test with several actuators (the maRTHS benchmark's two) sends its loop topics with one
+    joint per actuator channel (``actuator_1..n``: the target, the command, the measured
+    stroke in ``position``) and, on ``/rths/measured``, one joint per interface degree of
+    freedom the substructure closes its step with (named as the substructure names its DOF:
+    the specimen's displacement there in ``position``, its restoring force in ``effort``).
+    A field not sent is empty; ``nan`` in a sent field: that joint has no such value (an
+    actuator channel's effort when no load cell is modelled).
+
+    Attributes:
+        step: The step index (from the stamp).
+        names: The joints, in the message's order.
+        position: One per joint.
+        velocity: One per joint, or empty.
+        effort: One per joint, or empty.
+
+    """
+
+    step: int
+    names: tuple[str, ...]
+    position: tuple[float, ...]
+    velocity: tuple[float, ...] = ()
+    effort: tuple[float, ...] = ()
+
+    def __post_init__(self) -> None:
+        """Check the fields' lengths (one value per joint, or none)."""
+        n = len(self.names)
+        if not n or len(set(self.names)) != n or len(self.position) != n:
+            msg = (
+                f'channel message must carry distinct named joints with one position each, got '
+                f'names {list(self.names)} and {len(self.position)} positions'
+            )
+            raise ContractError(msg)
+        for field_name in ('velocity', 'effort'):
+            count = len(getattr(self, field_name))
+            if count not in (0, n):
+                msg = f'channel message: {count} {field_name} values for {n} joints'
+                raise ContractError(msg)
+
+    def positions(self, names: Sequence[str]) -> tuple[float, ...]:
+        """The positions of ``names``, in that order.
+
+        Raises:
+            ContractError: A joint the message does not carry.
+
+        """
+        return self._of(self.position, names, 'position')
+
+    def efforts(self, names: Sequence[str]) -> tuple[float, ...]:
+        """The efforts of ``names``, in that order.
+
+        Raises:
+            ContractError: No effort sent, or a joint the message does not carry.
+
+        """
+        return self._of(self.effort, names, 'effort')
+
+    def _of(self, values: tuple[float, ...], names: Sequence[str], what: str) -> tuple[float, ...]:
+        if not values:
+            msg = f'channel message for step {self.step} carries no {what}'
+            raise ContractError(msg)
+        try:
+            return tuple(values[self.names.index(name)] for name in names)
+        except ValueError:
+            missing = [name for name in names if name not in self.names]
+            msg = (
+                f'channel message for step {self.step} has no joint {missing[0]!r} '
+                f'(joints {list(self.names)})'
+            )
+            raise ContractError(msg) from None
+
+
+def channel_sample_of(
+    *,
+    names: Sequence[str],
+    sec: int,
+    nanosec: int,
+    position: Sequence[float],
+    velocity: Sequence[float],
+    effort: Sequence[float],
+    rate_hz: float,
+) -> ChannelSample:
+    """The :class:`ChannelSample` of a ``JointState``'s fields (a message object or its bytes).
+
+    Raises:
+        ContractError: Joints unnamed or repeated, a field whose length is not the joints',
+            or a stamp off the loop grid.
+
+    """
+    return ChannelSample(
+        step=stamp_ns_to_step(sec * NS_PER_S + nanosec, rate_hz),
+        names=tuple(str(n) for n in names),
+        position=tuple(float(v) for v in position),
+        velocity=tuple(float(v) for v in velocity),
+        effort=tuple(float(v) for v in effort),
     )
 
 

@@ -136,3 +136,10 @@ class BayForces:
         self._q, self._velocity = q, velocity
         f = s.stiffness @ q + s.damping @ velocity + s.mass @ acceleration
         return float(f[0]), float(-f[1]), float(-f[2])
+
+    @property
+    def pose(self) -> tuple[float, float, float]:
+        """The last step's ``(X, theta_1, theta_2)`` (m, rad counter-clockwise; 0 before one)."""
+        if self._q is None:
+            return 0.0, 0.0, 0.0
+        return float(self._q[0]), float(self._q[1]), float(self._q[2])

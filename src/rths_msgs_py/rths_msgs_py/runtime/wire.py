@@ -23,8 +23,10 @@ from functools import lru_cache
 from rths_msgs_py.contract import (
     INTERFACE_JOINT,
     NS_PER_S,
+    ChannelSample,
     ContractError,
     LoopSample,
+    channel_sample_of,
     loop_sample_of,
     split_stamp,
     stamp_ns_to_step,
@@ -131,6 +133,27 @@ def decode_loop_sample(data: bytes, rate_hz: float) -> LoopSample:
     """
     if data[:4] == CDR_LE and (sample := _decode_encoded(data, rate_hz)) is not None:
         return sample
+    sec, nanosec, names, position, velocity, effort = _read_joint_state(data)
+    return loop_sample_of(
+        names=names,
+        sec=sec,
+        nanosec=nanosec,
+        position=position,
+        velocity=velocity,
+        effort=effort,
+        rate_hz=rate_hz,
+    )
+
+
+def _read_joint_state(
+    data: bytes,
+) -> tuple[int, int, list[str], tuple[float, ...], tuple[float, ...], tuple[float, ...]]:
+    """A ``JointState``'s stamp, names and fields from its CDR bytes (any valid encoding).
+
+    Raises:
+        ContractError: Not little-endian CDR, or truncated.
+
+    """
     if data[:2] != CDR_LE[:2]:
         msg = f'loop message is not little-endian CDR (header {bytes(data[:4])!r})'
         raise ContractError(msg)
@@ -163,7 +186,60 @@ def decode_loop_sample(data: bytes, rate_hz: float) -> LoopSample:
         msg = f'loop message is not a valid JointState encoding ({err})'
         raise ContractError(msg) from None
     position, velocity, effort = fields
-    return loop_sample_of(
+    return sec, nanosec, names, position, velocity, effort
+
+
+@lru_cache(maxsize=16)
+def _channel_layout(
+    names: tuple[str, ...], with_velocity: bool, with_effort: bool
+) -> tuple[struct.Struct, tuple[object, ...]]:
+    """The ``struct`` of a channel message with these joints and fields, and its name values."""
+    fmt = ['<iI', 'I', 'x', 'xxxI']  # stamp; frame_id: length 1, the NUL; name count at 16
+    offset = 20
+    prefix: list[object] = [1, len(names)]
+    for name in names:
+        encoded = name.encode('utf-8') + b'\x00'
+        pad = _pad(offset, 4)
+        fmt.append('x' * pad + f'I{len(encoded)}s')
+        offset += pad + 4 + len(encoded)
+        prefix += [len(encoded), encoded]
+    for present in (True, with_velocity, with_effort):
+        pad = _pad(offset, 4)
+        fmt.append('x' * pad + 'I')
+        offset += pad + 4
+        if present:
+            pad = _pad(offset, 8)
+            fmt.append('x' * pad + f'{len(names)}d')
+            offset += pad + 8 * len(names)
+    return struct.Struct(''.join(fmt)), tuple(prefix)
+
+
+def encode_channel_sample(sample: ChannelSample, rate_hz: float) -> bytes:
+    """The CDR bytes of the ``JointState`` for a multi-channel ``sample``.
+
+    Raises:
+        ContractError: Negative step or invalid rate.
+
+    """
+    sec, nanosec = split_stamp(step_to_stamp_ns(sample.step, rate_hz))
+    n = len(sample.names)
+    layout, prefix = _channel_layout(sample.names, bool(sample.velocity), bool(sample.effort))
+    values: list[object] = [sec, nanosec, *prefix, n, *sample.position]
+    for field_values in (sample.velocity, sample.effort):
+        values += [n, *field_values] if field_values else [0]
+    return CDR_LE + layout.pack(*values)
+
+
+def decode_channel_sample(data: bytes, rate_hz: float) -> ChannelSample:
+    """Read a multi-channel loop message from its CDR bytes (any valid ``JointState`` encoding).
+
+    Raises:
+        ContractError: Not little-endian CDR, truncated, joints unnamed or repeated, a field
+            whose length is not the joints', or a stamp off the loop grid.
+
+    """
+    sec, nanosec, names, position, velocity, effort = _read_joint_state(data)
+    return channel_sample_of(
         names=names,
         sec=sec,
         nanosec=nanosec,

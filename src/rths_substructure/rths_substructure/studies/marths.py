@@ -25,6 +25,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from rths_actuator_sim.multi_axial import MarthsTestBed, TestBedError
 from rths_compensator.design.compensator_design import CompensatorDesign
 from rths_compensator.design.mimo_fir import MimoFirDesign
 from rths_compensator.identification.mimo_arx import MimoArxModel, MimoRecord
@@ -34,15 +35,8 @@ from rths_msgs_py.arrays import ComplexArray, FloatArray
 from rths_msgs_py.errors import RthsError
 from rths_msgs_py.models.coupler import Coupler, CouplerError, read_setup
 from rths_msgs_py.models.marths_plant import sensor_noise_std_mm, trial_plant
-from rths_msgs_py.models.marths_specimen import BayForces
 from rths_substructure.analysis.marths_criteria import MarthsCriteria, marths_criteria
-from rths_substructure.dynamics.fe_structure import NewmarkAverageAcceleration
-from rths_substructure.dynamics.marths_frame import (
-    FLOOR_DOFS,
-    INTERFACE_DOFS,
-    marths_numerical,
-    marths_reference,
-)
+from rths_substructure.dynamics.marths_frame import MarthsSubstructure, marths_reference
 from rths_substructure.dynamics.partitioned import ground_motion
 
 __all__ = [
@@ -210,6 +204,51 @@ class ChannelCompensator(Protocol):
         ...
 
 
+SERIES = {
+    'target_mm': 2,
+    'measured_mm': 2,
+    'command_mm': 2,
+    'estimate': 2,
+    'numerical': 2,
+    'reference': 2,
+    'numerical_storeys': 4,
+    'reference_storeys': 4,
+    'forces': 3,
+    'clean_mm': 2,
+}
+"""A trial's time histories (:attr:`MarthsTrialResult.series`) and their widths."""
+
+
+def marths_loop(
+    spec: MarthsTrial, *, config_dir: Path, data_dir: Path
+) -> tuple[MarthsTestBed, MarthsSubstructure]:
+    """The trial's test bed (plant, sensors, specimen) and numerical substructure.
+
+    Raises:
+        MarthsError: A bad record, scale or trial, or a setup file that cannot be used.
+
+    """
+    accel = ground_acceleration(spec, data_dir)
+    coupler = marths_setup(config_dir)
+    try:
+        bed = MarthsTestBed(
+            coupler=coupler,
+            trial=spec.trial,
+            seed=spec.seed,
+            rate_hz=spec.rate_hz,
+            noise_seed=noise_seed(spec) if spec.noise else None,
+        )
+    except TestBedError as err:
+        raise MarthsError(str(err)) from None
+    substructure = MarthsSubstructure(
+        reference=marths_reference(config_dir),
+        coupler=coupler,
+        ground_accel=accel,
+        rate_hz=spec.rate_hz,
+    )
+    return bed, substructure
+
+
 def run_marths_trial(
     spec: MarthsTrial,
     *,
@@ -226,65 +265,26 @@ def run_marths_trial(
         MarthsError: A bad record, scale or trial.
 
     """
-    try:
-        plant = trial_plant(spec.trial, seed=spec.seed).discretise(rate_hz=spec.rate_hz)
-    except ValueError as err:
-        raise MarthsError(str(err)) from None
-    accel = ground_acceleration(spec, data_dir)
-    coupler = marths_setup(config_dir)
-    reference = marths_reference(config_dir)
-    numerical = marths_numerical(reference)
-    num_step = NewmarkAverageAcceleration(numerical, rate_hz=spec.rate_hz)
-    ref_step = NewmarkAverageAcceleration(reference, rate_hz=spec.rate_hz)
-    forces = BayForces(rate_hz=spec.rate_hz)
-    x, theta, theta_2 = (numerical.index(INTERFACE_DOFS[k]) for k in ('x', 'theta', 'theta_2'))
-    storeys = [numerical.index(FLOOR_DOFS[k]) for k in ('x2', 'theta2', 'x3', 'theta3')]
-    steps = accel.size
-    noise = (
-        np.random.default_rng(noise_seed(spec)).standard_normal(steps)
-        * sensor_noise_std_mm(spec.rate_hz)
-        if spec.noise
-        else np.zeros(steps)
-    )
-    log = {
-        name: np.empty((steps, width))
-        for name, width in (
-            ('target_mm', 2),
-            ('measured_mm', 2),
-            ('command_mm', 2),
-            ('estimate', 2),
-            ('numerical', 2),
-            ('reference', 2),
-            ('numerical_storeys', 4),
-            ('reference_storeys', 4),
-            ('forces', 3),
-            ('clean_mm', 2),
-        )
-    }
-    state = np.zeros(plant.a.shape[0])
-    force = np.zeros(numerical.size)
+    bed, substructure = marths_loop(spec, config_dir=config_dir, data_dir=data_dir)
+    steps = substructure.steps
+    log = {name: np.empty((steps, width)) for name, width in SERIES.items()}
     channel = None if compensator is None else compensator()
     for k in range(steps):
-        clean = plant.c @ state
-        measured = clean + noise[k]
-        est_x, est_theta = coupler.benchmark_to_frame(measured / 1000.0)
-        f_x, m_7, m_6 = forces.step(float(est_x), float(est_theta))
-        force[x], force[theta], force[theta_2] = f_x, m_7, m_6
-        u = num_step.step(float(accel[k]), force)
-        target = 1000.0 * coupler.to_actuators(u[x], -u[theta])
-        command = target if channel is None else channel.step(target, measured)
-        state = plant.a @ state + plant.b @ command
-        r = ref_step.step(float(accel[k]))
+        m = bed.measure()
+        s = substructure.step(m.forces)
+        target = s.target_mm
+        command = target if channel is None else channel.step(target, m.strokes_mm)
+        bed.apply(command)
         log['target_mm'][k] = target
-        log['measured_mm'][k] = measured
-        log['clean_mm'][k] = clean
+        log['measured_mm'][k] = m.strokes_mm
+        log['clean_mm'][k] = m.clean_mm
         log['command_mm'][k] = command
-        log['estimate'][k] = (1000.0 * est_x, est_theta)
-        log['numerical'][k] = (1000.0 * u[x], -u[theta])
-        log['reference'][k] = (1000.0 * r[x], -r[theta])
-        log['numerical_storeys'][k] = u[storeys]
-        log['reference_storeys'][k] = r[storeys]
-        log['forces'][k] = (f_x, m_7, m_6)
+        log['estimate'][k] = (1000.0 * m.pose[0], m.pose[1])
+        log['numerical'][k] = s.numerical
+        log['reference'][k] = s.reference
+        log['numerical_storeys'][k] = s.numerical_storeys
+        log['reference_storeys'][k] = s.reference_storeys
+        log['forces'][k] = m.forces
     criteria = marths_criteria(log, rate_hz=spec.rate_hz)
     peak = np.max(np.abs(volts(log['command_mm'])), axis=0)
     return MarthsTrialResult(
