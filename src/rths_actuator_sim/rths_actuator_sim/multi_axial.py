@@ -14,16 +14,18 @@ and in the ``actuator_sim`` node (``plant: marths``), so the two give the same n
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 import numpy.typing as npt
 
 from rths_msgs_py.arrays import FloatArray
+from rths_msgs_py.contract import ChannelSample, actuator_joint_names
 from rths_msgs_py.errors import RthsError
 from rths_msgs_py.models.coupler import Coupler
 from rths_msgs_py.models.marths_plant import sensor_noise_std_mm, trial_plant
-from rths_msgs_py.models.marths_specimen import BayForces
+from rths_msgs_py.models.marths_specimen import INTERFACE_JOINTS, BayForces
 
 __all__ = ['BayMeasurement', 'MarthsTestBed', 'TestBedError']
 
@@ -59,6 +61,23 @@ class BayMeasurement:
     specimen: tuple[float, float, float]
     forces: tuple[float, float, float]
 
+    def as_sample(self, step: int) -> ChannelSample:
+        """The ``/rths/measured`` message of this measurement, sampled at the start of ``step``.
+
+        One joint per actuator (``actuator_1..n``: the stroke in m, no effort: ``nan``), then
+        the interface DOFs the forces act on (:data:`INTERFACE_JOINTS`: the specimen's
+        displacement there in ``position``, m and rad clockwise as the reference names them,
+        and the force in ``effort``).
+        """
+        x, theta_1, theta_2 = self.specimen
+        strokes = tuple(float(v) / 1000.0 for v in self.strokes_mm)
+        return ChannelSample(
+            step=step,
+            names=(*actuator_joint_names(len(strokes)), *INTERFACE_JOINTS),
+            position=(*strokes, x, -theta_1, -theta_2),
+            effort=(*(math.nan for _ in strokes), *self.forces),
+        )
+
 
 class MarthsTestBed:
     """The benchmark's plant (trial ``trial`` of its uncertainty), sensors and specimen.
@@ -68,7 +87,10 @@ class MarthsTestBed:
         trial: 1: the nominal plant; later: a draw of its uncertainty with ``seed``.
         seed: The plant draws' seed.
         rate_hz: The loop rate (the plant's exact zero-order hold at it).
-        noise_seed: The sensor noise's seed (``None``: no noise).
+        noise_seed: The sensor noise's seed (``None``: no noise). The nominal trial draws it
+            from ``noise_seed`` (the benchmark's 123), trial ``t > 1`` from
+            ``[noise_seed, seed, t]``, so that each trial has noise of its own (the benchmark
+            draws a clock-based seed there).
 
     Raises:
         TestBedError: A trial, seed or rate the plant model refuses.
@@ -82,7 +104,7 @@ class MarthsTestBed:
         trial: int = 1,
         seed: int = 1,
         rate_hz: float,
-        noise_seed: int | list[int] | None,
+        noise_seed: int | None,
     ) -> None:
         try:
             self._plant = trial_plant(trial, seed=seed).discretise(rate_hz=rate_hz)
@@ -93,11 +115,17 @@ class MarthsTestBed:
         self.trial = trial
         self._a, self._b, self._c = self._plant.a, self._plant.b, self._plant.c
         self._state = np.zeros(self._a.shape[0])
-        self._rng = None if noise_seed is None else np.random.default_rng(noise_seed)
+        self._rng = (
+            None
+            if noise_seed is None
+            else np.random.default_rng(noise_seed if trial == 1 else [noise_seed, seed, trial])
+        )
         self._std = sensor_noise_std_mm(rate_hz)
         self._noise = np.zeros(0)
         self._step = 0
         self._measured = False
+        self.held: str = ''
+        """Why the bed holds its last commands and answers none (``''``: it does not)."""
 
     @property
     def channels(self) -> int:
@@ -114,9 +142,12 @@ class MarthsTestBed:
 
         Raises:
             TestBedError: Measured twice in one step (the specimen's differences would count
-                the step twice).
+                the step twice), or held.
 
         """
+        if self.held:
+            msg = f'held: {self.held}'
+            raise TestBedError(msg)
         if self._measured:
             msg = f'step {self._step} was measured already: apply its command first'
             raise TestBedError(msg)
@@ -137,9 +168,13 @@ class MarthsTestBed:
         """Hold this step's commands (mm, one per actuator) over the step; the next step begins.
 
         Raises:
-            TestBedError: A command before the step was measured, or not one per actuator.
+            TestBedError: A command before the step was measured, not one per actuator, not
+                finite, or held.
 
         """
+        if self.held:
+            msg = f'held: {self.held}'
+            raise TestBedError(msg)
         if not self._measured:
             msg = f'step {self._step}: a command before its measurement'
             raise TestBedError(msg)
@@ -147,9 +182,19 @@ class MarthsTestBed:
         if command.shape != (self.channels,):
             msg = f'a command per actuator expected ({self.channels}), got shape {command.shape}'
             raise TestBedError(msg)
+        if not np.all(np.isfinite(command)):
+            msg = f'step {self._step}: a command that is not finite ({command.tolist()})'
+            raise TestBedError(msg)
         self._state = self._a @ self._state + self._b @ command
         self._step += 1
         self._measured = False
+
+    def hold(self, reason: str) -> None:
+        """Stop: the last commands stay held and no step is measured or commanded any more.
+
+        The first reason is kept (:attr:`held`).
+        """
+        self.held = self.held or reason
 
     def _noise_at(self, step: int) -> float:
         if self._rng is None:

@@ -9,6 +9,13 @@ for ``command_timeout_s`` in the middle of a run (the run has started and not en
 Commands are taken on the process's :class:`~rths_msgs_py.runtime.ros.LoopThread` (node
 ``actuator_sim_loop``); the
 watchdog runs on the node's executor, so the two share the simulator under a lock.
+
+With ``plant: marths`` the node is the maRTHS benchmark's test bed
+(:class:`~rths_actuator_sim.multi_axial.MarthsTestBed`): its loop messages carry a joint per
+actuator (:class:`~rths_msgs_py.contract.ChannelSample`); when the run starts it sends the
+measurement of step 0, and it answers the commands of step ``k`` with the measurement of step
+``k + 1`` (the contract's multi-actuator loop). A command it cannot take (not one per actuator,
+not finite, out of order) stops it as a trip does.
 """
 
 from __future__ import annotations
@@ -24,7 +31,8 @@ from rclpy.parameter import Parameter
 from std_msgs.msg import String
 
 from rths_actuator_sim.limits import Trip
-from rths_actuator_sim.parameters import PARAMETERS, DoubleArraySpec, build_simulator
+from rths_actuator_sim.multi_axial import MarthsTestBed, TestBedError
+from rths_actuator_sim.parameters import PARAMETERS, DoubleArraySpec, build_actuator
 from rths_msgs_py.contract import (
     TOPIC_COMMAND,
     TOPIC_INTERLOCK,
@@ -33,6 +41,7 @@ from rths_msgs_py.contract import (
     ContractError,
     LoopSample,
     StepSequence,
+    actuator_joint_names,
 )
 from rths_msgs_py.params import ParameterError
 from rths_msgs_py.runtime.ros import (
@@ -49,7 +58,12 @@ from rths_msgs_py.runtime.ros import (
     watchdog_period_s,
 )
 from rths_msgs_py.runtime.ticker import Ticker
-from rths_msgs_py.runtime.wire import decode_loop_sample, encode_loop_sample
+from rths_msgs_py.runtime.wire import (
+    decode_channel_sample,
+    decode_loop_sample,
+    encode_channel_sample,
+    encode_loop_sample,
+)
 
 
 class ActuatorSimNode(Node):
@@ -62,7 +76,10 @@ class ActuatorSimNode(Node):
         )
         values.update(self._declare_arrays())
         self._rate_hz = float(values['loop_rate_hz'])
-        self._simulator = build_simulator(values)
+        actuator = build_actuator(values)
+        self._bed = actuator if isinstance(actuator, MarthsTestBed) else None
+        self._simulator = None if isinstance(actuator, MarthsTestBed) else actuator
+        self._loop = loop
         self._sequence = StepSequence('command')
         self._lock = threading.Lock()  # the simulator and the trip, loop thread vs watchdog
         self._interlock_publisher = self.create_publisher(String, TOPIC_INTERLOCK, LATCHED_QOS)
@@ -70,7 +87,10 @@ class ActuatorSimNode(Node):
         loop_node = loop.loop_node('actuator_sim_loop')
         self._publisher = loop.publisher(loop_node, TOPIC_MEASURED)
         self._subscription = loop.subscribe(
-            loop_node, TOPIC_COMMAND, self._on_command, on_error=self._on_loop_error
+            loop_node,
+            TOPIC_COMMAND,
+            self._on_command if self._bed is None else self._on_channel_command,
+            on_error=self._on_loop_error,
         )
         recorders = int(values['expected_recorders'])
         self._readiness = ReadinessAnnouncer(
@@ -78,7 +98,7 @@ class ActuatorSimNode(Node):
             loop=loop,
             publishers=[(self._publisher, 1 + recorders)],
             subscriptions=[(self._subscription, 1)],
-            describe={'plant': self._simulator.plant.name},  # the analysis compares by it
+            describe={'plant': self._plant_name},  # the analysis compares by it
         )
         self._command_timeout_s = float(values['command_timeout_s'])
         self._last_command_at: float | None = None  # armed by the first command
@@ -94,13 +114,30 @@ class ActuatorSimNode(Node):
             name='actuator-watchdog',
             on_error=self._on_watchdog_error,
         )
+        self._run_started = False
+        self.get_logger().info(self._description())
+        self._watchdog.start()  # last: it must not tick on a node half built
+
+    @property
+    def _plant_name(self) -> str:
+        if self._bed is not None:
+            return f'marths (trial {self._bed.trial})'
+        assert self._simulator is not None
+        return self._simulator.plant.name
+
+    def _description(self) -> str:
+        if self._bed is not None:
+            return (
+                f'maRTHS test bed: {self._bed.channels} actuators, trial {self._bed.trial}, at '
+                f'{self._rate_hz:g} Hz, {self._bed.coupler}'
+            )
+        assert self._simulator is not None
         plant = self._simulator.plant
-        self.get_logger().info(
+        return (
             f'plant {plant.name} ({plant.order} states, delay {plant.delay_steps} steps) at '
             f'{self._rate_hz:g} Hz, specimen {self._simulator.specimen}, '
             f'limits {self._simulator.limits}, noise {self._simulator.noise}'
         )
-        self._watchdog.start()  # last: it must not tick on a node half built
 
     def _on_run_state(self, msg: String) -> None:
         try:
@@ -109,6 +146,9 @@ class ActuatorSimNode(Node):
             return
         if state in ('finished', 'aborted'):
             self._run_ended = True
+        elif state == 'running' and self._bed is not None and not self._run_started:
+            self._run_started = True  # the test bed's first measurement opens the loop
+            self._loop.call_soon(self._send_first_measurement, on_error=self._on_loop_error)
 
     def close(self) -> None:
         """Before the node goes: stop the watchdog, let the readers acknowledge the last ones."""
@@ -125,7 +165,15 @@ class ActuatorSimNode(Node):
 
     def _hold_after_failure(self, what: str, err: BaseException) -> None:
         with self._lock:
-            self._announce(self._simulator.hold(f'{what} failed: {type(err).__name__}: {err}'))
+            self._announce(self._hold(f'{what} failed: {type(err).__name__}: {err}'))
+
+    def _hold(self, reason: str) -> Trip:
+        """Stop the actuator (or the test bed) where it is; its trip (called with the lock)."""
+        if self._bed is not None:
+            self._bed.hold(reason)
+            return Trip(step=self._bed.step_index, reason=self._bed.held)
+        assert self._simulator is not None
+        return self._simulator.hold(reason)
 
     def _check(self) -> None:
         """Watchdog: commands stopped mid-run -> hold position and say so."""
@@ -136,11 +184,15 @@ class ActuatorSimNode(Node):
                 return
             quiet = time.monotonic() - self._last_command_at
             if quiet > self._command_timeout_s:
-                held = self._simulator.last.displacement
+                held = (
+                    'the last commands'
+                    if self._simulator is None
+                    else f'position {self._simulator.last.displacement:.6g} m'
+                )
                 self._announce(
-                    self._simulator.hold(
+                    self._hold(
                         f'no command for {quiet:.2f} s (watchdog {self._command_timeout_s:g} s): '
-                        f'holding position {held:.6g} m'
+                        f'holding {held}'
                     )
                 )
 
@@ -183,6 +235,7 @@ class ActuatorSimNode(Node):
             return
         if not should_answer_step(self._sequence, sample.step, self.get_logger()):
             return
+        assert self._simulator is not None
         with self._lock:
             self._last_command_at = time.monotonic()
             m = self._simulator.step(sample.position)
@@ -200,6 +253,48 @@ class ActuatorSimNode(Node):
                 self._rate_hz,
             )
         )
+
+    def _send_first_measurement(self) -> None:
+        """The test bed at rest, sampled at the start of step 0 (the loop's first message)."""
+        assert self._bed is not None
+        with self._lock:
+            if self._trip_announced or self._bed.step_index:
+                return
+            try:
+                m = self._bed.measure()
+            except TestBedError as err:
+                self._announce(self._hold(str(err)))
+                return
+            self._last_command_at = time.monotonic()  # the watchdog waits for command 0
+        self._publisher.publish(encode_channel_sample(m.as_sample(0), self._rate_hz))
+
+    def _on_channel_command(self, data: bytes) -> None:
+        """The test bed's step: hold the commands of step k, send the measurement of k + 1."""
+        assert self._bed is not None
+        try:
+            sample = decode_channel_sample(data, self._rate_hz)
+            names = actuator_joint_names(self._bed.channels)
+            command_m = sample.positions(names)
+        except ContractError as err:
+            with self._lock:
+                self._announce(self._hold(f'command refused: {err}'))
+            return
+        if not should_answer_step(self._sequence, sample.step, self.get_logger()):
+            return
+        with self._lock:
+            if self._trip_announced:
+                return
+            self._last_command_at = time.monotonic()
+            try:
+                if sample.step != self._bed.step_index:
+                    msg = f'command of step {sample.step} while step {self._bed.step_index} is due'
+                    raise TestBedError(msg)
+                self._bed.apply([1000.0 * v for v in command_m])
+                m = self._bed.measure()
+            except TestBedError as err:
+                self._announce(self._hold(str(err)))
+                return
+        self._publisher.publish(encode_channel_sample(m.as_sample(sample.step + 1), self._rate_hz))
 
 
 def main(args: list[str] | None = None) -> None:

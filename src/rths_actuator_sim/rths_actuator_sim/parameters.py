@@ -12,9 +12,11 @@ from typing import Any, cast
 from rths_actuator_sim.limits import ActuatorLimits, CommandLimits
 from rths_actuator_sim.models import PHYSICAL_MODELS, PHYSICAL_PLANTS
 from rths_actuator_sim.models.transfer_system import TransferSystem
+from rths_actuator_sim.multi_axial import MarthsTestBed
 from rths_actuator_sim.sensors import Converters, SensorNoise
 from rths_actuator_sim.simulator import ActuatorSimulator
 from rths_msgs_py.files import resolve_path
+from rths_msgs_py.models.coupler import read_setup
 from rths_msgs_py.models.plant_files import load_plant_file, plant_file_kinds
 from rths_msgs_py.models.plants import DiscretePlant, discretise, named_plant, plant_names
 from rths_msgs_py.models.specimen import (
@@ -73,9 +75,13 @@ class DoubleArraySpec(ParameterSpec):
         return DoubleArray(out)
 
 
+MARTHS_PLANT = 'marths'
+"""The ``plant`` of the maRTHS benchmark's test bed (:mod:`rths_actuator_sim.multi_axial`)."""
+
+
 def _plant_choices() -> tuple[str, ...]:
-    """The registered plants, the physical ones, and ``file``."""
-    return (*plant_names(), *PHYSICAL_PLANTS, 'file')
+    """The registered plants, the physical ones, ``file`` and the multi-axial ``marths``."""
+    return (*plant_names(), *PHYSICAL_PLANTS, 'file', MARTHS_PLANT)
 
 
 PARAMETERS: tuple[ParameterSpec, ...] = (
@@ -88,7 +94,9 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
         default='model1',
         description=(
             'A registered plant (model1, model2: Table 3; ideal: plant = 1), a physical one '
-            '(vrths: the benchmark transfer system with the specimen as states), or file.'
+            '(vrths: the benchmark transfer system with the specimen as states), file, or '
+            "marths: the maRTHS benchmark's two actuators, coupler and bay specimen "
+            '(transfer_system.trial and .seed, noise.seed, marths.*).'
         ),
         read_only=True,
         choices_from=_plant_choices,
@@ -102,6 +110,25 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
         ),
         read_only=True,
         path=True,
+    ),
+    ParameterSpec(
+        name='marths.setup_file',
+        default='',
+        description=(
+            'plant marths: the experimental setup (config/marths/setup.yaml: the coupler between '
+            "the strokes and the pose the specimen takes); the substructure's own must match."
+        ),
+        read_only=True,
+        path=True,
+    ),
+    ParameterSpec(
+        name='marths.sensor_noise',
+        default=True,
+        description=(
+            "plant marths: the benchmark's stroke sensor noise (one sequence on both channels, "
+            'seeded by noise.seed for trial 1, by [noise.seed, seed, trial] for the others).'
+        ),
+        read_only=True,
     ),
     ParameterSpec(
         name='delay_s',
@@ -415,15 +442,65 @@ def build_specimen(values: Mapping[str, Any]) -> Specimen:
     )
 
 
-def build_simulator(given: Mapping[str, Any], *, base_dir: Path | None = None) -> ActuatorSimulator:
-    """Build the simulator from parameter values (defaults filled in).
+def build_actuator(
+    given: Mapping[str, Any], *, base_dir: Path | None = None
+) -> ActuatorSimulator | MarthsTestBed:
+    """The actuator the parameter values describe: one simulated actuator, or the test bed.
 
     Raises:
         ParameterError: A refused value (the message names the parameter).
         PlantError: A plant that cannot be simulated, or a refused specimen (``SpecimenError``).
+        TestBedError, CouplerError: A test bed that cannot be built (``plant: marths``).
 
     """
     values = resolve(PARAMETERS, given)
+    if values['plant'] == MARTHS_PLANT:
+        return build_test_bed(values, base_dir=base_dir)
+    return build_simulator(values, base_dir=base_dir)
+
+
+def build_test_bed(given: Mapping[str, Any], *, base_dir: Path | None = None) -> MarthsTestBed:
+    """The maRTHS benchmark's test bed the parameter values describe (``plant: marths``).
+
+    Raises:
+        ParameterError: A refused value, or the setup file not given.
+        TestBedError: A trial, seed or rate the plant model refuses.
+        CouplerError: A setup file that cannot be used (the field named).
+
+    """
+    values = resolve(PARAMETERS, given)
+    raw = str(values['marths.setup_file'])
+    if not raw:
+        msg = 'marths.setup_file: required when plant is marths'
+        raise ParameterError(msg)
+    if float(values['delay_s']):
+        msg = 'delay_s: the maRTHS plant has no added delay'
+        raise ParameterError(msg)
+    return MarthsTestBed(
+        coupler=read_setup(resolve_path(raw, base_dir)),
+        trial=int(values['transfer_system.trial']),
+        seed=int(values['transfer_system.seed']),
+        rate_hz=float(values['loop_rate_hz']),
+        noise_seed=int(values['noise.seed']) if values['marths.sensor_noise'] else None,
+    )
+
+
+def build_simulator(given: Mapping[str, Any], *, base_dir: Path | None = None) -> ActuatorSimulator:
+    """Build the simulator from parameter values (defaults filled in).
+
+    Raises:
+        ParameterError: A refused value (the message names the parameter), or ``plant:
+            marths``, which is the test bed of two actuators (:func:`build_actuator`).
+        PlantError: A plant that cannot be simulated, or a refused specimen (``SpecimenError``).
+
+    """
+    values = resolve(PARAMETERS, given)
+    if values['plant'] == MARTHS_PLANT:
+        msg = (
+            'plant: marths is the test bed of two actuators, not one simulated actuator '
+            '(a multi-axial test: substructure mode marths)'
+        )
+        raise ParameterError(msg)
     return ActuatorSimulator(
         plant=build_plant(values, base_dir=base_dir),
         specimen=build_specimen(values),

@@ -19,6 +19,12 @@ measurement of step k - 1 (so that an adaptive one adapts from the same measurem
 process). The adaptive FIR's redesigns (:mod:`rths_compensator.runtime.retuning`) run in the
 design worker too; each outcome is announced on ``/rths/compensator/adaptation``, and
 ``adaptive.freeze`` and ``adaptive.min_gap_s`` steer them while the test runs.
+
+A multi-axial test (``channels`` above 1) sends a joint per actuator
+(:class:`~rths_msgs_py.contract.ChannelSample`): the node applies the MIMO FIR of
+``mimo.design_file`` (:class:`~rths_compensator.design.mimo_fir.MimoFirFilter`), or passes the
+targets on (type ``none``). That compensator is fixed for the run: a parameter change other
+than the adaptive FIR's controls is refused with the reason.
 """
 
 from __future__ import annotations
@@ -39,9 +45,11 @@ from rclpy.parameter import Parameter
 from std_msgs.msg import String
 
 from rths_compensator.design.compensator_design import CompensatorDesign
+from rths_compensator.design.mimo_fir import MimoFirFilter
 from rths_compensator.parameters import (
     RETUNING_CONTROLS,
     design_from_parameters,
+    mimo_design_from_parameters,
     node_parameters,
     running_compensator,
 )
@@ -57,9 +65,11 @@ from rths_msgs_py.contract import (
     TOPIC_COMPENSATOR_STATE,
     TOPIC_DESIRED,
     TOPIC_MEASURED,
+    ChannelSample,
     ContractError,
     LoopSample,
     StepSequence,
+    actuator_joint_names,
 )
 from rths_msgs_py.runtime.process_settings import die_with_parent
 from rths_msgs_py.runtime.ros import (
@@ -72,7 +82,12 @@ from rths_msgs_py.runtime.ros import (
     to_status,
     wait_until_acked,
 )
-from rths_msgs_py.runtime.wire import decode_loop_sample, encode_loop_sample
+from rths_msgs_py.runtime.wire import (
+    decode_channel_sample,
+    decode_loop_sample,
+    encode_channel_sample,
+    encode_loop_sample,
+)
 
 
 class DesignProcess:
@@ -225,6 +240,10 @@ class CompensatorNode(Node):
             ),
         )
         self._sequence = StepSequence('desired displacement')
+        self._channels = int(self._values['channels'])
+        self._joints = actuator_joint_names(self._channels)
+        mimo = mimo_design_from_parameters(self._values)
+        self._mimo = None if mimo is None else MimoFirFilter(mimo)
         self._state_publisher = self.create_publisher(String, TOPIC_COMPENSATOR_STATE, LATCHED_QOS)
         self._adaptation_publisher = self.create_publisher(String, TOPIC_ADAPTATION, LATCHED_QOS)
         # The loop topics: taken by the process's LoopThread, so that a design made in a
@@ -232,7 +251,10 @@ class CompensatorNode(Node):
         loop_node = loop.loop_node('compensator_loop')
         self._publisher = loop.publisher(loop_node, TOPIC_COMMAND)
         self._subscription = loop.subscribe(
-            loop_node, TOPIC_DESIRED, self._on_desired, on_error=self._on_loop_error
+            loop_node,
+            TOPIC_DESIRED,
+            self._on_desired if self._channels == 1 else self._on_channel_desired,
+            on_error=self._on_loop_error,
         )
         # The last measured displacement, for a feedback compensator (the vRTHS sample
         # controller): taken on the same loop thread, so the command of step k uses the
@@ -262,6 +284,20 @@ class CompensatorNode(Node):
         self.add_on_set_parameters_callback(self._check_parameters)
         self.add_post_set_parameters_callback(self._apply_parameters)
         summary = self._compensator.design.summary()
+        if self._channels > 1:
+            summary = {
+                'type': 'none' if mimo is None else 'mimo_fir',
+                'channels': self._channels,
+                **(
+                    {}
+                    if mimo is None
+                    else {
+                        'design_file': str(self._values['mimo.design_file']),
+                        'n_taps': int(mimo.taps.shape[0]),
+                        'fc_hz': mimo.fc_hz,
+                    }
+                ),
+            }
         self._state_publisher.publish(to_status({'step': 0, **summary}))
         self.get_logger().info(f'compensator {summary["type"]} active from step 0')
 
@@ -302,6 +338,13 @@ class CompensatorNode(Node):
         proposed = dict(self._values) | {p.name: p.value for p in params}
         if all(p.name in RETUNING_CONTROLS for p in params):
             return SetParametersResult(successful=True)  # no design: they steer the retuning
+        if self._channels > 1:
+            reason = (
+                f'a multi-axial test ({self._channels} channels) runs the compensator it was '
+                'started with (mimo.design_file) to its end; change it between runs'
+            )
+            self.get_logger().warning(f'parameter change refused: {reason}')
+            return SetParametersResult(successful=False, reason=reason)
         try:
             self._pending = self._designer.design(proposed)
             if self._pending.needs_measurement and self._measured_subscription is None:
@@ -388,6 +431,24 @@ class CompensatorNode(Node):
                 self._announce(news, step)
             else:
                 self._announce_outcome(news, step)
+
+    def _on_channel_desired(self, data: bytes) -> None:
+        """A multi-axial step: the targets of every actuator in, their commands out."""
+        try:
+            sample = decode_channel_sample(data, self._rate_hz)
+            targets = sample.positions(self._joints)
+        except ContractError as err:
+            self.get_logger().error(f'desired displacements refused: {err}')
+            return
+        if not should_answer_step(self._sequence, sample.step, self.get_logger()):
+            return
+        commands = targets if self._mimo is None else tuple(self._mimo.step(targets).tolist())
+        self._publisher.publish(
+            encode_channel_sample(
+                ChannelSample(step=sample.step, names=self._joints, position=commands),
+                self._rate_hz,
+            )
+        )
 
 
 def main(args: list[str] | None = None) -> None:

@@ -17,6 +17,7 @@ from rths_compensator.design.compensator_design import (
     check_gain_limit,
     check_improvement,
 )
+from rths_compensator.design.mimo_fir import MimoFirDesign, read_mimo_design
 from rths_compensator.registry import (
     CompensatorSpec,
     build_design,
@@ -91,6 +92,28 @@ NODE_PARAMETERS: tuple[ParameterSpec, ...] = (
         max_value=3600.0,
     ),
     ParameterSpec(
+        name='channels',
+        default=1,
+        description=(
+            'Actuators the loop messages carry: 1, the single-actuator loop; more, a multi-axial '
+            'test (a joint per actuator), whose commands are the targets (type none) or the '
+            'MIMO FIR of mimo.design_file.'
+        ),
+        read_only=True,
+        min_value=1,
+        max_value=16,
+    ),
+    ParameterSpec(
+        name='mimo.design_file',
+        default='',
+        description=(
+            'A multi-axial test: the MIMO FIR design file (rths marths writes one, mimo_fir.yaml) '
+            'whose FIR matrix turns the targets into the commands; fixed for the run.'
+        ),
+        read_only=True,
+        path=True,
+    ),
+    ParameterSpec(
         name='switch.history_s',
         default=4.0,
         description='Input history a new design is warmed up on at a switch (s).',
@@ -126,10 +149,55 @@ def spec_from_parameters(given: Mapping[str, Any]) -> tuple[CompensatorSpec, flo
     """
     values = resolve(node_parameters(), given)
     rate = float(values['loop_rate_hz'])
+    check_channels(values)
     own = {spec.name for spec in NODE_PARAMETERS} | {'type'}
     design_values = {k: v for k, v in values.items() if k not in own}
     validate_parameters(design_values, rate_hz=rate)  # every type's cross-parameter checks
     return CompensatorSpec.of(str(values['type']), **design_values), rate
+
+
+def check_channels(values: Mapping[str, Any]) -> None:
+    """Refuse a multi-axial test with a single-actuator type, or a MIMO FIR for one actuator.
+
+    Raises:
+        CompensatorError: ``channels`` above 1 with a ``type`` other than ``none`` (a type
+            of the registry compensates one actuator), or ``mimo.design_file`` with one.
+
+    """
+    channels = int(values.get('channels', 1))
+    if channels > 1 and str(values.get('type', 'none')) != 'none':
+        msg = (
+            f'type: {values["type"]} compensates one actuator; a test of {channels} (channels) '
+            'runs type none or the MIMO FIR of mimo.design_file'
+        )
+        raise CompensatorError(msg)
+    if channels == 1 and values.get('mimo.design_file'):
+        msg = 'mimo.design_file: a MIMO FIR needs a multi-axial test (channels above 1)'
+        raise CompensatorError(msg)
+
+
+def mimo_design_from_parameters(
+    given: Mapping[str, Any], *, base_dir: Path | None = None
+) -> MimoFirDesign | None:
+    """The MIMO FIR of ``mimo.design_file`` (``None``: none given, the command is the target).
+
+    Raises:
+        ParameterError: A refused value.
+        CompensatorError: A refused combination (:func:`check_channels`).
+        MimoFirError: A design file that cannot be used (the field named), for another rate
+            or another number of actuators.
+
+    """
+    values = resolve(NODE_PARAMETERS, {k: v for k, v in given.items() if k in _OWN_NAMES})
+    check_channels(given)
+    raw = str(values['mimo.design_file'])
+    if not raw:
+        return None
+    return read_mimo_design(
+        resolve_path(raw, base_dir),
+        rate_hz=float(values['loop_rate_hz']),
+        channels=int(values['channels']),
+    )
 
 
 def check_parameters(given: Mapping[str, Any], *, base_dir: Path | None = None) -> CompensatorSpec:
@@ -144,6 +212,7 @@ def check_parameters(given: Mapping[str, Any], *, base_dir: Path | None = None) 
     Raises:
         ParameterError: A refused value.
         CompensatorError: A refused combination, or a file that is not there.
+        MimoFirError: A MIMO FIR design file that cannot be used.
 
     """
     spec, _rate_hz = spec_from_parameters(given)
@@ -155,6 +224,7 @@ def check_parameters(given: Mapping[str, Any], *, base_dir: Path | None = None) 
         if not path.is_file():
             msg = f'{param.name}: no such file: {path}'
             raise CompensatorError(msg)
+    mimo_design_from_parameters(given, base_dir=base_dir)  # a multi-axial test's design file
     return spec
 
 

@@ -541,6 +541,51 @@ class LoopSeries:
         return LoopSeries(step=grid, **out)
 
 
+@dataclass(frozen=True, kw_only=True)
+class ChannelSeries:
+    """Channel messages of one topic as arrays (:class:`ChannelSample`), by arrival order.
+
+    Attributes:
+        names: The joints (every message of the topic carries the same).
+        step: Each message's step.
+        position: ``(messages, joints)``.
+        effort: ``(messages, joints)``; ``nan`` where a message sent none.
+
+    """
+
+    names: tuple[str, ...]
+    step: IntArray
+    position: FloatArray
+    effort: FloatArray
+
+    def on_grid(self, steps: int) -> ChannelSeries:
+        """The series on the step grid ``0..steps-1``; a missing step is ``nan``.
+
+        A duplicated step keeps its first arrival.
+        """
+        order = np.argsort(self.step, kind='stable')
+        uniq, first = np.unique(self.step[order], return_index=True)
+        keep = order[first][(uniq >= 0) & (uniq < steps)]
+        out = {name: np.full((steps, len(self.names)), np.nan) for name in ('position', 'effort')}
+        for name, values in out.items():
+            values[self.step[keep]] = getattr(self, name)[keep]
+        return ChannelSeries(names=self.names, step=np.arange(steps, dtype=np.int64), **out)
+
+    def columns(self, names: Sequence[str], field: str = 'position') -> FloatArray:
+        """The ``field`` (``position`` or ``effort``) of ``names``, ``(messages, len(names))``.
+
+        Raises:
+            ContractError: A joint the topic does not carry.
+
+        """
+        missing = [name for name in names if name not in self.names]
+        if missing:
+            msg = f'channel series has no joint {missing[0]!r} (joints {list(self.names)})'
+            raise ContractError(msg)
+        values: FloatArray = getattr(self, field)
+        return values[:, [self.names.index(name) for name in names]]
+
+
 def encode_status(payload: dict[str, Any]) -> str:
     """Encode a status payload as the compact JSON carried by ``std_msgs/String``."""
     return json.dumps(payload, separators=(',', ':'), sort_keys=True, allow_nan=False)

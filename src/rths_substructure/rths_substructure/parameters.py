@@ -19,10 +19,46 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
         description=(
             'signal: play a desired displacement; structure: RTHS of a frame; opensees: RTHS of '
             'an OpenSees model; partitioned: RTHS of a frame given by M, K, C (the vRTHS '
-            'benchmark).'
+            'benchmark); marths: multi-axial RTHS of the maRTHS frame, two actuators through a '
+            'coupler (the actuator: plant marths; the compensator: mimo.design_file or none).'
         ),
         read_only=True,
-        choices=('signal', 'structure', 'opensees', 'partitioned'),
+        choices=('signal', 'structure', 'opensees', 'partitioned', 'marths'),
+    ),
+    ParameterSpec(
+        name='marths.structure_file',
+        default='',
+        description=(
+            'maRTHS mode: the reference structure (config/marths/structure.yaml: its K, M, '
+            'damping and joint table); the numerical substructure is it less the ideal bay.'
+        ),
+        read_only=True,
+        path=True,
+    ),
+    ParameterSpec(
+        name='marths.setup_file',
+        default='',
+        description=(
+            'maRTHS mode: the experimental setup (config/marths/setup.yaml: the coupler between '
+            "the interface pose and the actuators' strokes); the actuator's own must match."
+        ),
+        read_only=True,
+        path=True,
+    ),
+    ParameterSpec(
+        name='marths.ground_file',
+        default='',
+        description='maRTHS mode: ground acceleration CSV time_s,accel_m_per_s2.',
+        read_only=True,
+        path=True,
+    ),
+    ParameterSpec(
+        name='marths.ground_scale',
+        default=0.4,
+        description="maRTHS mode: scale of the record (the benchmark's 0.4).",
+        read_only=True,
+        min_value=0.0,
+        max_value=100.0,
     ),
     ParameterSpec(
         name='partitioned.case_file',
@@ -129,7 +165,10 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
     ParameterSpec(
         name='ground.max_duration_s',
         default=0.0,
-        description='Play only the first seconds of a record (0: the whole record).',
+        description=(
+            'Play only the first seconds of a record (0: the whole record; also in partitioned '
+            'and maRTHS mode).'
+        ),
         read_only=True,
         min_value=0.0,
     ),

@@ -1,6 +1,7 @@
 """The test the substructure's parameters describe (no rclpy).
 
-A signal to play, a frame, an OpenSees model, or the vRTHS benchmark's partitioned frame.
+A signal to play, a frame, an OpenSees model, the vRTHS benchmark's partitioned frame, or the
+maRTHS benchmark's multi-axial frame.
 """
 
 from __future__ import annotations
@@ -17,15 +18,23 @@ import numpy as np
 from rths_msgs_py.arrays import FloatArray
 from rths_msgs_py.errors import RthsError
 from rths_msgs_py.files import resolve_path
+from rths_msgs_py.models.coupler import Coupler, CouplerError, read_setup
 from rths_msgs_py.models.specimen import specimen_damping
 from rths_msgs_py.params import resolve
+from rths_substructure.dynamics.fe_structure import FeModelError, FeStructure
 from rths_substructure.dynamics.frame_cases import FrameCase, load_frame_case
 from rths_substructure.dynamics.frame_files import load_frame
 from rths_substructure.dynamics.ground_motion import GroundMotion, blwn_motion, record_motion
 from rths_substructure.dynamics.integrators import INTEGRATORS, IntegrationError
+from rths_substructure.dynamics.marths_frame import (
+    MarthsSubstructure,
+    marths_ground_motion,
+    marths_structure,
+)
 from rths_substructure.dynamics.partitioned import (
     PartitionedLoop,
     PartitionedSubstructure,
+    PartitionError,
     ground_motion,
     reference_specimen_force,
     reference_states,
@@ -219,7 +228,40 @@ class PartitionedPlan:
         )
 
 
-TestPlan = SignalPlan | StructurePlan | PartitionedPlan
+@dataclass(frozen=True, kw_only=True)
+class MarthsPlan:
+    """A maRTHS-mode test: the benchmark's frame, its setup and ground motion.
+
+    Attributes:
+        structure: The reference structure (the numerical substructure is it less the bay).
+        coupler: The experimental setup between the interface pose and the strokes.
+        ground_accel: Ground acceleration per step (m/s^2, scaled).
+
+    """
+
+    structure: FeStructure
+    coupler: Coupler
+    ground_accel: FloatArray
+    rate_hz: float
+    band_hz: tuple[float, float]
+    description: dict[str, Any]
+
+    @property
+    def steps(self) -> int:
+        """Number of loop steps."""
+        return int(self.ground_accel.size)
+
+    def substructure(self) -> MarthsSubstructure:
+        """A fresh numerical substructure at rest, with the reference beside it."""
+        return MarthsSubstructure(
+            reference=self.structure,
+            coupler=self.coupler,
+            ground_accel=self.ground_accel,
+            rate_hz=self.rate_hz,
+        )
+
+
+TestPlan = SignalPlan | StructurePlan | PartitionedPlan | MarthsPlan
 
 
 def plan_ground_motion(values: Mapping[str, Any], *, base_dir: Path | None = None) -> GroundMotion:
@@ -443,6 +485,54 @@ def _partitioned_opensees(path: Path, case: FrameCase) -> OpenSeesModel:
     return model
 
 
+def plan_marths(given: Mapping[str, Any], *, base_dir: Path | None = None) -> MarthsPlan:
+    """Build a maRTHS-mode test (the frame, the coupler, the ground motion).
+
+    Raises:
+        SubstructureConfigError: A missing file or a field that cannot be used (named).
+
+    """
+    values = resolve(PARAMETERS, given)
+    files = {}
+    for name in ('marths.structure_file', 'marths.setup_file', 'marths.ground_file'):
+        raw = str(values[name])
+        if not raw:
+            msg = f'{name}: required in marths mode'
+            raise SubstructureConfigError(msg)
+        files[name] = resolve_path(raw, base_dir)
+    rate = float(values['loop_rate_hz'])
+    scale = float(values['marths.ground_scale'])
+    if scale <= 0:
+        msg = f'marths.ground_scale: must be positive, got {scale!r}'
+        raise SubstructureConfigError(msg)
+    try:
+        structure = marths_structure(files['marths.structure_file'])
+        coupler = read_setup(files['marths.setup_file'])
+        accel = marths_ground_motion(
+            files['marths.ground_file'],
+            scale=scale,
+            rate_hz=rate,
+            duration_s=float(values['ground.max_duration_s']),
+        )
+    except (FeModelError, CouplerError, PartitionError) as err:
+        raise SubstructureConfigError(str(err)) from None
+    return MarthsPlan(
+        structure=structure,
+        coupler=coupler,
+        ground_accel=accel,
+        rate_hz=rate,
+        band_hz=occupied_band(accel, rate),
+        description={
+            'source': 'marths',
+            'structure_file': str(files['marths.structure_file']),
+            'setup_file': str(files['marths.setup_file']),
+            'ground_file': str(files['marths.ground_file']),
+            'ground_scale': scale,
+            'duration_s': accel.size / rate,
+        },
+    )
+
+
 def plan_test(given: Mapping[str, Any], *, base_dir: Path | None = None) -> TestPlan:
     """The test the substructure's parameters describe, by ``mode``."""
     values = resolve(PARAMETERS, given)
@@ -452,4 +542,6 @@ def plan_test(given: Mapping[str, Any], *, base_dir: Path | None = None) -> Test
         return plan_opensees(values, base_dir=base_dir)
     if values['mode'] == 'partitioned':
         return plan_partitioned(values, base_dir=base_dir)
+    if values['mode'] == 'marths':
+        return plan_marths(values, base_dir=base_dir)
     return plan_signal(values, base_dir=base_dir)

@@ -10,7 +10,8 @@ channel, by least squares on a frequency grid up to the cut-off ``fc``::
 Column ``j`` of ``P G`` depends only on column ``j`` of ``G``, so the problem splits into one
 equality-constrained least-squares problem per column, solved through its KKT system. The
 commands a target sequence gives are then ``u_k = sum_m G_m r_{k-m}``
-(:class:`MimoFirFilter`).
+(:class:`MimoFirFilter`). A design is kept in a design file (:func:`write_mimo_design`,
+:func:`read_mimo_design`), which the ``compensator`` node runs (``mimo.design_file``).
 """
 
 from __future__ import annotations
@@ -18,12 +19,16 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
+import yaml
 
 from rths_msgs_py.arrays import ComplexArray, FloatArray
 from rths_msgs_py.errors import RthsError
+from rths_msgs_py.files import read_mapping
 
 __all__ = [
     'MimoFirDesign',
@@ -31,8 +36,13 @@ __all__ = [
     'MimoFirFilter',
     'design_grids',
     'design_mimo_fir',
+    'read_mimo_design',
     'square_responses',
+    'write_mimo_design',
 ]
+
+MIMO_FIR_TYPE = 'mimo_fir'
+"""The ``type`` of a MIMO FIR design file."""
 
 GRID_PER_HZ = 8
 """Design frequencies per hertz of the passband."""
@@ -236,3 +246,77 @@ class MimoFirFilter:
             for j in range(taps.shape[2]):
                 out[:, i] += np.convolve(r[:, j], taps[:, i, j])[:steps]
         return out
+
+
+def write_mimo_design(path: Path, design: MimoFirDesign) -> None:
+    """Write a MIMO FIR design file (YAML): type, rate, cut-off, its error, the taps.
+
+    ``taps[k][i][j]`` is entry ``(i, j)`` of ``G_k``: command ``i``'s tap ``k`` on target ``j``.
+    """
+    path.parent.mkdir(parents=True, exist_ok=True)
+    doc: dict[str, Any] = {
+        'type': MIMO_FIR_TYPE,
+        'rate_hz': float(design.rate_hz),
+        'fc_hz': float(design.fc_hz),
+        'passband_error': float(design.passband_error),
+        'channels': int(design.taps.shape[1]),
+        'taps': design.taps.tolist(),
+    }
+    path.write_text(yaml.safe_dump(doc, sort_keys=False), encoding='utf-8')
+
+
+def read_mimo_design(path: Path, *, rate_hz: float, channels: int | None = None) -> MimoFirDesign:
+    """Read and check a MIMO FIR design file.
+
+    Args:
+        path: The design file (:func:`write_mimo_design`'s form).
+        rate_hz: The loop rate it must be designed for.
+        channels: The number of actuators it must drive (``None``: any).
+
+    Raises:
+        MimoFirError: Missing file, or a field (named) that is missing, not numbers, of the
+            wrong shape, not finite, for another rate or another number of channels.
+
+    """
+    doc = read_mapping(
+        path,
+        error=MimoFirError,
+        missing='mimo.design_file: no such file: {path}',
+        shape=f'a mapping with type: {MIMO_FIR_TYPE}, rate_hz, fc_hz, taps',
+    )
+    if doc.get('type') != MIMO_FIR_TYPE:
+        msg = f'{path}: type: expected {MIMO_FIR_TYPE!r}, got {doc.get("type")!r}'
+        raise MimoFirError(msg)
+    numbers = {}
+    for name in ('rate_hz', 'fc_hz', 'passband_error'):
+        value = doc.get(name, math.nan if name == 'passband_error' else None)
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            msg = f'{path}: {name}: expected a number, got {value!r}'
+            raise MimoFirError(msg)
+        numbers[name] = float(value)
+    if abs(numbers['rate_hz'] - rate_hz) > 1e-9 * rate_hz:
+        msg = (
+            f'{path}: rate_hz: designed for {numbers["rate_hz"]:g} Hz, the loop runs at '
+            f'{rate_hz:g} Hz'
+        )
+        raise MimoFirError(msg)
+    try:
+        taps = np.asarray(doc.get('taps'), dtype=float)
+    except (TypeError, ValueError):
+        msg = f'{path}: taps: expected a list of square matrices of numbers'
+        raise MimoFirError(msg) from None
+    if taps.ndim != 3 or taps.shape[0] < 1 or taps.shape[1] != taps.shape[2]:
+        msg = f'{path}: taps: expected a list of square matrices, got shape {taps.shape}'
+        raise MimoFirError(msg)
+    if not np.all(np.isfinite(taps)):
+        msg = f'{path}: taps: must be finite'
+        raise MimoFirError(msg)
+    if channels is not None and taps.shape[1] != channels:
+        msg = f'{path}: taps: {taps.shape[1]} channels, the test has {channels} actuators'
+        raise MimoFirError(msg)
+    return MimoFirDesign(
+        taps=taps,
+        rate_hz=numbers['rate_hz'],
+        fc_hz=numbers['fc_hz'],
+        passband_error=numbers['passband_error'],
+    )

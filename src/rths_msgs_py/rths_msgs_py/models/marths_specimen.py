@@ -24,7 +24,11 @@ import numpy as np
 
 from rths_msgs_py.arrays import FloatArray
 
-__all__ = ['BAY_SPECIMEN', 'BayForces', 'BaySpecimen', 'bay_specimen']
+__all__ = ['BAY_SPECIMEN', 'INTERFACE_JOINTS', 'BayForces', 'BaySpecimen', 'bay_specimen']
+
+INTERFACE_JOINTS = ('5.Ux', '7.Ry', '6.Ry')
+"""The reference's DOFs the forces ``(f_1, -f_2, -f_3)`` act on, as its joint table names them:
+the first floor's translation, joint 7's and joint 6's rotations (clockwise)."""
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -12,6 +12,9 @@ With ``S(a, b) = std(a - b) / std(b) 100`` (the sample standard deviation, mean 
 * J7, J9 (%): ``S`` and ``P`` of that estimate against the reference structure's;
 * J8, J10 (%), for the second and third storeys' translation and rotation: ``S`` and ``P`` of
   the numerical substructure's against the reference's.
+
+A run through the node graph (``marths`` mode) gives the same signals from its bag
+(:func:`recorded_signals`).
 """
 
 from __future__ import annotations
@@ -23,9 +26,26 @@ import numpy as np
 import numpy.typing as npt
 
 from rths_msgs_py.arrays import FloatArray
+from rths_msgs_py.contract import (
+    TOPIC_COMMAND,
+    TOPIC_DESIRED,
+    TOPIC_FLOORS,
+    TOPIC_MEASURED,
+    ContractError,
+    actuator_joint_names,
+)
 from rths_msgs_py.errors import RthsError
+from rths_msgs_py.models.marths_specimen import INTERFACE_JOINTS
+from rths_substructure.dynamics.marths_frame import RECORDED_DOFS, REFERENCE_PREFIX
+from rths_substructure.recording.recorded_run import RecordedRun
 
-__all__ = ['MarthsCriteria', 'MarthsCriteriaError', 'find_delay', 'marths_criteria']
+__all__ = [
+    'MarthsCriteria',
+    'MarthsCriteriaError',
+    'find_delay',
+    'marths_criteria',
+    'recorded_signals',
+]
 
 CORRELATION_FLOOR = 1e-12
 """Below this normalised correlation a delay is set to 0 (``finddelay``'s round-off guard)."""
@@ -168,3 +188,47 @@ def _four(measure: Measure, a: FloatArray, b: FloatArray) -> tuple[float, float,
     first, second = _two(measure, a[:, :2], b[:, :2])
     third, fourth = _two(measure, a[:, 2:], b[:, 2:])
     return first, second, third, fourth
+
+
+def recorded_signals(run: RecordedRun) -> dict[str, FloatArray]:
+    """The criteria's signals of a ``marths``-mode run from its bag, on its step grid.
+
+    The targets, commands and measured strokes (mm) from the loop topics; the estimated pose
+    and the interface forces from the measurement (the specimen's displacement at the
+    interface DOFs is the pose the controller estimated); the numerical substructure's and the
+    reference's interface and storeys from ``/rths/floors``. ``nan`` where a step is missing.
+
+    Raises:
+        MarthsCriteriaError: Not a multi-actuator run, or a topic or joint missing (named).
+
+    """
+    if not run.multi_axial:
+        msg = f'{run.path}: not a maRTHS run (substructure mode {run.run_info.get("mode")!r})'
+        raise MarthsCriteriaError(msg)
+    n = run.steps_run
+    for topic in (TOPIC_DESIRED, TOPIC_COMMAND, TOPIC_MEASURED, TOPIC_FLOORS):
+        if topic not in run.channels:
+            msg = f'{run.path}: {topic}: no message recorded'
+            raise MarthsCriteriaError(msg)
+    grid = {topic: series.on_grid(n) for topic, series in run.channels.items()}
+    actuators = actuator_joint_names(int(run.run_info.get('channels', 2)))
+    try:
+        measured = grid[TOPIC_MEASURED]
+        specimen = measured.columns(INTERFACE_JOINTS[:2])
+        floors = grid[TOPIC_FLOORS]
+        numerical = floors.columns(RECORDED_DOFS)
+        reference = floors.columns([REFERENCE_PREFIX + dof for dof in RECORDED_DOFS])
+        return {
+            'target_mm': 1000.0 * grid[TOPIC_DESIRED].columns(actuators),
+            'command_mm': 1000.0 * grid[TOPIC_COMMAND].columns(actuators),
+            'measured_mm': 1000.0 * measured.columns(actuators),
+            'estimate': np.column_stack([1000.0 * specimen[:, 0], -specimen[:, 1]]),
+            'forces': measured.columns(INTERFACE_JOINTS, 'effort'),
+            'numerical': np.column_stack([1000.0 * numerical[:, 0], -numerical[:, 1]]),
+            'reference': np.column_stack([1000.0 * reference[:, 0], -reference[:, 1]]),
+            'numerical_storeys': numerical[:, 2:],
+            'reference_storeys': reference[:, 2:],
+        }
+    except ContractError as err:
+        msg = f'{run.path}: {err}'
+        raise MarthsCriteriaError(msg) from None

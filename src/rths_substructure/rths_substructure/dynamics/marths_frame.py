@@ -23,7 +23,9 @@ from pathlib import Path
 import numpy as np
 
 from rths_msgs_py.arrays import FloatArray
+from rths_msgs_py.contract import ChannelSample
 from rths_msgs_py.models.coupler import Coupler
+from rths_msgs_py.models.marths_specimen import INTERFACE_JOINTS
 from rths_substructure.dynamics.fe_structure import (
     FeModelError,
     FePart,
@@ -32,42 +34,64 @@ from rths_substructure.dynamics.fe_structure import (
     load_fe_structure,
     rayleigh_coefficients,
 )
+from rths_substructure.dynamics.partitioned import ground_motion
 
 __all__ = [
     'FLOOR_DOFS',
     'INTERFACE_DOFS',
     'INTERFACE_ORDER',
+    'RECORDED_DOFS',
+    'REFERENCE_PREFIX',
     'MarthsStep',
     'MarthsSubstructure',
+    'benchmark_pose',
     'ideal_bay',
+    'marths_ground_motion',
     'marths_numerical',
     'marths_reference',
+    'marths_structure',
 ]
 
 EQUATIONS = 29
 
-INTERFACE_DOFS = {'x': '5.Ux', 'theta': '7.Ry', 'theta_2': '6.Ry'}
-"""The first floor's translation (equation 27), the controlled joint 7's rotation (21) and the
-other top joint 6's (29); SAP2000's ``Ry`` is clockwise, the benchmark's rotation ``-Ry``."""
-
 INTERFACE_ORDER = ('x', 'theta', 'theta_2')
 """The order of the interface DOFs' restoring forces (the specimen's ``F_x, M_7, M_6``)."""
+
+INTERFACE_DOFS = dict(zip(INTERFACE_ORDER, INTERFACE_JOINTS, strict=True))
+"""The first floor's translation (equation 27), the controlled joint 7's rotation (21) and the
+other top joint 6's (29); SAP2000's ``Ry`` is clockwise, the benchmark's rotation ``-Ry``."""
 
 FLOOR_DOFS = {'x2': '9.Ux', 'theta2': '12.Ry', 'x3': '13.Ux', 'theta3': '16.Ry'}
 """The upper storeys' responses the criteria read (equations 26, 22, 13 and 3)."""
 
 
 def marths_reference(config_dir: Path) -> FeStructure:
-    """The reference structure, ``config_dir/marths/structure.yaml`` (29 equations, SI).
+    """The reference structure, ``config_dir/marths/structure.yaml`` (:func:`marths_structure`).
 
     Raises:
         FeModelError: A structure file, matrix file or joint table that cannot be used.
 
     """
-    structure = load_fe_structure(config_dir / 'marths' / 'structure.yaml')
+    return marths_structure(config_dir / 'marths' / 'structure.yaml')
+
+
+def marths_structure(path: Path) -> FeStructure:
+    """The reference structure a structure file describes (29 equations, SI).
+
+    Raises:
+        FeModelError: A structure file, matrix file or joint table that cannot be used, or a
+            structure that is not the benchmark's 29 equations with its interface and storey
+            DOFs (:data:`INTERFACE_DOFS`, :data:`FLOOR_DOFS`).
+
+    """
+    structure = load_fe_structure(path)
     if structure.size != EQUATIONS:
-        msg = f'{config_dir / "marths"}: the reference has {structure.size} equations, not 29'
+        msg = f'{path}: the reference has {structure.size} equations, not {EQUATIONS}'
         raise FeModelError(msg)
+    for dof in (*INTERFACE_DOFS.values(), *FLOOR_DOFS.values()):
+        if dof not in structure.labels:
+            msg = f'{path}: joints: no DOF {dof!r} (the interface and the storeys are read there)'
+            raise FeModelError(msg)
     return structure
 
 
@@ -114,25 +138,81 @@ def marths_numerical(reference: FeStructure) -> FeStructure:
     return reference.less(ideal_bay(), mass_dofs=(INTERFACE_DOFS['x'],))
 
 
+def marths_ground_motion(
+    path: Path, *, scale: float, rate_hz: float, duration_s: float = 0.0
+) -> FloatArray:
+    """A record's ground acceleration (m/s^2) at the loop rate, scaled, cut to ``duration_s``.
+
+    ``duration_s`` 0: the whole record; otherwise its first ``duration_s`` (two steps at least).
+
+    Raises:
+        PartitionError: A record that cannot be read, or a bad scale or rate.
+
+    """
+    accel = ground_motion(path, scale=scale, rate_hz=rate_hz)
+    if duration_s:
+        accel = accel[: max(2, round(duration_s * rate_hz))]
+    return accel
+
+
+RECORDED_DOFS = (INTERFACE_DOFS['x'], INTERFACE_DOFS['theta'], *FLOOR_DOFS.values())
+"""The DOFs a step records (:meth:`MarthsStep.record`): the interface's, then the storeys'."""
+REFERENCE_PREFIX = 'reference.'
+"""The reference structure's DOFs in a step's record are named ``reference.<DOF>``."""
+
+
+def benchmark_pose(dofs: FloatArray) -> tuple[float, float]:
+    """``(x mm, theta rad counter-clockwise)`` of the recorded DOFs (:data:`RECORDED_DOFS`)."""
+    return 1000.0 * float(dofs[0]), -float(dofs[1])
+
+
 @dataclass(frozen=True, kw_only=True)
 class MarthsStep:
     """One step of the numerical substructure and the reference beside it.
 
     Attributes:
         target_mm: Each actuator's target stroke (mm): the interface pose through the coupler.
-        numerical: The numerical substructure's interface ``(x mm, theta rad)``, the rotation
-            counter-clockwise (the benchmark's).
-        reference: The reference structure's, likewise.
-        numerical_storeys: Its upper storeys' responses (:data:`FLOOR_DOFS`, SI, FE signs).
-        reference_storeys: The reference's.
+        numerical_dofs: The numerical substructure's displacements at :data:`RECORDED_DOFS`
+            (SI, the reference's signs: ``Ry`` clockwise).
+        reference_dofs: The reference structure's, likewise.
 
     """
 
     target_mm: FloatArray
-    numerical: tuple[float, float]
-    reference: tuple[float, float]
-    numerical_storeys: FloatArray
-    reference_storeys: FloatArray
+    numerical_dofs: FloatArray
+    reference_dofs: FloatArray
+
+    @property
+    def numerical(self) -> tuple[float, float]:
+        """The numerical substructure's interface ``(x mm, theta rad counter-clockwise)``."""
+        return benchmark_pose(self.numerical_dofs)
+
+    @property
+    def reference(self) -> tuple[float, float]:
+        """The reference structure's, likewise."""
+        return benchmark_pose(self.reference_dofs)
+
+    @property
+    def numerical_storeys(self) -> FloatArray:
+        """The numerical substructure's upper storeys (:data:`FLOOR_DOFS`, SI, FE signs)."""
+        return self.numerical_dofs[2:]
+
+    @property
+    def reference_storeys(self) -> FloatArray:
+        """The reference's upper storeys, likewise."""
+        return self.reference_dofs[2:]
+
+    def record(self, step: int) -> ChannelSample:
+        """The step's ``/rths/floors`` message: a joint per recorded DOF, numerical then reference.
+
+        The joints are :data:`RECORDED_DOFS` and the same with :data:`REFERENCE_PREFIX`; the
+        displacements in ``position`` (SI, the reference's signs).
+        """
+        return ChannelSample(
+            step=step,
+            names=(*RECORDED_DOFS, *(REFERENCE_PREFIX + dof for dof in RECORDED_DOFS)),
+            position=(*self.numerical_dofs.tolist(), *self.reference_dofs.tolist()),
+        )
 
 
 class MarthsSubstructure:
@@ -165,7 +245,8 @@ class MarthsSubstructure:
         self._coupler = coupler
         self._accel = np.asarray(ground_accel, dtype=float)
         self._interface = [numerical.index(INTERFACE_DOFS[k]) for k in INTERFACE_ORDER]
-        self._storeys = [numerical.index(FLOOR_DOFS[k]) for k in FLOOR_DOFS]
+        self._recorded = [numerical.index(dof) for dof in RECORDED_DOFS]
+        self._reference_recorded = [reference.index(dof) for dof in RECORDED_DOFS]
         self._force = np.zeros(numerical.size)
         self._step = 0
 
@@ -190,8 +271,6 @@ class MarthsSubstructure:
         self._step += 1
         return MarthsStep(
             target_mm=target,
-            numerical=(1000.0 * u[x], -u[theta]),
-            reference=(1000.0 * r[x], -r[theta]),
-            numerical_storeys=u[self._storeys],
-            reference_storeys=r[self._storeys],
+            numerical_dofs=u[self._recorded],
+            reference_dofs=r[self._reference_recorded],
         )

@@ -17,7 +17,13 @@ import numpy as np
 
 from rths_actuator_sim.limits import COMMAND_VELOCITY_WINDOW_S
 from rths_substructure.dynamics.signals import SampleArray, SignalSamples, blocks_of
-from rths_substructure.plans import PartitionedPlan, SignalPlan, StructurePlan, TestPlan
+from rths_substructure.plans import (
+    MarthsPlan,
+    PartitionedPlan,
+    SignalPlan,
+    StructurePlan,
+    TestPlan,
+)
 
 MARGINS: dict[str, float] = {'displacement_m': 3.0, 'velocity_m_s': 10.0, 'step_m': 10.0}
 """Each limit as a multiple of the planned motion's peak. A compensator's command leads and
@@ -76,8 +82,8 @@ def derived_command_limits(plan: TestPlan, given: dict[str, Any]) -> dict[str, f
         Only the derived values (what the file sets is kept as it is).
 
     """
-    if not given.get('command_limits.enabled', True):
-        return {}
+    if not given.get('command_limits.enabled', True) or isinstance(plan, MarthsPlan):
+        return {}  # (the maRTHS test bed has no command limits of its own)
     unset = [n for n in MARGINS if not float(given.get(f'command_limits.{n}', 0.0))]
     if not unset:
         return {}

@@ -17,8 +17,9 @@ from functools import cached_property
 from pathlib import Path
 from typing import Any, TypeVar
 
+from rths_actuator_sim.multi_axial import MarthsTestBed
+from rths_actuator_sim.parameters import MARTHS_PLANT, build_actuator, build_simulator
 from rths_actuator_sim.parameters import PARAMETERS as ACTUATOR_PARAMETERS
-from rths_actuator_sim.parameters import build_simulator
 from rths_actuator_sim.simulator import ActuatorSimulator
 from rths_compensator.design.compensator_design import CompensatorDesign
 from rths_compensator.parameters import (
@@ -33,7 +34,7 @@ from rths_msgs_py.params import ParameterSpec, ParameterValue, resolve
 from rths_substructure.experiment.command_limits import derived_command_limits
 from rths_substructure.experiment.in_process import LoopRecord, run_structure, run_tracking
 from rths_substructure.parameters import PARAMETERS as SUBSTRUCTURE_PARAMETERS
-from rths_substructure.plans import SignalPlan, TestPlan, plan_test
+from rths_substructure.plans import MarthsPlan, SignalPlan, TestPlan, plan_test
 from rths_substructure.recording.bag import RECORDER_PARAMETERS
 
 
@@ -70,7 +71,8 @@ class Experiment:
     path: Path
     parameters: dict[str, dict[str, Any]]
     plan: TestPlan
-    actuator: ActuatorSimulator
+    actuator_core: ActuatorSimulator | MarthsTestBed
+    """What the actuator node runs: one simulated actuator, or the maRTHS test bed."""
     tool: dict[str, Any]
     derived: dict[str, dict[str, Any]] = field(default_factory=dict)
     """Parameters the file leaves unset that rths derives from this test (the command limits):
@@ -84,6 +86,22 @@ class Experiment:
     def rate_hz(self) -> float:
         """The loop rate."""
         return self.plan.rate_hz
+
+    @property
+    def actuator(self) -> ActuatorSimulator:
+        """The simulated actuator of a single-actuator test.
+
+        Raises:
+            ExperimentError: A multi-axial test (its actuator is the maRTHS test bed).
+
+        """
+        if isinstance(self.actuator_core, MarthsTestBed):
+            msg = (
+                f'{self.path}: actuator_sim.plant: marths is a multi-axial test bed; this needs '
+                'a single-actuator test'
+            )
+            raise ExperimentError(msg)
+        return self.actuator_core
 
     @cached_property
     def compensator(self) -> CompensatorDesign:
@@ -126,6 +144,12 @@ class Experiment:
         test is simulated whole where it can be, unless ``whole_record`` is off
         (:func:`~rths_substructure.experiment.in_process.run_tracking`).
         """
+        if isinstance(self.plan, MarthsPlan):
+            msg = (
+                f'{self.path}: a maRTHS test runs in process with rths marths (the benchmark '
+                'loop and its criteria), through the node graph with rths marths --graph'
+            )
+            raise ExperimentError(msg)
         actuator = build_simulator(
             self.parameters['actuator_sim'] | self.derived.get('actuator_sim', {}),
             base_dir=self.path.parent,
@@ -281,16 +305,57 @@ def load_experiment(path: Path) -> Experiment:
     )  # the design itself is made when it is first needed (Experiment.compensator)
     derived = {'actuator_sim': derived_command_limits(plan, checked['actuator_sim'])}
     actuator = _checked(
-        path, 'actuator_sim', lambda: build_simulator(checked['actuator_sim'], base_dir=base)
+        path, 'actuator_sim', lambda: build_actuator(checked['actuator_sim'], base_dir=base)
     )
+    _check_multi_axial(path, plan, actuator, checked['compensator'])
     return Experiment(
         path=path,
         parameters=checked,
         plan=plan,
-        actuator=actuator,
+        actuator_core=actuator,
         tool=read_tool_section(path),
         derived=derived,
     )
+
+
+def _check_multi_axial(
+    path: Path,
+    plan: TestPlan,
+    actuator: ActuatorSimulator | MarthsTestBed,
+    compensator: Mapping[str, Any],
+) -> None:
+    """A maRTHS test on every node or on none, with one setup and one channel count.
+
+    Raises:
+        ExperimentError: The substructure in marths mode without the test bed or the other
+            way round, the two setups differing, or the compensator's ``channels`` not the
+            actuators'.
+
+    """
+    marths = isinstance(plan, MarthsPlan)
+    if marths != isinstance(actuator, MarthsTestBed):
+        msg = (
+            f'{path}: actuator_sim.plant: a maRTHS test (substructure.mode marths) needs plant '
+            f'{MARTHS_PLANT}, and plant {MARTHS_PLANT} needs substructure.mode marths'
+        )
+        raise ExperimentError(msg)
+    if (
+        isinstance(plan, MarthsPlan)
+        and isinstance(actuator, MarthsTestBed)
+        and plan.coupler != actuator.coupler
+    ):
+        msg = (
+            f'{path}: actuator_sim.marths.setup_file: another setup than the substructure '
+            f'one ({actuator.coupler} against {plan.coupler})'
+        )
+        raise ExperimentError(msg)
+    channels = actuator.channels if isinstance(actuator, MarthsTestBed) else 1
+    if int(compensator.get('channels', 1)) != channels:
+        msg = (
+            f'{path}: compensator.channels: the test has {channels} actuator(s), the compensator '
+            f'is set for {compensator.get("channels", 1)}'
+        )
+        raise ExperimentError(msg)
 
 
 def require_test(experiment: Experiment) -> None:

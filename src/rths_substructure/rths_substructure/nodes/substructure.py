@@ -6,7 +6,14 @@ In ``signal`` mode it plays a desired displacement (:mod:`rths_substructure.dyna
 integration and gives the next desired displacement, and the reference simulation's interface
 response goes out on ``/rths/reference`` beside it, for the record. ``partitioned`` mode is the
 same for a frame of M, K, C (the vRTHS benchmark, :mod:`rths_substructure.dynamics.partitioned`),
-and every floor's displacement, numerical and reference, goes out on ``/rths/floors``.
+and every floor's displacement, numerical and reference, goes out on ``/rths/floors``. In
+``marths`` mode it is the maRTHS benchmark's numerical substructure
+(:class:`~rths_substructure.dynamics.marths_frame.MarthsSubstructure`) with two actuators: its
+loop messages carry a joint per actuator (:class:`~rths_msgs_py.contract.ChannelSample`), the
+measurement of step ``k`` (sampled at its start, the interface forces with it) closes step
+``k``'s integration, whose targets go out as step ``k``'s desired displacements; step 0 waits
+for the actuator's first measurement and the run ends on the measurement after the last step.
+The recorded DOFs, numerical and reference, go out on ``/rths/floors``.
 
 In lock-step it sends step ``k + 1`` only after step ``k``'s measurement arrived, so nothing is
 dropped and the run through DDS performs exactly the in-process arithmetic. With
@@ -32,6 +39,7 @@ measurement timeout, progress, diagnostics) and the status topics.
 
 from __future__ import annotations
 
+import math
 import sys
 import threading
 import time
@@ -53,14 +61,17 @@ from rths_msgs_py.contract import (
     TOPIC_REFERENCE,
     TOPIC_RUN_INFO,
     TOPIC_RUN_STATE,
+    ChannelSample,
     ContractError,
     FloorsSample,
     LoopSample,
     RecordsSample,
+    actuator_joint_names,
     new_run_id,
     run_state_payload,
 )
 from rths_msgs_py.errors import ExitCode
+from rths_msgs_py.models.marths_specimen import INTERFACE_JOINTS
 from rths_msgs_py.runtime.realtime import wait_until
 from rths_msgs_py.runtime.ros import (
     LATCHED_QOS,
@@ -75,12 +86,18 @@ from rths_msgs_py.runtime.ros import (
     watchdog_period_s,
 )
 from rths_msgs_py.runtime.ticker import Ticker
-from rths_msgs_py.runtime.wire import decode_loop_sample, encode_loop_sample
+from rths_msgs_py.runtime.wire import (
+    decode_channel_sample,
+    decode_loop_sample,
+    encode_channel_sample,
+    encode_loop_sample,
+)
 from rths_msgs_py.status import write_status
 from rths_substructure.dynamics.integrators import IntegrationError
+from rths_substructure.dynamics.marths_frame import MarthsSubstructure
 from rths_substructure.dynamics.signals import SamplePlayer
 from rths_substructure.parameters import PARAMETERS
-from rths_substructure.plans import PartitionedPlan, SignalPlan, plan_test
+from rths_substructure.plans import MarthsPlan, PartitionedPlan, SignalPlan, plan_test
 from rths_substructure.timing import LoopTiming
 
 SETTLE_S = 0.1
@@ -96,9 +113,16 @@ class SubstructureNode(Node):
         super().__init__('substructure')
         self._values = declare_parameters(self, PARAMETERS)
         self._plan = plan_test(self._values)
-        if not isinstance(self._plan, SignalPlan):  # its reference now, not at step 0
+        if not isinstance(self._plan, SignalPlan | MarthsPlan):  # its reference now, not at step 0
             _ = self._plan.reference
-        self._structure = None if isinstance(self._plan, SignalPlan) else self._plan.substructure()
+        self._marths: MarthsSubstructure | None = None
+        self._structure = None
+        if isinstance(self._plan, MarthsPlan):
+            self._marths = self._plan.substructure()
+            self._joints = actuator_joint_names(self._plan.coupler.channels)
+        elif not isinstance(self._plan, SignalPlan):
+            self._structure = self._plan.substructure()
+        self._marths_sent = False  # maRTHS: the targets of the step in flight went out
         self._desired = (  # read a block at a time: a long noise is made as it is played
             SamplePlayer(self._plan.source) if isinstance(self._plan, SignalPlan) else None
         )
@@ -130,7 +154,7 @@ class SubstructureNode(Node):
         )
         self._floors_pub = (
             loop.publisher(loop_node, TOPIC_FLOORS)
-            if isinstance(self._plan, PartitionedPlan)
+            if isinstance(self._plan, PartitionedPlan | MarthsPlan)
             else None
         )
         responses = getattr(self._structure, 'responses', None)
@@ -184,6 +208,7 @@ class SubstructureNode(Node):
             'pacing': self._values['pacing'],
             'signal': self._plan.description,
             'realtime': None if self._loop.in_force is None else self._loop.in_force.as_json(),
+            **({} if self._marths is None else {'channels': len(self._joints)}),
         }
 
     def _on_node_state(self, msg: String) -> None:
@@ -323,9 +348,12 @@ class SubstructureNode(Node):
             self._run_state_pub.publish(to_status(run_state_payload('running', step=0)))
             self.get_logger().info('all peers connected: starting')
             # Step 0 goes out from the loop thread, at its scheduling, as every other step
+            # (maRTHS: once the actuator's first measurement, which the running state asks
+            # for, has come)
             self._step = 0
             self._sent_at = time.monotonic()  # the measurement watchdog counts from here
-            self._loop.call_soon(self._send_first, on_error=self._on_loop_error)
+            if self._marths is None:
+                self._loop.call_soon(self._send_first, on_error=self._on_loop_error)
             # From here no timer of the executor ticks: the watchdogs have threads of their own
             self._timer.cancel()
             self._watchdog.start()
@@ -402,6 +430,9 @@ class SubstructureNode(Node):
                 self._take_measurement(data, now)
 
     def _take_measurement(self, data: bytes, now: float) -> None:
+        if self._marths is not None:
+            self._take_channel_measurement(data, now)
+            return
         try:
             sample = decode_loop_sample(data, self._rate_hz)
         except ContractError as err:
@@ -431,6 +462,60 @@ class SubstructureNode(Node):
             self._send(sample.step + 1)
         else:
             self._finish('finished', ExitCode.OK, '')
+
+    def _take_channel_measurement(self, data: bytes, now: float) -> None:
+        """maRTHS: the measurement at the start of a step closes it and sends its targets."""
+        try:
+            sample = decode_channel_sample(data, self._rate_hz)
+            forces = sample.efforts(INTERFACE_JOINTS)
+        except ContractError as err:
+            self._abort(f'measurement refused: {err}')
+            return
+        if self._marths_sent and sample.step == self._step + 1:
+            # step k's answer came: step k is done
+            late = self._timing.received_at(self._step, now)
+            if self._realtime and late and self._timing.consecutive_misses > self._max_misses:
+                self._step += 1
+                self._abort(
+                    f'{self._timing.consecutive_misses} steps in a row missed their deadline '
+                    f'(real-time pacing at {self._rate_hz:g} Hz)'
+                )
+                return
+            if sample.step == self._plan.steps:
+                self._finish('finished', ExitCode.OK, '')
+                return
+            self._step = sample.step
+            self._marths_sent = False
+        elif self._marths_sent or sample.step != self._step:
+            self.get_logger().warning(
+                f'measurement for step {sample.step} while step {self._step} is in flight: ignored'
+            )
+            return
+        self._send_targets(self._step, forces)
+
+    def _send_targets(self, step: int, forces: tuple[float, ...]) -> None:
+        """maRTHS: close step ``step`` with the measured forces and send its targets."""
+        assert self._marths is not None
+        assert self._floors_pub is not None
+        if not all(math.isfinite(f) for f in forces):
+            self._abort(f'measured forces of step {step} are not finite: {forces}')
+            return
+        result = self._marths.step((forces[0], forces[1], forces[2]))
+        if not all(math.isfinite(t) for t in result.target_mm):
+            self._abort(f'the integration of step {step} became non-finite')
+            return
+        if self._realtime and self._timing.start is not None:
+            wait_until(self._timing.due(step), spin_s=self._spin_s)
+        self._sent_at = time.monotonic()
+        targets = tuple(float(t) / 1000.0 for t in result.target_mm)
+        self._desired_pub.publish(
+            encode_channel_sample(
+                ChannelSample(step=step, names=self._joints, position=targets), self._rate_hz
+            )
+        )
+        self._timing.sent_at(step, self._sent_at)
+        self._marths_sent = True
+        self._floors_pub.publish(encode_channel_sample(result.record(step), self._rate_hz))
 
     def _abort(self, reason: str) -> None:
         with self._lock:

@@ -31,6 +31,7 @@ from rths_msgs_py.contract import (
     TOPIC_RUN_INFO,
     TOPIC_RUN_STATE,
     TOPIC_TYPES,
+    ChannelSeries,
     ContractError,
     FloorsSample,
     LoopSeries,
@@ -42,7 +43,7 @@ from rths_msgs_py.contract import (
     records_sample_of,
 )
 from rths_msgs_py.files import mapping_field, number_field, whole_number_field
-from rths_msgs_py.runtime.wire import decode_loop_sample
+from rths_msgs_py.runtime.wire import decode_channel_sample, decode_loop_sample
 from rths_msgs_py.sampling import SamplingError, recorded_sampling
 from rths_substructure.recording.bag import TYPESTORE, StringMessage
 from rths_substructure.recording.salvage import (
@@ -70,6 +71,14 @@ class RecordedRun:
     records: list[RecordsSample] = field(default_factory=list, repr=False)
     node_states: list[dict[str, Any]] = field(default_factory=list)
     adaptations: list[dict[str, Any]] = field(default_factory=list)
+    channels: dict[str, ChannelSeries] = field(default_factory=dict, repr=False)
+    """A multi-actuator run's loop topics and ``/rths/floors`` (:class:`ChannelSeries`); empty
+    for a single-actuator run, whose loop topics are in :attr:`series`."""
+
+    @property
+    def multi_axial(self) -> bool:
+        """Whether the run is a multi-actuator one (the maRTHS benchmark's ``marths`` mode)."""
+        return self.run_info.get('mode') == MULTI_AXIAL_MODE
 
     @property
     def plant(self) -> str:
@@ -151,6 +160,47 @@ class RecordedRun:
         return end['state'] if end['state'] == 'finished' else f'aborted: {end.get("reason")}'
 
 
+MULTI_AXIAL_MODE = 'marths'
+"""The substructure's mode whose loop messages carry a joint per actuator."""
+
+
+class _ChannelColumns:
+    """One topic's channel messages, column by column (the joints fixed by the first)."""
+
+    def __init__(self, names: tuple[str, ...]) -> None:
+        from array import array
+
+        self.names = names
+        self.step: array[int] = array('q')
+        self.sent: array[int] = array('q')
+        self.position = [array('d') for _ in names]
+        self.effort = [array('d') for _ in names]
+
+    def add(self, raw: bytes, stamp: int, rate_hz: float) -> None:
+        sample = decode_channel_sample(raw, rate_hz)
+        if sample.names != self.names:
+            msg = f'joints {list(sample.names)} where the topic had {list(self.names)}'
+            raise ContractError(msg)
+        self.step.append(sample.step)
+        self.sent.append(stamp)
+        effort = sample.effort or (math.nan,) * len(self.names)
+        for column, value in zip(self.position, sample.position, strict=True):
+            column.append(value)
+        for column, value in zip(self.effort, effort, strict=True):
+            column.append(value)
+
+    def series(self) -> ChannelSeries:
+        def stacked(columns: list[Any]) -> np.ndarray:
+            return np.column_stack([np.frombuffer(c, dtype=np.float64) for c in columns])
+
+        return ChannelSeries(
+            names=self.names,
+            step=np.frombuffer(self.step, dtype=np.int64).copy(),
+            position=stacked(self.position),
+            effort=stacked(self.effort),
+        )
+
+
 def _run_info_fields(info: dict[str, Any]) -> float:
     """Check the run description's fields the analysis reads; the loop's rate.
 
@@ -200,6 +250,8 @@ class _Collected:
         }
         self.floors: list[FloorsSample] = []
         self.records: list[RecordsSample] = []
+        self.channels: dict[str, _ChannelColumns] = {}
+        self.multi_axial = False
         self.rate: float | None = None
         self.count = 0
         self.others = 0
@@ -217,6 +269,7 @@ class _Collected:
                 raise ContractError(msg) from None
             if topic == TOPIC_RUN_INFO and self.rate is None:
                 self.rate = _run_info_fields(self.status[topic][0])
+                self.multi_axial = self.status[topic][0].get('mode') == MULTI_AXIAL_MODE
                 early, self._early = self._early, []
                 for message in early:
                     self.add(*message)
@@ -226,6 +279,12 @@ class _Collected:
                 self._early.append((topic, stamp, raw))
                 return
             try:
+                if self.multi_axial and topic != TOPIC_RECORDS:
+                    if topic not in self.channels:
+                        names = decode_channel_sample(raw, self.rate).names
+                        self.channels[topic] = _ChannelColumns(names)
+                    self.channels[topic].add(raw, stamp, self.rate)
+                    return
                 if topic in (TOPIC_RECORDS, TOPIC_FLOORS):
                     state: Any = TYPESTORE.deserialize_cdr(raw, TOPIC_TYPES[topic])
                     fields = {
@@ -368,14 +427,26 @@ def read_run(path: Path) -> RecordedRun:
         for topic in collected.columns
         if topic in LOOP_TOPICS or collected.columns[topic][0]
     }
+    channels = {topic: columns.series() for topic, columns in collected.channels.items()}
+    loop_steps = {
+        t: channels[t].step if t in channels else series[t].step
+        for t in LOOP_TOPICS
+        if t in channels or not collected.multi_axial
+    }
     ends = [s for s in status[TOPIC_RUN_STATE] if s.get('state') in ('finished', 'aborted')]
     if ends:
         steps_run = int(ends[-1]['step'])
     else:  # interrupted: the steps that reached the bag on every loop topic
         steps_run = min(
-            int(series[t].step.max()) + 1 if series[t].step.size else 0 for t in LOOP_TOPICS
+            (int(steps.max()) + 1 if steps.size else 0 for steps in loop_steps.values()),
+            default=0,
         )
-    audits = {t: StepAudit.of(series[t].step, expected=steps_run) for t in LOOP_TOPICS}
+        if collected.multi_axial and TOPIC_MEASURED in loop_steps:  # its k: the start of k
+            steps_run = min(steps_run, max(0, int(loop_steps[TOPIC_MEASURED].max(initial=0))))
+    audits = {
+        t: StepAudit.of(loop_steps.get(t, np.zeros(0, dtype=np.int64)), expected=steps_run)
+        for t in LOOP_TOPICS
+    }
     return RecordedRun(
         path=path,
         run_info=info,
@@ -390,6 +461,7 @@ def read_run(path: Path) -> RecordedRun:
         records=collected.records,
         node_states=status[TOPIC_NODE_STATE],
         adaptations=status[TOPIC_ADAPTATION],
+        channels=channels,
     )
 
 

@@ -36,8 +36,11 @@ from rths_msgs_py.errors import RthsError
 from rths_msgs_py.models.coupler import Coupler, CouplerError, read_setup
 from rths_msgs_py.models.marths_plant import sensor_noise_std_mm, trial_plant
 from rths_substructure.analysis.marths_criteria import MarthsCriteria, marths_criteria
-from rths_substructure.dynamics.marths_frame import MarthsSubstructure, marths_reference
-from rths_substructure.dynamics.partitioned import ground_motion
+from rths_substructure.dynamics.marths_frame import (
+    MarthsSubstructure,
+    marths_ground_motion,
+    marths_reference,
+)
 
 __all__ = [
     'ChannelCompensator',
@@ -55,7 +58,6 @@ __all__ = [
     'marths_setup',
     'mimo_fir_for',
     'noise_floor_j2',
-    'noise_seed',
     'run_marths_trial',
     'volts',
 ]
@@ -145,16 +147,6 @@ class MarthsTrialResult:
         return row
 
 
-def noise_seed(spec: MarthsTrial) -> int | list[int]:
-    """The sensor noise's seed: ``noise_seed`` for the nominal trial, then one per trial.
-
-    The nominal trial's is ``noise_seed`` (the benchmark's 123); an uncertain trial's
-    ``[noise_seed, seed, trial]``, so that each has its own noise (the benchmark draws a
-    clock-based seed there).
-    """
-    return spec.noise_seed if spec.trial == 1 else [spec.noise_seed, spec.seed, spec.trial]
-
-
 def volts(command_mm: FloatArray) -> FloatArray:
     """The commands (mm, ``(steps, 2)``) as the benchmark's servo-valve volts."""
     out = np.empty_like(command_mm)
@@ -190,10 +182,9 @@ def ground_acceleration(spec: MarthsTrial, data_dir: Path) -> FloatArray:
         msg = f'--scale: must be a positive number, got {spec.scale!r}'
         raise MarthsError(msg)
     path = data_dir / 'ground_motions' / 'vrths' / f'{spec.record}_accel_unscaled.csv'
-    accel = ground_motion(path, scale=spec.scale, rate_hz=spec.rate_hz)
-    if spec.duration_s:
-        accel = accel[: max(2, round(spec.duration_s * spec.rate_hz))]
-    return accel
+    return marths_ground_motion(
+        path, scale=spec.scale, rate_hz=spec.rate_hz, duration_s=spec.duration_s
+    )
 
 
 class ChannelCompensator(Protocol):
@@ -236,7 +227,7 @@ def marths_loop(
             trial=spec.trial,
             seed=spec.seed,
             rate_hz=spec.rate_hz,
-            noise_seed=noise_seed(spec) if spec.noise else None,
+            noise_seed=spec.noise_seed if spec.noise else None,
         )
     except TestBedError as err:
         raise MarthsError(str(err)) from None
