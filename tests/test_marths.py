@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 import pytest
+import yaml
 from scipy.signal import cont2discrete
 
 from rths_msgs_py.models.coupler import MARTHS_COUPLER, Coupler, CouplerError
@@ -800,3 +801,95 @@ def test_a_labs_own_structure_file_gives_the_same_structure_with_its_own_damping
         (lab / 'bad.yaml').write_text(text)
         with pytest.raises(FeModelError, match=field):
             load_fe_structure(lab / 'bad.yaml')
+
+
+def test_a_mimo_fir_design_file_round_trips_and_a_bad_one_names_its_field(tmp_path):
+    from rths_compensator.design.mimo_fir import (
+        MimoFirError,
+        design_mimo_fir,
+        read_mimo_design,
+        write_mimo_design,
+    )
+
+    plant = NOMINAL.discretise(rate_hz=1024.0)
+    design = design_mimo_fir(plant.frequency_response, n_taps=16, fc_hz=15.0, rate_hz=1024.0)
+    path = tmp_path / 'mimo_fir.yaml'
+    write_mimo_design(path, design)
+    back = read_mimo_design(path, rate_hz=1024.0, channels=2)
+    np.testing.assert_array_equal(back.taps, design.taps)
+    assert (back.fc_hz, back.passband_error) == (design.fc_hz, design.passband_error)
+    with pytest.raises(MimoFirError, match='rate_hz: designed for 1024 Hz, the loop runs at 2048'):
+        read_mimo_design(path, rate_hz=2048.0)
+    with pytest.raises(MimoFirError, match='taps: 2 channels, the test has 3 actuators'):
+        read_mimo_design(path, rate_hz=1024.0, channels=3)
+    doc = yaml.safe_load(path.read_text())
+    for change, expected in (
+        ({'type': 'fir'}, "type: expected 'mimo_fir'"),
+        ({'taps': [[[1.0, 2.0]]]}, 'taps: expected a list of square matrices, got shape'),
+        ({'taps': [[[1.0, 'x'], [0.0, 1.0]]]}, 'taps: expected a list of square matrices'),
+        ({'fc_hz': 'high'}, "fc_hz: expected a number, got 'high'"),
+    ):
+        (tmp_path / 'bad.yaml').write_text(yaml.safe_dump(doc | change))
+        with pytest.raises(MimoFirError, match=expected):
+            read_mimo_design(tmp_path / 'bad.yaml', rate_hz=1024.0)
+    with pytest.raises(MimoFirError, match='no such file'):
+        read_mimo_design(tmp_path / 'none.yaml', rate_hz=1024.0)
+
+
+def test_a_marths_experiment_is_checked_across_its_nodes_before_it_runs(tmp_path):
+    """The test bed only with the maRTHS substructure, one setup, one channel count, no SISO
+    type on two actuators: each refused before a process starts, the field named."""
+    from rths_substructure.experiment.config import ExperimentError, load_experiment
+    from rths_substructure.studies.marths_graph import marths_experiment
+
+    doc = marths_experiment(
+        MarthsTrial(duration_s=6.0), config_dir=CONFIG, data_dir=CONFIG.parent / 'data',
+        design_file=None,
+    )  # fmt: skip
+    path = tmp_path / 'marths.yaml'
+    path.write_text(yaml.safe_dump(doc))
+    experiment = load_experiment(path)
+    assert experiment.plan.steps == 6 * 1024
+    with pytest.raises(ExperimentError, match='plant: marths is a multi-axial test bed'):
+        _ = experiment.actuator
+    with pytest.raises(ExperimentError, match='rths marths --graph'):
+        experiment.run_in_process()
+
+    def refused(change, expected):
+        changed = yaml.safe_load(yaml.safe_dump(doc))
+        change(changed)
+        path.write_text(yaml.safe_dump(changed))
+        with pytest.raises(ExperimentError, match=expected):
+            load_experiment(path)
+
+    def signal_mode(d):
+        d['substructure']['ros__parameters'] = {'mode': 'signal'}
+
+    def one_channel(d):
+        d['compensator']['ros__parameters']['channels'] = 1
+
+    def siso_type(d):
+        d['compensator']['ros__parameters']['type'] = 'fir'
+
+    def other_setup(d):
+        other = tmp_path / 'setup.yaml'
+        other.write_text(
+            yaml.safe_dump({'setup': {'type': 'rigid_coupler',
+                                      'attachments_m': [[0.5, 0.1], [0.5, -0.1]]}})
+        )  # fmt: skip
+        d['actuator_sim']['ros__parameters']['marths']['setup_file'] = str(other)
+
+    def no_structure(d):
+        d['substructure']['ros__parameters']['marths']['structure_file'] = ''
+
+    refused(signal_mode, 'actuator_sim.plant: a maRTHS test')
+    refused(one_channel, 'compensator.channels: the test has 2 actuator')
+    refused(siso_type, 'compensator.type: fir compensates one actuator')
+    refused(other_setup, 'actuator_sim.marths.setup_file: another setup')
+    refused(no_structure, 'substructure.marths.structure_file: required in marths mode')
+
+
+def test_rths_marths_graph_runs_only_what_the_graph_has(tmp_path):
+    proc = run_rths('marths', '--graph', '--compensator', 'rodeac', '--out', tmp_path)
+    assert proc.returncode == 2
+    assert '--graph runs none and mimo_fir through the node graph' in proc.stderr

@@ -249,7 +249,8 @@ def write_report(
     from rths_substructure.analysis.run import format_table
 
     out_dir.mkdir(parents=True, exist_ok=True)
-    figures = run_figures(run, out_dir) if draw_figures else None
+    # a multi-actuator run's figures are the benchmark's (rths marths --graph draws them)
+    figures = run_figures(run, out_dir) if draw_figures and not run.multi_axial else None
     report = out_dir / 'report.md'
     report.write_text(
         markdown_report(

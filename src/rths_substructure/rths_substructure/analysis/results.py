@@ -19,6 +19,7 @@ import numpy as np
 from rths_msgs_py.arrays import FloatArray
 from rths_msgs_py.contract import StepAudit
 from rths_msgs_py.sampling import DEFAULT_SAMPLING, Sampling
+from rths_substructure.analysis.marths_criteria import MarthsCriteria
 from rths_substructure.analysis.segment_metrics import TrackingMetrics
 from rths_substructure.analysis.vrths_criteria import VrthsCriteria
 from rths_substructure.timing import LatencySummary
@@ -202,6 +203,10 @@ class RunAnalysis:
             own children (``<name> children``).
         benchmark: J1-J9 of a partitioned-mode run (the vRTHS benchmark's criteria).
         benchmark_note: Why a partitioned-mode run has no J1-J9.
+        multi_axial: J1-J10 of a ``marths``-mode run (the maRTHS benchmark's criteria, from
+            :func:`~rths_substructure.analysis.marths_criteria.recorded_signals`); such a run
+            has no single-actuator segments.
+        multi_axial_note: Why a ``marths``-mode run has no J1-J10.
         sampling: The sampling convention the metrics are reported in.
         recorded_sampling: The one the run was recorded in.
 
@@ -226,6 +231,8 @@ class RunAnalysis:
     process_peak_memory_mb: Mapping[str, float] | None = None
     benchmark: VrthsCriteria | None = None
     benchmark_note: str = ''
+    multi_axial: MarthsCriteria | None = None
+    multi_axial_note: str = ''
     sampling: Sampling = DEFAULT_SAMPLING
     recorded_sampling: Sampling = DEFAULT_SAMPLING
 
@@ -299,4 +306,10 @@ class RunAnalysis:
             out['vrths_criteria'] = self.benchmark.as_json()
         if self.benchmark_note:
             out['vrths_criteria_note'] = self.benchmark_note
+        if self.multi_axial is not None:
+            out['marths_criteria'] = {
+                name: list(values) for name, values in self.multi_axial.as_dict().items()
+            }
+        if self.multi_axial_note:
+            out['marths_criteria_note'] = self.multi_axial_note
         return out

@@ -33,6 +33,11 @@ from rths_msgs_py.sampling import (
     convert_measured,
     recorded_sampling,
 )
+from rths_substructure.analysis.marths_criteria import (
+    MarthsCriteriaError,
+    marths_criteria,
+    recorded_signals,
+)
 from rths_substructure.analysis.results import CommandNoise, RunAnalysis, RunTiming, SegmentAnalysis
 from rths_substructure.analysis.segment_metrics import (
     SegmentSignals,
@@ -251,6 +256,8 @@ def analyze_run(run: RecordedRun, *, sampling: Sampling | None = None) -> RunAna
     n = run.steps_run
     recorded = recorded_sampling(run.run_info)
     wanted = recorded if sampling is None else check_sampling(sampling)
+    if run.multi_axial:
+        return _multi_axial_analysis(run, recorded)
     grid = {topic: s.on_grid(n) for topic, s in run.series.items()}
     desired = grid[TOPIC_DESIRED].position
     command = grid[TOPIC_COMMAND].position if TOPIC_COMMAND in grid else None  # a lab file's
@@ -289,6 +296,33 @@ def analyze_run(run: RecordedRun, *, sampling: Sampling | None = None) -> RunAna
         benchmark=benchmark,
         benchmark_note=benchmark_note,
         sampling=wanted,
+        recorded_sampling=recorded,
+    )
+
+
+def _multi_axial_analysis(run: RecordedRun, recorded: Sampling) -> RunAnalysis:
+    """A ``marths``-mode run: the maRTHS benchmark's J1-J10 from its bag (no segments)."""
+    timing_payload = next((s['timing'] for s in reversed(run.run_states) if 'timing' in s), None)
+    criteria, note = None, ''
+    try:
+        criteria = marths_criteria(recorded_signals(run), rate_hz=run.rate_hz)
+    except MarthsCriteriaError as err:
+        note = f'no J1-J10: {err}'
+    return RunAnalysis(
+        bag=run.path,
+        outcome=run.outcome,
+        rate_hz=run.rate_hz,
+        steps_planned=int(run.run_info['steps']),
+        steps_run=run.steps_run,
+        signal=run.run_info.get('signal', {}),
+        plant=run.plant,
+        topics=dict(run.audits),
+        timing=None if timing_payload is None else RunTiming.from_payload(timing_payload),
+        realtime=run.realtime,
+        bag_note=run.storage_note,
+        multi_axial=criteria,
+        multi_axial_note=note,
+        sampling=recorded,
         recorded_sampling=recorded,
     )
 
@@ -391,4 +425,15 @@ def format_table(analysis: RunAnalysis) -> str:
         )
     elif analysis.benchmark_note:
         lines.append(f'vRTHS criteria: {analysis.benchmark_note}')
+    if analysis.multi_axial is not None:
+        lines.append(
+            'maRTHS criteria: '
+            + ', '.join(
+                f'{name} {" / ".join(f"{v:.2f}" for v in values)}'
+                f'{" ms" if name in ("J1", "J4") else " %"}'
+                for name, values in analysis.multi_axial.as_dict().items()
+            )
+        )
+    elif analysis.multi_axial_note:
+        lines.append(f'maRTHS criteria: {analysis.multi_axial_note}')
     return '\n'.join(lines)

@@ -1,4 +1,4 @@
-"""``rths marths``: the multi-axial RTHS benchmark (maRTHS) in process, its tables and figures."""
+"""``rths marths``: the multi-axial RTHS benchmark (maRTHS), in process or through the graph."""
 
 from __future__ import annotations
 
@@ -27,6 +27,8 @@ KINDS = (
 )
 """``--compensator``'s choices: the campaign's kinds, written here so that ``--help`` needs no
 import of the studies (a test keeps the two equal)."""
+GRAPH_KINDS = ('none', 'mimo_fir')
+"""What ``--graph`` runs through the node graph (the others are compensators of the studies)."""
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
@@ -122,6 +124,15 @@ def configure(parser: argparse.ArgumentParser) -> None:
         default=10,
         help="a calibration's drawn plants besides the nominal one",
     )
+    parser.add_argument(
+        '--graph',
+        action='store_true',
+        help=(
+            'run each trial through the node graph (the substructure, the compensator with '
+            'the MIMO FIR as a design file, the test bed; lock-step, a bag per trial under '
+            'OUT/trials): none and mimo_fir (with its robust or convex variants)'
+        ),
+    )
     add_executor_options(parser, workers=1)
     parser.add_argument('--config-dir', default='config', help='folder holding marths/')
     parser.add_argument('--data-dir', default='data', help='folder holding ground_motions/vrths')
@@ -149,6 +160,13 @@ def run_marths(args: argparse.Namespace) -> int:
         return ExitCode.REFUSED
     if args.all and args.compensator != 'none':
         print('error: --all runs its own compensators; leave out --compensator', file=sys.stderr)
+        return ExitCode.REFUSED
+    if args.graph and (args.all or args.compensator not in GRAPH_KINDS):
+        what = '--all' if args.all else f'--compensator {args.compensator}'
+        print(
+            f'error: --graph runs {" and ".join(GRAPH_KINDS)} through the node graph, not {what}',
+            file=sys.stderr,
+        )
         return ExitCode.REFUSED
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -209,13 +227,17 @@ def run_marths(args: argparse.Namespace) -> int:
         ]
         bar = progress_bar(len(prepared) * len(specs))
         try:
-            results = run_campaign(
-                prepared,
-                specs,
-                config_dir=config_dir,
-                data_dir=data_dir,
-                executor=executor_of(args),
-                progress=lambda done: _progress(done, args.trials, labelled=args.all, bar=bar),
+            results = (
+                _through_the_graph(args, prepared, specs, out, bar=bar)
+                if args.graph
+                else run_campaign(
+                    prepared,
+                    specs,
+                    config_dir=config_dir,
+                    data_dir=data_dir,
+                    executor=executor_of(args),
+                    progress=lambda done: _progress(done, args.trials, labelled=args.all, bar=bar),
+                )
             )
         finally:
             bar.close()
@@ -232,6 +254,34 @@ def run_marths(args: argparse.Namespace) -> int:
     count = sum(len(r) for r in results.values())
     print(f'{count} trial(s) in {time.monotonic() - started:.1f} s; tables in {out}')
     return ExitCode.OK
+
+
+def _through_the_graph(
+    args: argparse.Namespace,
+    prepared: dict[str, Any],
+    specs: list[Any],
+    out: Path,
+    *,
+    bar: Any,
+) -> dict[str, list[MarthsTrialResult]]:
+    """Each trial through the node graph, its folder ``out/trials/trial_N``."""
+    from rths_substructure.studies.marths_graph import run_marths_trial_graph
+
+    compensator = prepared[args.compensator]
+    design = None if compensator is None else compensator.mimo
+    results = []
+    for spec in specs:
+        result = run_marths_trial_graph(
+            spec,
+            design=design,
+            config_dir=Path(args.config_dir),
+            data_dir=Path(args.data_dir),
+            out_dir=out / 'trials' / f'trial_{spec.trial}',
+            keep_series=spec.trial == 1,
+        )
+        _progress((args.compensator, result), args.trials, labelled=False, bar=bar)
+        results.append(result)
+    return {args.compensator: results}
 
 
 def _progress(

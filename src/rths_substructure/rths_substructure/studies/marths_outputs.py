@@ -76,7 +76,8 @@ def write_marths_outputs(
             cells = [format(table[name][c][i], '.2f') for c in _columns(table)]
             lines.append(f'| {name} | {component} | ' + ' | '.join(cells) + ' |')
     nominal = next((r for r in results if r.trial.trial == 1 and r.series is not None), None)
-    if nominal is not None:
+    if nominal is not None and nominal.series is not None and 'clean_mm' in nominal.series:
+        # (a run through the node graph has no noise-free stroke: a lab measures none)
         floor = noise_floor_j2(nominal)
         lines += [
             '',

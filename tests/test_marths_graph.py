@@ -1,0 +1,104 @@
+"""The maRTHS benchmark through the node graph: two actuators, the MIMO FIR, the test bed."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+import yaml
+
+from rths_compensator.design.mimo_fir import MimoFirFilter, design_mimo_fir, write_mimo_design
+from rths_msgs_py.contract import TOPIC_MEASURED
+from rths_msgs_py.models.marths_plant import trial_plant
+from rths_substructure.analysis.marths_criteria import recorded_signals
+from rths_substructure.recording.recorded_run import read_run
+from rths_substructure.studies.marths import MarthsTrial, run_marths_trial
+from rths_substructure.studies.marths_graph import marths_experiment
+
+from helpers import (
+    CHILDREN,
+    CONFIG,
+    assert_no_process_left,
+    isolated_env,
+    param_client,
+    run_rths,
+    standalone_compensator,
+)
+
+pytestmark = pytest.mark.ros
+
+DATA = CONFIG.parent / 'data'
+
+
+def test_a_trial_through_the_graph_gives_the_in_process_signals_and_criteria(tmp_path):
+    """6 s of El Centro x 0.4 on a drawn plant with the MIMO FIR (designed on the nominal
+    plant) through the node graph: every step of every topic in the bag, the measurement one
+    more (the loop opens with step 0's), and the in-process trial's signals and J1-J10."""
+    nominal = trial_plant(1, seed=1).discretise(rate_hz=1024.0)
+    design = design_mimo_fir(
+        nominal.frequency_response, n_taps=48, fc_hz=20.0, rate_hz=1024.0, stopband_weight=1e-4
+    )
+    design_file = tmp_path / 'mimo_fir.yaml'
+    write_mimo_design(design_file, design)
+    spec = MarthsTrial(trial=2, seed=3, duration_s=6.0)
+    config = tmp_path / 'marths.yaml'
+    doc = marths_experiment(spec, config_dir=CONFIG, data_dir=DATA, design_file=design_file)
+    config.write_text(yaml.safe_dump(doc, sort_keys=False))
+    out = tmp_path / 'run'
+    env = isolated_env()
+    proc = run_rths('run', config, '--out', out, env=env, timeout=300)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert 'maRTHS criteria: J1 ' in proc.stdout
+    run = read_run(out / 'bag')
+    steps = 6 * 1024
+    assert run.outcome == 'finished'
+    assert run.steps_run == steps
+    assert all(a.clean for a in run.audits.values())
+    assert run.channels[TOPIC_MEASURED].step.size == steps + 1
+    assert run.compensator_states[0]['type'] == 'mimo_fir'
+    assert run.compensator_states[0]['n_taps'] == 48
+    recorded = recorded_signals(run)
+    alone = run_marths_trial(
+        spec,
+        config_dir=CONFIG,
+        data_dir=DATA,
+        compensator=lambda: MimoFirFilter(design),
+        keep_series=True,
+    )
+    assert alone.series is not None
+    for name, values in recorded.items():
+        expected = alone.series[name]
+        np.testing.assert_allclose(
+            values, expected, rtol=0, atol=1e-9 * np.max(np.abs(expected)), err_msg=name
+        )
+    analysis = json.loads((out / 'analysis.json').read_text())
+    assert analysis['complete'] is True
+    assert analysis['segments'] == []
+    for name, values in alone.criteria.as_dict().items():
+        for got, want in zip(analysis['marths_criteria'][name], values, strict=True):
+            assert math.isclose(got, want, rel_tol=1e-8, abs_tol=1e-9), name
+    assert alone.criteria.j2_pct[0] > 1.0  # the motion has begun within the 6 s
+    assert_no_process_left(out, env)
+
+
+def test_a_multi_axial_compensator_refuses_a_change_while_it_runs(tmp_path):
+    """Its MIMO FIR is fixed for the run: a new type, or a new design, is refused with the
+    reason and the node runs on as it was."""
+    nominal = trial_plant(1, seed=1).discretise(rate_hz=1024.0)
+    design = design_mimo_fir(nominal.frequency_response, n_taps=8, fc_hz=20.0, rate_hz=1024.0)
+    design_file = tmp_path / 'mimo_fir.yaml'
+    write_mimo_design(design_file, design)
+    env = isolated_env()
+    args = ['-p', 'channels:=2', '-p', f'mimo.design_file:={design_file}']
+    with standalone_compensator(env, *args) as output:
+        out = param_client(CHILDREN / 'param_client.py', env, str(design_file))
+    log, _ = output
+    assert 'compensator mimo_fir active from step 0' in log
+    for key in ('refused', 'accepted'):  # the type alone; a model file with a new type
+        assert out[key]
+        for ok, reason in out[key]:
+            assert not ok
+            assert 'a multi-axial test (2 channels) runs the compensator it was started' in reason
+    assert out['after_refusal'] == out['after'] == 'none'
