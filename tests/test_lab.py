@@ -243,6 +243,7 @@ def test_the_actuator_on_another_host_over_a_veth_pair(tmp_path, two_hosts):
                 str(out),
                 '--remote',
                 'actuator_sim',
+                '--no-figures',
             ],
             env=env,
             capture_output=True,

@@ -324,8 +324,9 @@ def test_a_live_run_serves_every_loop_topic_and_the_bag_loses_no_step(tmp_path):
     steps = int(duration_s * RATE)
     config = _realtime_experiment(tmp_path / 'live.yaml', duration_s=duration_s)
     out = tmp_path / 'out'
+    rths_run = [str(RTHS), 'run', str(config), '--out', str(out), '--no-figures']
     run = subprocess.Popen(
-        [str(RTHS), 'run', str(config), '--out', str(out), '--live', '--live-port', '0'],
+        [*rths_run, '--live', '--live-port', '0'],
         env=isolated_env(),
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
@@ -391,8 +392,9 @@ def test_a_taken_port_records_on_without_the_view(tmp_path):
         taken.bind(('127.0.0.1', 0))
         taken.listen()
         port = taken.getsockname()[1]
+        rths_run = [str(RTHS), 'run', str(config), '--out', str(out), '--no-figures']
         proc = subprocess.run(
-            [str(RTHS), 'run', str(config), '--out', str(out), '--live', '--live-port', str(port)],
+            [*rths_run, '--live', '--live-port', str(port)],
             env=isolated_env(),
             capture_output=True,
             text=True,

@@ -78,7 +78,7 @@ def test_a_trial_through_the_graph_gives_the_in_process_signals_and_criteria(tmp
     assert analysis['segments'] == []
     for name, values in alone.criteria.as_dict().items():
         for got, want in zip(analysis['marths_criteria'][name], values, strict=True):
-            assert math.isclose(got, want, rel_tol=1e-8, abs_tol=1e-9), name
+            assert math.isclose(got, want, rel_tol=1e-9, abs_tol=1e-9), name
     assert alone.criteria.j2_pct[0] > 1.0  # the motion has begun within the 6 s
     assert_no_process_left(out, env)
 
