@@ -7,6 +7,7 @@ Fixtures and pytest hooks live in ``conftest.py``; everything else a test import
 from __future__ import annotations
 
 import contextlib
+import itertools
 import json
 import os
 import select
@@ -31,13 +32,14 @@ def _worker() -> tuple[int, int]:
 
 
 _index, _count = _worker()
-_next_domain = iter(
+_next_domain = itertools.cycle(
     range(
         101 - _index - (0 if 'PYTEST_XDIST_WORKER' in os.environ else os.getpid() % 10), 0, -_count
     )
 )
 """Domain ids from 101 down: each worker of a parallel run takes every ``count``-th one (a lone
-pytest process starts lower by its pid, away from another one's)."""
+pytest process starts lower by its pid, away from another one's), and starts again from the top
+when they run out (a test ends every process it started, so a domain it used is free again)."""
 _next_tag = iter(range(1_000_000))
 _unread: dict[int, bytes] = {}
 """What :func:`wait_for_line` read past the line it waited for, by process id."""
