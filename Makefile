@@ -51,11 +51,14 @@ bytecode: setup
 run: setup bytecode
 	$(BIN)/rths main --out $(RUN_OUT)
 
-# Tests run on every core (pytest-xdist); the tests that share a module-scoped fixture (one graph
-# run read by several tests) stay on one worker (tests/conftest.py).
+# Tests run in pytest-xdist workers, half as many again as the cores: a test that starts nodes
+# spends part of its time waiting (discovery, a stop's grace), which the third worker fills
+# (docs/performance.md). The tests that share a module-scoped fixture (one graph run read by
+# several tests) stay on one worker (tests/conftest.py).
 # One BLAS (and Rust solver) thread per test process: the workers already fill the cores, and
 # a thread pool in each of them only takes turns with the other's.
-PYTEST_PARALLEL ?= -n auto --dist loadgroup
+PYTEST_WORKERS := $(shell n=$$(nproc); echo $$(( n + (n + 1) / 2 )))
+PYTEST_PARALLEL ?= -n $(PYTEST_WORKERS) --dist loadgroup
 # PYTHONDONTWRITEBYTECODE empty: Python's default, so that pytest keeps its rewritten test
 # modules and a source edited since `make bytecode` is compiled once, not in every process.
 PYTEST_ENV := OPENBLAS_NUM_THREADS=1 RAYON_NUM_THREADS=1 PYTHONDONTWRITEBYTECODE=
