@@ -13,6 +13,7 @@ from rths_compensator.design.mimo_fir import MimoFirFilter, design_mimo_fir, wri
 from rths_msgs_py.contract import TOPIC_MEASURED
 from rths_msgs_py.models.marths_plant import trial_plant
 from rths_substructure.analysis.marths_criteria import recorded_signals
+from rths_substructure.analysis.run import tracking_metrics
 from rths_substructure.recording.recorded_run import read_run
 from rths_substructure.studies.marths import MarthsTrial, run_marths_trial
 from rths_substructure.studies.marths_graph import marths_experiment
@@ -75,7 +76,30 @@ def test_a_trial_through_the_graph_gives_the_in_process_signals_and_criteria(tmp
         )
     analysis = json.loads((out / 'analysis.json').read_text())
     assert analysis['complete'] is True
-    assert analysis['segments'] == []
+    # each actuator channel's delay (Eq. 17) and RMS error (Eq. 18), target against measured
+    # stroke, as the in-process trial's signals give them
+    band = tuple(analysis['segments'][0]['band_hz'])
+    assert [(s['compensator'], s['channel']) for s in analysis['segments']] == [
+        ('mimo_fir', 'actuator_1'),
+        ('mimo_fir', 'actuator_2'),
+    ]
+    for j, segment in enumerate(analysis['segments']):
+        assert (segment['steps'], segment['lost_steps'], segment['duplicated_steps']) == (
+            steps,
+            0,
+            0,
+        )
+        expected = tracking_metrics(
+            1e-3 * alone.series['target_mm'][:, j],
+            1e-3 * alone.series['measured_mm'][:, j],
+            rate_hz=1024.0,
+            band_hz=band,
+        )
+        for key in ('delay_ms', 'fitted_delay_ms', 'rmse_percent'):
+            assert math.isclose(segment[key], expected.value(key), rel_tol=1e-6), key
+        assert segment['command_noise_above_hz'] == 20.0  # the design's cut-off
+        assert segment['latency_p50_ms'] > 0.0  # the measurement that closes the step, after it
+    assert 'actuator_2' in proc.stdout
     for name, values in alone.criteria.as_dict().items():
         for got, want in zip(analysis['marths_criteria'][name], values, strict=True):
             assert math.isclose(got, want, rel_tol=1e-9, abs_tol=1e-9), name

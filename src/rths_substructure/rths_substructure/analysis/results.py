@@ -97,6 +97,8 @@ class SegmentAnalysis:
         latency: Loop latency from the bag (measurement ``k`` sent after desired ``k``);
             ``deadline_misses`` is ``None`` without real-time pacing.
         command_noise: The command's content above the compensator's band.
+        channel: The actuator channel (its joint, ``actuator_1..n``) of a multi-actuator run,
+            whose every segment is split by channel; empty for a single-actuator run.
 
     """
 
@@ -109,6 +111,7 @@ class SegmentAnalysis:
     metrics: TrackingMetrics
     latency: LatencySummary
     command_noise: CommandNoise | None = None
+    channel: str = ''
 
     @property
     def stop_step(self) -> int:
@@ -119,6 +122,7 @@ class SegmentAnalysis:
         """The segment as in ``analysis.json``."""
         return {
             'compensator': self.compensator,
+            **({'channel': self.channel} if self.channel else {}),
             'start_step': self.start_step,
             'steps': self.steps,
             'lost_steps': self.lost_steps,
@@ -204,8 +208,9 @@ class RunAnalysis:
         benchmark: J1-J9 of a partitioned-mode run (the vRTHS benchmark's criteria).
         benchmark_note: Why a partitioned-mode run has no J1-J9.
         multi_axial: J1-J10 of a ``marths``-mode run (the maRTHS benchmark's criteria, from
-            :func:`~rths_substructure.analysis.marths_criteria.recorded_signals`); such a run
-            has no single-actuator segments.
+            :func:`~rths_substructure.analysis.marths_criteria.recorded_signals`); such a run's
+            segments are one per actuator channel (:attr:`SegmentAnalysis.channel`), each the
+            channel's target stroke against its measured stroke.
         multi_axial_note: Why a ``marths``-mode run has no J1-J10.
         sampling: The sampling convention the metrics are reported in.
         recorded_sampling: The one the run was recorded in.

@@ -25,6 +25,7 @@ from rths_msgs_py.contract import (
     TOPIC_REFERENCE,
     LoopSeries,
     StepAudit,
+    actuator_joint_names,
 )
 from rths_msgs_py.errors import RthsError
 from rths_msgs_py.sampling import (
@@ -301,11 +302,14 @@ def analyze_run(run: RecordedRun, *, sampling: Sampling | None = None) -> RunAna
 
 
 def _multi_axial_analysis(run: RecordedRun, recorded: Sampling) -> RunAnalysis:
-    """A ``marths``-mode run: the maRTHS benchmark's J1-J10 from its bag (no segments)."""
+    """A ``marths``-mode run: the maRTHS benchmark's J1-J10 and each channel's metrics."""
     timing_payload = next((s['timing'] for s in reversed(run.run_states) if 'timing' in s), None)
     criteria, note = None, ''
+    segments: tuple[SegmentAnalysis, ...] = ()
     try:
-        criteria = marths_criteria(recorded_signals(run), rate_hz=run.rate_hz)
+        signals = recorded_signals(run)
+        criteria = marths_criteria(signals, rate_hz=run.rate_hz)
+        segments = _channel_segments(run, signals)
     except MarthsCriteriaError as err:
         note = f'no J1-J10: {err}'
     return RunAnalysis(
@@ -320,11 +324,67 @@ def _multi_axial_analysis(run: RecordedRun, recorded: Sampling) -> RunAnalysis:
         timing=None if timing_payload is None else RunTiming.from_payload(timing_payload),
         realtime=run.realtime,
         bag_note=run.storage_note,
+        segments=segments,
         multi_axial=criteria,
         multi_axial_note=note,
         sampling=recorded,
         recorded_sampling=recorded,
     )
+
+
+def _channel_segments(
+    run: RecordedRun, signals: dict[str, FloatArray]
+) -> tuple[SegmentAnalysis, ...]:
+    """Each segment of a multi-actuator run, split by actuator channel.
+
+    A channel's metrics compare its target stroke with its measured stroke as the benchmark's
+    J1 and J2 do (the measurement of step ``k`` is the stroke at its start); the latency of
+    step ``k`` is from its target's message to the measurement that closes it, the
+    measurement of step ``k + 1``.
+    """
+    band = (float(run.run_info['band_hz'][0]), float(run.run_info['band_hz'][1]))
+    names = actuator_joint_names(signals['target_mm'].shape[1])
+    closed = run.sent_on_grid(TOPIC_MEASURED)
+    latency = np.r_[closed[1:], np.nan] - run.sent_on_grid(TOPIC_DESIRED)
+    target, command, measured = (
+        1e-3 * signals[name] for name in ('target_mm', 'command_mm', 'measured_mm')
+    )
+    out = []
+    for seg in split_segments(run):
+        sl = slice(seg.start, seg.stop)
+        audits = [
+            StepAudit.of(
+                steps[(steps >= seg.start) & (steps < seg.stop)] - seg.start,
+                expected=seg.stop - seg.start,
+            )
+            for steps in (run.channels[t].step for t in LOOP_TOPICS if t in run.channels)
+        ]
+        timing = latency_summary(latency[sl], period_s=1.0 / run.rate_hz)
+        for j, name in enumerate(names):
+            out.append(
+                SegmentAnalysis(
+                    compensator=seg.compensator,
+                    channel=name,
+                    start_step=seg.start,
+                    steps=seg.stop - seg.start,
+                    lost_steps=max(a.lost for a in audits),
+                    duplicated_steps=max(a.duplicated for a in audits),
+                    band_hz=band,
+                    metrics=tracking_metrics(
+                        target[sl, j], measured[sl, j], rate_hz=run.rate_hz, band_hz=band
+                    ),
+                    latency=replace(timing, deadline_misses=None)
+                    if run.run_info.get('pacing') != 'realtime'
+                    else timing,
+                    command_noise=CommandNoise.of(
+                        command[sl, j],
+                        target[sl, j],
+                        rate_hz=run.rate_hz,
+                        above_hz=seg.fc_hz if seg.fc_hz is not None else band[1],
+                    ),
+                )
+            )
+    return tuple(out)
 
 
 def benchmark_criteria(run: RecordedRun) -> tuple[VrthsCriteria | None, str]:
@@ -365,8 +425,12 @@ def benchmark_criteria(run: RecordedRun) -> tuple[VrthsCriteria | None, str]:
 def format_table(analysis: RunAnalysis) -> str:
     """A plain-text table of the segments, a column per registered metric."""
     metrics = registered_metrics()
-    head = f'{"compensator":<14}{"steps":>8}{"lost":>6}{"dup":>5}{"band Hz":>11}' + ''.join(
-        f'{m.header:>{m.width}}' for m in metrics
+    by_channel = any(s.channel for s in analysis.segments)
+    head = (
+        f'{"compensator":<14}'
+        + (f'{"channel":<12}' if by_channel else '')
+        + f'{"steps":>8}{"lost":>6}{"dup":>5}{"band Hz":>11}'
+        + ''.join(f'{m.header:>{m.width}}' for m in metrics)
     )
     sampling = (
         analysis.sampling
@@ -387,7 +451,9 @@ def format_table(analysis: RunAnalysis) -> str:
     for s in analysis.segments:
         band = f'{s.band_hz[0]:.3g}-{s.band_hz[1]:.3g}'
         lines.append(
-            f'{s.compensator:<14}{s.steps:>8}{s.lost_steps:>6}{s.duplicated_steps:>5}{band:>11}'
+            f'{s.compensator:<14}'
+            + (f'{s.channel:<12}' if by_channel else '')
+            + f'{s.steps:>8}{s.lost_steps:>6}{s.duplicated_steps:>5}{band:>11}'
             + ''.join(m.cell(s.metrics.value(m.key)) for m in metrics)
         )
         if s.metrics.note:

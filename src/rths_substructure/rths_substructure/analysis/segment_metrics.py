@@ -226,6 +226,7 @@ BUILTIN_METRICS: tuple[Metric, ...] = (
 RESERVED_KEYS = frozenset(
     {
         'compensator',
+        'channel',
         'start_step',
         'steps',
         'lost_steps',

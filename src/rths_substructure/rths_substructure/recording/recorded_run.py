@@ -140,7 +140,7 @@ class RecordedRun:
     def sent_on_grid(self, topic: str) -> np.ndarray:
         """When each step's message on ``topic`` was sent (the bag's time, s; ``nan`` if never)."""
         out = np.full(self.steps_run, np.nan)
-        steps = self.series[topic].step
+        steps = self.channels[topic].step if topic in self.channels else self.series[topic].step
         ok = (steps >= 0) & (steps < self.steps_run)
         out[steps[ok]] = self.sent_ns[topic][ok] * 1e-9
         return out
@@ -188,6 +188,10 @@ class _ChannelColumns:
             column.append(value)
         for column, value in zip(self.effort, effort, strict=True):
             column.append(value)
+
+    def sent_ns(self) -> np.ndarray:
+        """When each message was sent (ns), in arrival order."""
+        return np.frombuffer(self.sent, dtype=np.int64).copy()
 
     def series(self) -> ChannelSeries:
         def stacked(columns: list[Any]) -> np.ndarray:
@@ -455,7 +459,10 @@ def read_run(path: Path) -> RecordedRun:
         series=series,
         audits=audits,
         steps_run=steps_run,
-        sent_ns={t: collected.sent_ns(t) for t in collected.columns},
+        sent_ns={
+            **{t: collected.sent_ns(t) for t in collected.columns},
+            **{t: columns.sent_ns() for t, columns in collected.channels.items()},
+        },
         storage_note=note,
         floors=collected.floors,
         records=collected.records,
