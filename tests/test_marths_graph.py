@@ -4,6 +4,9 @@ from __future__ import annotations
 
 import json
 import math
+import signal
+import subprocess
+import time
 
 import numpy as np
 import pytest
@@ -18,15 +21,7 @@ from rths_substructure.recording.recorded_run import read_run
 from rths_substructure.studies.marths import MarthsTrial, run_marths_trial
 from rths_substructure.studies.marths_graph import marths_experiment
 
-from helpers import (
-    CHILDREN,
-    CONFIG,
-    assert_no_process_left,
-    isolated_env,
-    param_client,
-    run_rths,
-    standalone_compensator,
-)
+from helpers import CONFIG, RTHS, assert_no_process_left, isolated_env, run_rths
 
 pytestmark = pytest.mark.ros
 
@@ -107,22 +102,91 @@ def test_a_trial_through_the_graph_gives_the_in_process_signals_and_criteria(tmp
     assert_no_process_left(out, env)
 
 
-def test_a_multi_axial_compensator_refuses_a_change_while_it_runs(tmp_path):
-    """Its MIMO FIR is fixed for the run: a new type, or a new design, is refused with the
-    reason and the node runs on as it was."""
+def _wait_until_started(out, timeout: float = 60.0) -> None:
+    """Until the substructure logs that every peer connected (the run is under way)."""
+    log = out / 'logs' / 'substructure.log'
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if log.is_file() and 'starting' in log.read_text():
+            return
+        time.sleep(0.1)
+    pytest.fail('the run did not start')
+
+
+def test_a_multi_axial_test_switches_to_a_mimo_fir_while_it_runs_without_a_bump(tmp_path):
+    """A test started without compensation takes a MIMO FIR design file while it runs: at the
+    next step, each command still its target (no bump), the new filter warm (its commands,
+    once the difference has faded, those of the FIR run from rest); a new type, or a file that
+    is not there, is refused with the reason and the test runs on."""
     nominal = trial_plant(1, seed=1).discretise(rate_hz=1024.0)
-    design = design_mimo_fir(nominal.frequency_response, n_taps=8, fc_hz=20.0, rate_hz=1024.0)
+    design = design_mimo_fir(
+        nominal.frequency_response, n_taps=48, fc_hz=20.0, rate_hz=1024.0, stopband_weight=1e-4
+    )
     design_file = tmp_path / 'mimo_fir.yaml'
     write_mimo_design(design_file, design)
+    spec = MarthsTrial(trial=1, seed=1, duration_s=30.0)  # longer than the checks: Ctrl-C
+    doc = marths_experiment(spec, config_dir=CONFIG, data_dir=DATA, design_file=None)
+    peak, _ = design.peak_gain()
+    doc['compensator']['ros__parameters']['gain_limit'] = float(f'{1.01 * peak:.3g}')
+    config = tmp_path / 'marths.yaml'
+    config.write_text(yaml.safe_dump(doc, sort_keys=False))
+    out = tmp_path / 'run'
     env = isolated_env()
-    args = ['-p', 'channels:=2', '-p', f'mimo.design_file:={design_file}']
-    with standalone_compensator(env, *args) as output:
-        out = param_client(CHILDREN / 'param_client.py', env, str(design_file))
-    log, _ = output
-    assert 'compensator mimo_fir active from step 0' in log
-    for key in ('refused', 'accepted'):  # the type alone; a model file with a new type
-        assert out[key]
-        for ok, reason in out[key]:
-            assert not ok
-            assert 'a multi-axial test (2 channels) runs the compensator it was started' in reason
-    assert out['after_refusal'] == out['after'] == 'none'
+    run = subprocess.Popen(
+        [str(RTHS), 'run', str(config), '--out', str(out), '--processes', '--no-figures'],
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        _wait_until_started(out)
+        time.sleep(1.0)  # a second of the test without compensation
+        kind = run_rths('param', 'set', 'compensator', 'type', 'fir', env=env, timeout=60)
+        assert kind.returncode == 1, kind.stderr
+        assert 'changes its compensator through mimo.design_file alone' in kind.stderr
+        assert 'type cannot change while it runs' in kind.stderr
+        missing = tmp_path / 'no_such.yaml'
+        absent = run_rths(
+            'param', 'set', 'compensator', 'mimo.design_file', str(missing), env=env, timeout=60
+        )
+        assert absent.returncode == 1, absent.stderr
+        assert 'no_such.yaml' in absent.stderr
+        switched = run_rths(
+            'param', 'set', 'compensator', 'mimo.design_file', str(design_file), env=env
+        )
+        assert switched.returncode == 0, switched.stderr
+        time.sleep(1.5)  # the MIMO FIR's seconds, then the operator ends the test (Ctrl-C)
+        run.send_signal(signal.SIGINT)
+        _, stderr = run.communicate(timeout=120)
+    finally:
+        if run.poll() is None:
+            run.terminate()
+            run.wait(timeout=30)
+    assert 'interrupted' in stderr, stderr
+    analysis = json.loads((out / 'analysis.json').read_text())
+    segments = [(s['compensator'], s['channel']) for s in analysis['segments']]
+    assert segments == [
+        ('none', 'actuator_1'),
+        ('none', 'actuator_2'),
+        ('mimo_fir', 'actuator_1'),
+        ('mimo_fir', 'actuator_2'),
+    ]
+    assert all(s['lost_steps'] == 0 for s in analysis['segments'])
+    at = analysis['segments'][2]['start_step']
+    blend = round(0.1 * 1024.0)  # switch.blend_s's default at the loop's rate
+    assert at > 1024
+    assert analysis['segments'][2]['steps'] > 2 * blend
+    run_ = read_run(out / 'bag')
+    assert [s['type'] for s in run_.compensator_states] == ['none', 'mimo_fir']
+    assert run_.compensator_states[1]['step'] == at
+    signals = recorded_signals(run_)
+    target, command = signals['target_mm'], signals['command_mm']
+    scale = np.max(np.abs(target))
+    np.testing.assert_allclose(command[: at + 1], target[: at + 1], rtol=0, atol=1e-12 * scale)
+    from_rest = MimoFirFilter.commands(design, target)
+    after = slice(at + blend, None)
+    np.testing.assert_allclose(
+        command[after], from_rest[after], rtol=0, atol=1e-9 * np.max(np.abs(from_rest))
+    )
+    assert_no_process_left(out, env)

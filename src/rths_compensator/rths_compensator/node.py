@@ -23,8 +23,10 @@ design worker too; each outcome is announced on ``/rths/compensator/adaptation``
 A multi-axial test (``channels`` above 1) sends a joint per actuator
 (:class:`~rths_msgs_py.contract.ChannelSample`): the node applies the MIMO FIR of
 ``mimo.design_file`` (:class:`~rths_compensator.design.mimo_fir.MimoFirFilter`), or passes the
-targets on (type ``none``). That compensator is fixed for the run: a parameter change other
-than the adaptive FIR's controls is refused with the reason.
+targets on (an empty file name: no compensation). A new ``mimo.design_file`` while the test runs
+is read, checked against ``gain_limit`` and switched to at the next step without a bump
+(:mod:`rths_compensator.runtime.channel_switching`); any other change is refused with the
+reason.
 """
 
 from __future__ import annotations
@@ -45,14 +47,16 @@ from rclpy.parameter import Parameter
 from std_msgs.msg import String
 
 from rths_compensator.design.compensator_design import CompensatorDesign
-from rths_compensator.design.mimo_fir import MimoFirFilter
 from rths_compensator.parameters import (
+    CHANNEL_RUN_TIME_PARAMETERS,
     RETUNING_CONTROLS,
+    channel_compensator,
+    channel_design_from_parameters,
     design_from_parameters,
-    mimo_design_from_parameters,
     node_parameters,
     running_compensator,
 )
+from rths_compensator.runtime.channel_switching import ChannelDesign
 from rths_compensator.runtime.retuning import (
     RedesignOutcome,
     RedesignRequest,
@@ -242,8 +246,12 @@ class CompensatorNode(Node):
         self._sequence = StepSequence('desired displacement')
         self._channels = int(self._values['channels'])
         self._joints = actuator_joint_names(self._channels)
-        mimo = mimo_design_from_parameters(self._values)
-        self._mimo = None if mimo is None else MimoFirFilter(mimo)
+        self._channel_compensator = (
+            None
+            if self._channels == 1
+            else channel_compensator(self._values, channel_design_from_parameters(self._values))
+        )
+        self._pending_channels: ChannelDesign | None = None
         self._state_publisher = self.create_publisher(String, TOPIC_COMPENSATOR_STATE, LATCHED_QOS)
         self._adaptation_publisher = self.create_publisher(String, TOPIC_ADAPTATION, LATCHED_QOS)
         # The loop topics: taken by the process's LoopThread, so that a design made in a
@@ -284,20 +292,8 @@ class CompensatorNode(Node):
         self.add_on_set_parameters_callback(self._check_parameters)
         self.add_post_set_parameters_callback(self._apply_parameters)
         summary = self._compensator.design.summary()
-        if self._channels > 1:
-            summary = {
-                'type': 'none' if mimo is None else 'mimo_fir',
-                'channels': self._channels,
-                **(
-                    {}
-                    if mimo is None
-                    else {
-                        'design_file': str(self._values['mimo.design_file']),
-                        'n_taps': int(mimo.taps.shape[0]),
-                        'fc_hz': mimo.fc_hz,
-                    }
-                ),
-            }
+        if self._channel_compensator is not None:
+            summary = self._channel_compensator.design.summary
         self._state_publisher.publish(to_status({'step': 0, **summary}))
         self.get_logger().info(f'compensator {summary["type"]} active from step 0')
 
@@ -339,12 +335,7 @@ class CompensatorNode(Node):
         if all(p.name in RETUNING_CONTROLS for p in params):
             return SetParametersResult(successful=True)  # no design: they steer the retuning
         if self._channels > 1:
-            reason = (
-                f'a multi-axial test ({self._channels} channels) runs the compensator it was '
-                'started with (mimo.design_file) to its end; change it between runs'
-            )
-            self.get_logger().warning(f'parameter change refused: {reason}')
-            return SetParametersResult(successful=False, reason=reason)
+            return self._check_channel_parameters(params, proposed)
         try:
             self._pending = self._designer.design(proposed)
             if self._pending.needs_measurement and self._measured_subscription is None:
@@ -360,9 +351,37 @@ class CompensatorNode(Node):
             return SetParametersResult(successful=False, reason=str(err))
         return SetParametersResult(successful=True)
 
+    def _check_channel_parameters(
+        self, params: list[Parameter], proposed: dict[str, Any]
+    ) -> SetParametersResult:
+        """A multi-axial test's change: a new ``mimo.design_file`` (``''``: none), read here."""
+        others = sorted(p.name for p in params if p.name not in CHANNEL_RUN_TIME_PARAMETERS)
+        try:
+            if others:
+                msg = (
+                    f'a multi-axial test ({self._channels} channels) changes its compensator '
+                    f'through mimo.design_file alone (a MIMO FIR design file, or empty for '
+                    f'none); {", ".join(others)} cannot change while it runs'
+                )
+                raise ValueError(msg)
+            self._pending_channels = channel_design_from_parameters(proposed)
+        except ValueError as err:
+            self._pending_channels = None
+            self.get_logger().warning(f'parameter change refused: {err}')
+            return SetParametersResult(successful=False, reason=str(err))
+        return SetParametersResult(successful=True)
+
     def _apply_parameters(self, params: list[Parameter]) -> None:
         """The change was accepted: switch to the design made in the check at the next step."""
         self._values |= {p.name: p.value for p in params}
+        if self._channel_compensator is not None:
+            pending, self._pending_channels = self._pending_channels, None
+            if pending is not None:
+                kind = pending.summary['type']
+                self.get_logger().info(f'design accepted: {kind}, active from the next step')
+                if not self._channel_compensator.request(pending):
+                    self.get_logger().info(f'design unchanged: {kind} runs on as it was')
+            return
         self._compensator.frozen = bool(self._values['adaptive.freeze'])
         self._compensator.min_gap_s = float(self._values['adaptive.min_gap_s'])
         self._compensator.wait_for_design = bool(self._values['adaptive.wait_for_design'])
@@ -442,13 +461,18 @@ class CompensatorNode(Node):
             return
         if not should_answer_step(self._sequence, sample.step, self.get_logger()):
             return
-        commands = targets if self._mimo is None else tuple(self._mimo.step(targets).tolist())
+        assert self._channel_compensator is not None  # subscribed so only with channels
+        commands, event = self._channel_compensator.step(targets)
         self._publisher.publish(
             encode_channel_sample(
-                ChannelSample(step=sample.step, names=self._joints, position=commands),
+                ChannelSample(
+                    step=sample.step, names=self._joints, position=tuple(commands.tolist())
+                ),
                 self._rate_hz,
             )
         )
+        if event is not None:
+            self._announce(event, sample.step)
 
 
 def main(args: list[str] | None = None) -> None:

@@ -17,7 +17,7 @@ from rths_compensator.design.compensator_design import (
     check_gain_limit,
     check_improvement,
 )
-from rths_compensator.design.mimo_fir import MimoFirDesign, read_mimo_design
+from rths_compensator.design.mimo_fir import MIMO_FIR_TYPE, MimoFirDesign, read_mimo_design
 from rths_compensator.registry import (
     CompensatorSpec,
     build_design,
@@ -25,6 +25,7 @@ from rths_compensator.registry import (
     type_names,
     validate_parameters,
 )
+from rths_compensator.runtime.channel_switching import ChannelDesign, ChannelSwitchingCompensator
 from rths_compensator.runtime.retuning import RetuningCompensator
 from rths_compensator.runtime.switching import SwitchingCompensator
 from rths_msgs_py.files import resolve_path
@@ -108,9 +109,9 @@ NODE_PARAMETERS: tuple[ParameterSpec, ...] = (
         default='',
         description=(
             'A multi-axial test: the MIMO FIR design file (rths marths writes one, mimo_fir.yaml) '
-            'whose FIR matrix turns the targets into the commands; fixed for the run.'
+            'whose FIR matrix turns the targets into the commands (empty: none); a new one while '
+            'the test runs is switched to at the next step without a bump.'
         ),
-        read_only=True,
         path=True,
     ),
     ParameterSpec(
@@ -200,6 +201,59 @@ def mimo_design_from_parameters(
     )
 
 
+CHANNEL_RUN_TIME_PARAMETERS = frozenset({'mimo.design_file'})
+"""What a multi-axial test's compensator may change while it runs: its design file."""
+
+
+def channel_design_from_parameters(
+    given: Mapping[str, Any], *, base_dir: Path | None = None
+) -> ChannelDesign:
+    """A multi-axial test's compensator (:func:`mimo_design_from_parameters`) with its summary.
+
+    A design whose gain exceeds ``gain_limit`` is refused, at start and at a switch alike.
+
+    Raises:
+        ParameterError, CompensatorError, MimoFirError: As
+            :func:`mimo_design_from_parameters`; MimoFirError also for a gain above the limit.
+
+    """
+    mimo = mimo_design_from_parameters(given, base_dir=base_dir)
+    values = resolve(NODE_PARAMETERS, {k: v for k, v in given.items() if k in _OWN_NAMES})
+    limit = float(values['gain_limit'])
+    if mimo is not None and limit > 0:
+        mimo.check_gain_limit(limit)
+    summary: dict[str, Any] = {
+        'type': 'none' if mimo is None else MIMO_FIR_TYPE,
+        'channels': int(values['channels']),
+    }
+    if mimo is not None:
+        summary |= {
+            'design_file': str(values['mimo.design_file']),
+            'n_taps': int(mimo.taps.shape[0]),
+            'fc_hz': mimo.fc_hz,
+        }
+    return ChannelDesign(mimo=mimo, summary=summary)
+
+
+def channel_compensator(
+    given: Mapping[str, Any], design: ChannelDesign
+) -> ChannelSwitchingCompensator:
+    """The running multi-axial compensator, its history and blend from ``given``.
+
+    Raises:
+        ParameterError: A refused value.
+
+    """
+    values = resolve(NODE_PARAMETERS, {k: v for k, v in given.items() if k in _OWN_NAMES})
+    rate_hz = float(values['loop_rate_hz'])
+    return ChannelSwitchingCompensator(
+        design,
+        channels=int(values['channels']),
+        history_steps=round(float(values['switch.history_s']) * rate_hz),
+        blend_steps=round(float(values['switch.blend_s']) * rate_hz),
+    )
+
+
 def check_parameters(given: Mapping[str, Any], *, base_dir: Path | None = None) -> CompensatorSpec:
     """Check the parameter values without designing; the active type's specification.
 
@@ -224,7 +278,7 @@ def check_parameters(given: Mapping[str, Any], *, base_dir: Path | None = None) 
         if not path.is_file():
             msg = f'{param.name}: no such file: {path}'
             raise CompensatorError(msg)
-    mimo_design_from_parameters(given, base_dir=base_dir)  # a multi-axial test's design file
+    channel_design_from_parameters(given, base_dir=base_dir)  # a multi-axial test's design
     return spec
 
 

@@ -257,7 +257,7 @@ def check_gain_limit(design: CompensatorDesign, limit: float) -> None:
     msg = (
         f"{design.type}: the compensator's gain reaches {peak:.4g} at {at_hz:.4g} Hz, above "
         f'gain_limit {limit:g}; refused. Lower fc or the taps{bound}, or set gain_limit to '
-        f'{_round_up(peak)} or more (0: no limit) to run it'
+        f'{suggested_limit(peak)} or more (0: no limit) to run it'
     )
     raise CompensatorError(msg)
 
@@ -291,7 +291,7 @@ def check_improvement(design: CompensatorDesign) -> None:
     raise CompensatorError(msg)
 
 
-def _round_up(value: float) -> str:
+def suggested_limit(value: float) -> str:
     """``value`` rounded up to two significant figures, for a limit to suggest."""
     exponent = int(np.floor(np.log10(value))) - 1
     return f'{np.ceil(value / 10.0**exponent) * 10.0**exponent:.4g}'

@@ -26,6 +26,7 @@ import numpy as np
 import numpy.typing as npt
 import yaml
 
+from rths_compensator.design.compensator_design import GAIN_GRID_POINTS, suggested_limit
 from rths_msgs_py.arrays import ComplexArray, FloatArray
 from rths_msgs_py.errors import RthsError
 from rths_msgs_py.files import read_mapping
@@ -84,6 +85,35 @@ class MimoFirDesign:
         the SISO design report's ``noise_gain``, per entry of the matrix.
         """
         return np.asarray(np.sum(self.taps * self.taps, axis=0))
+
+    def peak_gain(self) -> tuple[float, float]:
+        """The largest gain from targets to commands and where (Hz), from 0 to Nyquist.
+
+        The largest singular value of ``G(f)``: the most any combination of targets of unit
+        size is amplified into the commands.
+        """
+        grid = np.linspace(0.0, self.rate_hz / 2, GAIN_GRID_POINTS + 1)
+        gains = np.linalg.norm(self.frequency_response(grid), ord=2, axis=(1, 2))
+        at = int(np.argmax(gains))
+        return float(gains[at]), float(grid[at])
+
+    def check_gain_limit(self, limit: float) -> None:
+        """Refuse a design whose gain exceeds ``limit`` anywhere (the node's ``gain_limit``).
+
+        Raises:
+            MimoFirError: The peak, where it is, and a limit that would accept it.
+
+        """
+        peak, at_hz = self.peak_gain()
+        if peak <= limit:
+            return
+        msg = (
+            f"{MIMO_FIR_TYPE}: the compensator's gain (the largest singular value of G) reaches "
+            f'{peak:.4g} at {at_hz:.4g} Hz, above gain_limit {limit:g}; refused. Lower fc or '
+            f'the taps, or set gain_limit to {suggested_limit(peak)} or more (0: no limit) to '
+            'run it'
+        )
+        raise MimoFirError(msg)
 
     def frequency_response(self, frequencies_hz: npt.ArrayLike) -> ComplexArray:
         """``G(e^{jw})``, shape ``(frequencies, inputs, outputs)``."""
@@ -223,6 +253,20 @@ class MimoFirFilter:
         # each target written twice, so that the last n targets are one contiguous slice
         self._window = np.zeros((2 * self._n, inputs))
         self._newest = 0
+
+    def prime(self, recent: npt.ArrayLike) -> None:
+        """Take the state of having run over ``recent`` targets ``(steps, inputs)``, oldest first.
+
+        An FIR's state is its last ``n`` inputs: those of ``recent``, zeros before it (from
+        rest). Exact whenever ``recent`` holds every target since rest or at least ``n``.
+        """
+        r = np.asarray(recent, dtype=float).reshape(-1, self._window.shape[1])[-self._n :]
+        self._window[:] = 0.0
+        self._newest = 0
+        # newest first from slot 0: the window the next step shifts by one
+        rows = r[::-1]
+        self._window[: rows.shape[0]] = rows
+        self._window[self._n : self._n + rows.shape[0]] = rows
 
     def step(self, target: npt.ArrayLike, measured: npt.ArrayLike | None = None) -> FloatArray:
         """The commands for this step's targets (feedforward: ``measured`` is not used)."""

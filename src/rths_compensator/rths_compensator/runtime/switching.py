@@ -274,15 +274,22 @@ class SwitchingCompensator:
             if prepared is not None:
                 y, event = self._switch(prepared, x, y)
         if self._blend_left > 0:
-            # raised cosine from 1 (this step: the old filter's output) to 0 after the blend
-            w = 0.5 + 0.5 * np.cos(np.pi * (self.blend_steps - self._blend_left) / self.blend_steps)
-            y += self._offset * float(w)
+            y += self._offset * blend_weight(self.blend_steps - self._blend_left, self.blend_steps)
             self._blend_left -= 1
         self._history[self._head] = x
         self._head = (self._head + 1) % self._history.size
         self._filled = min(self._filled + 1, self._history.size)
         self.step_index += 1
         return y, event
+
+
+def blend_weight(done: int, steps: int) -> float:
+    """The share of a switch's offset still added ``done`` steps after it, of ``steps``.
+
+    A raised cosine from 1 at the switching step (the command is then the old filter's
+    output) to 0 once the blend is over.
+    """
+    return float(0.5 + 0.5 * np.cos(np.pi * done / steps))
 
 
 def _retuning_settings(design: CompensatorDesign) -> tuple[Any, ...] | None:

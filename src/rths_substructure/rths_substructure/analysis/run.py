@@ -308,10 +308,14 @@ def _multi_axial_analysis(run: RecordedRun, recorded: Sampling) -> RunAnalysis:
     segments: tuple[SegmentAnalysis, ...] = ()
     try:
         signals = recorded_signals(run)
-        criteria = marths_criteria(signals, rate_hz=run.rate_hz)
-        segments = _channel_segments(run, signals)
     except MarthsCriteriaError as err:
         note = f'no J1-J10: {err}'
+    else:
+        segments = _channel_segments(run, signals)
+        try:
+            criteria = marths_criteria(signals, rate_hz=run.rate_hz)
+        except MarthsCriteriaError as err:
+            note = f'no J1-J10: {err}'
     return RunAnalysis(
         bag=run.path,
         outcome=run.outcome,

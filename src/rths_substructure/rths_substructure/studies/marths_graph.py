@@ -11,12 +11,13 @@ In lock-step the run performs the in-process trial's arithmetic
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 import yaml
 
-from rths_compensator.design.mimo_fir import MimoFirDesign, write_mimo_design
+from rths_compensator.design.mimo_fir import MimoFirDesign, read_mimo_design, write_mimo_design
+from rths_compensator.parameters import GAIN_LIMIT
 from rths_msgs_py.errors import RthsError
 from rths_substructure.analysis.marths_criteria import (
     MarthsCriteriaError,
@@ -48,7 +49,8 @@ def marths_experiment(
         config_dir: The folder holding ``marths/`` (structure and setup).
         data_dir: The folder holding ``ground_motions/vrths/``.
         design_file: The MIMO FIR design file the compensator runs (``None``: the commands
-            are the targets).
+            are the targets); ``gain_limit`` is raised to its peak gain where it is above the
+            node's default, explicitly in the file.
 
     Raises:
         MarthsError: A bad record or scale.
@@ -60,6 +62,9 @@ def marths_experiment(
     compensator: dict[str, Any] = {'type': 'none', 'channels': 2}
     if design_file is not None:
         compensator['mimo'] = {'design_file': str(design_file.resolve())}
+        peak, _ = read_mimo_design(design_file, rate_hz=float(spec.rate_hz)).peak_gain()
+        if peak > cast(float, GAIN_LIMIT.default):  # the design's gain, run on purpose
+            compensator['gain_limit'] = float(f'{peak * 1.01:.3g}')
     return {
         '/**': {'ros__parameters': {'loop_rate_hz': float(spec.rate_hz)}},
         'substructure': {

@@ -1,0 +1,122 @@
+"""A multi-actuator compensator switched while a test runs: no bump, the new FIR warm."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from rths_compensator.design.mimo_fir import (
+    MimoFirDesign,
+    MimoFirError,
+    MimoFirFilter,
+    design_mimo_fir,
+    write_mimo_design,
+)
+from rths_compensator.parameters import channel_design_from_parameters
+from rths_compensator.runtime.channel_switching import ChannelDesign, ChannelSwitchingCompensator
+from rths_compensator.runtime.switching import blend_weight
+from rths_msgs_py.models.marths_plant import trial_plant
+
+NONE = ChannelDesign(mimo=None, summary={'type': 'none'})
+
+
+@pytest.fixture(scope='module')
+def design() -> MimoFirDesign:
+    nominal = trial_plant(1, seed=1).discretise(rate_hz=1024.0)
+    return design_mimo_fir(nominal.frequency_response, n_taps=24, fc_hz=20.0, rate_hz=1024.0)
+
+
+def _targets(steps: int) -> np.ndarray:
+    t = np.arange(steps) / 1024.0
+    return np.column_stack([np.sin(2 * np.pi * 1.3 * t), 0.4 * np.sin(2 * np.pi * 2.9 * t + 1)])
+
+
+def _run(compensator, targets, *, requests):
+    out, events = [], []
+    for k, x in enumerate(targets):
+        if k in requests:
+            compensator.request(requests[k])
+        y, event = compensator.step(x)
+        out.append(y)
+        if event is not None:
+            events.append(event)
+    return np.array(out), events
+
+
+def test_prime_gives_the_state_of_having_run_over_the_targets(design):
+    targets = _targets(300)
+    stepped = MimoFirFilter(design)
+    for x in targets[:200]:
+        stepped.step(x)
+    primed = MimoFirFilter(design)
+    primed.prime(targets[:200])
+    for x in targets[200:]:
+        np.testing.assert_allclose(primed.step(x), stepped.step(x), rtol=0, atol=1e-12)
+
+
+def test_a_switch_to_the_mimo_fir_keeps_the_command_then_fades_to_the_warm_filter(design):
+    targets = _targets(3000)
+    blend = 50
+    compensator = ChannelSwitchingCompensator(
+        NONE, channels=2, history_steps=100, blend_steps=blend
+    )
+    fir = ChannelDesign(mimo=design, summary={'type': 'mimo_fir'})
+    out, events = _run(compensator, targets, requests={1000: fir})
+    from_rest = MimoFirFilter.commands(design, targets)
+    scale = np.max(np.abs(from_rest))
+    np.testing.assert_allclose(out[:1001], targets[:1001], rtol=0, atol=1e-12)  # no bump
+    offset = targets[1000] - from_rest[1000]
+    for k in range(blend):  # the difference faded out by the raised cosine
+        expected = from_rest[1000 + k] + offset * blend_weight(k, blend)
+        np.testing.assert_allclose(out[1000 + k], expected, rtol=0, atol=1e-12 * scale)
+    np.testing.assert_allclose(out[1000 + blend :], from_rest[1000 + blend :], atol=1e-12 * scale)
+    assert [(e.step, e.old['type'], e.new['type']) for e in events] == [(1000, 'none', 'mimo_fir')]
+    assert events[0].offset == pytest.approx(np.max(np.abs(offset)), rel=1e-12)
+    assert compensator.design is fir
+
+
+def test_a_switch_early_in_the_test_is_exact_from_rest_and_back_to_none_passes_the_targets(design):
+    targets = _targets(600)
+    compensator = ChannelSwitchingCompensator(NONE, channels=2, history_steps=4096, blend_steps=0)
+    fir = ChannelDesign(mimo=design, summary={'type': 'mimo_fir'})
+    out, events = _run(compensator, targets, requests={10: fir, 400: NONE})
+    from_rest = MimoFirFilter.commands(design, targets)
+    # switched at step 10, fewer targets than taps: the FIR is the one run from rest
+    np.testing.assert_allclose(out[10:400], from_rest[10:400], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(out[400:], targets[400:], rtol=0, atol=0)
+    assert [e.step for e in events] == [10, 400]
+
+
+def test_a_request_for_the_running_filter_is_no_switch(design):
+    fir = ChannelDesign(mimo=design, summary={'type': 'mimo_fir'})
+    compensator = ChannelSwitchingCompensator(fir, channels=2)
+    same_taps = ChannelDesign(mimo=design, summary={'type': 'mimo_fir', 'design_file': 'b'})
+    assert compensator.request(same_taps) is False
+    assert compensator.switching_pending is False
+    assert compensator.request(NONE) is True
+    assert compensator.request(fir) is False  # the later request drops the pending switch
+    assert compensator.switching_pending is False
+
+
+def test_a_design_file_above_the_gain_limit_is_refused_with_its_peak(design, tmp_path):
+    path = tmp_path / 'mimo_fir.yaml'
+    write_mimo_design(path, design)
+    peak, at_hz = design.peak_gain()
+    gains = np.linalg.norm(design.frequency_response(np.linspace(0, 512, 4097)), ord=2, axis=(1, 2))
+    assert peak == pytest.approx(gains.max(), rel=1e-3)  # on the finer grid, at least as high
+    assert peak >= gains.max()
+    given = {'channels': 2, 'loop_rate_hz': 1024.0, 'mimo.design_file': str(path)}
+    limit = 0.5 * peak
+    with pytest.raises(
+        MimoFirError, match=f'reaches {peak:.4g} at {at_hz:.4g} Hz, above gain_limit'
+    ):
+        channel_design_from_parameters({**given, 'gain_limit': limit})
+    accepted = channel_design_from_parameters({**given, 'gain_limit': 0.0})  # 0: no limit
+    assert accepted.summary == {
+        'type': 'mimo_fir',
+        'channels': 2,
+        'design_file': str(path),
+        'n_taps': 24,
+        'fc_hz': 20.0,
+    }
+    assert channel_design_from_parameters({'channels': 2, 'loop_rate_hz': 1024.0}).mimo is None
