@@ -13,7 +13,11 @@ from rths_compensator.design.mimo_fir import (
     write_mimo_design,
 )
 from rths_compensator.parameters import channel_design_from_parameters
-from rths_compensator.runtime.channel_switching import ChannelDesign, ChannelSwitchingCompensator
+from rths_compensator.runtime.channel_switching import (
+    ChannelDesign,
+    ChannelSwitchingCompensator,
+    Decentralised,
+)
 from rths_compensator.runtime.switching import blend_weight
 from rths_msgs_py.models.marths_plant import trial_plant
 
@@ -120,3 +124,63 @@ def test_a_design_file_above_the_gain_limit_is_refused_with_its_peak(design, tmp
         'fc_hz': 20.0,
     }
     assert channel_design_from_parameters({'channels': 2, 'loop_rate_hz': 1024.0}).mimo is None
+
+
+def _extrapolation_designs(delays=(0.01, 0.02)):
+    from rths_compensator.registry import CompensatorSpec, build_design
+
+    return tuple(
+        build_design(
+            CompensatorSpec.of('extrapolation', **{'extrapolation.delay_s': d}), rate_hz=1024.0
+        )
+        for d in delays
+    )
+
+
+def test_a_switch_to_decentralised_designs_runs_each_warm_on_its_own_target():
+    designs = _extrapolation_designs()
+    targets = _targets(2000)
+    compensator = ChannelSwitchingCompensator(NONE, channels=2, blend_steps=40)
+    decentralised = ChannelDesign(siso=designs, summary={'type': 'decentralised'})
+    out, events = _run(compensator, targets, requests={700: decentralised})
+    alone = Decentralised(designs)
+    from_rest = np.array([alone.step(x) for x in targets])
+    np.testing.assert_allclose(out[:701], targets[:701], rtol=0, atol=1e-15)  # no bump
+    np.testing.assert_allclose(out[740:], from_rest[740:], rtol=0, atol=1e-12)
+    assert not np.allclose(from_rest[:, 0], from_rest[:, 1])  # each channel its own design
+    assert [e.step for e in events] == [700]
+    same = ChannelDesign(siso=_extrapolation_designs(), summary={'type': 'decentralised'})
+    assert compensator.request(same) is False  # the same filters: no switch
+    other = ChannelDesign(siso=_extrapolation_designs((0.01, 0.03)))
+    assert compensator.request(other) is True
+
+
+def test_a_decentralised_design_file_is_read_back_and_its_faults_named(tmp_path):
+    from rths_compensator.design.compensator_design import CompensatorError
+    from rths_compensator.design.decentralised import (
+        read_decentralised_design,
+        write_decentralised_design,
+    )
+    from rths_compensator.registry import CompensatorSpec, build_design
+
+    designs = _extrapolation_designs()
+    path = tmp_path / 'decentralised.yaml'
+    write_decentralised_design(path, designs)
+    back = read_decentralised_design(path, rate_hz=1024.0, channels=2)
+    for got, want in zip(back, designs, strict=True):
+        np.testing.assert_array_equal(got.num, want.num)
+        np.testing.assert_array_equal(got.den, want.den)
+    given = {'channels': 2, 'loop_rate_hz': 1024.0, 'mimo.design_file': str(path)}
+    summary = channel_design_from_parameters(given).summary
+    assert summary['type'] == 'decentralised'
+    assert summary['channel_types'] == ['extrapolation', 'extrapolation']
+    with pytest.raises(CompensatorError, match='designs: 2 channels, the test has 3 actuators'):
+        read_decentralised_design(path, rate_hz=1024.0, channels=3)
+    with pytest.raises(CompensatorError, match='designed for 1024 Hz, the loop runs at 2048 Hz'):
+        read_decentralised_design(path, rate_hz=2048.0, channels=2)
+    (tmp_path / 'decentralised_channel_2.yaml').unlink()
+    with pytest.raises(CompensatorError, match='designs: channel 2: design_file: no such file'):
+        read_decentralised_design(path, rate_hz=1024.0, channels=2)
+    adaptive = build_design(CompensatorSpec.of('ats'), rate_hz=1024.0)
+    with pytest.raises(CompensatorError, match='channel 2: type ats uses the measured stroke'):
+        write_decentralised_design(tmp_path / 'adaptive.yaml', [designs[0], adaptive])

@@ -892,4 +892,15 @@ def test_a_marths_experiment_is_checked_across_its_nodes_before_it_runs(tmp_path
 def test_rths_marths_graph_runs_only_what_the_graph_has(tmp_path):
     proc = run_rths('marths', '--graph', '--compensator', 'rodeac', '--out', tmp_path)
     assert proc.returncode == 2
-    assert '--graph runs none and mimo_fir through the node graph' in proc.stderr
+    assert (
+        '--graph runs none, mimo_fir, decentralised_fir, decentralised through the node graph, '
+        'not --compensator rodeac'
+    ) in proc.stderr
+    # a decentralised type that uses the measured stroke: refused before a node starts
+    proc = run_rths(
+        'marths', '--graph', '--compensator', 'decentralised', '--channel-compensator', 'ats',
+        '--duration', '1', '--out', tmp_path,
+    )  # fmt: skip
+    assert proc.returncode == 2, proc.stdout + proc.stderr
+    assert 'channel 1: type ats uses the measured stroke' in proc.stderr, proc.stderr
+    assert not (tmp_path / 'trials' / 'trial_1' / 'run' / 'bag').exists()

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import csv
 import json
 import math
 import signal
@@ -100,6 +101,35 @@ def test_a_trial_through_the_graph_gives_the_in_process_signals_and_criteria(tmp
             assert math.isclose(got, want, rel_tol=1e-9, abs_tol=1e-9), name
     assert alone.criteria.j2_pct[0] > 1.0  # the motion has begun within the 6 s
     assert_no_process_left(out, env)
+
+
+def test_decentralised_designs_through_the_graph_give_the_in_process_trial(tmp_path):
+    """``rths marths --graph --compensator decentralised``: a SISO design per actuator from its
+    design file (the node runs each on its own target), the in-process trial's J1-J10 to 1e-9."""
+    args = (
+        'marths', '--compensator', 'decentralised', '--channel-compensator',
+        'extrapolation:extrapolation.delay_s=0.01', '--duration', '5', '--trials', '1',
+    )  # fmt: skip
+    env = isolated_env()
+    graph = run_rths(*args, '--graph', '--out', tmp_path / 'graph', env=env)
+    assert graph.returncode == 0, graph.stdout + graph.stderr
+    alone = run_rths(*args, '--out', tmp_path / 'alone')
+    assert alone.returncode == 0, alone.stdout + alone.stderr
+    rows = [
+        next(csv.DictReader((tmp_path / kind / 'marths.csv').open())) for kind in ('graph', 'alone')
+    ]
+    for name in [n for n in rows[0] if n.startswith('J')]:
+        got, want = float(rows[0][name]), float(rows[1][name])
+        assert math.isclose(got, want, rel_tol=1e-9, abs_tol=1e-9), name
+    assert float(rows[1]['J2_1']) > 1.0
+    trial = tmp_path / 'graph' / 'trials' / 'trial_1'
+    state = read_run(trial / 'run' / 'bag').compensator_states[0]
+    assert (state['type'], state['channel_types']) == (
+        'decentralised',
+        ['extrapolation', 'extrapolation'],
+    )
+    assert (trial / 'decentralised_channel_2.yaml').is_file()
+    assert_no_process_left(trial / 'run', env)
 
 
 def _wait_until_started(out, timeout: float = 60.0) -> None:

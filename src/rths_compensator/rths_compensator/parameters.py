@@ -17,7 +17,8 @@ from rths_compensator.design.compensator_design import (
     check_gain_limit,
     check_improvement,
 )
-from rths_compensator.design.mimo_fir import MIMO_FIR_TYPE, MimoFirDesign, read_mimo_design
+from rths_compensator.design.decentralised import DECENTRALISED_TYPE, read_decentralised_design
+from rths_compensator.design.mimo_fir import MIMO_FIR_TYPE, read_mimo_design
 from rths_compensator.registry import (
     CompensatorSpec,
     build_design,
@@ -28,7 +29,7 @@ from rths_compensator.registry import (
 from rths_compensator.runtime.channel_switching import ChannelDesign, ChannelSwitchingCompensator
 from rths_compensator.runtime.retuning import RetuningCompensator
 from rths_compensator.runtime.switching import SwitchingCompensator
-from rths_msgs_py.files import resolve_path
+from rths_msgs_py.files import load_yaml_file, resolve_path
 from rths_msgs_py.params import (
     EXPECTED_RECORDERS,
     LOOP_RATE,
@@ -97,8 +98,8 @@ NODE_PARAMETERS: tuple[ParameterSpec, ...] = (
         default=1,
         description=(
             'Actuators the loop messages carry: 1, the single-actuator loop; more, a multi-axial '
-            'test (a joint per actuator), whose commands are the targets (type none) or the '
-            'MIMO FIR of mimo.design_file.'
+            'test (a joint per actuator), whose commands are the targets (type none) or those '
+            'of the compensator of mimo.design_file.'
         ),
         read_only=True,
         min_value=1,
@@ -108,8 +109,9 @@ NODE_PARAMETERS: tuple[ParameterSpec, ...] = (
         name='mimo.design_file',
         default='',
         description=(
-            'A multi-axial test: the MIMO FIR design file (rths marths writes one, mimo_fir.yaml) '
-            'whose FIR matrix turns the targets into the commands (empty: none); a new one while '
+            'A multi-axial test: the design file that turns the targets into the commands, a '
+            'MIMO FIR (type mimo_fir) or a feedforward SISO design per actuator (type '
+            'decentralised; rths marths --graph writes both), empty for none; a new one while '
             'the test runs is switched to at the next step without a bump.'
         ),
         path=True,
@@ -169,36 +171,13 @@ def check_channels(values: Mapping[str, Any]) -> None:
     if channels > 1 and str(values.get('type', 'none')) != 'none':
         msg = (
             f'type: {values["type"]} compensates one actuator; a test of {channels} (channels) '
-            'runs type none or the MIMO FIR of mimo.design_file'
+            'runs type none or the design file of mimo.design_file (a MIMO FIR, or a SISO '
+            'design per actuator)'
         )
         raise CompensatorError(msg)
     if channels == 1 and values.get('mimo.design_file'):
         msg = 'mimo.design_file: a MIMO FIR needs a multi-axial test (channels above 1)'
         raise CompensatorError(msg)
-
-
-def mimo_design_from_parameters(
-    given: Mapping[str, Any], *, base_dir: Path | None = None
-) -> MimoFirDesign | None:
-    """The MIMO FIR of ``mimo.design_file`` (``None``: none given, the command is the target).
-
-    Raises:
-        ParameterError: A refused value.
-        CompensatorError: A refused combination (:func:`check_channels`).
-        MimoFirError: A design file that cannot be used (the field named), for another rate
-            or another number of actuators.
-
-    """
-    values = resolve(NODE_PARAMETERS, {k: v for k, v in given.items() if k in _OWN_NAMES})
-    check_channels(given)
-    raw = str(values['mimo.design_file'])
-    if not raw:
-        return None
-    return read_mimo_design(
-        resolve_path(raw, base_dir),
-        rate_hz=float(values['loop_rate_hz']),
-        channels=int(values['channels']),
-    )
 
 
 CHANNEL_RUN_TIME_PARAMETERS = frozenset({'mimo.design_file'})
@@ -208,31 +187,73 @@ CHANNEL_RUN_TIME_PARAMETERS = frozenset({'mimo.design_file'})
 def channel_design_from_parameters(
     given: Mapping[str, Any], *, base_dir: Path | None = None
 ) -> ChannelDesign:
-    """A multi-axial test's compensator (:func:`mimo_design_from_parameters`) with its summary.
+    """A multi-axial test's compensator from ``mimo.design_file``, with its summary.
 
-    A design whose gain exceeds ``gain_limit`` is refused, at start and at a switch alike.
+    The file is a MIMO FIR's (``type: mimo_fir``) or a SISO design per actuator's
+    (``type: decentralised``, :mod:`rths_compensator.design.decentralised`); no file: the
+    commands are the targets. A design whose gain exceeds ``gain_limit`` is refused (a MIMO
+    FIR's largest singular value, each SISO design's ``|G|``), at start and at a switch alike.
 
     Raises:
-        ParameterError, CompensatorError, MimoFirError: As
-            :func:`mimo_design_from_parameters`; MimoFirError also for a gain above the limit.
+        ParameterError: A refused value.
+        CompensatorError: A refused combination (:func:`check_channels`), a decentralised file
+            that cannot be used (the field named), a gain above the limit.
+        MimoFirError: A MIMO FIR design file that cannot be used (the field named), for
+            another rate or another number of actuators, or a gain above the limit.
 
     """
-    mimo = mimo_design_from_parameters(given, base_dir=base_dir)
     values = resolve(NODE_PARAMETERS, {k: v for k, v in given.items() if k in _OWN_NAMES})
+    check_channels(given)
+    channels = int(values['channels'])
+    raw = str(values['mimo.design_file'])
+    if not raw:
+        return ChannelDesign(summary={'type': 'none', 'channels': channels})
+    path = resolve_path(raw, base_dir)
+    rate = float(values['loop_rate_hz'])
     limit = float(values['gain_limit'])
-    if mimo is not None and limit > 0:
+    summary: dict[str, Any] = {'channels': channels, 'design_file': raw}
+    if _file_type(path) == DECENTRALISED_TYPE:
+        siso = read_decentralised_design(
+            path, rate_hz=rate, channels=channels, known_types=type_names()
+        )
+        for i, design in enumerate(siso, start=1):
+            if limit > 0:
+                try:
+                    check_gain_limit(design, limit)
+                except CompensatorError as err:
+                    msg = f'{path}: channel {i}: {err}'
+                    raise CompensatorError(msg) from None
+        fc = {design.parameters.get('fc_hz') for design in siso}
+        return ChannelDesign(
+            siso=siso,
+            summary={
+                'type': DECENTRALISED_TYPE,
+                **summary,
+                'channel_types': [design.type for design in siso],
+                **({'fc_hz': fc.pop()} if len(fc) == 1 and None not in fc else {}),
+            },
+        )
+    mimo = read_mimo_design(path, rate_hz=rate, channels=channels)
+    if limit > 0:
         mimo.check_gain_limit(limit)
-    summary: dict[str, Any] = {
-        'type': 'none' if mimo is None else MIMO_FIR_TYPE,
-        'channels': int(values['channels']),
-    }
-    if mimo is not None:
-        summary |= {
-            'design_file': str(values['mimo.design_file']),
+    return ChannelDesign(
+        mimo=mimo,
+        summary={
+            'type': MIMO_FIR_TYPE,
+            **summary,
             'n_taps': int(mimo.taps.shape[0]),
             'fc_hz': mimo.fc_hz,
-        }
-    return ChannelDesign(mimo=mimo, summary=summary)
+        },
+    )
+
+
+def _file_type(path: Path) -> object:
+    """A design file's ``type`` (``None`` where it cannot be read: its reader then says why)."""
+    try:
+        doc = load_yaml_file(path, error=CompensatorError)
+    except (CompensatorError, OSError):
+        return None
+    return doc.get('type') if isinstance(doc, dict) else None
 
 
 def channel_compensator(

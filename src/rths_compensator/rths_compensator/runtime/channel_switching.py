@@ -1,13 +1,13 @@
 """Switching a multi-actuator compensator while a test runs, without a bump in any command.
 
 The multi-actuator counterpart of :class:`~rths_compensator.runtime.switching.SwitchingCompensator`:
-a :class:`ChannelSwitchingCompensator` applies the active MIMO FIR (or passes the targets
-through) one target vector a step and keeps the recent targets. A requested design takes
-effect at the next step:
+a :class:`ChannelSwitchingCompensator` applies the active MIMO FIR, or a SISO design per
+actuator (:class:`Decentralised`), or passes the targets through, one target vector a step, and
+keeps the recent targets. A requested design takes effect at the next step:
 
-1. Warm start: an FIR's state is its last ``n`` inputs, so the new filter is given the targets
-   it would have seen had it been running (exact when the history holds them: up to
-   ``history_steps`` taps).
+1. Warm start: the new filter is given the targets it would have seen had it been running (an
+   FIR's state is its last ``n`` inputs: exact when the history holds them; a SISO design is
+   primed on its actuator's targets as one channel's switch primes it).
 2. Blend: the difference between the two filters' commands at the switching step is added to
    the new filter's and faded out over ``blend_steps`` (the same raised cosine as one
    channel's), so every command is continuous at the switch and is the new filter's after.
@@ -16,37 +16,83 @@ effect at the next step:
 from __future__ import annotations
 
 import threading
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 import numpy.typing as npt
 
+from rths_compensator.design.compensator_design import CompensatorDesign, peak_gain
 from rths_compensator.design.mimo_fir import MimoFirDesign, MimoFirFilter
+from rths_compensator.runtime.compensator import Compensator
 from rths_compensator.runtime.switching import SwitchEvent, blend_weight
 from rths_msgs_py.arrays import FloatArray
 
-__all__ = ['ChannelDesign', 'ChannelSwitchingCompensator']
+__all__ = ['ChannelDesign', 'ChannelSwitchingCompensator', 'Decentralised']
 
 
 @dataclass(frozen=True, kw_only=True)
 class ChannelDesign:
-    """A multi-actuator compensator to run: a MIMO FIR, or none (the commands are the targets).
+    """A multi-actuator compensator to run: a MIMO FIR, a SISO design per actuator, or none.
 
     Attributes:
-        mimo: The MIMO FIR (``None``: no compensation).
+        mimo: The MIMO FIR.
+        siso: One SISO design per actuator, each on its own target (decentralised).
         summary: How the design is announced on ``/rths/compensator/state`` (its type first).
+
+    Neither ``mimo`` nor ``siso``: no compensation, the commands are the targets.
 
     """
 
-    mimo: MimoFirDesign | None
+    mimo: MimoFirDesign | None = None
+    siso: tuple[CompensatorDesign, ...] = ()
     summary: dict[str, Any] = field(default_factory=dict)
 
     def same_filter(self, other: ChannelDesign) -> bool:
-        """Whether the two run the same filter (no compensation both, or the same taps)."""
-        if self.mimo is None or other.mimo is None:
-            return self.mimo is other.mimo
-        return bool(np.array_equal(self.mimo.taps, other.mimo.taps))
+        """Whether the two run the same filter (the same taps, the same SISO filters, none)."""
+        if (self.mimo is None) != (other.mimo is None) or len(self.siso) != len(other.siso):
+            return False
+        if self.mimo is not None and other.mimo is not None:
+            return bool(np.array_equal(self.mimo.taps, other.mimo.taps))
+        return all(
+            a.type == b.type and np.array_equal(a.num, b.num) and np.array_equal(a.den, b.den)
+            for a, b in zip(self.siso, other.siso, strict=True)
+        )
+
+    def peak_gain(self) -> float:
+        """The largest gain from targets to commands, from 0 to Nyquist.
+
+        A MIMO FIR's largest singular value, the largest of the SISO designs' ``|G|``; 1
+        without compensation.
+        """
+        if self.mimo is not None:
+            return self.mimo.peak_gain()[0]
+        return max((peak_gain(design)[0] for design in self.siso), default=1.0)
+
+
+class Decentralised:
+    """One SISO compensator per actuator, each on its own target (and its measured stroke)."""
+
+    def __init__(self, designs: Sequence[CompensatorDesign]) -> None:
+        self._channels = [Compensator(design) for design in designs]
+
+    def prime(self, recent: npt.ArrayLike) -> None:
+        """Take the state of having run over ``recent`` targets ``(steps, actuators)``."""
+        r = np.asarray(recent, dtype=float).reshape(-1, len(self._channels))
+        for j, channel in enumerate(self._channels):
+            channel.prime(np.ascontiguousarray(r[:, j]))
+
+    def step(self, target: npt.ArrayLike, measured: npt.ArrayLike | None = None) -> FloatArray:
+        """The commands: each channel's compensator on its target (and its stroke)."""
+        t = np.asarray(target, dtype=float)
+        m = np.zeros(t.size) if measured is None else np.asarray(measured, dtype=float)
+        return np.array(
+            [
+                channel.step(float(x), float(y))
+                for channel, x, y in zip(self._channels, t, m, strict=True)
+            ]
+        )
 
 
 class _PassThrough:
@@ -56,11 +102,17 @@ class _PassThrough:
         return targets
 
 
-def _running(design: ChannelDesign, recent: FloatArray) -> MimoFirFilter | _PassThrough:
+def _running(
+    design: ChannelDesign, recent: FloatArray
+) -> MimoFirFilter | Decentralised | _PassThrough:
     """The filter of ``design``, its state that of having run over ``recent`` (oldest first)."""
-    if design.mimo is None:
+    running: MimoFirFilter | Decentralised
+    if design.mimo is not None:
+        running = MimoFirFilter(design.mimo)
+    elif design.siso:
+        running = Decentralised(design.siso)
+    else:
         return _PassThrough()
-    running = MimoFirFilter(design.mimo)
     running.prime(recent)
     return running
 

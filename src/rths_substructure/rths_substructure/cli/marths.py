@@ -27,7 +27,7 @@ KINDS = (
 )
 """``--compensator``'s choices: the campaign's kinds, written here so that ``--help`` needs no
 import of the studies (a test keeps the two equal)."""
-GRAPH_KINDS = ('none', 'mimo_fir')
+GRAPH_KINDS = ('none', 'mimo_fir', 'decentralised_fir', 'decentralised')
 """What ``--graph`` runs through the node graph (the others are compensators of the studies)."""
 
 
@@ -129,8 +129,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
         action='store_true',
         help=(
             'run each trial through the node graph (the substructure, the compensator with '
-            'the MIMO FIR as a design file, the test bed; lock-step, a bag per trial under '
-            'OUT/trials): none and mimo_fir (with its robust or convex variants)'
+            'its design file, the test bed; lock-step, a bag per trial under OUT/trials): '
+            'none, mimo_fir (with its robust or convex variants), decentralised_fir and '
+            'decentralised (a feedforward --channel-compensator)'
         ),
     )
     add_executor_options(parser, workers=1)
@@ -164,7 +165,7 @@ def run_marths(args: argparse.Namespace) -> int:
     if args.graph and (args.all or args.compensator not in GRAPH_KINDS):
         what = '--all' if args.all else f'--compensator {args.compensator}'
         print(
-            f'error: --graph runs {" and ".join(GRAPH_KINDS)} through the node graph, not {what}',
+            f'error: --graph runs {", ".join(GRAPH_KINDS)} through the node graph, not {what}',
             file=sys.stderr,
         )
         return ExitCode.REFUSED
@@ -268,12 +269,12 @@ def _through_the_graph(
     from rths_substructure.studies.marths_graph import run_marths_trial_graph
 
     compensator = prepared[args.compensator]
-    design = None if compensator is None else compensator.mimo
     results = []
     for spec in specs:
         result = run_marths_trial_graph(
             spec,
-            design=design,
+            design=None if compensator is None else compensator.mimo,
+            siso=() if compensator is None else compensator.designs,
             config_dir=Path(args.config_dir),
             data_dir=Path(args.data_dir),
             out_dir=out / 'trials' / f'trial_{spec.trial}',

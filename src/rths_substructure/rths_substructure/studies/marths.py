@@ -18,7 +18,7 @@ target.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Protocol
@@ -30,7 +30,7 @@ from rths_compensator.design.compensator_design import CompensatorDesign
 from rths_compensator.design.mimo_fir import MimoFirDesign
 from rths_compensator.identification.mimo_arx import MimoArxModel, MimoRecord
 from rths_compensator.registry import CompensatorSpec
-from rths_compensator.runtime.compensator import Compensator
+from rths_compensator.runtime.channel_switching import Decentralised
 from rths_msgs_py.arrays import ComplexArray, FloatArray
 from rths_msgs_py.errors import RthsError
 from rths_msgs_py.models.coupler import Coupler, CouplerError, read_setup
@@ -485,22 +485,6 @@ def identified_mimo_fir(
     model, said = identify_nominal(nominal)
     design, line = mimo_fir_for(model, n_taps=n_taps, fc_hz=fc_hz, stopband_weight=stopband_weight)
     return design, [*said, line]
-
-
-class Decentralised:
-    """One SISO compensator per actuator, each on its own target and measured stroke alone."""
-
-    def __init__(self, designs: Sequence[CompensatorDesign]) -> None:
-        self._channels = [Compensator(design) for design in designs]
-
-    def step(self, target: FloatArray, measured: FloatArray) -> FloatArray:
-        """The commands: each channel's compensator on its target (and its stroke)."""
-        return np.array(
-            [
-                channel.step(float(t), float(m))
-                for channel, t, m in zip(self._channels, target, measured, strict=True)
-            ]
-        )
 
 
 def decentralised_for(

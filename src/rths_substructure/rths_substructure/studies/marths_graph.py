@@ -16,8 +16,10 @@ from typing import Any, cast
 import numpy as np
 import yaml
 
-from rths_compensator.design.mimo_fir import MimoFirDesign, read_mimo_design, write_mimo_design
-from rths_compensator.parameters import GAIN_LIMIT
+from rths_compensator.design.compensator_design import CompensatorDesign, CompensatorError
+from rths_compensator.design.decentralised import write_decentralised_design
+from rths_compensator.design.mimo_fir import MimoFirDesign, write_mimo_design
+from rths_compensator.parameters import GAIN_LIMIT, channel_design_from_parameters
 from rths_msgs_py.errors import RthsError
 from rths_substructure.analysis.marths_criteria import (
     MarthsCriteriaError,
@@ -37,6 +39,8 @@ __all__ = ['marths_experiment', 'run_marths_trial_graph']
 
 DESIGN_FILE = 'mimo_fir.yaml'
 """The MIMO FIR's design file in a trial's folder."""
+DECENTRALISED_FILE = 'decentralised.yaml'
+"""The decentralised design file in a trial's folder (each actuator's beside it)."""
 
 
 def marths_experiment(
@@ -48,9 +52,9 @@ def marths_experiment(
         spec: The trial.
         config_dir: The folder holding ``marths/`` (structure and setup).
         data_dir: The folder holding ``ground_motions/vrths/``.
-        design_file: The MIMO FIR design file the compensator runs (``None``: the commands
-            are the targets); ``gain_limit`` is raised to its peak gain where it is above the
-            node's default, explicitly in the file.
+        design_file: The design file the compensator runs, a MIMO FIR's or a decentralised
+            one (``None``: the commands are the targets); ``gain_limit`` is raised to its
+            peak gain where it is above the node's default, explicitly in the file.
 
     Raises:
         MarthsError: A bad record or scale.
@@ -62,7 +66,13 @@ def marths_experiment(
     compensator: dict[str, Any] = {'type': 'none', 'channels': 2}
     if design_file is not None:
         compensator['mimo'] = {'design_file': str(design_file.resolve())}
-        peak, _ = read_mimo_design(design_file, rate_hz=float(spec.rate_hz)).peak_gain()
+        given = {
+            'channels': 2,
+            'loop_rate_hz': float(spec.rate_hz),
+            'mimo.design_file': str(design_file.resolve()),
+            'gain_limit': 0.0,
+        }
+        peak = channel_design_from_parameters(given).peak_gain()
         if peak > cast(float, GAIN_LIMIT.default):  # the design's gain, run on purpose
             compensator['gain_limit'] = float(f'{peak * 1.01:.3g}')
     return {
@@ -96,6 +106,7 @@ def run_marths_trial_graph(
     spec: MarthsTrial,
     *,
     design: MimoFirDesign | None,
+    siso: tuple[CompensatorDesign, ...] = (),
     config_dir: Path,
     data_dir: Path,
     out_dir: Path,
@@ -104,8 +115,9 @@ def run_marths_trial_graph(
 ) -> MarthsTrialResult:
     """One trial through the node graph (lock-step, the loop nodes composed in one process).
 
-    The trial's folder (``out_dir``: the design file, the experiment file, the run's bag and
-    logs) is kept.
+    The compensator runs the MIMO FIR ``design``, or the SISO designs ``siso`` (one per
+    actuator, decentralised), or none, from its design file. The trial's
+    folder (``out_dir``: the design file, the experiment file, the run's bag and logs) is kept.
 
     Raises:
         MarthsError: A bad record or scale, a run that could not start or did not finish (its
@@ -118,14 +130,20 @@ def run_marths_trial_graph(
     from rths_substructure.recording.recorded_run import read_run
 
     out_dir.mkdir(parents=True, exist_ok=True)
+    what = f'trial {spec.trial} ({spec.record}) through the node graph'
     design_file = None
-    if design is not None:
-        design_file = out_dir / DESIGN_FILE
-        write_mimo_design(design_file, design)
+    try:
+        if design is not None:
+            design_file = out_dir / DESIGN_FILE
+            write_mimo_design(design_file, design)
+        elif siso:
+            design_file = out_dir / DECENTRALISED_FILE
+            write_decentralised_design(design_file, siso)
+    except CompensatorError as err:
+        raise MarthsError(f'{what}: {err}') from None
     path = out_dir / 'experiment.yaml'
     doc = marths_experiment(spec, config_dir=config_dir, data_dir=data_dir, design_file=design_file)
     path.write_text(yaml.safe_dump(doc, sort_keys=False), encoding='utf-8')
-    what = f'trial {spec.trial} ({spec.record}) through the node graph'
     try:
         result = run_experiment(
             load_experiment(path),
