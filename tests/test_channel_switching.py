@@ -184,3 +184,48 @@ def test_a_decentralised_design_file_is_read_back_and_its_faults_named(tmp_path)
     adaptive = build_design(CompensatorSpec.of('ats'), rate_hz=1024.0)
     with pytest.raises(CompensatorError, match='channel 2: type ats uses the measured stroke'):
         write_decentralised_design(tmp_path / 'adaptive.yaml', [designs[0], adaptive])
+
+
+def test_a_rodeac_design_file_runs_the_loops_in_mm_on_strokes_in_m(tmp_path):
+    from rths_compensator.compensators.rodeac_channels import (
+        Rodeac,
+        RodeacDesign,
+        read_rodeac_design,
+        write_rodeac_design,
+    )
+    from rths_compensator.design.compensator_design import CompensatorError
+    from rths_substructure.studies.marths_rodeac import benchmark_rodeac
+
+    from helpers import CONFIG
+
+    calibration = benchmark_rodeac(CONFIG)
+    path = tmp_path / 'rodeac.yaml'
+    write_rodeac_design(path, RodeacDesign(calibration=calibration, rate_hz=1024.0))
+    back = read_rodeac_design(path, rate_hz=1024.0, channels=2)
+    assert back.calibration == calibration
+    assert back.mimo is None
+    # on strokes in m, the loops in mm: the commands of the loops run in mm, in m
+    targets = 1e-3 * _targets(2048)
+    strokes = np.r_[np.zeros((1, 2)), 0.8 * targets[:-1]]  # a lagging, smaller actuator
+    in_m = back.running()
+    in_mm = Rodeac(calibration, 1024.0)
+    for x, m in zip(targets, strokes, strict=True):
+        np.testing.assert_allclose(
+            in_m.step(x, m), 1e-3 * in_mm.step(1e3 * x, 1e3 * m), rtol=1e-9, atol=1e-15
+        )
+    given = {'channels': 2, 'loop_rate_hz': 1024.0, 'mimo.design_file': str(path)}
+    design = channel_design_from_parameters(given)
+    assert design.needs_measurement
+    assert design.summary['type'] == 'rodeac'
+    peak = calibration.start_gain()
+    assert 1.0 < peak < 1000.0
+    with pytest.raises(CompensatorError, match=f'start gain reaches {peak:.4g}, above gain_limit'):
+        channel_design_from_parameters({**given, 'gain_limit': 0.5 * peak})
+    with pytest.raises(CompensatorError, match='designed for 1024 Hz, the loop runs at 2048 Hz'):
+        read_rodeac_design(path, rate_hz=2048.0, channels=2)
+    with pytest.raises(CompensatorError, match=r'actuators: expected a list of 3'):
+        read_rodeac_design(path, rate_hz=1024.0, channels=3)
+    broken = path.read_text().replace('units: mm', 'units: m')
+    (tmp_path / 'broken.yaml').write_text(broken)
+    with pytest.raises(CompensatorError, match="units: RoDeAC's loops are calibrated in mm"):
+        read_rodeac_design(tmp_path / 'broken.yaml', rate_hz=1024.0, channels=2)

@@ -132,6 +132,31 @@ def test_decentralised_designs_through_the_graph_give_the_in_process_trial(tmp_p
     assert_no_process_left(trial / 'run', env)
 
 
+def test_rodeac_through_the_graph_adapts_on_the_strokes_as_in_process(tmp_path):
+    """``rths marths --graph --compensator rodeac``: the node reads the strokes measured at the
+    start of each step and its loops adapt on them (in mm) as in process. J1-J10 agree to
+    1e-6: the loops' recursive least squares (a start covariance of 1e5) carries the rounding of
+    the strokes and targets sent in m, not mm, forward (2e-8 after 10 s)."""
+    args = ('marths', '--compensator', 'rodeac', '--duration', '10', '--trials', '1')
+    env = isolated_env()
+    graph = run_rths(*args, '--graph', '--out', tmp_path / 'graph', env=env)
+    assert graph.returncode == 0, graph.stdout + graph.stderr
+    alone = run_rths(*args, '--out', tmp_path / 'alone')
+    assert alone.returncode == 0, alone.stdout + alone.stderr
+    rows = [
+        next(csv.DictReader((tmp_path / kind / 'marths.csv').open())) for kind in ('graph', 'alone')
+    ]
+    for name in [n for n in rows[0] if n.startswith('J')]:
+        got, want = float(rows[0][name]), float(rows[1][name])
+        assert math.isclose(got, want, rel_tol=1e-6, abs_tol=1e-9), name
+    assert 1.0 < float(rows[1]['J2_1']) < 10.0  # the loops track (without them: about 50 %)
+    trial = tmp_path / 'graph' / 'trials' / 'trial_1'
+    run_ = read_run(trial / 'run' / 'bag')
+    assert run_.compensator_states[0]['type'] == 'rodeac'
+    assert all(a.clean for a in run_.audits.values())
+    assert_no_process_left(trial / 'run', env)
+
+
 def _wait_until_started(out, timeout: float = 60.0) -> None:
     """Until the substructure logs that every peer connected (the run is under way)."""
     log = out / 'logs' / 'substructure.log'

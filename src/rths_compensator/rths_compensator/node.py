@@ -273,12 +273,26 @@ class CompensatorNode(Node):
         self._measured_step = -1
         self._measured_raw: bytes | None = None  # decoded only when a feedback design needs it
         self._held: LoopSample | None = None  # a desired step waiting for its measurement
+        # A multi-axial test's adaptive design (RoDeAC) adapts on the strokes measured at the
+        # start of step k, which the test bed sends before the targets of step k are made.
+        self._strokes: tuple[float, ...] | None = None
+        self._strokes_step = -1
+        self._held_targets: ChannelSample | None = None
         subscriptions = [(self._subscription, 1)]
         self._measured_subscription = None
-        if self._compensator.uses_measurement:
+        if self._channel_compensator is not None:
+            if self._channel_compensator.uses_measurement:
+                self._measured_subscription = loop.subscribe(
+                    loop_node,
+                    TOPIC_MEASURED,
+                    self._on_channel_measured,
+                    on_error=self._on_loop_error,
+                )
+        elif self._compensator.uses_measurement:
             self._measured_subscription = loop.subscribe(
                 loop_node, TOPIC_MEASURED, self._on_measured, on_error=self._on_loop_error
             )
+        if self._measured_subscription is not None:
             subscriptions.append((self._measured_subscription, 1))
         recorders = int(self._values['expected_recorders'])
         self._readiness = ReadinessAnnouncer(
@@ -364,7 +378,15 @@ class CompensatorNode(Node):
                     f'none); {", ".join(others)} cannot change while it runs'
                 )
                 raise ValueError(msg)
-            self._pending_channels = channel_design_from_parameters(proposed)
+            pending = channel_design_from_parameters(proposed)
+            if pending.needs_measurement and self._measured_subscription is None:
+                msg = (
+                    f'{pending.summary["type"]} adapts on the measured strokes; this node was '
+                    'started with a feedforward compensator and does not read /rths/measured '
+                    '(start it with a RoDeAC design file)'
+                )
+                raise ValueError(msg)
+            self._pending_channels = pending
         except ValueError as err:
             self._pending_channels = None
             self.get_logger().warning(f'parameter change refused: {err}')
@@ -455,14 +477,38 @@ class CompensatorNode(Node):
         """A multi-axial step: the targets of every actuator in, their commands out."""
         try:
             sample = decode_channel_sample(data, self._rate_hz)
-            targets = sample.positions(self._joints)
+            sample.positions(self._joints)  # every actuator's target is there
         except ContractError as err:
             self.get_logger().error(f'desired displacements refused: {err}')
             return
         if not should_answer_step(self._sequence, sample.step, self.get_logger()):
             return
         assert self._channel_compensator is not None  # subscribed so only with channels
-        commands, event = self._channel_compensator.step(targets)
+        if self._channel_compensator.uses_measurement and self._strokes_step < sample.step:
+            self._held_targets = sample  # the strokes at its start have not come yet
+            return
+        self._answer_channels(sample)
+
+    def _on_channel_measured(self, data: bytes) -> None:
+        """The strokes at the start of a step, for an adaptive design; a held step answered."""
+        try:
+            sample = decode_channel_sample(data, self._rate_hz)
+            strokes = sample.positions(self._joints)
+        except ContractError as err:
+            self.get_logger().error(f'measured strokes refused: {err}')
+            return
+        if sample.step > self._strokes_step:  # the latest only; a late duplicate is dropped
+            self._strokes, self._strokes_step = strokes, sample.step
+        held = self._held_targets
+        if held is not None and self._strokes_step >= held.step:
+            self._held_targets = None
+            self._answer_channels(held)
+
+    def _answer_channels(self, sample: ChannelSample) -> None:
+        """Publish the commands of ``sample``'s step (with the strokes at its start)."""
+        assert self._channel_compensator is not None
+        targets = sample.positions(self._joints)
+        commands, event = self._channel_compensator.step(targets, self._strokes)
         self._publisher.publish(
             encode_channel_sample(
                 ChannelSample(

@@ -11,11 +11,13 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
+from rths_compensator.compensators.rodeac_channels import RODEAC_TYPE, read_rodeac_design
 from rths_compensator.design.compensator_design import (
     CompensatorDesign,
     CompensatorError,
     check_gain_limit,
     check_improvement,
+    suggested_limit,
 )
 from rths_compensator.design.decentralised import DECENTRALISED_TYPE, read_decentralised_design
 from rths_compensator.design.mimo_fir import MIMO_FIR_TYPE, read_mimo_design
@@ -189,9 +191,11 @@ def channel_design_from_parameters(
 ) -> ChannelDesign:
     """A multi-axial test's compensator from ``mimo.design_file``, with its summary.
 
-    The file is a MIMO FIR's (``type: mimo_fir``) or a SISO design per actuator's
-    (``type: decentralised``, :mod:`rths_compensator.design.decentralised`); no file: the
-    commands are the targets. A design whose gain exceeds ``gain_limit`` is refused (a MIMO
+    The file is a MIMO FIR's (``type: mimo_fir``), a SISO design per actuator's
+    (``type: decentralised``, :mod:`rths_compensator.design.decentralised`) or RoDeAC's loops,
+    alone or before a MIMO FIR (``type: rodeac``,
+    :mod:`rths_compensator.compensators.rodeac_channels`); no file: the commands are the
+    targets. A design whose gain exceeds ``gain_limit`` is refused (a MIMO
     FIR's largest singular value, each SISO design's ``|G|``), at start and at a switch alike.
 
     Raises:
@@ -212,7 +216,26 @@ def channel_design_from_parameters(
     rate = float(values['loop_rate_hz'])
     limit = float(values['gain_limit'])
     summary: dict[str, Any] = {'channels': channels, 'design_file': raw}
-    if _file_type(path) == DECENTRALISED_TYPE:
+    kind = _file_type(path)
+    if kind == RODEAC_TYPE:
+        rodeac = read_rodeac_design(path, rate_hz=rate, channels=channels)
+        if limit > 0 and (peak := rodeac.peak_gain()) > limit:
+            msg = (
+                f'{path}: rodeac: the start gain reaches {peak:.4g}, above gain_limit '
+                f'{limit:g}; refused. Set gain_limit to {suggested_limit(peak)} or more (0: no '
+                'limit) to run it'
+            )
+            raise CompensatorError(msg)
+        return ChannelDesign(
+            adaptive=rodeac,
+            summary={
+                'type': RODEAC_TYPE if rodeac.mimo is None else 'mimo_fir_adaptive',
+                **summary,
+                'calibration': rodeac.calibration.source,
+                **({} if rodeac.mimo is None else {'fc_hz': rodeac.mimo.fc_hz}),
+            },
+        )
+    if kind == DECENTRALISED_TYPE:
         siso = read_decentralised_design(
             path, rate_hz=rate, channels=channels, known_types=type_names()
         )

@@ -18,7 +18,7 @@ from __future__ import annotations
 import threading
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 import numpy.typing as npt
@@ -29,7 +29,36 @@ from rths_compensator.runtime.compensator import Compensator
 from rths_compensator.runtime.switching import SwitchEvent, blend_weight
 from rths_msgs_py.arrays import FloatArray
 
-__all__ = ['ChannelDesign', 'ChannelSwitchingCompensator', 'Decentralised']
+__all__ = [
+    'AdaptiveChannels',
+    'ChannelDesign',
+    'ChannelFilter',
+    'ChannelSwitchingCompensator',
+    'Decentralised',
+]
+
+
+class ChannelFilter(Protocol):
+    """A running multi-actuator compensator: warm-started on recent targets, stepped."""
+
+    def prime(self, recent: npt.ArrayLike) -> None:
+        """Take the state of having run over ``recent`` targets ``(steps, actuators)``."""
+
+    def step(self, target: npt.ArrayLike, measured: npt.ArrayLike | None = None) -> FloatArray:
+        """The commands for this step's targets (and the strokes measured at its start)."""
+        ...
+
+
+class AdaptiveChannels(Protocol):
+    """An adaptive multi-actuator design (RoDeAC's loops): it adapts on the measured strokes."""
+
+    def running(self) -> ChannelFilter:
+        """Its loops at their start."""
+        ...
+
+    def peak_gain(self) -> float:
+        """The largest gain of its start filters, from 0 to Nyquist."""
+        ...
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -47,10 +76,21 @@ class ChannelDesign:
 
     mimo: MimoFirDesign | None = None
     siso: tuple[CompensatorDesign, ...] = ()
+    adaptive: AdaptiveChannels | None = None
     summary: dict[str, Any] = field(default_factory=dict)
 
+    @property
+    def needs_measurement(self) -> bool:
+        """Whether its running compensator takes the strokes measured (an adaptive one)."""
+        return self.adaptive is not None
+
     def same_filter(self, other: ChannelDesign) -> bool:
-        """Whether the two run the same filter (the same taps, the same SISO filters, none)."""
+        """Whether the two run the same filter (the same taps, the same SISO filters, none).
+
+        An adaptive design is the same only as itself: given again, its loops start again.
+        """
+        if self.adaptive is not None or other.adaptive is not None:
+            return self.adaptive is other.adaptive
         if (self.mimo is None) != (other.mimo is None) or len(self.siso) != len(other.siso):
             return False
         if self.mimo is not None and other.mimo is not None:
@@ -66,6 +106,8 @@ class ChannelDesign:
         A MIMO FIR's largest singular value, the largest of the SISO designs' ``|G|``; 1
         without compensation.
         """
+        if self.adaptive is not None:
+            return self.adaptive.peak_gain()
         if self.mimo is not None:
             return self.mimo.peak_gain()[0]
         return max((peak_gain(design)[0] for design in self.siso), default=1.0)
@@ -98,16 +140,17 @@ class Decentralised:
 class _PassThrough:
     """No compensation: each command is its target."""
 
-    def step(self, targets: FloatArray) -> FloatArray:
+    def step(self, targets: FloatArray, measured: FloatArray | None = None) -> FloatArray:
+        del measured
         return targets
 
 
-def _running(
-    design: ChannelDesign, recent: FloatArray
-) -> MimoFirFilter | Decentralised | _PassThrough:
+def _running(design: ChannelDesign, recent: FloatArray) -> ChannelFilter | _PassThrough:
     """The filter of ``design``, its state that of having run over ``recent`` (oldest first)."""
-    running: MimoFirFilter | Decentralised
-    if design.mimo is not None:
+    running: ChannelFilter
+    if design.adaptive is not None:
+        running = design.adaptive.running()
+    elif design.mimo is not None:
         running = MimoFirFilter(design.mimo)
     elif design.siso:
         running = Decentralised(design.siso)
@@ -147,6 +190,7 @@ class ChannelSwitchingCompensator:
         self._lock = threading.Lock()  # requests come from another thread than the steps
         self._offset = np.zeros(channels)
         self._blend_left = 0
+        self._measured: FloatArray | None = None
         self.step_index = 0
 
     def request(self, design: ChannelDesign) -> bool:
@@ -175,10 +219,23 @@ class ChannelSwitchingCompensator:
         start = (self._newest - n) % self._size
         return self._history[start : start + n]
 
-    def step(self, targets: npt.ArrayLike) -> tuple[FloatArray, SwitchEvent | None]:
-        """The commands for this step's targets, and the switch made at it."""
+    @property
+    def uses_measurement(self) -> bool:
+        """Whether the next step needs the strokes measured (the active or pending design's)."""
+        pending = self._pending  # one reference read: no lock needed
+        return self.design.needs_measurement or (pending is not None and pending.needs_measurement)
+
+    def step(
+        self, targets: npt.ArrayLike, measured: npt.ArrayLike | None = None
+    ) -> tuple[FloatArray, SwitchEvent | None]:
+        """The commands for this step's targets, and the switch made at it.
+
+        ``measured``: the strokes measured at the step's start (an adaptive design adapts on
+        them; the others leave them).
+        """
         x = np.asarray(targets, dtype=float)
-        y = self._filter.step(x)
+        self._measured = None if measured is None else np.asarray(measured, dtype=float)
+        y = self._filter.step(x, self._measured)
         event = None
         if self._pending is not None:
             with self._lock:
@@ -200,7 +257,7 @@ class ChannelSwitchingCompensator:
         self, design: ChannelDesign, x: FloatArray, old_output: FloatArray
     ) -> tuple[FloatArray, SwitchEvent]:
         self._filter = _running(design, self._recent())
-        new_output = self._filter.step(x)
+        new_output = self._filter.step(x, self._measured)
         offset = old_output - new_output
         event = SwitchEvent(
             step=self.step_index,

@@ -27,8 +27,6 @@ KINDS = (
 )
 """``--compensator``'s choices: the campaign's kinds, written here so that ``--help`` needs no
 import of the studies (a test keeps the two equal)."""
-GRAPH_KINDS = ('none', 'mimo_fir', 'decentralised_fir', 'decentralised')
-"""What ``--graph`` runs through the node graph (the others are compensators of the studies)."""
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
@@ -130,8 +128,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
         help=(
             'run each trial through the node graph (the substructure, the compensator with '
             'its design file, the test bed; lock-step, a bag per trial under OUT/trials): '
-            'none, mimo_fir (with its robust or convex variants), decentralised_fir and '
-            'decentralised (a feedforward --channel-compensator)'
+            'every compensator but a decentralised one whose --channel-compensator uses the '
+            'measured stroke'
         ),
     )
     add_executor_options(parser, workers=1)
@@ -162,10 +160,9 @@ def run_marths(args: argparse.Namespace) -> int:
     if args.all and args.compensator != 'none':
         print('error: --all runs its own compensators; leave out --compensator', file=sys.stderr)
         return ExitCode.REFUSED
-    if args.graph and (args.all or args.compensator not in GRAPH_KINDS):
-        what = '--all' if args.all else f'--compensator {args.compensator}'
+    if args.graph and args.all:
         print(
-            f'error: --graph runs {", ".join(GRAPH_KINDS)} through the node graph, not {what}',
+            "error: --graph runs one compensator's trials through the node graph, not --all",
             file=sys.stderr,
         )
         return ExitCode.REFUSED
@@ -275,6 +272,7 @@ def _through_the_graph(
             spec,
             design=None if compensator is None else compensator.mimo,
             siso=() if compensator is None else compensator.designs,
+            calibration=None if compensator is None else compensator.calibration,
             config_dir=Path(args.config_dir),
             data_dir=Path(args.data_dir),
             out_dir=out / 'trials' / f'trial_{spec.trial}',

@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 
 from rths_compensator.compensators.rodeac import COVARIANCE_SCALE
+from rths_compensator.compensators.rodeac_channels import Rodeac, RodeacCalibration, TrimmedMimoFir
 from rths_compensator.design.compensator_design import CompensatorDesign
 from rths_compensator.design.mimo_fir import MimoFirDesign, MimoFirFilter
 from rths_msgs_py.arrays import FloatArray
@@ -39,9 +40,6 @@ from rths_substructure.studies.marths_outputs import write_marths_outputs
 from rths_substructure.studies.marths_rodeac import (
     CALIBRATION_DRAWS,
     CALIBRATION_SCALES,
-    Rodeac,
-    RodeacCalibration,
-    TrimmedMimoFir,
     benchmark_rodeac,
     calibrate_rodeac,
 )

@@ -16,6 +16,11 @@ from typing import Any, cast
 import numpy as np
 import yaml
 
+from rths_compensator.compensators.rodeac_channels import (
+    RodeacCalibration,
+    RodeacDesign,
+    write_rodeac_design,
+)
 from rths_compensator.design.compensator_design import CompensatorDesign, CompensatorError
 from rths_compensator.design.decentralised import write_decentralised_design
 from rths_compensator.design.mimo_fir import MimoFirDesign, write_mimo_design
@@ -41,6 +46,8 @@ DESIGN_FILE = 'mimo_fir.yaml'
 """The MIMO FIR's design file in a trial's folder."""
 DECENTRALISED_FILE = 'decentralised.yaml'
 """The decentralised design file in a trial's folder (each actuator's beside it)."""
+RODEAC_FILE = 'rodeac.yaml'
+"""RoDeAC's design file in a trial's folder (the MIMO FIR's beside it, if it has one)."""
 
 
 def marths_experiment(
@@ -107,6 +114,7 @@ def run_marths_trial_graph(
     *,
     design: MimoFirDesign | None,
     siso: tuple[CompensatorDesign, ...] = (),
+    calibration: RodeacCalibration | None = None,
     config_dir: Path,
     data_dir: Path,
     out_dir: Path,
@@ -115,8 +123,9 @@ def run_marths_trial_graph(
 ) -> MarthsTrialResult:
     """One trial through the node graph (lock-step, the loop nodes composed in one process).
 
-    The compensator runs the MIMO FIR ``design``, or the SISO designs ``siso`` (one per
-    actuator, decentralised), or none, from its design file. The trial's
+    The compensator runs, from its design file, the MIMO FIR ``design``, or the SISO designs
+    ``siso`` (one per actuator, decentralised), or RoDeAC's loops from ``calibration`` (before
+    ``design`` if there is one: the adaptive MIMO FIR), or none. The trial's
     folder (``out_dir``: the design file, the experiment file, the run's bag and logs) is kept.
 
     Raises:
@@ -133,7 +142,13 @@ def run_marths_trial_graph(
     what = f'trial {spec.trial} ({spec.record}) through the node graph'
     design_file = None
     try:
-        if design is not None:
+        if calibration is not None:
+            design_file = out_dir / RODEAC_FILE
+            write_rodeac_design(
+                design_file,
+                RodeacDesign(calibration=calibration, rate_hz=spec.rate_hz, mimo=design),
+            )
+        elif design is not None:
             design_file = out_dir / DESIGN_FILE
             write_mimo_design(design_file, design)
         elif siso:

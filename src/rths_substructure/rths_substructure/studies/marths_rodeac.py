@@ -13,7 +13,6 @@ added, and each actuator's least-squares fit averaged over the runs.
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -21,16 +20,14 @@ import yaml
 
 from rths_compensator.compensators.rodeac import (
     COVARIANCE_SCALE,
-    FILTER_HZ,
-    FILTER_ORDER,
-    FORGETTING,
     N_TAPS,
-    RodeacAdaptation,
-    RodeacLaw,
-    butterworth,
     calibrate,
 )
-from rths_compensator.design.mimo_fir import MimoFirDesign, MimoFirFilter
+from rths_compensator.compensators.rodeac_channels import (
+    RodeacCalibration,
+    calibration_from_mapping,
+)
+from rths_compensator.design.compensator_design import CompensatorError
 from rths_msgs_py.arrays import FloatArray
 from rths_msgs_py.models.marths_plant import sensor_noise_std_mm, trial_plant
 from rths_substructure.dynamics.fe_structure import NewmarkAverageAcceleration
@@ -58,83 +55,6 @@ CALIBRATION_SEED = 5300
 """Seed of the calibration's plant draws: other plants than the trials' (seed 1)."""
 
 
-@dataclass(frozen=True, kw_only=True)
-class RodeacCalibration:
-    """Each actuator's start taps (newest first) and covariance, and where they come from."""
-
-    theta0: tuple[tuple[float, ...], ...]
-    p0: tuple[tuple[tuple[float, ...], ...], ...] = field(repr=False)
-    source: str
-
-    def laws(self, rate_hz: float = RATE_HZ) -> list[RodeacLaw]:
-        """One RoDeAC loop per actuator with the benchmark's settings (forgetting, filter)."""
-        b, a = butterworth(int(FILTER_ORDER.default), float(FILTER_HZ.default), rate_hz)
-        return [
-            RodeacAdaptation(
-                theta0=theta,
-                p0=p0,
-                forgetting=float(FORGETTING.default),
-                b=tuple(float(v) for v in b),
-                a=tuple(float(v) for v in a),
-            ).start(rate_hz)
-            for theta, p0 in zip(self.theta0, self.p0, strict=True)
-        ]
-
-
-class Rodeac:
-    """RoDeAC on both actuators: each loop on its own target and measured stroke (mm)."""
-
-    def __init__(self, calibration: RodeacCalibration, rate_hz: float = RATE_HZ) -> None:
-        self._laws = calibration.laws(rate_hz)
-
-    def step(self, target: FloatArray, measured: FloatArray) -> FloatArray:
-        """The commands (mm) for this step's targets, adapted on the strokes measured."""
-        return np.array(
-            [
-                law.step(float(t), float(m))
-                for law, t, m in zip(self._laws, target, measured, strict=True)
-            ]
-        )
-
-
-class TrimmedMimoFir:
-    """The MIMO FIR after a RoDeAC loop per actuator that adapts the targets it is given.
-
-    Each loop's inverse FIR (:class:`RodeacLaw`) is fitted online, by recursive least squares,
-    from its actuator's measured stroke to the target it passed on; the plant it sees is the
-    MIMO FIR's compensated plant ``P G``, near the identity on the design's plant, so the loops
-    take up only what the drawn plant leaves (a fraction of a sample of delay, a gain).
-    ``calibration`` is made with the MIMO FIR as the shaping (:func:`calibrate_rodeac`).
-    """
-
-    def __init__(
-        self, design: MimoFirDesign, calibration: RodeacCalibration, rate_hz: float = RATE_HZ
-    ) -> None:
-        self._fir = MimoFirFilter(design)
-        self._laws = calibration.laws(rate_hz)
-
-    def step(self, target: FloatArray, measured: FloatArray) -> FloatArray:
-        """The commands (mm): the adapted targets through the MIMO FIR."""
-        adapted = np.array(
-            [
-                law.step(float(t), float(m))
-                for law, t, m in zip(self._laws, target, measured, strict=True)
-            ]
-        )
-        return self._fir.step(adapted)
-
-
-def _matrix(value: object, shape: tuple[int, ...], where: str) -> FloatArray:
-    try:
-        array = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
-        array = np.empty(0)
-    if array.shape != shape or not np.all(np.isfinite(array)):
-        msg = f'{where}: expected {"x".join(map(str, shape))} finite numbers'
-        raise MarthsError(msg)
-    return array
-
-
 def benchmark_rodeac(config_dir: Path) -> RodeacCalibration:
     """The participant package's stored start parameters (``marths/rodeac_initial.yaml``).
 
@@ -148,20 +68,19 @@ def benchmark_rodeac(config_dir: Path) -> RodeacCalibration:
     except (OSError, yaml.YAMLError) as err:
         msg = f'{path}: {err}'
         raise MarthsError(msg) from None
-    actuators = doc.get('actuators') if isinstance(doc, dict) else None
-    if not isinstance(actuators, list) or len(actuators) != 2:
-        msg = f'{path}: actuators: expected a list of two'
+    if not isinstance(doc, dict):
+        msg = f'{path}: expected a mapping with actuators'
         raise MarthsError(msg)
-    n = int(N_TAPS.default)
-    thetas, covariances = [], []
-    for i, actuator in enumerate(actuators):
-        where = f'{path}: actuators[{i}]'
-        if not isinstance(actuator, dict):
-            msg = f'{where}: expected theta0 and p0'
-            raise MarthsError(msg)
-        thetas.append(_matrix(actuator.get('theta0'), (n,), f'{where}.theta0'))
-        covariances.append(_matrix(actuator.get('p0'), (n, n), f'{where}.p0'))
-    return _calibration(thetas, covariances, source='the benchmark package (Initial_parameters)')
+    try:
+        return calibration_from_mapping(
+            doc,
+            where=str(path),
+            channels=2,
+            n_taps=int(N_TAPS.default),
+            source='the benchmark package (Initial_parameters)',
+        )
+    except CompensatorError as err:
+        raise MarthsError(str(err)) from None
 
 
 def _calibration(
