@@ -123,6 +123,7 @@ def assert_no_process_left(out: Path, env: dict[str, str] | None = None) -> None
 IN_PROCESS_VERBS = frozenset(
     {
         'analyze',
+        'benchmark',
         'design',
         'docs',
         'export',

@@ -903,3 +903,19 @@ def test_rths_marths_graph_runs_only_what_the_graph_has(tmp_path):
     assert proc.returncode == 2, proc.stdout + proc.stderr
     assert 'channel 1: type ats uses the measured stroke' in proc.stderr, proc.stderr
     assert not (tmp_path / 'trials' / 'trial_1' / 'run' / 'bag').exists()
+
+
+@pytest.mark.slow
+def test_rths_benchmark_marths_is_rths_marths(tmp_path):
+    """The benchmark by its name (``rths benchmark marths``): the same arguments, the same table."""
+    args = ('--trials', '1', '--duration', '6')
+    named = run_rths('benchmark', 'marths', *args, '--out', tmp_path / 'named')
+    assert named.returncode == 0, named.stdout + named.stderr
+    plain = run_rths('marths', *args, '--out', tmp_path / 'plain')
+    assert plain.returncode == 0, plain.stdout + plain.stderr
+    table = (tmp_path / 'named' / 'marths.csv').read_text()
+    assert table == (tmp_path / 'plain' / 'marths.csv').read_text()
+    assert table.count('\n') == 2  # the header and trial 1
+    usage = run_rths('benchmark', 'vrths', '--help', subprocess_=True)
+    assert usage.returncode == 0
+    assert 'usage: rths benchmark vrths' in usage.stdout

@@ -87,8 +87,13 @@ VERBS = (
     ),
     Verb(
         name='marths',
-        help='the multi-axial RTHS benchmark (maRTHS), in process',
+        help='the multi-axial RTHS benchmark (maRTHS), in process or through the node graph',
         configure='rths_substructure.cli.marths:configure',
+    ),
+    Verb(
+        name='benchmark',
+        help='a benchmark by its name: rths benchmark vrths|marths (as rths vrths, rths marths)',
+        configure='rths_substructure.cli.benchmark:configure',
     ),
     Verb(
         name='param',
