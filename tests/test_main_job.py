@@ -1,12 +1,13 @@
-"""The main job's progress bar counts the characterisation tests its campaign file plans."""
+"""The main job: its progress bar's count, its RTHS runs analysed while the next one runs."""
 
 from __future__ import annotations
 
+import pytest
 import yaml
 
 from rths_substructure.studies.main_job import IDENTIFY_CONFIG, progress_total
 
-from helpers import CONFIG
+from helpers import CONFIG, assert_no_process_left, isolated_env
 
 
 def test_the_main_jobs_progress_counts_the_campaigns_tests(tmp_path):
@@ -17,3 +18,35 @@ def test_the_main_jobs_progress_counts_the_campaigns_tests(tmp_path):
     doc['rths']['ros__parameters']['identification']['peaks_m'] = [0.001, 0.002, 0.003]
     (tmp_path / IDENTIFY_CONFIG).write_text(yaml.safe_dump(doc))
     assert progress_total(tmp_path) == 2 * 3 + 8
+
+
+@pytest.mark.ros
+def test_the_rths_runs_are_each_analysed_while_the_next_one_runs(tmp_path, monkeypatch):
+    """Step 3 reads and analyses a run's bag on a thread while the next run goes on: each run
+    gets its own analysis and signals, in the order of the runs."""
+    from rths_substructure.studies import main_job
+
+    configs = {}
+    for name, seconds in (('none', 1.0), ('fir_noise', 1.5)):
+        doc = yaml.safe_load((CONFIG / main_job.RTHS_CONFIG).read_text())
+        values = doc['substructure']['ros__parameters']
+        values['structure']['frame_file'] = str(CONFIG / values['structure']['frame_file'])
+        ground = values['ground']
+        ground['file'] = str((CONFIG / ground['file']).resolve())
+        ground['max_duration_s'] = seconds
+        configs[name] = tmp_path / f'{name}.yaml'
+        configs[name].write_text(yaml.safe_dump(doc))
+    env = isolated_env()
+    for key in ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE', 'RTHS_TEST_TAG'):
+        monkeypatch.setenv(key, env[key])
+    said: list[str] = []
+    analyses, arrays = main_job._rths_runs(configs, tmp_path, domain_id=None, say=said.append)
+    assert list(analyses) == list(arrays) == ['none', 'fir_noise']
+    for name, steps in (('none', 1024), ('fir_noise', 1536)):
+        assert analyses[name].complete, analyses[name].outcome
+        assert analyses[name].steps_run == steps
+        assert analyses[name].bag == tmp_path / f'elcentro_{name}' / 'bag'
+        assert analyses[name].fault == ''
+        assert arrays[name]['desired'].size == steps
+        assert_no_process_left(tmp_path / f'elcentro_{name}', env)
+    assert sum('El Centro RTHS' in line for line in said) == 2

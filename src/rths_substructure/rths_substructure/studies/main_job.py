@@ -279,26 +279,38 @@ def _rths_runs(
     domain_id: int | None,
     say: Callable[[str], None],
 ) -> tuple[dict[str, RunAnalysis], dict[str, dict[str, Any]]]:
-    """Step 3: each El Centro RTHS through the graph; its analysis and its signals by name."""
-    from rths_substructure.analysis.run import analyze_run
+    """Step 3: each El Centro RTHS through the graph; its analysis and its signals by name.
+
+    A run's bag is read and analysed on a thread while the next run goes on (its node
+    processes work on their own; the read is a second of the launcher's process).
+    """
+    from concurrent.futures import Future, ThreadPoolExecutor
+
     from rths_substructure.experiment.config import load_experiment
     from rths_substructure.graph.launch import run_experiment
+
+    analysed: dict[str, Future[tuple[RunAnalysis, dict[str, Any]]]] = {}
+    with ThreadPoolExecutor(max_workers=1, thread_name_prefix='analysis') as pool:
+        for i, (name, config) in enumerate(configs.items(), start=1):
+            run_kind, noisy = RUNS[name]
+            what = 'without compensation' if run_kind is None else f'with {DESIGNS[run_kind][1]}'
+            what += ', 1 um / 10 N sensor noise' if noisy else ''
+            say(f'3/4 ({i}/{len(configs)}) El Centro RTHS {what}, through the node graph')
+            result = run_experiment(
+                load_experiment(config), out / f'elcentro_{name}', domain_id=domain_id, say=say
+            )
+            analysed[name] = pool.submit(_analysed, result.bag, result.fault)
+        done = {name: future.result() for name, future in analysed.items()}
+    return {n: a for n, (a, _) in done.items()}, {n: s for n, (_, s) in done.items()}
+
+
+def _analysed(bag: Path, fault: str) -> tuple[RunAnalysis, dict[str, Any]]:
+    """A run's analysis (with the launcher's fault) and its signals, from its bag."""
+    from rths_substructure.analysis.run import analyze_run
     from rths_substructure.recording.recorded_run import loop_arrays, read_run
 
-    analyses: dict[str, RunAnalysis] = {}
-    arrays: dict[str, dict[str, Any]] = {}
-    for i, (name, config) in enumerate(configs.items(), start=1):
-        run_kind, noisy = RUNS[name]
-        what = 'without compensation' if run_kind is None else f'with {DESIGNS[run_kind][1]}'
-        what += ', 1 um / 10 N sensor noise' if noisy else ''
-        say(f'3/4 ({i}/{len(configs)}) El Centro RTHS {what}, through the node graph')
-        result = run_experiment(
-            load_experiment(config), out / f'elcentro_{name}', domain_id=domain_id, say=say
-        )
-        run = read_run(result.bag)
-        analyses[name] = analyze_run(run).with_launch(fault=result.fault)
-        arrays[name] = loop_arrays(run)
-    return analyses, arrays
+    run = read_run(bag)
+    return analyze_run(run).with_launch(fault=fault), loop_arrays(run)
 
 
 def _report(
