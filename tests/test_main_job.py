@@ -40,7 +40,7 @@ def test_the_rths_runs_are_each_analysed_while_the_next_one_runs(tmp_path, monke
     for key in ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE', 'RTHS_TEST_TAG'):
         monkeypatch.setenv(key, env[key])
     said: list[str] = []
-    analyses, arrays = main_job._rths_runs(configs, tmp_path, domain_id=None, say=said.append)
+    analyses, arrays = main_job.rths_runs(configs, tmp_path, domain_id=None, say=said.append)
     assert list(analyses) == list(arrays) == ['none', 'fir_noise']
     for name, steps in (('none', 1024), ('fir_noise', 1536)):
         assert analyses[name].complete, analyses[name].outcome

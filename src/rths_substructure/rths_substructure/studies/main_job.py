@@ -272,7 +272,7 @@ def _designs(
     return designs, rths_experiment
 
 
-def _rths_runs(
+def rths_runs(
     configs: dict[str, Path],
     out: Path,
     *,
@@ -395,7 +395,7 @@ def run_main_job(
     )
     start = time.perf_counter()
     configs = rths_configs(config_dir, designs, out)
-    analyses, arrays = _rths_runs(configs, out, domain_id=domain_id, say=say)
+    analyses, arrays = rths_runs(configs, out, domain_id=domain_id, say=say)
     stages.append(
         Stage(
             name=f'{len(configs)} RTHS through the graph (with start-up and analysis)',
