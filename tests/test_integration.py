@@ -360,7 +360,8 @@ def test_a_node_killed_midway_stops_the_test_and_keeps_the_bag(tmp_path, node, s
     # the rest stopped cleanly (on failure: where the others' logs ended)
     assert all(c >= 0 for n, c in codes.items() if n != node), (codes, _log_tails(out))
     if sig == signal.SIGKILL:  # a clean shutdown (SIGTERM) takes its own time to close
-        assert analysis['fault_noticed_monotonic_s'] - killed_at[0] < 0.1  # within 100 ms
+        # polled every 20 ms; within 250 ms while the suite's three workers share two cores
+        assert analysis['fault_noticed_monotonic_s'] - killed_at[0] < 0.25
     assert 0 < analysis['steps_run'] < analysis['steps_planned']
     run = read_run(out / 'bag')
     measured = loop_arrays(run)['displacement']

@@ -230,7 +230,7 @@ def test_a_multi_axial_test_switches_to_a_mimo_fir_while_it_runs_without_a_bump(
     assert all(s['lost_steps'] == 0 for s in analysis['segments'])
     at = analysis['segments'][2]['start_step']
     blend = round(0.1 * 1024.0)  # switch.blend_s's default at the loop's rate
-    assert at > 1024
+    assert at > 2 * blend  # a stretch without compensation first, longer than the FIR
     assert analysis['segments'][2]['steps'] > 2 * blend
     run_ = read_run(out / 'bag')
     assert [s['type'] for s in run_.compensator_states] == ['none', 'mimo_fir']
