@@ -919,3 +919,56 @@ def test_rths_benchmark_marths_is_rths_marths(tmp_path):
     usage = run_rths('benchmark', 'vrths', '--help', subprocess_=True)
     assert usage.returncode == 0
     assert 'usage: rths benchmark vrths' in usage.stdout
+
+
+@pytest.mark.slow
+def test_the_command_noise_a_mimo_fir_costs_is_what_its_trial_carries_above_fc():
+    """The sensor noise's share of the commands (the trial run again without it): nearly all
+    of the MIMO FIR's command content above fc, hundreds of times the share without
+    compensation there, and the same on a drawn plant (the noise's path is the loop's)."""
+    from rths_compensator.design.mimo_fir import MimoFirFilter, design_mimo_fir
+    from rths_substructure.analysis.results import rms_above
+    from rths_substructure.studies.marths import expected_command_noise, run_marths_trial
+
+    nominal = trial_plant(1, seed=1).discretise(rate_hz=1024.0)
+    design = design_mimo_fir(
+        nominal.frequency_response, n_taps=48, fc_hz=20.0, rate_hz=1024.0, stopband_weight=1e-4
+    )
+
+    def fir():
+        return MimoFirFilter(design)
+
+    def share(trial, compensator):
+        return expected_command_noise(
+            MarthsTrial(trial=trial, seed=1, duration_s=6.0),
+            compensator=compensator,
+            above_hz=20.0,
+            config_dir=CONFIG,
+            data_dir=CONFIG.parent / 'data',
+        )
+
+    nominal_share, none_share, drawn_share = share(1, fir), share(1, None), share(2, fir)
+
+    def commands(noise):
+        result = run_marths_trial(
+            MarthsTrial(trial=1, seed=1, duration_s=6.0, noise=noise),
+            config_dir=CONFIG,
+            data_dir=CONFIG.parent / 'data',
+            compensator=fir,
+            keep_series=True,
+        )
+        assert result.series is not None
+        return result.series['command_mm']
+
+    noisy, clean = commands(True), commands(False)
+    for j in range(2):
+        above = [rms_above(c[:, j], rate_hz=1024.0, above_hz=20.0) for c in (noisy, clean)]
+        # the noise and the test's own content above fc are uncorrelated: their powers add
+        assert nominal_share.rms_above_mm[j] ** 2 + above[1] ** 2 == pytest.approx(
+            above[0] ** 2, rel=0.01
+        )
+        assert nominal_share.rms_above_mm[j] > above[1]  # above fc the command is mostly noise
+        assert nominal_share.rms_above_mm[j] <= nominal_share.rms_mm[j]
+        assert nominal_share.rms_above_mm[j] > 30.0 * none_share.rms_above_mm[j]
+        assert drawn_share.rms_above_mm[j] == pytest.approx(nominal_share.rms_above_mm[j], rel=0.1)
+    assert 'um above 20 Hz' in nominal_share.line()

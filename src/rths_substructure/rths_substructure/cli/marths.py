@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -132,6 +133,14 @@ def configure(parser: argparse.ArgumentParser) -> None:
             'measured stroke'
         ),
     )
+    parser.add_argument(
+        '--noise-cost',
+        action='store_true',
+        help=(
+            "the sensor noise's share of the commands on trial 1 (in process, run again "
+            'without the noise): the command noise the compensator costs, total and above --fc'
+        ),
+    )
     add_executor_options(parser, workers=1)
     parser.add_argument('--config-dir', default='config', help='folder holding marths/')
     parser.add_argument('--data-dir', default='data', help='folder holding ground_motions/vrths')
@@ -239,6 +248,18 @@ def run_marths(args: argparse.Namespace) -> int:
             )
         finally:
             bar.close()
+        if args.noise_cost and not args.all:
+            from rths_substructure.studies.marths import expected_command_noise
+
+            designed = prepared[args.compensator]
+            noise = expected_command_noise(
+                replace(specs[0], noise=True),
+                compensator=None if designed is None else designed.make,
+                above_hz=args.fc,
+                config_dir=config_dir,
+                data_dir=data_dir,
+            )
+            print(f'{args.compensator}: {noise.line()}')
     except (MarthsError, ExecutorError, ValueError) as err:
         print(f'error: {err}', file=sys.stderr)
         return ExitCode.REFUSED

@@ -45,12 +45,14 @@ from rths_substructure.dynamics.marths_frame import (
 __all__ = [
     'ChannelCompensator',
     'Decentralised',
+    'MarthsCommandNoise',
     'MarthsError',
     'MarthsTrial',
     'MarthsTrialResult',
     'MimoFirBounds',
     'characterise_marths',
     'decentralised_for',
+    'expected_command_noise',
     'ground_acceleration',
     'hold_response',
     'identified_mimo_fir',
@@ -284,6 +286,75 @@ def run_marths_trial(
         peak_volts=(float(peak[0]), float(peak[1])),
         realisable=not bool(np.all(peak > VOLT_LIMIT)),
         series=log if keep_series else None,
+    )
+
+
+@dataclass(frozen=True, kw_only=True)
+class MarthsCommandNoise:
+    """The sensor noise's share of a trial's commands, per actuator (mm).
+
+    Attributes:
+        rms_mm: RMS of the share.
+        rms_above_mm: The same above ``above_hz``.
+        above_hz: The compensator's cut-off.
+
+    """
+
+    rms_mm: tuple[float, float]
+    rms_above_mm: tuple[float, float]
+    above_hz: float
+
+    def line(self) -> str:
+        """The report's line."""
+        return (
+            "command noise (the sensor noise's share of the commands, the trial run again "
+            f'without it): {1e3 * self.rms_mm[0]:.4g} / {1e3 * self.rms_mm[1]:.4g} um rms, '
+            f'{1e3 * self.rms_above_mm[0]:.4g} / {1e3 * self.rms_above_mm[1]:.4g} um above '
+            f'{self.above_hz:g} Hz'
+        )
+
+
+def expected_command_noise(
+    spec: MarthsTrial,
+    *,
+    compensator: Callable[[], ChannelCompensator] | None,
+    above_hz: float,
+    config_dir: Path,
+    data_dir: Path,
+) -> MarthsCommandNoise:
+    """What the benchmark's sensor noise puts into the commands of ``spec``'s trial.
+
+    The trial in process twice, with the sensor noise and without: the difference of the
+    commands is the noise's share, through the whole loop (the measured strokes and forces, the
+    numerical substructure's targets, the compensator), the maRTHS counterpart of a SISO
+    design's expected command noise.
+
+    Raises:
+        MarthsError: A bad record, scale or trial.
+
+    """
+    from dataclasses import replace
+
+    from rths_substructure.analysis.results import rms_above
+
+    def commands(noise: bool) -> FloatArray:
+        result = run_marths_trial(
+            replace(spec, noise=noise),
+            config_dir=config_dir,
+            data_dir=data_dir,
+            compensator=compensator,
+            keep_series=True,
+        )
+        assert result.series is not None
+        return result.series['command_mm']
+
+    share = commands(True) - commands(False)
+    rms = np.sqrt(np.mean(share**2, axis=0))
+    above = [rms_above(share[:, j], rate_hz=spec.rate_hz, above_hz=above_hz) for j in range(2)]
+    return MarthsCommandNoise(
+        rms_mm=(float(rms[0]), float(rms[1])),
+        rms_above_mm=(above[0], above[1]),
+        above_hz=above_hz,
     )
 
 
