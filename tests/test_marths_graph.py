@@ -103,14 +103,11 @@ def test_a_trial_through_the_graph_gives_the_in_process_signals_and_criteria(tmp
     assert_no_process_left(out, env)
 
 
-def test_decentralised_designs_through_the_graph_give_the_in_process_trial(tmp_path):
-    """``rths marths --graph --compensator decentralised``: a SISO design per actuator from its
-    design file (the node runs each on its own target), the in-process trial's J1-J10 to 1e-9."""
-    args = (
-        'marths', '--compensator', 'decentralised', '--channel-compensator',
-        'extrapolation:extrapolation.delay_s=0.01', '--duration', '5', '--trials', '1',
-    )  # fmt: skip
-    env = isolated_env()
+def _graph_matches_alone(tmp_path, args, *, env, rel_tol):
+    """``rths ARGS`` through the graph and in process: the same J1-J10 (to ``rel_tol``).
+
+    Returns the in-process trial's row of ``marths.csv``.
+    """
     graph = run_rths(*args, '--graph', '--out', tmp_path / 'graph', env=env)
     assert graph.returncode == 0, graph.stdout + graph.stderr
     alone = run_rths(*args, '--out', tmp_path / 'alone')
@@ -120,8 +117,20 @@ def test_decentralised_designs_through_the_graph_give_the_in_process_trial(tmp_p
     ]
     for name in [n for n in rows[0] if n.startswith('J')]:
         got, want = float(rows[0][name]), float(rows[1][name])
-        assert math.isclose(got, want, rel_tol=1e-9, abs_tol=1e-9), name
-    assert float(rows[1]['J2_1']) > 1.0
+        assert math.isclose(got, want, rel_tol=rel_tol, abs_tol=1e-9), name
+    return rows[1]
+
+
+def test_decentralised_designs_through_the_graph_give_the_in_process_trial(tmp_path):
+    """``rths marths --graph --compensator decentralised``: a SISO design per actuator from its
+    design file (the node runs each on its own target), the in-process trial's J1-J10 to 1e-9."""
+    args = (
+        'marths', '--compensator', 'decentralised', '--channel-compensator',
+        'extrapolation:extrapolation.delay_s=0.01', '--duration', '5', '--trials', '1',
+    )  # fmt: skip
+    env = isolated_env()
+    row = _graph_matches_alone(tmp_path, args, env=env, rel_tol=1e-9)
+    assert float(row['J2_1']) > 1.0
     trial = tmp_path / 'graph' / 'trials' / 'trial_1'
     state = read_run(trial / 'run' / 'bag').compensator_states[0]
     assert (state['type'], state['channel_types']) == (
@@ -139,17 +148,8 @@ def test_rodeac_through_the_graph_adapts_on_the_strokes_as_in_process(tmp_path):
     the strokes and targets sent in m, not mm, forward (2e-8 after 10 s)."""
     args = ('marths', '--compensator', 'rodeac', '--duration', '10', '--trials', '1')
     env = isolated_env()
-    graph = run_rths(*args, '--graph', '--out', tmp_path / 'graph', env=env)
-    assert graph.returncode == 0, graph.stdout + graph.stderr
-    alone = run_rths(*args, '--out', tmp_path / 'alone')
-    assert alone.returncode == 0, alone.stdout + alone.stderr
-    rows = [
-        next(csv.DictReader((tmp_path / kind / 'marths.csv').open())) for kind in ('graph', 'alone')
-    ]
-    for name in [n for n in rows[0] if n.startswith('J')]:
-        got, want = float(rows[0][name]), float(rows[1][name])
-        assert math.isclose(got, want, rel_tol=1e-6, abs_tol=1e-9), name
-    assert 1.0 < float(rows[1]['J2_1']) < 10.0  # the loops track (without them: about 50 %)
+    row = _graph_matches_alone(tmp_path, args, env=env, rel_tol=1e-6)
+    assert 1.0 < float(row['J2_1']) < 10.0  # the loops track (without them: about 50 %)
     trial = tmp_path / 'graph' / 'trials' / 'trial_1'
     run_ = read_run(trial / 'run' / 'bag')
     assert run_.compensator_states[0]['type'] == 'rodeac'

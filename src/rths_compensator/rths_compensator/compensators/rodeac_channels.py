@@ -37,9 +37,13 @@ from rths_compensator.compensators.rodeac import (
     butterworth,
 )
 from rths_compensator.design.compensator_design import CompensatorError
-from rths_compensator.design.mimo_fir import MimoFirDesign, MimoFirFilter, read_mimo_design
+from rths_compensator.design.mimo_fir import (
+    MimoFirDesign,
+    MimoFirFilter,
+    read_channel_design_file,
+    read_mimo_design,
+)
 from rths_msgs_py.arrays import FloatArray
-from rths_msgs_py.files import read_mapping
 
 __all__ = [
     'RODEAC_TYPE',
@@ -246,15 +250,9 @@ def read_rodeac_design(path: Path, *, rate_hz: float, channels: int) -> RodeacDe
             number of actuators, a MIMO FIR design file refused (named).
 
     """
-    doc = read_mapping(
-        path,
-        error=CompensatorError,
-        missing='mimo.design_file: no such file: {path}',
-        shape=f'a mapping with type: {RODEAC_TYPE}, rate_hz, actuators',
+    doc = read_channel_design_file(
+        path, kind=RODEAC_TYPE, fields='rate_hz, actuators', error=CompensatorError
     )
-    if doc.get('type') != RODEAC_TYPE:
-        msg = f'{path}: type: expected {RODEAC_TYPE!r}, got {doc.get("type")!r}'
-        raise CompensatorError(msg)
     rate = doc.get('rate_hz')
     if isinstance(rate, bool) or not isinstance(rate, (int, float)):
         msg = f'{path}: rate_hz: expected a number, got {rate!r}'

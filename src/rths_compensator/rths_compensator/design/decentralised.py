@@ -25,7 +25,7 @@ from rths_compensator.design.compensator_design import (
     read_design,
     write_design,
 )
-from rths_msgs_py.files import read_mapping
+from rths_compensator.design.mimo_fir import read_channel_design_file
 
 __all__ = ['DECENTRALISED_TYPE', 'read_decentralised_design', 'write_decentralised_design']
 
@@ -74,15 +74,9 @@ def read_decentralised_design(
             a design that uses the measured stroke.
 
     """
-    doc = read_mapping(
-        path,
-        error=CompensatorError,
-        missing='mimo.design_file: no such file: {path}',
-        shape=f'a mapping with type: {DECENTRALISED_TYPE}, rate_hz, channels, designs',
+    doc = read_channel_design_file(
+        path, kind=DECENTRALISED_TYPE, fields='rate_hz, channels, designs', error=CompensatorError
     )
-    if doc.get('type') != DECENTRALISED_TYPE:
-        msg = f'{path}: type: expected {DECENTRALISED_TYPE!r}, got {doc.get("type")!r}'
-        raise CompensatorError(msg)
     names = doc.get('designs')
     if not isinstance(names, list) or not all(isinstance(n, str) and n for n in names):
         msg = f'{path}: designs: expected a list of design file names, got {names!r}'

@@ -37,6 +37,7 @@ __all__ = [
     'MimoFirFilter',
     'design_grids',
     'design_mimo_fir',
+    'read_channel_design_file',
     'read_mimo_design',
     'square_responses',
     'write_mimo_design',
@@ -309,6 +310,28 @@ def write_mimo_design(path: Path, design: MimoFirDesign) -> None:
     path.write_text(yaml.safe_dump(doc, sort_keys=False), encoding='utf-8')
 
 
+def read_channel_design_file(
+    path: Path, *, kind: str, fields: str, error: type[ValueError]
+) -> dict[str, Any]:
+    """A multi-axial test's design file (``mimo.design_file``) of type ``kind``, as a mapping.
+
+    Raises:
+        error: Missing file, not a mapping (``fields`` say what it should hold), or of another
+            type (named).
+
+    """
+    doc = read_mapping(
+        path,
+        error=error,
+        missing='mimo.design_file: no such file: {path}',
+        shape=f'a mapping with type: {kind}, {fields}',
+    )
+    if doc.get('type') != kind:
+        msg = f'{path}: type: expected {kind!r}, got {doc.get("type")!r}'
+        raise error(msg)
+    return doc
+
+
 def read_mimo_design(path: Path, *, rate_hz: float, channels: int | None = None) -> MimoFirDesign:
     """Read and check a MIMO FIR design file.
 
@@ -322,15 +345,9 @@ def read_mimo_design(path: Path, *, rate_hz: float, channels: int | None = None)
             wrong shape, not finite, for another rate or another number of channels.
 
     """
-    doc = read_mapping(
-        path,
-        error=MimoFirError,
-        missing='mimo.design_file: no such file: {path}',
-        shape=f'a mapping with type: {MIMO_FIR_TYPE}, rate_hz, fc_hz, taps',
+    doc = read_channel_design_file(
+        path, kind=MIMO_FIR_TYPE, fields='rate_hz, fc_hz, taps', error=MimoFirError
     )
-    if doc.get('type') != MIMO_FIR_TYPE:
-        msg = f'{path}: type: expected {MIMO_FIR_TYPE!r}, got {doc.get("type")!r}'
-        raise MimoFirError(msg)
     numbers = {}
     for name in ('rate_hz', 'fc_hz', 'passband_error'):
         value = doc.get(name, math.nan if name == 'passband_error' else None)

@@ -281,8 +281,8 @@ def rths_runs(
 ) -> tuple[dict[str, RunAnalysis], dict[str, dict[str, Any]]]:
     """Step 3: each El Centro RTHS through the graph; its analysis and its signals by name.
 
-    A run's bag is read and analysed on a thread while the next run goes on (its node
-    processes work on their own; the read is a second of the launcher's process).
+    A run's bag is read and analysed on a thread while the next run goes on: its node processes
+    work on their own, and the launcher's process is free for the read.
     """
     from concurrent.futures import Future, ThreadPoolExecutor
 
