@@ -99,6 +99,17 @@ def _alive(pid: int) -> bool:
     return Path(f'/proc/{pid}/stat').read_text().split()[2] != 'Z'
 
 
+def wait_until_started(out: Path, timeout: float = 60.0) -> None:
+    """Until the substructure of the run in ``out`` logs that every peer connected."""
+    log = out / 'logs' / 'substructure.log'
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if log.is_file() and 'starting' in log.read_text():
+            return
+        time.sleep(0.1)
+    raise AssertionError(f'the run in {out} did not start within {timeout:g} s')
+
+
 def assert_no_process_left(out: Path, env: dict[str, str] | None = None) -> None:
     """Every process ``rths run`` started (``processes.json``) has ended.
 

@@ -9,7 +9,6 @@ import signal
 import subprocess
 import threading
 import time
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -29,21 +28,11 @@ from helpers import (
     run_rths,
     run_with_fake_node,
     standalone_compensator,
+    wait_until_started,
     write_experiment,
 )
 
 pytestmark = pytest.mark.ros
-
-
-def _wait_for_steps(out: Path, env: dict[str, str], timeout: float = 60.0) -> None:
-    """Until the substructure logs that every peer connected (the run is under way)."""
-    log = out / 'logs' / 'substructure.log'
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if log.is_file() and 'starting' in log.read_text():
-            return
-        time.sleep(0.2)
-    pytest.fail('the run did not start')
 
 
 def test_switching_the_compensator_while_a_test_runs(tmp_path, identified_model2):
@@ -62,7 +51,7 @@ def test_switching_the_compensator_while_a_test_runs(tmp_path, identified_model2
         text=True,
     )
     try:
-        _wait_for_steps(out, env)
+        wait_until_started(out)
         time.sleep(3.0)  # a few thousand steps without compensation
         switched = run_rths('param', 'set', 'compensator', 'type', 'zpetc', env=env, timeout=60)
         assert switched.returncode == 0, switched.stderr

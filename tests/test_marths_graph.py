@@ -22,7 +22,14 @@ from rths_substructure.recording.recorded_run import read_run
 from rths_substructure.studies.marths import MarthsTrial, run_marths_trial
 from rths_substructure.studies.marths_graph import marths_experiment
 
-from helpers import CONFIG, RTHS, assert_no_process_left, isolated_env, run_rths
+from helpers import (
+    CONFIG,
+    RTHS,
+    assert_no_process_left,
+    isolated_env,
+    run_rths,
+    wait_until_started,
+)
 
 pytestmark = pytest.mark.ros
 
@@ -157,17 +164,6 @@ def test_rodeac_through_the_graph_adapts_on_the_strokes_as_in_process(tmp_path):
     assert_no_process_left(trial / 'run', env)
 
 
-def _wait_until_started(out, timeout: float = 60.0) -> None:
-    """Until the substructure logs that every peer connected (the run is under way)."""
-    log = out / 'logs' / 'substructure.log'
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if log.is_file() and 'starting' in log.read_text():
-            return
-        time.sleep(0.1)
-    pytest.fail('the run did not start')
-
-
 def test_a_multi_axial_test_switches_to_a_mimo_fir_while_it_runs_without_a_bump(tmp_path):
     """A test started without compensation takes a MIMO FIR design file while it runs: at the
     next step, each command still its target (no bump), the new filter warm (its commands,
@@ -195,7 +191,7 @@ def test_a_multi_axial_test_switches_to_a_mimo_fir_while_it_runs_without_a_bump(
         text=True,
     )
     try:
-        _wait_until_started(out)
+        wait_until_started(out)
         time.sleep(1.0)  # a second of the test without compensation
         kind = run_rths('param', 'set', 'compensator', 'type', 'fir', env=env, timeout=60)
         assert kind.returncode == 1, kind.stderr
