@@ -277,7 +277,7 @@ class CompensatorNode(Node):
         # start of step k, which the test bed sends before the targets of step k are made.
         self._strokes: tuple[float, ...] | None = None
         self._strokes_step = -1
-        self._held_targets: ChannelSample | None = None
+        self._held_targets: tuple[int, tuple[float, ...]] | None = None  # a step and targets
         subscriptions = [(self._subscription, 1)]
         self._measured_subscription = None
         if self._channel_compensator is not None:
@@ -477,7 +477,7 @@ class CompensatorNode(Node):
         """A multi-axial step: the targets of every actuator in, their commands out."""
         try:
             sample = decode_channel_sample(data, self._rate_hz)
-            sample.positions(self._joints)  # every actuator's target is there
+            targets = sample.positions(self._joints)
         except ContractError as err:
             self.get_logger().error(f'desired displacements refused: {err}')
             return
@@ -485,9 +485,9 @@ class CompensatorNode(Node):
             return
         assert self._channel_compensator is not None  # subscribed so only with channels
         if self._channel_compensator.uses_measurement and self._strokes_step < sample.step:
-            self._held_targets = sample  # the strokes at its start have not come yet
+            self._held_targets = (sample.step, targets)  # its start's strokes have not come yet
             return
-        self._answer_channels(sample)
+        self._answer_channels(sample.step, targets)
 
     def _on_channel_measured(self, data: bytes) -> None:
         """The strokes at the start of a step, for an adaptive design; a held step answered."""
@@ -500,25 +500,22 @@ class CompensatorNode(Node):
         if sample.step > self._strokes_step:  # the latest only; a late duplicate is dropped
             self._strokes, self._strokes_step = strokes, sample.step
         held = self._held_targets
-        if held is not None and self._strokes_step >= held.step:
+        if held is not None and self._strokes_step >= held[0]:
             self._held_targets = None
-            self._answer_channels(held)
+            self._answer_channels(*held)
 
-    def _answer_channels(self, sample: ChannelSample) -> None:
-        """Publish the commands of ``sample``'s step (with the strokes at its start)."""
+    def _answer_channels(self, step: int, targets: tuple[float, ...]) -> None:
+        """Publish the commands of step ``step``'s targets (with the strokes at its start)."""
         assert self._channel_compensator is not None
-        targets = sample.positions(self._joints)
         commands, event = self._channel_compensator.step(targets, self._strokes)
         self._publisher.publish(
             encode_channel_sample(
-                ChannelSample(
-                    step=sample.step, names=self._joints, position=tuple(commands.tolist())
-                ),
+                ChannelSample(step=step, names=self._joints, position=tuple(commands.tolist())),
                 self._rate_hz,
             )
         )
         if event is not None:
-            self._announce(event, sample.step)
+            self._announce(event, step)
 
 
 def main(args: list[str] | None = None) -> None:

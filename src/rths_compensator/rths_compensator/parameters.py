@@ -31,7 +31,7 @@ from rths_compensator.registry import (
 from rths_compensator.runtime.channel_switching import ChannelDesign, ChannelSwitchingCompensator
 from rths_compensator.runtime.retuning import RetuningCompensator
 from rths_compensator.runtime.switching import SwitchingCompensator
-from rths_msgs_py.files import load_yaml_file, resolve_path
+from rths_msgs_py.files import read_mapping, resolve_path
 from rths_msgs_py.params import (
     EXPECTED_RECORDERS,
     LOOP_RATE,
@@ -182,6 +182,8 @@ def check_channels(values: Mapping[str, Any]) -> None:
         raise CompensatorError(msg)
 
 
+CHANNEL_DESIGN_TYPES = (MIMO_FIR_TYPE, DECENTRALISED_TYPE, RODEAC_TYPE)
+"""The types of a multi-axial test's design file (``mimo.design_file``)."""
 CHANNEL_RUN_TIME_PARAMETERS = frozenset({'mimo.design_file'})
 """What a multi-axial test's compensator may change while it runs: its design file."""
 
@@ -216,9 +218,18 @@ def channel_design_from_parameters(
     rate = float(values['loop_rate_hz'])
     limit = float(values['gain_limit'])
     summary: dict[str, Any] = {'channels': channels, 'design_file': raw}
-    kind = _file_type(path)
+    doc = read_mapping(
+        path,
+        error=CompensatorError,
+        missing='mimo.design_file: no such file: {path}',
+        shape=f'a design file of type {", ".join(CHANNEL_DESIGN_TYPES)}',
+    )
+    kind = doc.get('type')
+    if kind not in CHANNEL_DESIGN_TYPES:
+        msg = f'{path}: type: expected one of {", ".join(CHANNEL_DESIGN_TYPES)}, got {kind!r}'
+        raise CompensatorError(msg)
     if kind == RODEAC_TYPE:
-        rodeac = read_rodeac_design(path, rate_hz=rate, channels=channels)
+        rodeac = read_rodeac_design(path, rate_hz=rate, channels=channels, doc=doc)
         if limit > 0 and (peak := rodeac.peak_gain()) > limit:
             msg = (
                 f'{path}: rodeac: the start gain reaches {peak:.4g}, above gain_limit '
@@ -237,7 +248,7 @@ def channel_design_from_parameters(
         )
     if kind == DECENTRALISED_TYPE:
         siso = read_decentralised_design(
-            path, rate_hz=rate, channels=channels, known_types=type_names()
+            path, rate_hz=rate, channels=channels, known_types=type_names(), doc=doc
         )
         for i, design in enumerate(siso, start=1):
             if limit > 0:
@@ -256,7 +267,7 @@ def channel_design_from_parameters(
                 **({'fc_hz': fc.pop()} if len(fc) == 1 and None not in fc else {}),
             },
         )
-    mimo = read_mimo_design(path, rate_hz=rate, channels=channels)
+    mimo = read_mimo_design(path, rate_hz=rate, channels=channels, doc=doc)
     if limit > 0:
         mimo.check_gain_limit(limit)
     return ChannelDesign(
@@ -268,15 +279,6 @@ def channel_design_from_parameters(
             'fc_hz': mimo.fc_hz,
         },
     )
-
-
-def _file_type(path: Path) -> object:
-    """A design file's ``type`` (``None`` where it cannot be read: its reader then says why)."""
-    try:
-        doc = load_yaml_file(path, error=CompensatorError)
-    except (CompensatorError, OSError):
-        return None
-    return doc.get('type') if isinstance(doc, dict) else None
 
 
 def channel_compensator(

@@ -20,6 +20,7 @@ actuator's start taps and covariance; :class:`Rodeac` runs the loops on both act
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -181,7 +182,7 @@ class InMetres:
 
 
 def calibration_from_mapping(
-    doc: dict[str, Any], *, where: str, channels: int, n_taps: int, source: str
+    doc: Mapping[str, Any], *, where: str, channels: int, n_taps: int, source: str
 ) -> RodeacCalibration:
     """The calibration in ``doc['actuators']`` (each ``theta0``, ``p0``), checked.
 
@@ -242,8 +243,12 @@ def write_rodeac_design(path: Path, design: RodeacDesign) -> None:
     path.write_text(yaml.safe_dump(doc, sort_keys=False), encoding='utf-8')
 
 
-def read_rodeac_design(path: Path, *, rate_hz: float, channels: int) -> RodeacDesign:
+def read_rodeac_design(
+    path: Path, *, rate_hz: float, channels: int, doc: Mapping[str, Any] | None = None
+) -> RodeacDesign:
     """Read and check a RoDeAC design file (:func:`write_rodeac_design`'s form).
+
+    ``doc``: the file's content, where the caller has read it already.
 
     Raises:
         CompensatorError: Missing file, a field (named) missing or wrong, another rate or
@@ -251,7 +256,7 @@ def read_rodeac_design(path: Path, *, rate_hz: float, channels: int) -> RodeacDe
 
     """
     doc = read_channel_design_file(
-        path, kind=RODEAC_TYPE, fields='rate_hz, actuators', error=CompensatorError
+        path, kind=RODEAC_TYPE, fields='rate_hz, actuators', error=CompensatorError, doc=doc
     )
     rate = doc.get('rate_hz')
     if isinstance(rate, bool) or not isinstance(rate, (int, float)):

@@ -14,8 +14,9 @@ The node runs them feedforward: a design that uses the measured stroke is refuse
 
 from __future__ import annotations
 
-from collections.abc import Collection, Sequence
+from collections.abc import Collection, Mapping, Sequence
 from pathlib import Path
+from typing import Any
 
 import yaml
 
@@ -65,8 +66,11 @@ def read_decentralised_design(
     rate_hz: float,
     channels: int,
     known_types: Collection[str] | None = None,
+    doc: Mapping[str, Any] | None = None,
 ) -> tuple[CompensatorDesign, ...]:
     """Read and check a decentralised design file and its channels' design files.
+
+    ``doc``: the file's content, where the caller has read it already.
 
     Raises:
         CompensatorError: Missing file, a field (named) that is missing or wrong, another
@@ -75,7 +79,11 @@ def read_decentralised_design(
 
     """
     doc = read_channel_design_file(
-        path, kind=DECENTRALISED_TYPE, fields='rate_hz, channels, designs', error=CompensatorError
+        path,
+        kind=DECENTRALISED_TYPE,
+        fields='rate_hz, channels, designs',
+        error=CompensatorError,
+        doc=doc,
     )
     names = doc.get('designs')
     if not isinstance(names, list) or not all(isinstance(n, str) and n for n in names):

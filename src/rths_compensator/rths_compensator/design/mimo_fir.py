@@ -17,7 +17,7 @@ commands a target sequence gives are then ``u_k = sum_m G_m r_{k-m}``
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -311,34 +311,49 @@ def write_mimo_design(path: Path, design: MimoFirDesign) -> None:
 
 
 def read_channel_design_file(
-    path: Path, *, kind: str, fields: str, error: type[ValueError]
-) -> dict[str, Any]:
+    path: Path,
+    *,
+    kind: str,
+    fields: str,
+    error: type[ValueError],
+    doc: Mapping[str, Any] | None = None,
+) -> Mapping[str, Any]:
     """A multi-axial test's design file (``mimo.design_file``) of type ``kind``, as a mapping.
+
+    ``doc``: the file's content where the caller has read it already (it is not read again).
 
     Raises:
         error: Missing file, not a mapping (``fields`` say what it should hold), or of another
             type (named).
 
     """
-    doc = read_mapping(
-        path,
-        error=error,
-        missing='mimo.design_file: no such file: {path}',
-        shape=f'a mapping with type: {kind}, {fields}',
-    )
+    if doc is None:
+        doc = read_mapping(
+            path,
+            error=error,
+            missing='mimo.design_file: no such file: {path}',
+            shape=f'a mapping with type: {kind}, {fields}',
+        )
     if doc.get('type') != kind:
         msg = f'{path}: type: expected {kind!r}, got {doc.get("type")!r}'
         raise error(msg)
     return doc
 
 
-def read_mimo_design(path: Path, *, rate_hz: float, channels: int | None = None) -> MimoFirDesign:
+def read_mimo_design(
+    path: Path,
+    *,
+    rate_hz: float,
+    channels: int | None = None,
+    doc: Mapping[str, Any] | None = None,
+) -> MimoFirDesign:
     """Read and check a MIMO FIR design file.
 
     Args:
         path: The design file (:func:`write_mimo_design`'s form).
         rate_hz: The loop rate it must be designed for.
         channels: The number of actuators it must drive (``None``: any).
+        doc: Its content, where the caller has read it already.
 
     Raises:
         MimoFirError: Missing file, or a field (named) that is missing, not numbers, of the
@@ -346,7 +361,7 @@ def read_mimo_design(path: Path, *, rate_hz: float, channels: int | None = None)
 
     """
     doc = read_channel_design_file(
-        path, kind=MIMO_FIR_TYPE, fields='rate_hz, fc_hz, taps', error=MimoFirError
+        path, kind=MIMO_FIR_TYPE, fields='rate_hz, fc_hz, taps', error=MimoFirError, doc=doc
     )
     numbers = {}
     for name in ('rate_hz', 'fc_hz', 'passband_error'):

@@ -205,9 +205,15 @@ def _segment_analysis(
     signals: tuple[FloatArray, FloatArray, FloatArray | None, FloatArray | None],
     latency: FloatArray,
     measured_steps: int,
+    channel: str = '',
 ) -> SegmentAnalysis:
-    """One segment's analysis; ``signals``: desired, measured, command, reference on the grid."""
+    """One segment's analysis; ``signals``: desired, measured, command, reference on the grid.
+
+    ``channel``: the actuator channel of a multi-actuator run the signals are of (its loop
+    topics are the run's :attr:`~RecordedRun.channels`).
+    """
     desired, measured, command, reference = signals
+    topics = run.channels if channel else run.series
     band = (float(run.run_info['band_hz'][0]), float(run.run_info['band_hz'][1]))
     paced = run.run_info.get('pacing') == 'realtime'  # lock-step: no clock, no deadlines
     start, stop = seg.start, seg.stop
@@ -215,11 +221,12 @@ def _segment_analysis(
     judged = slice(start, max(start, min(stop, measured_steps)))
     audits = [
         StepAudit.of(steps[(steps >= start) & (steps < stop)] - start, expected=stop - start)
-        for steps in (run.series[t].step for t in LOOP_TOPICS if t in run.series)
+        for steps in (topics[t].step for t in LOOP_TOPICS if t in topics)
     ]
     timing = latency_summary(latency[sl], period_s=1.0 / run.rate_hz)
     return SegmentAnalysis(
         compensator=seg.compensator,
+        channel=channel,
         start_step=start,
         steps=stop - start,
         lost_steps=max(a.lost for a in audits),
@@ -278,7 +285,6 @@ def analyze_run(run: RecordedRun, *, sampling: Sampling | None = None) -> RunAna
         )
         for seg in split_segments(run)
     ]
-    timing_payload = next((s['timing'] for s in reversed(run.run_states) if 'timing' in s), None)
     benchmark, benchmark_note = benchmark_criteria(run)
     return RunAnalysis(
         bag=run.path,
@@ -290,7 +296,7 @@ def analyze_run(run: RecordedRun, *, sampling: Sampling | None = None) -> RunAna
         plant=run.plant,
         topics=dict(run.audits),
         segments=tuple(segments),
-        timing=None if timing_payload is None else RunTiming.from_payload(timing_payload),
+        timing=_run_timing(run),
         realtime=run.realtime,
         adaptation=[{k: v for k, v in a.items() if k != 'model'} for a in run.adaptations],
         bag_note=run.storage_note,
@@ -303,7 +309,6 @@ def analyze_run(run: RecordedRun, *, sampling: Sampling | None = None) -> RunAna
 
 def _multi_axial_analysis(run: RecordedRun, recorded: Sampling) -> RunAnalysis:
     """A ``marths``-mode run: the maRTHS benchmark's J1-J10 and each channel's metrics."""
-    timing_payload = next((s['timing'] for s in reversed(run.run_states) if 'timing' in s), None)
     criteria, note = None, ''
     segments: tuple[SegmentAnalysis, ...] = ()
     try:
@@ -325,7 +330,7 @@ def _multi_axial_analysis(run: RecordedRun, recorded: Sampling) -> RunAnalysis:
         signal=run.run_info.get('signal', {}),
         plant=run.plant,
         topics=dict(run.audits),
-        timing=None if timing_payload is None else RunTiming.from_payload(timing_payload),
+        timing=_run_timing(run),
         realtime=run.realtime,
         bag_note=run.storage_note,
         segments=segments,
@@ -346,49 +351,30 @@ def _channel_segments(
     step ``k`` is from its target's message to the measurement that closes it, the
     measurement of step ``k + 1``.
     """
-    band = (float(run.run_info['band_hz'][0]), float(run.run_info['band_hz'][1]))
     names = actuator_joint_names(signals['target_mm'].shape[1])
     closed = run.sent_on_grid(TOPIC_MEASURED)
     latency = np.r_[closed[1:], np.nan] - run.sent_on_grid(TOPIC_DESIRED)
     target, command, measured = (
         1e-3 * signals[name] for name in ('target_mm', 'command_mm', 'measured_mm')
     )
-    out = []
-    for seg in split_segments(run):
-        sl = slice(seg.start, seg.stop)
-        audits = [
-            StepAudit.of(
-                steps[(steps >= seg.start) & (steps < seg.stop)] - seg.start,
-                expected=seg.stop - seg.start,
-            )
-            for steps in (run.channels[t].step for t in LOOP_TOPICS if t in run.channels)
-        ]
-        timing = latency_summary(latency[sl], period_s=1.0 / run.rate_hz)
-        for j, name in enumerate(names):
-            out.append(
-                SegmentAnalysis(
-                    compensator=seg.compensator,
-                    channel=name,
-                    start_step=seg.start,
-                    steps=seg.stop - seg.start,
-                    lost_steps=max(a.lost for a in audits),
-                    duplicated_steps=max(a.duplicated for a in audits),
-                    band_hz=band,
-                    metrics=tracking_metrics(
-                        target[sl, j], measured[sl, j], rate_hz=run.rate_hz, band_hz=band
-                    ),
-                    latency=replace(timing, deadline_misses=None)
-                    if run.run_info.get('pacing') != 'realtime'
-                    else timing,
-                    command_noise=CommandNoise.of(
-                        command[sl, j],
-                        target[sl, j],
-                        rate_hz=run.rate_hz,
-                        above_hz=seg.fc_hz if seg.fc_hz is not None else band[1],
-                    ),
-                )
-            )
-    return tuple(out)
+    return tuple(
+        _segment_analysis(
+            run,
+            seg,
+            signals=(target[:, j], measured[:, j], command[:, j], None),
+            latency=latency,
+            measured_steps=run.steps_run,
+            channel=name,
+        )
+        for seg in split_segments(run)
+        for j, name in enumerate(names)
+    )
+
+
+def _run_timing(run: RecordedRun) -> RunTiming | None:
+    """The loop's timing as the substructure's last run state gave it (``None``: none did)."""
+    payload = next((s['timing'] for s in reversed(run.run_states) if 'timing' in s), None)
+    return None if payload is None else RunTiming.from_payload(payload)
 
 
 def benchmark_criteria(run: RecordedRun) -> tuple[VrthsCriteria | None, str]:
