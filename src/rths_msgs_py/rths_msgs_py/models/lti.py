@@ -25,6 +25,26 @@ def evaluate(system: control.LTI, points: npt.ArrayLike) -> ComplexArray:
     return np.asarray(response, dtype=complex).reshape(x.shape)
 
 
+def state_space_response(
+    a: FloatArray, b: FloatArray, c: FloatArray, d: FloatArray, points: npt.ArrayLike
+) -> ComplexArray:
+    """``C (p I - A)^-1 B + D`` at each complex point ``p``: shape ``(points, outputs, inputs)``.
+
+    One LAPACK solve per point, batched; for continuous points ``p = j w`` or discrete ones
+    ``p = e^{j w / rate}``. ``B`` and ``D`` are matrices (a vector ``B``: one input), ``C`` a
+    matrix. By hand rather than through python-control, whose import is most of a short
+    command's start-up, for what is one solve.
+    """
+    p = np.atleast_1d(np.asarray(points, dtype=complex)).reshape(-1)
+    a_m = np.atleast_2d(np.asarray(a, dtype=float))
+    b_m = np.asarray(b, dtype=float).reshape(a_m.shape[0], -1)
+    c_m = np.atleast_2d(np.asarray(c, dtype=float))
+    d_m = np.asarray(d, dtype=float).reshape(c_m.shape[0], b_m.shape[1])
+    pencil = p[:, None, None] * np.eye(a_m.shape[0]) - a_m
+    states = np.linalg.solve(pencil, np.broadcast_to(b_m, (p.size, *b_m.shape)))
+    return np.asarray(c_m @ states + d_m, dtype=complex)
+
+
 def z_inverse_coefficients(system: control.LTI) -> tuple[FloatArray, FloatArray]:
     """``(num, den)`` in powers of ``z^-1`` of a proper discrete system, of one length."""
     import control

@@ -29,7 +29,7 @@ import numpy.typing as npt
 
 from rths_msgs_py.arrays import ComplexArray, FloatArray
 from rths_msgs_py.errors import RthsError
-from rths_msgs_py.models.lti import zero_order_hold
+from rths_msgs_py.models.lti import state_space_response, zero_order_hold
 
 __all__ = [
     'NOMINAL',
@@ -48,17 +48,6 @@ TWO_PI = 2.0 * math.pi
 
 class MarthsPlantError(RthsError, ValueError):
     """A plant, trial or rate that cannot be used; the message names it."""
-
-
-def _transfer(
-    a: FloatArray, b: FloatArray, c: FloatArray, d: FloatArray, points: ComplexArray
-) -> ComplexArray:
-    """``C (p I - A)^-1 B + D`` at each complex point ``p``, ``(points, outputs, inputs)``."""
-    eye = np.eye(a.shape[0])
-    out = np.empty((points.size, c.shape[0], b.shape[1]), dtype=complex)
-    for i, p in enumerate(points):
-        out[i] = c @ np.linalg.solve(p * eye - a, b) + d
-    return out
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -81,7 +70,7 @@ class ContinuousStateSpace:
     def frequency_response(self, frequencies_hz: npt.ArrayLike) -> ComplexArray:
         """``C (j w I - A)^-1 B + D`` at each frequency, shape ``(frequencies, out, in)``."""
         f = np.atleast_1d(np.asarray(frequencies_hz, dtype=float))
-        return _transfer(self.a, self.b, self.c, self.d, 1j * TWO_PI * f)
+        return state_space_response(self.a, self.b, self.c, self.d, 1j * TWO_PI * f)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -97,7 +86,9 @@ class DiscreteStateSpace:
     def frequency_response(self, frequencies_hz: npt.ArrayLike) -> ComplexArray:
         """``C (z I - A)^-1 B + D`` at ``z = e^{j w / rate}``, shape ``(frequencies, out, in)``."""
         f = np.atleast_1d(np.asarray(frequencies_hz, dtype=float))
-        return _transfer(self.a, self.b, self.c, self.d, np.exp(1j * TWO_PI * f / self.rate_hz))
+        return state_space_response(
+            self.a, self.b, self.c, self.d, np.exp(1j * TWO_PI * f / self.rate_hz)
+        )
 
 
 @dataclass(frozen=True, kw_only=True)

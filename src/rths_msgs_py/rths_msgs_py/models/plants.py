@@ -37,7 +37,7 @@ import numpy.typing as npt
 
 from rths_msgs_py.arrays import ComplexArray, FloatArray
 from rths_msgs_py.models.arx import ArxModel, ModelError
-from rths_msgs_py.models.lti import evaluate, z_inverse_coefficients, zero_order_hold
+from rths_msgs_py.models.lti import state_space_response, z_inverse_coefficients, zero_order_hold
 from rths_msgs_py.registry import Registry
 from rths_msgs_py.sampling import Sampling, check_sampling
 
@@ -313,8 +313,10 @@ class DiscretePlant:
 
     def frequency_response(self, freqs_hz: npt.ArrayLike) -> ComplexArray:
         """Command-to-displacement response at ``freqs_hz``."""
-        z = np.exp(2j * np.pi * np.asarray(freqs_hz, dtype=float) / self.rate_hz)
-        return evaluate(self.as_control(), z) * z ** (-self.delay_steps)
+        f = np.asarray(freqs_hz, dtype=float)
+        z = np.exp(2j * np.pi * f / self.rate_hz)
+        response = state_space_response(self.a, self.b, self.c[:1], self.d[:1], z)
+        return response.reshape(f.shape) * z ** (-self.delay_steps)
 
     def as_arx(self) -> ArxModel:
         """The exact command-to-displacement model as an ARX model (a model file's form)."""
