@@ -150,12 +150,13 @@ def test_decentralised_designs_through_the_graph_give_the_in_process_trial(tmp_p
 
 def test_rodeac_through_the_graph_adapts_on_the_strokes_as_in_process(tmp_path):
     """``rths marths --graph --compensator rodeac``: the node reads the strokes measured at the
-    start of each step and its loops adapt on them (in mm) as in process. J1-J10 agree to
-    1e-6: the loops' recursive least squares (a start covariance of 1e5) carries the rounding of
-    the strokes and targets sent in m, not mm, forward (2e-8 after 10 s)."""
+    start of each step and its loops adapt on them (in mm) as in process, on the same numbers
+    (the in-process trial rounds through m as the wire does): J1-J10 agree to 1e-9, although
+    the loops' recursive least squares (a start covariance of 1e5) would carry a rounding's
+    difference forward."""
     args = ('marths', '--compensator', 'rodeac', '--duration', '10', '--trials', '1')
     env = isolated_env()
-    row = _graph_matches_alone(tmp_path, args, env=env, rel_tol=1e-6)
+    row = _graph_matches_alone(tmp_path, args, env=env, rel_tol=1e-9)
     assert 1.0 < float(row['J2_1']) < 10.0  # the loops track (without them: about 50 %)
     trial = tmp_path / 'graph' / 'trials' / 'trial_1'
     run_ = read_run(trial / 'run' / 'bag')

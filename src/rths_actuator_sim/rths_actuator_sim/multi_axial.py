@@ -21,7 +21,7 @@ import numpy as np
 import numpy.typing as npt
 
 from rths_msgs_py.arrays import FloatArray
-from rths_msgs_py.contract import ChannelSample, actuator_joint_names
+from rths_msgs_py.contract import MM_PER_M, ChannelSample, actuator_joint_names
 from rths_msgs_py.errors import RthsError
 from rths_msgs_py.models.coupler import Coupler
 from rths_msgs_py.models.marths_plant import sensor_noise_std_mm, trial_plant
@@ -70,7 +70,7 @@ class BayMeasurement:
         and the force in ``effort``).
         """
         x, theta_1, theta_2 = self.specimen
-        strokes = tuple(float(v) / 1000.0 for v in self.strokes_mm)
+        strokes = tuple(float(v) / MM_PER_M for v in self.strokes_mm)
         return ChannelSample(
             step=step,
             names=(*actuator_joint_names(len(strokes)), *INTERFACE_JOINTS),

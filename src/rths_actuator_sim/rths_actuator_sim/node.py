@@ -34,6 +34,7 @@ from rths_actuator_sim.limits import Trip
 from rths_actuator_sim.multi_axial import MarthsTestBed, TestBedError
 from rths_actuator_sim.parameters import PARAMETERS, DoubleArraySpec, build_actuator
 from rths_msgs_py.contract import (
+    MM_PER_M,
     TOPIC_COMMAND,
     TOPIC_INTERLOCK,
     TOPIC_MEASURED,
@@ -289,7 +290,7 @@ class ActuatorSimNode(Node):
                 if sample.step != self._bed.step_index:
                     msg = f'command of step {sample.step} while step {self._bed.step_index} is due'
                     raise TestBedError(msg)
-                self._bed.apply([1000.0 * v for v in command_m])
+                self._bed.apply([MM_PER_M * v for v in command_m])
                 m = self._bed.measure()
             except TestBedError as err:
                 self._announce(self._hold(str(err)))

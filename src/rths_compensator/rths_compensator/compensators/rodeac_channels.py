@@ -45,6 +45,7 @@ from rths_compensator.design.mimo_fir import (
     read_mimo_design,
 )
 from rths_msgs_py.arrays import FloatArray
+from rths_msgs_py.contract import MM_PER_M
 
 __all__ = [
     'RODEAC_TYPE',
@@ -59,8 +60,6 @@ __all__ = [
 
 RODEAC_TYPE = 'rodeac'
 """The ``type`` of a RoDeAC design file."""
-MM_PER_M = 1000.0
-"""RoDeAC's loops run on strokes in mm; the loop messages carry m."""
 
 
 @dataclass(frozen=True, kw_only=True)

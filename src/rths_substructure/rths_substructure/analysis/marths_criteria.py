@@ -27,6 +27,7 @@ import numpy.typing as npt
 
 from rths_msgs_py.arrays import FloatArray
 from rths_msgs_py.contract import (
+    MM_PER_M,
     TOPIC_COMMAND,
     TOPIC_DESIRED,
     TOPIC_FLOORS,
@@ -219,9 +220,9 @@ def recorded_signals(run: RecordedRun) -> dict[str, FloatArray]:
         numerical = floors.columns(RECORDED_DOFS)
         reference = floors.columns([REFERENCE_PREFIX + dof for dof in RECORDED_DOFS])
         return {
-            'target_mm': 1000.0 * grid[TOPIC_DESIRED].columns(actuators),
-            'command_mm': 1000.0 * grid[TOPIC_COMMAND].columns(actuators),
-            'measured_mm': 1000.0 * measured.columns(actuators),
+            'target_mm': MM_PER_M * grid[TOPIC_DESIRED].columns(actuators),
+            'command_mm': MM_PER_M * grid[TOPIC_COMMAND].columns(actuators),
+            'measured_mm': MM_PER_M * measured.columns(actuators),
             'estimate': np.column_stack([1000.0 * specimen[:, 0], -specimen[:, 1]]),
             'forces': measured.columns(INTERFACE_JOINTS, 'effort'),
             'numerical': np.column_stack([1000.0 * numerical[:, 0], -numerical[:, 1]]),

@@ -169,12 +169,6 @@ def run_marths(args: argparse.Namespace) -> int:
     if args.all and args.compensator != 'none':
         print('error: --all runs its own compensators; leave out --compensator', file=sys.stderr)
         return ExitCode.REFUSED
-    if args.graph and args.all:
-        print(
-            "error: --graph runs one compensator's trials through the node graph, not --all",
-            file=sys.stderr,
-        )
-        return ExitCode.REFUSED
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     started = time.monotonic()
@@ -283,25 +277,30 @@ def _through_the_graph(
     *,
     bar: Any,
 ) -> dict[str, list[MarthsTrialResult]]:
-    """Each trial through the node graph, its folder ``out/trials/trial_N``."""
+    """Each compensator's trials through the node graph, one after another.
+
+    A trial's folder is ``out/trials/trial_N`` (``--all``: ``out/trials/LABEL/trial_N``).
+    """
     from rths_substructure.studies.marths_graph import run_marths_trial_graph
 
-    compensator = prepared[args.compensator]
-    results = []
-    for spec in specs:
-        result = run_marths_trial_graph(
-            spec,
-            design=None if compensator is None else compensator.mimo,
-            siso=() if compensator is None else compensator.designs,
-            calibration=None if compensator is None else compensator.calibration,
-            config_dir=Path(args.config_dir),
-            data_dir=Path(args.data_dir),
-            out_dir=out / 'trials' / f'trial_{spec.trial}',
-            keep_series=spec.trial == 1,
-        )
-        _progress((args.compensator, result), args.trials, labelled=False, bar=bar)
-        results.append(result)
-    return {args.compensator: results}
+    results: dict[str, list[MarthsTrialResult]] = {}
+    for label, compensator in prepared.items():
+        folder = out / 'trials' / label if args.all else out / 'trials'
+        results[label] = []
+        for spec in specs:
+            result = run_marths_trial_graph(
+                spec,
+                design=None if compensator is None else compensator.mimo,
+                siso=() if compensator is None else compensator.designs,
+                calibration=None if compensator is None else compensator.calibration,
+                config_dir=Path(args.config_dir),
+                data_dir=Path(args.data_dir),
+                out_dir=folder / f'trial_{spec.trial}',
+                keep_series=spec.trial == 1,
+            )
+            _progress((label, result), args.trials, labelled=args.all, bar=bar)
+            results[label].append(result)
+    return results
 
 
 def _progress(

@@ -51,6 +51,7 @@ from rclpy.task import Future
 from std_msgs.msg import String
 
 from rths_msgs_py.contract import (
+    MM_PER_M,
     TOPIC_DESIRED,
     TOPIC_DIAGNOSTICS,
     TOPIC_FLOORS,
@@ -507,7 +508,7 @@ class SubstructureNode(Node):
         if self._realtime and self._timing.start is not None:
             wait_until(self._timing.due(step), spin_s=self._spin_s)
         self._sent_at = time.monotonic()
-        targets = tuple(float(t) / 1000.0 for t in result.target_mm)
+        targets = tuple(float(t) / MM_PER_M for t in result.target_mm)
         self._desired_pub.publish(
             encode_channel_sample(
                 ChannelSample(step=step, names=self._joints, position=targets), self._rate_hz

@@ -32,6 +32,7 @@ from rths_compensator.identification.mimo_arx import MimoArxModel, MimoRecord
 from rths_compensator.registry import CompensatorSpec
 from rths_compensator.runtime.channel_switching import Decentralised
 from rths_msgs_py.arrays import ComplexArray, FloatArray
+from rths_msgs_py.contract import as_sent_mm
 from rths_msgs_py.errors import RthsError
 from rths_msgs_py.models.coupler import Coupler, CouplerError, read_setup
 from rths_msgs_py.models.marths_plant import sensor_noise_std_mm, trial_plant
@@ -264,12 +265,13 @@ def run_marths_trial(
     channel = None if compensator is None else compensator()
     for k in range(steps):
         m = bed.measure()
+        strokes = as_sent_mm(m.strokes_mm)
         s = substructure.step(m.forces)
-        target = s.target_mm
-        command = target if channel is None else channel.step(target, m.strokes_mm)
+        target = as_sent_mm(s.target_mm)
+        command = target if channel is None else as_sent_mm(channel.step(target, strokes))
         bed.apply(command)
         log['target_mm'][k] = target
-        log['measured_mm'][k] = m.strokes_mm
+        log['measured_mm'][k] = strokes
         log['clean_mm'][k] = m.clean_mm
         log['command_mm'][k] = command
         log['estimate'][k] = (1000.0 * m.pose[0], m.pose[1])
