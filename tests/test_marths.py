@@ -890,11 +890,6 @@ def test_a_marths_experiment_is_checked_across_its_nodes_before_it_runs(tmp_path
 
 
 def test_rths_marths_graph_runs_only_what_the_graph_has(tmp_path):
-    proc = run_rths('marths', '--graph', '--all', '--out', tmp_path)
-    assert proc.returncode == 2
-    assert "--graph runs one compensator's trials through the node graph, not --all" in (
-        proc.stderr
-    )
     # a decentralised type that uses the measured stroke: refused before a node starts
     proc = run_rths(
         'marths', '--graph', '--compensator', 'decentralised', '--channel-compensator', 'ats',

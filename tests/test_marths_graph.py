@@ -148,21 +148,55 @@ def test_decentralised_designs_through_the_graph_give_the_in_process_trial(tmp_p
     assert_no_process_left(trial / 'run', env)
 
 
-def test_rodeac_through_the_graph_adapts_on_the_strokes_as_in_process(tmp_path):
-    """``rths marths --graph --compensator rodeac``: the node reads the strokes measured at the
-    start of each step and its loops adapt on them (in mm) as in process, on the same numbers
-    (the in-process trial rounds through m as the wire does): J1-J10 agree to 1e-9, although
-    the loops' recursive least squares (a start covariance of 1e5) would carry a rounding's
-    difference forward."""
-    args = ('marths', '--compensator', 'rodeac', '--duration', '10', '--trials', '1')
+def test_the_comparison_campaign_through_the_graph_is_the_in_process_one(tmp_path):
+    """``rths marths --all --graph``: every compensator of the campaign (none, the decentralised
+    FIR, the MIMO FIR, the robust one, the adaptive one and RoDeAC) through the node graph, one
+    trial after another, gives the in-process campaign's comparison table to 1e-9. RoDeAC's
+    node reads the strokes measured at the start of each step and adapts on them in mm as in
+    process, on the same numbers (the in-process trial rounds through m as the wire does), so
+    its recursive least squares (a start covariance of 1e5) has no rounding to carry forward:
+    its J1-J10 are the in-process ones exactly."""
+    args = (
+        'marths', '--all', '--duration', '6', '--trials', '1', '--calibration-records',
+        'elcentro', '--calibration-scales', '0.4', '--calibration-draws', '0',
+    )  # fmt: skip
     env = isolated_env()
-    row = _graph_matches_alone(tmp_path, args, env=env, rel_tol=1e-9)
-    assert 1.0 < float(row['J2_1']) < 10.0  # the loops track (without them: about 50 %)
-    trial = tmp_path / 'graph' / 'trials' / 'trial_1'
-    run_ = read_run(trial / 'run' / 'bag')
-    assert run_.compensator_states[0]['type'] == 'rodeac'
-    assert all(a.clean for a in run_.audits.values())
-    assert_no_process_left(trial / 'run', env)
+    graph = run_rths(*args, '--graph', '--out', tmp_path / 'graph', env=env, timeout=600)
+    assert graph.returncode == 0, graph.stdout + graph.stderr
+    alone = run_rths(*args, '--out', tmp_path / 'alone', timeout=600)
+    assert alone.returncode == 0, alone.stdout + alone.stderr
+    tables = [
+        list(csv.DictReader((tmp_path / kind / 'comparison.csv').open()))
+        for kind in ('graph', 'alone')
+    ]
+    labels = [row['compensator'] for row in tables[1]]
+    assert labels == [
+        'none', 'decentralised_fir', 'mimo_fir', 'mimo_fir_robust', 'mimo_fir_adaptive', 'rodeac',
+    ]  # fmt: skip
+    assert [row['compensator'] for row in tables[0]] == labels
+    for got, want in zip(*tables, strict=True):
+        for name in [n for n in want if n != 'compensator']:
+            assert math.isclose(float(got[name]), float(want[name]), rel_tol=1e-9), name
+    rodeac = [
+        next(csv.DictReader((tmp_path / kind / 'rodeac' / 'marths.csv').open()))
+        for kind in ('graph', 'alone')
+    ]
+    assert rodeac[0] == rodeac[1]
+    # the compensators act (J2 of the first 6 s, in %: none 39.2 / 24.2, MIMO FIR 24.8 / 12.7,
+    # RoDeAC, its loops still adapting, 41.7 / 15.8)
+    j2 = {row['compensator']: float(row['J2_act_1_mean']) for row in tables[0]}
+    assert j2['mimo_fir'] < 0.7 * j2['none']
+    assert float(rodeac[0]['J2_2']) < 0.7 * float(
+        next(csv.DictReader((tmp_path / 'graph' / 'none' / 'marths.csv').open()))['J2_2']
+    )
+    for label in labels:
+        trial = tmp_path / 'graph' / 'trials' / label / 'trial_1'
+        run_ = read_run(trial / 'run' / 'bag')
+        assert run_.outcome == 'finished', label
+        assert all(a.clean for a in run_.audits.values()), label
+        assert_no_process_left(trial / 'run', env)
+    state = read_run(tmp_path / 'graph' / 'trials' / 'rodeac' / 'trial_1' / 'run' / 'bag')
+    assert state.compensator_states[0]['type'] == 'rodeac'
 
 
 def test_a_multi_axial_test_switches_to_a_mimo_fir_while_it_runs_without_a_bump(tmp_path):

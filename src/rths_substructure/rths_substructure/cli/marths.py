@@ -128,9 +128,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
         action='store_true',
         help=(
             'run each trial through the node graph (the substructure, the compensator with '
-            'its design file, the test bed; lock-step, a bag per trial under OUT/trials): '
-            'every compensator but a decentralised one whose --channel-compensator uses the '
-            'measured stroke'
+            'its design file, the test bed; lock-step, a bag per trial under OUT/trials, '
+            'with --all under OUT/trials/LABEL, one trial after another): every compensator '
+            'but a decentralised one whose --channel-compensator uses the measured stroke'
         ),
     )
     parser.add_argument(
