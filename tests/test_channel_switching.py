@@ -161,7 +161,6 @@ def test_a_decentralised_design_file_is_read_back_and_its_faults_named(tmp_path)
         read_decentralised_design,
         write_decentralised_design,
     )
-    from rths_compensator.registry import CompensatorSpec, build_design
 
     designs = _extrapolation_designs()
     path = tmp_path / 'decentralised.yaml'
@@ -181,9 +180,51 @@ def test_a_decentralised_design_file_is_read_back_and_its_faults_named(tmp_path)
     (tmp_path / 'decentralised_channel_2.yaml').unlink()
     with pytest.raises(CompensatorError, match='designs: channel 2: design_file: no such file'):
         read_decentralised_design(path, rate_hz=1024.0, channels=2)
-    adaptive = build_design(CompensatorSpec.of('ats'), rate_hz=1024.0)
-    with pytest.raises(CompensatorError, match='channel 2: type ats uses the measured stroke'):
-        write_decentralised_design(tmp_path / 'adaptive.yaml', [designs[0], adaptive])
+
+
+def test_a_decentralised_file_carries_adaptive_types_by_their_parameters(tmp_path):
+    """An adaptive design (which a design file cannot carry) is written as its type and
+    parameters and built again when read: the node's running channels adapt on each stroke
+    as fresh ones do; a feedforward neighbour keeps its design file."""
+    from rths_compensator.design.compensator_design import CompensatorError
+    from rths_compensator.design.decentralised import (
+        read_decentralised_design,
+        write_decentralised_design,
+    )
+    from rths_compensator.registry import CompensatorSpec, build_design
+    from rths_compensator.runtime.channel_switching import running_filter
+    from rths_compensator.runtime.compensator import Compensator
+
+    adaptive = build_design(CompensatorSpec.of('ats', **{'ats.window_s': 0.5}), rate_hz=1024.0)
+    feedforward = _extrapolation_designs()[0]
+    path = tmp_path / 'decentralised.yaml'
+    write_decentralised_design(path, [feedforward, adaptive])
+    text = path.read_text()
+    assert 'decentralised_channel_1.yaml' in text
+    assert 'decentralised_channel_2.yaml' not in text
+    given = {'channels': 2, 'loop_rate_hz': 1024.0, 'mimo.design_file': str(path)}
+    design = channel_design_from_parameters(given)
+    assert design.needs_measurement
+    assert design.summary['channel_types'] == ['extrapolation', 'ats']
+    assert design.siso[1].parameters['ats.window_s'] == 0.5
+    rng = np.random.default_rng(4)
+    targets = np.cumsum(rng.standard_normal((2048, 2)), axis=0) * 1e-4
+    strokes = np.vstack([np.zeros((3, 2)), targets[:-3]])  # a lag of 3 steps
+    running = running_filter(design)
+    fresh = [Compensator(feedforward), Compensator(adaptive)]
+    for t, m in zip(targets, strokes, strict=True):
+        got = running.step(t, m)
+        want = [c.step(float(x), float(y)) for c, x, y in zip(fresh, t, m, strict=True)]
+        np.testing.assert_array_equal(got, want)
+    start = Compensator(adaptive).law
+    assert fresh[1].law is not None
+    assert start is not None
+    assert fresh[1].law.coefficients != start.coefficients  # it adapted
+    with pytest.raises(CompensatorError, match='channel 2: type ats is built when read'):
+        read_decentralised_design(path, rate_hz=1024.0, channels=2)
+    path.write_text(text.replace('ats.window_s', 'ats.window'))
+    with pytest.raises(CompensatorError, match='channel 2: .*ats.window'):
+        channel_design_from_parameters(given)
 
 
 def test_a_rodeac_design_file_runs_the_loops_in_mm_on_strokes_in_m(tmp_path):

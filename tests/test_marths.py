@@ -889,17 +889,6 @@ def test_a_marths_experiment_is_checked_across_its_nodes_before_it_runs(tmp_path
     refused(no_structure, 'substructure.marths.structure_file: required in marths mode')
 
 
-def test_rths_marths_graph_runs_only_what_the_graph_has(tmp_path):
-    # a decentralised type that uses the measured stroke: refused before a node starts
-    proc = run_rths(
-        'marths', '--graph', '--compensator', 'decentralised', '--channel-compensator', 'ats',
-        '--duration', '1', '--out', tmp_path,
-    )  # fmt: skip
-    assert proc.returncode == 2, proc.stdout + proc.stderr
-    assert 'channel 1: type ats uses the measured stroke' in proc.stderr, proc.stderr
-    assert not (tmp_path / 'trials' / 'trial_1' / 'run' / 'bag').exists()
-
-
 @pytest.mark.slow
 def test_rths_benchmark_marths_is_rths_marths(tmp_path):
     """The benchmark by its name (``rths benchmark marths``): the same arguments, the same table."""

@@ -148,6 +148,32 @@ def test_decentralised_designs_through_the_graph_give_the_in_process_trial(tmp_p
     assert_no_process_left(trial / 'run', env)
 
 
+def test_a_decentralised_adaptive_type_through_the_graph_adapts_on_each_stroke(tmp_path):
+    """``--compensator decentralised --channel-compensator ats``: the adaptive time-series
+    compensator per actuator, which a design file cannot carry, is written as its type and
+    parameters, built by the node, and adapts on each actuator's stroke measured at the start
+    of each step: the in-process trial's J1-J10 to 1e-9; in the first 8 s it takes part of
+    each actuator's lag away (J1 37 -> 21 ms and 21 -> 6 ms measured)."""
+    args = (
+        'marths', '--compensator', 'decentralised', '--channel-compensator', 'ats',
+        '--duration', '8', '--trials', '1',
+    )  # fmt: skip
+    env = isolated_env()
+    row = _graph_matches_alone(tmp_path, args, env=env, rel_tol=1e-9)
+    trial = tmp_path / 'graph' / 'trials' / 'trial_1'
+    doc = yaml.safe_load((trial / 'decentralised.yaml').read_text())
+    assert [entry['type'] for entry in doc['designs']] == ['ats', 'ats']
+    state = read_run(trial / 'run' / 'bag').compensator_states[0]
+    assert (state['type'], state['channel_types']) == ('decentralised', ['ats', 'ats'])
+    none = run_rths('marths', '--duration', '8', '--trials', '1', '--out', tmp_path / 'none')
+    assert none.returncode == 0, none.stdout + none.stderr
+    without = next(csv.DictReader((tmp_path / 'none' / 'marths.csv').open()))
+    for i in (1, 2):
+        assert 0 < float(row[f'J1_{i}']) < 0.6 * float(without[f'J1_{i}'])
+        assert float(row[f'J2_{i}']) < 0.7 * float(without[f'J2_{i}'])
+    assert_no_process_left(trial / 'run', env)
+
+
 def test_the_comparison_campaign_through_the_graph_is_the_in_process_one(tmp_path):
     """``rths marths --all --graph``: every compensator of the campaign (none, the decentralised
     FIR, the MIMO FIR, the robust one, the adaptive one and RoDeAC) through the node graph, one

@@ -195,7 +195,7 @@ def test_adaptive_loops_before_the_mimo_fir_take_up_what_a_drawn_plant_leaves():
     nominal plant leaves the strokes one and three samples late: with a RoDeAC loop per
     actuator before it (calibrated through it on one nominal run), J1 = 0 on both and J2 lower
     on both."""
-    from rths_compensator.compensators.rodeac_channels import TrimmedMimoFir
+    from rths_compensator.compensators.rodeac_channels import RodeacDesign
     from rths_compensator.design.mimo_fir import MimoFirFilter, design_mimo_fir
     from rths_msgs_py.models.marths_plant import NOMINAL
 
@@ -223,7 +223,7 @@ def test_adaptive_loops_before_the_mimo_fir_take_up_what_a_drawn_plant_leaves():
         spec,
         config_dir=CONFIG,
         data_dir=DATA,
-        compensator=lambda: TrimmedMimoFir(design, calibration, 1024.0),
+        compensator=RodeacDesign(calibration=calibration, rate_hz=1024.0, mimo=design).running,
     )
     assert fixed.criteria.j1_ms == (0.9765625, 2.9296875)
     assert adapted.criteria.j1_ms == (0.0, 0.0)

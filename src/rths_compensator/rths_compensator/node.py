@@ -381,9 +381,10 @@ class CompensatorNode(Node):
             pending = channel_design_from_parameters(proposed)
             if pending.needs_measurement and self._measured_subscription is None:
                 msg = (
-                    f'{pending.summary["type"]} adapts on the measured strokes; this node was '
+                    f'{pending.summary["type"]} uses the measured strokes; this node was '
                     'started with a feedforward compensator and does not read /rths/measured '
-                    '(start it with a RoDeAC design file)'
+                    '(start it with a design that uses them: RoDeAC, or a decentralised one '
+                    'with a feedback or adaptive type)'
                 )
                 raise ValueError(msg)
             self._pending_channels = pending

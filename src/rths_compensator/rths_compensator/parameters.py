@@ -248,7 +248,14 @@ def channel_design_from_parameters(
         )
     if kind == DECENTRALISED_TYPE:
         siso = read_decentralised_design(
-            path, rate_hz=rate, channels=channels, known_types=type_names(), doc=doc
+            path,
+            rate_hz=rate,
+            channels=channels,
+            known_types=type_names(),
+            doc=doc,
+            build=lambda kind, given, base: build_design(
+                CompensatorSpec.of(kind, **given), rate_hz=rate, base_dir=base
+            ),
         )
         for i, design in enumerate(siso, start=1):
             if limit > 0:

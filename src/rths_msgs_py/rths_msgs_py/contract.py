@@ -333,16 +333,6 @@ MM_PER_M = 1000.0
 """Millimetres in a metre: the maRTHS benchmark computes in mm, the wire carries m."""
 
 
-def as_sent_mm(values_mm: npt.ArrayLike) -> FloatArray:
-    """Values in mm as they arrive after crossing the wire in m: ``1000 (v / 1000)``.
-
-    The nodes of a multi-actuator test send ``v / 1000`` and read ``1000 v`` back, each a
-    rounding; a trial run in one process passes its targets, strokes and commands through the
-    same two operations, so that it computes on the very numbers the graph's nodes do.
-    """
-    return MM_PER_M * (np.asarray(values_mm, dtype=float) / MM_PER_M)
-
-
 def actuator_joint_names(channels: int) -> tuple[str, ...]:
     """The joints of a multi-actuator test's actuator channels: ``actuator_1..n``."""
     return tuple(f'{ACTUATOR_JOINT_PREFIX}{i}' for i in range(1, channels + 1))

@@ -1,20 +1,24 @@
 """Decentralised design files: one SISO design per actuator of a multi-axial test.
 
-A decentralised compensator runs a SISO design on each actuator's target alone (the coupling
-between the actuators is left to act). Its design file names each channel's design file
-(:func:`~rths_compensator.design.compensator_design.write_design`'s form), relative to itself::
+A decentralised compensator runs a SISO design on each actuator's target (and, for a feedback
+or adaptive design, on its measured stroke; the coupling between the actuators is left to
+act). Its design file lists each channel's design, relative to itself: a design file
+(:func:`~rths_compensator.design.compensator_design.write_design`'s form: a feedforward or a
+feedback filter), or, for a design that adapts while it runs (an adaptive law, the adaptive
+FIR's re-identification), which a design file cannot carry, its type and parameters, built
+again when the file is read::
 
     type: decentralised
     rate_hz: 1024.0
     channels: 2
-    designs: [decentralised_channel_1.yaml, decentralised_channel_2.yaml]
-
-The node runs them feedforward: a design that uses the measured stroke is refused.
+    designs:
+    - decentralised_channel_1.yaml
+    - {type: ats, parameters: {...}}
 """
 
 from __future__ import annotations
 
-from collections.abc import Collection, Mapping, Sequence
+from collections.abc import Callable, Collection, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -34,30 +38,38 @@ DECENTRALISED_TYPE = 'decentralised'
 """The ``type`` of a decentralised design file."""
 
 
+DesignBuilder = Callable[[str, Mapping[str, Any], Path], CompensatorDesign]
+"""Builds a channel's design from its type, its parameters and the folder paths are relative
+to (the registry's ``build_design``, which this record does not import)."""
+
+
 def write_decentralised_design(path: Path, designs: Sequence[CompensatorDesign]) -> None:
     """Write ``path`` and each channel's design file beside it (``<stem>_channel_<i>.yaml``).
 
-    Raises:
-        CompensatorError: A design that uses the measured stroke (a feedback filter or an
-            adaptive law, which a design file does not carry and the node does not run).
-
+    A design that adapts while it runs is written as its type and parameters (its files named
+    by absolute paths), to be built again when the file is read.
     """
-    for i, design in enumerate(designs, start=1):
-        if design.needs_measurement:
-            raise CompensatorError(_feedback_refused(path, i, design.type))
     path.parent.mkdir(parents=True, exist_ok=True)
-    names = []
+    entries: list[str | dict[str, Any]] = []
     for i, design in enumerate(designs, start=1):
+        if _adapts(design):
+            entries.append({'type': design.type, 'parameters': dict(design.parameters)})
+            continue
         channel = path.with_name(f'{path.stem}_channel_{i}.yaml')
         write_design(channel, design)
-        names.append(channel.name)
+        entries.append(channel.name)
     doc = {
         'type': DECENTRALISED_TYPE,
         'rate_hz': float(designs[0].rate_hz),
         'channels': len(designs),
-        'designs': names,
+        'designs': entries,
     }
     path.write_text(yaml.safe_dump(doc, sort_keys=False), encoding='utf-8')
+
+
+def _adapts(design: CompensatorDesign) -> bool:
+    """Whether the design changes while it runs (what a design file does not carry)."""
+    return design.adaptation is not None or design.retuning is not None
 
 
 def read_decentralised_design(
@@ -67,15 +79,16 @@ def read_decentralised_design(
     channels: int,
     known_types: Collection[str] | None = None,
     doc: Mapping[str, Any] | None = None,
+    build: DesignBuilder | None = None,
 ) -> tuple[CompensatorDesign, ...]:
-    """Read and check a decentralised design file and its channels' design files.
+    """Read and check a decentralised design file and its channels' designs.
 
-    ``doc``: the file's content, where the caller has read it already.
+    ``doc``: the file's content, where the caller has read it already. ``build`` makes the
+    channels given by type and parameters (their relative paths from the file's folder).
 
     Raises:
         CompensatorError: Missing file, a field (named) that is missing or wrong, another
-            number of actuators, a channel's design file refused (named, with the channel), or
-            a design that uses the measured stroke.
+            number of actuators, or a channel's design refused (named, with the channel).
 
     """
     doc = read_channel_design_file(
@@ -85,28 +98,39 @@ def read_decentralised_design(
         error=CompensatorError,
         doc=doc,
     )
-    names = doc.get('designs')
-    if not isinstance(names, list) or not all(isinstance(n, str) and n for n in names):
-        msg = f'{path}: designs: expected a list of design file names, got {names!r}'
+    entries = doc.get('designs')
+    if not isinstance(entries, list) or not all(_is_entry(e) for e in entries):
+        msg = (
+            f'{path}: designs: expected a list of design file names or of {{type, parameters}}, '
+            f'got {entries!r}'
+        )
         raise CompensatorError(msg)
-    if len(names) != channels or doc.get('channels', len(names)) != len(names):
-        msg = f'{path}: designs: {len(names)} channels, the test has {channels} actuators'
+    if len(entries) != channels or doc.get('channels', len(entries)) != len(entries):
+        msg = f'{path}: designs: {len(entries)} channels, the test has {channels} actuators'
         raise CompensatorError(msg)
     designs = []
-    for i, name in enumerate(names, start=1):
+    for i, entry in enumerate(entries, start=1):
         try:
-            design = read_design(path.parent / name, rate_hz=rate_hz, known_types=known_types)
-        except CompensatorError as err:
+            if isinstance(entry, str):
+                design = read_design(path.parent / entry, rate_hz=rate_hz, known_types=known_types)
+            elif build is None:
+                msg = f'type {entry["type"]} is built when read, and nothing here builds it'
+                raise CompensatorError(msg)
+            else:
+                design = build(str(entry['type']), entry.get('parameters') or {}, path.parent)
+        except (CompensatorError, ValueError) as err:
             msg = f'{path}: designs: channel {i}: {err}'
             raise CompensatorError(msg) from None
-        if design.needs_measurement:
-            raise CompensatorError(_feedback_refused(path, i, design.type))
         designs.append(design)
     return tuple(designs)
 
 
-def _feedback_refused(path: Path, channel: int, kind: str) -> str:
+def _is_entry(entry: object) -> bool:
+    """A design file's name, or a mapping with a ``type`` (and ``parameters``, a mapping)."""
+    if isinstance(entry, str):
+        return bool(entry)
     return (
-        f'{path}: designs: channel {channel}: type {kind} uses the measured stroke; a '
-        "multi-axial test's compensator node runs feedforward designs per actuator"
+        isinstance(entry, dict)
+        and isinstance(entry.get('type'), str)
+        and isinstance(entry.get('parameters', {}), dict)
     )

@@ -35,6 +35,7 @@ __all__ = [
     'ChannelFilter',
     'ChannelSwitchingCompensator',
     'Decentralised',
+    'running_filter',
 ]
 
 
@@ -81,8 +82,12 @@ class ChannelDesign:
 
     @property
     def needs_measurement(self) -> bool:
-        """Whether its running compensator takes the strokes measured (an adaptive one)."""
-        return self.adaptive is not None
+        """Whether its running compensator takes the strokes measured.
+
+        An adaptive one does, and a decentralised one with a SISO design that does (a
+        feedback filter, an adaptive law, the adaptive FIR's re-identification).
+        """
+        return self.adaptive is not None or any(d.needs_measurement for d in self.siso)
 
     def same_filter(self, other: ChannelDesign) -> bool:
         """Whether the two run the same filter (the same taps, the same SISO filters, none).
@@ -140,22 +145,34 @@ class Decentralised:
 class _PassThrough:
     """No compensation: each command is its target."""
 
-    def step(self, targets: FloatArray, measured: FloatArray | None = None) -> FloatArray:
+    def prime(self, recent: npt.ArrayLike) -> None:
+        """Nothing to warm: it has no state."""
+        del recent
+
+    def step(self, target: npt.ArrayLike, measured: npt.ArrayLike | None = None) -> FloatArray:
+        """The targets themselves."""
         del measured
-        return targets
+        return np.asarray(target, dtype=float)
 
 
-def _running(design: ChannelDesign, recent: FloatArray) -> ChannelFilter | _PassThrough:
-    """The filter of ``design``, its state that of having run over ``recent`` (oldest first)."""
-    running: ChannelFilter
+def running_filter(design: ChannelDesign) -> ChannelFilter:
+    """The running compensator of ``design`` at rest, on targets and strokes in m.
+
+    The one the compensator node runs; a trial in one process steps the same, on the same
+    numbers, so that the two give the same commands.
+    """
     if design.adaptive is not None:
-        running = design.adaptive.running()
-    elif design.mimo is not None:
-        running = MimoFirFilter(design.mimo)
-    elif design.siso:
-        running = Decentralised(design.siso)
-    else:
-        return _PassThrough()
+        return design.adaptive.running()
+    if design.mimo is not None:
+        return MimoFirFilter(design.mimo)
+    if design.siso:
+        return Decentralised(design.siso)
+    return _PassThrough()
+
+
+def _running(design: ChannelDesign, recent: FloatArray) -> ChannelFilter:
+    """The filter of ``design``, its state that of having run over ``recent`` (oldest first)."""
+    running = running_filter(design)
     running.prime(recent)
     return running
 

@@ -129,8 +129,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
         help=(
             'run each trial through the node graph (the substructure, the compensator with '
             'its design file, the test bed; lock-step, a bag per trial under OUT/trials, '
-            'with --all under OUT/trials/LABEL, one trial after another): every compensator '
-            'but a decentralised one whose --channel-compensator uses the measured stroke'
+            'with --all under OUT/trials/LABEL, one trial after another)'
         ),
     )
     parser.add_argument(

@@ -32,7 +32,7 @@ from rths_compensator.identification.mimo_arx import MimoArxModel, MimoRecord
 from rths_compensator.registry import CompensatorSpec
 from rths_compensator.runtime.channel_switching import Decentralised
 from rths_msgs_py.arrays import ComplexArray, FloatArray
-from rths_msgs_py.contract import as_sent_mm
+from rths_msgs_py.contract import MM_PER_M
 from rths_msgs_py.errors import RthsError
 from rths_msgs_py.models.coupler import Coupler, CouplerError, read_setup
 from rths_msgs_py.models.marths_plant import sensor_noise_std_mm, trial_plant
@@ -191,7 +191,7 @@ def ground_acceleration(spec: MarthsTrial, data_dir: Path) -> FloatArray:
 
 
 class ChannelCompensator(Protocol):
-    """What turns a step's targets into its commands (mm, one per actuator)."""
+    """What turns a step's targets into its commands (m, one per actuator, as on the wire)."""
 
     def step(self, target: FloatArray, measured: FloatArray, /) -> FloatArray:
         """The commands for this step's targets, given the strokes measured at its start."""
@@ -253,7 +253,9 @@ def run_marths_trial(
 ) -> MarthsTrialResult:
     """One trial in this process; ``compensator`` makes a fresh one (None: command = target).
 
-    The coupler is the setup file's (:func:`marths_setup`).
+    The coupler is the setup file's (:func:`marths_setup`). Targets, strokes and commands pass
+    between the parts in m, each rounded as the nodes' messages round it, so that a compensator
+    steps on the numbers the compensator node's does.
 
     Raises:
         MarthsError: A bad record, scale or trial.
@@ -265,13 +267,14 @@ def run_marths_trial(
     channel = None if compensator is None else compensator()
     for k in range(steps):
         m = bed.measure()
-        strokes = as_sent_mm(m.strokes_mm)
+        strokes_m = m.strokes_mm / MM_PER_M
         s = substructure.step(m.forces)
-        target = as_sent_mm(s.target_mm)
-        command = target if channel is None else as_sent_mm(channel.step(target, strokes))
+        target_m = s.target_mm / MM_PER_M
+        command_m = target_m if channel is None else channel.step(target_m, strokes_m)
+        command = MM_PER_M * command_m
         bed.apply(command)
-        log['target_mm'][k] = target
-        log['measured_mm'][k] = strokes
+        log['target_mm'][k] = MM_PER_M * target_m
+        log['measured_mm'][k] = MM_PER_M * strokes_m
         log['clean_mm'][k] = m.clean_mm
         log['command_mm'][k] = command
         log['estimate'][k] = (1000.0 * m.pose[0], m.pose[1])
@@ -602,7 +605,7 @@ def decentralised_for(
                 a=model.a[i], b=model.b[i][i][1:], rate_hz=model.rate_hz, delay_steps=1
             )
             write_model(path, entry, source=f'maRTHS identified model, H{i + 1}{i + 1}')
-            values['model_file'] = str(path)
+            values['model_file'] = str(path.resolve())
         try:
             designs.append(build_design(CompensatorSpec.of(kind, **values), rate_hz=rate))
         except ValueError as err:

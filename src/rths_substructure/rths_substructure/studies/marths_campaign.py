@@ -19,14 +19,14 @@ from typing import Any
 import numpy as np
 
 from rths_compensator.compensators.rodeac import COVARIANCE_SCALE
-from rths_compensator.compensators.rodeac_channels import Rodeac, RodeacCalibration, TrimmedMimoFir
+from rths_compensator.compensators.rodeac_channels import RodeacCalibration, RodeacDesign
 from rths_compensator.design.compensator_design import CompensatorDesign
 from rths_compensator.design.mimo_fir import MimoFirDesign, MimoFirFilter
+from rths_compensator.runtime.channel_switching import ChannelDesign, running_filter
 from rths_msgs_py.arrays import FloatArray
 from rths_substructure.studies.executor import Executor, LocalExecutor
 from rths_substructure.studies.marths import (
     ChannelCompensator,
-    Decentralised,
     MarthsError,
     MarthsTrial,
     MarthsTrialResult,
@@ -119,18 +119,33 @@ class MarthsCompensator:
     designs: tuple[CompensatorDesign, ...] = field(default=(), repr=False)
     rate_hz: float = 1024.0
 
-    def make(self) -> ChannelCompensator:
-        """A running compensator at rest."""
+    def channel_design(self) -> ChannelDesign:
+        """The design as the compensator node runs it (its design file's content).
+
+        Raises:
+            MarthsError: A kind whose design is missing.
+
+        """
         if self.kind == 'mimo_fir' and self.mimo is not None:
-            return MimoFirFilter(self.mimo)
+            return ChannelDesign(mimo=self.mimo)
         if self.kind == 'mimo_fir_adaptive' and self.mimo is not None and self.calibration:
-            return TrimmedMimoFir(self.mimo, self.calibration, self.rate_hz)
+            return ChannelDesign(
+                adaptive=RodeacDesign(
+                    calibration=self.calibration, rate_hz=self.rate_hz, mimo=self.mimo
+                )
+            )
         if self.kind.startswith('rodeac') and self.calibration is not None:
-            return Rodeac(self.calibration, self.rate_hz)
+            return ChannelDesign(
+                adaptive=RodeacDesign(calibration=self.calibration, rate_hz=self.rate_hz)
+            )
         if self.kind.startswith('decentralised') and self.designs:
-            return Decentralised(self.designs)
+            return ChannelDesign(siso=self.designs)
         msg = f'compensator {self.kind!r}: not designed'
         raise MarthsError(msg)
+
+    def make(self) -> ChannelCompensator:
+        """A running compensator at rest, on targets and strokes in m (the node's)."""
+        return running_filter(self.channel_design())
 
 
 def prepare(
