@@ -37,7 +37,9 @@ from rths_substructure.dynamics.marths_frame import ideal_bay, marths_numerical,
 from rths_substructure.studies.marths import (
     MarthsTrial,
     identified_mimo_fir,
+    marths_setup,
     noise_floor_j2,
+    record_motion_ratios,
     run_marths_trial,
 )
 
@@ -636,6 +638,58 @@ def test_the_mimo_arx_model_of_noiseless_data_is_the_plant():
     assert model.is_stable()
     # the sampled plant's zero beyond -1 (relative degree three in column 2) is a transmission zero
     assert any(z.real < -1.0 and abs(z.imag) < 1e-6 for z in model.transmission_zeros())
+
+
+def test_a_loaded_channel_is_its_entry_plus_the_others_coupling_moved_with_it():
+    """``loaded_channel(i, moves)``: ``P_ii + sum_j moves_j P_ij`` over output i's denominator,
+    to 1e-12 on the unit circle; moves of another length, or not 1 at the channel, refused."""
+    from rths_compensator.identification.mimo_arx import (
+        MimoArxModel,
+        MimoIdentificationError,
+    )
+    from rths_msgs_py.models.arx import ArxModel
+
+    rng = np.random.default_rng(8)
+    model = MimoArxModel(
+        a=(np.array([1.0, -1.2, 0.5]), np.array([1.0, -0.9])),
+        b=(
+            (np.r_[0.0, rng.standard_normal(3)], np.r_[0.0, rng.standard_normal(3)]),
+            (np.r_[0.0, rng.standard_normal(2)], np.r_[0.0, rng.standard_normal(2)]),
+        ),
+        rate_hz=1024.0,
+    )
+    f = np.linspace(0.0, 512.0, 257)
+    p = model.frequency_response(f)
+    for i, moves in ((0, (1.0, 1.92)), (1, (0.52, 1.0))):
+        a, b = model.loaded_channel(i, moves)
+        loaded = ArxModel(a=a, b=b[1:], rate_hz=1024.0, delay_steps=1).frequency_response(f)
+        want = p[:, i, i] + moves[1 - i] * p[:, i, 1 - i]
+        np.testing.assert_allclose(loaded, want, rtol=1e-12, atol=1e-12 * np.max(np.abs(want)))
+    with pytest.raises(MimoIdentificationError, match='1 at the channel'):
+        model.loaded_channel(0, (0.5, 1.0))
+    with pytest.raises(MimoIdentificationError, match='2 finite numbers'):
+        model.loaded_channel(0, (1.0, 2.0, 3.0))
+
+
+def test_the_records_motion_ratios_are_the_reference_frames_strokes_fitted():
+    """``record_motion_ratios``: the least-squares factor of one actuator's target stroke on the
+    other's, from the reference frame's response (the whole frame, linear) through the exact
+    kinematics; the same as the strokes of the reference stepped beside a trial's numerical
+    substructure, to 1e-12."""
+    spec = MarthsTrial(duration_s=10.0)
+    data = CONFIG.parent / 'data'
+    ratios = record_motion_ratios(spec, config_dir=CONFIG, data_dir=data)
+    trial = run_marths_trial(spec, config_dir=CONFIG, data_dir=data, keep_series=True)
+    assert trial.series is not None
+    reference = trial.series['reference']  # x (mm) and theta as the benchmark names them
+    coupler = marths_setup(CONFIG)
+    strokes = coupler.to_actuators(reference[:, 0] / 1000.0, reference[:, 1])
+    np.testing.assert_array_equal(np.diag(ratios), [1.0, 1.0])
+    for i, j in ((0, 1), (1, 0)):
+        fitted = strokes[:, j] @ strokes[:, i] / (strokes[:, i] @ strokes[:, i])
+        assert ratios[i, j] == pytest.approx(fitted, rel=1e-12)
+    assert 1.5 < ratios[0, 1] < 2.5  # the rotation moves actuator 2 further (1.92)
+    assert ratios[0, 1] * ratios[1, 0] < 1.0  # the strokes are not proportional
 
 
 def test_the_mimo_fir_on_the_true_plant_is_the_identity_below_fc():

@@ -71,10 +71,12 @@ def test_a_campaign_refuses_an_unknown_compensator_and_all_with_one(tmp_path):
 
 
 def test_the_tools_choices_are_the_campaigns_kinds():
+    from rths_substructure.studies.marths import CHANNEL_PLANTS
     from rths_substructure.studies.marths_campaign import KINDS
 
-    shown = run_rths('marths', '--help').stdout
-    assert '--compensator{' + ','.join(KINDS) + '}' in shown.replace('\n', '').replace(' ', '')
+    shown = run_rths('marths', '--help').stdout.replace('\n', '').replace(' ', '')
+    assert '--compensator{' + ','.join(KINDS) + '}' in shown
+    assert '--channel-plant{' + ','.join(CHANNEL_PLANTS) + '}' in shown
 
 
 def test_any_registered_type_runs_decentralised(tmp_path):
@@ -103,3 +105,29 @@ def test_any_registered_type_runs_decentralised(tmp_path):
     )  # fmt: skip
     assert refused.returncode != 0
     assert "'gain=2' is not name=value of a compensator parameter" in refused.stderr
+
+
+@pytest.mark.slow
+def test_a_decentralised_fir_on_the_loaded_channels_takes_the_coupling_in(tmp_path):
+    """``--channel-plant loaded``: each actuator's FIR designed on its channel as the other
+    loads it, moving as the record moves it (actuator 2 1.92 times as far as actuator 1 in El
+    Centro). The first 10 s of the nominal trial: actuator 1, which the coupling of actuator 2
+    loads, tracks with J2 8.3 % instead of 25.9 % on its diagonal entry (measured); actuator 2
+    stays within 5 %."""
+    common = ('--compensator', 'decentralised_fir', '--duration', '10', '--trials', '1')
+    rows = {}
+    for plant in ('diagonal', 'loaded'):
+        done = run_rths(
+            'marths', *common, '--channel-plant', plant, '--out', tmp_path / plant,
+            '--config-dir', CONFIG, '--data-dir', DATA,
+        )  # fmt: skip
+        assert done.returncode == 0, done.stdout + done.stderr
+        (rows[plant],) = csv.DictReader((tmp_path / plant / 'marths.csv').open())
+    assert 'on each channel as the others load it (moving 1, 1.92; 0.521, 1 times' in done.stdout
+    source = (tmp_path / 'loaded' / 'models' / 'channel_1.yaml').read_text()
+    assert 'channel 1 loaded by the others moving 1, 1.917' in source
+    assert float(rows['loaded']['J2_1']) < 0.4 * float(rows['diagonal']['J2_1'])
+    assert float(rows['loaded']['J2_2']) < 5.0
+    refused = run_rths('marths', *common, '--channel-plant', 'coupled', '--out', tmp_path / 'x')
+    assert refused.returncode == 2
+    assert "invalid choice: 'coupled'" in refused.stderr

@@ -108,6 +108,33 @@ class MimoArxModel:
         zeros = np.asarray(np.roots(coefficients), dtype=complex)  # read as z^n .. z^0
         return zeros[np.argsort(-np.abs(zeros))]
 
+    def loaded_channel(self, output: int, moves: Sequence[float]) -> tuple[FloatArray, FloatArray]:
+        """Output ``output``'s response to its own command as the other channels load it.
+
+        ``moves[j]``: how far input ``j`` moves for each unit input ``output`` moves (the
+        test's relative motion; ``moves[output]`` is 1). The channel then sees its own entry
+        and the coupling of the others moved with it, one transfer function over its output's
+        denominator: ``(sum_j moves_j B_ij) / A_i``, returned as ``(A_i, sum_j moves_j B_ij)``.
+
+        Raises:
+            MimoIdentificationError: ``moves`` of another length, not finite, or not 1 at
+                ``output``.
+
+        """
+        m = np.asarray(moves, dtype=float)
+        if m.shape != (self.inputs,) or not np.all(np.isfinite(m)) or m[output] != 1.0:
+            msg = (
+                f'moves: {self.inputs} finite numbers, 1 at the channel ({output + 1}); '
+                f'got {[float(v) for v in m.ravel()]}'
+            )
+            raise MimoIdentificationError(msg)
+        entries = [np.asarray(b, dtype=float) for b in self.b[output]]
+        size = max(e.size for e in entries)
+        b = sum(
+            (m[j] * np.pad(e, (0, size - e.size)) for j, e in enumerate(entries)), np.zeros(size)
+        )
+        return np.asarray(self.a[output], dtype=float), b
+
     def is_stable(self) -> bool:
         """Every denominator's roots inside the unit circle."""
         return all(np.all(np.abs(np.roots(a)) < 1.0) for a in self.a)

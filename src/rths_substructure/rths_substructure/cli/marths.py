@@ -28,6 +28,8 @@ KINDS = (
 )
 """``--compensator``'s choices: the campaign's kinds, written here so that ``--help`` needs no
 import of the studies (a test keeps the two equal)."""
+CHANNEL_PLANTS = ('diagonal', 'loaded')
+"""``--channel-plant``'s choices, the studies' (kept equal by the same test)."""
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
@@ -71,6 +73,17 @@ def configure(parser: argparse.ArgumentParser) -> None:
         '--channel-compensator',
         default='fir:scheme=ls,n_taps=200,fc_hz=20',
         help='decentralised: any registered SISO type, TYPE[:name=value,...] (e.g. zpetc, ats)',
+    )
+    parser.add_argument(
+        '--channel-plant',
+        default='diagonal',
+        choices=CHANNEL_PLANTS,
+        help=(
+            'decentralised_fir, or decentralised with a model-based type: design each '
+            "actuator on its diagonal entry of the 2x2 model, or on its channel as the others' "
+            "coupling loads it when they move as the record moves them (the reference frame's "
+            'response through the kinematics)'
+        ),
     )
     parser.add_argument('--n-taps', type=int, default=200, help='FIR taps (of each entry)')
     parser.add_argument('--fc', type=float, default=20.0, help='FIR cut-off (Hz)')
@@ -189,6 +202,8 @@ def run_marths(args: argparse.Namespace) -> int:
             calibration_draws=args.calibration_draws,
             channel_type=channel_type,
             channel_parameters=channel_values,
+            channel_plant=args.channel_plant,
+            loading_record=args.record,
             bounds=(
                 None
                 if args.scheme == 'ls'

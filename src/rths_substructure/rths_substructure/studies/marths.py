@@ -44,6 +44,7 @@ from rths_substructure.dynamics.marths_frame import (
 )
 
 __all__ = [
+    'CHANNEL_PLANTS',
     'ChannelCompensator',
     'Decentralised',
     'MarthsCommandNoise',
@@ -61,6 +62,7 @@ __all__ = [
     'marths_setup',
     'mimo_fir_for',
     'noise_floor_j2',
+    'record_motion_ratios',
     'run_marths_trial',
     'volts',
 ]
@@ -563,6 +565,43 @@ def identified_mimo_fir(
     return design, [*said, line]
 
 
+def record_motion_ratios(spec: MarthsTrial, *, config_dir: Path, data_dir: Path) -> FloatArray:
+    """How the trial's record moves each actuator against each other, ``(actuators, actuators)``.
+
+    ``ratios[i, j]``: the least-squares factor of actuator ``j``'s target stroke on actuator
+    ``i``'s over the record (``r_j ~ ratios[i, j] r_i``; the diagonal is 1), the targets those
+    of the reference structure (the whole frame, linear: the motion the test aims at) under the
+    trial's ground motion, through the setup's exact kinematics.
+
+    Raises:
+        MarthsError: A bad record or scale, a setup file that cannot be used, or a record
+            that does not move an actuator.
+
+    """
+    from rths_substructure.dynamics.fe_structure import NewmarkAverageAcceleration
+    from rths_substructure.dynamics.marths_frame import INTERFACE_DOFS
+
+    reference = marths_reference(config_dir)
+    motion = NewmarkAverageAcceleration(reference, rate_hz=spec.rate_hz).response(
+        ground_acceleration(spec, data_dir)
+    )
+    x = motion[:, reference.index(INTERFACE_DOFS['x'])]
+    theta = motion[:, reference.index(INTERFACE_DOFS['theta'])]
+    strokes = marths_setup(config_dir).to_actuators(x, -theta)
+    power = np.einsum('ti,ti->i', strokes, strokes)
+    if not np.all(power > 0):
+        msg = f'{spec.record}: the record does not move every actuator'
+        raise MarthsError(msg)
+    ratios = (strokes.T @ strokes) / power[:, None]
+    np.fill_diagonal(ratios, 1.0)  # each actuator against itself, without the rounding
+    return ratios
+
+
+CHANNEL_PLANTS = ('diagonal', 'loaded')
+"""What a decentralised model-based design is made on: each actuator's diagonal entry, or its
+channel as the other actuators load it when they move as the test moves them."""
+
+
 def decentralised_for(
     model: MimoArxModel | None,
     kind: str,
@@ -570,14 +609,17 @@ def decentralised_for(
     *,
     folder: Path,
     rate_hz: float = RATE_HZ,
+    loading: FloatArray | None = None,
 ) -> tuple[list[CompensatorDesign], str]:
     """One design of the SISO type ``kind`` per actuator (a model-based one on its channel).
 
     For a model-based type each diagonal entry ``B_ii / A_i`` of ``model`` (its one step of
-    delay kept) is written as a model file ``folder/channel_i.yaml`` and ``kind`` (with
+    delay kept), or with ``loading`` (:func:`record_motion_ratios`) the channel as the other
+    actuators load it when they move as the test moves them
+    (:meth:`~rths_compensator.identification.mimo_arx.MimoArxModel.loaded_channel` with
+    ``loading[i]``), is written as a model file ``folder/channel_i.yaml`` and ``kind`` (with
     ``parameters``) designed on it; any other registered type is made as it is, one per
-    actuator, at ``rate_hz`` (``model`` may then be None). The coupling between the actuators
-    is left to act.
+    actuator, at ``rate_hz`` (``model`` may then be None). The coupling left over acts.
 
     Raises:
         MarthsError: A type or a design it refuses (its reason, with the channel), or a
@@ -601,15 +643,33 @@ def decentralised_for(
         values = dict(parameters)
         if needs_model and model is not None:
             path = folder / f'channel_{i + 1}.yaml'
-            entry = ArxModel(
-                a=model.a[i], b=model.b[i][i][1:], rate_hz=model.rate_hz, delay_steps=1
+            a, b = (
+                (model.a[i], model.b[i][i])
+                if loading is None
+                else (model.loaded_channel(i, loading[i]))
             )
-            write_model(path, entry, source=f'maRTHS identified model, H{i + 1}{i + 1}')
+            entry = ArxModel(a=a, b=b[1:], rate_hz=model.rate_hz, delay_steps=1)
+            source = (
+                f'H{i + 1}{i + 1}'
+                if loading is None
+                else f'channel {i + 1} loaded by the others moving '
+                + ', '.join(f'{v:.4g}' for v in loading[i])
+                + ' times as far'
+            )
+            write_model(path, entry, source=f'maRTHS identified model, {source}')
             values['model_file'] = str(path.resolve())
         try:
             designs.append(build_design(CompensatorSpec.of(kind, **values), rate_hz=rate))
         except ValueError as err:
             msg = f'channel {i + 1}: {err}'
             raise MarthsError(msg) from None
-    on = ', on H11 and H22 of the model' if needs_model else ''
+    on = ''
+    if needs_model:
+        on = (
+            ', on H11 and H22 of the model'
+            if loading is None
+            else ', on each channel as the others load it (moving '
+            + '; '.join(', '.join(f'{v:.3g}' for v in row) for row in loading)
+            + ' times as far)'
+        )
     return designs, f'decentralised {kind}: one per actuator{on}'

@@ -26,6 +26,7 @@ from rths_compensator.runtime.channel_switching import ChannelDesign, running_fi
 from rths_msgs_py.arrays import FloatArray
 from rths_substructure.studies.executor import Executor, LocalExecutor
 from rths_substructure.studies.marths import (
+    CHANNEL_PLANTS,
     ChannelCompensator,
     MarthsError,
     MarthsTrial,
@@ -34,6 +35,7 @@ from rths_substructure.studies.marths import (
     decentralised_for,
     identify_nominal,
     mimo_fir_for,
+    record_motion_ratios,
     run_marths_trial,
 )
 from rths_substructure.studies.marths_outputs import write_marths_outputs
@@ -84,6 +86,10 @@ class CompensatorSettings:
         bounds: The MIMO FIR's convex scheme and bounds (None: the closed-form LS design).
         channel_type: ``decentralised``'s SISO type per actuator.
         channel_parameters: Its parameters (``model_file`` is each channel's own).
+        channel_plant: What a decentralised model-based design is made on
+            (:data:`~rths_substructure.studies.marths.CHANNEL_PLANTS`): the diagonal entries,
+            or each channel as the others load it moving as ``loading_record`` moves them.
+        loading_record: The record whose motion loads the channels (``loaded``).
 
     """
 
@@ -98,6 +104,8 @@ class CompensatorSettings:
     bounds: MimoFirBounds | None = None
     channel_type: str = 'fir'
     channel_parameters: Mapping[str, Any] = field(default_factory=dict)
+    channel_plant: str = 'diagonal'
+    loading_record: str = 'elcentro'
 
 
 @dataclass(frozen=True)
@@ -168,6 +176,9 @@ def prepare(
         MarthsError: A kind that is not known, or a design or calibration refused (its reason).
 
     """
+    if settings.channel_plant not in CHANNEL_PLANTS:
+        msg = f'--channel-plant: one of {", ".join(CHANNEL_PLANTS)}, got {settings.channel_plant!r}'
+        raise MarthsError(msg)
     unknown = sorted({kind for _, kind, _ in kinds} - set(KINDS))
     if unknown:
         msg = f'--compensator: unknown {unknown[0]!r} (known: {", ".join(KINDS)})'
@@ -230,12 +241,20 @@ def prepare(
             )
         elif kind.startswith('decentralised'):
             fir = {'scheme': 'ls', 'n_taps': settings.n_taps, 'fc_hz': settings.fc_hz}
+            loading = None
+            if settings.channel_plant == 'loaded' and needs_model(kind):
+                loading = record_motion_ratios(
+                    MarthsTrial(record=settings.loading_record, rate_hz=rate_hz),
+                    config_dir=config_dir,
+                    data_dir=data_dir,
+                )
             designs, line = decentralised_for(
                 model,
                 'fir' if kind == 'decentralised_fir' else settings.channel_type,
                 fir if kind == 'decentralised_fir' else settings.channel_parameters,
                 folder=folder / 'models',
                 rate_hz=rate_hz,
+                loading=loading,
             )
             say(f'{label}: {line}')
             prepared[label] = MarthsCompensator(kind, designs=tuple(designs), rate_hz=rate_hz)
