@@ -665,6 +665,19 @@ def test_a_loaded_channel_is_its_entry_plus_the_others_coupling_moved_with_it():
         loaded = ArxModel(a=a, b=b[1:], rate_hz=1024.0, delay_steps=1).frequency_response(f)
         want = p[:, i, i] + moves[1 - i] * p[:, i, 1 - i]
         np.testing.assert_allclose(loaded, want, rtol=1e-12, atol=1e-12 * np.max(np.abs(want)))
+    # one state space, each output's row in observer form: the same responses
+    space = model.as_state_space()
+    np.testing.assert_allclose(space.frequency_response(f), p, rtol=0, atol=1e-12 * np.abs(p).max())
+    u = rng.standard_normal((500, 2))
+    x, y = np.zeros(space.a.shape[0]), np.empty((500, 2))
+    for k in range(500):
+        y[k] = space.c @ x
+        x = space.a @ x + space.b @ u[k]
+    np.testing.assert_allclose(y, model.simulate(u), rtol=0, atol=1e-12 * np.abs(y).max())
+    from rths_actuator_sim.multi_axial import MarthsTestBed, TestBedError
+
+    with pytest.raises(TestBedError, match='plant: 2 strokes at 1024 Hz; the setup has 2 act'):
+        MarthsTestBed(coupler=MARTHS_COUPLER, rate_hz=2048.0, noise_seed=None, plant=space)
     with pytest.raises(MimoIdentificationError, match='1 at the channel'):
         model.loaded_channel(0, (0.5, 1.0))
     with pytest.raises(MimoIdentificationError, match='2 finite numbers'):
@@ -966,7 +979,11 @@ def test_the_command_noise_a_mimo_fir_costs_is_what_its_trial_carries_above_fc()
     compensation there, and the same on a drawn plant (the noise's path is the loop's)."""
     from rths_compensator.design.mimo_fir import MimoFirFilter, design_mimo_fir
     from rths_substructure.analysis.results import rms_above
-    from rths_substructure.studies.marths import expected_command_noise, run_marths_trial
+    from rths_substructure.studies.marths import (
+        expected_command_noise,
+        identify_nominal,
+        run_marths_trial,
+    )
 
     nominal = trial_plant(1, seed=1).discretise(rate_hz=1024.0)
     design = design_mimo_fir(
@@ -1010,3 +1027,40 @@ def test_the_command_noise_a_mimo_fir_costs_is_what_its_trial_carries_above_fc()
         assert nominal_share.rms_above_mm[j] > 30.0 * none_share.rms_above_mm[j]
         assert drawn_share.rms_above_mm[j] == pytest.approx(nominal_share.rms_above_mm[j], rel=0.1)
     assert 'um above 20 Hz' in nominal_share.line()
+    # predicted before the test: a design on the identified 2x2 model, the trial run on the
+    # model as the plant, against what the trial's own plant gives
+    model, _said = identify_nominal(MarthsTrial())
+    on_model = design_mimo_fir(
+        model.frequency_response, n_taps=48, fc_hz=20.0, rate_hz=1024.0, stopband_weight=1e-4
+    )
+
+    def predicted_fir():
+        return MimoFirFilter(on_model)
+
+    trial = MarthsTrial(trial=1, seed=1, duration_s=6.0)
+    common = {'above_hz': 20.0, 'config_dir': CONFIG, 'data_dir': CONFIG.parent / 'data'}
+    predicted = expected_command_noise(trial, compensator=predicted_fir, model=model, **common)
+    measured = expected_command_noise(trial, compensator=predicted_fir, **common)
+    assert predicted.line().startswith('command noise on the identified 2x2 model')
+    for j in range(2):  # 21.5 / 11.3 against 21.5 / 10.9 um on 10 s with 200 taps
+        assert predicted.rms_above_mm[j] == pytest.approx(measured.rms_above_mm[j], rel=0.1)
+        assert predicted.rms_above_mm[j] != measured.rms_above_mm[j]  # another plant
+
+
+def test_a_trial_whose_loop_diverges_is_refused_with_its_step():
+    """Commands that pull the two actuators apart (a compensator of gain +-1e4): the coupler
+    cannot turn that far, and the trial stops with the step, not a traceback."""
+    from rths_substructure.studies.marths import MarthsError
+
+    class PullingApart:
+        def step(self, target, measured):
+            del measured
+            return np.asarray(target) * np.array([1e4, -1e4])
+
+    with pytest.raises(MarthsError, match=r'trial 1 \(elcentro\): step \d+: strokes: the two'):
+        run_marths_trial(
+            MarthsTrial(duration_s=6.0),
+            config_dir=CONFIG,
+            data_dir=CONFIG.parent / 'data',
+            compensator=PullingApart,
+        )

@@ -24,7 +24,11 @@ from rths_msgs_py.arrays import FloatArray
 from rths_msgs_py.contract import MM_PER_M, ChannelSample, actuator_joint_names
 from rths_msgs_py.errors import RthsError
 from rths_msgs_py.models.coupler import Coupler
-from rths_msgs_py.models.marths_plant import sensor_noise_std_mm, trial_plant
+from rths_msgs_py.models.marths_plant import (
+    DiscreteStateSpace,
+    sensor_noise_std_mm,
+    trial_plant,
+)
 from rths_msgs_py.models.marths_specimen import INTERFACE_JOINTS, BayForces
 
 __all__ = ['BayMeasurement', 'MarthsTestBed', 'TestBedError']
@@ -91,6 +95,8 @@ class MarthsTestBed:
             from ``noise_seed`` (the benchmark's 123), trial ``t > 1`` from
             ``[noise_seed, seed, t]``, so that each trial has noise of its own (the benchmark
             draws a clock-based seed there).
+        plant: A discrete plant from the commands to the strokes (mm) at ``rate_hz`` in place
+            of the trial's (an identified model's, for a prediction).
 
     Raises:
         TestBedError: A trial, seed or rate the plant model refuses.
@@ -105,12 +111,23 @@ class MarthsTestBed:
         seed: int = 1,
         rate_hz: float,
         noise_seed: int | None,
+        plant: DiscreteStateSpace | None = None,
     ) -> None:
         try:
-            self._plant = trial_plant(trial, seed=seed).discretise(rate_hz=rate_hz)
+            self._plant = (
+                trial_plant(trial, seed=seed).discretise(rate_hz=rate_hz)
+                if plant is None
+                else plant
+            )
             self._forces = BayForces(rate_hz=rate_hz)
         except ValueError as err:
             raise TestBedError(str(err)) from None
+        if self._plant.rate_hz != rate_hz or self._plant.c.shape[0] != coupler.channels:
+            msg = (
+                f'plant: {self._plant.c.shape[0]} strokes at {self._plant.rate_hz:g} Hz; the '
+                f'setup has {coupler.channels} actuators at {rate_hz:g} Hz'
+            )
+            raise TestBedError(msg)
         self.coupler = coupler
         self.trial = trial
         self._a, self._b, self._c = self._plant.a, self._plant.b, self._plant.c

@@ -24,6 +24,7 @@ import numpy.typing as npt
 
 from rths_msgs_py.arrays import ComplexArray, FloatArray
 from rths_msgs_py.errors import RthsError
+from rths_msgs_py.models.marths_plant import DiscreteStateSpace
 
 __all__ = ['MimoArxModel', 'MimoIdentificationError', 'MimoRecord', 'identify_mimo']
 
@@ -107,6 +108,41 @@ class MimoArxModel:
             return np.empty(0, dtype=complex)
         zeros = np.asarray(np.roots(coefficients), dtype=complex)  # read as z^n .. z^0
         return zeros[np.argsort(-np.abs(zeros))]
+
+    def as_state_space(self) -> DiscreteStateSpace:
+        """The model as one discrete state space, each output's row in observer form.
+
+        Output ``i``'s states are those of ``A_i(q) y_i = sum_j B_ij(q) u_j`` in observable
+        canonical form (as many as the larger of its orders), the outputs' blocks side by side;
+        no feedthrough (every ``B_ij`` from lag 1). The same responses as the polynomials.
+        """
+        blocks = []
+        for i, a in enumerate(self.a):
+            n = max(a.size - 1, *(b.size - 1 for b in self.b[i]))
+            den = np.pad(np.asarray(a, dtype=float), (0, n + 1 - a.size))
+            num = np.zeros((n, self.inputs))
+            for j, b in enumerate(self.b[i]):
+                num[: b.size - 1, j] = np.asarray(b, dtype=float)[1:]
+            companion = np.zeros((n, n))
+            companion[:, 0] = -den[1:]
+            companion[:-1, 1:] = np.eye(n - 1)
+            blocks.append((companion, num))
+        size = sum(c.shape[0] for c, _ in blocks)
+        a_m, b_m, c_m = (
+            np.zeros((size, size)),
+            np.zeros((size, self.inputs)),
+            np.zeros((self.outputs, size)),
+        )
+        at = 0
+        for i, (companion, num) in enumerate(blocks):
+            n = companion.shape[0]
+            a_m[at : at + n, at : at + n] = companion
+            b_m[at : at + n] = num
+            c_m[i, at] = 1.0
+            at += n
+        return DiscreteStateSpace(
+            a=a_m, b=b_m, c=c_m, d=np.zeros((self.outputs, self.inputs)), rate_hz=self.rate_hz
+        )
 
     def loaded_channel(self, output: int, moves: Sequence[float]) -> tuple[FloatArray, FloatArray]:
         """Output ``output``'s response to its own command as the other channels load it.

@@ -150,7 +150,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
         action='store_true',
         help=(
             "the sensor noise's share of the commands on trial 1 (in process, run again "
-            'without the noise): the command noise the compensator costs, total and above --fc'
+            'without the noise): the command noise the compensator costs, total and above --fc; '
+            'predicted on the identified 2x2 model as the plant, then on the trial plant'
         ),
     )
     add_executor_options(parser, workers=1)
@@ -257,17 +258,22 @@ def run_marths(args: argparse.Namespace) -> int:
         finally:
             bar.close()
         if args.noise_cost and not args.all:
-            from rths_substructure.studies.marths import expected_command_noise
+            from rths_substructure.studies.marths import expected_command_noise, identify_nominal
 
             designed = prepared[args.compensator]
-            noise = expected_command_noise(
-                replace(specs[0], noise=True),
-                compensator=None if designed is None else designed.make,
-                above_hz=args.fc,
-                config_dir=config_dir,
-                data_dir=data_dir,
-            )
-            print(f'{args.compensator}: {noise.line()}')
+            model = None if designed is None else designed.model
+            if model is None:
+                model, _said = identify_nominal(MarthsTrial(rate_hz=args.rate, noise=True))
+            for plant in (model, None):  # predicted, then as the trial gives it
+                noise = expected_command_noise(
+                    replace(specs[0], noise=True),
+                    compensator=None if designed is None else designed.make,
+                    above_hz=args.fc,
+                    config_dir=config_dir,
+                    data_dir=data_dir,
+                    model=plant,
+                )
+                print(f'{args.compensator}: {noise.line()}')
     except (MarthsError, ExecutorError, ValueError) as err:
         print(f'error: {err}', file=sys.stderr)
         return ExitCode.REFUSED

@@ -35,7 +35,11 @@ from rths_msgs_py.arrays import ComplexArray, FloatArray
 from rths_msgs_py.contract import MM_PER_M
 from rths_msgs_py.errors import RthsError
 from rths_msgs_py.models.coupler import Coupler, CouplerError, read_setup
-from rths_msgs_py.models.marths_plant import sensor_noise_std_mm, trial_plant
+from rths_msgs_py.models.marths_plant import (
+    DiscreteStateSpace,
+    sensor_noise_std_mm,
+    trial_plant,
+)
 from rths_substructure.analysis.marths_criteria import MarthsCriteria, marths_criteria
 from rths_substructure.dynamics.marths_frame import (
     MarthsSubstructure,
@@ -216,9 +220,15 @@ SERIES = {
 
 
 def marths_loop(
-    spec: MarthsTrial, *, config_dir: Path, data_dir: Path
+    spec: MarthsTrial,
+    *,
+    config_dir: Path,
+    data_dir: Path,
+    plant: DiscreteStateSpace | None = None,
 ) -> tuple[MarthsTestBed, MarthsSubstructure]:
     """The trial's test bed (plant, sensors, specimen) and numerical substructure.
+
+    ``plant``: in place of the trial's (an identified model's, for a prediction).
 
     Raises:
         MarthsError: A bad record, scale or trial, or a setup file that cannot be used.
@@ -233,6 +243,7 @@ def marths_loop(
             seed=spec.seed,
             rate_hz=spec.rate_hz,
             noise_seed=spec.noise_seed if spec.noise else None,
+            plant=plant,
         )
     except TestBedError as err:
         raise MarthsError(str(err)) from None
@@ -245,36 +256,30 @@ def marths_loop(
     return bed, substructure
 
 
-def run_marths_trial(
-    spec: MarthsTrial,
-    *,
-    config_dir: Path,
-    data_dir: Path,
-    compensator: Callable[[], ChannelCompensator] | None = None,
-    keep_series: bool = False,
-) -> MarthsTrialResult:
-    """One trial in this process; ``compensator`` makes a fresh one (None: command = target).
-
-    The coupler is the setup file's (:func:`marths_setup`). Targets, strokes and commands pass
-    between the parts in m, each rounded as the nodes' messages round it, so that a compensator
-    steps on the numbers the compensator node's does.
+def _step_trial(
+    bed: MarthsTestBed,
+    substructure: MarthsSubstructure,
+    channel: ChannelCompensator | None,
+    log: dict[str, FloatArray],
+) -> None:
+    """Every step of a trial into ``log``.
 
     Raises:
-        MarthsError: A bad record, scale or trial.
+        MarthsError: A step the setup or the plant refuses (a loop that diverged), named.
 
     """
-    bed, substructure = marths_loop(spec, config_dir=config_dir, data_dir=data_dir)
-    steps = substructure.steps
-    log = {name: np.empty((steps, width)) for name, width in SERIES.items()}
-    channel = None if compensator is None else compensator()
-    for k in range(steps):
-        m = bed.measure()
-        strokes_m = m.strokes_mm / MM_PER_M
-        s = substructure.step(m.forces)
-        target_m = s.target_mm / MM_PER_M
-        command_m = target_m if channel is None else channel.step(target_m, strokes_m)
-        command = MM_PER_M * command_m
-        bed.apply(command)
+    for k in range(substructure.steps):
+        try:
+            m = bed.measure()
+            strokes_m = m.strokes_mm / MM_PER_M
+            s = substructure.step(m.forces)
+            target_m = s.target_mm / MM_PER_M
+            command_m = target_m if channel is None else channel.step(target_m, strokes_m)
+            command = MM_PER_M * command_m
+            bed.apply(command)
+        except (CouplerError, TestBedError) as err:
+            msg = f'step {k}: {err}'
+            raise MarthsError(msg) from None
         log['target_mm'][k] = MM_PER_M * target_m
         log['measured_mm'][k] = MM_PER_M * strokes_m
         log['clean_mm'][k] = m.clean_mm
@@ -285,6 +290,37 @@ def run_marths_trial(
         log['numerical_storeys'][k] = s.numerical_storeys
         log['reference_storeys'][k] = s.reference_storeys
         log['forces'][k] = m.forces
+
+
+def run_marths_trial(
+    spec: MarthsTrial,
+    *,
+    config_dir: Path,
+    data_dir: Path,
+    compensator: Callable[[], ChannelCompensator] | None = None,
+    keep_series: bool = False,
+    plant: DiscreteStateSpace | None = None,
+) -> MarthsTrialResult:
+    """One trial in this process; ``compensator`` makes a fresh one (None: command = target).
+
+    The coupler is the setup file's (:func:`marths_setup`); ``plant`` replaces the trial's.
+    Targets, strokes and commands pass between the parts in m, each rounded as the nodes'
+    messages round it, so that a compensator steps on the numbers the compensator node's does.
+
+    Raises:
+        MarthsError: A bad record, scale or trial, or a step the setup or the plant refuses (a
+            loop that diverged: its step named).
+
+    """
+    bed, substructure = marths_loop(spec, config_dir=config_dir, data_dir=data_dir, plant=plant)
+    steps = substructure.steps
+    log = {name: np.empty((steps, width)) for name, width in SERIES.items()}
+    channel = None if compensator is None else compensator()
+    try:
+        _step_trial(bed, substructure, channel, log)
+    except MarthsError as err:
+        msg = f'trial {spec.trial} ({spec.record}): {err}'
+        raise MarthsError(msg) from None
     criteria = marths_criteria(log, rate_hz=spec.rate_hz)
     peak = np.max(np.abs(volts(log['command_mm'])), axis=0)
     return MarthsTrialResult(
@@ -304,20 +340,23 @@ class MarthsCommandNoise:
         rms_mm: RMS of the share.
         rms_above_mm: The same above ``above_hz``.
         above_hz: The compensator's cut-off.
+        plant: The plant the trial ran on: the trial's, or the identified model that predicts
+            it.
 
     """
 
     rms_mm: tuple[float, float]
     rms_above_mm: tuple[float, float]
     above_hz: float
+    plant: str = "the trial's plant"
 
     def line(self) -> str:
         """The report's line."""
         return (
-            "command noise (the sensor noise's share of the commands, the trial run again "
-            f'without it): {1e3 * self.rms_mm[0]:.4g} / {1e3 * self.rms_mm[1]:.4g} um rms, '
-            f'{1e3 * self.rms_above_mm[0]:.4g} / {1e3 * self.rms_above_mm[1]:.4g} um above '
-            f'{self.above_hz:g} Hz'
+            f"command noise on {self.plant} (the sensor noise's share of the commands, "
+            f'the trial run again without it): {1e3 * self.rms_mm[0]:.4g} / '
+            f'{1e3 * self.rms_mm[1]:.4g} um rms, {1e3 * self.rms_above_mm[0]:.4g} / '
+            f'{1e3 * self.rms_above_mm[1]:.4g} um above {self.above_hz:g} Hz'
         )
 
 
@@ -328,13 +367,15 @@ def expected_command_noise(
     above_hz: float,
     config_dir: Path,
     data_dir: Path,
+    model: MimoArxModel | None = None,
 ) -> MarthsCommandNoise:
     """What the benchmark's sensor noise puts into the commands of ``spec``'s trial.
 
     The trial in process twice, with the sensor noise and without: the difference of the
     commands is the noise's share, through the whole loop (the measured strokes and forces, the
-    numerical substructure's targets, the compensator), the maRTHS counterpart of a SISO
-    design's expected command noise.
+    numerical substructure's targets, the compensator). With ``model`` (the identified one)
+    the trial runs on it in place of its plant: the prediction made before the test, the
+    maRTHS counterpart of a SISO design's expected command noise on its design model.
 
     Raises:
         MarthsError: A bad record, scale or trial.
@@ -351,6 +392,7 @@ def expected_command_noise(
             data_dir=data_dir,
             compensator=compensator,
             keep_series=True,
+            plant=None if model is None else model.as_state_space(),
         )
         assert result.series is not None
         return result.series['command_mm']
@@ -362,6 +404,7 @@ def expected_command_noise(
         rms_mm=(float(rms[0]), float(rms[1])),
         rms_above_mm=(above[0], above[1]),
         above_hz=above_hz,
+        **({} if model is None else {'plant': 'the identified 2x2 model'}),
     )
 
 

@@ -22,6 +22,7 @@ from rths_compensator.compensators.rodeac import COVARIANCE_SCALE
 from rths_compensator.compensators.rodeac_channels import RodeacCalibration, RodeacDesign
 from rths_compensator.design.compensator_design import CompensatorDesign
 from rths_compensator.design.mimo_fir import MimoFirDesign, MimoFirFilter
+from rths_compensator.identification.mimo_arx import MimoArxModel
 from rths_compensator.runtime.channel_switching import ChannelDesign, running_filter
 from rths_msgs_py.arrays import FloatArray
 from rths_substructure.studies.executor import Executor, LocalExecutor
@@ -118,6 +119,7 @@ class MarthsCompensator:
         calibration: The RoDeAC loops' start parameters (``rodeac*``, ``mimo_fir_adaptive``).
         designs: The per-actuator SISO designs (``decentralised_fir``, ``decentralised``).
         rate_hz: The loop rate.
+        model: The identified 2x2 model it was designed on (a model-based kind).
 
     """
 
@@ -126,6 +128,7 @@ class MarthsCompensator:
     calibration: RodeacCalibration | None = field(default=None, repr=False)
     designs: tuple[CompensatorDesign, ...] = field(default=(), repr=False)
     rate_hz: float = 1024.0
+    model: MimoArxModel | None = field(default=None, repr=False)
 
     def channel_design(self) -> ChannelDesign:
         """The design as the compensator node runs it (its design file's content).
@@ -237,7 +240,7 @@ def prepare(
                 )
                 say(f'{label}: loops {calibration.source} through the FIR; {_gains(calibration)}')
             prepared[label] = MarthsCompensator(
-                kind, mimo=design, calibration=calibration, rate_hz=rate_hz
+                kind, mimo=design, calibration=calibration, rate_hz=rate_hz, model=model
             )
         elif kind.startswith('decentralised'):
             fir = {'scheme': 'ls', 'n_taps': settings.n_taps, 'fc_hz': settings.fc_hz}
@@ -257,7 +260,12 @@ def prepare(
                 loading=loading,
             )
             say(f'{label}: {line}')
-            prepared[label] = MarthsCompensator(kind, designs=tuple(designs), rate_hz=rate_hz)
+            prepared[label] = MarthsCompensator(
+                kind,
+                designs=tuple(designs),
+                rate_hz=rate_hz,
+                model=model if needs_model(kind) else None,
+            )
         else:
             calibration = benchmark_rodeac(config_dir) if kind == 'rodeac' else calibrated()
             say(f'{label}: RoDeAC from {calibration.source}; {_gains(calibration)}')
