@@ -131,3 +131,21 @@ def test_a_decentralised_fir_on_the_loaded_channels_takes_the_coupling_in(tmp_pa
     refused = run_rths('marths', *common, '--channel-plant', 'coupled', '--out', tmp_path / 'x')
     assert refused.returncode == 2
     assert "invalid choice: 'coupled'" in refused.stderr
+
+
+@pytest.mark.slow
+def test_rths_marths_noise_cost_predicts_on_the_model_then_measures_on_the_trial(tmp_path):
+    """``--noise-cost``: the command noise predicted on the identified 2x2 model as the plant,
+    then on the trial's own. RoDeAC's loops, adapting on the model, diverge after 7.6 s: the
+    prediction says so with its step and the trial's figure still comes."""
+    done = run_rths(
+        'marths', '--compensator', 'rodeac', '--noise-cost', '--duration', '10', '--trials',
+        '1', '--out', tmp_path, '--config-dir', CONFIG, '--data-dir', DATA,
+    )  # fmt: skip
+    assert done.returncode == 0, done.stdout + done.stderr
+    lines = [ln for ln in done.stdout.splitlines() if ln.startswith('rodeac: ')]
+    assert lines[-2].startswith(
+        'rodeac: no command noise predicted on the model: trial 1 (elcentro): step 7800: strokes'
+    ), lines
+    assert lines[-1].startswith("rodeac: command noise on the trial's plant"), lines
+    assert 'um above 20 Hz' in lines[-1]

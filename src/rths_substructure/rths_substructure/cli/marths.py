@@ -265,14 +265,20 @@ def run_marths(args: argparse.Namespace) -> int:
             if model is None:
                 model, _said = identify_nominal(MarthsTrial(rate_hz=args.rate, noise=True))
             for plant in (model, None):  # predicted, then as the trial gives it
-                noise = expected_command_noise(
-                    replace(specs[0], noise=True),
-                    compensator=None if designed is None else designed.make,
-                    above_hz=args.fc,
-                    config_dir=config_dir,
-                    data_dir=data_dir,
-                    model=plant,
-                )
+                try:
+                    noise = expected_command_noise(
+                        replace(specs[0], noise=True),
+                        compensator=None if designed is None else designed.make,
+                        above_hz=args.fc,
+                        config_dir=config_dir,
+                        data_dir=data_dir,
+                        model=plant,
+                    )
+                except MarthsError as err:
+                    if plant is None:
+                        raise
+                    print(f'{args.compensator}: no command noise predicted on the model: {err}')
+                    continue
                 print(f'{args.compensator}: {noise.line()}')
     except (MarthsError, ExecutorError, ValueError) as err:
         print(f'error: {err}', file=sys.stderr)
