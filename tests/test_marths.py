@@ -756,6 +756,15 @@ def test_the_mimo_fir_from_the_identified_model_tracks_at_the_noise_floor():
     nominal = MarthsTrial()
     design, said = identified_mimo_fir(nominal, n_taps=200, fc_hz=20.0, stopband_weight=1e-4)
     assert said[0].startswith('identified 2x2 model: orders')
+    assert said[1] == (
+        'transmission zeros outside the unit circle, against the data (excited to 128 Hz): '
+        '|z| 2.77 at 512.0 Hz (beyond the band), |z| 1.73 at 139.7 Hz (beyond the band), '
+        '|z| 1.73 at 139.7 Hz (beyond the band)'
+    )
+    assert said[2].endswith(
+        "transmission zeros outside the unit circle: none below fc, none in the data's band "
+        '(to 128 Hz), 3 beyond it'
+    )
     result = run_marths_trial(
         nominal,
         config_dir=CONFIG,

@@ -419,6 +419,8 @@ CHARACTERISATION = (
 """The estimation tests: (bandwidth Hz, peak mm) of the band-limited white noise on each
 actuator, 20 s each; two validation tests follow at 6 mm."""
 VALIDATION = ((64.0, 6.0), (128.0, 6.0))
+EXCITED_HZ = max(bw for bw, _ in CHARACTERISATION)
+"""The band the characterisation excites: a model's zeros beyond it are the fit's guess."""
 
 
 def characterise_marths(
@@ -500,16 +502,25 @@ def identify_nominal(nominal: MarthsTrial) -> tuple[MimoArxModel, list[str]]:
         .frequency_response(band)
     )
     gap = float(np.max(np.abs(model.frequency_response(band) - truth)) / np.max(np.abs(truth)))
-    outside = [z for z in model.transmission_zeros() if abs(z) >= 1.0]
     zeros = ', '.join(
-        f'|z| {abs(z):.2f} at {abs(np.angle(z)) / (2 * np.pi) * nominal.rate_hz:.1f} Hz'
-        for z in outside
+        f'|z| {magnitude:.3g} at {hz:.1f} Hz '
+        + ('(in band)' if hz <= EXCITED_HZ else '(beyond the band)')
+        for magnitude, hz in _zeros_outside(model)
     )
-    bands = ', '.join(f'{bw:g}' for bw in sorted({bw for bw, _ in CHARACTERISATION}))
     return model, [
         f'identified 2x2 model: orders (na, nb) {orders[0]} and {orders[1]} by output; 0-30 Hz '
         f'within {100 * gap:.3f} % of the true plant',
-        f'transmission zeros outside the unit circle: {zeros or "none"} (the data to {bands} Hz)',
+        f'transmission zeros outside the unit circle, against the data (excited to '
+        f'{EXCITED_HZ:g} Hz): {zeros or "none"}',
+    ]
+
+
+def _zeros_outside(model: MimoArxModel) -> list[tuple[float, float]]:
+    """The model's transmission zeros outside the unit circle: ``(|z|, frequency in Hz)``."""
+    return [
+        (float(abs(z)), float(abs(np.angle(z)) / (2 * np.pi) * model.rate_hz))
+        for z in model.transmission_zeros()
+        if abs(z) >= 1.0
     ]
 
 
@@ -591,7 +602,23 @@ def mimo_fir_for(
     return design, (
         f'MIMO FIR: {n_taps} taps per entry, fc {fc_hz:g} Hz{robust}: |P G - I| within '
         f'{design.passband_error:.2e} on the model below fc; noise gains (sum of squared taps, '
-        f'command per target) [{gains}]'
+        f'command per target) [{gains}]; {_zeros_trusted(model, fc_hz)}'
+    )
+
+
+def _zeros_trusted(model: MimoArxModel, fc_hz: float) -> str:
+    """What the model's zeros outside the unit circle mean for a design to ``fc_hz``.
+
+    A zero below the cut-off bounds how near ``P G`` can come to the identity there; one in
+    the data's band but above the cut-off costs gain; one beyond the band is the fit's guess.
+    """
+    outside = _zeros_outside(model)
+    below = sum(hz <= fc_hz for _, hz in outside)
+    in_band = sum(hz <= EXCITED_HZ for _, hz in outside)
+    return (
+        f'transmission zeros outside the unit circle: {below or "none"} below fc, '
+        f"{in_band or 'none'} in the data's band (to {EXCITED_HZ:g} Hz), "
+        f'{len(outside) - in_band or "none"} beyond it'
     )
 
 
