@@ -183,8 +183,9 @@ def test_the_comparison_campaign_through_the_graph_is_the_in_process_one(tmp_pat
     its recursive least squares (a start covariance of 1e5) has no rounding to carry forward:
     its J1-J10 are the in-process ones exactly."""
     args = (
-        'marths', '--all', '--duration', '6', '--trials', '1', '--calibration-records',
-        'elcentro', '--calibration-scales', '0.4', '--calibration-draws', '0',
+        'marths', '--all', '--duration', '6', '--trials', '1', '--n-taps', '48',
+        '--calibration-records', 'elcentro', '--calibration-scales', '0.4',
+        '--calibration-draws', '0',
     )  # fmt: skip
     env = isolated_env()
     graph = run_rths(*args, '--graph', '--out', tmp_path / 'graph', env=env, timeout=600)
@@ -208,8 +209,8 @@ def test_the_comparison_campaign_through_the_graph_is_the_in_process_one(tmp_pat
         for kind in ('graph', 'alone')
     ]
     assert rodeac[0] == rodeac[1]
-    # the compensators act (J2 of the first 6 s, in %: none 39.2 / 24.2, MIMO FIR 24.8 / 12.7,
-    # RoDeAC, its loops still adapting, 41.7 / 15.8)
+    # the compensators act (J2 of the first 6 s, in %: none 39.2 / 24.2, MIMO FIR of 48 taps
+    # 24.8 / 12.8, RoDeAC, its loops still adapting, 41.7 / 15.8)
     j2 = {row['compensator']: float(row['J2_act_1_mean']) for row in tables[0]}
     assert j2['mimo_fir'] < 0.7 * j2['none']
     assert float(rodeac[0]['J2_2']) < 0.7 * float(

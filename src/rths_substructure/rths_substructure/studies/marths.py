@@ -20,6 +20,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
+from functools import lru_cache
 from pathlib import Path
 from typing import Any, Protocol
 
@@ -489,8 +490,17 @@ def identify_nominal(nominal: MarthsTrial) -> tuple[MimoArxModel, list[str]]:
     The plant is characterised (:func:`characterise_marths`) and identified
     (:func:`~rths_compensator.identification.mimo_arx.identify_mimo`, orders up to 6); the
     lines give its orders, its distance from the true plant over 0-30 Hz and its transmission
-    zeros outside the unit circle with their frequencies.
+    zeros outside the unit circle with their frequencies. The characterisation is seeded, so a
+    process identifies each trial once and gives the same model again (the model is frozen:
+    leave its arrays as they are).
     """
+    model, lines = _identified(nominal)
+    return model, list(lines)
+
+
+@lru_cache(maxsize=4)
+def _identified(nominal: MarthsTrial) -> tuple[MimoArxModel, tuple[str, ...]]:
+    """:func:`identify_nominal`, once per trial and process."""
     from rths_compensator.identification.mimo_arx import identify_mimo
 
     estimation, validation = characterise_marths(nominal)
@@ -507,12 +517,12 @@ def identify_nominal(nominal: MarthsTrial) -> tuple[MimoArxModel, list[str]]:
         + ('(in band)' if hz <= EXCITED_HZ else '(beyond the band)')
         for magnitude, hz in _zeros_outside(model)
     )
-    return model, [
+    return model, (
         f'identified 2x2 model: orders (na, nb) {orders[0]} and {orders[1]} by output; 0-30 Hz '
         f'within {100 * gap:.3f} % of the true plant',
         f'transmission zeros outside the unit circle, against the data (excited to '
         f'{EXCITED_HZ:g} Hz): {zeros or "none"}',
-    ]
+    )
 
 
 def _zeros_outside(model: MimoArxModel) -> list[tuple[float, float]]:
