@@ -16,7 +16,9 @@ model-inverting compensator (the MIMO FIR) would have to invert.
 from __future__ import annotations
 
 import math
+import os
 from collections.abc import Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
@@ -279,20 +281,36 @@ def identify_mimo(
     b_rows: list[tuple[FloatArray, ...]] = []
     orders: dict[int, tuple[int, int]] = {}
     samples = sum(r.y.shape[0] for r in validation)
+
+    def scored(job: tuple[int, int]) -> tuple[float, FloatArray, tuple[FloatArray, ...]] | None:
+        """One output's refined fit of one order and its BIC (None: unstable)."""
+        output, order = job
+        a, b = _refine(estimation, output, na=order, nb=order)
+        if np.any(np.abs(np.roots(a)) >= 1.0):
+            return None
+        row = MimoArxModel(a=(a,), b=(b,), rate_hz=rate)
+        error = np.concatenate([row.simulate(r.u)[:, 0] - r.y[:, output] for r in validation])
+        mse = float(np.mean(error * error))
+        score = samples * math.log(max(mse, 1e-300)) + (order + shape[0] * order) * math.log(
+            samples
+        )
+        return score, a, b
+
+    # The fits are independent and their heavy steps (the filter, LAPACK's QR) release Python's
+    # lock: they run side by side on the cores, the largest first; each is the same on any
+    # number of threads.
+    jobs = sorted(
+        ((output, order) for output in range(shape[1]) for order in range(1, max_order + 1)),
+        key=lambda job: -job[1],
+    )
+    with ThreadPoolExecutor(max_workers=len(os.sched_getaffinity(0))) as pool:
+        fits = dict(zip(jobs, pool.map(scored, jobs), strict=True))
     for output in range(shape[1]):
         best: tuple[float, FloatArray, tuple[FloatArray, ...], int] | None = None
         for order in range(1, max_order + 1):
-            a, b = _refine(estimation, output, na=order, nb=order)
-            if np.any(np.abs(np.roots(a)) >= 1.0):
-                continue
-            row = MimoArxModel(a=(a,), b=(b,), rate_hz=rate)
-            error = np.concatenate([row.simulate(r.u)[:, 0] - r.y[:, output] for r in validation])
-            mse = float(np.mean(error * error))
-            score = samples * math.log(max(mse, 1e-300)) + (order + shape[0] * order) * math.log(
-                samples
-            )
-            if best is None or score < best[0]:
-                best = (score, a, b, order)
+            fit = fits[output, order]
+            if fit is not None and (best is None or fit[0] < best[0]):
+                best = (*fit, order)
         if best is None:
             msg = f'identification: no stable model of output {output + 1} up to order {max_order}'
             raise MimoIdentificationError(msg)
