@@ -220,6 +220,10 @@ def test_a_decentralised_file_carries_adaptive_types_by_their_parameters(tmp_pat
     assert fresh[1].law is not None
     assert start is not None
     assert fresh[1].law.coefficients != start.coefficients  # it adapted
+    # read again, the adaptive channels are a new design: a switch to it starts them again
+    again = channel_design_from_parameters(given)
+    assert not again.same_filter(design)
+    assert design.same_filter(design)
     with pytest.raises(CompensatorError, match='channel 2: type ats is built when read'):
         read_decentralised_design(path, rate_hz=1024.0, channels=2)
     path.write_text(text.replace('ats.window_s', 'ats.window'))
@@ -270,3 +274,31 @@ def test_a_rodeac_design_file_runs_the_loops_in_mm_on_strokes_in_m(tmp_path):
     (tmp_path / 'broken.yaml').write_text(broken)
     with pytest.raises(CompensatorError, match="units: RoDeAC's loops are calibrated in mm"):
         read_rodeac_design(tmp_path / 'broken.yaml', rate_hz=1024.0, channels=2)
+
+
+def test_a_decentralised_channel_refuses_the_adaptive_firs_re_identification(tmp_path):
+    """The adaptive FIR re-identifies its plant in one actuator's node; a decentralised channel
+    would run it as a fixed FIR, so it is refused by name wherever it is given: in writing the
+    file and in running the channels."""
+    from rths_compensator.design.compensator_design import CompensatorError
+    from rths_compensator.design.decentralised import write_decentralised_design
+    from rths_compensator.registry import CompensatorSpec, build_design
+    from rths_compensator.runtime.channel_switching import Decentralised
+
+    from helpers import CONFIG
+
+    model = CONFIG / 'vrths' / 'transfer_system_1024_tick.yaml'
+    retuned = build_design(
+        CompensatorSpec.of(
+            'fir', model_file=str(model), n_taps=200, fc_hz=32.0, epsilon=0.01,
+            adapt_interval_s=2.0,
+        ),
+        rate_hz=1024.0,
+    )  # fmt: skip
+    assert retuned.retuning is not None
+    designs = [_extrapolation_designs()[0], retuned]
+    with pytest.raises(CompensatorError, match='channel 2: fir re-identifies its plant'):
+        write_decentralised_design(tmp_path / 'decentralised.yaml', designs)
+    assert not (tmp_path / 'decentralised.yaml').exists()
+    with pytest.raises(CompensatorError, match='channel 2: fir re-identifies its plant'):
+        Decentralised(designs)

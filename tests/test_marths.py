@@ -676,8 +676,12 @@ def test_a_loaded_channel_is_its_entry_plus_the_others_coupling_moved_with_it():
     np.testing.assert_allclose(y, model.simulate(u), rtol=0, atol=1e-12 * np.abs(y).max())
     from rths_actuator_sim.multi_axial import MarthsTestBed, TestBedError
 
-    with pytest.raises(TestBedError, match='plant: 2 strokes at 1024 Hz; the setup has 2 act'):
+    with pytest.raises(TestBedError, match='plant: 2 commands to 2 strokes at 1024 Hz; the setup'):
         MarthsTestBed(coupler=MARTHS_COUPLER, rate_hz=2048.0, noise_seed=None, plant=space)
+    feedthrough = MimoArxModel(a=model.a, b=((np.r_[1.0, 0.5], *model.b[0][1:]), model.b[1]),
+                               rate_hz=1024.0)  # fmt: skip
+    with pytest.raises(MimoIdentificationError, match='each B_ij with 0'):
+        feedthrough.as_state_space()
     with pytest.raises(MimoIdentificationError, match='1 at the channel'):
         model.loaded_channel(0, (0.5, 1.0))
     with pytest.raises(MimoIdentificationError, match='2 finite numbers'):

@@ -189,3 +189,21 @@ def test_simulator_parameters():
     assert sim.limits.stroke_m == 0.1
     with pytest.raises(ValueError, match='plant_file: required'):
         build_simulator({'plant': 'file'})
+
+
+def test_a_sampled_plants_response_is_its_state_space_one_with_or_without_states():
+    """``DiscretePlant.frequency_response``: ``C (zI - A)^-1 B + D`` times the delay, as the
+    ARX form of the same plant gives it (to 1e-10); a static plant (no states: the perfect
+    transfer system) is its gain, for an array of frequencies and for one."""
+    from rths_msgs_py.models.plants import IDEAL, MODEL_2
+
+    f = np.linspace(0.0, 500.0, 101)
+    plant = discretise(MODEL_2, rate_hz=1024.0)
+    arx = plant.as_arx()
+    want = arx.frequency_response(f)
+    np.testing.assert_allclose(plant.frequency_response(f), want, rtol=0, atol=1e-10)
+    assert np.shape(plant.frequency_response(3.0)) == ()
+    ideal = discretise(IDEAL, rate_hz=1024.0)
+    assert ideal.order == 0
+    np.testing.assert_array_equal(ideal.frequency_response(f), np.ones(f.size))
+    assert ideal.frequency_response(3.0) == 1.0

@@ -122,11 +122,16 @@ class MarthsTestBed:
             self._forces = BayForces(rate_hz=rate_hz)
         except ValueError as err:
             raise TestBedError(str(err)) from None
-        if self._plant.rate_hz != rate_hz or self._plant.c.shape[0] != coupler.channels:
+        plant_shape = (self._plant.c.shape[0], self._plant.b.shape[1])
+        if self._plant.rate_hz != rate_hz or plant_shape != (coupler.channels,) * 2:
             msg = (
-                f'plant: {self._plant.c.shape[0]} strokes at {self._plant.rate_hz:g} Hz; the '
-                f'setup has {coupler.channels} actuators at {rate_hz:g} Hz'
+                f'plant: {plant_shape[1]} commands to {plant_shape[0]} strokes at '
+                f'{self._plant.rate_hz:g} Hz; the setup has {coupler.channels} actuators at '
+                f'{rate_hz:g} Hz'
             )
+            raise TestBedError(msg)
+        if np.any(self._plant.d != 0.0):
+            msg = 'plant: a command reaches its stroke within the step (D is not 0)'
             raise TestBedError(msg)
         self.coupler = coupler
         self.trial = trial

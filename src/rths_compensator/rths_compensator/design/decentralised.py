@@ -4,9 +4,9 @@ A decentralised compensator runs a SISO design on each actuator's target (and, f
 or adaptive design, on its measured stroke; the coupling between the actuators is left to
 act). Its design file lists each channel's design, relative to itself: a design file
 (:func:`~rths_compensator.design.compensator_design.write_design`'s form: a feedforward or a
-feedback filter), or, for a design that adapts while it runs (an adaptive law, the adaptive
-FIR's re-identification), which a design file cannot carry, its type and parameters, built
-again when the file is read::
+feedback filter), or, for a design that adapts while it runs (an adaptive law), which a design
+file cannot carry, its type and parameters, built again when the file is read (a value that
+names a file as its absolute path)::
 
     type: decentralised
     rate_hz: 1024.0
@@ -32,7 +32,12 @@ from rths_compensator.design.compensator_design import (
 )
 from rths_compensator.design.mimo_fir import read_channel_design_file
 
-__all__ = ['DECENTRALISED_TYPE', 'read_decentralised_design', 'write_decentralised_design']
+__all__ = [
+    'DECENTRALISED_TYPE',
+    'check_decentralised',
+    'read_decentralised_design',
+    'write_decentralised_design',
+]
 
 DECENTRALISED_TYPE = 'decentralised'
 """The ``type`` of a decentralised design file."""
@@ -46,14 +51,20 @@ to (the registry's ``build_design``, which this record does not import)."""
 def write_decentralised_design(path: Path, designs: Sequence[CompensatorDesign]) -> None:
     """Write ``path`` and each channel's design file beside it (``<stem>_channel_<i>.yaml``).
 
-    A design that adapts while it runs is written as its type and parameters (its files named
-    by absolute paths), to be built again when the file is read.
+    A design that adapts while it runs is written as its type and parameters (a value that
+    names an existing file as its absolute path), to be built again when the file is read.
+
+    Raises:
+        CompensatorError: A design decentralised channels cannot run (:func:`check_decentralised`).
+
     """
+    check_decentralised(designs)
     path.parent.mkdir(parents=True, exist_ok=True)
     entries: list[str | dict[str, Any]] = []
     for i, design in enumerate(designs, start=1):
-        if _adapts(design):
-            entries.append({'type': design.type, 'parameters': dict(design.parameters)})
+        if design.adaptation is not None:
+            parameters = {k: _absolute_if_file(v) for k, v in design.parameters.items()}
+            entries.append({'type': design.type, 'parameters': parameters})
             continue
         channel = path.with_name(f'{path.stem}_channel_{i}.yaml')
         write_design(channel, design)
@@ -67,9 +78,28 @@ def write_decentralised_design(path: Path, designs: Sequence[CompensatorDesign])
     path.write_text(yaml.safe_dump(doc, sort_keys=False), encoding='utf-8')
 
 
-def _adapts(design: CompensatorDesign) -> bool:
-    """Whether the design changes while it runs (what a design file does not carry)."""
-    return design.adaptation is not None or design.retuning is not None
+def _absolute_if_file(value: Any) -> Any:
+    """A relative path of an existing file as an absolute one; any other value as it is."""
+    if isinstance(value, str) and value and not Path(value).is_absolute() and Path(value).is_file():
+        return str(Path(value).resolve())
+    return value
+
+
+def check_decentralised(designs: Sequence[CompensatorDesign]) -> None:
+    """Refuse what a decentralised channel cannot run: the adaptive FIR's re-identification.
+
+    Raises:
+        CompensatorError: A design that re-identifies its plant while it runs (its channel).
+
+    """
+    for i, design in enumerate(designs, start=1):
+        if design.retuning is not None:
+            msg = (
+                f'channel {i}: {design.type} re-identifies its plant while it runs, which one '
+                "actuator's compensator node does and a decentralised channel does not; give "
+                'it without adapt_interval_s'
+            )
+            raise CompensatorError(msg)
 
 
 def read_decentralised_design(
@@ -122,6 +152,11 @@ def read_decentralised_design(
             msg = f'{path}: designs: channel {i}: {err}'
             raise CompensatorError(msg) from None
         designs.append(design)
+    try:
+        check_decentralised(designs)
+    except CompensatorError as err:
+        msg = f'{path}: designs: {err}'
+        raise CompensatorError(msg) from None
     return tuple(designs)
 
 

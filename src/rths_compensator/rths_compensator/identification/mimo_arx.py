@@ -117,7 +117,15 @@ class MimoArxModel:
         Output ``i``'s states are those of ``A_i(q) y_i = sum_j B_ij(q) u_j`` in observable
         canonical form (as many as the larger of its orders), the outputs' blocks side by side;
         no feedthrough (every ``B_ij`` from lag 1). The same responses as the polynomials.
+
+        Raises:
+            MimoIdentificationError: A denominator that does not start with 1, or a numerator
+                with a term at lag 0 (the model's form is the identification's).
+
         """
+        if any(a[0] != 1.0 for a in self.a) or any(b[0] != 0.0 for row in self.b for b in row):
+            msg = 'as_state_space: each A_i starts with 1 and each B_ij with 0 (lag 1 on)'
+            raise MimoIdentificationError(msg)
         blocks = []
         for i, a in enumerate(self.a):
             n = max(a.size - 1, *(b.size - 1 for b in self.b[i]))

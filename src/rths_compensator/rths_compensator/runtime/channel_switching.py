@@ -24,6 +24,7 @@ import numpy as np
 import numpy.typing as npt
 
 from rths_compensator.design.compensator_design import CompensatorDesign, peak_gain
+from rths_compensator.design.decentralised import check_decentralised
 from rths_compensator.design.mimo_fir import MimoFirDesign, MimoFirFilter
 from rths_compensator.runtime.compensator import Compensator
 from rths_compensator.runtime.switching import SwitchEvent, blend_weight
@@ -92,10 +93,13 @@ class ChannelDesign:
     def same_filter(self, other: ChannelDesign) -> bool:
         """Whether the two run the same filter (the same taps, the same SISO filters, none).
 
-        An adaptive design is the same only as itself: given again, its loops start again.
+        A design that uses the measured strokes (an adaptive one, a decentralised feedback or
+        adaptive type) is the same only as itself: given again, its loops start again.
         """
         if self.adaptive is not None or other.adaptive is not None:
             return self.adaptive is other.adaptive
+        if self.needs_measurement or other.needs_measurement:
+            return self is other
         if (self.mimo is None) != (other.mimo is None) or len(self.siso) != len(other.siso):
             return False
         if self.mimo is not None and other.mimo is not None:
@@ -122,6 +126,7 @@ class Decentralised:
     """One SISO compensator per actuator, each on its own target (and its measured stroke)."""
 
     def __init__(self, designs: Sequence[CompensatorDesign]) -> None:
+        check_decentralised(designs)
         self._channels = [Compensator(design) for design in designs]
 
     def prime(self, recent: npt.ArrayLike) -> None:

@@ -37,7 +37,8 @@ def state_space_response(
     """
     p = np.atleast_1d(np.asarray(points, dtype=complex)).reshape(-1)
     a_m = np.atleast_2d(np.asarray(a, dtype=float))
-    b_m = np.asarray(b, dtype=float).reshape(a_m.shape[0], -1)
+    b_in = np.asarray(b, dtype=float)
+    b_m = b_in.reshape(-1, 1) if b_in.ndim == 1 else b_in  # a vector: one input
     c_m = np.atleast_2d(np.asarray(c, dtype=float))
     d_m = np.asarray(d, dtype=float).reshape(c_m.shape[0], b_m.shape[1])
     pencil = p[:, None, None] * np.eye(a_m.shape[0]) - a_m

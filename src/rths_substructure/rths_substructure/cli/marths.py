@@ -263,7 +263,9 @@ def run_marths(args: argparse.Namespace) -> int:
             designed = prepared[args.compensator]
             model = None if designed is None else designed.model
             if model is None:
-                model, _said = identify_nominal(MarthsTrial(rate_hz=args.rate, noise=True))
+                model, _said = identify_nominal(
+                    MarthsTrial(rate_hz=args.rate, noise=not args.no_noise)
+                )
             for plant in (model, None):  # predicted, then as the trial gives it
                 try:
                     noise = expected_command_noise(
@@ -274,7 +276,7 @@ def run_marths(args: argparse.Namespace) -> int:
                         data_dir=data_dir,
                         model=plant,
                     )
-                except MarthsError as err:
+                except (MarthsError, ValueError) as err:
                     if plant is None:
                         raise
                     print(f'{args.compensator}: no command noise predicted on the model: {err}')

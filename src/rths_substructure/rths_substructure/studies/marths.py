@@ -27,7 +27,8 @@ from typing import Any, Protocol
 import numpy as np
 
 from rths_actuator_sim.multi_axial import MarthsTestBed, TestBedError
-from rths_compensator.design.compensator_design import CompensatorDesign
+from rths_compensator.design.compensator_design import CompensatorDesign, CompensatorError
+from rths_compensator.design.decentralised import check_decentralised
 from rths_compensator.design.mimo_fir import MimoFirDesign
 from rths_compensator.identification.mimo_arx import MimoArxModel, MimoRecord
 from rths_compensator.registry import CompensatorSpec
@@ -743,6 +744,10 @@ def decentralised_for(
         except ValueError as err:
             msg = f'channel {i + 1}: {err}'
             raise MarthsError(msg) from None
+    try:
+        check_decentralised(designs)
+    except CompensatorError as err:
+        raise MarthsError(f'decentralised: {err}') from None
     on = ''
     if needs_model:
         on = (
