@@ -27,7 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.linalg import get_lapack_funcs, lu_factor
 
-from rths_msgs_py.arrays import FloatArray
+from rths_msgs_py.arrays import FloatArray, all_finite
 from rths_msgs_py.errors import RthsError
 
 INTEGRATORS = ('cr', 'newmark')
@@ -123,7 +123,7 @@ class _Integrator:
         return rhs
 
     def _check(self) -> None:
-        if not (np.isfinite(self.d).all() and np.isfinite(self.a).all()):
+        if not (all_finite(self.d) and all_finite(self.a)):
             msg = f'the numerical substructure became non-finite at step {self.step}'
             raise IntegrationError(msg)
 
