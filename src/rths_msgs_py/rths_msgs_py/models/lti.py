@@ -18,13 +18,6 @@ if TYPE_CHECKING:
     import control
 
 
-def evaluate(system: control.LTI, points: npt.ArrayLike) -> ComplexArray:
-    """``system`` (single input, single output) at the complex ``points``, of any shape."""
-    x = np.asarray(points, dtype=complex)
-    response = system(x.reshape(-1))  # python-control takes 1-D points only
-    return np.asarray(response, dtype=complex).reshape(x.shape)
-
-
 def state_space_response(
     a: FloatArray, b: FloatArray, c: FloatArray, d: FloatArray, points: npt.ArrayLike
 ) -> ComplexArray:

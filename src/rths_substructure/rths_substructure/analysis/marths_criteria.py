@@ -223,10 +223,10 @@ def recorded_signals(run: RecordedRun) -> dict[str, FloatArray]:
             'target_mm': MM_PER_M * grid[TOPIC_DESIRED].columns(actuators),
             'command_mm': MM_PER_M * grid[TOPIC_COMMAND].columns(actuators),
             'measured_mm': MM_PER_M * measured.columns(actuators),
-            'estimate': np.column_stack([1000.0 * specimen[:, 0], -specimen[:, 1]]),
+            'estimate': np.column_stack([MM_PER_M * specimen[:, 0], -specimen[:, 1]]),
             'forces': measured.columns(INTERFACE_JOINTS, 'effort'),
-            'numerical': np.column_stack([1000.0 * numerical[:, 0], -numerical[:, 1]]),
-            'reference': np.column_stack([1000.0 * reference[:, 0], -reference[:, 1]]),
+            'numerical': np.column_stack([MM_PER_M * numerical[:, 0], -numerical[:, 1]]),
+            'reference': np.column_stack([MM_PER_M * reference[:, 0], -reference[:, 1]]),
             'numerical_storeys': numerical[:, 2:],
             'reference_storeys': reference[:, 2:],
         }

@@ -286,7 +286,7 @@ def _step_trial(
         log['measured_mm'][k] = MM_PER_M * strokes_m
         log['clean_mm'][k] = m.clean_mm
         log['command_mm'][k] = command
-        log['estimate'][k] = (1000.0 * m.pose[0], m.pose[1])
+        log['estimate'][k] = (MM_PER_M * m.pose[0], m.pose[1])
         log['numerical'][k] = s.numerical
         log['reference'][k] = s.reference
         log['numerical_storeys'][k] = s.numerical_storeys
