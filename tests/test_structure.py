@@ -283,6 +283,35 @@ def experiment_file(tmp_path):
     return make
 
 
+@pytest.mark.parametrize('integrator', ['cr', 'newmark'])
+def test_the_reference_as_one_linear_recurrence_is_the_stepped_loop_to_round_off(integrator):
+    setup = dataclasses.replace(
+        load_experiment(CONFIG / 'rths_elcentro.yaml').plan.setup, integrator=integrator
+    )
+    stepped = setup.reference(whole_record=False)
+    whole = setup.reference()
+    assert stepped.simulation == 'stepped (asked)'
+    assert whole.simulation == 'whole record (a linear loop)'
+    for ours, theirs in ((whole.displacement, stepped.displacement), (whole.force, stepped.force)):
+        assert np.max(np.abs(ours - theirs)) <= 1e-12 * np.max(np.abs(theirs))
+    # the record is not trivial: the frame moves 14.5 mm at the interface
+    assert np.max(np.abs(stepped.displacement)) == pytest.approx(0.0145, rel=0.05)
+
+
+def test_the_reference_of_a_hysteretic_test_bed_is_stepped_and_says_so():
+    from rths_msgs_py.models.specimen import BoucWen
+
+    setup = load_experiment(CONFIG / 'rths_elcentro.yaml').plan.setup
+    bed = dataclasses.replace(setup.test_bed, bouc_wen=BoucWen())
+    frame = dataclasses.replace(
+        setup.frame, frame=dataclasses.replace(setup.frame.frame, test_bed=bed)
+    )
+    short = dataclasses.replace(setup.ground, acceleration=setup.ground.acceleration[:2048])
+    reference = dataclasses.replace(setup, frame=frame, ground=short).reference()
+    assert reference.simulation == 'stepped (a hysteretic (Bouc-Wen) specimen)'
+    assert reference.displacement.size == 2048
+
+
 @pytest.mark.slow
 def test_with_an_ideal_actuator_rths_equals_the_reference(experiment_file):
     """Plant 1 measured at the end of the hold: the measurement of step k is its desired."""

@@ -21,6 +21,7 @@ the interface. Each step is a matrix-vector product and one solve with a factor 
 
 from __future__ import annotations
 
+import copy
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -81,6 +82,20 @@ class EquationOfMotion:
         return load
 
 
+@dataclass(frozen=True, kw_only=True)
+class LinearStep:
+    """An integrator's step as a linear map of its state ``z`` (``(d, v)`` or the predictor's).
+
+    ``z_{k+1} = state z_k + ground a_g(k) + restoring r_k`` and the imposed interface
+    displacement ``x_k = interface . z_k``: the step's own arithmetic applied to unit vectors.
+    """
+
+    state: FloatArray
+    ground: FloatArray
+    restoring: FloatArray
+    interface: FloatArray
+
+
 def _lu_solver(matrix: FloatArray) -> Callable[[FloatArray], FloatArray]:
     """``x = matrix^-1 b`` by the matrix's LU factors, for once per loop step.
 
@@ -136,6 +151,41 @@ class _Integrator:
         """The displacement vector the current step imposes."""
         return self.d
 
+    def state(self) -> FloatArray:
+        """The state the next steps depend on: ``(d, v)``."""
+        return np.r_[self.d, self.v]
+
+    def _set_state(self, z: FloatArray) -> None:
+        n = self.equation.size
+        self.d, self.v = z[:n].copy(), z[n:].copy()
+
+    def complete(self, *, ground_acc: float, restoring: float) -> None:
+        """Close step k with its measured interface force, then predict step k + 1."""
+        raise NotImplementedError
+
+    def linear_step(self) -> LinearStep:
+        """The map of the steps from the current one on, probed on a copy of the integrator."""
+        probe = copy.deepcopy(self)
+        size = self.state().size
+
+        def after(z: FloatArray, ground_acc: float, restoring: float) -> FloatArray:
+            probe._set_state(z)
+            probe.complete(ground_acc=ground_acc, restoring=restoring)
+            return probe.state()
+
+        unit = np.eye(size)
+        zero = np.zeros(size)
+        interface = np.empty(size)
+        for j in range(size):
+            probe._set_state(unit[j])
+            interface[j] = probe.interface_displacement()
+        return LinearStep(
+            state=np.column_stack([after(unit[j], 0.0, 0.0) for j in range(size)]),
+            ground=after(zero, 1.0, 0.0),
+            restoring=after(zero, 0.0, 1.0),
+            interface=interface,
+        )
+
 
 class ChenRicles(_Integrator):
     """The CR algorithm (explicit displacement and velocity, acceleration from equilibrium)."""
@@ -175,6 +225,26 @@ class NewmarkOperatorSplitting(_Integrator):
     def command_state(self) -> FloatArray:
         """The predictor ``d~`` is what is imposed and measured."""
         return self._d_pred
+
+    def state(self) -> FloatArray:
+        """The state the next steps depend on: the predictor ``(d~, v~)``."""
+        return np.r_[self._d_pred, self._v_pred]
+
+    def _set_state(self, z: FloatArray) -> None:
+        n = self.equation.size
+        self._d_pred, self._v_pred = z[:n].copy(), z[n:].copy()
+
+    def linear_step(self) -> LinearStep:
+        """The map of the steps after the first (which solves for the initial acceleration).
+
+        Raises:
+            IntegrationError: Asked before the first step is completed.
+
+        """
+        if not self._started:
+            msg = 'the first Newmark step is not the linear map of the others: complete it first'
+            raise IntegrationError(msg)
+        return super().linear_step()
 
     def complete(self, *, ground_acc: float, restoring: float) -> None:
         """Correct step k with the force measured at the predictor, then predict step k + 1."""

@@ -43,14 +43,19 @@ class OpenSeesSetup(LoopSetup):
     integrator: str = 'cr'
     reference_from: str = 'loop'
 
-    def reference(self) -> ReferenceResponse:
+    def reference(self, *, whole_record: bool = True) -> ReferenceResponse:
         """The reference, from the loop (:meth:`LoopSetup.reference`) or from the model."""
         if self.reference_from != 'model':
-            return super().reference()
+            return super().reference(whole_record=whole_record)
         displacement, force = opensees_reference(
             self.model, ground_accel=self.ground.acceleration, rate_hz=self.rate_hz
         )
-        return ReferenceResponse(displacement=displacement, force=force, rate_hz=self.rate_hz)
+        return ReferenceResponse(
+            displacement=displacement,
+            force=force,
+            rate_hz=self.rate_hz,
+            simulation='by OpenSees (the model with its specimen)',
+        )
 
     @property
     def test_bed(self) -> Specimen:

@@ -19,6 +19,7 @@ explicit inertia cost, which is far below the RTHS errors.
 
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass
 from typing import Any
 
@@ -35,6 +36,8 @@ from rths_substructure.dynamics.ground_motion import GroundMotion
 from rths_substructure.dynamics.integrators import (
     ChenRicles,
     EquationOfMotion,
+    IntegrationError,
+    LinearStep,
     NewmarkOperatorSplitting,
     make_integrator,
 )
@@ -78,11 +81,15 @@ class LoopSetup:
         """A fresh numerical substructure at rest."""
         return NumericalSubstructure(self)
 
-    def reference(self) -> ReferenceResponse:
+    def reference(self, *, whole_record: bool = True) -> ReferenceResponse:
         """The reference: the same loop with a perfect transfer system and no compensator.
 
         Perfect: the displacement of step ``k`` is the desired of step ``k`` and the integrator
-        closes step ``k`` with its force, in either sampling convention.
+        closes step ``k`` with its force, in either sampling convention. With ``whole_record``
+        a linear loop (rths's integrator, a linear test bed of fixed stiffness) is simulated as
+        one linear recurrence after its first step, the same numbers as stepping it to
+        round-off; otherwise, and for a loop that is not linear, step by step. The response
+        says which (:attr:`ReferenceResponse.simulation`).
         """
         perfect = ActuatorSimulator(
             plant=discretise(IDEAL, rate_hz=self.rate_hz),
@@ -91,14 +98,111 @@ class LoopSetup:
             sampling='end_of_hold',
         )
         sub = self.substructure()
+        why = perfect.why_stepped(self.steps)
+        if not isinstance(sub, NumericalSubstructure):
+            why = 'OpenSees steps the numerical substructure'
         displacement = np.empty(self.steps)
         force = np.empty(self.steps)
-        for k in range(self.steps):
-            x = sub.desired()
-            m = perfect.step(x)
-            displacement[k], force[k] = m.displacement, m.force  # type: ignore[union-attr]
-            sub.advance(m.force)  # type: ignore[union-attr]
-        return ReferenceResponse(displacement=displacement, force=force, rate_hz=self.rate_hz)
+        if not whole_record or why or self.steps < 2:
+            for k in range(self.steps):
+                x = sub.desired()
+                m = perfect.step(x)
+                displacement[k], force[k] = m.displacement, m.force  # type: ignore[union-attr]
+                sub.advance(m.force)  # type: ignore[union-attr]
+            how = f'stepped ({why or "asked"})'
+            return ReferenceResponse(
+                displacement=displacement, force=force, rate_hz=self.rate_hz, simulation=how
+            )
+        assert isinstance(sub, NumericalSubstructure)
+        taps = _impulse_response(perfect)
+        x = sub.desired()  # step 0 stepped: Newmark's first step is not the map of the others
+        m = perfect.step(x)
+        displacement[0], force[0] = m.displacement, m.force  # type: ignore[union-attr]
+        sub.advance(m.force)  # type: ignore[union-attr]
+        rest = _linear_loop(sub.linear_step(), taps, start=sub.state(), first=x)
+        states = rest.run(self.ground.acceleration[1:])
+        displacement[1:], force[1:] = rest.outputs @ states.T
+        if not (np.all(np.isfinite(displacement)) and np.all(np.isfinite(force))):
+            bad = int(np.flatnonzero(~np.isfinite(displacement + force))[0])
+            msg = f'the numerical substructure became non-finite at step {bad}'
+            raise IntegrationError(msg)
+        return ReferenceResponse(
+            displacement=displacement,
+            force=force,
+            rate_hz=self.rate_hz,
+            simulation='whole record (a linear loop)',
+        )
+
+
+PROBE_STEPS = 16
+"""Steps of the perfect transfer system's impulse response probed (its response is shorter)."""
+PROBE_M = 2.0**-20
+"""The probe's command: within the velocity limit, and a power of two (its scaling is exact)."""
+
+
+def _impulse_response(perfect: ActuatorSimulator) -> FloatArray:
+    """``(2, taps)``: the perfect transfer system's displacement and force per unit command.
+
+    Probed on a copy at rest: a linear test bed seen through an ideal actuator is a short FIR
+    (the force's velocity and acceleration are backward differences of the displacement).
+    """
+    probe = copy.deepcopy(perfect)
+    series = probe.run(np.r_[PROBE_M, np.zeros(PROBE_STEPS - 1)])
+    if series.trip is not None:  # pragma: no cover - the probe is far inside the limits
+        msg = f'the perfect transfer system tripped on its probe: {series.trip.reason}'
+        raise IntegrationError(msg)
+    response = np.vstack([series.displacement, series.force]) / PROBE_M
+    taps = int(np.flatnonzero(np.any(response != 0.0, axis=0))[-1]) + 1
+    if taps > PROBE_STEPS // 2:  # pragma: no cover - an ideal actuator's response is 3 long
+        msg = f'the perfect transfer system responds for {taps} steps or more'
+        raise IntegrationError(msg)
+    return response[:, :taps]
+
+
+@dataclass(frozen=True, kw_only=True)
+class _LinearLoop:
+    """``w_{k+1} = transition w_k + ground a_g(k)``; (displacement, force) ``= outputs w_k``."""
+
+    transition: FloatArray
+    ground: FloatArray
+    outputs: FloatArray
+    start: FloatArray
+
+    def run(self, ground_acc: FloatArray) -> FloatArray:
+        """The state of every step, ``(steps, size)``."""
+        out = np.empty((ground_acc.size, self.start.size))
+        w = self.start
+        transition, ground = self.transition, self.ground
+        for k, a_g in enumerate(ground_acc.tolist()):
+            out[k] = w
+            w = transition @ w + ground * a_g
+        return out
+
+
+def _linear_loop(
+    step: LinearStep, taps: FloatArray, *, start: FloatArray, first: float
+) -> _LinearLoop:
+    """The integrator closed through the transfer system's FIR, from step 1 on.
+
+    The state is the integrator's ``z`` and the imposed displacements of the last
+    ``taps - 1`` steps (``first``, the step-0 one, and rest).
+    """
+    size, history = step.state.shape[0], taps.shape[1] - 1
+    c = step.interface
+    # the imposed displacement of the step and of the ones before it, from the state
+    imposed = np.zeros((taps.shape[1], size + history))
+    imposed[0, :size] = c
+    imposed[1:, size:] = np.eye(history)
+    outputs = taps @ imposed  # (displacement, force)
+    transition = np.zeros((size + history, size + history))
+    transition[:size, :] = np.outer(step.restoring, outputs[1])
+    transition[:size, :size] += step.state
+    if history:
+        transition[size, :size] = c
+        transition[size + 1 :, size:-1] = np.eye(history - 1)
+    ground = np.r_[step.ground, np.zeros(history)]
+    begin = np.r_[start, first, np.zeros(max(history - 1, 0))][: size + history]
+    return _LinearLoop(transition=transition, ground=ground, outputs=outputs, start=begin)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -165,6 +269,8 @@ class ReferenceResponse:
     displacement: FloatArray
     force: FloatArray
     rate_hz: float
+    simulation: str = ''
+    """How it was simulated: as a whole record, or stepped and why."""
 
     def band_hz(self) -> tuple[float, float]:
         """The band holding 99 % of the interface displacement's power (for Eq. 17)."""
@@ -199,6 +305,14 @@ class NumericalSubstructure:
     def desired(self) -> float:
         """The interface displacement to impose at the current step (m)."""
         return self._integrator.interface_displacement()
+
+    def state(self) -> FloatArray:
+        """The integrator's state (:meth:`ChenRicles.state`)."""
+        return self._integrator.state()
+
+    def linear_step(self) -> LinearStep:
+        """The integrator's step from the current one on as a linear map."""
+        return self._integrator.linear_step()
 
     def advance(self, force: float) -> float:
         """Close the current step with its measured force; return the next step's displacement.

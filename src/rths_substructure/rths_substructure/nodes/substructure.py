@@ -98,7 +98,13 @@ from rths_substructure.dynamics.integrators import IntegrationError
 from rths_substructure.dynamics.marths_frame import MarthsSubstructure
 from rths_substructure.dynamics.signals import SamplePlayer
 from rths_substructure.parameters import PARAMETERS
-from rths_substructure.plans import MarthsPlan, PartitionedPlan, SignalPlan, plan_test
+from rths_substructure.plans import (
+    MarthsPlan,
+    PartitionedPlan,
+    SignalPlan,
+    StructurePlan,
+    plan_test,
+)
 from rths_substructure.timing import LoopTiming
 
 SETTLE_S = 0.1
@@ -196,6 +202,8 @@ class SubstructureNode(Node):
             f'{self._plan.steps} steps at {self._rate_hz:g} Hz '
             f'({self._plan.steps / self._rate_hz:g} s), signal {self._plan.description}'
         )
+        if isinstance(self._plan, StructurePlan):
+            self.get_logger().info(f'reference simulated {self._plan.reference.simulation}')
 
     def run_info(self) -> dict[str, object]:
         """The run's description published before step 0."""
@@ -390,10 +398,11 @@ class SubstructureNode(Node):
         if self._realtime and self._timing.start is not None:
             wait_until(self._timing.due(step), spin_s=self._spin_s)
         self._sent_at = time.monotonic()
-        if planned is not None:
-            position = planned
-        else:
-            position = self._next_desired
+        position = planned if planned is not None else self._next_desired
+        sample = LoopSample(step=step, position=position)
+        self._desired_pub.publish(encode_loop_sample(sample, self._rate_hz))
+        self._timing.sent_at(step, self._sent_at)
+        if planned is None:  # for the record, after the loop's message
             reference = self._plan.reference  # type: ignore[union-attr]
             self._reference_pub.publish(  # type: ignore[union-attr]
                 encode_loop_sample(
@@ -405,9 +414,6 @@ class SubstructureNode(Node):
                     self._rate_hz,
                 )
             )
-        sample = LoopSample(step=step, position=position)
-        self._desired_pub.publish(encode_loop_sample(sample, self._rate_hz))
-        self._timing.sent_at(step, self._sent_at)
         if self._records_pub is not None and self._responses is not None:  # for the record
             self._records_pub.publish(
                 to_records_state(RecordsSample(step=step, values=self._responses()), self._rate_hz)
