@@ -21,6 +21,7 @@ from rths_compensator.design.fir_problem import (
     objective_value,
 )
 from rths_compensator.identification.model_files import read_model
+from rths_msgs_py.blas import BLAS_THREAD_SETTERS, one_blas_thread
 
 from helpers import ROOT
 
@@ -158,7 +159,7 @@ def _openblas_threads() -> list[int]:
     counts = []
     for path in paths:
         lib = ctypes.CDLL(path)
-        for get, _ in fir_problem.BLAS_THREAD_SETTERS:
+        for get, _ in BLAS_THREAD_SETTERS:
             if hasattr(lib, get):
                 counts.append(int(getattr(lib, get)()))
                 break
@@ -168,6 +169,6 @@ def _openblas_threads() -> list[int]:
 def test_the_design_runs_blas_on_one_thread_and_gives_the_count_back():
     before = _openblas_threads()
     assert before  # numpy's and scipy's wheels each carry one
-    with fir_problem.one_blas_thread():
+    with one_blas_thread():
         assert _openblas_threads() == [1] * len(before)
     assert _openblas_threads() == before

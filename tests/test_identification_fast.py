@@ -1,4 +1,4 @@
-"""The fast identification (tall-skinny QR, batched filtering, threads) against plain references.
+"""The fast identification (tall-skinny QR, batched filtering, processes) against plain references.
 
 The data: a few short records of Model #2 (4th order), discretised at 512 Hz and driven by
 low-passed noise, with 2 % white noise on the output; the records differ in length, so that
@@ -220,7 +220,7 @@ def test_identify_picks_as_the_plain_reference_does(
     assert result.best[0] >= 2  # the plant's resonance is there
 
 
-def test_threads_give_the_very_same_models(estimation: list[IoRecord]) -> None:
+def test_worker_processes_give_the_very_same_models(estimation: list[IoRecord]) -> None:
     starts = fit_all(estimation, max_na=MAX_ORDER, max_nb=MAX_ORDER)
     one = refine_all(estimation, starts, workers=1)
     two = refine_all(estimation, starts, workers=2)
@@ -229,7 +229,72 @@ def test_threads_give_the_very_same_models(estimation: list[IoRecord]) -> None:
         np.testing.assert_array_equal(coefficients(one[key]), coefficients(two[key]))
 
 
+FORKED_REFINEMENT = """
+import pickle, sys, threading
+from rths_compensator.identification.arx_fit import refine_all
+records, starts = pickle.load(sys.stdin.buffer)
+assert threading.active_count() == 1  # so the workers are forked
+sys.stdout.buffer.write(pickle.dumps(refine_all(records, starts, workers=2)))
+"""
+
+
+def test_workers_forked_from_a_script_without_a_main_guard_give_the_same_models(
+    estimation: list[IoRecord],
+) -> None:
+    """A process with no other thread forks its workers: a plain script needs no main guard."""
+    import pickle
+    import subprocess
+    import sys
+
+    starts = fit_all(estimation, max_na=3, max_nb=3)
+    done = subprocess.run(
+        [sys.executable, '-c', FORKED_REFINEMENT],
+        input=pickle.dumps((estimation, starts)),
+        capture_output=True,
+        check=True,
+        timeout=120,
+    )
+    forked = pickle.loads(done.stdout)  # noqa: S301 - the test's own subprocess wrote it
+    serial = refine_all(estimation, starts, workers=1)
+    assert list(forked) == list(serial) == sorted(starts)
+    for key in starts:
+        np.testing.assert_array_equal(coefficients(forked[key]), coefficients(serial[key]))
+
+
+def test_an_identification_started_is_the_identification(
+    estimation: list[IoRecord], validation: list[IoRecord]
+) -> None:
+    """Work done while the refinements run changes nothing of the result."""
+    settings = {'max_na': MAX_ORDER, 'max_nb': MAX_ORDER, 'estimator': 'steiglitz_mcbride'}
+    with arx_fit.Identification(estimation, validation, **settings) as pending:
+        meanwhile = identify(estimation, validation, **settings, workers=1)
+        started = pending.result()
+    assert started.best == meanwhile.best
+    assert started.winners == meanwhile.winners
+    np.testing.assert_array_equal(started.bic, meanwhile.bic)
+
+
+def test_an_identification_refuses_an_unknown_criterion_before_it_fits(
+    estimation: list[IoRecord], validation: list[IoRecord]
+) -> None:
+    with pytest.raises(IdentificationError, match='criterion: must be one of'):
+        arx_fit.Identification(estimation, validation, criterion='aic')
+
+
 def test_a_record_too_short_for_the_orders_is_refused(estimation: list[IoRecord]) -> None:
     short = IoRecord(u=estimation[0].u[:9], y=estimation[0].y[:9], rate_hz=RATE)
     with pytest.raises(IdentificationError, match='a record of 9 samples is too short'):
         fit_one([*estimation, short], na=4, nb=5)
+
+
+def test_a_daemonic_process_fits_on_its_own_and_any_other_asks_for_its_cores() -> None:
+    """A daemonic process (a pool's worker, a Dask worker's) may not start processes."""
+    import multiprocessing
+    import os
+
+    from rths_compensator.identification.worker_pool import worker_count
+
+    assert worker_count() == len(os.sched_getaffinity(0))
+    assert worker_count(3) == 3
+    with multiprocessing.get_context('spawn').Pool(1) as pool:
+        assert pool.apply(worker_count, (2,)) == 1

@@ -35,7 +35,7 @@ from __future__ import annotations
 import contextlib
 import functools
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from typing import Any, Literal, overload
 
@@ -43,6 +43,7 @@ import numpy as np
 import numpy.typing as npt
 
 from rths_msgs_py.arrays import BoolArray, ComplexArray, FloatArray
+from rths_msgs_py.blas import one_blas_thread
 from rths_msgs_py.errors import RthsError
 
 SCHEMES = ('ls', 'wls', 'mm')
@@ -368,49 +369,6 @@ _STATUS = {
     'MaxTime': 'user_limit',
 }
 """Clarabel's statuses by cvxpy's names; any other (a numerical failure) is ``solver error``."""
-
-BLAS_THREAD_SETTERS = (
-    ('scipy_openblas_get_num_threads64_', 'scipy_openblas_set_num_threads64_'),
-    ('scipy_openblas_get_num_threads', 'scipy_openblas_set_num_threads'),
-    ('openblas_get_num_threads64_', 'openblas_set_num_threads64_'),
-    ('openblas_get_num_threads', 'openblas_set_num_threads'),
-)
-"""OpenBLAS's thread count accessors, by build (numpy's and scipy's wheels, system ones)."""
-
-
-@contextlib.contextmanager
-def one_blas_thread() -> Iterator[None]:
-    """The process's OpenBLAS libraries on one thread for the duration, then as they were.
-
-    The design's matrices are a few hundred columns wide: more BLAS threads gain little on
-    them, and on a loaded machine they wait for each other, many times longer than one thread
-    takes. Found where threadpoolctl finds them (the shared libraries the process has loaded);
-    where there are none (or no ``/proc``), a no-op.
-    """
-    import ctypes
-
-    restore = []
-    try:
-        with open('/proc/self/maps', encoding='utf-8') as handle:
-            paths = {line.split()[-1] for line in handle if 'openblas' in line.lower()}
-    except OSError:
-        paths = set()
-    for path in sorted(paths):
-        try:
-            lib = ctypes.CDLL(path)
-        except OSError:
-            continue
-        for get, set_ in BLAS_THREAD_SETTERS:
-            if hasattr(lib, get) and hasattr(lib, set_):
-                before = int(getattr(lib, get)())
-                getattr(lib, set_)(1)
-                restore.append((getattr(lib, set_), before))
-                break
-    try:
-        yield
-    finally:
-        for set_, before in restore:
-            set_(before)
 
 
 @dataclass(frozen=True)

@@ -18,7 +18,7 @@ solution of every ``nb`` at once (a leading block of ``R``). A single fit (:func
 each Steiglitz-McBride refit) takes one step of iterative refinement where ``R`` is well
 conditioned, which gives back the digits that factorising leaf by leaf loses. Steiglitz-McBride
 filters all the records in one call per iteration, and the models' refinements, independent of
-one another, run side by side on threads (the filter and LAPACK release Python's lock). The
+one another, run side by side in processes, one per core (:func:`refine_all`). The
 default ``simulation`` criterion scores every model on each validation record through its
 frequency response (rFFT and Parseval); the ``prediction`` criterion scores all models with one
 matrix product. The model itself, with its B+*/B-* split (Eq. 3), is
@@ -27,10 +27,9 @@ matrix product. The model itself, with its B+*/B-* split (Eq. 3), is
 
 from __future__ import annotations
 
-import os
 from collections import Counter
 from collections.abc import Callable, Sequence
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -38,6 +37,7 @@ from numpy.lib.stride_tricks import as_strided, sliding_window_view
 from scipy.linalg import solve_triangular
 from scipy.linalg.lapack import dgeqrf, dtrcon
 
+from rths_compensator.identification.worker_pool import worker_count, worker_pool
 from rths_msgs_py.arrays import ComplexArray, FloatArray
 from rths_msgs_py.errors import RthsError
 from rths_msgs_py.models.arx import ArxModel
@@ -380,24 +380,80 @@ def refine_all(
     *,
     workers: int | None = None,
 ) -> dict[tuple[int, int], ArxModel]:
-    """:func:`steiglitz_mcbride` of every model, on ``workers`` threads (``None``: the cores).
+    """:func:`steiglitz_mcbride` of every model, on ``workers`` processes (``None``: the cores).
 
-    The refinements are independent and their heavy steps (the filter, LAPACK's QR) release
-    Python's lock, so they run side by side; each model's result is the same on any number of
-    threads.
+    See :class:`Refinement`, which this starts and waits for.
     """
-    count = len(os.sched_getaffinity(0)) if workers is None else workers
-    keys = sorted(models, key=lambda k: -(k[0] + k[1]))  # the largest (slowest) first
-    if count <= 1 or len(keys) <= 1:
-        return {k: steiglitz_mcbride(records, models[k]) for k in sorted(models)}
-    pool = ThreadPoolExecutor(max_workers=count)
-    try:
-        refined = dict(
-            zip(keys, pool.map(lambda k: steiglitz_mcbride(records, models[k]), keys), strict=True)
+    with Refinement(records, models, workers=workers) as refinement:
+        return refinement.result()
+
+
+class Refinement:
+    """:func:`steiglitz_mcbride` of every model, under way in other processes from its start.
+
+    The refinements are independent, so each of ``workers`` processes (``None``: one per core)
+    refines one model after another (the largest first) on its own copy of the records
+    (:func:`~rths_compensator.identification.worker_pool.worker_pool`), while the process that
+    started them goes on with other work until :meth:`result`. Each model's result is the same
+    to the bit on any number of processes. Leaving the ``with`` block (a stop, Ctrl-C) waits
+    for the refinements under way, not for the queued ones. With one worker, or one model, the
+    refinement runs at the start.
+    """
+
+    def __init__(
+        self,
+        records: list[IoRecord],
+        models: dict[tuple[int, int], ArxModel],
+        *,
+        workers: int | None = None,
+    ) -> None:
+        count = worker_count(workers)
+        self._order = sorted(models)
+        keys = sorted(models, key=lambda k: -(k[0] + k[1]))  # the largest (slowest) first
+        self._pool: ProcessPoolExecutor | None = None
+        self._done: dict[tuple[int, int], ArxModel] | None = None
+        if count <= 1 or len(keys) <= 1:
+            self._done = {k: steiglitz_mcbride(records, models[k]) for k in self._order}
+            return
+        import scipy.signal  # noqa: F401 - imported once here, not in every forked worker
+
+        self._pool = worker_pool(
+            min(count, len(keys)), initializer=_start_refining, initargs=(records,)
         )
-    finally:  # a stop (Ctrl-C) waits for the refinements under way, not for the queued ones
-        pool.shutdown(wait=True, cancel_futures=True)
-    return {k: refined[k] for k in sorted(models)}
+        self._futures = {k: self._pool.submit(_refine, models[k]) for k in keys}
+
+    def result(self) -> dict[tuple[int, int], ArxModel]:
+        """Every refined model, by ``(na, nb)``, once all are done."""
+        if self._done is None:
+            self._done = {k: self._futures[k].result() for k in self._order}
+            self.close()
+        return dict(self._done)
+
+    def close(self) -> None:
+        """Stop: the refinements under way finish, the queued ones are dropped."""
+        if self._pool is not None:
+            self._pool.shutdown(wait=True, cancel_futures=True)
+            self._pool = None
+
+    def __enter__(self) -> Refinement:
+        return self
+
+    def __exit__(self, *_exc: object) -> None:
+        self.close()
+
+
+_RECORDS: list[IoRecord] = []
+"""A refining process's records (:func:`_start_refining`)."""
+
+
+def _start_refining(records: list[IoRecord]) -> None:
+    """A refining process's start: its records."""
+    _RECORDS[:] = records
+
+
+def _refine(start: ArxModel) -> ArxModel:
+    """:func:`steiglitz_mcbride` of one model in a refining process."""
+    return steiglitz_mcbride(_RECORDS, start)
 
 
 def model_responses(models: list[ArxModel], length: int) -> ComplexArray:
@@ -502,26 +558,90 @@ def identify(
     """Fit every model, let each validation record pick by BIC, take the most frequent.
 
     ``estimator`` is ``arx`` (equation-error least squares, the paper's) or
-    ``steiglitz_mcbride`` (each ARX fit refined towards the output-error fit, on ``workers``
-    threads: see :func:`refine_all`).
+    ``steiglitz_mcbride`` (each ARX fit refined towards the output-error fit, in ``workers``
+    processes: see :class:`Refinement`). :class:`Identification` is the same, with other work
+    done while the refinements run.
     """
-    if not validation:
-        msg = 'identification: no validation records'
-        raise IdentificationError(msg)
-    if estimator not in ESTIMATORS:
-        msg = f'estimator: must be one of {", ".join(ESTIMATORS)}, got {estimator!r}'
-        raise IdentificationError(msg)
-    models = fit_all(estimation, max_na=max_na, max_nb=max_nb)
-    if estimator == 'steiglitz_mcbride':
-        models = refine_all(estimation, models, workers=workers)
-    bic = score_bic(models, validation, max_na=max_na, max_nb=max_nb, criterion=criterion)
-    winners = []
-    for s in range(bic.shape[0]):
-        na, nb = np.unravel_index(int(np.argmin(bic[s])), bic[s].shape)
-        winners.append((int(na) + 1, int(nb) + 1))
-    counts = Counter(winners)
-    best = min(counts, key=lambda k: (-counts[k], k[0] + k[1], k))  # ties: the smaller model
-    return IdentificationResult(models=models, bic=bic, winners=winners, best=best)
+    with Identification(
+        estimation,
+        validation,
+        max_na=max_na,
+        max_nb=max_nb,
+        criterion=criterion,
+        estimator=estimator,
+        workers=workers,
+    ) as pending:
+        return pending.result()
+
+
+class Identification:
+    """:func:`identify` started: the ARX fits made, their refinements under way.
+
+    Use it as a context manager; :meth:`result` waits for the refinements, then scores every
+    model on the validation records and selects. Arguments as :func:`identify`'s.
+
+    Raises:
+        IdentificationError: No records, an unknown estimator, a record too short.
+
+    """
+
+    def __init__(
+        self,
+        estimation: list[IoRecord],
+        validation: list[IoRecord],
+        *,
+        max_na: int = MAX_ORDER,
+        max_nb: int = MAX_ORDER,
+        criterion: str = 'simulation',
+        estimator: str = 'arx',
+        workers: int | None = None,
+    ) -> None:
+        if not validation:
+            msg = 'identification: no validation records'
+            raise IdentificationError(msg)
+        if estimator not in ESTIMATORS:
+            msg = f'estimator: must be one of {", ".join(ESTIMATORS)}, got {estimator!r}'
+            raise IdentificationError(msg)
+        if criterion not in CRITERIA:
+            msg = f'criterion: must be one of {", ".join(CRITERIA)}, got {criterion!r}'
+            raise IdentificationError(msg)
+        self._validation = validation
+        self._max_na, self._max_nb, self._criterion = max_na, max_nb, criterion
+        self._models = fit_all(estimation, max_na=max_na, max_nb=max_nb)
+        self._refinement = (
+            Refinement(estimation, self._models, workers=workers)
+            if estimator == 'steiglitz_mcbride'
+            else None
+        )
+
+    def result(self) -> IdentificationResult:
+        """Every model's BIC on every validation record, the winners and the identified model."""
+        models = self._models if self._refinement is None else self._refinement.result()
+        bic = score_bic(
+            models,
+            self._validation,
+            max_na=self._max_na,
+            max_nb=self._max_nb,
+            criterion=self._criterion,
+        )
+        winners = []
+        for s in range(bic.shape[0]):
+            na, nb = np.unravel_index(int(np.argmin(bic[s])), bic[s].shape)
+            winners.append((int(na) + 1, int(nb) + 1))
+        counts = Counter(winners)
+        best = min(counts, key=lambda k: (-counts[k], k[0] + k[1], k))  # ties: the smaller
+        return IdentificationResult(models=models, bic=bic, winners=winners, best=best)
+
+    def close(self) -> None:
+        """Stop the refinements (those under way finish)."""
+        if self._refinement is not None:
+            self._refinement.close()
+
+    def __enter__(self) -> Identification:
+        return self
+
+    def __exit__(self, *_exc: object) -> None:
+        self.close()
 
 
 def naive_fit_all(

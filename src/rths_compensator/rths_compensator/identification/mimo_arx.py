@@ -16,14 +16,13 @@ model-inverting compensator (the MIMO FIR) would have to invert.
 from __future__ import annotations
 
 import math
-import os
 from collections.abc import Sequence
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
 import numpy.typing as npt
 
+from rths_compensator.identification.worker_pool import worker_count, worker_pool
 from rths_msgs_py.arrays import ComplexArray, FloatArray
 from rths_msgs_py.errors import RthsError
 from rths_msgs_py.models.marths_plant import DiscreteStateSpace
@@ -247,6 +246,40 @@ def _refine(
     return a, b
 
 
+_Fit = tuple[float, FloatArray, tuple[FloatArray, ...]] | None
+_Records = tuple[Sequence[MimoRecord], Sequence[MimoRecord]]
+_RECORDS: list[_Records] = []
+"""A fitting process's (estimation, validation) records (:func:`_start_fitting`)."""
+
+
+def _start_fitting(records: _Records) -> None:
+    _RECORDS[:] = [records]
+
+
+def _scored_in_worker(job: tuple[int, int]) -> _Fit:
+    return _scored(*_RECORDS[0], job)
+
+
+def _scored(
+    estimation: Sequence[MimoRecord], validation: Sequence[MimoRecord], job: tuple[int, int]
+) -> _Fit:
+    """One output's refined fit of one order and its BIC (``None``: unstable)."""
+    output, order = job
+    rate, inputs = estimation[0].rate_hz, estimation[0].u.shape[1]
+    samples = sum(r.y.shape[0] for r in validation)
+    a, b = _refine(estimation, output, na=order, nb=order)
+    if np.any(np.abs(np.roots(a)) >= 1.0):
+        return None
+    row = MimoArxModel(a=(a,), b=(b,), rate_hz=rate)
+    error = np.concatenate([row.simulate(r.u)[:, 0] - r.y[:, output] for r in validation])
+    mse = float(np.mean(error * error))
+    return (
+        samples * math.log(max(mse, 1e-300)) + (order + inputs * order) * math.log(samples),
+        a,
+        b,
+    )
+
+
 def identify_mimo(
     estimation: Sequence[MimoRecord],
     validation: Sequence[MimoRecord],
@@ -288,31 +321,20 @@ def identify_mimo(
     a_rows: list[FloatArray] = []
     b_rows: list[tuple[FloatArray, ...]] = []
     orders: dict[int, tuple[int, int]] = {}
-    samples = sum(r.y.shape[0] for r in validation)
-
-    def scored(job: tuple[int, int]) -> tuple[float, FloatArray, tuple[FloatArray, ...]] | None:
-        """One output's refined fit of one order and its BIC (None: unstable)."""
-        output, order = job
-        a, b = _refine(estimation, output, na=order, nb=order)
-        if np.any(np.abs(np.roots(a)) >= 1.0):
-            return None
-        row = MimoArxModel(a=(a,), b=(b,), rate_hz=rate)
-        error = np.concatenate([row.simulate(r.u)[:, 0] - r.y[:, output] for r in validation])
-        mse = float(np.mean(error * error))
-        score = samples * math.log(max(mse, 1e-300)) + (order + shape[0] * order) * math.log(
-            samples
-        )
-        return score, a, b
-
-    # The fits are independent and their heavy steps (the filter, LAPACK's QR) release Python's
-    # lock: they run side by side on the cores, the largest first; each is the same on any
-    # number of threads.
+    # The fits are independent: they run side by side in one process per core, the largest
+    # first; each is the same on any number of processes.
     jobs = sorted(
         ((output, order) for output in range(shape[1]) for order in range(1, max_order + 1)),
         key=lambda job: -job[1],
     )
-    with ThreadPoolExecutor(max_workers=len(os.sched_getaffinity(0))) as pool:
-        fits = dict(zip(jobs, pool.map(scored, jobs), strict=True))
+    count = worker_count()
+    if count <= 1:
+        fits = {job: _scored(estimation, validation, job) for job in jobs}
+    else:
+        with worker_pool(
+            count, initializer=_start_fitting, initargs=((estimation, validation),)
+        ) as pool:
+            fits = dict(zip(jobs, pool.map(_scored_in_worker, jobs), strict=True))
     for output in range(shape[1]):
         best: tuple[float, FloatArray, tuple[FloatArray, ...], int] | None = None
         for order in range(1, max_order + 1):

@@ -28,9 +28,9 @@ from rths_compensator.identification.arx_fit import (
     CRITERIA,
     ESTIMATORS,
     MAX_ORDER,
+    Identification,
     IdentificationResult,
     IoRecord,
-    identify,
 )
 from rths_compensator.identification.continuous_fit import ContinuousFit, fit_all_pole
 from rths_compensator.metrics import FrequencyResponseEstimate, estimate_frequency_response_many
@@ -425,29 +425,35 @@ class Characterisation:
 
 
 def characterise(data: CampaignData, campaign: Campaign) -> Characterisation:
-    """Identify the ARX model by BIC and fit the 3- and 4-pole continuous models."""
-    result = identify(
+    """Identify the ARX model by BIC and fit the 3- and 4-pole continuous models.
+
+    The continuous fits are made while the ARX models' refinements run in other processes.
+    """
+    with Identification(
         data.estimation,
         data.validation,
         max_na=campaign.max_na,
         max_nb=campaign.max_nb,
         criterion=campaign.criterion,
         estimator=campaign.estimator,
-    )
-    rate = data.estimation[0].rate_hz
-    measured = estimate_frequency_response_many([(r.u, r.y) for r in data.estimation], rate_hz=rate)
-    fits = {
-        k: fit_all_pole(
-            measured.freqs_hz,
-            measured.response,
-            poles=k,
-            rate_hz=rate,
-            band_hz=campaign.fit_band_hz,
-            weights=measured.coherence,
-            sampling=data.sampling,
+    ) as pending:
+        rate = data.estimation[0].rate_hz
+        measured = estimate_frequency_response_many(
+            [(r.u, r.y) for r in data.estimation], rate_hz=rate
         )
-        for k in (3, 4)
-    }
+        fits = {
+            k: fit_all_pole(
+                measured.freqs_hz,
+                measured.response,
+                poles=k,
+                rate_hz=rate,
+                band_hz=campaign.fit_band_hz,
+                weights=measured.coherence,
+                sampling=data.sampling,
+            )
+            for k in (3, 4)
+        }
+        result = pending.result()
     model = result.model
     fit_pcts = []
     for rec in data.validation:

@@ -17,4 +17,7 @@ def progress_bar(total: int) -> Any:
     """
     from tqdm import tqdm
 
+    # No monitor thread (it only tunes the refresh of a bar that stalls): a process without
+    # threads of its own can fork its workers (identification's refinement does).
+    tqdm.monitor_interval = 0
     return tqdm(total=total, unit='test', file=sys.stderr, disable=None)  # off without a tty
