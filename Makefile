@@ -55,13 +55,14 @@ run: setup bytecode
 # spends part of its time waiting (discovery, a stop's grace), which the third worker fills
 # (docs/performance.md). The tests that share a module-scoped fixture (one graph run read by
 # several tests) stay on one worker (tests/conftest.py).
-# One BLAS (and Rust solver) thread per test process: the workers already fill the cores, and
-# a thread pool in each of them only takes turns with the other's.
+# One BLAS (and Rust solver) thread per test process, and no identification worker processes
+# (RTHS_WORKERS=1): the workers already fill the cores, and a pool in each of them only takes
+# turns with the others'.
 PYTEST_WORKERS := $(shell n=$$(nproc); echo $$(( n + (n + 1) / 2 )))
 PYTEST_PARALLEL ?= -n $(PYTEST_WORKERS) --dist loadgroup
 # PYTHONDONTWRITEBYTECODE empty: Python's default, so that pytest keeps its rewritten test
 # modules and a source edited since `make bytecode` is compiled once, not in every process.
-PYTEST_ENV := OPENBLAS_NUM_THREADS=1 RAYON_NUM_THREADS=1 PYTHONDONTWRITEBYTECODE=
+PYTEST_ENV := OPENBLAS_NUM_THREADS=1 RAYON_NUM_THREADS=1 RTHS_WORKERS=1 PYTHONDONTWRITEBYTECODE=
 
 test: setup bytecode
 	$(PYTEST_ENV) $(BIN)/python -m pytest $(PYTEST_PARALLEL)

@@ -266,7 +266,7 @@ def test_an_identification_started_is_the_identification(
 ) -> None:
     """Work done while the refinements run changes nothing of the result."""
     settings = {'max_na': MAX_ORDER, 'max_nb': MAX_ORDER, 'estimator': 'steiglitz_mcbride'}
-    with arx_fit.Identification(estimation, validation, **settings) as pending:
+    with arx_fit.Identification(estimation, validation, **settings, workers=2) as pending:
         meanwhile = identify(estimation, validation, **settings, workers=1)
         started = pending.result()
     assert started.best == meanwhile.best
@@ -287,14 +287,28 @@ def test_a_record_too_short_for_the_orders_is_refused(estimation: list[IoRecord]
         fit_one([*estimation, short], na=4, nb=5)
 
 
-def test_a_daemonic_process_fits_on_its_own_and_any_other_asks_for_its_cores() -> None:
+def test_the_worker_count_is_the_cores_or_rths_workers_and_one_in_a_daemonic_process(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
     """A daemonic process (a pool's worker, a Dask worker's) may not start processes."""
     import multiprocessing
     import os
 
-    from rths_compensator.identification.worker_pool import worker_count
+    from rths_compensator.identification.worker_pool import WorkerCountError, worker_count
 
+    monkeypatch.delenv('RTHS_WORKERS', raising=False)
     assert worker_count() == len(os.sched_getaffinity(0))
     assert worker_count(3) == 3
+    monkeypatch.setenv('RTHS_WORKERS', '5')
+    assert worker_count() == 5
+    assert worker_count(2) == 2  # asked for by the caller
+    for bad in ('0', 'two', '1.5'):
+        monkeypatch.setenv('RTHS_WORKERS', bad)
+        with pytest.raises(
+            WorkerCountError,
+            match=f"RTHS_WORKERS: must be a whole number of at least 1, got '{bad}'",
+        ):
+            worker_count()
+    monkeypatch.delenv('RTHS_WORKERS')
     with multiprocessing.get_context('spawn').Pool(1) as pool:
         assert pool.apply(worker_count, (2,)) == 1

@@ -640,6 +640,19 @@ def test_the_mimo_arx_model_of_noiseless_data_is_the_plant():
     assert any(z.real < -1.0 and abs(z.imag) < 1e-6 for z in model.transmission_zeros())
 
 
+def test_mimo_fits_in_worker_processes_are_the_fits_in_this_one(monkeypatch):
+    from rths_compensator.identification.mimo_arx import identify_mimo
+
+    records = _clean_records(3, 1.0)
+    monkeypatch.setenv('RTHS_WORKERS', '1')
+    alone = identify_mimo(records[:2], records[2:], max_order=3)
+    monkeypatch.setenv('RTHS_WORKERS', '2')
+    shared = identify_mimo(records[:2], records[2:], max_order=3)
+    assert alone[1] == shared[1]
+    for ours, theirs in zip((*alone[0].a, *alone[0].b), (*shared[0].a, *shared[0].b), strict=True):
+        np.testing.assert_array_equal(ours, theirs)
+
+
 def test_a_loaded_channel_is_its_entry_plus_the_others_coupling_moved_with_it():
     """``loaded_channel(i, moves)``: ``P_ii + sum_j moves_j P_ij`` over output i's denominator,
     to 1e-12 on the unit circle; moves of another length, or not 1 at the channel, refused."""

@@ -24,6 +24,7 @@ import numpy.typing as npt
 
 from rths_compensator.identification.worker_pool import worker_count, worker_pool
 from rths_msgs_py.arrays import ComplexArray, FloatArray
+from rths_msgs_py.blas import one_blas_thread
 from rths_msgs_py.errors import RthsError
 from rths_msgs_py.models.marths_plant import DiscreteStateSpace
 
@@ -329,7 +330,8 @@ def identify_mimo(
     )
     count = worker_count()
     if count <= 1:
-        fits = {job: _scored(estimation, validation, job) for job in jobs}
+        with one_blas_thread():  # as in a worker: the QR's last bits depend on the threads
+            fits = {job: _scored(estimation, validation, job) for job in jobs}
     else:
         with worker_pool(
             count, initializer=_start_fitting, initargs=((estimation, validation),)

@@ -15,17 +15,42 @@ from concurrent.futures import ProcessPoolExecutor
 from typing import Any
 
 from rths_msgs_py.blas import limit_blas_threads
+from rths_msgs_py.errors import RthsError
+
+WORKERS_ENV = 'RTHS_WORKERS'
+"""The environment variable that caps the workers (``1``: none; a lab computer running a test,
+a test suite that runs its tests side by side)."""
+
+
+class WorkerCountError(RthsError, ValueError):
+    """A worker count that is not a whole number of at least one; the message names it."""
 
 
 def worker_count(requested: int | None = None) -> int:
-    """``requested`` workers (``None``: one per core this process may run on).
+    """``requested`` workers (``None``: :data:`WORKERS_ENV`, or one per core this may run on).
 
     One, that is none besides this process, in a daemonic process (a Dask worker's, a pool's
     of the standard library before Python 3.9), which may not start processes.
+
+    Raises:
+        WorkerCountError: :data:`WORKERS_ENV` is not a whole number of at least 1.
+
     """
     if multiprocessing.current_process().daemon:
         return 1
-    return len(os.sched_getaffinity(0)) if requested is None else requested
+    if requested is not None:
+        return requested
+    given = os.environ.get(WORKERS_ENV, '').strip()
+    if not given:
+        return len(os.sched_getaffinity(0))
+    try:
+        count = int(given)
+    except ValueError:
+        count = 0
+    if count < 1:
+        msg = f'{WORKERS_ENV}: must be a whole number of at least 1, got {given!r}'
+        raise WorkerCountError(msg)
+    return count
 
 
 def worker_pool(

@@ -53,10 +53,10 @@ def _bench_case(
     result = identify(est, val, **settings)
     fast = time.perf_counter() - start
     refined = settings.get('estimator') == 'steiglitz_mcbride'
-    if refined:  # the refinements run on threads: once more on one
+    if refined:  # the refinements run in a process per core: once more in this one alone
         start = time.perf_counter()
         identify(est, val, **settings, workers=1)
-        one_thread = time.perf_counter() - start
+        one_process = time.perf_counter() - start
     max_na, max_nb = settings['max_na'], settings['max_nb']
     spread = sorted(result.models)[:: 7 if max_na < 10 else 8]  # across both orders
     start = time.perf_counter()
@@ -69,8 +69,8 @@ def _bench_case(
     print(f'  {title}:')
     print(f'    {"rths":<36}{fast:8.1f} s = {fast / lstsq:.0f} lstsq')
     if refined:
-        print(f'    {"rths on one thread":<36}{one_thread:8.1f} s')
-        figures[f'{prefix}one_thread_s'] = one_thread
+        print(f'    {"rths in one process":<36}{one_process:8.1f} s')
+        figures[f'{prefix}one_process_s'] = one_process
     print(f'    {f"one lstsq of ({max_na}, {max_nb})":<36}{lstsq:8.2f} s')
     print(
         f'    {"naive lstsq + lfilter per model":<36}{naive_s:8.1f} s (fits {naive_fit:.1f} s '
@@ -91,7 +91,7 @@ def bench_identify(
 
     The campaign's 10 identification and 72 validation tests of 20 s (1 um sensor noise),
     identified twice: as the main job does it (``rths identify``: the file's orders 1..8,
-    Steiglitz-McBride, BIC on the simulation error), on all the cores and on one thread, and as
+    Steiglitz-McBride, BIC on the simulation error), on all the cores and in one process, and as
     the paper does (841 ARX models, orders 1..29; ``model_out`` gets that model, for
     ``rths bench sweep``). Beside each, measured in the same run: one least-squares solve of
     the largest order (``numpy.linalg.lstsq`` on all the stacked regressors), and the naive
