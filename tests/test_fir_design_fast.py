@@ -4,7 +4,6 @@ Clarabel wherever the dense method gives up."""
 
 from __future__ import annotations
 
-import ctypes
 from dataclasses import replace
 
 import cvxpy as cp
@@ -21,7 +20,7 @@ from rths_compensator.design.fir_problem import (
     objective_value,
 )
 from rths_compensator.identification.model_files import read_model
-from rths_msgs_py.blas import BLAS_THREAD_SETTERS, one_blas_thread
+from rths_msgs_py.blas import blas_threads, limit_blas_threads, one_blas_thread
 
 from helpers import ROOT
 
@@ -152,23 +151,14 @@ def test_nesterov_todd_scaling_and_the_step_to_the_cones_boundary():
     assert fir_problem.soc_step(s, np.tile([1.0, 0.0, 0.0], (50, 1))) == np.inf
 
 
-def _openblas_threads() -> list[int]:
-    """The thread counts of the OpenBLAS libraries the process has loaded."""
-    with open('/proc/self/maps', encoding='utf-8') as handle:
-        paths = sorted({line.split()[-1] for line in handle if 'openblas' in line.lower()})
-    counts = []
-    for path in paths:
-        lib = ctypes.CDLL(path)
-        for get, _ in BLAS_THREAD_SETTERS:
-            if hasattr(lib, get):
-                counts.append(int(getattr(lib, get)()))
-                break
-    return counts
-
-
 def test_the_design_runs_blas_on_one_thread_and_gives_the_count_back():
-    before = _openblas_threads()
-    assert before  # numpy's and scipy's wheels each carry one
-    with one_blas_thread():
-        assert _openblas_threads() == [1] * len(before)
-    assert _openblas_threads() == before
+    back = limit_blas_threads(2)  # the suite runs on one: start from two
+    try:
+        before = blas_threads()
+        assert before  # numpy's and scipy's wheels each carry one
+        assert max(before) == 2  # (one started on one thread may not go above it)
+        with one_blas_thread():
+            assert blas_threads() == [1] * len(before)
+        assert blas_threads() == before
+    finally:
+        back()

@@ -239,16 +239,19 @@ sys.stdout.buffer.write(pickle.dumps(refine_all(records, starts, workers=2)))
 
 
 def test_workers_forked_from_a_script_without_a_main_guard_give_the_same_models(
-    estimation: list[IoRecord],
+    estimation: list[IoRecord], tmp_path
 ) -> None:
-    """A process with no other thread forks its workers: a plain script needs no main guard."""
+    """A process with no other thread forks its workers: a plain script needs no main guard
+    (spawned workers would import the script again, and fail on its top level)."""
     import pickle
     import subprocess
     import sys
 
+    script = tmp_path / 'refine.py'
+    script.write_text(FORKED_REFINEMENT)
     starts = fit_all(estimation, max_na=3, max_nb=3)
     done = subprocess.run(
-        [sys.executable, '-c', FORKED_REFINEMENT],
+        [sys.executable, str(script)],
         input=pickle.dumps((estimation, starts)),
         capture_output=True,
         check=True,
@@ -259,6 +262,30 @@ def test_workers_forked_from_a_script_without_a_main_guard_give_the_same_models(
     assert list(forked) == list(serial) == sorted(starts)
     for key in starts:
         np.testing.assert_array_equal(coefficients(forked[key]), coefficients(serial[key]))
+
+
+def test_a_worker_runs_blas_on_one_thread_ignores_ctrl_c_and_ends_on_sigterm(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    import signal
+
+    from rths_compensator.identification.worker_pool import worker_pool
+    from rths_msgs_py.blas import blas_threads, limit_blas_threads
+
+    monkeypatch.setenv('OPENBLAS_NUM_THREADS', '2')  # a spawned worker's BLAS starts on two
+    back = limit_blas_threads(2)
+    try:
+        before = blas_threads()
+        # numpy (and its BLAS) imported in the worker before it starts, as its records bring it
+        with worker_pool(1, initializer=np.zeros, initargs=(1,)) as pool:
+            threads = pool.submit(blas_threads).result()
+            assert threads
+            assert threads == [1] * len(threads)
+            assert pool.submit(signal.getsignal, signal.SIGINT).result() == signal.SIG_IGN
+            assert pool.submit(signal.getsignal, signal.SIGTERM).result() == signal.SIG_DFL
+        assert blas_threads() == before  # this process's own unchanged
+    finally:
+        back()
 
 
 def test_an_identification_started_is_the_identification(

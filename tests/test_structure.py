@@ -298,6 +298,40 @@ def test_the_reference_as_one_linear_recurrence_is_the_stepped_loop_to_round_off
     assert np.max(np.abs(stepped.displacement)) == pytest.approx(0.0145, rel=0.05)
 
 
+@pytest.mark.parametrize('where', [100, 2999])
+def test_the_reference_stops_at_the_step_the_stepped_loop_stops_at(where):
+    """A ground acceleration that is not finite stops either way at its own step (the last one
+    included)."""
+    from rths_substructure.dynamics.integrators import IntegrationError
+
+    setup = load_experiment(CONFIG / 'rths_elcentro.yaml').plan.setup
+    ground = setup.ground.acceleration[:3000].copy()
+    ground[where] = np.nan
+    broken = dataclasses.replace(
+        setup, ground=dataclasses.replace(setup.ground, acceleration=ground)
+    )
+    for whole_record in (False, True):
+        with pytest.raises(IntegrationError, match=f'non-finite at step {where}$'):
+            broken.reference(whole_record=whole_record)
+    single = dataclasses.replace(
+        setup, ground=dataclasses.replace(setup.ground, acceleration=ground[:1])
+    )
+    assert single.reference().simulation == 'stepped (a record of fewer than two steps)'
+
+
+def test_the_perfect_transfer_system_follows_beyond_the_actuators_velocity_limit():
+    setup = load_experiment(CONFIG / 'rths_elcentro.yaml').plan.setup
+    strong = dataclasses.replace(
+        setup,
+        ground=dataclasses.replace(setup.ground, acceleration=100 * setup.ground.acceleration),
+    )
+    stepped, whole = strong.reference(whole_record=False), strong.reference()
+    assert np.max(np.abs(np.diff(stepped.displacement))) * 1024.0 > 5.0  # beyond 5 m/s
+    assert np.max(np.abs(whole.displacement - stepped.displacement)) <= 1e-12 * np.max(
+        np.abs(stepped.displacement)
+    )
+
+
 def test_the_reference_of_a_hysteretic_test_bed_is_stepped_and_says_so():
     from rths_msgs_py.models.specimen import BoucWen
 

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import contextlib
 from collections.abc import Callable, Iterator
+from typing import Any
 
 BLAS_THREAD_SETTERS = (
     ('scipy_openblas_get_num_threads64_', 'scipy_openblas_set_num_threads64_'),
@@ -18,16 +19,16 @@ BLAS_THREAD_SETTERS = (
 """OpenBLAS's thread count accessors, by build (numpy's and scipy's wheels, system ones)."""
 
 
-def limit_blas_threads(count: int = 1) -> Callable[[], None]:
-    """Every loaded OpenBLAS on ``count`` threads; returns what sets them back as they were."""
+def _accessors() -> list[tuple[Any, Any]]:
+    """Every loaded OpenBLAS's ``(get, set)`` thread count functions, by library path."""
     import ctypes
 
-    restore = []
     try:
         with open('/proc/self/maps', encoding='utf-8') as handle:
             paths = {line.split()[-1] for line in handle if 'openblas' in line.lower()}
     except OSError:
         paths = set()
+    found = []
     for path in sorted(paths):
         try:
             lib = ctypes.CDLL(path)
@@ -35,14 +36,26 @@ def limit_blas_threads(count: int = 1) -> Callable[[], None]:
             continue
         for get, set_ in BLAS_THREAD_SETTERS:
             if hasattr(lib, get) and hasattr(lib, set_):
-                before = int(getattr(lib, get)())
-                getattr(lib, set_)(count)
-                restore.append((getattr(lib, set_), before))
+                found.append((getattr(lib, get), getattr(lib, set_)))
                 break
+    return found
+
+
+def blas_threads() -> list[int]:
+    """The thread count of every loaded OpenBLAS, by library path."""
+    return [int(get()) for get, _ in _accessors()]
+
+
+def limit_blas_threads(count: int = 1) -> Callable[[], None]:
+    """Every loaded OpenBLAS on ``count`` threads; returns what sets them back as they were."""
+    restore = []
+    for get, set_ in _accessors():
+        restore.append((set_, int(get())))
+        set_(count)
 
     def back() -> None:
-        for setter, before in restore:
-            setter(before)
+        for set_, before in restore:
+            set_(before)
 
     return back
 

@@ -420,7 +420,11 @@ class Refinement:
         self._pool = worker_pool(
             min(count, len(keys)), initializer=_start_refining, initargs=(records,)
         )
-        self._futures = {k: self._pool.submit(_refine, models[k]) for k in keys}
+        try:
+            self._futures = {k: self._pool.submit(_refine, models[k]) for k in keys}
+        except BaseException:  # a worker that could not start, Ctrl-C: no pool left behind
+            self.close()
+            raise
 
     def result(self) -> dict[tuple[int, int], ArxModel]:
         """Every refined model, by ``(na, nb)``, once all are done."""

@@ -333,10 +333,11 @@ def identify_mimo(
         with one_blas_thread():  # as in a worker: the QR's last bits depend on the threads
             fits = {job: _scored(estimation, validation, job) for job in jobs}
     else:
-        with worker_pool(
-            count, initializer=_start_fitting, initargs=((estimation, validation),)
-        ) as pool:
+        pool = worker_pool(count, initializer=_start_fitting, initargs=((estimation, validation),))
+        try:
             fits = dict(zip(jobs, pool.map(_scored_in_worker, jobs), strict=True))
+        finally:  # a stop (Ctrl-C) waits for the fits under way, not for the queued ones
+            pool.shutdown(wait=True, cancel_futures=True)
     for output in range(shape[1]):
         best: tuple[float, FloatArray, tuple[FloatArray, ...], int] | None = None
         for order in range(1, max_order + 1):

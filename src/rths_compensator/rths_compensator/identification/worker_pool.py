@@ -58,12 +58,14 @@ def worker_pool(
 ) -> ProcessPoolExecutor:
     """``workers`` processes, each started by ``initializer(*initargs)``.
 
-    Forked where this process runs no other thread: at once, sharing what this process has
-    imported and computed, and a script that calls it needs no main guard. Spawned where it
-    does (a node, a test runner, a progress bar's monitor): a forked child would inherit those
-    threads' locks in whatever state they were in. The workers run BLAS on one thread each and
-    ignore Ctrl-C; the process that started them stops them (``shutdown(cancel_futures=True)``
-    lets the fits under way end).
+    Forked where this process runs no other Python thread: at once, sharing what this process
+    has imported and computed, and a script that calls it needs no main guard. Spawned where
+    it does (a node, a test runner, a progress bar's monitor): a forked child would inherit
+    those threads' locks in whatever state they were in (and a script must then call it under
+    ``if __name__ == '__main__':``, as spawning requires). Native threads a library started
+    (a BLAS or a solver's pool) are not counted: the workers never call them. The workers run
+    BLAS on one thread each, ignore Ctrl-C and end on SIGTERM; the process that started them
+    stops them (``shutdown(cancel_futures=True)`` lets the fits under way end).
     """
     method = 'fork' if threading.active_count() == 1 else 'spawn'
     return ProcessPoolExecutor(
@@ -76,5 +78,6 @@ def worker_pool(
 
 def _start_worker(initializer: Callable[..., None], initargs: tuple[Any, ...]) -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)  # not a forked caller's handler: it ends
     limit_blas_threads(1)  # one process per core already: more threads would wait for each other
     initializer(*initargs)

@@ -26,7 +26,7 @@ from typing import Any
 import numpy as np
 from scipy.linalg import expm
 
-from rths_actuator_sim.limits import ActuatorLimits
+from rths_actuator_sim.limits import ActuatorLimits, Trip
 from rths_actuator_sim.simulator import ActuatorSimulator
 from rths_msgs_py.arrays import FloatArray
 from rths_msgs_py.models.plants import IDEAL, discretise
@@ -43,7 +43,7 @@ from rths_substructure.dynamics.integrators import (
 )
 from rths_substructure.dynamics.signals import occupied_band
 
-REFERENCE_LIMITS = ActuatorLimits(stroke_m=1e9, force_n=1e18)
+REFERENCE_LIMITS = ActuatorLimits(stroke_m=1e9, force_n=1e18, velocity_m_s=1e18)
 """A perfect transfer system has no interlock."""
 
 
@@ -101,14 +101,18 @@ class LoopSetup:
         why = perfect.why_stepped(self.steps)
         if not isinstance(sub, NumericalSubstructure):
             why = 'OpenSees steps the numerical substructure'
+        elif self.steps < 2:
+            why = 'a record of fewer than two steps'
         displacement = np.empty(self.steps)
         force = np.empty(self.steps)
-        if not whole_record or why or self.steps < 2:
+        if not whole_record or why:
             for k in range(self.steps):
-                x = sub.desired()
-                m = perfect.step(x)
-                displacement[k], force[k] = m.displacement, m.force  # type: ignore[union-attr]
-                sub.advance(m.force)  # type: ignore[union-attr]
+                m = perfect.step(sub.desired())
+                if isinstance(m, Trip):  # only a command that is not finite trips it
+                    msg = f'the reference loop stopped at step {k}: {m.reason}'
+                    raise IntegrationError(msg)
+                displacement[k], force[k] = m.displacement, m.force
+                sub.advance(m.force)
             how = f'stepped ({why or "asked"})'
             return ReferenceResponse(
                 displacement=displacement, force=force, rate_hz=self.rate_hz, simulation=how
@@ -117,14 +121,22 @@ class LoopSetup:
         taps = _impulse_response(perfect)
         x = sub.desired()  # step 0 stepped: Newmark's first step is not the map of the others
         m = perfect.step(x)
-        displacement[0], force[0] = m.displacement, m.force  # type: ignore[union-attr]
-        sub.advance(m.force)  # type: ignore[union-attr]
+        if isinstance(m, Trip):
+            msg = f'the reference loop stopped at step 0: {m.reason}'
+            raise IntegrationError(msg)
+        displacement[0], force[0] = m.displacement, m.force
+        sub.advance(m.force)
         rest = _linear_loop(sub.linear_step(), taps, start=sub.state(), first=x)
-        states = rest.run(self.ground.acceleration[1:])
-        displacement[1:], force[1:] = rest.outputs @ states.T
-        if not (np.all(np.isfinite(displacement)) and np.all(np.isfinite(force))):
-            bad = int(np.flatnonzero(~np.isfinite(displacement + force))[0])
-            msg = f'the numerical substructure became non-finite at step {bad}'
+        ground = self.ground.acceleration
+        with np.errstate(over='ignore', invalid='ignore'):
+            states = rest.run(ground[1:])  # states[j] is step j + 1's
+            displacement[1:], force[1:] = rest.outputs @ states.T
+        # the step the stepped loop stops at: the first whose state or acceleration is not finite
+        broken = ~np.isfinite(states).all(axis=1) | ~np.isfinite(ground[1:])
+        if broken.any():
+            msg = (
+                f'the numerical substructure became non-finite at step {int(np.argmax(broken)) + 1}'
+            )
             raise IntegrationError(msg)
         return ReferenceResponse(
             displacement=displacement,
