@@ -15,7 +15,6 @@ from dataclasses import dataclass
 
 import numpy as np
 import numpy.typing as npt
-from scipy.optimize import least_squares
 
 from rths_msgs_py.arrays import ComplexArray, FloatArray
 from rths_msgs_py.errors import RthsError
@@ -147,6 +146,8 @@ def fit_all_pole(
             delay than the plant's end-of-hold response).
 
     """
+    from scipy.optimize import least_squares  # here: imported while the ARX fits refine
+
     if poles not in (3, 4):
         msg = f'poles: only 3 or 4 poles are supported (Table 3), got {poles}'
         raise FitError(msg)

@@ -35,7 +35,7 @@ from rths_substructure.experiment.command_limits import derived_command_limits
 from rths_substructure.experiment.in_process import LoopRecord, run_structure, run_tracking
 from rths_substructure.parameters import PARAMETERS as SUBSTRUCTURE_PARAMETERS
 from rths_substructure.plans import MarthsPlan, SignalPlan, TestPlan, plan_test
-from rths_substructure.recording.bag import RECORDER_PARAMETERS
+from rths_substructure.recording.parameters import RECORDER_PARAMETERS
 
 
 def node_parameters() -> dict[str, tuple[ParameterSpec, ...]]:

@@ -48,12 +48,8 @@ from rths_msgs_py.runtime.ros import (
 from rths_msgs_py.status import write_status
 from rths_substructure.live.config import LiveConfig, LiveError
 from rths_substructure.live.view import LiveView
-from rths_substructure.recording.bag import (
-    RECORDER_PARAMETERS,
-    TYPESTORE,
-    BagWriterThread,
-    StringMessage,
-)
+from rths_substructure.recording.bag import TYPESTORE, BagWriterThread, StringMessage
+from rths_substructure.recording.parameters import RECORDER_PARAMETERS
 
 MSG_CLASSES = {
     'sensor_msgs/msg/JointState': JointState,

@@ -26,10 +26,9 @@ from rosbags.typesys import Stores, get_typestore
 
 from rths_msgs_py.contract import RECORDED_LOOP_TOPICS, TOPIC_TYPES
 from rths_msgs_py.errors import RthsError
-from rths_msgs_py.params import ParameterSpec
-from rths_msgs_py.status import STATUS_FILE
+from rths_substructure.recording.parameters import STORAGE_NAMES
 
-STORAGES = {'mcap': StoragePlugin.MCAP, 'sqlite3': StoragePlugin.SQLITE3}
+STORAGES = dict(zip(STORAGE_NAMES, (StoragePlugin.MCAP, StoragePlugin.SQLITE3), strict=True))
 TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
 
 
@@ -43,67 +42,6 @@ _INFINITE = _QosTime(sec=0x7FFFFFFF, nsec=0xFFFFFFFF)
 
 FLUSH_INTERVAL_S = 0.25
 """How often the recorder puts what it wrote on disk: the most a killed recorder loses."""
-
-RECORDER_PARAMETERS: tuple[ParameterSpec, ...] = (
-    ParameterSpec(
-        name='output',
-        default='',
-        description='Bag folder to create (must not exist).',
-        read_only=True,
-    ),
-    ParameterSpec(
-        name='storage',
-        default='mcap',
-        description='rosbag2 storage plugin.',
-        read_only=True,
-        choices=tuple(STORAGES),
-    ),
-    ParameterSpec(
-        name='stop_on_finish',
-        default=True,
-        description='Close the bag and exit when the run has finished or aborted.',
-        read_only=True,
-    ),
-    ParameterSpec(
-        name='drain_timeout_s',
-        default=10.0,
-        description=(
-            'After the run ends, how long to wait for outstanding loop messages (s); the bag '
-            'closes as soon as every loop topic is complete.'
-        ),
-        min_value=0.0,
-    ),
-    ParameterSpec(
-        name='live',
-        default=False,
-        description=(
-            'Also serve every recorded topic live over the Foxglove WebSocket protocol '
-            '(foxglove-sdk; open ws://localhost:8765 in Foxglove), with the derived '
-            '/rths/live/delay (Eq. 17 over a moving window) and /rths/live/status; a slow or '
-            'absent viewer only misses messages, the bag never does; if the port is taken the '
-            'recorder warns once and records without the view (rths run --live).'
-        ),
-        read_only=True,
-    ),
-    ParameterSpec(
-        name='live_port',
-        default=8765,
-        description='TCP port of the live view (0: any free port, logged by the recorder).',
-        read_only=True,
-        min_value=0,
-        max_value=65535,
-    ),
-    ParameterSpec(
-        name='live_host',
-        default='127.0.0.1',
-        description=(
-            'Address the live view listens on: 127.0.0.1 serves this computer only; 0.0.0.0 '
-            'serves every network the computer is on (unauthenticated).'
-        ),
-        read_only=True,
-    ),
-    STATUS_FILE,
-)
 
 
 class RecorderError(RthsError, ValueError):
