@@ -571,8 +571,11 @@ def test_ctrl_c_stops_every_process_and_closes_the_bag(tmp_path, sig, times, com
     assert (out / 'report.md').is_file()
     assert 'Traceback' not in stderr
     meta = yaml.safe_load((out / 'bag' / 'metadata.yaml').read_text())
-    assert meta['rosbag2_bagfile_information']['message_count'] > 1000
     analysis = json.loads((out / 'analysis.json').read_text())
+    # stopped midway (2 s into the loop, however fast the suite's load lets it step), and the
+    # bag holds every step run, its three loop messages each
+    assert analysis['steps_run'] >= 100
+    assert meta['rosbag2_bagfile_information']['message_count'] >= 3 * analysis['steps_run']
     assert analysis['outcome'] == 'interrupted'
     assert analysis['segments'][0]['lost_steps'] == 0
     assert analysis['segments'][0]['deadline_misses'] is None  # lock-step: no deadlines
