@@ -277,7 +277,7 @@ def test_a_worker_runs_blas_on_one_thread_ignores_ctrl_c_and_ends_on_sigterm(
     try:
         before = blas_threads()
         # numpy (and its BLAS) imported in the worker before it starts, as its records bring it
-        with worker_pool(1, initializer=np.zeros, initargs=(1,)) as pool:
+        with worker_pool(1, shared=np.zeros(1)) as pool:
             threads = pool.submit(blas_threads).result()
             assert threads
             assert threads == [1] * len(threads)

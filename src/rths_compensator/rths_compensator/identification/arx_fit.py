@@ -37,7 +37,7 @@ from numpy.lib.stride_tricks import as_strided, sliding_window_view
 from scipy.linalg import solve_triangular
 from scipy.linalg.lapack import dgeqrf, dtrcon
 
-from rths_compensator.identification.worker_pool import worker_count, worker_pool
+from rths_compensator.identification.worker_pool import shared_data, worker_count, worker_pool
 from rths_msgs_py.arrays import ComplexArray, FloatArray
 from rths_msgs_py.errors import RthsError
 from rths_msgs_py.models.arx import ArxModel
@@ -417,9 +417,7 @@ class Refinement:
             return
         import scipy.signal  # noqa: F401 - imported once here, not in every forked worker
 
-        self._pool = worker_pool(
-            min(count, len(keys)), initializer=_start_refining, initargs=(records,)
-        )
+        self._pool = worker_pool(min(count, len(keys)), shared=records)
         try:
             self._futures = {k: self._pool.submit(_refine, models[k]) for k in keys}
         except BaseException:  # a worker that could not start, Ctrl-C: no pool left behind
@@ -446,18 +444,9 @@ class Refinement:
         self.close()
 
 
-_RECORDS: list[IoRecord] = []
-"""A refining process's records (:func:`_start_refining`)."""
-
-
-def _start_refining(records: list[IoRecord]) -> None:
-    """A refining process's start: its records."""
-    _RECORDS[:] = records
-
-
 def _refine(start: ArxModel) -> ArxModel:
     """:func:`steiglitz_mcbride` of one model in a refining process."""
-    return steiglitz_mcbride(_RECORDS, start)
+    return steiglitz_mcbride(shared_data(), start)
 
 
 def model_responses(models: list[ArxModel], length: int) -> ComplexArray:

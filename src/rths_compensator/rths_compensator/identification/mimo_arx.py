@@ -22,7 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
-from rths_compensator.identification.worker_pool import worker_count, worker_pool
+from rths_compensator.identification.worker_pool import shared_data, worker_count, worker_pool
 from rths_msgs_py.arrays import ComplexArray, FloatArray
 from rths_msgs_py.blas import one_blas_thread
 from rths_msgs_py.errors import RthsError
@@ -248,17 +248,11 @@ def _refine(
 
 
 _Fit = tuple[float, FloatArray, tuple[FloatArray, ...]] | None
-_Records = tuple[Sequence[MimoRecord], Sequence[MimoRecord]]
-_RECORDS: list[_Records] = []
-"""A fitting process's (estimation, validation) records (:func:`_start_fitting`)."""
-
-
-def _start_fitting(records: _Records) -> None:
-    _RECORDS[:] = [records]
 
 
 def _scored_in_worker(job: tuple[int, int]) -> _Fit:
-    return _scored(*_RECORDS[0], job)
+    estimation, validation = shared_data()
+    return _scored(estimation, validation, job)
 
 
 def _scored(
@@ -333,7 +327,7 @@ def identify_mimo(
         with one_blas_thread():  # as in a worker: the QR's last bits depend on the threads
             fits = {job: _scored(estimation, validation, job) for job in jobs}
     else:
-        pool = worker_pool(count, initializer=_start_fitting, initargs=((estimation, validation),))
+        pool = worker_pool(count, shared=(estimation, validation))
         try:
             fits = dict(zip(jobs, pool.map(_scored_in_worker, jobs), strict=True))
         finally:  # a stop (Ctrl-C) waits for the fits under way, not for the queued ones

@@ -10,7 +10,6 @@ import multiprocessing
 import os
 import signal
 import threading
-from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor
 from typing import Any
 
@@ -53,10 +52,8 @@ def worker_count(requested: int | None = None) -> int:
     return count
 
 
-def worker_pool(
-    workers: int, *, initializer: Callable[..., None], initargs: tuple[Any, ...]
-) -> ProcessPoolExecutor:
-    """``workers`` processes, each started by ``initializer(*initargs)``.
+def worker_pool(workers: int, *, shared: Any) -> ProcessPoolExecutor:
+    """``workers`` processes, each holding ``shared`` (:func:`shared_data`) for its jobs.
 
     Forked where this process runs no other Python thread: at once, sharing what this process
     has imported and computed, and a script that calls it needs no main guard. Spawned where
@@ -72,12 +69,21 @@ def worker_pool(
         max_workers=workers,
         mp_context=multiprocessing.get_context(method),
         initializer=_start_worker,
-        initargs=(initializer, initargs),
+        initargs=(shared,),
     )
 
 
-def _start_worker(initializer: Callable[..., None], initargs: tuple[Any, ...]) -> None:
+_SHARED: list[Any] = []
+"""A worker process's shared data (:func:`worker_pool`)."""
+
+
+def shared_data() -> Any:
+    """In a worker process, the ``shared`` its pool was made with."""
+    return _SHARED[0]
+
+
+def _start_worker(shared: Any) -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)  # not a forked caller's handler: it ends
     limit_blas_threads(1)  # one process per core already: more threads would wait for each other
-    initializer(*initargs)
+    _SHARED[:] = [shared]
