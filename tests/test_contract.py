@@ -15,12 +15,14 @@ from rths_msgs_py.contract import (
     ContractError,
     LoopSample,
     LoopSeries,
+    MessageError,
     StepAudit,
     actuator_joint_names,
     decode_status,
     encode_status,
     run_state_payload,
     stamp_ns_to_step,
+    stamps_ns_to_steps,
     step_to_stamp_ns,
 )
 from rths_msgs_py.runtime.ros import (
@@ -33,6 +35,7 @@ from rths_msgs_py.runtime.ros import (
 from rths_msgs_py.runtime.wire import (
     decode_channel_sample,
     decode_loop_sample,
+    decode_loop_samples,
     decode_string,
     encode_channel_sample,
     encode_loop_sample,
@@ -183,6 +186,80 @@ def test_wire_codec_refuses_what_breaks_the_contract():
     two.position = np.array([0.0, 1.0])
     with pytest.raises(ContractError, match='one joint'):
         decode_loop_sample(TYPESTORE.serialize_cdr(two, JOINT_STATE_TYPE), 1024.0)
+
+
+def _mixed_loop_messages(rate: float, count: int) -> tuple[list[bytes], list[LoopSample]]:
+    """A node's own encodings of every layout, with rosbags' (a frame id: the general reader)."""
+    from rths_substructure.recording.bag import TYPESTORE
+
+    rng = np.random.default_rng(11)
+    messages, samples = [], []
+    for i in range(count):
+        kind = WIRE_SAMPLES[i % len(WIRE_SAMPLES)]
+        sample = LoopSample(
+            step=int(rng.integers(0, 10**9)) if i % 5 == 0 else i,
+            position=float(rng.standard_normal()),
+            velocity=kind.velocity if math.isnan(kind.velocity) else float(rng.standard_normal()),
+            effort=kind.effort if math.isnan(kind.effort) else float(rng.standard_normal()),
+        )
+        data = encode_loop_sample(sample, rate)
+        if i % 7 == 3:
+            other = TYPESTORE.deserialize_cdr(data, JOINT_STATE_TYPE)
+            other.header.frame_id = 'actuator_base'
+            data = TYPESTORE.serialize_cdr(other, JOINT_STATE_TYPE)
+        messages.append(data)
+        samples.append(decode_loop_sample(data, rate))
+    return messages, samples
+
+
+@pytest.mark.parametrize('rate', [1024.0, 999.7])
+def test_many_loop_messages_decode_as_each_one_alone(rate):
+    """The batch decoder gives every message's step and values to the bit, on every layout
+    and another writer's encoding; at 999.7 Hz (a fraction too long for int64) stamp by stamp."""
+    messages, samples = _mixed_loop_messages(rate, 400)
+    series = decode_loop_samples(messages, rate)
+    expected = LoopSeries.from_samples(samples)
+    np.testing.assert_array_equal(series.step, expected.step)
+    for name in ('position', 'velocity', 'effort'):
+        np.testing.assert_array_equal(getattr(series, name), getattr(expected, name))
+    assert np.isnan(series.velocity).sum() == 200  # two of the four layouts carry none
+    assert decode_loop_samples([], rate).step.size == 0
+
+
+def test_many_loop_messages_name_the_first_one_refused():
+    """The first message one alone would refuse is named by its index, with that error."""
+    from rths_msgs_py.contract import INTERFACE_JOINT
+    from rths_substructure.recording.bag import TYPESTORE
+
+    messages, _ = _mixed_loop_messages(1024.0, 40)
+    off_grid = encode_loop_sample(LoopSample(step=3, position=0.0), 1000.0)
+    other = TYPESTORE.deserialize_cdr(messages[0], JOINT_STATE_TYPE)
+    other.name = ['x' * len(INTERFACE_JOINT)]  # a node's layout, byte for byte, another joint
+    renamed = TYPESTORE.serialize_cdr(other, JOINT_STATE_TYPE)
+    with pytest.raises(MessageError, match='one joint') as refused:
+        decode_loop_samples([*messages[:12], renamed, *messages[12:]], 1024.0)
+    assert refused.value.index == 12
+    with pytest.raises(MessageError, match='not on the 1024 Hz loop grid') as refused:
+        decode_loop_samples([*messages[:7], off_grid, *messages[7:12], renamed], 1024.0)
+    assert refused.value.index == 7
+    with pytest.raises(MessageError, match='little-endian') as refused:
+        decode_loop_samples([*messages[:5], b'\x00\x00' + messages[5][2:]], 1024.0)
+    assert refused.value.index == 5
+
+
+@pytest.mark.parametrize('rate', [1024.0, 4096.0 / 3.0, 333.0])
+def test_stamps_to_steps_at_once_equal_one_by_one(rate):
+    rng = np.random.default_rng(5)
+    steps = np.r_[np.arange(3000), rng.integers(0, 10**9, 3000)]
+    stamps = np.array([step_to_stamp_ns(int(k), rate) for k in steps])
+    np.testing.assert_array_equal(stamps_ns_to_steps(stamps, rate), steps)
+    late = np.r_[stamps[:10], stamps[10] + 1]
+    with pytest.raises(MessageError, match='loop grid') as refused:
+        stamps_ns_to_steps(late, rate)
+    assert refused.value.index == 10
+    with pytest.raises(MessageError) as refused:
+        stamps_ns_to_steps(np.array([0, -step_to_stamp_ns(1, rate)]), rate)
+    assert refused.value.index == 1
 
 
 @pytest.mark.parametrize('text', ['', '{"state": "running", "step": 5}', 'Grüße, 測試'])

@@ -84,7 +84,7 @@ def test_any_registered_type_runs_decentralised(tmp_path):
     compensator per actuator (no model needed, so none is identified): in the first 8 s it
     takes part of each actuator's lag away (37 -> 21 ms and 21 -> 6 ms measured); an unknown
     parameter is refused with its name."""
-    common = ('--duration', '8', '--config-dir', CONFIG, '--data-dir', DATA)
+    common = ('--duration', '8', '--no-figures', '--config-dir', CONFIG, '--data-dir', DATA)
     done = run_rths(
         'marths', '--compensator', 'decentralised', '--channel-compensator', 'ats',
         '--out', tmp_path / 'ats', *common,
@@ -114,7 +114,9 @@ def test_a_decentralised_fir_on_the_loaded_channels_takes_the_coupling_in(tmp_pa
     Centro). The first 10 s of the nominal trial: actuator 1, which the coupling of actuator 2
     loads, tracks with J2 8.3 % instead of 25.9 % on its diagonal entry (measured); actuator 2
     stays within 5 %."""
-    common = ('--compensator', 'decentralised_fir', '--duration', '10', '--trials', '1')
+    common = (
+        '--compensator', 'decentralised_fir', '--duration', '10', '--trials', '1', '--no-figures',
+    )  # fmt: skip
     rows = {}
     for plant in ('diagonal', 'loaded'):
         done = run_rths(

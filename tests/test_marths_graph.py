@@ -115,9 +115,9 @@ def _graph_matches_alone(tmp_path, args, *, env, rel_tol):
 
     Returns the in-process trial's row of ``marths.csv``.
     """
-    graph = run_rths(*args, '--graph', '--out', tmp_path / 'graph', env=env)
+    graph = run_rths(*args, '--graph', '--no-figures', '--out', tmp_path / 'graph', env=env)
     assert graph.returncode == 0, graph.stdout + graph.stderr
-    alone = run_rths(*args, '--out', tmp_path / 'alone')
+    alone = run_rths(*args, '--no-figures', '--out', tmp_path / 'alone')
     assert alone.returncode == 0, alone.stdout + alone.stderr
     rows = [
         next(csv.DictReader((tmp_path / kind / 'marths.csv').open())) for kind in ('graph', 'alone')
@@ -165,7 +165,9 @@ def test_a_decentralised_adaptive_type_through_the_graph_adapts_on_each_stroke(t
     assert [entry['type'] for entry in doc['designs']] == ['ats', 'ats']
     state = read_run(trial / 'run' / 'bag').compensator_states[0]
     assert (state['type'], state['channel_types']) == ('decentralised', ['ats', 'ats'])
-    none = run_rths('marths', '--duration', '8', '--trials', '1', '--out', tmp_path / 'none')
+    none = run_rths(
+        'marths', '--duration', '8', '--trials', '1', '--no-figures', '--out', tmp_path / 'none'
+    )
     assert none.returncode == 0, none.stdout + none.stderr
     without = next(csv.DictReader((tmp_path / 'none' / 'marths.csv').open()))
     for i in (1, 2):
@@ -181,11 +183,11 @@ def test_the_comparison_campaign_through_the_graph_is_the_in_process_one(tmp_pat
     node reads the strokes measured at the start of each step and adapts on them in mm as in
     process, on the same numbers (the in-process trial rounds through m as the wire does), so
     its recursive least squares (a start covariance of 1e5) has no rounding to carry forward:
-    its J1-J10 are the in-process ones exactly."""
+    its J1-J10 are the in-process ones exactly. ``--no-figures`` writes the tables alone."""
     args = (
         'marths', '--all', '--duration', '6', '--trials', '1', '--n-taps', '48',
         '--calibration-records', 'elcentro', '--calibration-scales', '0.4',
-        '--calibration-draws', '0',
+        '--calibration-draws', '0', '--no-figures',
     )  # fmt: skip
     env = isolated_env()
     graph = run_rths(*args, '--graph', '--out', tmp_path / 'graph', env=env, timeout=600)
@@ -224,6 +226,8 @@ def test_the_comparison_campaign_through_the_graph_is_the_in_process_one(tmp_pat
         assert_no_process_left(trial / 'run', env)
     state = read_run(tmp_path / 'graph' / 'trials' / 'rodeac' / 'trial_1' / 'run' / 'bag')
     assert state.compensator_states[0]['type'] == 'rodeac'
+    assert (tmp_path / 'alone' / 'rodeac' / 'marths.md').is_file()
+    assert not list(tmp_path.glob('*/*/*.png'))  # --no-figures: the tables alone
 
 
 def test_a_multi_axial_test_switches_to_a_mimo_fir_while_it_runs_without_a_bump(tmp_path):

@@ -210,11 +210,19 @@ def test_a_cut_mcap_with_an_undecodable_message_is_read_up_to_it(tmp_path):
     np.testing.assert_array_equal(loop_arrays(run)['desired'], 1e-4 * np.arange(1000))
 
 
-def test_a_complete_bag_with_an_undecodable_message_is_read_up_to_it_and_says_so(tmp_path):
+@pytest.mark.parametrize('batch', [None, 300])
+def test_a_complete_bag_with_an_undecodable_message_is_read_up_to_it_and_says_so(
+    tmp_path, monkeypatch, batch
+):
     """The metadata is there: the note says the bag is damaged (not that metadata is missing)
-    and where the reading stopped; the steps before it are kept."""
+    and where the reading stopped; the steps before it are kept. The loop messages are decoded
+    in batches; the broken one is met at the end of the bag, or in the middle (``batch``)."""
     import struct
 
+    from rths_substructure.recording import recorded_run
+
+    if batch is not None:
+        monkeypatch.setattr(recorded_run, 'DECODE_BATCH', batch)
     bag = _complete_bag(tmp_path / 'bag', 2000)
     (mcap,) = bag.glob('*.mcap')
     data = bytearray(mcap.read_bytes())
@@ -230,6 +238,24 @@ def test_a_complete_bag_with_an_undecodable_message_is_read_up_to_it_and_says_so
     proc = run_rths('analyze', bag)
     assert proc.returncode == 0, proc.stderr
     assert 'note: the bag is damaged' in proc.stdout
+
+
+def test_loop_messages_decoded_in_batches_keep_every_step_value_and_stamp(tmp_path, monkeypatch):
+    """Decoded 300 at a time (a batch ends mid-bag, the last is partial), every topic keeps
+    each step, its value and when it was sent."""
+    from rths_msgs_py.contract import TOPIC_DESIRED, TOPIC_MEASURED
+    from rths_substructure.recording import recorded_run
+
+    monkeypatch.setattr(recorded_run, 'DECODE_BATCH', 300)
+    run = read_run(_complete_bag(tmp_path / 'bag', 2000))
+    assert run.storage_note == ''
+    for topic in (TOPIC_DESIRED, TOPIC_MEASURED):
+        np.testing.assert_array_equal(run.series[topic].step, np.arange(2000))
+        np.testing.assert_array_equal(run.series[topic].position, 1e-4 * np.arange(2000))
+        np.testing.assert_array_equal(
+            run.sent_ns[topic], 1_700_000_000_000_000_000 + 1000 * np.arange(1, 2001)
+        )
+    assert np.isnan(run.series[TOPIC_DESIRED].effort).all()
 
 
 @pytest.mark.parametrize('where', ['after the header', 'a chunk'])

@@ -176,8 +176,8 @@ def test_rths_marths_runs_rodeac_on_the_nominal_trial_without_delay(tmp_path):
     import csv
 
     done = run_rths(
-        'marths', '--compensator', 'rodeac', '--duration', '12', '--out', tmp_path,
-        '--config-dir', CONFIG, '--data-dir', DATA,
+        'marths', '--compensator', 'rodeac', '--duration', '12', '--no-figures',
+        '--out', tmp_path, '--config-dir', CONFIG, '--data-dir', DATA,
     )  # fmt: skip
     assert done.returncode == 0, done.stdout + done.stderr
     assert 'RoDeAC from the benchmark package' in done.stdout

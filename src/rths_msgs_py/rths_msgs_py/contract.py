@@ -128,6 +128,14 @@ class ContractError(RthsError, ValueError):
     """A message or value does not follow the rths loop contract."""
 
 
+class MessageError(ContractError):
+    """One message of many read at once breaks the contract; ``index`` is its place among them."""
+
+    def __init__(self, message: str, *, index: int) -> None:
+        super().__init__(message)
+        self.index = index
+
+
 @lru_cache(maxsize=8)
 def _rate_fraction(rate_hz: float) -> tuple[int, int]:
     """The rate as an exact fraction ``(numerator, denominator)`` (cached per rate)."""
@@ -194,6 +202,51 @@ def stamp_ns_to_step(stamp_ns: int, rate_hz: float) -> int:
         )
         raise ContractError(msg)
     return step
+
+
+_EXACT_INT64 = 2**62
+"""Products below this stay exact in ``int64`` (:func:`stamps_ns_to_steps`)."""
+
+
+def _round_div_array(a: IntArray, b: int) -> IntArray:
+    """:func:`_round_div` of each of ``a`` (numpy's integer division floors, as Python's)."""
+    q, r = np.divmod(a, b)
+    twice = 2 * r
+    return q + ((twice > b) | ((twice == b) & (q % 2 == 1)))
+
+
+def stamps_ns_to_steps(stamps_ns: IntArray, rate_hz: float) -> IntArray:
+    """:func:`stamp_ns_to_step` of many stamps at once, the same steps in integer arithmetic.
+
+    Stamps too large for exact products in ``int64`` at this rate are taken one by one.
+
+    Raises:
+        MessageError: The first stamp not on the loop's time grid (its index; the message of
+            :func:`stamp_ns_to_step`).
+
+    """
+    stamps = np.asarray(stamps_ns, dtype=np.int64)
+    num, den = _rate_fraction(rate_hz)
+    if stamps.size == 0:
+        return np.zeros(0, dtype=np.int64)
+    largest = max(abs(int(stamps.max())), abs(int(stamps.min())))
+    if largest * num + NS_PER_S * den >= _EXACT_INT64:
+        steps = np.empty(stamps.size, dtype=np.int64)
+        for i, stamp in enumerate(stamps.tolist()):
+            try:
+                steps[i] = stamp_ns_to_step(stamp, rate_hz)
+            except ContractError as err:
+                raise MessageError(str(err), index=i) from None
+        return steps
+    steps = _round_div_array(stamps * num, NS_PER_S * den)
+    off_grid = (steps < 0) | (_round_div_array(steps * (NS_PER_S * den), num) != stamps)
+    if off_grid.any():
+        first = int(np.argmax(off_grid))
+        try:
+            stamp_ns_to_step(int(stamps[first]), rate_hz)
+        except ContractError as err:
+            raise MessageError(str(err), index=first) from None
+    return steps
 
 
 def split_stamp(stamp_ns: int) -> tuple[int, int]:

@@ -18,7 +18,10 @@ from __future__ import annotations
 
 import math
 import struct
+from collections.abc import Sequence
 from functools import lru_cache
+
+import numpy as np
 
 from rths_msgs_py.contract import (
     INTERFACE_JOINT,
@@ -26,10 +29,13 @@ from rths_msgs_py.contract import (
     ChannelSample,
     ContractError,
     LoopSample,
+    LoopSeries,
+    MessageError,
     channel_sample_of,
     loop_sample_of,
     split_stamp,
     stamp_ns_to_step,
+    stamps_ns_to_steps,
     step_to_stamp_ns,
 )
 
@@ -45,27 +51,64 @@ def _pad(offset: int, size: int) -> int:
     return -offset % size
 
 
+_FIELD_SIZES = {'i': 4, 'I': 4, 'd': 8}
+
+
+def _layout_fields(with_velocity: bool, with_effort: bool) -> tuple[tuple[str, str, int], ...]:
+    """``(field, struct code, offset)`` of an rths loop message (one joint, empty frame id).
+
+    Offsets are from the end of the encapsulation header; the frame id's NUL is at 12.
+    """
+    fields = [('sec', 'i', 0), ('nanosec', 'I', 4), ('frame_id_length', 'I', 8)]
+    offset = 13
+
+    def add(name: str, code: str) -> None:
+        nonlocal offset
+        offset += _pad(offset, _FIELD_SIZES[code])
+        fields.append((name, code, offset))
+        offset += _FIELD_SIZES[code]
+
+    add('name_count', 'I')
+    add('name_length', 'I')
+    fields.append(('name', f'{len(_NAME)}s', offset))
+    offset += len(_NAME)
+    for field, present in (
+        ('position', True),
+        ('velocity', with_velocity),
+        ('effort', with_effort),
+    ):
+        add(f'{field}_count', 'I')
+        if present:
+            add(field, 'd')
+    return tuple(fields)
+
+
 @lru_cache(maxsize=4)
 def _layout(with_velocity: bool, with_effort: bool) -> struct.Struct:
     """The ``struct`` of an rths loop message (one joint, empty frame id) with these fields."""
-    fmt = ['<iI', 'I', 'x']  # stamp; frame_id: length 1, the NUL
-    offset = 13
-
-    def add(code: str, size: int) -> None:
-        nonlocal offset
-        pad = _pad(offset, size)
-        fmt.append('x' * pad + code)
-        offset += pad + size
-
-    add('I', 4)  # name count
-    add('I', 4)  # name length
-    fmt.append(f'{len(_NAME)}s')
-    offset += len(_NAME)
-    for present in (True, with_velocity, with_effort):
-        add('I', 4)  # count
-        if present:
-            add('d', 8)
+    fmt, end = ['<'], 0
+    for _name, code, offset in _layout_fields(with_velocity, with_effort):
+        fmt.append('x' * (offset - end) + code)
+        end = offset + struct.calcsize(f'<{code}')
     return struct.Struct(''.join(fmt))
+
+
+@lru_cache(maxsize=4)
+def _layout_dtype(with_velocity: bool, with_effort: bool) -> np.dtype[np.void]:
+    """The numpy record of an rths loop message, its encapsulation header included."""
+    formats = {'i': '<i4', 'I': '<u4', 'd': '<f8'}
+    fields = _layout_fields(with_velocity, with_effort)
+    return np.dtype(
+        {
+            'names': ['header', *(name for name, _, _ in fields)],
+            'formats': [
+                ('u1', (len(CDR_LE),)),
+                *(formats.get(code, ('u1', (len(_NAME),))) for _, code, _ in fields),
+            ],
+            'offsets': [0, *(len(CDR_LE) + offset for _, _, offset in fields)],
+            'itemsize': len(CDR_LE) + _layout(with_velocity, with_effort).size,
+        }
+    )
 
 
 def encode_loop_sample(sample: LoopSample, rate_hz: float) -> bytes:
@@ -143,6 +186,71 @@ def decode_loop_sample(data: bytes, rate_hz: float) -> LoopSample:
         effort=effort,
         rate_hz=rate_hz,
     )
+
+
+def decode_loop_samples(messages: Sequence[bytes], rate_hz: float) -> LoopSeries:
+    """Many loop messages at once: the :func:`decode_loop_sample` of each, as one series.
+
+    The messages exactly as :func:`encode_loop_sample` writes them (every loop node's) are read
+    as numpy records, all those of one size in one view, and their stamps converted to steps
+    as arrays (:func:`~rths_msgs_py.contract.stamps_ns_to_steps`); any other message (another
+    tool's encoding) is read by :func:`decode_loop_sample`. The result is the same to the bit.
+
+    Raises:
+        MessageError: The first message :func:`decode_loop_sample` refuses (its index, its
+            error's message).
+
+    """
+    count = len(messages)
+    stamps = np.zeros(count, dtype=np.int64)
+    values = np.full((3, count), np.nan)  # position, velocity, effort
+    read = np.zeros(count, dtype=bool)
+    sizes = np.fromiter(map(len, messages), dtype=np.int64, count=count)
+    for size in np.unique(sizes).tolist():
+        which = np.flatnonzero(sizes == size)
+        joined = b''.join([messages[i] for i in which.tolist()])
+        for _layout_struct, with_velocity, with_effort in _layouts_of_size(size):
+            records = np.frombuffer(joined, dtype=_layout_dtype(with_velocity, with_effort))
+            ours = (
+                ~read[which]
+                & np.all(records['header'] == np.frombuffer(CDR_LE, dtype=np.uint8), axis=1)
+                & (records['frame_id_length'] == 1)
+                & (records['name_count'] == 1)
+                & (records['name_length'] == len(_NAME))
+                & np.all(records['name'] == np.frombuffer(_NAME, dtype=np.uint8), axis=1)
+                & (records['position_count'] == 1)
+                & (records['velocity_count'] == int(with_velocity))
+                & (records['effort_count'] == int(with_effort))
+            )
+            taken, mine = which[ours], records[ours]
+            stamps[taken] = mine['sec'].astype(np.int64) * NS_PER_S + mine['nanosec']
+            values[0, taken] = mine['position']
+            if with_velocity:
+                values[1, taken] = mine['velocity']
+            if with_effort:
+                values[2, taken] = mine['effort']
+            read[taken] = True
+    steps = np.zeros(count, dtype=np.int64)
+    first_refused = count
+    for i in np.flatnonzero(~read).tolist():  # another tool's encoding, or not a loop message
+        try:
+            sample = decode_loop_sample(messages[i], rate_hz)
+        except ContractError:
+            first_refused = i
+            break
+        steps[i] = sample.step
+        values[:, i] = sample.position, sample.velocity, sample.effort
+    ours = np.flatnonzero(read[:first_refused])
+    try:
+        steps[ours] = stamps_ns_to_steps(stamps[ours], rate_hz)
+    except MessageError as err:
+        first_refused = min(first_refused, int(ours[err.index]))
+    if first_refused < count:
+        try:
+            decode_loop_sample(messages[first_refused], rate_hz)
+        except ContractError as err:
+            raise MessageError(str(err), index=first_refused) from None
+    return LoopSeries(step=steps, position=values[0], velocity=values[1], effort=values[2])
 
 
 def _read_joint_state(

@@ -154,6 +154,11 @@ def configure(parser: argparse.ArgumentParser) -> None:
             'predicted on the identified 2x2 model as the plant, then on the trial plant'
         ),
     )
+    parser.add_argument(
+        '--no-figures',
+        action='store_true',
+        help="write the tables without the nominal trial's figures (seconds sooner)",
+    )
     add_executor_options(parser, workers=1)
     parser.add_argument('--config-dir', default='config', help='folder holding marths/')
     parser.add_argument('--data-dir', default='data', help='folder holding ground_motions/vrths')
@@ -285,10 +290,13 @@ def run_marths(args: argparse.Namespace) -> int:
     except (MarthsError, ExecutorError, ValueError) as err:
         print(f'error: {err}', file=sys.stderr)
         return ExitCode.REFUSED
+    figures = not args.no_figures
     lines = (
-        write_campaign(results, out)
+        write_campaign(results, out, figures=figures)
         if args.all
-        else write_marths_outputs(results[args.compensator], out, compensator=args.compensator)
+        else write_marths_outputs(
+            results[args.compensator], out, compensator=args.compensator, figures=figures
+        )
     )
     for line in lines:
         print(line)

@@ -35,6 +35,7 @@ from rths_msgs_py.contract import (
     ContractError,
     FloorsSample,
     LoopSeries,
+    MessageError,
     RecordsSample,
     StepAudit,
     decode_status,
@@ -43,7 +44,11 @@ from rths_msgs_py.contract import (
     records_sample_of,
 )
 from rths_msgs_py.files import mapping_field, number_field, whole_number_field
-from rths_msgs_py.runtime.wire import decode_channel_sample, decode_loop_sample
+from rths_msgs_py.runtime.wire import (
+    decode_channel_sample,
+    decode_loop_sample,
+    decode_loop_samples,
+)
 from rths_msgs_py.sampling import SamplingError, recorded_sampling
 from rths_substructure.recording.bag import TYPESTORE, StringMessage
 from rths_substructure.recording.salvage import (
@@ -160,6 +165,10 @@ class RecordedRun:
         return end['state'] if end['state'] == 'finished' else f'aborted: {end.get("reason")}'
 
 
+DECODE_BATCH = 4096
+"""Loop messages of a topic decoded at once (:class:`_Collected`): few enough that their bytes
+weigh little beside the run's arrays."""
+
 MULTI_AXIAL_MODE = 'marths'
 """The substructure's mode whose loop messages carry a joint per actuator."""
 
@@ -232,13 +241,15 @@ def _run_info_fields(info: dict[str, Any]) -> float:
 class _Collected:
     """What :func:`read_run` keeps of a bag's messages as it reads them, message by message.
 
-    A loop message is five numbers (decoded from its CDR at once, into typed arrays), so the
-    memory of a long run's analysis is that of its arrays, not of a message object per step.
-    Loop messages before the run's description (which gives the rate their stamps need) are
-    kept as bytes until it comes.
+    A loop message is five numbers, decoded from its CDR into typed arrays, so the memory of a
+    long run's analysis is that of its arrays, not of a message object per step. With
+    ``batched``, a single-actuator run's loop messages are decoded :data:`DECODE_BATCH` of a
+    topic at a time (:func:`~rths_msgs_py.runtime.wire.decode_loop_samples`, the same numbers
+    as one by one), the rest one by one. Loop messages before the run's description (which
+    gives the rate their stamps need) are kept as bytes until it comes.
     """
 
-    def __init__(self) -> None:
+    def __init__(self, *, batched: bool = False) -> None:
         from array import array
 
         self.status: dict[str, list[dict[str, Any]]] = {
@@ -260,6 +271,10 @@ class _Collected:
         self.count = 0
         self.others = 0
         self._early: list[tuple[str, int, bytes]] = []
+        self._batched = batched
+        self._pending: dict[str, tuple[list[bytes], array[int]]] = {
+            topic: ([], array('q')) for topic in self.columns
+        }
 
     def add(self, topic: str, stamp: int, raw: bytes) -> None:
         """Take one message (``ContractError`` or ``ValueError``: it is malformed)."""
@@ -303,6 +318,13 @@ class _Collected:
                     else:
                         self.floors.append(floors_sample_of(**fields))
                     return
+                if self._batched:
+                    raws, sent_ns = self._pending[topic]
+                    raws.append(raw)
+                    sent_ns.append(stamp)
+                    if len(raws) == DECODE_BATCH:
+                        self._decode_pending(topic)
+                    return
                 sample = decode_loop_sample(raw, self.rate)
             except ContractError as err:
                 msg = f'{topic} at {stamp} ns: {err}'
@@ -315,6 +337,29 @@ class _Collected:
             sent.append(stamp)
         elif topic not in TOPIC_TYPES:  # a topic of another tool (rths topics not read here)
             self.others += 1
+
+    def finish(self) -> None:
+        """Decode the loop messages still pending (``ContractError``: one is malformed)."""
+        for topic in self._pending:
+            self._decode_pending(topic)
+
+    def _decode_pending(self, topic: str) -> None:
+        raws, sent_ns = self._pending[topic]
+        if not raws or self.rate is None:
+            return
+        try:
+            series = decode_loop_samples(raws, self.rate)
+        except MessageError as err:
+            msg = f'{topic} at {sent_ns[err.index]} ns: {err}'
+            raise ContractError(msg) from None
+        step, x, v, f, sent = self.columns[topic]
+        step.frombytes(series.step.tobytes())
+        x.frombytes(series.position.tobytes())
+        v.frombytes(series.velocity.tobytes())
+        f.frombytes(series.effort.tobytes())
+        sent.extend(sent_ns)
+        raws.clear()
+        del sent_ns[:]
 
     def series(self, topic: str) -> LoopSeries:
         """The topic's messages as arrays, in arrival order."""
@@ -332,9 +377,12 @@ def _collect(
     """Read ``records`` into a :class:`_Collected`, and a note.
 
     A malformed message is refused, named; in a bag being salvaged (``salvage``) the reading
-    stops there instead, keeping what came before, and the note says where.
+    stops there instead, keeping what came before, and the note says where. Outside a salvage
+    the loop messages are decoded in batches (a malformed one may then be named after later
+    messages of other topics were read: :func:`_read_messages` then reads the bag again, as
+    a salvage).
     """
-    collected = _Collected()
+    collected = _Collected(batched=not salvage)
     for topic, stamp, raw in records:  # a damaged bag raises here (its reader's error)
         try:
             collected.add(topic, stamp, raw)
@@ -348,6 +396,11 @@ def _collect(
             msg = f'{path}: {problem}'
             raise BagReadError(msg) from None
         return collected, f'read up to a message it could not decode ({problem})'
+    try:
+        collected.finish()
+    except ContractError as err:  # read again one by one: salvaged up to that message
+        msg = f'{path}: {err}'
+        raise BagReadError(msg) from None
     return collected, ''
 
 

@@ -327,12 +327,17 @@ COMPARED_NAMES = ('J1 act. 1', 'J1 act. 2', 'J2 act. 1', 'J2 act. 2', 'J7 x', 'J
                   'J8 x2', 'J8 x3')  # fmt: skip
 
 
-def write_campaign(results: dict[str, list[MarthsTrialResult]], out: Path) -> list[str]:
-    """Each compensator's outputs in ``out/LABEL`` and ``comparison.csv``/``.md``; the files."""
+def write_campaign(
+    results: dict[str, list[MarthsTrialResult]], out: Path, *, figures: bool = True
+) -> list[str]:
+    """Each compensator's outputs in ``out/LABEL`` and ``comparison.csv``/``.md``; the files.
+
+    ``figures``: with each compensator's figures of its nominal trial.
+    """
     written: list[str] = []
     rows = []
     for label, trials in results.items():
-        written += write_marths_outputs(trials, out / label, compensator=label)
+        written += write_marths_outputs(trials, out / label, compensator=label, figures=figures)
         uncertain = [r for r in trials if r.trial.trial > 1] or trials
         row: dict[str, object] = {
             'compensator': label,

@@ -49,9 +49,13 @@ def summary(results: Sequence[MarthsTrialResult]) -> dict[str, dict[str, tuple[f
 
 
 def write_marths_outputs(
-    results: Sequence[MarthsTrialResult], out: Path, *, compensator: str = 'none'
+    results: Sequence[MarthsTrialResult],
+    out: Path,
+    *,
+    compensator: str = 'none',
+    figures: bool = True,
 ) -> list[str]:
-    """Write the tables and figures; return one line per file written."""
+    """Write the tables and (``figures``) the figures; return one line per file written."""
     out.mkdir(parents=True, exist_ok=True)
     write_rows_csv(out / 'marths.csv', [r.row() for r in results])
     table = summary(results)
@@ -88,7 +92,8 @@ def write_marths_outputs(
     lines += ['', f'Realisable (the commands within 3.8 V): {realisable} of {len(results)}.', '']
     (out / 'marths.md').write_text('\n'.join(lines), encoding='utf-8')
     written = [f'table: {out / "marths.csv"}', f'table: {out / "marths.md"}']
-    written += [f'figure: {p}' for p in _figures(results, out)]
+    if figures:
+        written += [f'figure: {p}' for p in _figures(results, out)]
     return written
 
 
