@@ -3,7 +3,8 @@
 :func:`read_run` reads a rosbag2 folder the recorder wrote (MCAP or sqlite3; a damaged or cut
 one through :mod:`~rths_substructure.recording.salvage`), checks its run description
 (``/rths/run_info``: one run, the fields the analysis reads) and returns a
-:class:`RecordedRun`, in bounded memory (message by message into column arrays).
+:class:`RecordedRun`, in bounded memory (the loop messages decoded in batches into column
+arrays).
 """
 
 from __future__ import annotations
@@ -239,7 +240,7 @@ def _run_info_fields(info: dict[str, Any]) -> float:
 
 
 class _Collected:
-    """What :func:`read_run` keeps of a bag's messages as it reads them, message by message.
+    """What :func:`read_run` keeps of a bag's messages as it reads them.
 
     A loop message is five numbers, decoded from its CDR into typed arrays, so the memory of a
     long run's analysis is that of its arrays, not of a message object per step. With
@@ -465,7 +466,7 @@ def _the_run_description(path: Path, collected: _Collected, note: str) -> dict[s
 
 
 def read_run(path: Path) -> RecordedRun:
-    """Read a bag folder written by the rths recorder (message by message, in bounded memory).
+    """Read a bag folder written by the rths recorder, in bounded memory.
 
     Raises:
         BagReadError: No bag there, no run description in it, or a malformed message.
