@@ -319,17 +319,18 @@ class _Collected:
                     else:
                         self.floors.append(floors_sample_of(**fields))
                     return
-                if self._batched:
-                    raws, sent_ns = self._pending[topic]
-                    raws.append(raw)
-                    sent_ns.append(stamp)
-                    if len(raws) == DECODE_BATCH:
-                        self._decode_pending(topic)
-                    return
-                sample = decode_loop_sample(raw, self.rate)
+                if not self._batched:
+                    sample = decode_loop_sample(raw, self.rate)
             except ContractError as err:
                 msg = f'{topic} at {stamp} ns: {err}'
                 raise ContractError(msg) from None
+            if self._batched:
+                raws, sent_ns = self._pending[topic]
+                raws.append(raw)
+                sent_ns.append(stamp)
+                if len(raws) == DECODE_BATCH:
+                    self._decode_pending(topic)  # names the message it refuses
+                return
             step, x, v, f, sent = self.columns[topic]
             step.append(sample.step)
             x.append(sample.position)
@@ -345,6 +346,12 @@ class _Collected:
             self._decode_pending(topic)
 
     def _decode_pending(self, topic: str) -> None:
+        """Decode the topic's pending loop messages into its columns.
+
+        Raises:
+            ContractError: One is malformed (named by its topic and when it was sent).
+
+        """
         raws, sent_ns = self._pending[topic]
         if not raws or self.rate is None:
             return
