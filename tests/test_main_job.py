@@ -23,8 +23,23 @@ def test_the_main_jobs_progress_counts_the_campaigns_tests(tmp_path):
 @pytest.mark.ros
 def test_the_rths_runs_are_each_analysed_while_the_next_one_runs(tmp_path, monkeypatch):
     """Step 3 reads and analyses a run's bag on a thread while the next run goes on: each run
-    gets its own analysis and signals, in the order of the runs."""
+    gets its own analysis and signals, in the order of the runs. That thread runs at a nice
+    value ``ANALYSIS_NICENESS`` above the launcher's (the running test's processes first); the
+    launcher's own thread keeps its priority."""
+    import os
+    import threading
+
     from rths_substructure.studies import main_job
+
+    own = os.getpriority(os.PRIO_PROCESS, 0)
+    niceness: list[int] = []
+    analysed = main_job._analysed
+
+    def recorded(*args):
+        niceness.append(os.getpriority(os.PRIO_PROCESS, threading.get_native_id()))
+        return analysed(*args)
+
+    monkeypatch.setattr(main_job, '_analysed', recorded)
 
     configs = {}
     for name, seconds in (('none', 1.0), ('fir_noise', 1.5)):
@@ -50,3 +65,5 @@ def test_the_rths_runs_are_each_analysed_while_the_next_one_runs(tmp_path, monke
         assert arrays[name]['desired'].size == steps
         assert_no_process_left(tmp_path / f'elcentro_{name}', env)
     assert sum('El Centro RTHS' in line for line in said) == 2
+    assert niceness == [min(19, own + main_job.ANALYSIS_NICENESS)] * 2
+    assert os.getpriority(os.PRIO_PROCESS, threading.get_native_id()) == own

@@ -15,6 +15,8 @@
 
 from __future__ import annotations
 
+import contextlib
+import os
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, replace
@@ -290,7 +292,9 @@ def rths_runs(
     from rths_substructure.graph.launch import run_experiment
 
     analysed: dict[str, Future[tuple[RunAnalysis, dict[str, Any]]]] = {}
-    with ThreadPoolExecutor(max_workers=1, thread_name_prefix='analysis') as pool:
+    with ThreadPoolExecutor(
+        max_workers=1, thread_name_prefix='analysis', initializer=_yield_to_the_loop
+    ) as pool:
         for i, (name, config) in enumerate(configs.items(), start=1):
             run_kind, noisy = RUNS[name]
             what = 'without compensation' if run_kind is None else f'with {DESIGNS[run_kind][1]}'
@@ -302,6 +306,19 @@ def rths_runs(
             analysed[name] = pool.submit(_analysed, result.bag, result.fault)
         done = {name: future.result() for name, future in analysed.items()}
     return {n: a for n, (a, _) in done.items()}, {n: s for n, (_, s) in done.items()}
+
+
+ANALYSIS_NICENESS = 10
+"""How much the thread that reads and analyses the previous run gives way to the loop's
+processes (a nice value of its own: Linux gives each thread one)."""
+
+
+def _yield_to_the_loop() -> None:
+    """Lower this thread's priority (only this thread's) below the running test's processes."""
+    import threading
+
+    with contextlib.suppress(OSError):  # not Linux, or not allowed: it runs at the usual one
+        os.setpriority(os.PRIO_PROCESS, threading.get_native_id(), ANALYSIS_NICENESS)
 
 
 def _analysed(bag: Path, fault: str) -> tuple[RunAnalysis, dict[str, Any]]:
