@@ -42,7 +42,7 @@ def test_a_campaign_gives_the_same_numbers_in_worker_processes_and_writes_its_co
         assert [r.trial.trial for r in there[label]] == [1, 2]
         for a, b in zip(here[label], there[label], strict=True):
             assert a.criteria.as_dict() == b.criteria.as_dict()  # the very same numbers
-    write_campaign(here, tmp_path)
+    write_campaign(here, tmp_path, figures=False)
     rows = {r['compensator']: r for r in csv.DictReader((tmp_path / 'comparison.csv').open())}
     assert rows['none']['j1_zero_on_both'] == '0'
     assert rows['rodeac']['j1_zero_on_both'] == '2'
@@ -52,6 +52,7 @@ def test_a_campaign_gives_the_same_numbers_in_worker_processes_and_writes_its_co
     table = (tmp_path / 'comparison.md').read_text()
     assert '| rodeac | 2 of 2 | 2 of 2 |' in table
     assert (tmp_path / 'rodeac' / 'marths.md').is_file()
+    assert not list(tmp_path.glob('*/*.png'))
 
 
 def test_a_campaign_refuses_an_unknown_compensator_and_all_with_one(tmp_path):

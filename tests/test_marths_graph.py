@@ -52,7 +52,7 @@ def test_a_trial_through_the_graph_gives_the_in_process_signals_and_criteria(tmp
     config.write_text(yaml.safe_dump(doc, sort_keys=False))
     out = tmp_path / 'run'
     env = isolated_env()
-    proc = run_rths('run', config, '--out', out, env=env, timeout=300)
+    proc = run_rths('run', config, '--out', out, '--no-figures', env=env, timeout=300)
     assert proc.returncode == 0, proc.stdout + proc.stderr
     assert 'maRTHS criteria: J1 ' in proc.stdout
     run = read_run(out / 'bag')

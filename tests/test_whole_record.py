@@ -522,10 +522,28 @@ def test_rths_identify_states_how_the_tests_were_simulated(tmp_path, monkeypatch
 
     gathered = []
     monkeypatch.setattr(
-        identification, 'characterise', lambda data, campaign: gathered.append(data) or data
+        identification, 'characterise', lambda data, campaign, **_: gathered.append(data) or data
     )
     monkeypatch.setattr(identification, 'report_identification', lambda *_, **__: ['report'])
     experiment = experiment_file(tmp_path)
     lines = identification.identify_campaign(experiment.path, tmp_path / 'model.yaml')
     assert lines[:2] == [f'4 tests {WHOLE_RECORD}', 'report']
     assert gathered[0].simulation == lines[0]
+
+
+def test_the_report_libraries_load_before_the_refinements_are_waited_for(tmp_path, monkeypatch):
+    """``rths identify`` imports the figures' library while the refinements run, not after."""
+    from rths_compensator.identification.arx_fit import Identification
+    from rths_substructure.studies import identification
+
+    order = []
+    wait = Identification.result
+    monkeypatch.setattr(Identification, 'result', lambda self: order.append('wait') or wait(self))
+    load = identification.load_report_libraries
+    monkeypatch.setattr(
+        identification, 'load_report_libraries', lambda: order.append('load') or load()
+    )
+    experiment = experiment_file(tmp_path)
+    identification.identify_campaign(experiment.path, tmp_path / 'model.yaml')
+    assert order == ['load', 'wait']
+    assert (tmp_path / 'model_report' / 'frequency_response.png').is_file()

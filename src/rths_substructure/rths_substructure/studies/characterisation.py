@@ -424,10 +424,14 @@ class Characterisation:
     sampling: Sampling = DEFAULT_SAMPLING
 
 
-def characterise(data: CampaignData, campaign: Campaign) -> Characterisation:
+def characterise(
+    data: CampaignData, campaign: Campaign, *, meanwhile: Callable[[], object] | None = None
+) -> Characterisation:
     """Identify the ARX model by BIC and fit the 3- and 4-pole continuous models.
 
-    The continuous fits are made while the ARX models' refinements run in other processes.
+    The continuous fits are made while the ARX models' refinements run in other processes, and
+    then ``meanwhile`` is called (other work of the caller's, such as loading the report's
+    libraries), before the refinements are waited for.
     """
     with Identification(
         data.estimation,
@@ -453,6 +457,8 @@ def characterise(data: CampaignData, campaign: Campaign) -> Characterisation:
             )
             for k in (3, 4)
         }
+        if meanwhile is not None:
+            meanwhile()
         result = pending.result()
     model = result.model
     fit_pcts = []

@@ -120,6 +120,11 @@ def gather(
     return data, campaign, experiment
 
 
+def load_report_libraries() -> None:
+    """Import what the report's figures need (matplotlib), ahead of the report."""
+    from rths_substructure.analysis import plots  # noqa: F401
+
+
 def _identification_figures(result: Characterisation, report_dir: Path, *, true_plant: Any) -> None:
     """The report's figures: the BIC winners' histogram and the frequency responses."""
     from rths_substructure.analysis.plots import bode_comparison, order_histogram
@@ -281,7 +286,7 @@ def identify_campaign(
         source, graph=graph, work=work or out.with_suffix(''), domain_id=domain_id, lab=lab
     )
     start = time.perf_counter()
-    result = characterise(data, campaign)
+    result = characterise(data, campaign, meanwhile=load_report_libraries)
     seconds = time.perf_counter() - start
     report = report_dir or out.parent / f'{out.stem}_report'
     true_plant = experiment.actuator.measured_plant if experiment is not None else None

@@ -111,7 +111,10 @@ def identify(
     """Step 1: the identified model file, a line saying what was identified, its two stages."""
     from rths_substructure.experiment.config import load_experiment
     from rths_substructure.studies.characterisation import campaign_of, characterise, run_in_process
-    from rths_substructure.studies.identification import report_identification
+    from rths_substructure.studies.identification import (
+        load_report_libraries,
+        report_identification,
+    )
 
     start = time.perf_counter()
     experiment = load_experiment(config_dir / IDENTIFY_CONFIG)
@@ -124,7 +127,7 @@ def identify(
         simulated_s=tests_s,
     )
     start = time.perf_counter()
-    result = characterise(data, campaign)
+    result = characterise(data, campaign, meanwhile=load_report_libraries)
     model_file = out / 'model' / 'identified.yaml'
     report_identification(
         result,
