@@ -29,17 +29,18 @@ def test_the_rths_runs_are_each_analysed_while_the_next_one_runs(tmp_path, monke
     import os
     import threading
 
+    from rths_substructure.recording import recorded_run
     from rths_substructure.studies import main_job
 
     own = os.getpriority(os.PRIO_PROCESS, 0)
     niceness: list[int] = []
-    analysed = main_job._analysed
+    read_run = recorded_run.read_run
 
-    def recorded(*args):
+    def read_and_note_the_priority(bag):
         niceness.append(os.getpriority(os.PRIO_PROCESS, threading.get_native_id()))
-        return analysed(*args)
+        return read_run(bag)
 
-    monkeypatch.setattr(main_job, '_analysed', recorded)
+    monkeypatch.setattr(recorded_run, 'read_run', read_and_note_the_priority)
 
     configs = {}
     for name, seconds in (('none', 1.0), ('fir_noise', 1.5)):
