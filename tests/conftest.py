@@ -2,11 +2,17 @@
 
 from __future__ import annotations
 
+import os
 import re
 from functools import cache
 from pathlib import Path
 
 import pytest
+
+# As `make test` runs the suite, also under a bare `pytest`: identification fits in the test's
+# process (the suite's own workers already fill the cores, and a pool spawned from a test's
+# process, with its resource tracker, would outlive the test).
+os.environ.setdefault('RTHS_WORKERS', '1')
 
 MODULE_FIXTURE = re.compile(r"@pytest\.fixture\(scope='module'\)\s*\ndef (\w+)")
 """A module-scoped fixture in a test file's source (the fixtures it shares between its tests)."""
