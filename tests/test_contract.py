@@ -247,6 +247,18 @@ def test_many_loop_messages_name_the_first_one_refused():
     assert refused.value.index == 5
 
 
+def test_stamps_to_steps_at_once_take_the_exact_path_where_int64_would_overflow():
+    """At 2^20 Hz stamps below 2^42 ns go through the arrays, larger ones one by one; at 2^63 Hz
+    (a numerator beyond int64) every stamp goes one by one: the same steps either way."""
+    fast = 2.0**20
+    small = np.array([step_to_stamp_ns(k, fast) for k in (0, 1, 12345, 2**30)])
+    large = np.r_[small, step_to_stamp_ns(2**45, fast)]
+    for stamps in (small, large):
+        expected = [stamp_ns_to_step(int(s), fast) for s in stamps]
+        np.testing.assert_array_equal(stamps_ns_to_steps(stamps, fast), expected)
+    np.testing.assert_array_equal(stamps_ns_to_steps(np.zeros(3, dtype=np.int64), 2.0**63), 0)
+
+
 @pytest.mark.parametrize('rate', [1024.0, 4096.0 / 3.0, 333.0])
 def test_stamps_to_steps_at_once_equal_one_by_one(rate):
     rng = np.random.default_rng(5)

@@ -68,3 +68,27 @@ def test_the_rths_runs_are_each_analysed_while_the_next_one_runs(tmp_path, monke
     assert sum('El Centro RTHS' in line for line in said) == 2
     assert niceness == [min(19, own + main_job.ANALYSIS_NICENESS)] * 2
     assert os.getpriority(os.PRIO_PROCESS, threading.get_native_id()) == own
+
+
+def test_the_analysis_thread_gives_way_by_its_niceness_above_its_own():
+    """A thread that runs at nice ``own + 3`` runs at ``own + 3 + ANALYSIS_NICENESS`` (at most
+    19) once it has yielded to the loop; the thread that started it keeps its priority."""
+    import os
+    import threading
+
+    from rths_substructure.studies.main_job import ANALYSIS_NICENESS, yield_to_the_loop
+
+    own = os.getpriority(os.PRIO_PROCESS, 0)
+    seen: list[int] = []
+
+    def niced_then_yielding() -> None:
+        me = threading.get_native_id()
+        os.setpriority(os.PRIO_PROCESS, me, own + 3)
+        yield_to_the_loop()
+        seen.append(os.getpriority(os.PRIO_PROCESS, me))
+
+    thread = threading.Thread(target=niced_then_yielding)
+    thread.start()
+    thread.join()
+    assert seen == [min(19, own + 3 + ANALYSIS_NICENESS)]
+    assert os.getpriority(os.PRIO_PROCESS, 0) == own

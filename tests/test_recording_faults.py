@@ -240,6 +240,33 @@ def test_a_complete_bag_with_an_undecodable_message_is_read_up_to_it_and_says_so
     assert 'note: the bag is damaged' in proc.stdout
 
 
+def test_an_undecodable_message_before_a_damaged_chunk_is_where_the_reading_stops(tmp_path):
+    """A broken loop message (step 1000), then a later chunk whose checksum is wrong: the bag is
+    read up to the message, as when the messages were decoded one by one (the message was
+    still waiting in its batch when the reader failed)."""
+    import io
+    import struct
+
+    from mcap.reader import make_reader
+
+    bag = _complete_bag(tmp_path / 'bag', 12000)
+    (mcap,) = bag.glob('*.mcap')
+    data = bytearray(mcap.read_bytes())
+    at = data.index(struct.pack('<d', 1e-4 * 1000))  # step 1000's desired position
+    header = data.rindex(b'\x00\x01\x00\x00', 0, at)
+    data[header : header + 2] = b'\x00\x00'
+    chunks = make_reader(io.BytesIO(bytes(data))).get_summary().chunk_indexes
+    assert len(chunks) > 2
+    crc = chunks[2].chunk_start_offset + 9 + 24  # the third chunk's CRC, after its times and size
+    data[crc : crc + 4] = bytes(4 - i for i in range(4))
+    mcap.write_bytes(bytes(data))
+    run = read_run(bag)
+    assert run.storage_note.startswith('the bag is damaged: read up to a message it could not')
+    assert 'messages read in order' not in run.storage_note
+    assert run.steps_run == 1000
+    np.testing.assert_array_equal(loop_arrays(run)['desired'], 1e-4 * np.arange(1000))
+
+
 def test_loop_messages_decoded_in_batches_keep_every_step_value_and_stamp(tmp_path, monkeypatch):
     """Decoded 300 at a time (a batch ends mid-bag, the last is partial), every topic keeps
     each step, its value and when it was sent."""

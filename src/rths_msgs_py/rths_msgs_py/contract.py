@@ -230,7 +230,7 @@ def stamps_ns_to_steps(stamps_ns: IntArray, rate_hz: float) -> IntArray:
     if stamps.size == 0:
         return np.zeros(0, dtype=np.int64)
     largest = max(abs(int(stamps.max())), abs(int(stamps.min())))
-    if largest * num + NS_PER_S * den >= _EXACT_INT64:
+    if num >= _EXACT_INT64 or largest * num + NS_PER_S * den >= _EXACT_INT64:
         steps = np.empty(stamps.size, dtype=np.int64)
         for i, stamp in enumerate(stamps.tolist()):
             try:

@@ -386,30 +386,47 @@ def _collect(
 
     A malformed message is refused, named; in a bag being salvaged (``salvage``) the reading
     stops there instead, keeping what came before, and the note says where. Outside a salvage
-    the loop messages are decoded in batches (a malformed one may then be named after later
-    messages of other topics were read: :func:`_read_messages` then reads the bag again, as
-    a salvage).
+    the loop messages are decoded in batches (a malformed one may then be found after later
+    messages were read, or once the bag's reader has failed further on): :func:`_read_messages`
+    then reads the bag again, as a salvage, which stops at that message.
     """
     collected = _Collected(batched=not salvage)
-    for topic, stamp, raw in records:  # a damaged bag raises here (its reader's error)
-        try:
-            collected.add(topic, stamp, raw)
-        except (ContractError, SamplingError, ValueError, OverflowError) as err:
-            problem = str(err)
-        except Exception as err:  # the CDR of a message itself (rosbags' deserializer)
-            problem = f'{topic} at {stamp} ns: cannot decode ({type(err).__name__}: {err})'
-        else:
-            continue
-        if not salvage or not collected.status[TOPIC_RUN_INFO]:
-            msg = f'{path}: {problem}'
-            raise BagReadError(msg) from None
-        return collected, f'read up to a message it could not decode ({problem})'
+    try:
+        for topic, stamp, raw in records:  # a damaged bag raises here (its reader's error)
+            try:
+                collected.add(topic, stamp, raw)
+            except (ContractError, SamplingError, ValueError, OverflowError) as err:
+                problem = str(err)
+            except Exception as err:  # the CDR of a message itself (rosbags' deserializer)
+                problem = f'{topic} at {stamp} ns: cannot decode ({type(err).__name__}: {err})'
+            else:
+                continue
+            if not salvage or not collected.status[TOPIC_RUN_INFO]:
+                msg = f'{path}: {problem}'
+                raise BagReadError(msg) from None
+            return collected, f'read up to a message it could not decode ({problem})'
+    except BagReadError:
+        raise
+    except Exception:  # the reader's: first the messages read before the damage, decoded
+        _finish(path, collected)
+        raise
+    _finish(path, collected)
+    return collected, ''
+
+
+def _finish(path: Path, collected: _Collected) -> None:
+    """Decode what is pending.
+
+    Raises:
+        BagReadError: A malformed message among it (the bag is then read again one by one,
+            salvaged up to that message).
+
+    """
     try:
         collected.finish()
-    except ContractError as err:  # read again one by one: salvaged up to that message
+    except ContractError as err:
         msg = f'{path}: {err}'
         raise BagReadError(msg) from None
-    return collected, ''
 
 
 def _read_messages(path: Path) -> tuple[_Collected, str]:

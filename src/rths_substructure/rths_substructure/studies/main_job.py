@@ -296,7 +296,7 @@ def rths_runs(
 
     analysed: dict[str, Future[tuple[RunAnalysis, dict[str, Any]]]] = {}
     with ThreadPoolExecutor(
-        max_workers=1, thread_name_prefix='analysis', initializer=_yield_to_the_loop
+        max_workers=1, thread_name_prefix='analysis', initializer=yield_to_the_loop
     ) as pool:
         for i, (name, config) in enumerate(configs.items(), start=1):
             run_kind, noisy = RUNS[name]
@@ -313,15 +313,23 @@ def rths_runs(
 
 ANALYSIS_NICENESS = 10
 """How much the thread that reads and analyses the previous run gives way to the loop's
-processes (a nice value of its own: Linux gives each thread one)."""
+processes: its nice value is the launcher's plus this (Linux gives each thread its own)."""
 
 
-def _yield_to_the_loop() -> None:
-    """Lower this thread's priority (only this thread's) below the running test's processes."""
+def yield_to_the_loop() -> None:
+    """Lower the calling thread's priority (only its own) by :data:`ANALYSIS_NICENESS`.
+
+    The analysis thread of :func:`rths_runs` starts with it, so that the running test's
+    processes take the cores first.
+    """
     import threading
 
-    with contextlib.suppress(OSError):  # not Linux, or not allowed: it runs at the usual one
-        os.setpriority(os.PRIO_PROCESS, threading.get_native_id(), ANALYSIS_NICENESS)
+    if not hasattr(os, 'setpriority'):  # no nice values here: it runs at the usual priority
+        return
+    thread = threading.get_native_id()
+    with contextlib.suppress(OSError):  # not allowed: it runs at the launcher's priority
+        own = os.getpriority(os.PRIO_PROCESS, thread)
+        os.setpriority(os.PRIO_PROCESS, thread, min(19, own + ANALYSIS_NICENESS))
 
 
 def _analysed(bag: Path, fault: str) -> tuple[RunAnalysis, dict[str, Any]]:
