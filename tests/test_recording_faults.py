@@ -191,23 +191,30 @@ def test_a_complete_mcap_without_its_metadata_is_not_called_cut_short(tmp_path):
 def test_a_cut_mcap_with_an_undecodable_message_is_read_up_to_it(tmp_path):
     """A record whole in length but not a loop message (its CDR header broken) in a bag being
     salvaged: what came before is kept, and the note says where the reading stopped."""
-    import struct
-
     whole = _complete_bag(tmp_path / 'whole', 2000)
     cut = tmp_path / 'cut'
     shutil.copytree(whole, cut)
     (cut / 'metadata.yaml').unlink()
     (mcap,) = cut.glob('*.mcap')
-    data = bytearray(mcap.read_bytes()[: int(0.9 * mcap.stat().st_size)])
-    at = data.index(struct.pack('<d', 1e-4 * 1000))  # step 1000's desired position
-    header = data.rindex(b'\x00\x01\x00\x00', 0, at)  # its CDR encapsulation
-    data[header : header + 2] = b'\x00\x00'  # big-endian CDR: not a loop message rths reads
+    data = _with_step_1000_undecodable(mcap.read_bytes()[: int(0.9 * mcap.stat().st_size)])
     mcap.write_bytes(bytes(data))
     run = read_run(cut)
     assert 'cut short' in run.storage_note
     assert 'read up to a message it could not decode (/rths/desired at ' in run.storage_note
     assert run.steps_run == 1000  # every topic up to the broken message
     np.testing.assert_array_equal(loop_arrays(run)['desired'], 1e-4 * np.arange(1000))
+
+
+def _with_step_1000_undecodable(mcap: bytes) -> bytearray:
+    """The bag's bytes with step 1000's ``/rths/desired`` made big-endian CDR (not a loop
+    message rths reads), its record whole."""
+    import struct
+
+    data = bytearray(mcap)
+    at = data.index(struct.pack('<d', 1e-4 * 1000))  # step 1000's desired position
+    header = data.rindex(b'\x00\x01\x00\x00', 0, at)  # its CDR encapsulation
+    data[header : header + 2] = b'\x00\x00'
+    return data
 
 
 @pytest.mark.parametrize('batch', [None, 300])
@@ -217,18 +224,13 @@ def test_a_complete_bag_with_an_undecodable_message_is_read_up_to_it_and_says_so
     """The metadata is there: the note says the bag is damaged (not that metadata is missing)
     and where the reading stopped; the steps before it are kept. The loop messages are decoded
     in batches; the broken one is met at the end of the bag, or in the middle (``batch``)."""
-    import struct
-
     from rths_substructure.recording import recorded_run
 
     if batch is not None:
         monkeypatch.setattr(recorded_run, 'DECODE_BATCH', batch)
     bag = _complete_bag(tmp_path / 'bag', 2000)
     (mcap,) = bag.glob('*.mcap')
-    data = bytearray(mcap.read_bytes())
-    at = data.index(struct.pack('<d', 1e-4 * 1000))  # step 1000's desired position
-    header = data.rindex(b'\x00\x01\x00\x00', 0, at)
-    data[header : header + 2] = b'\x00\x00'
+    data = _with_step_1000_undecodable(mcap.read_bytes())
     mcap.write_bytes(bytes(data))
     run = read_run(bag)
     assert (bag / 'metadata.yaml').is_file()
@@ -245,16 +247,12 @@ def test_an_undecodable_message_before_a_damaged_chunk_is_where_the_reading_stop
     read up to the message, as when the messages were decoded one by one (the message was
     still waiting in its batch when the reader failed)."""
     import io
-    import struct
 
     from mcap.reader import make_reader
 
     bag = _complete_bag(tmp_path / 'bag', 12000)
     (mcap,) = bag.glob('*.mcap')
-    data = bytearray(mcap.read_bytes())
-    at = data.index(struct.pack('<d', 1e-4 * 1000))  # step 1000's desired position
-    header = data.rindex(b'\x00\x01\x00\x00', 0, at)
-    data[header : header + 2] = b'\x00\x00'
+    data = _with_step_1000_undecodable(mcap.read_bytes())
     chunks = make_reader(io.BytesIO(bytes(data))).get_summary().chunk_indexes
     assert len(chunks) > 2
     crc = chunks[2].chunk_start_offset + 9 + 24  # the third chunk's CRC, after its times and size
