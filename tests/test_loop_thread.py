@@ -287,7 +287,7 @@ def test_bag_writer_thread_refuses_an_existing_folder_in_the_callers_thread(tmp_
 
 
 def test_node_processes_use_the_rths_transports_unless_the_user_chose_them():
-    from rths_msgs_py.runtime.ros import FASTDDS_PROFILE, use_rths_transports
+    from rths_msgs_py.runtime.transports import FASTDDS_PROFILE, use_rths_transports
 
     environ: dict[str, str] = {}
     assert use_rths_transports(environ)

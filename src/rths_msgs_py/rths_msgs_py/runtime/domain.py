@@ -89,7 +89,8 @@ def look_at_domain(domain_id: int, *, wait_s: float = PROBE_S) -> DomainPeers:
     from rclpy.signals import SignalHandlerOptions
     from std_msgs.msg import String
 
-    from rths_msgs_py.runtime.ros import LATCHED_QOS, use_rths_transports
+    from rths_msgs_py.runtime.ros import LATCHED_QOS
+    from rths_msgs_py.runtime.transports import use_rths_transports
 
     use_rths_transports()
     context = Context()

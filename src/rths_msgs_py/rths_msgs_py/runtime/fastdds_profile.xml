@@ -19,6 +19,15 @@
   seconds of each other, inside the other's 5 s of initial announcements. The period itself
   stays 3 s: each announcement is 64 UDP sends that a loop write of the same process waits
   for (docs/performance.md), and a shorter period would put them in the run.
+
+  A writer ignores a reader's negative acknowledgement of a sample sent less than 10 ms before
+  (nack suppression; Fast DDS: 0 s). Each sample sent to a reliable reader of another process
+  re-arms that reader's suppression timer, and an idle timer is re-armed by waking Fast DDS's
+  event thread: with 0 s it is idle again at once, so every loop write woke that thread (a
+  futex wake, and the thread taking the writer's locks on the other core). With 10 ms it is
+  woken at most a hundred times a second per reader. A sample that is lost is still sent
+  again: its reader asks for it after the next heartbeat, 50 ms at most, as before; what is
+  no longer answered is a request made while the sample may still be on its way.
 -->
 <profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <transport_descriptors>
@@ -59,6 +68,10 @@
         <sec>0</sec>
         <nanosec>50000000</nanosec>
       </heartbeatPeriod>
+      <nackSupressionDuration>
+        <sec>0</sec>
+        <nanosec>10000000</nanosec>
+      </nackSupressionDuration>
     </times>
   </data_writer>
 </profiles>

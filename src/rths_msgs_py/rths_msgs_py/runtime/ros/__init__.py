@@ -17,8 +17,8 @@ The modules, each on the ones listed before it only:
   (``LoopNode``, ``RunMaster``, ``NodeFactory``), ``should_answer_step`` and the watchdogs' period.
 * :mod:`~rths_msgs_py.runtime.ros.readiness`: ``ReadinessAnnouncer``, a node's readiness on
   ``/rths/node_state`` once its endpoints have matched.
-* :mod:`~rths_msgs_py.runtime.ros.process`: a node process's life: the Fast DDS profile
-  (``FASTDDS_PROFILE``, ``use_rths_transports``), ``run_node``/``run_nodes``, the bounded
+* :mod:`~rths_msgs_py.runtime.ros.process`: a node process's life: the Fast DDS profile set
+  (:mod:`rths_msgs_py.runtime.transports`), ``run_node``/``run_nodes``, the bounded
   close and its stop signals (``CLOSE_LIMIT_S``), the readers' acknowledgements at the close
   (``wait_until_acked``).
 
@@ -54,12 +54,9 @@ from rths_msgs_py.runtime.ros.parameters import declare_parameters, descriptor_o
 from rths_msgs_py.runtime.ros.process import (
     ACK_WAIT_S,
     CLOSE_LIMIT_S,
-    FASTDDS_PROFILE,
-    PROFILE_VARIABLES,
     asked_realtime,
     run_node,
     run_nodes,
-    use_rths_transports,
     wait_until_acked,
 )
 from rths_msgs_py.runtime.ros.qos import LATCHED_QOS, LOOP_QOS, MONITOR_QOS
@@ -73,11 +70,9 @@ from rths_msgs_py.runtime.ros.shutdown import (
 __all__ = [
     'ACK_WAIT_S',
     'CLOSE_LIMIT_S',
-    'FASTDDS_PROFILE',
     'LATCHED_QOS',
     'LOOP_QOS',
     'MONITOR_QOS',
-    'PROFILE_VARIABLES',
     'SHUTDOWN_WATCH_S',
     'WAKE_NS',
     'WATCHDOG_PERIOD_S',
@@ -103,7 +98,6 @@ __all__ = [
     'to_joint_state',
     'to_records_state',
     'to_status',
-    'use_rths_transports',
     'wait_until_acked',
     'wake_on_shutdown',
     'watchdog_period_s',

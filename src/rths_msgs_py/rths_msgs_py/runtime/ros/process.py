@@ -15,7 +15,7 @@ import os
 import signal
 import sys
 import threading
-from collections.abc import Iterable, MutableMapping, Sequence
+from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, cast
 
@@ -34,30 +34,11 @@ from rths_msgs_py.runtime.realtime import (
 from rths_msgs_py.runtime.ros.loop import LoopNode, LoopThread, NodeFactory, RunMaster
 from rths_msgs_py.runtime.ros.shutdown import is_stop_signal_shutdown, wake_on_shutdown
 from rths_msgs_py.runtime.ticker import Ticker
+from rths_msgs_py.runtime.transports import use_rths_transports
 from rths_msgs_py.status import CLOSING_WITH, PROCESS_STATUS_ENV, REFUSED, add_status
 
 if TYPE_CHECKING:
     from rclpy.node import Node
-
-FASTDDS_PROFILE = Path(__file__).parent.with_name('fastdds_profile.xml')
-"""The Fast DDS profile of rths node processes: shared memory with a deep port queue."""
-PROFILE_VARIABLES = (
-    'FASTRTPS_DEFAULT_PROFILES_FILE',
-    'FASTDDS_DEFAULT_PROFILES_FILE',
-    'FASTDDS_BUILTIN_TRANSPORTS',
-)
-"""Environment variables by which a user chooses Fast DDS's transports: any one set wins."""
-
-
-def use_rths_transports(environ: MutableMapping[str, str] = os.environ) -> bool:
-    """Point Fast DDS at :data:`FASTDDS_PROFILE` unless the user chose transports; whether set.
-
-    Call before the process's first node (its DDS participant reads the profile then).
-    """
-    if any(environ.get(name) for name in PROFILE_VARIABLES):
-        return False
-    environ['FASTRTPS_DEFAULT_PROFILES_FILE'] = str(FASTDDS_PROFILE)
-    return True
 
 
 def run_node(node_factory: NodeFactory, *, args: list[str] | None = None) -> int:
