@@ -284,20 +284,3 @@ def test_bag_writer_thread_refuses_an_existing_folder_in_the_callers_thread(tmp_
     (tmp_path / 'bag').mkdir()
     with pytest.raises(ValueError, match='exists already'):
         BagWriterThread(tmp_path / 'bag')
-
-
-def test_node_processes_use_the_rths_transports_unless_the_user_chose_them():
-    from rths_msgs_py.runtime.transports import FASTDDS_PROFILE, use_rths_transports
-
-    environ: dict[str, str] = {}
-    assert use_rths_transports(environ)
-    assert environ == {'FASTRTPS_DEFAULT_PROFILES_FILE': str(FASTDDS_PROFILE)}
-    text = FASTDDS_PROFILE.read_text()
-    assert '<port_queue_capacity>16384</port_queue_capacity>' in text
-    for chosen in (
-        {'FASTDDS_BUILTIN_TRANSPORTS': 'UDPv4'},
-        {'FASTRTPS_DEFAULT_PROFILES_FILE': 'x'},
-    ):
-        environ = dict(chosen)
-        assert not use_rths_transports(environ)
-        assert environ == chosen

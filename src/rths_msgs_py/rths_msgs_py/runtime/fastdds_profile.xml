@@ -1,6 +1,6 @@
 <?xml version="1.0" encoding="UTF-8"?>
 <!--
-  The Fast DDS profile of every rths node process (rths_msgs_py.runtime.ros.use_rths_transports).
+  The Fast DDS profile of every rths node process (rths_msgs_py.runtime.transports).
 
   Shared memory with a deep port queue, and UDPv4 as Fast DDS has them by default. A reader's
   shared-memory port holds 512 messages by default; a lock-step loop can run ahead of the
@@ -20,14 +20,18 @@
   stays 3 s: each announcement is 64 UDP sends that a loop write of the same process waits
   for (docs/performance.md), and a shorter period would put them in the run.
 
-  A writer ignores a reader's negative acknowledgement of a sample sent less than 10 ms before
-  (nack suppression; Fast DDS: 0 s). Each sample sent to a reliable reader of another process
-  re-arms that reader's suppression timer, and an idle timer is re-armed by waking Fast DDS's
-  event thread: with 0 s it is idle again at once, so every loop write woke that thread (a
-  futex wake, and the thread taking the writer's locks on the other core). With 10 ms it is
-  woken at most a hundred times a second per reader. A sample that is lost is still sent
-  again: its reader asks for it after the next heartbeat, 50 ms at most, as before; what is
-  no longer answered is a request made while the sample may still be on its way.
+  Nack suppression 10 ms (Fast DDS: 0 s), for every writer rmw makes. Each writer keeps a
+  suppression timer for each reliable reader in another process; the first sample it sends to
+  that reader while the timer is idle arms it, by waking Fast DDS's event thread, and when it
+  fires every sample sent meanwhile becomes one the reader may ask for again. Until then a
+  request for such a sample (a negative acknowledgement) is dropped. With 0 s the timer fires
+  at once and is idle again by the next write, so every loop write woke the event thread (a
+  futex wake, and that thread taking the writer's lock on the other core); with 10 ms it is
+  woken at most a hundred times a second for each writer and reader. A lost sample is still
+  sent again: its reader asks for it after a heartbeat (50 ms); when that request falls inside
+  the window it is dropped and the next heartbeat's is answered, about 65 ms after the loss at
+  worst, against 60 ms with 0 s, far inside ACK_WAIT_S. Fast DDS's own discovery writers use
+  10-11 ms.
 -->
 <profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <transport_descriptors>

@@ -12,7 +12,7 @@ from pathlib import Path
 import yaml
 
 from rths_msgs_py.contract import TOPIC_DESIRED, TOPIC_MEASURED
-from rths_msgs_py.runtime.transports import PROFILE_VARIABLES, profile_with_immediate_nack_responses
+from rths_msgs_py.runtime.transports import PROFILE_VARIABLES, profile_without_nack_suppression
 from rths_substructure.bench.graph_run import run_through_graph
 from rths_substructure.experiment.config import load_experiment
 
@@ -38,26 +38,29 @@ def bag_span_s(bag: Path) -> float:
 
 
 @contextlib.contextmanager
-def _children_profile(profile: Path) -> Iterator[None]:
-    """The node processes started meanwhile read ``profile`` (they inherit this environment)."""
-    before = os.environ.get('FASTRTPS_DEFAULT_PROFILES_FILE')
+def _children_profile(profile: Path | None) -> Iterator[None]:
+    """The node processes started meanwhile read ``profile`` (``None``: as they would).
+
+    Only where the user named no profile (:data:`PROFILE_VARIABLES` unset): it is unset again.
+    """
+    if profile is None:
+        yield
+        return
     os.environ['FASTRTPS_DEFAULT_PROFILES_FILE'] = str(profile)
     try:
         yield
     finally:
-        if before is None:
-            del os.environ['FASTRTPS_DEFAULT_PROFILES_FILE']
-        else:
-            os.environ['FASTRTPS_DEFAULT_PROFILES_FILE'] = before
+        del os.environ['FASTRTPS_DEFAULT_PROFILES_FILE']
 
 
 def bench_throughput(*, steps: int, domain_id: int | None = None) -> dict[str, float]:
     """Lock-step throughput in one process and through DDS, composed and as processes.
 
     Steps per second over the bag's span (first desired to last measurement), as a ratio to
-    real time at the loop's 1024 Hz. The composed path runs again with the rths profile's nack
-    suppression taken out (``profile_with_immediate_nack_responses``), unless the user chose
-    Fast DDS's profile or transports (then their choice runs both).
+    real time at the loop's 1024 Hz. The composed path runs twice, alternating with the rths
+    profile's nack suppression taken out (``profile_without_nack_suppression``), and the
+    faster run of each counts; unless the user chose Fast DDS's profile or transports (then
+    their choice runs once).
     """
     rate = 1024.0
     figures: dict[str, float] = {}
@@ -85,22 +88,32 @@ def bench_throughput(*, steps: int, domain_id: int | None = None) -> dict[str, f
         start = time.perf_counter()
         record = experiment.run_in_process(whole_record=False)  # step by step, as the nodes
         figures['in_process'] = record.steps / (time.perf_counter() - start)
-        for path in ('composed', 'processes'):
-            bag = run_through_graph(
-                experiment, Path(tmp) / path, path=path, domain_id=domain_id, label='throughput'
-            )
-            figures[path] = steps / bag_span_s(bag)
+        profiles: dict[str, Path | None] = {'composed': None}
         if not any(os.environ.get(name) for name in PROFILE_VARIABLES):
-            baseline = profile_with_immediate_nack_responses(Path(tmp) / 'fastdds_nack_0.xml')
-            with _children_profile(baseline):
-                bag = run_through_graph(
-                    experiment,
-                    Path(tmp) / 'composed_nack_0',
-                    path='composed',
-                    domain_id=domain_id,
-                    label='throughput',
-                )
-            figures['composed_nack_0'] = steps / bag_span_s(bag)
+            baseline = Path(tmp) / 'fastdds_nack_0.xml'
+            profiles['composed_nack_0'] = profile_without_nack_suppression(baseline)
+        runs: dict[str, list[float]] = {path: [] for path in profiles}
+        # alternating, the faster of two runs each: the host's speed moves within seconds
+        for run in range(2 if len(profiles) > 1 else 1):
+            for path, profile in profiles.items():
+                with _children_profile(profile):
+                    bag = run_through_graph(
+                        experiment,
+                        Path(tmp) / f'{path}_{run}',
+                        path='composed',
+                        domain_id=domain_id,
+                        label='throughput',
+                    )
+                runs[path].append(steps / bag_span_s(bag))
+        figures.update({path: max(values) for path, values in runs.items()})
+        bag = run_through_graph(
+            experiment,
+            Path(tmp) / 'processes',
+            path='processes',
+            domain_id=domain_id,
+            label='throughput',
+        )
+        figures['processes'] = steps / bag_span_s(bag)
     labels = {
         'in_process': 'in-process, stepped (same cores)',
         'composed': 'DDS, 3 nodes composed + recorder',
