@@ -3,9 +3,9 @@
 :func:`run_node` and :func:`run_nodes` are every node executable's ``main``: they point Fast
 DDS at the rths profile (:func:`~rths_msgs_py.runtime.transports.use_rths_transports`), build
 the nodes on the process's :class:`~rths_msgs_py.runtime.ros.loop.LoopThread`, spin them and
-close them. The close is
-bounded (:data:`CLOSE_LIMIT_S`) and stop signals cut it short; a node's close lets its
-readers acknowledge its last messages within the process's budget (:func:`wait_until_acked`).
+close them. The close is bounded (:data:`CLOSE_LIMIT_S`) and stop signals cut it short; a
+node's close lets its readers acknowledge its last messages within the process's budget
+(:func:`wait_until_acked`).
 """
 
 from __future__ import annotations
